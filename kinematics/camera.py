@@ -1,0 +1,222 @@
+"""The pinhole camera model, in OpenCV's convention, and its PyBullet counterpart.
+
+One :class:`CameraConfig` gives both the OpenGL-style view and projection
+matrices that PyBullet renders with (computed here in numpy, identical to
+``pybullet.computeViewMatrix`` and ``computeProjectionMatrixFOV``) and the
+OpenCV intrinsics ``K`` and extrinsics ``T_cam_world`` (camera x right, y down,
+z forward; pixel (0, 0) is the centre of the top-left pixel).
+
+PyBullet's TinyRenderer puts the principal point half a pixel away from the
+OpenGL convention (which would be ``cx = W/2 - 0.5``, ``cy = H/2 - 0.5``): it
+sits at ``cx = W/2``, ``cy = H/2 - 1``. ``CameraConfig.principal_offset_px``
+holds that shift; the sim tests pin it against rendered masks.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from kinematics.transforms import invert_transform, transform_points
+
+__all__ = [
+    "CameraConfig",
+    "PinholeCamera",
+    "extrinsics_from_view_matrix",
+    "intrinsics_from_projection_matrix",
+    "look_at_view_matrix",
+    "perspective_projection_matrix",
+    "project",
+    "unproject_to_plane",
+]
+
+_GL_TO_CV = np.diag([1.0, -1.0, -1.0, 1.0])
+"""OpenGL camera (x right, y up, z back) to OpenCV camera (x right, y down, z forward)."""
+
+
+def look_at_view_matrix(
+    eye_xyz: np.ndarray, target_xyz: np.ndarray, up_xyz: np.ndarray
+) -> np.ndarray:
+    """OpenGL look-at view matrix, as the 16 column-major floats PyBullet uses.
+
+    Args:
+        eye_xyz: camera position, world, metres.
+        target_xyz: the point looked at, world, metres.
+        up_xyz: the world direction that appears upward in the image.
+
+    Returns:
+        ``(16,)`` float64, column-major (``reshape(4, 4, order="F")`` gives the matrix).
+    """
+    eye = np.asarray(eye_xyz, dtype=float)
+    f = np.asarray(target_xyz, dtype=float) - eye
+    f /= np.linalg.norm(f)
+    s = np.cross(f, np.asarray(up_xyz, dtype=float))
+    s /= np.linalg.norm(s)
+    u = np.cross(s, f)
+    M = np.eye(4)
+    M[0, :3], M[1, :3], M[2, :3] = s, u, -f
+    M[:3, 3] = -M[:3, :3] @ eye
+    return M.reshape(16, order="F")
+
+
+def perspective_projection_matrix(
+    fov_deg: float, aspect: float, near: float, far: float
+) -> np.ndarray:
+    """OpenGL perspective matrix (vertical FOV), as PyBullet's 16 column-major floats."""
+    t = 1.0 / math.tan(math.radians(fov_deg) / 2.0)
+    M = np.zeros((4, 4))
+    M[0, 0] = t / aspect
+    M[1, 1] = t
+    M[2, 2] = (near + far) / (near - far)
+    M[2, 3] = 2.0 * near * far / (near - far)
+    M[3, 2] = -1.0
+    return M.reshape(16, order="F")
+
+
+def extrinsics_from_view_matrix(view_matrix: np.ndarray) -> np.ndarray:
+    """OpenCV ``T_cam_world`` (4, 4) from a PyBullet/OpenGL column-major view matrix."""
+    V = np.asarray(view_matrix, dtype=float).reshape(4, 4, order="F")
+    return _GL_TO_CV @ V
+
+
+def intrinsics_from_projection_matrix(
+    projection_matrix: np.ndarray,
+    width: int,
+    height: int,
+    principal_offset_px: tuple[float, float] = (0.5, -0.5),
+) -> np.ndarray:
+    """OpenCV intrinsics ``K`` (3, 3) from a PyBullet/OpenGL projection matrix.
+
+    Args:
+        projection_matrix: 16 column-major floats.
+        width: image width, pixels.
+        height: image height, pixels.
+        principal_offset_px: shift of (cx, cy) from the OpenGL pixel-centre
+            convention (W/2 - 0.5, H/2 - 0.5); (0.5, -0.5) for TinyRenderer.
+    """
+    P = np.asarray(projection_matrix, dtype=float).reshape(4, 4, order="F")
+    fx = P[0, 0] * width / 2.0
+    fy = P[1, 1] * height / 2.0
+    cx = width / 2.0 - 0.5 + principal_offset_px[0] - P[0, 2] * width / 2.0
+    cy = height / 2.0 - 0.5 + principal_offset_px[1] + P[1, 2] * height / 2.0
+    return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+
+
+def project(xyz_world: np.ndarray, K: np.ndarray, T_cam_world: np.ndarray) -> np.ndarray:
+    """Project world points ``(..., 3)`` to pixels ``(..., 2)`` as (u right, v down).
+
+    ``K`` may be ``(3, 3)`` or batched ``(..., 3, 3)``, likewise ``T_cam_world``.
+    """
+    p_cam = transform_points(T_cam_world, xyz_world)
+    uvw = np.einsum("...ij,...j->...i", np.asarray(K, dtype=float), p_cam)
+    return uvw[..., :2] / uvw[..., 2:3]
+
+
+def unproject_to_plane(
+    uv_px: np.ndarray, z_world: np.ndarray | float, K: np.ndarray, T_cam_world: np.ndarray
+) -> np.ndarray:
+    """Intersect the camera rays through pixels ``(..., 2)`` with planes ``z = z_world``.
+
+    Returns ``(..., 3)`` world points, metres. Rays parallel to the plane give
+    non-finite values; a top-down camera never produces them.
+    """
+    uv = np.asarray(uv_px, dtype=float)
+    K = np.asarray(K, dtype=float)
+    ones = np.ones(uv.shape[:-1] + (1,))
+    d_cam = np.einsum("...ij,...j->...i", np.linalg.inv(K), np.concatenate([uv, ones], -1))
+    T_world_cam = invert_transform(T_cam_world)
+    R = T_world_cam[..., :3, :3]
+    origin = T_world_cam[..., :3, 3]
+    d_world = np.einsum("...ij,...j->...i", R, d_cam)
+    t = (np.asarray(z_world, dtype=float) - origin[..., 2]) / d_world[..., 2]
+    return origin + t[..., None] * d_world
+
+
+@dataclass(frozen=True)
+class PinholeCamera:
+    """A calibrated camera: intrinsics ``K`` (3, 3), extrinsics ``T_cam_world`` (4, 4), size."""
+
+    K: np.ndarray
+    T_cam_world: np.ndarray
+    width: int
+    height: int
+
+    def project(self, xyz_world: np.ndarray) -> np.ndarray:
+        """World points ``(..., 3)`` -> pixels ``(..., 2)``."""
+        return project(xyz_world, self.K, self.T_cam_world)
+
+    def unproject_to_plane(self, uv_px: np.ndarray, z_world: np.ndarray | float) -> np.ndarray:
+        """Pixels ``(..., 2)`` -> world points ``(..., 3)`` on the plane ``z = z_world``."""
+        return unproject_to_plane(uv_px, z_world, self.K, self.T_cam_world)
+
+    @property
+    def position_world(self) -> np.ndarray:
+        """Camera centre in the world frame, ``(3,)`` metres."""
+        return invert_transform(self.T_cam_world)[:3, 3]
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """The top-down camera: pose, field of view and image size.
+
+    The default frames the strike region (x 0.55-0.85 m, |y| <= 0.15 m), the
+    table's far edge and the bucket; image up is world +x (towards the bucket).
+    """
+
+    eye_xyz: tuple[float, float, float] = (0.79, 0.0, 1.0)
+    """Camera position, world, metres."""
+    target_xyz: tuple[float, float, float] = (0.79, 0.0, 0.0)
+    """Point the optical axis passes through, world, metres."""
+    up_xyz: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    """World direction shown as image up."""
+    fov_deg: float = 31.0
+    """Vertical field of view, degrees."""
+    width: int = 128
+    """Image width, pixels."""
+    height: int = 128
+    """Image height, pixels."""
+    near: float = 0.1
+    """Near clipping plane, metres."""
+    far: float = 3.0
+    """Far clipping plane, metres."""
+    principal_offset_px: tuple[float, float] = (0.5, -0.5)
+    """TinyRenderer's shift of (cx, cy) from the OpenGL pixel-centre convention."""
+
+    @property
+    def aspect(self) -> float:
+        """Width over height."""
+        return self.width / self.height
+
+    @property
+    def view_matrix(self) -> np.ndarray:
+        """PyBullet view matrix, 16 column-major floats."""
+        return look_at_view_matrix(self.eye_xyz, self.target_xyz, self.up_xyz)
+
+    @property
+    def projection_matrix(self) -> np.ndarray:
+        """PyBullet projection matrix, 16 column-major floats."""
+        return perspective_projection_matrix(self.fov_deg, self.aspect, self.near, self.far)
+
+    @property
+    def K(self) -> np.ndarray:
+        """OpenCV intrinsics (3, 3) for the renderer actually used."""
+        return intrinsics_from_projection_matrix(
+            self.projection_matrix, self.width, self.height, self.principal_offset_px
+        )
+
+    @property
+    def T_cam_world(self) -> np.ndarray:
+        """OpenCV extrinsics (4, 4): world -> camera."""
+        return extrinsics_from_view_matrix(self.view_matrix)
+
+    @property
+    def camera(self) -> PinholeCamera:
+        """The calibrated :class:`PinholeCamera` of this config."""
+        return PinholeCamera(self.K, self.T_cam_world, self.width, self.height)
+
+    def depth_from_buffer(self, depth_buffer: np.ndarray) -> np.ndarray:
+        """Convert PyBullet's non-linear depth buffer in [0, 1] to metres along the optical axis."""
+        d = np.asarray(depth_buffer, dtype=np.float64)
+        return self.far * self.near / (self.far - (self.far - self.near) * d)

@@ -1,0 +1,63 @@
+"""What every ``python -m PKG`` command shares: user errors and the runner.
+
+It lives in :mod:`kinematics` because that is the one package every other may
+import; it needs only the standard library and tyro (imported when used).
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+__all__ = ["UserError", "run_cli"]
+
+
+class UserError(Exception):
+    """An error the user can fix: printed as one line, exit status 2, no traceback.
+
+    The message should name the thing that is wrong and say how to fix it.
+    """
+
+
+def run_cli(
+    prog: str,
+    description: str,
+    commands: Mapping[str, tuple[type, Callable[[Any], int | None]]],
+    argv: Sequence[str] | None,
+) -> int:
+    """Parse ``argv`` into one subcommand's frozen config and run its handler.
+
+    Args:
+        prog: program name shown in ``--help`` (for example ``"python -m sim"``).
+        description: one paragraph for ``--help``.
+        commands: subcommand name -> (config dataclass, handler taking it).
+        argv: arguments without the program name; None reads ``sys.argv``.
+
+    Returns:
+        The process exit status: 0 on success, 2 for a :class:`UserError` or a
+        bad command line, 130 when interrupted.
+    """
+    import tyro
+
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        config = tyro.extras.subcommand_cli_from_dict(
+            {name: cls for name, (cls, _) in commands.items()},
+            prog=prog,
+            description=description,
+            args=list(argv) if argv is not None else None,
+        )
+    except SystemExit as exc:  # --help, or a malformed command line (tyro printed why)
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
+    handler = next(fn for cls, fn in commands.values() if isinstance(config, cls))
+    try:
+        status = handler(config)
+    except UserError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    return 0 if status is None else int(status)

@@ -1,0 +1,27 @@
+"""The simulated world: the only package that imports pybullet.
+
+Public API: :class:`World` (arm, table, ball, bucket in one PyBullet client),
+:func:`render` (RGB, class-id mask, metric depth from the top-down camera), the
+scene configs, the arm's URDF writer and the class ids of the masks.
+"""
+
+from sim.camera import Frame, LightConfig, render
+from sim.classes import CLASS_IDS, CLASS_NAMES
+from sim.config import BallConfig, BucketConfig, PhysicsConfig, SceneConfig, TableConfig
+from sim.urdf import arm_urdf
+from sim.world import World
+
+__all__ = [
+    "CLASS_IDS",
+    "CLASS_NAMES",
+    "BallConfig",
+    "BucketConfig",
+    "Frame",
+    "LightConfig",
+    "PhysicsConfig",
+    "SceneConfig",
+    "TableConfig",
+    "World",
+    "arm_urdf",
+    "render",
+]

@@ -1,0 +1,105 @@
+"""``python -m sim``: render one scene and picture the arm (the foundation's demo)."""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from kinematics import forward, inverse
+from kinematics.cli_support import UserError, run_cli
+from sim.camera import render
+from sim.config import SceneConfig
+from sim.viz import colorize_mask, draw_arm, side_view
+from sim.world import World
+
+__all__ = ["SnapshotArgs", "main", "snapshot"]
+
+
+@dataclass(frozen=True)
+class SnapshotArgs:
+    """Render the default scene with the bat poised behind the ball."""
+
+    out: Path = Path("runs/demo")
+    """Folder to write frame.png, mask.png, arm.png and snapshot.json into."""
+    resolution: int = 128
+    """Top-down image size, pixels (square), 32 to 1024."""
+    tip_xyz: tuple[float, float, float] = (0.72, 0.0, 0.0)
+    """Where to put the bat tip, world, metres (phi = 0)."""
+
+
+def _write_png(path: Path, image: np.ndarray) -> None:
+    import imageio.v3 as iio
+
+    tmp = path.with_name(f".{path.name}.tmp")
+    iio.imwrite(tmp, image, extension=".png")
+    os.replace(tmp, path)
+
+
+def snapshot(args: SnapshotArgs) -> int:
+    """Write the top-down frame, its class mask and pictures of the arm to ``args.out``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if not 32 <= args.resolution <= 1024:
+        raise UserError(f"--resolution {args.resolution} is out of range: use 32 to 1024")
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"cannot create output folder {args.out}: {exc.strerror}") from exc
+    scene = SceneConfig()
+    cam = scene.camera.__class__(**(asdict(scene.camera) | {"width": args.resolution, "height": args.resolution}))
+    ik = inverse(np.asarray(args.tip_xyz, dtype=float), arm=scene.arm)
+    if not bool(ik.reachable):
+        raise UserError(f"--tip-xyz {args.tip_xyz} is not reachable with phi = 0: pick a point nearer the ball")
+    with World(scene) as world:
+        world.reset_arm(ik.q_rad)
+        frame = render(world, cam)
+        side = side_view(world)
+    _write_png(args.out / "frame.png", frame.rgb)
+    _write_png(args.out / "mask.png", colorize_mask(frame.mask))
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2))
+    ax = axes[0]
+    draw_arm(ax, ik.q_rad, scene.arm, "xz")
+    ax.add_patch(plt.Circle(scene.ball_start_xyz[::2], scene.ball.radius, color="tab:orange"))
+    k = scene.bucket
+    ax.add_patch(plt.Rectangle((k.centre_xyz[0] - k.outer_half_extent, k.centre_xyz[2] - k.height / 2),
+                               2 * k.outer_half_extent, k.height, fill=False, color="tab:blue", lw=2))
+    ax.plot([scene.table.x_min, scene.table.x_max], [scene.table.top_z] * 2, color="sienna", lw=3)
+    ax.set(aspect="equal", xlabel="x (m)", ylabel="z (m)", title="arm from FK (xOz plane)")
+    axes[1].imshow(side)
+    axes[1].set(title="PyBullet side view", xticks=[], yticks=[])
+    axes[2].imshow(np.concatenate([frame.rgb, colorize_mask(frame.mask)], axis=1))
+    axes[2].set(title="top-down camera: RGB | class mask", xticks=[], yticks=[])
+    fig.tight_layout()
+    tmp = args.out / ".arm.png.tmp.png"
+    fig.savefig(tmp, dpi=90)
+    plt.close(fig)
+    os.replace(tmp, args.out / "arm.png")
+    meta = {
+        "q_rad": ik.q_rad.tolist(),
+        "tip_xyz_world": forward(ik.q_rad, scene.arm).tip_xyz.tolist(),
+        "ball_xyz_world": list(scene.ball_start_xyz),
+        "ball_uv_px": cam.camera.project(np.asarray(scene.ball_start_xyz)).tolist(),
+        "K": cam.K.tolist(),
+        "T_cam_world": cam.T_cam_world.tolist(),
+        "class_pixels": np.bincount(frame.mask.ravel(), minlength=5).tolist(),
+    }
+    (args.out / "snapshot.json").write_text(json.dumps(meta, indent=2) + "\n")
+    print(f"wrote {args.out}/frame.png, mask.png, arm.png and snapshot.json")
+    return 0
+
+
+COMMANDS = {"snapshot": (SnapshotArgs, snapshot)}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``python -m sim``; returns the exit status."""
+    return run_cli("python -m sim", "Render and picture the simulated world.", COMMANDS, argv)

@@ -1,0 +1,140 @@
+"""Configuration of the simulated world: table, ball, bucket and physics.
+
+Coordinates follow the paper's section 3.1 (metres, robot base at the origin):
+the ball centre starts at (0.8, 0, 0), so the table top lies one ball radius
+below z = 0; the table's far edge lies between the ball and the bucket, and the
+bucket, an open box centred at (0.97, 0, -0.1), has its rim below the table top.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from kinematics import DEFAULT_ARM, ArmConfig, CameraConfig
+
+__all__ = ["BallConfig", "BucketConfig", "PhysicsConfig", "SceneConfig", "TableConfig"]
+
+RGBA = tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class TableConfig:
+    """The table the ball rolls on: a static box whose top face is the rolling plane."""
+
+    top_z: float = -0.025
+    """Height of the table top, metres (one default ball radius below z = 0)."""
+    x_min: float = -0.20
+    """Near edge (behind the robot base), metres."""
+    x_max: float = 0.89
+    """Far edge, between the ball (x = 0.8) and the bucket (x = 0.97), metres."""
+    half_width: float = 0.40
+    """Half extent along y, metres."""
+    thickness: float = 0.04
+    """Thickness of the table top, metres."""
+    lateral_friction: float = 0.6
+    """Coulomb friction coefficient of the table top."""
+    restitution: float = 0.2
+    """Coefficient of restitution of the table top."""
+    rgba: RGBA = (0.55, 0.42, 0.30, 1.0)
+    """Colour of the table top."""
+
+
+@dataclass(frozen=True)
+class BallConfig:
+    """The ball the arm strikes."""
+
+    radius: float = 0.025
+    """Radius, metres."""
+    mass: float = 0.046
+    """Mass, kg (about a golf ball's)."""
+    start_xy: tuple[float, float] = (0.8, 0.0)
+    """Start position of the centre in the table plane, metres (paper 3.1)."""
+    lateral_friction: float = 0.6
+    """Coulomb friction coefficient."""
+    rolling_friction: float = 1.0e-4
+    """Bullet rolling friction coefficient (resists rolling)."""
+    spinning_friction: float = 1.0e-4
+    """Bullet spinning friction coefficient (resists spin about the contact normal)."""
+    restitution: float = 0.4
+    """Coefficient of restitution."""
+    linear_damping: float = 0.0
+    """Bullet linear damping (air drag stand-in)."""
+    angular_damping: float = 0.0
+    """Bullet angular damping."""
+    rgba: RGBA = (0.95, 0.35, 0.10, 1.0)
+    """Colour."""
+
+
+@dataclass(frozen=True)
+class BucketConfig:
+    """The target: an open box (floor and four walls), static."""
+
+    centre_xyz: tuple[float, float, float] = (0.97, 0.0, -0.1)
+    """Centre of the box (half-way between floor and rim), world, metres (paper 3.1)."""
+    inner_half_extent: float = 0.06
+    """Half of the inner width, along x and y, metres."""
+    height: float = 0.12
+    """Outer height from the floor's underside to the rim, metres."""
+    wall_thickness: float = 0.006
+    """Wall and floor thickness, metres."""
+    restitution: float = 0.1
+    """Coefficient of restitution (a soft, catching bucket)."""
+    lateral_friction: float = 0.8
+    """Coulomb friction coefficient."""
+    rgba: RGBA = (0.15, 0.35, 0.85, 1.0)
+    """Colour."""
+
+    @property
+    def rim_z(self) -> float:
+        """Height of the rim, metres."""
+        return self.centre_xyz[2] + self.height / 2.0
+
+    @property
+    def floor_top_z(self) -> float:
+        """Height of the inside of the floor, metres."""
+        return self.centre_xyz[2] - self.height / 2.0 + self.wall_thickness
+
+    @property
+    def outer_half_extent(self) -> float:
+        """Half of the outer width, metres."""
+        return self.inner_half_extent + self.wall_thickness
+
+
+@dataclass(frozen=True)
+class PhysicsConfig:
+    """Time stepping and solver settings."""
+
+    time_step: float = 1.0 / 240.0
+    """Physics time step, seconds."""
+    substeps: int = 4
+    """Physics steps per control step (``World.step`` default)."""
+    gravity: float = -9.81
+    """Gravity along z, m/s^2."""
+    solver_iterations: int = 50
+    """Bullet constraint solver iterations per step."""
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """Everything that builds one world."""
+
+    arm: ArmConfig = DEFAULT_ARM
+    """The arm (DH numbers, limits, bat) shared with :mod:`kinematics`."""
+    table: TableConfig = field(default_factory=TableConfig)
+    """The table."""
+    ball: BallConfig = field(default_factory=BallConfig)
+    """The ball."""
+    bucket: BucketConfig = field(default_factory=BucketConfig)
+    """The bucket."""
+    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+    """Physics stepping."""
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    """The top-down camera."""
+    start_tip_xyz: tuple[float, float, float] = (0.42, -0.08, 0.22)
+    """Bat tip position at reset, world, metres (paper 3.1)."""
+
+    @property
+    def ball_start_xyz(self) -> tuple[float, float, float]:
+        """Ball centre at reset: on the table top, at ``ball.start_xy``."""
+        x, y = self.ball.start_xy
+        return (x, y, self.table.top_z + self.ball.radius)

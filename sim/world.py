@@ -1,0 +1,280 @@
+"""The simulated world: one thin class that owns a PyBullet client.
+
+In the manner of panda-gym's ``PyBullet`` class: bodies are addressed by name
+(``"arm"``, ``"table"``, ``"ball"``, ``"bucket"``, and any distractors), every
+getter returns a numpy array, and nothing above :mod:`sim` imports pybullet.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Sequence
+
+import numpy as np
+import pybullet as pb
+from pybullet_utils.bullet_client import BulletClient
+
+from kinematics import inverse
+from sim.classes import CLASS_IDS
+from sim.config import SceneConfig
+from sim.urdf import JOINT_INDICES, TIP_LINK_INDEX, arm_urdf
+
+__all__ = ["World"]
+
+
+class World:
+    """The arm, table, ball and bucket in one PyBullet physics client.
+
+    Args:
+        scene: the scene to build; every length in metres.
+        gui: open PyBullet's GUI instead of a headless DIRECT client.
+
+    The world is deterministic: the same sequence of calls gives the same
+    states, bit for bit.
+    """
+
+    def __init__(self, scene: SceneConfig | None = None, gui: bool = False) -> None:
+        self.scene = scene if scene is not None else SceneConfig()
+        self.client = BulletClient(connection_mode=pb.GUI if gui else pb.DIRECT)
+        self.bodies: dict[str, int] = {}
+        self._body_class: dict[int, int] = {}
+        self._build()
+
+    # ------------------------------------------------------------------ building
+    def _build(self) -> None:
+        c, s = self.client, self.scene
+        c.resetSimulation()
+        c.setGravity(0.0, 0.0, s.physics.gravity)
+        c.setPhysicsEngineParameter(
+            fixedTimeStep=s.physics.time_step,
+            numSolverIterations=s.physics.solver_iterations,
+            deterministicOverlappingPairs=1,
+        )
+        self._add_arm()
+        self._add_table()
+        self._add_ball()
+        self._add_bucket()
+        # The arm never touches the table (the bat swings above it); filtering the
+        # pair keeps grazing contacts from stalling the joints.
+        for link in range(-1, c.getNumJoints(self.bodies["arm"])):
+            c.setCollisionFilterPair(self.bodies["arm"], self.bodies["table"], link, -1, 0)
+        self.reset_arm(inverse(np.asarray(s.start_tip_xyz), arm=s.arm).q_rad)
+        self.reset_ball(np.asarray(s.ball_start_xyz))
+
+    def _register(self, name: str, body: int, class_name: str) -> int:
+        self.bodies[name] = body
+        self._body_class[body] = CLASS_IDS[class_name]
+        return body
+
+    def _add_arm(self) -> None:
+        fd, path = tempfile.mkstemp(suffix=".urdf", prefix="armstrike_")
+        try:
+            with os.fdopen(fd, "w") as f:
+                f.write(arm_urdf(self.scene.arm))
+            body = self.client.loadURDF(path, [0, 0, 0], useFixedBase=True)
+        finally:
+            os.unlink(path)
+        self._register("arm", body, "arm")
+        for j in range(self.client.getNumJoints(body)):
+            self.client.changeDynamics(body, j, linearDamping=0.0, angularDamping=0.0)
+
+    def _add_table(self) -> None:
+        t = self.scene.table
+        half = [(t.x_max - t.x_min) / 2.0, t.half_width, t.thickness / 2.0]
+        centre = [(t.x_max + t.x_min) / 2.0, 0.0, t.top_z - t.thickness / 2.0]
+        body = self._static_boxes([half], [[0.0, 0.0, 0.0]], [t.rgba], centre)
+        self.client.changeDynamics(
+            body, -1, lateralFriction=t.lateral_friction, restitution=t.restitution
+        )
+        self._register("table", body, "table")
+
+    def _add_ball(self) -> None:
+        b = self.scene.ball
+        c = self.client
+        col = c.createCollisionShape(pb.GEOM_SPHERE, radius=b.radius)
+        vis = c.createVisualShape(pb.GEOM_SPHERE, radius=b.radius, rgbaColor=b.rgba)
+        body = c.createMultiBody(b.mass, col, vis, list(self.scene.ball_start_xyz))
+        c.changeDynamics(
+            body,
+            -1,
+            lateralFriction=b.lateral_friction,
+            rollingFriction=b.rolling_friction,
+            spinningFriction=b.spinning_friction,
+            restitution=b.restitution,
+            linearDamping=b.linear_damping,
+            angularDamping=b.angular_damping,
+        )
+        self._register("ball", body, "ball")
+
+    def _add_bucket(self) -> None:
+        k = self.scene.bucket
+        w, h, e = k.wall_thickness, k.height, k.outer_half_extent
+        halves = [
+            [e, e, w / 2.0],  # floor
+            [w / 2.0, e, h / 2.0],  # near wall (-x)
+            [w / 2.0, e, h / 2.0],  # far wall (+x)
+            [e - w, w / 2.0, h / 2.0],  # side wall (-y)
+            [e - w, w / 2.0, h / 2.0],  # side wall (+y)
+        ]
+        offsets = [
+            [0.0, 0.0, -h / 2.0 + w / 2.0],
+            [-e + w / 2.0, 0.0, 0.0],
+            [e - w / 2.0, 0.0, 0.0],
+            [0.0, -e + w / 2.0, 0.0],
+            [0.0, e - w / 2.0, 0.0],
+        ]
+        body = self._static_boxes(halves, offsets, [k.rgba] * 5, list(k.centre_xyz))
+        self.client.changeDynamics(
+            body, -1, lateralFriction=k.lateral_friction, restitution=k.restitution
+        )
+        self._register("bucket", body, "bucket")
+
+    def _static_boxes(
+        self,
+        half_extents: Sequence[Sequence[float]],
+        offsets: Sequence[Sequence[float]],
+        rgbas: Sequence[Sequence[float]],
+        position: Sequence[float],
+    ) -> int:
+        c = self.client
+        n = len(half_extents)
+        col = c.createCollisionShapeArray(
+            [pb.GEOM_BOX] * n, halfExtents=half_extents, collisionFramePositions=offsets
+        )
+        vis = c.createVisualShapeArray(
+            [pb.GEOM_BOX] * n,
+            halfExtents=half_extents,
+            visualFramePositions=offsets,
+            rgbaColors=rgbas,
+        )
+        return c.createMultiBody(0.0, col, vis, list(position))
+
+    def add_distractor(
+        self, name: str, half_extents_xyz: Sequence[float], xyz: Sequence[float], rgba: Sequence[float]
+    ) -> int:
+        """Add a static box that belongs to no class (labelled background in masks)."""
+        body = self._static_boxes([list(half_extents_xyz)], [[0.0, 0.0, 0.0]], [rgba], xyz)
+        self.bodies[name] = body
+        self._body_class[body] = CLASS_IDS["background"]
+        return body
+
+    # ------------------------------------------------------------------ state
+    def reset_arm(self, q_rad: np.ndarray) -> None:
+        """Teleport the joints to ``q_rad`` (4,), radians, at rest, and hold them there."""
+        arm = self.bodies["arm"]
+        for j, q in zip(JOINT_INDICES, np.asarray(q_rad, dtype=float), strict=True):
+            self.client.resetJointState(arm, j, float(q), 0.0)
+        self.control_joints(q_rad)
+
+    def reset_ball(self, xyz: np.ndarray) -> None:
+        """Place the ball's centre at ``xyz`` (3,), metres, at rest."""
+        self.set_base_pose("ball", xyz)
+
+    def set_base_pose(
+        self, name: str, xyz: np.ndarray, quat_xyzw: Sequence[float] = (0.0, 0.0, 0.0, 1.0)
+    ) -> None:
+        """Teleport body ``name`` to position ``xyz`` (metres) and orientation, at rest."""
+        body = self.bodies[name]
+        self.client.resetBasePositionAndOrientation(body, list(map(float, xyz)), list(quat_xyzw))
+        self.client.resetBaseVelocity(body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+
+    def control_joints(self, q_target_rad: np.ndarray) -> None:
+        """Command joint position targets ``(4,)``, radians, within force and velocity limits."""
+        arm, cfg = self.bodies["arm"], self.scene.arm
+        for j, q in zip(JOINT_INDICES, np.asarray(q_target_rad, dtype=float), strict=True):
+            self.client.setJointMotorControl2(
+                arm,
+                j,
+                pb.POSITION_CONTROL,
+                targetPosition=float(q),
+                force=cfg.max_force[j],
+                maxVelocity=cfg.max_velocity[j],
+            )
+
+    def stop_arm(self) -> None:
+        """Hold the joints where they are now (the paper's "the arm stops" after contact)."""
+        self.control_joints(self.joint_angles())
+
+    def step(self, n: int | None = None) -> None:
+        """Advance the physics by ``n`` time steps (default: ``physics.substeps``)."""
+        for _ in range(self.scene.physics.substeps if n is None else n):
+            self.client.stepSimulation()
+
+    def save_state(self) -> int:
+        """Snapshot the whole simulation in memory; returns an id for :meth:`restore_state`."""
+        return self.client.saveState()
+
+    def restore_state(self, state_id: int) -> None:
+        """Return to a snapshot taken by :meth:`save_state`."""
+        self.client.restoreState(stateId=state_id)
+
+    def remove_state(self, state_id: int) -> None:
+        """Free a snapshot."""
+        self.client.removeState(state_id)
+
+    # ------------------------------------------------------------------ getters
+    def joint_angles(self) -> np.ndarray:
+        """Measured joint angles q1..q4 as (4,), radians."""
+        states = self.client.getJointStates(self.bodies["arm"], list(JOINT_INDICES))
+        return np.array([s[0] for s in states])
+
+    def joint_velocities(self) -> np.ndarray:
+        """Measured joint velocities as (4,), rad/s."""
+        states = self.client.getJointStates(self.bodies["arm"], list(JOINT_INDICES))
+        return np.array([s[1] for s in states])
+
+    def tip_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bat tip frame (DH frame 4) as PyBullet reports it: position (3,) m, quaternion xyzw (4,)."""
+        state = self.client.getLinkState(
+            self.bodies["arm"], TIP_LINK_INDEX, computeForwardKinematics=True
+        )
+        return np.array(state[4]), np.array(state[5])
+
+    def tip_xyz(self) -> np.ndarray:
+        """Bat tip position as (x, y, z), metres, world."""
+        return self.tip_pose()[0]
+
+    def tip_velocity(self) -> np.ndarray:
+        """Bat tip linear velocity (3,), m/s, world."""
+        state = self.client.getLinkState(
+            self.bodies["arm"], TIP_LINK_INDEX, computeLinkVelocity=True, computeForwardKinematics=True
+        )
+        return np.array(state[6])
+
+    def position(self, name: str) -> np.ndarray:
+        """Base position of body ``name`` as (x, y, z), metres, world."""
+        return np.array(self.client.getBasePositionAndOrientation(self.bodies[name])[0])
+
+    def velocity(self, name: str) -> np.ndarray:
+        """Base linear velocity of body ``name`` as (vx, vy, vz), m/s, world."""
+        return np.array(self.client.getBaseVelocity(self.bodies[name])[0])
+
+    def in_contact(self, name_a: str, name_b: str) -> bool:
+        """Whether bodies ``name_a`` and ``name_b`` touch after the last step."""
+        return bool(self.client.getContactPoints(self.bodies[name_a], self.bodies[name_b]))
+
+    # ------------------------------------------------------------------ appearance
+    def set_color(self, name: str, rgba: Sequence[float], link: int = -1) -> None:
+        """Recolour one link of body ``name`` (-1: the base)."""
+        self.client.changeVisualShape(self.bodies[name], link, rgbaColor=list(rgba))
+
+    def class_lut(self) -> np.ndarray:
+        """Look-up table from ``body id + 1`` to class id (index 0 is "no body": background)."""
+        lut = np.zeros(max(self._body_class) + 2, dtype=np.uint8)
+        for body, cls in self._body_class.items():
+            lut[body + 1] = cls
+        return lut
+
+    def close(self) -> None:
+        """Disconnect the PyBullet client."""
+        try:
+            self.client.disconnect()
+        except pb.error:
+            pass
+
+    def __enter__(self) -> World:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

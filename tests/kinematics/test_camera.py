@@ -1,0 +1,75 @@
+"""The pinhole model: conventions, projection and plane unprojection."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from kinematics import CameraConfig, invert_transform, project, unproject_to_plane
+
+CAM = CameraConfig()
+
+
+def test_extrinsics_are_opencv_top_down() -> None:
+    T = CAM.T_cam_world
+    R = T[:3, :3]
+    np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+    assert np.linalg.det(R) == pytest.approx(1.0)
+    T_world_cam = invert_transform(T)
+    np.testing.assert_allclose(T_world_cam[:3, 3], CAM.eye_xyz, atol=1e-12)
+    # Camera z (forward) looks straight down; image up (-y_cam) is world +x.
+    np.testing.assert_allclose(T_world_cam[:3, 2], [0.0, 0.0, -1.0], atol=1e-12)
+    np.testing.assert_allclose(-T_world_cam[:3, 1], CAM.up_xyz, atol=1e-12)
+
+
+def test_intrinsics_follow_tinyrenderer_principal_point() -> None:
+    for w, h in ((128, 128), (64, 64), (160, 96)):
+        K = dataclasses.replace(CAM, width=w, height=h).K
+        assert K[0, 2] == pytest.approx(w / 2.0)
+        assert K[1, 2] == pytest.approx(h / 2.0 - 1.0)
+        assert K[1, 1] == pytest.approx(h / 2.0 / np.tan(np.radians(CAM.fov_deg) / 2.0))
+
+
+def test_target_projects_to_principal_point_and_offsets_have_right_signs() -> None:
+    K, T = CAM.K, CAM.T_cam_world
+    uv = project(np.array(CAM.target_xyz), K, T)
+    np.testing.assert_allclose(uv, K[:2, 2], atol=1e-9)
+    further = project(np.array(CAM.target_xyz) + [0.1, 0.0, 0.0], K, T)
+    left = project(np.array(CAM.target_xyz) + [0.0, 0.1, 0.0], K, T)
+    assert further[1] < uv[1]  # +x is image up
+    assert left[0] < uv[0]  # +y is image left
+
+
+def test_strike_region_and_bucket_are_in_view_and_ball_is_big_enough() -> None:
+    corners = np.array([[0.53, 0.17, 0.0], [0.53, -0.17, 0.0], [1.04, 0.07, -0.04], [1.04, -0.07, -0.04]])
+    uv = CAM.camera.project(corners)
+    assert np.all((uv >= 0) & (uv <= CAM.width - 1))
+    edge = CAM.camera.project(np.array([[0.8, 0.0, 0.0], [0.8, 0.05, 0.0]]))
+    assert np.linalg.norm(edge[1] - edge[0]) >= 8.0  # a 5 cm ball spans at least 8 px
+
+
+@given(
+    u=st.floats(0, 127),
+    v=st.floats(0, 127),
+    z=st.floats(-0.2, 0.2),
+)
+def test_pixel_to_plane_to_pixel_round_trip(u, v, z) -> None:
+    xyz = unproject_to_plane(np.array([u, v]), z, CAM.K, CAM.T_cam_world)
+    assert xyz[2] == pytest.approx(z, abs=1e-12)
+    np.testing.assert_allclose(project(xyz, CAM.K, CAM.T_cam_world), [u, v], atol=1e-9)
+
+
+def test_batched_cameras_broadcast() -> None:
+    cams = [dataclasses.replace(CAM, eye_xyz=(0.79, d, 1.0 + d)) for d in (0.0, 0.02)]
+    K = np.stack([c.K for c in cams])
+    T = np.stack([c.T_cam_world for c in cams])
+    pts = np.array([[0.8, 0.0, 0.0], [0.8, 0.0, 0.0]])
+    uv = project(pts, K, T)
+    assert uv.shape == (2, 2)
+    assert not np.allclose(uv[0], uv[1])
+    back = unproject_to_plane(uv, 0.0, K, T)
+    np.testing.assert_allclose(back, pts, atol=1e-12)

@@ -1,0 +1,47 @@
+"""The import layering of DESIGN.md, checked by import-linter (contracts in pyproject.toml)."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+LINT = Path(sys.executable).with_name("lint-imports")
+
+
+def _lint(cwd: Path) -> subprocess.CompletedProcess[str]:
+    env = {"PYTHONPATH": str(cwd), "PATH": str(LINT.parent)}
+    return subprocess.run(
+        [str(LINT), "--config", str(cwd / "pyproject.toml"), "--no-cache"],
+        cwd=cwd, env=env, capture_output=True, text=True, check=False,
+    )
+
+
+def test_the_packages_keep_their_layers() -> None:
+    result = _lint(ROOT)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "broken" not in result.stdout.lower().replace("0 broken", "")
+
+
+def _fake_tree(tmp_path: Path, offender: str, line: str) -> Path:
+    for pkg in ("kinematics", "sim", "datagen", "vision", "rl"):
+        (tmp_path / pkg).mkdir()
+        (tmp_path / pkg / "__init__.py").write_text("")
+    (tmp_path / "pybullet.py").write_text("")
+    (tmp_path / offender / "bad.py").write_text(line + "\n")
+    shutil.copy(ROOT / "pyproject.toml", tmp_path / "pyproject.toml")
+    return tmp_path
+
+
+def test_the_check_fails_when_kinematics_imports_pybullet(tmp_path: Path) -> None:
+    result = _lint(_fake_tree(tmp_path, "kinematics", "import pybullet"))
+    assert result.returncode != 0
+    assert "kinematics is pure numpy" in result.stdout
+
+
+def test_the_check_fails_when_vision_imports_sim(tmp_path: Path) -> None:
+    result = _lint(_fake_tree(tmp_path, "vision", "from sim import World"))
+    assert result.returncode != 0
+    assert "vision never imports sim" in result.stdout

@@ -1,0 +1,62 @@
+"""What the detector hands to its users (the contract between vision and rl).
+
+Kept free of torch so that importing it is cheap; :class:`vision.Detector`
+implements :class:`DetectorProtocol`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+__all__ = ["Detection", "DetectorProtocol"]
+
+
+@dataclass(frozen=True)
+class Detection:
+    """Ball and bucket found in one top-down frame.
+
+    Attributes:
+        ball_uv_px: ``(2,)`` float64 ball centre as (u right, v down), pixels.
+        ball_xyz_world: ``(3,)`` float64 ball centre on its plane, metres, world.
+        ball_found: whether a ball was found; when False the two fields above
+            are NaN, or the last estimate if the caller keeps one.
+        bucket_uv_px: ``(2,)`` float64 bucket centre, pixels.
+        bucket_xyz_world: ``(3,)`` float64 bucket centre at its rim height, metres, world.
+        bucket_found: whether the bucket was found.
+        ball_radius_px: apparent ball radius, pixels (NaN when not found).
+    """
+
+    ball_uv_px: np.ndarray
+    ball_xyz_world: np.ndarray
+    ball_found: bool
+    bucket_uv_px: np.ndarray
+    bucket_xyz_world: np.ndarray
+    bucket_found: bool
+    ball_radius_px: float = float("nan")
+
+
+@runtime_checkable
+class DetectorProtocol(Protocol):
+    """Anything that turns RGB frames into :class:`Detection` s.
+
+    ``K`` (3, 3) and ``T_cam_world`` (4, 4) describe the camera of the frames;
+    None means the camera recorded in the detector's checkpoint.
+    """
+
+    def detect(
+        self, rgb: np.ndarray, K: np.ndarray | None = None, T_cam_world: np.ndarray | None = None
+    ) -> Detection:
+        """One ``(H, W, 3)`` uint8 frame."""
+        ...
+
+    def detect_batch(
+        self,
+        rgbs: np.ndarray,
+        K: np.ndarray | None = None,
+        T_cam_world: np.ndarray | None = None,
+    ) -> list[Detection]:
+        """A batch ``(N, H, W, 3)`` uint8; ``K`` ``(3, 3)`` or ``(N, 3, 3)``, likewise ``T_cam_world``."""
+        ...

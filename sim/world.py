@@ -150,14 +150,37 @@ class World:
         )
         return c.createMultiBody(0.0, col, vis, list(position))
 
+    def add_box(
+        self,
+        name: str,
+        half_extents_xyz: Sequence[float],
+        xyz: Sequence[float],
+        rgba: Sequence[float],
+        class_name: str = "background",
+    ) -> int:
+        """Add a static box; ``class_name`` labels it in masks (default: background)."""
+        body = self._static_boxes([list(half_extents_xyz)], [[0.0, 0.0, 0.0]], [rgba], xyz)
+        return self._register(name, body, class_name)
+
+    def add_sphere(
+        self,
+        name: str,
+        radius: float,
+        xyz: Sequence[float],
+        rgba: Sequence[float],
+        class_name: str = "background",
+    ) -> int:
+        """Add a static sphere of ``radius`` metres; ``class_name`` labels it in masks."""
+        c = self.client
+        col = c.createCollisionShape(pb.GEOM_SPHERE, radius=radius)
+        vis = c.createVisualShape(pb.GEOM_SPHERE, radius=radius, rgbaColor=list(rgba))
+        return self._register(name, c.createMultiBody(0.0, col, vis, list(xyz)), class_name)
+
     def add_distractor(
         self, name: str, half_extents_xyz: Sequence[float], xyz: Sequence[float], rgba: Sequence[float]
     ) -> int:
         """Add a static box that belongs to no class (labelled background in masks)."""
-        body = self._static_boxes([list(half_extents_xyz)], [[0.0, 0.0, 0.0]], [rgba], xyz)
-        self.bodies[name] = body
-        self._body_class[body] = CLASS_IDS["background"]
-        return body
+        return self.add_box(name, half_extents_xyz, xyz, rgba, "background")
 
     # ------------------------------------------------------------------ state
     def reset_arm(self, q_rad: np.ndarray) -> None:
@@ -258,6 +281,18 @@ class World:
     def set_color(self, name: str, rgba: Sequence[float], link: int = -1) -> None:
         """Recolour one link of body ``name`` (-1: the base)."""
         self.client.changeVisualShape(self.bodies[name], link, rgbaColor=list(rgba))
+
+    def load_texture(self, path: str | os.PathLike[str]) -> int:
+        """Load an image file as a texture; returns its id for :meth:`set_appearance`."""
+        return self.client.loadTexture(os.fspath(path))
+
+    def set_appearance(self, name: str, rgba: Sequence[float], texture_id: int) -> None:
+        """Give every link of body ``name`` a texture, tinted by ``rgba`` (texture x colour)."""
+        body = self.bodies[name]
+        for link in range(-1, self.client.getNumJoints(body)):
+            self.client.changeVisualShape(
+                body, link, rgbaColor=list(rgba), textureUniqueId=texture_id
+            )
 
     def class_lut(self) -> np.ndarray:
         """Look-up table from ``body id + 1`` to class id (index 0 is "no body": background)."""

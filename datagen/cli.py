@@ -1,0 +1,200 @@
+"""``python -m datagen``: render, validate, preview and benchmark datasets."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from tqdm import tqdm
+from tyro.conf import Positional
+
+from datagen.bench import bench_render
+from datagen.config import PRESETS, RandomizationConfig
+from datagen.preview import contact_sheet
+from datagen.render import render_dataset
+from datagen.shard import RenderJob
+from datagen.validate import validate_dataset
+from kinematics.cli_support import UserError, run_cli
+
+__all__ = ["BenchArgs", "PreviewArgs", "RenderArgs", "ValidateArgs", "main"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class RenderArgs:
+    """Render a labelled, randomised dataset of top-down frames (resumable, deterministic)."""
+
+    out: Path
+    """Dataset folder. Rerunning the same command resumes an interrupted render."""
+    frames: int = 1000
+    """Number of frames."""
+    seed: int = 0
+    """Dataset seed; the same seed gives byte-identical files whatever --workers is."""
+    resolution: int = 128
+    """Square image size in pixels, 32 to 1024."""
+    workers: int = 2
+    """Local worker processes (each keeps one PyBullet world)."""
+    preset: str = "full"
+    """Randomisation preset: full, light or none."""
+    config: Path | None = None
+    """JSON file of RandomizationConfig fields overriding the preset's (see --help of each field)."""
+    shard_size: int = 256
+    """Frames per shard (the unit of work and of resuming)."""
+    depth: bool = False
+    """Also write depth PNGs (uint16, 0.1 mm units)."""
+    backend: str = "local"
+    """local (worker processes) or ray (the same shard function as Ray tasks)."""
+    ray_address: str | None = None
+    """Ray cluster address for --backend ray; default starts a local Ray."""
+    overwrite: bool = False
+    """Replace a dataset in --out that was made with another config or seed."""
+
+
+@dataclass(frozen=True)
+class ValidateArgs:
+    """Check a dataset: manifest, every file's presence and hash, sizes, mask values, metadata."""
+
+    path: Positional[Path]
+    """Dataset folder."""
+
+
+@dataclass(frozen=True)
+class PreviewArgs:
+    """Write a contact sheet of frames with masks overlaid and the true centres marked."""
+
+    path: Positional[Path]
+    """Dataset folder."""
+    out: Path = Path("sheet.png")
+    """Output PNG."""
+    count: int = 16
+    """Frames to show."""
+    columns: int = 4
+    """Frames per row."""
+
+
+@dataclass(frozen=True)
+class BenchArgs:
+    """Measure frames/s and the workers' resident memory over a long render."""
+
+    frames: int = 5000
+    """Frames to render (50000 for the memory-flatness figure in the README)."""
+    workers: int = 2
+    """Worker processes."""
+    resolution: int = 128
+    """Image size in pixels."""
+    out: Path | None = None
+    """Render here instead of a temporary folder (kept afterwards)."""
+
+
+def _randomization(args: RenderArgs) -> RandomizationConfig:
+    if args.preset not in PRESETS:
+        raise UserError(f"unknown --preset {args.preset!r}: use one of {', '.join(sorted(PRESETS))}")
+    cfg = PRESETS[args.preset]
+    if args.config is None:
+        return cfg
+    try:
+        overrides = json.loads(args.config.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise UserError(f"cannot read --config {args.config}: {exc}") from exc
+    names = {f.name for f in dataclasses.fields(RandomizationConfig)}
+    unknown = sorted(set(overrides) - names)
+    if unknown:
+        raise UserError(f"--config {args.config}: unknown fields {', '.join(unknown)}")
+    return dataclasses.replace(cfg, **{k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()})
+
+
+def _check_render_args(args: RenderArgs) -> None:
+    if args.frames < 1:
+        raise UserError(f"--frames {args.frames}: must be at least 1")
+    if not 32 <= args.resolution <= 1024:
+        raise UserError(f"--resolution {args.resolution} is out of range: use 32 to 1024")
+    if args.workers < 1:
+        raise UserError(f"--workers {args.workers}: must be at least 1")
+    if args.shard_size < 1:
+        raise UserError(f"--shard-size {args.shard_size}: must be at least 1")
+    if args.backend not in ("local", "ray"):
+        raise UserError(f"unknown --backend {args.backend!r}: use local or ray")
+
+
+def render(args: RenderArgs) -> int:
+    """Render (or resume) a dataset and print where it went."""
+    _check_render_args(args)
+    job = RenderJob(frames=args.frames, seed=args.seed, resolution=args.resolution,
+                    shard_size=args.shard_size, depth=args.depth, preset=args.preset,
+                    randomization=_randomization(args))
+    bar = tqdm(total=args.frames, unit="frame", desc="render", smoothing=0.1)
+
+    def progress(done: int, total: int) -> None:
+        bar.n = done
+        bar.refresh()
+
+    try:
+        result = render_dataset(job, args.out, workers=args.workers, backend=args.backend,
+                                ray_address=args.ray_address, overwrite=args.overwrite, progress=progress)
+    finally:
+        bar.close()
+    balance = ", ".join(f"{k} {v:.2%}" for k, v in result.class_fraction.items())
+    print(f"dataset: {result.path} ({result.frames} frames, {result.rendered_frames} rendered now "
+          f"at {result.frames_per_second:.0f} frames/s)")
+    print(f"class balance (pixels): {balance}")
+    return 0
+
+
+def validate(args: ValidateArgs) -> int:
+    """Print every problem of a dataset; exit 1 if there is any."""
+    problems = validate_dataset(args.path)
+    for p in problems:
+        print(p)
+    if problems:
+        print(f"{args.path}: {len(problems)} problem(s)")
+        return 1
+    print(f"{args.path}: valid")
+    return 0
+
+
+def preview(args: PreviewArgs) -> int:
+    """Write a contact sheet."""
+    if not (args.path / "dataset.json").exists():
+        raise UserError(f"{args.path} is not a dataset (no dataset.json): render one with python -m datagen render")
+    out = contact_sheet(args.path, args.out, count=args.count, columns=args.columns)
+    print(f"contact sheet: {out}")
+    return 0
+
+
+def bench(args: BenchArgs) -> int:
+    """Render a benchmark dataset and print throughput and memory figures."""
+    bar = tqdm(total=args.frames, unit="frame", desc="bench")
+
+    def progress(done: int, total: int) -> None:
+        bar.n = done
+        bar.refresh()
+
+    try:
+        result = bench_render(args.frames, args.workers, args.resolution, out=args.out, progress=progress)
+    finally:
+        bar.close()
+    rss = [s[2] for s in result.samples]
+    print(f"frames: {result.frames} at {result.resolution}x{result.resolution}, workers: {result.workers}")
+    print(f"throughput: {result.frames_per_second:.1f} frames/s ({result.seconds:.1f} s, process start included)")
+    if rss:
+        print(f"resident memory (main + workers): start {rss[0]:.0f} MiB, peak {max(rss):.0f} MiB, "
+              f"end {rss[-1]:.0f} MiB, growth after warm-up {result.rss_growth_mb():+.1f} MiB")
+    return 0
+
+
+COMMANDS = {
+    "render": (RenderArgs, render),
+    "validate": (ValidateArgs, validate),
+    "preview": (PreviewArgs, preview),
+    "bench": (BenchArgs, bench),
+}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``python -m datagen``; returns the exit status."""
+    return run_cli("python -m datagen", "Render and check labelled top-down datasets.", COMMANDS, argv)

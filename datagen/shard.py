@@ -1,0 +1,201 @@
+"""Render one shard of a dataset: the unit of work of every backend.
+
+A shard is rendered into ``shards/NNNNN.partial/`` and renamed to
+``shards/NNNNN/`` only when all of its files, ``meta.jsonl`` and
+``SHA256SUMS`` are written, so no half-written file is ever visible under its
+final name. A worker process keeps one PyBullet world and stager for all the
+shards it renders.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from datagen.config import RandomizationConfig
+from datagen.sampler import frame_seed, sample_scene
+from kinematics import forward
+from sim import CLASS_IDS, CLASS_NAMES, SceneConfig, World
+from sim.randomize import SceneStager
+
+__all__ = [
+    "DEPTH_SCALE_M",
+    "FORMAT_NAME",
+    "FORMAT_VERSION",
+    "RenderJob",
+    "render_shard",
+    "shard_dir",
+    "summarize_shard",
+]
+
+FORMAT_NAME = "armstrike-dataset"
+FORMAT_VERSION = 1
+DEPTH_SCALE_M = 1.0e-4
+"""Depth PNGs are uint16 in units of 0.1 mm."""
+_PNG = [cv2.IMWRITE_PNG_COMPRESSION, 1]
+
+
+@dataclass(frozen=True)
+class RenderJob:
+    """Everything that decides a dataset's bytes (and nothing that does not)."""
+
+    frames: int
+    """Number of frames."""
+    seed: int
+    """Dataset seed; frame i uses ``frame_seed(seed, i)``."""
+    resolution: int
+    """Square image size, pixels."""
+    shard_size: int = 256
+    """Frames per shard."""
+    depth: bool = False
+    """Also write depth PNGs."""
+    preset: str = "full"
+    """Name of the randomisation preset the ranges came from."""
+    randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
+    """The randomisation ranges."""
+    scene: SceneConfig = field(default_factory=SceneConfig)
+    """The nominal scene."""
+
+    @property
+    def n_shards(self) -> int:
+        """Number of shards."""
+        return -(-self.frames // self.shard_size)
+
+    def shard_range(self, shard: int) -> tuple[int, int]:
+        """Frame indices ``[start, stop)`` of a shard."""
+        start = shard * self.shard_size
+        return start, min(start + self.shard_size, self.frames)
+
+
+def shard_dir(root: Path, shard: int) -> Path:
+    """Final folder of a shard."""
+    return Path(root) / "shards" / f"{shard:05d}"
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _stager(job: RenderJob) -> SceneStager:
+    key = json.dumps(dataclasses.asdict(job.scene), sort_keys=True) + repr(job.randomization)
+    if _WORKER.get("key") != key:
+        if "world" in _WORKER:
+            _WORKER["world"].close()
+        world = World(job.scene)
+        _WORKER.update(
+            key=key,
+            world=world,
+            stager=SceneStager(
+                world, job.randomization.ball_radii,
+                distractor_slots=max(job.randomization.max_distractors, 1),
+            ),
+        )
+    return _WORKER["stager"]
+
+
+def _frame_meta(job: RenderJob, index: int, seed: int, sample, frame, record: dict) -> dict:
+    cam = sample.camera
+    ball_xyz = np.asarray(sample.ball_xyz_world)
+    ball_uv = cam.camera.project(ball_xyz)
+    depth_c = float((cam.T_cam_world[:3, :3] @ ball_xyz + cam.T_cam_world[:3, 3])[2])
+    radius_px = float(cam.K[0, 0] * sample.ball_radius / max(depth_c, 1e-6))
+    counts = np.bincount(frame.mask.ravel(), minlength=len(CLASS_NAMES))
+    ball_px = int(counts[CLASS_IDS["ball"]])
+    bucket_rim = np.asarray(sample.bucket_xyz_world) + [0.0, 0.0, job.scene.bucket.height / 2.0]
+    in_view = bool(0 <= ball_uv[0] <= cam.width - 1 and 0 <= ball_uv[1] <= cam.height - 1)
+    return {
+        "index": index,
+        "seed": seed,
+        "image_size": [cam.width, cam.height],
+        "K": cam.K.tolist(),
+        "T_cam_world": cam.T_cam_world.tolist(),
+        "ball_xyz_world": ball_xyz.tolist(),
+        "ball_radius_m": sample.ball_radius,
+        "ball_uv_px": ball_uv.tolist(),
+        "ball_radius_px": radius_px,
+        "ball_in_view": in_view,
+        "ball_pixels": ball_px,
+        "ball_visible_fraction": float(min(1.0, ball_px / (np.pi * radius_px**2))),
+        "bucket_xyz_world": list(sample.bucket_xyz_world),
+        "bucket_rim_xyz_world": bucket_rim.tolist(),
+        "bucket_uv_px": cam.camera.project(bucket_rim).tolist(),
+        "q_rad": list(sample.q_rad),
+        "tip_xyz_world": forward(np.asarray(sample.q_rad), job.scene.arm).tip_xyz.tolist(),
+        "class_pixels": counts.tolist(),
+        "randomization": record,
+    }
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def render_shard(job: RenderJob, root: str | Path, shard: int, counter=None) -> dict:
+    """Render shard ``shard`` of ``job`` under ``root``; returns its summary.
+
+    Args:
+        job: the dataset's bytes-deciding config.
+        root: the dataset folder.
+        shard: shard index.
+        counter: optional shared ``multiprocessing.Value`` incremented per frame.
+    """
+    final = shard_dir(Path(root), shard)
+    partial = final.with_name(final.name + ".partial")
+    shutil.rmtree(partial, ignore_errors=True)
+    partial.mkdir(parents=True)
+    stager = _stager(job)
+    base_cam = dataclasses.replace(job.scene.camera, width=job.resolution, height=job.resolution)
+    lines = []
+    start, stop = job.shard_range(shard)
+    for index in range(start, stop):
+        seed = frame_seed(job.seed, index)
+        sample, record = sample_scene(
+            np.random.default_rng(seed), job.randomization, job.scene, base_cam, stager.sizes
+        )
+        frame = stager.render(sample)
+        meta = _frame_meta(job, index, seed, sample, frame, record)
+        names = {"rgb": f"{index:06d}.rgb.png", "mask": f"{index:06d}.mask.png"}
+        cv2.imwrite(str(partial / names["rgb"]), frame.rgb[..., ::-1], _PNG)
+        cv2.imwrite(str(partial / names["mask"]), frame.mask, _PNG)
+        if job.depth:
+            names["depth"] = f"{index:06d}.depth.png"
+            depth = np.clip(np.round(frame.depth_m / DEPTH_SCALE_M), 0, 65535).astype(np.uint16)
+            cv2.imwrite(str(partial / names["depth"]), depth, _PNG)
+        rel = final.relative_to(Path(root)).as_posix()
+        lines.append(json.dumps({**meta, **{k: f"{rel}/{v}" for k, v in names.items()}}))
+        if counter is not None:
+            with counter.get_lock():
+                counter.value += 1
+    (partial / "meta.jsonl").write_text("\n".join(lines) + "\n")
+    sums = "".join(
+        f"{_sha256(p)}  {p.name}\n" for p in sorted(partial.iterdir()) if p.name != "SHA256SUMS"
+    )
+    (partial / "SHA256SUMS").write_text(sums)
+    os.replace(partial, final)
+    return summarize_shard(root, shard, job)
+
+
+def summarize_shard(root: str | Path, shard: int, job: RenderJob) -> dict:
+    """Summary of a finished shard: frame range, hash of its SHA256SUMS, class pixels."""
+    folder = shard_dir(Path(root), shard)
+    class_pixels = np.zeros(len(CLASS_NAMES), dtype=np.int64)
+    for line in (folder / "meta.jsonl").read_text().splitlines():
+        class_pixels += np.asarray(json.loads(line)["class_pixels"], dtype=np.int64)
+    start, stop = job.shard_range(shard)
+    return {
+        "index": shard,
+        "frames": [start, stop],
+        "path": folder.relative_to(Path(root)).as_posix(),
+        "meta": f"{folder.relative_to(Path(root)).as_posix()}/meta.jsonl",
+        "sha256sums": f"{folder.relative_to(Path(root)).as_posix()}/SHA256SUMS",
+        "sha256": _sha256(folder / "SHA256SUMS"),
+        "class_pixels": class_pixels.tolist(),
+    }

@@ -29,6 +29,10 @@ $(STAMP): pyproject.toml
 
 demo: $(STAMP)
 	$(PY) -m sim snapshot --out $(DEMO)
+	$(PY) -m datagen render --out $(DEMO)/data/train --frames 2000 --seed 1 --workers 2
+	$(PY) -m datagen render --out $(DEMO)/data/test --frames 300 --seed 2 --workers 2
+	$(PY) -m datagen validate $(DEMO)/data/test
+	$(PY) -m datagen preview $(DEMO)/data/train --out $(DEMO)/data/train_sheet.png
 	@echo "demo outputs are in $(DEMO)/"
 
 test: $(STAMP)

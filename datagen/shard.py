@@ -23,7 +23,7 @@ import numpy as np
 
 from datagen.config import RandomizationConfig
 from datagen.sampler import frame_seed, sample_scene
-from kinematics import forward
+from kinematics import PinholeCamera, forward
 from sim import CLASS_IDS, CLASS_NAMES, SceneConfig, World
 from sim.randomize import SceneStager
 
@@ -103,10 +103,11 @@ def _stager(job: RenderJob) -> SceneStager:
 
 def _frame_meta(job: RenderJob, index: int, seed: int, sample, frame, record: dict) -> dict:
     cam = sample.camera
+    pinhole = PinholeCamera(frame.K, frame.T_cam_world, cam.width, cam.height)
     ball_xyz = np.asarray(sample.ball_xyz_world)
-    ball_uv = cam.camera.project(ball_xyz)
-    depth_c = float((cam.T_cam_world[:3, :3] @ ball_xyz + cam.T_cam_world[:3, 3])[2])
-    radius_px = float(cam.K[0, 0] * sample.ball_radius / max(depth_c, 1e-6))
+    ball_uv = pinhole.project(ball_xyz)
+    depth_c = float((frame.T_cam_world[:3, :3] @ ball_xyz + frame.T_cam_world[:3, 3])[2])
+    radius_px = float(frame.K[0, 0] * sample.ball_radius / max(depth_c, 1e-6))
     counts = np.bincount(frame.mask.ravel(), minlength=len(CLASS_NAMES))
     ball_px = int(counts[CLASS_IDS["ball"]])
     bucket_rim = np.asarray(sample.bucket_xyz_world) + [0.0, 0.0, job.scene.bucket.height / 2.0]
@@ -115,18 +116,19 @@ def _frame_meta(job: RenderJob, index: int, seed: int, sample, frame, record: di
         "index": index,
         "seed": seed,
         "image_size": [cam.width, cam.height],
-        "K": cam.K.tolist(),
-        "T_cam_world": cam.T_cam_world.tolist(),
+        "K": frame.K.tolist(),
+        "T_cam_world": frame.T_cam_world.tolist(),
         "ball_xyz_world": ball_xyz.tolist(),
         "ball_radius_m": sample.ball_radius,
         "ball_uv_px": ball_uv.tolist(),
         "ball_radius_px": radius_px,
         "ball_in_view": in_view,
         "ball_pixels": ball_px,
+        # Approximate: visible ball pixels over the area of the projected disc.
         "ball_visible_fraction": float(min(1.0, ball_px / (np.pi * radius_px**2))),
         "bucket_xyz_world": list(sample.bucket_xyz_world),
         "bucket_rim_xyz_world": bucket_rim.tolist(),
-        "bucket_uv_px": cam.camera.project(bucket_rim).tolist(),
+        "bucket_uv_px": pinhole.project(bucket_rim).tolist(),
         "q_rad": list(sample.q_rad),
         "tip_xyz_world": forward(np.asarray(sample.q_rad), job.scene.arm).tip_xyz.tolist(),
         "class_pixels": counts.tolist(),

@@ -9,11 +9,10 @@ import cv2
 import numpy as np
 
 from datagen.render import iter_frames
+from sim.viz import colorize_mask
 
 __all__ = ["contact_sheet"]
 
-# background, table, arm, ball, bucket: the same colours as sim.viz.CLASS_COLORS
-_COLOURS = np.array([[0, 0, 0], [140, 105, 75], [200, 200, 205], [255, 110, 30], [40, 90, 220]], np.uint8)
 
 
 def contact_sheet(root: Path, out: Path, count: int = 16, columns: int = 4, scale: int = 2,
@@ -29,7 +28,7 @@ def contact_sheet(root: Path, out: Path, count: int = 16, columns: int = 4, scal
             break
         rgb = cv2.imread(str(root / meta["rgb"]), cv2.IMREAD_COLOR)[..., ::-1]
         mask = cv2.imread(str(root / meta["mask"]), cv2.IMREAD_UNCHANGED)
-        blend = (rgb * (1 - alpha) + _COLOURS[mask] * alpha).astype(np.uint8)
+        blend = (rgb * (1 - alpha) + colorize_mask(mask) * alpha).astype(np.uint8)
         big = cv2.resize(blend, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
         for key, colour in (("ball_uv_px", (0, 255, 255)), ("bucket_uv_px", (255, 255, 0))):
             u, v = (np.asarray(meta[key]) + 0.5) * scale

@@ -42,7 +42,7 @@ class BenchResult:
     resolution: int
     seconds: float
     samples: list[tuple[float, int, float]] = field(default_factory=list)
-    """(seconds since start, frames done, total RSS of main + workers in MiB)."""
+    """(seconds since start, frames done, total RSS of main + workers in MiB), while rendering."""
 
     @property
     def frames_per_second(self) -> float:
@@ -50,7 +50,7 @@ class BenchResult:
 
     def rss_growth_mb(self) -> float:
         """RSS at the end minus RSS after the first 10% of frames (warm-up excluded)."""
-        warm = [s for s in self.samples if s[1] >= 0.1 * self.frames]
+        warm = [s for s in self.samples if 0.1 * self.frames <= s[1] < self.frames]
         return warm[-1][2] - warm[0][2] if len(warm) >= 2 else float("nan")
 
 
@@ -71,6 +71,8 @@ def bench_render(frames: int, workers: int, resolution: int, seed: int = 0,
     def sampler() -> None:
         while not stop.wait(1.0):
             pids = [os.getpid(), *_children(os.getpid())]
+            if done["n"] >= frames:  # the workers are shutting down
+                break
             samples.append((time.perf_counter() - t0, done["n"], sum(rss_mb(p) for p in pids)))
 
     thread = threading.Thread(target=sampler, daemon=True)

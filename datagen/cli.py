@@ -183,7 +183,7 @@ def bench(args: BenchArgs) -> int:
     print(f"throughput: {result.frames_per_second:.1f} frames/s ({result.seconds:.1f} s, process start included)")
     if rss:
         print(f"resident memory (main + workers): start {rss[0]:.0f} MiB, peak {max(rss):.0f} MiB, "
-              f"end {rss[-1]:.0f} MiB, growth after warm-up {result.rss_growth_mb():+.1f} MiB")
+              f"last {rss[-1]:.0f} MiB, growth after the first 10% {result.rss_growth_mb():+.1f} MiB")
     return 0
 
 

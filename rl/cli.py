@@ -1,0 +1,28 @@
+"""``python -m rl``: train PPO, evaluate with the paper's protocol, benchmark the envs."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from kinematics.cli_support import run_cli
+from rl.bench import BenchArgs, bench
+from rl.evaluate import EvaluateArgs, evaluate
+from rl.train import TrainArgs, train
+
+__all__ = ["COMMANDS", "main"]
+
+COMMANDS = {
+    "train": (TrainArgs, train),
+    "evaluate": (EvaluateArgs, evaluate),
+    "bench": (BenchArgs, bench),
+}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``python -m rl``; returns the exit status."""
+    return run_cli(
+        "python -m rl",
+        "BucketStrike: train PPO, evaluate it with the paper's Fig. 9 protocol, time the envs.",
+        COMMANDS,
+        argv,
+    )

@@ -1,0 +1,121 @@
+"""Configuration of the BucketStrike environment: action, workspace, reward, roll-out.
+
+Every length is in metres in the world frame of :mod:`sim` (robot base at the
+origin, ball centre starting at (0.8, 0, 0), bucket centred at (0.97, 0, -0.1)).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+__all__ = ["EnvConfig", "RewardConfig", "RolloutConfig", "Shaping", "Source", "env_config_from_dict"]
+
+Source = Literal["oracle", "detector"]
+"""Where the ball's and the bucket's positions in the observation come from."""
+Shaping = Literal["paper", "aim"]
+"""Reward form: the paper's (section 2.4) or the paper's plus an aiming term."""
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """The two-phase reward of the paper's section 2.4, with its weights.
+
+    Phase 1 (before the first bat-ball contact), every step::
+
+        r = -dist_weight * |tip - ball| - step_weight * |delta_tip|
+
+    Phase 2 (after the contact the arm stops and the ball's roll-out is simulated),
+    once, on the last step::
+
+        r = -final_dist_weight * |ball_final_xy - bucket_xy| + success_bonus * is_success
+
+    With ``shaping="aim"`` phase 1 also pays ``-aim_weight * d_aim`` where ``d_aim``
+    is the tip's distance from the bucket-to-ball line behind the ball (the
+    scripted striker's aiming line); this is an addition to the paper, off by default.
+    """
+
+    shaping: Shaping = "paper"
+    """"paper": the paper's two-phase form; "aim": plus the aiming term."""
+    dist_weight: float = 0.1
+    """Phase 1 penalty per metre of bat-tip-to-ball distance, per step."""
+    step_weight: float = 0.1
+    """Phase 1 penalty per metre of commanded tip displacement, per step."""
+    final_dist_weight: float = 10.0
+    """Phase 2 penalty per metre of the ball's final horizontal distance from the bucket centre."""
+    success_bonus: float = 10.0
+    """Phase 2 bonus when the ball ends inside the bucket."""
+    aim_weight: float = 0.5
+    """Per-step penalty per metre off the aiming line (only with shaping="aim")."""
+
+
+@dataclass(frozen=True)
+class RolloutConfig:
+    """Phase 2: how long the ball's roll-out runs and when it counts as over."""
+
+    max_time_s: float = 4.0
+    """Longest simulated roll-out after the contact, seconds."""
+    check_every: int = 4
+    """Physics steps between two checks of the ball's state."""
+    rest_speed_mps: float = 0.005
+    """Below this speed a ball on the table is at rest (the roll-out ends, no success)."""
+    settle_in_bucket: bool = False
+    """Wait until the ball comes to rest inside the bucket; False ends the roll-out as
+    soon as the ball's centre is one radius below the rim inside the walls, from where
+    it cannot leave (the same outcome, several times cheaper)."""
+    fallen_margin_m: float = 0.05
+    """A ball this far below the bucket's floor has fallen past it (the roll-out ends)."""
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """The BucketStrike task (paper sections 2.2-2.4 and 3)."""
+
+    source: Source = "oracle"
+    """Observation source: "oracle" (simulator state) or "detector" (vision on the frame)."""
+    max_steps: int = 125
+    """Control steps per episode before truncation (the paper's 125)."""
+    action_scale_m: float = 0.03
+    """n of eq. 4: the largest tip displacement per axis and step, metres."""
+    control_substeps: int = 4
+    """Physics steps per control step (4 x 1/240 s: 60 Hz control)."""
+    phi_rad: float = 0.0
+    """Fixed pitch of the bat, q2 + q3 + q4 (0: horizontal, the paper's phi)."""
+    workspace_min_xyz: tuple[float, float, float] = (0.35, -0.25, 0.0)
+    """Lower corner of the box the commanded tip is clipped to, metres, world."""
+    workspace_max_xyz: tuple[float, float, float] = (0.86, 0.25, 0.30)
+    """Upper corner of that box, metres, world (x stays short of the table edge)."""
+    ball_y_range_m: float = 0.1
+    """Half-width y of the ball's start, (0.8, U(-y, y), 0) (the paper's Fig. 9 protocol)."""
+    bucket_jitter_m: float = 0.0
+    """Bucket centre jitter at reset: y in U(-j, j), x in U(0, j) (away from the table)."""
+    randomize_appearance: bool | None = None
+    """Jitter colours and light at reset; None: on in detector mode, off in oracle mode."""
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    """The reward's form and weights."""
+    rollout: RolloutConfig = field(default_factory=RolloutConfig)
+    """Phase 2 roll-out settings."""
+    image_size_px: int = 128
+    """Top-down frame size in detector mode, pixels (square)."""
+    detect_every: int = 1
+    """Detector mode: render and detect at every reset and every k-th step; in between the
+    observation keeps the last estimate. 1 (every step) is the paper's; the ball rests until
+    the first contact, which ends the episode, so a larger k mostly saves detector time."""
+
+    @property
+    def randomize(self) -> bool:
+        """Whether appearance randomisation is on, with the source's default resolved."""
+        if self.randomize_appearance is None:
+            return self.source == "detector"
+        return self.randomize_appearance
+
+
+def env_config_from_dict(d: dict[str, Any]) -> EnvConfig:
+    """Rebuild an :class:`EnvConfig` from ``dataclasses.asdict`` output (as stored in config.json)."""
+    fields = dict(d)
+    fields["reward"] = RewardConfig(**fields.get("reward", {}))
+    fields["rollout"] = RolloutConfig(**fields.get("rollout", {}))
+    for key in ("workspace_min_xyz", "workspace_max_xyz"):
+        if key in fields:
+            fields[key] = tuple(fields[key])
+    return EnvConfig(**fields)

@@ -1,0 +1,147 @@
+"""The paper's figures: reward and success over training (Fig. 8), success against y (Fig. 9),
+tip and ball trajectories (Figs. 10-11), and a top-down rollout GIF with the detections drawn.
+
+Every writer saves to a temporary file and renames it into place.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sim import SceneConfig
+
+__all__ = ["draw_detection", "plot_success_vs_y", "plot_trajectories", "plot_training", "write_gif"]
+
+
+def _pyplot():  # noqa: ANN202
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig: Any, path: Path) -> None:
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    fig.savefig(tmp, dpi=100)
+    os.replace(tmp, path)
+
+
+def plot_training(episodes_csv: Path, path: Path, window: int = 100) -> None:
+    """Fig. 8a (episode reward over training) and 8b (success rate per ``window`` episodes)."""
+    plt = _pyplot()
+    with Path(episodes_csv).open() as f:
+        rows = list(csv.DictReader(f))
+    reward = np.array([float(r["reward"]) for r in rows])
+    success = np.array([int(r["success"]) for r in rows])
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 3.8))
+    a.plot(reward, lw=0.4, alpha=0.5, label="episode")
+    if len(reward) >= window:
+        a.plot(np.arange(window - 1, len(reward)), np.convolve(reward, np.ones(window) / window, "valid"),
+               lw=1.5, label=f"mean of {window}")
+    a.set(xlabel="episode", ylabel="reward", title="(a) reward through training")
+    a.legend(loc="lower right")
+    n_blocks = len(success) // window
+    if n_blocks:
+        rate = success[: n_blocks * window].reshape(n_blocks, window).mean(1)
+        b.bar(np.arange(n_blocks) * window, rate * 100, width=window * 0.9, align="edge")
+    b.set(xlabel="episode", ylabel="success (%)", ylim=(0, 100), title=f"(b) success per {window} episodes")
+    fig.tight_layout()
+    _save(fig, Path(path))
+    plt.close(fig)
+
+
+def plot_success_vs_y(table: Mapping[str, Sequence[Mapping[str, float]]], path: Path) -> None:
+    """Fig. 9: success rate (with its 95% interval) against the ball's start range y.
+
+    Args:
+        table: policy name -> rows with keys ``y_m``, ``success_rate``, ``ci_low``, ``ci_high``.
+        path: PNG to write.
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for name, rows in table.items():
+        y = np.array([r["y_m"] for r in rows])
+        p = np.array([r["success_rate"] for r in rows]) * 100
+        lo = np.clip(p - np.array([r["ci_low"] for r in rows]) * 100, 0.0, None)
+        hi = np.clip(np.array([r["ci_high"] for r in rows]) * 100 - p, 0.0, None)
+        ax.errorbar(y, p, yerr=[lo, hi], marker="o", capsize=3, label=name)
+    ax.set(xscale="log", xlabel="ball start y range (m): (0.8, U(-y, y), 0)", ylabel="success (%)",
+           ylim=(0, 102), title="success against the start offset (Fig. 9 protocol)")
+    ax.axhline(90, color="grey", lw=0.8, ls=":")
+    ax.legend()
+    fig.tight_layout()
+    _save(fig, Path(path))
+    plt.close(fig)
+
+
+def plot_trajectories(traces: Sequence[Mapping[str, Any]], scene: SceneConfig, path: Path) -> None:
+    """Figs. 10-11: tip (red) and ball (orange) paths in the front (yOz), xOz and top (xOy) planes.
+
+    Args:
+        traces: dicts with ``tip_xyz`` and ``ball_xyz`` lists of ``(3,)`` points and a ``label``.
+        scene: for the table and the bucket outline.
+        path: PNG to write.
+    """
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4))
+    k, t = scene.bucket, scene.table
+    planes = [("front plane (yOz)", 1, 2), ("xOz plane", 0, 2), ("top view (xOy)", 0, 1)]
+    for ax, (title, i, j) in zip(axes, planes, strict=True):
+        for n, tr in enumerate(traces):
+            tip, ball = np.asarray(tr["tip_xyz"]), np.asarray(tr["ball_xyz"])
+            alpha = 1.0 if n == 0 else 0.5
+            ax.plot(tip[:, i], tip[:, j], color="red", lw=1.2, alpha=alpha,
+                    label="bat tip" if n == 0 else None)
+            ax.plot(ball[:, i], ball[:, j], color="orange", lw=1.2, alpha=alpha,
+                    label="ball" if n == 0 else None)
+        cx, cy, cz = k.centre_xyz
+        e = k.outer_half_extent
+        centre = {0: cx, 1: cy, 2: cz}
+        half = {0: e, 1: e, 2: k.height / 2}
+        ax.add_patch(plt.Rectangle((centre[i] - half[i], centre[j] - half[j]), 2 * half[i], 2 * half[j],
+                                   fill=False, color="tab:blue", lw=1.5))
+        if j == 2:
+            lo, hi = (t.x_min, t.x_max) if i == 0 else (-t.half_width, t.half_width)
+            ax.plot([max(lo, 0.3 if i == 0 else -0.3), hi if i == 0 else 0.3], [t.top_z] * 2,
+                    color="sienna", lw=2)
+        ax.set(title=title, xlabel="xyz"[i] + " (m)", ylabel="xyz"[j] + " (m)", aspect="equal")
+    axes[0].legend(loc="upper right")
+    fig.tight_layout()
+    _save(fig, Path(path))
+    plt.close(fig)
+
+
+def draw_detection(rgb: np.ndarray, det: Any | None) -> np.ndarray:
+    """A copy of ``rgb`` (H, W, 3) uint8 with the detected ball (circle) and bucket (cross) drawn."""
+    import cv2
+
+    img = np.ascontiguousarray(rgb.copy())
+    if det is None:
+        return img
+    if det.ball_found and np.all(np.isfinite(det.ball_uv_px)):
+        r = det.ball_radius_px if np.isfinite(det.ball_radius_px) else 5.0
+        u, v = (int(round(c)) for c in det.ball_uv_px)
+        cv2.circle(img, (u, v), max(int(round(r)), 2), (0, 255, 0), 1)
+    if det.bucket_found and np.all(np.isfinite(det.bucket_uv_px)):
+        u, v = (int(round(c)) for c in det.bucket_uv_px)
+        cv2.drawMarker(img, (u, v), (255, 255, 0), cv2.MARKER_CROSS, 8, 1)
+    return img
+
+
+def write_gif(frames: Sequence[np.ndarray], path: Path, fps: int = 15, scale: int = 2) -> None:
+    """Write ``(H, W, 3)`` uint8 frames as a looping GIF, enlarged ``scale`` times."""
+    import imageio.v3 as iio
+
+    big = [np.repeat(np.repeat(f, scale, 0), scale, 1) for f in frames]
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.tmp.gif")
+    iio.imwrite(tmp, np.stack(big), extension=".gif", duration=1000 / fps, loop=0)
+    os.replace(tmp, path)

@@ -1,0 +1,245 @@
+"""``python -m rl train``: PPO (stable-baselines3) on BucketStrike, into a self-describing run folder.
+
+A run folder holds ``config.json`` (the resolved arguments, env config, PPO
+hyperparameters, seed and versions), ``model.zip`` (final policy), ``best_model.zip``
+(best evaluation), ``checkpoints/``, ``episodes.csv`` (every training episode's
+reward, success and length: Fig. 8), ``evaluations.npz`` and TensorBoard logs in ``tb/``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import os
+import time
+import warnings
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from kinematics.cli_support import UserError
+from rl import ENV_IDS, env_config_for
+from rl.config import RewardConfig, Shaping
+from rl.vec import VecKind, make_vec_env
+
+__all__ = ["PPOConfig", "TrainArgs", "load_run_config", "train"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """PPO hyperparameters (eq. 9-12: clipped surrogate, value loss c1, entropy bonus c2)."""
+
+    learning_rate: float = 3.0e-4
+    """Adam step size."""
+    n_steps: int = 512
+    """Steps per env between two updates."""
+    batch_size: int = 256
+    """Minibatch size."""
+    n_epochs: int = 10
+    """Passes over each rollout."""
+    gamma: float = 0.99
+    """Discount factor."""
+    gae_lambda: float = 0.95
+    """GAE lambda."""
+    clip_range: float = 0.2
+    """epsilon of eq. 10."""
+    vf_coef: float = 0.5
+    """c1 of eq. 9."""
+    ent_coef: float = 0.0
+    """c2 of eq. 12."""
+    max_grad_norm: float = 0.5
+    """Gradient clipping."""
+    net_arch: tuple[int, ...] = (128, 128)
+    """Hidden layer sizes of the policy and the value networks."""
+    log_std_init: float = -0.5
+    """Initial log standard deviation of the Gaussian policy."""
+
+
+@dataclass(frozen=True)
+class TrainArgs:
+    """Train PPO on a BucketStrike env and write a run folder."""
+
+    env: str = "BucketStrike-Oracle-v0"
+    """Env id (one of rl.ENV_IDS)."""
+    detector: str | None = None
+    """Detector for detector-mode envs: a vision checkpoint or "colour" (the built-in stand-in)."""
+    total_timesteps: int = 400_000
+    """Environment steps to train for (in all, including a resumed run's earlier steps)."""
+    n_envs: int = 2
+    """Parallel envs (worker processes with --vec subproc)."""
+    vec: VecKind = "subproc"
+    """"subproc" (a process per env) or "dummy" (all in this process; for tests)."""
+    seed: int = 0
+    """Root seed (envs, policy initialisation)."""
+    out: Path = Path("runs/ppo")
+    """Run folder to create."""
+    resume: Path | None = None
+    """Continue the run in this folder from its last checkpoint (its own config is used)."""
+    ball_y_range_m: float | None = None
+    """Override the env's ball start half-range y, metres (None: the env id's)."""
+    shaping: Shaping = "paper"
+    """Reward form: "paper" (section 2.4) or "aim" (plus the aiming term)."""
+    detect_every: int = 1
+    """Detector mode: detect at every reset and every k-th step (1: every step, the paper's)."""
+    eval_freq: int = 25_000
+    """Evaluate every this many env steps."""
+    eval_episodes: int = 40
+    """Episodes per evaluation."""
+    checkpoint_freq: int = 100_000
+    """Checkpoint every this many env steps."""
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    """PPO hyperparameters."""
+    progress: bool = True
+    """Show a progress bar."""
+
+
+def _write_json(path: Path, obj: Any) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(obj, indent=2, default=str) + "\n")
+    os.replace(tmp, path)
+
+
+def load_run_config(run: Path) -> dict[str, Any]:
+    """The ``config.json`` of a run folder, as a dict."""
+    path = Path(run) / "config.json"
+    if not path.is_file():
+        raise UserError(f"{run} is not a run folder (no config.json): pass a folder made by `python -m rl train`")
+    return json.loads(path.read_text())
+
+
+def _args_from_json(d: dict[str, Any]) -> TrainArgs:
+    a = dict(d["args"])
+    a["ppo"] = PPOConfig(**{k: tuple(v) if k == "net_arch" else v for k, v in a["ppo"].items()})
+    a["out"] = Path(a["out"])
+    a["resume"] = None
+    return TrainArgs(**a)
+
+
+def _callbacks(args: TrainArgs, out: Path, eval_env: Any) -> list[Any]:
+    from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
+
+    class EpisodeLog(BaseCallback):
+        """Appends each finished training episode to episodes.csv; logs charts/ to TensorBoard."""
+
+        def _on_training_start(self) -> None:
+            path = out / "episodes.csv"
+            new = not path.exists()
+            self._file = path.open("a", newline="")
+            self._csv = csv.writer(self._file)
+            if new:
+                self._csv.writerow(["timestep", "reward", "success", "length"])
+            self._recent: list[tuple[float, bool]] = []
+
+        def _on_step(self) -> bool:
+            for info, done in zip(self.locals["infos"], self.locals["dones"], strict=True):
+                if done and "episode" in info:
+                    ep = info["episode"]
+                    succ = bool(info.get("is_success", False))
+                    self._csv.writerow([self.num_timesteps, f"{ep['r']:.4f}", int(succ), ep["l"]])
+                    self._recent = (self._recent + [(float(ep["r"]), succ)])[-100:]
+            return True
+
+        def _on_rollout_end(self) -> None:
+            if self._recent:
+                self.logger.record("charts/success_rate", float(np.mean([s for _, s in self._recent])))
+                self.logger.record("charts/episode_reward", float(np.mean([r for r, _ in self._recent])))
+            self._file.flush()
+
+        def _on_training_end(self) -> None:
+            self._file.close()
+
+    n = args.n_envs
+    return [
+        EpisodeLog(),
+        CheckpointCallback(max(args.checkpoint_freq // n, 1), str(out / "checkpoints"), name_prefix="ppo"),
+        EvalCallback(eval_env, n_eval_episodes=args.eval_episodes, eval_freq=max(args.eval_freq // n, 1),
+                     log_path=str(out), best_model_save_path=str(out), deterministic=True, verbose=0),
+    ]
+
+
+def _latest_checkpoint(run: Path) -> Path:
+    ckpts = sorted((run / "checkpoints").glob("ppo_*_steps.zip"), key=lambda p: int(p.stem.split("_")[1]))
+    if (run / "model.zip").exists():
+        ckpts.append(run / "model.zip")
+    if not ckpts:
+        raise UserError(f"{run} has no checkpoint to resume from (checkpoints/ppo_*_steps.zip or model.zip)")
+    return max(ckpts, key=lambda p: p.stat().st_mtime)
+
+
+def train(args: TrainArgs) -> int:
+    """Train (or resume) and write the run folder; returns 0."""
+    import stable_baselines3
+    import torch
+    from stable_baselines3 import PPO
+
+    resume_from: Path | None = None
+    prev_wall_s = 0.0
+    if args.resume is not None:
+        cfg = load_run_config(args.resume)
+        prev_wall_s = float(cfg.get("wall_time_s", 0.0))
+        resume_from = _latest_checkpoint(args.resume)
+        args = replace(_args_from_json(cfg), out=args.resume, total_timesteps=args.total_timesteps,
+                       progress=args.progress, vec=args.vec)
+    if args.env not in ENV_IDS:
+        raise UserError(f"--env {args.env} is not registered: use one of {', '.join(ENV_IDS)}")
+    env_cfg = env_config_for(args.env)
+    reward = RewardConfig(shaping=args.shaping)
+    env_cfg = replace(env_cfg, reward=reward, detect_every=args.detect_every, **(
+        {"ball_y_range_m": args.ball_y_range_m} if args.ball_y_range_m is not None else {}))
+    if env_cfg.source == "detector" and args.detector is None:
+        raise UserError(f"--env {args.env} reads a detector: pass --detector CKPT (or --detector colour)")
+    if args.n_envs < 1 or args.total_timesteps < 1:
+        raise UserError("--n-envs and --total-timesteps must be at least 1")
+    out = args.out
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"cannot create run folder {out}: {exc.strerror}") from exc
+
+    torch.set_num_threads(1)
+    warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
+    venv = make_vec_env(env_cfg, args.n_envs, args.seed, args.vec, args.detector)
+    eval_env = make_vec_env(env_cfg, 1, args.seed + 10_000, "dummy", args.detector)
+    p = args.ppo
+    if resume_from is not None:
+        model = PPO.load(resume_from, env=venv, device="cpu")
+        log.info("resuming %s from %s at %d steps", out, resume_from, model.num_timesteps)
+    else:
+        model = PPO(
+            "MlpPolicy", venv, learning_rate=p.learning_rate, n_steps=p.n_steps, batch_size=p.batch_size,
+            n_epochs=p.n_epochs, gamma=p.gamma, gae_lambda=p.gae_lambda, clip_range=p.clip_range,
+            vf_coef=p.vf_coef, ent_coef=p.ent_coef, max_grad_norm=p.max_grad_norm,
+            policy_kwargs={"net_arch": list(p.net_arch), "log_std_init": p.log_std_init},
+            tensorboard_log=str(out / "tb"), seed=args.seed, device="cpu", verbose=0,
+        )
+    resolved = {
+        "args": asdict(args),
+        "env_id": args.env,
+        "env_config": asdict(env_cfg),
+        "seed": args.seed,
+        "versions": {"stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__},
+    }
+    _write_json(out / "config.json", resolved)
+    remaining = args.total_timesteps - model.num_timesteps
+    t0 = time.perf_counter()
+    try:
+        if remaining > 0:
+            model.learn(remaining, callback=_callbacks(args, out, eval_env), tb_log_name="ppo",
+                        reset_num_timesteps=resume_from is None, progress_bar=args.progress)
+    finally:
+        venv.close()
+        eval_env.close()
+    wall = time.perf_counter() - t0
+    tmp = out / ".model.tmp.zip"
+    model.save(tmp)
+    os.replace(tmp, out / "model.zip")
+    _write_json(out / "config.json",
+                resolved | {"wall_time_s": prev_wall_s + wall, "timesteps": model.num_timesteps})
+    print(f"trained {model.num_timesteps} steps in {wall:.0f} s; run folder {out}/ "
+          "(model.zip, best_model.zip, episodes.csv, tb/)")
+    return 0

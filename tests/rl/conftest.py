@@ -1,0 +1,58 @@
+"""Fake detectors for rl's tests (rl must work with any DetectorProtocol)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from rl.perception import ColourDetector
+from sim import SceneConfig
+from vision.types import Detection
+
+
+def colour_detector() -> ColourDetector:
+    """The colour-threshold detector for the default 128 px camera."""
+    scene = SceneConfig()
+    return ColourDetector(scene.camera.K, scene.camera.T_cam_world, scene.ball_start_xyz[2],
+                          scene.bucket.rim_z)
+
+
+class BlindToBall:
+    """Finds the bucket (by colour) but never the ball: every frame is a ball miss."""
+
+    def __init__(self) -> None:
+        self.inner = colour_detector()
+        self.calls = 0
+
+    def detect(self, rgb, K=None, T_cam_world=None) -> Detection:  # noqa: ANN001
+        self.calls += 1
+        det = self.inner.detect(rgb, K, T_cam_world)
+        return replace(det, ball_found=False, ball_uv_px=np.full(2, np.nan),
+                       ball_xyz_world=np.full(3, np.nan))
+
+    def detect_batch(self, rgbs, K=None, T_cam_world=None) -> list[Detection]:  # noqa: ANN001
+        return [self.detect(r, K, T_cam_world) for r in rgbs]
+
+
+class CountingDetector:
+    """The colour detector, counting ``detect_batch`` calls and frames."""
+
+    def __init__(self) -> None:
+        self.inner = colour_detector()
+        self.batch_calls = 0
+        self.frames = 0
+
+    def detect(self, rgb, K=None, T_cam_world=None) -> Detection:  # noqa: ANN001
+        self.frames += 1
+        return self.inner.detect(rgb, K, T_cam_world)
+
+    def detect_batch(self, rgbs, K=None, T_cam_world=None) -> list[Detection]:  # noqa: ANN001
+        self.batch_calls += 1
+        return [self.detect(r, K, T_cam_world) for r in rgbs]
+
+
+@pytest.fixture
+def detector() -> ColourDetector:
+    return colour_detector()

@@ -1,0 +1,97 @@
+"""``python -m rl`` in-process: train (a few hundred PPO steps), resume, evaluate, bench, user errors."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from rl.bench import bench_oracle
+from rl.cli import main
+
+TINY_PPO = ["--ppo.n-steps", "64", "--ppo.batch-size", "64", "--ppo.n-epochs", "2", "--ppo.net-arch", "16", "16"]
+
+
+def _train(out: Path, *extra: str) -> int:
+    return main(["train", "--out", str(out), "--total-timesteps", "256", "--n-envs", "2", "--vec", "dummy",
+                 "--eval-freq", "128", "--eval-episodes", "2", "--checkpoint-freq", "128",
+                 "--no-progress", *TINY_PPO, *extra])
+
+
+@pytest.mark.slow
+def test_train_resume_and_evaluate_write_a_self_describing_run(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    assert _train(run) == 0
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["timesteps"] == 256 and cfg["seed"] == 0 and cfg["env_id"] == "BucketStrike-Oracle-v0"
+    assert cfg["args"]["ppo"]["n_steps"] == 64 and cfg["wall_time_s"] > 0
+    for name in ("model.zip", "best_model.zip", "episodes.csv", "evaluations.npz"):
+        assert (run / name).is_file(), name
+    assert list((run / "checkpoints").glob("ppo_*_steps.zip"))
+    assert list((run / "tb").rglob("events.out.tfevents.*"))
+
+    assert main(["train", "--resume", str(run), "--total-timesteps", "512", "--vec", "dummy",
+                 "--no-progress"]) == 0
+    assert json.loads((run / "config.json").read_text())["timesteps"] == 512
+
+    out = tmp_path / "eval"
+    assert main(["evaluate", "--model", str(run), "--episodes", "3", "--ys", "0.005", "0.1",
+                 "--n-envs", "2", "--detector", "colour", "--out", str(out), "--no-progress"]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert set(metrics["results"]) == {"ppo (oracle)", "ppo (detector)", "striker (oracle)",
+                                       "striker (detector)"}
+    row = metrics["results"]["striker (oracle)"][0]
+    assert row["episodes"] == 3 and row["success_rate"] == 1.0 and 0 < row["ci_low"] < 1
+    assert len(metrics["gap_points"]) == 2
+    for name in ("report.md", "fig8_training.png", "fig9_success_vs_y.png",
+                 "fig10_11_trajectories.png", "rollout.gif"):
+        assert (out / name).stat().st_size > 0, name
+    assert "striker (oracle)" in (out / "report.md").read_text()
+
+
+@pytest.mark.slow
+def test_train_in_detector_mode_with_subprocess_workers(tmp_path: Path) -> None:
+    run = tmp_path / "det"
+    assert main(["train", "--env", "BucketStrike-Detector-v0", "--detector", "colour", "--out", str(run),
+                 "--total-timesteps", "128", "--n-envs", "2", "--eval-freq", "1000", "--no-progress",
+                 *TINY_PPO]) == 0
+    assert (run / "model.zip").is_file()
+    assert json.loads((run / "config.json").read_text())["env_config"]["source"] == "detector"
+
+
+def test_the_striker_alone_can_be_evaluated(tmp_path: Path) -> None:
+    out = tmp_path / "s"
+    assert main(["evaluate", "--episodes", "2", "--ys", "0.05", "--modes", "oracle", "--no-gif",
+                 "--n-envs", "2", "--out", str(out), "--no-progress"]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert list(metrics["results"]) == ["striker (oracle)"]
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["train", "--env", "Nope-v0"], "is not registered"),
+        (["train", "--env", "BucketStrike-Detector-v0"], "--detector"),
+        (["train", "--env", "BucketStrike-Detector-v0", "--detector", "/no/such.ckpt"], "does not exist"),
+        (["train", "--resume", "/no/such/run"], "not a run folder"),
+        (["evaluate", "--model", "/no/such/run"], "not a run folder"),
+        (["evaluate", "--episodes", "0"], "--episodes"),
+    ],
+)
+def test_user_errors_print_one_line_and_exit_2(argv: list[str], message: str, tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    assert main([*argv, "--out", str(tmp_path / "x")] if argv[0] == "train" and "--resume" not in argv
+                else argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error:") and message in err[0]
+
+
+def test_help_lists_every_command(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["--help"]) == 0
+    text = capsys.readouterr().out
+    assert all(c in text for c in ("train", "evaluate", "bench"))
+
+
+def test_oracle_bench_measures_something() -> None:
+    assert bench_oracle(300, "random") > 0 and bench_oracle(300, "striker") > 0

@@ -1,0 +1,232 @@
+"""The BucketStrike env: checkers, seeding, action/IK, contact and success, detector misses."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import rl
+from rl import ENV_IDS, BucketStrikeEnv, EnvConfig, ScriptedStriker
+from rl.observation import BALL, BUCKET, OBS_DIM, TIP
+from tests.rl.conftest import BlindToBall, CountingDetector, colour_detector
+
+
+def _make(env_id: str) -> gym.Env:
+    kwargs = {"detector": colour_detector()} if "Detector" in env_id else {}
+    return gym.make(env_id, **kwargs)
+
+
+def test_env_ids_are_registered_on_import() -> None:
+    assert len(ENV_IDS) == 4
+    assert set(ENV_IDS) <= set(gym.registry)
+    assert rl.env_config_for("BucketStrike-Detector-v0").source == "detector"
+    assert rl.env_config_for("BucketStrikePaper-Oracle-v0").ball_y_range_m == 0.005
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_gymnasium_and_sb3_checkers_pass(env_id: str) -> None:
+    env = _make(env_id)
+    try:
+        gym_check_env(env.unwrapped, skip_render_check=True)
+        sb3_check_env(env.unwrapped, warn=True)
+    finally:
+        env.close()
+
+
+def _rollout(env_id: str, seed: int, n: int = 40) -> np.ndarray:
+    env = _make(env_id)
+    rng = np.random.default_rng(seed)
+    out = []
+    try:
+        obs, _ = env.reset(seed=seed)
+        out.append(obs)
+        for _ in range(n):
+            obs, r, term, trunc, _ = env.step(rng.uniform(-1, 1, 3).astype(np.float32))
+            out.append(np.append(obs, r))
+            if term or trunc:
+                obs, _ = env.reset()
+                out.append(obs)
+    finally:
+        env.close()
+    return np.concatenate(out)
+
+
+@pytest.mark.parametrize("env_id", ["BucketStrike-Oracle-v0", "BucketStrike-Detector-v0"])
+def test_seeded_episodes_replay_identically(env_id: str) -> None:
+    a, b = _rollout(env_id, 7), _rollout(env_id, 7)
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a, _rollout(env_id, 8))
+
+
+def test_reset_draws_the_ball_start_in_the_requested_range() -> None:
+    env = BucketStrikeEnv()
+    ys = [env.reset(seed=s, options={"ball_y_range_m": 0.02})[1]["ball_start_xyz"][1] for s in range(30)]
+    assert max(np.abs(ys)) <= 0.02 and np.std(ys) > 0.003
+    obs, info = env.reset(seed=0, options={"ball_y_m": 0.07})
+    np.testing.assert_allclose(obs[BALL], [0.8, 0.07, 0.0], atol=1e-6)
+    np.testing.assert_allclose(env.world.position("ball"), [0.8, 0.07, 0.0], atol=1e-9)
+    np.testing.assert_allclose(obs[TIP], env.scene.start_tip_xyz, atol=1e-4)
+    assert obs.shape == (OBS_DIM,)
+    env.close()
+
+
+def test_bucket_jitter_moves_the_bucket_and_the_observation_follows() -> None:
+    env = BucketStrikeEnv(EnvConfig(bucket_jitter_m=0.03))
+    obs, _ = env.reset(seed=3)
+    moved = env.world.position("bucket")
+    assert np.linalg.norm(moved[:2] - np.array([0.97, 0.0])) > 1e-4
+    np.testing.assert_allclose(obs[BUCKET][:2], moved[:2], atol=1e-6)
+    env.close()
+
+
+def test_action_moves_the_commanded_tip_by_at_most_n_per_axis() -> None:
+    env = BucketStrikeEnv()
+    env.reset(seed=0)
+    start = env.target_xyz.copy()
+    env.step(np.array([5.0, -5.0, 0.5], dtype=np.float32))  # clipped to [-1, 1]
+    n = env.config.action_scale_m
+    np.testing.assert_allclose(env.target_xyz - start, [n, -n, 0.5 * n], atol=1e-12)
+    env.close()
+
+
+def test_an_unreachable_target_is_clamped_and_flagged_never_nan() -> None:
+    env = BucketStrikeEnv(EnvConfig(workspace_max_xyz=(2.0, 0.25, 0.3)), ball_y_range_m=0.0)
+    env.reset(seed=0, options={"ball_y_m": 0.2})  # the ball out of the bat's way
+    flags = []
+    for _ in range(60):
+        obs, _, term, trunc, info = env.step(np.array([1.0, -1.0, 1.0], dtype=np.float32))
+        flags.append(info["ik_clamped"])
+        assert np.all(np.isfinite(obs))
+        if term or trunc:
+            break
+    assert not flags[0] and any(flags)
+    env.close()
+
+
+def _drive_to(env: BucketStrikeEnv, goal: np.ndarray, steps: int) -> dict:
+    info: dict = {}
+    for _ in range(steps):
+        a = np.clip((goal - env.target_xyz) / env.config.action_scale_m, -1, 1)
+        _, _, term, trunc, info = env.step(a.astype(np.float32))
+        assert not (term or trunc)
+    return info
+
+
+def test_a_hand_made_strike_makes_contact_and_lands_in_the_bucket() -> None:
+    env = BucketStrikeEnv()
+    env.reset(seed=0, options={"ball_y_m": 0.0})
+    info = _drive_to(env, np.array([0.74, 0.0, 0.0]), 30)
+    assert not info["contact"] and not info["is_success"]
+    for _ in range(40):  # push through the ball at 0.6 m/s
+        _, r, term, trunc, info = env.step(np.array([0.6 / 60 / env.config.action_scale_m, 0, 0], np.float32))
+        if term or trunc:
+            break
+    assert term and info["contact"] and info["is_success"]
+    assert r > 5.0  # the success bonus minus a small final distance
+    final = info["ball_final_xyz"]
+    assert abs(final[0] - 0.97) < 0.06 and final[2] < env.scene.bucket.rim_z
+    with pytest.raises(RuntimeError):
+        env.step(np.zeros(3, np.float32))
+    env.close()
+
+
+def test_aim_matters_a_straight_strike_from_the_side_misses_the_bucket() -> None:
+    env = BucketStrikeEnv()
+    env.reset(seed=0, options={"ball_y_m": 0.1})
+    _drive_to(env, np.array([0.74, 0.1, 0.0]), 30)
+    for _ in range(40):  # along +x, not towards the bucket
+        _, r, term, _, info = env.step(np.array([0.33, 0, 0], np.float32))
+        if term:
+            break
+    assert term and info["contact"] and not info["is_success"]
+    assert abs(info["ball_final_xyz"][1] - 0.1) < 0.02 and r < 0.0
+    env.close()
+
+
+def test_a_soft_touch_leaves_the_ball_on_the_table_and_scores_low() -> None:
+    env = BucketStrikeEnv()
+    env.reset(seed=0, options={"ball_y_m": 0.0})
+    _drive_to(env, np.array([0.76, 0.0, 0.0]), 30)
+    for _ in range(40):
+        _, r, term, _, info = env.step(np.array([0.05, 0, 0], np.float32))  # 1.5 mm per step
+        if term:
+            break
+    assert term and info["contact"] and not info["is_success"]
+    assert info["ball_final_xyz"][2] > env.scene.table.top_z  # still on the table
+    assert r < -0.5
+    env.close()
+
+
+def test_an_episode_without_contact_is_truncated_at_max_steps() -> None:
+    env = BucketStrikeEnv(EnvConfig(max_steps=12))
+    env.reset(seed=0)
+    for _ in range(12):
+        _, r, term, trunc, info = env.step(np.zeros(3, np.float32))
+        assert r < 0.0 and not term
+    assert trunc and info["steps"] == 12 and not info["contact"]
+    env.close()
+
+
+@pytest.mark.parametrize("y", [0.0, 0.1, -0.1])
+def test_the_scripted_striker_succeeds(y: float) -> None:
+    env = BucketStrikeEnv()
+    striker = ScriptedStriker(env.config.action_scale_m, env.config.control_substeps / 240.0)
+    obs, _ = env.reset(seed=1, options={"ball_y_m": y})
+    done = False
+    while not done:
+        obs, _, term, trunc, info = env.step(striker.act(obs))
+        done = term or trunc
+    assert info["is_success"] and info["contact"] and info["steps"] < 40
+    env.close()
+
+
+def test_settling_in_the_bucket_gives_the_same_outcome_as_the_early_stop() -> None:
+    outcomes = []
+    for settle in (False, True):
+        env = BucketStrikeEnv(EnvConfig(rollout=rl.RolloutConfig(settle_in_bucket=settle)))
+        striker = ScriptedStriker(env.config.action_scale_m, env.config.control_substeps / 240.0)
+        res = []
+        for y in (0.0, 0.05, -0.1):
+            obs, _ = env.reset(seed=2, options={"ball_y_m": y})
+            done = False
+            while not done:
+                obs, _, term, trunc, info = env.step(striker.act(obs))
+                done = term or trunc
+            res.append(info["is_success"])
+        outcomes.append(res)
+        env.close()
+    assert outcomes[0] == outcomes[1] == [True, True, True]
+
+
+def test_detector_mode_observes_the_ball_within_a_few_millimetres() -> None:
+    env = BucketStrikeEnv(EnvConfig(source="detector"), detector=colour_detector())
+    obs, info = env.reset(seed=0, options={"ball_y_m": 0.04})
+    assert info["ball_found"] and info["bucket_found"]
+    assert np.linalg.norm(obs[BALL] - env.world.position("ball")) < 0.005
+    assert np.linalg.norm(obs[BUCKET][:2] - env.bucket_xyz[:2]) < 0.02  # walls seen in perspective
+    env.close()
+
+
+def test_a_detector_miss_keeps_the_last_estimate_and_is_flagged() -> None:
+    env = BucketStrikeEnv(EnvConfig(source="detector"), detector=BlindToBall())
+    obs, info = env.reset(seed=0, options={"ball_y_m": 0.05})
+    assert not info["ball_found"] and info["bucket_found"]
+    np.testing.assert_allclose(obs[BALL], env.scene.ball_start_xyz, atol=1e-9)  # the prior
+    for _ in range(5):
+        obs, _, _, _, info = env.step(np.array([0.5, 0.2, -0.5], np.float32))
+        assert not info["ball_found"] and np.all(np.isfinite(obs))
+    assert env.detector.calls == 6
+    env.close()
+
+
+def test_in_process_detection_runs_at_resets_and_every_kth_step() -> None:
+    det = CountingDetector()
+    env = BucketStrikeEnv(EnvConfig(source="detector", detect_every=3), detector=det)
+    _, info = env.reset(seed=0)
+    assert info["detected"] and det.frames == 1
+    seen = [env.step(np.zeros(3, np.float32))[4]["detected"] for _ in range(6)]
+    assert seen == [False, False, True, False, False, True] and det.frames == 3
+    env.close()

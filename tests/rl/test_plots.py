@@ -1,0 +1,44 @@
+"""The figure writers: they run on edge cases and leave no temporary files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from rl.plots import draw_detection, plot_success_vs_y, plot_training, plot_trajectories, write_gif
+from sim import SceneConfig
+from tests.rl.conftest import colour_detector
+
+
+def test_success_plot_handles_zero_and_full_success(tmp_path: Path) -> None:
+    rows = [{"y_m": 0.005, "success_rate": 0.0, "ci_low": 0.0, "ci_high": 0.3},
+            {"y_m": 0.1, "success_rate": 1.0, "ci_low": 0.7, "ci_high": 1.0}]
+    plot_success_vs_y({"a": rows}, tmp_path / "f.png")
+    assert (tmp_path / "f.png").stat().st_size > 0
+    assert [p.name for p in tmp_path.iterdir()] == ["f.png"]
+
+
+def test_training_plot_reads_episodes_csv(tmp_path: Path) -> None:
+    csv = tmp_path / "episodes.csv"
+    csv.write_text("timestep,reward,success,length\n" + "".join(
+        f"{i * 20},{-5 + i / 30:.3f},{int(i > 150)},20\n" for i in range(250)))
+    plot_training(csv, tmp_path / "fig8.png")
+    assert (tmp_path / "fig8.png").stat().st_size > 0
+
+
+def test_trajectories_gif_and_detection_overlay(tmp_path: Path) -> None:
+    trace = {"tip_xyz": np.linspace([0.42, -0.08, 0.22], [0.8, 0, 0], 10),
+             "ball_xyz": np.linspace([0.8, 0, 0], [0.97, 0, -0.1], 10)}
+    plot_trajectories([trace], SceneConfig(), tmp_path / "t.png")
+    from sim import World, render
+
+    with World() as w:
+        rgb = render(w).rgb
+    det = colour_detector().detect(rgb)
+    drawn = draw_detection(rgb, det)
+    assert drawn.shape == rgb.shape and not np.array_equal(drawn, rgb)
+    assert np.array_equal(draw_detection(rgb, None), rgb)
+    write_gif([rgb, drawn], tmp_path / "r.gif")
+    assert (tmp_path / "r.gif").stat().st_size > 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.gif", "t.png"]

@@ -1,0 +1,67 @@
+"""Detector mode through the batched-detection VecEnv wrapper."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rl import EnvConfig
+from rl.observation import BALL
+from rl.vec import make_vec_env
+from tests.rl.conftest import BlindToBall, CountingDetector
+
+
+def test_one_batched_detect_per_step_fills_observations_and_terminal_observations() -> None:
+    det = CountingDetector()
+    cfg = EnvConfig(source="detector", max_steps=6, randomize_appearance=False)
+    venv = make_vec_env(cfg, 2, seed=0, vec="dummy", detector=det)
+    try:
+        obs = venv.reset()
+        assert det.batch_calls == 1 and det.frames == 2
+        worlds = venv.env_method("get_wrapper_attr", "world")
+        for i in range(2):
+            assert np.linalg.norm(obs[i][BALL] - worlds[i].position("ball")) < 0.005
+        saw_done = False
+        for step in range(8):
+            before = [w.position("ball") for w in worlds]
+            obs, _, dones, infos = venv.step(np.zeros((2, 3), np.float32))
+            assert det.batch_calls == 2 + step
+            assert all("rgb" not in i for i in infos) and all(i["ball_found"] for i in infos)
+            if dones.any():
+                saw_done = True
+                i = int(np.argmax(dones))
+                term = infos[i]["terminal_observation"]
+                # the terminal frame shows the old episode's ball, obs the new episode's
+                assert np.linalg.norm(term[BALL] - before[i]) < 0.005
+                assert np.linalg.norm(obs[i][BALL] - worlds[i].position("ball")) < 0.005
+                assert det.frames == 2 + 2 * (step + 1) + int(dones.sum())
+        assert saw_done
+    finally:
+        venv.close()
+
+
+def test_a_blind_detector_keeps_the_prior_and_flags_the_miss() -> None:
+    venv = make_vec_env(EnvConfig(source="detector"), 2, seed=1, vec="dummy", detector=BlindToBall())
+    try:
+        obs = venv.reset()
+        obs, _, _, infos = venv.step(np.ones((2, 3), np.float32))
+        assert not any(i["ball_found"] for i in infos) and all(i["bucket_found"] for i in infos)
+        np.testing.assert_allclose(obs[:, BALL], [[0.8, 0.0, 0.0]] * 2, atol=1e-6)
+    finally:
+        venv.close()
+
+
+def test_detect_every_k_steps_detects_less_and_keeps_the_estimate() -> None:
+    det = CountingDetector()
+    cfg = EnvConfig(source="detector", detect_every=4, randomize_appearance=False, max_steps=50)
+    venv = make_vec_env(cfg, 2, seed=2, vec="dummy", detector=det)
+    try:
+        venv.reset()
+        worlds = venv.env_method("get_wrapper_attr", "world")
+        for _ in range(8):
+            obs, _, dones, infos = venv.step(np.zeros((2, 3), np.float32))
+            assert not dones.any()
+            for i in range(2):
+                assert np.linalg.norm(obs[i][BALL] - worlds[i].position("ball")) < 0.005
+        assert det.frames == 2 + 2 * 2  # the resets, then steps 4 and 8
+    finally:
+        venv.close()

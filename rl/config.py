@@ -90,7 +90,12 @@ class EnvConfig:
     bucket_jitter_m: float = 0.0
     """Bucket centre jitter at reset: y in U(-j, j), x in U(0, j) (away from the table)."""
     randomize_appearance: bool | None = None
-    """Jitter colours and light at reset; None: on in detector mode, off in oracle mode."""
+    """Randomise the look at reset; None: on in detector mode, off in oracle mode."""
+    appearance: Literal["jitter", "full"] = "jitter"
+    """With randomisation on: "jitter" nudges colours and the light (the colour stand-in
+    detector still works); "full" draws textures, colours, light, camera pose and FOV and
+    distractors as the datasets' "full" preset does (:mod:`sim.randomization`), for a
+    detector trained on such data."""
     reward: RewardConfig = field(default_factory=RewardConfig)
     """The reward's form and weights."""
     rollout: RolloutConfig = field(default_factory=RolloutConfig)

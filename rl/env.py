@@ -24,6 +24,14 @@ from rl.observation import build_observation, observation_space
 from rl.perception import Perception, PerceptionFilter, load_detector
 from rl.rewards import phase1_reward, phase2_reward
 from sim import LightConfig, SceneConfig, World, render
+from sim.randomization import (
+    RandomizationConfig,
+    sample_camera,
+    sample_distractors,
+    sample_light,
+    sample_looks,
+)
+from sim.randomize import SceneStager
 from vision.types import DetectorProtocol
 
 __all__ = ["BucketStrikeEnv"]
@@ -82,9 +90,16 @@ class BucketStrikeEnv(gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
 
         self.world = World(self.scene)
-        self._camera = replace(self.scene.camera, width=self.config.image_size_px,
-                               height=self.config.image_size_px)
+        self._base_camera = replace(self.scene.camera, width=self.config.image_size_px,
+                                    height=self.config.image_size_px)
+        self._camera = self._base_camera
         self._light = LightConfig()
+        self._randomization = RandomizationConfig()
+        self._stager: SceneStager | None = None
+        if self.config.source == "detector" and self.config.randomize and self.config.appearance == "full":
+            # Visual-only extras (floor, distractors, textures), made before the state snapshot.
+            self._stager = SceneStager(self.world, None,
+                                       distractor_slots=max(self._randomization.max_distractors, 1))
         k = self.scene.bucket
         self._bucket_nominal_xyz = np.array([k.centre_xyz[0], k.centre_xyz[1], k.rim_z])
         self._ball_nominal_xyz = np.asarray(self.scene.ball_start_xyz, dtype=float)
@@ -122,7 +137,8 @@ class BucketStrikeEnv(gym.Env):
 
     @property
     def camera(self) -> CameraConfig:
-        """The top-down camera of the frames this env renders (``K``, ``T_cam_world``)."""
+        """The top-down camera of this episode's frames (``K``, ``T_cam_world``; jittered
+        per episode with ``appearance="full"``)."""
         return self._camera
 
     def _tip_xyz(self) -> np.ndarray:
@@ -154,6 +170,7 @@ class BucketStrikeEnv(gym.Env):
             rgb = self._render_frame()
             if self.defer_detection:
                 extra["rgb"] = rgb
+                extra["K"], extra["T_cam_world"] = self._camera.K, self._camera.T_cam_world
             else:
                 assert self.detector is not None
                 det = self.detector.detect(rgb, self._camera.K, self._camera.T_cam_world)
@@ -245,7 +262,16 @@ class BucketStrikeEnv(gym.Env):
         self.world.set_base_pose("bucket", centre)
         self.bucket_xyz = np.array([centre[0], centre[1], k.rim_z])
 
-        if self.config.source == "detector" and self.config.randomize:
+        self._camera = self._base_camera
+        if self._stager is not None:
+            rc = self._randomization
+            looks = sample_looks(rng, rc, self.scene)
+            self._light = sample_light(rng, rc)
+            self._camera = sample_camera(rng, rc, self._base_camera)
+            distractors = sample_distractors(rng, rc, self.scene, self.ball_start_xyz,
+                                             self.scene.ball.radius, self._stager.sizes)
+            self._stager.apply_looks(looks, tuple(distractors))
+        elif self.config.source == "detector" and self.config.randomize:
             self._light = randomize_appearance(self.world, rng)
         self.perception.reset()
         obs, extra = self._observe()

@@ -48,19 +48,34 @@ class BatchedDetectionVecEnv(VecEnvWrapper):
         self.K, self.T_cam_world = camera.K, camera.T_cam_world
         self.filters = [PerceptionFilter(ball_prior_xyz, bucket_prior_xyz) for _ in range(venv.num_envs)]
 
-    def _detect(self, rgbs: list[np.ndarray]) -> list[Any]:
-        if not rgbs:
+    def _detect(self, frames: list[dict[str, Any]]) -> list[Any]:
+        """Detect a batch of frames popped from infos (``rgb`` and, if the env's camera
+        is jittered per episode, its ``K`` and ``T_cam_world``)."""
+        if not frames:
             return []
-        return list(self.detector.detect_batch(np.stack(rgbs), self.K, self.T_cam_world))
+        rgbs = np.stack([f["rgb"] for f in frames])
+        Ks = np.stack([f.get("K", self.K) for f in frames])
+        Ts = np.stack([f.get("T_cam_world", self.T_cam_world) for f in frames])
+        return list(self.detector.detect_batch(rgbs, Ks, Ts))
+
+    @staticmethod
+    def _pop_frame(info: dict[str, Any]) -> dict[str, Any] | None:
+        if "rgb" not in info:
+            return None
+        frame = {"rgb": info.pop("rgb")}
+        for key in ("K", "T_cam_world"):
+            if key in info:
+                frame[key] = info.pop(key)
+        return frame
 
     def reset(self) -> np.ndarray:
         """Reset every env and detect the first frames."""
         obs = self.venv.reset()
         reset_infos = self.venv.reset_infos
-        rgbs = [reset_infos[i].pop("rgb") for i in range(self.num_envs)]
+        frames = [self._pop_frame(reset_infos[i]) for i in range(self.num_envs)]
         for f in self.filters:
             f.reset()
-        for i, det in enumerate(self._detect(rgbs)):
+        for i, det in enumerate(self._detect(frames)):
             p = self.filters[i].update(det)
             obs[i] = with_perception(obs[i], p.ball_xyz_world, p.bucket_xyz_world)
             reset_infos[i]["ball_found"], reset_infos[i]["bucket_found"] = p.ball_found, p.bucket_found
@@ -73,18 +88,18 @@ class BatchedDetectionVecEnv(VecEnvWrapper):
         # (env, kind): kind 0 is the frame of obs[i] or of its terminal observation, kind 1
         # the first frame after the automatic reset of a finished env, kind 2 no frame.
         jobs: list[tuple[int, int]] = []
-        rgbs: list[np.ndarray] = []
+        frames: list[dict[str, Any]] = []
         for i in range(self.num_envs):
-            rgb = infos[i].pop("rgb", None)
-            if rgb is not None:
+            frame = self._pop_frame(infos[i])
+            if frame is not None:
                 jobs.append((i, 0))
-                rgbs.append(rgb)
+                frames.append(frame)
             else:  # not a detection step (EnvConfig.detect_every): keep the last estimate
                 jobs.append((i, 2))
             if dones[i]:
                 jobs.append((i, 1))
-                rgbs.append(reset_infos[i].pop("rgb"))
-        dets = iter(self._detect(rgbs))
+                frames.append(self._pop_frame(reset_infos[i]))
+        dets = iter(self._detect(frames))
         for i, kind in jobs:
             if kind in (0, 2):
                 p = self.filters[i].update(next(dets)) if kind == 0 else self.filters[i].last

@@ -116,9 +116,11 @@ class SceneStager:
     """Owns the extra bodies and textures of randomised scenes in one world.
 
     Args:
-        world: the world to stage in (its own ball is parked and replaced by one
-            static sphere per radius; physics is not stepped while staging).
-        ball_radii: the radii a sample may ask for, metres.
+        world: the world to stage in.
+        ball_radii: the radii a sample may ask for, metres: the world's own ball is
+            parked and replaced by one static sphere per radius (rendering only; the
+            physics is not stepped). None keeps the world's physical ball, whose
+            radius cannot change (:meth:`apply_looks` then serves a live episode).
         distractor_slots: how many distractor bodies of each shape to make.
         distractor_sizes: half-size (box) or radius (sphere) of each slot, metres.
         texture_variants: textures per kind in the bank.
@@ -127,25 +129,29 @@ class SceneStager:
     def __init__(
         self,
         world: World,
-        ball_radii: tuple[float, ...],
+        ball_radii: tuple[float, ...] | None,
         distractor_slots: int = 4,
         distractor_sizes: tuple[float, ...] = (0.012, 0.018, 0.024, 0.03),
         texture_variants: int = 4,
     ) -> None:
         self.world = world
-        self.ball_radii = tuple(float(r) for r in ball_radii)
+        self.physical_ball = ball_radii is None
+        self.ball_radii = (world.scene.ball.radius,) if ball_radii is None else tuple(map(float, ball_radii))
         self.distractor_slots = distractor_slots
         self.texture_variants = texture_variants
-        world.set_base_pose("ball", (0.0, 0.0, _PARK_Z))
         park = (0.0, 0.0, _PARK_Z)
         # The floor under the table and the bucket: labelled background, randomised too.
-        world.add_box("floor", (1.5, 1.5, 0.01), (0.8, 0.0, _FLOOR_Z), (0.5, 0.5, 0.5, 1), "background")
-        for i, r in enumerate(self.ball_radii):
-            world.add_sphere(f"ball_r{i}", r, park, (1, 1, 1, 1), "ball")
+        # Extras are visual only, so a live episode's ball never bumps into them.
+        world.add_box("floor", (1.5, 1.5, 0.01), (0.8, 0.0, _FLOOR_Z), (0.5, 0.5, 0.5, 1),
+                      "background", collide=False)
+        if not self.physical_ball:
+            world.set_base_pose("ball", park)
+            for i, r in enumerate(self.ball_radii):
+                world.add_sphere(f"ball_r{i}", r, park, (1, 1, 1, 1), "ball", collide=False)
         for i in range(distractor_slots):
             size = distractor_sizes[i % len(distractor_sizes)]
-            world.add_box(f"distractor_box{i}", (size, size, size), park, (1, 1, 1, 1))
-            world.add_sphere(f"distractor_sphere{i}", size, park, (1, 1, 1, 1))
+            world.add_box(f"distractor_box{i}", (size, size, size), park, (1, 1, 1, 1), collide=False)
+            world.add_sphere(f"distractor_sphere{i}", size, park, (1, 1, 1, 1), collide=False)
         self.sizes = {i: distractor_sizes[i % len(distractor_sizes)] for i in range(distractor_slots)}
         self.textures: dict[tuple[str, int], int] = {}
         with tempfile.TemporaryDirectory(prefix="armstrike_tex_") as tmp:
@@ -159,6 +165,8 @@ class SceneStager:
 
     def ball_name(self, radius: float) -> str:
         """Name of the ball body with this radius."""
+        if self.physical_ball:
+            return "ball"
         i = int(np.argmin(np.abs(np.asarray(self.ball_radii) - radius)))
         if abs(self.ball_radii[i] - radius) > 1e-9:
             raise ValueError(f"ball radius {radius} is not one of {self.ball_radii}")
@@ -176,17 +184,27 @@ class SceneStager:
         """
         w = self.world
         ball = self.ball_name(sample.ball_radius)
-        for i in range(len(self.ball_radii)):
-            name = f"ball_r{i}"
-            w.set_base_pose(name, sample.ball_xyz_world if name == ball else (0.0, 0.0, _PARK_Z))
+        if self.physical_ball:
+            w.set_base_pose(ball, sample.ball_xyz_world)
+        else:
+            for i in range(len(self.ball_radii)):
+                name = f"ball_r{i}"
+                w.set_base_pose(name, sample.ball_xyz_world if name == ball else (0.0, 0.0, _PARK_Z))
         w.set_base_pose("bucket", sample.bucket_xyz_world)
         w.reset_arm(np.asarray(sample.q_rad))
-        self._appear("table", sample.table)
-        self._appear(ball, sample.ball)
-        self._appear("bucket", sample.bucket)
-        self._appear("arm", sample.arm)
-        self._appear("floor", sample.floor)
-        used = {(d.shape, d.slot): d for d in sample.distractors}
+        looks = {"table": sample.table, "ball": sample.ball, "bucket": sample.bucket,
+                 "arm": sample.arm, "floor": sample.floor}
+        self.apply_looks(looks, sample.distractors, ball)
+        return ball
+
+    def apply_looks(self, looks: dict[str, Appearance], distractors: tuple[DistractorSample, ...] = (),
+                    ball: str = "ball") -> None:
+        """Texture and colour the bodies named in ``looks`` (the ball as ``"ball"``) and place
+        the distractors; positions of the arm, ball and bucket are left as they are."""
+        w = self.world
+        for name, look in looks.items():
+            self._appear(ball if name == "ball" else name, look)
+        used = {(d.shape, d.slot): d for d in distractors}
         for i in range(self.distractor_slots):
             for shape in ("box", "sphere"):
                 name = f"distractor_{shape}{i}"
@@ -194,7 +212,6 @@ class SceneStager:
                 w.set_base_pose(name, d.xyz_world if d else (0.0, 0.0, _PARK_Z - i - 1))
                 if d:
                     w.set_appearance(name, d.rgba, self.textures[("plain", 0)])
-        return ball
 
     def render(self, sample: SceneSample) -> Frame:
         """Apply ``sample`` and render it through its camera and light."""

@@ -136,12 +136,13 @@ class World:
         offsets: Sequence[Sequence[float]],
         rgbas: Sequence[Sequence[float]],
         position: Sequence[float],
+        collide: bool = True,
     ) -> int:
         c = self.client
         n = len(half_extents)
         col = c.createCollisionShapeArray(
             [pb.GEOM_BOX] * n, halfExtents=half_extents, collisionFramePositions=offsets
-        )
+        ) if collide else -1
         vis = c.createVisualShapeArray(
             [pb.GEOM_BOX] * n,
             halfExtents=half_extents,
@@ -157,9 +158,13 @@ class World:
         xyz: Sequence[float],
         rgba: Sequence[float],
         class_name: str = "background",
+        collide: bool = True,
     ) -> int:
-        """Add a static box; ``class_name`` labels it in masks (default: background)."""
-        body = self._static_boxes([list(half_extents_xyz)], [[0.0, 0.0, 0.0]], [rgba], xyz)
+        """Add a static box; ``class_name`` labels it in masks (default: background).
+
+        ``collide=False`` makes it visual only (nothing bumps into it).
+        """
+        body = self._static_boxes([list(half_extents_xyz)], [[0.0, 0.0, 0.0]], [rgba], xyz, collide)
         return self._register(name, body, class_name)
 
     def add_sphere(
@@ -169,10 +174,11 @@ class World:
         xyz: Sequence[float],
         rgba: Sequence[float],
         class_name: str = "background",
+        collide: bool = True,
     ) -> int:
         """Add a static sphere of ``radius`` metres; ``class_name`` labels it in masks."""
         c = self.client
-        col = c.createCollisionShape(pb.GEOM_SPHERE, radius=radius)
+        col = c.createCollisionShape(pb.GEOM_SPHERE, radius=radius) if collide else -1
         vis = c.createVisualShape(pb.GEOM_SPHERE, radius=radius, rgbaColor=list(rgba))
         return self._register(name, c.createMultiBody(0.0, col, vis, list(xyz)), class_name)
 

@@ -33,7 +33,14 @@ class BlindToBall:
                        ball_xyz_world=np.full(3, np.nan))
 
     def detect_batch(self, rgbs, K=None, T_cam_world=None) -> list[Detection]:  # noqa: ANN001
-        return [self.detect(r, K, T_cam_world) for r in rgbs]
+        return [self.detect(r, *cams) for r, cams in zip(rgbs, _per_frame(len(rgbs), K, T_cam_world), strict=True)]
+
+
+def _per_frame(n, K, T):  # noqa: ANN001, ANN202
+    """Per-frame (K, T) from a shared or a batched camera, as DetectorProtocol allows."""
+    Ks = [None] * n if K is None else list(np.broadcast_to(K, (n, 3, 3)))
+    Ts = [None] * n if T is None else list(np.broadcast_to(T, (n, 4, 4)))
+    return list(zip(Ks, Ts, strict=True))
 
 
 class CountingDetector:
@@ -50,7 +57,7 @@ class CountingDetector:
 
     def detect_batch(self, rgbs, K=None, T_cam_world=None) -> list[Detection]:  # noqa: ANN001
         self.batch_calls += 1
-        return [self.detect(r, K, T_cam_world) for r in rgbs]
+        return [self.detect(r, *cams) for r, cams in zip(rgbs, _per_frame(len(rgbs), K, T_cam_world), strict=True)]
 
 
 @pytest.fixture

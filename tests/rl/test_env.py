@@ -230,3 +230,20 @@ def test_in_process_detection_runs_at_resets_and_every_kth_step() -> None:
     seen = [env.step(np.zeros(3, np.float32))[4]["detected"] for _ in range(6)]
     assert seen == [False, False, True, False, False, True] and det.frames == 3
     env.close()
+
+
+def test_full_randomisation_changes_look_and_camera_each_episode_not_physics() -> None:
+    env = BucketStrikeEnv(EnvConfig(source="detector", appearance="full"), detector=None)
+    try:
+        _, a = env.reset(seed=0, options={"ball_y_m": 0.0})
+        ball_a = env.world.position("ball")
+        _, b = env.reset(seed=1, options={"ball_y_m": 0.0})
+        assert not np.array_equal(a["rgb"], b["rgb"])
+        assert not np.allclose(a["T_cam_world"], b["T_cam_world"])
+        np.testing.assert_allclose(env.world.position("ball"), ball_a)
+        # Visual-only extras never touch the ball: it stays put while the arm waits.
+        for _ in range(20):
+            env.step(np.zeros(3, dtype=np.float32))
+        np.testing.assert_allclose(env.world.position("ball"), ball_a, atol=1e-4)  # settles 10 um
+    finally:
+        env.close()

@@ -1,0 +1,181 @@
+"""Scene randomisation: the ranges, and sampling of looks, light, camera and distractors.
+
+Shared by :mod:`datagen` (which adds the ball's and the arm's placement and
+writes datasets) and by :mod:`rl`'s detector mode (which randomises each
+episode's appearance the same way the detector's training data was). Every
+sampler draws from an explicit ``numpy.random.Generator`` in a fixed order.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from kinematics import CameraConfig
+from sim.camera import LightConfig
+from sim.config import SceneConfig
+from sim.randomize import TEXTURE_KINDS, Appearance, DistractorSample
+
+__all__ = [
+    "ARM_RGBA",
+    "FLOOR_RGBA",
+    "RandomizationConfig",
+    "sample_appearance",
+    "sample_camera",
+    "sample_distractors",
+    "sample_light",
+    "sample_looks",
+    "uniform",
+]
+
+Range = tuple[float, float]
+_TEXTURED = TEXTURE_KINDS[1:]
+ARM_RGBA = (0.80, 0.80, 0.82, 1.0)
+"""Base colour of the arm."""
+FLOOR_RGBA = (0.92, 0.92, 0.92, 1.0)
+"""Base colour of the floor under the table."""
+
+
+@dataclass(frozen=True)
+class RandomizationConfig:
+    """Domain randomisation ranges for one dataset."""
+
+    # --- ball placement: where along its life the ball is
+    p_strike: float = 0.70
+    """Probability the ball rests in the strike region on the table."""
+    p_edge: float = 0.10
+    """Probability it rests near the table's far edge."""
+    p_falling: float = 0.10
+    """Probability it is in the air between the edge and the bucket (mid-roll off the edge)."""
+    # the rest: resting in (or partly over) the bucket
+    strike_x: Range = (0.55, 0.85)
+    """Strike region along x, metres."""
+    strike_y: Range = (-0.15, 0.15)
+    """Strike region along y, metres."""
+    ball_radii: tuple[float, ...] = (0.023, 0.024, 0.025, 0.026, 0.027)
+    """Ball radii to choose from (uniformly), metres."""
+    # --- bucket
+    bucket_jitter_xy: float = 0.015
+    """Bucket centre jitter along x and y, +- metres."""
+    # --- arm
+    p_arm_over_ball: float = 0.15
+    """Probability the bat hovers over the ball, hiding part of it from the camera."""
+    arm_tip_x: Range = (0.40, 0.90)
+    """Random arm poses: tip x, metres."""
+    arm_tip_y: Range = (-0.25, 0.25)
+    """Random arm poses: tip y, metres."""
+    arm_tip_z: Range = (0.0, 0.25)
+    """Random arm poses: tip z, metres."""
+    arm_phi: Range = (-0.4, 0.4)
+    """Random arm poses: pitch of the last link, radians."""
+    # --- appearance
+    p_texture: float = 0.5
+    """Probability a body gets a procedural texture (stripes, checker, noise) instead of plain."""
+    colour_jitter: float = 0.25
+    """Colour jitter around each class's base colour, +- per RGB channel."""
+    p_random_colour: float = 0.2
+    """Probability a body gets a uniformly random colour instead of a jittered base colour."""
+    # --- lighting
+    light_azimuth_deg: Range = (0.0, 360.0)
+    """Light direction azimuth, degrees."""
+    light_elevation_deg: Range = (35.0, 90.0)
+    """Light direction elevation above the table, degrees."""
+    light_colour_jitter: float = 0.15
+    """Light colour: 1 minus up to this much per channel."""
+    ambient: Range = (0.45, 0.75)
+    """Ambient coefficient."""
+    diffuse: Range = (0.2, 0.5)
+    """Diffuse coefficient."""
+    specular: Range = (0.0, 0.15)
+    """Specular coefficient."""
+    p_shadow: float = 0.3
+    """Probability shadows are on."""
+    # --- camera
+    camera_jitter_m: float = 0.004
+    """Camera position jitter, +- metres per axis."""
+    camera_target_jitter_m: float = 0.006
+    """Jitter of the point looked at (about 0.3 deg of tilt at 1 m), +- metres per axis."""
+    fov_jitter_deg: float = 0.4
+    """Field-of-view jitter, +- degrees."""
+    # --- distractors
+    max_distractors: int = 3
+    """At most this many distractors (boxes and spheres, labelled background); 0 to this."""
+
+
+def uniform(rng: np.random.Generator, r: tuple[float, float]) -> float:
+    """One uniform draw from the range ``r``."""
+    return float(rng.uniform(r[0], r[1]))
+
+
+def sample_appearance(
+    rng: np.random.Generator, base: tuple[float, ...], cfg: RandomizationConfig
+) -> Appearance:
+    """A texture and a colour: the class's base colour jittered, or (sometimes) a random one."""
+    if rng.random() < cfg.p_random_colour:
+        rgb = rng.uniform(0.05, 1.0, 3)
+    else:
+        rgb = np.clip(np.asarray(base[:3]) + rng.uniform(-cfg.colour_jitter, cfg.colour_jitter, 3), 0.0, 1.0)
+    textured = rng.random() < cfg.p_texture
+    kind = _TEXTURED[int(rng.integers(len(_TEXTURED)))] if textured else "plain"
+    variant = int(rng.integers(4)) if textured else 0
+    return Appearance(rgba=(*map(float, rgb), 1.0), texture=kind, variant=variant)
+
+
+def sample_looks(
+    rng: np.random.Generator, cfg: RandomizationConfig, scene: SceneConfig
+) -> dict[str, Appearance]:
+    """Appearances of table, ball, bucket, arm and floor, drawn in that order."""
+    return {
+        "table": sample_appearance(rng, scene.table.rgba, cfg),
+        "ball": sample_appearance(rng, scene.ball.rgba, cfg),
+        "bucket": sample_appearance(rng, scene.bucket.rgba, cfg),
+        "arm": sample_appearance(rng, ARM_RGBA, cfg),
+        "floor": sample_appearance(rng, FLOOR_RGBA, cfg),
+    }
+
+
+def sample_light(rng: np.random.Generator, cfg: RandomizationConfig) -> LightConfig:
+    """Direction, colour, coefficients and shadows of TinyRenderer's light."""
+    az = math.radians(uniform(rng, cfg.light_azimuth_deg))
+    el = math.radians(uniform(rng, cfg.light_elevation_deg))
+    colour = 1.0 - rng.uniform(0.0, cfg.light_colour_jitter, 3)
+    return LightConfig(
+        direction=(math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)),
+        color=tuple(map(float, colour)),
+        ambient=uniform(rng, cfg.ambient),
+        diffuse=uniform(rng, cfg.diffuse),
+        specular=uniform(rng, cfg.specular),
+        shadow=bool(rng.random() < cfg.p_shadow),
+    )
+
+
+def sample_camera(rng: np.random.Generator, cfg: RandomizationConfig, base: CameraConfig) -> CameraConfig:
+    """``base`` with its position, aim and FOV jittered (same size)."""
+    eye = np.asarray(base.eye_xyz) + rng.uniform(-cfg.camera_jitter_m, cfg.camera_jitter_m, 3)
+    target = np.asarray(base.target_xyz) + rng.uniform(
+        -cfg.camera_target_jitter_m, cfg.camera_target_jitter_m, 3
+    )
+    fov = base.fov_deg + uniform(rng, (-cfg.fov_jitter_deg, cfg.fov_jitter_deg))
+    return dataclasses.replace(
+        base, eye_xyz=tuple(map(float, eye)), target_xyz=tuple(map(float, target)), fov_deg=fov
+    )
+
+
+def sample_distractors(rng: np.random.Generator, cfg: RandomizationConfig, scene: SceneConfig,
+                 ball_xyz: np.ndarray, radius: float, sizes: dict[int, float]) -> list[DistractorSample]:
+    """0 to ``max_distractors`` objects on the table, clear of the ball; one per slot."""
+    out = []
+    for slot in range(int(rng.integers(cfg.max_distractors + 1))):
+        shape = "box" if rng.random() < 0.5 else "sphere"
+        size = sizes[slot]
+        rgba = (*map(float, rng.uniform(0.05, 1.0, 3)), 1.0)
+        for _ in range(20):
+            xy = np.array([uniform(rng, (0.5, scene.table.x_max - size)), uniform(rng, (-0.26, 0.26))])
+            if np.linalg.norm(xy - ball_xyz[:2]) > radius + 1.5 * size + 0.01:
+                xyz = (float(xy[0]), float(xy[1]), scene.table.top_z + size)
+                out.append(DistractorSample(shape=shape, slot=slot, xyz_world=xyz, rgba=rgba))
+                break
+    return out

@@ -16,7 +16,7 @@ import time
 import warnings
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -86,6 +86,9 @@ class TrainArgs:
     """Reward form: "paper" (section 2.4) or "aim" (plus the aiming term)."""
     detect_every: int = 1
     """Detector mode: detect at every reset and every k-th step (1: every step, the paper's)."""
+    appearance: Literal["jitter", "full"] = "jitter"
+    """Detector mode's look at reset: "jitter" (colours and light) or "full" (the datasets'
+    domain randomisation: textures, light, camera pose and FOV, distractors)."""
     eval_freq: int = 25_000
     """Evaluate every this many env steps."""
     eval_episodes: int = 40
@@ -189,7 +192,8 @@ def train(args: TrainArgs) -> int:
         raise UserError(f"--env {args.env} is not registered: use one of {', '.join(ENV_IDS)}")
     env_cfg = env_config_for(args.env)
     reward = RewardConfig(shaping=args.shaping)
-    env_cfg = replace(env_cfg, reward=reward, detect_every=args.detect_every, **(
+    env_cfg = replace(env_cfg, reward=reward, detect_every=args.detect_every,
+                      appearance=args.appearance, **(
         {"ball_y_range_m": args.ball_y_range_m} if args.ball_y_range_m is not None else {}))
     if env_cfg.source == "detector" and args.detector is None:
         raise UserError(f"--env {args.env} reads a detector: pass --detector CKPT (or --detector colour)")

@@ -23,6 +23,7 @@ __all__ = [
     "ARM_RGBA",
     "FLOOR_RGBA",
     "RandomizationConfig",
+    "random_colour",
     "sample_appearance",
     "sample_camera",
     "sample_distractors",
@@ -77,7 +78,8 @@ class RandomizationConfig:
     colour_jitter: float = 0.25
     """Colour jitter around each class's base colour, +- per RGB channel."""
     p_random_colour: float = 0.2
-    """Probability a body gets a uniformly random colour instead of a jittered base colour."""
+    """Probability a body other than the ball gets a uniformly random colour instead of a
+    jittered base colour (the ball keeps its own colour family: it is *the* ball)."""
     # --- lighting
     light_azimuth_deg: Range = (0.0, 360.0)
     """Light direction azimuth, degrees."""
@@ -110,12 +112,25 @@ def uniform(rng: np.random.Generator, r: tuple[float, float]) -> float:
     return float(rng.uniform(r[0], r[1]))
 
 
-def sample_appearance(
-    rng: np.random.Generator, base: tuple[float, ...], cfg: RandomizationConfig
-) -> Appearance:
-    """A texture and a colour: the class's base colour jittered, or (sometimes) a random one."""
-    if rng.random() < cfg.p_random_colour:
+def random_colour(rng: np.random.Generator, avoid_rgb: np.ndarray | None, distance: float) -> np.ndarray:
+    """A uniform RGB colour in [0.05, 1]^3 at least ``distance`` from ``avoid_rgb`` (if given)."""
+    rgb = rng.uniform(0.05, 1.0, 3)
+    while avoid_rgb is not None and np.linalg.norm(rgb - avoid_rgb) < distance:
         rgb = rng.uniform(0.05, 1.0, 3)
+    return rgb
+
+
+def sample_appearance(
+    rng: np.random.Generator, base: tuple[float, ...], cfg: RandomizationConfig,
+    avoid_rgb: np.ndarray | None = None,
+) -> Appearance:
+    """A texture and a colour: the class's base colour jittered, or (sometimes) a random one.
+
+    ``avoid_rgb``: random colours keep away from it (the ball's colour, for every other
+    body); None: no random colour at all (the ball itself keeps its colour family).
+    """
+    if avoid_rgb is not None and rng.random() < cfg.p_random_colour:
+        rgb = random_colour(rng, avoid_rgb, 0.35)
     else:
         rgb = np.clip(np.asarray(base[:3]) + rng.uniform(-cfg.colour_jitter, cfg.colour_jitter, 3), 0.0, 1.0)
     textured = rng.random() < cfg.p_texture
@@ -128,12 +143,13 @@ def sample_looks(
     rng: np.random.Generator, cfg: RandomizationConfig, scene: SceneConfig
 ) -> dict[str, Appearance]:
     """Appearances of table, ball, bucket, arm and floor, drawn in that order."""
+    ball_rgb = np.asarray(scene.ball.rgba[:3])
     return {
-        "table": sample_appearance(rng, scene.table.rgba, cfg),
-        "ball": sample_appearance(rng, scene.ball.rgba, cfg),
-        "bucket": sample_appearance(rng, scene.bucket.rgba, cfg),
-        "arm": sample_appearance(rng, ARM_RGBA, cfg),
-        "floor": sample_appearance(rng, FLOOR_RGBA, cfg),
+        "table": sample_appearance(rng, scene.table.rgba, cfg, ball_rgb),
+        "ball": sample_appearance(rng, scene.ball.rgba, cfg, None),
+        "bucket": sample_appearance(rng, scene.bucket.rgba, cfg, ball_rgb),
+        "arm": sample_appearance(rng, ARM_RGBA, cfg, ball_rgb),
+        "floor": sample_appearance(rng, FLOOR_RGBA, cfg, ball_rgb),
     }
 
 
@@ -166,12 +182,17 @@ def sample_camera(rng: np.random.Generator, cfg: RandomizationConfig, base: Came
 
 def sample_distractors(rng: np.random.Generator, cfg: RandomizationConfig, scene: SceneConfig,
                  ball_xyz: np.ndarray, radius: float, sizes: dict[int, float]) -> list[DistractorSample]:
-    """0 to ``max_distractors`` objects on the table, clear of the ball; one per slot."""
+    """0 to ``max_distractors`` objects on the table, clear of the ball; one per slot.
+
+    Their colours keep away from the ball's (at least 0.35 in RGB distance), so that a
+    distractor sphere is never a second, identical ball.
+    """
     out = []
+    ball_rgb = np.asarray(scene.ball.rgba[:3])
     for slot in range(int(rng.integers(cfg.max_distractors + 1))):
         shape = "box" if rng.random() < 0.5 else "sphere"
         size = sizes[slot]
-        rgba = (*map(float, rng.uniform(0.05, 1.0, 3)), 1.0)
+        rgba = (*map(float, random_colour(rng, ball_rgb, 0.35 + cfg.colour_jitter)), 1.0)
         for _ in range(20):
             xy = np.array([uniform(rng, (0.5, scene.table.x_max - size)), uniform(rng, (-0.26, 0.26))])
             if np.linalg.norm(xy - ball_xyz[:2]) > radius + 1.5 * size + 0.01:

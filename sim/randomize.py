@@ -122,7 +122,8 @@ class SceneStager:
             physics is not stepped). None keeps the world's physical ball, whose
             radius cannot change (:meth:`apply_looks` then serves a live episode).
         distractor_slots: how many distractor bodies of each shape to make.
-        distractor_sizes: half-size (box) or radius (sphere) of each slot, metres.
+        distractor_sizes: half-size (box) or radius (sphere) of each slot, metres; the
+            defaults stay clear of the ball's radii (23-27 mm).
         texture_variants: textures per kind in the bank.
     """
 
@@ -131,7 +132,7 @@ class SceneStager:
         world: World,
         ball_radii: tuple[float, ...] | None,
         distractor_slots: int = 4,
-        distractor_sizes: tuple[float, ...] = (0.012, 0.018, 0.024, 0.03),
+        distractor_sizes: tuple[float, ...] = (0.010, 0.015, 0.035, 0.045),
         texture_variants: int = 4,
     ) -> None:
         self.world = world

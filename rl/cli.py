@@ -6,6 +6,7 @@ from collections.abc import Sequence
 
 from kinematics.cli_support import run_cli
 from rl.bench import BenchArgs, bench
+from rl.demo_report import ReportArgs, report
 from rl.evaluate import EvaluateArgs, evaluate
 from rl.train import TrainArgs, train
 
@@ -15,6 +16,7 @@ COMMANDS = {
     "train": (TrainArgs, train),
     "evaluate": (EvaluateArgs, evaluate),
     "bench": (BenchArgs, bench),
+    "report": (ReportArgs, report),
 }
 
 

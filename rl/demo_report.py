@@ -1,0 +1,110 @@
+"""One page that joins the demo's stages: world, dataset, detector benchmark, policy evaluation.
+
+It reads only the files the stages wrote (``snapshot.json``, ``dataset.json``, the
+vision benchmark's ``metrics.json``, the rl evaluation's ``metrics.json``), so it
+imports nothing of theirs; every number on the page comes from those files.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from kinematics.cli_support import UserError
+
+__all__ = ["ReportArgs", "report"]
+
+
+@dataclass(frozen=True)
+class ReportArgs:
+    """Write DEMO/report.md from the outputs of the demo's stages."""
+
+    demo: Path = Path("runs/demo")
+    """The demo folder (make demo's runs/demo)."""
+    dataset: Path = Path("runs/demo/data/train")
+    """Training dataset folder."""
+    vision: Path = Path("runs/demo/vision/benchmark")
+    """Folder of `python -m vision benchmark`'s report (metrics.json)."""
+    evaluation: Path = Path("runs/demo/rl/eval")
+    """Folder of `python -m rl evaluate`'s report (metrics.json)."""
+
+
+def _load(path: Path) -> dict[str, Any]:
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError as exc:
+        raise UserError(f"{path} is missing: run the stage that writes it first (see make demo)") from exc
+    except json.JSONDecodeError as exc:
+        raise UserError(f"{path} is not valid JSON ({exc}): rerun the stage that wrote it") from exc
+
+
+def _rel(target: Path, start: Path) -> str:
+    return os.path.relpath(target, start)
+
+
+def _vision_section(v: dict[str, Any], folder: Path, demo: Path) -> list[str]:
+    iou = v["iou"]
+    lines = ["## Detector (`python -m vision benchmark`)", "",
+             f"Test set `{v['data']}` ({v['frames']} frames), checkpoint `{v['checkpoint']}`.", "",
+             "| " + " | ".join(iou) + " | mIoU |", "|" + " --- |" * (len(iou) + 1),
+             "| " + " | ".join(f"{x:.3f}" for x in iou.values()) + f" | {v['miou']:.3f} |", ""]
+    det = v["ball_detection"]
+    lines.append(f"Ball found in {det['found_rate']:.1%} of the {det['frames_should_find']} frames where at "
+                 f"least half of it is visible.")
+    lines += ["", "| ball centre, on the table | mm median | mm p95 |", "| --- | --- | --- |"]
+    for method, err in v["ball_error_on_table"].items():
+        lines.append(f"| {method} | {err['mm']['median']:.2f} | {err['mm']['p95']:.2f} |")
+    lines += ["", "| bucket centre | mm median | mm p95 |", "| --- | --- | --- |"]
+    for method, err in v["bucket_error"].items():
+        lines.append(f"| {method} | {err['mm']['median']:.2f} | {err['mm']['p95']:.2f} |")
+    lines += ["", f"Full report: [{_rel(folder / 'report.md', demo)}]({_rel(folder / 'report.md', demo)})", ""]
+    for png in sorted(folder.glob("*.png")):
+        lines.append(f"![{png.stem}]({_rel(png, demo)})")
+    return lines + [""]
+
+
+def _rl_section(e: dict[str, Any], folder: Path, demo: Path) -> list[str]:
+    ys = e["ys"]
+    lines = ["## Policy (`python -m rl evaluate`, the paper's Fig. 9 protocol)", "",
+             f"{e['episodes_per_condition']} episodes per condition; success rate (95% Wilson interval).", "",
+             "| policy | " + " | ".join(f"y = {y:g} m" for y in ys) + " |", "|" + " --- |" * (len(ys) + 1)]
+    for name, rows in e["results"].items():
+        cells = [f"{r['success_rate']:.0%} ({r['ci_low']:.0%}-{r['ci_high']:.0%})" for r in rows]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += ["", f"Full report: [{_rel(folder / 'report.md', demo)}]({_rel(folder / 'report.md', demo)})", ""]
+    for png in sorted(folder.glob("*.png")):
+        lines.append(f"![{png.stem}]({_rel(png, demo)})")
+    gif = folder / "rollout.gif"
+    if gif.exists():
+        lines.append(f"![rollout]({_rel(gif, demo)})")
+    return lines + [""]
+
+
+def report(args: ReportArgs) -> int:
+    """Write the demo's report page and print where it went."""
+    demo = args.demo
+    manifest = _load(args.dataset / "dataset.json")
+    vision = _load(args.vision / "metrics.json")
+    evaluation = _load(args.evaluation / "metrics.json")
+    lines = ["# armstrike demo report", "",
+             "Every number below was read from the files the demo's commands wrote (`make demo`).", ""]
+    if (demo / "arm.png").exists():
+        lines += ["## The world (`python -m sim snapshot`)", "", "![arm](arm.png)", ""]
+    balance = ", ".join(f"{k} {v:.2%}" for k, v in manifest["class_fraction"].items())
+    lines += ["## Training data (`python -m datagen render`)", "",
+              f"`{args.dataset}`: {manifest['frames']} frames at {manifest['resolution']} px, seed "
+              f"{manifest['seed']}, preset `{manifest['config']['preset']}`; class balance: {balance}.", ""]
+    sheet = args.dataset.parent / "train_sheet.png"
+    if sheet.exists():
+        lines += [f"![contact sheet]({_rel(sheet, demo)})", ""]
+    lines += _vision_section(vision, args.vision, demo)
+    lines += _rl_section(evaluation, args.evaluation, demo)
+    out = demo / "report.md"
+    tmp = out.with_name(".report.md.tmp")
+    tmp.write_text("\n".join(lines) + "\n")
+    os.replace(tmp, out)
+    print(f"demo report: {out}")
+    return 0

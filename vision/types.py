@@ -27,6 +27,8 @@ class Detection:
         bucket_xyz_world: ``(3,)`` float64 bucket centre at its rim height, metres, world.
         bucket_found: whether the bucket was found.
         ball_radius_px: apparent ball radius, pixels (NaN when not found).
+        ball_partial: the ball was found but much of it is hidden (by the arm, or
+            the frame's edge): its position is an estimate to trust less.
     """
 
     ball_uv_px: np.ndarray
@@ -36,6 +38,7 @@ class Detection:
     bucket_xyz_world: np.ndarray
     bucket_found: bool
     ball_radius_px: float = float("nan")
+    ball_partial: bool = False
 
 
 @runtime_checkable

@@ -1,0 +1,45 @@
+"""A tiny dataset (16 frames, 64x64) rendered once per session, and a tiny trained run.
+
+The dataset is made by running ``python -m datagen render`` in a subprocess:
+vision reads it through its files only, as it must.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+TINY_FRAMES = 16
+TINY_RES = 64
+
+
+def render(out: Path, frames: int = TINY_FRAMES, seed: int = 7, resolution: int = TINY_RES) -> Path:
+    """Render a dataset with the datagen CLI (in a subprocess)."""
+    env = os.environ | {"NO_ALBUMENTATIONS_UPDATE": "1", "HF_HUB_OFFLINE": "1"}
+    cmd = [sys.executable, "-m", "datagen", "render", "--out", str(out), "--frames", str(frames),
+           "--seed", str(seed), "--resolution", str(resolution), "--workers", "1"]
+    result = subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
+    assert result.returncode == 0, result.stderr[-2000:]
+    return out
+
+
+@pytest.fixture(scope="session")
+def tiny_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A 16-frame 64x64 dataset (treat as read-only; copy it to change it)."""
+    return render(tmp_path_factory.mktemp("vision-data") / "tiny")
+
+
+@pytest.fixture(scope="session")
+def tiny_run(tmp_path_factory: pytest.TempPathFactory, tiny_dataset: Path) -> Path:
+    """A run folder trained for 2 epochs on the tiny dataset."""
+    from vision.config import TrainArgs
+    from vision.train import train
+
+    out = tmp_path_factory.mktemp("vision-run") / "run"
+    train(TrainArgs(data=tiny_dataset, out=out, epochs=2, batch_size=4, val_fraction=0.25,
+                    augment=0.5, tensorboard=False, keep_epochs=False, seed=0))
+    return out

@@ -1,0 +1,66 @@
+"""Tiny training runs: the loss goes down, checkpoints describe themselves, resume is exact."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from safetensors.numpy import load_file
+
+from kinematics.cli_support import UserError
+from vision.config import TrainArgs
+from vision.train import train
+
+pytestmark = pytest.mark.slow
+
+
+def test_training_lowers_the_loss_and_writes_self_describing_checkpoints(tiny_run: Path) -> None:
+    history = [json.loads(line) for line in (tiny_run / "history.jsonl").read_text().splitlines()]
+    assert len(history) == 2
+    assert history[-1]["train_loss"] < history[0]["train_loss"]
+    config = json.loads((tiny_run / "best" / "detector.json").read_text())
+    assert [c["name"] for c in config["classes"]] == ["background", "table", "arm", "ball", "bucket"]
+    assert config["input_size"] == [64, 64]
+    assert len(config["dataset"]["manifest_sha256"]) == 64
+    assert np.array(config["camera"]["K"]).shape == (3, 3)
+    assert config["ball_centre_z_world"] == pytest.approx(0.0)
+    assert config["bucket_rim_z_world"] == pytest.approx(-0.04)
+    assert (tiny_run / "last" / "train_state.safetensors").exists()
+
+
+def _args(data: Path, out: Path, **kw) -> TrainArgs:
+    return TrainArgs(data=data, out=out, epochs=2, batch_size=4, val_fraction=0.25, max_frames=12,
+                     augment=1.0, crop=32, tensorboard=False, keep_epochs=False, seed=3, **kw)
+
+
+def test_resume_continues_exactly(tiny_dataset: Path, tmp_path: Path) -> None:
+    train(_args(tiny_dataset, tmp_path / "straight"))
+    train(_args(tiny_dataset, tmp_path / "split", stop_after=1))
+    assert json.loads((tmp_path / "split" / "last" / "detector.json").read_text())["epoch"] == 1
+    train(TrainArgs(resume=tmp_path / "split"))
+    a = load_file(str(tmp_path / "straight" / "last" / "model.safetensors"))
+    b = load_file(str(tmp_path / "split" / "last" / "model.safetensors"))
+    assert a.keys() == b.keys()
+    worst = max(float(np.abs(a[k].astype(float) - b[k].astype(float)).max()) for k in a)
+    assert worst < 1e-4
+
+
+def test_bad_training_arguments_are_user_errors(tiny_dataset: Path, tmp_path: Path) -> None:
+    with pytest.raises(UserError, match="--data is required"):
+        train(TrainArgs(out=tmp_path / "x"))
+    with pytest.raises(UserError, match="config.json"):
+        train(TrainArgs(resume=tmp_path / "nothing-here"))
+    with pytest.raises(UserError, match="--crop"):
+        train(TrainArgs(data=tiny_dataset, out=tmp_path / "y", crop=48))
+
+
+def test_init_starts_from_a_checkpoints_weights(tiny_run: Path, tiny_dataset: Path, tmp_path: Path) -> None:
+    out = tmp_path / "ft"
+    train(TrainArgs(data=tiny_dataset, out=out, init=tiny_run, epochs=1, batch_size=4, val_fraction=0.25,
+                    max_frames=8, lr=1e-9, augment=0.0, tensorboard=False, keep_epochs=False))
+    a = load_file(str(tiny_run / "best" / "model.safetensors"))
+    b = load_file(str(out / "last" / "model.safetensors"))
+    conv = next(k for k in a if k.endswith("conv1.weight"))
+    assert np.allclose(a[conv], b[conv], atol=1e-6)  # a vanishing lr keeps the initial weights

@@ -1,0 +1,199 @@
+"""``python -m vision benchmark``: accuracy, detection, pixel/world error per method, latency.
+
+Methods compared (ball): ``unet_hough`` (the paper: UNet mask + ``cv2.HoughCircles``),
+``unet_refined`` (UNet ball probability moments / edge fit, perspective-corrected:
+what :class:`Detector` returns), ``gt_hough`` and ``gt_moments`` (the ground-truth
+mask through the same geometry: the geometry's own error). Bucket: ``bbox``
+(bounding-box midpoint, the paper) and ``fit`` (rim-centre box fit, returned).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from typing import Any
+
+import numpy as np
+import torch
+
+from kinematics.cli_support import UserError
+from vision.config import BenchmarkArgs
+from vision.data import CLASS_NAMES, read_dataset, read_frame
+from vision.detector import Detector, FrameAnalysis, analyse_frame
+from vision.metrics import IoUAccumulator
+
+__all__ = ["benchmark", "error_stats", "latency"]
+
+log = logging.getLogger(__name__)
+BALL_METHODS = ("unet_hough", "unet_refined", "gt_hough", "gt_moments")
+BUCKET_METHODS = ("unet_bbox", "unet_fit", "gt_bbox", "gt_fit")
+
+
+def error_stats(errors: np.ndarray) -> dict[str, float]:
+    """Median, p95, max, mean and count of finite ``errors``."""
+    e = np.asarray(errors, float)
+    e = e[np.isfinite(e)]
+    if e.size == 0:
+        return {"n": 0, "median": float("nan"), "p95": float("nan"), "max": float("nan"), "mean": float("nan")}
+    return {"n": int(e.size), "median": float(np.median(e)), "p95": float(np.percentile(e, 95)),
+            "max": float(e.max()), "mean": float(e.mean())}
+
+
+def _ball_methods(unet: FrameAnalysis, gt: FrameAnalysis) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per method: (uv of the sphere centre, world xyz)."""
+    return {
+        "unet_hough": (unet.ball_uv_hough_centre, unet.ball_xyz_hough),
+        "unet_refined": (unet.detection.ball_uv_px, unet.detection.ball_xyz_world),
+        "gt_hough": (gt.ball_uv_hough_centre, gt.ball_xyz_hough),
+        "gt_moments": (gt.detection.ball_uv_px, gt.detection.ball_xyz_world),
+    }
+
+
+def _bucket_methods(unet: FrameAnalysis, gt: FrameAnalysis) -> dict[str, np.ndarray]:
+    return {"unet_bbox": unet.bucket_xyz_bbox, "unet_fit": unet.detection.bucket_xyz_world,
+            "gt_bbox": gt.bucket_xyz_bbox, "gt_fit": gt.detection.bucket_xyz_world}
+
+
+def _record(meta: dict, unet: FrameAnalysis, gt: FrameAnalysis, table_top_z: float) -> dict[str, Any]:
+    ball_gt_uv, ball_gt = np.asarray(meta["ball_uv_px"]), np.asarray(meta["ball_xyz_world"])
+    rim_gt = np.asarray(meta["bucket_rim_xyz_world"])
+    on_plane = abs(ball_gt[2] - (table_top_z + meta["ball_radius_m"])) < 1e-3  # resting on the table
+    rec: dict[str, Any] = {
+        "index": meta["index"], "mode": meta["randomization"].get("ball_mode", "?"),
+        "visible": float(meta["ball_visible_fraction"]), "in_view": bool(meta.get("ball_in_view", True)),
+        "ball_pixels": int(meta.get("ball_pixels", 0)), "on_table": bool(on_plane),
+        "bucket_pixels": int(meta["class_pixels"][CLASS_NAMES.index("bucket")]),
+        "ball_found": unet.detection.ball_found, "ball_partial": unet.detection.ball_partial,
+        "bucket_found": unet.detection.bucket_found,
+        "ball_xy_gt": ball_gt[:2].tolist(), "ball_uv_gt": ball_gt_uv.tolist(),
+    }
+    for name, (uv, xyz) in _ball_methods(unet, gt).items():
+        rec[f"ball_px_{name}"] = float(np.linalg.norm(uv - ball_gt_uv))
+        rec[f"ball_mm_{name}"] = float(1000 * np.linalg.norm(xyz[:2] - ball_gt[:2]))
+    for name, xyz in _bucket_methods(unet, gt).items():
+        rec[f"bucket_mm_{name}"] = float(1000 * np.linalg.norm(xyz[:2] - rim_gt[:2]))
+    rec["ball_uv_pred"] = unet.detection.ball_uv_px.tolist()
+    return rec
+
+
+def latency(detector: Detector, frame: np.ndarray, repeats: int) -> dict[str, dict[str, float]]:
+    """Milliseconds per frame of ``detect_batch`` (segmentation + geometry), fp32/bf16 x batch 1/8."""
+    out: dict[str, dict[str, float]] = {}
+    saved = detector.bf16
+    try:
+        for bf16 in (False, True):
+            detector.bf16 = bf16
+            for batch in (1, 8):
+                frames = np.repeat(frame[None], batch, axis=0)
+                for _ in range(3):
+                    detector.detect_batch(frames)
+                times = []
+                for _ in range(repeats):
+                    t0 = time.perf_counter()
+                    detector.detect_batch(frames)
+                    times.append((time.perf_counter() - t0) * 1000 / batch)
+                key = f"{'bf16' if bf16 else 'fp32'}_batch{batch}"
+                out[key] = {"median_ms_per_frame": float(np.median(times)),
+                            "p90_ms_per_frame": float(np.percentile(times, 90))}
+    finally:
+        detector.bf16 = saved
+    return out
+
+
+def _summarise(records: list[dict], args: BenchmarkArgs) -> dict[str, Any]:
+    def sel(cond) -> list[dict]:
+        return [r for r in records if cond(r)]
+
+    should = sel(lambda r: r["in_view"] and r["visible"] >= args.visible_fraction)
+    absent = sel(lambda r: r["ball_pixels"] == 0)
+    evaluated = [r for r in should if r["on_table"]]
+    radius_px = 6.0
+    wrong = [r for r in should if r["ball_found"] and r["ball_px_unet_refined"] > 2 * radius_px]
+    ball_det = {
+        "frames_should_find": len(should),
+        "found_rate": float(np.mean([r["ball_found"] for r in should])) if should else float("nan"),
+        "frames_ball_absent": len(absent),
+        "false_detections_absent": int(sum(r["ball_found"] for r in absent)),
+        "wrong_blob_detections": len(wrong),
+        "partial_flagged": int(sum(r["ball_partial"] for r in should)),
+    }
+    bucket_should = sel(lambda r: r["bucket_pixels"] >= 50)
+    bucket_det = {
+        "frames_should_find": len(bucket_should),
+        "found_rate": float(np.mean([r["bucket_found"] for r in bucket_should])) if bucket_should else float("nan"),
+        "false_detections": int(sum(r["bucket_found"] for r in records if r["bucket_pixels"] == 0)),
+    }
+    found = [r for r in evaluated if r["ball_found"]]
+    # each method over the frames where it found a ball (NaN errors are dropped)
+    ball_err = {m: {"px": error_stats([r[f"ball_px_{m}"] for r in evaluated]),
+                    "mm": error_stats([r[f"ball_mm_{m}"] for r in evaluated])} for m in BALL_METHODS}
+    ball_err_all = {m: {"px": error_stats([r[f"ball_px_{m}"] for r in should])}
+                    for m in BALL_METHODS}
+    whole = [r for r in found if not r["ball_partial"]]
+    partial = [r for r in found if r["ball_partial"]]
+    bucket_err = {m: {"mm": error_stats([r[f"bucket_mm_{m}"] for r in bucket_should])} for m in BUCKET_METHODS}
+    return {
+        "ball_detection": ball_det, "bucket_detection": bucket_det,
+        "ball_error_on_table": ball_err, "ball_error_all_modes_px": ball_err_all,
+        "ball_error_unet_refined_whole_mm": error_stats([r["ball_mm_unet_refined"] for r in whole]),
+        "ball_error_unet_refined_partial_mm": error_stats([r["ball_mm_unet_refined"] for r in partial]),
+        "bucket_error": bucket_err,
+        "subsets": {"ball_on_table_and_half_visible": len(evaluated), "found": len(found)},
+    }
+
+
+def benchmark(args: BenchmarkArgs) -> dict[str, Any]:
+    """Run the benchmark and write ``report.md``, ``metrics.json`` and plots to ``args.out``."""
+    from tqdm.auto import tqdm
+
+    from vision.report import write_report
+
+    if args.batch_size < 1 or args.latency_repeats < 1:
+        raise UserError("--batch-size and --latency-repeats must be at least 1")
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    detector = Detector.load(args.checkpoint, device=args.device)
+    index = read_dataset(args.data)
+    frame_size = (detector.config["camera"]["width"], detector.config["camera"]["height"])
+    if (index.resolution, index.resolution) != tuple(frame_size):
+        raise UserError(f"{args.data}: {index.resolution} px frames, but the checkpoint's input size is "
+                        f"{frame_size[0]}x{frame_size[1]}: benchmark on a dataset of that resolution")
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"cannot create --out {args.out}: {exc.strerror}") from exc
+    n = len(index) if args.max_frames is None else min(args.max_frames, len(index))
+    acc = IoUAccumulator(len(CLASS_NAMES))
+    records, keep = [], {}
+    scene = detector.config
+    for s in tqdm(range(0, n, args.batch_size), desc="benchmark"):
+        ids = list(range(s, min(s + args.batch_size, n)))
+        frames = [read_frame(index, i) for i in ids]
+        rgbs = np.stack([f[0] for f in frames])
+        masks = np.stack([f[1] for f in frames])
+        labels, prob = detector.segment(rgbs)
+        acc.update(torch.from_numpy(labels), torch.from_numpy(masks))
+        for j, i in enumerate(ids):
+            meta = index.frames[i]
+            K, T = np.asarray(meta["K"]), np.asarray(meta["T_cam_world"])
+            unet = analyse_frame(labels[j], prob[j], K, T, scene)
+            gt = analyse_frame(masks[j], None, K, T, scene)
+            rec = _record(meta, unet, gt, scene["ball_centre_z_world"] - scene["ball_radius_m"])
+            records.append(rec)
+            keep[i] = labels[j]
+    iou = acc.per_class_iou()
+    metrics: dict[str, Any] = {
+        "checkpoint": str(args.checkpoint), "data": str(args.data), "frames": n,
+        "dataset_manifest_sha256": index.manifest_sha256,
+        "iou": dict(zip(CLASS_NAMES, map(float, iou), strict=True)), "miou": float(iou.mean()),
+        **_summarise(records, args),
+        "device": str(detector.device), "bf16_supported": detector.bf16,
+        "torch_threads": torch.get_num_threads(),
+    }
+    if args.latency:
+        metrics["latency"] = latency(detector, read_frame(index, 0)[0], args.latency_repeats)
+    (args.out / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n")
+    (args.out / "frames.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    write_report(args.out, metrics, records, index, keep, args.gallery)
+    return metrics

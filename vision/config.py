@@ -1,0 +1,91 @@
+"""The ``train`` and ``benchmark`` command configs (frozen dataclasses; docstrings are ``--help``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+__all__ = ["BenchmarkArgs", "TrainArgs"]
+
+
+@dataclass(frozen=True)
+class TrainArgs:
+    """Train the ResNet18-UNet on a dataset; checkpoints each epoch and the best by val mIoU."""
+
+    data: Path | None = None
+    """Training dataset folder (made by python -m datagen render). Required unless --resume."""
+    val: Path | None = None
+    """Validation dataset folder; default: hold out --val-fraction of --data."""
+    out: Path = Path("runs/vision/run")
+    """Run folder: config.json, epochs/, best/, last/, history.jsonl, tb/ (TensorBoard)."""
+    resume: Path | None = None
+    """Continue the run in this folder exactly where its last epoch ended (its config is used)."""
+    init: Path | None = None
+    """Start from the weights of this checkpoint or run folder (fine-tuning); optimizer starts afresh."""
+    epochs: int = 10
+    """Number of passes over the training frames."""
+    stop_after: int | None = None
+    """Stop after this many epochs in total (the schedule still spans --epochs); --resume goes on."""
+    batch_size: int = 16
+    """Frames per optimisation step."""
+    image_size: int | None = None
+    """Network input size, pixels (square); default: the dataset's resolution."""
+    crop: int | None = None
+    """Train on random square crops of this size (multiple of 32, half around the ball); whole frames at val."""
+    max_frames: int | None = None
+    """Use only the first N training frames (quick runs)."""
+    val_fraction: float = 0.1
+    """Fraction of --data held out for validation when --val is not given."""
+    seed: int = 0
+    """Seed of initialisation, shuffling and augmentation."""
+    lr: float = 3e-3
+    """Peak learning rate (AdamW)."""
+    weight_decay: float = 1e-4
+    """AdamW weight decay."""
+    schedule: Literal["onecycle", "cosine"] = "onecycle"
+    """Learning-rate schedule over all steps."""
+    dice_weight: float = 1.0
+    """Weight of the Dice loss."""
+    focal_weight: float = 1.0
+    """Weight of the focal loss."""
+    augment: float = 1.0
+    """Strength of the photometric augmentation, 0 (off) to 1."""
+    device: str = "auto"
+    """auto (CUDA if present, else CPU), cpu or cuda[:N]."""
+    bf16: bool = True
+    """bf16 autocast where the device supports it."""
+    threads: int | None = None
+    """torch CPU threads; default: torch's choice."""
+    tensorboard: bool = True
+    """Write TensorBoard logs under OUT/tb."""
+    keep_epochs: bool = True
+    """Keep every epoch's weights under OUT/epochs/ (about 57 MB each)."""
+
+
+@dataclass(frozen=True)
+class BenchmarkArgs:
+    """Measure a checkpoint on a held-out test set: IoU, detection, pixel/world errors, latency."""
+
+    checkpoint: Path
+    """Run folder (its best/) or checkpoint folder holding detector.json and model.safetensors."""
+    data: Path
+    """Test dataset folder (render it with another seed than the training set)."""
+    out: Path = Path("runs/vision/benchmark")
+    """Report folder: report.md, metrics.json and plots."""
+    max_frames: int | None = None
+    """Use only the first N test frames."""
+    batch_size: int = 16
+    """Frames per forward pass for the accuracy pass."""
+    device: str = "auto"
+    """auto (CUDA if present, else CPU), cpu or cuda[:N]."""
+    latency: bool = True
+    """Measure latency (fp32 and bf16, batch 1 and 8)."""
+    latency_repeats: int = 30
+    """Timed calls per latency setting (after warm-up)."""
+    gallery: int = 12
+    """Worst frames shown in the gallery."""
+    threads: int | None = None
+    """torch CPU threads; default: torch's choice (1 is faster on a crowded machine)."""
+    visible_fraction: float = 0.5
+    """A ball counts as 'should be found' when at least this fraction of it is visible."""

@@ -1,0 +1,170 @@
+"""Read an armstrike dataset through its files: manifest, per-frame metadata, images.
+
+vision never imports datagen: this module knows the on-disk format
+(``dataset.json`` + ``shards/NNNNN/meta.jsonl`` + RGB and class-id mask PNGs)
+and nothing else. Every problem names the file and raises :class:`UserError`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from kinematics.cli_support import UserError
+
+__all__ = [
+    "CLASS_NAMES",
+    "FORMAT_NAME",
+    "FORMAT_VERSION",
+    "DatasetIndex",
+    "read_dataset",
+    "read_frame",
+]
+
+FORMAT_NAME = "armstrike-dataset"
+FORMAT_VERSION = 1
+CLASS_NAMES = ("background", "table", "arm", "ball", "bucket")
+"""Class ids 0..4, as the dataset format defines them."""
+MANIFEST = "dataset.json"
+
+
+@dataclass(frozen=True)
+class DatasetIndex:
+    """A dataset's manifest and every frame's metadata line (images are read lazily).
+
+    Attributes:
+        root: the dataset folder.
+        manifest: ``dataset.json`` as a dict.
+        frames: one metadata dict per frame, in index order.
+        manifest_sha256: hash of ``dataset.json`` (recorded in checkpoints).
+    """
+
+    root: Path
+    manifest: dict[str, Any]
+    frames: list[dict[str, Any]]
+    manifest_sha256: str
+
+    @property
+    def resolution(self) -> int:
+        """Square image size, pixels."""
+        return int(self.manifest["resolution"])
+
+    @property
+    def class_names(self) -> tuple[str, ...]:
+        """Class names by id."""
+        return tuple(c["name"] for c in sorted(self.manifest["classes"], key=lambda c: c["id"]))
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+
+def _load_json(path: Path) -> Any:
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError as exc:
+        raise UserError(f"{path}: missing (is {path.parent} a dataset folder?)") from exc
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise UserError(f"{path}: unreadable or not valid JSON ({exc}): render it again") from exc
+
+
+def read_dataset(root: str | Path, verify_hashes: bool = False) -> DatasetIndex:
+    """Read ``root/dataset.json`` and every shard's ``meta.jsonl``.
+
+    Args:
+        root: the dataset folder.
+        verify_hashes: also check each shard's ``SHA256SUMS`` against the manifest.
+
+    Raises:
+        UserError: naming the missing, truncated or corrupt file, or the wrong format.
+    """
+    root = Path(root)
+    if not root.is_dir():
+        raise UserError(f"{root}: no such dataset folder: render one with python -m datagen render")
+    path = root / MANIFEST
+    doc = _load_json(path)
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT_NAME:
+        raise UserError(f"{path}: not an {FORMAT_NAME} manifest")
+    if doc.get("format_version") != FORMAT_VERSION:
+        raise UserError(
+            f"{path}: format_version {doc.get('format_version')}, this vision reads "
+            f"{FORMAT_VERSION}: render the dataset again with this datagen"
+        )
+    if doc.get("status") != "complete":
+        raise UserError(f"{path}: status {doc.get('status')!r}: rerun its render command to finish it")
+    names = tuple(c["name"] for c in sorted(doc.get("classes", []), key=lambda c: c["id"]))
+    if names != CLASS_NAMES:
+        raise UserError(f"{path}: classes {names}, expected {CLASS_NAMES}")
+    frames: list[dict[str, Any]] = []
+    for shard in doc.get("shards", []):
+        meta_path = root / shard["meta"]
+        if verify_hashes:
+            sums = root / shard["sha256sums"]
+            if not sums.exists():
+                raise UserError(f"{sums}: missing")
+            if hashlib.sha256(sums.read_bytes()).hexdigest() != shard["sha256"]:
+                raise UserError(f"{sums}: hash differs from the manifest (changed or corrupt)")
+        try:
+            lines = meta_path.read_text().splitlines()
+        except FileNotFoundError as exc:
+            raise UserError(f"{meta_path}: missing: render the dataset again") from exc
+        except (OSError, UnicodeDecodeError) as exc:
+            raise UserError(f"{meta_path}: unreadable ({exc})") from exc
+        start, stop = shard["frames"]
+        if len(lines) != stop - start:
+            raise UserError(f"{meta_path}: {len(lines)} lines, expected {stop - start} (truncated?)")
+        for n, line in enumerate(lines):
+            try:
+                frames.append(json.loads(line))
+            except json.JSONDecodeError as exc:
+                raise UserError(f"{meta_path}:{n + 1}: not valid JSON (truncated or corrupt)") from exc
+    if len(frames) != doc.get("frames"):
+        raise UserError(f"{path}: shards hold {len(frames)} frames, manifest says {doc.get('frames')}")
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    return DatasetIndex(root, doc, frames, digest)
+
+
+def _read_png(path: Path, flags: int) -> np.ndarray:
+    image = cv2.imread(str(path), flags) if path.exists() else None
+    if image is None:
+        state = "missing" if not path.exists() else "not a readable PNG (truncated or corrupt)"
+        raise UserError(f"{path}: {state}: render the dataset again")
+    return image
+
+
+def read_frame(index: DatasetIndex, i: int) -> tuple[np.ndarray, np.ndarray]:
+    """Frame ``i``'s RGB ``(H, W, 3)`` uint8 and class mask ``(H, W)`` uint8."""
+    meta = index.frames[i]
+    rgb_path, mask_path = index.root / meta["rgb"], index.root / meta["mask"]
+    rgb = _read_png(rgb_path, cv2.IMREAD_COLOR)[..., ::-1]
+    mask = _read_png(mask_path, cv2.IMREAD_UNCHANGED)
+    size = index.resolution
+    if rgb.shape != (size, size, 3):
+        raise UserError(f"{rgb_path}: shape {rgb.shape}, expected {(size, size, 3)}")
+    if mask.shape != (size, size) or mask.dtype != np.uint8 or mask.max() >= len(CLASS_NAMES):
+        raise UserError(f"{mask_path}: not a {size}x{size} uint8 mask of class ids 0-4")
+    return np.ascontiguousarray(rgb), mask
+
+
+def load_arrays(index: DatasetIndex, progress: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Every frame: RGB ``(N, H, W, 3)`` uint8 and masks ``(N, H, W)`` uint8 (in memory)."""
+    from tqdm.auto import tqdm
+
+    n, s = len(index), index.resolution
+    rgbs = np.empty((n, s, s, 3), np.uint8)
+    masks = np.empty((n, s, s), np.uint8)
+    for i in tqdm(range(n), desc=f"read {index.root.name}", disable=not progress, leave=False):
+        rgbs[i], masks[i] = read_frame(index, i)
+    return rgbs, masks
+
+
+def camera_arrays(index: DatasetIndex) -> tuple[np.ndarray, np.ndarray]:
+    """Per-frame ``K`` ``(N, 3, 3)`` and ``T_cam_world`` ``(N, 4, 4)``, float64."""
+    K = np.array([f["K"] for f in index.frames], dtype=float)
+    T = np.array([f["T_cam_world"] for f in index.frames], dtype=float)
+    return K, T

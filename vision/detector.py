@@ -1,0 +1,242 @@
+"""The frozen Detector: RGB frames -> ball and bucket centres, pixels and world (what rl uses).
+
+Loaded from a self-describing checkpoint (``detector.json`` + ``model.safetensors``);
+runs in eval and inference mode, bf16 autocast and channels_last where the
+device supports them, batched. A missing or partly hidden ball gives
+``ball_found=False`` or a flagged (``ball_partial``) estimate; it never raises.
+"""
+
+from __future__ import annotations
+
+import logging
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from kinematics.cli_support import UserError
+from vision.checkpoint import load_model_state, read_detector_config, resolve_checkpoint
+from vision.data import CLASS_NAMES
+from vision.geometry import (
+    BallEstimate,
+    BucketEstimate,
+    FrameCamera,
+    ball_from_mask,
+    bucket_from_mask,
+    expected_radius_px,
+    sphere_centre_uv,
+)
+from vision.model import autocast, bf16_supported, build_model, pick_device, to_input
+from vision.types import Detection
+
+__all__ = ["Detector", "FrameAnalysis"]
+
+log = logging.getLogger(__name__)
+BALL, BUCKET, ARM = CLASS_NAMES.index("ball"), CLASS_NAMES.index("bucket"), CLASS_NAMES.index("arm")
+
+
+@dataclass(frozen=True)
+class FrameAnalysis:
+    """Everything the geometry found in one frame (the benchmark compares the methods).
+
+    Attributes:
+        detection: the :class:`Detection` handed to users.
+        ball: the ball estimate (Hough and refined centres, silhouette pixels).
+        bucket: the bucket estimate (bbox midpoint and rim-centre fit).
+        ball_uv_hough_centre: Hough centre corrected for perspective, pixels.
+        ball_xyz_hough: the Hough centre on the ball plane, world metres.
+        bucket_xyz_bbox: the bbox midpoint on the rim plane, world metres.
+    """
+
+    detection: Detection
+    ball: BallEstimate
+    bucket: BucketEstimate
+    ball_uv_hough_centre: np.ndarray
+    ball_xyz_hough: np.ndarray
+    bucket_xyz_bbox: np.ndarray
+
+
+def analyse_frame(labels: np.ndarray, ball_prob: np.ndarray | None, K: np.ndarray, T_cam_world: np.ndarray,
+                  scene: dict[str, Any]) -> FrameAnalysis:
+    """Geometry of one segmented frame. ``labels`` ``(H, W)`` class ids; ``ball_prob`` ``(H, W)``.
+
+    ``scene`` holds ``ball_radius_m``, ``ball_centre_z_world``, ``bucket_rim_z_world``,
+    ``bucket_outer_half_extent_m`` and ``bucket_height_m`` (as in ``detector.json``).
+    """
+    nan3 = np.full(3, np.nan)
+    z_ball, radius = float(scene["ball_centre_z_world"]), float(scene["ball_radius_m"])
+    z_rim = float(scene["bucket_rim_z_world"])
+    cam = FrameCamera(K, T_cam_world)
+    with np.errstate(all="ignore"):
+        try:
+            r_px = expected_radius_px(K[:2, 2], z_ball, radius, K, T_cam_world)
+            ball = ball_from_mask(labels == BALL, ball_prob, r_px, labels == ARM)
+        except (ValueError, np.linalg.LinAlgError) as exc:  # never raise for an odd frame
+            log.debug("ball geometry failed: %s", exc)
+            ball = BallEstimate(False, np.full(2, np.nan), float("nan"), np.full(2, np.nan), 0.0, False)
+        try:
+            bucket = bucket_from_mask(labels == BUCKET, K, T_cam_world, z_rim,
+                                      float(scene["bucket_outer_half_extent_m"]),
+                                      float(scene["bucket_height_m"]))
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            log.debug("bucket geometry failed: %s", exc)
+            bucket = BucketEstimate(False, np.full(2, np.nan), np.full(2, np.nan), None)
+        if ball.found:
+            uv = sphere_centre_uv(ball.uv_refined, z_ball, radius, K, T_cam_world)
+            xyz = cam.unproject(uv, z_ball)
+            uv_h = sphere_centre_uv(ball.uv_hough, z_ball, radius, K, T_cam_world)
+            xyz_h = cam.unproject(uv_h, z_ball)
+        else:
+            uv, xyz, uv_h, xyz_h = np.full(2, np.nan), nan3, np.full(2, np.nan), nan3
+        if bucket.found:
+            bxyz = np.array([*bucket.xy_fit, z_rim])
+            buv = cam.project(bxyz)
+            bxyz_bbox = cam.unproject(bucket.uv_bbox, z_rim)
+        else:
+            bxyz, buv, bxyz_bbox = nan3, np.full(2, np.nan), nan3
+    found = bool(ball.found and np.all(np.isfinite(xyz)))
+    det = Detection(
+        ball_uv_px=uv, ball_xyz_world=xyz, ball_found=found,
+        bucket_uv_px=buv, bucket_xyz_world=bxyz, bucket_found=bool(bucket.found and np.all(np.isfinite(bxyz))),
+        ball_radius_px=ball.radius_hough if found else float("nan"),
+        ball_partial=bool(found and ball.partial),
+    )
+    return FrameAnalysis(det, ball, bucket, uv_h, xyz_h, bxyz_bbox)
+
+
+class Detector:
+    """ResNet18-UNet segmentation + geometry, frozen. Implements :class:`vision.types.DetectorProtocol`.
+
+    Use :meth:`load`; ``detect`` / ``detect_batch`` take uint8 RGB frames.
+    """
+
+    def __init__(self, model: torch.nn.Module, config: dict[str, Any], device: torch.device,
+                 bf16: bool, freeze: bool = True) -> None:
+        self.model = model
+        self.freeze = freeze
+        self._frozen: dict[bool, Any] = {}
+        self.config = config
+        self.device = device
+        self.bf16 = bf16
+        cam = config["camera"]
+        self.K = np.asarray(cam["K"], float)
+        self.T_cam_world = np.asarray(cam["T_cam_world"], float)
+        self.frame_size = (int(cam["width"]), int(cam["height"]))
+        self.input_size = tuple(int(s) for s in config["input_size"])
+        norm = config["normalisation"]
+        self._mean, self._std = tuple(norm["mean"]), tuple(norm["std"])
+
+    @classmethod
+    def load(cls, path: str | Path, device: str = "auto", bf16: bool | None = None,
+             threads: int | None = None, freeze: bool = True) -> Detector:
+        """Load a checkpoint folder (or a run folder: its ``best/``).
+
+        Args:
+            path: checkpoint or run folder.
+            device: ``"auto"`` (CUDA if present, else CPU), ``"cpu"`` or ``"cuda"``.
+            bf16: bf16 autocast; None: where the device supports it.
+            threads: if given, ``torch.set_num_threads(threads)`` (process-wide). Use 1 when
+                other processes share the cores: two threads on a busy 2-core machine ran
+                20x slower than one here.
+            freeze: on the CPU, trace the network once and freeze it (batch norm folded into
+                the convolutions): about 40 % faster here; labels differ from the eager
+                network's on well under 0.1 % of pixels (bf16 rounding).
+
+        Raises:
+            UserError: the checkpoint is missing, unreadable, or not a 5-class armstrike detector.
+        """
+        if threads is not None:
+            torch.set_num_threads(max(1, int(threads)))
+        folder = resolve_checkpoint(path)
+        config = read_detector_config(folder)
+        names = tuple(c["name"] for c in sorted(config.get("classes", []), key=lambda c: c["id"]))
+        if names != CLASS_NAMES:
+            raise UserError(f"{folder}/detector.json: classes {names}, this vision expects {CLASS_NAMES}")
+        dev = pick_device(device)
+        model = build_model(config.get("arch", "unet"), config.get("encoder", "resnet18"), len(names))
+        load_model_state(folder, model)
+        model = model.to(dev).eval().to(memory_format=torch.channels_last)
+        for p in model.parameters():
+            p.requires_grad_(False)
+        use_bf16 = bf16_supported(dev) if bf16 is None else bool(bf16)
+        return cls(model, config, dev, use_bf16, freeze)
+
+    def _network(self, x: torch.Tensor) -> Any:
+        """The network to run: traced and frozen on the CPU (once per bf16 setting), else eager."""
+        if not self.freeze or self.device.type != "cpu":
+            return self.model
+        if self.bf16 not in self._frozen:
+            try:
+                with warnings.catch_warnings(), autocast(self.device, self.bf16):
+                    warnings.simplefilter("ignore")
+                    self._frozen[self.bf16] = torch.jit.freeze(torch.jit.trace(self.model, x))
+            except Exception as exc:  # noqa: BLE001 - freezing is only an optimisation
+                log.warning("could not trace and freeze the network (%s); running it eagerly", exc)
+                self._frozen[self.bf16] = self.model
+        return self._frozen[self.bf16]
+
+    def segment(self, rgbs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Class ids ``(N, H, W)`` uint8 and the ball probability ``(N, H, W)`` float32."""
+        rgbs = self._check(rgbs)
+        with torch.inference_mode():
+            x = torch.from_numpy(rgbs).to(self.device)
+            x = to_input(x, self._mean, self._std)
+            h, w = x.shape[-2:]
+            if (w, h) != self.input_size:
+                x = torch.nn.functional.interpolate(x, size=self.input_size[::-1], mode="bilinear",
+                                                    antialias=True, align_corners=False)
+            x = x.contiguous(memory_format=torch.channels_last)
+            net = self._network(x)
+            with autocast(self.device, self.bf16):
+                logits = net(x)
+            logits = logits.float()
+            if logits.shape[-2:] != (h, w):
+                logits = torch.nn.functional.interpolate(logits, size=(h, w), mode="bilinear",
+                                                         align_corners=False)
+            labels = logits.argmax(1).to(torch.uint8)
+            ball = torch.softmax(logits, 1)[:, BALL]
+        return labels.cpu().numpy(), ball.cpu().numpy()
+
+    def analyse_batch(self, rgbs: np.ndarray, K: np.ndarray | None = None,
+                      T_cam_world: np.ndarray | None = None) -> list[FrameAnalysis]:
+        """Like :meth:`detect_batch`, with every method's intermediate results."""
+        labels, prob = self.segment(rgbs)
+        n = len(labels)
+        Ks = self._per_frame(K, self.K, (3, 3), n)
+        Ts = self._per_frame(T_cam_world, self.T_cam_world, (4, 4), n)
+        return [analyse_frame(labels[i], prob[i], Ks[i], Ts[i], self.config) for i in range(n)]
+
+    def detect_batch(self, rgbs: np.ndarray, K: np.ndarray | None = None,
+                     T_cam_world: np.ndarray | None = None) -> list[Detection]:
+        """Frames ``(N, H, W, 3)`` uint8 -> one :class:`Detection` each.
+
+        ``K`` ``(3, 3)`` or ``(N, 3, 3)`` and ``T_cam_world`` ``(4, 4)`` or ``(N, 4, 4)``
+        describe the frames' camera; None means the checkpoint's nominal camera.
+        """
+        return [a.detection for a in self.analyse_batch(rgbs, K, T_cam_world)]
+
+    def detect(self, rgb: np.ndarray, K: np.ndarray | None = None,
+               T_cam_world: np.ndarray | None = None) -> Detection:
+        """One ``(H, W, 3)`` uint8 frame -> :class:`Detection`."""
+        rgb = np.asarray(rgb)
+        if rgb.ndim != 3:
+            raise ValueError(f"detect expects one (H, W, 3) uint8 frame, got shape {rgb.shape}")
+        return self.detect_batch(rgb[None], K, T_cam_world)[0]
+
+    def _check(self, rgbs: np.ndarray) -> np.ndarray:
+        rgbs = np.asarray(rgbs)
+        if rgbs.ndim != 4 or rgbs.shape[-1] != 3 or rgbs.dtype != np.uint8:
+            raise ValueError(f"expected (N, H, W, 3) uint8 RGB frames, got {rgbs.shape} {rgbs.dtype}")
+        return np.ascontiguousarray(rgbs)
+
+    @staticmethod
+    def _per_frame(value: np.ndarray | None, default: np.ndarray, shape: tuple[int, int], n: int) -> np.ndarray:
+        arr = np.asarray(default if value is None else value, float)
+        if arr.shape == shape:
+            return np.broadcast_to(arr, (n, *shape))
+        if arr.shape != (n, *shape):
+            raise ValueError(f"camera matrix of shape {arr.shape}: expected {shape} or {(n, *shape)}")
+        return arr

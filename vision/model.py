@@ -1,0 +1,58 @@
+"""The segmentation network: ``smp.Unet("resnet18")`` with 5 classes, no downloaded weights."""
+
+from __future__ import annotations
+
+import os
+
+import torch
+
+__all__ = ["IMAGENET_MEAN", "IMAGENET_STD", "autocast", "build_model", "pick_device", "to_input"]
+
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+"""Per-channel mean of RGB in [0, 1], subtracted before the network."""
+IMAGENET_STD = (0.229, 0.224, 0.225)
+"""Per-channel standard deviation, divided by before the network."""
+
+
+def build_model(arch: str = "unet", encoder: str = "resnet18", classes: int = 5) -> torch.nn.Module:
+    """A randomly initialised segmentation network (``encoder_weights=None``: never downloads)."""
+    import segmentation_models_pytorch as smp
+
+    if arch != "unet":
+        raise ValueError(f"unknown arch {arch!r}: only 'unet' is supported")
+    return smp.Unet(encoder, encoder_weights=None, classes=classes)
+
+
+def pick_device(device: str = "auto") -> torch.device:
+    """``"auto"``: CUDA when present, else CPU; otherwise the named device."""
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(device)
+
+
+def bf16_supported(device: torch.device) -> bool:
+    """Whether bf16 autocast is worth it on ``device`` (CUDA with bf16, or a CPU with AVX512-BF16/AMX)."""
+    if device.type == "cuda":
+        return torch.cuda.is_bf16_supported()
+    cpu = getattr(torch, "cpu", None)
+    probes = ("_is_amx_tile_supported", "_is_avx512_bf16_supported")
+    return any(bool(getattr(cpu, p, lambda: False)()) for p in probes)
+
+
+def autocast(device: torch.device, enabled: bool):
+    """bf16 autocast context on ``device`` (a no-op context when disabled)."""
+    return torch.autocast(device_type=device.type, dtype=torch.bfloat16, enabled=enabled)
+
+
+def to_input(
+    rgb_uint8: torch.Tensor,
+    mean: tuple[float, float, float] = IMAGENET_MEAN,
+    std: tuple[float, float, float] = IMAGENET_STD,
+) -> torch.Tensor:
+    """``(N, H, W, 3)`` uint8 -> normalised ``(N, 3, H, W)`` float32."""
+    x = rgb_uint8.permute(0, 3, 1, 2).float().div_(255.0)
+    m = torch.tensor(mean, device=x.device).view(1, 3, 1, 1)
+    s = torch.tensor(std, device=x.device).view(1, 3, 1, 1)
+    return (x - m) / s

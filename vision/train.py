@@ -1,0 +1,283 @@
+"""The training loop: in-memory frames, augmentation, Dice + focal, AdamW, one-cycle/cosine.
+
+Each epoch's shuffle and augmentation are seeded from ``(seed, epoch)``, and the
+optimizer, scheduler and torch RNG are saved in ``last/`` after every epoch,
+so ``--resume RUN`` continues exactly as if the run had not stopped.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import time
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import torch
+
+from kinematics.camera import CameraConfig
+from kinematics.cli_support import UserError
+from vision.augment import train_transform
+from vision.checkpoint import (
+    copy_checkpoint,
+    load_model_state,
+    load_train_state,
+    save_checkpoint,
+    save_train_state,
+)
+from vision.config import TrainArgs
+from vision.data import CLASS_NAMES, DatasetIndex, load_arrays, read_dataset
+from vision.losses import DiceFocalLoss
+from vision.metrics import IoUAccumulator
+from vision.model import (
+    IMAGENET_MEAN,
+    IMAGENET_STD,
+    autocast,
+    bf16_supported,
+    build_model,
+    pick_device,
+    to_input,
+)
+
+__all__ = ["detector_config", "evaluate_iou", "train"]
+
+log = logging.getLogger(__name__)
+
+
+def detector_config(index: DatasetIndex, input_size: int) -> dict[str, Any]:
+    """What a checkpoint needs to know of the scene: camera, ball radius, plane heights."""
+    scene = index.manifest["config"]["scene"]
+    res = index.resolution
+    cam_fields = {f.name for f in dataclasses.fields(CameraConfig)}
+    cam = CameraConfig(**{k: (tuple(v) if isinstance(v, list) else v)
+                          for k, v in scene["camera"].items() if k in cam_fields} | {"width": res, "height": res})
+    radius = float(scene["ball"]["radius"])
+    bucket = scene["bucket"]
+    return {
+        "arch": "unet",
+        "encoder": "resnet18",
+        "classes": [{"id": i, "name": n} for i, n in enumerate(CLASS_NAMES)],
+        "input_size": [input_size, input_size],
+        "frame_size": [res, res],
+        "normalisation": {"mean": list(IMAGENET_MEAN), "std": list(IMAGENET_STD), "scale": 1 / 255},
+        "camera": {"K": cam.K.tolist(), "T_cam_world": cam.T_cam_world.tolist(), "width": res, "height": res},
+        "ball_radius_m": radius,
+        "ball_centre_z_world": float(scene["table"]["top_z"]) + radius,
+        "bucket_rim_z_world": float(bucket["centre_xyz"][2]) + float(bucket["height"]) / 2.0,
+        "bucket_outer_half_extent_m": float(bucket["inner_half_extent"]) + float(bucket["wall_thickness"]),
+        "bucket_height_m": float(bucket["height"]),
+        "dataset": {"path": str(index.root), "manifest_sha256": index.manifest_sha256,
+                    "frames": len(index), "seed": index.manifest.get("seed")},
+    }
+
+
+def _resize(rgbs: np.ndarray, masks: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
+    if rgbs.shape[1] == size:
+        return rgbs, masks
+    r = np.stack([cv2.resize(x, (size, size), interpolation=cv2.INTER_AREA) for x in rgbs])
+    m = np.stack([cv2.resize(x, (size, size), interpolation=cv2.INTER_NEAREST) for x in masks])
+    return r, m
+
+
+def evaluate_iou(model: torch.nn.Module, rgbs: np.ndarray, masks: np.ndarray, device: torch.device,
+                 bf16: bool, batch_size: int = 32) -> IoUAccumulator:
+    """Per-class IoU of ``model`` over frames ``(N, H, W, 3)`` and masks ``(N, H, W)``."""
+    acc = IoUAccumulator(len(CLASS_NAMES))
+    model.eval()
+    with torch.inference_mode():
+        for s in range(0, len(rgbs), batch_size):
+            x = to_input(torch.from_numpy(rgbs[s:s + batch_size]).to(device))
+            with autocast(device, bf16):
+                pred = model(x.contiguous(memory_format=torch.channels_last)).argmax(1)
+            acc.update(pred, torch.from_numpy(masks[s:s + batch_size]))
+    return acc
+
+
+def _crop_origin(mask: np.ndarray, crop: int, rng: np.random.Generator) -> tuple[int, int]:
+    """Top-left corner of a training crop: around the ball half of the time, else anywhere."""
+    h, w = mask.shape
+    vs, us = np.nonzero(mask == CLASS_NAMES.index("ball"))
+    if len(vs) and rng.random() < 0.5:
+        v0 = int(vs.mean()) - int(rng.integers(crop // 8, crop - crop // 8))
+        u0 = int(us.mean()) - int(rng.integers(crop // 8, crop - crop // 8))
+    else:
+        v0, u0 = int(rng.integers(0, h - crop + 1)), int(rng.integers(0, w - crop + 1))
+    return int(np.clip(v0, 0, h - crop)), int(np.clip(u0, 0, w - crop))
+
+
+def _augment_batch(transform, rgbs: np.ndarray, masks: np.ndarray, crop: int | None,
+                   rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Augment each frame; with ``crop``, cut a ``crop`` x ``crop`` window first (masks stay exact)."""
+    size = crop or rgbs.shape[1]
+    out_r = np.empty((len(rgbs), size, size, 3), np.uint8)
+    out_m = np.empty((len(rgbs), size, size), np.uint8)
+    for i in range(len(rgbs)):
+        rgb, mask = rgbs[i], masks[i]
+        if crop:
+            v0, u0 = _crop_origin(mask, crop, rng)
+            rgb, mask = rgb[v0:v0 + crop, u0:u0 + crop], mask[v0:v0 + crop, u0:u0 + crop]
+        r = transform(image=np.ascontiguousarray(rgb), mask=np.ascontiguousarray(mask))
+        out_r[i], out_m[i] = r["image"], r["mask"]
+    return out_r, out_m
+
+
+def _load(args: TrainArgs) -> tuple[DatasetIndex, tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    index = read_dataset(args.data)
+    rgbs, masks = load_arrays(index, progress=True)
+    if args.max_frames is not None:
+        rgbs, masks = rgbs[: args.max_frames], masks[: args.max_frames]
+    if args.val is not None:
+        val_index = read_dataset(args.val)
+        if val_index.resolution != index.resolution:
+            raise UserError(f"--val {args.val} is {val_index.resolution} px, --data is {index.resolution} px")
+        val = load_arrays(val_index, progress=True)
+    else:
+        n_val = max(1, int(round(len(rgbs) * args.val_fraction)))
+        if n_val >= len(rgbs):
+            raise UserError(f"--data {args.data} has too few frames to hold out {n_val} for validation")
+        val = rgbs[-n_val:], masks[-n_val:]
+        rgbs, masks = rgbs[:-n_val], masks[:-n_val]
+    size = args.image_size or index.resolution
+    return index, _resize(rgbs, masks, size), _resize(*val, size)
+
+
+def _check_args(args: TrainArgs) -> None:
+    if args.data is None:
+        raise UserError("--data is required (a dataset folder), unless you pass --resume RUN")
+    for name, value, low in (("epochs", args.epochs, 1), ("batch-size", args.batch_size, 1),
+                             ("image-size", args.image_size or 32, 32)):
+        if value < low:
+            raise UserError(f"--{name} {value} is too small: use at least {low}")
+    if not 0.0 < args.val_fraction < 1.0:
+        raise UserError(f"--val-fraction {args.val_fraction} must lie between 0 and 1")
+    if args.lr <= 0:
+        raise UserError(f"--lr {args.lr} must be positive")
+    if args.crop is not None and (args.crop % 32 or args.crop > (args.image_size or 10**6)):
+        raise UserError(f"--crop {args.crop} must be a multiple of 32, at most the image size")
+    if (args.image_size or 32) % 32:
+        raise UserError(f"--image-size {args.image_size} must be a multiple of 32 (the UNet's stride)")
+
+
+def _resume_args(run: Path) -> TrainArgs:
+    path = run / "config.json"
+    try:
+        doc = json.loads(path.read_text())
+    except FileNotFoundError as exc:
+        raise UserError(f"{path}: missing: --resume needs a run folder made by python -m vision train") from exc
+    except (OSError, json.JSONDecodeError) as exc:
+        raise UserError(f"{path}: not valid JSON ({exc})") from exc
+    paths = {"data", "val", "out", "init"}
+    fields = {f.name for f in dataclasses.fields(TrainArgs)}
+    kwargs = {k: (Path(v) if k in paths and v is not None else v) for k, v in doc.items() if k in fields}
+    return TrainArgs(**(kwargs | {"resume": None, "out": run, "stop_after": None}))
+
+
+def train(args: TrainArgs) -> dict[str, Any]:
+    """Run (or resume) a training run; returns the final history entry."""
+    from tqdm.auto import tqdm
+
+    resume = args.resume
+    if resume is not None:
+        args = dataclasses.replace(_resume_args(Path(resume)), stop_after=args.stop_after)
+    _check_args(args)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    device = pick_device(args.device)
+    use_bf16 = args.bf16 and bf16_supported(device)
+    index, (rgbs, masks), (val_rgbs, val_masks) = _load(args)
+    size = rgbs.shape[1]
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if resume is None:
+        (out / "config.json").write_text(json.dumps(_jsonable(args), indent=1) + "\n")
+
+    torch.manual_seed(args.seed)
+    model = build_model().to(device).to(memory_format=torch.channels_last)
+    criterion = DiceFocalLoss(args.dice_weight, args.focal_weight)
+    optimizer = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
+    steps_per_epoch = max(1, len(rgbs) // args.batch_size)
+    total = steps_per_epoch * args.epochs
+    if args.schedule == "onecycle":
+        scheduler = torch.optim.lr_scheduler.OneCycleLR(optimizer, max_lr=args.lr, total_steps=total,
+                                                        pct_start=0.15)
+    else:
+        scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=total)
+    start_epoch, best, history = 0, -1.0, []
+    if args.init is not None and resume is None:
+        from vision.checkpoint import resolve_checkpoint
+
+        load_model_state(resolve_checkpoint(args.init), model)
+        log.info("initialised from %s", args.init)
+    if resume is not None:
+        load_model_state(out / "last", model)
+        state = load_train_state(out / "last", optimizer, scheduler)
+        start_epoch, best, history = state["epoch"], state["best_miou"], state["history"]
+        log.info("resuming %s after epoch %d", out, start_epoch)
+    writer = None
+    if args.tensorboard:
+        from torch.utils.tensorboard import SummaryWriter
+
+        writer = SummaryWriter(str(out / "tb"))
+    base_config = detector_config(index, size) | {"training": _jsonable(args)}
+    stop = args.epochs if args.stop_after is None else min(args.epochs, args.stop_after)
+    for epoch in range(start_epoch, stop):
+        t0 = time.perf_counter()
+        rng = np.random.default_rng(np.random.SeedSequence([args.seed, epoch]))
+        transform = train_transform(int(rng.integers(2**31)), args.augment)
+        order = rng.permutation(len(rgbs))
+        model.train()
+        losses = []
+        bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch + 1}/{args.epochs}", leave=False)
+        for step in bar:
+            idx = np.sort(order[step * args.batch_size:(step + 1) * args.batch_size])
+            xb, yb = _augment_batch(transform, rgbs[idx], masks[idx], args.crop, rng)
+            x = to_input(torch.from_numpy(xb).to(device)).contiguous(memory_format=torch.channels_last)
+            y = torch.from_numpy(yb).long().to(device)
+            with autocast(device, use_bf16):
+                logits = model(x)
+            loss = criterion(logits, y)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            scheduler.step()
+            losses.append(float(loss.detach()))
+            bar.set_postfix(loss=f"{np.mean(losses[-20:]):.4f}")
+            if writer is not None:
+                gstep = epoch * steps_per_epoch + step
+                writer.add_scalar("losses/train", losses[-1], gstep)
+                writer.add_scalar("charts/lr", scheduler.get_last_lr()[0], gstep)
+        acc = evaluate_iou(model, val_rgbs, val_masks, device, use_bf16)
+        iou = acc.per_class_iou()
+        entry = {"epoch": epoch + 1, "train_loss": float(np.mean(losses)), "val_miou": float(iou.mean()),
+                 "val_iou": dict(zip(CLASS_NAMES, map(float, iou), strict=True)),
+                 "seconds": time.perf_counter() - t0, "frames": int(steps_per_epoch * args.batch_size)}
+        history.append(entry)
+        if writer is not None:
+            writer.add_scalar("eval/miou", entry["val_miou"], epoch + 1)
+            for name, v in entry["val_iou"].items():
+                writer.add_scalar(f"eval/iou_{name}", v, epoch + 1)
+            writer.flush()
+        config = base_config | {"epoch": epoch + 1, "val": entry}
+        ckpt = save_checkpoint(out / "last", model, config)
+        if args.keep_epochs:
+            copy_checkpoint(ckpt, out / "epochs" / f"epoch-{epoch + 1:03d}")
+        if entry["val_miou"] > best:
+            best = entry["val_miou"]
+            copy_checkpoint(ckpt, out / "best")
+        save_train_state(out / "last", optimizer, scheduler,
+                         {"epoch": epoch + 1, "best_miou": best, "history": history})
+        with open(out / "history.jsonl", "a") as fh:
+            fh.write(json.dumps(entry) + "\n")
+        print(f"epoch {epoch + 1}/{args.epochs}: loss {entry['train_loss']:.4f}, val mIoU "
+              f"{entry['val_miou']:.4f}, ball IoU {entry['val_iou']['ball']:.4f} ({entry['seconds']:.0f} s)",
+              flush=True)
+    if writer is not None:
+        writer.close()
+    return history[-1] if history else {}
+
+
+def _jsonable(args: TrainArgs) -> dict[str, Any]:
+    return {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(args).items()}

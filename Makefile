@@ -28,12 +28,18 @@ $(STAMP): pyproject.toml
 	@touch $(STAMP)
 
 demo: $(STAMP)
+	rm -rf $(DEMO)  # the demo starts over each time
 	$(PY) -m sim snapshot --out $(DEMO)
-	$(PY) -m datagen render --out $(DEMO)/data/train --frames 2000 --seed 1 --workers 2
+	$(PY) -m datagen render --out $(DEMO)/data/train --frames 4000 --seed 1 --workers 2
 	$(PY) -m datagen render --out $(DEMO)/data/test --frames 300 --seed 2 --workers 2
 	$(PY) -m datagen validate $(DEMO)/data/test
 	$(PY) -m datagen preview $(DEMO)/data/train --out $(DEMO)/data/train_sheet.png
-	@echo "demo outputs are in $(DEMO)/"
+	$(PY) -m vision train --data $(DEMO)/data/train --out $(DEMO)/vision --epochs 4 --batch-size 32 --crop 64 --no-keep-epochs
+	$(PY) -m vision benchmark --checkpoint $(DEMO)/vision --data $(DEMO)/data/test --out $(DEMO)/vision/benchmark
+	$(PY) -m rl train --env BucketStrike-Detector-v0 --detector $(DEMO)/vision --detect-every 5 --total-timesteps 40000 --n-envs 8 --eval-freq 20000 --eval-episodes 10 --out $(DEMO)/rl
+	$(PY) -m rl evaluate --model $(DEMO)/rl --episodes 30 --n-envs 8 --out $(DEMO)/rl/eval
+	$(PY) -m rl report --demo $(DEMO) --dataset $(DEMO)/data/train --vision $(DEMO)/vision/benchmark --evaluation $(DEMO)/rl/eval
+	@echo "demo outputs are in $(DEMO)/ (start with $(DEMO)/report.md)"
 
 test: $(STAMP)
 	$(PY) -m pytest

@@ -81,15 +81,17 @@ def run_episodes(
     active: dict[int, dict[str, Any]] = {}
     obs = np.zeros((len(envs),) + envs[0].observation_space.shape, dtype=np.float32)
     filters = [PerceptionFilter(*nominal_priors(e.scene)) for e in envs]
-    pending: list[tuple[int, np.ndarray]] = []  # (env, frame) to detect this round
-    cam = envs[0].camera
+    # (env, frame, K, T_cam_world) to detect this round; the camera is the env's own (it is
+    # jittered per episode with appearance="full")
+    pending: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
 
     def note(i: int, info: dict[str, Any]) -> None:
         """Count a miss now, or queue the frame for the batched detector."""
         if detector is None:
             active[i]["misses"] += int(not info["ball_found"])
         elif "rgb" in info:
-            pending.append((i, info.pop("rgb")))
+            cam = envs[i].camera
+            pending.append((i, info.pop("rgb"), info.pop("K", cam.K), info.pop("T_cam_world", cam.T_cam_world)))
         else:  # no detection this step (EnvConfig.detect_every): the last estimate stands
             last = filters[i].last
             obs[i] = with_perception(obs[i], last.ball_xyz_world, last.bucket_xyz_world)
@@ -97,8 +99,9 @@ def run_episodes(
     def perceive() -> None:
         if not pending:
             return
-        dets = detector.detect_batch(np.stack([f for _, f in pending]), cam.K, cam.T_cam_world)  # type: ignore[union-attr]
-        for (i, _), det in zip(pending, dets, strict=True):
+        frames, Ks, Ts = (np.stack([p[k] for p in pending]) for k in (1, 2, 3))
+        dets = detector.detect_batch(frames, Ks, Ts)  # type: ignore[union-attr]
+        for (i, *_), det in zip(pending, dets, strict=True):
             p = filters[i].update(det)
             obs[i] = with_perception(obs[i], p.ball_xyz_world, p.bucket_xyz_world)
             active[i]["misses"] += int(not p.ball_found)

@@ -7,11 +7,12 @@ import; it needs only the standard library and tyro (imported when used).
 from __future__ import annotations
 
 import logging
+import os
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
-__all__ = ["UserError", "run_cli"]
+__all__ = ["UserError", "read_json", "run_cli"]
 
 
 class UserError(Exception):
@@ -19,6 +20,25 @@ class UserError(Exception):
 
     The message should name the thing that is wrong and say how to fix it.
     """
+
+
+def read_json(path: str | os.PathLike[str], missing_hint: str = "") -> Any:
+    """The JSON document in ``path``; a missing or invalid file raises :class:`UserError`.
+
+    Args:
+        path: the file.
+        missing_hint: appended to the "missing" message, saying how to make the file.
+    """
+    import json
+    from pathlib import Path
+
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError as exc:
+        raise UserError(f"{path}: missing" + (f": {missing_hint}" if missing_hint else "")) from exc
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise UserError(f"{path}: not valid JSON ({exc})") from exc
 
 
 def run_cli(

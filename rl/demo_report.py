@@ -7,13 +7,12 @@ imports nothing of theirs; every number on the page comes from those files.
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from kinematics.cli_support import UserError
+from kinematics.cli_support import read_json
 
 __all__ = ["ReportArgs", "report"]
 
@@ -33,12 +32,7 @@ class ReportArgs:
 
 
 def _load(path: Path) -> dict[str, Any]:
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError as exc:
-        raise UserError(f"{path} is missing: run the stage that writes it first (see make demo)") from exc
-    except json.JSONDecodeError as exc:
-        raise UserError(f"{path} is not valid JSON ({exc}): rerun the stage that wrote it") from exc
+    return read_json(path, "run the stage that writes it first (see make demo)")
 
 
 def _rel(target: Path, start: Path) -> str:

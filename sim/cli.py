@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -54,7 +54,7 @@ def snapshot(args: SnapshotArgs) -> int:
     except OSError as exc:
         raise UserError(f"cannot create output folder {args.out}: {exc.strerror}") from exc
     scene = SceneConfig()
-    cam = scene.camera.__class__(**(asdict(scene.camera) | {"width": args.resolution, "height": args.resolution}))
+    cam = replace(scene.camera, width=args.resolution, height=args.resolution)
     ik = inverse(np.asarray(args.tip_xyz, dtype=float), arm=scene.arm)
     if not bool(ik.reachable):
         raise UserError(f"--tip-xyz {args.tip_xyz} is not reachable with phi = 0: pick a point nearer the ball")

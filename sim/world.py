@@ -39,6 +39,7 @@ class World:
         self.client = BulletClient(connection_mode=pb.GUI if gui else pb.DIRECT)
         self.bodies: dict[str, int] = {}
         self._body_class: dict[int, int] = {}
+        self._lut: np.ndarray | None = None
         self._build()
 
     # ------------------------------------------------------------------ building
@@ -65,6 +66,7 @@ class World:
     def _register(self, name: str, body: int, class_name: str) -> int:
         self.bodies[name] = body
         self._body_class[body] = CLASS_IDS[class_name]
+        self._lut = None
         return body
 
     def _add_arm(self) -> None:
@@ -301,11 +303,15 @@ class World:
             )
 
     def class_lut(self) -> np.ndarray:
-        """Look-up table from ``body id + 1`` to class id (index 0 is "no body": background)."""
-        lut = np.zeros(max(self._body_class) + 2, dtype=np.uint8)
-        for body, cls in self._body_class.items():
-            lut[body + 1] = cls
-        return lut
+        """Look-up table from ``body id + 1`` to class id (index 0 is "no body": background).
+
+        Built once and again only after a body is added (render calls it every frame).
+        """
+        if self._lut is None:
+            self._lut = np.zeros(max(self._body_class) + 2, dtype=np.uint8)
+            for body, cls in self._body_class.items():
+                self._lut[body + 1] = cls
+        return self._lut
 
     def close(self) -> None:
         """Disconnect the PyBullet client."""

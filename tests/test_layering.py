@@ -22,7 +22,7 @@ def _lint(cwd: Path) -> subprocess.CompletedProcess[str]:
 def test_the_packages_keep_their_layers() -> None:
     result = _lint(ROOT)
     assert result.returncode == 0, result.stdout + result.stderr
-    assert "broken" not in result.stdout.lower().replace("0 broken", "")
+    assert "0 broken" in result.stdout
 
 
 def _fake_tree(tmp_path: Path, offender: str, line: str) -> Path:

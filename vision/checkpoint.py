@@ -17,7 +17,7 @@ from typing import Any
 
 import torch
 
-from kinematics.cli_support import UserError
+from kinematics.cli_support import UserError, read_json
 
 __all__ = [
     "CHECKPOINT_FORMAT",
@@ -91,12 +91,7 @@ def resolve_checkpoint(path: str | Path) -> Path:
 def read_detector_config(folder: Path) -> dict[str, Any]:
     """``detector.json`` of checkpoint ``folder``, checked for format and version."""
     path = folder / CONFIG_NAME
-    try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError as exc:
-        raise UserError(f"{path}: missing") from exc
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise UserError(f"{path}: not valid JSON ({exc})") from exc
+    doc = read_json(path)
     if doc.get("format") != CHECKPOINT_FORMAT or doc.get("format_version") != CHECKPOINT_VERSION:
         raise UserError(f"{path}: not an {CHECKPOINT_FORMAT} v{CHECKPOINT_VERSION} config")
     return doc
@@ -139,12 +134,7 @@ def save_train_state(
 def load_train_state(folder: Path, optimizer: torch.optim.Optimizer, scheduler: Any) -> dict[str, Any]:
     """Restore what :func:`save_train_state` wrote; returns its ``state`` dict."""
     path = folder / "train_state.json"
-    try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError as exc:
-        raise UserError(f"{path}: missing: this run has no resumable state") from exc
-    except (OSError, json.JSONDecodeError) as exc:
-        raise UserError(f"{path}: not valid JSON ({exc})") from exc
+    doc = read_json(path, "this run has no resumable state")
     tensors = _load_tensors(folder / "train_state.safetensors")
     state: dict[int, dict[str, Any]] = {}
     for name, value in tensors.items():

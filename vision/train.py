@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 from kinematics.camera import CameraConfig
-from kinematics.cli_support import UserError
+from kinematics.cli_support import UserError, read_json
 from vision.augment import train_transform
 from vision.checkpoint import (
     copy_checkpoint,
@@ -163,12 +163,7 @@ def _check_args(args: TrainArgs) -> None:
 
 def _resume_args(run: Path) -> TrainArgs:
     path = run / "config.json"
-    try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError as exc:
-        raise UserError(f"{path}: missing: --resume needs a run folder made by python -m vision train") from exc
-    except (OSError, json.JSONDecodeError) as exc:
-        raise UserError(f"{path}: not valid JSON ({exc})") from exc
+    doc = read_json(path, "--resume needs a run folder made by python -m vision train")
     paths = {"data", "val", "out", "init"}
     fields = {f.name for f in dataclasses.fields(TrainArgs)}
     kwargs = {k: (Path(v) if k in paths and v is not None else v) for k, v in doc.items() if k in fields}

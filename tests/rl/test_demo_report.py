@@ -43,4 +43,4 @@ def test_report_names_the_missing_stage(tmp_path: Path, capsys) -> None:
     (tmp_path / "eval" / "metrics.json").unlink()
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "eval/metrics.json is missing" in err[0]
+    assert len(err) == 1 and "eval/metrics.json: missing" in err[0]

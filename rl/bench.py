@@ -3,8 +3,9 @@
 Oracle mode runs one env in this process (one core) under two policies: uniform
 random actions (125-step episodes that rarely touch the ball) and the scripted
 striker (short episodes that each end in a phase 2 roll-out); resets and roll-outs
-are included. Detector mode steps ``n_envs`` worker processes that render, with
-one batched detector call per step in this process.
+are included. Detector mode steps ``n_envs`` envs split over one worker process per
+core (:class:`rl.vec_workers.WorkerVecEnv`); each worker renders its envs' frames and
+detects them in one batch, as ``python -m rl train`` does.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import os
 import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -35,8 +36,10 @@ class BenchArgs:
     """Env steps per oracle-mode measurement."""
     detector_steps: int = 1_500
     """Env steps (summed over envs) for the detector-mode measurement."""
-    n_envs: int = 2
-    """Worker processes in detector mode."""
+    n_envs: int = 16
+    """Envs in detector mode (split over one worker process per core)."""
+    appearance: Literal["jitter", "full"] = "full"
+    """Detector mode's look randomisation (see ``rl train --appearance``)."""
     detect_every: int = 1
     """Detector mode: detect at every reset and every k-th step (1: every step, the paper's)."""
     detector: str | None = None
@@ -65,9 +68,10 @@ def bench_oracle(steps: int, policy: str, seed: int = 0) -> float:
         env.close()
 
 
-def bench_detector(steps: int, n_envs: int, detector: str, seed: int = 0, detect_every: int = 1) -> float:
+def bench_detector(steps: int, n_envs: int, detector: str, seed: int = 0, detect_every: int = 1,
+                   appearance: Literal["jitter", "full"] = "full") -> float:
     """Detector-mode env steps per second (all envs together), random actions."""
-    cfg = EnvConfig(source="detector", detect_every=detect_every)
+    cfg = EnvConfig(source="detector", detect_every=detect_every, appearance=appearance)
     venv = make_vec_env(cfg, n_envs, seed, "subproc", detector)
     rng = np.random.default_rng(np.random.SeedSequence(child_seeds(seed, 1)[0]))
     try:
@@ -98,13 +102,14 @@ def bench(args: BenchArgs) -> int:
     spec = args.detector if args.detector is not None else COLOUR
     figures["detector"] = spec
     figures["detector_steps_per_s"] = bench_detector(args.detector_steps, args.n_envs, spec, args.seed,
-                                                     args.detect_every)
+                                                     args.detect_every, args.appearance)
     what = ("the built-in colour-threshold stand-in (no --detector CKPT given, NOT the ResNet18-UNet)"
             if args.detector is None else f"detector {spec}")
     every = "every step" if args.detect_every == 1 else f"every {args.detect_every} steps and at resets"
-    print(f"detector mode, {args.n_envs} workers: {figures['detector_steps_per_s']:8.0f} env steps/s "
-          f"with {what} in the loop (render in the workers, one batched detect per step, "
-          f"detecting {every})")
+    workers = min(args.n_envs, os.cpu_count() or 1)
+    print(f"detector mode, {args.n_envs} envs in {workers} workers: {figures['detector_steps_per_s']:8.0f} "
+          f"env steps/s with {what} in the loop (each worker renders its envs and detects their frames "
+          f"in one batch, detecting {every}; appearance {args.appearance})")
     print(f"cores available: {os.cpu_count()}")
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)

@@ -1,14 +1,19 @@
 """Vectorised BucketStrike envs for training, seeded from one SeedSequence.
 
-Oracle mode: SB3's SubprocVecEnv (or DummyVecEnv) of monitored envs. Detector mode:
-the same with deferred detection, wrapped in :class:`rl.vec_detect.BatchedDetectionVecEnv`
-so that one batched detector call serves every env per step.
+Oracle mode: SB3's SubprocVecEnv (one process per env) or DummyVecEnv of monitored
+envs. Detector mode: the envs render and defer detection to
+:class:`rl.vec_detect.BatchedDetectionVecEnv`, which detects all their frames in one
+batch per step; with ``vec="subproc"`` the envs are split over one
+:class:`rl.vec_workers.WorkerVecEnv` process per core, each with its own chunk of
+envs and its own one-thread detector, with ``"dummy"`` all run in this process.
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from dataclasses import replace
+from functools import partial
 from typing import Literal
 
 import gymnasium as gym
@@ -20,6 +25,7 @@ from rl.config import EnvConfig
 from rl.env import BucketStrikeEnv
 from rl.perception import load_detector, nominal_priors
 from rl.vec_detect import BatchedDetectionVecEnv
+from rl.vec_workers import WorkerVecEnv, chunk_sizes
 from sim import SceneConfig
 from vision.types import DetectorProtocol
 
@@ -46,34 +52,47 @@ def _env_factory(config: EnvConfig, seed: int, threads: int = 1) -> Callable[[],
     return make
 
 
+def _detecting_envs(config: EnvConfig, seeds: list[int], detector: DetectorProtocol | str) -> VecEnv:
+    """Envs of ``seeds`` in this process, their frames detected in one batch per step."""
+    scene = SceneConfig()
+    camera = replace(scene.camera, width=config.image_size_px, height=config.image_size_px)
+    if isinstance(detector, str):
+        detector = load_detector(detector, camera.K, camera.T_cam_world, scene.ball_start_xyz[2],
+                                 scene.bucket.rim_z)
+    venv = DummyVecEnv([_env_factory(config, s) for s in seeds])
+    return BatchedDetectionVecEnv(venv, detector, camera, *nominal_priors(scene))
+
+
 def make_vec_env(
     config: EnvConfig,
     n_envs: int,
     seed: int,
     vec: VecKind = "subproc",
     detector: DetectorProtocol | str | None = None,
+    n_workers: int | None = None,
 ) -> VecEnv:
-    """Build ``n_envs`` seeded envs; in detector mode wrap them in the batched detector.
+    """Build ``n_envs`` seeded envs; in detector mode with the batched detector.
 
     Args:
         config: the task; ``config.source`` picks oracle or detector mode.
-        n_envs: number of envs (worker processes with ``vec="subproc"``).
+        n_envs: number of envs.
         seed: root seed; env i gets the i-th child of ``SeedSequence(seed)``.
-        vec: ``"subproc"`` (one process per env) or ``"dummy"`` (all in this process).
-        detector: detector mode only: an object, a checkpoint path or ``"colour"``.
+        vec: ``"subproc"``: worker processes (oracle mode: one per env; detector mode:
+            ``n_workers``, each with a chunk of the envs and its own detector);
+            ``"dummy"``: all in this process.
+        detector: detector mode only: an object (it must pickle with ``vec="subproc"``),
+            a checkpoint path or ``"colour"``.
+        n_workers: detector mode with ``vec="subproc"``: processes; None: one per core.
     """
-    scene = SceneConfig()
-    camera = replace(scene.camera, width=config.image_size_px, height=config.image_size_px)
-    k = scene.bucket
-    if config.source == "detector":
-        if detector is None:
-            raise ValueError("detector mode needs a detector (an object, a checkpoint or 'colour')")
-        if isinstance(detector, str):
-            detector = load_detector(detector, camera.K, camera.T_cam_world, scene.ball_start_xyz[2],
-                                     k.rim_z)
-    fns = [_env_factory(config, s) for s in child_seeds(seed, n_envs)]
-    venv: VecEnv = SubprocVecEnv(fns, start_method="forkserver") if vec == "subproc" else DummyVecEnv(fns)
+    seeds = child_seeds(seed, n_envs)
     if config.source != "detector":
-        return venv
-    assert detector is not None and not isinstance(detector, str)
-    return BatchedDetectionVecEnv(venv, detector, camera, *nominal_priors(scene))
+        fns = [_env_factory(config, s) for s in seeds]
+        return SubprocVecEnv(fns, start_method="forkserver") if vec == "subproc" else DummyVecEnv(fns)
+    if detector is None:
+        raise ValueError("detector mode needs a detector (an object, a checkpoint or 'colour')")
+    if vec == "dummy":
+        return _detecting_envs(config, seeds, detector)
+    sizes = chunk_sizes(n_envs, n_workers if n_workers is not None else (os.cpu_count() or 1))
+    starts = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+    return WorkerVecEnv([partial(_detecting_envs, config, seeds[a:b], detector)
+                         for a, b in zip(starts[:-1], starts[1:], strict=True)])

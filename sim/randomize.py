@@ -33,6 +33,8 @@ TEXTURE_KINDS: tuple[str, ...] = ("plain", "stripes", "checker", "noise")
 """Procedural texture kinds; "plain" is a white texture (colour only)."""
 _PARK_Z = -50.0
 _FLOOR_Z = -0.35
+_FLOOR_CENTRE_X, _FLOOR_HALF = 0.8, 1.5
+_FLOOR_UNDER_TABLE_M = 0.02
 """Height where unused bodies wait, far outside the camera's view."""
 
 
@@ -112,6 +114,30 @@ def make_texture(kind: str, variant: int, size: int = 64) -> np.ndarray:
     return np.repeat(grey[..., None], 3, axis=-1)
 
 
+def _floor_uv(x: float, y: float) -> tuple[float, float]:
+    """Texture coordinates of PyBullet's box top face (a quarter of the texture each way),
+    for the floor square centred on (``_FLOOR_CENTRE_X``, 0) with half side ``_FLOOR_HALF``."""
+    u = (x - (_FLOOR_CENTRE_X - _FLOOR_HALF)) / (2 * _FLOOR_HALF)
+    v = (y + _FLOOR_HALF) / (2 * _FLOOR_HALF)
+    return 0.75 + 0.25 * u, 0.25 - 0.25 * v
+
+
+def _add_floor(world: World) -> None:
+    """The floor: the top face of a 3 m square at ``_FLOOR_Z``, less the part under the table.
+
+    The table hides the floor beneath it from any camera above the table, so that part is
+    left out: TinyRenderer pays for every pixel a triangle covers, hidden or not, and the
+    full square cost 0.65 of a frame's 4.5 ms. With the box face's own texture
+    coordinates the frames match the full square's, up to the odd pixel where a texel edge
+    crosses a pixel centre (tested).
+    """
+    x0 = world.scene.table.x_max - _FLOOR_UNDER_TABLE_M
+    x1, y0, y1 = _FLOOR_CENTRE_X + _FLOOR_HALF, -_FLOOR_HALF, _FLOOR_HALF
+    z = _FLOOR_Z + 0.01
+    corners = [(x0, y0, z), (x1, y0, z), (x1, y1, z), (x0, y1, z)]
+    world.add_visual_quad("floor", corners, [_floor_uv(x, y) for x, y, _ in corners], (0.5, 0.5, 0.5, 1))
+
+
 class SceneStager:
     """Owns the extra bodies and textures of randomised scenes in one world.
 
@@ -143,8 +169,7 @@ class SceneStager:
         park = (0.0, 0.0, _PARK_Z)
         # The floor under the table and the bucket: labelled background, randomised too.
         # Extras are visual only, so a live episode's ball never bumps into them.
-        world.add_box("floor", (1.5, 1.5, 0.01), (0.8, 0.0, _FLOOR_Z), (0.5, 0.5, 0.5, 1),
-                      "background", collide=False)
+        _add_floor(world)
         if not self.physical_ball:
             world.set_base_pose("ball", park)
             for i, r in enumerate(self.ball_radii):

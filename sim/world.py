@@ -184,6 +184,23 @@ class World:
         vis = c.createVisualShape(pb.GEOM_SPHERE, radius=radius, rgbaColor=list(rgba))
         return self._register(name, c.createMultiBody(0.0, col, vis, list(xyz)), class_name)
 
+    def add_visual_quad(
+        self,
+        name: str,
+        corners_xyz: Sequence[Sequence[float]],
+        uvs: Sequence[Sequence[float]],
+        rgba: Sequence[float],
+        class_name: str = "background",
+    ) -> int:
+        """Add a visual-only flat quad facing +z: ``corners_xyz`` (4, 3) counter-clockwise seen
+        from above, world metres, with texture coordinates ``uvs`` (4, 2)."""
+        c = self.client
+        vis = c.createVisualShape(pb.GEOM_MESH, vertices=[list(map(float, p)) for p in corners_xyz],
+                                  indices=[0, 1, 2, 0, 2, 3], uvs=[list(map(float, t)) for t in uvs],
+                                  normals=[[0.0, 0.0, 1.0]] * 4,
+                                  rgbaColor=list(rgba))
+        return self._register(name, c.createMultiBody(0.0, -1, vis, [0.0, 0.0, 0.0]), class_name)
+
     def add_distractor(
         self, name: str, half_extents_xyz: Sequence[float], xyz: Sequence[float], rgba: Sequence[float]
     ) -> int:

@@ -1,0 +1,67 @@
+"""Detector mode in worker processes: each worker steps a chunk of envs and detects them in
+one batch; the result is the same as all envs in this process."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from stable_baselines3.common.monitor import Monitor
+
+from rl import EnvConfig
+from rl.perception import COLOUR
+from rl.vec import make_vec_env
+from rl.vec_workers import chunk_sizes
+
+
+def test_chunk_sizes_split_contiguously_and_evenly() -> None:
+    assert chunk_sizes(5, 2) == [3, 2]
+    assert chunk_sizes(2, 8) == [1, 1]
+    assert chunk_sizes(16, 2) == [8, 8]
+    assert sum(chunk_sizes(7, 3)) == 7
+
+
+def test_workers_match_one_process_step_for_step() -> None:
+    cfg = EnvConfig(source="detector", max_steps=10)  # short episodes: auto-resets happen
+    workers = make_vec_env(cfg, 3, seed=4, vec="subproc", detector=COLOUR, n_workers=2)
+    local = make_vec_env(cfg, 3, seed=4, vec="dummy", detector=COLOUR)
+    rng = np.random.default_rng(0)
+    try:
+        assert workers.num_envs == 3
+        np.testing.assert_array_equal(workers.reset(), local.reset())
+        dones_seen = 0
+        for _ in range(25):
+            a = rng.uniform(-1, 1, (3, 3)).astype(np.float32)
+            ow, rw, dw, iw = workers.step(a)
+            ol, rl_, dl, il = local.step(a)
+            np.testing.assert_array_equal(ow, ol)
+            np.testing.assert_array_equal(rw, rl_)
+            np.testing.assert_array_equal(dw, dl)
+            for a_info, b_info in zip(iw, il, strict=True):
+                assert a_info["ball_found"] == b_info["ball_found"]
+                if "terminal_observation" in b_info:
+                    np.testing.assert_array_equal(a_info["terminal_observation"], b_info["terminal_observation"])
+            dones_seen += int(dw.sum())
+        assert dones_seen >= 3
+        # SB3's reseeding at learn(): seeds go to the right env in the right worker
+        workers.seed(7)
+        local.seed(7)
+        np.testing.assert_array_equal(workers.reset(), local.reset())
+    finally:
+        workers.close()
+        local.close()
+
+
+def test_attribute_and_method_calls_reach_the_right_env() -> None:
+    venv = make_vec_env(EnvConfig(source="detector"), 3, seed=1, vec="subproc", detector=COLOUR, n_workers=2)
+    try:
+        assert venv.env_is_wrapped(Monitor) == [True, True, True]
+        assert venv.get_attr("render_mode") == [None, None, None]
+        venv.set_attr("probe", 5, indices=[2])
+        assert venv.get_attr("probe", indices=[2]) == [5]
+        steps = venv.env_method("get_wrapper_attr", "steps", indices=[0, 2])
+        assert steps == [0, 0]
+        with pytest.raises(AttributeError):
+            venv.get_attr("no_such_attribute")
+        venv.reset()  # the worker survived the error
+    finally:
+        venv.close()

@@ -1,0 +1,40 @@
+"""The staged floor: the quad that leaves out the part under the table looks like the
+full 3 m square it replaces, textured or plain (up to a few texel-edge pixels)."""
+
+from __future__ import annotations
+
+import pybullet as pb
+import pytest
+
+from sim import World, render
+from sim.randomize import (
+    _FLOOR_CENTRE_X,
+    _FLOOR_HALF,
+    _FLOOR_Z,
+    TEXTURE_KINDS,
+    Appearance,
+    SceneStager,
+)
+
+
+@pytest.mark.parametrize("kind", TEXTURE_KINDS)
+def test_floor_quad_renders_like_the_full_square(kind: str) -> None:
+    w = World()
+    try:
+        stager = SceneStager(w, None)
+        look = Appearance(rgba=(0.8, 0.6, 0.9, 1.0), texture=kind, variant=1)
+        stager._appear("floor", look)
+        quad = render(w)
+        c = w.client
+        vis = c.createVisualShape(pb.GEOM_BOX, halfExtents=[_FLOOR_HALF, _FLOOR_HALF, 0.01])
+        box = c.createMultiBody(0.0, -1, vis, [_FLOOR_CENTRE_X, 0.0, _FLOOR_Z])
+        tex = stager.textures[(kind, 0 if kind == "plain" else 1)]
+        c.changeVisualShape(box, -1, rgbaColor=list(look.rgba), textureUniqueId=tex)
+        w.set_base_pose("floor", (0.0, 0.0, -50.0))
+        square = render(w)
+        assert (quad.mask == 0).sum() > 1000  # the floor is in view
+        # the same texels, up to rounding where a texel edge crosses a pixel centre
+        differ = (quad.rgb != square.rgb).any(-1)
+        assert differ.sum() <= 16, f"{differ.sum()} pixels differ"
+    finally:
+        w.close()

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -189,27 +190,34 @@ class CameraConfig:
         """Width over height."""
         return self.width / self.height
 
+    @cached_property
+    def _matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        # computed once per config (the renderer asks for them every frame); the properties
+        # hand out copies, so no caller can change the cached ones
+        view = look_at_view_matrix(self.eye_xyz, self.target_xyz, self.up_xyz)
+        proj = perspective_projection_matrix(self.fov_deg, self.aspect, self.near, self.far)
+        K = intrinsics_from_projection_matrix(proj, self.width, self.height, self.principal_offset_px)
+        return view, proj, K, extrinsics_from_view_matrix(view)
+
     @property
     def view_matrix(self) -> np.ndarray:
         """PyBullet view matrix, 16 column-major floats."""
-        return look_at_view_matrix(self.eye_xyz, self.target_xyz, self.up_xyz)
+        return self._matrices[0].copy()
 
     @property
     def projection_matrix(self) -> np.ndarray:
         """PyBullet projection matrix, 16 column-major floats."""
-        return perspective_projection_matrix(self.fov_deg, self.aspect, self.near, self.far)
+        return self._matrices[1].copy()
 
     @property
     def K(self) -> np.ndarray:
         """OpenCV intrinsics (3, 3) for the renderer actually used."""
-        return intrinsics_from_projection_matrix(
-            self.projection_matrix, self.width, self.height, self.principal_offset_px
-        )
+        return self._matrices[2].copy()
 
     @property
     def T_cam_world(self) -> np.ndarray:
         """OpenCV extrinsics (4, 4): world -> camera."""
-        return extrinsics_from_view_matrix(self.view_matrix)
+        return self._matrices[3].copy()
 
     @property
     def camera(self) -> PinholeCamera:

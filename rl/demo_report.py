@@ -60,10 +60,21 @@ def _vision_section(v: dict[str, Any], folder: Path, demo: Path) -> list[str]:
     return lines + [""]
 
 
+def _training_line(e: dict[str, Any]) -> list[str]:
+    t = e.get("training")
+    if not t:
+        return []
+    line = f"Policy trained {t.get('timesteps')} env steps on `{t.get('env_id')}`"
+    if "init_from" in t:
+        line += f", starting from the policy of `{t['init_from']}` ({t['init_timesteps']} env steps before)"
+    return [line + f"; {t.get('wall_time_s', float('nan')):.0f} s.", ""]
+
+
 def _rl_section(e: dict[str, Any], folder: Path, demo: Path) -> list[str]:
     ys = e["ys"]
     lines = ["## Policy (`python -m rl evaluate`, the paper's Fig. 9 protocol)", "",
              f"{e['episodes_per_condition']} episodes per condition; success rate (95% Wilson interval).", "",
+             *_training_line(e),
              "| policy | " + " | ".join(f"y = {y:g} m" for y in ys) + " |", "|" + " --- |" * (len(ys) + 1)]
     for name, rows in e["results"].items():
         cells = [f"{r['success_rate']:.0%} ({r['ci_low']:.0%}-{r['ci_high']:.0%})" for r in rows]

@@ -112,8 +112,10 @@ def _report(metrics: dict[str, Any]) -> str:
     lines.append("")
     if "training" in metrics:
         t = metrics["training"]
+        start = (f", starting from the policy of {t['init_from']} ({t['init_timesteps']} env steps)"
+                 if "init_from" in t else "")
         lines += [f"Training: {t.get('env_id')}, {t.get('timesteps')} env steps, "
-                  f"{t.get('wall_time_s', float('nan')):.0f} s wall time, seed {t.get('seed')}.", ""]
+                  f"{t.get('wall_time_s', float('nan')):.0f} s wall time, seed {t.get('seed')}{start}.", ""]
     if metrics.get("detector"):
         lines += [f"Detector: {metrics['detector']}.", ""]
     if "gap_points" in metrics:
@@ -185,7 +187,9 @@ def evaluate(args: EvaluateArgs) -> int:
         metrics["gap_points"] = [100 * (a["success_rate"] - b["success_rate"])
                                  for a, b in zip(results["ppo (oracle)"], results["ppo (detector)"], strict=True)]
     if run_cfg:
-        metrics["training"] = {k: run_cfg.get(k) for k in ("env_id", "timesteps", "wall_time_s", "seed")}
+        metrics["training"] = {k: run_cfg.get(k) for k in ("env_id", "timesteps", "wall_time_s", "seed")
+                               if k in run_cfg}
+        metrics["training"] |= {k: run_cfg[k] for k in ("init_from", "init_timesteps") if k in run_cfg}
         episodes_csv = Path(args.model) / "episodes.csv"  # type: ignore[arg-type]
         if episodes_csv.is_file():
             plot_training(episodes_csv, out / "fig8_training.png")

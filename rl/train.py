@@ -73,13 +73,19 @@ class TrainArgs:
     n_envs: int = 2
     """Parallel envs (worker processes with --vec subproc)."""
     vec: VecKind = "subproc"
-    """"subproc" (a process per env) or "dummy" (all in this process; for tests)."""
+    """"subproc" (worker processes: oracle mode one per env, detector mode one per core, each
+    with a chunk of the envs and its own detector) or "dummy" (all in this process; for tests)."""
     seed: int = 0
     """Root seed (envs, policy initialisation)."""
     out: Path = Path("runs/ppo")
     """Run folder to create."""
     resume: Path | None = None
     """Continue the run in this folder from its last checkpoint (its own config is used)."""
+    init_from: Path | None = None
+    """Start from the final policy of this run folder (for example an oracle-mode run, to
+    fine-tune through the detector) instead of a fresh one; --ppo's settings apply from here
+    on, its network shape stays. The steps it had are recorded, not counted in
+    --total-timesteps."""
     ball_y_range_m: float | None = None
     """Override the env's ball start half-range y, metres (None: the env id's)."""
     shaping: Shaping = "paper"
@@ -120,6 +126,8 @@ def _args_from_json(d: dict[str, Any]) -> TrainArgs:
     a["ppo"] = PPOConfig(**{k: tuple(v) if k == "net_arch" else v for k, v in a["ppo"].items()})
     a["out"] = Path(a["out"])
     a["resume"] = None
+    if a.get("init_from") is not None:
+        a["init_from"] = Path(a["init_from"])
     return TrainArgs(**a)
 
 
@@ -182,8 +190,10 @@ def train(args: TrainArgs) -> int:
 
     resume_from: Path | None = None
     prev_wall_s = 0.0
+    carried: dict[str, Any] = {}
     if args.resume is not None:
         cfg = load_run_config(args.resume)
+        carried = {k: cfg[k] for k in ("init_from", "init_timesteps") if k in cfg}
         prev_wall_s = float(cfg.get("wall_time_s", 0.0))
         resume_from = _latest_checkpoint(args.resume)
         args = replace(_args_from_json(cfg), out=args.resume, total_timesteps=args.total_timesteps,
@@ -199,6 +209,11 @@ def train(args: TrainArgs) -> int:
         raise UserError(f"--env {args.env} reads a detector: pass --detector CKPT (or --detector colour)")
     if args.n_envs < 1 or args.total_timesteps < 1:
         raise UserError("--n-envs and --total-timesteps must be at least 1")
+    init_path: Path | None = None
+    if args.init_from is not None and resume_from is None:
+        init_path = args.init_from / "model.zip"
+        if not init_path.is_file():
+            raise UserError(f"--init-from {args.init_from} has no model.zip: pass a finished `rl train` run folder")
     out = args.out
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -210,9 +225,18 @@ def train(args: TrainArgs) -> int:
     venv = make_vec_env(env_cfg, args.n_envs, args.seed, args.vec, args.detector)
     eval_env = make_vec_env(env_cfg, 1, args.seed + 10_000, "dummy", args.detector)
     p = args.ppo
+    init_steps = 0
     if resume_from is not None:
         model = PPO.load(resume_from, env=venv, device="cpu")
         log.info("resuming %s from %s at %d steps", out, resume_from, model.num_timesteps)
+    elif args.init_from is not None:
+        model = PPO.load(init_path, env=venv, device="cpu", tensorboard_log=str(out / "tb"),
+                         learning_rate=p.learning_rate, n_steps=p.n_steps, batch_size=p.batch_size,
+                         n_epochs=p.n_epochs, gamma=p.gamma, gae_lambda=p.gae_lambda, clip_range=p.clip_range,
+                         vf_coef=p.vf_coef, ent_coef=p.ent_coef, max_grad_norm=p.max_grad_norm)
+        init_steps, model.num_timesteps = int(model.num_timesteps), 0
+        model.set_random_seed(args.seed)
+        log.info("starting %s from the policy of %s (%d steps)", out, init_path, init_steps)
     else:
         model = PPO(
             "MlpPolicy", venv, learning_rate=p.learning_rate, n_steps=p.n_steps, batch_size=p.batch_size,
@@ -226,6 +250,7 @@ def train(args: TrainArgs) -> int:
         "env_id": args.env,
         "env_config": asdict(env_cfg),
         "seed": args.seed,
+        **({"init_from": str(args.init_from), "init_timesteps": init_steps} if init_path is not None else carried),
         "versions": {"stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__},
     }
     _write_json(out / "config.json", resolved)

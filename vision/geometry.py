@@ -275,18 +275,29 @@ def sphere_centre_uv(uv_silhouette: np.ndarray, z_world: float, radius_m: float,
     return np.array([K[0, 0] * xn_c[0] + K[0, 2], K[1, 1] * xn_c[1] + K[1, 2]])
 
 
+_CORNER_SIGNS = np.array([[-1, -1], [-1, 1], [1, -1], [1, 1]], float)
+
+
 def _box_corners(xy: np.ndarray, rim_z: float, half: float, height: float) -> np.ndarray:
-    s = np.array([[-1, -1], [-1, 1], [1, -1], [1, 1]], float) * half
-    top = np.column_stack([xy + s, np.full(4, rim_z)])
-    bottom = np.column_stack([xy + s, np.full(4, rim_z - height)])
-    return np.concatenate([top, bottom])
+    """The 8 corners ``(..., 8, 3)`` (rim first) of the box whose rim is centred on each ``xy`` ``(..., 2)``."""
+    ring = np.asarray(xy, float)[..., None, :] + _CORNER_SIGNS * half
+    top = np.concatenate([ring, np.full(ring.shape[:-1] + (1,), rim_z)], -1)
+    bottom = top.copy()
+    bottom[..., 2] = rim_z - height
+    return np.concatenate([top, bottom], -2)
 
 
 def _predicted_edges(xy, rim_z, half, height, cam: FrameCamera) -> tuple[np.ndarray, np.ndarray]:
+    """Image bbox (left, top, right, bottom) ``(..., 4)`` of the box at each ``xy`` ``(..., 2)``,
+    and which of the four edges the rim (not the floor) makes."""
     uv = cam.project(_box_corners(xy, rim_z, half, height))
-    idx = np.array([uv[:, 0].argmin(), uv[:, 1].argmin(), uv[:, 0].argmax(), uv[:, 1].argmax()])
-    edges = np.array([uv[idx[0], 0], uv[idx[1], 1], uv[idx[2], 0], uv[idx[3], 1]])
-    return edges, idx < 4  # which edges the rim (not the floor) makes
+    u, v = uv[..., 0], uv[..., 1]
+    idx = np.stack([u.argmin(-1), v.argmin(-1), u.argmax(-1), v.argmax(-1)], -1)
+    edges = np.stack([u.min(-1), v.min(-1), u.max(-1), v.max(-1)], -1)
+    return edges, idx < 4
+
+
+_JACOBIAN_STEPS = np.array([[0.0, 0.0], [1e-4, 0.0], [0.0, 1e-4]])
 
 
 def bucket_from_mask(
@@ -320,17 +331,15 @@ def bucket_from_mask(
     start = cam.unproject(uv_bbox, rim_z)[:2]
     xy = start.copy()
     for _ in range(6):
-        pred, rim = _predicted_edges(xy, rim_z, half_extent_m, height_m, cam)
+        # the edges at xy and at two nudged positions (the numerical Jacobian) in one call
+        edges, rims = _predicted_edges(xy + _JACOBIAN_STEPS, rim_z, half_extent_m, height_m, cam)
+        pred, rim = edges[0], rims[0]
         use = rim.copy()
         H, W = mask.shape
         use &= (observed > -0.4) & (observed < np.array([W, H, W, H]) - 0.6)  # not cut by the frame
         if use.sum() < 2:
             break
-        J = np.empty((4, 2))
-        for k in range(2):
-            d = np.zeros(2)
-            d[k] = 1e-4
-            J[:, k] = (_predicted_edges(xy + d, rim_z, half_extent_m, height_m, cam)[0] - pred) / 1e-4
+        J = (edges[1:] - pred).T / 1e-4
         step = np.linalg.lstsq(J[use], (observed - pred)[use], rcond=None)[0]
         xy = xy + step
         if np.linalg.norm(step) < 1e-5:

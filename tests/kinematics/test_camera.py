@@ -73,3 +73,15 @@ def test_batched_cameras_broadcast() -> None:
     assert not np.allclose(uv[0], uv[1])
     back = unproject_to_plane(uv, 0.0, K, T)
     np.testing.assert_allclose(back, pts, atol=1e-12)
+
+
+def test_cached_matrices_are_per_config_and_cannot_be_changed_by_callers() -> None:
+    from kinematics.camera import look_at_view_matrix
+
+    cam = CameraConfig()
+    K = cam.K
+    K[0, 0] = -1.0  # a caller scribbling on its copy
+    assert cam.K[0, 0] > 0
+    moved = dataclasses.replace(cam, eye_xyz=(0.7, 0.01, 1.1))
+    np.testing.assert_allclose(moved.view_matrix, look_at_view_matrix((0.7, 0.01, 1.1), cam.target_xyz, cam.up_xyz))
+    assert not np.allclose(moved.T_cam_world, cam.T_cam_world)

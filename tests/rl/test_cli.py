@@ -60,6 +60,29 @@ def test_train_in_detector_mode_with_subprocess_workers(tmp_path: Path) -> None:
     assert json.loads((run / "config.json").read_text())["env_config"]["source"] == "detector"
 
 
+@pytest.mark.slow
+def test_init_from_starts_a_detector_mode_run_from_an_oracle_policy(tmp_path: Path) -> None:
+    import torch
+    from stable_baselines3 import PPO
+
+    oracle = tmp_path / "oracle"
+    assert _train(oracle) == 0
+    marked = PPO.load(oracle / "model.zip", device="cpu")  # a policy no fresh start could have
+    with torch.no_grad():
+        marked.policy.action_net.bias.fill_(0.4)
+    marked.save(oracle / "model.zip")
+    run = tmp_path / "tuned"
+    assert _train(run, "--env", "BucketStrike-Detector-v0", "--detector", "colour",
+                  "--init-from", str(oracle), "--ppo.n-steps", "32") == 0
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["init_from"] == str(oracle) and cfg["init_timesteps"] == 256
+    assert cfg["timesteps"] == 256 and cfg["env_config"]["source"] == "detector"
+    tuned = PPO.load(run / "model.zip", device="cpu")
+    assert tuned.n_steps == 32  # --ppo applies from the start on
+    bias = tuned.policy.action_net.bias.detach()
+    assert bool(((bias - 0.4).abs() < 0.1).all()) and not bool((bias == 0.4).all())  # started there, trained
+
+
 def test_the_striker_alone_can_be_evaluated(tmp_path: Path) -> None:
     out = tmp_path / "s"
     assert main(["evaluate", "--episodes", "2", "--ys", "0.05", "--modes", "oracle", "--no-gif",
@@ -75,6 +98,7 @@ def test_the_striker_alone_can_be_evaluated(tmp_path: Path) -> None:
         (["train", "--env", "BucketStrike-Detector-v0"], "--detector"),
         (["train", "--env", "BucketStrike-Detector-v0", "--detector", "/no/such.ckpt"], "does not exist"),
         (["train", "--resume", "/no/such/run"], "not a run folder"),
+        (["train", "--init-from", "/no/such/run"], "has no model.zip"),
         (["evaluate", "--model", "/no/such/run"], "not a run folder"),
         (["evaluate", "--episodes", "0"], "--episodes"),
     ],

@@ -23,7 +23,7 @@ from rl.config import EnvConfig
 from rl.env import BucketStrikeEnv
 from rl.perception import COLOUR
 from rl.striker import ScriptedStriker
-from rl.vec import child_seeds, make_vec_env
+from rl.vec import child_seeds, make_vec_env, usable_cores
 
 __all__ = ["BenchArgs", "bench", "bench_detector", "bench_oracle"]
 
@@ -106,7 +106,7 @@ def bench(args: BenchArgs) -> int:
     what = ("the built-in colour-threshold stand-in (no --detector CKPT given, NOT the ResNet18-UNet)"
             if args.detector is None else f"detector {spec}")
     every = "every step" if args.detect_every == 1 else f"every {args.detect_every} steps and at resets"
-    workers = min(args.n_envs, os.cpu_count() or 1)
+    workers = min(args.n_envs, usable_cores())
     print(f"detector mode, {args.n_envs} envs in {workers} workers: {figures['detector_steps_per_s']:8.0f} "
           f"env steps/s with {what} in the loop (each worker renders its envs and detects their frames "
           f"in one batch, detecting {every}; appearance {args.appearance})")

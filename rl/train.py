@@ -182,15 +182,54 @@ def _latest_checkpoint(run: Path) -> Path:
     return max(ckpts, key=lambda p: p.stat().st_mtime)
 
 
+def _model(args: TrainArgs, venv: Any, resume_from: Path | None, init_path: Path | None,
+           out: Path) -> tuple[Any, int]:
+    """The PPO model: resumed, started from another run's policy, or fresh; and the steps the
+    starting policy had (``--init-from``; else 0)."""
+    from stable_baselines3 import PPO
+
+    p = args.ppo
+    if resume_from is not None:
+        model = PPO.load(resume_from, env=venv, device="cpu")
+        log.info("resuming %s from %s at %d steps", out, resume_from, model.num_timesteps)
+        return model, 0
+    if init_path is not None:
+        if (p.n_steps * args.n_envs) % p.batch_size:
+            log.warning("--ppo.n-steps x --n-envs (%d) is not a multiple of --ppo.batch-size (%d)",
+                        p.n_steps * args.n_envs, p.batch_size)
+        try:
+            model = PPO.load(init_path, env=venv, device="cpu", tensorboard_log=str(out / "tb"), seed=args.seed,
+                             learning_rate=p.learning_rate, n_steps=p.n_steps, batch_size=p.batch_size,
+                             n_epochs=p.n_epochs, gamma=p.gamma, gae_lambda=p.gae_lambda,
+                             clip_range=p.clip_range, vf_coef=p.vf_coef, ent_coef=p.ent_coef,
+                             max_grad_norm=p.max_grad_norm)
+        except (ValueError, KeyError, OSError, RuntimeError) as exc:
+            raise UserError(f"cannot start from {init_path}: {exc}") from exc
+        init_steps, model.num_timesteps = int(model.num_timesteps), 0
+        model.set_random_seed(args.seed)
+        log.info("starting %s from the policy of %s (%d steps)", out, init_path, init_steps)
+        return model, init_steps
+    model = PPO(
+        "MlpPolicy", venv, learning_rate=p.learning_rate, n_steps=p.n_steps, batch_size=p.batch_size,
+        n_epochs=p.n_epochs, gamma=p.gamma, gae_lambda=p.gae_lambda, clip_range=p.clip_range,
+        vf_coef=p.vf_coef, ent_coef=p.ent_coef, max_grad_norm=p.max_grad_norm,
+        policy_kwargs={"net_arch": list(p.net_arch), "log_std_init": p.log_std_init},
+        tensorboard_log=str(out / "tb"), seed=args.seed, device="cpu", verbose=0,
+    )
+    return model, 0
+
+
 def train(args: TrainArgs) -> int:
     """Train (or resume) and write the run folder; returns 0."""
     import stable_baselines3
     import torch
-    from stable_baselines3 import PPO
 
     resume_from: Path | None = None
     prev_wall_s = 0.0
     carried: dict[str, Any] = {}
+    if args.resume is not None and args.init_from is not None:
+        raise UserError("pass --resume RUN (continue a run) or --init-from RUN (start a new one from its "
+                        "policy), not both")
     if args.resume is not None:
         cfg = load_run_config(args.resume)
         carried = {k: cfg[k] for k in ("init_from", "init_timesteps") if k in cfg}
@@ -224,27 +263,21 @@ def train(args: TrainArgs) -> int:
     warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
     venv = make_vec_env(env_cfg, args.n_envs, args.seed, args.vec, args.detector)
     eval_env = make_vec_env(env_cfg, 1, args.seed + 10_000, "dummy", args.detector)
-    p = args.ppo
-    init_steps = 0
-    if resume_from is not None:
-        model = PPO.load(resume_from, env=venv, device="cpu")
-        log.info("resuming %s from %s at %d steps", out, resume_from, model.num_timesteps)
-    elif args.init_from is not None:
-        model = PPO.load(init_path, env=venv, device="cpu", tensorboard_log=str(out / "tb"),
-                         learning_rate=p.learning_rate, n_steps=p.n_steps, batch_size=p.batch_size,
-                         n_epochs=p.n_epochs, gamma=p.gamma, gae_lambda=p.gae_lambda, clip_range=p.clip_range,
-                         vf_coef=p.vf_coef, ent_coef=p.ent_coef, max_grad_norm=p.max_grad_norm)
-        init_steps, model.num_timesteps = int(model.num_timesteps), 0
-        model.set_random_seed(args.seed)
-        log.info("starting %s from the policy of %s (%d steps)", out, init_path, init_steps)
-    else:
-        model = PPO(
-            "MlpPolicy", venv, learning_rate=p.learning_rate, n_steps=p.n_steps, batch_size=p.batch_size,
-            n_epochs=p.n_epochs, gamma=p.gamma, gae_lambda=p.gae_lambda, clip_range=p.clip_range,
-            vf_coef=p.vf_coef, ent_coef=p.ent_coef, max_grad_norm=p.max_grad_norm,
-            policy_kwargs={"net_arch": list(p.net_arch), "log_std_init": p.log_std_init},
-            tensorboard_log=str(out / "tb"), seed=args.seed, device="cpu", verbose=0,
-        )
+    try:
+        model, init_steps = _model(args, venv, resume_from, init_path, out)
+    except BaseException:
+        venv.close()
+        eval_env.close()
+        raise
+    if init_path is not None:  # the network is the loaded one: say so in config.json
+        kw = model.policy_kwargs
+        arch = kw.get("net_arch", list(args.ppo.net_arch))
+        if isinstance(arch, list) and tuple(arch) != tuple(args.ppo.net_arch):
+            log.warning("--init-from: the network keeps its shape %s (not --ppo.net-arch %s)", arch,
+                        list(args.ppo.net_arch))
+        args = replace(args, ppo=replace(args.ppo, net_arch=tuple(arch) if isinstance(arch, list) else
+                                         args.ppo.net_arch,
+                                         log_std_init=float(kw.get("log_std_init", args.ppo.log_std_init))))
     resolved = {
         "args": asdict(args),
         "env_id": args.env,

@@ -29,7 +29,7 @@ from rl.vec_workers import WorkerVecEnv, chunk_sizes
 from sim import SceneConfig
 from vision.types import DetectorProtocol
 
-__all__ = ["VecKind", "child_seeds", "make_vec_env"]
+__all__ = ["VecKind", "child_seeds", "make_vec_env", "usable_cores"]
 
 VecKind = Literal["subproc", "dummy"]
 """Which SB3 vector env runs the workers."""
@@ -50,6 +50,14 @@ def _env_factory(config: EnvConfig, seed: int, threads: int = 1) -> Callable[[],
         return env
 
     return make
+
+
+def usable_cores() -> int:
+    """Cores this process may run on (its CPU affinity where the OS tells, else the CPU count)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
 
 
 def _detecting_envs(config: EnvConfig, seeds: list[int], detector: DetectorProtocol | str) -> VecEnv:
@@ -82,7 +90,7 @@ def make_vec_env(
             ``"dummy"``: all in this process.
         detector: detector mode only: an object (it must pickle with ``vec="subproc"``),
             a checkpoint path or ``"colour"``.
-        n_workers: detector mode with ``vec="subproc"``: processes; None: one per core.
+        n_workers: detector mode with ``vec="subproc"``: processes; None: one per usable core.
     """
     seeds = child_seeds(seed, n_envs)
     if config.source != "detector":
@@ -92,7 +100,7 @@ def make_vec_env(
         raise ValueError("detector mode needs a detector (an object, a checkpoint or 'colour')")
     if vec == "dummy":
         return _detecting_envs(config, seeds, detector)
-    sizes = chunk_sizes(n_envs, n_workers if n_workers is not None else (os.cpu_count() or 1))
+    sizes = chunk_sizes(n_envs, n_workers if n_workers is not None else usable_cores())
     starts = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
     return WorkerVecEnv([partial(_detecting_envs, config, seeds[a:b], detector)
                          for a, b in zip(starts[:-1], starts[1:], strict=True)])

@@ -40,9 +40,30 @@ def _innermost(venv: VecEnv) -> DummyVecEnv:
     return venv
 
 
+def _send(remote: Any, message: Any) -> None:
+    """Send to a worker; a dead one is reported by the reply that then never comes (:func:`_gather`)."""
+    try:
+        remote.send(message)
+    except OSError:
+        pass
+
+
+def _drain(remotes: Sequence[Any]) -> None:
+    """Read (and drop) one reply from each live pipe."""
+    for remote in remotes:
+        try:
+            remote.recv()
+        except Exception:  # noqa: BLE001 - closing: a dead worker or an odd reply changes nothing
+            pass
+
+
 def _worker(remote: Any, parent_remote: Any, build: CloudpickleWrapper) -> None:
     parent_remote.close()
+    import signal
+
     import torch
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C stops the main process, which closes us
 
     torch.set_num_threads(1)
     venv: VecEnv | None = None
@@ -74,26 +95,36 @@ def _worker(remote: Any, parent_remote: Any, build: CloudpickleWrapper) -> None:
 
 
 class _WorkerError:
-    """An exception raised in a worker, carried to the main process."""
+    """An exception raised in a worker, carried to the main process with its traceback."""
 
     def __init__(self, message: str, exc: BaseException) -> None:
-        self.message = message
-        try:  # keep the original type where it pickles
-            import pickle
+        import pickle
+        import traceback
 
-            pickle.dumps(exc)
+        self.message = message
+        self.traceback = "".join(traceback.format_exception(exc))
+        try:  # keep the original type where it survives the trip (a UserError stays one)
+            pickle.loads(pickle.dumps(exc))
             self.exc: BaseException | None = exc
         except Exception:  # noqa: BLE001
             self.exc = None
 
 
 def _gather(remotes: Sequence[Any]) -> list[Any]:
-    """One reply from each of ``remotes`` (all read, so none is left in a pipe); raises the
-    first worker's exception, if any."""
-    replies = [remote.recv() for remote in remotes]
+    """One reply from each of ``remotes``, all read (so no stale reply is left in a pipe) even
+    when one fails; then raises the first worker's exception, if any."""
+    replies: list[Any] = []
+    for remote in remotes:
+        try:
+            replies.append(remote.recv())
+        except (EOFError, OSError) as exc:  # the worker is gone
+            replies.append(_WorkerError(f"the worker process ended ({type(exc).__name__})", exc))
+        except Exception as exc:  # noqa: BLE001 - a reply that does not unpickle
+            replies.append(_WorkerError(f"unreadable reply: {type(exc).__name__}: {exc}", exc))
     for reply in replies:
         if isinstance(reply, _WorkerError):
-            if reply.exc is not None:  # the worker's own exception (a UserError stays one)
+            if reply.exc is not None and not isinstance(reply.exc, (EOFError, OSError)):
+                reply.exc.add_note(f"raised in a WorkerVecEnv worker:\n{reply.traceback}")
                 raise reply.exc
             raise RuntimeError(f"a WorkerVecEnv worker failed: {reply.message}")
     return replies
@@ -119,6 +150,8 @@ def _serve(venv: VecEnv, inner: DummyVecEnv, cmd: str, data: Any) -> Any:
         return venv.env_method(data[0], *data[1], indices=data[2], **data[3])
     if cmd == "is_wrapped":
         return venv.env_is_wrapped(data[0], data[1])
+    if cmd == "images":
+        return list(venv.get_images())
     if cmd == "close":
         return None
     raise NotImplementedError(f"{cmd!r} is not a WorkerVecEnv command")
@@ -136,48 +169,54 @@ class WorkerVecEnv(VecEnv):
     def __init__(self, builders: Sequence[Callable[[], VecEnv]], start_method: str = "forkserver") -> None:
         ctx = mp.get_context(start_method)
         self.waiting, self.closed = False, False
-        pipes = [ctx.Pipe() for _ in builders]
-        self.remotes = [p[0] for p in pipes]
-        self.processes = []
-        for (remote, work_remote), build in zip(pipes, builders, strict=True):
-            proc = ctx.Process(target=_worker, args=(work_remote, remote, CloudpickleWrapper(build)), daemon=True)
-            proc.start()
-            self.processes.append(proc)
-            work_remote.close()
+        self.remotes: list[Any] = []
+        self.processes: list[Any] = []
         try:
+            for build in builders:
+                remote, work_remote = ctx.Pipe()
+                self.remotes.append(remote)
+                proc = ctx.Process(target=_worker, args=(work_remote, remote, CloudpickleWrapper(build)),
+                                   daemon=True)
+                proc.start()
+                self.processes.append(proc)
+                work_remote.close()
             for remote in self.remotes:
-                remote.send(("spaces", None))
+                _send(remote, ("spaces", None))
             specs = _gather(self.remotes)
+            self.sizes = [int(s[2]) for s in specs]
+            self.offsets = np.concatenate([[0], np.cumsum(self.sizes)]).astype(int)
+            super().__init__(int(self.offsets[-1]), specs[0][0], specs[0][1])
         except BaseException:
-            for proc in self.processes:
-                proc.terminate()
-            for remote in self.remotes:
-                remote.close()
+            self._shut_down(polite=False)
             raise
-        self.sizes = [int(s[2]) for s in specs]
-        self.offsets = np.concatenate([[0], np.cumsum(self.sizes)]).astype(int)
-        super().__init__(int(self.offsets[-1]), specs[0][0], specs[0][1])
 
     def _chunks(self, values: Sequence[Any]) -> list[list[Any]]:
         return [list(values[self.offsets[w]:self.offsets[w + 1]]) for w in range(len(self.remotes))]
 
-    def _by_worker(self, indices: VecEnvIndices) -> dict[int, list[int]]:
-        """Global env indices -> {worker: local indices}, in order."""
-        out: dict[int, list[int]] = {}
+    def _by_worker(self, indices: VecEnvIndices) -> tuple[dict[int, list[int]], list[tuple[int, int]]]:
+        """Env indices (negative ones count from the end, as in SB3) -> {worker: its local
+        indices}, and for each asked index its (worker, position in that worker's list)."""
+        targets: dict[int, list[int]] = {}
+        where: list[tuple[int, int]] = []
         for i in self._get_indices(indices):
+            i = int(i) % self.num_envs
             w = int(np.searchsorted(self.offsets, i, side="right")) - 1
-            out.setdefault(w, []).append(int(i - self.offsets[w]))
-        return out
+            local = targets.setdefault(w, [])
+            where.append((w, len(local)))
+            local.append(i - int(self.offsets[w]))
+        return targets, where
 
     def _call(self, cmd: str, indices: VecEnvIndices, make: Callable[[list[int]], Any]) -> list[Any]:
-        targets = self._by_worker(indices)
+        """Send ``cmd`` to the workers that hold ``indices``; the answers in the order asked."""
+        targets, where = self._by_worker(indices)
         for w, local in targets.items():
-            self.remotes[w].send((cmd, make(local)))
-        return [x for reply in _gather([self.remotes[w] for w in targets]) for x in reply]
+            _send(self.remotes[w], (cmd, make(local)))
+        replies = dict(zip(targets, _gather([self.remotes[w] for w in targets]), strict=True))
+        return [replies[w][k] for w, k in where]
 
     def step_async(self, actions: np.ndarray) -> None:
         for remote, chunk in zip(self.remotes, self._chunks(actions), strict=True):
-            remote.send(("step", np.asarray(chunk)))
+            _send(remote, ("step", np.asarray(chunk)))
         self.waiting = True
 
     def step_wait(self) -> Any:
@@ -193,7 +232,7 @@ class WorkerVecEnv(VecEnv):
     def reset(self) -> np.ndarray:
         for remote, seeds, options in zip(self.remotes, self._chunks(self._seeds), self._chunks(self._options),
                                           strict=True):
-            remote.send(("reset", (seeds, options)))
+            _send(remote, ("reset", (seeds, options)))
         results = _gather(self.remotes)
         self.reset_infos = [info for r in results for info in r[1]]
         self._reset_seeds()
@@ -203,34 +242,47 @@ class WorkerVecEnv(VecEnv):
     def close(self) -> None:
         if self.closed:
             return
-        if self.waiting:
+        self._shut_down(polite=True)
+        self.closed = True
+
+    def _shut_down(self, polite: bool, timeout_s: float = 30.0) -> None:
+        """Stop the workers: ask each to close (``polite``), wait, terminate the ones left, and
+        close every pipe; a worker that already died is no obstacle."""
+        if polite:
+            if self.waiting:
+                _drain(self.remotes)
+                self.waiting = False
             for remote in self.remotes:
-                remote.recv()
-        for remote in self.remotes:
-            remote.send(("close", None))
-        for remote in self.remotes:
-            try:
-                remote.recv()
-            except EOFError:
-                pass
+                try:
+                    remote.send(("close", None))
+                except OSError:
+                    pass
+            _drain(self.remotes)
         for proc in self.processes:
-            proc.join()
+            proc.join(timeout_s if polite else 0.1)
+            if proc.is_alive():
+                proc.terminate()
+                proc.join(5.0)
         for remote in self.remotes:
             remote.close()
-        self.closed = True
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        for remote in self.remotes:
+            _send(remote, ("images", None))
+        return [img for reply in _gather(self.remotes) for img in reply]
 
     def has_attr(self, attr_name: str) -> bool:
         for remote in self.remotes:
-            remote.send(("has_attr", attr_name))
+            _send(remote, ("has_attr", attr_name))
         return all(_gather(self.remotes))
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         return self._call("get_attr", indices, lambda local: (attr_name, local))
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
-        targets = self._by_worker(indices)
+        targets, _ = self._by_worker(indices)
         for w, local in targets.items():
-            self.remotes[w].send(("set_attr", (attr_name, value, local)))
+            _send(self.remotes[w], ("set_attr", (attr_name, value, local)))
         _gather([self.remotes[w] for w in targets])
 
     def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None,

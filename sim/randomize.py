@@ -131,11 +131,13 @@ def _add_floor(world: World) -> None:
     coordinates the frames match the full square's, up to the odd pixel where a texel edge
     crosses a pixel centre (tested).
     """
-    x0 = world.scene.table.x_max - _FLOOR_UNDER_TABLE_M
-    x1, y0, y1 = _FLOOR_CENTRE_X + _FLOOR_HALF, -_FLOOR_HALF, _FLOOR_HALF
-    z = _FLOOR_Z + 0.01
-    corners = [(x0, y0, z), (x1, y0, z), (x1, y1, z), (x0, y1, z)]
-    world.add_visual_quad("floor", corners, [_floor_uv(x, y) for x, y, _ in corners], (0.5, 0.5, 0.5, 1))
+    t, m = world.scene.table, _FLOOR_UNDER_TABLE_M
+    X0, X1 = _FLOOR_CENTRE_X - _FLOOR_HALF, _FLOOR_CENTRE_X + _FLOOR_HALF
+    Y0, Y1 = -_FLOOR_HALF, _FLOOR_HALF
+    hx0, hx1, hy0, hy1 = t.x_min + m, t.x_max - m, -t.half_width + m, t.half_width - m  # the hole
+    rects = [(hx1, Y0, X1, Y1), (X0, Y0, hx0, Y1),  # beyond the far edge (the bucket side), behind the base
+             (hx0, Y0, hx1, hy0), (hx0, hy1, hx1, Y1)]  # beside the table
+    world.add_visual_rectangles("floor", rects, _FLOOR_Z + 0.01, _floor_uv, (0.5, 0.5, 0.5, 1))
 
 
 class SceneStager:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import pybullet as pb
@@ -184,21 +184,35 @@ class World:
         vis = c.createVisualShape(pb.GEOM_SPHERE, radius=radius, rgbaColor=list(rgba))
         return self._register(name, c.createMultiBody(0.0, col, vis, list(xyz)), class_name)
 
-    def add_visual_quad(
+    def add_visual_rectangles(
         self,
         name: str,
-        corners_xyz: Sequence[Sequence[float]],
-        uvs: Sequence[Sequence[float]],
+        rects_xy: Sequence[tuple[float, float, float, float]],
+        z: float,
+        uv_of: Callable[[float, float], tuple[float, float]],
         rgba: Sequence[float],
         class_name: str = "background",
     ) -> int:
-        """Add a visual-only flat quad facing +z: ``corners_xyz`` (4, 3) counter-clockwise seen
-        from above, world metres, with texture coordinates ``uvs`` (4, 2)."""
+        """Add one visual-only body of flat rectangles facing +z at height ``z``.
+
+        Args:
+            name: body name.
+            rects_xy: ``(x0, y0, x1, y1)`` of each rectangle, world metres.
+            z: their height, world metres.
+            uv_of: texture coordinates of a point ``(x, y)``.
+            rgba: colour.
+            class_name: label in masks.
+        """
+        vertices, uvs, indices = [], [], []
+        for x0, y0, x1, y1 in rects_xy:
+            k = len(vertices)
+            for x, y in ((x0, y0), (x1, y0), (x1, y1), (x0, y1)):  # counter-clockwise from above
+                vertices.append([float(x), float(y), float(z)])
+                uvs.append([float(t) for t in uv_of(x, y)])
+            indices += [k, k + 1, k + 2, k, k + 2, k + 3]
         c = self.client
-        vis = c.createVisualShape(pb.GEOM_MESH, vertices=[list(map(float, p)) for p in corners_xyz],
-                                  indices=[0, 1, 2, 0, 2, 3], uvs=[list(map(float, t)) for t in uvs],
-                                  normals=[[0.0, 0.0, 1.0]] * 4,
-                                  rgbaColor=list(rgba))
+        vis = c.createVisualShape(pb.GEOM_MESH, vertices=vertices, indices=indices, uvs=uvs,
+                                  normals=[[0.0, 0.0, 1.0]] * len(vertices), rgbaColor=list(rgba))
         return self._register(name, c.createMultiBody(0.0, -1, vis, [0.0, 0.0, 0.0]), class_name)
 
     def add_distractor(

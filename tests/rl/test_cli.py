@@ -99,6 +99,7 @@ def test_the_striker_alone_can_be_evaluated(tmp_path: Path) -> None:
         (["train", "--env", "BucketStrike-Detector-v0", "--detector", "/no/such.ckpt"], "does not exist"),
         (["train", "--resume", "/no/such/run"], "not a run folder"),
         (["train", "--init-from", "/no/such/run"], "has no model.zip"),
+        (["train", "--init-from", "/a", "--resume", "/b"], "not both"),
         (["evaluate", "--model", "/no/such/run"], "not a run folder"),
         (["evaluate", "--episodes", "0"], "--episodes"),
     ],

@@ -13,6 +13,20 @@ from rl.vec import make_vec_env
 from rl.vec_workers import chunk_sizes
 
 
+def test_a_failing_worker_raises_its_error_and_close_still_works() -> None:
+    venv = make_vec_env(EnvConfig(source="detector"), 2, seed=1, vec="subproc", detector=COLOUR, n_workers=2)
+    venv.reset()
+    procs = list(venv.processes)
+    with pytest.raises(TypeError):
+        venv.env_method("step", indices=[1])  # a bad call inside worker 1's env
+    procs[0].kill()  # a worker that dies outright
+    procs[0].join()
+    with pytest.raises(RuntimeError, match="worker"):
+        venv.get_attr("render_mode")
+    venv.close()  # neither stops the shut-down
+    assert all(not p.is_alive() for p in procs)
+
+
 def test_chunk_sizes_split_contiguously_and_evenly() -> None:
     assert chunk_sizes(5, 2) == [3, 2]
     assert chunk_sizes(2, 8) == [1, 1]
@@ -56,12 +70,15 @@ def test_attribute_and_method_calls_reach_the_right_env() -> None:
     try:
         assert venv.env_is_wrapped(Monitor) == [True, True, True]
         assert venv.get_attr("render_mode") == [None, None, None]
-        venv.set_attr("probe", 5, indices=[2])
-        assert venv.get_attr("probe", indices=[2]) == [5]
-        steps = venv.env_method("get_wrapper_attr", "steps", indices=[0, 2])
-        assert steps == [0, 0]
-        with pytest.raises(AttributeError):
+        for i in range(3):  # envs 0 and 1 live in worker 0, env 2 in worker 1
+            venv.set_attr("probe", 10 + i, indices=[i])
+        assert venv.get_attr("probe") == [10, 11, 12]
+        assert venv.get_attr("probe", indices=[2, 0, 1]) == [12, 10, 11]  # in the order asked
+        assert venv.get_attr("probe", indices=-1) == [12]  # negative indices count from the end
+        assert venv.env_method("get_wrapper_attr", "probe", indices=[1, 2]) == [11, 12]
+        with pytest.raises(AttributeError, match="no_such_attribute"):
             venv.get_attr("no_such_attribute")
-        venv.reset()  # the worker survived the error
+        venv.reset()  # the workers survived the error and no stale reply is left in a pipe
+        assert venv.get_attr("probe", indices=[0]) == [10]
     finally:
         venv.close()

@@ -3,6 +3,8 @@ full 3 m square it replaces, textured or plain (up to a few texel-edge pixels)."
 
 from __future__ import annotations
 
+import dataclasses
+
 import pybullet as pb
 import pytest
 
@@ -17,24 +19,29 @@ from sim.randomize import (
 )
 
 
-@pytest.mark.parametrize("kind", TEXTURE_KINDS)
-def test_floor_quad_renders_like_the_full_square(kind: str) -> None:
+@pytest.mark.parametrize("kind, fov_deg", [(k, 31.0) for k in TEXTURE_KINDS] + [("checker", 75.0)])
+def test_floor_quad_renders_like_the_full_square(kind: str, fov_deg: float) -> None:
     w = World()
     try:
         stager = SceneStager(w, None)
+        assert w.client.getVisualShapeData(w.bodies["floor"])[0][2] == pb.GEOM_MESH  # not the old box
         look = Appearance(rgba=(0.8, 0.6, 0.9, 1.0), texture=kind, variant=1)
         stager._appear("floor", look)
-        quad = render(w)
+        # the default camera, and a wide one that sees floor on every side of the table
+        cam = dataclasses.replace(w.scene.camera, fov_deg=fov_deg)
+        quad = render(w, cam)
         c = w.client
         vis = c.createVisualShape(pb.GEOM_BOX, halfExtents=[_FLOOR_HALF, _FLOOR_HALF, 0.01])
         box = c.createMultiBody(0.0, -1, vis, [_FLOOR_CENTRE_X, 0.0, _FLOOR_Z])
         tex = stager.textures[(kind, 0 if kind == "plain" else 1)]
         c.changeVisualShape(box, -1, rgbaColor=list(look.rgba), textureUniqueId=tex)
         w.set_base_pose("floor", (0.0, 0.0, -50.0))
-        square = render(w)
+        square = render(w, cam)
         assert (quad.mask == 0).sum() > 1000  # the floor is in view
         # the same texels, up to rounding where a texel edge crosses a pixel centre
         differ = (quad.rgb != square.rgb).any(-1)
         assert differ.sum() <= 16, f"{differ.sum()} pixels differ"
+        if fov_deg > 60:
+            assert (quad.mask == 0).sum() > 0.3 * quad.mask.size
     finally:
         w.close()

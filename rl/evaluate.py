@@ -8,7 +8,7 @@ import json
 import os
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -45,6 +45,8 @@ class EvaluateArgs:
     """Detector for detector mode: a vision checkpoint or "colour"; None: the run's own, else skip."""
     modes: tuple[str, ...] = ("oracle", "detector")
     """Observation sources to evaluate in."""
+    appearance: Literal["jitter", "full"] | None = None
+    """Detector mode's look randomisation; None: the run's own (see ``rl train --appearance``)."""
     striker: bool = True
     """Evaluate the scripted striker too."""
     best: bool = False
@@ -117,7 +119,9 @@ def _report(metrics: dict[str, Any]) -> str:
         lines += [f"Training: {t.get('env_id')}, {t.get('timesteps')} env steps, "
                   f"{t.get('wall_time_s', float('nan')):.0f} s wall time, seed {t.get('seed')}{start}.", ""]
     if metrics.get("detector"):
-        lines += [f"Detector: {metrics['detector']}.", ""]
+        look = {"full": "the datasets' full randomisation", "jitter": "colour and light jitter"}.get(
+            metrics.get("appearance", ""), metrics.get("appearance", "?"))
+        lines += [f"Detector: {metrics['detector']}; detector-mode looks: {look}.", ""]
     if "gap_points" in metrics:
         gaps = ", ".join(f"{g:+.1f}" for g in metrics["gap_points"])
         lines += [f"Oracle minus detector success (points, per y): {gaps}.", ""]
@@ -139,6 +143,8 @@ def evaluate(args: EvaluateArgs) -> int:
     out = args.out or ((Path(args.model) / "eval") if model_path and run_cfg else Path("runs/eval"))
     out.mkdir(parents=True, exist_ok=True)
     base = env_config_from_dict(run_cfg["env_config"]) if run_cfg else EnvConfig()
+    if args.appearance is not None:
+        base = replace(base, appearance=args.appearance)
     detector = args.detector or run_cfg.get("args", {}).get("detector")
     modes = [m for m in args.modes if m == "oracle" or detector is not None]
     scene = SceneConfig()
@@ -181,7 +187,8 @@ def evaluate(args: EvaluateArgs) -> int:
         bar.close()
 
     metrics: dict[str, Any] = {"ys": list(args.ys), "episodes_per_condition": args.episodes,
-                               "seed": args.seed, "detector": detector, "results": results,
+                               "seed": args.seed, "detector": detector, "appearance": base.appearance,
+                               "results": results,
                                "args": asdict(args)}
     if "ppo (oracle)" in results and "ppo (detector)" in results:
         metrics["gap_points"] = [100 * (a["success_rate"] - b["success_rate"])

@@ -37,8 +37,10 @@ def test_train_resume_and_evaluate_write_a_self_describing_run(tmp_path: Path) -
 
     out = tmp_path / "eval"
     assert main(["evaluate", "--model", str(run), "--episodes", "3", "--ys", "0.005", "0.1",
-                 "--n-envs", "2", "--detector", "colour", "--out", str(out), "--no-progress"]) == 0
+                 "--n-envs", "2", "--detector", "colour", "--appearance", "full", "--out", str(out),
+                 "--no-progress"]) == 0
     metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["appearance"] == "full"  # not the run's own "jitter"
     assert set(metrics["results"]) == {"ppo (oracle)", "ppo (detector)", "striker (oracle)",
                                        "striker (detector)"}
     row = metrics["results"]["striker (oracle)"][0]

@@ -127,7 +127,7 @@ def _add_floor(world: World) -> None:
 
     The table hides the floor beneath it from any camera above the table, so that part is
     left out: TinyRenderer pays for every pixel a triangle covers, hidden or not, and the
-    full square cost 0.65 of a frame's 4.5 ms. With the box face's own texture
+    full square was a good part of a frame's render time. With the box face's own texture
     coordinates the frames match the full square's, up to the odd pixel where a texel edge
     crosses a pixel centre (tested).
     """

@@ -67,9 +67,11 @@ def _worker(remote: Any, parent_remote: Any, build: CloudpickleWrapper) -> None:
 
     torch.set_num_threads(1)
     venv: VecEnv | None = None
+    inner: DummyVecEnv | None = None
     failed: _WorkerError | None = None
     try:
         venv = build.var()
+        inner = _innermost(venv)  # whose seeds and reset_infos the commands read and set
     except Exception as exc:  # noqa: BLE001 - every command then answers with it
         failed = _WorkerError(f"building the envs: {type(exc).__name__}: {exc}", exc)
     try:
@@ -78,11 +80,11 @@ def _worker(remote: Any, parent_remote: Any, build: CloudpickleWrapper) -> None:
                 cmd, data = remote.recv()
             except (EOFError, KeyboardInterrupt):
                 break
-            if venv is None:
+            if venv is None or inner is None:
                 remote.send(None if cmd == "close" else failed)
             else:
                 try:
-                    reply = _serve(venv, _innermost(venv), cmd, data)
+                    reply = _serve(venv, inner, cmd, data)
                 except Exception as exc:  # noqa: BLE001 - sent to the main process, raised there
                     reply = _WorkerError(f"{type(exc).__name__}: {exc}", exc)
                 remote.send(reply)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 import logging
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -12,13 +11,13 @@ from pathlib import Path
 from tqdm import tqdm
 from tyro.conf import Positional
 
+from armstrike import UserError, read_json, run_cli
 from datagen.bench import bench_render
 from datagen.config import PRESETS, RandomizationConfig
 from datagen.preview import contact_sheet
 from datagen.render import render_dataset
 from datagen.shard import RenderJob
 from datagen.validate import validate_dataset
-from kinematics.cli_support import UserError, run_cli
 
 __all__ = ["BenchArgs", "PreviewArgs", "RenderArgs", "ValidateArgs", "main"]
 
@@ -97,10 +96,7 @@ def _randomization(args: RenderArgs) -> RandomizationConfig:
     cfg = PRESETS[args.preset]
     if args.config is None:
         return cfg
-    try:
-        overrides = json.loads(args.config.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise UserError(f"cannot read --config {args.config}: {exc}") from exc
+    overrides = read_json(args.config, missing_hint="pass an existing JSON file to --config")
     names = {f.name for f in dataclasses.fields(RandomizationConfig)}
     unknown = sorted(set(overrides) - names)
     if unknown:

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from armstrike import atomic_path
 from datagen.render import iter_frames
 from sim.viz import colorize_mask
 
@@ -44,7 +44,6 @@ def contact_sheet(root: Path, out: Path, count: int = 16, columns: int = 4, scal
         r, c = divmod(i, columns)
         sheet[r * h:(r + 1) * h, c * w:(c + 1) * w] = cell
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp.png")
-    cv2.imwrite(str(tmp), sheet[..., ::-1])
-    os.replace(tmp, out)
+    with atomic_path(out) as tmp:
+        cv2.imwrite(str(tmp), sheet[..., ::-1])
     return out

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from armstrike import UserError, read_json, write_json
 from datagen.shard import (
     DEPTH_SCALE_M,
     FORMAT_NAME,
@@ -33,7 +34,6 @@ from datagen.shard import (
     shard_dir,
     summarize_shard,
 )
-from kinematics.cli_support import UserError
 from sim import CLASS_NAMES
 
 __all__ = ["RenderResult", "job_config", "render_dataset", "write_json_atomic"]
@@ -65,9 +65,7 @@ def job_config(job: RenderJob) -> dict[str, Any]:
 
 def write_json_atomic(path: Path, obj: Any) -> None:
     """Write ``obj`` as JSON to ``path`` through a temporary file and a rename."""
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(obj, indent=1, sort_keys=True) + "\n")
-    os.replace(tmp, path)
+    write_json(path, obj, indent=1, sort_keys=True)
 
 
 def _manifest(job: RenderJob, shards: list[dict] | None) -> dict[str, Any]:
@@ -104,10 +102,7 @@ def _prepare(out: Path, job: RenderJob, overwrite: bool) -> None:
     """Check the folder: create it, or match its manifest, or clear it with ``overwrite``."""
     manifest = out / MANIFEST
     if manifest.exists():
-        try:
-            old = json.loads(manifest.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise UserError(f"{manifest} is unreadable ({exc}): use --overwrite to start again") from exc
+        old = read_json(manifest, invalid_hint="use --overwrite to start again")
         differs = _diff_keys(old.get("config", {}), job_config(job))
         if differs and not overwrite:
             shown = ", ".join(differs[:4]) + (" ..." if len(differs) > 4 else "")

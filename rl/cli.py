@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from kinematics.cli_support import run_cli
+from armstrike import run_cli
 from rl.bench import BenchArgs, bench
 from rl.demo_report import ReportArgs, report
 from rl.evaluate import EvaluateArgs, evaluate

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from kinematics.cli_support import read_json
+from armstrike import atomic_write, read_json
 
 __all__ = ["ReportArgs", "report"]
 
@@ -108,8 +108,6 @@ def report(args: ReportArgs) -> int:
     lines += _vision_section(vision, args.vision, demo)
     lines += _rl_section(evaluation, args.evaluation, demo)
     out = demo / "report.md"
-    tmp = out.with_name(".report.md.tmp")
-    tmp.write_text("\n".join(lines) + "\n")
-    os.replace(tmp, out)
+    atomic_write(out, "\n".join(lines) + "\n")
     print(f"demo report: {out}")
     return 0

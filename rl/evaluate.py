@@ -12,7 +12,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from kinematics.cli_support import UserError
+from armstrike import UserError
 from rl.config import EnvConfig, env_config_from_dict
 from rl.env import BucketStrikeEnv
 from rl.perception import COLOUR, load_detector

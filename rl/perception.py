@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from armstrike import UserError
 from kinematics import unproject_to_plane
-from kinematics.cli_support import UserError
 from sim import SceneConfig
 from vision.types import Detection, DetectorProtocol
 

@@ -7,13 +7,13 @@ Every writer saves to a temporary file and renames it into place.
 from __future__ import annotations
 
 import csv
-import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from armstrike import atomic_path
 from sim import SceneConfig
 
 __all__ = ["draw_detection", "plot_success_vs_y", "plot_trajectories", "plot_training", "write_gif"]
@@ -29,9 +29,8 @@ def _pyplot():  # noqa: ANN202
 
 
 def _save(fig: Any, path: Path) -> None:
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    fig.savefig(tmp, dpi=100)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=100)
 
 
 def plot_training(episodes_csv: Path, path: Path, window: int = 100) -> None:
@@ -142,6 +141,5 @@ def write_gif(frames: Sequence[np.ndarray], path: Path, fps: int = 15, scale: in
 
     big = [np.repeat(np.repeat(f, scale, 0), scale, 1) for f in frames]
     path = Path(path)
-    tmp = path.with_name(f".{path.stem}.tmp.gif")
-    iio.imwrite(tmp, np.stack(big), extension=".gif", duration=1000 / fps, loop=0)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        iio.imwrite(tmp, np.stack(big), extension=".gif", duration=1000 / fps, loop=0)

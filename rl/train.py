@@ -20,7 +20,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from kinematics.cli_support import UserError
+from armstrike import UserError
 from rl import ENV_IDS, env_config_for
 from rl.config import RewardConfig, Shaping
 from rl.vec import VecKind, make_vec_env

@@ -3,15 +3,14 @@
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
+from armstrike import UserError, atomic_path, run_cli
 from kinematics import forward, inverse
-from kinematics.cli_support import UserError, run_cli
 from sim.camera import render
 from sim.config import SceneConfig
 from sim.viz import colorize_mask, draw_arm, side_view
@@ -35,9 +34,8 @@ class SnapshotArgs:
 def _write_png(path: Path, image: np.ndarray) -> None:
     import imageio.v3 as iio
 
-    tmp = path.with_name(f".{path.name}.tmp")
-    iio.imwrite(tmp, image, extension=".png")
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        iio.imwrite(tmp, image, extension=".png")
 
 
 def snapshot(args: SnapshotArgs) -> int:
@@ -79,10 +77,9 @@ def snapshot(args: SnapshotArgs) -> int:
     axes[2].imshow(np.concatenate([frame.rgb, colorize_mask(frame.mask)], axis=1))
     axes[2].set(title="top-down camera: RGB | class mask", xticks=[], yticks=[])
     fig.tight_layout()
-    tmp = args.out / ".arm.png.tmp.png"
-    fig.savefig(tmp, dpi=90)
+    with atomic_path(args.out / "arm.png") as tmp:
+        fig.savefig(tmp, dpi=90)
     plt.close(fig)
-    os.replace(tmp, args.out / "arm.png")
     meta = {
         "q_rad": ik.q_rad.tolist(),
         "tip_xyz_world": forward(ik.q_rad, scene.arm).tip_xyz.tolist(),

@@ -26,7 +26,7 @@ def test_the_packages_keep_their_layers() -> None:
 
 
 def _fake_tree(tmp_path: Path, offender: str, line: str) -> Path:
-    for pkg in ("kinematics", "sim", "datagen", "vision", "rl"):
+    for pkg in ("armstrike", "kinematics", "sim", "datagen", "vision", "rl"):
         (tmp_path / pkg).mkdir()
         (tmp_path / pkg / "__init__.py").write_text("")
     (tmp_path / "pybullet.py").write_text("")
@@ -45,3 +45,15 @@ def test_the_check_fails_when_vision_imports_sim(tmp_path: Path) -> None:
     result = _lint(_fake_tree(tmp_path, "vision", "from sim import World"))
     assert result.returncode != 0
     assert "vision never imports sim" in result.stdout
+
+
+def test_the_check_fails_when_plumbing_imports_a_package(tmp_path: Path) -> None:
+    result = _lint(_fake_tree(tmp_path, "armstrike", "import sim"))
+    assert result.returncode != 0
+    assert "armstrike is plumbing" in result.stdout
+
+
+def test_the_check_fails_when_sim_imports_rl(tmp_path: Path) -> None:
+    result = _lint(_fake_tree(tmp_path, "sim", "import rl"))
+    assert result.returncode != 0
+    assert "layers: rl over datagen" in result.stdout

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from kinematics.cli_support import UserError
+from armstrike import UserError
 from vision.config import BenchmarkArgs
 from vision.data import CLASS_NAMES, read_dataset, read_frame
 from vision.detector import Detector, FrameAnalysis, analyse_frame

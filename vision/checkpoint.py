@@ -9,15 +9,13 @@ and ``train_state.json``. Nothing is ever unpickled.
 
 from __future__ import annotations
 
-import json
-import os
 import shutil
 from pathlib import Path
 from typing import Any
 
 import torch
 
-from kinematics.cli_support import UserError, read_json
+from armstrike import UserError, atomic_path, read_json, write_json
 
 __all__ = [
     "CHECKPOINT_FORMAT",
@@ -36,17 +34,14 @@ WEIGHTS_NAME = "model.safetensors"
 
 
 def _write_json(path: Path, obj: Any) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(obj, indent=1, sort_keys=True) + "\n")
-    os.replace(tmp, path)
+    write_json(path, obj, indent=1, sort_keys=True)
 
 
 def _save_tensors(path: Path, tensors: dict[str, torch.Tensor]) -> None:
     from safetensors.torch import save_file
 
-    tmp = path.with_name(f".{path.name}.tmp")
-    save_file({k: v.detach().cpu().contiguous() for k, v in tensors.items()}, str(tmp))
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        save_file({k: v.detach().cpu().contiguous() for k, v in tensors.items()}, str(tmp))
 
 
 def _load_tensors(path: Path) -> dict[str, torch.Tensor]:
@@ -74,9 +69,8 @@ def copy_checkpoint(src: Path, dst: Path) -> None:
     """Copy the weights and config of checkpoint ``src`` to folder ``dst``."""
     dst.mkdir(parents=True, exist_ok=True)
     for name in (WEIGHTS_NAME, CONFIG_NAME):
-        tmp = dst / f".{name}.tmp"
-        shutil.copyfile(src / name, tmp)
-        os.replace(tmp, dst / name)
+        with atomic_path(dst / name) as tmp:
+            shutil.copyfile(src / name, tmp)
 
 
 def resolve_checkpoint(path: str | Path) -> Path:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 
-from kinematics.cli_support import run_cli
+from armstrike import run_cli
 from vision.config import BenchmarkArgs, TrainArgs
 
 __all__ = ["main"]

@@ -16,7 +16,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from kinematics.cli_support import UserError
+from armstrike import UserError, read_json
 
 __all__ = [
     "CLASS_NAMES",
@@ -64,15 +64,6 @@ class DatasetIndex:
         return len(self.frames)
 
 
-def _load_json(path: Path) -> Any:
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError as exc:
-        raise UserError(f"{path}: missing (is {path.parent} a dataset folder?)") from exc
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise UserError(f"{path}: unreadable or not valid JSON ({exc}): render it again") from exc
-
-
 def read_dataset(root: str | Path, verify_hashes: bool = False) -> DatasetIndex:
     """Read ``root/dataset.json`` and every shard's ``meta.jsonl``.
 
@@ -87,7 +78,8 @@ def read_dataset(root: str | Path, verify_hashes: bool = False) -> DatasetIndex:
     if not root.is_dir():
         raise UserError(f"{root}: no such dataset folder: render one with python -m datagen render")
     path = root / MANIFEST
-    doc = _load_json(path)
+    doc = read_json(path, missing_hint=f"is {path.parent} a dataset folder?",
+                    invalid_hint="render it again")
     if not isinstance(doc, dict) or doc.get("format") != FORMAT_NAME:
         raise UserError(f"{path}: not an {FORMAT_NAME} manifest")
     if doc.get("format_version") != FORMAT_VERSION:

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from kinematics.cli_support import UserError
+from armstrike import UserError
 from vision.checkpoint import load_model_state, read_detector_config, resolve_checkpoint
 from vision.data import CLASS_NAMES
 from vision.geometry import (

@@ -18,8 +18,8 @@ import cv2
 import numpy as np
 import torch
 
+from armstrike import UserError, read_json
 from kinematics.camera import CameraConfig
-from kinematics.cli_support import UserError, read_json
 from vision.augment import train_transform
 from vision.checkpoint import (
     copy_checkpoint,

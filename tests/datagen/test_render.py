@@ -15,10 +15,10 @@ import cv2
 import numpy as np
 import pytest
 
+from armstrike import UserError
 from datagen.render import iter_frames, render_dataset
 from datagen.sampler import frame_seed
 from datagen.shard import RenderJob
-from kinematics.cli_support import UserError
 from sim import CLASS_IDS
 from tests.datagen.conftest import TINY, assert_same_tree
 

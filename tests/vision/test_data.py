@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from kinematics.cli_support import UserError
+from armstrike import UserError
 from vision.data import CLASS_NAMES, read_dataset, read_frame
 
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import vision
-from kinematics.cli_support import UserError
+from armstrike import UserError
 from vision.data import read_dataset, read_frame
 from vision.types import Detection, DetectorProtocol
 

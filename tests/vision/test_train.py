@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from safetensors.numpy import load_file
 
-from kinematics.cli_support import UserError
+from armstrike import UserError
 from vision.config import TrainArgs
 from vision.train import train
 

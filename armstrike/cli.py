@@ -1,7 +1,6 @@
-"""What every ``python -m PKG`` command shares: user errors and the runner.
+"""What every ``python -m PKG`` command shares: user errors, JSON reading and the runner.
 
-It lives in :mod:`kinematics` because that is the one package every other may
-import; it needs only the standard library and tyro (imported when used).
+Standard library only at import time; tyro is imported when a CLI runs.
 """
 
 from __future__ import annotations
@@ -22,12 +21,13 @@ class UserError(Exception):
     """
 
 
-def read_json(path: str | os.PathLike[str], missing_hint: str = "") -> Any:
+def read_json(path: str | os.PathLike[str], missing_hint: str = "", invalid_hint: str = "") -> Any:
     """The JSON document in ``path``; a missing or invalid file raises :class:`UserError`.
 
     Args:
         path: the file.
         missing_hint: appended to the "missing" message, saying how to make the file.
+        invalid_hint: appended to the "not valid JSON" message, saying how to mend it.
     """
     import json
     from pathlib import Path
@@ -38,7 +38,7 @@ def read_json(path: str | os.PathLike[str], missing_hint: str = "") -> Any:
     except FileNotFoundError as exc:
         raise UserError(f"{path}: missing" + (f": {missing_hint}" if missing_hint else "")) from exc
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise UserError(f"{path}: not valid JSON ({exc})") from exc
+        raise UserError(f"{path}: not valid JSON ({exc})" + (f": {invalid_hint}" if invalid_hint else "")) from exc
 
 
 def run_cli(

@@ -1,0 +1,26 @@
+"""CLI plumbing shared by every armstrike package, and nothing else.
+
+The bottom layer: it imports none of ``kinematics``, ``sim``, ``datagen``, ``vision``
+or ``rl`` (an import-linter contract keeps it so), and only the standard library
+at import time (tyro and tqdm are imported when used).
+
+- :class:`UserError`, :func:`run_cli`: errors a user can fix, and the ``python -m PKG`` runner.
+- :func:`read_json`: JSON files a user can break, read with a one-line error.
+- :func:`atomic_write`, :func:`write_json`, :func:`atomic_path`: temporary file, then rename.
+- :func:`progress`: a tqdm bar that does not flood a log that is not a terminal.
+"""
+
+from armstrike.cli import UserError, read_json, run_cli
+from armstrike.io import atomic_path, atomic_write, write_json
+from armstrike.progress import progress, stderr_is_terminal
+
+__all__ = [
+    "UserError",
+    "atomic_path",
+    "atomic_write",
+    "progress",
+    "read_json",
+    "run_cli",
+    "stderr_is_terminal",
+    "write_json",
+]

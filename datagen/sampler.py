@@ -1,6 +1,6 @@
 """Draw one randomised scene from a frame's own random generator.
 
-:func:`sample_scene` turns ``(rng, ranges)`` into a :class:`sim.randomize.SceneSample`
+:func:`sample_scene` turns ``(rng, ranges)`` into a :class:`sim.stager.SceneSample`
 plus a JSON-ready record of every value drawn. The order of draws is fixed, so
 the same per-frame seed always gives the same scene.
 """
@@ -22,7 +22,7 @@ from sim.randomization import (
     sample_looks,
     uniform,
 )
-from sim.randomize import SceneSample
+from sim.stager import SceneSample
 
 __all__ = ["frame_seed", "sample_scene"]
 

@@ -25,7 +25,7 @@ from datagen.config import RandomizationConfig
 from datagen.sampler import frame_seed, sample_scene
 from kinematics import PinholeCamera, forward
 from sim import CLASS_IDS, CLASS_NAMES, SceneConfig, World
-from sim.randomize import SceneStager
+from sim.stager import SceneStager
 
 __all__ = [
     "DEPTH_SCALE_M",

@@ -31,7 +31,7 @@ from sim.randomization import (
     sample_light,
     sample_looks,
 )
-from sim.randomize import SceneStager
+from sim.stager import SceneStager
 from vision.types import DetectorProtocol
 
 __all__ = ["BucketStrikeEnv"]

@@ -1,9 +1,15 @@
-"""Scene randomisation: the ranges, and sampling of looks, light, camera and distractors.
+"""Scene randomisation: the ranges, the named presets, and sampling of looks, light,
+camera and distractors.
 
-Shared by :mod:`datagen` (which adds the ball's and the arm's placement and
-writes datasets) and by :mod:`rl`'s detector mode (which randomises each
-episode's appearance the same way the detector's training data was). Every
-sampler draws from an explicit ``numpy.random.Generator`` in a fixed order.
+The one look randomiser of the project. :mod:`datagen` picks a preset (or a config
+file) and adds the ball's and the arm's placement to write datasets; :mod:`rl`'s
+detector mode draws each episode's look the same way, by default with the config of
+the detector's own training set (stored in its checkpoint). Every sampler draws
+from an explicit ``numpy.random.Generator`` in a fixed order.
+
+Presets (:data:`PRESETS`): ``full`` (the default), ``light`` (fewer textures, no
+random colours or shadows, at most one distractor) and ``none`` (the nominal scene:
+fixed colours, light and camera; what the colour-threshold stand-in detector needs).
 """
 
 from __future__ import annotations
@@ -17,12 +23,14 @@ import numpy as np
 from kinematics import CameraConfig
 from sim.camera import LightConfig
 from sim.config import SceneConfig
-from sim.randomize import TEXTURE_KINDS, Appearance, DistractorSample
+from sim.stager import TEXTURE_KINDS, Appearance, DistractorSample
 
 __all__ = [
     "ARM_RGBA",
     "FLOOR_RGBA",
+    "PRESETS",
     "RandomizationConfig",
+    "preset",
     "random_colour",
     "sample_appearance",
     "sample_camera",
@@ -105,6 +113,45 @@ class RandomizationConfig:
     # --- distractors
     max_distractors: int = 3
     """At most this many distractors (boxes and spheres, labelled background); 0 to this."""
+
+
+PRESETS: dict[str, RandomizationConfig] = {
+    "full": RandomizationConfig(),
+    "none": RandomizationConfig(
+        p_strike=1.0,
+        p_edge=0.0,
+        p_falling=0.0,
+        ball_radii=(0.025,),
+        bucket_jitter_xy=0.0,
+        p_arm_over_ball=0.0,
+        p_texture=0.0,
+        colour_jitter=0.0,
+        p_random_colour=0.0,
+        light_azimuth_deg=(53.13, 53.13),
+        light_elevation_deg=(63.43, 63.43),
+        light_colour_jitter=0.0,
+        ambient=(0.6, 0.6),
+        diffuse=(0.35, 0.35),
+        specular=(0.05, 0.05),
+        p_shadow=0.0,
+        camera_jitter_m=0.0,
+        camera_target_jitter_m=0.0,
+        fov_jitter_deg=0.0,
+        max_distractors=0,
+    ),
+}
+"""Named randomisation presets: "full" (the default), "light" and "none" (the nominal scene)."""
+PRESETS["light"] = dataclasses.replace(
+    PRESETS["full"], p_texture=0.2, p_random_colour=0.0, max_distractors=1, p_shadow=0.0
+)
+
+
+def preset(name: str) -> RandomizationConfig:
+    """The preset called ``name``; raises KeyError naming the known presets."""
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise KeyError(f"unknown preset {name!r}: use one of {', '.join(sorted(PRESETS))}") from None
 
 
 def uniform(rng: np.random.Generator, r: tuple[float, float]) -> float:

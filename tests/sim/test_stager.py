@@ -9,7 +9,7 @@ import pybullet as pb
 import pytest
 
 from sim import World, render
-from sim.randomize import (
+from sim.stager import (
     _FLOOR_CENTRE_X,
     _FLOOR_HALF,
     _FLOOR_Z,

@@ -137,25 +137,85 @@ def unproject_to_plane(
 
 @dataclass(frozen=True)
 class PinholeCamera:
-    """A calibrated camera: intrinsics ``K`` (3, 3), extrinsics ``T_cam_world`` (4, 4), size."""
+    """A calibrated camera: intrinsics ``K`` (3, 3), extrinsics ``T_cam_world`` (4, 4), size.
+
+    Two families of methods. :meth:`project` and :meth:`unproject_to_plane` are this
+    module's function forms (they broadcast over points; datagen's ground truth uses
+    them). :meth:`project_cached`, :meth:`unproject` and :meth:`depth` use matrices
+    computed once per camera (:attr:`K_inv`, :attr:`R_world_cam`, :attr:`position_world`),
+    for code that calls them many times per frame (vision's geometry). The two agree to
+    rounding (about 1e-15 relative), not to the last bit: their sums run in another order.
+    Treat ``K`` and ``T_cam_world`` as read-only: the cached matrices are not recomputed.
+
+    Attributes:
+        K: ``(3, 3)`` float64 intrinsics, pixels.
+        T_cam_world: ``(4, 4)`` float64 rigid transform, world -> camera, metres.
+        width: image width, pixels (None where not known).
+        height: image height, pixels (None where not known).
+    """
 
     K: np.ndarray
     T_cam_world: np.ndarray
-    width: int
-    height: int
+    width: int | None = None
+    height: int | None = None
+
+    def __post_init__(self) -> None:
+        # float64 arrays (a no-op for float64 input); the cached matrices are derived from them
+        object.__setattr__(self, "K", np.asarray(self.K, dtype=float))
+        object.__setattr__(self, "T_cam_world", np.asarray(self.T_cam_world, dtype=float))
+
+    @cached_property
+    def K_inv(self) -> np.ndarray:
+        """Inverse intrinsics ``(3, 3)``: pixel ``(u, v, 1)`` -> camera ray direction."""
+        return _read_only(np.linalg.inv(self.K))
+
+    @cached_property
+    def R_world_cam(self) -> np.ndarray:
+        """Rotation ``(3, 3)`` camera -> world (the transpose of ``T_cam_world``'s)."""
+        return _read_only(self.T_cam_world[:3, :3].T)
+
+    @cached_property
+    def position_world(self) -> np.ndarray:
+        """Camera centre (the rays' origin) in the world frame, ``(3,)`` metres."""
+        return _read_only(-self.R_world_cam @ self.T_cam_world[:3, 3])
 
     def project(self, xyz_world: np.ndarray) -> np.ndarray:
-        """World points ``(..., 3)`` -> pixels ``(..., 2)``."""
+        """World points ``(..., 3)`` metres -> pixels ``(..., 2)``; :func:`project`."""
         return project(xyz_world, self.K, self.T_cam_world)
 
     def unproject_to_plane(self, uv_px: np.ndarray, z_world: np.ndarray | float) -> np.ndarray:
-        """Pixels ``(..., 2)`` -> world points ``(..., 3)`` on the plane ``z = z_world``."""
+        """Pixels ``(..., 2)`` -> world points ``(..., 3)`` on ``z = z_world``; :func:`unproject_to_plane`."""
         return unproject_to_plane(uv_px, z_world, self.K, self.T_cam_world)
 
-    @property
-    def position_world(self) -> np.ndarray:
-        """Camera centre in the world frame, ``(3,)`` metres."""
-        return invert_transform(self.T_cam_world)[:3, 3]
+    def project_cached(self, xyz_world: np.ndarray) -> np.ndarray:
+        """World points ``(..., 3)`` metres -> pixels ``(..., 2)``, as (u right, v down).
+
+        The cached-matrix form of :meth:`project` (equal to rounding).
+        """
+        T = self.T_cam_world
+        p_cam = np.asarray(xyz_world, dtype=float) @ self.R_world_cam + T[:3, 3]
+        uvw = p_cam @ self.K.T
+        return uvw[..., :2] / uvw[..., 2:3]
+
+    def unproject(self, uv_px: np.ndarray, z_world: float) -> np.ndarray:
+        """One pixel ``(2,)`` -> the world point ``(3,)``, metres, on the plane ``z = z_world``.
+
+        The cached-matrix form of :meth:`unproject_to_plane` for a single pixel
+        (equal to rounding); a ray parallel to the plane gives non-finite values.
+        """
+        d = self.R_world_cam @ (self.K_inv @ np.array([uv_px[0], uv_px[1], 1.0]))
+        origin = self.position_world
+        return origin + ((z_world - origin[2]) / d[2]) * d
+
+    def depth(self, xyz_world: np.ndarray) -> float:
+        """Distance of one world point ``(3,)`` along the optical axis (camera z), metres."""
+        T = self.T_cam_world
+        return float(T[2, :3] @ xyz_world + T[2, 3])
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a
 
 
 @dataclass(frozen=True)

@@ -85,3 +85,27 @@ def test_cached_matrices_are_per_config_and_cannot_be_changed_by_callers() -> No
     moved = dataclasses.replace(cam, eye_xyz=(0.7, 0.01, 1.1))
     np.testing.assert_allclose(moved.view_matrix, look_at_view_matrix((0.7, 0.01, 1.1), cam.target_xyz, cam.up_xyz))
     assert not np.allclose(moved.T_cam_world, cam.T_cam_world)
+
+
+def test_pinhole_camera_caches_its_inverse_and_agrees_with_the_function_forms() -> None:
+    from kinematics import PinholeCamera
+
+    rng = np.random.default_rng(3)
+    moved = dataclasses.replace(CAM, eye_xyz=(0.8, 0.02, 1.05), fov_deg=33.0)
+    K, T = moved.K, moved.T_cam_world
+    cam = PinholeCamera(K, T, moved.width, moved.height)
+    np.testing.assert_allclose(cam.K_inv @ K, np.eye(3), atol=1e-15)
+    np.testing.assert_array_equal(cam.K_inv, np.linalg.inv(K))
+    assert cam.K_inv is cam.K_inv and cam.position_world is cam.position_world  # computed once
+    assert not cam.K_inv.flags.writeable
+    np.testing.assert_array_equal(cam.R_world_cam, invert_transform(T)[:3, :3])
+    np.testing.assert_allclose(cam.position_world, moved.eye_xyz, atol=1e-12)
+    xyz = rng.uniform(-0.2, 0.2, (4, 6, 3)) + [0.8, 0.0, 0.0]
+    np.testing.assert_array_equal(cam.project(xyz), project(xyz, K, T))
+    np.testing.assert_allclose(cam.project_cached(xyz), project(xyz, K, T), rtol=0, atol=1e-10)
+    np.testing.assert_allclose(cam.depth(xyz[0, 0]), (T @ [*xyz[0, 0], 1.0])[2], rtol=1e-14)
+    for uv, z in zip(rng.uniform(-5, 133, (20, 2)), rng.uniform(-0.2, 0.2, 20), strict=True):
+        expected = unproject_to_plane(uv, z, K, T)
+        np.testing.assert_array_equal(cam.unproject_to_plane(uv, z), expected)
+        np.testing.assert_allclose(cam.unproject(uv, z), expected, rtol=0, atol=1e-12)
+        assert cam.unproject(uv, z)[2] == pytest.approx(z, abs=1e-14)

@@ -128,14 +128,36 @@ def test_no_bucket_in_an_empty_mask() -> None:
     assert not bucket_from_mask(np.zeros((64, 64), bool), K, T, -0.04, 0.066, 0.12).found
 
 
-def test_the_cached_frame_camera_agrees_with_kinematics() -> None:
-    from vision.geometry import FrameCamera
+def test_the_geometry_uses_the_cached_camera_which_agrees_with_kinematics() -> None:
+    from kinematics.camera import PinholeCamera
 
     rng = np.random.default_rng(1)
     T_jit = T.copy()
     T_jit[:3, 3] += rng.normal(0, 0.004, 3)
-    cam = FrameCamera(K, T_jit)
+    cam = PinholeCamera(K, T_jit)
     for uv in rng.uniform(0, 127, (10, 2)):
         assert np.allclose(cam.unproject(uv, -0.04), unproject_to_plane(uv, -0.04, K, T_jit), atol=1e-12)
     xyz = rng.uniform(-0.2, 0.2, (10, 3)) + [0.8, 0, 0]
-    assert np.allclose(cam.project(xyz), project(xyz, K, T_jit), atol=1e-9)
+    assert np.allclose(cam.project_cached(xyz), project(xyz, K, T_jit), atol=1e-9)
+    p = cam.unproject(np.array([40.0, 70.0]), 0.0)
+    r = expected_radius_px([40.0, 70.0], 0.0, R_BALL, K, T_jit)
+    assert r == pytest.approx(K[0, 0] * R_BALL / cam.depth(p), rel=1e-12)
+
+
+def test_vision_geometry_re_exports_the_split_modules() -> None:
+    import vision.geometry
+    from vision import ball_fit, bucket_fit
+
+    for name in vision.geometry.__all__:
+        module = ball_fit if hasattr(ball_fit, name) else bucket_fit
+        assert getattr(vision.geometry, name) is getattr(module, name)
+    assert not hasattr(vision.geometry, "FrameCamera")
+
+
+def test_missing_estimates_are_not_found_and_nan() -> None:
+    from vision.ball_fit import BallEstimate
+    from vision.bucket_fit import BucketEstimate
+
+    ball, bucket = BallEstimate.missing(), BucketEstimate.missing()
+    assert not ball.found and np.isnan(ball.uv_refined).all() and np.isnan(ball.radius_hough)
+    assert not bucket.found and np.isnan(bucket.xy_fit).all() and bucket.bbox is None

@@ -2,18 +2,17 @@
 
 from __future__ import annotations
 
-import dataclasses
 import logging
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
-from tqdm import tqdm
 from tyro.conf import Positional
 
-from armstrike import UserError, read_json, run_cli
+from armstrike import UserError, progress, run_cli
 from datagen.bench import bench_render
-from datagen.config import PRESETS, RandomizationConfig
+from datagen.config import PRESETS, RandomizationConfig, load_randomization
 from datagen.preview import contact_sheet
 from datagen.render import render_dataset
 from datagen.shard import RenderJob
@@ -41,7 +40,8 @@ class RenderArgs:
     preset: str = "full"
     """Randomisation preset: full, light or none."""
     config: Path | None = None
-    """JSON file of RandomizationConfig fields overriding the preset's (see --help of each field)."""
+    """JSON file of RandomizationConfig fields (sim/randomization.py) overriding the preset's,
+    e.g. {"max_distractors": 0, "ball_radii": [0.025]}."""
     shard_size: int = 256
     """Frames per shard (the unit of work and of resuming)."""
     depth: bool = False
@@ -91,17 +91,15 @@ class BenchArgs:
 
 
 def _randomization(args: RenderArgs) -> RandomizationConfig:
+    """The preset, with the --config file's overrides (sim.randomization.load_randomization)."""
     if args.preset not in PRESETS:
         raise UserError(f"unknown --preset {args.preset!r}: use one of {', '.join(sorted(PRESETS))}")
-    cfg = PRESETS[args.preset]
     if args.config is None:
-        return cfg
-    overrides = read_json(args.config, missing_hint="pass an existing JSON file to --config")
-    names = {f.name for f in dataclasses.fields(RandomizationConfig)}
-    unknown = sorted(set(overrides) - names)
-    if unknown:
-        raise UserError(f"--config {args.config}: unknown fields {', '.join(unknown)}")
-    return dataclasses.replace(cfg, **{k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()})
+        return load_randomization(args.preset)
+    try:
+        return load_randomization(args.config, base=args.preset)
+    except UserError as exc:
+        raise UserError(f"--config {exc}") from None
 
 
 def _check_render_args(args: RenderArgs) -> None:
@@ -117,21 +115,31 @@ def _check_render_args(args: RenderArgs) -> None:
         raise UserError(f"unknown --backend {args.backend!r}: use local or ray")
 
 
+def _advance(bar: Any) -> Callable[[int, int], None]:
+    """A ``progress(done, total)`` callback that moves ``bar`` to ``done``.
+
+    ``update`` (not ``refresh``) so that the bar redraws only as often as it is allowed
+    to: in a log file, once a minute (:func:`armstrike.progress`).
+    """
+
+    def advance(done: int, total: int) -> None:
+        if done > bar.n:
+            bar.update(done - bar.n)
+
+    return advance
+
+
 def render(args: RenderArgs) -> int:
     """Render (or resume) a dataset and print where it went."""
     _check_render_args(args)
     job = RenderJob(frames=args.frames, seed=args.seed, resolution=args.resolution,
                     shard_size=args.shard_size, depth=args.depth, preset=args.preset,
                     randomization=_randomization(args))
-    bar = tqdm(total=args.frames, unit="frame", desc="render", smoothing=0.1)
-
-    def progress(done: int, total: int) -> None:
-        bar.n = done
-        bar.refresh()
-
+    bar = progress(total=args.frames, unit="frame", desc="render", smoothing=0.1)
     try:
         result = render_dataset(job, args.out, workers=args.workers, backend=args.backend,
-                                ray_address=args.ray_address, overwrite=args.overwrite, progress=progress)
+                                ray_address=args.ray_address, overwrite=args.overwrite,
+                                progress=_advance(bar))
     finally:
         bar.close()
     balance = ", ".join(f"{k} {v:.2%}" for k, v in result.class_fraction.items())
@@ -164,14 +172,10 @@ def preview(args: PreviewArgs) -> int:
 
 def bench(args: BenchArgs) -> int:
     """Render a benchmark dataset and print throughput and memory figures."""
-    bar = tqdm(total=args.frames, unit="frame", desc="bench")
-
-    def progress(done: int, total: int) -> None:
-        bar.n = done
-        bar.refresh()
-
+    bar = progress(total=args.frames, unit="frame", desc="bench")
     try:
-        result = bench_render(args.frames, args.workers, args.resolution, out=args.out, progress=progress)
+        result = bench_render(args.frames, args.workers, args.resolution, out=args.out,
+                              progress=_advance(bar))
     finally:
         bar.close()
     rss = [s[2] for s in result.samples]

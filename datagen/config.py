@@ -8,6 +8,12 @@ otherwise. The values drawn for each frame are recorded in its metadata.
 
 from __future__ import annotations
 
-from sim.randomization import PRESETS, RandomizationConfig, preset
+from sim.randomization import (
+    PRESETS,
+    RandomizationConfig,
+    load_randomization,
+    preset,
+    randomization_from_dict,
+)
 
-__all__ = ["PRESETS", "RandomizationConfig", "preset"]
+__all__ = ["PRESETS", "RandomizationConfig", "load_randomization", "preset", "randomization_from_dict"]

@@ -10,10 +10,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as pb
 
 from kinematics import CameraConfig
+from sim._quiet import quiet_c_output
 from sim.world import World
+
+with quiet_c_output():  # pybullet prints its build time (to fd 2) when first imported
+    import pybullet as pb
 
 __all__ = ["Frame", "LightConfig", "render"]
 

@@ -10,16 +10,22 @@ from an explicit ``numpy.random.Generator`` in a fixed order.
 Presets (:data:`PRESETS`): ``full`` (the default), ``light`` (fewer textures, no
 random colours or shadows, at most one distractor) and ``none`` (the nominal scene:
 fixed colours, light and camera; what the colour-threshold stand-in detector needs).
+:func:`load_randomization` takes a preset name or a JSON file of field overrides;
+:func:`randomization_from_dict` reads back ``dataclasses.asdict`` of a config (as
+stored in dataset manifests and detector checkpoints).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from armstrike import UserError, read_json
 from kinematics import CameraConfig
 from sim.camera import LightConfig
 from sim.config import SceneConfig
@@ -30,8 +36,10 @@ __all__ = [
     "FLOOR_RGBA",
     "PRESETS",
     "RandomizationConfig",
+    "load_randomization",
     "preset",
     "random_colour",
+    "randomization_from_dict",
     "sample_appearance",
     "sample_camera",
     "sample_distractors",
@@ -152,6 +160,88 @@ def preset(name: str) -> RandomizationConfig:
         return PRESETS[name]
     except KeyError:
         raise KeyError(f"unknown preset {name!r}: use one of {', '.join(sorted(PRESETS))}") from None
+
+
+_FIELD_NAMES = tuple(f.name for f in dataclasses.fields(RandomizationConfig))
+_DEFAULTS = RandomizationConfig()
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def _fields_from_json(d: dict[str, Any]) -> dict[str, Any]:
+    """Check a JSON dict of RandomizationConfig fields; lists become tuples.
+
+    Values keep their JSON types otherwise (an int stays an int), so a dataset's
+    manifest records exactly what its config file said.
+
+    Raises:
+        ValueError: not a dict, unknown field names (all of them named), or a value of
+            the wrong kind (a number where a list is expected, or the other way round).
+    """
+    if not isinstance(d, dict):
+        raise ValueError(f"expected an object of RandomizationConfig fields, got {type(d).__name__}")
+    unknown = sorted(set(d) - set(_FIELD_NAMES))
+    if unknown:
+        raise ValueError(f"unknown RandomizationConfig fields {', '.join(map(str, unknown))}")
+    out: dict[str, Any] = {}
+    for name, value in d.items():
+        default = getattr(_DEFAULTS, name)
+        if isinstance(default, tuple):
+            if not isinstance(value, list | tuple) or not all(map(_is_number, value)):
+                raise ValueError(f"field {name} must be a list of numbers, got {value!r}")
+            value = tuple(value)
+        elif isinstance(default, int):  # max_distractors
+            if not isinstance(value, int) or isinstance(value, bool):
+                raise ValueError(f"field {name} must be an integer, got {value!r}")
+        elif not _is_number(value):
+            raise ValueError(f"field {name} must be a number, got {value!r}")
+        out[name] = value
+    return out
+
+
+def randomization_from_dict(d: dict[str, Any]) -> RandomizationConfig:
+    """The inverse of ``dataclasses.asdict``: a config from a (JSON-read) dict of its fields.
+
+    Lists become tuples; fields left out take :class:`RandomizationConfig`'s defaults.
+
+    Raises:
+        ValueError: unknown field names (naming them all), or a value of the wrong kind.
+    """
+    return RandomizationConfig(**_fields_from_json(d))
+
+
+def load_randomization(spec: str | os.PathLike[str], base: str = "full") -> RandomizationConfig:
+    """A randomisation config by preset name, or from a JSON file of field overrides.
+
+    Args:
+        spec: a preset name (``"full"``, ``"light"``, ``"none"``; only as a ``str``), or
+            the path of a JSON object of :class:`RandomizationConfig` fields, e.g.
+            ``{"max_distractors": 0, "ball_radii": [0.025]}``, each overriding ``base``.
+        base: the preset that a file's overrides apply to.
+
+    Raises:
+        UserError: an unknown preset, a missing or invalid file, unknown fields, or a
+            value of the wrong kind; one line naming the thing and the fix.
+    """
+    names = ", ".join(sorted(PRESETS))
+    if base not in PRESETS:
+        raise UserError(f"unknown randomisation preset {base!r}: use one of {names}")
+    if isinstance(spec, str) and spec in PRESETS:
+        return PRESETS[spec]
+    path = os.fspath(spec)
+    if isinstance(spec, str) and not os.path.exists(path) and not path.endswith(".json") and os.sep not in path:
+        raise UserError(f"unknown randomisation {spec!r}: use a preset ({names}) "
+                        "or the path of a JSON file of RandomizationConfig fields")
+    hint = "a JSON object of RandomizationConfig fields, e.g. {\"max_distractors\": 0}"
+    overrides = read_json(path, missing_hint=f"pass an existing JSON file ({hint}) or a preset ({names})",
+                          invalid_hint=f"write {hint}")
+    try:
+        return dataclasses.replace(PRESETS[base], **_fields_from_json(overrides))
+    except ValueError as exc:
+        raise UserError(f"{path}: {exc}: use the names and kinds of RandomizationConfig's fields "
+                        "(sim/randomization.py)") from None
 
 
 def uniform(rng: np.random.Generator, r: tuple[float, float]) -> float:

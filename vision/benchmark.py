@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from armstrike import UserError
+from armstrike import UserError, progress
 from vision.config import BenchmarkArgs
 from vision.data import CLASS_NAMES, read_dataset, read_frame
 from vision.detector import Detector, FrameAnalysis, analyse_frame
@@ -145,8 +145,6 @@ def _summarise(records: list[dict], args: BenchmarkArgs) -> dict[str, Any]:
 
 def benchmark(args: BenchmarkArgs) -> dict[str, Any]:
     """Run the benchmark and write ``report.md``, ``metrics.json`` and plots to ``args.out``."""
-    from tqdm.auto import tqdm
-
     from vision.report import write_report
 
     if args.batch_size < 1 or args.latency_repeats < 1:
@@ -167,7 +165,7 @@ def benchmark(args: BenchmarkArgs) -> dict[str, Any]:
     acc = IoUAccumulator(len(CLASS_NAMES))
     records, keep = [], {}
     scene = detector.config
-    for s in tqdm(range(0, n, args.batch_size), desc="benchmark"):
+    for s in progress(range(0, n, args.batch_size), desc="benchmark"):
         ids = list(range(s, min(s + args.batch_size, n)))
         frames = [read_frame(index, i) for i in ids]
         rgbs = np.stack([f[0] for f in frames])

@@ -145,12 +145,12 @@ def read_frame(index: DatasetIndex, i: int) -> tuple[np.ndarray, np.ndarray]:
 
 def load_arrays(index: DatasetIndex, progress: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Every frame: RGB ``(N, H, W, 3)`` uint8 and masks ``(N, H, W)`` uint8 (in memory)."""
-    from tqdm.auto import tqdm
+    from armstrike import progress as bar
 
     n, s = len(index), index.resolution
     rgbs = np.empty((n, s, s, 3), np.uint8)
     masks = np.empty((n, s, s), np.uint8)
-    for i in tqdm(range(n), desc=f"read {index.root.name}", disable=not progress, leave=False):
+    for i in bar(range(n), desc=f"read {index.root.name}", disable=not progress, leave=False):
         rgbs[i], masks[i] = read_frame(index, i)
     return rgbs, masks
 

@@ -8,6 +8,7 @@ device supports them, batched. A missing or partly hidden ball gives
 
 from __future__ import annotations
 
+import json
 import logging
 import warnings
 from dataclasses import dataclass
@@ -18,17 +19,11 @@ import numpy as np
 import torch
 
 from armstrike import UserError
+from kinematics.camera import PinholeCamera
+from vision.ball_fit import BallEstimate, ball_from_mask, expected_radius_px, sphere_centre_uv
+from vision.bucket_fit import BucketEstimate, bucket_from_mask
 from vision.checkpoint import load_model_state, read_detector_config, resolve_checkpoint
 from vision.data import CLASS_NAMES
-from vision.geometry import (
-    BallEstimate,
-    BucketEstimate,
-    FrameCamera,
-    ball_from_mask,
-    bucket_from_mask,
-    expected_radius_px,
-    sphere_centre_uv,
-)
 from vision.model import autocast, bf16_supported, build_model, pick_device, to_input
 from vision.types import Detection
 
@@ -69,21 +64,21 @@ def analyse_frame(labels: np.ndarray, ball_prob: np.ndarray | None, K: np.ndarra
     nan3 = np.full(3, np.nan)
     z_ball, radius = float(scene["ball_centre_z_world"]), float(scene["ball_radius_m"])
     z_rim = float(scene["bucket_rim_z_world"])
-    cam = FrameCamera(K, T_cam_world)
+    cam = PinholeCamera(K, T_cam_world, labels.shape[1], labels.shape[0])
     with np.errstate(all="ignore"):
         try:
             r_px = expected_radius_px(K[:2, 2], z_ball, radius, K, T_cam_world)
             ball = ball_from_mask(labels == BALL, ball_prob, r_px, labels == ARM)
         except (ValueError, np.linalg.LinAlgError) as exc:  # never raise for an odd frame
             log.debug("ball geometry failed: %s", exc)
-            ball = BallEstimate(False, np.full(2, np.nan), float("nan"), np.full(2, np.nan), 0.0, False)
+            ball = BallEstimate.missing()
         try:
             bucket = bucket_from_mask(labels == BUCKET, K, T_cam_world, z_rim,
                                       float(scene["bucket_outer_half_extent_m"]),
                                       float(scene["bucket_height_m"]))
         except (ValueError, np.linalg.LinAlgError) as exc:
             log.debug("bucket geometry failed: %s", exc)
-            bucket = BucketEstimate(False, np.full(2, np.nan), np.full(2, np.nan), None)
+            bucket = BucketEstimate.missing()
         if ball.found:
             uv = sphere_centre_uv(ball.uv_refined, z_ball, radius, K, T_cam_world)
             xyz = cam.unproject(uv, z_ball)
@@ -93,7 +88,7 @@ def analyse_frame(labels: np.ndarray, ball_prob: np.ndarray | None, K: np.ndarra
             uv, xyz, uv_h, xyz_h = np.full(2, np.nan), nan3, np.full(2, np.nan), nan3
         if bucket.found:
             bxyz = np.array([*bucket.xy_fit, z_rim])
-            buv = cam.project(bxyz)
+            buv = cam.project_cached(bxyz)
             bxyz_bbox = cam.unproject(bucket.uv_bbox, z_rim)
         else:
             bxyz, buv, bxyz_bbox = nan3, np.full(2, np.nan), nan3
@@ -163,6 +158,18 @@ class Detector:
             p.requires_grad_(False)
         use_bf16 = bf16_supported(dev) if bf16 is None else bool(bf16)
         return cls(model, config, dev, use_bf16, freeze)
+
+    @property
+    def randomization(self) -> dict[str, Any] | None:
+        """The look randomisation of the training set, as its checkpoint recorded it.
+
+        ``{"preset": NAME, "config": {...RandomizationConfig fields...}}`` (a copy; plain
+        JSON, since vision never imports sim: ``sim.randomization.randomization_from_dict``
+        turns ``["config"]`` back into a config), or None for a checkpoint written before
+        checkpoints recorded it.
+        """
+        value = self.config.get("randomization")
+        return None if value is None else json.loads(json.dumps(value))
 
     def _network(self, x: torch.Tensor) -> Any:
         """The network to run: traced and frozen on the CPU (once per bf16 setting), else eager."""

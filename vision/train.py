@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 import torch
 
-from armstrike import UserError, read_json
+from armstrike import UserError, progress, read_json
 from kinematics.camera import CameraConfig
 from vision.augment import train_transform
 from vision.checkpoint import (
@@ -42,13 +42,28 @@ from vision.model import (
     to_input,
 )
 
-__all__ = ["detector_config", "evaluate_iou", "train"]
+__all__ = ["detector_config", "evaluate_iou", "train", "training_randomization"]
 
 log = logging.getLogger(__name__)
 
 
+def training_randomization(index: DatasetIndex) -> dict[str, Any] | None:
+    """The look randomisation a dataset was rendered with, from its manifest.
+
+    Returns:
+        ``{"preset": NAME, "config": {...RandomizationConfig fields...}}`` as plain JSON
+        (vision never imports sim; ``sim.randomization.randomization_from_dict`` reads
+        the fields back), or None for a manifest that does not record it.
+    """
+    config = index.manifest.get("config", {})
+    if not isinstance(config.get("randomization"), dict):
+        return None
+    return {"preset": config.get("preset"), "config": dict(config["randomization"])}
+
+
 def detector_config(index: DatasetIndex, input_size: int) -> dict[str, Any]:
-    """What a checkpoint needs to know of the scene: camera, ball radius, plane heights."""
+    """What a checkpoint needs to know of the scene: camera, ball radius, plane heights,
+    and the training set's look randomisation (``"randomization"``, if its manifest has it)."""
     scene = index.manifest["config"]["scene"]
     res = index.resolution
     cam_fields = {f.name for f in dataclasses.fields(CameraConfig)}
@@ -56,6 +71,7 @@ def detector_config(index: DatasetIndex, input_size: int) -> dict[str, Any]:
                           for k, v in scene["camera"].items() if k in cam_fields} | {"width": res, "height": res})
     radius = float(scene["ball"]["radius"])
     bucket = scene["bucket"]
+    randomization = training_randomization(index)
     return {
         "arch": "unet",
         "encoder": "resnet18",
@@ -71,7 +87,7 @@ def detector_config(index: DatasetIndex, input_size: int) -> dict[str, Any]:
         "bucket_height_m": float(bucket["height"]),
         "dataset": {"path": str(index.root), "manifest_sha256": index.manifest_sha256,
                     "frames": len(index), "seed": index.manifest.get("seed")},
-    }
+    } | ({} if randomization is None else {"randomization": randomization})
 
 
 def _resize(rgbs: np.ndarray, masks: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
@@ -172,8 +188,6 @@ def _resume_args(run: Path) -> TrainArgs:
 
 def train(args: TrainArgs) -> dict[str, Any]:
     """Run (or resume) a training run; returns the final history entry."""
-    from tqdm.auto import tqdm
-
     resume = args.resume
     if resume is not None:
         args = dataclasses.replace(_resume_args(Path(resume)), stop_after=args.stop_after)
@@ -225,7 +239,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
         order = rng.permutation(len(rgbs))
         model.train()
         losses = []
-        bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch + 1}/{args.epochs}", leave=False)
+        bar = progress(range(steps_per_epoch), desc=f"epoch {epoch + 1}/{args.epochs}", leave=False)
         for step in bar:
             idx = np.sort(order[step * args.batch_size:(step + 1) * args.batch_size])
             xb, yb = _augment_batch(transform, rgbs[idx], masks[idx], args.crop, rng)

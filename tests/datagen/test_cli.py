@@ -117,3 +117,35 @@ def test_validate_and_preview_on_a_non_dataset(tmp_path: Path, capsys) -> None:
     assert main(["validate", str(tmp_path)]) == 1
     assert "dataset.json: missing" in capsys.readouterr().out
     assert main(["preview", str(tmp_path)]) == 2
+
+
+def test_render_config_file_overrides_the_preset(tmp_path: Path) -> None:
+    from sim.randomization import PRESETS
+
+    cfg = tmp_path / "looks.json"
+    cfg.write_text(json.dumps({"max_distractors": 0, "ball_radii": [0.025]}))
+    out = tmp_path / "d"
+    assert main(["render", "--out", str(out), *ARGS, "--preset", "light", "--config", str(cfg)]) == 0
+    doc = json.loads((out / "dataset.json").read_text())
+    assert doc["config"]["preset"] == "light"
+    r = doc["config"]["randomization"]
+    assert r["max_distractors"] == 0 and r["ball_radii"] == [0.025]
+    assert r["p_texture"] == PRESETS["light"].p_texture  # the rest is the preset's
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ('{"max_distractors": 0, "nope": 1}', "unknown RandomizationConfig fields nope"),
+        ("{oops", "not valid JSON"),
+        (None, "missing: pass an existing JSON file"),
+    ],
+)
+def test_bad_config_file_is_one_line_and_status_2(text, message, tmp_path: Path, capsys) -> None:
+    cfg = tmp_path / "looks.json"
+    if text is not None:
+        cfg.write_text(text)
+    assert main(["render", "--out", str(tmp_path / "d"), *ARGS, "--config", str(cfg)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"error: --config {cfg}: ") and message in err[0]
+    assert not (tmp_path / "d").exists()

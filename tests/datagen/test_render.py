@@ -32,8 +32,11 @@ def test_same_bytes_whatever_the_worker_count(tiny_dataset: Path, tmp_path: Path
 def test_frame_seeds_are_distinct_and_stable() -> None:
     seeds = [frame_seed(7, i) for i in range(1000)]
     assert len(set(seeds)) == 1000
-    assert seeds[:3] == [frame_seed(7, 0), frame_seed(7, 1), frame_seed(7, 2)]
-    assert frame_seed(8, 0) != seeds[0]
+    # Golden values, computed once with frame_seed as of commit bbe757a
+    # (SeedSequence(seed, spawn_key=(index,)).generate_state(1)[0]). If they change,
+    # every dataset's frames change: bump FORMAT_VERSION rather than the numbers.
+    assert seeds[:3] == [1201125462, 3618983171, 3831650445]
+    assert frame_seed(8, 0) == 3257320810
 
 
 def test_manifest_and_metadata(tiny_dataset: Path) -> None:

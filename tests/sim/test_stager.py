@@ -1,5 +1,6 @@
 """The staged floor: the quad that leaves out the part under the table looks like the
-full 3 m square it replaces, textured or plain (up to a few texel-edge pixels)."""
+full 3 m square it replaces, textured or plain (up to a few texel-edge pixels); the
+distractor spheres are never the size of a ball."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import pybullet as pb
 import pytest
 
 from sim import World, render
+from sim.randomization import PRESETS
 from sim.stager import (
     _FLOOR_CENTRE_X,
     _FLOOR_HALF,
@@ -43,5 +45,23 @@ def test_floor_quad_renders_like_the_full_square(kind: str, fov_deg: float) -> N
         assert differ.sum() <= 16, f"{differ.sum()} pixels differ"
         if fov_deg > 60:
             assert (quad.mask == 0).sum() > 0.3 * quad.mask.size
+    finally:
+        w.close()
+
+
+def _closest_to_a_ball_mm(sizes: list[float]) -> float:
+    radii = {r for cfg in PRESETS.values() for r in cfg.ball_radii}
+    return 1000 * min(abs(s - r) for s in sizes for r in radii)
+
+
+def test_distractor_spheres_are_clear_of_every_ball_radius() -> None:
+    w = World()
+    try:
+        slots = max(max(cfg.max_distractors for cfg in PRESETS.values()), 4)
+        stager = SceneStager(w, PRESETS["full"].ball_radii, distractor_slots=slots)
+        radii = [w.client.getVisualShapeData(w.bodies[f"distractor_sphere{i}"])[0][3][0] for i in range(slots)]
+        assert radii == pytest.approx([stager.sizes[i] for i in range(slots)])
+        assert _closest_to_a_ball_mm(radii) > 2.0  # mm: a distractor sphere is never a second ball
+        assert _closest_to_a_ball_mm([0.010, 0.0285]) < 2.0  # the check sees one that would be
     finally:
         w.close()

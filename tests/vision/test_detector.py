@@ -90,3 +90,17 @@ def test_frozen_network_agrees_with_the_eager_one(tiny_run: Path, tiny_dataset: 
         assert frozen._frozen[bf16] is not frozen.model  # it really was traced
         assert np.mean(labels_f == labels_e) > 0.99
         np.testing.assert_allclose(prob_f, prob_e, atol=0.05 if bf16 else 1e-4)
+
+
+def test_detector_exposes_its_training_sets_randomisation(tiny_run: Path, tiny_dataset: Path,
+                                                          tmp_path: Path) -> None:
+    manifest = json.loads((tiny_dataset / "dataset.json").read_text())
+    det = vision.Detector.load(tiny_run, device="cpu")
+    assert det.randomization == {"preset": "full", "config": manifest["config"]["randomization"]}
+    det.randomization["config"]["max_distractors"] = 99  # a copy: the detector's own stays put
+    assert det.randomization["config"]["max_distractors"] == manifest["config"]["randomization"]["max_distractors"]
+    old = Path(shutil.copytree(tiny_run / "best", tmp_path / "old"))  # written before the key existed
+    doc = json.loads((old / "detector.json").read_text())
+    del doc["randomization"]
+    (old / "detector.json").write_text(json.dumps(doc))
+    assert vision.Detector.load(old, device="cpu").randomization is None

@@ -64,3 +64,24 @@ def test_init_starts_from_a_checkpoints_weights(tiny_run: Path, tiny_dataset: Pa
     b = load_file(str(out / "last" / "model.safetensors"))
     conv = next(k for k in a if k.endswith("conv1.weight"))
     assert np.allclose(a[conv], b[conv], atol=1e-6)  # a vanishing lr keeps the initial weights
+
+
+def test_checkpoint_records_the_training_sets_randomisation(tiny_run: Path, tiny_dataset: Path) -> None:
+    manifest = json.loads((tiny_dataset / "dataset.json").read_text())
+    config = json.loads((tiny_run / "best" / "detector.json").read_text())
+    assert config["randomization"] == {"preset": "full", "config": manifest["config"]["randomization"]}
+    assert config["randomization"]["config"]["ball_radii"] == [0.023, 0.024, 0.025, 0.026, 0.027]
+
+
+def test_a_manifest_without_randomisation_gives_a_config_without_it(tiny_dataset: Path) -> None:
+    import dataclasses
+
+    from vision.data import read_dataset
+    from vision.train import detector_config, training_randomization
+
+    index = read_dataset(tiny_dataset)
+    assert training_randomization(index) is not None
+    old = {k: v for k, v in index.manifest["config"].items() if k not in ("preset", "randomization")}
+    index = dataclasses.replace(index, manifest=index.manifest | {"config": old})
+    assert training_randomization(index) is None
+    assert "randomization" not in detector_config(index, 64)

@@ -1,56 +1,86 @@
-"""The BucketStrike environment, the scripted striker, PPO training and the paper's evaluation.
+"""The BucketStrike environment, its tasks, the scripted striker, PPO training and evaluation.
 
-Importing :mod:`rl` registers the gymnasium ids in :data:`ENV_IDS`:
+Importing :mod:`rl` registers the gymnasium ids in :data:`ENV_IDS`, two per task
+variant (``{Name}-Oracle-v0``: ball and bucket from the simulator; ``{Name}-Detector-v0``:
+from the detector on the top-down frame, pass ``detector=`` to :func:`gymnasium.make`):
 
-- ``BucketStrike-Oracle-v0``: ball and bucket from the simulator, ball start y in U(-0.1, 0.1) m.
-- ``BucketStrike-Detector-v0``: the same from the detector on the top-down frame
-  (pass ``detector=`` to :func:`gymnasium.make`, or use the batched VecEnv wrapper).
-- ``BucketStrikePaper-Oracle-v0`` / ``BucketStrikePaper-Detector-v0``: the paper's
-  training set-up, y in U(-0.005, 0.005) m.
+- ``BucketStrike``: the paper's level, ball start y in U(-0.1, 0.1) m;
+- ``BucketStrikePaper``: the paper's training set-up, y in U(-0.005, 0.005) m.
+
+A new level is a :class:`~rl.tasks.Task` subclass and one :func:`register_task` line.
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
 
 from gymnasium.envs.registration import register, registry
 
 from rl.config import EnvConfig, RewardConfig, RolloutConfig
 from rl.env import BucketStrikeEnv
+from rl.recording import Recorder
 from rl.striker import ScriptedStriker, StrikerConfig
+from rl.tasks import TASKS, PaperTask, Task
 
 __all__ = [
     "ENV_IDS",
+    "TASKS",
     "BucketStrikeEnv",
     "EnvConfig",
+    "PaperTask",
+    "Recorder",
     "RewardConfig",
     "RolloutConfig",
     "ScriptedStriker",
     "StrikerConfig",
+    "Task",
     "env_config_for",
+    "register_task",
+    "task_for",
 ]
 
-_VARIANTS = {
-    "BucketStrike": 0.1,
-    "BucketStrikePaper": 0.005,
-}
+ENV_IDS: list[str] = []
+"""Every registered env id (two per :func:`register_task` call)."""
 _SOURCES = {"Oracle": "oracle", "Detector": "detector"}
+_REGISTERED: dict[str, tuple[type[Task], EnvConfig]] = {}
 
-ENV_IDS: tuple[str, ...] = tuple(
-    f"{name}-{src}-v0" for name in _VARIANTS for src in _SOURCES
-)
-"""Every registered env id."""
+
+def register_task(name: str, task: type[Task], **config: Any) -> tuple[str, str]:
+    """Register ``task`` as ``{name}-Oracle-v0`` and ``{name}-Detector-v0``.
+
+    Args:
+        name: the ids' prefix, e.g. ``"BucketStrikeFar"``.
+        task: the task class (its ``name`` goes into :data:`rl.tasks.TASKS`).
+        config: :class:`EnvConfig` fields for both ids (e.g. ``ball_y_range_m=0.05``).
+
+    Returns:
+        The two ids.
+    """
+    TASKS[task.name] = task
+    ids = []
+    for src, source in _SOURCES.items():
+        env_id = f"{name}-{src}-v0"
+        cfg = replace(EnvConfig(), source=source, task=task.name, **config)  # type: ignore[arg-type]
+        _REGISTERED[env_id] = (task, cfg)
+        if env_id not in registry:
+            register(id=env_id, entry_point="rl.env:BucketStrikeEnv",
+                     kwargs={"config": cfg, "task": task}, max_episode_steps=None)
+        if env_id not in ENV_IDS:
+            ENV_IDS.append(env_id)
+        ids.append(env_id)
+    return ids[0], ids[1]
 
 
 def env_config_for(env_id: str) -> EnvConfig:
     """The :class:`EnvConfig` that the registered ``env_id`` builds."""
-    name, src, _ = env_id.split("-")
-    return EnvConfig(source=_SOURCES[src], ball_y_range_m=_VARIANTS[name])  # type: ignore[arg-type]
+    return _REGISTERED[env_id][1]
 
 
-for _id in ENV_IDS:
-    if _id not in registry:
-        register(
-            id=_id,
-            entry_point="rl.env:BucketStrikeEnv",
-            kwargs={"config": env_config_for(_id)},
-            max_episode_steps=None,
-        )
+def task_for(env_id: str) -> type[Task]:
+    """The task class of the registered ``env_id``."""
+    return _REGISTERED[env_id][0]
+
+
+register_task("BucketStrike", PaperTask, ball_y_range_m=0.1)
+register_task("BucketStrikePaper", PaperTask, ball_y_range_m=0.005)

@@ -3,27 +3,28 @@
 Oracle mode runs one env in this process (one core) under two policies: uniform
 random actions (125-step episodes that rarely touch the ball) and the scripted
 striker (short episodes that each end in a phase 2 roll-out); resets and roll-outs
-are included. Detector mode steps ``n_envs`` envs split over one worker process per
-core (:class:`rl.vec_workers.WorkerVecEnv`); each worker renders its envs' frames and
-detects them in one batch, as ``python -m rl train`` does.
+are included. Detector mode steps ``n_envs`` envs the way ``python -m rl train`` does
+(``--vec pool``: one worker process per core, each rendering its chunk of envs and
+detecting their frames in one batch, :class:`rl.chunked_subproc.ChunkedSubprocVecEnv`);
+``--vec pool subproc`` also times SB3's SubprocVecEnv with a one-thread detector per env.
 """
 
 from __future__ import annotations
 
-import json
 import os
 import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
+from armstrike import write_json
 from rl.config import EnvConfig
 from rl.env import BucketStrikeEnv
 from rl.perception import COLOUR
 from rl.striker import ScriptedStriker
-from rl.vec import child_seeds, make_vec_env, usable_cores
+from rl.vec import VecKind, child_seeds, make_vec_env, usable_cores
 
 __all__ = ["BenchArgs", "bench", "bench_detector", "bench_oracle"]
 
@@ -38,8 +39,10 @@ class BenchArgs:
     """Env steps (summed over envs) for the detector-mode measurement."""
     n_envs: int = 16
     """Envs in detector mode (split over one worker process per core)."""
-    appearance: Literal["jitter", "full"] = "full"
-    """Detector mode's look randomisation (see ``rl train --appearance``)."""
+    appearance: str = "full"
+    """Detector mode's look randomisation: a preset ("none", "light", "full") or a JSON file."""
+    vec: tuple[VecKind, ...] = ("pool",)
+    """Detector mode's vector envs to time: "pool" (what training uses), "subproc", "dummy"."""
     detect_every: int = 1
     """Detector mode: detect at every reset and every k-th step (1: every step, the paper's)."""
     detector: str | None = None
@@ -53,7 +56,7 @@ class BenchArgs:
 def bench_oracle(steps: int, policy: str, seed: int = 0) -> float:
     """Oracle-mode env steps per second of one env in this process (``policy``: random or striker)."""
     env = BucketStrikeEnv(EnvConfig(source="oracle"))
-    striker = ScriptedStriker(env.config.action_scale_m, env.config.control_substeps / 240.0)
+    striker = ScriptedStriker.for_env(env)
     rng = np.random.default_rng(np.random.SeedSequence(seed))
     try:
         obs, _ = env.reset(seed=seed)
@@ -69,10 +72,10 @@ def bench_oracle(steps: int, policy: str, seed: int = 0) -> float:
 
 
 def bench_detector(steps: int, n_envs: int, detector: str, seed: int = 0, detect_every: int = 1,
-                   appearance: Literal["jitter", "full"] = "full") -> float:
+                   appearance: str = "full", vec: VecKind = "pool") -> float:
     """Detector-mode env steps per second (all envs together), random actions."""
     cfg = EnvConfig(source="detector", detect_every=detect_every, appearance=appearance)
-    venv = make_vec_env(cfg, n_envs, seed, "subproc", detector)
+    venv = make_vec_env(cfg, n_envs, seed, vec, detector)
     rng = np.random.default_rng(np.random.SeedSequence(child_seeds(seed, 1)[0]))
     try:
         venv.reset()
@@ -101,20 +104,23 @@ def bench(args: BenchArgs) -> int:
           "env steps/s on one core (short episodes, each with a phase 2 roll-out)")
     spec = args.detector if args.detector is not None else COLOUR
     figures["detector"] = spec
-    figures["detector_steps_per_s"] = bench_detector(args.detector_steps, args.n_envs, spec, args.seed,
-                                                     args.detect_every, args.appearance)
     what = ("the built-in colour-threshold stand-in (no --detector CKPT given, NOT the ResNet18-UNet)"
             if args.detector is None else f"detector {spec}")
     every = "every step" if args.detect_every == 1 else f"every {args.detect_every} steps and at resets"
-    workers = min(args.n_envs, usable_cores())
-    print(f"detector mode, {args.n_envs} envs in {workers} workers: {figures['detector_steps_per_s']:8.0f} "
-          f"env steps/s with {what} in the loop (each worker renders its envs and detects their frames "
-          f"in one batch, detecting {every}; appearance {args.appearance})")
+    layouts = {"pool": f"in {min(args.n_envs, usable_cores())} workers (each detects its chunk in one batch)",
+               "subproc": "one per process (SubprocVecEnv, a one-thread detector each)",
+               "dummy": "in this process (one batch)"}
+    for vec in args.vec:
+        rate = bench_detector(args.detector_steps, args.n_envs, spec, args.seed, args.detect_every,
+                              args.appearance, vec)
+        figures[f"detector_steps_per_s_{vec}"] = rate
+        if vec == args.vec[0]:
+            figures["detector_steps_per_s"] = rate
+        print(f"detector mode, {args.n_envs} envs {layouts[vec]}: {rate:8.0f} env steps/s with {what} "
+              f"in the loop, detecting {every}; appearance {args.appearance}")
     print(f"cores available: {os.cpu_count()}")
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
-        tmp = args.out / ".bench.json.tmp"
-        tmp.write_text(json.dumps(figures, indent=2) + "\n")
-        os.replace(tmp, args.out / "bench.json")
+        write_json(args.out / "bench.json", figures, indent=2)
         print(f"wrote {args.out}/bench.json")
     return 0

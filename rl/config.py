@@ -1,4 +1,4 @@
-"""Configuration of the BucketStrike environment: action, workspace, reward, roll-out.
+"""Configuration of the BucketStrike environment: task, source, action, workspace, reward, roll-out.
 
 Every length is in metres in the world frame of :mod:`sim` (robot base at the
 origin, ball centre starting at (0.8, 0, 0), bucket centred at (0.97, 0, -0.1)).
@@ -6,10 +6,15 @@ origin, ball centre starting at (0.8, 0, 0), bucket centred at (0.97, 0, -0.1)).
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from sim.robot import RobotConfig
+
 __all__ = ["EnvConfig", "RewardConfig", "RolloutConfig", "Shaping", "Source", "env_config_from_dict"]
+
+log = logging.getLogger(__name__)
 
 Source = Literal["oracle", "detector"]
 """Where the ball's and the bucket's positions in the observation come from."""
@@ -69,16 +74,16 @@ class RolloutConfig:
 
 @dataclass(frozen=True)
 class EnvConfig:
-    """The BucketStrike task (paper sections 2.2-2.4 and 3)."""
+    """The BucketStrike env: which task, which perception source, the robot's action, the reward."""
 
     source: Source = "oracle"
     """Observation source: "oracle" (simulator state) or "detector" (vision on the frame)."""
+    task: str = "paper"
+    """The level: a name in :data:`rl.tasks.TASKS` ("paper": the paper's task)."""
     max_steps: int = 125
     """Control steps per episode before truncation (the paper's 125)."""
     action_scale_m: float = 0.03
     """n of eq. 4: the largest tip displacement per axis and step, metres."""
-    control_substeps: int = 4
-    """Physics steps per control step (4 x 1/240 s: 60 Hz control)."""
     phi_rad: float = 0.0
     """Fixed pitch of the bat, q2 + q3 + q4 (0: horizontal, the paper's phi)."""
     workspace_min_xyz: tuple[float, float, float] = (0.35, -0.25, 0.0)
@@ -89,13 +94,10 @@ class EnvConfig:
     """Half-width y of the ball's start, (0.8, U(-y, y), 0) (the paper's Fig. 9 protocol)."""
     bucket_jitter_m: float = 0.0
     """Bucket centre jitter at reset: y in U(-j, j), x in U(0, j) (away from the table)."""
-    randomize_appearance: bool | None = None
-    """Randomise the look at reset; None: on in detector mode, off in oracle mode."""
-    appearance: Literal["jitter", "full"] = "jitter"
-    """With randomisation on: "jitter" nudges colours and the light (the colour stand-in
-    detector still works); "full" draws textures, colours, light, camera pose and FOV and
-    distractors as the datasets' "full" preset does (:mod:`sim.randomization`), for a
-    detector trained on such data."""
+    appearance: str | None = None
+    """Detector mode's look randomisation at reset: a preset of :mod:`sim.randomization`
+    ("none", "light", "full") or a JSON config file; None: the detector's own training-set
+    config (from its checkpoint; "none" for the colour stand-in)."""
     reward: RewardConfig = field(default_factory=RewardConfig)
     """The reward's form and weights."""
     rollout: RolloutConfig = field(default_factory=RolloutConfig)
@@ -108,16 +110,30 @@ class EnvConfig:
     the first contact, which ends the episode, so a larger k mostly saves detector time."""
 
     @property
-    def randomize(self) -> bool:
-        """Whether appearance randomisation is on, with the source's default resolved."""
-        if self.randomize_appearance is None:
-            return self.source == "detector"
-        return self.randomize_appearance
+    def robot(self) -> RobotConfig:
+        """The robot's part of this config."""
+        return RobotConfig(self.action_scale_m, self.phi_rad, self.workspace_min_xyz, self.workspace_max_xyz)
+
+
+_RETIRED = {"control_substeps": 4, "randomize_appearance": None}
+"""Fields of older run configs: the physics owns the control rate now (``sim.PhysicsConfig``),
+and the look randomisation is one preset or file (``appearance``)."""
 
 
 def env_config_from_dict(d: dict[str, Any]) -> EnvConfig:
-    """Rebuild an :class:`EnvConfig` from ``dataclasses.asdict`` output (as stored in config.json)."""
+    """Rebuild an :class:`EnvConfig` from ``dataclasses.asdict`` output (as stored in config.json).
+
+    Older configs load too: ``control_substeps`` (now the physics' own) and
+    ``randomize_appearance`` are dropped, and the retired ``appearance="jitter"`` becomes
+    None (the detector's own looks), each with a warning when it mattered.
+    """
     fields = dict(d)
+    for key, default in _RETIRED.items():
+        if key in fields and fields.pop(key) not in (default, None):
+            log.warning("run config: %s is no longer an env setting; ignored", key)
+    if fields.get("appearance") == "jitter":
+        log.warning("run config: appearance 'jitter' is retired: using the detector's own looks")
+        fields["appearance"] = None
     fields["reward"] = RewardConfig(**fields.get("reward", {}))
     fields["rollout"] = RolloutConfig(**fields.get("rollout", {}))
     for key in ("workspace_min_xyz", "workspace_max_xyz"):

@@ -4,22 +4,23 @@ and the scripted striker, with 95% Wilson intervals, the figures, ``report.md`` 
 
 from __future__ import annotations
 
-import json
-import os
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
-from armstrike import UserError
+from armstrike import UserError, atomic_write, progress, write_json
 from rl.config import EnvConfig, env_config_from_dict
 from rl.env import BucketStrikeEnv
-from rl.perception import COLOUR, load_detector
+from rl.perception import COLOUR, load_detector, resolve_looks
 from rl.plots import draw_detection, plot_success_vs_y, plot_training, plot_trajectories, write_gif
+from rl.recording import Recorder
 from rl.rollouts import EpisodeResult, Policy, run_episodes, wilson_interval
 from rl.striker import ScriptedStriker
+from rl.tasks import TASKS
 from rl.train import load_run_config
+from rl.vec import VecKind, make_vec_env
 from sim import SceneConfig
 from vision.types import DetectorProtocol
 
@@ -45,8 +46,9 @@ class EvaluateArgs:
     """Detector for detector mode: a vision checkpoint or "colour"; None: the run's own, else skip."""
     modes: tuple[str, ...] = ("oracle", "detector")
     """Observation sources to evaluate in."""
-    appearance: Literal["jitter", "full"] | None = None
-    """Detector mode's look randomisation; None: the run's own (see ``rl train --appearance``)."""
+    appearance: str | None = None
+    """Detector mode's look randomisation: a preset ("none", "light", "full") or a JSON config
+    file; None: the run's own (see ``rl train --appearance``), else the detector's own."""
     striker: bool = True
     """Evaluate the scripted striker too."""
     best: bool = False
@@ -54,7 +56,10 @@ class EvaluateArgs:
     out: Path | None = None
     """Output folder; None: RUN/eval (or runs/eval for the striker alone)."""
     n_envs: int = 8
-    """Envs run in lock-step in this process (batched policy calls)."""
+    """Envs per condition (batched policy calls; detector mode: spread over --vec)."""
+    vec: VecKind = "pool"
+    """Detector mode's vector env: "pool" (one worker per core, each detecting its chunk in one
+    batch), "subproc" (one env per process) or "dummy" (all in this process)."""
     gif: bool = True
     """Write a top-down rollout GIF with the detections drawn."""
     progress: bool = True
@@ -94,12 +99,6 @@ def _model_path(args: EvaluateArgs) -> tuple[Path | None, dict[str, Any]]:
     return path, cfg
 
 
-def _write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
 def _report(metrics: dict[str, Any]) -> str:
     lines = ["# BucketStrike evaluation", "",
              f"Fig. 9 protocol: ball at (0.8, U(-y, y), 0), {metrics['episodes_per_condition']} "
@@ -119,9 +118,7 @@ def _report(metrics: dict[str, Any]) -> str:
         lines += [f"Training: {t.get('env_id')}, {t.get('timesteps')} env steps, "
                   f"{t.get('wall_time_s', float('nan')):.0f} s wall time, seed {t.get('seed')}{start}.", ""]
     if metrics.get("detector"):
-        look = {"full": "the datasets' full randomisation", "jitter": "colour and light jitter"}.get(
-            metrics.get("appearance", ""), metrics.get("appearance", "?"))
-        lines += [f"Detector: {metrics['detector']}; detector-mode looks: {look}.", ""]
+        lines += [f"Detector: {metrics['detector']}; detector-mode looks: {metrics.get('appearance', '?')}.", ""]
     if "gap_points" in metrics:
         gaps = ", ".join(f"{g:+.1f}" for g in metrics["gap_points"])
         lines += [f"Oracle minus detector success (points, per y): {gaps}.", ""]
@@ -132,8 +129,6 @@ def _report(metrics: dict[str, Any]) -> str:
 
 def evaluate(args: EvaluateArgs) -> int:
     """Run the protocol, write the figures, ``metrics.json`` and ``report.md``; returns 0."""
-    from tqdm import tqdm
-
     if args.episodes < 1 or not args.ys or any(y < 0 for y in args.ys):
         raise UserError("--episodes must be >= 1 and --ys non-negative metres")
     bad = [m for m in args.modes if m not in ("oracle", "detector")]
@@ -147,10 +142,8 @@ def evaluate(args: EvaluateArgs) -> int:
         base = replace(base, appearance=args.appearance)
     detector = args.detector or run_cfg.get("args", {}).get("detector")
     modes = [m for m in args.modes if m == "oracle" or detector is not None]
-    scene = SceneConfig()
-    camera = replace(scene.camera, width=base.image_size_px, height=base.image_size_px)
-    det_obj = load_detector(detector or COLOUR, camera.K, camera.T_cam_world, scene.ball_start_xyz[2],
-                            scene.bucket.rim_z) if (detector or args.gif) else None
+    det_obj = load_detector(detector or COLOUR, SceneConfig(), base.image_size_px) if (detector or args.gif) else None
+    looks, looks_from = resolve_looks(base.appearance, det_obj)
 
     policies: dict[str, Policy] = {}
     if model_path is not None:
@@ -158,38 +151,36 @@ def evaluate(args: EvaluateArgs) -> int:
 
         policies["ppo"] = PPO.load(model_path, device="cpu")
     if args.striker:
-        dt = base.control_substeps * 1.0 / 240.0
-        policies["striker"] = ScriptedStriker(base.action_scale_m, dt)
+        layout = TASKS[base.task].layout
+        policies["striker"] = ScriptedStriker(base.action_scale_m, SceneConfig().physics.control_dt_s,
+                                              layout=layout)
     if not policies:
         raise UserError("nothing to evaluate: pass --model RUN or keep --striker")
 
     n_total = len(policies) * len(modes) * len(args.ys) * args.episodes
-    bar = tqdm(total=n_total, desc="evaluate", unit="ep", disable=not args.progress)
+    bar = progress(total=n_total, desc="evaluate", unit="ep", disable=not args.progress)
     results: dict[str, list[dict[str, Any]]] = {}
     try:
         for mode in modes:
             cfg = replace(base, source=mode)  # type: ignore[arg-type]
-            # detector mode: the envs render, run_episodes detects in one batch per round
-            envs = [BucketStrikeEnv(cfg) for _ in range(args.n_envs)]
+            venv = (make_vec_env(cfg, args.n_envs, args.seed, "dummy") if mode == "oracle" else
+                    make_vec_env(cfg, args.n_envs, args.seed, args.vec, detector, looks=looks))
             try:
                 for name, policy in policies.items():
                     rows = []
                     for j, y in enumerate(args.ys):
-                        eps = run_episodes(envs, policy, args.episodes, args.seed + 1000 * j,
-                                           {"ball_y_range_m": y}, bar,
-                                           det_obj if mode == "detector" else None)
+                        eps = run_episodes(venv, policy, args.episodes, args.seed + 1000 * j,
+                                           {"ball_y_range_m": y}, bar)
                         rows.append({"y_m": y, **summarise(eps)})
                     results[f"{name} ({mode})"] = rows
             finally:
-                for e in envs:
-                    e.close()
+                venv.close()
     finally:
         bar.close()
 
     metrics: dict[str, Any] = {"ys": list(args.ys), "episodes_per_condition": args.episodes,
-                               "seed": args.seed, "detector": detector, "appearance": base.appearance,
-                               "results": results,
-                               "args": asdict(args)}
+                               "seed": args.seed, "detector": detector, "appearance": looks_from,
+                               "results": results, "args": asdict(args)}
     if "ppo (oracle)" in results and "ppo (detector)" in results:
         metrics["gap_points"] = [100 * (a["success_rate"] - b["success_rate"])
                                  for a, b in zip(results["ppo (oracle)"], results["ppo (detector)"], strict=True)]
@@ -201,47 +192,43 @@ def evaluate(args: EvaluateArgs) -> int:
         if episodes_csv.is_file():
             plot_training(episodes_csv, out / "fig8_training.png")
     plot_success_vs_y(results, out / "fig9_success_vs_y.png")
-    _pictures(args, policies, base, det_obj, out)
-    tmp = out / ".metrics.json.tmp"
-    tmp.write_text(json.dumps(metrics, indent=2, default=str) + "\n")
-    os.replace(tmp, out / "metrics.json")
-    _write_text(out / "report.md", _report(metrics))
+    _pictures(args, policies, base, det_obj, looks, out)
+    write_json(out / "metrics.json", metrics, indent=2, default=str)
+    atomic_write(out / "report.md", _report(metrics))
     print(_report(metrics))
     print(f"wrote {out}/report.md, metrics.json and the figures")
     return 0
 
 
+def _play(env: Recorder, policy: Policy, seed: int, y: float) -> dict[str, list[Any]]:
+    """One recorded episode with the ball starting at ``y``; its trace."""
+    obs, _ = env.reset(seed=seed, options={"ball_y_m": y})
+    done = False
+    while not done:
+        action, _ = policy.predict(obs, deterministic=True)
+        obs, _, term, trunc, _ = env.step(action)
+        done = term or trunc
+    return env.trace
+
+
 def _pictures(args: EvaluateArgs, policies: dict[str, Policy], base: EnvConfig,
-              detector: DetectorProtocol | None, out: Path) -> None:
+              detector: DetectorProtocol | None, looks: Any, out: Path) -> None:
     """Trajectory figure (Figs. 10-11) and the rollout GIF, from the first policy."""
     name, policy = next(iter(policies.items()))
-    env = BucketStrikeEnv(replace(base, source="oracle"), record=True)
-    traces = []
+    env = Recorder(BucketStrikeEnv(replace(base, source="oracle")))
     try:
-        for y in (0.005, 0.05, -0.1):
-            obs, _ = env.reset(seed=args.seed, options={"ball_y_m": y})
-            done = False
-            while not done:
-                action, _ = policy.predict(obs, deterministic=True)
-                obs, _, term, trunc, _ = env.step(action)
-                done = term or trunc
-            traces.append({**env.trace, "label": f"{name}, y = {y:g} m"})
+        traces = [{**_play(env, policy, args.seed, y), "label": f"{name}, y = {y:g} m"}
+                  for y in (0.005, 0.05, -0.1)]
     finally:
         env.close()
-    plot_trajectories(traces, env.scene, out / "fig10_11_trajectories.png")
+    plot_trajectories(traces, env.unwrapped.scene, out / "fig10_11_trajectories.png")
     if not args.gif or detector is None:
         return
-    gif_env = BucketStrikeEnv(replace(base, source="detector", randomize_appearance=False),
-                              detector=detector, record_frames=True)
+    gif_env = Recorder(BucketStrikeEnv(replace(base, source="detector"), detector=detector, looks=looks),
+                       frames=True, detector=detector)
     try:
-        obs, _ = gif_env.reset(seed=args.seed, options={"ball_y_m": 0.05})
-        done = False
-        while not done:
-            action, _ = policy.predict(obs, deterministic=True)
-            obs, _, term, trunc, _ = gif_env.step(action)
-            done = term or trunc
-        frames = [draw_detection(f, d) for f, d in
-                  zip(gif_env.trace["frames"], gif_env.trace["detections"], strict=False)]
-        write_gif(frames, out / "rollout.gif")
+        trace = _play(gif_env, policy, args.seed, 0.05)
+        write_gif([draw_detection(f, d) for f, d in zip(trace["frames"], trace["detections"], strict=True)],
+                  out / "rollout.gif")
     finally:
         gif_env.close()

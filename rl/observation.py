@@ -1,16 +1,18 @@
-"""The observation of paper eq. 1: ball, bat tip and bucket positions and the vectors between them.
+"""Observation layouts: named slices of the observation vector, built and rewritten in one place.
 
-Layout of the ``(18,)`` float32 vector, world frame, metres::
+Each task owns a layout (:attr:`rl.tasks.Task.layout`). The paper's (eq. 1), plus the
+controller's lag, is :data:`PAPER_LAYOUT`: an ``(18,)`` float32 vector, world frame,
+metres::
 
-    0:3    ball centre                    (x_b, y_b, z_b)
-    3:6    bat tip                        (x_4, y_4, z_4)
-    6:9    bucket centre at rim height    (x_t, y_t, z_t)
-    9:12   ball - tip                     (Dist_ball_arm as a vector)
-    12:15  bucket - ball                  (Dist_ball_box as a vector)
-    15:18  commanded tip target - tip     (the controller's lag; known in both modes)
+    ball          0:3    ball centre                    (x_b, y_b, z_b)
+    tip           3:6    bat tip                        (x_4, y_4, z_4)
+    bucket        6:9    bucket centre at rim height    (x_t, y_t, z_t)
+    ball_to_tip   9:12   ball - tip                     (Dist_ball_arm as a vector)
+    bucket_to_ball 12:15 bucket - ball                  (Dist_ball_box as a vector)
+    lag           15:18  commanded tip target - tip     (known in both modes)
 
-The perception part (ball and bucket, and the vectors that use them) is what the
-detector supplies in detector mode; :func:`with_perception` rewrites just that part.
+The perception part (ball and bucket, and the vectors that use them) is what a
+perception source supplies; :meth:`ObservationLayout.with_estimate` rewrites just that.
 """
 
 from __future__ import annotations
@@ -18,46 +20,55 @@ from __future__ import annotations
 import numpy as np
 from gymnasium import spaces
 
-__all__ = [
-    "BALL",
-    "BUCKET",
-    "OBS_BOUND",
-    "OBS_DIM",
-    "TIP",
-    "build_observation",
-    "observation_space",
-    "with_perception",
-]
+__all__ = ["OBS_BOUND", "PAPER_LAYOUT", "ObservationLayout"]
 
-OBS_DIM = 18
-"""Length of the observation vector."""
 OBS_BOUND = 2.0
 """Every entry lies in [-OBS_BOUND, OBS_BOUND] metres (values are clipped to it)."""
-BALL = slice(0, 3)
-"""Where the ball centre sits in the observation."""
-TIP = slice(3, 6)
-"""Where the bat tip sits in the observation."""
-BUCKET = slice(6, 9)
-"""Where the bucket centre sits in the observation."""
 
 
-def observation_space() -> spaces.Box:
-    """The ``Box(-2, 2, (18,), float32)`` observation space."""
-    return spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(OBS_DIM,), dtype=np.float32)
+class ObservationLayout:
+    """Where each quantity sits in a task's observation vector (3 floats each, metres, world).
+
+    Args:
+        ball: the ball centre estimate.
+        tip: the bat tip (FK of the measured joints).
+        bucket: the bucket centre at rim height, estimate.
+        ball_to_tip: ball - tip.
+        bucket_to_ball: bucket - ball.
+        lag: commanded tip target - tip (the controller's lag).
+        size: length of the vector (a task may add slots of its own after these).
+    """
+
+    def __init__(self, ball: slice = slice(0, 3), tip: slice = slice(3, 6), bucket: slice = slice(6, 9),
+                 ball_to_tip: slice = slice(9, 12), bucket_to_ball: slice = slice(12, 15),
+                 lag: slice = slice(15, 18), size: int = 18) -> None:
+        self.ball, self.tip, self.bucket = ball, tip, bucket
+        self.ball_to_tip, self.bucket_to_ball, self.lag, self.size = ball_to_tip, bucket_to_ball, lag, size
+
+    def space(self) -> spaces.Box:
+        """The ``Box(-2, 2, (size,), float32)`` observation space."""
+        return spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(self.size,), dtype=np.float32)
+
+    def build(self, ball_xyz: np.ndarray, tip_xyz: np.ndarray, bucket_xyz: np.ndarray,
+              target_xyz: np.ndarray) -> np.ndarray:
+        """The ``(size,)`` float32 observation from ``(3,)`` world positions, metres."""
+        obs = np.zeros(self.size)
+        obs[self.ball], obs[self.tip], obs[self.bucket] = ball_xyz, tip_xyz, bucket_xyz
+        obs[self.ball_to_tip] = np.asarray(ball_xyz) - tip_xyz
+        obs[self.bucket_to_ball] = np.asarray(bucket_xyz) - ball_xyz
+        obs[self.lag] = np.asarray(target_xyz) - tip_xyz
+        return np.clip(obs, -OBS_BOUND, OBS_BOUND).astype(np.float32)
+
+    def with_estimate(self, obs: np.ndarray, ball_xyz: np.ndarray, bucket_xyz: np.ndarray) -> np.ndarray:
+        """A copy of ``obs`` with the ball and the bucket (and the vectors using them) replaced."""
+        tip = obs[self.tip].astype(np.float64)
+        return self.build(np.asarray(ball_xyz), tip, np.asarray(bucket_xyz), tip + obs[self.lag])
+
+    def read(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(ball, tip, bucket, target)`` as float64 ``(3,)`` arrays from one observation."""
+        ball, tip, bucket = (np.asarray(obs[s], dtype=float) for s in (self.ball, self.tip, self.bucket))
+        return ball, tip, bucket, tip + np.asarray(obs[self.lag], dtype=float)
 
 
-def build_observation(
-    ball_xyz: np.ndarray, tip_xyz: np.ndarray, bucket_xyz: np.ndarray, target_xyz: np.ndarray
-) -> np.ndarray:
-    """Assemble the ``(18,)`` float32 observation from ``(3,)`` world positions, metres."""
-    obs = np.concatenate(
-        [ball_xyz, tip_xyz, bucket_xyz, ball_xyz - tip_xyz, bucket_xyz - ball_xyz, target_xyz - tip_xyz]
-    )
-    return np.clip(obs, -OBS_BOUND, OBS_BOUND).astype(np.float32)
-
-
-def with_perception(obs: np.ndarray, ball_xyz: np.ndarray, bucket_xyz: np.ndarray) -> np.ndarray:
-    """A copy of ``obs`` (18,) with the ball and bucket (and the vectors using them) replaced."""
-    tip = obs[TIP].astype(np.float64)
-    target = tip + obs[15:18]
-    return build_observation(np.asarray(ball_xyz), tip, np.asarray(bucket_xyz), target)
+PAPER_LAYOUT = ObservationLayout()
+"""The paper's eq. 1 layout plus the controller's lag: 18 floats."""

@@ -1,40 +1,88 @@
-"""Detector-side helpers: the last-estimate filter, the colour stand-in and detector loading.
+"""Perception: one component that turns what an env sees into ball and bucket estimates.
+
+An env hands a :class:`View` of each observation (the rendered frame with its camera,
+and the simulator's truth) to a :class:`Perception`, which runs its source once over
+a batch of views, keeps each env's last good estimate across misses
+(:class:`LastEstimateFilter`) and writes the estimates into the observations through
+the task's layout. The same object serves one env (the env itself), a chunk of envs
+in one process (:class:`rl.vec.PerceptionVecEnv`, for training and evaluation) and
+evaluation's vector envs; the sources behind it:
+
+- :class:`OracleSource`: the simulator's state (no frame needed);
+- :class:`DetectorSource`: a :class:`~vision.types.DetectorProtocol` on the frames
+  (the ResNet18-UNet ``vision.Detector``, or :class:`rl.colour_detector.ColourDetector`).
 
 rl depends on vision only through :class:`vision.types.DetectorProtocol`; the real
-``vision.Detector`` is imported lazily by :func:`load_detector`, so rl works before
-(and without) a trained detector.
+``vision.Detector`` is imported lazily by :func:`load_detector`.
 """
 
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
 from armstrike import UserError
-from kinematics import unproject_to_plane
+from rl.colour_detector import COLOUR, COLOUR_PRESET, ColourDetector
+from rl.observation import ObservationLayout
 from sim import SceneConfig
+from sim.randomization import RandomizationConfig, load_randomization, randomization_from_dict
 from vision.types import Detection, DetectorProtocol
 
-__all__ = ["COLOUR", "ColourDetector", "Perception", "PerceptionFilter", "load_detector", "nominal_priors"]
+__all__ = [
+    "COLOUR",
+    "COLOUR_PRESET",
+    "ColourDetector",
+    "DetectorSource",
+    "Estimate",
+    "Job",
+    "LastEstimateFilter",
+    "OracleSource",
+    "Perception",
+    "Source",
+    "View",
+    "load_detector",
+    "nominal_priors",
+    "perception_for",
+    "resolve_looks",
+]
 
 log = logging.getLogger(__name__)
 
-COLOUR = "colour"
-"""Name that :func:`load_detector` resolves to the built-in :class:`ColourDetector` stand-in."""
 
 
 @dataclass(frozen=True)
-class Perception:
-    """What the observation uses from one detection, after the last-estimate fallback.
+class View:
+    """What an env saw for one observation.
+
+    Attributes:
+        ball_xyz: ``(3,)`` the simulator's ball centre, metres (the oracle's answer).
+        bucket_xyz: ``(3,)`` the simulator's bucket centre at rim height, metres.
+        rgb: ``(H, W, 3)`` uint8 top-down frame, or None where the source needs none.
+        K: ``(3, 3)`` the frame's intrinsics (None without a frame).
+        T_cam_world: ``(4, 4)`` the frame's extrinsics (None without a frame).
+    """
+
+    ball_xyz: np.ndarray
+    bucket_xyz: np.ndarray
+    rgb: np.ndarray | None = None
+    K: np.ndarray | None = None
+    T_cam_world: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """What the observation uses, after the last-estimate fallback.
 
     Attributes:
         ball_xyz_world: ``(3,)`` ball centre estimate, metres.
         bucket_xyz_world: ``(3,)`` bucket centre (rim height) estimate, metres.
-        ball_found: the detector found the ball in this frame (False: last estimate kept).
-        bucket_found: the detector found the bucket in this frame.
+        ball_found: the source found the ball in this view (False: last estimate kept).
+        bucket_found: the source found the bucket in this view.
     """
 
     ball_xyz_world: np.ndarray
@@ -51,8 +99,8 @@ def nominal_priors(scene: SceneConfig) -> tuple[np.ndarray, np.ndarray]:
             np.array([k.centre_xyz[0], k.centre_xyz[1], k.rim_z]))
 
 
-class PerceptionFilter:
-    """Keeps the last good ball and bucket estimates of one env across detector misses.
+class LastEstimateFilter:
+    """Keeps the last good ball and bucket estimates of one env across misses.
 
     Args:
         ball_prior_xyz: ``(3,)`` estimate used before the first detection (the nominal start).
@@ -66,9 +114,9 @@ class PerceptionFilter:
     def reset(self) -> None:
         """Forget the estimates (a new episode): fall back to the priors."""
         self.ball_xyz, self.bucket_xyz = (p.copy() for p in self._prior)
-        self.last = Perception(self.ball_xyz.copy(), self.bucket_xyz.copy(), False, False)
+        self.last = Estimate(self.ball_xyz.copy(), self.bucket_xyz.copy(), False, False)
 
-    def update(self, det: Detection) -> Perception:
+    def update(self, det: Detection) -> Estimate:
         """Take a detection; a miss (or a non-finite position) keeps the last estimate."""
         ball_ok = bool(det.ball_found) and bool(np.all(np.isfinite(det.ball_xyz_world)))
         bucket_ok = bool(det.bucket_found) and bool(np.all(np.isfinite(det.bucket_xyz_world)))
@@ -76,99 +124,186 @@ class PerceptionFilter:
             self.ball_xyz = np.asarray(det.ball_xyz_world, dtype=float).copy()
         if bucket_ok:
             self.bucket_xyz = np.asarray(det.bucket_xyz_world, dtype=float).copy()
-        self.last = Perception(self.ball_xyz.copy(), self.bucket_xyz.copy(), ball_ok, bucket_ok)
+        self.last = Estimate(self.ball_xyz.copy(), self.bucket_xyz.copy(), ball_ok, bucket_ok)
         return self.last
 
 
-def _nan2() -> np.ndarray:
-    return np.full(2, np.nan)
+class Source(Protocol):
+    """A perception source: views in, one :class:`Detection` per view out, in one call."""
+
+    needs_frame: bool
+    """Whether the views must carry a rendered frame."""
+
+    def estimate(self, views: Sequence[View]) -> list[Detection]:
+        """One detection per view."""
+        ...
 
 
-class ColourDetector:
-    """A stand-in detector: thresholds the default ball (orange) and bucket (blue) colours.
+class OracleSource:
+    """The simulator's state: always found, exact."""
 
-    It turns each blob's pixel centroid into a world point on the ball's plane (or
-    the bucket's rim plane) with the frame's ``K`` and ``T_cam_world``. Good on the
-    default scene and mild colour jitter; it is no substitute for the trained
-    ResNet18-UNet, only a way to run detector mode (and to time it) without one.
+    needs_frame = False
+
+    def estimate(self, views: Sequence[View]) -> list[Detection]:
+        """The views' own truth as detections."""
+        nan2 = np.full(2, np.nan)
+        return [Detection(nan2, np.asarray(v.ball_xyz, float), True, nan2, np.asarray(v.bucket_xyz, float), True)
+                for v in views]
+
+
+class DetectorSource:
+    """A detector on the rendered frames, one ``detect_batch`` per call.
 
     Args:
-        K: ``(3, 3)`` default intrinsics.
-        T_cam_world: ``(4, 4)`` default extrinsics.
-        ball_z_m: height of the ball's centre plane, metres.
-        bucket_z_m: height of the bucket's rim plane, metres.
-        min_pixels: fewer matching pixels than this is a miss.
+        detector: anything with ``detect_batch(rgbs, Ks, Ts)``.
     """
 
-    def __init__(
-        self,
-        K: np.ndarray,
-        T_cam_world: np.ndarray,
-        ball_z_m: float = 0.0,
-        bucket_z_m: float = -0.04,
-        min_pixels: int = 4,
-    ) -> None:
-        self.K, self.T_cam_world = np.asarray(K, float), np.asarray(T_cam_world, float)
-        self.ball_z_m, self.bucket_z_m, self.min_pixels = ball_z_m, bucket_z_m, min_pixels
+    needs_frame = True
 
-    def _blob(self, mask: np.ndarray) -> tuple[np.ndarray, float] | None:
-        vs, us = np.nonzero(mask)
-        if len(us) < self.min_pixels:
-            return None
-        return np.array([us.mean(), vs.mean()]), float(np.sqrt(len(us) / np.pi))
+    def __init__(self, detector: DetectorProtocol) -> None:
+        self.detector = detector
 
-    def detect(
-        self, rgb: np.ndarray, K: np.ndarray | None = None, T_cam_world: np.ndarray | None = None
-    ) -> Detection:
-        """Find the ball and the bucket in one ``(H, W, 3)`` uint8 frame."""
-        K = self.K if K is None else np.asarray(K, float)
-        T = self.T_cam_world if T_cam_world is None else np.asarray(T_cam_world, float)
-        img = rgb.astype(np.int16)
-        r, g, b = img[..., 0], img[..., 1], img[..., 2]
-        ball = self._blob((r > 120) & (r - b > 90) & (r - g > 50))
-        bucket = self._blob((b > 110) & (b - r > 70) & (b - g > 40))
-        ball_uv, ball_r = (ball if ball is not None else (_nan2(), float("nan")))
-        bucket_uv = bucket[0] if bucket is not None else _nan2()
-        return Detection(
-            ball_uv_px=ball_uv,
-            ball_xyz_world=unproject_to_plane(ball_uv, self.ball_z_m, K, T),
-            ball_found=ball is not None,
-            bucket_uv_px=bucket_uv,
-            bucket_xyz_world=unproject_to_plane(bucket_uv, self.bucket_z_m, K, T),
-            bucket_found=bucket is not None,
-            ball_radius_px=ball_r,
-        )
-
-    def detect_batch(
-        self, rgbs: np.ndarray, K: np.ndarray | None = None, T_cam_world: np.ndarray | None = None
-    ) -> list[Detection]:
-        """A batch ``(N, H, W, 3)``; ``K`` ``(3, 3)`` or ``(N, 3, 3)``, likewise ``T_cam_world``."""
-        n = len(rgbs)
-        Ks = [None] * n if K is None else list(np.broadcast_to(K, (n, 3, 3)))
-        Ts = [None] * n if T_cam_world is None else list(np.broadcast_to(T_cam_world, (n, 4, 4)))
-        return [self.detect(rgbs[i], Ks[i], Ts[i]) for i in range(n)]
+    def estimate(self, views: Sequence[View]) -> list[Detection]:
+        """Detect the views' frames, each with its own camera."""
+        if not views:
+            return []
+        rgbs = np.stack([v.rgb for v in views])
+        Ks = np.stack([v.K for v in views])
+        Ts = np.stack([v.T_cam_world for v in views])
+        return list(self.detector.detect_batch(rgbs, Ks, Ts))
 
 
-def load_detector(spec: str | Path, K: np.ndarray, T_cam_world: np.ndarray, ball_z_m: float,
-                  bucket_z_m: float, device: str = "auto") -> DetectorProtocol:
+class Job(NamedTuple):
+    """One observation for :meth:`Perception.apply` to fill."""
+
+    row: int
+    """Its row in the observations array."""
+    env: int
+    """Which env it belongs to (whose filter it uses)."""
+    view: View | None
+    """What the env saw (None: no detection this step, keep the last estimate)."""
+    new_episode: bool = False
+    """The first observation of an episode: the env's filter starts over first."""
+
+
+class Perception:
+    """A source and one :class:`LastEstimateFilter` per env; estimates written into observations.
+
+    Args:
+        source: where estimates come from.
+        layout: the task's observation layout (where the ball and the bucket go).
+        priors: ``(ball, bucket)`` ``(3,)`` estimates before the first detection.
+        n_envs: envs served (their indices are 0..n_envs-1).
+    """
+
+    def __init__(self, source: Source, layout: ObservationLayout,
+                 priors: tuple[np.ndarray, np.ndarray], n_envs: int = 1) -> None:
+        self.source, self.layout = source, layout
+        self.filters = [LastEstimateFilter(*priors) for _ in range(n_envs)]
+
+    def reset(self, env: int = 0) -> None:
+        """A new episode of env ``env``: back to the priors."""
+        self.filters[env].reset()
+
+    def estimate(self, jobs: Sequence[Job]) -> list[Estimate]:
+        """The estimate of each job, in order, from one source call over the jobs' views.
+
+        A job without a view (no detection this step) keeps its env's last estimate. Jobs
+        are taken in order, so one env may have two (its terminal observation, then the
+        first of its next episode, with ``new_episode=True``).
+        """
+        seen = [k for k, job in enumerate(jobs) if job.view is not None]
+        dets = dict(zip(seen, self.source.estimate([jobs[k].view for k in seen]), strict=True))  # type: ignore[misc]
+        out = []
+        for k, job in enumerate(jobs):
+            filt = self.filters[job.env]
+            if job.new_episode:
+                filt.reset()
+            out.append(filt.update(dets[k]) if k in dets else filt.last)
+        return out
+
+    def apply(self, obs: np.ndarray, jobs: Sequence[Job]) -> list[Estimate]:
+        """:meth:`estimate`, and write each estimate into ``obs[job.row]`` (in place) through
+        the layout; returns the estimates."""
+        out = self.estimate(jobs)
+        for job, est in zip(jobs, out, strict=True):
+            obs[job.row] = self.layout.with_estimate(obs[job.row], est.ball_xyz_world, est.bucket_xyz_world)
+        return out
+
+
+def load_detector(spec: str | Path, scene: SceneConfig | None = None, image_size_px: int = 128,
+                  device: str = "auto") -> DetectorProtocol:
     """Resolve ``spec`` to a detector: ``"colour"`` for the stand-in, else a vision checkpoint.
 
+    Args:
+        spec: ``"colour"`` or a checkpoint (a run folder or a checkpoint folder).
+        scene: the scene (the stand-in's default camera and planes).
+        image_size_px: frame size (the stand-in's default camera).
+        device: torch device for the checkpoint ("auto" picks).
+
     Raises:
-        UserError: the checkpoint is missing, or the vision package has no Detector yet.
+        UserError: the checkpoint is missing or cannot be read.
     """
     if str(spec) == COLOUR:
+        from dataclasses import replace
+
+        scene = scene if scene is not None else SceneConfig()
+        cam = replace(scene.camera, width=image_size_px, height=image_size_px)
         log.info("detector: the built-in colour-threshold stand-in (not the ResNet18-UNet)")
-        return ColourDetector(K, T_cam_world, ball_z_m, bucket_z_m)
+        return ColourDetector(cam.K, cam.T_cam_world, scene.ball_start_xyz[2], scene.bucket.rim_z)
     path = Path(spec)
     if not path.exists():
         raise UserError(f"detector checkpoint {path} does not exist: train one with "
                         f"`python -m vision train` or pass --detector {COLOUR}")
-    try:
-        from vision import Detector  # type: ignore[attr-defined]
-    except ImportError as exc:
-        raise UserError(f"vision.Detector is not available ({exc}); pass --detector {COLOUR} "
-                        "to use the colour-threshold stand-in") from exc
+    from vision import Detector
+
     try:
         return Detector.load(path, device=device)
     except (OSError, ValueError, KeyError) as exc:
         raise UserError(f"cannot load detector checkpoint {path}: {exc}") from exc
+
+
+def perception_for(config: Any, scene: SceneConfig, layout: ObservationLayout, detector: Any = None,
+                   looks: RandomizationConfig | None = None,
+                   ) -> tuple[Perception, bool, RandomizationConfig | None]:
+    """An env's perception: its source, whether it defers (detector mode without a detector),
+    and detector mode's look ranges (None in oracle mode).
+
+    Args:
+        config: the env's :class:`~rl.config.EnvConfig`.
+        scene: the world's config (the priors, the stand-in's camera).
+        layout: the task's observation layout.
+        detector: a detector, a checkpoint, ``"colour"``, or None.
+        looks: the look ranges to use; None: :func:`resolve_looks`.
+    """
+    if config.source != "detector":
+        return Perception(OracleSource(), layout, nominal_priors(scene)), False, None
+    if isinstance(detector, str):
+        detector = load_detector(detector, scene, config.image_size_px)
+    if looks is None:
+        looks = resolve_looks(config.appearance, detector)[0]
+    source = DetectorSource(detector) if detector is not None else OracleSource()
+    return Perception(source, layout, nominal_priors(scene)), detector is None, looks
+
+
+def resolve_looks(appearance: str | None, detector: Any) -> tuple[RandomizationConfig, str]:
+    """The look randomisation of detector mode, and a word on where it came from.
+
+    Args:
+        appearance: a preset name (``none``, ``light``, ``full``) or a JSON config file;
+            None: the detector's own training-set config (``detector.json``), the
+            stand-in's :data:`COLOUR_PRESET`, or ``full`` with a warning for a checkpoint
+            that does not record it.
+        detector: the detector (or None when it is not known here).
+    """
+    if appearance is not None:
+        return load_randomization(appearance), str(appearance)
+    own = getattr(detector, "randomization", None)
+    if isinstance(own, dict) and isinstance(own.get("config"), dict):
+        return randomization_from_dict(own["config"]), f"the detector's training set ({own.get('preset', '?')})"
+    if isinstance(own, dict) and own.get("preset"):
+        return load_randomization(own["preset"]), str(own["preset"])
+    if detector is not None:
+        log.warning("the detector's checkpoint does not record its training set's randomisation: "
+                    "using the 'full' preset (pass --appearance to choose)")
+    return load_randomization("full"), "full"

@@ -9,10 +9,11 @@ through the ball's centre towards the bucket at a speed chosen for the distance.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from rl.observation import BALL, BUCKET, TIP
+from rl.observation import PAPER_LAYOUT, ObservationLayout
 from rl.rewards import strike_direction
 
 __all__ = ["ScriptedStriker", "StrikerConfig"]
@@ -39,11 +40,20 @@ class ScriptedStriker:
         action_scale_m: the env's n (metres per unit action).
         control_dt_s: seconds per control step.
         config: aiming and speed parameters.
+        layout: the task's observation layout.
     """
 
-    def __init__(self, action_scale_m: float, control_dt_s: float, config: StrikerConfig | None = None) -> None:
+    def __init__(self, action_scale_m: float, control_dt_s: float, config: StrikerConfig | None = None,
+                 layout: ObservationLayout = PAPER_LAYOUT) -> None:
         self.n, self.dt = action_scale_m, control_dt_s
         self.config = config if config is not None else StrikerConfig()
+        self.layout = layout
+
+    @classmethod
+    def for_env(cls, env: Any, config: StrikerConfig | None = None) -> ScriptedStriker:
+        """A striker for ``env`` (a :class:`~rl.env.BucketStrikeEnv` or a wrapper of one)."""
+        base = env.unwrapped
+        return cls(base.robot.config.action_scale_m, base.robot.control_dt_s, config, base.task.layout)
 
     def strike_speed_mps(self, ball_to_bucket_m: float) -> float:
         """Commanded tip speed for a ball this far (horizontally) from the bucket centre."""
@@ -53,8 +63,7 @@ class ScriptedStriker:
     def act(self, obs: np.ndarray) -> np.ndarray:
         """Action ``(3,)`` in [-1, 1] for one observation ``(18,)``."""
         c = self.config
-        ball, tip, bucket = (np.asarray(obs[s], dtype=float) for s in (BALL, TIP, BUCKET))
-        target = tip + np.asarray(obs[15:18], dtype=float)
+        ball, tip, bucket, target = self.layout.read(obs)
         d = strike_direction(ball, bucket)
         rel = tip - ball
         along = -float(rel @ d)

@@ -9,19 +9,18 @@ reward, success and length: Fig. 8), ``evaluations.npz`` and TensorBoard logs in
 from __future__ import annotations
 
 import csv
-import json
 import logging
-import os
 import time
 import warnings
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
-from armstrike import UserError
-from rl import ENV_IDS, env_config_for
+from armstrike import UserError, atomic_path, read_json, stderr_is_terminal, write_json
+from armstrike.progress import LOG_INTERVAL_S
+from rl import ENV_IDS, env_config_for, task_for
 from rl.config import RewardConfig, Shaping
 from rl.vec import VecKind, make_vec_env
 
@@ -68,13 +67,15 @@ class TrainArgs:
     """Env id (one of rl.ENV_IDS)."""
     detector: str | None = None
     """Detector for detector-mode envs: a vision checkpoint or "colour" (the built-in stand-in)."""
-    total_timesteps: int = 400_000
-    """Environment steps to train for (in all, including a resumed run's earlier steps)."""
+    total_timesteps: int | None = None
+    """Environment steps to train for, in all (a resumed run's earlier steps included); None:
+    400,000, or with --resume the run's own total."""
     n_envs: int = 2
-    """Parallel envs (worker processes with --vec subproc)."""
-    vec: VecKind = "subproc"
-    """"subproc" (worker processes: oracle mode one per env, detector mode one per core, each
-    with a chunk of the envs and its own detector) or "dummy" (all in this process; for tests)."""
+    """Parallel envs."""
+    vec: VecKind = "pool"
+    """Worker processes: "pool" (oracle mode: one per env; detector mode: one per core, each
+    with a chunk of the envs and its own detector, the fastest), "subproc" (one env and one
+    detector per process) or "dummy" (all in this process; for tests)."""
     seed: int = 0
     """Root seed (envs, policy initialisation)."""
     out: Path = Path("runs/ppo")
@@ -92,9 +93,10 @@ class TrainArgs:
     """Reward form: "paper" (section 2.4) or "aim" (plus the aiming term)."""
     detect_every: int = 1
     """Detector mode: detect at every reset and every k-th step (1: every step, the paper's)."""
-    appearance: Literal["jitter", "full"] = "jitter"
-    """Detector mode's look at reset: "jitter" (colours and light) or "full" (the datasets'
-    domain randomisation: textures, light, camera pose and FOV, distractors)."""
+    appearance: str | None = None
+    """Detector mode's look at reset: a preset of sim.randomization ("none", "light", "full":
+    textures, light, camera pose and FOV, distractors) or a JSON config file; None: the
+    detector's own training-set config (from its checkpoint; "none" for --detector colour)."""
     eval_freq: int = 25_000
     """Evaluate every this many env steps."""
     eval_episodes: int = 40
@@ -107,18 +109,19 @@ class TrainArgs:
     """Show a progress bar."""
 
 
-def _write_json(path: Path, obj: Any) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(obj, indent=2, default=str) + "\n")
-    os.replace(tmp, path)
+DEFAULT_TIMESTEPS = 400_000
+"""``--total-timesteps`` of a new run when none is given."""
 
 
 def load_run_config(run: Path) -> dict[str, Any]:
-    """The ``config.json`` of a run folder, as a dict."""
+    """The ``config.json`` of a run folder, as a dict (a missing or corrupt file: one error line)."""
     path = Path(run) / "config.json"
     if not path.is_file():
         raise UserError(f"{run} is not a run folder (no config.json): pass a folder made by `python -m rl train`")
-    return json.loads(path.read_text())
+    cfg = read_json(path, invalid_hint="the run's settings are lost: start a new run")
+    if not isinstance(cfg, dict) or "args" not in cfg or "env_config" not in cfg:
+        raise UserError(f"{path}: not an `rl train` config (no args/env_config): start a new run")
+    return cfg
 
 
 def _args_from_json(d: dict[str, Any]) -> TrainArgs:
@@ -128,7 +131,12 @@ def _args_from_json(d: dict[str, Any]) -> TrainArgs:
     a["resume"] = None
     if a.get("init_from") is not None:
         a["init_from"] = Path(a["init_from"])
-    return TrainArgs(**a)
+    if a.get("appearance") == "jitter":  # retired: the detector's own looks
+        a["appearance"] = None
+    try:
+        return TrainArgs(**a)
+    except TypeError as exc:
+        raise UserError(f"the run's config.json does not fit this rl ({exc}): start a new run") from exc
 
 
 def _callbacks(args: TrainArgs, out: Path, eval_env: Any) -> list[Any]:
@@ -138,6 +146,7 @@ def _callbacks(args: TrainArgs, out: Path, eval_env: Any) -> list[Any]:
         """Appends each finished training episode to episodes.csv; logs charts/ to TensorBoard."""
 
         def _on_training_start(self) -> None:
+            self._t0 = self._last_line = time.perf_counter()
             path = out / "episodes.csv"
             new = not path.exists()
             self._file = path.open("a", newline="")
@@ -156,6 +165,12 @@ def _callbacks(args: TrainArgs, out: Path, eval_env: Any) -> list[Any]:
             return True
 
         def _on_rollout_end(self) -> None:
+            now = time.perf_counter()
+            if args.progress and not stderr_is_terminal() and now - self._last_line >= LOG_INTERVAL_S:
+                self._last_line = now  # a log file gets a line a minute instead of a bar
+                rate = 100 * np.mean([s for _, s in self._recent]) if self._recent else float("nan")
+                print(f"train: {self.num_timesteps} steps, {now - self._t0:.0f} s, success (last 100 "
+                      f"episodes) {rate:.0f} %", flush=True)
             if self._recent:
                 self.logger.record("charts/success_rate", float(np.mean([s for _, s in self._recent])))
                 self.logger.record("charts/episode_reward", float(np.mean([r for r, _ in self._recent])))
@@ -235,11 +250,14 @@ def train(args: TrainArgs) -> int:
         carried = {k: cfg[k] for k in ("init_from", "init_timesteps") if k in cfg}
         prev_wall_s = float(cfg.get("wall_time_s", 0.0))
         resume_from = _latest_checkpoint(args.resume)
-        args = replace(_args_from_json(cfg), out=args.resume, total_timesteps=args.total_timesteps,
-                       progress=args.progress, vec=args.vec)
+        own = _args_from_json(cfg)
+        args = replace(own, out=args.resume, progress=args.progress, vec=args.vec,
+                       total_timesteps=args.total_timesteps or own.total_timesteps)
+    if args.total_timesteps is None:
+        args = replace(args, total_timesteps=DEFAULT_TIMESTEPS)
     if args.env not in ENV_IDS:
         raise UserError(f"--env {args.env} is not registered: use one of {', '.join(ENV_IDS)}")
-    env_cfg = env_config_for(args.env)
+    env_cfg, task = env_config_for(args.env), task_for(args.env)
     reward = RewardConfig(shaping=args.shaping)
     env_cfg = replace(env_cfg, reward=reward, detect_every=args.detect_every,
                       appearance=args.appearance, **(
@@ -261,8 +279,8 @@ def train(args: TrainArgs) -> int:
 
     torch.set_num_threads(1)
     warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
-    venv = make_vec_env(env_cfg, args.n_envs, args.seed, args.vec, args.detector)
-    eval_env = make_vec_env(env_cfg, 1, args.seed + 10_000, "dummy", args.detector)
+    venv = make_vec_env(env_cfg, args.n_envs, args.seed, args.vec, args.detector, task=task)
+    eval_env = make_vec_env(env_cfg, 1, args.seed + 10_000, "dummy", args.detector, task=task)
     try:
         model, init_steps = _model(args, venv, resume_from, init_path, out)
     except BaseException:
@@ -286,22 +304,22 @@ def train(args: TrainArgs) -> int:
         **({"init_from": str(args.init_from), "init_timesteps": init_steps} if init_path is not None else carried),
         "versions": {"stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__},
     }
-    _write_json(out / "config.json", resolved)
+    write_json(out / "config.json", resolved, indent=2, default=str)
     remaining = args.total_timesteps - model.num_timesteps
     t0 = time.perf_counter()
     try:
         if remaining > 0:
             model.learn(remaining, callback=_callbacks(args, out, eval_env), tb_log_name="ppo",
-                        reset_num_timesteps=resume_from is None, progress_bar=args.progress)
+                        reset_num_timesteps=resume_from is None,
+                        progress_bar=args.progress and stderr_is_terminal())
     finally:
         venv.close()
         eval_env.close()
     wall = time.perf_counter() - t0
-    tmp = out / ".model.tmp.zip"
-    model.save(tmp)
-    os.replace(tmp, out / "model.zip")
-    _write_json(out / "config.json",
-                resolved | {"wall_time_s": prev_wall_s + wall, "timesteps": model.num_timesteps})
+    with atomic_path(out / "model.zip") as tmp:
+        model.save(tmp)
+    write_json(out / "config.json", resolved | {"wall_time_s": prev_wall_s + wall, "timesteps": model.num_timesteps},
+               indent=2, default=str)
     print(f"trained {model.num_timesteps} steps in {wall:.0f} s; run folder {out}/ "
           "(model.zip, best_model.zip, episodes.csv, tb/)")
     return 0

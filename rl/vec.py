@@ -1,55 +1,57 @@
-"""Vectorised BucketStrike envs for training, seeded from one SeedSequence.
+"""Vector envs for training, evaluation and benchmarks: one factory, one batched perception.
 
-Oracle mode: SB3's SubprocVecEnv (one process per env) or DummyVecEnv of monitored
-envs. Detector mode: the envs render and defer detection to
-:class:`rl.vec_detect.BatchedDetectionVecEnv`, which detects all their frames in one
-batch per step; with ``vec="subproc"`` the envs are split over one
-:class:`rl.vec_workers.WorkerVecEnv` process per core, each with its own chunk of
-envs and its own one-thread detector, with ``"dummy"`` all run in this process.
+:func:`make_vec_env` builds seeded BucketStrike envs:
+
+- oracle mode: SB3's :class:`SubprocVecEnv` (one process per env) or :class:`DummyVecEnv`;
+- detector mode, ``vec="pool"`` (the default, the fastest measured by ``rl bench``):
+  :class:`rl.chunked_subproc.ChunkedSubprocVecEnv`, one process per core, each stepping a
+  chunk of envs and detecting their frames in one batch (:class:`PerceptionVecEnv` with
+  its own one-thread detector); the main process only runs the policy;
+- detector mode, ``vec="subproc"``: SB3's :class:`SubprocVecEnv`, one env per process,
+  each with its own one-thread detector (detecting one frame at a time);
+- ``vec="dummy"``: every env in this process, one batched detection per step.
+
+Evaluation uses the same envs with an :class:`EpisodeSchedule` per env: env ``i`` plays
+episodes ``i, i + n, i + 2n, ...``, each with its own seed, so that every policy meets the
+same starts (paired evaluation) whichever vector env runs them.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
-from dataclasses import replace
+from collections.abc import Callable, Sequence
 from functools import partial
-from typing import Literal
+from typing import Any, Literal
 
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecEnvWrapper
 
+from rl.chunked_subproc import ChunkedSubprocVecEnv, chunk_sizes
 from rl.config import EnvConfig
 from rl.env import BucketStrikeEnv
-from rl.perception import load_detector, nominal_priors
-from rl.vec_detect import BatchedDetectionVecEnv
-from rl.vec_workers import WorkerVecEnv, chunk_sizes
+from rl.perception import (
+    DetectorSource,
+    Job,
+    Perception,
+    load_detector,
+    nominal_priors,
+    resolve_looks,
+)
+from rl.tasks import TASKS, Task
 from sim import SceneConfig
-from vision.types import DetectorProtocol
+from sim.randomization import RandomizationConfig
 
-__all__ = ["VecKind", "child_seeds", "make_vec_env", "usable_cores"]
+__all__ = ["EpisodeSchedule", "PerceptionVecEnv", "VecKind", "child_seeds", "make_vec_env", "usable_cores"]
 
-VecKind = Literal["subproc", "dummy"]
-"""Which SB3 vector env runs the workers."""
+VecKind = Literal["pool", "subproc", "dummy"]
+"""How the envs are spread over processes (see the module docstring)."""
 
 
 def child_seeds(seed: int, n: int) -> list[int]:
     """``n`` independent 32-bit seeds drawn from ``SeedSequence(seed)``."""
     return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(n)]
-
-
-def _env_factory(config: EnvConfig, seed: int, threads: int = 1) -> Callable[[], gym.Env]:
-    def make() -> gym.Env:
-        import torch
-
-        torch.set_num_threads(threads)
-        env = Monitor(BucketStrikeEnv(config), info_keywords=("is_success",))
-        env.reset(seed=seed)  # seeds the env's generator; later resets continue it
-        return env
-
-    return make
 
 
 def usable_cores() -> int:
@@ -60,47 +62,141 @@ def usable_cores() -> int:
         return os.cpu_count() or 1
 
 
-def _detecting_envs(config: EnvConfig, seeds: list[int], detector: DetectorProtocol | str) -> VecEnv:
-    """Envs of ``seeds`` in this process, their frames detected in one batch per step."""
-    scene = SceneConfig()
-    camera = replace(scene.camera, width=config.image_size_px, height=config.image_size_px)
-    if isinstance(detector, str):
-        detector = load_detector(detector, camera.K, camera.T_cam_world, scene.ball_start_xyz[2],
-                                 scene.bucket.rim_z)
-    venv = DummyVecEnv([_env_factory(config, s) for s in seeds])
-    return BatchedDetectionVecEnv(venv, detector, camera, *nominal_priors(scene))
+class EpisodeSchedule(gym.Wrapper):
+    """Give each reset without a seed the next ``(seed, options)`` of a list.
+
+    Set it with ``env_method("schedule", seeds, options)`` (works across processes). After
+    the list runs out, resets draw as the env's generator continues (those episodes are
+    the vector env's extra steps, not counted by :func:`rl.rollouts.run_episodes`).
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self._queue: list[tuple[int, dict[str, Any] | None]] = []
+
+    def schedule(self, seeds: Sequence[int], options: dict[str, Any] | None = None) -> None:
+        """The seeds of the next episodes, all with the same reset ``options``."""
+        self._queue = [(int(s), options) for s in seeds]
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> Any:
+        if seed is None and options is None and self._queue:
+            seed, options = self._queue.pop(0)
+        return self.env.reset(seed=seed, options=options)
 
 
-def make_vec_env(
-    config: EnvConfig,
-    n_envs: int,
-    seed: int,
-    vec: VecKind = "subproc",
-    detector: DetectorProtocol | str | None = None,
-    n_workers: int | None = None,
-) -> VecEnv:
-    """Build ``n_envs`` seeded envs; in detector mode with the batched detector.
+def _env_factory(config: EnvConfig, seed: int, task: type[Task], looks: RandomizationConfig | None,
+                 detector: Any = None, threads: int = 1) -> Callable[[], gym.Env]:
+    def make() -> gym.Env:
+        import torch
+
+        torch.set_num_threads(threads)
+        env = BucketStrikeEnv(config, detector=detector, task=task, looks=looks)
+        env = Monitor(EpisodeSchedule(env), info_keywords=("is_success",))
+        env.reset(seed=seed)  # seeds the env's generator; later resets continue it
+        return env
+
+    return make
+
+
+class PerceptionVecEnv(VecEnvWrapper):
+    """Fill the observations of deferring envs from one batched :class:`Perception` per step.
+
+    The envs run with ``detector=None``: each observation's frame arrives in
+    ``info["view"]`` (and the first frame of an automatically reset env in
+    ``reset_infos``). One source call per step covers all of them; the estimates go into
+    the observations, the terminal observations and the ``ball_found``/``bucket_found`` flags.
 
     Args:
-        config: the task; ``config.source`` picks oracle or detector mode.
+        venv: SB3's DummyVecEnv of deferring envs (its ``reset_infos`` are read).
+        perception: with one filter per env of ``venv``.
+    """
+
+    def __init__(self, venv: VecEnv, perception: Perception) -> None:
+        super().__init__(venv)
+        self.perception = perception
+
+    def _fill(self, obs: np.ndarray, jobs: list[tuple[int, int, dict[str, Any], bool]]) -> None:
+        """``jobs``: (row of ``obs``, env, the info holding its view, first of an episode)."""
+        found = self.perception.apply(obs, [Job(row, env, info.pop("view", None), new)
+                                            for row, env, info, new in jobs])
+        for (_, _, info, _), est in zip(jobs, found, strict=True):
+            info["ball_found"], info["bucket_found"] = est.ball_found, est.bucket_found
+
+    def reset(self) -> np.ndarray:
+        """Reset every env and perceive the first frames."""
+        obs = self.venv.reset()
+        infos = self.venv.reset_infos
+        self._fill(obs, [(i, i, infos[i], True) for i in range(self.num_envs)])
+        self.reset_infos = infos
+        return obs
+
+    def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        """Step every env; one source call over the frames of all of them."""
+        obs, rewards, dones, infos = self.venv.step_wait()
+        n = self.num_envs
+        done = [i for i in range(n) if dones[i]]
+        # rows 0..n-1: the observations; n + k: the terminal observation of the k-th done env
+        rows = np.concatenate([obs] + [infos[i]["terminal_observation"][None] for i in done])
+        jobs: list[tuple[int, int, dict[str, Any], bool]] = []
+        for i in range(n):  # a done env: the episode's last view, then the new episode's first
+            if dones[i]:
+                jobs += [(n + done.index(i), i, infos[i], False), (i, i, self.venv.reset_infos[i], True)]
+            else:
+                jobs.append((i, i, infos[i], False))
+        self._fill(rows, jobs)
+        obs[:] = rows[:n]
+        for k, i in enumerate(done):
+            infos[i]["terminal_observation"] = rows[n + k]
+        self.reset_infos = self.venv.reset_infos
+        return obs, rewards, dones, infos
+
+
+def _perceiving_envs(config: EnvConfig, seeds: list[int], task: type[Task], looks: RandomizationConfig,
+                     detector: Any) -> VecEnv:
+    """Deferring envs of ``seeds`` in this process, perceived in one batch per step."""
+    if isinstance(detector, str):
+        detector = load_detector(detector, SceneConfig(), config.image_size_px)
+    venv = DummyVecEnv([_env_factory(config, s, task, looks) for s in seeds])
+    return PerceptionVecEnv(venv, Perception(DetectorSource(detector), task.layout,
+                                             nominal_priors(SceneConfig()), len(seeds)))
+
+
+def make_vec_env(config: EnvConfig, n_envs: int, seed: int, vec: VecKind = "pool", detector: Any = None,
+                 n_workers: int | None = None, task: type[Task] | None = None,
+                 looks: RandomizationConfig | None = None) -> VecEnv:
+    """Build ``n_envs`` seeded envs; in detector mode, perceived in batches.
+
+    Args:
+        config: the env; ``config.source`` picks oracle or detector mode.
         n_envs: number of envs.
         seed: root seed; env i gets the i-th child of ``SeedSequence(seed)``.
-        vec: ``"subproc"``: worker processes (oracle mode: one per env; detector mode:
-            ``n_workers``, each with a chunk of the envs and its own detector);
-            ``"dummy"``: all in this process.
-        detector: detector mode only: an object (it must pickle with ``vec="subproc"``),
-            a checkpoint path or ``"colour"``.
-        n_workers: detector mode with ``vec="subproc"``: processes; None: one per usable core.
+        vec: how to spread them over processes (see the module docstring); oracle mode
+            treats "pool" as "subproc".
+        detector: detector mode only: an object (it must pickle for "pool" and
+            "subproc"), a checkpoint path or ``"colour"``.
+        n_workers: ``vec="pool"``: processes; None: one per usable core.
+        task: the task class; None: ``rl.tasks.TASKS[config.task]``.
+        looks: detector mode's look ranges; None: from ``config.appearance`` or the
+            detector's checkpoint (:func:`rl.perception.resolve_looks`).
     """
     seeds = child_seeds(seed, n_envs)
+    task = task or TASKS[config.task]
     if config.source != "detector":
-        fns = [_env_factory(config, s) for s in seeds]
-        return SubprocVecEnv(fns, start_method="forkserver") if vec == "subproc" else DummyVecEnv(fns)
+        fns = [_env_factory(config, s, task, None) for s in seeds]
+        return DummyVecEnv(fns) if vec == "dummy" else SubprocVecEnv(fns, start_method="forkserver")
     if detector is None:
         raise ValueError("detector mode needs a detector (an object, a checkpoint or 'colour')")
+    if looks is None and isinstance(detector, str) and config.appearance is None:  # its own, read here
+        looks, _ = resolve_looks(None, load_detector(detector, SceneConfig(), config.image_size_px,
+                                                     device="cpu"))
+    elif looks is None:
+        looks, _ = resolve_looks(config.appearance, None if isinstance(detector, str) else detector)
     if vec == "dummy":
-        return _detecting_envs(config, seeds, detector)
+        return _perceiving_envs(config, seeds, task, looks, detector)
+    if vec == "subproc":
+        return SubprocVecEnv([_env_factory(config, s, task, looks, detector) for s in seeds],
+                             start_method="forkserver")
     sizes = chunk_sizes(n_envs, n_workers if n_workers is not None else usable_cores())
     starts = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
-    return WorkerVecEnv([partial(_detecting_envs, config, seeds[a:b], detector)
-                         for a, b in zip(starts[:-1], starts[1:], strict=True)])
+    return ChunkedSubprocVecEnv([partial(_perceiving_envs, config, seeds[a:b], task, looks, detector)
+                                 for a, b in zip(starts[:-1], starts[1:], strict=True)])

@@ -106,12 +106,17 @@ class PhysicsConfig:
 
     time_step: float = 1.0 / 240.0
     """Physics time step, seconds."""
-    substeps: int = 4
-    """Physics steps per control step (``World.step`` default)."""
+    control_substeps: int = 4
+    """Physics steps per control step (``World.step``'s default; 4 x 1/240 s: 60 Hz control)."""
     gravity: float = -9.81
     """Gravity along z, m/s^2."""
     solver_iterations: int = 50
     """Bullet constraint solver iterations per step."""
+
+    @property
+    def control_dt_s(self) -> float:
+        """Seconds per control step: ``control_substeps * time_step``."""
+        return self.control_substeps * self.time_step
 
 
 @dataclass(frozen=True)

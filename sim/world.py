@@ -12,13 +12,16 @@ import tempfile
 from collections.abc import Callable, Sequence
 
 import numpy as np
-import pybullet as pb
-from pybullet_utils.bullet_client import BulletClient
 
 from kinematics import inverse
+from sim._quiet import quiet_c_output
 from sim.classes import CLASS_IDS
 from sim.config import SceneConfig
 from sim.urdf import JOINT_INDICES, TIP_LINK_INDEX, arm_urdf
+
+with quiet_c_output():  # pybullet prints its build time (to fd 2) when first imported
+    import pybullet as pb
+    from pybullet_utils.bullet_client import BulletClient
 
 __all__ = ["World"]
 
@@ -36,7 +39,8 @@ class World:
 
     def __init__(self, scene: SceneConfig | None = None, gui: bool = False) -> None:
         self.scene = scene if scene is not None else SceneConfig()
-        self.client = BulletClient(connection_mode=pb.GUI if gui else pb.DIRECT)
+        with quiet_c_output():  # connecting prints "argv[0]=" (to fd 1)
+            self.client = BulletClient(connection_mode=pb.GUI if gui else pb.DIRECT)
         self.bodies: dict[str, int] = {}
         self._body_class: dict[int, int] = {}
         self._lut: np.ndarray | None = None
@@ -259,8 +263,9 @@ class World:
         self.control_joints(self.joint_angles())
 
     def step(self, n: int | None = None) -> None:
-        """Advance the physics by ``n`` time steps (default: ``physics.substeps``)."""
-        for _ in range(self.scene.physics.substeps if n is None else n):
+        """Advance the physics by ``n`` time steps (default: one control step,
+        ``physics.control_substeps``)."""
+        for _ in range(self.scene.physics.control_substeps if n is None else n):
             self.client.stepSimulation()
 
     def save_state(self) -> int:

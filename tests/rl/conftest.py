@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from rl.perception import ColourDetector
+from rl.perception import COLOUR_PRESET, ColourDetector
 from sim import SceneConfig
 from vision.types import Detection
 
@@ -21,6 +21,8 @@ def colour_detector() -> ColourDetector:
 
 class BlindToBall:
     """Finds the bucket (by colour) but never the ball: every frame is a ball miss."""
+
+    randomization = {"preset": COLOUR_PRESET}  # the looks the colour thresholds need
 
     def __init__(self) -> None:
         self.inner = colour_detector()
@@ -45,6 +47,8 @@ def _per_frame(n, K, T):  # noqa: ANN001, ANN202
 
 class CountingDetector:
     """The colour detector, counting ``detect_batch`` calls and frames."""
+
+    randomization = {"preset": COLOUR_PRESET}
 
     def __init__(self) -> None:
         self.inner = colour_detector()

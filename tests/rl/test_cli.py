@@ -34,13 +34,17 @@ def test_train_resume_and_evaluate_write_a_self_describing_run(tmp_path: Path) -
     assert main(["train", "--resume", str(run), "--total-timesteps", "512", "--vec", "dummy",
                  "--no-progress"]) == 0
     assert json.loads((run / "config.json").read_text())["timesteps"] == 512
+    # without --total-timesteps a resumed run keeps its own total (not the 400k default)
+    assert main(["train", "--resume", str(run), "--vec", "dummy", "--no-progress"]) == 0
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["timesteps"] == 512 and cfg["args"]["total_timesteps"] == 512
 
     out = tmp_path / "eval"
     assert main(["evaluate", "--model", str(run), "--episodes", "3", "--ys", "0.005", "0.1",
                  "--n-envs", "2", "--detector", "colour", "--appearance", "full", "--out", str(out),
                  "--no-progress"]) == 0
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["appearance"] == "full"  # not the run's own "jitter"
+    assert metrics["appearance"] == "full"  # as asked, not the colour stand-in's own "none"
     assert set(metrics["results"]) == {"ppo (oracle)", "ppo (detector)", "striker (oracle)",
                                        "striker (detector)"}
     row = metrics["results"]["striker (oracle)"][0]
@@ -122,3 +126,12 @@ def test_help_lists_every_command(capsys: pytest.CaptureFixture[str]) -> None:
 
 def test_oracle_bench_measures_something() -> None:
     assert bench_oracle(300, "random") > 0 and bench_oracle(300, "striker") > 0
+
+
+def test_a_corrupt_run_config_is_one_error_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text('{"args": {"env": ')
+    assert main(["train", "--resume", str(run)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "config.json" in err[0] and "not valid JSON" in err[0]

@@ -10,8 +10,10 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import rl
 from rl import ENV_IDS, BucketStrikeEnv, EnvConfig, ScriptedStriker
-from rl.observation import BALL, BUCKET, OBS_DIM, TIP
+from rl.observation import PAPER_LAYOUT
 from tests.rl.conftest import BlindToBall, CountingDetector, colour_detector
+
+BALL, TIP, BUCKET, OBS_DIM = PAPER_LAYOUT.ball, PAPER_LAYOUT.tip, PAPER_LAYOUT.bucket, PAPER_LAYOUT.size
 
 
 def _make(env_id: str) -> gym.Env:
@@ -85,10 +87,10 @@ def test_bucket_jitter_moves_the_bucket_and_the_observation_follows() -> None:
 def test_action_moves_the_commanded_tip_by_at_most_n_per_axis() -> None:
     env = BucketStrikeEnv()
     env.reset(seed=0)
-    start = env.target_xyz.copy()
+    start = env.robot.target_xyz.copy()
     env.step(np.array([5.0, -5.0, 0.5], dtype=np.float32))  # clipped to [-1, 1]
     n = env.config.action_scale_m
-    np.testing.assert_allclose(env.target_xyz - start, [n, -n, 0.5 * n], atol=1e-12)
+    np.testing.assert_allclose(env.robot.target_xyz - start, [n, -n, 0.5 * n], atol=1e-12)
     env.close()
 
 
@@ -109,12 +111,13 @@ def test_an_unreachable_target_is_clamped_and_flagged_never_nan() -> None:
 def _drive_to(env: BucketStrikeEnv, goal: np.ndarray, steps: int) -> dict:
     info: dict = {}
     for _ in range(steps):
-        a = np.clip((goal - env.target_xyz) / env.config.action_scale_m, -1, 1)
+        a = np.clip((goal - env.robot.target_xyz) / env.config.action_scale_m, -1, 1)
         _, _, term, trunc, info = env.step(a.astype(np.float32))
         assert not (term or trunc)
     return info
 
 
+@pytest.mark.slow
 def test_a_hand_made_strike_makes_contact_and_lands_in_the_bucket() -> None:
     env = BucketStrikeEnv()
     env.reset(seed=0, options={"ball_y_m": 0.0})
@@ -170,10 +173,11 @@ def test_an_episode_without_contact_is_truncated_at_max_steps() -> None:
     env.close()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("y", [0.0, 0.1, -0.1])
 def test_the_scripted_striker_succeeds(y: float) -> None:
     env = BucketStrikeEnv()
-    striker = ScriptedStriker(env.config.action_scale_m, env.config.control_substeps / 240.0)
+    striker = ScriptedStriker.for_env(env)
     obs, _ = env.reset(seed=1, options={"ball_y_m": y})
     done = False
     while not done:
@@ -183,11 +187,12 @@ def test_the_scripted_striker_succeeds(y: float) -> None:
     env.close()
 
 
+@pytest.mark.slow
 def test_settling_in_the_bucket_gives_the_same_outcome_as_the_early_stop() -> None:
     outcomes = []
     for settle in (False, True):
         env = BucketStrikeEnv(EnvConfig(rollout=rl.RolloutConfig(settle_in_bucket=settle)))
-        striker = ScriptedStriker(env.config.action_scale_m, env.config.control_substeps / 240.0)
+        striker = ScriptedStriker.for_env(env)
         res = []
         for y in (0.0, 0.05, -0.1):
             obs, _ = env.reset(seed=2, options={"ball_y_m": y})
@@ -206,19 +211,20 @@ def test_detector_mode_observes_the_ball_within_a_few_millimetres() -> None:
     obs, info = env.reset(seed=0, options={"ball_y_m": 0.04})
     assert info["ball_found"] and info["bucket_found"]
     assert np.linalg.norm(obs[BALL] - env.world.position("ball")) < 0.005
-    assert np.linalg.norm(obs[BUCKET][:2] - env.bucket_xyz[:2]) < 0.02  # walls seen in perspective
+    assert np.linalg.norm(obs[BUCKET][:2] - env.task.bucket_xyz[:2]) < 0.02  # walls seen in perspective
     env.close()
 
 
 def test_a_detector_miss_keeps_the_last_estimate_and_is_flagged() -> None:
-    env = BucketStrikeEnv(EnvConfig(source="detector"), detector=BlindToBall())
+    blind = BlindToBall()
+    env = BucketStrikeEnv(EnvConfig(source="detector"), detector=blind)
     obs, info = env.reset(seed=0, options={"ball_y_m": 0.05})
     assert not info["ball_found"] and info["bucket_found"]
     np.testing.assert_allclose(obs[BALL], env.scene.ball_start_xyz, atol=1e-9)  # the prior
     for _ in range(5):
         obs, _, _, _, info = env.step(np.array([0.5, 0.2, -0.5], np.float32))
         assert not info["ball_found"] and np.all(np.isfinite(obs))
-    assert env.detector.calls == 6
+    assert blind.calls == 6
     env.close()
 
 
@@ -238,8 +244,8 @@ def test_full_randomisation_changes_look_and_camera_each_episode_not_physics() -
         _, a = env.reset(seed=0, options={"ball_y_m": 0.0})
         ball_a = env.world.position("ball")
         _, b = env.reset(seed=1, options={"ball_y_m": 0.0})
-        assert not np.array_equal(a["rgb"], b["rgb"])
-        assert not np.allclose(a["T_cam_world"], b["T_cam_world"])
+        assert not np.array_equal(a["view"].rgb, b["view"].rgb)
+        assert not np.allclose(a["view"].T_cam_world, b["view"].T_cam_world)
         np.testing.assert_allclose(env.world.position("ball"), ball_a)
         # Visual-only extras never touch the ball: it stays put while the arm waits.
         for _ in range(20):

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
-from rl import BucketStrikeEnv, ScriptedStriker
+from rl import BucketStrikeEnv, EnvConfig, ScriptedStriker
 from rl.evaluate import summarise
 from rl.rollouts import run_episodes, wilson_interval
+from rl.vec import make_vec_env
+from tests.rl.conftest import CountingDetector, colour_detector
 
 
 def test_wilson_interval_matches_known_values() -> None:
@@ -19,33 +22,42 @@ def test_wilson_interval_matches_known_values() -> None:
     assert wilson_interval(0, 0) == (0.0, 1.0)
 
 
+def _striker() -> ScriptedStriker:
+    env = BucketStrikeEnv()
+    striker = ScriptedStriker.for_env(env)
+    env.close()
+    return striker
+
+
+@pytest.mark.slow
 def test_run_episodes_is_paired_and_counts_every_episode() -> None:
-    envs = [BucketStrikeEnv() for _ in range(3)]
-    striker = ScriptedStriker(envs[0].config.action_scale_m, 4 / 240)
-    a = run_episodes(envs, striker, 7, seed=5, options={"ball_y_range_m": 0.1})
-    b = run_episodes(envs[:2], striker, 7, seed=5, options={"ball_y_range_m": 0.1})
-    for e in envs:
-        e.close()
+    striker = _striker()
+    runs = []
+    for n_envs in (3, 2):
+        venv = make_vec_env(EnvConfig(), n_envs, seed=0, vec="dummy")
+        runs.append(run_episodes(venv, striker, 7, seed=5, options={"ball_y_range_m": 0.1}))
+        venv.close()
+    a, b = runs
     assert len(a) == len(b) == 7
-    assert sorted(r.ball_start_y_m for r in a) == sorted(r.ball_start_y_m for r in b)
+    assert [r.ball_start_y_m for r in a] == [r.ball_start_y_m for r in b]  # episode j, same start
+    assert len({r.ball_start_y_m for r in a}) == 7
     s = summarise(a)
     assert s["episodes"] == 7 and s["success_rate"] == 1.0 and s["contact_rate"] == 1.0
     assert s["ci_low"] < 1.0 == s["ci_high"]
 
 
-def test_batched_detection_gives_the_same_episodes_as_in_process_detection() -> None:
-    from rl import EnvConfig
-    from tests.rl.conftest import CountingDetector, colour_detector
-
+@pytest.mark.slow
+def test_batched_detection_gives_the_same_episodes_as_one_env_per_process() -> None:
+    striker = _striker()
     cfg = EnvConfig(source="detector")
-    striker = ScriptedStriker(cfg.action_scale_m, 4 / 240)
-    in_process = [BucketStrikeEnv(cfg, detector=colour_detector()) for _ in range(2)]
-    deferred = [BucketStrikeEnv(cfg) for _ in range(2)]
     det = CountingDetector()
-    a = run_episodes(in_process, striker, 4, seed=9, options={"ball_y_range_m": 0.1})
-    b = run_episodes(deferred, striker, 4, seed=9, options={"ball_y_range_m": 0.1}, detector=det)
-    for e in in_process + deferred:
-        e.close()
-    key = sorted((r.ball_start_y_m, r.steps, r.success, r.reward) for r in a)
-    assert key == sorted((r.ball_start_y_m, r.steps, r.success, r.reward) for r in b)
+    batched = make_vec_env(cfg, 2, seed=0, vec="dummy", detector=det)
+    a = run_episodes(batched, striker, 4, seed=9, options={"ball_y_range_m": 0.1})
+    batched.close()
+    one_each = make_vec_env(cfg, 2, seed=0, vec="subproc", detector=colour_detector())
+    b = run_episodes(one_each, striker, 4, seed=9, options={"ball_y_range_m": 0.1})
+    one_each.close()
+    assert [(r.ball_start_y_m, r.steps, r.success) for r in a] == [(r.ball_start_y_m, r.steps, r.success) for r in b]
+    # DummyVecEnv keeps rewards as float32, SubprocVecEnv as float64
+    np.testing.assert_allclose([r.reward for r in a], [r.reward for r in b], rtol=1e-6)
     assert det.frames > 4 * 10 and det.batch_calls < det.frames

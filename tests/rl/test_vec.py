@@ -1,18 +1,20 @@
-"""Detector mode through the batched-detection VecEnv wrapper."""
+"""Detector mode through the batched perception VecEnv wrapper (rl.vec.PerceptionVecEnv)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from rl import EnvConfig
-from rl.observation import BALL
+from rl.observation import PAPER_LAYOUT
 from rl.vec import make_vec_env
 from tests.rl.conftest import BlindToBall, CountingDetector
+
+BALL = PAPER_LAYOUT.ball
 
 
 def test_one_batched_detect_per_step_fills_observations_and_terminal_observations() -> None:
     det = CountingDetector()
-    cfg = EnvConfig(source="detector", max_steps=6, randomize_appearance=False)
+    cfg = EnvConfig(source="detector", max_steps=6)
     venv = make_vec_env(cfg, 2, seed=0, vec="dummy", detector=det)
     try:
         obs = venv.reset()
@@ -25,7 +27,7 @@ def test_one_batched_detect_per_step_fills_observations_and_terminal_observation
             before = [w.position("ball") for w in worlds]
             obs, _, dones, infos = venv.step(np.zeros((2, 3), np.float32))
             assert det.batch_calls == 2 + step
-            assert all("rgb" not in i for i in infos) and all(i["ball_found"] for i in infos)
+            assert all("view" not in i for i in infos) and all(i["ball_found"] for i in infos)
             if dones.any():
                 saw_done = True
                 i = int(np.argmax(dones))
@@ -52,7 +54,7 @@ def test_a_blind_detector_keeps_the_prior_and_flags_the_miss() -> None:
 
 def test_detect_every_k_steps_detects_less_and_keeps_the_estimate() -> None:
     det = CountingDetector()
-    cfg = EnvConfig(source="detector", detect_every=4, randomize_appearance=False, max_steps=50)
+    cfg = EnvConfig(source="detector", detect_every=4, max_steps=50)
     venv = make_vec_env(cfg, 2, seed=2, vec="dummy", detector=det)
     try:
         venv.reset()

@@ -8,13 +8,13 @@ import pytest
 from stable_baselines3.common.monitor import Monitor
 
 from rl import EnvConfig
+from rl.chunked_subproc import chunk_sizes
 from rl.perception import COLOUR
 from rl.vec import make_vec_env
-from rl.vec_workers import chunk_sizes
 
 
 def test_a_failing_worker_raises_its_error_and_close_still_works() -> None:
-    venv = make_vec_env(EnvConfig(source="detector"), 2, seed=1, vec="subproc", detector=COLOUR, n_workers=2)
+    venv = make_vec_env(EnvConfig(source="detector"), 2, seed=1, vec="pool", detector=COLOUR, n_workers=2)
     venv.reset()
     procs = list(venv.processes)
     with pytest.raises(TypeError):
@@ -36,7 +36,7 @@ def test_chunk_sizes_split_contiguously_and_evenly() -> None:
 
 def test_workers_match_one_process_step_for_step() -> None:
     cfg = EnvConfig(source="detector", max_steps=10)  # short episodes: auto-resets happen
-    workers = make_vec_env(cfg, 3, seed=4, vec="subproc", detector=COLOUR, n_workers=2)
+    workers = make_vec_env(cfg, 3, seed=4, vec="pool", detector=COLOUR, n_workers=2)
     local = make_vec_env(cfg, 3, seed=4, vec="dummy", detector=COLOUR)
     rng = np.random.default_rng(0)
     try:
@@ -66,7 +66,7 @@ def test_workers_match_one_process_step_for_step() -> None:
 
 
 def test_attribute_and_method_calls_reach_the_right_env() -> None:
-    venv = make_vec_env(EnvConfig(source="detector"), 3, seed=1, vec="subproc", detector=COLOUR, n_workers=2)
+    venv = make_vec_env(EnvConfig(source="detector"), 3, seed=1, vec="pool", detector=COLOUR, n_workers=2)
     try:
         assert venv.env_is_wrapped(Monitor) == [True, True, True]
         assert venv.get_attr("render_mode") == [None, None, None]

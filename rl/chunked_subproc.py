@@ -1,17 +1,17 @@
-"""Worker processes that each step a chunk of envs and detect their frames in one batch.
+"""A SubprocVecEnv whose processes each hold a chunk of envs (as a VecEnv) instead of one env.
 
 Detector mode's cost per env step is a render (about 5 ms on one core) and a
 detection (about 6 ms a frame on one core, batched). With one process per env and
 the detector in the main process, the two phases take turns and the process
 switches add about a millisecond an env. Here each of ``n_workers`` processes (one
 per core) holds ``k`` envs in a :class:`~stable_baselines3.common.vec_env.DummyVecEnv`
-wrapped in :class:`rl.vec_detect.BatchedDetectionVecEnv` with its own one-thread
-detector: every core renders its chunk and then detects it in one batch, and the
-main process only runs the policy.
+wrapped in :class:`rl.vec.PerceptionVecEnv` with its own one-thread detector: every
+core renders its chunk and then detects it in one batch, and the main process only
+runs the policy (``rl bench --vec pool`` against ``--vec subproc`` measures the gain).
 
-:class:`WorkerVecEnv` is an SB3 ``VecEnv`` whose env ``i`` is env ``i - offset`` of
-the worker that holds it; seeds, options, ``reset_infos`` and the attribute and
-method calls are routed accordingly.
+:class:`ChunkedSubprocVecEnv` is an SB3 ``VecEnv`` whose env ``i`` is env ``i - offset``
+of the worker that holds it; seeds, options, ``reset_infos`` and the attribute and
+method calls are routed accordingly, through SB3's public VecEnv API only.
 """
 
 from __future__ import annotations
@@ -22,22 +22,16 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
+from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import CloudpickleWrapper, VecEnvIndices
 
-__all__ = ["WorkerVecEnv", "chunk_sizes"]
+__all__ = ["ChunkedSubprocVecEnv", "chunk_sizes"]
 
 
 def chunk_sizes(n_envs: int, n_workers: int) -> list[int]:
     """Split ``n_envs`` into ``min(n_workers, n_envs)`` contiguous chunks, sizes differing by at most 1."""
     w = max(1, min(n_workers, n_envs))
     return [n_envs // w + (1 if i < n_envs % w else 0) for i in range(w)]
-
-
-def _innermost(venv: VecEnv) -> DummyVecEnv:
-    while not isinstance(venv, DummyVecEnv):
-        venv = venv.venv  # type: ignore[attr-defined]
-    return venv
 
 
 def _send(remote: Any, message: Any) -> None:
@@ -67,11 +61,9 @@ def _worker(remote: Any, parent_remote: Any, build: CloudpickleWrapper) -> None:
 
     torch.set_num_threads(1)
     venv: VecEnv | None = None
-    inner: DummyVecEnv | None = None
     failed: _WorkerError | None = None
     try:
         venv = build.var()
-        inner = _innermost(venv)  # whose seeds and reset_infos the commands read and set
     except Exception as exc:  # noqa: BLE001 - every command then answers with it
         failed = _WorkerError(f"building the envs: {type(exc).__name__}: {exc}", exc)
     try:
@@ -80,11 +72,11 @@ def _worker(remote: Any, parent_remote: Any, build: CloudpickleWrapper) -> None:
                 cmd, data = remote.recv()
             except (EOFError, KeyboardInterrupt):
                 break
-            if venv is None or inner is None:
+            if venv is None:
                 remote.send(None if cmd == "close" else failed)
             else:
                 try:
-                    reply = _serve(venv, inner, cmd, data)
+                    reply = _serve(venv, cmd, data)
                 except Exception as exc:  # noqa: BLE001 - sent to the main process, raised there
                     reply = _WorkerError(f"{type(exc).__name__}: {exc}", exc)
                 remote.send(reply)
@@ -126,20 +118,23 @@ def _gather(remotes: Sequence[Any]) -> list[Any]:
     for reply in replies:
         if isinstance(reply, _WorkerError):
             if reply.exc is not None and not isinstance(reply.exc, (EOFError, OSError)):
-                reply.exc.add_note(f"raised in a WorkerVecEnv worker:\n{reply.traceback}")
+                reply.exc.add_note(f"raised in a ChunkedSubprocVecEnv worker:\n{reply.traceback}")
                 raise reply.exc
-            raise RuntimeError(f"a WorkerVecEnv worker failed: {reply.message}")
+            raise RuntimeError(f"a ChunkedSubprocVecEnv worker failed: {reply.message}")
     return replies
 
 
-def _serve(venv: VecEnv, inner: DummyVecEnv, cmd: str, data: Any) -> Any:
+def _serve(venv: VecEnv, cmd: str, data: Any) -> Any:
     if cmd == "step":
         obs, rews, dones, infos = venv.step(data)
-        return obs, rews, dones, infos, list(inner.reset_infos)
+        return obs, rews, dones, infos, list(venv.reset_infos)
     if cmd == "reset":
-        inner._seeds, inner._options = list(data[0]), list(data[1])
         obs = venv.reset()
-        return obs, list(inner.reset_infos)
+        return obs, list(venv.reset_infos)
+    if cmd == "seed":
+        return venv.seed(data)
+    if cmd == "set_options":
+        return venv.set_options(data)  # type: ignore[func-returns-value]
     if cmd == "spaces":
         return venv.observation_space, venv.action_space, venv.num_envs
     if cmd == "get_attr":
@@ -156,10 +151,10 @@ def _serve(venv: VecEnv, inner: DummyVecEnv, cmd: str, data: Any) -> Any:
         return list(venv.get_images())
     if cmd == "close":
         return None
-    raise NotImplementedError(f"{cmd!r} is not a WorkerVecEnv command")
+    raise NotImplementedError(f"{cmd!r} is not a ChunkedSubprocVecEnv command")
 
 
-class WorkerVecEnv(VecEnv):
+class ChunkedSubprocVecEnv(VecEnv):
     """Run each of ``builders`` (a function returning a VecEnv of some envs) in its own process.
 
     Args:
@@ -231,14 +226,28 @@ class WorkerVecEnv(VecEnv):
         self.reset_infos = [info for r in results for info in r[4]]
         return obs, rews, dones, infos
 
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
+        """Seed the next reset as SB3 does: env ``i`` gets ``seed + i`` (each worker its range)."""
+        if seed is None:
+            seed = int(np.random.randint(0, np.iinfo(np.uint32).max, dtype=np.uint32))
+        for w, remote in enumerate(self.remotes):
+            _send(remote, ("seed", seed + int(self.offsets[w])))
+        _gather(self.remotes)
+        return [seed + i for i in range(self.num_envs)]
+
+    def set_options(self, options: list[dict] | dict | None = None) -> None:
+        """Reset options of the next reset: one dict for all envs, or one per env."""
+        chunks = ([options] * len(self.remotes) if not isinstance(options, list)
+                  else self._chunks(options))
+        for remote, chunk in zip(self.remotes, chunks, strict=True):
+            _send(remote, ("set_options", chunk))
+        _gather(self.remotes)
+
     def reset(self) -> np.ndarray:
-        for remote, seeds, options in zip(self.remotes, self._chunks(self._seeds), self._chunks(self._options),
-                                          strict=True):
-            _send(remote, ("reset", (seeds, options)))
+        for remote in self.remotes:
+            _send(remote, ("reset", None))
         results = _gather(self.remotes)
         self.reset_infos = [info for r in results for info in r[1]]
-        self._reset_seeds()
-        self._reset_options()
         return np.concatenate([r[0] for r in results])
 
     def close(self) -> None:

@@ -1,0 +1,146 @@
+"""Tasks: what an episode asks of the robot (reset sampling, reward phases, roll-out, success).
+
+A task is the policy-facing half of a level: it draws the level's scene (a
+:class:`sim.levels.LevelScene`), owns the observation layout, pays the two-phase
+reward of the paper's section 2.4, and after the first bat-ball contact simulates
+the ball's roll-out to its end, reporting each checked state to the env's hooks
+(recording, later the tracker). Reward and success always come from the simulator.
+
+A new level is a new :class:`Task` subclass and one :func:`rl.register_task` line.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from rl.config import EnvConfig
+from rl.observation import PAPER_LAYOUT, ObservationLayout
+from rl.rewards import phase1_reward, phase2_reward
+from sim import SceneConfig, World
+from sim.levels import LevelScene, PaperScene, SceneDraw
+
+__all__ = ["TASKS", "Outcome", "PaperTask", "RolloutHook", "RolloutState", "Task"]
+
+
+@dataclass(frozen=True)
+class RolloutState:
+    """One checked state of the roll-out after contact (given to each hook).
+
+    Attributes:
+        t_s: seconds since the contact.
+        check: index of this check (0, 1, ...; one every ``rollout.check_every`` physics steps).
+        ball_xyz: ``(3,)`` ball centre, metres, world.
+        ball_velocity_xyz: ``(3,)`` ball velocity, m/s.
+    """
+
+    t_s: float
+    check: int
+    ball_xyz: np.ndarray
+    ball_velocity_xyz: np.ndarray
+
+
+RolloutHook = Callable[[RolloutState], None]
+"""Called inside ``step()`` for each checked roll-out state; the world is at that state."""
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """How the roll-out ended."""
+
+    ball_final_xyz: np.ndarray
+    """``(3,)`` where the ball was when the roll-out ended, metres."""
+    success: bool
+    """The ball ended inside the bucket, below the rim."""
+
+
+class Task:
+    """Strike the ball once so that it ends in the bucket (the paper's two-phase task).
+
+    Args:
+        config: the env config (reward weights, roll-out, reset ranges).
+        scene: the simulated world's config.
+
+    Subclasses set :attr:`name` and override :meth:`make_scene` (what a reset draws), and
+    where they must, the layout, the rewards or the roll-out.
+    """
+
+    name: ClassVar[str] = "paper"
+    """The level's name (``EnvConfig.task``)."""
+    layout: ClassVar[ObservationLayout] = PAPER_LAYOUT
+    """Where each quantity sits in this task's observation."""
+
+    def __init__(self, config: EnvConfig, scene: SceneConfig) -> None:
+        self.config, self.scene = config, scene
+        self.level = self.make_scene(config)
+        self.draw: SceneDraw | None = None
+
+    def make_scene(self, config: EnvConfig) -> LevelScene:
+        """The level's scene: what a reset may draw."""
+        return PaperScene(ball_y_range_m=config.ball_y_range_m, bucket_jitter_m=config.bucket_jitter_m)
+
+    @property
+    def bucket_xyz(self) -> np.ndarray:
+        """This episode's bucket centre at rim height, ``(3,)`` metres (the true one)."""
+        assert self.draw is not None, "reset() first"
+        return self.draw.bucket_rim_xyz
+
+    def reset(self, world: World, rng: np.random.Generator, options: dict[str, Any] | None) -> SceneDraw:
+        """Draw this episode's scene and stage it in ``world``."""
+        self.draw = self.level.draw(rng, self.scene, options)
+        self.level.stage(world, self.draw)
+        return self.draw
+
+    def step_reward(self, tip_xyz: np.ndarray, ball_xyz: np.ndarray, step_m: float) -> float:
+        """Phase 1 (before contact), every step."""
+        return phase1_reward(tip_xyz, ball_xyz, self.bucket_xyz, step_m, self.config.reward)
+
+    def final_reward(self, outcome: Outcome) -> float:
+        """Phase 2 (after the roll-out), once."""
+        return phase2_reward(outcome.ball_final_xyz, self.bucket_xyz, outcome.success, self.config.reward)
+
+    def in_bucket_xy(self, p: np.ndarray, margin: float = 0.0) -> bool:
+        """Whether ``p`` lies inside the bucket's inner walls, seen from above."""
+        half = self.scene.bucket.inner_half_extent - margin
+        b = self.bucket_xyz
+        return bool(abs(p[0] - b[0]) < half and abs(p[1] - b[1]) < half)
+
+    def roll_out(self, world: World, hooks: Sequence[RolloutHook] = ()) -> Outcome:
+        """Phase 2: the arm holds still; simulate the ball until it rests, falls past or is caught."""
+        ro, k = self.config.rollout, self.scene.bucket
+        radius = self.scene.ball.radius
+        on_table_z = self.scene.table.top_z + radius - 1e-3
+        fallen_z = k.floor_top_z - ro.fallen_margin_m
+        dt = self.scene.physics.time_step * ro.check_every
+        n_checks = int(np.ceil(ro.max_time_s / self.scene.physics.time_step / ro.check_every))
+        p = world.position("ball")
+        for i in range(n_checks):
+            world.step(ro.check_every)
+            p = world.position("ball")
+            v = None
+            if hooks:
+                v = world.velocity("ball")
+                state = RolloutState((i + 1) * dt, i, p, v)
+                for hook in hooks:
+                    hook(state)
+            if self.in_bucket_xy(p) and p[2] < k.rim_z - radius:
+                if not ro.settle_in_bucket or float(np.linalg.norm(world.velocity("ball"))) < 0.02:
+                    break
+            if p[2] < fallen_z:
+                break
+            if p[2] > on_table_z and float(np.linalg.norm(world.velocity("ball"))) < ro.rest_speed_mps:
+                break
+        return Outcome(ball_final_xyz=p, success=self.in_bucket_xy(p) and p[2] < k.rim_z)
+
+
+class PaperTask(Task):
+    """The paper's level: ball at (0.8, U(-y, y), 0), bucket at (0.97, 0, -0.1) (section 3.1)."""
+
+    name = "paper"
+
+
+TASKS: dict[str, type[Task]] = {"paper": PaperTask}
+"""Every task by its name (filled by :func:`rl.register_task`)."""

@@ -1,0 +1,107 @@
+"""The robot: the paper's Δxyz action (eq. 4) turned into joint targets, and the arm's stepping.
+
+In panda-gym's manner the robot is a role of its own, beside the task and the env
+that joins them; it lives in :mod:`sim` so that :mod:`datagen` can drive real strikes
+without importing :mod:`rl`. A unit action ``a`` in [-1, 1]^3 moves the commanded tip
+by ``a * action_scale_m`` (clipped to a workspace box), the closed-form IK with the
+bat's pitch ``phi`` gives the joint targets, and PyBullet's position control moves
+the joints. The tip is read, as in the paper, from FK of the measured joints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from kinematics import forward, inverse
+from sim.world import World
+
+__all__ = ["Robot", "RobotConfig", "RobotStep"]
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """The action's scale, the bat's pitch and the box the commanded tip stays in."""
+
+    action_scale_m: float = 0.03
+    """n of eq. 4: the largest tip displacement per axis and control step, metres."""
+    phi_rad: float = 0.0
+    """Fixed pitch of the bat, q2 + q3 + q4 (0: horizontal, the paper's phi)."""
+    workspace_min_xyz: tuple[float, float, float] = (0.35, -0.25, 0.0)
+    """Lower corner of the box the commanded tip is clipped to, metres, world."""
+    workspace_max_xyz: tuple[float, float, float] = (0.86, 0.25, 0.30)
+    """Upper corner of that box, metres, world (x stays short of the table edge)."""
+
+
+@dataclass(frozen=True)
+class RobotStep:
+    """What one action did to the commanded tip."""
+
+    step_m: float
+    """Norm of the commanded tip's displacement, metres (after clipping)."""
+    ik_clamped: bool
+    """The target was out of reach: the IK clamped it."""
+
+
+class Robot:
+    """The 4-DOF arm of ``world`` under Δxyz control.
+
+    Args:
+        world: the world whose ``"arm"`` body this drives.
+        config: action scale, phi and workspace.
+    """
+
+    def __init__(self, world: World, config: RobotConfig | None = None) -> None:
+        self.world = world
+        self.config = config if config is not None else RobotConfig()
+        scene = world.scene
+        self._start_tip = np.asarray(scene.start_tip_xyz, dtype=float)
+        self._q_start = inverse(self._start_tip, self.config.phi_rad, scene.arm).q_rad
+        self._ws_min = np.asarray(self.config.workspace_min_xyz, dtype=float)
+        self._ws_max = np.asarray(self.config.workspace_max_xyz, dtype=float)
+        self.target_xyz = self._start_tip.copy()
+
+    @property
+    def control_dt_s(self) -> float:
+        """Seconds per control step (the scene's physics owns it)."""
+        return self.world.scene.physics.control_dt_s
+
+    def reset(self) -> None:
+        """Put the arm at rest at the start pose (tip at ``scene.start_tip_xyz``)."""
+        self.world.reset_arm(self._q_start)
+        self.target_xyz = self._start_tip.copy()
+
+    def set_action(self, action: np.ndarray) -> RobotStep:
+        """Move the commanded tip by ``action * action_scale_m`` and command the joints.
+
+        Args:
+            action: ``(3,)`` in [-1, 1] (clipped), the tip's displacement per axis.
+        """
+        a = np.clip(np.asarray(action, dtype=float).reshape(3), -1.0, 1.0)
+        target = np.clip(self.target_xyz + a * self.config.action_scale_m, self._ws_min, self._ws_max)
+        step_m = float(np.linalg.norm(target - self.target_xyz))
+        self.target_xyz = target
+        ik = inverse(target, self.config.phi_rad, self.world.scene.arm)
+        self.world.control_joints(ik.q_rad)
+        return RobotStep(step_m=step_m, ik_clamped=not bool(ik.reachable))
+
+    def run_control_step(self, stop_on_contact_with: str | None = "ball") -> bool:
+        """Step the physics for one control step; stop early at the first contact.
+
+        Returns:
+            Whether the arm touched ``stop_on_contact_with`` during the step.
+        """
+        for _ in range(self.world.scene.physics.control_substeps):
+            self.world.step(1)
+            if stop_on_contact_with is not None and self.world.in_contact("arm", stop_on_contact_with):
+                return True
+        return False
+
+    def stop(self) -> None:
+        """Hold the joints where they are (the paper's "the arm stops" after contact)."""
+        self.world.stop_arm()
+
+    def tip_xyz(self) -> np.ndarray:
+        """Bat tip ``(3,)``, metres, world: FK of the measured joints."""
+        return forward(self.world.joint_angles(), self.world.scene.arm).tip_xyz

@@ -1,0 +1,88 @@
+"""One perception path: sources, the last-estimate filter, the look randomiser's choice."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import pytest
+
+from rl import BucketStrikeEnv, EnvConfig
+from rl.observation import PAPER_LAYOUT
+from rl.perception import (
+    COLOUR_PRESET,
+    DetectorSource,
+    Job,
+    OracleSource,
+    Perception,
+    View,
+    nominal_priors,
+    resolve_looks,
+)
+from sim import SceneConfig
+from sim.randomization import PRESETS
+from tests.rl.conftest import BlindToBall, colour_detector
+
+
+def _view(x: float) -> View:
+    return View(np.array([x, 0.0, 0.0]), np.array([0.97, 0.0, -0.04]))
+
+
+def test_jobs_are_filled_in_order_with_one_source_call() -> None:
+    calls = []
+
+    class Counting(OracleSource):
+        def estimate(self, views):  # noqa: ANN001, ANN202
+            calls.append(len(views))
+            return super().estimate(views)
+
+    p = Perception(Counting(), PAPER_LAYOUT, nominal_priors(SceneConfig()), n_envs=2)
+    obs = np.zeros((3, PAPER_LAYOUT.size), np.float32)
+    est = p.apply(obs, [Job(0, 0, _view(0.7)), Job(1, 1, None), Job(2, 0, _view(0.6), new_episode=True)])
+    assert calls == [2]  # the two views in one call; the job without one keeps env 1's prior
+    assert [e.ball_xyz_world[0] for e in est] == pytest.approx([0.7, 0.8, 0.6])
+    assert [e.ball_found for e in est] == [True, False, True]
+    np.testing.assert_allclose(obs[:, PAPER_LAYOUT.ball][:, 0], [0.7, 0.8, 0.6], atol=1e-6)
+
+
+def test_a_miss_keeps_the_last_estimate_until_the_next_episode() -> None:
+    det = colour_detector()
+    env = BucketStrikeEnv(EnvConfig(source="detector"), detector=det)
+    obs, info = env.reset(seed=0, options={"ball_y_m": 0.05})
+    seen = obs[PAPER_LAYOUT.ball].copy()
+    env.close()
+    p = Perception(DetectorSource(BlindToBall()), PAPER_LAYOUT, nominal_priors(SceneConfig()))
+    p.filters[0].ball_xyz = seen.astype(float)
+    rgb = np.zeros((128, 128, 3), np.uint8)
+    cam = SceneConfig().camera
+    est = p.apply(np.zeros((1, 18), np.float32), [Job(0, 0, View(seen, seen, rgb, cam.K, cam.T_cam_world))])[0]
+    assert not est.ball_found
+    np.testing.assert_allclose(est.ball_xyz_world, seen)
+
+
+def test_detector_mode_looks_default_to_the_detectors_own_training_set(caplog: pytest.LogCaptureFixture) -> None:
+    class Trained:
+        randomization = {"preset": "light", "config": {"p_texture": 0.05, "max_distractors": 2}}
+
+    looks, where = resolve_looks(None, Trained())
+    assert looks.p_texture == 0.05 and looks.max_distractors == 2 and "training set" in where
+    assert resolve_looks(None, colour_detector())[0] == PRESETS[COLOUR_PRESET]
+    assert resolve_looks("light", colour_detector())[0] == PRESETS["light"]  # an explicit choice wins
+    with caplog.at_level(logging.WARNING):
+        assert resolve_looks(None, object())[0] == PRESETS["full"]  # an older checkpoint
+    assert "does not record" in caplog.text
+
+
+def test_the_colour_stand_in_needs_its_preset() -> None:
+    def found(appearance: str) -> float:
+        env = BucketStrikeEnv(EnvConfig(source="detector", appearance=appearance), detector=colour_detector())
+        hits = []
+        for seed in range(30):
+            obs, info = env.reset(seed=seed)
+            close = np.linalg.norm(obs[PAPER_LAYOUT.ball] - env.world.position("ball")) < 0.005
+            hits.append(info["ball_found"] and close)
+        env.close()
+        return float(np.mean(hits))
+
+    assert found(COLOUR_PRESET) == 1.0
+    assert found("full") < 0.9  # textures, random colours and light: thresholds fail

@@ -28,10 +28,21 @@ def progress(iterable: Any = None, *, disable: bool = False, **kwargs: Any) -> A
     """
     from tqdm import tqdm
 
-    if not stderr_is_terminal():
-        kwargs.setdefault("mininterval", LOG_INTERVAL_S)
-        kwargs.setdefault("maxinterval", LOG_INTERVAL_S)
-        kwargs.setdefault("ascii", True)
-        kwargs.setdefault("dynamic_ncols", False)
-        kwargs.setdefault("ncols", 100)
-    return tqdm(iterable, disable=disable, **kwargs)
+    if stderr_is_terminal():
+        return tqdm(iterable, disable=disable, **kwargs)
+
+    class LogBar(tqdm):  # type: ignore[misc, valid-type]
+        """Postfix and description changes wait for the next timed redraw."""
+
+        def set_postfix(self, ordered_dict: Any = None, refresh: bool = False, **kw: Any) -> None:
+            super().set_postfix(ordered_dict, refresh=refresh, **kw)
+
+        def set_description(self, desc: str | None = None, refresh: bool = False) -> None:
+            super().set_description(desc, refresh=refresh)
+
+    kwargs.setdefault("mininterval", LOG_INTERVAL_S)
+    kwargs.setdefault("maxinterval", LOG_INTERVAL_S)
+    kwargs.setdefault("ascii", True)
+    kwargs.setdefault("dynamic_ncols", False)
+    kwargs.setdefault("ncols", 100)
+    return LogBar(iterable, disable=disable, **kwargs)

@@ -240,7 +240,7 @@ def render_dataset(
 
 def iter_frames(root: Path) -> Iterable[dict]:
     """Every frame's metadata line of a finished dataset, in index order."""
-    doc = json.loads((root / MANIFEST).read_text())
+    doc = read_json(root / MANIFEST, missing_hint=f"is {root} a dataset folder?")
     for shard in doc["shards"]:
         for line in (root / shard["meta"]).read_text().splitlines():
             yield json.loads(line)

@@ -5,7 +5,7 @@ transforms, and the camera model (``CameraConfig``, ``PinholeCamera``,
 ``project``, ``unproject_to_plane``). Imports nothing but numpy.
 """
 
-from kinematics.arm import FKResult, IKResult, forward, in_limits, inverse
+from kinematics.arm import FKResult, IKResult, forward, in_limits, inverse, tip_position
 from kinematics.camera import (
     CameraConfig,
     PinholeCamera,
@@ -30,6 +30,7 @@ __all__ = [
     "dh_transform",
     "extrinsics_from_view_matrix",
     "forward",
+    "tip_position",
     "in_limits",
     "intrinsics_from_projection_matrix",
     "inverse",

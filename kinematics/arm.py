@@ -48,6 +48,7 @@ nearest reachable point in Cartesian space.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -55,7 +56,7 @@ import numpy as np
 from kinematics.config import DEFAULT_ARM, ArmConfig
 from kinematics.transforms import dh_transform
 
-__all__ = ["FKResult", "IKResult", "forward", "inverse", "in_limits"]
+__all__ = ["FKResult", "IKResult", "forward", "inverse", "in_limits", "tip_position"]
 
 _INPUT_BOUND_M = 1.0e6
 """Inputs are clipped to this magnitude first, so no square can overflow."""
@@ -110,6 +111,34 @@ def forward(q_rad: np.ndarray, arm: ArmConfig = DEFAULT_ARM) -> FKResult:
         T = T @ dh_transform(q[..., i], a, alpha, d)
         frames[..., i + 1, :, :] = T
     return FKResult(frames=frames, tip_xyz=frames[..., 4, :3, 3].copy())
+
+
+def tip_position(q_rad: np.ndarray, arm: ArmConfig = DEFAULT_ARM) -> np.ndarray:
+    """The bat tip's position alone, in closed form: ``forward(q).tip_xyz`` at a tenth of the cost.
+
+    With Table 1 (alpha_1 = 90 deg, the other twists 0) the last three links move in the
+    vertical plane at azimuth q1: ``r = L2 c2 + L3 c23 + L4 c234``, ``h = L2 s2 + L3 s23 + L4 s234``,
+    and the tip is ``(r cos q1, r sin q1, L1 + h)``.
+
+    Args:
+        q_rad: ``(..., 4)`` joint angles q1..q4, radians.
+        arm: link lengths.
+
+    Returns:
+        ``(..., 3)`` tip position, metres, base frame (agrees with :func:`forward` to 1e-12 m).
+    """
+    q = np.asarray(q_rad, dtype=float)
+    if q.shape == (4,):  # one joint vector (the env's every step): plain floats are faster
+        q1, q2, q3, q4 = (float(v) for v in q)
+        a23, a234 = q2 + q3, q2 + q3 + q4
+        r = arm.L2 * math.cos(q2) + arm.L3 * math.cos(a23) + arm.L4 * math.cos(a234)
+        h = arm.L2 * math.sin(q2) + arm.L3 * math.sin(a23) + arm.L4 * math.sin(a234)
+        return np.array([r * math.cos(q1), r * math.sin(q1), arm.L1 + h])
+    q2, q23 = q[..., 1], q[..., 1] + q[..., 2]
+    q234 = q23 + q[..., 3]
+    r = arm.L2 * np.cos(q2) + arm.L3 * np.cos(q23) + arm.L4 * np.cos(q234)
+    h = arm.L2 * np.sin(q2) + arm.L3 * np.sin(q23) + arm.L4 * np.sin(q234)
+    return np.stack([r * np.cos(q[..., 0]), r * np.sin(q[..., 0]), arm.L1 + h], axis=-1)
 
 
 def _q3_cos_bounds(arm: ArmConfig) -> tuple[float, float]:

@@ -64,8 +64,8 @@ class BucketStrikeEnv(gym.Env):
         """The top-down RGB frame ``(H, W, 3)`` uint8 of the current state."""
         return render(self.world, self.camera, self.light).rgb
 
-    def _observe(self, new_episode: bool) -> tuple[np.ndarray, dict[str, Any]]:
-        tip, truth, cam, bucket = self.robot.tip_xyz(), self.world.position("ball"), self.camera, self.task.bucket_xyz
+    def _observe(self, tip: np.ndarray, new_episode: bool) -> tuple[np.ndarray, dict[str, Any]]:
+        truth, cam, bucket = self.world.position("ball"), self.camera, self.task.bucket_xyz
         view = None
         if self.config.source == "oracle":
             view = View(truth, bucket)
@@ -95,7 +95,7 @@ class BucketStrikeEnv(gym.Env):
         draw = self.task.reset(self.world, self.np_random, options)
         if self.looks is not None:
             self.camera, self.light = self.looks.draw(self.np_random, self.base_camera, draw.ball_xyz)
-        obs, extra = self._observe(new_episode=True)
+        obs, extra = self._observe(self.robot.tip_xyz(), new_episode=True)
         return obs, self._info(False) | extra
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -111,12 +111,13 @@ class BucketStrikeEnv(gym.Env):
             outcome = self.task.roll_out(self.world, self.rollout_hooks)
             self.success, final = outcome.success, outcome.ball_final_xyz
             reward = self.task.final_reward(outcome)
-        else:
-            reward = self.task.step_reward(self.robot.tip_xyz(), self.world.position("ball"), moved.step_m)
+        tip = self.robot.tip_xyz()
+        if not self.contact:
+            reward = self.task.step_reward(tip, self.world.position("ball"), moved.step_m)
         terminated = self.contact
         truncated = not terminated and self.steps >= self.config.max_steps
         self.done = terminated or truncated
-        obs, extra = self._observe(new_episode=False)
+        obs, extra = self._observe(tip, new_episode=False)
         return obs, float(reward), terminated, truncated, self._info(moved.ik_clamped, final) | extra
 
     def render(self) -> np.ndarray | None:  # type: ignore[override]

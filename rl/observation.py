@@ -52,12 +52,13 @@ class ObservationLayout:
     def build(self, ball_xyz: np.ndarray, tip_xyz: np.ndarray, bucket_xyz: np.ndarray,
               target_xyz: np.ndarray) -> np.ndarray:
         """The ``(size,)`` float32 observation from ``(3,)`` world positions, metres."""
+        ball, tip, bucket = np.asarray(ball_xyz, float), np.asarray(tip_xyz, float), np.asarray(bucket_xyz, float)
         obs = np.zeros(self.size)
-        obs[self.ball], obs[self.tip], obs[self.bucket] = ball_xyz, tip_xyz, bucket_xyz
-        obs[self.ball_to_tip] = np.asarray(ball_xyz) - tip_xyz
-        obs[self.bucket_to_ball] = np.asarray(bucket_xyz) - ball_xyz
-        obs[self.lag] = np.asarray(target_xyz) - tip_xyz
-        return np.clip(obs, -OBS_BOUND, OBS_BOUND).astype(np.float32)
+        obs[self.ball], obs[self.tip], obs[self.bucket] = ball, tip, bucket
+        obs[self.ball_to_tip], obs[self.bucket_to_ball] = ball - tip, bucket - ball
+        obs[self.lag] = np.asarray(target_xyz, float) - tip
+        np.clip(obs, -OBS_BOUND, OBS_BOUND, out=obs)
+        return obs.astype(np.float32)
 
     def with_estimate(self, obs: np.ndarray, ball_xyz: np.ndarray, bucket_xyz: np.ndarray) -> np.ndarray:
         """A copy of ``obs`` with the ball and the bucket (and the vectors using them) replaced."""

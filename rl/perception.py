@@ -120,11 +120,13 @@ class LastEstimateFilter:
         """Take a detection; a miss (or a non-finite position) keeps the last estimate."""
         ball_ok = bool(det.ball_found) and bool(np.all(np.isfinite(det.ball_xyz_world)))
         bucket_ok = bool(det.bucket_found) and bool(np.all(np.isfinite(det.bucket_xyz_world)))
+        # Detections' arrays are never changed in place (sources make new ones), so the
+        # filter and its estimates may share them.
         if ball_ok:
-            self.ball_xyz = np.asarray(det.ball_xyz_world, dtype=float).copy()
+            self.ball_xyz = np.asarray(det.ball_xyz_world, dtype=float)
         if bucket_ok:
-            self.bucket_xyz = np.asarray(det.bucket_xyz_world, dtype=float).copy()
-        self.last = Estimate(self.ball_xyz.copy(), self.bucket_xyz.copy(), ball_ok, bucket_ok)
+            self.bucket_xyz = np.asarray(det.bucket_xyz_world, dtype=float)
+        self.last = Estimate(self.ball_xyz, self.bucket_xyz, ball_ok, bucket_ok)
         return self.last
 
 
@@ -139,16 +141,18 @@ class Source(Protocol):
         ...
 
 
+_NAN2 = np.full(2, np.nan)
+_NAN2.flags.writeable = False
+
+
 class OracleSource:
     """The simulator's state: always found, exact."""
 
     needs_frame = False
 
     def estimate(self, views: Sequence[View]) -> list[Detection]:
-        """The views' own truth as detections."""
-        nan2 = np.full(2, np.nan)
-        return [Detection(nan2, np.asarray(v.ball_xyz, float), True, nan2, np.asarray(v.bucket_xyz, float), True)
-                for v in views]
+        """The views' own truth as detections (no pixel centres: NaN)."""
+        return [Detection(_NAN2, v.ball_xyz, True, _NAN2, v.bucket_xyz, True) for v in views]
 
 
 class DetectorSource:

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kinematics import forward, inverse
+from kinematics import inverse, tip_position
 from sim.world import World
 
 __all__ = ["Robot", "RobotConfig", "RobotStep"]
@@ -104,4 +104,4 @@ class Robot:
 
     def tip_xyz(self) -> np.ndarray:
         """Bat tip ``(3,)``, metres, world: FK of the measured joints."""
-        return forward(self.world.joint_angles(), self.world.scene.arm).tip_xyz
+        return tip_position(self.world.joint_angles(), self.world.scene.arm)

@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 LINT = Path(sys.executable).with_name("lint-imports")
 
@@ -35,25 +37,17 @@ def _fake_tree(tmp_path: Path, offender: str, line: str) -> Path:
     return tmp_path
 
 
-def test_the_check_fails_when_kinematics_imports_pybullet(tmp_path: Path) -> None:
-    result = _lint(_fake_tree(tmp_path, "kinematics", "import pybullet"))
+@pytest.mark.parametrize(
+    "offender, line, contract",
+    [
+        ("kinematics", "import pybullet", "kinematics is pure numpy"),
+        ("vision", "from sim import World", "vision never imports sim"),
+        ("armstrike", "import sim", "armstrike is plumbing"),
+        ("sim", "import rl", "layers: rl over datagen"),
+    ],
+)
+def test_the_check_fails_when_a_contract_is_broken(tmp_path: Path, offender: str, line: str,
+                                                   contract: str) -> None:
+    result = _lint(_fake_tree(tmp_path, offender, line))
     assert result.returncode != 0
-    assert "kinematics is pure numpy" in result.stdout
-
-
-def test_the_check_fails_when_vision_imports_sim(tmp_path: Path) -> None:
-    result = _lint(_fake_tree(tmp_path, "vision", "from sim import World"))
-    assert result.returncode != 0
-    assert "vision never imports sim" in result.stdout
-
-
-def test_the_check_fails_when_plumbing_imports_a_package(tmp_path: Path) -> None:
-    result = _lint(_fake_tree(tmp_path, "armstrike", "import sim"))
-    assert result.returncode != 0
-    assert "armstrike is plumbing" in result.stdout
-
-
-def test_the_check_fails_when_sim_imports_rl(tmp_path: Path) -> None:
-    result = _lint(_fake_tree(tmp_path, "sim", "import rl"))
-    assert result.returncode != 0
-    assert "layers: rl over datagen" in result.stdout
+    assert contract in result.stdout and "BROKEN" in result.stdout

@@ -125,3 +125,13 @@ def test_ik_satisfies_the_papers_a_sin_b_cos_c_relation() -> None:
     a, b, c = 2 * s2 * ARM.L2, 2 * s1 * ARM.L2, s1**2 + s2**2 + ARM.L2**2 - ARM.L3**2
     assert a * np.sin(q2) + b * np.cos(q2) == pytest.approx(c)
     assert q1 == pytest.approx(np.arctan2(target[1], target[0]))
+
+
+def test_the_closed_form_tip_agrees_with_the_dh_chain_one_vector_or_a_batch() -> None:
+    from kinematics import tip_position
+
+    q = np.random.default_rng(3).uniform(-3.0, 3.0, (500, 4))
+    np.testing.assert_allclose(tip_position(q), forward(q).tip_xyz, atol=1e-12)
+    for qi in q[:50]:  # the scalar fast path
+        np.testing.assert_allclose(tip_position(qi), forward(qi).tip_xyz, atol=1e-12)
+    assert tip_position(q[0]).shape == (3,) and tip_position(q.reshape(50, 10, 4)).shape == (50, 10, 3)

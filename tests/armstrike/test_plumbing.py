@@ -1,0 +1,45 @@
+"""armstrike: atomic writes, the JSON reader's one-line errors, quiet progress bars in logs."""
+
+from __future__ import annotations
+
+import io
+import sys
+from pathlib import Path
+
+import pytest
+
+from armstrike import UserError, atomic_path, atomic_write, progress, read_json, write_json
+
+
+def test_an_atomic_write_replaces_the_file_whole_and_a_failed_one_leaves_it(tmp_path: Path) -> None:
+    path = tmp_path / "a.json"
+    write_json(path, {"x": 1}, indent=1)
+    assert read_json(path) == {"x": 1}
+    with pytest.raises(RuntimeError), atomic_path(path) as tmp:
+        assert tmp.suffix == ".json" and tmp.parent == tmp_path
+        tmp.write_text("half")
+        raise RuntimeError("killed mid-write")
+    assert read_json(path) == {"x": 1}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json"]  # no temporary left behind
+    atomic_write(tmp_path / "b.bin", b"\x00\x01")
+    assert (tmp_path / "b.bin").read_bytes() == b"\x00\x01"
+
+
+def test_read_json_names_the_file_and_the_fix(tmp_path: Path) -> None:
+    with pytest.raises(UserError, match=r"missing: render one"):
+        read_json(tmp_path / "none.json", missing_hint="render one")
+    bad = tmp_path / "bad.json"
+    bad.write_text("{")
+    with pytest.raises(UserError, match=r"bad.json: not valid JSON .*: start again"):
+        read_json(bad, invalid_hint="start again")
+
+
+def test_a_bar_in_a_log_file_does_not_redraw_every_step(monkeypatch: pytest.MonkeyPatch) -> None:
+    log = io.StringIO()
+    monkeypatch.setattr(sys, "stderr", log)
+    bar = progress(total=5000, desc="work", file=log)
+    for i in range(5000):
+        bar.update(1)
+        bar.set_postfix(loss=f"{i:.4f}")
+    bar.close()
+    assert log.getvalue().count("\r") <= 3 and len(log.getvalue()) < 400

@@ -65,6 +65,7 @@ def test_the_layout_names_every_slot_and_rewrites_only_the_estimate() -> None:
         np.testing.assert_allclose(got, want, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_the_roll_out_reports_each_checked_state_to_the_hooks_inside_step() -> None:
     env = BucketStrikeEnv()
     seen: list[RolloutState] = []
@@ -85,6 +86,7 @@ def test_the_roll_out_reports_each_checked_state_to_the_hooks_inside_step() -> N
     env.close()
 
 
+@pytest.mark.slow
 def test_the_recorder_is_a_wrapper_with_the_roll_out_in_its_trace() -> None:
     env = Recorder(BucketStrikeEnv(), frames=True)
     striker = ScriptedStriker.for_env(env)

@@ -57,6 +57,9 @@ def register_task(name: str, task: type[Task], **config: Any) -> tuple[str, str]
     Returns:
         The two ids.
     """
+    if TASKS.get(task.name, task) is not task:
+        raise ValueError(f"task name {task.name!r} is taken by {TASKS[task.name].__name__}: give "
+                         f"{task.__name__} a `name` of its own")
     TASKS[task.name] = task
     ids = []
     for src, source in _SOURCES.items():

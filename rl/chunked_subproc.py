@@ -195,7 +195,8 @@ class ChunkedSubprocVecEnv(VecEnv):
         indices}, and for each asked index its (worker, position in that worker's list)."""
         targets: dict[int, list[int]] = {}
         where: list[tuple[int, int]] = []
-        for i in self._get_indices(indices):
+        asked = range(self.num_envs) if indices is None else [indices] if isinstance(indices, int) else indices
+        for i in asked:
             i = int(i) % self.num_envs
             w = int(np.searchsorted(self.offsets, i, side="right")) - 1
             local = targets.setdefault(w, [])

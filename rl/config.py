@@ -10,6 +10,7 @@ import logging
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from armstrike import UserError
 from sim.robot import RobotConfig
 
 __all__ = ["EnvConfig", "RewardConfig", "RolloutConfig", "Shaping", "Source", "env_config_from_dict"]
@@ -82,14 +83,8 @@ class EnvConfig:
     """The level: a name in :data:`rl.tasks.TASKS` ("paper": the paper's task)."""
     max_steps: int = 125
     """Control steps per episode before truncation (the paper's 125)."""
-    action_scale_m: float = 0.03
-    """n of eq. 4: the largest tip displacement per axis and step, metres."""
-    phi_rad: float = 0.0
-    """Fixed pitch of the bat, q2 + q3 + q4 (0: horizontal, the paper's phi)."""
-    workspace_min_xyz: tuple[float, float, float] = (0.35, -0.25, 0.0)
-    """Lower corner of the box the commanded tip is clipped to, metres, world."""
-    workspace_max_xyz: tuple[float, float, float] = (0.86, 0.25, 0.30)
-    """Upper corner of that box, metres, world (x stays short of the table edge)."""
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    """The robot: action scale n, the bat's pitch phi, the workspace box (:class:`sim.robot.RobotConfig`)."""
     ball_y_range_m: float = 0.1
     """Half-width y of the ball's start, (0.8, U(-y, y), 0) (the paper's Fig. 9 protocol)."""
     bucket_jitter_m: float = 0.0
@@ -109,13 +104,10 @@ class EnvConfig:
     observation keeps the last estimate. 1 (every step) is the paper's; the ball rests until
     the first contact, which ends the episode, so a larger k mostly saves detector time."""
 
-    @property
-    def robot(self) -> RobotConfig:
-        """The robot's part of this config."""
-        return RobotConfig(self.action_scale_m, self.phi_rad, self.workspace_min_xyz, self.workspace_max_xyz)
-
 
 _RETIRED = {"control_substeps": 4, "randomize_appearance": None}
+_ROBOT_KEYS = ("action_scale_m", "phi_rad", "workspace_min_xyz", "workspace_max_xyz")
+"""Robot fields that older run configs held flat in the env config."""
 """Fields of older run configs: the physics owns the control rate now (``sim.PhysicsConfig``),
 and the look randomisation is one preset or file (``appearance``)."""
 
@@ -123,9 +115,13 @@ and the look randomisation is one preset or file (``appearance``)."""
 def env_config_from_dict(d: dict[str, Any]) -> EnvConfig:
     """Rebuild an :class:`EnvConfig` from ``dataclasses.asdict`` output (as stored in config.json).
 
-    Older configs load too: ``control_substeps`` (now the physics' own) and
-    ``randomize_appearance`` are dropped, and the retired ``appearance="jitter"`` becomes
-    None (the detector's own looks), each with a warning when it mattered.
+    Older configs load too: their flat robot fields go into ``robot``, ``control_substeps``
+    (now the physics' own) and ``randomize_appearance`` are dropped, and the retired
+    ``appearance="jitter"`` becomes None (the detector's own looks), each with a warning
+    when it mattered.
+
+    Raises:
+        UserError: a field this version does not know.
     """
     fields = dict(d)
     for key, default in _RETIRED.items():
@@ -134,9 +130,15 @@ def env_config_from_dict(d: dict[str, Any]) -> EnvConfig:
     if fields.get("appearance") == "jitter":
         log.warning("run config: appearance 'jitter' is retired: using the detector's own looks")
         fields["appearance"] = None
-    fields["reward"] = RewardConfig(**fields.get("reward", {}))
-    fields["rollout"] = RolloutConfig(**fields.get("rollout", {}))
+    robot = dict(fields.pop("robot", {}))
+    robot |= {k: fields.pop(k) for k in _ROBOT_KEYS if k in fields}
     for key in ("workspace_min_xyz", "workspace_max_xyz"):
-        if key in fields:
-            fields[key] = tuple(fields[key])
-    return EnvConfig(**fields)
+        if key in robot:
+            robot[key] = tuple(robot[key])
+    try:
+        fields["robot"] = RobotConfig(**robot)
+        fields["reward"] = RewardConfig(**fields.get("reward", {}))
+        fields["rollout"] = RolloutConfig(**fields.get("rollout", {}))
+        return EnvConfig(**fields)
+    except TypeError as exc:
+        raise UserError(f"a run's env config does not fit this rl ({exc}): start a new run") from exc

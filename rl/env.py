@@ -11,7 +11,7 @@ from gymnasium import spaces
 
 from rl.config import EnvConfig
 from rl.perception import Job, View, perception_for
-from rl.tasks import TASKS, RolloutHook, Task
+from rl.tasks import RolloutHook, Task, task_class
 from sim import LightConfig, SceneConfig, World, render
 from sim.looks import LookRandomizer
 from sim.randomization import RandomizationConfig
@@ -43,13 +43,11 @@ class BucketStrikeEnv(gym.Env):
                  looks: RandomizationConfig | None = None, render_mode: str | None = None,
                  **overrides: Any) -> None:
         super().__init__()
-        cfg = config if config is not None else EnvConfig()
-        self.config = cfg = replace(cfg, **overrides) if overrides else cfg
-        self.scene = scene if scene is not None else SceneConfig()
-        self.render_mode = render_mode
+        self.config = cfg = replace(config or EnvConfig(), **overrides)
+        self.scene, self.render_mode = scene or SceneConfig(), render_mode
         self.world = World(self.scene)
         self.robot = Robot(self.world, cfg.robot)
-        self.task = (task or TASKS[cfg.task])(cfg, self.scene)
+        self.task = (task or task_class(cfg.task))(cfg, self.scene)
         self.observation_space = self.task.layout.space()
         self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         self.base_camera = replace(self.scene.camera, width=cfg.image_size_px, height=cfg.image_size_px)
@@ -72,17 +70,16 @@ class BucketStrikeEnv(gym.Env):
         elif self.steps % max(self.config.detect_every, 1) == 0:
             view = View(truth, bucket, self.render_frame(), cam.K, cam.T_cam_world)
         info: dict[str, Any] = {"detected": view is not None and view.rgb is not None}
-        if self.deferred:  # rl.vec.PerceptionVecEnv fills the estimate in
-            obs = self.task.layout.build(truth, tip, bucket, self.robot.target_xyz)
-            return obs, info | {"view": view, "ball_found": False, "bucket_found": False}
-        est = self.perception.estimate([Job(0, 0, view, new_episode)])[0]
+        if self.deferred:  # rl.vec.PerceptionVecEnv fills the estimate in; here only the priors
+            est, info["view"] = self.perception.filters[0].last, view
+        else:
+            est = self.perception.estimate([Job(0, 0, view, new_episode)])[0]
         obs = self.task.layout.build(est.ball_xyz_world, tip, est.bucket_xyz_world, self.robot.target_xyz)
         return obs, info | {"ball_found": est.ball_found, "bucket_found": est.bucket_found}
 
     def _info(self, ik_clamped: bool, final: np.ndarray | None = None) -> dict[str, Any]:
-        ball = self.world.position("ball") if final is None else final
         return {"is_success": self.success, "contact": self.contact, "ik_clamped": ik_clamped,
-                "ball_final_xyz": np.asarray(ball, float).copy(),
+                "ball_final_xyz": np.array(self.world.position("ball") if final is None else final, float),
                 "ball_start_xyz": self.task.draw.ball_xyz.copy(), "steps": self.steps}
 
     def reset(self, *, seed: int | None = None,
@@ -105,25 +102,21 @@ class BucketStrikeEnv(gym.Env):
         moved = self.robot.set_action(action)
         self.steps += 1
         self.contact = self.robot.run_control_step(stop_on_contact_with="ball")
-        final = None
-        if self.contact:
-            self.robot.stop()
-            outcome = self.task.roll_out(self.world, self.rollout_hooks)
-            self.success, final = outcome.success, outcome.ball_final_xyz
-            reward = self.task.final_reward(outcome)
+        outcome = self.task.roll_out(self.world, self.rollout_hooks) if self.contact else None
+        if outcome is not None:  # phase 2: the arm stopped (run_control_step), the ball rolled out
+            self.success = outcome.success
         tip = self.robot.tip_xyz()
-        if not self.contact:
-            reward = self.task.step_reward(tip, self.world.position("ball"), moved.step_m)
-        terminated = self.contact
-        truncated = not terminated and self.steps >= self.config.max_steps
-        self.done = terminated or truncated
+        reward = (self.task.final_reward(outcome) if outcome is not None else
+                  self.task.step_reward(tip, self.world.position("ball"), moved.step_m))
+        truncated = not self.contact and self.steps >= self.config.max_steps
+        self.done = self.contact or truncated
         obs, extra = self._observe(tip, new_episode=False)
-        return obs, float(reward), terminated, truncated, self._info(moved.ik_clamped, final) | extra
+        final = outcome.ball_final_xyz if outcome is not None else None
+        return obs, float(reward), self.contact, truncated, self._info(moved.ik_clamped, final) | extra
 
     def render(self) -> np.ndarray | None:  # type: ignore[override]
-        """The top-down RGB frame ``(H, W, 3)`` uint8 with ``render_mode="rgb_array"``."""
+        """The top-down frame with ``render_mode="rgb_array"``."""
         return self.render_frame() if self.render_mode == "rgb_array" else None
 
     def close(self) -> None:
-        """Disconnect the simulator."""
         self.world.close()

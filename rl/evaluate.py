@@ -18,7 +18,7 @@ from rl.plots import draw_detection, plot_success_vs_y, plot_training, plot_traj
 from rl.recording import Recorder
 from rl.rollouts import EpisodeResult, Policy, run_episodes, wilson_interval
 from rl.striker import ScriptedStriker
-from rl.tasks import TASKS
+from rl.tasks import task_class
 from rl.train import load_run_config
 from rl.vec import VecKind, make_vec_env
 from sim import SceneConfig
@@ -151,8 +151,8 @@ def evaluate(args: EvaluateArgs) -> int:
 
         policies["ppo"] = PPO.load(model_path, device="cpu")
     if args.striker:
-        layout = TASKS[base.task].layout
-        policies["striker"] = ScriptedStriker(base.action_scale_m, SceneConfig().physics.control_dt_s,
+        layout = task_class(base.task).layout
+        policies["striker"] = ScriptedStriker(base.robot.action_scale_m, SceneConfig().physics.control_dt_s,
                                               layout=layout)
     if not policies:
         raise UserError("nothing to evaluate: pass --model RUN or keep --striker")

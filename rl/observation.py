@@ -61,9 +61,14 @@ class ObservationLayout:
         return obs.astype(np.float32)
 
     def with_estimate(self, obs: np.ndarray, ball_xyz: np.ndarray, bucket_xyz: np.ndarray) -> np.ndarray:
-        """A copy of ``obs`` with the ball and the bucket (and the vectors using them) replaced."""
-        tip = obs[self.tip].astype(np.float64)
-        return self.build(np.asarray(ball_xyz), tip, np.asarray(bucket_xyz), tip + obs[self.lag])
+        """A copy of ``obs`` with the ball and the bucket (and the vectors using them) replaced;
+        every other slot, a task's own ones included, is kept."""
+        out = np.array(obs, dtype=np.float32)
+        ball, bucket, tip = np.asarray(ball_xyz, float), np.asarray(bucket_xyz, float), obs[self.tip].astype(float)
+        for where, value in ((self.ball, ball), (self.bucket, bucket), (self.ball_to_tip, ball - tip),
+                             (self.bucket_to_ball, bucket - ball)):
+            out[where] = np.clip(value, -OBS_BOUND, OBS_BOUND)
+        return out
 
     def read(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(ball, tip, bucket, target)`` as float64 ``(3,)`` arrays from one observation."""

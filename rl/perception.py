@@ -263,7 +263,7 @@ def load_detector(spec: str | Path, scene: SceneConfig | None = None, image_size
 
     try:
         return Detector.load(path, device=device)
-    except (OSError, ValueError, KeyError) as exc:
+    except (OSError, ValueError, KeyError, RuntimeError) as exc:
         raise UserError(f"cannot load detector checkpoint {path}: {exc}") from exc
 
 
@@ -304,7 +304,11 @@ def resolve_looks(appearance: str | None, detector: Any) -> tuple[RandomizationC
         return load_randomization(appearance), str(appearance)
     own = getattr(detector, "randomization", None)
     if isinstance(own, dict) and isinstance(own.get("config"), dict):
-        return randomization_from_dict(own["config"]), f"the detector's training set ({own.get('preset', '?')})"
+        try:
+            return randomization_from_dict(own["config"]), f"the detector's training set ({own.get('preset', '?')})"
+        except ValueError as exc:
+            raise UserError(f"the detector's randomisation config does not fit this sim ({exc}): "
+                            "pass --appearance PRESET") from exc
     if isinstance(own, dict) and own.get("preset"):
         return load_randomization(own["preset"]), str(own["preset"])
     if detector is not None:

@@ -38,7 +38,9 @@ class Recorder(gym.Wrapper):
         self.base: BucketStrikeEnv = env.unwrapped  # type: ignore[assignment]
         self.keep_frames, self.detector = frames, detector
         self.trace: dict[str, list[Any]] = self._empty()
-        self.base.rollout_hooks.append(self._on_rollout_state)
+        hooks = self.base.rollout_hooks  # an env wrapped again keeps one recorder: this one
+        hooks[:] = [h for h in hooks if not isinstance(getattr(h, "__self__", None), Recorder)]
+        hooks.append(self._on_rollout_state)
 
     @staticmethod
     def _empty() -> dict[str, list[Any]]:
@@ -68,6 +70,12 @@ class Recorder(gym.Wrapper):
         self.trace = self._empty()
         self._record()
         return out
+
+    def close(self) -> None:
+        """Stop recording (the hook leaves the env) and close the env."""
+        hooks = self.base.rollout_hooks
+        hooks[:] = [h for h in hooks if getattr(h, "__self__", None) is not self]
+        super().close()
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         """Step the env (the roll-out's states arrive through the hook) and record the result."""

@@ -17,13 +17,14 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from armstrike import UserError
 from rl.config import EnvConfig
 from rl.observation import PAPER_LAYOUT, ObservationLayout
 from rl.rewards import phase1_reward, phase2_reward
 from sim import SceneConfig, World
 from sim.levels import LevelScene, PaperScene, SceneDraw
 
-__all__ = ["TASKS", "Outcome", "PaperTask", "RolloutHook", "RolloutState", "Task"]
+__all__ = ["TASKS", "Outcome", "PaperTask", "RolloutHook", "RolloutState", "Task", "task_class"]
 
 
 @dataclass(frozen=True)
@@ -144,3 +145,16 @@ class PaperTask(Task):
 
 TASKS: dict[str, type[Task]] = {"paper": PaperTask}
 """Every task by its name (filled by :func:`rl.register_task`)."""
+
+
+def task_class(name: str) -> type[Task]:
+    """The task registered as ``name``.
+
+    Raises:
+        UserError: no such task (a run made with a task this session has not registered).
+    """
+    try:
+        return TASKS[name]
+    except KeyError:
+        raise UserError(f"task {name!r} is not registered (known: {', '.join(sorted(TASKS))}): "
+                        "import the module that calls rl.register_task for it") from None

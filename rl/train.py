@@ -22,6 +22,7 @@ from armstrike import UserError, atomic_path, read_json, stderr_is_terminal, wri
 from armstrike.progress import LOG_INTERVAL_S
 from rl import ENV_IDS, env_config_for, task_for
 from rl.config import RewardConfig, Shaping
+from rl.perception import load_detector, resolve_looks
 from rl.vec import VecKind, make_vec_env
 
 __all__ = ["PPOConfig", "TrainArgs", "load_run_config", "train"]
@@ -125,17 +126,17 @@ def load_run_config(run: Path) -> dict[str, Any]:
 
 
 def _args_from_json(d: dict[str, Any]) -> TrainArgs:
-    a = dict(d["args"])
-    a["ppo"] = PPOConfig(**{k: tuple(v) if k == "net_arch" else v for k, v in a["ppo"].items()})
-    a["out"] = Path(a["out"])
-    a["resume"] = None
-    if a.get("init_from") is not None:
-        a["init_from"] = Path(a["init_from"])
-    if a.get("appearance") == "jitter":  # retired: the detector's own looks
-        a["appearance"] = None
     try:
+        a = dict(d["args"])
+        a["ppo"] = PPOConfig(**{k: tuple(v) if k == "net_arch" else v for k, v in a["ppo"].items()})
+        a["out"] = Path(a["out"])
+        a["resume"] = None
+        if a.get("init_from") is not None:
+            a["init_from"] = Path(a["init_from"])
+        if a.get("appearance") == "jitter":  # retired: the detector's own looks
+            a["appearance"] = None
         return TrainArgs(**a)
-    except TypeError as exc:
+    except (TypeError, KeyError, AttributeError) as exc:
         raise UserError(f"the run's config.json does not fit this rl ({exc}): start a new run") from exc
 
 
@@ -205,7 +206,10 @@ def _model(args: TrainArgs, venv: Any, resume_from: Path | None, init_path: Path
 
     p = args.ppo
     if resume_from is not None:
-        model = PPO.load(resume_from, env=venv, device="cpu")
+        try:
+            model = PPO.load(resume_from, env=venv, device="cpu")
+        except (ValueError, KeyError, OSError, RuntimeError) as exc:
+            raise UserError(f"cannot resume from {resume_from}: {exc}") from exc
         log.info("resuming %s from %s at %d steps", out, resume_from, model.num_timesteps)
         return model, 0
     if init_path is not None:
@@ -279,8 +283,12 @@ def train(args: TrainArgs) -> int:
 
     torch.set_num_threads(1)
     warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
-    venv = make_vec_env(env_cfg, args.n_envs, args.seed, args.vec, args.detector, task=task)
-    eval_env = make_vec_env(env_cfg, 1, args.seed + 10_000, "dummy", args.detector, task=task)
+    looks, looks_from = None, None
+    if env_cfg.source == "detector":  # resolved once, here, and recorded in config.json
+        spec = args.detector if env_cfg.appearance is None else None
+        looks, looks_from = resolve_looks(env_cfg.appearance, spec and load_detector(spec, device="cpu"))
+    venv = make_vec_env(env_cfg, args.n_envs, args.seed, args.vec, args.detector, task=task, looks=looks)
+    eval_env = make_vec_env(env_cfg, 1, args.seed + 10_000, "dummy", args.detector, task=task, looks=looks)
     try:
         model, init_steps = _model(args, venv, resume_from, init_path, out)
     except BaseException:
@@ -300,6 +308,7 @@ def train(args: TrainArgs) -> int:
         "args": asdict(args),
         "env_id": args.env,
         "env_config": asdict(env_cfg),
+        **({"looks": {"from": looks_from, "config": asdict(looks)}} if looks is not None else {}),
         "seed": args.seed,
         **({"init_from": str(args.init_from), "init_timesteps": init_steps} if init_path is not None else carried),
         "versions": {"stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__},

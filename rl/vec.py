@@ -39,7 +39,7 @@ from rl.perception import (
     nominal_priors,
     resolve_looks,
 )
-from rl.tasks import TASKS, Task
+from rl.tasks import Task, task_class
 from sim import SceneConfig
 from sim.randomization import RandomizationConfig
 
@@ -180,7 +180,7 @@ def make_vec_env(config: EnvConfig, n_envs: int, seed: int, vec: VecKind = "pool
             detector's checkpoint (:func:`rl.perception.resolve_looks`).
     """
     seeds = child_seeds(seed, n_envs)
-    task = task or TASKS[config.task]
+    task = task or task_class(config.task)
     if config.source != "detector":
         fns = [_env_factory(config, s, task, None) for s in seeds]
         return DummyVecEnv(fns) if vec == "dummy" else SubprocVecEnv(fns, start_method="forkserver")

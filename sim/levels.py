@@ -48,6 +48,8 @@ class LevelScene:
     def stage(self, world: World, draw: SceneDraw) -> None:
         """Put the ball and the bucket where ``draw`` says (the arm is the robot's)."""
         world.reset_ball(draw.ball_xyz)
+        if np.any(draw.ball_velocity_xyz):
+            world.set_velocity("ball", draw.ball_velocity_xyz)
         world.set_base_pose("bucket", draw.bucket_centre_xyz)
 
 

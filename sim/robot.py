@@ -90,11 +90,13 @@ class Robot:
         """Step the physics for one control step; stop early at the first contact.
 
         Returns:
-            Whether the arm touched ``stop_on_contact_with`` during the step.
+            Whether the arm touched ``stop_on_contact_with`` during the step (the arm then
+            holds its joints where they are).
         """
         for _ in range(self.world.scene.physics.control_substeps):
             self.world.step(1)
             if stop_on_contact_with is not None and self.world.in_contact("arm", stop_on_contact_with):
+                self.stop()  # the paper's "the arm stops" at contact
                 return True
         return False
 

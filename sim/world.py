@@ -245,6 +245,10 @@ class World:
         self.client.resetBasePositionAndOrientation(body, list(map(float, xyz)), list(quat_xyzw))
         self.client.resetBaseVelocity(body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
 
+    def set_velocity(self, name: str, velocity_xyz: np.ndarray) -> None:
+        """Give body ``name`` a linear velocity ``(3,)``, m/s (no spin)."""
+        self.client.resetBaseVelocity(self.bodies[name], list(map(float, velocity_xyz)), [0.0, 0.0, 0.0])
+
     def control_joints(self, q_target_rad: np.ndarray) -> None:
         """Command joint position targets ``(4,)``, radians, within force and velocity limits."""
         arm, cfg = self.bodies["arm"], self.scene.arm

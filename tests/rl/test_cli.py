@@ -63,7 +63,9 @@ def test_train_in_detector_mode_with_subprocess_workers(tmp_path: Path) -> None:
                  "--total-timesteps", "128", "--n-envs", "2", "--eval-freq", "1000", "--no-progress",
                  *TINY_PPO]) == 0
     assert (run / "model.zip").is_file()
-    assert json.loads((run / "config.json").read_text())["env_config"]["source"] == "detector"
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["env_config"]["source"] == "detector"
+    assert cfg["looks"]["from"] == "none" and cfg["looks"]["config"]["max_distractors"] == 0  # the stand-in's
 
 
 @pytest.mark.slow

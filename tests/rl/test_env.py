@@ -11,6 +11,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 import rl
 from rl import ENV_IDS, BucketStrikeEnv, EnvConfig, ScriptedStriker
 from rl.observation import PAPER_LAYOUT
+from sim.robot import RobotConfig
 from tests.rl.conftest import BlindToBall, CountingDetector, colour_detector
 
 BALL, TIP, BUCKET, OBS_DIM = PAPER_LAYOUT.ball, PAPER_LAYOUT.tip, PAPER_LAYOUT.bucket, PAPER_LAYOUT.size
@@ -89,13 +90,13 @@ def test_action_moves_the_commanded_tip_by_at_most_n_per_axis() -> None:
     env.reset(seed=0)
     start = env.robot.target_xyz.copy()
     env.step(np.array([5.0, -5.0, 0.5], dtype=np.float32))  # clipped to [-1, 1]
-    n = env.config.action_scale_m
+    n = env.robot.config.action_scale_m
     np.testing.assert_allclose(env.robot.target_xyz - start, [n, -n, 0.5 * n], atol=1e-12)
     env.close()
 
 
 def test_an_unreachable_target_is_clamped_and_flagged_never_nan() -> None:
-    env = BucketStrikeEnv(EnvConfig(workspace_max_xyz=(2.0, 0.25, 0.3)), ball_y_range_m=0.0)
+    env = BucketStrikeEnv(EnvConfig(robot=RobotConfig(workspace_max_xyz=(2.0, 0.25, 0.3))), ball_y_range_m=0.0)
     env.reset(seed=0, options={"ball_y_m": 0.2})  # the ball out of the bat's way
     flags = []
     for _ in range(60):
@@ -111,7 +112,7 @@ def test_an_unreachable_target_is_clamped_and_flagged_never_nan() -> None:
 def _drive_to(env: BucketStrikeEnv, goal: np.ndarray, steps: int) -> dict:
     info: dict = {}
     for _ in range(steps):
-        a = np.clip((goal - env.robot.target_xyz) / env.config.action_scale_m, -1, 1)
+        a = np.clip((goal - env.robot.target_xyz) / env.robot.config.action_scale_m, -1, 1)
         _, _, term, trunc, info = env.step(a.astype(np.float32))
         assert not (term or trunc)
     return info
@@ -124,7 +125,7 @@ def test_a_hand_made_strike_makes_contact_and_lands_in_the_bucket() -> None:
     info = _drive_to(env, np.array([0.74, 0.0, 0.0]), 30)
     assert not info["contact"] and not info["is_success"]
     for _ in range(40):  # push through the ball at 0.6 m/s
-        _, r, term, trunc, info = env.step(np.array([0.6 / 60 / env.config.action_scale_m, 0, 0], np.float32))
+        _, r, term, trunc, info = env.step(np.array([0.6 / 60 / env.robot.config.action_scale_m, 0, 0], np.float32))
         if term or trunc:
             break
     assert term and info["contact"] and info["is_success"]

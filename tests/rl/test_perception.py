@@ -86,3 +86,27 @@ def test_the_colour_stand_in_needs_its_preset() -> None:
 
     assert found(COLOUR_PRESET) == 1.0
     assert found("full") < 0.9  # textures, random colours and light: thresholds fail
+
+
+def test_a_deferring_env_never_shows_the_simulators_state() -> None:
+    env = BucketStrikeEnv(EnvConfig(source="detector", appearance=COLOUR_PRESET), detector=None)
+    try:
+        obs, info = env.reset(seed=0, options={"ball_y_m": 0.09})
+        prior_ball, _ = nominal_priors(env.scene)
+        np.testing.assert_allclose(obs[PAPER_LAYOUT.ball], prior_ball, atol=1e-7)  # not (0.8, 0.09)
+        assert info["view"].rgb is not None and not info["ball_found"]
+    finally:
+        env.close()
+
+
+def test_rewriting_the_estimate_keeps_every_other_slot() -> None:
+    from rl.observation import ObservationLayout
+
+    wide = ObservationLayout(size=21)  # a task with three slots of its own after the paper's 18
+    obs = wide.build(np.array([0.8, 0, 0]), np.array([0.5, 0, 0.2]), np.array([0.97, 0, -0.04]),
+                     np.array([0.5, 0, 0.2]))
+    obs[18:] = [0.1, -0.2, 0.3]
+    out = wide.with_estimate(obs, np.array([0.7, 0.05, 0]), np.array([1.0, 0.02, -0.04]))
+    np.testing.assert_allclose(out[18:], [0.1, -0.2, 0.3], atol=1e-7)
+    np.testing.assert_array_equal(out[wide.lag], obs[wide.lag])
+    np.testing.assert_allclose(out[wide.ball_to_tip], [0.2, 0.05, -0.2], atol=1e-6)

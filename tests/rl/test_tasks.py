@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import rl
+from armstrike import UserError
 from rl import BucketStrikeEnv, EnvConfig, Recorder, ScriptedStriker
 from rl.config import env_config_from_dict
 from rl.observation import PAPER_LAYOUT, ObservationLayout
@@ -109,6 +110,26 @@ def test_older_run_configs_still_load(caplog: pytest.LogCaptureFixture) -> None:
            "reward": {"shaping": "paper"}, "rollout": {}, "workspace_min_xyz": [0.35, -0.25, 0.0]}
     cfg = env_config_from_dict(old)
     assert cfg.source == "detector" and cfg.appearance is None and cfg.task == "paper"
-    assert cfg.workspace_min_xyz == (0.35, -0.25, 0.0)
+    assert cfg.robot.workspace_min_xyz == (0.35, -0.25, 0.0)
     assert "jitter" in caplog.text
-    assert EnvConfig().robot.action_scale_m == cfg.action_scale_m
+    assert EnvConfig().robot == cfg.robot
+    with pytest.raises(UserError, match="start a new run"):
+        env_config_from_dict({"no_such_field": 1})
+
+
+def test_a_task_name_cannot_be_taken_twice() -> None:
+    class Forgetful(rl.PaperTask):  # no name of its own: it would replace the paper's task
+        pass
+
+    with pytest.raises(ValueError, match="taken by PaperTask"):
+        rl.register_task("BucketStrikeForgetful", Forgetful)
+    assert TASKS["paper"] is rl.PaperTask and not any("Forgetful" in i for i in rl.ENV_IDS)
+
+
+def test_wrapping_an_env_again_keeps_one_recorder_and_close_removes_it() -> None:
+    base = BucketStrikeEnv()
+    Recorder(base)  # a first recorder, then the env is wrapped again
+    second = Recorder(base)
+    assert len(base.rollout_hooks) == 1 and base.rollout_hooks[0].__self__ is second
+    second.close()
+    assert base.rollout_hooks == []

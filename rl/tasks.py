@@ -121,10 +121,8 @@ class Task:
         for i in range(n_checks):
             world.step(ro.check_every)
             p = world.position("ball")
-            v = None
             if hooks:
-                v = world.velocity("ball")
-                state = RolloutState((i + 1) * dt, i, p, v)
+                state = RolloutState((i + 1) * dt, i, p, world.velocity("ball"))
                 for hook in hooks:
                     hook(state)
             if self.in_bucket_xy(p) and p[2] < k.rim_z - radius:

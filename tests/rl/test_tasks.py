@@ -27,6 +27,19 @@ def _readme_example() -> str:
     return found[0]
 
 
+@pytest.fixture
+def registry_restored():  # noqa: ANN201 - a level registered by a test is gone after it
+    ids, tasks = list(rl.ENV_IDS), dict(TASKS)
+    yield
+    for env_id in set(rl.ENV_IDS) - set(ids):
+        gym.registry.pop(env_id, None)
+        rl._REGISTERED.pop(env_id, None)
+    rl.ENV_IDS[:] = ids
+    TASKS.clear()
+    TASKS.update(tasks)
+
+
+@pytest.mark.usefixtures("registry_restored")
 def test_the_readme_adds_a_level_in_one_class_and_one_line() -> None:
     code = _readme_example()
     body = [ln for ln in code.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
@@ -117,6 +130,7 @@ def test_older_run_configs_still_load(caplog: pytest.LogCaptureFixture) -> None:
         env_config_from_dict({"no_such_field": 1})
 
 
+@pytest.mark.usefixtures("registry_restored")
 def test_a_task_name_cannot_be_taken_twice() -> None:
     class Forgetful(rl.PaperTask):  # no name of its own: it would replace the paper's task
         pass

@@ -60,7 +60,7 @@ class Recorder(gym.Wrapper):
 
     def _on_rollout_state(self, state: RolloutState) -> None:
         ro, physics = self.base.config.rollout, self.base.scene.physics
-        per_frame = max(1, round(physics.control_substeps / ro.check_every))
+        per_frame = max(1, round(physics.substeps / ro.check_every))
         if state.check % per_frame == 0:
             self._record()
 

@@ -106,8 +106,10 @@ class PhysicsConfig:
 
     time_step: float = 1.0 / 240.0
     """Physics time step, seconds."""
-    control_substeps: int = 4
-    """Physics steps per control step (``World.step``'s default; 4 x 1/240 s: 60 Hz control)."""
+    substeps: int = 4
+    """Physics steps per control step (``World.step``'s default; 4 x 1/240 s: 60 Hz control).
+    The one statement of the control rate: the robot and the env read it from here. (Its name
+    is kept so that dataset manifests, which record the scene, stay byte-identical.)"""
     gravity: float = -9.81
     """Gravity along z, m/s^2."""
     solver_iterations: int = 50
@@ -115,8 +117,8 @@ class PhysicsConfig:
 
     @property
     def control_dt_s(self) -> float:
-        """Seconds per control step: ``control_substeps * time_step``."""
-        return self.control_substeps * self.time_step
+        """Seconds per control step: ``substeps * time_step``."""
+        return self.substeps * self.time_step
 
 
 @dataclass(frozen=True)

@@ -93,7 +93,7 @@ class Robot:
             Whether the arm touched ``stop_on_contact_with`` during the step (the arm then
             holds its joints where they are).
         """
-        for _ in range(self.world.scene.physics.control_substeps):
+        for _ in range(self.world.scene.physics.substeps):
             self.world.step(1)
             if stop_on_contact_with is not None and self.world.in_contact("arm", stop_on_contact_with):
                 self.stop()  # the paper's "the arm stops" at contact

@@ -268,8 +268,8 @@ class World:
 
     def step(self, n: int | None = None) -> None:
         """Advance the physics by ``n`` time steps (default: one control step,
-        ``physics.control_substeps``)."""
-        for _ in range(self.scene.physics.control_substeps if n is None else n):
+        ``physics.substeps``)."""
+        for _ in range(self.scene.physics.substeps if n is None else n):
             self.client.stepSimulation()
 
     def save_state(self) -> int:

@@ -36,7 +36,7 @@ def test_the_tip_is_fk_of_the_measured_joints_and_agrees_with_pybullet() -> None
 
 def test_a_control_step_is_the_physics_own_substeps_and_stops_at_contact() -> None:
     scene = SceneConfig()
-    assert scene.physics.control_dt_s == scene.physics.control_substeps * scene.physics.time_step
+    assert scene.physics.control_dt_s == scene.physics.substeps * scene.physics.time_step
     with World(scene) as world:
         robot = Robot(world)
         robot.reset()

@@ -205,10 +205,6 @@ class Perception:
         self.source, self.layout = source, layout
         self.filters = [LastEstimateFilter(*priors) for _ in range(n_envs)]
 
-    def reset(self, env: int = 0) -> None:
-        """A new episode of env ``env``: back to the priors."""
-        self.filters[env].reset()
-
     def estimate(self, jobs: Sequence[Job]) -> list[Estimate]:
         """The estimate of each job, in order, from one source call over the jobs' views.
 

@@ -17,6 +17,7 @@ from datagen.preview import contact_sheet
 from datagen.render import render_dataset
 from datagen.shard import RenderJob
 from datagen.validate import validate_dataset
+from sim.levels import LEVELS, bucket_range
 
 __all__ = ["BenchArgs", "PreviewArgs", "RenderArgs", "ValidateArgs", "main"]
 
@@ -42,6 +43,10 @@ class RenderArgs:
     config: Path | None = None
     """JSON file of RandomizationConfig fields (sim/randomization.py) overriding the preset's,
     e.g. {"max_distractors": 0, "ball_radii": [0.025]}."""
+    level: str = "paper"
+    """Scene of an rl level (sim/levels.py): paper (the paper's camera and bucket, jittered
+    by the preset's bucket_jitter_xy) or aim (its wider camera, bucket and per-frame bucket
+    range)."""
     shard_size: int = 256
     """Frames per shard (the unit of work and of resuming)."""
     depth: bool = False
@@ -113,6 +118,8 @@ def _check_render_args(args: RenderArgs) -> None:
         raise UserError(f"--shard-size {args.shard_size}: must be at least 1")
     if args.backend not in ("local", "ray"):
         raise UserError(f"unknown --backend {args.backend!r}: use local or ray")
+    if args.level not in LEVELS:
+        raise UserError(f"unknown --level {args.level!r}: use one of {', '.join(LEVELS)}")
 
 
 def _advance(bar: Any) -> Callable[[int, int], None]:
@@ -132,9 +139,11 @@ def _advance(bar: Any) -> Callable[[int, int], None]:
 def render(args: RenderArgs) -> int:
     """Render (or resume) a dataset and print where it went."""
     _check_render_args(args)
+    scene, level_scene = LEVELS[args.level]
     job = RenderJob(frames=args.frames, seed=args.seed, resolution=args.resolution,
                     shard_size=args.shard_size, depth=args.depth, preset=args.preset,
-                    randomization=_randomization(args))
+                    randomization=_randomization(args), scene=scene,
+                    bucket_xy_range_m=bucket_range(level_scene))
     bar = progress(total=args.frames, unit="frame", desc="render", smoothing=0.1)
     try:
         result = render_dataset(job, args.out, workers=args.workers, backend=args.backend,

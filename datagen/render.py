@@ -58,9 +58,19 @@ class RenderResult:
         return self.rendered_frames / self.seconds if self.seconds > 0 else float("nan")
 
 
+_OMITTED_WHEN_NONE = ("bucket_xy_range_m",)
+"""RenderJob fields added after the first datasets: left out of the manifest while None
+(their default, which renders as before), so those datasets' manifests keep their bytes;
+:func:`_diff_keys` reads a missing key as None, so they resume as before too."""
+
+
 def job_config(job: RenderJob) -> dict[str, Any]:
     """The job as the JSON dict stored in (and compared against) the manifest."""
-    return json.loads(json.dumps(dataclasses.asdict(job)))
+    config = dataclasses.asdict(job)
+    for key in _OMITTED_WHEN_NONE:
+        if config[key] is None:
+            del config[key]
+    return json.loads(json.dumps(config))
 
 
 def write_json_atomic(path: Path, obj: Any) -> None:

@@ -83,6 +83,7 @@ def sample_scene(
     scene: SceneConfig,
     camera: CameraConfig,
     distractor_sizes: dict[int, float],
+    bucket_xy_range: tuple[tuple[float, float], tuple[float, float]] | None = None,
 ) -> tuple[SceneSample, dict[str, Any]]:
     """Draw one scene.
 
@@ -92,13 +93,24 @@ def sample_scene(
         scene: the nominal scene (table, ball colours, bucket position, arm).
         camera: the nominal camera at the dataset's resolution.
         distractor_sizes: size of each distractor slot, metres (from the stager).
+        bucket_xy_range: ``((x0, x1), (y0, y1))``: draw the bucket centre's x and y
+            uniformly from this box (a level's, :func:`sim.levels.bucket_range`) instead of
+            jittering it by ``cfg.bucket_jitter_xy`` about the nominal centre; the same two
+            draws either way, so the rest of the stream is unchanged. Its z stays nominal.
 
     Returns:
         The :class:`SceneSample` to stage, and a JSON-ready dict of every value drawn.
     """
     radius = float(cfg.ball_radii[int(rng.integers(len(cfg.ball_radii)))])
-    jitter = rng.uniform(-cfg.bucket_jitter_xy, cfg.bucket_jitter_xy, 2)
-    bucket_xyz = np.asarray(scene.bucket.centre_xyz) + np.array([jitter[0], jitter[1], 0.0])
+    nominal = np.asarray(scene.bucket.centre_xyz)
+    if bucket_xy_range is None:
+        jitter = rng.uniform(-cfg.bucket_jitter_xy, cfg.bucket_jitter_xy, 2)
+        bucket_xyz = nominal + np.array([jitter[0], jitter[1], 0.0])
+    else:
+        (x0, x1), (y0, y1) = bucket_xy_range
+        xy = rng.uniform((x0, y0), (x1, y1))
+        bucket_xyz = np.array([xy[0], xy[1], nominal[2]], dtype=float)
+        jitter = xy - nominal[:2]  # recorded as the offset from the nominal centre, as for the jitter
     ball_mode, ball_xyz = _ball(rng, cfg, scene, bucket_xyz, radius)
     arm_mode, tip_target, phi, q = _arm(rng, cfg, scene, ball_xyz, radius)
     looks = sample_looks(rng, cfg, scene)

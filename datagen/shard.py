@@ -64,6 +64,12 @@ class RenderJob:
     """The randomisation ranges."""
     scene: SceneConfig = field(default_factory=SceneConfig)
     """The nominal scene."""
+    bucket_xy_range_m: tuple[tuple[float, float], tuple[float, float]] | None = None
+    """``((x0, x1), (y0, y1))``, metres: each frame draws its bucket centre uniformly from
+    this box (the ``aim`` level's, :func:`sim.levels.bucket_range`) instead of jittering it
+    by ``randomization.bucket_jitter_xy``. None (the paper level): the jitter. Left out of
+    the manifest when None (:func:`datagen.render.job_config`), so that a paper dataset's
+    bytes are those of the datasets rendered before this field."""
 
     @property
     def n_shards(self) -> int:
@@ -160,7 +166,8 @@ def render_shard(job: RenderJob, root: str | Path, shard: int, counter=None) -> 
     for index in range(start, stop):
         seed = frame_seed(job.seed, index)
         sample, record = sample_scene(
-            np.random.default_rng(seed), job.randomization, job.scene, base_cam, stager.sizes
+            np.random.default_rng(seed), job.randomization, job.scene, base_cam, stager.sizes,
+            bucket_xy_range=job.bucket_xy_range_m,
         )
         frame = stager.render(sample)
         meta = _frame_meta(job, index, seed, sample, frame, record)

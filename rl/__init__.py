@@ -5,7 +5,10 @@ variant (``{Name}-Oracle-v0``: ball and bucket from the simulator; ``{Name}-Dete
 from the detector on the top-down frame, pass ``detector=`` to :func:`gymnasium.make`):
 
 - ``BucketStrike``: the paper's level, ball start y in U(-0.1, 0.1) m;
-- ``BucketStrikePaper``: the paper's training set-up, y in U(-0.005, 0.005) m.
+- ``BucketStrikePaper``: the paper's training set-up, y in U(-0.005, 0.005) m;
+- ``BucketStrikeAim``: the ``aim`` level (:class:`~rl.tasks.AimTask`): ball anywhere in the
+  strike region, the bucket drawn per episode beyond the far edge; the commanded tip may
+  go 30 mm below the ball's centre, where the bat hits the table.
 
 A new level is a :class:`~rl.tasks.Task` subclass and one :func:`register_task` line.
 """
@@ -21,11 +24,13 @@ from rl.config import EnvConfig, RewardConfig, RolloutConfig
 from rl.env import BucketStrikeEnv
 from rl.recording import Recorder
 from rl.striker import ScriptedStriker, StrikerConfig
-from rl.tasks import TASKS, PaperTask, Task
+from rl.tasks import TASKS, AimTask, PaperTask, Task
+from sim.robot import RobotConfig
 
 __all__ = [
     "ENV_IDS",
     "TASKS",
+    "AimTask",
     "BucketStrikeEnv",
     "EnvConfig",
     "PaperTask",
@@ -87,3 +92,6 @@ def task_for(env_id: str) -> type[Task]:
 
 register_task("BucketStrike", PaperTask, ball_y_range_m=0.1)
 register_task("BucketStrikePaper", PaperTask, ball_y_range_m=0.005)
+register_task("BucketStrikeAim", AimTask, ball_y_range_m=0.12,
+              robot=RobotConfig(workspace_min_xyz=(0.35, -0.25, -0.03), interpolate=True),
+              calibration="nominal")

@@ -8,6 +8,7 @@ from armstrike import run_cli
 from rl.bench import BenchArgs, bench
 from rl.demo_report import ReportArgs, report
 from rl.evaluate import EvaluateArgs, evaluate
+from rl.scan import ScanArgs, scan
 from rl.train import TrainArgs, train
 
 __all__ = ["COMMANDS", "main"]
@@ -17,6 +18,7 @@ COMMANDS = {
     "evaluate": (EvaluateArgs, evaluate),
     "bench": (BenchArgs, bench),
     "report": (ReportArgs, report),
+    "scan": (ScanArgs, scan),
 }
 
 

@@ -13,14 +13,20 @@ from typing import Any, Literal
 from armstrike import UserError
 from sim.robot import RobotConfig
 
-__all__ = ["EnvConfig", "RewardConfig", "RolloutConfig", "Shaping", "Source", "env_config_from_dict"]
+__all__ = ["Calibration", "EnvConfig", "EstimateNoise", "RewardConfig", "RolloutConfig", "Shaping", "Source",
+           "env_config_from_dict"]
 
 log = logging.getLogger(__name__)
 
 Source = Literal["oracle", "detector"]
 """Where the ball's and the bucket's positions in the observation come from."""
-Shaping = Literal["paper", "aim"]
-"""Reward form: the paper's (section 2.4) or the paper's plus an aiming term."""
+Calibration = Literal["frame", "nominal"]
+"""Detector mode's camera model: "frame" hands the detector each episode's jittered camera
+(K, T_cam_world) exactly; "nominal" hands it the nominal one, so the jitter is an error it
+does not know, as on a real rig calibrated once."""
+Shaping = Literal["paper", "line"]
+"""Reward form: the paper's (section 2.4) or the paper's plus the aiming-line term (called
+"aim" before the ``aim`` level took that name; old run configs are migrated)."""
 
 
 @dataclass(frozen=True)
@@ -36,13 +42,13 @@ class RewardConfig:
 
         r = -final_dist_weight * |ball_final_xy - bucket_xy| + success_bonus * is_success
 
-    With ``shaping="aim"`` phase 1 also pays ``-aim_weight * d_aim`` where ``d_aim``
+    With ``shaping="line"`` phase 1 also pays ``-aim_weight * d_aim`` where ``d_aim``
     is the tip's distance from the bucket-to-ball line behind the ball (the
     scripted striker's aiming line); this is an addition to the paper, off by default.
     """
 
     shaping: Shaping = "paper"
-    """"paper": the paper's two-phase form; "aim": plus the aiming term."""
+    """"paper": the paper's two-phase form; "line": plus the aiming-line term."""
     dist_weight: float = 0.1
     """Phase 1 penalty per metre of bat-tip-to-ball distance, per step."""
     step_weight: float = 0.1
@@ -52,7 +58,7 @@ class RewardConfig:
     success_bonus: float = 10.0
     """Phase 2 bonus when the ball ends inside the bucket."""
     aim_weight: float = 0.5
-    """Per-step penalty per metre off the aiming line (only with shaping="aim")."""
+    """Per-step penalty per metre off the aiming line (only with shaping="line")."""
 
 
 @dataclass(frozen=True)
@@ -74,6 +80,27 @@ class RolloutConfig:
 
 
 @dataclass(frozen=True)
+class EstimateNoise:
+    """Error added to the ball and bucket estimates in the table plane (the tolerance curves,
+    and a noise model to train through in oracle mode). Zero everywhere: no noise, and the
+    env draws no random numbers for it."""
+
+    ball_bias_m: float = 0.0
+    """Per-episode offset of the ball estimate, this long, in a random direction, metres."""
+    ball_sigma_m: float = 0.0
+    """Per-observation Gaussian noise on the ball estimate, each horizontal axis, metres."""
+    bucket_bias_m: float = 0.0
+    """Per-episode offset of the bucket estimate, metres."""
+    bucket_sigma_m: float = 0.0
+    """Per-observation Gaussian noise on the bucket estimate, metres."""
+
+    @property
+    def active(self) -> bool:
+        """Whether any of it is non-zero."""
+        return any((self.ball_bias_m, self.ball_sigma_m, self.bucket_bias_m, self.bucket_sigma_m))
+
+
+@dataclass(frozen=True)
 class EnvConfig:
     """The BucketStrike env: which task, which perception source, the robot's action, the reward."""
 
@@ -87,6 +114,9 @@ class EnvConfig:
     """The robot: action scale n, the bat's pitch phi, the workspace box (:class:`sim.robot.RobotConfig`)."""
     ball_y_range_m: float = 0.1
     """Half-width y of the ball's start, (0.8, U(-y, y), 0) (the paper's Fig. 9 protocol)."""
+    ball_x_m: float | None = None
+    """Pin the ball's start x, metres (the ``aim`` level, whose ball x is otherwise drawn over
+    its strike region; the paper's level always starts at x = 0.8)."""
     bucket_jitter_m: float = 0.0
     """Bucket centre jitter at reset: y in U(-j, j), x in U(0, j) (away from the table)."""
     appearance: str | None = None
@@ -99,6 +129,14 @@ class EnvConfig:
     """Phase 2 roll-out settings."""
     image_size_px: int = 128
     """Top-down frame size in detector mode, pixels (square)."""
+    calibration: Calibration = "frame"
+    """Detector mode: "frame" (the exact camera of each episode) or "nominal" (the rig's
+    nominal calibration; the ``aim`` level's)."""
+    latency_frames: int = 0
+    """Perception latency: 1 gives each observation the estimate from the previous frame
+    (0 or 1)."""
+    noise: EstimateNoise = field(default_factory=EstimateNoise)
+    """Error injected into the estimates (both modes)."""
     detect_every: int = 1
     """Detector mode: render and detect at every reset and every k-th step; in between the
     observation keeps the last estimate. 1 (every step) is the paper's; the ball rests until
@@ -130,6 +168,9 @@ def env_config_from_dict(d: dict[str, Any]) -> EnvConfig:
     if fields.get("appearance") == "jitter":
         log.warning("run config: appearance 'jitter' is retired: using the detector's own looks")
         fields["appearance"] = None
+    reward = dict(fields.get("reward", {}))
+    if reward.get("shaping") == "aim":  # renamed: "aim" names the level now
+        fields["reward"] = reward | {"shaping": "line"}
     robot = dict(fields.pop("robot", {}))
     robot |= {k: fields.pop(k) for k in _ROBOT_KEYS if k in fields}
     for key in ("workspace_min_xyz", "workspace_max_xyz"):
@@ -139,6 +180,7 @@ def env_config_from_dict(d: dict[str, Any]) -> EnvConfig:
         fields["robot"] = RobotConfig(**robot)
         fields["reward"] = RewardConfig(**fields.get("reward", {}))
         fields["rollout"] = RolloutConfig(**fields.get("rollout", {}))
+        fields["noise"] = EstimateNoise(**fields.get("noise", {}))
         return EnvConfig(**fields)
     except TypeError as exc:
         raise UserError(f"a run's env config does not fit this rl ({exc}): start a new run") from exc

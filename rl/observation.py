@@ -11,6 +11,10 @@ metres::
     bucket_to_ball 12:15 bucket - ball                  (Dist_ball_box as a vector)
     lag           15:18  commanded tip target - tip     (known in both modes)
 
+The ``aim`` level's :data:`AIM_LAYOUT` adds ``ball_velocity`` (18:21, m/s): zero while
+the ball rests, the true velocity in oracle mode, and what a tracker estimates once one
+is in the loop (the detector alone leaves it zero).
+
 The perception part (ball and bucket, and the vectors that use them) is what a
 perception source supplies; :meth:`ObservationLayout.with_estimate` rewrites just that.
 """
@@ -20,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 from gymnasium import spaces
 
-__all__ = ["OBS_BOUND", "PAPER_LAYOUT", "ObservationLayout"]
+__all__ = ["AIM_LAYOUT", "OBS_BOUND", "PAPER_LAYOUT", "ObservationLayout"]
 
 OBS_BOUND = 2.0
 """Every entry lies in [-OBS_BOUND, OBS_BOUND] metres (values are clipped to it)."""
@@ -36,27 +40,32 @@ class ObservationLayout:
         ball_to_tip: ball - tip.
         bucket_to_ball: bucket - ball.
         lag: commanded tip target - tip (the controller's lag).
+        ball_velocity: the ball's velocity, m/s (None: the layout has no such slot).
         size: length of the vector (a task may add slots of its own after these).
     """
 
     def __init__(self, ball: slice = slice(0, 3), tip: slice = slice(3, 6), bucket: slice = slice(6, 9),
                  ball_to_tip: slice = slice(9, 12), bucket_to_ball: slice = slice(12, 15),
-                 lag: slice = slice(15, 18), size: int = 18) -> None:
+                 lag: slice = slice(15, 18), ball_velocity: slice | None = None, size: int = 18) -> None:
         self.ball, self.tip, self.bucket = ball, tip, bucket
         self.ball_to_tip, self.bucket_to_ball, self.lag, self.size = ball_to_tip, bucket_to_ball, lag, size
+        self.ball_velocity = ball_velocity
 
     def space(self) -> spaces.Box:
         """The ``Box(-2, 2, (size,), float32)`` observation space."""
         return spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(self.size,), dtype=np.float32)
 
     def build(self, ball_xyz: np.ndarray, tip_xyz: np.ndarray, bucket_xyz: np.ndarray,
-              target_xyz: np.ndarray) -> np.ndarray:
-        """The ``(size,)`` float32 observation from ``(3,)`` world positions, metres."""
+              target_xyz: np.ndarray, ball_velocity_xyz: np.ndarray | None = None) -> np.ndarray:
+        """The ``(size,)`` float32 observation from ``(3,)`` world positions, metres (and the
+        ball's velocity, m/s, where the layout has its slot; None: zero)."""
         ball, tip, bucket = np.asarray(ball_xyz, float), np.asarray(tip_xyz, float), np.asarray(bucket_xyz, float)
         obs = np.zeros(self.size)
         obs[self.ball], obs[self.tip], obs[self.bucket] = ball, tip, bucket
         obs[self.ball_to_tip], obs[self.bucket_to_ball] = ball - tip, bucket - ball
         obs[self.lag] = np.asarray(target_xyz, float) - tip
+        if self.ball_velocity is not None and ball_velocity_xyz is not None:
+            obs[self.ball_velocity] = ball_velocity_xyz
         np.clip(obs, -OBS_BOUND, OBS_BOUND, out=obs)
         return obs.astype(np.float32)
 
@@ -78,3 +87,5 @@ class ObservationLayout:
 
 PAPER_LAYOUT = ObservationLayout()
 """The paper's eq. 1 layout plus the controller's lag: 18 floats."""
+AIM_LAYOUT = ObservationLayout(ball_velocity=slice(18, 21), size=21)
+"""The paper's layout plus the ball's velocity: 21 floats."""

@@ -50,7 +50,7 @@ def phase1_reward(
         cfg: weights and the shaping option.
     """
     r = -cfg.dist_weight * float(np.linalg.norm(tip_xyz - ball_xyz)) - cfg.step_weight * step_m
-    if cfg.shaping == "aim":
+    if cfg.shaping == "line":
         r -= cfg.aim_weight * aim_distance(tip_xyz, ball_xyz, bucket_xyz)
     return r
 

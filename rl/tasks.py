@@ -12,19 +12,19 @@ A new level is a new :class:`Task` subclass and one :func:`rl.register_task` lin
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, ClassVar
 
 import numpy as np
 
 from armstrike import UserError
 from rl.config import EnvConfig
-from rl.observation import PAPER_LAYOUT, ObservationLayout
+from rl.observation import AIM_LAYOUT, PAPER_LAYOUT, ObservationLayout
 from rl.rewards import phase1_reward, phase2_reward
 from sim import SceneConfig, World
-from sim.levels import LevelScene, PaperScene, SceneDraw
+from sim.levels import AIM_SCENE, AimScene, LevelScene, PaperScene, SceneDraw
 
-__all__ = ["TASKS", "Outcome", "PaperTask", "RolloutHook", "RolloutState", "Task", "task_class"]
+__all__ = ["TASKS", "AimTask", "Outcome", "PaperTask", "RolloutHook", "RolloutState", "Task", "task_class"]
 
 
 @dataclass(frozen=True)
@@ -73,6 +73,10 @@ class Task:
     """The level's name (``EnvConfig.task``)."""
     layout: ClassVar[ObservationLayout] = PAPER_LAYOUT
     """Where each quantity sits in this task's observation."""
+    world: ClassVar[SceneConfig | None] = None
+    """The level's world (table, ball, bucket, contacts); None: ``sim.SceneConfig()``."""
+    fail_contacts: ClassVar[tuple[str, ...]] = ()
+    """Bodies the arm must not touch: a touch ends the episode as a failure."""
 
     def __init__(self, config: EnvConfig, scene: SceneConfig) -> None:
         self.config, self.scene = config, scene
@@ -114,7 +118,8 @@ class Task:
         ro, k = self.config.rollout, self.scene.bucket
         radius = self.scene.ball.radius
         on_table_z = self.scene.table.top_z + radius - 1e-3
-        fallen_z = k.floor_top_z - ro.fallen_margin_m
+        rim_z = float(self.bucket_xyz[2])
+        fallen_z = rim_z - k.height + k.wall_thickness - ro.fallen_margin_m
         dt = self.scene.physics.time_step * ro.check_every
         n_checks = int(np.ceil(ro.max_time_s / self.scene.physics.time_step / ro.check_every))
         p = world.position("ball")
@@ -125,14 +130,14 @@ class Task:
                 state = RolloutState((i + 1) * dt, i, p, world.velocity("ball"))
                 for hook in hooks:
                     hook(state)
-            if self.in_bucket_xy(p) and p[2] < k.rim_z - radius:
+            if self.in_bucket_xy(p) and p[2] < rim_z - radius:
                 if not ro.settle_in_bucket or float(np.linalg.norm(world.velocity("ball"))) < 0.02:
                     break
             if p[2] < fallen_z:
                 break
             if p[2] > on_table_z and float(np.linalg.norm(world.velocity("ball"))) < ro.rest_speed_mps:
                 break
-        return Outcome(ball_final_xyz=p, success=self.in_bucket_xy(p) and p[2] < k.rim_z)
+        return Outcome(ball_final_xyz=p, success=self.in_bucket_xy(p) and p[2] < rim_z)
 
 
 class PaperTask(Task):
@@ -141,7 +146,30 @@ class PaperTask(Task):
     name = "paper"
 
 
-TASKS: dict[str, type[Task]] = {"paper": PaperTask}
+class AimTask(Task):
+    """The ``aim`` level: the ball anywhere in the strike region, the bucket drawn per episode
+    beyond the far edge and below it, two ball diameters wide (:class:`sim.levels.AimScene`).
+
+    Too soft a strike drops the ball short of the bucket, too hard flies it over, and a few
+    degrees off the line misses it; the bat-ball restitution is a golf ball's
+    (:data:`sim.levels.BALL_BAT_RESTITUTION`) and an arm that touches the table fails the
+    episode. The observation adds the ball's velocity (:data:`rl.observation.AIM_LAYOUT`).
+    """
+
+    name = "aim"
+    layout = AIM_LAYOUT
+    world = AIM_SCENE
+    fail_contacts = ("table",)
+
+    def make_scene(self, config: EnvConfig) -> LevelScene:
+        """The level's ranges, with the env config's ball y half-range (and pinned x, if set)."""
+        level = AimScene(ball_y_range_m=config.ball_y_range_m)
+        if config.ball_x_m is not None:
+            level = replace(level, ball_x_range_m=(config.ball_x_m, config.ball_x_m))
+        return level
+
+
+TASKS: dict[str, type[Task]] = {"paper": PaperTask, "aim": AimTask}
 """Every task by its name (filled by :func:`rl.register_task`)."""
 
 

@@ -91,7 +91,8 @@ class TrainArgs:
     ball_y_range_m: float | None = None
     """Override the env's ball start half-range y, metres (None: the env id's)."""
     shaping: Shaping = "paper"
-    """Reward form: "paper" (section 2.4) or "aim" (plus the aiming term)."""
+    """Reward form: "paper" (section 2.4) or "line" (plus the aiming-line term; it was called
+    "aim" before the aim level)."""
     detect_every: int = 1
     """Detector mode: detect at every reset and every k-th step (1: every step, the paper's)."""
     appearance: str | None = None
@@ -133,6 +134,8 @@ def _args_from_json(d: dict[str, Any]) -> TrainArgs:
         a["resume"] = None
         if a.get("init_from") is not None:
             a["init_from"] = Path(a["init_from"])
+        if a.get("shaping") == "aim":  # renamed: "aim" names the level now
+            a["shaping"] = "line"
         if a.get("appearance") == "jitter":  # retired: the detector's own looks
             a["appearance"] = None
         return TrainArgs(**a)

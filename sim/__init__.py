@@ -7,7 +7,14 @@ scene configs, the arm's URDF writer and the class ids of the masks.
 
 from sim.camera import Frame, LightConfig, render
 from sim.classes import CLASS_IDS, CLASS_NAMES
-from sim.config import BallConfig, BucketConfig, PhysicsConfig, SceneConfig, TableConfig
+from sim.config import (
+    BallConfig,
+    BucketConfig,
+    ContactConfig,
+    PhysicsConfig,
+    SceneConfig,
+    TableConfig,
+)
 from sim.urdf import arm_urdf
 from sim.world import World
 
@@ -20,6 +27,7 @@ __all__ = [
     "LightConfig",
     "PhysicsConfig",
     "SceneConfig",
+    "ContactConfig",
     "TableConfig",
     "World",
     "arm_urdf",

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 from kinematics import DEFAULT_ARM, ArmConfig, CameraConfig
 
-__all__ = ["BallConfig", "BucketConfig", "PhysicsConfig", "SceneConfig", "TableConfig"]
+__all__ = ["BallConfig", "BucketConfig", "ContactConfig", "PhysicsConfig", "SceneConfig", "TableConfig"]
 
 RGBA = tuple[float, float, float, float]
 
@@ -122,6 +122,19 @@ class PhysicsConfig:
 
 
 @dataclass(frozen=True)
+class ContactConfig:
+    """How the arm meets the rest of the world (the paper's level keeps the defaults)."""
+
+    arm_restitution: float = 0.0
+    """Coefficient of restitution of every arm link, the bat's included. Bullet multiplies
+    the two bodies' coefficients, so the bat-ball one is this times ``ball.restitution``
+    (the default 0: every strike perfectly inelastic, the ball leaves at the bat's speed)."""
+    arm_table_collision: bool = False
+    """Whether the arm can touch the table; False filters the pair out (the paper's level,
+    where the bat swings above it)."""
+
+
+@dataclass(frozen=True)
 class SceneConfig:
     """Everything that builds one world."""
 
@@ -137,6 +150,8 @@ class SceneConfig:
     """Physics stepping."""
     camera: CameraConfig = field(default_factory=CameraConfig)
     """The top-down camera."""
+    contacts: ContactConfig = field(default_factory=ContactConfig)
+    """Arm restitution and arm-table collision."""
     start_tip_xyz: tuple[float, float, float] = (0.42, -0.08, 0.22)
     """Bat tip position at reset, world, metres (paper 3.1)."""
 

@@ -14,10 +14,12 @@ from typing import Any
 
 import numpy as np
 
-from sim.config import SceneConfig
+from kinematics import CameraConfig
+from sim.config import BallConfig, BucketConfig, ContactConfig, SceneConfig
 from sim.world import World
 
-__all__ = ["LevelScene", "PaperScene", "SceneDraw"]
+__all__ = ["AIM_SCENE", "BALL_BAT_RESTITUTION", "LEVELS", "AimScene", "LevelScene", "PaperScene", "SceneDraw",
+           "bucket_range"]
 
 
 @dataclass(frozen=True)
@@ -82,3 +84,81 @@ class PaperScene(LevelScene):
             centre = centre + np.array([rng.uniform(0.0, jitter), rng.uniform(-jitter, jitter), 0.0])
         return SceneDraw(ball_xyz=ball, bucket_centre_xyz=centre,
                          bucket_rim_xyz=np.array([centre[0], centre[1], k.rim_z]))
+
+
+@dataclass(frozen=True)
+class AimScene(LevelScene):
+    """The ``aim`` level's scene: the ball anywhere in the strike region, the bucket drawn
+    per episode beyond the table's far edge, its rim below the table top (the ball must fly).
+
+    Every range is a closed interval drawn uniformly; the draws come in a fixed order
+    (ball x, ball y, bucket x, bucket y). Reset options pin parts of it: ``ball_xy``,
+    ``ball_x_m``, ``ball_y_m``, ``ball_y_range_m``, ``bucket_xy``.
+    """
+
+    ball_x_range_m: tuple[float, float] = (0.60, 0.82)
+    """Range of the ball's start x, metres (the strike region, short of the far edge at 0.89)."""
+    ball_y_range_m: float = 0.12
+    """Half-range of the ball's start y, metres."""
+    bucket_x_range_m: tuple[float, float] = (1.00, 1.10)
+    """Range of the bucket centre's x, metres (its near inner wall 0.06-0.16 m past the edge)."""
+    bucket_y_range_m: float = 0.25
+    """Half-range of the bucket centre's y, metres."""
+
+    def draw(self, rng: np.random.Generator, scene: SceneConfig,
+             options: dict[str, Any] | None = None) -> SceneDraw:
+        """Ball x, ball y, bucket x, bucket y: each drawn (so the stream stays aligned) unless pinned."""
+        opts = options or {}
+        y_range = float(opts.get("ball_y_range_m", self.ball_y_range_m))
+        drawn = [float(rng.uniform(*self.ball_x_range_m)), float(rng.uniform(-y_range, y_range)),
+                 float(rng.uniform(*self.bucket_x_range_m)),
+                 float(rng.uniform(-self.bucket_y_range_m, self.bucket_y_range_m))]
+        if "ball_xy" in opts:
+            drawn[0], drawn[1] = map(float, opts["ball_xy"])
+        if "ball_x_m" in opts:
+            drawn[0] = float(opts["ball_x_m"])
+        if "ball_y_m" in opts:
+            drawn[1] = float(opts["ball_y_m"])
+        if "bucket_xy" in opts:
+            drawn[2], drawn[3] = map(float, opts["bucket_xy"])
+        k = scene.bucket
+        ball = np.array([drawn[0], drawn[1], scene.ball_start_xyz[2]])
+        centre = np.array([drawn[2], drawn[3], k.centre_xyz[2]])
+        return SceneDraw(ball_xyz=ball, bucket_centre_xyz=centre,
+                         bucket_rim_xyz=np.array([centre[0], centre[1], k.rim_z]))
+
+
+BALL_BAT_RESTITUTION = 0.89
+"""Coefficient of restitution of the ball on the bat in the ``aim`` level. A golf ball (our
+46 g ball) dropped on a hard surface rebounds with 0.89-0.91 (Titleist Pro V1x 0.893, Pro V1
+0.907, NXT 0.913, drop-bounce tests published by bestball.biz); the 0.78-0.83 quoted for
+club faces (the USGA limit is 0.822, plus 0.008 tolerance) is measured at 40-50 m/s, and a
+ball's COR rises as the impact speed falls. Our strikes are at 0.2-2 m/s, so the lower
+end of the low-speed figure."""
+
+AIM_SCENE = SceneConfig(
+    ball=BallConfig(restitution=BALL_BAT_RESTITUTION),
+    bucket=BucketConfig(centre_xyz=(1.05, 0.0, -0.13), inner_half_extent=0.05, height=0.10),
+    contacts=ContactConfig(arm_restitution=1.0, arm_table_collision=True),
+    camera=CameraConfig(eye_xyz=(0.85, 0.0, 1.0), target_xyz=(0.85, 0.0, 0.0), fov_deg=34.0),
+)
+"""The ``aim`` level's world: the ball's restitution is the ball-bat COR (the bat's is 1, and
+Bullet multiplies the two), the bucket's inner width is 0.10 m (two ball diameters), its rim
+at z = -0.08 (55 mm below the table top), and the arm can hit the table. The camera looks
+further out and wider (x 0.54-1.16 m, |y| <= 0.31 m at the table top) so that every bucket is in view."""
+
+
+LEVELS: dict[str, tuple[SceneConfig, LevelScene]] = {
+    "paper": (SceneConfig(), PaperScene()),
+    "aim": (AIM_SCENE, AimScene()),
+}
+"""Each level's world and scene by name, for what stages a level outside rl (datagen)."""
+
+
+def bucket_range(level: LevelScene) -> tuple[tuple[float, float], tuple[float, float]] | None:
+    """The ``(x range, y range)`` a level draws its bucket centre from, metres; None for a
+    level whose bucket stays at (or jitters about) its nominal place."""
+    if isinstance(level, AimScene):
+        y = level.bucket_y_range_m
+        return (tuple(level.bucket_x_range_m), (-y, y))  # type: ignore[return-value]
+    return None

@@ -32,6 +32,11 @@ class RobotConfig:
     """Lower corner of the box the commanded tip is clipped to, metres, world."""
     workspace_max_xyz: tuple[float, float, float] = (0.86, 0.25, 0.30)
     """Upper corner of that box, metres, world (x stays short of the table edge)."""
+    interpolate: bool = False
+    """Spread each control step's joint-target change over its physics steps (a servo loop
+    at the physics rate, as a real arm's controller runs), so the tip moves at a steady
+    speed instead of jumping to each new target and slowing; False: the paper level's
+    one target per control step."""
 
 
 @dataclass(frozen=True)
@@ -61,6 +66,9 @@ class Robot:
         self._ws_min = np.asarray(self.config.workspace_min_xyz, dtype=float)
         self._ws_max = np.asarray(self.config.workspace_max_xyz, dtype=float)
         self.target_xyz = self._start_tip.copy()
+        self._q_from = self._q_to = self._q_start
+        self.touched: str | None = None
+        """The body the last control step stopped on (None: it ran whole)."""
 
     @property
     def control_dt_s(self) -> float:
@@ -71,6 +79,7 @@ class Robot:
         """Put the arm at rest at the start pose (tip at ``scene.start_tip_xyz``)."""
         self.world.reset_arm(self._q_start)
         self.target_xyz = self._start_tip.copy()
+        self._q_from = self._q_to = self._q_start
 
     def set_action(self, action: np.ndarray) -> RobotStep:
         """Move the commanded tip by ``action * action_scale_m`` and command the joints.
@@ -83,21 +92,36 @@ class Robot:
         step_m = float(np.linalg.norm(target - self.target_xyz))
         self.target_xyz = target
         ik = inverse(target, self.config.phi_rad, self.world.scene.arm)
-        self.world.control_joints(ik.q_rad)
+        self._q_from, self._q_to = self._q_to, ik.q_rad
+        if not self.config.interpolate:
+            self.world.control_joints(ik.q_rad)
         return RobotStep(step_m=step_m, ik_clamped=not bool(ik.reachable))
 
-    def run_control_step(self, stop_on_contact_with: str | None = "ball") -> bool:
+    def run_control_step(self, stop_on_contact_with: str | None = "ball",
+                         also_stop_on: tuple[str, ...] = ()) -> bool:
         """Step the physics for one control step; stop early at the first contact.
 
+        Args:
+            stop_on_contact_with: the body whose touch ends the step (None: run it whole).
+            also_stop_on: more bodies whose touch ends the step the same way (the ``aim``
+                level's table); :attr:`touched` says which one it was.
+
         Returns:
-            Whether the arm touched ``stop_on_contact_with`` during the step (the arm then
-            holds its joints where they are).
+            Whether the arm touched any of them during the step (the arm then holds its
+            joints where they are).
         """
-        for _ in range(self.world.scene.physics.substeps):
+        watch = ((stop_on_contact_with,) if stop_on_contact_with is not None else ()) + tuple(also_stop_on)
+        self.touched = None
+        n = self.world.scene.physics.substeps
+        for i in range(n):
+            if self.config.interpolate:
+                self.world.control_joints(self._q_from + (self._q_to - self._q_from) * (i + 1) / n)
             self.world.step(1)
-            if stop_on_contact_with is not None and self.world.in_contact("arm", stop_on_contact_with):
-                self.stop()  # the paper's "the arm stops" at contact
-                return True
+            for name in watch:
+                if self.world.in_contact("arm", name):
+                    self.touched = name
+                    self.stop()  # the paper's "the arm stops" at contact
+                    return True
         return False
 
     def stop(self) -> None:

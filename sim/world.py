@@ -60,10 +60,11 @@ class World:
         self._add_table()
         self._add_ball()
         self._add_bucket()
-        # The arm never touches the table (the bat swings above it); filtering the
-        # pair keeps grazing contacts from stalling the joints.
-        for link in range(-1, c.getNumJoints(self.bodies["arm"])):
-            c.setCollisionFilterPair(self.bodies["arm"], self.bodies["table"], link, -1, 0)
+        # In the paper's level the arm never touches the table (the bat swings above it);
+        # filtering the pair keeps grazing contacts from stalling the joints.
+        if not s.contacts.arm_table_collision:
+            for link in range(-1, c.getNumJoints(self.bodies["arm"])):
+                c.setCollisionFilterPair(self.bodies["arm"], self.bodies["table"], link, -1, 0)
         self.reset_arm(inverse(np.asarray(s.start_tip_xyz), arm=s.arm).q_rad)
         self.reset_ball(np.asarray(s.ball_start_xyz))
 
@@ -82,8 +83,13 @@ class World:
         finally:
             os.unlink(path)
         self._register("arm", body, "arm")
-        for j in range(self.client.getNumJoints(body)):
-            self.client.changeDynamics(body, j, linearDamping=0.0, angularDamping=0.0)
+        restitution = self.scene.contacts.arm_restitution
+        for j in range(-1, self.client.getNumJoints(body)):
+            extra = {"restitution": restitution} if restitution else {}
+            if j >= 0:
+                extra |= {"linearDamping": 0.0, "angularDamping": 0.0}
+            if extra:
+                self.client.changeDynamics(body, j, **extra)
 
     def _add_table(self) -> None:
         t = self.scene.table

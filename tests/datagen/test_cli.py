@@ -91,6 +91,7 @@ def test_bench_prints_throughput_and_memory(capsys) -> None:
         (["--preset", "nope"], "unknown --preset 'nope'"),
         (["--resolution", "4000"], "--resolution 4000 is out of range"),
         (["--workers", "0"], "--workers 0"),
+        (["--level", "nope"], "unknown --level 'nope': use one of paper, aim"),
     ],
 )
 def test_bad_render_input_is_one_line_and_status_2(argv, message, tmp_path: Path, capsys) -> None:

@@ -30,14 +30,14 @@ def test_phase2_falls_with_the_final_distance_and_pays_the_bonus() -> None:
     assert inside == pytest.approx(10.0 - 0.1)
 
 
-def test_aim_distance_is_zero_on_the_line_behind_the_ball_and_only_counts_with_aim_shaping() -> None:
+def test_aim_distance_is_zero_on_the_line_behind_the_ball_and_only_counts_with_line_shaping() -> None:
     d = strike_direction(BALL, BUCKET)
     assert np.linalg.norm(d) == pytest.approx(1.0) and d[2] == 0.0
     assert aim_distance(BALL - 0.07 * d, BALL, BUCKET) == pytest.approx(0.0, abs=1e-12)
     side = BALL - 0.07 * d + np.array([-d[1], d[0], 0.0]) * 0.02
     assert aim_distance(side, BALL, BUCKET) == pytest.approx(0.02)
     assert aim_distance(BALL + 0.05 * d, BALL, BUCKET) == pytest.approx(0.05)  # in front of the ball
-    paper, aim = RewardConfig(), RewardConfig(shaping="aim")
+    paper, aim = RewardConfig(), RewardConfig(shaping="line")
     assert phase1_reward(side, BALL, BUCKET, 0.0, aim) < phase1_reward(side, BALL, BUCKET, 0.0, paper)
     on_line = BALL - 0.07 * d
     assert phase1_reward(on_line, BALL, BUCKET, 0.0, aim) == pytest.approx(

@@ -1,0 +1,218 @@
+"""``python -m rl scan``: fit the ``aim`` striker's landing model and measure the level's tolerance.
+
+Two parts, both from seeded strikes in the oracle env:
+
+1. **Landing scan.** Balls drawn over the level's strike region and directions drawn
+   towards the level's buckets; the bucket itself is moved 1.5 m out along the line so
+   that nothing stops the ball; a grid of commanded speeds. Each strike's travel to where
+   the ball's centre passes the rim height is fitted by :class:`rl.aim_striker.LandingModel`
+   (written to ``--model``, by default the committed ``rl/models/aim_landing.json``).
+2. **Tolerance.** The fitted striker on the level's own resets, its speed scaled and its
+   direction turned: success against each, with the window where it stays at least half
+   of the unperturbed success (``tolerance.json``, ``tolerance.png``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from armstrike import UserError, progress, write_json
+from rl.aim_striker import DEFAULT_MODEL_PATH, AimStriker, LandingModel, geometry_key
+from rl.rewards import strike_direction
+
+__all__ = ["ScanArgs", "landing_scan", "scan", "tolerance_scan"]
+
+
+@dataclass(frozen=True)
+class ScanArgs:
+    """Fit the aim level's landing model, then measure its speed and angle tolerance."""
+
+    env: str = "BucketStrikeAim-Oracle-v0"
+    """The level's oracle env id."""
+    strikes: int = 600
+    """Strikes in the landing scan."""
+    speeds: tuple[float, float] = (0.3, 1.6)
+    """Range of commanded strike speeds scanned, m/s."""
+    model: Path = DEFAULT_MODEL_PATH
+    """Where to write the fitted model (the committed one by default)."""
+    episodes: int = 100
+    """Level resets per point of the tolerance curves (0: skip them)."""
+    speed_scales: tuple[float, ...] = (0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4, 1.6)
+    """Factors on the model's speed, for the speed tolerance."""
+    angles_deg: tuple[float, ...] = (-8.0, -6.0, -4.0, -3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0)
+    """Turns of the strike direction, degrees, for the angle tolerance."""
+    seed: int = 0
+    """Root seed."""
+    n_envs: int = 2
+    """Processes for the tolerance episodes."""
+    out: Path = Path("runs/scan")
+    """Folder for tolerance.json, tolerance.png and landing.csv."""
+
+
+def landing_scan(env: Any, strikes: int, speeds: tuple[float, float], seed: int,
+                 bar: Any = None) -> dict[str, np.ndarray]:
+    """Seeded strikes with the bucket out of the way; per strike: the commanded speed ``v``,
+    the run to the edge ``s``, the travel to the rim-height crossing (NaN: it never
+    crossed, the ball stopped on the table) and the ball's launch speed."""
+    base = env.unwrapped
+    rim_z = base.scene.bucket.rim_z
+    edge = base.scene.table.x_max
+    states: list[Any] = []
+    base.rollout_hooks.append(states.append)
+    rng = np.random.default_rng(np.random.SeedSequence(seed))
+    out: dict[str, list[float]] = {"v": [], "s": [], "travel": [], "launch": []}
+    try:
+        for k in range(strikes):
+            draw = base.task.level.draw(rng, base.scene)
+            ball, bucket = draw.ball_xyz, draw.bucket_rim_xyz
+            d = strike_direction(ball, bucket)
+            v = float(rng.uniform(*speeds))
+            far = ball[:2] + 1.5 * d[:2]
+            obs, _ = env.reset(seed=seed + k, options={"ball_xy": ball[:2], "bucket_xy": far})
+            striker = AimStriker.for_env(env, speed_mps=v)
+            states.clear()
+            for _ in range(base.config.max_steps):
+                obs, _, term, trunc, _ = env.step(striker.act(obs))
+                if term or trunc:
+                    break
+            travel = math.nan
+            prev = ball
+            for st in states:
+                if st.ball_xyz[2] < rim_z:
+                    f = (prev[2] - rim_z) / max(prev[2] - st.ball_xyz[2], 1e-12)
+                    cross = prev[:2] + f * (st.ball_xyz[:2] - prev[:2])
+                    travel = float(np.linalg.norm(cross - ball[:2]))
+                    break
+                prev = st.ball_xyz
+            out["v"].append(v)
+            out["s"].append(max(edge - ball[0], 0.0) / max(d[0], 1e-3))
+            out["travel"].append(travel)
+            out["launch"].append(float(np.linalg.norm(states[0].ball_velocity_xyz)) if states else 0.0)
+            if bar is not None:
+                bar.update(1)
+    finally:
+        base.rollout_hooks.remove(states.append)
+    return {k: np.asarray(v) for k, v in out.items()}
+
+
+def tolerance_scan(env_id: str, model: LandingModel, episodes: int, factors: dict[str, tuple[float, ...]],
+                   seed: int, n_envs: int, bar: Any = None) -> dict[str, list[dict[str, float]]]:
+    """Success of the fitted striker over the level's resets, per speed factor and per turn."""
+    from rl import env_config_for, task_for
+    from rl.rollouts import run_episodes, wilson_interval
+    from rl.vec import make_vec_env
+
+    cfg = env_config_for(env_id)
+    venv = make_vec_env(cfg, n_envs, seed, "pool" if n_envs > 1 else "dummy", task=task_for(env_id))
+    try:
+        n, dt = cfg.robot.action_scale_m, venv.get_attr("robot")[0].control_dt_s
+        layout = task_for(env_id).layout
+        curves: dict[str, list[dict[str, float]]] = {}
+        for name, values in factors.items():
+            rows = []
+            for value in values:
+                kw = ({"speed_scale": value} if name == "speed_scale" else
+                      {"angle_offset_rad": math.radians(value)})
+                striker = AimStriker(n, dt, model, layout, **kw)
+                res = run_episodes(venv, striker, episodes, seed)
+                k = sum(r.success for r in res)
+                lo, hi = wilson_interval(k, episodes)
+                rows.append({"value": value, "success": k / episodes, "lo": lo, "hi": hi})
+                if bar is not None:
+                    bar.update(1)
+            curves[name] = rows
+        return curves
+    finally:
+        venv.close()
+
+
+def window(rows: list[dict[str, float]], centre: float) -> tuple[float, float]:
+    """The contiguous range of values around ``centre`` where success stays at least half of
+    the success at ``centre``."""
+    values = [r["value"] for r in rows]
+    i0 = int(np.argmin(np.abs(np.asarray(values) - centre)))
+    half = rows[i0]["success"] / 2.0
+    lo = hi = i0
+    while lo > 0 and rows[lo - 1]["success"] >= half:
+        lo -= 1
+    while hi < len(rows) - 1 and rows[hi + 1]["success"] >= half:
+        hi += 1
+    return values[lo], values[hi]
+
+
+def _plot(curves: dict[str, list[dict[str, float]]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
+    labels = {"speed_scale": "speed / model's speed", "angle_deg": "direction turned by (deg)"}
+    for ax, (name, rows) in zip(axes, curves.items(), strict=False):
+        x = [r["value"] for r in rows]
+        y = [r["success"] for r in rows]
+        err = [[r["success"] - r["lo"] for r in rows], [r["hi"] - r["success"] for r in rows]]
+        ax.errorbar(x, y, yerr=err, marker="o", capsize=3)
+        ax.set_xlabel(labels[name])
+        ax.set_ylabel("success")
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+    fig.suptitle("aim level: the scripted striker's tolerance (95% Wilson intervals)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def scan(args: ScanArgs) -> int:
+    """Run the landing scan, fit and write the model, then the tolerance curves."""
+    import gymnasium as gym
+
+    import rl  # noqa: F401  (registers the ids)
+
+    if args.env not in rl.ENV_IDS or rl.env_config_for(args.env).source != "oracle":
+        raise UserError(f"--env {args.env}: pass an oracle id of a level with a landing model "
+                        "(BucketStrikeAim-Oracle-v0)")
+    if args.strikes < 20:
+        raise UserError("--strikes must be at least 20 (the model has six coefficients)")
+    args.out.mkdir(parents=True, exist_ok=True)
+    env = gym.make(args.env)
+    base = env.unwrapped
+    try:
+        with progress(total=args.strikes, desc="landing scan", unit="strike") as bar:
+            data = landing_scan(env, args.strikes, args.speeds, args.seed, bar)
+    finally:
+        env.close()
+    ok = np.isfinite(data["travel"])
+    if ok.sum() < 20:
+        raise UserError(f"only {int(ok.sum())} of {args.strikes} strikes left the table: raise --speeds")
+    model = LandingModel.fit(data["v"][ok], data["s"][ok], data["travel"][ok], base.scene.table.x_max,
+                             geometry_key(base.scene, base.config.robot))
+    args.model.parent.mkdir(parents=True, exist_ok=True)
+    model.save(args.model)
+    rows = np.column_stack([data[k] for k in ("v", "s", "travel", "launch")])
+    np.savetxt(args.out / "landing.csv", rows, delimiter=",", header="v_cmd_mps,run_to_edge_m,travel_m,launch_mps",
+               comments="", fmt="%.6g")
+    print(f"landing model: {ok.sum()} of {args.strikes} strikes crossed the rim height; RMS residual "
+          f"{model.rms_m * 1000:.1f} mm; written to {args.model}")
+    if args.episodes <= 0:
+        return 0
+    factors = {"speed_scale": args.speed_scales, "angle_deg": args.angles_deg}
+    with progress(total=sum(map(len, factors.values())), desc="tolerance", unit="point") as bar:
+        curves = tolerance_scan(args.env, model, args.episodes, factors, args.seed + 1, args.n_envs, bar)
+    speed_win, angle_win = window(curves["speed_scale"], 1.0), window(curves["angle_deg"], 0.0)
+    at_model = next(r for r in curves["speed_scale"] if r["value"] == min(args.speed_scales, key=lambda v: abs(v - 1)))
+    summary = {"episodes_per_point": args.episodes, "success_at_model": at_model["success"],
+               "speed_window_factor": speed_win, "angle_window_deg": angle_win, "curves": curves,
+               "model": str(args.model), "rms_m": model.rms_m}
+    write_json(args.out / "tolerance.json", summary, indent=1)
+    _plot(curves, args.out / "tolerance.png")
+    print(f"striker at the model's speed: {at_model['success']:.0%} of {args.episodes}; success stays at "
+          f"least half of that for speed x{speed_win[0]:g} to x{speed_win[1]:g} and a turn of "
+          f"{angle_win[0]:g} to {angle_win[1]:g} deg; {args.out}/tolerance.json, tolerance.png")
+    return 0
+

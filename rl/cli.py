@@ -8,6 +8,7 @@ from armstrike import run_cli
 from rl.bench import BenchArgs, bench
 from rl.demo_report import ReportArgs, report
 from rl.evaluate import EvaluateArgs, evaluate
+from rl.level_report import LevelReportArgs, level_report
 from rl.scan import ScanArgs, scan
 from rl.train import TrainArgs, train
 
@@ -19,6 +20,7 @@ COMMANDS = {
     "bench": (BenchArgs, bench),
     "report": (ReportArgs, report),
     "scan": (ScanArgs, scan),
+    "level-report": (LevelReportArgs, level_report),
 }
 
 

@@ -144,3 +144,96 @@ def test_the_interpolating_robot_ends_each_step_at_the_same_target() -> None:
                 robot.run_control_step(None)
             tips.append(robot.tip_xyz())
     assert np.allclose(tips[0], tips[1], atol=2e-3)
+
+
+def test_injected_bias_and_noise_are_seeded_and_absent_when_zero() -> None:
+    from rl.config import EstimateNoise
+
+    cfg = rl.env_config_for(AIM)
+    truth = gym.make(AIM).unwrapped
+    biased = rl.BucketStrikeEnv(replace(cfg, noise=EstimateNoise(ball_bias_m=0.02)), task=AimTask)
+    noisy = rl.BucketStrikeEnv(replace(cfg, noise=EstimateNoise(bucket_sigma_m=0.005)), task=AimTask)
+    try:
+        o0, _ = truth.reset(seed=5)
+        o1, _ = biased.reset(seed=5)
+        assert np.allclose(o0[AIM_LAYOUT.tip], o1[AIM_LAYOUT.tip])
+        assert np.linalg.norm((o1 - o0)[AIM_LAYOUT.ball]) == pytest.approx(0.02, abs=1e-6)  # exactly the bias
+        assert np.allclose(o0[AIM_LAYOUT.bucket], o1[AIM_LAYOUT.bucket])
+        assert np.allclose(biased.reset(seed=5)[0], o1)  # the same seed, the same error
+        steps = [noisy.reset(seed=5)[0]] + [noisy.step(np.zeros(3, np.float32))[0] for _ in range(3)]
+        bucket = np.array([s[AIM_LAYOUT.bucket] for s in steps])
+        assert np.all(np.std(bucket[:, :2], axis=0) > 1e-4) and np.ptp(bucket[:, 2]) == 0.0
+        assert np.allclose(truth.reset(seed=5)[0], o0)  # no noise: nothing changed
+    finally:
+        for e in (truth, biased, noisy):
+            e.close()
+
+
+def test_one_frame_of_latency_shows_the_previous_state() -> None:
+    env = rl.BucketStrikeEnv(replace(rl.env_config_for(AIM), latency_frames=1), task=AimTask)
+    try:
+        obs, _ = env.reset(seed=0)
+        start = obs[AIM_LAYOUT.ball].copy()
+        moved = env.world.position("ball") + np.array([0.0, 0.05, 0.0])
+        env.world.reset_ball(moved)
+        first = env.step(np.zeros(3, np.float32))[0]
+        second = env.step(np.zeros(3, np.float32))[0]
+        assert np.allclose(first[AIM_LAYOUT.ball], start)  # still the frame before the move
+        assert np.allclose(second[AIM_LAYOUT.ball], moved, atol=1e-3)
+    finally:
+        env.close()
+
+
+def test_nominal_calibration_hands_the_detector_the_rigs_camera_not_the_episodes() -> None:
+    from sim.randomization import PRESETS
+    from tests.rl.conftest import colour_detector
+
+    seen = []
+
+    class Recording:
+        def __init__(self) -> None:
+            self.inner = colour_detector()
+
+        def detect_batch(self, rgbs, Ks, Ts):  # noqa: ANN001, ANN201
+            seen.append((np.array(Ks[0]), np.array(Ts[0])))
+            return self.inner.detect_batch(rgbs, Ks, Ts)
+
+    for calibration in ("frame", "nominal"):
+        cfg = replace(rl.env_config_for("BucketStrikeAim-Detector-v0"), calibration=calibration)
+        env = rl.BucketStrikeEnv(cfg, detector=Recording(), task=AimTask, looks=PRESETS["full"])
+        try:
+            env.reset(seed=1)
+            K, T = seen[-1]
+            assert not np.allclose(env.camera.T_cam_world, env.base_camera.T_cam_world)  # the camera jittered
+            told = env.base_camera if calibration == "nominal" else env.camera
+            assert np.allclose(K, told.K) and np.allclose(T, told.T_cam_world)
+        finally:
+            env.close()
+    assert rl.env_config_for("BucketStrikeAim-Detector-v0").calibration == "nominal"
+    assert rl.env_config_for("BucketStrike-Detector-v0").calibration == "frame"
+
+
+@pytest.mark.slow
+def test_the_level_report_holds_every_baseline_both_protocols_and_the_curves(tmp_path) -> None:  # noqa: ANN001
+    import json
+
+    from rl.cli import main
+    from tests.rl.test_cli import _train
+
+    run = tmp_path / "run"
+    assert _train(run, "--env", AIM) == 0
+    out = tmp_path / "report"
+    assert main(["level-report", "--runs", str(run), "--fig9-runs", str(run), "--detector", "colour",
+                 "--episodes", "3", "--tolerance-episodes", "2", "--error-episodes", "3", "--ys", "0.005",
+                 "--biases-mm", "0", "30", "--sigmas-mm", "0", "--n-envs", "1", "--out", str(out),
+                 "--no-progress"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert {"random", "scripted striker", "ppo", "ppo (Fig. 9 training)"} <= set(m["pooled"])
+    assert any(k.startswith("no-aim pusher") for k in m["pooled"]) and len(m["pusher_speeds"]) == 3
+    assert m["pooled"]["scripted striker"]["oracle"]["episodes"] == 3
+    assert set(m["pooled"]["ppo"]) == {"oracle", "detector"} and "gap_points" in m
+    assert m["detector_error"]["ball"]["n"] >= 1
+    assert [r["mm"] for r in m["tolerance"]["bias"]["scripted striker"]] == [0.0, 30.0]
+    text = (out / "report.md").read_text()
+    assert "Our protocol" in text and "y grid" in text and "How PPO was trained" in text
+    assert (out / "tolerance.png").is_file() and (out / "success_vs_y.png").is_file()

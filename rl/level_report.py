@@ -1,0 +1,365 @@
+"""``python -m rl level-report``: a level's table with every baseline, both protocols and the
+tolerance curves, in one ``report.md`` with its plots and ``metrics.json``.
+
+Policies: random actions, the no-aim pusher (each of ``--pusher-speeds``; the table shows
+the best), the scripted striker with its fitted landing model (it defines what is
+feasible), and PPO (one run per seed; mean and min-max over the seeds).
+
+Protocols:
+
+- **ours**: PPO trained over the level's whole reset range (``--runs``), evaluated over the
+  same distribution, pooled, plus the y grid;
+- **the paper's Fig. 9**: PPO trained at the fixed start, ball at (``--fig9-x``, U(+-0.005))
+  (``--fig9-runs``), evaluated on the y grid, ball at (``--fig9-x``, U(-y, y)).
+
+Every condition is ``--episodes`` seeded episodes (the same starts for every policy) with a
+95% Wilson interval. Detector-mode rows (``--detector``) use the level's detector-mode
+settings (nominal calibration for ``aim``). The tolerance curves inject a per-episode bias
+and a per-observation noise into both estimates in oracle mode (``rl.config.EstimateNoise``)
+and mark the detector's own error, measured in the loop against the simulator.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from armstrike import UserError, atomic_write, progress, write_json
+from rl.config import EstimateNoise
+from rl.rollouts import Policy, run_episodes
+
+__all__ = ["LevelReportArgs", "level_report"]
+
+NO_NOISE = EstimateNoise()
+"""The estimates as the source gives them."""
+FIG9_YS = (0.005, 0.01, 0.02, 0.05, 0.1)
+"""The paper's Fig. 9 start ranges y, metres."""
+
+
+@dataclass(frozen=True)
+class LevelReportArgs:
+    """Evaluate every baseline and PPO on a level with both protocols; write report.md."""
+
+    level: str = "BucketStrikeAim"
+    """The level's id prefix (its -Oracle-v0 and -Detector-v0 ids)."""
+    runs: tuple[Path, ...] = ()
+    """PPO run folders trained over the level's whole range (our protocol), one per seed."""
+    fig9_runs: tuple[Path, ...] = ()
+    """PPO run folders trained at the fixed start (the paper's Fig. 9 protocol), one per seed."""
+    detector: str | None = None
+    """A vision checkpoint for the detector-mode rows (None: oracle rows only)."""
+    episodes: int = 300
+    """Episodes per condition."""
+    ys: tuple[float, ...] = FIG9_YS
+    """The y grid: ball at (--fig9-x, U(-y, y)), metres."""
+    fig9_x: float = 0.8
+    """The ball's x on the y grid (the paper's start)."""
+    pusher_speeds: tuple[float, ...] = (0.6, 0.8, 1.0)
+    """Commanded push speeds of the no-aim pusher, m/s (the best is reported)."""
+    tolerance_episodes: int = 100
+    """Episodes per point of the tolerance curves (0: skip them)."""
+    biases_mm: tuple[float, ...] = (0.0, 5.0, 10.0, 20.0, 30.0)
+    """Per-episode bias on both estimates, random directions, millimetres."""
+    sigmas_mm: tuple[float, ...] = (0.0, 2.0, 5.0, 10.0)
+    """Per-observation noise sigma on both estimates, millimetres."""
+    error_episodes: int = 100
+    """Resets over which the detector's in-loop error is measured (with --detector)."""
+    seed: int = 2024
+    """Root seed of the evaluation episodes."""
+    n_envs: int = 2
+    """Envs (worker processes) per condition."""
+    best: bool = False
+    """Use each run's best_model.zip instead of model.zip."""
+    out: Path = Path("runs/level_report")
+    """Output folder."""
+    progress: bool = True
+    """Show a progress bar."""
+
+
+def _summary(results: list[Any]) -> dict[str, Any]:
+    from rl.evaluate import summarise
+
+    return summarise(results)
+
+
+def _ppo(run: Path, best: bool) -> tuple[Policy, dict[str, Any]]:
+    from stable_baselines3 import PPO
+
+    from rl.train import load_run_config
+
+    cfg = load_run_config(run)
+    path = Path(run) / ("best_model.zip" if best else "model.zip")
+    if not path.is_file():
+        raise UserError(f"{path} is missing: let the run finish (or pass --best)")
+    info = {k: cfg.get(k) for k in ("env_id", "timesteps", "wall_time_s", "seed", "init_from", "init_timesteps")}
+    info["run"] = str(run)
+    info["env_config"] = cfg.get("env_config", {})
+    return PPO.load(path, device="cpu"), info
+
+
+class _Evaluator:
+    """Runs conditions on one vector env per (mode, noise), reused across policies."""
+
+    def __init__(self, args: LevelReportArgs, bar: Any) -> None:
+        import rl
+
+        self.args, self.bar = args, bar
+        oracle_id, det_id = f"{args.level}-Oracle-v0", f"{args.level}-Detector-v0"
+        if oracle_id not in rl.ENV_IDS:
+            raise UserError(f"--level {args.level}: no such ids (known: "
+                            f"{', '.join(sorted({i.rsplit('-', 2)[0] for i in rl.ENV_IDS}))})")
+        self.task = rl.task_for(oracle_id)
+        self.cfg = {"oracle": rl.env_config_for(oracle_id), "detector": rl.env_config_for(det_id)}
+        self._venvs: dict[tuple[str, EstimateNoise], Any] = {}
+        self.looks = self.looks_from = None
+        self.detector = None
+        if args.detector is not None:
+            from rl.perception import load_detector, resolve_looks
+
+            self.detector = load_detector(args.detector, device="cpu")
+            self.looks, self.looks_from = resolve_looks(self.cfg["detector"].appearance, self.detector)
+
+    def venv(self, mode: str, noise: EstimateNoise = NO_NOISE) -> Any:
+        from rl.vec import make_vec_env
+
+        key = (mode, noise)
+        if key not in self._venvs:
+            cfg = replace(self.cfg[mode], noise=noise)
+            vec = "pool" if self.args.n_envs > 1 else "dummy"
+            self._venvs[key] = make_vec_env(cfg, self.args.n_envs, self.args.seed, vec,
+                                            self.args.detector if mode == "detector" else None,
+                                            task=self.task, looks=self.looks if mode == "detector" else None)
+        return self._venvs[key]
+
+    def run(self, policy: Policy, mode: str, options: dict[str, Any] | None = None, seed_offset: int = 0,
+            noise: EstimateNoise = NO_NOISE, episodes: int | None = None) -> dict[str, Any]:
+        n = episodes or self.args.episodes
+        res = run_episodes(self.venv(mode, noise), policy, n, self.args.seed + seed_offset, options, self.bar)
+        if noise.active:  # one use per noise level: free its workers
+            self._venvs.pop((mode, noise)).close()
+        return _summary(res)
+
+    def close(self) -> None:
+        for v in self._venvs.values():
+            v.close()
+        self._venvs.clear()
+
+
+def _detector_errors(ev: _Evaluator, n: int) -> dict[str, Any]:
+    """The detector's in-loop error at reset (nominal calibration and all), against the truth."""
+    from rl.env import BucketStrikeEnv
+
+    env = BucketStrikeEnv(ev.cfg["detector"], detector=ev.detector, task=ev.task, looks=ev.looks)
+    layout = ev.task.layout
+    ball, bucket = [], []
+    try:
+        for k in range(n):
+            obs, info = env.reset(seed=ev.args.seed + 50_000 + k)
+            truth_ball, truth_bucket = env.world.position("ball"), env.task.bucket_xyz
+            if info["ball_found"]:
+                ball.append(1000 * float(np.linalg.norm((obs[layout.ball] - truth_ball)[:2])))
+            if info["bucket_found"]:
+                bucket.append(1000 * float(np.linalg.norm((obs[layout.bucket] - truth_bucket)[:2])))
+    finally:
+        env.close()
+
+    def stats(e: list[float]) -> dict[str, float]:
+        a = np.asarray(e)
+        return {"n": int(a.size), "median_mm": float(np.median(a)) if a.size else math.nan,
+                "p95_mm": float(np.percentile(a, 95)) if a.size else math.nan}
+
+    return {"resets": n, "ball": stats(ball), "bucket": stats(bucket)}
+
+
+def _cell(r: dict[str, Any]) -> str:
+    return f"{100 * r['success_rate']:.1f}% [{100 * r['ci_low']:.1f}, {100 * r['ci_high']:.1f}]"
+
+
+def _seeds_cell(rows: list[dict[str, Any]]) -> str:
+    rates = [100 * r["success_rate"] for r in rows]
+    if len(rates) == 1:
+        return _cell(rows[0])
+    return f"{np.mean(rates):.1f}% (min {min(rates):.1f}, max {max(rates):.1f}; {len(rates)} seeds)"
+
+
+def _plots(metrics: dict[str, Any], out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ys = metrics["ys"]
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    for name, rows in metrics["y_grid"].items():
+        ax.plot(ys, [r["success_rate"] for r in rows], marker="o", label=name)
+    ax.set_xscale("log")
+    ax.set_xlabel("ball start y range (m)")
+    ax.set_ylabel("success")
+    ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    ax.set_title("success vs start range (ball x fixed)")
+    fig.tight_layout()
+    fig.savefig(out / "success_vs_y.png", dpi=110)
+    plt.close(fig)
+    tol = metrics.get("tolerance")
+    if not tol:
+        return
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
+    for ax, kind, label in ((axes[0], "bias", "bias on both estimates (mm)"),
+                            (axes[1], "sigma", "noise sigma on both estimates (mm)")):
+        for name, rows in tol[kind].items():
+            x = [r["mm"] for r in rows]
+            ax.errorbar(x, [r["success_rate"] for r in rows],
+                        yerr=[[r["success_rate"] - r["ci_low"] for r in rows],
+                              [r["ci_high"] - r["success_rate"] for r in rows]], marker="o", capsize=3, label=name)
+        err = metrics.get("detector_error")
+        if err and kind == "bias":
+            for what, style in (("ball", "--"), ("bucket", ":")):
+                p95 = err[what]["p95_mm"]
+                if np.isfinite(p95):
+                    ax.axvline(p95, color="k", ls=style, lw=1, label=f"detector {what} p95 {p95:.1f} mm")
+        ax.set_xlabel(label)
+        ax.set_ylabel("success")
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle("tolerance to perception error (oracle mode plus injected error)")
+    fig.tight_layout()
+    fig.savefig(out / "tolerance.png", dpi=110)
+    plt.close(fig)
+
+
+def _report(m: dict[str, Any]) -> str:
+    a = m["args"]
+    lines = [f"# {m['level']}: baselines, PPO and both protocols", "",
+             f"{m['episodes']} episodes per condition, seed {a['seed']}; success with its 95% Wilson "
+             "interval; PPO is the mean over its seeds with the min and max.", "",
+             "## Our protocol: the level's whole reset range, pooled", "",
+             "| policy | oracle | detector |", "| --- | --- | --- |"]
+    pooled = m["pooled"]
+    for name, row in pooled.items():
+        if name.startswith("ppo"):
+            continue
+        lines.append(f"| {name} | {_cell(row['oracle'])} | {_cell(row['detector']) if row.get('detector') else '-'} |")
+    for name in ("ppo", "ppo (Fig. 9 training)"):
+        if name in pooled:
+            o, d = pooled[name]["oracle"], pooled[name].get("detector")
+            lines.append(f"| {name} | {_seeds_cell(o)} | {_seeds_cell(d) if d else '-'} |")
+    if "pusher_speeds" in m:
+        each = ", ".join(f"{v:g} m/s: {100 * r['success_rate']:.1f}%" for v, r in m["pusher_speeds"].items())
+        lines += ["", f"No-aim pusher, each speed (oracle): {each}; the table shows the best."]
+    if "gap_points" in m:
+        lines += ["", f"PPO oracle minus detector success: {m['gap_points']:+.1f} points (mean over seeds)."]
+    lines += ["", f"## The y grid: ball at ({a['fig9_x']:g}, U(-y, y)), the bucket drawn as usual", "",
+              "| policy | " + " | ".join(f"y = {y:g} m" for y in m["ys"]) + " |",
+              "| --- |" + " --- |" * len(m["ys"])]
+    for name, rows in m["y_grid"].items():
+        lines.append(f"| {name} | " + " | ".join(f"{100 * r['success_rate']:.1f}%" for r in rows) + " |")
+    if m.get("training"):
+        lines += ["", "## How PPO was trained", ""]
+        for t in m["training"]:
+            start = (f", fine-tuned from {t['init_from']} ({t['init_timesteps']} steps before)"
+                     if t.get("init_from") else "")
+            noise = t.get("env_config", {}).get("noise") or {}
+            noisy = (f"; estimate noise {noise}" if any(noise.values()) else "") if isinstance(noise, dict) else ""
+            lines.append(f"- `{t['run']}`: {t.get('env_id')}, {t.get('timesteps')} env steps, "
+                         f"{(t.get('wall_time_s') or 0):.0f} s, seed {t.get('seed')}{start}{noisy}")
+    if m.get("detector_error"):
+        e = m["detector_error"]
+        lines += ["", f"## The detector in the loop ({m.get('detector')}; looks: {m.get('looks_from')})", "",
+                  f"Error at reset over {e['resets']} resets, against the simulator (nominal calibration where "
+                  f"the level uses it): ball median {e['ball']['median_mm']:.1f} mm, p95 {e['ball']['p95_mm']:.1f} mm "
+                  f"({e['ball']['n']} found); bucket median {e['bucket']['median_mm']:.1f} mm, p95 "
+                  f"{e['bucket']['p95_mm']:.1f} mm ({e['bucket']['n']} found)."]
+    if m.get("tolerance"):
+        lines += ["", "## Tolerance to perception error (oracle mode plus injected error)", "",
+                  f"{m['tolerance']['episodes']} episodes per point.", "",
+                  "| policy | " + " | ".join(f"bias {b:g} mm" for b in a["biases_mm"]) + " | "
+                  + " | ".join(f"sigma {s:g} mm" for s in a["sigmas_mm"]) + " |",
+                  "| --- |" + " --- |" * (len(a["biases_mm"]) + len(a["sigmas_mm"]))]
+        for name in m["tolerance"]["bias"]:
+            cells = [f"{100 * r['success_rate']:.0f}%" for r in m["tolerance"]["bias"][name]]
+            cells += [f"{100 * r['success_rate']:.0f}%" for r in m["tolerance"]["sigma"][name]]
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines += ["", "Figures: `success_vs_y.png`" + (", `tolerance.png`" if m.get("tolerance") else "") + ".", ""]
+    return "\n".join(lines)
+
+
+def level_report(args: LevelReportArgs) -> int:
+    """Evaluate, plot, and write ``report.md`` and ``metrics.json``; returns 0."""
+    from rl.aim_striker import AimStriker, LandingModel
+    from rl.baselines import NoAimPusher, RandomPolicy
+
+    if args.episodes < 1 or not args.ys or not args.pusher_speeds:
+        raise UserError("--episodes must be >= 1, and --ys and --pusher-speeds non-empty")
+    ppo = [_ppo(r, args.best) for r in args.runs]
+    fig9 = [_ppo(r, args.best) for r in args.fig9_runs]
+    args.out.mkdir(parents=True, exist_ok=True)
+    modes = ["oracle"] + (["detector"] if args.detector else [])
+    n_pooled = len(args.pusher_speeds) + 1 + len(modes) * (1 + len(ppo) + len(fig9))
+    n_grid = len(args.ys) * (2 + len(ppo) + len(fig9))
+    n_tol = (len(args.biases_mm) + len(args.sigmas_mm)) * (1 + bool(ppo)) if args.tolerance_episodes else 0
+    total = (n_pooled + n_grid) * args.episodes + n_tol * args.tolerance_episodes
+    bar = progress(total=total, desc="level report", unit="ep", disable=not args.progress)
+    ev = _Evaluator(args, bar)
+    try:
+        probe = ev.venv("oracle")
+        n_m, dt = ev.cfg["oracle"].robot.action_scale_m, probe.get_attr("robot")[0].control_dt_s
+        layout = ev.task.layout
+        striker = AimStriker(n_m, dt, LandingModel.load(), layout)
+        pushers = {v: NoAimPusher(n_m, dt, None, layout, speed_mps=v) for v in args.pusher_speeds}
+        metrics: dict[str, Any] = {"level": args.level, "episodes": args.episodes, "ys": list(args.ys),
+                                   "args": asdict(args), "detector": args.detector,
+                                   "looks_from": ev.looks_from}
+        pooled: dict[str, dict[str, Any]] = {}
+        pooled["random"] = {"oracle": ev.run(RandomPolicy(args.seed), "oracle")}
+        speeds = {v: ev.run(p, "oracle") for v, p in pushers.items()}
+        best_v = max(speeds, key=lambda v: speeds[v]["success_rate"])
+        metrics["pusher_speeds"] = speeds
+        pooled[f"no-aim pusher ({best_v:g} m/s)"] = {"oracle": speeds[best_v]}
+        pooled["scripted striker"] = {m: ev.run(striker, m) for m in modes}
+        for name, runs in (("ppo", ppo), ("ppo (Fig. 9 training)", fig9)):
+            if runs:
+                pooled[name] = {m: [ev.run(p, m) for p, _ in runs] for m in modes}
+        metrics["pooled"] = pooled
+        if ppo and args.detector:
+            o = np.mean([r["success_rate"] for r in pooled["ppo"]["oracle"]])
+            d = np.mean([r["success_rate"] for r in pooled["ppo"]["detector"]])
+            metrics["gap_points"] = float(100 * (o - d))
+        grid_policies: dict[str, Policy] = {"scripted striker": striker,
+                                            f"no-aim pusher ({best_v:g} m/s)": pushers[best_v]}
+        grid_policies |= {f"ppo seed {info.get('seed')}": p for p, info in ppo}
+        grid_policies |= {f"ppo Fig. 9 training, seed {info.get('seed')}": p for p, info in fig9}
+        metrics["y_grid"] = {
+            name: [{"y_m": y, **ev.run(pol, "oracle", {"ball_x_m": args.fig9_x, "ball_y_range_m": y}, 1000 * (j + 1))}
+                   for j, y in enumerate(args.ys)] for name, pol in grid_policies.items()}
+        if args.detector:
+            metrics["detector_error"] = _detector_errors(ev, args.error_episodes)
+        if args.tolerance_episodes:
+            tol_policies: dict[str, Policy] = {"scripted striker": striker}
+            if ppo:
+                tol_policies[f"ppo seed {ppo[0][1].get('seed')}"] = ppo[0][0]
+            tol: dict[str, Any] = {"episodes": args.tolerance_episodes, "bias": {}, "sigma": {}}
+            for name, pol in tol_policies.items():
+                tol["bias"][name] = [{"mm": b, **ev.run(pol, "oracle", None, 7_000, EstimateNoise(
+                    ball_bias_m=b / 1000, bucket_bias_m=b / 1000), args.tolerance_episodes)} for b in args.biases_mm]
+                tol["sigma"][name] = [{"mm": s, **ev.run(pol, "oracle", None, 7_000, EstimateNoise(
+                    ball_sigma_m=s / 1000, bucket_sigma_m=s / 1000), args.tolerance_episodes)} for s in args.sigmas_mm]
+            metrics["tolerance"] = tol
+        metrics["training"] = [info for _, info in ppo + fig9]
+    finally:
+        ev.close()
+        bar.close()
+    _plots(metrics, args.out)
+    write_json(args.out / "metrics.json", metrics, indent=2, default=str)
+    text = _report(metrics)
+    atomic_write(args.out / "report.md", text)
+    print(text)
+    print(f"wrote {args.out}/report.md, metrics.json and the figures")
+    return 0
+

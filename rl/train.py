@@ -90,6 +90,9 @@ class TrainArgs:
     --total-timesteps."""
     ball_y_range_m: float | None = None
     """Override the env's ball start half-range y, metres (None: the env id's)."""
+    ball_x_m: float | None = None
+    """Pin the ball's start x, metres (the aim level's Fig. 9 training: 0.8 with
+    --ball-y-range-m 0.005; None: the level's own)."""
     shaping: Shaping = "paper"
     """Reward form: "paper" (section 2.4) or "line" (plus the aiming-line term; it was called
     "aim" before the aim level)."""
@@ -268,7 +271,8 @@ def train(args: TrainArgs) -> int:
     reward = RewardConfig(shaping=args.shaping)
     env_cfg = replace(env_cfg, reward=reward, detect_every=args.detect_every,
                       appearance=args.appearance, **(
-        {"ball_y_range_m": args.ball_y_range_m} if args.ball_y_range_m is not None else {}))
+        {"ball_y_range_m": args.ball_y_range_m} if args.ball_y_range_m is not None else {}), **(
+        {"ball_x_m": args.ball_x_m} if args.ball_x_m is not None else {}))
     if env_cfg.source == "detector" and args.detector is None:
         raise UserError(f"--env {args.env} reads a detector: pass --detector CKPT (or --detector colour)")
     if args.n_envs < 1 or args.total_timesteps < 1:

@@ -64,7 +64,8 @@ class BucketStrikeEnv(gym.Env):
         self._held_view: View | None = None
         self._noise_rng: np.random.Generator | None = None
         self._bias = np.zeros((2, 3))
-        self.looks = LookRandomizer(self.world, looks) if looks is not None else None
+        self.looks = (LookRandomizer(self.world, looks, self.task.solid_distractors)
+                      if looks is not None else None)
         self._initial_state = self.world.save_state()  # after the look randomiser's extras
         self.rollout_hooks: list[RolloutHook] = []
         self.steps, self.done, self.contact, self.success = 0, False, False, False
@@ -117,7 +118,8 @@ class BucketStrikeEnv(gym.Env):
         self.robot.reset()
         draw = self.task.reset(self.world, self.np_random, options)
         if self.looks is not None:
-            self.camera, self.light = self.looks.draw(self.np_random, self.base_camera, draw.ball_xyz)
+            self.camera, self.light = self.looks.draw(self.np_random, self.base_camera, draw.ball_xyz,
+                                                      self.task.corridor())
         if self.config.noise.active:  # its own stream, from this episode's: drawn only when used
             n = self.config.noise
             self._noise_rng = np.random.default_rng(int(self.np_random.integers(2**63)))

@@ -77,6 +77,12 @@ class Task:
     """The level's world (table, ball, bucket, contacts); None: ``sim.SceneConfig()``."""
     fail_contacts: ClassVar[tuple[str, ...]] = ()
     """Bodies the arm must not touch: a touch ends the episode as a failure."""
+    solid_distractors: ClassVar[bool] = False
+    """Detector mode's distractors collide (False: visual only, the paper level's)."""
+
+    def corridor(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Segments of the table plane that solid distractors keep clear of (none here)."""
+        return []
 
     def __init__(self, config: EnvConfig, scene: SceneConfig) -> None:
         self.config, self.scene = config, scene
@@ -160,6 +166,16 @@ class AimTask(Task):
     layout = AIM_LAYOUT
     world = AIM_SCENE
     fail_contacts = ("table",)
+    solid_distractors = True
+
+    def corridor(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The strike's corridor: ball to bucket, and ball back 0.35 m towards the robot's base
+        (the run-up and the wrist, which hangs at the bat's height)."""
+        assert self.draw is not None, "reset() first"
+        ball = self.draw.ball_xyz
+        inward = -ball[:2] / max(float(np.linalg.norm(ball[:2])), 1e-9)
+        back = np.array([*(ball[:2] + 0.35 * inward), ball[2]])
+        return [(ball, self.draw.bucket_rim_xyz), (ball, back)]
 
     def make_scene(self, config: EnvConfig) -> LevelScene:
         """The level's ranges, with the env config's ball y half-range (and pinned x, if set)."""

@@ -4,10 +4,13 @@
 preset or a config file) to a :class:`~sim.stager.SceneStager` that keeps the world's
 physical ball: each :meth:`~LookRandomizer.draw` re-textures and recolours table, ball,
 bucket, arm and floor, places the distractors, and returns the episode's light and
-camera. Physics is untouched (distractors are visual only).
+camera. Physics is untouched unless the distractors are solid (a level asks for that; they
+then keep clear of its strike corridor).
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -33,20 +36,25 @@ class LookRandomizer:
         world: the world to dress (its floor, distractor slots and textures are added
             once, here; take the world's state snapshot after this).
         config: the ranges, e.g. ``sim.randomization.preset("full")``.
+        solid_distractors: the distractors collide with the ball and the arm (the ``aim``
+            level's); False: visual only (the paper level's).
     """
 
-    def __init__(self, world: World, config: RandomizationConfig) -> None:
+    def __init__(self, world: World, config: RandomizationConfig, solid_distractors: bool = False) -> None:
         self.world, self.config = world, config
-        self.stager = SceneStager(world, None, distractor_slots=max(config.max_distractors, 1))
+        self.stager = SceneStager(world, None, distractor_slots=max(config.max_distractors, 1),
+                                  solid_distractors=solid_distractors)
 
-    def draw(self, rng: np.random.Generator, base_camera: CameraConfig,
-             ball_xyz: np.ndarray) -> tuple[CameraConfig, LightConfig]:
+    def draw(self, rng: np.random.Generator, base_camera: CameraConfig, ball_xyz: np.ndarray,
+             keep_clear: Sequence[tuple[np.ndarray, np.ndarray]] = ()) -> tuple[CameraConfig, LightConfig]:
         """Apply one draw (looks, light, camera, distractors, in that order) to the world.
 
         Args:
             rng: the episode's generator.
             base_camera: the nominal camera; its pose and FOV are jittered.
             ball_xyz: ``(3,)`` the ball's position, metres (distractors keep clear of it).
+            keep_clear: segments of the table plane the distractors keep clear of too
+            (a level's strike corridor; :func:`sim.randomization.sample_distractors`).
 
         Returns:
             The episode's camera and light.
@@ -55,6 +63,7 @@ class LookRandomizer:
         looks = sample_looks(rng, rc, scene)
         light = sample_light(rng, rc)
         camera = sample_camera(rng, rc, base_camera)
-        distractors = sample_distractors(rng, rc, scene, ball_xyz, scene.ball.radius, self.stager.sizes)
+        distractors = sample_distractors(rng, rc, scene, ball_xyz, scene.ball.radius, self.stager.sizes,
+                                         keep_clear)
         self.stager.apply_looks(looks, tuple(distractors))
         return camera, light

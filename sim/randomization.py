@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -317,12 +318,29 @@ def sample_camera(rng: np.random.Generator, cfg: RandomizationConfig, base: Came
     )
 
 
+def clear_of_segments(xy: np.ndarray, size: float, segments: Sequence[tuple[np.ndarray, np.ndarray]],
+                      clearance_m: float) -> bool:
+    """Whether an object of half-size ``size`` at ``xy`` keeps ``clearance_m`` (plus 1.5 sizes)
+    from every ``(a, b)`` segment of the table plane."""
+    for a, b in segments:
+        a, b = np.asarray(a, float)[:2], np.asarray(b, float)[:2]
+        ab = b - a
+        t = float(np.clip((xy - a) @ ab / max(float(ab @ ab), 1e-12), 0.0, 1.0))
+        if float(np.linalg.norm(xy - (a + t * ab))) < clearance_m + 1.5 * size:
+            return False
+    return True
+
+
 def sample_distractors(rng: np.random.Generator, cfg: RandomizationConfig, scene: SceneConfig,
-                 ball_xyz: np.ndarray, radius: float, sizes: dict[int, float]) -> list[DistractorSample]:
+                 ball_xyz: np.ndarray, radius: float, sizes: dict[int, float],
+                 keep_clear: Sequence[tuple[np.ndarray, np.ndarray]] = (),
+                 clearance_m: float = 0.06) -> list[DistractorSample]:
     """0 to ``max_distractors`` objects on the table, clear of the ball; one per slot.
 
     Their colours keep away from the ball's (at least 0.35 in RGB distance), so that a
-    distractor sphere is never a second, identical ball.
+    distractor sphere is never a second, identical ball. ``keep_clear`` adds segments
+    (a level's strike corridor) that they keep ``clearance_m`` away from; with none the
+    draws are what they always were.
     """
     out = []
     ball_rgb = np.asarray(scene.ball.rgba[:3])
@@ -332,7 +350,8 @@ def sample_distractors(rng: np.random.Generator, cfg: RandomizationConfig, scene
         rgba = (*map(float, random_colour(rng, ball_rgb, 0.35 + cfg.colour_jitter)), 1.0)
         for _ in range(20):
             xy = np.array([uniform(rng, (0.5, scene.table.x_max - size)), uniform(rng, (-0.26, 0.26))])
-            if np.linalg.norm(xy - ball_xyz[:2]) > radius + 1.5 * size + 0.01:
+            if np.linalg.norm(xy - ball_xyz[:2]) > radius + 1.5 * size + 0.01 and (
+                    not keep_clear or clear_of_segments(xy, size, keep_clear, clearance_m)):
                 xyz = (float(xy[0]), float(xy[1]), scene.table.top_z + size)
                 out.append(DistractorSample(shape=shape, slot=slot, xyz_world=xyz, rgba=rgba))
                 break

@@ -153,6 +153,8 @@ class SceneStager:
         distractor_sizes: half-size (box) or radius (sphere) of each slot, metres; the
             defaults stay clear of the ball's radii (23-27 mm).
         texture_variants: textures per kind in the bank.
+        solid_distractors: make the distractors collide (a level's live episodes, where
+            the ball may roll into one); False: visual only.
     """
 
     def __init__(
@@ -162,6 +164,7 @@ class SceneStager:
         distractor_slots: int = 4,
         distractor_sizes: tuple[float, ...] = (0.010, 0.015, 0.035, 0.045),
         texture_variants: int = 4,
+        solid_distractors: bool = False,
     ) -> None:
         self.world = world
         self.physical_ball = ball_radii is None
@@ -170,7 +173,7 @@ class SceneStager:
         self.texture_variants = texture_variants
         park = (0.0, 0.0, _PARK_Z)
         # The floor under the table and the bucket: labelled background, randomised too.
-        # Extras are visual only, so a live episode's ball never bumps into them.
+        # The floor is visual only, and so are the distractors unless solid_distractors.
         _add_floor(world)
         if not self.physical_ball:
             world.set_base_pose("ball", park)
@@ -178,8 +181,9 @@ class SceneStager:
                 world.add_sphere(f"ball_r{i}", r, park, (1, 1, 1, 1), "ball", collide=False)
         for i in range(distractor_slots):
             size = distractor_sizes[i % len(distractor_sizes)]
-            world.add_box(f"distractor_box{i}", (size, size, size), park, (1, 1, 1, 1), collide=False)
-            world.add_sphere(f"distractor_sphere{i}", size, park, (1, 1, 1, 1), collide=False)
+            world.add_box(f"distractor_box{i}", (size, size, size), park, (1, 1, 1, 1),
+                          collide=solid_distractors)
+            world.add_sphere(f"distractor_sphere{i}", size, park, (1, 1, 1, 1), collide=solid_distractors)
         self.sizes = {i: distractor_sizes[i % len(distractor_sizes)] for i in range(distractor_slots)}
         self.textures: dict[tuple[str, int], int] = {}
         with tempfile.TemporaryDirectory(prefix="armstrike_tex_") as tmp:

@@ -237,3 +237,43 @@ def test_the_level_report_holds_every_baseline_both_protocols_and_the_curves(tmp
     text = (out / "report.md").read_text()
     assert "Our protocol" in text and "y grid" in text and "How PPO was trained" in text
     assert (out / "tolerance.png").is_file() and (out / "success_vs_y.png").is_file()
+
+
+@pytest.mark.parametrize("solid", [True, False])
+def test_solid_distractors_stop_the_ball_and_visual_ones_do_not(solid: bool) -> None:
+    from sim import World
+    from sim.looks import LookRandomizer
+    from sim.randomization import PRESETS
+
+    with World(AIM_SCENE) as world:
+        looks = LookRandomizer(world, PRESETS["full"], solid_distractors=solid)
+        size = looks.stager.sizes[0]
+        world.set_base_pose("distractor_box0", np.array([0.75, 0.0, AIM_SCENE.table.top_z + size]))
+        world.reset_ball(np.array([0.62, 0.0, AIM_SCENE.ball_start_xyz[2]]))
+        world.set_velocity("ball", np.array([0.8, 0.0, 0.0]))
+        world.step(120)
+        passed = world.position("ball")[0] > 0.75
+    assert passed != solid
+
+
+def test_the_aim_levels_distractors_are_solid_and_keep_clear_of_the_strike_corridor() -> None:
+    from sim.randomization import PRESETS, clear_of_segments
+
+    env = rl.BucketStrikeEnv(rl.env_config_for("BucketStrikeAim-Detector-v0"), detector="colour",
+                             task=AimTask, looks=PRESETS["full"])
+    placed = 0
+    try:
+        assert env.looks.stager is not None and env.task.solid_distractors
+        for seed in range(60):
+            env.reset(seed=seed)
+            corridor = env.task.corridor()
+            for name, size in [(f"distractor_{s}{i}", env.looks.stager.sizes[i])
+                               for i in env.looks.stager.sizes for s in ("box", "sphere")]:
+                p = env.world.position(name)
+                if p[2] > AIM_SCENE.table.top_z - 0.1:  # on the table, not parked
+                    placed += 1
+                    assert clear_of_segments(p[:2], size, corridor, 0.06 - 1e-9)
+    finally:
+        env.close()
+    assert placed > 20
+    assert not rl.task_for("BucketStrike-Detector-v0").solid_distractors

@@ -66,6 +66,8 @@ class LevelReportArgs:
     """Per-episode bias on both estimates, random directions, millimetres."""
     sigmas_mm: tuple[float, ...] = (0.0, 2.0, 5.0, 10.0)
     """Per-observation noise sigma on both estimates, millimetres."""
+    latency_frames: int = 0
+    """Perception latency of every condition (0 or 1 frame)."""
     error_episodes: int = 100
     """Resets over which the detector's in-loop error is measured (with --detector)."""
     seed: int = 2024
@@ -113,7 +115,8 @@ class _Evaluator:
             raise UserError(f"--level {args.level}: no such ids (known: "
                             f"{', '.join(sorted({i.rsplit('-', 2)[0] for i in rl.ENV_IDS}))})")
         self.task = rl.task_for(oracle_id)
-        self.cfg = {"oracle": rl.env_config_for(oracle_id), "detector": rl.env_config_for(det_id)}
+        self.cfg = {m: replace(rl.env_config_for(i), latency_frames=args.latency_frames)
+                    for m, i in (("oracle", oracle_id), ("detector", det_id))}
         self._venvs: dict[tuple[str, EstimateNoise], Any] = {}
         self.looks = self.looks_from = None
         self.detector = None

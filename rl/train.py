@@ -98,6 +98,8 @@ class TrainArgs:
     "aim" before the aim level)."""
     detect_every: int = 1
     """Detector mode: detect at every reset and every k-th step (1: every step, the paper's)."""
+    latency_frames: int = 0
+    """Perception latency: 1 gives each observation the estimate from the previous frame."""
     appearance: str | None = None
     """Detector mode's look at reset: a preset of sim.randomization ("none", "light", "full":
     textures, light, camera pose and FOV, distractors) or a JSON config file; None: the
@@ -269,7 +271,7 @@ def train(args: TrainArgs) -> int:
         raise UserError(f"--env {args.env} is not registered: use one of {', '.join(ENV_IDS)}")
     env_cfg, task = env_config_for(args.env), task_for(args.env)
     reward = RewardConfig(shaping=args.shaping)
-    env_cfg = replace(env_cfg, reward=reward, detect_every=args.detect_every,
+    env_cfg = replace(env_cfg, reward=reward, detect_every=args.detect_every, latency_frames=args.latency_frames,
                       appearance=args.appearance, **(
         {"ball_y_range_m": args.ball_y_range_m} if args.ball_y_range_m is not None else {}), **(
         {"ball_x_m": args.ball_x_m} if args.ball_x_m is not None else {}))

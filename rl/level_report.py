@@ -31,6 +31,7 @@ import numpy as np
 from armstrike import UserError, atomic_write, progress, write_json
 from rl.config import EstimateNoise
 from rl.rollouts import Policy, run_episodes
+from sim import SceneConfig
 
 __all__ = ["LevelReportArgs", "level_report"]
 
@@ -311,8 +312,7 @@ def level_report(args: LevelReportArgs) -> int:
     bar = progress(total=total, desc="level report", unit="ep", disable=not args.progress)
     ev = _Evaluator(args, bar)
     try:
-        probe = ev.venv("oracle")
-        n_m, dt = ev.cfg["oracle"].robot.action_scale_m, probe.get_attr("robot")[0].control_dt_s
+        n_m, dt = ev.cfg["oracle"].robot.action_scale_m, (ev.task.world or SceneConfig()).physics.control_dt_s
         layout = ev.task.layout
         striker = AimStriker(n_m, dt, LandingModel.load(), layout)
         pushers = {v: NoAimPusher(n_m, dt, None, layout, speed_mps=v) for v in args.pusher_speeds}

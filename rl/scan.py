@@ -24,6 +24,7 @@ import numpy as np
 from armstrike import UserError, progress, write_json
 from rl.aim_striker import DEFAULT_MODEL_PATH, AimStriker, LandingModel, geometry_key
 from rl.rewards import strike_direction
+from sim import SceneConfig
 
 __all__ = ["ScanArgs", "landing_scan", "scan", "tolerance_scan"]
 
@@ -110,8 +111,9 @@ def tolerance_scan(env_id: str, model: LandingModel, episodes: int, factors: dic
     cfg = env_config_for(env_id)
     venv = make_vec_env(cfg, n_envs, seed, "pool" if n_envs > 1 else "dummy", task=task_for(env_id))
     try:
-        n, dt = cfg.robot.action_scale_m, venv.get_attr("robot")[0].control_dt_s
-        layout = task_for(env_id).layout
+        task = task_for(env_id)
+        n, dt = cfg.robot.action_scale_m, (task.world or SceneConfig()).physics.control_dt_s
+        layout = task.layout
         curves: dict[str, list[dict[str, float]]] = {}
         for name, values in factors.items():
             rows = []

@@ -48,9 +48,11 @@ class LevelReportArgs:
     level: str = "BucketStrikeAim"
     """The level's id prefix (its -Oracle-v0 and -Detector-v0 ids)."""
     runs: tuple[Path, ...] = ()
-    """PPO run folders trained over the level's whole range (our protocol), one per seed."""
+    """PPO run folders (or checkpoints, RUN/checkpoints/ppo_N_steps.zip) trained over the
+    level's whole range (our protocol), one per seed."""
     fig9_runs: tuple[Path, ...] = ()
-    """PPO run folders trained at the fixed start (the paper's Fig. 9 protocol), one per seed."""
+    """PPO run folders (or checkpoints) trained at the fixed start (the paper's Fig. 9
+    protocol), one per seed."""
     detector: str | None = None
     """A vision checkpoint for the detector-mode rows (None: oracle rows only)."""
     episodes: int = 300
@@ -90,18 +92,29 @@ def _summary(results: list[Any]) -> dict[str, Any]:
 
 
 def _ppo(run: Path, best: bool) -> tuple[Policy, dict[str, Any]]:
+    """A run folder's policy (model.zip, or best_model.zip with ``best``), or one checkpoint
+    of a run (``RUN/checkpoints/ppo_N_steps.zip``, for a run still training); with what the
+    run recorded about its training."""
     from stable_baselines3 import PPO
 
     from rl.train import load_run_config
 
-    cfg = load_run_config(run)
-    path = Path(run) / ("best_model.zip" if best else "model.zip")
+    run = Path(run)
+    if run.suffix == ".zip":
+        path, folder = run, run.parent.parent if run.parent.name == "checkpoints" else run.parent
+    else:
+        path, folder = run / ("best_model.zip" if best else "model.zip"), run
     if not path.is_file():
-        raise UserError(f"{path} is missing: let the run finish (or pass --best)")
-    info = {k: cfg.get(k) for k in ("env_id", "timesteps", "wall_time_s", "seed", "init_from", "init_timesteps")}
-    info["run"] = str(run)
-    info["env_config"] = cfg.get("env_config", {})
-    return PPO.load(path, device="cpu"), info
+        raise UserError(f"{path} is missing: let the run finish, pass --best, or pass one of its "
+                        "checkpoints (RUN/checkpoints/ppo_N_steps.zip)")
+    cfg = load_run_config(folder)
+    model = PPO.load(path, device="cpu")
+    info = {k: cfg.get(k) for k in ("env_id", "wall_time_s", "seed", "init_from", "init_timesteps")}
+    info |= {"run": str(path), "timesteps": int(model.num_timesteps), "env_config": cfg.get("env_config", {}),
+             "shaping": cfg.get("args", {}).get("shaping")}
+    if path.parent.name == "checkpoints":
+        info["wall_time_s"] = None  # config.json's wall time is the run's when it last stopped
+    return model, info
 
 
 class _Evaluator:
@@ -271,8 +284,10 @@ def _report(m: dict[str, Any]) -> str:
                      if t.get("init_from") else "")
             noise = t.get("env_config", {}).get("noise") or {}
             noisy = (f"; estimate noise {noise}" if any(noise.values()) else "") if isinstance(noise, dict) else ""
-            lines.append(f"- `{t['run']}`: {t.get('env_id')}, {t.get('timesteps')} env steps, "
-                         f"{(t.get('wall_time_s') or 0):.0f} s, seed {t.get('seed')}{start}{noisy}")
+            wall = f"{t['wall_time_s']:.0f} s, " if t.get("wall_time_s") else ""
+            shaping = f", reward shaping {t['shaping']}" if t.get("shaping") else ""
+            lines.append(f"- `{t['run']}`: {t.get('env_id')}, {t.get('timesteps')} env steps, {wall}"
+                         f"seed {t.get('seed')}{shaping}{start}{noisy}")
     if m.get("detector_error"):
         e = m["detector_error"]
         lines += ["", f"## The detector in the loop ({m.get('detector')}; looks: {m.get('looks_from')})", "",

@@ -223,7 +223,8 @@ def test_the_level_report_holds_every_baseline_both_protocols_and_the_curves(tmp
     run = tmp_path / "run"
     assert _train(run, "--env", AIM) == 0
     out = tmp_path / "report"
-    assert main(["level-report", "--runs", str(run), "--fig9-runs", str(run), "--detector", "colour",
+    checkpoint = sorted((run / "checkpoints").glob("ppo_*_steps.zip"))[0]  # a run still training
+    assert main(["level-report", "--runs", str(run), "--fig9-runs", str(checkpoint), "--detector", "colour",
                  "--episodes", "3", "--tolerance-episodes", "2", "--error-episodes", "3", "--ys", "0.005",
                  "--biases-mm", "0", "30", "--sigmas-mm", "0", "--n-envs", "1", "--out", str(out),
                  "--no-progress"]) == 0
@@ -234,6 +235,7 @@ def test_the_level_report_holds_every_baseline_both_protocols_and_the_curves(tmp
     assert set(m["pooled"]["ppo"]) == {"oracle", "detector"} and "gap_points" in m
     assert m["detector_error"]["ball"]["n"] >= 1
     assert [r["mm"] for r in m["tolerance"]["bias"]["scripted striker"]] == [0.0, 30.0]
+    assert [t["timesteps"] for t in m["training"]] == [256, int(checkpoint.stem.split("_")[1])]
     text = (out / "report.md").read_text()
     assert "Our protocol" in text and "y grid" in text and "How PPO was trained" in text
     assert (out / "tolerance.png").is_file() and (out / "success_vs_y.png").is_file()

@@ -320,7 +320,7 @@ def level_report(args: LevelReportArgs) -> int:
     fig9 = [_ppo(r, args.best) for r in args.fig9_runs]
     args.out.mkdir(parents=True, exist_ok=True)
     modes = ["oracle"] + (["detector"] if args.detector else [])
-    n_pooled = len(args.pusher_speeds) + 1 + len(modes) * (1 + len(ppo) + len(fig9))
+    n_pooled = len(args.pusher_speeds) + 1 + len(modes) * (1 + len(ppo)) + len(fig9)
     n_grid = len(args.ys) * (2 + len(ppo) + len(fig9))
     n_tol = (len(args.biases_mm) + len(args.sigmas_mm)) * (1 + bool(ppo)) if args.tolerance_episodes else 0
     total = (n_pooled + n_grid) * args.episodes + n_tol * args.tolerance_episodes
@@ -341,9 +341,10 @@ def level_report(args: LevelReportArgs) -> int:
         metrics["pusher_speeds"] = speeds
         pooled[f"no-aim pusher ({best_v:g} m/s)"] = {"oracle": speeds[best_v]}
         pooled["scripted striker"] = {m: ev.run(striker, m) for m in modes}
-        for name, runs in (("ppo", ppo), ("ppo (Fig. 9 training)", fig9)):
-            if runs:
-                pooled[name] = {m: [ev.run(p, m) for p, _ in runs] for m in modes}
+        if ppo:
+            pooled["ppo"] = {m: [ev.run(p, m) for p, _ in ppo] for m in modes}
+        if fig9:  # the Fig. 9 protocol's policy is judged on the y grid; pooled in oracle mode only
+            pooled["ppo (Fig. 9 training)"] = {"oracle": [ev.run(p, "oracle") for p, _ in fig9]}
         metrics["pooled"] = pooled
         if ppo and args.detector:
             o = np.mean([r["success_rate"] for r in pooled["ppo"]["oracle"]])

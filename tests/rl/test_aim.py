@@ -233,6 +233,7 @@ def test_the_level_report_holds_every_baseline_both_protocols_and_the_curves(tmp
     assert any(k.startswith("no-aim pusher") for k in m["pooled"]) and len(m["pusher_speeds"]) == 3
     assert m["pooled"]["scripted striker"]["oracle"]["episodes"] == 3
     assert set(m["pooled"]["ppo"]) == {"oracle", "detector"} and "gap_points" in m
+    assert set(m["pooled"]["ppo (Fig. 9 training)"]) == {"oracle"}
     assert m["detector_error"]["ball"]["n"] >= 1
     assert [r["mm"] for r in m["tolerance"]["bias"]["scripted striker"]] == [0.0, 30.0]
     assert [t["timesteps"] for t in m["training"]] == [256, int(checkpoint.stem.split("_")[1])]

@@ -35,7 +35,7 @@ class BucketStrikeEnv(gym.Env):
     ``action_scale_m``. ``info``: ``is_success``, ``contact``, ``ik_clamped``, ``ball_found``,
     ``bucket_found``, ``detected``, ``ball_final_xyz``, ``ball_start_xyz``, ``steps``, and on
     steps ``fouled`` (the arm touched one of the task's ``fail_contacts``: a failed end). Reset
-    options: the level scene's (:class:`sim.levels.PaperScene`).
+    options: the level scene's (:class:`sim.levels.PaperScene`, :class:`sim.levels.AimScene`).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 15}

@@ -132,9 +132,9 @@ BALL_BAT_RESTITUTION = 0.89
 """Coefficient of restitution of the ball on the bat in the ``aim`` level. A golf ball (our
 46 g ball) dropped on a hard surface rebounds with 0.89-0.91 (Titleist Pro V1x 0.893, Pro V1
 0.907, NXT 0.913, drop-bounce tests published by bestball.biz); the 0.78-0.83 quoted for
-club faces (the USGA limit is 0.822, plus 0.008 tolerance) is measured at 40-50 m/s, and a
-ball's COR rises as the impact speed falls. Our strikes are at 0.2-2 m/s, so the lower
-end of the low-speed figure."""
+club faces (the USGA limit is 0.822, plus 0.008 tolerance) is a figure for club-head speeds
+of about 45 m/s, and a ball's COR rises as the impact speed falls. Our strikes launch the
+ball at 0.5-2.5 m/s (``python -m rl scan``'s landing.csv), so the low-speed figure."""
 
 AIM_SCENE = SceneConfig(
     ball=BallConfig(restitution=BALL_BAT_RESTITUTION),
@@ -143,7 +143,7 @@ AIM_SCENE = SceneConfig(
     camera=CameraConfig(eye_xyz=(0.85, 0.0, 1.0), target_xyz=(0.85, 0.0, 0.0), fov_deg=34.0),
 )
 """The ``aim`` level's world: the ball's restitution is the ball-bat COR (the bat's is 1, and
-Bullet multiplies the two), the bucket's inner width is 0.10 m (two ball diameters), its rim
+Bullet multiplies the two; against the table it is 0.89 x 0.2, the bucket 0.89 x 0.1), the bucket's inner width is 0.10 m (two ball diameters), its rim
 at z = -0.08 (55 mm below the table top), and the arm can hit the table. The camera looks
 further out and wider (x 0.54-1.16 m, |y| <= 0.31 m at the table top) so that every bucket is in view."""
 

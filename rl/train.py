@@ -322,7 +322,10 @@ def train(args: TrainArgs) -> int:
         **({"init_from": str(args.init_from), "init_timesteps": init_steps} if init_path is not None else carried),
         "versions": {"stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__},
     }
-    write_json(out / "config.json", resolved, indent=2, default=str)
+    # Until this session's steps are done, config.json keeps what the run had done before
+    # (a run killed now still records its earlier wall time and steps).
+    past = {"wall_time_s": prev_wall_s, "timesteps": int(model.num_timesteps)} if resume_from else {}
+    write_json(out / "config.json", resolved | past, indent=2, default=str)
     remaining = args.total_timesteps - model.num_timesteps
     t0 = time.perf_counter()
     try:

@@ -137,3 +137,23 @@ def test_a_corrupt_run_config_is_one_error_line(tmp_path: Path, capsys: pytest.C
     assert main(["train", "--resume", str(run)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "config.json" in err[0] and "not valid JSON" in err[0]
+
+
+@pytest.mark.slow
+def test_a_resume_that_dies_keeps_what_the_run_recorded_of_its_past(tmp_path: Path, monkeypatch) -> None:  # noqa: ANN001
+    from stable_baselines3 import PPO
+
+    run = tmp_path / "run"
+    assert _train(run) == 0
+    before = json.loads((run / "config.json").read_text())
+
+    def killed(self, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003, ANN202
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(PPO, "learn", killed)
+    assert main(["train", "--resume", str(run), "--total-timesteps", "512", "--vec", "dummy",
+                 "--no-progress"]) != 0  # interrupted (run_cli turns ^C into an exit status)
+    after = json.loads((run / "config.json").read_text())
+    assert after["timesteps"] == before["timesteps"] == 256
+    assert after["wall_time_s"] == pytest.approx(before["wall_time_s"])
+    assert after["args"]["total_timesteps"] == 512  # what it was asked to go on to

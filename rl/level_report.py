@@ -30,6 +30,7 @@ import numpy as np
 
 from armstrike import UserError, atomic_write, progress, write_json
 from rl.config import EstimateNoise
+from rl.evaluate import summarise
 from rl.rollouts import Policy, run_episodes
 from sim import SceneConfig
 
@@ -83,12 +84,6 @@ class LevelReportArgs:
     """Output folder."""
     progress: bool = True
     """Show a progress bar."""
-
-
-def _summary(results: list[Any]) -> dict[str, Any]:
-    from rl.evaluate import summarise
-
-    return summarise(results)
 
 
 def _ppo(run: Path, best: bool) -> tuple[Policy, dict[str, Any]]:
@@ -158,7 +153,7 @@ class _Evaluator:
         res = run_episodes(self.venv(mode, noise), policy, n, self.args.seed + seed_offset, options, self.bar)
         if noise.active:  # one use per noise level: free its workers
             self._venvs.pop((mode, noise)).close()
-        return _summary(res)
+        return summarise(res)
 
     def close(self) -> None:
         for v in self._venvs.values():
@@ -204,51 +199,20 @@ def _seeds_cell(rows: list[dict[str, Any]]) -> str:
 
 
 def _plots(metrics: dict[str, Any], out: Path) -> None:
-    import matplotlib
+    from rl.plots import plot_success_curves, plot_success_vs_y
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    ys = metrics["ys"]
-    fig, ax = plt.subplots(figsize=(6, 3.6))
-    for name, rows in metrics["y_grid"].items():
-        ax.plot(ys, [r["success_rate"] for r in rows], marker="o", label=name)
-    ax.set_xscale("log")
-    ax.set_xlabel("ball start y range (m)")
-    ax.set_ylabel("success")
-    ax.set_ylim(-0.02, 1.02)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    ax.set_title("success vs start range (ball x fixed)")
-    fig.tight_layout()
-    fig.savefig(out / "success_vs_y.png", dpi=110)
-    plt.close(fig)
+    plot_success_vs_y(metrics["y_grid"], out / "success_vs_y.png")
     tol = metrics.get("tolerance")
     if not tol:
         return
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
-    for ax, kind, label in ((axes[0], "bias", "bias on both estimates (mm)"),
-                            (axes[1], "sigma", "noise sigma on both estimates (mm)")):
-        for name, rows in tol[kind].items():
-            x = [r["mm"] for r in rows]
-            ax.errorbar(x, [r["success_rate"] for r in rows],
-                        yerr=[[r["success_rate"] - r["ci_low"] for r in rows],
-                              [r["ci_high"] - r["success_rate"] for r in rows]], marker="o", capsize=3, label=name)
-        err = metrics.get("detector_error")
-        if err and kind == "bias":
-            for what, style in (("ball", "--"), ("bucket", ":")):
-                p95 = err[what]["p95_mm"]
-                if np.isfinite(p95):
-                    ax.axvline(p95, color="k", ls=style, lw=1, label=f"detector {what} p95 {p95:.1f} mm")
-        ax.set_xlabel(label)
-        ax.set_ylabel("success")
-        ax.set_ylim(-0.02, 1.02)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
-    fig.suptitle("tolerance to perception error (oracle mode plus injected error)")
-    fig.tight_layout()
-    fig.savefig(out / "tolerance.png", dpi=110)
-    plt.close(fig)
+    err = metrics.get("detector_error") or {}
+    marks = [(err[w]["p95_mm"], f"detector {w} p95 {err[w]['p95_mm']:.1f} mm") for w in ("ball", "bucket")
+             if w in err and np.isfinite(err[w]["p95_mm"])]
+    panels = [(label, {name: [{"x": r["mm"], **r} for r in rows] for name, rows in tol[kind].items()})
+              for kind, label in (("bias", "bias on both estimates (mm)"),
+                                  ("sigma", "noise sigma on both estimates (mm)"))]
+    plot_success_curves(panels, out / "tolerance.png",
+                        "tolerance to perception error (oracle mode plus injected error)", [marks])
 
 
 def _report(m: dict[str, Any]) -> str:

@@ -16,7 +16,8 @@ import numpy as np
 from armstrike import atomic_path
 from sim import SceneConfig
 
-__all__ = ["draw_detection", "plot_success_vs_y", "plot_trajectories", "plot_training", "write_gif"]
+__all__ = ["draw_detection", "plot_success_curves", "plot_success_vs_y", "plot_trajectories", "plot_training",
+           "write_gif"]
 
 
 def _pyplot():  # noqa: ANN202
@@ -76,6 +77,36 @@ def plot_success_vs_y(table: Mapping[str, Sequence[Mapping[str, float]]], path: 
            ylim=(0, 102), title="success against the start offset (Fig. 9 protocol)")
     ax.axhline(90, color="grey", lw=0.8, ls=":")
     ax.legend()
+    fig.tight_layout()
+    _save(fig, Path(path))
+    plt.close(fig)
+
+
+def plot_success_curves(panels: Sequence[tuple[str, Mapping[str, Sequence[Mapping[str, float]]]]],
+                        path: Path, title: str,
+                        marks: Sequence[Sequence[tuple[float, str]]] = ()) -> None:
+    """Success (with its 95% interval) against a perturbation, one panel each.
+
+    Args:
+        panels: ``(x label, policy name -> rows)``; rows with keys ``x``, ``success_rate``,
+            ``ci_low``, ``ci_high``.
+        path: PNG to write.
+        title: the figure's title.
+        marks: per panel, ``(x, label)`` vertical lines (e.g. a detector's measured error).
+    """
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.5 * len(panels), 3.4), squeeze=False)
+    for k, (ax, (xlabel, curves)) in enumerate(zip(axes[0], panels, strict=True)):
+        for name, rows in curves.items():
+            p = np.array([r["success_rate"] for r in rows])
+            err = [np.clip(p - [r["ci_low"] for r in rows], 0, None), np.clip([r["ci_high"] for r in rows] - p, 0, None)]
+            ax.errorbar([r["x"] for r in rows], p, yerr=err, marker="o", capsize=3, label=name)
+        for (x, label), style in zip(marks[k] if k < len(marks) else (), ("--", ":", "-."), strict=False):
+            ax.axvline(x, color="k", ls=style, lw=1, label=label)
+        ax.set(xlabel=xlabel, ylabel="success", ylim=(-0.02, 1.02))
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(title)
     fig.tight_layout()
     _save(fig, Path(path))
     plt.close(fig)

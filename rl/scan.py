@@ -23,6 +23,7 @@ import numpy as np
 
 from armstrike import UserError, progress, write_json
 from rl.aim_striker import DEFAULT_MODEL_PATH, AimStriker, LandingModel, geometry_key
+from rl.plots import plot_success_curves
 from rl.rewards import strike_direction
 from sim import SceneConfig
 
@@ -147,29 +148,6 @@ def window(rows: list[dict[str, float]], centre: float) -> tuple[float, float]:
     return values[lo], values[hi]
 
 
-def _plot(curves: dict[str, list[dict[str, float]]], path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
-    labels = {"speed_scale": "speed / model's speed", "angle_deg": "direction turned by (deg)"}
-    for ax, (name, rows) in zip(axes, curves.items(), strict=False):
-        x = [r["value"] for r in rows]
-        y = [r["success"] for r in rows]
-        err = [[r["success"] - r["lo"] for r in rows], [r["hi"] - r["success"] for r in rows]]
-        ax.errorbar(x, y, yerr=err, marker="o", capsize=3)
-        ax.set_xlabel(labels[name])
-        ax.set_ylabel("success")
-        ax.set_ylim(-0.02, 1.02)
-        ax.grid(alpha=0.3)
-    fig.suptitle("aim level: the scripted striker's tolerance (95% Wilson intervals)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
 def scan(args: ScanArgs) -> int:
     """Run the landing scan, fit and write the model, then the tolerance curves."""
     import gymnasium as gym
@@ -212,7 +190,11 @@ def scan(args: ScanArgs) -> int:
                "speed_window_factor": speed_win, "angle_window_deg": angle_win, "curves": curves,
                "model": str(args.model), "rms_m": model.rms_m}
     write_json(args.out / "tolerance.json", summary, indent=1)
-    _plot(curves, args.out / "tolerance.png")
+    panels = [(label, {"scripted striker": [{"x": r["value"], "success_rate": r["success"], "ci_low": r["lo"],
+                                              "ci_high": r["hi"]} for r in curves[name]]})
+              for name, label in (("speed_scale", "speed / model's speed"), ("angle_deg", "direction turned by (deg)"))]
+    plot_success_curves(panels, args.out / "tolerance.png",
+                        "aim level: the scripted striker's tolerance (95% Wilson intervals)")
     print(f"striker at the model's speed: {at_model['success']:.0%} of {args.episodes}; success stays at "
           f"least half of that for speed x{speed_win[0]:g} to x{speed_win[1]:g} and a turn of "
           f"{angle_win[0]:g} to {angle_win[1]:g} deg; {args.out}/tolerance.json, tolerance.png")

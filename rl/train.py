@@ -188,12 +188,33 @@ def _callbacks(args: TrainArgs, out: Path, eval_env: Any) -> list[Any]:
         def _on_training_end(self) -> None:
             self._file.close()
 
+    class KeptEval(EvalCallback):
+        """EvalCallback that, on a resume, keeps the run's earlier evaluations (up to the step it
+        resumes at) in evaluations.npz and its best mean reward, so that neither the curve nor
+        best_model.zip forgets the part before the resume."""
+
+        def _init_callback(self) -> None:
+            super()._init_callback()
+            path = out / "evaluations.npz"
+            if not path.exists():
+                return
+            with np.load(path) as old:
+                keep = old["timesteps"] <= self.model.num_timesteps
+                if not keep.any():
+                    return
+                self.evaluations_timesteps = [int(t) for t in old["timesteps"][keep]]
+                self.evaluations_results = [list(r) for r in old["results"][keep]]
+                self.evaluations_length = [list(n) for n in old["ep_lengths"][keep]]
+                if "successes" in old.files:
+                    self.evaluations_successes = [list(s) for s in old["successes"][keep]]
+            self.best_mean_reward = float(max(np.mean(r) for r in self.evaluations_results))
+
     n = args.n_envs
     return [
         EpisodeLog(),
         CheckpointCallback(max(args.checkpoint_freq // n, 1), str(out / "checkpoints"), name_prefix="ppo"),
-        EvalCallback(eval_env, n_eval_episodes=args.eval_episodes, eval_freq=max(args.eval_freq // n, 1),
-                     log_path=str(out), best_model_save_path=str(out), deterministic=True, verbose=0),
+        KeptEval(eval_env, n_eval_episodes=args.eval_episodes, eval_freq=max(args.eval_freq // n, 1),
+                 log_path=str(out), best_model_save_path=str(out), deterministic=True, verbose=0),
     ]
 
 

@@ -31,9 +31,15 @@ def test_train_resume_and_evaluate_write_a_self_describing_run(tmp_path: Path) -
     assert list((run / "checkpoints").glob("ppo_*_steps.zip"))
     assert list((run / "tb").rglob("events.out.tfevents.*"))
 
+    import numpy as np
+
+    before = np.load(run / "evaluations.npz")["timesteps"].tolist()
+    assert before == [128, 256]
     assert main(["train", "--resume", str(run), "--total-timesteps", "512", "--vec", "dummy",
                  "--no-progress"]) == 0
     assert json.loads((run / "config.json").read_text())["timesteps"] == 512
+    # the resumed part adds to the evaluation curve instead of starting it again
+    assert np.load(run / "evaluations.npz")["timesteps"].tolist() == [128, 256, 384, 512]
     # without --total-timesteps a resumed run keeps its own total (not the 400k default)
     assert main(["train", "--resume", str(run), "--vec", "dummy", "--no-progress"]) == 0
     cfg = json.loads((run / "config.json").read_text())

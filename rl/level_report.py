@@ -21,6 +21,7 @@ and mark the detector's own error, measured in the loop against the simulator.
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -82,6 +83,10 @@ class LevelReportArgs:
     """Use each run's best_model.zip instead of model.zip."""
     out: Path = Path("runs/level_report")
     """Output folder."""
+    target_success: float | None = 0.92
+    """PPO's success target, drawn on learning.png (None: none)."""
+    step_budget: int | None = 3_000_000
+    """PPO's env-step budget per seed, drawn on learning.png (None: none)."""
     progress: bool = True
     """Show a progress bar."""
 
@@ -94,11 +99,8 @@ def _ppo(run: Path, best: bool) -> tuple[Policy, dict[str, Any]]:
 
     from rl.train import load_run_config
 
-    run = Path(run)
-    if run.suffix == ".zip":
-        path, folder = run, run.parent.parent if run.parent.name == "checkpoints" else run.parent
-    else:
-        path, folder = run / ("best_model.zip" if best else "model.zip"), run
+    run, folder = Path(run), _run_folder(run)
+    path = run if run.suffix == ".zip" else run / ("best_model.zip" if best else "model.zip")
     if not path.is_file():
         raise UserError(f"{path} is missing: let the run finish, pass --best, or pass one of its "
                         "checkpoints (RUN/checkpoints/ppo_N_steps.zip)")
@@ -198,10 +200,35 @@ def _seeds_cell(rows: list[dict[str, Any]]) -> str:
     return f"{np.mean(rates):.1f}% (min {min(rates):.1f}, max {max(rates):.1f}; {len(rates)} seeds)"
 
 
+def _run_folder(run: Path) -> Path:
+    """The run folder of a run or of one of its checkpoints."""
+    run = Path(run)
+    if run.suffix != ".zip":
+        return run
+    return run.parent.parent if run.parent.name == "checkpoints" else run.parent
+
+
+def _learning(args: LevelReportArgs) -> dict[str, Any]:
+    """Each PPO run's success through training (training episodes and evaluations)."""
+    from rl.train import learning_curve
+
+    curves = {}
+    for label, runs in (("seed", args.runs), ("Fig. 9 training, seed", args.fig9_runs)):
+        for run in runs:
+            folder = _run_folder(run)
+            seed = (json.loads((folder / "config.json").read_text()).get("seed")
+                    if (folder / "config.json").is_file() else None)
+            curves[f"{label} {seed}" if seed is not None else str(folder)] = learning_curve(folder)
+    return curves
+
+
 def _plots(metrics: dict[str, Any], out: Path) -> None:
-    from rl.plots import plot_success_curves, plot_success_vs_y
+    from rl.plots import plot_learning_curves, plot_success_curves, plot_success_vs_y
 
     plot_success_vs_y(metrics["y_grid"], out / "success_vs_y.png")
+    if any(c["steps"] for c in (metrics.get("learning") or {}).values()):
+        plot_learning_curves(metrics["learning"], out / "learning.png", target=metrics["args"].get("target_success"),
+                             budget_steps=metrics["args"].get("step_budget"))
     tol = metrics.get("tolerance")
     if not tol:
         return
@@ -269,7 +296,19 @@ def _report(m: dict[str, Any]) -> str:
             cells = [f"{100 * r['success_rate']:.0f}%" for r in m["tolerance"]["bias"][name]]
             cells += [f"{100 * r['success_rate']:.0f}%" for r in m["tolerance"]["sigma"][name]]
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    lines += ["", "Figures: `success_vs_y.png`" + (", `tolerance.png`" if m.get("tolerance") else "") + ".", ""]
+    learning = {k: c for k, c in (m.get("learning") or {}).items() if c["steps"]}
+    if learning:
+        lines += ["", "## PPO through training (`learning.png`)", "",
+                  "| run | env steps logged | training success, last 200k steps | evaluations, last 4 |",
+                  "| --- | --- | --- | --- |"]
+        for name, c in learning.items():
+            steps = np.asarray(c["steps"])
+            last = np.asarray(c["train_success"])[steps >= steps.max() - 200_000]
+            evals = ", ".join(f"{100 * e:.0f}%" for e in c["eval_success"][-4:]) or "-"
+            lines.append(f"| {name} | {c['last_step']:,} | {100 * last.mean():.1f}% | {evals} |")
+    figures = ["`success_vs_y.png`"] + (["`tolerance.png`"] if m.get("tolerance") else []) + (
+        ["`learning.png`"] if learning else [])
+    lines += ["", "Figures: " + ", ".join(figures) + ".", ""]
     return "\n".join(lines)
 
 
@@ -335,6 +374,7 @@ def level_report(args: LevelReportArgs) -> int:
                     ball_sigma_m=s / 1000, bucket_sigma_m=s / 1000), args.tolerance_episodes)} for s in args.sigmas_mm]
             metrics["tolerance"] = tol
         metrics["training"] = [info for _, info in ppo + fig9]
+        metrics["learning"] = _learning(args)
     finally:
         ev.close()
         bar.close()

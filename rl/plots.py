@@ -16,8 +16,8 @@ import numpy as np
 from armstrike import atomic_path
 from sim import SceneConfig
 
-__all__ = ["draw_detection", "plot_success_curves", "plot_success_vs_y", "plot_trajectories", "plot_training",
-           "write_gif"]
+__all__ = ["draw_detection", "plot_learning_curves", "plot_success_curves", "plot_success_vs_y",
+           "plot_trajectories", "plot_training", "write_gif"]
 
 
 def _pyplot():  # noqa: ANN202
@@ -107,6 +107,30 @@ def plot_success_curves(panels: Sequence[tuple[str, Mapping[str, Sequence[Mappin
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     fig.suptitle(title)
+    fig.tight_layout()
+    _save(fig, Path(path))
+    plt.close(fig)
+
+
+def plot_learning_curves(curves: Mapping[str, Mapping[str, Sequence[float]]], path: Path,
+                         target: float | None = None, budget_steps: float | None = None) -> None:
+    """Success through training per run (:func:`rl.train.learning_curve`): training episodes
+    as lines, the deterministic evaluations as dots; ``target`` and ``budget_steps`` drawn."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(9, 3.8))
+    for k, (name, c) in enumerate(curves.items()):
+        colour = f"C{k}"
+        ax.plot(np.asarray(c["steps"]) / 1e6, c["train_success"], color=colour, lw=1.2, label=f"{name} (training)")
+        if c.get("eval_steps"):
+            ax.plot(np.asarray(c["eval_steps"]) / 1e6, c["eval_success"], "o", color=colour, ms=3, alpha=0.6,
+                    label=f"{name} (evaluations)")
+    if target is not None:
+        ax.axhline(target, color="k", ls="--", lw=1, label=f"target {100 * target:.0f}%")
+    if budget_steps is not None:
+        ax.axvline(budget_steps / 1e6, color="k", ls=":", lw=1, label="step budget")
+    ax.set(xlabel="env steps (millions)", ylabel="success", ylim=(-0.02, 1.02), title="PPO success through training")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
     fig.tight_layout()
     _save(fig, Path(path))
     plt.close(fig)

@@ -25,7 +25,7 @@ from rl.config import RewardConfig, Shaping
 from rl.perception import load_detector, resolve_looks
 from rl.vec import VecKind, make_vec_env
 
-__all__ = ["PPOConfig", "TrainArgs", "load_run_config", "train"]
+__all__ = ["PPOConfig", "TrainArgs", "learning_curve", "load_run_config", "train"]
 
 log = logging.getLogger(__name__)
 
@@ -146,6 +146,43 @@ def _args_from_json(d: dict[str, Any]) -> TrainArgs:
         return TrainArgs(**a)
     except (TypeError, KeyError, AttributeError) as exc:
         raise UserError(f"the run's config.json does not fit this rl ({exc}): start a new run") from exc
+
+
+def learning_curve(run: Path, bin_steps: int = 50_000) -> dict[str, Any]:
+    """A run's success through training, from its ``episodes.csv``: the training episodes'
+    success rate per ``bin_steps`` env steps, and the evaluations' (``evaluations.npz``).
+
+    A resume from an earlier checkpoint than where the run had logged to drops the dead
+    branch: rows logged after the step it resumed at, before the resume.
+
+    Returns:
+        ``{"steps": bin centres, "train_success": rates, "eval_steps": ..., "eval_success": ...,
+        "last_step": the last episode's step}``.
+    """
+    rows: list[tuple[int, int]] = []
+    path = Path(run) / "episodes.csv"
+    if path.is_file():
+        with path.open() as f:
+            for r in csv.DictReader(f):
+                t = int(r["timestep"])
+                while rows and rows[-1][0] > t:  # a resume went back: forget what it undid
+                    rows.pop()
+                rows.append((t, int(r["success"])))
+    curve: dict[str, Any] = {"steps": [], "train_success": [], "eval_steps": [], "eval_success": [],
+                             "last_step": rows[-1][0] if rows else 0}
+    if rows:
+        t, s = np.array(rows).T
+        bins = t // bin_steps
+        for b in np.unique(bins):
+            curve["steps"].append(float((b + 0.5) * bin_steps))
+            curve["train_success"].append(float(s[bins == b].mean()))
+    npz = Path(run) / "evaluations.npz"
+    if npz.is_file():
+        with np.load(npz) as ev:
+            if "successes" in ev.files:
+                curve["eval_steps"] = [float(x) for x in ev["timesteps"]]
+                curve["eval_success"] = [float(x) for x in ev["successes"].mean(axis=1)]
+    return curve
 
 
 def _callbacks(args: TrainArgs, out: Path, eval_env: Any) -> list[Any]:

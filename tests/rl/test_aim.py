@@ -240,6 +240,9 @@ def test_the_level_report_holds_every_baseline_both_protocols_and_the_curves(tmp
     text = (out / "report.md").read_text()
     assert "Our protocol" in text and "y grid" in text and "How PPO was trained" in text
     assert (out / "tolerance.png").is_file() and (out / "success_vs_y.png").is_file()
+    assert set(m["learning"]) == {"seed 0", "Fig. 9 training, seed 0"}  # both from the one run
+    assert m["learning"]["seed 0"]["eval_steps"] == [128.0, 256.0]
+    assert "PPO through training" in text and (out / "learning.png").is_file()
 
 
 @pytest.mark.parametrize("solid", [True, False])

@@ -163,3 +163,16 @@ def test_a_resume_that_dies_keeps_what_the_run_recorded_of_its_past(tmp_path: Pa
     assert after["timesteps"] == before["timesteps"] == 256
     assert after["wall_time_s"] == pytest.approx(before["wall_time_s"])
     assert after["args"]["total_timesteps"] == 512  # what it was asked to go on to
+
+
+def test_the_learning_curve_drops_what_a_resume_from_an_earlier_checkpoint_undid(tmp_path: Path) -> None:
+    from rl.train import learning_curve
+
+    # steps 0-150k logged, killed, resumed from the 100k checkpoint: 100k-150k was a dead branch
+    rows = [(t, 0) for t in range(10_000, 150_001, 10_000)] + [(t, 1) for t in range(105_000, 200_000, 10_000)]
+    (tmp_path / "episodes.csv").write_text("timestep,reward,success,length\n"
+                                           + "".join(f"{t},0.0,{s},125\n" for t, s in rows))
+    c = learning_curve(tmp_path, bin_steps=100_000)
+    assert c["steps"] == [50_000.0, 150_000.0] and c["last_step"] == 195_000
+    assert c["train_success"] == [0.0, 10 / 11]  # 100k's episode, then the resumed part: 110k-150k are gone
+    assert c["eval_steps"] == []  # no evaluations.npz

@@ -1,5 +1,6 @@
-"""``python -m rl evaluate``: the paper's Fig. 9 protocol for PPO (oracle and detector mode)
-and the scripted striker, with 95% Wilson intervals, the figures, ``report.md`` and ``metrics.json``.
+"""``python -m rl evaluate``: the paper's Fig. 9 protocol for PPO (oracle and detector mode),
+the scripted striker and the baselines (random actions, the no-aim pusher), with 95% Wilson
+intervals, the figures, ``report.md`` and ``metrics.json``.
 """
 
 from __future__ import annotations
@@ -51,6 +52,11 @@ class EvaluateArgs:
     file; None: the run's own (see ``rl train --appearance``), else the detector's own."""
     striker: bool = True
     """Evaluate the scripted striker too."""
+    baselines: bool = True
+    """Evaluate, in oracle mode, random actions and the no-aim pusher (each of
+    --pusher-speeds; the table shows the best, by mean success over the ys)."""
+    pusher_speeds: tuple[float, ...] = (0.6, 0.8, 1.0)
+    """Commanded push speeds of the no-aim pusher, m/s."""
     best: bool = False
     """Use the run's best_model.zip (best evaluation) instead of model.zip."""
     out: Path | None = None
@@ -122,6 +128,11 @@ def _report(metrics: dict[str, Any]) -> str:
     if "gap_points" in metrics:
         gaps = ", ".join(f"{g:+.1f}" for g in metrics["gap_points"])
         lines += [f"Oracle minus detector success (points, per y): {gaps}.", ""]
+    if metrics.get("pusher_speeds"):
+        each = "; ".join(f"{k.removeprefix('no-aim pusher ')}: " + ", ".join(
+            f"{100 * r['success_rate']:.0f}%" for r in rows) for k, rows in metrics["pusher_speeds"].items())
+        lines += ["Baselines (oracle mode): random actions, and the no-aim pusher (lines up behind the ball, "
+                  f"pushes along +x whatever the bucket) at its best speed; each speed per y: {each}.", ""]
     lines += ["Figures: `fig8_training.png` (when the run logged episodes), `fig9_success_vs_y.png`, "
               "`fig10_11_trajectories.png`, `rollout.gif`.", ""]
     return "\n".join(lines)
@@ -156,8 +167,16 @@ def evaluate(args: EvaluateArgs) -> int:
                                               layout=layout)
     if not policies:
         raise UserError("nothing to evaluate: pass --model RUN or keep --striker")
+    baselines: dict[str, Policy] = {}
+    if args.baselines and "oracle" in modes:
+        from rl.baselines import NoAimPusher, RandomPolicy
 
-    n_total = len(policies) * len(modes) * len(args.ys) * args.episodes
+        layout, dt = task_class(base.task).layout, SceneConfig().physics.control_dt_s
+        baselines["random"] = RandomPolicy(args.seed)
+        baselines |= {f"no-aim pusher ({v:g} m/s)": NoAimPusher(base.robot.action_scale_m, dt, None, layout,
+                                                                speed_mps=v) for v in args.pusher_speeds}
+
+    n_total = (len(policies) * len(modes) + len(baselines)) * len(args.ys) * args.episodes
     bar = progress(total=n_total, desc="evaluate", unit="ep", disable=not args.progress)
     results: dict[str, list[dict[str, Any]]] = {}
     try:
@@ -166,7 +185,7 @@ def evaluate(args: EvaluateArgs) -> int:
             venv = (make_vec_env(cfg, args.n_envs, args.seed, "dummy") if mode == "oracle" else
                     make_vec_env(cfg, args.n_envs, args.seed, args.vec, detector, looks=looks))
             try:
-                for name, policy in policies.items():
+                for name, policy in (policies | (baselines if mode == "oracle" else {})).items():
                     rows = []
                     for j, y in enumerate(args.ys):
                         eps = run_episodes(venv, policy, args.episodes, args.seed + 1000 * j,
@@ -177,10 +196,16 @@ def evaluate(args: EvaluateArgs) -> int:
                 venv.close()
     finally:
         bar.close()
+    pushers = {k: results.pop(k) for k in list(results) if k.startswith("no-aim pusher")}
+    if pushers:  # the best speed in the table, every speed in metrics.json
+        best = max(pushers, key=lambda k: np.mean([r["success_rate"] for r in pushers[k]]))
+        results[best] = pushers[best]
 
     metrics: dict[str, Any] = {"ys": list(args.ys), "episodes_per_condition": args.episodes,
                                "seed": args.seed, "detector": detector, "appearance": looks_from,
                                "results": results, "args": asdict(args)}
+    if pushers:
+        metrics["pusher_speeds"] = pushers
     if "ppo (oracle)" in results and "ppo (detector)" in results:
         metrics["gap_points"] = [100 * (a["success_rate"] - b["success_rate"])
                                  for a, b in zip(results["ppo (oracle)"], results["ppo (detector)"], strict=True)]

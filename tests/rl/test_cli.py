@@ -51,8 +51,10 @@ def test_train_resume_and_evaluate_write_a_self_describing_run(tmp_path: Path) -
                  "--no-progress"]) == 0
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["appearance"] == "full"  # as asked, not the colour stand-in's own "none"
+    pusher = next(k for k in metrics["results"] if k.startswith("no-aim pusher"))
     assert set(metrics["results"]) == {"ppo (oracle)", "ppo (detector)", "striker (oracle)",
-                                       "striker (detector)"}
+                                       "striker (detector)", "random (oracle)", pusher}
+    assert len(metrics["pusher_speeds"]) == 3 and pusher in metrics["pusher_speeds"]
     row = metrics["results"]["striker (oracle)"][0]
     assert row["episodes"] == 3 and row["success_rate"] == 1.0 and 0 < row["ci_low"] < 1
     assert len(metrics["gap_points"]) == 2
@@ -100,7 +102,7 @@ def test_init_from_starts_a_detector_mode_run_from_an_oracle_policy(tmp_path: Pa
 def test_the_striker_alone_can_be_evaluated(tmp_path: Path) -> None:
     out = tmp_path / "s"
     assert main(["evaluate", "--episodes", "2", "--ys", "0.05", "--modes", "oracle", "--no-gif",
-                 "--n-envs", "2", "--out", str(out), "--no-progress"]) == 0
+                 "--no-baselines", "--n-envs", "2", "--out", str(out), "--no-progress"]) == 0
     metrics = json.loads((out / "metrics.json").read_text())
     assert list(metrics["results"]) == ["striker (oracle)"]
 

@@ -1,0 +1,210 @@
+"""The 3-D ball tracker on synthetic episodes: the aim level's camera at 128 px, no rendering.
+
+Ground truth: a ball resting on the table, then rolling, then off the far edge under
+gravity, onto the bucket's floor (or past it). Observations: the sphere model's silhouette
+centre and radius plus Gaussian pixel noise.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from kinematics.camera import CameraConfig, PinholeCamera
+from vision.ball_fit import ball_from_mask
+from vision.ball_projection import SphereView
+from vision.tracker import BallObservation, BallTracker, TrackerConfig, TrackState
+
+CAMERA = CameraConfig(eye_xyz=(0.85, 0.0, 1.0), target_xyz=(0.85, 0.0, 0.0), fov_deg=34.0).camera
+TOP, EDGE, FLOOR, RIM = -0.025, 0.89, -0.174, -0.08
+SIGMA = 0.15  # pixel noise of the centre (per axis) and of the radius
+CONFIG = TrackerConfig(sigma_uv_px=SIGMA, sigma_r_px=SIGMA, radius_px_scale=1.0)
+
+
+def trajectory(radius: float, start_xy: tuple[float, float], velocity_xy: tuple[float, float],
+               rest: int, frames: int, bucket_xy: tuple[float, float] = (1.05, 0.0)) -> np.ndarray:
+    """Ball centres ``(rest + frames, 3)`` at 60 Hz: at rest, then rolling (no friction) from
+    frame ``rest``, falling once past the table's far edge, stopping on the bucket's floor."""
+    p = np.array([*start_xy, TOP + radius])
+    v = np.zeros(3)
+    out, h, bucket, caught = [], 1 / 600, np.asarray(bucket_xy), False
+    for k in range(rest + frames):
+        if k == rest:
+            v = np.array([*velocity_xy, 0.0])
+        out.append(p.copy())
+        for _ in range(10):
+            if p[0] <= EDGE and p[2] >= TOP + radius - 1e-9:
+                p = p + h * v
+                continue
+            z_before = p[2]
+            v = v + h * np.array([0.0, 0.0, -9.81])
+            p = p + h * v
+            inside = bool(np.all(np.abs(p[:2] - bucket) < 0.05 - radius))
+            caught |= inside and z_before >= RIM > p[2]
+            if caught and p[2] <= FLOOR + radius:
+                p[2], v = FLOOR + radius, np.zeros(3)
+    return np.array(out)
+
+
+def observe(xyz: np.ndarray, radius: float, rng: np.random.Generator) -> list[BallObservation]:
+    """Noisy silhouettes of ``xyz`` ``(N, 3)``; a ball off the image is not found."""
+    uvr = SphereView(CAMERA).measure(xyz, radius) + rng.normal(0.0, SIGMA, (len(xyz), 3))
+    return [BallObservation(u, v, r, mass_px=float(np.pi * r * r)) if -2 < u < 129 and -2 < v < 129
+            else BallObservation.missing() for u, v, r in uvr]
+
+
+def track(observations: list[BallObservation | None], bucket_xy: tuple[float, float] = (1.05, 0.0),
+          config: TrackerConfig = CONFIG) -> tuple[BallTracker, list[TrackState]]:
+    tracker = BallTracker(config)
+    tracker.reset(CAMERA, bucket_centre_xy=bucket_xy)
+    return tracker, [tracker.update(o) for o in observations]
+
+
+def test_the_sphere_model_inverts_and_its_jacobian_matches_finite_differences() -> None:
+    view, rng = SphereView(CAMERA), np.random.default_rng(0)
+    for _ in range(20):
+        p, R = rng.uniform([0.55, -0.3, -0.15], [1.15, 0.3, 0.2]), rng.uniform(0.023, 0.027)
+        h, J = view.measure_jacobian(p, R)
+        J_num = np.stack([(view.measure(p + e, R) - view.measure(p - e, R)) / 2e-6
+                          for e in 1e-6 * np.eye(3)], 1)
+        np.testing.assert_allclose(J, J_num, rtol=1e-5, atol=1e-4)
+        np.testing.assert_allclose(view.from_uvr(h, R), p, atol=1e-7)
+        np.testing.assert_allclose(view.on_plane(h[:2], p[2], R), p, atol=1e-9)
+    # off axis the silhouette is larger than f R / depth: at the frame's corner by over 4 %
+    corner = np.array([0.54, -0.31, 0.0])
+    assert view.measure(corner, 0.025)[2] > 1.04 * CAMERA.K[0, 0] * 0.025 / CAMERA.depth(corner)
+
+
+@pytest.mark.parametrize("radius, xy", [(0.023, (0.72, -0.08)), (0.027, (0.72, -0.08)),
+                                        (0.025, (0.58, 0.27))])  # the last near the frame's corner
+def test_a_resting_ball_gives_its_radius_and_position(radius: float, xy: tuple[float, float]) -> None:
+    xyz = trajectory(radius, xy, (0.0, 0.0), rest=21, frames=0)
+    tracker, states = track(observe(xyz, radius, np.random.default_rng(1)))
+    assert abs(tracker.radius_m - radius) < 0.0005
+    last = states[-1]
+    assert last.regime == "table" and last.found
+    assert np.linalg.norm(last.xyz - xyz[-1]) < 0.002
+    assert not states[0].found  # one frame never starts a track
+    assert tracker.judged_outcome() == "table"
+
+
+def test_a_rolling_ball_gives_its_velocity() -> None:
+    xyz = trajectory(0.025, (0.60, 0.10), (1.0, -0.2), rest=20, frames=15)
+    errors = []
+    for seed in range(5):
+        _, states = track(observe(xyz, 0.025, np.random.default_rng(seed)))
+        v_true = np.array([1.0, -0.2, 0.0])
+        errors += [np.linalg.norm(s.velocity - v_true) for s in states[28:] if s.found]
+    assert len(errors) >= 30
+    assert np.median(errors) < 0.020
+    assert max(errors) < 0.2
+
+
+def test_a_ball_off_the_edge_flies_into_the_bucket() -> None:
+    radius = 0.026
+    bucket = (1.041, 0.03)  # the centre crosses the rim plane at x = 1.018 and lands at 1.064
+    xyz = trajectory(radius, (0.70, 0.02), (1.0, 0.0), rest=25, frames=60, bucket_xy=bucket)
+    assert xyz[-1, 2] == pytest.approx(FLOOR + radius)
+    tracker, states = track(observe(xyz, radius, np.random.default_rng(2)), bucket_xy=bucket)
+    airborne = [k for k, s in enumerate(states) if s.regime == "air"]
+    assert airborne and xyz[airborne[0], 0] > EDGE - 0.02
+    flight = [k for k in range(len(xyz)) if xyz[k, 0] > EDGE]
+    errors = np.array([np.linalg.norm(states[k].xyz - xyz[k]) for k in flight])
+    assert errors.max() < 0.015, errors.round(4)
+    assert states[-1].regime == "bucket" and np.linalg.norm(states[-1].xyz - xyz[-1]) < 0.005
+    assert tracker.judged_outcome() == "bucket"
+
+
+def test_a_slow_ball_falls_off_the_table_beside_the_bucket() -> None:
+    xyz = trajectory(0.025, (0.80, 0.0), (0.3, 0.0), rest=20, frames=80)
+    tracker, states = track(observe(xyz, 0.025, np.random.default_rng(3)))
+    assert any(s.regime == "air" for s in states)
+    assert not any(s.regime == "bucket" for s in states)
+    assert tracker.judged_outcome() == "off_table"
+
+
+def test_a_ball_that_stops_short_of_the_edge_stays_on_the_table() -> None:
+    xyz = trajectory(0.025, (0.62, 0.0), (0.5, 0.1), rest=20, frames=20)
+    xyz = np.concatenate([xyz, np.repeat(xyz[-1:], 30, 0)])  # then it stops
+    tracker, states = track(observe(xyz, 0.025, np.random.default_rng(4)))
+    assert tracker.judged_outcome() == "table"
+    assert np.linalg.norm(states[-1].xyz - xyz[-1]) < 0.003
+
+
+def test_a_gap_of_missing_frames_is_bridged_and_reacquired() -> None:
+    xyz = trajectory(0.025, (0.60, 0.0), (0.8, 0.1), rest=20, frames=30)
+    obs: list[BallObservation | None] = list(observe(xyz, 0.025, np.random.default_rng(5)))
+    obs[30:38] = [None] * 8  # the arm hides the ball for 8 frames
+    _, states = track(obs)
+    assert all(s.predicted and not s.lost for s in states[30:38])
+    assert states[38].found  # re-acquired at once, not re-initialised
+    trace = [np.trace(s.covariance[:2, :2]) for s in states[29:38]]
+    assert all(b > a for a, b in zip(trace[:-1], trace[1:], strict=True))  # uncertainty grows
+    assert np.linalg.norm(states[37].xyz - xyz[37]) < 0.01
+
+
+def test_the_track_is_lost_after_a_long_gap_and_restarts() -> None:
+    xyz = trajectory(0.025, (0.70, 0.0), (0.0, 0.0), rest=80, frames=0)
+    obs: list[BallObservation | None] = list(observe(xyz, 0.025, np.random.default_rng(6)))
+    obs[20:60] = [None] * 40
+    _, states = track(obs)
+    assert states[55].lost and not states[55].found
+    assert states[61].found and not states[61].lost
+
+
+def test_an_outlier_100_mm_off_is_gated_out() -> None:
+    xyz = trajectory(0.025, (0.65, 0.05), (0.6, 0.0), rest=20, frames=20)
+    obs = observe(xyz, 0.025, np.random.default_rng(7))
+    off = SphereView(CAMERA).measure(xyz[30] + [0.0, 0.1, 0.0], 0.025)
+    obs[30] = BallObservation(*off, mass_px=60.0)
+    _, states = track(obs)
+    assert states[30].predicted and not states[30].found
+    assert np.linalg.norm(states[30].xyz - xyz[30]) < 0.005
+    assert all(s.found for s in states[31:])
+
+
+@pytest.mark.parametrize("radius_px", [1.5, 12.0, float("nan")])
+def test_an_implausible_radius_is_rejected(radius_px: float) -> None:
+    xyz = trajectory(0.025, (0.70, 0.0), (0.0, 0.0), rest=10, frames=0)
+    uv = SphereView(CAMERA).measure(xyz[0], 0.025)[:2]
+    _, states = track([BallObservation(uv[0], uv[1], radius_px, mass_px=80.0)] * 10)
+    assert not any(s.found for s in states)
+
+
+def test_before_lock_a_blob_of_little_mass_is_rejected() -> None:
+    uvr = SphereView(CAMERA).measure(np.array([0.7, 0.0, 0.0]), 0.025)
+    _, states = track([BallObservation(*uvr, mass_px=10.0)] * 5)
+    assert not any(s.found for s in states)
+
+
+def test_frames_of_uniform_noise_yield_no_ball() -> None:
+    rng = np.random.default_rng(8)
+    obs = []
+    for _ in range(10):
+        labels = rng.integers(0, 5, (128, 128))
+        obs.append(BallObservation.from_estimate(ball_from_mask(labels == 3, None, 5.2, labels == 2)))
+    _, states = track(obs)
+    assert not any(s.found for s in states)
+
+
+def test_the_tracker_imports_neither_torch_nor_sim() -> None:
+    code = ("import sys, vision.tracker; bad = [m for m in ('torch', 'sim', 'pybullet', 'datagen')"
+            " if m in sys.modules]; assert not bad, bad")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert result.returncode == 0, result.stderr
+
+
+def test_reset_is_required_and_restarts_the_episode() -> None:
+    tracker = BallTracker(CONFIG)
+    with pytest.raises(RuntimeError, match="reset"):
+        tracker.update(None)
+    tracker.reset(CAMERA)
+    xyz = trajectory(0.025, (0.70, 0.0), (0.0, 0.0), rest=5, frames=0)
+    for o in observe(xyz, 0.025, np.random.default_rng(9)):
+        tracker.update(o)
+    tracker.reset(PinholeCamera(CAMERA.K, CAMERA.T_cam_world, 128, 128))
+    state = tracker.update(None)
+    assert state.regime == "none" and state.t == 0.0 and not state.found

@@ -1,0 +1,198 @@
+"""The tracker's config, its per-frame input and its per-frame output (see :mod:`vision.tracker`).
+
+The config's geometry defaults restate the ``aim`` level (``sim/levels.py`` ``AIM_SCENE``,
+``sim/config.py``) as plain floats: :mod:`vision` never imports :mod:`sim`. A caller in
+:mod:`rl` that knows the scene should build the config from it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from vision.ball_fit import BallEstimate
+    from vision.detector import FrameAnalysis
+
+__all__ = ["BallObservation", "TrackState", "TrackerConfig"]
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Geometry, noise and gating of :class:`vision.tracker.BallTracker` (aim level defaults)."""
+
+    fps: float = 60.0
+    """Frame rate, Hz (the control rate: 4 x 1/240 s)."""
+    gravity_mps2: float = 9.81
+    """Gravity's magnitude, m/s^2 (along -z)."""
+    table_top_z: float = -0.025
+    """Height of the table top, world metres."""
+    table_x_range_m: tuple[float, float] = (-0.20, 0.89)
+    """Table top's x extent (near edge, far edge), metres."""
+    table_y_range_m: tuple[float, float] = (-0.40, 0.40)
+    """Table top's y extent, metres."""
+    bucket_centre_xy: tuple[float, float] = (1.05, 0.0)
+    """Bucket centre, world metres (the aim level draws x in 1.00-1.10, y in +-0.25 per
+    episode: pass the episode's to ``reset``)."""
+    bucket_inner_half_extent_m: float = 0.05
+    """Half of the bucket's inner width, metres."""
+    bucket_rim_z: float = -0.08
+    """Height of the bucket's rim, metres."""
+    bucket_floor_z: float = -0.174
+    """Height of the inside of the bucket's floor, metres."""
+    radius_range_m: tuple[float, float] = (0.023, 0.027)
+    """Range of ball radii, metres (the randomisation's ``ball_radii``)."""
+    radius_prior_m: float = 0.025
+    """Ball radius used until resting frames estimate it, metres."""
+    radius_max_samples: int = 60
+    """Resting frames kept for the radius estimate."""
+    max_height_m: float = 0.40
+    """Highest plausible ball centre above the table top, metres."""
+    region_x_range_m: tuple[float, float] = (-0.20, 1.25)
+    """x extent of the plausible region (table, then the bucket's farthest far wall), metres."""
+    region_z_min: float = -0.30
+    """Lowest plausible ball centre, metres (below the bucket's floor)."""
+    region_margin_m: float = 0.03
+    """Margin of the region's y extent and of the under-the-table test, metres."""
+    height_margin_m: float = 0.06
+    """Margin of the plausible heights (about 4 sigma of one frame's height from the radius), metres."""
+    radius_margin: float = 0.10
+    """Relative margin on the plausible apparent radii."""
+    sigma_uv_px: float = 0.10
+    """Silhouette centre noise per axis, pixels (ground-truth masks at 128 px: median error 0.094 px)."""
+    sigma_uv_partial_px: float = 1.5
+    """Centre noise of a partly hidden ball, pixels (edge fit on ground-truth masks: p95 3.5 px)."""
+    sigma_r_px: float = 0.08
+    """Equal-area radius noise, pixels (ground-truth masks at 128 px: std 0.081 px)."""
+    radius_px_scale: float = 0.956
+    """Measured over model radius (the rendered mesh and the mask opening shrink the
+    silhouette 4.4 %, ground-truth masks); measured radii are divided by it."""
+    accel_noise_table_mps2: float = 0.3
+    """White acceleration noise on the table, m/s^2."""
+    accel_noise_air_mps2: float = 0.5
+    """White acceleration noise in the air, m/s^2."""
+    bucket_position_noise_m: float = 0.002
+    """Position random walk of a ball at rest in the bucket, metres per frame."""
+    edge_vz_sigma_mps: float = 0.05
+    """Vertical velocity uncertainty added when the ball rolls off the table's edge, m/s."""
+    lift_vz_sigma_mps: float = 1.0
+    """Vertical velocity uncertainty when the radius says the ball left the table, m/s."""
+    lift_z_sigma_m: float = 0.03
+    """Height uncertainty then, metres."""
+    height_window: int = 5
+    """Frames of radius innovations in the left-the-table test."""
+    height_threshold_sigma: float = 4.0
+    """That test's threshold on the window's normalised sum (also the table-or-not test at start)."""
+    rest_speed_mps: float = 0.05
+    """Speed above which the ball has moved (radius estimation stops), m/s."""
+    gate_chi2: tuple[float, float] = (13.82, 16.27)
+    """Chi-square gates for 2 (partial: centre only) and 3 measured values (p = 0.999)."""
+    gap_frames: int = 3
+    """Frames without a measurement after which the gate widens."""
+    reacquire_gate_scale: float = 4.0
+    """Gate factor after a gap (4: twice the sigmas)."""
+    lost_after_frames: int = 30
+    """Frames without a measurement after which the track is lost (0.5 s)."""
+    confirm_frames: int = 2
+    """Consecutive consistent detections that start a track."""
+    maneuver_frames: int = 3
+    """Consecutive plausible detections outside the gate that restart a track (a strike)."""
+    pending_window_frames: int = 4
+    """Oldest frame, back from now, a pending detection may come from."""
+    max_speed_mps: float = 4.0
+    """Fastest plausible ball, m/s (strikes launch at 0.5-2.5 m/s)."""
+    init_step_margin_m: float = 0.02
+    """Slack on a step between pending detections, metres."""
+    init_position_sigma_m: float = 0.005
+    """Position uncertainty of a new track, metres."""
+    init_speed_sigma_mps: float = 3.0
+    """Speed uncertainty of a new track per axis, m/s."""
+    min_mass_fraction: float = 0.3
+    """Before lock: least probability mass, as a fraction of a whole disc on the table."""
+
+
+@dataclass(frozen=True)
+class BallObservation:
+    """The ball in one frame, as the tracker reads it.
+
+    Attributes:
+        u_px: silhouette centre, column, pixels (not corrected for the off-axis offset).
+        v_px: silhouette centre, row, pixels.
+        radius_px: apparent (equal-area) radius, pixels; NaN if unknown.
+        found: whether a ball was found at all.
+        partial: much of the ball is hidden: the radius is not used, the centre is trusted less.
+        mass_px: the blob's probability mass (or area), pixels; None if unknown.
+    """
+
+    u_px: float
+    v_px: float
+    radius_px: float
+    found: bool = True
+    partial: bool = False
+    mass_px: float | None = None
+
+    @classmethod
+    def missing(cls) -> BallObservation:
+        """A frame without a ball."""
+        return cls(float("nan"), float("nan"), float("nan"), found=False)
+
+    @classmethod
+    def from_estimate(cls, ball: BallEstimate, radius: str = "area") -> BallObservation:
+        """From :class:`vision.ball_fit.BallEstimate`.
+
+        Args:
+            ball: the estimate.
+            radius: ``"area"`` (``sqrt(area_px / pi)``: std 0.08 px on ground-truth masks) or
+                ``"hough"`` (``radius_hough``: std 0.52 px, biased -0.67 px there).
+        """
+        if not ball.found:
+            return cls.missing()
+        uv = ball.uv_refined if np.all(np.isfinite(ball.uv_refined)) else ball.uv_hough
+        if radius == "area":
+            r = float(np.sqrt(ball.area_px / np.pi)) if ball.area_px > 0 else float("nan")
+        elif radius == "hough":
+            r = float(ball.radius_hough)
+        else:
+            raise ValueError(f"radius must be 'area' or 'hough', got {radius!r}")
+        return cls(float(uv[0]), float(uv[1]), r, True, bool(ball.partial), float(ball.area_px))
+
+    @classmethod
+    def from_analysis(cls, analysis: FrameAnalysis, radius: str = "area") -> BallObservation:
+        """From :class:`vision.detector.FrameAnalysis` (its ``ball``; see :meth:`from_estimate`)."""
+        return cls.from_estimate(analysis.ball, radius)
+
+
+@dataclass(frozen=True)
+class TrackState:
+    """The tracker's estimate after one frame.
+
+    Attributes:
+        t: time since the episode's first frame, seconds.
+        xyz: ``(3,)`` ball centre, world metres (NaN before the first lock; the last
+            estimate while lost).
+        velocity: ``(3,)`` its velocity, world m/s.
+        covariance: ``(6, 6)`` of ``(x, y, z, vx, vy, vz)``.
+        found: a measurement was used this frame.
+        predicted: the track is live but this frame had no usable measurement.
+        regime: ``"table"``, ``"air"``, ``"bucket"``, or ``"none"`` before the first lock.
+        radius_m: the ball radius in use, metres.
+        lost: no measurement for ``lost_after_frames`` frames; waiting to re-initialise.
+    """
+
+    t: float
+    xyz: np.ndarray
+    velocity: np.ndarray
+    covariance: np.ndarray
+    found: bool
+    predicted: bool
+    regime: str
+    radius_m: float
+    lost: bool = False
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain-JSON form (lists and floats)."""
+        return {"t": self.t, "xyz": self.xyz.tolist(), "velocity": self.velocity.tolist(),
+                "found": self.found, "predicted": self.predicted, "regime": self.regime,
+                "radius_m": self.radius_m, "lost": self.lost}

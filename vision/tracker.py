@@ -1,0 +1,515 @@
+"""The 3-D ball tracker: per-frame silhouettes -> the ball's position and velocity over time.
+
+An extended Kalman filter on ``(x, y, z, vx, vy, vz)`` (world metres, m/s). It measures
+``(u, v, r)``: the silhouette centre and equal-area radius of a sphere through the pinhole
+camera (:class:`vision.ball_projection.SphereView`), so the height of a ball in the air or
+in the bucket comes from its apparent radius and the ballistic model, not from the table
+plane. Motion has three regimes:
+
+* ``table``: on the table top, the centre's height held at ``table_top_z + R``, ``vz = 0``,
+  horizontal velocity as a random walk (white acceleration noise; Bullet's rolling
+  friction of 1e-4 is far below what 60 Hz frames can see, so no deceleration term);
+* ``air``: gravity, small white acceleration noise. Entered when the centre leaves the
+  table top's extents or the radius says, over several frames, that the ball is clearly
+  above the plane; left for ``table`` when it comes down on the table;
+* ``bucket``: inside the bucket's inner box below its rim: ballistic until it reaches the
+  floor, then at rest (absorbing).
+
+The ball's radius ``R`` (23-27 mm; assuming 25 mm would cost up to +-80 mm of height at
+1 m) is estimated while the ball rests on the table before it first moves: each frame's
+radius with the ray-plane intersection on ``z = table_top_z + R`` solved jointly, a robust
+mean (median +- 3 MAD) over the resting frames; then held fixed.
+
+Gating: a detection must be plausible (finite; radius inside what the radius range and the
+scene's depth range allow; its 3-D point inside the scene's region and not under the table
+top; before lock, enough probability mass and not partial) and pass a chi-square gate on
+the innovation (wider after a gap). A track starts from ``confirm_frames`` consecutive
+mutually consistent detections, so one noise frame never yields a ball; plausible
+detections that keep failing the gate (the bat struck the ball) restart the track from
+them; after ``lost_after_frames`` frames without a measurement the track is lost.
+
+Why not filterpy: it is unmaintained (last release 2018) and a 6-state EKF with one
+nonlinear measurement is a hundred lines of numpy; the regimes, the clamp to the table
+plane and the re-initialisation need the filter's internals anyway.
+
+:mod:`vision` never imports :mod:`sim`, so :class:`TrackerConfig`'s defaults restate the
+aim level's geometry (``sim/levels.py`` ``AIM_SCENE``, ``sim/config.py``) as plain floats.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from kinematics.camera import PinholeCamera
+from vision.ball_projection import SphereView
+from vision.track_types import BallObservation, TrackerConfig, TrackState
+
+__all__ = ["BallObservation", "BallTracker", "Outcome", "Regime", "TrackState", "TrackerConfig"]
+
+Regime = Literal["none", "table", "air", "bucket"]
+Outcome = Literal["bucket", "off_table", "table"]
+_Z_TINY = 1e-12  # variance of a clamped coordinate (keeps P positive semi-definite)
+
+
+@dataclass
+class _Pending:
+    """A plausible detection not (yet) in the track: frame index, ``(u, v, r)``, 3-D guess."""
+
+    frame: int
+    uvr: np.ndarray
+    xyz: np.ndarray
+
+
+class BallTracker:
+    """Track one ball through an episode; see the module docstring.
+
+    Usage::
+
+        tracker = BallTracker(TrackerConfig())
+        tracker.reset(camera, bucket_centre_xy=(1.05, 0.0))
+        for obs in observations:           # one BallObservation (or None) per frame
+            state = tracker.update(obs)
+        tracker.judged_outcome()
+    """
+
+    def __init__(self, config: TrackerConfig | None = None) -> None:
+        self.config = config or TrackerConfig()
+        self._view: SphereView | None = None
+
+    # -- episode -----------------------------------------------------------------------------
+
+    def reset(self, camera: PinholeCamera, bucket_centre_xy: tuple[float, float] | None = None,
+              radius_m: float | None = None) -> None:
+        """Start an episode.
+
+        Args:
+            camera: the episode's camera (fixed for the episode).
+            bucket_centre_xy: the bucket's centre, world metres (None: the config's).
+            radius_m: the ball radius if known (then not estimated), metres.
+        """
+        c = self.config
+        self._view = SphereView(camera)
+        self._size = (camera.width or 0, camera.height or 0)
+        bxy = bucket_centre_xy if bucket_centre_xy is not None else c.bucket_centre_xy
+        self._bucket_xy = (float(bxy[0]), float(bxy[1]))
+        self._radius = float(radius_m) if radius_m is not None else c.radius_prior_m
+        self._radius_fixed = radius_m is not None
+        self._radius_samples: list[float] = []
+        self._frame = -1
+        self._x = np.full(6, np.nan)
+        self._P = np.full((6, 6), np.nan)
+        self._regime: Regime = "none"
+        self._landed = False
+        self._misses = 0
+        self._lost = False
+        self._moved = False
+        self._ever_bucket = False
+        self._pending: list[_Pending] = []
+        self._height_nis: list[float] = []
+        self._r_bounds = self._radius_bounds()
+        dt = 1.0 / c.fps
+        self._F = np.eye(6)
+        self._F[:3, 3:] = dt * np.eye(3)
+        self._Q_air = _white_accel_q(dt, c.accel_noise_air_mps2, 3)
+        self._Q_table = _white_accel_q(dt, c.accel_noise_table_mps2, 3)
+        self._Q_table[[2, 5], :] = 0.0
+        self._Q_table[:, [2, 5]] = 0.0
+        self._Q_rest = np.diag([c.bucket_position_noise_m**2] * 2 + [0.0] * 4)
+        self._g = np.array([0.0, 0.0, -c.gravity_mps2])
+        # measurement noise by case: 2 partial (centre only, trusted less), 3 whole ball; the
+        # table regime uses the whole ball's centre only (its first two rows)
+        self._R_meas = {2: np.diag([c.sigma_uv_partial_px**2] * 2),
+                        3: np.diag([c.sigma_uv_px**2] * 2 + [c.sigma_r_px**2])}
+
+    @property
+    def radius_m(self) -> float:
+        """The ball radius in use, metres (the prior until resting frames estimate it)."""
+        return self._radius
+
+    @property
+    def view(self) -> SphereView:
+        """The episode's sphere model (after :meth:`reset`)."""
+        if self._view is None:
+            raise RuntimeError("BallTracker.reset(camera) must be called before tracking")
+        return self._view
+
+    # -- the per-frame step ----------------------------------------------------------------
+
+    def update(self, obs: BallObservation | None) -> TrackState:
+        """Advance one frame (``1 / fps`` s) with this frame's observation (None: no detection)."""
+        self.view  # noqa: B018 - raises before reset
+        self._frame += 1
+        tracking = self._regime != "none" and not self._lost
+        if tracking:
+            self._predict(1)
+            if not self._in_region(self._x[:3]):  # fell out of the scene (off the table)
+                self._lost = tracking = False
+        z = self._measurement(obs)
+        used = False
+        if z is not None and self._plausible(z, obs, tracking):
+            if tracking and self._try_update(z):
+                used = True
+                self._pending.clear()
+            else:
+                self._add_pending(z)
+                if self._pending_consistent():
+                    self._initialise_from_pending()
+                    used = True
+        if tracking and not used:
+            self._misses += 1
+            if self._misses >= self.config.lost_after_frames:
+                self._lost = True
+        elif used:
+            self._misses = 0
+            self._lost = False
+        return self._state(used)
+
+    def judged_outcome(self) -> Outcome:
+        """``"bucket"``, ``"off_table"`` or ``"table"``: where the ball ended, from the last estimate.
+
+        A ball that entered the bucket is in it. A ball still in the air (or lost in the air)
+        is flown on ballistically to the table plane or the rim plane. A ball on (or lost
+        over) the table's extents is on the table; anywhere else it is off the table.
+        """
+        if self._ever_bucket:
+            return "bucket"
+        if self._regime == "none":
+            return "table"
+        x = self._x.copy()
+        if self._regime == "air":
+            x = self._fly_out(x)
+            if self._in_bucket(x):
+                return "bucket"
+        return "table" if self._over_table(x[:2]) else "off_table"
+
+    # -- motion ----------------------------------------------------------------------------
+
+    def _predict(self, frames: int) -> None:
+        for _ in range(frames):
+            regime = self._regime
+            if regime == "bucket" and self._landed:
+                self._P = self._P + self._Q_rest
+                continue
+            F = self._F
+            self._x = F @ self._x
+            if regime in ("air", "bucket"):
+                dt = 1.0 / self.config.fps
+                self._x[:3] += 0.5 * dt * dt * self._g
+                self._x[3:] += dt * self._g
+            Q = self._Q_table if regime == "table" else self._Q_air
+            self._P = F @ self._P @ F.T + Q
+            self._regime_transitions()
+
+    def _regime_transitions(self) -> None:
+        c, x = self.config, self._x
+        if self._regime == "table":
+            if not self._over_table(x[:2]):
+                self._set_air(vz_sigma=c.edge_vz_sigma_mps)
+            else:
+                self._clamp_to_table()
+        elif self._regime == "air":
+            if self._in_bucket(x, entering=True):
+                self._regime = "bucket"
+                self._ever_bucket = True
+            elif x[2] <= self._table_z() and self._over_table(x[:2]) and x[5] <= 0:
+                self._regime = "table"
+                self._clamp_to_table()
+        if self._regime == "bucket" and not self._landed:
+            floor = c.bucket_floor_z + self._radius
+            lim = c.bucket_inner_half_extent_m - self._radius
+            bx, by = self._bucket_xy
+            x[0], x[1] = min(max(x[0], bx - lim), bx + lim), min(max(x[1], by - lim), by + lim)
+            if x[2] <= floor:  # on the floor, at rest: height and velocity known
+                x[2], x[3:] = floor, 0.0
+                self._landed = True
+                self._P[2:, :] = 0.0
+                self._P[:, 2:] = 0.0
+                self._P[2:, 2:] = _Z_TINY * np.eye(4)
+
+    def _set_air(self, vz_sigma: float, z_sigma: float = 0.0) -> None:
+        self._regime = "air"
+        self._moved = True
+        self._P[5, 5] = max(self._P[5, 5], vz_sigma**2)
+        self._P[2, 2] = max(self._P[2, 2], z_sigma**2)
+
+    def _clamp_to_table(self) -> None:
+        self._x[2], self._x[5] = self._table_z(), 0.0
+        P = self._P
+        P[2, :] = P[:, 2] = P[5, :] = P[:, 5] = 0.0
+        P[2, 2] = P[5, 5] = _Z_TINY
+
+    def _fly_out(self, x: np.ndarray) -> np.ndarray:
+        """Fly ``x`` ballistically until it reaches the table top (over the table) or the rim plane."""
+        dt, x = 1.0 / self.config.fps, x.copy()
+        for _ in range(int(3 * self.config.fps)):
+            if self._in_bucket(x, entering=True) or (x[2] <= self._table_z() and self._over_table(x[:2])):
+                break
+            if x[2] < self.config.bucket_rim_z:
+                break
+            x[:3] += dt * x[3:] + 0.5 * dt * dt * self._g
+            x[3:] += dt * self._g
+        return x
+
+    # -- measurement -----------------------------------------------------------------------
+
+    def _measurement(self, obs: BallObservation | None) -> np.ndarray | None:
+        """``(u, v, r)`` (``r`` NaN for a partial ball), radius corrected; None if not found."""
+        if obs is None or not obs.found or not (math.isfinite(obs.u_px) and math.isfinite(obs.v_px)):
+            return None
+        r = obs.radius_px / self.config.radius_px_scale
+        if obs.partial or not math.isfinite(r):
+            r = math.nan
+        return np.array([obs.u_px, obs.v_px, r])
+
+    def _try_update(self, z: np.ndarray) -> bool:
+        """One EKF update with ``z`` if it passes the gate; whether it was used.
+
+        On the table only the centre updates the state (its height is known); the radius
+        feeds the radius estimate while the ball rests, then the left-the-table test.
+        """
+        c = self.config
+        partial = bool(np.isnan(z[2]))
+        n = 2 if partial or self._regime == "table" else 3
+        h, J = self.view.measure_jacobian(self._x[:3], self._radius)
+        P = self._P
+        PHt = P[:, :3] @ J[:n].T
+        S = J[:n] @ PHt[:3] + (self._R_meas[2] if partial else self._R_meas[3][:n, :n])
+        S_inv = _inv_small(S)
+        y = (z - h)[:n]
+        d2 = float(y @ S_inv @ y)
+        gate = c.gate_chi2[n - 2] * (c.reacquire_gate_scale if self._misses >= c.gap_frames else 1.0)
+        if d2 > gate:
+            return False
+        if self._regime == "table" and not partial:
+            if not (self._moved or self._radius_fixed):
+                self._add_radius_sample(z)
+            else:
+                s_rr = float(J[2] @ P[:3, :3] @ J[2]) + c.sigma_r_px**2
+                if self._height_check((z[2] - h[2]) / np.sqrt(s_rr)):
+                    return self._try_update(z)  # now in the air: the radius measures the height
+        K = PHt @ S_inv
+        self._x = self._x + K @ y
+        P = P - K @ S @ K.T
+        self._P = 0.5 * (P + P.T)
+        if self._regime == "table":
+            self._clamp_to_table()
+            speed_sigma = np.sqrt(self._P[3, 3] + self._P[4, 4])
+            if np.hypot(self._x[3], self._x[4]) > c.rest_speed_mps + 3 * speed_sigma:
+                self._moved = True
+        self._regime_transitions()
+        return True
+
+    def _height_check(self, nis_r: float) -> bool:
+        """Windowed test of the radius innovation on the table; True when it switched to ``air``."""
+        c = self.config
+        self._height_nis.append(nis_r)
+        del self._height_nis[:-c.height_window]
+        if len(self._height_nis) == c.height_window and (
+                sum(self._height_nis) / np.sqrt(c.height_window) > c.height_threshold_sigma):
+            self._height_nis.clear()
+            self._set_air(vz_sigma=c.lift_vz_sigma_mps, z_sigma=c.lift_z_sigma_m)
+            return True
+        return False
+
+    # -- radius -----------------------------------------------------------------------------
+
+    def _plane_radius(self, z: np.ndarray) -> float:
+        """The radius that puts a ball seen as ``z`` on the table (linearised about the current
+        ``R``: r is R over a depth that changes by the 1-4 mm that R does, micrometres off)."""
+        view, R = self.view, self._radius
+        r_model = view.measure_one(view.on_plane(z[:2], self.config.table_top_z + R, R), R)[2]
+        return float(R * z[2] / r_model)
+
+    def _add_radius_sample(self, z: np.ndarray) -> None:
+        """One resting frame's radius; the robust mean of the samples becomes ``R``."""
+        c = self.config
+        self._radius_samples.append(self._plane_radius(z))
+        del self._radius_samples[:-c.radius_max_samples]
+        s = self._radius_samples  # at most 60: plain Python beats numpy's median here
+        med = _median(s)
+        mad = 1.4826 * _median([abs(a - med) for a in s]) + 1e-5
+        inliers = [a for a in s if abs(a - med) <= 3 * mad]
+        lo, hi = c.radius_range_m
+        self._radius = min(max(sum(inliers) / len(inliers), lo), hi)
+
+    def _radius_bounds(self) -> tuple[float, float]:
+        """Smallest and largest plausible apparent radius over the scene's region, pixels."""
+        c, view = self.config, self.view
+        xs = np.linspace(*c.region_x_range_m, 7)
+        ys = np.linspace(*c.table_y_range_m, 7)
+        zs = np.linspace(c.region_z_min, c.table_top_z + c.max_height_m, 5)
+        grid = np.stack(np.meshgrid(xs, ys, zs, indexing="ij"), -1).reshape(-1, 3)
+        lo = view.measure(grid, c.radius_range_m[0])[:, 2]
+        hi = view.measure(grid, c.radius_range_m[1])[:, 2]
+        return float(np.nanmin(lo)) * (1 - c.radius_margin), float(np.nanmax(hi)) * (1 + c.radius_margin)
+
+    # -- plausibility and (re)initialisation -----------------------------------------------
+
+    def _plausible(self, z: np.ndarray, obs: BallObservation, tracking: bool) -> bool:
+        c, view = self.config, self.view
+        w, h = self._size
+        r_lo, r_hi = self._r_bounds
+        if w and not (-r_hi <= z[0] <= w - 1 + r_hi and -r_hi <= z[1] <= h - 1 + r_hi):
+            return False
+        if np.isnan(z[2]):
+            if not tracking:
+                return False  # a track never starts from a partial ball
+            xyz = view.on_plane(z[:2], self._table_z(), self._radius)
+        else:
+            if not r_lo <= z[2] <= r_hi:
+                return False
+            xyz = view.from_uvr(z, self._radius)
+            if not tracking and obs.mass_px is not None:
+                r_table = view.measure_one(view.on_plane(z[:2], self._table_z(), self._radius), self._radius)[2]
+                if obs.mass_px < c.min_mass_fraction * np.pi * r_table**2:
+                    return False
+        x0, x1 = c.region_x_range_m
+        y0, y1 = c.table_y_range_m
+        if not (x0 <= xyz[0] <= x1 and y0 - c.region_margin_m <= xyz[1] <= y1 + c.region_margin_m):
+            return False
+        if not np.isnan(z[2]):
+            if not c.region_z_min - c.height_margin_m <= xyz[2] <= c.table_top_z + c.max_height_m + c.height_margin_m:
+                return False
+            margin = c.height_margin_m
+            if not (self._moved or self._radius_fixed):  # height from the prior radius: +-8 %
+                lo, hi = c.radius_range_m
+                margin += self.view.fx * self._radius / z[2] * (hi - lo) / (2 * self._radius)
+            if self._over_table(xyz[:2], -c.region_margin_m) and xyz[2] < self._table_z() - margin:
+                return False  # under the table top
+        return True
+
+    def _add_pending(self, z: np.ndarray) -> None:
+        c = self.config
+        view = self.view
+        xyz = view.on_plane(z[:2], self._table_z(), self._radius) if np.isnan(z[2]) else view.from_uvr(z, self._radius)
+        self._pending = [p for p in self._pending if self._frame - p.frame <= c.pending_window_frames]
+        self._pending.append(_Pending(self._frame, z, xyz))
+
+    def _pending_consistent(self) -> bool:
+        """Whether the newest pending detections are enough, and step by plausible speeds."""
+        c = self.config
+        need = c.maneuver_frames if (self._regime != "none" and not self._lost) else c.confirm_frames
+        if len(self._pending) < need or any(np.isnan(p.uvr[2]) for p in self._pending[-need:]):
+            return False
+        recent = self._pending[-need:]
+        for a, b in zip(recent[:-1], recent[1:], strict=True):
+            step = np.linalg.norm((b.xyz - a.xyz)[:2])
+            if step > c.max_speed_mps * (b.frame - a.frame) / c.fps + c.init_step_margin_m:
+                self._pending = self._pending[-1:]
+                return False
+        self._pending = recent
+        return True
+
+    def _initialise_from_pending(self) -> None:
+        """Restart the filter from the pending detections (replayed through the EKF)."""
+        c, pend = self.config, self._pending
+        table_like = all(self._over_table(p.xyz[:2]) for p in pend) and self._on_plane_test(pend)
+        first = pend[0]
+        if self._regime != "none":
+            self._moved = True
+        if table_like:
+            x0 = self.view.on_plane(first.uvr[:2], self._table_z(), self._radius)
+            self._regime = "table"
+        else:
+            x0 = first.xyz
+            self._regime = "bucket" if self._in_bucket(x0) else "air"
+            self._ever_bucket |= self._regime == "bucket"
+            self._moved = True
+        self._landed = False
+        pos_sigma = c.init_position_sigma_m
+        self._x = np.concatenate([x0, np.zeros(3)])
+        self._P = np.diag([pos_sigma**2] * 2 + [max(pos_sigma, self._height_sigma(first.uvr)) ** 2]
+                          + [c.init_speed_sigma_mps**2] * 3)
+        if table_like:
+            self._clamp_to_table()
+        self._height_nis.clear()
+        self._regime_transitions()
+        last = first.frame
+        for p in pend[1:]:
+            self._predict(p.frame - last)
+            last = p.frame
+            misses, self._misses = self._misses, 0
+            self._try_update(p.uvr)
+            self._misses = misses
+        self._predict(self._frame - last)
+        self._pending.clear()
+
+    def _on_plane_test(self, pend: list[_Pending]) -> bool:
+        """Whether the pending detections' radii agree with a ball on the table.
+
+        Before the radius is known: some radius in the range puts them there; after: their
+        heights from the radius are within the test's sigmas of the plane.
+        """
+        c, k = self.config, np.sqrt(len(pend))
+        sig = c.height_threshold_sigma
+        if not (self._moved or self._radius_fixed):
+            radii = np.mean([self._plane_radius(p.uvr) for p in pend])
+            s_R = self._radius * c.sigma_r_px / np.mean([p.uvr[2] for p in pend]) / k
+            lo, hi = c.radius_range_m
+            return bool(lo - sig * s_R <= radii <= hi + sig * s_R)
+        zs = np.mean([p.xyz[2] for p in pend])
+        s_z = np.mean([self._height_sigma(p.uvr) for p in pend]) / k
+        return bool(abs(zs - self._table_z()) < sig * s_z)
+
+    def _height_sigma(self, uvr: np.ndarray) -> float:
+        """Standard deviation of a height from one frame's radius, metres."""
+        depth = self.view.fx * self._radius / uvr[2]
+        return depth * self.config.sigma_r_px / uvr[2]
+
+    # -- geometry -----------------------------------------------------------------------------
+
+    def _table_z(self) -> float:
+        return self.config.table_top_z + self._radius
+
+    def _in_region(self, xyz: np.ndarray) -> bool:
+        c = self.config
+        return bool(c.region_x_range_m[0] <= xyz[0] <= c.region_x_range_m[1]
+                    and c.table_y_range_m[0] - c.region_margin_m <= xyz[1] <= c.table_y_range_m[1] + c.region_margin_m
+                    and xyz[2] >= c.region_z_min - c.height_margin_m)
+
+    def _over_table(self, xy: np.ndarray, margin: float = 0.0) -> bool:
+        c = self.config
+        return bool(c.table_x_range_m[0] - margin <= xy[0] <= c.table_x_range_m[1] + margin
+                    and c.table_y_range_m[0] - margin <= xy[1] <= c.table_y_range_m[1] + margin)
+
+    def _in_bucket(self, x: np.ndarray, entering: bool = False) -> bool:
+        """Inside the bucket's inner box, below the rim; ``entering``: having just crossed the
+        rim plane (within one frame's fall), not coming in from under it."""
+        c, half = self.config, self.config.bucket_inner_half_extent_m
+        low = c.bucket_rim_z - abs(x[5]) / c.fps - 0.01 if entering else c.bucket_floor_z - 0.01
+        bx, by = self._bucket_xy
+        return bool(abs(x[0] - bx) <= half and abs(x[1] - by) <= half and low < x[2] < c.bucket_rim_z)
+
+    def _state(self, used: bool) -> TrackState:
+        active = self._regime != "none" and not self._lost
+        return TrackState(
+            t=self._frame / self.config.fps, xyz=self._x[:3].copy(), velocity=self._x[3:].copy(),
+            covariance=self._P.copy(), found=used, predicted=active and not used,
+            regime=self._regime, radius_m=self._radius, lost=self._lost)
+
+
+def _inv_small(S: np.ndarray) -> np.ndarray:
+    """Inverse of a symmetric positive-definite ``(2, 2)`` or ``(3, 3)`` (adjugate; numpy's
+    ``inv`` costs more in call overhead than this in arithmetic)."""
+    if S.shape[0] == 2:
+        a, b, d = S[0, 0], S[0, 1], S[1, 1]
+        return np.array([[d, -b], [-b, a]]) / (a * d - b * b)
+    (a, b, c), (_, e, f), (_, _, i) = S.tolist()
+    m00, m01, m02 = e * i - f * f, c * f - b * i, b * f - c * e
+    m11, m12, m22 = a * i - c * c, b * c - a * f, a * e - b * b
+    return np.array([[m00, m01, m02], [m01, m11, m12], [m02, m12, m22]]) / (a * m00 + b * m01 + c * m02)
+
+
+def _median(values: list[float]) -> float:
+    s, n = sorted(values), len(values)
+    return s[n // 2] if n % 2 else 0.5 * (s[n // 2 - 1] + s[n // 2])
+
+
+def _white_accel_q(dt: float, sigma: float, dims: int) -> np.ndarray:
+    """Process noise ``(2 dims, 2 dims)`` of white acceleration of std ``sigma`` (m/s^2) per axis."""
+    q = sigma**2 * np.array([[dt**4 / 4, dt**3 / 2], [dt**3 / 2, dt**2]])
+    return np.kron(q, np.eye(dims))

@@ -15,11 +15,13 @@ from datagen.bench import bench_render
 from datagen.config import PRESETS, RandomizationConfig, load_randomization
 from datagen.preview import contact_sheet
 from datagen.render import render_dataset
+from datagen.sequence import SequenceJob, render_sequences
 from datagen.shard import RenderJob
 from datagen.validate import validate_dataset
-from sim.levels import LEVELS, bucket_range
+from sim.levels import AIM_ROBOT, LEVELS, bucket_range
+from sim.robot import RobotConfig
 
-__all__ = ["BenchArgs", "PreviewArgs", "RenderArgs", "ValidateArgs", "main"]
+__all__ = ["BenchArgs", "PreviewArgs", "RenderArgs", "SequenceArgs", "ValidateArgs", "main"]
 
 log = logging.getLogger(__name__)
 
@@ -53,6 +55,40 @@ class RenderArgs:
     """Also write depth PNGs (uint16, 0.1 mm units)."""
     backend: str = "local"
     """local (worker processes) or ray (the same shard function as Ray tasks)."""
+    ray_address: str | None = None
+    """Ray cluster address for --backend ray; default starts a local Ray."""
+    overwrite: bool = False
+    """Replace a dataset in --out that was made with another config or seed."""
+
+
+@dataclass(frozen=True)
+class SequenceArgs:
+    """Render strike episodes at the control rate (60 frames/s), with per-frame ground truth and phases."""
+
+    out: Path
+    """Dataset folder. Rerunning the same command resumes an interrupted render."""
+    episodes: int = 100
+    """Number of episodes (each one scripted strike, from the reset until the ball settles)."""
+    seed: int = 0
+    """Dataset seed; the same seed gives byte-identical files whatever --workers is."""
+    resolution: int = 128
+    """Square image size in pixels, 32 to 1024."""
+    workers: int = 2
+    """Local worker processes (each keeps one PyBullet world per ball radius)."""
+    preset: str = "full"
+    """Randomisation preset: full, light or none (looks drawn once per episode)."""
+    config: Path | None = None
+    """JSON file of RandomizationConfig fields (sim/randomization.py) overriding the preset's."""
+    level: str = "aim"
+    """Level (sim/levels.py): aim (the default; solid distractors) or paper. The strike's speed
+    estimate is calibrated on aim."""
+    exposure_s: float = 0.0
+    """Motion blur: average the RGB over this many seconds before each frame, 0 to one control
+    step (1/60 s); the mask and ground truth stay the frame's own."""
+    shard_size: int = 16
+    """Episodes per shard (the unit of work and of resuming)."""
+    backend: str = "local"
+    """local (worker processes) or ray."""
     ray_address: str | None = None
     """Ray cluster address for --backend ray; default starts a local Ray."""
     overwrite: bool = False
@@ -95,7 +131,7 @@ class BenchArgs:
     """Render here instead of a temporary folder (kept afterwards)."""
 
 
-def _randomization(args: RenderArgs) -> RandomizationConfig:
+def _randomization(args: RenderArgs | SequenceArgs) -> RandomizationConfig:
     """The preset, with the --config file's overrides (sim.randomization.load_randomization)."""
     if args.preset not in PRESETS:
         raise UserError(f"unknown --preset {args.preset!r}: use one of {', '.join(sorted(PRESETS))}")
@@ -158,6 +194,48 @@ def render(args: RenderArgs) -> int:
     return 0
 
 
+def _check_sequence_args(args: SequenceArgs) -> None:
+    if args.episodes < 1:
+        raise UserError(f"--episodes {args.episodes}: must be at least 1")
+    if not 32 <= args.resolution <= 1024:
+        raise UserError(f"--resolution {args.resolution} is out of range: use 32 to 1024")
+    if args.workers < 1:
+        raise UserError(f"--workers {args.workers}: must be at least 1")
+    if args.shard_size < 1:
+        raise UserError(f"--shard-size {args.shard_size}: must be at least 1")
+    if args.backend not in ("local", "ray"):
+        raise UserError(f"unknown --backend {args.backend!r}: use local or ray")
+    if args.level not in LEVELS:
+        raise UserError(f"unknown --level {args.level!r}: use one of {', '.join(LEVELS)}")
+    control_dt = LEVELS[args.level][0].physics.control_dt_s
+    if not 0.0 <= args.exposure_s <= control_dt + 1e-12:
+        raise UserError(f"--exposure-s {args.exposure_s}: use 0 to one control step ({control_dt:.6f} s)")
+
+
+def render_seq(args: SequenceArgs) -> int:
+    """Render (or resume) a sequence dataset and print where it went."""
+    _check_sequence_args(args)
+    scene, level_scene = LEVELS[args.level]
+    aim = args.level == "aim"
+    job = SequenceJob(episodes=args.episodes, seed=args.seed, resolution=args.resolution,
+                      shard_size=args.shard_size, preset=args.preset, randomization=_randomization(args),
+                      level=args.level, scene=scene, level_scene=level_scene,
+                      robot=AIM_ROBOT if aim else RobotConfig(), solid_distractors=aim,
+                      exposure_s=args.exposure_s)
+    bar = progress(total=args.episodes, unit="episode", desc="render-seq", smoothing=0.1)
+    try:
+        result = render_sequences(job, args.out, workers=args.workers, backend=args.backend,
+                                  ray_address=args.ray_address, overwrite=args.overwrite,
+                                  progress=_advance(bar))
+    finally:
+        bar.close()
+    print(f"dataset: {result.path} ({result.episodes} episodes, {result.frames} frames; "
+          f"{result.rendered_episodes} episodes, {result.rendered_frames} frames rendered now "
+          f"at {result.frames_per_second:.0f} frames/s)")
+    print("outcomes: " + ", ".join(f"{k} {v}" for k, v in result.outcomes.items()))
+    return 0
+
+
 def validate(args: ValidateArgs) -> int:
     """Print every problem of a dataset; exit 1 if there is any."""
     problems = validate_dataset(args.path)
@@ -198,6 +276,7 @@ def bench(args: BenchArgs) -> int:
 
 COMMANDS = {
     "render": (RenderArgs, render),
+    "render-seq": (SequenceArgs, render_seq),
     "validate": (ValidateArgs, validate),
     "preview": (PreviewArgs, preview),
     "bench": (BenchArgs, bench),

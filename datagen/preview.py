@@ -1,17 +1,72 @@
-"""A contact sheet of a dataset: frames with their masks overlaid and true centres marked."""
+"""A contact sheet of a dataset: frames with their masks overlaid and true centres marked.
+
+For a sequence dataset, one strip per episode: every k-th frame, the true ball centre
+marked and the phase written under it.
+"""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from armstrike import atomic_path
+from armstrike import atomic_path, read_json
 from datagen.render import iter_frames
+from datagen.sequence import FORMAT_NAME as SEQUENCE_FORMAT
 from sim.viz import colorize_mask
 
-__all__ = ["contact_sheet"]
+__all__ = ["contact_sheet", "episode_strips"]
+
+_PHASE_BGR = {"resting": (200, 200, 200), "rolling": (0, 255, 0), "airborne": (0, 255, 255),
+              "in_bucket": (255, 128, 0), "off_table": (0, 0, 255), "hidden": (255, 0, 255)}
+
+
+def _write(out: Path, sheet_rgb: np.ndarray) -> Path:
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out) as tmp:
+        cv2.imwrite(str(tmp), sheet_rgb[..., ::-1])
+    return out
+
+
+def episode_strips(root: Path, out: Path, episodes: int = 8, every: int = 0, width: int = 12,
+                   scale: int = 2) -> Path:
+    """Write one strip per episode of sequence dataset ``root`` (the first ``episodes``) to ``out``.
+
+    Each strip shows every ``every``-th frame (0: as many as fit ``width`` frames over the
+    episode), with a cyan cross on the ball's true pixel centre, ``t`` and the frame's phase
+    written below it (in the phase's colour); the strip's first cell names the episode,
+    its strike kind and its outcome.
+    """
+    doc = read_json(root / "dataset.json", missing_hint=f"is {root} a dataset folder?")
+    rows: list[np.ndarray] = []
+    for shard in doc["shards"]:
+        eps = [json.loads(line) for line in (root / shard["episodes_meta"]).read_text().splitlines()]
+        frames = [json.loads(line) for line in (root / shard["meta"]).read_text().splitlines()]
+        for ep in eps:
+            if len(rows) == episodes:
+                break
+            mine = [m for m in frames if m["episode"] == ep["episode"]]
+            k = every if every > 0 else max(1, -(-len(mine) // width))
+            cells = []
+            for meta in mine[::k]:
+                rgb = cv2.imread(str(root / meta["rgb"]), cv2.IMREAD_COLOR)
+                big = cv2.resize(rgb, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
+                u, v = (np.asarray(meta["ball_uv_px"]) + 0.5) * scale
+                cv2.drawMarker(big, (int(round(u)), int(round(v))), (255, 255, 0), cv2.MARKER_CROSS, 4 * scale, 1)
+                label = np.zeros((14, big.shape[1], 3), np.uint8)
+                cv2.putText(label, f"{meta['t']} {meta['phase']}", (2, 11), cv2.FONT_HERSHEY_PLAIN, 0.8,
+                            _PHASE_BGR.get(meta["phase"], (255, 255, 255)), 1)
+                cells.append(np.vstack([big, label]))
+            cv2.putText(cells[0], f"e{ep['episode']} {ep['strike']['kind']} {ep['outcome']}", (2, 11),
+                        cv2.FONT_HERSHEY_PLAIN, 0.8, (255, 255, 255), 1)
+            rows.append(np.hstack(cells))
+    if not rows:
+        raise ValueError(f"{root} has no episodes")
+    w = max(r.shape[1] for r in rows)
+    sheet = np.vstack([np.pad(r, ((0, 2), (0, w - r.shape[1]), (0, 0))) for r in rows])
+    return _write(out, sheet[..., ::-1])
 
 
 
@@ -21,7 +76,10 @@ def contact_sheet(root: Path, out: Path, count: int = 16, columns: int = 4, scal
 
     Each cell shows the RGB frame with its class mask blended in, a cyan cross on
     the ball's true pixel centre and a yellow cross on the bucket rim's centre.
+    A sequence dataset gets :func:`episode_strips` (``count`` episodes) instead.
     """
+    if read_json(root / "dataset.json", missing_hint=f"is {root} a dataset folder?").get("format") == SEQUENCE_FORMAT:
+        return episode_strips(root, out, episodes=count)
     cells = []
     for meta in iter_frames(root):
         if len(cells) == count:
@@ -43,7 +101,4 @@ def contact_sheet(root: Path, out: Path, count: int = 16, columns: int = 4, scal
     for i, cell in enumerate(cells):
         r, c = divmod(i, columns)
         sheet[r * h:(r + 1) * h, c * w:(c + 1) * w] = cell
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(out) as tmp:
-        cv2.imwrite(str(tmp), sheet[..., ::-1])
-    return out
+    return _write(out, sheet)

@@ -36,7 +36,7 @@ from datagen.shard import (
 )
 from sim import CLASS_NAMES
 
-__all__ = ["RenderResult", "job_config", "render_dataset", "write_json_atomic"]
+__all__ = ["RenderResult", "iter_frames", "job_config", "render_dataset", "run_shards", "write_json_atomic"]
 
 log = logging.getLogger(__name__)
 MANIFEST = "dataset.json"
@@ -64,11 +64,11 @@ _OMITTED_WHEN_NONE = ("bucket_xy_range_m",)
 :func:`_diff_keys` reads a missing key as None, so they resume as before too."""
 
 
-def job_config(job: RenderJob) -> dict[str, Any]:
+def job_config(job: Any) -> dict[str, Any]:
     """The job as the JSON dict stored in (and compared against) the manifest."""
     config = dataclasses.asdict(job)
     for key in _OMITTED_WHEN_NONE:
-        if config[key] is None:
+        if key in config and config[key] is None:
             del config[key]
     return json.loads(json.dumps(config))
 
@@ -108,7 +108,7 @@ def _diff_keys(a: dict, b: dict, prefix: str = "") -> list[str]:
     return keys
 
 
-def _prepare(out: Path, job: RenderJob, overwrite: bool) -> None:
+def _prepare(out: Path, job: Any, overwrite: bool) -> None:
     """Check the folder: create it, or match its manifest, or clear it with ``overwrite``."""
     manifest = out / MANIFEST
     if manifest.exists():
@@ -136,7 +136,7 @@ def _prepare(out: Path, job: RenderJob, overwrite: bool) -> None:
         raise UserError(f"cannot write to {out}: {exc.strerror}; choose a writable --out") from exc
 
 
-def _done_shards(out: Path, job: RenderJob) -> set[int]:
+def _done_shards(out: Path, job: Any) -> set[int]:
     for partial in (out / "shards").glob("*.partial"):
         shutil.rmtree(partial, ignore_errors=True)  # an interrupted shard is rendered again
     return {
@@ -147,28 +147,38 @@ def _done_shards(out: Path, job: RenderJob) -> set[int]:
 
 _COUNTER = None
 
+ShardFn = Callable[[Any, "str | Path", int, Any], dict]
+"""``shard_fn(job, root, shard, counter) -> summary``: renders one shard (module level, so
+that worker processes and Ray can pickle it)."""
+
 
 def _init_worker(counter) -> None:
     global _COUNTER
     _COUNTER = counter
 
 
-def _pool_task(job: RenderJob, root: str, shard: int) -> dict:
-    return render_shard(job, root, shard, _COUNTER)
+def _pool_task(shard_fn: ShardFn, job: Any, root: str, shard: int) -> dict:
+    return shard_fn(job, root, shard, _COUNTER)
 
 
-def _run_local(job: RenderJob, out: Path, todo: list[int], workers: int, tick: Callable[[int], None]) -> list[dict]:
+def _units(job: Any, shard: int) -> int:
+    start, stop = job.shard_range(shard)
+    return stop - start
+
+
+def _run_local(shard_fn: ShardFn, job: Any, out: Path, todo: list[int], workers: int,
+               tick: Callable[[int], None]) -> list[dict]:
     if workers == 1:
         results = []
         for shard in todo:
-            results.append(render_shard(job, out, shard))
-            tick(job.shard_range(shard)[1] - job.shard_range(shard)[0])
+            results.append(shard_fn(job, out, shard, None))
+            tick(_units(job, shard))
         return results
     ctx = mp.get_context("spawn")
     counter = ctx.Value("q", 0)
     results, seen = [], 0
     with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=(counter,)) as pool:
-        pending = {pool.submit(_pool_task, job, str(out), s) for s in todo}
+        pending = {pool.submit(_pool_task, shard_fn, job, str(out), s) for s in todo}
         while pending:
             finished, pending = wait(pending, timeout=0.25, return_when=FIRST_COMPLETED)
             results += [f.result() for f in finished]
@@ -178,23 +188,85 @@ def _run_local(job: RenderJob, out: Path, todo: list[int], workers: int, tick: C
     return results
 
 
-def _run_ray(job: RenderJob, out: Path, todo: list[int], address: str | None, tick: Callable[[int], None]) -> list[dict]:
+def _run_ray(shard_fn: ShardFn, job: Any, out: Path, todo: list[int], address: str | None,
+             tick: Callable[[int], None]) -> list[dict]:
     try:
         import ray
     except ImportError as exc:
         raise UserError("--backend ray needs Ray: pip install 'armstrike[ray]' (or use --backend local)") from exc
     ray.init(address=address, ignore_reinit_error=True, include_dashboard=False, log_to_driver=False)
-    task = ray.remote(render_shard)
-    refs = {task.remote(job, str(out), s): s for s in todo}
+    task = ray.remote(shard_fn)
+    refs = {task.remote(job, str(out), s, None): s for s in todo}
     results = []
     while refs:
         ready, _ = ray.wait(list(refs), num_returns=1)
         for ref in ready:
             shard = refs.pop(ref)
             results.append(ray.get(ref))
-            start, stop = job.shard_range(shard)
-            tick(stop - start)
+            tick(_units(job, shard))
     return results
+
+
+def run_shards(
+    job: Any,
+    out: Path,
+    shard_fn: ShardFn,
+    manifest_fn: Callable[[Any, list[dict] | None], dict[str, Any]],
+    summarize_fn: Callable[[Path, int, Any], dict],
+    total: int,
+    workers: int = 2,
+    backend: str = "local",
+    ray_address: str | None = None,
+    overwrite: bool = False,
+    progress: Callable[[int, int], Any] | None = None,
+) -> tuple[dict[str, Any], int, float, list[dict]]:
+    """The manifest-and-shards machinery shared by frame and sequence datasets.
+
+    Prepares ``out`` (refusing to mix configs unless ``overwrite``), writes the incomplete
+    manifest, drops interrupted ``.partial`` shards, renders the missing shards with
+    ``shard_fn`` on the backend, and rewrites the manifest with every shard's summary.
+
+    Args:
+        job: a frozen dataclass with ``n_shards``, ``shard_range(shard)`` and ``seed``;
+            :func:`job_config` of it is the manifest's ``config``.
+        out: the dataset folder.
+        shard_fn: renders one shard, ``shard_fn(job, root, shard, counter)``; ``counter``
+            (a shared ``multiprocessing.Value`` or None) counts the units it finishes.
+        manifest_fn: ``manifest_fn(job, summaries or None)``: the manifest document.
+        summarize_fn: ``summarize_fn(root, shard, job)``: a finished shard's summary.
+        total: units (frames or episodes) in the whole dataset, for ``progress``.
+        workers, backend, ray_address, overwrite, progress: as :func:`render_dataset`'s.
+
+    Returns:
+        The final manifest, the units rendered by this call, its seconds, and the summaries
+        of the shards it rendered.
+    """
+    _prepare(out, job, overwrite)
+    if not (out / MANIFEST).exists():
+        write_json_atomic(out / MANIFEST, manifest_fn(job, None))
+    done = _done_shards(out, job)
+    todo = [i for i in range(job.n_shards) if i not in done]
+    done_units = sum(_units(job, i) for i in done)
+    state = {"done": done_units}
+
+    def tick(n: int) -> None:
+        state["done"] += n
+        if progress is not None:
+            progress(state["done"], total)
+
+    tick(0)
+    t0 = time.perf_counter()
+    if backend == "local":
+        fresh = _run_local(shard_fn, job, out, todo, workers, tick)
+    elif backend == "ray":
+        fresh = _run_ray(shard_fn, job, out, todo, ray_address, tick)
+    else:
+        raise UserError(f"unknown --backend {backend!r}: use local or ray")
+    seconds = time.perf_counter() - t0
+    summaries = [summarize_fn(out, i, job) for i in range(job.n_shards)]
+    doc = manifest_fn(job, summaries)
+    write_json_atomic(out / MANIFEST, doc)
+    return doc, total - done_units, seconds, fresh
 
 
 def render_dataset(
@@ -220,32 +292,9 @@ def render_dataset(
     Returns:
         A :class:`RenderResult`. Raises :class:`UserError` for bad input.
     """
-    _prepare(out, job, overwrite)
-    if not (out / MANIFEST).exists():
-        write_json_atomic(out / MANIFEST, _manifest(job, None))
-    done = _done_shards(out, job)
-    todo = [i for i in range(job.n_shards) if i not in done]
-    done_frames = sum(job.shard_range(i)[1] - job.shard_range(i)[0] for i in done)
-    state = {"done": done_frames}
-
-    def tick(n: int) -> None:
-        state["done"] += n
-        if progress is not None:
-            progress(state["done"], job.frames)
-
-    tick(0)
-    t0 = time.perf_counter()
-    if backend == "local":
-        _run_local(job, out, todo, workers, tick)
-    elif backend == "ray":
-        _run_ray(job, out, todo, ray_address, tick)
-    else:
-        raise UserError(f"unknown --backend {backend!r}: use local or ray")
-    seconds = time.perf_counter() - t0
-    summaries = [summarize_shard(out, i, job) for i in range(job.n_shards)]
-    doc = _manifest(job, summaries)
-    write_json_atomic(out / MANIFEST, doc)
-    return RenderResult(out, job.frames, job.frames - done_frames, seconds, doc["class_fraction"])
+    doc, rendered, seconds, _ = run_shards(job, out, render_shard, _manifest, summarize_shard, job.frames,
+                                        workers, backend, ray_address, overwrite, progress)
+    return RenderResult(out, job.frames, rendered, seconds, doc["class_fraction"])
 
 
 def iter_frames(root: Path) -> Iterable[dict]:

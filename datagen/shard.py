@@ -31,8 +31,12 @@ __all__ = [
     "DEPTH_SCALE_M",
     "FORMAT_NAME",
     "FORMAT_VERSION",
+    "PNG_OPTIONS",
     "RenderJob",
+    "ball_view",
+    "finish_shard",
     "render_shard",
+    "sha256_file",
     "shard_dir",
     "summarize_shard",
 ]
@@ -41,7 +45,8 @@ FORMAT_NAME = "armstrike-dataset"
 FORMAT_VERSION = 1
 DEPTH_SCALE_M = 1.0e-4
 """Depth PNGs are uint16 in units of 0.1 mm."""
-_PNG = [cv2.IMWRITE_PNG_COMPRESSION, 1]
+PNG_OPTIONS = [cv2.IMWRITE_PNG_COMPRESSION, 1]
+"""cv2.imwrite flags of every dataset PNG (fast compression; the bytes depend on them)."""
 
 
 @dataclass(frozen=True)
@@ -107,42 +112,69 @@ def _stager(job: RenderJob) -> SceneStager:
     return _WORKER["stager"]
 
 
+def ball_view(frame, ball_xyz_world: np.ndarray, ball_radius_m: float) -> dict[str, Any]:
+    """The ball as the frame sees it, the same way in frame and sequence datasets.
+
+    Args:
+        frame: a :class:`sim.Frame` (its ``K``, ``T_cam_world`` and class-id mask).
+        ball_xyz_world: ``(3,)`` the ball's true centre, metres.
+        ball_radius_m: its radius, metres.
+
+    Returns:
+        ``ball_uv_px`` (its centre projected, pixels), ``ball_radius_px`` (its radius at
+        the centre's depth, pixels), ``ball_in_view`` (the centre projects inside the
+        image), ``ball_pixels`` (ball-class pixels in the mask), ``ball_visible_fraction``
+        (approximate: those pixels over the area of the projected disc, at most 1), and the
+        mask's per-class pixel counts under ``class_pixels`` (a numpy array).
+    """
+    height, width = frame.mask.shape
+    pinhole = PinholeCamera(frame.K, frame.T_cam_world, width, height)
+    ball_xyz = np.asarray(ball_xyz_world, dtype=float)
+    ball_uv = pinhole.project(ball_xyz)
+    depth_c = float((frame.T_cam_world[:3, :3] @ ball_xyz + frame.T_cam_world[:3, 3])[2])
+    radius_px = float(frame.K[0, 0] * ball_radius_m / max(depth_c, 1e-6))
+    counts = np.bincount(frame.mask.ravel(), minlength=len(CLASS_NAMES))
+    ball_px = int(counts[CLASS_IDS["ball"]])
+    return {
+        "ball_uv_px": ball_uv.tolist(),
+        "ball_radius_px": radius_px,
+        "ball_in_view": bool(0 <= ball_uv[0] <= width - 1 and 0 <= ball_uv[1] <= height - 1),
+        "ball_pixels": ball_px,
+        "ball_visible_fraction": float(min(1.0, ball_px / (np.pi * radius_px**2))),
+        "class_pixels": counts,
+    }
+
+
 def _frame_meta(job: RenderJob, index: int, seed: int, sample, frame, record: dict) -> dict:
     cam = sample.camera
     pinhole = PinholeCamera(frame.K, frame.T_cam_world, cam.width, cam.height)
-    ball_xyz = np.asarray(sample.ball_xyz_world)
-    ball_uv = pinhole.project(ball_xyz)
-    depth_c = float((frame.T_cam_world[:3, :3] @ ball_xyz + frame.T_cam_world[:3, 3])[2])
-    radius_px = float(frame.K[0, 0] * sample.ball_radius / max(depth_c, 1e-6))
-    counts = np.bincount(frame.mask.ravel(), minlength=len(CLASS_NAMES))
-    ball_px = int(counts[CLASS_IDS["ball"]])
+    view = ball_view(frame, np.asarray(sample.ball_xyz_world), sample.ball_radius)
     bucket_rim = np.asarray(sample.bucket_xyz_world) + [0.0, 0.0, job.scene.bucket.height / 2.0]
-    in_view = bool(0 <= ball_uv[0] <= cam.width - 1 and 0 <= ball_uv[1] <= cam.height - 1)
     return {
         "index": index,
         "seed": seed,
         "image_size": [cam.width, cam.height],
         "K": frame.K.tolist(),
         "T_cam_world": frame.T_cam_world.tolist(),
-        "ball_xyz_world": ball_xyz.tolist(),
+        "ball_xyz_world": np.asarray(sample.ball_xyz_world).tolist(),
         "ball_radius_m": sample.ball_radius,
-        "ball_uv_px": ball_uv.tolist(),
-        "ball_radius_px": radius_px,
-        "ball_in_view": in_view,
-        "ball_pixels": ball_px,
-        # Approximate: visible ball pixels over the area of the projected disc.
-        "ball_visible_fraction": float(min(1.0, ball_px / (np.pi * radius_px**2))),
+        "ball_uv_px": view["ball_uv_px"],
+        "ball_radius_px": view["ball_radius_px"],
+        "ball_in_view": view["ball_in_view"],
+        "ball_pixels": view["ball_pixels"],
+        "ball_visible_fraction": view["ball_visible_fraction"],
         "bucket_xyz_world": list(sample.bucket_xyz_world),
         "bucket_rim_xyz_world": bucket_rim.tolist(),
         "bucket_uv_px": pinhole.project(bucket_rim).tolist(),
         "q_rad": list(sample.q_rad),
         "tip_xyz_world": forward(np.asarray(sample.q_rad), job.scene.arm).tip_xyz.tolist(),
-        "class_pixels": counts.tolist(),
+        "class_pixels": view["class_pixels"].tolist(),
         "randomization": record,
     }
 
 
-def _sha256(path: Path) -> str:
+def sha256_file(path: Path) -> str:
+    """Hex SHA-256 of a file's bytes."""
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
@@ -172,24 +204,29 @@ def render_shard(job: RenderJob, root: str | Path, shard: int, counter=None) -> 
         frame = stager.render(sample)
         meta = _frame_meta(job, index, seed, sample, frame, record)
         names = {"rgb": f"{index:06d}.rgb.png", "mask": f"{index:06d}.mask.png"}
-        cv2.imwrite(str(partial / names["rgb"]), frame.rgb[..., ::-1], _PNG)
-        cv2.imwrite(str(partial / names["mask"]), frame.mask, _PNG)
+        cv2.imwrite(str(partial / names["rgb"]), frame.rgb[..., ::-1], PNG_OPTIONS)
+        cv2.imwrite(str(partial / names["mask"]), frame.mask, PNG_OPTIONS)
         if job.depth:
             names["depth"] = f"{index:06d}.depth.png"
             depth = np.clip(np.round(frame.depth_m / DEPTH_SCALE_M), 0, 65535).astype(np.uint16)
-            cv2.imwrite(str(partial / names["depth"]), depth, _PNG)
+            cv2.imwrite(str(partial / names["depth"]), depth, PNG_OPTIONS)
         rel = final.relative_to(Path(root)).as_posix()
         lines.append(json.dumps({**meta, **{k: f"{rel}/{v}" for k, v in names.items()}}))
         if counter is not None:
             with counter.get_lock():
                 counter.value += 1
     (partial / "meta.jsonl").write_text("\n".join(lines) + "\n")
+    finish_shard(partial, final)
+    return summarize_shard(root, shard, job)
+
+
+def finish_shard(partial: Path, final: Path) -> None:
+    """Write ``SHA256SUMS`` of every file in ``partial`` and rename it to ``final``."""
     sums = "".join(
-        f"{_sha256(p)}  {p.name}\n" for p in sorted(partial.iterdir()) if p.name != "SHA256SUMS"
+        f"{sha256_file(p)}  {p.name}\n" for p in sorted(partial.iterdir()) if p.name != "SHA256SUMS"
     )
     (partial / "SHA256SUMS").write_text(sums)
     os.replace(partial, final)
-    return summarize_shard(root, shard, job)
 
 
 def summarize_shard(root: str | Path, shard: int, job: RenderJob) -> dict:
@@ -205,6 +242,6 @@ def summarize_shard(root: str | Path, shard: int, job: RenderJob) -> dict:
         "path": folder.relative_to(Path(root)).as_posix(),
         "meta": f"{folder.relative_to(Path(root)).as_posix()}/meta.jsonl",
         "sha256sums": f"{folder.relative_to(Path(root)).as_posix()}/SHA256SUMS",
-        "sha256": _sha256(folder / "SHA256SUMS"),
+        "sha256": sha256_file(folder / "SHA256SUMS"),
         "class_pixels": class_pixels.tolist(),
     }

@@ -25,7 +25,7 @@ from rl.env import BucketStrikeEnv
 from rl.recording import Recorder
 from rl.striker import ScriptedStriker, StrikerConfig
 from rl.tasks import TASKS, AimTask, PaperTask, Task
-from sim.robot import RobotConfig
+from sim.levels import AIM_ROBOT
 
 __all__ = [
     "ENV_IDS",
@@ -93,5 +93,4 @@ def task_for(env_id: str) -> type[Task]:
 register_task("BucketStrike", PaperTask, ball_y_range_m=0.1)
 register_task("BucketStrikePaper", PaperTask, ball_y_range_m=0.005)
 register_task("BucketStrikeAim", AimTask, ball_y_range_m=0.12,
-              robot=RobotConfig(workspace_min_xyz=(0.35, -0.25, -0.03), interpolate=True),
-              calibration="nominal")
+              robot=AIM_ROBOT, calibration="nominal")

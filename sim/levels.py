@@ -16,9 +16,10 @@ import numpy as np
 
 from kinematics import CameraConfig
 from sim.config import BallConfig, BucketConfig, ContactConfig, SceneConfig
+from sim.robot import RobotConfig
 from sim.world import World
 
-__all__ = ["AIM_SCENE", "BALL_BAT_RESTITUTION", "LEVELS", "AimScene", "LevelScene", "PaperScene", "SceneDraw",
+__all__ = ["AIM_ROBOT", "AIM_SCENE", "BALL_BAT_RESTITUTION", "LEVELS", "AimScene", "LevelScene", "PaperScene", "SceneDraw",
            "bucket_range"]
 
 
@@ -146,6 +147,11 @@ AIM_SCENE = SceneConfig(
 Bullet multiplies the two; against the table it is 0.89 x 0.2, the bucket 0.89 x 0.1), the bucket's inner width is 0.10 m (two ball diameters), its rim
 at z = -0.08 (55 mm below the table top), and the arm can hit the table. The camera looks
 further out and wider (x 0.54-1.16 m, |y| <= 0.31 m at the table top) so that every bucket is in view."""
+
+
+AIM_ROBOT = RobotConfig(workspace_min_xyz=(0.35, -0.25, -0.03), interpolate=True)
+"""The ``aim`` level's robot (rl's ``BucketStrikeAim`` ids, datagen's sequences): its tip may go
+3 cm below z = 0, to strike the smaller balls at their centre; the servo loop interpolates."""
 
 
 LEVELS: dict[str, tuple[SceneConfig, LevelScene]] = {

@@ -10,6 +10,7 @@ the joints. The tip is read, as in the paper, from FK of the measured joints.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,6 +70,8 @@ class Robot:
         self._q_from = self._q_to = self._q_start
         self.touched: str | None = None
         """The body the last control step stopped on (None: it ran whole)."""
+        self.steps_run = 0
+        """Physics steps the last control step ran (fewer than ``substeps`` when it stopped)."""
 
     @property
     def control_dt_s(self) -> float:
@@ -98,13 +101,17 @@ class Robot:
         return RobotStep(step_m=step_m, ik_clamped=not bool(ik.reachable))
 
     def run_control_step(self, stop_on_contact_with: str | None = "ball",
-                         also_stop_on: tuple[str, ...] = ()) -> bool:
+                         also_stop_on: tuple[str, ...] = (),
+                         after_step: Callable[[int], None] | None = None) -> bool:
         """Step the physics for one control step; stop early at the first contact.
 
         Args:
             stop_on_contact_with: the body whose touch ends the step (None: run it whole).
             also_stop_on: more bodies whose touch ends the step the same way (the ``aim``
                 level's table); :attr:`touched` says which one it was.
+            after_step: called with the physics step's index in the control step (0-based)
+                after each physics step, before the contact check (datagen's motion blur
+                renders there); :attr:`steps_run` counts the steps that ran.
 
         Returns:
             Whether the arm touched any of them during the step (the arm then holds its
@@ -117,6 +124,9 @@ class Robot:
             if self.config.interpolate:
                 self.world.control_joints(self._q_from + (self._q_to - self._q_from) * (i + 1) / n)
             self.world.step(1)
+            self.steps_run = i + 1
+            if after_step is not None:
+                after_step(i)
             for name in watch:
                 if self.world.in_contact("arm", name):
                     self.touched = name

@@ -21,6 +21,7 @@ from sim.camera import Frame, LightConfig, render
 from sim.world import World
 
 __all__ = [
+    "DISTRACTOR_SIZES_M",
     "TEXTURE_KINDS",
     "Appearance",
     "DistractorSample",
@@ -31,6 +32,9 @@ __all__ = [
 
 TEXTURE_KINDS: tuple[str, ...] = ("plain", "stripes", "checker", "noise")
 """Procedural texture kinds; "plain" is a white texture (colour only)."""
+DISTRACTOR_SIZES_M: tuple[float, ...] = (0.010, 0.015, 0.035, 0.045)
+"""Default half-size (box) or radius (sphere) of the distractor slots, metres, slot i taking
+entry ``i % len``; they stay clear of the ball's radii (23-27 mm)."""
 _PARK_Z = -50.0
 _FLOOR_Z = -0.35
 _FLOOR_CENTRE_X, _FLOOR_HALF = 0.8, 1.5
@@ -162,7 +166,7 @@ class SceneStager:
         world: World,
         ball_radii: tuple[float, ...] | None,
         distractor_slots: int = 4,
-        distractor_sizes: tuple[float, ...] = (0.010, 0.015, 0.035, 0.045),
+        distractor_sizes: tuple[float, ...] = DISTRACTOR_SIZES_M,
         texture_variants: int = 4,
         solid_distractors: bool = False,
     ) -> None:

@@ -129,7 +129,7 @@ def _report(metrics: dict[str, Any]) -> str:
         gaps = ", ".join(f"{g:+.1f}" for g in metrics["gap_points"])
         lines += [f"Oracle minus detector success (points, per y): {gaps}.", ""]
     if metrics.get("pusher_speeds"):
-        each = "; ".join(f"{k.removeprefix('no-aim pusher ')}: " + ", ".join(
+        each = "; ".join(f"{k.removeprefix('no-aim pusher at ').removesuffix(' (oracle)')}: " + ", ".join(
             f"{100 * r['success_rate']:.0f}%" for r in rows) for k, rows in metrics["pusher_speeds"].items())
         lines += ["Baselines (oracle mode): random actions, and the no-aim pusher (lines up behind the ball, "
                   f"pushes along +x whatever the bucket) at its best speed; each speed per y: {each}.", ""]
@@ -173,7 +173,7 @@ def evaluate(args: EvaluateArgs) -> int:
 
         layout, dt = task_class(base.task).layout, SceneConfig().physics.control_dt_s
         baselines["random"] = RandomPolicy(args.seed)
-        baselines |= {f"no-aim pusher ({v:g} m/s)": NoAimPusher(base.robot.action_scale_m, dt, None, layout,
+        baselines |= {f"no-aim pusher at {v:g} m/s": NoAimPusher(base.robot.action_scale_m, dt, None, layout,
                                                                 speed_mps=v) for v in args.pusher_speeds}
 
     n_total = (len(policies) * len(modes) + len(baselines)) * len(args.ys) * args.episodes

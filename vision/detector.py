@@ -109,10 +109,12 @@ class Detector:
     """
 
     def __init__(self, model: torch.nn.Module, config: dict[str, Any], device: torch.device,
-                 bf16: bool, freeze: bool = True) -> None:
+                 bf16: bool, freeze: bool = True, onnx: Any = None) -> None:
         self.model = model
         self.freeze = freeze
         self._frozen: dict[bool, Any] = {}
+        self.onnx = onnx  # the network under ONNX Runtime (vision.onnx_backend.OnnxNetwork), or None
+        self.backend = "torch" if onnx is None else "onnxruntime"
         self.config = config
         self.device = device
         self.bf16 = bf16
@@ -126,7 +128,7 @@ class Detector:
 
     @classmethod
     def load(cls, path: str | Path, device: str = "auto", bf16: bool | None = None,
-             threads: int | None = None, freeze: bool = True) -> Detector:
+             threads: int | None = None, freeze: bool = True, backend: str = "torch") -> Detector:
         """Load a checkpoint folder (or a run folder: its ``best/``).
 
         Args:
@@ -139,6 +141,9 @@ class Detector:
             freeze: on the CPU, trace the network once and freeze it (batch norm folded into
                 the convolutions): about 40 % faster here; labels differ from the eager
                 network's on well under 0.1 % of pixels (bf16 rounding).
+            backend: ``"torch"``, or ``"onnxruntime"``: the network exported to the folder's
+                ``model.onnx`` (exported on first use) and run by ONNX Runtime on the CPU,
+                fp32 (:mod:`vision.onnx_backend`); the rest of the pipeline is the same.
 
         Raises:
             UserError: the checkpoint is missing, unreadable, or not a 5-class armstrike detector.
@@ -157,7 +162,15 @@ class Detector:
         for p in model.parameters():
             p.requires_grad_(False)
         use_bf16 = bf16_supported(dev) if bf16 is None else bool(bf16)
-        return cls(model, config, dev, use_bf16, freeze)
+        if backend == "torch":
+            return cls(model, config, dev, use_bf16, freeze)
+        if backend != "onnxruntime":
+            raise UserError(f"unknown detector backend {backend!r}: use torch or onnxruntime")
+        from vision.onnx_backend import OnnxNetwork, onnx_path_for
+
+        size = tuple(int(s) for s in config["input_size"])
+        onnx = OnnxNetwork(onnx_path_for(folder, model.cpu(), size), threads)  # type: ignore[arg-type]
+        return cls(model, config, torch.device("cpu"), False, freeze, onnx)
 
     @property
     def randomization(self) -> dict[str, Any] | None:
@@ -172,7 +185,10 @@ class Detector:
         return None if value is None else json.loads(json.dumps(value))
 
     def _network(self, x: torch.Tensor) -> Any:
-        """The network to run: traced and frozen on the CPU (once per bf16 setting), else eager."""
+        """The network to run: ONNX Runtime's, or traced and frozen on the CPU (once per bf16
+        setting), else eager."""
+        if self.onnx is not None:
+            return self.onnx
         if not self.freeze or self.device.type != "cpu":
             return self.model
         if self.bf16 not in self._frozen:

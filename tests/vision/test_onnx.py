@@ -1,0 +1,40 @@
+"""The Detector under ONNX Runtime: same masks as torch, export on first use, clear errors."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("onnxruntime")
+
+
+def test_onnxruntime_gives_the_torch_masks(tiny_run: Path, tiny_dataset: Path, tmp_path: Path) -> None:
+    from vision.data import load_arrays, read_dataset
+    from vision.detector import Detector
+    from vision.onnx_backend import ONNX_NAME
+
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    rgbs, _ = load_arrays(read_dataset(tiny_dataset))
+    ref = Detector.load(run, device="cpu", bf16=False, freeze=False)  # eager fp32: what is exported
+    ort = Detector.load(run, device="cpu", backend="onnxruntime")
+    assert ort.backend == "onnxruntime" and ref.backend == "torch"
+    assert (run / "best" / ONNX_NAME).is_file()  # exported into the checkpoint on first use
+    labels_ref, prob_ref = ref.segment(rgbs)
+    labels_ort, prob_ort = ort.segment(rgbs)
+    assert labels_ort.shape == labels_ref.shape
+    assert np.mean(labels_ort == labels_ref) > 0.9995  # only float near-ties may flip
+    assert np.abs(prob_ort - prob_ref).max() < 1e-3
+    d_ref, d_ort = ref.detect_batch(rgbs), ort.detect_batch(rgbs)
+    assert [d.ball_found for d in d_ref] == [d.ball_found for d in d_ort]
+
+
+def test_an_unknown_backend_is_one_clear_error(tiny_run: Path) -> None:
+    from armstrike import UserError
+    from vision.detector import Detector
+
+    with pytest.raises(UserError, match="unknown detector backend"):
+        Detector.load(tiny_run, device="cpu", backend="tensorrt")

@@ -19,10 +19,10 @@ from typing import Any
 
 import numpy as np
 
-from armstrike import write_json
+from armstrike import UserError, write_json
 from rl.config import EnvConfig
 from rl.env import BucketStrikeEnv
-from rl.perception import COLOUR
+from rl.perception import COLOUR, load_detector
 from rl.striker import ScriptedStriker
 from rl.vec import VecKind, child_seeds, make_vec_env, usable_cores
 
@@ -47,6 +47,8 @@ class BenchArgs:
     """Detector mode: detect at every reset and every k-th step (1: every step, the paper's)."""
     detector: str | None = None
     """Detector checkpoint; None: the built-in colour-threshold stand-in (said in the output)."""
+    backends: tuple[str, ...] = ("torch",)
+    """The checkpoint's network runtimes to time: "torch" and/or "onnxruntime"."""
     seed: int = 0
     """Seed of the envs and the random actions."""
     out: Path | None = None
@@ -72,9 +74,10 @@ def bench_oracle(steps: int, policy: str, seed: int = 0) -> float:
 
 
 def bench_detector(steps: int, n_envs: int, detector: str, seed: int = 0, detect_every: int = 1,
-                   appearance: str = "full", vec: VecKind = "pool") -> float:
+                   appearance: str = "full", vec: VecKind = "pool", backend: str = "torch") -> float:
     """Detector-mode env steps per second (all envs together), random actions."""
-    cfg = EnvConfig(source="detector", detect_every=detect_every, appearance=appearance)
+    cfg = EnvConfig(source="detector", detect_every=detect_every, appearance=appearance,
+                    detector_backend=backend)
     venv = make_vec_env(cfg, n_envs, seed, vec, detector)
     rng = np.random.default_rng(np.random.SeedSequence(child_seeds(seed, 1)[0]))
     try:
@@ -110,14 +113,22 @@ def bench(args: BenchArgs) -> int:
     layouts = {"pool": f"in {min(args.n_envs, usable_cores())} workers (each detects its chunk in one batch)",
                "subproc": "one per process (SubprocVecEnv, a one-thread detector each)",
                "dummy": "in this process (one batch)"}
-    for vec in args.vec:
-        rate = bench_detector(args.detector_steps, args.n_envs, spec, args.seed, args.detect_every,
-                              args.appearance, vec)
-        figures[f"detector_steps_per_s_{vec}"] = rate
-        if vec == args.vec[0]:
-            figures["detector_steps_per_s"] = rate
-        print(f"detector mode, {args.n_envs} envs {layouts[vec]}: {rate:8.0f} env steps/s with {what} "
-              f"in the loop, detecting {every}; appearance {args.appearance}")
+    unknown = [b for b in args.backends if b not in ("torch", "onnxruntime")]
+    if unknown or not args.backends:
+        raise UserError(f"--backends {' '.join(args.backends)}: use torch and/or onnxruntime")
+    backends = args.backends if args.detector is not None else ("torch",)  # the stand-in has no network
+    for backend in backends:
+        if backend != "torch":  # export once here, not in every worker
+            load_detector(spec, device="cpu", backend=backend)
+        for vec in args.vec:
+            rate = bench_detector(args.detector_steps, args.n_envs, spec, args.seed, args.detect_every,
+                                  args.appearance, vec, backend)
+            key = f"detector_steps_per_s_{vec}" + ("" if backend == "torch" else f"_{backend}")
+            figures[key] = rate
+            if vec == args.vec[0] and backend == backends[0]:
+                figures["detector_steps_per_s"] = rate
+            print(f"detector mode, {args.n_envs} envs {layouts[vec]}: {rate:8.0f} env steps/s with {what} "
+                  f"({backend}) in the loop, detecting {every}; appearance {args.appearance}")
     print(f"cores available: {os.cpu_count()}")
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)

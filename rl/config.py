@@ -137,6 +137,8 @@ class EnvConfig:
     (0 or 1)."""
     noise: EstimateNoise = field(default_factory=EstimateNoise)
     """Error injected into the estimates (both modes)."""
+    detector_backend: str = "torch"
+    """Detector mode: the network's runtime, "torch" or "onnxruntime" (``vision.Detector.load``)."""
     detect_every: int = 1
     """Detector mode: render and detect at every reset and every k-th step; in between the
     observation keeps the last estimate. 1 (every step) is the paper's; the ball rests until

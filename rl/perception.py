@@ -232,7 +232,7 @@ class Perception:
 
 
 def load_detector(spec: str | Path, scene: SceneConfig | None = None, image_size_px: int = 128,
-                  device: str = "auto") -> DetectorProtocol:
+                  device: str = "auto", backend: str = "torch") -> DetectorProtocol:
     """Resolve ``spec`` to a detector: ``"colour"`` for the stand-in, else a vision checkpoint.
 
     Args:
@@ -240,6 +240,8 @@ def load_detector(spec: str | Path, scene: SceneConfig | None = None, image_size
         scene: the scene (the stand-in's default camera and planes).
         image_size_px: frame size (the stand-in's default camera).
         device: torch device for the checkpoint ("auto" picks).
+        backend: the checkpoint's network runtime, "torch" or "onnxruntime" (the stand-in
+            has no network and ignores it).
 
     Raises:
         UserError: the checkpoint is missing or cannot be read.
@@ -258,7 +260,7 @@ def load_detector(spec: str | Path, scene: SceneConfig | None = None, image_size
     from vision import Detector
 
     try:
-        return Detector.load(path, device=device)
+        return Detector.load(path, device=device, backend=backend)
     except (OSError, ValueError, KeyError, RuntimeError) as exc:
         raise UserError(f"cannot load detector checkpoint {path}: {exc}") from exc
 
@@ -279,7 +281,7 @@ def perception_for(config: Any, scene: SceneConfig, layout: ObservationLayout, d
     if config.source != "detector":
         return Perception(OracleSource(), layout, nominal_priors(scene)), False, None
     if isinstance(detector, str):
-        detector = load_detector(detector, scene, config.image_size_px)
+        detector = load_detector(detector, scene, config.image_size_px, backend=config.detector_backend)
     if looks is None:
         looks = resolve_looks(config.appearance, detector)[0]
     source = DetectorSource(detector) if detector is not None else OracleSource()

@@ -155,7 +155,7 @@ def _perceiving_envs(config: EnvConfig, seeds: list[int], task: type[Task], look
                      detector: Any) -> VecEnv:
     """Deferring envs of ``seeds`` in this process, perceived in one batch per step."""
     if isinstance(detector, str):
-        detector = load_detector(detector, SceneConfig(), config.image_size_px)
+        detector = load_detector(detector, SceneConfig(), config.image_size_px, backend=config.detector_backend)
     venv = DummyVecEnv([_env_factory(config, s, task, looks) for s in seeds])
     return PerceptionVecEnv(venv, Perception(DetectorSource(detector), task.layout,
                                              nominal_priors(SceneConfig()), len(seeds)))

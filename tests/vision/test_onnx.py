@@ -38,3 +38,12 @@ def test_an_unknown_backend_is_one_clear_error(tiny_run: Path) -> None:
 
     with pytest.raises(UserError, match="unknown detector backend"):
         Detector.load(tiny_run, device="cpu", backend="tensorrt")
+
+
+def test_the_detector_mode_env_runs_the_onnx_network(tiny_run: Path, tmp_path: Path) -> None:
+    from rl.bench import bench_detector
+
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    assert bench_detector(8, 2, str(run), vec="dummy", backend="onnxruntime") > 0
+    assert (run / "best" / "model.onnx").is_file()

@@ -46,21 +46,23 @@ __all__ = [
 ]
 
 ENV_IDS: list[str] = []
-"""Every registered env id (two per :func:`register_task` call)."""
-_SOURCES = {"Oracle": "oracle", "Detector": "detector"}
+"""Every registered env id (two or three per :func:`register_task` call)."""
+_SOURCES = {"Oracle": "oracle", "Detector": "detector", "Tracker": "tracker"}
 _REGISTERED: dict[str, tuple[type[Task], EnvConfig]] = {}
 
 
-def register_task(name: str, task: type[Task], **config: Any) -> tuple[str, str]:
-    """Register ``task`` as ``{name}-Oracle-v0`` and ``{name}-Detector-v0``.
+def register_task(name: str, task: type[Task], tracker: bool = False, **config: Any) -> tuple[str, ...]:
+    """Register ``task`` as ``{name}-Oracle-v0`` and ``{name}-Detector-v0`` (and, with
+    ``tracker``, ``{name}-Tracker-v0``: the detector's frames through the 3-D ball tracker).
 
     Args:
         name: the ids' prefix, e.g. ``"BucketStrikeFar"``.
         task: the task class (its ``name`` goes into :data:`rl.tasks.TASKS`).
-        config: :class:`EnvConfig` fields for both ids (e.g. ``ball_y_range_m=0.05``).
+        tracker: also register the tracker id (for a layout with the ball's velocity slots).
+        config: :class:`EnvConfig` fields for every id (e.g. ``ball_y_range_m=0.05``).
 
     Returns:
-        The two ids.
+        The ids.
     """
     if TASKS.get(task.name, task) is not task:
         raise ValueError(f"task name {task.name!r} is taken by {TASKS[task.name].__name__}: give "
@@ -68,6 +70,8 @@ def register_task(name: str, task: type[Task], **config: Any) -> tuple[str, str]
     TASKS[task.name] = task
     ids = []
     for src, source in _SOURCES.items():
+        if source == "tracker" and not tracker:
+            continue
         env_id = f"{name}-{src}-v0"
         cfg = replace(EnvConfig(), source=source, task=task.name, **config)  # type: ignore[arg-type]
         _REGISTERED[env_id] = (task, cfg)
@@ -77,7 +81,7 @@ def register_task(name: str, task: type[Task], **config: Any) -> tuple[str, str]
         if env_id not in ENV_IDS:
             ENV_IDS.append(env_id)
         ids.append(env_id)
-    return ids[0], ids[1]
+    return tuple(ids)
 
 
 def env_config_for(env_id: str) -> EnvConfig:
@@ -92,5 +96,5 @@ def task_for(env_id: str) -> type[Task]:
 
 register_task("BucketStrike", PaperTask, ball_y_range_m=0.1)
 register_task("BucketStrikePaper", PaperTask, ball_y_range_m=0.005)
-register_task("BucketStrikeAim", AimTask, ball_y_range_m=0.12,
+register_task("BucketStrikeAim", AimTask, tracker=True, ball_y_range_m=0.12,
               robot=AIM_ROBOT, calibration="nominal")

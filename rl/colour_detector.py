@@ -73,6 +73,8 @@ class ColourDetector:
             bucket_xyz_world=unproject_to_plane(bucket_uv, self.bucket_z_m, K, T),
             bucket_found=bucket is not None,
             ball_radius_px=ball_r,
+            ball_uv_silhouette_px=ball_uv,
+            ball_area_px=float(np.pi * ball_r**2) if ball is not None else float("nan"),
         )
 
     def detect_batch(self, rgbs: np.ndarray, K: np.ndarray | None = None,

@@ -18,7 +18,7 @@ __all__ = ["Calibration", "EnvConfig", "EstimateNoise", "RewardConfig", "Rollout
 
 log = logging.getLogger(__name__)
 
-Source = Literal["oracle", "detector"]
+Source = Literal["oracle", "detector", "tracker"]
 """Where the ball's and the bucket's positions in the observation come from."""
 Calibration = Literal["frame", "nominal"]
 """Detector mode's camera model: "frame" hands the detector each episode's jittered camera
@@ -105,7 +105,8 @@ class EnvConfig:
     """The BucketStrike env: which task, which perception source, the robot's action, the reward."""
 
     source: Source = "oracle"
-    """Observation source: "oracle" (simulator state) or "detector" (vision on the frame)."""
+    """Observation source: "oracle" (simulator state), "detector" (vision on the frame) or
+    "tracker" (the detector's frames through vision's 3-D ball tracker: position and velocity)."""
     task: str = "paper"
     """The level: a name in :data:`rl.tasks.TASKS` ("paper": the paper's task)."""
     max_steps: int = 125

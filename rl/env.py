@@ -92,7 +92,7 @@ class BucketStrikeEnv(gym.Env):
         ball, bucket_est = est.ball_xyz_world, est.bucket_xyz_world
         if self._noise_rng is not None:
             ball, bucket_est = self._noisy(ball, bucket_est)
-        velocity = self.world.velocity("ball") if cfg.source == "oracle" else None
+        velocity = self.world.velocity("ball") if cfg.source == "oracle" else est.ball_velocity_xyz
         obs = self.task.layout.build(ball, tip, bucket_est, self.robot.target_xyz, velocity)
         return obs, info | {"ball_found": est.ball_found, "bucket_found": est.bucket_found}
 

@@ -69,14 +69,18 @@ class ObservationLayout:
         np.clip(obs, -OBS_BOUND, OBS_BOUND, out=obs)
         return obs.astype(np.float32)
 
-    def with_estimate(self, obs: np.ndarray, ball_xyz: np.ndarray, bucket_xyz: np.ndarray) -> np.ndarray:
-        """A copy of ``obs`` with the ball and the bucket (and the vectors using them) replaced;
-        every other slot, a task's own ones included, is kept."""
+    def with_estimate(self, obs: np.ndarray, ball_xyz: np.ndarray, bucket_xyz: np.ndarray,
+                      ball_velocity_xyz: np.ndarray | None = None) -> np.ndarray:
+        """A copy of ``obs`` with the ball and the bucket (and the vectors using them) replaced,
+        and the ball's velocity where given and the layout has its slot; every other slot, a
+        task's own ones included, is kept."""
         out = np.array(obs, dtype=np.float32)
         ball, bucket, tip = np.asarray(ball_xyz, float), np.asarray(bucket_xyz, float), obs[self.tip].astype(float)
         for where, value in ((self.ball, ball), (self.bucket, bucket), (self.ball_to_tip, ball - tip),
                              (self.bucket_to_ball, bucket - ball)):
             out[where] = np.clip(value, -OBS_BOUND, OBS_BOUND)
+        if self.ball_velocity is not None and ball_velocity_xyz is not None:
+            out[self.ball_velocity] = np.clip(np.asarray(ball_velocity_xyz, float), -OBS_BOUND, OBS_BOUND)
         return out
 
     def read(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -10,7 +10,9 @@ evaluation's vector envs; the sources behind it:
 
 - :class:`OracleSource`: the simulator's state (no frame needed);
 - :class:`DetectorSource`: a :class:`~vision.types.DetectorProtocol` on the frames
-  (the ResNet18-UNet ``vision.Detector``, or :class:`rl.colour_detector.ColourDetector`).
+  (the ResNet18-UNet ``vision.Detector``, or :class:`rl.colour_detector.ColourDetector`);
+  in tracker mode its detections go through a :class:`rl.tracking.TrackerFilter` per env
+  (the ball's 3-D position and velocity) instead of the last-estimate filter.
 
 rl depends on vision only through :class:`vision.types.DetectorProtocol`; the real
 ``vision.Detector`` is imported lazily by :func:`load_detector`.
@@ -19,7 +21,7 @@ rl depends on vision only through :class:`vision.types.DetectorProtocol`; the re
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, NamedTuple, Protocol
@@ -45,6 +47,7 @@ __all__ = [
     "Perception",
     "Source",
     "View",
+    "frame_perception",
     "load_detector",
     "nominal_priors",
     "perception_for",
@@ -83,12 +86,15 @@ class Estimate:
         bucket_xyz_world: ``(3,)`` bucket centre (rim height) estimate, metres.
         ball_found: the source found the ball in this view (False: last estimate kept).
         bucket_found: the source found the bucket in this view.
+        ball_velocity_xyz: ``(3,)`` the ball's velocity, m/s, where the source estimates it
+            (the tracker); None: it does not (the observation's slot stays zero).
     """
 
     ball_xyz_world: np.ndarray
     bucket_xyz_world: np.ndarray
     ball_found: bool
     bucket_found: bool
+    ball_velocity_xyz: np.ndarray | None = None
 
 
 def nominal_priors(scene: SceneConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -116,7 +122,11 @@ class LastEstimateFilter:
         self.ball_xyz, self.bucket_xyz = (p.copy() for p in self._prior)
         self.last = Estimate(self.ball_xyz.copy(), self.bucket_xyz.copy(), False, False)
 
-    def update(self, det: Detection) -> Estimate:
+    def skip(self) -> Estimate:
+        """No detection this step: the last estimate."""
+        return self.last
+
+    def update(self, det: Detection, view: View | None = None) -> Estimate:
         """Take a detection; a miss (or a non-finite position) keeps the last estimate."""
         ball_ok = bool(det.ball_found) and bool(np.all(np.isfinite(det.ball_xyz_world)))
         bucket_ok = bool(det.bucket_found) and bool(np.all(np.isfinite(det.bucket_xyz_world)))
@@ -201,9 +211,11 @@ class Perception:
     """
 
     def __init__(self, source: Source, layout: ObservationLayout,
-                 priors: tuple[np.ndarray, np.ndarray], n_envs: int = 1) -> None:
+                 priors: tuple[np.ndarray, np.ndarray], n_envs: int = 1,
+                 make_filter: Callable[[np.ndarray, np.ndarray], Any] | None = None) -> None:
         self.source, self.layout = source, layout
-        self.filters = [LastEstimateFilter(*priors) for _ in range(n_envs)]
+        make = make_filter or LastEstimateFilter
+        self.filters = [make(*priors) for _ in range(n_envs)]
 
     def estimate(self, jobs: Sequence[Job]) -> list[Estimate]:
         """The estimate of each job, in order, from one source call over the jobs' views.
@@ -219,7 +231,7 @@ class Perception:
             filt = self.filters[job.env]
             if job.new_episode:
                 filt.reset()
-            out.append(filt.update(dets[k]) if k in dets else filt.last)
+            out.append(filt.update(dets[k], job.view) if k in dets else filt.skip())
         return out
 
     def apply(self, obs: np.ndarray, jobs: Sequence[Job]) -> list[Estimate]:
@@ -227,7 +239,8 @@ class Perception:
         the layout; returns the estimates."""
         out = self.estimate(jobs)
         for job, est in zip(jobs, out, strict=True):
-            obs[job.row] = self.layout.with_estimate(obs[job.row], est.ball_xyz_world, est.bucket_xyz_world)
+            obs[job.row] = self.layout.with_estimate(obs[job.row], est.ball_xyz_world, est.bucket_xyz_world,
+                                                     est.ball_velocity_xyz)
         return out
 
 
@@ -278,14 +291,31 @@ def perception_for(config: Any, scene: SceneConfig, layout: ObservationLayout, d
         detector: a detector, a checkpoint, ``"colour"``, or None.
         looks: the look ranges to use; None: :func:`resolve_looks`.
     """
-    if config.source != "detector":
+    if config.source == "oracle":
         return Perception(OracleSource(), layout, nominal_priors(scene)), False, None
     if isinstance(detector, str):
         detector = load_detector(detector, scene, config.image_size_px, backend=config.detector_backend)
     if looks is None:
         looks = resolve_looks(config.appearance, detector)[0]
+    return frame_perception(config, scene, layout, detector, looks), detector is None, looks
+
+
+def frame_perception(config: Any, scene: SceneConfig, layout: ObservationLayout, detector: Any,
+                     looks: RandomizationConfig | None, n_envs: int = 1) -> Perception:
+    """The perception of detector or tracker mode for ``n_envs`` envs: the detector (None:
+    the oracle, for an env whose perception is done by its vector env), and per env a
+    last-estimate filter (detector mode) or a :class:`rl.tracking.TrackerFilter`."""
     source = DetectorSource(detector) if detector is not None else OracleSource()
-    return Perception(source, layout, nominal_priors(scene)), detector is None, looks
+    make_filter = None
+    if config.source == "tracker":
+        from functools import partial
+
+        from rl.tracking import TrackerFilter, tracker_config_for
+
+        radii = tuple(getattr(looks, "ball_radii", ()) or ())
+        tracker = tracker_config_for(scene, (min(radii), max(radii)) if radii else None)
+        make_filter = partial(TrackerFilter, tracker)
+    return Perception(source, layout, nominal_priors(scene), n_envs, make_filter)
 
 
 def resolve_looks(appearance: str | None, detector: Any) -> tuple[RandomizationConfig, str]:

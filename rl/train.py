@@ -333,7 +333,7 @@ def train(args: TrainArgs) -> int:
                       appearance=args.appearance, **(
         {"ball_y_range_m": args.ball_y_range_m} if args.ball_y_range_m is not None else {}), **(
         {"ball_x_m": args.ball_x_m} if args.ball_x_m is not None else {}))
-    if env_cfg.source == "detector" and args.detector is None:
+    if env_cfg.source != "oracle" and args.detector is None:
         raise UserError(f"--env {args.env} reads a detector: pass --detector CKPT (or --detector colour)")
     if args.n_envs < 1 or args.total_timesteps < 1:
         raise UserError("--n-envs and --total-timesteps must be at least 1")
@@ -351,7 +351,7 @@ def train(args: TrainArgs) -> int:
     torch.set_num_threads(1)
     warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
     looks, looks_from = None, None
-    if env_cfg.source == "detector":  # resolved once, here, and recorded in config.json
+    if env_cfg.source != "oracle":  # resolved once, here, and recorded in config.json
         spec = args.detector if env_cfg.appearance is None else None
         looks, looks_from = resolve_looks(env_cfg.appearance, spec and load_detector(spec, device="cpu"))
     venv = make_vec_env(env_cfg, args.n_envs, args.seed, args.vec, args.detector, task=task, looks=looks)

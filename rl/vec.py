@@ -31,14 +31,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv,
 from rl.chunked_subproc import ChunkedSubprocVecEnv, chunk_sizes
 from rl.config import EnvConfig
 from rl.env import BucketStrikeEnv
-from rl.perception import (
-    DetectorSource,
-    Job,
-    Perception,
-    load_detector,
-    nominal_priors,
-    resolve_looks,
-)
+from rl.perception import Job, Perception, frame_perception, load_detector, resolve_looks
 from rl.tasks import Task, task_class
 from sim import SceneConfig
 from sim.randomization import RandomizationConfig
@@ -157,8 +150,8 @@ def _perceiving_envs(config: EnvConfig, seeds: list[int], task: type[Task], look
     if isinstance(detector, str):
         detector = load_detector(detector, SceneConfig(), config.image_size_px, backend=config.detector_backend)
     venv = DummyVecEnv([_env_factory(config, s, task, looks) for s in seeds])
-    return PerceptionVecEnv(venv, Perception(DetectorSource(detector), task.layout,
-                                             nominal_priors(SceneConfig()), len(seeds)))
+    scene = task.world or SceneConfig()
+    return PerceptionVecEnv(venv, frame_perception(config, scene, task.layout, detector, looks, len(seeds)))
 
 
 def make_vec_env(config: EnvConfig, n_envs: int, seed: int, vec: VecKind = "pool", detector: Any = None,
@@ -181,7 +174,7 @@ def make_vec_env(config: EnvConfig, n_envs: int, seed: int, vec: VecKind = "pool
     """
     seeds = child_seeds(seed, n_envs)
     task = task or task_class(config.task)
-    if config.source != "detector":
+    if config.source == "oracle":
         fns = [_env_factory(config, s, task, None) for s in seeds]
         return DummyVecEnv(fns) if vec == "dummy" else SubprocVecEnv(fns, start_method="forkserver")
     if detector is None:

@@ -98,6 +98,9 @@ def analyse_frame(labels: np.ndarray, ball_prob: np.ndarray | None, K: np.ndarra
         bucket_uv_px=buv, bucket_xyz_world=bxyz, bucket_found=bool(bucket.found and np.all(np.isfinite(bxyz))),
         ball_radius_px=ball.radius_hough if found else float("nan"),
         ball_partial=bool(found and ball.partial),
+        ball_uv_silhouette_px=(ball.uv_refined if np.all(np.isfinite(ball.uv_refined)) else ball.uv_hough)
+        if found else np.full(2, np.nan),
+        ball_area_px=float(ball.area_px) if found else float("nan"),
     )
     return FrameAnalysis(det, ball, bucket, uv_h, xyz_h, bxyz_bbox)
 

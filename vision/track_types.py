@@ -15,6 +15,7 @@ import numpy as np
 if TYPE_CHECKING:
     from vision.ball_fit import BallEstimate
     from vision.detector import FrameAnalysis
+    from vision.types import Detection
 
 __all__ = ["BallObservation", "TrackState", "TrackerConfig"]
 
@@ -66,6 +67,12 @@ class TrackerConfig:
     """Centre noise of a partly hidden ball, pixels (edge fit on ground-truth masks: p95 3.5 px)."""
     sigma_r_px: float = 0.08
     """Equal-area radius noise, pixels (ground-truth masks at 128 px: std 0.081 px)."""
+    partial_radius_ratio: float = 0.95
+    """A ball the detector flags partial counts as whole while tracking if its radius is at
+    least this fraction of the predicted one (whole balls: 1.00 +- 0.02)."""
+    rim_margin_m: float = 0.005
+    """A ball enters the bucket if its centre is inside the inner box shrunk by its radius
+    less this margin, metres (closer to the wall it strikes the rim)."""
     radius_px_scale: float = 0.956
     """Measured over model radius (the rendered mesh and the mask opening shrink the
     silhouette 4.4 %, ground-truth masks); measured radii are divided by it."""
@@ -157,6 +164,17 @@ class BallObservation:
         else:
             raise ValueError(f"radius must be 'area' or 'hough', got {radius!r}")
         return cls(float(uv[0]), float(uv[1]), r, True, bool(ball.partial), float(ball.area_px))
+
+    @classmethod
+    def from_detection(cls, det: Detection) -> BallObservation:
+        """From a :class:`vision.types.Detection` (any detector's: its silhouette centre and
+        area; a detection without them reads as not found)."""
+        uv = np.asarray(det.ball_uv_silhouette_px, float)
+        if not det.ball_found or not np.all(np.isfinite(uv)) or not np.isfinite(det.ball_area_px):
+            return cls.missing()
+        area = float(det.ball_area_px)
+        r = float(np.sqrt(area / np.pi)) if area > 0 else float("nan")
+        return cls(float(uv[0]), float(uv[1]), r, True, bool(det.ball_partial), area)
 
     @classmethod
     def from_analysis(cls, analysis: FrameAnalysis, radius: str = "area") -> BallObservation:

@@ -125,6 +125,10 @@ class BallTracker:
         self._R_meas = {2: np.diag([c.sigma_uv_partial_px**2] * 2),
                         3: np.diag([c.sigma_uv_px**2] * 2 + [c.sigma_r_px**2])}
 
+    def set_bucket_centre(self, bucket_centre_xy: tuple[float, float]) -> None:
+        """The bucket's centre, world metres, when it is found only after :meth:`reset`."""
+        self._bucket_xy = (float(bucket_centre_xy[0]), float(bucket_centre_xy[1]))
+
     @property
     def radius_m(self) -> float:
         """The ball radius in use, metres (the prior until resting frames estimate it)."""

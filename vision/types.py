@@ -6,7 +6,7 @@ implements :class:`DetectorProtocol`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -29,6 +29,11 @@ class Detection:
         ball_radius_px: apparent ball radius, pixels (NaN when not found).
         ball_partial: the ball was found but much of it is hidden (by the arm, or
             the frame's edge): its position is an estimate to trust less.
+        ball_uv_silhouette_px: ``(2,)`` the silhouette's own centre, pixels, before any
+            correction for the sphere's off-axis projection (what the tracker measures);
+            NaN when not found or not given.
+        ball_area_px: the silhouette's area (or probability mass), pixels: the equal-area
+            radius is ``sqrt(area / pi)``; NaN when not found or not given.
     """
 
     ball_uv_px: np.ndarray
@@ -39,6 +44,8 @@ class Detection:
     bucket_found: bool
     ball_radius_px: float = float("nan")
     ball_partial: bool = False
+    ball_uv_silhouette_px: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))
+    ball_area_px: float = float("nan")
 
 
 @runtime_checkable

@@ -18,7 +18,7 @@ BALL, TIP, BUCKET, OBS_DIM = PAPER_LAYOUT.ball, PAPER_LAYOUT.tip, PAPER_LAYOUT.b
 
 
 def _make(env_id: str) -> gym.Env:
-    kwargs = {"detector": colour_detector()} if "Detector" in env_id else {}
+    kwargs = {"detector": colour_detector()} if "Oracle" not in env_id else {}
     return gym.make(env_id, **kwargs)
 
 

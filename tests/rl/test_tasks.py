@@ -60,7 +60,9 @@ def test_the_readme_adds_a_level_in_one_class_and_one_line() -> None:
 def test_each_registered_id_builds_its_own_task() -> None:
     for env_id in rl.ENV_IDS:
         assert rl.task_for(env_id).name == rl.env_config_for(env_id).task
-        assert env_id.endswith(("-Oracle-v0", "-Detector-v0"))
+        assert env_id.endswith(("-Oracle-v0", "-Detector-v0", "-Tracker-v0"))
+    assert rl.env_config_for("BucketStrikeAim-Tracker-v0").source == "tracker"
+    assert not any(i.startswith("BucketStrike-Tracker") for i in rl.ENV_IDS)  # the paper layout has no velocity
 
 
 def test_the_layout_names_every_slot_and_rewrites_only_the_estimate() -> None:

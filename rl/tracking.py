@@ -1,0 +1,109 @@
+"""The ``tracker`` perception source: the detector's frames through :class:`vision.BallTracker`.
+
+Each env's :class:`TrackerFilter` takes the place of detector mode's last-estimate filter:
+the detector finds the ball's silhouette in every frame, the tracker turns the stream into
+the ball's 3-D position and velocity (which fill the velocity slots the ``aim`` level's
+layout reserves; the oracle gives the true velocity), and the bucket, which is static, is
+taken from the first frame that finds it and then kept for the episode. The tracker's
+geometry comes from the level's world (:func:`tracker_config_for`): sim is the one source
+of the table's and the bucket's numbers, vision's defaults only restate them.
+
+The tracker reads the camera the detector is told (the nominal calibration on levels that
+use it), never the simulator.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from kinematics.camera import PinholeCamera
+from rl.perception import Estimate, View
+from sim import SceneConfig
+from vision.track_types import BallObservation, TrackerConfig, TrackState
+from vision.tracker import BallTracker
+from vision.types import Detection
+
+__all__ = ["TrackerFilter", "tracker_config_for"]
+
+
+def tracker_config_for(scene: SceneConfig, radius_range_m: tuple[float, float] | None = None) -> TrackerConfig:
+    """The tracker's geometry for a level's world: frame rate, table, bucket, ball radii.
+
+    Args:
+        scene: the level's world.
+        radius_range_m: the looks' ball radii (min, max); None: the world's ball radius +-2 mm.
+    """
+    t, k = scene.table, scene.bucket
+    r = scene.ball.radius
+    radii = radius_range_m if radius_range_m is not None else (r - 0.002, r + 0.002)
+    return replace(TrackerConfig(), fps=1.0 / scene.physics.control_dt_s, table_top_z=t.top_z,
+                   table_x_range_m=(t.x_min, t.x_max), table_y_range_m=(-t.half_width, t.half_width),
+                   bucket_centre_xy=(k.centre_xyz[0], k.centre_xyz[1]),
+                   bucket_inner_half_extent_m=k.inner_half_extent, bucket_rim_z=k.rim_z,
+                   bucket_floor_z=k.floor_top_z, radius_range_m=tuple(radii),  # type: ignore[arg-type]
+                   radius_prior_m=float(np.mean(radii)))
+
+
+class TrackerFilter:
+    """One env's tracker: detections in, estimates (with the ball's velocity) out.
+
+    The same interface as :class:`rl.perception.LastEstimateFilter`: :meth:`reset` at a new
+    episode, :meth:`update` with each detection, :meth:`skip` for a frame not detected
+    (the tracker predicts across it), :attr:`last`.
+
+    Args:
+        config: the tracker's geometry and noise (:func:`tracker_config_for`).
+        ball_prior_xyz: ``(3,)`` ball estimate before the first lock.
+        bucket_prior_xyz: ``(3,)`` bucket estimate (rim height) before the first detection.
+    """
+
+    def __init__(self, config: TrackerConfig, ball_prior_xyz: np.ndarray, bucket_prior_xyz: np.ndarray) -> None:
+        self.config = config
+        self.tracker = BallTracker(config)
+        self._prior = (np.asarray(ball_prior_xyz, float).copy(), np.asarray(bucket_prior_xyz, float).copy())
+        self.state: TrackState | None = None
+        self.reset()
+
+    def reset(self) -> None:
+        """A new episode: forget the track and the bucket; the tracker starts on the next frame."""
+        self.ball_xyz, self.bucket_xyz = (p.copy() for p in self._prior)
+        self.velocity = np.zeros(3)
+        self._bucket_found, self._started, self.state = False, False, None
+        self.last = Estimate(self.ball_xyz.copy(), self.bucket_xyz.copy(), False, False, self.velocity.copy())
+
+    def _start(self, det: Detection, view: View | None) -> None:
+        if view is None or view.K is None or view.T_cam_world is None or view.rgb is None:
+            raise ValueError("tracker mode needs each view's frame and camera")
+        h, w = view.rgb.shape[:2]
+        self.tracker.reset(PinholeCamera(np.asarray(view.K, float), np.asarray(view.T_cam_world, float), w, h),
+                           bucket_centre_xy=tuple(self.bucket_xyz[:2]))  # type: ignore[arg-type]
+        self._started = True
+
+    def update(self, det: Detection, view: View | None = None) -> Estimate:
+        """Take one frame's detection (and the view it came from: its camera)."""
+        if not self._bucket_found and det.bucket_found and np.all(np.isfinite(det.bucket_xyz_world)):
+            self.bucket_xyz, self._bucket_found = np.asarray(det.bucket_xyz_world, float), True
+            if self._started:  # the bucket showed up after the first frame: the outcome's geometry
+                self.tracker.set_bucket_centre(tuple(self.bucket_xyz[:2]))  # type: ignore[arg-type]
+        if not self._started:
+            self._start(det, view)
+        state = self.tracker.update(BallObservation.from_detection(det))
+        early = state.regime == "none" and det.ball_found and bool(np.all(np.isfinite(det.ball_xyz_world)))
+        if early:  # before the track locks: the detection itself
+            self.ball_xyz = np.asarray(det.ball_xyz_world, float)
+        return self._take(state, early)
+
+    def skip(self) -> Estimate:
+        """A frame without a detection: the tracker predicts (before its first frame: the last)."""
+        return self._take(self.tracker.update(None)) if self._started else self.last
+
+    def _take(self, state: TrackState, detected: bool = False) -> Estimate:
+        """The estimate from the tracker's state (``detected``: found, though not yet tracked)."""
+        self.state = state
+        if state.regime != "none" and np.all(np.isfinite(state.xyz)):
+            self.ball_xyz, self.velocity = np.asarray(state.xyz, float), np.asarray(state.velocity, float)
+        self.last = Estimate(self.ball_xyz, self.bucket_xyz, bool(state.found or detected), self._bucket_found,
+                             self.velocity)
+        return self.last

@@ -1,0 +1,79 @@
+"""Tracker mode: the detector's frames through vision's BallTracker, in the env and its vector envs."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import rl
+from rl import BucketStrikeEnv
+from rl.observation import AIM_LAYOUT
+from rl.tracking import tracker_config_for
+from sim.levels import AIM_SCENE
+from tests.rl.conftest import colour_detector
+
+TRACKER = "BucketStrikeAim-Tracker-v0"
+
+
+def _env(**overrides) -> BucketStrikeEnv:  # noqa: ANN003
+    cfg = replace(rl.env_config_for(TRACKER), appearance="none", calibration="frame", **overrides)
+    return BucketStrikeEnv(cfg, detector=colour_detector(), task=rl.task_for(TRACKER))
+
+
+def test_the_tracker_config_restates_the_levels_world() -> None:
+    t = tracker_config_for(AIM_SCENE, (0.023, 0.027))
+    assert t.table_top_z == AIM_SCENE.table.top_z and t.table_x_range_m[1] == AIM_SCENE.table.x_max
+    assert t.bucket_rim_z == AIM_SCENE.bucket.rim_z and t.radius_range_m == (0.023, 0.027)
+    assert t.fps == pytest.approx(60.0)
+
+
+def test_tracker_mode_follows_a_rolling_ball_and_fills_the_velocity_slots() -> None:
+    env = _env()
+    try:
+        obs, info = env.reset(seed=3)
+        truth = env.world.position("ball")
+        assert info["ball_found"] and np.linalg.norm(obs[AIM_LAYOUT.ball][:2] - truth[:2]) < 0.01
+        assert np.allclose(obs[AIM_LAYOUT.ball_velocity], 0.0, atol=0.05)  # at rest
+        for _ in range(5):  # resting frames: the tracker locks and measures the ball's radius
+            obs, *_ = env.step(np.zeros(3, np.float32))
+        env.world.set_velocity("ball", np.array([0.0, 0.4, 0.0]))  # roll it sideways, away from the arm
+        errors = []
+        for _ in range(20):
+            obs, *_ = env.step(np.zeros(3, np.float32))
+            errors.append(np.linalg.norm(obs[AIM_LAYOUT.ball_velocity] - env.world.velocity("ball")))
+        assert np.median(errors[-10:]) < 0.08, errors  # m/s: the tracker's velocity, not zero
+        assert np.linalg.norm(obs[AIM_LAYOUT.ball][:2] - env.world.position("ball")[:2]) < 0.01
+        assert env.perception.filters[0].state.regime == "table"
+    finally:
+        env.close()
+
+
+def test_detector_mode_leaves_the_velocity_slots_zero() -> None:
+    env = _env(source="detector")
+    try:
+        env.reset(seed=3)
+        env.world.set_velocity("ball", np.array([0.0, 0.4, 0.0]))
+        for _ in range(5):
+            obs, *_ = env.step(np.zeros(3, np.float32))
+        assert np.all(obs[AIM_LAYOUT.ball_velocity] == 0.0)
+    finally:
+        env.close()
+
+
+def test_tracker_mode_runs_in_a_batched_vector_env() -> None:
+    from rl.vec import make_vec_env
+
+    cfg = replace(rl.env_config_for(TRACKER), appearance="none", calibration="frame")
+    venv = make_vec_env(cfg, 2, 0, "dummy", colour_detector(), task=rl.task_for(TRACKER))
+    try:
+        obs = venv.reset()
+        for _ in range(3):
+            obs, *_ = venv.step(np.zeros((2, 3), np.float32))
+        filters = venv.perception.filters
+        assert [type(f).__name__ for f in filters] == ["TrackerFilter"] * 2
+        assert all(f.state is not None and f.state.regime == "table" for f in filters)
+        assert np.all(np.abs(obs[:, AIM_LAYOUT.ball_velocity]) < 0.05)
+    finally:
+        venv.close()

@@ -1,4 +1,5 @@
-"""``python -m vision``: ``train`` the segmentation network, ``benchmark`` a checkpoint."""
+"""``python -m vision``: ``train`` the segmentation network, ``benchmark`` a checkpoint,
+``track-benchmark`` the 3-D ball tracker on strike episodes."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import os
 from collections.abc import Sequence
 
 from armstrike import run_cli
-from vision.config import BenchmarkArgs, TrainArgs
+from vision.config import BenchmarkArgs, TrackBenchmarkArgs, TrainArgs
 
 __all__ = ["main"]
 
@@ -28,12 +29,21 @@ def _benchmark(args: BenchmarkArgs) -> int:
     return 0
 
 
-COMMANDS = {"train": (TrainArgs, _train), "benchmark": (BenchmarkArgs, _benchmark)}
+def _track_benchmark(args: TrackBenchmarkArgs) -> int:
+    from vision.track_benchmark import track_benchmark
+
+    track_benchmark(args)
+    print(f"wrote {args.out}/report.md, metrics.json, episodes.jsonl, frames.jsonl and plots")
+    return 0
+
+
+COMMANDS = {"train": (TrainArgs, _train), "benchmark": (BenchmarkArgs, _benchmark),
+            "track-benchmark": (TrackBenchmarkArgs, _track_benchmark)}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``python -m vision``; returns the exit status."""
     os.environ.setdefault("NO_ALBUMENTATIONS_UPDATE", "1")
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
-    return run_cli("python -m vision", "Train and benchmark the ResNet18-UNet ball/bucket detector.",
+    return run_cli("python -m vision", "Train and benchmark the ResNet18-UNet ball/bucket detector and the 3-D ball tracker.",
                    COMMANDS, argv)

@@ -1,4 +1,4 @@
-"""The ``train`` and ``benchmark`` command configs (frozen dataclasses; docstrings are ``--help``)."""
+"""The ``train``, ``benchmark`` and ``track-benchmark`` command configs (frozen dataclasses; docstrings are ``--help``)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-__all__ = ["BenchmarkArgs", "TrainArgs"]
+__all__ = ["BenchmarkArgs", "TrackBenchmarkArgs", "TrainArgs"]
 
 
 @dataclass(frozen=True)
@@ -89,3 +89,25 @@ class BenchmarkArgs:
     """torch CPU threads; default: torch's choice (1 is faster on a crowded machine)."""
     visible_fraction: float = 0.5
     """A ball counts as 'should be found' when at least this fraction of it is visible."""
+
+
+@dataclass(frozen=True)
+class TrackBenchmarkArgs:
+    """Run the 3-D ball tracker over strike episodes: position/velocity error by phase, outcome, continuity."""
+
+    checkpoint: str
+    """Detector run or checkpoint folder, or the word truth (ground-truth masks through the same geometry)."""
+    data: Path
+    """Sequence dataset folder (made by python -m datagen render-seq)."""
+    out: Path = Path("runs/vision/track_benchmark")
+    """Report folder: report.md, metrics.json, episodes.jsonl, frames.jsonl and plots."""
+    max_episodes: int | None = None
+    """Use only the first N episodes."""
+    batch_size: int = 32
+    """Frames per forward pass (an episode's frames, in order)."""
+    device: str = "auto"
+    """auto (CUDA if present, else CPU), cpu or cuda[:N]."""
+    threads: int | None = None
+    """torch CPU threads; default: torch's choice (1 is faster on a crowded machine)."""
+    gallery: int = 6
+    """Worst episodes (by largest 3-D error) shown in worst.png."""

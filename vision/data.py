@@ -25,6 +25,11 @@ __all__ = [
     "DatasetIndex",
     "read_dataset",
     "read_frame",
+    "read_frame_files",
+    "read_jsonl",
+    "read_manifest",
+    "read_png",
+    "verify_shard_hash",
 ]
 
 FORMAT_NAME = "armstrike-dataset"
@@ -75,53 +80,81 @@ def read_dataset(root: str | Path, verify_hashes: bool = False) -> DatasetIndex:
         UserError: naming the missing, truncated or corrupt file, or the wrong format.
     """
     root = Path(root)
-    if not root.is_dir():
-        raise UserError(f"{root}: no such dataset folder: render one with python -m datagen render")
-    path = root / MANIFEST
-    doc = read_json(path, missing_hint=f"is {path.parent} a dataset folder?",
-                    invalid_hint="render it again")
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT_NAME:
-        raise UserError(f"{path}: not an {FORMAT_NAME} manifest")
-    if doc.get("format_version") != FORMAT_VERSION:
-        raise UserError(
-            f"{path}: format_version {doc.get('format_version')}, this vision reads "
-            f"{FORMAT_VERSION}: render the dataset again with this datagen"
-        )
-    if doc.get("status") != "complete":
-        raise UserError(f"{path}: status {doc.get('status')!r}: rerun its render command to finish it")
-    names = tuple(c["name"] for c in sorted(doc.get("classes", []), key=lambda c: c["id"]))
-    if names != CLASS_NAMES:
-        raise UserError(f"{path}: classes {names}, expected {CLASS_NAMES}")
+    doc, path = read_manifest(root, FORMAT_NAME, FORMAT_VERSION, "python -m datagen render")
     frames: list[dict[str, Any]] = []
     for shard in doc.get("shards", []):
-        meta_path = root / shard["meta"]
         if verify_hashes:
-            sums = root / shard["sha256sums"]
-            if not sums.exists():
-                raise UserError(f"{sums}: missing")
-            if hashlib.sha256(sums.read_bytes()).hexdigest() != shard["sha256"]:
-                raise UserError(f"{sums}: hash differs from the manifest (changed or corrupt)")
-        try:
-            lines = meta_path.read_text().splitlines()
-        except FileNotFoundError as exc:
-            raise UserError(f"{meta_path}: missing: render the dataset again") from exc
-        except (OSError, UnicodeDecodeError) as exc:
-            raise UserError(f"{meta_path}: unreadable ({exc})") from exc
+            verify_shard_hash(root, shard)
         start, stop = shard["frames"]
-        if len(lines) != stop - start:
-            raise UserError(f"{meta_path}: {len(lines)} lines, expected {stop - start} (truncated?)")
-        for n, line in enumerate(lines):
-            try:
-                frames.append(json.loads(line))
-            except json.JSONDecodeError as exc:
-                raise UserError(f"{meta_path}:{n + 1}: not valid JSON (truncated or corrupt)") from exc
+        frames += read_jsonl(root / shard["meta"], stop - start)
     if len(frames) != doc.get("frames"):
         raise UserError(f"{path}: shards hold {len(frames)} frames, manifest says {doc.get('frames')}")
     digest = hashlib.sha256(path.read_bytes()).hexdigest()
     return DatasetIndex(root, doc, frames, digest)
 
 
-def _read_png(path: Path, flags: int) -> np.ndarray:
+def read_manifest(root: Path, format_name: str, format_version: int, render: str) -> tuple[dict[str, Any], Path]:
+    """``root/dataset.json`` checked for its format, version, status and classes.
+
+    Args:
+        root: the dataset folder.
+        format_name: the manifest's expected ``format``.
+        format_version: the ``format_version`` this vision reads.
+        render: the command that makes such a dataset (named in the messages).
+
+    Returns:
+        The manifest and its path. Raises :class:`UserError` naming what is wrong.
+    """
+    if not root.is_dir():
+        raise UserError(f"{root}: no such dataset folder: render one with {render}")
+    path = root / MANIFEST
+    doc = read_json(path, missing_hint=f"is {path.parent} a dataset folder? (render one with {render})",
+                    invalid_hint="render it again")
+    if not isinstance(doc, dict) or doc.get("format") != format_name:
+        found = doc.get("format") if isinstance(doc, dict) else None
+        raise UserError(f"{path}: not an {format_name} manifest (format {found!r}): render one with {render}")
+    if doc.get("format_version") != format_version:
+        raise UserError(
+            f"{path}: format_version {doc.get('format_version')}, this vision reads "
+            f"{format_version}: render the dataset again with this datagen"
+        )
+    if doc.get("status") != "complete":
+        raise UserError(f"{path}: status {doc.get('status')!r}: rerun its render command to finish it")
+    names = tuple(c["name"] for c in sorted(doc.get("classes", []), key=lambda c: c["id"]))
+    if names != CLASS_NAMES:
+        raise UserError(f"{path}: classes {names}, expected {CLASS_NAMES}")
+    return doc, path
+
+
+def verify_shard_hash(root: Path, shard: dict[str, Any]) -> None:
+    """Check a shard's ``SHA256SUMS`` against the manifest's hash of it (:class:`UserError` if not)."""
+    sums = root / shard["sha256sums"]
+    if not sums.exists():
+        raise UserError(f"{sums}: missing")
+    if hashlib.sha256(sums.read_bytes()).hexdigest() != shard["sha256"]:
+        raise UserError(f"{sums}: hash differs from the manifest (changed or corrupt)")
+
+
+def read_jsonl(path: Path, expected_lines: int) -> list[dict[str, Any]]:
+    """The JSON objects of ``path``, one a line; exactly ``expected_lines`` of them or :class:`UserError`."""
+    try:
+        lines = path.read_text().splitlines()
+    except FileNotFoundError as exc:
+        raise UserError(f"{path}: missing: render the dataset again") from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UserError(f"{path}: unreadable ({exc})") from exc
+    if len(lines) != expected_lines:
+        raise UserError(f"{path}: {len(lines)} lines, expected {expected_lines} (truncated?)")
+    out = []
+    for n, line in enumerate(lines):
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError as exc:
+            raise UserError(f"{path}:{n + 1}: not valid JSON (truncated or corrupt)") from exc
+    return out
+
+
+def read_png(path: Path, flags: int) -> np.ndarray:
     image = cv2.imread(str(path), flags) if path.exists() else None
     if image is None:
         state = "missing" if not path.exists() else "not a readable PNG (truncated or corrupt)"
@@ -131,11 +164,15 @@ def _read_png(path: Path, flags: int) -> np.ndarray:
 
 def read_frame(index: DatasetIndex, i: int) -> tuple[np.ndarray, np.ndarray]:
     """Frame ``i``'s RGB ``(H, W, 3)`` uint8 and class mask ``(H, W)`` uint8."""
-    meta = index.frames[i]
-    rgb_path, mask_path = index.root / meta["rgb"], index.root / meta["mask"]
-    rgb = _read_png(rgb_path, cv2.IMREAD_COLOR)[..., ::-1]
-    mask = _read_png(mask_path, cv2.IMREAD_UNCHANGED)
-    size = index.resolution
+    return read_frame_files(index.root, index.frames[i], index.resolution)
+
+
+def read_frame_files(root: Path, meta: dict[str, Any], size: int) -> tuple[np.ndarray, np.ndarray]:
+    """The RGB ``(size, size, 3)`` uint8 and class mask ``(size, size)`` uint8 that a frame's
+    metadata line names (``meta["rgb"]``, ``meta["mask"]``, relative to ``root``)."""
+    rgb_path, mask_path = root / meta["rgb"], root / meta["mask"]
+    rgb = read_png(rgb_path, cv2.IMREAD_COLOR)[..., ::-1]
+    mask = read_png(mask_path, cv2.IMREAD_UNCHANGED)
     if rgb.shape != (size, size, 3):
         raise UserError(f"{rgb_path}: shape {rgb.shape}, expected {(size, size, 3)}")
     if mask.shape != (size, size) or mask.dtype != np.uint8 or mask.max() >= len(CLASS_NAMES):

@@ -151,11 +151,11 @@ class BallTracker:
         if tracking:
             self._predict(1)
             if not self._in_region(self._x[:3]):  # fell out of the scene (off the table)
-                self._lost = tracking = False
+                self._lost, tracking = True, False
         z = self._measurement(obs)
         used = False
         if z is not None and self._plausible(z, obs, tracking):
-            if tracking and self._try_update(z):
+            if tracking and (self._try_update(z) or self._try_impulse(z, obs)):
                 used = True
                 self._pending.clear()
             else:
@@ -170,6 +170,8 @@ class BallTracker:
         elif used:
             self._misses = 0
             self._lost = False
+        if used and self._regime == "bucket":
+            self._ever_bucket = True  # a measurement inside the bucket, not only a prediction
         return self._state(used)
 
     def judged_outcome(self) -> Outcome:
@@ -179,7 +181,7 @@ class BallTracker:
         is flown on ballistically to the table plane or the rim plane. A ball on (or lost
         over) the table's extents is on the table; anywhere else it is off the table.
         """
-        if self._ever_bucket:
+        if self._ever_bucket or (self._regime == "bucket" and self._in_bucket(self._x)):
             return "bucket"
         if self._regime == "none":
             return "table"
@@ -218,7 +220,6 @@ class BallTracker:
         elif self._regime == "air":
             if self._in_bucket(x, entering=True):
                 self._regime = "bucket"
-                self._ever_bucket = True
             elif x[2] <= self._table_z() and self._over_table(x[:2]) and x[5] <= 0:
                 self._regime = "table"
                 self._clamp_to_table()
@@ -227,6 +228,8 @@ class BallTracker:
             lim = c.bucket_inner_half_extent_m - self._radius
             bx, by = self._bucket_xy
             x[0], x[1] = min(max(x[0], bx - lim), bx + lim), min(max(x[1], by - lim), by + lim)
+            if x[2] > c.bucket_rim_z:  # inside, below the rim (a ball seldom bounces out: restitution 0.1)
+                x[2], x[5] = c.bucket_rim_z, min(x[5], 0.0)
             if x[2] <= floor:  # on the floor, at rest: height and velocity known
                 x[2], x[3:] = floor, 0.0
                 self._landed = True
@@ -265,8 +268,18 @@ class BallTracker:
         if obs is None or not obs.found or not (math.isfinite(obs.u_px) and math.isfinite(obs.v_px)):
             return None
         r = obs.radius_px / self.config.radius_px_scale
-        if obs.partial or not math.isfinite(r):
+        if obs.partial and math.isfinite(r) and self._regime != "none" and not self._lost:
+            # the detector's flag compares the area with a nominal ball on the table plane; a
+            # ball lower down (over the bucket) or smaller is flagged though whole: judge it
+            # against the radius the track predicts instead
+            if r < self.config.partial_radius_ratio * self.view.measure_one(self._x[:3], self._radius)[2]:
+                r = math.nan
+        elif obs.partial or not math.isfinite(r):
             r = math.nan
+        w, h = self._size
+        if w and math.isfinite(r) and not (obs.radius_px < obs.u_px < w - 1 - obs.radius_px
+                                           and obs.radius_px < obs.v_px < h - 1 - obs.radius_px):
+            r = math.nan  # cut by the image's border: its area (hence radius) is too small
         return np.array([obs.u_px, obs.v_px, r])
 
     def _try_update(self, z: np.ndarray) -> bool:
@@ -288,6 +301,10 @@ class BallTracker:
         gate = c.gate_chi2[n - 2] * (c.reacquire_gate_scale if self._misses >= c.gap_frames else 1.0)
         if d2 > gate:
             return False
+        if partial and self._regime == "table" and np.hypot(self._x[3], self._x[4]) < c.rest_speed_mps:
+            # a resting ball mostly under the arm: the sliver's centre leans towards its
+            # visible side by millimetres; it confirms the ball is there, the state stays
+            return True
         if self._regime == "table" and not partial:
             if not (self._moved or self._radius_fixed):
                 self._add_radius_sample(z)
@@ -296,8 +313,19 @@ class BallTracker:
                 if self._height_check((z[2] - h[2]) / np.sqrt(s_rr)):
                     return self._try_update(z)  # now in the air: the radius measures the height
         K = PHt @ S_inv
+        if partial and self._regime != "table":
+            # a partly hidden ball's centre says nothing reliable about its depth: without the
+            # radius the state would slide along the viewing ray (the bucket's wall hides the
+            # ball at the bottom), so the height and vertical speed are left to the motion
+            # model (a suboptimal gain: Joseph form keeps P consistent)
+            K[[2, 5], :] = 0.0
+            H = np.zeros((n, 6))
+            H[:, :3] = J[:n]
+            A = np.eye(6) - K @ H
+            P = A @ P @ A.T + K @ self._R_meas[2] @ K.T
+        else:
+            P = P - K @ S @ K.T
         self._x = self._x + K @ y
-        P = P - K @ S @ K.T
         self._P = 0.5 * (P + P.T)
         if self._regime == "table":
             self._clamp_to_table()
@@ -306,6 +334,38 @@ class BallTracker:
                 self._moved = True
         self._regime_transitions()
         return True
+
+    def _try_impulse(self, z: np.ndarray, obs: BallObservation | None) -> bool:
+        """A whole detection that failed the gate, tried as a sudden change of velocity (the bat
+        struck the ball, or it hit the bucket's wall) between the last frame and this one.
+
+        The velocity covariance grows by ``init_speed_sigma_mps`` per axis as if the change
+        happened one frame ago (position by ``dt`` times that), and the detection must pass the
+        ordinary gate under it, lie within a frame's reach at ``max_speed_mps``, and have the
+        mass a new track needs. Then it updates the track at once instead of waiting for
+        ``maneuver_frames`` detections; otherwise the state is left as it was.
+        """
+        c = self.config
+        if np.isnan(z[2]) or (self._regime == "bucket" and self._landed) or self._misses >= c.gap_frames:
+            return False
+        guess = self.view.from_uvr(z, self._radius)
+        if np.linalg.norm(guess[:2] - self._x[:2]) > c.max_speed_mps / c.fps + c.init_step_margin_m:
+            return False
+        if obs is not None and obs.mass_px is not None and obs.mass_px < c.min_mass_fraction * np.pi * z[2] ** 2:
+            return False
+        saved = self._x.copy(), self._P.copy(), self._regime, self._moved, list(self._height_nis)
+        dt, s2 = 1.0 / c.fps, c.init_speed_sigma_mps**2
+        dims = [0, 1] if self._regime == "table" else [0, 1, 2]
+        for i in dims:
+            self._P[i, i] += dt * dt * s2
+            self._P[i, i + 3] += dt * s2
+            self._P[i + 3, i] += dt * s2
+            self._P[i + 3, i + 3] += s2
+        self._moved = True
+        if self._try_update(z) and np.linalg.norm(self._x[3:]) <= c.max_speed_mps:
+            return True
+        self._x, self._P, self._regime, self._moved, self._height_nis = saved
+        return False
 
     def _height_check(self, nis_r: float) -> bool:
         """Windowed test of the radius innovation on the table; True when it switched to ``air``."""
@@ -394,12 +454,14 @@ class BallTracker:
         self._pending.append(_Pending(self._frame, z, xyz))
 
     def _pending_consistent(self) -> bool:
-        """Whether the newest pending detections are enough, and step by plausible speeds."""
+        """Whether the newest whole (not partial) pending detections are enough, and step by
+        plausible speeds (a partial one in between is skipped, not a reason to wait)."""
         c = self.config
         need = c.maneuver_frames if (self._regime != "none" and not self._lost) else c.confirm_frames
-        if len(self._pending) < need or any(np.isnan(p.uvr[2]) for p in self._pending[-need:]):
+        whole = [p for p in self._pending if not np.isnan(p.uvr[2])]
+        if len(whole) < need:
             return False
-        recent = self._pending[-need:]
+        recent = whole[-need:]
         for a, b in zip(recent[:-1], recent[1:], strict=True):
             step = np.linalg.norm((b.xyz - a.xyz)[:2])
             if step > c.max_speed_mps * (b.frame - a.frame) / c.fps + c.init_step_margin_m:
@@ -485,6 +547,8 @@ class BallTracker:
         rim plane (within one frame's fall), not coming in from under it."""
         c, half = self.config, self.config.bucket_inner_half_extent_m
         low = c.bucket_rim_z - abs(x[5]) / c.fps - 0.01 if entering else c.bucket_floor_z - 0.01
+        if entering:  # a centre within a radius of the wall hits the rim instead
+            half -= self._radius - c.rim_margin_m
         bx, by = self._bucket_xy
         return bool(abs(x[0] - bx) <= half and abs(x[1] - by) <= half and low < x[2] < c.bucket_rim_z)
 

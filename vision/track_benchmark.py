@@ -1,0 +1,360 @@
+"""``python -m vision track-benchmark``: the 3-D ball tracker on rendered strike episodes.
+
+Each episode of a sequence dataset (``python -m datagen render-seq``) goes through the
+segmentation (a detector checkpoint, or ``truth``: the ground-truth masks, which isolates
+the tracker from the network), the geometry (:func:`vision.detector.analyse_frame`, each
+frame's stored ``K`` and ``T_cam_world``) and :class:`vision.tracker.BallTracker`. The
+tracker is reset per episode with the first frame's camera and the bucket centre detected
+on the first frame that shows it (the bucket is static). Its estimates are compared with
+the per-frame ground truth by true phase; its judged outcome with the episode's outcome.
+
+The baseline beside the tracker: the per-frame detection on the table plane (what
+:class:`vision.Detector` returns, the paper's method), which cannot see height.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from armstrike import UserError, progress
+from kinematics.camera import PinholeCamera
+from vision.benchmark import error_stats
+from vision.config import TrackBenchmarkArgs
+from vision.sequences import OUTCOMES, Episode, SequenceIndex, read_episode_frames, read_sequences
+from vision.track_types import BallObservation, TrackerConfig
+from vision.tracker import BallTracker
+
+__all__ = ["EpisodeTrack", "TARGETS", "scene_from_manifest", "summarise", "track_benchmark",
+           "tracker_config_from_manifest"]
+
+log = logging.getLogger(__name__)
+
+PHYSICAL_PHASES = ("resting", "rolling", "airborne", "in_bucket", "off_table")
+GROUPS = {"table": ("resting", "rolling"), "airborne": ("airborne",)}
+"""Phase groups of the targets (by ``phase_physical``)."""
+VISIBLE_FRACTION = 0.5
+"""A ball in view with at least this visible fraction should be measured (continuity)."""
+LOST_RUN_FRAMES = 3
+"""An episode is lost when the ball is visible and unmeasured this many frames in a row."""
+TARGETS = {
+    "table_median_mm": (1.0, "<="), "table_p95_mm": (3.0, "<="),
+    "airborne_median_mm": (5.0, "<="), "airborne_p95_mm": (15.0, "<="),
+    "rolling_velocity_median_mmps": (20.0, "<="),
+    "outcome_agreement": (0.99, ">="), "never_lost": (0.99, ">="),
+}
+"""Issue 11's targets: value and the comparison that meets it."""
+
+
+# -- what the tracker is told -------------------------------------------------------------------
+
+def scene_from_manifest(manifest: dict[str, Any]) -> dict[str, float]:
+    """The nominal scene numbers :func:`vision.detector.analyse_frame` needs (as a detector
+    checkpoint records them), from a sequence dataset's ``config.scene``."""
+    scene = manifest["config"]["scene"]
+    ball, table, bucket = scene["ball"], scene["table"], scene["bucket"]
+    return {
+        "ball_radius_m": float(ball["radius"]),
+        "ball_centre_z_world": float(table["top_z"]) + float(ball["radius"]),
+        "bucket_rim_z_world": float(bucket["centre_xyz"][2]) + float(bucket["height"]) / 2,
+        "bucket_outer_half_extent_m": float(bucket["inner_half_extent"]) + float(bucket["wall_thickness"]),
+        "bucket_height_m": float(bucket["height"]),
+    }
+
+
+def tracker_config_from_manifest(manifest: dict[str, Any], base: TrackerConfig | None = None) -> TrackerConfig:
+    """``base`` (default :class:`TrackerConfig`) with the dataset's scene geometry: frame rate,
+    gravity, table top and extents, bucket rim, floor and inner size, the ball radii drawn.
+
+    These are the level's nominal facts a caller knows; the ball's radius and the bucket's
+    centre per episode are left to the tracker and the detection.
+    """
+    cfg = manifest["config"]
+    scene, radii = cfg["scene"], cfg["randomization"]["ball_radii"]
+    table, bucket = scene["table"], scene["bucket"]
+    bottom = float(bucket["centre_xyz"][2]) - float(bucket["height"]) / 2
+    return dataclasses.replace(
+        base or TrackerConfig(),
+        fps=float(manifest["fps"]),
+        gravity_mps2=-float(scene["physics"]["gravity"]),
+        table_top_z=float(table["top_z"]),
+        table_x_range_m=(float(table["x_min"]), float(table["x_max"])),
+        table_y_range_m=(-float(table["half_width"]), float(table["half_width"])),
+        bucket_inner_half_extent_m=float(bucket["inner_half_extent"]),
+        bucket_rim_z=bottom + float(bucket["height"]),
+        bucket_floor_z=bottom + float(bucket["wall_thickness"]),
+        radius_range_m=(float(min(radii)), float(max(radii))),
+        radius_prior_m=float(scene["ball"]["radius"]),
+    )
+
+
+# -- one episode ---------------------------------------------------------------------------------
+
+@dataclass
+class EpisodeTrack:
+    """One episode's truth beside the tracker's output, frame by frame (``N`` frames).
+
+    Attributes:
+        episode: episode number. outcome / judged: true and judged outcome.
+        xyz_true, v_true: ``(N, 3)`` ball centre (m) and velocity (m/s), world.
+        xyz, v: ``(N, 3)`` the tracker's (NaN where it has no state).
+        xyz_plane: ``(N, 3)`` the per-frame detection on the table plane (NaN if not found).
+        has_state: ``(N,)`` the track is live (locked, not lost).
+        found, predicted: ``(N,)`` a measurement was used / the live track had none.
+        regime: the tracker's regime per frame. phase, phase_physical: the true labels.
+        visible: ``(N,)`` in view with at least :data:`VISIBLE_FRACTION` visible.
+        radius_m: the tracker's final ball radius; radius_true: the episode's.
+        bucket_xy: the bucket centre given to the tracker (NaN: none found, the config's).
+        bucket_true_xy: the true one.
+        uv_true: ``(N, 2)`` the true centre's projection, pixels.
+        update_ms: ``(N,)`` milliseconds of each ``BallTracker.update``.
+    """
+
+    episode: int
+    outcome: str
+    judged: str
+    xyz_true: np.ndarray
+    v_true: np.ndarray
+    xyz: np.ndarray
+    v: np.ndarray
+    xyz_plane: np.ndarray
+    has_state: np.ndarray
+    found: np.ndarray
+    predicted: np.ndarray
+    regime: list[str]
+    phase: list[str]
+    phase_physical: list[str]
+    visible: np.ndarray
+    radius_m: float
+    radius_true: float
+    bucket_xy: np.ndarray
+    bucket_true_xy: np.ndarray
+    uv_true: np.ndarray
+    update_ms: np.ndarray
+
+    @property
+    def error_mm(self) -> np.ndarray:
+        """``(N,)`` 3-D position error, mm (NaN without a state)."""
+        return 1000 * np.linalg.norm(self.xyz - self.xyz_true, axis=1)
+
+    @property
+    def longest_unmeasured_run(self) -> int:
+        """Most frames in a row with the ball visible (and not yet off the table) and no
+        measurement used."""
+        best = run = 0
+        for vis, used, phase in zip(self.visible, self.found, self.phase_physical, strict=True):
+            run = run + 1 if vis and not used and phase != "off_table" else 0
+            best = max(best, run)
+        return best
+
+    @property
+    def lost(self) -> bool:
+        """Visible but unmeasured for :data:`LOST_RUN_FRAMES` frames in a row."""
+        return self.longest_unmeasured_run >= LOST_RUN_FRAMES
+
+    def summary(self) -> dict[str, Any]:
+        """Plain-JSON per-episode line."""
+        err = self.error_mm
+        worst = int(np.nanargmax(err)) if np.isfinite(err).any() else -1
+        return {"episode": self.episode, "outcome": self.outcome, "judged": self.judged,
+                "frames": len(err), "frames_with_state": int(self.has_state.sum()),
+                "max_error_mm": float(err[worst]) if worst >= 0 else float("nan"), "worst_t": worst,
+                "worst_phase": self.phase[worst] if worst >= 0 else None,
+                "median_error_mm": float(np.nanmedian(err)) if worst >= 0 else float("nan"),
+                "lost": self.lost, "longest_unmeasured_run": self.longest_unmeasured_run,
+                "radius_mm": 1000 * self.radius_m, "radius_true_mm": 1000 * self.radius_true,
+                "bucket_error_mm": float(1000 * np.linalg.norm(self.bucket_xy - self.bucket_true_xy))}
+
+
+class _Segmenter:
+    """Frames -> :class:`FrameAnalysis` list: the detector, or the ground-truth masks."""
+
+    def __init__(self, args: TrackBenchmarkArgs, index: SequenceIndex) -> None:
+        from vision.detector import Detector
+
+        self.truth = args.checkpoint == "truth"
+        self.detector = None if self.truth else Detector.load(args.checkpoint, device=args.device,
+                                                              threads=args.threads)
+        if self.detector is not None:
+            size = self.detector.frame_size
+            if size != (index.resolution, index.resolution):
+                raise UserError(f"{index.root}: {index.resolution} px frames, but the checkpoint's frames "
+                                f"are {size[0]}x{size[1]}: render the sequences at that resolution")
+        self.scene = scene_from_manifest(index.manifest) if self.truth else self.detector.config
+
+    def __call__(self, rgbs: np.ndarray, masks: np.ndarray, K: np.ndarray, T: np.ndarray) -> list:
+        from vision.detector import analyse_frame
+
+        if self.detector is not None:
+            return self.detector.analyse_batch(rgbs, K, T)
+        return [analyse_frame(m, None, k, t, self.scene) for m, k, t in zip(masks, K, T, strict=True)]
+
+
+def _bucket_xy(analyses: list) -> np.ndarray:
+    """The first frame's detected bucket centre (or the next frame's that shows it); NaN if none."""
+    for a in analyses:
+        if a.detection.bucket_found:
+            return np.asarray(a.detection.bucket_xyz_world[:2], float)
+    return np.full(2, np.nan)
+
+
+def track_episode(episode: Episode, analyses: list, config: TrackerConfig) -> EpisodeTrack:
+    """Run a fresh :class:`BallTracker` over one episode's analyses (one per frame)."""
+    f0 = episode.frames[0]
+    w, h = f0["image_size"]
+    camera = PinholeCamera(np.asarray(f0["K"], float), np.asarray(f0["T_cam_world"], float), w, h)
+    bucket_xy = _bucket_xy(analyses)
+    tracker = BallTracker(config)
+    tracker.reset(camera, bucket_centre_xy=None if np.isnan(bucket_xy).any() else tuple(bucket_xy))
+    n = len(episode)
+    xyz, v = np.full((n, 3), np.nan), np.full((n, 3), np.nan)
+    has, found, pred, ms = (np.zeros(n, bool), np.zeros(n, bool), np.zeros(n, bool), np.zeros(n))
+    regime = []
+    for i, a in enumerate(analyses):
+        obs = BallObservation.from_analysis(a)
+        t0 = time.perf_counter()
+        s = tracker.update(obs)
+        ms[i] = 1000 * (time.perf_counter() - t0)
+        has[i] = s.regime != "none" and not s.lost
+        if has[i]:
+            xyz[i], v[i] = s.xyz, s.velocity
+        found[i], pred[i] = s.found, s.predicted
+        regime.append(s.regime)
+    plane = np.array([a.detection.ball_xyz_world if a.detection.ball_found else np.full(3, np.nan)
+                      for a in analyses], float)
+    fr = episode.frames
+    return EpisodeTrack(
+        episode=episode.index, outcome=episode.outcome, judged=tracker.judged_outcome(),
+        xyz_true=episode.array("ball_xyz_world"), v_true=episode.array("ball_velocity_xyz_world"),
+        xyz=xyz, v=v, xyz_plane=plane, has_state=has, found=found, predicted=pred, regime=regime,
+        phase=[f["phase"] for f in fr], phase_physical=[f["phase_physical"] for f in fr],
+        visible=np.array([bool(f["ball_in_view"]) and f["ball_visible_fraction"] >= VISIBLE_FRACTION
+                          for f in fr]),
+        radius_m=tracker.radius_m, radius_true=float(episode.record["ball_radius_m"]),
+        bucket_xy=bucket_xy, bucket_true_xy=np.asarray(episode.record["bucket"]["centre_xyz"][:2], float),
+        uv_true=episode.array("ball_uv_px"), update_ms=ms)
+
+
+# -- metrics -----------------------------------------------------------------------------------
+
+def _phase_masks(tracks: list[EpisodeTrack]) -> dict[str, np.ndarray]:
+    physical = np.concatenate([t.phase_physical for t in tracks])
+    shown = np.concatenate([t.phase for t in tracks])
+    masks = {p: physical == p for p in PHYSICAL_PHASES}
+    masks["hidden"] = shown == "hidden"
+    for name, members in GROUPS.items():
+        masks[name] = np.isin(physical, members)
+    return masks
+
+
+def summarise(tracks: list[EpisodeTrack]) -> dict[str, Any]:
+    """Position and velocity errors by true phase, outcomes, continuity and the target table."""
+    err = np.concatenate([t.error_mm for t in tracks])
+    plane = np.concatenate([1000 * np.linalg.norm(t.xyz_plane - t.xyz_true, axis=1) for t in tracks])
+    verr = np.concatenate([1000 * np.linalg.norm(t.v - t.v_true, axis=1) for t in tracks])
+    has = np.concatenate([t.has_state for t in tracks])
+    position, velocity = {}, {}
+    for name, m in _phase_masks(tracks).items():
+        position[name] = {**error_stats(err[m & has]), "frames": int(m.sum()),
+                          "frames_without_state": int((m & ~has).sum()),
+                          "plane_baseline": error_stats(plane[m])}
+        velocity[name] = error_stats(verr[m & has])
+    confusion = {o: dict.fromkeys(OUTCOMES, 0) for o in OUTCOMES}
+    for t in tracks:
+        confusion[t.outcome][t.judged] += 1
+    agree = float(np.mean([t.outcome == t.judged for t in tracks]))
+    never_lost = float(np.mean([not t.lost for t in tracks]))
+    figures = {
+        "table_median_mm": position["table"]["median"], "table_p95_mm": position["table"]["p95"],
+        "airborne_median_mm": position["airborne"]["median"], "airborne_p95_mm": position["airborne"]["p95"],
+        "rolling_velocity_median_mmps": velocity["rolling"]["median"],
+        "outcome_agreement": agree, "never_lost": never_lost,
+    }
+    targets = {k: {"value": figures[k], "target": v, "op": op,
+                   "met": bool(np.isfinite(figures[k]) and (figures[k] <= v if op == "<=" else figures[k] >= v))}
+               for k, (v, op) in TARGETS.items()}
+    radius_err = np.array([1000 * (t.radius_m - t.radius_true) for t in tracks])
+    bucket_err = np.array([1000 * np.linalg.norm(t.bucket_xy - t.bucket_true_xy) for t in tracks])
+    return {
+        "episodes": len(tracks), "frames": int(err.size), "targets": targets,
+        "position_error_mm": position, "velocity_error_mmps": velocity,
+        "outcome": {"agreement": agree, "confusion_true_by_judged": confusion},
+        "continuity": {"never_lost": never_lost, "lost_episodes": [t.episode for t in tracks if t.lost],
+                       "rule": f"visible (in view, >= {VISIBLE_FRACTION:.0%} visible, not off the table) "
+                               f"and unmeasured >= {LOST_RUN_FRAMES} frames in a row"},
+        "radius_error_mm": error_stats(np.abs(radius_err)),
+        "bucket_error_mm": {**error_stats(bucket_err), "not_found": int(np.isnan(bucket_err).sum())},
+    }
+
+
+# -- the command -------------------------------------------------------------------------------
+
+def track_benchmark(args: TrackBenchmarkArgs) -> dict[str, Any]:
+    """Run the tracker over the dataset; write ``report.md``, ``metrics.json``, ``episodes.jsonl``,
+    ``frames.jsonl`` and the plots to ``args.out``. Returns the metrics."""
+    import torch
+
+    from vision.track_report import write_track_report
+
+    if args.batch_size < 1 or args.gallery < 0:
+        raise UserError("--batch-size must be at least 1 and --gallery at least 0")
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    index = read_sequences(args.data)
+    segment = _Segmenter(args, index)
+    config = tracker_config_from_manifest(index.manifest)
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"cannot create --out {args.out}: {exc.strerror}") from exc
+    episodes = index.episodes[:args.max_episodes] if args.max_episodes is not None else index.episodes
+    if not episodes:
+        raise UserError(f"{args.data}: no episodes to track (--max-episodes {args.max_episodes})")
+    tracks, seg_ms = [], []
+    for ep in progress(episodes, desc="track-benchmark", unit="episode"):
+        rgbs, masks = read_episode_frames(index, ep)
+        K, T = ep.array("K"), ep.array("T_cam_world")
+        analyses = []
+        for s in range(0, len(ep), args.batch_size):
+            sl = slice(s, s + args.batch_size)
+            t0 = time.perf_counter()
+            analyses += segment(rgbs[sl], masks[sl], K[sl], T[sl])
+            seg_ms.append(1000 * (time.perf_counter() - t0) / len(K[sl]))
+        tracks.append(track_episode(ep, analyses, config))
+    update_ms = np.concatenate([t.update_ms for t in tracks])
+    metrics: dict[str, Any] = {
+        "checkpoint": args.checkpoint, "data": str(args.data), "dataset_manifest_sha256": index.manifest_sha256,
+        **summarise(tracks),
+        "cost_ms_per_frame": {
+            "segmentation_and_geometry" if segment.detector else "geometry_of_truth_masks":
+                {"median": float(np.median(seg_ms)), "p90": float(np.percentile(seg_ms, 90))},
+            "tracker_update": {"median": float(np.median(update_ms)), "p95": float(np.percentile(update_ms, 95))},
+            "batch_size": args.batch_size,
+            "device": str(segment.detector.device) if segment.detector else "cpu",
+            "torch_threads": torch.get_num_threads(),
+        },
+        "tracker_config": dataclasses.asdict(config),
+    }
+    (args.out / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n")
+    (args.out / "episodes.jsonl").write_text("".join(json.dumps(t.summary()) + "\n" for t in tracks))
+    (args.out / "frames.jsonl").write_text("".join(_frame_lines(t) for t in tracks))
+    write_track_report(args.out, metrics, tracks, index, args.gallery)
+    return metrics
+
+
+def _frame_lines(t: EpisodeTrack) -> str:
+    def r(a: np.ndarray) -> list[float | None]:
+        return [None if not np.isfinite(x) else round(float(x), 6) for x in a]
+
+    return "".join(json.dumps({
+        "episode": t.episode, "t": i, "phase": t.phase[i], "phase_physical": t.phase_physical[i],
+        "xyz_true": r(t.xyz_true[i]), "xyz": r(t.xyz[i]), "velocity_true": r(t.v_true[i]), "velocity": r(t.v[i]),
+        "found": bool(t.found[i]), "predicted": bool(t.predicted[i]), "regime": t.regime[i],
+        "visible": bool(t.visible[i]),
+    }) + "\n" for i in range(len(t.phase)))

@@ -9,12 +9,15 @@ from kinematics.arm import FKResult, IKResult, forward, in_limits, inverse, tip_
 from kinematics.camera import (
     CameraConfig,
     PinholeCamera,
+    clamp_window,
     extrinsics_from_view_matrix,
     intrinsics_from_projection_matrix,
     look_at_view_matrix,
     perspective_projection_matrix,
     project,
+    projection_matrix_from_intrinsics,
     unproject_to_plane,
+    window_intrinsics,
 )
 from kinematics.config import DEFAULT_ARM, ArmConfig, BatConfig
 from kinematics.transforms import dh_transform, invert_transform, make_transform, transform_points
@@ -27,6 +30,7 @@ __all__ = [
     "FKResult",
     "IKResult",
     "PinholeCamera",
+    "clamp_window",
     "dh_transform",
     "extrinsics_from_view_matrix",
     "forward",
@@ -39,6 +43,8 @@ __all__ = [
     "make_transform",
     "perspective_projection_matrix",
     "project",
+    "projection_matrix_from_intrinsics",
     "transform_points",
     "unproject_to_plane",
+    "window_intrinsics",
 ]

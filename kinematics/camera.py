@@ -25,12 +25,15 @@ from kinematics.transforms import invert_transform, transform_points
 __all__ = [
     "CameraConfig",
     "PinholeCamera",
+    "clamp_window",
     "extrinsics_from_view_matrix",
     "intrinsics_from_projection_matrix",
     "look_at_view_matrix",
     "perspective_projection_matrix",
     "project",
+    "projection_matrix_from_intrinsics",
     "unproject_to_plane",
+    "window_intrinsics",
 ]
 
 _GL_TO_CV = np.diag([1.0, -1.0, -1.0, 1.0])
@@ -103,6 +106,84 @@ def intrinsics_from_projection_matrix(
     cx = width / 2.0 - 0.5 + principal_offset_px[0] - P[0, 2] * width / 2.0
     cy = height / 2.0 - 0.5 + principal_offset_px[1] + P[1, 2] * height / 2.0
     return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+
+
+def projection_matrix_from_intrinsics(
+    K: np.ndarray,
+    width: int,
+    height: int,
+    near: float,
+    far: float,
+    principal_offset_px: tuple[float, float] = (0.5, -0.5),
+) -> np.ndarray:
+    """OpenGL projection matrix (16 column-major floats) whose image has intrinsics ``K``.
+
+    The inverse of :func:`intrinsics_from_projection_matrix`: a general (possibly
+    off-centre, asymmetric) frustum, as ``glFrustum`` builds, whose ``P[0, 2]`` and
+    ``P[1, 2]`` move the principal point away from the image centre.
+
+    Args:
+        K: ``(3, 3)`` OpenCV intrinsics (zero skew), pixels.
+        width: image width, pixels.
+        height: image height, pixels.
+        near: near clipping plane, metres.
+        far: far clipping plane, metres.
+        principal_offset_px: the renderer's shift of (cx, cy) from the OpenGL
+            pixel-centre convention; (0.5, -0.5) for TinyRenderer.
+    """
+    K = np.asarray(K, dtype=float)
+    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    M = np.zeros((4, 4))
+    M[0, 0] = 2.0 * fx / width
+    M[1, 1] = 2.0 * fy / height
+    M[0, 2] = (width / 2.0 - 0.5 + principal_offset_px[0] - cx) * 2.0 / width
+    M[1, 2] = (cy - height / 2.0 + 0.5 - principal_offset_px[1]) * 2.0 / height
+    M[2, 2] = (near + far) / (near - far)
+    M[2, 3] = 2.0 * near * far / (near - far)
+    M[3, 2] = -1.0
+    return M.reshape(16, order="F")
+
+
+def window_intrinsics(K: np.ndarray, box: tuple[int, int, int, int]) -> np.ndarray:
+    """Intrinsics ``(3, 3)`` (or ``(N, 3, 3)``) of a window ``box = (u0, v0, w, h)`` of an image.
+
+    A window (a crop, or a render of only that part of the frame) is a pinhole
+    camera with the same pose and focal lengths and the principal point moved by
+    the window's origin: ``cx - u0``, ``cy - v0``. Pixel ``(u, v)`` of the window is
+    pixel ``(u + u0, v + v0)`` of the full image. ``K`` may be batched ``(N, 3, 3)``
+    with ``box`` an ``(N, 4)`` array.
+    """
+    Kw = np.array(K, dtype=float)
+    b = np.asarray(box, dtype=float)
+    Kw[..., 0, 2] -= b[..., 0]
+    Kw[..., 1, 2] -= b[..., 1]
+    return Kw
+
+
+def clamp_window(
+    centre_uv_px: np.ndarray, size_px: tuple[int, int], image_size: tuple[int, int]
+) -> tuple[int, int, int, int]:
+    """The window ``(u0, v0, w, h)`` of ``size_px = (w, h)`` nearest to centred on a pixel,
+    shifted (never shrunk) to lie inside an image of ``image_size = (width, height)``.
+
+    Every pixel of the window is a pixel of the image (as a real sensor's region of
+    interest must be), and its size is always ``size_px`` (what a network traced for
+    one shape needs); near the image's border the point is off the window's centre.
+
+    Raises:
+        ValueError: the window is larger than the image.
+    """
+    (w, h), (W, H) = (int(s) for s in size_px), (int(s) for s in image_size)
+    if not (0 < w <= W and 0 < h <= H):
+        raise ValueError(f"window {w}x{h} does not fit an image of {W}x{H} pixels")
+    u, v = (float(c) for c in np.asarray(centre_uv_px, dtype=float))
+    if not (math.isfinite(u) and math.isfinite(v)):
+        raise ValueError(f"window centre {centre_uv_px} is not finite")
+    # the pixel holding (u, v) (pixel (0, 0) is the centre of the top-left pixel) goes to the
+    # window's pixel (w // 2, h // 2)
+    u0 = min(max(math.floor(u + 0.5) - w // 2, 0), W - w)
+    v0 = min(max(math.floor(v + 0.5) - h // 2, 0), H - h)
+    return u0, v0, w, h
 
 
 def project(xyz_world: np.ndarray, K: np.ndarray, T_cam_world: np.ndarray) -> np.ndarray:

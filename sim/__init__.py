@@ -5,7 +5,7 @@ Public API: :class:`World` (arm, table, ball, bucket in one PyBullet client),
 scene configs, the arm's URDF writer and the class ids of the masks.
 """
 
-from sim.camera import Frame, LightConfig, render
+from sim.camera import Frame, LightConfig, render, render_window
 from sim.classes import CLASS_IDS, CLASS_NAMES
 from sim.config import (
     BallConfig,
@@ -32,4 +32,5 @@ __all__ = [
     "World",
     "arm_urdf",
     "render",
+    "render_window",
 ]

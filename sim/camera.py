@@ -11,14 +11,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kinematics import CameraConfig
+from kinematics import CameraConfig, projection_matrix_from_intrinsics, window_intrinsics
 from sim._quiet import quiet_c_output
 from sim.world import World
 
 with quiet_c_output():  # pybullet prints its build time (to fd 2) when first imported
     import pybullet as pb
 
-__all__ = ["Frame", "LightConfig", "render"]
+__all__ = ["Frame", "LightConfig", "render", "render_window"]
 
 
 @dataclass(frozen=True)
@@ -72,12 +72,53 @@ def render(world: World, camera: CameraConfig | None = None, light: LightConfig 
         A :class:`Frame` whose ``K`` and ``T_cam_world`` match the image.
     """
     cam = camera if camera is not None else world.scene.camera
+    return _render(world, cam, light, cam.width, cam.height, cam.projection_matrix, cam.K)
+
+
+def render_window(world: World, camera: CameraConfig | None, light: LightConfig | None,
+                  box: tuple[int, int, int, int]) -> Frame:
+    """Render only the window ``box = (u0, v0, w, h)`` of ``camera``'s full frame.
+
+    The same pose, with an off-centre frustum (:func:`kinematics.projection_matrix_from_intrinsics`
+    of :func:`kinematics.window_intrinsics`), so that the window's pixels are the full
+    frame's pixels ``[v0:v0+h, u0:u0+w]``: the same focal length, the principal point
+    moved to ``(cx - u0, cy - v0)``. TinyRenderer fills only the window's pixels, so it costs
+    a fraction of a full frame (``tests/sim/test_window_render.py`` pins the equality).
+
+    The box must lie inside the full frame (a real sensor's region of interest does):
+    :func:`kinematics.clamp_window` gives the fixed-size box nearest to centred on a pixel.
+
+    Args:
+        world: the world to look at.
+        camera: the full frame's camera; defaults to ``world.scene.camera``.
+        light: lighting; defaults to :class:`LightConfig`.
+        box: ``(u0, v0, w, h)`` in the full frame's pixel grid: top-left pixel and size.
+
+    Returns:
+        A ``h x w`` :class:`Frame` whose ``K`` is the window's and ``T_cam_world`` the camera's.
+
+    Raises:
+        ValueError: the box is empty or not inside the full frame.
+    """
+    cam = camera if camera is not None else world.scene.camera
+    u0, v0, w, h = (int(b) for b in box)
+    if not (w > 0 and h > 0 and u0 >= 0 and v0 >= 0 and u0 + w <= cam.width and v0 + h <= cam.height):
+        raise ValueError(f"window {tuple(box)} (u0, v0, w, h) is not inside the {cam.width}x{cam.height} "
+                         "frame: use kinematics.clamp_window to place it")
+    K = window_intrinsics(cam.K, (u0, v0, w, h))
+    proj = projection_matrix_from_intrinsics(K, w, h, cam.near, cam.far, cam.principal_offset_px)
+    return _render(world, cam, light, w, h, proj, K)
+
+
+def _render(world: World, cam: CameraConfig, light: LightConfig | None, width: int, height: int,
+            projection_matrix: np.ndarray, K: np.ndarray) -> Frame:
+    """TinyRenderer through ``cam``'s pose with the given projection matrix and image size."""
     lt = light if light is not None else LightConfig()
     w, h, rgba, depth, seg = world.client.getCameraImage(
-        cam.width,
-        cam.height,
+        width,
+        height,
         viewMatrix=cam.view_matrix.tolist(),
-        projectionMatrix=cam.projection_matrix.tolist(),
+        projectionMatrix=np.asarray(projection_matrix, dtype=float).tolist(),
         lightDirection=list(lt.direction),
         lightColor=list(lt.color),
         lightDistance=lt.distance,
@@ -93,4 +134,4 @@ def render(world: World, camera: CameraConfig | None = None, light: LightConfig 
     # Without ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX the buffer holds body ids (-1: none).
     mask = lut[np.clip(seg, -1, len(lut) - 2) + 1]
     depth_m = cam.depth_from_buffer(np.asarray(depth).reshape(h, w)).astype(np.float32)
-    return Frame(rgb=rgb, mask=mask, depth_m=depth_m, K=cam.K, T_cam_world=cam.T_cam_world)
+    return Frame(rgb=rgb, mask=mask, depth_m=depth_m, K=K, T_cam_world=cam.T_cam_world)

@@ -27,10 +27,12 @@ from vision.data import CLASS_NAMES
 from vision.model import autocast, bf16_supported, build_model, pick_device, to_input
 from vision.types import Detection
 
-__all__ = ["Detector", "FrameAnalysis"]
+__all__ = ["WINDOW_MULTIPLE_PX", "Detector", "FrameAnalysis"]
 
 log = logging.getLogger(__name__)
 BALL, BUCKET, ARM = CLASS_NAMES.index("ball"), CLASS_NAMES.index("bucket"), CLASS_NAMES.index("arm")
+WINDOW_MULTIPLE_PX = 32
+"""The UNet's input sides must be multiples of this (five stride-2 stages)."""
 
 
 @dataclass(frozen=True)
@@ -55,11 +57,15 @@ class FrameAnalysis:
 
 
 def analyse_frame(labels: np.ndarray, ball_prob: np.ndarray | None, K: np.ndarray, T_cam_world: np.ndarray,
-                  scene: dict[str, Any]) -> FrameAnalysis:
+                  scene: dict[str, Any], find_bucket: bool = True) -> FrameAnalysis:
     """Geometry of one segmented frame. ``labels`` ``(H, W)`` class ids; ``ball_prob`` ``(H, W)``.
 
     ``scene`` holds ``ball_radius_m``, ``ball_centre_z_world``, ``bucket_rim_z_world``,
     ``bucket_outer_half_extent_m`` and ``bucket_height_m`` (as in ``detector.json``).
+    ``K`` may be a window's (:func:`kinematics.window_intrinsics`): a window is a pinhole
+    camera with a shifted principal point, so its world positions come out the same.
+    ``find_bucket=False`` skips the bucket (``bucket_found`` False, NaN positions): a window
+    around the ball sees at most a piece of the bucket, whose fit would be meaningless.
     """
     nan3 = np.full(3, np.nan)
     z_ball, radius = float(scene["ball_centre_z_world"]), float(scene["ball_radius_m"])
@@ -73,9 +79,10 @@ def analyse_frame(labels: np.ndarray, ball_prob: np.ndarray | None, K: np.ndarra
             log.debug("ball geometry failed: %s", exc)
             ball = BallEstimate.missing()
         try:
-            bucket = bucket_from_mask(labels == BUCKET, K, T_cam_world, z_rim,
-                                      float(scene["bucket_outer_half_extent_m"]),
-                                      float(scene["bucket_height_m"]))
+            bucket = (bucket_from_mask(labels == BUCKET, K, T_cam_world, z_rim,
+                                       float(scene["bucket_outer_half_extent_m"]),
+                                       float(scene["bucket_height_m"]))
+                      if find_bucket else BucketEstimate.missing())
         except (ValueError, np.linalg.LinAlgError) as exc:
             log.debug("bucket geometry failed: %s", exc)
             bucket = BucketEstimate.missing()
@@ -115,7 +122,7 @@ class Detector:
                  bf16: bool, freeze: bool = True, onnx: Any = None) -> None:
         self.model = model
         self.freeze = freeze
-        self._frozen: dict[bool, Any] = {}
+        self._frozen: dict[tuple[bool, int, int], Any] = {}
         self.onnx = onnx  # the network under ONNX Runtime (vision.onnx_backend.OnnxNetwork), or None
         self.backend = "torch" if onnx is None else "onnxruntime"
         self.config = config
@@ -189,36 +196,63 @@ class Detector:
 
     def _network(self, x: torch.Tensor) -> Any:
         """The network to run: ONNX Runtime's, or traced and frozen on the CPU (once per bf16
-        setting), else eager."""
+        setting and input height and width: a trace is specialised to its shape), else eager."""
         if self.onnx is not None:
             return self.onnx
         if not self.freeze or self.device.type != "cpu":
             return self.model
-        if self.bf16 not in self._frozen:
+        key = (self.bf16, int(x.shape[-2]), int(x.shape[-1]))
+        if key not in self._frozen:
             try:
                 with warnings.catch_warnings(), autocast(self.device, self.bf16):
                     warnings.simplefilter("ignore")
-                    self._frozen[self.bf16] = torch.jit.freeze(torch.jit.trace(self.model, x))
+                    self._frozen[key] = torch.jit.freeze(torch.jit.trace(self.model, x))
             except Exception as exc:  # noqa: BLE001 - freezing is only an optimisation
                 log.warning("could not trace and freeze the network (%s); running it eagerly", exc)
-                self._frozen[self.bf16] = self.model
-        return self._frozen[self.bf16]
+                self._frozen[key] = self.model
+        return self._frozen[key]
 
     def segment(self, rgbs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Class ids ``(N, H, W)`` uint8 and the ball probability ``(N, H, W)`` float32."""
+        """Class ids ``(N, H, W)`` uint8 and the ball probability ``(N, H, W)`` float32.
+
+        Full frames: resized to the network's input size and the logits back to ``(H, W)``.
+        """
+        return self._segment(self._check(rgbs), self.input_size[::-1])
+
+    def segment_windows(self, rgbs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`segment` for windows ``(N, h, w, 3)`` uint8 cut from (or rendered as) parts of frames.
+
+        The network sees them at the scale it was trained at: the full frame's pixels
+        scaled by input size over frame size (1 for every level's detector here: the
+        window's own pixels, no resize). It is fully convolutional but needs sides that are
+        multiples of :data:`WINDOW_MULTIPLE_PX`: other sizes are padded (edge pixels
+        repeated, at the bottom and right) and the padding cut off again.
+        """
         rgbs = self._check(rgbs)
+        h, w = rgbs.shape[1:3]
+        (fw, fh), (iw, ih) = self.frame_size, self.input_size
+        return self._segment(rgbs, (max(1, round(h * ih / fh)), max(1, round(w * iw / fw))),
+                             WINDOW_MULTIPLE_PX)
+
+    def _segment(self, rgbs: np.ndarray, net_hw: tuple[int, int], multiple: int = 1
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """The network on ``rgbs`` ``(N, H, W, 3)`` resized to ``net_hw`` and padded to ``multiple``."""
+        nh, nw = (int(s) for s in net_hw)
         with torch.inference_mode():
             x = torch.from_numpy(rgbs).to(self.device)
             x = to_input(x, self._mean, self._std)
             h, w = x.shape[-2:]
-            if (w, h) != self.input_size:
-                x = torch.nn.functional.interpolate(x, size=self.input_size[::-1], mode="bilinear",
+            if (h, w) != (nh, nw):
+                x = torch.nn.functional.interpolate(x, size=(nh, nw), mode="bilinear",
                                                     antialias=True, align_corners=False)
+            pad_h, pad_w = -nh % multiple, -nw % multiple
+            if pad_h or pad_w:
+                x = torch.nn.functional.pad(x, (0, pad_w, 0, pad_h), mode="replicate")
             x = x.contiguous(memory_format=torch.channels_last)
             net = self._network(x)
             with autocast(self.device, self.bf16):
                 logits = net(x)
-            logits = logits.float()
+            logits = logits.float()[..., :nh, :nw]
             if logits.shape[-2:] != (h, w):
                 logits = torch.nn.functional.interpolate(logits, size=(h, w), mode="bilinear",
                                                          align_corners=False)
@@ -234,6 +268,42 @@ class Detector:
         Ks = self._per_frame(K, self.K, (3, 3), n)
         Ts = self._per_frame(T_cam_world, self.T_cam_world, (4, 4), n)
         return [analyse_frame(labels[i], prob[i], Ks[i], Ts[i], self.config) for i in range(n)]
+
+    def analyse_windows(self, rgbs: np.ndarray, K_windows: np.ndarray,
+                        T_cam_world: np.ndarray | None = None) -> list[FrameAnalysis]:
+        """The ball in windows around it: the fast path of a locked tracker.
+
+        Each window is a ``h x w`` part of a full frame (cut from it, or rendered alone by
+        ``sim.render_window``); its camera is the frame's with the principal point moved
+        by the window's origin (:func:`kinematics.window_intrinsics`). The network runs
+        on the windows at native pixel scale (:meth:`segment_windows`), the geometry is
+        :func:`analyse_frame`'s with the window's ``K``, so world positions are the
+        full frame's and pixel positions (``ball_uv_px``, the estimates') the window's.
+
+        The bucket is not looked for (``bucket_found`` False, NaN positions): it does not
+        move, so find it once per episode on a full frame (:meth:`detect`).
+
+        Args:
+            rgbs: ``(N, h, w, 3)`` uint8 windows, all of one size (32 or 64 px sides run
+                unpadded; others are padded to multiples of 32).
+            K_windows: ``(N, 3, 3)`` or ``(3, 3)`` the windows' intrinsics, pixels.
+            T_cam_world: ``(N, 4, 4)`` or ``(4, 4)`` world -> camera; None: the
+                checkpoint's nominal camera.
+
+        Returns:
+            One ball-only :class:`FrameAnalysis` per window.
+        """
+        labels, prob = self.segment_windows(rgbs)
+        n = len(labels)
+        Ks = self._per_frame(K_windows, self.K, (3, 3), n)
+        Ts = self._per_frame(T_cam_world, self.T_cam_world, (4, 4), n)
+        return [analyse_frame(labels[i], prob[i], Ks[i], Ts[i], self.config, find_bucket=False)
+                for i in range(n)]
+
+    def detect_windows(self, rgbs: np.ndarray, K_windows: np.ndarray,
+                       T_cam_world: np.ndarray | None = None) -> list[Detection]:
+        """:meth:`analyse_windows`' ball-only :class:`Detection` s (``bucket_found`` False)."""
+        return [a.detection for a in self.analyse_windows(rgbs, K_windows, T_cam_world)]
 
     def detect_batch(self, rgbs: np.ndarray, K: np.ndarray | None = None,
                      T_cam_world: np.ndarray | None = None) -> list[Detection]:

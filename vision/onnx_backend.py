@@ -1,6 +1,7 @@
 """The Detector's network under ONNX Runtime: export, load, and run it in place of torch.
 
-:func:`export_onnx` writes the segmentation network (fp32, batch axis dynamic) to
+:func:`export_onnx` writes the segmentation network (fp32; batch, height and width axes
+dynamic, so that one file serves full frames and the tracker's windows) to
 ``model.onnx`` with torch's TorchScript-based exporter (it needs only the ``onnx`` package,
 not ``onnxscript``). :class:`OnnxNetwork` runs it with ONNX Runtime's CPU provider and
 looks, to :meth:`vision.Detector.segment`, like the torch network: a callable from a
@@ -26,7 +27,7 @@ import torch
 
 from armstrike import UserError, atomic_path
 
-__all__ = ["BACKENDS", "ONNX_NAME", "OnnxNetwork", "export_onnx", "onnx_path_for"]
+__all__ = ["BACKENDS", "ONNX_NAME", "OnnxNetwork", "export_onnx", "has_dynamic_size", "onnx_path_for"]
 
 log = logging.getLogger(__name__)
 ONNX_NAME = "model.onnx"
@@ -38,6 +39,9 @@ OPSET = 17
 
 def export_onnx(model: torch.nn.Module, input_size: tuple[int, int], path: Path) -> Path:
     """Export ``model`` (eval mode, fp32) to ``path``, written atomically.
+
+    The batch, height and width axes are dynamic (height and width must be multiples
+    of 32, as for the torch network); ``input_size`` is only the example traced.
 
     Args:
         model: the segmentation network.
@@ -54,7 +58,8 @@ def export_onnx(model: torch.nn.Module, input_size: tuple[int, int], path: Path)
     with atomic_path(Path(path)) as tmp, warnings.catch_warnings(), torch.no_grad():
         warnings.simplefilter("ignore")
         torch.onnx.export(net, (dummy,), str(tmp), input_names=["image"], output_names=["logits"],
-                          dynamic_axes={"image": {0: "batch"}, "logits": {0: "batch"}},
+                          dynamic_axes={"image": {0: "batch", 2: "height", 3: "width"},
+                                        "logits": {0: "batch", 2: "height", 3: "width"}},
                           opset_version=OPSET, dynamo=False)
     return Path(path)
 
@@ -96,7 +101,8 @@ def onnx_path_for(folder: Path, model: torch.nn.Module, input_size: tuple[int, i
     weights (into the folder; a read-only folder gets a copy under the user's cache)."""
     path = folder / ONNX_NAME
     weights = folder / "model.safetensors"
-    if path.is_file() and (not weights.is_file() or path.stat().st_mtime >= weights.stat().st_mtime):
+    fresh = path.is_file() and (not weights.is_file() or path.stat().st_mtime >= weights.stat().st_mtime)
+    if fresh and has_dynamic_size(path):
         return path
     if not os.access(folder, os.W_OK):
         cache = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "armstrike" / "onnx"
@@ -105,3 +111,15 @@ def onnx_path_for(folder: Path, model: torch.nn.Module, input_size: tuple[int, i
         log.warning("%s is read-only: exporting the network to %s", folder, path)
     log.info("exporting the network to %s", path)
     return export_onnx(model, input_size, path)
+
+
+def has_dynamic_size(path: Path) -> bool:
+    """Whether the ``.onnx`` file's input has dynamic height and width (exports before the
+    tracker's windows had them fixed to the input size; those are exported again)."""
+    import onnx
+
+    try:
+        dims = onnx.load(str(path), load_external_data=False).graph.input[0].type.tensor_type.shape.dim
+    except Exception:  # noqa: BLE001 - an unreadable file is exported again
+        return False
+    return len(dims) == 4 and all(d.HasField("dim_param") for d in dims[2:])

@@ -87,7 +87,7 @@ def test_frozen_network_agrees_with_the_eager_one(tiny_run: Path, tiny_dataset: 
         eager = vision.Detector.load(tiny_run, device="cpu", bf16=bf16, freeze=False)
         labels_f, prob_f = frozen.segment(rgbs)
         labels_e, prob_e = eager.segment(rgbs)
-        assert frozen._frozen[bf16] is not frozen.model  # it really was traced
+        assert frozen._frozen[(bf16, 64, 64)] is not frozen.model  # it really was traced (per shape)
         assert np.mean(labels_f == labels_e) > 0.99
         np.testing.assert_allclose(prob_f, prob_e, atol=0.05 if bf16 else 1e-4)
 

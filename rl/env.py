@@ -33,7 +33,8 @@ class BucketStrikeEnv(gym.Env):
 
     Observation: the task's layout (:mod:`rl.observation`). Action: ``(3,)`` in [-1, 1] times
     ``action_scale_m``. ``info``: ``is_success``, ``contact``, ``ik_clamped``, ``ball_found``,
-    ``bucket_found``, ``detected``, ``ball_final_xyz``, ``ball_start_xyz``, ``steps``, and on
+    ``bucket_found``, ``detected``, ``ball_final_xyz``, ``ball_start_xyz``, ``bucket_xyz`` (rim
+    height), ``steps``, and on
     steps ``fouled`` (the arm touched one of the task's ``fail_contacts``: a failed end). Reset
     options: the level scene's (:class:`sim.levels.PaperScene`, :class:`sim.levels.AimScene`).
     """
@@ -107,7 +108,8 @@ class BucketStrikeEnv(gym.Env):
     def _info(self, ik_clamped: bool, final: np.ndarray | None = None) -> dict[str, Any]:
         return {"is_success": self.success, "contact": self.contact, "ik_clamped": ik_clamped,
                 "ball_final_xyz": np.array(self.world.position("ball") if final is None else final, float),
-                "ball_start_xyz": self.task.draw.ball_xyz.copy(), "steps": self.steps}
+                "ball_start_xyz": self.task.draw.ball_xyz.copy(), "bucket_xyz": self.task.bucket_xyz.copy(),
+                "steps": self.steps}
 
     def reset(self, *, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:

@@ -72,8 +72,9 @@ class EvaluateArgs:
     """Show a progress bar."""
 
 
-def summarise(results: list[EpisodeResult]) -> dict[str, Any]:
-    """Success rate, its 95% Wilson interval, contact rate, mean reward and steps of a condition."""
+def summarise(results: list[EpisodeResult], bucket_half_width_m: float | None = None) -> dict[str, Any]:
+    """Success rate, its 95% Wilson interval, contact rate, mean reward and steps of a condition;
+    with ``bucket_half_width_m``, also how many episodes failed each way (:meth:`EpisodeResult.failure`)."""
     n = len(results)
     k = sum(r.success for r in results)
     lo, hi = wilson_interval(k, n)
@@ -87,7 +88,16 @@ def summarise(results: list[EpisodeResult]) -> dict[str, Any]:
         "mean_reward": float(np.mean([r.reward for r in results])) if n else 0.0,
         "mean_steps": float(np.mean([r.steps for r in results])) if n else 0.0,
         "detector_miss_steps": int(sum(r.detector_misses for r in results)),
-    }
+    } | ({"failures": _failures(results, bucket_half_width_m)} if bucket_half_width_m is not None else {})
+
+
+def _failures(results: list[EpisodeResult], half_width_m: float) -> dict[str, int]:
+    counts = {k: 0 for k in ("no contact", "fouled", "short", "long", "wide", "missed")}
+    for r in results:
+        why = r.failure(half_width_m)
+        if why is not None:
+            counts[why] += 1
+    return counts
 
 
 def _model_path(args: EvaluateArgs) -> tuple[Path | None, dict[str, Any]]:

@@ -155,7 +155,7 @@ class _Evaluator:
         res = run_episodes(self.venv(mode, noise), policy, n, self.args.seed + seed_offset, options, self.bar)
         if noise.active:  # one use per noise level: free its workers
             self._venvs.pop((mode, noise)).close()
-        return summarise(res)
+        return summarise(res, (self.task.world or SceneConfig()).bucket.inner_half_extent)
 
     def close(self) -> None:
         for v in self._venvs.values():
@@ -242,6 +242,28 @@ def _plots(metrics: dict[str, Any], out: Path) -> None:
                         "tolerance to perception error (oracle mode plus injected error)", [marks])
 
 
+_WAYS = ("no contact", "fouled", "short", "long", "wide")
+
+
+def _failure_table(pooled: dict[str, dict[str, Any]]) -> list[str]:
+    """How each policy's pooled episodes failed, by mode (PPO summed over its seeds)."""
+    rows = []
+    for name, modes in pooled.items():
+        for mode, res in modes.items():
+            runs = res if isinstance(res, list) else [res]
+            if not all("failures" in r for r in runs):
+                continue
+            n = sum(r["episodes"] for r in runs)
+            f = {w: sum(r["failures"].get(w, 0) for r in runs) for w in _WAYS}
+            rows.append(f"| {name} | {mode} | {n} | " + " | ".join(f"{100 * f[w] / n:.1f}%" for w in _WAYS) + " |")
+    if not rows:
+        return []
+    return ["", "How the episodes failed (share of all episodes; short / long / wide: where the ball ended "
+            "against the bucket, along the line from its start to the bucket):", "",
+            "| policy | mode | episodes | " + " | ".join(_WAYS) + " |", "| --- | --- | --- |" + " --- |" * len(_WAYS),
+            *rows]
+
+
 def _report(m: dict[str, Any]) -> str:
     a = m["args"]
     lines = [f"# {m['level']}: baselines, PPO and both protocols", "",
@@ -263,6 +285,7 @@ def _report(m: dict[str, Any]) -> str:
         lines += ["", f"No-aim pusher, each speed (oracle): {each}; the table shows the best."]
     if "gap_points" in m:
         lines += ["", f"PPO oracle minus detector success: {m['gap_points']:+.1f} points (mean over seeds)."]
+    lines += _failure_table(pooled)
     lines += ["", f"## The y grid: ball at ({a['fig9_x']:g}, U(-y, y)), the bucket drawn as usual", "",
               "| policy | " + " | ".join(f"y = {y:g} m" for y in m["ys"]) + " |",
               "| --- |" + " --- |" * len(m["ys"])]

@@ -39,6 +39,32 @@ class EpisodeResult:
     ball_start_y_m: float
     ball_final_xyz: tuple[float, float, float]
     detector_misses: int
+    fouled: bool = False
+    """The arm touched what it must not (the table on the ``aim`` level)."""
+    ball_start_xyz: tuple[float, float, float] | None = None
+    bucket_xyz: tuple[float, float, float] | None = None
+    """The bucket's centre at rim height."""
+
+    def failure(self, half_width_m: float) -> str | None:
+        """None for a success; else why it failed: ``"no contact"``, ``"fouled"``, or where the
+        ball ended against the bucket (inner half width ``half_width_m``) along the line from
+        the ball's start to the bucket: ``"short"``, ``"long"`` or ``"wide"``."""
+        if self.success:
+            return None
+        if self.fouled:
+            return "fouled"
+        if not self.contact:
+            return "no contact"
+        if self.ball_start_xyz is None or self.bucket_xyz is None:
+            return "missed"
+        start, bucket, end = (np.asarray(v, float)[:2] for v in (self.ball_start_xyz, self.bucket_xyz,
+                                                                   self.ball_final_xyz))
+        line = (bucket - start) / max(float(np.linalg.norm(bucket - start)), 1e-9)
+        along = float((end - bucket) @ line)
+        across = float(abs((end - bucket) @ np.array([-line[1], line[0]])))
+        if abs(along) <= half_width_m and across > half_width_m:
+            return "wide"
+        return "short" if along < 0 else "long"
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
@@ -101,7 +127,9 @@ def run_episodes(
                     success=bool(info["is_success"]), contact=bool(info["contact"]), reward=ep["reward"],
                     steps=int(info["steps"]), ball_start_y_m=ep["y"],
                     ball_final_xyz=tuple(map(float, info["ball_final_xyz"])),  # type: ignore[arg-type]
-                    detector_misses=ep["misses"])
+                    detector_misses=ep["misses"], fouled=bool(info.get("fouled", False)),
+                    ball_start_xyz=tuple(map(float, info["ball_start_xyz"])),  # type: ignore[arg-type]
+                    bucket_xyz=tuple(map(float, info["bucket_xyz"])) if "bucket_xyz" in info else None)
                 todo[i] -= 1
                 if progress is not None:
                     progress.update(1)

@@ -232,6 +232,8 @@ def test_the_level_report_holds_every_baseline_both_protocols_and_the_curves(tmp
     assert {"random", "scripted striker", "ppo", "ppo (Fig. 9 training)"} <= set(m["pooled"])
     assert any(k.startswith("no-aim pusher") for k in m["pooled"]) and len(m["pusher_speeds"]) == 3
     assert m["pooled"]["scripted striker"]["oracle"]["episodes"] == 3
+    rnd = m["pooled"]["random"]["oracle"]
+    assert sum(rnd["failures"].values()) == rnd["episodes"] - rnd["successes"]
     assert set(m["pooled"]["ppo"]) == {"oracle", "detector"} and "gap_points" in m
     assert set(m["pooled"]["ppo (Fig. 9 training)"]) == {"oracle"}
     assert m["detector_error"]["ball"]["n"] >= 1
@@ -243,6 +245,7 @@ def test_the_level_report_holds_every_baseline_both_protocols_and_the_curves(tmp
     assert set(m["learning"]) == {"seed 0", "Fig. 9 training, seed 0"}  # both from the one run
     assert m["learning"]["seed 0"]["eval_steps"] == [128.0, 256.0]
     assert "PPO through training" in text and (out / "learning.png").is_file()
+    assert "How the episodes failed" in text
 
 
 @pytest.mark.parametrize("solid", [True, False])

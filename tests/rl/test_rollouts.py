@@ -61,3 +61,20 @@ def test_batched_detection_gives_the_same_episodes_as_one_env_per_process() -> N
     # DummyVecEnv keeps rewards as float32, SubprocVecEnv as float64
     np.testing.assert_allclose([r.reward for r in a], [r.reward for r in b], rtol=1e-6)
     assert det.frames > 4 * 10 and det.batch_calls < det.frames
+
+
+def test_a_failed_episode_says_how_it_failed() -> None:
+    from rl.rollouts import EpisodeResult
+
+    def ended(xy, **kw) -> EpisodeResult:  # noqa: ANN001, ANN003
+        base = {"success": False, "contact": True, "reward": 0.0, "steps": 30, "ball_start_y_m": 0.0,
+                "ball_final_xyz": (*xy, -0.2), "detector_misses": 0, "ball_start_xyz": (0.7, 0.0, 0.0),
+                "bucket_xyz": (1.0, 0.0, -0.08)} | kw
+        return EpisodeResult(**base)
+
+    assert ended((0.93, 0.01)).failure(0.05) == "short"
+    assert ended((1.20, -0.02)).failure(0.05) == "long"
+    assert ended((1.01, 0.12)).failure(0.05) == "wide"
+    assert ended((1.0, 0.0), success=True).failure(0.05) is None
+    assert ended((0.7, 0.0), contact=False).failure(0.05) == "no contact"
+    assert ended((0.7, 0.0), contact=False, fouled=True).failure(0.05) == "fouled"

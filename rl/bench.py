@@ -49,6 +49,11 @@ class BenchArgs:
     """Detector checkpoint; None: the built-in colour-threshold stand-in (said in the output)."""
     backends: tuple[str, ...] = ("torch",)
     """The checkpoint's network runtimes to time: "torch" and/or "onnxruntime"."""
+    tracker: bool = False
+    """Also time tracker mode on a rolling ball (the aim level), with the fast path's window
+    and with the full frame every step."""
+    window_px: int = 32
+    """The fast path's window side for --tracker, pixels."""
     seed: int = 0
     """Seed of the envs and the random actions."""
     out: Path | None = None
@@ -93,6 +98,31 @@ def bench_detector(steps: int, n_envs: int, detector: str, seed: int = 0, detect
         venv.close()
 
 
+def bench_tracker(n_envs: int, detector: str, window_px: int, seed: int = 0, vec: VecKind = "pool",
+                  backend: str = "torch", steps_per_env: int = 50) -> tuple[float, float]:
+    """Tracker mode on a moving ball (``BucketStrikeAim-Tracker-v0``): each env's ball starts at
+    y = -0.12 m rolling at 0.3 m/s across the view, the arm still; every step rendered and
+    detected (a window once locked, unless ``window_px`` is 0). Returns env steps/s (all envs
+    together) and the share of steps that rendered only a window."""
+    import rl
+
+    env_id = "BucketStrikeAim-Tracker-v0"
+    cfg = replace(rl.env_config_for(env_id), window_px=window_px, detector_backend=backend)
+    venv = make_vec_env(cfg, n_envs, seed, vec, detector, task=rl.task_for(env_id))
+    try:
+        venv.env_method("schedule", [seed + 1 + i for i in range(n_envs)],
+                        {"ball_y_m": -0.12, "ball_velocity_xyz": (0.0, 0.3, 0.0)})
+        venv.reset()
+        still = np.zeros((n_envs, 3), np.float32)
+        windowed, t0 = 0, time.perf_counter()
+        for _ in range(steps_per_env):
+            infos = venv.step(still)[3]
+            windowed += sum(bool(i.get("window")) for i in infos)
+        return steps_per_env * n_envs / (time.perf_counter() - t0), windowed / (steps_per_env * n_envs)
+    finally:
+        venv.close()
+
+
 def bench(args: BenchArgs) -> int:
     """Print (and optionally write) the steps-per-second figures; returns 0."""
     import torch
@@ -129,6 +159,15 @@ def bench(args: BenchArgs) -> int:
                 figures["detector_steps_per_s"] = rate
             print(f"detector mode, {args.n_envs} envs {layouts[vec]}: {rate:8.0f} env steps/s with {what} "
                   f"({backend}) in the loop, detecting {every}; appearance {args.appearance}")
+    if args.tracker:
+        for backend in backends:
+            for px in (args.window_px, 0):
+                rate, share = bench_tracker(args.n_envs, spec, px, args.seed, args.vec[0], backend)
+                key = f"tracker_steps_per_s_window{px}" + ("" if backend == "torch" else f"_{backend}")
+                figures[key], figures[key + "_windowed_share"] = rate, share
+                how = f"a {px} px window once locked ({100 * share:.0f} % of steps)" if px else "the full frame"
+                print(f"tracker mode, {args.n_envs} envs, a rolling ball: {rate:8.0f} env steps/s with {what} "
+                      f"({backend}) on {how}, every step")
     print(f"cores available: {os.cpu_count()}")
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)

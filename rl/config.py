@@ -138,6 +138,10 @@ class EnvConfig:
     (0 or 1)."""
     noise: EstimateNoise = field(default_factory=EstimateNoise)
     """Error injected into the estimates (both modes)."""
+    window_px: int = 32
+    """Tracker mode's fast path: once the track is locked, render and detect only a square of
+    this side around the predicted ball (the full frame at reset and after a miss); 0: the
+    full frame every step."""
     detector_backend: str = "torch"
     """Detector mode: the network's runtime, "torch" or "onnxruntime" (``vision.Detector.load``)."""
     detect_every: int = 1

@@ -10,10 +10,11 @@ import numpy as np
 from gymnasium import spaces
 
 from armstrike import UserError
+from kinematics import window_intrinsics
 from rl.config import EnvConfig
 from rl.perception import Job, View, perception_for
 from rl.tasks import Outcome, RolloutHook, Task, task_class
-from sim import LightConfig, SceneConfig, World, render
+from sim import LightConfig, SceneConfig, World, render, render_window
 from sim.looks import LookRandomizer
 from sim.randomization import RandomizationConfig
 from sim.robot import Robot
@@ -33,7 +34,7 @@ class BucketStrikeEnv(gym.Env):
 
     Observation: the task's layout (:mod:`rl.observation`). Action: ``(3,)`` in [-1, 1] times
     ``action_scale_m``. ``info``: ``is_success``, ``contact``, ``ik_clamped``, ``ball_found``,
-    ``bucket_found``, ``detected``, ``ball_final_xyz``, ``ball_start_xyz``, ``bucket_xyz`` (rim
+    ``bucket_found``, ``detected``, ``window`` (tracker mode: only a window was rendered), ``ball_final_xyz``, ``ball_start_xyz``, ``bucket_xyz`` (rim
     height), ``steps``, and on
     steps ``fouled`` (the arm touched one of the task's ``fail_contacts``: a failed end). Reset
     options: the level scene's (:class:`sim.levels.PaperScene`, :class:`sim.levels.AimScene`).
@@ -63,6 +64,8 @@ class BucketStrikeEnv(gym.Env):
             raise UserError("estimate noise needs the estimate made inside the env: use oracle mode "
                             "or pass the detector to the env")
         self._held_view: View | None = None
+        self.window_box: tuple[int, int, int, int] | None = None
+        """Tracker mode, deferred perception: the window the vector env asks for next."""
         self._noise_rng: np.random.Generator | None = None
         self._bias = np.zeros((2, 3))
         self.looks = (LookRandomizer(self.world, looks, self.task.solid_distractors)
@@ -82,10 +85,18 @@ class BucketStrikeEnv(gym.Env):
         if cfg.source == "oracle":
             view = View(truth, bucket)
         elif self.steps % max(cfg.detect_every, 1) == 0:
-            view = View(truth, bucket, self.render_frame(), calib.K, calib.T_cam_world)
+            box = None if new_episode else (self.window_box if self.deferred
+                                            else self.perception.filters[0].window_box())
+            if box is None:
+                view = View(truth, bucket, self.render_frame(), calib.K, calib.T_cam_world)
+            else:  # the tracker's fast path: only the window around the predicted ball
+                rgb = render_window(self.world, self.camera, self.light, box).rgb
+                view = View(truth, bucket, rgb, window_intrinsics(calib.K, box), calib.T_cam_world, box)
+        self.window_box = None  # asked for one frame only
         if cfg.latency_frames and view is not None:  # hand over the previous frame, keep this one
             view, self._held_view = (view if new_episode else self._held_view), view
-        info: dict[str, Any] = {"detected": view is not None and view.rgb is not None}
+        info: dict[str, Any] = {"detected": view is not None and view.rgb is not None,
+                                "window": view is not None and view.window is not None}
         if self.deferred:  # rl.vec.PerceptionVecEnv fills the estimate in; here only the priors
             est, info["view"] = self.perception.filters[0].last, view
         else:

@@ -68,6 +68,9 @@ class View:
         rgb: ``(H, W, 3)`` uint8 top-down frame, or None where the source needs none.
         K: ``(3, 3)`` the frame's intrinsics (None without a frame).
         T_cam_world: ``(4, 4)`` the frame's extrinsics (None without a frame).
+        window: ``(u0, v0, w, h)``: ``rgb`` is only this window of the full frame (the
+            tracker's fast path) and ``K`` the window's (:func:`kinematics.window_intrinsics`);
+            None: the full frame.
     """
 
     ball_xyz: np.ndarray
@@ -75,6 +78,7 @@ class View:
     rgb: np.ndarray | None = None
     K: np.ndarray | None = None
     T_cam_world: np.ndarray | None = None
+    window: tuple[int, int, int, int] | None = None
 
 
 @dataclass(frozen=True)
@@ -125,6 +129,10 @@ class LastEstimateFilter:
     def skip(self) -> Estimate:
         """No detection this step: the last estimate."""
         return self.last
+
+    def window_box(self) -> None:
+        """The window to render next (detector mode: none, always the full frame)."""
+        return None
 
     def update(self, det: Detection, view: View | None = None) -> Estimate:
         """Take a detection; a miss (or a non-finite position) keeps the last estimate."""
@@ -178,13 +186,21 @@ class DetectorSource:
         self.detector = detector
 
     def estimate(self, views: Sequence[View]) -> list[Detection]:
-        """Detect the views' frames, each with its own camera."""
-        if not views:
-            return []
-        rgbs = np.stack([v.rgb for v in views])
-        Ks = np.stack([v.K for v in views])
-        Ts = np.stack([v.T_cam_world for v in views])
-        return list(self.detector.detect_batch(rgbs, Ks, Ts))
+        """Detect the views' frames, each with its own camera: the full frames in one batch,
+        the windows (the tracker's fast path) in one batch per window size."""
+        out: list[Detection | None] = [None] * len(views)
+        groups: dict[tuple[bool, tuple[int, ...]], list[int]] = {}
+        for k, v in enumerate(views):
+            groups.setdefault((v.window is not None, v.rgb.shape), []).append(k)  # type: ignore[union-attr]
+        for (windowed, _), idx in groups.items():
+            rgbs = np.stack([views[k].rgb for k in idx])
+            Ks = np.stack([views[k].K for k in idx])
+            Ts = np.stack([views[k].T_cam_world for k in idx])
+            detect = getattr(self.detector, "detect_windows", None) if windowed else None
+            dets = (detect or self.detector.detect_batch)(rgbs, Ks, Ts)
+            for k, d in zip(idx, dets, strict=True):
+                out[k] = d
+        return out  # type: ignore[return-value]
 
 
 class Job(NamedTuple):
@@ -314,7 +330,7 @@ def frame_perception(config: Any, scene: SceneConfig, layout: ObservationLayout,
 
         radii = tuple(getattr(looks, "ball_radii", ()) or ())
         tracker = tracker_config_for(scene, (min(radii), max(radii)) if radii else None)
-        make_filter = partial(TrackerFilter, tracker)
+        make_filter = partial(TrackerFilter, tracker, window_px=config.window_px)
     return Perception(source, layout, nominal_priors(scene), n_envs, make_filter)
 
 

@@ -18,7 +18,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from kinematics.camera import PinholeCamera
+from kinematics.camera import PinholeCamera, clamp_window
 from rl.perception import Estimate, View
 from sim import SceneConfig
 from vision.track_types import BallObservation, TrackerConfig, TrackState
@@ -57,10 +57,15 @@ class TrackerFilter:
         config: the tracker's geometry and noise (:func:`tracker_config_for`).
         ball_prior_xyz: ``(3,)`` ball estimate before the first lock.
         bucket_prior_xyz: ``(3,)`` bucket estimate (rim height) before the first detection.
+        window_px: the fast path's window side (0: the full frame every step). Once the
+            track is locked and measured last frame, :meth:`window_box` asks the env for a
+            ``window_px`` square around the ball's predicted pixel only; after a miss it asks
+            for the full frame again (re-acquisition).
     """
 
-    def __init__(self, config: TrackerConfig, ball_prior_xyz: np.ndarray, bucket_prior_xyz: np.ndarray) -> None:
-        self.config = config
+    def __init__(self, config: TrackerConfig, ball_prior_xyz: np.ndarray, bucket_prior_xyz: np.ndarray,
+                 window_px: int = 0) -> None:
+        self.config, self.window_px = config, int(window_px)
         self.tracker = BallTracker(config)
         self._prior = (np.asarray(ball_prior_xyz, float).copy(), np.asarray(bucket_prior_xyz, float).copy())
         self.state: TrackState | None = None
@@ -76,9 +81,11 @@ class TrackerFilter:
     def _start(self, det: Detection, view: View | None) -> None:
         if view is None or view.K is None or view.T_cam_world is None or view.rgb is None:
             raise ValueError("tracker mode needs each view's frame and camera")
+        if view.window is not None:
+            raise ValueError("an episode's first view must be the full frame")
         h, w = view.rgb.shape[:2]
-        self.tracker.reset(PinholeCamera(np.asarray(view.K, float), np.asarray(view.T_cam_world, float), w, h),
-                           bucket_centre_xy=tuple(self.bucket_xyz[:2]))  # type: ignore[arg-type]
+        self.camera = PinholeCamera(np.asarray(view.K, float), np.asarray(view.T_cam_world, float), w, h)
+        self.tracker.reset(self.camera, bucket_centre_xy=tuple(self.bucket_xyz[:2]))  # type: ignore[arg-type]
         self._started = True
 
     def update(self, det: Detection, view: View | None = None) -> Estimate:
@@ -89,11 +96,28 @@ class TrackerFilter:
                 self.tracker.set_bucket_centre(tuple(self.bucket_xyz[:2]))  # type: ignore[arg-type]
         if not self._started:
             self._start(det, view)
-        state = self.tracker.update(BallObservation.from_detection(det))
+        obs = BallObservation.from_detection(det)
+        if view is not None and view.window is not None and obs.found:  # window pixels -> the frame's
+            obs = replace(obs, u_px=obs.u_px + view.window[0], v_px=obs.v_px + view.window[1])
+        state = self.tracker.update(obs)
         early = state.regime == "none" and det.ball_found and bool(np.all(np.isfinite(det.ball_xyz_world)))
         if early:  # before the track locks: the detection itself
             self.ball_xyz = np.asarray(det.ball_xyz_world, float)
         return self._take(state, early)
+
+    def window_box(self) -> tuple[int, int, int, int] | None:
+        """The window ``(u0, v0, w, h)`` of the full frame to render and detect next, around the
+        ball's predicted pixel; None: the full frame (no window asked for, no locked track, or
+        the last frame had no measurement)."""
+        st = self.state
+        if (not self.window_px or not self._started or st is None or st.regime == "none" or st.lost
+                or not st.found or not np.all(np.isfinite(st.xyz))):
+            return None
+        nxt = np.asarray(st.xyz, float) + np.asarray(st.velocity, float) / self.config.fps
+        w, h = self.camera.width, self.camera.height
+        if w is None or h is None or self.window_px > min(w, h):
+            return None
+        return clamp_window(self.camera.project(nxt), (self.window_px, self.window_px), (w, h))
 
     def skip(self) -> Estimate:
         """A frame without a detection: the tracker predicts (before its first frame: the last)."""

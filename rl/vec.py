@@ -115,6 +115,12 @@ class PerceptionVecEnv(VecEnvWrapper):
         for (_, _, info, _), est in zip(jobs, found, strict=True):
             info["ball_found"], info["bucket_found"] = est.ball_found, est.bucket_found
 
+    def step_async(self, actions: np.ndarray) -> None:
+        """Tell each env which window to render (tracker mode's fast path), then step them."""
+        for env, filt in zip(self.venv.envs, self.perception.filters, strict=True):  # type: ignore[attr-defined]
+            env.unwrapped.window_box = filt.window_box()
+        self.venv.step_async(actions)
+
     def reset(self) -> np.ndarray:
         """Reset every env and perceive the first frames."""
         obs = self.venv.reset()

@@ -94,7 +94,8 @@ class AimScene(LevelScene):
 
     Every range is a closed interval drawn uniformly; the draws come in a fixed order
     (ball x, ball y, bucket x, bucket y). Reset options pin parts of it: ``ball_xy``,
-    ``ball_x_m``, ``ball_y_m``, ``ball_y_range_m``, ``bucket_xy``.
+    ``ball_x_m``, ``ball_y_m``, ``ball_y_range_m``, ``bucket_xy``; ``ball_velocity_xyz`` starts
+    the ball rolling (m/s; the tracker's benchmark on a moving ball).
     """
 
     ball_x_range_m: tuple[float, float] = (0.60, 0.82)
@@ -125,8 +126,9 @@ class AimScene(LevelScene):
         k = scene.bucket
         ball = np.array([drawn[0], drawn[1], scene.ball_start_xyz[2]])
         centre = np.array([drawn[2], drawn[3], k.centre_xyz[2]])
+        velocity = np.asarray(opts.get("ball_velocity_xyz", (0.0, 0.0, 0.0)), dtype=float)
         return SceneDraw(ball_xyz=ball, bucket_centre_xyz=centre,
-                         bucket_rim_xyz=np.array([centre[0], centre[1], k.rim_z]))
+                         bucket_rim_xyz=np.array([centre[0], centre[1], k.rim_z]), ball_velocity_xyz=velocity)
 
 
 BALL_BAT_RESTITUTION = 0.89

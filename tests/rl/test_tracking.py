@@ -50,6 +50,29 @@ def test_tracker_mode_follows_a_rolling_ball_and_fills_the_velocity_slots() -> N
         env.close()
 
 
+@pytest.mark.parametrize("window_px", [32, 0])
+def test_once_locked_only_a_window_around_the_ball_is_rendered(window_px: int) -> None:
+    env = _env(window_px=window_px)
+    try:
+        _, info = env.reset(seed=5)
+        windows = [info["window"]]
+        env.world.set_velocity("ball", np.array([0.0, -0.5, 0.0]))  # a moving ball, away from the arm
+        errors = []
+        for _ in range(20):
+            obs, _, term, trunc, info = env.step(np.zeros(3, np.float32))
+            windows.append(info["window"])
+            errors.append(np.linalg.norm(obs[AIM_LAYOUT.ball][:2] - env.world.position("ball")[:2]))
+        assert not windows[0]  # the reset's frame is the full one
+        if window_px:
+            assert sum(windows) >= 17, windows  # the fast path from the frame after the lock on
+        else:
+            assert not any(windows)
+        assert np.median(errors) < 0.004, errors  # metres: the window loses no accuracy
+        assert env.perception.filters[0].state.found
+    finally:
+        env.close()
+
+
 def test_detector_mode_leaves_the_velocity_slots_zero() -> None:
     env = _env(source="detector")
     try:
@@ -71,9 +94,18 @@ def test_tracker_mode_runs_in_a_batched_vector_env() -> None:
         obs = venv.reset()
         for _ in range(3):
             obs, *_ = venv.step(np.zeros((2, 3), np.float32))
+        assert all(info["window"] for info in venv.step(np.zeros((2, 3), np.float32))[3])  # the fast path
         filters = venv.perception.filters
         assert [type(f).__name__ for f in filters] == ["TrackerFilter"] * 2
         assert all(f.state is not None and f.state.regime == "table" for f in filters)
         assert np.all(np.abs(obs[:, AIM_LAYOUT.ball_velocity]) < 0.05)
     finally:
         venv.close()
+
+
+def test_rl_bench_times_tracker_mode_on_a_rolling_ball() -> None:
+    from rl.bench import bench_tracker
+
+    rate, share = bench_tracker(2, "colour", 32, vec="dummy", steps_per_env=10)
+    assert rate > 0 and share >= 0.8  # after the first frames, only windows
+    assert bench_tracker(2, "colour", 0, vec="dummy", steps_per_env=5)[1] == 0.0

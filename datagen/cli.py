@@ -27,32 +27,22 @@ log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
-class RenderArgs:
-    """Render a labelled, randomised dataset of top-down frames (resumable, deterministic)."""
+class _RenderCommon:
+    """What both renders take."""
 
     out: Path
     """Dataset folder. Rerunning the same command resumes an interrupted render."""
-    frames: int = 1000
-    """Number of frames."""
     seed: int = 0
     """Dataset seed; the same seed gives byte-identical files whatever --workers is."""
     resolution: int = 128
     """Square image size in pixels, 32 to 1024."""
     workers: int = 2
-    """Local worker processes (each keeps one PyBullet world)."""
+    """Local worker processes (each keeps its own PyBullet worlds)."""
     preset: str = "full"
     """Randomisation preset: full, light or none."""
     config: Path | None = None
     """JSON file of RandomizationConfig fields (sim/randomization.py) overriding the preset's,
     e.g. {"max_distractors": 0, "ball_radii": [0.025]}."""
-    level: str = "paper"
-    """Scene of an rl level (sim/levels.py): paper (the paper's camera and bucket, jittered
-    by the preset's bucket_jitter_xy) or aim (its wider camera, bucket and per-frame bucket
-    range)."""
-    shard_size: int = 256
-    """Frames per shard (the unit of work and of resuming)."""
-    depth: bool = False
-    """Also write depth PNGs (uint16, 0.1 mm units)."""
     backend: str = "local"
     """local (worker processes) or ray (the same shard function as Ray tasks)."""
     ray_address: str | None = None
@@ -62,23 +52,28 @@ class RenderArgs:
 
 
 @dataclass(frozen=True)
-class SequenceArgs:
+class RenderArgs(_RenderCommon):
+    """Render a labelled, randomised dataset of top-down frames (resumable, deterministic)."""
+
+    frames: int = 1000
+    """Number of frames."""
+    level: str = "paper"
+    """Scene of an rl level (sim/levels.py): paper (the paper's camera and bucket, jittered
+    by the preset's bucket_jitter_xy) or aim (its wider camera, bucket and per-frame bucket
+    range)."""
+    shard_size: int = 256
+    """Frames per shard (the unit of work and of resuming)."""
+    depth: bool = False
+    """Also write depth PNGs (uint16, 0.1 mm units)."""
+
+
+@dataclass(frozen=True)
+class SequenceArgs(_RenderCommon):
     """Render strike episodes at the control rate (60 frames/s), with per-frame ground truth and phases."""
 
-    out: Path
-    """Dataset folder. Rerunning the same command resumes an interrupted render."""
     episodes: int = 100
-    """Number of episodes (each one scripted strike, from the reset until the ball settles)."""
-    seed: int = 0
-    """Dataset seed; the same seed gives byte-identical files whatever --workers is."""
-    resolution: int = 128
-    """Square image size in pixels, 32 to 1024."""
-    workers: int = 2
-    """Local worker processes (each keeps one PyBullet world per ball radius)."""
-    preset: str = "full"
-    """Randomisation preset: full, light or none (looks drawn once per episode)."""
-    config: Path | None = None
-    """JSON file of RandomizationConfig fields (sim/randomization.py) overriding the preset's."""
+    """Number of episodes (each one scripted strike, from the reset until the ball settles;
+    the looks are drawn once per episode)."""
     level: str = "aim"
     """Level (sim/levels.py): aim (the default; solid distractors) or paper. The strike's speed
     estimate is calibrated on aim."""
@@ -87,12 +82,6 @@ class SequenceArgs:
     step (1/60 s); the mask and ground truth stay the frame's own."""
     shard_size: int = 16
     """Episodes per shard (the unit of work and of resuming)."""
-    backend: str = "local"
-    """local (worker processes) or ray."""
-    ray_address: str | None = None
-    """Ray cluster address for --backend ray; default starts a local Ray."""
-    overwrite: bool = False
-    """Replace a dataset in --out that was made with another config or seed."""
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -42,7 +41,7 @@ from datagen.episode import (
 )
 from datagen.render import job_config, run_shards
 from datagen.sampler import frame_seed
-from datagen.shard import PNG_OPTIONS, ball_view, finish_shard, sha256_file, shard_dir
+from datagen.shard import PNG_OPTIONS, ball_view, finish_shard, sha256_file, shard_dir, start_shard
 from datagen.strike import StrikeMix
 from kinematics import PinholeCamera
 from sim import CLASS_IDS, CLASS_NAMES, SceneConfig, World, render
@@ -279,10 +278,7 @@ def render_sequence_shard(job: SequenceJob, root: str | Path, shard: int, counte
         shard: shard index.
         counter: optional shared ``multiprocessing.Value`` incremented per episode.
     """
-    final = shard_dir(Path(root), shard)
-    partial = final.with_name(final.name + ".partial")
-    shutil.rmtree(partial, ignore_errors=True)
-    partial.mkdir(parents=True)
+    final, partial = start_shard(root, shard)
     rel = final.relative_to(Path(root)).as_posix()
     lines, episodes = [], []
     for episode in range(*job.shard_range(shard)):

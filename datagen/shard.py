@@ -38,6 +38,7 @@ __all__ = [
     "render_shard",
     "sha256_file",
     "shard_dir",
+    "start_shard",
     "summarize_shard",
 ]
 
@@ -178,6 +179,16 @@ def sha256_file(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+def start_shard(root: str | Path, shard: int) -> tuple[Path, Path]:
+    """A fresh ``shards/NNNNN.partial/`` to render shard ``shard`` into (an interrupted one's
+    files removed); returns ``(final folder, partial folder)``."""
+    final = shard_dir(Path(root), shard)
+    partial = final.with_name(final.name + ".partial")
+    shutil.rmtree(partial, ignore_errors=True)
+    partial.mkdir(parents=True)
+    return final, partial
+
+
 def render_shard(job: RenderJob, root: str | Path, shard: int, counter=None) -> dict:
     """Render shard ``shard`` of ``job`` under ``root``; returns its summary.
 
@@ -187,10 +198,7 @@ def render_shard(job: RenderJob, root: str | Path, shard: int, counter=None) -> 
         shard: shard index.
         counter: optional shared ``multiprocessing.Value`` incremented per frame.
     """
-    final = shard_dir(Path(root), shard)
-    partial = final.with_name(final.name + ".partial")
-    shutil.rmtree(partial, ignore_errors=True)
-    partial.mkdir(parents=True)
+    final, partial = start_shard(root, shard)
     stager = _stager(job)
     base_cam = dataclasses.replace(job.scene.camera, width=job.resolution, height=job.resolution)
     lines = []

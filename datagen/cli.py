@@ -132,9 +132,8 @@ def _randomization(args: RenderArgs | SequenceArgs) -> RandomizationConfig:
         raise UserError(f"--config {exc}") from None
 
 
-def _check_render_args(args: RenderArgs) -> None:
-    if args.frames < 1:
-        raise UserError(f"--frames {args.frames}: must be at least 1")
+def _check_common(args: RenderArgs | SequenceArgs) -> None:
+    """The options both renders take (and their shard size and level)."""
     if not 32 <= args.resolution <= 1024:
         raise UserError(f"--resolution {args.resolution} is out of range: use 32 to 1024")
     if args.workers < 1:
@@ -145,6 +144,12 @@ def _check_render_args(args: RenderArgs) -> None:
         raise UserError(f"unknown --backend {args.backend!r}: use local or ray")
     if args.level not in LEVELS:
         raise UserError(f"unknown --level {args.level!r}: use one of {', '.join(LEVELS)}")
+
+
+def _check_render_args(args: RenderArgs) -> None:
+    if args.frames < 1:
+        raise UserError(f"--frames {args.frames}: must be at least 1")
+    _check_common(args)
 
 
 def _advance(bar: Any) -> Callable[[int, int], None]:
@@ -186,16 +191,7 @@ def render(args: RenderArgs) -> int:
 def _check_sequence_args(args: SequenceArgs) -> None:
     if args.episodes < 1:
         raise UserError(f"--episodes {args.episodes}: must be at least 1")
-    if not 32 <= args.resolution <= 1024:
-        raise UserError(f"--resolution {args.resolution} is out of range: use 32 to 1024")
-    if args.workers < 1:
-        raise UserError(f"--workers {args.workers}: must be at least 1")
-    if args.shard_size < 1:
-        raise UserError(f"--shard-size {args.shard_size}: must be at least 1")
-    if args.backend not in ("local", "ray"):
-        raise UserError(f"unknown --backend {args.backend!r}: use local or ray")
-    if args.level not in LEVELS:
-        raise UserError(f"unknown --level {args.level!r}: use one of {', '.join(LEVELS)}")
+    _check_common(args)
     control_dt = LEVELS[args.level][0].physics.control_dt_s
     if not 0.0 <= args.exposure_s <= control_dt + 1e-12:
         raise UserError(f"--exposure-s {args.exposure_s}: use 0 to one control step ({control_dt:.6f} s)")

@@ -175,16 +175,18 @@ def _detector_errors(ev: _Evaluator, n: int) -> dict[str, Any]:
             obs, info = env.reset(seed=ev.args.seed + 50_000 + k)
             truth_ball, truth_bucket = env.world.position("ball"), env.task.bucket_xyz
             if info["ball_found"]:
-                ball.append(1000 * float(np.linalg.norm((obs[layout.ball] - truth_ball)[:2])))
+                ball.append(1000 * (obs[layout.ball] - truth_ball)[:2])
             if info["bucket_found"]:
-                bucket.append(1000 * float(np.linalg.norm((obs[layout.bucket] - truth_bucket)[:2])))
+                bucket.append(1000 * (obs[layout.bucket] - truth_bucket)[:2])
     finally:
         env.close()
 
-    def stats(e: list[float]) -> dict[str, float]:
-        a = np.asarray(e)
-        return {"n": int(a.size), "median_mm": float(np.median(a)) if a.size else math.nan,
-                "p95_mm": float(np.percentile(a, 95)) if a.size else math.nan}
+    def stats(e: list[np.ndarray]) -> dict[str, Any]:
+        a = np.asarray(e, dtype=float).reshape(-1, 2)
+        d = np.linalg.norm(a, axis=1)
+        return {"n": int(len(a)), "median_mm": float(np.median(d)) if len(a) else math.nan,
+                "p95_mm": float(np.percentile(d, 95)) if len(a) else math.nan,
+                "mean_xy_mm": a.mean(axis=0).tolist() if len(a) else [math.nan, math.nan]}
 
     return {"resets": n, "ball": stats(ball), "bucket": stats(bucket)}
 
@@ -258,8 +260,9 @@ def _failure_table(pooled: dict[str, dict[str, Any]]) -> list[str]:
             rows.append(f"| {name} | {mode} | {n} | " + " | ".join(f"{100 * f[w] / n:.1f}%" for w in _WAYS) + " |")
     if not rows:
         return []
-    return ["", "How the episodes failed (share of all episodes; short / long / wide: where the ball ended "
-            "against the bucket, along the line from its start to the bucket):", "",
+    return ["", "How the episodes failed (share of all episodes; short / long / wide: where the ball came "
+            "to rest against the bucket, along the line from its start to the bucket; a ball that bounces off "
+            "the rim usually comes to rest beyond it, so long counts those too):", "",
             "| policy | mode | episodes | " + " | ".join(_WAYS) + " |", "| --- | --- | --- |" + " --- |" * len(_WAYS),
             *rows]
 
@@ -309,6 +312,10 @@ def _report(m: dict[str, Any]) -> str:
                   f"the level uses it): ball median {e['ball']['median_mm']:.1f} mm, p95 {e['ball']['p95_mm']:.1f} mm "
                   f"({e['ball']['n']} found); bucket median {e['bucket']['median_mm']:.1f} mm, p95 "
                   f"{e['bucket']['p95_mm']:.1f} mm ({e['bucket']['n']} found)."]
+        if "mean_xy_mm" in e["ball"] and "mean_xy_mm" in e["bucket"]:
+            (bx, by), (kx, ky) = e["ball"]["mean_xy_mm"], e["bucket"]["mean_xy_mm"]
+            lines[-1] += (f" Mean signed error (x, y): ball ({bx:+.1f}, {by:+.1f}) mm, bucket ({kx:+.1f}, "
+                          f"{ky:+.1f}) mm (near zero: the error is each episode's camera, not a bias).")
     if m.get("tolerance"):
         lines += ["", "## Tolerance to perception error (oracle mode plus injected error)", "",
                   f"{m['tolerance']['episodes']} episodes per point.", "",

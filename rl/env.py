@@ -34,8 +34,8 @@ class BucketStrikeEnv(gym.Env):
 
     Observation: the task's layout (:mod:`rl.observation`). Action: ``(3,)`` in [-1, 1] times
     ``action_scale_m``. ``info``: ``is_success``, ``contact``, ``ik_clamped``, ``ball_found``,
-    ``bucket_found``, ``detected``, ``window`` (tracker mode: only a window was rendered), ``ball_final_xyz``, ``ball_start_xyz``, ``bucket_xyz`` (rim
-    height), ``steps``, and on
+    ``bucket_found``, ``detected``, ``window`` (tracker mode: only a window was rendered),
+    ``ball_final_xyz``, ``ball_start_xyz``, ``bucket_xyz`` (rim height), ``steps``, and on
     steps ``fouled`` (the arm touched one of the task's ``fail_contacts``: a failed end). Reset
     options: the level scene's (:class:`sim.levels.PaperScene`, :class:`sim.levels.AimScene`).
     """
@@ -64,8 +64,8 @@ class BucketStrikeEnv(gym.Env):
             raise UserError("estimate noise needs the estimate made inside the env: use oracle mode "
                             "or pass the detector to the env")
         self._held_view: View | None = None
+        # tracker mode with deferred perception: the window the vector env asks for next
         self.window_box: tuple[int, int, int, int] | None = None
-        """Tracker mode, deferred perception: the window the vector env asks for next."""
         self._noise_rng: np.random.Generator | None = None
         self._bias = np.zeros((2, 3))
         self.looks = (LookRandomizer(self.world, looks, self.task.solid_distractors)

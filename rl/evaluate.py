@@ -46,7 +46,8 @@ class EvaluateArgs:
     detector: str | None = None
     """Detector for detector mode: a vision checkpoint or "colour"; None: the run's own, else skip."""
     modes: tuple[str, ...] = ("oracle", "detector")
-    """Observation sources to evaluate in."""
+    """Observation sources to evaluate in: oracle, detector, tracker (the detector's frames
+    through vision's 3-D ball tracker)."""
     appearance: str | None = None
     """Detector mode's look randomisation: a preset ("none", "light", "full") or a JSON config
     file; None: the run's own (see ``rl train --appearance``), else the detector's own."""
@@ -152,9 +153,9 @@ def evaluate(args: EvaluateArgs) -> int:
     """Run the protocol, write the figures, ``metrics.json`` and ``report.md``; returns 0."""
     if args.episodes < 1 or not args.ys or any(y < 0 for y in args.ys):
         raise UserError("--episodes must be >= 1 and --ys non-negative metres")
-    bad = [m for m in args.modes if m not in ("oracle", "detector")]
+    bad = [m for m in args.modes if m not in ("oracle", "detector", "tracker")]
     if bad:
-        raise UserError(f"--modes {bad} unknown: use oracle and/or detector")
+        raise UserError(f"--modes {bad} unknown: use oracle, detector and/or tracker")
     model_path, run_cfg = _model_path(args)
     out = args.out or ((Path(args.model) / "eval") if model_path and run_cfg else Path("runs/eval"))
     out.mkdir(parents=True, exist_ok=True)

@@ -99,6 +99,15 @@ def test_init_from_starts_a_detector_mode_run_from_an_oracle_policy(tmp_path: Pa
     assert bool(((bias - 0.4).abs() < 0.1).all()) and not bool((bias == 0.4).all())  # started there, trained
 
 
+def test_the_striker_can_be_evaluated_in_tracker_mode(tmp_path: Path) -> None:
+    out = tmp_path / "t"
+    assert main(["evaluate", "--episodes", "2", "--ys", "0.05", "--modes", "tracker", "--detector", "colour",
+                 "--no-gif", "--n-envs", "2", "--vec", "dummy", "--out", str(out), "--no-progress"]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert list(metrics["results"]) == ["striker (tracker)"]
+    assert metrics["results"]["striker (tracker)"][0]["success_rate"] == 1.0
+
+
 def test_the_striker_alone_can_be_evaluated(tmp_path: Path) -> None:
     out = tmp_path / "s"
     assert main(["evaluate", "--episodes", "2", "--ys", "0.05", "--modes", "oracle", "--no-gif",

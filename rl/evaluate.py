@@ -145,7 +145,8 @@ def _report(metrics: dict[str, Any]) -> str:
         lines += ["Baselines (oracle mode): random actions, and the no-aim pusher (lines up behind the ball, "
                   f"pushes along +x whatever the bucket) at its best speed; each speed per y: {each}.", ""]
     lines += ["Figures: `fig8_training.png` (when the run logged episodes), `fig9_success_vs_y.png`, "
-              "`fig10_11_trajectories.png`, `rollout.gif`.", ""]
+              "`fig10_11_trajectories.png` (the simulator's paths; with a detector, the ball tracked from "
+              "the frames beside them, dashed), `rollout.gif`.", ""]
     return "\n".join(lines)
 
 
@@ -251,10 +252,18 @@ def _pictures(args: EvaluateArgs, policies: dict[str, Policy], base: EnvConfig,
               detector: DetectorProtocol | None, looks: Any, out: Path) -> None:
     """Trajectory figure (Figs. 10-11) and the rollout GIF, from the first policy."""
     name, policy = next(iter(policies.items()))
-    env = Recorder(BucketStrikeEnv(replace(base, source="oracle")))
+    env = Recorder(BucketStrikeEnv(replace(base, source="oracle")), frames=detector is not None, detector=detector)
     try:
-        traces = [{**_play(env, policy, args.seed, y), "label": f"{name}, y = {y:g} m"}
-                  for y in (0.005, 0.05, -0.1)]
+        traces = []
+        for y in (0.005, 0.05, -0.1):
+            trace = {**_play(env, policy, args.seed, y), "label": f"{name}, y = {y:g} m"}
+            if detector is not None:  # the ball as the tracker sees it, beside the simulator's
+                from rl.tracking import track_frames
+
+                cam = env.unwrapped.camera
+                trace["tracked_xyz"] = track_frames(trace.pop("detections"), trace.pop("frames"), cam.K,
+                                                    cam.T_cam_world, env.unwrapped.scene)
+            traces.append(trace)
     finally:
         env.close()
     plot_trajectories(traces, env.unwrapped.scene, out / "fig10_11_trajectories.png")

@@ -137,10 +137,12 @@ def plot_learning_curves(curves: Mapping[str, Mapping[str, Sequence[float]]], pa
 
 
 def plot_trajectories(traces: Sequence[Mapping[str, Any]], scene: SceneConfig, path: Path) -> None:
-    """Figs. 10-11: tip (red) and ball (orange) paths in the front (yOz), xOz and top (xOy) planes.
+    """Figs. 10-11: tip (red) and ball (orange; tracked: dashed green) paths in the front (yOz),
+    xOz and top (xOy) planes.
 
     Args:
-        traces: dicts with ``tip_xyz`` and ``ball_xyz`` lists of ``(3,)`` points and a ``label``.
+        traces: dicts with ``tip_xyz`` and ``ball_xyz`` lists of ``(3,)`` points and a ``label``;
+            optionally ``tracked_xyz``, the ball as the tracker saw it (dashed, green).
         scene: for the table and the bucket outline.
         path: PNG to write.
     """
@@ -156,6 +158,10 @@ def plot_trajectories(traces: Sequence[Mapping[str, Any]], scene: SceneConfig, p
                     label="bat tip" if n == 0 else None)
             ax.plot(ball[:, i], ball[:, j], color="orange", lw=1.2, alpha=alpha,
                     label="ball" if n == 0 else None)
+            tracked = np.asarray(tr.get("tracked_xyz") or np.empty((0, 3)), dtype=float).reshape(-1, 3)
+            if len(tracked):
+                ax.plot(tracked[:, i], tracked[:, j], color="green", lw=1.0, ls="--", alpha=alpha,
+                        label="ball, tracked from the frames" if n == 0 else None)
         cx, cy, cz = k.centre_xyz
         e = k.outer_half_extent
         centre = {0: cx, 1: cy, 2: cz}

@@ -25,7 +25,7 @@ from vision.track_types import BallObservation, TrackerConfig, TrackState
 from vision.tracker import BallTracker
 from vision.types import Detection
 
-__all__ = ["TrackerFilter", "tracker_config_for"]
+__all__ = ["TrackerFilter", "track_frames", "tracker_config_for"]
 
 
 def tracker_config_for(scene: SceneConfig, radius_range_m: tuple[float, float] | None = None) -> TrackerConfig:
@@ -131,3 +131,24 @@ class TrackerFilter:
         self.last = Estimate(self.ball_xyz, self.bucket_xyz, bool(state.found or detected), self._bucket_found,
                              self.velocity)
         return self.last
+
+
+def track_frames(detections: list[Detection | None], frames: list[np.ndarray], K: np.ndarray,
+                 T_cam_world: np.ndarray, scene: SceneConfig) -> list[np.ndarray]:
+    """The ball's path as the tracker sees it, from one episode's frames (60 a second, as
+    :class:`rl.recording.Recorder` keeps them, roll-out included) and their detections.
+
+    Returns:
+        ``(3,)`` positions, metres, for the frames from the first lock on (NaN while lost).
+    """
+    filt = TrackerFilter(tracker_config_for(scene), np.asarray(scene.ball_start_xyz, float),
+                         np.array([*scene.bucket.centre_xyz[:2], scene.bucket.rim_z]))
+    path = []
+    for det, rgb in zip(detections, frames, strict=True):
+        if det is None:
+            continue
+        filt.update(det, View(np.full(3, np.nan), np.full(3, np.nan), rgb, K, T_cam_world))
+        st = filt.state
+        if st is not None and st.regime != "none":
+            path.append(np.asarray(st.xyz, float) if not st.lost else np.full(3, np.nan))
+    return path

@@ -109,3 +109,26 @@ def test_rl_bench_times_tracker_mode_on_a_rolling_ball() -> None:
     rate, share = bench_tracker(2, "colour", 32, vec="dummy", steps_per_env=10)
     assert rate > 0 and share >= 0.8  # after the first frames, only windows
     assert bench_tracker(2, "colour", 0, vec="dummy", steps_per_env=5)[1] == 0.0
+
+
+def test_the_tracked_path_of_a_recorded_strike_follows_the_simulators() -> None:
+    from rl import Recorder, ScriptedStriker
+    from rl.tracking import track_frames
+
+    env = Recorder(BucketStrikeEnv(rl.env_config_for("BucketStrike-Oracle-v0")), frames=True,
+                   detector=colour_detector())
+    try:
+        obs, _ = env.reset(seed=2, options={"ball_y_m": 0.03})
+        policy = ScriptedStriker(env.unwrapped.config.robot.action_scale_m, env.unwrapped.scene.physics.control_dt_s)
+        done = False
+        while not done:
+            obs, _, term, trunc, _ = env.step(policy.predict(obs)[0])
+            done = term or trunc
+        trace = env.trace
+        cam = env.unwrapped.camera
+        tracked = track_frames(trace["detections"], trace["frames"], cam.K, cam.T_cam_world, env.unwrapped.scene)
+    finally:
+        env.close()
+    truth = np.asarray(trace["ball_xyz"])[-len(tracked):]
+    err = np.linalg.norm(np.asarray(tracked)[:, :2] - truth[:, :2], axis=1)
+    assert len(tracked) >= 10 and np.nanmedian(err) < 0.01  # metres, mostly on the table

@@ -18,8 +18,7 @@ from datagen.render import render_dataset
 from datagen.sequence import SequenceJob, render_sequences
 from datagen.shard import RenderJob
 from datagen.validate import validate_dataset
-from sim.levels import AIM_ROBOT, LEVELS, bucket_range
-from sim.robot import RobotConfig
+from sim.levels import LEVELS, bucket_range
 
 __all__ = ["BenchArgs", "PreviewArgs", "RenderArgs", "SequenceArgs", "ValidateArgs", "main"]
 
@@ -169,11 +168,11 @@ def _advance(bar: Any) -> Callable[[int, int], None]:
 def render(args: RenderArgs) -> int:
     """Render (or resume) a dataset and print where it went."""
     _check_render_args(args)
-    scene, level_scene = LEVELS[args.level]
+    level = LEVELS[args.level]
     job = RenderJob(frames=args.frames, seed=args.seed, resolution=args.resolution,
                     shard_size=args.shard_size, depth=args.depth, preset=args.preset,
-                    randomization=_randomization(args), scene=scene,
-                    bucket_xy_range_m=bucket_range(level_scene))
+                    randomization=_randomization(args), scene=level.world,
+                    bucket_xy_range_m=bucket_range(level.scene))
     bar = progress(total=args.frames, unit="frame", desc="render", smoothing=0.1)
     try:
         result = render_dataset(job, args.out, workers=args.workers, backend=args.backend,
@@ -192,7 +191,7 @@ def _check_sequence_args(args: SequenceArgs) -> None:
     if args.episodes < 1:
         raise UserError(f"--episodes {args.episodes}: must be at least 1")
     _check_common(args)
-    control_dt = LEVELS[args.level][0].physics.control_dt_s
+    control_dt = LEVELS[args.level].world.physics.control_dt_s
     if not 0.0 <= args.exposure_s <= control_dt + 1e-12:
         raise UserError(f"--exposure-s {args.exposure_s}: use 0 to one control step ({control_dt:.6f} s)")
 
@@ -200,13 +199,11 @@ def _check_sequence_args(args: SequenceArgs) -> None:
 def render_seq(args: SequenceArgs) -> int:
     """Render (or resume) a sequence dataset and print where it went."""
     _check_sequence_args(args)
-    scene, level_scene = LEVELS[args.level]
-    aim = args.level == "aim"
+    level = LEVELS[args.level]
     job = SequenceJob(episodes=args.episodes, seed=args.seed, resolution=args.resolution,
                       shard_size=args.shard_size, preset=args.preset, randomization=_randomization(args),
-                      level=args.level, scene=scene, level_scene=level_scene,
-                      robot=AIM_ROBOT if aim else RobotConfig(), solid_distractors=aim,
-                      exposure_s=args.exposure_s)
+                      level=args.level, scene=level.world, level_scene=level.scene, robot=level.robot,
+                      solid_distractors=level.solid_distractors, exposure_s=args.exposure_s)
     bar = progress(total=args.episodes, unit="episode", desc="render-seq", smoothing=0.1)
     try:
         result = render_sequences(job, args.out, workers=args.workers, backend=args.backend,

@@ -25,7 +25,7 @@ from rl.env import BucketStrikeEnv
 from rl.recording import Recorder
 from rl.striker import ScriptedStriker, StrikerConfig
 from rl.tasks import TASKS, AimTask, PaperTask, Task
-from sim.levels import AIM_ROBOT
+from sim.levels import LEVELS
 
 __all__ = [
     "ENV_IDS",
@@ -97,4 +97,4 @@ def task_for(env_id: str) -> type[Task]:
 register_task("BucketStrike", PaperTask, ball_y_range_m=0.1)
 register_task("BucketStrikePaper", PaperTask, ball_y_range_m=0.005)
 register_task("BucketStrikeAim", AimTask, tracker=True, ball_y_range_m=0.12,
-              robot=AIM_ROBOT, calibration="nominal")
+              robot=LEVELS["aim"].robot, calibration="nominal")

@@ -22,7 +22,7 @@ from rl.config import EnvConfig
 from rl.observation import AIM_LAYOUT, PAPER_LAYOUT, ObservationLayout
 from rl.rewards import phase1_reward, phase2_reward
 from sim import SceneConfig, World
-from sim.levels import AIM_SCENE, AimScene, LevelScene, PaperScene, SceneDraw
+from sim.levels import LEVELS, AimScene, LevelScene, PaperScene, SceneDraw
 
 __all__ = ["TASKS", "AimTask", "Outcome", "PaperTask", "RolloutHook", "RolloutState", "Task", "task_class"]
 
@@ -164,9 +164,9 @@ class AimTask(Task):
 
     name = "aim"
     layout = AIM_LAYOUT
-    world = AIM_SCENE
+    world = LEVELS["aim"].world
     fail_contacts = ("table",)
-    solid_distractors = True
+    solid_distractors = LEVELS["aim"].solid_distractors
 
     def corridor(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """The strike's corridor: ball to bucket, and ball back 0.35 m towards the robot's base

@@ -19,7 +19,7 @@ from sim.config import BallConfig, BucketConfig, ContactConfig, SceneConfig
 from sim.robot import RobotConfig
 from sim.world import World
 
-__all__ = ["AIM_ROBOT", "AIM_SCENE", "BALL_BAT_RESTITUTION", "LEVELS", "AimScene", "LevelScene", "PaperScene", "SceneDraw",
+__all__ = ["AIM_ROBOT", "AIM_SCENE", "BALL_BAT_RESTITUTION", "LEVELS", "AimScene", "Level", "LevelScene", "PaperScene", "SceneDraw",
            "bucket_range"]
 
 
@@ -156,11 +156,22 @@ AIM_ROBOT = RobotConfig(workspace_min_xyz=(0.35, -0.25, -0.03), interpolate=True
 3 cm below z = 0, to strike the smaller balls at their centre; the servo loop interpolates."""
 
 
-LEVELS: dict[str, tuple[SceneConfig, LevelScene]] = {
-    "paper": (SceneConfig(), PaperScene()),
-    "aim": (AIM_SCENE, AimScene()),
+@dataclass(frozen=True)
+class Level:
+    """What a level is outside rl's task: its world, what a reset draws, its robot, and
+    whether its distractors are solid (datagen stages it; rl's tasks and ids read it)."""
+
+    world: SceneConfig
+    scene: LevelScene
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    solid_distractors: bool = False
+
+
+LEVELS: dict[str, Level] = {
+    "paper": Level(SceneConfig(), PaperScene()),
+    "aim": Level(AIM_SCENE, AimScene(), AIM_ROBOT, solid_distractors=True),
 }
-"""Each level's world and scene by name, for what stages a level outside rl (datagen)."""
+"""Each level by name, for what stages a level outside rl (datagen)."""
 
 
 def bucket_range(level: LevelScene) -> tuple[tuple[float, float], tuple[float, float]] | None:

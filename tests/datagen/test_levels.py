@@ -23,7 +23,7 @@ def test_aim_render_spreads_its_buckets_over_the_level_range(tmp_path: Path, cap
     out = tmp_path / "aim"
     argv = ["--frames", "16", "--resolution", "32", "--shard-size", "8", "--workers", "1", "--seed", "4"]
     assert main(["render", "--out", str(out), "--level", "aim", *argv]) == 0
-    (x0, x1), (y0, y1) = bucket_range(LEVELS["aim"][1])
+    (x0, x1), (y0, y1) = bucket_range(LEVELS["aim"].scene)
     config = json.loads((out / "dataset.json").read_text())["config"]
     assert config["scene"] == json.loads(json.dumps(dataclasses.asdict(AIM_SCENE)))
     assert config["bucket_xy_range_m"] == [[x0, x1], [y0, y1]]

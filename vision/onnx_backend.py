@@ -27,7 +27,7 @@ import torch
 
 from armstrike import UserError, atomic_path
 
-__all__ = ["BACKENDS", "ONNX_NAME", "OnnxNetwork", "export_onnx", "has_dynamic_size", "onnx_path_for"]
+__all__ = ["BACKENDS", "ONNX_NAME", "OnnxNetwork", "export_onnx", "onnx_path_for"]
 
 log = logging.getLogger(__name__)
 ONNX_NAME = "model.onnx"
@@ -97,29 +97,18 @@ class OnnxNetwork:
 
 
 def onnx_path_for(folder: Path, model: torch.nn.Module, input_size: tuple[int, int]) -> Path:
-    """The checkpoint folder's ``model.onnx``, exported first when missing or older than the
-    weights (into the folder; a read-only folder gets a copy under the user's cache)."""
-    path = folder / ONNX_NAME
+    """The checkpoint's exported network: its folder's ``model.onnx``, or for a read-only folder
+    a copy under the user's cache; exported first when missing or older than the weights."""
     weights = folder / "model.safetensors"
-    fresh = path.is_file() and (not weights.is_file() or path.stat().st_mtime >= weights.stat().st_mtime)
-    if fresh and has_dynamic_size(path):
-        return path
+    cache = (Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "armstrike" / "onnx"
+             / f"{hashlib.sha1(str(folder.resolve()).encode()).hexdigest()[:16]}.onnx")
+    for path in (folder / ONNX_NAME, cache):
+        if path.is_file() and (not weights.is_file() or path.stat().st_mtime >= weights.stat().st_mtime):
+            return path
+    path = folder / ONNX_NAME
     if not os.access(folder, os.W_OK):
-        cache = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "armstrike" / "onnx"
-        cache.mkdir(parents=True, exist_ok=True)
-        path = cache / f"{hashlib.sha1(str(folder.resolve()).encode()).hexdigest()[:16]}.onnx"
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        path = cache
         log.warning("%s is read-only: exporting the network to %s", folder, path)
     log.info("exporting the network to %s", path)
     return export_onnx(model, input_size, path)
-
-
-def has_dynamic_size(path: Path) -> bool:
-    """Whether the ``.onnx`` file's input has dynamic height and width (exports before the
-    tracker's windows had them fixed to the input size; those are exported again)."""
-    import onnx
-
-    try:
-        dims = onnx.load(str(path), load_external_data=False).graph.input[0].type.tensor_type.shape.dim
-    except Exception:  # noqa: BLE001 - an unreadable file is exported again
-        return False
-    return len(dims) == 4 and all(d.HasField("dim_param") for d in dims[2:])

@@ -125,12 +125,10 @@ def test_bad_windows_are_value_errors(eager: Detector) -> None:
 
 def test_onnx_windows_match_torch(tiny_run: Path, eager: Detector, frames, tmp_path: Path) -> None:
     pytest.importorskip("onnxruntime")
-    from vision.onnx_backend import ONNX_NAME, has_dynamic_size
 
     rgbs, _, _, _, uv = frames
     run = Path(shutil.copytree(tiny_run, tmp_path / "run"))
     ort = Detector.load(run, device="cpu", backend="onnxruntime")
-    assert has_dynamic_size(run / "best" / ONNX_NAME)
     for size in (32, 64):
         cut, _ = _cut(rgbs, uv, size, np.zeros_like(uv))
         labels_ref, prob_ref = eager.segment_windows(cut)
@@ -142,28 +140,20 @@ def test_onnx_windows_match_torch(tiny_run: Path, eager: Detector, frames, tmp_p
     assert np.mean(labels_ort == labels_ref) > 0.9995
 
 
-def test_an_old_fixed_size_export_is_exported_again(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    pytest.importorskip("onnx")
-    import onnx
-    from onnx import TensorProto, helper
+def test_an_export_is_kept_until_the_weights_change(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import os
 
     from vision import onnx_backend
-
-    def identity_model(dims: list[int | str]) -> onnx.ModelProto:
-        x = helper.make_tensor_value_info("image", TensorProto.FLOAT, dims)
-        y = helper.make_tensor_value_info("logits", TensorProto.FLOAT, dims)
-        return helper.make_model(helper.make_graph([helper.make_node("Identity", ["image"], ["logits"])],
-                                                   "g", [x], [y]))
 
     exported: list[Path] = []
     monkeypatch.setattr(onnx_backend, "export_onnx", lambda model, size, path: exported.append(path) or path)
     folder = tmp_path / "best"
     folder.mkdir()
-    onnx.save(identity_model(["batch", 3, "height", "width"]), str(folder / onnx_backend.ONNX_NAME))
-    assert onnx_backend.has_dynamic_size(folder / onnx_backend.ONNX_NAME)
-    assert onnx_backend.onnx_path_for(folder, None, (64, 64)) == folder / onnx_backend.ONNX_NAME  # type: ignore[arg-type]
-    assert exported == []  # a current export is kept
-    onnx.save(identity_model(["batch", 3, 64, 64]), str(folder / onnx_backend.ONNX_NAME))  # before windows
-    assert not onnx_backend.has_dynamic_size(folder / onnx_backend.ONNX_NAME)
+    (folder / "model.safetensors").write_bytes(b"w")
+    onnx_file = folder / onnx_backend.ONNX_NAME
+    onnx_file.write_bytes(b"x")
+    assert onnx_backend.onnx_path_for(folder, None, (64, 64)) == onnx_file  # type: ignore[arg-type]
+    assert exported == []  # current: kept
+    os.utime(onnx_file, (0, 0))  # older than the weights: exported again
     onnx_backend.onnx_path_for(folder, None, (64, 64))  # type: ignore[arg-type]
-    assert exported == [folder / onnx_backend.ONNX_NAME]
+    assert exported == [onnx_file]

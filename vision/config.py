@@ -16,7 +16,12 @@ class TrainArgs:
     data: Path | None = None
     """Training dataset folder (made by python -m datagen render). Required unless --resume."""
     val: Path | None = None
-    """Validation dataset folder; default: hold out --val-fraction of --data."""
+    """Validation dataset folder (frames or sequences); default: hold out --val-fraction of --data."""
+    extra_data: tuple[Path, ...] = ()
+    """More training datasets, added to --data's training frames: frame datasets or sequence
+    datasets (python -m datagen render-seq: strikes, the arm over the ball, blur)."""
+    seq_stride: int = 3
+    """From a sequence dataset in --extra-data, train on every N-th frame of each episode."""
     out: Path = Path("runs/vision/run")
     """Run folder: config.json, epochs/, best/, last/, history.jsonl, tb/ (TensorBoard)."""
     resume: Path | None = None
@@ -31,6 +36,9 @@ class TrainArgs:
     """Frames per optimisation step."""
     image_size: int | None = None
     """Network input size, pixels (square); default: the dataset's resolution."""
+    encoder_depth: int = 5
+    """ResNet18 stages the UNet uses, 3 to 5: 5 is the paper's network; 4 or 3 is a lighter
+    one for the tracker's windows (rl's EnvConfig.window_detector), trained with --crop 32."""
     crop: int | None = None
     """Train on random square crops of this size (multiple of 32, half around the ball); whole frames at val."""
     max_frames: int | None = None

@@ -166,7 +166,8 @@ class Detector:
         if names != CLASS_NAMES:
             raise UserError(f"{folder}/detector.json: classes {names}, this vision expects {CLASS_NAMES}")
         dev = pick_device(device)
-        model = build_model(config.get("arch", "unet"), config.get("encoder", "resnet18"), len(names))
+        model = build_model(config.get("arch", "unet"), config.get("encoder", "resnet18"), len(names),
+                            int(config.get("encoder_depth", 5)))
         load_model_state(folder, model)
         model = model.to(dev).eval().to(memory_format=torch.channels_last)
         for p in model.parameters():

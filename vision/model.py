@@ -16,13 +16,25 @@ IMAGENET_STD = (0.229, 0.224, 0.225)
 """Per-channel standard deviation, divided by before the network."""
 
 
-def build_model(arch: str = "unet", encoder: str = "resnet18", classes: int = 5) -> torch.nn.Module:
-    """A randomly initialised segmentation network (``encoder_weights=None``: never downloads)."""
+DECODER_CHANNELS = (256, 128, 64, 32, 16)
+"""smp's UNet decoder widths at encoder depth 5; a shallower network keeps the last ones."""
+
+
+def build_model(arch: str = "unet", encoder: str = "resnet18", classes: int = 5,
+                encoder_depth: int = 5) -> torch.nn.Module:
+    """A randomly initialised segmentation network (``encoder_weights=None``: never downloads).
+
+    ``encoder_depth`` 5 is the paper's ResNet18-UNet; 4 or 3 stops the encoder a stage or two
+    early (stride 16 or 8, the decoder's last widths): a lighter network for small windows.
+    """
     import segmentation_models_pytorch as smp
 
     if arch != "unet":
         raise ValueError(f"unknown arch {arch!r}: only 'unet' is supported")
-    return smp.Unet(encoder, encoder_weights=None, classes=classes)
+    if encoder_depth not in (3, 4, 5):
+        raise ValueError(f"encoder_depth {encoder_depth}: use 3, 4 or 5")
+    return smp.Unet(encoder, encoder_weights=None, classes=classes, encoder_depth=encoder_depth,
+                    decoder_channels=DECODER_CHANNELS[5 - encoder_depth:])
 
 
 def pick_device(device: str = "auto") -> torch.device:

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from armstrike import UserError
-from vision.data import read_frame_files, read_jsonl, read_manifest, verify_shard_hash
+from vision.data import DatasetIndex, read_frame_files, read_jsonl, read_manifest, verify_shard_hash
 
 __all__ = [
     "FORMAT_NAME",
@@ -30,6 +30,7 @@ __all__ = [
     "SequenceIndex",
     "read_episode_frames",
     "read_sequences",
+    "sequence_frames",
 ]
 
 FORMAT_NAME = "armstrike-sequences"
@@ -161,3 +162,21 @@ def read_episode_frames(index: SequenceIndex, episode: Episode) -> tuple[np.ndar
     for i, meta in enumerate(episode.frames):
         rgbs[i], masks[i] = read_frame_files(index.root, meta, s)
     return rgbs, masks
+
+
+def sequence_frames(index: SequenceIndex, stride: int = 1) -> DatasetIndex:
+    """A sequence dataset's frames as a frame dataset's index, for training a detector on them.
+
+    Frames of one episode at 60 frames/s are nearly alike, so only every ``stride``-th frame
+    of each episode is kept (``t`` = 0, stride, 2 * stride, ...). Each kept frame's metadata
+    line is the sequence's (``rgb``, ``mask``, ``K``, ``T_cam_world``, ``phase``, ...), so
+    :func:`vision.data.read_frame` reads it as it reads a rendered frame.
+
+    Args:
+        index: the sequence dataset (:func:`read_sequences`).
+        stride: keep every ``stride``-th frame of each episode, >= 1.
+    """
+    if stride < 1:
+        raise UserError(f"stride {stride}: use 1 or more (1 keeps every frame)")
+    frames = [f for e in index.episodes for f in e.frames[::stride]]
+    return DatasetIndex(index.root, index.manifest, frames, index.manifest_sha256)

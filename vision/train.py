@@ -61,9 +61,12 @@ def training_randomization(index: DatasetIndex) -> dict[str, Any] | None:
     return {"preset": config.get("preset"), "config": dict(config["randomization"])}
 
 
-def detector_config(index: DatasetIndex, input_size: int) -> dict[str, Any]:
+def detector_config(index: DatasetIndex, input_size: int, extras: list[DatasetIndex] | None = None
+                    ) -> dict[str, Any]:
     """What a checkpoint needs to know of the scene: camera, ball radius, plane heights,
-    and the training set's look randomisation (``"randomization"``, if its manifest has it)."""
+    and the training set's look randomisation (``"randomization"``, if its manifest has it).
+
+    ``extras`` (``--extra-data``) are recorded under ``"extra_datasets"``; the scene is ``index``'s."""
     scene = index.manifest["config"]["scene"]
     res = index.resolution
     cam_fields = {f.name for f in dataclasses.fields(CameraConfig)}
@@ -87,6 +90,9 @@ def detector_config(index: DatasetIndex, input_size: int) -> dict[str, Any]:
         "bucket_height_m": float(bucket["height"]),
         "dataset": {"path": str(index.root), "manifest_sha256": index.manifest_sha256,
                     "frames": len(index), "seed": index.manifest.get("seed")},
+        "extra_datasets": [{"path": str(e.root), "format": e.manifest.get("format"),
+                            "manifest_sha256": e.manifest_sha256, "frames": len(e),
+                            "seed": e.manifest.get("seed")} for e in extras or ()],
     } | ({} if randomization is None else {"randomization": randomization})
 
 
@@ -140,13 +146,29 @@ def _augment_batch(transform, rgbs: np.ndarray, masks: np.ndarray, crop: int | N
     return out_r, out_m
 
 
-def _load(args: TrainArgs) -> tuple[DatasetIndex, tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+def read_training_set(path: Path, seq_stride: int = 1) -> DatasetIndex:
+    """A frame dataset, or every ``seq_stride``-th frame of a sequence dataset's episodes."""
+    from vision import sequences
+
+    doc = read_json(Path(path) / "dataset.json", missing_hint=f"is {path} a dataset folder? (render one "
+                    "with python -m datagen render or render-seq)", invalid_hint="render it again")
+    if isinstance(doc, dict) and doc.get("format") == sequences.FORMAT_NAME:
+        return sequences.sequence_frames(sequences.read_sequences(path), seq_stride)
+    return read_dataset(path)
+
+
+def _load(args: TrainArgs) -> tuple[DatasetIndex, tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray],
+                                    list[DatasetIndex]]:
     index = read_dataset(args.data)
     rgbs, masks = load_arrays(index, progress=True)
     if args.max_frames is not None:
         rgbs, masks = rgbs[: args.max_frames], masks[: args.max_frames]
+    extras = [read_training_set(p, args.seq_stride) for p in args.extra_data]
+    for p, extra in zip(args.extra_data, extras, strict=True):
+        if extra.resolution != index.resolution:
+            raise UserError(f"--extra-data {p} is {extra.resolution} px, --data is {index.resolution} px")
     if args.val is not None:
-        val_index = read_dataset(args.val)
+        val_index = read_training_set(args.val, args.seq_stride)
         if val_index.resolution != index.resolution:
             raise UserError(f"--val {args.val} is {val_index.resolution} px, --data is {index.resolution} px")
         val = load_arrays(val_index, progress=True)
@@ -156,8 +178,12 @@ def _load(args: TrainArgs) -> tuple[DatasetIndex, tuple[np.ndarray, np.ndarray],
             raise UserError(f"--data {args.data} has too few frames to hold out {n_val} for validation")
         val = rgbs[-n_val:], masks[-n_val:]
         rgbs, masks = rgbs[:-n_val], masks[:-n_val]
+    if extras:
+        more = [load_arrays(e, progress=True) for e in extras]
+        rgbs = np.concatenate([rgbs] + [r for r, _ in more])
+        masks = np.concatenate([masks] + [m for _, m in more])
     size = args.image_size or index.resolution
-    return index, _resize(rgbs, masks, size), _resize(*val, size)
+    return index, _resize(rgbs, masks, size), _resize(*val, size), extras
 
 
 def _check_args(args: TrainArgs) -> None:
@@ -175,6 +201,10 @@ def _check_args(args: TrainArgs) -> None:
         raise UserError(f"--crop {args.crop} must be a multiple of 32, at most the image size")
     if (args.image_size or 32) % 32:
         raise UserError(f"--image-size {args.image_size} must be a multiple of 32 (the UNet's stride)")
+    if args.encoder_depth not in (3, 4, 5):
+        raise UserError(f"--encoder-depth {args.encoder_depth}: use 3, 4 or 5")
+    if args.seq_stride < 1:
+        raise UserError(f"--seq-stride {args.seq_stride}: use 1 or more (1 trains on every frame)")
 
 
 def _resume_args(run: Path) -> TrainArgs:
@@ -183,6 +213,7 @@ def _resume_args(run: Path) -> TrainArgs:
     paths = {"data", "val", "out", "init"}
     fields = {f.name for f in dataclasses.fields(TrainArgs)}
     kwargs = {k: (Path(v) if k in paths and v is not None else v) for k, v in doc.items() if k in fields}
+    kwargs["extra_data"] = tuple(Path(p) for p in kwargs.get("extra_data", ()))
     return TrainArgs(**(kwargs | {"resume": None, "out": run, "stop_after": None}))
 
 
@@ -196,7 +227,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
         torch.set_num_threads(args.threads)
     device = pick_device(args.device)
     use_bf16 = args.bf16 and bf16_supported(device)
-    index, (rgbs, masks), (val_rgbs, val_masks) = _load(args)
+    index, (rgbs, masks), (val_rgbs, val_masks), extras = _load(args)
     size = rgbs.shape[1]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -204,7 +235,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
         (out / "config.json").write_text(json.dumps(_jsonable(args), indent=1) + "\n")
 
     torch.manual_seed(args.seed)
-    model = build_model().to(device).to(memory_format=torch.channels_last)
+    model = build_model(encoder_depth=args.encoder_depth).to(device).to(memory_format=torch.channels_last)
     criterion = DiceFocalLoss(args.dice_weight, args.focal_weight)
     optimizer = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
     steps_per_epoch = max(1, len(rgbs) // args.batch_size)
@@ -230,7 +261,8 @@ def train(args: TrainArgs) -> dict[str, Any]:
         from torch.utils.tensorboard import SummaryWriter
 
         writer = SummaryWriter(str(out / "tb"))
-    base_config = detector_config(index, size) | {"training": _jsonable(args)}
+    base_config = detector_config(index, size, extras) | {"training": _jsonable(args),
+                                                          "encoder_depth": args.encoder_depth}
     stop = args.epochs if args.stop_after is None else min(args.epochs, args.stop_after)
     for epoch in range(start_epoch, stop):
         t0 = time.perf_counter()
@@ -289,4 +321,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
 
 
 def _jsonable(args: TrainArgs) -> dict[str, Any]:
-    return {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(args).items()}
+    def plain(v: Any) -> Any:
+        return str(v) if isinstance(v, Path) else [plain(x) for x in v] if isinstance(v, tuple) else v
+
+    return {k: plain(v) for k, v in dataclasses.asdict(args).items()}

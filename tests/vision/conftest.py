@@ -1,4 +1,5 @@
-"""A tiny dataset (16 frames, 64x64) rendered once per session, and a tiny trained run.
+"""A tiny dataset (16 frames, 64x64) rendered once per session, a tiny trained run, and two
+tiny strike sequences.
 
 The dataset is made by running ``python -m datagen render`` in a subprocess:
 vision reads it through its files only, as it must.
@@ -42,4 +43,16 @@ def tiny_run(tmp_path_factory: pytest.TempPathFactory, tiny_dataset: Path) -> Pa
     out = tmp_path_factory.mktemp("vision-run") / "run"
     train(TrainArgs(data=tiny_dataset, out=out, epochs=2, batch_size=4, val_fraction=0.25,
                     augment=0.5, tensorboard=False, keep_epochs=False, seed=0))
+    return out
+
+
+@pytest.fixture(scope="session")
+def tiny_sequences(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Two short strike episodes at 64 px (treat as read-only), rendered with datagen's Python
+    API (tests may import datagen; vision reads them through their files only)."""
+    from datagen.sequence import SequenceJob, render_sequences
+
+    out = tmp_path_factory.mktemp("seq") / "tiny"
+    job = SequenceJob(episodes=2, seed=5, resolution=TINY_RES, max_after_contact_s=1.0, max_without_contact_s=1.0)
+    render_sequences(job, out, workers=1)
     return out

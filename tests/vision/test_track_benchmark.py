@@ -21,17 +21,6 @@ from vision.track_benchmark import EpisodeTrack, summarise
 RES = 64
 
 
-@pytest.fixture(scope="module")
-def tiny_sequences(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """Two short strike episodes at 64 px (treat as read-only)."""
-    from datagen.sequence import SequenceJob, render_sequences
-
-    out = tmp_path_factory.mktemp("seq") / "tiny"
-    job = SequenceJob(episodes=2, seed=5, resolution=RES, max_after_contact_s=1.0, max_without_contact_s=1.0)
-    render_sequences(job, out, workers=1)
-    return out
-
-
 def test_the_reader_gives_episodes_in_order_with_their_frames(tiny_sequences: Path) -> None:
     index = read_sequences(tiny_sequences, verify_hashes=True)
     assert len(index) == 2 and index.fps == 60.0 and index.resolution == RES

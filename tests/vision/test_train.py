@@ -31,8 +31,8 @@ def test_training_lowers_the_loss_and_writes_self_describing_checkpoints(tiny_ru
 
 
 def _args(data: Path, out: Path, **kw) -> TrainArgs:
-    return TrainArgs(data=data, out=out, epochs=2, batch_size=4, val_fraction=0.25, max_frames=12,
-                     augment=1.0, crop=32, tensorboard=False, keep_epochs=False, seed=3, **kw)
+    return TrainArgs(**dict(data=data, out=out, epochs=2, batch_size=4, val_fraction=0.25, max_frames=12,
+                            augment=1.0, crop=32, tensorboard=False, keep_epochs=False, seed=3) | kw)
 
 
 def test_resume_continues_exactly(tiny_dataset: Path, tmp_path: Path) -> None:
@@ -85,3 +85,37 @@ def test_a_manifest_without_randomisation_gives_a_config_without_it(tiny_dataset
     index = dataclasses.replace(index, manifest=index.manifest | {"config": old})
     assert training_randomization(index) is None
     assert "randomization" not in detector_config(index, 64)
+
+
+def test_sequence_frames_join_the_training_set_and_the_checkpoint_says_so(
+        tiny_dataset: Path, tiny_sequences: Path, tmp_path: Path) -> None:
+    from vision.sequences import read_sequences
+    from vision.train import read_training_set
+
+    episodes = read_sequences(tiny_sequences).episodes
+    every = read_training_set(tiny_sequences, 1)
+    thinned = read_training_set(tiny_sequences, 4)
+    assert len(every) == sum(len(e) for e in episodes)
+    assert len(thinned) == sum(len(e.frames[::4]) for e in episodes)
+    assert [f["t"] for f in thinned.frames[:2]] == [0, 4]
+    assert len(read_training_set(tiny_dataset)) == 16  # a frame dataset reads as it is
+    out = tmp_path / "mixed"
+    train(_args(tiny_dataset, out, extra_data=(tiny_sequences,), seq_stride=20, epochs=1, encoder_depth=4))
+    config = json.loads((out / "last" / "detector.json").read_text())
+    [extra] = config["extra_datasets"]
+    assert extra["format"] == "armstrike-sequences" and extra["frames"] == len(read_training_set(tiny_sequences, 20))
+    assert config["encoder_depth"] == 4
+    history = json.loads((out / "history.jsonl").read_text().splitlines()[-1])
+    assert history["frames"] == (9 + extra["frames"]) // 4 * 4  # 12 frames less 3 held out, plus the sequences'
+    from vision.detector import Detector
+
+    det = Detector.load(out, device="cpu")
+    labels, _ = det.segment_windows(np.zeros((2, 32, 32, 3), np.uint8))
+    assert labels.shape == (2, 32, 32)
+
+
+def test_bad_extra_data_is_a_user_error(tiny_dataset: Path, tmp_path: Path) -> None:
+    with pytest.raises(UserError, match="dataset"):
+        train(_args(tiny_dataset, tmp_path / "z", extra_data=(tmp_path / "missing",)))
+    with pytest.raises(UserError, match="--encoder-depth"):
+        train(_args(tiny_dataset, tmp_path / "z", encoder_depth=2))

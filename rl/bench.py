@@ -26,7 +26,7 @@ from rl.perception import COLOUR, load_detector
 from rl.striker import ScriptedStriker
 from rl.vec import VecKind, child_seeds, make_vec_env, usable_cores
 
-__all__ = ["BenchArgs", "bench", "bench_detector", "bench_oracle"]
+__all__ = ["BenchArgs", "bench", "bench_detector", "bench_oracle", "bench_tracker", "bench_tracking_step"]
 
 
 @dataclass(frozen=True)
@@ -54,6 +54,9 @@ class BenchArgs:
     and with the full frame every step."""
     window_px: int = 32
     """The fast path's window side for --tracker, pixels."""
+    window_detector: str | None = None
+    """With --tracker, also time the windows segmented by this lighter checkpoint
+    (``vision train --encoder-depth 4 --crop 32``)."""
     seed: int = 0
     """Seed of the envs and the random actions."""
     out: Path | None = None
@@ -99,21 +102,27 @@ def bench_detector(steps: int, n_envs: int, detector: str, seed: int = 0, detect
 
 
 def bench_tracker(n_envs: int, detector: str, window_px: int, seed: int = 0, vec: VecKind = "pool",
-                  backend: str = "torch", steps_per_env: int = 50) -> tuple[float, float]:
+                  backend: str = "torch", steps_per_env: int = 50, window_detector: str | None = None,
+                  source: str = "Tracker") -> tuple[float, float]:
     """Tracker mode on a moving ball (``BucketStrikeAim-Tracker-v0``): each env's ball starts at
     y = -0.12 m rolling at 0.3 m/s across the view, the arm still; every step rendered and
-    detected (a window once locked, unless ``window_px`` is 0). Returns env steps/s (all envs
-    together) and the share of steps that rendered only a window."""
+    detected (a window once locked, unless ``window_px`` is 0; segmented by ``window_detector``
+    if given). ``source="Oracle"`` steps the same envs without perception. Returns env
+    steps/s (all envs together) and the share of steps that rendered only a window."""
     import rl
 
-    env_id = "BucketStrikeAim-Tracker-v0"
-    cfg = replace(rl.env_config_for(env_id), window_px=window_px, detector_backend=backend)
-    venv = make_vec_env(cfg, n_envs, seed, vec, detector, task=rl.task_for(env_id))
+    env_id = f"BucketStrikeAim-{source}-v0"
+    cfg = replace(rl.env_config_for(env_id), window_px=window_px, detector_backend=backend,
+                  window_detector=window_detector)
+    venv = make_vec_env(cfg, n_envs, seed, vec, detector if source != "Oracle" else None,
+                        task=rl.task_for(env_id))
     try:
         venv.env_method("schedule", [seed + 1 + i for i in range(n_envs)],
                         {"ball_y_m": -0.12, "ball_velocity_xyz": (0.0, 0.3, 0.0)})
         venv.reset()
         still = np.zeros((n_envs, 3), np.float32)
+        for _ in range(3):  # the network's first calls trace and freeze it
+            venv.step(still)
         windowed, t0 = 0, time.perf_counter()
         for _ in range(steps_per_env):
             infos = venv.step(still)[3]
@@ -121,6 +130,20 @@ def bench_tracker(n_envs: int, detector: str, window_px: int, seed: int = 0, vec
         return steps_per_env * n_envs / (time.perf_counter() - t0), windowed / (steps_per_env * n_envs)
     finally:
         venv.close()
+
+
+def bench_tracking_step(n_envs: int, detector: str, window_px: int, seed: int = 0, backend: str = "torch",
+                        window_detector: str | None = None, repeats: int = 3) -> tuple[float, float]:
+    """The tracking step's cost (render the window, detect, filter) per frame on one core, in ms:
+    ``n_envs`` tracker-mode envs in this process (one batch, as one worker of ``--vec pool``
+    runs its chunk) less the same envs in oracle mode, which step the same physics and
+    observe nothing; the best of ``repeats`` of each. Returns the ms and the windowed share."""
+    tracker = [bench_tracker(n_envs, detector, window_px, seed, "dummy", backend,
+                             window_detector=window_detector) for _ in range(repeats)]
+    oracle = max(bench_tracker(n_envs, detector, window_px, seed, "dummy", source="Oracle")[0]
+                 for _ in range(repeats))
+    best = max(tracker)
+    return 1e3 * (1.0 / best[0] - 1.0 / oracle), best[1]
 
 
 def bench(args: BenchArgs) -> int:
@@ -160,14 +183,27 @@ def bench(args: BenchArgs) -> int:
             print(f"detector mode, {args.n_envs} envs {layouts[vec]}: {rate:8.0f} env steps/s with {what} "
                   f"({backend}) in the loop, detecting {every}; appearance {args.appearance}")
     if args.tracker:
+        windows = [None] if args.window_detector is None else [None, args.window_detector]
         for backend in backends:
-            for px in (args.window_px, 0):
-                rate, share = bench_tracker(args.n_envs, spec, px, args.seed, args.vec[0], backend)
-                key = f"tracker_steps_per_s_window{px}" + ("" if backend == "torch" else f"_{backend}")
+            for px, win in [(args.window_px, w) for w in windows] + [(0, None)]:
+                rate, share = bench_tracker(args.n_envs, spec, px, args.seed, args.vec[0], backend,
+                                            window_detector=win)
+                key = (f"tracker_steps_per_s_window{px}" + ("" if backend == "torch" else f"_{backend}")
+                       + ("" if win is None else "_window_detector"))
                 figures[key], figures[key + "_windowed_share"] = rate, share
                 how = f"a {px} px window once locked ({100 * share:.0f} % of steps)" if px else "the full frame"
+                net = "" if win is None else f", windows segmented by {win}"
                 print(f"tracker mode, {args.n_envs} envs, a rolling ball: {rate:8.0f} env steps/s with {what} "
-                      f"({backend}) on {how}, every step")
+                      f"({backend}{net}) on {how}, every step")
+            for win in windows:
+                ms, share = bench_tracking_step(8, spec, args.window_px, args.seed, backend, win)
+                key = "tracking_step_ms" + ("" if backend == "torch" else f"_{backend}") + (
+                    "" if win is None else "_window_detector")
+                figures[key] = ms
+                net = "the detector" if win is None else win
+                print(f"tracking step (render a {args.window_px} px window, detect with {net} ({backend}), "
+                      f"filter), 8 envs in one process, one core: {ms:.2f} ms per frame "
+                      f"({100 * share:.0f} % of frames windowed)")
     print(f"cores available: {os.cpu_count()}")
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)

@@ -261,7 +261,8 @@ class Perception:
 
 
 def load_detector(spec: str | Path, scene: SceneConfig | None = None, image_size_px: int = 128,
-                  device: str = "auto", backend: str = "torch") -> DetectorProtocol:
+                  device: str = "auto", backend: str = "torch", window: str | Path | None = None
+                  ) -> DetectorProtocol:
     """Resolve ``spec`` to a detector: ``"colour"`` for the stand-in, else a vision checkpoint.
 
     Args:
@@ -271,6 +272,8 @@ def load_detector(spec: str | Path, scene: SceneConfig | None = None, image_size
         device: torch device for the checkpoint ("auto" picks).
         backend: the checkpoint's network runtime, "torch" or "onnxruntime" (the stand-in
             has no network and ignores it).
+        window: a lighter checkpoint for the tracker's windows (``EnvConfig.window_detector``),
+            or None.
 
     Raises:
         UserError: the checkpoint is missing or cannot be read.
@@ -286,10 +289,13 @@ def load_detector(spec: str | Path, scene: SceneConfig | None = None, image_size
     if not path.exists():
         raise UserError(f"detector checkpoint {path} does not exist: train one with "
                         f"`python -m vision train` or pass --detector {COLOUR}")
+    if window is not None and not Path(window).exists():
+        raise UserError(f"window detector checkpoint {window} does not exist: train one with "
+                        "`python -m vision train --encoder-depth 4 --crop 32`")
     from vision import Detector
 
     try:
-        return Detector.load(path, device=device, backend=backend)
+        return Detector.load(path, device=device, backend=backend, window=window)
     except (OSError, ValueError, KeyError, RuntimeError) as exc:
         raise UserError(f"cannot load detector checkpoint {path}: {exc}") from exc
 
@@ -310,7 +316,8 @@ def perception_for(config: Any, scene: SceneConfig, layout: ObservationLayout, d
     if config.source == "oracle":
         return Perception(OracleSource(), layout, nominal_priors(scene)), False, None
     if isinstance(detector, str):
-        detector = load_detector(detector, scene, config.image_size_px, backend=config.detector_backend)
+        detector = load_detector(detector, scene, config.image_size_px, backend=config.detector_backend,
+                                 window=config.window_detector)
     if looks is None:
         looks = resolve_looks(config.appearance, detector)[0]
     return frame_perception(config, scene, layout, detector, looks), detector is None, looks

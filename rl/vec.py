@@ -154,7 +154,8 @@ def _perceiving_envs(config: EnvConfig, seeds: list[int], task: type[Task], look
                      detector: Any) -> VecEnv:
     """Deferring envs of ``seeds`` in this process, perceived in one batch per step."""
     if isinstance(detector, str):
-        detector = load_detector(detector, SceneConfig(), config.image_size_px, backend=config.detector_backend)
+        detector = load_detector(detector, SceneConfig(), config.image_size_px, backend=config.detector_backend,
+                                 window=config.window_detector)
     venv = DummyVecEnv([_env_factory(config, s, task, looks) for s in seeds])
     scene = task.world or SceneConfig()
     return PerceptionVecEnv(venv, frame_perception(config, scene, task.layout, detector, looks, len(seeds)))

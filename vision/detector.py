@@ -124,6 +124,7 @@ class Detector:
         self.freeze = freeze
         self._frozen: dict[tuple[bool, int, int], Any] = {}
         self.onnx = onnx  # the network under ONNX Runtime (vision.onnx_backend.OnnxNetwork), or None
+        self.window_network: Detector | None = None  # segments windows instead (use_for_windows)
         self.backend = "torch" if onnx is None else "onnxruntime"
         self.config = config
         self.device = device
@@ -138,7 +139,8 @@ class Detector:
 
     @classmethod
     def load(cls, path: str | Path, device: str = "auto", bf16: bool | None = None,
-             threads: int | None = None, freeze: bool = True, backend: str = "torch") -> Detector:
+             threads: int | None = None, freeze: bool = True, backend: str = "torch",
+             window: str | Path | None = None) -> Detector:
         """Load a checkpoint folder (or a run folder: its ``best/``).
 
         Args:
@@ -154,10 +156,15 @@ class Detector:
             backend: ``"torch"``, or ``"onnxruntime"``: the network exported to the folder's
                 ``model.onnx`` (exported on first use) and run by ONNX Runtime on the CPU,
                 fp32 (:mod:`vision.onnx_backend`); the rest of the pipeline is the same.
+            window: another checkpoint that segments the windows (:meth:`use_for_windows`),
+                loaded with the same device, bf16, freeze and backend; None: this one.
 
         Raises:
             UserError: the checkpoint is missing, unreadable, or not a 5-class armstrike detector.
         """
+        if window is not None:
+            return cls.load(path, device, bf16, threads, freeze, backend).use_for_windows(
+                cls.load(window, device, bf16, None, freeze, backend))
         if threads is not None:
             torch.set_num_threads(max(1, int(threads)))
         folder = resolve_checkpoint(path)
@@ -182,6 +189,23 @@ class Detector:
         size = tuple(int(s) for s in config["input_size"])
         onnx = OnnxNetwork(onnx_path_for(folder, model.cpu(), size), threads)  # type: ignore[arg-type]
         return cls(model, config, torch.device("cpu"), False, freeze, onnx)
+
+    def use_for_windows(self, other: Detector) -> Detector:
+        """Segment windows (:meth:`segment_windows`, the tracker's fast path) with ``other``'s
+        network; the geometry stays this detector's. ``other`` is a lighter network trained
+        on the same frames at window size (``python -m vision train --encoder-depth 4 --crop
+        32``): at 32 px the full ResNet18-UNet costs about what it costs on a whole frame,
+        its deepest stages working on 1-2 px maps. Returns ``self``.
+
+        Raises:
+            UserError: ``other`` sees another pixel scale (frame or input size).
+        """
+        if (other.frame_size, other.input_size) != (self.frame_size, self.input_size):
+            raise UserError(f"window network: frame {other.frame_size} px, input {other.input_size} px; "
+                            f"the detector's are {self.frame_size} and {self.input_size}: train it on the "
+                            "same frames")
+        self.window_network = other
+        return self
 
     @property
     def randomization(self) -> dict[str, Any] | None:
@@ -227,8 +251,11 @@ class Detector:
         scaled by input size over frame size (1 for every level's detector here: the
         window's own pixels, no resize). It is fully convolutional but needs sides that are
         multiples of :data:`WINDOW_MULTIPLE_PX`: other sizes are padded (edge pixels
-        repeated, at the bottom and right) and the padding cut off again.
+        repeated, at the bottom and right) and the padding cut off again. With a window
+        network (:meth:`use_for_windows`) it is that network's.
         """
+        if self.window_network is not None:
+            return self.window_network.segment_windows(rgbs)
         rgbs = self._check(rgbs)
         h, w = rgbs.shape[1:3]
         (fw, fh), (iw, ih) = self.frame_size, self.input_size

@@ -132,3 +132,10 @@ def test_the_tracked_path_of_a_recorded_strike_follows_the_simulators() -> None:
     truth = np.asarray(trace["ball_xyz"])[-len(tracked):]
     err = np.linalg.norm(np.asarray(tracked)[:, :2] - truth[:, :2], axis=1)
     assert len(tracked) >= 10 and np.nanmedian(err) < 0.01  # metres, mostly on the table
+
+
+def test_rl_bench_times_the_tracking_step_against_the_same_physics() -> None:
+    from rl.bench import bench_tracking_step
+
+    ms, share = bench_tracking_step(2, "colour", 32, repeats=1)
+    assert np.isfinite(ms) and share >= 0.8

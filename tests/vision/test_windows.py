@@ -3,6 +3,7 @@ ball-only analyses, one frozen network per shape, and the ONNX export's dynamic 
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -157,3 +158,29 @@ def test_an_export_is_kept_until_the_weights_change(tmp_path: Path, monkeypatch:
     os.utime(onnx_file, (0, 0))  # older than the weights: exported again
     onnx_backend.onnx_path_for(folder, None, (64, 64))  # type: ignore[arg-type]
     assert exported == [onnx_file]
+
+
+def test_a_window_network_segments_the_windows_and_the_geometry_stays(tiny_run: Path, frames,
+                                                                     tmp_path: Path) -> None:
+    from armstrike import UserError
+
+    rgbs, _, K, T, uv = frames
+    wins, boxes = _cut(rgbs, uv, 32, np.zeros((len(uv), 2)))
+    Kw = np.stack([window_intrinsics(k, b) for k, b in zip(K, boxes, strict=True)])
+    plain = Detector.load(tiny_run, device="cpu", freeze=False)
+    other = Detector.load(tiny_run, device="cpu", freeze=False)
+    with torch.no_grad():  # a different network: its weights negated
+        for p in other.model.parameters():
+            p.neg_()
+    both = Detector.load(tiny_run, device="cpu", freeze=False).use_for_windows(other)
+    assert np.array_equal(both.segment_windows(wins)[0], other.segment_windows(wins)[0])
+    assert np.array_equal(both.segment(rgbs)[0], plain.segment(rgbs)[0])  # full frames: its own network
+    assert both.detect_windows(wins, Kw, T)[0].ball_found in (True, False)
+    loaded = Detector.load(tiny_run, device="cpu", window=tiny_run)
+    assert loaded.window_network is not None and loaded.window_network.window_network is None
+    small = shutil.copytree(tiny_run / "best", tmp_path / "small")
+    doc = json.loads((small / "detector.json").read_text())
+    doc["camera"] |= {"width": 32, "height": 32}  # a detector of 32 px frames: another pixel scale
+    (small / "detector.json").write_text(json.dumps(doc))
+    with pytest.raises(UserError, match="window network"):
+        plain.use_for_windows(Detector.load(small, device="cpu"))

@@ -39,6 +39,9 @@ log = logging.getLogger(__name__)
 PHYSICAL_PHASES = ("resting", "rolling", "airborne", "in_bucket", "off_table")
 GROUPS = {"table": ("resting", "rolling"), "airborne": ("airborne",)}
 """Phase groups of the targets (by ``phase_physical``)."""
+FAST_ROLLING_MPS = (0.8, 1.2)
+"""The speed band of the motion-blur target: rolling on the table at 0.8-1.2 m/s."""
+FAST_ROLLING = "rolling_0.8-1.2mps"
 VISIBLE_FRACTION = 0.5
 """A ball in view with at least this visible fraction should be measured (continuity)."""
 LOST_RUN_FRAMES = 3
@@ -48,6 +51,7 @@ TARGETS = {
     "airborne_median_mm": (5.0, "<="), "airborne_p95_mm": (15.0, "<="),
     "rolling_velocity_median_mmps": (20.0, "<="),
     "outcome_agreement": (0.99, ">="), "never_lost": (0.99, ">="),
+    "fast_rolling_median_mm": (1.5, "<="),
 }
 """Issue 11's targets: value and the comparison that meets it."""
 
@@ -250,6 +254,9 @@ def _phase_masks(tracks: list[EpisodeTrack]) -> dict[str, np.ndarray]:
     masks["hidden"] = shown == "hidden"
     for name, members in GROUPS.items():
         masks[name] = np.isin(physical, members)
+    speed = np.concatenate([np.linalg.norm(t.v_true, axis=1) for t in tracks])
+    low, high = FAST_ROLLING_MPS
+    masks[FAST_ROLLING] = (physical == "rolling") & (speed >= low) & (speed <= high)
     return masks
 
 
@@ -275,6 +282,7 @@ def summarise(tracks: list[EpisodeTrack]) -> dict[str, Any]:
         "airborne_median_mm": position["airborne"]["median"], "airborne_p95_mm": position["airborne"]["p95"],
         "rolling_velocity_median_mmps": velocity["rolling"]["median"],
         "outcome_agreement": agree, "never_lost": never_lost,
+        "fast_rolling_median_mm": position[FAST_ROLLING]["median"],
     }
     targets = {k: {"value": figures[k], "target": v, "op": op,
                    "met": bool(np.isfinite(figures[k]) and (figures[k] <= v if op == "<=" else figures[k] >= v))}
@@ -330,6 +338,7 @@ def track_benchmark(args: TrackBenchmarkArgs) -> dict[str, Any]:
     update_ms = np.concatenate([t.update_ms for t in tracks])
     metrics: dict[str, Any] = {
         "checkpoint": args.checkpoint, "data": str(args.data), "dataset_manifest_sha256": index.manifest_sha256,
+        "exposure_s": float(index.manifest["config"].get("exposure_s", 0.0)),
         **summarise(tracks),
         "cost_ms_per_frame": {
             "segmentation_and_geometry" if segment.detector else "geometry_of_truth_masks":

@@ -27,6 +27,7 @@ TARGET_LABELS = {
     "rolling_velocity_median_mmps": "velocity error while rolling, median, mm/s",
     "outcome_agreement": "judged outcome agrees with the episode's",
     "never_lost": "episodes never lost",
+    "fast_rolling_median_mm": "3-D error rolling at 0.8-1.2 m/s, median, mm (the blur target: with --exposure-s 0.008)",
 }
 
 
@@ -170,7 +171,8 @@ def write_track_report(out: Path, metrics: dict[str, Any], tracks: list[EpisodeT
     lines = [
         "# track benchmark", "",
         f"checkpoint `{metrics['checkpoint']}`, sequences `{metrics['data']}` ({metrics['episodes']} episodes, "
-        f"{metrics['frames']} frames), device {cost['device']}, {cost['torch_threads']} torch threads.", "",
+        f"{metrics['frames']} frames, exposure {1000 * metrics.get('exposure_s', 0.0):g} ms), device "
+        f"{cost['device']}, {cost['torch_threads']} torch threads.", "",
         "## Targets (issue 11)", "", "| figure | target | this run | met |", "| --- | --- | --- | --- |",
     ]
     for key, v in metrics["targets"].items():

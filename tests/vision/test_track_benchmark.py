@@ -124,3 +124,16 @@ def test_a_wrong_estimate_and_a_lost_stretch_show_in_the_figures() -> None:
     assert bad["outcome"]["confusion_true_by_judged"]["bucket"]["off_table"] == 1
     vis[21] = False  # the run is broken by a frame where the ball is hidden: not lost
     assert not _track(err, found, vis).lost
+
+
+def test_the_blur_target_counts_only_rolling_frames_at_0_8_to_1_2_mps() -> None:
+    n = 30
+    track = _track(np.full(n, 0.5), np.ones(n, bool), np.ones(n, bool))
+    track.v_true[:, 1] = np.linspace(0.5, 1.5, n)  # a ball speeding up across the band
+    track.xyz[track.v_true[:, 1] > 1.0, 0] += 0.002  # 2 mm worse above 1 m/s
+    m = summarise([track])
+    band = m["position_error_mm"]["rolling_0.8-1.2mps"]
+    speed = track.v_true[:, 1]
+    assert band["frames"] == int(((speed >= 0.8) & (speed <= 1.2)).sum()) < n
+    assert m["targets"]["fast_rolling_median_mm"]["value"] == pytest.approx(band["median"])
+    assert band["max"] == pytest.approx(2.5)

@@ -123,6 +123,7 @@ class TrackInit:
             self._ever_bucket |= self._regime == "bucket"
             self._moved = True
         self._landed = False
+        self._slide_s = None
         pos_sigma = c.init_position_sigma_m
         self._x = np.concatenate([x0, np.zeros(3)])
         self._P = np.diag([pos_sigma**2] * 2 + [max(pos_sigma, self._height_sigma(first.uvr)) ** 2]

@@ -80,6 +80,12 @@ class TrackerConfig:
     """White acceleration noise on the table, m/s^2."""
     accel_noise_air_mps2: float = 0.5
     """White acceleration noise in the air, m/s^2."""
+    slide_decel_mps2: float = 3.53
+    """Deceleration of a ball sliding on the table after a strike, m/s^2: Coulomb friction
+    (Bullet multiplies the ball's and the table's 0.6) times g; 3.53 on true episodes."""
+    slide_speed_ratio: float = 5.0 / 7.0
+    """A ball struck without spin slides until its speed is this fraction of the launch
+    speed, then rolls (a solid sphere: 5/7)."""
     bucket_position_noise_m: float = 0.002
     """Position random walk of a ball at rest in the bucket, metres per frame."""
     edge_vz_sigma_mps: float = 0.05

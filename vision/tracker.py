@@ -8,7 +8,10 @@ plane. Motion has three regimes:
 
 * ``table``: on the table top, the centre's height held at ``table_top_z + R``, ``vz = 0``,
   horizontal velocity as a random walk (white acceleration noise; Bullet's rolling
-  friction of 1e-4 is far below what 60 Hz frames can see, so no deceleration term);
+  friction of 1e-4 is far below what 60 Hz frames can see, so no rolling deceleration).
+  A struck ball first slides: from the strike (an impulse on the table) it decelerates
+  along its velocity at ``slide_decel_mps2`` until its speed is ``slide_speed_ratio`` (5/7)
+  of the launch speed, then rolls (about 7 frames after a 1.5 m/s strike);
 * ``air``: gravity, small white acceleration noise. Entered when the centre leaves the
   table top's extents or the radius says, over several frames, that the ball is clearly
   above the plane; left for ``table`` when it comes down on the table;
@@ -95,6 +98,7 @@ class BallTracker(TrackInit):
         self._misses = 0
         self._lost = False
         self._moved = False
+        self._slide_s: float | None = None  # seconds since the strike while the ball slides
         self._ever_bucket = False
         self._pending: list[Pending] = []
         self._height_nis: list[float] = []
@@ -194,6 +198,8 @@ class BallTracker(TrackInit):
                 dt = 1.0 / self.config.fps
                 self._x[:3] += 0.5 * dt * dt * self._g
                 self._x[3:] += dt * self._g
+            if regime == "table" and self._slide_s is not None:
+                self._slide(self._slide_s)
             Q = self._Q_table if regime == "table" else self._Q_air
             self._P = F @ self._P @ F.T + Q
             self._regime_transitions()
@@ -225,9 +231,33 @@ class BallTracker(TrackInit):
                 self._P[:, 2:] = 0.0
                 self._P[2:, 2:] = _Z_TINY * np.eye(4)
 
+    def _slide(self, t: float) -> None:
+        """One frame of the slide's friction on the (already moved on) state.
+
+        The launch speed is the current speed plus what the slide took so far, so the slide
+        ends where the estimate says it does; within the frame it ends in, the deceleration
+        acts for the rest of the slide only. (The deceleration's dependence on the direction
+        of ``v`` is left out of the Jacobian: it is ``a dt / |v|``, under 0.05.)
+        """
+        c, dt, x = self.config, 1.0 / self.config.fps, self._x
+        speed = math.hypot(x[3], x[4])
+        a = c.slide_decel_mps2
+        left = (speed - c.slide_speed_ratio * (speed + a * t)) / a if speed > 0 else 0.0
+        if left <= 0:
+            self._slide_s = None
+            return
+        tau = min(dt, left)
+        ux, uy = x[3] / speed, x[4] / speed
+        x[0] -= ux * a * tau * (dt - 0.5 * tau)  # F moved it on at the frame's start velocity
+        x[1] -= uy * a * tau * (dt - 0.5 * tau)
+        x[3] -= ux * a * tau
+        x[4] -= uy * a * tau
+        self._slide_s = t + dt if tau == dt else None
+
     def _set_air(self, vz_sigma: float, z_sigma: float = 0.0) -> None:
         self._regime = "air"
         self._moved = True
+        self._slide_s = None
         self._P[5, 5] = max(self._P[5, 5], vz_sigma**2)
         self._P[2, 2] = max(self._P[2, 2], z_sigma**2)
 
@@ -351,6 +381,8 @@ class BallTracker(TrackInit):
             self._P[i + 3, i + 3] += s2
         self._moved = True
         if self._try_update(z) and np.linalg.norm(self._x[3:]) <= c.max_speed_mps:
+            if self._regime == "table" and self._slide_s is None and c.slide_decel_mps2 > 0:
+                self._slide_s = 0.0  # struck: it slides from here
             return True
         self._x, self._P, self._regime, self._moved, self._height_nis = saved
         return False

@@ -1,7 +1,7 @@
 """The 3-D ball tracker on synthetic episodes: the aim level's camera at 128 px, no rendering.
 
-Ground truth: a ball resting on the table, then rolling, then off the far edge under
-gravity, onto the bucket's floor (or past it). Observations: the sphere model's silhouette
+Ground truth: a ball resting on the table, then struck (sliding, then rolling), then off
+the far edge under gravity, onto the bucket's floor (or past it). Observations: the sphere model's silhouette
 centre and radius plus Gaussian pixel noise.
 """
 
@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -20,23 +21,34 @@ from vision.tracker import BallObservation, BallTracker, TrackerConfig, TrackSta
 
 CAMERA = CameraConfig(eye_xyz=(0.85, 0.0, 1.0), target_xyz=(0.85, 0.0, 0.0), fov_deg=34.0).camera
 TOP, EDGE, FLOOR, RIM = -0.025, 0.89, -0.174, -0.08
+SLIDE = 3.53  # a struck ball's sliding deceleration, m/s^2 (Coulomb 0.6 x 0.6 times g)
 SIGMA = 0.15  # pixel noise of the centre (per axis) and of the radius
 CONFIG = TrackerConfig(sigma_uv_px=SIGMA, sigma_r_px=SIGMA, radius_px_scale=1.0)
 
 
-def trajectory(radius: float, start_xy: tuple[float, float], velocity_xy: tuple[float, float],
-               rest: int, frames: int, bucket_xy: tuple[float, float] = (1.05, 0.0)) -> np.ndarray:
-    """Ball centres ``(rest + frames, 3)`` at 60 Hz: at rest, then rolling (no friction) from
-    frame ``rest``, falling once past the table's far edge, stopping on the bucket's floor."""
+def simulate(radius: float, start_xy: tuple[float, float], velocity_xy: tuple[float, float],
+             rest: int, frames: int, bucket_xy: tuple[float, float] = (1.05, 0.0),
+             slide_mps2: float = SLIDE) -> tuple[np.ndarray, np.ndarray]:
+    """Ball centres and velocities ``(rest + frames, 3)`` at 60 Hz: at rest, then struck
+    half-way to frame ``rest`` (as the rendered strikes are on average: the bat carries the
+    ball to the frame), sliding from there at ``slide_mps2`` until it is down to 5/7 of the
+    launch speed, then rolling without friction; falling once past the table's far edge,
+    stopping on the bucket's floor."""
     p = np.array([*start_xy, TOP + radius])
     v = np.zeros(3)
-    out, h, bucket, caught = [], 1 / 600, np.asarray(bucket_xy), False
+    out, vel, h, bucket, caught = [], [], 1 / 600, np.asarray(bucket_xy), False
+    roll_speed = 5 / 7 * np.hypot(*velocity_xy)
     for k in range(rest + frames):
         if k == rest:
+            p[:2] += 0.5 / 60 * np.asarray(velocity_xy)
             v = np.array([*velocity_xy, 0.0])
         out.append(p.copy())
+        vel.append(v.copy())
         for _ in range(10):
             if p[0] <= EDGE and p[2] >= TOP + radius - 1e-9:
+                speed = np.hypot(v[0], v[1])
+                if speed > roll_speed:
+                    v[:2] *= max(speed - h * slide_mps2, roll_speed) / speed
                 p = p + h * v
                 continue
             z_before = p[2]
@@ -46,7 +58,12 @@ def trajectory(radius: float, start_xy: tuple[float, float], velocity_xy: tuple[
             caught |= inside and z_before >= RIM > p[2]
             if caught and p[2] <= FLOOR + radius:
                 p[2], v = FLOOR + radius, np.zeros(3)
-    return np.array(out)
+    return np.array(out), np.array(vel)
+
+
+def trajectory(*args, **kwargs) -> np.ndarray:
+    """:func:`simulate`'s centres only."""
+    return simulate(*args, **kwargs)[0]
 
 
 def observe(xyz: np.ndarray, radius: float, rng: np.random.Generator) -> list[BallObservation]:
@@ -92,21 +109,37 @@ def test_a_resting_ball_gives_its_radius_and_position(radius: float, xy: tuple[f
 
 
 def test_a_rolling_ball_gives_its_velocity() -> None:
-    xyz = trajectory(0.025, (0.60, 0.10), (1.0, -0.2), rest=20, frames=15)
+    xyz, v_true = simulate(0.025, (0.60, 0.10), (1.0, -0.2), rest=20, frames=15)
     errors = []
     for seed in range(5):
         _, states = track(observe(xyz, 0.025, np.random.default_rng(seed)))
-        v_true = np.array([1.0, -0.2, 0.0])
-        errors += [np.linalg.norm(s.velocity - v_true) for s in states[28:] if s.found]
+        errors += [np.linalg.norm(s.velocity - v) for s, v in zip(states[28:], v_true[28:], strict=True) if s.found]
     assert len(errors) >= 30
     assert np.median(errors) < 0.020
     assert max(errors) < 0.2
 
 
+def test_a_struck_ball_slides_to_five_sevenths_of_its_launch_speed() -> None:
+    """From the strike the ball slows at the friction's rate until it rolls (from 1.22 m/s: 6
+    frames, down to 0.87 m/s); the tracker's velocity follows it, a tracker without the slide
+    lags it by up to 0.14 m/s."""
+    xyz, v_true = simulate(0.025, (0.58, -0.05), (1.2, 0.2), rest=20, frames=14)
+    assert np.hypot(*v_true[-1, :2]) == pytest.approx(np.hypot(1.2, 0.2) * 5 / 7, abs=1e-3)
+    median = {}
+    for slide in (SLIDE, 0.0):
+        errors = []
+        for seed in range(5):
+            _, states = track(observe(xyz, 0.025, np.random.default_rng(seed)),
+                              config=replace(CONFIG, slide_decel_mps2=slide))
+            errors += [np.linalg.norm(s.velocity - v) for s, v in zip(states[23:], v_true[23:], strict=True)]
+        median[slide] = np.median(errors)
+    assert median[SLIDE] < 0.012 and median[0.0] > 0.025, median
+
+
 def test_a_ball_off_the_edge_flies_into_the_bucket() -> None:
     radius = 0.026
-    bucket = (1.041, 0.03)  # the centre crosses the rim plane at x = 1.018 and lands at 1.064
-    xyz = trajectory(radius, (0.70, 0.02), (1.0, 0.0), rest=25, frames=60, bucket_xy=bucket)
+    bucket = (1.041, 0.03)  # the centre crosses the rim plane at x = 1.018 and lands at 1.066
+    xyz = trajectory(radius, (0.70, 0.02), (1.4, 0.0), rest=25, frames=60, bucket_xy=bucket)  # 1.0 m/s at the edge
     assert xyz[-1, 2] == pytest.approx(FLOOR + radius)
     tracker, states = track(observe(xyz, radius, np.random.default_rng(2)), bucket_xy=bucket)
     airborne = [k for k, s in enumerate(states) if s.regime == "air"]

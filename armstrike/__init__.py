@@ -8,10 +8,12 @@ at import time (tyro and tqdm are imported when used).
 - :func:`read_json`: JSON files a user can break, read with a one-line error.
 - :func:`atomic_write`, :func:`write_json`, :func:`atomic_path`: temporary file, then rename.
 - :func:`progress`: a tqdm bar that does not flood a log that is not a terminal.
+- :func:`pyplot`: matplotlib for writing plot files (Agg, unless a notebook chose a backend).
 """
 
 from armstrike.cli import UserError, read_json, run_cli
 from armstrike.io import atomic_path, atomic_write, write_json
+from armstrike.plotting import pyplot
 from armstrike.progress import progress, stderr_is_terminal
 
 __all__ = [
@@ -19,6 +21,7 @@ __all__ = [
     "atomic_path",
     "atomic_write",
     "progress",
+    "pyplot",
     "read_json",
     "run_cli",
     "stderr_is_terminal",

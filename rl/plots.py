@@ -21,12 +21,9 @@ __all__ = ["draw_detection", "plot_learning_curves", "plot_success_curves", "plo
 
 
 def _pyplot():  # noqa: ANN202
-    import matplotlib
+    from armstrike import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    return pyplot()
 
 
 def _save(fig: Any, path: Path) -> None:

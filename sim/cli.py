@@ -40,10 +40,9 @@ def _write_png(path: Path, image: np.ndarray) -> None:
 
 def snapshot(args: SnapshotArgs) -> int:
     """Write the top-down frame, its class mask and pictures of the arm to ``args.out``."""
-    import matplotlib
+    from armstrike import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     if not 32 <= args.resolution <= 1024:
         raise UserError(f"--resolution {args.resolution} is out of range: use 32 to 1024")

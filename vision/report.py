@@ -17,10 +17,9 @@ PALETTE = np.array([[30, 30, 30], [150, 110, 70], [200, 200, 200], [255, 120, 20
 
 def _plots(out: Path, records: list[dict], index: DatasetIndex, labels: dict[int, np.ndarray],
            gallery: int) -> list[str]:
-    import matplotlib
+    from armstrike import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     files = []
     table = [r for r in records if r["on_table"] and r["ball_found"] and r["visible"] >= 0.5]

@@ -82,10 +82,9 @@ def _title(t: EpisodeTrack) -> str:
 
 def _plots(out: Path, metrics: dict[str, Any], tracks: list[EpisodeTrack], index: SequenceIndex,
            gallery: int) -> list[str]:
-    import matplotlib
+    from armstrike import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     cfg, files = metrics["tracker_config"], []
     examples = _examples(tracks)

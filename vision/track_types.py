@@ -48,7 +48,14 @@ class TrackerConfig:
     radius_prior_m: float = 0.025
     """Ball radius used until resting frames estimate it, metres."""
     radius_max_samples: int = 60
-    """Resting frames kept for the radius estimate."""
+    """Resting frames, and rolling frames, kept for the radius estimate."""
+    radius_rest_sigma_m: float = 0.0003
+    """Error of the resting frames' radius, metres: one mask's pixel quantisation, which a
+    resting ball repeats in every frame (val_s103's true masks: 0.23 mm median, 0.50 p95)."""
+    radius_rolling_sigma_m: float = 0.00025
+    """Error of one rolling frame's radius, metres (on other pixels in each frame)."""
+    radius_sample_step_m: float = 0.005
+    """A rolling frame adds a radius sample once the ball is this far from the last one's, metres."""
     max_height_m: float = 0.40
     """Highest plausible ball centre above the table top, metres."""
     region_x_range_m: tuple[float, float] = (-0.20, 1.25)

@@ -19,9 +19,10 @@ plane. Motion has three regimes:
   floor, then at rest (absorbing).
 
 The ball's radius ``R`` (23-27 mm; assuming 25 mm would cost up to +-80 mm of height at
-1 m) is estimated while the ball rests on the table before it first moves: each frame's
-radius with the ray-plane intersection on ``z = table_top_z + R`` solved jointly, a robust
-mean (median +- 3 MAD) over the resting frames; then held fixed.
+1 m) is estimated while the ball is on the table: each frame's radius with the ray-plane
+intersection on ``z = table_top_z + R`` solved jointly, from the resting frames before it
+first moves and then from the rolling frames (which, unlike the resting ones, are not one
+mask over and over; :mod:`vision.track_radius`); held fixed once it leaves the table.
 
 Gating: a detection must be plausible and pass a chi-square gate on the innovation (wider
 after a gap); plausibility, the confirmation of a new track and the restart after a strike
@@ -46,6 +47,7 @@ import numpy as np
 from kinematics.camera import PinholeCamera
 from vision.ball_projection import SphereView
 from vision.track_init import Pending, TrackInit
+from vision.track_radius import RadiusEstimate
 from vision.track_types import BallObservation, TrackerConfig, TrackState
 
 __all__ = ["BallObservation", "BallTracker", "Outcome", "Regime", "TrackState", "TrackerConfig"]
@@ -89,7 +91,9 @@ class BallTracker(TrackInit):
         self._bucket_xy = (float(bxy[0]), float(bxy[1]))
         self._radius = float(radius_m) if radius_m is not None else c.radius_prior_m
         self._radius_fixed = radius_m is not None
-        self._radius_samples: list[float] = []
+        self._radius_estimate = RadiusEstimate(self._radius, c.radius_range_m, c.radius_max_samples,
+                                               c.radius_rest_sigma_m, c.radius_rolling_sigma_m)
+        self._radius_sample_xy = np.full(2, np.nan)  # where the last rolling sample was taken
         self._frame = -1
         self._x = np.full(6, np.nan)
         self._P = np.full((6, 6), np.nan)
@@ -162,6 +166,8 @@ class BallTracker(TrackInit):
         elif used:
             self._misses = 0
             self._lost = False
+        if used and self._regime == "table" and self._moved and not np.isnan(z[2]):
+            self._add_rolling_radius(z)
         if used and self._regime == "bucket":
             self._ever_bucket = True  # a measurement inside the bucket, not only a prediction
         return self._state(used)
@@ -325,7 +331,7 @@ class BallTracker(TrackInit):
             return True
         if self._regime == "table" and not partial:
             if not (self._moved or self._radius_fixed):
-                self._add_radius_sample(z)
+                self._radius = self._radius_estimate.add_resting(self._plane_radius(z))
             else:
                 s_rr = float(J[2] @ P[:3, :3] @ J[2]) + c.sigma_r_px**2
                 if self._height_check((z[2] - h[2]) / np.sqrt(s_rr)):
@@ -408,17 +414,17 @@ class BallTracker(TrackInit):
         r_model = view.measure_one(view.on_plane(z[:2], self.config.table_top_z + R, R), R)[2]
         return float(R * z[2] / r_model)
 
-    def _add_radius_sample(self, z: np.ndarray) -> None:
-        """One resting frame's radius; the robust mean of the samples becomes ``R``."""
-        c = self.config
-        self._radius_samples.append(self._plane_radius(z))
-        del self._radius_samples[:-c.radius_max_samples]
-        s = self._radius_samples  # at most 60: plain Python beats numpy's median here
-        med = _median(s)
-        mad = 1.4826 * _median([abs(a - med) for a in s]) + 1e-5
-        inliers = [a for a in s if abs(a - med) <= 3 * mad]
-        lo, hi = c.radius_range_m
-        self._radius = min(max(sum(inliers) / len(inliers), lo), hi)
+    def _add_rolling_radius(self, z: np.ndarray) -> None:
+        """A rolling frame's radius, if the ball is on other pixels than at the last sample and
+        the radius agrees with a ball on the table (within 3 sigma)."""
+        c, x = self.config, self._x
+        if self._radius_fixed or math.hypot(x[0] - self._radius_sample_xy[0],
+                                            x[1] - self._radius_sample_xy[1]) < c.radius_sample_step_m:
+            return  # (NaN, before the first sample, compares False)
+        if abs(z[2] - self.view.measure_one(x[:3], self._radius)[2]) > 3 * c.sigma_r_px:
+            return
+        self._radius_sample_xy = x[:2].copy()
+        self._radius = self._radius_estimate.add_rolling(self._plane_radius(z))
 
     # -- geometry -----------------------------------------------------------------------------
 
@@ -464,11 +470,6 @@ def _inv_small(S: np.ndarray) -> np.ndarray:
     m00, m01, m02 = e * i - f * f, c * f - b * i, b * f - c * e
     m11, m12, m22 = a * i - c * c, b * c - a * f, a * e - b * b
     return np.array([[m00, m01, m02], [m01, m11, m12], [m02, m12, m22]]) / (a * m00 + b * m01 + c * m02)
-
-
-def _median(values: list[float]) -> float:
-    s, n = sorted(values), len(values)
-    return s[n // 2] if n % 2 else 0.5 * (s[n // 2 - 1] + s[n // 2])
 
 
 def _white_accel_q(dt: float, sigma: float, dims: int) -> np.ndarray:

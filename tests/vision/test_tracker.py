@@ -66,9 +66,9 @@ def trajectory(*args, **kwargs) -> np.ndarray:
     return simulate(*args, **kwargs)[0]
 
 
-def observe(xyz: np.ndarray, radius: float, rng: np.random.Generator) -> list[BallObservation]:
+def observe(xyz: np.ndarray, radius: float, rng: np.random.Generator, sigma: float = SIGMA) -> list[BallObservation]:
     """Noisy silhouettes of ``xyz`` ``(N, 3)``; a ball off the image is not found."""
-    uvr = SphereView(CAMERA).measure(xyz, radius) + rng.normal(0.0, SIGMA, (len(xyz), 3))
+    uvr = SphereView(CAMERA).measure(xyz, radius) + rng.normal(0.0, sigma, (len(xyz), 3))
     return [BallObservation(u, v, r, mass_px=float(np.pi * r * r)) if -2 < u < 129 and -2 < v < 129
             else BallObservation.missing() for u, v, r in uvr]
 
@@ -106,6 +106,20 @@ def test_a_resting_ball_gives_its_radius_and_position(radius: float, xy: tuple[f
     assert np.linalg.norm(last.xyz - xyz[-1]) < 0.002
     assert not states[0].found  # one frame never starts a track
     assert tracker.judged_outcome() == "table"
+
+
+def test_the_radius_is_refined_while_the_ball_rolls() -> None:
+    """At rest every frame is the same mask, so its quantisation (here +0.1 px of radius, 0.5 mm
+    of R) does not average out; the rolling frames, each on other pixels, do average out."""
+    radius = 0.025
+    xyz = trajectory(radius, (0.60, 0.0), (1.2, 0.1), rest=20, frames=15)
+    obs = observe(xyz, radius, np.random.default_rng(10), sigma=0.05)
+    still = SphereView(CAMERA).measure(xyz[0], radius) + [0.03, -0.02, 0.1]
+    obs[:20] = [BallObservation(*still, mass_px=80.0)] * 20
+    tracker, states = track(obs)
+    assert states[19].radius_m - radius > 0.0004  # the resting frames' estimate
+    assert states[-1].regime == "table"
+    assert abs(tracker.radius_m - radius) < 0.00012
 
 
 def test_a_rolling_ball_gives_its_velocity() -> None:

@@ -68,7 +68,7 @@ class _WindowFit(NamedTuple):
 
 
 def expected_radius_px(uv: np.ndarray, z_world: float, radius_m: float, K: np.ndarray,
-                       T_cam_world: np.ndarray) -> float:
+                       T_cam_world: np.ndarray, camera: PinholeCamera | None = None) -> float:
     """Apparent radius of a sphere centred on the plane ``z = z_world`` at a pixel.
 
     Args:
@@ -77,11 +77,12 @@ def expected_radius_px(uv: np.ndarray, z_world: float, radius_m: float, K: np.nd
         radius_m: sphere radius, metres.
         K: ``(3, 3)`` intrinsics.
         T_cam_world: ``(4, 4)`` world -> camera.
+        camera: ``PinholeCamera(K, T_cam_world)`` if the caller has one (saves its set-up).
 
     Returns:
         The radius, pixels (focal length over depth along the optical axis).
     """
-    cam = PinholeCamera(K, T_cam_world)
+    cam = camera if camera is not None else PinholeCamera(K, T_cam_world)
     depth = cam.depth(cam.unproject(np.asarray(uv, float), z_world))
     return float(cam.K[0, 0] * radius_m / max(depth, 1e-6))
 
@@ -147,6 +148,7 @@ def ball_from_mask(
     radius_px: float = 5.75,
     occluder: np.ndarray | None = None,
     partial_ratio: float = 0.75,
+    hough: bool = True,
 ) -> BallEstimate:
     """Find the ball in a binary mask (and, optionally, its probability map).
 
@@ -156,6 +158,8 @@ def ball_from_mask(
         radius_px: expected apparent radius, pixels (see :func:`expected_radius_px`).
         occluder: ``(H, W)`` bool, pixels that can hide the ball (the arm), for the edge fit.
         partial_ratio: a blob smaller than this fraction of a whole disc is ``partial``.
+        hough: also run the Hough transform (the paper's centre). False: ``uv_hough`` is the
+            centroid and ``radius_hough`` the equal-area radius (a tracker needs neither).
 
     Returns:
         The :class:`BallEstimate`, pixels of the full frame.
@@ -172,15 +176,15 @@ def ball_from_mask(
     blob = blob[v0:v1, u0:u1]
     prob = None if prob is None else prob[v0:v1, u0:u1]
     occluder = None if occluder is None else occluder[v0:v1, u0:u1]
-    fit = _ball_in_window(blob, prob, radius_px, occluder, partial_ratio)
+    fit = _ball_in_window(blob, prob, radius_px, occluder, partial_ratio, hough)
     return BallEstimate(True, fit.uv_hough + offset, fit.radius_hough, fit.uv_refined + offset,
                         fit.area_px, fit.partial)
 
 
 def _ball_in_window(blob: np.ndarray, prob: np.ndarray | None, radius_px: float,
-                    occluder: np.ndarray | None, partial_ratio: float) -> _WindowFit:
+                    occluder: np.ndarray | None, partial_ratio: float, hough: bool = True) -> _WindowFit:
     """Hough, moments and (if partial) edge fit of ``blob`` ``(h, w)`` bool; see :func:`ball_from_mask`."""
-    uv_h, r_h = _hough(blob, radius_px)
+    uv_h, r_h = _hough(blob, radius_px) if hough else (nan2(), float("nan"))
     region = cv2.dilate(blob.astype(np.uint8), MORPH_KERNEL, iterations=2).astype(bool)
     weights = (prob if prob is not None else blob).astype(float) * region
     uv_m = _moments(weights)
@@ -193,11 +197,14 @@ def _ball_in_window(blob: np.ndarray, prob: np.ndarray | None, radius_px: float,
             uv = fit
     if not np.all(np.isfinite(uv_h)):
         uv_h = uv_m.copy()  # Hough found no circle: the paper's method falls back to the centroid
+    if not hough:
+        r_h = float(np.sqrt(area / np.pi))
     return _WindowFit(uv_h, r_h, uv, area, bool(partial))
 
 
 def sphere_centre_uv(uv_silhouette: np.ndarray, z_world: float, radius_m: float, K: np.ndarray,
-                     T_cam_world: np.ndarray, iterations: int = 3) -> np.ndarray:
+                     T_cam_world: np.ndarray, iterations: int = 3, camera: PinholeCamera | None = None
+                     ) -> np.ndarray:
     """Pixel of a sphere's centre from the centre of its elliptical silhouette.
 
     A sphere whose centre direction is ``theta`` off the optical axis and which
@@ -214,6 +221,7 @@ def sphere_centre_uv(uv_silhouette: np.ndarray, z_world: float, radius_m: float,
         K: ``(3, 3)`` intrinsics.
         T_cam_world: ``(4, 4)`` world -> camera.
         iterations: Newton steps.
+        camera: ``PinholeCamera(K, T_cam_world)`` if the caller has one (saves its set-up).
 
     Returns:
         ``(2,)`` pixel of the sphere's centre.
@@ -227,7 +235,7 @@ def sphere_centre_uv(uv_silhouette: np.ndarray, z_world: float, radius_m: float,
     if rho_c < 1e-12:
         return uv.copy()
     azimuth = xn / rho_c
-    cam = PinholeCamera(K, T_cam_world)
+    cam = camera if camera is not None else PinholeCamera(K, T_cam_world)
     theta = np.arctan(rho_c)
     for _ in range(iterations):
         xn_i = azimuth * np.tan(theta)

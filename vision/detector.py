@@ -57,7 +57,7 @@ class FrameAnalysis:
 
 
 def analyse_frame(labels: np.ndarray, ball_prob: np.ndarray | None, K: np.ndarray, T_cam_world: np.ndarray,
-                  scene: dict[str, Any], find_bucket: bool = True) -> FrameAnalysis:
+                  scene: dict[str, Any], find_bucket: bool = True, baselines: bool = True) -> FrameAnalysis:
     """Geometry of one segmented frame. ``labels`` ``(H, W)`` class ids; ``ball_prob`` ``(H, W)``.
 
     ``scene`` holds ``ball_radius_m``, ``ball_centre_z_world``, ``bucket_rim_z_world``,
@@ -66,6 +66,9 @@ def analyse_frame(labels: np.ndarray, ball_prob: np.ndarray | None, K: np.ndarra
     camera with a shifted principal point, so its world positions come out the same.
     ``find_bucket=False`` skips the bucket (``bucket_found`` False, NaN positions): a window
     around the ball sees at most a piece of the bucket, whose fit would be meaningless.
+    ``baselines=False`` skips the paper's Hough centre (``ball_uv_hough_centre`` and
+    ``ball_xyz_hough`` NaN; ``ball_radius_px`` the equal-area radius): the tracker's windows
+    need only the silhouette.
     """
     nan3 = np.full(3, np.nan)
     z_ball, radius = float(scene["ball_centre_z_world"]), float(scene["ball_radius_m"])
@@ -73,8 +76,8 @@ def analyse_frame(labels: np.ndarray, ball_prob: np.ndarray | None, K: np.ndarra
     cam = PinholeCamera(K, T_cam_world, labels.shape[1], labels.shape[0])
     with np.errstate(all="ignore"):
         try:
-            r_px = expected_radius_px(K[:2, 2], z_ball, radius, K, T_cam_world)
-            ball = ball_from_mask(labels == BALL, ball_prob, r_px, labels == ARM)
+            r_px = expected_radius_px(K[:2, 2], z_ball, radius, K, T_cam_world, cam)
+            ball = ball_from_mask(labels == BALL, ball_prob, r_px, labels == ARM, hough=baselines)
         except (ValueError, np.linalg.LinAlgError) as exc:  # never raise for an odd frame
             log.debug("ball geometry failed: %s", exc)
             ball = BallEstimate.missing()
@@ -87,10 +90,13 @@ def analyse_frame(labels: np.ndarray, ball_prob: np.ndarray | None, K: np.ndarra
             log.debug("bucket geometry failed: %s", exc)
             bucket = BucketEstimate.missing()
         if ball.found:
-            uv = sphere_centre_uv(ball.uv_refined, z_ball, radius, K, T_cam_world)
+            uv = sphere_centre_uv(ball.uv_refined, z_ball, radius, K, T_cam_world, camera=cam)
             xyz = cam.unproject(uv, z_ball)
-            uv_h = sphere_centre_uv(ball.uv_hough, z_ball, radius, K, T_cam_world)
-            xyz_h = cam.unproject(uv_h, z_ball)
+            if baselines:
+                uv_h = sphere_centre_uv(ball.uv_hough, z_ball, radius, K, T_cam_world, camera=cam)
+                xyz_h = cam.unproject(uv_h, z_ball)
+            else:
+                uv_h, xyz_h = np.full(2, np.nan), nan3
         else:
             uv, xyz, uv_h, xyz_h = np.full(2, np.nan), nan3, np.full(2, np.nan), nan3
         if bucket.found:
@@ -309,7 +315,8 @@ class Detector:
         full frame's and pixel positions (``ball_uv_px``, the estimates') the window's.
 
         The bucket is not looked for (``bucket_found`` False, NaN positions): it does not
-        move, so find it once per episode on a full frame (:meth:`detect`).
+        move, so find it once per episode on a full frame (:meth:`detect`). Nor is the
+        paper's Hough centre (``analyse_frame(baselines=False)``).
 
         Args:
             rgbs: ``(N, h, w, 3)`` uint8 windows, all of one size (32 or 64 px sides run
@@ -325,7 +332,7 @@ class Detector:
         n = len(labels)
         Ks = self._per_frame(K_windows, self.K, (3, 3), n)
         Ts = self._per_frame(T_cam_world, self.T_cam_world, (4, 4), n)
-        return [analyse_frame(labels[i], prob[i], Ks[i], Ts[i], self.config, find_bucket=False)
+        return [analyse_frame(labels[i], prob[i], Ks[i], Ts[i], self.config, find_bucket=False, baselines=False)
                 for i in range(n)]
 
     def detect_windows(self, rgbs: np.ndarray, K_windows: np.ndarray,

@@ -97,6 +97,9 @@ def test_a_whole_frame_window_is_the_full_frame_less_the_bucket(eager: Detector,
         assert not b.detection.bucket_found and np.all(np.isnan(b.detection.bucket_xyz_world))
         assert a.detection.ball_found == b.detection.ball_found
         np.testing.assert_array_equal(a.detection.ball_xyz_world, b.detection.ball_xyz_world)
+        if b.detection.ball_found:  # no paper baseline in a window: no Hough, the equal-area radius
+            assert np.all(np.isnan(b.ball_xyz_hough)) and np.all(np.isfinite(a.ball_xyz_hough))
+            assert b.detection.ball_radius_px == pytest.approx(np.sqrt(b.detection.ball_area_px / np.pi))
 
 
 def test_one_frozen_network_per_window_shape(tiny_run: Path, frames) -> None:

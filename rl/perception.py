@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, NamedTuple, Protocol
 
@@ -337,6 +337,9 @@ def frame_perception(config: Any, scene: SceneConfig, layout: ObservationLayout,
 
         radii = tuple(getattr(looks, "ball_radii", ()) or ())
         tracker = tracker_config_for(scene, (min(radii), max(radii)) if radii else None)
+        noise = getattr(detector, "tracker_noise", None)  # fitted to the network (vision fit-tracker)
+        if noise:
+            tracker = replace(tracker, **noise)
         make_filter = partial(TrackerFilter, tracker, window_px=config.window_px)
     return Perception(source, layout, nominal_priors(scene), n_envs, make_filter)
 

@@ -1,5 +1,5 @@
 """``python -m vision``: ``train`` the segmentation network, ``benchmark`` a checkpoint,
-``track-benchmark`` the 3-D ball tracker on strike episodes."""
+``track-benchmark`` the 3-D ball tracker on strike episodes, ``fit-tracker`` its noise to a detector."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import os
 from collections.abc import Sequence
 
 from armstrike import run_cli
-from vision.config import BenchmarkArgs, TrackBenchmarkArgs, TrainArgs
+from vision.config import BenchmarkArgs, FitTrackerArgs, TrackBenchmarkArgs, TrainArgs
 
 __all__ = ["main"]
 
@@ -37,8 +37,21 @@ def _track_benchmark(args: TrackBenchmarkArgs) -> int:
     return 0
 
 
+def _fit_tracker(args: FitTrackerArgs) -> int:
+    from vision.track_fit import fit_tracker
+
+    doc = fit_tracker(args)
+    res = doc["residuals"]
+    print("fitted: " + ", ".join(f"{k} {v:.4g}" for k, v in doc["fields"].items()) +
+          f" ({res['frames_whole']} whole and {res['frames_partial']} partly hidden balls; the detector missed "
+          f"{res['detector_missed']} of {res['frames_with_true_ball']})")
+    print(f"wrote {doc['path']} (Detector.load reads it: track-benchmark and rl's tracker mode use it)")
+    return 0
+
+
 COMMANDS = {"train": (TrainArgs, _train), "benchmark": (BenchmarkArgs, _benchmark),
-            "track-benchmark": (TrackBenchmarkArgs, _track_benchmark)}
+            "track-benchmark": (TrackBenchmarkArgs, _track_benchmark),
+            "fit-tracker": (FitTrackerArgs, _fit_tracker)}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -1,4 +1,4 @@
-"""The ``train``, ``benchmark`` and ``track-benchmark`` command configs (frozen dataclasses; docstrings are ``--help``)."""
+"""The ``train``, ``benchmark``, ``track-benchmark`` and ``fit-tracker`` command configs (frozen dataclasses; docstrings are ``--help``)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-__all__ = ["BenchmarkArgs", "TrackBenchmarkArgs", "TrainArgs"]
+__all__ = ["BenchmarkArgs", "FitTrackerArgs", "TrackBenchmarkArgs", "TrainArgs"]
 
 
 @dataclass(frozen=True)
@@ -119,3 +119,24 @@ class TrackBenchmarkArgs:
     """torch CPU threads; default: torch's choice (1 is faster on a crowded machine)."""
     gallery: int = 6
     """Worst episodes (by largest 3-D error) shown in worst.png."""
+    tracker_noise: Literal["checkpoint", "truth"] = "checkpoint"
+    """The tracker's measurement noise: "checkpoint" (its tracker.json from python -m vision
+    fit-tracker, if it has one) or "truth" (the ground-truth masks' defaults)."""
+
+
+@dataclass(frozen=True)
+class FitTrackerArgs:
+    """Fit the tracker's measurement noise to a detector (vs the true masks) and write CHECKPOINT/tracker.json."""
+
+    checkpoint: Path
+    """Detector run or checkpoint folder; its tracker.json is (re)written."""
+    data: Path
+    """Sequence dataset the detector was not trained on (python -m datagen render-seq)."""
+    stride: int = 2
+    """Use every N-th frame of each episode."""
+    max_episodes: int | None = None
+    """Use only the first N episodes."""
+    device: str = "auto"
+    """auto (CUDA if present, else CPU), cpu or cuda[:N]."""
+    threads: int | None = None
+    """torch CPU threads; default: torch's choice."""

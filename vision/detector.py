@@ -131,6 +131,9 @@ class Detector:
         self._frozen: dict[tuple[bool, int, int], Any] = {}
         self.onnx = onnx  # the network under ONNX Runtime (vision.onnx_backend.OnnxNetwork), or None
         self.window_network: Detector | None = None  # segments windows instead (use_for_windows)
+        self.tracker_noise: dict[str, float] | None = None
+        """The tracker's measurement noise fitted to this network (the checkpoint's
+        ``tracker.json``, ``python -m vision fit-tracker``), or None: the true masks' defaults."""
         self.backend = "torch" if onnx is None else "onnxruntime"
         self.config = config
         self.device = device
@@ -186,15 +189,20 @@ class Detector:
         for p in model.parameters():
             p.requires_grad_(False)
         use_bf16 = bf16_supported(dev) if bf16 is None else bool(bf16)
-        if backend == "torch":
-            return cls(model, config, dev, use_bf16, freeze)
-        if backend != "onnxruntime":
-            raise UserError(f"unknown detector backend {backend!r}: use torch or onnxruntime")
-        from vision.onnx_backend import OnnxNetwork, onnx_path_for
+        from vision.track_fit import read_tracker_noise
 
-        size = tuple(int(s) for s in config["input_size"])
-        onnx = OnnxNetwork(onnx_path_for(folder, model.cpu(), size), threads)  # type: ignore[arg-type]
-        return cls(model, config, torch.device("cpu"), False, freeze, onnx)
+        if backend == "torch":
+            det = cls(model, config, dev, use_bf16, freeze)
+        elif backend == "onnxruntime":
+            from vision.onnx_backend import OnnxNetwork, onnx_path_for
+
+            size = tuple(int(s) for s in config["input_size"])
+            onnx = OnnxNetwork(onnx_path_for(folder, model.cpu(), size), threads)  # type: ignore[arg-type]
+            det = cls(model, config, torch.device("cpu"), False, freeze, onnx)
+        else:
+            raise UserError(f"unknown detector backend {backend!r}: use torch or onnxruntime")
+        det.tracker_noise = read_tracker_noise(folder)
+        return det
 
     def use_for_windows(self, other: Detector) -> Detector:
         """Segment windows (:meth:`segment_windows`, the tracker's fast path) with ``other``'s

@@ -317,6 +317,9 @@ def track_benchmark(args: TrackBenchmarkArgs) -> dict[str, Any]:
     index = read_sequences(args.data)
     segment = _Segmenter(args, index)
     config = tracker_config_from_manifest(index.manifest)
+    noise = segment.detector.tracker_noise if segment.detector is not None else None
+    if noise and args.tracker_noise == "checkpoint":
+        config = dataclasses.replace(config, **noise)
     try:
         args.out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -339,6 +342,8 @@ def track_benchmark(args: TrackBenchmarkArgs) -> dict[str, Any]:
     metrics: dict[str, Any] = {
         "checkpoint": args.checkpoint, "data": str(args.data), "dataset_manifest_sha256": index.manifest_sha256,
         "exposure_s": float(index.manifest["config"].get("exposure_s", 0.0)),
+        "tracker_noise": "fitted (the checkpoint's tracker.json)" if noise and args.tracker_noise == "checkpoint"
+        else "the true masks' defaults",
         **summarise(tracks),
         "cost_ms_per_frame": {
             "segmentation_and_geometry" if segment.detector else "geometry_of_truth_masks":

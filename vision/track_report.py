@@ -171,7 +171,8 @@ def write_track_report(out: Path, metrics: dict[str, Any], tracks: list[EpisodeT
         "# track benchmark", "",
         f"checkpoint `{metrics['checkpoint']}`, sequences `{metrics['data']}` ({metrics['episodes']} episodes, "
         f"{metrics['frames']} frames, exposure {1000 * metrics.get('exposure_s', 0.0):g} ms), device "
-        f"{cost['device']}, {cost['torch_threads']} torch threads.", "",
+        f"{cost['device']}, {cost['torch_threads']} torch threads; measurement noise: "
+        f"{metrics.get('tracker_noise', 'the true masks defaults')}.", "",
         "## Targets (issue 11)", "", "| figure | target | this run | met |", "| --- | --- | --- | --- |",
     ]
     for key, v in metrics["targets"].items():

@@ -139,3 +139,15 @@ def test_rl_bench_times_the_tracking_step_against_the_same_physics() -> None:
 
     ms, share = bench_tracking_step(2, "colour", 32, repeats=1)
     assert np.isfinite(ms) and share >= 0.8
+
+
+def test_tracker_mode_uses_the_noise_fitted_to_its_detector() -> None:
+    from rl.perception import frame_perception
+
+    cfg = rl.env_config_for("BucketStrikeAim-Tracker-v0")
+    detector = colour_detector()
+    plain = frame_perception(cfg, AIM_SCENE, AIM_LAYOUT, detector, None)
+    detector.tracker_noise = {"sigma_uv_px": 0.7, "radius_px_scale": 0.98}  # as vision fit-tracker writes
+    fitted = frame_perception(cfg, AIM_SCENE, AIM_LAYOUT, detector, None)
+    assert plain.filters[0].config.sigma_uv_px == tracker_config_for(AIM_SCENE).sigma_uv_px
+    assert (fitted.filters[0].config.sigma_uv_px, fitted.filters[0].config.radius_px_scale) == (0.7, 0.98)

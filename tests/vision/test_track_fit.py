@@ -1,0 +1,64 @@
+"""``python -m vision fit-tracker``: the tracker's noise fitted to a detector's residuals."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from armstrike import UserError
+from vision.track_fit import TRACKER_NOISE_FORMAT, fit_noise, read_tracker_noise
+from vision.track_types import TrackerConfig
+
+
+def test_the_fit_finds_a_wider_mask_and_a_noisier_centre() -> None:
+    rng = np.random.default_rng(0)
+    n = 4000
+    true_r = rng.uniform(4.0, 6.0, n)
+    true_uv = rng.uniform(10, 100, (n, 2))
+    det_r = 1.05 * true_r + rng.normal(0, 0.3, n)  # masks 5 % wide, 0.3 px of radius noise
+    det_uv = true_uv + rng.normal(0, 0.5, (n, 2))
+    partial = np.zeros(n, bool)
+    partial[:500] = True
+    det_uv[:500] += rng.normal(0, 2.0, (500, 2))  # partly hidden balls: 2 px more
+    base = TrackerConfig()
+    fit = fit_noise(det_uv, true_uv, det_r, true_r, partial, base)["fields"]
+    assert fit["radius_px_scale"] == pytest.approx(base.radius_px_scale * 1.05, rel=0.01)
+    assert fit["sigma_r_px"] == pytest.approx(np.hypot(base.sigma_r_px, 0.3), rel=0.1)
+    assert fit["sigma_uv_px"] == pytest.approx(np.hypot(base.sigma_uv_px, 0.5), rel=0.1)
+    assert fit["sigma_uv_partial_px"] == pytest.approx(max(base.sigma_uv_partial_px, np.hypot(0.5, 2.0)), rel=0.1)
+    few = fit_noise(det_uv[:10], true_uv[:10], det_r[:10], true_r[:10], partial[:10] & False, base)["fields"]
+    assert few["sigma_uv_px"] == base.sigma_uv_px  # too few frames: the truth's value stays
+
+
+@pytest.mark.slow
+def test_a_fitted_checkpoint_carries_its_noise_into_the_benchmark(tiny_run: Path, tiny_sequences: Path,
+                                                                  tmp_path: Path) -> None:
+    from vision.cli import main
+    from vision.detector import Detector
+
+    ckpt = Path(shutil.copytree(tiny_run / "best", tmp_path / "ckpt"))
+    # an untrained network finds too few balls to fit: one clear line, nothing written
+    with pytest.raises(UserError, match="where both found the ball"):
+        from vision.config import FitTrackerArgs
+        from vision.track_fit import fit_tracker
+
+        fit_tracker(FitTrackerArgs(checkpoint=ckpt, data=tiny_sequences, threads=1, device="cpu"))
+    assert not (ckpt / "tracker.json").exists()
+    fields = {"radius_px_scale": 1.0, "sigma_r_px": 0.4, "sigma_uv_px": 0.6, "sigma_uv_partial_px": 2.0}
+    (ckpt / "tracker.json").write_text(json.dumps({"format": TRACKER_NOISE_FORMAT, "fields": fields}))
+    assert Detector.load(ckpt, device="cpu").tracker_noise == fields
+    out = tmp_path / "bench"
+    assert main(["track-benchmark", "--checkpoint", str(ckpt), "--data", str(tiny_sequences), "--out", str(out),
+                 "--max-episodes", "1", "--threads", "1", "--device", "cpu"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["tracker_noise"].startswith("fitted") and m["tracker_config"]["sigma_uv_px"] == 0.6
+    assert main(["track-benchmark", "--checkpoint", str(ckpt), "--data", str(tiny_sequences), "--out", str(out),
+                 "--max-episodes", "1", "--threads", "1", "--device", "cpu", "--tracker-noise", "truth"]) == 0
+    assert json.loads((out / "metrics.json").read_text())["tracker_config"]["sigma_uv_px"] == TrackerConfig().sigma_uv_px
+    (ckpt / "tracker.json").write_text(json.dumps({"format": TRACKER_NOISE_FORMAT, "fields": {"sigma_typo": 1}}))
+    with pytest.raises(UserError, match="unknown fields"):
+        read_tracker_noise(ckpt)

@@ -1,0 +1,157 @@
+"""``python -m vision fit-tracker``: the tracker's measurement noise fitted to a detector.
+
+:class:`vision.track_types.TrackerConfig`'s noise defaults describe ground-truth masks
+(silhouette centre 0.10 px, equal-area radius 0.08 px, the rendered silhouette 4.4 %
+smaller than the model sphere). A network's masks are noisier and may be biased: a ball
+mask one pixel wider reads as a ball nearer the camera, which on the table the height
+prior absorbs but in the air becomes height. This fits the four measurement figures to a
+detector's residuals against the true masks of the same frames, on sequences it was not
+trained on, and writes them to the checkpoint's ``tracker.json``; :meth:`Detector.load`
+reads it (``Detector.tracker_noise``) and ``track-benchmark`` and rl's tracker mode use it.
+
+The fit, over frames where both find the ball and at least half of it shows (``ball_partial``
+from the true masks splits whole from partly hidden balls):
+
+- ``radius_px_scale``: the truth's scale times the median of detector over true
+  equal-area radius (whole balls);
+- ``sigma_r_px``: the truth's and the robust spread (1.4826 MAD) of the radius residual
+  after that scale, added in quadrature;
+- ``sigma_uv_px`` and ``sigma_uv_partial_px``: likewise for the silhouette centre, whole
+  and partly hidden balls (both axes pooled).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from armstrike import UserError, atomic_write, progress
+from vision.checkpoint import resolve_checkpoint
+from vision.config import FitTrackerArgs
+from vision.sequences import read_episode_frames, read_sequences
+from vision.track_types import TrackerConfig
+
+__all__ = ["FIELDS", "TRACKER_NOISE_FORMAT", "TRACKER_NOISE_NAME", "fit_tracker", "fit_noise", "read_tracker_noise"]
+
+TRACKER_NOISE_NAME = "tracker.json"
+TRACKER_NOISE_FORMAT = "armstrike-tracker-noise"
+FIELDS = ("radius_px_scale", "sigma_r_px", "sigma_uv_px", "sigma_uv_partial_px")
+"""The :class:`TrackerConfig` fields a fit sets."""
+
+
+def _robust_sigma(x: np.ndarray) -> float:
+    x = np.asarray(x, float).ravel()
+    x = x[np.isfinite(x)]
+    return float(1.4826 * np.median(np.abs(x - np.median(x)))) if x.size else float("nan")
+
+
+def fit_noise(det_uv: np.ndarray, true_uv: np.ndarray, det_r: np.ndarray, true_r: np.ndarray,
+              partial: np.ndarray, base: TrackerConfig | None = None) -> dict[str, Any]:
+    """The four noise fields from paired measurements (``N`` frames where both found the ball).
+
+    Args:
+        det_uv, true_uv: ``(N, 2)`` silhouette centres of the detector's and the true masks, px.
+        det_r, true_r: ``(N,)`` equal-area radii, px.
+        partial: ``(N,)`` the true mask's ball is partly hidden.
+        base: the truth's noise (default :class:`TrackerConfig`), added in quadrature.
+
+    Returns:
+        ``{"fields": {name: value}, "residuals": {...}}``; a figure without enough frames
+        (fewer than 20) keeps ``base``'s value.
+    """
+    base = base or TrackerConfig()
+    whole = ~np.asarray(partial, bool)
+    fields = {k: float(getattr(base, k)) for k in FIELDS}
+    duv = np.asarray(det_uv, float) - np.asarray(true_uv, float)
+    residuals: dict[str, Any] = {"frames_whole": int(whole.sum()), "frames_partial": int((~whole).sum())}
+    if whole.sum() >= 20:
+        ratio = float(np.median(det_r[whole] / true_r[whole]))
+        fields["radius_px_scale"] = float(base.radius_px_scale * ratio)
+        spread_r = _robust_sigma(det_r[whole] - ratio * true_r[whole])
+        fields["sigma_r_px"] = float(np.hypot(base.sigma_r_px, spread_r))
+        spread_uv = _robust_sigma(duv[whole])
+        fields["sigma_uv_px"] = float(np.hypot(base.sigma_uv_px, spread_uv))
+        residuals |= {"radius_ratio_median": ratio, "radius_residual_sigma_px": spread_r,
+                      "uv_residual_sigma_px": spread_uv,
+                      "uv_residual_median_px": [float(v) for v in np.median(duv[whole], axis=0)]}
+    if (~whole).sum() >= 20:
+        spread_p = _robust_sigma(duv[~whole])
+        fields["sigma_uv_partial_px"] = float(max(base.sigma_uv_partial_px, np.hypot(base.sigma_uv_px, spread_p)))
+        residuals["uv_residual_partial_sigma_px"] = spread_p
+    return {"fields": fields, "residuals": residuals}
+
+
+def read_tracker_noise(folder: Path) -> dict[str, float] | None:
+    """A checkpoint folder's fitted noise fields (``tracker.json``), or None if it has none."""
+    path = Path(folder) / TRACKER_NOISE_NAME
+    if not path.exists():
+        return None
+    from armstrike import read_json
+
+    doc = read_json(path, invalid_hint="fit it again with python -m vision fit-tracker")
+    if not isinstance(doc, dict) or doc.get("format") != TRACKER_NOISE_FORMAT:
+        raise UserError(f"{path}: not an {TRACKER_NOISE_FORMAT} file: fit it again with python -m vision fit-tracker")
+    fields = doc.get("fields", {})
+    unknown = set(fields) - set(FIELDS)
+    if unknown:
+        raise UserError(f"{path}: unknown fields {sorted(unknown)}: fit it again with python -m vision fit-tracker")
+    return {k: float(v) for k, v in fields.items()}
+
+
+def fit_tracker(args: FitTrackerArgs) -> dict[str, Any]:
+    """Segment every ``--stride``-th frame of the sequences, pair the detector's ball with the
+    true masks', fit (:func:`fit_noise`) and write the checkpoint's ``tracker.json``."""
+    import torch
+
+    from vision.detector import Detector, analyse_frame
+
+    if args.stride < 1:
+        raise UserError(f"--stride {args.stride}: use 1 or more")
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    folder = resolve_checkpoint(args.checkpoint)
+    detector = Detector.load(folder, device=args.device)
+    index = read_sequences(args.data)
+    if detector.frame_size != (index.resolution, index.resolution):
+        raise UserError(f"{args.data}: {index.resolution} px frames, the checkpoint's are {detector.frame_size}")
+    episodes = index.episodes[:args.max_episodes] if args.max_episodes is not None else index.episodes
+    rows: dict[str, list[Any]] = {"duv": [], "tuv": [], "dr": [], "tr": [], "partial": []}
+    seen = missed = 0
+    for ep in progress(episodes, desc="fit-tracker", unit="episode"):
+        rgbs, masks = read_episode_frames(index, ep)
+        keep = [i for i in range(0, len(ep), args.stride)
+                if ep.frames[i]["ball_in_view"] and ep.frames[i]["ball_visible_fraction"] >= 0.5]
+        if not keep:
+            continue
+        K, T = ep.array("K")[keep], ep.array("T_cam_world")[keep]
+        found = detector.analyse_batch(rgbs[keep], K, T)
+        for j, a in zip(keep, found, strict=True):
+            k = keep.index(j)
+            truth = analyse_frame(masks[j], None, K[k], T[k], detector.config).detection
+            if not truth.ball_found:
+                continue
+            seen += 1
+            d = a.detection
+            if not d.ball_found:
+                missed += 1
+                continue
+            rows["duv"].append(d.ball_uv_silhouette_px)
+            rows["tuv"].append(truth.ball_uv_silhouette_px)
+            rows["dr"].append(np.sqrt(d.ball_area_px / np.pi))
+            rows["tr"].append(np.sqrt(truth.ball_area_px / np.pi))
+            rows["partial"].append(truth.ball_partial)
+    if len(rows["dr"]) < 20:
+        raise UserError(f"{args.data}: only {len(rows['dr'])} frames where both found the ball: use more episodes")
+    fit = fit_noise(*(np.asarray(rows[k], float) for k in ("duv", "tuv", "dr", "tr")), np.asarray(rows["partial"], bool))
+    doc = {"format": TRACKER_NOISE_FORMAT, "format_version": 1, "fields": fit["fields"],
+           "residuals": fit["residuals"] | {"frames_with_true_ball": seen, "detector_missed": missed},
+           "data": str(args.data), "dataset_manifest_sha256": index.manifest_sha256,
+           "episodes": len(episodes), "stride": args.stride,
+           "truth_defaults": {k: getattr(TrackerConfig(), k) for k in FIELDS},
+           "tracker_config_fields": [f.name for f in dataclasses.fields(TrackerConfig)]}
+    atomic_write(folder / TRACKER_NOISE_NAME, json.dumps(doc, indent=1) + "\n")
+    return doc | {"path": str(folder / TRACKER_NOISE_NAME)}

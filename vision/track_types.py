@@ -43,6 +43,17 @@ class TrackerConfig:
     """Height of the bucket's rim, metres."""
     bucket_floor_z: float = -0.174
     """Height of the inside of the bucket's floor, metres."""
+    bucket_wall_thickness_m: float = 0.006
+    """Thickness of the bucket's walls and floor, metres."""
+    rim_restitution: float = 0.089
+    """Coefficient of restitution of the ball on the bucket (Bullet multiplies the ball's 0.89
+    and the bucket's 0.1)."""
+    rim_friction: float = 0.48
+    """Friction coefficient of the ball on the bucket (0.6 x 0.8)."""
+    rim_position_sigma_m: float = 0.003
+    """Position uncertainty added at a contact with the rim or a wall, per axis, metres."""
+    rim_velocity_sigma_mps: float = 0.3
+    """Velocity uncertainty added at a contact with the rim or a wall, per axis, m/s."""
     radius_range_m: tuple[float, float] = (0.023, 0.027)
     """Range of ball radii, metres (the randomisation's ``ball_radii``)."""
     radius_prior_m: float = 0.025

@@ -14,7 +14,9 @@ plane. Motion has three regimes:
   of the launch speed, then rolls (about 7 frames after a 1.5 m/s strike);
 * ``air``: gravity, small white acceleration noise. Entered when the centre leaves the
   table top's extents or the radius says, over several frames, that the ball is clearly
-  above the plane; left for ``table`` when it comes down on the table;
+  above the plane; left for ``table`` when it comes down on the table. Near the bucket
+  the frame's flight is sub-stepped against the rim and the walls, off which it bounces
+  (:mod:`vision.track_bucket`);
 * ``bucket``: inside the bucket's inner box below its rim: ballistic until it reaches the
   floor, then at rest (absorbing).
 
@@ -46,6 +48,7 @@ import numpy as np
 
 from kinematics.camera import PinholeCamera
 from vision.ball_projection import SphereView
+from vision.track_bucket import BucketWalls, fly
 from vision.track_init import Pending, TrackInit
 from vision.track_radius import RadiusEstimate
 from vision.track_types import BallObservation, TrackerConfig, TrackState
@@ -88,7 +91,7 @@ class BallTracker(TrackInit):
         self._view = SphereView(camera)
         self._size = (camera.width or 0, camera.height or 0)
         bxy = bucket_centre_xy if bucket_centre_xy is not None else c.bucket_centre_xy
-        self._bucket_xy = (float(bxy[0]), float(bxy[1]))
+        self.set_bucket_centre(bxy)
         self._radius = float(radius_m) if radius_m is not None else c.radius_prior_m
         self._radius_fixed = radius_m is not None
         self._radius_estimate = RadiusEstimate(self._radius, c.radius_range_m, c.radius_max_samples,
@@ -115,6 +118,7 @@ class BallTracker(TrackInit):
         self._Q_table[[2, 5], :] = 0.0
         self._Q_table[:, [2, 5]] = 0.0
         self._Q_rest = np.diag([c.bucket_position_noise_m**2] * 2 + [0.0] * 4)
+        self._Q_rim = np.diag([c.rim_position_sigma_m**2] * 3 + [c.rim_velocity_sigma_mps**2] * 3)
         self._g = np.array([0.0, 0.0, -c.gravity_mps2])
         # measurement noise by case: 2 partial (centre only, trusted less), 3 whole ball; the
         # table regime uses the whole ball's centre only (its first two rows)
@@ -123,7 +127,10 @@ class BallTracker(TrackInit):
 
     def set_bucket_centre(self, bucket_centre_xy: tuple[float, float]) -> None:
         """The bucket's centre, world metres, when it is found only after :meth:`reset`."""
+        c = self.config
         self._bucket_xy = (float(bucket_centre_xy[0]), float(bucket_centre_xy[1]))
+        self._walls = BucketWalls(self._bucket_xy, c.bucket_inner_half_extent_m, c.bucket_wall_thickness_m,
+                                  c.bucket_rim_z, c.bucket_floor_z - c.bucket_wall_thickness_m)
 
     @property
     def radius_m(self) -> float:
@@ -198,16 +205,19 @@ class BallTracker(TrackInit):
             if regime == "bucket" and self._landed:
                 self._P = self._P + self._Q_rest
                 continue
-            F = self._F
-            self._x = F @ self._x
+            F, x0 = self._F, self._x
+            self._x = F @ x0
+            touched = False
             if regime in ("air", "bucket"):
                 dt = 1.0 / self.config.fps
                 self._x[:3] += 0.5 * dt * dt * self._g
                 self._x[3:] += dt * self._g
+                if regime == "air" and self._walls.near(self._x[:3], self._radius + self.config.max_speed_mps * dt):
+                    touched = self._fly_near_walls(x0)
             if regime == "table" and self._slide_s is not None:
                 self._slide(self._slide_s)
             Q = self._Q_table if regime == "table" else self._Q_air
-            self._P = F @ self._P @ F.T + Q
+            self._P = F @ self._P @ F.T + (Q + self._Q_rim if touched else Q)
             self._regime_transitions()
 
     def _regime_transitions(self) -> None:
@@ -236,6 +246,17 @@ class BallTracker(TrackInit):
                 self._P[2:, :] = 0.0
                 self._P[:, 2:] = 0.0
                 self._P[2:, 2:] = _Z_TINY * np.eye(4)
+
+    def _fly_near_walls(self, x0: np.ndarray) -> bool:
+        """The frame's flight from ``x0`` redone in sub-steps that bounce off the bucket's rim and
+        walls (:func:`vision.track_bucket.fly`); whether it touched them (the covariance then
+        grows by the contact's uncertainty; its Jacobian is left to that)."""
+        c = self.config
+        p, v, touched = fly(x0[:3], x0[3:], self._g, 1.0 / c.fps, self._radius, self._walls,
+                            c.rim_restitution, c.rim_friction)
+        if touched:
+            self._x = np.concatenate([p, v])
+        return touched
 
     def _slide(self, t: float) -> None:
         """One frame of the slide's friction on the (already moved on) state.

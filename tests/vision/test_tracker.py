@@ -152,8 +152,8 @@ def test_a_struck_ball_slides_to_five_sevenths_of_its_launch_speed() -> None:
 
 def test_a_ball_off_the_edge_flies_into_the_bucket() -> None:
     radius = 0.026
-    bucket = (1.041, 0.03)  # the centre crosses the rim plane at x = 1.018 and lands at 1.066
-    xyz = trajectory(radius, (0.70, 0.02), (1.4, 0.0), rest=25, frames=60, bucket_xy=bucket)  # 1.0 m/s at the edge
+    bucket = (1.0095, 0.03)  # the centre crosses the rim plane at x = 0.993, clear of the rim, lands at 1.030
+    xyz = trajectory(radius, (0.70, 0.02), (1.12, 0.0), rest=25, frames=60, bucket_xy=bucket)  # 0.8 m/s at the edge
     assert xyz[-1, 2] == pytest.approx(FLOOR + radius)
     tracker, states = track(observe(xyz, radius, np.random.default_rng(2)), bucket_xy=bucket)
     airborne = [k for k, s in enumerate(states) if s.regime == "air"]
@@ -163,6 +163,24 @@ def test_a_ball_off_the_edge_flies_into_the_bucket() -> None:
     assert errors.max() < 0.015, errors.round(4)
     assert states[-1].regime == "bucket" and np.linalg.norm(states[-1].xyz - xyz[-1]) < 0.005
     assert tracker.judged_outcome() == "bucket"
+
+
+def test_a_ball_rolling_along_the_rim_seen_only_in_part_stays_on_it() -> None:
+    """Along the far wall's top (at the image's border a ball is seen in part: its centre, not
+    its radius); the rim holds it up, where the ballistic model alone would let it fall
+    through into the bucket."""
+    n, radius = 40, 0.025
+    xyz = np.column_stack([np.full(n, 1.103), -0.03 + 0.1 * np.arange(n) / 60, np.full(n, RIM + radius)])
+    uvr = SphereView(CAMERA).measure(xyz, radius) + np.random.default_rng(11).normal(0.0, SIGMA, (n, 3))
+    obs = [BallObservation(u, v, r if k < 10 else float("nan"), partial=k >= 10, mass_px=60.0)
+           for k, (u, v, r) in enumerate(uvr)]
+    tracker = BallTracker(CONFIG)
+    tracker.reset(CAMERA, bucket_centre_xy=(1.05, 0.0), radius_m=radius)
+    states = [tracker.update(o) for o in obs]
+    assert all(s.found for s in states[2:])
+    errors = [np.linalg.norm(s.xyz - p) for s, p in zip(states[10:], xyz[10:], strict=True)]
+    assert max(errors) < 0.01, np.round(errors, 4)
+    assert tracker.judged_outcome() == "off_table"
 
 
 def test_a_slow_ball_falls_off_the_table_beside_the_bucket() -> None:

@@ -104,8 +104,6 @@ class TrackerConfig:
     slide_speed_ratio: float = 5.0 / 7.0
     """A ball struck without spin slides until its speed is this fraction of the launch
     speed, then rolls (a solid sphere: 5/7)."""
-    bucket_position_noise_m: float = 0.002
-    """Position random walk of a ball at rest in the bucket, metres per frame."""
     edge_vz_sigma_mps: float = 0.05
     """Vertical velocity uncertainty added when the ball rolls off the table's edge, m/s."""
     lift_vz_sigma_mps: float = 1.0

@@ -18,7 +18,7 @@ plane. Motion has three regimes:
   the frame's flight is sub-stepped against the rim and the walls, off which it bounces
   (:mod:`vision.track_bucket`);
 * ``bucket``: inside the bucket's inner box below its rim: ballistic until it reaches the
-  floor, then at rest (absorbing).
+  floor, then rolling on it as on the table, the walls stopping it (absorbing).
 
 The ball's radius ``R`` (23-27 mm; assuming 25 mm would cost up to +-80 mm of height at
 1 m) is estimated while the ball is on the table: each frame's radius with the ray-plane
@@ -48,7 +48,7 @@ import numpy as np
 
 from kinematics.camera import PinholeCamera
 from vision.ball_projection import SphereView
-from vision.track_bucket import BucketWalls, fly
+from vision.track_bucket import BucketWalls, bounce, fly
 from vision.track_init import Pending, TrackInit
 from vision.track_radius import RadiusEstimate
 from vision.track_types import BallObservation, TrackerConfig, TrackState
@@ -117,7 +117,6 @@ class BallTracker(TrackInit):
         self._Q_table = _white_accel_q(dt, c.accel_noise_table_mps2, 3)
         self._Q_table[[2, 5], :] = 0.0
         self._Q_table[:, [2, 5]] = 0.0
-        self._Q_rest = np.diag([c.bucket_position_noise_m**2] * 2 + [0.0] * 4)
         self._Q_rim = np.diag([c.rim_position_sigma_m**2] * 3 + [c.rim_velocity_sigma_mps**2] * 3)
         self._g = np.array([0.0, 0.0, -c.gravity_mps2])
         # measurement noise by case: 2 partial (centre only, trusted less), 3 whole ball; the
@@ -202,8 +201,10 @@ class BallTracker(TrackInit):
     def _predict(self, frames: int) -> None:
         for _ in range(frames):
             regime = self._regime
-            if regime == "bucket" and self._landed:
-                self._P = self._P + self._Q_rest
+            if regime == "bucket" and self._landed:  # rolls on the floor; the walls stop it
+                self._x = self._F @ self._x
+                self._P = self._F @ self._P @ self._F.T + self._Q_table
+                self._regime_transitions()
                 continue
             F, x0 = self._F, self._x
             self._x = F @ x0
@@ -233,19 +234,27 @@ class BallTracker(TrackInit):
             elif x[2] <= self._table_z() and self._over_table(x[:2]) and x[5] <= 0:
                 self._regime = "table"
                 self._clamp_to_table()
-        if self._regime == "bucket" and not self._landed:
+        if self._regime == "bucket" and self._landed:
+            self._keep_inside()
+            self._hold_height(c.bucket_floor_z + self._radius)
+        elif self._regime == "bucket":
             floor = c.bucket_floor_z + self._radius
-            lim = c.bucket_inner_half_extent_m - self._radius
-            bx, by = self._bucket_xy
-            x[0], x[1] = min(max(x[0], bx - lim), bx + lim), min(max(x[1], by - lim), by + lim)
+            self._keep_inside()
             if x[2] > c.bucket_rim_z:  # inside, below the rim (a ball seldom bounces out: restitution 0.1)
                 x[2], x[5] = c.bucket_rim_z, min(x[5], 0.0)
-            if x[2] <= floor:  # on the floor, at rest: height and velocity known
-                x[2], x[3:] = floor, 0.0
+            if x[2] <= floor:  # on the floor: bounced (vz gone), it rolls on
+                x[3:] = bounce(x[3:], np.array([0.0, 0.0, 1.0]), c.rim_restitution, c.rim_friction)
                 self._landed = True
-                self._P[2:, :] = 0.0
-                self._P[:, 2:] = 0.0
-                self._P[2:, 2:] = _Z_TINY * np.eye(4)
+                self._hold_height(floor)
+
+    def _keep_inside(self) -> None:
+        """A ball in the bucket stays in its inner box, its speed into a wall stopped."""
+        x, lim = self._x, self.config.bucket_inner_half_extent_m - self._radius
+        for i, centre in enumerate(self._bucket_xy):
+            if x[i] > centre + lim:
+                x[i], x[i + 3] = centre + lim, min(x[i + 3], 0.0)
+            elif x[i] < centre - lim:
+                x[i], x[i + 3] = centre - lim, max(x[i + 3], 0.0)
 
     def _fly_near_walls(self, x0: np.ndarray) -> bool:
         """The frame's flight from ``x0`` redone in sub-steps that bounce off the bucket's rim and
@@ -289,7 +298,11 @@ class BallTracker(TrackInit):
         self._P[2, 2] = max(self._P[2, 2], z_sigma**2)
 
     def _clamp_to_table(self) -> None:
-        self._x[2], self._x[5] = self._table_z(), 0.0
+        self._hold_height(self._table_z())
+
+    def _hold_height(self, z: float) -> None:
+        """The centre at height ``z`` with no vertical speed, both known (on the table, on the floor)."""
+        self._x[2], self._x[5] = z, 0.0
         P = self._P
         P[2, :] = P[:, 2] = P[5, :] = P[:, 5] = 0.0
         P[2, 2] = P[5, 5] = _Z_TINY
@@ -313,10 +326,13 @@ class BallTracker(TrackInit):
         if obs is None or not obs.found or not (math.isfinite(obs.u_px) and math.isfinite(obs.v_px)):
             return None
         r = obs.radius_px / self.config.radius_px_scale
-        if obs.partial and math.isfinite(r) and self._regime != "none" and not self._lost:
+        tracking = self._regime != "none" and not self._lost
+        if math.isfinite(r) and tracking and (obs.partial or self._regime == "table"):
             # the detector's flag compares the area with a nominal ball on the table plane; a
             # ball lower down (over the bucket) or smaller is flagged though whole: judge it
-            # against the radius the track predicts instead
+            # against the radius the track predicts instead. On the table, where the height is
+            # known, a ball that looks smaller than that is partly hidden even if not flagged
+            # (the arm coming down over it: its centre shifts by a pixel, no strike)
             if r < self.config.partial_radius_ratio * self.view.measure_one(self._x[:3], self._radius)[2]:
                 r = math.nan
         elif obs.partial or not math.isfinite(r):
@@ -391,7 +407,7 @@ class BallTracker(TrackInit):
         ``maneuver_frames`` detections; otherwise the state is left as it was.
         """
         c = self.config
-        if np.isnan(z[2]) or (self._regime == "bucket" and self._landed) or self._misses >= c.gap_frames:
+        if np.isnan(z[2]) or self._misses >= c.gap_frames:
             return False
         guess = self.view.from_uvr(z, self._radius)
         if np.linalg.norm(guess[:2] - self._x[:2]) > c.max_speed_mps / c.fps + c.init_step_margin_m:
@@ -400,7 +416,7 @@ class BallTracker(TrackInit):
             return False
         saved = self._x.copy(), self._P.copy(), self._regime, self._moved, list(self._height_nis)
         dt, s2 = 1.0 / c.fps, c.init_speed_sigma_mps**2
-        dims = [0, 1] if self._regime == "table" else [0, 1, 2]
+        dims = [0, 1] if self._regime == "table" or self._landed else [0, 1, 2]
         for i in dims:
             self._P[i, i] += dt * dt * s2
             self._P[i, i + 3] += dt * s2

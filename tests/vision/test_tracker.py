@@ -122,6 +122,22 @@ def test_the_radius_is_refined_while_the_ball_rolls() -> None:
     assert abs(tracker.radius_m - radius) < 0.00012
 
 
+def test_a_resting_ball_the_arm_comes_down_over_is_not_struck() -> None:
+    """The arm covers part of a resting ball: its silhouette shrinks (12 % of radius) and its
+    centre moves a pixel, though the detector does not flag it partial. On the table a ball
+    cannot look smaller, so it is partly hidden, not struck: it stays where it was."""
+    radius = 0.025
+    xyz = trajectory(radius, (0.70, 0.05), (0.0, 0.0), rest=40, frames=0)
+    obs = observe(xyz, radius, np.random.default_rng(13), sigma=0.05)
+    for k in range(20, 40):
+        u, v, r = SphereView(CAMERA).measure(xyz[k], radius) + [1.0, -0.3, 0.0]
+        obs[k] = BallObservation(u, v, 0.88 * r, mass_px=float(np.pi * (0.88 * r) ** 2))
+    _, states = track(obs)
+    assert all(s.found and s.regime == "table" for s in states[20:])
+    assert max(np.linalg.norm(s.xyz - xyz[0]) for s in states[20:]) < 0.002
+    assert max(np.linalg.norm(s.velocity) for s in states[20:]) < 0.05
+
+
 def test_a_rolling_ball_gives_its_velocity() -> None:
     xyz, v_true = simulate(0.025, (0.60, 0.10), (1.0, -0.2), rest=20, frames=15)
     errors = []
@@ -181,6 +197,18 @@ def test_a_ball_rolling_along_the_rim_seen_only_in_part_stays_on_it() -> None:
     errors = [np.linalg.norm(s.xyz - p) for s, p in zip(states[10:], xyz[10:], strict=True)]
     assert max(errors) < 0.01, np.round(errors, 4)
     assert tracker.judged_outcome() == "off_table"
+
+
+def test_a_ball_rolling_on_the_bucket_floor_is_followed() -> None:
+    """Landed in the bucket, a ball rolls on (here at 0.15 m/s): every frame is measured."""
+    n, radius = 20, 0.025
+    xyz = np.column_stack([1.025 + 0.15 * np.arange(n) / 60, np.full(n, 0.01), np.full(n, FLOOR + radius)])
+    tracker, states = track(observe(xyz, radius, np.random.default_rng(12), sigma=0.05))
+    assert all(s.regime == "bucket" and s.found for s in states[2:])
+    errors = [np.linalg.norm(s.xyz - p) for s, p in zip(states[5:], xyz[5:], strict=True)]
+    assert max(errors) < 0.004, np.round(errors, 4)
+    assert np.linalg.norm(states[-1].velocity - [0.15, 0.0, 0.0]) < 0.05
+    assert tracker.judged_outcome() == "bucket"
 
 
 def test_a_slow_ball_falls_off_the_table_beside_the_bucket() -> None:

@@ -182,14 +182,21 @@ class BallTracker(TrackInit):
         """``"bucket"``, ``"off_table"`` or ``"table"``: where the ball ended, from the last estimate.
 
         A ball that entered the bucket is in it. A ball still in the air (or lost in the air)
-        is flown on ballistically to the table plane or the rim plane. A ball on (or lost
-        over) the table's extents is on the table; anywhere else it is off the table.
+        is flown on ballistically to the table plane or the rim plane. A ball rolling on the
+        table that leaves the camera's view (its centre out of the image by the next frame)
+        is off the table as far as anyone knows (the rendered episodes' rule). A ball on (or
+        lost over) the table's extents is on the table; anywhere else it is off the table.
         """
         if self._ever_bucket or (self._regime == "bucket" and self._in_bucket(self._x)):
             return "bucket"
         if self._regime == "none":
             return "table"
         x = self._x.copy()
+        if self._regime == "table" and math.hypot(x[3], x[4]) > self.config.rest_speed_mps:
+            u, v = self.view.measure_one(x[:3] + x[3:] / self.config.fps, self._radius)[:2]
+            w, h = self._size
+            if w and not (0 <= u <= w - 1 and 0 <= v <= h - 1):
+                return "off_table"
         if self._regime == "air":
             x = self._fly_out(x)
             if self._in_bucket(x):

@@ -227,6 +227,18 @@ def test_a_ball_that_stops_short_of_the_edge_stays_on_the_table() -> None:
     assert np.linalg.norm(states[-1].xyz - xyz[-1]) < 0.003
 
 
+def test_a_ball_that_rolls_out_of_view_on_the_table_is_off_the_table() -> None:
+    """The episode ends as the centre leaves the image, the ball still rolling on the table
+    (|y| <= 0.40 m; the camera sees |y| <= 0.31): off the table as far as anyone knows."""
+    xyz = trajectory(0.025, (0.70, 0.15), (0.1, 1.0), rest=20, frames=40)
+    uv = SphereView(CAMERA).measure(xyz, 0.025)[:, :2]
+    end = int(np.argmax(~np.all((uv >= 0) & (uv <= 127), axis=1)))
+    assert 20 < end and abs(xyz[end, 1]) < 0.40
+    tracker, states = track(observe(xyz[:end + 1], 0.025, np.random.default_rng(14)))
+    assert states[-1].regime == "table"
+    assert tracker.judged_outcome() == "off_table"
+
+
 def test_a_gap_of_missing_frames_is_bridged_and_reacquired() -> None:
     xyz = trajectory(0.025, (0.60, 0.0), (0.8, 0.1), rest=20, frames=30)
     obs: list[BallObservation | None] = list(observe(xyz, 0.025, np.random.default_rng(5)))

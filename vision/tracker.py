@@ -342,6 +342,13 @@ class BallTracker(TrackInit):
             # (the arm coming down over it: its centre shifts by a pixel, no strike)
             if r < self.config.partial_radius_ratio * self.view.measure_one(self._x[:3], self._radius)[2]:
                 r = math.nan
+        elif obs.partial and math.isfinite(r) and not tracking:
+            # before lock the flag stands unless the radius is that of a whole ball on the
+            # table there, within 3 sigma (a small ball away from the frame's centre is
+            # flagged against the nominal one)
+            (lo, hi), tol = self.config.radius_range_m, 3 * self._radius * self.config.sigma_r_px / r
+            if not lo - tol <= self._plane_radius(np.array([obs.u_px, obs.v_px, r])) <= hi + tol:
+                r = math.nan
         elif obs.partial or not math.isfinite(r):
             r = math.nan
         w, h = self._size

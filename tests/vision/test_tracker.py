@@ -122,6 +122,16 @@ def test_the_radius_is_refined_while_the_ball_rolls() -> None:
     assert abs(tracker.radius_m - radius) < 0.00012
 
 
+@pytest.mark.parametrize("shrink, starts", [(0.97, True), (0.80, False)])
+def test_before_lock_a_flagged_ball_counts_if_its_radius_is_a_whole_balls(shrink: float, starts: bool) -> None:
+    """The detector flags a blob partial against a nominal ball; a small ball (here 23 mm,
+    seen 3 % small) is flagged though whole and starts a track; one cut by a fifth does not."""
+    xyz = trajectory(0.023, (0.62, 0.2), (0.0, 0.0), rest=10, frames=0)
+    uvr = SphereView(CAMERA).measure(xyz, 0.023) * [1.0, 1.0, shrink]
+    _, states = track([BallObservation(u, v, r, partial=True, mass_px=float(np.pi * r * r)) for u, v, r in uvr])
+    assert all(s.found for s in states[1:]) if starts else not any(s.found for s in states)
+
+
 def test_a_resting_ball_the_arm_comes_down_over_is_not_struck() -> None:
     """The arm covers part of a resting ball: its silhouette shrinks (12 % of radius) and its
     centre moves a pixel, though the detector does not flag it partial. On the table a ball

@@ -17,8 +17,9 @@ plane. Motion has three regimes:
   above the plane; left for ``table`` when it comes down on the table. Near the bucket
   the frame's flight is sub-stepped against the rim and the walls, off which it bounces
   (:mod:`vision.track_bucket`);
-* ``bucket``: inside the bucket's inner box below its rim: ballistic until it reaches the
-  floor, then rolling on it as on the table, the walls stopping it (absorbing).
+* ``bucket``: entered when the centre crosses the rim plane inside the bucket's inner box:
+  ballistic against the walls until it reaches the floor, then rolling on it as on the
+  table, the walls stopping it (absorbing: restitution 0.09, a ball seldom bounces out).
 
 The ball's radius ``R`` (23-27 mm; assuming 25 mm would cost up to +-80 mm of height at
 1 m) is estimated while the ball is on the table: each frame's radius with the ray-plane
@@ -220,7 +221,7 @@ class BallTracker(TrackInit):
                 dt = 1.0 / self.config.fps
                 self._x[:3] += 0.5 * dt * dt * self._g
                 self._x[3:] += dt * self._g
-                if regime == "air" and self._walls.near(self._x[:3], self._radius + self.config.max_speed_mps * dt):
+                if self._walls.near(self._x[:3], self._radius + self.config.max_speed_mps * dt):
                     touched = self._fly_near_walls(x0)
             if regime == "table" and self._slide_s is not None:
                 self._slide(self._slide_s)
@@ -244,11 +245,8 @@ class BallTracker(TrackInit):
         if self._regime == "bucket" and self._landed:
             self._keep_inside()
             self._hold_height(c.bucket_floor_z + self._radius)
-        elif self._regime == "bucket":
+        elif self._regime == "bucket":  # falls in, its walls and rim bouncing it (it may ride the rim)
             floor = c.bucket_floor_z + self._radius
-            self._keep_inside()
-            if x[2] > c.bucket_rim_z:  # inside, below the rim (a ball seldom bounces out: restitution 0.1)
-                x[2], x[5] = c.bucket_rim_z, min(x[5], 0.0)
             if x[2] <= floor:  # on the floor: bounced (vz gone), it rolls on
                 x[3:] = bounce(x[3:], np.array([0.0, 0.0, 1.0]), c.rim_restitution, c.rim_friction)
                 self._landed = True

@@ -209,6 +209,19 @@ def test_a_ball_rolling_along_the_rim_seen_only_in_part_stays_on_it() -> None:
     assert tracker.judged_outcome() == "off_table"
 
 
+def test_a_ball_in_the_bucket_may_rise_above_its_rim() -> None:
+    """Bounced up off the rim's inner edge, a ball in the bucket rises 23 mm above the rim
+    before it falls back; the bucket's regime follows it up."""
+    t, radius = np.arange(13) / 60, 0.025
+    xyz = np.column_stack([np.full(13, 1.05), np.zeros(13), -0.09 + 0.8 * t - 4.905 * t**2])
+    tracker, states = track(observe(xyz, radius, np.random.default_rng(15), sigma=0.05))
+    assert xyz[:, 2].max() > RIM + 0.02
+    assert all(s.regime == "bucket" and s.found for s in states[1:])
+    errors = [np.linalg.norm(s.xyz - p) for s, p in zip(states[3:], xyz[3:], strict=True)]
+    assert max(errors) < 0.012, np.round(errors, 4)  # clamped to the rim plane: 23 mm
+    assert tracker.judged_outcome() == "bucket"
+
+
 def test_a_ball_rolling_on_the_bucket_floor_is_followed() -> None:
     """Landed in the bucket, a ball rolls on (here at 0.15 m/s): every frame is measured."""
     n, radius = 20, 0.025

@@ -234,6 +234,9 @@ class BallTracker(TrackInit):
         if self._regime == "table":
             if not self._over_table(x[:2]):
                 self._set_air(vz_sigma=c.edge_vz_sigma_mps)
+                t = self._time_off_table()  # falling since the centre crossed the edge
+                x[2] -= 0.5 * c.gravity_mps2 * t * t
+                x[5] = -c.gravity_mps2 * t
             else:
                 self._clamp_to_table()
         elif self._regime == "air":
@@ -294,6 +297,16 @@ class BallTracker(TrackInit):
         x[3] -= ux * a * tau
         x[4] -= uy * a * tau
         self._slide_s = t + dt if tau == dt else None
+
+    def _time_off_table(self) -> float:
+        """Seconds since the centre, moving at its velocity, crossed the table top's edge (at most a frame)."""
+        c, x = self.config, self._x
+        t = 0.0
+        for i, (lo, hi) in ((0, c.table_x_range_m), (1, c.table_y_range_m)):
+            over = x[i] - hi if x[i] > hi else lo - x[i]
+            if over > 0 and abs(x[i + 3]) > 0:
+                t = max(t, over / abs(x[i + 3]))
+        return min(t, 1.0 / c.fps)
 
     def _set_air(self, vz_sigma: float, z_sigma: float = 0.0) -> None:
         self._regime = "air"

@@ -234,6 +234,18 @@ def test_a_ball_rolling_on_the_bucket_floor_is_followed() -> None:
     assert tracker.judged_outcome() == "bucket"
 
 
+def test_a_ball_off_the_edge_falls_from_where_it_crossed_it() -> None:
+    """The centre passes the table's edge within a frame; from there it is in free fall
+    (1/60 s late, its height would lag by up to 1.4 mm, its vertical speed by 0.16 m/s)."""
+    xyz = trajectory(0.025, (0.70, 0.0), (1.4, 0.1), rest=20, frames=30)
+    off = [k for k in range(len(xyz)) if xyz[k, 0] > EDGE][:6]  # (then the rim)
+    errors = []
+    for seed in range(3):
+        _, states = track(observe(xyz, 0.025, np.random.default_rng(seed), sigma=0.05))
+        errors += [np.linalg.norm(states[k].xyz - xyz[k]) for k in off]
+    assert np.median(errors) < 0.0005 and max(errors) < 0.0015, np.round(errors, 4)
+
+
 def test_a_slow_ball_falls_off_the_table_beside_the_bucket() -> None:
     xyz = trajectory(0.025, (0.80, 0.0), (0.3, 0.0), rest=20, frames=80)
     tracker, states = track(observe(xyz, 0.025, np.random.default_rng(3)))

@@ -18,10 +18,11 @@ from dataclasses import replace
 
 import numpy as np
 
-from kinematics.camera import PinholeCamera, clamp_window
+from kinematics.camera import PinholeCamera
 from rl.perception import Estimate, View
 from sim import SceneConfig
 from vision.track_types import BallObservation, TrackerConfig, TrackState
+from vision.track_window import next_window
 from vision.tracker import BallTracker
 from vision.types import Detection
 
@@ -109,15 +110,9 @@ class TrackerFilter:
         """The window ``(u0, v0, w, h)`` of the full frame to render and detect next, around the
         ball's predicted pixel; None: the full frame (no window asked for, no locked track, or
         the last frame had no measurement)."""
-        st = self.state
-        if (not self.window_px or not self._started or st is None or st.regime == "none" or st.lost
-                or not st.found or not np.all(np.isfinite(st.xyz))):
+        if not self._started:
             return None
-        nxt = np.asarray(st.xyz, float) + np.asarray(st.velocity, float) / self.config.fps
-        w, h = self.camera.width, self.camera.height
-        if w is None or h is None or self.window_px > min(w, h):
-            return None
-        return clamp_window(self.camera.project(nxt), (self.window_px, self.window_px), (w, h))
+        return next_window(self.state, self.camera, self.window_px, self.config.fps)
 
     def skip(self) -> Estimate:
         """A frame without a detection: the tracker predicts (before its first frame: the last)."""

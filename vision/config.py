@@ -119,6 +119,12 @@ class TrackBenchmarkArgs:
     """torch CPU threads; default: torch's choice (1 is faster on a crowded machine)."""
     gallery: int = 6
     """Worst episodes (by largest 3-D error) shown in worst.png."""
+    window_px: int = 0
+    """The fast path: once the track is locked, see only a square of this side around the
+    predicted ball (cut from the frame, as rl's tracker mode renders it), one frame at a time;
+    0: every full frame, in batches."""
+    window_checkpoint: Path | None = None
+    """With --window-px: a lighter network for the windows (vision train --encoder-depth 4 --crop 32)."""
     tracker_noise: Literal["checkpoint", "truth"] = "checkpoint"
     """The tracker's measurement noise: "checkpoint" (its tracker.json from python -m vision
     fit-tracker, if it has one) or "truth" (the ground-truth masks' defaults)."""

@@ -18,6 +18,7 @@ import dataclasses
 import json
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -29,6 +30,7 @@ from vision.benchmark import error_stats
 from vision.config import TrackBenchmarkArgs
 from vision.sequences import OUTCOMES, Episode, SequenceIndex, read_episode_frames, read_sequences
 from vision.track_types import BallObservation, TrackerConfig
+from vision.track_window import next_window
 from vision.tracker import BallTracker
 
 __all__ = ["EpisodeTrack", "TARGETS", "scene_from_manifest", "summarise", "track_benchmark",
@@ -118,6 +120,7 @@ class EpisodeTrack:
         bucket_true_xy: the true one.
         uv_true: ``(N, 2)`` the true centre's projection, pixels.
         update_ms: ``(N,)`` milliseconds of each ``BallTracker.update``.
+        windowed: ``(N,)`` the frame was seen through the fast path's window only.
     """
 
     episode: int
@@ -141,6 +144,7 @@ class EpisodeTrack:
     bucket_true_xy: np.ndarray
     uv_true: np.ndarray
     update_ms: np.ndarray
+    windowed: np.ndarray | None = None
 
     @property
     def error_mm(self) -> np.ndarray:
@@ -184,7 +188,8 @@ class _Segmenter:
 
         self.truth = args.checkpoint == "truth"
         self.detector = None if self.truth else Detector.load(args.checkpoint, device=args.device,
-                                                              threads=args.threads)
+                                                              threads=args.threads,
+                                                              window=args.window_checkpoint)
         if self.detector is not None:
             size = self.detector.frame_size
             if size != (index.resolution, index.resolution):
@@ -199,6 +204,19 @@ class _Segmenter:
             return self.detector.analyse_batch(rgbs, K, T)
         return [analyse_frame(m, None, k, t, self.scene) for m, k, t in zip(masks, K, T, strict=True)]
 
+    def window(self, rgb: np.ndarray, mask: np.ndarray, K: np.ndarray, T: np.ndarray,
+               box: tuple[int, int, int, int]) -> Any:
+        """The analysis of one frame's window ``box`` (cut from the frame: a render's pixels)."""
+        from kinematics.camera import window_intrinsics
+        from vision.detector import analyse_frame
+
+        u0, v0, w, h = box
+        Kw = window_intrinsics(K, box)
+        if self.detector is not None:
+            return self.detector.analyse_windows(rgb[None, v0:v0 + h, u0:u0 + w], Kw[None], T[None])[0]
+        return analyse_frame(mask[v0:v0 + h, u0:u0 + w], None, Kw, T, self.scene, find_bucket=False,
+                             baselines=False)
+
 
 def _bucket_xy(analyses: list) -> np.ndarray:
     """The first frame's detected bucket centre (or the next frame's that shows it); NaN if none."""
@@ -208,20 +226,42 @@ def _bucket_xy(analyses: list) -> np.ndarray:
     return np.full(2, np.nan)
 
 
-def track_episode(episode: Episode, analyses: list, config: TrackerConfig) -> EpisodeTrack:
-    """Run a fresh :class:`BallTracker` over one episode's analyses (one per frame)."""
+def track_episode(episode: Episode, analyses: list | Callable[[int], Any], config: TrackerConfig,
+                  window: tuple[int, Callable[[int, tuple[int, int, int, int]], Any]] | None = None
+                  ) -> EpisodeTrack:
+    """Run a fresh :class:`BallTracker` over one episode's analyses (one per frame).
+
+    Args:
+        episode: the episode (its frames' truth and cameras).
+        analyses: one :class:`~vision.detector.FrameAnalysis` per full frame, or a function of
+            the frame's index that gives it (called only for frames that need the full frame).
+        config: the tracker's config.
+        window: the fast path, ``(window_px, analyse_window)``: after each measured frame of
+            a locked track the next frame is seen only through the window
+            :func:`vision.track_window.next_window` gives, ``analyse_window(i, box)`` its
+            analysis (pixels of the window, shifted here to the full frame's).
+    """
+    full = analyses if callable(analyses) else analyses.__getitem__
     f0 = episode.frames[0]
     w, h = f0["image_size"]
     camera = PinholeCamera(np.asarray(f0["K"], float), np.asarray(f0["T_cam_world"], float), w, h)
-    bucket_xy = _bucket_xy(analyses)
+    bucket_xy = _bucket_xy([full(0)] if callable(analyses) else analyses)
     tracker = BallTracker(config)
     tracker.reset(camera, bucket_centre_xy=None if np.isnan(bucket_xy).any() else tuple(bucket_xy))
     n = len(episode)
     xyz, v = np.full((n, 3), np.nan), np.full((n, 3), np.nan)
     has, found, pred, ms = (np.zeros(n, bool), np.zeros(n, bool), np.zeros(n, bool), np.zeros(n))
-    regime = []
-    for i, a in enumerate(analyses):
+    windowed = np.zeros(n, bool)
+    regime, plane, s = [], [], None
+    for i in range(n):
+        box = next_window(s, camera, window[0], config.fps) if window is not None else None
+        a = window[1](i, box) if box is not None else full(i)  # type: ignore[index]
         obs = BallObservation.from_analysis(a)
+        if box is not None:
+            windowed[i] = True
+            if obs.found:
+                obs = dataclasses.replace(obs, u_px=obs.u_px + box[0], v_px=obs.v_px + box[1])
+        plane.append(a.detection.ball_xyz_world if a.detection.ball_found else np.full(3, np.nan))
         t0 = time.perf_counter()
         s = tracker.update(obs)
         ms[i] = 1000 * (time.perf_counter() - t0)
@@ -230,19 +270,17 @@ def track_episode(episode: Episode, analyses: list, config: TrackerConfig) -> Ep
             xyz[i], v[i] = s.xyz, s.velocity
         found[i], pred[i] = s.found, s.predicted
         regime.append(s.regime)
-    plane = np.array([a.detection.ball_xyz_world if a.detection.ball_found else np.full(3, np.nan)
-                      for a in analyses], float)
     fr = episode.frames
     return EpisodeTrack(
         episode=episode.index, outcome=episode.outcome, judged=tracker.judged_outcome(),
         xyz_true=episode.array("ball_xyz_world"), v_true=episode.array("ball_velocity_xyz_world"),
-        xyz=xyz, v=v, xyz_plane=plane, has_state=has, found=found, predicted=pred, regime=regime,
+        xyz=xyz, v=v, xyz_plane=np.array(plane, float), has_state=has, found=found, predicted=pred, regime=regime,
         phase=[f["phase"] for f in fr], phase_physical=[f["phase_physical"] for f in fr],
         visible=np.array([bool(f["ball_in_view"]) and f["ball_visible_fraction"] >= VISIBLE_FRACTION
                           for f in fr]),
         radius_m=tracker.radius_m, radius_true=float(episode.record["ball_radius_m"]),
         bucket_xy=bucket_xy, bucket_true_xy=np.asarray(episode.record["bucket"]["centre_xyz"][:2], float),
-        uv_true=episode.array("ball_uv_px"), update_ms=ms)
+        uv_true=episode.array("ball_uv_px"), update_ms=ms, windowed=windowed)
 
 
 # -- metrics -----------------------------------------------------------------------------------
@@ -310,8 +348,10 @@ def track_benchmark(args: TrackBenchmarkArgs) -> dict[str, Any]:
 
     from vision.track_report import write_track_report
 
-    if args.batch_size < 1 or args.gallery < 0:
-        raise UserError("--batch-size must be at least 1 and --gallery at least 0")
+    if args.batch_size < 1 or args.gallery < 0 or args.window_px < 0:
+        raise UserError("--batch-size must be at least 1, --gallery and --window-px at least 0")
+    if args.window_checkpoint is not None and (not args.window_px or args.checkpoint == "truth"):
+        raise UserError("--window-checkpoint segments the fast path's windows: give --window-px and a --checkpoint")
     if args.threads:
         torch.set_num_threads(args.threads)
     index = read_sequences(args.data)
@@ -327,10 +367,25 @@ def track_benchmark(args: TrackBenchmarkArgs) -> dict[str, Any]:
     episodes = index.episodes[:args.max_episodes] if args.max_episodes is not None else index.episodes
     if not episodes:
         raise UserError(f"{args.data}: no episodes to track (--max-episodes {args.max_episodes})")
-    tracks, seg_ms = [], []
+    tracks, seg_ms, win_ms = [], [], []
     for ep in progress(episodes, desc="track-benchmark", unit="episode"):
         rgbs, masks = read_episode_frames(index, ep)
         K, T = ep.array("K"), ep.array("T_cam_world")
+        if args.window_px:  # the fast path: frame by frame, as the tracker asks
+            def full(i: int, rgbs=rgbs, masks=masks, K=K, T=T) -> Any:
+                t0 = time.perf_counter()
+                out = segment(rgbs[i:i + 1], masks[i:i + 1], K[i:i + 1], T[i:i + 1])[0]
+                seg_ms.append(1000 * (time.perf_counter() - t0))
+                return out
+
+            def window(i: int, box: tuple[int, int, int, int], rgbs=rgbs, masks=masks, K=K, T=T) -> Any:
+                t0 = time.perf_counter()
+                out = segment.window(rgbs[i], masks[i], K[i], T[i], box)
+                win_ms.append(1000 * (time.perf_counter() - t0))
+                return out
+
+            tracks.append(track_episode(ep, full, config, (args.window_px, window)))
+            continue
         analyses = []
         for s in range(0, len(ep), args.batch_size):
             sl = slice(s, s + args.batch_size)
@@ -342,6 +397,8 @@ def track_benchmark(args: TrackBenchmarkArgs) -> dict[str, Any]:
     metrics: dict[str, Any] = {
         "checkpoint": args.checkpoint, "data": str(args.data), "dataset_manifest_sha256": index.manifest_sha256,
         "exposure_s": float(index.manifest["config"].get("exposure_s", 0.0)),
+        "window": {"px": args.window_px, "checkpoint": None if args.window_checkpoint is None else str(args.window_checkpoint),
+                   "windowed_share": float(np.mean(np.concatenate([t.windowed for t in tracks])))},
         "tracker_noise": "fitted (the checkpoint's tracker.json)" if noise and args.tracker_noise == "checkpoint"
         else "the true masks' defaults",
         **summarise(tracks),
@@ -349,7 +406,9 @@ def track_benchmark(args: TrackBenchmarkArgs) -> dict[str, Any]:
             "segmentation_and_geometry" if segment.detector else "geometry_of_truth_masks":
                 {"median": float(np.median(seg_ms)), "p90": float(np.percentile(seg_ms, 90))},
             "tracker_update": {"median": float(np.median(update_ms)), "p95": float(np.percentile(update_ms, 95))},
-            "batch_size": args.batch_size,
+            **({"window_segmentation_and_geometry": {"median": float(np.median(win_ms)),
+                                                     "p90": float(np.percentile(win_ms, 90))}} if win_ms else {}),
+            "batch_size": args.batch_size if not args.window_px else 1,
             "device": str(segment.detector.device) if segment.detector else "cpu",
             "torch_threads": torch.get_num_threads(),
         },

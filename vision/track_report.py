@@ -31,6 +31,14 @@ TARGET_LABELS = {
 }
 
 
+def _window_line(window: dict[str, Any] | None) -> list[str]:
+    if not window or not window.get("px"):
+        return []
+    net = f"the windows segmented by `{window['checkpoint']}`" if window.get("checkpoint") else "the same network"
+    return [f"The fast path: once locked, a {window['px']} px window around the predicted ball "
+            f"({100 * window['windowed_share']:.1f} % of frames), {net}; the full frame otherwise.", ""]
+
+
 def _fmt(x: float, digits: int = 2) -> str:
     return "n/a" if x is None or not np.isfinite(x) else f"{x:.{digits}f}"
 
@@ -173,6 +181,7 @@ def write_track_report(out: Path, metrics: dict[str, Any], tracks: list[EpisodeT
         f"{metrics['frames']} frames, exposure {1000 * metrics.get('exposure_s', 0.0):g} ms), device "
         f"{cost['device']}, {cost['torch_threads']} torch threads; measurement noise: "
         f"{metrics.get('tracker_noise', 'the true masks defaults')}.", "",
+        *_window_line(metrics.get("window")),
         "## Targets (issue 11)", "", "| figure | target | this run | met |", "| --- | --- | --- | --- |",
     ]
     for key, v in metrics["targets"].items():
@@ -209,6 +218,9 @@ def write_track_report(out: Path, metrics: dict[str, Any], tracks: list[EpisodeT
               f"- {seg_key.replace('_', ' ')}: {_fmt(cost[seg_key]['median'])} (p90 {_fmt(cost[seg_key]['p90'])}), "
               f"batches of {cost['batch_size']}",
               f"- tracker update: {_fmt(cost['tracker_update']['median'], 3)} (p95 {_fmt(cost['tracker_update']['p95'], 3)})",
+              *([f"- window segmentation and geometry: {_fmt(cost['window_segmentation_and_geometry']['median'])} "
+                 f"(p90 {_fmt(cost['window_segmentation_and_geometry']['p90'])}), one window at a time"]
+                if "window_segmentation_and_geometry" in cost else []),
               "", "## Worst episodes (largest 3-D error)", "",
               "| episode | outcome | judged | max error mm | at t | phase there | lost | radius mm (true) |",
               "| --- | --- | --- | --- | --- | --- | --- | --- |"]

@@ -137,3 +137,18 @@ def test_the_blur_target_counts_only_rolling_frames_at_0_8_to_1_2_mps() -> None:
     assert band["frames"] == int(((speed >= 0.8) & (speed <= 1.2)).sum()) < n
     assert m["targets"]["fast_rolling_median_mm"]["value"] == pytest.approx(band["median"])
     assert band["max"] == pytest.approx(2.5)
+
+
+def test_the_fast_path_sees_windows_once_locked_and_tracks_as_well(tiny_sequences: Path, tmp_path: Path) -> None:
+    full, fast = tmp_path / "full", tmp_path / "fast"
+    common = ["track-benchmark", "--checkpoint", "truth", "--data", str(tiny_sequences), "--threads", "1"]
+    assert main([*common, "--out", str(full)]) == 0
+    assert main([*common, "--out", str(fast), "--window-px", "32"]) == 0
+    a, b = (json.loads((p / "metrics.json").read_text()) for p in (full, fast))
+    assert a["window"]["windowed_share"] == 0.0 and b["window"]["windowed_share"] > 0.5
+    assert "window_segmentation_and_geometry" in b["cost_ms_per_frame"]
+    # true masks cut to the window: the same silhouettes, so the same track where it matters
+    assert b["position_error_mm"]["table"]["median"] == pytest.approx(a["position_error_mm"]["table"]["median"], abs=0.3)
+    assert b["outcome"]["agreement"] == a["outcome"]["agreement"]
+    assert "The fast path" in (fast / "report.md").read_text()
+    assert main([*common, "--out", str(fast), "--window-checkpoint", str(tmp_path)]) == 2  # truth has no windows net

@@ -4,7 +4,7 @@ An extended Kalman filter on ``(x, y, z, vx, vy, vz)`` (world metres, m/s). It m
 ``(u, v, r)``: the silhouette centre and equal-area radius of a sphere through the pinhole
 camera (:class:`vision.ball_projection.SphereView`), so the height of a ball in the air or
 in the bucket comes from its apparent radius and the ballistic model, not from the table
-plane. Motion has three regimes:
+plane. Motion has three regimes (:mod:`vision.track_motion`):
 
 * ``table``: on the table top, the centre's height held at ``table_top_z + R``, ``vz = 0``,
   horizontal velocity as a random walk (white acceleration noise; Bullet's rolling
@@ -49,8 +49,9 @@ import numpy as np
 
 from kinematics.camera import PinholeCamera
 from vision.ball_projection import SphereView
-from vision.track_bucket import BucketWalls, bounce, fly
+from vision.track_bucket import BucketWalls
 from vision.track_init import Pending, TrackInit
+from vision.track_motion import TrackMotion
 from vision.track_radius import RadiusEstimate
 from vision.track_types import BallObservation, TrackerConfig, TrackState
 
@@ -58,10 +59,9 @@ __all__ = ["BallObservation", "BallTracker", "Outcome", "Regime", "TrackState", 
 
 Regime = Literal["none", "table", "air", "bucket"]
 Outcome = Literal["bucket", "off_table", "table"]
-_Z_TINY = 1e-12  # variance of a clamped coordinate (keeps P positive semi-definite)
 
 
-class BallTracker(TrackInit):
+class BallTracker(TrackMotion, TrackInit):
     """Track one ball through an episode; see the module docstring.
 
     Usage::
@@ -134,7 +134,7 @@ class BallTracker(TrackInit):
 
     @property
     def radius_m(self) -> float:
-        """The ball radius in use, metres (the prior until resting frames estimate it)."""
+        """The ball radius in use, metres (the prior until frames on the table estimate it)."""
         return self._radius
 
     @property
@@ -203,139 +203,6 @@ class BallTracker(TrackInit):
             if self._in_bucket(x):
                 return "bucket"
         return "table" if self._over_table(x[:2]) else "off_table"
-
-    # -- motion ----------------------------------------------------------------------------
-
-    def _predict(self, frames: int) -> None:
-        for _ in range(frames):
-            regime = self._regime
-            if regime == "bucket" and self._landed:  # rolls on the floor; the walls stop it
-                self._x = self._F @ self._x
-                self._P = self._F @ self._P @ self._F.T + self._Q_table
-                self._regime_transitions()
-                continue
-            F, x0 = self._F, self._x
-            self._x = F @ x0
-            touched = False
-            if regime in ("air", "bucket"):
-                dt = 1.0 / self.config.fps
-                self._x[:3] += 0.5 * dt * dt * self._g
-                self._x[3:] += dt * self._g
-                if self._walls.near(self._x[:3], self._radius + self.config.max_speed_mps * dt):
-                    touched = self._fly_near_walls(x0)
-            if regime == "table" and self._slide_s is not None:
-                self._slide(self._slide_s)
-            Q = self._Q_table if regime == "table" else self._Q_air
-            self._P = F @ self._P @ F.T + (Q + self._Q_rim if touched else Q)
-            self._regime_transitions()
-
-    def _regime_transitions(self) -> None:
-        c, x = self.config, self._x
-        if self._regime == "table":
-            if not self._over_table(x[:2]):
-                self._set_air(vz_sigma=c.edge_vz_sigma_mps)
-                t = self._time_off_table()  # falling since the centre crossed the edge
-                x[2] -= 0.5 * c.gravity_mps2 * t * t
-                x[5] = -c.gravity_mps2 * t
-            else:
-                self._clamp_to_table()
-        elif self._regime == "air":
-            if self._in_bucket(x, entering=True):
-                self._regime = "bucket"
-            elif x[2] <= self._table_z() and self._over_table(x[:2]) and x[5] <= 0:
-                self._regime = "table"
-                self._clamp_to_table()
-        if self._regime == "bucket" and self._landed:
-            self._keep_inside()
-            self._hold_height(c.bucket_floor_z + self._radius)
-        elif self._regime == "bucket":  # falls in, its walls and rim bouncing it (it may ride the rim)
-            floor = c.bucket_floor_z + self._radius
-            if x[2] <= floor:  # on the floor: bounced (vz gone), it rolls on
-                x[3:] = bounce(x[3:], np.array([0.0, 0.0, 1.0]), c.rim_restitution, c.rim_friction)
-                self._landed = True
-                self._hold_height(floor)
-
-    def _keep_inside(self) -> None:
-        """A ball in the bucket stays in its inner box, its speed into a wall stopped."""
-        x, lim = self._x, self.config.bucket_inner_half_extent_m - self._radius
-        for i, centre in enumerate(self._bucket_xy):
-            if x[i] > centre + lim:
-                x[i], x[i + 3] = centre + lim, min(x[i + 3], 0.0)
-            elif x[i] < centre - lim:
-                x[i], x[i + 3] = centre - lim, max(x[i + 3], 0.0)
-
-    def _fly_near_walls(self, x0: np.ndarray) -> bool:
-        """The frame's flight from ``x0`` redone in sub-steps that bounce off the bucket's rim and
-        walls (:func:`vision.track_bucket.fly`); whether it touched them (the covariance then
-        grows by the contact's uncertainty; its Jacobian is left to that)."""
-        c = self.config
-        p, v, touched = fly(x0[:3], x0[3:], self._g, 1.0 / c.fps, self._radius, self._walls,
-                            c.rim_restitution, c.rim_friction)
-        if touched:
-            self._x = np.concatenate([p, v])
-        return touched
-
-    def _slide(self, t: float) -> None:
-        """One frame of the slide's friction on the (already moved on) state.
-
-        The launch speed is the current speed plus what the slide took so far, so the slide
-        ends where the estimate says it does; within the frame it ends in, the deceleration
-        acts for the rest of the slide only. (The deceleration's dependence on the direction
-        of ``v`` is left out of the Jacobian: it is ``a dt / |v|``, under 0.05.)
-        """
-        c, dt, x = self.config, 1.0 / self.config.fps, self._x
-        speed = math.hypot(x[3], x[4])
-        a = c.slide_decel_mps2
-        left = (speed - c.slide_speed_ratio * (speed + a * t)) / a if speed > 0 else 0.0
-        if left <= 0:
-            self._slide_s = None
-            return
-        tau = min(dt, left)
-        ux, uy = x[3] / speed, x[4] / speed
-        x[0] -= ux * a * tau * (dt - 0.5 * tau)  # F moved it on at the frame's start velocity
-        x[1] -= uy * a * tau * (dt - 0.5 * tau)
-        x[3] -= ux * a * tau
-        x[4] -= uy * a * tau
-        self._slide_s = t + dt if tau == dt else None
-
-    def _time_off_table(self) -> float:
-        """Seconds since the centre, moving at its velocity, crossed the table top's edge (at most a frame)."""
-        c, x = self.config, self._x
-        t = 0.0
-        for i, (lo, hi) in ((0, c.table_x_range_m), (1, c.table_y_range_m)):
-            over = x[i] - hi if x[i] > hi else lo - x[i]
-            if over > 0 and abs(x[i + 3]) > 0:
-                t = max(t, over / abs(x[i + 3]))
-        return min(t, 1.0 / c.fps)
-
-    def _set_air(self, vz_sigma: float, z_sigma: float = 0.0) -> None:
-        self._regime = "air"
-        self._moved = True
-        self._slide_s = None
-        self._P[5, 5] = max(self._P[5, 5], vz_sigma**2)
-        self._P[2, 2] = max(self._P[2, 2], z_sigma**2)
-
-    def _clamp_to_table(self) -> None:
-        self._hold_height(self._table_z())
-
-    def _hold_height(self, z: float) -> None:
-        """The centre at height ``z`` with no vertical speed, both known (on the table, on the floor)."""
-        self._x[2], self._x[5] = z, 0.0
-        P = self._P
-        P[2, :] = P[:, 2] = P[5, :] = P[:, 5] = 0.0
-        P[2, 2] = P[5, 5] = _Z_TINY
-
-    def _fly_out(self, x: np.ndarray) -> np.ndarray:
-        """Fly ``x`` ballistically until it reaches the table top (over the table) or the rim plane."""
-        dt, x = 1.0 / self.config.fps, x.copy()
-        for _ in range(int(3 * self.config.fps)):
-            if self._in_bucket(x, entering=True) or (x[2] <= self._table_z() and self._over_table(x[:2])):
-                break
-            if x[2] < self.config.bucket_rim_z:
-                break
-            x[:3] += dt * x[3:] + 0.5 * dt * dt * self._g
-            x[3:] += dt * self._g
-        return x
 
     # -- measurement -----------------------------------------------------------------------
 
@@ -487,32 +354,6 @@ class BallTracker(TrackInit):
             return
         self._radius_sample_xy = x[:2].copy()
         self._radius = self._radius_estimate.add_rolling(self._plane_radius(z))
-
-    # -- geometry -----------------------------------------------------------------------------
-
-    def _table_z(self) -> float:
-        return self.config.table_top_z + self._radius
-
-    def _in_region(self, xyz: np.ndarray) -> bool:
-        c = self.config
-        return bool(c.region_x_range_m[0] <= xyz[0] <= c.region_x_range_m[1]
-                    and c.table_y_range_m[0] - c.region_margin_m <= xyz[1] <= c.table_y_range_m[1] + c.region_margin_m
-                    and xyz[2] >= c.region_z_min - c.height_margin_m)
-
-    def _over_table(self, xy: np.ndarray, margin: float = 0.0) -> bool:
-        c = self.config
-        return bool(c.table_x_range_m[0] - margin <= xy[0] <= c.table_x_range_m[1] + margin
-                    and c.table_y_range_m[0] - margin <= xy[1] <= c.table_y_range_m[1] + margin)
-
-    def _in_bucket(self, x: np.ndarray, entering: bool = False) -> bool:
-        """Inside the bucket's inner box, below the rim; ``entering``: having just crossed the
-        rim plane (within one frame's fall), not coming in from under it."""
-        c, half = self.config, self.config.bucket_inner_half_extent_m
-        low = c.bucket_rim_z - abs(x[5]) / c.fps - 0.01 if entering else c.bucket_floor_z - 0.01
-        if entering:  # a centre within a radius of the wall hits the rim instead
-            half -= self._radius - c.rim_margin_m
-        bx, by = self._bucket_xy
-        return bool(abs(x[0] - bx) <= half and abs(x[1] - by) <= half and low < x[2] < c.bucket_rim_z)
 
     def _state(self, used: bool) -> TrackState:
         active = self._regime != "none" and not self._lost

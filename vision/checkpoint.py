@@ -19,6 +19,7 @@ from armstrike import UserError, atomic_path, read_json, write_json
 
 __all__ = [
     "CHECKPOINT_FORMAT",
+    "load_matching_state",
     "load_model_state",
     "load_train_state",
     "read_detector_config",
@@ -100,6 +101,16 @@ def load_model_state(folder: Path, model: torch.nn.Module) -> None:
     except RuntimeError as exc:
         first = str(exc).splitlines()[0]
         raise UserError(f"{path}: weights do not fit the network its config describes ({first})") from exc
+
+
+def load_matching_state(folder: Path, model: torch.nn.Module) -> tuple[int, int]:
+    """Load the tensors of ``folder/model.safetensors`` whose names and shapes ``model`` has
+    (a shallower network from the full one: its encoder's stages); returns (loaded, model's)."""
+    state = _load_tensors(folder / WEIGHTS_NAME)
+    own = model.state_dict()
+    match = {k: v for k, v in state.items() if k in own and own[k].shape == v.shape}
+    model.load_state_dict(match, strict=False)
+    return len(match), len(own)
 
 
 def save_train_state(

@@ -23,8 +23,11 @@ from kinematics.camera import CameraConfig
 from vision.augment import train_transform
 from vision.checkpoint import (
     copy_checkpoint,
+    load_matching_state,
     load_model_state,
     load_train_state,
+    read_detector_config,
+    resolve_checkpoint,
     save_checkpoint,
     save_train_state,
 )
@@ -247,10 +250,15 @@ def train(args: TrainArgs) -> dict[str, Any]:
         scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=total)
     start_epoch, best, history = 0, -1.0, []
     if args.init is not None and resume is None:
-        from vision.checkpoint import resolve_checkpoint
-
-        load_model_state(resolve_checkpoint(args.init), model)
-        log.info("initialised from %s", args.init)
+        folder = resolve_checkpoint(args.init)
+        depth = int(read_detector_config(folder).get("encoder_depth", 5))
+        if depth == args.encoder_depth:
+            load_model_state(folder, model)
+            log.info("initialised from %s", args.init)
+        else:  # a shallower network: the stages it shares, the decoder afresh
+            loaded, total = load_matching_state(folder, model)
+            log.info("initialised %d of %d tensors from %s (encoder depth %d -> %d)", loaded, total,
+                     args.init, depth, args.encoder_depth)
     if resume is not None:
         load_model_state(out / "last", model)
         state = load_train_state(out / "last", optimizer, scheduler)

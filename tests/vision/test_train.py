@@ -112,6 +112,14 @@ def test_sequence_frames_join_the_training_set_and_the_checkpoint_says_so(
     det = Detector.load(out, device="cpu")
     labels, _ = det.segment_windows(np.zeros((2, 32, 32, 3), np.uint8))
     assert labels.shape == (2, 32, 32)
+    # a shallower network starts from the stages it shares with a full one
+    shallow = tmp_path / "shallow"
+    train(_args(tiny_dataset, shallow, init=out, encoder_depth=3, epochs=1, lr=1e-9, augment=0.0))
+    a = load_file(str(out / "last" / "model.safetensors"))
+    b = load_file(str(shallow / "last" / "model.safetensors"))
+    assert np.allclose(a["encoder.layer2.0.conv1.weight"], b["encoder.layer2.0.conv1.weight"], atol=1e-6)
+    assert not any(k.startswith("decoder") and k in a and a[k].shape == b[k].shape and np.allclose(a[k], b[k])
+                   for k in b if k.endswith("conv.weight") and "blocks.0" in k)
 
 
 def test_bad_extra_data_is_a_user_error(tiny_dataset: Path, tmp_path: Path) -> None:

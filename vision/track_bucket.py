@@ -57,8 +57,13 @@ class BucketWalls:
     def contact(self, xyz: np.ndarray, radius_m: float) -> tuple[float, np.ndarray] | None:
         """Where a ball centred at ``xyz`` ``(3,)`` overlaps a wall: its depth (metres) and the
         outward unit normal ``(3,)`` at the nearest point of the walls; None if it does not."""
-        dx, dy, z = float(xyz[0]) - self.centre_xy[0], float(xyz[1]) - self.centre_xy[1], float(xyz[2])
-        a, b, R = self.inner_half_m, self.inner_half_m + self.wall_m, radius_m
+        hit = self._contact(float(xyz[0]), float(xyz[1]), float(xyz[2]), radius_m)
+        return None if hit is None else (hit[0], np.array(hit[1]))
+
+    def _contact(self, x: float, y: float, z: float,
+                 R: float) -> tuple[float, tuple[float, float, float]] | None:
+        dx, dy = x - self.centre_xy[0], y - self.centre_xy[1]
+        a, b = self.inner_half_m, self.inner_half_m + self.wall_m
         if (z > self.rim_z + R or z < self.bottom_z - R or max(abs(dx), abs(dy)) > b + R
                 or max(abs(dx), abs(dy)) < a - R):
             return None
@@ -70,9 +75,7 @@ class BucketWalls:
                 best = d, n
         assert best is not None
         d, n = best
-        if d >= R:
-            return None
-        return R - d, np.array(n)
+        return None if d >= R else (R - d, n)
 
 
 def bounce(velocity: np.ndarray, normal: np.ndarray, restitution: float, friction: float) -> np.ndarray:
@@ -82,13 +85,9 @@ def bounce(velocity: np.ndarray, normal: np.ndarray, restitution: float, frictio
     by ``restitution``; its tangential part loses ``friction`` times the normal impulse
     (``(1 + e) |v_n|``), at most 2/7 of itself.
     """
-    vn = float(velocity @ normal)
-    if vn >= 0:
-        return velocity.copy()
-    vt = velocity - vn * normal
-    st = math.sqrt(float(vt @ vt))
-    keep = max(st - friction * (1 + restitution) * -vn, 5.0 / 7.0 * st) / st if st > 0 else 0.0
-    return keep * vt - restitution * vn * normal
+    v = _bounce(tuple(float(a) for a in velocity), tuple(float(a) for a in normal),  # type: ignore[arg-type]
+                restitution, friction)
+    return np.array(v)
 
 
 def fly(xyz: np.ndarray, velocity: np.ndarray, gravity: np.ndarray, dt: float, radius_m: float,
@@ -106,31 +105,44 @@ def fly(xyz: np.ndarray, velocity: np.ndarray, gravity: np.ndarray, dt: float, r
     Returns:
         The centre and velocity at the end, and whether it touched a wall.
     """
-    p, v, h, touched = xyz.astype(float), velocity.astype(float), dt / substeps, False
+    (x, y, z), (vx, vy, vz) = (float(a) for a in xyz), (float(a) for a in velocity)
+    gx, gy, gz = (float(a) for a in gravity)
+    h, touched = dt / substeps, False
     for _ in range(substeps):
-        p = p + h * v + 0.5 * h * h * gravity
-        v = v + h * gravity
-        hit = walls.contact(p, radius_m)
+        x, y, z = x + h * (vx + 0.5 * h * gx), y + h * (vy + 0.5 * h * gy), z + h * (vz + 0.5 * h * gz)
+        vx, vy, vz = vx + h * gx, vy + h * gy, vz + h * gz
+        hit = walls._contact(x, y, z, radius_m)
         if hit is not None:
-            depth, normal = hit
-            p = p + depth * normal
-            v = bounce(v, normal, restitution, friction)
+            depth, n = hit
+            x, y, z = x + depth * n[0], y + depth * n[1], z + depth * n[2]
+            vx, vy, vz = _bounce((vx, vy, vz), n, restitution, friction)
             touched = True
-    return p, v, touched
+    return np.array([x, y, z]), np.array([vx, vy, vz]), touched
+
+
+def _bounce(v: tuple[float, float, float], n: tuple[float, float, float], restitution: float,
+            friction: float) -> tuple[float, float, float]:
+    vn = v[0] * n[0] + v[1] * n[1] + v[2] * n[2]
+    if vn >= 0:
+        return v
+    vt = (v[0] - vn * n[0], v[1] - vn * n[1], v[2] - vn * n[2])
+    st = math.sqrt(vt[0] * vt[0] + vt[1] * vt[1] + vt[2] * vt[2])
+    keep = max(st - friction * (1 + restitution) * -vn, 5.0 / 7.0 * st) / st if st > 0 else 0.0
+    e = -restitution * vn
+    return keep * vt[0] + e * n[0], keep * vt[1] + e * n[1], keep * vt[2] + e * n[2]
 
 
 def _box_distance(p: tuple[float, float, float],
                   box: tuple[tuple[float, float], ...]) -> tuple[float, tuple[float, float, float]]:
     """Signed distance from ``p`` to an axis-aligned box (negative inside) and the outward unit
     normal at its nearest point (inside: of the nearest face)."""
-    q = [min(max(c, lo), hi) for c, (lo, hi) in zip(p, box, strict=True)]
-    d = [c - qc for c, qc in zip(p, q, strict=True)]
-    dist = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    (x, y, z), ((x0, x1), (y0, y1), (z0, z1)) = p, box
+    dx = x - x0 if x < x0 else (x - x1 if x > x1 else 0.0)
+    dy = y - y0 if y < y0 else (y - y1 if y > y1 else 0.0)
+    dz = z - z0 if z < z0 else (z - z1 if z > z1 else 0.0)
+    dist = math.sqrt(dx * dx + dy * dy + dz * dz)
     if dist > 0:
-        return dist, (d[0] / dist, d[1] / dist, d[2] / dist)
-    faces = [(c - lo, i, -1.0) for i, (c, (lo, _)) in enumerate(zip(p, box, strict=True))]
-    faces += [(hi - c, i, 1.0) for i, (c, (_, hi)) in enumerate(zip(p, box, strict=True))]
-    depth, axis, sign = min(faces)
-    n = [0.0, 0.0, 0.0]
-    n[axis] = sign
-    return -depth, (n[0], n[1], n[2])
+        return dist, (dx / dist, dy / dist, dz / dist)
+    depth, n = min((x - x0, (-1.0, 0.0, 0.0)), (x1 - x, (1.0, 0.0, 0.0)), (y - y0, (0.0, -1.0, 0.0)),
+                   (y1 - y, (0.0, 1.0, 0.0)), (z - z0, (0.0, 0.0, -1.0)), (z1 - z, (0.0, 0.0, 1.0)))
+    return -depth, n

@@ -57,7 +57,7 @@ class TrackerConfig:
     radius_range_m: tuple[float, float] = (0.023, 0.027)
     """Range of ball radii, metres (the randomisation's ``ball_radii``)."""
     radius_prior_m: float = 0.025
-    """Ball radius used until resting frames estimate it, metres."""
+    """Ball radius used until frames on the table estimate it, metres."""
     radius_max_samples: int = 60
     """Resting frames, and rolling frames, kept for the radius estimate."""
     radius_rest_sigma_m: float = 0.0003

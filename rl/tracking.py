@@ -30,20 +30,26 @@ __all__ = ["TrackerFilter", "track_frames", "tracker_config_for"]
 
 
 def tracker_config_for(scene: SceneConfig, radius_range_m: tuple[float, float] | None = None) -> TrackerConfig:
-    """The tracker's geometry for a level's world: frame rate, table, bucket, ball radii.
+    """The tracker's geometry for a level's world: frame rate, gravity, table, bucket, the
+    contacts' friction and restitution, ball radii.
 
     Args:
         scene: the level's world.
         radius_range_m: the looks' ball radii (min, max); None: the world's ball radius +-2 mm.
     """
-    t, k = scene.table, scene.bucket
-    r = scene.ball.radius
+    t, k, b = scene.table, scene.bucket, scene.ball
+    r = b.radius
     radii = radius_range_m if radius_range_m is not None else (r - 0.002, r + 0.002)
-    return replace(TrackerConfig(), fps=1.0 / scene.physics.control_dt_s, table_top_z=t.top_z,
+    g = -scene.physics.gravity
+    return replace(TrackerConfig(), fps=1.0 / scene.physics.control_dt_s, gravity_mps2=g, table_top_z=t.top_z,
                    table_x_range_m=(t.x_min, t.x_max), table_y_range_m=(-t.half_width, t.half_width),
                    bucket_centre_xy=(k.centre_xyz[0], k.centre_xyz[1]),
                    bucket_inner_half_extent_m=k.inner_half_extent, bucket_rim_z=k.rim_z,
-                   bucket_floor_z=k.floor_top_z, radius_range_m=tuple(radii),  # type: ignore[arg-type]
+                   bucket_floor_z=k.floor_top_z, bucket_wall_thickness_m=k.wall_thickness,
+                   # Bullet multiplies the two bodies' coefficients
+                   slide_decel_mps2=b.lateral_friction * t.lateral_friction * g,
+                   rim_restitution=b.restitution * k.restitution, rim_friction=b.lateral_friction * k.lateral_friction,
+                   radius_range_m=tuple(radii),  # type: ignore[arg-type]
                    radius_prior_m=float(np.mean(radii)))
 
 

@@ -76,27 +76,34 @@ def scene_from_manifest(manifest: dict[str, Any]) -> dict[str, float]:
 
 def tracker_config_from_manifest(manifest: dict[str, Any], base: TrackerConfig | None = None) -> TrackerConfig:
     """``base`` (default :class:`TrackerConfig`) with the dataset's scene geometry: frame rate,
-    gravity, table top and extents, bucket rim, floor and inner size, the ball radii drawn.
+    gravity, table top and extents, bucket rim, floor, walls and inner size, the contacts'
+    friction and restitution, the ball radii drawn.
 
     These are the level's nominal facts a caller knows; the ball's radius and the bucket's
     centre per episode are left to the tracker and the detection.
     """
     cfg = manifest["config"]
     scene, radii = cfg["scene"], cfg["randomization"]["ball_radii"]
-    table, bucket = scene["table"], scene["bucket"]
+    table, bucket, ball = scene["table"], scene["bucket"], scene["ball"]
     bottom = float(bucket["centre_xyz"][2]) - float(bucket["height"]) / 2
+    gravity = -float(scene["physics"]["gravity"])
     return dataclasses.replace(
         base or TrackerConfig(),
         fps=float(manifest["fps"]),
-        gravity_mps2=-float(scene["physics"]["gravity"]),
+        gravity_mps2=gravity,
         table_top_z=float(table["top_z"]),
         table_x_range_m=(float(table["x_min"]), float(table["x_max"])),
         table_y_range_m=(-float(table["half_width"]), float(table["half_width"])),
         bucket_inner_half_extent_m=float(bucket["inner_half_extent"]),
         bucket_rim_z=bottom + float(bucket["height"]),
         bucket_floor_z=bottom + float(bucket["wall_thickness"]),
+        bucket_wall_thickness_m=float(bucket["wall_thickness"]),
+        # Bullet multiplies the two bodies' coefficients
+        slide_decel_mps2=float(ball["lateral_friction"]) * float(table["lateral_friction"]) * gravity,
+        rim_restitution=float(ball["restitution"]) * float(bucket["restitution"]),
+        rim_friction=float(ball["lateral_friction"]) * float(bucket["lateral_friction"]),
         radius_range_m=(float(min(radii)), float(max(radii))),
-        radius_prior_m=float(scene["ball"]["radius"]),
+        radius_prior_m=float(ball["radius"]),
     )
 
 

@@ -151,3 +151,12 @@ def test_tracker_mode_uses_the_noise_fitted_to_its_detector() -> None:
     fitted = frame_perception(cfg, AIM_SCENE, AIM_LAYOUT, detector, None)
     assert plain.filters[0].config.sigma_uv_px == tracker_config_for(AIM_SCENE).sigma_uv_px
     assert (fitted.filters[0].config.sigma_uv_px, fitted.filters[0].config.radius_px_scale) == (0.7, 0.98)
+
+
+def test_the_trackers_contacts_come_from_the_levels_world() -> None:
+    slippery = replace(AIM_SCENE, ball=replace(AIM_SCENE.ball, lateral_friction=0.3, restitution=0.5))
+    cfg = tracker_config_for(slippery)
+    assert cfg.slide_decel_mps2 == pytest.approx(0.3 * AIM_SCENE.table.lateral_friction * 9.81)
+    assert cfg.rim_restitution == pytest.approx(0.5 * AIM_SCENE.bucket.restitution)
+    assert cfg.rim_friction == pytest.approx(0.3 * AIM_SCENE.bucket.lateral_friction)
+    assert cfg.bucket_wall_thickness_m == AIM_SCENE.bucket.wall_thickness

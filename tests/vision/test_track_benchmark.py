@@ -152,3 +152,16 @@ def test_the_fast_path_sees_windows_once_locked_and_tracks_as_well(tiny_sequence
     assert b["outcome"]["agreement"] == a["outcome"]["agreement"]
     assert "The fast path" in (fast / "report.md").read_text()
     assert main([*common, "--out", str(fast), "--window-checkpoint", str(tmp_path)]) == 2  # truth has no windows net
+
+
+def test_the_trackers_config_reads_the_datasets_contacts(tiny_sequences: Path) -> None:
+    from vision.track_benchmark import tracker_config_from_manifest
+
+    doc = json.loads((tiny_sequences / "dataset.json").read_text())
+    scene = doc["config"]["scene"]
+    cfg = tracker_config_from_manifest(doc)
+    ball, table, bucket = scene["ball"], scene["table"], scene["bucket"]
+    assert cfg.slide_decel_mps2 == pytest.approx(ball["lateral_friction"] * table["lateral_friction"] * 9.81)
+    assert cfg.rim_restitution == pytest.approx(ball["restitution"] * bucket["restitution"])
+    scene["ball"] = ball | {"lateral_friction": 0.2}
+    assert tracker_config_from_manifest(doc).rim_friction == pytest.approx(0.2 * bucket["lateral_friction"])

@@ -30,7 +30,6 @@ class TrackMotion:
     """Prediction, regime transitions and scene geometry (a mixin of
     :class:`~vision.tracker.BallTracker`; see the module docstring)."""
 
-
     def _predict(self, frames: int) -> None:
         for _ in range(frames):
             regime = self._regime

@@ -150,13 +150,32 @@ class PerceptionVecEnv(VecEnvWrapper):
         return obs, rewards, dones, infos
 
 
+class _FreshInfoDummyVecEnv(DummyVecEnv):
+    """SB3's DummyVecEnv, its infos copied shallowly: each env's ``step`` makes a new info dict,
+    and a deferring env's holds its view (the frame), which the deep copy copied every step
+    for :class:`PerceptionVecEnv` to drop (about 5 % of a tracker-mode step with 32 px windows,
+    under cProfile)."""
+
+    def step_wait(self) -> Any:
+        for i in range(self.num_envs):
+            obs, self.buf_rews[i], terminated, truncated, self.buf_infos[i] = self.envs[i].step(self.actions[i])
+            self.buf_dones[i] = terminated or truncated
+            self.buf_infos[i]["TimeLimit.truncated"] = truncated and not terminated
+            if self.buf_dones[i]:
+                self.buf_infos[i]["terminal_observation"] = obs
+                obs, self.reset_infos[i] = self.envs[i].reset()
+            self._save_obs(i, obs)
+        return (self._obs_from_buf(), np.copy(self.buf_rews), np.copy(self.buf_dones),
+                [dict(info) for info in self.buf_infos])
+
+
 def _perceiving_envs(config: EnvConfig, seeds: list[int], task: type[Task], looks: RandomizationConfig,
                      detector: Any) -> VecEnv:
     """Deferring envs of ``seeds`` in this process, perceived in one batch per step."""
     if isinstance(detector, str):
         detector = load_detector(detector, SceneConfig(), config.image_size_px, backend=config.detector_backend,
                                  window=config.window_detector)
-    venv = DummyVecEnv([_env_factory(config, s, task, looks) for s in seeds])
+    venv = _FreshInfoDummyVecEnv([_env_factory(config, s, task, looks) for s in seeds])
     scene = task.world or SceneConfig()
     return PerceptionVecEnv(venv, frame_perception(config, scene, task.layout, detector, looks, len(seeds)))
 

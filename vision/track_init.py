@@ -153,7 +153,7 @@ class TrackInit:
         if not (self._moved or self._radius_fixed):
             radii = np.mean([self._plane_radius(p.uvr) for p in pend])
             s_R = self._radius * c.sigma_r_px / np.mean([p.uvr[2] for p in pend]) / k
-            lo, hi = c.radius_range_m
+            lo, hi = self._apparent_range()
             return bool(lo - sig * s_R <= radii <= hi + sig * s_R)
         zs = np.mean([p.xyz[2] for p in pend])
         s_z = np.mean([self._height_sigma(p.uvr) for p in pend]) / k

@@ -9,7 +9,12 @@ air); they count as one sample of std ``rest_sigma_m``. A rolling ball is on oth
 each frame, so each rolling frame is a sample of its own (std ``rolling_sigma_m``; there:
 0.25 mm, their mean off by 0.07 mm median).
 
-Each kind's robust mean (median +- 3 MAD), then the two weighted by their variances.
+Each kind's robust mean (median +- 3 MAD), then the two weighted by their variances. That
+mean is the radius the silhouettes on the table show (``apparent``); the ball's (``value``)
+is it clipped to the radius range. They part where a detector sees the ball on the table a
+few per cent larger or smaller than it is (its shadow, the table's colour: runs/aim/vision_seq
+on val2_s104, per episode 1.00 +- 0.03 of the true radius, 0.83-1.12 at worst), which off
+the table it does not (there 0.92-1.02 in those episodes).
 """
 
 from __future__ import annotations
@@ -18,7 +23,8 @@ __all__ = ["RadiusEstimate"]
 
 
 class RadiusEstimate:
-    """Resting and rolling samples of the ball's radius and their combined estimate, metres.
+    """Resting and rolling samples of the ball's radius and their combined estimate, metres
+    (``value``, in the range; ``apparent``: the samples' own, unclipped).
 
     Args:
         prior_m: the radius until there is a sample.
@@ -35,6 +41,7 @@ class RadiusEstimate:
         self.resting: list[float] = []
         self.rolling: list[float] = []
         self.value = prior_m
+        self.apparent = prior_m
 
     def add_resting(self, radius_m: float) -> float:
         """One resting frame's radius; returns the new estimate."""
@@ -55,7 +62,8 @@ class RadiusEstimate:
             w = len(self.rolling) / self.rolling_sigma_m**2
             weight, total = weight + w, total + w * _robust_mean(self.rolling)
         lo, hi = self.range_m
-        self.value = min(max(total / weight, lo), hi)
+        self.apparent = total / weight
+        self.value = min(max(self.apparent, lo), hi)
         return self.value
 
 

@@ -60,6 +60,13 @@ class TrackerConfig:
     """Ball radius used until frames on the table estimate it, metres."""
     radius_max_samples: int = 60
     """Resting frames, and rolling frames, kept for the radius estimate."""
+    radius_table_bias_max: float = 0.12
+    """How far, relative, the radius a detector sees on the table may be off the ball's (the
+    silhouette with its shadow, or against the table's colour; runs/aim/vision_seq on
+    val2_s104: 0.83-1.12 of the true radius, off the table 0.92-1.02): before the radius is
+    known, a ball whose radius is within this of the range's is on the table (every episode
+    starts with the ball at rest on it), and on the table the radius it shows, clipped to
+    this, is the one it is expected to show (so that its radius does not read as a lift)."""
     radius_rest_sigma_m: float = 0.0003
     """Error of the resting frames' radius, metres: one mask's pixel quantisation, which a
     resting ball repeats in every frame (val_s103's true masks: 0.23 mm median, 0.50 p95)."""

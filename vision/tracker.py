@@ -25,7 +25,11 @@ The ball's radius ``R`` (23-27 mm; assuming 25 mm would cost up to +-80 mm of he
 1 m) is estimated while the ball is on the table: each frame's radius with the ray-plane
 intersection on ``z = table_top_z + R`` solved jointly, from the resting frames before it
 first moves and then from the rolling frames (which, unlike the resting ones, are not one
-mask over and over; :mod:`vision.track_radius`); held fixed once it leaves the table.
+mask over and over; :mod:`vision.track_radius`); held fixed once it leaves the table. A
+detector may see the ball on the table a few per cent larger or smaller than it is (and not
+so off it): ``R`` is clipped to the radius range, and on the table the ball is expected to
+show the radius it has shown there (``radius_table_bias_max``), so that bias reads neither
+as a lift nor as the arm hiding the ball.
 
 Gating: a detection must be plausible and pass a chi-square gate on the innovation (wider
 after a gap); plausibility, the confirmation of a new track and the restart after a strike
@@ -218,13 +222,14 @@ class BallTracker(TrackMotion, TrackInit):
             # against the radius the track predicts instead. On the table, where the height is
             # known, a ball that looks smaller than that is partly hidden even if not flagged
             # (the arm coming down over it: its centre shifts by a pixel, no strike)
-            if r < self.config.partial_radius_ratio * self.view.measure_one(self._x[:3], self._radius)[2]:
+            if r < self.config.partial_radius_ratio * self._least_r(self._x[:3]):
                 r = math.nan
         elif obs.partial and math.isfinite(r) and not tracking:
             # before lock the flag stands unless the radius is that of a whole ball on the
-            # table there, within 3 sigma (a small ball away from the frame's centre is
-            # flagged against the nominal one)
-            (lo, hi), tol = self.config.radius_range_m, 3 * self._radius * self.config.sigma_r_px / r
+            # table there, within 3 sigma and the detector's bias there (a small ball away
+            # from the frame's centre is flagged against the nominal one; val_s103 episode 29:
+            # a 23 mm ball seen 10 % small at rest, flagged in every frame, was never tracked)
+            (lo, hi), tol = self._apparent_range(), 3 * self._radius * self.config.sigma_r_px / r
             if not lo - tol <= self._plane_radius(np.array([obs.u_px, obs.v_px, r])) <= hi + tol:
                 r = math.nan
         elif obs.partial or not math.isfinite(r):
@@ -245,6 +250,9 @@ class BallTracker(TrackMotion, TrackInit):
         partial = bool(np.isnan(z[2]))
         n = 2 if partial or self._regime == "table" else 3
         h, J = self.view.measure_jacobian(self._x[:3], self._radius)
+        if self._regime == "table":
+            scale = self._table_r_scale()
+            h[2], J[2] = scale * h[2], scale * J[2]
         P = self._P
         PHt = P[:, :3] @ J[:n].T
         S = J[:n] @ PHt[:3] + (self._R_meas[2] if partial else self._R_meas[3][:n, :n])
@@ -350,10 +358,32 @@ class BallTracker(TrackMotion, TrackInit):
         if self._radius_fixed or math.hypot(x[0] - self._radius_sample_xy[0],
                                             x[1] - self._radius_sample_xy[1]) < c.radius_sample_step_m:
             return  # (NaN, before the first sample, compares False)
-        if abs(z[2] - self.view.measure_one(x[:3], self._radius)[2]) > 3 * c.sigma_r_px:
+        if abs(z[2] - self._least_r(x[:3])) > 3 * c.sigma_r_px:
             return
         self._radius_sample_xy = x[:2].copy()
         self._radius = self._radius_estimate.add_rolling(self._plane_radius(z))
+
+    def _table_r_scale(self) -> float:
+        """The radius the ball shows on the table over its radius ``R`` (1 unless the silhouettes
+        there say a radius outside the range: then the detector's bias, within
+        ``radius_table_bias_max``)."""
+        if self._radius_fixed:
+            return 1.0
+        m = self.config.radius_table_bias_max
+        return min(max(self._radius_estimate.apparent / self._radius, 1 - m), 1 + m)
+
+    def _least_r(self, xyz: np.ndarray) -> float:
+        """The least radius a whole ball at ``xyz`` should show now, pixels: on the table as
+        small as it has shown there (:meth:`_table_r_scale`, if under 1; a ball seen larger at
+        rest, the arm's shadow joining it, may be seen smaller once struck: val2_s104 episode
+        181, whose strike would read as the arm hiding it)."""
+        r = self.view.measure_one(xyz, self._radius)[2]
+        return r * min(self._table_r_scale(), 1.0) if self._regime == "table" else r
+
+    def _apparent_range(self) -> tuple[float, float]:
+        """Radii a ball's silhouettes on the table may show before its radius is known, metres."""
+        (lo, hi), m = self.config.radius_range_m, self.config.radius_table_bias_max
+        return lo * (1 - m), hi * (1 + m)
 
     def _state(self, used: bool) -> TrackState:
         active = self._regime != "none" and not self._lost

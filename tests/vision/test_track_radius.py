@@ -16,6 +16,7 @@ def test_the_prior_stands_until_a_sample_and_estimates_stay_in_the_range() -> No
     est = estimate()
     assert est.value == 0.025
     assert est.add_resting(0.030) == 0.027
+    assert est.apparent == pytest.approx(0.030)  # what the silhouettes show, unclipped
 
 
 def test_many_resting_frames_weigh_as_one_against_rolling_frames() -> None:

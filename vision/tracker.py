@@ -316,7 +316,11 @@ class BallTracker(TrackMotion, TrackInit):
             return False
         saved = self._x.copy(), self._P.copy(), self._regime, self._moved, list(self._height_nis)
         dt, s2 = 1.0 / c.fps, c.init_speed_sigma_mps**2
-        dims = [0, 1] if self._regime == "table" or self._landed else [0, 1, 2]
+        # vertically only where something can push the ball up or down: the bucket's rim and
+        # walls (in free flight a radius a few per cent off, which the detector gives now and
+        # then, would pass as one and lift the track off its parabola)
+        near = self._walls.near(self._x[:3], self._radius + c.max_speed_mps / c.fps)
+        dims = [0, 1, 2] if self._regime in ("air", "bucket") and not self._landed and near else [0, 1]
         for i in dims:
             self._P[i, i] += dt * dt * s2
             self._P[i, i + 3] += dt * s2

@@ -6,13 +6,28 @@ from dataclasses import replace
 
 import numpy as np
 
-from tests.vision.test_tracker import CONFIG, observe, track, trajectory
+from tests.vision.test_tracker import CONFIG, EDGE, observe, track, trajectory
 from vision.tracker import BallObservation
 
 FITTED = replace(CONFIG, sigma_uv_px=0.13, sigma_r_px=0.12)
 """Noise as fit-tracker fits it to a detector (runs/aim/vision_seq: 0.133 and 0.116 px)."""
 AWAY = (1.05, -0.25)
 """A bucket out of the flights' way."""
+
+
+def test_a_ball_seen_off_in_free_flight_is_not_struck_up_off_its_parabola() -> None:
+    """For a frame the detector sees a falling ball 6 % larger and a pixel off: the gate
+    rejects it, and it must not pass as a vertical strike (nothing strikes a ball in free
+    flight): that flies the track up and off its parabola by 30-50 mm (val_s103 episode 22)."""
+    radius = 0.025
+    xyz = trajectory(radius, (0.70, 0.0), (1.4, 0.1), rest=20, frames=30, bucket_xy=AWAY)
+    off = [k for k in range(len(xyz)) if xyz[k, 0] > EDGE]
+    obs = observe(xyz, radius, np.random.default_rng(21), sigma=0.05)
+    k = off[3]
+    obs[k] = BallObservation(obs[k].u_px, obs[k].v_px + 1.0, 1.06 * obs[k].radius_px, mass_px=obs[k].mass_px)
+    _, states = track(obs, bucket_xy=AWAY, config=FITTED)
+    errors = [np.linalg.norm(states[i].xyz - xyz[i]) for i in off[:9]]
+    assert max(errors) < 0.01, np.round(errors, 4)
 
 
 def test_a_ball_the_detector_sees_larger_on_the_table_stays_on_it() -> None:

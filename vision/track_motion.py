@@ -72,12 +72,25 @@ class TrackMotion:
         if self._regime == "bucket" and self._landed:
             self._keep_inside()
             self._hold_height(c.bucket_floor_z + self._radius)
+        elif self._regime == "bucket" and self._on_rim(x):
+            self._regime = "air"  # back up on the rim, as a ball that never went in
         elif self._regime == "bucket":  # falls in, its walls and rim bouncing it (it may ride the rim)
             floor = c.bucket_floor_z + self._radius
             if x[2] <= floor:  # on the floor: bounced (vz gone), it rolls on
                 x[3:] = bounce(x[3:], np.array([0.0, 0.0, 1.0]), c.rim_restitution, c.rim_friction)
                 self._landed = True
                 self._hold_height(floor)
+
+    def _on_rim(self, x: np.ndarray) -> bool:
+        """Whether a centre is above the rim plane and over the wall's inner edge (closer to it
+        than a ball that enters, :meth:`_in_bucket`): the ball is on the rim, and may roll
+        off it either way (val2_s104 episode 171, true masks: flown onto the far wall's top
+        and in below its plane, it rode the wall and fell outside, judged in the bucket)."""
+        c = self.config
+        half = c.bucket_inner_half_extent_m
+        bx, by = self._bucket_xy
+        edge = half - max(abs(x[0] - bx), abs(x[1] - by))
+        return bool(x[2] > c.bucket_rim_z and edge < self._radius - c.rim_margin_m)
 
     def _keep_inside(self) -> None:
         """A ball in the bucket stays in its inner box, its speed into a wall stopped."""

@@ -1,4 +1,4 @@
-"""The tracker's gates against the detector's errors (synthetic episodes; see test_tracker)."""
+"""The tracker on the failures found on validation episodes (the detector's errors, the rim): synthetic episodes, see test_tracker."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from tests.vision.test_tracker import CONFIG, EDGE, observe, track, trajectory
-from vision.tracker import BallObservation
+from tests.vision.test_tracker import CAMERA, CONFIG, EDGE, RIM, observe, track, trajectory
+from vision.tracker import BallObservation, BallTracker
 
 FITTED = replace(CONFIG, sigma_uv_px=0.13, sigma_r_px=0.12)
 """Noise as fit-tracker fits it to a detector (runs/aim/vision_seq: 0.133 and 0.116 px)."""
@@ -44,3 +44,25 @@ def test_a_ball_the_detector_sees_larger_on_the_table_stays_on_it() -> None:
     assert all(s.regime == "table" and s.found for s in states[2:])
     assert max(np.linalg.norm(s.xyz - p) for s, p in zip(states[2:], xyz[2:], strict=True)) < 0.01
     assert tracker.judged_outcome() == "table"
+
+
+def test_a_ball_in_the_bucket_back_up_on_its_rim_may_roll_off_outside() -> None:
+    """Flown onto the far wall's top, a ball dipped under the rim plane inside the inner box
+    (the bucket's regime) and is measured back up on the wall's inner edge, 20 mm above the
+    rim: it is on the rim, not in the bucket, and rolls off it outside (val2_s104 episode
+    171, true masks: judged in the bucket)."""
+    radius, bucket = 0.025, (1.05, 0.0)
+    n = 30
+    t = np.arange(n) / 60
+    x = 1.088 + 0.4 * t  # over the inner edge (1.100), then off the wall's outer face (1.106)
+    z = np.where(x < 1.106 + radius, RIM + 0.02, RIM + 0.02 - 4.905 * np.maximum(t - (1.106 + radius - 1.088) / 0.4, 0) ** 2)
+    xyz = np.column_stack([x, np.zeros(n), z])
+    obs = observe(xyz, radius, np.random.default_rng(23), sigma=0.05)
+    tracker = BallTracker(FITTED)
+    tracker.reset(CAMERA, bucket_centre_xy=bucket, radius_m=radius)
+    tracker.update(obs[0])
+    tracker.update(obs[1])  # a track in the air at the rim
+    tracker._regime = "bucket"  # as if its flight had dipped under the rim plane inside
+    states = [tracker.update(o) for o in obs[2:]]
+    assert states[0].regime == "air"
+    assert tracker.judged_outcome() == "off_table"

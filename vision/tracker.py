@@ -319,7 +319,8 @@ class BallTracker(TrackMotion, TrackInit):
         # vertically only where something can push the ball up or down: the bucket's rim and
         # walls (in free flight a radius a few per cent off, which the detector gives now and
         # then, would pass as one and lift the track off its parabola)
-        near = self._walls.near(self._x[:3], self._radius + c.max_speed_mps / c.fps)
+        near = self._walls.near(self._x[:3], self._radius + float(np.linalg.norm(self._x[3:])) / c.fps
+                                + c.init_step_margin_m)  # within the frame's reach, and some
         dims = [0, 1, 2] if self._regime in ("air", "bucket") and not self._landed and near else [0, 1]
         for i in dims:
             self._P[i, i] += dt * dt * s2

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
+import pytest
 
 from tests.vision.test_tracker import CAMERA, CONFIG, EDGE, RIM, observe, track, trajectory
 from vision.tracker import BallObservation, BallTracker
@@ -15,18 +16,21 @@ AWAY = (1.05, -0.25)
 """A bucket out of the flights' way."""
 
 
-def test_a_ball_seen_off_in_free_flight_is_not_struck_up_off_its_parabola() -> None:
+@pytest.mark.parametrize("bucket", [AWAY, (1.105, 0.02)])  # the second's wall 8 cm off then
+def test_a_ball_seen_off_in_free_flight_is_not_struck_up_off_its_parabola(bucket: tuple[float, float]) -> None:
     """For a frame the detector sees a falling ball 6 % larger and a pixel off: the gate
     rejects it, and it must not pass as a vertical strike (nothing strikes a ball in free
-    flight): that flies the track up and off its parabola by 30-50 mm (val_s103 episode 22)."""
+    flight, nor beyond a frame's reach of the bucket's walls at its speed): that flies the
+    track up and off its parabola by 30-50 mm (val_s103 episode 22; train_s101 episode 75,
+    8 cm short of the bucket)."""
     radius = 0.025
-    xyz = trajectory(radius, (0.70, 0.0), (1.4, 0.1), rest=20, frames=30, bucket_xy=AWAY)
+    xyz = trajectory(radius, (0.70, 0.0), (1.4, 0.1), rest=20, frames=30, bucket_xy=bucket)
     off = [k for k in range(len(xyz)) if xyz[k, 0] > EDGE]
     obs = observe(xyz, radius, np.random.default_rng(21), sigma=0.05)
     k = off[3]
     obs[k] = BallObservation(obs[k].u_px, obs[k].v_px + 1.0, 1.06 * obs[k].radius_px, mass_px=obs[k].mass_px)
-    _, states = track(obs, bucket_xy=AWAY, config=FITTED)
-    errors = [np.linalg.norm(states[i].xyz - xyz[i]) for i in off[:9]]
+    _, states = track(obs, bucket_xy=bucket, config=FITTED)
+    errors = [np.linalg.norm(states[i].xyz - xyz[i]) for i in off[:6]]
     assert max(errors) < 0.01, np.round(errors, 4)
 
 

@@ -240,8 +240,9 @@ class BallTracker(TrackMotion, TrackInit):
             r = math.nan  # cut by the image's border: its area (hence radius) is too small
         return np.array([obs.u_px, obs.v_px, r])
 
-    def _try_update(self, z: np.ndarray) -> bool:
-        """One EKF update with ``z`` if it passes the gate; whether it was used.
+    def _try_update(self, z: np.ndarray, struck: bool = False) -> bool:
+        """One EKF update with ``z`` if it passes the gate; whether it was used (``struck``: as
+        :meth:`_try_impulse`'s, the ball no longer at rest whatever its velocity says).
 
         On the table only the centre updates the state (its height is known); the radius
         feeds the radius estimate while the ball rests, then the left-the-table test.
@@ -262,7 +263,7 @@ class BallTracker(TrackMotion, TrackInit):
         gate = c.gate_chi2[n - 2] * (c.reacquire_gate_scale if self._misses >= c.gap_frames else 1.0)
         if d2 > gate:
             return False
-        if partial and self._regime == "table" and np.hypot(self._x[3], self._x[4]) < c.rest_speed_mps:
+        if partial and self._regime == "table" and not struck and np.hypot(self._x[3], self._x[4]) < c.rest_speed_mps:
             # a resting ball mostly under the arm: the sliver's centre leans towards its
             # visible side by millimetres; it confirms the ball is there, the state stays
             return True
@@ -307,12 +308,16 @@ class BallTracker(TrackMotion, TrackInit):
         ``maneuver_frames`` detections; otherwise the state is left as it was.
         """
         c = self.config
-        if np.isnan(z[2]) or self._misses >= c.gap_frames:
+        on_table = self._regime == "table"
+        if (np.isnan(z[2]) and not on_table) or self._misses >= c.gap_frames:
             return False
-        guess = self.view.from_uvr(z, self._radius)
+        # on the table the centre alone places the ball (its height is known): a struck ball
+        # the detector sees smaller than it is, read as partly hidden, is struck all the same
+        guess = self.view.on_plane(z[:2], self._table_z(), self._radius) if on_table else self.view.from_uvr(z, self._radius)
         if np.linalg.norm(guess[:2] - self._x[:2]) > c.max_speed_mps / c.fps + c.init_step_margin_m:
             return False
-        if obs is not None and obs.mass_px is not None and obs.mass_px < c.min_mass_fraction * np.pi * z[2] ** 2:
+        r = self.view.measure_one(guess, self._radius)[2] if np.isnan(z[2]) else z[2]
+        if obs is not None and obs.mass_px is not None and obs.mass_px < c.min_mass_fraction * np.pi * r**2:
             return False
         saved = self._x.copy(), self._P.copy(), self._regime, self._moved, list(self._height_nis)
         dt, s2 = 1.0 / c.fps, c.init_speed_sigma_mps**2
@@ -328,7 +333,7 @@ class BallTracker(TrackMotion, TrackInit):
             self._P[i + 3, i] += dt * s2
             self._P[i + 3, i + 3] += s2
         self._moved = True
-        if self._try_update(z) and np.linalg.norm(self._x[3:]) <= c.max_speed_mps:
+        if self._try_update(z, struck=True) and np.linalg.norm(self._x[3:]) <= c.max_speed_mps:
             if self._regime == "table" and self._slide_s is None and c.slide_decel_mps2 > 0:
                 self._slide_s = 0.0  # struck: it slides from here
             return True

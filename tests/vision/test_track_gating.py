@@ -70,3 +70,17 @@ def test_a_ball_in_the_bucket_back_up_on_its_rim_may_roll_off_outside() -> None:
     states = [tracker.update(o) for o in obs[2:]]
     assert states[0].regime == "air"
     assert tracker.judged_outcome() == "off_table"
+
+
+def test_a_struck_ball_the_detector_sees_smaller_is_followed() -> None:
+    """From the strike on, the detector sees the rolling ball 12 % smaller than at rest: on the
+    table that reads as partly hidden (no radius), and the strike must still be taken from
+    its centre, which places a ball on the table (val2_s104 episode 172: 12 frames unmeasured,
+    the estimate left behind by 200 mm)."""
+    radius = 0.025
+    xyz = trajectory(radius, (0.62, 0.05), (1.2, 0.3), rest=20, frames=15, bucket_xy=AWAY)
+    obs = observe(xyz, radius, np.random.default_rng(24), sigma=0.05)
+    obs[20:] = [BallObservation(o.u_px, o.v_px, 0.88 * o.radius_px, mass_px=0.77 * o.mass_px) for o in obs[20:]]
+    _, states = track(obs, bucket_xy=AWAY, config=FITTED)
+    assert all(s.found and s.regime == "table" for s in states[2:])
+    assert max(np.linalg.norm(s.xyz - p) for s, p in zip(states[22:], xyz[22:], strict=True)) < 0.01

@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -33,7 +34,7 @@ from vision.track_types import BallObservation, TrackerConfig
 from vision.track_window import next_window
 from vision.tracker import BallTracker
 
-__all__ = ["EpisodeTrack", "TARGETS", "scene_from_manifest", "summarise", "track_benchmark",
+__all__ = ["EpisodeTrack", "TARGETS", "exposure_lag_s", "scene_from_manifest", "summarise", "track_benchmark",
            "tracker_config_from_manifest"]
 
 log = logging.getLogger(__name__)
@@ -104,7 +105,20 @@ def tracker_config_from_manifest(manifest: dict[str, Any], base: TrackerConfig |
         rim_friction=float(ball["lateral_friction"]) * float(bucket["lateral_friction"]),
         radius_range_m=(float(min(radii)), float(max(radii))),
         radius_prior_m=float(ball["radius"]),
+        exposure_lag_s=exposure_lag_s(float(cfg.get("exposure_s", 0.0)), scene["physics"]),
     )
+
+
+def exposure_lag_s(exposure_s: float, physics: dict[str, Any]) -> float:
+    """How far a blurred frame's silhouette lags the frame's time, seconds.
+
+    ``render-seq --exposure-s`` averages renders at the physics steps in the exposure up to
+    the frame's time (``ceil(exposure / time_step)`` of them, at most a control step's
+    substeps, at least one): their mean time is half their span before the frame's.
+    """
+    dt, substeps = float(physics["time_step"]), int(physics["substeps"])
+    renders = max(1, min(substeps, math.ceil(exposure_s / dt - 1e-9))) if exposure_s > 0 else 1
+    return 0.5 * (renders - 1) * dt
 
 
 # -- one episode ---------------------------------------------------------------------------------

@@ -111,6 +111,11 @@ class TrackerConfig:
     slide_speed_ratio: float = 5.0 / 7.0
     """A ball struck without spin slides until its speed is this fraction of the launch
     speed, then rolls (a solid sphere: 5/7)."""
+    exposure_lag_s: float = 0.0
+    """How long before the frame's time its measurement is, seconds: a blurred frame's
+    silhouette is the mean of the ball over the exposure (``datagen render-seq --exposure-s``
+    renders it at the physics steps up to the frame's time: the mean lags by half the
+    span). The filter runs that far behind; its states are moved forward by it."""
     edge_vz_sigma_mps: float = 0.05
     """Vertical velocity uncertainty added when the ball rolls off the table's edge, m/s."""
     lift_vz_sigma_mps: float = 1.0

@@ -397,8 +397,15 @@ class BallTracker(TrackMotion, TrackInit):
 
     def _state(self, used: bool) -> TrackState:
         active = self._regime != "none" and not self._lost
+        xyz, velocity = self._x[:3].copy(), self._x[3:].copy()
+        lag = self.config.exposure_lag_s
+        if lag and active:  # the measurements are of the mid-exposure: forward to the frame's time
+            xyz += lag * velocity
+            if self._regime in ("air", "bucket"):
+                xyz += 0.5 * lag * lag * self._g
+                velocity += lag * self._g
         return TrackState(
-            t=self._frame / self.config.fps, xyz=self._x[:3].copy(), velocity=self._x[3:].copy(),
+            t=self._frame / self.config.fps, xyz=xyz, velocity=velocity,
             covariance=self._P.copy(), found=used, predicted=active and not used,
             regime=self._regime, radius_m=self._radius, lost=self._lost)
 

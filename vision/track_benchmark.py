@@ -378,6 +378,8 @@ def track_benchmark(args: TrackBenchmarkArgs) -> dict[str, Any]:
     index = read_sequences(args.data)
     segment = _Segmenter(args, index)
     config = tracker_config_from_manifest(index.manifest)
+    if segment.truth:  # the true masks are the frame's time's; only the RGB is blurred
+        config = dataclasses.replace(config, exposure_lag_s=0.0)
     noise = segment.detector.tracker_noise if segment.detector is not None else None
     if noise and args.tracker_noise == "checkpoint":
         config = dataclasses.replace(config, **noise)

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import shutil
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -33,3 +35,18 @@ def test_a_blurred_rolling_ball_is_put_where_it_is_at_the_frames_time() -> None:
 @pytest.mark.parametrize(("exposure", "lag"), [(0.0, 0.0), (0.004, 0.0), (0.008, 0.5 / 240), (1 / 60, 1.5 / 240)])
 def test_the_lag_follows_the_renders_the_exposure_averages(exposure: float, lag: float) -> None:
     assert exposure_lag_s(exposure, {"time_step": 1 / 240, "substeps": 4}) == pytest.approx(lag)
+
+
+def test_the_true_masks_are_not_blurred(tiny_sequences: Path, tmp_path: Path) -> None:
+    import json
+
+    from vision.cli import main
+
+    blurred = Path(shutil.copytree(tiny_sequences, tmp_path / "blurred"))
+    doc = json.loads((blurred / "dataset.json").read_text())
+    doc["config"]["exposure_s"] = 0.008  # as render-seq --exposure-s 0.008 records it
+    (blurred / "dataset.json").write_text(json.dumps(doc))
+    assert main(["track-benchmark", "--checkpoint", "truth", "--data", str(blurred), "--out", str(tmp_path / "r"),
+                 "--threads", "1", "--max-episodes", "1"]) == 0
+    m = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    assert m["exposure_s"] == 0.008 and m["tracker_config"]["exposure_lag_s"] == 0.0

@@ -182,6 +182,8 @@ def bench(args: BenchArgs) -> int:
                 figures["detector_steps_per_s"] = rate
             print(f"detector mode, {args.n_envs} envs {layouts[vec]}: {rate:8.0f} env steps/s with {what} "
                   f"({backend}) in the loop, detecting {every}; appearance {args.appearance}")
+    if args.window_detector is not None and args.detector is None:
+        raise UserError("--window-detector replaces a checkpoint's network on the windows: give --detector CKPT too")
     if args.tracker:
         windows = [None] if args.window_detector is None else [None, args.window_detector]
         for backend in backends:

@@ -279,6 +279,9 @@ def load_detector(spec: str | Path, scene: SceneConfig | None = None, image_size
         UserError: the checkpoint is missing or cannot be read.
     """
     if str(spec) == COLOUR:
+        if window is not None:
+            raise UserError(f"--window-detector {window}: the colour stand-in has no network to replace; "
+                            "give a checkpoint as the detector")
         from dataclasses import replace
 
         scene = scene if scene is not None else SceneConfig()

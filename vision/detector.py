@@ -149,7 +149,7 @@ class Detector:
     @classmethod
     def load(cls, path: str | Path, device: str = "auto", bf16: bool | None = None,
              threads: int | None = None, freeze: bool = True, backend: str = "torch",
-             window: str | Path | None = None) -> Detector:
+             window: str | Path | None = None, tracker_noise: bool = True) -> Detector:
         """Load a checkpoint folder (or a run folder: its ``best/``).
 
         Args:
@@ -167,13 +167,15 @@ class Detector:
                 fp32 (:mod:`vision.onnx_backend`); the rest of the pipeline is the same.
             window: another checkpoint that segments the windows (:meth:`use_for_windows`),
                 loaded with the same device, bf16, freeze and backend; None: this one.
+            tracker_noise: read the folder's ``tracker.json`` (:attr:`tracker_noise`); False
+                for ``fit-tracker``, which writes it.
 
         Raises:
             UserError: the checkpoint is missing, unreadable, or not a 5-class armstrike detector.
         """
         if window is not None:
-            return cls.load(path, device, bf16, threads, freeze, backend).use_for_windows(
-                cls.load(window, device, bf16, None, freeze, backend))
+            return cls.load(path, device, bf16, threads, freeze, backend, tracker_noise=tracker_noise).use_for_windows(
+                cls.load(window, device, bf16, None, freeze, backend, tracker_noise=False))
         if threads is not None:
             torch.set_num_threads(max(1, int(threads)))
         folder = resolve_checkpoint(path)
@@ -201,7 +203,7 @@ class Detector:
             det = cls(model, config, torch.device("cpu"), False, freeze, onnx)
         else:
             raise UserError(f"unknown detector backend {backend!r}: use torch or onnxruntime")
-        det.tracker_noise = read_tracker_noise(folder)
+        det.tracker_noise = read_tracker_noise(folder) if tracker_noise else None
         return det
 
     def use_for_windows(self, other: Detector) -> Detector:

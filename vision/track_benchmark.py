@@ -262,11 +262,15 @@ def track_episode(episode: Episode, analyses: list | Callable[[int], Any], confi
             :func:`vision.track_window.next_window` gives, ``analyse_window(i, box)`` its
             analysis (pixels of the window, shifted here to the full frame's).
     """
-    full = analyses if callable(analyses) else analyses.__getitem__
+    if callable(analyses):
+        first = analyses(0)
+        full = lambda i: first if i == 0 else analyses(i)  # noqa: E731 - frame 0 is seen once
+    else:
+        full = analyses.__getitem__
     f0 = episode.frames[0]
     w, h = f0["image_size"]
     camera = PinholeCamera(np.asarray(f0["K"], float), np.asarray(f0["T_cam_world"], float), w, h)
-    bucket_xy = _bucket_xy([full(0)] if callable(analyses) else analyses)
+    bucket_xy = _bucket_xy([first] if callable(analyses) else analyses)  # the fast path: frame 0's
     tracker = BallTracker(config)
     tracker.reset(camera, bucket_centre_xy=None if np.isnan(bucket_xy).any() else tuple(bucket_xy))
     n = len(episode)

@@ -114,7 +114,7 @@ def fit_tracker(args: FitTrackerArgs) -> dict[str, Any]:
     if args.threads:
         torch.set_num_threads(args.threads)
     folder = resolve_checkpoint(args.checkpoint)
-    detector = Detector.load(folder, device=args.device)
+    detector = Detector.load(folder, device=args.device, tracker_noise=False)  # it is rewritten here
     index = read_sequences(args.data)
     if detector.frame_size != (index.resolution, index.resolution):
         raise UserError(f"{args.data}: {index.resolution} px frames, the checkpoint's are {detector.frame_size}")
@@ -129,8 +129,7 @@ def fit_tracker(args: FitTrackerArgs) -> dict[str, Any]:
             continue
         K, T = ep.array("K")[keep], ep.array("T_cam_world")[keep]
         found = detector.analyse_batch(rgbs[keep], K, T)
-        for j, a in zip(keep, found, strict=True):
-            k = keep.index(j)
+        for k, (j, a) in enumerate(zip(keep, found, strict=True)):
             truth = analyse_frame(masks[j], None, K[k], T[k], detector.config).detection
             if not truth.ball_found:
                 continue

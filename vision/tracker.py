@@ -319,7 +319,8 @@ class BallTracker(TrackMotion, TrackInit):
         r = self.view.measure_one(guess, self._radius)[2] if np.isnan(z[2]) else z[2]
         if obs is not None and obs.mass_px is not None and obs.mass_px < c.min_mass_fraction * np.pi * r**2:
             return False
-        saved = self._x.copy(), self._P.copy(), self._regime, self._moved, list(self._height_nis)
+        saved = (self._x.copy(), self._P.copy(), self._regime, self._moved, list(self._height_nis),
+                 self._landed, self._slide_s)  # all that a trial update may change
         dt, s2 = 1.0 / c.fps, c.init_speed_sigma_mps**2
         # vertically only where something can push the ball up or down: the bucket's rim and
         # walls (in free flight a radius a few per cent off, which the detector gives now and
@@ -337,7 +338,7 @@ class BallTracker(TrackMotion, TrackInit):
             if self._regime == "table" and self._slide_s is None and c.slide_decel_mps2 > 0:
                 self._slide_s = 0.0  # struck: it slides from here
             return True
-        self._x, self._P, self._regime, self._moved, self._height_nis = saved
+        self._x, self._P, self._regime, self._moved, self._height_nis, self._landed, self._slide_s = saved
         return False
 
     def _height_check(self, nis_r: float) -> bool:
@@ -401,7 +402,7 @@ class BallTracker(TrackMotion, TrackInit):
         lag = self.config.exposure_lag_s
         if lag and active:  # the measurements are of the mid-exposure: forward to the frame's time
             xyz += lag * velocity
-            if self._regime in ("air", "bucket"):
+            if self._regime == "air" or (self._regime == "bucket" and not self._landed):
                 xyz += 0.5 * lag * lag * self._g
                 velocity += lag * self._g
         return TrackState(

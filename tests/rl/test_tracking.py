@@ -138,7 +138,7 @@ def test_rl_bench_times_the_tracking_step_against_the_same_physics() -> None:
     from rl.bench import bench_tracking_step
 
     ms, share = bench_tracking_step(2, "colour", 32, repeats=1)
-    assert np.isfinite(ms) and share >= 0.8
+    assert 0.0 < ms < 1000.0 and share >= 0.8  # rendering and detecting cost more than not
 
 
 def test_tracker_mode_uses_the_noise_fitted_to_its_detector() -> None:

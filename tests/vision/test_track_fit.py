@@ -62,3 +62,13 @@ def test_a_fitted_checkpoint_carries_its_noise_into_the_benchmark(tiny_run: Path
     (ckpt / "tracker.json").write_text(json.dumps({"format": TRACKER_NOISE_FORMAT, "fields": {"sigma_typo": 1}}))
     with pytest.raises(UserError, match="unknown fields"):
         read_tracker_noise(ckpt)
+
+
+def test_a_corrupt_tracker_json_does_not_stop_fit_tracker_from_rewriting_it(tiny_run: Path, tmp_path: Path) -> None:
+    from vision.detector import Detector
+
+    ckpt = Path(shutil.copytree(tiny_run / "best", tmp_path / "ckpt"))
+    (ckpt / "tracker.json").write_text("{not json")
+    with pytest.raises(UserError, match="fit-tracker"):
+        Detector.load(ckpt, device="cpu")
+    assert Detector.load(ckpt, device="cpu", tracker_noise=False).tracker_noise is None  # what fit-tracker loads

@@ -118,8 +118,8 @@ def test_sequence_frames_join_the_training_set_and_the_checkpoint_says_so(
     a = load_file(str(out / "last" / "model.safetensors"))
     b = load_file(str(shallow / "last" / "model.safetensors"))
     assert np.allclose(a["encoder.layer2.0.conv1.weight"], b["encoder.layer2.0.conv1.weight"], atol=1e-6)
-    assert not any(k.startswith("decoder") and k in a and a[k].shape == b[k].shape and np.allclose(a[k], b[k])
-                   for k in b if k.endswith("conv.weight") and "blocks.0" in k)
+    decoder = [k for k in b if k.startswith("decoder.blocks.0.") and k.endswith("weight")]
+    assert decoder and not any(k in a and a[k].shape == b[k].shape for k in decoder)  # other widths: afresh
 
 
 def test_bad_extra_data_is_a_user_error(tiny_dataset: Path, tmp_path: Path) -> None:

@@ -178,7 +178,10 @@ def test_a_window_network_segments_the_windows_and_the_geometry_stays(tiny_run: 
     both = Detector.load(tiny_run, device="cpu", freeze=False).use_for_windows(other)
     assert np.array_equal(both.segment_windows(wins)[0], other.segment_windows(wins)[0])
     assert np.array_equal(both.segment(rgbs)[0], plain.segment(rgbs)[0])  # full frames: its own network
-    assert both.detect_windows(wins, Kw, T)[0].ball_found in (True, False)
+    got, want = both.detect_windows(wins, Kw, T), other.detect_windows(wins, Kw, T)
+    assert [d.ball_found for d in got] == [d.ball_found for d in want]
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_array_equal(g.ball_xyz_world, w.ball_xyz_world)
     loaded = Detector.load(tiny_run, device="cpu", window=tiny_run)
     assert loaded.window_network is not None and loaded.window_network.window_network is None
     small = shutil.copytree(tiny_run / "best", tmp_path / "small")

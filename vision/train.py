@@ -255,7 +255,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
         if depth == args.encoder_depth:
             load_model_state(folder, model)
             log.info("initialised from %s", args.init)
-        else:  # a shallower network: the stages it shares, the decoder afresh
+        else:  # a shallower network: the tensors it shares (the encoder's stages, the head), the rest afresh
             loaded, total = load_matching_state(folder, model)
             log.info("initialised %d of %d tensors from %s (encoder depth %d -> %d)", loaded, total,
                      args.init, depth, args.encoder_depth)

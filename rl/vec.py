@@ -154,7 +154,8 @@ class _FreshInfoDummyVecEnv(DummyVecEnv):
     """SB3's DummyVecEnv, its infos copied shallowly: each env's ``step`` makes a new info dict,
     and a deferring env's holds its view (the frame), which the deep copy copied every step
     for :class:`PerceptionVecEnv` to drop (about 5 % of a tracker-mode step with 32 px windows,
-    under cProfile)."""
+    under cProfile). ``step_wait`` is SB3 2.9.2's but for the copy: check it against SB3's on
+    an upgrade."""
 
     def step_wait(self) -> Any:
         for i in range(self.num_envs):

@@ -203,7 +203,7 @@ def make_vec_env(config: EnvConfig, n_envs: int, seed: int, vec: VecKind = "pool
     task = task or task_class(config.task)
     if config.source == "oracle":
         fns = [_env_factory(config, s, task, None) for s in seeds]
-        return DummyVecEnv(fns) if vec == "dummy" else SubprocVecEnv(fns, start_method="forkserver")
+        return _FreshInfoDummyVecEnv(fns) if vec == "dummy" else SubprocVecEnv(fns, start_method="forkserver")
     if detector is None:
         raise ValueError("detector mode needs a detector (an object, a checkpoint or 'colour')")
     if looks is None and isinstance(detector, str) and config.appearance is None:  # its own, read here

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from armstrike import UserError, progress
-from kinematics.camera import PinholeCamera
+from kinematics.camera import PinholeCamera, window_intrinsics
 from vision.benchmark import error_stats
 from vision.config import TrackBenchmarkArgs
 from vision.sequences import OUTCOMES, Episode, SequenceIndex, read_episode_frames, read_sequences
@@ -228,7 +228,6 @@ class _Segmenter:
     def window(self, rgb: np.ndarray, mask: np.ndarray, K: np.ndarray, T: np.ndarray,
                box: tuple[int, int, int, int]) -> Any:
         """The analysis of one frame's window ``box`` (cut from the frame: a render's pixels)."""
-        from kinematics.camera import window_intrinsics
         from vision.detector import analyse_frame
 
         u0, v0, w, h = box

@@ -105,7 +105,7 @@ class TrackerFilter:
             self._start(det, view)
         obs = BallObservation.from_detection(det)
         if view is not None and view.window is not None and obs.found:  # window pixels -> the frame's
-            obs = replace(obs, u_px=obs.u_px + view.window[0], v_px=obs.v_px + view.window[1])
+            obs = replace(obs, u_px=obs.u_px + view.window[0], v_px=obs.v_px + view.window[1], window=view.window)
         state = self.tracker.update(obs)
         early = state.regime == "none" and det.ball_found and bool(np.all(np.isfinite(det.ball_xyz_world)))
         if early:  # before the track locks: the detection itself

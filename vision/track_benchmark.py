@@ -284,7 +284,7 @@ def track_episode(episode: Episode, analyses: list | Callable[[int], Any], confi
         if box is not None:
             windowed[i] = True
             if obs.found:
-                obs = dataclasses.replace(obs, u_px=obs.u_px + box[0], v_px=obs.v_px + box[1])
+                obs = dataclasses.replace(obs, u_px=obs.u_px + box[0], v_px=obs.v_px + box[1], window=box)
         plane.append(a.detection.ball_xyz_world if a.detection.ball_found else np.full(3, np.nan))
         t0 = time.perf_counter()
         s = tracker.update(obs)

@@ -165,6 +165,9 @@ class BallObservation:
         found: whether a ball was found at all.
         partial: much of the ball is hidden: the radius is not used, the centre is trusted less.
         mass_px: the blob's probability mass (or area), pixels; None if unknown.
+        window: ``(u0, v0, w, h)`` of the full frame the ball was seen through (the fast
+            path's window; ``u_px, v_px`` already in the full frame's pixels), None: the full
+            frame. A ball cut by its edge shows too small a radius.
     """
 
     u_px: float
@@ -173,6 +176,7 @@ class BallObservation:
     found: bool = True
     partial: bool = False
     mass_px: float | None = None
+    window: tuple[int, int, int, int] | None = None
 
     @classmethod
     def missing(cls) -> BallObservation:

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from tests.vision.test_tracker import CAMERA, CONFIG, EDGE, RIM, observe, track, trajectory
+from vision.ball_projection import SphereView
 from vision.tracker import BallObservation, BallTracker
 
 FITTED = replace(CONFIG, sigma_uv_px=0.13, sigma_r_px=0.12)
@@ -84,3 +85,24 @@ def test_a_struck_ball_the_detector_sees_smaller_is_followed() -> None:
     _, states = track(obs, bucket_xy=AWAY, config=FITTED)
     assert all(s.found and s.regime == "table" for s in states[2:])
     assert max(np.linalg.norm(s.xyz - p) for s, p in zip(states[22:], xyz[22:], strict=True)) < 0.01
+
+
+@pytest.mark.parametrize("cut", [True, False])
+def test_a_ball_cut_by_the_fast_paths_window_keeps_its_radius(cut: bool) -> None:
+    """The fast path sees the ball through a window; a ball its edge cuts shows too small a
+    radius (here 4 %, not flagged partial, far from the full frame's border), which must not
+    feed the radius estimate. The same radius through a window that does not cut it does."""
+    radius = 0.025
+    xyz = trajectory(radius, (0.70, 0.05), (0.0, 0.0), rest=40, frames=0)
+    obs = observe(xyz, radius, np.random.default_rng(21), sigma=0.02)
+    for k in range(10, 40):
+        u, v, r = SphereView(CAMERA).measure(xyz[k], radius)
+        u0 = int(u) - 2 if cut else int(u) - 16  # cut: the window starts 2-3 px left of the centre
+        obs[k] = BallObservation(u, v, 0.96 * r, mass_px=float(np.pi * (0.96 * r) ** 2),
+                                 window=(u0, int(v) - 16, 32, 32))
+    tracker, states = track(obs)
+    assert all(s.found and s.regime == "table" for s in states[10:])
+    if cut:
+        assert abs(tracker.radius_m - radius) < 0.0002
+    else:
+        assert tracker.radius_m < radius - 0.0005

@@ -57,6 +57,10 @@ class BenchArgs:
     window_detector: str | None = None
     """With --tracker, also time the windows segmented by this lighter checkpoint
     (``vision train --encoder-depth 4 --crop 32``)."""
+    profile: bool = False
+    """With --tracker, also profile the tracking step (8 envs in this process, the windows by
+    --window-detector if given) and print where its time goes; OUT/profile.txt holds the
+    profiler's table."""
     seed: int = 0
     """Seed of the envs and the random actions."""
     out: Path | None = None
@@ -103,12 +107,13 @@ def bench_detector(steps: int, n_envs: int, detector: str, seed: int = 0, detect
 
 def bench_tracker(n_envs: int, detector: str, window_px: int, seed: int = 0, vec: VecKind = "pool",
                   backend: str = "torch", steps_per_env: int = 50, window_detector: str | None = None,
-                  source: str = "Tracker") -> tuple[float, float]:
+                  source: str = "Tracker", profiler: Any = None) -> tuple[float, float]:
     """Tracker mode on a moving ball (``BucketStrikeAim-Tracker-v0``): each env's ball starts at
     y = -0.12 m rolling at 0.3 m/s across the view, the arm still; every step rendered and
     detected (a window once locked, unless ``window_px`` is 0; segmented by ``window_detector``
     if given). ``source="Oracle"`` steps the same envs without perception. Returns env
-    steps/s (all envs together) and the share of steps that rendered only a window."""
+    steps/s (all envs together) and the share of steps that rendered only a window.
+    ``profiler`` (a :class:`cProfile.Profile`), if given, runs over the timed steps only."""
     import rl
 
     env_id = f"BucketStrikeAim-{source}-v0"
@@ -124,9 +129,15 @@ def bench_tracker(n_envs: int, detector: str, window_px: int, seed: int = 0, vec
         for _ in range(3):  # the network's first calls trace and freeze it
             venv.step(still)
         windowed, t0 = 0, time.perf_counter()
-        for _ in range(steps_per_env):
-            infos = venv.step(still)[3]
-            windowed += sum(bool(i.get("window")) for i in infos)
+        if profiler is not None:
+            profiler.enable()
+        try:
+            for _ in range(steps_per_env):
+                infos = venv.step(still)[3]
+                windowed += sum(bool(i.get("window")) for i in infos)
+        finally:
+            if profiler is not None:
+                profiler.disable()
         return steps_per_env * n_envs / (time.perf_counter() - t0), windowed / (steps_per_env * n_envs)
     finally:
         venv.close()
@@ -146,10 +157,28 @@ def bench_tracking_step(n_envs: int, detector: str, window_px: int, seed: int = 
     return 1e3 * (1.0 / best[0] - 1.0 / oracle), best[1]
 
 
+def _profile(args: BenchArgs, spec: str, backend: str, window_detector: str | None) -> dict[str, Any]:
+    """Profile the tracking step and print its stages (:mod:`rl.bench_profile`)."""
+    from rl.bench_profile import profile_tracking_step
+
+    prof = profile_tracking_step(8, spec, args.window_px, args.seed, backend, window_detector, out=args.out)
+    net = "the detector" if window_detector is None else window_detector
+    print(f"profile of a tracker-mode step ({args.window_px} px windows by {net}, {backend}; 8 envs in one "
+          f"process, one core, {100 * prof['windowed_share']:.0f} % windowed): {prof['unprofiled_ms']:.2f} ms "
+          f"per env step unprofiled, {prof['profiled_ms']:.2f} ms under cProfile, of which")
+    for stage, ms in prof["stages_ms"].items():
+        print(f"  {stage:36s} {ms:6.2f} ms")
+    rest = prof["profiled_ms"] - sum(prof["stages_ms"].values())
+    print(f"  {'the rest (vector env, observation, ...)':36s} {rest:6.2f} ms")
+    return prof
+
+
 def bench(args: BenchArgs) -> int:
     """Print (and optionally write) the steps-per-second figures; returns 0."""
     import torch
 
+    if args.profile and not args.tracker:
+        raise UserError("--profile profiles the tracking step: add --tracker")
     torch.set_num_threads(1)
     figures: dict[str, Any] = {"args": asdict(replace(args, out=str(args.out) if args.out else None))}
     figures["oracle_random_steps_per_s_per_core"] = bench_oracle(args.steps, "random", args.seed)
@@ -206,7 +235,12 @@ def bench(args: BenchArgs) -> int:
                 print(f"tracking step (render a {args.window_px} px window, detect with {net} ({backend}), "
                       f"filter), 8 envs in one process, one core: {ms:.2f} ms per frame "
                       f"({100 * share:.0f} % of frames windowed)")
+            if args.profile:
+                figures["profile" + ("" if backend == "torch" else f"_{backend}")] = _profile(
+                    args, spec, backend, windows[-1])
     print(f"cores available: {os.cpu_count()}")
+    if args.out is not None and args.profile:
+        print(f"wrote {args.out}/profile.txt")
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         write_json(args.out / "bench.json", figures, indent=2)

@@ -141,6 +141,27 @@ def test_rl_bench_times_the_tracking_step_against_the_same_physics() -> None:
     assert 0.0 < ms < 1000.0 and share >= 0.8  # rendering and detecting cost more than not
 
 
+def test_rl_bench_profile_splits_a_tracker_mode_step_into_its_stages(tmp_path) -> None:
+    from rl.bench_profile import STAGES, profile_tracking_step
+
+    prof = profile_tracking_step(2, "colour", 32, steps_per_env=6, out=tmp_path)
+    stages = prof["stages_ms"]
+    assert set(stages) == set(STAGES) and prof["frames"] == 12
+    # the colour stand-in has no network; rendering, the filter and the physics all take time
+    assert stages["network (input, forward, softmax)"] == 0.0
+    assert min(stages["render (TinyRenderer)"], stages["tracker filter"], stages["physics (sim.World.step)"]) > 0
+    assert sum(stages.values()) < prof["profiled_ms"]  # the stages do not nest
+    assert "_render" in (tmp_path / "profile.txt").read_text()
+
+
+def test_rl_bench_profile_needs_tracker_mode() -> None:
+    from armstrike import UserError
+    from rl.bench import BenchArgs, bench
+
+    with pytest.raises(UserError, match="--tracker"):
+        bench(BenchArgs(profile=True))
+
+
 def test_tracker_mode_uses_the_noise_fitted_to_its_detector() -> None:
     from rl.perception import frame_perception
 

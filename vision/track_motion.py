@@ -162,6 +162,19 @@ class TrackMotion:
         P[2, :] = P[:, 2] = P[5, :] = P[:, 5] = 0.0
         P[2, 2] = P[5, 5] = _Z_TINY
 
+    def _hold_still(self) -> None:
+        """A zero-velocity update of the horizontal velocity (std ``rest_hold_sigma_mps``): a
+        resting ball that only a sliver shows (the arm over it) stays where it is; without it
+        the prediction would carry it on at whatever speed the last frames left (val2_s104
+        episodes 5, 55, 159: 4-6 mm/s, 15-23 mm off after 4 s under the arm)."""
+        P, s2 = self._P, self.config.rest_hold_sigma_mps**2
+        S = P[3:5, 3:5] + s2 * np.eye(2)
+        K = P[:, 3:5] @ np.linalg.inv(S)
+        self._x = self._x - K @ self._x[3:5]
+        P = P - K @ P[3:5, :]
+        self._P = 0.5 * (P + P.T)
+        self._clamp_to_table()
+
     def _fly_out(self, x: np.ndarray) -> np.ndarray:
         """Fly ``x`` ballistically until it reaches the table top (over the table) or the rim plane."""
         dt, x = 1.0 / self.config.fps, x.copy()

@@ -128,6 +128,9 @@ class TrackerConfig:
     """That test's threshold on the window's normalised sum (also the table-or-not test at start)."""
     rest_speed_mps: float = 0.05
     """Speed above which the ball has moved (radius estimation stops), m/s."""
+    rest_hold_sigma_mps: float = 0.002
+    """Std of the zero-velocity update that holds a resting ball seen only as a sliver (the
+    arm over it) where it is, m/s."""
     gate_chi2: tuple[float, float] = (13.82, 16.27)
     """Chi-square gates for 2 (partial: centre only) and 3 measured values (p = 0.999)."""
     gap_frames: int = 3

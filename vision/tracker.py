@@ -266,6 +266,7 @@ class BallTracker(TrackMotion, TrackInit):
         if partial and self._regime == "table" and not struck and np.hypot(self._x[3], self._x[4]) < c.rest_speed_mps:
             # a resting ball mostly under the arm: the sliver's centre leans towards its
             # visible side by millimetres; it confirms the ball is there, the state stays
+            self._hold_still()
             return True
         if self._regime == "table" and not partial:
             if not (self._moved or self._radius_fixed):

@@ -106,3 +106,21 @@ def test_a_ball_cut_by_the_fast_paths_window_keeps_its_radius(cut: bool) -> None
         assert abs(tracker.radius_m - radius) < 0.0002
     else:
         assert tracker.radius_m < radius - 0.0005
+
+
+def test_a_resting_ball_seen_as_a_sliver_under_the_arm_stays_put() -> None:
+    """The arm creeps over a resting ball (its centre seems to move a few tenths of a pixel:
+    the track takes a few mm/s), then hides all but a sliver for 4 s. The sliver confirms
+    the ball; it must not carry the track on at that speed (val2_s104: 15-23 mm off)."""
+    radius = 0.025
+    xyz = trajectory(radius, (0.70, 0.05), (0.0, 0.0), rest=260, frames=0)
+    obs = observe(xyz, radius, np.random.default_rng(22), sigma=0.02)
+    u, v, r = SphereView(CAMERA).measure(xyz[0], radius)
+    for k in range(20, 26):  # creeping: the silhouette's centre leans towards the visible side
+        obs[k] = replace(obs[k], u_px=u - 0.08 * (k - 19))
+    for k in range(26, 260):
+        obs[k] = BallObservation(u - 1.5, v, 0.6 * r, partial=True, mass_px=float(np.pi * (0.6 * r) ** 2))
+    _, states = track(obs)
+    assert all(s.found and s.regime == "table" for s in states[26:])
+    assert np.linalg.norm(states[-1].xyz - xyz[0]) < 0.002
+    assert np.linalg.norm(states[-1].velocity) < 0.001

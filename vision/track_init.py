@@ -125,11 +125,13 @@ class TrackInit:
         self._landed = False
         self._slide_s = None
         pos_sigma = c.init_position_sigma_m
-        self._x = np.concatenate([x0, np.zeros(3)])
+        self._x = np.concatenate([x0, np.zeros(3), [self._radius]])
         self._P = np.diag([pos_sigma**2] * 2 + [max(pos_sigma, self._height_sigma(first.uvr)) ** 2]
-                          + [c.init_speed_sigma_mps**2] * 3)
+                          + [c.init_speed_sigma_mps**2] * 3 + [0.0])
         if table_like:
             self._clamp_to_table()
+        elif self._moved:  # placed from its (u, v, r): along the ray as far as R is off
+            self._open_radius((x0 - self.view.origin_world) / self._radius)
         self._height_nis.clear()
         self._regime_transitions()
         last = first.frame

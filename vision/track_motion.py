@@ -44,7 +44,7 @@ class TrackMotion:
             if regime in ("air", "bucket"):
                 dt = 1.0 / self.config.fps
                 self._x[:3] += 0.5 * dt * dt * self._g
-                self._x[3:] += dt * self._g
+                self._x[3:6] += dt * self._g
                 if self._walls.near(self._x[:3], self._radius + self.config.max_speed_mps * dt):
                     touched = self._fly_near_walls(x0)
             if regime == "table" and self._slide_s is not None:
@@ -77,7 +77,7 @@ class TrackMotion:
         elif self._regime == "bucket":  # falls in, its walls and rim bouncing it (it may ride the rim)
             floor = c.bucket_floor_z + self._radius
             if x[2] <= floor:  # on the floor: bounced (vz gone), it rolls on
-                x[3:] = bounce(x[3:], np.array([0.0, 0.0, 1.0]), c.rim_restitution, c.rim_friction)
+                x[3:6] = bounce(x[3:6], np.array([0.0, 0.0, 1.0]), c.rim_restitution, c.rim_friction)
                 self._landed = True
                 self._hold_height(floor)
 
@@ -106,10 +106,10 @@ class TrackMotion:
         walls (:func:`vision.track_bucket.fly`); whether it touched them (the covariance then
         grows by the contact's uncertainty; its Jacobian is left to that)."""
         c = self.config
-        p, v, touched = fly(x0[:3], x0[3:], self._g, 1.0 / c.fps, self._radius, self._walls,
+        p, v, touched = fly(x0[:3], x0[3:6], self._g, 1.0 / c.fps, self._radius, self._walls,
                             c.rim_restitution, c.rim_friction)
         if touched:
-            self._x = np.concatenate([p, v])
+            self._x = np.concatenate([p, v, x0[6:]])
         return touched
 
     def _slide(self, t: float) -> None:
@@ -151,9 +151,30 @@ class TrackMotion:
         self._slide_s = None
         self._P[5, 5] = max(self._P[5, 5], vz_sigma**2)
         self._P[2, 2] = max(self._P[2, 2], z_sigma**2)
+        self._open_radius(np.array([0.0, 0.0, 1.0]))  # its height was the table top's plus R
+
+    def _open_radius(self, dxyz_dR: np.ndarray) -> None:
+        """The radius joins the state (off the table): its uncertainty ``radius_flight_sigma_m``
+        (none if given), the position's dependence on it ``dxyz_dR`` ``(3,)`` (a ball on the
+        table: its height; one placed from its ``(u, v, r)``: along the viewing ray)."""
+        s2 = 0.0 if self._radius_fixed else self.config.radius_flight_sigma_m**2
+        x, P = self._x, self._P
+        x[6] = self._radius
+        P[6, :] = P[:, 6] = 0.0
+        P[:3, :3] += s2 * np.outer(dxyz_dR, dxyz_dR)
+        P[:3, 6] = P[6, :3] = s2 * dxyz_dR
+        P[6, 6] = s2
 
     def _clamp_to_table(self) -> None:
+        """On the table top, the radius out of the state (the table's estimate sets it)."""
+        self._x[6] = self._radius
+        self._P[6, :] = self._P[:, 6] = 0.0
         self._hold_height(self._table_z())
+
+    def _radius_jacobian(self, J_xyz: np.ndarray) -> np.ndarray:
+        """``(3,)`` d(u, v, r)/dR from the Jacobian ``(3, 3)`` w.r.t. the centre: a ball scaled
+        about the camera, centre and radius alike, looks the same, so ``J_R R = -J (p - o)``."""
+        return -J_xyz @ (self._x[:3] - self.view.origin_world) / self._radius
 
     def _hold_height(self, z: float) -> None:
         """The centre at height ``z`` with no vertical speed, both known (on the table, on the floor)."""
@@ -183,8 +204,8 @@ class TrackMotion:
                 break
             if x[2] < self.config.bucket_rim_z:
                 break
-            x[:3] += dt * x[3:] + 0.5 * dt * dt * self._g
-            x[3:] += dt * self._g
+            x[:3] += dt * x[3:6] + 0.5 * dt * dt * self._g
+            x[3:6] += dt * self._g
         return x
     # -- geometry -----------------------------------------------------------------------------
 

@@ -70,6 +70,10 @@ class TrackerConfig:
     radius_rest_sigma_m: float = 0.0003
     """Error of the resting frames' radius, metres: one mask's pixel quantisation, which a
     resting ball repeats in every frame (val_s103's true masks: 0.23 mm median, 0.50 p95)."""
+    radius_flight_sigma_m: float = 0.0003
+    """Error of the table's radius estimate when the ball leaves the table, metres: in flight
+    the radius is a state of the filter from there, refined by the silhouettes with gravity
+    (and the table, the bucket) as the scale. fit-tracker fits it to a detector."""
     radius_rolling_sigma_m: float = 0.00025
     """Error of one rolling frame's radius, metres (on other pixels in each frame)."""
     radius_sample_step_m: float = 0.005

@@ -1,6 +1,7 @@
 """The 3-D ball tracker: per-frame silhouettes -> the ball's position and velocity over time.
 
-An extended Kalman filter on ``(x, y, z, vx, vy, vz)`` (world metres, m/s). It measures
+An extended Kalman filter on ``(x, y, z, vx, vy, vz, R)`` (world metres, m/s; the ball's
+radius a state in flight only, see below). It measures
 ``(u, v, r)``: the silhouette centre and equal-area radius of a sphere through the pinhole
 camera (:class:`vision.ball_projection.SphereView`), so the height of a ball in the air or
 in the bucket comes from its apparent radius and the ballistic model, not from the table
@@ -25,7 +26,11 @@ The ball's radius ``R`` (23-27 mm; assuming 25 mm would cost up to +-80 mm of he
 1 m) is estimated while the ball is on the table: each frame's radius with the ray-plane
 intersection on ``z = table_top_z + R`` solved jointly, from the resting frames before it
 first moves and then from the rolling frames (which, unlike the resting ones, are not one
-mask over and over; :mod:`vision.track_radius`); held fixed once it leaves the table. A
+mask over and over; :mod:`vision.track_radius`). Once it leaves the table ``R`` joins the
+filter's state, with the table estimate's error (``radius_flight_sigma_m``) and the
+position's dependence on it (the height it had on the table top; a ball placed from its
+``(u, v, r)`` along the ray), and is refined by the silhouettes: a ball scaled about the
+camera looks the same, but gravity and the table top it left do not scale. A
 detector may see the ball on the table a few per cent larger or smaller than it is (and not
 so off it): ``R`` is clipped to the radius range, and on the table the ball is expected to
 show the radius it has shown there (``radius_table_bias_max``), so that bias reads neither
@@ -36,7 +41,7 @@ after a gap); plausibility, the confirmation of a new track and the restart afte
 are :mod:`vision.track_init`'s. After ``lost_after_frames`` frames without a measurement the
 track is lost.
 
-Why not filterpy: it is unmaintained (last release 2018) and a 6-state EKF with one
+Why not filterpy: it is unmaintained (last release 2018) and a 7-state EKF with one
 nonlinear measurement is a hundred lines of numpy; the regimes, the clamp to the table
 plane and the re-initialisation need the filter's internals anyway.
 
@@ -103,8 +108,8 @@ class BallTracker(TrackMotion, TrackInit):
                                                c.radius_rest_sigma_m, c.radius_rolling_sigma_m)
         self._radius_sample_xy = np.full(2, np.nan)  # where the last rolling sample was taken
         self._frame = -1
-        self._x = np.full(6, np.nan)
-        self._P = np.full((6, 6), np.nan)
+        self._x = np.full(7, np.nan)  # (x, y, z, vx, vy, vz, R): R a state in flight only
+        self._P = np.full((7, 7), np.nan)
         self._regime: Regime = "none"
         self._landed = False
         self._misses = 0
@@ -116,13 +121,13 @@ class BallTracker(TrackMotion, TrackInit):
         self._height_nis: list[float] = []
         self._r_bounds = self._radius_bounds()
         dt = 1.0 / c.fps
-        self._F = np.eye(6)
-        self._F[:3, 3:] = dt * np.eye(3)
+        self._F = np.eye(7)
+        self._F[:3, 3:6] = dt * np.eye(3)
         self._Q_air = _white_accel_q(dt, c.accel_noise_air_mps2, 3)
         self._Q_table = _white_accel_q(dt, c.accel_noise_table_mps2, 3)
         self._Q_table[[2, 5], :] = 0.0
         self._Q_table[:, [2, 5]] = 0.0
-        self._Q_rim = np.diag([c.rim_position_sigma_m**2] * 3 + [c.rim_velocity_sigma_mps**2] * 3)
+        self._Q_rim = np.diag([c.rim_position_sigma_m**2] * 3 + [c.rim_velocity_sigma_mps**2] * 3 + [0.0])
         self._g = np.array([0.0, 0.0, -c.gravity_mps2])
         # measurement noise by case: 2 partial (centre only, trusted less), 3 whole ball; the
         # table regime uses the whole ball's centre only (its first two rows)
@@ -198,7 +203,7 @@ class BallTracker(TrackMotion, TrackInit):
             return "table"
         x = self._x.copy()
         if self._regime == "table" and math.hypot(x[3], x[4]) > self.config.rest_speed_mps:
-            u, v = self.view.measure_one(x[:3] + x[3:] / self.config.fps, self._radius)[:2]
+            u, v = self.view.measure_one(x[:3] + x[3:6] / self.config.fps, self._radius)[:2]
             w, h = self._size
             if w and not (0 <= u <= w - 1 and 0 <= v <= h - 1):
                 return "off_table"
@@ -254,9 +259,12 @@ class BallTracker(TrackMotion, TrackInit):
         if self._regime == "table":
             scale = self._table_r_scale()
             h[2], J[2] = scale * h[2], scale * J[2]
+        H = np.zeros((n, 7))
+        H[:, :3] = J[:n]
+        H[:, 6] = self._radius_jacobian(J)[:n]  # zero weight where R is not a state (P's row 6 zero)
         P = self._P
-        PHt = P[:, :3] @ J[:n].T
-        S = J[:n] @ PHt[:3] + (self._R_meas[2] if partial else self._R_meas[3][:n, :n])
+        PHt = P @ H.T
+        S = H @ PHt + (self._R_meas[2] if partial else self._R_meas[3][:n, :n])
         S_inv = _inv_small(S)
         y = (z - h)[:n]
         d2 = float(y @ S_inv @ y)
@@ -281,15 +289,16 @@ class BallTracker(TrackMotion, TrackInit):
             # radius the state would slide along the viewing ray (the bucket's wall hides the
             # ball at the bottom), so the height and vertical speed are left to the motion
             # model (a suboptimal gain: Joseph form keeps P consistent)
-            K[[2, 5], :] = 0.0
-            H = np.zeros((n, 6))
-            H[:, :3] = J[:n]
-            A = np.eye(6) - K @ H
+            K[[2, 5, 6], :] = 0.0
+            A = np.eye(7) - K @ H
             P = A @ P @ A.T + K @ self._R_meas[2] @ K.T
         else:
             P = P - K @ S @ K.T
         self._x = self._x + K @ y
         self._P = 0.5 * (P + P.T)
+        if self._P[6, 6] > 0:  # in flight: the radius refined with the position
+            self._x[6] = min(max(self._x[6], c.radius_range_m[0]), c.radius_range_m[1])
+            self._radius = float(self._x[6])
         if self._regime == "table":
             self._clamp_to_table()
             speed_sigma = np.sqrt(self._P[3, 3] + self._P[4, 4])
@@ -321,12 +330,12 @@ class BallTracker(TrackMotion, TrackInit):
         if obs is not None and obs.mass_px is not None and obs.mass_px < c.min_mass_fraction * np.pi * r**2:
             return False
         saved = (self._x.copy(), self._P.copy(), self._regime, self._moved, list(self._height_nis),
-                 self._landed, self._slide_s)  # all that a trial update may change
+                 self._landed, self._slide_s, self._radius)  # all that a trial update may change
         dt, s2 = 1.0 / c.fps, c.init_speed_sigma_mps**2
         # vertically only where something can push the ball up or down: the bucket's rim and
         # walls (in free flight a radius a few per cent off, which the detector gives now and
         # then, would pass as one and lift the track off its parabola)
-        near = self._walls.near(self._x[:3], self._radius + float(np.linalg.norm(self._x[3:])) / c.fps
+        near = self._walls.near(self._x[:3], self._radius + float(np.linalg.norm(self._x[3:6])) / c.fps
                                 + c.init_step_margin_m)  # within the frame's reach, and some
         dims = [0, 1, 2] if self._regime in ("air", "bucket") and not self._landed and near else [0, 1]
         for i in dims:
@@ -335,11 +344,12 @@ class BallTracker(TrackMotion, TrackInit):
             self._P[i + 3, i] += dt * s2
             self._P[i + 3, i + 3] += s2
         self._moved = True
-        if self._try_update(z, struck=True) and np.linalg.norm(self._x[3:]) <= c.max_speed_mps:
+        if self._try_update(z, struck=True) and np.linalg.norm(self._x[3:6]) <= c.max_speed_mps:
             if self._regime == "table" and self._slide_s is None and c.slide_decel_mps2 > 0:
                 self._slide_s = 0.0  # struck: it slides from here
             return True
-        self._x, self._P, self._regime, self._moved, self._height_nis, self._landed, self._slide_s = saved
+        (self._x, self._P, self._regime, self._moved, self._height_nis, self._landed, self._slide_s,
+         self._radius) = saved
         return False
 
     def _height_check(self, nis_r: float) -> bool:
@@ -399,7 +409,7 @@ class BallTracker(TrackMotion, TrackInit):
 
     def _state(self, used: bool) -> TrackState:
         active = self._regime != "none" and not self._lost
-        xyz, velocity = self._x[:3].copy(), self._x[3:].copy()
+        xyz, velocity = self._x[:3].copy(), self._x[3:6].copy()
         lag = self.config.exposure_lag_s
         if lag and active:  # the measurements are of the mid-exposure: forward to the frame's time
             xyz += lag * velocity
@@ -408,7 +418,7 @@ class BallTracker(TrackMotion, TrackInit):
                 velocity += lag * self._g
         return TrackState(
             t=self._frame / self.config.fps, xyz=xyz, velocity=velocity,
-            covariance=self._P.copy(), found=used, predicted=active and not used,
+            covariance=self._P[:6, :6].copy(), found=used, predicted=active and not used,
             regime=self._regime, radius_m=self._radius, lost=self._lost)
 
 
@@ -425,6 +435,9 @@ def _inv_small(S: np.ndarray) -> np.ndarray:
 
 
 def _white_accel_q(dt: float, sigma: float, dims: int) -> np.ndarray:
-    """Process noise ``(2 dims, 2 dims)`` of white acceleration of std ``sigma`` (m/s^2) per axis."""
+    """Process noise ``(2 dims + 1, 2 dims + 1)`` of white acceleration of std ``sigma`` (m/s^2)
+    per axis (none on the last state: the radius, a constant)."""
     q = sigma**2 * np.array([[dt**4 / 4, dt**3 / 2], [dt**3 / 2, dt**2]])
-    return np.kron(q, np.eye(dims))
+    Q = np.zeros((2 * dims + 1, 2 * dims + 1))
+    Q[:-1, :-1] = np.kron(q, np.eye(dims))
+    return Q

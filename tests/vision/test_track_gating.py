@@ -124,3 +124,35 @@ def test_a_resting_ball_seen_as_a_sliver_under_the_arm_stays_put() -> None:
     assert all(s.found and s.regime == "table" for s in states[26:])
     assert np.linalg.norm(states[-1].xyz - xyz[0]) < 0.002
     assert np.linalg.norm(states[-1].velocity) < 0.001
+
+
+def test_the_radius_is_refined_in_flight_where_the_table_misjudged_it() -> None:
+    """The detector sees a 27 mm ball 8 % small on the table (its shadow, the table's colour)
+    and whole in the air. With the radius fixed at the table's estimate (about 25 mm) the
+    flight's heights would be 8 % of its depth off; as a state in flight it is refined,
+    gravity and the table edge giving the scale."""
+    radius = 0.027
+    xyz = trajectory(radius, (0.72, -0.05), (1.4, 0.0), rest=25, frames=45, bucket_xy=AWAY)
+    obs = observe(xyz, radius, np.random.default_rng(23), sigma=0.05)
+    table = [k for k in range(len(xyz)) if xyz[k, 0] <= EDGE]
+    for k in table:
+        obs[k] = replace(obs[k], radius_px=0.92 * obs[k].radius_px)
+    flight = [k for k in range(len(xyz)) if xyz[k, 0] > EDGE + 0.03 and xyz[k, 2] > -0.25 and obs[k].found]
+    errors = {}
+    for sigma in (0.0, 0.002):
+        config = replace(CONFIG, sigma_r_px=0.05, sigma_uv_px=0.05, radius_flight_sigma_m=sigma)
+        tracker, states = track(obs, bucket_xy=AWAY, config=config)
+        errors[sigma] = np.array([np.linalg.norm(states[k].xyz - xyz[k]) for k in flight])
+        assert tracker.judged_outcome() == "off_table"
+    assert len(flight) > 8
+    assert errors[0.0].max() > 0.05  # the radius fixed (the tracker before): 75-100 mm
+    assert errors[0.002].max() < 0.005, errors[0.002].round(4)
+    assert abs(states[flight[-1]].radius_m - radius) < 0.001
+
+
+def test_a_ball_scaled_about_the_camera_looks_the_same() -> None:
+    """The radius Jacobian's identity (``J_R R = -J (p - o)``) against finite differences."""
+    view, p, R = SphereView(CAMERA), np.array([0.95, 0.12, 0.05]), 0.025
+    _, J = view.measure_jacobian(p, R)
+    numeric = (np.array(view.measure_one(p, R + 1e-7)) - np.array(view.measure_one(p, R - 1e-7))) / 2e-7
+    np.testing.assert_allclose(-J @ (p - view.origin_world) / R, numeric, rtol=1e-5, atol=1e-6)

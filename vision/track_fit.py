@@ -4,7 +4,7 @@
 (silhouette centre 0.10 px, equal-area radius 0.08 px, the rendered silhouette 4.4 %
 smaller than the model sphere). A network's masks are noisier and may be biased: a ball
 mask one pixel wider reads as a ball nearer the camera, which on the table the height
-prior absorbs but in the air becomes height. This fits the four measurement figures to a
+prior absorbs but in the air becomes height. This fits the measurement figures to a
 detector's residuals against the true masks of the same frames, on sequences it was not
 trained on, and writes them to the checkpoint's ``tracker.json``; :meth:`Detector.load`
 reads it (``Detector.tracker_noise``) and ``track-benchmark`` and rl's tracker mode use it.
@@ -17,7 +17,14 @@ from the true masks splits whole from partly hidden balls):
 - ``sigma_r_px``: the truth's and the robust spread (1.4826 MAD) of the radius residual
   after that scale, added in quadrature;
 - ``sigma_uv_px`` and ``sigma_uv_partial_px``: likewise for the silhouette centre, whole
-  and partly hidden balls (both axes pooled).
+  and partly hidden balls (both axes pooled);
+- ``radius_flight_sigma_m``: the error of the radius the table's frames give, which the
+  tracker carries into the flight. A detector's error there is mostly one bias per episode
+  (its shadow, the table's colour: runs/aim/vision_seq sees some resting balls 10-15 % off,
+  a pixel's quantisation of true masks gives 0.3 mm), which no number of frames averages
+  out: the truth's value and the robust spread over episodes of the median detector over
+  true radius of the whole balls on the table (after the scale), times the ball's radius,
+  added in quadrature.
 """
 
 from __future__ import annotations
@@ -39,7 +46,7 @@ __all__ = ["FIELDS", "TRACKER_NOISE_FORMAT", "TRACKER_NOISE_NAME", "fit_tracker"
 
 TRACKER_NOISE_NAME = "tracker.json"
 TRACKER_NOISE_FORMAT = "armstrike-tracker-noise"
-FIELDS = ("radius_px_scale", "sigma_r_px", "sigma_uv_px", "sigma_uv_partial_px")
+FIELDS = ("radius_px_scale", "sigma_r_px", "sigma_uv_px", "sigma_uv_partial_px", "radius_flight_sigma_m")
 """The :class:`TrackerConfig` fields a fit sets."""
 
 
@@ -50,18 +57,22 @@ def _robust_sigma(x: np.ndarray) -> float:
 
 
 def fit_noise(det_uv: np.ndarray, true_uv: np.ndarray, det_r: np.ndarray, true_r: np.ndarray,
-              partial: np.ndarray, base: TrackerConfig | None = None) -> dict[str, Any]:
-    """The four noise fields from paired measurements (``N`` frames where both found the ball).
+              partial: np.ndarray, base: TrackerConfig | None = None, episode: np.ndarray | None = None,
+              on_table: np.ndarray | None = None, radius_m: np.ndarray | None = None) -> dict[str, Any]:
+    """The noise fields from paired measurements (``N`` frames where both found the ball).
 
     Args:
         det_uv, true_uv: ``(N, 2)`` silhouette centres of the detector's and the true masks, px.
         det_r, true_r: ``(N,)`` equal-area radii, px.
         partial: ``(N,)`` the true mask's ball is partly hidden.
         base: the truth's noise (default :class:`TrackerConfig`), added in quadrature.
+        episode, on_table, radius_m: ``(N,)`` each frame's episode, whether the ball is on the
+            table (resting or rolling) and its true radius (metres); without them
+            ``radius_flight_sigma_m`` keeps ``base``'s value.
 
     Returns:
         ``{"fields": {name: value}, "residuals": {...}}``; a figure without enough frames
-        (fewer than 20) keeps ``base``'s value.
+        (fewer than 20; episodes with 5 whole table frames: fewer than 10) keeps ``base``'s value.
     """
     base = base or TrackerConfig()
     whole = ~np.asarray(partial, bool)
@@ -78,6 +89,15 @@ def fit_noise(det_uv: np.ndarray, true_uv: np.ndarray, det_r: np.ndarray, true_r
         residuals |= {"radius_ratio_median": ratio, "radius_residual_sigma_px": spread_r,
                       "uv_residual_sigma_px": spread_uv,
                       "uv_residual_median_px": [float(v) for v in np.median(duv[whole], axis=0)]}
+        if episode is not None and on_table is not None and radius_m is not None:
+            table = whole & np.asarray(on_table, bool)
+            episode, radius_m = np.asarray(episode), np.asarray(radius_m, float)
+            errs = [np.median(det_r[m] / true_r[m] / ratio - 1) * radius_m[m][0]
+                    for m in (table & (episode == e) for e in np.unique(episode[table])) if m.sum() >= 5]
+            if len(errs) >= 10:
+                spread_R = _robust_sigma(np.array(errs))
+                fields["radius_flight_sigma_m"] = float(np.hypot(base.radius_flight_sigma_m, spread_R))
+                residuals |= {"table_radius_episodes": len(errs), "table_radius_sigma_m": spread_R}
     if (~whole).sum() >= 20:
         spread_p = _robust_sigma(duv[~whole])
         fields["sigma_uv_partial_px"] = float(max(base.sigma_uv_partial_px, np.hypot(base.sigma_uv_px, spread_p)))
@@ -119,7 +139,8 @@ def fit_tracker(args: FitTrackerArgs) -> dict[str, Any]:
     if detector.frame_size != (index.resolution, index.resolution):
         raise UserError(f"{args.data}: {index.resolution} px frames, the checkpoint's are {detector.frame_size}")
     episodes = index.episodes[:args.max_episodes] if args.max_episodes is not None else index.episodes
-    rows: dict[str, list[Any]] = {"duv": [], "tuv": [], "dr": [], "tr": [], "partial": []}
+    rows: dict[str, list[Any]] = {"duv": [], "tuv": [], "dr": [], "tr": [], "partial": [], "episode": [],
+                                  "on_table": [], "radius_m": []}
     seen = missed = 0
     for ep in progress(episodes, desc="fit-tracker", unit="episode"):
         rgbs, masks = read_episode_frames(index, ep)
@@ -143,9 +164,14 @@ def fit_tracker(args: FitTrackerArgs) -> dict[str, Any]:
             rows["dr"].append(np.sqrt(d.ball_area_px / np.pi))
             rows["tr"].append(np.sqrt(truth.ball_area_px / np.pi))
             rows["partial"].append(truth.ball_partial)
+            rows["episode"].append(ep.index)
+            rows["on_table"].append(ep.frames[j]["phase_physical"] in ("resting", "rolling"))
+            rows["radius_m"].append(float(ep.record["ball_radius_m"]))
     if len(rows["dr"]) < 20:
         raise UserError(f"{args.data}: only {len(rows['dr'])} frames where both found the ball: use more episodes")
-    fit = fit_noise(*(np.asarray(rows[k], float) for k in ("duv", "tuv", "dr", "tr")), np.asarray(rows["partial"], bool))
+    fit = fit_noise(*(np.asarray(rows[k], float) for k in ("duv", "tuv", "dr", "tr")), np.asarray(rows["partial"], bool),
+                    episode=np.asarray(rows["episode"]), on_table=np.asarray(rows["on_table"], bool),
+                    radius_m=np.asarray(rows["radius_m"], float))
     doc = {"format": TRACKER_NOISE_FORMAT, "format_version": 1, "fields": fit["fields"],
            "residuals": fit["residuals"] | {"frames_with_true_ball": seen, "detector_missed": missed},
            "data": str(args.data), "dataset_manifest_sha256": index.manifest_sha256,

@@ -34,6 +34,25 @@ def test_the_fit_finds_a_wider_mask_and_a_noisier_centre() -> None:
     assert few["sigma_uv_px"] == base.sigma_uv_px  # too few frames: the truth's value stays
 
 
+def test_the_fit_finds_the_table_radius_error_per_episode_not_per_frame() -> None:
+    """Each episode's ball seen on the table with a bias of its own (3 % std), in the air
+    without: the radius the tracker carries into the flight is off by that bias times R,
+    however many frames there are; per-frame noise (0.2 px) averages out."""
+    rng = np.random.default_rng(1)
+    episodes, frames, R = 40, 60, 0.025
+    episode = np.repeat(np.arange(episodes), frames)
+    on_table = np.tile(np.arange(frames) < 40, episodes)
+    bias = rng.normal(0.0, 0.03, episodes)
+    true_r = rng.uniform(4.0, 6.0, episode.size)
+    det_r = true_r * (1 + np.where(on_table, bias[episode], 0.0)) + rng.normal(0, 0.2, episode.size)
+    uv = rng.uniform(10, 100, (episode.size, 2))
+    base = TrackerConfig()
+    args = (uv, uv, det_r, true_r, np.zeros(episode.size, bool), base)
+    fit = fit_noise(*args, episode=episode, on_table=on_table, radius_m=np.full(episode.size, R))["fields"]
+    assert fit["radius_flight_sigma_m"] == pytest.approx(np.hypot(base.radius_flight_sigma_m, 0.03 * R), rel=0.25)
+    assert fit_noise(*args)["fields"]["radius_flight_sigma_m"] == base.radius_flight_sigma_m  # no episodes given
+
+
 @pytest.mark.slow
 def test_a_fitted_checkpoint_carries_its_noise_into_the_benchmark(tiny_run: Path, tiny_sequences: Path,
                                                                   tmp_path: Path) -> None:

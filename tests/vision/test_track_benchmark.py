@@ -155,7 +155,7 @@ def test_the_fast_path_sees_windows_once_locked_and_tracks_as_well(tiny_sequence
 
 
 def test_the_trackers_config_reads_the_datasets_contacts(tiny_sequences: Path) -> None:
-    from vision.track_benchmark import tracker_config_from_manifest
+    from vision.track_manifest import tracker_config_from_manifest
 
     doc = json.loads((tiny_sequences / "dataset.json").read_text())
     scene = doc["config"]["scene"]

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from tests.vision.test_tracker import CONFIG, observe, simulate, track
-from vision.track_benchmark import exposure_lag_s
+from vision.track_manifest import exposure_lag_s
 
 LAG = 0.5 / 240  # 8 ms of exposure at 240 Hz physics: two renders, half a step apart on average
 

@@ -96,6 +96,9 @@ class TrackerConfig:
     """Centre noise of a partly hidden ball, pixels (edge fit on ground-truth masks: p95 3.5 px)."""
     sigma_r_px: float = 0.08
     """Equal-area radius noise, pixels (ground-truth masks at 128 px: std 0.081 px)."""
+    border_margin_px: float = 1.5
+    """A ball whose silhouette comes within this of the image's (or the fast path's window's)
+    border is taken as cut by it (its radius unused), pixels."""
     partial_radius_ratio: float = 0.95
     """A ball the detector flags partial counts as whole while tracking if its radius is at
     least this fraction of the predicted one (whole balls: 1.00 +- 0.02)."""

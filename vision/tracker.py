@@ -240,7 +240,7 @@ class BallTracker(TrackMotion, TrackInit):
         elif obs.partial or not math.isfinite(r):
             r = math.nan
         u0, v0, w, h = obs.window if obs.window is not None else (0, 0, *self._size)
-        rp, du, dv = obs.radius_px, obs.u_px - u0, obs.v_px - v0
+        rp, du, dv = obs.radius_px + self.config.border_margin_px, obs.u_px - u0, obs.v_px - v0
         if w and math.isfinite(r) and not (rp < du < w - 1 - rp and rp < dv < h - 1 - rp):
             r = math.nan  # cut by the image's (or the window's) border: its area (hence radius) is too small
         return np.array([obs.u_px, obs.v_px, r])

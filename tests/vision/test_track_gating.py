@@ -9,7 +9,7 @@ import pytest
 
 from tests.vision.test_tracker import CAMERA, CONFIG, EDGE, RIM, observe, track, trajectory
 from vision.ball_projection import SphereView
-from vision.tracker import BallObservation, BallTracker
+from vision.tracker import BallObservation, BallTracker, TrackerConfig
 
 FITTED = replace(CONFIG, sigma_uv_px=0.13, sigma_r_px=0.12)
 """Noise as fit-tracker fits it to a detector (runs/aim/vision_seq: 0.133 and 0.116 px)."""
@@ -156,3 +156,25 @@ def test_a_ball_scaled_about_the_camera_looks_the_same() -> None:
     _, J = view.measure_jacobian(p, R)
     numeric = (np.array(view.measure_one(p, R + 1e-7)) - np.array(view.measure_one(p, R - 1e-7))) / 2e-7
     np.testing.assert_allclose(-J @ (p - view.origin_world) / R, numeric, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("margin_px", [0.0, TrackerConfig().border_margin_px])
+def test_a_ball_a_pixel_from_the_border_is_taken_as_cut(margin_px: float) -> None:
+    """Within a pixel or so of the image's (here the window's) border the detector's mask
+    shrinks (val2_s104: radius 0.83-0.85 of the true one at p10 there, 0.97 from 1.5 px on)
+    though the ball is whole: by default its radius is not used."""
+    radius = 0.025
+    xyz = trajectory(radius, (0.70, 0.05), (0.0, 0.0), rest=40, frames=0)
+    obs = observe(xyz, radius, np.random.default_rng(24), sigma=0.02)
+    for k in range(10, 40):
+        u, v, r = SphereView(CAMERA).measure(xyz[k], radius)
+        u0 = int(np.floor(u - 0.96 * r - 1.0))  # the silhouette's left edge 1-2 px into the window
+        assert 1.0 <= u - 0.96 * r - u0 < 1.5  # (this ball's: 1.0-1.5 px)
+        obs[k] = BallObservation(u, v, 0.96 * r, mass_px=float(np.pi * (0.96 * r) ** 2),
+                                 window=(u0, int(v) - 16, 32, 32))
+    tracker, _ = track(obs, config=replace(CONFIG, border_margin_px=margin_px))
+    if margin_px:
+        assert abs(tracker.radius_m - radius) < 0.0002
+    else:
+        assert tracker.radius_m < radius - 0.0005
+

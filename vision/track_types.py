@@ -160,6 +160,10 @@ class TrackerConfig:
     """Position uncertainty of a new track, metres."""
     init_speed_sigma_mps: float = 3.0
     """Speed uncertainty of a new track per axis, m/s."""
+    bucket_confirm_frames: int = 3
+    """Frames measured in the bucket regime after which the ball is in the bucket for good (one
+    is a track dipping below the rim it rides: val2_s104's fast path, episodes 139, 142, 169,
+    judged in; balls that fell in: 10 or more)."""
     min_mass_fraction: float = 0.3
     """Before lock: least probability mass, as a fraction of a whole disc on the table."""
 

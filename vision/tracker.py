@@ -117,6 +117,7 @@ class BallTracker(TrackMotion, TrackInit):
         self._moved = False
         self._slide_s: float | None = None  # seconds since the strike while the ball slides
         self._ever_bucket = False
+        self._bucket_frames = 0  # frames measured in the bucket regime
         self._pending: list[Pending] = []
         self._height_nis: list[float] = []
         self._r_bounds = self._radius_bounds()
@@ -184,15 +185,17 @@ class BallTracker(TrackMotion, TrackInit):
             self._lost = False
         if used and self._regime == "table" and self._moved and not np.isnan(z[2]):
             self._add_rolling_radius(z)
-        if used and self._regime == "bucket":
-            self._ever_bucket = True  # a measurement inside the bucket, not only a prediction
+        if used and self._regime == "bucket":  # measurements inside the bucket, not only predictions
+            self._bucket_frames += 1
+            self._ever_bucket |= self._bucket_frames >= self.config.bucket_confirm_frames
         return self._state(used)
 
     def judged_outcome(self) -> Outcome:
         """``"bucket"``, ``"off_table"`` or ``"table"``: where the ball ended, from the last estimate.
 
-        A ball that entered the bucket is in it. A ball still in the air (or lost in the air)
-        is flown on ballistically to the table plane or the rim plane. A ball rolling on the
+        A ball measured in the bucket (``bucket_confirm_frames`` frames) is in it. A ball still
+        in the air (or lost in the air) is flown on ballistically to the table plane or the rim
+        plane. A ball rolling on the
         table that leaves the camera's view (its centre out of the image by the next frame)
         is off the table as far as anyone knows (the rendered episodes' rule). A ball on (or
         lost over) the table's extents is on the table; anywhere else it is off the table.

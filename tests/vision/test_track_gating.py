@@ -178,3 +178,19 @@ def test_a_ball_a_pixel_from_the_border_is_taken_as_cut(margin_px: float) -> Non
     else:
         assert tracker.radius_m < radius - 0.0005
 
+
+@pytest.mark.parametrize("confirm, judged", [(1, "bucket"), (TrackerConfig().bucket_confirm_frames, "off_table")])
+def test_one_frame_dipping_below_the_rim_does_not_put_the_ball_in_the_bucket(confirm: int, judged: str) -> None:
+    """A ball flies over the bucket and past it; one frame's detection puts it 4 mm below the
+    rim inside (the fast path's window on a ball riding the rim: val2_s104 episodes 139, 142,
+    169). The track enters the bucket for a frame and comes back out: not in the bucket."""
+    radius, bucket = 0.025, (1.05, 0.0)
+    xyz = trajectory(radius, (0.70, 0.0), (2.2, 0.0), rest=20, frames=40, bucket_xy=bucket)
+    obs = observe(xyz, radius, np.random.default_rng(3))
+    k = next(k for k in range(len(xyz)) if abs(xyz[k, 0] - bucket[0]) < 0.045 - radius and xyz[k, 2] > RIM)
+    dip = np.array([*xyz[k, :2], RIM - 0.004])
+    u, v, r = SphereView(CAMERA).measure_one(dip, radius)
+    obs[k] = BallObservation(u, v, r, mass_px=float(np.pi * r * r))
+    tracker, states = track(obs, bucket_xy=bucket, config=replace(CONFIG, bucket_confirm_frames=confirm))
+    assert any(s.regime == "bucket" and s.found for s in states) and states[-1].regime != "bucket"
+    assert tracker.judged_outcome() == judged

@@ -76,8 +76,11 @@ class TrackInit:
             if not c.region_z_min - c.height_margin_m <= xyz[2] <= c.table_top_z + c.max_height_m + c.height_margin_m:
                 return False
             margin = c.height_margin_m
-            if not (self._moved or self._radius_fixed):  # height from the prior radius: +-8 %
-                lo, hi = c.radius_range_m
+            if not (self._moved or self._radius_fixed):
+                # height from the prior radius: +-8 % of the depth for the radius range, and the
+                # detector's bias on the table on top (val_s103 episode 29, val2_s104 episode 75:
+                # resting balls seen 14-16 % small were under the table, never tracked)
+                lo, hi = self._apparent_range()
                 margin += self.view.fx * self._radius / z[2] * (hi - lo) / (2 * self._radius)
             if self._over_table(xyz[:2], -c.region_margin_m) and xyz[2] < self._table_z() - margin:
                 return False  # under the table top

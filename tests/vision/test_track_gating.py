@@ -194,3 +194,14 @@ def test_one_frame_dipping_below_the_rim_does_not_put_the_ball_in_the_bucket(con
     tracker, states = track(obs, bucket_xy=bucket, config=replace(CONFIG, bucket_confirm_frames=confirm))
     assert any(s.regime == "bucket" and s.found for s in states) and states[-1].regime != "bucket"
     assert tracker.judged_outcome() == judged
+
+
+@pytest.mark.parametrize("shrink", [0.87, 0.90])
+def test_before_lock_a_resting_ball_seen_much_smaller_starts_a_track(shrink: float) -> None:
+    """A 23 mm ball the detector sees 10-13 % small at rest (its mask missing the shadowed
+    part; val_s103 episode 29, val2_s104 episode 75): from the prior radius it seems far
+    below the table top, but within the detector's bias on the table: it starts a track."""
+    xyz = trajectory(0.023, (0.62, 0.05), (0.0, 0.0), rest=10, frames=0)
+    uvr = SphereView(CAMERA).measure(xyz, 0.023) * [1.0, 1.0, shrink]
+    _, states = track([BallObservation(u, v, r, mass_px=float(np.pi * r * r)) for u, v, r in uvr], config=FITTED)
+    assert all(s.found and s.regime == "table" for s in states[1:])

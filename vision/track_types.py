@@ -154,6 +154,11 @@ class TrackerConfig:
     """Oldest frame, back from now, a pending detection may come from."""
     max_speed_mps: float = 4.0
     """Fastest plausible ball, m/s (strikes launch at 0.5-2.5 m/s)."""
+    strike_min_speed_mps: float = 0.25
+    """Least speed a strike's first frame gives a resting ball, m/s: half the slowest launch
+    (0.5 m/s), the bat carrying the ball into the frame half-way on average. Slower is the
+    arm's silhouette nudging the ball's (val_s103 episode 33: 0.13 m/s, then 32 mm off under
+    the arm)."""
     init_step_margin_m: float = 0.02
     """Slack on a step between pending detections, metres."""
     init_position_sigma_m: float = 0.005

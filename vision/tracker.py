@@ -346,8 +346,10 @@ class BallTracker(TrackMotion, TrackInit):
             self._P[i, i + 3] += dt * s2
             self._P[i + 3, i] += dt * s2
             self._P[i + 3, i + 3] += s2
+        at_rest = on_table and math.hypot(self._x[3], self._x[4]) < c.rest_speed_mps
         self._moved = True
-        if self._try_update(z, struck=True) and np.linalg.norm(self._x[3:6]) <= c.max_speed_mps:
+        speed = np.linalg.norm(self._x[3:6]) if self._try_update(z, struck=True) else math.inf
+        if speed <= c.max_speed_mps and not (at_rest and speed < c.strike_min_speed_mps):
             if self._regime == "table" and self._slide_s is None and c.slide_decel_mps2 > 0:
                 self._slide_s = 0.0  # struck: it slides from here
             return True

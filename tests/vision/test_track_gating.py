@@ -205,3 +205,18 @@ def test_before_lock_a_resting_ball_seen_much_smaller_starts_a_track(shrink: flo
     uvr = SphereView(CAMERA).measure(xyz, 0.023) * [1.0, 1.0, shrink]
     _, states = track([BallObservation(u, v, r, mass_px=float(np.pi * r * r)) for u, v, r in uvr], config=FITTED)
     assert all(s.found and s.regime == "table" for s in states[1:])
+
+
+@pytest.mark.parametrize("min_speed", [0.0, TrackerConfig().strike_min_speed_mps])
+def test_the_arm_nudging_a_resting_balls_silhouette_is_not_a_strike(min_speed: float) -> None:
+    """As the arm comes down its silhouette joins the ball's for a frame: the centre jumps
+    0.75 px (outside the gate; 0.2 m/s as an impulse), then the arm hides the ball
+    for a quarter of a second. No strike is that slow: the ball stays where it was."""
+    radius = 0.025
+    xyz = trajectory(radius, (0.70, 0.05), (0.0, 0.0), rest=40, frames=0)
+    obs = observe(xyz, radius, np.random.default_rng(25), sigma=0.02)
+    obs[20] = replace(obs[20], u_px=obs[20].u_px - 0.75)
+    obs[21:36] = [BallObservation.missing()] * 15
+    _, states = track(obs, config=replace(FITTED, strike_min_speed_mps=min_speed))
+    worst = max(np.linalg.norm(s.xyz - xyz[0]) for s in states[20:36])
+    assert (worst < 0.003) == bool(min_speed), worst

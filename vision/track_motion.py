@@ -185,7 +185,8 @@ class TrackMotion:
 
     def _hold_still(self) -> None:
         """A zero-velocity update of the horizontal velocity (std ``rest_hold_sigma_mps``): a
-        resting ball that only a sliver shows (the arm over it) stays where it is; without it
+        ball not yet struck, or a resting ball that only a sliver shows (the arm over it),
+        stays where it is; without it
         the prediction would carry it on at whatever speed the last frames left (val2_s104
         episodes 5, 55, 159: 4-6 mm/s, 15-23 mm off after 4 s under the arm)."""
         P, s2 = self._P, self.config.rest_hold_sigma_mps**2

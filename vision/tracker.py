@@ -9,7 +9,9 @@ plane. Motion has three regimes (:mod:`vision.track_motion`):
 
 * ``table``: on the table top, the centre's height held at ``table_top_z + R``, ``vz = 0``,
   horizontal velocity as a random walk (white acceleration noise; Bullet's rolling
-  friction of 1e-4 is far below what 60 Hz frames can see, so no rolling deceleration).
+  friction of 1e-4 is far below what 60 Hz frames can see, so no rolling deceleration);
+  until its first strike (an impulse or a restart) the ball is held at rest, its velocity
+  zero (:meth:`~vision.track_motion.TrackMotion._hold_still`).
   A struck ball first slides: from the strike (an impulse on the table) it decelerates
   along its velocity at ``slide_decel_mps2`` until its speed is ``slide_speed_ratio`` (5/7)
   of the launch speed, then rolls (about 7 frames after a 1.5 m/s strike);
@@ -183,6 +185,8 @@ class BallTracker(TrackMotion, TrackInit):
         elif used:
             self._misses = 0
             self._lost = False
+        if self._regime == "table" and not self._moved and not self._lost:
+            self._hold_still()  # never struck: at rest
         if used and self._regime == "table" and self._moved and not np.isnan(z[2]):
             self._add_rolling_radius(z)
         if used and self._regime == "bucket":  # measurements inside the bucket, not only predictions

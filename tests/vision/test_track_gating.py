@@ -220,3 +220,16 @@ def test_the_arm_nudging_a_resting_balls_silhouette_is_not_a_strike(min_speed: f
     _, states = track(obs, config=replace(FITTED, strike_min_speed_mps=min_speed))
     worst = max(np.linalg.norm(s.xyz - xyz[0]) for s in states[20:36])
     assert (worst < 0.003) == bool(min_speed), worst
+
+
+def test_a_ball_never_struck_does_not_drift_through_a_gap() -> None:
+    """Before its first strike a ball is at rest: a frame whose centre is 0.4 px off (inside
+    the gate) gives it no speed to carry through the quarter second the arm then hides it."""
+    radius = 0.025
+    xyz = trajectory(radius, (0.70, 0.05), (0.0, 0.0), rest=40, frames=0)
+    obs = observe(xyz, radius, np.random.default_rng(25), sigma=0.02)
+    obs[20] = replace(obs[20], u_px=obs[20].u_px - 0.4)
+    obs[21:36] = [BallObservation.missing()] * 15
+    _, states = track(obs, config=FITTED)
+    assert max(np.linalg.norm(s.xyz - xyz[0]) for s in states[20:36]) < 0.0015
+    assert all(np.linalg.norm(s.velocity) < 0.002 for s in states[20:36])

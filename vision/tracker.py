@@ -199,10 +199,10 @@ class BallTracker(TrackMotion, TrackInit):
 
         A ball measured in the bucket (``bucket_confirm_frames`` frames) is in it. A ball still
         in the air (or lost in the air) is flown on ballistically to the table plane or the rim
-        plane. A ball rolling on the
-        table that leaves the camera's view (its centre out of the image by the next frame)
-        is off the table as far as anyone knows (the rendered episodes' rule). A ball on (or
-        lost over) the table's extents is on the table; anywhere else it is off the table.
+        plane. A ball rolling on the table that leaves the camera's view (its centre out of the
+        image by the next frame) is off the table as far as anyone knows (the rendered
+        episodes' rule). A ball on (or lost over) the table's extents is on the table; anywhere
+        else it is off the table.
         """
         if self._ever_bucket or (self._regime == "bucket" and self._in_bucket(self._x)):
             return "bucket"

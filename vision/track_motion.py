@@ -21,7 +21,7 @@ import numpy as np
 
 from vision.track_bucket import bounce, fly
 
-__all__ = ["TrackMotion"]
+__all__ = ["TrackMotion", "white_accel_q"]
 
 _Z_TINY = 1e-12  # variance of a clamped coordinate (keeps P positive semi-definite)
 
@@ -233,3 +233,12 @@ class TrackMotion:
             half -= self._radius - c.rim_margin_m
         bx, by = self._bucket_xy
         return bool(abs(x[0] - bx) <= half and abs(x[1] - by) <= half and low < x[2] < c.bucket_rim_z)
+
+
+def white_accel_q(dt: float, sigma: float, dims: int) -> np.ndarray:
+    """Process noise ``(2 dims + 1, 2 dims + 1)`` of white acceleration of std ``sigma`` (m/s^2)
+    per axis (none on the last state: the radius, a constant)."""
+    q = sigma**2 * np.array([[dt**4 / 4, dt**3 / 2], [dt**3 / 2, dt**2]])
+    Q = np.zeros((2 * dims + 1, 2 * dims + 1))
+    Q[:-1, :-1] = np.kron(q, np.eye(dims))
+    return Q

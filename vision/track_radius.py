@@ -19,7 +19,11 @@ the table it does not (there 0.92-1.02 in those episodes).
 
 from __future__ import annotations
 
-__all__ = ["RadiusEstimate"]
+import math
+
+import numpy as np
+
+__all__ = ["RadiusEstimate", "TrackRadius"]
 
 
 class RadiusEstimate:
@@ -79,3 +83,50 @@ def _robust_mean(values: list[float]) -> float:
 def _median(values: list[float]) -> float:
     s, n = sorted(values), len(values)
     return s[n // 2] if n % 2 else 0.5 * (s[n // 2 - 1] + s[n // 2])
+
+
+class TrackRadius:
+    """The tracker's radius tests and samples on the table (a mixin of
+    :class:`~vision.tracker.BallTracker`, whose state ``_x``, ``_radius`` and
+    ``_radius_estimate`` it reads and updates)."""
+
+    def _plane_radius(self, z: np.ndarray) -> float:
+        """The radius that puts a ball seen as ``z`` on the table (linearised about the current
+        ``R``: r is R over a depth that changes by the 1-4 mm that R does, micrometres off)."""
+        view, R = self.view, self._radius
+        r_model = view.measure_one(view.on_plane(z[:2], self.config.table_top_z + R, R), R)[2]
+        return float(R * z[2] / r_model)
+
+    def _add_rolling_radius(self, z: np.ndarray) -> None:
+        """A rolling frame's radius, if the ball is on other pixels than at the last sample and
+        the radius agrees with a ball on the table (within 3 sigma)."""
+        c, x = self.config, self._x
+        if self._radius_fixed or math.hypot(x[0] - self._radius_sample_xy[0],
+                                            x[1] - self._radius_sample_xy[1]) < c.radius_sample_step_m:
+            return  # (NaN, before the first sample, compares False)
+        if abs(z[2] - self._least_r(x[:3])) > 3 * c.sigma_r_px:
+            return
+        self._radius_sample_xy = x[:2].copy()
+        self._radius = self._radius_estimate.add_rolling(self._plane_radius(z))
+
+    def _table_r_scale(self) -> float:
+        """The radius the ball shows on the table over its radius ``R`` (1 unless the silhouettes
+        there say a radius outside the range: then the detector's bias, within
+        ``radius_table_bias_max``)."""
+        if self._radius_fixed:
+            return 1.0
+        m = self.config.radius_table_bias_max
+        return min(max(self._radius_estimate.apparent / self._radius, 1 - m), 1 + m)
+
+    def _least_r(self, xyz: np.ndarray) -> float:
+        """The least radius a whole ball at ``xyz`` should show now, pixels: on the table as
+        small as it has shown there (:meth:`_table_r_scale`, if under 1; a ball seen larger at
+        rest, the arm's shadow joining it, may be seen smaller once struck: val2_s104 episode
+        181, whose strike would read as the arm hiding it)."""
+        r = self.view.measure_one(xyz, self._radius)[2]
+        return r * min(self._table_r_scale(), 1.0) if self._regime == "table" else r
+
+    def _apparent_range(self) -> tuple[float, float]:
+        """Radii a ball's silhouettes on the table may show before its radius is known, metres."""
+        (lo, hi), m = self.config.radius_range_m, self.config.radius_table_bias_max
+        return lo * (1 - m), hi * (1 + m)

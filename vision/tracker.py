@@ -62,8 +62,8 @@ from kinematics.camera import PinholeCamera
 from vision.ball_projection import SphereView
 from vision.track_bucket import BucketWalls
 from vision.track_init import Pending, TrackInit
-from vision.track_motion import TrackMotion
-from vision.track_radius import RadiusEstimate
+from vision.track_motion import TrackMotion, white_accel_q
+from vision.track_radius import RadiusEstimate, TrackRadius
 from vision.track_types import BallObservation, TrackerConfig, TrackState
 
 __all__ = ["BallObservation", "BallTracker", "Outcome", "Regime", "TrackState", "TrackerConfig"]
@@ -72,7 +72,7 @@ Regime = Literal["none", "table", "air", "bucket"]
 Outcome = Literal["bucket", "off_table", "table"]
 
 
-class BallTracker(TrackMotion, TrackInit):
+class BallTracker(TrackMotion, TrackInit, TrackRadius):
     """Track one ball through an episode; see the module docstring.
 
     Usage::
@@ -126,8 +126,8 @@ class BallTracker(TrackMotion, TrackInit):
         dt = 1.0 / c.fps
         self._F = np.eye(7)
         self._F[:3, 3:6] = dt * np.eye(3)
-        self._Q_air = _white_accel_q(dt, c.accel_noise_air_mps2, 3)
-        self._Q_table = _white_accel_q(dt, c.accel_noise_table_mps2, 3)
+        self._Q_air = white_accel_q(dt, c.accel_noise_air_mps2, 3)
+        self._Q_table = white_accel_q(dt, c.accel_noise_table_mps2, 3)
         self._Q_table[[2, 5], :] = 0.0
         self._Q_table[:, [2, 5]] = 0.0
         self._Q_rim = np.diag([c.rim_position_sigma_m**2] * 3 + [c.rim_velocity_sigma_mps**2] * 3 + [0.0])
@@ -373,49 +373,6 @@ class BallTracker(TrackMotion, TrackInit):
             return True
         return False
 
-    # -- radius -----------------------------------------------------------------------------
-
-    def _plane_radius(self, z: np.ndarray) -> float:
-        """The radius that puts a ball seen as ``z`` on the table (linearised about the current
-        ``R``: r is R over a depth that changes by the 1-4 mm that R does, micrometres off)."""
-        view, R = self.view, self._radius
-        r_model = view.measure_one(view.on_plane(z[:2], self.config.table_top_z + R, R), R)[2]
-        return float(R * z[2] / r_model)
-
-    def _add_rolling_radius(self, z: np.ndarray) -> None:
-        """A rolling frame's radius, if the ball is on other pixels than at the last sample and
-        the radius agrees with a ball on the table (within 3 sigma)."""
-        c, x = self.config, self._x
-        if self._radius_fixed or math.hypot(x[0] - self._radius_sample_xy[0],
-                                            x[1] - self._radius_sample_xy[1]) < c.radius_sample_step_m:
-            return  # (NaN, before the first sample, compares False)
-        if abs(z[2] - self._least_r(x[:3])) > 3 * c.sigma_r_px:
-            return
-        self._radius_sample_xy = x[:2].copy()
-        self._radius = self._radius_estimate.add_rolling(self._plane_radius(z))
-
-    def _table_r_scale(self) -> float:
-        """The radius the ball shows on the table over its radius ``R`` (1 unless the silhouettes
-        there say a radius outside the range: then the detector's bias, within
-        ``radius_table_bias_max``)."""
-        if self._radius_fixed:
-            return 1.0
-        m = self.config.radius_table_bias_max
-        return min(max(self._radius_estimate.apparent / self._radius, 1 - m), 1 + m)
-
-    def _least_r(self, xyz: np.ndarray) -> float:
-        """The least radius a whole ball at ``xyz`` should show now, pixels: on the table as
-        small as it has shown there (:meth:`_table_r_scale`, if under 1; a ball seen larger at
-        rest, the arm's shadow joining it, may be seen smaller once struck: val2_s104 episode
-        181, whose strike would read as the arm hiding it)."""
-        r = self.view.measure_one(xyz, self._radius)[2]
-        return r * min(self._table_r_scale(), 1.0) if self._regime == "table" else r
-
-    def _apparent_range(self) -> tuple[float, float]:
-        """Radii a ball's silhouettes on the table may show before its radius is known, metres."""
-        (lo, hi), m = self.config.radius_range_m, self.config.radius_table_bias_max
-        return lo * (1 - m), hi * (1 + m)
-
     def _state(self, used: bool) -> TrackState:
         active = self._regime != "none" and not self._lost
         xyz, velocity = self._x[:3].copy(), self._x[3:6].copy()
@@ -441,12 +398,3 @@ def _inv_small(S: np.ndarray) -> np.ndarray:
     m00, m01, m02 = e * i - f * f, c * f - b * i, b * f - c * e
     m11, m12, m22 = a * i - c * c, b * c - a * f, a * e - b * b
     return np.array([[m00, m01, m02], [m01, m11, m12], [m02, m12, m22]]) / (a * m00 + b * m01 + c * m02)
-
-
-def _white_accel_q(dt: float, sigma: float, dims: int) -> np.ndarray:
-    """Process noise ``(2 dims + 1, 2 dims + 1)`` of white acceleration of std ``sigma`` (m/s^2)
-    per axis (none on the last state: the radius, a constant)."""
-    q = sigma**2 * np.array([[dt**4 / 4, dt**3 / 2], [dt**3 / 2, dt**2]])
-    Q = np.zeros((2 * dims + 1, 2 * dims + 1))
-    Q[:-1, :-1] = np.kron(q, np.eye(dims))
-    return Q

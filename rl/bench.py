@@ -11,6 +11,7 @@ detecting their frames in one batch, :class:`rl.chunked_subproc.ChunkedSubprocVe
 
 from __future__ import annotations
 
+import cProfile
 import os
 import time
 from dataclasses import asdict, dataclass, replace
@@ -107,7 +108,7 @@ def bench_detector(steps: int, n_envs: int, detector: str, seed: int = 0, detect
 
 def bench_tracker(n_envs: int, detector: str, window_px: int, seed: int = 0, vec: VecKind = "pool",
                   backend: str = "torch", steps_per_env: int = 50, window_detector: str | None = None,
-                  source: str = "Tracker", profiler: Any = None) -> tuple[float, float]:
+                  source: str = "Tracker", profiler: cProfile.Profile | None = None) -> tuple[float, float]:
     """Tracker mode on a moving ball (``BucketStrikeAim-Tracker-v0``): each env's ball starts at
     y = -0.12 m rolling at 0.3 m/s across the view, the arm still; every step rendered and
     detected (a window once locked, unless ``window_px`` is 0; segmented by ``window_detector``
@@ -161,7 +162,11 @@ def _profile(args: BenchArgs, spec: str, backend: str, window_detector: str | No
     """Profile the tracking step and print its stages (:mod:`rl.bench_profile`)."""
     from rl.bench_profile import profile_tracking_step
 
-    prof = profile_tracking_step(8, spec, args.window_px, args.seed, backend, window_detector, out=args.out)
+    name = "profile.txt" if backend == "torch" else f"profile_{backend}.txt"
+    prof = profile_tracking_step(8, spec, args.window_px, args.seed, backend, window_detector, out=args.out,
+                                 name=name)
+    if prof["nested_stages"]:
+        print(f"warning: profile stages nest ({prof['nested_stages']}): their sum counts time twice")
     net = "the detector" if window_detector is None else window_detector
     print(f"profile of a tracker-mode step ({args.window_px} px windows by {net}, {backend}; 8 envs in one "
           f"process, one core, {100 * prof['windowed_share']:.0f} % windowed): {prof['unprofiled_ms']:.2f} ms "
@@ -240,7 +245,7 @@ def bench(args: BenchArgs) -> int:
                     args, spec, backend, windows[-1])
     print(f"cores available: {os.cpu_count()}")
     if args.out is not None and args.profile:
-        print(f"wrote {args.out}/profile.txt")
+        print(f"wrote {args.out}/profile*.txt")
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         write_json(args.out / "bench.json", figures, indent=2)

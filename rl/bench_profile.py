@@ -44,12 +44,12 @@ def stage_times(stats: pstats.Stats, frames: int) -> dict[str, float]:
 
 def profile_tracking_step(n_envs: int, detector: str, window_px: int, seed: int = 0, backend: str = "torch",
                           window_detector: str | None = None, steps_per_env: int = 100,
-                          out: Path | None = None) -> dict[str, Any]:
+                          out: Path | None = None, name: str = "profile.txt") -> dict[str, Any]:
     """Profile ``steps_per_env`` tracker-mode steps of ``n_envs`` envs in this process.
 
     Returns ``{"stages_ms": {stage: ms per frame}, "profiled_ms": ms per frame under the
     profiler, "unprofiled_ms": the same without it, "windowed_share": ...}``; with ``out``
-    also writes ``out/profile.txt`` (the 40 functions of largest cumulative time).
+    also writes ``out/name`` (the 40 functions of largest cumulative time).
     """
     from rl.bench import bench_tracker
 
@@ -67,5 +67,34 @@ def profile_tracking_step(n_envs: int, detector: str, window_px: int, seed: int 
         out.mkdir(parents=True, exist_ok=True)
         text = io.StringIO()
         pstats.Stats(profiler, stream=text).sort_stats("cumulative").print_stats(40)
-        atomic_write(out / "profile.txt", text.getvalue())
-    return result
+        atomic_write(out / name, text.getvalue())
+    return result | {"nested_stages": nested_stages(stats)}
+
+
+def nested_stages(stats: pstats.Stats) -> list[tuple[str, str]]:
+    """Pairs ``(inner, outer)`` of :data:`STAGES` whose functions nest (the inner one called,
+    directly or not, from the outer one) in ``stats``; empty when the stages add up."""
+    raw: dict[tuple[str, int, str], tuple[Any, ...]] = stats.stats  # type: ignore[attr-defined]
+
+    def stage_of(key: tuple[str, int, str]) -> str | None:
+        for stage, (suffix, name) in STAGES.items():
+            if key[0].replace("\\", "/").endswith(suffix) and key[2] == name:
+                return stage
+        return None
+
+    pairs = set()
+    for key in raw:
+        inner = stage_of(key)
+        if inner is None:
+            continue
+        seen, todo = {key}, list(raw[key][4])
+        while todo:
+            caller = todo.pop()
+            if caller in seen or caller not in raw:
+                continue
+            seen.add(caller)
+            outer = stage_of(caller)
+            if outer is not None and outer != inner:
+                pairs.add((inner, outer))
+            todo.extend(raw[caller][4])
+    return sorted(pairs)

@@ -150,8 +150,32 @@ def test_rl_bench_profile_splits_a_tracker_mode_step_into_its_stages(tmp_path) -
     # the colour stand-in has no network; rendering, the filter and the physics all take time
     assert stages["network (input, forward, softmax)"] == 0.0
     assert min(stages["render (TinyRenderer)"], stages["tracker filter"], stages["physics (sim.World.step)"]) > 0
-    assert sum(stages.values()) < prof["profiled_ms"]  # the stages do not nest
+    assert sum(stages.values()) < prof["profiled_ms"] and prof["nested_stages"] == []  # they add up
     assert "_render" in (tmp_path / "profile.txt").read_text()
+
+
+def test_nested_profile_stages_are_found() -> None:
+    import cProfile
+    import pstats
+
+    from rl import bench_profile
+
+    def _render() -> None:  # named as the render stage's function, here calling the filter's
+        update()
+
+    def update() -> None:
+        sum(range(1000))
+
+    profiler = cProfile.Profile()
+    profiler.runcall(_render)
+    stages = dict(bench_profile.STAGES)
+    try:
+        bench_profile.STAGES.clear()
+        bench_profile.STAGES.update({"render": (__file__, "_render"), "filter": (__file__, "update")})
+        assert bench_profile.nested_stages(pstats.Stats(profiler)) == [("filter", "render")]
+    finally:
+        bench_profile.STAGES.clear()
+        bench_profile.STAGES.update(stages)
 
 
 def test_rl_bench_profile_needs_tracker_mode() -> None:

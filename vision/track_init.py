@@ -122,8 +122,7 @@ class TrackInit:
             self._regime = "table"
         else:
             x0 = first.xyz
-            self._regime = "bucket" if self._in_bucket(x0) else "air"
-            self._ever_bucket |= self._regime == "bucket"
+            self._regime = "bucket" if self._in_bucket(x0) else "air"  # counted in update()
             self._moved = True
         self._landed = False
         self._slide_s = None

@@ -2,10 +2,12 @@
 regime, the transitions between them, and the scene's geometry they test.
 
 * ``table``: the centre held at ``table_top_z + R``, a random walk of the horizontal
-  velocity; a struck ball first slides (decelerating along its velocity until it is down to
+  velocity (held at zero until the first strike, and for a resting ball under the arm:
+  ``_hold_still``); a struck ball first slides (decelerating along its velocity until it is down to
   5/7 of its launch speed); off the table's edge it falls from where it crossed it.
 * ``air``: ballistic; near the bucket in sub-steps that bounce off its rim and walls
-  (:mod:`vision.track_bucket`).
+  (:mod:`vision.track_bucket`). The ball's radius joins the state here (``_open_radius``)
+  and leaves it on the table (``_clamp_to_table``).
 * ``bucket``: the same inside the bucket, until it lands on the floor; then it rolls on the
   floor, the walls stopping it.
 
@@ -21,7 +23,7 @@ import numpy as np
 
 from vision.track_bucket import bounce, fly
 
-__all__ = ["TrackMotion", "white_accel_q"]
+__all__ = ["TrackMotion", "inv_small", "white_accel_q"]
 
 _Z_TINY = 1e-12  # variance of a clamped coordinate (keeps P positive semi-definite)
 
@@ -155,9 +157,14 @@ class TrackMotion:
 
     def _open_radius(self, dxyz_dR: np.ndarray) -> None:
         """The radius joins the state (off the table): its uncertainty ``radius_flight_sigma_m``
-        (none if given), the position's dependence on it ``dxyz_dR`` ``(3,)`` (a ball on the
+        (none if given; the radius range's spread if the table gave no sample: a track that
+        starts in the air), the position's dependence on it ``dxyz_dR`` ``(3,)`` (a ball on the
         table: its height; one placed from its ``(u, v, r)``: along the viewing ray)."""
-        s2 = 0.0 if self._radius_fixed else self.config.radius_flight_sigma_m**2
+        c, est = self.config, self._radius_estimate
+        sigma = c.radius_flight_sigma_m if est.resting or est.rolling else max(
+            c.radius_flight_sigma_m, (c.radius_range_m[1] - c.radius_range_m[0]) / math.sqrt(12))
+        s2 = 0.0 if self._radius_fixed else sigma**2
+        self._radius_open = True
         x, P = self._x, self._P
         x[6] = self._radius
         P[6, :] = P[:, 6] = 0.0
@@ -167,6 +174,7 @@ class TrackMotion:
 
     def _clamp_to_table(self) -> None:
         """On the table top, the radius out of the state (the table's estimate sets it)."""
+        self._radius_open = False
         self._x[6] = self._radius
         self._P[6, :] = self._P[:, 6] = 0.0
         self._hold_height(self._table_z())
@@ -186,12 +194,12 @@ class TrackMotion:
     def _hold_still(self) -> None:
         """A zero-velocity update of the horizontal velocity (std ``rest_hold_sigma_mps``): a
         ball not yet struck, or a resting ball that only a sliver shows (the arm over it),
-        stays where it is; without it
-        the prediction would carry it on at whatever speed the last frames left (val2_s104
-        episodes 5, 55, 159: 4-6 mm/s, 15-23 mm off after 4 s under the arm)."""
+        stays where it is; without it the prediction would carry it on at whatever speed the
+        last frames left (val2_s104 episodes 5, 55, 159: 4-6 mm/s, 15-23 mm off after 4 s
+        under the arm)."""
         P, s2 = self._P, self.config.rest_hold_sigma_mps**2
         S = P[3:5, 3:5] + s2 * np.eye(2)
-        K = P[:, 3:5] @ np.linalg.inv(S)
+        K = P[:, 3:5] @ inv_small(S)
         self._x = self._x - K @ self._x[3:5]
         P = P - K @ P[3:5, :]
         self._P = 0.5 * (P + P.T)
@@ -242,3 +250,15 @@ def white_accel_q(dt: float, sigma: float, dims: int) -> np.ndarray:
     Q = np.zeros((2 * dims + 1, 2 * dims + 1))
     Q[:-1, :-1] = np.kron(q, np.eye(dims))
     return Q
+
+
+def inv_small(S: np.ndarray) -> np.ndarray:
+    """Inverse of a symmetric positive-definite ``(2, 2)`` or ``(3, 3)`` (adjugate; numpy's
+    ``inv`` costs more in call overhead than this in arithmetic)."""
+    if S.shape[0] == 2:
+        a, b, d = S[0, 0], S[0, 1], S[1, 1]
+        return np.array([[d, -b], [-b, a]]) / (a * d - b * b)
+    (a, b, c), (_, e, f), (_, _, i) = S.tolist()
+    m00, m01, m02 = e * i - f * f, c * f - b * i, b * f - c * e
+    m11, m12, m22 = a * i - c * c, b * c - a * f, a * e - b * b
+    return np.array([[m00, m01, m02], [m01, m11, m12], [m02, m12, m22]]) / (a * m00 + b * m01 + c * m02)

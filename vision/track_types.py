@@ -136,8 +136,10 @@ class TrackerConfig:
     rest_speed_mps: float = 0.05
     """Speed above which the ball has moved (radius estimation stops), m/s."""
     rest_hold_sigma_mps: float = 0.002
-    """Std of the zero-velocity update that holds a resting ball seen only as a sliver (the
-    arm over it) where it is, m/s."""
+    """Std of the zero-velocity update that holds a ball where it is, m/s: every frame until
+    its first strike (an impulse or a restart; a ball already rolling when the track starts
+    is held until one of those frees it, a few frames: ``tests/vision/test_tracker.py``), and
+    after it a resting ball seen only as a sliver (the arm over it)."""
     gate_chi2: tuple[float, float] = (13.82, 16.27)
     """Chi-square gates for 2 (partial: centre only) and 3 measured values (p = 0.999)."""
     gap_frames: int = 3

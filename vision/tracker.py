@@ -62,7 +62,7 @@ from kinematics.camera import PinholeCamera
 from vision.ball_projection import SphereView
 from vision.track_bucket import BucketWalls
 from vision.track_init import Pending, TrackInit
-from vision.track_motion import TrackMotion, white_accel_q
+from vision.track_motion import TrackMotion, inv_small, white_accel_q
 from vision.track_radius import RadiusEstimate, TrackRadius
 from vision.track_types import BallObservation, TrackerConfig, TrackState
 
@@ -117,6 +117,7 @@ class BallTracker(TrackMotion, TrackInit, TrackRadius):
         self._misses = 0
         self._lost = False
         self._moved = False
+        self._radius_open = False  # the radius a state of the filter (in flight)
         self._slide_s: float | None = None  # seconds since the strike while the ball slides
         self._ever_bucket = False
         self._bucket_frames = 0  # frames measured in the bucket regime
@@ -272,7 +273,7 @@ class BallTracker(TrackMotion, TrackInit, TrackRadius):
         P = self._P
         PHt = P @ H.T
         S = H @ PHt + (self._R_meas[2] if partial else self._R_meas[3][:n, :n])
-        S_inv = _inv_small(S)
+        S_inv = inv_small(S)
         y = (z - h)[:n]
         d2 = float(y @ S_inv @ y)
         gate = c.gate_chi2[n - 2] * (c.reacquire_gate_scale if self._misses >= c.gap_frames else 1.0)
@@ -281,7 +282,8 @@ class BallTracker(TrackMotion, TrackInit, TrackRadius):
         if partial and self._regime == "table" and not struck and np.hypot(self._x[3], self._x[4]) < c.rest_speed_mps:
             # a resting ball mostly under the arm: the sliver's centre leans towards its
             # visible side by millimetres; it confirms the ball is there, the state stays
-            self._hold_still()
+            if self._moved:  # (a ball never struck is held in update())
+                self._hold_still()
             return True
         if self._regime == "table" and not partial:
             if not (self._moved or self._radius_fixed):
@@ -303,7 +305,7 @@ class BallTracker(TrackMotion, TrackInit, TrackRadius):
             P = P - K @ S @ K.T
         self._x = self._x + K @ y
         self._P = 0.5 * (P + P.T)
-        if self._P[6, 6] > 0:  # in flight: the radius refined with the position
+        if self._radius_open:  # in flight: the radius refined with the position
             self._x[6] = min(max(self._x[6], c.radius_range_m[0]), c.radius_range_m[1])
             self._radius = float(self._x[6])
         if self._regime == "table":
@@ -386,15 +388,3 @@ class BallTracker(TrackMotion, TrackInit, TrackRadius):
             t=self._frame / self.config.fps, xyz=xyz, velocity=velocity,
             covariance=self._P[:6, :6].copy(), found=used, predicted=active and not used,
             regime=self._regime, radius_m=self._radius, lost=self._lost)
-
-
-def _inv_small(S: np.ndarray) -> np.ndarray:
-    """Inverse of a symmetric positive-definite ``(2, 2)`` or ``(3, 3)`` (adjugate; numpy's
-    ``inv`` costs more in call overhead than this in arithmetic)."""
-    if S.shape[0] == 2:
-        a, b, d = S[0, 0], S[0, 1], S[1, 1]
-        return np.array([[d, -b], [-b, a]]) / (a * d - b * b)
-    (a, b, c), (_, e, f), (_, _, i) = S.tolist()
-    m00, m01, m02 = e * i - f * f, c * f - b * i, b * f - c * e
-    m11, m12, m22 = a * i - c * c, b * c - a * f, a * e - b * b
-    return np.array([[m00, m01, m02], [m01, m11, m12], [m02, m12, m22]]) / (a * m00 + b * m01 + c * m02)

@@ -348,3 +348,17 @@ def test_reset_is_required_and_restarts_the_episode() -> None:
     tracker.reset(PinholeCamera(CAMERA.K, CAMERA.T_cam_world, 128, 128))
     state = tracker.update(None)
     assert state.regime == "none" and state.t == 0.0 and not state.found
+
+
+@pytest.mark.parametrize("speed", [0.15, 0.3])
+def test_a_ball_already_rolling_when_the_track_starts_is_not_held_at_rest(speed: float) -> None:
+    """The track may start on a moving ball (rl's tracker mode: the policy pushes it, or a rolling
+    level); then it is not a resting ball waiting for its strike, and is followed from the start."""
+    xyz, v_true = simulate(0.025, (0.60, -0.05), (speed, 0.05), rest=0, frames=40, slide_mps2=0.0)
+    errors, speed_errors = [], []
+    for seed in range(4):
+        _, states = track(observe(xyz, 0.025, np.random.default_rng(seed)))
+        errors += [1e3 * np.linalg.norm(s.xyz - p) for s, p in zip(states[8:], xyz[8:], strict=True)]
+        speed_errors += [np.linalg.norm(s.velocity - v) for s, v in zip(states[8:], v_true[8:], strict=True)]
+    assert np.median(errors) < 1.5 and max(errors) < 5.0  # mm
+    assert np.median(speed_errors) < 0.03  # m/s

@@ -26,10 +26,16 @@ import numpy as np
 
 from armstrike import UserError, progress
 from kinematics.camera import PinholeCamera, window_intrinsics
-from vision.benchmark import error_stats
 from vision.config import TrackBenchmarkArgs
-from vision.sequences import OUTCOMES, Episode, SequenceIndex, read_episode_frames, read_sequences
+from vision.sequences import Episode, SequenceIndex, read_episode_frames, read_sequences
 from vision.track_manifest import exposure_lag_s, scene_from_manifest, tracker_config_from_manifest
+from vision.track_metrics import (
+    LOST_RUN_FRAMES,
+    TARGETS,
+    VISIBLE_FRACTION,
+    after_bucket_contact,
+    summarise,
+)
 from vision.track_types import BallObservation, TrackerConfig
 from vision.track_window import next_window
 from vision.tracker import BallTracker
@@ -38,26 +44,6 @@ __all__ = ["EpisodeTrack", "TARGETS", "exposure_lag_s", "scene_from_manifest", "
            "tracker_config_from_manifest"]
 
 log = logging.getLogger(__name__)
-
-PHYSICAL_PHASES = ("resting", "rolling", "airborne", "in_bucket", "off_table")
-GROUPS = {"table": ("resting", "rolling"), "airborne": ("airborne",)}
-"""Phase groups of the targets (by ``phase_physical``)."""
-FAST_ROLLING_MPS = (0.8, 1.2)
-"""The speed band of the motion-blur target: rolling on the table at 0.8-1.2 m/s."""
-FAST_ROLLING = "rolling_0.8-1.2mps"
-VISIBLE_FRACTION = 0.5
-"""A ball in view with at least this visible fraction should be measured (continuity)."""
-LOST_RUN_FRAMES = 3
-"""An episode is lost when the ball is visible and unmeasured this many frames in a row."""
-TARGETS = {
-    "table_median_mm": (1.0, "<="), "table_p95_mm": (3.0, "<="),
-    "airborne_median_mm": (5.0, "<="), "airborne_p95_mm": (15.0, "<="),
-    "rolling_velocity_median_mmps": (20.0, "<="),
-    "outcome_agreement": (0.99, ">="), "never_lost": (0.99, ">="),
-    "fast_rolling_median_mm": (1.5, "<="),
-}
-"""Issue 11's targets: value and the comparison that meets it."""
-
 
 # -- one episode ---------------------------------------------------------------------------------
 
@@ -80,6 +66,8 @@ class EpisodeTrack:
         uv_true: ``(N, 2)`` the true centre's projection, pixels.
         update_ms: ``(N,)`` milliseconds of each ``BallTracker.update``.
         windowed: ``(N,)`` the frame was seen through the fast path's window only.
+        after_contact: ``(N,)`` the ball has touched the bucket's rim or walls by this frame
+            (:func:`after_bucket_contact`).
     """
 
     episode: int
@@ -104,6 +92,7 @@ class EpisodeTrack:
     uv_true: np.ndarray
     update_ms: np.ndarray
     windowed: np.ndarray | None = None
+    after_contact: np.ndarray | None = None
 
     @property
     def error_mm(self) -> np.ndarray:
@@ -242,63 +231,10 @@ def track_episode(episode: Episode, analyses: list | Callable[[int], Any], confi
                           for f in fr]),
         radius_m=tracker.radius_m, radius_true=float(episode.record["ball_radius_m"]),
         bucket_xy=bucket_xy, bucket_true_xy=np.asarray(episode.record["bucket"]["centre_xyz"][:2], float),
-        uv_true=episode.array("ball_uv_px"), update_ms=ms, windowed=windowed)
-
-
-# -- metrics -----------------------------------------------------------------------------------
-
-def _phase_masks(tracks: list[EpisodeTrack]) -> dict[str, np.ndarray]:
-    physical = np.concatenate([t.phase_physical for t in tracks])
-    shown = np.concatenate([t.phase for t in tracks])
-    masks = {p: physical == p for p in PHYSICAL_PHASES}
-    masks["hidden"] = shown == "hidden"
-    for name, members in GROUPS.items():
-        masks[name] = np.isin(physical, members)
-    speed = np.concatenate([np.linalg.norm(t.v_true, axis=1) for t in tracks])
-    low, high = FAST_ROLLING_MPS
-    masks[FAST_ROLLING] = (physical == "rolling") & (speed >= low) & (speed <= high)
-    return masks
-
-
-def summarise(tracks: list[EpisodeTrack]) -> dict[str, Any]:
-    """Position and velocity errors by true phase, outcomes, continuity and the target table."""
-    err = np.concatenate([t.error_mm for t in tracks])
-    plane = np.concatenate([1000 * np.linalg.norm(t.xyz_plane - t.xyz_true, axis=1) for t in tracks])
-    verr = np.concatenate([1000 * np.linalg.norm(t.v - t.v_true, axis=1) for t in tracks])
-    has = np.concatenate([t.has_state for t in tracks])
-    position, velocity = {}, {}
-    for name, m in _phase_masks(tracks).items():
-        position[name] = {**error_stats(err[m & has]), "frames": int(m.sum()),
-                          "frames_without_state": int((m & ~has).sum()),
-                          "plane_baseline": error_stats(plane[m])}
-        velocity[name] = error_stats(verr[m & has])
-    confusion = {o: dict.fromkeys(OUTCOMES, 0) for o in OUTCOMES}
-    for t in tracks:
-        confusion[t.outcome][t.judged] += 1
-    agree = float(np.mean([t.outcome == t.judged for t in tracks]))
-    never_lost = float(np.mean([not t.lost for t in tracks]))
-    figures = {
-        "table_median_mm": position["table"]["median"], "table_p95_mm": position["table"]["p95"],
-        "airborne_median_mm": position["airborne"]["median"], "airborne_p95_mm": position["airborne"]["p95"],
-        "rolling_velocity_median_mmps": velocity["rolling"]["median"],
-        "outcome_agreement": agree, "never_lost": never_lost,
-        "fast_rolling_median_mm": position[FAST_ROLLING]["median"],
-    }
-    targets = {k: {"value": figures[k], "target": v, "op": op,
-                   "met": bool(np.isfinite(figures[k]) and (figures[k] <= v if op == "<=" else figures[k] >= v))}
-               for k, (v, op) in TARGETS.items()}
-    radius_err = np.array([1000 * (t.radius_m - t.radius_true) for t in tracks])
-    bucket_err = np.array([1000 * np.linalg.norm(t.bucket_xy - t.bucket_true_xy) for t in tracks])
-    return {
-        "episodes": len(tracks), "frames": int(err.size), "targets": targets,
-        "position_error_mm": position, "velocity_error_mmps": velocity,
-        "outcome": {"agreement": agree, "confusion_true_by_judged": confusion},
-        "continuity": {"never_lost": never_lost, "lost_episodes": [t.episode for t in tracks if t.lost],
-                       "rule": f"visible (in view, >= {VISIBLE_FRACTION:.0%} visible, not off the table) "
-                               f"and unmeasured >= {LOST_RUN_FRAMES} frames in a row"},
-        "radius_error_mm": error_stats(np.abs(radius_err)),
-        "bucket_error_mm": {**error_stats(bucket_err), "not_found": int(np.isnan(bucket_err).sum())},
-    }
+        uv_true=episode.array("ball_uv_px"), update_ms=ms, windowed=windowed,
+        after_contact=after_bucket_contact(episode.array("ball_xyz_world"), episode.array("ball_velocity_xyz_world"),
+                                           np.asarray(episode.record["bucket"]["centre_xyz"][:2], float),
+                                           config.fps, config.gravity_mps2))
 
 
 # -- the command -------------------------------------------------------------------------------

@@ -165,3 +165,20 @@ def test_the_trackers_config_reads_the_datasets_contacts(tiny_sequences: Path) -
     assert cfg.rim_restitution == pytest.approx(ball["restitution"] * bucket["restitution"])
     scene["ball"] = ball | {"lateral_friction": 0.2}
     assert tracker_config_from_manifest(doc).rim_friction == pytest.approx(0.2 * bucket["lateral_friction"])
+
+
+def test_airborne_frames_are_split_at_the_first_contact_with_the_bucket() -> None:
+    from vision.track_metrics import after_bucket_contact
+
+    fps, g, n = 60.0, 9.81, 12
+    v = np.tile([1.0, 0.0, 0.0], (n, 1))
+    v[:, 2] = -g * np.arange(n) / fps  # free flight
+    xyz = np.column_stack([0.9 + np.arange(n) / fps, np.zeros(n), np.zeros(n)])
+    bucket = np.array([1.05, 0.0])
+    assert not after_bucket_contact(xyz, v, bucket, fps, g).any()
+    bounced = v.copy()
+    bounced[7:, 0] = -0.3  # off the rim at frame 7 (x = 1.017 m, near the bucket)
+    assert after_bucket_contact(xyz, bounced, bucket, fps, g).tolist() == [False] * 7 + [True] * 5
+    far = v.copy()
+    far[2:, 0] = 0.8  # a change at x = 0.93 m: the table's edge, not the bucket
+    assert not after_bucket_contact(xyz, far, bucket, fps, g).any()

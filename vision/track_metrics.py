@@ -90,7 +90,10 @@ def summarise(tracks: list[EpisodeTrack]) -> dict[str, Any]:
     confusion = {o: dict.fromkeys(OUTCOMES, 0) for o in OUTCOMES}
     for t in tracks:
         confusion[t.outcome][t.judged] += 1
-    agree = float(np.mean([t.outcome == t.judged for t in tracks]))
+    # a track that never started judges "table" by default (nothing seen to move): a guess,
+    # counted as wrong whatever the truth
+    untracked = [t.episode for t in tracks if not t.has_state.any()]
+    agree = float(np.mean([t.outcome == t.judged and t.has_state.any() for t in tracks]))
     never_lost = float(np.mean([not t.lost for t in tracks]))
     figures = {
         "table_median_mm": position["table"]["median"], "table_p95_mm": position["table"]["p95"],
@@ -107,7 +110,8 @@ def summarise(tracks: list[EpisodeTrack]) -> dict[str, Any]:
     return {
         "episodes": len(tracks), "frames": int(err.size), "targets": targets,
         "position_error_mm": position, "velocity_error_mmps": velocity,
-        "outcome": {"agreement": agree, "confusion_true_by_judged": confusion},
+        "outcome": {"agreement": agree, "confusion_true_by_judged": confusion, "untracked_episodes": untracked,
+                    "rule": "an episode whose track never started counts as disagreeing"},
         "continuity": {"never_lost": never_lost, "lost_episodes": [t.episode for t in tracks if t.lost],
                        "rule": f"visible (in view, >= {VISIBLE_FRACTION:.0%} visible, not off the table) "
                                f"and unmeasured >= {LOST_RUN_FRAMES} frames in a row"},

@@ -206,6 +206,9 @@ def write_track_report(out: Path, metrics: dict[str, Any], tracks: list[EpisodeT
               "| true \\ judged | " + " | ".join(OUTCOMES) + " |", "| --- |" + " --- |" * len(OUTCOMES)]
     for o, row in oc["confusion_true_by_judged"].items():
         lines.append(f"| {o} | " + " | ".join(str(row[j]) for j in OUTCOMES) + " |")
+    if oc.get("untracked_episodes"):
+        lines += ["", f"Never tracked, so counted as disagreeing whatever the table says (a track that never "
+                      f"started judges the table by default): episodes {oc['untracked_episodes']}."]
     cont = metrics["continuity"]
     lines += ["", "## Continuity", "",
               f"{_fmt(100 * cont['never_lost'], 1)} % of episodes never lost (lost: {cont['rule']}). "

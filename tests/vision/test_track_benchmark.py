@@ -6,6 +6,7 @@ reads them through their files only).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 from pathlib import Path
@@ -124,6 +125,14 @@ def test_a_wrong_estimate_and_a_lost_stretch_show_in_the_figures() -> None:
     assert bad["outcome"]["confusion_true_by_judged"]["bucket"]["off_table"] == 1
     vis[21] = False  # the run is broken by a frame where the ball is hidden: not lost
     assert not _track(err, found, vis).lost
+
+
+def test_an_episode_never_tracked_does_not_count_as_agreeing() -> None:
+    n = 20
+    tracked = _track(np.full(n, 0.5), np.ones(n, bool), np.ones(n, bool))
+    blind = dataclasses.replace(tracked, episode=1, has_state=np.zeros(n, bool))  # judged right, by default
+    m = summarise([tracked, blind])
+    assert m["outcome"]["agreement"] == 0.5 and m["outcome"]["untracked_episodes"] == [1]
 
 
 def test_the_blur_target_counts_only_rolling_frames_at_0_8_to_1_2_mps() -> None:

@@ -18,7 +18,7 @@ from typing import Any
 
 from armstrike import atomic_write
 
-__all__ = ["STAGES", "profile_tracking_step", "stage_times"]
+__all__ = ["STAGES", "nested_stages", "profile_tracking_step", "stage_times"]
 
 # stage name -> (the end of the function's file name, the function's name); the functions
 # do not nest inside one another, so the stages add up
@@ -31,14 +31,22 @@ STAGES: dict[str, tuple[str, str]] = {
 }
 
 
+def _stage_of(key: tuple[str, int, str]) -> str | None:
+    """The :data:`STAGES` entry a profiler key ``(file, line, function)`` is, if any."""
+    for stage, (suffix, name) in STAGES.items():
+        if key[0].replace("\\", "/").endswith(suffix) and key[2] == name:
+            return stage
+    return None
+
+
 def stage_times(stats: pstats.Stats, frames: int) -> dict[str, float]:
     """Each :data:`STAGES` function's cumulative time in ``stats``, ms per frame."""
     raw: dict[tuple[str, int, str], tuple[Any, ...]] = stats.stats  # type: ignore[attr-defined]
     out = dict.fromkeys(STAGES, 0.0)
-    for (filename, _line, func), (_cc, _nc, _tt, cum, _callers) in raw.items():
-        for stage, (suffix, name) in STAGES.items():
-            if filename.replace("\\", "/").endswith(suffix) and func == name:
-                out[stage] += 1e3 * cum / frames
+    for key, (_cc, _nc, _tt, cum, _callers) in raw.items():
+        stage = _stage_of(key)
+        if stage is not None:
+            out[stage] += 1e3 * cum / frames
     return out
 
 
@@ -75,16 +83,9 @@ def nested_stages(stats: pstats.Stats) -> list[tuple[str, str]]:
     """Pairs ``(inner, outer)`` of :data:`STAGES` whose functions nest (the inner one called,
     directly or not, from the outer one) in ``stats``; empty when the stages add up."""
     raw: dict[tuple[str, int, str], tuple[Any, ...]] = stats.stats  # type: ignore[attr-defined]
-
-    def stage_of(key: tuple[str, int, str]) -> str | None:
-        for stage, (suffix, name) in STAGES.items():
-            if key[0].replace("\\", "/").endswith(suffix) and key[2] == name:
-                return stage
-        return None
-
     pairs = set()
     for key in raw:
-        inner = stage_of(key)
+        inner = _stage_of(key)
         if inner is None:
             continue
         seen, todo = {key}, list(raw[key][4])
@@ -93,7 +94,7 @@ def nested_stages(stats: pstats.Stats) -> list[tuple[str, str]]:
             if caller in seen or caller not in raw:
                 continue
             seen.add(caller)
-            outer = stage_of(caller)
+            outer = _stage_of(caller)
             if outer is not None and outer != inner:
                 pairs.add((inner, outer))
             todo.extend(raw[caller][4])

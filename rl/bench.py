@@ -57,7 +57,7 @@ class BenchArgs:
     """The fast path's window side for --tracker, pixels."""
     window_detector: str | None = None
     """With --tracker, also time the windows segmented by this lighter checkpoint
-    (``vision train --encoder-depth 4 --crop 32``)."""
+    (``vision train --encoder-depth 3 --crop 32``)."""
     profile: bool = False
     """With --tracker, also profile the tracking step (8 envs in this process, the windows by
     --window-detector if given) and print where its time goes; OUT/profile.txt holds the

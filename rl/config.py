@@ -146,7 +146,7 @@ class EnvConfig:
     """Detector mode: the network's runtime, "torch" or "onnxruntime" (``vision.Detector.load``)."""
     window_detector: str | None = None
     """Tracker mode's fast path: a lighter checkpoint that segments the windows
-    (``python -m vision train --encoder-depth 4 --crop 32``; ``vision.Detector.use_for_windows``);
+    (``python -m vision train --encoder-depth 3 --crop 32``; ``vision.Detector.use_for_windows``);
     None: the detector segments them too."""
     detect_every: int = 1
     """Detector mode: render and detect at every reset and every k-th step; in between the

@@ -294,7 +294,7 @@ def load_detector(spec: str | Path, scene: SceneConfig | None = None, image_size
                         f"`python -m vision train` or pass --detector {COLOUR}")
     if window is not None and not Path(window).exists():
         raise UserError(f"window detector checkpoint {window} does not exist: train one with "
-                        "`python -m vision train --encoder-depth 4 --crop 32`")
+                        "`python -m vision train --encoder-depth 3 --crop 32`")
     from vision import Detector
 
     try:

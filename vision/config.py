@@ -124,7 +124,7 @@ class TrackBenchmarkArgs:
     predicted ball (cut from the frame, as rl's tracker mode renders it), one frame at a time;
     0: every full frame, in batches."""
     window_checkpoint: Path | None = None
-    """With --window-px: a lighter network for the windows (vision train --encoder-depth 4 --crop 32)."""
+    """With --window-px: a lighter network for the windows (vision train --encoder-depth 3 --crop 32)."""
     tracker_noise: Literal["checkpoint", "truth"] = "checkpoint"
     """The tracker's measurement noise: "checkpoint" (its tracker.json from python -m vision
     fit-tracker, if it has one) or "truth" (the ground-truth masks' defaults)."""

@@ -209,7 +209,7 @@ class Detector:
     def use_for_windows(self, other: Detector) -> Detector:
         """Segment windows (:meth:`segment_windows`, the tracker's fast path) with ``other``'s
         network; the geometry stays this detector's. ``other`` is a lighter network trained
-        on the same frames at window size (``python -m vision train --encoder-depth 4 --crop
+        on the same frames at window size (``python -m vision train --encoder-depth 3 --crop
         32``): at 32 px the full ResNet18-UNet costs about what it costs on a whole frame,
         its deepest stages working on 1-2 px maps. Returns ``self``.
 

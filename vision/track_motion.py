@@ -244,12 +244,10 @@ class TrackMotion:
 
 
 def white_accel_q(dt: float, sigma: float, dims: int) -> np.ndarray:
-    """Process noise ``(2 dims + 1, 2 dims + 1)`` of white acceleration of std ``sigma`` (m/s^2)
-    per axis (none on the last state: the radius, a constant)."""
+    """Process noise ``(2 dims, 2 dims)`` of white acceleration of std ``sigma`` (m/s^2) per
+    axis, for a state of ``dims`` positions then ``dims`` velocities."""
     q = sigma**2 * np.array([[dt**4 / 4, dt**3 / 2], [dt**3 / 2, dt**2]])
-    Q = np.zeros((2 * dims + 1, 2 * dims + 1))
-    Q[:-1, :-1] = np.kron(q, np.eye(dims))
-    return Q
+    return np.kron(q, np.eye(dims))
 
 
 def inv_small(S: np.ndarray) -> np.ndarray:

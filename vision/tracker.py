@@ -127,8 +127,9 @@ class BallTracker(TrackMotion, TrackInit, TrackRadius):
         dt = 1.0 / c.fps
         self._F = np.eye(7)
         self._F[:3, 3:6] = dt * np.eye(3)
-        self._Q_air = white_accel_q(dt, c.accel_noise_air_mps2, 3)
-        self._Q_table = white_accel_q(dt, c.accel_noise_table_mps2, 3)
+        # no process noise on the 7th state, the radius (a constant)
+        self._Q_air = np.pad(white_accel_q(dt, c.accel_noise_air_mps2, 3), (0, 1))
+        self._Q_table = np.pad(white_accel_q(dt, c.accel_noise_table_mps2, 3), (0, 1))
         self._Q_table[[2, 5], :] = 0.0
         self._Q_table[:, [2, 5]] = 0.0
         self._Q_rim = np.diag([c.rim_position_sigma_m**2] * 3 + [c.rim_velocity_sigma_mps**2] * 3 + [0.0])

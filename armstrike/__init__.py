@@ -8,11 +8,13 @@ at import time (tyro and tqdm are imported when used).
 - :func:`read_json`: JSON files a user can break, read with a one-line error.
 - :func:`atomic_write`, :func:`write_json`, :func:`atomic_path`: temporary file, then rename.
 - :func:`progress`: a tqdm bar that does not flood a log that is not a terminal.
+- :func:`cpu_model`, :func:`commit`, :func:`machine_line`: the machine and commit a figure names.
 - :func:`pyplot`: matplotlib for writing plot files (Agg, unless a notebook chose a backend).
 """
 
 from armstrike.cli import UserError, read_json, run_cli
 from armstrike.io import atomic_path, atomic_write, write_json
+from armstrike.machine import commit, cpu_model, machine_line
 from armstrike.plotting import pyplot
 from armstrike.progress import progress, stderr_is_terminal
 
@@ -20,6 +22,9 @@ __all__ = [
     "UserError",
     "atomic_path",
     "atomic_write",
+    "commit",
+    "cpu_model",
+    "machine_line",
     "progress",
     "pyplot",
     "read_json",

@@ -17,11 +17,12 @@ from typing import Any
 import numpy as np
 import torch
 
-from armstrike import UserError, progress
+from armstrike import UserError, cpu_model, progress
 from vision.config import BenchmarkArgs
 from vision.data import CLASS_NAMES, read_dataset, read_frame
 from vision.detector import Detector, FrameAnalysis, analyse_frame
 from vision.metrics import IoUAccumulator
+from vision.model import precision_report
 
 __all__ = ["benchmark", "error_stats", "latency"]
 
@@ -187,7 +188,8 @@ def benchmark(args: BenchmarkArgs) -> dict[str, Any]:
         "iou": dict(zip(CLASS_NAMES, map(float, iou), strict=True)), "miou": float(iou.mean()),
         **_summarise(records, args),
         "device": str(detector.device), "bf16_supported": detector.bf16,
-        "torch_threads": torch.get_num_threads(),
+        "torch_threads": torch.get_num_threads(), "precision": precision_report(detector.device),
+        "cpu_model": cpu_model(),
     }
     if args.latency:
         metrics["latency"] = latency(detector, read_frame(index, 0)[0], args.latency_repeats)

@@ -24,7 +24,10 @@ def _train(args: TrainArgs) -> int:
 def _benchmark(args: BenchmarkArgs) -> int:
     from vision.benchmark import benchmark
 
-    benchmark(args)
+    metrics = benchmark(args)
+    from vision.report import precision_line
+
+    print(precision_line(metrics))
     print(f"wrote {args.out}/report.md, metrics.json and plots")
     return 0
 

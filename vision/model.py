@@ -6,7 +6,8 @@ import os
 
 import torch
 
-__all__ = ["IMAGENET_MEAN", "IMAGENET_STD", "autocast", "build_model", "pick_device", "to_input"]
+__all__ = ["IMAGENET_MEAN", "IMAGENET_STD", "autocast", "bf16_supported", "build_model", "cpu_capability",
+           "pick_device", "precision_report", "to_input"]
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
@@ -48,9 +49,30 @@ def bf16_supported(device: torch.device) -> bool:
     """Whether bf16 autocast is worth it on ``device`` (CUDA with bf16, or a CPU with AVX512-BF16/AMX)."""
     if device.type == "cuda":
         return torch.cuda.is_bf16_supported()
+    if not cpu_capability().startswith("AVX512"):  # e.g. ATEN_CPU_CAPABILITY=avx2
+        return False
+    isa = os.environ.get("ONEDNN_MAX_CPU_ISA", "").upper()
+    if isa and not (isa.startswith("AVX512_CORE_BF16") or isa.startswith("AVX512_CORE_AMX")
+                    or isa in ("ALL", "AVX10_1_512", "AVX10_1_512_AMX", "AVX10_1_512_AMX_FP16")):
+        return False  # oneDNN capped below the bf16 kernels: bf16 would be emulated
     cpu = getattr(torch, "cpu", None)
     probes = ("_is_amx_tile_supported", "_is_avx512_bf16_supported")
     return any(bool(getattr(cpu, p, lambda: False)()) for p in probes)
+
+
+def cpu_capability() -> str:
+    """The vector kernels ATen dispatches to on this CPU (``"AVX2"``, ``"AVX512"``, ...);
+    ``ATEN_CPU_CAPABILITY`` lowers it."""
+    get = getattr(torch.backends.cpu, "get_cpu_capability", None)
+    return str(get()) if get is not None else "unknown"
+
+
+def precision_report(device: torch.device) -> dict[str, object]:
+    """What a run on ``device`` computes with: the ATen kernels, oneDNN's ISA cap, whether
+    bf16 is native (the probe :func:`bf16_supported` applies) and the threads."""
+    return {"device": str(device), "aten_cpu_capability": cpu_capability(),
+            "onednn_max_cpu_isa": os.environ.get("ONEDNN_MAX_CPU_ISA") or "default",
+            "bf16_native": bf16_supported(device), "threads": torch.get_num_threads()}
 
 
 def autocast(device: torch.device, enabled: bool):

@@ -9,7 +9,7 @@ import numpy as np
 
 from vision.data import CLASS_NAMES, DatasetIndex, read_frame
 
-__all__ = ["write_report"]
+__all__ = ["precision_line", "write_report"]
 
 PALETTE = np.array([[30, 30, 30], [150, 110, 70], [200, 200, 200], [255, 120, 20], [40, 90, 220]], np.uint8)
 """Overlay colour per class id."""
@@ -99,6 +99,7 @@ def write_report(out: Path, metrics: dict[str, Any], records: list[dict], index:
         "# vision benchmark", "",
         f"checkpoint `{metrics['checkpoint']}`, test set `{metrics['data']}` ({metrics['frames']} frames), "
         f"device {metrics['device']}, {metrics['torch_threads']} torch threads.", "",
+        precision_line(metrics), "",
         "## Segmentation (IoU)", "",
         "| " + " | ".join(CLASS_NAMES) + " | mIoU |", "|" + " --- |" * (len(CLASS_NAMES) + 1),
         "| " + " | ".join(_fmt(metrics["iou"][c], 4) for c in CLASS_NAMES) + f" | {_fmt(metrics['miou'], 4)} |",
@@ -134,3 +135,14 @@ def write_report(out: Path, metrics: dict[str, Any], records: list[dict], index:
             lines.append(f"| {k} | {_fmt(v['median_ms_per_frame'], 2)} | {_fmt(v['p90_ms_per_frame'], 2)} |")
     lines += ["", "## Plots", ""] + [f"![{f}]({f})" for f in files]
     (out / "report.md").write_text("\n".join(lines) + "\n")
+
+
+def precision_line(metrics: dict) -> str:
+    """Which CPU, kernels and precision the figures ran with (older metrics lack them)."""
+    p = metrics.get("precision")
+    if not p:
+        return "precision: not recorded"
+    bf16 = "native" if p["bf16_native"] else "emulated (the detector runs fp32 here)"
+    return (f"CPU {metrics.get('cpu_model', '?')}: ATen kernels {p['aten_cpu_capability']}, oneDNN ISA "
+            f"{p['onednn_max_cpu_isa']}, bf16 {bf16}; detection ran in "
+            f"{'bf16' if metrics.get('bf16_supported') else 'fp32'}.")

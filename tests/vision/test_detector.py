@@ -8,10 +8,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 import vision
 from armstrike import UserError
 from vision.data import read_dataset, read_frame
+from vision.model import bf16_supported
 from vision.types import Detection, DetectorProtocol
 
 pytestmark = pytest.mark.slow
@@ -79,17 +81,21 @@ def test_broken_checkpoints_are_user_errors(tiny_run: Path, tmp_path: Path) -> N
         vision.Detector.load(corrupt)
 
 
-def test_frozen_network_agrees_with_the_eager_one(tiny_run: Path, tiny_dataset: Path) -> None:
+@pytest.mark.parametrize("bf16", [False, pytest.param(True, marks=pytest.mark.skipif(
+    not bf16_supported(torch.device("cpu")),
+    reason="bf16 is emulated on this CPU (no AVX512-BF16 or AMX): the Detector never picks it here"))])
+def test_frozen_network_agrees_with_the_eager_one(tiny_run: Path, tiny_dataset: Path, bf16: bool) -> None:
+    """The traced network gives the eager one's probabilities: exactly in fp32, within bf16's
+    rounding where bf16 is native (the probe the Detector uses to pick it)."""
     index = read_dataset(tiny_dataset)
     rgbs = np.stack([read_frame(index, i)[0] for i in range(4)])
-    for bf16 in (False, True):
-        frozen = vision.Detector.load(tiny_run, device="cpu", bf16=bf16, freeze=True)
-        eager = vision.Detector.load(tiny_run, device="cpu", bf16=bf16, freeze=False)
-        labels_f, prob_f = frozen.segment(rgbs)
-        labels_e, prob_e = eager.segment(rgbs)
-        assert frozen._frozen[(bf16, 64, 64)] is not frozen.model  # it really was traced (per shape)
-        assert np.mean(labels_f == labels_e) > 0.99
-        np.testing.assert_allclose(prob_f, prob_e, atol=0.05 if bf16 else 1e-4)
+    frozen = vision.Detector.load(tiny_run, device="cpu", bf16=bf16, freeze=True)
+    eager = vision.Detector.load(tiny_run, device="cpu", bf16=bf16, freeze=False)
+    labels_f, prob_f = frozen.segment(rgbs)
+    labels_e, prob_e = eager.segment(rgbs)
+    assert frozen._frozen[(bf16, 64, 64)] is not frozen.model  # it really was traced (per shape)
+    assert np.mean(labels_f == labels_e) > 0.99
+    np.testing.assert_allclose(prob_f, prob_e, atol=0.05 if bf16 else 1e-4)
 
 
 def test_detector_exposes_its_training_sets_randomisation(tiny_run: Path, tiny_dataset: Path,
@@ -104,3 +110,23 @@ def test_detector_exposes_its_training_sets_randomisation(tiny_run: Path, tiny_d
     del doc["randomization"]
     (old / "detector.json").write_text(json.dumps(doc))
     assert vision.Detector.load(old, device="cpu").randomization is None
+
+
+def test_bf16_is_picked_only_where_the_kernels_run_it_natively(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Capping the kernels (``ATEN_CPU_CAPABILITY=avx2`` or ``ONEDNN_MAX_CPU_ISA=AVX2``) makes
+    bf16 emulated, so the probe says no even on a CPU with AMX."""
+    import vision.model as model
+
+    cpu = torch.device("cpu")
+    monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: True)
+    monkeypatch.setattr(model, "cpu_capability", lambda: "AVX512")
+    monkeypatch.delenv("ONEDNN_MAX_CPU_ISA", raising=False)
+    assert model.bf16_supported(cpu)
+    monkeypatch.setenv("ONEDNN_MAX_CPU_ISA", "AVX2")
+    assert not model.bf16_supported(cpu)
+    monkeypatch.setenv("ONEDNN_MAX_CPU_ISA", "AVX512_CORE_AMX")
+    assert model.bf16_supported(cpu)
+    monkeypatch.setattr(model, "cpu_capability", lambda: "AVX2")
+    assert not model.bf16_supported(cpu)
+    report = model.precision_report(cpu)
+    assert report["bf16_native"] is False and report["aten_cpu_capability"] == "AVX2"

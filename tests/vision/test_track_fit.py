@@ -53,20 +53,38 @@ def test_the_fit_finds_the_table_radius_error_per_episode_not_per_frame() -> Non
     assert fit_noise(*args)["fields"]["radius_flight_sigma_m"] == base.radius_flight_sigma_m  # no episodes given
 
 
+def _blind_checkpoint(ckpt: Path, out: Path) -> Path:
+    """A copy of ``ckpt`` whose segmentation head says "background" at every pixel, whatever
+    the frame: a detector that never finds the ball, on any CPU."""
+    from safetensors.numpy import load_file, save_file
+
+    out = Path(shutil.copytree(ckpt, out))
+    weights = load_file(out / "model.safetensors")
+    head = sorted(k for k in weights if k.startswith("segmentation_head."))
+    w, b = (k for k in head if k.endswith("weight")), (k for k in head if k.endswith("bias"))
+    w_key, b_key = next(w), next(b)
+    weights[w_key] = np.zeros_like(weights[w_key])
+    bias = np.full_like(weights[b_key], -10.0)
+    bias[0] = 10.0  # class 0: background
+    weights[b_key] = bias
+    save_file(weights, out / "model.safetensors")
+    return out
+
+
 @pytest.mark.slow
 def test_a_fitted_checkpoint_carries_its_noise_into_the_benchmark(tiny_run: Path, tiny_sequences: Path,
                                                                   tmp_path: Path) -> None:
     from vision.cli import main
+    from vision.config import FitTrackerArgs
     from vision.detector import Detector
+    from vision.track_fit import fit_tracker
 
     ckpt = Path(shutil.copytree(tiny_run / "best", tmp_path / "ckpt"))
-    # an untrained network finds too few balls to fit: one clear line, nothing written
+    blind = _blind_checkpoint(ckpt, tmp_path / "blind")
+    # a network that never finds a ball leaves nothing to fit: one clear line, nothing written
     with pytest.raises(UserError, match="where both found the ball"):
-        from vision.config import FitTrackerArgs
-        from vision.track_fit import fit_tracker
-
-        fit_tracker(FitTrackerArgs(checkpoint=ckpt, data=tiny_sequences, threads=1, device="cpu"))
-    assert not (ckpt / "tracker.json").exists()
+        fit_tracker(FitTrackerArgs(checkpoint=blind, data=tiny_sequences, threads=1, device="cpu"))
+    assert not (blind / "tracker.json").exists()
     fields = {"radius_px_scale": 1.0, "sigma_r_px": 0.4, "sigma_uv_px": 0.6, "sigma_uv_partial_px": 2.0}
     (ckpt / "tracker.json").write_text(json.dumps({"format": TRACKER_NOISE_FORMAT, "fields": fields}))
     assert Detector.load(ckpt, device="cpu").tracker_noise == fields

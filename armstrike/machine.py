@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import platform
 import subprocess
 from pathlib import Path
@@ -36,6 +37,4 @@ def commit(cwd: str | Path | None = None) -> str:
 
 def machine_line() -> str:
     """``"<CPU model>, <n> cores, commit <hash>"``: the line every measured figure carries."""
-    import os
-
     return f"{cpu_model()}, {os.cpu_count()} cores, commit {commit()}"

@@ -1,6 +1,7 @@
 # armstrike: the two commands of the README.
 #   make demo   the main job end to end on small defaults, into runs/demo/
 #   make test   the test suite
+#   make docs   remake docs/cli.md from the CLIs' --help
 # Both create .venv and install the package (editable, with the dev extra)
 # when it is missing or pyproject.toml changed; nothing is reinstalled otherwise.
 
@@ -15,7 +16,7 @@ export NO_ALBUMENTATIONS_UPDATE := 1
 export HF_HUB_OFFLINE := 1
 export MPLBACKEND := Agg
 
-.PHONY: demo test venv clean-demo
+.PHONY: demo test docs venv clean-demo
 
 venv: $(STAMP)
 
@@ -47,6 +48,9 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest
+
+docs: $(STAMP)
+	$(PY) tests/test_docs.py
 
 clean-demo:
 	rm -rf $(DEMO)

@@ -20,10 +20,10 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def _readme_example() -> str:
-    text = (ROOT / "README.md").read_text()
+    text = (ROOT / "docs" / "levels.md").read_text()
     blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
     found = [b for b in blocks if "register_task(" in b]
-    assert found, "the README's new-level example is missing"
+    assert found, "docs/levels.md's new-level example is missing"
     return found[0]
 
 
@@ -43,9 +43,9 @@ def registry_restored():  # noqa: ANN201 - a level registered by a test is gone 
 def test_the_readme_adds_a_level_in_one_class_and_one_line() -> None:
     code = _readme_example()
     body = [ln for ln in code.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
-    assert len(body) <= 12, "the README promises a ten-line example"
+    assert len(body) <= 12, "docs/levels.md promises a ten-line example"
     namespace: dict = {}
-    exec(compile(code, "README.md", "exec"), namespace)  # noqa: S102 - our own README
+    exec(compile(code, "docs/levels.md", "exec"), namespace)  # noqa: S102 - our own docs
     ids = [i for i in rl.ENV_IDS if i.startswith("BucketStrikeFar-")]
     assert ids == ["BucketStrikeFar-Oracle-v0", "BucketStrikeFar-Detector-v0"]
     env = gym.make("BucketStrikeFar-Oracle-v0")

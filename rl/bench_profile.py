@@ -26,7 +26,7 @@ STAGES: dict[str, tuple[str, str]] = {
     "render (TinyRenderer)": ("sim/camera.py", "_render"),
     "network (input, forward, softmax)": ("vision/detector.py", "_segment"),
     "silhouette geometry": ("vision/detector.py", "analyse_frame"),
-    "tracker filter": ("vision/tracker.py", "update"),
+    "tracker filter": ("vision/tracking/tracker.py", "update"),
     "physics (sim.World.step)": ("sim/world.py", "step"),
 }
 

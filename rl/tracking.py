@@ -21,9 +21,7 @@ import numpy as np
 from kinematics.camera import PinholeCamera
 from rl.perception import Estimate, View
 from sim import SceneConfig
-from vision.track_types import BallObservation, TrackerConfig, TrackState
-from vision.track_window import next_window
-from vision.tracker import BallTracker
+from vision.tracking import BallObservation, BallTracker, TrackerConfig, TrackState, next_window
 from vision.types import Detection
 
 __all__ = ["TrackerFilter", "track_frames", "tracker_config_for"]

@@ -33,7 +33,7 @@ def _benchmark(args: BenchmarkArgs) -> int:
 
 
 def _track_benchmark(args: TrackBenchmarkArgs) -> int:
-    from vision.track_benchmark import track_benchmark
+    from vision.tracking.benchmark import track_benchmark
 
     track_benchmark(args)
     print(f"wrote {args.out}/report.md, metrics.json, episodes.jsonl, frames.jsonl and plots")
@@ -41,7 +41,7 @@ def _track_benchmark(args: TrackBenchmarkArgs) -> int:
 
 
 def _fit_tracker(args: FitTrackerArgs) -> int:
-    from vision.track_fit import fit_tracker
+    from vision.tracking.fit import fit_tracker
 
     doc = fit_tracker(args)
     res = doc["residuals"]

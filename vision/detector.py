@@ -191,7 +191,7 @@ class Detector:
         for p in model.parameters():
             p.requires_grad_(False)
         use_bf16 = bf16_supported(dev) if bf16 is None else bool(bf16)
-        from vision.track_fit import read_tracker_noise
+        from vision.tracking.fit import read_tracker_noise
 
         if backend == "torch":
             det = cls(model, config, dev, use_bf16, freeze)

@@ -1,4 +1,4 @@
-"""Which detections may start or restart a track, and how :class:`vision.tracker.BallTracker`
+"""Which detections may start or restart a track, and how :class:`vision.tracking.tracker.BallTracker`
 (re)initialises from them.
 
 Plausibility: a detection must be finite; its radius inside what the radius range and the
@@ -8,7 +8,7 @@ from ``confirm_frames`` consecutive mutually consistent detections (so one noise
 yields a ball), and restarts from ``maneuver_frames`` plausible detections that keep failing
 the gate (the bat struck the ball); the filter is then replayed through them.
 
-:class:`TrackInit` is a mixin of :class:`~vision.tracker.BallTracker`: it reads and resets
+:class:`TrackInit` is a mixin of :class:`~vision.tracking.tracker.BallTracker`: it reads and resets
 the filter's state (``_x``, ``_P``, ``_regime``, ...) and replays detections through the
 tracker's ``_predict`` and ``_try_update``; it holds no state of its own but the pending
 detections.
@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vision.track_types import BallObservation
+from vision.tracking.types import BallObservation
 
 __all__ = ["TrackInit"]
 
@@ -36,7 +36,7 @@ class Pending:
 
 class TrackInit:
     """Plausibility checks, pending detections and (re)initialisation (a mixin of
-    :class:`~vision.tracker.BallTracker`; see the module docstring)."""
+    :class:`~vision.tracking.tracker.BallTracker`; see the module docstring)."""
 
     def _radius_bounds(self) -> tuple[float, float]:
         """Smallest and largest plausible apparent radius over the scene's region, pixels."""

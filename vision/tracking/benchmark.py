@@ -3,7 +3,7 @@
 Each episode of a sequence dataset (``python -m datagen render-seq``) goes through the
 segmentation (a detector checkpoint, or ``truth``: the ground-truth masks, which isolates
 the tracker from the network), the geometry (:func:`vision.detector.analyse_frame`, each
-frame's stored ``K`` and ``T_cam_world``) and :class:`vision.tracker.BallTracker`. The
+frame's stored ``K`` and ``T_cam_world``) and :class:`vision.tracking.tracker.BallTracker`. The
 tracker is reset per episode with the first frame's camera and the bucket centre detected
 on the first frame that shows it (the bucket is static). Its estimates are compared with
 the per-frame ground truth by true phase; its judged outcome with the episode's outcome.
@@ -28,17 +28,21 @@ from armstrike import UserError, progress
 from kinematics.camera import PinholeCamera, window_intrinsics
 from vision.config import TrackBenchmarkArgs
 from vision.sequences import Episode, SequenceIndex, read_episode_frames, read_sequences
-from vision.track_manifest import exposure_lag_s, scene_from_manifest, tracker_config_from_manifest
-from vision.track_metrics import (
+from vision.tracking.manifest import (
+    exposure_lag_s,
+    scene_from_manifest,
+    tracker_config_from_manifest,
+)
+from vision.tracking.metrics import (
     LOST_RUN_FRAMES,
     TARGETS,
     VISIBLE_FRACTION,
     after_bucket_contact,
     summarise,
 )
-from vision.track_types import BallObservation, TrackerConfig
-from vision.track_window import next_window
-from vision.tracker import BallTracker
+from vision.tracking.tracker import BallTracker
+from vision.tracking.types import BallObservation, TrackerConfig
+from vision.tracking.window import next_window
 
 __all__ = ["EpisodeTrack", "TARGETS", "exposure_lag_s", "scene_from_manifest", "summarise", "track_benchmark",
            "tracker_config_from_manifest"]
@@ -185,7 +189,7 @@ def track_episode(episode: Episode, analyses: list | Callable[[int], Any], confi
         config: the tracker's config.
         window: the fast path, ``(window_px, analyse_window)``: after each measured frame of
             a locked track the next frame is seen only through the window
-            :func:`vision.track_window.next_window` gives, ``analyse_window(i, box)`` its
+            :func:`vision.tracking.window.next_window` gives, ``analyse_window(i, box)`` its
             analysis (pixels of the window, shifted here to the full frame's).
     """
     if callable(analyses):
@@ -244,7 +248,7 @@ def track_benchmark(args: TrackBenchmarkArgs) -> dict[str, Any]:
     ``frames.jsonl`` and the plots to ``args.out``. Returns the metrics."""
     import torch
 
-    from vision.track_report import write_track_report
+    from vision.tracking.report import write_track_report
 
     if args.batch_size < 1 or args.gallery < 0 or args.window_px < 0:
         raise UserError("--batch-size must be at least 1, --gallery and --window-px at least 0")

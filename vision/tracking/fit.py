@@ -1,6 +1,6 @@
 """``python -m vision fit-tracker``: the tracker's measurement noise fitted to a detector.
 
-:class:`vision.track_types.TrackerConfig`'s noise defaults describe ground-truth masks
+:class:`vision.tracking.types.TrackerConfig`'s noise defaults describe ground-truth masks
 (silhouette centre 0.10 px, equal-area radius 0.08 px, the rendered silhouette 4.4 %
 smaller than the model sphere). A network's masks are noisier and may be biased: a ball
 mask one pixel wider reads as a ball nearer the camera, which on the table the height
@@ -40,7 +40,7 @@ from armstrike import UserError, atomic_write, progress
 from vision.checkpoint import resolve_checkpoint
 from vision.config import FitTrackerArgs
 from vision.sequences import read_episode_frames, read_sequences
-from vision.track_types import TrackerConfig
+from vision.tracking.types import TrackerConfig
 
 __all__ = ["FIELDS", "TRACKER_NOISE_FORMAT", "TRACKER_NOISE_NAME", "fit_tracker", "fit_noise", "read_tracker_noise"]
 

@@ -11,7 +11,7 @@ import dataclasses
 import math
 from typing import Any
 
-from vision.track_types import TrackerConfig
+from vision.tracking.types import TrackerConfig
 
 __all__ = ["exposure_lag_s", "scene_from_manifest", "tracker_config_from_manifest"]
 

@@ -1,5 +1,5 @@
 """The track benchmark's figures: errors by true phase, outcome agreement, continuity, and
-issue 11's targets (:func:`summarise` over :class:`vision.track_benchmark.EpisodeTrack` s).
+issue 11's targets (:func:`summarise` over :class:`vision.tracking.benchmark.EpisodeTrack` s).
 
 Phases are the dataset's ``phase_physical`` (``datagen.episode.Geometry``); the airborne
 frames are also split at the ball's first contact with the bucket's rim or walls
@@ -16,7 +16,7 @@ from vision.benchmark import error_stats
 from vision.sequences import OUTCOMES
 
 if TYPE_CHECKING:
-    from vision.track_benchmark import EpisodeTrack
+    from vision.tracking.benchmark import EpisodeTrack
 
 __all__ = ["AIRBORNE_SPLIT", "FAST_ROLLING", "LOST_RUN_FRAMES", "TARGETS", "VISIBLE_FRACTION",
            "after_bucket_contact", "summarise"]

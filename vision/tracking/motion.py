@@ -1,4 +1,4 @@
-"""The motion model of :class:`vision.tracker.BallTracker`: one frame's prediction in each
+"""The motion model of :class:`vision.tracking.tracker.BallTracker`: one frame's prediction in each
 regime, the transitions between them, and the scene's geometry they test.
 
 * ``table``: the centre held at ``table_top_z + R``, a random walk of the horizontal
@@ -6,12 +6,12 @@ regime, the transitions between them, and the scene's geometry they test.
   ``_hold_still``); a struck ball first slides (decelerating along its velocity until it is down to
   5/7 of its launch speed); off the table's edge it falls from where it crossed it.
 * ``air``: ballistic; near the bucket in sub-steps that bounce off its rim and walls
-  (:mod:`vision.track_bucket`). The ball's radius joins the state here (``_open_radius``)
+  (:mod:`vision.tracking.bucket`). The ball's radius joins the state here (``_open_radius``)
   and leaves it on the table (``_clamp_to_table``).
 * ``bucket``: the same inside the bucket, until it lands on the floor; then it rolls on the
   floor, the walls stopping it.
 
-:class:`TrackMotion` is a mixin of :class:`~vision.tracker.BallTracker`: it moves the
+:class:`TrackMotion` is a mixin of :class:`~vision.tracking.tracker.BallTracker`: it moves the
 filter's state and covariance (``_x``, ``_P``, ``_regime``, ...), which the tracker owns.
 """
 
@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from vision.track_bucket import bounce, fly
+from vision.tracking.bucket import bounce, fly
 
 __all__ = ["TrackMotion", "inv_small", "white_accel_q"]
 
@@ -30,7 +30,7 @@ _Z_TINY = 1e-12  # variance of a clamped coordinate (keeps P positive semi-defin
 
 class TrackMotion:
     """Prediction, regime transitions and scene geometry (a mixin of
-    :class:`~vision.tracker.BallTracker`; see the module docstring)."""
+    :class:`~vision.tracking.tracker.BallTracker`; see the module docstring)."""
 
     def _predict(self, frames: int) -> None:
         for _ in range(frames):
@@ -105,7 +105,7 @@ class TrackMotion:
 
     def _fly_near_walls(self, x0: np.ndarray) -> bool:
         """The frame's flight from ``x0`` redone in sub-steps that bounce off the bucket's rim and
-        walls (:func:`vision.track_bucket.fly`); whether it touched them (the covariance then
+        walls (:func:`vision.tracking.bucket.fly`); whether it touched them (the covariance then
         grows by the contact's uncertainty; its Jacobian is left to that)."""
         c = self.config
         p, v, touched = fly(x0[:3], x0[3:6], self._g, 1.0 / c.fps, self._radius, self._walls,

@@ -1,4 +1,4 @@
-"""The ball's radius from its silhouettes on the table (for :class:`vision.tracker.BallTracker`).
+"""The ball's radius from its silhouettes on the table (for :class:`vision.tracking.tracker.BallTracker`).
 
 Each whole silhouette of a ball on the table gives a radius: the one that puts a ball of that
 apparent radius on the plane ``z = table_top_z + R``. Resting frames and rolling frames are
@@ -87,7 +87,7 @@ def _median(values: list[float]) -> float:
 
 class TrackRadius:
     """The tracker's radius tests and samples on the table (a mixin of
-    :class:`~vision.tracker.BallTracker`, whose state ``_x``, ``_radius`` and
+    :class:`~vision.tracking.tracker.BallTracker`, whose state ``_x``, ``_radius`` and
     ``_radius_estimate`` it reads and updates)."""
 
     def _plane_radius(self, z: np.ndarray) -> float:

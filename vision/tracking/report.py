@@ -1,5 +1,5 @@
 """The track benchmark's report: ``report.md``, trajectories (tracked vs true), error vs time,
-and a gallery of the worst episodes (see :mod:`vision.track_benchmark`)."""
+and a gallery of the worst episodes (see :mod:`vision.tracking.benchmark`)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from vision.data import read_frame_files
 from vision.sequences import OUTCOMES, SequenceIndex
 
 if TYPE_CHECKING:
-    from vision.track_benchmark import EpisodeTrack
+    from vision.tracking.benchmark import EpisodeTrack
 
 __all__ = ["write_track_report"]
 

@@ -3,15 +3,15 @@
 An extended Kalman filter on ``(x, y, z, vx, vy, vz, R)`` (world metres, m/s; the ball's
 radius a state in flight only, see below). It measures
 ``(u, v, r)``: the silhouette centre and equal-area radius of a sphere through the pinhole
-camera (:class:`vision.ball_projection.SphereView`), so the height of a ball in the air or
+camera (:class:`vision.tracking.projection.SphereView`), so the height of a ball in the air or
 in the bucket comes from its apparent radius and the ballistic model, not from the table
-plane. Motion has three regimes (:mod:`vision.track_motion`):
+plane. Motion has three regimes (:mod:`vision.tracking.motion`):
 
 * ``table``: on the table top, the centre's height held at ``table_top_z + R``, ``vz = 0``,
   horizontal velocity as a random walk (white acceleration noise; Bullet's rolling
   friction of 1e-4 is far below what 60 Hz frames can see, so no rolling deceleration);
   until its first strike (an impulse or a restart) the ball is held at rest, its velocity
-  zero (:meth:`~vision.track_motion.TrackMotion._hold_still`).
+  zero (:meth:`~vision.tracking.motion.TrackMotion._hold_still`).
   A struck ball first slides: from the strike (an impulse on the table) it decelerates
   along its velocity at ``slide_decel_mps2`` until its speed is ``slide_speed_ratio`` (5/7)
   of the launch speed, then rolls (about 7 frames after a 1.5 m/s strike);
@@ -19,7 +19,7 @@ plane. Motion has three regimes (:mod:`vision.track_motion`):
   table top's extents or the radius says, over several frames, that the ball is clearly
   above the plane; left for ``table`` when it comes down on the table. Near the bucket
   the frame's flight is sub-stepped against the rim and the walls, off which it bounces
-  (:mod:`vision.track_bucket`);
+  (:mod:`vision.tracking.bucket`);
 * ``bucket``: entered when the centre crosses the rim plane inside the bucket's inner box:
   ballistic against the walls until it reaches the floor, then rolling on it as on the
   table, the walls stopping it (absorbing: restitution 0.09, a ball seldom bounces out).
@@ -28,7 +28,7 @@ The ball's radius ``R`` (23-27 mm; assuming 25 mm would cost up to +-80 mm of he
 1 m) is estimated while the ball is on the table: each frame's radius with the ray-plane
 intersection on ``z = table_top_z + R`` solved jointly, from the resting frames before it
 first moves and then from the rolling frames (which, unlike the resting ones, are not one
-mask over and over; :mod:`vision.track_radius`). Once it leaves the table ``R`` joins the
+mask over and over; :mod:`vision.tracking.radius`). Once it leaves the table ``R`` joins the
 filter's state, with the table estimate's error (``radius_flight_sigma_m``) and the
 position's dependence on it (the height it had on the table top; a ball placed from its
 ``(u, v, r)`` along the ray), and is refined by the silhouettes: a ball scaled about the
@@ -40,7 +40,7 @@ as a lift nor as the arm hiding the ball.
 
 Gating: a detection must be plausible and pass a chi-square gate on the innovation (wider
 after a gap); plausibility, the confirmation of a new track and the restart after a strike
-are :mod:`vision.track_init`'s. After ``lost_after_frames`` frames without a measurement the
+are :mod:`vision.tracking.acquisition`'s. After ``lost_after_frames`` frames without a measurement the
 track is lost.
 
 Why not filterpy: it is unmaintained (last release 2018) and a 7-state EKF with one
@@ -59,12 +59,12 @@ from typing import Literal
 import numpy as np
 
 from kinematics.camera import PinholeCamera
-from vision.ball_projection import SphereView
-from vision.track_bucket import BucketWalls
-from vision.track_init import Pending, TrackInit
-from vision.track_motion import TrackMotion, inv_small, white_accel_q
-from vision.track_radius import RadiusEstimate, TrackRadius
-from vision.track_types import BallObservation, TrackerConfig, TrackState
+from vision.tracking.acquisition import Pending, TrackInit
+from vision.tracking.bucket import BucketWalls
+from vision.tracking.motion import TrackMotion, inv_small, white_accel_q
+from vision.tracking.projection import SphereView
+from vision.tracking.radius import RadiusEstimate, TrackRadius
+from vision.tracking.types import BallObservation, TrackerConfig, TrackState
 
 __all__ = ["BallObservation", "BallTracker", "Outcome", "Regime", "TrackState", "TrackerConfig"]
 

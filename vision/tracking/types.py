@@ -1,4 +1,4 @@
-"""The tracker's config, its per-frame input and its per-frame output (see :mod:`vision.tracker`).
+"""The tracker's config, its per-frame input and its per-frame output (see :mod:`vision.tracking.tracker`).
 
 The config's geometry defaults restate the ``aim`` level (``sim/levels.py`` ``AIM_SCENE``,
 ``sim/config.py``) as plain floats: :mod:`vision` never imports :mod:`sim`. A caller in
@@ -22,7 +22,7 @@ __all__ = ["BallObservation", "TrackState", "TrackerConfig"]
 
 @dataclass(frozen=True)
 class TrackerConfig:
-    """Geometry, noise and gating of :class:`vision.tracker.BallTracker` (aim level defaults)."""
+    """Geometry, noise and gating of :class:`vision.tracking.tracker.BallTracker` (aim level defaults)."""
 
     fps: float = 60.0
     """Frame rate, Hz (the control rate: 4 x 1/240 s)."""
@@ -138,7 +138,7 @@ class TrackerConfig:
     rest_hold_sigma_mps: float = 0.002
     """Std of the zero-velocity update that holds a ball where it is, m/s: every frame until
     its first strike (an impulse or a restart; a ball already rolling when the track starts
-    is held until one of those frees it, a few frames: ``tests/vision/test_tracker.py``), and
+    is held until one of those frees it, a few frames: ``tests/vision/tracking/test_tracker.py``), and
     after it a resting ball seen only as a sliver (the arm over it)."""
     gate_chi2: tuple[float, float] = (13.82, 16.27)
     """Chi-square gates for 2 (partial: centre only) and 3 measured values (p = 0.999)."""

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from kinematics.camera import PinholeCamera, clamp_window
-from vision.track_types import TrackState
+from vision.tracking.types import TrackState
 
 __all__ = ["next_window"]
 

@@ -17,7 +17,7 @@ import pytest
 from armstrike import UserError
 from vision.cli import main
 from vision.sequences import read_episode_frames, read_sequences
-from vision.track_benchmark import EpisodeTrack, summarise
+from vision.tracking.benchmark import EpisodeTrack, summarise
 
 RES = 64
 
@@ -164,7 +164,7 @@ def test_the_fast_path_sees_windows_once_locked_and_tracks_as_well(tiny_sequence
 
 
 def test_the_trackers_config_reads_the_datasets_contacts(tiny_sequences: Path) -> None:
-    from vision.track_manifest import tracker_config_from_manifest
+    from vision.tracking.manifest import tracker_config_from_manifest
 
     doc = json.loads((tiny_sequences / "dataset.json").read_text())
     scene = doc["config"]["scene"]
@@ -177,7 +177,7 @@ def test_the_trackers_config_reads_the_datasets_contacts(tiny_sequences: Path) -
 
 
 def test_airborne_frames_are_split_at_the_first_contact_with_the_bucket() -> None:
-    from vision.track_metrics import after_bucket_contact
+    from vision.tracking.metrics import after_bucket_contact
 
     fps, g, n = 60.0, 9.81, 12
     v = np.tile([1.0, 0.0, 0.0], (n, 1))

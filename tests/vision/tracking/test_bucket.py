@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vision.track_bucket import BucketWalls, bounce, fly
+from vision.tracking.bucket import BucketWalls, bounce, fly
 
 WALLS = BucketWalls(centre_xy=(1.05, 0.0), inner_half_m=0.05, wall_m=0.006, rim_z=-0.08, bottom_z=-0.18)
 R = 0.025

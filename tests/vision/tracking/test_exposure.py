@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.vision.test_tracker import CONFIG, observe, simulate, track
-from vision.track_manifest import exposure_lag_s
+from tests.vision.tracking.test_tracker import CONFIG, observe, simulate, track
+from vision.tracking.manifest import exposure_lag_s
 
 LAG = 0.5 / 240  # 8 ms of exposure at 240 Hz physics: two renders, half a step apart on average
 

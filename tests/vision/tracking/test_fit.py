@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from armstrike import UserError
-from vision.track_fit import TRACKER_NOISE_FORMAT, fit_noise, read_tracker_noise
-from vision.track_types import TrackerConfig
+from vision.tracking.fit import TRACKER_NOISE_FORMAT, fit_noise, read_tracker_noise
+from vision.tracking.types import TrackerConfig
 
 
 def test_the_fit_finds_a_wider_mask_and_a_noisier_centre() -> None:
@@ -77,7 +77,7 @@ def test_a_fitted_checkpoint_carries_its_noise_into_the_benchmark(tiny_run: Path
     from vision.cli import main
     from vision.config import FitTrackerArgs
     from vision.detector import Detector
-    from vision.track_fit import fit_tracker
+    from vision.tracking.fit import fit_tracker
 
     ckpt = Path(shutil.copytree(tiny_run / "best", tmp_path / "ckpt"))
     blind = _blind_checkpoint(ckpt, tmp_path / "blind")

@@ -7,9 +7,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from tests.vision.test_tracker import CAMERA, CONFIG, EDGE, RIM, observe, track, trajectory
-from vision.ball_projection import SphereView
-from vision.tracker import BallObservation, BallTracker, TrackerConfig
+from tests.vision.tracking.test_tracker import CAMERA, CONFIG, EDGE, RIM, observe, track, trajectory
+from vision.tracking.projection import SphereView
+from vision.tracking.tracker import BallObservation, BallTracker, TrackerConfig
 
 FITTED = replace(CONFIG, sigma_uv_px=0.13, sigma_r_px=0.12)
 """Noise as fit-tracker fits it to a detector (runs/aim/vision_seq: 0.133 and 0.116 px)."""

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from vision.track_radius import RadiusEstimate
+from vision.tracking.radius import RadiusEstimate
 
 
 def estimate() -> RadiusEstimate:

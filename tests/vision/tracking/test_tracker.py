@@ -16,8 +16,8 @@ import pytest
 
 from kinematics.camera import CameraConfig, PinholeCamera
 from vision.ball_fit import ball_from_mask
-from vision.ball_projection import SphereView
-from vision.tracker import BallObservation, BallTracker, TrackerConfig, TrackState
+from vision.tracking.projection import SphereView
+from vision.tracking.tracker import BallObservation, BallTracker, TrackerConfig, TrackState
 
 CAMERA = CameraConfig(eye_xyz=(0.85, 0.0, 1.0), target_xyz=(0.85, 0.0, 0.0), fov_deg=34.0).camera
 TOP, EDGE, FLOOR, RIM = -0.025, 0.89, -0.174, -0.08
@@ -331,7 +331,7 @@ def test_frames_of_uniform_noise_yield_no_ball() -> None:
 
 
 def test_the_tracker_imports_neither_torch_nor_sim() -> None:
-    code = ("import sys, vision.tracker; bad = [m for m in ('torch', 'sim', 'pybullet', 'datagen')"
+    code = ("import sys, vision.tracking.tracker; bad = [m for m in ('torch', 'sim', 'pybullet', 'datagen')"
             " if m in sys.modules]; assert not bad, bad")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert result.returncode == 0, result.stderr

@@ -1,0 +1,29 @@
+"""The 3-D ball tracker: a stream of silhouettes -> the ball's position, velocity and radius.
+
+The core (numpy and :mod:`kinematics` only; never torch, :mod:`vision.detector`, sim,
+datagen or rl, an import-linter contract in ``pyproject.toml`` keeps it so):
+
+* :mod:`~vision.tracking.tracker`: :class:`BallTracker`, the extended Kalman filter;
+* :mod:`~vision.tracking.types`: its config, per-frame input and per-frame output;
+* :mod:`~vision.tracking.projection`: a sphere seen through the pinhole camera;
+* :mod:`~vision.tracking.motion`: the regimes' motion model;
+* :mod:`~vision.tracking.acquisition`: plausibility, confirmation of a new track, restarts;
+* :mod:`~vision.tracking.radius`: the ball's radius from its silhouettes on the table;
+* :mod:`~vision.tracking.bucket`: flight against the bucket's rim and walls;
+* :mod:`~vision.tracking.window`: the fast path's window around the predicted ball.
+
+The tools beside it (imported by name, not from here): :mod:`~vision.tracking.manifest`
+(a sequence dataset's scene), :mod:`~vision.tracking.fit` (``python -m vision
+fit-tracker``), :mod:`~vision.tracking.benchmark`, :mod:`~vision.tracking.metrics` and
+:mod:`~vision.tracking.report` (``python -m vision track-benchmark``).
+"""
+
+from __future__ import annotations
+
+from vision.tracking.projection import SphereView
+from vision.tracking.tracker import BallTracker, Outcome, Regime
+from vision.tracking.types import BallObservation, TrackerConfig, TrackState
+from vision.tracking.window import next_window
+
+__all__ = ["BallObservation", "BallTracker", "Outcome", "Regime", "SphereView", "TrackState", "TrackerConfig",
+           "next_window"]

@@ -21,7 +21,14 @@ import numpy as np
 from kinematics.camera import PinholeCamera
 from rl.perception import Estimate, View
 from sim import SceneConfig
-from vision.tracking import BallObservation, BallTracker, TrackerConfig, TrackState, next_window
+from vision.tracking import (
+    BallObservation,
+    BallTracker,
+    TrackerConfig,
+    TrackState,
+    next_window,
+    tracker_config_for_scene,
+)
 from vision.types import Detection
 
 __all__ = ["TrackerFilter", "track_frames", "tracker_config_for"]
@@ -38,17 +45,14 @@ def tracker_config_for(scene: SceneConfig, radius_range_m: tuple[float, float] |
     t, k, b = scene.table, scene.bucket, scene.ball
     r = b.radius
     radii = radius_range_m if radius_range_m is not None else (r - 0.002, r + 0.002)
-    g = -scene.physics.gravity
-    return replace(TrackerConfig(), fps=1.0 / scene.physics.control_dt_s, gravity_mps2=g, table_top_z=t.top_z,
-                   table_x_range_m=(t.x_min, t.x_max), table_y_range_m=(-t.half_width, t.half_width),
-                   bucket_centre_xy=(k.centre_xyz[0], k.centre_xyz[1]),
-                   bucket_inner_half_extent_m=k.inner_half_extent, bucket_rim_z=k.rim_z,
-                   bucket_floor_z=k.floor_top_z, bucket_wall_thickness_m=k.wall_thickness,
-                   # Bullet multiplies the two bodies' coefficients
-                   slide_decel_mps2=b.lateral_friction * t.lateral_friction * g,
-                   rim_restitution=b.restitution * k.restitution, rim_friction=b.lateral_friction * k.lateral_friction,
-                   radius_range_m=tuple(radii),  # type: ignore[arg-type]
-                   radius_prior_m=float(np.mean(radii)))
+    return tracker_config_for_scene(
+        fps=1.0 / scene.physics.control_dt_s, gravity_mps2=-scene.physics.gravity, table_top_z=t.top_z,
+        table_x_range_m=(t.x_min, t.x_max), table_half_width_m=t.half_width, table_friction=t.lateral_friction,
+        bucket_inner_half_extent_m=k.inner_half_extent, bucket_rim_z=k.rim_z, bucket_floor_z=k.floor_top_z,
+        bucket_wall_thickness_m=k.wall_thickness, bucket_friction=k.lateral_friction,
+        bucket_restitution=k.restitution, ball_friction=b.lateral_friction, ball_restitution=b.restitution,
+        radius_range_m=(radii[0], radii[1]), radius_prior_m=float(np.mean(radii)),
+        bucket_centre_xy=(k.centre_xyz[0], k.centre_xyz[1]))
 
 
 class TrackerFilter:

@@ -22,8 +22,13 @@ from __future__ import annotations
 
 from vision.tracking.projection import SphereView
 from vision.tracking.tracker import BallTracker, Outcome, Regime
-from vision.tracking.types import BallObservation, TrackerConfig, TrackState
+from vision.tracking.types import (
+           BallObservation,
+           TrackerConfig,
+           TrackState,
+           tracker_config_for_scene,
+)
 from vision.tracking.window import next_window
 
 __all__ = ["BallObservation", "BallTracker", "Outcome", "Regime", "SphereView", "TrackState", "TrackerConfig",
-           "next_window"]
+           "next_window", "tracker_config_for_scene"]

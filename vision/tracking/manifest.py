@@ -2,16 +2,16 @@
 scene numbers, the tracker's contacts and geometry, and a blurred frame's exposure lag.
 
 Shared by ``python -m vision track-benchmark`` and the notebooks; rl's tracker mode takes the
-same facts from its level's world (:func:`rl.tracking.tracker_config_for`).
+same facts from its level's world; both map them with
+:func:`vision.tracking.types.tracker_config_for_scene`.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from typing import Any
 
-from vision.tracking.types import TrackerConfig
+from vision.tracking.types import TrackerConfig, tracker_config_for_scene
 
 __all__ = ["exposure_lag_s", "scene_from_manifest", "tracker_config_from_manifest"]
 
@@ -42,26 +42,17 @@ def tracker_config_from_manifest(manifest: dict[str, Any], base: TrackerConfig |
     scene, radii = cfg["scene"], cfg["randomization"]["ball_radii"]
     table, bucket, ball = scene["table"], scene["bucket"], scene["ball"]
     bottom = float(bucket["centre_xyz"][2]) - float(bucket["height"]) / 2
-    gravity = -float(scene["physics"]["gravity"])
-    return dataclasses.replace(
-        base or TrackerConfig(),
-        fps=float(manifest["fps"]),
-        gravity_mps2=gravity,
-        table_top_z=float(table["top_z"]),
-        table_x_range_m=(float(table["x_min"]), float(table["x_max"])),
-        table_y_range_m=(-float(table["half_width"]), float(table["half_width"])),
+    return tracker_config_for_scene(
+        fps=float(manifest["fps"]), gravity_mps2=-float(scene["physics"]["gravity"]),
+        table_top_z=float(table["top_z"]), table_x_range_m=(float(table["x_min"]), float(table["x_max"])),
+        table_half_width_m=float(table["half_width"]), table_friction=float(table["lateral_friction"]),
         bucket_inner_half_extent_m=float(bucket["inner_half_extent"]),
-        bucket_rim_z=bottom + float(bucket["height"]),
-        bucket_floor_z=bottom + float(bucket["wall_thickness"]),
-        bucket_wall_thickness_m=float(bucket["wall_thickness"]),
-        # Bullet multiplies the two bodies' coefficients
-        slide_decel_mps2=float(ball["lateral_friction"]) * float(table["lateral_friction"]) * gravity,
-        rim_restitution=float(ball["restitution"]) * float(bucket["restitution"]),
-        rim_friction=float(ball["lateral_friction"]) * float(bucket["lateral_friction"]),
-        radius_range_m=(float(min(radii)), float(max(radii))),
+        bucket_rim_z=bottom + float(bucket["height"]), bucket_floor_z=bottom + float(bucket["wall_thickness"]),
+        bucket_wall_thickness_m=float(bucket["wall_thickness"]), bucket_friction=float(bucket["lateral_friction"]),
+        bucket_restitution=float(bucket["restitution"]), ball_friction=float(ball["lateral_friction"]),
+        ball_restitution=float(ball["restitution"]), radius_range_m=(float(min(radii)), float(max(radii))),
         radius_prior_m=float(ball["radius"]),
-        exposure_lag_s=exposure_lag_s(float(cfg.get("exposure_s", 0.0)), scene["physics"]),
-    )
+        exposure_lag_s=exposure_lag_s(float(cfg.get("exposure_s", 0.0)), scene["physics"]), base=base)
 
 
 def exposure_lag_s(exposure_s: float, physics: dict[str, Any]) -> float:

@@ -1,23 +1,24 @@
 """The tracker's config, its per-frame input and its per-frame output (see :mod:`vision.tracking.tracker`).
 
 The config's geometry defaults restate the ``aim`` level (``sim/levels.py`` ``AIM_SCENE``,
-``sim/config.py``) as plain floats: :mod:`vision` never imports :mod:`sim`. A caller in
-:mod:`rl` that knows the scene should build the config from it.
+``sim/config.py``) as plain floats: :mod:`vision` never imports :mod:`sim`. A caller that
+knows the scene builds the config from its numbers with :func:`tracker_config_for_scene`
+(rl from its level's world, :mod:`vision.tracking.manifest` from a sequence dataset's manifest).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 if TYPE_CHECKING:
     from vision.ball_fit import BallEstimate
-    from vision.detector import FrameAnalysis
     from vision.types import Detection
 
-__all__ = ["BallObservation", "TrackState", "TrackerConfig"]
+__all__ = ["BallObservation", "TrackState", "TrackerConfig", "tracker_config_for_scene"]
 
 
 @dataclass(frozen=True)
@@ -175,6 +176,66 @@ class TrackerConfig:
     """Before lock: least probability mass, as a fraction of a whole disc on the table."""
 
 
+def tracker_config_for_scene(
+        *, fps: float, gravity_mps2: float, table_top_z: float, table_x_range_m: tuple[float, float],
+        table_half_width_m: float, table_friction: float, bucket_inner_half_extent_m: float, bucket_rim_z: float,
+        bucket_floor_z: float, bucket_wall_thickness_m: float, bucket_friction: float, bucket_restitution: float,
+        ball_friction: float, ball_restitution: float, radius_range_m: tuple[float, float], radius_prior_m: float,
+        bucket_centre_xy: tuple[float, float] | None = None, exposure_lag_s: float | None = None,
+        base: TrackerConfig | None = None) -> TrackerConfig:
+    """``base`` (default :class:`TrackerConfig`) with a scene's geometry: the one mapping from
+    a level's nominal facts to the tracker's fields (rl passes its level's world,
+    :func:`vision.tracking.manifest.tracker_config_from_manifest` a sequence dataset's).
+
+    Args:
+        fps: frame rate, Hz (the control rate).
+        gravity_mps2: gravity's magnitude, m/s^2.
+        table_top_z: height of the table top, world metres.
+        table_x_range_m: the table top's ``(near, far)`` x edges, metres.
+        table_half_width_m: half the table top's y extent (centred on y = 0), metres.
+        table_friction: the table's lateral friction coefficient.
+        bucket_inner_half_extent_m: half the bucket's inner width, metres.
+        bucket_rim_z: height of the rim, world metres.
+        bucket_floor_z: height of the inside of the floor, world metres.
+        bucket_wall_thickness_m: thickness of the walls and floor, metres.
+        bucket_friction: the bucket's lateral friction coefficient.
+        bucket_restitution: the bucket's coefficient of restitution.
+        ball_friction: the ball's lateral friction coefficient.
+        ball_restitution: the ball's coefficient of restitution.
+        radius_range_m: ``(min, max)`` ball radii the looks draw, metres.
+        radius_prior_m: the radius assumed until the table frames estimate it, metres.
+        bucket_centre_xy: the bucket's nominal centre, world metres (None: ``base``'s).
+        exposure_lag_s: a blurred frame's lag (None: ``base``'s;
+            :func:`vision.tracking.manifest.exposure_lag_s`).
+        base: the noise and gating to keep.
+
+    Returns:
+        The config. Bullet multiplies two bodies' coefficients at a contact, so the sliding
+        deceleration is ``ball_friction * table_friction * g`` and the rim's friction and
+        restitution are the ball's times the bucket's.
+    """
+    extra: dict[str, Any] = {}
+    if bucket_centre_xy is not None:
+        extra["bucket_centre_xy"] = (bucket_centre_xy[0], bucket_centre_xy[1])
+    if exposure_lag_s is not None:
+        extra["exposure_lag_s"] = exposure_lag_s
+    return dataclasses.replace(
+        base or TrackerConfig(), fps=fps, gravity_mps2=gravity_mps2, table_top_z=table_top_z,
+        table_x_range_m=(table_x_range_m[0], table_x_range_m[1]), table_y_range_m=(-table_half_width_m, table_half_width_m),
+        bucket_inner_half_extent_m=bucket_inner_half_extent_m, bucket_rim_z=bucket_rim_z, bucket_floor_z=bucket_floor_z,
+        bucket_wall_thickness_m=bucket_wall_thickness_m, slide_decel_mps2=ball_friction * table_friction * gravity_mps2,
+        rim_restitution=ball_restitution * bucket_restitution, rim_friction=ball_friction * bucket_friction,
+        radius_range_m=(radius_range_m[0], radius_range_m[1]), radius_prior_m=radius_prior_m, **extra)
+
+
+class _Analysis(Protocol):
+    """What :meth:`BallObservation.from_analysis` reads of a frame's analysis
+    (:class:`vision.detector.FrameAnalysis`)."""
+
+    @property
+    def ball(self) -> BallEstimate: ...
+
+
 @dataclass(frozen=True)
 class BallObservation:
     """The ball in one frame, as the tracker reads it.
@@ -236,7 +297,7 @@ class BallObservation:
         return cls(float(uv[0]), float(uv[1]), r, True, bool(det.ball_partial), area)
 
     @classmethod
-    def from_analysis(cls, analysis: FrameAnalysis, radius: str = "area") -> BallObservation:
+    def from_analysis(cls, analysis: _Analysis, radius: str = "area") -> BallObservation:
         """From :class:`vision.detector.FrameAnalysis` (its ``ball``; see :meth:`from_estimate`)."""
         return cls.from_estimate(analysis.ball, radius)
 

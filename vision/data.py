@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 
 from armstrike import UserError, read_json
+from armstrike import progress as bar
 
 __all__ = [
     "CLASS_NAMES",
@@ -182,8 +183,6 @@ def read_frame_files(root: Path, meta: dict[str, Any], size: int) -> tuple[np.nd
 
 def load_arrays(index: DatasetIndex, progress: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Every frame: RGB ``(N, H, W, 3)`` uint8 and masks ``(N, H, W)`` uint8 (in memory)."""
-    from armstrike import progress as bar
-
     n, s = len(index), index.resolution
     rgbs = np.empty((n, s, s, 3), np.uint8)
     masks = np.empty((n, s, s), np.uint8)

@@ -25,6 +25,7 @@ from vision.bucket_fit import BucketEstimate, bucket_from_mask
 from vision.checkpoint import load_model_state, read_detector_config, resolve_checkpoint
 from vision.data import CLASS_NAMES
 from vision.model import autocast, bf16_supported, build_model, pick_device, to_input
+from vision.tracking.noise import read_tracker_noise
 from vision.types import Detection
 
 __all__ = ["WINDOW_MULTIPLE_PX", "Detector", "FrameAnalysis"]
@@ -191,8 +192,6 @@ class Detector:
         for p in model.parameters():
             p.requires_grad_(False)
         use_bf16 = bf16_supported(dev) if bf16 is None else bool(bf16)
-        from vision.tracking.fit import read_tracker_noise
-
         if backend == "torch":
             det = cls(model, config, dev, use_bf16, freeze)
         elif backend == "onnxruntime":

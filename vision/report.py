@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from armstrike import pyplot
 from vision.data import CLASS_NAMES, DatasetIndex, read_frame
 
 __all__ = ["precision_line", "write_report"]
@@ -17,8 +18,6 @@ PALETTE = np.array([[30, 30, 30], [150, 110, 70], [200, 200, 200], [255, 120, 20
 
 def _plots(out: Path, records: list[dict], index: DatasetIndex, labels: dict[int, np.ndarray],
            gallery: int) -> list[str]:
-    from armstrike import pyplot
-
     plt = pyplot()
 
     files = []

@@ -7,7 +7,7 @@ mask one pixel wider reads as a ball nearer the camera, which on the table the h
 prior absorbs but in the air becomes height. This fits the measurement figures to a
 detector's residuals against the true masks of the same frames, on sequences it was not
 trained on, and writes them to the checkpoint's ``tracker.json``; :meth:`Detector.load`
-reads it (``Detector.tracker_noise``) and ``track-benchmark`` and rl's tracker mode use it.
+reads it (:mod:`vision.tracking.noise`, ``Detector.tracker_noise``) and ``track-benchmark`` and rl's tracker mode use it.
 
 The fit, over frames where both find the ball and at least half of it shows (``ball_partial``
 from the true masks splits whole from partly hidden balls):
@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -40,14 +39,10 @@ from armstrike import UserError, atomic_write, progress
 from vision.checkpoint import resolve_checkpoint
 from vision.config import FitTrackerArgs
 from vision.sequences import read_episode_frames, read_sequences
+from vision.tracking.noise import FIELDS, TRACKER_NOISE_FORMAT, TRACKER_NOISE_NAME
 from vision.tracking.types import TrackerConfig
 
-__all__ = ["FIELDS", "TRACKER_NOISE_FORMAT", "TRACKER_NOISE_NAME", "fit_tracker", "fit_noise", "read_tracker_noise"]
-
-TRACKER_NOISE_NAME = "tracker.json"
-TRACKER_NOISE_FORMAT = "armstrike-tracker-noise"
-FIELDS = ("radius_px_scale", "sigma_r_px", "sigma_uv_px", "sigma_uv_partial_px", "radius_flight_sigma_m")
-"""The :class:`TrackerConfig` fields a fit sets."""
+__all__ = ["fit_noise", "fit_tracker"]
 
 
 def _robust_sigma(x: np.ndarray) -> float:
@@ -103,23 +98,6 @@ def fit_noise(det_uv: np.ndarray, true_uv: np.ndarray, det_r: np.ndarray, true_r
         fields["sigma_uv_partial_px"] = float(max(base.sigma_uv_partial_px, np.hypot(base.sigma_uv_px, spread_p)))
         residuals["uv_residual_partial_sigma_px"] = spread_p
     return {"fields": fields, "residuals": residuals}
-
-
-def read_tracker_noise(folder: Path) -> dict[str, float] | None:
-    """A checkpoint folder's fitted noise fields (``tracker.json``), or None if it has none."""
-    path = Path(folder) / TRACKER_NOISE_NAME
-    if not path.exists():
-        return None
-    from armstrike import read_json
-
-    doc = read_json(path, invalid_hint="fit it again with python -m vision fit-tracker")
-    if not isinstance(doc, dict) or doc.get("format") != TRACKER_NOISE_FORMAT:
-        raise UserError(f"{path}: not an {TRACKER_NOISE_FORMAT} file: fit it again with python -m vision fit-tracker")
-    fields = doc.get("fields", {})
-    unknown = set(fields) - set(FIELDS)
-    if unknown:
-        raise UserError(f"{path}: unknown fields {sorted(unknown)}: fit it again with python -m vision fit-tracker")
-    return {k: float(v) for k, v in fields.items()}
 
 
 def fit_tracker(args: FitTrackerArgs) -> dict[str, Any]:

@@ -1,25 +1,22 @@
 """The track benchmark's figures: errors by true phase, outcome agreement, continuity, and
-issue 11's targets (:func:`summarise` over :class:`vision.tracking.benchmark.EpisodeTrack` s).
+issue 11's targets (:func:`summarise` over :class:`vision.tracking.episode.EpisodeTrack` s).
 
 Phases are the dataset's ``phase_physical`` (``datagen.episode.Geometry``); the airborne
 frames are also split at the ball's first contact with the bucket's rim or walls
-(:func:`after_bucket_contact`), since a bounce is what the flight model knows least.
+(:func:`vision.tracking.episode.after_bucket_contact`), since a bounce is what the flight model knows least.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from vision.benchmark import error_stats
 from vision.sequences import OUTCOMES
+from vision.tracking.episode import LOST_RUN_FRAMES, VISIBLE_FRACTION, EpisodeTrack
 
-if TYPE_CHECKING:
-    from vision.tracking.benchmark import EpisodeTrack
-
-__all__ = ["AIRBORNE_SPLIT", "FAST_ROLLING", "LOST_RUN_FRAMES", "TARGETS", "VISIBLE_FRACTION",
-           "after_bucket_contact", "summarise"]
+__all__ = ["AIRBORNE_SPLIT", "FAST_ROLLING", "TARGETS", "summarise"]
 
 PHYSICAL_PHASES = ("resting", "rolling", "airborne", "in_bucket", "off_table")
 GROUPS = {"table": ("resting", "rolling"), "airborne": ("airborne",)}
@@ -27,16 +24,6 @@ GROUPS = {"table": ("resting", "rolling"), "airborne": ("airborne",)}
 FAST_ROLLING_MPS = (0.8, 1.2)
 """The speed band of the motion-blur target: rolling on the table at 0.8-1.2 m/s."""
 FAST_ROLLING = "rolling_0.8-1.2mps"
-VISIBLE_FRACTION = 0.5
-"""A ball in view with at least this visible fraction should be measured (continuity)."""
-LOST_RUN_FRAMES = 3
-"""An episode is lost when the ball is visible and unmeasured this many frames in a row."""
-BOUNCE_DV_MPS = 0.1
-"""A true velocity change this far from free flight's (gravity's) between frames near the
-bucket is a contact with its rim or walls: the airborne frames after one are split out."""
-NEAR_BUCKET_M = 0.1
-"""How near the bucket's centre (horizontally) a contact counts as the bucket's (its outer
-half-extent, 56 mm, plus the largest ball and a margin), metres."""
 AIRBORNE_SPLIT = ("airborne_before_bucket_contact", "airborne_after_bucket_contact")
 TARGETS = {
     "table_median_mm": (1.0, "<="), "table_p95_mm": (3.0, "<="),
@@ -46,17 +33,6 @@ TARGETS = {
     "fast_rolling_median_mm": (1.5, "<="),
 }
 """Issue 11's targets: value and the comparison that meets it."""
-
-
-def after_bucket_contact(xyz: np.ndarray, v: np.ndarray, bucket_xy: np.ndarray, fps: float,
-                         gravity_mps2: float) -> np.ndarray:
-    """``(N,)`` whether the ball has hit the bucket by each frame: its true velocity ``v``
-    ``(N, 3)`` changed by more than :data:`BOUNCE_DV_MPS` from free flight's between two frames
-    within :data:`NEAR_BUCKET_M` of the bucket's centre (``xyz`` ``(N, 3)``, metres)."""
-    dv = v[1:] - v[:-1] - np.array([0.0, 0.0, -gravity_mps2 / fps])
-    near = np.linalg.norm(xyz[1:, :2] - bucket_xy, axis=1) < NEAR_BUCKET_M
-    hit = np.concatenate([[False], near & (np.linalg.norm(dv, axis=1) > BOUNCE_DV_MPS)])
-    return np.logical_or.accumulate(hit)
 
 
 def _phase_masks(tracks: list[EpisodeTrack]) -> dict[str, np.ndarray]:

@@ -4,16 +4,15 @@ and a gallery of the worst episodes (see :mod:`vision.tracking.benchmark`)."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
+from armstrike import pyplot
 from kinematics.camera import PinholeCamera
 from vision.data import read_frame_files
 from vision.sequences import OUTCOMES, SequenceIndex
-
-if TYPE_CHECKING:
-    from vision.tracking.benchmark import EpisodeTrack
+from vision.tracking.episode import EpisodeTrack
 
 __all__ = ["write_track_report"]
 
@@ -90,8 +89,6 @@ def _title(t: EpisodeTrack) -> str:
 
 def _plots(out: Path, metrics: dict[str, Any], tracks: list[EpisodeTrack], index: SequenceIndex,
            gallery: int) -> list[str]:
-    from armstrike import pyplot
-
     plt = pyplot()
 
     cfg, files = metrics["tracker_config"], []

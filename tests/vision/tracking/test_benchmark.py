@@ -17,7 +17,8 @@ import pytest
 from armstrike import UserError
 from vision.cli import main
 from vision.sequences import read_episode_frames, read_sequences
-from vision.tracking.benchmark import EpisodeTrack, summarise
+from vision.tracking.episode import EpisodeTrack
+from vision.tracking.metrics import summarise
 
 RES = 64
 
@@ -177,7 +178,7 @@ def test_the_trackers_config_reads_the_datasets_contacts(tiny_sequences: Path) -
 
 
 def test_airborne_frames_are_split_at_the_first_contact_with_the_bucket() -> None:
-    from vision.tracking.metrics import after_bucket_contact
+    from vision.tracking.episode import after_bucket_contact
 
     fps, g, n = 60.0, 9.81, 12
     v = np.tile([1.0, 0.0, 0.0], (n, 1))

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from armstrike import UserError
-from vision.tracking.fit import TRACKER_NOISE_FORMAT, fit_noise, read_tracker_noise
+from vision.tracking.fit import fit_noise
+from vision.tracking.noise import TRACKER_NOISE_FORMAT, read_tracker_noise
 from vision.tracking.types import TrackerConfig
 
 

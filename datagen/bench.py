@@ -9,8 +9,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from datagen.render import render_dataset
-from datagen.shard import RenderJob
+from datagen.frames import RenderJob, render_dataset
 
 __all__ = ["BenchResult", "bench_render", "rss_mb"]
 

@@ -6,23 +6,23 @@ import logging
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from tyro.conf import Positional
 
 from armstrike import UserError, progress, run_cli
 from datagen.bench import bench_render
 from datagen.config import PRESETS, RandomizationConfig, load_randomization
+from datagen.frames import RenderJob, render_dataset
 from datagen.preview import contact_sheet
-from datagen.render import render_dataset
 from datagen.sequence import SequenceJob, render_sequences
-from datagen.shard import RenderJob
 from datagen.validate import validate_dataset
 from sim.levels import LEVELS, bucket_range
 
 __all__ = ["BenchArgs", "PreviewArgs", "RenderArgs", "SequenceArgs", "ValidateArgs", "main"]
 
 log = logging.getLogger(__name__)
+R = TypeVar("R")
 
 
 @dataclass(frozen=True)
@@ -165,6 +165,18 @@ def _advance(bar: Any) -> Callable[[int, int], None]:
     return advance
 
 
+def _run(render_fn: Callable[..., R], job: RenderJob | SequenceJob, args: RenderArgs | SequenceArgs,
+         unit: str, desc: str) -> R:
+    """``render_fn(job, args.out, ...)`` with the run options of ``args`` and a progress bar
+    counting the job's items (``unit``: frame, episode)."""
+    bar = progress(total=job.n_items, unit=unit, desc=desc, smoothing=0.1)
+    try:
+        return render_fn(job, args.out, workers=args.workers, backend=args.backend,
+                         ray_address=args.ray_address, overwrite=args.overwrite, progress=_advance(bar))
+    finally:
+        bar.close()
+
+
 def render(args: RenderArgs) -> int:
     """Render (or resume) a dataset and print where it went."""
     _check_render_args(args)
@@ -173,13 +185,7 @@ def render(args: RenderArgs) -> int:
                     shard_size=args.shard_size, depth=args.depth, preset=args.preset,
                     randomization=_randomization(args), scene=level.world,
                     bucket_xy_range_m=bucket_range(level.scene))
-    bar = progress(total=args.frames, unit="frame", desc="render", smoothing=0.1)
-    try:
-        result = render_dataset(job, args.out, workers=args.workers, backend=args.backend,
-                                ray_address=args.ray_address, overwrite=args.overwrite,
-                                progress=_advance(bar))
-    finally:
-        bar.close()
+    result = _run(render_dataset, job, args, unit="frame", desc="render")
     balance = ", ".join(f"{k} {v:.2%}" for k, v in result.class_fraction.items())
     print(f"dataset: {result.path} ({result.frames} frames, {result.rendered_frames} rendered now "
           f"at {result.frames_per_second:.0f} frames/s)")
@@ -204,13 +210,7 @@ def render_seq(args: SequenceArgs) -> int:
                       shard_size=args.shard_size, preset=args.preset, randomization=_randomization(args),
                       level=args.level, scene=level.world, level_scene=level.scene, robot=level.robot,
                       solid_distractors=level.solid_distractors, exposure_s=args.exposure_s)
-    bar = progress(total=args.episodes, unit="episode", desc="render-seq", smoothing=0.1)
-    try:
-        result = render_sequences(job, args.out, workers=args.workers, backend=args.backend,
-                                  ray_address=args.ray_address, overwrite=args.overwrite,
-                                  progress=_advance(bar))
-    finally:
-        bar.close()
+    result = _run(render_sequences, job, args, unit="episode", desc="render-seq")
     print(f"dataset: {result.path} ({result.episodes} episodes, {result.frames} frames; "
           f"{result.rendered_episodes} episodes, {result.rendered_frames} frames rendered now "
           f"at {result.frames_per_second:.0f} frames/s)")

@@ -1,10 +1,12 @@
-"""Render a whole dataset: resume, refuse to mix, run shards on a backend, write the manifest.
+"""Render a whole dataset, of frames or of sequences: resume, refuse to mix, run shards on a
+backend, write the manifest.
 
-The manifest ``dataset.json`` is written first with ``"status": "incomplete"``
-(so a later run knows the config it must match) and rewritten, atomically, with
-every shard's hash when the last shard is done. Rendering is embarrassingly
-parallel by shard: local worker processes by default, Ray tasks with
-``backend="ray"``; the bytes are the same either way.
+The manifest ``dataset.json`` is written first with ``"status": "incomplete"`` (so a later
+run knows the config it must match) and rewritten, atomically, with every shard's summary
+when the last shard is done. Rendering is embarrassingly parallel by shard
+(:func:`datagen.shard.render_shard`): local worker processes by default, Ray tasks with
+``backend="ray"``; the bytes are the same either way. :func:`run_shards` is this machinery,
+once, for every :class:`datagen.shard.DatasetKind`.
 """
 
 from __future__ import annotations
@@ -20,42 +22,68 @@ from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 
 from armstrike import UserError, read_json, write_json
-from datagen.shard import (
-    DEPTH_SCALE_M,
-    FORMAT_NAME,
-    FORMAT_VERSION,
-    RenderJob,
-    render_shard,
-    shard_dir,
-    summarize_shard,
-)
+from datagen.shard import DatasetKind, ShardedJob, render_shard, shard_dir, summarize_shard
 from sim import CLASS_NAMES
 
-__all__ = ["RenderResult", "iter_frames", "job_config", "render_dataset", "run_shards", "write_json_atomic"]
+__all__ = ["MANIFEST", "RunOptions", "RunReport", "RunResult", "iter_frames", "job_config", "manifest", "run_shards",
+           "write_json_atomic"]
 
 log = logging.getLogger(__name__)
 MANIFEST = "dataset.json"
 
 
-@dataclass(frozen=True)
-class RenderResult:
-    """What a render did."""
+class RunOptions(TypedDict, total=False):
+    """How a render runs (none of it changes the bytes): :func:`run_shards`'s keywords, which
+    the kinds' render functions pass on; each may be left out."""
+
+    workers: int
+    """Local worker processes (``backend="local"``); default 2."""
+    backend: str
+    """``"local"`` (the default) or ``"ray"``."""
+    ray_address: str | None
+    """Ray cluster address; None (the default) starts a local Ray."""
+    overwrite: bool
+    """Replace a dataset made with another config (default False)."""
+    progress: Callable[[int, int], Any] | None
+    """Called as ``progress(done, total)``, in items (frames, episodes), as items finish."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class RunResult:
+    """What a render did, counted in frames; each kind's result adds its own figures."""
 
     path: Path
+    """The dataset folder."""
     frames: int
+    """Frames in the dataset."""
     rendered_frames: int
+    """Frames rendered by this call (the rest were there already)."""
     seconds: float
-    class_fraction: dict[str, float]
+    """Wall-clock seconds of this call's rendering."""
 
     @property
     def frames_per_second(self) -> float:
         """Frames rendered by this call per wall-clock second."""
         return self.rendered_frames / self.seconds if self.seconds > 0 else float("nan")
+
+
+@dataclass(frozen=True)
+class RunReport:
+    """What :func:`run_shards` did."""
+
+    manifest: dict[str, Any]
+    """The final manifest."""
+    rendered: int
+    """Items (frames, episodes) rendered by this call (the rest were there already)."""
+    seconds: float
+    """Wall-clock seconds of this call's rendering."""
+    fresh: list[dict]
+    """The summaries of the shards this call rendered."""
 
 
 _OMITTED_WHEN_NONE = ("bucket_xy_range_m",)
@@ -78,24 +106,28 @@ def write_json_atomic(path: Path, obj: Any) -> None:
     write_json(path, obj, indent=1, sort_keys=True)
 
 
-def _manifest(job: RenderJob, shards: list[dict] | None) -> dict[str, Any]:
+def manifest(kind: DatasetKind, job: ShardedJob, shards: list[dict] | None) -> dict[str, Any]:
+    """The manifest document: the fields every dataset has, and those of ``kind``.
+
+    Args:
+        kind: the dataset's kind.
+        job: its bytes-deciding config.
+        shards: every shard's summary; None while the render is incomplete.
+    """
     doc: dict[str, Any] = {
-        "format": FORMAT_NAME,
-        "format_version": FORMAT_VERSION,
+        "format": kind.format_name,
+        "format_version": kind.format_version,
         "status": "incomplete" if shards is None else "complete",
         "seed": job.seed,
-        "frames": job.frames,
+        job.UNIT: job.n_items,
         "resolution": job.resolution,
         "config": job_config(job),
         "classes": [{"id": i, "name": n} for i, n in enumerate(CLASS_NAMES)],
-        "depth_scale_m": DEPTH_SCALE_M if job.depth else None,
         "shards": shards or [],
     }
     if shards is not None:
-        pixels = np.sum([s["class_pixels"] for s in shards], axis=0)
-        doc["class_pixels"] = pixels.tolist()
-        doc["class_fraction"] = {n: float(p / pixels.sum()) for n, p in zip(CLASS_NAMES, pixels, strict=True)}
-    return doc
+        doc["class_pixels"] = np.sum([s["class_pixels"] for s in shards], axis=0).tolist()
+    return {**doc, **kind.manifest(job, shards)}
 
 
 def _diff_keys(a: dict, b: dict, prefix: str = "") -> list[str]:
@@ -110,9 +142,9 @@ def _diff_keys(a: dict, b: dict, prefix: str = "") -> list[str]:
 
 def _prepare(out: Path, job: Any, overwrite: bool) -> None:
     """Check the folder: create it, or match its manifest, or clear it with ``overwrite``."""
-    manifest = out / MANIFEST
-    if manifest.exists():
-        old = read_json(manifest, invalid_hint="use --overwrite to start again")
+    path = out / MANIFEST
+    if path.exists():
+        old = read_json(path, invalid_hint="use --overwrite to start again")
         differs = _diff_keys(old.get("config", {}), job_config(job))
         if differs and not overwrite:
             shown = ", ".join(differs[:4]) + (" ..." if len(differs) > 4 else "")
@@ -122,7 +154,7 @@ def _prepare(out: Path, job: Any, overwrite: bool) -> None:
             )
         if differs:
             shutil.rmtree(out / "shards", ignore_errors=True)
-            manifest.unlink()
+            path.unlink()
     elif out.exists() and any(out.iterdir()):
         if not overwrite:
             raise UserError(f"{out} is not empty and holds no {MANIFEST}: choose an empty folder or pass --overwrite")
@@ -147,38 +179,34 @@ def _done_shards(out: Path, job: Any) -> set[int]:
 
 _COUNTER = None
 
-ShardFn = Callable[[Any, "str | Path", int, Any], dict]
-"""``shard_fn(job, root, shard, counter) -> summary``: renders one shard (module level, so
-that worker processes and Ray can pickle it)."""
-
 
 def _init_worker(counter) -> None:
     global _COUNTER
     _COUNTER = counter
 
 
-def _pool_task(shard_fn: ShardFn, job: Any, root: str, shard: int) -> dict:
-    return shard_fn(job, root, shard, _COUNTER)
+def _pool_task(kind: DatasetKind, job: ShardedJob, root: str, shard: int) -> dict:
+    return render_shard(kind, job, root, shard, _COUNTER)
 
 
-def _units(job: Any, shard: int) -> int:
+def _units(job: ShardedJob, shard: int) -> int:
     start, stop = job.shard_range(shard)
     return stop - start
 
 
-def _run_local(shard_fn: ShardFn, job: Any, out: Path, todo: list[int], workers: int,
+def _run_local(kind: DatasetKind, job: ShardedJob, out: Path, todo: list[int], workers: int,
                tick: Callable[[int], None]) -> list[dict]:
     if workers == 1:
         results = []
         for shard in todo:
-            results.append(shard_fn(job, out, shard, None))
+            results.append(render_shard(kind, job, out, shard, None))
             tick(_units(job, shard))
         return results
     ctx = mp.get_context("spawn")
     counter = ctx.Value("q", 0)
     results, seen = [], 0
     with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=(counter,)) as pool:
-        pending = {pool.submit(_pool_task, shard_fn, job, str(out), s) for s in todo}
+        pending = {pool.submit(_pool_task, kind, job, str(out), s) for s in todo}
         while pending:
             finished, pending = wait(pending, timeout=0.25, return_when=FIRST_COMPLETED)
             results += [f.result() for f in finished]
@@ -188,15 +216,15 @@ def _run_local(shard_fn: ShardFn, job: Any, out: Path, todo: list[int], workers:
     return results
 
 
-def _run_ray(shard_fn: ShardFn, job: Any, out: Path, todo: list[int], address: str | None,
+def _run_ray(kind: DatasetKind, job: ShardedJob, out: Path, todo: list[int], address: str | None,
              tick: Callable[[int], None]) -> list[dict]:
     try:
         import ray
     except ImportError as exc:
         raise UserError("--backend ray needs Ray: pip install 'armstrike[ray]' (or use --backend local)") from exc
     ray.init(address=address, ignore_reinit_error=True, include_dashboard=False, log_to_driver=False)
-    task = ray.remote(shard_fn)
-    refs = {task.remote(job, str(out), s, None): s for s in todo}
+    task = ray.remote(render_shard)
+    refs = {task.remote(kind, job, str(out), s, None): s for s in todo}
     results = []
     while refs:
         ready, _ = ray.wait(list(refs), num_returns=1)
@@ -208,42 +236,34 @@ def _run_ray(shard_fn: ShardFn, job: Any, out: Path, todo: list[int], address: s
 
 
 def run_shards(
-    job: Any,
+    kind: DatasetKind,
+    job: ShardedJob,
     out: Path,
-    shard_fn: ShardFn,
-    manifest_fn: Callable[[Any, list[dict] | None], dict[str, Any]],
-    summarize_fn: Callable[[Path, int, Any], dict],
-    total: int,
+    *,
     workers: int = 2,
     backend: str = "local",
     ray_address: str | None = None,
     overwrite: bool = False,
     progress: Callable[[int, int], Any] | None = None,
-) -> tuple[dict[str, Any], int, float, list[dict]]:
-    """The manifest-and-shards machinery shared by frame and sequence datasets.
+) -> RunReport:
+    """Render (or finish) the dataset ``job`` of ``kind`` into ``out``.
 
     Prepares ``out`` (refusing to mix configs unless ``overwrite``), writes the incomplete
-    manifest, drops interrupted ``.partial`` shards, renders the missing shards with
-    ``shard_fn`` on the backend, and rewrites the manifest with every shard's summary.
+    manifest, drops interrupted ``.partial`` shards, renders the missing shards on the
+    backend, and rewrites the manifest with every shard's summary.
 
     Args:
-        job: a frozen dataclass with ``n_shards``, ``shard_range(shard)`` and ``seed``;
-            :func:`job_config` of it is the manifest's ``config``.
+        kind: what the dataset's items render and write.
+        job: its bytes-deciding config; :func:`job_config` of it is the manifest's ``config``.
         out: the dataset folder.
-        shard_fn: renders one shard, ``shard_fn(job, root, shard, counter)``; ``counter``
-            (a shared ``multiprocessing.Value`` or None) counts the units it finishes.
-        manifest_fn: ``manifest_fn(job, summaries or None)``: the manifest document.
-        summarize_fn: ``summarize_fn(root, shard, job)``: a finished shard's summary.
-        total: units (frames or episodes) in the whole dataset, for ``progress``.
-        workers, backend, ray_address, overwrite, progress: as :func:`render_dataset`'s.
+        workers, backend, ray_address, overwrite, progress: :class:`RunOptions`.
 
     Returns:
-        The final manifest, the units rendered by this call, its seconds, and the summaries
-        of the shards it rendered.
+        A :class:`RunReport`. Raises :class:`armstrike.UserError` for bad input.
     """
     _prepare(out, job, overwrite)
     if not (out / MANIFEST).exists():
-        write_json_atomic(out / MANIFEST, manifest_fn(job, None))
+        write_json_atomic(out / MANIFEST, manifest(kind, job, None))
     done = _done_shards(out, job)
     todo = [i for i in range(job.n_shards) if i not in done]
     done_units = sum(_units(job, i) for i in done)
@@ -252,49 +272,20 @@ def run_shards(
     def tick(n: int) -> None:
         state["done"] += n
         if progress is not None:
-            progress(state["done"], total)
+            progress(state["done"], job.n_items)
 
     tick(0)
     t0 = time.perf_counter()
     if backend == "local":
-        fresh = _run_local(shard_fn, job, out, todo, workers, tick)
+        fresh = _run_local(kind, job, out, todo, workers, tick)
     elif backend == "ray":
-        fresh = _run_ray(shard_fn, job, out, todo, ray_address, tick)
+        fresh = _run_ray(kind, job, out, todo, ray_address, tick)
     else:
         raise UserError(f"unknown --backend {backend!r}: use local or ray")
     seconds = time.perf_counter() - t0
-    summaries = [summarize_fn(out, i, job) for i in range(job.n_shards)]
-    doc = manifest_fn(job, summaries)
+    doc = manifest(kind, job, [summarize_shard(kind, job, out, i) for i in range(job.n_shards)])
     write_json_atomic(out / MANIFEST, doc)
-    return doc, total - done_units, seconds, fresh
-
-
-def render_dataset(
-    job: RenderJob,
-    out: Path,
-    workers: int = 2,
-    backend: str = "local",
-    ray_address: str | None = None,
-    overwrite: bool = False,
-    progress: Callable[[int, int], Any] | None = None,
-) -> RenderResult:
-    """Render (or finish) the dataset ``job`` into ``out``.
-
-    Args:
-        job: what to render.
-        out: the dataset folder.
-        workers: local worker processes (``backend="local"``).
-        backend: ``"local"`` or ``"ray"``.
-        ray_address: Ray cluster address; None starts a local Ray.
-        overwrite: replace a dataset made with another config.
-        progress: called as ``progress(done_frames, total_frames)`` as frames finish.
-
-    Returns:
-        A :class:`RenderResult`. Raises :class:`UserError` for bad input.
-    """
-    doc, rendered, seconds, _ = run_shards(job, out, render_shard, _manifest, summarize_shard, job.frames,
-                                        workers, backend, ray_address, overwrite, progress)
-    return RenderResult(out, job.frames, rendered, seconds, doc["class_fraction"])
+    return RunReport(doc, job.n_items - done_units, seconds, fresh)
 
 
 def iter_frames(root: Path) -> Iterable[dict]:

@@ -1,12 +1,13 @@
 """Sequence datasets: strike episodes seen by the top-down camera at the control rate.
 
-The same manifest-and-shards scheme as frame datasets (:func:`datagen.render.run_shards`):
-``dataset.json`` first with ``"status": "incomplete"``, shards rendered into
-``shards/NNNNN.partial/`` and renamed when complete with their ``SHA256SUMS``, bytes that
-depend on the seed only (not on ``workers``), resuming after a kill, refusing to mix configs.
-A shard holds whole episodes: ``EEEEEE_TTTT.rgb.png`` and ``EEEEEE_TTTT.mask.png`` per frame
-(episode, frame index), ``meta.jsonl`` (one line per frame, episodes and frames in order) and
-``episodes.jsonl`` (one line per episode). Episode ``e`` draws everything from
+The same manifest-and-shards skeleton as frame datasets (:mod:`datagen.shard`,
+:func:`datagen.render.run_shards`): ``dataset.json`` first with ``"status": "incomplete"``,
+shards rendered into ``shards/NNNNN.partial/`` and renamed when complete with their
+``SHA256SUMS``, bytes that depend on the seed only (not on ``workers``), resuming after a
+kill, refusing to mix configs; this module says what a sequence dataset does its own way
+(:data:`SEQUENCES`). A shard holds whole episodes: ``EEEEEE_TTTT.rgb.png`` and
+``EEEEEE_TTTT.mask.png`` per frame (episode, frame index), ``meta.jsonl`` (one line per
+frame, episodes and frames in order) and ``episodes.jsonl`` (one line per episode). Episode ``e`` draws everything from
 ``default_rng(frame_seed(seed, e))`` (:func:`datagen.episode.draw_episode`).
 
 Each frame line holds the frame's ground truth (ball, bucket, tip, joints, the episode's
@@ -22,9 +23,8 @@ import dataclasses
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar, Unpack
 
-import cv2
 import numpy as np
 
 from datagen.episode import (
@@ -39,39 +39,33 @@ from datagen.episode import (
     draw_episode,
     run_episode,
 )
-from datagen.render import job_config, run_shards
+from datagen.frames import ball_view
+from datagen.render import RunOptions, RunResult, run_shards
 from datagen.sampler import frame_seed
-from datagen.shard import PNG_OPTIONS, ball_view, finish_shard, sha256_file, shard_dir, start_shard
+from datagen.shard import DatasetKind, ItemLines, ShardedJob, ShardFiles, worker_resource
 from datagen.strike import StrikeMix
 from kinematics import PinholeCamera
-from sim import CLASS_IDS, CLASS_NAMES, SceneConfig, World, render
+from sim import CLASS_IDS, SceneConfig, World, render
 from sim.levels import AIM_ROBOT, AIM_SCENE, AimScene, LevelScene
-from sim.randomization import RandomizationConfig
 from sim.robot import Robot, RobotConfig
 
-__all__ = ["FORMAT_NAME", "FORMAT_VERSION", "SequenceJob", "SequenceResult", "dry_run", "fps",
-           "render_sequence_shard", "render_sequences", "summarize_sequence_shard"]
+__all__ = ["FORMAT_NAME", "FORMAT_VERSION", "SEQUENCES", "SequenceJob", "SequenceResult", "dry_run", "fps",
+           "render_sequences"]
 
 FORMAT_NAME = "armstrike-sequences"
 FORMAT_VERSION = 1
 
 
-@dataclass(frozen=True)
-class SequenceJob:
-    """Everything that decides a sequence dataset's bytes (and nothing that does not)."""
+@dataclass(frozen=True, kw_only=True)
+class SequenceJob(ShardedJob):
+    """Everything that decides a sequence dataset's bytes (and nothing that does not); the
+    fields every job has are :class:`datagen.shard.ShardedJob`'s."""
 
+    UNIT: ClassVar[str] = "episodes"
     episodes: int
     """Number of episodes."""
-    seed: int
-    """Dataset seed; episode e uses ``frame_seed(seed, e)``."""
-    resolution: int
-    """Square image size, pixels."""
     shard_size: int = 16
     """Episodes per shard."""
-    preset: str = "full"
-    """Name of the randomisation preset the ranges came from."""
-    randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
-    """The look ranges (drawn once per episode) and the ball radii."""
     level: str = "aim"
     """The level's name (:data:`sim.levels.LEVELS`)."""
     scene: SceneConfig = AIM_SCENE
@@ -92,40 +86,17 @@ class SequenceJob:
     max_without_contact_s: float = 4.0
     """Or this long after the reset without a contact, seconds."""
 
-    @property
-    def n_shards(self) -> int:
-        """Number of shards."""
-        return -(-self.episodes // self.shard_size)
 
-    def shard_range(self, shard: int) -> tuple[int, int]:
-        """Episode indices ``[start, stop)`` of a shard."""
-        start = shard * self.shard_size
-        return start, min(start + self.shard_size, self.episodes)
-
-
-@dataclass(frozen=True)
-class SequenceResult:
+@dataclass(frozen=True, kw_only=True)
+class SequenceResult(RunResult):
     """What a sequence render did."""
 
-    path: Path
-    """The dataset folder."""
     episodes: int
     """Episodes in the dataset."""
-    frames: int
-    """Frames in the dataset."""
     rendered_episodes: int
     """Episodes rendered by this call (the rest were there already)."""
-    rendered_frames: int
-    """Frames rendered by this call."""
-    seconds: float
-    """Wall-clock seconds of this call's rendering."""
     outcomes: dict[str, int]
     """Episodes per outcome (:data:`datagen.episode.OUTCOMES`)."""
-
-    @property
-    def frames_per_second(self) -> float:
-        """Frames rendered by this call per wall-clock second."""
-        return self.rendered_frames / self.seconds if self.seconds > 0 else float("nan")
 
 
 def fps(job: SequenceJob) -> float:
@@ -133,18 +104,15 @@ def fps(job: SequenceJob) -> float:
     return round(1.0 / job.scene.physics.control_dt_s, 9)
 
 
-_WORKER: dict[str, Any] = {}
-
-
 def _episode_world(job: SequenceJob) -> EpisodeWorld:
+    """This worker's worlds for ``job``'s level, looks and robot."""
+
+    def build() -> EpisodeWorld:
+        return EpisodeWorld(job.scene, job.randomization, job.robot, job.solid_distractors)
+
     key = json.dumps(dataclasses.asdict(job.scene), sort_keys=True) + repr((job.randomization, job.robot,
                                                                             job.solid_distractors))
-    if _WORKER.get("key") != key:
-        if "worlds" in _WORKER:
-            _WORKER["worlds"].close()
-        _WORKER.update(key=key, worlds=EpisodeWorld(job.scene, job.randomization, job.robot,
-                                                    job.solid_distractors))
-    return _WORKER["worlds"]
+    return worker_resource("sequences", key, build)
 
 
 def _exposure_steps(job: SequenceJob) -> int:
@@ -190,8 +158,9 @@ def dry_run(job: SequenceJob, episode: int) -> tuple[dict[str, Any], EpisodeEnd]
     return setup.strike.to_json(), end
 
 
-def _episode(job: SequenceJob, episode: int, partial: Path, rel: str) -> tuple[list[str], dict[str, Any]]:
-    """Render one episode into ``partial``; its frame lines and its episode line."""
+def _episode(job: SequenceJob, episode: int, files: ShardFiles) -> ItemLines:
+    """Render episode ``episode`` into ``files``; its frames' ``meta.jsonl`` lines and its
+    ``episodes.jsonl`` line."""
     seed, setup, world, robot = _setup(job, episode)
     scene = ball_scene(job.scene, setup.ball_radius_m)
     bucket = np.asarray(setup.draw.bucket_centre_xyz, float)
@@ -201,7 +170,7 @@ def _episode(job: SequenceJob, episode: int, partial: Path, rel: str) -> tuple[l
     bucket_uv = PinholeCamera(cam.K, cam.T_cam_world, cam.width, cam.height).project(rim).tolist()
     n, blur = scene.physics.substeps, _exposure_steps(job)
     acc: list[np.ndarray] = []
-    lines: list[str] = []
+    lines: list[dict[str, Any]] = []
 
     def on_substep(i: int) -> None:
         if blur > 1 and i >= n - blur and i < n - 1:  # the frame's own render comes in on_frame
@@ -216,10 +185,8 @@ def _episode(job: SequenceJob, episode: int, partial: Path, rel: str) -> tuple[l
         p, v = world.position("ball"), world.velocity("ball")
         view = ball_view(frame, p, setup.ball_radius_m)
         physical = geometry.phase(p, v)
-        names = {"rgb": f"{episode:06d}_{t:04d}.rgb.png", "mask": f"{episode:06d}_{t:04d}.mask.png"}
-        cv2.imwrite(str(partial / names["rgb"]), rgb[..., ::-1], PNG_OPTIONS)
-        cv2.imwrite(str(partial / names["mask"]), frame.mask, PNG_OPTIONS)
-        meta = {
+        paths = files.write_images(f"{episode:06d}_{t:04d}", rgb, frame.mask)
+        lines.append({
             "episode": episode,
             "t": t,
             "time_s": t * scene.physics.control_dt_s,
@@ -242,9 +209,8 @@ def _episode(job: SequenceJob, episode: int, partial: Path, rel: str) -> tuple[l
             "tip_xyz_world": robot.tip_xyz().tolist(),
             "q_rad": world.joint_angles().tolist(),
             "class_pixels": view["class_pixels"].tolist(),
-            **{k: f"{rel}/{name}" for k, name in names.items()},
-        }
-        lines.append(json.dumps(meta))
+            **paths,
+        })
 
     end = run_episode(world, robot, setup, geometry, on_frame, on_substep,
                       max_after_contact_s=job.max_after_contact_s, max_without_contact_s=job.max_without_contact_s)
@@ -266,104 +232,45 @@ def _episode(job: SequenceJob, episode: int, partial: Path, rel: str) -> tuple[l
         "ball_radius_m": setup.ball_radius_m,
         "randomization": setup.record(),
     }
-    return lines, record
+    return {"meta": lines, "episodes_meta": [record]}
 
 
-def render_sequence_shard(job: SequenceJob, root: str | Path, shard: int, counter=None) -> dict:
-    """Render shard ``shard`` of ``job`` under ``root``; returns its summary.
-
-    Args:
-        job: the dataset's bytes-deciding config.
-        root: the dataset folder.
-        shard: shard index.
-        counter: optional shared ``multiprocessing.Value`` incremented per episode.
-    """
-    final, partial = start_shard(root, shard)
-    rel = final.relative_to(Path(root)).as_posix()
-    lines, episodes = [], []
-    for episode in range(*job.shard_range(shard)):
-        frame_lines, record = _episode(job, episode, partial, rel)
-        lines += frame_lines
-        episodes.append(json.dumps(record))
-        if counter is not None:
-            with counter.get_lock():
-                counter.value += 1
-    (partial / "meta.jsonl").write_text("\n".join(lines) + "\n")
-    (partial / "episodes.jsonl").write_text("\n".join(episodes) + "\n")
-    finish_shard(partial, final)
-    return summarize_sequence_shard(Path(root), shard, job)
-
-
-def summarize_sequence_shard(root: Path, shard: int, job: SequenceJob) -> dict:
-    """Summary of a finished shard: episode range, files, hash of its SHA256SUMS, frames,
-    class pixels and outcomes."""
-    folder = shard_dir(Path(root), shard)
-    rel = folder.relative_to(Path(root)).as_posix()
-    class_pixels = np.zeros(len(CLASS_NAMES), dtype=np.int64)
-    frames = 0
-    for line in (folder / "meta.jsonl").read_text().splitlines():
-        class_pixels += np.asarray(json.loads(line)["class_pixels"], dtype=np.int64)
-        frames += 1
+def _summary_fields(folder: Path, meta: list[dict]) -> dict[str, Any]:
+    """A sequence shard's frame count and outcomes."""
     outcomes = dict.fromkeys(OUTCOMES, 0)
     for line in (folder / "episodes.jsonl").read_text().splitlines():
         outcomes[json.loads(line)["outcome"]] += 1
-    start, stop = job.shard_range(shard)
-    return {
-        "index": shard,
-        "episodes": [start, stop],
-        "path": rel,
-        "meta": f"{rel}/meta.jsonl",
-        "episodes_meta": f"{rel}/episodes.jsonl",
-        "sha256sums": f"{rel}/SHA256SUMS",
-        "sha256": sha256_file(folder / "SHA256SUMS"),
-        "frames": frames,
-        "class_pixels": class_pixels.tolist(),
-        "outcomes": outcomes,
-    }
+    return {"frames": len(meta), "outcomes": outcomes}
 
 
-def _manifest(job: SequenceJob, shards: list[dict] | None) -> dict[str, Any]:
+def _manifest_fields(job: SequenceJob, shards: list[dict] | None) -> dict[str, Any]:
+    """The frame rate, phases and, once complete, the frame count and outcomes."""
     done = shards is not None
-    doc: dict[str, Any] = {
-        "format": FORMAT_NAME,
-        "format_version": FORMAT_VERSION,
-        "status": "complete" if done else "incomplete",
-        "seed": job.seed,
-        "episodes": job.episodes,
+    return {
         "frames": sum(s["frames"] for s in shards) if done else None,
         "fps": fps(job),
-        "resolution": job.resolution,
-        "config": job_config(job),
-        "classes": [{"id": i, "name": n} for i, n in enumerate(CLASS_NAMES)],
         "phases": list(PHASES),
         "outcomes": {k: sum(s["outcomes"][k] for s in shards) for k in OUTCOMES} if done else None,
-        "shards": shards or [],
     }
-    if done:
-        pixels = np.sum([s["class_pixels"] for s in shards], axis=0)
-        doc["class_pixels"] = pixels.tolist()
-    return doc
 
 
-def render_sequences(job: SequenceJob, out: Path, workers: int = 2, backend: str = "local",
-                     ray_address: str | None = None, overwrite: bool = False,
-                     progress: Any = None) -> SequenceResult:
-    """Render (or finish) the sequence dataset ``job`` into ``out``.
+SEQUENCES = DatasetKind(
+    format_name=FORMAT_NAME,
+    format_version=FORMAT_VERSION,
+    tables=(("meta", "meta.jsonl"), ("episodes_meta", "episodes.jsonl")),
+    render_item=_episode,
+    summary=_summary_fields,
+    manifest=_manifest_fields,
+)
+"""A sequence dataset: whole episodes per shard, a ``meta.jsonl`` line per frame and an
+``episodes.jsonl`` line per episode."""
 
-    Args:
-        job: what to render.
-        out: the dataset folder.
-        workers: local worker processes (``backend="local"``).
-        backend: ``"local"`` or ``"ray"``.
-        ray_address: Ray cluster address; None starts a local Ray.
-        overwrite: replace a dataset made with another config.
-        progress: called as ``progress(done_episodes, total_episodes)`` as episodes finish.
 
-    Returns:
-        A :class:`SequenceResult`. Raises :class:`armstrike.UserError` for bad input.
-    """
-    doc, rendered, seconds, fresh = run_shards(job, out, render_sequence_shard, _manifest,
-                                               summarize_sequence_shard, job.episodes, workers, backend,
-                                               ray_address, overwrite, progress)
-    return SequenceResult(out, job.episodes, doc["frames"], rendered, sum(s["frames"] for s in fresh), seconds,
-                          doc["outcomes"])
+def render_sequences(job: SequenceJob, out: Path, **options: Unpack[RunOptions]) -> SequenceResult:
+    """Render (or finish) the sequence dataset ``job`` into ``out`` (:func:`datagen.render.run_shards`,
+    ``options`` as :class:`datagen.render.RunOptions`, ``progress`` in episodes); raises
+    :class:`armstrike.UserError` for bad input."""
+    run = run_shards(SEQUENCES, job, out, **options)
+    return SequenceResult(path=out, frames=run.manifest["frames"],
+                          rendered_frames=sum(s["frames"] for s in run.fresh), seconds=run.seconds,
+                          episodes=job.episodes, rendered_episodes=run.rendered, outcomes=run.manifest["outcomes"])

@@ -1,177 +1,101 @@
-"""Render one shard of a dataset: the unit of work of every backend.
+"""One shard of a dataset, of frames or of sequences alike: the unit of work of every backend.
 
-A shard is rendered into ``shards/NNNNN.partial/`` and renamed to
-``shards/NNNNN/`` only when all of its files, ``meta.jsonl`` and
-``SHA256SUMS`` are written, so no half-written file is ever visible under its
-final name. A worker process keeps one PyBullet world and stager for all the
+A shard is rendered into ``shards/NNNNN.partial/`` (an interrupted one's files removed
+first) and renamed to ``shards/NNNNN/`` only when its PNGs, its JSON-lines tables and
+``SHA256SUMS`` are all written, so no half-written file is ever visible under its final name.
+:func:`render_shard` is that skeleton, once; a :class:`DatasetKind` says what differs
+between frame datasets (:mod:`datagen.frames`) and sequence datasets
+(:mod:`datagen.sequence`): what an item (a frame, an episode) renders and what metadata
+it writes. A worker process keeps one PyBullet world (:func:`worker_resource`) for all the
 shards it renders.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import os
 import shutil
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar, TypeVar
 
 import cv2
 import numpy as np
 
-from datagen.config import RandomizationConfig
-from datagen.sampler import frame_seed, sample_scene
-from kinematics import PinholeCamera, forward
-from sim import CLASS_IDS, CLASS_NAMES, SceneConfig, World
-from sim.stager import SceneStager
+from sim import CLASS_NAMES
+from sim.randomization import RandomizationConfig
 
 __all__ = [
     "DEPTH_SCALE_M",
-    "FORMAT_NAME",
-    "FORMAT_VERSION",
     "PNG_OPTIONS",
-    "RenderJob",
-    "ball_view",
-    "finish_shard",
+    "DatasetKind",
+    "ItemLines",
+    "ShardFiles",
+    "ShardedJob",
     "render_shard",
     "sha256_file",
     "shard_dir",
-    "start_shard",
     "summarize_shard",
+    "worker_resource",
 ]
 
-FORMAT_NAME = "armstrike-dataset"
-FORMAT_VERSION = 1
 DEPTH_SCALE_M = 1.0e-4
 """Depth PNGs are uint16 in units of 0.1 mm."""
 PNG_OPTIONS = [cv2.IMWRITE_PNG_COMPRESSION, 1]
 """cv2.imwrite flags of every dataset PNG (fast compression; the bytes depend on them)."""
 
+ItemLines = dict[str, list[dict[str, Any]]]
+"""What one rendered item adds to its shard: table key (:attr:`DatasetKind.tables`) -> its
+lines, JSON objects in order."""
 
-@dataclass(frozen=True)
-class RenderJob:
-    """Everything that decides a dataset's bytes (and nothing that does not)."""
+T = TypeVar("T")
 
-    frames: int
-    """Number of frames."""
+
+@dataclass(frozen=True, kw_only=True)
+class ShardedJob:
+    """What every job has: the fields of a dataset's bytes that frames and sequences share.
+
+    A job (:class:`datagen.frames.RenderJob`, :class:`datagen.sequence.SequenceJob`) decides
+    a dataset's bytes and nothing else; it holds :attr:`n_items` items (frames, episodes)
+    cut into shards of ``shard_size``.
+    """
+
+    UNIT: ClassVar[str]
+    """What the items are, ``"frames"`` or ``"episodes"``: the subclass's field that counts
+    them, and the key of the manifest's count and of each shard summary's ``[start, stop)``."""
+
     seed: int
-    """Dataset seed; frame i uses ``frame_seed(seed, i)``."""
+    """Dataset seed; item i (a frame, an episode) draws everything from ``frame_seed(seed, i)``."""
     resolution: int
     """Square image size, pixels."""
-    shard_size: int = 256
-    """Frames per shard."""
-    depth: bool = False
-    """Also write depth PNGs."""
+    shard_size: int
+    """Items per shard (the unit of work and of resuming)."""
     preset: str = "full"
     """Name of the randomisation preset the ranges came from."""
     randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
-    """The randomisation ranges."""
-    scene: SceneConfig = field(default_factory=SceneConfig)
-    """The nominal scene."""
-    bucket_xy_range_m: tuple[tuple[float, float], tuple[float, float]] | None = None
-    """``((x0, x1), (y0, y1))``, metres: each frame draws its bucket centre uniformly from
-    this box (the ``aim`` level's, :func:`sim.levels.bucket_range`) instead of jittering it
-    by ``randomization.bucket_jitter_xy``. None (the paper level): the jitter. Left out of
-    the manifest when None (:func:`datagen.render.job_config`), so that a paper dataset's
-    bytes are those of the datasets rendered before this field."""
+    """The randomisation ranges (a frame's looks, or an episode's, drawn once) and the ball radii."""
+
+    @property
+    def n_items(self) -> int:
+        """Number of items (frames or episodes) of the dataset."""
+        return getattr(self, self.UNIT)
 
     @property
     def n_shards(self) -> int:
         """Number of shards."""
-        return -(-self.frames // self.shard_size)
+        return -(-self.n_items // self.shard_size)
 
     def shard_range(self, shard: int) -> tuple[int, int]:
-        """Frame indices ``[start, stop)`` of a shard."""
+        """Item indices ``[start, stop)`` of a shard."""
         start = shard * self.shard_size
-        return start, min(start + self.shard_size, self.frames)
+        return start, min(start + self.shard_size, self.n_items)
 
 
-def shard_dir(root: Path, shard: int) -> Path:
+def shard_dir(root: str | Path, shard: int) -> Path:
     """Final folder of a shard."""
     return Path(root) / "shards" / f"{shard:05d}"
-
-
-_WORKER: dict[str, Any] = {}
-
-
-def _stager(job: RenderJob) -> SceneStager:
-    key = json.dumps(dataclasses.asdict(job.scene), sort_keys=True) + repr(job.randomization)
-    if _WORKER.get("key") != key:
-        if "world" in _WORKER:
-            _WORKER["world"].close()
-        world = World(job.scene)
-        _WORKER.update(
-            key=key,
-            world=world,
-            stager=SceneStager(
-                world, job.randomization.ball_radii,
-                distractor_slots=max(job.randomization.max_distractors, 1),
-            ),
-        )
-    return _WORKER["stager"]
-
-
-def ball_view(frame, ball_xyz_world: np.ndarray, ball_radius_m: float) -> dict[str, Any]:
-    """The ball as the frame sees it, the same way in frame and sequence datasets.
-
-    Args:
-        frame: a :class:`sim.Frame` (its ``K``, ``T_cam_world`` and class-id mask).
-        ball_xyz_world: ``(3,)`` the ball's true centre, metres.
-        ball_radius_m: its radius, metres.
-
-    Returns:
-        ``ball_uv_px`` (its centre projected, pixels), ``ball_radius_px`` (its radius at
-        the centre's depth, pixels), ``ball_in_view`` (the centre projects inside the
-        image), ``ball_pixels`` (ball-class pixels in the mask), ``ball_visible_fraction``
-        (approximate: those pixels over the area of the projected disc, at most 1), and the
-        mask's per-class pixel counts under ``class_pixels`` (a numpy array).
-    """
-    height, width = frame.mask.shape
-    pinhole = PinholeCamera(frame.K, frame.T_cam_world, width, height)
-    ball_xyz = np.asarray(ball_xyz_world, dtype=float)
-    ball_uv = pinhole.project(ball_xyz)
-    depth_c = float((frame.T_cam_world[:3, :3] @ ball_xyz + frame.T_cam_world[:3, 3])[2])
-    radius_px = float(frame.K[0, 0] * ball_radius_m / max(depth_c, 1e-6))
-    counts = np.bincount(frame.mask.ravel(), minlength=len(CLASS_NAMES))
-    ball_px = int(counts[CLASS_IDS["ball"]])
-    return {
-        "ball_uv_px": ball_uv.tolist(),
-        "ball_radius_px": radius_px,
-        "ball_in_view": bool(0 <= ball_uv[0] <= width - 1 and 0 <= ball_uv[1] <= height - 1),
-        "ball_pixels": ball_px,
-        "ball_visible_fraction": float(min(1.0, ball_px / (np.pi * radius_px**2))),
-        "class_pixels": counts,
-    }
-
-
-def _frame_meta(job: RenderJob, index: int, seed: int, sample, frame, record: dict) -> dict:
-    cam = sample.camera
-    pinhole = PinholeCamera(frame.K, frame.T_cam_world, cam.width, cam.height)
-    view = ball_view(frame, np.asarray(sample.ball_xyz_world), sample.ball_radius)
-    bucket_rim = np.asarray(sample.bucket_xyz_world) + [0.0, 0.0, job.scene.bucket.height / 2.0]
-    return {
-        "index": index,
-        "seed": seed,
-        "image_size": [cam.width, cam.height],
-        "K": frame.K.tolist(),
-        "T_cam_world": frame.T_cam_world.tolist(),
-        "ball_xyz_world": np.asarray(sample.ball_xyz_world).tolist(),
-        "ball_radius_m": sample.ball_radius,
-        "ball_uv_px": view["ball_uv_px"],
-        "ball_radius_px": view["ball_radius_px"],
-        "ball_in_view": view["ball_in_view"],
-        "ball_pixels": view["ball_pixels"],
-        "ball_visible_fraction": view["ball_visible_fraction"],
-        "bucket_xyz_world": list(sample.bucket_xyz_world),
-        "bucket_rim_xyz_world": bucket_rim.tolist(),
-        "bucket_uv_px": pinhole.project(bucket_rim).tolist(),
-        "q_rad": list(sample.q_rad),
-        "tip_xyz_world": forward(np.asarray(sample.q_rad), job.scene.arm).tip_xyz.tolist(),
-        "class_pixels": view["class_pixels"].tolist(),
-        "randomization": record,
-    }
 
 
 def sha256_file(path: Path) -> str:
@@ -179,77 +103,142 @@ def sha256_file(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def start_shard(root: str | Path, shard: int) -> tuple[Path, Path]:
-    """A fresh ``shards/NNNNN.partial/`` to render shard ``shard`` into (an interrupted one's
-    files removed); returns ``(final folder, partial folder)``."""
-    final = shard_dir(Path(root), shard)
-    partial = final.with_name(final.name + ".partial")
-    shutil.rmtree(partial, ignore_errors=True)
-    partial.mkdir(parents=True)
-    return final, partial
+class ShardFiles:
+    """A fresh ``shards/NNNNN.partial/`` that one shard's items write their PNGs into.
+
+    Args:
+        root: the dataset folder.
+        shard: the shard's index.
+    """
+
+    def __init__(self, root: str | Path, shard: int) -> None:
+        self.final = shard_dir(root, shard)
+        self.partial = self.final.with_name(self.final.name + ".partial")
+        self.rel = self.final.relative_to(Path(root)).as_posix()
+        """The final folder relative to the dataset folder, as every stored path names it."""
+        shutil.rmtree(self.partial, ignore_errors=True)
+        self.partial.mkdir(parents=True)
+
+    def write_images(self, stem: str, rgb: np.ndarray, mask: np.ndarray,
+                     depth_m: np.ndarray | None = None) -> dict[str, str]:
+        """Write ``STEM.rgb.png``, ``STEM.mask.png`` and, given ``depth_m``, ``STEM.depth.png``.
+
+        Args:
+            stem: the item's file stem (``000042``, ``000003_0017``).
+            rgb: ``(H, W, 3)`` uint8 RGB.
+            mask: ``(H, W)`` uint8 class ids.
+            depth_m: ``(H, W)`` depth along the optical axis, metres, stored as uint16 in
+                units of :data:`DEPTH_SCALE_M`; None writes no depth PNG.
+
+        Returns:
+            ``{"rgb": path, "mask": path}`` (and ``"depth"``): the files' paths relative to
+            the dataset folder, under the shard's final name.
+        """
+        images = {"rgb": rgb[..., ::-1], "mask": mask}
+        if depth_m is not None:
+            images["depth"] = np.clip(np.round(depth_m / DEPTH_SCALE_M), 0, 65535).astype(np.uint16)
+        paths = {}
+        for key, image in images.items():
+            name = f"{stem}.{key}.png"
+            cv2.imwrite(str(self.partial / name), image, PNG_OPTIONS)
+            paths[key] = f"{self.rel}/{name}"
+        return paths
+
+    def finish(self, tables: dict[str, list[str]]) -> None:
+        """Write the tables (file name -> JSON lines), ``SHA256SUMS`` of every file, and
+        rename the partial folder to the final one."""
+        for name, lines in tables.items():
+            (self.partial / name).write_text("\n".join(lines) + "\n")
+        sums = "".join(
+            f"{sha256_file(p)}  {p.name}\n" for p in sorted(self.partial.iterdir()) if p.name != "SHA256SUMS"
+        )
+        (self.partial / "SHA256SUMS").write_text(sums)
+        os.replace(self.partial, self.final)
 
 
-def render_shard(job: RenderJob, root: str | Path, shard: int, counter=None) -> dict:
+@dataclass(frozen=True)
+class DatasetKind:
+    """What a kind of dataset (frames, sequences) does its own way; the skeleton does the rest.
+
+    Its functions are module-level, so that worker processes and Ray pickle them by name.
+    """
+
+    format_name: str
+    """The manifest's ``format``."""
+    format_version: int
+    """The manifest's ``format_version``."""
+    tables: tuple[tuple[str, str], ...]
+    """A shard's JSON-lines tables as ``(summary key, file name)``; the first is
+    ``("meta", "meta.jsonl")``, a line per image pair with its ``class_pixels``."""
+    render_item: Callable[[Any, int, ShardFiles], ItemLines]
+    """``render_item(job, item, files)``: render item ``item`` of ``job`` into ``files``."""
+    summary: Callable[[Path, list[dict[str, Any]]], dict[str, Any]]
+    """``summary(folder, meta_lines)``: a finished shard's summary fields of this kind."""
+    manifest: Callable[[Any, list[dict[str, Any]] | None], dict[str, Any]]
+    """``manifest(job, shard summaries or None while incomplete)``: the manifest fields of this
+    kind (:func:`datagen.render.manifest` writes the shared ones)."""
+
+
+def render_shard(kind: DatasetKind, job: ShardedJob, root: str | Path, shard: int, counter: Any = None) -> dict:
     """Render shard ``shard`` of ``job`` under ``root``; returns its summary.
 
     Args:
+        kind: what the items render and write.
         job: the dataset's bytes-deciding config.
         root: the dataset folder.
         shard: shard index.
-        counter: optional shared ``multiprocessing.Value`` incremented per frame.
+        counter: optional shared ``multiprocessing.Value`` incremented per item.
     """
-    final, partial = start_shard(root, shard)
-    stager = _stager(job)
-    base_cam = dataclasses.replace(job.scene.camera, width=job.resolution, height=job.resolution)
-    lines = []
-    start, stop = job.shard_range(shard)
-    for index in range(start, stop):
-        seed = frame_seed(job.seed, index)
-        sample, record = sample_scene(
-            np.random.default_rng(seed), job.randomization, job.scene, base_cam, stager.sizes,
-            bucket_xy_range=job.bucket_xy_range_m,
-        )
-        frame = stager.render(sample)
-        meta = _frame_meta(job, index, seed, sample, frame, record)
-        names = {"rgb": f"{index:06d}.rgb.png", "mask": f"{index:06d}.mask.png"}
-        cv2.imwrite(str(partial / names["rgb"]), frame.rgb[..., ::-1], PNG_OPTIONS)
-        cv2.imwrite(str(partial / names["mask"]), frame.mask, PNG_OPTIONS)
-        if job.depth:
-            names["depth"] = f"{index:06d}.depth.png"
-            depth = np.clip(np.round(frame.depth_m / DEPTH_SCALE_M), 0, 65535).astype(np.uint16)
-            cv2.imwrite(str(partial / names["depth"]), depth, PNG_OPTIONS)
-        rel = final.relative_to(Path(root)).as_posix()
-        lines.append(json.dumps({**meta, **{k: f"{rel}/{v}" for k, v in names.items()}}))
+    files = ShardFiles(root, shard)
+    lines: dict[str, list[str]] = {key: [] for key, _ in kind.tables}
+    for item in range(*job.shard_range(shard)):
+        for key, rows in kind.render_item(job, item, files).items():
+            lines[key] += (json.dumps(row) for row in rows)
         if counter is not None:
             with counter.get_lock():
                 counter.value += 1
-    (partial / "meta.jsonl").write_text("\n".join(lines) + "\n")
-    finish_shard(partial, final)
-    return summarize_shard(root, shard, job)
+    files.finish({name: lines[key] for key, name in kind.tables})
+    return summarize_shard(kind, job, root, shard)
 
 
-def finish_shard(partial: Path, final: Path) -> None:
-    """Write ``SHA256SUMS`` of every file in ``partial`` and rename it to ``final``."""
-    sums = "".join(
-        f"{sha256_file(p)}  {p.name}\n" for p in sorted(partial.iterdir()) if p.name != "SHA256SUMS"
-    )
-    (partial / "SHA256SUMS").write_text(sums)
-    os.replace(partial, final)
-
-
-def summarize_shard(root: str | Path, shard: int, job: RenderJob) -> dict:
-    """Summary of a finished shard: frame range, hash of its SHA256SUMS, class pixels."""
-    folder = shard_dir(Path(root), shard)
+def summarize_shard(kind: DatasetKind, job: ShardedJob, root: str | Path, shard: int) -> dict:
+    """Summary of a finished shard: item range, files, hash of its SHA256SUMS, class pixels,
+    and the fields of ``kind``."""
+    folder = shard_dir(root, shard)
+    rel = folder.relative_to(Path(root)).as_posix()
+    meta = [json.loads(line) for line in (folder / kind.tables[0][1]).read_text().splitlines()]
     class_pixels = np.zeros(len(CLASS_NAMES), dtype=np.int64)
-    for line in (folder / "meta.jsonl").read_text().splitlines():
-        class_pixels += np.asarray(json.loads(line)["class_pixels"], dtype=np.int64)
-    start, stop = job.shard_range(shard)
+    for line in meta:
+        class_pixels += np.asarray(line["class_pixels"], dtype=np.int64)
     return {
         "index": shard,
-        "frames": [start, stop],
-        "path": folder.relative_to(Path(root)).as_posix(),
-        "meta": f"{folder.relative_to(Path(root)).as_posix()}/meta.jsonl",
-        "sha256sums": f"{folder.relative_to(Path(root)).as_posix()}/SHA256SUMS",
+        job.UNIT: list(job.shard_range(shard)),
+        "path": rel,
+        **{key: f"{rel}/{name}" for key, name in kind.tables},
+        "sha256sums": f"{rel}/SHA256SUMS",
         "sha256": sha256_file(folder / "SHA256SUMS"),
         "class_pixels": class_pixels.tolist(),
+        **kind.summary(folder, meta),
     }
+
+
+_WORKER: dict[str, tuple[str, Any, Callable[[Any], None]]] = {}
+
+
+def worker_resource(slot: str, key: str, build: Callable[[], T],
+                    close: Callable[[T], None] = lambda resource: resource.close()) -> T:
+    """This process's long-lived resource of ``slot`` (a PyBullet world and what stages it),
+    kept for every shard the process renders, and built again when ``key`` changes.
+
+    Args:
+        slot: the resource's name (one per dataset kind).
+        key: the config the resource depends on, as a string.
+        build: makes the resource.
+        close: releases a resource that ``key`` no longer matches.
+    """
+    held = _WORKER.get(slot)
+    if held is None or held[0] != key:
+        if held is not None:
+            held[2](held[1])
+        _WORKER[slot] = (key, build(), close)
+    return _WORKER[slot][1]

@@ -10,9 +10,9 @@ import cv2
 import numpy as np
 
 from datagen.episode import OUTCOMES, PHASES
+from datagen.frames import FORMAT_NAME, FORMAT_VERSION
 from datagen.sequence import FORMAT_NAME as SEQUENCE_FORMAT
 from datagen.sequence import FORMAT_VERSION as SEQUENCE_VERSION
-from datagen.shard import FORMAT_NAME, FORMAT_VERSION
 from sim import CLASS_NAMES
 
 __all__ = ["EPISODE_FIELDS", "REQUIRED_FIELDS", "SEQUENCE_FIELDS", "validate_dataset"]

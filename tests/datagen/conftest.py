@@ -5,8 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from datagen.render import render_dataset
-from datagen.shard import RenderJob
+from datagen.frames import RenderJob, render_dataset
 
 TINY = RenderJob(frames=10, seed=7, resolution=64, shard_size=4)
 

@@ -85,17 +85,21 @@ def test_bench_prints_throughput_and_memory(capsys) -> None:
 
 
 @pytest.mark.parametrize(
-    ("argv", "message"),
+    ("command", "argv", "message"),
     [
-        (["--frames", "-3"], "--frames -3: must be at least 1"),
-        (["--preset", "nope"], "unknown --preset 'nope'"),
-        (["--resolution", "4000"], "--resolution 4000 is out of range"),
-        (["--workers", "0"], "--workers 0"),
-        (["--level", "nope"], "unknown --level 'nope': use one of paper, aim"),
+        ("render", ["--frames", "-3"], "--frames -3: must be at least 1"),
+        ("render", ["--preset", "nope"], "unknown --preset 'nope'"),
+        ("render", ["--resolution", "4000"], "--resolution 4000 is out of range"),
+        ("render", ["--workers", "0"], "--workers 0"),
+        ("render", ["--level", "nope"], "unknown --level 'nope': use one of paper, aim"),
+        ("render-seq", ["--episodes", "0"], "--episodes 0"),
+        ("render-seq", ["--exposure-s", "0.5"], "--exposure-s 0.5"),
+        ("render-seq", ["--level", "moon"], "unknown --level"),
+        ("render-seq", ["--preset", "fancy"], "unknown --preset"),
     ],
 )
-def test_bad_render_input_is_one_line_and_status_2(argv, message, tmp_path: Path, capsys) -> None:
-    assert main(["render", "--out", str(tmp_path / "d"), *argv]) == 2
+def test_bad_render_input_is_one_line_and_status_2(command, argv, message, tmp_path: Path, capsys) -> None:
+    assert main([command, "--out", str(tmp_path / "d"), *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0]
     assert not (tmp_path / "d").exists()

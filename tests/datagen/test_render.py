@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 
 from armstrike import UserError
-from datagen.render import iter_frames, render_dataset
+from datagen.frames import RenderJob, render_dataset
+from datagen.render import iter_frames
 from datagen.sampler import frame_seed
-from datagen.shard import RenderJob
 from sim import CLASS_IDS
 from tests.datagen.conftest import TINY, assert_same_tree
 

@@ -162,15 +162,3 @@ def test_exposure_blurs_the_rgb_but_not_the_mask(seq_dataset: Path, tmp_path: Pa
     assert changed > len(sharp) // 3
     assert np.array_equal(cv2.imread(str(seq_dataset / sharp[0]["rgb"])),
                           cv2.imread(str(tmp_path / "b" / blur[0]["rgb"])))  # at rest: no blur
-
-
-@pytest.mark.parametrize("argv, message", [
-    (["--episodes", "0"], "--episodes 0"),
-    (["--exposure-s", "0.5"], "--exposure-s 0.5"),
-    (["--level", "moon"], "unknown --level"),
-    (["--preset", "fancy"], "unknown --preset"),
-])
-def test_bad_render_seq_input_is_one_line_and_status_2(argv, message, tmp_path: Path, capsys) -> None:
-    assert main(["render-seq", "--out", str(tmp_path / "x"), *argv]) == 2
-    err = capsys.readouterr().err.strip()
-    assert message in err and len(err.splitlines()) == 1

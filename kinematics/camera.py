@@ -299,6 +299,25 @@ def _read_only(a: np.ndarray) -> np.ndarray:
     return a
 
 
+class _CachedMatrix:
+    """A read-only attribute of :class:`CameraConfig`: a copy of one of its cached matrices
+    (so that no caller can change the cached one).
+
+    Args:
+        index: the matrix's place in ``CameraConfig._matrices``.
+        doc: what the matrix is, with its shape.
+    """
+
+    def __init__(self, index: int, doc: str) -> None:
+        self.index = index
+        self.__doc__ = doc
+
+    def __get__(self, cam: CameraConfig | None, owner: type | None = None) -> np.ndarray:
+        if cam is None:  # looked up on the class (help, docs): the descriptor itself
+            return self  # type: ignore[return-value]
+        return cam._matrices[self.index].copy()
+
+
 @dataclass(frozen=True)
 class CameraConfig:
     """The top-down camera: pose, field of view and image size.
@@ -340,25 +359,10 @@ class CameraConfig:
         K = intrinsics_from_projection_matrix(proj, self.width, self.height, self.principal_offset_px)
         return view, proj, K, extrinsics_from_view_matrix(view)
 
-    @property
-    def view_matrix(self) -> np.ndarray:
-        """PyBullet view matrix, 16 column-major floats."""
-        return self._matrices[0].copy()
-
-    @property
-    def projection_matrix(self) -> np.ndarray:
-        """PyBullet projection matrix, 16 column-major floats."""
-        return self._matrices[1].copy()
-
-    @property
-    def K(self) -> np.ndarray:
-        """OpenCV intrinsics (3, 3) for the renderer actually used."""
-        return self._matrices[2].copy()
-
-    @property
-    def T_cam_world(self) -> np.ndarray:
-        """OpenCV extrinsics (4, 4): world -> camera."""
-        return self._matrices[3].copy()
+    view_matrix = _CachedMatrix(0, "PyBullet view matrix, 16 column-major floats.")
+    projection_matrix = _CachedMatrix(1, "PyBullet projection matrix, 16 column-major floats.")
+    K = _CachedMatrix(2, "OpenCV intrinsics (3, 3) for the renderer actually used.")
+    T_cam_world = _CachedMatrix(3, "OpenCV extrinsics (4, 4): world -> camera.")
 
     @property
     def camera(self) -> PinholeCamera:

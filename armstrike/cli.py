@@ -5,10 +5,12 @@ Standard library only at import time; tyro is imported when a CLI runs.
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import sys
 from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 __all__ = ["UserError", "read_json", "run_cli"]
@@ -29,9 +31,6 @@ def read_json(path: str | os.PathLike[str], missing_hint: str = "", invalid_hint
         missing_hint: appended to the "missing" message, saying how to make the file.
         invalid_hint: appended to the "not valid JSON" message, saying how to mend it.
     """
-    import json
-    from pathlib import Path
-
     path = Path(path)
     try:
         return json.loads(path.read_text())

@@ -10,6 +10,7 @@ its own lines.
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import os
 import sys
 from collections.abc import Iterator
@@ -20,8 +21,6 @@ __all__ = ["quiet_c_output"]
 def _flush_c_stdio() -> None:
     """Flush the C library's stdio buffers (a ``printf`` may still sit in one)."""
     try:
-        import ctypes
-
         ctypes.CDLL(None).fflush(None)
     except (OSError, AttributeError, TypeError):  # no C library to ask: nothing to flush
         pass

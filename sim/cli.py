@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from armstrike import UserError, atomic_path, run_cli
+from armstrike import UserError, atomic_path, pyplot, run_cli
 from kinematics import forward, inverse
 from sim.camera import render
 from sim.config import SceneConfig
@@ -40,8 +40,6 @@ def _write_png(path: Path, image: np.ndarray) -> None:
 
 def snapshot(args: SnapshotArgs) -> int:
     """Write the top-down frame, its class mask and pictures of the arm to ``args.out``."""
-    from armstrike import pyplot
-
     plt = pyplot()
 
     if not 32 <= args.resolution <= 1024:

@@ -6,11 +6,11 @@ from the detector on the top-down frame, pass ``detector=`` to :func:`gymnasium.
 
 - ``BucketStrike``: the paper's level, ball start y in U(-0.1, 0.1) m;
 - ``BucketStrikePaper``: the paper's training set-up, y in U(-0.005, 0.005) m;
-- ``BucketStrikeAim``: the ``aim`` level (:class:`~rl.tasks.AimTask`): ball anywhere in the
+- ``BucketStrikeAim``: the ``aim`` level (:class:`~rl.env.tasks.AimTask`): ball anywhere in the
   strike region, the bucket drawn per episode beyond the far edge; the commanded tip may
   go 30 mm below the ball's centre, where the bat hits the table.
 
-A new level is a :class:`~rl.tasks.Task` subclass and one :func:`register_task` line.
+A new level is a :class:`~rl.env.tasks.Task` subclass and one :func:`register_task` line.
 """
 
 from __future__ import annotations
@@ -20,11 +20,11 @@ from typing import Any
 
 from gymnasium.envs.registration import register, registry
 
-from rl.config import EnvConfig, RewardConfig, RolloutConfig
-from rl.env import BucketStrikeEnv
-from rl.recording import Recorder
-from rl.striker import ScriptedStriker, StrikerConfig
-from rl.tasks import TASKS, AimTask, PaperTask, Task
+from rl.env.config import EnvConfig, RewardConfig, RolloutConfig
+from rl.env.core import BucketStrikeEnv
+from rl.env.recording import Recorder
+from rl.policies.striker import ScriptedStriker, StrikerConfig
+from rl.env.tasks import TASKS, AimTask, PaperTask, Task
 from sim.levels import LEVELS
 
 __all__ = [
@@ -57,7 +57,7 @@ def register_task(name: str, task: type[Task], tracker: bool = False, **config: 
 
     Args:
         name: the ids' prefix, e.g. ``"BucketStrikeFar"``.
-        task: the task class (its ``name`` goes into :data:`rl.tasks.TASKS`).
+        task: the task class (its ``name`` goes into :data:`rl.env.tasks.TASKS`).
         tracker: also register the tracker id (for a layout with the ball's velocity slots).
         config: :class:`EnvConfig` fields for every id (e.g. ``ball_y_range_m=0.05``).
 
@@ -76,7 +76,7 @@ def register_task(name: str, task: type[Task], tracker: bool = False, **config: 
         cfg = replace(EnvConfig(), source=source, task=task.name, **config)  # type: ignore[arg-type]
         _REGISTERED[env_id] = (task, cfg)
         if env_id not in registry:
-            register(id=env_id, entry_point="rl.env:BucketStrikeEnv",
+            register(id=env_id, entry_point="rl.env.core:BucketStrikeEnv",
                      kwargs={"config": cfg, "task": task}, max_episode_steps=None)
         if env_id not in ENV_IDS:
             ENV_IDS.append(env_id)

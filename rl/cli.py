@@ -5,12 +5,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from armstrike import run_cli
-from rl.bench import BenchArgs, bench
-from rl.demo_report import ReportArgs, report
-from rl.evaluate import EvaluateArgs, evaluate
-from rl.level_report import LevelReportArgs, level_report
-from rl.scan import ScanArgs, scan
-from rl.train import TrainArgs, train
+from rl.evaluation.bench import BenchArgs, bench
+from rl.evaluation.demo_report import ReportArgs, report
+from rl.evaluation.evaluate import EvaluateArgs, evaluate
+from rl.evaluation.level_report import LevelReportArgs, level_report
+from rl.evaluation.scan import ScanArgs, scan
+from rl.training.train import TrainArgs, train
 
 __all__ = ["COMMANDS", "main"]
 

@@ -108,7 +108,7 @@ class EnvConfig:
     """Observation source: "oracle" (simulator state), "detector" (vision on the frame) or
     "tracker" (the detector's frames through vision's 3-D ball tracker: position and velocity)."""
     task: str = "paper"
-    """The level: a name in :data:`rl.tasks.TASKS` ("paper": the paper's task)."""
+    """The level: a name in :data:`rl.env.tasks.TASKS` ("paper": the paper's task)."""
     max_steps: int = 125
     """Control steps per episode before truncation (the paper's 125)."""
     robot: RobotConfig = field(default_factory=RobotConfig)

@@ -11,9 +11,9 @@ from gymnasium import spaces
 
 from armstrike import UserError
 from kinematics import window_intrinsics
-from rl.config import EnvConfig
-from rl.perception import Job, View, perception_for
-from rl.tasks import Outcome, RolloutHook, Task, task_class
+from rl.env.config import EnvConfig
+from rl.perception.core import Job, View, perception_for
+from rl.env.tasks import Outcome, RolloutHook, Task, task_class
 from sim import LightConfig, SceneConfig, World, render, render_window
 from sim.looks import LookRandomizer
 from sim.randomization import RandomizationConfig
@@ -28,11 +28,11 @@ class BucketStrikeEnv(gym.Env):
     Args:
         config: task name, source, action, reward, roll-out. scene: the world (``sim.SceneConfig``).
         detector: detector mode: a ``DetectorProtocol``, a checkpoint or ``"colour"``; None
-            defers perception to :class:`rl.vec.PerceptionVecEnv` (``info["view"]``).
+            defers perception to :class:`rl.vec.factory.PerceptionVecEnv` (``info["view"]``).
         task: the task class (None: ``TASKS[config.task]``). looks: detector mode's look
             ranges (None: ``config.appearance``, else the detector's own).
 
-    Observation: the task's layout (:mod:`rl.observation`). Action: ``(3,)`` in [-1, 1] times
+    Observation: the task's layout (:mod:`rl.env.observation`). Action: ``(3,)`` in [-1, 1] times
     ``action_scale_m``. ``info``: ``is_success``, ``contact``, ``ik_clamped``, ``ball_found``,
     ``bucket_found``, ``detected``, ``window`` (tracker mode: only a window was rendered),
     ``ball_final_xyz``, ``ball_start_xyz``, ``bucket_xyz`` (rim height), ``steps``, and on
@@ -97,7 +97,7 @@ class BucketStrikeEnv(gym.Env):
             view, self._held_view = (view if new_episode else self._held_view), view
         info: dict[str, Any] = {"detected": view is not None and view.rgb is not None,
                                 "window": view is not None and view.window is not None}
-        if self.deferred:  # rl.vec.PerceptionVecEnv fills the estimate in; here only the priors
+        if self.deferred:  # rl.vec.factory.PerceptionVecEnv fills the estimate in; here only the priors
             est, info["view"] = self.perception.filters[0].last, view
         else:
             est = self.perception.estimate([Job(0, 0, view, new_episode)])[0]

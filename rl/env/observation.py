@@ -1,6 +1,6 @@
 """Observation layouts: named slices of the observation vector, built and rewritten in one place.
 
-Each task owns a layout (:attr:`rl.tasks.Task.layout`). The paper's (eq. 1), plus the
+Each task owns a layout (:attr:`rl.env.tasks.Task.layout`). The paper's (eq. 1), plus the
 controller's lag, is :data:`PAPER_LAYOUT`: an ``(18,)`` float32 vector, world frame,
 metres::
 

@@ -13,15 +13,15 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from rl.env import BucketStrikeEnv
-from rl.tasks import RolloutState
+from rl.env.core import BucketStrikeEnv
+from rl.env.tasks import RolloutState
 from vision.types import Detection, DetectorProtocol
 
 __all__ = ["Recorder"]
 
 
 class Recorder(gym.Wrapper):
-    """Record each episode of a :class:`~rl.env.BucketStrikeEnv` into :attr:`trace`.
+    """Record each episode of a :class:`~rl.env.core.BucketStrikeEnv` into :attr:`trace`.
 
     Args:
         env: the env (or a wrapper around one).

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rl.config import RewardConfig
+from rl.env.config import RewardConfig
 
 __all__ = ["aim_distance", "phase1_reward", "phase2_reward", "strike_direction"]
 

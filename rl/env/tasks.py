@@ -18,9 +18,9 @@ from typing import Any, ClassVar
 import numpy as np
 
 from armstrike import UserError
-from rl.config import EnvConfig
-from rl.observation import AIM_LAYOUT, PAPER_LAYOUT, ObservationLayout
-from rl.rewards import phase1_reward, phase2_reward
+from rl.env.config import EnvConfig
+from rl.env.observation import AIM_LAYOUT, PAPER_LAYOUT, ObservationLayout
+from rl.env.rewards import phase1_reward, phase2_reward
 from sim import SceneConfig, World
 from sim.levels import LEVELS, AimScene, LevelScene, PaperScene, SceneDraw
 
@@ -159,7 +159,7 @@ class AimTask(Task):
     Too soft a strike drops the ball short of the bucket, too hard flies it over, and a few
     degrees off the line misses it; the bat-ball restitution is a golf ball's
     (:data:`sim.levels.BALL_BAT_RESTITUTION`) and an arm that touches the table fails the
-    episode. The observation adds the ball's velocity (:data:`rl.observation.AIM_LAYOUT`).
+    episode. The observation adds the ball's velocity (:data:`rl.env.observation.AIM_LAYOUT`).
     """
 
     name = "aim"

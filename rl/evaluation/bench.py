@@ -5,7 +5,7 @@ random actions (125-step episodes that rarely touch the ball) and the scripted
 striker (short episodes that each end in a phase 2 roll-out); resets and roll-outs
 are included. Detector mode steps ``n_envs`` envs the way ``python -m rl train`` does
 (``--vec pool``: one worker process per core, each rendering its chunk of envs and
-detecting their frames in one batch, :class:`rl.chunked_subproc.ChunkedSubprocVecEnv`);
+detecting their frames in one batch, :class:`rl.vec.chunked_subproc.ChunkedSubprocVecEnv`);
 ``--vec pool subproc`` also times SB3's SubprocVecEnv with a one-thread detector per env.
 """
 
@@ -21,11 +21,11 @@ from typing import Any
 import numpy as np
 
 from armstrike import UserError, write_json
-from rl.config import EnvConfig
-from rl.env import BucketStrikeEnv
-from rl.perception import COLOUR, load_detector
-from rl.striker import ScriptedStriker
-from rl.vec import VecKind, child_seeds, make_vec_env, usable_cores
+from rl.env.config import EnvConfig
+from rl.env.core import BucketStrikeEnv
+from rl.perception.core import COLOUR, load_detector
+from rl.policies.striker import ScriptedStriker
+from rl.vec.factory import VecKind, child_seeds, make_vec_env, usable_cores
 
 __all__ = ["BenchArgs", "bench", "bench_detector", "bench_oracle", "bench_tracker", "bench_tracking_step"]
 
@@ -159,8 +159,8 @@ def bench_tracking_step(n_envs: int, detector: str, window_px: int, seed: int = 
 
 
 def _profile(args: BenchArgs, spec: str, backend: str, window_detector: str | None) -> dict[str, Any]:
-    """Profile the tracking step and print its stages (:mod:`rl.bench_profile`)."""
-    from rl.bench_profile import profile_tracking_step
+    """Profile the tracking step and print its stages (:mod:`rl.evaluation.bench_profile`)."""
+    from rl.evaluation.bench_profile import profile_tracking_step
 
     name = "profile.txt" if backend == "torch" else f"profile_{backend}.txt"
     prof = profile_tracking_step(8, spec, args.window_px, args.seed, backend, window_detector, out=args.out,

@@ -59,7 +59,7 @@ def profile_tracking_step(n_envs: int, detector: str, window_px: int, seed: int 
     profiler, "unprofiled_ms": the same without it, "windowed_share": ...}``; with ``out``
     also writes ``out/name`` (the 40 functions of largest cumulative time).
     """
-    from rl.bench import bench_tracker
+    from rl.evaluation.bench import bench_tracker
 
     rate, share = bench_tracker(n_envs, detector, window_px, seed, "dummy", backend,
                                 steps_per_env=steps_per_env, window_detector=window_detector)

@@ -12,16 +12,16 @@ from typing import Any
 import numpy as np
 
 from armstrike import UserError, atomic_write, progress, write_json
-from rl.config import EnvConfig, env_config_from_dict
-from rl.env import BucketStrikeEnv
-from rl.perception import COLOUR, load_detector, resolve_looks
-from rl.plots import draw_detection, plot_success_vs_y, plot_training, plot_trajectories, write_gif
-from rl.recording import Recorder
-from rl.rollouts import EpisodeResult, Policy, run_episodes, wilson_interval
-from rl.striker import ScriptedStriker
-from rl.tasks import task_class
-from rl.train import load_run_config
-from rl.vec import VecKind, make_vec_env
+from rl.env.config import EnvConfig, env_config_from_dict
+from rl.env.core import BucketStrikeEnv
+from rl.perception.core import COLOUR, load_detector, resolve_looks
+from rl.evaluation.plots import draw_detection, plot_success_vs_y, plot_training, plot_trajectories, write_gif
+from rl.env.recording import Recorder
+from rl.evaluation.rollouts import EpisodeResult, Policy, run_episodes, wilson_interval
+from rl.policies.striker import ScriptedStriker
+from rl.env.tasks import task_class
+from rl.training.train import load_run_config
+from rl.vec.factory import VecKind, make_vec_env
 from sim import SceneConfig
 from vision.types import DetectorProtocol
 
@@ -181,7 +181,7 @@ def evaluate(args: EvaluateArgs) -> int:
         raise UserError("nothing to evaluate: pass --model RUN or keep --striker")
     baselines: dict[str, Policy] = {}
     if args.baselines and "oracle" in modes:
-        from rl.baselines import NoAimPusher, RandomPolicy
+        from rl.policies.baselines import NoAimPusher, RandomPolicy
 
         layout, dt = task_class(base.task).layout, SceneConfig().physics.control_dt_s
         baselines["random"] = RandomPolicy(args.seed)
@@ -258,7 +258,7 @@ def _pictures(args: EvaluateArgs, policies: dict[str, Policy], base: EnvConfig,
         for y in (0.005, 0.05, -0.1):
             trace = {**_play(env, policy, args.seed, y), "label": f"{name}, y = {y:g} m"}
             if detector is not None:  # the ball as the tracker sees it, beside the simulator's
-                from rl.tracking import track_frames
+                from rl.perception.tracking import track_frames
 
                 cam = env.unwrapped.camera
                 trace["tracked_xyz"] = track_frames(trace.pop("detections"), trace.pop("frames"), cam.K,

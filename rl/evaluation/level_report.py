@@ -15,7 +15,7 @@ Protocols:
 Every condition is ``--episodes`` seeded episodes (the same starts for every policy) with a
 95% Wilson interval. Detector-mode rows (``--detector``) use the level's detector-mode
 settings (nominal calibration for ``aim``). The tolerance curves inject a per-episode bias
-and a per-observation noise into both estimates in oracle mode (``rl.config.EstimateNoise``)
+and a per-observation noise into both estimates in oracle mode (``rl.env.config.EstimateNoise``)
 and mark the detector's own error, measured in the loop against the simulator.
 """
 
@@ -30,9 +30,9 @@ from typing import Any
 import numpy as np
 
 from armstrike import UserError, atomic_write, progress, write_json
-from rl.config import EstimateNoise
-from rl.evaluate import summarise
-from rl.rollouts import Policy, run_episodes
+from rl.env.config import EstimateNoise
+from rl.evaluation.evaluate import summarise
+from rl.evaluation.rollouts import Policy, run_episodes
 from sim import SceneConfig
 
 __all__ = ["LevelReportArgs", "level_report"]
@@ -97,7 +97,7 @@ def _ppo(run: Path, best: bool) -> tuple[Policy, dict[str, Any]]:
     run recorded about its training."""
     from stable_baselines3 import PPO
 
-    from rl.train import load_run_config
+    from rl.training.train import load_run_config
 
     run, folder = Path(run), _run_folder(run)
     path = run if run.suffix == ".zip" else run / ("best_model.zip" if best else "model.zip")
@@ -132,13 +132,13 @@ class _Evaluator:
         self.looks = self.looks_from = None
         self.detector = None
         if args.detector is not None:
-            from rl.perception import load_detector, resolve_looks
+            from rl.perception.core import load_detector, resolve_looks
 
             self.detector = load_detector(args.detector, device="cpu")
             self.looks, self.looks_from = resolve_looks(self.cfg["detector"].appearance, self.detector)
 
     def venv(self, mode: str, noise: EstimateNoise = NO_NOISE) -> Any:
-        from rl.vec import make_vec_env
+        from rl.vec.factory import make_vec_env
 
         key = (mode, noise)
         if key not in self._venvs:
@@ -165,7 +165,7 @@ class _Evaluator:
 
 def _detector_errors(ev: _Evaluator, n: int) -> dict[str, Any]:
     """The detector's in-loop error at reset (nominal calibration and all), against the truth."""
-    from rl.env import BucketStrikeEnv
+    from rl.env.core import BucketStrikeEnv
 
     env = BucketStrikeEnv(ev.cfg["detector"], detector=ev.detector, task=ev.task, looks=ev.looks)
     layout = ev.task.layout
@@ -212,7 +212,7 @@ def _run_folder(run: Path) -> Path:
 
 def _learning(args: LevelReportArgs) -> dict[str, Any]:
     """Each PPO run's success through training (training episodes and evaluations)."""
-    from rl.train import learning_curve
+    from rl.training.train import learning_curve
 
     curves = {}
     for label, runs in (("seed", args.runs), ("Fig. 9 training, seed", args.fig9_runs)):
@@ -225,7 +225,7 @@ def _learning(args: LevelReportArgs) -> dict[str, Any]:
 
 
 def _plots(metrics: dict[str, Any], out: Path) -> None:
-    from rl.plots import plot_learning_curves, plot_success_curves, plot_success_vs_y
+    from rl.evaluation.plots import plot_learning_curves, plot_success_curves, plot_success_vs_y
 
     plot_success_vs_y(metrics["y_grid"], out / "success_vs_y.png")
     if any(c["steps"] for c in (metrics.get("learning") or {}).values()):
@@ -344,8 +344,8 @@ def _report(m: dict[str, Any]) -> str:
 
 def level_report(args: LevelReportArgs) -> int:
     """Evaluate, plot, and write ``report.md`` and ``metrics.json``; returns 0."""
-    from rl.aim_striker import AimStriker, LandingModel
-    from rl.baselines import NoAimPusher, RandomPolicy
+    from rl.policies.aim_striker import AimStriker, LandingModel
+    from rl.policies.baselines import NoAimPusher, RandomPolicy
 
     if args.episodes < 1 or not args.ys or not args.pusher_speeds:
         raise UserError("--episodes must be >= 1, and --ys and --pusher-speeds non-empty")

@@ -2,7 +2,7 @@
 
 Episode ``j`` of a condition gets the ``j``-th child seed whichever policy runs it, so
 policies are compared on the same starts (paired evaluation): env ``i`` of the vector
-env plays episodes ``i, i + n, ...`` through its :class:`rl.vec.EpisodeSchedule`.
+env plays episodes ``i, i + n, ...`` through its :class:`rl.vec.factory.EpisodeSchedule`.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from typing import Any, Protocol
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
-from rl.vec import child_seeds
+from rl.vec.factory import child_seeds
 
 __all__ = ["EpisodeResult", "Policy", "run_episodes", "wilson_interval"]
 
@@ -89,7 +89,7 @@ def run_episodes(
     """Run ``n_episodes`` seeded episodes over the envs of ``venv``.
 
     Args:
-        venv: from :func:`rl.vec.make_vec_env` (its envs carry an ``EpisodeSchedule``); in
+        venv: from :func:`rl.vec.factory.make_vec_env` (its envs carry an ``EpisodeSchedule``); in
             detector mode it perceives every env's frame in one batch per step.
         policy: batched ``predict``; deterministic actions.
         n_episodes: episodes to run.

@@ -5,7 +5,7 @@ Two parts, both from seeded strikes in the oracle env:
 1. **Landing scan.** Balls drawn over the level's strike region and directions drawn
    towards the level's buckets; the bucket itself is moved 1.5 m out along the line so
    that nothing stops the ball; a grid of commanded speeds. Each strike's travel to where
-   the ball's centre passes the rim height is fitted by :class:`rl.aim_striker.LandingModel`
+   the ball's centre passes the rim height is fitted by :class:`rl.policies.aim_striker.LandingModel`
    (written to ``--model``, by default the committed ``rl/models/aim_landing.json``).
 2. **Tolerance.** The fitted striker on the level's own resets, its speed scaled and its
    direction turned: success against each, with the window where it stays at least half
@@ -22,9 +22,9 @@ from typing import Any
 import numpy as np
 
 from armstrike import UserError, progress, write_json
-from rl.aim_striker import DEFAULT_MODEL_PATH, AimStriker, LandingModel, geometry_key
-from rl.plots import plot_success_curves
-from rl.rewards import strike_direction
+from rl.policies.aim_striker import DEFAULT_MODEL_PATH, AimStriker, LandingModel, geometry_key
+from rl.evaluation.plots import plot_success_curves
+from rl.env.rewards import strike_direction
 from sim import SceneConfig
 
 __all__ = ["ScanArgs", "landing_scan", "scan", "tolerance_scan"]
@@ -106,8 +106,8 @@ def tolerance_scan(env_id: str, model: LandingModel, episodes: int, factors: dic
                    seed: int, n_envs: int, bar: Any = None) -> dict[str, list[dict[str, float]]]:
     """Success of the fitted striker over the level's resets, per speed factor and per turn."""
     from rl import env_config_for, task_for
-    from rl.rollouts import run_episodes, wilson_interval
-    from rl.vec import make_vec_env
+    from rl.evaluation.rollouts import run_episodes, wilson_interval
+    from rl.vec.factory import make_vec_env
 
     cfg = env_config_for(env_id)
     venv = make_vec_env(cfg, n_envs, seed, "pool" if n_envs > 1 else "dummy", task=task_for(env_id))

@@ -15,7 +15,7 @@ from vision.types import Detection
 __all__ = ["COLOUR", "COLOUR_PRESET", "ColourDetector"]
 
 COLOUR = "colour"
-"""Name that :func:`rl.perception.load_detector` resolves to :class:`ColourDetector`."""
+"""Name that :func:`rl.perception.core.load_detector` resolves to :class:`ColourDetector`."""
 COLOUR_PRESET = "none"
 """The look preset the colour stand-in needs: the nominal colours (it thresholds them)."""
 

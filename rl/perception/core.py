@@ -5,13 +5,13 @@ and the simulator's truth) to a :class:`Perception`, which runs its source once 
 a batch of views, keeps each env's last good estimate across misses
 (:class:`LastEstimateFilter`) and writes the estimates into the observations through
 the task's layout. The same object serves one env (the env itself), a chunk of envs
-in one process (:class:`rl.vec.PerceptionVecEnv`, for training and evaluation) and
+in one process (:class:`rl.vec.factory.PerceptionVecEnv`, for training and evaluation) and
 evaluation's vector envs; the sources behind it:
 
 - :class:`OracleSource`: the simulator's state (no frame needed);
 - :class:`DetectorSource`: a :class:`~vision.types.DetectorProtocol` on the frames
-  (the ResNet18-UNet ``vision.Detector``, or :class:`rl.colour_detector.ColourDetector`);
-  in tracker mode its detections go through a :class:`rl.tracking.TrackerFilter` per env
+  (the ResNet18-UNet ``vision.Detector``, or :class:`rl.perception.colour_detector.ColourDetector`);
+  in tracker mode its detections go through a :class:`rl.perception.tracking.TrackerFilter` per env
   (the ball's 3-D position and velocity) instead of the last-estimate filter.
 
 rl depends on vision only through :class:`vision.types.DetectorProtocol`; the real
@@ -29,8 +29,8 @@ from typing import Any, NamedTuple, Protocol
 import numpy as np
 
 from armstrike import UserError
-from rl.colour_detector import COLOUR, COLOUR_PRESET, ColourDetector
-from rl.observation import ObservationLayout
+from rl.perception.colour_detector import COLOUR, COLOUR_PRESET, ColourDetector
+from rl.env.observation import ObservationLayout
 from sim import SceneConfig
 from sim.randomization import RandomizationConfig, load_randomization, randomization_from_dict
 from vision.types import Detection, DetectorProtocol
@@ -310,7 +310,7 @@ def perception_for(config: Any, scene: SceneConfig, layout: ObservationLayout, d
     and detector mode's look ranges (None in oracle mode).
 
     Args:
-        config: the env's :class:`~rl.config.EnvConfig`.
+        config: the env's :class:`~rl.env.config.EnvConfig`.
         scene: the world's config (the priors, the stand-in's camera).
         layout: the task's observation layout.
         detector: a detector, a checkpoint, ``"colour"``, or None.
@@ -330,13 +330,13 @@ def frame_perception(config: Any, scene: SceneConfig, layout: ObservationLayout,
                      looks: RandomizationConfig | None, n_envs: int = 1) -> Perception:
     """The perception of detector or tracker mode for ``n_envs`` envs: the detector (None:
     the oracle, for an env whose perception is done by its vector env), and per env a
-    last-estimate filter (detector mode) or a :class:`rl.tracking.TrackerFilter`."""
+    last-estimate filter (detector mode) or a :class:`rl.perception.tracking.TrackerFilter`."""
     source = DetectorSource(detector) if detector is not None else OracleSource()
     make_filter = None
     if config.source == "tracker":
         from functools import partial
 
-        from rl.tracking import TrackerFilter, tracker_config_for
+        from rl.perception.tracking import TrackerFilter, tracker_config_for
 
         radii = tuple(getattr(looks, "ball_radii", ()) or ())
         tracker = tracker_config_for(scene, (min(radii), max(radii)) if radii else None)

@@ -19,7 +19,7 @@ from dataclasses import replace
 import numpy as np
 
 from kinematics.camera import PinholeCamera
-from rl.perception import Estimate, View
+from rl.perception.core import Estimate, View
 from sim import SceneConfig
 from vision.tracking import (
     BallObservation,
@@ -58,7 +58,7 @@ def tracker_config_for(scene: SceneConfig, radius_range_m: tuple[float, float] |
 class TrackerFilter:
     """One env's tracker: detections in, estimates (with the ball's velocity) out.
 
-    The same interface as :class:`rl.perception.LastEstimateFilter`: :meth:`reset` at a new
+    The same interface as :class:`rl.perception.core.LastEstimateFilter`: :meth:`reset` at a new
     episode, :meth:`update` with each detection, :meth:`skip` for a frame not detected
     (the tracker predicts across it), :attr:`last`.
 
@@ -139,7 +139,7 @@ class TrackerFilter:
 def track_frames(detections: list[Detection | None], frames: list[np.ndarray], K: np.ndarray,
                  T_cam_world: np.ndarray, scene: SceneConfig) -> list[np.ndarray]:
     """The ball's path as the tracker sees it, from one episode's frames (60 a second, as
-    :class:`rl.recording.Recorder` keeps them, roll-out included) and their detections.
+    :class:`rl.env.recording.Recorder` keeps them, roll-out included) and their detections.
 
     Returns:
         ``(3,)`` positions, metres, for the frames from the first lock on (NaN while lost).

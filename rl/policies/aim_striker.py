@@ -25,13 +25,13 @@ from typing import Any
 import numpy as np
 
 from armstrike import UserError, read_json
-from rl.observation import AIM_LAYOUT, ObservationLayout
-from rl.rewards import strike_direction
+from rl.env.observation import AIM_LAYOUT, ObservationLayout
+from rl.env.rewards import strike_direction
 from sim import SceneConfig
 
 __all__ = ["DEFAULT_MODEL_PATH", "AimStriker", "AimStrikerConfig", "LandingModel", "geometry_key"]
 
-DEFAULT_MODEL_PATH = Path(__file__).parent / "models" / "aim_landing.json"
+DEFAULT_MODEL_PATH = Path(__file__).parents[1] / "models" / "aim_landing.json"
 """The committed landing model of the ``aim`` level (``python -m rl scan`` rewrites it)."""
 
 
@@ -154,7 +154,7 @@ class AimStriker:
 
     @classmethod
     def for_env(cls, env: Any, model: LandingModel | None = None, **kwargs: Any) -> AimStriker:
-        """A striker for ``env`` (a :class:`~rl.env.BucketStrikeEnv` or a wrapper of one)."""
+        """A striker for ``env`` (a :class:`~rl.env.core.BucketStrikeEnv` or a wrapper of one)."""
         base = env.unwrapped
         return cls(base.robot.config.action_scale_m, base.robot.control_dt_s, model,
                    base.task.layout, **kwargs)

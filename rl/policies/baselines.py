@@ -1,6 +1,6 @@
 """Baselines beside PPO: random actions and the no-aim pusher (SB3-style ``predict``).
 
-The scripted striker that aims (:class:`rl.aim_striker.AimStriker`) is the third; it
+The scripted striker that aims (:class:`rl.policies.aim_striker.AimStriker`) is the third; it
 defines what is feasible. These two show what is not skill: a success rate they reach
 says nothing about a policy.
 """
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rl.aim_striker import AimStriker
+from rl.policies.aim_striker import AimStriker
 
 __all__ = ["NoAimPusher", "RandomPolicy"]
 

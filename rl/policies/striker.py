@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from rl.observation import PAPER_LAYOUT, ObservationLayout
-from rl.rewards import strike_direction
+from rl.env.observation import PAPER_LAYOUT, ObservationLayout
+from rl.env.rewards import strike_direction
 
 __all__ = ["ScriptedStriker", "StrikerConfig"]
 
@@ -51,7 +51,7 @@ class ScriptedStriker:
 
     @classmethod
     def for_env(cls, env: Any, config: StrikerConfig | None = None) -> ScriptedStriker:
-        """A striker for ``env`` (a :class:`~rl.env.BucketStrikeEnv` or a wrapper of one)."""
+        """A striker for ``env`` (a :class:`~rl.env.core.BucketStrikeEnv` or a wrapper of one)."""
         base = env.unwrapped
         return cls(base.robot.config.action_scale_m, base.robot.control_dt_s, config, base.task.layout)
 

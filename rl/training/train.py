@@ -21,9 +21,9 @@ import numpy as np
 from armstrike import UserError, atomic_path, read_json, stderr_is_terminal, write_json
 from armstrike.progress import LOG_INTERVAL_S
 from rl import ENV_IDS, env_config_for, task_for
-from rl.config import RewardConfig, Shaping
-from rl.perception import load_detector, resolve_looks
-from rl.vec import VecKind, make_vec_env
+from rl.env.config import RewardConfig, Shaping
+from rl.perception.core import load_detector, resolve_looks
+from rl.vec.factory import VecKind, make_vec_env
 
 __all__ = ["PPOConfig", "TrainArgs", "learning_curve", "load_run_config", "train"]
 

@@ -5,7 +5,7 @@ detection (about 6 ms a frame on one core, batched). With one process per env an
 the detector in the main process, the two phases take turns and the process
 switches add about a millisecond an env. Here each of ``n_workers`` processes (one
 per core) holds ``k`` envs in a :class:`~stable_baselines3.common.vec_env.DummyVecEnv`
-wrapped in :class:`rl.vec.PerceptionVecEnv` with its own one-thread detector: every
+wrapped in :class:`rl.vec.factory.PerceptionVecEnv` with its own one-thread detector: every
 core renders its chunk and then detects it in one batch, and the main process only
 runs the policy (``rl bench --vec pool`` against ``--vec subproc`` measures the gain).
 

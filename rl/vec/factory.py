@@ -4,7 +4,7 @@
 
 - oracle mode: SB3's :class:`SubprocVecEnv` (one process per env) or :class:`DummyVecEnv`;
 - detector mode, ``vec="pool"`` (the default, the fastest measured by ``rl bench``):
-  :class:`rl.chunked_subproc.ChunkedSubprocVecEnv`, one process per core, each stepping a
+  :class:`rl.vec.chunked_subproc.ChunkedSubprocVecEnv`, one process per core, each stepping a
   chunk of envs and detecting their frames in one batch (:class:`PerceptionVecEnv` with
   its own one-thread detector); the main process only runs the policy;
 - detector mode, ``vec="subproc"``: SB3's :class:`SubprocVecEnv`, one env per process,
@@ -28,11 +28,11 @@ import numpy as np
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecEnvWrapper
 
-from rl.chunked_subproc import ChunkedSubprocVecEnv, chunk_sizes
-from rl.config import EnvConfig
-from rl.env import BucketStrikeEnv
-from rl.perception import Job, Perception, frame_perception, load_detector, resolve_looks
-from rl.tasks import Task, task_class
+from rl.vec.chunked_subproc import ChunkedSubprocVecEnv, chunk_sizes
+from rl.env.config import EnvConfig
+from rl.env.core import BucketStrikeEnv
+from rl.perception.core import Job, Perception, frame_perception, load_detector, resolve_looks
+from rl.env.tasks import Task, task_class
 from sim import SceneConfig
 from sim.randomization import RandomizationConfig
 
@@ -60,7 +60,7 @@ class EpisodeSchedule(gym.Wrapper):
 
     Set it with ``env_method("schedule", seeds, options)`` (works across processes). After
     the list runs out, resets draw as the env's generator continues (those episodes are
-    the vector env's extra steps, not counted by :func:`rl.rollouts.run_episodes`).
+    the vector env's extra steps, not counted by :func:`rl.evaluation.rollouts.run_episodes`).
     """
 
     def __init__(self, env: gym.Env) -> None:
@@ -195,9 +195,9 @@ def make_vec_env(config: EnvConfig, n_envs: int, seed: int, vec: VecKind = "pool
         detector: detector mode only: an object (it must pickle for "pool" and
             "subproc"), a checkpoint path or ``"colour"``.
         n_workers: ``vec="pool"``: processes; None: one per usable core.
-        task: the task class; None: ``rl.tasks.TASKS[config.task]``.
+        task: the task class; None: ``rl.env.tasks.TASKS[config.task]``.
         looks: detector mode's look ranges; None: from ``config.appearance`` or the
-            detector's checkpoint (:func:`rl.perception.resolve_looks`).
+            detector's checkpoint (:func:`rl.perception.core.resolve_looks`).
     """
     seeds = child_seeds(seed, n_envs)
     task = task or task_class(config.task)

@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from rl.perception import COLOUR_PRESET, ColourDetector
+from rl.perception.core import COLOUR_PRESET, ColourDetector
 from sim import SceneConfig
 from vision.types import Detection
 

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 import rl
-from rl.aim_striker import DEFAULT_MODEL_PATH, AimStriker, LandingModel, geometry_key
-from rl.baselines import NoAimPusher, RandomPolicy
-from rl.config import env_config_from_dict
-from rl.observation import AIM_LAYOUT
-from rl.tasks import AimTask
+from rl.policies.aim_striker import DEFAULT_MODEL_PATH, AimStriker, LandingModel, geometry_key
+from rl.policies.baselines import NoAimPusher, RandomPolicy
+from rl.env.config import env_config_from_dict
+from rl.env.observation import AIM_LAYOUT
+from rl.env.tasks import AimTask
 from sim import SceneConfig
 from sim.levels import AIM_SCENE, AimScene
 
@@ -147,7 +147,7 @@ def test_the_interpolating_robot_ends_each_step_at_the_same_target() -> None:
 
 
 def test_injected_bias_and_noise_are_seeded_and_absent_when_zero() -> None:
-    from rl.config import EstimateNoise
+    from rl.env.config import EstimateNoise
 
     cfg = rl.env_config_for(AIM)
     truth = gym.make(AIM).unwrapped

@@ -10,7 +10,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import rl
 from rl import ENV_IDS, BucketStrikeEnv, EnvConfig, ScriptedStriker
-from rl.observation import PAPER_LAYOUT
+from rl.env.observation import PAPER_LAYOUT
 from sim.robot import RobotConfig
 from tests.rl.conftest import BlindToBall, CountingDetector, colour_detector
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rl.config import RewardConfig
-from rl.rewards import aim_distance, phase1_reward, phase2_reward, strike_direction
+from rl.env.config import RewardConfig
+from rl.env.rewards import aim_distance, phase1_reward, phase2_reward, strike_direction
 
 BALL = np.array([0.8, 0.05, 0.0])
 BUCKET = np.array([0.97, 0.0, -0.04])

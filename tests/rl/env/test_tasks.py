@@ -12,11 +12,11 @@ import pytest
 import rl
 from armstrike import UserError
 from rl import BucketStrikeEnv, EnvConfig, Recorder, ScriptedStriker
-from rl.config import env_config_from_dict
-from rl.observation import PAPER_LAYOUT, ObservationLayout
-from rl.tasks import TASKS, RolloutState
+from rl.env.config import env_config_from_dict
+from rl.env.observation import PAPER_LAYOUT, ObservationLayout
+from rl.env.tasks import TASKS, RolloutState
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 def _readme_example() -> str:

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from rl import BucketStrikeEnv, EnvConfig, ScriptedStriker
-from rl.evaluate import summarise
-from rl.rollouts import run_episodes, wilson_interval
-from rl.vec import make_vec_env
+from rl.evaluation.evaluate import summarise
+from rl.evaluation.rollouts import run_episodes, wilson_interval
+from rl.vec.factory import make_vec_env
 from tests.rl.conftest import CountingDetector, colour_detector
 
 
@@ -64,7 +64,7 @@ def test_batched_detection_gives_the_same_episodes_as_one_env_per_process() -> N
 
 
 def test_a_failed_episode_says_how_it_failed() -> None:
-    from rl.rollouts import EpisodeResult
+    from rl.evaluation.rollouts import EpisodeResult
 
     def ended(xy, **kw) -> EpisodeResult:  # noqa: ANN001, ANN003
         base = {"success": False, "contact": True, "reward": 0.0, "steps": 30, "ball_start_y_m": 0.0,

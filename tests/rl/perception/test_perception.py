@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from rl import BucketStrikeEnv, EnvConfig
-from rl.observation import PAPER_LAYOUT
-from rl.perception import (
+from rl.env.observation import PAPER_LAYOUT
+from rl.perception.core import (
     COLOUR_PRESET,
     DetectorSource,
     Job,
@@ -100,7 +100,7 @@ def test_a_deferring_env_never_shows_the_simulators_state() -> None:
 
 
 def test_rewriting_the_estimate_keeps_every_other_slot() -> None:
-    from rl.observation import ObservationLayout
+    from rl.env.observation import ObservationLayout
 
     wide = ObservationLayout(size=21)  # a task with three slots of its own after the paper's 18
     obs = wide.build(np.array([0.8, 0, 0]), np.array([0.5, 0, 0.2]), np.array([0.97, 0, -0.04]),

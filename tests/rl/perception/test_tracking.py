@@ -9,8 +9,8 @@ import pytest
 
 import rl
 from rl import BucketStrikeEnv
-from rl.observation import AIM_LAYOUT
-from rl.tracking import tracker_config_for
+from rl.env.observation import AIM_LAYOUT
+from rl.perception.tracking import tracker_config_for
 from sim.levels import AIM_SCENE
 from tests.rl.conftest import colour_detector
 
@@ -86,7 +86,7 @@ def test_detector_mode_leaves_the_velocity_slots_zero() -> None:
 
 
 def test_tracker_mode_runs_in_a_batched_vector_env() -> None:
-    from rl.vec import make_vec_env
+    from rl.vec.factory import make_vec_env
 
     cfg = replace(rl.env_config_for(TRACKER), appearance="none", calibration="frame")
     venv = make_vec_env(cfg, 2, 0, "dummy", colour_detector(), task=rl.task_for(TRACKER))
@@ -104,7 +104,7 @@ def test_tracker_mode_runs_in_a_batched_vector_env() -> None:
 
 
 def test_rl_bench_times_tracker_mode_on_a_rolling_ball() -> None:
-    from rl.bench import bench_tracker
+    from rl.evaluation.bench import bench_tracker
 
     rate, share = bench_tracker(2, "colour", 32, vec="dummy", steps_per_env=10)
     assert rate > 0 and share >= 0.8  # after the first frames, only windows
@@ -113,7 +113,7 @@ def test_rl_bench_times_tracker_mode_on_a_rolling_ball() -> None:
 
 def test_the_tracked_path_of_a_recorded_strike_follows_the_simulators() -> None:
     from rl import Recorder, ScriptedStriker
-    from rl.tracking import track_frames
+    from rl.perception.tracking import track_frames
 
     env = Recorder(BucketStrikeEnv(rl.env_config_for("BucketStrike-Oracle-v0")), frames=True,
                    detector=colour_detector())
@@ -135,14 +135,14 @@ def test_the_tracked_path_of_a_recorded_strike_follows_the_simulators() -> None:
 
 
 def test_rl_bench_times_the_tracking_step_against_the_same_physics() -> None:
-    from rl.bench import bench_tracking_step
+    from rl.evaluation.bench import bench_tracking_step
 
     ms, share = bench_tracking_step(2, "colour", 32, repeats=1)
     assert 0.0 < ms < 1000.0 and share >= 0.8  # rendering and detecting cost more than not
 
 
 def test_rl_bench_profile_splits_a_tracker_mode_step_into_its_stages(tmp_path) -> None:
-    from rl.bench_profile import STAGES, profile_tracking_step
+    from rl.evaluation.bench_profile import STAGES, profile_tracking_step
 
     prof = profile_tracking_step(2, "colour", 32, steps_per_env=6, out=tmp_path)
     stages = prof["stages_ms"]
@@ -158,7 +158,7 @@ def test_nested_profile_stages_are_found() -> None:
     import cProfile
     import pstats
 
-    from rl import bench_profile
+    from rl.evaluation import bench_profile
 
     def _render() -> None:  # named as the render stage's function, here calling the filter's
         update()
@@ -180,14 +180,14 @@ def test_nested_profile_stages_are_found() -> None:
 
 def test_rl_bench_profile_needs_tracker_mode() -> None:
     from armstrike import UserError
-    from rl.bench import BenchArgs, bench
+    from rl.evaluation.bench import BenchArgs, bench
 
     with pytest.raises(UserError, match="--tracker"):
         bench(BenchArgs(profile=True))
 
 
 def test_tracker_mode_uses_the_noise_fitted_to_its_detector() -> None:
-    from rl.perception import frame_perception
+    from rl.perception.core import frame_perception
 
     cfg = rl.env_config_for("BucketStrikeAim-Tracker-v0")
     detector = colour_detector()

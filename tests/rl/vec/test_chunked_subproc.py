@@ -8,9 +8,9 @@ import pytest
 from stable_baselines3.common.monitor import Monitor
 
 from rl import EnvConfig
-from rl.chunked_subproc import chunk_sizes
-from rl.perception import COLOUR
-from rl.vec import make_vec_env
+from rl.vec.chunked_subproc import chunk_sizes
+from rl.perception.core import COLOUR
+from rl.vec.factory import make_vec_env
 
 
 def test_a_failing_worker_raises_its_error_and_close_still_works() -> None:

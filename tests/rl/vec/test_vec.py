@@ -1,12 +1,12 @@
-"""Detector mode through the batched perception VecEnv wrapper (rl.vec.PerceptionVecEnv)."""
+"""Detector mode through the batched perception VecEnv wrapper (rl.vec.factory.PerceptionVecEnv)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from rl import EnvConfig
-from rl.observation import PAPER_LAYOUT
-from rl.vec import make_vec_env
+from rl.env.observation import PAPER_LAYOUT
+from rl.vec.factory import make_vec_env
 from tests.rl.conftest import BlindToBall, CountingDetector
 
 BALL = PAPER_LAYOUT.ball

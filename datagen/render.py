@@ -92,7 +92,7 @@ _OMITTED_WHEN_NONE = ("bucket_xy_range_m",)
 :func:`_diff_keys` reads a missing key as None, so they resume as before too."""
 
 
-def job_config(job: Any) -> dict[str, Any]:
+def job_config(job: ShardedJob) -> dict[str, Any]:
     """The job as the JSON dict stored in (and compared against) the manifest."""
     config = dataclasses.asdict(job)
     for key in _OMITTED_WHEN_NONE:
@@ -140,7 +140,7 @@ def _diff_keys(a: dict, b: dict, prefix: str = "") -> list[str]:
     return keys
 
 
-def _prepare(out: Path, job: Any, overwrite: bool) -> None:
+def _prepare(out: Path, job: ShardedJob, overwrite: bool) -> None:
     """Check the folder: create it, or match its manifest, or clear it with ``overwrite``."""
     path = out / MANIFEST
     if path.exists():
@@ -168,7 +168,7 @@ def _prepare(out: Path, job: Any, overwrite: bool) -> None:
         raise UserError(f"cannot write to {out}: {exc.strerror}; choose a writable --out") from exc
 
 
-def _done_shards(out: Path, job: Any) -> set[int]:
+def _done_shards(out: Path, job: ShardedJob) -> set[int]:
     for partial in (out / "shards").glob("*.partial"):
         shutil.rmtree(partial, ignore_errors=True)  # an interrupted shard is rendered again
     return {

@@ -3,8 +3,11 @@
 The core (numpy and :mod:`kinematics` only; never torch, :mod:`vision.detector`, sim,
 datagen or rl, an import-linter contract in ``pyproject.toml`` keeps it so):
 
-* :mod:`~vision.tracking.tracker`: :class:`BallTracker`, the extended Kalman filter;
+* :mod:`~vision.tracking.tracker`: :class:`BallTracker`, the extended Kalman filter, made of
+  the parts below;
 * :mod:`~vision.tracking.types`: its config, per-frame input and per-frame output;
+* :mod:`~vision.tracking.state`: the filter's state, which the tracker hands its parts;
+* :mod:`~vision.tracking.scene`: the table, the plausible region and the bucket;
 * :mod:`~vision.tracking.projection`: a sphere seen through the pinhole camera;
 * :mod:`~vision.tracking.motion`: the regimes' motion model;
 * :mod:`~vision.tracking.acquisition`: plausibility, confirmation of a new track, restarts;
@@ -13,15 +16,18 @@ datagen or rl, an import-linter contract in ``pyproject.toml`` keeps it so):
 * :mod:`~vision.tracking.window`: the fast path's window around the predicted ball.
 
 The tools beside it (imported by name, not from here): :mod:`~vision.tracking.manifest`
-(a sequence dataset's scene), :mod:`~vision.tracking.fit` (``python -m vision
-fit-tracker``), :mod:`~vision.tracking.benchmark`, :mod:`~vision.tracking.metrics` and
-:mod:`~vision.tracking.report` (``python -m vision track-benchmark``).
+(a sequence dataset's scene), :mod:`~vision.tracking.noise` (a checkpoint's
+``tracker.json``) and :mod:`~vision.tracking.fit` (``python -m vision fit-tracker``),
+:mod:`~vision.tracking.episode`, :mod:`~vision.tracking.benchmark`,
+:mod:`~vision.tracking.metrics` and :mod:`~vision.tracking.report` (``python -m vision
+track-benchmark``).
 """
 
 from __future__ import annotations
 
 from vision.tracking.projection import SphereView
-from vision.tracking.tracker import BallTracker, Outcome, Regime
+from vision.tracking.state import FilterState, Regime
+from vision.tracking.tracker import BallTracker, Outcome
 from vision.tracking.types import (
            BallObservation,
            TrackerConfig,
@@ -30,5 +36,5 @@ from vision.tracking.types import (
 )
 from vision.tracking.window import next_window
 
-__all__ = ["BallObservation", "BallTracker", "Outcome", "Regime", "SphereView", "TrackState", "TrackerConfig",
+__all__ = ["BallObservation", "BallTracker", "FilterState", "Outcome", "Regime", "SphereView", "TrackState", "TrackerConfig",
            "next_window", "tracker_config_for_scene"]

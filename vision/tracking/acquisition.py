@@ -8,10 +8,9 @@ from ``confirm_frames`` consecutive mutually consistent detections (so one noise
 yields a ball), and restarts from ``maneuver_frames`` plausible detections that keep failing
 the gate (the bat struck the ball); the filter is then replayed through them.
 
-:class:`TrackInit` is a mixin of :class:`~vision.tracking.tracker.BallTracker`: it reads and resets
-the filter's state (``_x``, ``_P``, ``_regime``, ...) and replays detections through the
-tracker's ``_predict`` and ``_try_update``; it holds no state of its own but the pending
-detections.
+:class:`Acquisition` is a part of :class:`~vision.tracking.tracker.BallTracker`: it owns the
+pending detections and says where a track starts (:class:`TrackStart`); the tracker sets its
+filter there and replays the detections through it.
 """
 
 from __future__ import annotations
@@ -20,9 +19,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vision.tracking.types import BallObservation
+from vision.tracking.projection import SphereView
+from vision.tracking.radius import BallRadius
+from vision.tracking.scene import SceneGeometry
+from vision.tracking.state import FilterState, Regime
+from vision.tracking.types import BallObservation, TrackerConfig
 
-__all__ = ["TrackInit"]
+__all__ = ["Acquisition", "Pending", "TrackStart"]
 
 
 @dataclass
@@ -34,9 +37,48 @@ class Pending:
     xyz: np.ndarray
 
 
-class TrackInit:
-    """Plausibility checks, pending detections and (re)initialisation (a mixin of
-    :class:`~vision.tracking.tracker.BallTracker`; see the module docstring)."""
+@dataclass(frozen=True)
+class TrackStart:
+    """Where a new track starts, from the pending detections (:meth:`Acquisition.start`).
+
+    Attributes:
+        xyz: ``(3,)`` the first detection's centre, world metres.
+        regime: ``"table"``, ``"air"`` or ``"bucket"``.
+        table_like: the detections agree with a ball on the table (then ``xyz`` is on it).
+        moved: the ball is taken as moving (a restart, or a track that starts off the table).
+        P: ``(7, 7)`` the initial covariance.
+        pending: the detections, oldest first; the filter is replayed through all but the first.
+    """
+
+    xyz: np.ndarray
+    regime: Regime
+    table_like: bool
+    moved: bool
+    P: np.ndarray
+    pending: tuple[Pending, ...]
+
+
+class Acquisition:
+    """Plausibility checks, pending detections and where a track (re)starts (a part of
+    :class:`~vision.tracking.tracker.BallTracker`; see the module docstring).
+
+    Args:
+        config: the region, the gates' and the confirmation's numbers.
+        view: the episode's sphere model.
+        size: the image's ``(width, height)``, pixels (0: unknown).
+        scene: the table and the bucket.
+        radius: the ball's radius in use.
+
+    Attributes:
+        pending: plausible detections not in the track, oldest first.
+        radius_bounds_px: smallest and largest plausible apparent radius over the region, pixels.
+    """
+
+    def __init__(self, config: TrackerConfig, view: SphereView, size: tuple[int, int], scene: SceneGeometry,
+                 radius: BallRadius) -> None:
+        self.config, self.view, self.size, self.scene, self.radius = config, view, size, scene, radius
+        self.pending: list[Pending] = []
+        self.radius_bounds_px = self._radius_bounds()
 
     def _radius_bounds(self) -> tuple[float, float]:
         """Smallest and largest plausible apparent radius over the scene's region, pixels."""
@@ -49,23 +91,24 @@ class TrackInit:
         hi = view.measure(grid, c.radius_range_m[1])[:, 2]
         return float(np.nanmin(lo)) * (1 - c.radius_margin), float(np.nanmax(hi)) * (1 + c.radius_margin)
 
-
-    def _plausible(self, z: np.ndarray, obs: BallObservation, tracking: bool) -> bool:
-        c, view = self.config, self.view
-        w, h = self._size
-        r_lo, r_hi = self._r_bounds
+    def plausible(self, z: np.ndarray, obs: BallObservation, tracking: bool, moved: bool) -> bool:
+        """Whether a measurement ``z`` ``(u, v, r)`` (``r`` NaN: partial) may be the ball
+        (``tracking``: a track is live; ``moved``: the ball has been struck)."""
+        c, view, scene, R = self.config, self.view, self.scene, self.radius.value
+        w, h = self.size
+        r_lo, r_hi = self.radius_bounds_px
         if w and not (-r_hi <= z[0] <= w - 1 + r_hi and -r_hi <= z[1] <= h - 1 + r_hi):
             return False
         if np.isnan(z[2]):
             if not tracking:
                 return False  # a track never starts from a partial ball
-            xyz = view.on_plane(z[:2], self._table_z(), self._radius)
+            xyz = view.on_plane(z[:2], scene.table_z(R), R)
         else:
             if not r_lo <= z[2] <= r_hi:
                 return False
-            xyz = view.from_uvr(z, self._radius)
+            xyz = view.from_uvr(z, R)
             if not tracking and obs.mass_px is not None:
-                r_table = view.measure_one(view.on_plane(z[:2], self._table_z(), self._radius), self._radius)[2]
+                r_table = view.measure_one(view.on_plane(z[:2], scene.table_z(R), R), R)[2]
                 if obs.mass_px < c.min_mass_fraction * np.pi * r_table**2:
                     return False
         x0, x1 = c.region_x_range_m
@@ -76,77 +119,67 @@ class TrackInit:
             if not c.region_z_min - c.height_margin_m <= xyz[2] <= c.table_top_z + c.max_height_m + c.height_margin_m:
                 return False
             margin = c.height_margin_m
-            if not (self._moved or self._radius_fixed):
+            if not (moved or self.radius.fixed):
                 # height from the prior radius: +-8 % of the depth for the radius range, and the
                 # detector's bias on the table on top (val_s103 episode 29, val2_s104 episode 75:
                 # resting balls seen 14-16 % small were under the table, never tracked)
-                lo, hi = self._apparent_range()
-                margin += self.view.fx * self._radius / z[2] * (hi - lo) / (2 * self._radius)
-            if self._over_table(xyz[:2], -c.region_margin_m) and xyz[2] < self._table_z() - margin:
+                lo, hi = self.radius.apparent_range()
+                margin += self.view.fx * R / z[2] * (hi - lo) / (2 * R)
+            if scene.over_table(xyz[:2], -c.region_margin_m) and xyz[2] < scene.table_z(R) - margin:
                 return False  # under the table top
         return True
 
-    def _add_pending(self, z: np.ndarray) -> None:
-        c = self.config
-        view = self.view
-        xyz = view.on_plane(z[:2], self._table_z(), self._radius) if np.isnan(z[2]) else view.from_uvr(z, self._radius)
-        self._pending = [p for p in self._pending if self._frame - p.frame <= c.pending_window_frames]
-        self._pending.append(Pending(self._frame, z, xyz))
+    def add(self, z: np.ndarray, frame: int) -> None:
+        """A plausible detection ``z`` of frame ``frame`` not in the track: pending (those older
+        than ``pending_window_frames`` dropped)."""
+        c, view, R = self.config, self.view, self.radius.value
+        xyz = view.on_plane(z[:2], self.scene.table_z(R), R) if np.isnan(z[2]) else view.from_uvr(z, R)
+        self.pending = [p for p in self.pending if frame - p.frame <= c.pending_window_frames]
+        self.pending.append(Pending(frame, z, xyz))
 
-    def _pending_consistent(self) -> bool:
-        """Whether the newest whole (not partial) pending detections are enough, and step by
-        plausible speeds (a partial one in between is skipped, not a reason to wait)."""
+    def consistent(self, tracking: bool) -> bool:
+        """Whether the newest whole (not partial) pending detections are enough (to start a
+        track, or with ``tracking`` to restart it), and step by plausible speeds (a partial one
+        in between is skipped, not a reason to wait)."""
         c = self.config
-        need = c.maneuver_frames if (self._regime != "none" and not self._lost) else c.confirm_frames
-        whole = [p for p in self._pending if not np.isnan(p.uvr[2])]
+        need = c.maneuver_frames if tracking else c.confirm_frames
+        whole = [p for p in self.pending if not np.isnan(p.uvr[2])]
         if len(whole) < need:
             return False
         recent = whole[-need:]
         for a, b in zip(recent[:-1], recent[1:], strict=True):
             step = np.linalg.norm((b.xyz - a.xyz)[:2])
             if step > c.max_speed_mps * (b.frame - a.frame) / c.fps + c.init_step_margin_m:
-                self._pending = self._pending[-1:]
+                self.pending = self.pending[-1:]
                 return False
-        self._pending = recent
+        self.pending = recent
         return True
 
-    def _initialise_from_pending(self) -> None:
-        """Restart the filter from the pending detections (replayed through the EKF)."""
-        c, pend = self.config, self._pending
-        table_like = all(self._over_table(p.xyz[:2]) for p in pend) and self._on_plane_test(pend)
+    def clear(self) -> None:
+        """No detection pending."""
+        self.pending.clear()
+
+    def start(self, s: FilterState) -> TrackStart:
+        """Where a track starts from the pending detections, for a filter now in ``s`` (its
+        regime and whether the ball has moved); the filter itself is left as it is."""
+        c, pend, scene, R = self.config, self.pending, self.scene, self.radius.value
+        table_like = all(scene.over_table(p.xyz[:2]) for p in pend) and self._on_plane_test(pend, s.moved)
         first = pend[0]
-        if self._regime != "none":
-            self._moved = True
+        moved = s.moved or s.regime != "none"
+        regime: Regime
         if table_like:
-            x0 = self.view.on_plane(first.uvr[:2], self._table_z(), self._radius)
-            self._regime = "table"
+            x0 = self.view.on_plane(first.uvr[:2], scene.table_z(R), R)
+            regime = "table"
         else:
             x0 = first.xyz
-            self._regime = "bucket" if self._in_bucket(x0) else "air"  # counted in update()
-            self._moved = True
-        self._landed = False
-        self._slide_s = None
+            regime = "bucket" if scene.in_bucket(x0, R) else "air"  # counted in update()
+            moved = True
         pos_sigma = c.init_position_sigma_m
-        self._x = np.concatenate([x0, np.zeros(3), [self._radius]])
-        self._P = np.diag([pos_sigma**2] * 2 + [max(pos_sigma, self._height_sigma(first.uvr)) ** 2]
-                          + [c.init_speed_sigma_mps**2] * 3 + [0.0])
-        if table_like:
-            self._clamp_to_table()
-        elif self._moved:  # placed from its (u, v, r): along the ray as far as R is off
-            self._open_radius((x0 - self.view.origin_world) / self._radius)
-        self._height_nis.clear()
-        self._regime_transitions()
-        last = first.frame
-        for p in pend[1:]:
-            self._predict(p.frame - last)
-            last = p.frame
-            misses, self._misses = self._misses, 0
-            self._try_update(p.uvr)
-            self._misses = misses
-        self._predict(self._frame - last)
-        self._pending.clear()
+        P = np.diag([pos_sigma**2] * 2 + [max(pos_sigma, self._height_sigma(first.uvr)) ** 2]
+                    + [c.init_speed_sigma_mps**2] * 3 + [0.0])
+        return TrackStart(x0, regime, table_like, moved, P, tuple(pend))
 
-    def _on_plane_test(self, pend: list[Pending]) -> bool:
+    def _on_plane_test(self, pend: list[Pending], moved: bool) -> bool:
         """Whether the pending detections' radii agree with a ball on the table.
 
         Before the radius is known: some radius in the range puts them there; after: their
@@ -154,16 +187,16 @@ class TrackInit:
         """
         c, k = self.config, np.sqrt(len(pend))
         sig = c.height_threshold_sigma
-        if not (self._moved or self._radius_fixed):
-            radii = np.mean([self._plane_radius(p.uvr) for p in pend])
-            s_R = self._radius * c.sigma_r_px / np.mean([p.uvr[2] for p in pend]) / k
-            lo, hi = self._apparent_range()
+        if not (moved or self.radius.fixed):
+            radii = np.mean([self.radius.plane_radius(p.uvr) for p in pend])
+            s_R = self.radius.value * c.sigma_r_px / np.mean([p.uvr[2] for p in pend]) / k
+            lo, hi = self.radius.apparent_range()
             return bool(lo - sig * s_R <= radii <= hi + sig * s_R)
         zs = np.mean([p.xyz[2] for p in pend])
         s_z = np.mean([self._height_sigma(p.uvr) for p in pend]) / k
-        return bool(abs(zs - self._table_z()) < sig * s_z)
+        return bool(abs(zs - self.scene.table_z(self.radius.value)) < sig * s_z)
 
     def _height_sigma(self, uvr: np.ndarray) -> float:
         """Standard deviation of a height from one frame's radius, metres."""
-        depth = self.view.fx * self._radius / uvr[2]
+        depth = self.view.fx * self.radius.value / uvr[2]
         return depth * self.config.sigma_r_px / uvr[2]

@@ -1,4 +1,5 @@
-"""The ball's radius from its silhouettes on the table (for :class:`vision.tracking.tracker.BallTracker`).
+"""The ball's radius from its silhouettes on the table (:class:`BallRadius`, a part of
+:class:`vision.tracking.tracker.BallTracker`).
 
 Each whole silhouette of a ball on the table gives a radius: the one that puts a ball of that
 apparent radius on the plane ``z = table_top_z + R``. Resting frames and rolling frames are
@@ -23,7 +24,10 @@ import math
 
 import numpy as np
 
-__all__ = ["RadiusEstimate", "TrackRadius"]
+from vision.tracking.projection import SphereView
+from vision.tracking.types import TrackerConfig
+
+__all__ = ["BallRadius", "RadiusEstimate"]
 
 
 class RadiusEstimate:
@@ -85,48 +89,88 @@ def _median(values: list[float]) -> float:
     return s[n // 2] if n % 2 else 0.5 * (s[n // 2 - 1] + s[n // 2])
 
 
-class TrackRadius:
-    """The tracker's radius tests and samples on the table (a mixin of
-    :class:`~vision.tracking.tracker.BallTracker`, whose state ``_x``, ``_radius`` and
-    ``_radius_estimate`` it reads and updates)."""
+class BallRadius:
+    """The ball's radius in an episode (``value``, metres) and the tests the tracker makes with
+    it on the table: a part of :class:`~vision.tracking.tracker.BallTracker`.
 
-    def _plane_radius(self, z: np.ndarray) -> float:
-        """The radius that puts a ball seen as ``z`` on the table (linearised about the current
-        ``R``: r is R over a depth that changes by the 1-4 mm that R does, micrometres off)."""
-        view, R = self.view, self._radius
+    Args:
+        config: the radius range, the samples' errors and the table's height.
+        view: the episode's sphere model.
+        radius_m: the ball's radius if known (then not estimated), metres; None: estimated from
+            the silhouettes on the table, from ``config.radius_prior_m``.
+
+    Attributes:
+        value: the radius in use, metres.
+        fixed: the radius was given (never estimated).
+        estimate: the resting and rolling samples (:class:`RadiusEstimate`).
+    """
+
+    def __init__(self, config: TrackerConfig, view: SphereView, radius_m: float | None = None) -> None:
+        c = self.config = config
+        self.view = view
+        self.fixed = radius_m is not None
+        self.value = float(radius_m) if radius_m is not None else c.radius_prior_m
+        self.estimate = RadiusEstimate(self.value, c.radius_range_m, c.radius_max_samples, c.radius_rest_sigma_m,
+                                       c.radius_rolling_sigma_m)
+        self._sample_xy = np.full(2, np.nan)  # where the last rolling sample was taken
+
+    def plane_radius(self, z: np.ndarray) -> float:
+        """The radius that puts a ball seen as ``z`` ``(u, v, r)`` on the table, metres (linearised
+        about the current ``R``: r is R over a depth that changes by the 1-4 mm that R does,
+        micrometres off)."""
+        view, R = self.view, self.value
         r_model = view.measure_one(view.on_plane(z[:2], self.config.table_top_z + R, R), R)[2]
         return float(R * z[2] / r_model)
 
-    def _add_rolling_radius(self, z: np.ndarray) -> None:
-        """A rolling frame's radius, if the ball is on other pixels than at the last sample and
-        the radius agrees with a ball on the table (within 3 sigma)."""
-        c, x = self.config, self._x
-        if self._radius_fixed or math.hypot(x[0] - self._radius_sample_xy[0],
-                                            x[1] - self._radius_sample_xy[1]) < c.radius_sample_step_m:
-            return  # (NaN, before the first sample, compares False)
-        if abs(z[2] - self._least_r(x[:3])) > 3 * c.sigma_r_px:
-            return
-        self._radius_sample_xy = x[:2].copy()
-        self._radius = self._radius_estimate.add_rolling(self._plane_radius(z))
+    def add_resting(self, z: np.ndarray) -> None:
+        """A resting frame's whole silhouette ``z`` ``(u, v, r)``: a sample; the radius re-estimated."""
+        self.value = self.estimate.add_resting(self.plane_radius(z))
 
-    def _table_r_scale(self) -> float:
+    def add_rolling(self, z: np.ndarray, xyz: np.ndarray) -> None:
+        """A rolling frame's whole silhouette ``z`` of a ball on the table at ``xyz`` ``(3,)``: a
+        sample if the ball is on other pixels than at the last sample and the radius agrees with
+        a ball on the table (within 3 sigma)."""
+        c = self.config
+        if self.fixed or math.hypot(xyz[0] - self._sample_xy[0], xyz[1] - self._sample_xy[1]) < c.radius_sample_step_m:
+            return  # (NaN, before the first sample, compares False)
+        if abs(z[2] - self.least_r(xyz, on_table=True)) > 3 * c.sigma_r_px:
+            return
+        self._sample_xy = xyz[:2].copy()
+        self.value = self.estimate.add_rolling(self.plane_radius(z))
+
+    def from_state(self, x: np.ndarray) -> None:
+        """In flight, the radius is the filter's: ``x[6]`` clipped to the range (in place), then used."""
+        lo, hi = self.config.radius_range_m
+        x[6] = min(max(x[6], lo), hi)
+        self.value = float(x[6])
+
+    def flight_variance(self) -> float:
+        """The radius's variance when it joins the filter's state, metres^2:
+        ``radius_flight_sigma_m`` squared (the range's spread if the table gave no sample: a
+        track that starts in the air), 0 if the radius was given."""
+        c, est = self.config, self.estimate
+        sigma = c.radius_flight_sigma_m if est.resting or est.rolling else max(
+            c.radius_flight_sigma_m, (c.radius_range_m[1] - c.radius_range_m[0]) / math.sqrt(12))
+        return 0.0 if self.fixed else sigma**2
+
+    def table_scale(self) -> float:
         """The radius the ball shows on the table over its radius ``R`` (1 unless the silhouettes
         there say a radius outside the range: then the detector's bias, within
         ``radius_table_bias_max``)."""
-        if self._radius_fixed:
+        if self.fixed:
             return 1.0
         m = self.config.radius_table_bias_max
-        return min(max(self._radius_estimate.apparent / self._radius, 1 - m), 1 + m)
+        return min(max(self.estimate.apparent / self.value, 1 - m), 1 + m)
 
-    def _least_r(self, xyz: np.ndarray) -> float:
+    def least_r(self, xyz: np.ndarray, on_table: bool) -> float:
         """The least radius a whole ball at ``xyz`` should show now, pixels: on the table as
-        small as it has shown there (:meth:`_table_r_scale`, if under 1; a ball seen larger at
+        small as it has shown there (:meth:`table_scale`, if under 1; a ball seen larger at
         rest, the arm's shadow joining it, may be seen smaller once struck: val2_s104 episode
         181, whose strike would read as the arm hiding it)."""
-        r = self.view.measure_one(xyz, self._radius)[2]
-        return r * min(self._table_r_scale(), 1.0) if self._regime == "table" else r
+        r = self.view.measure_one(xyz, self.value)[2]
+        return r * min(self.table_scale(), 1.0) if on_table else r
 
-    def _apparent_range(self) -> tuple[float, float]:
+    def apparent_range(self) -> tuple[float, float]:
         """Radii a ball's silhouettes on the table may show before its radius is known, metres."""
         (lo, hi), m = self.config.radius_range_m, self.config.radius_table_bias_max
         return lo * (1 - m), hi * (1 + m)

@@ -5,24 +5,7 @@ radius a state in flight only, see below). It measures
 ``(u, v, r)``: the silhouette centre and equal-area radius of a sphere through the pinhole
 camera (:class:`vision.tracking.projection.SphereView`), so the height of a ball in the air or
 in the bucket comes from its apparent radius and the ballistic model, not from the table
-plane. Motion has three regimes (:mod:`vision.tracking.motion`):
-
-* ``table``: on the table top, the centre's height held at ``table_top_z + R``, ``vz = 0``,
-  horizontal velocity as a random walk (white acceleration noise; Bullet's rolling
-  friction of 1e-4 is far below what 60 Hz frames can see, so no rolling deceleration);
-  until its first strike (an impulse or a restart) the ball is held at rest, its velocity
-  zero (:meth:`~vision.tracking.motion.TrackMotion._hold_still`).
-  A struck ball first slides: from the strike (an impulse on the table) it decelerates
-  along its velocity at ``slide_decel_mps2`` until its speed is ``slide_speed_ratio`` (5/7)
-  of the launch speed, then rolls (about 7 frames after a 1.5 m/s strike);
-* ``air``: gravity, small white acceleration noise. Entered when the centre leaves the
-  table top's extents or the radius says, over several frames, that the ball is clearly
-  above the plane; left for ``table`` when it comes down on the table. Near the bucket
-  the frame's flight is sub-stepped against the rim and the walls, off which it bounces
-  (:mod:`vision.tracking.bucket`);
-* ``bucket``: entered when the centre crosses the rim plane inside the bucket's inner box:
-  ballistic against the walls until it reaches the floor, then rolling on it as on the
-  table, the walls stopping it (absorbing: restitution 0.09, a ball seldom bounces out).
+plane. Motion has three regimes, ``table``, ``air`` and ``bucket`` (:mod:`vision.tracking.motion`).
 
 The ball's radius ``R`` (23-27 mm; assuming 25 mm would cost up to +-80 mm of height at
 1 m) is estimated while the ball is on the table: each frame's radius with the ray-plane
@@ -43,12 +26,16 @@ after a gap); plausibility, the confirmation of a new track and the restart afte
 are :mod:`vision.tracking.acquisition`'s. After ``lost_after_frames`` frames without a measurement the
 track is lost.
 
+The parts, each with its own state or handed the filter's (:class:`~vision.tracking.state.FilterState`):
+:class:`~vision.tracking.scene.SceneGeometry` (table, region, bucket),
+:class:`~vision.tracking.radius.BallRadius` (the radius and its tests),
+:class:`~vision.tracking.motion.MotionModel` (prediction, regimes) and
+:class:`~vision.tracking.acquisition.Acquisition` (plausibility, pending detections, starts).
+The tracker owns the filter's state and its measurement update.
+
 Why not filterpy: it is unmaintained (last release 2018) and a 7-state EKF with one
 nonlinear measurement is a hundred lines of numpy; the regimes, the clamp to the table
 plane and the re-initialisation need the filter's internals anyway.
-
-:mod:`vision` never imports :mod:`sim`, so :class:`TrackerConfig`'s defaults restate the
-aim level's geometry (``sim/levels.py`` ``AIM_SCENE``, ``sim/config.py``) as plain floats.
 """
 
 from __future__ import annotations
@@ -59,20 +46,20 @@ from typing import Literal
 import numpy as np
 
 from kinematics.camera import PinholeCamera
-from vision.tracking.acquisition import Pending, TrackInit
-from vision.tracking.bucket import BucketWalls
-from vision.tracking.motion import TrackMotion, inv_small, white_accel_q
+from vision.tracking.acquisition import Acquisition
+from vision.tracking.motion import MotionModel, inv_small
 from vision.tracking.projection import SphereView
-from vision.tracking.radius import RadiusEstimate, TrackRadius
+from vision.tracking.radius import BallRadius
+from vision.tracking.scene import SceneGeometry
+from vision.tracking.state import FilterState, Regime
 from vision.tracking.types import BallObservation, TrackerConfig, TrackState
 
-__all__ = ["BallObservation", "BallTracker", "Outcome", "Regime", "TrackState", "TrackerConfig"]
+__all__ = ["BallTracker", "Outcome", "Regime"]
 
-Regime = Literal["none", "table", "air", "bucket"]
 Outcome = Literal["bucket", "off_table", "table"]
 
 
-class BallTracker(TrackMotion, TrackInit, TrackRadius):
+class BallTracker:
     """Track one ball through an episode; see the module docstring.
 
     Usage::
@@ -82,7 +69,20 @@ class BallTracker(TrackMotion, TrackInit, TrackRadius):
         for obs in observations:           # one BallObservation (or None) per frame
             state = tracker.update(obs)
         tracker.judged_outcome()
+
+    Attributes (after :meth:`reset`):
+        state: the filter's estimate and regime (:class:`~vision.tracking.state.FilterState`).
+        scene: the table and the bucket (:class:`~vision.tracking.scene.SceneGeometry`).
+        radius: the ball's radius (:class:`~vision.tracking.radius.BallRadius`).
+        motion: the motion model (:class:`~vision.tracking.motion.MotionModel`).
+        acquisition: plausibility and track starts (:class:`~vision.tracking.acquisition.Acquisition`).
     """
+
+    state: FilterState
+    scene: SceneGeometry
+    radius: BallRadius
+    motion: MotionModel
+    acquisition: Acquisition
 
     def __init__(self, config: TrackerConfig | None = None) -> None:
         self.config = config or TrackerConfig()
@@ -102,38 +102,17 @@ class BallTracker(TrackMotion, TrackInit, TrackRadius):
         c = self.config
         self._view = SphereView(camera)
         self._size = (camera.width or 0, camera.height or 0)
-        bxy = bucket_centre_xy if bucket_centre_xy is not None else c.bucket_centre_xy
-        self.set_bucket_centre(bxy)
-        self._radius = float(radius_m) if radius_m is not None else c.radius_prior_m
-        self._radius_fixed = radius_m is not None
-        self._radius_estimate = RadiusEstimate(self._radius, c.radius_range_m, c.radius_max_samples,
-                                               c.radius_rest_sigma_m, c.radius_rolling_sigma_m)
-        self._radius_sample_xy = np.full(2, np.nan)  # where the last rolling sample was taken
+        self.scene = SceneGeometry(c, bucket_centre_xy if bucket_centre_xy is not None else c.bucket_centre_xy)
+        self.radius = BallRadius(c, self._view, radius_m)
+        self.motion = MotionModel(c, self.scene, self.radius)
+        self.acquisition = Acquisition(c, self._view, self._size, self.scene, self.radius)
+        self.state = FilterState.empty()
         self._frame = -1
-        self._x = np.full(7, np.nan)  # (x, y, z, vx, vy, vz, R): R a state in flight only
-        self._P = np.full((7, 7), np.nan)
-        self._regime: Regime = "none"
-        self._landed = False
         self._misses = 0
         self._lost = False
-        self._moved = False
-        self._radius_open = False  # the radius a state of the filter (in flight)
-        self._slide_s: float | None = None  # seconds since the strike while the ball slides
         self._ever_bucket = False
         self._bucket_frames = 0  # frames measured in the bucket regime
-        self._pending: list[Pending] = []
         self._height_nis: list[float] = []
-        self._r_bounds = self._radius_bounds()
-        dt = 1.0 / c.fps
-        self._F = np.eye(7)
-        self._F[:3, 3:6] = dt * np.eye(3)
-        # no process noise on the 7th state, the radius (a constant)
-        self._Q_air = np.pad(white_accel_q(dt, c.accel_noise_air_mps2, 3), (0, 1))
-        self._Q_table = np.pad(white_accel_q(dt, c.accel_noise_table_mps2, 3), (0, 1))
-        self._Q_table[[2, 5], :] = 0.0
-        self._Q_table[:, [2, 5]] = 0.0
-        self._Q_rim = np.diag([c.rim_position_sigma_m**2] * 3 + [c.rim_velocity_sigma_mps**2] * 3 + [0.0])
-        self._g = np.array([0.0, 0.0, -c.gravity_mps2])
         # measurement noise by case: 2 partial (centre only, trusted less), 3 whole ball; the
         # table regime uses the whole ball's centre only (its first two rows)
         self._R_meas = {2: np.diag([c.sigma_uv_partial_px**2] * 2),
@@ -141,15 +120,13 @@ class BallTracker(TrackMotion, TrackInit, TrackRadius):
 
     def set_bucket_centre(self, bucket_centre_xy: tuple[float, float]) -> None:
         """The bucket's centre, world metres, when it is found only after :meth:`reset`."""
-        c = self.config
-        self._bucket_xy = (float(bucket_centre_xy[0]), float(bucket_centre_xy[1]))
-        self._walls = BucketWalls(self._bucket_xy, c.bucket_inner_half_extent_m, c.bucket_wall_thickness_m,
-                                  c.bucket_rim_z, c.bucket_floor_z - c.bucket_wall_thickness_m)
+        self.view  # noqa: B018 - raises before reset
+        self.scene.set_bucket_centre(bucket_centre_xy)
 
     @property
     def radius_m(self) -> float:
         """The ball radius in use, metres (the prior until frames on the table estimate it)."""
-        return self._radius
+        return self.radius.value
 
     @property
     def view(self) -> SphereView:
@@ -163,22 +140,23 @@ class BallTracker(TrackMotion, TrackInit, TrackRadius):
     def update(self, obs: BallObservation | None) -> TrackState:
         """Advance one frame (``1 / fps`` s) with this frame's observation (None: no detection)."""
         self.view  # noqa: B018 - raises before reset
+        s, motion = self.state, self.motion
         self._frame += 1
-        tracking = self._regime != "none" and not self._lost
+        tracking = s.regime != "none" and not self._lost
         if tracking:
-            self._predict(1)
-            if not self._in_region(self._x[:3]):  # fell out of the scene (off the table)
+            motion.predict(s, 1)
+            if not self.scene.in_region(s.x[:3]):  # fell out of the scene (off the table)
                 self._lost, tracking = True, False
         z = self._measurement(obs)
         used = False
-        if z is not None and self._plausible(z, obs, tracking):
+        if z is not None and self.acquisition.plausible(z, obs, tracking, s.moved):  # type: ignore[arg-type]
             if tracking and (self._try_update(z) or self._try_impulse(z, obs)):
                 used = True
-                self._pending.clear()
+                self.acquisition.clear()
             else:
-                self._add_pending(z)
-                if self._pending_consistent():
-                    self._initialise_from_pending()
+                self.acquisition.add(z, self._frame)
+                if self.acquisition.consistent(s.regime != "none" and not self._lost):
+                    self._start()
                     used = True
         if tracking and not used:
             self._misses += 1
@@ -187,11 +165,11 @@ class BallTracker(TrackMotion, TrackInit, TrackRadius):
         elif used:
             self._misses = 0
             self._lost = False
-        if self._regime == "table" and not self._moved and not self._lost:
-            self._hold_still()  # never struck: at rest
-        if used and self._regime == "table" and self._moved and not np.isnan(z[2]):
-            self._add_rolling_radius(z)
-        if used and self._regime == "bucket":  # measurements inside the bucket, not only predictions
+        if s.regime == "table" and not s.moved and not self._lost:
+            motion.hold_still(s)  # never struck: at rest
+        if used and s.regime == "table" and s.moved and not np.isnan(z[2]):
+            self.radius.add_rolling(z, s.x[:3])
+        if used and s.regime == "bucket":  # measurements inside the bucket, not only predictions
             self._bucket_frames += 1
             self._ever_bucket |= self._bucket_frames >= self.config.bucket_confirm_frames
         return self._state(used)
@@ -206,21 +184,48 @@ class BallTracker(TrackMotion, TrackInit, TrackRadius):
         episodes' rule). A ball on (or lost over) the table's extents is on the table; anywhere
         else it is off the table.
         """
-        if self._ever_bucket or (self._regime == "bucket" and self._in_bucket(self._x)):
+        s, scene, R = self.state, self.scene, self.radius.value
+        if self._ever_bucket or (s.regime == "bucket" and scene.in_bucket(s.x, R)):
             return "bucket"
-        if self._regime == "none":
+        if s.regime == "none":
             return "table"
-        x = self._x.copy()
-        if self._regime == "table" and math.hypot(x[3], x[4]) > self.config.rest_speed_mps:
-            u, v = self.view.measure_one(x[:3] + x[3:6] / self.config.fps, self._radius)[:2]
+        x = s.x.copy()
+        if s.regime == "table" and math.hypot(x[3], x[4]) > self.config.rest_speed_mps:
+            u, v = self.view.measure_one(x[:3] + x[3:6] / self.config.fps, R)[:2]
             w, h = self._size
             if w and not (0 <= u <= w - 1 and 0 <= v <= h - 1):
                 return "off_table"
-        if self._regime == "air":
-            x = self._fly_out(x)
-            if self._in_bucket(x):
+        if s.regime == "air":
+            x = self.motion.fly_out(x)
+            if scene.in_bucket(x, R):
                 return "bucket"
-        return "table" if self._over_table(x[:2]) else "off_table"
+        return "table" if scene.over_table(x[:2]) else "off_table"
+
+    # -- a new track -------------------------------------------------------------------------
+
+    def _start(self) -> None:
+        """Restart the filter where the acquisition says (:meth:`Acquisition.start`), replayed
+        through the pending detections."""
+        s, motion, start = self.state, self.motion, self.acquisition.start(self.state)
+        R = self.radius.value
+        s.regime, s.moved, s.landed, s.slide_s = start.regime, start.moved, False, None
+        s.x = np.concatenate([start.xyz, np.zeros(3), [R]])
+        s.P = start.P
+        if start.table_like:
+            motion.clamp_to_table(s)
+        elif s.moved:  # placed from its (u, v, r): along the ray as far as R is off
+            motion.open_radius(s, (start.xyz - self.view.origin_world) / R)
+        self._height_nis.clear()
+        motion.transitions(s)
+        last = start.pending[0].frame
+        for p in start.pending[1:]:
+            motion.predict(s, p.frame - last)
+            last = p.frame
+            misses, self._misses = self._misses, 0
+            self._try_update(p.uvr)
+            self._misses = misses
+        motion.predict(s, self._frame - last)
+        self.acquisition.clear()
 
     # -- measurement -----------------------------------------------------------------------
 
@@ -228,23 +233,24 @@ class BallTracker(TrackMotion, TrackInit, TrackRadius):
         """``(u, v, r)`` (``r`` NaN for a partial ball), radius corrected; None if not found."""
         if obs is None or not obs.found or not (math.isfinite(obs.u_px) and math.isfinite(obs.v_px)):
             return None
+        s, radius = self.state, self.radius
         r = obs.radius_px / self.config.radius_px_scale
-        tracking = self._regime != "none" and not self._lost
-        if math.isfinite(r) and tracking and (obs.partial or self._regime == "table"):
+        tracking = s.regime != "none" and not self._lost
+        if math.isfinite(r) and tracking and (obs.partial or s.regime == "table"):
             # the detector's flag compares the area with a nominal ball on the table plane; a
             # ball lower down (over the bucket) or smaller is flagged though whole: judge it
             # against the radius the track predicts instead. On the table, where the height is
             # known, a ball that looks smaller than that is partly hidden even if not flagged
             # (the arm coming down over it: its centre shifts by a pixel, no strike)
-            if r < self.config.partial_radius_ratio * self._least_r(self._x[:3]):
+            if r < self.config.partial_radius_ratio * radius.least_r(s.x[:3], s.regime == "table"):
                 r = math.nan
         elif obs.partial and math.isfinite(r) and not tracking:
             # before lock the flag stands unless the radius is that of a whole ball on the
             # table there, within 3 sigma and the detector's bias there (a small ball away
             # from the frame's centre is flagged against the nominal one; val_s103 episode 29:
             # a 23 mm ball seen 10 % small at rest, flagged in every frame, was never tracked)
-            (lo, hi), tol = self._apparent_range(), 3 * self._radius * self.config.sigma_r_px / r
-            if not lo - tol <= self._plane_radius(np.array([obs.u_px, obs.v_px, r])) <= hi + tol:
+            (lo, hi), tol = radius.apparent_range(), 3 * radius.value * self.config.sigma_r_px / r
+            if not lo - tol <= radius.plane_radius(np.array([obs.u_px, obs.v_px, r])) <= hi + tol:
                 r = math.nan
         elif obs.partial or not math.isfinite(r):
             r = math.nan
@@ -261,17 +267,19 @@ class BallTracker(TrackMotion, TrackInit, TrackRadius):
         On the table only the centre updates the state (its height is known); the radius
         feeds the radius estimate while the ball rests, then the left-the-table test.
         """
-        c = self.config
+        c, s, radius = self.config, self.state, self.radius
         partial = bool(np.isnan(z[2]))
-        n = 2 if partial or self._regime == "table" else 3
-        h, J = self.view.measure_jacobian(self._x[:3], self._radius)
-        if self._regime == "table":
-            scale = self._table_r_scale()
+        n = 2 if partial or s.regime == "table" else 3
+        h, J = self.view.measure_jacobian(s.x[:3], radius.value)
+        if s.regime == "table":
+            scale = radius.table_scale()
             h[2], J[2] = scale * h[2], scale * J[2]
         H = np.zeros((n, 7))
         H[:, :3] = J[:n]
-        H[:, 6] = self._radius_jacobian(J)[:n]  # zero weight where R is not a state (P's row 6 zero)
-        P = self._P
+        # d(u, v, r)/dR: a ball scaled about the camera, centre and radius alike, looks the
+        # same, so J_R R = -J (p - o); zero weight where R is not a state (P's row 6 zero)
+        H[:, 6] = (-J @ (s.x[:3] - self.view.origin_world) / radius.value)[:n]
+        P = s.P
         PHt = P @ H.T
         S = H @ PHt + (self._R_meas[2] if partial else self._R_meas[3][:n, :n])
         S_inv = inv_small(S)
@@ -280,21 +288,21 @@ class BallTracker(TrackMotion, TrackInit, TrackRadius):
         gate = c.gate_chi2[n - 2] * (c.reacquire_gate_scale if self._misses >= c.gap_frames else 1.0)
         if d2 > gate:
             return False
-        if partial and self._regime == "table" and not struck and np.hypot(self._x[3], self._x[4]) < c.rest_speed_mps:
+        if partial and s.regime == "table" and not struck and np.hypot(s.x[3], s.x[4]) < c.rest_speed_mps:
             # a resting ball mostly under the arm: the sliver's centre leans towards its
             # visible side by millimetres; it confirms the ball is there, the state stays
-            if self._moved:  # (a ball never struck is held in update())
-                self._hold_still()
+            if s.moved:  # (a ball never struck is held in update())
+                self.motion.hold_still(s)
             return True
-        if self._regime == "table" and not partial:
-            if not (self._moved or self._radius_fixed):
-                self._radius = self._radius_estimate.add_resting(self._plane_radius(z))
+        if s.regime == "table" and not partial:
+            if not (s.moved or radius.fixed):
+                radius.add_resting(z)
             else:
                 s_rr = float(J[2] @ P[:3, :3] @ J[2]) + c.sigma_r_px**2
                 if self._height_check((z[2] - h[2]) / np.sqrt(s_rr)):
                     return self._try_update(z)  # now in the air: the radius measures the height
         K = PHt @ S_inv
-        if partial and self._regime != "table":
+        if partial and s.regime != "table":
             # a partly hidden ball's centre says nothing reliable about its depth: without the
             # radius the state would slide along the viewing ray (the bucket's wall hides the
             # ball at the bottom), so the height and vertical speed are left to the motion
@@ -304,17 +312,16 @@ class BallTracker(TrackMotion, TrackInit, TrackRadius):
             P = A @ P @ A.T + K @ self._R_meas[2] @ K.T
         else:
             P = P - K @ S @ K.T
-        self._x = self._x + K @ y
-        self._P = 0.5 * (P + P.T)
-        if self._radius_open:  # in flight: the radius refined with the position
-            self._x[6] = min(max(self._x[6], c.radius_range_m[0]), c.radius_range_m[1])
-            self._radius = float(self._x[6])
-        if self._regime == "table":
-            self._clamp_to_table()
-            speed_sigma = np.sqrt(self._P[3, 3] + self._P[4, 4])
-            if np.hypot(self._x[3], self._x[4]) > c.rest_speed_mps + 3 * speed_sigma:
-                self._moved = True
-        self._regime_transitions()
+        s.x = s.x + K @ y
+        s.P = 0.5 * (P + P.T)
+        if s.radius_open:  # in flight: the radius refined with the position
+            radius.from_state(s.x)
+        if s.regime == "table":
+            self.motion.clamp_to_table(s)
+            speed_sigma = np.sqrt(s.P[3, 3] + s.P[4, 4])
+            if np.hypot(s.x[3], s.x[4]) > c.rest_speed_mps + 3 * speed_sigma:
+                s.moved = True
+        self.motion.transitions(s)
         return True
 
     def _try_impulse(self, z: np.ndarray, obs: BallObservation | None) -> bool:
@@ -327,41 +334,40 @@ class BallTracker(TrackMotion, TrackInit, TrackRadius):
         mass a new track needs. Then it updates the track at once instead of waiting for
         ``maneuver_frames`` detections; otherwise the state is left as it was.
         """
-        c = self.config
-        on_table = self._regime == "table"
+        c, s, R = self.config, self.state, self.radius.value
+        on_table = s.regime == "table"
         if (np.isnan(z[2]) and not on_table) or self._misses >= c.gap_frames:
             return False
         # on the table the centre alone places the ball (its height is known): a struck ball
         # the detector sees smaller than it is, read as partly hidden, is struck all the same
-        guess = self.view.on_plane(z[:2], self._table_z(), self._radius) if on_table else self.view.from_uvr(z, self._radius)
-        if np.linalg.norm(guess[:2] - self._x[:2]) > c.max_speed_mps / c.fps + c.init_step_margin_m:
+        guess = self.view.on_plane(z[:2], self.scene.table_z(R), R) if on_table else self.view.from_uvr(z, R)
+        if np.linalg.norm(guess[:2] - s.x[:2]) > c.max_speed_mps / c.fps + c.init_step_margin_m:
             return False
-        r = self.view.measure_one(guess, self._radius)[2] if np.isnan(z[2]) else z[2]
+        r = self.view.measure_one(guess, R)[2] if np.isnan(z[2]) else z[2]
         if obs is not None and obs.mass_px is not None and obs.mass_px < c.min_mass_fraction * np.pi * r**2:
             return False
-        saved = (self._x.copy(), self._P.copy(), self._regime, self._moved, list(self._height_nis),
-                 self._landed, self._slide_s, self._radius)  # all that a trial update may change
+        saved = (s.x.copy(), s.P.copy(), s.regime, s.moved, list(self._height_nis),
+                 s.landed, s.slide_s, R)  # all that a trial update may change but radius_open
         dt, s2 = 1.0 / c.fps, c.init_speed_sigma_mps**2
         # vertically only where something can push the ball up or down: the bucket's rim and
         # walls (in free flight a radius a few per cent off, which the detector gives now and
         # then, would pass as one and lift the track off its parabola)
-        near = self._walls.near(self._x[:3], self._radius + float(np.linalg.norm(self._x[3:6])) / c.fps
-                                + c.init_step_margin_m)  # within the frame's reach, and some
-        dims = [0, 1, 2] if self._regime in ("air", "bucket") and not self._landed and near else [0, 1]
+        near = self.scene.walls.near(s.x[:3], R + float(np.linalg.norm(s.x[3:6])) / c.fps
+                                     + c.init_step_margin_m)  # within the frame's reach, and some
+        dims = [0, 1, 2] if s.regime in ("air", "bucket") and not s.landed and near else [0, 1]
         for i in dims:
-            self._P[i, i] += dt * dt * s2
-            self._P[i, i + 3] += dt * s2
-            self._P[i + 3, i] += dt * s2
-            self._P[i + 3, i + 3] += s2
-        at_rest = on_table and math.hypot(self._x[3], self._x[4]) < c.rest_speed_mps
-        self._moved = True
-        speed = np.linalg.norm(self._x[3:6]) if self._try_update(z, struck=True) else math.inf
+            s.P[i, i] += dt * dt * s2
+            s.P[i, i + 3] += dt * s2
+            s.P[i + 3, i] += dt * s2
+            s.P[i + 3, i + 3] += s2
+        at_rest = on_table and math.hypot(s.x[3], s.x[4]) < c.rest_speed_mps
+        s.moved = True
+        speed = np.linalg.norm(s.x[3:6]) if self._try_update(z, struck=True) else math.inf
         if speed <= c.max_speed_mps and not (at_rest and speed < c.strike_min_speed_mps):
-            if self._regime == "table" and self._slide_s is None and c.slide_decel_mps2 > 0:
-                self._slide_s = 0.0  # struck: it slides from here
+            if s.regime == "table" and s.slide_s is None and c.slide_decel_mps2 > 0:
+                s.slide_s = 0.0  # struck: it slides from here
             return True
-        (self._x, self._P, self._regime, self._moved, self._height_nis, self._landed, self._slide_s,
-         self._radius) = saved
+        (s.x, s.P, s.regime, s.moved, self._height_nis, s.landed, s.slide_s, self.radius.value) = saved
         return False
 
     def _height_check(self, nis_r: float) -> bool:
@@ -372,20 +378,21 @@ class BallTracker(TrackMotion, TrackInit, TrackRadius):
         if len(self._height_nis) == c.height_window and (
                 sum(self._height_nis) / np.sqrt(c.height_window) > c.height_threshold_sigma):
             self._height_nis.clear()
-            self._set_air(vz_sigma=c.lift_vz_sigma_mps, z_sigma=c.lift_z_sigma_m)
+            self.motion.set_air(self.state, vz_sigma=c.lift_vz_sigma_mps, z_sigma=c.lift_z_sigma_m)
             return True
         return False
 
     def _state(self, used: bool) -> TrackState:
-        active = self._regime != "none" and not self._lost
-        xyz, velocity = self._x[:3].copy(), self._x[3:6].copy()
+        s = self.state
+        active = s.regime != "none" and not self._lost
+        xyz, velocity = s.x[:3].copy(), s.x[3:6].copy()
         lag = self.config.exposure_lag_s
         if lag and active:  # the measurements are of the mid-exposure: forward to the frame's time
             xyz += lag * velocity
-            if self._regime == "air" or (self._regime == "bucket" and not self._landed):
-                xyz += 0.5 * lag * lag * self._g
-                velocity += lag * self._g
+            if s.regime == "air" or (s.regime == "bucket" and not s.landed):
+                xyz += 0.5 * lag * lag * self.motion.g
+                velocity += lag * self.motion.g
         return TrackState(
             t=self._frame / self.config.fps, xyz=xyz, velocity=velocity,
-            covariance=self._P[:6, :6].copy(), found=used, predicted=active and not used,
-            regime=self._regime, radius_m=self._radius, lost=self._lost)
+            covariance=s.P[:6, :6].copy(), found=used, predicted=active and not used,
+            regime=s.regime, radius_m=self.radius.value, lost=self._lost)

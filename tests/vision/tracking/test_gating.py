@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from tests.vision.tracking.test_tracker import CAMERA, CONFIG, EDGE, RIM, observe, track, trajectory
+from vision.tracking import BallObservation, BallTracker, TrackerConfig
 from vision.tracking.projection import SphereView
-from vision.tracking.tracker import BallObservation, BallTracker, TrackerConfig
 
 FITTED = replace(CONFIG, sigma_uv_px=0.13, sigma_r_px=0.12)
 """Noise as fit-tracker fits it to a detector (runs/aim/vision_seq: 0.133 and 0.116 px)."""
@@ -67,7 +67,7 @@ def test_a_ball_in_the_bucket_back_up_on_its_rim_may_roll_off_outside() -> None:
     tracker.reset(CAMERA, bucket_centre_xy=bucket, radius_m=radius)
     tracker.update(obs[0])
     tracker.update(obs[1])  # a track in the air at the rim
-    tracker._regime = "bucket"  # as if its flight had dipped under the rim plane inside
+    tracker.state.regime = "bucket"  # as if its flight had dipped under the rim plane inside
     states = [tracker.update(o) for o in obs[2:]]
     assert states[0].regime == "air"
     assert tracker.judged_outcome() == "off_table"

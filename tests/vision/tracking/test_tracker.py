@@ -16,8 +16,8 @@ import pytest
 
 from kinematics.camera import CameraConfig, PinholeCamera
 from vision.ball_fit import ball_from_mask
+from vision.tracking import BallObservation, BallTracker, TrackerConfig, TrackState
 from vision.tracking.projection import SphereView
-from vision.tracking.tracker import BallObservation, BallTracker, TrackerConfig, TrackState
 
 CAMERA = CameraConfig(eye_xyz=(0.85, 0.0, 1.0), target_xyz=(0.85, 0.0, 0.0), fov_deg=34.0).camera
 TOP, EDGE, FLOOR, RIM = -0.025, 0.89, -0.174, -0.08

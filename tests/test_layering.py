@@ -5,6 +5,7 @@ from __future__ import annotations
 import shutil
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -28,11 +29,24 @@ def test_the_packages_keep_their_layers() -> None:
 
 
 def _fake_tree(tmp_path: Path, offender: str, line: str) -> Path:
+    """Our packages, empty but for the modules the contracts name and ``line`` in ``offender``
+    (a package: its ``bad.py``; a dotted module: that module)."""
     for pkg in ("armstrike", "kinematics", "sim", "datagen", "vision", "rl"):
         (tmp_path / pkg).mkdir()
         (tmp_path / pkg / "__init__.py").write_text("")
+    for contract in tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlinter"]["contracts"]:
+        for name in contract.get("source_modules", []) + contract.get("forbidden_modules", []):
+            *packages, module = name.split(".")
+            if packages:  # a submodule of ours
+                folder = tmp_path.joinpath(*packages)
+                for i in range(1, len(packages) + 1):
+                    tmp_path.joinpath(*packages[:i]).mkdir(exist_ok=True)
+                    (tmp_path.joinpath(*packages[:i]) / "__init__.py").touch()
+                (folder / f"{module}.py").touch()
     (tmp_path / "pybullet.py").write_text("")
-    (tmp_path / offender / "bad.py").write_text(line + "\n")
+    (tmp_path / "torch.py").write_text("")
+    bad = tmp_path.joinpath(*offender.split(".")).with_suffix(".py") if "." in offender else tmp_path / offender / "bad.py"
+    bad.write_text(line + "\n")
     shutil.copy(ROOT / "pyproject.toml", tmp_path / "pyproject.toml")
     return tmp_path
 
@@ -44,6 +58,9 @@ def _fake_tree(tmp_path: Path, offender: str, line: str) -> Path:
         ("vision", "from sim import World", "vision never imports sim"),
         ("armstrike", "import sim", "armstrike is plumbing"),
         ("sim", "import rl", "layers: rl over datagen"),
+        ("vision.tracking.motion", "import torch", "vision.tracking's core"),
+        ("vision.tracking.tracker", "from vision.detector import Detector", "vision.tracking's core"),
+        ("vision.tracking.types", "from vision.tracking.metrics import summarise", "vision.tracking's core"),
     ],
 )
 def test_the_check_fails_when_a_contract_is_broken(tmp_path: Path, offender: str, line: str,

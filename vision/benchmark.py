@@ -23,6 +23,7 @@ from vision.data import CLASS_NAMES, read_dataset, read_frame
 from vision.detector import Detector, FrameAnalysis, analyse_frame
 from vision.metrics import IoUAccumulator
 from vision.model import precision_report
+from vision.report import write_report
 
 __all__ = ["benchmark", "error_stats", "latency"]
 
@@ -146,8 +147,6 @@ def _summarise(records: list[dict], args: BenchmarkArgs) -> dict[str, Any]:
 
 def benchmark(args: BenchmarkArgs) -> dict[str, Any]:
     """Run the benchmark and write ``report.md``, ``metrics.json`` and plots to ``args.out``."""
-    from vision.report import write_report
-
     if args.batch_size < 1 or args.latency_repeats < 1:
         raise UserError("--batch-size and --latency-repeats must be at least 1")
     if args.threads:

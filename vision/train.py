@@ -20,6 +20,7 @@ import torch
 
 from armstrike import UserError, progress, read_json
 from kinematics.camera import CameraConfig
+from vision import sequences
 from vision.augment import train_transform
 from vision.checkpoint import (
     copy_checkpoint,
@@ -151,8 +152,6 @@ def _augment_batch(transform, rgbs: np.ndarray, masks: np.ndarray, crop: int | N
 
 def read_training_set(path: Path, seq_stride: int = 1) -> DatasetIndex:
     """A frame dataset, or every ``seq_stride``-th frame of a sequence dataset's episodes."""
-    from vision import sequences
-
     doc = read_json(Path(path) / "dataset.json", missing_hint=f"is {path} a dataset folder? (render one "
                     "with python -m datagen render or render-seq)", invalid_hint="render it again")
     if isinstance(doc, dict) and doc.get("format") == sequences.FORMAT_NAME:

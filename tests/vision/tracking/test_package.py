@@ -13,8 +13,9 @@ CORE = ("tracker", "types", "state", "scene", "projection", "motion", "acquisiti
 """The core modules (pyproject.toml's import-linter contract on vision.tracking lists the same)."""
 
 
-def test_importing_vision_tracking_does_not_import_torch_or_the_detector() -> None:
-    code = ("import sys, vision.tracking; bad = {'torch', 'vision.detector'} & set(sys.modules); "
+def test_importing_vision_tracking_imports_neither_torch_nor_the_detector_nor_sim() -> None:
+    code = ("import sys, vision.tracking; "
+            "bad = {'torch', 'vision.detector', 'sim', 'pybullet', 'datagen', 'rl'} & set(sys.modules); "
             "assert not bad, bad")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert result.returncode == 0, result.stderr

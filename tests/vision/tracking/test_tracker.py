@@ -7,8 +7,6 @@ centre and radius plus Gaussian pixel noise.
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from dataclasses import replace
 
 import numpy as np
@@ -328,13 +326,6 @@ def test_frames_of_uniform_noise_yield_no_ball() -> None:
         obs.append(BallObservation.from_estimate(ball_from_mask(labels == 3, None, 5.2, labels == 2)))
     _, states = track(obs)
     assert not any(s.found for s in states)
-
-
-def test_the_tracker_imports_neither_torch_nor_sim() -> None:
-    code = ("import sys, vision.tracking.tracker; bad = [m for m in ('torch', 'sim', 'pybullet', 'datagen')"
-            " if m in sys.modules]; assert not bad, bad")
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
-    assert result.returncode == 0, result.stderr
 
 
 def test_reset_is_required_and_restarts_the_episode() -> None:

@@ -29,12 +29,14 @@ from vision.tracking.projection import SphereView
 from vision.tracking.state import FilterState, Regime
 from vision.tracking.tracker import BallTracker, Outcome
 from vision.tracking.types import (
-           BallObservation,
-           TrackerConfig,
-           TrackState,
-           tracker_config_for_scene,
+    BallObservation,
+    TrackerConfig,
+    TrackState,
+    tracker_config_for_scene,
 )
 from vision.tracking.window import next_window
 
-__all__ = ["BallObservation", "BallTracker", "FilterState", "Outcome", "Regime", "SphereView", "TrackState", "TrackerConfig",
-           "next_window", "tracker_config_for_scene"]
+__all__ = [
+    "BallObservation", "BallTracker", "FilterState", "Outcome", "Regime", "SphereView", "TrackState", "TrackerConfig",
+    "next_window", "tracker_config_for_scene",
+]

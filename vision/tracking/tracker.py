@@ -51,10 +51,10 @@ from vision.tracking.motion import MotionModel, inv_small
 from vision.tracking.projection import SphereView
 from vision.tracking.radius import BallRadius
 from vision.tracking.scene import SceneGeometry
-from vision.tracking.state import FilterState, Regime
+from vision.tracking.state import FilterState
 from vision.tracking.types import BallObservation, TrackerConfig, TrackState
 
-__all__ = ["BallTracker", "Outcome", "Regime"]
+__all__ = ["BallTracker", "Outcome"]
 
 Outcome = Literal["bucket", "off_table", "table"]
 

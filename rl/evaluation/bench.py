@@ -11,23 +11,19 @@ detecting their frames in one batch, :class:`rl.vec.chunked_subproc.ChunkedSubpr
 
 from __future__ import annotations
 
-import cProfile
 import os
-import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from armstrike import UserError, write_json
-from rl.env.config import EnvConfig
-from rl.env.core import BucketStrikeEnv
-from rl.perception.core import COLOUR, load_detector
-from rl.policies.striker import ScriptedStriker
-from rl.vec.factory import VecKind, child_seeds, make_vec_env, usable_cores
+from rl.evaluation.bench_profile import profile_tracking_step
+from rl.evaluation.timing import bench_detector, bench_oracle, bench_tracker, bench_tracking_step
+from rl.perception.colour_detector import COLOUR
+from rl.perception.factory import DetectorSpec, load_detector
+from rl.vec.factory import VecKind, usable_cores
 
-__all__ = ["BenchArgs", "bench", "bench_detector", "bench_oracle", "bench_tracker", "bench_tracking_step"]
+__all__ = ["BenchArgs", "bench"]
 
 
 @dataclass(frozen=True)
@@ -68,100 +64,8 @@ class BenchArgs:
     """Also write the figures to OUT/bench.json."""
 
 
-def bench_oracle(steps: int, policy: str, seed: int = 0) -> float:
-    """Oracle-mode env steps per second of one env in this process (``policy``: random or striker)."""
-    env = BucketStrikeEnv(EnvConfig(source="oracle"))
-    striker = ScriptedStriker.for_env(env)
-    rng = np.random.default_rng(np.random.SeedSequence(seed))
-    try:
-        obs, _ = env.reset(seed=seed)
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            a = striker.act(obs) if policy == "striker" else rng.uniform(-1, 1, 3).astype(np.float32)
-            obs, _, term, trunc, _ = env.step(a)
-            if term or trunc:
-                obs, _ = env.reset()
-        return steps / (time.perf_counter() - t0)
-    finally:
-        env.close()
-
-
-def bench_detector(steps: int, n_envs: int, detector: str, seed: int = 0, detect_every: int = 1,
-                   appearance: str = "full", vec: VecKind = "pool", backend: str = "torch") -> float:
-    """Detector-mode env steps per second (all envs together), random actions."""
-    cfg = EnvConfig(source="detector", detect_every=detect_every, appearance=appearance,
-                    detector_backend=backend)
-    venv = make_vec_env(cfg, n_envs, seed, vec, detector)
-    rng = np.random.default_rng(np.random.SeedSequence(child_seeds(seed, 1)[0]))
-    try:
-        venv.reset()
-        for _ in range(5):  # warm up the workers
-            venv.step(rng.uniform(-1, 1, (n_envs, 3)).astype(np.float32))
-        n_steps = max(steps // n_envs, 1)
-        t0 = time.perf_counter()
-        for _ in range(n_steps):
-            venv.step(rng.uniform(-1, 1, (n_envs, 3)).astype(np.float32))
-        return n_steps * n_envs / (time.perf_counter() - t0)
-    finally:
-        venv.close()
-
-
-def bench_tracker(n_envs: int, detector: str, window_px: int, seed: int = 0, vec: VecKind = "pool",
-                  backend: str = "torch", steps_per_env: int = 50, window_detector: str | None = None,
-                  source: str = "Tracker", profiler: cProfile.Profile | None = None) -> tuple[float, float]:
-    """Tracker mode on a moving ball (``BucketStrikeAim-Tracker-v0``): each env's ball starts at
-    y = -0.12 m rolling at 0.3 m/s across the view, the arm still; every step rendered and
-    detected (a window once locked, unless ``window_px`` is 0; segmented by ``window_detector``
-    if given). ``source="Oracle"`` steps the same envs without perception. Returns env
-    steps/s (all envs together) and the share of steps that rendered only a window.
-    ``profiler`` (a :class:`cProfile.Profile`), if given, runs over the timed steps only."""
-    import rl
-
-    env_id = f"BucketStrikeAim-{source}-v0"
-    cfg = replace(rl.env_config_for(env_id), window_px=window_px, detector_backend=backend,
-                  window_detector=window_detector)
-    venv = make_vec_env(cfg, n_envs, seed, vec, detector if source != "Oracle" else None,
-                        task=rl.task_for(env_id))
-    try:
-        venv.env_method("schedule", [seed + 1 + i for i in range(n_envs)],
-                        {"ball_y_m": -0.12, "ball_velocity_xyz": (0.0, 0.3, 0.0)})
-        venv.reset()
-        still = np.zeros((n_envs, 3), np.float32)
-        for _ in range(3):  # the network's first calls trace and freeze it
-            venv.step(still)
-        windowed, t0 = 0, time.perf_counter()
-        if profiler is not None:
-            profiler.enable()
-        try:
-            for _ in range(steps_per_env):
-                infos = venv.step(still)[3]
-                windowed += sum(bool(i.get("window")) for i in infos)
-        finally:
-            if profiler is not None:
-                profiler.disable()
-        return steps_per_env * n_envs / (time.perf_counter() - t0), windowed / (steps_per_env * n_envs)
-    finally:
-        venv.close()
-
-
-def bench_tracking_step(n_envs: int, detector: str, window_px: int, seed: int = 0, backend: str = "torch",
-                        window_detector: str | None = None, repeats: int = 3) -> tuple[float, float]:
-    """The tracking step's cost (render the window, detect, filter) per frame on one core, in ms:
-    ``n_envs`` tracker-mode envs in this process (one batch, as one worker of ``--vec pool``
-    runs its chunk) less the same envs in oracle mode, which step the same physics and
-    observe nothing; the best of ``repeats`` of each. Returns the ms and the windowed share."""
-    tracker = [bench_tracker(n_envs, detector, window_px, seed, "dummy", backend,
-                             window_detector=window_detector) for _ in range(repeats)]
-    oracle = max(bench_tracker(n_envs, detector, window_px, seed, "dummy", source="Oracle")[0]
-                 for _ in range(repeats))
-    best = max(tracker)
-    return 1e3 * (1.0 / best[0] - 1.0 / oracle), best[1]
-
-
 def _profile(args: BenchArgs, spec: str, backend: str, window_detector: str | None) -> dict[str, Any]:
     """Profile the tracking step and print its stages (:mod:`rl.evaluation.bench_profile`)."""
-    from rl.evaluation.bench_profile import profile_tracking_step
-
     name = "profile.txt" if backend == "torch" else f"profile_{backend}.txt"
     prof = profile_tracking_step(8, spec, args.window_px, args.seed, backend, window_detector, out=args.out,
                                  name=name)
@@ -206,7 +110,7 @@ def bench(args: BenchArgs) -> int:
     backends = args.backends if args.detector is not None else ("torch",)  # the stand-in has no network
     for backend in backends:
         if backend != "torch":  # export once here, not in every worker
-            load_detector(spec, device="cpu", backend=backend)
+            load_detector(DetectorSpec(spec, backend, device="cpu"))
         for vec in args.vec:
             rate = bench_detector(args.detector_steps, args.n_envs, spec, args.seed, args.detect_every,
                                   args.appearance, vec, backend)

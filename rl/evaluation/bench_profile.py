@@ -1,6 +1,6 @@
 """``python -m rl bench --tracker --profile``: where a tracker-mode step's time goes.
 
-The same envs as :func:`rl.bench.bench_tracker` (a rolling ball, every step rendered and
+The same envs as :func:`rl.evaluation.timing.bench_tracker` (a rolling ball, every step rendered and
 detected, ``n_envs`` envs in this process, one core) stepped under :mod:`cProfile`; the
 stages are the cumulative times of the functions that do them, per frame. cProfile's own
 overhead falls mostly on the many small Python calls (the share "the rest": the vector env,
@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from armstrike import atomic_write
+from rl.evaluation.timing import bench_tracker
 
 __all__ = ["STAGES", "nested_stages", "profile_tracking_step", "stage_times"]
 
@@ -59,8 +60,6 @@ def profile_tracking_step(n_envs: int, detector: str, window_px: int, seed: int 
     profiler, "unprofiled_ms": the same without it, "windowed_share": ...}``; with ``out``
     also writes ``out/name`` (the 40 functions of largest cumulative time).
     """
-    from rl.evaluation.bench import bench_tracker
-
     rate, share = bench_tracker(n_envs, detector, window_px, seed, "dummy", backend,
                                 steps_per_env=steps_per_env, window_detector=window_detector)
     profiler = cProfile.Profile()

@@ -13,15 +13,24 @@ import numpy as np
 
 from armstrike import UserError, atomic_write, progress, write_json
 from rl.env.config import EnvConfig, env_config_from_dict
-from rl.env.core import BucketStrikeEnv
-from rl.perception.core import COLOUR, load_detector, resolve_looks
-from rl.evaluation.plots import draw_detection, plot_success_vs_y, plot_training, plot_trajectories, write_gif
 from rl.env.recording import Recorder
-from rl.evaluation.rollouts import EpisodeResult, Policy, run_episodes, wilson_interval
-from rl.policies.striker import ScriptedStriker
 from rl.env.tasks import task_class
+from rl.evaluation.plots import (
+    draw_detection,
+    plot_success_vs_y,
+    plot_training,
+    plot_trajectories,
+    write_gif,
+)
+from rl.evaluation.rollouts import EpisodeResult, Policy, run_episodes, wilson_interval
+from rl.perception.colour_detector import COLOUR
+from rl.perception.factory import load_detector
+from rl.perception.tracking import track_frames
+from rl.policies.baselines import NoAimPusher, RandomPolicy
+from rl.policies.striker import ScriptedStriker
+from rl.spec import RunSpec, resolve_spec
 from rl.training.train import load_run_config
-from rl.vec.factory import VecKind, make_vec_env
+from rl.vec.factory import VecKind, make_env, make_vec_env
 from sim import SceneConfig
 from vision.types import DetectorProtocol
 
@@ -165,8 +174,10 @@ def evaluate(args: EvaluateArgs) -> int:
         base = replace(base, appearance=args.appearance)
     detector = args.detector or run_cfg.get("args", {}).get("detector")
     modes = [m for m in args.modes if m == "oracle" or detector is not None]
-    det_obj = load_detector(detector or COLOUR, SceneConfig(), base.image_size_px) if (detector or args.gif) else None
-    looks, looks_from = resolve_looks(base.appearance, det_obj)
+    # detector mode's spec, once: also the rollout GIF's (the colour stand-in without a detector)
+    seen = resolve_spec(replace(base, source="detector"), detector or COLOUR) if (detector or args.gif) else None
+    det_obj = load_detector(seen.detector, SceneConfig(), base.image_size_px) if seen and seen.detector else None
+    looks_from = seen.looks_from if seen is not None else "full"
 
     policies: dict[str, Policy] = {}
     if model_path is not None:
@@ -181,8 +192,6 @@ def evaluate(args: EvaluateArgs) -> int:
         raise UserError("nothing to evaluate: pass --model RUN or keep --striker")
     baselines: dict[str, Policy] = {}
     if args.baselines and "oracle" in modes:
-        from rl.policies.baselines import NoAimPusher, RandomPolicy
-
         layout, dt = task_class(base.task).layout, SceneConfig().physics.control_dt_s
         baselines["random"] = RandomPolicy(args.seed)
         baselines |= {f"no-aim pusher at {v:g} m/s": NoAimPusher(base.robot.action_scale_m, dt, None, layout,
@@ -193,9 +202,9 @@ def evaluate(args: EvaluateArgs) -> int:
     results: dict[str, list[dict[str, Any]]] = {}
     try:
         for mode in modes:
-            cfg = replace(base, source=mode)  # type: ignore[arg-type]
-            venv = (make_vec_env(cfg, args.n_envs, args.seed, "dummy") if mode == "oracle" else
-                    make_vec_env(cfg, args.n_envs, args.seed, args.vec, detector, looks=looks))
+            spec = resolve_spec(replace(base, source=mode), detector,  # type: ignore[arg-type]
+                                looks=seen.looks if seen is not None else None)
+            venv = make_vec_env(spec, args.n_envs, args.seed, "dummy" if mode == "oracle" else args.vec)
             try:
                 for name, policy in (policies | (baselines if mode == "oracle" else {})).items():
                     rows = []
@@ -229,7 +238,7 @@ def evaluate(args: EvaluateArgs) -> int:
         if episodes_csv.is_file():
             plot_training(episodes_csv, out / "fig8_training.png")
     plot_success_vs_y(results, out / "fig9_success_vs_y.png")
-    _pictures(args, policies, base, det_obj, looks, out)
+    _pictures(args, policies, base, det_obj, seen, out)
     write_json(out / "metrics.json", metrics, indent=2, default=str)
     atomic_write(out / "report.md", _report(metrics))
     print(_report(metrics))
@@ -249,17 +258,17 @@ def _play(env: Recorder, policy: Policy, seed: int, y: float) -> dict[str, list[
 
 
 def _pictures(args: EvaluateArgs, policies: dict[str, Policy], base: EnvConfig,
-              detector: DetectorProtocol | None, looks: Any, out: Path) -> None:
-    """Trajectory figure (Figs. 10-11) and the rollout GIF, from the first policy."""
+              detector: DetectorProtocol | None, seen: RunSpec | None, out: Path) -> None:
+    """Trajectory figure (Figs. 10-11) and the rollout GIF, from the first policy (``seen``:
+    detector mode's spec, ``detector`` its detector)."""
     name, policy = next(iter(policies.items()))
-    env = Recorder(BucketStrikeEnv(replace(base, source="oracle")), frames=detector is not None, detector=detector)
+    env = Recorder(make_env(resolve_spec(replace(base, source="oracle"))), frames=detector is not None,
+                   detector=detector)
     try:
         traces = []
         for y in (0.005, 0.05, -0.1):
             trace = {**_play(env, policy, args.seed, y), "label": f"{name}, y = {y:g} m"}
             if detector is not None:  # the ball as the tracker sees it, beside the simulator's
-                from rl.perception.tracking import track_frames
-
                 cam = env.unwrapped.camera
                 trace["tracked_xyz"] = track_frames(trace.pop("detections"), trace.pop("frames"), cam.K,
                                                     cam.T_cam_world, env.unwrapped.scene)
@@ -267,9 +276,9 @@ def _pictures(args: EvaluateArgs, policies: dict[str, Policy], base: EnvConfig,
     finally:
         env.close()
     plot_trajectories(traces, env.unwrapped.scene, out / "fig10_11_trajectories.png")
-    if not args.gif or detector is None:
+    if not args.gif or detector is None or seen is None:
         return
-    gif_env = Recorder(BucketStrikeEnv(replace(base, source="detector"), detector=detector, looks=looks),
+    gif_env = Recorder(make_env(replace(seen, detector=replace(seen.detector, detector=detector))),  # type: ignore[arg-type]
                        frames=True, detector=detector)
     try:
         trace = _play(gif_env, policy, args.seed, 0.05)

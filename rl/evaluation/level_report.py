@@ -32,8 +32,15 @@ import numpy as np
 from armstrike import UserError, atomic_write, progress, write_json
 from rl.env.config import EstimateNoise
 from rl.evaluation.evaluate import summarise
+from rl.evaluation.level_text import report_text
+from rl.evaluation.plots import plot_learning_curves, plot_success_curves, plot_success_vs_y
 from rl.evaluation.rollouts import Policy, run_episodes
-from sim import SceneConfig
+from rl.policies.aim_striker import AimStriker, LandingModel
+from rl.policies.baselines import NoAimPusher, RandomPolicy
+from rl.registry import ENV_IDS, task_for
+from rl.spec import RunSpec, resolve_spec
+from rl.training.train import learning_curve, load_run_config
+from rl.vec.factory import make_env, make_vec_env
 
 __all__ = ["LevelReportArgs", "level_report"]
 
@@ -97,8 +104,6 @@ def _ppo(run: Path, best: bool) -> tuple[Policy, dict[str, Any]]:
     run recorded about its training."""
     from stable_baselines3 import PPO
 
-    from rl.training.train import load_run_config
-
     run, folder = Path(run), _run_folder(run)
     path = run if run.suffix == ".zip" else run / ("best_model.zip" if best else "model.zip")
     if not path.is_file():
@@ -118,35 +123,25 @@ class _Evaluator:
     """Runs conditions on one vector env per (mode, noise), reused across policies."""
 
     def __init__(self, args: LevelReportArgs, bar: Any) -> None:
-        import rl
-
         self.args, self.bar = args, bar
         oracle_id, det_id = f"{args.level}-Oracle-v0", f"{args.level}-Detector-v0"
-        if oracle_id not in rl.ENV_IDS:
+        if oracle_id not in ENV_IDS:
             raise UserError(f"--level {args.level}: no such ids (known: "
-                            f"{', '.join(sorted({i.rsplit('-', 2)[0] for i in rl.ENV_IDS}))})")
-        self.task = rl.task_for(oracle_id)
-        self.cfg = {m: replace(rl.env_config_for(i), latency_frames=args.latency_frames)
-                    for m, i in (("oracle", oracle_id), ("detector", det_id))}
-        self._venvs: dict[tuple[str, EstimateNoise], Any] = {}
-        self.looks = self.looks_from = None
-        self.detector = None
+                            f"{', '.join(sorted({i.rsplit('-', 2)[0] for i in ENV_IDS}))})")
+        self.task = task_for(oracle_id)
+        self.specs: dict[str, RunSpec] = {"oracle": resolve_spec(oracle_id, latency_frames=args.latency_frames)}
         if args.detector is not None:
-            from rl.perception.core import load_detector, resolve_looks
-
-            self.detector = load_detector(args.detector, device="cpu")
-            self.looks, self.looks_from = resolve_looks(self.cfg["detector"].appearance, self.detector)
+            self.specs["detector"] = resolve_spec(det_id, args.detector, latency_frames=args.latency_frames)
+        self.looks_from = self.specs["detector"].looks_from if args.detector is not None else None
+        self._venvs: dict[tuple[str, EstimateNoise], Any] = {}
 
     def venv(self, mode: str, noise: EstimateNoise = NO_NOISE) -> Any:
-        from rl.vec.factory import make_vec_env
-
         key = (mode, noise)
         if key not in self._venvs:
-            cfg = replace(self.cfg[mode], noise=noise)
-            vec = "pool" if self.args.n_envs > 1 else "dummy"
-            self._venvs[key] = make_vec_env(cfg, self.args.n_envs, self.args.seed, vec,
-                                            self.args.detector if mode == "detector" else None,
-                                            task=self.task, looks=self.looks if mode == "detector" else None)
+            spec = self.specs[mode]
+            spec = replace(spec, config=replace(spec.config, noise=noise))
+            self._venvs[key] = make_vec_env(spec, self.args.n_envs, self.args.seed,
+                                            "pool" if self.args.n_envs > 1 else "dummy")
         return self._venvs[key]
 
     def run(self, policy: Policy, mode: str, options: dict[str, Any] | None = None, seed_offset: int = 0,
@@ -155,7 +150,7 @@ class _Evaluator:
         res = run_episodes(self.venv(mode, noise), policy, n, self.args.seed + seed_offset, options, self.bar)
         if noise.active:  # one use per noise level: free its workers
             self._venvs.pop((mode, noise)).close()
-        return summarise(res, (self.task.world or SceneConfig()).bucket.inner_half_extent)
+        return summarise(res, self.specs["oracle"].scene.bucket.inner_half_extent)
 
     def close(self) -> None:
         for v in self._venvs.values():
@@ -165,15 +160,14 @@ class _Evaluator:
 
 def _detector_errors(ev: _Evaluator, n: int) -> dict[str, Any]:
     """The detector's in-loop error at reset (nominal calibration and all), against the truth."""
-    from rl.env.core import BucketStrikeEnv
-
-    env = BucketStrikeEnv(ev.cfg["detector"], detector=ev.detector, task=ev.task, looks=ev.looks)
-    layout = ev.task.layout
+    spec = ev.specs["detector"]
+    env = make_env(replace(spec, detector=replace(spec.detector, device="cpu")))  # type: ignore[arg-type]
+    base, layout = env.unwrapped, ev.task.layout
     ball, bucket = [], []
     try:
         for k in range(n):
             obs, info = env.reset(seed=ev.args.seed + 50_000 + k)
-            truth_ball, truth_bucket = env.world.position("ball"), env.task.bucket_xyz
+            truth_ball, truth_bucket, _ = base.truth()  # type: ignore[attr-defined]
             if info["ball_found"]:
                 ball.append(1000 * (obs[layout.ball] - truth_ball)[:2])
             if info["bucket_found"]:
@@ -191,17 +185,6 @@ def _detector_errors(ev: _Evaluator, n: int) -> dict[str, Any]:
     return {"resets": n, "ball": stats(ball), "bucket": stats(bucket)}
 
 
-def _cell(r: dict[str, Any]) -> str:
-    return f"{100 * r['success_rate']:.1f}% [{100 * r['ci_low']:.1f}, {100 * r['ci_high']:.1f}]"
-
-
-def _seeds_cell(rows: list[dict[str, Any]]) -> str:
-    rates = [100 * r["success_rate"] for r in rows]
-    if len(rates) == 1:
-        return _cell(rows[0])
-    return f"{np.mean(rates):.1f}% (min {min(rates):.1f}, max {max(rates):.1f}; {len(rates)} seeds)"
-
-
 def _run_folder(run: Path) -> Path:
     """The run folder of a run or of one of its checkpoints."""
     run = Path(run)
@@ -212,8 +195,6 @@ def _run_folder(run: Path) -> Path:
 
 def _learning(args: LevelReportArgs) -> dict[str, Any]:
     """Each PPO run's success through training (training episodes and evaluations)."""
-    from rl.training.train import learning_curve
-
     curves = {}
     for label, runs in (("seed", args.runs), ("Fig. 9 training, seed", args.fig9_runs)):
         for run in runs:
@@ -225,8 +206,6 @@ def _learning(args: LevelReportArgs) -> dict[str, Any]:
 
 
 def _plots(metrics: dict[str, Any], out: Path) -> None:
-    from rl.evaluation.plots import plot_learning_curves, plot_success_curves, plot_success_vs_y
-
     plot_success_vs_y(metrics["y_grid"], out / "success_vs_y.png")
     if any(c["steps"] for c in (metrics.get("learning") or {}).values()):
         plot_learning_curves(metrics["learning"], out / "learning.png", target=metrics["args"].get("target_success"),
@@ -244,109 +223,8 @@ def _plots(metrics: dict[str, Any], out: Path) -> None:
                         "tolerance to perception error (oracle mode plus injected error)", [marks])
 
 
-_WAYS = ("no contact", "fouled", "short", "long", "wide")
-
-
-def _failure_table(pooled: dict[str, dict[str, Any]]) -> list[str]:
-    """How each policy's pooled episodes failed, by mode (PPO summed over its seeds)."""
-    rows = []
-    for name, modes in pooled.items():
-        for mode, res in modes.items():
-            runs = res if isinstance(res, list) else [res]
-            if not all("failures" in r for r in runs):
-                continue
-            n = sum(r["episodes"] for r in runs)
-            f = {w: sum(r["failures"].get(w, 0) for r in runs) for w in _WAYS}
-            rows.append(f"| {name} | {mode} | {n} | " + " | ".join(f"{100 * f[w] / n:.1f}%" for w in _WAYS) + " |")
-    if not rows:
-        return []
-    return ["", "How the episodes failed (share of all episodes; short / long / wide: where the ball came "
-            "to rest against the bucket, along the line from its start to the bucket; a ball that bounces off "
-            "the rim usually comes to rest beyond it, so long counts those too):", "",
-            "| policy | mode | episodes | " + " | ".join(_WAYS) + " |", "| --- | --- | --- |" + " --- |" * len(_WAYS),
-            *rows]
-
-
-def _report(m: dict[str, Any]) -> str:
-    a = m["args"]
-    lines = [f"# {m['level']}: baselines, PPO and both protocols", "",
-             f"{m['episodes']} episodes per condition, seed {a['seed']}; success with its 95% Wilson "
-             "interval; PPO is the mean over its seeds with the min and max.", "",
-             "## Our protocol: the level's whole reset range, pooled", "",
-             "| policy | oracle | detector |", "| --- | --- | --- |"]
-    pooled = m["pooled"]
-    for name, row in pooled.items():
-        if name.startswith("ppo"):
-            continue
-        lines.append(f"| {name} | {_cell(row['oracle'])} | {_cell(row['detector']) if row.get('detector') else '-'} |")
-    for name in ("ppo", "ppo (Fig. 9 training)"):
-        if name in pooled:
-            o, d = pooled[name]["oracle"], pooled[name].get("detector")
-            lines.append(f"| {name} | {_seeds_cell(o)} | {_seeds_cell(d) if d else '-'} |")
-    if "pusher_speeds" in m:
-        each = ", ".join(f"{v:g} m/s: {100 * r['success_rate']:.1f}%" for v, r in m["pusher_speeds"].items())
-        lines += ["", f"No-aim pusher, each speed (oracle): {each}; the table shows the best."]
-    if "gap_points" in m:
-        lines += ["", f"PPO oracle minus detector success: {m['gap_points']:+.1f} points (mean over seeds)."]
-    lines += _failure_table(pooled)
-    lines += ["", f"## The y grid: ball at ({a['fig9_x']:g}, U(-y, y)), the bucket drawn as usual", "",
-              "| policy | " + " | ".join(f"y = {y:g} m" for y in m["ys"]) + " |",
-              "| --- |" + " --- |" * len(m["ys"])]
-    for name, rows in m["y_grid"].items():
-        lines.append(f"| {name} | " + " | ".join(f"{100 * r['success_rate']:.1f}%" for r in rows) + " |")
-    if m.get("training"):
-        lines += ["", "## How PPO was trained", ""]
-        for t in m["training"]:
-            start = (f", fine-tuned from {t['init_from']} ({t['init_timesteps']} steps before)"
-                     if t.get("init_from") else "")
-            noise = t.get("env_config", {}).get("noise") or {}
-            noisy = (f"; estimate noise {noise}" if any(noise.values()) else "") if isinstance(noise, dict) else ""
-            wall = f"{t['wall_time_s']:.0f} s, " if t.get("wall_time_s") else ""
-            shaping = f", reward shaping {t['shaping']}" if t.get("shaping") else ""
-            lines.append(f"- `{t['run']}`: {t.get('env_id')}, {t.get('timesteps')} env steps, {wall}"
-                         f"seed {t.get('seed')}{shaping}{start}{noisy}")
-    if m.get("detector_error"):
-        e = m["detector_error"]
-        lines += ["", f"## The detector in the loop ({m.get('detector')}; looks: {m.get('looks_from')})", "",
-                  f"Error at reset over {e['resets']} resets, against the simulator (nominal calibration where "
-                  f"the level uses it): ball median {e['ball']['median_mm']:.1f} mm, p95 {e['ball']['p95_mm']:.1f} mm "
-                  f"({e['ball']['n']} found); bucket median {e['bucket']['median_mm']:.1f} mm, p95 "
-                  f"{e['bucket']['p95_mm']:.1f} mm ({e['bucket']['n']} found)."]
-        if "mean_xy_mm" in e["ball"] and "mean_xy_mm" in e["bucket"]:
-            (bx, by), (kx, ky) = e["ball"]["mean_xy_mm"], e["bucket"]["mean_xy_mm"]
-            lines[-1] += (f" Mean signed error (x, y): ball ({bx:+.1f}, {by:+.1f}) mm, bucket ({kx:+.1f}, "
-                          f"{ky:+.1f}) mm (near zero: the error is each episode's camera, not a bias).")
-    if m.get("tolerance"):
-        lines += ["", "## Tolerance to perception error (oracle mode plus injected error)", "",
-                  f"{m['tolerance']['episodes']} episodes per point.", "",
-                  "| policy | " + " | ".join(f"bias {b:g} mm" for b in a["biases_mm"]) + " | "
-                  + " | ".join(f"sigma {s:g} mm" for s in a["sigmas_mm"]) + " |",
-                  "| --- |" + " --- |" * (len(a["biases_mm"]) + len(a["sigmas_mm"]))]
-        for name in m["tolerance"]["bias"]:
-            cells = [f"{100 * r['success_rate']:.0f}%" for r in m["tolerance"]["bias"][name]]
-            cells += [f"{100 * r['success_rate']:.0f}%" for r in m["tolerance"]["sigma"][name]]
-            lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    learning = {k: c for k, c in (m.get("learning") or {}).items() if c["steps"]}
-    if learning:
-        lines += ["", "## PPO through training (`learning.png`)", "",
-                  "| run | env steps logged | training success, last 200k steps | evaluations, last 4 |",
-                  "| --- | --- | --- | --- |"]
-        for name, c in learning.items():
-            steps = np.asarray(c["steps"])
-            last = np.asarray(c["train_success"])[steps >= steps.max() - 200_000]
-            evals = ", ".join(f"{100 * e:.0f}%" for e in c["eval_success"][-4:]) or "-"
-            lines.append(f"| {name} | {c['last_step']:,} | {100 * last.mean():.1f}% | {evals} |")
-    figures = ["`success_vs_y.png`"] + (["`tolerance.png`"] if m.get("tolerance") else []) + (
-        ["`learning.png`"] if learning else [])
-    lines += ["", "Figures: " + ", ".join(figures) + ".", ""]
-    return "\n".join(lines)
-
-
 def level_report(args: LevelReportArgs) -> int:
     """Evaluate, plot, and write ``report.md`` and ``metrics.json``; returns 0."""
-    from rl.policies.aim_striker import AimStriker, LandingModel
-    from rl.policies.baselines import NoAimPusher, RandomPolicy
-
     if args.episodes < 1 or not args.ys or not args.pusher_speeds:
         raise UserError("--episodes must be >= 1, and --ys and --pusher-speeds non-empty")
     ppo = [_ppo(r, args.best) for r in args.runs]
@@ -360,7 +238,7 @@ def level_report(args: LevelReportArgs) -> int:
     bar = progress(total=total, desc="level report", unit="ep", disable=not args.progress)
     ev = _Evaluator(args, bar)
     try:
-        n_m, dt = ev.cfg["oracle"].robot.action_scale_m, (ev.task.world or SceneConfig()).physics.control_dt_s
+        n_m, dt = ev.specs["oracle"].config.robot.action_scale_m, ev.specs["oracle"].scene.physics.control_dt_s
         layout = ev.task.layout
         striker = AimStriker(n_m, dt, LandingModel.load(), layout)
         pushers = {v: NoAimPusher(n_m, dt, None, layout, speed_mps=v) for v in args.pusher_speeds}
@@ -410,7 +288,7 @@ def level_report(args: LevelReportArgs) -> int:
         bar.close()
     _plots(metrics, args.out)
     write_json(args.out / "metrics.json", metrics, indent=2, default=str)
-    text = _report(metrics)
+    text = report_text(metrics)
     atomic_write(args.out / "report.md", text)
     print(text)
     print(f"wrote {args.out}/report.md, metrics.json and the figures")

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from armstrike import atomic_path
+from armstrike import atomic_path, pyplot
 from sim import SceneConfig
 
 __all__ = ["draw_detection", "plot_learning_curves", "plot_success_curves", "plot_success_vs_y",
@@ -21,9 +21,7 @@ __all__ = ["draw_detection", "plot_learning_curves", "plot_success_curves", "plo
 
 
 def _pyplot():  # noqa: ANN202
-    from armstrike import pyplot
-
-    return pyplot()
+    return pyplot()  # matplotlib, imported on first use
 
 
 def _save(fig: Any, path: Path) -> None:

@@ -22,10 +22,13 @@ from typing import Any
 import numpy as np
 
 from armstrike import UserError, progress, write_json
-from rl.policies.aim_striker import DEFAULT_MODEL_PATH, AimStriker, LandingModel, geometry_key
-from rl.evaluation.plots import plot_success_curves
 from rl.env.rewards import strike_direction
-from sim import SceneConfig
+from rl.evaluation.plots import plot_success_curves
+from rl.evaluation.rollouts import run_episodes, wilson_interval
+from rl.policies.aim_striker import DEFAULT_MODEL_PATH, AimStriker, LandingModel, geometry_key
+from rl.registry import ENV_IDS, env_config_for
+from rl.spec import resolve_spec
+from rl.vec.factory import make_vec_env
 
 __all__ = ["ScanArgs", "landing_scan", "scan", "tolerance_scan"]
 
@@ -105,16 +108,11 @@ def landing_scan(env: Any, strikes: int, speeds: tuple[float, float], seed: int,
 def tolerance_scan(env_id: str, model: LandingModel, episodes: int, factors: dict[str, tuple[float, ...]],
                    seed: int, n_envs: int, bar: Any = None) -> dict[str, list[dict[str, float]]]:
     """Success of the fitted striker over the level's resets, per speed factor and per turn."""
-    from rl import env_config_for, task_for
-    from rl.evaluation.rollouts import run_episodes, wilson_interval
-    from rl.vec.factory import make_vec_env
-
-    cfg = env_config_for(env_id)
-    venv = make_vec_env(cfg, n_envs, seed, "pool" if n_envs > 1 else "dummy", task=task_for(env_id))
+    spec = resolve_spec(env_id)
+    venv = make_vec_env(spec, n_envs, seed, "pool" if n_envs > 1 else "dummy")
     try:
-        task = task_for(env_id)
-        n, dt = cfg.robot.action_scale_m, (task.world or SceneConfig()).physics.control_dt_s
-        layout = task.layout
+        n, dt = spec.config.robot.action_scale_m, spec.scene.physics.control_dt_s
+        layout = spec.task.layout
         curves: dict[str, list[dict[str, float]]] = {}
         for name, values in factors.items():
             rows = []
@@ -152,9 +150,7 @@ def scan(args: ScanArgs) -> int:
     """Run the landing scan, fit and write the model, then the tolerance curves."""
     import gymnasium as gym
 
-    import rl  # noqa: F401  (registers the ids)
-
-    if args.env not in rl.ENV_IDS or rl.env_config_for(args.env).source != "oracle":
+    if args.env not in ENV_IDS or env_config_for(args.env).source != "oracle":
         raise UserError(f"--env {args.env}: pass an oracle id of a level with a landing model "
                         "(BucketStrikeAim-Oracle-v0)")
     if args.strikes < 20:

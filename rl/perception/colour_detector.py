@@ -15,7 +15,7 @@ from vision.types import Detection
 __all__ = ["COLOUR", "COLOUR_PRESET", "ColourDetector"]
 
 COLOUR = "colour"
-"""Name that :func:`rl.perception.core.load_detector` resolves to :class:`ColourDetector`."""
+"""Name that :func:`rl.perception.factory.load_detector` resolves to :class:`ColourDetector`."""
 COLOUR_PRESET = "none"
 """The look preset the colour stand-in needs: the nominal colours (it thresholds them)."""
 
@@ -41,7 +41,7 @@ class ColourDetector:
     """
 
     randomization = {"preset": COLOUR_PRESET}
-    """The looks it works under (read by :func:`resolve_looks`)."""
+    """The looks it works under (read by :func:`rl.spec.resolve_spec`)."""
 
     def __init__(self, K: np.ndarray, T_cam_world: np.ndarray, ball_z_m: float = 0.0,
                  bucket_z_m: float = -0.04, min_pixels: int = 4) -> None:

@@ -1,12 +1,12 @@
-"""Perception: one component that turns what an env sees into ball and bucket estimates.
+"""Perception's core: views in, ball and bucket estimates out, batched over envs.
 
-An env hands a :class:`View` of each observation (the rendered frame with its camera,
-and the simulator's truth) to a :class:`Perception`, which runs its source once over
-a batch of views, keeps each env's last good estimate across misses
-(:class:`LastEstimateFilter`) and writes the estimates into the observations through
-the task's layout. The same object serves one env (the env itself), a chunk of envs
-in one process (:class:`rl.vec.factory.PerceptionVecEnv`, for training and evaluation) and
-evaluation's vector envs; the sources behind it:
+A :class:`View` of each observation (the rendered frame with the camera the detector is
+told, and the simulator's truth) goes to a :class:`Perception`, which runs its source once
+over a batch of views, keeps each env's last good estimate across misses
+(:class:`LastEstimateFilter`, or :class:`rl.perception.tracking.TrackerFilter` in tracker
+mode) and writes the estimates into the observations through the task's layout. The
+wrappers of :mod:`rl.perception.wrappers` use it for one env or for a vector env's chunk;
+:mod:`rl.perception.factory` builds it. The sources:
 
 - :class:`OracleSource`: the simulator's state (no frame needed);
 - :class:`DetectorSource`: a :class:`~vision.types.DetectorProtocol` on the frames
@@ -14,48 +14,26 @@ evaluation's vector envs; the sources behind it:
   in tracker mode its detections go through a :class:`rl.perception.tracking.TrackerFilter` per env
   (the ball's 3-D position and velocity) instead of the last-estimate filter.
 
-rl depends on vision only through :class:`vision.types.DetectorProtocol`; the real
-``vision.Detector`` is imported lazily by :func:`load_detector`.
+This module depends on vision only through :class:`vision.types.DetectorProtocol`.
 """
 
 from __future__ import annotations
 
-import logging
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
-from pathlib import Path
+from dataclasses import dataclass
 from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
-from armstrike import UserError
-from rl.perception.colour_detector import COLOUR, COLOUR_PRESET, ColourDetector
 from rl.env.observation import ObservationLayout
 from sim import SceneConfig
-from sim.randomization import RandomizationConfig, load_randomization, randomization_from_dict
 from vision.types import Detection, DetectorProtocol
 
-__all__ = [
-    "COLOUR",
-    "COLOUR_PRESET",
-    "ColourDetector",
-    "DetectorSource",
-    "Estimate",
-    "Job",
-    "LastEstimateFilter",
-    "OracleSource",
-    "Perception",
-    "Source",
-    "View",
-    "frame_perception",
-    "load_detector",
-    "nominal_priors",
-    "perception_for",
-    "resolve_looks",
-]
+__all__ = ["DetectorSource", "Estimate", "Job", "LastEstimateFilter", "OracleSource", "Perception", "Source", "View",
+           "nominal_priors"]
 
-log = logging.getLogger(__name__)
-
+_ZERO3 = np.zeros(3)
+_ZERO3.flags.writeable = False
 
 
 @dataclass(frozen=True)
@@ -252,123 +230,16 @@ class Perception:
 
     def apply(self, obs: np.ndarray, jobs: Sequence[Job]) -> list[Estimate]:
         """:meth:`estimate`, and write each estimate into ``obs[job.row]`` (in place) through
-        the layout; returns the estimates."""
+        the layout; returns the estimates.
+
+        The ball's velocity slot (where the layout has one) gets the estimate's velocity, or
+        zero where the source estimates none: an observation never shows the simulator's.
+        The bat tip comes from the float32 observation (a terminal observation's env has
+        already reset), unlike :meth:`rl.env.core.BucketStrikeEnv.observation`.
+        """
         out = self.estimate(jobs)
         for job, est in zip(jobs, out, strict=True):
+            velocity = est.ball_velocity_xyz if est.ball_velocity_xyz is not None else _ZERO3
             obs[job.row] = self.layout.with_estimate(obs[job.row], est.ball_xyz_world, est.bucket_xyz_world,
-                                                     est.ball_velocity_xyz)
+                                                     velocity)
         return out
-
-
-def load_detector(spec: str | Path, scene: SceneConfig | None = None, image_size_px: int = 128,
-                  device: str = "auto", backend: str = "torch", window: str | Path | None = None
-                  ) -> DetectorProtocol:
-    """Resolve ``spec`` to a detector: ``"colour"`` for the stand-in, else a vision checkpoint.
-
-    Args:
-        spec: ``"colour"`` or a checkpoint (a run folder or a checkpoint folder).
-        scene: the scene (the stand-in's default camera and planes).
-        image_size_px: frame size (the stand-in's default camera).
-        device: torch device for the checkpoint ("auto" picks).
-        backend: the checkpoint's network runtime, "torch" or "onnxruntime" (the stand-in
-            has no network and ignores it).
-        window: a lighter checkpoint for the tracker's windows (``EnvConfig.window_detector``),
-            or None.
-
-    Raises:
-        UserError: the checkpoint is missing or cannot be read.
-    """
-    if str(spec) == COLOUR:
-        if window is not None:
-            raise UserError(f"--window-detector {window}: the colour stand-in has no network to replace; "
-                            "give a checkpoint as the detector")
-        from dataclasses import replace
-
-        scene = scene if scene is not None else SceneConfig()
-        cam = replace(scene.camera, width=image_size_px, height=image_size_px)
-        log.info("detector: the built-in colour-threshold stand-in (not the ResNet18-UNet)")
-        return ColourDetector(cam.K, cam.T_cam_world, scene.ball_start_xyz[2], scene.bucket.rim_z)
-    path = Path(spec)
-    if not path.exists():
-        raise UserError(f"detector checkpoint {path} does not exist: train one with "
-                        f"`python -m vision train` or pass --detector {COLOUR}")
-    if window is not None and not Path(window).exists():
-        raise UserError(f"window detector checkpoint {window} does not exist: train one with "
-                        "`python -m vision train --encoder-depth 3 --crop 32`")
-    from vision import Detector
-
-    try:
-        return Detector.load(path, device=device, backend=backend, window=window)
-    except (OSError, ValueError, KeyError, RuntimeError) as exc:
-        raise UserError(f"cannot load detector checkpoint {path}: {exc}") from exc
-
-
-def perception_for(config: Any, scene: SceneConfig, layout: ObservationLayout, detector: Any = None,
-                   looks: RandomizationConfig | None = None,
-                   ) -> tuple[Perception, bool, RandomizationConfig | None]:
-    """An env's perception: its source, whether it defers (detector mode without a detector),
-    and detector mode's look ranges (None in oracle mode).
-
-    Args:
-        config: the env's :class:`~rl.env.config.EnvConfig`.
-        scene: the world's config (the priors, the stand-in's camera).
-        layout: the task's observation layout.
-        detector: a detector, a checkpoint, ``"colour"``, or None.
-        looks: the look ranges to use; None: :func:`resolve_looks`.
-    """
-    if config.source == "oracle":
-        return Perception(OracleSource(), layout, nominal_priors(scene)), False, None
-    if isinstance(detector, str):
-        detector = load_detector(detector, scene, config.image_size_px, backend=config.detector_backend,
-                                 window=config.window_detector)
-    if looks is None:
-        looks = resolve_looks(config.appearance, detector)[0]
-    return frame_perception(config, scene, layout, detector, looks), detector is None, looks
-
-
-def frame_perception(config: Any, scene: SceneConfig, layout: ObservationLayout, detector: Any,
-                     looks: RandomizationConfig | None, n_envs: int = 1) -> Perception:
-    """The perception of detector or tracker mode for ``n_envs`` envs: the detector (None:
-    the oracle, for an env whose perception is done by its vector env), and per env a
-    last-estimate filter (detector mode) or a :class:`rl.perception.tracking.TrackerFilter`."""
-    source = DetectorSource(detector) if detector is not None else OracleSource()
-    make_filter = None
-    if config.source == "tracker":
-        from functools import partial
-
-        from rl.perception.tracking import TrackerFilter, tracker_config_for
-
-        radii = tuple(getattr(looks, "ball_radii", ()) or ())
-        tracker = tracker_config_for(scene, (min(radii), max(radii)) if radii else None)
-        noise = getattr(detector, "tracker_noise", None)  # fitted to the network (vision fit-tracker)
-        if noise:
-            tracker = replace(tracker, **noise)
-        make_filter = partial(TrackerFilter, tracker, window_px=config.window_px)
-    return Perception(source, layout, nominal_priors(scene), n_envs, make_filter)
-
-
-def resolve_looks(appearance: str | None, detector: Any) -> tuple[RandomizationConfig, str]:
-    """The look randomisation of detector mode, and a word on where it came from.
-
-    Args:
-        appearance: a preset name (``none``, ``light``, ``full``) or a JSON config file;
-            None: the detector's own training-set config (``detector.json``), the
-            stand-in's :data:`COLOUR_PRESET`, or ``full`` with a warning for a checkpoint
-            that does not record it.
-        detector: the detector (or None when it is not known here).
-    """
-    if appearance is not None:
-        return load_randomization(appearance), str(appearance)
-    own = getattr(detector, "randomization", None)
-    if isinstance(own, dict) and isinstance(own.get("config"), dict):
-        try:
-            return randomization_from_dict(own["config"]), f"the detector's training set ({own.get('preset', '?')})"
-        except ValueError as exc:
-            raise UserError(f"the detector's randomisation config does not fit this sim ({exc}): "
-                            "pass --appearance PRESET") from exc
-    if isinstance(own, dict) and own.get("preset"):
-        return load_randomization(own["preset"]), str(own["preset"])
-    if detector is not None:
-        log.warning("the detector's checkpoint does not record its training set's randomisation: "
-                    "using the 'full' preset (pass --appearance to choose)")
-    return load_randomization("full"), "full"

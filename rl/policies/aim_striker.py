@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from armstrike import UserError, read_json
+from armstrike import UserError, read_json, write_json
 from rl.env.observation import AIM_LAYOUT, ObservationLayout
 from rl.env.rewards import strike_direction
 from sim import SceneConfig
@@ -113,8 +113,6 @@ class LandingModel:
 
     def save(self, path: Path) -> None:
         """Write the model as JSON."""
-        from armstrike import write_json
-
         write_json(path, asdict(self), indent=1)
 
     @classmethod

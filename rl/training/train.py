@@ -19,10 +19,9 @@ from typing import Any
 import numpy as np
 
 from armstrike import UserError, atomic_path, read_json, stderr_is_terminal, write_json
-from armstrike.progress import LOG_INTERVAL_S
-from rl import ENV_IDS, env_config_for, task_for
 from rl.env.config import RewardConfig, Shaping
-from rl.perception.core import load_detector, resolve_looks
+from rl.spec import resolve_spec
+from rl.training.callbacks import EpisodeLog, KeptEval
 from rl.vec.factory import VecKind, make_vec_env
 
 __all__ = ["PPOConfig", "TrainArgs", "learning_curve", "load_run_config", "train"]
@@ -186,69 +185,12 @@ def learning_curve(run: Path, bin_steps: int = 50_000) -> dict[str, Any]:
 
 
 def _callbacks(args: TrainArgs, out: Path, eval_env: Any) -> list[Any]:
-    from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
-
-    class EpisodeLog(BaseCallback):
-        """Appends each finished training episode to episodes.csv; logs charts/ to TensorBoard."""
-
-        def _on_training_start(self) -> None:
-            self._t0 = self._last_line = time.perf_counter()
-            path = out / "episodes.csv"
-            new = not path.exists()
-            self._file = path.open("a", newline="")
-            self._csv = csv.writer(self._file)
-            if new:
-                self._csv.writerow(["timestep", "reward", "success", "length"])
-            self._recent: list[tuple[float, bool]] = []
-
-        def _on_step(self) -> bool:
-            for info, done in zip(self.locals["infos"], self.locals["dones"], strict=True):
-                if done and "episode" in info:
-                    ep = info["episode"]
-                    succ = bool(info.get("is_success", False))
-                    self._csv.writerow([self.num_timesteps, f"{ep['r']:.4f}", int(succ), ep["l"]])
-                    self._recent = (self._recent + [(float(ep["r"]), succ)])[-100:]
-            return True
-
-        def _on_rollout_end(self) -> None:
-            now = time.perf_counter()
-            if args.progress and not stderr_is_terminal() and now - self._last_line >= LOG_INTERVAL_S:
-                self._last_line = now  # a log file gets a line a minute instead of a bar
-                rate = 100 * np.mean([s for _, s in self._recent]) if self._recent else float("nan")
-                print(f"train: {self.num_timesteps} steps, {now - self._t0:.0f} s, success (last 100 "
-                      f"episodes) {rate:.0f} %", flush=True)
-            if self._recent:
-                self.logger.record("charts/success_rate", float(np.mean([s for _, s in self._recent])))
-                self.logger.record("charts/episode_reward", float(np.mean([r for r, _ in self._recent])))
-            self._file.flush()
-
-        def _on_training_end(self) -> None:
-            self._file.close()
-
-    class KeptEval(EvalCallback):
-        """EvalCallback that, on a resume, keeps the run's earlier evaluations (up to the step it
-        resumes at) in evaluations.npz and its best mean reward, so that neither the curve nor
-        best_model.zip forgets the part before the resume."""
-
-        def _init_callback(self) -> None:
-            super()._init_callback()
-            path = out / "evaluations.npz"
-            if not path.exists():
-                return
-            with np.load(path) as old:
-                keep = old["timesteps"] <= self.model.num_timesteps
-                if not keep.any():
-                    return
-                self.evaluations_timesteps = [int(t) for t in old["timesteps"][keep]]
-                self.evaluations_results = [list(r) for r in old["results"][keep]]
-                self.evaluations_length = [list(n) for n in old["ep_lengths"][keep]]
-                if "successes" in old.files:
-                    self.evaluations_successes = [list(s) for s in old["successes"][keep]]
-            self.best_mean_reward = float(max(np.mean(r) for r in self.evaluations_results))
+    """The run's callbacks: episodes.csv, checkpoints, evaluations (kept across a resume)."""
+    from stable_baselines3.common.callbacks import CheckpointCallback
 
     n = args.n_envs
     return [
-        EpisodeLog(),
+        EpisodeLog(out / "episodes.csv", progress_lines=args.progress and not stderr_is_terminal()),
         CheckpointCallback(max(args.checkpoint_freq // n, 1), str(out / "checkpoints"), name_prefix="ppo"),
         KeptEval(eval_env, n_eval_episodes=args.eval_episodes, eval_freq=max(args.eval_freq // n, 1),
                  log_path=str(out), best_model_save_path=str(out), deterministic=True, verbose=0),
@@ -325,16 +267,11 @@ def train(args: TrainArgs) -> int:
                        total_timesteps=args.total_timesteps or own.total_timesteps)
     if args.total_timesteps is None:
         args = replace(args, total_timesteps=DEFAULT_TIMESTEPS)
-    if args.env not in ENV_IDS:
-        raise UserError(f"--env {args.env} is not registered: use one of {', '.join(ENV_IDS)}")
-    env_cfg, task = env_config_for(args.env), task_for(args.env)
-    reward = RewardConfig(shaping=args.shaping)
-    env_cfg = replace(env_cfg, reward=reward, detect_every=args.detect_every, latency_frames=args.latency_frames,
-                      appearance=args.appearance, **(
-        {"ball_y_range_m": args.ball_y_range_m} if args.ball_y_range_m is not None else {}), **(
-        {"ball_x_m": args.ball_x_m} if args.ball_x_m is not None else {}))
-    if env_cfg.source != "oracle" and args.detector is None:
-        raise UserError(f"--env {args.env} reads a detector: pass --detector CKPT (or --detector colour)")
+    overrides = {k: v for k, v in (("ball_y_range_m", args.ball_y_range_m), ("ball_x_m", args.ball_x_m))
+                 if v is not None}
+    spec = resolve_spec(args.env, args.detector, reward=RewardConfig(shaping=args.shaping),
+                        detect_every=args.detect_every, latency_frames=args.latency_frames,
+                        appearance=args.appearance, **overrides)
     if args.n_envs < 1 or args.total_timesteps < 1:
         raise UserError("--n-envs and --total-timesteps must be at least 1")
     init_path: Path | None = None
@@ -350,12 +287,8 @@ def train(args: TrainArgs) -> int:
 
     torch.set_num_threads(1)
     warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
-    looks, looks_from = None, None
-    if env_cfg.source != "oracle":  # resolved once, here, and recorded in config.json
-        spec = args.detector if env_cfg.appearance is None else None
-        looks, looks_from = resolve_looks(env_cfg.appearance, spec and load_detector(spec, device="cpu"))
-    venv = make_vec_env(env_cfg, args.n_envs, args.seed, args.vec, args.detector, task=task, looks=looks)
-    eval_env = make_vec_env(env_cfg, 1, args.seed + 10_000, "dummy", args.detector, task=task, looks=looks)
+    venv = make_vec_env(spec, args.n_envs, args.seed, args.vec)
+    eval_env = make_vec_env(spec, 1, args.seed + 10_000, "dummy")
     try:
         model, init_steps = _model(args, venv, resume_from, init_path, out)
     except BaseException:
@@ -374,8 +307,8 @@ def train(args: TrainArgs) -> int:
     resolved = {
         "args": asdict(args),
         "env_id": args.env,
-        "env_config": asdict(env_cfg),
-        **({"looks": {"from": looks_from, "config": asdict(looks)}} if looks is not None else {}),
+        "env_config": asdict(spec.config),
+        **({"looks": {"from": spec.looks_from, "config": asdict(spec.looks)}} if spec.looks is not None else {}),
         "seed": args.seed,
         **({"init_from": str(args.init_from), "init_timesteps": init_steps} if init_path is not None else carried),
         "versions": {"stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__},

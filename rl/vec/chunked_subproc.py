@@ -5,7 +5,7 @@ detection (about 6 ms a frame on one core, batched). With one process per env an
 the detector in the main process, the two phases take turns and the process
 switches add about a millisecond an env. Here each of ``n_workers`` processes (one
 per core) holds ``k`` envs in a :class:`~stable_baselines3.common.vec_env.DummyVecEnv`
-wrapped in :class:`rl.vec.factory.PerceptionVecEnv` with its own one-thread detector: every
+wrapped in :class:`rl.perception.wrappers.PerceptionVecEnv` with its own one-thread detector: every
 core renders its chunk and then detects it in one batch, and the main process only
 runs the policy (``rl bench --vec pool`` against ``--vec subproc`` measures the gain).
 
@@ -17,6 +17,9 @@ method calls are routed accordingly, through SB3's public VecEnv API only.
 from __future__ import annotations
 
 import multiprocessing as mp
+import pickle
+import signal
+import traceback
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -53,8 +56,6 @@ def _drain(remotes: Sequence[Any]) -> None:
 
 def _worker(remote: Any, parent_remote: Any, build: CloudpickleWrapper) -> None:
     parent_remote.close()
-    import signal
-
     import torch
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C stops the main process, which closes us
@@ -92,9 +93,6 @@ class _WorkerError:
     """An exception raised in a worker, carried to the main process with its traceback."""
 
     def __init__(self, message: str, exc: BaseException) -> None:
-        import pickle
-        import traceback
-
         self.message = message
         self.traceback = "".join(traceback.format_exception(exc))
         try:  # keep the original type where it survives the trip (a UserError stays one)

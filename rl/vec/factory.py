@@ -1,15 +1,21 @@
-"""Vector envs for training, evaluation and benchmarks: one factory, one batched perception.
+"""Building envs from a :class:`~rl.spec.RunSpec`: env thunks, then a vector env over them.
 
-:func:`make_vec_env` builds seeded BucketStrike envs:
+As SB3's ``make_vec_env``: :func:`env_thunks` gives one seeded thunk per env (the env, its
+perception wrapper or its sensor, :class:`EpisodeSchedule`, ``Monitor``), then
+:func:`make_vec_env` puts them in a vector env:
 
 - oracle mode: SB3's :class:`SubprocVecEnv` (one process per env) or :class:`DummyVecEnv`;
-- detector mode, ``vec="pool"`` (the default, the fastest measured by ``rl bench``):
-  :class:`rl.vec.chunked_subproc.ChunkedSubprocVecEnv`, one process per core, each stepping a
-  chunk of envs and detecting their frames in one batch (:class:`PerceptionVecEnv` with
-  its own one-thread detector); the main process only runs the policy;
-- detector mode, ``vec="subproc"``: SB3's :class:`SubprocVecEnv`, one env per process,
-  each with its own one-thread detector (detecting one frame at a time);
+- detector and tracker modes, ``vec="pool"`` (the default, the fastest measured by ``rl
+  bench``): :class:`rl.vec.chunked_subproc.ChunkedSubprocVecEnv`, one process per core, each
+  stepping a chunk of sensed envs and detecting their frames in one batch
+  (:func:`rl.perception.factory.perceive_vec` in the worker, with its own one-thread
+  detector); the main process only runs the policy;
+- ``vec="subproc"``: SB3's :class:`SubprocVecEnv`, one env per process, each with its own
+  one-thread detector (its :class:`~rl.perception.wrappers.PerceptionWrapper`);
 - ``vec="dummy"``: every env in this process, one batched detection per step.
+
+:func:`make_env` builds one env (what :func:`gymnasium.make` gives, through
+:func:`make_registered`).
 
 Evaluation uses the same envs with an :class:`EpisodeSchedule` per env: env ``i`` plays
 episodes ``i, i + n, i + 2n, ...``, each with its own seed, so that every policy meets the
@@ -26,17 +32,16 @@ from typing import Any, Literal
 import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecEnvWrapper
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
-from rl.vec.chunked_subproc import ChunkedSubprocVecEnv, chunk_sizes
-from rl.env.config import EnvConfig
 from rl.env.core import BucketStrikeEnv
-from rl.perception.core import Job, Perception, frame_perception, load_detector, resolve_looks
-from rl.env.tasks import Task, task_class
-from sim import SceneConfig
-from sim.randomization import RandomizationConfig
+from rl.perception.factory import perceive, perceive_vec
+from rl.perception.wrappers import Sensor
+from rl.spec import DetectorArg, RunSpec, resolve_spec
+from rl.vec.chunked_subproc import ChunkedSubprocVecEnv, chunk_sizes
 
-__all__ = ["EpisodeSchedule", "PerceptionVecEnv", "VecKind", "child_seeds", "make_vec_env", "usable_cores"]
+__all__ = ["EpisodeSchedule", "VecKind", "child_seeds", "env_thunks", "make_env", "make_registered", "make_vec_env",
+           "usable_cores"]
 
 VecKind = Literal["pool", "subproc", "dummy"]
 """How the envs are spread over processes (see the module docstring)."""
@@ -77,82 +82,9 @@ class EpisodeSchedule(gym.Wrapper):
         return self.env.reset(seed=seed, options=options)
 
 
-def _env_factory(config: EnvConfig, seed: int, task: type[Task], looks: RandomizationConfig | None,
-                 detector: Any = None, threads: int = 1) -> Callable[[], gym.Env]:
-    def make() -> gym.Env:
-        import torch
-
-        torch.set_num_threads(threads)
-        env = BucketStrikeEnv(config, detector=detector, task=task, looks=looks)
-        env = Monitor(EpisodeSchedule(env), info_keywords=("is_success",))
-        env.reset(seed=seed)  # seeds the env's generator; later resets continue it
-        return env
-
-    return make
-
-
-class PerceptionVecEnv(VecEnvWrapper):
-    """Fill the observations of deferring envs from one batched :class:`Perception` per step.
-
-    The envs run with ``detector=None``: each observation's frame arrives in
-    ``info["view"]`` (and the first frame of an automatically reset env in
-    ``reset_infos``). One source call per step covers all of them; the estimates go into
-    the observations, the terminal observations and the ``ball_found``/``bucket_found`` flags.
-
-    Args:
-        venv: SB3's DummyVecEnv of deferring envs (its ``reset_infos`` are read).
-        perception: with one filter per env of ``venv``.
-    """
-
-    def __init__(self, venv: VecEnv, perception: Perception) -> None:
-        super().__init__(venv)
-        self.perception = perception
-
-    def _fill(self, obs: np.ndarray, jobs: list[tuple[int, int, dict[str, Any], bool]]) -> None:
-        """``jobs``: (row of ``obs``, env, the info holding its view, first of an episode)."""
-        found = self.perception.apply(obs, [Job(row, env, info.pop("view", None), new)
-                                            for row, env, info, new in jobs])
-        for (_, _, info, _), est in zip(jobs, found, strict=True):
-            info["ball_found"], info["bucket_found"] = est.ball_found, est.bucket_found
-
-    def step_async(self, actions: np.ndarray) -> None:
-        """Tell each env which window to render (tracker mode's fast path), then step them."""
-        for env, filt in zip(self.venv.envs, self.perception.filters, strict=True):  # type: ignore[attr-defined]
-            env.unwrapped.window_box = filt.window_box()
-        self.venv.step_async(actions)
-
-    def reset(self) -> np.ndarray:
-        """Reset every env and perceive the first frames."""
-        obs = self.venv.reset()
-        infos = self.venv.reset_infos
-        self._fill(obs, [(i, i, infos[i], True) for i in range(self.num_envs)])
-        self.reset_infos = infos
-        return obs
-
-    def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
-        """Step every env; one source call over the frames of all of them."""
-        obs, rewards, dones, infos = self.venv.step_wait()
-        n = self.num_envs
-        done = [i for i in range(n) if dones[i]]
-        # rows 0..n-1: the observations; n + k: the terminal observation of the k-th done env
-        rows = np.concatenate([obs] + [infos[i]["terminal_observation"][None] for i in done])
-        jobs: list[tuple[int, int, dict[str, Any], bool]] = []
-        for i in range(n):  # a done env: the episode's last view, then the new episode's first
-            if dones[i]:
-                jobs += [(n + done.index(i), i, infos[i], False), (i, i, self.venv.reset_infos[i], True)]
-            else:
-                jobs.append((i, i, infos[i], False))
-        self._fill(rows, jobs)
-        obs[:] = rows[:n]
-        for k, i in enumerate(done):
-            infos[i]["terminal_observation"] = rows[n + k]
-        self.reset_infos = self.venv.reset_infos
-        return obs, rewards, dones, infos
-
-
 class _FreshInfoDummyVecEnv(DummyVecEnv):
     """SB3's DummyVecEnv, its infos copied shallowly: each env's ``step`` makes a new info dict,
-    and a deferring env's holds its view (the frame), which the deep copy copied every step
+    and a sensed env's holds its view (the frame), which the deep copy copied every step
     for :class:`PerceptionVecEnv` to drop (about 5 % of a tracker-mode step with 32 px windows,
     under cProfile). ``step_wait`` is SB3 2.9.2's but for the copy: check it against SB3's on
     an upgrade."""
@@ -170,53 +102,76 @@ class _FreshInfoDummyVecEnv(DummyVecEnv):
                 [dict(info) for info in self.buf_infos])
 
 
-def _perceiving_envs(config: EnvConfig, seeds: list[int], task: type[Task], looks: RandomizationConfig,
-                     detector: Any) -> VecEnv:
-    """Deferring envs of ``seeds`` in this process, perceived in one batch per step."""
-    if isinstance(detector, str):
-        detector = load_detector(detector, SceneConfig(), config.image_size_px, backend=config.detector_backend,
-                                 window=config.window_detector)
-    venv = _FreshInfoDummyVecEnv([_env_factory(config, s, task, looks) for s in seeds])
-    scene = task.world or SceneConfig()
-    return PerceptionVecEnv(venv, frame_perception(config, scene, task.layout, detector, looks, len(seeds)))
+def make_env(spec: RunSpec, render_mode: str | None = None, perceive_here: bool = True) -> gym.Env:
+    """One env of ``spec``: the :class:`~rl.env.core.BucketStrikeEnv` in its perception
+    (:func:`rl.perception.factory.perceive`), or with ``perceive_here=False`` in a
+    :class:`~rl.perception.wrappers.Sensor` only (a batched perception wraps its vector env)."""
+    env = BucketStrikeEnv(spec.config, task=spec.task, looks=spec.looks, render_mode=render_mode)
+    if not perceive_here:
+        return Sensor(env, spec.config)
+    return perceive(env, spec.config, spec.detector, spec.looks)
 
 
-def make_vec_env(config: EnvConfig, n_envs: int, seed: int, vec: VecKind = "pool", detector: Any = None,
-                 n_workers: int | None = None, task: type[Task] | None = None,
-                 looks: RandomizationConfig | None = None) -> VecEnv:
-    """Build ``n_envs`` seeded envs; in detector mode, perceived in batches.
+def make_registered(env_id: str, detector: DetectorArg = None, render_mode: str | None = None,
+                    **overrides: Any) -> gym.Env:
+    """The entry point of every registered id: ``gymnasium.make(env_id, detector=..., **overrides)``.
 
     Args:
-        config: the env; ``config.source`` picks oracle or detector mode.
+        env_id: the id (set by :func:`rl.registry.register_task`).
+        detector: perceiving ids: a vision checkpoint folder, ``"colour"`` or a detector object.
+        render_mode: None or "rgb_array".
+        overrides: :class:`~rl.env.config.EnvConfig` fields.
+
+    Raises:
+        UserError: a perceiving id without a detector (``BucketStrikeAim-Detector-v0 needs
+            detector=: ...``), or what :func:`rl.spec.resolve_spec` raises.
+    """
+    return make_env(resolve_spec(env_id, detector, **overrides), render_mode)
+
+
+def env_thunks(spec: RunSpec, seeds: Sequence[int], perceive_here: bool = True,
+               threads: int = 1) -> list[Callable[[], gym.Env]]:
+    """One thunk per seed, as SB3's ``make_vec_env`` makes them: :func:`make_env`, then
+    :class:`EpisodeSchedule` and ``Monitor``, reset once with the seed (later resets continue
+    the env's generator). ``threads``: torch's, in the process that calls the thunk."""
+    def make(seed: int) -> gym.Env:
+        import torch
+
+        torch.set_num_threads(threads)
+        env = Monitor(EpisodeSchedule(make_env(spec, perceive_here=perceive_here)), info_keywords=("is_success",))
+        env.reset(seed=seed)
+        return env
+
+    return [partial(make, int(s)) for s in seeds]
+
+
+def _perceived_chunk(spec: RunSpec, seeds: Sequence[int]) -> VecEnv:
+    """Sensed envs of ``seeds`` in this process, perceived in one batch per step."""
+    venv = _FreshInfoDummyVecEnv(env_thunks(spec, seeds, perceive_here=False))
+    return perceive_vec(venv, spec.config, spec.detector, spec.looks)
+
+
+def make_vec_env(spec: RunSpec, n_envs: int, seed: int, vec: VecKind = "pool",
+                 n_workers: int | None = None) -> VecEnv:
+    """Build ``n_envs`` seeded envs of ``spec``; in detector and tracker modes, perceived in batches.
+
+    Args:
+        spec: the run's spec (:func:`rl.spec.resolve_spec`).
         n_envs: number of envs.
         seed: root seed; env i gets the i-th child of ``SeedSequence(seed)``.
         vec: how to spread them over processes (see the module docstring); oracle mode
             treats "pool" as "subproc".
-        detector: detector mode only: an object (it must pickle for "pool" and
-            "subproc"), a checkpoint path or ``"colour"``.
         n_workers: ``vec="pool"``: processes; None: one per usable core.
-        task: the task class; None: ``rl.env.tasks.TASKS[config.task]``.
-        looks: detector mode's look ranges; None: from ``config.appearance`` or the
-            detector's checkpoint (:func:`rl.perception.core.resolve_looks`).
     """
     seeds = child_seeds(seed, n_envs)
-    task = task or task_class(config.task)
-    if config.source == "oracle":
-        fns = [_env_factory(config, s, task, None) for s in seeds]
+    if spec.detector is None:
+        fns = env_thunks(spec, seeds)
         return _FreshInfoDummyVecEnv(fns) if vec == "dummy" else SubprocVecEnv(fns, start_method="forkserver")
-    if detector is None:
-        raise ValueError("detector mode needs a detector (an object, a checkpoint or 'colour')")
-    if looks is None and isinstance(detector, str) and config.appearance is None:  # its own, read here
-        looks, _ = resolve_looks(None, load_detector(detector, SceneConfig(), config.image_size_px,
-                                                     device="cpu"))
-    elif looks is None:
-        looks, _ = resolve_looks(config.appearance, None if isinstance(detector, str) else detector)
     if vec == "dummy":
-        return _perceiving_envs(config, seeds, task, looks, detector)
+        return _perceived_chunk(spec, seeds)
     if vec == "subproc":
-        return SubprocVecEnv([_env_factory(config, s, task, looks, detector) for s in seeds],
-                             start_method="forkserver")
+        return SubprocVecEnv(env_thunks(spec, seeds), start_method="forkserver")
     sizes = chunk_sizes(n_envs, n_workers if n_workers is not None else usable_cores())
     starts = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
-    return ChunkedSubprocVecEnv([partial(_perceiving_envs, config, seeds[a:b], task, looks, detector)
+    return ChunkedSubprocVecEnv([partial(_perceived_chunk, spec, seeds[a:b])
                                  for a, b in zip(starts[:-1], starts[1:], strict=True)])

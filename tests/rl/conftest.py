@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import pytest
+from stable_baselines3.common.vec_env import VecEnv
 
-from rl.perception.core import COLOUR_PRESET, ColourDetector
+from rl.perception.colour_detector import COLOUR_PRESET, ColourDetector
+from rl.spec import resolve_spec
+from rl.vec.factory import make_env, make_vec_env
 from sim import SceneConfig
 from vision.types import Detection
 
@@ -67,3 +72,15 @@ class CountingDetector:
 @pytest.fixture
 def detector() -> ColourDetector:
     return colour_detector()
+
+
+def perceived(env: Any, detector: Any = None, **kwargs: Any) -> gym.Env:
+    """One env with its perception, as ``gymnasium.make(id, detector=...)`` builds it: ``env``
+    an id or an EnvConfig, ``kwargs`` those of :func:`rl.spec.resolve_spec`."""
+    return make_env(resolve_spec(env, detector, **kwargs))
+
+
+def vec_env(env: Any, n_envs: int, seed: int, vec: str = "dummy", detector: Any = None, n_workers: int | None = None,
+            **kwargs: Any) -> VecEnv:
+    """``rl.vec.factory.make_vec_env`` of the spec that ``env``, ``detector`` and ``kwargs`` resolve to."""
+    return make_vec_env(resolve_spec(env, detector, **kwargs), n_envs, seed, vec, n_workers)  # type: ignore[arg-type]

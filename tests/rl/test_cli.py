@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from rl.evaluation.bench import bench_oracle
 from rl.cli import main
+from rl.evaluation.timing import bench_oracle
 
 TINY_PPO = ["--ppo.n-steps", "64", "--ppo.batch-size", "64", "--ppo.n-epochs", "2", "--ppo.net-arch", "16", "16"]
 

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 import rl
-from rl.policies.aim_striker import DEFAULT_MODEL_PATH, AimStriker, LandingModel, geometry_key
-from rl.policies.baselines import NoAimPusher, RandomPolicy
 from rl.env.config import env_config_from_dict
 from rl.env.observation import AIM_LAYOUT
 from rl.env.tasks import AimTask
+from rl.policies.aim_striker import DEFAULT_MODEL_PATH, AimStriker, LandingModel, geometry_key
+from rl.policies.baselines import NoAimPusher, RandomPolicy
 from sim import SceneConfig
 from sim.levels import AIM_SCENE, AimScene
 
@@ -149,10 +149,9 @@ def test_the_interpolating_robot_ends_each_step_at_the_same_target() -> None:
 def test_injected_bias_and_noise_are_seeded_and_absent_when_zero() -> None:
     from rl.env.config import EstimateNoise
 
-    cfg = rl.env_config_for(AIM)
-    truth = gym.make(AIM).unwrapped
-    biased = rl.BucketStrikeEnv(replace(cfg, noise=EstimateNoise(ball_bias_m=0.02)), task=AimTask)
-    noisy = rl.BucketStrikeEnv(replace(cfg, noise=EstimateNoise(bucket_sigma_m=0.005)), task=AimTask)
+    truth = gym.make(AIM)
+    biased = gym.make(AIM, noise=EstimateNoise(ball_bias_m=0.02))
+    noisy = gym.make(AIM, noise=EstimateNoise(bucket_sigma_m=0.005))
     try:
         o0, _ = truth.reset(seed=5)
         o1, _ = biased.reset(seed=5)
@@ -170,12 +169,13 @@ def test_injected_bias_and_noise_are_seeded_and_absent_when_zero() -> None:
 
 
 def test_one_frame_of_latency_shows_the_previous_state() -> None:
-    env = rl.BucketStrikeEnv(replace(rl.env_config_for(AIM), latency_frames=1), task=AimTask)
+    env = gym.make(AIM, latency_frames=1)
     try:
         obs, _ = env.reset(seed=0)
         start = obs[AIM_LAYOUT.ball].copy()
-        moved = env.world.position("ball") + np.array([0.0, 0.05, 0.0])
-        env.world.reset_ball(moved)
+        world = env.unwrapped.world
+        moved = world.position("ball") + np.array([0.0, 0.05, 0.0])
+        world.reset_ball(moved)
         first = env.step(np.zeros(3, np.float32))[0]
         second = env.step(np.zeros(3, np.float32))[0]
         assert np.allclose(first[AIM_LAYOUT.ball], start)  # still the frame before the move
@@ -186,7 +186,7 @@ def test_one_frame_of_latency_shows_the_previous_state() -> None:
 
 def test_nominal_calibration_hands_the_detector_the_rigs_camera_not_the_episodes() -> None:
     from sim.randomization import PRESETS
-    from tests.rl.conftest import colour_detector
+    from tests.rl.conftest import colour_detector, perceived
 
     seen = []
 
@@ -200,12 +200,13 @@ def test_nominal_calibration_hands_the_detector_the_rigs_camera_not_the_episodes
 
     for calibration in ("frame", "nominal"):
         cfg = replace(rl.env_config_for("BucketStrikeAim-Detector-v0"), calibration=calibration)
-        env = rl.BucketStrikeEnv(cfg, detector=Recording(), task=AimTask, looks=PRESETS["full"])
+        env = perceived(cfg, Recording(), looks=PRESETS["full"])
         try:
             env.reset(seed=1)
             K, T = seen[-1]
-            assert not np.allclose(env.camera.T_cam_world, env.base_camera.T_cam_world)  # the camera jittered
-            told = env.base_camera if calibration == "nominal" else env.camera
+            base = env.unwrapped
+            assert not np.allclose(base.camera.T_cam_world, base.base_camera.T_cam_world)  # the camera jittered
+            told = base.base_camera if calibration == "nominal" else base.camera
             assert np.allclose(K, told.K) and np.allclose(T, told.T_cam_world)
         finally:
             env.close()
@@ -268,8 +269,7 @@ def test_solid_distractors_stop_the_ball_and_visual_ones_do_not(solid: bool) -> 
 def test_the_aim_levels_distractors_are_solid_and_keep_clear_of_the_strike_corridor() -> None:
     from sim.randomization import PRESETS, clear_of_segments
 
-    env = rl.BucketStrikeEnv(rl.env_config_for("BucketStrikeAim-Detector-v0"), detector="colour",
-                             task=AimTask, looks=PRESETS["full"])
+    env = rl.BucketStrikeEnv(rl.env_config_for("BucketStrikeAim-Detector-v0"), task=AimTask, looks=PRESETS["full"])
     placed = 0
     try:
         assert env.looks.stager is not None and env.task.solid_distractors

@@ -33,7 +33,7 @@ def registry_restored():  # noqa: ANN201 - a level registered by a test is gone 
     yield
     for env_id in set(rl.ENV_IDS) - set(ids):
         gym.registry.pop(env_id, None)
-        rl._REGISTERED.pop(env_id, None)
+        rl.registry._REGISTERED.pop(env_id, None)
     rl.ENV_IDS[:] = ids
     TASKS.clear()
     TASKS.update(tasks)

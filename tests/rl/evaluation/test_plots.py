@@ -6,7 +6,13 @@ from pathlib import Path
 
 import numpy as np
 
-from rl.evaluation.plots import draw_detection, plot_success_vs_y, plot_training, plot_trajectories, write_gif
+from rl.evaluation.plots import (
+    draw_detection,
+    plot_success_vs_y,
+    plot_training,
+    plot_trajectories,
+    write_gif,
+)
 from sim import SceneConfig
 from tests.rl.conftest import colour_detector
 

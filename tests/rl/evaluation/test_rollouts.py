@@ -8,8 +8,7 @@ import pytest
 from rl import BucketStrikeEnv, EnvConfig, ScriptedStriker
 from rl.evaluation.evaluate import summarise
 from rl.evaluation.rollouts import run_episodes, wilson_interval
-from rl.vec.factory import make_vec_env
-from tests.rl.conftest import CountingDetector, colour_detector
+from tests.rl.conftest import CountingDetector, colour_detector, vec_env
 
 
 def test_wilson_interval_matches_known_values() -> None:
@@ -34,7 +33,7 @@ def test_run_episodes_is_paired_and_counts_every_episode() -> None:
     striker = _striker()
     runs = []
     for n_envs in (3, 2):
-        venv = make_vec_env(EnvConfig(), n_envs, seed=0, vec="dummy")
+        venv = vec_env(EnvConfig(), n_envs, seed=0, vec="dummy")
         runs.append(run_episodes(venv, striker, 7, seed=5, options={"ball_y_range_m": 0.1}))
         venv.close()
     a, b = runs
@@ -51,10 +50,10 @@ def test_batched_detection_gives_the_same_episodes_as_one_env_per_process() -> N
     striker = _striker()
     cfg = EnvConfig(source="detector")
     det = CountingDetector()
-    batched = make_vec_env(cfg, 2, seed=0, vec="dummy", detector=det)
+    batched = vec_env(cfg, 2, seed=0, vec="dummy", detector=det)
     a = run_episodes(batched, striker, 4, seed=9, options={"ball_y_range_m": 0.1})
     batched.close()
-    one_each = make_vec_env(cfg, 2, seed=0, vec="subproc", detector=colour_detector())
+    one_each = vec_env(cfg, 2, seed=0, vec="subproc", detector=colour_detector())
     b = run_episodes(one_each, striker, 4, seed=9, options={"ball_y_range_m": 0.1})
     one_each.close()
     assert [(r.ball_start_y_m, r.steps, r.success) for r in a] == [(r.ball_start_y_m, r.steps, r.success) for r in b]

@@ -7,21 +7,15 @@ import logging
 import numpy as np
 import pytest
 
-from rl import BucketStrikeEnv, EnvConfig
+from rl import EnvConfig
 from rl.env.observation import PAPER_LAYOUT
-from rl.perception.core import (
-    COLOUR_PRESET,
-    DetectorSource,
-    Job,
-    OracleSource,
-    Perception,
-    View,
-    nominal_priors,
-    resolve_looks,
-)
+from rl.perception.colour_detector import COLOUR_PRESET
+from rl.perception.core import DetectorSource, Job, OracleSource, Perception, View, nominal_priors
+from rl.spec import resolve_looks, resolve_spec
+from rl.vec.factory import make_env
 from sim import SceneConfig
 from sim.randomization import PRESETS
-from tests.rl.conftest import BlindToBall, colour_detector
+from tests.rl.conftest import BlindToBall, colour_detector, perceived
 
 
 def _view(x: float) -> View:
@@ -47,7 +41,7 @@ def test_jobs_are_filled_in_order_with_one_source_call() -> None:
 
 def test_a_miss_keeps_the_last_estimate_until_the_next_episode() -> None:
     det = colour_detector()
-    env = BucketStrikeEnv(EnvConfig(source="detector"), detector=det)
+    env = perceived(EnvConfig(source="detector"), det)
     obs, info = env.reset(seed=0, options={"ball_y_m": 0.05})
     seen = obs[PAPER_LAYOUT.ball].copy()
     env.close()
@@ -64,22 +58,26 @@ def test_detector_mode_looks_default_to_the_detectors_own_training_set(caplog: p
     class Trained:
         randomization = {"preset": "light", "config": {"p_texture": 0.05, "max_distractors": 2}}
 
-    looks, where = resolve_looks(None, Trained())
+    looks, where = resolve_looks(None, Trained.randomization)
     assert looks.p_texture == 0.05 and looks.max_distractors == 2 and "training set" in where
-    assert resolve_looks(None, colour_detector())[0] == PRESETS[COLOUR_PRESET]
-    assert resolve_looks("light", colour_detector())[0] == PRESETS["light"]  # an explicit choice wins
+    spec = resolve_spec(EnvConfig(source="detector"), Trained())  # read from the detector
+    assert spec.looks == looks and spec.looks_from == where
+    assert resolve_spec(EnvConfig(source="detector"), colour_detector()).looks == PRESETS[COLOUR_PRESET]
+    assert resolve_spec(EnvConfig(source="detector"), "colour").looks == PRESETS[COLOUR_PRESET]
+    # an explicit choice wins
+    assert resolve_spec(EnvConfig(source="detector", appearance="light"), colour_detector()).looks == PRESETS["light"]
     with caplog.at_level(logging.WARNING):
-        assert resolve_looks(None, object())[0] == PRESETS["full"]  # an older checkpoint
+        assert resolve_spec(EnvConfig(source="detector"), object()).looks == PRESETS["full"]  # an older checkpoint
     assert "does not record" in caplog.text
 
 
 def test_the_colour_stand_in_needs_its_preset() -> None:
     def found(appearance: str) -> float:
-        env = BucketStrikeEnv(EnvConfig(source="detector", appearance=appearance), detector=colour_detector())
+        env = perceived(EnvConfig(source="detector", appearance=appearance), colour_detector())
         hits = []
         for seed in range(30):
             obs, info = env.reset(seed=seed)
-            close = np.linalg.norm(obs[PAPER_LAYOUT.ball] - env.world.position("ball")) < 0.005
+            close = np.linalg.norm(obs[PAPER_LAYOUT.ball] - env.unwrapped.world.position("ball")) < 0.005
             hits.append(info["ball_found"] and close)
         env.close()
         return float(np.mean(hits))
@@ -88,13 +86,24 @@ def test_the_colour_stand_in_needs_its_preset() -> None:
     assert found("full") < 0.9  # textures, random colours and light: thresholds fail
 
 
-def test_a_deferring_env_never_shows_the_simulators_state() -> None:
-    env = BucketStrikeEnv(EnvConfig(source="detector", appearance=COLOUR_PRESET), detector=None)
+def test_a_perceiving_env_never_shows_the_simulators_state() -> None:
+    env = perceived(EnvConfig(source="detector", appearance=COLOUR_PRESET), BlindToBall())
     try:
         obs, info = env.reset(seed=0, options={"ball_y_m": 0.09})
-        prior_ball, _ = nominal_priors(env.scene)
+        prior_ball, _ = nominal_priors(env.unwrapped.scene)
         np.testing.assert_allclose(obs[PAPER_LAYOUT.ball], prior_ball, atol=1e-7)  # not (0.8, 0.09)
-        assert info["view"].rgb is not None and not info["ball_found"]
+        assert info["detected"] and not info["ball_found"] and "view" not in info
+    finally:
+        env.close()
+
+
+def test_a_sensed_env_hands_its_frame_over_in_the_info() -> None:
+    env = make_env(resolve_spec(EnvConfig(source="detector"), "colour"), perceive_here=False)
+    try:
+        _, info = env.reset(seed=0)
+        cam = env.unwrapped.camera
+        assert info["view"].rgb.shape == (128, 128, 3) and np.allclose(info["view"].K, cam.K)
+        assert info["view"].window is None and info["detected"]
     finally:
         env.close()
 

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -12,14 +14,13 @@ from rl import BucketStrikeEnv
 from rl.env.observation import AIM_LAYOUT
 from rl.perception.tracking import tracker_config_for
 from sim.levels import AIM_SCENE
-from tests.rl.conftest import colour_detector
+from tests.rl.conftest import colour_detector, perceived, vec_env
 
 TRACKER = "BucketStrikeAim-Tracker-v0"
 
 
-def _env(**overrides) -> BucketStrikeEnv:  # noqa: ANN003
-    cfg = replace(rl.env_config_for(TRACKER), appearance="none", calibration="frame", **overrides)
-    return BucketStrikeEnv(cfg, detector=colour_detector(), task=rl.task_for(TRACKER))
+def _env(**overrides) -> gym.Env:  # noqa: ANN003
+    return perceived(TRACKER, colour_detector(), appearance="none", calibration="frame", **overrides)
 
 
 def test_the_tracker_config_restates_the_levels_world() -> None:
@@ -33,18 +34,18 @@ def test_tracker_mode_follows_a_rolling_ball_and_fills_the_velocity_slots() -> N
     env = _env()
     try:
         obs, info = env.reset(seed=3)
-        truth = env.world.position("ball")
+        truth = env.unwrapped.world.position("ball")
         assert info["ball_found"] and np.linalg.norm(obs[AIM_LAYOUT.ball][:2] - truth[:2]) < 0.01
         assert np.allclose(obs[AIM_LAYOUT.ball_velocity], 0.0, atol=0.05)  # at rest
         for _ in range(5):  # resting frames: the tracker locks and measures the ball's radius
             obs, *_ = env.step(np.zeros(3, np.float32))
-        env.world.set_velocity("ball", np.array([0.0, 0.4, 0.0]))  # roll it sideways, away from the arm
+        env.unwrapped.world.set_velocity("ball", np.array([0.0, 0.4, 0.0]))  # roll it sideways, away from the arm
         errors = []
         for _ in range(20):
             obs, *_ = env.step(np.zeros(3, np.float32))
-            errors.append(np.linalg.norm(obs[AIM_LAYOUT.ball_velocity] - env.world.velocity("ball")))
+            errors.append(np.linalg.norm(obs[AIM_LAYOUT.ball_velocity] - env.unwrapped.world.velocity("ball")))
         assert np.median(errors[-10:]) < 0.08, errors  # m/s: the tracker's velocity, not zero
-        assert np.linalg.norm(obs[AIM_LAYOUT.ball][:2] - env.world.position("ball")[:2]) < 0.01
+        assert np.linalg.norm(obs[AIM_LAYOUT.ball][:2] - env.unwrapped.world.position("ball")[:2]) < 0.01
         assert env.perception.filters[0].state.regime == "table"
     finally:
         env.close()
@@ -56,12 +57,12 @@ def test_once_locked_only_a_window_around_the_ball_is_rendered(window_px: int) -
     try:
         _, info = env.reset(seed=5)
         windows = [info["window"]]
-        env.world.set_velocity("ball", np.array([0.0, -0.5, 0.0]))  # a moving ball, away from the arm
+        env.unwrapped.world.set_velocity("ball", np.array([0.0, -0.5, 0.0]))  # a moving ball, away from the arm
         errors = []
         for _ in range(20):
             obs, _, term, trunc, info = env.step(np.zeros(3, np.float32))
             windows.append(info["window"])
-            errors.append(np.linalg.norm(obs[AIM_LAYOUT.ball][:2] - env.world.position("ball")[:2]))
+            errors.append(np.linalg.norm(obs[AIM_LAYOUT.ball][:2] - env.unwrapped.world.position("ball")[:2]))
         assert not windows[0]  # the reset's frame is the full one
         if window_px:
             assert sum(windows) >= 17, windows  # the fast path from the frame after the lock on
@@ -77,7 +78,7 @@ def test_detector_mode_leaves_the_velocity_slots_zero() -> None:
     env = _env(source="detector")
     try:
         env.reset(seed=3)
-        env.world.set_velocity("ball", np.array([0.0, 0.4, 0.0]))
+        env.unwrapped.world.set_velocity("ball", np.array([0.0, 0.4, 0.0]))
         for _ in range(5):
             obs, *_ = env.step(np.zeros(3, np.float32))
         assert np.all(obs[AIM_LAYOUT.ball_velocity] == 0.0)
@@ -86,10 +87,7 @@ def test_detector_mode_leaves_the_velocity_slots_zero() -> None:
 
 
 def test_tracker_mode_runs_in_a_batched_vector_env() -> None:
-    from rl.vec.factory import make_vec_env
-
-    cfg = replace(rl.env_config_for(TRACKER), appearance="none", calibration="frame")
-    venv = make_vec_env(cfg, 2, 0, "dummy", colour_detector(), task=rl.task_for(TRACKER))
+    venv = vec_env(TRACKER, 2, 0, "dummy", colour_detector(), appearance="none", calibration="frame")
     try:
         obs = venv.reset()
         for _ in range(3):
@@ -104,7 +102,7 @@ def test_tracker_mode_runs_in_a_batched_vector_env() -> None:
 
 
 def test_rl_bench_times_tracker_mode_on_a_rolling_ball() -> None:
-    from rl.evaluation.bench import bench_tracker
+    from rl.evaluation.timing import bench_tracker
 
     rate, share = bench_tracker(2, "colour", 32, vec="dummy", steps_per_env=10)
     assert rate > 0 and share >= 0.8  # after the first frames, only windows
@@ -135,7 +133,7 @@ def test_the_tracked_path_of_a_recorded_strike_follows_the_simulators() -> None:
 
 
 def test_rl_bench_times_the_tracking_step_against_the_same_physics() -> None:
-    from rl.evaluation.bench import bench_tracking_step
+    from rl.evaluation.timing import bench_tracking_step
 
     ms, share = bench_tracking_step(2, "colour", 32, repeats=1)
     assert 0.0 < ms < 1000.0 and share >= 0.8  # rendering and detecting cost more than not
@@ -187,13 +185,16 @@ def test_rl_bench_profile_needs_tracker_mode() -> None:
 
 
 def test_tracker_mode_uses_the_noise_fitted_to_its_detector() -> None:
-    from rl.perception.core import frame_perception
+    from rl.perception.factory import make_perception
 
-    cfg = rl.env_config_for("BucketStrikeAim-Tracker-v0")
+    def perception(detector: Any) -> Any:
+        spec = rl.resolve_spec(TRACKER, detector)  # reads the detector's tracker_noise
+        return make_perception(spec.config, AIM_SCENE, AIM_LAYOUT, spec.detector, None)
+
     detector = colour_detector()
-    plain = frame_perception(cfg, AIM_SCENE, AIM_LAYOUT, detector, None)
+    plain = perception(detector)
     detector.tracker_noise = {"sigma_uv_px": 0.7, "radius_px_scale": 0.98}  # as vision fit-tracker writes
-    fitted = frame_perception(cfg, AIM_SCENE, AIM_LAYOUT, detector, None)
+    fitted = perception(detector)
     assert plain.filters[0].config.sigma_uv_px == tracker_config_for(AIM_SCENE).sigma_uv_px
     assert (fitted.filters[0].config.sigma_uv_px, fitted.filters[0].config.radius_px_scale) == (0.7, 0.98)
 

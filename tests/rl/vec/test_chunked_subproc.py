@@ -8,13 +8,13 @@ import pytest
 from stable_baselines3.common.monitor import Monitor
 
 from rl import EnvConfig
+from rl.perception.colour_detector import COLOUR
 from rl.vec.chunked_subproc import chunk_sizes
-from rl.perception.core import COLOUR
-from rl.vec.factory import make_vec_env
+from tests.rl.conftest import vec_env
 
 
 def test_a_failing_worker_raises_its_error_and_close_still_works() -> None:
-    venv = make_vec_env(EnvConfig(source="detector"), 2, seed=1, vec="pool", detector=COLOUR, n_workers=2)
+    venv = vec_env(EnvConfig(source="detector"), 2, seed=1, vec="pool", detector=COLOUR, n_workers=2)
     venv.reset()
     procs = list(venv.processes)
     with pytest.raises(TypeError):
@@ -36,8 +36,8 @@ def test_chunk_sizes_split_contiguously_and_evenly() -> None:
 
 def test_workers_match_one_process_step_for_step() -> None:
     cfg = EnvConfig(source="detector", max_steps=10)  # short episodes: auto-resets happen
-    workers = make_vec_env(cfg, 3, seed=4, vec="pool", detector=COLOUR, n_workers=2)
-    local = make_vec_env(cfg, 3, seed=4, vec="dummy", detector=COLOUR)
+    workers = vec_env(cfg, 3, seed=4, vec="pool", detector=COLOUR, n_workers=2)
+    local = vec_env(cfg, 3, seed=4, vec="dummy", detector=COLOUR)
     rng = np.random.default_rng(0)
     try:
         assert workers.num_envs == 3
@@ -66,7 +66,7 @@ def test_workers_match_one_process_step_for_step() -> None:
 
 
 def test_attribute_and_method_calls_reach_the_right_env() -> None:
-    venv = make_vec_env(EnvConfig(source="detector"), 3, seed=1, vec="pool", detector=COLOUR, n_workers=2)
+    venv = vec_env(EnvConfig(source="detector"), 3, seed=1, vec="pool", detector=COLOUR, n_workers=2)
     try:
         assert venv.env_is_wrapped(Monitor) == [True, True, True]
         assert venv.get_attr("render_mode") == [None, None, None]

@@ -1,4 +1,4 @@
-"""Detector mode through the batched perception VecEnv wrapper (rl.vec.factory.PerceptionVecEnv)."""
+"""Detector mode through the batched perception VecEnv wrapper (rl.perception.wrappers.PerceptionVecEnv)."""
 
 from __future__ import annotations
 
@@ -6,8 +6,7 @@ import numpy as np
 
 from rl import EnvConfig
 from rl.env.observation import PAPER_LAYOUT
-from rl.vec.factory import make_vec_env
-from tests.rl.conftest import BlindToBall, CountingDetector
+from tests.rl.conftest import BlindToBall, CountingDetector, vec_env
 
 BALL = PAPER_LAYOUT.ball
 
@@ -15,7 +14,7 @@ BALL = PAPER_LAYOUT.ball
 def test_one_batched_detect_per_step_fills_observations_and_terminal_observations() -> None:
     det = CountingDetector()
     cfg = EnvConfig(source="detector", max_steps=6)
-    venv = make_vec_env(cfg, 2, seed=0, vec="dummy", detector=det)
+    venv = vec_env(cfg, 2, seed=0, vec="dummy", detector=det)
     try:
         obs = venv.reset()
         assert det.batch_calls == 1 and det.frames == 2
@@ -42,7 +41,7 @@ def test_one_batched_detect_per_step_fills_observations_and_terminal_observation
 
 
 def test_a_blind_detector_keeps_the_prior_and_flags_the_miss() -> None:
-    venv = make_vec_env(EnvConfig(source="detector"), 2, seed=1, vec="dummy", detector=BlindToBall())
+    venv = vec_env(EnvConfig(source="detector"), 2, seed=1, vec="dummy", detector=BlindToBall())
     try:
         obs = venv.reset()
         obs, _, _, infos = venv.step(np.ones((2, 3), np.float32))
@@ -55,7 +54,7 @@ def test_a_blind_detector_keeps_the_prior_and_flags_the_miss() -> None:
 def test_detect_every_k_steps_detects_less_and_keeps_the_estimate() -> None:
     det = CountingDetector()
     cfg = EnvConfig(source="detector", detect_every=4, max_steps=50)
-    venv = make_vec_env(cfg, 2, seed=2, vec="dummy", detector=det)
+    venv = vec_env(cfg, 2, seed=2, vec="dummy", detector=det)
     try:
         venv.reset()
         worlds = venv.env_method("get_wrapper_attr", "world")

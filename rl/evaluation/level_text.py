@@ -1,0 +1,119 @@
+"""The level report's ``report.md``: its tables and lines, from the metrics (:mod:`rl.evaluation.level_report`)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+__all__ = ["report_text"]
+
+
+def _cell(r: dict[str, Any]) -> str:
+    return f"{100 * r['success_rate']:.1f}% [{100 * r['ci_low']:.1f}, {100 * r['ci_high']:.1f}]"
+
+
+def _seeds_cell(rows: list[dict[str, Any]]) -> str:
+    rates = [100 * r["success_rate"] for r in rows]
+    if len(rates) == 1:
+        return _cell(rows[0])
+    return f"{np.mean(rates):.1f}% (min {min(rates):.1f}, max {max(rates):.1f}; {len(rates)} seeds)"
+
+
+_WAYS = ("no contact", "fouled", "short", "long", "wide")
+
+
+def _failure_table(pooled: dict[str, dict[str, Any]]) -> list[str]:
+    """How each policy's pooled episodes failed, by mode (PPO summed over its seeds)."""
+    rows = []
+    for name, modes in pooled.items():
+        for mode, res in modes.items():
+            runs = res if isinstance(res, list) else [res]
+            if not all("failures" in r for r in runs):
+                continue
+            n = sum(r["episodes"] for r in runs)
+            f = {w: sum(r["failures"].get(w, 0) for r in runs) for w in _WAYS}
+            rows.append(f"| {name} | {mode} | {n} | " + " | ".join(f"{100 * f[w] / n:.1f}%" for w in _WAYS) + " |")
+    if not rows:
+        return []
+    return ["", "How the episodes failed (share of all episodes; short / long / wide: where the ball came "
+            "to rest against the bucket, along the line from its start to the bucket; a ball that bounces off "
+            "the rim usually comes to rest beyond it, so long counts those too):", "",
+            "| policy | mode | episodes | " + " | ".join(_WAYS) + " |", "| --- | --- | --- |" + " --- |" * len(_WAYS),
+            *rows]
+
+
+def report_text(m: dict[str, Any]) -> str:
+    """``report.md`` of a level report's ``metrics``."""
+    a = m["args"]
+    lines = [f"# {m['level']}: baselines, PPO and both protocols", "",
+             f"{m['episodes']} episodes per condition, seed {a['seed']}; success with its 95% Wilson "
+             "interval; PPO is the mean over its seeds with the min and max.", "",
+             "## Our protocol: the level's whole reset range, pooled", "",
+             "| policy | oracle | detector |", "| --- | --- | --- |"]
+    pooled = m["pooled"]
+    for name, row in pooled.items():
+        if name.startswith("ppo"):
+            continue
+        lines.append(f"| {name} | {_cell(row['oracle'])} | {_cell(row['detector']) if row.get('detector') else '-'} |")
+    for name in ("ppo", "ppo (Fig. 9 training)"):
+        if name in pooled:
+            o, d = pooled[name]["oracle"], pooled[name].get("detector")
+            lines.append(f"| {name} | {_seeds_cell(o)} | {_seeds_cell(d) if d else '-'} |")
+    if "pusher_speeds" in m:
+        each = ", ".join(f"{v:g} m/s: {100 * r['success_rate']:.1f}%" for v, r in m["pusher_speeds"].items())
+        lines += ["", f"No-aim pusher, each speed (oracle): {each}; the table shows the best."]
+    if "gap_points" in m:
+        lines += ["", f"PPO oracle minus detector success: {m['gap_points']:+.1f} points (mean over seeds)."]
+    lines += _failure_table(pooled)
+    lines += ["", f"## The y grid: ball at ({a['fig9_x']:g}, U(-y, y)), the bucket drawn as usual", "",
+              "| policy | " + " | ".join(f"y = {y:g} m" for y in m["ys"]) + " |",
+              "| --- |" + " --- |" * len(m["ys"])]
+    for name, rows in m["y_grid"].items():
+        lines.append(f"| {name} | " + " | ".join(f"{100 * r['success_rate']:.1f}%" for r in rows) + " |")
+    if m.get("training"):
+        lines += ["", "## How PPO was trained", ""]
+        for t in m["training"]:
+            start = (f", fine-tuned from {t['init_from']} ({t['init_timesteps']} steps before)"
+                     if t.get("init_from") else "")
+            noise = t.get("env_config", {}).get("noise") or {}
+            noisy = (f"; estimate noise {noise}" if any(noise.values()) else "") if isinstance(noise, dict) else ""
+            wall = f"{t['wall_time_s']:.0f} s, " if t.get("wall_time_s") else ""
+            shaping = f", reward shaping {t['shaping']}" if t.get("shaping") else ""
+            lines.append(f"- `{t['run']}`: {t.get('env_id')}, {t.get('timesteps')} env steps, {wall}"
+                         f"seed {t.get('seed')}{shaping}{start}{noisy}")
+    if m.get("detector_error"):
+        e = m["detector_error"]
+        lines += ["", f"## The detector in the loop ({m.get('detector')}; looks: {m.get('looks_from')})", "",
+                  f"Error at reset over {e['resets']} resets, against the simulator (nominal calibration where "
+                  f"the level uses it): ball median {e['ball']['median_mm']:.1f} mm, p95 {e['ball']['p95_mm']:.1f} mm "
+                  f"({e['ball']['n']} found); bucket median {e['bucket']['median_mm']:.1f} mm, p95 "
+                  f"{e['bucket']['p95_mm']:.1f} mm ({e['bucket']['n']} found)."]
+        if "mean_xy_mm" in e["ball"] and "mean_xy_mm" in e["bucket"]:
+            (bx, by), (kx, ky) = e["ball"]["mean_xy_mm"], e["bucket"]["mean_xy_mm"]
+            lines[-1] += (f" Mean signed error (x, y): ball ({bx:+.1f}, {by:+.1f}) mm, bucket ({kx:+.1f}, "
+                          f"{ky:+.1f}) mm (near zero: the error is each episode's camera, not a bias).")
+    if m.get("tolerance"):
+        lines += ["", "## Tolerance to perception error (oracle mode plus injected error)", "",
+                  f"{m['tolerance']['episodes']} episodes per point.", "",
+                  "| policy | " + " | ".join(f"bias {b:g} mm" for b in a["biases_mm"]) + " | "
+                  + " | ".join(f"sigma {s:g} mm" for s in a["sigmas_mm"]) + " |",
+                  "| --- |" + " --- |" * (len(a["biases_mm"]) + len(a["sigmas_mm"]))]
+        for name in m["tolerance"]["bias"]:
+            cells = [f"{100 * r['success_rate']:.0f}%" for r in m["tolerance"]["bias"][name]]
+            cells += [f"{100 * r['success_rate']:.0f}%" for r in m["tolerance"]["sigma"][name]]
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    learning = {k: c for k, c in (m.get("learning") or {}).items() if c["steps"]}
+    if learning:
+        lines += ["", "## PPO through training (`learning.png`)", "",
+                  "| run | env steps logged | training success, last 200k steps | evaluations, last 4 |",
+                  "| --- | --- | --- | --- |"]
+        for name, c in learning.items():
+            steps = np.asarray(c["steps"])
+            last = np.asarray(c["train_success"])[steps >= steps.max() - 200_000]
+            evals = ", ".join(f"{100 * e:.0f}%" for e in c["eval_success"][-4:]) or "-"
+            lines.append(f"| {name} | {c['last_step']:,} | {100 * last.mean():.1f}% | {evals} |")
+    figures = ["`success_vs_y.png`"] + (["`tolerance.png`"] if m.get("tolerance") else []) + (
+        ["`learning.png`"] if learning else [])
+    lines += ["", "Figures: " + ", ".join(figures) + ".", ""]
+    return "\n".join(lines)

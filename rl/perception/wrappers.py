@@ -1,0 +1,228 @@
+"""Perception as wrappers: a :class:`gymnasium.Wrapper` for one env, a ``VecEnvWrapper`` for many.
+
+- :class:`Sensor` (one env): what perception gets of each observation, as ``info["view"]``:
+  the frame rendered at every reset and every ``detect_every``-th step (a window around the
+  tracked ball once the tracker asks for one), with the camera the detector is told
+  (``calibration``), handed over one frame late with ``latency_frames=1``;
+- :class:`PerceptionWrapper` (one env): a sensor whose views go through a
+  :class:`~rl.perception.core.Perception` and the estimate noise into the observation;
+- :class:`PerceptionVecEnv` (a ``DummyVecEnv`` of sensed envs, in one process): one batched
+  source call per step over every env's view, terminal observations included.
+
+:mod:`rl.perception.factory` builds them.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnvWrapper
+
+from armstrike import UserError
+from kinematics import window_intrinsics
+from rl.env.config import EnvConfig, EstimateNoise
+from rl.env.core import BucketStrikeEnv
+from rl.perception.core import Job, Perception, View
+
+__all__ = ["EstimateNoiser", "PerceptionVecEnv", "PerceptionWrapper", "Sensor", "find_sensor"]
+
+
+class Sensor(gym.Wrapper):
+    """Put what perception sees of each observation into ``info["view"]`` (a
+    :class:`~rl.perception.core.View`, or None on a step without a detection), and
+    ``info["detected"]`` and ``info["window"]``.
+
+    Args:
+        env: a :class:`~rl.env.core.BucketStrikeEnv` (or a wrapper around one).
+        config: ``source`` (oracle: the truth only, no frame), ``detect_every``, ``calibration``
+            ("nominal": the views carry the rig's nominal camera, not the episode's) and
+            ``latency_frames`` (0 or 1).
+
+    Raises:
+        UserError: ``latency_frames`` is neither 0 nor 1.
+    """
+
+    def __init__(self, env: gym.Env, config: EnvConfig) -> None:
+        super().__init__(env)
+        if config.latency_frames not in (0, 1):
+            raise UserError(f"latency_frames={config.latency_frames}: use 0 or 1")
+        self.base: BucketStrikeEnv = env.unwrapped  # type: ignore[assignment]
+        self.frames, self.every = config.source != "oracle", max(config.detect_every, 1)
+        self.nominal, self.latency = config.calibration == "nominal", config.latency_frames
+        self.next_box: tuple[int, int, int, int] | None = None
+        """The window to render for the next observation only (None: the full frame)."""
+        self._held: View | None = None
+
+    def _view(self, new_episode: bool) -> View | None:
+        base = self.base
+        ball, bucket, _ = base.truth()
+        view = None
+        if not self.frames:
+            view = View(ball, bucket)
+        elif base.steps % self.every == 0:
+            told = base.base_camera if self.nominal else base.camera  # what the detector is told
+            box = None if new_episode else self.next_box
+            K = told.K if box is None else window_intrinsics(told.K, box)
+            view = View(ball, bucket, base.render_frame(box), K, told.T_cam_world, box)
+        self.next_box = None
+        if self.latency and view is not None:  # hand over the previous frame, keep this one
+            view, self._held = (view if new_episode else self._held), view
+        return view
+
+    def _sense(self, info: dict[str, Any], new_episode: bool) -> dict[str, Any]:
+        view = self._view(new_episode)
+        return info | {"view": view, "detected": view is not None and view.rgb is not None,
+                       "window": view is not None and view.window is not None}
+
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        return obs, self._sense(info, True)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, reward, terminated, truncated, self._sense(info, False)
+
+
+class EstimateNoiser:
+    """One env's injected estimate error: a per-episode bias and per-observation noise in the
+    table plane (:class:`~rl.env.config.EstimateNoise`).
+
+    Its generator comes from the env's at each reset (one draw, only when the noise is
+    active), so the episodes' other draws are as without it.
+    """
+
+    def __init__(self, noise: EstimateNoise) -> None:
+        self.noise = noise
+        self._rng: np.random.Generator | None = None
+        self._bias = np.zeros((2, 3))
+
+    def reset(self, env_rng: np.random.Generator) -> None:
+        """A new episode: its own stream from the env's generator, and this episode's bias."""
+        n = self.noise
+        self._rng = np.random.default_rng(int(env_rng.integers(2**63)))
+        angles = self._rng.uniform(0.0, 2.0 * np.pi, 2)
+        self._bias = np.stack([np.cos(angles), np.sin(angles), np.zeros(2)], axis=1)
+        self._bias *= np.array([[n.ball_bias_m], [n.bucket_bias_m]])
+
+    def __call__(self, ball: np.ndarray, bucket: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The estimates (``(3,)`` metres) plus this episode's bias and this observation's noise."""
+        n, rng = self.noise, self._rng
+        assert rng is not None, "reset() first"
+        sigma = np.array([[n.ball_sigma_m] * 2 + [0.0], [n.bucket_sigma_m] * 2 + [0.0]])
+        jitter = rng.normal(size=(2, 3)) * sigma
+        return ball + self._bias[0] + jitter[0], bucket + self._bias[1] + jitter[1]
+
+
+class PerceptionWrapper(Sensor):
+    """One env's perception: each view through ``perception`` (one env, filter 0) and the
+    estimate noise into the observation and ``info["ball_found"]``/``info["bucket_found"]``.
+
+    Args:
+        env: a :class:`~rl.env.core.BucketStrikeEnv` (or a wrapper around one).
+        config: as :class:`Sensor`'s, and ``noise``.
+        perception: the source and the filter (tracker mode: it asks for the windows).
+    """
+
+    def __init__(self, env: gym.Env, config: EnvConfig, perception: Perception) -> None:
+        super().__init__(env, config)
+        self.perception = perception
+        self.noiser = EstimateNoiser(config.noise) if config.noise.active else None
+
+    def _perceive(self, obs: np.ndarray, info: dict[str, Any], new_episode: bool) -> tuple[np.ndarray, dict]:
+        info = self._sense(info, new_episode)
+        est = self.perception.estimate([Job(0, 0, info.pop("view"), new_episode)])[0]
+        ball, bucket = est.ball_xyz_world, est.bucket_xyz_world
+        if self.noiser is not None:
+            ball, bucket = self.noiser(ball, bucket)
+        # the oracle's velocity is the simulator's; a source's, where it estimates one (else zero)
+        velocity = self.base.truth()[2] if not self.frames else est.ball_velocity_xyz
+        info |= {"ball_found": est.ball_found, "bucket_found": est.bucket_found}
+        return self.base.observation(ball, bucket, velocity), info
+
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        if self.noiser is not None:
+            self.noiser.reset(self.base.np_random)
+        return self._perceive(obs, info, True)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        self.next_box = self.perception.filters[0].window_box()
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        obs, info = self._perceive(obs, info, False)
+        return obs, reward, terminated, truncated, info
+
+
+def find_sensor(env: gym.Env) -> Sensor:
+    """The :class:`Sensor` among ``env``'s wrappers.
+
+    Raises:
+        ValueError: there is none.
+    """
+    while not isinstance(env, Sensor):
+        if not isinstance(env, gym.Wrapper):
+            raise ValueError("no Sensor among the env's wrappers: build the envs with rl.vec.factory.env_thunks")
+        env = env.env
+    return env
+
+
+class PerceptionVecEnv(VecEnvWrapper):
+    """Fill the observations of sensed envs from one batched :class:`Perception` per step.
+
+    Each env's :class:`Sensor` puts its view into ``info["view"]`` (and the first view of an
+    automatically reset env into ``reset_infos``). One source call per step covers all of
+    them; the estimates go into the observations, the terminal observations and the
+    ``ball_found``/``bucket_found`` flags; each env's filter tells its sensor which window to
+    render next.
+
+    Args:
+        venv: a ``DummyVecEnv`` of sensed envs (its ``envs`` and ``reset_infos`` are read).
+        perception: with one filter per env of ``venv``.
+    """
+
+    def __init__(self, venv: DummyVecEnv, perception: Perception) -> None:
+        super().__init__(venv)
+        self.perception = perception
+        self.sensors = [find_sensor(env) for env in venv.envs]
+
+    def _fill(self, obs: np.ndarray, jobs: list[tuple[int, int, dict[str, Any], bool]]) -> None:
+        """``jobs``: (row of ``obs``, env, the info holding its view, first of an episode)."""
+        found = self.perception.apply(obs, [Job(row, env, info.pop("view", None), new)
+                                            for row, env, info, new in jobs])
+        for (_, _, info, _), est in zip(jobs, found, strict=True):
+            info["ball_found"], info["bucket_found"] = est.ball_found, est.bucket_found
+
+    def step_async(self, actions: np.ndarray) -> None:
+        """Tell each env's sensor which window to render (tracker mode's fast path), then step them."""
+        for sensor, filt in zip(self.sensors, self.perception.filters, strict=True):
+            sensor.next_box = filt.window_box()
+        self.venv.step_async(actions)
+
+    def reset(self) -> np.ndarray:
+        """Reset every env and perceive the first frames."""
+        obs = self.venv.reset()
+        infos = self.venv.reset_infos
+        self._fill(obs, [(i, i, infos[i], True) for i in range(self.num_envs)])
+        self.reset_infos = infos
+        return obs
+
+    def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        """Step every env; one source call over the frames of all of them."""
+        obs, rewards, dones, infos = self.venv.step_wait()
+        n = self.num_envs
+        done = [i for i in range(n) if dones[i]]
+        # rows 0..n-1: the observations; n + k: the terminal observation of the k-th done env
+        rows = np.concatenate([obs] + [infos[i]["terminal_observation"][None] for i in done])
+        jobs: list[tuple[int, int, dict[str, Any], bool]] = []
+        for i in range(n):  # a done env: the episode's last view, then the new episode's first
+            if dones[i]:
+                jobs += [(n + done.index(i), i, infos[i], False), (i, i, self.venv.reset_infos[i], True)]
+            else:
+                jobs.append((i, i, infos[i], False))
+        self._fill(rows, jobs)
+        obs[:] = rows[:n]
+        for k, i in enumerate(done):
+            infos[i]["terminal_observation"] = rows[n + k]
+        self.reset_infos = self.venv.reset_infos
+        return obs, rewards, dones, infos

@@ -1,0 +1,85 @@
+"""The gymnasium ids: two or three per task variant, registered by :func:`register_task`.
+
+``{Name}-Oracle-v0`` observes the simulator's ball and bucket; ``{Name}-Detector-v0`` the
+detector's estimates on the top-down frame, and ``{Name}-Tracker-v0`` the detector's frames
+through the 3-D ball tracker. A perceiving id needs ``detector=`` (a vision checkpoint folder,
+``"colour"`` or a :class:`~vision.types.DetectorProtocol`) in :func:`gymnasium.make`; its entry
+point, :func:`rl.vec.factory.make_registered`, resolves the run's spec and wraps the env in
+its perception. This module only holds the table.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+from gymnasium.envs.registration import register, registry
+
+from armstrike import UserError
+from rl.env.config import EnvConfig
+from rl.env.tasks import TASKS, Task
+
+__all__ = ["ENTRY_POINT", "ENV_IDS", "env_config_for", "register_task", "task_for"]
+
+ENV_IDS: list[str] = []
+"""Every registered env id (two or three per :func:`register_task` call)."""
+ENTRY_POINT = "rl.vec.factory:make_registered"
+"""What :func:`gymnasium.make` calls (with ``env_id`` and the caller's keyword arguments)."""
+_SOURCES = {"Oracle": "oracle", "Detector": "detector", "Tracker": "tracker"}
+_REGISTERED: dict[str, tuple[type[Task], EnvConfig]] = {}
+
+
+def register_task(name: str, task: type[Task], tracker: bool = False, **config: Any) -> tuple[str, ...]:
+    """Register ``task`` as ``{name}-Oracle-v0`` and ``{name}-Detector-v0`` (and, with
+    ``tracker``, ``{name}-Tracker-v0``: the detector's frames through the 3-D ball tracker).
+
+    Args:
+        name: the ids' prefix, e.g. ``"BucketStrikeFar"``.
+        task: the task class (its ``name`` goes into :data:`rl.env.tasks.TASKS`).
+        tracker: also register the tracker id (for a layout with the ball's velocity slots).
+        config: :class:`EnvConfig` fields for every id (e.g. ``ball_y_range_m=0.05``).
+
+    Returns:
+        The ids.
+    """
+    if TASKS.get(task.name, task) is not task:
+        raise ValueError(f"task name {task.name!r} is taken by {TASKS[task.name].__name__}: give "
+                         f"{task.__name__} a `name` of its own")
+    TASKS[task.name] = task
+    ids = []
+    for src, source in _SOURCES.items():
+        if source == "tracker" and not tracker:
+            continue
+        env_id = f"{name}-{src}-v0"
+        _REGISTERED[env_id] = (task, replace(EnvConfig(), source=source, task=task.name, **config))  # type: ignore[arg-type]
+        if env_id not in registry:
+            register(id=env_id, entry_point=ENTRY_POINT, kwargs={"env_id": env_id}, max_episode_steps=None)
+        if env_id not in ENV_IDS:
+            ENV_IDS.append(env_id)
+        ids.append(env_id)
+    return tuple(ids)
+
+
+def _entry(env_id: str) -> tuple[type[Task], EnvConfig]:
+    try:
+        return _REGISTERED[env_id]
+    except KeyError:
+        raise UserError(f"env {env_id} is not registered: use one of {', '.join(ENV_IDS)}") from None
+
+
+def env_config_for(env_id: str) -> EnvConfig:
+    """The :class:`EnvConfig` that the registered ``env_id`` builds.
+
+    Raises:
+        UserError: ``env_id`` is not registered.
+    """
+    return _entry(env_id)[1]
+
+
+def task_for(env_id: str) -> type[Task]:
+    """The task class of the registered ``env_id``.
+
+    Raises:
+        UserError: ``env_id`` is not registered.
+    """
+    return _entry(env_id)[0]

@@ -1,0 +1,157 @@
+"""One place resolves a run's spec: env config, task, looks and the detector.
+
+:func:`resolve_spec` turns what a user gives (an env id or an :class:`EnvConfig`, field
+overrides, a detector as a checkpoint folder, ``"colour"`` or an object) into a frozen,
+picklable :class:`RunSpec`. It alone reads a checkpoint's metadata (``detector.json``: the
+training set's look randomisation; ``tracker.json``: the tracker's fitted noise) and resolves
+the looks (:func:`resolve_looks`); everything after it only builds from the spec
+(:mod:`rl.vec.factory`: env thunks and vector envs; :mod:`rl.perception.factory`: perception).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from armstrike import UserError
+from rl.env.config import EnvConfig
+from rl.env.tasks import Task, task_class
+from rl.perception.colour_detector import COLOUR, ColourDetector
+from rl.perception.factory import DetectorSpec
+from rl.registry import ENV_IDS, env_config_for, task_for
+from sim import SceneConfig
+from sim.randomization import RandomizationConfig, load_randomization, randomization_from_dict
+from vision.tracking.noise import read_tracker_noise
+from vision.types import DetectorProtocol
+
+__all__ = ["DetectorArg", "RunSpec", "resolve_looks", "resolve_spec"]
+
+log = logging.getLogger(__name__)
+
+DetectorArg = str | Path | DetectorProtocol | DetectorSpec | None
+"""A detector as users give it: a vision checkpoint folder, ``"colour"``, an object, a spec, or None."""
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """Everything needed to build a run's envs, resolved.
+
+    Attributes:
+        name: the env id (or ``"source=..."`` for a bare config), for messages.
+        config: the env config, overrides applied.
+        task: the task class.
+        looks: the look ranges drawn at each reset (detector and tracker modes; None in
+            oracle mode: the nominal look).
+        looks_from: where the looks came from, in words (None in oracle mode).
+        detector: the detector (None in oracle mode).
+    """
+
+    name: str
+    config: EnvConfig
+    task: type[Task]
+    looks: RandomizationConfig | None = None
+    looks_from: str | None = None
+    detector: DetectorSpec | None = None
+
+    @property
+    def scene(self) -> SceneConfig:
+        """The level's world."""
+        return self.task.world or SceneConfig()
+
+
+def _metadata(spec: DetectorSpec) -> tuple[dict[str, Any] | None, dict[str, float] | None]:
+    """A detector's recorded training-set randomisation and fitted tracker noise."""
+    if spec.is_colour:
+        if spec.window is not None:
+            raise UserError(f"--window-detector {spec.window}: the colour stand-in has no network to replace; "
+                            "give a checkpoint as the detector")
+        return ColourDetector.randomization, None
+    if not spec.is_checkpoint:
+        return getattr(spec.detector, "randomization", None), getattr(spec.detector, "tracker_noise", None)
+    path = Path(spec.detector)  # type: ignore[arg-type]
+    if not path.exists():
+        raise UserError(f"detector checkpoint {path} does not exist: train one with "
+                        f"`python -m vision train` or pass --detector {COLOUR}")
+    if spec.window is not None and not Path(spec.window).exists():
+        raise UserError(f"window detector checkpoint {spec.window} does not exist: train one with "
+                        "`python -m vision train --encoder-depth 3 --crop 32`")
+    from vision.checkpoint import read_detector_config, resolve_checkpoint  # torch
+
+    folder = resolve_checkpoint(path)
+    return read_detector_config(folder).get("randomization"), read_tracker_noise(folder)
+
+
+def resolve_looks(appearance: str | None, randomization: dict[str, Any] | None,
+                  warn: bool = True) -> tuple[RandomizationConfig, str]:
+    """The look randomisation of detector and tracker modes, and a word on where it came from.
+
+    Args:
+        appearance: a preset name (``none``, ``light``, ``full``) or a JSON config file;
+            None: the detector's own training-set config.
+        randomization: what the detector records of its training set (``detector.json``'s
+            ``{"preset": NAME, "config": {...}}``; the stand-in's preset), or None.
+        warn: warn when the detector records nothing (``full`` is used then).
+
+    Raises:
+        UserError: the recorded config does not fit this sim.
+    """
+    if appearance is not None:
+        return load_randomization(appearance), str(appearance)
+    own = randomization
+    if isinstance(own, dict) and isinstance(own.get("config"), dict):
+        try:
+            return randomization_from_dict(own["config"]), f"the detector's training set ({own.get('preset', '?')})"
+        except ValueError as exc:
+            raise UserError(f"the detector's randomisation config does not fit this sim ({exc}): "
+                            "pass --appearance PRESET") from exc
+    if isinstance(own, dict) and own.get("preset"):
+        return load_randomization(own["preset"]), str(own["preset"])
+    if warn:
+        log.warning("the detector's checkpoint does not record its training set's randomisation: "
+                    "using the 'full' preset (pass --appearance to choose)")
+    return load_randomization("full"), "full"
+
+
+def resolve_spec(env: str | EnvConfig, detector: DetectorArg = None, *, task: type[Task] | None = None,
+                 looks: RandomizationConfig | None = None, device: str = "auto", **overrides: Any) -> RunSpec:
+    """Resolve a run's spec.
+
+    Args:
+        env: a registered id (:data:`rl.ENV_IDS`) or an :class:`EnvConfig`.
+        detector: detector and tracker modes: a vision checkpoint folder, ``"colour"``, an
+            object with ``detect_batch`` (it must pickle for the pool and subproc vector envs)
+            or a :class:`DetectorSpec`; ignored in oracle mode.
+        task: the task class; None: the id's, or ``TASKS[config.task]``.
+        looks: the look ranges; None: from ``appearance``, else the detector's own.
+        device: the checkpoint's torch device.
+        overrides: :class:`EnvConfig` fields (e.g. ``ball_y_range_m=0.05``, ``appearance="full"``).
+
+    Raises:
+        UserError: an unknown id or field, a perceiving env without a detector, a checkpoint
+            that is missing or whose metadata does not fit.
+    """
+    if isinstance(env, str):
+        if env not in ENV_IDS:
+            raise UserError(f"env {env} is not registered: use one of {', '.join(ENV_IDS)}")
+        name, config, task = env, env_config_for(env), task or task_for(env)
+    else:
+        name, config, task = f"source={env.source!r}", env, task or task_class(env.task)
+    try:
+        config = replace(config, **overrides)
+    except TypeError as exc:
+        raise UserError(f"{name}: {exc}: use EnvConfig's fields") from exc
+    if config.source == "oracle":
+        return RunSpec(name, config, task)
+    if detector is None:
+        raise UserError(f"{name} needs detector= (--detector on the command line): a vision checkpoint folder "
+                        f"or \"{COLOUR}\"")
+    spec = (detector if isinstance(detector, DetectorSpec) else
+            DetectorSpec(detector, config.detector_backend, config.window_detector, device))
+    randomization, noise = _metadata(spec)
+    spec = replace(spec, tracker_noise=noise)
+    looks_from = None
+    if looks is None:
+        looks, looks_from = resolve_looks(config.appearance, randomization)
+    return RunSpec(name, config, task, looks, looks_from or "given", spec)

@@ -1,0 +1,94 @@
+"""The callbacks of ``python -m rl train`` (SB3 style: each overrides its hooks only).
+
+- :class:`EpisodeLog`: every finished training episode into ``episodes.csv`` (Fig. 8), the
+  ``charts/`` scalars to TensorBoard, and a progress line a minute into a log file;
+- :class:`KeptEval`: SB3's ``EvalCallback`` that keeps a resumed run's earlier evaluations.
+"""
+
+from __future__ import annotations
+
+import csv
+import time
+from pathlib import Path
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
+
+from armstrike.progress import LOG_INTERVAL_S
+
+__all__ = ["EpisodeLog", "KeptEval"]
+
+
+class EpisodeLog(BaseCallback):
+    """Append each finished training episode to ``path`` (``timestep, reward, success, length``);
+    log ``charts/success_rate`` and ``charts/episode_reward`` (the last 100 episodes) at each
+    rollout's end.
+
+    Args:
+        path: the CSV file (appended to; its header written when new).
+        progress_lines: print a progress line at most every :data:`LOG_INTERVAL_S` (for a log
+            file, where a progress bar would not show).
+    """
+
+    def __init__(self, path: Path, progress_lines: bool = False) -> None:
+        super().__init__()
+        self.path, self.progress_lines = Path(path), progress_lines
+        self._recent: list[tuple[float, bool]] = []
+
+    def _on_training_start(self) -> None:
+        self._t0 = self._last_line = time.perf_counter()
+        new = not self.path.exists()
+        self._file = self.path.open("a", newline="")
+        self._csv = csv.writer(self._file)
+        if new:
+            self._csv.writerow(["timestep", "reward", "success", "length"])
+        self._recent = []
+
+    def _on_step(self) -> bool:
+        for info, done in zip(self.locals["infos"], self.locals["dones"], strict=True):
+            if done and "episode" in info:
+                ep = info["episode"]
+                succ = bool(info.get("is_success", False))
+                self._csv.writerow([self.num_timesteps, f"{ep['r']:.4f}", int(succ), ep["l"]])
+                self._recent = (self._recent + [(float(ep["r"]), succ)])[-100:]
+        return True
+
+    def _on_rollout_end(self) -> None:
+        now = time.perf_counter()
+        if self.progress_lines and now - self._last_line >= LOG_INTERVAL_S:
+            self._last_line = now  # a log file gets a line a minute instead of a bar
+            rate = 100 * np.mean([s for _, s in self._recent]) if self._recent else float("nan")
+            print(f"train: {self.num_timesteps} steps, {now - self._t0:.0f} s, success (last 100 "
+                  f"episodes) {rate:.0f} %", flush=True)
+        if self._recent:
+            self.logger.record("charts/success_rate", float(np.mean([s for _, s in self._recent])))
+            self.logger.record("charts/episode_reward", float(np.mean([r for r, _ in self._recent])))
+        self._file.flush()
+
+    def _on_training_end(self) -> None:
+        self._file.close()
+
+
+class KeptEval(EvalCallback):
+    """SB3's ``EvalCallback`` that, on a resume, keeps the run's earlier evaluations (up to the
+    step it resumes at) in ``evaluations.npz`` and its best mean reward, so that neither the
+    curve nor ``best_model.zip`` forgets the part before the resume.
+
+    Args: those of ``EvalCallback``; ``log_path`` is the run folder.
+    """
+
+    def _init_callback(self) -> None:
+        super()._init_callback()
+        path = Path(str(self.log_path)).with_suffix(".npz")  # EvalCallback's own: LOG_PATH/evaluations.npz
+        if not path.exists():
+            return
+        with np.load(path) as old:
+            keep = old["timesteps"] <= self.model.num_timesteps
+            if not keep.any():
+                return
+            self.evaluations_timesteps = [int(t) for t in old["timesteps"][keep]]
+            self.evaluations_results = [list(r) for r in old["results"][keep]]
+            self.evaluations_length = [list(n) for n in old["ep_lengths"][keep]]
+            if "successes" in old.files:
+                self.evaluations_successes = [list(s) for s in old["successes"][keep]]
+        self.best_mean_reward = float(max(np.mean(r) for r in self.evaluations_results))

@@ -43,6 +43,11 @@ def _fake_tree(tmp_path: Path, offender: str, line: str) -> Path:
                     tmp_path.joinpath(*packages[:i]).mkdir(exist_ok=True)
                     (tmp_path.joinpath(*packages[:i]) / "__init__.py").touch()
                 (folder / f"{module}.py").touch()
+        for container in contract.get("containers", []):  # a layers contract inside a package: its layers
+            for name in (n.strip(" ()") for layer in contract["layers"] for n in layer.split("|")):
+                sub = tmp_path.joinpath(*container.split("."), name)
+                sub.mkdir(exist_ok=True)
+                (sub / "__init__.py").touch()
     (tmp_path / "pybullet.py").write_text("")
     (tmp_path / "torch.py").write_text("")
     bad = tmp_path.joinpath(*offender.split(".")).with_suffix(".py") if "." in offender else tmp_path / offender / "bad.py"
@@ -61,6 +66,9 @@ def _fake_tree(tmp_path: Path, offender: str, line: str) -> Path:
         ("vision.tracking.motion", "import torch", "vision.tracking's core"),
         ("vision.tracking.tracker", "from vision.detector import Detector", "vision.tracking's core"),
         ("vision.tracking.types", "from vision.tracking.metrics import summarise", "vision.tracking's core"),
+        ("rl.env.core", "from rl.perception import wrappers", "rl layers"),  # the env wraps no perception
+        ("rl.perception.bad", "import rl.policies", "rl layers"),  # siblings stay independent
+        ("rl.training.bad", "from rl.evaluation import evaluate", "rl layers"),  # evaluation is above
     ],
 )
 def test_the_check_fails_when_a_contract_is_broken(tmp_path: Path, offender: str, line: str,

@@ -22,7 +22,7 @@ from vision.config import BenchmarkArgs
 from vision.data import CLASS_NAMES, read_dataset, read_frame
 from vision.detector import Detector, FrameAnalysis, analyse_frame
 from vision.metrics import IoUAccumulator
-from vision.model import precision_report
+from vision.model import bf16_supported, precision_report
 from vision.report import write_report
 
 __all__ = ["benchmark", "error_stats", "latency"]
@@ -79,27 +79,35 @@ def _record(meta: dict, unet: FrameAnalysis, gt: FrameAnalysis, table_top_z: flo
     return rec
 
 
-def latency(detector: Detector, frame: np.ndarray, repeats: int) -> dict[str, dict[str, float]]:
-    """Milliseconds per frame of ``detect_batch`` (segmentation + geometry), fp32/bf16 x batch 1/8."""
+def _time_batches(detector: Detector, frame: np.ndarray, batch: int, repeats: int) -> dict[str, float]:
+    frames = np.repeat(frame[None], batch, axis=0)
+    for _ in range(3):
+        detector.detect_batch(frames)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        detector.detect_batch(frames)
+        times.append((time.perf_counter() - t0) * 1000 / batch)
+    return {"median_ms_per_frame": float(np.median(times)), "p90_ms_per_frame": float(np.percentile(times, 90))}
+
+
+def latency(detector: Detector, frame: np.ndarray, repeats: int,
+            onnx: Detector | None = None) -> dict[str, dict[str, float]]:
+    """Milliseconds per frame of ``detect_batch`` (segmentation + geometry) at batch 1 and 8:
+    torch in fp32, in bf16 where the device runs it natively (emulated bf16 is no setting
+    anyone would pick, so it is not timed), and ONNX Runtime (fp32) when ``onnx`` is given."""
     out: dict[str, dict[str, float]] = {}
     saved = detector.bf16
     try:
-        for bf16 in (False, True):
+        for bf16 in (False, True) if bf16_supported(detector.device) else (False,):
             detector.bf16 = bf16
             for batch in (1, 8):
-                frames = np.repeat(frame[None], batch, axis=0)
-                for _ in range(3):
-                    detector.detect_batch(frames)
-                times = []
-                for _ in range(repeats):
-                    t0 = time.perf_counter()
-                    detector.detect_batch(frames)
-                    times.append((time.perf_counter() - t0) * 1000 / batch)
-                key = f"{'bf16' if bf16 else 'fp32'}_batch{batch}"
-                out[key] = {"median_ms_per_frame": float(np.median(times)),
-                            "p90_ms_per_frame": float(np.percentile(times, 90))}
+                out[f"{'bf16' if bf16 else 'fp32'}_batch{batch}"] = _time_batches(detector, frame, batch, repeats)
     finally:
         detector.bf16 = saved
+    if onnx is not None:
+        for batch in (1, 8):
+            out[f"onnxruntime_batch{batch}"] = _time_batches(onnx, frame, batch, repeats)
     return out
 
 
@@ -191,7 +199,10 @@ def benchmark(args: BenchmarkArgs) -> dict[str, Any]:
         "cpu_model": cpu_model(),
     }
     if args.latency:
-        metrics["latency"] = latency(detector, read_frame(index, 0)[0], args.latency_repeats)
+        onnx = None
+        if args.latency_onnx and detector.device.type == "cpu":
+            onnx = Detector.load(args.checkpoint, device="cpu", backend="onnxruntime", threads=args.threads)
+        metrics["latency"] = latency(detector, read_frame(index, 0)[0], args.latency_repeats, onnx)
     (args.out / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n")
     (args.out / "frames.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
     write_report(args.out, metrics, records, index, keep, args.gallery)

@@ -88,7 +88,9 @@ class BenchmarkArgs:
     device: str = "auto"
     """auto (CUDA if present, else CPU), cpu or cuda[:N]."""
     latency: bool = True
-    """Measure latency (fp32 and bf16, batch 1 and 8)."""
+    """Measure latency (fp32, bf16 where native, batch 1 and 8)."""
+    latency_onnx: bool = True
+    """Time ONNX Runtime beside torch too (on the CPU; exports CKPT/model.onnx on first use)."""
     latency_repeats: int = 30
     """Timed calls per latency setting (after warm-up)."""
     gallery: int = 12

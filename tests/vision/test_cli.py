@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -28,14 +29,16 @@ def test_a_missing_dataset_is_one_line_and_exit_2(tmp_path: Path, capsys: pytest
 
 @pytest.mark.slow
 def test_benchmark_writes_its_report(tiny_run: Path, tiny_dataset: Path, tmp_path: Path) -> None:
-    out = tmp_path / "report"
-    assert main(["benchmark", "--checkpoint", str(tiny_run), "--data", str(tiny_dataset),
+    out, run = tmp_path / "report", Path(shutil.copytree(tiny_run, tmp_path / "run"))  # ONNX writes model.onnx
+    assert main(["benchmark", "--checkpoint", str(run), "--data", str(tiny_dataset),
                  "--out", str(out), "--latency-repeats", "2", "--gallery", "4"]) == 0
     metrics = json.loads((out / "metrics.json").read_text())
     assert set(metrics["iou"]) == {"background", "table", "arm", "ball", "bucket"}
     assert 0.0 <= metrics["miou"] <= 1.0
     assert {"unet_hough", "unet_refined", "gt_hough", "gt_moments"} <= set(metrics["ball_error_on_table"])
-    assert {"fp32_batch1", "bf16_batch8"} <= set(metrics["latency"])
+    native = metrics["precision"]["bf16_native"]
+    assert {"fp32_batch1", "fp32_batch8", "onnxruntime_batch8"} <= set(metrics["latency"])
+    assert ("bf16_batch8" in metrics["latency"]) == native  # emulated bf16 is not timed
     # the geometry on ground-truth masks is accurate even at 64x64
     assert metrics["ball_error_on_table"]["gt_moments"]["px"]["median"] < 0.5
     text = (out / "report.md").read_text()

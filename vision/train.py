@@ -238,7 +238,8 @@ def train(args: TrainArgs) -> dict[str, Any]:
         (out / "config.json").write_text(json.dumps(_jsonable(args), indent=1) + "\n")
 
     torch.manual_seed(args.seed)
-    memory_format = training_memory_format(device)
+    memory_format = {"auto": training_memory_format(device), "channels_last": torch.channels_last,
+                     "contiguous": torch.contiguous_format}[args.memory_format]
     log.info("training on %s in %s, %s", device, "bf16" if use_bf16 else "fp32",
              str(memory_format).removeprefix("torch."))
     model = build_model(encoder_depth=args.encoder_depth).to(device).to(memory_format=memory_format)

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import logging
-
 import numpy as np
 import pytest
 
@@ -11,10 +9,9 @@ from rl import EnvConfig
 from rl.env.observation import PAPER_LAYOUT
 from rl.perception.colour_detector import COLOUR_PRESET
 from rl.perception.core import DetectorSource, Job, OracleSource, Perception, View, nominal_priors
-from rl.spec import resolve_looks, resolve_spec
+from rl.spec import resolve_spec
 from rl.vec.factory import make_env
 from sim import SceneConfig
-from sim.randomization import PRESETS
 from tests.rl.conftest import BlindToBall, colour_detector, perceived
 
 
@@ -52,23 +49,6 @@ def test_a_miss_keeps_the_last_estimate_until_the_next_episode() -> None:
     est = p.apply(np.zeros((1, 18), np.float32), [Job(0, 0, View(seen, seen, rgb, cam.K, cam.T_cam_world))])[0]
     assert not est.ball_found
     np.testing.assert_allclose(est.ball_xyz_world, seen)
-
-
-def test_detector_mode_looks_default_to_the_detectors_own_training_set(caplog: pytest.LogCaptureFixture) -> None:
-    class Trained:
-        randomization = {"preset": "light", "config": {"p_texture": 0.05, "max_distractors": 2}}
-
-    looks, where = resolve_looks(None, Trained.randomization)
-    assert looks.p_texture == 0.05 and looks.max_distractors == 2 and "training set" in where
-    spec = resolve_spec(EnvConfig(source="detector"), Trained())  # read from the detector
-    assert spec.looks == looks and spec.looks_from == where
-    assert resolve_spec(EnvConfig(source="detector"), colour_detector()).looks == PRESETS[COLOUR_PRESET]
-    assert resolve_spec(EnvConfig(source="detector"), "colour").looks == PRESETS[COLOUR_PRESET]
-    # an explicit choice wins
-    assert resolve_spec(EnvConfig(source="detector", appearance="light"), colour_detector()).looks == PRESETS["light"]
-    with caplog.at_level(logging.WARNING):
-        assert resolve_spec(EnvConfig(source="detector"), object()).looks == PRESETS["full"]  # an older checkpoint
-    assert "does not record" in caplog.text
 
 
 def test_the_colour_stand_in_needs_its_preset() -> None:

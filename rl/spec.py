@@ -19,7 +19,7 @@ from armstrike import UserError
 from rl.env.config import EnvConfig
 from rl.env.tasks import Task, task_class
 from rl.perception.colour_detector import COLOUR, ColourDetector
-from rl.perception.factory import DetectorSpec
+from rl.perception.detectors import DetectorSpec
 from rl.registry import ENV_IDS, env_config_for, task_for
 from sim import SceneConfig
 from sim.randomization import RandomizationConfig, load_randomization, randomization_from_dict

@@ -20,7 +20,7 @@ from armstrike import UserError, write_json
 from rl.evaluation.bench_profile import profile_tracking_step
 from rl.evaluation.timing import bench_detector, bench_oracle, bench_tracker, bench_tracking_step
 from rl.perception.colour_detector import COLOUR
-from rl.perception.factory import DetectorSpec, load_detector
+from rl.perception.detectors import DetectorSpec, load_detector
 from rl.vec.factory import VecKind, usable_cores
 
 __all__ = ["BenchArgs", "bench"]

@@ -24,7 +24,7 @@ from rl.evaluation.plots import (
 )
 from rl.evaluation.rollouts import EpisodeResult, Policy, run_episodes, wilson_interval
 from rl.perception.colour_detector import COLOUR
-from rl.perception.factory import load_detector
+from rl.perception.detectors import load_detector
 from rl.perception.tracking import track_frames
 from rl.policies.baselines import NoAimPusher, RandomPolicy
 from rl.policies.striker import ScriptedStriker
@@ -176,7 +176,7 @@ def evaluate(args: EvaluateArgs) -> int:
     modes = [m for m in args.modes if m == "oracle" or detector is not None]
     # detector mode's spec, once: also the rollout GIF's (the colour stand-in without a detector)
     seen = resolve_spec(replace(base, source="detector"), detector or COLOUR) if (detector or args.gif) else None
-    det_obj = load_detector(seen.detector, SceneConfig(), base.image_size_px) if seen and seen.detector else None
+    det_obj = load_detector(seen.detector, seen.scene, base.image_size_px) if seen and seen.detector else None
     looks_from = seen.looks_from if seen is not None else "full"
 
     policies: dict[str, Policy] = {}

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -49,3 +52,9 @@ def test_a_perceiving_id_sees_the_ball_where_it_is_not_its_prior(env_id: str) ->
             assert abs(obs[layout.ball][1] - base.scene.ball_start_xyz[1]) > 0.03  # not the prior
     finally:
         env.close()
+
+
+def test_importing_rl_registers_the_ids_without_torch() -> None:
+    code = "import sys, gymnasium, rl; assert set(rl.ENV_IDS) <= set(gymnasium.registry); print('torch' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"  # SB3 and torch load with the vector envs and the detector, not with the ids

@@ -12,7 +12,7 @@ import pytest
 from armstrike import UserError
 from rl import EnvConfig, resolve_spec
 from rl.perception.colour_detector import COLOUR_PRESET
-from rl.perception.factory import DetectorSpec
+from rl.perception.detectors import DetectorSpec
 from rl.spec import resolve_looks
 from sim.randomization import PRESETS
 from tests.rl.conftest import colour_detector

@@ -1,13 +1,16 @@
 """The perception factory: the one place that builds perception (and loads its detector).
 
-:func:`perceive` wraps one env, :func:`perceive_vec` a ``DummyVecEnv`` of sensed envs (each
-a :class:`~rl.perception.wrappers.Sensor`); both build their :class:`Perception` with
-:func:`make_perception`, which loads the detector that a
+:func:`wrappers_for` gives the vectorising step a run's perception as wrappers, as SB3's
+``make_vec_env`` takes a ``wrapper_class``: one for each env (:func:`perceive`, or a
+:class:`~rl.perception.wrappers.Sensor` where a vector env perceives a batch) and one for the
+vector env of a chunk of sensed envs (:func:`perceive_vec`). Both build their
+:class:`Perception` with :func:`make_perception`, which loads the detector that a
 :class:`~rl.perception.detectors.DetectorSpec` names (:func:`~rl.perception.detectors.load_detector`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 from functools import partial
 from typing import Any
@@ -27,11 +30,16 @@ from rl.perception.core import (
 )
 from rl.perception.detectors import DetectorSpec, load_detector
 from rl.perception.tracking import TrackerFilter, tracker_config_for
-from rl.perception.wrappers import PerceptionVecEnv, PerceptionWrapper
+from rl.perception.wrappers import PerceptionVecEnv, PerceptionWrapper, Sensor
 from sim import SceneConfig
 from sim.randomization import RandomizationConfig
 
-__all__ = ["make_perception", "perceive", "perceive_vec"]
+__all__ = ["EnvWrapper", "VecWrapper", "make_perception", "perceive", "perceive_vec", "wrappers_for"]
+
+EnvWrapper = Callable[[gym.Env], gym.Env]
+"""Wraps one env (SB3's ``wrapper_class``)."""
+VecWrapper = Callable[[DummyVecEnv], VecEnv]
+"""Wraps a ``DummyVecEnv`` of sensed envs."""
 
 
 def make_perception(config: EnvConfig, scene: SceneConfig, layout: ObservationLayout, detector: DetectorSpec | None,
@@ -88,3 +96,22 @@ def perceive_vec(venv: DummyVecEnv, config: EnvConfig, detector: DetectorSpec | 
     perception = make_perception(config, base.scene, base.task.layout, detector, looks,  # type: ignore[attr-defined]
                                  venv.num_envs)
     return PerceptionVecEnv(venv, perception)
+
+
+def wrappers_for(config: EnvConfig, detector: DetectorSpec | None, looks: RandomizationConfig | None,
+                 batched: bool = False) -> tuple[EnvWrapper, VecWrapper | None]:
+    """A run's perception as wrappers, for the vectorising step to apply.
+
+    Args:
+        config: the env config (``source``, perception's settings).
+        detector: the detector (None in oracle mode).
+        looks: the look ranges (the tracker's ball radii).
+        batched: detector and tracker modes: a vector env perceives its envs in one batch.
+
+    Returns:
+        The wrapper of each env (its :class:`PerceptionWrapper`; batched: its :class:`Sensor`),
+        and the wrapper of a ``DummyVecEnv`` of such envs (batched: :func:`perceive_vec`; else None).
+    """
+    if batched and detector is not None:
+        return partial(Sensor, config=config), partial(perceive_vec, config=config, detector=detector, looks=looks)
+    return partial(perceive, config=config, detector=detector, looks=looks), None

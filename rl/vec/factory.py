@@ -1,8 +1,9 @@
 """Building envs from a :class:`~rl.spec.RunSpec`: env thunks, then a vector env over them.
 
-As SB3's ``make_vec_env``: :func:`env_thunks` gives one seeded thunk per env (the env, its
-perception wrapper or its sensor, :class:`EpisodeSchedule`, ``Monitor``), then
-:func:`make_vec_env` puts them in a vector env:
+As SB3's ``make_vec_env`` (with the perception factory's wrappers in the part of its
+``wrapper_class``, :func:`rl.perception.factory.wrappers_for`): :func:`env_thunks` gives one
+seeded thunk per env (the env, its perception wrapper or its sensor, :class:`EpisodeSchedule`,
+``Monitor``), then :func:`make_vec_env` puts them in a vector env:
 
 - oracle mode: SB3's :class:`SubprocVecEnv` (one process per env) or :class:`DummyVecEnv`;
 - detector and tracker modes, ``vec="pool"`` (the default, the fastest measured by ``rl
@@ -35,8 +36,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 from rl.env.core import BucketStrikeEnv
-from rl.perception.factory import perceive, perceive_vec
-from rl.perception.wrappers import Sensor
+from rl.perception.factory import EnvWrapper, VecWrapper, wrappers_for
 from rl.spec import DetectorArg, RunSpec, resolve_spec
 from rl.vec.chunked_subproc import ChunkedSubprocVecEnv, chunk_sizes
 
@@ -102,14 +102,12 @@ class _FreshInfoDummyVecEnv(DummyVecEnv):
                 [dict(info) for info in self.buf_infos])
 
 
-def make_env(spec: RunSpec, render_mode: str | None = None, perceive_here: bool = True) -> gym.Env:
-    """One env of ``spec``: the :class:`~rl.env.core.BucketStrikeEnv` in its perception
-    (:func:`rl.perception.factory.perceive`), or with ``perceive_here=False`` in a
-    :class:`~rl.perception.wrappers.Sensor` only (a batched perception wraps its vector env)."""
-    env = BucketStrikeEnv(spec.config, task=spec.task, looks=spec.looks, render_mode=render_mode)
-    if not perceive_here:
-        return Sensor(env, spec.config)
-    return perceive(env, spec.config, spec.detector, spec.looks)
+def make_env(spec: RunSpec, render_mode: str | None = None, batched: bool = False) -> gym.Env:
+    """One env of ``spec``: the :class:`~rl.env.core.BucketStrikeEnv` in its perception, or with
+    ``batched`` in its :class:`~rl.perception.wrappers.Sensor` only (for a batched perception
+    of its vector env); :func:`rl.perception.factory.wrappers_for` says which."""
+    wrap, _ = wrappers_for(spec.config, spec.detector, spec.looks, batched)
+    return wrap(BucketStrikeEnv(spec.config, task=spec.task, looks=spec.looks, render_mode=render_mode))
 
 
 def make_registered(env_id: str, detector: DetectorArg = None, render_mode: str | None = None,
@@ -129,26 +127,27 @@ def make_registered(env_id: str, detector: DetectorArg = None, render_mode: str 
     return make_env(resolve_spec(env_id, detector, **overrides), render_mode)
 
 
-def env_thunks(spec: RunSpec, seeds: Sequence[int], perceive_here: bool = True,
+def env_thunks(spec: RunSpec, seeds: Sequence[int], wrapper: EnvWrapper,
                threads: int = 1) -> list[Callable[[], gym.Env]]:
-    """One thunk per seed, as SB3's ``make_vec_env`` makes them: :func:`make_env`, then
+    """One thunk per seed, as SB3's ``make_vec_env`` makes them: the env of ``spec`` in
+    ``wrapper`` (its perception, :func:`rl.perception.factory.wrappers_for`), then
     :class:`EpisodeSchedule` and ``Monitor``, reset once with the seed (later resets continue
     the env's generator). ``threads``: torch's, in the process that calls the thunk."""
     def make(seed: int) -> gym.Env:
         import torch
 
         torch.set_num_threads(threads)
-        env = Monitor(EpisodeSchedule(make_env(spec, perceive_here=perceive_here)), info_keywords=("is_success",))
+        env = wrapper(BucketStrikeEnv(spec.config, task=spec.task, looks=spec.looks))
+        env = Monitor(EpisodeSchedule(env), info_keywords=("is_success",))
         env.reset(seed=seed)
         return env
 
     return [partial(make, int(s)) for s in seeds]
 
 
-def _perceived_chunk(spec: RunSpec, seeds: Sequence[int]) -> VecEnv:
-    """Sensed envs of ``seeds`` in this process, perceived in one batch per step."""
-    venv = _FreshInfoDummyVecEnv(env_thunks(spec, seeds, perceive_here=False))
-    return perceive_vec(venv, spec.config, spec.detector, spec.looks)
+def _chunk(fns: Sequence[Callable[[], gym.Env]], wrap: VecWrapper) -> VecEnv:
+    """The envs of ``fns`` in this process, in ``wrap`` (a batched perception)."""
+    return wrap(_FreshInfoDummyVecEnv(list(fns)))
 
 
 def make_vec_env(spec: RunSpec, n_envs: int, seed: int, vec: VecKind = "pool",
@@ -163,15 +162,12 @@ def make_vec_env(spec: RunSpec, n_envs: int, seed: int, vec: VecKind = "pool",
             treats "pool" as "subproc".
         n_workers: ``vec="pool"``: processes; None: one per usable core.
     """
-    seeds = child_seeds(seed, n_envs)
-    if spec.detector is None:
-        fns = env_thunks(spec, seeds)
+    wrap_env, wrap_vec = wrappers_for(spec.config, spec.detector, spec.looks, batched=vec != "subproc")
+    fns = env_thunks(spec, child_seeds(seed, n_envs), wrap_env)
+    if wrap_vec is None:  # oracle mode, or one perception per env
         return _FreshInfoDummyVecEnv(fns) if vec == "dummy" else SubprocVecEnv(fns, start_method="forkserver")
     if vec == "dummy":
-        return _perceived_chunk(spec, seeds)
-    if vec == "subproc":
-        return SubprocVecEnv(env_thunks(spec, seeds), start_method="forkserver")
+        return _chunk(fns, wrap_vec)
     sizes = chunk_sizes(n_envs, n_workers if n_workers is not None else usable_cores())
     starts = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
-    return ChunkedSubprocVecEnv([partial(_perceived_chunk, spec, seeds[a:b])
-                                 for a, b in zip(starts[:-1], starts[1:], strict=True)])
+    return ChunkedSubprocVecEnv([partial(_chunk, fns[a:b], wrap_vec) for a, b in zip(starts[:-1], starts[1:], strict=True)])

@@ -232,7 +232,7 @@ def test_in_process_detection_runs_at_resets_and_every_kth_step() -> None:
 
 
 def test_full_randomisation_changes_look_and_camera_each_episode_not_physics() -> None:
-    env = make_env(resolve_spec(EnvConfig(source="detector", appearance="full"), "colour"), perceive_here=False)
+    env = make_env(resolve_spec(EnvConfig(source="detector", appearance="full"), "colour"), batched=True)
     try:
         _, a = env.reset(seed=0, options={"ball_y_m": 0.0})
         ball_a = env.unwrapped.world.position("ball")

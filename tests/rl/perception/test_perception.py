@@ -78,7 +78,7 @@ def test_a_perceiving_env_never_shows_the_simulators_state() -> None:
 
 
 def test_a_sensed_env_hands_its_frame_over_in_the_info() -> None:
-    env = make_env(resolve_spec(EnvConfig(source="detector"), "colour"), perceive_here=False)
+    env = make_env(resolve_spec(EnvConfig(source="detector"), "colour"), batched=True)
     try:
         _, info = env.reset(seed=0)
         cam = env.unwrapped.camera

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
+from armstrike import UserError
 from rl import EnvConfig
+from rl.env.config import EstimateNoise
 from rl.env.observation import PAPER_LAYOUT
 from tests.rl.conftest import BlindToBall, CountingDetector, vec_env
 
@@ -66,3 +69,8 @@ def test_detect_every_k_steps_detects_less_and_keeps_the_estimate() -> None:
         assert det.frames == 2 + 2 * 2  # the resets, then steps 4 and 8
     finally:
         venv.close()
+
+
+def test_estimate_noise_needs_one_perception_per_env() -> None:
+    with pytest.raises(UserError, match="estimate noise is drawn per env"):
+        vec_env(EnvConfig(source="detector", noise=EstimateNoise(ball_sigma_m=0.01)), 2, 0, "dummy", "colour")

@@ -1,5 +1,6 @@
-"""The environment: world, robot and task joined into :class:`~rl.env.core.BucketStrikeEnv` (no
-perception), with its config, tasks, observation layouts, rewards and the recording wrapper.
+"""The environment: world, robot and task joined into :class:`~rl.env.core.BucketStrikeEnv`, which
+builds no perception (its observation is the oracle's); its config, the tasks (levels), the
+observation layouts, the rewards and the recording wrapper.
 
-Imports sim and kinematics only (and :mod:`vision.types` for the recorder's detections).
+The bottom of rl: imports sim and kinematics (and :mod:`vision.types` for the recorder's detections).
 """

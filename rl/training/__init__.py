@@ -1,1 +1,2 @@
-"""``python -m rl train``: PPO on a BucketStrike env into a self-describing run folder."""
+"""``python -m rl train``: PPO on a BucketStrike env into a self-describing run folder
+(:mod:`~rl.training.train`), with its callbacks (:mod:`~rl.training.callbacks`)."""

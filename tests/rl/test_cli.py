@@ -1,119 +1,13 @@
-"""``python -m rl`` in-process: train (a few hundred PPO steps), resume, evaluate, bench, user errors."""
+"""``python -m rl`` in-process: the commands, their user errors, bench (train: tests/rl/training)."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import pytest
 
 from rl.cli import main
 from rl.evaluation.timing import bench_oracle
-
-TINY_PPO = ["--ppo.n-steps", "64", "--ppo.batch-size", "64", "--ppo.n-epochs", "2", "--ppo.net-arch", "16", "16"]
-
-
-def _train(out: Path, *extra: str) -> int:
-    return main(["train", "--out", str(out), "--total-timesteps", "256", "--n-envs", "2", "--vec", "dummy",
-                 "--eval-freq", "128", "--eval-episodes", "2", "--checkpoint-freq", "128",
-                 "--no-progress", *TINY_PPO, *extra])
-
-
-@pytest.mark.slow
-def test_train_resume_and_evaluate_write_a_self_describing_run(tmp_path: Path) -> None:
-    run = tmp_path / "run"
-    assert _train(run) == 0
-    cfg = json.loads((run / "config.json").read_text())
-    assert cfg["timesteps"] == 256 and cfg["seed"] == 0 and cfg["env_id"] == "BucketStrike-Oracle-v0"
-    assert cfg["args"]["ppo"]["n_steps"] == 64 and cfg["wall_time_s"] > 0
-    for name in ("model.zip", "best_model.zip", "episodes.csv", "evaluations.npz"):
-        assert (run / name).is_file(), name
-    assert list((run / "checkpoints").glob("ppo_*_steps.zip"))
-    assert list((run / "tb").rglob("events.out.tfevents.*"))
-
-    import numpy as np
-
-    before = np.load(run / "evaluations.npz")["timesteps"].tolist()
-    assert before == [128, 256]
-    assert main(["train", "--resume", str(run), "--total-timesteps", "512", "--vec", "dummy",
-                 "--no-progress"]) == 0
-    assert json.loads((run / "config.json").read_text())["timesteps"] == 512
-    # the resumed part adds to the evaluation curve instead of starting it again
-    assert np.load(run / "evaluations.npz")["timesteps"].tolist() == [128, 256, 384, 512]
-    # without --total-timesteps a resumed run keeps its own total (not the 400k default)
-    assert main(["train", "--resume", str(run), "--vec", "dummy", "--no-progress"]) == 0
-    cfg = json.loads((run / "config.json").read_text())
-    assert cfg["timesteps"] == 512 and cfg["args"]["total_timesteps"] == 512
-
-    out = tmp_path / "eval"
-    assert main(["evaluate", "--model", str(run), "--episodes", "3", "--ys", "0.005", "0.1",
-                 "--n-envs", "2", "--detector", "colour", "--appearance", "full", "--out", str(out),
-                 "--no-progress"]) == 0
-    metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["appearance"] == "full"  # as asked, not the colour stand-in's own "none"
-    pusher = next(k for k in metrics["results"] if k.startswith("no-aim pusher"))
-    assert set(metrics["results"]) == {"ppo (oracle)", "ppo (detector)", "striker (oracle)",
-                                       "striker (detector)", "random (oracle)", pusher}
-    assert len(metrics["pusher_speeds"]) == 3 and pusher in metrics["pusher_speeds"]
-    row = metrics["results"]["striker (oracle)"][0]
-    assert row["episodes"] == 3 and row["success_rate"] == 1.0 and 0 < row["ci_low"] < 1
-    assert len(metrics["gap_points"]) == 2
-    for name in ("report.md", "fig8_training.png", "fig9_success_vs_y.png",
-                 "fig10_11_trajectories.png", "rollout.gif"):
-        assert (out / name).stat().st_size > 0, name
-    assert "striker (oracle)" in (out / "report.md").read_text()
-
-
-@pytest.mark.slow
-def test_train_in_detector_mode_with_subprocess_workers(tmp_path: Path) -> None:
-    run = tmp_path / "det"
-    assert main(["train", "--env", "BucketStrike-Detector-v0", "--detector", "colour", "--out", str(run),
-                 "--total-timesteps", "128", "--n-envs", "2", "--eval-freq", "1000", "--no-progress",
-                 *TINY_PPO]) == 0
-    assert (run / "model.zip").is_file()
-    cfg = json.loads((run / "config.json").read_text())
-    assert cfg["env_config"]["source"] == "detector"
-    assert cfg["looks"]["from"] == "none" and cfg["looks"]["config"]["max_distractors"] == 0  # the stand-in's
-
-
-@pytest.mark.slow
-def test_init_from_starts_a_detector_mode_run_from_an_oracle_policy(tmp_path: Path) -> None:
-    import torch
-    from stable_baselines3 import PPO
-
-    oracle = tmp_path / "oracle"
-    assert _train(oracle) == 0
-    marked = PPO.load(oracle / "model.zip", device="cpu")  # a policy no fresh start could have
-    with torch.no_grad():
-        marked.policy.action_net.bias.fill_(0.4)
-    marked.save(oracle / "model.zip")
-    run = tmp_path / "tuned"
-    assert _train(run, "--env", "BucketStrike-Detector-v0", "--detector", "colour",
-                  "--init-from", str(oracle), "--ppo.n-steps", "32") == 0
-    cfg = json.loads((run / "config.json").read_text())
-    assert cfg["init_from"] == str(oracle) and cfg["init_timesteps"] == 256
-    assert cfg["timesteps"] == 256 and cfg["env_config"]["source"] == "detector"
-    tuned = PPO.load(run / "model.zip", device="cpu")
-    assert tuned.n_steps == 32  # --ppo applies from the start on
-    bias = tuned.policy.action_net.bias.detach()
-    assert bool(((bias - 0.4).abs() < 0.1).all()) and not bool((bias == 0.4).all())  # started there, trained
-
-
-def test_the_striker_can_be_evaluated_in_tracker_mode(tmp_path: Path) -> None:
-    out = tmp_path / "t"
-    assert main(["evaluate", "--episodes", "2", "--ys", "0.05", "--modes", "tracker", "--detector", "colour",
-                 "--no-gif", "--n-envs", "2", "--vec", "dummy", "--out", str(out), "--no-progress"]) == 0
-    metrics = json.loads((out / "metrics.json").read_text())
-    assert list(metrics["results"]) == ["striker (tracker)"]
-    assert metrics["results"]["striker (tracker)"][0]["success_rate"] == 1.0
-
-
-def test_the_striker_alone_can_be_evaluated(tmp_path: Path) -> None:
-    out = tmp_path / "s"
-    assert main(["evaluate", "--episodes", "2", "--ys", "0.05", "--modes", "oracle", "--no-gif",
-                 "--no-baselines", "--n-envs", "2", "--out", str(out), "--no-progress"]) == 0
-    metrics = json.loads((out / "metrics.json").read_text())
-    assert list(metrics["results"]) == ["striker (oracle)"]
 
 
 @pytest.mark.parametrize(
@@ -147,43 +41,3 @@ def test_oracle_bench_measures_something() -> None:
     assert bench_oracle(300, "random") > 0 and bench_oracle(300, "striker") > 0
 
 
-def test_a_corrupt_run_config_is_one_error_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    run = tmp_path / "run"
-    run.mkdir()
-    (run / "config.json").write_text('{"args": {"env": ')
-    assert main(["train", "--resume", str(run)]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "config.json" in err[0] and "not valid JSON" in err[0]
-
-
-@pytest.mark.slow
-def test_a_resume_that_dies_keeps_what_the_run_recorded_of_its_past(tmp_path: Path, monkeypatch) -> None:  # noqa: ANN001
-    from stable_baselines3 import PPO
-
-    run = tmp_path / "run"
-    assert _train(run) == 0
-    before = json.loads((run / "config.json").read_text())
-
-    def killed(self, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003, ANN202
-        raise KeyboardInterrupt
-
-    monkeypatch.setattr(PPO, "learn", killed)
-    assert main(["train", "--resume", str(run), "--total-timesteps", "512", "--vec", "dummy",
-                 "--no-progress"]) != 0  # interrupted (run_cli turns ^C into an exit status)
-    after = json.loads((run / "config.json").read_text())
-    assert after["timesteps"] == before["timesteps"] == 256
-    assert after["wall_time_s"] == pytest.approx(before["wall_time_s"])
-    assert after["args"]["total_timesteps"] == 512  # what it was asked to go on to
-
-
-def test_the_learning_curve_drops_what_a_resume_from_an_earlier_checkpoint_undid(tmp_path: Path) -> None:
-    from rl.training.train import learning_curve
-
-    # steps 0-150k logged, killed, resumed from the 100k checkpoint: 100k-150k was a dead branch
-    rows = [(t, 0) for t in range(10_000, 150_001, 10_000)] + [(t, 1) for t in range(105_000, 200_000, 10_000)]
-    (tmp_path / "episodes.csv").write_text("timestep,reward,success,length\n"
-                                           + "".join(f"{t},0.0,{s},125\n" for t, s in rows))
-    c = learning_curve(tmp_path, bin_steps=100_000)
-    assert c["steps"] == [50_000.0, 150_000.0] and c["last_step"] == 195_000
-    assert c["train_success"] == [0.0, 10 / 11]  # 100k's episode, then the resumed part: 110k-150k are gone
-    assert c["eval_steps"] == []  # no evaluations.npz

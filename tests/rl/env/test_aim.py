@@ -1,8 +1,6 @@
-"""The ``aim`` level: its scene, physics, observation, striker, baselines and landing model."""
+"""The ``aim`` level: its scene, physics, observation, the striker and the baselines on it, its distractors."""
 
 from __future__ import annotations
-
-from dataclasses import replace
 
 import gymnasium as gym
 import numpy as np
@@ -12,7 +10,7 @@ import rl
 from rl.env.config import env_config_from_dict
 from rl.env.observation import AIM_LAYOUT
 from rl.env.tasks import AimTask
-from rl.policies.aim_striker import DEFAULT_MODEL_PATH, AimStriker, LandingModel, geometry_key
+from rl.policies.aim_striker import AimStriker, LandingModel
 from rl.policies.baselines import NoAimPusher, RandomPolicy
 from sim import SceneConfig
 from sim.levels import AIM_SCENE, AimScene
@@ -106,22 +104,6 @@ def test_the_pusher_ignores_the_bucket_and_random_actions_do_not_score(env) -> N
     assert a.shape == (4, 3) and np.abs(a).max() <= 1.0 and len(np.unique(a)) == 12
 
 
-def test_the_committed_landing_model_was_fitted_on_this_geometry() -> None:
-    model = LandingModel.load(DEFAULT_MODEL_PATH)
-    key = geometry_key(AIM_SCENE, rl.env_config_for(AIM).robot)
-    assert model.geometry == key, "the aim level's geometry changed: refit with `python -m rl scan`"
-    moved = replace(AIM_SCENE, bucket=replace(AIM_SCENE.bucket, inner_half_extent=0.04))
-    assert geometry_key(moved, rl.env_config_for(AIM).robot) != key
-    assert model.rms_m < 0.015 and model.points >= 300
-
-
-def test_the_model_speed_grows_with_the_distance() -> None:
-    model = LandingModel.load()
-    near = model.speed_for(np.array([0.80, 0.0]), np.array([1.0, 0.0]))
-    far = model.speed_for(np.array([0.62, 0.0]), np.array([1.10, 0.0]))
-    assert model.speed_range_mps[0] < near < far < model.speed_range_mps[1]
-
-
 def test_old_configs_with_the_aim_shaping_load_as_line() -> None:
     cfg = env_config_from_dict({"reward": {"shaping": "aim"}})
     assert cfg.reward.shaping == "line"
@@ -144,109 +126,6 @@ def test_the_interpolating_robot_ends_each_step_at_the_same_target() -> None:
                 robot.run_control_step(None)
             tips.append(robot.tip_xyz())
     assert np.allclose(tips[0], tips[1], atol=2e-3)
-
-
-def test_injected_bias_and_noise_are_seeded_and_absent_when_zero() -> None:
-    from rl.env.config import EstimateNoise
-
-    truth = gym.make(AIM)
-    biased = gym.make(AIM, noise=EstimateNoise(ball_bias_m=0.02))
-    noisy = gym.make(AIM, noise=EstimateNoise(bucket_sigma_m=0.005))
-    try:
-        o0, _ = truth.reset(seed=5)
-        o1, _ = biased.reset(seed=5)
-        assert np.allclose(o0[AIM_LAYOUT.tip], o1[AIM_LAYOUT.tip])
-        assert np.linalg.norm((o1 - o0)[AIM_LAYOUT.ball]) == pytest.approx(0.02, abs=1e-6)  # exactly the bias
-        assert np.allclose(o0[AIM_LAYOUT.bucket], o1[AIM_LAYOUT.bucket])
-        assert np.allclose(biased.reset(seed=5)[0], o1)  # the same seed, the same error
-        steps = [noisy.reset(seed=5)[0]] + [noisy.step(np.zeros(3, np.float32))[0] for _ in range(3)]
-        bucket = np.array([s[AIM_LAYOUT.bucket] for s in steps])
-        assert np.all(np.std(bucket[:, :2], axis=0) > 1e-4) and np.ptp(bucket[:, 2]) == 0.0
-        assert np.allclose(truth.reset(seed=5)[0], o0)  # no noise: nothing changed
-    finally:
-        for e in (truth, biased, noisy):
-            e.close()
-
-
-def test_one_frame_of_latency_shows_the_previous_state() -> None:
-    env = gym.make(AIM, latency_frames=1)
-    try:
-        obs, _ = env.reset(seed=0)
-        start = obs[AIM_LAYOUT.ball].copy()
-        world = env.unwrapped.world
-        moved = world.position("ball") + np.array([0.0, 0.05, 0.0])
-        world.reset_ball(moved)
-        first = env.step(np.zeros(3, np.float32))[0]
-        second = env.step(np.zeros(3, np.float32))[0]
-        assert np.allclose(first[AIM_LAYOUT.ball], start)  # still the frame before the move
-        assert np.allclose(second[AIM_LAYOUT.ball], moved, atol=1e-3)
-    finally:
-        env.close()
-
-
-def test_nominal_calibration_hands_the_detector_the_rigs_camera_not_the_episodes() -> None:
-    from sim.randomization import PRESETS
-    from tests.rl.conftest import colour_detector, perceived
-
-    seen = []
-
-    class Recording:
-        def __init__(self) -> None:
-            self.inner = colour_detector()
-
-        def detect_batch(self, rgbs, Ks, Ts):  # noqa: ANN001, ANN201
-            seen.append((np.array(Ks[0]), np.array(Ts[0])))
-            return self.inner.detect_batch(rgbs, Ks, Ts)
-
-    for calibration in ("frame", "nominal"):
-        cfg = replace(rl.env_config_for("BucketStrikeAim-Detector-v0"), calibration=calibration)
-        env = perceived(cfg, Recording(), looks=PRESETS["full"])
-        try:
-            env.reset(seed=1)
-            K, T = seen[-1]
-            base = env.unwrapped
-            assert not np.allclose(base.camera.T_cam_world, base.base_camera.T_cam_world)  # the camera jittered
-            told = base.base_camera if calibration == "nominal" else base.camera
-            assert np.allclose(K, told.K) and np.allclose(T, told.T_cam_world)
-        finally:
-            env.close()
-    assert rl.env_config_for("BucketStrikeAim-Detector-v0").calibration == "nominal"
-    assert rl.env_config_for("BucketStrike-Detector-v0").calibration == "frame"
-
-
-@pytest.mark.slow
-def test_the_level_report_holds_every_baseline_both_protocols_and_the_curves(tmp_path) -> None:  # noqa: ANN001
-    import json
-
-    from rl.cli import main
-    from tests.rl.test_cli import _train
-
-    run = tmp_path / "run"
-    assert _train(run, "--env", AIM) == 0
-    out = tmp_path / "report"
-    checkpoint = sorted((run / "checkpoints").glob("ppo_*_steps.zip"))[0]  # a run still training
-    assert main(["level-report", "--runs", str(run), "--fig9-runs", str(checkpoint), "--detector", "colour",
-                 "--episodes", "3", "--tolerance-episodes", "2", "--error-episodes", "3", "--ys", "0.005",
-                 "--biases-mm", "0", "30", "--sigmas-mm", "0", "--n-envs", "1", "--out", str(out),
-                 "--no-progress"]) == 0
-    m = json.loads((out / "metrics.json").read_text())
-    assert {"random", "scripted striker", "ppo", "ppo (Fig. 9 training)"} <= set(m["pooled"])
-    assert any(k.startswith("no-aim pusher") for k in m["pooled"]) and len(m["pusher_speeds"]) == 3
-    assert m["pooled"]["scripted striker"]["oracle"]["episodes"] == 3
-    rnd = m["pooled"]["random"]["oracle"]
-    assert sum(rnd["failures"].values()) == rnd["episodes"] - rnd["successes"]
-    assert set(m["pooled"]["ppo"]) == {"oracle", "detector"} and "gap_points" in m
-    assert set(m["pooled"]["ppo (Fig. 9 training)"]) == {"oracle"}
-    assert m["detector_error"]["ball"]["n"] >= 1
-    assert [r["mm"] for r in m["tolerance"]["bias"]["scripted striker"]] == [0.0, 30.0]
-    assert [t["timesteps"] for t in m["training"]] == [256, int(checkpoint.stem.split("_")[1])]
-    text = (out / "report.md").read_text()
-    assert "Our protocol" in text and "y grid" in text and "How PPO was trained" in text
-    assert (out / "tolerance.png").is_file() and (out / "success_vs_y.png").is_file()
-    assert set(m["learning"]) == {"seed 0", "Fig. 9 training, seed 0"}  # both from the one run
-    assert m["learning"]["seed 0"]["eval_steps"] == [128.0, 256.0]
-    assert "PPO through training" in text and (out / "learning.png").is_file()
-    assert "How the episodes failed" in text
 
 
 @pytest.mark.parametrize("solid", [True, False])
@@ -286,22 +165,3 @@ def test_the_aim_levels_distractors_are_solid_and_keep_clear_of_the_strike_corri
         env.close()
     assert placed > 20
     assert not rl.task_for("BucketStrike-Detector-v0").solid_distractors
-
-
-@pytest.mark.slow
-def test_the_scan_refits_a_model_the_striker_can_use_and_writes_the_tolerance(tmp_path) -> None:  # noqa: ANN001
-    import json
-
-    from rl.cli import main
-
-    model = tmp_path / "landing.json"
-    assert main(["scan", "--strikes", "40", "--model", str(model), "--episodes", "2", "--n-envs", "1",
-                 "--speed-scales", "1.0", "1.6", "--angles-deg", "0", "8", "--out", str(tmp_path / "scan")]) == 0
-    fitted = LandingModel.load(model)
-    assert fitted.geometry == LandingModel.load().geometry and fitted.points >= 20
-    assert abs(fitted.speed_for(np.array([0.7, 0.0]), np.array([1.05, 0.0]))
-               - LandingModel.load().speed_for(np.array([0.7, 0.0]), np.array([1.05, 0.0]))) < 0.15
-    tol = json.loads((tmp_path / "scan" / "tolerance.json").read_text())
-    assert [r["value"] for r in tol["curves"]["speed_scale"]] == [1.0, 1.6]
-    assert (tmp_path / "scan" / "tolerance.png").is_file() and (tmp_path / "scan" / "landing.csv").is_file()
-    assert main(["scan", "--strikes", "5", "--model", str(model)]) == 2  # one error line

@@ -9,10 +9,8 @@ import pytest
 import rl
 from rl import ENV_IDS, BucketStrikeEnv, EnvConfig, ScriptedStriker
 from rl.env.observation import PAPER_LAYOUT
-from rl.spec import resolve_spec
-from rl.vec.factory import make_env
 from sim.robot import RobotConfig
-from tests.rl.conftest import BlindToBall, CountingDetector, colour_detector, perceived
+from tests.rl.conftest import colour_detector
 
 BALL, TIP, BUCKET, OBS_DIM = PAPER_LAYOUT.ball, PAPER_LAYOUT.tip, PAPER_LAYOUT.bucket, PAPER_LAYOUT.size
 
@@ -196,53 +194,3 @@ def test_settling_in_the_bucket_gives_the_same_outcome_as_the_early_stop() -> No
         outcomes.append(res)
         env.close()
     assert outcomes[0] == outcomes[1] == [True, True, True]
-
-
-def test_detector_mode_observes_the_ball_within_a_few_millimetres() -> None:
-    env = perceived(EnvConfig(source="detector"), colour_detector())
-    obs, info = env.reset(seed=0, options={"ball_y_m": 0.04})
-    ball, bucket, _ = env.unwrapped.truth()
-    assert info["ball_found"] and info["bucket_found"]
-    assert np.linalg.norm(obs[BALL] - ball) < 0.005
-    assert np.linalg.norm(obs[BUCKET][:2] - bucket[:2]) < 0.02  # walls seen in perspective
-    env.close()
-
-
-def test_a_detector_miss_keeps_the_last_estimate_and_is_flagged() -> None:
-    blind = BlindToBall()
-    env = perceived(EnvConfig(source="detector"), blind)
-    obs, info = env.reset(seed=0, options={"ball_y_m": 0.05})
-    assert not info["ball_found"] and info["bucket_found"]
-    np.testing.assert_allclose(obs[BALL], env.unwrapped.scene.ball_start_xyz, atol=1e-9)  # the prior
-    for _ in range(5):
-        obs, _, _, _, info = env.step(np.array([0.5, 0.2, -0.5], np.float32))
-        assert not info["ball_found"] and np.all(np.isfinite(obs))
-    assert blind.calls == 6
-    env.close()
-
-
-def test_in_process_detection_runs_at_resets_and_every_kth_step() -> None:
-    det = CountingDetector()
-    env = perceived(EnvConfig(source="detector", detect_every=3), det)
-    _, info = env.reset(seed=0)
-    assert info["detected"] and det.frames == 1
-    seen = [env.step(np.zeros(3, np.float32))[4]["detected"] for _ in range(6)]
-    assert seen == [False, False, True, False, False, True] and det.frames == 3
-    env.close()
-
-
-def test_full_randomisation_changes_look_and_camera_each_episode_not_physics() -> None:
-    env = make_env(resolve_spec(EnvConfig(source="detector", appearance="full"), "colour"), batched=True)
-    try:
-        _, a = env.reset(seed=0, options={"ball_y_m": 0.0})
-        ball_a = env.unwrapped.world.position("ball")
-        _, b = env.reset(seed=1, options={"ball_y_m": 0.0})
-        assert not np.array_equal(a["view"].rgb, b["view"].rgb)
-        assert not np.allclose(a["view"].T_cam_world, b["view"].T_cam_world)
-        np.testing.assert_allclose(env.unwrapped.world.position("ball"), ball_a)
-        # Visual-only extras never touch the ball: it stays put while the arm waits.
-        for _ in range(20):
-            env.step(np.zeros(3, dtype=np.float32))
-        np.testing.assert_allclose(env.unwrapped.world.position("ball"), ball_a, atol=1e-4)  # settles 10 um
-    finally:
-        env.close()

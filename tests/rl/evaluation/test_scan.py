@@ -1,0 +1,28 @@
+"""``python -m rl scan`` in-process: a refitted landing model the striker can use, the tolerance."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from rl.policies.aim_striker import LandingModel
+
+
+@pytest.mark.slow
+def test_the_scan_refits_a_model_the_striker_can_use_and_writes_the_tolerance(tmp_path) -> None:  # noqa: ANN001
+
+    from rl.cli import main
+
+    model = tmp_path / "landing.json"
+    assert main(["scan", "--strikes", "40", "--model", str(model), "--episodes", "2", "--n-envs", "1",
+                 "--speed-scales", "1.0", "1.6", "--angles-deg", "0", "8", "--out", str(tmp_path / "scan")]) == 0
+    fitted = LandingModel.load(model)
+    assert fitted.geometry == LandingModel.load().geometry and fitted.points >= 20
+    assert abs(fitted.speed_for(np.array([0.7, 0.0]), np.array([1.05, 0.0]))
+               - LandingModel.load().speed_for(np.array([0.7, 0.0]), np.array([1.05, 0.0]))) < 0.15
+    tol = json.loads((tmp_path / "scan" / "tolerance.json").read_text())
+    assert [r["value"] for r in tol["curves"]["speed_scale"]] == [1.0, 1.6]
+    assert (tmp_path / "scan" / "tolerance.png").is_file() and (tmp_path / "scan" / "landing.csv").is_file()
+    assert main(["scan", "--strikes", "5", "--model", str(model)]) == 2  # one error line

@@ -1,0 +1,137 @@
+"""Perception as a wrapper of one env: detection, misses, the frame schedule, looks, noise, latency, calibration."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import rl
+from rl import EnvConfig
+from rl.env.config import EstimateNoise
+from rl.env.observation import AIM_LAYOUT, PAPER_LAYOUT
+from rl.spec import resolve_spec
+from rl.vec.factory import make_env
+from tests.rl.conftest import BlindToBall, CountingDetector, colour_detector, perceived
+
+AIM = "BucketStrikeAim-Oracle-v0"
+BALL, BUCKET = PAPER_LAYOUT.ball, PAPER_LAYOUT.bucket
+
+
+def test_detector_mode_observes_the_ball_within_a_few_millimetres() -> None:
+    env = perceived(EnvConfig(source="detector"), colour_detector())
+    obs, info = env.reset(seed=0, options={"ball_y_m": 0.04})
+    ball, bucket, _ = env.unwrapped.truth()
+    assert info["ball_found"] and info["bucket_found"]
+    assert np.linalg.norm(obs[BALL] - ball) < 0.005
+    assert np.linalg.norm(obs[BUCKET][:2] - bucket[:2]) < 0.02  # walls seen in perspective
+    env.close()
+
+
+def test_a_detector_miss_keeps_the_last_estimate_and_is_flagged() -> None:
+    blind = BlindToBall()
+    env = perceived(EnvConfig(source="detector"), blind)
+    obs, info = env.reset(seed=0, options={"ball_y_m": 0.05})
+    assert not info["ball_found"] and info["bucket_found"]
+    np.testing.assert_allclose(obs[BALL], env.unwrapped.scene.ball_start_xyz, atol=1e-9)  # the prior
+    for _ in range(5):
+        obs, _, _, _, info = env.step(np.array([0.5, 0.2, -0.5], np.float32))
+        assert not info["ball_found"] and np.all(np.isfinite(obs))
+    assert blind.calls == 6
+    env.close()
+
+
+def test_in_process_detection_runs_at_resets_and_every_kth_step() -> None:
+    det = CountingDetector()
+    env = perceived(EnvConfig(source="detector", detect_every=3), det)
+    _, info = env.reset(seed=0)
+    assert info["detected"] and det.frames == 1
+    seen = [env.step(np.zeros(3, np.float32))[4]["detected"] for _ in range(6)]
+    assert seen == [False, False, True, False, False, True] and det.frames == 3
+    env.close()
+
+
+def test_full_randomisation_changes_look_and_camera_each_episode_not_physics() -> None:
+    env = make_env(resolve_spec(EnvConfig(source="detector", appearance="full"), "colour"), batched=True)
+    try:
+        _, a = env.reset(seed=0, options={"ball_y_m": 0.0})
+        ball_a = env.unwrapped.world.position("ball")
+        _, b = env.reset(seed=1, options={"ball_y_m": 0.0})
+        assert not np.array_equal(a["view"].rgb, b["view"].rgb)
+        assert not np.allclose(a["view"].T_cam_world, b["view"].T_cam_world)
+        np.testing.assert_allclose(env.unwrapped.world.position("ball"), ball_a)
+        # Visual-only extras never touch the ball: it stays put while the arm waits.
+        for _ in range(20):
+            env.step(np.zeros(3, dtype=np.float32))
+        np.testing.assert_allclose(env.unwrapped.world.position("ball"), ball_a, atol=1e-4)  # settles 10 um
+    finally:
+        env.close()
+
+
+def test_injected_bias_and_noise_are_seeded_and_absent_when_zero() -> None:
+
+    truth = gym.make(AIM)
+    biased = gym.make(AIM, noise=EstimateNoise(ball_bias_m=0.02))
+    noisy = gym.make(AIM, noise=EstimateNoise(bucket_sigma_m=0.005))
+    try:
+        o0, _ = truth.reset(seed=5)
+        o1, _ = biased.reset(seed=5)
+        assert np.allclose(o0[AIM_LAYOUT.tip], o1[AIM_LAYOUT.tip])
+        assert np.linalg.norm((o1 - o0)[AIM_LAYOUT.ball]) == pytest.approx(0.02, abs=1e-6)  # exactly the bias
+        assert np.allclose(o0[AIM_LAYOUT.bucket], o1[AIM_LAYOUT.bucket])
+        assert np.allclose(biased.reset(seed=5)[0], o1)  # the same seed, the same error
+        steps = [noisy.reset(seed=5)[0]] + [noisy.step(np.zeros(3, np.float32))[0] for _ in range(3)]
+        bucket = np.array([s[AIM_LAYOUT.bucket] for s in steps])
+        assert np.all(np.std(bucket[:, :2], axis=0) > 1e-4) and np.ptp(bucket[:, 2]) == 0.0
+        assert np.allclose(truth.reset(seed=5)[0], o0)  # no noise: nothing changed
+    finally:
+        for e in (truth, biased, noisy):
+            e.close()
+
+
+def test_one_frame_of_latency_shows_the_previous_state() -> None:
+    env = gym.make(AIM, latency_frames=1)
+    try:
+        obs, _ = env.reset(seed=0)
+        start = obs[AIM_LAYOUT.ball].copy()
+        world = env.unwrapped.world
+        moved = world.position("ball") + np.array([0.0, 0.05, 0.0])
+        world.reset_ball(moved)
+        first = env.step(np.zeros(3, np.float32))[0]
+        second = env.step(np.zeros(3, np.float32))[0]
+        assert np.allclose(first[AIM_LAYOUT.ball], start)  # still the frame before the move
+        assert np.allclose(second[AIM_LAYOUT.ball], moved, atol=1e-3)
+    finally:
+        env.close()
+
+
+def test_nominal_calibration_hands_the_detector_the_rigs_camera_not_the_episodes() -> None:
+    from sim.randomization import PRESETS
+    from tests.rl.conftest import colour_detector, perceived
+
+    seen = []
+
+    class Recording:
+        def __init__(self) -> None:
+            self.inner = colour_detector()
+
+        def detect_batch(self, rgbs, Ks, Ts):  # noqa: ANN001, ANN201
+            seen.append((np.array(Ks[0]), np.array(Ts[0])))
+            return self.inner.detect_batch(rgbs, Ks, Ts)
+
+    for calibration in ("frame", "nominal"):
+        cfg = replace(rl.env_config_for("BucketStrikeAim-Detector-v0"), calibration=calibration)
+        env = perceived(cfg, Recording(), looks=PRESETS["full"])
+        try:
+            env.reset(seed=1)
+            K, T = seen[-1]
+            base = env.unwrapped
+            assert not np.allclose(base.camera.T_cam_world, base.base_camera.T_cam_world)  # the camera jittered
+            told = base.base_camera if calibration == "nominal" else base.camera
+            assert np.allclose(K, told.K) and np.allclose(T, told.T_cam_world)
+        finally:
+            env.close()
+    assert rl.env_config_for("BucketStrikeAim-Detector-v0").calibration == "nominal"
+    assert rl.env_config_for("BucketStrike-Detector-v0").calibration == "frame"

@@ -41,7 +41,7 @@ def test_an_unknown_backend_is_one_clear_error(tiny_run: Path) -> None:
 
 
 def test_the_detector_mode_env_runs_the_onnx_network(tiny_run: Path, tmp_path: Path) -> None:
-    from rl.bench import bench_detector
+    from rl.evaluation.timing import bench_detector
 
     run = tmp_path / "run"
     shutil.copytree(tiny_run, run)

@@ -17,11 +17,15 @@ from pathlib import Path
 from typing import Any
 
 from armstrike import UserError, write_json
+from rl.env.config import EnvConfig
+from rl.env.observation import PAPER_LAYOUT
 from rl.evaluation.bench_profile import profile_tracking_step
 from rl.evaluation.timing import bench_detector, bench_oracle, bench_tracker, bench_tracking_step
 from rl.perception.colour_detector import COLOUR
-from rl.perception.detectors import DetectorSpec, load_detector
+from rl.perception.detectors import DetectorSpec
+from rl.perception.factory import make_perception
 from rl.vec.factory import VecKind, usable_cores
+from sim import SceneConfig
 
 __all__ = ["BenchArgs", "bench"]
 
@@ -109,8 +113,9 @@ def bench(args: BenchArgs) -> int:
         raise UserError(f"--backends {' '.join(args.backends)}: use torch and/or onnxruntime")
     backends = args.backends if args.detector is not None else ("torch",)  # the stand-in has no network
     for backend in backends:
-        if backend != "torch":  # export once here, not in every worker
-            load_detector(DetectorSpec(spec, backend, device="cpu"))
+        if backend != "torch":  # export the network once here (its first load), not in every worker
+            make_perception(EnvConfig(source="detector"), SceneConfig(), PAPER_LAYOUT,
+                            DetectorSpec(spec, backend, device="cpu"), None)
         for vec in args.vec:
             rate = bench_detector(args.detector_steps, args.n_envs, spec, args.seed, args.detect_every,
                                   args.appearance, vec, backend)

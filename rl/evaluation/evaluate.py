@@ -24,7 +24,6 @@ from rl.evaluation.plots import (
 )
 from rl.evaluation.rollouts import EpisodeResult, Policy, run_episodes, wilson_interval
 from rl.perception.colour_detector import COLOUR
-from rl.perception.detectors import load_detector
 from rl.perception.tracking import track_frames
 from rl.policies.baselines import NoAimPusher, RandomPolicy
 from rl.policies.striker import ScriptedStriker
@@ -32,7 +31,6 @@ from rl.spec import RunSpec, resolve_spec
 from rl.training.train import load_run_config
 from rl.vec.factory import VecKind, make_env, make_vec_env
 from sim import SceneConfig
-from vision.types import DetectorProtocol
 
 __all__ = ["EvaluateArgs", "evaluate", "summarise"]
 
@@ -176,7 +174,6 @@ def evaluate(args: EvaluateArgs) -> int:
     modes = [m for m in args.modes if m == "oracle" or detector is not None]
     # detector mode's spec, once: also the rollout GIF's (the colour stand-in without a detector)
     seen = resolve_spec(replace(base, source="detector"), detector or COLOUR) if (detector or args.gif) else None
-    det_obj = load_detector(seen.detector, seen.scene, base.image_size_px) if seen and seen.detector else None
     looks_from = seen.looks_from if seen is not None else "full"
 
     policies: dict[str, Policy] = {}
@@ -238,7 +235,7 @@ def evaluate(args: EvaluateArgs) -> int:
         if episodes_csv.is_file():
             plot_training(episodes_csv, out / "fig8_training.png")
     plot_success_vs_y(results, out / "fig9_success_vs_y.png")
-    _pictures(args, policies, base, det_obj, seen, out)
+    _pictures(args, policies, base, seen, out)
     write_json(out / "metrics.json", metrics, indent=2, default=str)
     atomic_write(out / "report.md", _report(metrics))
     print(_report(metrics))
@@ -257,32 +254,32 @@ def _play(env: Recorder, policy: Policy, seed: int, y: float) -> dict[str, list[
     return env.trace
 
 
-def _pictures(args: EvaluateArgs, policies: dict[str, Policy], base: EnvConfig,
-              detector: DetectorProtocol | None, seen: RunSpec | None, out: Path) -> None:
-    """Trajectory figure (Figs. 10-11) and the rollout GIF, from the first policy (``seen``:
-    detector mode's spec, ``detector`` its detector)."""
+def _pictures(args: EvaluateArgs, policies: dict[str, Policy], base: EnvConfig, seen: RunSpec | None,
+              out: Path) -> None:
+    """Trajectory figure (Figs. 10-11) and the rollout GIF, from the first policy; ``seen``:
+    detector mode's spec (its env's perception holds the detector that draws the detections)."""
     name, policy = next(iter(policies.items()))
-    env = Recorder(make_env(resolve_spec(replace(base, source="oracle"))), frames=detector is not None,
-                   detector=detector)
+    seeing = make_env(seen) if seen is not None else None
+    detector = seeing.perception.source.detector if seeing is not None else None  # type: ignore[attr-defined]
     try:
-        traces = []
-        for y in (0.005, 0.05, -0.1):
-            trace = {**_play(env, policy, args.seed, y), "label": f"{name}, y = {y:g} m"}
-            if detector is not None:  # the ball as the tracker sees it, beside the simulator's
-                cam = env.unwrapped.camera
-                trace["tracked_xyz"] = track_frames(trace.pop("detections"), trace.pop("frames"), cam.K,
-                                                    cam.T_cam_world, env.unwrapped.scene)
-            traces.append(trace)
+        env = Recorder(make_env(resolve_spec(replace(base, source="oracle"))), frames=detector is not None,
+                       detector=detector)
+        try:
+            traces = []
+            for y in (0.005, 0.05, -0.1):
+                trace = {**_play(env, policy, args.seed, y), "label": f"{name}, y = {y:g} m"}
+                if detector is not None:  # the ball as the tracker sees it, beside the simulator's
+                    cam = env.unwrapped.camera
+                    trace["tracked_xyz"] = track_frames(trace.pop("detections"), trace.pop("frames"), cam.K,
+                                                        cam.T_cam_world, env.unwrapped.scene)
+                traces.append(trace)
+        finally:
+            env.close()
+        plot_trajectories(traces, env.unwrapped.scene, out / "fig10_11_trajectories.png")
+        if args.gif and seeing is not None:
+            trace = _play(Recorder(seeing, frames=True, detector=detector), policy, args.seed, 0.05)
+            write_gif([draw_detection(f, d) for f, d in zip(trace["frames"], trace["detections"], strict=True)],
+                      out / "rollout.gif")
     finally:
-        env.close()
-    plot_trajectories(traces, env.unwrapped.scene, out / "fig10_11_trajectories.png")
-    if not args.gif or detector is None or seen is None:
-        return
-    gif_env = Recorder(make_env(replace(seen, detector=replace(seen.detector, detector=detector))),  # type: ignore[arg-type]
-                       frames=True, detector=detector)
-    try:
-        trace = _play(gif_env, policy, args.seed, 0.05)
-        write_gif([draw_detection(f, d) for f, d in zip(trace["frames"], trace["detections"], strict=True)],
-                  out / "rollout.gif")
-    finally:
-        gif_env.close()
+        if seeing is not None:
+            seeing.close()

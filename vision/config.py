@@ -63,9 +63,6 @@ class TrainArgs:
     """auto (CUDA if present, else CPU), cpu or cuda[:N]."""
     bf16: bool = True
     """bf16 autocast where the device supports it."""
-    memory_format: Literal["auto", "channels_last", "contiguous"] = "auto"
-    """Tensor layout while training; auto: channels_last on CUDA and where bf16 is native, else
-    contiguous (channels_last trains several times slower on an AVX2-only CPU)."""
     threads: int | None = None
     """torch CPU threads; default: torch's choice."""
     tensorboard: bool = True

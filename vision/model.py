@@ -7,8 +7,7 @@ import os
 import torch
 
 __all__ = ["IMAGENET_MEAN", "IMAGENET_STD", "autocast", "bf16_supported", "build_model", "cpu_capability",
-           "pick_device", "precision_report", "to_input",
-           "training_memory_format"]
+           "pick_device", "precision_report", "to_input"]
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
@@ -61,16 +60,6 @@ def bf16_supported(device: torch.device) -> bool:
     return any(bool(getattr(cpu, p, lambda: False)()) for p in probes)
 
 
-def training_memory_format(device: torch.device) -> torch.memory_format:
-    """The memory format to train in on ``device``: channels_last on CUDA and where bf16 is native
-    (oneDNN's AVX-512 and AMX kernels), the default contiguous format elsewhere. On an AVX2-only
-    CPU (AMD EPYC) a channels_last training step of the ResNet18-UNet ran about 5 times slower
-    than a contiguous one (batch 32, 64 px crops: 5.6 against 1.1 s); inference is unaffected."""
-    if device.type == "cuda" or bf16_supported(device):
-        return torch.channels_last
-    return torch.contiguous_format
-
-
 def cpu_capability() -> str:
     """The vector kernels ATen dispatches to on this CPU (``"AVX2"``, ``"AVX512"``, ...);
     ``ATEN_CPU_CAPABILITY`` lowers it."""
@@ -83,8 +72,7 @@ def precision_report(device: torch.device) -> dict[str, object]:
     bf16 is native (the probe :func:`bf16_supported` applies) and the threads."""
     return {"device": str(device), "aten_cpu_capability": cpu_capability(),
             "onednn_max_cpu_isa": os.environ.get("ONEDNN_MAX_CPU_ISA") or "default",
-            "bf16_native": bf16_supported(device), "threads": torch.get_num_threads(),
-            "training_memory_format": str(training_memory_format(device)).removeprefix("torch.")}
+            "bf16_native": bf16_supported(device), "threads": torch.get_num_threads()}
 
 
 def autocast(device: torch.device, enabled: bool):

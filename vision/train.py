@@ -44,7 +44,6 @@ from vision.model import (
     build_model,
     pick_device,
     to_input,
-    training_memory_format,
 )
 
 __all__ = ["detector_config", "evaluate_iou", "train", "training_randomization"]
@@ -238,11 +237,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
         (out / "config.json").write_text(json.dumps(_jsonable(args), indent=1) + "\n")
 
     torch.manual_seed(args.seed)
-    memory_format = {"auto": training_memory_format(device), "channels_last": torch.channels_last,
-                     "contiguous": torch.contiguous_format}[args.memory_format]
-    log.info("training on %s in %s, %s", device, "bf16" if use_bf16 else "fp32",
-             str(memory_format).removeprefix("torch."))
-    model = build_model(encoder_depth=args.encoder_depth).to(device).to(memory_format=memory_format)
+    model = build_model(encoder_depth=args.encoder_depth).to(device).to(memory_format=torch.channels_last)
     criterion = DiceFocalLoss(args.dice_weight, args.focal_weight)
     optimizer = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
     steps_per_epoch = max(1, len(rgbs) // args.batch_size)
@@ -287,7 +282,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
         for step in bar:
             idx = np.sort(order[step * args.batch_size:(step + 1) * args.batch_size])
             xb, yb = _augment_batch(transform, rgbs[idx], masks[idx], args.crop, rng)
-            x = to_input(torch.from_numpy(xb).to(device)).contiguous(memory_format=memory_format)
+            x = to_input(torch.from_numpy(xb).to(device)).contiguous(memory_format=torch.channels_last)
             y = torch.from_numpy(yb).long().to(device)
             with autocast(device, use_bf16):
                 logits = model(x)

@@ -7,27 +7,45 @@ at import time (tyro and tqdm are imported when used).
 - :class:`UserError`, :func:`run_cli`: errors a user can fix, and the ``python -m PKG`` runner.
 - :func:`read_json`: JSON files a user can break, read with a one-line error.
 - :func:`atomic_write`, :func:`write_json`, :func:`atomic_path`: temporary file, then rename.
+- :func:`output_lock`, :class:`OutputLock`: one writer per output folder;
+  :func:`die_with_parent`: its worker processes end with it.
+- :func:`inside`, :func:`read_png`: follow a folder's own paths without leaving it; PNGs that decode.
+- :func:`check_finite`, :func:`check_range`, :func:`check_at_least`, :func:`check_choice`: a
+  value a user gave, refused in one line when out of range.
 - :func:`progress`: a tqdm bar that does not flood a log that is not a terminal.
 - :func:`cpu_model`, :func:`commit`, :func:`machine_line`: the machine and commit a figure names.
 - :func:`pyplot`: matplotlib for writing plot files (Agg, unless a notebook chose a backend).
 """
 
+from armstrike.checks import check_at_least, check_choice, check_finite, check_range
 from armstrike.cli import UserError, read_json, run_cli
 from armstrike.io import atomic_path, atomic_write, write_json
+from armstrike.lock import LOCK_NAME, OutputLock, die_with_parent, output_lock
 from armstrike.machine import commit, cpu_model, machine_line
 from armstrike.plotting import pyplot
 from armstrike.progress import progress, stderr_is_terminal
+from armstrike.reading import inside, read_png
 
 __all__ = [
+    "LOCK_NAME",
+    "OutputLock",
     "UserError",
     "atomic_path",
     "atomic_write",
+    "check_at_least",
+    "check_choice",
+    "check_finite",
+    "check_range",
     "commit",
     "cpu_model",
+    "die_with_parent",
+    "inside",
     "machine_line",
+    "output_lock",
     "progress",
     "pyplot",
     "read_json",
+    "read_png",
     "run_cli",
     "stderr_is_terminal",
     "write_json",

@@ -54,9 +54,13 @@ def run_cli(
         commands: subcommand name -> (config dataclass, handler taking it).
         argv: arguments without the program name; None reads ``sys.argv``.
 
+    A config's ``__post_init__`` may raise :class:`UserError` for a value out of range
+    (:mod:`armstrike.checks`): tyro runs it while parsing, so the value is refused before the
+    handler creates anything.
+
     Returns:
-        The process exit status: 0 on success, 2 for a :class:`UserError` or a
-        bad command line, 130 when interrupted.
+        The process exit status: 0 on success, 2 for a :class:`UserError` (while parsing or
+        running) or a bad command line, 130 when interrupted.
     """
     import tyro
 
@@ -70,6 +74,9 @@ def run_cli(
         )
     except SystemExit as exc:  # --help, or a malformed command line (tyro printed why)
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
+    except UserError as exc:  # a value refused by its config's __post_init__, which tyro ran
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     handler = next(fn for cls, fn in commands.values() if isinstance(config, cls))
     try:
         status = handler(config)

@@ -1,4 +1,9 @@
-"""``python -m datagen``: render, validate, preview and benchmark datasets."""
+"""``python -m datagen``: render, validate, preview and benchmark datasets.
+
+Every option is checked as it is parsed (each config's ``__post_init__``, with
+:mod:`armstrike.checks`): a value out of range is one line and exit status 2, before any
+folder is created.
+"""
 
 from __future__ import annotations
 
@@ -10,7 +15,7 @@ from typing import Any, TypeVar
 
 from tyro.conf import Positional
 
-from armstrike import UserError, progress, run_cli
+from armstrike import UserError, check_at_least, check_choice, check_range, progress, run_cli
 from datagen.bench import bench_render
 from datagen.config import PRESETS, RandomizationConfig, load_randomization
 from datagen.frames import RenderJob, render_dataset
@@ -49,6 +54,16 @@ class _RenderCommon:
     overwrite: bool = False
     """Replace a dataset in --out that was made with another config or seed."""
 
+    def _check_common(self, level: str, shard_size: int) -> None:
+        """The options both renders take (and their level and shard size)."""
+        check_at_least("--seed", self.seed, 0)
+        check_range("--resolution", self.resolution, 32, 1024)
+        check_at_least("--workers", self.workers)
+        check_at_least("--shard-size", shard_size)
+        check_choice("--preset", self.preset, sorted(PRESETS))
+        check_choice("--backend", self.backend, ("local", "ray"))
+        check_choice("--level", level, list(LEVELS))
+
 
 @dataclass(frozen=True)
 class RenderArgs(_RenderCommon):
@@ -64,6 +79,10 @@ class RenderArgs(_RenderCommon):
     """Frames per shard (the unit of work and of resuming)."""
     depth: bool = False
     """Also write depth PNGs (uint16, 0.1 mm units)."""
+
+    def __post_init__(self) -> None:
+        check_at_least("--frames", self.frames)
+        self._check_common(self.level, self.shard_size)
 
 
 @dataclass(frozen=True)
@@ -81,6 +100,13 @@ class SequenceArgs(_RenderCommon):
     step (1/60 s); the mask and ground truth stay the frame's own."""
     shard_size: int = 16
     """Episodes per shard (the unit of work and of resuming)."""
+
+    def __post_init__(self) -> None:
+        check_at_least("--episodes", self.episodes)
+        self._check_common(self.level, self.shard_size)
+        control_dt = LEVELS[self.level].world.physics.control_dt_s
+        check_range("--exposure-s", self.exposure_s, 0.0, control_dt + 1e-12,
+                    hint=f"use 0 to one control step ({control_dt:.6f} s)")
 
 
 @dataclass(frozen=True)
@@ -104,6 +130,10 @@ class PreviewArgs:
     columns: int = 4
     """Frames per row."""
 
+    def __post_init__(self) -> None:
+        check_at_least("--count", self.count)
+        check_at_least("--columns", self.columns)
+
 
 @dataclass(frozen=True)
 class BenchArgs:
@@ -118,11 +148,14 @@ class BenchArgs:
     out: Path | None = None
     """Render here instead of a temporary folder (kept afterwards)."""
 
+    def __post_init__(self) -> None:
+        check_at_least("--frames", self.frames)
+        check_at_least("--workers", self.workers)
+        check_range("--resolution", self.resolution, 32, 1024)
+
 
 def _randomization(args: RenderArgs | SequenceArgs) -> RandomizationConfig:
     """The preset, with the --config file's overrides (sim.randomization.load_randomization)."""
-    if args.preset not in PRESETS:
-        raise UserError(f"unknown --preset {args.preset!r}: use one of {', '.join(sorted(PRESETS))}")
     if args.config is None:
         return load_randomization(args.preset)
     try:
@@ -131,55 +164,43 @@ def _randomization(args: RenderArgs | SequenceArgs) -> RandomizationConfig:
         raise UserError(f"--config {exc}") from None
 
 
-def _check_common(args: RenderArgs | SequenceArgs) -> None:
-    """The options both renders take (and their shard size and level)."""
-    if not 32 <= args.resolution <= 1024:
-        raise UserError(f"--resolution {args.resolution} is out of range: use 32 to 1024")
-    if args.workers < 1:
-        raise UserError(f"--workers {args.workers}: must be at least 1")
-    if args.shard_size < 1:
-        raise UserError(f"--shard-size {args.shard_size}: must be at least 1")
-    if args.backend not in ("local", "ray"):
-        raise UserError(f"unknown --backend {args.backend!r}: use local or ray")
-    if args.level not in LEVELS:
-        raise UserError(f"unknown --level {args.level!r}: use one of {', '.join(LEVELS)}")
-
-
-def _check_render_args(args: RenderArgs) -> None:
-    if args.frames < 1:
-        raise UserError(f"--frames {args.frames}: must be at least 1")
-    _check_common(args)
-
-
-def _advance(bar: Any) -> Callable[[int, int], None]:
-    """A ``progress(done, total)`` callback that moves ``bar`` to ``done``.
+class _Bar:
+    """A progress bar drawn from the first ``progress(done, total)`` call on, so that a render
+    refused before it starts (a folder another render holds) prints its one line alone.
 
     ``update`` (not ``refresh``) so that the bar redraws only as often as it is allowed
     to: in a log file, once a minute (:func:`armstrike.progress`).
     """
 
-    def advance(done: int, total: int) -> None:
-        if done > bar.n:
-            bar.update(done - bar.n)
+    def __init__(self, **kwargs: Any) -> None:
+        self.kwargs = kwargs
+        self.bar: Any = None
 
-    return advance
+    def __call__(self, done: int, total: int) -> None:
+        if self.bar is None:
+            self.bar = progress(**self.kwargs)
+        if done > self.bar.n:
+            self.bar.update(done - self.bar.n)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
 
 
 def _run(render_fn: Callable[..., R], job: RenderJob | SequenceJob, args: RenderArgs | SequenceArgs,
          unit: str, desc: str) -> R:
     """``render_fn(job, args.out, ...)`` with the run options of ``args`` and a progress bar
     counting the job's items (``unit``: frame, episode)."""
-    bar = progress(total=job.n_items, unit=unit, desc=desc, smoothing=0.1)
+    bar = _Bar(total=job.n_items, unit=unit, desc=desc, smoothing=0.1)
     try:
         return render_fn(job, args.out, workers=args.workers, backend=args.backend,
-                         ray_address=args.ray_address, overwrite=args.overwrite, progress=_advance(bar))
+                         ray_address=args.ray_address, overwrite=args.overwrite, progress=bar)
     finally:
         bar.close()
 
 
 def render(args: RenderArgs) -> int:
     """Render (or resume) a dataset and print where it went."""
-    _check_render_args(args)
     level = LEVELS[args.level]
     job = RenderJob(frames=args.frames, seed=args.seed, resolution=args.resolution,
                     shard_size=args.shard_size, depth=args.depth, preset=args.preset,
@@ -193,18 +214,8 @@ def render(args: RenderArgs) -> int:
     return 0
 
 
-def _check_sequence_args(args: SequenceArgs) -> None:
-    if args.episodes < 1:
-        raise UserError(f"--episodes {args.episodes}: must be at least 1")
-    _check_common(args)
-    control_dt = LEVELS[args.level].world.physics.control_dt_s
-    if not 0.0 <= args.exposure_s <= control_dt + 1e-12:
-        raise UserError(f"--exposure-s {args.exposure_s}: use 0 to one control step ({control_dt:.6f} s)")
-
-
 def render_seq(args: SequenceArgs) -> int:
     """Render (or resume) a sequence dataset and print where it went."""
-    _check_sequence_args(args)
     level = LEVELS[args.level]
     job = SequenceJob(episodes=args.episodes, seed=args.seed, resolution=args.resolution,
                       shard_size=args.shard_size, preset=args.preset, randomization=_randomization(args),
@@ -241,10 +252,9 @@ def preview(args: PreviewArgs) -> int:
 
 def bench(args: BenchArgs) -> int:
     """Render a benchmark dataset and print throughput and memory figures."""
-    bar = progress(total=args.frames, unit="frame", desc="bench")
+    bar = _Bar(total=args.frames, unit="frame", desc="bench")
     try:
-        result = bench_render(args.frames, args.workers, args.resolution, out=args.out,
-                              progress=_advance(bar))
+        result = bench_render(args.frames, args.workers, args.resolution, out=args.out, progress=bar)
     finally:
         bar.close()
     rss = [s[2] for s in result.samples]

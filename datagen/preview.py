@@ -6,14 +6,14 @@ marked and the phase written under it.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
 
-from armstrike import atomic_path, read_json
-from datagen.render import iter_frames
+from armstrike import UserError, atomic_path, check_at_least, inside, read_json, read_png
+from datagen.render import iter_jsonl, shard_tables
 from datagen.sequence import FORMAT_NAME as SEQUENCE_FORMAT
 from sim.viz import colorize_mask
 
@@ -21,6 +21,20 @@ __all__ = ["contact_sheet", "episode_strips"]
 
 _PHASE_BGR = {"resting": (200, 200, 200), "rolling": (0, 255, 0), "airborne": (0, 255, 255),
               "in_bucket": (255, 128, 0), "off_table": (0, 0, 255), "hidden": (255, 0, 255)}
+
+
+def _image(root: Path, meta: dict[str, Any], key: str, where: str, flags: int) -> np.ndarray:
+    """The PNG a metadata line (``where``: its file and line) names under ``key``, read inside ``root``."""
+    if key not in meta:
+        raise UserError(f"{where}: no {key!r} field: render the dataset again")
+    return read_png(inside(root, meta[key], where), flags, hint="render the dataset again (validate names every bad file)")
+
+
+def _lines(root: Path, key: str = "meta") -> Any:
+    """``(where, line)`` for every line of every shard's table ``key``, in order."""
+    for table in shard_tables(root, key):
+        for n, line in enumerate(iter_jsonl(table), 1):
+            yield f"{table}:{n}", line
 
 
 def _write(out: Path, sheet_rgb: np.ndarray) -> Path:
@@ -39,19 +53,21 @@ def episode_strips(root: Path, out: Path, episodes: int = 8, every: int = 0, wid
     written below it (in the phase's colour); the strip's first cell names the episode,
     its strike kind and its outcome.
     """
-    doc = read_json(root / "dataset.json", missing_hint=f"is {root} a dataset folder?")
+    check_at_least("episodes", episodes)
     rows: list[np.ndarray] = []
-    for shard in doc["shards"]:
-        eps = [json.loads(line) for line in (root / shard["episodes_meta"]).read_text().splitlines()]
-        frames = [json.loads(line) for line in (root / shard["meta"]).read_text().splitlines()]
+    for ep_table, table in zip(shard_tables(root, "episodes_meta"), shard_tables(root), strict=True):
+        eps = list(iter_jsonl(ep_table))
+        frames = [(f"{table}:{n}", m) for n, m in enumerate(iter_jsonl(table), 1)]
         for ep in eps:
             if len(rows) == episodes:
                 break
-            mine = [m for m in frames if m["episode"] == ep["episode"]]
+            mine = [(w, m) for w, m in frames if m.get("episode") == ep.get("episode")]
+            if not mine:
+                raise UserError(f"{table}: no frames of episode {ep.get('episode')}: render the dataset again")
             k = every if every > 0 else max(1, -(-len(mine) // width))
             cells = []
-            for meta in mine[::k]:
-                rgb = cv2.imread(str(root / meta["rgb"]), cv2.IMREAD_COLOR)
+            for where, meta in mine[::k]:
+                rgb = _image(root, meta, "rgb", where, cv2.IMREAD_COLOR)
                 big = cv2.resize(rgb, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
                 u, v = (np.asarray(meta["ball_uv_px"]) + 0.5) * scale
                 cv2.drawMarker(big, (int(round(u)), int(round(v))), (255, 255, 0), cv2.MARKER_CROSS, 4 * scale, 1)
@@ -78,14 +94,19 @@ def contact_sheet(root: Path, out: Path, count: int = 16, columns: int = 4, scal
     the ball's true pixel centre and a yellow cross on the bucket rim's centre.
     A sequence dataset gets :func:`episode_strips` (``count`` episodes) instead.
     """
-    if read_json(root / "dataset.json", missing_hint=f"is {root} a dataset folder?").get("format") == SEQUENCE_FORMAT:
+    check_at_least("--count", count)
+    check_at_least("--columns", columns)
+    doc = read_json(root / "dataset.json", missing_hint=f"is {root} a dataset folder?")
+    if isinstance(doc, dict) and doc.get("format") == SEQUENCE_FORMAT:
         return episode_strips(root, out, episodes=count)
     cells = []
-    for meta in iter_frames(root):
+    for where, meta in _lines(root):
         if len(cells) == count:
             break
-        rgb = cv2.imread(str(root / meta["rgb"]), cv2.IMREAD_COLOR)[..., ::-1]
-        mask = cv2.imread(str(root / meta["mask"]), cv2.IMREAD_UNCHANGED)
+        rgb = _image(root, meta, "rgb", where, cv2.IMREAD_COLOR)[..., ::-1]
+        mask = _image(root, meta, "mask", where, cv2.IMREAD_UNCHANGED)
+        if mask.shape != rgb.shape[:2] or mask.ndim != 2:
+            raise UserError(f"{where}: its mask is {mask.shape}, its frame {rgb.shape[:2]}: render the dataset again")
         blend = (rgb * (1 - alpha) + colorize_mask(mask) * alpha).astype(np.uint8)
         big = cv2.resize(blend, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
         for key, colour in (("ball_uv_px", (0, 255, 255)), ("bucket_uv_px", (255, 255, 0))):

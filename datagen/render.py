@@ -3,7 +3,11 @@ backend, write the manifest.
 
 The manifest ``dataset.json`` is written first with ``"status": "incomplete"`` (so a later
 run knows the config it must match) and rewritten, atomically, with every shard's summary
-when the last shard is done. Rendering is embarrassingly parallel by shard
+when the last shard is done. A render holds the folder's lock (:func:`armstrike.output_lock`)
+throughout, so a second render into it is refused and a killed one's lock is taken over;
+its worker processes die with it (:func:`armstrike.die_with_parent`); a resume trusts a
+finished shard only once its files match its ``SHA256SUMS`` (:func:`datagen.shard.verify_shard`)
+and renders the others again. Rendering is embarrassingly parallel by shard
 (:func:`datagen.shard.render_shard`): local worker processes by default, Ray tasks with
 ``backend="ray"``; the bytes are the same either way. :func:`run_shards` is this machinery,
 once, for every :class:`datagen.shard.DatasetKind`.
@@ -26,12 +30,27 @@ from typing import Any, TypedDict
 
 import numpy as np
 
-from armstrike import UserError, read_json, write_json
-from datagen.shard import DatasetKind, ShardedJob, render_shard, shard_dir, summarize_shard
+from armstrike import (
+    LOCK_NAME,
+    UserError,
+    die_with_parent,
+    inside,
+    output_lock,
+    read_json,
+    write_json,
+)
+from datagen.shard import (
+    DatasetKind,
+    ShardedJob,
+    render_shard,
+    shard_dir,
+    summarize_shard,
+    verify_shard,
+)
 from sim import CLASS_NAMES
 
-__all__ = ["MANIFEST", "RunOptions", "RunReport", "RunResult", "iter_frames", "job_config", "manifest", "run_shards",
-           "write_json_atomic"]
+__all__ = ["MANIFEST", "RunOptions", "RunReport", "RunResult", "iter_frames", "iter_jsonl", "job_config", "manifest",
+           "run_shards", "shard_tables", "write_json_atomic"]
 
 log = logging.getLogger(__name__)
 MANIFEST = "dataset.json"
@@ -145,7 +164,8 @@ def _prepare(out: Path, job: ShardedJob, overwrite: bool) -> None:
     path = out / MANIFEST
     if path.exists():
         old = read_json(path, invalid_hint="use --overwrite to start again")
-        differs = _diff_keys(old.get("config", {}), job_config(job))
+        config = old.get("config", {}) if isinstance(old, dict) else None
+        differs = _diff_keys(config, job_config(job)) if isinstance(config, dict) else ["config"]
         if differs and not overwrite:
             shown = ", ".join(differs[:4]) + (" ..." if len(differs) > 4 else "")
             raise UserError(
@@ -155,7 +175,7 @@ def _prepare(out: Path, job: ShardedJob, overwrite: bool) -> None:
         if differs:
             shutil.rmtree(out / "shards", ignore_errors=True)
             path.unlink()
-    elif out.exists() and any(out.iterdir()):
+    elif out.exists() and any(p.name != LOCK_NAME for p in out.iterdir()):
         if not overwrite:
             raise UserError(f"{out} is not empty and holds no {MANIFEST}: choose an empty folder or pass --overwrite")
         shutil.rmtree(out / "shards", ignore_errors=True)
@@ -168,13 +188,23 @@ def _prepare(out: Path, job: ShardedJob, overwrite: bool) -> None:
         raise UserError(f"cannot write to {out}: {exc.strerror}; choose a writable --out") from exc
 
 
-def _done_shards(out: Path, job: ShardedJob) -> set[int]:
+def _done_shards(out: Path, kind: DatasetKind, job: ShardedJob) -> set[int]:
+    """The shards already finished, each checked against its ``SHA256SUMS``; interrupted
+    (``.partial``) shards and finished ones that fail the check are removed, to render again."""
     for partial in (out / "shards").glob("*.partial"):
         shutil.rmtree(partial, ignore_errors=True)  # an interrupted shard is rendered again
-    return {
-        i for i in range(job.n_shards)
-        if (shard_dir(out, i) / "SHA256SUMS").exists() and (shard_dir(out, i) / "meta.jsonl").exists()
-    }
+    done = set()
+    for i in range(job.n_shards):
+        folder = shard_dir(out, i)
+        if not folder.exists():
+            continue
+        problem = verify_shard(folder, [name for _, name in kind.tables])
+        if problem is None:
+            done.add(i)
+            continue
+        log.warning("%s: %s; rendering shard %d again", folder, problem, i)
+        shutil.rmtree(folder)
+    return done
 
 
 _COUNTER = None
@@ -182,6 +212,7 @@ _COUNTER = None
 
 def _init_worker(counter) -> None:
     global _COUNTER
+    die_with_parent()  # a killed render's workers must not go on writing into its folder
     _COUNTER = counter
 
 
@@ -207,12 +238,16 @@ def _run_local(kind: DatasetKind, job: ShardedJob, out: Path, todo: list[int], w
     results, seen = [], 0
     with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=(counter,)) as pool:
         pending = {pool.submit(_pool_task, kind, job, str(out), s) for s in todo}
-        while pending:
-            finished, pending = wait(pending, timeout=0.25, return_when=FIRST_COMPLETED)
-            results += [f.result() for f in finished]
-            now = counter.value
-            tick(now - seen)
-            seen = now
+        try:
+            while pending:
+                finished, pending = wait(pending, timeout=0.25, return_when=FIRST_COMPLETED)
+                results += [f.result() for f in finished]
+                now = counter.value
+                tick(now - seen)
+                seen = now
+        except BaseException:  # interrupted or a shard failed: start no more shards
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
     return results
 
 
@@ -248,9 +283,11 @@ def run_shards(
 ) -> RunReport:
     """Render (or finish) the dataset ``job`` of ``kind`` into ``out``.
 
-    Prepares ``out`` (refusing to mix configs unless ``overwrite``), writes the incomplete
-    manifest, drops interrupted ``.partial`` shards, renders the missing shards on the
-    backend, and rewrites the manifest with every shard's summary.
+    Takes ``out``'s lock (:func:`armstrike.output_lock`: another live render there is
+    refused), prepares ``out`` (refusing to mix configs unless ``overwrite``), writes the
+    incomplete manifest, drops interrupted ``.partial`` shards and finished ones whose files
+    do not match their ``SHA256SUMS``, renders the missing shards on the backend, and
+    rewrites the manifest with every shard's summary.
 
     Args:
         kind: what the dataset's items render and write.
@@ -259,12 +296,22 @@ def run_shards(
         workers, backend, ray_address, overwrite, progress: :class:`RunOptions`.
 
     Returns:
-        A :class:`RunReport`. Raises :class:`armstrike.UserError` for bad input.
+        A :class:`RunReport`. Raises :class:`armstrike.UserError` for bad input, and for a
+        folder another render is writing.
     """
+    if backend not in ("local", "ray"):
+        raise UserError(f"unknown --backend {backend!r}: use local or ray")
+    with output_lock(out):
+        return _run_locked(kind, job, out, workers, backend, ray_address, overwrite, progress)
+
+
+def _run_locked(kind: DatasetKind, job: ShardedJob, out: Path, workers: int, backend: str,
+                ray_address: str | None, overwrite: bool, progress: Callable[[int, int], Any] | None) -> RunReport:
+    """:func:`run_shards` once the folder is this process's."""
     _prepare(out, job, overwrite)
     if not (out / MANIFEST).exists():
         write_json_atomic(out / MANIFEST, manifest(kind, job, None))
-    done = _done_shards(out, job)
+    done = _done_shards(out, kind, job)
     todo = [i for i in range(job.n_shards) if i not in done]
     done_units = sum(_units(job, i) for i in done)
     state = {"done": done_units}
@@ -278,19 +325,48 @@ def run_shards(
     t0 = time.perf_counter()
     if backend == "local":
         fresh = _run_local(kind, job, out, todo, workers, tick)
-    elif backend == "ray":
-        fresh = _run_ray(kind, job, out, todo, ray_address, tick)
     else:
-        raise UserError(f"unknown --backend {backend!r}: use local or ray")
+        fresh = _run_ray(kind, job, out, todo, ray_address, tick)
     seconds = time.perf_counter() - t0
     doc = manifest(kind, job, [summarize_shard(kind, job, out, i) for i in range(job.n_shards)])
     write_json_atomic(out / MANIFEST, doc)
     return RunReport(doc, job.n_items - done_units, seconds, fresh)
 
 
+def iter_jsonl(path: Path) -> Iterable[dict]:
+    """The JSON objects of a JSON-lines file; :class:`armstrike.UserError` naming the line
+    that is not one (or the file, missing)."""
+    try:
+        lines = path.read_text().splitlines()
+    except FileNotFoundError as exc:
+        raise UserError(f"{path}: missing: render the dataset again") from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UserError(f"{path}: unreadable ({exc})") from exc
+    for n, line in enumerate(lines, 1):
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError as exc:
+            raise UserError(f"{path}:{n}: not valid JSON (truncated or corrupt): render the dataset again") from exc
+        if not isinstance(row, dict):
+            raise UserError(f"{path}:{n}: not a JSON object: render the dataset again")
+        yield row
+
+
+def shard_tables(root: Path, key: str = "meta") -> Iterable[Path]:
+    """Each shard's table ``key`` (``"meta"``, ``"episodes_meta"``) of dataset ``root``, in
+    order: paths read from its manifest, each checked to lie inside ``root``."""
+    path = root / MANIFEST
+    doc = read_json(path, missing_hint=f"is {root} a dataset folder?")
+    shards = doc.get("shards") if isinstance(doc, dict) else None
+    if not isinstance(shards, list):
+        raise UserError(f"{path}: no list of shards: render the dataset again")
+    for i, shard in enumerate(shards):
+        if not isinstance(shard, dict):
+            raise UserError(f"{path}: shards[{i}] is not an object: render the dataset again")
+        yield inside(root, shard.get(key), f"{path}: shards[{i}].{key}")
+
+
 def iter_frames(root: Path) -> Iterable[dict]:
     """Every frame's metadata line of a finished dataset, in index order."""
-    doc = read_json(root / MANIFEST, missing_hint=f"is {root} a dataset folder?")
-    for shard in doc["shards"]:
-        for line in (root / shard["meta"]).read_text().splitlines():
-            yield json.loads(line)
+    for table in shard_tables(root):
+        yield from iter_jsonl(table)

@@ -16,7 +16,7 @@ import hashlib
 import json
 import os
 import shutil
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar, TypeVar
@@ -24,6 +24,7 @@ from typing import Any, ClassVar, TypeVar
 import cv2
 import numpy as np
 
+from armstrike import UserError, inside
 from sim import CLASS_NAMES
 from sim.randomization import RandomizationConfig
 
@@ -34,10 +35,12 @@ __all__ = [
     "ItemLines",
     "ShardFiles",
     "ShardedJob",
+    "read_sums",
     "render_shard",
     "sha256_file",
     "shard_dir",
     "summarize_shard",
+    "verify_shard",
     "worker_resource",
 ]
 
@@ -45,6 +48,8 @@ DEPTH_SCALE_M = 1.0e-4
 """Depth PNGs are uint16 in units of 0.1 mm."""
 PNG_OPTIONS = [cv2.IMWRITE_PNG_COMPRESSION, 1]
 """cv2.imwrite flags of every dataset PNG (fast compression; the bytes depend on them)."""
+SUMS_NAME = "SHA256SUMS"
+"""A finished shard's list of its files' hashes, one ``<sha256>  <name>`` line each."""
 
 ItemLines = dict[str, list[dict[str, Any]]]
 """What one rendered item adds to its shard: table key (:attr:`DatasetKind.tables`) -> its
@@ -103,6 +108,54 @@ def sha256_file(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+def read_sums(path: Path) -> list[tuple[str, Path]]:
+    """The ``(hex digest, file)`` pairs of a ``SHA256SUMS`` file, each file inside its folder.
+
+    Raises:
+        UserError: the file is missing or unreadable, a line is not ``<64 hex digits>  <name>``,
+            or a name leads outside the folder (:func:`armstrike.inside`); the message names
+            the file and the line.
+    """
+    try:
+        text = path.read_text()
+    except FileNotFoundError as exc:
+        raise UserError(f"{path}: missing") from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UserError(f"{path}: unreadable ({exc})") from exc
+    pairs = []
+    for n, line in enumerate(text.splitlines(), 1):
+        digest, sep, name = line.partition("  ")
+        if not sep or len(digest) != 64 or digest.strip("0123456789abcdef"):
+            raise UserError(f"{path}:{n}: not a '<sha256>  <file name>' line")
+        pairs.append((digest, inside(path.parent, name, f"{path}:{n}")))
+    return pairs
+
+
+def verify_shard(folder: Path, tables: Iterable[str]) -> str | None:
+    """Why a finished shard folder cannot be trusted, or None if it can.
+
+    It can when its ``SHA256SUMS`` parses (:func:`read_sums`), lists exactly the folder's
+    other files, among them every table in ``tables`` (``meta.jsonl``, ...), and every
+    file's bytes match their hash: what :meth:`ShardFiles.finish` wrote, untouched.
+    """
+    try:
+        sums = read_sums(folder / SUMS_NAME)
+    except UserError as exc:
+        return str(exc)
+    listed = {p.name for _, p in sums}
+    present = {p.name for p in folder.iterdir() if p.name != SUMS_NAME}
+    if listed != present:
+        odd = sorted(listed ^ present)
+        return f"{folder}: {len(odd)} files differ from its {SUMS_NAME} (e.g. {odd[0]})"
+    missing = sorted(set(tables) - listed)
+    if missing:
+        return f"{folder}: no {missing[0]}"
+    for digest, path in sums:
+        if sha256_file(path) != digest:
+            return f"{path}: hash differs from {SUMS_NAME}"
+    return None
+
+
 class ShardFiles:
     """A fresh ``shards/NNNNN.partial/`` that one shard's items write their PNGs into.
 
@@ -150,9 +203,9 @@ class ShardFiles:
         for name, lines in tables.items():
             (self.partial / name).write_text("\n".join(lines) + "\n")
         sums = "".join(
-            f"{sha256_file(p)}  {p.name}\n" for p in sorted(self.partial.iterdir()) if p.name != "SHA256SUMS"
+            f"{sha256_file(p)}  {p.name}\n" for p in sorted(self.partial.iterdir()) if p.name != SUMS_NAME
         )
-        (self.partial / "SHA256SUMS").write_text(sums)
+        (self.partial / SUMS_NAME).write_text(sums)
         os.replace(self.partial, self.final)
 
 
@@ -215,8 +268,8 @@ def summarize_shard(kind: DatasetKind, job: ShardedJob, root: str | Path, shard:
         job.UNIT: list(job.shard_range(shard)),
         "path": rel,
         **{key: f"{rel}/{name}" for key, name in kind.tables},
-        "sha256sums": f"{rel}/SHA256SUMS",
-        "sha256": sha256_file(folder / "SHA256SUMS"),
+        "sha256sums": f"{rel}/{SUMS_NAME}",
+        "sha256": sha256_file(folder / SUMS_NAME),
         "class_pixels": class_pixels.tolist(),
         **kind.summary(folder, meta),
     }

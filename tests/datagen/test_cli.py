@@ -1,4 +1,4 @@
-"""``python -m datagen`` in-process: render, validate, preview, bench, and bad input."""
+"""``python -m datagen`` in-process: render, validate, preview, bench (bad values: test_bad_input.py)."""
 
 from __future__ import annotations
 
@@ -82,27 +82,6 @@ def test_bench_prints_throughput_and_memory(capsys) -> None:
     assert main(["bench", "--frames", "8", "--workers", "1", "--resolution", "64"]) == 0
     out = capsys.readouterr().out
     assert "frames/s" in out
-
-
-@pytest.mark.parametrize(
-    ("command", "argv", "message"),
-    [
-        ("render", ["--frames", "-3"], "--frames -3: must be at least 1"),
-        ("render", ["--preset", "nope"], "unknown --preset 'nope'"),
-        ("render", ["--resolution", "4000"], "--resolution 4000 is out of range"),
-        ("render", ["--workers", "0"], "--workers 0"),
-        ("render", ["--level", "nope"], "unknown --level 'nope': use one of paper, aim"),
-        ("render-seq", ["--episodes", "0"], "--episodes 0"),
-        ("render-seq", ["--exposure-s", "0.5"], "--exposure-s 0.5"),
-        ("render-seq", ["--level", "moon"], "unknown --level"),
-        ("render-seq", ["--preset", "fancy"], "unknown --preset"),
-    ],
-)
-def test_bad_render_input_is_one_line_and_status_2(command, argv, message, tmp_path: Path, capsys) -> None:
-    assert main([command, "--out", str(tmp_path / "d"), *argv]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and message in err[0]
-    assert not (tmp_path / "d").exists()
 
 
 def test_unwritable_folder(tmp_path: Path, capsys) -> None:

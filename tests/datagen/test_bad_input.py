@@ -1,0 +1,167 @@
+"""What a user can get wrong with ``python -m datagen``, each a row: one line, exit status 2,
+no folder left behind; and datasets whose files point out of their folder or are malformed,
+which ``validate`` and ``preview`` name without opening anything outside or a traceback."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+
+from datagen.cli import main
+
+RENDER = ["--frames", "6", "--resolution", "64", "--shard-size", "3", "--workers", "1"]
+
+
+@pytest.mark.parametrize(
+    ("command", "argv", "message"),
+    [
+        ("render", ["--frames", "-3"], "--frames -3: must be at least 1"),
+        ("render", ["--frames", "0"], "--frames 0: must be at least 1"),
+        ("render", ["--preset", "nope"], "unknown --preset 'nope'"),
+        ("render", ["--resolution", "4000"], "--resolution 4000: must lie in [32, 1024]"),
+        ("render", ["--resolution", "8"], "--resolution 8: must lie in [32, 1024]"),
+        ("render", ["--workers", "0"], "--workers 0: must be at least 1"),
+        ("render", ["--shard-size", "0"], "--shard-size 0: must be at least 1"),
+        ("render", ["--seed", "-1"], "--seed -1: must be at least 0"),
+        ("render", ["--level", "nope"], "unknown --level 'nope': use one of paper, aim"),
+        ("render", ["--backend", "spark"], "unknown --backend 'spark': use one of local, ray"),
+        ("render-seq", ["--episodes", "0"], "--episodes 0: must be at least 1"),
+        ("render-seq", ["--episodes", "-2"], "--episodes -2: must be at least 1"),
+        ("render-seq", ["--exposure-s", "0.5"], "--exposure-s 0.5: must lie in [0, 0.0166667]"),
+        ("render-seq", ["--exposure-s", "nan"], "--exposure-s nan: must be a finite number"),
+        ("render-seq", ["--exposure-s", "-0.001"], "--exposure-s -0.001: must lie in"),
+        ("render-seq", ["--shard-size", "-1"], "--shard-size -1: must be at least 1"),
+        ("render-seq", ["--level", "moon"], "unknown --level 'moon'"),
+        ("render-seq", ["--preset", "fancy"], "unknown --preset 'fancy'"),
+        ("bench", ["--frames", "0"], "--frames 0: must be at least 1"),
+        ("bench", ["--workers", "-1"], "--workers -1: must be at least 1"),
+        ("bench", ["--resolution", "0"], "--resolution 0: must lie in [32, 1024]"),
+    ],
+)
+def test_a_bad_value_is_one_line_status_2_and_no_folder(command, argv, message, tmp_path: Path, capsys) -> None:
+    out = tmp_path / "d"
+    assert main([command, "--out", str(out), *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--count", "0"], "--count 0: must be at least 1"),
+        (["--count", "-4"], "--count -4: must be at least 1"),
+        (["--columns", "-1"], "--columns -1: must be at least 1"),
+        (["--columns", "0"], "--columns 0: must be at least 1"),
+    ],
+)
+def test_preview_counts_are_checked_before_reading(argv, message, tmp_path: Path, capsys) -> None:
+    sheet = tmp_path / "sheets" / "sheet.png"
+    assert main(["preview", str(tmp_path / "no-dataset"), "--out", str(sheet), *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
+    assert not sheet.parent.exists()
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Six 64 px frames in two shards (treat as read-only: copy it to break it)."""
+    out = tmp_path_factory.mktemp("bad") / "data"
+    assert main(["render", "--out", str(out), *RENDER, "--seed", "4"]) == 0
+    return out
+
+
+def _copy(small: Path, tmp_path: Path) -> Path:
+    return Path(shutil.copytree(small, tmp_path / "data", symlinks=True))
+
+
+def _rewrite_meta(root: Path, line: int, **fields) -> Path:
+    meta = root / "shards" / "00000" / "meta.jsonl"
+    lines = meta.read_text().splitlines()
+    lines[line] = json.dumps(json.loads(lines[line]) | fields)
+    meta.write_text("\n".join(lines) + "\n")
+    return meta
+
+
+def test_a_zero_byte_mask_in_preview_is_one_line(small: Path, tmp_path: Path, capsys) -> None:
+    root = _copy(small, tmp_path)
+    mask = root / "shards" / "00000" / "000001.mask.png"
+    mask.write_bytes(b"")
+    sheet = tmp_path / "sheet.png"
+    assert main(["preview", str(root), "--out", str(sheet)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(mask) in err[0] and "not a readable PNG" in err[0], err
+    assert not sheet.exists()
+
+
+def _validate(root: Path, capsys) -> list[str]:
+    assert main(["validate", str(root)]) == 1
+    return capsys.readouterr().out.strip().splitlines()
+
+
+def test_validate_refuses_a_sha256sums_line_that_leads_out(small: Path, tmp_path: Path, capsys) -> None:
+    root = _copy(small, tmp_path)
+    secret = tmp_path / "outside" / "secret.txt"
+    secret.parent.mkdir()
+    secret.write_text("do not read me")
+    sums = root / "shards" / "00000" / "SHA256SUMS"
+    sums.write_text(sums.read_text() + f"{'0' * 64}  ../../../outside/secret.txt\n")
+    out = _validate(root, capsys)
+    n = len(sums.read_text().splitlines())
+    assert any(f"{sums}:{n}:" in line and "leads outside" in line for line in out), out
+    assert not any("valid" == line.rsplit(": ", 1)[-1] for line in out)
+
+
+def test_validate_refuses_an_absolute_sha256sums_path_in_the_manifest(small: Path, tmp_path: Path, capsys) -> None:
+    root = _copy(small, tmp_path)
+    outside = tmp_path / "SHA256SUMS"
+    shutil.copy(root / "shards" / "00000" / "SHA256SUMS", outside)
+    doc = json.loads((root / "dataset.json").read_text())
+    doc["shards"][0]["sha256sums"] = str(outside)
+    (root / "dataset.json").write_text(json.dumps(doc))
+    out = _validate(root, capsys)
+    assert any("dataset.json: shards[0].sha256sums" in line and "leads outside" in line for line in out), out
+
+
+def test_validate_refuses_a_frame_path_that_leads_out(small: Path, tmp_path: Path, capsys) -> None:
+    root = _copy(small, tmp_path)
+    evil = tmp_path / "outside" / "evil.png"
+    evil.parent.mkdir()
+    shutil.copy(root / "shards" / "00000" / "000000.rgb.png", evil)
+    meta = _rewrite_meta(root, 0, rgb="../outside/evil.png")
+    out = _validate(root, capsys)
+    assert any(f"{meta}:1" in line and "leads outside" in line for line in out), out
+
+
+def test_validate_refuses_a_symlink_out_of_the_dataset(small: Path, tmp_path: Path, capsys) -> None:
+    root = _copy(small, tmp_path)
+    evil = tmp_path / "evil.png"
+    shutil.copy(root / "shards" / "00000" / "000000.rgb.png", evil)
+    os.symlink(evil, root / "shards" / "00000" / "link.png")
+    meta = _rewrite_meta(root, 0, rgb="shards/00000/link.png")
+    out = _validate(root, capsys)
+    assert any(f"{meta}:1" in line and "outside" in line for line in out), out
+
+
+@pytest.mark.parametrize("junk", ["not a sums line", "abc  000000.rgb.png", f"{'g' * 64}  x.png"])
+def test_validate_names_a_malformed_sha256sums_line(junk: str, small: Path, tmp_path: Path, capsys) -> None:
+    root = _copy(small, tmp_path)
+    sums = root / "shards" / "00001" / "SHA256SUMS"
+    sums.write_text(junk + "\n" + sums.read_text())
+    out = _validate(root, capsys)
+    assert any(f"{sums}:1: not a '<sha256>  <file name>' line" in line for line in out), out
+
+
+def test_validate_names_a_malformed_manifest_entry(small: Path, tmp_path: Path, capsys) -> None:
+    root = _copy(small, tmp_path)
+    doc = json.loads((root / "dataset.json").read_text())
+    del doc["shards"][1]["meta"]
+    doc["shards"][0]["frames"] = "many"
+    (root / "dataset.json").write_text(json.dumps(doc))
+    out = _validate(root, capsys)
+    assert out[-1].endswith("problem(s)") and all("Traceback" not in line for line in out)
+    assert any("shards[1].meta" in line for line in out), out

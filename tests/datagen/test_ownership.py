@@ -1,0 +1,139 @@
+"""A render owns its folder: a kill of its main process alone (its workers die with it) resumes
+byte-identical; a second render into the same folder is refused while the first goes on
+intact; a resume re-checks every finished shard against its SHA256SUMS."""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from armstrike import LOCK_NAME
+from datagen.cli import main
+from datagen.frames import render_dataset
+from datagen.validate import validate_dataset
+from tests.datagen.conftest import TINY, assert_same_tree
+
+ARGS = ["--frames", "24", "--seed", "5", "--resolution", "64", "--shard-size", "2"]
+
+
+def _cmd(out: Path, workers: int) -> list[str]:
+    return [sys.executable, "-m", "datagen", "render", "--out", str(out), *ARGS, "--workers", str(workers)]
+
+
+def _children(pid: int) -> list[int]:
+    """The processes whose parent is ``pid`` (Linux ``/proc``)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rpartition(")")[2].split()[1]) == pid:
+                found.append(int(entry.name))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rpartition(")")[2].split()[0] != "Z"
+
+
+@pytest.fixture(scope="module")
+def whole(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The uninterrupted render the others must match byte for byte."""
+    out = tmp_path_factory.mktemp("own") / "whole"
+    subprocess.run(_cmd(out, 1), check=True, capture_output=True)
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="finds the workers through /proc")
+def test_a_kill_of_the_main_process_alone_resumes_byte_identical(whole: Path, tmp_path: Path) -> None:
+    killed = tmp_path / "killed"
+    proc = subprocess.Popen(_cmd(killed, 2), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not (len(list((killed / "shards").glob("0000[0-9]"))) >= 2
+                                                and list((killed / "shards").glob("*.partial"))):
+        time.sleep(0.01)
+    workers = _children(proc.pid)
+    os.kill(proc.pid, signal.SIGKILL)  # the main process alone: its workers are not signalled
+    proc.wait()
+    assert workers, "the render had started no worker processes"
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and any(_alive(w) for w in workers):
+        time.sleep(0.05)
+    assert not any(_alive(w) for w in workers), "orphaned workers live on"
+    assert json.loads((killed / "dataset.json").read_text())["status"] == "incomplete"
+    assert (killed / LOCK_NAME).exists()  # the dead render's lock, to be taken over
+    rerun = subprocess.run(_cmd(killed, 2), capture_output=True, text=True)
+    assert rerun.returncode == 0, rerun.stderr[-2000:]
+    assert "took over the lock" in rerun.stderr
+    assert_same_tree(whole, killed)
+    again = subprocess.run(_cmd(killed, 2), capture_output=True, text=True)  # a finished one stays as it is
+    assert again.returncode == 0 and "0 rendered now" in again.stdout
+    assert_same_tree(whole, killed)
+
+
+@pytest.mark.slow
+def test_a_second_writer_is_refused_and_the_first_finishes_intact(whole: Path, tmp_path: Path, capsys) -> None:
+    out = tmp_path / "shared"
+    first = subprocess.Popen(_cmd(out, 1), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not (out / "dataset.json").exists():
+        time.sleep(0.01)
+    os.kill(first.pid, signal.SIGSTOP)  # hold it mid-render, whatever the machine's speed
+    try:
+        status = main(["render", "--out", str(out), *ARGS, "--workers", "1"])
+        err = capsys.readouterr().err.strip().splitlines()
+    finally:
+        os.kill(first.pid, signal.SIGCONT)
+    assert status == 2
+    assert len(err) == 1 and f"{out} is being written by pid {first.pid}" in err[0], err
+    _, stderr = first.communicate(timeout=120)
+    assert first.returncode == 0, stderr[-2000:]
+    assert validate_dataset(out) == []
+    assert_same_tree(whole, out)
+
+
+def test_a_resume_renders_a_finished_shard_again_when_its_files_do_not_match(
+        tiny_dataset: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    out = tmp_path / "d"
+    render_dataset(TINY, out, workers=1)
+    png = out / "shards" / "00001" / "000005.rgb.png"
+    data = bytearray(png.read_bytes())
+    data[-20] ^= 0xFF  # one changed byte, under the final name
+    png.write_bytes(bytes(data))
+    (out / "shards" / "00002" / "000009.mask.png").unlink()  # and one missing file
+    doc = json.loads((out / "dataset.json").read_text())
+    doc.update(status="incomplete", shards=[])
+    (out / "dataset.json").write_text(json.dumps(doc))
+    with caplog.at_level(logging.WARNING, logger="datagen.render"):
+        result = render_dataset(TINY, out, workers=1)
+    assert result.rendered_frames == 4 + 2  # shards 1 and 2 again; 0 was trusted
+    assert "rendering shard 1 again" in caplog.text and "rendering shard 2 again" in caplog.text
+    assert_same_tree(tiny_dataset, out)
+
+
+def test_a_stale_lock_is_taken_over_and_a_finished_render_leaves_no_lock(tmp_path: Path, caplog) -> None:
+    out = tmp_path / "d"
+    out.mkdir()
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    (out / LOCK_NAME).write_text(json.dumps({"pid": int(dead.stdout), "host": socket.gethostname()}))
+    with caplog.at_level(logging.WARNING, logger="armstrike.lock"):
+        render_dataset(TINY, out, workers=1)
+    assert "took over the lock" in caplog.text
+    assert not (out / LOCK_NAME).exists()
+    assert validate_dataset(out) == []

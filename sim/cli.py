@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from armstrike import UserError, atomic_path, pyplot, run_cli
+from armstrike import UserError, atomic_path, check_finite, check_range, pyplot, run_cli
 from kinematics import forward, inverse
 from sim.camera import render
 from sim.config import SceneConfig
@@ -30,6 +30,11 @@ class SnapshotArgs:
     tip_xyz: tuple[float, float, float] = (0.72, 0.0, 0.0)
     """Where to put the bat tip, world, metres (phi = 0)."""
 
+    def __post_init__(self) -> None:
+        check_range("--resolution", self.resolution, 32, 1024)
+        for axis, value in zip("xyz", self.tip_xyz, strict=True):
+            check_finite(f"--tip-xyz {axis}", value)
+
 
 def _write_png(path: Path, image: np.ndarray) -> None:
     import imageio.v3 as iio
@@ -42,17 +47,15 @@ def snapshot(args: SnapshotArgs) -> int:
     """Write the top-down frame, its class mask and pictures of the arm to ``args.out``."""
     plt = pyplot()
 
-    if not 32 <= args.resolution <= 1024:
-        raise UserError(f"--resolution {args.resolution} is out of range: use 32 to 1024")
-    try:
-        args.out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UserError(f"cannot create output folder {args.out}: {exc.strerror}") from exc
     scene = SceneConfig()
     cam = replace(scene.camera, width=args.resolution, height=args.resolution)
     ik = inverse(np.asarray(args.tip_xyz, dtype=float), arm=scene.arm)
     if not bool(ik.reachable):
         raise UserError(f"--tip-xyz {args.tip_xyz} is not reachable with phi = 0: pick a point nearer the ball")
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"cannot create output folder {args.out}: {exc.strerror}") from exc
     with World(scene) as world:
         world.reset_arm(ik.q_rad)
         frame = render(world, cam)

@@ -28,14 +28,16 @@ def test_snapshot_writes_frame_mask_and_pictures(tmp_path: Path, capsys: pytest.
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["snapshot", "--resolution", "8"], "--resolution 8 is out of range"),
+        (["snapshot", "--resolution", "8"], "--resolution 8: must lie in [32, 1024]"),
         (["snapshot", "--tip-xyz", "3", "0", "0"], "not reachable"),
+        (["snapshot", "--tip-xyz", "nan", "0", "0"], "--tip-xyz x nan: must be a finite number"),
     ],
 )
 def test_bad_input_gives_one_line_and_status_2(argv, message, tmp_path, capsys) -> None:
     assert main([*argv, "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0]
+    assert not (tmp_path / "o").exists()  # refused before the folder was made
 
 
 def test_unwritable_output_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -155,8 +155,6 @@ def _summarise(records: list[dict], args: BenchmarkArgs) -> dict[str, Any]:
 
 def benchmark(args: BenchmarkArgs) -> dict[str, Any]:
     """Run the benchmark and write ``report.md``, ``metrics.json`` and plots to ``args.out``."""
-    if args.batch_size < 1 or args.latency_repeats < 1:
-        raise UserError("--batch-size and --latency-repeats must be at least 1")
     if args.threads:
         torch.set_num_threads(args.threads)
     detector = Detector.load(args.checkpoint, device=args.device)

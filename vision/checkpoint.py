@@ -9,16 +9,19 @@ and ``train_state.json``. Nothing is ever unpickled.
 
 from __future__ import annotations
 
+import math
 import shutil
 from pathlib import Path
 from typing import Any
 
 import torch
 
-from armstrike import UserError, atomic_path, read_json, write_json
+from armstrike import UserError, atomic_path, check_at_least, check_range, read_json, write_json
 
 __all__ = [
     "CHECKPOINT_FORMAT",
+    "GEOMETRY_FIELDS",
+    "check_detector_config",
     "load_matching_state",
     "load_model_state",
     "load_train_state",
@@ -32,6 +35,11 @@ CHECKPOINT_FORMAT = "armstrike-detector"
 CHECKPOINT_VERSION = 1
 CONFIG_NAME = "detector.json"
 WEIGHTS_NAME = "model.safetensors"
+GEOMETRY_FIELDS = ("ball_radius_m", "ball_centre_z_world", "bucket_rim_z_world", "bucket_outer_half_extent_m",
+                   "bucket_height_m")
+"""The scene's figures the detector's geometry reads from ``detector.json`` (metres, world)."""
+_POSITIVE = ("ball_radius_m", "bucket_outer_half_extent_m", "bucket_height_m")
+_REWRITE = "train or copy the checkpoint again (python -m vision train)"
 
 
 def _write_json(path: Path, obj: Any) -> None:
@@ -84,12 +92,79 @@ def resolve_checkpoint(path: str | Path) -> Path:
 
 
 def read_detector_config(folder: Path) -> dict[str, Any]:
-    """``detector.json`` of checkpoint ``folder``, checked for format and version."""
+    """``detector.json`` of checkpoint ``folder``, checked for format and version, and each
+    value it holds for range (:func:`check_detector_config` with ``require=False``)."""
     path = folder / CONFIG_NAME
     doc = read_json(path)
-    if doc.get("format") != CHECKPOINT_FORMAT or doc.get("format_version") != CHECKPOINT_VERSION:
+    if not isinstance(doc, dict) or doc.get("format") != CHECKPOINT_FORMAT or doc.get("format_version") != CHECKPOINT_VERSION:
         raise UserError(f"{path}: not an {CHECKPOINT_FORMAT} v{CHECKPOINT_VERSION} config")
+    check_detector_config(doc, path, require=False)
     return doc
+
+
+def _matrix(name: str, value: Any, shape: tuple[int, int]) -> None:
+    rows = value if isinstance(value, list) else None
+    if (rows is None or len(rows) != shape[0]
+            or not all(isinstance(r, list) and len(r) == shape[1] for r in rows)
+            or not all(isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+                       for r in rows for x in r)):
+        raise UserError(f"{name}: not a {shape[0]}x{shape[1]} matrix of finite numbers; {_REWRITE}")
+
+
+def check_detector_config(doc: dict[str, Any], path: Path, require: bool = True) -> None:
+    """Range-check the values of a ``detector.json`` that the Detector uses.
+
+    The network's input size (two sides, multiples of 32), the camera (``K`` 3x3 and
+    ``T_cam_world`` 4x4 of finite numbers, width and height of at least one pixel), the
+    normalisation (three finite means, three positive standard deviations), the encoder
+    depth (3 to 5) and the scene's figures (:data:`GEOMETRY_FIELDS`: finite; radius and
+    bucket sizes positive).
+
+    Args:
+        doc: the parsed file.
+        path: the file, for the messages.
+        require: every one of them must be there (what :meth:`vision.Detector.load` needs);
+            False checks only those present (a checkpoint's looks are read without them).
+
+    Raises:
+        UserError: naming the file, the field and the range.
+    """
+    def present(key: str) -> bool:
+        if key in doc:
+            return True
+        if require:
+            raise UserError(f"{path}: no {key}; {_REWRITE}")
+        return False
+
+    if present("input_size"):
+        size = doc["input_size"]
+        if not isinstance(size, list) or len(size) != 2:
+            raise UserError(f"{path}: input_size {size!r} is not [width, height]; {_REWRITE}")
+        for side in size:
+            check_at_least(f"{path}: input_size", side, 32, hint=_REWRITE)
+            if side % 32:
+                raise UserError(f"{path}: input_size {size}: sides must be multiples of 32; {_REWRITE}")
+    if present("camera"):
+        cam = doc["camera"]
+        if not isinstance(cam, dict):
+            raise UserError(f"{path}: camera is not an object; {_REWRITE}")
+        _matrix(f"{path}: camera.K", cam.get("K"), (3, 3))
+        _matrix(f"{path}: camera.T_cam_world", cam.get("T_cam_world"), (4, 4))
+        for key in ("width", "height"):
+            check_at_least(f"{path}: camera.{key}", cam.get(key), 1, hint=_REWRITE)
+    if present("normalisation"):
+        norm = doc["normalisation"]
+        mean, std = (norm.get(k) if isinstance(norm, dict) else None for k in ("mean", "std"))
+        if not (isinstance(mean, list) and isinstance(std, list) and len(mean) == len(std) == 3):
+            raise UserError(f"{path}: normalisation needs three means and three stds; {_REWRITE}")
+        for m, sd in zip(mean, std, strict=True):
+            check_range(f"{path}: normalisation.mean", m, hint=_REWRITE)
+            check_range(f"{path}: normalisation.std", sd, 0.0, low_open=True, hint=_REWRITE)
+    if "encoder_depth" in doc and doc["encoder_depth"] not in (3, 4, 5):
+        raise UserError(f"{path}: encoder_depth {doc['encoder_depth']!r}: use 3, 4 or 5; {_REWRITE}")
+    for key in GEOMETRY_FIELDS:
+        if present(key):
+            check_range(f"{path}: {key}", doc[key], 0.0 if key in _POSITIVE else None, low_open=True, hint=_REWRITE)
 
 
 def load_model_state(folder: Path, model: torch.nn.Module) -> None:

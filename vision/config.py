@@ -1,4 +1,9 @@
-"""The ``train``, ``benchmark``, ``track-benchmark`` and ``fit-tracker`` command configs (frozen dataclasses; docstrings are ``--help``)."""
+"""The ``train``, ``benchmark``, ``track-benchmark`` and ``fit-tracker`` command configs (frozen dataclasses; docstrings are ``--help``).
+
+Each checks its values in ``__post_init__`` (:mod:`armstrike.checks`), which tyro runs as it
+parses: a value out of range is one line and exit status 2 before any folder is created,
+and a config built in code is checked the same way.
+"""
 
 from __future__ import annotations
 
@@ -6,7 +11,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
+from armstrike import UserError, check_at_least, check_range
+
 __all__ = ["BenchmarkArgs", "FitTrackerArgs", "TrackBenchmarkArgs", "TrainArgs"]
+
+
+def _optional_count(name: str, value: int | None, low: int = 1) -> None:
+    """A count that may be left out (None: all, or the default)."""
+    if value is not None:
+        check_at_least(name, value, low)
 
 
 @dataclass(frozen=True)
@@ -70,6 +83,32 @@ class TrainArgs:
     keep_epochs: bool = True
     """Keep every epoch's weights under OUT/epochs/ (about 57 MB each)."""
 
+    def __post_init__(self) -> None:
+        if self.data is None and self.resume is None:
+            raise UserError("--data is required (a dataset folder), unless you pass --resume RUN")
+        check_at_least("--seq-stride", self.seq_stride, hint="1 trains on every frame")
+        check_at_least("--epochs", self.epochs)
+        _optional_count("--stop-after", self.stop_after)
+        check_at_least("--batch-size", self.batch_size)
+        _optional_count("--image-size", self.image_size, 32)
+        if (self.image_size or 32) % 32:
+            raise UserError(f"--image-size {self.image_size} must be a multiple of 32 (the UNet's stride)")
+        if self.encoder_depth not in (3, 4, 5):
+            raise UserError(f"--encoder-depth {self.encoder_depth}: use 3, 4 or 5")
+        if self.crop is not None and (self.crop < 32 or self.crop % 32 or self.crop > (self.image_size or 10**6)):
+            raise UserError(f"--crop {self.crop} must be a multiple of 32, at most the image size")
+        _optional_count("--max-frames", self.max_frames)
+        check_range("--val-fraction", self.val_fraction, 0.0, 1.0, low_open=True, high_open=True)
+        check_at_least("--seed", self.seed, 0)
+        check_range("--lr", self.lr, 0.0, low_open=True)
+        check_range("--weight-decay", self.weight_decay, 0.0)
+        check_range("--dice-weight", self.dice_weight, 0.0)
+        check_range("--focal-weight", self.focal_weight, 0.0)
+        if self.dice_weight == 0 and self.focal_weight == 0:
+            raise UserError("--dice-weight and --focal-weight are both 0: the loss would be 0; give one a weight")
+        check_range("--augment", self.augment, 0.0, 1.0)
+        _optional_count("--threads", self.threads)
+
 
 @dataclass(frozen=True)
 class BenchmarkArgs:
@@ -99,6 +138,14 @@ class BenchmarkArgs:
     """torch CPU threads; default: torch's choice (1 is faster on a crowded machine)."""
     visible_fraction: float = 0.5
     """A ball counts as 'should be found' when at least this fraction of it is visible."""
+
+    def __post_init__(self) -> None:
+        _optional_count("--max-frames", self.max_frames)
+        check_at_least("--batch-size", self.batch_size)
+        check_at_least("--latency-repeats", self.latency_repeats)
+        check_at_least("--gallery", self.gallery, 0)
+        _optional_count("--threads", self.threads)
+        check_range("--visible-fraction", self.visible_fraction, 0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -131,6 +178,15 @@ class TrackBenchmarkArgs:
     """The tracker's measurement noise: "checkpoint" (its tracker.json from python -m vision
     fit-tracker, if it has one) or "truth" (the ground-truth masks' defaults)."""
 
+    def __post_init__(self) -> None:
+        _optional_count("--max-episodes", self.max_episodes)
+        check_at_least("--batch-size", self.batch_size)
+        _optional_count("--threads", self.threads)
+        check_at_least("--gallery", self.gallery, 0)
+        check_at_least("--window-px", self.window_px, 0, hint="0 sees every full frame")
+        if self.window_checkpoint is not None and (not self.window_px or self.checkpoint == "truth"):
+            raise UserError("--window-checkpoint segments the fast path's windows: give --window-px and a --checkpoint")
+
 
 @dataclass(frozen=True)
 class FitTrackerArgs:
@@ -148,3 +204,8 @@ class FitTrackerArgs:
     """auto (CUDA if present, else CPU), cpu or cuda[:N]."""
     threads: int | None = None
     """torch CPU threads; default: torch's choice."""
+
+    def __post_init__(self) -> None:
+        check_at_least("--stride", self.stride)
+        _optional_count("--max-episodes", self.max_episodes)
+        _optional_count("--threads", self.threads)

@@ -2,7 +2,10 @@
 
 vision never imports datagen: this module knows the on-disk format
 (``dataset.json`` + ``shards/NNNNN/meta.jsonl`` + RGB and class-id mask PNGs)
-and nothing else. Every problem names the file and raises :class:`UserError`.
+and nothing else. Every problem names the file and raises :class:`UserError`. Every path
+the dataset names (a shard's tables and ``SHA256SUMS`` in the manifest, a frame's ``rgb`` and
+``mask``) is followed only inside the dataset folder (:func:`armstrike.inside`): one that
+leads out is refused naming the file and line.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from armstrike import UserError, read_json
+from armstrike import UserError, inside, read_json, read_png
 from armstrike import progress as bar
 
 __all__ = [
@@ -30,6 +33,8 @@ __all__ = [
     "read_jsonl",
     "read_manifest",
     "read_png",
+    "shard_entries",
+    "shard_file",
     "verify_shard_hash",
 ]
 
@@ -38,6 +43,8 @@ FORMAT_VERSION = 1
 CLASS_NAMES = ("background", "table", "arm", "ball", "bucket")
 """Class ids 0..4, as the dataset format defines them."""
 MANIFEST = "dataset.json"
+IMAGE_KEYS = ("rgb", "mask")
+"""A frame line's fields that name files (relative to the dataset folder)."""
 
 
 @dataclass(frozen=True)
@@ -83,11 +90,14 @@ def read_dataset(root: str | Path, verify_hashes: bool = False) -> DatasetIndex:
     root = Path(root)
     doc, path = read_manifest(root, FORMAT_NAME, FORMAT_VERSION, "python -m datagen render")
     frames: list[dict[str, Any]] = []
-    for shard in doc.get("shards", []):
+    for i, shard in shard_entries(root, doc):
         if verify_hashes:
             verify_shard_hash(root, shard)
-        start, stop = shard["frames"]
-        frames += read_jsonl(root / shard["meta"], stop - start)
+        try:
+            start, stop = (int(x) for x in shard["frames"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise UserError(f"{path}: shards[{i}].frames is not a [start, stop) pair: render the dataset again") from exc
+        frames += read_jsonl(shard_file(root, shard, "meta"), stop - start, root, IMAGE_KEYS)
     if len(frames) != doc.get("frames"):
         raise UserError(f"{path}: shards hold {len(frames)} frames, manifest says {doc.get('frames')}")
     digest = hashlib.sha256(path.read_bytes()).hexdigest()
@@ -127,17 +137,40 @@ def read_manifest(root: Path, format_name: str, format_version: int, render: str
     return doc, path
 
 
+def shard_entries(root: Path, doc: dict[str, Any]) -> list[tuple[int, dict[str, Any]]]:
+    """``(i, shard)`` for each entry of the manifest's ``shards``, each checked to be an object."""
+    shards = doc.get("shards", [])
+    if not isinstance(shards, list) or not all(isinstance(s, dict) for s in shards):
+        raise UserError(f"{root / MANIFEST}: shards is not a list of objects: render the dataset again")
+    return list(enumerate(shards))
+
+
+def shard_file(root: Path, shard: dict[str, Any], key: str) -> Path:
+    """The shard's file ``key`` (``"meta"``, ``"sha256sums"``, ...) that the manifest names,
+    inside ``root`` (:func:`armstrike.inside`; :class:`UserError` naming the manifest if not)."""
+    return inside(root, shard.get(key), f"{root / MANIFEST}: shards[{shard.get('index', '?')}].{key}")
+
+
 def verify_shard_hash(root: Path, shard: dict[str, Any]) -> None:
     """Check a shard's ``SHA256SUMS`` against the manifest's hash of it (:class:`UserError` if not)."""
-    sums = root / shard["sha256sums"]
+    sums = shard_file(root, shard, "sha256sums")
     if not sums.exists():
         raise UserError(f"{sums}: missing")
-    if hashlib.sha256(sums.read_bytes()).hexdigest() != shard["sha256"]:
+    if hashlib.sha256(sums.read_bytes()).hexdigest() != shard.get("sha256"):
         raise UserError(f"{sums}: hash differs from the manifest (changed or corrupt)")
 
 
-def read_jsonl(path: Path, expected_lines: int) -> list[dict[str, Any]]:
-    """The JSON objects of ``path``, one a line; exactly ``expected_lines`` of them or :class:`UserError`."""
+def read_jsonl(path: Path, expected_lines: int, root: Path | None = None,
+               path_keys: tuple[str, ...] = ()) -> list[dict[str, Any]]:
+    """The JSON objects of ``path``, one a line; exactly ``expected_lines`` of them or :class:`UserError`.
+
+    Args:
+        path: the JSON-lines file.
+        expected_lines: how many lines it must have.
+        root: the dataset folder, with ``path_keys``.
+        path_keys: fields of each line that name a file under ``root`` (``rgb``, ``mask``):
+            each must be there and stay inside ``root`` (:func:`armstrike.inside`).
+    """
     try:
         lines = path.read_text().splitlines()
     except FileNotFoundError as exc:
@@ -149,18 +182,15 @@ def read_jsonl(path: Path, expected_lines: int) -> list[dict[str, Any]]:
     out = []
     for n, line in enumerate(lines):
         try:
-            out.append(json.loads(line))
+            row = json.loads(line)
         except json.JSONDecodeError as exc:
             raise UserError(f"{path}:{n + 1}: not valid JSON (truncated or corrupt)") from exc
+        if not isinstance(row, dict):
+            raise UserError(f"{path}:{n + 1}: not a JSON object (corrupt): render the dataset again")
+        for key in path_keys:
+            inside(root if root is not None else path.parent, row.get(key), f"{path}:{n + 1}: {key}")
+        out.append(row)
     return out
-
-
-def read_png(path: Path, flags: int) -> np.ndarray:
-    image = cv2.imread(str(path), flags) if path.exists() else None
-    if image is None:
-        state = "missing" if not path.exists() else "not a readable PNG (truncated or corrupt)"
-        raise UserError(f"{path}: {state}: render the dataset again")
-    return image
 
 
 def read_frame(index: DatasetIndex, i: int) -> tuple[np.ndarray, np.ndarray]:
@@ -170,8 +200,9 @@ def read_frame(index: DatasetIndex, i: int) -> tuple[np.ndarray, np.ndarray]:
 
 def read_frame_files(root: Path, meta: dict[str, Any], size: int) -> tuple[np.ndarray, np.ndarray]:
     """The RGB ``(size, size, 3)`` uint8 and class mask ``(size, size)`` uint8 that a frame's
-    metadata line names (``meta["rgb"]``, ``meta["mask"]``, relative to ``root``)."""
-    rgb_path, mask_path = root / meta["rgb"], root / meta["mask"]
+    metadata line names (``meta["rgb"]``, ``meta["mask"]``, relative to ``root`` and inside it)."""
+    where = f"{root}: the line of frame {meta.get('index', (meta.get('episode'), meta.get('t')))}"
+    rgb_path, mask_path = (inside(root, meta.get(key), f"{where}: {key}") for key in IMAGE_KEYS)
     rgb = read_png(rgb_path, cv2.IMREAD_COLOR)[..., ::-1]
     mask = read_png(mask_path, cv2.IMREAD_UNCHANGED)
     if rgb.shape != (size, size, 3):

@@ -22,7 +22,13 @@ from armstrike import UserError
 from kinematics.camera import PinholeCamera
 from vision.ball_fit import BallEstimate, ball_from_mask, expected_radius_px, sphere_centre_uv
 from vision.bucket_fit import BucketEstimate, bucket_from_mask
-from vision.checkpoint import load_model_state, read_detector_config, resolve_checkpoint
+from vision.checkpoint import (
+    CONFIG_NAME,
+    check_detector_config,
+    load_model_state,
+    read_detector_config,
+    resolve_checkpoint,
+)
 from vision.data import CLASS_NAMES
 from vision.model import autocast, bf16_supported, build_model, pick_device, to_input
 from vision.tracking.noise import read_tracker_noise
@@ -181,6 +187,7 @@ class Detector:
             torch.set_num_threads(max(1, int(threads)))
         folder = resolve_checkpoint(path)
         config = read_detector_config(folder)
+        check_detector_config(config, folder / CONFIG_NAME)  # every figure the geometry reads, in range
         names = tuple(c["name"] for c in sorted(config.get("classes", []), key=lambda c: c["id"]))
         if names != CLASS_NAMES:
             raise UserError(f"{folder}/detector.json: classes {names}, this vision expects {CLASS_NAMES}")
@@ -195,10 +202,10 @@ class Detector:
         if backend == "torch":
             det = cls(model, config, dev, use_bf16, freeze)
         elif backend == "onnxruntime":
-            from vision.onnx_backend import OnnxNetwork, onnx_path_for
+            from vision.onnx_backend import load_onnx
 
             size = tuple(int(s) for s in config["input_size"])
-            onnx = OnnxNetwork(onnx_path_for(folder, model.cpu(), size), threads)  # type: ignore[arg-type]
+            onnx = load_onnx(folder, model.cpu(), size, threads)  # type: ignore[arg-type]
             det = cls(model, config, torch.device("cpu"), False, freeze, onnx)
         else:
             raise UserError(f"unknown detector backend {backend!r}: use torch or onnxruntime")
@@ -305,7 +312,17 @@ class Detector:
 
     def analyse_batch(self, rgbs: np.ndarray, K: np.ndarray | None = None,
                       T_cam_world: np.ndarray | None = None) -> list[FrameAnalysis]:
-        """Like :meth:`detect_batch`, with every method's intermediate results."""
+        """Like :meth:`detect_batch`, with every method's intermediate results.
+
+        Raises:
+            ValueError: ``K`` is None (the checkpoint's nominal camera) but the frames are not
+                of its size (:attr:`frame_size`): that ``K`` would not describe them.
+        """
+        rgbs = self._check(rgbs)
+        (fw, fh), (h, w) = self.frame_size, rgbs.shape[1:3]
+        if K is None and (w, h) != (fw, fh):
+            raise ValueError(f"frames of {w}x{h} px: this detector's camera sees {fw}x{fh} px frames; "
+                             "render them at that size, or pass the frames' own K")
         labels, prob = self.segment(rgbs)
         n = len(labels)
         Ks = self._per_frame(K, self.K, (3, 3), n)
@@ -354,7 +371,8 @@ class Detector:
         """Frames ``(N, H, W, 3)`` uint8 -> one :class:`Detection` each.
 
         ``K`` ``(3, 3)`` or ``(N, 3, 3)`` and ``T_cam_world`` ``(4, 4)`` or ``(N, 4, 4)``
-        describe the frames' camera; None means the checkpoint's nominal camera.
+        describe the frames' camera; None means the checkpoint's nominal camera, and then
+        the frames must be of its size (:attr:`frame_size`; a ``ValueError`` if not).
         """
         return [a.detection for a in self.analyse_batch(rgbs, K, T_cam_world)]
 

@@ -10,6 +10,14 @@ argmax, the ball probability, the geometry) is the same code for both backends, 
 masks differ only where the two runtimes' float rounding flips a near-tie
 (``tests/vision/test_onnx.py`` bounds that).
 
+An export knows its weights: :func:`export_onnx` records the SHA-256 of the
+``model.safetensors`` it came from in the ONNX model's metadata (``metadata_props``, key
+:data:`WEIGHTS_KEY`), and :func:`load_onnx` uses a ``model.onnx`` only when that hash is the
+weights' own; a file of other weights (however new), or one that does not load, is exported
+again, into the checkpoint folder or, when that is read-only, into the user's cache under
+the weights' hash (so two folders of the same weights share one file, and a folder's new
+weights never meet its old export).
+
 onnxruntime is an optional dependency (the ``dev`` extra installs it); without it, asking
 for the backend is one clear error.
 """
@@ -27,7 +35,7 @@ import torch
 
 from armstrike import UserError, atomic_path
 
-__all__ = ["BACKENDS", "ONNX_NAME", "OnnxNetwork", "export_onnx", "onnx_path_for"]
+__all__ = ["BACKENDS", "ONNX_NAME", "WEIGHTS_KEY", "OnnxNetwork", "export_onnx", "load_onnx", "weights_sha256"]
 
 log = logging.getLogger(__name__)
 ONNX_NAME = "model.onnx"
@@ -35,9 +43,27 @@ ONNX_NAME = "model.onnx"
 BACKENDS = ("torch", "onnxruntime")
 """The Detector's network backends."""
 OPSET = 17
+WEIGHTS_NAME = "model.safetensors"
+WEIGHTS_KEY = "armstrike.weights_sha256"
+"""The ONNX metadata key holding the hex SHA-256 of the weights file an export came from."""
+_ORT_MISSING = ("the onnxruntime backend needs onnxruntime: pip install onnxruntime "
+                "(the dev extra has it), or use the torch backend")
 
 
-def export_onnx(model: torch.nn.Module, input_size: tuple[int, int], path: Path) -> Path:
+def weights_sha256(path: Path) -> str:
+    """Hex SHA-256 of a weights file's bytes (:class:`UserError` if it cannot be read)."""
+    digest = hashlib.sha256()
+    try:
+        with open(path, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                digest.update(block)
+    except OSError as exc:
+        raise UserError(f"{path}: cannot read the weights ({exc.strerror})") from exc
+    return digest.hexdigest()
+
+
+def export_onnx(model: torch.nn.Module, input_size: tuple[int, int], path: Path,
+                weights_sha256: str | None = None) -> Path:
     """Export ``model`` (eval mode, fp32) to ``path``, written atomically.
 
     The batch, height and width axes are dynamic (height and width must be multiples
@@ -47,6 +73,8 @@ def export_onnx(model: torch.nn.Module, input_size: tuple[int, int], path: Path)
         model: the segmentation network.
         input_size: ``(width, height)`` of its input, pixels.
         path: the ``.onnx`` file to write.
+        weights_sha256: the hash of the weights file ``model`` was loaded from, recorded in
+            the file's metadata (:data:`WEIGHTS_KEY`); None records none.
 
     Returns:
         ``path``.
@@ -61,7 +89,22 @@ def export_onnx(model: torch.nn.Module, input_size: tuple[int, int], path: Path)
                           dynamic_axes={"image": {0: "batch", 2: "height", 3: "width"},
                                         "logits": {0: "batch", 2: "height", 3: "width"}},
                           opset_version=OPSET, dynamo=False)
+        if weights_sha256 is not None:
+            import onnx
+
+            proto = onnx.load(str(tmp))
+            entry = proto.metadata_props.add()
+            entry.key, entry.value = WEIGHTS_KEY, weights_sha256
+            onnx.save(proto, str(tmp))
     return Path(path)
+
+
+def _ort():
+    try:
+        import onnxruntime
+    except ImportError as exc:
+        raise UserError(_ORT_MISSING) from exc
+    return onnxruntime
 
 
 class OnnxNetwork:
@@ -74,11 +117,7 @@ class OnnxNetwork:
     """
 
     def __init__(self, path: Path, threads: int | None = None) -> None:
-        try:
-            import onnxruntime as ort
-        except ImportError as exc:
-            raise UserError("the onnxruntime backend needs onnxruntime: pip install onnxruntime "
-                            "(the dev extra has it), or use the torch backend") from exc
+        ort = _ort()
         options = ort.SessionOptions()
         options.intra_op_num_threads = int(threads or torch.get_num_threads())
         options.inter_op_num_threads = 1
@@ -86,9 +125,13 @@ class OnnxNetwork:
         try:
             self.session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
         except Exception as exc:  # noqa: BLE001 - onnxruntime raises its own exception types
-            raise UserError(f"cannot load {path} with onnxruntime ({exc}): export it again with "
-                            "python -m vision export-onnx") from exc
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise UserError(f"cannot load {path} with onnxruntime ({first}): delete it; the onnxruntime "
+                            "backend (Detector.load(..., backend='onnxruntime'), python -m vision benchmark) "
+                            "exports the network again") from exc
         self.path = Path(path)
+        self.weights_sha256: str | None = self.session.get_modelmeta().custom_metadata_map.get(WEIGHTS_KEY)
+        """The hash of the weights the file was exported from (None: an export that did not record it)."""
 
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
         """Logits ``(N, C, H, W)`` float32 of a normalised input ``(N, 3, H, W)``."""
@@ -96,19 +139,57 @@ class OnnxNetwork:
         return torch.from_numpy(self.session.run(None, {"image": arr})[0])
 
 
-def onnx_path_for(folder: Path, model: torch.nn.Module, input_size: tuple[int, int]) -> Path:
-    """The checkpoint's exported network: its folder's ``model.onnx``, or for a read-only folder
-    a copy under the user's cache; exported first when missing or older than the weights."""
-    weights = folder / "model.safetensors"
-    cache = (Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "armstrike" / "onnx"
-             / f"{hashlib.sha1(str(folder.resolve()).encode()).hexdigest()[:16]}.onnx")
-    for path in (folder / ONNX_NAME, cache):
-        if path.is_file() and (not weights.is_file() or path.stat().st_mtime >= weights.stat().st_mtime):
-            return path
+def _cache_dir() -> Path:
+    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "armstrike" / "onnx"
+
+
+def load_onnx(folder: Path, model: torch.nn.Module, input_size: tuple[int, int],
+              threads: int | None = None) -> OnnxNetwork:
+    """The checkpoint's network under ONNX Runtime, from an export of exactly its weights.
+
+    Tries the folder's ``model.onnx``, then the user cache's copy for the weights' hash
+    (``$XDG_CACHE_HOME/armstrike/onnx/<sha256>.onnx``); uses the first whose recorded
+    weights hash is ``model.safetensors``' own. Otherwise (none, another network's, one that
+    does not load) exports ``model`` with the hash: into the folder, or into the cache when
+    the folder is read-only.
+
+    Args:
+        folder: the checkpoint folder (``model.safetensors``).
+        model: the network loaded from it (CPU), exported if need be.
+        input_size: ``(width, height)`` of its input, pixels.
+        threads: as :class:`OnnxNetwork`'s.
+
+    Raises:
+        UserError: onnxruntime is missing, or no export can be written.
+    """
+    _ort()
+    digest = weights_sha256(folder / WEIGHTS_NAME)
+    cached = _cache_dir() / f"{digest[:32]}.onnx"
+    for path in (folder / ONNX_NAME, cached):
+        if not path.is_file():
+            continue
+        try:
+            net = OnnxNetwork(path, threads)
+        except UserError as exc:
+            log.warning("%s does not load (%s); exporting the network again", path, exc)
+            continue
+        if net.weights_sha256 == digest:
+            return net
+        log.warning("%s was exported from other weights (sha256 %s, the checkpoint's is %s): not using it",
+                    path, (net.weights_sha256 or "not recorded")[:12], digest[:12])
     path = folder / ONNX_NAME
     if not os.access(folder, os.W_OK):
-        cache.parent.mkdir(parents=True, exist_ok=True)
-        path = cache
+        path = cached
         log.warning("%s is read-only: exporting the network to %s", folder, path)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise UserError(f"{folder} is read-only and the cache {path.parent} cannot be created "
+                            f"({exc.strerror}): make one writable, or set XDG_CACHE_HOME") from exc
     log.info("exporting the network to %s", path)
-    return export_onnx(model, input_size, path)
+    try:
+        export_onnx(model, input_size, path, digest)
+    except OSError as exc:
+        raise UserError(f"cannot write {path} ({exc.strerror}): make {path.parent} writable, "
+                        "or set XDG_CACHE_HOME") from exc
+    return OnnxNetwork(path, threads)

@@ -19,7 +19,16 @@ from typing import Any
 import numpy as np
 
 from armstrike import UserError
-from vision.data import DatasetIndex, read_frame_files, read_jsonl, read_manifest, verify_shard_hash
+from vision.data import (
+    IMAGE_KEYS,
+    DatasetIndex,
+    read_frame_files,
+    read_jsonl,
+    read_manifest,
+    shard_entries,
+    shard_file,
+    verify_shard_hash,
+)
 
 __all__ = [
     "FORMAT_NAME",
@@ -127,16 +136,27 @@ def read_sequences(root: str | Path, verify_hashes: bool = False) -> SequenceInd
     root = Path(root)
     doc, path = read_manifest(root, FORMAT_NAME, FORMAT_VERSION, RENDER)
     episodes: list[Episode] = []
-    for shard in doc.get("shards", []):
+    for i, shard in shard_entries(root, doc):
         if verify_hashes:
             verify_shard_hash(root, shard)
-        start, stop = shard["episodes"]
-        records = read_jsonl(root / shard["episodes_meta"], stop - start)
-        meta_path = root / shard["meta"]
-        frames = read_jsonl(meta_path, int(shard["frames"]))
+        try:
+            start, stop = (int(x) for x in shard["episodes"])
+            n_frames = int(shard["frames"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise UserError(f"{path}: shards[{i}] has no [start, stop) episodes and frame count: "
+                            f"render the dataset again") from exc
+        ep_path = shard_file(root, shard, "episodes_meta")
+        records = read_jsonl(ep_path, stop - start)
+        meta_path = shard_file(root, shard, "meta")
+        frames = read_jsonl(meta_path, n_frames, root, IMAGE_KEYS)
         at = 0
-        for record in records:
-            n = int(record["frames"])
+        for line, record in enumerate(records, 1):
+            try:
+                n = int(record["frames"])
+            except (KeyError, TypeError, ValueError):
+                n = -1
+            if n < 0 or "episode" not in record or "outcome" not in record:
+                raise UserError(f"{ep_path}:{line}: no episode, outcome and frame count: render the dataset again")
             mine = frames[at:at + n]
             at += n
             if len(mine) != n or any(f.get("episode") != record["episode"] or f.get("t") != t

@@ -188,35 +188,19 @@ def _load(args: TrainArgs) -> tuple[DatasetIndex, tuple[np.ndarray, np.ndarray],
     return index, _resize(rgbs, masks, size), _resize(*val, size), extras
 
 
-def _check_args(args: TrainArgs) -> None:
-    if args.data is None:
-        raise UserError("--data is required (a dataset folder), unless you pass --resume RUN")
-    for name, value, low in (("epochs", args.epochs, 1), ("batch-size", args.batch_size, 1),
-                             ("image-size", args.image_size or 32, 32)):
-        if value < low:
-            raise UserError(f"--{name} {value} is too small: use at least {low}")
-    if not 0.0 < args.val_fraction < 1.0:
-        raise UserError(f"--val-fraction {args.val_fraction} must lie between 0 and 1")
-    if args.lr <= 0:
-        raise UserError(f"--lr {args.lr} must be positive")
-    if args.crop is not None and (args.crop % 32 or args.crop > (args.image_size or 10**6)):
-        raise UserError(f"--crop {args.crop} must be a multiple of 32, at most the image size")
-    if (args.image_size or 32) % 32:
-        raise UserError(f"--image-size {args.image_size} must be a multiple of 32 (the UNet's stride)")
-    if args.encoder_depth not in (3, 4, 5):
-        raise UserError(f"--encoder-depth {args.encoder_depth}: use 3, 4 or 5")
-    if args.seq_stride < 1:
-        raise UserError(f"--seq-stride {args.seq_stride}: use 1 or more (1 trains on every frame)")
-
-
 def _resume_args(run: Path) -> TrainArgs:
     path = run / "config.json"
     doc = read_json(path, "--resume needs a run folder made by python -m vision train")
     paths = {"data", "val", "out", "init"}
     fields = {f.name for f in dataclasses.fields(TrainArgs)}
     kwargs = {k: (Path(v) if k in paths and v is not None else v) for k, v in doc.items() if k in fields}
-    kwargs["extra_data"] = tuple(Path(p) for p in kwargs.get("extra_data", ()))
-    return TrainArgs(**(kwargs | {"resume": None, "out": run, "stop_after": None}))
+    try:
+        kwargs["extra_data"] = tuple(Path(p) for p in kwargs.get("extra_data", ()))
+        return TrainArgs(**(kwargs | {"resume": None, "out": run, "stop_after": None}))
+    except UserError as exc:
+        raise UserError(f"{path}: {exc}: it is not the config vision train wrote") from exc
+    except (TypeError, ValueError) as exc:
+        raise UserError(f"{path}: not the config vision train wrote ({exc})") from exc
 
 
 def train(args: TrainArgs) -> dict[str, Any]:
@@ -224,7 +208,6 @@ def train(args: TrainArgs) -> dict[str, Any]:
     resume = args.resume
     if resume is not None:
         args = dataclasses.replace(_resume_args(Path(resume)), stop_after=args.stop_after)
-    _check_args(args)
     if args.threads:
         torch.set_num_threads(args.threads)
     device = pick_device(args.device)

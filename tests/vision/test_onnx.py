@@ -47,3 +47,42 @@ def test_the_detector_mode_env_runs_the_onnx_network(tiny_run: Path, tmp_path: P
     shutil.copytree(tiny_run, run)
     assert bench_detector(8, 2, str(run), vec="dummy", backend="onnxruntime") > 0
     assert (run / "best" / "model.onnx").is_file()
+
+
+def test_an_export_of_other_weights_newer_than_the_weights_is_not_used(tiny_run: Path, tiny_dataset: Path,
+                                                                        tmp_path: Path) -> None:
+    import os
+    import time
+
+    import torch
+
+    from vision.data import load_arrays, read_dataset
+    from vision.detector import Detector
+    from vision.onnx_backend import ONNX_NAME, export_onnx, weights_sha256
+
+    run = Path(shutil.copytree(tiny_run, tmp_path / "run"))
+    rgbs, _ = load_arrays(read_dataset(tiny_dataset))
+    ref = Detector.load(run, device="cpu", bf16=False, freeze=False)
+    other = Detector.load(run, device="cpu", bf16=False, freeze=False)
+    with torch.no_grad():  # another network: its weights negated
+        for p in other.model.parameters():
+            p.neg_()
+    path = run / "best" / ONNX_NAME
+    export_onnx(other.model, (64, 64), path, weights_sha256="0" * 64)
+    later = time.time() + 100
+    os.utime(path, (later, later))  # newer than model.safetensors: an mtime check would take it
+    ort = Detector.load(run, device="cpu", backend="onnxruntime")
+    assert ort.onnx.weights_sha256 == weights_sha256(run / "best" / "model.safetensors")
+    labels_ref, _ = ref.segment(rgbs)
+    labels_ort, _ = ort.segment(rgbs)
+    assert np.mean(labels_ort == labels_ref) > 0.9995  # the checkpoint's own network, exported again
+
+
+def test_a_garbage_export_is_exported_again(tiny_run: Path, tmp_path: Path) -> None:
+    from vision.detector import Detector
+    from vision.onnx_backend import ONNX_NAME, weights_sha256
+
+    run = Path(shutil.copytree(tiny_run, tmp_path / "run"))
+    (run / "best" / ONNX_NAME).write_bytes(b"not an onnx file")
+    ort = Detector.load(run, device="cpu", backend="onnxruntime")
+    assert ort.onnx.weights_sha256 == weights_sha256(run / "best" / "model.safetensors")

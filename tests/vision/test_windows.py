@@ -144,23 +144,58 @@ def test_onnx_windows_match_torch(tiny_run: Path, eager: Detector, frames, tmp_p
     assert np.mean(labels_ort == labels_ref) > 0.9995
 
 
-def test_an_export_is_kept_until_the_weights_change(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_an_export_is_used_only_for_the_weights_it_records(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import hashlib
     import os
+    import time
 
+    from armstrike import UserError
     from vision import onnx_backend
 
+    class Network:  # stands in for ONNX Runtime: the file's text is the hash it records
+        def __init__(self, path: Path, threads: int | None = None) -> None:
+            text = Path(path).read_text()
+            if text == "garbage":
+                raise UserError(f"cannot load {path}")
+            self.path, self.weights_sha256 = Path(path), text or None
+
     exported: list[Path] = []
-    monkeypatch.setattr(onnx_backend, "export_onnx", lambda model, size, path: exported.append(path) or path)
+
+    def export(model, size, path, weights_sha256=None) -> Path:
+        exported.append(Path(path))
+        Path(path).write_text(weights_sha256 or "")
+        return Path(path)
+
+    monkeypatch.setattr(onnx_backend, "OnnxNetwork", Network)
+    monkeypatch.setattr(onnx_backend, "export_onnx", export)
+    monkeypatch.setattr(onnx_backend, "_ort", lambda: None)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
     folder = tmp_path / "best"
     folder.mkdir()
-    (folder / "model.safetensors").write_bytes(b"w")
+    (folder / "model.safetensors").write_bytes(b"weights")
+    digest = hashlib.sha256(b"weights").hexdigest()
     onnx_file = folder / onnx_backend.ONNX_NAME
-    onnx_file.write_bytes(b"x")
-    assert onnx_backend.onnx_path_for(folder, None, (64, 64)) == onnx_file  # type: ignore[arg-type]
-    assert exported == []  # current: kept
-    os.utime(onnx_file, (0, 0))  # older than the weights: exported again
-    onnx_backend.onnx_path_for(folder, None, (64, 64))  # type: ignore[arg-type]
-    assert exported == [onnx_file]
+
+    onnx_file.write_text(digest)  # an export of these weights: used as it is
+    assert onnx_backend.load_onnx(folder, None, (64, 64)).path == onnx_file  # type: ignore[arg-type]
+    assert exported == []
+    onnx_file.write_text("f" * 64)  # another network's export, newer than the weights: not used
+    os.utime(onnx_file, (time.time() + 100, time.time() + 100))
+    assert onnx_backend.load_onnx(folder, None, (64, 64)).weights_sha256 == digest  # type: ignore[arg-type]
+    assert exported == [onnx_file] and onnx_file.read_text() == digest
+    onnx_file.write_text("garbage")  # not a model at all: exported again
+    assert onnx_backend.load_onnx(folder, None, (64, 64)).weights_sha256 == digest  # type: ignore[arg-type]
+    assert exported == [onnx_file] * 2
+
+    onnx_file.write_text("f" * 64)  # a read-only folder: the cache's copy, keyed by the weights' hash
+    monkeypatch.setattr(onnx_backend.os, "access", lambda path, mode: False)
+    cached = tmp_path / "cache" / "armstrike" / "onnx" / f"{digest[:32]}.onnx"
+    assert onnx_backend.load_onnx(folder, None, (64, 64)).path == cached  # type: ignore[arg-type]
+    other = Path(shutil.copytree(folder, tmp_path / "elsewhere"))  # the same weights in another folder
+    assert onnx_backend.load_onnx(other, None, (64, 64)).path == cached  # type: ignore[arg-type]
+    assert exported == [onnx_file] * 2 + [cached]
+    (folder / "model.safetensors").write_bytes(b"new weights")  # new weights never meet the old copy
+    assert onnx_backend.load_onnx(folder, None, (64, 64)).path != cached  # type: ignore[arg-type]
 
 
 def test_a_window_network_segments_the_windows_and_the_geometry_stays(tiny_run: Path, frames,

@@ -81,10 +81,6 @@ def track_benchmark(args: TrackBenchmarkArgs) -> dict[str, Any]:
     ``frames.jsonl`` and the plots to ``args.out``. Returns the metrics."""
     import torch
 
-    if args.batch_size < 1 or args.gallery < 0 or args.window_px < 0:
-        raise UserError("--batch-size must be at least 1, --gallery and --window-px at least 0")
-    if args.window_checkpoint is not None and (not args.window_px or args.checkpoint == "truth"):
-        raise UserError("--window-checkpoint segments the fast path's windows: give --window-px and a --checkpoint")
     if args.threads:
         torch.set_num_threads(args.threads)
     index = read_sequences(args.data)
@@ -95,13 +91,13 @@ def track_benchmark(args: TrackBenchmarkArgs) -> dict[str, Any]:
     noise = segment.detector.tracker_noise if segment.detector is not None else None
     if noise and args.tracker_noise == "checkpoint":
         config = dataclasses.replace(config, **noise)
+    episodes = index.episodes[:args.max_episodes] if args.max_episodes is not None else index.episodes
+    if not episodes:
+        raise UserError(f"{args.data}: no episodes to track")
     try:
         args.out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise UserError(f"cannot create --out {args.out}: {exc.strerror}") from exc
-    episodes = index.episodes[:args.max_episodes] if args.max_episodes is not None else index.episodes
-    if not episodes:
-        raise UserError(f"{args.data}: no episodes to track (--max-episodes {args.max_episodes})")
     tracks, seg_ms, win_ms = [], [], []
     for ep in progress(episodes, desc="track-benchmark", unit="episode"):
         rgbs, masks = read_episode_frames(index, ep)

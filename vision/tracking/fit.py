@@ -107,8 +107,6 @@ def fit_tracker(args: FitTrackerArgs) -> dict[str, Any]:
 
     from vision.detector import Detector, analyse_frame
 
-    if args.stride < 1:
-        raise UserError(f"--stride {args.stride}: use 1 or more")
     if args.threads:
         torch.set_num_threads(args.threads)
     folder = resolve_checkpoint(args.checkpoint)

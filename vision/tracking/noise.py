@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from armstrike import UserError, read_json
+from armstrike import UserError, check_range, read_json
 
 __all__ = ["FIELDS", "TRACKER_NOISE_FORMAT", "TRACKER_NOISE_NAME", "read_tracker_noise"]
 
@@ -19,22 +19,33 @@ TRACKER_NOISE_NAME = "tracker.json"
 TRACKER_NOISE_FORMAT = "armstrike-tracker-noise"
 FIELDS = ("radius_px_scale", "sigma_r_px", "sigma_uv_px", "sigma_uv_partial_px", "radius_flight_sigma_m")
 """The :class:`~vision.tracking.types.TrackerConfig` fields a fit sets."""
+RANGES = {"radius_px_scale": (0.5, 2.0)}
+"""Each field's accepted range on load (exclusive of 0 for the noise figures, which are
+standard deviations; the rendered silhouette's scale is near 1)."""
+FIT = "fit it again with python -m vision fit-tracker"
 
 
 def read_tracker_noise(folder: Path) -> dict[str, float] | None:
     """A checkpoint folder's fitted noise fields (``tracker.json``), or None if it has none.
 
     Raises:
-        UserError: the file is not a tracker-noise file or names fields a fit does not set.
+        UserError: the file is not a tracker-noise file, names fields a fit does not set, or
+            holds a value out of range (a noise figure that is not a positive finite number, a
+            radius scale outside :data:`RANGES`).
     """
     path = Path(folder) / TRACKER_NOISE_NAME
     if not path.exists():
         return None
-    doc = read_json(path, invalid_hint="fit it again with python -m vision fit-tracker")
+    doc = read_json(path, invalid_hint=FIT)
     if not isinstance(doc, dict) or doc.get("format") != TRACKER_NOISE_FORMAT:
-        raise UserError(f"{path}: not an {TRACKER_NOISE_FORMAT} file: fit it again with python -m vision fit-tracker")
+        raise UserError(f"{path}: not an {TRACKER_NOISE_FORMAT} file: {FIT}")
     fields = doc.get("fields", {})
+    if not isinstance(fields, dict):
+        raise UserError(f"{path}: fields is not an object: {FIT}")
     unknown = set(fields) - set(FIELDS)
     if unknown:
-        raise UserError(f"{path}: unknown fields {sorted(unknown)}: fit it again with python -m vision fit-tracker")
+        raise UserError(f"{path}: unknown fields {sorted(unknown)}: {FIT}")
+    for k, v in fields.items():
+        low, high = RANGES.get(k, (0.0, None))
+        check_range(f"{path}: {k}", v, low, high, low_open=low == 0.0, hint=FIT)
     return {k: float(v) for k, v in fields.items()}

@@ -1,0 +1,184 @@
+"""What a user can get wrong with ``python -m vision``, each a row: one line, exit status 2,
+no output folder left behind; files a checkpoint or a dataset holds that are out of range or
+point out of their folder; frames the Detector cannot describe."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from armstrike import UserError
+from vision.checkpoint import CHECKPOINT_FORMAT, CHECKPOINT_VERSION, read_detector_config
+from vision.cli import main
+from vision.data import read_dataset
+from vision.sequences import read_sequences
+from vision.tracking.noise import TRACKER_NOISE_FORMAT, read_tracker_noise
+
+TRAIN = ["train", "--data", "D", "--out", "{out}"]
+BENCH = ["benchmark", "--checkpoint", "C", "--data", "D", "--out", "{out}"]
+TRACK = ["track-benchmark", "--checkpoint", "truth", "--data", "D", "--out", "{out}"]
+FIT = ["fit-tracker", "--checkpoint", "{out}", "--data", "D"]
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (TRAIN + ["--lr", "nan"], "--lr nan: must be a finite number"),
+        (TRAIN + ["--lr", "0"], "--lr 0.0: must be greater than 0"),
+        (TRAIN + ["--lr", "inf"], "--lr inf: must be a finite number"),
+        (TRAIN + ["--threads", "-1"], "--threads -1: must be at least 1"),
+        (TRAIN + ["--threads", "0"], "--threads 0: must be at least 1"),
+        (TRAIN + ["--epochs", "0"], "--epochs 0: must be at least 1"),
+        (TRAIN + ["--batch-size", "-2"], "--batch-size -2: must be at least 1"),
+        (TRAIN + ["--val-fraction", "1.5"], "--val-fraction 1.5: must lie in (0, 1)"),
+        (TRAIN + ["--val-fraction", "nan"], "--val-fraction nan: must be a finite number"),
+        (TRAIN + ["--weight-decay", "-1"], "--weight-decay -1.0: must be at least 0"),
+        (TRAIN + ["--augment", "2"], "--augment 2.0: must lie in [0, 1]"),
+        (TRAIN + ["--dice-weight", "nan"], "--dice-weight nan: must be a finite number"),
+        (TRAIN + ["--dice-weight", "0", "--focal-weight", "0"], "both 0"),
+        (TRAIN + ["--image-size", "48"], "--image-size 48 must be a multiple of 32"),
+        (TRAIN + ["--encoder-depth", "7"], "--encoder-depth 7: use 3, 4 or 5"),
+        (TRAIN + ["--crop", "0"], "--crop 0 must be a multiple of 32"),
+        (TRAIN + ["--max-frames", "0"], "--max-frames 0: must be at least 1"),
+        (TRAIN + ["--seq-stride", "0"], "--seq-stride 0: must be at least 1"),
+        (TRAIN + ["--stop-after", "0"], "--stop-after 0: must be at least 1"),
+        (TRAIN + ["--seed", "-1"], "--seed -1: must be at least 0"),
+        (BENCH + ["--threads", "-1"], "--threads -1: must be at least 1"),
+        (BENCH + ["--batch-size", "0"], "--batch-size 0: must be at least 1"),
+        (BENCH + ["--latency-repeats", "0"], "--latency-repeats 0: must be at least 1"),
+        (BENCH + ["--max-frames", "-5"], "--max-frames -5: must be at least 1"),
+        (BENCH + ["--gallery", "-1"], "--gallery -1: must be at least 0"),
+        (BENCH + ["--visible-fraction", "nan"], "--visible-fraction nan: must be a finite number"),
+        (TRACK + ["--threads", "-1"], "--threads -1: must be at least 1"),
+        (TRACK + ["--max-episodes", "0"], "--max-episodes 0: must be at least 1"),
+        (TRACK + ["--batch-size", "0"], "--batch-size 0: must be at least 1"),
+        (TRACK + ["--window-px", "-3"], "--window-px -3: must be at least 0"),
+        (TRACK + ["--gallery", "-2"], "--gallery -2: must be at least 0"),
+        (TRACK + ["--window-checkpoint", "W"], "--window-checkpoint segments the fast path's windows"),
+    ],
+    ids=lambda v: " ".join(v) if isinstance(v, list) else None,
+)
+def test_a_bad_value_is_one_line_status_2_and_no_folder(argv, message, tmp_path: Path, capsys) -> None:
+    out = tmp_path / "out"
+    assert main([a.format(out=out) for a in argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["--max-episodes", "-1"], "--max-episodes -1: must be at least 1"),
+    (["--max-episodes", "0"], "--max-episodes 0: must be at least 1"),
+    (["--stride", "0"], "--stride 0: must be at least 1"),
+    (["--threads", "-1"], "--threads -1: must be at least 1"),
+])
+def test_fit_tracker_refuses_a_bad_value_and_keeps_tracker_json(argv, message, tmp_path: Path, capsys) -> None:
+    ckpt = tmp_path / "ckpt"
+    ckpt.mkdir()
+    before = json.dumps({"format": TRACKER_NOISE_FORMAT, "fields": {"sigma_uv_px": 0.5}})
+    (ckpt / "tracker.json").write_text(before)
+    assert main([a.format(out=ckpt) for a in FIT] + argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
+    assert (ckpt / "tracker.json").read_text() == before
+
+
+@pytest.mark.parametrize(("fields", "message"), [
+    ({"sigma_uv_px": -5}, "sigma_uv_px -5: must be greater than 0"),
+    ({"radius_px_scale": math.nan}, "radius_px_scale nan: must be a finite number"),
+    ({"radius_px_scale": 40.0}, "radius_px_scale 40.0: must lie in [0.5, 2]"),
+    ({"sigma_r_px": 0}, "sigma_r_px 0: must be greater than 0"),
+    ({"radius_flight_sigma_m": "small"}, "radius_flight_sigma_m 'small': must be a number"),
+])
+def test_a_tracker_json_out_of_range_is_refused_on_load(fields, message, tmp_path: Path) -> None:
+    (tmp_path / "tracker.json").write_text(json.dumps({"format": TRACKER_NOISE_FORMAT, "fields": fields}))
+    with pytest.raises(UserError, match="fit-tracker") as info:
+        read_tracker_noise(tmp_path)
+    assert message in str(info.value) and "tracker.json" in str(info.value)
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    ({"ball_radius_m": -0.02}, "ball_radius_m -0.02: must be greater than 0"),
+    ({"bucket_rim_z_world": math.nan}, "bucket_rim_z_world nan: must be a finite number"),
+    ({"bucket_height_m": 0}, "bucket_height_m 0: must be greater than 0"),
+    ({"input_size": [50, 64]}, "multiples of 32"),
+    ({"camera": {"K": [[1, 0], [0, 1]], "T_cam_world": np.eye(4).tolist(), "width": 64, "height": 64}},
+     "camera.K: not a 3x3 matrix"),
+    ({"normalisation": {"mean": [0, 0, 0], "std": [1, 0, 1]}}, "normalisation.std 0: must be greater than 0"),
+    ({"encoder_depth": 9}, "encoder_depth 9"),
+])
+def test_a_detector_json_out_of_range_is_refused_on_load(change, message, tmp_path: Path) -> None:
+    doc = {"format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION} | change
+    (tmp_path / "detector.json").write_text(json.dumps(doc))
+    with pytest.raises(UserError) as info:
+        read_detector_config(tmp_path)
+    assert message in str(info.value) and "detector.json" in str(info.value)
+
+
+def test_a_frame_of_another_size_without_its_camera_is_refused_by_the_detector(tiny_run: Path) -> None:
+    from vision.detector import Detector
+
+    det = Detector.load(tiny_run, device="cpu")
+    with pytest.raises(ValueError, match="frames of 50x50 px: this detector's camera sees 64x64 px frames"):
+        det.detect(np.zeros((50, 50, 3), np.uint8))  # the nominal camera's K does not describe them
+    with pytest.raises(ValueError, match="64x64"):
+        det.detect_batch(np.zeros((2, 64, 96, 3), np.uint8))
+    K = det.K * [[0.5], [0.5], [1]]  # a frame of half the size, with its own camera: it is described
+    assert det.detect(np.zeros((32, 32, 3), np.uint8), K).ball_found in (False, True)
+
+
+def _broken_copy(src: Path, tmp_path: Path) -> Path:
+    return Path(shutil.copytree(src, tmp_path / "data", symlinks=True))
+
+
+def _rewrite_first_line(path: Path, **fields) -> None:
+    lines = path.read_text().splitlines()
+    lines[0] = json.dumps(json.loads(lines[0]) | fields)
+    path.write_text("\n".join(lines) + "\n")
+
+
+def test_a_frame_path_out_of_the_dataset_is_refused_naming_file_and_line(tiny_dataset: Path, tmp_path: Path) -> None:
+    root = _broken_copy(tiny_dataset, tmp_path)
+    meta = root / "shards" / "00000" / "meta.jsonl"
+    _rewrite_first_line(meta, rgb="../outside/evil.png")
+    with pytest.raises(UserError, match="leads outside") as info:
+        read_dataset(root)
+    assert f"{meta}:1" in str(info.value)
+
+
+def test_an_absolute_sha256sums_path_is_refused(tiny_dataset: Path, tmp_path: Path) -> None:
+    root = _broken_copy(tiny_dataset, tmp_path)
+    doc = json.loads((root / "dataset.json").read_text())
+    doc["shards"][0]["sha256sums"] = str((root / "shards" / "00000" / "SHA256SUMS").resolve())
+    (root / "dataset.json").write_text(json.dumps(doc))
+    with pytest.raises(UserError, match=r"dataset.json: shards\[0\].sha256sums: .* leads outside"):
+        read_dataset(root, verify_hashes=True)
+
+
+def test_a_symlink_out_of_a_sequence_dataset_is_refused(tiny_sequences: Path, tmp_path: Path) -> None:
+    root = _broken_copy(tiny_sequences, tmp_path)
+    meta = root / "shards" / "00000" / "meta.jsonl"
+    first = json.loads(meta.read_text().splitlines()[0])
+    evil = tmp_path / "evil.png"
+    shutil.copy(root / first["rgb"], evil)
+    (root / "shards" / "00000" / "link.png").symlink_to(evil)
+    _rewrite_first_line(meta, rgb="shards/00000/link.png")
+    with pytest.raises(UserError, match="outside") as info:
+        read_sequences(root)
+    assert f"{meta}:1" in str(info.value)
+
+
+def test_track_benchmark_on_a_dataset_that_points_out_is_one_line(tiny_sequences: Path, tmp_path: Path,
+                                                                  capsys) -> None:
+    root = _broken_copy(tiny_sequences, tmp_path)
+    _rewrite_first_line(root / "shards" / "00000" / "meta.jsonl", mask="../../outside.png")
+    out = tmp_path / "report"
+    assert main(["track-benchmark", "--checkpoint", "truth", "--data", str(root), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "leads outside" in err[0] and "meta.jsonl:1" in err[0], err
+    assert not out.exists()

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -23,10 +24,12 @@ from datagen.validate import validate_dataset
 from tests.datagen.conftest import TINY, assert_same_tree
 
 ARGS = ["--frames", "24", "--seed", "5", "--resolution", "64", "--shard-size", "2"]
+SEQ_ARGS = ["--episodes", "4", "--seed", "3", "--resolution", "32", "--shard-size", "1"]
 
 
-def _cmd(out: Path, workers: int) -> list[str]:
-    return [sys.executable, "-m", "datagen", "render", "--out", str(out), *ARGS, "--workers", str(workers)]
+def _cmd(out: Path, workers: int, command: str = "render") -> list[str]:
+    args = ARGS if command == "render" else SEQ_ARGS
+    return [sys.executable, "-m", "datagen", command, "--out", str(out), *args, "--workers", str(workers)]
 
 
 def _children(pid: int) -> list[int]:
@@ -51,23 +54,36 @@ def _alive(pid: int) -> bool:
     return stat.rpartition(")")[2].split()[0] != "Z"
 
 
+_WHOLE: dict[str, Path] = {}
+
+
+def _whole(command: str, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The uninterrupted render of ``command`` the others must match byte for byte (made once)."""
+    if command not in _WHOLE:
+        out = tmp_path_factory.mktemp("own") / command
+        subprocess.run(_cmd(out, 1, command), check=True, capture_output=True)
+        _WHOLE[command] = out
+    return _WHOLE[command]
+
+
 @pytest.fixture(scope="module")
 def whole(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The uninterrupted render the others must match byte for byte."""
-    out = tmp_path_factory.mktemp("own") / "whole"
-    subprocess.run(_cmd(out, 1), check=True, capture_output=True)
-    return out
+    return _whole("render", tmp_path_factory)
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("command", ["render", "render-seq"])
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="finds the workers through /proc")
-def test_a_kill_of_the_main_process_alone_resumes_byte_identical(whole: Path, tmp_path: Path) -> None:
+def test_a_kill_of_the_main_process_alone_resumes_byte_identical(command: str, tmp_path: Path,
+                                                                 tmp_path_factory: pytest.TempPathFactory) -> None:
+    whole = _whole(command, tmp_path_factory)
     killed = tmp_path / "killed"
-    proc = subprocess.Popen(_cmd(killed, 2), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(_cmd(killed, 2, command), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and not (len(list((killed / "shards").glob("0000[0-9]"))) >= 2
-                                                and list((killed / "shards").glob("*.partial"))):
+    while time.monotonic() < deadline and proc.poll() is None and not (
+            len(list((killed / "shards").glob("0000[0-9]"))) >= 2 and list((killed / "shards").glob("*.partial"))):
         time.sleep(0.01)
+    assert proc.poll() is None, "the render ended before it could be killed mid-way"
     workers = _children(proc.pid)
     os.kill(proc.pid, signal.SIGKILL)  # the main process alone: its workers are not signalled
     proc.wait()
@@ -78,12 +94,12 @@ def test_a_kill_of_the_main_process_alone_resumes_byte_identical(whole: Path, tm
     assert not any(_alive(w) for w in workers), "orphaned workers live on"
     assert json.loads((killed / "dataset.json").read_text())["status"] == "incomplete"
     assert (killed / LOCK_NAME).exists()  # the dead render's lock, to be taken over
-    rerun = subprocess.run(_cmd(killed, 2), capture_output=True, text=True)
+    rerun = subprocess.run(_cmd(killed, 2, command), capture_output=True, text=True)
     assert rerun.returncode == 0, rerun.stderr[-2000:]
     assert "took over the lock" in rerun.stderr
     assert_same_tree(whole, killed)
-    again = subprocess.run(_cmd(killed, 2), capture_output=True, text=True)  # a finished one stays as it is
-    assert again.returncode == 0 and "0 rendered now" in again.stdout
+    again = subprocess.run(_cmd(killed, 2, command), capture_output=True, text=True)  # finished: nothing to do
+    assert again.returncode == 0 and re.search(r"\b0 (frames )?rendered now", again.stdout), again.stdout
     assert_same_tree(whole, killed)
 
 

@@ -142,8 +142,9 @@ class EnvConfig:
     """Tracker mode's fast path: once the track is locked, render and detect only a square of
     this side around the predicted ball (the full frame at reset and after a miss); 0: the
     full frame every step."""
-    detector_backend: str = "torch"
-    """Detector mode: the network's runtime, "torch" or "onnxruntime" (``vision.Detector.load``)."""
+    detector_backend: str = "auto"
+    """Detector mode: the network's runtime, "torch", "onnxruntime" or "auto" (torch on CUDA and
+    where bf16 is native, ONNX Runtime on other CPUs: ``rl.perception.detectors.pick_backend``)."""
     window_detector: str | None = None
     """Tracker mode's fast path: a lighter checkpoint that segments the windows
     (``python -m vision train --encoder-depth 3 --crop 32``; ``vision.Detector.use_for_windows``);

@@ -17,7 +17,7 @@ from rl.perception.colour_detector import COLOUR, ColourDetector
 from sim import SceneConfig
 from vision.types import DetectorProtocol
 
-__all__ = ["DetectorSpec", "load_detector"]
+__all__ = ["DetectorSpec", "load_detector", "pick_backend"]
 
 log = logging.getLogger(__name__)
 
@@ -30,7 +30,8 @@ class DetectorSpec:
         detector: a vision checkpoint folder (or run folder), ``"colour"`` (the stand-in,
             :class:`~rl.perception.colour_detector.ColourDetector`), or a detector object
             (it must pickle for the pool and subproc vector envs).
-        backend: the checkpoint's network runtime, "torch" or "onnxruntime".
+        backend: the checkpoint's network runtime, "torch", "onnxruntime", or "auto"
+            (:func:`pick_backend`: where the process loads it).
         window: a lighter checkpoint that segments the tracker's windows, or None.
         device: torch device of the checkpoint ("auto" picks).
         tracker_noise: the tracker's noise fitted to the checkpoint (its ``tracker.json``),
@@ -38,7 +39,7 @@ class DetectorSpec:
     """
 
     detector: str | Path | DetectorProtocol
-    backend: str = "torch"
+    backend: str = "auto"
     window: str | Path | None = None
     device: str = "auto"
     tracker_noise: dict[str, float] | None = field(default=None, compare=False)
@@ -79,7 +80,24 @@ def load_detector(spec: DetectorSpec, scene: SceneConfig | None = None, image_si
         return ColourDetector(cam.K, cam.T_cam_world, scene.ball_start_xyz[2], scene.bucket.rim_z)
     from vision import Detector  # torch
 
+    backend = pick_backend(spec.backend, spec.device)
     try:
-        return Detector.load(spec.detector, device=spec.device, backend=spec.backend, window=spec.window)
+        return Detector.load(spec.detector, device=spec.device, backend=backend, window=spec.window)
     except (OSError, ValueError, KeyError, RuntimeError) as exc:
         raise UserError(f"cannot load detector checkpoint {spec.detector}: {exc}") from exc
+
+
+def pick_backend(backend: str, device: str = "auto") -> str:
+    """The network runtime to load a checkpoint with: ``backend`` itself unless it is
+    ``"auto"``, which picks torch on CUDA and where the CPU runs bf16 natively (AVX512-BF16 or
+    AMX: torch's bf16 is the fastest there), and ONNX Runtime (fp32) on other CPUs, where it ran
+    faster than torch's fp32 in the loop (``python -m rl bench --backends torch onnxruntime``)."""
+    if backend != "auto":
+        return backend
+    from vision.model import bf16_supported, pick_device  # torch
+
+    dev = pick_device(device)
+    chosen = "torch" if dev.type != "cpu" or bf16_supported(dev) else "onnxruntime"
+    log.info("detector backend auto: %s (%s)", chosen, "CUDA" if dev.type != "cpu" else
+             "bf16 native on this CPU" if chosen == "torch" else "no native bf16 on this CPU")
+    return chosen

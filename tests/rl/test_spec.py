@@ -69,3 +69,15 @@ def test_oracle_mode_needs_no_detector_and_draws_no_looks() -> None:
 def test_what_a_user_gets_wrong_is_one_clear_error(call, message: str) -> None:  # noqa: ANN001
     with pytest.raises(UserError, match=message):
         call()
+
+
+def test_the_auto_backend_is_torch_where_bf16_is_native_and_onnxruntime_elsewhere(monkeypatch) -> None:  # noqa: ANN001
+    import vision.model
+    from rl.perception.detectors import pick_backend
+
+    assert DetectorSpec("ckpt").backend == "auto" and EnvConfig().detector_backend == "auto"
+    assert pick_backend("torch") == "torch" and pick_backend("onnxruntime", "cpu") == "onnxruntime"
+    monkeypatch.setattr(vision.model, "bf16_supported", lambda device: True)
+    assert pick_backend("auto", "cpu") == "torch"
+    monkeypatch.setattr(vision.model, "bf16_supported", lambda device: False)
+    assert pick_backend("auto", "cpu") == "onnxruntime"

@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 import torch
 
-from armstrike import UserError, progress, read_json
+from armstrike import UserError, output_lock, progress, read_json
 from kinematics.camera import CameraConfig
 from vision import sequences
 from vision.augment import train_transform
@@ -212,102 +212,102 @@ def train(args: TrainArgs) -> dict[str, Any]:
         torch.set_num_threads(args.threads)
     device = pick_device(args.device)
     use_bf16 = args.bf16 and bf16_supported(device)
-    index, (rgbs, masks), (val_rgbs, val_masks), extras = _load(args)
-    size = rgbs.shape[1]
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    if resume is None:
-        (out / "config.json").write_text(json.dumps(_jsonable(args), indent=1) + "\n")
+    with output_lock(out):  # one run writes a run folder at a time (refused before reading data)
+        index, (rgbs, masks), (val_rgbs, val_masks), extras = _load(args)
+        size = rgbs.shape[1]
+        if resume is None:
+            (out / "config.json").write_text(json.dumps(_jsonable(args), indent=1) + "\n")
 
-    torch.manual_seed(args.seed)
-    model = build_model(encoder_depth=args.encoder_depth).to(device).to(memory_format=torch.channels_last)
-    criterion = DiceFocalLoss(args.dice_weight, args.focal_weight)
-    optimizer = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
-    steps_per_epoch = max(1, len(rgbs) // args.batch_size)
-    total = steps_per_epoch * args.epochs
-    if args.schedule == "onecycle":
-        scheduler = torch.optim.lr_scheduler.OneCycleLR(optimizer, max_lr=args.lr, total_steps=total,
-                                                        pct_start=0.15)
-    else:
-        scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=total)
-    start_epoch, best, history = 0, -1.0, []
-    if args.init is not None and resume is None:
-        folder = resolve_checkpoint(args.init)
-        depth = int(read_detector_config(folder).get("encoder_depth", 5))
-        if depth == args.encoder_depth:
-            load_model_state(folder, model)
-            log.info("initialised from %s", args.init)
-        else:  # a shallower network: the tensors it shares (the encoder's stages, the head), the rest afresh
-            loaded, total = load_matching_state(folder, model)
-            log.info("initialised %d of %d tensors from %s (encoder depth %d -> %d)", loaded, total,
-                     args.init, depth, args.encoder_depth)
-    if resume is not None:
-        load_model_state(out / "last", model)
-        state = load_train_state(out / "last", optimizer, scheduler)
-        start_epoch, best, history = state["epoch"], state["best_miou"], state["history"]
-        log.info("resuming %s after epoch %d", out, start_epoch)
-    writer = None
-    if args.tensorboard:
-        from torch.utils.tensorboard import SummaryWriter
+        torch.manual_seed(args.seed)
+        model = build_model(encoder_depth=args.encoder_depth).to(device).to(memory_format=torch.channels_last)
+        criterion = DiceFocalLoss(args.dice_weight, args.focal_weight)
+        optimizer = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
+        steps_per_epoch = max(1, len(rgbs) // args.batch_size)
+        total = steps_per_epoch * args.epochs
+        if args.schedule == "onecycle":
+            scheduler = torch.optim.lr_scheduler.OneCycleLR(optimizer, max_lr=args.lr, total_steps=total,
+                                                            pct_start=0.15)
+        else:
+            scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=total)
+        start_epoch, best, history = 0, -1.0, []
+        if args.init is not None and resume is None:
+            folder = resolve_checkpoint(args.init)
+            depth = int(read_detector_config(folder).get("encoder_depth", 5))
+            if depth == args.encoder_depth:
+                load_model_state(folder, model)
+                log.info("initialised from %s", args.init)
+            else:  # a shallower network: the tensors it shares (the encoder's stages, the head), the rest afresh
+                loaded, total = load_matching_state(folder, model)
+                log.info("initialised %d of %d tensors from %s (encoder depth %d -> %d)", loaded, total,
+                         args.init, depth, args.encoder_depth)
+        if resume is not None:
+            load_model_state(out / "last", model)
+            state = load_train_state(out / "last", optimizer, scheduler)
+            start_epoch, best, history = state["epoch"], state["best_miou"], state["history"]
+            log.info("resuming %s after epoch %d", out, start_epoch)
+        writer = None
+        if args.tensorboard:
+            from torch.utils.tensorboard import SummaryWriter
 
-        writer = SummaryWriter(str(out / "tb"))
-    base_config = detector_config(index, size, extras) | {"training": _jsonable(args),
-                                                          "encoder_depth": args.encoder_depth}
-    stop = args.epochs if args.stop_after is None else min(args.epochs, args.stop_after)
-    for epoch in range(start_epoch, stop):
-        t0 = time.perf_counter()
-        rng = np.random.default_rng(np.random.SeedSequence([args.seed, epoch]))
-        transform = train_transform(int(rng.integers(2**31)), args.augment)
-        order = rng.permutation(len(rgbs))
-        model.train()
-        losses = []
-        bar = progress(range(steps_per_epoch), desc=f"epoch {epoch + 1}/{args.epochs}", leave=False)
-        for step in bar:
-            idx = np.sort(order[step * args.batch_size:(step + 1) * args.batch_size])
-            xb, yb = _augment_batch(transform, rgbs[idx], masks[idx], args.crop, rng)
-            x = to_input(torch.from_numpy(xb).to(device)).contiguous(memory_format=torch.channels_last)
-            y = torch.from_numpy(yb).long().to(device)
-            with autocast(device, use_bf16):
-                logits = model(x)
-            loss = criterion(logits, y)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-            scheduler.step()
-            losses.append(float(loss.detach()))
-            bar.set_postfix(loss=f"{np.mean(losses[-20:]):.4f}")
+            writer = SummaryWriter(str(out / "tb"))
+        base_config = detector_config(index, size, extras) | {"training": _jsonable(args),
+                                                              "encoder_depth": args.encoder_depth}
+        stop = args.epochs if args.stop_after is None else min(args.epochs, args.stop_after)
+        for epoch in range(start_epoch, stop):
+            t0 = time.perf_counter()
+            rng = np.random.default_rng(np.random.SeedSequence([args.seed, epoch]))
+            transform = train_transform(int(rng.integers(2**31)), args.augment)
+            order = rng.permutation(len(rgbs))
+            model.train()
+            losses = []
+            bar = progress(range(steps_per_epoch), desc=f"epoch {epoch + 1}/{args.epochs}", leave=False)
+            for step in bar:
+                idx = np.sort(order[step * args.batch_size:(step + 1) * args.batch_size])
+                xb, yb = _augment_batch(transform, rgbs[idx], masks[idx], args.crop, rng)
+                x = to_input(torch.from_numpy(xb).to(device)).contiguous(memory_format=torch.channels_last)
+                y = torch.from_numpy(yb).long().to(device)
+                with autocast(device, use_bf16):
+                    logits = model(x)
+                loss = criterion(logits, y)
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                optimizer.step()
+                scheduler.step()
+                losses.append(float(loss.detach()))
+                bar.set_postfix(loss=f"{np.mean(losses[-20:]):.4f}")
+                if writer is not None:
+                    gstep = epoch * steps_per_epoch + step
+                    writer.add_scalar("losses/train", losses[-1], gstep)
+                    writer.add_scalar("charts/lr", scheduler.get_last_lr()[0], gstep)
+            acc = evaluate_iou(model, val_rgbs, val_masks, device, use_bf16)
+            iou = acc.per_class_iou()
+            entry = {"epoch": epoch + 1, "train_loss": float(np.mean(losses)), "val_miou": float(iou.mean()),
+                     "val_iou": dict(zip(CLASS_NAMES, map(float, iou), strict=True)),
+                     "seconds": time.perf_counter() - t0, "frames": int(steps_per_epoch * args.batch_size)}
+            history.append(entry)
             if writer is not None:
-                gstep = epoch * steps_per_epoch + step
-                writer.add_scalar("losses/train", losses[-1], gstep)
-                writer.add_scalar("charts/lr", scheduler.get_last_lr()[0], gstep)
-        acc = evaluate_iou(model, val_rgbs, val_masks, device, use_bf16)
-        iou = acc.per_class_iou()
-        entry = {"epoch": epoch + 1, "train_loss": float(np.mean(losses)), "val_miou": float(iou.mean()),
-                 "val_iou": dict(zip(CLASS_NAMES, map(float, iou), strict=True)),
-                 "seconds": time.perf_counter() - t0, "frames": int(steps_per_epoch * args.batch_size)}
-        history.append(entry)
+                writer.add_scalar("eval/miou", entry["val_miou"], epoch + 1)
+                for name, v in entry["val_iou"].items():
+                    writer.add_scalar(f"eval/iou_{name}", v, epoch + 1)
+                writer.flush()
+            config = base_config | {"epoch": epoch + 1, "val": entry}
+            ckpt = save_checkpoint(out / "last", model, config)
+            if args.keep_epochs:
+                copy_checkpoint(ckpt, out / "epochs" / f"epoch-{epoch + 1:03d}")
+            if entry["val_miou"] > best:
+                best = entry["val_miou"]
+                copy_checkpoint(ckpt, out / "best")
+            save_train_state(out / "last", optimizer, scheduler,
+                             {"epoch": epoch + 1, "best_miou": best, "history": history})
+            with open(out / "history.jsonl", "a") as fh:
+                fh.write(json.dumps(entry) + "\n")
+            print(f"epoch {epoch + 1}/{args.epochs}: loss {entry['train_loss']:.4f}, val mIoU "
+                  f"{entry['val_miou']:.4f}, ball IoU {entry['val_iou']['ball']:.4f} ({entry['seconds']:.0f} s)",
+                  flush=True)
         if writer is not None:
-            writer.add_scalar("eval/miou", entry["val_miou"], epoch + 1)
-            for name, v in entry["val_iou"].items():
-                writer.add_scalar(f"eval/iou_{name}", v, epoch + 1)
-            writer.flush()
-        config = base_config | {"epoch": epoch + 1, "val": entry}
-        ckpt = save_checkpoint(out / "last", model, config)
-        if args.keep_epochs:
-            copy_checkpoint(ckpt, out / "epochs" / f"epoch-{epoch + 1:03d}")
-        if entry["val_miou"] > best:
-            best = entry["val_miou"]
-            copy_checkpoint(ckpt, out / "best")
-        save_train_state(out / "last", optimizer, scheduler,
-                         {"epoch": epoch + 1, "best_miou": best, "history": history})
-        with open(out / "history.jsonl", "a") as fh:
-            fh.write(json.dumps(entry) + "\n")
-        print(f"epoch {epoch + 1}/{args.epochs}: loss {entry['train_loss']:.4f}, val mIoU "
-              f"{entry['val_miou']:.4f}, ball IoU {entry['val_iou']['ball']:.4f} ({entry['seconds']:.0f} s)",
-              flush=True)
-    if writer is not None:
-        writer.close()
-    return history[-1] if history else {}
+            writer.close()
+        return history[-1] if history else {}
 
 
 def _jsonable(args: TrainArgs) -> dict[str, Any]:

@@ -182,3 +182,15 @@ def test_track_benchmark_on_a_dataset_that_points_out_is_one_line(tiny_sequences
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "leads outside" in err[0] and "meta.jsonl:1" in err[0], err
     assert not out.exists()
+
+
+def test_a_second_train_into_a_run_folder_being_written_is_refused(tiny_dataset: Path, tmp_path: Path,
+                                                                   capsys) -> None:
+    from armstrike import output_lock
+
+    out = tmp_path / "run"
+    with output_lock(out):  # another process's run, as far as the lock can tell
+        assert main(["train", "--data", str(tiny_dataset), "--out", str(out), "--epochs", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{out} is being written by pid" in err[0], err
+    assert not out.exists()

@@ -38,8 +38,8 @@ demo: $(STAMP)
 	$(PY) -m vision train --data $(DEMO)/data/train --out $(DEMO)/vision --epochs 4 --batch-size 32 --crop 64 --no-keep-epochs
 	$(PY) -m vision benchmark --checkpoint $(DEMO)/vision --data $(DEMO)/data/test --out $(DEMO)/vision/benchmark
 	$(PY) -m rl train --env BucketStrike-Oracle-v0 --total-timesteps 150000 --n-envs 2 --eval-freq 50000 --eval-episodes 10 --out $(DEMO)/rl_oracle
-	$(PY) -m rl train --env BucketStrike-Detector-v0 --detector $(DEMO)/vision --init-from $(DEMO)/rl_oracle --total-timesteps 16384 --n-envs 16 --ppo.n-steps 64 --eval-freq 16384 --eval-episodes 10 --out $(DEMO)/rl
-	$(PY) -m rl evaluate --model $(DEMO)/rl --detector $(DEMO)/vision --episodes 30 --n-envs 8 --out $(DEMO)/rl/eval
+	$(PY) -m rl train --env BucketStrike-Detector-v0 --detector $(DEMO)/vision --init-from $(DEMO)/rl_oracle --total-timesteps 8192 --n-envs 16 --ppo.n-steps 64 --eval-freq 8192 --eval-episodes 10 --out $(DEMO)/rl
+	$(PY) -m rl evaluate --model $(DEMO)/rl --detector $(DEMO)/vision --ys 0.005 0.05 0.1 --episodes 30 --n-envs 8 --out $(DEMO)/rl/eval
 	$(PY) -m rl report --demo $(DEMO) --dataset $(DEMO)/data/train --vision $(DEMO)/vision/benchmark --evaluation $(DEMO)/rl/eval
 	$(PY) -m datagen render-seq --level paper --out $(DEMO)/seq --episodes 12 --seed 3 --workers 2
 	$(PY) -m vision track-benchmark --checkpoint $(DEMO)/vision --data $(DEMO)/seq --out $(DEMO)/tracking --threads 1

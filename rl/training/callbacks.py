@@ -2,7 +2,9 @@
 
 - :class:`EpisodeLog`: every finished training episode into ``episodes.csv`` (Fig. 8), the
   ``charts/`` scalars to TensorBoard, and a progress line a minute into a log file;
-- :class:`KeptEval`: SB3's ``EvalCallback`` that keeps a resumed run's earlier evaluations.
+- :class:`KeptEval`: SB3's ``EvalCallback`` that keeps a resumed run's earlier evaluations;
+- :class:`Checkpoint` and :class:`SavePolicy`: each checkpoint's and each new best model's policy
+  also as safetensors and JSON beside SB3's zip (:func:`rl.policies.saved.save_policy`).
 """
 
 from __future__ import annotations
@@ -12,11 +14,12 @@ import time
 from pathlib import Path
 
 import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
 
 from armstrike.progress import LOG_INTERVAL_S
+from rl.policies.saved import save_policy
 
-__all__ = ["EpisodeLog", "KeptEval"]
+__all__ = ["Checkpoint", "EpisodeLog", "KeptEval", "SavePolicy"]
 
 
 class EpisodeLog(BaseCallback):
@@ -92,3 +95,27 @@ class KeptEval(EvalCallback):
             if "successes" in old.files:
                 self.evaluations_successes = [list(s) for s in old["successes"][keep]]
         self.best_mean_reward = float(max(np.mean(r) for r in self.evaluations_results))
+
+
+class Checkpoint(CheckpointCallback):
+    """SB3's ``CheckpointCallback`` that also writes each checkpoint's policy without pickle
+    (``ppo_N_steps.safetensors`` and ``.json`` beside ``ppo_N_steps.zip``)."""
+
+    def _on_step(self) -> bool:
+        go_on = super()._on_step()
+        if self.n_calls % self.save_freq == 0:
+            save_policy(self.model, Path(self._checkpoint_path(extension="zip")))
+        return go_on
+
+
+class SavePolicy(BaseCallback):
+    """Write the model's policy without pickle beside ``zip_path`` (``EvalCallback``'s
+    ``callback_on_new_best``: ``best_model.safetensors`` and ``.json`` beside ``best_model.zip``)."""
+
+    def __init__(self, zip_path: Path) -> None:
+        super().__init__()
+        self.zip_path = Path(zip_path)
+
+    def _on_step(self) -> bool:
+        save_policy(self.model, self.zip_path)
+        return True

@@ -16,7 +16,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from armstrike import UserError, write_json
+from armstrike import UserError, check_at_least, check_choice, write_json
 from rl.env.config import EnvConfig
 from rl.env.observation import PAPER_LAYOUT
 from rl.evaluation.bench_profile import profile_tracking_step
@@ -67,6 +67,20 @@ class BenchArgs:
     out: Path | None = None
     """Also write the figures to OUT/bench.json."""
 
+    def __post_init__(self) -> None:
+        check_at_least("--steps", self.steps)
+        check_at_least("--detector-steps", self.detector_steps)
+        check_at_least("--n-envs", self.n_envs)
+        check_at_least("--detect-every", self.detect_every)
+        check_at_least("--window-px", self.window_px)
+        check_at_least("--seed", self.seed, 0)
+        for backend in self.backends:
+            check_choice("--backends", backend, ("torch", "onnxruntime"))
+        if not self.tracker:
+            for option, given in (("--profile", self.profile), ("--window-detector", self.window_detector is not None)):
+                if given:
+                    raise UserError(f"{option} works on the tracking step: add --tracker")
+
 
 def _profile(args: BenchArgs, spec: str, backend: str, window_detector: str | None) -> dict[str, Any]:
     """Profile the tracking step and print its stages (:mod:`rl.evaluation.bench_profile`)."""
@@ -90,8 +104,6 @@ def bench(args: BenchArgs) -> int:
     """Print (and optionally write) the steps-per-second figures; returns 0."""
     import torch
 
-    if args.profile and not args.tracker:
-        raise UserError("--profile profiles the tracking step: add --tracker")
     torch.set_num_threads(1)
     figures: dict[str, Any] = {"args": asdict(replace(args, out=str(args.out) if args.out else None))}
     figures["oracle_random_steps_per_s_per_core"] = bench_oracle(args.steps, "random", args.seed)

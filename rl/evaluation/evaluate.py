@@ -11,7 +11,15 @@ from typing import Any
 
 import numpy as np
 
-from armstrike import UserError, atomic_write, progress, write_json
+from armstrike import (
+    UserError,
+    atomic_write,
+    check_at_least,
+    check_choice,
+    check_range,
+    progress,
+    write_json,
+)
 from rl.env.config import EnvConfig, env_config_from_dict
 from rl.env.recording import Recorder
 from rl.env.tasks import task_class
@@ -26,6 +34,7 @@ from rl.evaluation.rollouts import EpisodeResult, Policy, run_episodes, wilson_i
 from rl.perception.colour_detector import COLOUR
 from rl.perception.tracking import track_frames
 from rl.policies.baselines import NoAimPusher, RandomPolicy
+from rl.policies.saved import policy_for
 from rl.policies.striker import ScriptedStriker
 from rl.spec import RunSpec, resolve_spec
 from rl.training.train import load_run_config
@@ -43,7 +52,11 @@ class EvaluateArgs:
     """Evaluate a trained run (and the scripted striker) with the paper's Fig. 9 protocol."""
 
     model: Path | None = None
-    """Run folder from `python -m rl train` (or a model .zip); None: the scripted striker only."""
+    """Run folder from `python -m rl train` (or one of its .zip files); None: the scripted striker
+    only. The policy is read from the safetensors and JSON beside the zip (nothing unpickled)."""
+    allow_pickle: bool = False
+    """Accept a --model zip with no .json beside it (not written by this rl's train), loaded with
+    SB3's PPO.load, which unpickles it and so runs any code inside: only for files you trust."""
     ys: tuple[float, ...] = PAPER_YS
     """Ball start ranges y, metres: the ball starts at (0.8, U(-y, y), 0)."""
     episodes: int = 300
@@ -78,6 +91,19 @@ class EvaluateArgs:
     """Write a top-down rollout GIF with the detections drawn."""
     progress: bool = True
     """Show a progress bar."""
+
+    def __post_init__(self) -> None:
+        if not self.ys:
+            raise UserError("--ys: give at least one start range, metres")
+        for y in self.ys:
+            check_range("--ys", y, 0)
+        check_at_least("--episodes", self.episodes)
+        check_at_least("--seed", self.seed, 0)
+        for m in self.modes:
+            check_choice("--modes", m, ("oracle", "detector", "tracker"))
+        for v in self.pusher_speeds:
+            check_range("--pusher-speeds", v, 0, low_open=True)
+        check_at_least("--n-envs", self.n_envs)
 
 
 def summarise(results: list[EpisodeResult], bucket_half_width_m: float | None = None) -> dict[str, Any]:
@@ -159,12 +185,10 @@ def _report(metrics: dict[str, Any]) -> str:
 
 def evaluate(args: EvaluateArgs) -> int:
     """Run the protocol, write the figures, ``metrics.json`` and ``report.md``; returns 0."""
-    if args.episodes < 1 or not args.ys or any(y < 0 for y in args.ys):
-        raise UserError("--episodes must be >= 1 and --ys non-negative metres")
-    bad = [m for m in args.modes if m not in ("oracle", "detector", "tracker")]
-    if bad:
-        raise UserError(f"--modes {bad} unknown: use oracle, detector and/or tracker")
     model_path, run_cfg = _model_path(args)
+    policies: dict[str, Policy] = {}
+    if model_path is not None:
+        policies["ppo"] = policy_for(model_path, args.allow_pickle)
     out = args.out or ((Path(args.model) / "eval") if model_path and run_cfg else Path("runs/eval"))
     out.mkdir(parents=True, exist_ok=True)
     base = env_config_from_dict(run_cfg["env_config"]) if run_cfg else EnvConfig()
@@ -176,11 +200,6 @@ def evaluate(args: EvaluateArgs) -> int:
     seen = resolve_spec(replace(base, source="detector"), detector or COLOUR) if (detector or args.gif) else None
     looks_from = seen.looks_from if seen is not None else "full"
 
-    policies: dict[str, Policy] = {}
-    if model_path is not None:
-        from stable_baselines3 import PPO
-
-        policies["ppo"] = PPO.load(model_path, device="cpu")
     if args.striker:
         layout = task_class(base.task).layout
         policies["striker"] = ScriptedStriker(base.robot.action_scale_m, SceneConfig().physics.control_dt_s,

@@ -29,7 +29,16 @@ from typing import Any
 
 import numpy as np
 
-from armstrike import UserError, atomic_write, progress, write_json
+from armstrike import (
+    UserError,
+    atomic_write,
+    check_at_least,
+    check_choice,
+    check_finite,
+    check_range,
+    progress,
+    write_json,
+)
 from rl.env.config import EstimateNoise
 from rl.evaluation.evaluate import summarise
 from rl.evaluation.level_text import report_text
@@ -37,6 +46,7 @@ from rl.evaluation.plots import plot_learning_curves, plot_success_curves, plot_
 from rl.evaluation.rollouts import Policy, run_episodes
 from rl.policies.aim_striker import AimStriker, LandingModel
 from rl.policies.baselines import NoAimPusher, RandomPolicy
+from rl.policies.saved import policy_for
 from rl.registry import ENV_IDS, task_for
 from rl.spec import RunSpec, resolve_spec
 from rl.training.train import learning_curve, load_run_config
@@ -88,6 +98,9 @@ class LevelReportArgs:
     """Envs (worker processes) per condition."""
     best: bool = False
     """Use each run's best_model.zip instead of model.zip."""
+    allow_pickle: bool = False
+    """Accept a run's zip with no .json beside it (not written by this rl's train), loaded with
+    SB3's PPO.load, which unpickles it and so runs any code inside: only for files you trust."""
     out: Path = Path("runs/level_report")
     """Output folder."""
     target_success: float | None = 0.92
@@ -97,20 +110,42 @@ class LevelReportArgs:
     progress: bool = True
     """Show a progress bar."""
 
+    def __post_init__(self) -> None:
+        check_at_least("--episodes", self.episodes)
+        if not self.ys or not self.pusher_speeds:
+            raise UserError("--ys and --pusher-speeds: give at least one value each")
+        for y in self.ys:
+            check_range("--ys", y, 0)
+        check_finite("--fig9-x", self.fig9_x)
+        for v in self.pusher_speeds:
+            check_range("--pusher-speeds", v, 0, low_open=True)
+        check_at_least("--tolerance-episodes", self.tolerance_episodes, 0)
+        for b in self.biases_mm:
+            check_range("--biases-mm", b, 0)
+        for s in self.sigmas_mm:
+            check_range("--sigmas-mm", s, 0)
+        check_choice("--latency-frames", self.latency_frames, (0, 1))
+        check_at_least("--error-episodes", self.error_episodes)
+        check_at_least("--seed", self.seed, 0)
+        check_at_least("--n-envs", self.n_envs)
+        if self.target_success is not None:
+            check_range("--target-success", self.target_success, 0, 1)
+        if self.step_budget is not None:
+            check_at_least("--step-budget", self.step_budget)
 
-def _ppo(run: Path, best: bool) -> tuple[Policy, dict[str, Any]]:
+
+def _ppo(run: Path, best: bool, allow_pickle: bool) -> tuple[Policy, dict[str, Any]]:
     """A run folder's policy (model.zip, or best_model.zip with ``best``), or one checkpoint
-    of a run (``RUN/checkpoints/ppo_N_steps.zip``, for a run still training); with what the
-    run recorded about its training."""
-    from stable_baselines3 import PPO
-
+    of a run (``RUN/checkpoints/ppo_N_steps.zip``, for a run still training), read from the
+    safetensors and JSON beside the zip (``allow_pickle``: else the zip, unpickled); with what
+    the run recorded about its training."""
     run, folder = Path(run), _run_folder(run)
     path = run if run.suffix == ".zip" else run / ("best_model.zip" if best else "model.zip")
-    if not path.is_file():
+    if not path.is_file() and not path.with_suffix(".json").is_file():
         raise UserError(f"{path} is missing: let the run finish, pass --best, or pass one of its "
                         "checkpoints (RUN/checkpoints/ppo_N_steps.zip)")
     cfg = load_run_config(folder)
-    model = PPO.load(path, device="cpu")
+    model = policy_for(path, allow_pickle)
     info = {k: cfg.get(k) for k in ("env_id", "wall_time_s", "seed", "init_from", "init_timesteps")}
     info |= {"run": str(path), "timesteps": int(model.num_timesteps), "env_config": cfg.get("env_config", {}),
              "shaping": cfg.get("args", {}).get("shaping")}
@@ -225,10 +260,8 @@ def _plots(metrics: dict[str, Any], out: Path) -> None:
 
 def level_report(args: LevelReportArgs) -> int:
     """Evaluate, plot, and write ``report.md`` and ``metrics.json``; returns 0."""
-    if args.episodes < 1 or not args.ys or not args.pusher_speeds:
-        raise UserError("--episodes must be >= 1, and --ys and --pusher-speeds non-empty")
-    ppo = [_ppo(r, args.best) for r in args.runs]
-    fig9 = [_ppo(r, args.best) for r in args.fig9_runs]
+    ppo = [_ppo(r, args.best, args.allow_pickle) for r in args.runs]
+    fig9 = [_ppo(r, args.best, args.allow_pickle) for r in args.fig9_runs]
     args.out.mkdir(parents=True, exist_ok=True)
     modes = ["oracle"] + (["detector"] if args.detector else [])
     n_pooled = len(args.pusher_speeds) + 1 + len(modes) * (1 + len(ppo)) + len(fig9)

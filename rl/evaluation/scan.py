@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from armstrike import UserError, progress, write_json
+from armstrike import UserError, check_at_least, check_finite, check_range, progress, write_json
 from rl.env.rewards import strike_direction
 from rl.evaluation.plots import plot_success_curves
 from rl.evaluation.rollouts import run_episodes, wilson_interval
@@ -57,6 +57,19 @@ class ScanArgs:
     """Processes for the tolerance episodes."""
     out: Path = Path("runs/scan")
     """Folder for tolerance.json, tolerance.png and landing.csv."""
+
+    def __post_init__(self) -> None:
+        check_at_least("--strikes", self.strikes, 20, hint="the model has six coefficients")
+        low, high = (check_range("--speeds", v, 0, low_open=True) for v in self.speeds)
+        if low >= high:
+            raise UserError(f"--speeds {low:g} {high:g}: give the lower speed first, then a higher one")
+        check_at_least("--episodes", self.episodes, 0)
+        for k in self.speed_scales:
+            check_range("--speed-scales", k, 0, low_open=True)
+        for a in self.angles_deg:
+            check_finite("--angles-deg", a)
+        check_at_least("--seed", self.seed, 0)
+        check_at_least("--n-envs", self.n_envs)
 
 
 def landing_scan(env: Any, strikes: int, speeds: tuple[float, float], seed: int,
@@ -153,8 +166,6 @@ def scan(args: ScanArgs) -> int:
     if args.env not in ENV_IDS or env_config_for(args.env).source != "oracle":
         raise UserError(f"--env {args.env}: pass an oracle id of a level with a landing model "
                         "(BucketStrikeAim-Oracle-v0)")
-    if args.strikes < 20:
-        raise UserError("--strikes must be at least 20 (the model has six coefficients)")
     args.out.mkdir(parents=True, exist_ok=True)
     env = gym.make(args.env)
     base = env.unwrapped

@@ -4,6 +4,11 @@ A run folder holds ``config.json`` (the resolved arguments, env config, PPO
 hyperparameters, seed and versions), ``model.zip`` (final policy), ``best_model.zip``
 (best evaluation), ``checkpoints/``, ``episodes.csv`` (every training episode's
 reward, success and length: Fig. 8), ``evaluations.npz`` and TensorBoard logs in ``tb/``.
+Beside each SB3 zip ``X.zip`` lie ``X.safetensors`` and ``X.json``: its policy without pickle
+(:mod:`rl.policies.saved`), which ``--init-from``, ``rl evaluate`` and ``rl level-report`` load.
+
+Every option is checked as it is parsed (the dataclasses' ``__post_init__``, which tyro
+runs), so a refused value leaves no run folder behind.
 """
 
 from __future__ import annotations
@@ -18,10 +23,30 @@ from typing import Any
 
 import numpy as np
 
-from armstrike import UserError, atomic_path, read_json, stderr_is_terminal, write_json
+from armstrike import (
+    UserError,
+    atomic_path,
+    check_at_least,
+    check_choice,
+    check_finite,
+    check_range,
+    read_json,
+    stderr_is_terminal,
+    write_json,
+)
 from rl.env.config import RewardConfig, Shaping
+from rl.policies.saved import (
+    check_spaces,
+    policy_files,
+    policy_state,
+    ppo_kwargs,
+    read_policy,
+    restore_optimizer,
+    save_policy,
+)
+from rl.registry import ENV_IDS, env_config_for
 from rl.spec import resolve_spec
-from rl.training.callbacks import EpisodeLog, KeptEval
+from rl.training.callbacks import Checkpoint, EpisodeLog, KeptEval, SavePolicy
 from rl.vec.factory import VecKind, make_vec_env
 
 __all__ = ["PPOConfig", "TrainArgs", "learning_curve", "load_run_config", "train"]
@@ -58,6 +83,23 @@ class PPOConfig:
     log_std_init: float = -0.5
     """Initial log standard deviation of the Gaussian policy."""
 
+    def __post_init__(self) -> None:
+        check_range("--ppo.learning-rate", self.learning_rate, 0, low_open=True)
+        check_at_least("--ppo.n-steps", self.n_steps)
+        check_at_least("--ppo.batch-size", self.batch_size, 2, hint="SB3 normalises advantages per minibatch")
+        check_at_least("--ppo.n-epochs", self.n_epochs)
+        check_range("--ppo.gamma", self.gamma, 0, 1)
+        check_range("--ppo.gae-lambda", self.gae_lambda, 0, 1)
+        check_range("--ppo.clip-range", self.clip_range, 0, low_open=True)
+        check_range("--ppo.vf-coef", self.vf_coef, 0)
+        check_range("--ppo.ent-coef", self.ent_coef, 0)
+        check_range("--ppo.max-grad-norm", self.max_grad_norm, 0, low_open=True)
+        if not self.net_arch:
+            raise UserError("--ppo.net-arch: give at least one hidden layer size")
+        for width in self.net_arch:
+            check_at_least("--ppo.net-arch", width)
+        check_finite("--ppo.log-std-init", self.log_std_init)
+
 
 @dataclass(frozen=True)
 class TrainArgs:
@@ -81,12 +123,19 @@ class TrainArgs:
     out: Path = Path("runs/ppo")
     """Run folder to create."""
     resume: Path | None = None
-    """Continue the run in this folder from its last checkpoint (its own config is used)."""
+    """Continue the run in this folder from its last checkpoint (its own config is used). The
+    checkpoint is SB3's zip (it holds the run's counters too), loaded with SB3's PPO.load,
+    which unpickles it and so runs any code inside: resume only runs you wrote."""
     init_from: Path | None = None
     """Start from the final policy of this run folder (for example an oracle-mode run, to
     fine-tune through the detector) instead of a fresh one; --ppo's settings apply from here
     on, its network shape stays. The steps it had are recorded, not counted in
-    --total-timesteps."""
+    --total-timesteps. The policy and its optimizer state are read from model.safetensors
+    and model.json (nothing unpickled); a model.zip without them needs --allow-pickle."""
+    allow_pickle: bool = False
+    """--init-from: accept a run whose model.zip has no model.json beside it (not written by
+    this rl's train), loaded with SB3's PPO.load, which unpickles it and so runs any code
+    inside: only for files you trust."""
     ball_y_range_m: float | None = None
     """Override the env's ball start half-range y, metres (None: the env id's)."""
     ball_x_m: float | None = None
@@ -104,15 +153,45 @@ class TrainArgs:
     textures, light, camera pose and FOV, distractors) or a JSON config file; None: the
     detector's own training-set config (from its checkpoint; "none" for --detector colour)."""
     eval_freq: int = 25_000
-    """Evaluate every this many env steps."""
+    """Evaluate every this many env steps (at least --n-envs)."""
     eval_episodes: int = 40
     """Episodes per evaluation."""
     checkpoint_freq: int = 100_000
-    """Checkpoint every this many env steps."""
+    """Checkpoint every this many env steps (at least --n-envs)."""
     ppo: PPOConfig = field(default_factory=PPOConfig)
     """PPO hyperparameters."""
     progress: bool = True
     """Show a progress bar."""
+
+    def __post_init__(self) -> None:
+        if self.resume is not None and self.init_from is not None:
+            raise UserError("pass --resume RUN (continue a run) or --init-from RUN (start a new one from its "
+                            "policy), not both")
+        if self.total_timesteps is not None:
+            check_at_least("--total-timesteps", self.total_timesteps)
+        check_at_least("--n-envs", self.n_envs)
+        check_at_least("--seed", self.seed, 0)
+        if self.ball_y_range_m is not None:
+            check_range("--ball-y-range-m", self.ball_y_range_m, 0)
+        if self.ball_x_m is not None:
+            check_finite("--ball-x-m", self.ball_x_m)
+        check_at_least("--detect-every", self.detect_every)
+        check_choice("--latency-frames", self.latency_frames, (0, 1))
+        check_at_least("--eval-freq", self.eval_freq, self.n_envs, hint="it counts env steps over all envs")
+        check_at_least("--eval-episodes", self.eval_episodes)
+        check_at_least("--checkpoint-freq", self.checkpoint_freq, self.n_envs,
+                       hint="it counts env steps over all envs")
+        if self.ppo.n_steps * self.n_envs < 2:
+            raise UserError("--ppo.n-steps x --n-envs must be at least 2 (SB3 normalises a rollout's advantages)")
+        if self.env not in ENV_IDS:
+            raise UserError(f"env {self.env} is not registered: use one of {', '.join(ENV_IDS)}")
+        if env_config_for(self.env).source == "oracle":
+            for option, value, default in (("--detector", self.detector, None),
+                                           ("--appearance", self.appearance, None),
+                                           ("--detect-every", self.detect_every, 1)):
+                if value != default:
+                    raise UserError(f"{option} does nothing in oracle mode ({self.env}): drop it, or train a "
+                                    "-Detector-v0 or -Tracker-v0 id")
 
 
 DEFAULT_TIMESTEPS = 400_000
@@ -130,7 +209,7 @@ def load_run_config(run: Path) -> dict[str, Any]:
     return cfg
 
 
-def _args_from_json(d: dict[str, Any]) -> TrainArgs:
+def _args_from_json(d: dict[str, Any], path: Path) -> TrainArgs:
     try:
         a = dict(d["args"])
         a["ppo"] = PPOConfig(**{k: tuple(v) if k == "net_arch" else v for k, v in a["ppo"].items()})
@@ -143,6 +222,8 @@ def _args_from_json(d: dict[str, Any]) -> TrainArgs:
         if a.get("appearance") == "jitter":  # retired: the detector's own looks
             a["appearance"] = None
         return TrainArgs(**a)
+    except UserError as exc:  # a value its __post_init__ refuses
+        raise UserError(f"{path}: {exc}: mend it or start a new run") from exc
     except (TypeError, KeyError, AttributeError) as exc:
         raise UserError(f"the run's config.json does not fit this rl ({exc}): start a new run") from exc
 
@@ -186,14 +267,13 @@ def learning_curve(run: Path, bin_steps: int = 50_000) -> dict[str, Any]:
 
 def _callbacks(args: TrainArgs, out: Path, eval_env: Any) -> list[Any]:
     """The run's callbacks: episodes.csv, checkpoints, evaluations (kept across a resume)."""
-    from stable_baselines3.common.callbacks import CheckpointCallback
-
     n = args.n_envs
     return [
         EpisodeLog(out / "episodes.csv", progress_lines=args.progress and not stderr_is_terminal()),
-        CheckpointCallback(max(args.checkpoint_freq // n, 1), str(out / "checkpoints"), name_prefix="ppo"),
+        Checkpoint(max(args.checkpoint_freq // n, 1), str(out / "checkpoints"), name_prefix="ppo"),
         KeptEval(eval_env, n_eval_episodes=args.eval_episodes, eval_freq=max(args.eval_freq // n, 1),
-                 log_path=str(out), best_model_save_path=str(out), deterministic=True, verbose=0),
+                 log_path=str(out), best_model_save_path=str(out), deterministic=True, verbose=0,
+                 callback_on_new_best=SavePolicy(out / "best_model.zip")),
     ]
 
 
@@ -206,10 +286,40 @@ def _latest_checkpoint(run: Path) -> Path:
     return max(ckpts, key=lambda p: p.stat().st_mtime)
 
 
+def _fresh(args: TrainArgs, venv: Any, out: Path, policy_kwargs: dict[str, Any]) -> Any:
+    """A new PPO model with --ppo's settings and these ``policy_kwargs``."""
+    from stable_baselines3 import PPO
+
+    p = args.ppo
+    return PPO(
+        "MlpPolicy", venv, learning_rate=p.learning_rate, n_steps=p.n_steps, batch_size=p.batch_size,
+        n_epochs=p.n_epochs, gamma=p.gamma, gae_lambda=p.gae_lambda, clip_range=p.clip_range,
+        vf_coef=p.vf_coef, ent_coef=p.ent_coef, max_grad_norm=p.max_grad_norm,
+        policy_kwargs=policy_kwargs, tensorboard_log=str(out / "tb"), seed=args.seed, device="cpu", verbose=0,
+    )
+
+
+def _init_policy(args: TrainArgs) -> tuple[Path, tuple[dict[str, Any], dict[str, Any]] | None]:
+    """--init-from's model.zip path, and its policy JSON and tensors (None: the zip is to be
+    unpickled, which --allow-pickle allowed); checked before the run folder is made."""
+    assert args.init_from is not None
+    path = args.init_from / "model.zip"
+    if policy_files(path)[0].is_file():
+        return path, read_policy(path)
+    if not path.is_file():
+        raise UserError(f"--init-from {args.init_from} has no model.zip: pass a finished `rl train` run folder")
+    if not args.allow_pickle:
+        raise UserError(f"--init-from {args.init_from}: its model.zip has no model.json beside it (not saved by "
+                        "this rl's train): loading it unpickles it, which runs any code inside; pass "
+                        "--allow-pickle if you trust the file")
+    return path, None
+
+
 def _model(args: TrainArgs, venv: Any, resume_from: Path | None, init_path: Path | None,
-           out: Path) -> tuple[Any, int]:
-    """The PPO model: resumed, started from another run's policy, or fresh; and the steps the
-    starting policy had (``--init-from``; else 0)."""
+           saved: tuple[dict[str, Any], dict[str, Any]] | None, out: Path) -> tuple[Any, int]:
+    """The PPO model: resumed, started from another run's policy (``saved``: its JSON and
+    tensors; None: unpickle ``init_path``), or fresh; and the steps the starting policy had
+    (``--init-from``; else 0)."""
     from stable_baselines3 import PPO
 
     p = args.ppo
@@ -220,10 +330,22 @@ def _model(args: TrainArgs, venv: Any, resume_from: Path | None, init_path: Path
             raise UserError(f"cannot resume from {resume_from}: {exc}") from exc
         log.info("resuming %s from %s at %d steps", out, resume_from, model.num_timesteps)
         return model, 0
-    if init_path is not None:
-        if (p.n_steps * args.n_envs) % p.batch_size:
-            log.warning("--ppo.n-steps x --n-envs (%d) is not a multiple of --ppo.batch-size (%d)",
-                        p.n_steps * args.n_envs, p.batch_size)
+    if init_path is None:
+        return _fresh(args, venv, out, {"net_arch": list(p.net_arch), "log_std_init": p.log_std_init}), 0
+    if (p.n_steps * args.n_envs) % p.batch_size:
+        log.warning("--ppo.n-steps x --n-envs (%d) is not a multiple of --ppo.batch-size (%d)",
+                    p.n_steps * args.n_envs, p.batch_size)
+    if saved is not None:  # what PPO.load would do, from the safetensors: weights, Adam state, counters
+        meta, tensors = saved
+        check_spaces(meta, venv.observation_space, venv.action_space, f"--init-from {args.init_from}")
+        model = _fresh(args, venv, out, ppo_kwargs(meta))
+        try:
+            model.policy.load_state_dict(policy_state(tensors))
+            restore_optimizer(model.policy, meta, tensors)
+        except (KeyError, ValueError, RuntimeError) as exc:
+            raise UserError(f"cannot start from {init_path}: {exc}") from exc
+        init_steps, model._n_updates = int(meta["num_timesteps"]), int(meta.get("n_updates", 0))
+    else:
         try:
             model = PPO.load(init_path, env=venv, device="cpu", tensorboard_log=str(out / "tb"), seed=args.seed,
                              learning_rate=p.learning_rate, n_steps=p.n_steps, batch_size=p.batch_size,
@@ -233,17 +355,9 @@ def _model(args: TrainArgs, venv: Any, resume_from: Path | None, init_path: Path
         except (ValueError, KeyError, OSError, RuntimeError) as exc:
             raise UserError(f"cannot start from {init_path}: {exc}") from exc
         init_steps, model.num_timesteps = int(model.num_timesteps), 0
-        model.set_random_seed(args.seed)
-        log.info("starting %s from the policy of %s (%d steps)", out, init_path, init_steps)
-        return model, init_steps
-    model = PPO(
-        "MlpPolicy", venv, learning_rate=p.learning_rate, n_steps=p.n_steps, batch_size=p.batch_size,
-        n_epochs=p.n_epochs, gamma=p.gamma, gae_lambda=p.gae_lambda, clip_range=p.clip_range,
-        vf_coef=p.vf_coef, ent_coef=p.ent_coef, max_grad_norm=p.max_grad_norm,
-        policy_kwargs={"net_arch": list(p.net_arch), "log_std_init": p.log_std_init},
-        tensorboard_log=str(out / "tb"), seed=args.seed, device="cpu", verbose=0,
-    )
-    return model, 0
+    model.set_random_seed(args.seed)
+    log.info("starting %s from the policy of %s (%d steps)", out, init_path, init_steps)
+    return model, init_steps
 
 
 def train(args: TrainArgs) -> int:
@@ -254,15 +368,13 @@ def train(args: TrainArgs) -> int:
     resume_from: Path | None = None
     prev_wall_s = 0.0
     carried: dict[str, Any] = {}
-    if args.resume is not None and args.init_from is not None:
-        raise UserError("pass --resume RUN (continue a run) or --init-from RUN (start a new one from its "
-                        "policy), not both")
     if args.resume is not None:
         cfg = load_run_config(args.resume)
         carried = {k: cfg[k] for k in ("init_from", "init_timesteps") if k in cfg}
-        prev_wall_s = float(cfg.get("wall_time_s", 0.0))
+        prev_wall_s = float(check_range(f"{args.resume / 'config.json'}: wall_time_s", cfg.get("wall_time_s", 0.0),
+                                        0, hint="mend it or start a new run"))
+        own = _args_from_json(cfg, args.resume / "config.json")
         resume_from = _latest_checkpoint(args.resume)
-        own = _args_from_json(cfg)
         args = replace(own, out=args.resume, progress=args.progress, vec=args.vec,
                        total_timesteps=args.total_timesteps or own.total_timesteps)
     if args.total_timesteps is None:
@@ -272,13 +384,10 @@ def train(args: TrainArgs) -> int:
     spec = resolve_spec(args.env, args.detector, reward=RewardConfig(shaping=args.shaping),
                         detect_every=args.detect_every, latency_frames=args.latency_frames,
                         appearance=args.appearance, **overrides)
-    if args.n_envs < 1 or args.total_timesteps < 1:
-        raise UserError("--n-envs and --total-timesteps must be at least 1")
     init_path: Path | None = None
+    saved = None
     if args.init_from is not None and resume_from is None:
-        init_path = args.init_from / "model.zip"
-        if not init_path.is_file():
-            raise UserError(f"--init-from {args.init_from} has no model.zip: pass a finished `rl train` run folder")
+        init_path, saved = _init_policy(args)
     out = args.out
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -290,7 +399,7 @@ def train(args: TrainArgs) -> int:
     venv = make_vec_env(spec, args.n_envs, args.seed, args.vec)
     eval_env = make_vec_env(spec, 1, args.seed + 10_000, "dummy")
     try:
-        model, init_steps = _model(args, venv, resume_from, init_path, out)
+        model, init_steps = _model(args, venv, resume_from, init_path, saved, out)
     except BaseException:
         venv.close()
         eval_env.close()
@@ -316,7 +425,7 @@ def train(args: TrainArgs) -> int:
     # Until this session's steps are done, config.json keeps what the run had done before
     # (a run killed now still records its earlier wall time and steps).
     past = {"wall_time_s": prev_wall_s, "timesteps": int(model.num_timesteps)} if resume_from else {}
-    write_json(out / "config.json", resolved | past, indent=2, default=str)
+    write_json(out / "config.json", resolved | past, indent=2, default=str, allow_nan=False)
     remaining = args.total_timesteps - model.num_timesteps
     t0 = time.perf_counter()
     try:
@@ -330,8 +439,9 @@ def train(args: TrainArgs) -> int:
     wall = time.perf_counter() - t0
     with atomic_path(out / "model.zip") as tmp:
         model.save(tmp)
+    save_policy(model, out / "model.zip")
     write_json(out / "config.json", resolved | {"wall_time_s": prev_wall_s + wall, "timesteps": model.num_timesteps},
-               indent=2, default=str)
+               indent=2, default=str, allow_nan=False)
     print(f"trained {model.num_timesteps} steps in {wall:.0f} s; run folder {out}/ "
-          "(model.zip, best_model.zip, episodes.csv, tb/)")
+          "(model.zip with model.safetensors and model.json, best_model.*, episodes.csv, tb/)")
     return 0

@@ -22,12 +22,14 @@ def _train(out: Path, *extra: str) -> int:
 def test_train_resume_and_evaluate_write_a_self_describing_run(tmp_path: Path) -> None:
     run = tmp_path / "run"
     assert _train(run) == 0
-    cfg = json.loads((run / "config.json").read_text())
+    cfg = json.loads((run / "config.json").read_text(), parse_constant=lambda c: pytest.fail(f"{c} in config.json"))
     assert cfg["timesteps"] == 256 and cfg["seed"] == 0 and cfg["env_id"] == "BucketStrike-Oracle-v0"
     assert cfg["args"]["ppo"]["n_steps"] == 64 and cfg["wall_time_s"] > 0
     for name in ("model.zip", "best_model.zip", "episodes.csv", "evaluations.npz"):
         assert (run / name).is_file(), name
-    assert list((run / "checkpoints").glob("ppo_*_steps.zip"))
+    for name in ("model", "best_model", "checkpoints/ppo_128_steps", "checkpoints/ppo_256_steps"):
+        for suffix in (".zip", ".json", ".safetensors"):  # each policy also without pickle
+            assert (run / name).with_suffix(suffix).is_file(), name + suffix
     assert list((run / "tb").rglob("events.out.tfevents.*"))
 
     import numpy as np
@@ -80,12 +82,15 @@ def test_init_from_starts_a_detector_mode_run_from_an_oracle_policy(tmp_path: Pa
     import torch
     from stable_baselines3 import PPO
 
+    from rl.policies import save_policy
+
     oracle = tmp_path / "oracle"
     assert _train(oracle) == 0
     marked = PPO.load(oracle / "model.zip", device="cpu")  # a policy no fresh start could have
     with torch.no_grad():
         marked.policy.action_net.bias.fill_(0.4)
     marked.save(oracle / "model.zip")
+    save_policy(marked, oracle / "model.zip")
     run = tmp_path / "tuned"
     assert _train(run, "--env", "BucketStrike-Detector-v0", "--detector", "colour",
                   "--init-from", str(oracle), "--ppo.n-steps", "32") == 0
@@ -96,6 +101,28 @@ def test_init_from_starts_a_detector_mode_run_from_an_oracle_policy(tmp_path: Pa
     assert tuned.n_steps == 32  # --ppo applies from the start on
     bias = tuned.policy.action_net.bias.detach()
     assert bool(((bias - 0.4).abs() < 0.1).all()) and not bool((bias == 0.4).all())  # started there, trained
+
+
+@pytest.mark.slow
+def test_init_from_the_safetensors_trains_as_from_the_unpickled_zip(tmp_path: Path) -> None:
+    """The weights, Adam's state and the counters come back as PPO.load brings them: the same run."""
+    import shutil
+
+    import torch
+    from stable_baselines3 import PPO
+
+    source, pickled = tmp_path / "source", tmp_path / "pickled"
+    assert _train(source) == 0
+    shutil.copytree(source, pickled)
+    for name in ("model.json", "model.safetensors"):
+        (pickled / name).unlink()
+    runs = {"safetensors": [], "zip": ["--allow-pickle"]}
+    for name, extra in runs.items():
+        assert _train(tmp_path / name, "--init-from", str(source if name == "safetensors" else pickled),
+                      *extra) == 0
+    a, b = (PPO.load(tmp_path / name / "model.zip", device="cpu").policy.state_dict() for name in runs)
+    assert all(torch.equal(a[k], b[k]) for k in a) and a.keys() == b.keys()
+    assert (tmp_path / "safetensors" / "episodes.csv").read_bytes() == (tmp_path / "zip" / "episodes.csv").read_bytes()
 
 
 def test_a_corrupt_run_config_is_one_error_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -1,0 +1,137 @@
+"""Issue 19's probes of ``python -m rl``: each bad value is one error line and exit status 2,
+refused as it is parsed, so that no output folder is left behind; and an SB3 zip from
+elsewhere, whose pickle would run code, is refused unless --allow-pickle is given."""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import pickle
+import shlex
+import zipfile
+from dataclasses import asdict
+from pathlib import Path
+
+import pytest
+
+from rl.cli import main
+from rl.training.train import TrainArgs
+
+PROBES = [
+    # rl train: tracebacks, endless evaluations, 512 checkpoints or NaN in config.json before
+    (["train", "--ppo.learning-rate", "nan"], "--ppo.learning-rate nan: must be a finite number"),
+    (["train", "--ppo.learning-rate", "0"], "--ppo.learning-rate 0.0: must be greater than 0"),
+    (["train", "--ppo.n-steps", "0"], "--ppo.n-steps 0: must be at least 1"),
+    (["train", "--ppo.batch-size", "1"], "--ppo.batch-size 1: must be at least 2"),
+    (["train", "--ppo.n-steps", "1", "--n-envs", "1"], "--ppo.n-steps x --n-envs must be at least 2"),
+    (["train", "--ppo.gamma", "2"], "--ppo.gamma 2.0: must lie in [0, 1]"),
+    (["train", "--ppo.gae-lambda", "-0.1"], "--ppo.gae-lambda -0.1: must lie in [0, 1]"),
+    (["train", "--ppo.clip-range", "inf"], "--ppo.clip-range inf: must be a finite number"),
+    (["train", "--ppo.net-arch", "16", "0"], "--ppo.net-arch 0: must be at least 1"),
+    (["train", "--latency-frames", "5"], "--latency-frames 5: use one of 0, 1"),
+    (["train", "--eval-freq", "0"], "--eval-freq 0: must be at least 2"),
+    (["train", "--eval-episodes", "0"], "--eval-episodes 0: must be at least 1"),
+    (["train", "--checkpoint-freq", "-1"], "--checkpoint-freq -1: must be at least 2"),
+    (["train", "--ball-x-m", "nan"], "--ball-x-m nan: must be a finite number"),
+    (["train", "--ball-y-range-m", "-0.1"], "--ball-y-range-m -0.1: must be at least 0"),
+    (["train", "--n-envs", "0"], "--n-envs 0: must be at least 1"),
+    (["train", "--total-timesteps", "0"], "--total-timesteps 0: must be at least 1"),
+    (["train", "--seed", "-1"], "--seed -1: must be at least 0"),
+    (["train", "--env", "BucketStrike-Detector-v0", "--detect-every", "0", "--detector", "colour"],
+     "--detect-every 0: must be at least 1"),
+    # options that do nothing in oracle mode
+    (["train", "--appearance", "full"], "--appearance does nothing in oracle mode"),
+    (["train", "--detector", "colour"], "--detector does nothing in oracle mode"),
+    (["train", "--detect-every", "4"], "--detect-every does nothing in oracle mode"),
+    # rl evaluate
+    (["evaluate", "--n-envs", "0"], "--n-envs 0: must be at least 1"),
+    (["evaluate", "--ys", "nan"], "--ys nan: must be a finite number"),
+    (["evaluate", "--ys", "0.1", "-0.1"], "--ys -0.1: must be at least 0"),
+    (["evaluate", "--episodes", "0"], "--episodes 0: must be at least 1"),
+    (["evaluate", "--modes", "oracle", "radar"], "unknown --modes 'radar'"),
+    (["evaluate", "--pusher-speeds", "0"], "--pusher-speeds 0.0: must be greater than 0"),
+    # rl bench
+    (["bench", "--n-envs", "0"], "--n-envs 0: must be at least 1"),
+    (["bench", "--window-px", "-3"], "--window-px -3: must be at least 1"),
+    (["bench", "--steps", "0"], "--steps 0: must be at least 1"),
+    (["bench", "--backends", "tensorrt"], "unknown --backends 'tensorrt'"),
+    (["bench", "--profile"], "--profile works on the tracking step: add --tracker"),
+    # rl level-report
+    (["level-report", "--episodes", "0"], "--episodes 0: must be at least 1"),
+    (["level-report", "--ys", "nan"], "--ys nan: must be a finite number"),
+    (["level-report", "--latency-frames", "2"], "--latency-frames 2: use one of 0, 1"),
+    (["level-report", "--target-success", "1.5"], "--target-success 1.5: must lie in [0, 1]"),
+    (["level-report", "--n-envs", "0"], "--n-envs 0: must be at least 1"),
+    (["level-report", "--biases-mm", "nan"], "--biases-mm nan: must be a finite number"),
+    # rl scan
+    (["scan", "--strikes", "5"], "--strikes 5: must be at least 20"),
+    (["scan", "--speeds", "1.0", "0.5"], "--speeds 1 0.5: give the lower speed first"),
+    (["scan", "--n-envs", "0"], "--n-envs 0: must be at least 1"),
+]
+
+
+def _one_error_line(capsys: pytest.CaptureFixture[str], fragment: str) -> None:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error:") and fragment in err[0], err
+
+
+@pytest.mark.parametrize("argv, fragment", PROBES, ids=[" ".join(a) for a, _ in PROBES])
+def test_a_bad_value_is_one_line_exit_2_and_no_folder(argv: list[str], fragment: str, tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "out"
+    assert main([*argv, "--out", str(out)]) == 2
+    _one_error_line(capsys, fragment)
+    assert not out.exists()
+
+
+def test_a_resumed_config_with_a_bad_value_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    run = tmp_path / "run"
+    run.mkdir()
+    args = json.loads(json.dumps(asdict(TrainArgs(out=run)), default=str)) | {"n_envs": "two"}
+    (run / "config.json").write_text(json.dumps({"args": args, "env_config": {}}))
+    assert main(["train", "--resume", str(run), "--no-progress"]) == 2
+    _one_error_line(capsys, "config.json: --n-envs 'two': must be a whole number")
+    assert [p.name for p in run.iterdir()] == ["config.json"]
+
+
+class _Trap:
+    """Unpickled, runs a shell command (what a booby-trapped SB3 zip's ``lr_schedule`` can do)."""
+
+    def __init__(self, command: str) -> None:
+        self.command = command
+
+    def __reduce__(self) -> tuple[object, tuple[str]]:
+        return os.system, (self.command,)
+
+
+def _trapped_run(folder: Path, marker: Path) -> Path:
+    """A run folder whose model.zip is an SB3 zip with a pickled ``lr_schedule`` that touches ``marker``."""
+    folder.mkdir(parents=True)
+    payload = base64.b64encode(pickle.dumps(_Trap(f"touch {shlex.quote(str(marker))}"))).decode()
+    data = {"lr_schedule": {":type:": "<class 'function'>", ":serialized:": payload}}
+    with zipfile.ZipFile(folder / "model.zip", "w") as z:
+        z.writestr("data", json.dumps(data))
+    (folder / "config.json").write_text(json.dumps({"args": {}, "env_config": {}, "seed": 0}))
+    return folder / "model.zip"
+
+
+@pytest.mark.parametrize("command", ["evaluate zip", "evaluate run", "train", "level-report"])
+def test_a_booby_trapped_zip_is_refused_without_allow_pickle(command: str, tmp_path: Path,
+                                                              capsys: pytest.CaptureFixture[str]) -> None:
+    marker, out = tmp_path / "MARKER", tmp_path / "out"
+    zip_path = _trapped_run(tmp_path / "run", marker)
+    argv = {"evaluate zip": ["evaluate", "--model", str(zip_path), "--no-striker"],
+            "evaluate run": ["evaluate", "--model", str(zip_path.parent), "--no-striker"],
+            "train": ["train", "--init-from", str(zip_path.parent), "--no-progress"],
+            "level-report": ["level-report", "--runs", str(zip_path.parent), "--no-progress"]}[command]
+    assert main([*argv, "--out", str(out)]) == 2
+    _one_error_line(capsys, "pass --allow-pickle if you trust")
+    assert not marker.exists() and not out.exists()
+
+
+def test_the_trap_is_real_allow_pickle_runs_it(tmp_path: Path) -> None:
+    marker = tmp_path / "MARKER"
+    zip_path = _trapped_run(tmp_path / "run", marker)
+    main(["evaluate", "--model", str(zip_path), "--no-striker", "--allow-pickle", "--out", str(tmp_path / "out")])
+    assert marker.exists()  # what the refusal above keeps from happening

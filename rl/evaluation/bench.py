@@ -77,7 +77,8 @@ class BenchArgs:
         for backend in self.backends:
             check_choice("--backends", backend, ("torch", "onnxruntime"))
         if not self.tracker:
-            for option, given in (("--profile", self.profile), ("--window-detector", self.window_detector is not None)):
+            for option, given in (("--profile", self.profile), ("--window-detector", self.window_detector is not None),
+                                  ("--window-px", self.window_px != BenchArgs.window_px)):
                 if given:
                     raise UserError(f"{option} works on the tracking step: add --tracker")
 

@@ -104,6 +104,8 @@ class EvaluateArgs:
         for v in self.pusher_speeds:
             check_range("--pusher-speeds", v, 0, low_open=True)
         check_at_least("--n-envs", self.n_envs)
+        if self.best and (self.model is None or self.model.suffix == ".zip"):
+            raise UserError("--best picks a run folder's best_model.zip: pass --model RUN (a folder), not a zip")
 
 
 def summarise(results: list[EpisodeResult], bucket_half_width_m: float | None = None) -> dict[str, Any]:

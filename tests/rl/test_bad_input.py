@@ -51,12 +51,14 @@ PROBES = [
     (["evaluate", "--episodes", "0"], "--episodes 0: must be at least 1"),
     (["evaluate", "--modes", "oracle", "radar"], "unknown --modes 'radar'"),
     (["evaluate", "--pusher-speeds", "0"], "--pusher-speeds 0.0: must be greater than 0"),
+    (["evaluate", "--best"], "--best picks a run folder's best_model.zip"),
     # rl bench
     (["bench", "--n-envs", "0"], "--n-envs 0: must be at least 1"),
     (["bench", "--window-px", "-3"], "--window-px -3: must be at least 1"),
     (["bench", "--steps", "0"], "--steps 0: must be at least 1"),
     (["bench", "--backends", "tensorrt"], "unknown --backends 'tensorrt'"),
     (["bench", "--profile"], "--profile works on the tracking step: add --tracker"),
+    (["bench", "--window-px", "16"], "--window-px works on the tracking step: add --tracker"),
     # rl level-report
     (["level-report", "--episodes", "0"], "--episodes 0: must be at least 1"),
     (["level-report", "--ys", "nan"], "--ys nan: must be a finite number"),

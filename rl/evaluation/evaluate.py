@@ -106,6 +106,11 @@ class EvaluateArgs:
         check_at_least("--n-envs", self.n_envs)
         if self.best and (self.model is None or self.model.suffix == ".zip"):
             raise UserError("--best picks a run folder's best_model.zip: pass --model RUN (a folder), not a zip")
+        if set(self.modes) == {"oracle"} and not self.gif:
+            for option, value in (("--detector", self.detector), ("--appearance", self.appearance)):
+                if value is not None:
+                    raise UserError(f"{option} does nothing with --modes oracle and --no-gif: drop it, or add "
+                                    "--modes detector")
 
 
 def summarise(results: list[EpisodeResult], bucket_half_width_m: float | None = None) -> dict[str, Any]:

@@ -52,6 +52,8 @@ PROBES = [
     (["evaluate", "--modes", "oracle", "radar"], "unknown --modes 'radar'"),
     (["evaluate", "--pusher-speeds", "0"], "--pusher-speeds 0.0: must be greater than 0"),
     (["evaluate", "--best"], "--best picks a run folder's best_model.zip"),
+    (["evaluate", "--modes", "oracle", "--no-gif", "--appearance", "full"],
+     "--appearance does nothing with --modes oracle and --no-gif"),
     # rl bench
     (["bench", "--n-envs", "0"], "--n-envs 0: must be at least 1"),
     (["bench", "--window-px", "-3"], "--window-px -3: must be at least 1"),

@@ -120,7 +120,7 @@ def save_policy(model: Any, zip_path: Path) -> Path:
     opt = policy.optimizer.state_dict()
     for i, state in opt["state"].items():
         tensors |= {f"optimizer.{i}.{k}": v.detach().cpu().contiguous() for k, v in state.items()}
-    groups = [{k: v for k, v in g.items()} for g in opt["param_groups"]]
+    groups = [dict(g) for g in opt["param_groups"]]
     json_path, weights = policy_files(zip_path)
     with atomic_path(weights) as tmp:
         save_file(tensors, str(tmp))

@@ -10,7 +10,8 @@ from rl.evaluation.demo_report import ReportArgs, report
 from rl.evaluation.evaluate import EvaluateArgs, evaluate
 from rl.evaluation.level_report import LevelReportArgs, level_report
 from rl.evaluation.scan import ScanArgs, scan
-from rl.training.train import TrainArgs, train
+from rl.training.config import TrainArgs
+from rl.training.train import train
 
 __all__ = ["COMMANDS", "main"]
 

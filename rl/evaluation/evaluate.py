@@ -37,7 +37,7 @@ from rl.policies.baselines import NoAimPusher, RandomPolicy
 from rl.policies.saved import policy_for
 from rl.policies.striker import ScriptedStriker
 from rl.spec import RunSpec, resolve_spec
-from rl.training.train import load_run_config
+from rl.training.run import load_run_config
 from rl.vec.factory import VecKind, make_env, make_vec_env
 from sim import SceneConfig
 

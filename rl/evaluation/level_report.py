@@ -49,7 +49,7 @@ from rl.policies.baselines import NoAimPusher, RandomPolicy
 from rl.policies.saved import policy_for
 from rl.registry import ENV_IDS, task_for
 from rl.spec import RunSpec, resolve_spec
-from rl.training.train import learning_curve, load_run_config
+from rl.training.run import learning_curve, load_run_config
 from rl.vec.factory import make_env, make_vec_env
 
 __all__ = ["LevelReportArgs", "level_report"]

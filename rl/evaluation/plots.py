@@ -109,7 +109,7 @@ def plot_success_curves(panels: Sequence[tuple[str, Mapping[str, Sequence[Mappin
 
 def plot_learning_curves(curves: Mapping[str, Mapping[str, Sequence[float]]], path: Path,
                          target: float | None = None, budget_steps: float | None = None) -> None:
-    """Success through training per run (:func:`rl.training.train.learning_curve`): training episodes
+    """Success through training per run (:func:`rl.training.run.learning_curve`): training episodes
     as lines, the deterministic evaluations as dots; ``target`` and ``budget_steps`` drawn."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(9, 3.8))

@@ -13,28 +13,21 @@ runs), so a refused value leaves no run folder behind.
 
 from __future__ import annotations
 
-import csv
 import logging
 import time
 import warnings
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from armstrike import (
     UserError,
     atomic_path,
-    check_at_least,
-    check_choice,
-    check_finite,
     check_range,
-    read_json,
     stderr_is_terminal,
     write_json,
 )
-from rl.env.config import RewardConfig, Shaping
+from rl.env.config import RewardConfig
 from rl.policies.saved import (
     check_spaces,
     policy_files,
@@ -44,225 +37,15 @@ from rl.policies.saved import (
     restore_optimizer,
     save_policy,
 )
-from rl.registry import ENV_IDS, env_config_for
 from rl.spec import resolve_spec
 from rl.training.callbacks import Checkpoint, EpisodeLog, KeptEval, SavePolicy
-from rl.vec.factory import VecKind, make_vec_env
+from rl.training.config import DEFAULT_TIMESTEPS, TrainArgs
+from rl.training.run import load_run_config, train_args_from_json
+from rl.vec.factory import make_vec_env
 
-__all__ = ["PPOConfig", "TrainArgs", "learning_curve", "load_run_config", "train"]
+__all__ = ["train"]
 
 log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class PPOConfig:
-    """PPO hyperparameters (eq. 9-12: clipped surrogate, value loss c1, entropy bonus c2)."""
-
-    learning_rate: float = 3.0e-4
-    """Adam step size."""
-    n_steps: int = 512
-    """Steps per env between two updates."""
-    batch_size: int = 256
-    """Minibatch size."""
-    n_epochs: int = 10
-    """Passes over each rollout."""
-    gamma: float = 0.99
-    """Discount factor."""
-    gae_lambda: float = 0.95
-    """GAE lambda."""
-    clip_range: float = 0.2
-    """epsilon of eq. 10."""
-    vf_coef: float = 0.5
-    """c1 of eq. 9."""
-    ent_coef: float = 0.0
-    """c2 of eq. 12."""
-    max_grad_norm: float = 0.5
-    """Gradient clipping."""
-    net_arch: tuple[int, ...] = (128, 128)
-    """Hidden layer sizes of the policy and the value networks."""
-    log_std_init: float = -0.5
-    """Initial log standard deviation of the Gaussian policy."""
-
-    def __post_init__(self) -> None:
-        check_range("--ppo.learning-rate", self.learning_rate, 0, low_open=True)
-        check_at_least("--ppo.n-steps", self.n_steps)
-        check_at_least("--ppo.batch-size", self.batch_size, 2, hint="SB3 normalises advantages per minibatch")
-        check_at_least("--ppo.n-epochs", self.n_epochs)
-        check_range("--ppo.gamma", self.gamma, 0, 1)
-        check_range("--ppo.gae-lambda", self.gae_lambda, 0, 1)
-        check_range("--ppo.clip-range", self.clip_range, 0, low_open=True)
-        check_range("--ppo.vf-coef", self.vf_coef, 0)
-        check_range("--ppo.ent-coef", self.ent_coef, 0)
-        check_range("--ppo.max-grad-norm", self.max_grad_norm, 0, low_open=True)
-        if not self.net_arch:
-            raise UserError("--ppo.net-arch: give at least one hidden layer size")
-        for width in self.net_arch:
-            check_at_least("--ppo.net-arch", width)
-        check_finite("--ppo.log-std-init", self.log_std_init)
-
-
-@dataclass(frozen=True)
-class TrainArgs:
-    """Train PPO on a BucketStrike env and write a run folder."""
-
-    env: str = "BucketStrike-Oracle-v0"
-    """Env id (one of rl.ENV_IDS)."""
-    detector: str | None = None
-    """Detector for detector-mode envs: a vision checkpoint or "colour" (the built-in stand-in)."""
-    total_timesteps: int | None = None
-    """Environment steps to train for, in all (a resumed run's earlier steps included); None:
-    400,000, or with --resume the run's own total."""
-    n_envs: int = 2
-    """Parallel envs."""
-    vec: VecKind = "pool"
-    """Worker processes: "pool" (oracle mode: one per env; detector mode: one per core, each
-    with a chunk of the envs and its own detector, the fastest), "subproc" (one env and one
-    detector per process) or "dummy" (all in this process; for tests)."""
-    seed: int = 0
-    """Root seed (envs, policy initialisation)."""
-    out: Path = Path("runs/ppo")
-    """Run folder to create."""
-    resume: Path | None = None
-    """Continue the run in this folder from its last checkpoint (its own config is used). The
-    checkpoint is SB3's zip (it holds the run's counters too), loaded with SB3's PPO.load,
-    which unpickles it and so runs any code inside: resume only runs you wrote."""
-    init_from: Path | None = None
-    """Start from the final policy of this run folder (for example an oracle-mode run, to
-    fine-tune through the detector) instead of a fresh one; --ppo's settings apply from here
-    on, its network shape stays. The steps it had are recorded, not counted in
-    --total-timesteps. The policy and its optimizer state are read from model.safetensors
-    and model.json (nothing unpickled); a model.zip without them needs --allow-pickle."""
-    allow_pickle: bool = False
-    """--init-from: accept a run whose model.zip has no model.json beside it (not written by
-    this rl's train), loaded with SB3's PPO.load, which unpickles it and so runs any code
-    inside: only for files you trust."""
-    ball_y_range_m: float | None = None
-    """Override the env's ball start half-range y, metres (None: the env id's)."""
-    ball_x_m: float | None = None
-    """Pin the ball's start x, metres (the aim level's Fig. 9 training: 0.8 with
-    --ball-y-range-m 0.005; None: the level's own)."""
-    shaping: Shaping = "paper"
-    """Reward form: "paper" (section 2.4) or "line" (plus the aiming-line term; it was called
-    "aim" before the aim level)."""
-    detect_every: int = 1
-    """Detector mode: detect at every reset and every k-th step (1: every step, the paper's)."""
-    latency_frames: int = 0
-    """Perception latency: 1 gives each observation the estimate from the previous frame."""
-    appearance: str | None = None
-    """Detector mode's look at reset: a preset of sim.randomization ("none", "light", "full":
-    textures, light, camera pose and FOV, distractors) or a JSON config file; None: the
-    detector's own training-set config (from its checkpoint; "none" for --detector colour)."""
-    eval_freq: int = 25_000
-    """Evaluate every this many env steps (at least --n-envs)."""
-    eval_episodes: int = 40
-    """Episodes per evaluation."""
-    checkpoint_freq: int = 100_000
-    """Checkpoint every this many env steps (at least --n-envs)."""
-    ppo: PPOConfig = field(default_factory=PPOConfig)
-    """PPO hyperparameters."""
-    progress: bool = True
-    """Show a progress bar."""
-
-    def __post_init__(self) -> None:
-        if self.resume is not None and self.init_from is not None:
-            raise UserError("pass --resume RUN (continue a run) or --init-from RUN (start a new one from its "
-                            "policy), not both")
-        if self.total_timesteps is not None:
-            check_at_least("--total-timesteps", self.total_timesteps)
-        check_at_least("--n-envs", self.n_envs)
-        check_at_least("--seed", self.seed, 0)
-        if self.ball_y_range_m is not None:
-            check_range("--ball-y-range-m", self.ball_y_range_m, 0)
-        if self.ball_x_m is not None:
-            check_finite("--ball-x-m", self.ball_x_m)
-        check_at_least("--detect-every", self.detect_every)
-        check_choice("--latency-frames", self.latency_frames, (0, 1))
-        check_at_least("--eval-freq", self.eval_freq, self.n_envs, hint="it counts env steps over all envs")
-        check_at_least("--eval-episodes", self.eval_episodes)
-        check_at_least("--checkpoint-freq", self.checkpoint_freq, self.n_envs,
-                       hint="it counts env steps over all envs")
-        if self.ppo.n_steps * self.n_envs < 2:
-            raise UserError("--ppo.n-steps x --n-envs must be at least 2 (SB3 normalises a rollout's advantages)")
-        if self.env not in ENV_IDS:
-            raise UserError(f"env {self.env} is not registered: use one of {', '.join(ENV_IDS)}")
-        if env_config_for(self.env).source == "oracle":
-            for option, value, default in (("--detector", self.detector, None),
-                                           ("--appearance", self.appearance, None),
-                                           ("--detect-every", self.detect_every, 1)):
-                if value != default:
-                    raise UserError(f"{option} does nothing in oracle mode ({self.env}): drop it, or train a "
-                                    "-Detector-v0 or -Tracker-v0 id")
-
-
-DEFAULT_TIMESTEPS = 400_000
-"""``--total-timesteps`` of a new run when none is given."""
-
-
-def load_run_config(run: Path) -> dict[str, Any]:
-    """The ``config.json`` of a run folder, as a dict (a missing or corrupt file: one error line)."""
-    path = Path(run) / "config.json"
-    if not path.is_file():
-        raise UserError(f"{run} is not a run folder (no config.json): pass a folder made by `python -m rl train`")
-    cfg = read_json(path, invalid_hint="the run's settings are lost: start a new run")
-    if not isinstance(cfg, dict) or "args" not in cfg or "env_config" not in cfg:
-        raise UserError(f"{path}: not an `rl train` config (no args/env_config): start a new run")
-    return cfg
-
-
-def _args_from_json(d: dict[str, Any], path: Path) -> TrainArgs:
-    try:
-        a = dict(d["args"])
-        a["ppo"] = PPOConfig(**{k: tuple(v) if k == "net_arch" else v for k, v in a["ppo"].items()})
-        a["out"] = Path(a["out"])
-        a["resume"] = None
-        if a.get("init_from") is not None:
-            a["init_from"] = Path(a["init_from"])
-        if a.get("shaping") == "aim":  # renamed: "aim" names the level now
-            a["shaping"] = "line"
-        if a.get("appearance") == "jitter":  # retired: the detector's own looks
-            a["appearance"] = None
-        return TrainArgs(**a)
-    except UserError as exc:  # a value its __post_init__ refuses
-        raise UserError(f"{path}: {exc}: mend it or start a new run") from exc
-    except (TypeError, KeyError, AttributeError) as exc:
-        raise UserError(f"the run's config.json does not fit this rl ({exc}): start a new run") from exc
-
-
-def learning_curve(run: Path, bin_steps: int = 50_000) -> dict[str, Any]:
-    """A run's success through training, from its ``episodes.csv``: the training episodes'
-    success rate per ``bin_steps`` env steps, and the evaluations' (``evaluations.npz``).
-
-    A resume from an earlier checkpoint than where the run had logged to drops the dead
-    branch: rows logged after the step it resumed at, before the resume.
-
-    Returns:
-        ``{"steps": bin centres, "train_success": rates, "eval_steps": ..., "eval_success": ...,
-        "last_step": the last episode's step}``.
-    """
-    rows: list[tuple[int, int]] = []
-    path = Path(run) / "episodes.csv"
-    if path.is_file():
-        with path.open() as f:
-            for r in csv.DictReader(f):
-                t = int(r["timestep"])
-                while rows and rows[-1][0] > t:  # a resume went back: forget what it undid
-                    rows.pop()
-                rows.append((t, int(r["success"])))
-    curve: dict[str, Any] = {"steps": [], "train_success": [], "eval_steps": [], "eval_success": [],
-                             "last_step": rows[-1][0] if rows else 0}
-    if rows:
-        t, s = np.array(rows).T
-        bins = t // bin_steps
-        for b in np.unique(bins):
-            curve["steps"].append(float((b + 0.5) * bin_steps))
-            curve["train_success"].append(float(s[bins == b].mean()))
-    npz = Path(run) / "evaluations.npz"
-    if npz.is_file():
-        with np.load(npz) as ev:
-            if "successes" in ev.files:
-                curve["eval_steps"] = [float(x) for x in ev["timesteps"]]
-                curve["eval_success"] = [float(x) for x in ev["successes"].mean(axis=1)]
-    return curve
 
 
 def _callbacks(args: TrainArgs, out: Path, eval_env: Any) -> list[Any]:
@@ -373,7 +156,7 @@ def train(args: TrainArgs) -> int:
         carried = {k: cfg[k] for k in ("init_from", "init_timesteps") if k in cfg}
         prev_wall_s = float(check_range(f"{args.resume / 'config.json'}: wall_time_s", cfg.get("wall_time_s", 0.0),
                                         0, hint="mend it or start a new run"))
-        own = _args_from_json(cfg, args.resume / "config.json")
+        own = train_args_from_json(cfg, args.resume / "config.json")
         resume_from = _latest_checkpoint(args.resume)
         args = replace(own, out=args.resume, progress=args.progress, vec=args.vec,
                        total_timesteps=args.total_timesteps or own.total_timesteps)

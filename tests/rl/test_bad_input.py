@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from rl.cli import main
-from rl.training.train import TrainArgs
+from rl.training.config import TrainArgs
 
 PROBES = [
     # rl train: tracebacks, endless evaluations, 512 checkpoints or NaN in config.json before

@@ -155,7 +155,7 @@ def test_a_resume_that_dies_keeps_what_the_run_recorded_of_its_past(tmp_path: Pa
 
 
 def test_the_learning_curve_drops_what_a_resume_from_an_earlier_checkpoint_undid(tmp_path: Path) -> None:
-    from rl.training.train import learning_curve
+    from rl.training.run import learning_curve
 
     # steps 0-150k logged, killed, resumed from the 100k checkpoint: 100k-150k was a dead branch
     rows = [(t, 0) for t in range(10_000, 150_001, 10_000)] + [(t, 1) for t in range(105_000, 200_000, 10_000)]

@@ -1,0 +1,82 @@
+"""A run folder of ``rl train``, read back: its ``config.json`` and its learning curve."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from armstrike import UserError, read_json
+from rl.training.config import PPOConfig, TrainArgs
+
+__all__ = ["learning_curve", "load_run_config", "train_args_from_json"]
+
+
+def load_run_config(run: Path) -> dict[str, Any]:
+    """The ``config.json`` of a run folder, as a dict (a missing or corrupt file: one error line)."""
+    path = Path(run) / "config.json"
+    if not path.is_file():
+        raise UserError(f"{run} is not a run folder (no config.json): pass a folder made by `python -m rl train`")
+    cfg = read_json(path, invalid_hint="the run's settings are lost: start a new run")
+    if not isinstance(cfg, dict) or "args" not in cfg or "env_config" not in cfg:
+        raise UserError(f"{path}: not an `rl train` config (no args/env_config): start a new run")
+    return cfg
+
+
+def train_args_from_json(d: dict[str, Any], path: Path) -> TrainArgs:
+    """The :class:`TrainArgs` of a run's ``config.json`` (``d``, read from ``path``), older names mended."""
+    try:
+        a = dict(d["args"])
+        a["ppo"] = PPOConfig(**{k: tuple(v) if k == "net_arch" else v for k, v in a["ppo"].items()})
+        a["out"] = Path(a["out"])
+        a["resume"] = None
+        if a.get("init_from") is not None:
+            a["init_from"] = Path(a["init_from"])
+        if a.get("shaping") == "aim":  # renamed: "aim" names the level now
+            a["shaping"] = "line"
+        if a.get("appearance") == "jitter":  # retired: the detector's own looks
+            a["appearance"] = None
+        return TrainArgs(**a)
+    except UserError as exc:  # a value its __post_init__ refuses
+        raise UserError(f"{path}: {exc}: mend it or start a new run") from exc
+    except (TypeError, KeyError, AttributeError) as exc:
+        raise UserError(f"the run's config.json does not fit this rl ({exc}): start a new run") from exc
+
+
+def learning_curve(run: Path, bin_steps: int = 50_000) -> dict[str, Any]:
+    """A run's success through training, from its ``episodes.csv``: the training episodes'
+    success rate per ``bin_steps`` env steps, and the evaluations' (``evaluations.npz``).
+
+    A resume from an earlier checkpoint than where the run had logged to drops the dead
+    branch: rows logged after the step it resumed at, before the resume.
+
+    Returns:
+        ``{"steps": bin centres, "train_success": rates, "eval_steps": ..., "eval_success": ...,
+        "last_step": the last episode's step}``.
+    """
+    rows: list[tuple[int, int]] = []
+    path = Path(run) / "episodes.csv"
+    if path.is_file():
+        with path.open() as f:
+            for r in csv.DictReader(f):
+                t = int(r["timestep"])
+                while rows and rows[-1][0] > t:  # a resume went back: forget what it undid
+                    rows.pop()
+                rows.append((t, int(r["success"])))
+    curve: dict[str, Any] = {"steps": [], "train_success": [], "eval_steps": [], "eval_success": [],
+                             "last_step": rows[-1][0] if rows else 0}
+    if rows:
+        t, s = np.array(rows).T
+        bins = t // bin_steps
+        for b in np.unique(bins):
+            curve["steps"].append(float((b + 0.5) * bin_steps))
+            curve["train_success"].append(float(s[bins == b].mean()))
+    npz = Path(run) / "evaluations.npz"
+    if npz.is_file():
+        with np.load(npz) as ev:
+            if "successes" in ev.files:
+                curve["eval_steps"] = [float(x) for x in ev["timesteps"]]
+                curve["eval_success"] = [float(x) for x in ev["successes"].mean(axis=1)]
+    return curve

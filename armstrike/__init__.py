@@ -24,7 +24,7 @@ from armstrike.lock import LOCK_NAME, OutputLock, die_with_parent, output_lock
 from armstrike.machine import commit, cpu_model, machine_line
 from armstrike.plotting import pyplot
 from armstrike.progress import progress, stderr_is_terminal
-from armstrike.reading import inside, read_png
+from armstrike.reading import inside, read_jsonl, read_png
 
 __all__ = [
     "LOCK_NAME",
@@ -45,6 +45,7 @@ __all__ = [
     "progress",
     "pyplot",
     "read_json",
+    "read_jsonl",
     "read_png",
     "run_cli",
     "stderr_is_terminal",

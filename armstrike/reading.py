@@ -9,13 +9,14 @@ dataset someone sent must not make ``validate`` or a benchmark open files elsewh
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path, PurePosixPath, PureWindowsPath
 from typing import Any
 
 from armstrike.cli import UserError
 
-__all__ = ["inside", "read_png"]
+__all__ = ["inside", "read_jsonl", "read_png"]
 
 
 def inside(root: str | os.PathLike[str], relpath: Any, where: str) -> Path:
@@ -70,3 +71,29 @@ def read_png(path: str | os.PathLike[str], flags: int | None = None, hint: str =
     if image is None:
         raise UserError(f"{path}: not a readable PNG (truncated or corrupt): {hint}")
     return image
+
+
+def read_jsonl(path: str | os.PathLike[str], hint: str = "render the dataset again") -> list[dict[str, Any]]:
+    """The JSON objects of a JSON-lines file, one a line.
+
+    Raises:
+        UserError: the file is missing or unreadable, or a line is not a JSON object: one line
+            naming the file (and the line), ending in ``hint``.
+    """
+    path = Path(path)
+    try:
+        lines = path.read_text().splitlines()
+    except FileNotFoundError as exc:
+        raise UserError(f"{path}: missing: {hint}") from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UserError(f"{path}: unreadable ({exc}): {hint}") from exc
+    rows = []
+    for n, line in enumerate(lines, 1):
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError as exc:
+            raise UserError(f"{path}:{n}: not valid JSON (truncated or corrupt): {hint}") from exc
+        if not isinstance(row, dict):
+            raise UserError(f"{path}:{n}: not a JSON object (corrupt): {hint}")
+        rows.append(row)
+    return rows

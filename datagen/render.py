@@ -37,6 +37,7 @@ from armstrike import (
     inside,
     output_lock,
     read_json,
+    read_jsonl,
     write_json,
 )
 from datagen.shard import (
@@ -334,22 +335,9 @@ def _run_locked(kind: DatasetKind, job: ShardedJob, out: Path, workers: int, bac
 
 
 def iter_jsonl(path: Path) -> Iterable[dict]:
-    """The JSON objects of a JSON-lines file; :class:`armstrike.UserError` naming the line
-    that is not one (or the file, missing)."""
-    try:
-        lines = path.read_text().splitlines()
-    except FileNotFoundError as exc:
-        raise UserError(f"{path}: missing: render the dataset again") from exc
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UserError(f"{path}: unreadable ({exc})") from exc
-    for n, line in enumerate(lines, 1):
-        try:
-            row = json.loads(line)
-        except json.JSONDecodeError as exc:
-            raise UserError(f"{path}:{n}: not valid JSON (truncated or corrupt): render the dataset again") from exc
-        if not isinstance(row, dict):
-            raise UserError(f"{path}:{n}: not a JSON object: render the dataset again")
-        yield row
+    """The JSON objects of a JSON-lines file (:func:`armstrike.read_jsonl`: one line naming the
+    line that is not one, or the file, missing)."""
+    yield from read_jsonl(path)
 
 
 def shard_tables(root: Path, key: str = "meta") -> Iterable[Path]:

@@ -11,7 +11,6 @@ leads out is refused naming the file and line.
 from __future__ import annotations
 
 import hashlib
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -21,6 +20,7 @@ import numpy as np
 
 from armstrike import UserError, inside, read_json, read_png
 from armstrike import progress as bar
+from armstrike import read_jsonl as read_jsonl_rows
 
 __all__ = [
     "CLASS_NAMES",
@@ -171,26 +171,13 @@ def read_jsonl(path: Path, expected_lines: int, root: Path | None = None,
         path_keys: fields of each line that name a file under ``root`` (``rgb``, ``mask``):
             each must be there and stay inside ``root`` (:func:`armstrike.inside`).
     """
-    try:
-        lines = path.read_text().splitlines()
-    except FileNotFoundError as exc:
-        raise UserError(f"{path}: missing: render the dataset again") from exc
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UserError(f"{path}: unreadable ({exc})") from exc
-    if len(lines) != expected_lines:
-        raise UserError(f"{path}: {len(lines)} lines, expected {expected_lines} (truncated?)")
-    out = []
-    for n, line in enumerate(lines):
-        try:
-            row = json.loads(line)
-        except json.JSONDecodeError as exc:
-            raise UserError(f"{path}:{n + 1}: not valid JSON (truncated or corrupt)") from exc
-        if not isinstance(row, dict):
-            raise UserError(f"{path}:{n + 1}: not a JSON object (corrupt): render the dataset again")
+    rows = read_jsonl_rows(path)
+    if len(rows) != expected_lines:
+        raise UserError(f"{path}: {len(rows)} lines, expected {expected_lines} (truncated?)")
+    for n, row in enumerate(rows, 1):
         for key in path_keys:
-            inside(root if root is not None else path.parent, row.get(key), f"{path}:{n + 1}: {key}")
-        out.append(row)
-    return out
+            inside(root if root is not None else path.parent, row.get(key), f"{path}:{n}: {key}")
+    return rows
 
 
 def read_frame(index: DatasetIndex, i: int) -> tuple[np.ndarray, np.ndarray]:

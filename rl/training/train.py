@@ -24,6 +24,7 @@ from armstrike import (
     UserError,
     atomic_path,
     check_range,
+    output_lock,
     stderr_is_terminal,
     write_json,
 )
@@ -176,55 +177,55 @@ def train(args: TrainArgs) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise UserError(f"cannot create run folder {out}: {exc.strerror}") from exc
-
-    torch.set_num_threads(1)
-    warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
-    venv = make_vec_env(spec, args.n_envs, args.seed, args.vec)
-    eval_env = make_vec_env(spec, 1, args.seed + 10_000, "dummy")
-    try:
-        model, init_steps = _model(args, venv, resume_from, init_path, saved, out)
-    except BaseException:
-        venv.close()
-        eval_env.close()
-        raise
-    if init_path is not None:  # the network is the loaded one: say so in config.json
-        kw = model.policy_kwargs
-        arch = kw.get("net_arch", list(args.ppo.net_arch))
-        if isinstance(arch, list) and tuple(arch) != tuple(args.ppo.net_arch):
-            log.warning("--init-from: the network keeps its shape %s (not --ppo.net-arch %s)", arch,
-                        list(args.ppo.net_arch))
-        args = replace(args, ppo=replace(args.ppo, net_arch=tuple(arch) if isinstance(arch, list) else
-                                         args.ppo.net_arch,
-                                         log_std_init=float(kw.get("log_std_init", args.ppo.log_std_init))))
-    resolved = {
-        "args": asdict(args),
-        "env_id": args.env,
-        "env_config": asdict(spec.config),
-        **({"looks": {"from": spec.looks_from, "config": asdict(spec.looks)}} if spec.looks is not None else {}),
-        "seed": args.seed,
-        **({"init_from": str(args.init_from), "init_timesteps": init_steps} if init_path is not None else carried),
-        "versions": {"stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__},
-    }
-    # Until this session's steps are done, config.json keeps what the run had done before
-    # (a run killed now still records its earlier wall time and steps).
-    past = {"wall_time_s": prev_wall_s, "timesteps": int(model.num_timesteps)} if resume_from else {}
-    write_json(out / "config.json", resolved | past, indent=2, default=str, allow_nan=False)
-    remaining = args.total_timesteps - model.num_timesteps
-    t0 = time.perf_counter()
-    try:
-        if remaining > 0:
-            model.learn(remaining, callback=_callbacks(args, out, eval_env), tb_log_name="ppo",
-                        reset_num_timesteps=resume_from is None,
-                        progress_bar=args.progress and stderr_is_terminal())
-    finally:
-        venv.close()
-        eval_env.close()
-    wall = time.perf_counter() - t0
-    with atomic_path(out / "model.zip") as tmp:
-        model.save(tmp)
-    save_policy(model, out / "model.zip")
-    write_json(out / "config.json", resolved | {"wall_time_s": prev_wall_s + wall, "timesteps": model.num_timesteps},
-               indent=2, default=str, allow_nan=False)
-    print(f"trained {model.num_timesteps} steps in {wall:.0f} s; run folder {out}/ "
-          "(model.zip with model.safetensors and model.json, best_model.*, episodes.csv, tb/)")
+    with output_lock(out):  # one process writes a run folder at a time
+        torch.set_num_threads(1)
+        warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
+        venv = make_vec_env(spec, args.n_envs, args.seed, args.vec)
+        eval_env = make_vec_env(spec, 1, args.seed + 10_000, "dummy")
+        try:
+            model, init_steps = _model(args, venv, resume_from, init_path, saved, out)
+        except BaseException:
+            venv.close()
+            eval_env.close()
+            raise
+        if init_path is not None:  # the network is the loaded one: say so in config.json
+            kw = model.policy_kwargs
+            arch = kw.get("net_arch", list(args.ppo.net_arch))
+            if isinstance(arch, list) and tuple(arch) != tuple(args.ppo.net_arch):
+                log.warning("--init-from: the network keeps its shape %s (not --ppo.net-arch %s)", arch,
+                            list(args.ppo.net_arch))
+            args = replace(args, ppo=replace(args.ppo, net_arch=tuple(arch) if isinstance(arch, list) else
+                                             args.ppo.net_arch,
+                                             log_std_init=float(kw.get("log_std_init", args.ppo.log_std_init))))
+        resolved = {
+            "args": asdict(args),
+            "env_id": args.env,
+            "env_config": asdict(spec.config),
+            **({"looks": {"from": spec.looks_from, "config": asdict(spec.looks)}} if spec.looks is not None else {}),
+            "seed": args.seed,
+            **({"init_from": str(args.init_from), "init_timesteps": init_steps} if init_path is not None else carried),
+            "versions": {"stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__},
+        }
+        # Until this session's steps are done, config.json keeps what the run had done before
+        # (a run killed now still records its earlier wall time and steps).
+        past = {"wall_time_s": prev_wall_s, "timesteps": int(model.num_timesteps)} if resume_from else {}
+        write_json(out / "config.json", resolved | past, indent=2, default=str, allow_nan=False)
+        remaining = args.total_timesteps - model.num_timesteps
+        t0 = time.perf_counter()
+        try:
+            if remaining > 0:
+                model.learn(remaining, callback=_callbacks(args, out, eval_env), tb_log_name="ppo",
+                            reset_num_timesteps=resume_from is None,
+                            progress_bar=args.progress and stderr_is_terminal())
+        finally:
+            venv.close()
+            eval_env.close()
+        wall = time.perf_counter() - t0
+        with atomic_path(out / "model.zip") as tmp:
+            model.save(tmp)
+        save_policy(model, out / "model.zip")
+        write_json(out / "config.json", resolved | {"wall_time_s": prev_wall_s + wall, "timesteps": model.num_timesteps},
+                   indent=2, default=str, allow_nan=False)
+        print(f"trained {model.num_timesteps} steps in {wall:.0f} s; run folder {out}/ "
+              "(model.zip with model.safetensors and model.json, best_model.*, episodes.csv, tb/)")
     return 0

@@ -165,3 +165,16 @@ def test_the_learning_curve_drops_what_a_resume_from_an_earlier_checkpoint_undid
     assert c["steps"] == [50_000.0, 150_000.0] and c["last_step"] == 195_000
     assert c["train_success"] == [0.0, 10 / 11]  # 100k's episode, then the resumed part: 110k-150k are gone
     assert c["eval_steps"] == []  # no evaluations.npz
+
+
+def test_a_run_folder_another_live_writer_holds_is_refused_in_one_line(tmp_path: Path,
+                                                                        capsys: pytest.CaptureFixture[str]) -> None:
+    from armstrike import output_lock
+
+    out = tmp_path / "run"
+    with output_lock(out):  # this process stands for a live `rl train` on the same folder
+        assert main(["train", "--total-timesteps", "64", "--n-envs", "2", "--ppo.n-steps", "32",
+                     "--ppo.batch-size", "32", "--eval-freq", "64", "--eval-episodes", "1", "--no-progress",
+                     "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "pid" in err[0] and not (out / "config.json").exists()

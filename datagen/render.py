@@ -197,6 +197,9 @@ def _done_shards(out: Path, kind: DatasetKind, job: ShardedJob) -> set[int]:
     done = set()
     for i in range(job.n_shards):
         folder = shard_dir(out, i)
+        if folder.is_symlink():
+            raise UserError(f"{folder} is a symbolic link: a dataset's shards are folders inside it; "
+                            "remove the link and rerun the command")
         if not folder.exists():
             continue
         problem = verify_shard(folder, [name for _, name in kind.tables])

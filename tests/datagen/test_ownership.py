@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from armstrike import LOCK_NAME
+from armstrike import LOCK_NAME, UserError
 from datagen.cli import main
 from datagen.frames import render_dataset
 from datagen.validate import validate_dataset
@@ -141,6 +141,20 @@ def test_a_resume_renders_a_finished_shard_again_when_its_files_do_not_match(
     assert result.rendered_frames == 4 + 2  # shards 1 and 2 again; 0 was trusted
     assert "rendering shard 1 again" in caplog.text and "rendering shard 2 again" in caplog.text
     assert_same_tree(tiny_dataset, out)
+
+
+def test_a_resume_refuses_a_shard_that_links_out_of_the_dataset(tmp_path: Path) -> None:
+    out, elsewhere = tmp_path / "d", tmp_path / "elsewhere"
+    render_dataset(TINY, out, workers=1)
+    shard = out / "shards" / "00001"
+    shard.rename(elsewhere)
+    shard.symlink_to(elsewhere, target_is_directory=True)
+    doc = json.loads((out / "dataset.json").read_text())
+    doc.update(status="incomplete", shards=[])
+    (out / "dataset.json").write_text(json.dumps(doc))
+    with pytest.raises(UserError, match="00001 is a symbolic link"):
+        render_dataset(TINY, out, workers=1)
+    assert sorted(p.name for p in elsewhere.iterdir())  # what it points to is left alone
 
 
 def test_a_stale_lock_is_taken_over_and_a_finished_render_leaves_no_lock(tmp_path: Path, caplog) -> None:

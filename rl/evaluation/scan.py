@@ -43,8 +43,8 @@ class ScanArgs:
     """Strikes in the landing scan."""
     speeds: tuple[float, float] = (0.3, 1.6)
     """Range of commanded strike speeds scanned, m/s."""
-    model: Path = DEFAULT_MODEL_PATH
-    """Where to write the fitted model (the committed one by default)."""
+    model: Path | None = None
+    """Where to write the fitted model; None: the committed rl/models/aim_landing.json."""
     episodes: int = 100
     """Level resets per point of the tolerance curves (0: skip them)."""
     speed_scales: tuple[float, ...] = (0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4, 1.6)
@@ -179,13 +179,14 @@ def scan(args: ScanArgs) -> int:
         raise UserError(f"only {int(ok.sum())} of {args.strikes} strikes left the table: raise --speeds")
     model = LandingModel.fit(data["v"][ok], data["s"][ok], data["travel"][ok], base.scene.table.x_max,
                              geometry_key(base.scene, base.config.robot))
-    args.model.parent.mkdir(parents=True, exist_ok=True)
-    model.save(args.model)
+    model_path = args.model if args.model is not None else DEFAULT_MODEL_PATH
+    model_path.parent.mkdir(parents=True, exist_ok=True)
+    model.save(model_path)
     rows = np.column_stack([data[k] for k in ("v", "s", "travel", "launch")])
     np.savetxt(args.out / "landing.csv", rows, delimiter=",", header="v_cmd_mps,run_to_edge_m,travel_m,launch_mps",
                comments="", fmt="%.6g")
     print(f"landing model: {ok.sum()} of {args.strikes} strikes crossed the rim height; RMS residual "
-          f"{model.rms_m * 1000:.1f} mm; written to {args.model}")
+          f"{model.rms_m * 1000:.1f} mm; written to {model_path}")
     if args.episodes <= 0:
         return 0
     factors = {"speed_scale": args.speed_scales, "angle_deg": args.angles_deg}
@@ -195,7 +196,7 @@ def scan(args: ScanArgs) -> int:
     at_model = next(r for r in curves["speed_scale"] if r["value"] == min(args.speed_scales, key=lambda v: abs(v - 1)))
     summary = {"episodes_per_point": args.episodes, "success_at_model": at_model["success"],
                "speed_window_factor": speed_win, "angle_window_deg": angle_win, "curves": curves,
-               "model": str(args.model), "rms_m": model.rms_m}
+               "model": str(model_path), "rms_m": model.rms_m}
     write_json(args.out / "tolerance.json", summary, indent=1)
     panels = [(label, {"scripted striker": [{"x": r["value"], "success_rate": r["success"], "ci_low": r["lo"],
                                               "ci_high": r["hi"]} for r in curves[name]]})

@@ -1,4 +1,4 @@
-"""The import layering of DESIGN.md, checked by import-linter (contracts in pyproject.toml)."""
+"""The import rule of docs/architecture.md, checked by import-linter (contracts in pyproject.toml)."""
 
 from __future__ import annotations
 

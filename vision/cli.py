@@ -8,6 +8,7 @@ from collections.abc import Sequence
 
 from armstrike import run_cli
 from vision.config import BenchmarkArgs, FitTrackerArgs, TrackBenchmarkArgs, TrainArgs
+from vision.report import precision_line
 
 __all__ = ["main"]
 
@@ -25,8 +26,6 @@ def _benchmark(args: BenchmarkArgs) -> int:
     from vision.benchmark import benchmark
 
     metrics = benchmark(args)
-    from vision.report import precision_line
-
     print(precision_line(metrics))
     print(f"wrote {args.out}/report.md, metrics.json and plots")
     return 0

@@ -26,6 +26,7 @@ import numpy as np
 from armstrike import UserError, progress
 from kinematics.camera import window_intrinsics
 from vision.config import TrackBenchmarkArgs
+from vision.detector import Detector, analyse_frame
 from vision.sequences import SequenceIndex, read_episode_frames, read_sequences
 from vision.tracking.episode import EpisodeTrack, track_episode
 from vision.tracking.manifest import scene_from_manifest, tracker_config_from_manifest
@@ -41,8 +42,6 @@ class _Segmenter:
     """Frames -> :class:`FrameAnalysis` list: the detector, or the ground-truth masks."""
 
     def __init__(self, args: TrackBenchmarkArgs, index: SequenceIndex) -> None:
-        from vision.detector import Detector
-
         self.truth = args.checkpoint == "truth"
         self.detector = None if self.truth else Detector.load(args.checkpoint, device=args.device,
                                                               threads=args.threads,
@@ -55,8 +54,6 @@ class _Segmenter:
         self.scene = scene_from_manifest(index.manifest) if self.truth else self.detector.config
 
     def __call__(self, rgbs: np.ndarray, masks: np.ndarray, K: np.ndarray, T: np.ndarray) -> list:
-        from vision.detector import analyse_frame
-
         if self.detector is not None:
             return self.detector.analyse_batch(rgbs, K, T)
         return [analyse_frame(m, None, k, t, self.scene) for m, k, t in zip(masks, K, T, strict=True)]
@@ -64,8 +61,6 @@ class _Segmenter:
     def window(self, rgb: np.ndarray, mask: np.ndarray, K: np.ndarray, T: np.ndarray,
                box: tuple[int, int, int, int]) -> Any:
         """The analysis of one frame's window ``box`` (cut from the frame: a render's pixels)."""
-        from vision.detector import analyse_frame
-
         u0, v0, w, h = box
         Kw = window_intrinsics(K, box)
         if self.detector is not None:

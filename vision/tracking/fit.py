@@ -38,6 +38,7 @@ import numpy as np
 from armstrike import UserError, atomic_write, progress
 from vision.checkpoint import resolve_checkpoint
 from vision.config import FitTrackerArgs
+from vision.detector import Detector, analyse_frame
 from vision.sequences import read_episode_frames, read_sequences
 from vision.tracking.noise import FIELDS, TRACKER_NOISE_FORMAT, TRACKER_NOISE_NAME
 from vision.tracking.types import TrackerConfig
@@ -104,8 +105,6 @@ def fit_tracker(args: FitTrackerArgs) -> dict[str, Any]:
     """Segment every ``--stride``-th frame of the sequences, pair the detector's ball with the
     true masks', fit (:func:`fit_noise`) and write the checkpoint's ``tracker.json``."""
     import torch
-
-    from vision.detector import Detector, analyse_frame
 
     if args.threads:
         torch.set_num_threads(args.threads)

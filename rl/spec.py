@@ -83,6 +83,27 @@ def _metadata(spec: DetectorSpec) -> tuple[dict[str, Any] | None, dict[str, floa
     return read_detector_config(folder).get("randomization"), read_tracker_noise(folder)
 
 
+def _check_native(spec: DetectorSpec, config: EnvConfig) -> None:
+    """The native reads' checkpoint exists and sees the sensor's resolution."""
+    if spec.native is None:
+        if config.sensor_px and spec.is_checkpoint:
+            raise UserError(f"sensor_px={config.sensor_px} needs --native-detector: a checkpoint trained at "
+                            f"{config.sensor_px} px (python -m datagen render --resolution {config.sensor_px}, "
+                            "then python -m vision train --encoder-depth 3 --crop 64)")
+        return
+    path = Path(spec.native)
+    if not path.exists():
+        raise UserError(f"native detector checkpoint {path} does not exist: train one at the sensor's resolution")
+    if not config.sensor_px:
+        raise UserError(f"--native-detector {path} reads at the sensor's native resolution: give --sensor-px too")
+    from vision.checkpoint import read_detector_config, resolve_checkpoint  # torch
+
+    cam = read_detector_config(resolve_checkpoint(path))["camera"]
+    if (int(cam["width"]), int(cam["height"])) != (config.sensor_px, config.sensor_px):
+        raise UserError(f"native detector {path} was trained on {cam['width']}x{cam['height']} px frames, "
+                        f"the sensor has {config.sensor_px} px: pass --sensor-px {cam['width']} or retrain")
+
+
 def resolve_looks(appearance: str | None, randomization: dict[str, Any] | None,
                   warn: bool = True) -> tuple[RandomizationConfig, str]:
     """The look randomisation of detector and tracker modes, and a word on where it came from.
@@ -148,7 +169,9 @@ def resolve_spec(env: str | EnvConfig, detector: DetectorArg = None, *, task: ty
         raise UserError(f"{name} needs detector= (--detector on the command line): a vision checkpoint folder "
                         f"or \"{COLOUR}\"")
     spec = (detector if isinstance(detector, DetectorSpec) else
-            DetectorSpec(detector, config.detector_backend, config.window_detector, device))
+            DetectorSpec(detector, config.detector_backend, config.window_detector, device,
+                         native=config.native_detector))
+    _check_native(spec, config)
     randomization, noise = _metadata(spec)
     spec = replace(spec, tracker_noise=noise)
     looks_from = None

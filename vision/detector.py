@@ -329,8 +329,8 @@ class Detector:
         Ts = self._per_frame(T_cam_world, self.T_cam_world, (4, 4), n)
         return [analyse_frame(labels[i], prob[i], Ks[i], Ts[i], self.config) for i in range(n)]
 
-    def analyse_windows(self, rgbs: np.ndarray, K_windows: np.ndarray,
-                        T_cam_world: np.ndarray | None = None) -> list[FrameAnalysis]:
+    def analyse_windows(self, rgbs: np.ndarray, K_windows: np.ndarray, T_cam_world: np.ndarray | None = None,
+                        find_bucket: bool = False) -> list[FrameAnalysis]:
         """The ball in windows around it: the fast path of a locked tracker.
 
         Each window is a ``h x w`` part of a full frame (cut from it, or rendered alone by
@@ -340,9 +340,9 @@ class Detector:
         :func:`analyse_frame`'s with the window's ``K``, so world positions are the
         full frame's and pixel positions (``ball_uv_px``, the estimates') the window's.
 
-        The bucket is not looked for (``bucket_found`` False, NaN positions): it does not
-        move, so find it once per episode on a full frame (:meth:`detect`). Nor is the
-        paper's Hough centre (``analyse_frame(baselines=False)``).
+        The bucket is looked for only with ``find_bucket`` (a window around it, as
+        ``rl.perception.native`` reads at the sensor's native resolution): it does not move,
+        so find it on a full frame. Nor is the paper's Hough centre (``baselines=False``).
 
         Args:
             rgbs: ``(N, h, w, 3)`` uint8 windows, all of one size (32 or 64 px sides run
@@ -358,13 +358,13 @@ class Detector:
         n = len(labels)
         Ks = self._per_frame(K_windows, self.K, (3, 3), n)
         Ts = self._per_frame(T_cam_world, self.T_cam_world, (4, 4), n)
-        return [analyse_frame(labels[i], prob[i], Ks[i], Ts[i], self.config, find_bucket=False, baselines=False)
-                for i in range(n)]
+        return [analyse_frame(labels[i], prob[i], Ks[i], Ts[i], self.config, find_bucket=find_bucket,
+                              baselines=False) for i in range(n)]
 
-    def detect_windows(self, rgbs: np.ndarray, K_windows: np.ndarray,
-                       T_cam_world: np.ndarray | None = None) -> list[Detection]:
-        """:meth:`analyse_windows`' ball-only :class:`Detection` s (``bucket_found`` False)."""
-        return [a.detection for a in self.analyse_windows(rgbs, K_windows, T_cam_world)]
+    def detect_windows(self, rgbs: np.ndarray, K_windows: np.ndarray, T_cam_world: np.ndarray | None = None,
+                       find_bucket: bool = False) -> list[Detection]:
+        """:meth:`analyse_windows`' :class:`Detection` s (ball only unless ``find_bucket``)."""
+        return [a.detection for a in self.analyse_windows(rgbs, K_windows, T_cam_world, find_bucket)]
 
     def detect_batch(self, rgbs: np.ndarray, K: np.ndarray | None = None,
                      T_cam_world: np.ndarray | None = None) -> list[Detection]:

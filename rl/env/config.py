@@ -142,6 +142,19 @@ class EnvConfig:
     """Tracker mode's fast path: once the track is locked, render and detect only a square of
     this side around the predicted ball (the full frame at reset and after a miss); 0: the
     full frame every step."""
+    sensor_px: int = 0
+    """The sensor's native resolution, pixels (square), above the acquisition frame's
+    ``image_size_px`` (e.g. 512 over 128): the ball and the bucket of every full frame are read
+    again from regions of interest at this resolution (:mod:`rl.perception.native`), segmented
+    by ``native_detector``; 0: the acquisition frame alone."""
+    native_detector: str | None = None
+    """With ``sensor_px``: a checkpoint trained at that resolution (``python -m datagen render
+    --resolution 512``, then ``python -m vision train --encoder-depth 3 --crop 64``); None: the
+    colour stand-in's own reads when it is the detector (a checkpoint needs one)."""
+    native_ball_px: int = 64
+    """With ``sensor_px``: the side of the ball's region of interest, native pixels."""
+    native_bucket_px: int = 128
+    """With ``sensor_px``: the side of the bucket's region of interest, native pixels."""
     detector_backend: str = "auto"
     """Detector mode: the network's runtime, "torch", "onnxruntime" or "auto" (torch on CUDA and
     where bf16 is native, ONNX Runtime on other CPUs: ``rl.perception.detectors.pick_backend``)."""

@@ -16,6 +16,7 @@ from gymnasium import spaces
 
 from rl.env.config import EnvConfig
 from rl.env.tasks import Outcome, RolloutHook, Task, task_class
+from kinematics import CameraConfig
 from sim import LightConfig, SceneConfig, World, render, render_window
 from sim.looks import LookRandomizer
 from sim.randomization import RandomizationConfig
@@ -64,19 +65,28 @@ class BucketStrikeEnv(gym.Env):
         self.base_camera = replace(self.scene.camera, width=cfg.image_size_px, height=cfg.image_size_px)
         """The rig's nominal camera (what a perception with ``calibration="nominal"`` is told)."""
         self.camera, self.light = self.base_camera, LightConfig()
+        self._sized: tuple[tuple[CameraConfig, int], CameraConfig] | None = None
         self.looks = (LookRandomizer(self.world, looks, self.task.solid_distractors)
                       if looks is not None else None)
         self._initial_state = self.world.save_state()  # after the look randomiser's extras
         self.rollout_hooks: list[RolloutHook] = []
         self.steps, self.done, self.contact, self.success = 0, False, False, False
 
-    def render_frame(self, box: tuple[int, int, int, int] | None = None) -> np.ndarray:
+    def render_frame(self, box: tuple[int, int, int, int] | None = None, px: int | None = None) -> np.ndarray:
         """The top-down RGB frame ``(H, W, 3)`` uint8 of the current state through this episode's
         camera, or only its window ``box = (u0, v0, w, h)`` (``(h, w, 3)``, pixel for pixel the
-        full frame's)."""
+        full frame's); ``px``: of the same camera at that resolution (the sensor's native one)."""
+        camera = self.camera if px is None else self.camera_at(px)
         if box is None:
-            return render(self.world, self.camera, self.light).rgb
-        return render_window(self.world, self.camera, self.light, box).rgb
+            return render(self.world, camera, self.light).rgb
+        return render_window(self.world, camera, self.light, box).rgb
+
+    def camera_at(self, px: int) -> CameraConfig:
+        """This episode's camera at ``px`` x ``px`` pixels (the same pose and field of view)."""
+        key = (self.camera, int(px))
+        if self._sized is None or self._sized[0] != key:
+            self._sized = (key, replace(self.camera, width=int(px), height=int(px)))
+        return self._sized[1]
 
     def truth(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The simulator's ball centre, the task's bucket centre at rim height (``(3,)`` metres,

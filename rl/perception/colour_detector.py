@@ -7,6 +7,8 @@ the ball under it).
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from kinematics import unproject_to_plane
@@ -85,4 +87,12 @@ class ColourDetector:
         Ts = [None] * n if T_cam_world is None else list(np.broadcast_to(T_cam_world, (n, 4, 4)))
         return [self.detect(rgbs[i], Ks[i], Ts[i]) for i in range(n)]
 
-
+    def detect_windows(self, rgbs: np.ndarray, K_windows: np.ndarray, T_cam_world: np.ndarray | None = None,
+                       find_bucket: bool = False) -> list[Detection]:
+        """Windows ``(N, h, w, 3)`` of a frame, each with its own ``K`` (the window's), as
+        :meth:`vision.Detector.detect_windows`: the ball, and the bucket only with ``find_bucket``."""
+        dets = self.detect_batch(rgbs, K_windows, T_cam_world)
+        if find_bucket:
+            return dets
+        return [replace(d, bucket_uv_px=_nan2(), bucket_xyz_world=np.full(3, np.nan), bucket_found=False)
+                for d in dets]

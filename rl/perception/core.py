@@ -26,6 +26,7 @@ from typing import Any, NamedTuple, Protocol
 import numpy as np
 
 from rl.env.observation import ObservationLayout
+from rl.perception.native import NativeReads, NativeSensor
 from sim import SceneConfig
 from vision.types import Detection, DetectorProtocol
 
@@ -49,6 +50,8 @@ class View:
         window: ``(u0, v0, w, h)``: ``rgb`` is only this window of the full frame (the
             tracker's fast path) and ``K`` the window's (:func:`kinematics.window_intrinsics`);
             None: the full frame.
+        native: the sensor at its native resolution, to read regions of interest from
+            (:class:`~rl.perception.native.NativeSensor`; ``EnvConfig.sensor_px``); None: none.
     """
 
     ball_xyz: np.ndarray
@@ -57,6 +60,7 @@ class View:
     K: np.ndarray | None = None
     T_cam_world: np.ndarray | None = None
     window: tuple[int, int, int, int] | None = None
+    native: NativeSensor | None = None
 
 
 @dataclass(frozen=True)
@@ -156,12 +160,14 @@ class DetectorSource:
 
     Args:
         detector: anything with ``detect_batch(rgbs, Ks, Ts)``.
+        native: reads the ball and the bucket of each full frame again at the sensor's native
+            resolution (views that carry a ``native`` sensor); None: the frames' detections.
     """
 
     needs_frame = True
 
-    def __init__(self, detector: DetectorProtocol) -> None:
-        self.detector = detector
+    def __init__(self, detector: DetectorProtocol, native: NativeReads | None = None) -> None:
+        self.detector, self.native = detector, native
 
     def estimate(self, views: Sequence[View]) -> list[Detection]:
         """Detect the views' frames, each with its own camera: the full frames in one batch,
@@ -178,6 +184,8 @@ class DetectorSource:
             dets = (detect or self.detector.detect_batch)(rgbs, Ks, Ts)
             for k, d in zip(idx, dets, strict=True):
                 out[k] = d
+        if self.native is not None:
+            return self.native.refine(views, out)  # type: ignore[arg-type]
         return out  # type: ignore[return-value]
 
 

@@ -17,7 +17,7 @@ from rl.perception.colour_detector import COLOUR, ColourDetector
 from sim import SceneConfig
 from vision.types import DetectorProtocol
 
-__all__ = ["DetectorSpec", "load_detector", "pick_backend"]
+__all__ = ["DetectorSpec", "load_detector", "load_native_detector", "pick_backend"]
 
 log = logging.getLogger(__name__)
 
@@ -34,6 +34,8 @@ class DetectorSpec:
             (:func:`pick_backend`: where the process loads it).
         window: a lighter checkpoint that segments the tracker's windows, or None.
         device: torch device of the checkpoint ("auto" picks).
+        native: a checkpoint trained at the sensor's native resolution, for the reads of
+            :mod:`rl.perception.native` (``EnvConfig.native_detector``), or None.
         tracker_noise: the tracker's noise fitted to the checkpoint (its ``tracker.json``),
             laid over the tracker's config in tracker mode; None: the defaults.
     """
@@ -42,6 +44,7 @@ class DetectorSpec:
     backend: str = "auto"
     window: str | Path | None = None
     device: str = "auto"
+    native: str | Path | None = None
     tracker_noise: dict[str, float] | None = field(default=None, compare=False)
 
     @property
@@ -85,6 +88,22 @@ def load_detector(spec: DetectorSpec, scene: SceneConfig | None = None, image_si
         return Detector.load(spec.detector, device=spec.device, backend=backend, window=spec.window)
     except (OSError, ValueError, KeyError, RuntimeError) as exc:
         raise UserError(f"cannot load detector checkpoint {spec.detector}: {exc}") from exc
+
+
+def load_native_detector(spec: DetectorSpec, scene: SceneConfig | None = None, image_size_px: int = 128
+                         ) -> DetectorProtocol:
+    """The detector of the native reads: ``spec.native``'s checkpoint, or the colour stand-in
+    (which reads any scale) when it is the detector.
+
+    Raises:
+        UserError: a checkpoint detector without a native one, or one that cannot be read.
+    """
+    if spec.native is None:
+        if spec.is_colour:
+            return load_detector(spec, scene, image_size_px)
+        raise UserError("sensor_px needs native_detector= (--native-detector): a checkpoint trained at the "
+                        "sensor's resolution (python -m datagen render --resolution 512, then vision train)")
+    return load_detector(replace(spec, detector=spec.native, window=None, native=None), scene, image_size_px)
 
 
 def pick_backend(backend: str, device: str = "auto") -> str:

@@ -28,7 +28,8 @@ from rl.perception.core import (
     Perception,
     nominal_priors,
 )
-from rl.perception.detectors import DetectorSpec, load_detector
+from rl.perception.detectors import DetectorSpec, load_detector, load_native_detector
+from rl.perception.native import NativeReads
 from rl.perception.tracking import TrackerFilter, tracker_config_for
 from rl.perception.wrappers import PerceptionVecEnv, PerceptionWrapper, Sensor
 from sim import SceneConfig
@@ -61,7 +62,9 @@ def make_perception(config: EnvConfig, scene: SceneConfig, layout: ObservationLa
         return Perception(OracleSource(), layout, priors, n_envs)
     if detector is None:
         raise UserError(f"source={config.source!r} needs a detector: a vision checkpoint folder or \"colour\"")
-    source = DetectorSource(load_detector(detector, scene, config.image_size_px))
+    native = (NativeReads(load_native_detector(detector, scene, config.image_size_px), config.native_ball_px,
+                          config.native_bucket_px) if config.sensor_px else None)
+    source = DetectorSource(load_detector(detector, scene, config.image_size_px), native)
     make_filter: Any = LastEstimateFilter
     if config.source == "tracker":
         radii = tuple(looks.ball_radii or ()) if looks is not None else ()

@@ -25,6 +25,7 @@ from kinematics import window_intrinsics
 from rl.env.config import EnvConfig, EstimateNoise
 from rl.env.core import BucketStrikeEnv
 from rl.perception.core import Job, Perception, View
+from rl.perception.native import NativeSensor, native_intrinsics
 
 __all__ = ["EstimateNoiser", "PerceptionVecEnv", "PerceptionWrapper", "Sensor", "find_sensor"]
 
@@ -51,6 +52,11 @@ class Sensor(gym.Wrapper):
         self.base: BucketStrikeEnv = env.unwrapped  # type: ignore[assignment]
         self.frames, self.every = config.source != "oracle", max(config.detect_every, 1)
         self.nominal, self.latency = config.calibration == "nominal", config.latency_frames
+        self.sensor_px = int(config.sensor_px)
+        if self.sensor_px and self.sensor_px <= config.image_size_px:
+            raise UserError(f"sensor_px={config.sensor_px}: the native resolution must exceed the "
+                            f"acquisition frame's image_size_px={config.image_size_px} (0: no native reads)")
+        self._K_native = self.base.camera_at(self.sensor_px).K if self.sensor_px else None
         self.next_box: tuple[int, int, int, int] | None = None
         """The window to render for the next observation only (None: the full frame)."""
         self._held: View | None = None
@@ -65,11 +71,19 @@ class Sensor(gym.Wrapper):
             told = base.base_camera if self.nominal else base.camera  # what the detector is told
             box = None if new_episode else self.next_box
             K = told.K if box is None else window_intrinsics(told.K, box)
-            view = View(ball, bucket, base.render_frame(box), K, told.T_cam_world, box)
+            native = self._native(told.K, told.T_cam_world) if box is None and self.sensor_px else None
+            view = View(ball, bucket, base.render_frame(box), K, told.T_cam_world, box, native)
         self.next_box = None
         if self.latency and view is not None:  # hand over the previous frame, keep this one
             view, self._held = (view if new_episode else self._held), view
         return view
+
+    def _native(self, K_told: np.ndarray, T_told: np.ndarray) -> NativeSensor:
+        """The sensor at native resolution, with the told camera (the acquisition frame's
+        ``K_told`` carried over to the native size; the renders are the episode's camera's)."""
+        base, px = self.base, self.sensor_px
+        K = native_intrinsics(K_told, base.base_camera.K, self._K_native)
+        return NativeSensor(K, T_told, px, lambda box: base.render_frame(box, px))
 
     def _sense(self, info: dict[str, Any], new_episode: bool) -> dict[str, Any]:
         view = self._view(new_episode)

@@ -155,6 +155,10 @@ class EnvConfig:
     """With ``sensor_px``: the side of the ball's region of interest, native pixels."""
     native_bucket_px: int = 128
     """With ``sensor_px``: the side of the bucket's region of interest, native pixels."""
+    native_window_px: int = 64
+    """With ``sensor_px``, tracker mode: the fast path's window is read at native resolution,
+    this side, native pixels, centred where the ``window_px`` window of the acquisition frame
+    would be."""
     detector_backend: str = "auto"
     """Detector mode: the network's runtime, "torch", "onnxruntime" or "auto" (torch on CUDA and
     where bf16 is native, ONNX Runtime on other CPUs: ``rl.perception.detectors.pick_backend``)."""

@@ -171,17 +171,21 @@ class DetectorSource:
 
     def estimate(self, views: Sequence[View]) -> list[Detection]:
         """Detect the views' frames, each with its own camera: the full frames in one batch,
-        the windows (the tracker's fast path) in one batch per window size."""
+        the windows (the tracker's fast path) in one batch per window size; windows of the
+        sensor at native resolution with the native reads' detector, and the full frames' ball
+        and bucket read again at that resolution (:class:`~rl.perception.native.NativeReads`)."""
         out: list[Detection | None] = [None] * len(views)
-        groups: dict[tuple[bool, tuple[int, ...]], list[int]] = {}
-        for k, v in enumerate(views):
-            groups.setdefault((v.window is not None, v.rgb.shape), []).append(k)  # type: ignore[union-attr]
-        for (windowed, _), idx in groups.items():
+        groups: dict[tuple[bool, bool, tuple[int, ...]], list[int]] = {}
+        for k, v in enumerate(views):  # a window with a native sensor is one of its windows
+            key = (v.window is not None, v.window is not None and v.native is not None, v.rgb.shape)  # type: ignore[union-attr]
+            groups.setdefault(key, []).append(k)
+        for (windowed, native, _), idx in groups.items():
             rgbs = np.stack([views[k].rgb for k in idx])
             Ks = np.stack([views[k].K for k in idx])
             Ts = np.stack([views[k].T_cam_world for k in idx])
-            detect = getattr(self.detector, "detect_windows", None) if windowed else None
-            dets = (detect or self.detector.detect_batch)(rgbs, Ks, Ts)
+            detector = self.native.detector if native and self.native is not None else self.detector
+            detect = getattr(detector, "detect_windows", None) if windowed else None
+            dets = (detect or detector.detect_batch)(rgbs, Ks, Ts)
             for k, d in zip(idx, dets, strict=True):
                 out[k] = d
         if self.native is not None:

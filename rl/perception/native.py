@@ -23,7 +23,7 @@ import numpy as np
 from kinematics import clamp_window, project, window_intrinsics
 from vision.types import Detection
 
-__all__ = ["NativeReads", "NativeSensor", "native_intrinsics"]
+__all__ = ["NativeReads", "NativeSensor", "native_intrinsics", "native_window", "to_frame_px"]
 
 
 def native_intrinsics(K_told: np.ndarray, K_frame: np.ndarray, K_native: np.ndarray) -> np.ndarray:
@@ -56,6 +56,24 @@ class NativeSensor:
     T_cam_world: np.ndarray
     size: int
     read: Callable[[tuple[int, int, int, int]], np.ndarray]
+
+
+def to_frame_px(uv: np.ndarray, K_from: np.ndarray, K_to: np.ndarray) -> np.ndarray:
+    """Pixels ``(..., 2)`` of one camera (a native window's ``K_from``) as pixels of another with
+    the same pose (the acquisition frame's ``K_to``): the same rays."""
+    uv = np.asarray(uv, float)
+    rays = np.einsum("ij,...j->...i", np.linalg.inv(np.asarray(K_from, float)),
+                     np.concatenate([uv, np.ones((*uv.shape[:-1], 1))], axis=-1))
+    uvw = np.einsum("ij,...j->...i", np.asarray(K_to, float), rays)
+    return uvw[..., :2] / uvw[..., 2:3]
+
+
+def native_window(box: tuple[int, int, int, int], K_frame: np.ndarray, native: NativeSensor,
+                  side: int) -> tuple[int, int, int, int]:
+    """The native window of ``side`` pixels centred on the acquisition frame's window ``box``."""
+    u0, v0, w, h = box
+    centre = to_frame_px(np.array([u0 + (w - 1) / 2.0, v0 + (h - 1) / 2.0]), K_frame, native.K)
+    return clamp_window(centre, (side, side), (native.size, native.size))
 
 
 class NativeReads:
@@ -110,14 +128,8 @@ def _merge(det: Detection, fine: Detection, what: str, view: Any, nat: NativeSen
     if not (fine.ball_found and np.all(np.isfinite(fine.ball_xyz_world))):
         return det
     scale = float(view.K[0, 0] / nat.K[0, 0])  # acquisition pixels per native pixel
-    Kw = window_intrinsics(nat.K, box)
-    # the silhouette's centre, a pixel of the native window: its ray meets the ball's plane
-    # where the frame's pixel of the same ray is
-    sil = fine.ball_uv_silhouette_px
-    if np.all(np.isfinite(sil)):
-        ray = np.linalg.solve(Kw, np.array([*sil, 1.0]))
-        uvw = np.asarray(view.K, float) @ ray
-        sil = uvw[:2] / uvw[2]
+    # the silhouette's centre, a pixel of the native window: the frame's pixel on the same ray
+    sil = to_frame_px(fine.ball_uv_silhouette_px, window_intrinsics(nat.K, box), view.K)
     return replace(det, ball_xyz_world=fine.ball_xyz_world,
                    ball_uv_px=project(fine.ball_xyz_world, view.K, view.T_cam_world),
                    ball_radius_px=fine.ball_radius_px * scale, ball_partial=fine.ball_partial,

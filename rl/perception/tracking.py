@@ -20,6 +20,7 @@ import numpy as np
 
 from kinematics.camera import PinholeCamera
 from rl.perception.core import Estimate, View
+from rl.perception.native import to_frame_px
 from sim import SceneConfig
 from vision.tracking import (
     BallObservation,
@@ -107,7 +108,8 @@ class TrackerFilter:
             self._start(det, view)
         obs = BallObservation.from_detection(det)
         if view is not None and view.window is not None and obs.found:  # window pixels -> the frame's
-            obs = replace(obs, u_px=obs.u_px + view.window[0], v_px=obs.v_px + view.window[1], window=view.window)
+            obs = _in_frame(obs, view, self.camera.K) if view.native is not None else \
+                replace(obs, u_px=obs.u_px + view.window[0], v_px=obs.v_px + view.window[1], window=view.window)
         state = self.tracker.update(obs)
         early = state.regime == "none" and det.ball_found and bool(np.all(np.isfinite(det.ball_xyz_world)))
         if early:  # before the track locks: the detection itself
@@ -134,6 +136,17 @@ class TrackerFilter:
         self.last = Estimate(self.ball_xyz, self.bucket_xyz, bool(state.found or detected), self._bucket_found,
                              self.velocity)
         return self.last
+
+
+def _in_frame(obs: BallObservation, view: View, K_frame: np.ndarray) -> BallObservation:
+    """A measurement in a window of the sensor at native resolution, in the acquisition frame's
+    pixels (the tracker's): the same rays, the radius and mass scaled, the window's corners too."""
+    _, _, w, h = view.window  # type: ignore[misc]
+    uv, a, b = to_frame_px(np.array([[obs.u_px, obs.v_px], [0.0, 0.0], [w, h]], float), view.K, K_frame)
+    s = float(K_frame[0, 0] / view.K[0, 0])
+    mass = None if obs.mass_px is None else obs.mass_px * s * s
+    return replace(obs, u_px=float(uv[0]), v_px=float(uv[1]), radius_px=obs.radius_px * s, mass_px=mass,
+                   window=(float(a[0]), float(a[1]), float(b[0] - a[0]), float(b[1] - a[1])))
 
 
 def track_frames(detections: list[Detection | None], frames: list[np.ndarray], K: np.ndarray,

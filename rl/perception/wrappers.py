@@ -25,7 +25,7 @@ from kinematics import window_intrinsics
 from rl.env.config import EnvConfig, EstimateNoise
 from rl.env.core import BucketStrikeEnv
 from rl.perception.core import Job, Perception, View
-from rl.perception.native import NativeSensor, native_intrinsics
+from rl.perception.native import NativeSensor, native_intrinsics, native_window
 
 __all__ = ["EstimateNoiser", "PerceptionVecEnv", "PerceptionWrapper", "Sensor", "find_sensor"]
 
@@ -57,6 +57,7 @@ class Sensor(gym.Wrapper):
             raise UserError(f"sensor_px={config.sensor_px}: the native resolution must exceed the "
                             f"acquisition frame's image_size_px={config.image_size_px} (0: no native reads)")
         self._K_native = self.base.camera_at(self.sensor_px).K if self.sensor_px else None
+        self.native_window_px = int(config.native_window_px)
         self.next_box: tuple[int, int, int, int] | None = None
         """The window to render for the next observation only (None: the full frame)."""
         self._held: View | None = None
@@ -69,10 +70,16 @@ class Sensor(gym.Wrapper):
             view = View(ball, bucket)
         elif base.steps % self.every == 0:
             told = base.base_camera if self.nominal else base.camera  # what the detector is told
+            K_told, T_told = told.K, told.T_cam_world
             box = None if new_episode else self.next_box
-            K = told.K if box is None else window_intrinsics(told.K, box)
-            native = self._native(told.K, told.T_cam_world) if box is None and self.sensor_px else None
-            view = View(ball, bucket, base.render_frame(box), K, told.T_cam_world, box, native)
+            native = self._native(K_told, T_told) if self.sensor_px else None
+            if box is None:
+                view = View(ball, bucket, base.render_frame(), K_told, T_told, None, native)
+            elif native is None:
+                view = View(ball, bucket, base.render_frame(box), window_intrinsics(K_told, box), T_told, box)
+            else:  # the tracker's window, read at the sensor's native resolution
+                nbox = native_window(box, K_told, native, self.native_window_px)
+                view = View(ball, bucket, native.read(nbox), window_intrinsics(native.K, nbox), T_told, nbox, native)
         self.next_box = None
         if self.latency and view is not None:  # hand over the previous frame, keep this one
             view, self._held = (view if new_episode else self._held), view

@@ -108,3 +108,26 @@ def test_a_wrong_native_set_up_is_one_clear_error() -> None:
         load_native_detector(DetectorSpec("runs/some/vision"))
     with pytest.raises(UserError, match="exceed"):
         gym.make(AIM, detector="colour", sensor_px=128)
+
+
+def test_the_trackers_windows_are_read_at_native_resolution() -> None:
+    env = gym.make("BucketStrikeAim-Tracker-v0", detector="colour", sensor_px=512, native_window_px=64)
+    base, renders, errors = env.unwrapped, [], []
+    render = base.render_frame
+    base.render_frame = lambda box=None, px=None: renders.append((box, px)) or render(box, px)  # type: ignore[method-assign]
+    try:
+        env.reset(seed=1)
+        sensor = find_sensor(env)
+        windows = 0
+        for _ in range(8):
+            _, _, _, _, info = env.step(np.array([0.0, 0.0, 0.3], np.float32))
+            windows += info["window"]
+            est = sensor.perception.filters[0].last  # type: ignore[attr-defined]
+            errors.append(1e3 * np.linalg.norm(est.ball_xyz_world[:2] - base.truth()[0][:2]))
+    finally:
+        env.close()
+    assert windows >= 6
+    native = [box[2:] for box, px in renders if px == 512]  # the windows, and the full frames' reads
+    assert native.count((64, 64)) >= windows
+    assert not [box for box, px in renders if px is None and box is not None]  # no acquisition-frame window
+    assert np.median(errors) < 0.3, errors  # the colour stand-in at 128 px: about 0.4 mm

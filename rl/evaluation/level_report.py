@@ -13,8 +13,8 @@ Protocols:
   (``--fig9-runs``), evaluated on the y grid, ball at (``--fig9-x``, U(-y, y)).
 
 Every condition is ``--episodes`` seeded episodes (the same starts for every policy) with a
-95% Wilson interval. Detector-mode rows (``--detector``) use the level's detector-mode
-settings (nominal calibration for ``aim``). The tolerance curves inject a per-episode bias
+95% Wilson interval. The perceiving columns (``--detector``) are each source (``--sources``)
+under each camera model (``--calibrations``: scene, nominal, frame), the same seeds for all. The tolerance curves inject a per-episode bias
 and a per-observation noise into both estimates in oracle mode (``rl.env.config.EstimateNoise``)
 and mark the detector's own error, measured in the loop against the simulator.
 """
@@ -52,7 +52,7 @@ from rl.spec import RunSpec, resolve_spec
 from rl.training.run import learning_curve, load_run_config
 from rl.vec.factory import make_env, make_vec_env
 
-__all__ = ["LevelReportArgs", "level_report"]
+__all__ = ["LevelReportArgs", "level_report", "perceiving_mode"]
 
 NO_NOISE = EstimateNoise()
 """The estimates as the source gives them."""
@@ -73,7 +73,20 @@ class LevelReportArgs:
     """PPO run folders (or checkpoints) trained at the fixed start (the paper's Fig. 9
     protocol), one per seed."""
     detector: str | None = None
-    """A vision checkpoint for the detector-mode rows (None: oracle rows only)."""
+    """A vision checkpoint (or "colour") for the perceiving rows (None: oracle rows only)."""
+    sources: tuple[str, ...] = ("detector",)
+    """With --detector: the perceiving sources, "detector" (every frame detected) and/or
+    "tracker" (the frames through the 3-D ball tracker)."""
+    calibrations: tuple[str, ...] = ("scene", "nominal", "frame")
+    """With --detector: each perceiving row under each camera model: "scene" (calibrated from
+    the frame each episode), "nominal" (the rig's, the stress case), "frame" (the exact camera)."""
+    sensor_px: int = 0
+    """With --detector: the sensor's native resolution for the reads of rl.perception.native
+    (0: the acquisition frame alone)."""
+    native_detector: str | None = None
+    """With --sensor-px and a checkpoint: the network trained at that resolution."""
+    window_detector: str | None = None
+    """Tracker rows: a lighter checkpoint that segments the acquisition frame's windows."""
     episodes: int = 300
     """Episodes per condition."""
     ys: tuple[float, ...] = FIG9_YS
@@ -128,6 +141,13 @@ class LevelReportArgs:
         check_at_least("--error-episodes", self.error_episodes)
         check_at_least("--seed", self.seed, 0)
         check_at_least("--n-envs", self.n_envs)
+        for source in self.sources:
+            check_choice("--sources", source, ("detector", "tracker"))
+        for c in self.calibrations:
+            check_choice("--calibrations", c, ("scene", "nominal", "frame"))
+        if self.detector is not None and not (self.sources and self.calibrations):
+            raise UserError("--sources and --calibrations: give at least one each with --detector")
+        check_at_least("--sensor-px", self.sensor_px, 0)
         if self.target_success is not None:
             check_range("--target-success", self.target_success, 0, 1)
         if self.step_budget is not None:
@@ -159,15 +179,21 @@ class _Evaluator:
 
     def __init__(self, args: LevelReportArgs, bar: Any) -> None:
         self.args, self.bar = args, bar
-        oracle_id, det_id = f"{args.level}-Oracle-v0", f"{args.level}-Detector-v0"
+        oracle_id = f"{args.level}-Oracle-v0"
         if oracle_id not in ENV_IDS:
             raise UserError(f"--level {args.level}: no such ids (known: "
                             f"{', '.join(sorted({i.rsplit('-', 2)[0] for i in ENV_IDS}))})")
         self.task = task_for(oracle_id)
         self.specs: dict[str, RunSpec] = {"oracle": resolve_spec(oracle_id, latency_frames=args.latency_frames)}
         if args.detector is not None:
-            self.specs["detector"] = resolve_spec(det_id, args.detector, latency_frames=args.latency_frames)
-        self.looks_from = self.specs["detector"].looks_from if args.detector is not None else None
+            for source in args.sources:
+                for c in args.calibrations:
+                    self.specs[perceiving_mode(source, c)] = resolve_spec(
+                        f"{args.level}-{source.title()}-v0", args.detector, latency_frames=args.latency_frames,
+                        calibration=c, sensor_px=args.sensor_px, native_detector=args.native_detector,
+                        window_detector=args.window_detector)
+        self.perceiving = [m for m in self.specs if m != "oracle"]
+        self.looks_from = self.specs[self.perceiving[0]].looks_from if self.perceiving else None
         self._venvs: dict[tuple[str, EstimateNoise], Any] = {}
 
     def venv(self, mode: str, noise: EstimateNoise = NO_NOISE) -> Any:
@@ -193,9 +219,14 @@ class _Evaluator:
         self._venvs.clear()
 
 
-def _detector_errors(ev: _Evaluator, n: int) -> dict[str, Any]:
-    """The detector's in-loop error at reset (nominal calibration and all), against the truth."""
-    spec = ev.specs["detector"]
+def perceiving_mode(source: str, calibration: str) -> str:
+    """A perceiving row's name: its source and its camera model."""
+    return f"{source} ({calibration})"
+
+
+def _detector_errors(ev: _Evaluator, mode: str, n: int) -> dict[str, Any]:
+    """The perception's in-loop error at reset (its calibration and all), against the truth."""
+    spec = ev.specs[mode]
     env = make_env(replace(spec, detector=replace(spec.detector, device="cpu")))  # type: ignore[arg-type]
     base, layout = env.unwrapped, ev.task.layout
     ball, bucket = [], []
@@ -248,8 +279,9 @@ def _plots(metrics: dict[str, Any], out: Path) -> None:
     tol = metrics.get("tolerance")
     if not tol:
         return
-    err = metrics.get("detector_error") or {}
-    marks = [(err[w]["p95_mm"], f"detector {w} p95 {err[w]['p95_mm']:.1f} mm") for w in ("ball", "bucket")
+    errors = metrics.get("detector_error") or {}
+    mode, err = next(iter(errors.items())) if errors else ("", {})
+    marks = [(err[w]["p95_mm"], f"{mode} {w} p95 {err[w]['p95_mm']:.1f} mm") for w in ("ball", "bucket")
              if w in err and np.isfinite(err[w]["p95_mm"])]
     panels = [(label, {name: [{"x": r["mm"], **r} for r in rows] for name, rows in tol[kind].items()})
               for kind, label in (("bias", "bias on both estimates (mm)"),
@@ -263,7 +295,8 @@ def level_report(args: LevelReportArgs) -> int:
     ppo = [_ppo(r, args.best, args.allow_pickle) for r in args.runs]
     fig9 = [_ppo(r, args.best, args.allow_pickle) for r in args.fig9_runs]
     args.out.mkdir(parents=True, exist_ok=True)
-    modes = ["oracle"] + (["detector"] if args.detector else [])
+    modes = ["oracle"] + [perceiving_mode(s, c) for s in args.sources for c in args.calibrations
+                          if args.detector is not None]
     n_pooled = len(args.pusher_speeds) + 1 + len(modes) * (1 + len(ppo)) + len(fig9)
     n_grid = len(args.ys) * (2 + len(ppo) + len(fig9))
     n_tol = (len(args.biases_mm) + len(args.sigmas_mm)) * (1 + bool(ppo)) if args.tolerance_episodes else 0
@@ -290,10 +323,11 @@ def level_report(args: LevelReportArgs) -> int:
         if fig9:  # the Fig. 9 protocol's policy is judged on the y grid; pooled in oracle mode only
             pooled["ppo (Fig. 9 training)"] = {"oracle": [ev.run(p, "oracle") for p, _ in fig9]}
         metrics["pooled"] = pooled
+        metrics["modes"] = modes
         if ppo and args.detector:
             o = np.mean([r["success_rate"] for r in pooled["ppo"]["oracle"]])
-            d = np.mean([r["success_rate"] for r in pooled["ppo"]["detector"]])
-            metrics["gap_points"] = float(100 * (o - d))
+            metrics["gap_points"] = {m: float(100 * (o - np.mean([r["success_rate"] for r in pooled["ppo"][m]])))
+                                     for m in ev.perceiving}
         grid_policies: dict[str, Policy] = {"scripted striker": striker,
                                             f"no-aim pusher ({best_v:g} m/s)": pushers[best_v]}
         grid_policies |= {f"ppo seed {info.get('seed')}": p for p, info in ppo}
@@ -302,7 +336,7 @@ def level_report(args: LevelReportArgs) -> int:
             name: [{"y_m": y, **ev.run(pol, "oracle", {"ball_x_m": args.fig9_x, "ball_y_range_m": y}, 1000 * (j + 1))}
                    for j, y in enumerate(args.ys)] for name, pol in grid_policies.items()}
         if args.detector:
-            metrics["detector_error"] = _detector_errors(ev, args.error_episodes)
+            metrics["detector_error"] = {m: _detector_errors(ev, m, args.error_episodes) for m in ev.perceiving}
         if args.tolerance_episodes:
             tol_policies: dict[str, Policy] = {"scripted striker": striker}
             if ppo:

@@ -49,22 +49,26 @@ def report_text(m: dict[str, Any]) -> str:
     lines = [f"# {m['level']}: baselines, PPO and both protocols", "",
              f"{m['episodes']} episodes per condition, seed {a['seed']}; success with its 95% Wilson "
              "interval; PPO is the mean over its seeds with the min and max.", "",
-             "## Our protocol: the level's whole reset range, pooled", "",
-             "| policy | oracle | detector |", "| --- | --- | --- |"]
+             "## Our protocol: the level's whole reset range, pooled", ""]
     pooled = m["pooled"]
+    modes = m.get("modes") or ["oracle", "detector"]  # older metrics: one detector column
+    lines += ["| policy | " + " | ".join(modes) + " |", "| --- |" + " --- |" * len(modes)]
     for name, row in pooled.items():
         if name.startswith("ppo"):
             continue
-        lines.append(f"| {name} | {_cell(row['oracle'])} | {_cell(row['detector']) if row.get('detector') else '-'} |")
+        lines.append(f"| {name} | " + " | ".join(_cell(row[k]) if row.get(k) else "-" for k in modes) + " |")
     for name in ("ppo", "ppo (Fig. 9 training)"):
         if name in pooled:
-            o, d = pooled[name]["oracle"], pooled[name].get("detector")
-            lines.append(f"| {name} | {_seeds_cell(o)} | {_seeds_cell(d) if d else '-'} |")
+            row = pooled[name]
+            lines.append(f"| {name} | " + " | ".join(_seeds_cell(row[k]) if row.get(k) else "-" for k in modes) + " |")
     if "pusher_speeds" in m:
         each = ", ".join(f"{v:g} m/s: {100 * r['success_rate']:.1f}%" for v, r in m["pusher_speeds"].items())
         lines += ["", f"No-aim pusher, each speed (oracle): {each}; the table shows the best."]
-    if "gap_points" in m:
-        lines += ["", f"PPO oracle minus detector success: {m['gap_points']:+.1f} points (mean over seeds)."]
+    gaps = m.get("gap_points")
+    if gaps is not None:
+        gaps = gaps if isinstance(gaps, dict) else {"detector": gaps}
+        lines += ["", "PPO oracle minus perceiving success (mean over seeds): "
+                  + ", ".join(f"{k} {v:+.1f} points" for k, v in gaps.items()) + "."]
     lines += _failure_table(pooled)
     lines += ["", f"## The y grid: ball at ({a['fig9_x']:g}, U(-y, y)), the bucket drawn as usual", "",
               "| policy | " + " | ".join(f"y = {y:g} m" for y in m["ys"]) + " |",
@@ -83,16 +87,21 @@ def report_text(m: dict[str, Any]) -> str:
             lines.append(f"- `{t['run']}`: {t.get('env_id')}, {t.get('timesteps')} env steps, {wall}"
                          f"seed {t.get('seed')}{shaping}{start}{noisy}")
     if m.get("detector_error"):
-        e = m["detector_error"]
-        lines += ["", f"## The detector in the loop ({m.get('detector')}; looks: {m.get('looks_from')})", "",
-                  f"Error at reset over {e['resets']} resets, against the simulator (nominal calibration where "
-                  f"the level uses it): ball median {e['ball']['median_mm']:.1f} mm, p95 {e['ball']['p95_mm']:.1f} mm "
-                  f"({e['ball']['n']} found); bucket median {e['bucket']['median_mm']:.1f} mm, p95 "
-                  f"{e['bucket']['p95_mm']:.1f} mm ({e['bucket']['n']} found)."]
-        if "mean_xy_mm" in e["ball"] and "mean_xy_mm" in e["bucket"]:
-            (bx, by), (kx, ky) = e["ball"]["mean_xy_mm"], e["bucket"]["mean_xy_mm"]
-            lines[-1] += (f" Mean signed error (x, y): ball ({bx:+.1f}, {by:+.1f}) mm, bucket ({kx:+.1f}, "
-                          f"{ky:+.1f}) mm (near zero: the error is each episode's camera, not a bias).")
+        errors = m["detector_error"]
+        if "ball" in errors:  # older metrics: one detector mode
+            errors = {"detector": errors}
+        lines += ["", f"## Perception in the loop ({m.get('detector')}; looks: {m.get('looks_from')})", "",
+                  "Error at reset in the table plane against the simulator, each row over the same resets "
+                  "(mean signed error near zero: the error is each episode's, not a bias):", "",
+                  "| mode | resets | ball median / p95 | ball found | bucket median / p95 | bucket found "
+                  "| mean signed ball (x, y) | mean signed bucket (x, y) |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for mode, e in errors.items():
+            b, k = e["ball"], e["bucket"]
+            (bx, by), (kx, ky) = b.get("mean_xy_mm", [np.nan] * 2), k.get("mean_xy_mm", [np.nan] * 2)
+            lines.append(f"| {mode} | {e['resets']} | {b['median_mm']:.2f} / {b['p95_mm']:.2f} mm | {b['n']} | "
+                         f"{k['median_mm']:.2f} / {k['p95_mm']:.2f} mm | {k['n']} | ({bx:+.2f}, {by:+.2f}) mm | "
+                         f"({kx:+.2f}, {ky:+.2f}) mm |")
     if m.get("tolerance"):
         lines += ["", "## Tolerance to perception error (oracle mode plus injected error)", "",
                   f"{m['tolerance']['episodes']} episodes per point.", "",

@@ -1,12 +1,14 @@
 """The simulated world: the only package that imports pybullet.
 
 Public API: :class:`World` (arm, table, ball, bucket in one PyBullet client),
-:func:`render` (RGB, class-id mask, metric depth from the top-down camera), the
+:func:`render` (RGB, class-id mask, metric depth from the top-down camera),
+:class:`WindowRenderer` (the same pixels at the cost of the moving bodies), the
 scene configs, the arm's URDF writer and the class ids of the masks.
 """
 
 from sim.camera import Frame, LightConfig, render, render_window
 from sim.classes import CLASS_IDS, CLASS_NAMES
+from sim.compositor import WindowRenderer
 from sim.config import (
     BallConfig,
     BucketConfig,
@@ -29,6 +31,7 @@ __all__ = [
     "SceneConfig",
     "ContactConfig",
     "TableConfig",
+    "WindowRenderer",
     "World",
     "arm_urdf",
     "render",

@@ -101,18 +101,37 @@ def render_window(world: World, camera: CameraConfig | None, light: LightConfig 
         ValueError: the box is empty or not inside the full frame.
     """
     cam = camera if camera is not None else world.scene.camera
+    K, proj = window_projection(cam, box)
+    return _render(world, cam, light, int(box[2]), int(box[3]), proj, K)
+
+
+def window_projection(cam: CameraConfig, box: tuple[int, int, int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """The window ``box = (u0, v0, w, h)``'s ``K`` (3, 3) and OpenGL projection matrix (4, 4).
+
+    Raises:
+        ValueError: the box is empty or not inside ``cam``'s full frame.
+    """
     u0, v0, w, h = (int(b) for b in box)
     if not (w > 0 and h > 0 and u0 >= 0 and v0 >= 0 and u0 + w <= cam.width and v0 + h <= cam.height):
         raise ValueError(f"window {tuple(box)} (u0, v0, w, h) is not inside the {cam.width}x{cam.height} "
                          "frame: use kinematics.clamp_window to place it")
     K = window_intrinsics(cam.K, (u0, v0, w, h))
-    proj = projection_matrix_from_intrinsics(K, w, h, cam.near, cam.far, cam.principal_offset_px)
-    return _render(world, cam, light, w, h, proj, K)
+    return K, projection_matrix_from_intrinsics(K, w, h, cam.near, cam.far, cam.principal_offset_px)
 
 
 def _render(world: World, cam: CameraConfig, light: LightConfig | None, width: int, height: int,
             projection_matrix: np.ndarray, K: np.ndarray) -> Frame:
     """TinyRenderer through ``cam``'s pose with the given projection matrix and image size."""
+    rgb, seg, depth_m = render_raw(world, cam, light, width, height, projection_matrix)
+    lut = world.class_lut()
+    mask = lut[np.clip(seg, -1, len(lut) - 2) + 1]
+    return Frame(rgb=rgb, mask=mask, depth_m=depth_m, K=K, T_cam_world=cam.T_cam_world)
+
+
+def render_raw(world: World, cam: CameraConfig, light: LightConfig | None, width: int, height: int,
+               projection_matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """TinyRenderer's buffers: RGB ``(h, w, 3)`` uint8, body ids ``(h, w)`` int64 (-1: none) and
+    depth along the optical axis ``(h, w)`` float32, metres."""
     lt = light if light is not None else LightConfig()
     w, h, rgba, depth, seg = world.client.getCameraImage(
         width,
@@ -129,9 +148,7 @@ def _render(world: World, cam: CameraConfig, light: LightConfig | None, width: i
         renderer=pb.ER_TINY_RENDERER,
     )
     rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[..., :3].copy()
-    seg = np.asarray(seg, dtype=np.int64).reshape(h, w)
-    lut = world.class_lut()
     # Without ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX the buffer holds body ids (-1: none).
-    mask = lut[np.clip(seg, -1, len(lut) - 2) + 1]
+    seg = np.asarray(seg, dtype=np.int64).reshape(h, w)
     depth_m = cam.depth_from_buffer(np.asarray(depth).reshape(h, w)).astype(np.float32)
-    return Frame(rgb=rgb, mask=mask, depth_m=depth_m, K=K, T_cam_world=cam.T_cam_world)
+    return rgb, seg, depth_m

@@ -1,4 +1,4 @@
-"""``python -m sim``: render one scene and picture the arm (the foundation's demo)."""
+"""``python -m sim``: render one scene and picture the arm (the foundation's demo); benchmark the renderers."""
 
 from __future__ import annotations
 
@@ -9,14 +9,27 @@ from pathlib import Path
 
 import numpy as np
 
-from armstrike import UserError, atomic_path, check_finite, check_range, pyplot, run_cli
+from armstrike import (
+    UserError,
+    atomic_path,
+    atomic_write,
+    check_at_least,
+    check_choice,
+    check_finite,
+    check_range,
+    machine_line,
+    progress,
+    pyplot,
+    run_cli,
+    write_json,
+)
 from kinematics import forward, inverse
 from sim.camera import render
 from sim.config import SceneConfig
 from sim.viz import colorize_mask, draw_arm, side_view
 from sim.world import World
 
-__all__ = ["SnapshotArgs", "main", "snapshot"]
+__all__ = ["BenchRenderArgs", "SnapshotArgs", "bench_render", "main", "snapshot"]
 
 
 @dataclass(frozen=True)
@@ -94,7 +107,65 @@ def snapshot(args: SnapshotArgs) -> int:
     return 0
 
 
-COMMANDS = {"snapshot": (SnapshotArgs, snapshot)}
+@dataclass(frozen=True)
+class BenchRenderArgs:
+    """Time window renders beside TinyRenderer on a level's scenes and compare their pixels."""
+
+    level: str = "aim"
+    """Level whose world and scenes to render (paper, aim)."""
+    renders: int = 300
+    """States rendered in all, each through every case and method."""
+    scenes: int = 10
+    """Scenes (looks, camera, light, bucket) the states are spread over."""
+    looks: str = "full"
+    """Look preset (none, light, full); shadows are off."""
+    sensor_px: int = 512
+    """Side of the higher-resolution sensor, pixels (the same camera), 128 to 2048."""
+    egl: bool = True
+    """Also time pybullet's eglRenderer plugin (left out, with the reason, where it is missing)."""
+    seed: int = 0
+    """Seed of the scenes and states."""
+    out: Path | None = None
+    """Folder to write bench_render.json and bench_render.md into (None: print only)."""
+
+    def __post_init__(self) -> None:
+        from sim.levels import LEVELS
+        from sim.randomization import PRESETS
+
+        check_choice("--level", self.level, list(LEVELS))
+        check_choice("--looks", self.looks, list(PRESETS))
+        check_at_least("--renders", self.renders)
+        check_at_least("--scenes", self.scenes)
+        check_range("--sensor-px", self.sensor_px, 128, 2048)
+
+
+def bench_render(args: BenchRenderArgs) -> int:
+    """Run :func:`sim.bench_render.bench_windows` and print (and write) its table."""
+    from sim.bench_render import bench_windows, markdown_table
+
+    if args.out is not None:
+        try:
+            args.out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise UserError(f"cannot create output folder {args.out}: {exc.strerror}") from exc
+    with progress(total=args.renders, unit="state", desc="bench-render") as bar:
+        result = bench_windows(args.level, args.renders, args.scenes, args.looks, sensor_px=args.sensor_px,
+                               seed=args.seed, egl=args.egl, progress=bar.update)
+    machine = machine_line()
+    command = (f"python -m sim bench-render --level {args.level} --renders {args.renders} --scenes {args.scenes} "
+               f"--looks {args.looks} --sensor-px {args.sensor_px}" + ("" if args.egl else " --no-egl"))
+    table = markdown_table(result)
+    skipped = "".join(f"\n{m} left out: {why}" for m, why in result["skipped"].items())
+    text = f"{command}\n{machine}\n\n{table}{skipped}\n"
+    print(text, end="")
+    if args.out is not None:
+        write_json(args.out / "bench_render.json", result | {"command": command, "machine": machine}, indent=2)
+        atomic_write(args.out / "bench_render.md", text)
+        print(f"wrote {args.out}/bench_render.json and bench_render.md")
+    return 0
+
+
+COMMANDS = {"snapshot": (SnapshotArgs, snapshot), "bench-render": (BenchRenderArgs, bench_render)}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -17,7 +17,7 @@ from gymnasium import spaces
 from rl.env.config import EnvConfig
 from rl.env.tasks import Outcome, RolloutHook, Task, task_class
 from kinematics import CameraConfig
-from sim import LightConfig, SceneConfig, World, render, render_window
+from sim import LightConfig, SceneConfig, WindowRenderer, World
 from sim.looks import LookRandomizer
 from sim.randomization import RandomizationConfig
 from sim.robot import Robot
@@ -69,6 +69,8 @@ class BucketStrikeEnv(gym.Env):
         self.looks = (LookRandomizer(self.world, looks, self.task.solid_distractors)
                       if looks is not None else None)
         self._initial_state = self.world.save_state()  # after the look randomiser's extras
+        self.renderer = WindowRenderer(self.world)
+        """Draws the static scene once per episode and camera, the ball and arm at each frame."""
         self.rollout_hooks: list[RolloutHook] = []
         self.steps, self.done, self.contact, self.success = 0, False, False, False
 
@@ -77,9 +79,7 @@ class BucketStrikeEnv(gym.Env):
         camera, or only its window ``box = (u0, v0, w, h)`` (``(h, w, 3)``, pixel for pixel the
         full frame's); ``px``: of the same camera at that resolution (the sensor's native one)."""
         camera = self.camera if px is None else self.camera_at(px)
-        if box is None:
-            return render(self.world, camera, self.light).rgb
-        return render_window(self.world, camera, self.light, box).rgb
+        return self.renderer.render(camera, self.light, box).rgb
 
     def camera_at(self, px: int) -> CameraConfig:
         """This episode's camera at ``px`` x ``px`` pixels (the same pose and field of view)."""

@@ -24,7 +24,7 @@ __all__ = ["STAGES", "nested_stages", "profile_tracking_step", "stage_times"]
 # stage name -> (the end of the function's file name, the function's name); the functions
 # do not nest inside one another, so the stages add up
 STAGES: dict[str, tuple[str, str]] = {
-    "render (TinyRenderer)": ("sim/camera.py", "_render"),
+    "render (TinyRenderer)": ("sim/compositor.py", "render"),  # sim.WindowRenderer, as the env renders
     "network (input, forward, softmax)": ("vision/detector.py", "_segment"),
     "silhouette geometry": ("vision/detector.py", "analyse_frame"),
     "tracker filter": ("vision/tracking/tracker.py", "update"),

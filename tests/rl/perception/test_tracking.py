@@ -149,7 +149,7 @@ def test_rl_bench_profile_splits_a_tracker_mode_step_into_its_stages(tmp_path) -
     assert stages["network (input, forward, softmax)"] == 0.0
     assert min(stages["render (TinyRenderer)"], stages["tracker filter"], stages["physics (sim.World.step)"]) > 0
     assert sum(stages.values()) < prof["profiled_ms"] and prof["nested_stages"] == []  # they add up
-    assert "_render" in (tmp_path / "profile.txt").read_text()
+    assert "compositor.py" in (tmp_path / "profile.txt").read_text()
 
 
 def test_nested_profile_stages_are_found() -> None:

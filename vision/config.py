@@ -53,7 +53,8 @@ class TrainArgs:
     """ResNet18 stages the UNet uses, 3 to 5: 5 is the paper's network; 4 or 3 is a lighter
     one for the tracker's windows (rl's EnvConfig.window_detector), trained with --crop 32."""
     crop: int | None = None
-    """Train on random square crops of this size (multiple of 32, half around the ball); whole frames at val."""
+    """Train on random square crops of this size (multiple of 32; 40 % around the ball, 20 % around the
+    bucket); whole frames at val."""
     max_frames: int | None = None
     """Use only the first N training frames (quick runs)."""
     val_fraction: float = 0.1

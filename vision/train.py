@@ -123,10 +123,13 @@ def evaluate_iou(model: torch.nn.Module, rgbs: np.ndarray, masks: np.ndarray, de
 
 
 def _crop_origin(mask: np.ndarray, crop: int, rng: np.random.Generator) -> tuple[int, int]:
-    """Top-left corner of a training crop: around the ball half of the time, else anywhere."""
+    """Top-left corner of a training crop: around the ball 40 % of the time, around the bucket
+    20 % (where each is in view: the windows read both), else anywhere."""
     h, w = mask.shape
-    vs, us = np.nonzero(mask == CLASS_NAMES.index("ball"))
-    if len(vs) and rng.random() < 0.5:
+    pick = rng.random()
+    target = "ball" if pick < 0.4 else "bucket" if pick < 0.6 else None
+    vs, us = np.nonzero(mask == CLASS_NAMES.index(target)) if target else ((), ())
+    if len(vs):
         v0 = int(vs.mean()) - int(rng.integers(crop // 8, crop - crop // 8))
         u0 = int(us.mean()) - int(rng.integers(crop // 8, crop - crop // 8))
     else:

@@ -10,9 +10,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from kinematics import DEFAULT_ARM, ArmConfig, CameraConfig
 
-__all__ = ["BallConfig", "BucketConfig", "ContactConfig", "PhysicsConfig", "SceneConfig", "TableConfig"]
+__all__ = ["BallConfig", "BucketConfig", "ContactConfig", "MarkerConfig", "PhysicsConfig", "SceneConfig", "TableConfig"]
 
 RGBA = tuple[float, float, float, float]
 
@@ -37,6 +39,38 @@ class TableConfig:
     """Coefficient of restitution of the table top."""
     rgba: RGBA = (0.55, 0.42, 0.30, 1.0)
     """Colour of the table top."""
+
+
+@dataclass(frozen=True)
+class MarkerConfig:
+    """Calibration markers painted on the table top: a dark disc on a white square each, flat,
+    visual only (nothing collides with them), labelled "table" in masks, all in one body.
+
+    The perception finds the discs in the frame and fits the camera to them
+    (``vision.calibration``); it is told their world positions, :meth:`disc_centres_xyz`.
+    """
+
+    centres_xy: tuple[tuple[float, float], ...] = ()
+    """Centre of each marker in the table plane, world, metres."""
+    disc_radius_m: float = 0.015
+    """Radius of each dark disc, metres."""
+    square_half_m: float = 0.024
+    """Half side of each white square, metres (the light ring around the disc)."""
+    square_lift_m: float = 0.001
+    """Height of the squares above the table top, metres (a hair: no z-fighting)."""
+    disc_lift_m: float = 0.002
+    """Height of the discs above the table top, metres (a hair above the squares)."""
+    disc_rgba: RGBA = (0.05, 0.05, 0.05, 1.0)
+    """Colour of the discs (dark)."""
+    square_rgba: RGBA = (1.0, 1.0, 1.0, 1.0)
+    """Colour of the squares (white)."""
+    disc_segments: int = 32
+    """Sides of the polygon each disc is drawn as (its centroid is the disc's centre)."""
+
+    def disc_centres_xyz(self, table_top_z: float) -> np.ndarray:
+        """The discs' centres ``(N, 3)``, world, metres, on a table whose top is at ``table_top_z``."""
+        xy = np.asarray(self.centres_xy, dtype=float).reshape(-1, 2)
+        return np.column_stack([xy, np.full(len(xy), table_top_z + self.disc_lift_m)])
 
 
 @dataclass(frozen=True)
@@ -154,9 +188,18 @@ class SceneConfig:
     """Arm restitution and arm-table collision."""
     start_tip_xyz: tuple[float, float, float] = (0.42, -0.08, 0.22)
     """Bat tip position at reset, world, metres (paper 3.1)."""
+    markers: MarkerConfig | None = None
+    """Calibration markers on the table top (the ``aim`` level's); None: none (the paper's)."""
 
     @property
     def ball_start_xyz(self) -> tuple[float, float, float]:
         """Ball centre at reset: on the table top, at ``ball.start_xy``."""
         x, y = self.ball.start_xy
         return (x, y, self.table.top_z + self.ball.radius)
+
+    @property
+    def marker_xyz_world(self) -> np.ndarray:
+        """The calibration markers' disc centres ``(N, 3)``, world, metres (``(0, 3)``: none)."""
+        if self.markers is None:
+            return np.zeros((0, 3))
+        return self.markers.disc_centres_xyz(self.table.top_z)

@@ -15,11 +15,11 @@ from typing import Any
 import numpy as np
 
 from kinematics import CameraConfig
-from sim.config import BallConfig, BucketConfig, ContactConfig, SceneConfig
+from sim.config import BallConfig, BucketConfig, ContactConfig, MarkerConfig, SceneConfig
 from sim.robot import RobotConfig
 from sim.world import World
 
-__all__ = ["AIM_ROBOT", "AIM_SCENE", "BALL_BAT_RESTITUTION", "LEVELS", "AimScene", "Level", "LevelScene", "PaperScene", "SceneDraw",
+__all__ = ["AIM_MARKERS", "AIM_ROBOT", "AIM_SCENE", "BALL_BAT_RESTITUTION", "LEVELS", "AimScene", "Level", "LevelScene", "PaperScene", "SceneDraw",
            "bucket_range"]
 
 
@@ -139,16 +139,27 @@ club faces (the USGA limit is 0.822, plus 0.008 tolerance) is a figure for club-
 of about 45 m/s, and a ball's COR rises as the impact speed falls. Our strikes launch the
 ball at 0.5-2.5 m/s (``python -m rl scan``'s landing.csv), so the low-speed figure."""
 
+AIM_MARKERS = MarkerConfig(centres_xy=(
+    *((x, y) for x in (0.58, 0.65, 0.72, 0.79, 0.86) for y in (0.265, -0.265)),  # a row along each side
+    (0.865, 0.18), (0.865, -0.18),  # at the far edge, beside the strike corridor
+    (0.58, 0.19), (0.58, -0.19),  # at the near edge of the view, beside the ball's start region
+))
+"""The ``aim`` level's 14 calibration markers (30 mm dark discs on 48 mm white squares): where the
+ball at reset (x 0.575-0.845, |y| <= 0.145 with its radius), the arm at reset (out of view) and
+the bucket (beyond the far edge) never are; the camera sees the table over x 0.54-0.89, |y| <= 0.31."""
+
 AIM_SCENE = SceneConfig(
     ball=BallConfig(restitution=BALL_BAT_RESTITUTION),
     bucket=BucketConfig(centre_xyz=(1.05, 0.0, -0.13), inner_half_extent=0.05, height=0.10),
     contacts=ContactConfig(arm_restitution=1.0, arm_table_collision=True),
     camera=CameraConfig(eye_xyz=(0.85, 0.0, 1.0), target_xyz=(0.85, 0.0, 0.0), fov_deg=34.0),
+    markers=AIM_MARKERS,
 )
 """The ``aim`` level's world: the ball's restitution is the ball-bat COR (the bat's is 1, and
 Bullet multiplies the two; against the table it is 0.89 x 0.2, the bucket 0.89 x 0.1), the bucket's inner width is 0.10 m (two ball diameters), its rim
 at z = -0.08 (55 mm below the table top), and the arm can hit the table. The camera looks
-further out and wider (x 0.54-1.16 m, |y| <= 0.31 m at the table top) so that every bucket is in view."""
+further out and wider (x 0.54-1.16 m, |y| <= 0.31 m at the table top) so that every bucket is in view. Calibration markers on the table (:data:`AIM_MARKERS`) let the
+perception find each episode's camera."""
 
 
 AIM_ROBOT = RobotConfig(workspace_min_xyz=(0.35, -0.25, -0.03), interpolate=True)

@@ -1,7 +1,8 @@
 """The simulated world: one thin class that owns a PyBullet client.
 
 In the manner of panda-gym's ``PyBullet`` class: bodies are addressed by name
-(``"arm"``, ``"table"``, ``"ball"``, ``"bucket"``, and any distractors), every
+(``"arm"``, ``"table"``, ``"ball"``, ``"bucket"``, the calibration markers of a level that has
+them, and any distractors), every
 getter returns a numpy array, and nothing above :mod:`sim` imports pybullet.
 """
 
@@ -17,6 +18,7 @@ from kinematics import inverse
 from sim._quiet import quiet_c_output
 from sim.classes import CLASS_IDS
 from sim.config import SceneConfig
+from sim.markers import MARKER_BODIES, marker_meshes
 from sim.urdf import JOINT_INDICES, TIP_LINK_INDEX, arm_urdf
 
 with quiet_c_output():  # pybullet prints its build time (to fd 2) when first imported
@@ -60,6 +62,8 @@ class World:
         self._add_table()
         self._add_ball()
         self._add_bucket()
+        if s.markers is not None:
+            self._add_markers()
         # In the paper's level the arm never touches the table (the bat swings above it);
         # filtering the pair keeps grazing contacts from stalling the joints.
         if not s.contacts.arm_table_collision:
@@ -141,6 +145,17 @@ class World:
             body, -1, lateralFriction=k.lateral_friction, restitution=k.restitution
         )
         self._register("bucket", body, "bucket")
+
+    def _add_markers(self) -> None:
+        """The calibration markers: two visual-only static bodies, one mesh each, the white
+        squares and the dark discs (:data:`sim.markers.MARKER_BODIES`), labelled "table"."""
+        m, c = self.scene.markers, self.client
+        assert m is not None
+        for name, (vertices, indices), rgba in zip(MARKER_BODIES, marker_meshes(m, self.scene.table.top_z),
+                                                   (m.square_rgba, m.disc_rgba), strict=True):
+            vis = c.createVisualShape(pb.GEOM_MESH, vertices=vertices.tolist(), indices=indices.tolist(),
+                                      normals=[[0.0, 0.0, 1.0]] * len(vertices), rgbaColor=list(rgba))
+            self._register(name, c.createMultiBody(0.0, -1, vis, [0.0, 0.0, 0.0]), "table")
 
     def _static_boxes(
         self,

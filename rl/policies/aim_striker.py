@@ -36,8 +36,10 @@ DEFAULT_MODEL_PATH = Path(__file__).parents[1] / "models" / "aim_landing.json"
 
 
 def geometry_key(scene: SceneConfig, robot: Any) -> str:
-    """A short hash of everything a landing model depends on: the world and the robot."""
-    blob = json.dumps({"scene": asdict(scene), "robot": asdict(robot)}, sort_keys=True, default=str)
+    """A short hash of everything a landing model depends on: the world and the robot (not the
+    calibration markers, which are paint: visual only)."""
+    world = {k: v for k, v in asdict(scene).items() if k != "markers"}
+    blob = json.dumps({"scene": world, "robot": asdict(robot)}, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 

@@ -55,4 +55,4 @@ __all__ = [
 register_task("BucketStrike", PaperTask, ball_y_range_m=0.1)
 register_task("BucketStrikePaper", PaperTask, ball_y_range_m=0.005)
 register_task("BucketStrikeAim", AimTask, tracker=True, ball_y_range_m=0.12,
-              robot=LEVELS["aim"].robot, calibration="nominal")
+              robot=LEVELS["aim"].robot, calibration="scene")

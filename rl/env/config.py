@@ -20,10 +20,13 @@ log = logging.getLogger(__name__)
 
 Source = Literal["oracle", "detector", "tracker"]
 """Where the ball's and the bucket's positions in the observation come from."""
-Calibration = Literal["frame", "nominal"]
-"""Detector mode's camera model: "frame" hands the detector each episode's jittered camera
-(K, T_cam_world) exactly; "nominal" hands it the nominal one, so the jitter is an error it
-does not know, as on a real rig calibrated once."""
+Calibration = Literal["frame", "nominal", "scene"]
+"""The camera (K, T_cam_world) perception is told, fixed at each reset for the episode:
+"scene" fits it to the table's calibration markers in the reset's frame
+(:mod:`rl.perception.calibration`; a level with markers, the ``aim`` level's default), as a
+real rig calibrates against what it sees; "nominal" hands it the rig's nominal camera, so each
+episode's jitter is an error it does not know (the stress case, a rig calibrated once);
+"frame" hands it each episode's jittered camera exactly (the vision benchmark's floor)."""
 Shaping = Literal["paper", "line"]
 """Reward form: the paper's (section 2.4) or the paper's plus the aiming-line term (called
 "aim" before the ``aim`` level took that name; old run configs are migrated)."""
@@ -131,8 +134,9 @@ class EnvConfig:
     image_size_px: int = 128
     """Top-down frame size in detector mode, pixels (square)."""
     calibration: Calibration = "frame"
-    """Detector mode: "frame" (the exact camera of each episode) or "nominal" (the rig's
-    nominal calibration; the ``aim`` level's)."""
+    """Detector and tracker modes: the camera perception is told, "frame" (each episode's exact
+    camera), "nominal" (the rig's nominal one) or "scene" (fitted to the table's markers at each
+    reset; the ``aim`` level's)."""
     latency_frames: int = 0
     """Perception latency: 1 gives each observation the estimate from the previous frame
     (0 or 1)."""

@@ -8,8 +8,8 @@ taken from the first frame that finds it and then kept for the episode. The trac
 geometry comes from the level's world (:func:`tracker_config_for`): sim is the one source
 of the table's and the bucket's numbers, vision's defaults only restate them.
 
-The tracker reads the camera the detector is told (the nominal calibration on levels that
-use it), never the simulator.
+The tracker reads the camera the detector is told (on the ``aim`` level the one calibrated from
+the table's markers at each reset), never the simulator's.
 """
 
 from __future__ import annotations

@@ -24,6 +24,7 @@ from armstrike import UserError
 from kinematics import window_intrinsics
 from rl.env.config import EnvConfig, EstimateNoise
 from rl.env.core import BucketStrikeEnv
+from rl.perception.calibration import SceneCalibrator
 from rl.perception.core import Job, Perception, View
 from rl.perception.native import NativeSensor, native_intrinsics, native_window
 
@@ -38,11 +39,13 @@ class Sensor(gym.Wrapper):
     Args:
         env: a :class:`~rl.env.core.BucketStrikeEnv` (or a wrapper around one).
         config: ``source`` (oracle: the truth only, no frame), ``detect_every``, ``calibration``
-            ("nominal": the views carry the rig's nominal camera, not the episode's) and
-            ``latency_frames`` (0 or 1).
+            (the camera the views carry, fixed at each reset for the episode: "frame" the
+            episode's, "nominal" the rig's, "scene" the one fitted to the table's markers in the
+            reset's frame, :attr:`fit`) and ``latency_frames`` (0 or 1).
 
     Raises:
-        UserError: ``latency_frames`` is neither 0 nor 1.
+        UserError: ``latency_frames`` is neither 0 nor 1, or calibration "scene" on a level
+            without markers.
     """
 
     def __init__(self, env: gym.Env, config: EnvConfig) -> None:
@@ -51,7 +54,12 @@ class Sensor(gym.Wrapper):
             raise UserError(f"latency_frames={config.latency_frames}: use 0 or 1")
         self.base: BucketStrikeEnv = env.unwrapped  # type: ignore[assignment]
         self.frames, self.every = config.source != "oracle", max(config.detect_every, 1)
-        self.nominal, self.latency = config.calibration == "nominal", config.latency_frames
+        self.calibration, self.latency = config.calibration, config.latency_frames
+        self.calibrator = (SceneCalibrator(self.base.scene) if self.frames and config.calibration == "scene"
+                           else None)
+        self.fit = None
+        """With calibration "scene": this episode's :class:`~vision.calibration.CameraFit`."""
+        self._told_camera: tuple[np.ndarray, np.ndarray] | None = None
         self.sensor_px = int(config.sensor_px)
         if self.sensor_px and self.sensor_px <= config.image_size_px:
             raise UserError(f"sensor_px={config.sensor_px}: the native resolution must exceed the "
@@ -69,12 +77,12 @@ class Sensor(gym.Wrapper):
         if not self.frames:
             view = View(ball, bucket)
         elif base.steps % self.every == 0:
-            told = base.base_camera if self.nominal else base.camera  # what the detector is told
-            K_told, T_told = told.K, told.T_cam_world
             box = None if new_episode else self.next_box
+            rgb = base.render_frame() if box is None else None
+            K_told, T_told = self._told(new_episode, rgb)  # the camera perception is told
             native = self._native(K_told, T_told) if self.sensor_px else None
             if box is None:
-                view = View(ball, bucket, base.render_frame(), K_told, T_told, None, native)
+                view = View(ball, bucket, rgb, K_told, T_told, None, native)
             elif native is None:
                 view = View(ball, bucket, base.render_frame(box), window_intrinsics(K_told, box), T_told, box)
             else:  # the tracker's window, read at the sensor's native resolution
@@ -91,6 +99,20 @@ class Sensor(gym.Wrapper):
         base, px = self.base, self.sensor_px
         K = native_intrinsics(K_told, base.base_camera.K, self._K_native)
         return NativeSensor(K, T_told, px, lambda box: base.render_frame(box, px))
+
+    def _told(self, new_episode: bool, rgb: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """The full frame's ``(K, T_cam_world)`` that perception is told, chosen at each reset (from
+        the reset's full frame ``rgb`` with calibration "scene") and kept for the episode."""
+        if new_episode or self._told_camera is None:
+            base = self.base
+            if self.calibrator is not None:
+                assert rgb is not None, "an episode's first view is a full frame"
+                self.fit = self.calibrator(rgb, base.base_camera)
+                self._told_camera = (self.fit.K, self.fit.T_cam_world)
+            else:
+                told = base.base_camera if self.calibration == "nominal" else base.camera
+                self._told_camera = (told.K, told.T_cam_world)
+        return self._told_camera
 
     def _sense(self, info: dict[str, Any], new_episode: bool) -> dict[str, Any]:
         view = self._view(new_episode)

@@ -133,5 +133,5 @@ def test_nominal_calibration_hands_the_detector_the_rigs_camera_not_the_episodes
             assert np.allclose(K, told.K) and np.allclose(T, told.T_cam_world)
         finally:
             env.close()
-    assert rl.env_config_for("BucketStrikeAim-Detector-v0").calibration == "nominal"
+    assert rl.env_config_for("BucketStrikeAim-Detector-v0").calibration == "scene"
     assert rl.env_config_for("BucketStrike-Detector-v0").calibration == "frame"

@@ -6,6 +6,7 @@ from collections.abc import Sequence
 
 from armstrike import run_cli
 from rl.evaluation.bench import BenchArgs, bench
+from rl.evaluation.calibration_bench import CalibrationBenchArgs, calibration_benchmark
 from rl.evaluation.demo_report import ReportArgs, report
 from rl.evaluation.evaluate import EvaluateArgs, evaluate
 from rl.evaluation.level_report import LevelReportArgs, level_report
@@ -22,6 +23,7 @@ COMMANDS = {
     "report": (ReportArgs, report),
     "scan": (ScanArgs, scan),
     "level-report": (LevelReportArgs, level_report),
+    "calibration-benchmark": (CalibrationBenchArgs, calibration_benchmark),
 }
 
 

@@ -145,9 +145,9 @@ def _summary(rows: list[dict[str, Any]], grids: dict[str, Any]) -> dict[str, Any
         s[f"{plane}_mm"] = _stats(np.concatenate([r[plane] for r in rows]))
         s[f"{plane}_episode_max_mm"] = _stats(np.array([r[plane].max() for r in rows]))
     if "found" in rows[0]:
-        s["markers_found"] = _stats(np.array([r["found"] for r in rows])) | {
-            "min": int(min(r["found"] for r in rows))}
-        s["markers_used"] = _stats(np.array([r["used"] for r in rows])) | {"min": int(min(r["used"] for r in rows))}
+        for key, name in (("markers_found", "found"), ("markers_used", "used")):
+            counts = np.array([r[name] for r in rows])
+            s[key] = _stats(counts) | {"p5": float(np.percentile(counts, 5)), "min": int(counts.min())}
         s["fallbacks"] = int(sum(not r["calibrated"] for r in rows))
         s["rms_px"] = _stats(np.array([r["rms_px"] for r in rows if r["calibrated"]] or [np.nan]))
         s["cost_ms"] = _stats(np.array([r["cost_ms"] for r in rows]))
@@ -173,10 +173,15 @@ def _markdown(summary: dict[str, dict[str, Any]], args: CalibrationBenchArgs, n_
             ("ball-centre height error, mm", "ball_centre_mm", ".3f"),
             ("bucket-rim height error, mm", "bucket_rim_mm", ".3f"),
             ("worst table point of an episode, mm", "table_episode_max_mm", ".3f"),
-            ("markers found", "markers_found", ".0f"), ("markers used", "markers_used", ".0f"),
+            ("markers found (median / p5 / min)", "markers_found", ".0f"),
+            ("markers used (median / p5 / min)", "markers_used", ".0f"),
             ("reprojection RMS, px", "rms_px", ".3f"), ("cost per episode, ms (one thread)", "cost_ms", ".2f")]
     for label, key, fmt in rows:
-        cells = [mpm(summary[n][key], fmt) if key in summary[n] else "-" for n in names]
+        if key.startswith("markers"):
+            cells = [f"{summary[n][key]['median']:.0f} / {summary[n][key]['p5']:.0f} / {summary[n][key]['min']}"
+                     if key in summary[n] else "-" for n in names]
+        else:
+            cells = [mpm(summary[n][key], fmt) if key in summary[n] else "-" for n in names]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     cells = [str(summary[n]["fallbacks"]) if "fallbacks" in summary[n] else "-" for n in names]
     lines.append("| fell back to nominal (too few markers) | " + " | ".join(cells) + " |")

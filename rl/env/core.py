@@ -14,9 +14,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from kinematics import CameraConfig
 from rl.env.config import EnvConfig
 from rl.env.tasks import Outcome, RolloutHook, Task, task_class
-from kinematics import CameraConfig
 from sim import LightConfig, SceneConfig, WindowRenderer, World
 from sim.looks import LookRandomizer
 from sim.randomization import RandomizationConfig

@@ -22,14 +22,14 @@ def test_the_level_report_holds_every_baseline_both_protocols_and_the_curves(tmp
     assert main(["level-report", "--runs", str(run), "--fig9-runs", str(checkpoint), "--detector", "colour",
                  "--episodes", "3", "--tolerance-episodes", "2", "--error-episodes", "3", "--ys", "0.005",
                  "--biases-mm", "0", "30", "--sigmas-mm", "0", "--n-envs", "1", "--out", str(out),
-                 "--calibrations", "nominal", "frame", "--no-progress"]) == 0
+                 "--no-progress"]) == 0
     m = json.loads((out / "metrics.json").read_text())
     assert {"random", "scripted striker", "ppo", "ppo (Fig. 9 training)"} <= set(m["pooled"])
     assert any(k.startswith("no-aim pusher") for k in m["pooled"]) and len(m["pusher_speeds"]) == 3
     assert m["pooled"]["scripted striker"]["oracle"]["episodes"] == 3
     rnd = m["pooled"]["random"]["oracle"]
     assert sum(rnd["failures"].values()) == rnd["episodes"] - rnd["successes"]
-    modes = ["oracle", "detector (nominal)", "detector (frame)"]
+    modes = ["oracle", "detector (scene)", "detector (nominal)", "detector (frame)"]
     assert m["modes"] == modes and set(m["pooled"]["ppo"]) == set(modes)
     assert set(m["gap_points"]) == set(modes[1:])
     assert set(m["pooled"]["ppo (Fig. 9 training)"]) == {"oracle"}
@@ -38,7 +38,8 @@ def test_the_level_report_holds_every_baseline_both_protocols_and_the_curves(tmp
     assert [t["timesteps"] for t in m["training"]] == [256, int(checkpoint.stem.split("_")[1])]
     text = (out / "report.md").read_text()
     assert "Our protocol" in text and "y grid" in text and "How PPO was trained" in text
-    assert "| policy | oracle | detector (nominal) | detector (frame) |" in text and "| detector (frame) | 3 |" in text
+    assert "| policy | oracle | detector (scene) | detector (nominal) | detector (frame) |" in text
+    assert "| detector (scene) | 3 |" in text
     assert (out / "tolerance.png").is_file() and (out / "success_vs_y.png").is_file()
     assert set(m["learning"]) == {"seed 0", "Fig. 9 training, seed 0"}  # both from the one run
     assert m["learning"]["seed 0"]["eval_steps"] == [128.0, 256.0]

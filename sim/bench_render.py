@@ -8,7 +8,9 @@ same camera at ``sensor_px``) with every method in a rotating order, so the meth
 the machine's load; the pixels are compared with TinyRenderer's full render of that state.
 
 Methods: ``tiny`` (:func:`sim.render` / :func:`sim.render_window`, the baseline),
-``compositor`` (:class:`sim.compositor.WindowRenderer`), and ``egl`` (pybullet's eglRenderer
+``compositor`` (:class:`sim.compositor.WindowRenderer`), ``light`` (the same with its moving
+pass in a second client that holds only the ball and the arm, :mod:`sim.bench_light`), and
+``egl`` (pybullet's eglRenderer
 plugin, in a second world built and dressed the same way; on a machine without it or without
 an EGL driver, e.g. Mesa's, it is left out with the reason).
 """
@@ -24,11 +26,13 @@ import numpy as np
 
 from kinematics import CameraConfig, clamp_window, inverse
 from sim._quiet import quiet_c_output
+from sim.bench_light import LightClientRenderer
 from sim.camera import Frame, LightConfig, render, render_window, window_projection
 from sim.compositor import WindowRenderer
 from sim.levels import LEVELS, Level
 from sim.looks import LookRandomizer
 from sim.randomization import preset
+from sim.stager import make_texture
 from sim.world import World
 
 with quiet_c_output():  # pybullet prints its build time (to fd 2) when first imported
@@ -49,6 +53,8 @@ class _Stage:
     def __init__(self, level: Level, looks: str) -> None:
         self.level, self.world = level, World(level.world)
         self.looks = LookRandomizer(self.world, preset(looks), level.solid_distractors)
+        self.names = {b: n for n, b in self.world.bodies.items()}
+        self.images: dict[tuple[str, int], np.ndarray] = {}
 
     def scene(self, seed: int, base: CameraConfig) -> tuple[CameraConfig, LightConfig, np.ndarray]:
         """Scene ``seed``: the level's ball and bucket, its looks; the camera, light and ball."""
@@ -57,6 +63,13 @@ class _Stage:
         self.level.scene.stage(self.world, draw)
         camera, light = self.looks.draw(rng, base, draw.ball_xyz)
         return camera, dataclasses.replace(light, shadow=False), draw.ball_xyz
+
+    def texture_of(self, body: int) -> tuple[object, np.ndarray] | None:
+        """The texture the looks gave ``body`` last: its ``(kind, variant)`` and image."""
+        key = self.looks.stager.applied.get(self.names.get(body, ""))
+        if key is not None and key not in self.images:
+            self.images[key] = make_texture(*key)
+        return None if key is None else (key, self.images[key])
 
     def pose(self, ball_xyz: np.ndarray, tip_xyz: np.ndarray) -> None:
         """The ball at ``ball_xyz`` and the bat tip at ``tip_xyz`` (metres, world) where reachable."""
@@ -96,14 +109,17 @@ def _egl_render(world: World, cam: CameraConfig, light: LightConfig, box: tuple[
                  K=K, T_cam_world=cam.T_cam_world)
 
 
-def _compare(frame: Frame, reference: Frame, box: tuple[int, int, int, int] | None) -> tuple[float, int, bool]:
-    """Fraction of pixels with all three channels equal, max abs RGB difference, mask equal."""
-    ref_rgb, ref_mask = reference.rgb, reference.mask
+def _compare(frame: Frame, reference: Frame, box: tuple[int, int, int, int] | None) -> tuple[float, int, bool, float]:
+    """Fraction of pixels with all three channels equal, max abs RGB difference, mask equal,
+    max abs depth difference (metres)."""
+    ref_rgb, ref_mask, ref_depth = reference.rgb, reference.mask, reference.depth_m
     if box is not None:
         u0, v0, w, h = box
-        ref_rgb, ref_mask = ref_rgb[v0:v0 + h, u0:u0 + w], ref_mask[v0:v0 + h, u0:u0 + w]
+        crop = np.s_[v0:v0 + h, u0:u0 + w]
+        ref_rgb, ref_mask, ref_depth = ref_rgb[crop], ref_mask[crop], ref_depth[crop]
     diff = np.abs(frame.rgb.astype(np.int16) - ref_rgb)
-    return float(np.mean(np.all(diff == 0, axis=-1))), int(diff.max()), bool(np.array_equal(frame.mask, ref_mask))
+    return (float(np.mean(np.all(diff == 0, axis=-1))), int(diff.max()), bool(np.array_equal(frame.mask, ref_mask)),
+            float(np.abs(frame.depth_m - ref_depth).max()))
 
 
 def bench_windows(level: str = "aim", renders: int = 300, scenes: int = 10, looks: str = "full",
@@ -122,9 +138,11 @@ def bench_windows(level: str = "aim", renders: int = 300, scenes: int = 10, look
     stage = _Stage(lvl, looks)
     twin, why = _egl(lvl, looks) if egl else (None, "--no-egl")
     compositor = WindowRenderer(stage.world)
+    light_client = LightClientRenderer(stage.world, stage.texture_of)
     methods: dict[str, Callable] = {
         "tiny": lambda cam, lt, box: render(stage.world, cam, lt) if box is None else render_window(stage.world, cam, lt, box),
         "compositor": lambda cam, lt, box: compositor.render(cam, lt, box),
+        "light": lambda cam, lt, box: light_client.render(cam, lt, box),
     }
     if twin is not None:
         methods["egl"] = lambda cam, lt, box: _egl_render(twin.world, cam, lt, box)
@@ -158,6 +176,7 @@ def bench_windows(level: str = "aim", renders: int = 300, scenes: int = 10, look
             done += 1
             if progress is not None:
                 progress(1)
+    light_client.close()
     for st in (stage, twin):
         if st is not None:
             st.world.close()
@@ -170,7 +189,8 @@ def bench_windows(level: str = "aim", renders: int = 300, scenes: int = 10, look
                          "method": m, "median_ms": float(np.median(t)), "mean_ms": float(np.mean(t)),
                          "speedup": base_ms / float(np.median(t)), "equal_px_min": min(q[0] for q in p),
                          "equal_px_mean": float(np.mean([q[0] for q in p])), "max_abs_diff": max(q[1] for q in p),
-                         "masks_equal": sum(q[2] for q in p), "renders": len(p)})
+                         "masks_equal": sum(q[2] for q in p), "depth_max_abs_m": max(q[3] for q in p),
+                         "renders": len(p)})
     return {"level": level, "looks": looks, "renders": done, "scenes": scenes, "seed": seed,
             "acq_px": acq_px, "sensor_px": sensor_px, "methods": names, "skipped": {} if twin else {"egl": why},
             "background_renders": compositor.background_renders, "rows": rows}
@@ -179,9 +199,10 @@ def bench_windows(level: str = "aim", renders: int = 300, scenes: int = 10, look
 def markdown_table(result: dict) -> str:
     """The rows of :func:`bench_windows` as a Markdown table."""
     lines = ["| case | camera px | method | median ms | mean ms | TinyRenderer / method | equal px (min / mean) "
-             "| max abs diff | masks equal |", "| --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
+             "| max abs diff | masks equal | depth max diff m |",
+             "| --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for r in result["rows"]:
         lines.append(f"| {r['case']} | {r['camera_px']} | {r['method']} | {r['median_ms']:.3f} | {r['mean_ms']:.3f} "
                      f"| {r['speedup']:.2f} | {r['equal_px_min']:.4f} / {r['equal_px_mean']:.4f} | {r['max_abs_diff']} "
-                     f"| {r['masks_equal']}/{r['renders']} |")
+                     f"| {r['masks_equal']}/{r['renders']} | {r['depth_max_abs_m']:.1e} |")
     return "\n".join(lines)

@@ -9,10 +9,13 @@ pixel in front of the background where its depth is nearer.
 
 A shape is hidden for one TinyRenderer call by setting its colour's alpha to 0 (TinyRenderer
 then skips it: no colour, depth or segmentation) and its colour is set back before the call
-returns; nothing of the physics is touched. Which bodies are static is read from the world
-(mass 0, no joints), so a body added later is picked up; the background is keyed by the
-camera, the light and every static body's pose and looks, read at each call, so a moved or
-re-textured body is drawn again without anyone saying so.
+returns; nothing of the physics is touched. A moving shape whose bounding sphere cannot reach
+the window (:func:`kinematics.culling.spheres_in_window`) is hidden as well: TinyRenderer pays
+about 12 us for each shape it is given, on screen or not, and the arm has ten. Which bodies are
+static is read from the world (mass 0, no joints), so a body added later is picked up; the
+background is keyed by the camera, the light and every static body's pose and colours, read at
+each call, so a moved or recoloured body is drawn again without anyone saying so (a texture
+changed under an unchanged colour is not seen: PyBullet does not report textures).
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from kinematics import CameraConfig
+from kinematics.culling import spheres_in_window
 from sim._quiet import quiet_c_output
 from sim.camera import Frame, LightConfig, render, render_raw, render_window, window_projection
 from sim.world import World
@@ -35,7 +39,30 @@ with quiet_c_output():  # pybullet prints its build time (to fd 2) when first im
 __all__ = ["WindowRenderer"]
 
 _Shape = tuple[int, int, int, tuple[float, ...]]
-"""One visual shape: body id, link index, index among that link's shapes, its RGBA."""
+"""One visual shape: body id, link index, index among that link's shapes (-1: all of them), its RGBA."""
+
+
+@dataclass(frozen=True)
+class _Bounds:
+    """The moving links' bounding spheres, each about the link's centre of mass."""
+
+    links: tuple[tuple[int, tuple[int, ...]], ...]
+    """Per moving body: its id and its links with shapes (-1: the base), in the order of the radii."""
+    radius_m: np.ndarray
+    """``(n,)`` radii, metres (inf: never culled)."""
+
+
+def _bounding_radius(geometry: int, dims: Sequence[float]) -> float:
+    """Radius of a sphere about a visual shape's frame origin that holds the shape, metres."""
+    if geometry == pb.GEOM_SPHERE:
+        return float(dims[0])
+    if geometry == pb.GEOM_BOX:  # full extents
+        return 0.5 * float(np.linalg.norm(dims))
+    if geometry == pb.GEOM_CYLINDER:  # (length, radius)
+        return float(np.hypot(0.5 * dims[0], dims[1]))
+    if geometry == pb.GEOM_CAPSULE:
+        return 0.5 * float(dims[0]) + float(dims[1])
+    return float("inf")  # meshes, planes: always drawn
 
 
 @dataclass
@@ -79,6 +106,10 @@ class WindowRenderer:
         self._cid = world.client._client  # pybullet's own functions: BulletClient's wrapper costs a call each
         self._cache: OrderedDict[tuple, _Background] = OrderedDict()
         self._split: tuple[int, tuple[int, ...], tuple[int, ...]] = (-1, (), ())
+        self._bounds: _Bounds | None = None
+        self._static: tuple[tuple, list[_Shape], int] = ((), [], 0)
+        """The static bodies' visual data and poses as last read, their shapes, and a version
+        number that changes with them (the backgrounds' key)."""
         self.background_renders = 0
         """How many TinyRenderer calls drew background (tiles or full frames) so far."""
 
@@ -109,18 +140,31 @@ class WindowRenderer:
             K, proj = window_projection(cam, box)
             u0, v0, w, h = (int(b) for b in box)
         moving, static = self._bodies()
-        static_shapes, signature = self._static_scene(static)
-        bg = self._background(cam, lt, box is None, signature, moving, (u0, v0, w, h))
-        with self._hidden(static_shapes):
-            rgb, seg, depth_m = render_raw(world, cam, lt, w, h, proj)
+        static_shapes, version = self._static_scene(static)
+        bg = self._background(cam, lt, box is None, version, moving, (u0, v0, w, h))
         crop = np.s_[v0:v0 + h, u0:u0 + w]
-        front = (seg >= 0) & (depth_m < bg.depth_m[crop])
-        rgb = np.where(front[..., None], rgb, bg.rgb[crop])
-        seg = np.where(front, seg, bg.seg[crop])
-        depth_m = np.where(front, depth_m, bg.depth_m[crop])
+        links, poses, seen = self._moving_in_view(moving, cam, (u0, v0, w, h))
+        if any(seen):
+            rgb, seg, depth_m = self._draw_moving(cam, lt, (w, h), proj, static_shapes, links, poses, seen)
+            front = (seg >= 0) & (depth_m < bg.depth_m[crop])
+            rgb = np.where(front[..., None], rgb, bg.rgb[crop])
+            seg = np.where(front, seg, bg.seg[crop])
+            depth_m = np.where(front, depth_m, bg.depth_m[crop])
+        else:  # nothing moving reaches the window: the background is the frame
+            rgb, seg, depth_m = bg.rgb[crop].copy(), bg.seg[crop].copy(), bg.depth_m[crop].copy()
         lut = world.class_lut()
         mask = lut[np.clip(seg, -1, len(lut) - 2) + 1]
         return Frame(rgb=rgb, mask=mask, depth_m=depth_m, K=K, T_cam_world=cam.T_cam_world)
+
+    def _draw_moving(self, cam: CameraConfig, light: LightConfig, size: tuple[int, int], proj: np.ndarray,
+                     static_shapes: list[_Shape], links: list[list[_Shape]], poses: list[tuple],
+                     seen: list[bool]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """TinyRenderer's buffers of the moving links in ``seen`` alone (``render_raw``'s layout):
+        the world itself, every other shape hidden for the call. ``poses``: each link's world
+        pose (position, quaternion xyzw) as PyBullet gives it."""
+        culled = [e for link, keep in zip(links, seen, strict=True) if not keep for e in link]
+        with self._hidden(static_shapes + culled):
+            return render_raw(self.world, cam, light, size[0], size[1], proj)
 
     # ------------------------------------------------------------------ the scene
     def _bodies(self) -> tuple[tuple[int, ...], tuple[int, ...]]:
@@ -132,25 +176,71 @@ class WindowRenderer:
             moves = {b: pb.getNumJoints(b, physicsClientId=cid) > 0
                      or pb.getDynamicsInfo(b, -1, physicsClientId=cid)[0] > 0.0 for b in ids}
             self._split = (n, tuple(b for b in ids if moves[b]), tuple(b for b in ids if not moves[b]))
+            self._bounds = None
         return self._split[1], self._split[2]
 
-    def _shapes(self, bodies: Sequence[int]) -> tuple[list[_Shape], tuple]:
-        """The visual shapes of ``bodies`` and their visual data (geometry, frame, colour, texture)."""
+    def _moving_in_view(self, moving: Sequence[int], cam: CameraConfig,
+                        box: tuple[int, int, int, int]) -> tuple[list[list[_Shape]], list[tuple], list[bool]]:
+        """The moving links' shapes (with their colours now), their world poses and which may reach ``box``."""
+        links, data = self._links(moving)
+        if self._bounds is None:
+            self._bounds = self._bound(data)
+        bounds, cid = self._bounds, self._cid
+        states = [pb.getBasePositionAndOrientation(body, physicsClientId=cid) if link < 0 else
+                  pb.getLinkState(body, link, physicsClientId=cid) for body, body_links in bounds.links
+                  for link in body_links]
+        # a base's pose is its centre of mass's; getLinkState gives the mass centre first, the link frame at 4
+        centre = np.array([s[0] for s in states])
+        seen = spheres_in_window(centre, bounds.radius_m, cam.K, cam.T_cam_world, box, cam.near)
+        return links, [s if len(s) == 2 else s[4:6] for s in states], seen.tolist()
+
+    def _bound(self, data: tuple) -> _Bounds:
+        """One bounding sphere per moving link about its centre of mass, from its shapes' visual
+        data (frames relative to the link's)."""
+        links: list[tuple[int, tuple[int, ...]]] = []
+        radius = []
+        for body_data in data:
+            by_link: dict[int, list] = {}
+            for s in body_data:
+                by_link.setdefault(s[1], []).append(s)
+            if by_link:
+                links.append((body_data[0][0], tuple(by_link)))
+            for link, shapes in by_link.items():
+                com = np.array(pb.getDynamicsInfo(shapes[0][0], link, physicsClientId=self._cid)[3])
+                c = np.array([s[5] for s in shapes], float)
+                r = np.array([_bounding_radius(s[2], s[3]) for s in shapes])
+                radius.append(float(np.max(np.linalg.norm(c - com, axis=1) + r)))
+        return _Bounds(tuple(links), np.array(radius))
+
+    def _links(self, bodies: Sequence[int]) -> tuple[list[list[_Shape]], tuple]:
+        """Per link of ``bodies`` with visual shapes (in their order), what recolours it: one entry
+        (shape index -1: all its shapes) where its shapes share one colour, else one per shape; and
+        the bodies' visual data (geometry, frame, colour)."""
         cid, flags = self._cid, pb.VISUAL_SHAPE_DATA_TEXTURE_UNIQUE_IDS
         data = tuple(pb.getVisualShapeData(b, flags=flags, physicsClientId=cid) for b in bodies)
-        shapes: list[_Shape] = []
+        links: list[list[_Shape]] = []
         for body_data in data:
-            count: dict[int, int] = {}
+            by_link: dict[int, list[tuple[float, ...]]] = {}
             for s in body_data:
-                body, link, rgba = s[0], s[1], tuple(s[7])
-                shapes.append((body, link, count.get(link, 0), rgba))
-                count[link] = count.get(link, 0) + 1
-        return shapes, data
+                by_link.setdefault(s[1], []).append(tuple(s[7]))
+            for link, rgbas in by_link.items():
+                body = body_data[0][0]
+                links.append([(body, link, -1, rgbas[0])] if rgbas.count(rgbas[0]) == len(rgbas)
+                             else [(body, link, i, rgba) for i, rgba in enumerate(rgbas)])
+        return links, data
 
-    def _static_scene(self, static: Sequence[int]) -> tuple[list[_Shape], tuple]:
-        """The static shapes and the scene's signature: their looks and every static body's pose."""
-        shapes, data = self._shapes(static)
-        return shapes, (data, tuple(pb.getBasePositionAndOrientation(b, physicsClientId=self._cid) for b in static))
+    def _static_scene(self, static: Sequence[int]) -> tuple[list[_Shape], int]:
+        """The static shapes and the version of the static scene (their looks, every static body's pose).
+
+        The raw visual data and poses are compared with the last call's (one tuple comparison);
+        the shapes are worked out again only when they changed.
+        """
+        cid, flags = self._cid, pb.VISUAL_SHAPE_DATA_TEXTURE_UNIQUE_IDS
+        signature = (tuple(pb.getVisualShapeData(b, flags=flags, physicsClientId=cid) for b in static),
+                     tuple(pb.getBasePositionAndOrientation(b, physicsClientId=cid) for b in static))
+        if signature != self._static[0]:
+            self._static = (signature, [e for link in self._links(static)[0] for e in link], self._static[2] + 1)
+        return self._static[1], self._static[2]
 
     @contextmanager
     def _hidden(self, shapes: Sequence[_Shape]) -> Iterator[None]:
@@ -165,10 +255,10 @@ class WindowRenderer:
                 pb.changeVisualShape(body, link, shapeIndex=index, rgbaColor=rgba, physicsClientId=cid)
 
     # ------------------------------------------------------------------ the background
-    def _background(self, cam: CameraConfig, light: LightConfig, full: bool, signature: tuple,
+    def _background(self, cam: CameraConfig, light: LightConfig, full: bool, version: int,
                     moving: Sequence[int], box: tuple[int, int, int, int]) -> _Background:
         """The background of this scene with the tiles under ``box`` drawn (all of it for ``full``)."""
-        key = (cam, light, full, signature)
+        key = (cam, light, full, version)
         bg = self._cache.get(key)
         if bg is None:
             t = self.tile_px
@@ -185,7 +275,7 @@ class WindowRenderer:
         rows, cols = np.s_[v0 // t:(v0 + h - 1) // t + 1], np.s_[u0 // t:(u0 + w - 1) // t + 1]
         if bg.done[rows, cols].all():
             return bg
-        with self._hidden(self._shapes(moving)[0]):
+        with self._hidden([e for link in self._links(moving)[0] for e in link]):
             if full:
                 bg.rgb[:], bg.seg[:], bg.depth_m[:] = render_raw(self.world, cam, light, cam.width, cam.height,
                                                                  cam.projection_matrix)

@@ -190,6 +190,9 @@ class SceneStager:
             world.add_sphere(f"distractor_sphere{i}", size, park, (1, 1, 1, 1), collide=solid_distractors)
         self.sizes = {i: distractor_sizes[i % len(distractor_sizes)] for i in range(distractor_slots)}
         self.textures: dict[tuple[str, int], int] = {}
+        self.applied: dict[str, tuple[str, int]] = {}
+        """Each body's texture as last applied, by name: ``(kind, variant)`` of :func:`make_texture`
+        (PyBullet does not report a shape's texture)."""
         with tempfile.TemporaryDirectory(prefix="armstrike_tex_") as tmp:
             import imageio.v3 as iio
 
@@ -211,6 +214,7 @@ class SceneStager:
     def _appear(self, name: str, look: Appearance) -> None:
         key = (look.texture, 0 if look.texture == "plain" else look.variant % self.texture_variants)
         self.world.set_appearance(name, look.rgba, self.textures[key])
+        self.applied[name] = key
 
     def apply(self, sample: SceneSample) -> str:
         """Move, colour and texture every staged body as ``sample`` says.
@@ -248,6 +252,7 @@ class SceneStager:
                 w.set_base_pose(name, d.xyz_world if d else (0.0, 0.0, _PARK_Z - i - 1))
                 if d:
                     w.set_appearance(name, d.rgba, self.textures[("plain", 0)])
+                    self.applied[name] = ("plain", 0)
 
     def render(self, sample: SceneSample) -> Frame:
         """Apply ``sample`` and render it through its camera and light."""

@@ -9,7 +9,9 @@ import pytest
 
 from kinematics import clamp_window, inverse
 from sim import CLASS_IDS, WindowRenderer, World, render, render_window
-from sim.levels import AIM_SCENE
+from sim.bench_light import LightClientRenderer
+from sim.bench_render import _Stage
+from sim.levels import AIM_SCENE, LEVELS
 from sim.looks import LookRandomizer
 from sim.randomization import preset
 
@@ -113,3 +115,35 @@ def test_bad_settings_and_boxes_are_refused(dressed) -> None:
         WindowRenderer(world, tile_px=4)
     with pytest.raises(ValueError, match="clamp_window"):
         WindowRenderer(world).render(cam, light, (50, 0, 32, 32))
+
+
+def test_a_window_away_from_the_arm_leaves_the_arm_out_and_keeps_the_pixels(dressed) -> None:
+    world, (cam, light) = dressed
+    c = dataclasses.replace(cam, width=128, height=128)
+    _pose(world, np.array([0.85, -0.12, 0.0]), np.array([0.55, 0.12, 0.05]))  # the bat far from the ball
+    renderer = WindowRenderer(world, tile_px=16)
+    box = clamp_window(c.camera.project(np.array([0.85, -0.12, 0.0])), (16, 16), (128, 128))
+    links, _, seen = renderer._moving_in_view(renderer._bodies()[0], c, box)
+    assert 1 <= sum(seen) < len(links) - 3  # the ball in, most of the arm out
+    win, tiny = renderer.render(c, light, box), render_window(world, c, light, box)
+    np.testing.assert_array_equal(win.rgb, tiny.rgb)
+    np.testing.assert_array_equal(win.mask, tiny.mask)
+
+
+def test_the_light_client_draws_the_moving_bodies_as_the_world_does() -> None:
+    stage = _Stage(LEVELS["aim"], "full")
+    renderer = LightClientRenderer(stage.world, stage.texture_of)
+    try:
+        c, light, ball = stage.scene(3, dataclasses.replace(CAM, width=128, height=128))
+        for step in range(3):
+            b = ball + [0.01 * step, 0.0, 0.0]
+            stage.pose(b, b + [-0.05, 0.02, 0.0])
+            for side in (32, 64):
+                box = clamp_window(c.camera.project(b), (side, side), (128, 128))
+                win, tiny = renderer.render(c, light, box), render_window(stage.world, c, light, box)
+                np.testing.assert_array_equal(win.rgb, tiny.rgb)  # textures and colours as the looks set them
+                np.testing.assert_array_equal(win.mask, tiny.mask)
+                np.testing.assert_allclose(win.depth_m, tiny.depth_m, atol=1e-5)
+    finally:
+        renderer.close()
+        stage.world.close()

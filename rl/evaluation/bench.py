@@ -58,6 +58,13 @@ class BenchArgs:
     window_detector: str | None = None
     """With --tracker, also time the windows segmented by this lighter checkpoint
     (``vision train --encoder-depth 3 --crop 32``)."""
+    sensor_px: int = 0
+    """With --tracker: the sensor's native resolution; the full frames' ball and bucket and the
+    fast path's windows are read at it (rl.perception.native; 0: the acquisition frame alone)."""
+    native_detector: str | None = None
+    """With --sensor-px and a checkpoint: the network trained at that resolution."""
+    native_window_px: int = 64
+    """With --sensor-px: the fast path's window side at native resolution, pixels."""
     profile: bool = False
     """With --tracker, also profile the tracking step (8 envs in this process, the windows by
     --window-detector if given) and print where its time goes; OUT/profile.txt holds the
@@ -76,18 +83,30 @@ class BenchArgs:
         check_at_least("--seed", self.seed, 0)
         for backend in self.backends:
             check_choice("--backends", backend, ("torch", "onnxruntime"))
+        check_at_least("--sensor-px", self.sensor_px, 0)
+        check_at_least("--native-window-px", self.native_window_px)
         if not self.tracker:
             for option, given in (("--profile", self.profile), ("--window-detector", self.window_detector is not None),
-                                  ("--window-px", self.window_px != BenchArgs.window_px)):
+                                  ("--window-px", self.window_px != BenchArgs.window_px),
+                                  ("--sensor-px", self.sensor_px != 0),
+                                  ("--native-detector", self.native_detector is not None)):
                 if given:
                     raise UserError(f"{option} works on the tracking step: add --tracker")
+
+
+def _native(args: BenchArgs) -> dict[str, Any]:
+    """The tracker-mode envs' native-read settings (none without --sensor-px)."""
+    if not args.sensor_px:
+        return {}
+    return {"sensor_px": args.sensor_px, "native_detector": args.native_detector,
+            "native_window_px": args.native_window_px}
 
 
 def _profile(args: BenchArgs, spec: str, backend: str, window_detector: str | None) -> dict[str, Any]:
     """Profile the tracking step and print its stages (:mod:`rl.evaluation.bench_profile`)."""
     name = "profile.txt" if backend == "torch" else f"profile_{backend}.txt"
     prof = profile_tracking_step(8, spec, args.window_px, args.seed, backend, window_detector, out=args.out,
-                                 name=name)
+                                 name=name, overrides=_native(args))
     if prof["nested_stages"]:
         print(f"warning: profile stages nest ({prof['nested_stages']}): their sum counts time twice")
     net = "the detector" if window_detector is None else window_detector
@@ -145,16 +164,20 @@ def bench(args: BenchArgs) -> int:
         for backend in backends:
             for px, win in [(args.window_px, w) for w in windows] + [(0, None)]:
                 rate, share = bench_tracker(args.n_envs, spec, px, args.seed, args.vec[0], backend,
-                                            window_detector=win)
+                                            window_detector=win, overrides=_native(args))
                 key = (f"tracker_steps_per_s_window{px}" + ("" if backend == "torch" else f"_{backend}")
                        + ("" if win is None else "_window_detector"))
                 figures[key], figures[key + "_windowed_share"] = rate, share
                 how = f"a {px} px window once locked ({100 * share:.0f} % of steps)" if px else "the full frame"
+                if args.sensor_px:
+                    how += (f", read at {args.sensor_px} px native ({args.native_window_px} px windows, the "
+                            "ball and bucket of full frames again)")
                 net = "" if win is None else f", windows segmented by {win}"
                 print(f"tracker mode, {args.n_envs} envs, a rolling ball: {rate:8.0f} env steps/s with {what} "
                       f"({backend}{net}) on {how}, every step")
             for win in windows:
-                ms, share = bench_tracking_step(8, spec, args.window_px, args.seed, backend, win)
+                ms, share = bench_tracking_step(8, spec, args.window_px, args.seed, backend, win,
+                                                overrides=_native(args))
                 key = "tracking_step_ms" + ("" if backend == "torch" else f"_{backend}") + (
                     "" if win is None else "_window_detector")
                 figures[key] = ms

@@ -53,7 +53,8 @@ def stage_times(stats: pstats.Stats, frames: int) -> dict[str, float]:
 
 def profile_tracking_step(n_envs: int, detector: str, window_px: int, seed: int = 0, backend: str = "torch",
                           window_detector: str | None = None, steps_per_env: int = 100,
-                          out: Path | None = None, name: str = "profile.txt") -> dict[str, Any]:
+                          out: Path | None = None, name: str = "profile.txt",
+                          overrides: dict[str, Any] | None = None) -> dict[str, Any]:
     """Profile ``steps_per_env`` tracker-mode steps of ``n_envs`` envs in this process.
 
     Returns ``{"stages_ms": {stage: ms per frame}, "profiled_ms": ms per frame under the
@@ -61,11 +62,11 @@ def profile_tracking_step(n_envs: int, detector: str, window_px: int, seed: int 
     also writes ``out/name`` (the 40 functions of largest cumulative time).
     """
     rate, share = bench_tracker(n_envs, detector, window_px, seed, "dummy", backend,
-                                steps_per_env=steps_per_env, window_detector=window_detector)
+                                steps_per_env=steps_per_env, window_detector=window_detector, overrides=overrides)
     profiler = cProfile.Profile()
     prof_rate, _ = bench_tracker(n_envs, detector, window_px, seed, "dummy", backend,
                                  steps_per_env=steps_per_env, window_detector=window_detector,
-                                 profiler=profiler)
+                                 profiler=profiler, overrides=overrides)
     stats = pstats.Stats(profiler)
     frames = steps_per_env * n_envs
     result = {"stages_ms": stage_times(stats, frames), "profiled_ms": 1e3 / prof_rate,

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import cProfile
 import time
+from typing import Any
 
 import numpy as np
 
@@ -63,15 +64,18 @@ def bench_detector(steps: int, n_envs: int, detector: str, seed: int = 0, detect
 
 def bench_tracker(n_envs: int, detector: str, window_px: int, seed: int = 0, vec: VecKind = "pool",
                   backend: str = "torch", steps_per_env: int = 50, window_detector: str | None = None,
-                  source: str = "Tracker", profiler: cProfile.Profile | None = None) -> tuple[float, float]:
+                  source: str = "Tracker", profiler: cProfile.Profile | None = None,
+                  overrides: dict[str, Any] | None = None) -> tuple[float, float]:
     """Tracker mode on a moving ball (``BucketStrikeAim-Tracker-v0``): each env's ball starts at
     y = -0.12 m rolling at 0.3 m/s across the view, the arm still; every step rendered and
     detected (a window once locked, unless ``window_px`` is 0; segmented by ``window_detector``
     if given). ``source="Oracle"`` steps the same envs without perception. Returns env
     steps/s (all envs together) and the share of steps that rendered only a window.
-    ``profiler`` (a :class:`cProfile.Profile`), if given, runs over the timed steps only."""
+    ``profiler`` (a :class:`cProfile.Profile`), if given, runs over the timed steps only;
+    ``overrides``: more :class:`EnvConfig` fields of the perceiving envs (the native reads')."""
+    more = (overrides or {}) if source != "Oracle" else {}
     spec = resolve_spec(f"BucketStrikeAim-{source}-v0", detector, window_px=window_px, detector_backend=backend,
-                        window_detector=window_detector)
+                        window_detector=window_detector, **more)
     venv = make_vec_env(spec, n_envs, seed, vec)
     try:
         venv.env_method("schedule", [seed + 1 + i for i in range(n_envs)],
@@ -96,13 +100,14 @@ def bench_tracker(n_envs: int, detector: str, window_px: int, seed: int = 0, vec
 
 
 def bench_tracking_step(n_envs: int, detector: str, window_px: int, seed: int = 0, backend: str = "torch",
-                        window_detector: str | None = None, repeats: int = 3) -> tuple[float, float]:
+                        window_detector: str | None = None, repeats: int = 3,
+                        overrides: dict[str, Any] | None = None) -> tuple[float, float]:
     """The tracking step's cost (render the window, detect, filter) per frame on one core, in ms:
     ``n_envs`` tracker-mode envs in this process (one batch, as one worker of ``--vec pool``
     runs its chunk) less the same envs in oracle mode, which step the same physics and
     observe nothing; the best of ``repeats`` of each. Returns the ms and the windowed share."""
     tracker = [bench_tracker(n_envs, detector, window_px, seed, "dummy", backend,
-                             window_detector=window_detector) for _ in range(repeats)]
+                             window_detector=window_detector, overrides=overrides) for _ in range(repeats)]
     oracle = max(bench_tracker(n_envs, detector, window_px, seed, "dummy", source="Oracle")[0]
                  for _ in range(repeats))
     best = max(tracker)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar, Unpack
@@ -45,7 +46,7 @@ from datagen.sampler import frame_seed
 from datagen.shard import DatasetKind, ItemLines, ShardedJob, ShardFiles, worker_resource
 from datagen.strike import StrikeMix
 from kinematics import PinholeCamera
-from sim import CLASS_IDS, SceneConfig, World, render
+from sim import CLASS_IDS, SceneConfig, WindowRenderer, World
 from sim.levels import AIM_ROBOT, AIM_SCENE, AimScene, LevelScene
 from sim.robot import Robot, RobotConfig
 
@@ -115,6 +116,19 @@ def _episode_world(job: SequenceJob) -> EpisodeWorld:
     return worker_resource("sequences", key, build)
 
 
+_RENDERERS: weakref.WeakKeyDictionary[World, WindowRenderer] = weakref.WeakKeyDictionary()
+"""Each worker world's compositor: camera and light are fixed through an episode, so the static
+bodies are drawn once an episode and only the ball and the arm each frame, the bytes
+TinyRenderer's (``tests/datagen/test_sequences.py``)."""
+
+
+def _renderer(world: World) -> WindowRenderer:
+    """``world``'s compositor, made once."""
+    if world not in _RENDERERS:
+        _RENDERERS[world] = WindowRenderer(world)
+    return _RENDERERS[world]
+
+
 def _exposure_steps(job: SequenceJob) -> int:
     """Physics steps whose states are averaged into a frame's RGB (1: no blur)."""
     dt = job.scene.physics.time_step
@@ -171,13 +185,14 @@ def _episode(job: SequenceJob, episode: int, files: ShardFiles) -> ItemLines:
     n, blur = scene.physics.substeps, _exposure_steps(job)
     acc: list[np.ndarray] = []
     lines: list[dict[str, Any]] = []
+    render = _renderer(world).render
 
     def on_substep(i: int) -> None:
         if blur > 1 and i >= n - blur and i < n - 1:  # the frame's own render comes in on_frame
-            acc.append(render(world, cam, light).rgb.astype(np.float64))
+            acc.append(render(cam, light).rgb.astype(np.float64))
 
     def on_frame(t: int) -> None:
-        frame = render(world, cam, light)
+        frame = render(cam, light)
         rgb = frame.rgb
         if acc:
             rgb = np.rint((np.sum(acc, axis=0) + rgb) / (len(acc) + 1)).astype(np.uint8)

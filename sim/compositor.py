@@ -144,6 +144,8 @@ class WindowRenderer:
         bg = self._background(cam, lt, box is None, version, moving, (u0, v0, w, h))
         crop = np.s_[v0:v0 + h, u0:u0 + w]
         links, poses, seen = self._moving_in_view(moving, cam, (u0, v0, w, h))
+        if box is None:  # full frames draw every moving link: culling them changed an arm pixel by 1 in a
+            seen = [True] * len(seen)  # sequence (datagen render-seq --seed 2), not understood yet
         if any(seen):
             rgb, seg, depth_m = self._draw_moving(cam, lt, (w, h), proj, static_shapes, links, poses, seen)
             front = (seg >= 0) & (depth_m < bg.depth_m[crop])
@@ -187,7 +189,8 @@ class WindowRenderer:
             self._bounds = self._bound(data)
         bounds, cid = self._bounds, self._cid
         states = [pb.getBasePositionAndOrientation(body, physicsClientId=cid) if link < 0 else
-                  pb.getLinkState(body, link, physicsClientId=cid) for body, body_links in bounds.links
+                  pb.getLinkState(body, link, computeForwardKinematics=1, physicsClientId=cid)
+                  for body, body_links in bounds.links
                   for link in body_links]
         # a base's pose is its centre of mass's; getLinkState gives the mass centre first, the link frame at 4
         centre = np.array([s[0] for s in states])

@@ -12,11 +12,13 @@ import numpy as np
 import pytest
 
 from armstrike import UserError
+from datagen import sequence
 from datagen.cli import main
 from datagen.episode import PHASES
 from datagen.sequence import SequenceJob, dry_run, render_sequences
 from datagen.strike import STRIKE_KINDS, StrikeMix, sample_strike
 from datagen.validate import validate_dataset
+from sim import World, render
 from sim.levels import AIM_SCENE
 from tests.datagen.conftest import assert_same_tree
 
@@ -48,6 +50,20 @@ def _episodes(root: Path) -> list[dict]:
 def test_same_bytes_whatever_the_worker_count(seq_dataset: Path, tmp_path: Path) -> None:
     render_sequences(SEQ, tmp_path / "two", workers=2)
     assert_same_tree(seq_dataset, tmp_path / "two")
+
+
+def test_the_compositor_writes_tinyrenderers_bytes(seq_dataset: Path, tmp_path: Path,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    class Tiny:  # every frame a plain TinyRenderer render of the whole scene
+        def __init__(self, world: World) -> None:
+            self.world = world
+
+        def render(self, camera: object, light: object) -> object:
+            return render(self.world, camera, light)
+
+    monkeypatch.setattr(sequence, "_renderer", Tiny)
+    render_sequences(SEQ, tmp_path / "tiny", workers=1)
+    assert_same_tree(seq_dataset, tmp_path / "tiny")
 
 
 def test_manifest_and_lines(seq_dataset: Path) -> None:

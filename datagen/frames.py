@@ -74,8 +74,14 @@ def _stager(job: RenderJob) -> SceneStager:
         return SceneStager(World(job.scene), job.randomization.ball_radii,
                            distractor_slots=max(job.randomization.max_distractors, 1))
 
-    key = json.dumps(dataclasses.asdict(job.scene), sort_keys=True) + repr(job.randomization)
-    return worker_resource("frames", key, build, close=lambda stager: stager.world.close())
+    last = _KEY[0]
+    if last is None or last[0] is not job:  # worked out once a job (about 1 ms a frame otherwise)
+        _KEY[0] = (job, json.dumps(dataclasses.asdict(job.scene), sort_keys=True) + repr(job.randomization))
+    return worker_resource("frames", _KEY[0][1], build, close=lambda stager: stager.world.close())
+
+
+_KEY: list[tuple[RenderJob, str] | None] = [None]
+"""This worker's last job and its resource key (the job is kept, so its identity stays valid)."""
 
 
 def ball_view(frame, ball_xyz_world: np.ndarray, ball_radius_m: float) -> dict[str, Any]:

@@ -87,7 +87,7 @@ def _check_native(spec: DetectorSpec, config: EnvConfig) -> None:
     """The native reads' checkpoint exists and sees the sensor's resolution."""
     if spec.native is None:
         if config.sensor_px and spec.is_checkpoint:
-            raise UserError(f"sensor_px={config.sensor_px} needs --native-detector: a checkpoint trained at "
+            raise UserError(f"sensor_px={config.sensor_px} needs native_detector= (--native-detector): a checkpoint trained at "
                             f"{config.sensor_px} px (python -m datagen render --resolution {config.sensor_px}, "
                             "then python -m vision train --encoder-depth 3 --crop 64)")
         return
@@ -95,7 +95,8 @@ def _check_native(spec: DetectorSpec, config: EnvConfig) -> None:
     if not path.exists():
         raise UserError(f"native detector checkpoint {path} does not exist: train one at the sensor's resolution")
     if not config.sensor_px:
-        raise UserError(f"--native-detector {path} reads at the sensor's native resolution: give --sensor-px too")
+        raise UserError(f"native_detector={path} reads at the sensor's native resolution: give sensor_px= "
+                        "(--sensor-px) too")
     from vision.checkpoint import read_detector_config, resolve_checkpoint  # torch
 
     cam = read_detector_config(resolve_checkpoint(path))["camera"]

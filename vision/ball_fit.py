@@ -14,6 +14,7 @@ Pixel coordinates follow OpenCV: pixel (u, v) = (column, row), and (0, 0) is the
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -99,13 +100,28 @@ def _hough(blob: np.ndarray, r_guess: float) -> tuple[np.ndarray, float]:
     return np.array([u, v], float), float(r)
 
 
-def _moments(weights: np.ndarray) -> np.ndarray:
-    """Weighted centroid ``(2,)`` (u, v) of ``weights`` ``(h, w)``; NaN if they sum to <= 0."""
+_GRIDS: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _grid(shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """``np.indices(shape)`` as ``(vs, us)``, read-only, made once per shape (windows repeat a few)."""
+    grid = _GRIDS.get(shape)
+    if grid is None:
+        if len(_GRIDS) > 256:  # many frame sizes (blob windows of a benchmark): start over
+            _GRIDS.clear()
+        vs, us = np.indices(shape)
+        vs.flags.writeable = us.flags.writeable = False
+        grid = _GRIDS[shape] = (vs, us)
+    return grid
+
+
+def _moments(weights: np.ndarray) -> tuple[np.ndarray, float]:
+    """Weighted centroid ``(2,)`` (u, v) of ``weights`` ``(h, w)`` (NaN if they sum to <= 0) and their sum."""
     total = float(weights.sum())
     if total <= 0:
-        return nan2()
-    vs, us = np.indices(weights.shape)
-    return np.array([(weights * us).sum() / total, (weights * vs).sum() / total])
+        return nan2(), total
+    vs, us = _grid(weights.shape)
+    return np.array([(weights * us).sum() / total, (weights * vs).sum() / total]), total
 
 
 def _edge_circle_fit(blob: np.ndarray, occluder: np.ndarray | None, radius: float,
@@ -187,8 +203,7 @@ def _ball_in_window(blob: np.ndarray, prob: np.ndarray | None, radius_px: float,
     uv_h, r_h = _hough(blob, radius_px) if hough else (nan2(), float("nan"))
     region = cv2.dilate(blob.astype(np.uint8), MORPH_KERNEL, iterations=2).astype(bool)
     weights = (prob if prob is not None else blob).astype(float) * region
-    uv_m = _moments(weights)
-    area = float(weights.sum())
+    uv_m, area = _moments(weights)
     partial = area < partial_ratio * np.pi * radius_px**2
     uv = uv_m
     if partial:
@@ -237,13 +252,17 @@ def sphere_centre_uv(uv_silhouette: np.ndarray, z_world: float, radius_m: float,
     azimuth = xn / rho_c
     cam = camera if camera is not None else PinholeCamera(K, T_cam_world)
     theta = np.arctan(rho_c)
+    origin = cam.position_world
     for _ in range(iterations):
         xn_i = azimuth * np.tan(theta)
-        uv_i = np.array([K[0, 0] * xn_i[0] + K[0, 2], K[1, 1] * xn_i[1] + K[1, 2]])
-        p = cam.unproject(uv_i, z_world)
-        alpha = np.arcsin(min(radius_m / np.linalg.norm(p - cam.position_world), 0.99))
-        g = 0.5 * (np.tan(theta + alpha) + np.tan(theta - alpha)) - rho_c
-        dg = 0.5 * (1 / np.cos(theta + alpha) ** 2 + 1 / np.cos(theta - alpha) ** 2)
+        uv_i = (K[0, 0] * xn_i[0] + K[0, 2], K[1, 1] * xn_i[1] + K[1, 2])
+        d = cam.unproject(uv_i, z_world) - origin
+        alpha = np.arcsin(min(radius_m / math.sqrt(d @ d), 0.99))  # np.linalg.norm's sum, less its overhead
+        # numpy's tan and cos (not math's, which round otherwise) of both angles in one call
+        both = np.array([theta + alpha, theta - alpha])
+        t, c = np.tan(both), np.cos(both)
+        g = 0.5 * (t[0] + t[1]) - rho_c
+        dg = 0.5 * (1 / c[0] ** 2 + 1 / c[1] ** 2)
         theta -= g / dg
     xn_c = azimuth * np.tan(theta)
     return np.array([K[0, 0] * xn_c[0] + K[0, 2], K[1, 1] * xn_c[1] + K[1, 2]])

@@ -6,12 +6,20 @@ implements :class:`DetectorProtocol`.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Detection", "DetectorProtocol"]
+__all__ = ["Detection", "DetectorProtocol", "all_finite"]
+
+
+def all_finite(values: np.ndarray) -> bool:
+    """Whether every element of a short vector (a ``(2,)`` pixel, a ``(3,)`` point) is finite:
+    ``np.all(np.isfinite(values))`` without numpy's per-call overhead (a few microseconds,
+    several times a frame on the tracker's path)."""
+    return all(map(math.isfinite, values))
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,7 @@ __all__ = ["STAGES", "nested_stages", "profile_tracking_step", "stage_times"]
 STAGES: dict[str, tuple[str, str]] = {
     "render (TinyRenderer)": ("sim/compositor.py", "render"),  # sim.WindowRenderer, as the env renders
     "network (input, forward, softmax)": ("vision/detector.py", "_segment"),
-    "silhouette geometry": ("vision/detector.py", "analyse_frame"),
+    "silhouette geometry": ("vision/frame_geometry.py", "analyse_frame"),
     "tracker filter": ("vision/tracking/tracker.py", "update"),
     "physics (sim.World.step)": ("sim/world.py", "step"),
 }

@@ -30,7 +30,7 @@ from vision.tracking import (
     next_window,
     tracker_config_for_scene,
 )
-from vision.types import Detection
+from vision.types import Detection, all_finite
 
 __all__ = ["TrackerFilter", "track_frames", "tracker_config_for"]
 
@@ -100,7 +100,7 @@ class TrackerFilter:
 
     def update(self, det: Detection, view: View | None = None) -> Estimate:
         """Take one frame's detection (and the view it came from: its camera)."""
-        if not self._bucket_found and det.bucket_found and np.all(np.isfinite(det.bucket_xyz_world)):
+        if not self._bucket_found and det.bucket_found and all_finite(det.bucket_xyz_world):
             self.bucket_xyz, self._bucket_found = np.asarray(det.bucket_xyz_world, float), True
             if self._started:  # the bucket showed up after the first frame: the outcome's geometry
                 self.tracker.set_bucket_centre(tuple(self.bucket_xyz[:2]))  # type: ignore[arg-type]
@@ -111,7 +111,7 @@ class TrackerFilter:
             obs = _in_frame(obs, view, self.camera.K) if view.native is not None else \
                 replace(obs, u_px=obs.u_px + view.window[0], v_px=obs.v_px + view.window[1], window=view.window)
         state = self.tracker.update(obs)
-        early = state.regime == "none" and det.ball_found and bool(np.all(np.isfinite(det.ball_xyz_world)))
+        early = state.regime == "none" and det.ball_found and all_finite(det.ball_xyz_world)
         if early:  # before the track locks: the detection itself
             self.ball_xyz = np.asarray(det.ball_xyz_world, float)
         return self._take(state, early)
@@ -131,7 +131,7 @@ class TrackerFilter:
     def _take(self, state: TrackState, detected: bool = False) -> Estimate:
         """The estimate from the tracker's state (``detected``: found, though not yet tracked)."""
         self.state = state
-        if state.regime != "none" and np.all(np.isfinite(state.xyz)):
+        if state.regime != "none" and all_finite(state.xyz):
             self.ball_xyz, self.velocity = np.asarray(state.xyz, float), np.asarray(state.velocity, float)
         self.last = Estimate(self.ball_xyz, self.bucket_xyz, bool(state.found or detected), self._bucket_found,
                              self.velocity)

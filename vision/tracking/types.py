@@ -9,10 +9,13 @@ knows the scene builds the config from its numbers with :func:`tracker_config_fo
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
+
+from vision.types import all_finite
 
 if TYPE_CHECKING:
     from vision.ball_fit import BallEstimate
@@ -290,7 +293,7 @@ class BallObservation:
         """From a :class:`vision.types.Detection` (any detector's: its silhouette centre and
         area; a detection without them reads as not found)."""
         uv = np.asarray(det.ball_uv_silhouette_px, float)
-        if not det.ball_found or not np.all(np.isfinite(uv)) or not np.isfinite(det.ball_area_px):
+        if not det.ball_found or not all_finite(uv) or not math.isfinite(det.ball_area_px):
             return cls.missing()
         area = float(det.ball_area_px)
         r = float(np.sqrt(area / np.pi)) if area > 0 else float("nan")

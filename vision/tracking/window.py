@@ -14,6 +14,7 @@ import numpy as np
 
 from kinematics.camera import PinholeCamera, clamp_window
 from vision.tracking.types import TrackState
+from vision.types import all_finite
 
 __all__ = ["next_window"]
 
@@ -33,7 +34,7 @@ def next_window(state: TrackState | None, camera: PinholeCamera, window_px: int,
         measurement in the last frame, or the window would not fit the frame.
     """
     if (not window_px or state is None or state.regime == "none" or state.lost or not state.found
-            or not np.all(np.isfinite(state.xyz))):
+            or not all_finite(state.xyz)):
         return None
     w, h = camera.width, camera.height
     if w is None or h is None or window_px > min(w, h):

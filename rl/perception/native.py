@@ -23,7 +23,7 @@ import numpy as np
 from kinematics import clamp_window, project, window_intrinsics
 from vision.types import Detection
 
-__all__ = ["NativeReads", "NativeSensor", "native_intrinsics", "native_window", "to_frame_px"]
+__all__ = ["MAX_SHIFT_M", "NativeReads", "NativeSensor", "native_intrinsics", "native_window", "to_frame_px"]
 
 
 def native_intrinsics(K_told: np.ndarray, K_frame: np.ndarray, K_native: np.ndarray) -> np.ndarray:
@@ -76,8 +76,17 @@ def native_window(box: tuple[int, int, int, int], K_frame: np.ndarray, native: N
     return clamp_window(centre, (side, side), (native.size, native.size))
 
 
+MAX_SHIFT_M = 0.015
+"""A native read farther than this from the acquisition frame's estimate (in the table plane) is
+taken for a misread and the acquisition frame's kept: three times the largest error the
+acquisition frame leaves under the scene calibration."""
+
+
 class NativeReads:
     """The ball and the bucket of full frames read again from windows at native resolution.
+
+    A read that misses, or lands more than :data:`MAX_SHIFT_M` from the acquisition frame's
+    estimate, keeps the acquisition frame's detection.
 
     Args:
         detector: a detector at the sensor's scale, with ``detect_windows(rgbs, K_windows,
@@ -121,11 +130,13 @@ def _merge(det: Detection, fine: Detection, what: str, view: Any, nat: NativeSen
     """``det`` with its ball (or bucket) taken from the native read ``fine``, in the
     acquisition frame's pixels (through the told camera)."""
     if what == "bucket":
-        if not (fine.bucket_found and np.all(np.isfinite(fine.bucket_xyz_world))):
+        if not (fine.bucket_found and np.all(np.isfinite(fine.bucket_xyz_world))) or _far(
+                fine.bucket_xyz_world, det.bucket_xyz_world):
             return det
         return replace(det, bucket_xyz_world=fine.bucket_xyz_world,
                        bucket_uv_px=project(fine.bucket_xyz_world, view.K, view.T_cam_world))
-    if not (fine.ball_found and np.all(np.isfinite(fine.ball_xyz_world))):
+    if not (fine.ball_found and np.all(np.isfinite(fine.ball_xyz_world))) or _far(
+            fine.ball_xyz_world, det.ball_xyz_world):
         return det
     scale = float(view.K[0, 0] / nat.K[0, 0])  # acquisition pixels per native pixel
     # the silhouette's centre, a pixel of the native window: the frame's pixel on the same ray
@@ -134,3 +145,9 @@ def _merge(det: Detection, fine: Detection, what: str, view: Any, nat: NativeSen
                    ball_uv_px=project(fine.ball_xyz_world, view.K, view.T_cam_world),
                    ball_radius_px=fine.ball_radius_px * scale, ball_partial=fine.ball_partial,
                    ball_uv_silhouette_px=sil, ball_area_px=fine.ball_area_px * scale**2)
+
+
+def _far(fine_xyz: np.ndarray, coarse_xyz: np.ndarray) -> bool:
+    """Whether a native read is farther than :data:`MAX_SHIFT_M` from the coarse estimate."""
+    d = np.asarray(fine_xyz, float)[:2] - np.asarray(coarse_xyz, float)[:2]
+    return bool(d @ d > MAX_SHIFT_M**2)

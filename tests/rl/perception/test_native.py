@@ -13,7 +13,7 @@ import rl  # noqa: F401  (registers the ids)
 from armstrike import UserError
 from kinematics import project
 from rl.perception.detectors import DetectorSpec, load_native_detector
-from rl.perception.native import NativeReads, NativeSensor, native_intrinsics
+from rl.perception.native import MAX_SHIFT_M, NativeReads, NativeSensor, native_intrinsics
 from rl.perception.wrappers import find_sensor
 from sim.levels import AIM_SCENE
 from vision.types import Detection
@@ -99,6 +99,12 @@ def test_a_native_read_gives_the_ball_in_the_acquisition_frames_pixels() -> None
 
 def test_a_native_read_that_misses_keeps_the_acquisition_frames_detection() -> None:
     reads, view, coarse, _ = _setup(None)
+    (kept,) = reads.refine([view], [coarse])
+    assert kept is coarse
+
+
+def test_a_native_read_far_from_the_acquisition_frames_is_taken_for_a_misread() -> None:
+    reads, view, coarse, _ = _setup(np.array([0.7 + 1.2 * MAX_SHIFT_M, 0.05, 0.0]))
     (kept,) = reads.refine([view], [coarse])
     assert kept is coarse
 

@@ -73,7 +73,9 @@ def test_ball_true_centre_lies_in_its_mask_when_visible(tmp_path: Path) -> None:
     assert checked > 30
 
 
-def _render_cmd(out: Path, frames: int = 24) -> list[str]:
+def _render_cmd(out: Path, frames: int = 150) -> list[str]:
+    """A render long enough (50 shards) that a kill after its second shard lands mid-render on
+    a fast CPU too."""
     return [sys.executable, "-m", "datagen", "render", "--out", str(out), "--frames", str(frames),
             "--seed", "5", "--resolution", "64", "--shard-size", "3", "--workers", "1"]
 

@@ -54,7 +54,8 @@ def make_perception(config: EnvConfig, scene: SceneConfig, layout: ObservationLa
         scene: the level's world (the priors, the tracker's geometry, the stand-in's planes).
         layout: the task's observation layout.
         detector: the detector (None in oracle mode).
-        looks: the look ranges (the tracker's ball radii), or None.
+        looks: the look ranges, or None (unused here: the tracker is told the world's ball
+            radius, which rl's looks never change; kept for the wrappers' one signature).
         n_envs: envs served.
     """
     priors = nominal_priors(scene)
@@ -67,8 +68,10 @@ def make_perception(config: EnvConfig, scene: SceneConfig, layout: ObservationLa
     source = DetectorSource(load_detector(detector, scene, config.image_size_px), native)
     make_filter: Any = LastEstimateFilter
     if config.source == "tracker":
-        radii = tuple(looks.ball_radii or ()) if looks is not None else ()
-        tracker = tracker_config_for(scene, (min(radii), max(radii)) if radii else None)
+        # the world's ball is the one the env uses (rl's looks never resize it; the looks' radii are
+        # datagen's): the tracker is told its radius, as a rig knows its ball
+        radius = scene.ball.radius
+        tracker = tracker_config_for(scene, (radius, radius))
         if detector.tracker_noise:  # fitted to the network (vision fit-tracker)
             tracker = replace(tracker, **detector.tracker_noise)
         make_filter = partial(TrackerFilter, tracker, window_px=config.window_px)
@@ -108,7 +111,7 @@ def wrappers_for(config: EnvConfig, detector: DetectorSpec | None, looks: Random
     Args:
         config: the env config (``source``, perception's settings).
         detector: the detector (None in oracle mode).
-        looks: the look ranges (the tracker's ball radii).
+        looks: the look ranges.
         batched: detector and tracker modes: a vector env perceives its envs in one batch.
 
     Returns:

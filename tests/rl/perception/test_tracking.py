@@ -184,6 +184,17 @@ def test_rl_bench_profile_needs_tracker_mode() -> None:
         bench(BenchArgs(profile=True))
 
 
+def test_the_tracker_is_told_the_worlds_ball_radius_whatever_the_looks_radii() -> None:
+    from rl.perception.factory import make_perception
+    from sim.randomization import preset
+
+    spec = rl.resolve_spec(TRACKER, colour_detector())
+    looks = replace(preset("full"), ball_radii=(0.023, 0.027))  # datagen's radii; the env keeps its ball
+    perception = make_perception(spec.config, AIM_SCENE, AIM_LAYOUT, spec.detector, looks)
+    r = AIM_SCENE.ball.radius
+    assert perception.filters[0].config.radius_range_m == (r, r)
+
+
 def test_tracker_mode_uses_the_noise_fitted_to_its_detector() -> None:
     from rl.perception.factory import make_perception
 

@@ -78,8 +78,8 @@ def native_window(box: tuple[int, int, int, int], K_frame: np.ndarray, native: N
 
 MAX_SHIFT_M = 0.015
 """A native read farther than this from the acquisition frame's estimate (in the table plane) is
-taken for a misread and the acquisition frame's kept: three times the largest error the
-acquisition frame leaves under the scene calibration."""
+taken for a misread and the acquisition frame's kept: well beyond the acquisition frame's own
+error under the scene calibration (a few millimetres)."""
 
 
 class NativeReads:
@@ -102,7 +102,7 @@ class NativeReads:
     def refine(self, views: Sequence[Any], dets: list[Detection]) -> list[Detection]:
         """``dets`` of ``views`` with each found ball and bucket of a full frame that carries a
         :class:`NativeSensor` (``view.native``) read again from a native window; a read that
-        misses keeps the acquisition frame's detection."""
+        misses, or is farther than :data:`MAX_SHIFT_M`, keeps the acquisition frame's detection."""
         out = list(dets)
         for what, side in (("ball", self.ball_px), ("bucket", self.bucket_px)):
             jobs = [(k, v.native) for k, (v, d) in enumerate(zip(views, dets, strict=True))

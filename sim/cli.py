@@ -24,8 +24,11 @@ from armstrike import (
     write_json,
 )
 from kinematics import forward, inverse
+from sim.bench_render import bench_windows, markdown_table
 from sim.camera import render
 from sim.config import SceneConfig
+from sim.levels import LEVELS
+from sim.randomization import PRESETS
 from sim.viz import colorize_mask, draw_arm, side_view
 from sim.world import World
 
@@ -129,9 +132,6 @@ class BenchRenderArgs:
     """Folder to write bench_render.json and bench_render.md into (None: print only)."""
 
     def __post_init__(self) -> None:
-        from sim.levels import LEVELS
-        from sim.randomization import PRESETS
-
         check_choice("--level", self.level, list(LEVELS))
         check_choice("--looks", self.looks, list(PRESETS))
         check_at_least("--renders", self.renders)
@@ -141,8 +141,6 @@ class BenchRenderArgs:
 
 def bench_render(args: BenchRenderArgs) -> int:
     """Run :func:`sim.bench_render.bench_windows` and print (and write) its table."""
-    from sim.bench_render import bench_windows, markdown_table
-
     if args.out is not None:
         try:
             args.out.mkdir(parents=True, exist_ok=True)

@@ -147,7 +147,7 @@ def bench(args: BenchArgs) -> int:
     for backend in backends:
         if backend != "torch":  # export the network once here (its first load), not in every worker
             make_perception(EnvConfig(source="detector"), SceneConfig(), PAPER_LAYOUT,
-                            DetectorSpec(spec, backend, device="cpu"), None)
+                            DetectorSpec(spec, backend, device="cpu"))
         for vec in args.vec:
             rate = bench_detector(args.detector_steps, args.n_envs, spec, args.seed, args.detect_every,
                                   args.appearance, vec, backend)

@@ -336,7 +336,11 @@ def level_report(args: LevelReportArgs) -> int:
             name: [{"y_m": y, **ev.run(pol, "oracle", {"ball_x_m": args.fig9_x, "ball_y_range_m": y}, 1000 * (j + 1))}
                    for j, y in enumerate(args.ys)] for name, pol in grid_policies.items()}
         if args.detector:
-            metrics["detector_error"] = {m: _detector_errors(ev, m, args.error_episodes) for m in ev.perceiving}
+            # the reset's read is the same whatever the source (the tracker's first estimate is the
+            # detection itself): measured once per calibration, under the first source's mode
+            first = {ev.specs[m].config.calibration: m for m in reversed(ev.perceiving)}
+            metrics["detector_error"] = {m: _detector_errors(ev, m, args.error_episodes)
+                                         for m in ev.perceiving if m in first.values()}
         if args.tolerance_episodes:
             tol_policies: dict[str, Policy] = {"scripted striker": striker}
             if ppo:

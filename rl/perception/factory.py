@@ -33,7 +33,6 @@ from rl.perception.native import NativeReads
 from rl.perception.tracking import TrackerFilter, tracker_config_for
 from rl.perception.wrappers import PerceptionVecEnv, PerceptionWrapper, Sensor
 from sim import SceneConfig
-from sim.randomization import RandomizationConfig
 
 __all__ = ["EnvWrapper", "VecWrapper", "make_perception", "perceive", "perceive_vec", "wrappers_for"]
 
@@ -44,7 +43,7 @@ VecWrapper = Callable[[DummyVecEnv], VecEnv]
 
 
 def make_perception(config: EnvConfig, scene: SceneConfig, layout: ObservationLayout, detector: DetectorSpec | None,
-                    looks: RandomizationConfig | None, n_envs: int = 1) -> Perception:
+                    n_envs: int = 1) -> Perception:
     """The :class:`Perception` of ``config.source`` for ``n_envs`` envs.
 
     Args:
@@ -54,8 +53,6 @@ def make_perception(config: EnvConfig, scene: SceneConfig, layout: ObservationLa
         scene: the level's world (the priors, the tracker's geometry, the stand-in's planes).
         layout: the task's observation layout.
         detector: the detector (None in oracle mode).
-        looks: the look ranges, or None (unused here: the tracker is told the world's ball
-            radius, which rl's looks never change; kept for the wrappers' one signature).
         n_envs: envs served.
     """
     priors = nominal_priors(scene)
@@ -78,19 +75,17 @@ def make_perception(config: EnvConfig, scene: SceneConfig, layout: ObservationLa
     return Perception(source, layout, priors, n_envs, make_filter)
 
 
-def perceive(env: gym.Env, config: EnvConfig, detector: DetectorSpec | None,
-             looks: RandomizationConfig | None) -> gym.Env:
+def perceive(env: gym.Env, config: EnvConfig, detector: DetectorSpec | None) -> gym.Env:
     """``env`` wrapped in its perception (:class:`PerceptionWrapper`); in oracle mode without
     estimate noise or latency, ``env`` itself (its observation is the oracle's already)."""
     if config.source == "oracle" and not config.noise.active and not config.latency_frames:
         return env
     base = env.unwrapped
-    perception = make_perception(config, base.scene, base.task.layout, detector, looks)  # type: ignore[attr-defined]
+    perception = make_perception(config, base.scene, base.task.layout, detector)  # type: ignore[attr-defined]
     return PerceptionWrapper(env, config, perception)
 
 
-def perceive_vec(venv: DummyVecEnv, config: EnvConfig, detector: DetectorSpec | None,
-                 looks: RandomizationConfig | None) -> VecEnv:
+def perceive_vec(venv: DummyVecEnv, config: EnvConfig, detector: DetectorSpec | None) -> VecEnv:
     """A ``DummyVecEnv`` of sensed envs perceived in one batch per step (:class:`PerceptionVecEnv`).
 
     Raises:
@@ -99,19 +94,18 @@ def perceive_vec(venv: DummyVecEnv, config: EnvConfig, detector: DetectorSpec | 
     if config.noise.active:
         raise UserError("estimate noise is drawn per env: use oracle mode or vec='subproc' (one perception per env)")
     base = venv.envs[0].unwrapped
-    perception = make_perception(config, base.scene, base.task.layout, detector, looks,  # type: ignore[attr-defined]
+    perception = make_perception(config, base.scene, base.task.layout, detector,  # type: ignore[attr-defined]
                                  venv.num_envs)
     return PerceptionVecEnv(venv, perception)
 
 
-def wrappers_for(config: EnvConfig, detector: DetectorSpec | None, looks: RandomizationConfig | None,
+def wrappers_for(config: EnvConfig, detector: DetectorSpec | None,
                  batched: bool = False) -> tuple[EnvWrapper, VecWrapper | None]:
     """A run's perception as wrappers, for the vectorising step to apply.
 
     Args:
         config: the env config (``source``, perception's settings).
         detector: the detector (None in oracle mode).
-        looks: the look ranges.
         batched: detector and tracker modes: a vector env perceives its envs in one batch.
 
     Returns:
@@ -119,5 +113,5 @@ def wrappers_for(config: EnvConfig, detector: DetectorSpec | None, looks: Random
         and the wrapper of a ``DummyVecEnv`` of such envs (batched: :func:`perceive_vec`; else None).
     """
     if batched and detector is not None:
-        return partial(Sensor, config=config), partial(perceive_vec, config=config, detector=detector, looks=looks)
-    return partial(perceive, config=config, detector=detector, looks=looks), None
+        return partial(Sensor, config=config), partial(perceive_vec, config=config, detector=detector)
+    return partial(perceive, config=config, detector=detector), None

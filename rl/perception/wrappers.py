@@ -60,6 +60,8 @@ class Sensor(gym.Wrapper):
         self.fit = None
         """With calibration "scene": this episode's :class:`~vision.calibration.CameraFit`."""
         self._told_camera: tuple[np.ndarray, np.ndarray] | None = None
+        self._native_sensor: NativeSensor | None = None
+        """With ``sensor_px``: the sensor at native resolution with the told camera, this episode's."""
         self.sensor_px = int(config.sensor_px)
         if self.sensor_px and self.sensor_px <= config.image_size_px:
             raise UserError(f"sensor_px={config.sensor_px}: the native resolution must exceed the "
@@ -80,7 +82,7 @@ class Sensor(gym.Wrapper):
             box = None if new_episode else self.next_box
             rgb = base.render_frame() if box is None else None
             K_told, T_told = self._told(new_episode, rgb)  # the camera perception is told
-            native = self._native(K_told, T_told) if self.sensor_px else None
+            native = self._native_sensor
             if box is None:
                 view = View(ball, bucket, rgb, K_told, T_told, None, native)
             elif native is None:
@@ -112,6 +114,8 @@ class Sensor(gym.Wrapper):
             else:
                 told = base.base_camera if self.calibration == "nominal" else base.camera
                 self._told_camera = (told.K, told.T_cam_world)
+            if self.sensor_px:
+                self._native_sensor = self._native(*self._told_camera)
         return self._told_camera
 
     def _sense(self, info: dict[str, Any], new_episode: bool) -> dict[str, Any]:

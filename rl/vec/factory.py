@@ -106,7 +106,7 @@ def make_env(spec: RunSpec, render_mode: str | None = None, batched: bool = Fals
     """One env of ``spec``: the :class:`~rl.env.core.BucketStrikeEnv` in its perception, or with
     ``batched`` in its :class:`~rl.perception.wrappers.Sensor` only (for a batched perception
     of its vector env); :func:`rl.perception.factory.wrappers_for` says which."""
-    wrap, _ = wrappers_for(spec.config, spec.detector, spec.looks, batched)
+    wrap, _ = wrappers_for(spec.config, spec.detector, batched)
     return wrap(BucketStrikeEnv(spec.config, task=spec.task, looks=spec.looks, render_mode=render_mode))
 
 
@@ -162,7 +162,7 @@ def make_vec_env(spec: RunSpec, n_envs: int, seed: int, vec: VecKind = "pool",
             treats "pool" as "subproc".
         n_workers: ``vec="pool"``: processes; None: one per usable core.
     """
-    wrap_env, wrap_vec = wrappers_for(spec.config, spec.detector, spec.looks, batched=vec != "subproc")
+    wrap_env, wrap_vec = wrappers_for(spec.config, spec.detector, batched=vec != "subproc")
     fns = env_thunks(spec, child_seeds(seed, n_envs), wrap_env)
     if wrap_vec is None:  # oracle mode, or one perception per env
         return _FreshInfoDummyVecEnv(fns) if vec == "dummy" else SubprocVecEnv(fns, start_method="forkserver")

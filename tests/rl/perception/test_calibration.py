@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import asdict, replace
 
 import gymnasium as gym
 import numpy as np
@@ -12,6 +12,7 @@ import rl
 from armstrike import UserError
 from kinematics import project, unproject_to_plane
 from rl import EnvConfig
+from rl.env.config import env_config_from_dict
 from rl.perception.calibration import SceneCalibrator
 from rl.perception.wrappers import find_sensor
 from sim.randomization import PRESETS
@@ -95,9 +96,5 @@ def test_scene_on_a_level_without_markers_is_refused_in_one_line() -> None:
 
 
 def test_old_run_configs_with_nominal_still_load() -> None:
-    from dataclasses import asdict
-
-    from rl.env.config import env_config_from_dict
-
     old = asdict(replace(rl.env_config_for(AIM), calibration="nominal"))
     assert env_config_from_dict(old).calibration == "nominal"

@@ -12,8 +12,12 @@ import pytest
 import rl
 from rl import BucketStrikeEnv
 from rl.env.observation import AIM_LAYOUT
+from rl.perception.factory import make_perception
 from rl.perception.tracking import tracker_config_for
+from rl.perception.wrappers import find_sensor
+from rl.vec.factory import make_env
 from sim.levels import AIM_SCENE
+from sim.randomization import preset
 from tests.rl.conftest import colour_detector, perceived, vec_env
 
 TRACKER = "BucketStrikeAim-Tracker-v0"
@@ -185,22 +189,20 @@ def test_rl_bench_profile_needs_tracker_mode() -> None:
 
 
 def test_the_tracker_is_told_the_worlds_ball_radius_whatever_the_looks_radii() -> None:
-    from rl.perception.factory import make_perception
-    from sim.randomization import preset
-
-    spec = rl.resolve_spec(TRACKER, colour_detector())
     looks = replace(preset("full"), ball_radii=(0.023, 0.027))  # datagen's radii; the env keeps its ball
-    perception = make_perception(spec.config, AIM_SCENE, AIM_LAYOUT, spec.detector, looks)
-    r = AIM_SCENE.ball.radius
-    assert perception.filters[0].config.radius_range_m == (r, r)
+    spec = rl.resolve_spec(TRACKER, colour_detector(), looks=looks)
+    env = make_env(spec)
+    try:
+        r = AIM_SCENE.ball.radius
+        assert find_sensor(env).perception.filters[0].config.radius_range_m == (r, r)  # type: ignore[attr-defined]
+    finally:
+        env.close()
 
 
 def test_tracker_mode_uses_the_noise_fitted_to_its_detector() -> None:
-    from rl.perception.factory import make_perception
-
     def perception(detector: Any) -> Any:
         spec = rl.resolve_spec(TRACKER, detector)  # reads the detector's tracker_noise
-        return make_perception(spec.config, AIM_SCENE, AIM_LAYOUT, spec.detector, None)
+        return make_perception(spec.config, AIM_SCENE, AIM_LAYOUT, spec.detector)
 
     detector = colour_detector()
     plain = perception(detector)

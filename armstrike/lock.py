@@ -245,15 +245,23 @@ def _watch_parent(parent: int, sig: int) -> None:
             return
 
 
-def die_with_parent(sig: int = signal.SIGTERM) -> None:
+def die_with_parent(sig: int = signal.SIGTERM, parent: int | None = None) -> None:
     """Have this process get ``sig`` (default SIGTERM) when its parent dies.
 
     Call it first thing in a worker process (a pool's ``initializer``). On Linux the kernel
     sends the signal (``prctl(PR_SET_PDEATHSIG)``, which fires when the thread that started
     the worker ends: start pools from a thread that lives as long as they do); elsewhere a
     daemon thread polls :func:`os.getppid` twice a second.
+
+    Pass ``parent``, the starting process's pid (``initargs=(os.getpid(),)``): a parent killed
+    while the worker was still importing has already left it to init, and only the pid it
+    was started by tells that apart; the worker then gets ``sig`` at once.
     """
-    parent = os.getppid()
+    if parent is None:
+        parent = os.getppid()
+    elif os.getppid() != parent:
+        os.kill(os.getpid(), sig)
+        return
     if sys.platform.startswith("linux"):
         try:
             libc = ctypes.CDLL(None, use_errno=True)

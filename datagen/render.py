@@ -216,9 +216,9 @@ def _done_shards(out: Path, kind: DatasetKind, job: ShardedJob) -> set[int]:
 _COUNTER = None
 
 
-def _init_worker(counter) -> None:
+def _init_worker(counter, parent: int) -> None:
     global _COUNTER
-    die_with_parent()  # a killed render's workers must not go on writing into its folder
+    die_with_parent(parent=parent)  # a killed render's workers must not go on writing into its folder
     _COUNTER = counter
 
 
@@ -242,7 +242,8 @@ def _run_local(kind: DatasetKind, job: ShardedJob, out: Path, todo: list[int], w
     ctx = mp.get_context("spawn")
     counter = ctx.Value("q", 0)
     results, seen = [], 0
-    with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=(counter,)) as pool:
+    with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
+                             initargs=(counter, os.getpid())) as pool:
         pending = {pool.submit(_pool_task, kind, job, str(out), s) for s in todo}
         try:
             while pending:

@@ -101,3 +101,15 @@ def test_a_worker_dies_with_its_parent(how: str) -> None:
     if not gone:
         os.kill(grandchild, signal.SIGKILL)
     assert gone, f"the worker ({how}) outlived its parent"
+
+
+def test_a_worker_whose_parent_died_before_it_started_ends_at_once() -> None:
+    """A parent killed while its worker still imported has left it to init: told the pid it was
+    started by, the worker sees it is not its parent now and ends."""
+    code = "import sys; from armstrike import die_with_parent; die_with_parent(parent=int(sys.argv[1])); print('lived')"
+    not_the_parent = os.getppid()  # pytest's parent, never the subprocess's
+    done = subprocess.run([sys.executable, "-c", code, str(not_the_parent)], capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == -signal.SIGTERM and "lived" not in done.stdout, (done.returncode, done.stderr)
+    kept = subprocess.run([sys.executable, "-c", code, str(os.getpid())], capture_output=True, text=True, timeout=60)
+    assert kept.returncode == 0 and "lived" in kept.stdout, kept.stderr

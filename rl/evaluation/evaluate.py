@@ -52,8 +52,9 @@ class EvaluateArgs:
     """Evaluate a trained run (and the scripted striker) with the paper's Fig. 9 protocol."""
 
     model: Path | None = None
-    """Run folder from `python -m rl train` (or one of its .zip files); None: the scripted striker
-    only. The policy is read from the safetensors and JSON beside the zip (nothing unpickled)."""
+    """Run folder from `python -m rl train` (or one of its .zip files, or a policy exported by
+    `rl export`, e.g. rl/models/aim_ppo_s0.json); None: the scripted striker only. The policy is
+    read from the safetensors and JSON (nothing unpickled)."""
     allow_pickle: bool = False
     """Accept a --model zip with no .json beside it (not written by this rl's train), loaded with
     SB3's PPO.load, which unpickles it and so runs any code inside: only for files you trust."""
@@ -81,7 +82,7 @@ class EvaluateArgs:
     best: bool = False
     """Use the run's best_model.zip (best evaluation) instead of model.zip."""
     out: Path | None = None
-    """Output folder; None: RUN/eval (or runs/eval for the striker alone)."""
+    """Output folder; None: RUN/eval for a run folder, else runs/eval."""
     n_envs: int = 8
     """Envs per condition (batched policy calls; detector mode: spread over --vec)."""
     vec: VecKind = "pool"
@@ -145,6 +146,10 @@ def _model_path(args: EvaluateArgs) -> tuple[Path | None, dict[str, Any]]:
     if args.model is None:
         return None, {}
     m = Path(args.model)
+    if m.suffix == ".json":  # a policy exported by `rl export`: it records its run
+        if not m.is_file():
+            raise UserError(f"--model {m} does not exist")
+        return m, load_run_config(m)
     if m.suffix == ".zip":
         if not m.is_file():
             raise UserError(f"--model {m} does not exist")
@@ -196,7 +201,8 @@ def evaluate(args: EvaluateArgs) -> int:
     policies: dict[str, Policy] = {}
     if model_path is not None:
         policies["ppo"] = policy_for(model_path, args.allow_pickle)
-    out = args.out or ((Path(args.model) / "eval") if model_path and run_cfg else Path("runs/eval"))
+    out = args.out or ((Path(args.model) / "eval") if model_path and run_cfg and Path(args.model).is_dir()
+                       else Path("runs/eval"))
     out.mkdir(parents=True, exist_ok=True)
     base = env_config_from_dict(run_cfg["env_config"]) if run_cfg else EnvConfig()
     if args.appearance is not None:

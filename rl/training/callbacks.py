@@ -4,7 +4,8 @@
   ``charts/`` scalars to TensorBoard, and a progress line a minute into a log file;
 - :class:`KeptEval`: SB3's ``EvalCallback`` that keeps a resumed run's earlier evaluations;
 - :class:`Checkpoint` and :class:`SavePolicy`: each checkpoint's and each new best model's policy
-  also as safetensors and JSON beside SB3's zip (:func:`rl.policies.saved.save_policy`).
+  also as safetensors and JSON beside SB3's zip (:func:`rl.policies.saved.save_policy`);
+- :class:`TrialReport`: an `rl tune` trial's evaluations reported to Optuna, and its pruning.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from __future__ import annotations
 import csv
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
@@ -19,7 +21,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback,
 from armstrike.progress import LOG_INTERVAL_S
 from rl.policies.saved import save_policy
 
-__all__ = ["Checkpoint", "EpisodeLog", "KeptEval", "SavePolicy"]
+__all__ = ["Checkpoint", "EpisodeLog", "KeptEval", "SavePolicy", "TrialReport"]
 
 
 class EpisodeLog(BaseCallback):
@@ -118,4 +120,32 @@ class SavePolicy(BaseCallback):
 
     def _on_step(self) -> bool:
         save_policy(self.model, self.zip_path)
+        return True
+
+
+class TrialReport(BaseCallback):
+    """``EvalCallback``'s ``callback_after_eval`` in an `rl tune` trial: report each evaluation's
+    success rate to the Optuna ``trial`` (step: the evaluation's index) and stop the training
+    when the pruner says so.
+
+    Attributes:
+        history: each evaluation's success rate.
+        pruned: whether the pruner stopped it.
+    """
+
+    def __init__(self, trial: Any) -> None:
+        super().__init__()
+        self.trial, self.pruned = trial, False
+        self.history: list[float] = []
+
+    def _on_step(self) -> bool:
+        successes = getattr(self.parent, "evaluations_successes", None)
+        if not successes:
+            return True
+        self.history.append(float(np.mean(successes[-1])))
+        self.trial.report(self.history[-1], len(self.history) - 1)
+        self.trial.set_user_attr("timesteps", int(self.num_timesteps))
+        if self.trial.should_prune():
+            self.pruned = True
+            return False
         return True

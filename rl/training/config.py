@@ -8,13 +8,23 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 from armstrike import UserError, check_at_least, check_choice, check_finite, check_range
-from rl.env.config import Shaping
+from rl.env.config import EstimateNoise, Shaping
 from rl.registry import ENV_IDS, env_config_for
 from rl.vec.factory import VecKind
 
-__all__ = ["DEFAULT_TIMESTEPS", "PPOConfig", "TrainArgs"]
+__all__ = ["ALGOS", "DEFAULT_TIMESTEPS", "Algo", "Normalize", "OffPolicyConfig", "PPOConfig", "TrainArgs"]
+
+Algo = Literal["ppo", "sac", "tqc"]
+"""The learning algorithm: PPO (stable-baselines3; the paper's), SAC (stable-baselines3) or TQC
+(sb3-contrib), the off-policy ones beyond the paper."""
+ALGOS: tuple[str, ...] = ("ppo", "sac", "tqc")
+
+Normalize = Literal["off", "obs", "obs_reward"]
+"""Normalisation under SB3's ``VecNormalize``: none, the observation, or the observation and
+the reward (the reward by a running estimate of the return's spread)."""
 
 
 @dataclass(frozen=True)
@@ -65,11 +75,75 @@ class PPOConfig:
 
 
 @dataclass(frozen=True)
+class OffPolicyConfig:
+    """SAC's and TQC's hyperparameters (TQC adds its quantiles)."""
+
+    learning_rate: float = 3.0e-4
+    """Adam step size of the actor, the critics and the entropy coefficient."""
+    buffer_size: int = 1_000_000
+    """Replay buffer size, transitions."""
+    learning_starts: int = 10_000
+    """Env steps of random actions before the first update."""
+    batch_size: int = 256
+    """Minibatch size."""
+    tau: float = 0.005
+    """Soft update coefficient of the target critics."""
+    gamma: float = 0.99
+    """Discount factor."""
+    train_freq: int = 1
+    """Update every this many steps of each env."""
+    gradient_steps: int = 1
+    """Gradient steps per update (-1: as many as env steps were collected)."""
+    ent_coef: str = "auto"
+    """Entropy coefficient: "auto" (learned, SAC's default), "auto_0.1" (learned, from 0.1) or a number."""
+    net_arch: tuple[int, ...] = (256, 256)
+    """Hidden layer sizes of the actor and the critics."""
+    log_std_init: float = -3.0
+    """Initial log standard deviation of the actor (SB3's default for SAC)."""
+    n_quantiles: int = 25
+    """TQC: quantiles per critic."""
+    top_quantiles_to_drop_per_net: int = 2
+    """TQC: quantiles dropped per critic (overestimation control)."""
+
+    def __post_init__(self) -> None:
+        check_range("--sac.learning-rate", self.learning_rate, 0, low_open=True)
+        check_at_least("--sac.buffer-size", self.buffer_size, 100)
+        check_at_least("--sac.learning-starts", self.learning_starts, 0)
+        check_at_least("--sac.batch-size", self.batch_size, 1)
+        check_range("--sac.tau", self.tau, 0, 1, low_open=True)
+        check_range("--sac.gamma", self.gamma, 0, 1)
+        check_at_least("--sac.train-freq", self.train_freq)
+        if self.gradient_steps != -1:
+            check_at_least("--sac.gradient-steps", self.gradient_steps, hint="or -1: one per env step collected")
+        if self.ent_coef != "auto" and not self.ent_coef.startswith("auto_"):
+            try:
+                check_range("--sac.ent-coef", float(self.ent_coef), 0)
+            except ValueError:
+                raise UserError(f"--sac.ent-coef {self.ent_coef!r}: give auto, auto_X (learned from X) or a "
+                                "number") from None
+        if not self.net_arch:
+            raise UserError("--sac.net-arch: give at least one hidden layer size")
+        for width in self.net_arch:
+            check_at_least("--sac.net-arch", width)
+        check_finite("--sac.log-std-init", self.log_std_init)
+        check_at_least("--sac.n-quantiles", self.n_quantiles)
+        check_range("--sac.top-quantiles-to-drop-per-net", self.top_quantiles_to_drop_per_net, 0,
+                    self.n_quantiles - 1)
+
+    def entropy(self) -> str | float:
+        """``ent_coef`` as SB3 takes it."""
+        return self.ent_coef if self.ent_coef.startswith("auto") else float(self.ent_coef)
+
+
+@dataclass(frozen=True)
 class TrainArgs:
-    """Train PPO on a BucketStrike env and write a run folder."""
+    """Train PPO (or SAC, TQC) on a BucketStrike env and write a run folder."""
 
     env: str = "BucketStrike-Oracle-v0"
     """Env id (one of rl.ENV_IDS)."""
+    algo: Algo = "ppo"
+    """The algorithm: "ppo" (the paper's; --ppo.*), "sac" or "tqc" (off-policy; --sac.*). Its
+    recipe file is rl/hyperparams/ALGO.yml."""
     detector: str | None = None
     """Detector for detector-mode envs: a vision checkpoint or "colour" (the built-in stand-in)."""
     total_timesteps: int | None = None
@@ -104,6 +178,10 @@ class TrainArgs:
     ball_x_m: float | None = None
     """Pin the ball's start x, metres (the aim level's Fig. 9 training: 0.8 with
     --ball-y-range-m 0.005; None: the level's own)."""
+    action_power: float = 1.0
+    """The policy's action curve (rl.vec.action_curve): each component a moves the tip by
+    sign(a) |a|^p n, finer near zero, the same n at full scale; 1 is the paper's linear action.
+    The saved policy records p and applies it wherever it is evaluated."""
     shaping: Shaping = "paper"
     """Reward form: "paper" (section 2.4) or "line" (plus the aiming-line term; it was called
     "aim" before the aim level)."""
@@ -121,8 +199,21 @@ class TrainArgs:
     """Episodes per evaluation."""
     checkpoint_freq: int = 100_000
     """Checkpoint every this many env steps (at least --n-envs)."""
+    recipe: str | None = None
+    """Where the other options' defaults come from: None, the level's entry in
+    rl/hyperparams/ppo.yml (rl.training.recipe); a YAML file of the same form (`rl tune`'s
+    best.yml); "none", the defaults shown without a recipe. Options given here override it."""
+    noise: EstimateNoise = field(default_factory=EstimateNoise)
+    """Error injected into the ball and bucket estimates while training (a per-episode bias and
+    per-observation noise: a model of perception's residuals to train through in oracle mode)."""
+    normalize: Normalize = "off"
+    """Normalise under VecNormalize: "off", "obs" (each observation entry by its running mean
+    and spread) or "obs_reward" (and the reward by the return's spread). The statistics are
+    saved with every policy (model.safetensors) and applied wherever it is evaluated."""
     ppo: PPOConfig = field(default_factory=PPOConfig)
-    """PPO hyperparameters."""
+    """PPO hyperparameters (--algo ppo)."""
+    sac: OffPolicyConfig = field(default_factory=OffPolicyConfig)
+    """SAC's and TQC's hyperparameters (--algo sac, tqc)."""
     progress: bool = True
     """Show a progress bar."""
 
@@ -138,13 +229,18 @@ class TrainArgs:
             check_range("--ball-y-range-m", self.ball_y_range_m, 0)
         if self.ball_x_m is not None:
             check_finite("--ball-x-m", self.ball_x_m)
+        check_range("--action-power", self.action_power, 1.0, 4.0)
+        for name in ("ball_bias_m", "ball_sigma_m", "bucket_bias_m", "bucket_sigma_m"):
+            check_range(f"--noise.{name.replace('_', '-')}", getattr(self.noise, name), 0, 0.1)
         check_at_least("--detect-every", self.detect_every)
         check_choice("--latency-frames", self.latency_frames, (0, 1))
         check_at_least("--eval-freq", self.eval_freq, self.n_envs, hint="it counts env steps over all envs")
         check_at_least("--eval-episodes", self.eval_episodes)
         check_at_least("--checkpoint-freq", self.checkpoint_freq, self.n_envs,
                        hint="it counts env steps over all envs")
-        if self.ppo.n_steps * self.n_envs < 2:
+        if self.algo != "ppo" and self.init_from is not None:
+            raise UserError(f"--init-from starts from a PPO run's policy: --algo {self.algo} trains from scratch")
+        if self.algo == "ppo" and self.ppo.n_steps * self.n_envs < 2:
             raise UserError("--ppo.n-steps x --n-envs must be at least 2 (SB3 normalises a rollout's advantages)")
         if self.env not in ENV_IDS:
             raise UserError(f"env {self.env} is not registered: use one of {', '.join(ENV_IDS)}")

@@ -9,13 +9,20 @@ from typing import Any
 import numpy as np
 
 from armstrike import UserError, read_json
-from rl.training.config import PPOConfig, TrainArgs
+from rl.env.config import EstimateNoise
+from rl.training.config import OffPolicyConfig, PPOConfig, TrainArgs
 
 __all__ = ["learning_curve", "load_run_config", "train_args_from_json"]
 
 
 def load_run_config(run: Path) -> dict[str, Any]:
-    """The ``config.json`` of a run folder, as a dict (a missing or corrupt file: one error line)."""
+    """The ``config.json`` of a run folder, as a dict (a missing or corrupt file: one error line);
+    of an exported policy (``rl export``'s ``X.json``), the run it records."""
+    if Path(run).suffix == ".json":
+        meta = read_json(Path(run), "export a policy with `python -m rl export`")
+        if not isinstance(meta, dict) or not isinstance(meta.get("run"), dict):
+            raise UserError(f"{run}: not a policy exported by `python -m rl export` (it records no run)")
+        return meta["run"]
     path = Path(run) / "config.json"
     if not path.is_file():
         raise UserError(f"{run} is not a run folder (no config.json): pass a folder made by `python -m rl train`")
@@ -30,6 +37,10 @@ def train_args_from_json(d: dict[str, Any], path: Path) -> TrainArgs:
     try:
         a = dict(d["args"])
         a["ppo"] = PPOConfig(**{k: tuple(v) if k == "net_arch" else v for k, v in a["ppo"].items()})
+        if "noise" in a:
+            a["noise"] = EstimateNoise(**a["noise"])
+        if "sac" in a:
+            a["sac"] = OffPolicyConfig(**{k: tuple(v) if k == "net_arch" else v for k, v in a["sac"].items()})
         a["out"] = Path(a["out"])
         a["resume"] = None
         if a.get("init_from") is not None:
@@ -56,6 +67,9 @@ def learning_curve(run: Path, bin_steps: int = 50_000) -> dict[str, Any]:
         ``{"steps": bin centres, "train_success": rates, "eval_steps": ..., "eval_success": ...,
         "last_step": the last episode's step}``.
     """
+    if Path(run).suffix == ".json":  # an exported policy: the curve it recorded
+        return dict(load_run_config(run).get("learning") or {"steps": [], "train_success": [], "eval_steps": [],
+                                                             "eval_success": [], "last_step": 0})
     rows: list[tuple[int, int]] = []
     path = Path(run) / "episodes.csv"
     if path.is_file():

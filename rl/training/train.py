@@ -1,4 +1,4 @@
-"""``python -m rl train``: PPO (stable-baselines3) on BucketStrike, into a self-describing run folder.
+"""``python -m rl train``: PPO, SAC (stable-baselines3) or TQC (sb3-contrib) on BucketStrike, into a self-describing run folder.
 
 A run folder holds ``config.json`` (the resolved arguments, env config, PPO
 hyperparameters, seed and versions), ``model.zip`` (final policy), ``best_model.zip``
@@ -24,6 +24,8 @@ from armstrike import (
     UserError,
     atomic_path,
     check_range,
+    commit,
+    cpu_model,
     output_lock,
     stderr_is_terminal,
     write_json,
@@ -35,6 +37,7 @@ from rl.policies.saved import (
     policy_state,
     ppo_kwargs,
     read_policy,
+    restore_normalization,
     restore_optimizer,
     save_policy,
 )
@@ -42,6 +45,7 @@ from rl.spec import resolve_spec
 from rl.training.callbacks import Checkpoint, EpisodeLog, KeptEval, SavePolicy
 from rl.training.config import DEFAULT_TIMESTEPS, TrainArgs
 from rl.training.run import load_run_config, train_args_from_json
+from rl.vec.action_curve import VecActionCurve
 from rl.vec.factory import make_vec_env
 
 __all__ = ["train"]
@@ -49,25 +53,54 @@ __all__ = ["train"]
 log = logging.getLogger(__name__)
 
 
-def _callbacks(args: TrainArgs, out: Path, eval_env: Any) -> list[Any]:
-    """The run's callbacks: episodes.csv, checkpoints, evaluations (kept across a resume)."""
+def _callbacks(args: TrainArgs, out: Path, eval_env: Any, after_eval: Any = None) -> list[Any]:
+    """The run's callbacks: episodes.csv, checkpoints, evaluations (kept across a resume;
+    ``after_eval``: SB3's ``callback_after_eval``, e.g. a tuning trial's pruning)."""
     n = args.n_envs
     return [
         EpisodeLog(out / "episodes.csv", progress_lines=args.progress and not stderr_is_terminal()),
-        Checkpoint(max(args.checkpoint_freq // n, 1), str(out / "checkpoints"), name_prefix="ppo"),
+        Checkpoint(max(args.checkpoint_freq // n, 1), str(out / "checkpoints"), name_prefix=args.algo),
         KeptEval(eval_env, n_eval_episodes=args.eval_episodes, eval_freq=max(args.eval_freq // n, 1),
                  log_path=str(out), best_model_save_path=str(out), deterministic=True, verbose=0,
-                 callback_on_new_best=SavePolicy(out / "best_model.zip")),
+                 callback_on_new_best=SavePolicy(out / "best_model.zip"), callback_after_eval=after_eval),
     ]
 
 
-def _latest_checkpoint(run: Path) -> Path:
-    ckpts = sorted((run / "checkpoints").glob("ppo_*_steps.zip"), key=lambda p: int(p.stem.split("_")[1]))
+def _latest_checkpoint(run: Path, algo: str) -> Path:
+    ckpts = sorted((run / "checkpoints").glob(f"{algo}_*_steps.zip"), key=lambda p: int(p.stem.split("_")[1]))
     if (run / "model.zip").exists():
         ckpts.append(run / "model.zip")
     if not ckpts:
-        raise UserError(f"{run} has no checkpoint to resume from (checkpoints/ppo_*_steps.zip or model.zip)")
+        raise UserError(f"{run} has no checkpoint to resume from (checkpoints/{algo}_*_steps.zip or model.zip)")
     return max(ckpts, key=lambda p: p.stat().st_mtime)
+
+
+def _algo_class(algo: str) -> Any:
+    """SB3's class of ``algo`` (TQC's from sb3-contrib)."""
+    if algo == "tqc":
+        try:
+            from sb3_contrib import TQC
+        except ImportError as exc:
+            raise UserError("--algo tqc needs sb3-contrib: pip install sb3-contrib (make venv installs it)") from exc
+        return TQC
+    import stable_baselines3
+
+    return {"ppo": stable_baselines3.PPO, "sac": stable_baselines3.SAC}[algo]
+
+
+def _fresh_off_policy(args: TrainArgs, venv: Any, out: Path) -> Any:
+    """A new SAC or TQC model with --sac's settings."""
+    s = args.sac
+    kwargs: dict[str, Any] = {"net_arch": list(s.net_arch), "log_std_init": s.log_std_init}
+    extra: dict[str, Any] = {}
+    if args.algo == "tqc":
+        kwargs["n_quantiles"] = s.n_quantiles
+        extra["top_quantiles_to_drop_per_net"] = s.top_quantiles_to_drop_per_net
+    return _algo_class(args.algo)(
+        "MlpPolicy", venv, learning_rate=s.learning_rate, buffer_size=s.buffer_size,
+        learning_starts=s.learning_starts, batch_size=s.batch_size, tau=s.tau, gamma=s.gamma,
+        train_freq=s.train_freq, gradient_steps=s.gradient_steps, ent_coef=s.entropy(), policy_kwargs=kwargs,
+        tensorboard_log=str(out / "tb"), seed=args.seed, device="cpu", verbose=0, **extra)
 
 
 def _fresh(args: TrainArgs, venv: Any, out: Path, policy_kwargs: dict[str, Any]) -> Any:
@@ -99,6 +132,37 @@ def _init_policy(args: TrainArgs) -> tuple[Path, tuple[dict[str, Any], dict[str,
     return path, None
 
 
+def _normalized(args: TrainArgs, venv: Any, eval_env: Any) -> tuple[Any, Any]:
+    """``venv`` and ``eval_env`` through the policy's action curve (``--action-power``) and under
+    VecNormalize as ``--normalize`` asks (the eval env's statistics are the training's, synced
+    at each evaluation; its reward is left raw)."""
+    if args.action_power != 1.0:
+        venv, eval_env = VecActionCurve(venv, args.action_power), VecActionCurve(eval_env, args.action_power)
+    if args.normalize == "off":
+        return venv, eval_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    norm_reward = args.normalize == "obs_reward"
+    gamma = args.ppo.gamma if args.algo == "ppo" else args.sac.gamma
+    return (VecNormalize(venv, norm_obs=True, norm_reward=norm_reward, gamma=gamma),
+            VecNormalize(eval_env, training=False, norm_obs=True, norm_reward=False, gamma=gamma))
+
+
+def _restore_stats(venv: Any, saved: tuple[dict[str, Any], dict[str, Any]] | None, where: str) -> None:
+    """Give ``venv`` (VecNormalize or not) the statistics a saved policy was trained under."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    has = saved is not None and saved[0].get("obs_normalization") is not None
+    if isinstance(venv, VecNormalize):
+        if has:
+            restore_normalization(venv, *saved)
+        else:
+            log.warning("%s was trained without normalisation: the statistics start afresh", where)
+    elif has:
+        raise UserError(f"{where} was trained under normalisation (VecNormalize): pass --normalize "
+                        f"{'obs_reward' if saved[0]['obs_normalization']['norm_reward'] else 'obs'}")
+
+
 def _model(args: TrainArgs, venv: Any, resume_from: Path | None, init_path: Path | None,
            saved: tuple[dict[str, Any], dict[str, Any]] | None, out: Path) -> tuple[Any, int]:
     """The PPO model: resumed, started from another run's policy (``saved``: its JSON and
@@ -109,11 +173,15 @@ def _model(args: TrainArgs, venv: Any, resume_from: Path | None, init_path: Path
     p = args.ppo
     if resume_from is not None:
         try:
-            model = PPO.load(resume_from, env=venv, device="cpu")
+            model = _algo_class(args.algo).load(resume_from, env=venv, device="cpu")
         except (ValueError, KeyError, OSError, RuntimeError) as exc:
             raise UserError(f"cannot resume from {resume_from}: {exc}") from exc
         log.info("resuming %s from %s at %d steps", out, resume_from, model.num_timesteps)
+        if policy_files(resume_from)[0].is_file() or args.normalize != "off":
+            _restore_stats(venv, read_policy(resume_from), str(resume_from))
         return model, 0
+    if init_path is None and args.algo != "ppo":
+        return _fresh_off_policy(args, venv, out), 0
     if init_path is None:
         return _fresh(args, venv, out, {"net_arch": list(p.net_arch), "log_std_init": p.log_std_init}), 0
     if (p.n_steps * args.n_envs) % p.batch_size:
@@ -129,6 +197,7 @@ def _model(args: TrainArgs, venv: Any, resume_from: Path | None, init_path: Path
         except (KeyError, ValueError, RuntimeError) as exc:
             raise UserError(f"cannot start from {init_path}: {exc}") from exc
         init_steps, model._n_updates = int(meta["num_timesteps"]), int(meta.get("n_updates", 0))
+        _restore_stats(venv, saved, f"--init-from {args.init_from}")
     else:
         try:
             model = PPO.load(init_path, env=venv, device="cpu", tensorboard_log=str(out / "tb"), seed=args.seed,
@@ -144,8 +213,12 @@ def _model(args: TrainArgs, venv: Any, resume_from: Path | None, init_path: Path
     return model, init_steps
 
 
-def train(args: TrainArgs) -> int:
-    """Train (or resume) and write the run folder; returns 0."""
+def train(args: TrainArgs, after_eval: Any = None) -> int:
+    """Train (or resume) and write the run folder; returns 0.
+
+    ``after_eval``: an SB3 callback run after each evaluation (its ``parent`` is the
+    ``EvalCallback``; returning False stops the training there, as `rl tune`'s pruning does).
+    """
     import stable_baselines3
     import torch
 
@@ -158,7 +231,7 @@ def train(args: TrainArgs) -> int:
         prev_wall_s = float(check_range(f"{args.resume / 'config.json'}: wall_time_s", cfg.get("wall_time_s", 0.0),
                                         0, hint="mend it or start a new run"))
         own = train_args_from_json(cfg, args.resume / "config.json")
-        resume_from = _latest_checkpoint(args.resume)
+        resume_from = _latest_checkpoint(args.resume, own.algo)
         args = replace(own, out=args.resume, progress=args.progress, vec=args.vec,
                        total_timesteps=args.total_timesteps or own.total_timesteps)
     if args.total_timesteps is None:
@@ -166,7 +239,7 @@ def train(args: TrainArgs) -> int:
     overrides = {k: v for k, v in (("ball_y_range_m", args.ball_y_range_m), ("ball_x_m", args.ball_x_m))
                  if v is not None}
     spec = resolve_spec(args.env, args.detector, reward=RewardConfig(shaping=args.shaping),
-                        detect_every=args.detect_every, latency_frames=args.latency_frames,
+                        noise=args.noise, detect_every=args.detect_every, latency_frames=args.latency_frames,
                         appearance=args.appearance, **overrides)
     init_path: Path | None = None
     saved = None
@@ -180,8 +253,8 @@ def train(args: TrainArgs) -> int:
     with output_lock(out):  # one process writes a run folder at a time
         torch.set_num_threads(1)
         warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
-        venv = make_vec_env(spec, args.n_envs, args.seed, args.vec)
-        eval_env = make_vec_env(spec, 1, args.seed + 10_000, "dummy")
+        venv, eval_env = _normalized(args, make_vec_env(spec, args.n_envs, args.seed, args.vec),
+                                     make_vec_env(spec, 1, args.seed + 10_000, "dummy"))
         try:
             model, init_steps = _model(args, venv, resume_from, init_path, saved, out)
         except BaseException:
@@ -205,6 +278,8 @@ def train(args: TrainArgs) -> int:
             "seed": args.seed,
             **({"init_from": str(args.init_from), "init_timesteps": init_steps} if init_path is not None else carried),
             "versions": {"stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__},
+            "cpu": cpu_model(),
+            "commit": commit(),
         }
         # Until this session's steps are done, config.json keeps what the run had done before
         # (a run killed now still records its earlier wall time and steps).
@@ -214,7 +289,7 @@ def train(args: TrainArgs) -> int:
         t0 = time.perf_counter()
         try:
             if remaining > 0:
-                model.learn(remaining, callback=_callbacks(args, out, eval_env), tb_log_name="ppo",
+                model.learn(remaining, callback=_callbacks(args, out, eval_env, after_eval), tb_log_name=args.algo,
                             reset_num_timesteps=resume_from is None,
                             progress_bar=args.progress and stderr_is_terminal())
         finally:

@@ -1,0 +1,73 @@
+"""``python -m rl export``: a run's policy as one small, pickle-free file pair to commit or share.
+
+``OUT.json`` is the policy JSON of :mod:`rl.policies.saved` (architecture, spaces, the
+normalisation statistics' settings, the action curve) plus ``run``: the run's
+``config.json`` (env id, env config, recipe, seed, steps, wall time, CPU, commit) and its
+learning curve. ``OUT.safetensors`` holds the policy's weights and the normalisation
+statistics, without the optimizer's state (what acts, not what trains on). ``rl evaluate
+--model OUT.json`` and ``rl level-report --runs OUT.json ...`` take it as they take a run.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from armstrike import UserError, atomic_path, write_json
+from rl.policies.saved import FORMAT, policy_files, read_policy
+from rl.training.run import learning_curve, load_run_config
+
+__all__ = ["ExportArgs", "export", "export_policy"]
+
+
+@dataclass(frozen=True)
+class ExportArgs:
+    """Write a run's policy as OUT.json and OUT.safetensors (no pickle, no optimizer state)."""
+
+    run: Path
+    """Run folder of `python -m rl train`."""
+    out: Path
+    """The JSON to write (OUT.safetensors beside it), e.g. rl/models/aim_ppo_s0.json."""
+    best: bool = False
+    """Export best_model (the best evaluation) instead of model (the final policy)."""
+
+
+def export_policy(run: Path, out: Path, best: bool = False) -> tuple[Path, Path]:
+    """Write ``out`` (JSON) and its safetensors from ``run``'s final (or best) policy.
+
+    Raises:
+        UserError: not a run folder, no policy saved without pickle, or ``out`` not a .json path.
+    """
+    import hashlib
+
+    from safetensors.torch import save_file
+
+    out = Path(out)
+    if out.suffix != ".json":
+        raise UserError(f"--out {out}: name the JSON to write (e.g. rl/models/aim_ppo_s0.json)")
+    cfg = load_run_config(run)
+    zip_path = Path(run) / ("best_model.zip" if best else "model.zip")
+    meta, tensors = read_policy(zip_path)
+    slim = {k: v.contiguous() for k, v in tensors.items() if not k.startswith("optimizer.")}
+    json_path, weights = policy_files(out)
+    json_path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(weights) as tmp:
+        save_file(slim, str(tmp))
+    digest = hashlib.sha256(weights.read_bytes()).hexdigest()
+    curve = learning_curve(Path(run))
+    run_info: dict[str, Any] = dict(cfg) | {"exported_from": str(zip_path), "learning": curve}
+    if meta.get("optimizer"):
+        meta = meta | {"optimizer": {k: v for k, v in meta["optimizer"].items() if k != "param_groups"}
+                       | {"state": "not exported"}}
+    write_json(json_path, meta | {"format": FORMAT, "weights": weights.name, "sha256": digest, "run": run_info},
+               indent=1, default=str, allow_nan=False)
+    return json_path, weights
+
+
+def export(args: ExportArgs) -> int:
+    """Export and print the files' sizes; returns 0."""
+    json_path, weights = export_policy(args.run, args.out, args.best)
+    size = json_path.stat().st_size + weights.stat().st_size
+    print(f"wrote {json_path} and {weights.name} ({size / 1e6:.2f} MB): rl evaluate --model {json_path}")
+    return 0

@@ -1,0 +1,115 @@
+"""``rl train --normalize``: VecNormalize's statistics saved with every policy (no pickle),
+applied wherever it is evaluated, and carried by a resume and by --init-from."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from armstrike import UserError
+from rl.cli import main
+from rl.policies.saved import load_policy, read_policy
+
+TINY = ["--env", "BucketStrikeAim-Oracle-v0", "--n-envs", "2", "--vec", "dummy", "--eval-freq", "64",
+        "--eval-episodes", "1", "--checkpoint-freq", "64", "--no-progress", "--ppo.n-steps", "32",
+        "--ppo.batch-size", "32", "--ppo.n-epochs", "1", "--ppo.net-arch", "8"]
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("norm") / "run"
+    assert main(["train", *TINY, "--normalize", "obs_reward", "--total-timesteps", "128", "--out", str(out)]) == 0
+    return out
+
+
+def test_the_saved_policy_normalises_as_training_did(run: Path) -> None:
+    from stable_baselines3 import PPO
+
+    meta, tensors = read_policy(run / "model.zip")
+    norm = meta["obs_normalization"]
+    assert norm["kind"] == "VecNormalize" and norm["norm_obs"] and norm["norm_reward"] and norm["obs_count"] > 100
+    mean, var = tensors["obs_rms.mean"].numpy(), tensors["obs_rms.var"].numpy()
+    assert mean.shape == (21,) and np.all(var >= 0) and np.any(mean != 0)
+    saved = load_policy(run / "model.zip")
+    model = PPO.load(run / "model.zip", device="cpu")  # the test's own file: unpickling is fine here
+    obs = np.random.default_rng(0).uniform(-0.5, 0.5, (5, 21)).astype(np.float32)
+    by_hand = np.clip((obs - mean) / np.sqrt(var + norm["epsilon"]), -norm["clip_obs"], norm["clip_obs"])
+    np.testing.assert_allclose(saved.predict(obs, deterministic=True)[0],
+                               model.predict(by_hand.astype(np.float32), deterministic=True)[0], atol=1e-5)
+    # without the statistics the same weights act differently: the normalisation matters
+    assert not np.allclose(saved.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+
+
+def test_a_resume_carries_the_statistics_on(run: Path, tmp_path: Path) -> None:
+    import shutil
+
+    copy = tmp_path / "run"
+    shutil.copytree(run, copy)
+    before = read_policy(copy / "model.zip")[0]["obs_normalization"]["obs_count"]
+    assert main(["train", "--resume", str(copy), "--total-timesteps", "192", "--vec", "dummy", "--no-progress"]) == 0
+    after = read_policy(copy / "model.zip")[0]["obs_normalization"]["obs_count"]
+    assert after == pytest.approx(before + 64, abs=2)  # went on counting, not from zero
+
+
+def test_init_from_a_normalised_run_needs_normalize(run: Path, tmp_path: Path, capsys) -> None:
+    assert main(["train", *TINY, "--init-from", str(run), "--total-timesteps", "64", "--out",
+                 str(tmp_path / "off")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "pass --normalize obs_reward" in err[0], err
+    out = tmp_path / "on"
+    assert main(["train", *TINY, "--normalize", "obs_reward", "--init-from", str(run), "--total-timesteps", "64",
+                 "--out", str(out)]) == 0
+    start = read_policy(run / "model.zip")[0]["obs_normalization"]["obs_count"]
+    assert read_policy(out / "model.zip")[0]["obs_normalization"]["obs_count"] > start
+
+
+def test_a_policy_json_with_broken_statistics_is_refused(run: Path, tmp_path: Path) -> None:
+    import shutil
+
+    for name in ("model.zip", "model.json", "model.safetensors"):
+        shutil.copy(run / name, tmp_path / name)
+    meta = json.loads((tmp_path / "model.json").read_text())
+    del meta["obs_normalization"]["clip_obs"]
+    (tmp_path / "model.json").write_text(json.dumps(meta))
+    with pytest.raises(UserError, match="obs_normalization is not a VecNormalize's"):
+        load_policy(tmp_path / "model.zip")
+
+
+def test_the_action_curve_is_saved_with_the_policy_and_applied_by_it(tmp_path: Path) -> None:
+    from rl.policies.action_curve import action_curve
+
+    np.testing.assert_allclose(action_curve(np.array([-1.0, -0.5, 0.0, 0.5, 2.0]), 2.0), [-1, -0.25, 0, 0.25, 1])
+    out = tmp_path / "curve"
+    assert main(["train", *TINY, "--action-power", "2", "--total-timesteps", "64", "--out", str(out)]) == 0
+    saved = load_policy(out / "model.zip")
+    assert saved.action_power == 2.0 and saved.normalizer is None
+    obs = np.random.default_rng(1).uniform(-0.5, 0.5, (4, 21)).astype(np.float32)
+    raw = saved.policy.predict(obs, deterministic=True)[0]
+    np.testing.assert_allclose(saved.predict(obs, deterministic=True)[0], np.sign(raw) * raw ** 2, rtol=1e-5)
+
+
+def test_an_exported_policy_is_small_pickle_free_and_evaluates_as_its_run(run: Path, tmp_path: Path) -> None:
+    out = tmp_path / "models" / "aim_ppo_s0.json"
+    assert main(["export", "--run", str(run), "--out", str(out)]) == 0
+    meta, tensors = read_policy(out)
+    assert not any(k.startswith("optimizer.") for k in tensors) and "obs_rms.mean" in tensors
+    assert meta["run"]["env_id"] == "BucketStrikeAim-Oracle-v0" and meta["run"]["args"]["normalize"] == "obs_reward"
+    assert meta["run"]["learning"]["eval_steps"]  # the run's learning curve goes with it
+    obs = np.random.default_rng(2).uniform(-0.5, 0.5, (3, 21)).astype(np.float32)
+    np.testing.assert_array_equal(load_policy(out).predict(obs, deterministic=True)[0],
+                                  load_policy(run / "model.zip").predict(obs, deterministic=True)[0])
+    report = tmp_path / "report"
+    assert main(["level-report", "--runs", str(out), "--episodes", "2", "--tolerance-episodes", "0", "--ys", "0.05",
+                 "--pusher-speeds", "0.8", "--out", str(report), "--no-progress"]) == 0
+    metrics = json.loads((report / "metrics.json").read_text())
+    assert metrics["learners"] == ["ppo"] and len(metrics["pooled"]["ppo"]["oracle"]) == 1
+    assert metrics["training"][0]["cpu"] and metrics["training"][0]["run"] == str(out)
+    assert main(["evaluate", "--model", str(out), "--episodes", "2", "--ys", "0.05", "--modes", "oracle",
+                 "--no-striker", "--no-baselines", "--out", str(tmp_path / "eval"), "--no-progress"]) == 0
+    with pytest.raises(UserError, match="not a policy exported by"):
+        from rl.training.run import load_run_config
+
+        load_run_config(run / "model.json")

@@ -45,6 +45,7 @@ def run_cli(
     description: str,
     commands: Mapping[str, tuple[type, Callable[[Any], int | None]]],
     argv: Sequence[str] | None,
+    defaults: Mapping[str, Callable[[Sequence[str]], Any]] | None = None,
 ) -> int:
     """Parse ``argv`` into one subcommand's frozen config and run its handler.
 
@@ -53,6 +54,9 @@ def run_cli(
         description: one paragraph for ``--help``.
         commands: subcommand name -> (config dataclass, handler taking it).
         argv: arguments without the program name; None reads ``sys.argv``.
+        defaults: subcommand name -> a function of that subcommand's arguments giving the
+            config whose values are its defaults (``rl train``: the level's recipe); may raise
+            :class:`UserError`.
 
     A config's ``__post_init__`` may raise :class:`UserError` for a value out of range
     (:mod:`armstrike.checks`): tyro runs it while parsing, so the value is refused before the
@@ -65,13 +69,21 @@ def run_cli(
     import tyro
 
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    args = list(argv) if argv is not None else sys.argv[1:]
     try:
-        config = tyro.extras.subcommand_cli_from_dict(
-            {name: cls for name, (cls, _) in commands.items()},
-            prog=prog,
-            description=description,
-            args=list(argv) if argv is not None else None,
-        )
+        chosen = args[0] if args and args[0] in (defaults or {}) else None
+        if chosen is None:
+            config = tyro.extras.subcommand_cli_from_dict(
+                {name: cls for name, (cls, _) in commands.items()}, prog=prog, description=description, args=args)
+        else:
+            from typing import Annotated, Union
+
+            default = defaults[chosen](args[1:])  # type: ignore[index]
+            config = tyro.cli(
+                Union[tuple(Annotated[cls, tyro.conf.subcommand(name=name, **({"default": default} if name == chosen
+                                                                              else {}))]
+                            for name, (cls, _) in commands.items())],  # type: ignore[valid-type]
+                prog=prog, description=description, args=args)
     except SystemExit as exc:  # --help, or a malformed command line (tyro printed why)
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
     except UserError as exc:  # a value refused by its config's __post_init__, which tyro ran

@@ -12,12 +12,17 @@ from rl.evaluation.evaluate import EvaluateArgs, evaluate
 from rl.evaluation.level_report import LevelReportArgs, level_report
 from rl.evaluation.scan import ScanArgs, scan
 from rl.training.config import TrainArgs
+from rl.training.export import ExportArgs, export
+from rl.training.recipe import train_defaults
 from rl.training.train import train
+from rl.training.tune import TuneArgs, tune
 
 __all__ = ["COMMANDS", "main"]
 
 COMMANDS = {
     "train": (TrainArgs, train),
+    "tune": (TuneArgs, tune),
+    "export": (ExportArgs, export),
     "evaluate": (EvaluateArgs, evaluate),
     "bench": (BenchArgs, bench),
     "report": (ReportArgs, report),
@@ -34,4 +39,5 @@ def main(argv: Sequence[str] | None = None) -> int:
         "BucketStrike: train PPO, evaluate it with the paper's Fig. 9 protocol, time the envs.",
         COMMANDS,
         argv,
+        defaults={"train": train_defaults},
     )

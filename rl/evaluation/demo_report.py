@@ -1,8 +1,10 @@
-"""One page that joins the demo's stages: world, dataset, detector benchmark, policy evaluation.
+"""One page that joins the demo's stages: world, dataset, detector benchmark, the aim level's
+shipped policies beside its baselines, policy evaluation.
 
 It reads only the files the stages wrote (``snapshot.json``, ``dataset.json``, the
-vision benchmark's ``metrics.json``, the rl evaluation's ``metrics.json``), so it
-imports nothing of theirs; every number on the page comes from those files.
+vision benchmark's ``metrics.json``, the level report's and the rl evaluation's
+``metrics.json``), so it imports nothing of theirs but the level report's cell format;
+every number on the page comes from those files.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from armstrike import atomic_write, read_json
+from rl.evaluation.level_text import cell, seeds_cell
 
 __all__ = ["ReportArgs", "report"]
 
@@ -29,6 +32,9 @@ class ReportArgs:
     """Folder of `python -m vision benchmark`'s report (metrics.json)."""
     evaluation: Path = Path("runs/demo/rl/eval")
     """Folder of `python -m rl evaluate`'s report (metrics.json)."""
+    level: Path | None = None
+    """Folder of `python -m rl level-report`'s report on the aim level with a shipped policy
+    (metrics.json; the demo's runs/demo/aim); None: no such section."""
 
 
 def _load(path: Path) -> dict[str, Any]:
@@ -88,6 +94,22 @@ def _rl_section(e: dict[str, Any], folder: Path, demo: Path) -> list[str]:
     return lines + [""]
 
 
+def _level_section(m: dict[str, Any], folder: Path, demo: Path) -> list[str]:
+    """The level report's pooled table (oracle mode): the baselines and the shipped policies."""
+    learners = m.get("learners") or []
+    lines = ["## The `aim` level: shipped policies beside the baselines (`python -m rl level-report`)", "",
+             f"{m['episodes']} episodes over the level's resets, seed {m['args']['seed']}, oracle mode; success "
+             "rate with its 95% Wilson interval (a learner: the mean over its policies).", "",
+             "| policy | oracle |", "| --- | --- |"]
+    for name, row in m["pooled"].items():
+        if row.get("oracle"):
+            lines.append(f"| {name} | {seeds_cell(row['oracle']) if name in learners else cell(row['oracle'])} |")
+    for t in m.get("training") or []:
+        lines.append(f"\nPolicy `{t['run']}`: {t.get('algo', 'ppo').upper()}, trained {t.get('timesteps')} env steps "
+                     f"on `{t.get('env_id')}`, seed {t.get('seed')}.")
+    return lines + ["", f"Full report: [{_rel(folder / 'report.md', demo)}]({_rel(folder / 'report.md', demo)})", ""]
+
+
 def report(args: ReportArgs) -> int:
     """Write the demo's report page and print where it went."""
     demo = args.demo
@@ -106,6 +128,8 @@ def report(args: ReportArgs) -> int:
     if sheet.exists():
         lines += [f"![contact sheet]({_rel(sheet, demo)})", ""]
     lines += _vision_section(vision, args.vision, demo)
+    if args.level is not None:
+        lines += _level_section(_load(args.level / "metrics.json"), args.level, demo)
     lines += _rl_section(evaluation, args.evaluation, demo)
     out = demo / "report.md"
     atomic_write(out, "\n".join(lines) + "\n")

@@ -21,7 +21,6 @@ and mark the detector's own error, measured in the loop against the simulator.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -42,7 +41,12 @@ from armstrike import (
 from rl.env.config import EstimateNoise
 from rl.evaluation.evaluate import summarise
 from rl.evaluation.level_text import report_text
-from rl.evaluation.plots import plot_learning_curves, plot_success_curves, plot_success_vs_y
+from rl.evaluation.plots import (
+    plot_learning_curves,
+    plot_recipe_curves,
+    plot_success_curves,
+    plot_success_vs_y,
+)
 from rl.evaluation.rollouts import Policy, run_episodes
 from rl.policies.aim_striker import AimStriker, LandingModel
 from rl.policies.baselines import NoAimPusher, RandomPolicy
@@ -54,6 +58,8 @@ from rl.vec.factory import make_env, make_vec_env
 
 __all__ = ["LevelReportArgs", "level_report", "perceiving_mode"]
 
+ALGO_ORDER = ("ppo", "sac", "tqc")
+"""The learners' rows, in this order (PPO, the paper's, first)."""
 NO_NOISE = EstimateNoise()
 """The estimates as the source gives them."""
 FIG9_YS = (0.005, 0.01, 0.02, 0.05, 0.1)
@@ -67,8 +73,9 @@ class LevelReportArgs:
     level: str = "BucketStrikeAim"
     """The level's id prefix (its -Oracle-v0 and -Detector-v0 ids)."""
     runs: tuple[Path, ...] = ()
-    """PPO run folders (or checkpoints, RUN/checkpoints/ppo_N_steps.zip) trained over the
-    level's whole range (our protocol), one per seed."""
+    """PPO run folders (or checkpoints, RUN/checkpoints/ppo_N_steps.zip, or policies exported by
+    `rl export`, such as rl/models/aim_ppo_s0.json) trained over the level's whole range (our
+    protocol), one per seed."""
     fig9_runs: tuple[Path, ...] = ()
     """PPO run folders (or checkpoints) trained at the fixed start (the paper's Fig. 9
     protocol), one per seed."""
@@ -160,13 +167,14 @@ def _ppo(run: Path, best: bool, allow_pickle: bool) -> tuple[Policy, dict[str, A
     safetensors and JSON beside the zip (``allow_pickle``: else the zip, unpickled); with what
     the run recorded about its training."""
     run, folder = Path(run), _run_folder(run)
-    path = run if run.suffix == ".zip" else run / ("best_model.zip" if best else "model.zip")
+    path = run if run.suffix in (".zip", ".json") else run / ("best_model.zip" if best else "model.zip")
     if not path.is_file() and not path.with_suffix(".json").is_file():
         raise UserError(f"{path} is missing: let the run finish, pass --best, or pass one of its "
                         "checkpoints (RUN/checkpoints/ppo_N_steps.zip)")
     cfg = load_run_config(folder)
     model = policy_for(path, allow_pickle)
-    info = {k: cfg.get(k) for k in ("env_id", "wall_time_s", "seed", "init_from", "init_timesteps")}
+    info = {k: cfg.get(k) for k in ("env_id", "wall_time_s", "seed", "init_from", "init_timesteps", "cpu", "commit")}
+    info["algo"] = cfg.get("args", {}).get("algo", "ppo")
     info |= {"run": str(path), "timesteps": int(model.num_timesteps), "env_config": cfg.get("env_config", {}),
              "shaping": cfg.get("args", {}).get("shaping")}
     if path.parent.name == "checkpoints":
@@ -254,21 +262,27 @@ def _detector_errors(ev: _Evaluator, mode: str, n: int) -> dict[str, Any]:
 def _run_folder(run: Path) -> Path:
     """The run folder of a run or of one of its checkpoints."""
     run = Path(run)
-    if run.suffix != ".zip":
+    if run.suffix != ".zip":  # a run folder, or an exported policy (its JSON records the run)
         return run
     return run.parent.parent if run.parent.name == "checkpoints" else run.parent
 
 
-def _learning(args: LevelReportArgs) -> dict[str, Any]:
-    """Each PPO run's success through training (training episodes and evaluations)."""
-    curves = {}
-    for label, runs in (("seed", args.runs), ("Fig. 9 training, seed", args.fig9_runs)):
+def _learning(args: LevelReportArgs) -> tuple[dict[str, Any], dict[str, list[str]]]:
+    """Each learner run's success through training (training episodes and evaluations), and
+    the runs of each learner (its algorithm, or the Fig. 9 training)."""
+    curves: dict[str, Any] = {}
+    groups: dict[str, list[str]] = {}
+    for fig9, runs in ((False, args.runs), (True, args.fig9_runs)):
         for run in runs:
             folder = _run_folder(run)
-            seed = (json.loads((folder / "config.json").read_text()).get("seed")
-                    if (folder / "config.json").is_file() else None)
-            curves[f"{label} {seed}" if seed is not None else str(folder)] = learning_curve(folder)
-    return curves
+            cfg = (load_run_config(folder) if (folder / "config.json").is_file() or folder.suffix == ".json"
+                   else {})
+            algo = cfg.get("args", {}).get("algo", "ppo")
+            group = f"{algo} (Fig. 9 training)" if fig9 else algo
+            name = f"{group} seed {cfg['seed']}" if "seed" in cfg else str(folder)
+            curves[name] = learning_curve(folder)
+            groups.setdefault(group, []).append(name)
+    return curves, groups
 
 
 def _plots(metrics: dict[str, Any], out: Path) -> None:
@@ -276,6 +290,9 @@ def _plots(metrics: dict[str, Any], out: Path) -> None:
     if any(c["steps"] for c in (metrics.get("learning") or {}).values()):
         plot_learning_curves(metrics["learning"], out / "learning.png", target=metrics["args"].get("target_success"),
                              budget_steps=metrics["args"].get("step_budget"))
+        groups = {g: [metrics["learning"][n] for n in names] for g, names in metrics.get("learning_groups", {}).items()}
+        plot_recipe_curves(groups, out / "learning_mean.png", target=metrics["args"].get("target_success"),
+                           budget_steps=metrics["args"].get("step_budget"))
     tol = metrics.get("tolerance")
     if not tol:
         return
@@ -318,19 +335,25 @@ def level_report(args: LevelReportArgs) -> int:
         metrics["pusher_speeds"] = speeds
         pooled[f"no-aim pusher ({best_v:g} m/s)"] = {"oracle": speeds[best_v]}
         pooled["scripted striker"] = {m: ev.run(striker, m) for m in modes}
-        if ppo:
-            pooled["ppo"] = {m: [ev.run(p, m) for p, _ in ppo] for m in modes}
+        groups: dict[str, list[Policy]] = {}
+        for p, info in sorted(ppo, key=lambda r: ALGO_ORDER.index(r[1]["algo"])):
+            groups.setdefault(info["algo"], []).append(p)
+        for algo, policies in groups.items():  # PPO (the paper's) first, then SAC and TQC
+            pooled[algo] = {m: [ev.run(p, m) for p in policies] for m in modes}
+        metrics["learners"] = [*groups, *(["ppo (Fig. 9 training)"] if fig9 else [])]
         if fig9:  # the Fig. 9 protocol's policy is judged on the y grid; pooled in oracle mode only
             pooled["ppo (Fig. 9 training)"] = {"oracle": [ev.run(p, "oracle") for p, _ in fig9]}
         metrics["pooled"] = pooled
         metrics["modes"] = modes
-        if ppo and args.detector:
-            o = np.mean([r["success_rate"] for r in pooled["ppo"]["oracle"]])
-            metrics["gap_points"] = {m: float(100 * (o - np.mean([r["success_rate"] for r in pooled["ppo"][m]])))
+        if groups and args.detector:
+            head = next(iter(groups))  # PPO when there is a PPO run
+            o = np.mean([r["success_rate"] for r in pooled[head]["oracle"]])
+            metrics["gap_points"] = {m: float(100 * (o - np.mean([r["success_rate"] for r in pooled[head][m]])))
                                      for m in ev.perceiving}
+            metrics["gap_of"] = head
         grid_policies: dict[str, Policy] = {"scripted striker": striker,
                                             f"no-aim pusher ({best_v:g} m/s)": pushers[best_v]}
-        grid_policies |= {f"ppo seed {info.get('seed')}": p for p, info in ppo}
+        grid_policies |= {f"{info['algo']} seed {info.get('seed')}": p for p, info in ppo}
         grid_policies |= {f"ppo Fig. 9 training, seed {info.get('seed')}": p for p, info in fig9}
         metrics["y_grid"] = {
             name: [{"y_m": y, **ev.run(pol, "oracle", {"ball_x_m": args.fig9_x, "ball_y_range_m": y}, 1000 * (j + 1))}
@@ -344,7 +367,8 @@ def level_report(args: LevelReportArgs) -> int:
         if args.tolerance_episodes:
             tol_policies: dict[str, Policy] = {"scripted striker": striker}
             if ppo:
-                tol_policies[f"ppo seed {ppo[0][1].get('seed')}"] = ppo[0][0]
+                first = min(ppo, key=lambda r: ALGO_ORDER.index(r[1]["algo"]))
+                tol_policies[f"{first[1]['algo']} seed {first[1].get('seed')}"] = first[0]
             tol: dict[str, Any] = {"episodes": args.tolerance_episodes, "bias": {}, "sigma": {}}
             for name, pol in tol_policies.items():
                 tol["bias"][name] = [{"mm": b, **ev.run(pol, "oracle", None, 7_000, EstimateNoise(
@@ -353,7 +377,7 @@ def level_report(args: LevelReportArgs) -> int:
                     ball_sigma_m=s / 1000, bucket_sigma_m=s / 1000), args.tolerance_episodes)} for s in args.sigmas_mm]
             metrics["tolerance"] = tol
         metrics["training"] = [info for _, info in ppo + fig9]
-        metrics["learning"] = _learning(args)
+        metrics["learning"], metrics["learning_groups"] = _learning(args)
     finally:
         ev.close()
         bar.close()

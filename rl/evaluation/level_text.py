@@ -6,17 +6,19 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["report_text"]
+__all__ = ["cell", "report_text", "seeds_cell"]
 
 
-def _cell(r: dict[str, Any]) -> str:
+def cell(r: dict[str, Any]) -> str:
+    """One condition's success with its Wilson interval."""
     return f"{100 * r['success_rate']:.1f}% [{100 * r['ci_low']:.1f}, {100 * r['ci_high']:.1f}]"
 
 
-def _seeds_cell(rows: list[dict[str, Any]]) -> str:
+def seeds_cell(rows: list[dict[str, Any]]) -> str:
+    """A learner's conditions over its seeds: the mean with the min and max (one seed: :func:`cell`)."""
     rates = [100 * r["success_rate"] for r in rows]
     if len(rates) == 1:
-        return _cell(rows[0])
+        return cell(rows[0])
     return f"{np.mean(rates):.1f}% (min {min(rates):.1f}, max {max(rates):.1f}; {len(rates)} seeds)"
 
 
@@ -53,21 +55,22 @@ def report_text(m: dict[str, Any]) -> str:
     pooled = m["pooled"]
     modes = m.get("modes") or ["oracle", "detector"]  # older metrics: one detector column
     lines += ["| policy | " + " | ".join(modes) + " |", "| --- |" + " --- |" * len(modes)]
+    learners = m.get("learners") or ["ppo", "ppo (Fig. 9 training)"]  # older metrics: PPO alone
     for name, row in pooled.items():
-        if name.startswith("ppo"):
+        if name in learners:
             continue
-        lines.append(f"| {name} | " + " | ".join(_cell(row[k]) if row.get(k) else "-" for k in modes) + " |")
-    for name in ("ppo", "ppo (Fig. 9 training)"):
+        lines.append(f"| {name} | " + " | ".join(cell(row[k]) if row.get(k) else "-" for k in modes) + " |")
+    for name in learners:
         if name in pooled:
             row = pooled[name]
-            lines.append(f"| {name} | " + " | ".join(_seeds_cell(row[k]) if row.get(k) else "-" for k in modes) + " |")
+            lines.append(f"| {name} | " + " | ".join(seeds_cell(row[k]) if row.get(k) else "-" for k in modes) + " |")
     if "pusher_speeds" in m:
         each = ", ".join(f"{v:g} m/s: {100 * r['success_rate']:.1f}%" for v, r in m["pusher_speeds"].items())
         lines += ["", f"No-aim pusher, each speed (oracle): {each}; the table shows the best."]
     gaps = m.get("gap_points")
     if gaps is not None:
         gaps = gaps if isinstance(gaps, dict) else {"detector": gaps}
-        lines += ["", "PPO oracle minus perceiving success (mean over seeds): "
+        lines += ["", f"{m.get('gap_of', 'ppo').upper()} oracle minus perceiving success (mean over seeds): "
                   + ", ".join(f"{k} {v:+.1f} points" for k, v in gaps.items()) + "."]
     lines += _failure_table(pooled)
     lines += ["", f"## The y grid: ball at ({a['fig9_x']:g}, U(-y, y)), the bucket drawn as usual", "",
@@ -76,16 +79,18 @@ def report_text(m: dict[str, Any]) -> str:
     for name, rows in m["y_grid"].items():
         lines.append(f"| {name} | " + " | ".join(f"{100 * r['success_rate']:.1f}%" for r in rows) + " |")
     if m.get("training"):
-        lines += ["", "## How PPO was trained", ""]
+        lines += ["", "## How the learners were trained", ""]
         for t in m["training"]:
             start = (f", fine-tuned from {t['init_from']} ({t['init_timesteps']} steps before)"
                      if t.get("init_from") else "")
             noise = t.get("env_config", {}).get("noise") or {}
             noisy = (f"; estimate noise {noise}" if any(noise.values()) else "") if isinstance(noise, dict) else ""
-            wall = f"{t['wall_time_s']:.0f} s, " if t.get("wall_time_s") else ""
+            wall = (f"{t['wall_time_s']:.0f} s ({t['timesteps'] / t['wall_time_s']:.0f} steps/s), "
+                    if t.get("wall_time_s") and t.get("timesteps") else "")
             shaping = f", reward shaping {t['shaping']}" if t.get("shaping") else ""
-            lines.append(f"- `{t['run']}`: {t.get('env_id')}, {t.get('timesteps')} env steps, {wall}"
-                         f"seed {t.get('seed')}{shaping}{start}{noisy}")
+            where = f", on {t['cpu']} at {t['commit']}" if t.get("cpu") else ""
+            lines.append(f"- `{t['run']}`: {t.get('algo', 'ppo').upper()}, {t.get('env_id')}, {t.get('timesteps')} "
+                         f"env steps, {wall}seed {t.get('seed')}{shaping}{start}{noisy}{where}")
     if m.get("detector_error"):
         errors = m["detector_error"]
         if "ball" in errors:  # older metrics: one detector mode
@@ -114,7 +119,8 @@ def report_text(m: dict[str, Any]) -> str:
             lines.append(f"| {name} | " + " | ".join(cells) + " |")
     learning = {k: c for k, c in (m.get("learning") or {}).items() if c["steps"]}
     if learning:
-        lines += ["", "## PPO through training (`learning.png`)", "",
+        lines += ["", "## The learners through training (`learning.png`; per learner, mean and spread: "
+                  "`learning_mean.png`)", "",
                   "| run | env steps logged | training success, last 200k steps | evaluations, last 4 |",
                   "| --- | --- | --- | --- |"]
         for name, c in learning.items():
@@ -123,6 +129,6 @@ def report_text(m: dict[str, Any]) -> str:
             evals = ", ".join(f"{100 * e:.0f}%" for e in c["eval_success"][-4:]) or "-"
             lines.append(f"| {name} | {c['last_step']:,} | {100 * last.mean():.1f}% | {evals} |")
     figures = ["`success_vs_y.png`"] + (["`tolerance.png`"] if m.get("tolerance") else []) + (
-        ["`learning.png`"] if learning else [])
+        ["`learning.png`", "`learning_mean.png`"] if learning else [])
     lines += ["", "Figures: " + ", ".join(figures) + ".", ""]
     return "\n".join(lines)

@@ -131,6 +131,42 @@ def plot_learning_curves(curves: Mapping[str, Mapping[str, Sequence[float]]], pa
     plt.close(fig)
 
 
+def plot_recipe_curves(groups: Mapping[str, Sequence[Mapping[str, Sequence[float]]]], path: Path,
+                       target: float | None = None, budget_steps: float | None = None) -> None:
+    """Each recipe's (or learner's) deterministic evaluations through training: the mean over its
+    seeds as a line, their min-max as a band, on the steps every seed reached; ``target`` and
+    ``budget_steps`` drawn.
+
+    Args:
+        groups: label -> the seeds' curves (:func:`rl.training.run.learning_curve`).
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 3.8))
+    for k, (label, curves) in enumerate(groups.items()):
+        curves = [c for c in curves if c.get("eval_steps")]
+        if not curves:
+            continue
+        end = min(max(c["eval_steps"]) for c in curves)
+        grid = np.unique(np.concatenate([np.asarray(c["eval_steps"], float) for c in curves]))
+        grid = grid[grid <= end]
+        ys = np.array([np.interp(grid, c["eval_steps"], c["eval_success"]) for c in curves])
+        ax.plot(grid / 1e6, ys.mean(axis=0), color=f"C{k}", lw=1.6, label=f"{label} ({len(curves)} seeds: mean)")
+        if len(curves) > 1:
+            ax.fill_between(grid / 1e6, ys.min(axis=0), ys.max(axis=0), color=f"C{k}", alpha=0.2,
+                            label=f"{label}: min-max")
+    if target is not None:
+        ax.axhline(target, color="k", ls="--", lw=1, label=f"target {100 * target:.0f}%")
+    if budget_steps is not None:
+        ax.axvline(budget_steps / 1e6, color="k", ls=":", lw=1, label="step budget")
+    ax.set(xlabel="env steps (millions)", ylabel="success (evaluations)", ylim=(-0.02, 1.02),
+           title="success through training, mean and spread over seeds")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
+    fig.tight_layout()
+    _save(fig, Path(path))
+    plt.close(fig)
+
+
 def plot_trajectories(traces: Sequence[Mapping[str, Any]], scene: SceneConfig, path: Path) -> None:
     """Figs. 10-11: tip (red) and ball (orange; tracked: dashed green) paths in the front (yOz),
     xOz and top (xOy) planes.

@@ -37,11 +37,14 @@ def test_the_level_report_holds_every_baseline_both_protocols_and_the_curves(tmp
     assert [r["mm"] for r in m["tolerance"]["bias"]["scripted striker"]] == [0.0, 30.0]
     assert [t["timesteps"] for t in m["training"]] == [256, int(checkpoint.stem.split("_")[1])]
     text = (out / "report.md").read_text()
-    assert "Our protocol" in text and "y grid" in text and "How PPO was trained" in text
+    assert "Our protocol" in text and "y grid" in text and "How the learners were trained" in text
     assert "| policy | oracle | detector (scene) | detector (nominal) | detector (frame) |" in text
     assert "| detector (scene) | 3 |" in text
     assert (out / "tolerance.png").is_file() and (out / "success_vs_y.png").is_file()
-    assert set(m["learning"]) == {"seed 0", "Fig. 9 training, seed 0"}  # both from the one run
-    assert m["learning"]["seed 0"]["eval_steps"] == [128.0, 256.0]
-    assert "PPO through training" in text and (out / "learning.png").is_file()
+    assert set(m["learning"]) == {"ppo seed 0", "ppo (Fig. 9 training) seed 0"}  # both from the one run
+    assert m["learning_groups"] == {"ppo": ["ppo seed 0"], "ppo (Fig. 9 training)": ["ppo (Fig. 9 training) seed 0"]}
+    assert m["learning"]["ppo seed 0"]["eval_steps"] == [128.0, 256.0]
+    assert m["learners"] == ["ppo", "ppo (Fig. 9 training)"]
+    assert "The learners through training" in text and (out / "learning.png").is_file()
+    assert (out / "learning_mean.png").is_file()
     assert "How the episodes failed" in text

@@ -11,7 +11,7 @@ import os
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Union
 
 __all__ = ["UserError", "read_json", "run_cli"]
 
@@ -76,13 +76,12 @@ def run_cli(
             config = tyro.extras.subcommand_cli_from_dict(
                 {name: cls for name, (cls, _) in commands.items()}, prog=prog, description=description, args=args)
         else:
-            from typing import Annotated, Union
-
             default = defaults[chosen](args[1:])  # type: ignore[index]
+            choices = tuple(Annotated[cls, tyro.conf.subcommand(name=name, **({"default": default} if name == chosen
+                                                                            else {}))]
+                            for name, (cls, _) in commands.items())
             config = tyro.cli(
-                Union[tuple(Annotated[cls, tyro.conf.subcommand(name=name, **({"default": default} if name == chosen
-                                                                              else {}))]
-                            for name, (cls, _) in commands.items())],  # type: ignore[valid-type]
+                Union[choices],  # type: ignore[valid-type]  # noqa: UP007 (a union built at run time)
                 prog=prog, description=description, args=args)
     except SystemExit as exc:  # --help, or a malformed command line (tyro printed why)
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)

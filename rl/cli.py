@@ -36,7 +36,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``python -m rl``; returns the exit status."""
     return run_cli(
         "python -m rl",
-        "BucketStrike: train PPO, evaluate it with the paper's Fig. 9 protocol, time the envs.",
+        "BucketStrike: tune and train PPO (or SAC, TQC), evaluate it with the paper's Fig. 9 protocol and the level reports, time the envs.",
         COMMANDS,
         argv,
         defaults={"train": train_defaults},

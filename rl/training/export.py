@@ -10,6 +10,7 @@ statistics, without the optimizer's state (what acts, not what trains on). ``rl 
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -39,8 +40,6 @@ def export_policy(run: Path, out: Path, best: bool = False) -> tuple[Path, Path]
     Raises:
         UserError: not a run folder, no policy saved without pickle, or ``out`` not a .json path.
     """
-    import hashlib
-
     from safetensors.torch import save_file
 
     out = Path(out)

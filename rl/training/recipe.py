@@ -23,6 +23,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import yaml
+
 from armstrike import UserError
 from rl.registry import ENV_IDS, env_config_for
 from rl.training.config import OffPolicyConfig, PPOConfig, TrainArgs
@@ -38,8 +40,6 @@ _FIXED = ("env", "algo", "detector", "out", "resume", "init_from", "allow_pickle
 
 def read_recipes(path: Path) -> dict[str, dict[str, Any]]:
     """A recipe file: level -> options (one error line if it is missing or not such a mapping)."""
-    import yaml
-
     try:
         data = yaml.safe_load(Path(path).read_text())
     except OSError as exc:

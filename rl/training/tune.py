@@ -27,11 +27,13 @@ import logging
 import multiprocessing as mp
 import os
 import time
+import warnings
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
 from armstrike import (
     UserError,
@@ -174,8 +176,6 @@ def _objective(args: TuneArgs, trial: Any) -> float:
 
 
 def _storage(args: TuneArgs) -> Any:
-    import warnings
-
     import optuna
     from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback
 
@@ -263,8 +263,6 @@ def _fmt(v: Any) -> str:
 
 def write_tables(study: Any, out: Path) -> None:
     """``trials.csv``, ``trials.md`` and (once a trial completed) ``best.yml`` in ``out``."""
-    import yaml
-
     rows = trial_table(study)
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=list(_COLUMNS))

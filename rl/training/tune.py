@@ -47,7 +47,7 @@ from rl.training.callbacks import TrialReport
 from rl.training.config import TrainArgs
 from rl.training.recipe import recipe_args
 
-__all__ = ["TuneArgs", "sample_recipe", "trial_table", "tune"]
+__all__ = ["TuneArgs", "param_importances", "sample_recipe", "trial_table", "tune", "write_tables"]
 
 log = logging.getLogger(__name__)
 
@@ -271,14 +271,30 @@ def write_tables(study: Any, out: Path) -> None:
     atomic_write(out / "trials.csv", buf.getvalue())
     lines = ["| " + " | ".join(_COLUMNS) + " |", "|" + " --- |" * len(_COLUMNS)]
     lines += ["| " + " | ".join(_fmt(r[c]) for c in _COLUMNS) + " |" for r in rows]
-    atomic_write(out / "trials.md", "\n".join(lines) + "\n")
     complete = [t for t in study.get_trials(deepcopy=False) if t.state.name == "COMPLETE"]
+    importance = param_importances(study) if len(complete) >= 5 else {}
+    if importance:
+        lines += ["", f"What mattered (Optuna's PED-ANOVA importance for the success, over {len(complete)} complete "
+                  "trials): " + ", ".join(f"{k} {v:.2f}" for k, v in importance.items()) + "."]
+    atomic_write(out / "trials.md", "\n".join(lines) + "\n")
     if complete:
         best = max(complete, key=lambda t: (t.value, -t.number))
         text = (f"# rl tune's best trial ({best.number}: success {best.value:.3f} at "
                 f"{best.user_attrs.get('timesteps')} steps) of study {study.study_name}\n")
         atomic_write(out / "best.yml", text + yaml.safe_dump({_level_of(study): best.user_attrs["recipe"]},
                                                              sort_keys=False))
+
+
+def param_importances(study: Any) -> dict[str, float]:
+    """Each parameter's importance for the value over the complete trials (Optuna's PED-ANOVA,
+    which needs no scikit-learn; {} when they do not vary enough to tell)."""
+    import optuna
+
+    try:
+        return dict(optuna.importance.get_param_importances(
+            study, evaluator=optuna.importance.PedAnovaImportanceEvaluator()))
+    except (ValueError, RuntimeError, ZeroDivisionError):
+        return {}
 
 
 def _level_of(study: Any) -> str:

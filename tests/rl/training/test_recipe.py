@@ -61,11 +61,13 @@ def test_a_bad_recipe_file_is_one_line(tmp_path: Path, text: str, expected: str,
 def test_every_committed_recipe_builds_its_levels_train_args() -> None:
     from rl.registry import ENV_IDS, env_config_for
 
-    recipes = read_recipes(RECIPE_DIR / "ppo.yml")
-    for env in ENV_IDS:
-        level = env_config_for(env).task
-        args = train_defaults(["--env", env])
-        expected = recipe_args(TrainArgs(env=env), recipes.get(level, {}), level)
-        assert args == expected, env
-    for level in recipes:
-        assert recipe_for(level) == recipes[level]
+    assert sorted(p.stem for p in RECIPE_DIR.glob("*.yml")) == ["ppo", "sac", "tqc"]
+    for algo in ("ppo", "sac", "tqc"):
+        recipes = read_recipes(RECIPE_DIR / f"{algo}.yml")
+        for env in ENV_IDS:
+            level = env_config_for(env).task
+            args = train_defaults(["--env", env, "--algo", algo])
+            expected = recipe_args(TrainArgs(env=env, algo=algo), recipes.get(level, {}), level)
+            assert args == expected, (algo, env)
+        for level in recipes:
+            assert recipe_for(level, algo) == recipes[level]

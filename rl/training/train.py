@@ -1,4 +1,5 @@
-"""``python -m rl train``: PPO, SAC (stable-baselines3) or TQC (sb3-contrib) on BucketStrike, into a self-describing run folder.
+"""``python -m rl train``: PPO, SAC (stable-baselines3) or TQC (sb3-contrib) on BucketStrike, into
+a self-describing run folder, from the level's recipe (:mod:`rl.training.recipe`).
 
 A run folder holds ``config.json`` (the resolved arguments, env config, PPO
 hyperparameters, seed and versions), ``model.zip`` (final policy), ``best_model.zip``
@@ -165,7 +166,7 @@ def _restore_stats(venv: Any, saved: tuple[dict[str, Any], dict[str, Any]] | Non
 
 def _model(args: TrainArgs, venv: Any, resume_from: Path | None, init_path: Path | None,
            saved: tuple[dict[str, Any], dict[str, Any]] | None, out: Path) -> tuple[Any, int]:
-    """The PPO model: resumed, started from another run's policy (``saved``: its JSON and
+    """The model: resumed, started from another run's policy (PPO) (``saved``: its JSON and
     tensors; None: unpickle ``init_path``), or fresh; and the steps the starting policy had
     (``--init-from``; else 0)."""
     from stable_baselines3 import PPO
@@ -301,6 +302,8 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
         save_policy(model, out / "model.zip")
         write_json(out / "config.json", resolved | {"wall_time_s": prev_wall_s + wall, "timesteps": model.num_timesteps},
                    indent=2, default=str, allow_nan=False)
-        print(f"trained {model.num_timesteps} steps in {wall:.0f} s; run folder {out}/ "
+        done = model.num_timesteps - (args.total_timesteps - remaining)
+        print(f"trained {model.num_timesteps} steps in {wall:.0f} s ({done / max(wall, 1e-9):.0f} steps/s on "
+              f"{cpu_model()}); run folder {out}/ "
               "(model.zip with model.safetensors and model.json, best_model.*, episodes.csv, tb/)")
     return 0

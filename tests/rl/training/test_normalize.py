@@ -13,7 +13,7 @@ from armstrike import UserError
 from rl.cli import main
 from rl.policies.saved import load_policy, read_policy
 
-TINY = ["--env", "BucketStrikeAim-Oracle-v0", "--n-envs", "2", "--vec", "dummy", "--eval-freq", "64",
+TINY = ["--env", "BucketStrikeAim-Oracle-v0", "--recipe", "none", "--n-envs", "2", "--vec", "dummy", "--eval-freq", "64",
         "--eval-episodes", "1", "--checkpoint-freq", "64", "--no-progress", "--ppo.n-steps", "32",
         "--ppo.batch-size", "32", "--ppo.n-epochs", "1", "--ppo.net-arch", "8"]
 

@@ -62,6 +62,10 @@ class RewardConfig:
     """Phase 2 bonus when the ball ends inside the bucket."""
     aim_weight: float = 0.5
     """Per-step penalty per metre off the aiming line (only with shaping="line")."""
+    no_contact_final: bool = False
+    """An episode truncated before any contact also pays phase 2's reward (no bonus) for the
+    ball where it lies, so that never striking scores as a strike that left the ball where
+    it was; False: no final reward (the paper's), which lets a policy learn to hover."""
 
 
 @dataclass(frozen=True)

@@ -142,6 +142,8 @@ class BucketStrikeEnv(gym.Env):
         reward = (self.task.final_reward(outcome) if outcome is not None else
                   self.task.step_reward(tip, self.world.position("ball"), moved.step_m))
         truncated = not stopped and self.steps >= self.config.max_steps
+        if truncated and self.config.reward.no_contact_final:  # never struck: the ball's miss as it lies
+            reward += self.task.final_reward(Outcome(ball_final_xyz=self.world.position("ball"), success=False))
         self.done = stopped or truncated
         obs, extra = self._observe(tip)
         final = outcome.ball_final_xyz if outcome is not None else None

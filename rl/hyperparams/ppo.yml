@@ -2,11 +2,14 @@
 # hyperparams/ppo.yml. An option given on the command line overrides its entry here.
 #
 # aim: trial 12 of `python -m rl tune --env BucketStrikeAim-Oracle-v0 --trial-timesteps 300000`
-# (docs/results.md, "The recipe study"), its values rounded to three significant figures.
+# (docs/results.md, "The recipe study"), its values rounded to three significant figures, and
+# no_contact_final (not searched): of three seeds of trial 12's recipe alone, one learned to
+# hover without striking and scored 0 % to 800,000 steps.
 aim:
   n_envs: 16
   normalize: obs
   shaping: line
+  no_contact_final: true
   ppo:
     learning_rate: 0.000248
     n_steps: 256

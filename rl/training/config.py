@@ -185,6 +185,10 @@ class TrainArgs:
     shaping: Shaping = "paper"
     """Reward form: "paper" (section 2.4) or "line" (plus the aiming-line term; it was called
     "aim" before the aim level)."""
+    no_contact_final: bool = False
+    """A truncated episode without contact also pays phase 2's reward for the ball where it lies
+    (RewardConfig.no_contact_final): never striking then scores no better than a strike that
+    left the ball in place; off, the paper's reward, a policy may settle on hovering."""
     detect_every: int = 1
     """Detector mode: detect at every reset and every k-th step (1: every step, the paper's)."""
     latency_frames: int = 0

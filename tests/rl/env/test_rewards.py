@@ -42,3 +42,26 @@ def test_aim_distance_is_zero_on_the_line_behind_the_ball_and_only_counts_with_l
     on_line = BALL - 0.07 * d
     assert phase1_reward(on_line, BALL, BUCKET, 0.0, aim) == pytest.approx(
         phase1_reward(on_line, BALL, BUCKET, 0.0, paper))
+
+
+def test_no_contact_final_charges_a_never_struck_ball_its_miss() -> None:
+    import numpy as np
+
+    from rl.env.config import EnvConfig, RewardConfig
+    from rl.env.core import BucketStrikeEnv
+
+    rewards = {}
+    for flag in (False, True):
+        env = BucketStrikeEnv(EnvConfig(task="aim", max_steps=3, reward=RewardConfig(no_contact_final=flag)))
+        try:
+            env.reset(seed=4)
+            for _ in range(3):
+                _, r, terminated, truncated, info = env.step(np.zeros(3, np.float32))
+            assert truncated and not terminated and not info["contact"]
+            miss = float(np.linalg.norm(info["ball_final_xyz"][:2] - info["bucket_xyz"][:2]))
+            rewards[flag] = (r, miss)
+        finally:
+            env.close()
+    (plain, miss), (charged, _) = rewards[False], rewards[True]
+    assert charged == pytest.approx(plain - RewardConfig().final_dist_weight * miss)
+    assert miss > 0.1

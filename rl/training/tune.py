@@ -2,7 +2,7 @@
 
 Each trial is an ``rl train`` run (``OUT/trials/NNNN/``, a run folder like any other) of the
 recipe the sampler proposes: PPO's hyperparameters, the network, ``n_envs`` and the batch,
-normalisation, the reward's shaping, and the task's levers (the action's curve near zero,
+normalisation, the reward's shaping and its no-contact charge, and the task's levers (the action's curve near zero,
 for fine moves). The trial reports its evaluations' success rate as it trains (its value: the mean of the
 last two), and Optuna's median pruner stops a trial that falls below the median of earlier trials at the same step.
 The sampler is TPE (after ``--n-startup-trials`` random ones).
@@ -134,6 +134,7 @@ def sample_recipe(trial: Any) -> dict[str, Any]:
         "n_envs": n_envs,
         "normalize": trial.suggest_categorical("normalize", ["off", "obs", "obs_reward"]),
         "shaping": trial.suggest_categorical("shaping", ["paper", "line"]),
+        "no_contact_final": trial.suggest_categorical("no_contact_final", [False, True]),
         "action_power": trial.suggest_categorical("action_power", [1.0, 1.5, 2.0]),
         "ppo": {
             "learning_rate": trial.suggest_float("learning_rate", 1e-4, 2e-3, log=True),
@@ -231,7 +232,8 @@ def _finished(study: Any) -> int:
     return sum(t.state in (TrialState.COMPLETE, TrialState.PRUNED) for t in study.get_trials(deepcopy=False))
 
 
-_COLUMNS = ("trial", "state", "success", "timesteps", "wall_s", "n_envs", "normalize", "shaping", "action_power",
+_COLUMNS = ("trial", "state", "success", "timesteps", "wall_s", "n_envs", "normalize", "shaping", "no_contact_final",
+            "action_power",
             "net", "learning_rate", "n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "clip_range",
             "ent_coef", "log_std_init")
 

@@ -2,9 +2,10 @@
 # hyperparams/ppo.yml. An option given on the command line overrides its entry here.
 #
 # aim: trial 12 of `python -m rl tune --env BucketStrikeAim-Oracle-v0 --trial-timesteps 300000`
-# (docs/results.md, "The recipe study"), its values rounded to three significant figures, and
-# no_contact_final (not searched): of three seeds of trial 12's recipe alone, one learned to
-# hover without striking and scored 0 % to 800,000 steps.
+# (docs/results.md, "The recipe study"), its values rounded to three significant figures, with
+# two changes not searched: no_contact_final (of three seeds of trial 12's recipe alone, one
+# learned to hover without striking and scored 0 % to 800,000 steps) and a linear step size
+# (the two that learned plateaued at 80-92 % of the evaluations from 700,000 steps on).
 aim:
   n_envs: 16
   normalize: obs
@@ -12,6 +13,7 @@ aim:
   no_contact_final: true
   ppo:
     learning_rate: 0.000248
+    lr_schedule: linear
     n_steps: 256
     batch_size: 512
     n_epochs: 10

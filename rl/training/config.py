@@ -33,6 +33,9 @@ class PPOConfig:
 
     learning_rate: float = 3.0e-4
     """Adam step size."""
+    lr_schedule: Literal["constant", "linear"] = "constant"
+    """The step size through the run: "constant", or "linear" from learning_rate at the start to
+    0 at --total-timesteps (rl-zoo3's lin_X)."""
     n_steps: int = 512
     """Steps per env between two updates."""
     batch_size: int = 256

@@ -104,13 +104,27 @@ def _fresh_off_policy(args: TrainArgs, venv: Any, out: Path) -> Any:
         tensorboard_log=str(out / "tb"), seed=args.seed, device="cpu", verbose=0, **extra)
 
 
+class _Linear:
+    """SB3's schedule from ``start`` (progress remaining 1) down to 0 at the run's end."""
+
+    def __init__(self, start: float) -> None:
+        self.start = start
+
+    def __call__(self, progress_remaining: float) -> float:
+        return self.start * progress_remaining
+
+
+def _schedule(value: float, kind: str) -> float | _Linear:
+    return _Linear(value) if kind == "linear" else value
+
+
 def _fresh(args: TrainArgs, venv: Any, out: Path, policy_kwargs: dict[str, Any]) -> Any:
     """A new PPO model with --ppo's settings and these ``policy_kwargs``."""
     from stable_baselines3 import PPO
 
     p = args.ppo
     return PPO(
-        "MlpPolicy", venv, learning_rate=p.learning_rate, n_steps=p.n_steps, batch_size=p.batch_size,
+        "MlpPolicy", venv, learning_rate=_schedule(p.learning_rate, p.lr_schedule), n_steps=p.n_steps, batch_size=p.batch_size,
         n_epochs=p.n_epochs, gamma=p.gamma, gae_lambda=p.gae_lambda, clip_range=p.clip_range,
         vf_coef=p.vf_coef, ent_coef=p.ent_coef, max_grad_norm=p.max_grad_norm,
         policy_kwargs=policy_kwargs, tensorboard_log=str(out / "tb"), seed=args.seed, device="cpu", verbose=0,
@@ -202,7 +216,7 @@ def _model(args: TrainArgs, venv: Any, resume_from: Path | None, init_path: Path
     else:
         try:
             model = PPO.load(init_path, env=venv, device="cpu", tensorboard_log=str(out / "tb"), seed=args.seed,
-                             learning_rate=p.learning_rate, n_steps=p.n_steps, batch_size=p.batch_size,
+                             learning_rate=_schedule(p.learning_rate, p.lr_schedule), n_steps=p.n_steps, batch_size=p.batch_size,
                              n_epochs=p.n_epochs, gamma=p.gamma, gae_lambda=p.gae_lambda,
                              clip_range=p.clip_range, vf_coef=p.vf_coef, ent_coef=p.ent_coef,
                              max_grad_norm=p.max_grad_norm)

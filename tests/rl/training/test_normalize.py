@@ -113,3 +113,11 @@ def test_an_exported_policy_is_small_pickle_free_and_evaluates_as_its_run(run: P
         from rl.training.run import load_run_config
 
         load_run_config(run / "model.json")
+
+
+def test_a_linear_step_size_falls_to_zero_at_the_run_s_end(tmp_path: Path) -> None:
+    out = tmp_path / "lin"
+    assert main(["train", *TINY, "--ppo.lr-schedule", "linear", "--ppo.learning-rate", "0.001",
+                 "--total-timesteps", "128", "--out", str(out)]) == 0
+    lr = [g["lr"] for g in read_policy(out / "model.zip")[0]["optimizer"]["param_groups"]]
+    assert lr and all(0 <= x < 0.001 * 0.6 for x in lr)  # two updates: 1e-3 x 0.5, then x 0

@@ -1,0 +1,47 @@
+"""The policies committed under ``rl/models/``: small, pickle-free, each recording the run that
+trained it, and still striking on today's ``aim`` level (a change to the world or the robot
+that breaks them fails here, as the landing model's geometry test does for the striker)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rl.policies.saved import load_policy, read_policy
+
+MODELS = Path(__file__).parents[3] / "rl" / "models"
+SHIPPED = sorted(MODELS.glob("aim_*_s*.json"))
+
+
+def test_three_seeds_of_ppo_are_shipped() -> None:
+    assert [p.name for p in SHIPPED if p.name.startswith("aim_ppo_")] == [f"aim_ppo_s{s}.json" for s in range(3)]
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
+def test_a_shipped_policy_is_small_pickle_free_and_says_how_it_was_trained(path: Path) -> None:
+    meta, tensors = read_policy(path)  # checks the SHA-256 of the weights
+    assert path.stat().st_size + path.with_suffix(".safetensors").stat().st_size < 1_000_000
+    assert not any(k.startswith("optimizer.") for k in tensors)
+    assert not path.with_suffix(".zip").exists()  # nothing to unpickle
+    run = meta["run"]
+    assert run["env_id"] == "BucketStrikeAim-Oracle-v0" and run["cpu"] and run["commit"]
+    assert run["timesteps"] == meta["num_timesteps"] and run["wall_time_s"] > 0
+    assert f"_s{run['seed']}" in path.stem and run["args"]["algo"] in path.stem
+
+
+@pytest.mark.slow
+def test_the_first_shipped_policy_still_strikes() -> None:
+    from rl.evaluation.rollouts import run_episodes
+    from rl.spec import resolve_spec
+    from rl.vec.factory import make_vec_env
+
+    policy = load_policy(MODELS / "aim_ppo_s0.json")
+    venv = make_vec_env(resolve_spec("BucketStrikeAim-Oracle-v0"), 2, 77, "dummy")
+    try:
+        results = run_episodes(venv, policy, 40, seed=77)
+    finally:
+        venv.close()
+    rate = float(np.mean([r.success for r in results]))
+    assert rate >= 0.8, f"the shipped policy scores {rate:.0%} on 40 episodes of today's aim level"

@@ -123,7 +123,7 @@ class LevelReportArgs:
     SB3's PPO.load, which unpickles it and so runs any code inside: only for files you trust."""
     out: Path = Path("runs/level_report")
     """Output folder."""
-    target_success: float | None = 0.92
+    target_success: float | None = 0.95
     """PPO's success target, drawn on learning.png (None: none)."""
     step_budget: int | None = 3_000_000
     """PPO's env-step budget per seed, drawn on learning.png (None: none)."""

@@ -34,7 +34,8 @@ from armstrike import UserError, atomic_path, read_json, write_json
 from rl.policies.action_curve import action_curve
 
 __all__ = ["FORMAT", "ObsNormalizer", "SavedPolicy", "check_spaces", "load_policy", "policy_files", "policy_for",
-           "policy_state", "ppo_kwargs", "read_policy", "restore_normalization", "restore_optimizer", "save_policy"]
+           "policy_state", "ppo_kwargs", "read_policy", "restore_normalization", "restore_optimizer", "save_policy",
+           "write_policy"]
 
 log = logging.getLogger(__name__)
 
@@ -175,8 +176,9 @@ _ACTOR_KWARGS = ("net_arch", "log_std_init", "use_sde", "use_expln", "clip_mean"
                  "n_quantiles", "share_features_extractor")
 
 
-def _write(tensors: dict[str, Any], meta: dict[str, Any], zip_path: Path) -> Path:
-    """The weights, then the JSON naming their SHA-256, each written atomically."""
+def write_policy(tensors: dict[str, Any], meta: dict[str, Any], zip_path: Path) -> Path:
+    """Write ``tensors`` as ``X.safetensors``, then ``meta`` as ``X.json`` naming them and their
+    SHA-256 (``X``: ``zip_path`` without its suffix), each atomically; returns the JSON's path."""
     import stable_baselines3
     import torch
     from safetensors.torch import save_file
@@ -220,7 +222,7 @@ def _save_actor(model: Any, zip_path: Path) -> Path:
         "num_timesteps": int(model.num_timesteps),
         "n_updates": int(getattr(model, "_n_updates", 0)),
     }
-    return _write(tensors | norm_tensors, meta, zip_path)
+    return write_policy(tensors | norm_tensors, meta, zip_path)
 
 
 def save_policy(model: Any, zip_path: Path) -> Path:
@@ -275,7 +277,7 @@ def save_policy(model: Any, zip_path: Path) -> Path:
         "num_timesteps": int(model.num_timesteps),
         "n_updates": int(getattr(model, "_n_updates", 0)),
     }
-    return _write(tensors, meta, zip_path)
+    return write_policy(tensors, meta, zip_path)
 
 
 def read_policy(path: Path) -> tuple[dict[str, Any], dict[str, Any]]:

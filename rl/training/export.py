@@ -10,13 +10,12 @@ statistics, without the optimizer's state (what acts, not what trains on). ``rl 
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from armstrike import UserError, atomic_path, write_json
-from rl.policies.saved import FORMAT, policy_files, read_policy
+from armstrike import UserError
+from rl.policies.saved import policy_files, read_policy, write_policy
 from rl.training.run import learning_curve, load_run_config
 
 __all__ = ["ExportArgs", "export", "export_policy"]
@@ -40,8 +39,6 @@ def export_policy(run: Path, out: Path, best: bool = False) -> tuple[Path, Path]
     Raises:
         UserError: not a run folder, no policy saved without pickle, or ``out`` not a .json path.
     """
-    from safetensors.torch import save_file
-
     out = Path(out)
     if out.suffix != ".json":
         raise UserError(f"--out {out}: name the JSON to write (e.g. rl/models/aim_ppo_s0.json)")
@@ -49,18 +46,13 @@ def export_policy(run: Path, out: Path, best: bool = False) -> tuple[Path, Path]
     zip_path = Path(run) / ("best_model.zip" if best else "model.zip")
     meta, tensors = read_policy(zip_path)
     slim = {k: v.contiguous() for k, v in tensors.items() if not k.startswith("optimizer.")}
-    json_path, weights = policy_files(out)
-    json_path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(weights) as tmp:
-        save_file(slim, str(tmp))
-    digest = hashlib.sha256(weights.read_bytes()).hexdigest()
-    curve = learning_curve(Path(run))
-    run_info: dict[str, Any] = dict(cfg) | {"exported_from": str(zip_path), "learning": curve}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    run_info: dict[str, Any] = dict(cfg) | {"exported_from": str(zip_path), "learning": learning_curve(Path(run))}
     if meta.get("optimizer"):
         meta = meta | {"optimizer": {k: v for k, v in meta["optimizer"].items() if k != "param_groups"}
                        | {"state": "not exported"}}
-    write_json(json_path, meta | {"format": FORMAT, "weights": weights.name, "sha256": digest, "run": run_info},
-               indent=1, default=str, allow_nan=False)
+    json_path = write_policy(slim, meta | {"run": run_info}, out)
+    weights = policy_files(out)[1]
     return json_path, weights
 
 

@@ -26,6 +26,7 @@ from typing import Any
 import yaml
 
 from armstrike import UserError
+from rl.env.config import EstimateNoise
 from rl.registry import ENV_IDS, env_config_for
 from rl.training.config import OffPolicyConfig, PPOConfig, TrainArgs
 
@@ -89,8 +90,6 @@ def recipe_args(base: TrainArgs, recipe: dict[str, Any], where: str) -> TrainArg
     if "net_arch" in hyper:
         hyper = hyper | {"net_arch": tuple(hyper["net_arch"])}
     if isinstance(top.get("noise"), dict):
-        from rl.env.config import EstimateNoise
-
         try:
             top["noise"] = EstimateNoise(**top["noise"])
         except TypeError as exc:

@@ -46,6 +46,7 @@ from rl.registry import ENV_IDS, env_config_for
 from rl.training.callbacks import TrialReport
 from rl.training.config import TrainArgs
 from rl.training.recipe import recipe_args
+from rl.training.train import train
 
 __all__ = ["TuneArgs", "param_importances", "sample_recipe", "trial_table", "tune", "write_tables"]
 
@@ -164,8 +165,6 @@ def _objective(args: TuneArgs, trial: Any) -> float:
     run = replace(run, eval_freq=max(run.eval_freq, run.n_envs), checkpoint_freq=max(run.checkpoint_freq, run.n_envs))
     report = TrialReport(trial)
     t0 = time.perf_counter()
-    from rl.training.train import train
-
     train(run, after_eval=report)
     trial.set_user_attr("wall_s", round(time.perf_counter() - t0, 1))
     trial.set_user_attr("run", str(out))

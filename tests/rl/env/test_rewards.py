@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rl.env.config import RewardConfig
+from rl.env.config import EnvConfig, RewardConfig
+from rl.env.core import BucketStrikeEnv
 from rl.env.rewards import aim_distance, phase1_reward, phase2_reward, strike_direction
 
 BALL = np.array([0.8, 0.05, 0.0])
@@ -45,11 +46,6 @@ def test_aim_distance_is_zero_on_the_line_behind_the_ball_and_only_counts_with_l
 
 
 def test_no_contact_final_charges_a_never_struck_ball_its_miss() -> None:
-    import numpy as np
-
-    from rl.env.config import EnvConfig, RewardConfig
-    from rl.env.core import BucketStrikeEnv
-
     rewards = {}
     for flag in (False, True):
         env = BucketStrikeEnv(EnvConfig(task="aim", max_steps=3, reward=RewardConfig(no_contact_final=flag)))

@@ -9,7 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rl.evaluation.rollouts import run_episodes
 from rl.policies.saved import load_policy, read_policy
+from rl.spec import resolve_spec
+from rl.vec.factory import make_vec_env
 
 MODELS = Path(__file__).parents[3] / "rl" / "models"
 SHIPPED = sorted(MODELS.glob("aim_*_s*.json"))
@@ -33,10 +36,6 @@ def test_a_shipped_policy_is_small_pickle_free_and_says_how_it_was_trained(path:
 
 @pytest.mark.slow
 def test_the_first_shipped_policy_still_strikes() -> None:
-    from rl.evaluation.rollouts import run_episodes
-    from rl.spec import resolve_spec
-    from rl.vec.factory import make_vec_env
-
     policy = load_policy(MODELS / "aim_ppo_s0.json")
     venv = make_vec_env(resolve_spec("BucketStrikeAim-Oracle-v0"), 2, 77, "dummy")
     try:

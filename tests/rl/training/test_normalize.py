@@ -4,6 +4,7 @@ applied wherever it is evaluated, and carried by a resume and by --init-from."""
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +12,9 @@ import pytest
 
 from armstrike import UserError
 from rl.cli import main
+from rl.policies.action_curve import action_curve
 from rl.policies.saved import load_policy, read_policy
+from rl.training.run import load_run_config
 
 TINY = ["--env", "BucketStrikeAim-Oracle-v0", "--recipe", "none", "--n-envs", "2", "--vec", "dummy", "--eval-freq", "64",
         "--eval-episodes", "1", "--checkpoint-freq", "64", "--no-progress", "--ppo.n-steps", "32",
@@ -44,8 +47,6 @@ def test_the_saved_policy_normalises_as_training_did(run: Path) -> None:
 
 
 def test_a_resume_carries_the_statistics_on(run: Path, tmp_path: Path) -> None:
-    import shutil
-
     copy = tmp_path / "run"
     shutil.copytree(run, copy)
     before = read_policy(copy / "model.zip")[0]["obs_normalization"]["obs_count"]
@@ -67,8 +68,6 @@ def test_init_from_a_normalised_run_needs_normalize(run: Path, tmp_path: Path, c
 
 
 def test_a_policy_json_with_broken_statistics_is_refused(run: Path, tmp_path: Path) -> None:
-    import shutil
-
     for name in ("model.zip", "model.json", "model.safetensors"):
         shutil.copy(run / name, tmp_path / name)
     meta = json.loads((tmp_path / "model.json").read_text())
@@ -79,8 +78,6 @@ def test_a_policy_json_with_broken_statistics_is_refused(run: Path, tmp_path: Pa
 
 
 def test_the_action_curve_is_saved_with_the_policy_and_applied_by_it(tmp_path: Path) -> None:
-    from rl.policies.action_curve import action_curve
-
     np.testing.assert_allclose(action_curve(np.array([-1.0, -0.5, 0.0, 0.5, 2.0]), 2.0), [-1, -0.25, 0, 0.25, 1])
     out = tmp_path / "curve"
     assert main(["train", *TINY, "--action-power", "2", "--total-timesteps", "64", "--out", str(out)]) == 0
@@ -110,8 +107,6 @@ def test_an_exported_policy_is_small_pickle_free_and_evaluates_as_its_run(run: P
     assert main(["evaluate", "--model", str(out), "--episodes", "2", "--ys", "0.05", "--modes", "oracle",
                  "--no-striker", "--no-baselines", "--out", str(tmp_path / "eval"), "--no-progress"]) == 0
     with pytest.raises(UserError, match="not a policy exported by"):
-        from rl.training.run import load_run_config
-
         load_run_config(run / "model.json")
 
 

@@ -9,6 +9,7 @@ import pytest
 
 from armstrike import UserError
 from rl.cli import main
+from rl.registry import ENV_IDS, env_config_for
 from rl.training.config import TrainArgs
 from rl.training.recipe import RECIPE_DIR, read_recipes, recipe_args, recipe_for, train_defaults
 
@@ -59,8 +60,6 @@ def test_a_bad_recipe_file_is_one_line(tmp_path: Path, text: str, expected: str,
 
 
 def test_every_committed_recipe_builds_its_levels_train_args() -> None:
-    from rl.registry import ENV_IDS, env_config_for
-
     assert sorted(p.stem for p in RECIPE_DIR.glob("*.yml")) == ["ppo", "sac", "tqc"]
     for algo in ("ppo", "sac", "tqc"):
         recipes = read_recipes(RECIPE_DIR / f"{algo}.yml")

@@ -3,6 +3,7 @@ several workers on one study, and a kill -9 whose trial is run again."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -11,6 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
+import yaml
 
 from rl.cli import main
 
@@ -41,10 +43,6 @@ def test_a_study_writes_its_table_and_a_recipe_rl_train_takes(tmp_path: Path, ca
                  "--total-timesteps", "64", "--n-envs", "2", "--ppo.n-steps", "32", "--ppo.batch-size", "32",
                  "--vec", "dummy", "--eval-freq", "64", "--eval-episodes", "1", "--no-progress",
                  "--out", str(run)]) == 0
-    import json
-
-    import yaml
-
     recipe = yaml.safe_load((out / "best.yml").read_text())["aim"]
     args = json.loads((run / "config.json").read_text())["args"]
     assert args["normalize"] == recipe["normalize"] and args["ppo"]["gamma"] == recipe["ppo"]["gamma"]

@@ -4,7 +4,9 @@
   ``charts/`` scalars to TensorBoard, and a progress line a minute into a log file;
 - :class:`KeptEval`: SB3's ``EvalCallback`` that keeps a resumed run's earlier evaluations;
 - :class:`Checkpoint` and :class:`SavePolicy`: each checkpoint's and each new best model's policy
-  also as safetensors and JSON beside SB3's zip (:func:`rl.policies.saved.save_policy`);
+  also as safetensors and JSON beside SB3's zip (:func:`rl.policies.saved.save_policy`), and an
+  off-policy model's replay buffer at each checkpoint, so that a resumed SAC or TQC run goes on
+  with its experience;
 - :class:`TrialReport`: an `rl tune` trial's evaluations reported to Optuna, and its pruning.
 """
 
@@ -18,10 +20,11 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
 
+from armstrike import atomic_path
 from armstrike.progress import LOG_INTERVAL_S
 from rl.policies.saved import save_policy
 
-__all__ = ["Checkpoint", "EpisodeLog", "KeptEval", "SavePolicy", "TrialReport"]
+__all__ = ["Checkpoint", "EpisodeLog", "KeptEval", "SavePolicy", "TrialReport", "replay_buffer_for"]
 
 
 class EpisodeLog(BaseCallback):
@@ -101,13 +104,32 @@ class KeptEval(EvalCallback):
 
 class Checkpoint(CheckpointCallback):
     """SB3's ``CheckpointCallback`` that also writes each checkpoint's policy without pickle
-    (``ppo_N_steps.safetensors`` and ``.json`` beside ``ppo_N_steps.zip``)."""
+    (``ppo_N_steps.safetensors`` and ``.json`` beside ``ppo_N_steps.zip``) and, for an
+    off-policy model (SAC, TQC), its replay buffer (``sac_replay_buffer_N_steps.pkl``, written
+    atomically; only the latest is kept, as a resume needs no other)."""
 
     def _on_step(self) -> bool:
         go_on = super()._on_step()
         if self.n_calls % self.save_freq == 0:
             save_policy(self.model, Path(self._checkpoint_path(extension="zip")))
+            if getattr(self.model, "replay_buffer", None) is not None:
+                self._save_buffer()
         return go_on
+
+    def _save_buffer(self) -> None:
+        path = Path(self._checkpoint_path("replay_buffer_", extension="pkl"))
+        with atomic_path(path) as tmp:
+            self.model.save_replay_buffer(tmp)
+        for old in path.parent.glob(f"{self.name_prefix}_replay_buffer_*_steps.pkl"):
+            if old != path:
+                old.unlink(missing_ok=True)
+
+
+def replay_buffer_for(checkpoint: Path, algo: str, steps: int) -> Path:
+    """Where :class:`Checkpoint` keeps the replay buffer of the checkpoint at ``steps`` of the
+    run whose checkpoint (or final ``model.zip``) is ``checkpoint``."""
+    folder = checkpoint.parent if checkpoint.parent.name == "checkpoints" else checkpoint.parent / "checkpoints"
+    return folder / f"{algo}_replay_buffer_{steps}_steps.pkl"
 
 
 class SavePolicy(BaseCallback):

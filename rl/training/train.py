@@ -43,7 +43,7 @@ from rl.policies.saved import (
     save_policy,
 )
 from rl.spec import resolve_spec
-from rl.training.callbacks import Checkpoint, EpisodeLog, KeptEval, SavePolicy
+from rl.training.callbacks import Checkpoint, EpisodeLog, KeptEval, SavePolicy, replay_buffer_for
 from rl.training.config import DEFAULT_TIMESTEPS, TrainArgs
 from rl.training.run import load_run_config, train_args_from_json
 from rl.vec.action_curve import VecActionCurve
@@ -178,6 +178,22 @@ def _restore_stats(venv: Any, saved: tuple[dict[str, Any], dict[str, Any]] | Non
                         f"{'obs_reward' if saved[0]['obs_normalization']['norm_reward'] else 'obs'}")
 
 
+def _load_buffer(model: Any, path: Path) -> None:
+    """Give a resumed off-policy model the replay buffer saved with its checkpoint (the run's
+    own pickle, as the checkpoint's zip is), or say that it starts empty."""
+    if not path.is_file():
+        log.warning("no replay buffer %s: the resumed %s starts with an empty one", path,
+                    type(model).__name__)
+        return
+    try:
+        model.load_replay_buffer(path)
+    except (OSError, EOFError, ValueError, AttributeError) as exc:
+        raise UserError(f"cannot read the replay buffer {path}: {exc}; delete it to resume with an empty "
+                        "one") from exc
+    buf = model.replay_buffer
+    log.info("replay buffer of %d transitions from %s", buf.size() * buf.n_envs, path)
+
+
 def _model(args: TrainArgs, venv: Any, resume_from: Path | None, init_path: Path | None,
            saved: tuple[dict[str, Any], dict[str, Any]] | None, out: Path) -> tuple[Any, int]:
     """The model: resumed, started from another run's policy (PPO) (``saved``: its JSON and
@@ -192,6 +208,8 @@ def _model(args: TrainArgs, venv: Any, resume_from: Path | None, init_path: Path
         except (ValueError, KeyError, OSError, RuntimeError) as exc:
             raise UserError(f"cannot resume from {resume_from}: {exc}") from exc
         log.info("resuming %s from %s at %d steps", out, resume_from, model.num_timesteps)
+        if args.algo != "ppo":
+            _load_buffer(model, replay_buffer_for(resume_from, args.algo, model.num_timesteps))
         if policy_files(resume_from)[0].is_file() or args.normalize != "off":
             _restore_stats(venv, read_policy(resume_from), str(resume_from))
         return model, 0

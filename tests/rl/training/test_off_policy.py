@@ -22,7 +22,7 @@ def _train(out: Path, algo: str, *extra: str) -> int:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("algo", ["sac", "tqc"])
-def test_an_off_policy_run_saves_an_actor_that_acts_as_the_model(algo: str, tmp_path: Path) -> None:
+def test_an_off_policy_run_saves_an_actor_that_acts_as_the_model(algo: str, tmp_path: Path, caplog) -> None:  # noqa: ANN001
     run = tmp_path / algo
     assert _train(run, algo, "--normalize", "obs") == 0
     cfg = json.loads((run / "config.json").read_text())
@@ -40,8 +40,14 @@ def test_an_off_policy_run_saves_an_actor_that_acts_as_the_model(algo: str, tmp_
     obs = np.random.default_rng(0).uniform(-0.5, 0.5, (6, 21)).astype(np.float32)
     np.testing.assert_allclose(saved.predict(obs, deterministic=True)[0],
                                model.predict(saved.normalizer(obs), deterministic=True)[0], atol=1e-5)
-    assert main(["train", "--resume", str(run), "--total-timesteps", "300", "--vec", "dummy", "--no-progress"]) == 0
+    # the replay buffer is checkpointed (the latest only) and a resume goes on with it
+    assert [p.name for p in (run / "checkpoints").glob("*.pkl")] == [f"{algo}_replay_buffer_200_steps.pkl"]
+    with caplog.at_level("INFO", logger="rl.training.train"):
+        assert main(["train", "--resume", str(run), "--total-timesteps", "300", "--vec", "dummy",
+                     "--no-progress"]) == 0
+    assert "replay buffer of 198 transitions" in caplog.text
     assert json.loads((run / "config.json").read_text())["timesteps"] == 300
+    assert [p.name for p in (run / "checkpoints").glob("*.pkl")] == [f"{algo}_replay_buffer_300_steps.pkl"]
 
 
 def test_init_from_is_for_ppo_runs(tmp_path: Path, capsys) -> None:

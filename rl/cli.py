@@ -10,6 +10,7 @@ from rl.evaluation.calibration_bench import CalibrationBenchArgs, calibration_be
 from rl.evaluation.demo_report import ReportArgs, report
 from rl.evaluation.evaluate import EvaluateArgs, evaluate
 from rl.evaluation.level_report import LevelReportArgs, level_report
+from rl.evaluation.noise_fit import FitNoiseArgs, fit_noise
 from rl.evaluation.scan import ScanArgs, scan
 from rl.training.config import TrainArgs
 from rl.training.export import ExportArgs, export
@@ -29,6 +30,7 @@ COMMANDS = {
     "scan": (ScanArgs, scan),
     "level-report": (LevelReportArgs, level_report),
     "calibration-benchmark": (CalibrationBenchArgs, calibration_benchmark),
+    "fit-noise": (FitNoiseArgs, fit_noise),
 }
 
 

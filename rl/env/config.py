@@ -7,10 +7,11 @@ origin, ball centre starting at (0.8, 0, 0), bucket centred at (0.97, 0, -0.1)).
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
+from pathlib import Path
 from typing import Any, Literal
 
-from armstrike import UserError
+from armstrike import UserError, read_json
 from sim.robot import RobotConfig
 
 __all__ = ["Calibration", "EnvConfig", "EstimateNoise", "RewardConfig", "RolloutConfig", "Shaping", "Source",
@@ -105,6 +106,25 @@ class EstimateNoise:
     def active(self) -> bool:
         """Whether any of it is non-zero."""
         return any((self.ball_bias_m, self.ball_sigma_m, self.bucket_bias_m, self.bucket_sigma_m))
+
+    @classmethod
+    def read(cls, path: Path) -> EstimateNoise:
+        """The model in the ``noise`` entry of a JSON file (``rl fit-noise``'s output)."""
+        d = read_json(path, missing_hint="fit one with `python -m rl fit-noise`")
+        entry = d.get("noise") if isinstance(d, dict) else None
+        if not isinstance(entry, dict):
+            raise UserError(f"{path}: no \"noise\" entry (an object of {', '.join(f.name for f in fields(cls))}): "
+                            "write it with `python -m rl fit-noise`")
+        try:
+            noise = cls(**entry)
+        except TypeError as exc:
+            raise UserError(f"{path}: its \"noise\" entry does not fit ({exc}): write it with `python -m rl "
+                            "fit-noise`") from None
+        for f in fields(cls):
+            value = getattr(noise, f.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 0.1:
+                raise UserError(f"{path}: noise.{f.name} = {value!r}: give metres in [0, 0.1]")
+        return noise
 
 
 @dataclass(frozen=True)

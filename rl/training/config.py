@@ -213,6 +213,9 @@ class TrainArgs:
     noise: EstimateNoise = field(default_factory=EstimateNoise)
     """Error injected into the ball and bucket estimates while training (a per-episode bias and
     per-observation noise: a model of perception's residuals to train through in oracle mode)."""
+    noise_from: Path | None = None
+    """Train through the noise model in this JSON file (`rl fit-noise`'s output, a fit to a
+    perception's measured residuals) instead of --noise.*; config.json records the model as --noise."""
     normalize: Normalize = "off"
     """Normalise under VecNormalize: "off", "obs" (each observation entry by its running mean
     and spread) or "obs_reward" (and the reward by the return's spread). The statistics are
@@ -237,6 +240,11 @@ class TrainArgs:
         if self.ball_x_m is not None:
             check_finite("--ball-x-m", self.ball_x_m)
         check_range("--action-power", self.action_power, 1.0, 4.0)
+        if self.noise_from is not None:
+            model = EstimateNoise.read(self.noise_from)
+            if self.noise.active and self.noise != model:  # (a replace() of these args passes the model again)
+                raise UserError("pass --noise-from FILE or --noise.*, not both")
+            object.__setattr__(self, "noise", model)  # frozen: set once, here
         for name in ("ball_bias_m", "ball_sigma_m", "bucket_bias_m", "bucket_sigma_m"):
             check_range(f"--noise.{name.replace('_', '-')}", getattr(self.noise, name), 0, 0.1)
         check_at_least("--detect-every", self.detect_every)

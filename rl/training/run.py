@@ -39,6 +39,7 @@ def train_args_from_json(d: dict[str, Any], path: Path) -> TrainArgs:
         a["ppo"] = PPOConfig(**{k: tuple(v) if k == "net_arch" else v for k, v in a["ppo"].items()})
         if "noise" in a:
             a["noise"] = EstimateNoise(**a["noise"])
+        a["noise_from"] = None  # the model it read is the recorded --noise
         if "sac" in a:
             a["sac"] = OffPolicyConfig(**{k: tuple(v) if k == "net_arch" else v for k, v in a["sac"].items()})
         a["out"] = Path(a["out"])

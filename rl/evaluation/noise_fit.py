@@ -1,0 +1,182 @@
+"""``python -m rl fit-noise``: fit the estimate-noise model (:class:`~rl.env.config.EstimateNoise`)
+to a perception's measured residuals on a level, for ``rl train --noise-from`` to train through.
+
+Each episode is a seeded reset of the level's perceiving id, driven by the scripted striker on
+what the perception reports. At every observation the ball's estimate (while the ball is still at
+rest: what the policy aims from) and the bucket's are compared with the simulator's, in the
+table plane. The model has two parts per object, as the env injects them:
+
+- **bias**: a per-episode offset of fixed length in a random direction. Its length is the RMS over
+  the episodes of the episode's mean residual, so the model's second moment is the measured one;
+- **sigma**: per-observation Gaussian noise on each axis, the pooled spread of the residuals
+  about their episode's mean.
+
+The file holds the model (``noise``, the fields of ``EstimateNoise``) and what it was fitted to
+(the residuals' percentiles, counts, the perception, the command, CPU and commit).
+"""
+
+from __future__ import annotations
+
+import shlex
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from armstrike import (
+    UserError,
+    check_at_least,
+    check_choice,
+    commit,
+    cpu_model,
+    progress,
+    write_json,
+)
+from rl.env.config import EstimateNoise
+from rl.policies.aim_striker import AimStriker, LandingModel
+from rl.registry import ENV_IDS
+from rl.spec import resolve_spec
+from rl.vec.factory import make_env
+
+__all__ = ["FitNoiseArgs", "command_line", "fit_noise", "fit_residuals"]
+
+AT_REST_MPS = 1e-3
+"""A ball slower than this is at rest: its residuals count (after the strike it rolls, and the
+policy no longer aims from it)."""
+
+
+@dataclass(frozen=True)
+class FitNoiseArgs:
+    """Fit the estimate-noise model (a per-episode bias and per-observation noise) to a
+    perception's residuals on a level; write it for `rl train --noise-from`."""
+
+    detector: str
+    """A vision checkpoint (or "colour") the perception runs."""
+    level: str = "BucketStrikeAim"
+    """The level's id prefix."""
+    source: str = "detector"
+    """The perceiving source: "detector" or "tracker"."""
+    calibration: str = "scene"
+    """The camera model: "scene" (calibrated from the frame each episode), "nominal", "frame"."""
+    sensor_px: int = 0
+    """The sensor's native resolution for the reads of rl.perception.native (0: the acquisition
+    frame alone)."""
+    native_detector: str | None = None
+    """With --sensor-px and a checkpoint: the network trained at that resolution."""
+    window_detector: str | None = None
+    """Tracker source: a lighter checkpoint that segments the acquisition frame's windows."""
+    episodes: int = 100
+    """Seeded episodes, each driven by the scripted striker through the perception."""
+    seed: int = 60_000
+    """Root seed of the episodes (away from the level report's 2024 and its error resets)."""
+    out: Path = Path("runs/noise.json")
+    """The JSON file to write."""
+    progress: bool = True
+    """Show a progress bar."""
+
+    def __post_init__(self) -> None:
+        check_choice("--source", self.source, ("detector", "tracker"))
+        check_choice("--calibration", self.calibration, ("scene", "nominal", "frame"))
+        check_at_least("--sensor-px", self.sensor_px, 0)
+        check_at_least("--episodes", self.episodes, 2, hint="the bias is a spread over episodes")
+        check_at_least("--seed", self.seed, 0)
+        env_id = f"{self.level}-{self.source.title()}-v0"
+        if env_id not in ENV_IDS:
+            raise UserError(f"--level {self.level} --source {self.source}: no id {env_id} (known: "
+                            f"{', '.join(i for i in ENV_IDS if not i.endswith('Oracle-v0'))})")
+        if self.out.suffix != ".json":
+            raise UserError(f"--out {self.out}: give a .json file")
+
+
+def fit_residuals(episodes: list[np.ndarray]) -> tuple[float, float, dict[str, Any]]:
+    """The model of one object's residuals: ``episodes``, each ``(n_i, 2)`` metres (an episode's
+    observations; empty ones skipped). Returns (bias length, sigma per axis, in metres) and their
+    summary in millimetres."""
+    kept = [e for e in episodes if len(e)]
+    if len(kept) < 2:
+        raise UserError(f"the perception found the object in {len(kept)} of {len(episodes)} episodes: too few "
+                        "to fit; check the detector and the level")
+    means = np.array([e.mean(axis=0) for e in kept])
+    spread = np.concatenate([e - m for e, m in zip(kept, means, strict=True)])
+    bias = float(np.sqrt(np.mean(np.sum(means**2, axis=1))))
+    sigma = float(np.sqrt(np.mean(spread**2)))
+    every = np.linalg.norm(np.concatenate(kept), axis=1) * 1e3
+    norms = np.linalg.norm(means, axis=1) * 1e3
+    return bias, sigma, {
+        "episodes": len(kept), "observations": int(sum(len(e) for e in kept)),
+        "residual_mm": {"median": float(np.median(every)), "p95": float(np.percentile(every, 95)),
+                        "max": float(every.max())},
+        "episode_bias_mm": {"median": float(np.median(norms)), "p95": float(np.percentile(norms, 95)),
+                            "max": float(norms.max())},
+        "mean_xy_mm": (means.mean(axis=0) * 1e3).tolist(),
+        "bias_rms_mm": bias * 1e3, "sigma_mm": sigma * 1e3}
+
+
+def _episodes(args: FitNoiseArgs) -> tuple[list[np.ndarray], list[np.ndarray], int]:
+    """Each episode's ball residuals (at rest) and bucket residuals, and the episodes the striker scored."""
+    spec = resolve_spec(f"{args.level}-{args.source.title()}-v0", args.detector, calibration=args.calibration,
+                        sensor_px=args.sensor_px, native_detector=args.native_detector,
+                        window_detector=args.window_detector)
+    if spec.detector is not None:
+        spec = replace(spec, detector=replace(spec.detector, device="cpu"))
+    env = make_env(spec)
+    base, layout = env.unwrapped, spec.task.layout
+    striker = AimStriker.for_env(env, LandingModel.load())
+    balls, buckets, scored = [], [], 0
+    bar = progress(total=args.episodes, desc="fit-noise", unit="ep", disable=not args.progress)
+    try:
+        for k in range(args.episodes):
+            obs, info = env.reset(seed=args.seed + k)
+            ball, bucket = [], []
+            done = False
+            while True:
+                truth_ball, truth_bucket, velocity = base.truth()
+                if info["ball_found"] and np.linalg.norm(velocity) < AT_REST_MPS:
+                    ball.append((obs[layout.ball] - truth_ball)[:2])
+                if info["bucket_found"]:
+                    bucket.append((obs[layout.bucket] - truth_bucket)[:2])
+                if done:
+                    break
+                obs, _, terminated, truncated, info = env.step(striker.act(obs))
+                done = terminated or truncated
+            scored += bool(info.get("is_success"))
+            balls.append(np.asarray(ball, dtype=float).reshape(-1, 2))
+            buckets.append(np.asarray(bucket, dtype=float).reshape(-1, 2))
+            bar.update()
+    finally:
+        bar.close()
+        env.close()
+    return balls, buckets, scored
+
+
+def command_line(args: FitNoiseArgs) -> str:
+    """The command that reproduces ``args``' fit."""
+    words = ["python", "-m", "rl", "fit-noise", "--detector", args.detector, "--level", args.level, "--source",
+             args.source, "--calibration", args.calibration, "--sensor-px", str(args.sensor_px)]
+    for option, value in (("--native-detector", args.native_detector), ("--window-detector", args.window_detector)):
+        if value is not None:
+            words += [option, value]
+    return shlex.join(words + ["--episodes", str(args.episodes), "--seed", str(args.seed), "--out", str(args.out)])
+
+
+def fit_noise(args: FitNoiseArgs) -> int:
+    """Run the episodes, fit, write ``--out`` and print the model; returns 0."""
+    balls, buckets, scored = _episodes(args)
+    ball_bias, ball_sigma, ball = fit_residuals(balls)
+    bucket_bias, bucket_sigma, bucket = fit_residuals(buckets)
+    noise = EstimateNoise(ball_bias_m=round(ball_bias, 6), ball_sigma_m=round(ball_sigma, 6),
+                          bucket_bias_m=round(bucket_bias, 6), bucket_sigma_m=round(bucket_sigma, 6))
+    write_json(args.out, {"noise": asdict(noise), "ball": ball, "bucket": bucket,
+                          "striker_success_rate": scored / args.episodes,
+                          "perception": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(args).items()
+                                         if k not in ("out", "progress")},
+                          "command": command_line(args), "cpu": cpu_model(), "commit": commit()}, indent=2)
+    for name, d in (("ball", ball), ("bucket", bucket)):
+        print(f"{name}: bias {d['bias_rms_mm']:.3f} mm (RMS over {d['episodes']} episodes; median "
+              f"{d['episode_bias_mm']['median']:.3f}, p95 {d['episode_bias_mm']['p95']:.3f}), sigma "
+              f"{d['sigma_mm']:.3f} mm per axis over {d['observations']} observations; residual p95 "
+              f"{d['residual_mm']['p95']:.3f} mm")
+    print(f"the striker scored {scored} of {args.episodes} episodes through it; wrote {args.out} "
+          f"(rl train --noise-from {args.out})")
+    return 0

@@ -1,0 +1,104 @@
+"""``python -m rl fit-noise`` and ``rl train --noise-from``: the fit recovers a known model, the
+file trains a run that records the model, and bad files and options get one line."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from armstrike import UserError
+from rl.cli import main
+from rl.env.config import EstimateNoise
+from rl.evaluation.noise_fit import fit_residuals
+
+
+def test_the_fit_recovers_a_known_bias_and_sigma() -> None:
+    rng = np.random.default_rng(0)
+    bias, sigma = 0.002, 0.0005
+    angles = rng.uniform(0, 2 * np.pi, 400)
+    episodes = [bias * np.array([np.cos(a), np.sin(a)]) + rng.normal(0, sigma, (30, 2)) for a in angles]
+    got_bias, got_sigma, summary = fit_residuals([*episodes, np.zeros((0, 2))])  # a miss is skipped
+    assert got_bias == pytest.approx(bias, rel=0.02)
+    assert got_sigma == pytest.approx(sigma, rel=0.03)
+    assert summary["episodes"] == 400 and summary["observations"] == 12_000
+    assert summary["episode_bias_mm"]["median"] == pytest.approx(2.0, rel=0.03)
+
+
+def test_the_fit_refuses_an_object_seen_in_fewer_than_two_episodes() -> None:
+    with pytest.raises(UserError, match="found the object in 1 of 3 episodes"):
+        fit_residuals([np.zeros((4, 2)), np.zeros((0, 2)), np.zeros((0, 2))])
+
+
+@pytest.mark.slow
+def test_fit_noise_writes_a_model_that_rl_train_trains_through(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    model = tmp_path / "noise.json"
+    assert main(["fit-noise", "--detector", "colour", "--episodes", "2", "--no-progress", "--out", str(model)]) == 0
+    d = json.loads(model.read_text())
+    assert set(d["noise"]) == {"ball_bias_m", "ball_sigma_m", "bucket_bias_m", "bucket_sigma_m"}
+    assert d["ball"]["episodes"] == 2 and d["cpu"] and d["command"].startswith("python -m rl fit-noise")
+    assert d["perception"]["calibration"] == "scene" and 0 <= d["striker_success_rate"] <= 1
+    assert "wrote" in capsys.readouterr().out
+
+    run = tmp_path / "run"
+    assert main(["train", "--env", "BucketStrikeAim-Oracle-v0", "--noise-from", str(model), "--total-timesteps", "64",
+                 "--n-envs", "1", "--vec", "dummy", "--eval-freq", "64", "--eval-episodes", "1", "--checkpoint-freq",
+                 "64", "--ppo.n-steps", "64", "--ppo.batch-size", "32", "--ppo.n-epochs", "1", "--ppo.net-arch", "8",
+                 "--no-progress", "--out", str(run)]) == 0
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["args"]["noise"] == d["noise"] == cfg["env_config"]["noise"]
+    assert cfg["args"]["noise_from"] == str(model)
+    assert main(["train", "--resume", str(run), "--total-timesteps", "128", "--vec", "dummy", "--no-progress"]) == 0
+    assert json.loads((run / "config.json").read_text())["args"]["noise"] == d["noise"]
+    # fine-tuning another run's policy through the model (--init-from rebuilds the args)
+    tuned = tmp_path / "tuned"
+    assert main(["train", "--env", "BucketStrikeAim-Oracle-v0", "--init-from", str(run), "--noise-from", str(model),
+                 "--total-timesteps", "64", "--n-envs", "1", "--vec", "dummy", "--eval-freq", "64", "--eval-episodes",
+                 "1", "--ppo.n-steps", "64", "--ppo.batch-size", "32", "--ppo.n-epochs", "1", "--no-progress",
+                 "--out", str(tuned)]) == 0
+    cfg = json.loads((tuned / "config.json").read_text())
+    assert cfg["env_config"]["noise"] == d["noise"] and cfg["init_timesteps"] == 128
+
+
+@pytest.mark.parametrize(("content", "needle"), [
+    (None, "fit one with `python -m rl fit-noise`"),
+    ("[1, 2]", 'no "noise" entry'),
+    ('{"noise": {"ball_bias_m": 0.001, "colour": 1}}', "does not fit"),
+    ('{"noise": {"ball_bias_m": -0.001}}', "noise.ball_bias_m = -0.001"),
+    ('{"noise": {"ball_sigma_m": "1"}}', "give metres in [0, 0.1]"),
+])
+def test_a_bad_noise_file_gets_one_line(tmp_path: Path, capsys, content: str | None, needle: str) -> None:  # noqa: ANN001
+    path = tmp_path / "noise.json"
+    if content is not None:
+        path.write_text(content)
+    with pytest.raises(UserError, match="noise"):
+        EstimateNoise.read(path)
+    assert main(["train", "--env", "BucketStrikeAim-Oracle-v0", "--noise-from", str(path), "--no-progress",
+                 "--out", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0], err
+    assert not (tmp_path / "run").exists()
+
+
+def test_noise_from_and_noise_options_are_one_or_the_other(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    path = tmp_path / "noise.json"
+    path.write_text(json.dumps({"noise": {"ball_bias_m": 0.001}}))
+    assert main(["train", "--env", "BucketStrikeAim-Oracle-v0", "--noise-from", str(path), "--noise.ball-sigma-m",
+                 "0.001", "--out", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not both" in err[0], err
+
+
+@pytest.mark.parametrize(("argv", "needle"), [
+    (["--source", "radar"], "--source"),
+    (["--episodes", "1"], "the bias is a spread over episodes"),
+    (["--level", "Nowhere"], "no id Nowhere-Detector-v0"),
+    (["--out", "x.txt"], "give a .json file"),
+])
+def test_fit_noise_refuses_bad_options_in_one_line(tmp_path: Path, capsys, argv: list[str], needle: str) -> None:  # noqa: ANN001
+    assert main(["fit-noise", "--detector", "colour", "--out", str(tmp_path / "n.json"), *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0], err
+    assert not (tmp_path / "n.json").exists()

@@ -1,10 +1,13 @@
 # python -m rl train --algo sac's defaults per level (rl.training.recipe). Not searched: SB3's
-# SAC defaults, with the aim level's reward shaping and normalisation from the PPO study, and 8
-# envs with 2 gradient steps per vector step so that 2 M steps fit about an hour on one core.
+# SAC defaults, with the aim level's reward (the line shaping, the no-contact charge) and
+# observation normalisation from the PPO study, and 16 envs with 2 gradient steps per vector
+# step (one update per 8 env steps), so that a seed's gradient steps cost about what its env
+# steps do on one core (docs/results.md, "Off-policy rows").
 aim:
-  n_envs: 8
+  n_envs: 16
   normalize: obs
   shaping: line
+  no_contact_final: true
   sac:
     learning_starts: 10000
     gradient_steps: 2

@@ -1,11 +1,12 @@
 # python -m rl train --algo tqc's defaults per level (rl.training.recipe). Not searched:
 # sb3-contrib's TQC defaults (25 quantiles, 2 dropped per critic), with the aim level's reward
-# shaping and normalisation from the PPO study, and 8 envs with 2 gradient steps per vector
-# step, as sac.yml.
+# (the line shaping, the no-contact charge) and observation normalisation from the PPO study,
+# and 16 envs with 2 gradient steps per vector step (one update per 8 env steps), as sac.yml.
 aim:
-  n_envs: 8
+  n_envs: 16
   normalize: obs
   shaping: line
+  no_contact_final: true
   sac:
     learning_starts: 10000
     gradient_steps: 2

@@ -20,7 +20,7 @@ from sim.robot import RobotConfig
 from sim.world import World
 
 __all__ = ["AIM_MARKERS", "AIM_ROBOT", "AIM_SCENE", "BALL_BAT_RESTITUTION", "LEVELS", "AimScene", "Level", "LevelScene", "PaperScene", "SceneDraw",
-           "bucket_range"]
+           "bucket_range", "range_scale"]
 
 
 @dataclass(frozen=True)
@@ -38,6 +38,18 @@ class SceneDraw:
     bucket_centre_xyz: np.ndarray
     bucket_rim_xyz: np.ndarray
     ball_velocity_xyz: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+
+def range_scale(options: dict[str, Any]) -> float:
+    """The ``range_scale`` reset option (1: the level's full ranges).
+
+    Raises:
+        ValueError: outside (0, 1].
+    """
+    scale = float(options.get("range_scale", 1.0))
+    if not 0.0 < scale <= 1.0:
+        raise ValueError(f"range_scale {scale}: give a fraction in (0, 1]")
+    return scale
 
 
 class LevelScene:
@@ -62,7 +74,8 @@ class PaperScene(LevelScene):
     nominal place, optionally jittered.
 
     Reset options: ``ball_y_range_m`` (y of U(-y, y)), ``ball_y_m`` (an exact start y),
-    ``bucket_jitter_m`` (x in U(0, j) away from the table, y in U(-j, j)).
+    ``bucket_jitter_m`` (x in U(0, j) away from the table, y in U(-j, j)), ``range_scale``
+    (both ranges times this fraction in (0, 1]: a training curriculum).
     """
 
     ball_y_range_m: float = 0.1
@@ -74,11 +87,12 @@ class PaperScene(LevelScene):
              options: dict[str, Any] | None = None) -> SceneDraw:
         """The ball's y first, then (with jitter) the bucket's offset: a fixed order of draws."""
         opts = options or {}
-        y_range = float(opts.get("ball_y_range_m", self.ball_y_range_m))
+        scale = range_scale(opts)
+        y_range = float(opts.get("ball_y_range_m", self.ball_y_range_m)) * scale
         ball_y = float(opts["ball_y_m"]) if "ball_y_m" in opts else float(rng.uniform(-y_range, y_range))
         x0, _ = scene.ball.start_xy
         ball = np.array([x0, ball_y, scene.ball_start_xyz[2]])
-        jitter = float(opts.get("bucket_jitter_m", self.bucket_jitter_m))
+        jitter = float(opts.get("bucket_jitter_m", self.bucket_jitter_m)) * scale
         k = scene.bucket
         centre = np.asarray(k.centre_xyz, dtype=float)
         if jitter > 0.0:
@@ -95,7 +109,8 @@ class AimScene(LevelScene):
     Every range is a closed interval drawn uniformly; the draws come in a fixed order
     (ball x, ball y, bucket x, bucket y). Reset options pin parts of it: ``ball_xy``,
     ``ball_x_m``, ``ball_y_m``, ``ball_y_range_m``, ``bucket_xy``; ``ball_velocity_xyz`` starts
-    the ball rolling (m/s; the tracker's benchmark on a moving ball).
+    the ball rolling (m/s; the tracker's benchmark on a moving ball); ``range_scale`` in (0, 1]
+    shrinks every range about its centre to that fraction of its width (a training curriculum).
     """
 
     ball_x_range_m: tuple[float, float] = (0.60, 0.82)
@@ -111,10 +126,17 @@ class AimScene(LevelScene):
              options: dict[str, Any] | None = None) -> SceneDraw:
         """Ball x, ball y, bucket x, bucket y: each drawn (so the stream stays aligned) unless pinned."""
         opts = options or {}
-        y_range = float(opts.get("ball_y_range_m", self.ball_y_range_m))
-        drawn = [float(rng.uniform(*self.ball_x_range_m)), float(rng.uniform(-y_range, y_range)),
-                 float(rng.uniform(*self.bucket_x_range_m)),
-                 float(rng.uniform(-self.bucket_y_range_m, self.bucket_y_range_m))]
+        scale = range_scale(opts)
+        y_range = float(opts.get("ball_y_range_m", self.ball_y_range_m)) * scale
+
+        def within(lo: float, hi: float) -> float:  # the full range's draw exactly when not scaled
+            if scale < 1.0:
+                centre, half = (lo + hi) / 2, (hi - lo) / 2 * scale
+                lo, hi = centre - half, centre + half
+            return float(rng.uniform(lo, hi))
+
+        drawn = [within(*self.ball_x_range_m), float(rng.uniform(-y_range, y_range)),
+                 within(*self.bucket_x_range_m), within(-self.bucket_y_range_m, self.bucket_y_range_m)]
         if "ball_xy" in opts:
             drawn[0], drawn[1] = map(float, opts["ball_xy"])
         if "ball_x_m" in opts:

@@ -18,6 +18,7 @@ from kinematics import CameraConfig
 from rl.env.config import EnvConfig
 from rl.env.tasks import Outcome, RolloutHook, Task, task_class
 from sim import LightConfig, SceneConfig, WindowRenderer, World
+from sim.levels import range_scale
 from sim.looks import LookRandomizer
 from sim.randomization import RandomizationConfig
 from sim.robot import Robot
@@ -45,7 +46,8 @@ class BucketStrikeEnv(gym.Env):
     perception wrapper writes its own), ``ball_final_xyz``, ``ball_start_xyz``, ``bucket_xyz``
     (rim height), ``steps``, and on steps ``fouled`` (the arm touched one of the task's
     ``fail_contacts``: a failed end). Reset options: the level scene's
-    (:class:`sim.levels.PaperScene`, :class:`sim.levels.AimScene`).
+    (:class:`sim.levels.PaperScene`, :class:`sim.levels.AimScene`); :meth:`set_range_scale`
+    narrows every later reset's ranges (a curriculum).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 15}
@@ -73,6 +75,9 @@ class BucketStrikeEnv(gym.Env):
         """Draws the static scene once per episode and camera, the ball and arm at each frame."""
         self.rollout_hooks: list[RolloutHook] = []
         self.steps, self.done, self.contact, self.success = 0, False, False, False
+        self.range_scale = 1.0
+        """Every reset's ranges at this fraction of the level's (a training curriculum sets it
+        through :meth:`set_range_scale`); 1: the level."""
 
     def render_frame(self, box: tuple[int, int, int, int] | None = None, px: int | None = None) -> np.ndarray:
         """The top-down RGB frame ``(H, W, 3)`` uint8 of the current state through this episode's
@@ -110,10 +115,19 @@ class BucketStrikeEnv(gym.Env):
                 "ball_start_xyz": self.task.draw.ball_xyz.copy(), "bucket_xyz": self.task.bucket_xyz.copy(),
                 "steps": self.steps}
 
+    def set_range_scale(self, scale: float) -> None:
+        """Draw the next resets' scenes at ``scale`` of the level's ranges, in (0, 1], each about
+        its centre (the ``range_scale`` reset option; a reset's own option wins). A vector env
+        sets it with ``env_method("set_range_scale", s)``."""
+        range_scale({"range_scale": scale})  # refuses a value outside (0, 1]
+        self.range_scale = float(scale)
+
     def reset(self, *, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode: the arm at its start, the task's scene, the looks."""
         super().reset(seed=seed)
+        if self.range_scale != 1.0:
+            options = {"range_scale": self.range_scale, **(options or {})}
         self.world.restore_state(self._initial_state)
         self.steps, self.done, self.contact, self.success = 0, False, False, False
         self.robot.reset()

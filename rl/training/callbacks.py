@@ -7,6 +7,7 @@
   also as safetensors and JSON beside SB3's zip (:func:`rl.policies.saved.save_policy`), and an
   off-policy model's replay buffer at each checkpoint, so that a resumed SAC or TQC run goes on
   with its experience;
+- :class:`Curriculum`: the training envs' ranges grown from a fraction of the level's to all of it;
 - :class:`TrialReport`: an `rl tune` trial's evaluations reported to Optuna, and its pruning.
 """
 
@@ -24,7 +25,7 @@ from armstrike import atomic_path
 from armstrike.progress import LOG_INTERVAL_S
 from rl.policies.saved import save_policy
 
-__all__ = ["Checkpoint", "EpisodeLog", "KeptEval", "SavePolicy", "TrialReport", "replay_buffer_for"]
+__all__ = ["Checkpoint", "Curriculum", "EpisodeLog", "KeptEval", "SavePolicy", "TrialReport", "replay_buffer_for"]
 
 
 class EpisodeLog(BaseCallback):
@@ -130,6 +131,37 @@ def replay_buffer_for(checkpoint: Path, algo: str, steps: int) -> Path:
     run whose checkpoint (or final ``model.zip``) is ``checkpoint``."""
     folder = checkpoint.parent if checkpoint.parent.name == "checkpoints" else checkpoint.parent / "checkpoints"
     return folder / f"{algo}_replay_buffer_{steps}_steps.pkl"
+
+
+class Curriculum(BaseCallback):
+    """Grow the training envs' ranges from ``start`` of the level's to all of it, linearly over
+    the first ``steps`` env steps of the run (the envs' ``set_range_scale``), in ``levels``
+    even stages so that the workers are told rarely; the evaluations stay on the whole level.
+    A resumed run picks up at its own step count. Logs ``charts/range_scale``."""
+
+    def __init__(self, start: float, steps: int, levels: int = 20) -> None:
+        super().__init__()
+        self.start, self.steps, self.levels = start, steps, levels
+        self.scale: float | None = None
+
+    def scale_at(self, timesteps: int) -> float:
+        """The ranges' fraction after ``timesteps`` env steps."""
+        stage = min(self.levels, timesteps * self.levels // max(self.steps, 1))
+        return self.start + (1.0 - self.start) * stage / self.levels
+
+    def prime(self, venv: Any, timesteps: int) -> None:
+        """Set ``venv``'s ranges for a run at ``timesteps`` before its first reset (SB3's
+        ``learn`` resets the envs before any callback runs)."""
+        self.scale = self.scale_at(timesteps)
+        venv.env_method("set_range_scale", self.scale)
+
+    def _on_step(self) -> bool:
+        scale = self.scale_at(self.num_timesteps)
+        if scale != self.scale:
+            self.training_env.env_method("set_range_scale", scale)
+            self.scale = scale
+            self.logger.record("charts/range_scale", scale)
+        return True
 
 
 class SavePolicy(BaseCallback):

@@ -185,6 +185,12 @@ class TrainArgs:
     """The policy's action curve (rl.vec.action_curve): each component a moves the tip by
     sign(a) |a|^p n, finer near zero, the same n at full scale; 1 is the paper's linear action.
     The saved policy records p and applies it wherever it is evaluated."""
+    curriculum_steps: int = 0
+    """A curriculum: the training resets' ranges (the ball's start, the bucket's place) grow
+    from --curriculum-start of the level's, about their centres, to all of it over this many env
+    steps (0: the whole level from the start). The evaluations are on the whole level."""
+    curriculum_start: float = 0.25
+    """With --curriculum-steps: the ranges' fraction at the first step, in (0, 1]."""
     shaping: Shaping = "paper"
     """Reward form: "paper" (section 2.4) or "line" (plus the aiming-line term; it was called
     "aim" before the aim level)."""
@@ -240,6 +246,8 @@ class TrainArgs:
         if self.ball_x_m is not None:
             check_finite("--ball-x-m", self.ball_x_m)
         check_range("--action-power", self.action_power, 1.0, 4.0)
+        check_at_least("--curriculum-steps", self.curriculum_steps, 0, hint="or 0: no curriculum")
+        check_range("--curriculum-start", self.curriculum_start, 0, 1, low_open=True)
         if self.noise_from is not None:
             model = EstimateNoise.read(self.noise_from)
             if self.noise.active and self.noise != model:  # (a replace() of these args passes the model again)

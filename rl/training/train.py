@@ -43,7 +43,14 @@ from rl.policies.saved import (
     save_policy,
 )
 from rl.spec import resolve_spec
-from rl.training.callbacks import Checkpoint, EpisodeLog, KeptEval, SavePolicy, replay_buffer_for
+from rl.training.callbacks import (
+    Checkpoint,
+    Curriculum,
+    EpisodeLog,
+    KeptEval,
+    SavePolicy,
+    replay_buffer_for,
+)
 from rl.training.config import DEFAULT_TIMESTEPS, TrainArgs
 from rl.training.run import load_run_config, train_args_from_json
 from rl.vec.action_curve import VecActionCurve
@@ -58,7 +65,9 @@ def _callbacks(args: TrainArgs, out: Path, eval_env: Any, after_eval: Any = None
     """The run's callbacks: episodes.csv, checkpoints, evaluations (kept across a resume;
     ``after_eval``: SB3's ``callback_after_eval``, e.g. a tuning trial's pruning)."""
     n = args.n_envs
+    curriculum = [Curriculum(args.curriculum_start, args.curriculum_steps)] if args.curriculum_steps else []
     return [
+        *curriculum,
         EpisodeLog(out / "episodes.csv", progress_lines=args.progress and not stderr_is_terminal()),
         Checkpoint(max(args.checkpoint_freq // n, 1), str(out / "checkpoints"), name_prefix=args.algo),
         KeptEval(eval_env, n_eval_episodes=args.eval_episodes, eval_freq=max(args.eval_freq // n, 1),
@@ -322,7 +331,11 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
         t0 = time.perf_counter()
         try:
             if remaining > 0:
-                model.learn(remaining, callback=_callbacks(args, out, eval_env, after_eval), tb_log_name=args.algo,
+                callbacks = _callbacks(args, out, eval_env, after_eval)
+                for cb in callbacks:
+                    if isinstance(cb, Curriculum):
+                        cb.prime(venv, model.num_timesteps)
+                model.learn(remaining, callback=callbacks, tb_log_name=args.algo,
                             reset_num_timesteps=resume_from is None,
                             progress_bar=args.progress and stderr_is_terminal())
         finally:

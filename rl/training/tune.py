@@ -3,7 +3,7 @@
 Each trial is an ``rl train`` run (``OUT/trials/NNNN/``, a run folder like any other) of the
 recipe the sampler proposes: PPO's hyperparameters, the network, ``n_envs`` and the batch,
 normalisation, the reward's shaping and its no-contact charge, and the task's levers (the action's curve near zero,
-for fine moves). The trial reports its evaluations' success rate as it trains (its value: the mean of the
+for fine moves; a curriculum over the ball's start range and the bucket's place, ``--curriculum-steps``). The trial reports its evaluations' success rate as it trains (its value: the mean of the
 last two), and Optuna's median pruner stops a trial that falls below the median of earlier trials at the same step.
 The sampler is TPE (after ``--n-startup-trials`` random ones).
 
@@ -126,9 +126,15 @@ class TuneArgs:
         return self.storage or f"sqlite:///{(self.out / 'study.db').resolve()}"
 
 
-def sample_recipe(trial: Any) -> dict[str, Any]:
-    """A recipe (the form of ``rl/hyperparams/ppo.yml``) drawn from ``trial``'s suggestions."""
+CURRICULA = (0.0, 0.25, 0.5)
+"""The curriculum's length a trial may draw, as a fraction of its steps (0: none)."""
+
+
+def sample_recipe(trial: Any, trial_timesteps: int) -> dict[str, Any]:
+    """A recipe (the form of ``rl/hyperparams/ppo.yml``) drawn from ``trial``'s suggestions, for
+    a trial of ``trial_timesteps`` env steps (the curriculum's length is a fraction of them)."""
     n_envs = trial.suggest_categorical("n_envs", [4, 8, 16, 32])
+    curriculum = trial.suggest_categorical("curriculum", list(CURRICULA))
     n_steps = trial.suggest_categorical("n_steps", [64, 128, 256, 512])
     batch = trial.suggest_categorical("batch_size", [128, 256, 512, 1024])
     return {
@@ -137,6 +143,8 @@ def sample_recipe(trial: Any) -> dict[str, Any]:
         "shaping": trial.suggest_categorical("shaping", ["paper", "line"]),
         "no_contact_final": trial.suggest_categorical("no_contact_final", [False, True]),
         "action_power": trial.suggest_categorical("action_power", [1.0, 1.5, 2.0]),
+        "curriculum_steps": int(curriculum * trial_timesteps),
+        **({"curriculum_start": trial.suggest_categorical("curriculum_start", [0.1, 0.25, 0.5])} if curriculum else {}),
         "ppo": {
             "learning_rate": trial.suggest_float("learning_rate", 1e-4, 2e-3, log=True),
             "n_steps": n_steps,
@@ -155,7 +163,7 @@ def sample_recipe(trial: Any) -> dict[str, Any]:
 def _objective(args: TuneArgs, trial: Any) -> float:
     import optuna
 
-    recipe = sample_recipe(trial)
+    recipe = sample_recipe(trial, args.trial_timesteps)
     trial.set_user_attr("recipe", recipe)
     out = args.out / "trials" / f"{trial.number:04d}"
     base = TrainArgs(env=args.env, out=out, seed=args.seed, total_timesteps=args.trial_timesteps,
@@ -232,7 +240,7 @@ def _finished(study: Any) -> int:
 
 
 _COLUMNS = ("trial", "state", "success", "timesteps", "wall_s", "n_envs", "normalize", "shaping", "no_contact_final",
-            "action_power",
+            "action_power", "curriculum", "curriculum_start",
             "net", "learning_rate", "n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "clip_range",
             "ent_coef", "log_std_init")
 

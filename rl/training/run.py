@@ -62,11 +62,13 @@ def learning_curve(run: Path, bin_steps: int = 50_000) -> dict[str, Any]:
     success rate per ``bin_steps`` env steps, and the evaluations' (``evaluations.npz``).
 
     A resume from an earlier checkpoint than where the run had logged to drops the dead
-    branch: rows logged after the step it resumed at, before the resume.
+    branch: rows logged after the step it resumed at, before the resume. A run started with
+    ``--init-from`` counts its steps after those its starting policy had (``init_timesteps``),
+    and the starting run's own curve comes first where its folder is still there.
 
     Returns:
         ``{"steps": bin centres, "train_success": rates, "eval_steps": ..., "eval_success": ...,
-        "last_step": the last episode's step}``.
+        "last_step": the last episode's step}``, and ``init_steps`` (where a fine-tuning began).
     """
     if Path(run).suffix == ".json":  # an exported policy: the curve it recorded
         return dict(load_run_config(run).get("learning") or {"steps": [], "train_success": [], "eval_steps": [],
@@ -94,4 +96,15 @@ def learning_curve(run: Path, bin_steps: int = 50_000) -> dict[str, Any]:
             if "successes" in ev.files:
                 curve["eval_steps"] = [float(x) for x in ev["timesteps"]]
                 curve["eval_success"] = [float(x) for x in ev["successes"].mean(axis=1)]
-    return curve
+    cfg = read_json(Path(run) / "config.json") if (Path(run) / "config.json").is_file() else {}
+    start, parent = (cfg.get("init_timesteps"), cfg.get("init_from")) if isinstance(cfg, dict) else (None, None)
+    if not start:
+        return curve
+    before: dict[str, Any] = {"steps": [], "train_success": [], "eval_steps": [], "eval_success": []}
+    if parent and Path(parent).is_dir() and Path(parent).resolve() != Path(run).resolve():
+        before = learning_curve(Path(parent), bin_steps)
+    shifted = {k: [x + start for x in curve[k]] for k in ("steps", "eval_steps")}
+    return {"steps": before["steps"] + shifted["steps"], "train_success": before["train_success"] + curve["train_success"],
+            "eval_steps": before["eval_steps"] + shifted["eval_steps"],
+            "eval_success": before["eval_success"] + curve["eval_success"],
+            "last_step": curve["last_step"] + start, "init_steps": start}

@@ -167,6 +167,26 @@ def test_the_learning_curve_drops_what_a_resume_from_an_earlier_checkpoint_undid
     assert c["eval_steps"] == []  # no evaluations.npz
 
 
+def test_a_fine_tuned_runs_curve_follows_its_starting_runs(tmp_path: Path) -> None:
+    from rl.training.run import learning_curve
+
+    def run(folder: Path, rows: list[tuple[int, int]], cfg: dict) -> None:
+        folder.mkdir()
+        (folder / "episodes.csv").write_text("timestep,reward,success,length\n"
+                                             + "".join(f"{t},0.0,{s},125\n" for t, s in rows))
+        (folder / "config.json").write_text(json.dumps(cfg))
+
+    run(tmp_path / "base", [(t, 0) for t in range(10_000, 200_000, 10_000)], {})
+    run(tmp_path / "tuned", [(t, 1) for t in range(10_000, 100_001, 10_000)],
+        {"init_from": str(tmp_path / "base"), "init_timesteps": 200_000})
+    c = learning_curve(tmp_path / "tuned", bin_steps=100_000)
+    assert c["steps"] == [50_000.0, 150_000.0, 250_000.0, 350_000.0] and c["init_steps"] == 200_000
+    assert c["train_success"] == [0.0, 0.0, 1.0, 1.0] and c["last_step"] == 300_000
+    (tmp_path / "base").rename(tmp_path / "gone")  # the starting run is gone: the tuning's own, after its steps
+    c = learning_curve(tmp_path / "tuned", bin_steps=100_000)
+    assert c["steps"] == [250_000.0, 350_000.0] and c["last_step"] == 300_000
+
+
 def test_a_run_folder_another_live_writer_holds_is_refused_in_one_line(tmp_path: Path,
                                                                         capsys: pytest.CaptureFixture[str]) -> None:
     from armstrike import output_lock

@@ -36,11 +36,23 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     tmp = Path(name)
     try:
         yield tmp
+        os.chmod(tmp, _mode_for(path))  # mkstemp's 0600 is for the temporary name only
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
             tmp.unlink()
         raise
+
+
+def _mode_for(path: Path) -> int:
+    """The mode a new file at ``path`` gets: the file's own where it exists, else 0666 less the
+    umask, as ``open`` would make it."""
+    try:
+        return path.stat().st_mode & 0o7777
+    except OSError:
+        mask = os.umask(0)
+        os.umask(mask)
+        return 0o666 & ~mask
 
 
 def atomic_write(path: str | os.PathLike[str], data: str | bytes) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import os
 import sys
 from pathlib import Path
 
@@ -23,6 +24,18 @@ def test_an_atomic_write_replaces_the_file_whole_and_a_failed_one_leaves_it(tmp_
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json"]  # no temporary left behind
     atomic_write(tmp_path / "b.bin", b"\x00\x01")
     assert (tmp_path / "b.bin").read_bytes() == b"\x00\x01"
+
+
+def test_an_atomic_write_gets_the_mode_open_would_give_or_keeps_the_files(tmp_path: Path) -> None:
+    mask = os.umask(0o022)
+    try:
+        atomic_write(tmp_path / "new.txt", "x")
+        assert (tmp_path / "new.txt").stat().st_mode & 0o777 == 0o644  # not mkstemp's 0600
+        os.chmod(tmp_path / "new.txt", 0o640)
+        atomic_write(tmp_path / "new.txt", "y")
+        assert (tmp_path / "new.txt").stat().st_mode & 0o777 == 0o640
+    finally:
+        os.umask(mask)
 
 
 def test_read_json_names_the_file_and_the_fix(tmp_path: Path) -> None:

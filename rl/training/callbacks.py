@@ -25,7 +25,7 @@ from armstrike import atomic_path
 from armstrike.progress import LOG_INTERVAL_S
 from rl.policies.saved import save_policy
 
-__all__ = ["Checkpoint", "Curriculum", "EpisodeLog", "KeptEval", "SavePolicy", "TrialReport", "replay_buffer_for"]
+__all__ = ["Checkpoint", "Curriculum", "EpisodeLog", "KeptEval", "SavePolicy", "TrialReport", "replay_buffer_for", "save_replay_buffer"]
 
 
 class EpisodeLog(BaseCallback):
@@ -114,23 +114,27 @@ class Checkpoint(CheckpointCallback):
         if self.n_calls % self.save_freq == 0:
             save_policy(self.model, Path(self._checkpoint_path(extension="zip")))
             if getattr(self.model, "replay_buffer", None) is not None:
-                self._save_buffer()
+                save_replay_buffer(self.model, Path(self._checkpoint_path("replay_buffer_", extension="pkl")))
         return go_on
-
-    def _save_buffer(self) -> None:
-        path = Path(self._checkpoint_path("replay_buffer_", extension="pkl"))
-        with atomic_path(path) as tmp:
-            self.model.save_replay_buffer(tmp)
-        for old in path.parent.glob(f"{self.name_prefix}_replay_buffer_*_steps.pkl"):
-            if old != path:
-                old.unlink(missing_ok=True)
 
 
 def replay_buffer_for(checkpoint: Path, algo: str, steps: int) -> Path:
-    """Where :class:`Checkpoint` keeps the replay buffer of the checkpoint at ``steps`` of the
-    run whose checkpoint (or final ``model.zip``) is ``checkpoint``."""
+    """Where the replay buffer of the checkpoint at ``steps`` is kept, for the run whose
+    checkpoint (or final ``model.zip``) is ``checkpoint``."""
     folder = checkpoint.parent if checkpoint.parent.name == "checkpoints" else checkpoint.parent / "checkpoints"
     return folder / f"{algo}_replay_buffer_{steps}_steps.pkl"
+
+
+def save_replay_buffer(model: Any, path: Path) -> None:
+    """Write ``model``'s replay buffer to ``path`` (atomically) and remove the older buffers
+    beside it (``ALGO_replay_buffer_N_steps.pkl``): a resume needs the latest only."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:
+        model.save_replay_buffer(tmp)
+    prefix = path.name.split("_replay_buffer_")[0]
+    for old in path.parent.glob(f"{prefix}_replay_buffer_*_steps.pkl"):
+        if old != path:
+            old.unlink(missing_ok=True)
 
 
 class Curriculum(BaseCallback):

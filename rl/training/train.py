@@ -50,6 +50,7 @@ from rl.training.callbacks import (
     KeptEval,
     SavePolicy,
     replay_buffer_for,
+    save_replay_buffer,
 )
 from rl.training.config import DEFAULT_TIMESTEPS, TrainArgs
 from rl.training.run import load_run_config, train_args_from_json
@@ -345,6 +346,8 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
         with atomic_path(out / "model.zip") as tmp:
             model.save(tmp)
         save_policy(model, out / "model.zip")
+        if args.algo != "ppo":  # so that a resume past --total-timesteps goes on with its experience
+            save_replay_buffer(model, replay_buffer_for(out / "model.zip", args.algo, model.num_timesteps))
         write_json(out / "config.json", resolved | {"wall_time_s": prev_wall_s + wall, "timesteps": model.num_timesteps},
                    indent=2, default=str, allow_nan=False)
         done = model.num_timesteps - (args.total_timesteps - remaining)

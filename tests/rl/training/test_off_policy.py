@@ -41,11 +41,12 @@ def test_an_off_policy_run_saves_an_actor_that_acts_as_the_model(algo: str, tmp_
     np.testing.assert_allclose(saved.predict(obs, deterministic=True)[0],
                                model.predict(saved.normalizer(obs), deterministic=True)[0], atol=1e-5)
     # the replay buffer is checkpointed (the latest only) and a resume goes on with it
+    # (the final one too: the run's 200 steps are also its last checkpoint's)
     assert [p.name for p in (run / "checkpoints").glob("*.pkl")] == [f"{algo}_replay_buffer_200_steps.pkl"]
     with caplog.at_level("INFO", logger="rl.training.train"):
         assert main(["train", "--resume", str(run), "--total-timesteps", "300", "--vec", "dummy",
                      "--no-progress"]) == 0
-    assert "replay buffer of 198 transitions" in caplog.text
+    assert "replay buffer of 200 transitions" in caplog.text
     assert json.loads((run / "config.json").read_text())["timesteps"] == 300
     assert [p.name for p in (run / "checkpoints").glob("*.pkl")] == [f"{algo}_replay_buffer_300_steps.pkl"]
 

@@ -39,7 +39,11 @@ from rl.registry import ENV_IDS
 from rl.spec import resolve_spec
 from rl.vec.factory import make_env
 
-__all__ = ["FitNoiseArgs", "command_line", "fit_noise", "fit_residuals"]
+__all__ = ["TIP_BINS_M", "FitNoiseArgs", "by_tip_distance", "command_line", "fit_noise", "fit_residuals"]
+
+TIP_BINS_M = (0.0, 0.03, 0.06, 0.10, np.inf)
+"""Bins of the bat tip's distance to the ball in the table plane, metres, for the ball's
+residuals by how near the arm is (the arm shades and covers the ball as it strikes)."""
 
 AT_REST_MPS = 1e-3
 """A ball slower than this is at rest: its residuals count (after the strike it rolls, and the
@@ -113,8 +117,27 @@ def fit_residuals(episodes: list[np.ndarray]) -> tuple[float, float, dict[str, A
         "bias_rms_mm": bias * 1e3, "sigma_mm": sigma * 1e3}
 
 
-def _episodes(args: FitNoiseArgs) -> tuple[list[np.ndarray], list[np.ndarray], int]:
-    """Each episode's ball residuals (at rest) and bucket residuals, and the episodes the striker scored."""
+def by_tip_distance(residuals: np.ndarray, distances: np.ndarray) -> list[dict[str, Any]]:
+    """The ball's residual norms (``(n, 2)`` metres) in bins of the tip's distance to the ball
+    (``(n,)`` metres, :data:`TIP_BINS_M`): count, median, p95 and max in millimetres."""
+    norms = np.linalg.norm(residuals, axis=1) * 1e3
+    rows = []
+    for lo, hi in zip(TIP_BINS_M[:-1], TIP_BINS_M[1:], strict=True):
+        d = norms[(distances >= lo) & (distances < hi)]
+        rows.append({"from_m": lo, "to_m": None if np.isinf(hi) else hi, "observations": int(len(d)),
+                     **({"median_mm": float(np.median(d)), "p95_mm": float(np.percentile(d, 95)),
+                         "max_mm": float(d.max())} if len(d) else {})})
+    return rows
+
+
+def _bin_label(row: dict[str, Any]) -> str:
+    lo = f"{row['from_m'] * 100:g}"
+    return f"{lo}-{row['to_m'] * 100:g} cm" if row["to_m"] is not None else f"over {lo} cm"
+
+
+def _episodes(args: FitNoiseArgs) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray], int]:
+    """Each episode's ball residuals (at rest) with the tip's distance to the ball at each, its
+    bucket residuals, and the episodes the striker scored."""
     spec = resolve_spec(f"{args.level}-{args.source.title()}-v0", args.detector, calibration=args.calibration,
                         sensor_px=args.sensor_px, native_detector=args.native_detector,
                         window_detector=args.window_detector)
@@ -123,17 +146,18 @@ def _episodes(args: FitNoiseArgs) -> tuple[list[np.ndarray], list[np.ndarray], i
     env = make_env(spec)
     base, layout = env.unwrapped, spec.task.layout
     striker = AimStriker.for_env(env, LandingModel.load())
-    balls, buckets, scored = [], [], 0
+    balls, tips, buckets, scored = [], [], [], 0
     bar = progress(total=args.episodes, desc="fit-noise", unit="ep", disable=not args.progress)
     try:
         for k in range(args.episodes):
             obs, info = env.reset(seed=args.seed + k)
-            ball, bucket = [], []
+            ball, tip, bucket = [], [], []
             done = False
             while True:
                 truth_ball, truth_bucket, velocity = base.truth()
                 if info["ball_found"] and np.linalg.norm(velocity) < AT_REST_MPS:
                     ball.append((obs[layout.ball] - truth_ball)[:2])
+                    tip.append(float(np.linalg.norm((base.robot.tip_xyz() - truth_ball)[:2])))
                 if info["bucket_found"]:
                     bucket.append((obs[layout.bucket] - truth_bucket)[:2])
                 if done:
@@ -142,12 +166,13 @@ def _episodes(args: FitNoiseArgs) -> tuple[list[np.ndarray], list[np.ndarray], i
                 done = terminated or truncated
             scored += bool(info.get("is_success"))
             balls.append(np.asarray(ball, dtype=float).reshape(-1, 2))
+            tips.append(np.asarray(tip, dtype=float))
             buckets.append(np.asarray(bucket, dtype=float).reshape(-1, 2))
             bar.update()
     finally:
         bar.close()
         env.close()
-    return balls, buckets, scored
+    return balls, tips, buckets, scored
 
 
 def command_line(args: FitNoiseArgs) -> str:
@@ -162,8 +187,9 @@ def command_line(args: FitNoiseArgs) -> str:
 
 def fit_noise(args: FitNoiseArgs) -> int:
     """Run the episodes, fit, write ``--out`` and print the model; returns 0."""
-    balls, buckets, scored = _episodes(args)
+    balls, tips, buckets, scored = _episodes(args)
     ball_bias, ball_sigma, ball = fit_residuals(balls)
+    ball["by_tip_distance"] = by_tip_distance(np.concatenate(balls), np.concatenate(tips))
     bucket_bias, bucket_sigma, bucket = fit_residuals(buckets)
     noise = EstimateNoise(ball_bias_m=round(ball_bias, 6), ball_sigma_m=round(ball_sigma, 6),
                           bucket_bias_m=round(bucket_bias, 6), bucket_sigma_m=round(bucket_sigma, 6))
@@ -177,6 +203,9 @@ def fit_noise(args: FitNoiseArgs) -> int:
               f"{d['episode_bias_mm']['median']:.3f}, p95 {d['episode_bias_mm']['p95']:.3f}), sigma "
               f"{d['sigma_mm']:.3f} mm per axis over {d['observations']} observations; residual p95 "
               f"{d['residual_mm']['p95']:.3f} mm")
+    near = ", ".join(f"{_bin_label(r)}: p95 {r['p95_mm']:.2f} mm, max {r['max_mm']:.2f} ({r['observations']})"
+                     for r in ball["by_tip_distance"] if r["observations"])
+    print(f"ball residual by the tip's distance to it: {near}")
     print(f"the striker scored {scored} of {args.episodes} episodes through it; wrote {args.out} "
           f"(rl train --noise-from {args.out})")
     return 0

@@ -12,7 +12,7 @@ import pytest
 from armstrike import UserError
 from rl.cli import main
 from rl.env.config import EstimateNoise
-from rl.evaluation.noise_fit import fit_residuals
+from rl.evaluation.noise_fit import by_tip_distance, fit_residuals
 
 
 def test_the_fit_recovers_a_known_bias_and_sigma() -> None:
@@ -25,6 +25,14 @@ def test_the_fit_recovers_a_known_bias_and_sigma() -> None:
     assert got_sigma == pytest.approx(sigma, rel=0.03)
     assert summary["episodes"] == 400 and summary["observations"] == 12_000
     assert summary["episode_bias_mm"]["median"] == pytest.approx(2.0, rel=0.03)
+
+
+def test_the_residuals_by_the_tips_distance_fall_in_their_bins() -> None:
+    residuals = np.array([[0.001, 0.0], [0.0, 0.002], [0.003, 0.004], [0.0, 0.0]])
+    rows = by_tip_distance(residuals, np.array([0.01, 0.02, 0.2, 0.07]))
+    assert [r["observations"] for r in rows] == [2, 0, 1, 1]
+    assert rows[0]["max_mm"] == pytest.approx(2.0) and rows[0]["median_mm"] == pytest.approx(1.5)
+    assert rows[3]["to_m"] is None and rows[3]["max_mm"] == pytest.approx(5.0) and "p95_mm" not in rows[1]
 
 
 def test_the_fit_refuses_an_object_seen_in_fewer_than_two_episodes() -> None:
@@ -40,6 +48,7 @@ def test_fit_noise_writes_a_model_that_rl_train_trains_through(tmp_path: Path, c
     assert set(d["noise"]) == {"ball_bias_m", "ball_sigma_m", "bucket_bias_m", "bucket_sigma_m"}
     assert d["ball"]["episodes"] == 2 and d["cpu"] and d["command"].startswith("python -m rl fit-noise")
     assert d["perception"]["calibration"] == "scene" and 0 <= d["striker_success_rate"] <= 1
+    assert sum(r["observations"] for r in d["ball"]["by_tip_distance"]) == d["ball"]["observations"]
     assert "wrote" in capsys.readouterr().out
 
     run = tmp_path / "run"

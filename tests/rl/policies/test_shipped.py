@@ -32,6 +32,7 @@ def test_a_shipped_policy_is_small_pickle_free_and_says_how_it_was_trained(path:
     assert run["env_id"] == "BucketStrikeAim-Oracle-v0" and run["cpu"] and run["commit"]
     assert run["timesteps"] == meta["num_timesteps"] and run["wall_time_s"] > 0
     assert f"_s{run['seed']}" in path.stem and run["args"]["algo"] in path.stem
+    assert run.get("init_timesteps", 0) + run["timesteps"] <= 3_000_000  # the budget, fine-tuning included
 
 
 @pytest.mark.slow

@@ -36,6 +36,7 @@ from armstrike import (
     check_finite,
     check_range,
     progress,
+    read_json,
     write_json,
 )
 from rl.env.config import EstimateNoise
@@ -127,6 +128,9 @@ class LevelReportArgs:
     """PPO's success target, drawn on learning.png (None: none)."""
     step_budget: int | None = 3_000_000
     """PPO's env-step budget per seed, drawn on learning.png (None: none)."""
+    replot: bool = False
+    """Run no episodes: draw --out's figures and report.md again from its metrics.json (after a
+    change to the plots or the text)."""
     progress: bool = True
     """Show a progress bar."""
 
@@ -307,8 +311,23 @@ def _plots(metrics: dict[str, Any], out: Path) -> None:
                         "tolerance to perception error (oracle mode plus injected error)", [marks])
 
 
+def _write(metrics: dict[str, Any], out: Path) -> None:
+    _plots(metrics, out)
+    write_json(out / "metrics.json", metrics, indent=2, default=str)
+    text = report_text(metrics)
+    atomic_write(out / "report.md", text)
+    print(text)
+    print(f"wrote {out}/report.md, metrics.json and the figures")
+
+
 def level_report(args: LevelReportArgs) -> int:
     """Evaluate, plot, and write ``report.md`` and ``metrics.json``; returns 0."""
+    if args.replot:
+        metrics = read_json(args.out / "metrics.json", missing_hint="run the level report into --out first")
+        if not isinstance(metrics, dict) or "pooled" not in metrics:
+            raise UserError(f"{args.out / 'metrics.json'}: not a level report's metrics: run the report again")
+        _write(metrics, args.out)
+        return 0
     ppo = [_ppo(r, args.best, args.allow_pickle) for r in args.runs]
     fig9 = [_ppo(r, args.best, args.allow_pickle) for r in args.fig9_runs]
     args.out.mkdir(parents=True, exist_ok=True)
@@ -381,11 +400,6 @@ def level_report(args: LevelReportArgs) -> int:
     finally:
         ev.close()
         bar.close()
-    _plots(metrics, args.out)
-    write_json(args.out / "metrics.json", metrics, indent=2, default=str)
-    text = report_text(metrics)
-    atomic_write(args.out / "report.md", text)
-    print(text)
-    print(f"wrote {args.out}/report.md, metrics.json and the figures")
+    _write(metrics, args.out)
     return 0
 

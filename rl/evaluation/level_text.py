@@ -65,7 +65,8 @@ def report_text(m: dict[str, Any]) -> str:
             row = pooled[name]
             lines.append(f"| {name} | " + " | ".join(seeds_cell(row[k]) if row.get(k) else "-" for k in modes) + " |")
     if "pusher_speeds" in m:
-        each = ", ".join(f"{v:g} m/s: {100 * r['success_rate']:.1f}%" for v, r in m["pusher_speeds"].items())
+        each = ", ".join(f"{float(v):g} m/s: {100 * r['success_rate']:.1f}%"  # (JSON's keys are strings)
+                         for v, r in m["pusher_speeds"].items())
         lines += ["", f"No-aim pusher, each speed (oracle): {each}; the table shows the best."]
     gaps = m.get("gap_points")
     if gaps is not None:

@@ -6,15 +6,14 @@ import json
 
 import pytest
 
+from rl.cli import main
+from tests.rl.training.test_train import _train
+
 AIM = "BucketStrikeAim-Oracle-v0"
 
 
 @pytest.mark.slow
 def test_the_level_report_holds_every_baseline_both_protocols_and_the_curves(tmp_path) -> None:  # noqa: ANN001
-
-    from rl.cli import main
-    from tests.rl.training.test_train import _train
-
     run = tmp_path / "run"
     assert _train(run, "--env", AIM) == 0
     out = tmp_path / "report"
@@ -48,3 +47,18 @@ def test_the_level_report_holds_every_baseline_both_protocols_and_the_curves(tmp
     assert "The learners through training" in text and (out / "learning.png").is_file()
     assert (out / "learning_mean.png").is_file()
     assert "How the episodes failed" in text
+    # --replot draws it all again from metrics.json, running no episodes
+    for name in ("report.md", "learning_mean.png", "tolerance.png"):
+        (out / name).unlink()
+    assert main(["level-report", "--replot", "--out", str(out), "--no-progress"]) == 0
+    assert (out / "report.md").read_text() == text and (out / "learning_mean.png").is_file()
+    assert (out / "tolerance.png").is_file()
+
+
+def test_replot_needs_a_reports_metrics(tmp_path, capsys) -> None:  # noqa: ANN001
+    assert main(["level-report", "--replot", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "run the level report into --out first" in err[0], err
+    (tmp_path / "metrics.json").write_text("{}")
+    assert main(["level-report", "--replot", "--out", str(tmp_path)]) == 2
+    assert "not a level report's metrics" in capsys.readouterr().err

@@ -8,6 +8,7 @@ import numpy as np
 
 from rl.evaluation.plots import (
     draw_detection,
+    plot_recipe_curves,
     plot_success_vs_y,
     plot_training,
     plot_trajectories,
@@ -48,3 +49,16 @@ def test_trajectories_gif_and_detection_overlay(tmp_path: Path) -> None:
     write_gif([rgb, drawn], tmp_path / "r.gif")
     assert (tmp_path / "r.gif").stat().st_size > 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.gif", "t.png"]
+
+
+def test_the_recipe_curves_mark_where_a_fine_tuning_began(tmp_path: Path, monkeypatch) -> None:  # noqa: ANN001
+    import rl.evaluation.plots as plots
+
+    figures = []
+    monkeypatch.setattr(plots, "_save", lambda fig, path: figures.append(fig))
+    tuned = {"eval_steps": [1e5, 2e5, 3e5, 4e5], "eval_success": [0.1, 0.5, 0.8, 0.9], "init_steps": 2e5}
+    plain = {"eval_steps": [1e5, 2e5, 3e5], "eval_success": [0.0, 0.2, 0.4]}
+    plot_recipe_curves({"ppo": [tuned, dict(tuned)], "sac": [plain]}, tmp_path / "m.png", target=0.95,
+                       budget_steps=3e5)
+    labels = [line.get_label() for line in figures[0].axes[0].get_lines()]
+    assert "ppo: fine-tuning from here" in labels and not any(lab.startswith("sac: fine") for lab in labels)

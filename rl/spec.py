@@ -164,8 +164,8 @@ def resolve_spec(env: str | EnvConfig, detector: DetectorArg = None, *, task: ty
         config = replace(config, **overrides)
     except TypeError as exc:
         raise UserError(f"{name}: {exc}: use EnvConfig's fields") from exc
-    if config.source == "oracle":
-        return RunSpec(name, config, task)
+    if config.source == "oracle":  # (given looks: the perceiving modes' scene, seen by the oracle)
+        return RunSpec(name, config, task, looks, "given" if looks is not None else None)
     if detector is None:
         raise UserError(f"{name} needs detector= (--detector on the command line): a vision checkpoint folder "
                         f"or \"{COLOUR}\"")

@@ -6,7 +6,7 @@ refused value is one line and leaves no run folder behind.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Literal
 
@@ -167,8 +167,9 @@ class TrainArgs:
     checkpoint is SB3's zip (it holds the run's counters too), loaded with SB3's PPO.load,
     which unpickles it and so runs any code inside: resume only runs you wrote."""
     init_from: Path | None = None
-    """Start from the final policy of this run folder (for example an oracle-mode run, to
-    fine-tune through the detector) instead of a fresh one; --ppo's settings apply from here
+    """Start from the final policy of this run folder (or from one of its checkpoints,
+    RUN/checkpoints/ppo_N_steps.zip), for example an oracle-mode run's, to fine-tune through the
+    detector, instead of a fresh one; --ppo's settings apply from here
     on, its network shape stays. The steps it had are recorded, not counted in
     --total-timesteps. The policy and its optimizer state are read from model.safetensors
     and model.json (nothing unpickled); a model.zip without them needs --allow-pickle."""
@@ -198,6 +199,13 @@ class TrainArgs:
     """A truncated episode without contact also pays phase 2's reward for the ball where it lies
     (RewardConfig.no_contact_final): never striking then scores no better than a strike that
     left the ball in place; off, the paper's reward, a policy may settle on hovering."""
+    sensor_px: int = 0
+    """Detector and tracker modes: the sensor's native resolution for the reads of
+    rl.perception.native (0: the acquisition frame alone), as `rl level-report --sensor-px`."""
+    native_detector: str | None = None
+    """With --sensor-px: the checkpoint trained at that resolution."""
+    window_detector: str | None = None
+    """Tracker mode: a lighter checkpoint that segments the acquisition frame's windows."""
     detect_every: int = 1
     """Detector mode: detect at every reset and every k-th step (1: every step, the paper's)."""
     latency_frames: int = 0
@@ -222,6 +230,9 @@ class TrainArgs:
     noise_from: Path | None = None
     """Train through the noise model in this JSON file (`rl fit-noise`'s output, a fit to a
     perception's measured residuals) instead of --noise.*; config.json records the model as --noise."""
+    noise_scale: float = 1.0
+    """With --noise-from: multiply every part of the model by this (a margin for the tails that a
+    fixed-length bias leaves out)."""
     normalize: Normalize = "off"
     """Normalise under VecNormalize: "off", "obs" (each observation entry by its running mean
     and spread) or "obs_reward" (and the reward by the return's spread). The statistics are
@@ -248,14 +259,19 @@ class TrainArgs:
         check_range("--action-power", self.action_power, 1.0, 4.0)
         check_at_least("--curriculum-steps", self.curriculum_steps, 0, hint="or 0: no curriculum")
         check_range("--curriculum-start", self.curriculum_start, 0, 1, low_open=True)
+        check_range("--noise-scale", self.noise_scale, 0, 10, low_open=True)
+        if self.noise_scale != 1.0 and self.noise_from is None:
+            raise UserError("--noise-scale scales the model of --noise-from FILE: give one, or set --noise.* itself")
         if self.noise_from is not None:
-            model = EstimateNoise.read(self.noise_from)
+            read = EstimateNoise.read(self.noise_from)
+            model = EstimateNoise(**{f: round(getattr(read, f) * self.noise_scale, 9) for f in asdict(read)})
             if self.noise.active and self.noise != model:  # (a replace() of these args passes the model again)
                 raise UserError("pass --noise-from FILE or --noise.*, not both")
             object.__setattr__(self, "noise", model)  # frozen: set once, here
         for name in ("ball_bias_m", "ball_sigma_m", "bucket_bias_m", "bucket_sigma_m"):
             check_range(f"--noise.{name.replace('_', '-')}", getattr(self.noise, name), 0, 0.1)
         check_at_least("--detect-every", self.detect_every)
+        check_at_least("--sensor-px", self.sensor_px, 0)
         check_choice("--latency-frames", self.latency_frames, (0, 1))
         check_at_least("--eval-freq", self.eval_freq, self.n_envs, hint="it counts env steps over all envs")
         check_at_least("--eval-episodes", self.eval_episodes)
@@ -270,6 +286,9 @@ class TrainArgs:
         if env_config_for(self.env).source == "oracle":
             for option, value, default in (("--detector", self.detector, None),
                                            ("--appearance", self.appearance, None),
+                                           ("--sensor-px", self.sensor_px, 0),
+                                           ("--native-detector", self.native_detector, None),
+                                           ("--window-detector", self.window_detector, None),
                                            ("--detect-every", self.detect_every, 1)):
                 if value != default:
                     raise UserError(f"{option} does nothing in oracle mode ({self.env}): drop it, or train a "

@@ -39,7 +39,7 @@ def train_args_from_json(d: dict[str, Any], path: Path) -> TrainArgs:
         a["ppo"] = PPOConfig(**{k: tuple(v) if k == "net_arch" else v for k, v in a["ppo"].items()})
         if "noise" in a:
             a["noise"] = EstimateNoise(**a["noise"])
-        a["noise_from"] = None  # the model it read is the recorded --noise
+        a["noise_from"], a["noise_scale"] = None, 1.0  # the model it read (and scaled) is the recorded --noise
         if "sac" in a:
             a["sac"] = OffPolicyConfig(**{k: tuple(v) if k == "net_arch" else v for k, v in a["sac"].items()})
         a["out"] = Path(a["out"])
@@ -101,8 +101,14 @@ def learning_curve(run: Path, bin_steps: int = 50_000) -> dict[str, Any]:
     if not start:
         return curve
     before: dict[str, Any] = {"steps": [], "train_success": [], "eval_steps": [], "eval_success": []}
-    if parent and Path(parent).is_dir() and Path(parent).resolve() != Path(run).resolve():
-        before = learning_curve(Path(parent), bin_steps)
+    parent = Path(parent) if parent else None
+    if parent is not None and parent.suffix == ".zip":  # started from a checkpoint: its run's curve to there
+        parent = parent.parent.parent if parent.parent.name == "checkpoints" else parent.parent
+    if parent is not None and parent.is_dir() and parent.resolve() != Path(run).resolve():
+        whole = learning_curve(parent, bin_steps)
+        for steps, values in (("steps", "train_success"), ("eval_steps", "eval_success")):
+            kept = [(x, y) for x, y in zip(whole[steps], whole[values], strict=True) if x <= start]
+            before[steps], before[values] = [x for x, _ in kept], [y for _, y in kept]
     shifted = {k: [x + start for x in curve[k]] for k in ("steps", "eval_steps")}
     return {"steps": before["steps"] + shifted["steps"], "train_success": before["train_success"] + curve["train_success"],
             "eval_steps": before["eval_steps"] + shifted["eval_steps"],

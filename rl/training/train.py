@@ -145,11 +145,12 @@ def _init_policy(args: TrainArgs) -> tuple[Path, tuple[dict[str, Any], dict[str,
     """--init-from's model.zip path, and its policy JSON and tensors (None: the zip is to be
     unpickled, which --allow-pickle allowed); checked before the run folder is made."""
     assert args.init_from is not None
-    path = args.init_from / "model.zip"
+    path = args.init_from if args.init_from.suffix == ".zip" else args.init_from / "model.zip"
     if policy_files(path)[0].is_file():
         return path, read_policy(path)
     if not path.is_file():
-        raise UserError(f"--init-from {args.init_from} has no model.zip: pass a finished `rl train` run folder")
+        raise UserError(f"--init-from {args.init_from} has no model.zip: pass a finished `rl train` run folder "
+                        "or one of its checkpoints (RUN/checkpoints/ppo_N_steps.zip)")
     if not args.allow_pickle:
         raise UserError(f"--init-from {args.init_from}: its model.zip has no model.json beside it (not saved by "
                         "this rl's train): loading it unpickles it, which runs any code inside; pass "
@@ -252,8 +253,25 @@ def _model(args: TrainArgs, venv: Any, resume_from: Path | None, init_path: Path
             raise UserError(f"cannot start from {init_path}: {exc}") from exc
         init_steps, model.num_timesteps = int(model.num_timesteps), 0
     model.set_random_seed(args.seed)
+    init_steps += _steps_before(init_path)
     log.info("starting %s from the policy of %s (%d steps)", out, init_path, init_steps)
     return model, init_steps
+
+
+def _native(args: TrainArgs) -> dict[str, Any]:
+    """The EnvConfig fields of --sensor-px, --native-detector and --window-detector that were given."""
+    given = {"sensor_px": args.sensor_px or None, "native_detector": args.native_detector,
+             "window_detector": args.window_detector}
+    return {k: v for k, v in given.items() if v is not None}
+
+
+def _steps_before(policy: Path) -> int:
+    """The steps the run that saved ``policy`` (its model.zip or a checkpoint) had started from,
+    when it was itself started with --init-from: a chain of fine-tunings counts every step."""
+    folder = policy.parent.parent if policy.parent.name == "checkpoints" else policy.parent
+    if not (folder / "config.json").is_file():
+        return 0
+    return int(load_run_config(folder).get("init_timesteps") or 0)
 
 
 def train(args: TrainArgs, after_eval: Any = None) -> int:
@@ -283,7 +301,7 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
                  if v is not None}
     spec = resolve_spec(args.env, args.detector, reward=RewardConfig(shaping=args.shaping, no_contact_final=args.no_contact_final),
                         noise=args.noise, detect_every=args.detect_every, latency_frames=args.latency_frames,
-                        appearance=args.appearance, **overrides)
+                        appearance=args.appearance, **overrides, **_native(args))
     init_path: Path | None = None
     saved = None
     if args.init_from is not None and resume_from is None:

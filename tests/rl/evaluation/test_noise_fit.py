@@ -13,6 +13,7 @@ from armstrike import UserError
 from rl.cli import main
 from rl.env.config import EstimateNoise
 from rl.evaluation.noise_fit import by_tip_distance, fit_residuals
+from rl.training.config import TrainArgs
 
 
 def test_the_fit_recovers_a_known_bias_and_sigma() -> None:
@@ -52,23 +53,32 @@ def test_fit_noise_writes_a_model_that_rl_train_trains_through(tmp_path: Path, c
     assert "wrote" in capsys.readouterr().out
 
     run = tmp_path / "run"
-    assert main(["train", "--env", "BucketStrikeAim-Oracle-v0", "--noise-from", str(model), "--total-timesteps", "64",
+    assert main(["train", "--env", "BucketStrikeAim-Oracle-v0", "--noise-from", str(model), "--noise-scale", "1.5",
+                 "--total-timesteps", "64",
                  "--n-envs", "1", "--vec", "dummy", "--eval-freq", "64", "--eval-episodes", "1", "--checkpoint-freq",
                  "64", "--ppo.n-steps", "64", "--ppo.batch-size", "32", "--ppo.n-epochs", "1", "--ppo.net-arch", "8",
                  "--no-progress", "--out", str(run)]) == 0
     cfg = json.loads((run / "config.json").read_text())
-    assert cfg["args"]["noise"] == d["noise"] == cfg["env_config"]["noise"]
+    scaled = {k: round(v * 1.5, 9) for k, v in d["noise"].items()}
+    assert cfg["args"]["noise"] == scaled == cfg["env_config"]["noise"]
     assert cfg["args"]["noise_from"] == str(model)
     assert main(["train", "--resume", str(run), "--total-timesteps", "128", "--vec", "dummy", "--no-progress"]) == 0
-    assert json.loads((run / "config.json").read_text())["args"]["noise"] == d["noise"]
+    assert json.loads((run / "config.json").read_text())["args"]["noise"] == scaled  # a resume keeps it
     # fine-tuning another run's policy through the model (--init-from rebuilds the args)
     tuned = tmp_path / "tuned"
     assert main(["train", "--env", "BucketStrikeAim-Oracle-v0", "--init-from", str(run), "--noise-from", str(model),
                  "--total-timesteps", "64", "--n-envs", "1", "--vec", "dummy", "--eval-freq", "64", "--eval-episodes",
-                 "1", "--ppo.n-steps", "64", "--ppo.batch-size", "32", "--ppo.n-epochs", "1", "--no-progress",
-                 "--out", str(tuned)]) == 0
+                 "1", "--checkpoint-freq", "64", "--ppo.n-steps", "64", "--ppo.batch-size", "32", "--ppo.n-epochs",
+                 "1", "--no-progress", "--out", str(tuned)]) == 0
     cfg = json.loads((tuned / "config.json").read_text())
     assert cfg["env_config"]["noise"] == d["noise"] and cfg["init_timesteps"] == 128
+    # and from a checkpoint of that fine-tuning: the chain's steps all count
+    again = tmp_path / "again"
+    assert main(["train", "--env", "BucketStrikeAim-Oracle-v0", "--init-from", str(tuned / "checkpoints" /
+                 "ppo_64_steps.zip"), "--total-timesteps", "64", "--n-envs", "1", "--vec", "dummy", "--eval-freq",
+                 "64", "--eval-episodes", "1", "--ppo.n-steps", "64", "--ppo.batch-size", "32", "--ppo.n-epochs",
+                 "1", "--no-progress", "--out", str(again)]) == 0
+    assert json.loads((again / "config.json").read_text())["init_timesteps"] == 64 + 128
 
 
 @pytest.mark.parametrize(("content", "needle"), [
@@ -89,6 +99,17 @@ def test_a_bad_noise_file_gets_one_line(tmp_path: Path, capsys, content: str | N
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0], err
     assert not (tmp_path / "run").exists()
+
+
+def test_noise_scale_multiplies_the_model_it_reads(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    path = tmp_path / "noise.json"
+    path.write_text(json.dumps({"noise": {"ball_bias_m": 0.001, "bucket_sigma_m": 0.0004}}))
+    args = TrainArgs(env="BucketStrikeAim-Oracle-v0", noise_from=path, noise_scale=3.0)
+    assert args.noise == EstimateNoise(ball_bias_m=0.003, bucket_sigma_m=0.0012)
+    assert main(["train", "--env", "BucketStrikeAim-Oracle-v0", "--noise-scale", "2", "--out",
+                 str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--noise-scale scales the model of --noise-from" in err[0], err
 
 
 def test_noise_from_and_noise_options_are_one_or_the_other(tmp_path: Path, capsys) -> None:  # noqa: ANN001

@@ -63,6 +63,9 @@ ALGO_ORDER = ("ppo", "sac", "tqc")
 """The learners' rows, in this order (PPO, the paper's, first)."""
 NO_NOISE = EstimateNoise()
 """The estimates as the source gives them."""
+SCENE_ORACLE = "oracle (perceiving looks)"
+"""With --detector, the column of the simulator's state on the perceiving columns' scenes (their
+looks: textures, light, camera, the solid distractors): what the scene costs without perception."""
 FIG9_YS = (0.005, 0.01, 0.02, 0.05, 0.1)
 """The paper's Fig. 9 start ranges y, metres."""
 
@@ -206,6 +209,9 @@ class _Evaluator:
                         window_detector=args.window_detector)
         self.perceiving = [m for m in self.specs if m != "oracle"]
         self.looks_from = self.specs[self.perceiving[0]].looks_from if self.perceiving else None
+        if self.perceiving:  # the control: the perceiving scenes (looks, solid distractors), no perception
+            self.specs[SCENE_ORACLE] = resolve_spec(oracle_id, looks=self.specs[self.perceiving[0]].looks,
+                                                    latency_frames=args.latency_frames)
         self._venvs: dict[tuple[str, EstimateNoise], Any] = {}
 
     def venv(self, mode: str, noise: EstimateNoise = NO_NOISE) -> Any:
@@ -331,8 +337,8 @@ def level_report(args: LevelReportArgs) -> int:
     ppo = [_ppo(r, args.best, args.allow_pickle) for r in args.runs]
     fig9 = [_ppo(r, args.best, args.allow_pickle) for r in args.fig9_runs]
     args.out.mkdir(parents=True, exist_ok=True)
-    modes = ["oracle"] + [perceiving_mode(s, c) for s in args.sources for c in args.calibrations
-                          if args.detector is not None]
+    modes = ["oracle"] + ([SCENE_ORACLE] if args.detector is not None else []) + [
+        perceiving_mode(s, c) for s in args.sources for c in args.calibrations if args.detector is not None]
     n_pooled = len(args.pusher_speeds) + 1 + len(modes) * (1 + len(ppo)) + len(fig9)
     n_grid = len(args.ys) * (2 + len(ppo) + len(fig9))
     n_tol = (len(args.biases_mm) + len(args.sigmas_mm)) * (1 + bool(ppo)) if args.tolerance_episodes else 0

@@ -64,6 +64,9 @@ def report_text(m: dict[str, Any]) -> str:
         if name in pooled:
             row = pooled[name]
             lines.append(f"| {name} | " + " | ".join(seeds_cell(row[k]) if row.get(k) else "-" for k in modes) + " |")
+    if "oracle (perceiving looks)" in modes:
+        lines += ["", "`oracle (perceiving looks)`: the simulator's state on the perceiving columns' scenes (their "
+                  "looks, with the solid distractors): the scene's own cost, without perception's error."]
     if "pusher_speeds" in m:
         each = ", ".join(f"{float(v):g} m/s: {100 * r['success_rate']:.1f}%"  # (JSON's keys are strings)
                          for v, r in m["pusher_speeds"].items())

@@ -14,6 +14,7 @@ from rl import EnvConfig, resolve_spec
 from rl.perception.colour_detector import COLOUR_PRESET
 from rl.perception.detectors import DetectorSpec
 from rl.spec import resolve_looks
+from rl.vec.factory import make_env
 from sim.randomization import PRESETS
 from tests.rl.conftest import colour_detector
 from vision.checkpoint import CHECKPOINT_FORMAT, CHECKPOINT_VERSION, CONFIG_NAME
@@ -56,6 +57,13 @@ def test_a_checkpoints_metadata_is_read_without_loading_its_network(tmp_path: Pa
 def test_oracle_mode_needs_no_detector_and_draws_no_looks() -> None:
     spec = resolve_spec("BucketStrike-Oracle-v0", "colour", ball_y_range_m=0.05)
     assert spec.detector is None and spec.looks is None and spec.config.ball_y_range_m == 0.05
+    given = resolve_spec("BucketStrikeAim-Oracle-v0", looks=PRESETS["full"])  # a perceiving scene, no perception
+    assert given.looks is PRESETS["full"] and given.looks_from == "given" and given.detector is None
+    env = make_env(given)
+    try:
+        assert env.unwrapped.looks is not None
+    finally:
+        env.close()
 
 
 @pytest.mark.parametrize("call, message", [

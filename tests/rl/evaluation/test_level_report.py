@@ -28,16 +28,17 @@ def test_the_level_report_holds_every_baseline_both_protocols_and_the_curves(tmp
     assert m["pooled"]["scripted striker"]["oracle"]["episodes"] == 3
     rnd = m["pooled"]["random"]["oracle"]
     assert sum(rnd["failures"].values()) == rnd["episodes"] - rnd["successes"]
-    modes = ["oracle", "detector (scene)", "detector (nominal)", "detector (frame)"]
+    modes = ["oracle", "oracle (perceiving looks)", "detector (scene)", "detector (nominal)", "detector (frame)"]
     assert m["modes"] == modes and set(m["pooled"]["ppo"]) == set(modes)
-    assert set(m["gap_points"]) == set(modes[1:])
+    assert set(m["gap_points"]) == set(modes[2:])  # the scene's control is no perception
     assert set(m["pooled"]["ppo (Fig. 9 training)"]) == {"oracle"}
-    assert all(m["detector_error"][k]["ball"]["n"] >= 1 for k in modes[1:])
+    assert all(m["detector_error"][k]["ball"]["n"] >= 1 for k in modes[2:])
     assert [r["mm"] for r in m["tolerance"]["bias"]["scripted striker"]] == [0.0, 30.0]
     assert [t["timesteps"] for t in m["training"]] == [256, int(checkpoint.stem.split("_")[1])]
     text = (out / "report.md").read_text()
     assert "Our protocol" in text and "y grid" in text and "How the learners were trained" in text
-    assert "| policy | oracle | detector (scene) | detector (nominal) | detector (frame) |" in text
+    assert ("| policy | oracle | oracle (perceiving looks) | detector (scene) | detector (nominal) | detector (frame) |"
+            in text)
     assert "| detector (scene) | 3 |" in text
     assert (out / "tolerance.png").is_file() and (out / "success_vs_y.png").is_file()
     assert set(m["learning"]) == {"ppo seed 0", "ppo (Fig. 9 training) seed 0"}  # both from the one run

@@ -135,7 +135,7 @@ def plot_recipe_curves(groups: Mapping[str, Sequence[Mapping[str, Sequence[float
                        target: float | None = None, budget_steps: float | None = None) -> None:
     """Each recipe's (or learner's) deterministic evaluations through training: the mean over its
     seeds as a line, their min-max as a band, on the steps every seed reached; ``target`` and
-    ``budget_steps`` drawn, and where a fine-tuning began (a curve's ``init_steps``).
+    ``budget_steps`` drawn, and where each fine-tuning began (a curve's ``starts``).
 
     Args:
         groups: label -> the seeds' curves (:func:`rl.training.run.learning_curve`).
@@ -154,7 +154,7 @@ def plot_recipe_curves(groups: Mapping[str, Sequence[Mapping[str, Sequence[float
         if len(curves) > 1:
             ax.fill_between(grid / 1e6, ys.min(axis=0), ys.max(axis=0), color=f"C{k}", alpha=0.2,
                             label=f"{label}: min-max")
-        starts = sorted({c["init_steps"] for c in curves if c.get("init_steps")})
+        starts = sorted({x for c in curves for x in c.get("starts") or [c.get("init_steps")] if x})
         for j, step in enumerate(starts):
             ax.axvline(step / 1e6, color=f"C{k}", ls="-.", lw=1,
                        label=f"{label}: fine-tuning from here" if j == 0 else None)

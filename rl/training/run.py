@@ -68,7 +68,8 @@ def learning_curve(run: Path, bin_steps: int = 50_000) -> dict[str, Any]:
 
     Returns:
         ``{"steps": bin centres, "train_success": rates, "eval_steps": ..., "eval_success": ...,
-        "last_step": the last episode's step}``, and ``init_steps`` (where a fine-tuning began).
+        "last_step": the last episode's step}``, and ``init_steps`` (where this fine-tuning
+        began) and ``starts`` (where each fine-tuning of the chain began).
     """
     if Path(run).suffix == ".json":  # an exported policy: the curve it recorded
         return dict(load_run_config(run).get("learning") or {"steps": [], "train_success": [], "eval_steps": [],
@@ -109,8 +110,10 @@ def learning_curve(run: Path, bin_steps: int = 50_000) -> dict[str, Any]:
         for steps, values in (("steps", "train_success"), ("eval_steps", "eval_success")):
             kept = [(x, y) for x, y in zip(whole[steps], whole[values], strict=True) if x <= start]
             before[steps], before[values] = [x for x, _ in kept], [y for _, y in kept]
+        before["starts"] = [x for x in whole.get("starts", []) if x <= start]
     shifted = {k: [x + start for x in curve[k]] for k in ("steps", "eval_steps")}
     return {"steps": before["steps"] + shifted["steps"], "train_success": before["train_success"] + curve["train_success"],
             "eval_steps": before["eval_steps"] + shifted["eval_steps"],
             "eval_success": before["eval_success"] + curve["eval_success"],
-            "last_step": curve["last_step"] + start, "init_steps": start}
+            "last_step": curve["last_step"] + start, "init_steps": start,
+            "starts": [*before.get("starts", []), start]}

@@ -186,6 +186,7 @@ def test_a_fine_tuned_runs_curve_follows_its_starting_runs(tmp_path: Path) -> No
         {"init_from": str(tmp_path / "tuned" / "checkpoints" / "ppo_50000_steps.zip"), "init_timesteps": 250_000})
     c = learning_curve(tmp_path / "again", bin_steps=100_000)
     assert c["steps"] == [50_000.0, 150_000.0, 250_000.0, 300_000.0, 400_000.0] and c["last_step"] == 350_000
+    assert c["starts"] == [200_000, 250_000]
     (tmp_path / "base").rename(tmp_path / "gone")  # the starting run is gone: the tuning's own, after its steps
     c = learning_curve(tmp_path / "tuned", bin_steps=100_000)
     assert c["steps"] == [250_000.0, 350_000.0] and c["last_step"] == 300_000

@@ -229,7 +229,8 @@ class TrainArgs:
     per-observation noise: a model of perception's residuals to train through in oracle mode)."""
     noise_from: Path | None = None
     """Train through the noise model in this JSON file (`rl fit-noise`'s output, a fit to a
-    perception's measured residuals) instead of --noise.*; config.json records the model as --noise."""
+    perception's measured residuals) instead of --noise.*, read when the run starts; config.json
+    records the model it read in env_config.noise."""
     noise_scale: float = 1.0
     """With --noise-from: multiply every part of the model by this (a margin for the tails that a
     fixed-length bias leaves out)."""
@@ -243,6 +244,14 @@ class TrainArgs:
     """SAC's and TQC's hyperparameters (--algo sac, tqc)."""
     progress: bool = True
     """Show a progress bar."""
+
+    def noise_model(self) -> EstimateNoise:
+        """The estimate noise to train through: --noise-from's model times --noise-scale (read
+        now, when the run starts), else --noise."""
+        if self.noise_from is None:
+            return self.noise
+        read = EstimateNoise.read(self.noise_from)
+        return EstimateNoise(**{f: round(getattr(read, f) * self.noise_scale, 9) for f in asdict(read)})
 
     def __post_init__(self) -> None:
         if self.resume is not None and self.init_from is not None:
@@ -262,12 +271,8 @@ class TrainArgs:
         check_range("--noise-scale", self.noise_scale, 0, 10, low_open=True)
         if self.noise_scale != 1.0 and self.noise_from is None:
             raise UserError("--noise-scale scales the model of --noise-from FILE: give one, or set --noise.* itself")
-        if self.noise_from is not None:
-            read = EstimateNoise.read(self.noise_from)
-            model = EstimateNoise(**{f: round(getattr(read, f) * self.noise_scale, 9) for f in asdict(read)})
-            if self.noise.active and self.noise != model:  # (a replace() of these args passes the model again)
-                raise UserError("pass --noise-from FILE or --noise.*, not both")
-            object.__setattr__(self, "noise", model)  # frozen: set once, here
+        if self.noise_from is not None and self.noise.active:
+            raise UserError("pass --noise-from FILE or --noise.*, not both")
         for name in ("ball_bias_m", "ball_sigma_m", "bucket_bias_m", "bucket_sigma_m"):
             check_range(f"--noise.{name.replace('_', '-')}", getattr(self.noise, name), 0, 0.1)
         check_at_least("--detect-every", self.detect_every)

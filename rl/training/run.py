@@ -39,7 +39,9 @@ def train_args_from_json(d: dict[str, Any], path: Path) -> TrainArgs:
         a["ppo"] = PPOConfig(**{k: tuple(v) if k == "net_arch" else v for k, v in a["ppo"].items()})
         if "noise" in a:
             a["noise"] = EstimateNoise(**a["noise"])
-        a["noise_from"], a["noise_scale"] = None, 1.0  # the model it read (and scaled) is the recorded --noise
+        if a.get("noise_from") is not None:  # the model it read (and scaled) is the env config's
+            a["noise"] = EstimateNoise(**d["env_config"]["noise"])
+        a["noise_from"], a["noise_scale"] = None, 1.0
         if "sac" in a:
             a["sac"] = OffPolicyConfig(**{k: tuple(v) if k == "net_arch" else v for k, v in a["sac"].items()})
         a["out"] = Path(a["out"])

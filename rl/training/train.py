@@ -300,7 +300,7 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
     overrides = {k: v for k, v in (("ball_y_range_m", args.ball_y_range_m), ("ball_x_m", args.ball_x_m))
                  if v is not None}
     spec = resolve_spec(args.env, args.detector, reward=RewardConfig(shaping=args.shaping, no_contact_final=args.no_contact_final),
-                        noise=args.noise, detect_every=args.detect_every, latency_frames=args.latency_frames,
+                        noise=args.noise_model(), detect_every=args.detect_every, latency_frames=args.latency_frames,
                         appearance=args.appearance, **overrides, **_native(args))
     init_path: Path | None = None
     saved = None

@@ -60,7 +60,7 @@ def test_fit_noise_writes_a_model_that_rl_train_trains_through(tmp_path: Path, c
                  "--no-progress", "--out", str(run)]) == 0
     cfg = json.loads((run / "config.json").read_text())
     scaled = {k: round(v * 1.5, 9) for k, v in d["noise"].items()}
-    assert cfg["args"]["noise"] == scaled == cfg["env_config"]["noise"]
+    assert cfg["env_config"]["noise"] == scaled and cfg["args"]["noise_scale"] == 1.5
     assert cfg["args"]["noise_from"] == str(model)
     assert main(["train", "--resume", str(run), "--total-timesteps", "128", "--vec", "dummy", "--no-progress"]) == 0
     assert json.loads((run / "config.json").read_text())["args"]["noise"] == scaled  # a resume keeps it
@@ -94,6 +94,7 @@ def test_a_bad_noise_file_gets_one_line(tmp_path: Path, capsys, content: str | N
         path.write_text(content)
     with pytest.raises(UserError, match="noise"):
         EstimateNoise.read(path)
+    TrainArgs(env="BucketStrikeAim-Oracle-v0", noise_from=path)  # read when the run starts, not when parsed
     assert main(["train", "--env", "BucketStrikeAim-Oracle-v0", "--noise-from", str(path), "--no-progress",
                  "--out", str(tmp_path / "run")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -105,7 +106,7 @@ def test_noise_scale_multiplies_the_model_it_reads(tmp_path: Path, capsys) -> No
     path = tmp_path / "noise.json"
     path.write_text(json.dumps({"noise": {"ball_bias_m": 0.001, "bucket_sigma_m": 0.0004}}))
     args = TrainArgs(env="BucketStrikeAim-Oracle-v0", noise_from=path, noise_scale=3.0)
-    assert args.noise == EstimateNoise(ball_bias_m=0.003, bucket_sigma_m=0.0012)
+    assert args.noise_model() == EstimateNoise(ball_bias_m=0.003, bucket_sigma_m=0.0012)
     assert main(["train", "--env", "BucketStrikeAim-Oracle-v0", "--noise-scale", "2", "--out",
                  str(tmp_path / "run")]) == 2
     err = capsys.readouterr().err.strip().splitlines()

@@ -193,6 +193,10 @@ def fit_noise(args: FitNoiseArgs) -> int:
     bucket_bias, bucket_sigma, bucket = fit_residuals(buckets)
     noise = EstimateNoise(ball_bias_m=round(ball_bias, 6), ball_sigma_m=round(ball_sigma, 6),
                           bucket_bias_m=round(bucket_bias, 6), bucket_sigma_m=round(bucket_sigma, 6))
+    try:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"--out {args.out}: cannot create its folder: {exc.strerror}") from exc
     write_json(args.out, {"noise": asdict(noise), "ball": ball, "bucket": bucket,
                           "striker_success_rate": scored / args.episodes,
                           "perception": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(args).items()

@@ -43,7 +43,7 @@ def test_the_fit_refuses_an_object_seen_in_fewer_than_two_episodes() -> None:
 
 @pytest.mark.slow
 def test_fit_noise_writes_a_model_that_rl_train_trains_through(tmp_path: Path, capsys) -> None:  # noqa: ANN001
-    model = tmp_path / "noise.json"
+    model = tmp_path / "new" / "noise.json"  # its folder made
     assert main(["fit-noise", "--detector", "colour", "--episodes", "2", "--no-progress", "--out", str(model)]) == 0
     d = json.loads(model.read_text())
     assert set(d["noise"]) == {"ball_bias_m", "ball_sigma_m", "bucket_bias_m", "bucket_sigma_m"}

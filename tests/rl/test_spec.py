@@ -12,7 +12,7 @@ import pytest
 from armstrike import UserError
 from rl import EnvConfig, resolve_spec
 from rl.perception.colour_detector import COLOUR_PRESET
-from rl.perception.detectors import DetectorSpec
+from rl.perception.detectors import DetectorSpec, pick_backend
 from rl.spec import resolve_looks
 from rl.vec.factory import make_env
 from sim.randomization import PRESETS
@@ -81,7 +81,6 @@ def test_what_a_user_gets_wrong_is_one_clear_error(call, message: str) -> None: 
 
 def test_the_auto_backend_is_torch_where_bf16_is_native_and_onnxruntime_elsewhere(monkeypatch) -> None:  # noqa: ANN001
     import vision.model
-    from rl.perception.detectors import pick_backend
 
     assert DetectorSpec("ckpt").backend == "auto" and EnvConfig().detector_backend == "auto"
     assert pick_backend("torch") == "torch" and pick_backend("onnxruntime", "cpu") == "onnxruntime"

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+import rl.evaluation.plots as plots
 from rl.evaluation.plots import (
     draw_detection,
     plot_recipe_curves,
@@ -14,7 +15,7 @@ from rl.evaluation.plots import (
     plot_trajectories,
     write_gif,
 )
-from sim import SceneConfig
+from sim import SceneConfig, World, render
 from tests.rl.conftest import colour_detector
 
 
@@ -38,8 +39,6 @@ def test_trajectories_gif_and_detection_overlay(tmp_path: Path) -> None:
     trace = {"tip_xyz": np.linspace([0.42, -0.08, 0.22], [0.8, 0, 0], 10),
              "ball_xyz": np.linspace([0.8, 0, 0], [0.97, 0, -0.1], 10)}
     plot_trajectories([trace], SceneConfig(), tmp_path / "t.png")
-    from sim import World, render
-
     with World() as w:
         rgb = render(w).rgb
     det = colour_detector().detect(rgb)
@@ -52,8 +51,6 @@ def test_trajectories_gif_and_detection_overlay(tmp_path: Path) -> None:
 
 
 def test_the_recipe_curves_mark_where_a_fine_tuning_began(tmp_path: Path, monkeypatch) -> None:  # noqa: ANN001
-    import rl.evaluation.plots as plots
-
     figures = []
     monkeypatch.setattr(plots, "_save", lambda fig, path: figures.append(fig))
     tuned = {"eval_steps": [1e5, 2e5, 3e5, 4e5], "eval_success": [0.1, 0.5, 0.8, 0.9], "init_steps": 2e5}

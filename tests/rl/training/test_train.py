@@ -7,7 +7,10 @@ from pathlib import Path
 
 import pytest
 
+from armstrike import output_lock
 from rl.cli import main
+from rl.policies import save_policy
+from rl.training.run import learning_curve
 
 TINY_PPO = ["--ppo.n-steps", "64", "--ppo.batch-size", "64", "--ppo.n-epochs", "2", "--ppo.net-arch", "16", "16"]
 
@@ -82,8 +85,6 @@ def test_init_from_starts_a_detector_mode_run_from_an_oracle_policy(tmp_path: Pa
     import torch
     from stable_baselines3 import PPO
 
-    from rl.policies import save_policy
-
     oracle = tmp_path / "oracle"
     assert _train(oracle) == 0
     marked = PPO.load(oracle / "model.zip", device="cpu")  # a policy no fresh start could have
@@ -155,8 +156,6 @@ def test_a_resume_that_dies_keeps_what_the_run_recorded_of_its_past(tmp_path: Pa
 
 
 def test_the_learning_curve_drops_what_a_resume_from_an_earlier_checkpoint_undid(tmp_path: Path) -> None:
-    from rl.training.run import learning_curve
-
     # steps 0-150k logged, killed, resumed from the 100k checkpoint: 100k-150k was a dead branch
     rows = [(t, 0) for t in range(10_000, 150_001, 10_000)] + [(t, 1) for t in range(105_000, 200_000, 10_000)]
     (tmp_path / "episodes.csv").write_text("timestep,reward,success,length\n"
@@ -168,8 +167,6 @@ def test_the_learning_curve_drops_what_a_resume_from_an_earlier_checkpoint_undid
 
 
 def test_a_fine_tuned_runs_curve_follows_its_starting_runs(tmp_path: Path) -> None:
-    from rl.training.run import learning_curve
-
     def run(folder: Path, rows: list[tuple[int, int]], cfg: dict) -> None:
         folder.mkdir()
         (folder / "episodes.csv").write_text("timestep,reward,success,length\n"
@@ -194,8 +191,6 @@ def test_a_fine_tuned_runs_curve_follows_its_starting_runs(tmp_path: Path) -> No
 
 def test_a_run_folder_another_live_writer_holds_is_refused_in_one_line(tmp_path: Path,
                                                                         capsys: pytest.CaptureFixture[str]) -> None:
-    from armstrike import output_lock
-
     out = tmp_path / "run"
     with output_lock(out):  # this process stands for a live `rl train` on the same folder
         assert main(["train", "--total-timesteps", "64", "--n-envs", "2", "--ppo.n-steps", "32",

@@ -11,6 +11,8 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Literal
 
+import numpy as np
+
 from armstrike import UserError, read_json
 from sim.robot import RobotConfig
 
@@ -91,7 +93,15 @@ class RolloutConfig:
 class EstimateNoise:
     """Error added to the ball and bucket estimates in the table plane (the tolerance curves,
     and a noise model to train through in oracle mode). Zero everywhere: no noise, and the
-    env draws no random numbers for it."""
+    env draws no random numbers for it.
+
+    Each object has a per-episode offset and per-observation noise. Their sizes are either one
+    figure each (a fixed offset length, a Gaussian sigma) or, where the ``*_quantiles_m`` are
+    given, drawn from a measured distribution: evenly spaced quantiles (the first at 0, the last
+    at 1) of the length, read as an inverse CDF (linear between them), in a random direction.
+    The quantiles keep perception's heavy tails, which one figure leaves out; where given they
+    are used instead of that part's figure.
+    """
 
     ball_bias_m: float = 0.0
     """Per-episode offset of the ball estimate, this long, in a random direction, metres."""
@@ -101,11 +111,46 @@ class EstimateNoise:
     """Per-episode offset of the bucket estimate, metres."""
     bucket_sigma_m: float = 0.0
     """Per-observation Gaussian noise on the bucket estimate, metres."""
+    ball_bias_quantiles_m: tuple[float, ...] = ()
+    """Quantiles of the ball's per-episode offset length, metres (instead of ball_bias_m)."""
+    ball_jitter_quantiles_m: tuple[float, ...] = ()
+    """Quantiles of the ball's per-observation error length about the episode's offset, metres
+    (instead of ball_sigma_m)."""
+    bucket_bias_quantiles_m: tuple[float, ...] = ()
+    """Quantiles of the bucket's per-episode offset length, metres."""
+    bucket_jitter_quantiles_m: tuple[float, ...] = ()
+    """Quantiles of the bucket's per-observation error length, metres."""
+
+    def __post_init__(self) -> None:
+        for f in QUANTILE_FIELDS:  # JSON gives lists; the model is hashable (the report keys its envs by it)
+            object.__setattr__(self, f, tuple(getattr(self, f)))
 
     @property
     def active(self) -> bool:
         """Whether any of it is non-zero."""
-        return any((self.ball_bias_m, self.ball_sigma_m, self.bucket_bias_m, self.bucket_sigma_m))
+        return any((self.ball_bias_m, self.ball_sigma_m, self.bucket_bias_m, self.bucket_sigma_m,
+                    *(any(getattr(self, f)) for f in QUANTILE_FIELDS)))
+
+    def scaled(self, k: float) -> EstimateNoise:
+        """Every part of the model times ``k``."""
+        return EstimateNoise(**{f.name: (tuple(round(q * k, 9) for q in getattr(self, f.name))
+                                         if f.name in QUANTILE_FIELDS else round(getattr(self, f.name) * k, 9))
+                                for f in fields(self)})
+
+    def check(self, where: str) -> EstimateNoise:
+        """``self`` if every figure is metres in [0, 0.1] and every quantile list ascends from
+        at least two entries, else :class:`UserError` naming ``where`` and the field (an option's
+        spelling where ``where`` is one, ``--noise.ball-bias-m``)."""
+        for f in fields(self):
+            value = getattr(self, f.name)
+            name = f"{where}.{f.name.replace('_', '-') if where.startswith('--') else f.name}"
+            for v in value if f.name in QUANTILE_FIELDS else (value,):
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v <= 0.1:
+                    raise UserError(f"{name} = {value!r}: give metres in [0, 0.1]")
+            if f.name in QUANTILE_FIELDS and value and (len(value) < 2 or any(np.diff(value) < 0)):
+                raise UserError(f"{name}: give at least two quantiles in ascending order (the first at "
+                                "0, the last at 1), or none")
+        return self
 
     @classmethod
     def read(cls, path: Path) -> EstimateNoise:
@@ -120,11 +165,12 @@ class EstimateNoise:
         except TypeError as exc:
             raise UserError(f"{path}: its \"noise\" entry does not fit ({exc}): write it with `python -m rl "
                             "fit-noise`") from None
-        for f in fields(cls):
-            value = getattr(noise, f.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 0.1:
-                raise UserError(f"{path}: noise.{f.name} = {value!r}: give metres in [0, 0.1]")
-        return noise
+        return noise.check(f"{path}: noise")
+
+
+QUANTILE_FIELDS = ("ball_bias_quantiles_m", "ball_jitter_quantiles_m", "bucket_bias_quantiles_m",
+                   "bucket_jitter_quantiles_m")
+"""The parts of :class:`EstimateNoise` given as quantiles of a length."""
 
 
 @dataclass(frozen=True)

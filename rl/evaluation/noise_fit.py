@@ -9,7 +9,11 @@ table plane. The model has two parts per object, as the env injects them:
 - **bias**: a per-episode offset of fixed length in a random direction. Its length is the RMS over
   the episodes of the episode's mean residual, so the model's second moment is the measured one;
 - **sigma**: per-observation Gaussian noise on each axis, the pooled spread of the residuals
-  about their episode's mean.
+  about their episode's mean;
+- **the tails** (unless ``--no-tails``): :data:`QUANTILES` quantiles of the episode means' lengths
+  and of the residuals' lengths about them, which the env draws from instead of the two figures.
+  Perception's errors are heavy-tailed (a rare episode's offset is many times the median one),
+  and a fixed length and a Gaussian leave that out.
 
 The file holds the model (``noise``, the fields of ``EstimateNoise``) and what it was fitted to
 (the residuals' percentiles, counts, the perception, the command, CPU and commit).
@@ -39,11 +43,14 @@ from rl.registry import ENV_IDS
 from rl.spec import resolve_spec
 from rl.vec.factory import make_env
 
-__all__ = ["TIP_BINS_M", "FitNoiseArgs", "by_tip_distance", "command_line", "fit_noise", "fit_residuals"]
+__all__ = ["QUANTILES", "TIP_BINS_M", "FitNoiseArgs", "by_tip_distance", "command_line", "fit_noise", "fit_residuals"]
 
 TIP_BINS_M = (0.0, 0.03, 0.06, 0.10, np.inf)
 """Bins of the bat tip's distance to the ball in the table plane, metres, for the ball's
 residuals by how near the arm is (the arm shades and covers the ball as it strikes)."""
+
+QUANTILES = 101
+"""Evenly spaced quantiles (every 1 %, the extremes included) of each measured length."""
 
 AT_REST_MPS = 1e-3
 """A ball slower than this is at rest: its residuals count (after the strike it rolls, and the
@@ -76,6 +83,8 @@ class FitNoiseArgs:
     """Root seed of the episodes (away from the level report's 2024 and its error resets)."""
     out: Path = Path("runs/noise.json")
     """The JSON file to write."""
+    tails: bool = True
+    """Fit the lengths' quantiles too (the measured tails), not only a bias and a sigma."""
     progress: bool = True
     """Show a progress bar."""
 
@@ -96,7 +105,8 @@ class FitNoiseArgs:
 def fit_residuals(episodes: list[np.ndarray]) -> tuple[float, float, dict[str, Any]]:
     """The model of one object's residuals: ``episodes``, each ``(n_i, 2)`` metres (an episode's
     observations; empty ones skipped). Returns (bias length, sigma per axis, in metres) and their
-    summary in millimetres."""
+    summary in millimetres, with the :data:`QUANTILES` quantiles of the episode means' lengths
+    and of the residuals' lengths about them (``bias_quantiles_m``, ``jitter_quantiles_m``)."""
     kept = [e for e in episodes if len(e)]
     if len(kept) < 2:
         raise UserError(f"the perception found the object in {len(kept)} of {len(episodes)} episodes: too few "
@@ -114,7 +124,14 @@ def fit_residuals(episodes: list[np.ndarray]) -> tuple[float, float, dict[str, A
         "episode_bias_mm": {"median": float(np.median(norms)), "p95": float(np.percentile(norms, 95)),
                             "max": float(norms.max())},
         "mean_xy_mm": (means.mean(axis=0) * 1e3).tolist(),
-        "bias_rms_mm": bias * 1e3, "sigma_mm": sigma * 1e3}
+        "bias_rms_mm": bias * 1e3, "sigma_mm": sigma * 1e3,
+        "bias_quantiles_m": _quantiles(np.linalg.norm(means, axis=1)),
+        "jitter_quantiles_m": _quantiles(np.linalg.norm(spread, axis=1))}
+
+
+def _quantiles(lengths: np.ndarray) -> list[float]:
+    """:data:`QUANTILES` evenly spaced quantiles of ``lengths``, metres to the micrometre."""
+    return [round(float(q), 6) for q in np.quantile(lengths, np.linspace(0.0, 1.0, QUANTILES))]
 
 
 def by_tip_distance(residuals: np.ndarray, distances: np.ndarray) -> list[dict[str, Any]]:
@@ -182,7 +199,8 @@ def command_line(args: FitNoiseArgs) -> str:
     for option, value in (("--native-detector", args.native_detector), ("--window-detector", args.window_detector)):
         if value is not None:
             words += [option, value]
-    return shlex.join(words + ["--episodes", str(args.episodes), "--seed", str(args.seed), "--out", str(args.out)])
+    return shlex.join(words + ["--episodes", str(args.episodes), "--seed", str(args.seed), "--out", str(args.out)]
+                      + ([] if args.tails else ["--no-tails"]))
 
 
 def fit_noise(args: FitNoiseArgs) -> int:
@@ -191,16 +209,20 @@ def fit_noise(args: FitNoiseArgs) -> int:
     ball_bias, ball_sigma, ball = fit_residuals(balls)
     ball["by_tip_distance"] = by_tip_distance(np.concatenate(balls), np.concatenate(tips))
     bucket_bias, bucket_sigma, bucket = fit_residuals(buckets)
+    tails = {f"{name}_{part}_m": d.pop(f"{part}_m") for name, d in (("ball", ball), ("bucket", bucket))
+             for part in ("bias_quantiles", "jitter_quantiles")}
     noise = EstimateNoise(ball_bias_m=round(ball_bias, 6), ball_sigma_m=round(ball_sigma, 6),
-                          bucket_bias_m=round(bucket_bias, 6), bucket_sigma_m=round(bucket_sigma, 6))
+                          bucket_bias_m=round(bucket_bias, 6), bucket_sigma_m=round(bucket_sigma, 6),
+                          **(tails if args.tails else {}))
     try:
         args.out.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise UserError(f"--out {args.out}: cannot create its folder: {exc.strerror}") from exc
-    write_json(args.out, {"noise": asdict(noise), "ball": ball, "bucket": bucket,
+    write_json(args.out, {"noise": {k: v for k, v in asdict(noise).items() if v != ()},  # no empty tails
+                          "ball": ball, "bucket": bucket,
                           "striker_success_rate": scored / args.episodes,
                           "perception": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(args).items()
-                                         if k not in ("out", "progress")},
+                                         if k not in ("out", "progress", "tails")},
                           "command": command_line(args), "cpu": cpu_model(), "commit": commit()}, indent=2)
     for name, d in (("ball", ball), ("bucket", bucket)):
         print(f"{name}: bias {d['bias_rms_mm']:.3f} mm (RMS over {d['episodes']} episodes; median "

@@ -6,7 +6,7 @@ refused value is one line and leaves no run folder behind.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
@@ -250,8 +250,7 @@ class TrainArgs:
         now, when the run starts), else --noise."""
         if self.noise_from is None:
             return self.noise
-        read = EstimateNoise.read(self.noise_from)
-        return EstimateNoise(**{f: round(getattr(read, f) * self.noise_scale, 9) for f in asdict(read)})
+        return EstimateNoise.read(self.noise_from).scaled(self.noise_scale)
 
     def __post_init__(self) -> None:
         if self.resume is not None and self.init_from is not None:
@@ -273,8 +272,7 @@ class TrainArgs:
             raise UserError("--noise-scale scales the model of --noise-from FILE: give one, or set --noise.* itself")
         if self.noise_from is not None and self.noise.active:
             raise UserError("pass --noise-from FILE or --noise.*, not both")
-        for name in ("ball_bias_m", "ball_sigma_m", "bucket_bias_m", "bucket_sigma_m"):
-            check_range(f"--noise.{name.replace('_', '-')}", getattr(self.noise, name), 0, 0.1)
+        self.noise.check("--noise")
         check_at_least("--detect-every", self.detect_every)
         check_at_least("--sensor-px", self.sensor_px, 0)
         check_choice("--latency-frames", self.latency_frames, (0, 1))

@@ -4,6 +4,7 @@ file trains a run that records the model, and bad files and options get one line
 from __future__ import annotations
 
 import json
+from dataclasses import asdict, fields
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +13,7 @@ import pytest
 from armstrike import UserError
 from rl.cli import main
 from rl.env.config import EstimateNoise
-from rl.evaluation.noise_fit import by_tip_distance, fit_residuals
+from rl.evaluation.noise_fit import QUANTILES, by_tip_distance, fit_residuals
 from rl.training.config import TrainArgs
 
 
@@ -26,6 +27,12 @@ def test_the_fit_recovers_a_known_bias_and_sigma() -> None:
     assert got_sigma == pytest.approx(sigma, rel=0.03)
     assert summary["episodes"] == 400 and summary["observations"] == 12_000
     assert summary["episode_bias_mm"]["median"] == pytest.approx(2.0, rel=0.03)
+    bias_q, jitter_q = summary["bias_quantiles_m"], summary["jitter_quantiles_m"]
+    assert len(bias_q) == len(jitter_q) == QUANTILES and np.all(np.diff(jitter_q) >= 0)
+    assert bias_q[50] == pytest.approx(bias, rel=0.05)  # every episode's offset is about that long
+    assert jitter_q[50] == pytest.approx(sigma * np.sqrt(2 * np.log(2)), rel=0.05)  # the Rayleigh median
+    assert jitter_q[-1] == pytest.approx(np.max(np.linalg.norm(np.concatenate(
+        [e - e.mean(axis=0) for e in episodes]), axis=1)), abs=1e-6)  # the largest, kept
 
 
 def test_the_residuals_by_the_tips_distance_fall_in_their_bins() -> None:
@@ -46,7 +53,8 @@ def test_fit_noise_writes_a_model_that_rl_train_trains_through(tmp_path: Path, c
     model = tmp_path / "new" / "noise.json"  # its folder made
     assert main(["fit-noise", "--detector", "colour", "--episodes", "2", "--no-progress", "--out", str(model)]) == 0
     d = json.loads(model.read_text())
-    assert set(d["noise"]) == {"ball_bias_m", "ball_sigma_m", "bucket_bias_m", "bucket_sigma_m"}
+    assert set(d["noise"]) == {f.name for f in fields(EstimateNoise)}  # the tails too
+    assert len(d["noise"]["ball_bias_quantiles_m"]) == QUANTILES and "bias_quantiles_m" not in d["ball"]
     assert d["ball"]["episodes"] == 2 and d["cpu"] and d["command"].startswith("python -m rl fit-noise")
     assert d["perception"]["calibration"] == "scene" and 0 <= d["striker_success_rate"] <= 1
     assert sum(r["observations"] for r in d["ball"]["by_tip_distance"]) == d["ball"]["observations"]
@@ -59,7 +67,8 @@ def test_fit_noise_writes_a_model_that_rl_train_trains_through(tmp_path: Path, c
                  "64", "--ppo.n-steps", "64", "--ppo.batch-size", "32", "--ppo.n-epochs", "1", "--ppo.net-arch", "8",
                  "--no-progress", "--out", str(run)]) == 0
     cfg = json.loads((run / "config.json").read_text())
-    scaled = {k: round(v * 1.5, 9) for k, v in d["noise"].items()}
+    scaled = asdict(EstimateNoise(**d["noise"]).scaled(1.5))
+    scaled = {k: list(v) if isinstance(v, tuple) else v for k, v in scaled.items()}  # as JSON has them
     assert cfg["env_config"]["noise"] == scaled and cfg["args"]["noise_scale"] == 1.5
     assert cfg["args"]["noise_from"] == str(model)
     assert main(["train", "--resume", str(run), "--total-timesteps", "128", "--vec", "dummy", "--no-progress"]) == 0
@@ -87,6 +96,8 @@ def test_fit_noise_writes_a_model_that_rl_train_trains_through(tmp_path: Path, c
     ('{"noise": {"ball_bias_m": 0.001, "colour": 1}}', "does not fit"),
     ('{"noise": {"ball_bias_m": -0.001}}', "noise.ball_bias_m = -0.001"),
     ('{"noise": {"ball_sigma_m": "1"}}', "give metres in [0, 0.1]"),
+    ('{"noise": {"ball_bias_quantiles_m": [0.002, 0.001]}}', "ascending order"),
+    ('{"noise": {"bucket_jitter_quantiles_m": 0.001}}', "does not fit"),
 ])
 def test_a_bad_noise_file_gets_one_line(tmp_path: Path, capsys, content: str | None, needle: str) -> None:  # noqa: ANN001
     path = tmp_path / "noise.json"
@@ -120,6 +131,16 @@ def test_noise_from_and_noise_options_are_one_or_the_other(tmp_path: Path, capsy
                  "0.001", "--out", str(tmp_path / "run")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not both" in err[0], err
+
+
+@pytest.mark.slow
+def test_no_tails_fits_the_figures_alone(tmp_path: Path) -> None:
+    model = tmp_path / "noise.json"
+    assert main(["fit-noise", "--detector", "colour", "--episodes", "2", "--no-tails", "--no-progress",
+                 "--out", str(model)]) == 0
+    d = json.loads(model.read_text())
+    assert set(d["noise"]) == {"ball_bias_m", "ball_sigma_m", "bucket_bias_m", "bucket_sigma_m"}
+    assert d["command"].endswith("--no-tails")
 
 
 @pytest.mark.parametrize(("argv", "needle"), [

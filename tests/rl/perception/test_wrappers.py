@@ -9,9 +9,11 @@ import numpy as np
 import pytest
 
 import rl
+from armstrike import UserError
 from rl import EnvConfig
 from rl.env.config import EstimateNoise
 from rl.env.observation import AIM_LAYOUT, PAPER_LAYOUT
+from rl.perception.wrappers import EstimateNoiser
 from rl.spec import resolve_spec
 from rl.vec.factory import make_env
 from tests.rl.conftest import BlindToBall, CountingDetector, colour_detector, perceived
@@ -89,6 +91,51 @@ def test_injected_bias_and_noise_are_seeded_and_absent_when_zero() -> None:
     finally:
         for e in (truth, biased, noisy):
             e.close()
+
+
+def test_the_gaussian_models_draws_are_unchanged_by_the_quantile_parts() -> None:
+    """A model of figures alone draws exactly as it always has (a trained chain's noise replays)."""
+    model = EstimateNoise(ball_bias_m=0.001, ball_sigma_m=0.0002, bucket_bias_m=0.0015, bucket_sigma_m=0.0004)
+    noiser = EstimateNoiser(model)
+    noiser.reset(np.random.default_rng(3))
+    got = [noiser(np.zeros(3), np.ones(3)) for _ in range(3)]
+    rng = np.random.default_rng(int(np.random.default_rng(3).integers(2**63)))  # the draws, by hand
+    angles = rng.uniform(0.0, 2.0 * np.pi, 2)
+    bias = np.stack([np.cos(angles), np.sin(angles), np.zeros(2)], axis=1) * np.array([[0.001], [0.0015]])
+    for ball, bucket in got:
+        jitter = rng.normal(size=(2, 3)) * np.array([[0.0002, 0.0002, 0.0], [0.0004, 0.0004, 0.0]])
+        assert np.allclose(ball, bias[0] + jitter[0]) and np.allclose(bucket, 1.0 + bias[1] + jitter[1])
+
+
+def test_quantile_lengths_draw_the_measured_distribution() -> None:
+    # the offset's length uniform on [0, 4] mm; each observation 1 mm from it; the bucket untouched
+    noiser = EstimateNoiser(EstimateNoise(ball_bias_quantiles_m=(0.0, 0.002, 0.004),
+                                          ball_jitter_quantiles_m=(0.001, 0.001)))
+    rng = np.random.default_rng(0)
+    lengths, about = [], []
+    for _ in range(2000):
+        noiser.reset(rng)
+        first, bucket = noiser(np.zeros(3), np.zeros(3))
+        second, _ = noiser(np.zeros(3), np.zeros(3))
+        bias = noiser._bias[0]
+        lengths.append(np.linalg.norm(bias))
+        about += [np.linalg.norm(first - bias), np.linalg.norm(second - bias)]
+        assert first[2] == 0.0 and not bucket.any()
+    assert np.mean(lengths) == pytest.approx(0.002, rel=0.05) and max(lengths) <= 0.004
+    assert np.percentile(lengths, 90) == pytest.approx(0.0036, rel=0.05)
+    assert np.allclose(about, 0.001)
+
+
+def test_the_model_scales_and_rejects_bad_quantiles() -> None:
+    model = EstimateNoise(ball_bias_m=0.001, bucket_jitter_quantiles_m=[0.0, 0.002])  # a JSON list
+    assert model.bucket_jitter_quantiles_m == (0.0, 0.002) and hash(model) and model.active
+    assert model.scaled(3) == EstimateNoise(ball_bias_m=0.003, bucket_jitter_quantiles_m=(0.0, 0.006))
+    assert EstimateNoise(ball_bias_quantiles_m=(0.0, 0.0)).active is False
+    for bad, needle in (((0.002, 0.001), "ascending"), ((0.001,), "at least two"), ((0.0, 0.5), "[0, 0.1]")):
+        with pytest.raises(UserError, match=needle):
+            EstimateNoise(ball_bias_quantiles_m=bad).check("--noise")
+    with pytest.raises(UserError, match="--noise.ball-bias-quantiles-m"):
+        EstimateNoise(ball_bias_quantiles_m=(0.2, 0.3)).check("--noise")
 
 
 def test_one_frame_of_latency_shows_the_previous_state() -> None:

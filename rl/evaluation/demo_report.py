@@ -107,7 +107,7 @@ def _level_section(m: dict[str, Any], folder: Path, demo: Path) -> list[str]:
     for t in m.get("training") or []:
         before = int(t.get("init_timesteps") or 0)
         steps = (f"{before + int(t.get('timesteps') or 0):,} env steps ({before:,} before its last fine-tuning, "
-                 f"from `{t.get('init_from')}`)" if before else f"{t.get('timesteps')} env steps")
+                 f"from `{t.get('init_from')}`)" if before else f"{int(t.get('timesteps') or 0):,} env steps")
         lines.append(f"\nPolicy `{t['run']}`: {t.get('algo', 'ppo').upper()}, trained {steps} "
                      f"on `{t.get('env_id')}`, seed {t.get('seed')}.")
     return lines + ["", f"Full report: [{_rel(folder / 'report.md', demo)}]({_rel(folder / 'report.md', demo)})", ""]

@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 from rl.cli import main
+from rl.evaluation.demo_report import _level_section
 
 
 def _write(path: Path, obj: dict) -> None:
@@ -44,3 +45,15 @@ def test_report_names_the_missing_stage(tmp_path: Path, capsys) -> None:
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "eval/metrics.json: missing" in err[0]
+
+
+def test_the_level_section_counts_a_fine_tuned_policys_whole_chain(tmp_path: Path) -> None:
+    chained = {"run": "rl/models/aim_ppo_s0.json", "algo": "ppo", "timesteps": 245_760, "init_timesteps": 2_752_944,
+               "init_from": "runs/ft/ppo_s0/checkpoints/ppo_750000_steps.zip", "env_id": "BucketStrikeAim-Oracle-v0",
+               "seed": 0}
+    alone = {"run": "runs/x", "algo": "sac", "timesteps": 300_000, "env_id": "BucketStrikeAim-Oracle-v0", "seed": 1}
+    lines = _level_section({"episodes": 300, "args": {"seed": 2024}, "pooled": {}, "training": [chained, alone]},
+                           tmp_path / "level", tmp_path)
+    page = "\n".join(lines)
+    assert "trained 2,998,704 env steps (2,752,944 before its last fine-tuning, from `runs/ft/ppo_s0/" in page
+    assert "SAC, trained 300,000 env steps on `BucketStrikeAim-Oracle-v0`, seed 1." in page

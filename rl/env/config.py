@@ -137,6 +137,22 @@ class EstimateNoise:
                                          if f.name in QUANTILE_FIELDS else round(getattr(self, f.name) * k, 9))
                                 for f in fields(self)})
 
+    def describe(self) -> str:
+        """The model in a line, millimetres: each part's figure, or its quantiles' median and
+        largest (``ball offset 1.056 mm, sigma 0.212 mm; bucket ...``)."""
+        parts = []
+        for obj in ("ball", "bucket"):
+            words = []
+            for name, figure, q in (("offset", getattr(self, f"{obj}_bias_m"), getattr(self, f"{obj}_bias_quantiles_m")),
+                                    ("error", getattr(self, f"{obj}_sigma_m"), getattr(self, f"{obj}_jitter_quantiles_m"))):
+                if q:
+                    median = np.interp(0.5, np.linspace(0.0, 1.0, len(q)), q)
+                    words.append(f"{name} median {median * 1e3:.3f} mm, largest {q[-1] * 1e3:.3f}")
+                else:
+                    words.append(f"{'offset' if name == 'offset' else 'sigma'} {figure * 1e3:.3f} mm")
+            parts.append(f"{obj} {', '.join(words)}")
+        return "; ".join(parts)
+
     def check(self, where: str) -> EstimateNoise:
         """``self`` if every figure is metres in [0, 0.1] and every quantile list ascends from
         at least two entries, else :class:`UserError` naming ``where`` and the field (an option's

@@ -6,6 +6,8 @@ from typing import Any
 
 import numpy as np
 
+from rl.env.config import EstimateNoise
+
 __all__ = ["cell", "report_text", "seeds_cell"]
 
 
@@ -88,7 +90,7 @@ def report_text(m: dict[str, Any]) -> str:
             start = (f", fine-tuned from {t['init_from']} ({t['init_timesteps']} steps before)"
                      if t.get("init_from") else "")
             noise = t.get("env_config", {}).get("noise") or {}
-            noisy = (f"; estimate noise {noise}" if any(noise.values()) else "") if isinstance(noise, dict) else ""
+            noisy = _noise_words(noise)
             wall = (f"{t['wall_time_s']:.0f} s ({t['timesteps'] / t['wall_time_s']:.0f} steps/s), "
                     if t.get("wall_time_s") and t.get("timesteps") else "")
             shaping = f", reward shaping {t['shaping']}" if t.get("shaping") else ""
@@ -136,3 +138,12 @@ def report_text(m: dict[str, Any]) -> str:
         ["`learning.png`", "`learning_mean.png`"] if learning else [])
     lines += ["", "Figures: " + ", ".join(figures) + ".", ""]
     return "\n".join(lines)
+
+
+def _noise_words(noise: Any) -> str:
+    """A training line's estimate noise (its ``env_config.noise``), "" where there is none."""
+    try:
+        model = EstimateNoise(**noise)
+    except TypeError:  # not a model this code knows: as it is
+        return f"; estimate noise {noise}" if noise else ""
+    return f"; estimate noise: {model.describe()}" if model.active else ""

@@ -7,6 +7,7 @@ import json
 import pytest
 
 from rl.cli import main
+from rl.evaluation.level_text import _noise_words
 from tests.rl.training.test_train import _train
 
 AIM = "BucketStrikeAim-Oracle-v0"
@@ -63,3 +64,11 @@ def test_replot_needs_a_reports_metrics(tmp_path, capsys) -> None:  # noqa: ANN0
     (tmp_path / "metrics.json").write_text("{}")
     assert main(["level-report", "--replot", "--out", str(tmp_path)]) == 2
     assert "not a level report's metrics" in capsys.readouterr().err
+
+
+def test_a_training_lines_noise_is_one_short_phrase() -> None:
+    tails = {"ball_bias_m": 0.001, "ball_bias_quantiles_m": [0.0] * 100 + [0.009]}  # 101 quantiles: no list printed
+    assert _noise_words(tails) == ("; estimate noise: ball offset median 0.000 mm, largest 9.000, sigma 0.000 mm; "
+                                   "bucket offset 0.000 mm, sigma 0.000 mm")
+    assert _noise_words({"ball_bias_m": 0.0}) == "" and _noise_words(None) == ""
+    assert _noise_words({"radius": 1}) == "; estimate noise {'radius': 1}"  # a model this code does not know

@@ -131,6 +131,8 @@ def test_the_model_scales_and_rejects_bad_quantiles() -> None:
     assert model.bucket_jitter_quantiles_m == (0.0, 0.002) and hash(model) and model.active
     assert model.scaled(3) == EstimateNoise(ball_bias_m=0.003, bucket_jitter_quantiles_m=(0.0, 0.006))
     assert EstimateNoise(ball_bias_quantiles_m=(0.0, 0.0)).active is False
+    assert model.describe() == ("ball offset 1.000 mm, sigma 0.000 mm; bucket offset 0.000 mm, error median "
+                                "1.000 mm, largest 2.000")
     for bad, needle in (((0.002, 0.001), "ascending"), ((0.001,), "at least two"), ((0.0, 0.5), "[0, 0.1]")):
         with pytest.raises(UserError, match=needle):
             EstimateNoise(ball_bias_quantiles_m=bad).check("--noise")

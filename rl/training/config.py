@@ -154,10 +154,11 @@ class TrainArgs:
     400,000, or with --resume the run's own total."""
     n_envs: int = 2
     """Parallel envs."""
-    vec: VecKind = "pool"
+    vec: VecKind | None = None
     """Worker processes: "pool" (oracle mode: one per env; detector mode: one per core, each
     with a chunk of the envs and its own detector, the fastest), "subproc" (one env and one
-    detector per process) or "dummy" (all in this process; for tests)."""
+    detector per process) or "dummy" (all in this process; for tests); None: "pool", or with
+    --resume the run's own."""
     seed: int = 0
     """Root seed (envs, policy initialisation)."""
     out: Path = Path("runs/ppo")

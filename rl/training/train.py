@@ -293,8 +293,10 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
                                         0, hint="mend it or start a new run"))
         own = train_args_from_json(cfg, args.resume / "config.json")
         resume_from = _latest_checkpoint(args.resume, own.algo)
-        args = replace(own, out=args.resume, progress=args.progress, vec=args.vec,
+        args = replace(own, out=args.resume, progress=args.progress, vec=args.vec or own.vec,
                        total_timesteps=args.total_timesteps or own.total_timesteps)
+    if args.vec is None:
+        args = replace(args, vec="pool")
     if args.total_timesteps is None:
         args = replace(args, total_timesteps=DEFAULT_TIMESTEPS)
     overrides = {k: v for k, v in (("ball_y_range_m", args.ball_y_range_m), ("ball_x_m", args.ball_x_m))

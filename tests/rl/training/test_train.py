@@ -44,10 +44,11 @@ def test_train_resume_and_evaluate_write_a_self_describing_run(tmp_path: Path) -
     assert json.loads((run / "config.json").read_text())["timesteps"] == 512
     # the resumed part adds to the evaluation curve instead of starting it again
     assert np.load(run / "evaluations.npz")["timesteps"].tolist() == [128, 256, 384, 512]
-    # without --total-timesteps a resumed run keeps its own total (not the 400k default)
-    assert main(["train", "--resume", str(run), "--vec", "dummy", "--no-progress"]) == 0
+    # without --total-timesteps a resumed run keeps its own total (not the 400k default), and
+    # without --vec its own workers (not the pool's one process per env)
+    assert main(["train", "--resume", str(run), "--no-progress"]) == 0
     cfg = json.loads((run / "config.json").read_text())
-    assert cfg["timesteps"] == 512 and cfg["args"]["total_timesteps"] == 512
+    assert cfg["timesteps"] == 512 and cfg["args"]["total_timesteps"] == 512 and cfg["args"]["vec"] == "dummy"
 
     out = tmp_path / "eval"
     assert main(["evaluate", "--model", str(run), "--episodes", "3", "--ys", "0.005", "0.1",

@@ -2,8 +2,8 @@
 
 Importing :mod:`rl` registers the gymnasium ids in :data:`ENV_IDS` (:mod:`rl.registry`), two
 or three per task variant: ``{Name}-Oracle-v0`` (ball and bucket from the simulator),
-``{Name}-Detector-v0`` (from the detector on the top-down frame) and, for the ``aim`` level,
-``{Name}-Tracker-v0`` (the detector's frames through the 3-D ball tracker). A perceiving id
+``{Name}-Detector-v0`` (from the detector on the top-down frame) and, for the ``aim`` and
+``rolling`` levels, ``{Name}-Tracker-v0`` (the detector's frames through the 3-D ball tracker). A perceiving id
 needs a detector::
 
     env = gymnasium.make("BucketStrike-Detector-v0", detector="runs/vision")  # or "colour"
@@ -13,6 +13,9 @@ needs a detector::
 - ``BucketStrikeAim``: the ``aim`` level (:class:`~rl.env.tasks.AimTask`): ball anywhere in the
   strike region, the bucket drawn per episode beyond the far edge; the commanded tip may
   go 30 mm below the ball's centre, where the bat hits the table.
+- ``BucketStrikeRolling``: the ``rolling`` level (:class:`~rl.env.tasks.RollingTask`): ``aim``
+  with the ball already rolling at 0.05-0.3 m/s at reset; oracle and tracker ids only (the
+  detector alone gives no velocity).
 
 Many envs: ``rl.vec.factory.make_vec_env(rl.resolve_spec(env_id, detector), n_envs, seed)``.
 A new level is a :class:`~rl.env.tasks.Task` subclass and one :func:`register_task` line.
@@ -26,7 +29,7 @@ from __future__ import annotations
 from rl.env.config import EnvConfig, RewardConfig, RolloutConfig
 from rl.env.core import BucketStrikeEnv
 from rl.env.recording import Recorder
-from rl.env.tasks import TASKS, AimTask, PaperTask, Task
+from rl.env.tasks import TASKS, AimTask, PaperTask, RollingTask, Task
 from rl.policies.striker import ScriptedStriker, StrikerConfig
 from rl.registry import ENV_IDS, env_config_for, register_task, task_for
 from rl.spec import RunSpec, resolve_spec
@@ -40,6 +43,7 @@ __all__ = [
     "EnvConfig",
     "PaperTask",
     "Recorder",
+    "RollingTask",
     "RewardConfig",
     "RolloutConfig",
     "RunSpec",
@@ -56,3 +60,5 @@ register_task("BucketStrike", PaperTask, ball_y_range_m=0.1)
 register_task("BucketStrikePaper", PaperTask, ball_y_range_m=0.005)
 register_task("BucketStrikeAim", AimTask, tracker=True, ball_y_range_m=0.12,
               robot=LEVELS["aim"].robot, calibration="scene")
+register_task("BucketStrikeRolling", RollingTask, tracker=True, detector=False, ball_y_range_m=0.12,
+              robot=LEVELS["rolling"].robot, calibration="scene")

@@ -22,14 +22,15 @@ from rl.env.tasks import TASKS, Task
 __all__ = ["ENTRY_POINT", "ENV_IDS", "env_config_for", "register_task", "task_for"]
 
 ENV_IDS: list[str] = []
-"""Every registered env id (two or three per :func:`register_task` call)."""
+"""Every registered env id (one to three per :func:`register_task` call)."""
 ENTRY_POINT = "rl.vec.factory:make_registered"
 """What :func:`gymnasium.make` calls (with ``env_id`` and the caller's keyword arguments)."""
 _SOURCES = {"Oracle": "oracle", "Detector": "detector", "Tracker": "tracker"}
 _REGISTERED: dict[str, tuple[type[Task], EnvConfig]] = {}
 
 
-def register_task(name: str, task: type[Task], tracker: bool = False, **config: Any) -> tuple[str, ...]:
+def register_task(name: str, task: type[Task], tracker: bool = False, detector: bool = True,
+                  **config: Any) -> tuple[str, ...]:
     """Register ``task`` as ``{name}-Oracle-v0`` and ``{name}-Detector-v0`` (and, with
     ``tracker``, ``{name}-Tracker-v0``: the detector's frames through the 3-D ball tracker).
 
@@ -37,6 +38,8 @@ def register_task(name: str, task: type[Task], tracker: bool = False, **config: 
         name: the ids' prefix, e.g. ``"BucketStrikeFar"``.
         task: the task class (its ``name`` goes into :data:`rl.env.tasks.TASKS`).
         tracker: also register the tracker id (for a layout with the ball's velocity slots).
+        detector: register the detector id (False for a level whose ball moves before the
+            strike: the detector alone gives no velocity, so only the tracker applies).
         config: :class:`EnvConfig` fields for every id (e.g. ``ball_y_range_m=0.05``).
 
     Returns:
@@ -48,7 +51,7 @@ def register_task(name: str, task: type[Task], tracker: bool = False, **config: 
     TASKS[task.name] = task
     ids = []
     for src, source in _SOURCES.items():
-        if source == "tracker" and not tracker:
+        if (source == "tracker" and not tracker) or (source == "detector" and not detector):
             continue
         env_id = f"{name}-{src}-v0"
         _REGISTERED[env_id] = (task, replace(EnvConfig(), source=source, task=task.name, **config))  # type: ignore[arg-type]

@@ -9,7 +9,7 @@ policy-facing stay in :mod:`rl`'s tasks.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -19,8 +19,8 @@ from sim.config import BallConfig, BucketConfig, ContactConfig, MarkerConfig, Sc
 from sim.robot import RobotConfig
 from sim.world import World
 
-__all__ = ["AIM_MARKERS", "AIM_ROBOT", "AIM_SCENE", "BALL_BAT_RESTITUTION", "LEVELS", "AimScene", "Level", "LevelScene", "PaperScene", "SceneDraw",
-           "bucket_range", "range_scale"]
+__all__ = ["AIM_MARKERS", "AIM_ROBOT", "AIM_SCENE", "BALL_BAT_RESTITUTION", "LEVELS", "AimScene", "Level", "LevelScene", "PaperScene", "RollingScene",
+           "SceneDraw", "bucket_range", "range_scale", "rolling_spin"]
 
 
 @dataclass(frozen=True)
@@ -32,12 +32,22 @@ class SceneDraw:
         ball_velocity_xyz: ``(3,)`` its initial velocity, m/s (zero: at rest).
         bucket_centre_xyz: ``(3,)`` the bucket box's centre, metres, world.
         bucket_rim_xyz: ``(3,)`` the bucket's centre at rim height (what the task aims at).
+        ball_spin_xyz: ``(3,)`` its initial angular velocity, rad/s (zero: no spin; a ball that
+            rolls without slipping has :func:`rolling_spin` of its velocity).
     """
 
     ball_xyz: np.ndarray
     bucket_centre_xyz: np.ndarray
     bucket_rim_xyz: np.ndarray
     ball_velocity_xyz: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    ball_spin_xyz: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+
+def rolling_spin(velocity_xyz: np.ndarray, radius_m: float) -> np.ndarray:
+    """The angular velocity ``(3,)`` rad/s of a ball of ``radius_m`` that rolls on a level table
+    at ``velocity_xyz`` without slipping (its contact point at rest): ``z x v / r``."""
+    v = np.asarray(velocity_xyz, dtype=float)
+    return np.array([-v[1], v[0], 0.0]) / float(radius_m)
 
 
 def range_scale(options: dict[str, Any]) -> float:
@@ -63,8 +73,8 @@ class LevelScene:
     def stage(self, world: World, draw: SceneDraw) -> None:
         """Put the ball and the bucket where ``draw`` says (the arm is the robot's)."""
         world.reset_ball(draw.ball_xyz)
-        if np.any(draw.ball_velocity_xyz):
-            world.set_velocity("ball", draw.ball_velocity_xyz)
+        if np.any(draw.ball_velocity_xyz) or np.any(draw.ball_spin_xyz):
+            world.set_velocity("ball", draw.ball_velocity_xyz, draw.ball_spin_xyz)
         world.set_base_pose("bucket", draw.bucket_centre_xyz)
 
 
@@ -153,6 +163,61 @@ class AimScene(LevelScene):
                          bucket_rim_xyz=np.array([centre[0], centre[1], k.rim_z]), ball_velocity_xyz=velocity)
 
 
+@dataclass(frozen=True)
+class RollingScene(AimScene):
+    """The ``rolling`` level's scene: ``aim``'s, with the ball already rolling at reset.
+
+    After ``aim``'s four draws come the ball's speed and heading; the ball rolls without
+    slipping (:func:`rolling_spin`). A draw is kept only if the ball's straight path over the
+    first ``keep_s`` seconds stays inside the rolling region (in the camera's view and in the
+    arm's reach); otherwise all six are drawn again, in the same order, so a seed gives one
+    scene. The table's rolling friction slows the ball by about
+    0.017 m/s per second, so the straight path is the longest it can roll. Reset options: as
+    ``aim``'s, and ``ball_velocity_xyz`` pins the velocity (the region is then not checked).
+    """
+
+    speed_range_mps: tuple[float, float] = (0.05, 0.30)
+    """Range of the ball's rolling speed at reset, m/s."""
+    keep_s: float = 1.5
+    """The ball stays in the rolling region (so on the table) for at least this long, seconds."""
+    region_x_range_m: tuple[float, float] = (0.56, 0.87)
+    """The rolling region's x range, metres (the camera sees the table over x 0.54-0.89)."""
+    region_y_half_m: float = 0.24
+    """The rolling region's half-width in y, metres."""
+    max_draws: int = 1000
+    """Draws before a scene is refused (a region no path fits)."""
+
+    def draw(self, rng: np.random.Generator, scene: SceneConfig,
+             options: dict[str, Any] | None = None) -> SceneDraw:
+        """``aim``'s draw, then speed and heading until the path over ``keep_s`` stays in the region."""
+        opts = options or {}
+        pinned = "ball_velocity_xyz" in opts
+        lo, hi = self.speed_range_mps
+        for _ in range(self.max_draws):
+            base = super().draw(rng, scene, opts)
+            speed, heading = float(rng.uniform(lo, hi)), float(rng.uniform(-np.pi, np.pi))
+            velocity = (base.ball_velocity_xyz if pinned else
+                        np.array([speed * np.cos(heading), speed * np.sin(heading), 0.0]))
+            end = base.ball_xyz + velocity * self.keep_s
+            if pinned or self.in_region(end):
+                return replace(base, ball_velocity_xyz=velocity,
+                               ball_spin_xyz=rolling_spin(velocity, scene.ball.radius))
+        raise ValueError(f"no rolling path of {self.keep_s} s fits the region in {self.max_draws} draws: "
+                         "widen region_x_range_m / region_y_half_m or lower speed_range_mps")
+
+    def stage(self, world: World, draw: SceneDraw) -> None:
+        """As every level's, with the ball's stale contact points dropped before it rolls (so
+        that a seed's episode does not depend on the one before)."""
+        world.reset_ball(draw.ball_xyz)
+        world.forget_contacts("ball")
+        super().stage(world, draw)
+
+    def in_region(self, xyz: np.ndarray) -> bool:
+        """Whether the ball's centre ``xyz`` lies in the rolling region."""
+        x0, x1 = self.region_x_range_m
+        return bool(x0 <= xyz[0] <= x1 and abs(xyz[1]) <= self.region_y_half_m)
+
+
 BALL_BAT_RESTITUTION = 0.89
 """Coefficient of restitution of the ball on the bat in the ``aim`` level. A golf ball (our
 46 g ball) dropped on a hard surface rebounds with 0.89-0.91 (Titleist Pro V1x 0.893, Pro V1
@@ -203,6 +268,7 @@ class Level:
 LEVELS: dict[str, Level] = {
     "paper": Level(SceneConfig(), PaperScene()),
     "aim": Level(AIM_SCENE, AimScene(), AIM_ROBOT, solid_distractors=True),
+    "rolling": Level(AIM_SCENE, RollingScene(), AIM_ROBOT, solid_distractors=True),
 }
 """Each level by name, for what stages a level outside rl (datagen)."""
 

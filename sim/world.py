@@ -266,9 +266,12 @@ class World:
         self.client.resetBasePositionAndOrientation(body, list(map(float, xyz)), list(quat_xyzw))
         self.client.resetBaseVelocity(body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
 
-    def set_velocity(self, name: str, velocity_xyz: np.ndarray) -> None:
-        """Give body ``name`` a linear velocity ``(3,)``, m/s (no spin)."""
-        self.client.resetBaseVelocity(self.bodies[name], list(map(float, velocity_xyz)), [0.0, 0.0, 0.0])
+    def set_velocity(self, name: str, velocity_xyz: np.ndarray,
+                     angular_velocity_xyz: np.ndarray | None = None) -> None:
+        """Give body ``name`` a linear velocity ``(3,)``, m/s, and an angular one, rad/s (None:
+        no spin)."""
+        spin = [0.0, 0.0, 0.0] if angular_velocity_xyz is None else list(map(float, angular_velocity_xyz))
+        self.client.resetBaseVelocity(self.bodies[name], list(map(float, velocity_xyz)), spin)
 
     def control_joints(self, q_target_rad: np.ndarray) -> None:
         """Command joint position targets ``(4,)``, radians, within force and velocity limits."""
@@ -292,6 +295,23 @@ class World:
         ``physics.substeps``)."""
         for _ in range(self.scene.physics.substeps if n is None else n):
             self.client.stepSimulation()
+
+    def forget_contacts(self, name: str) -> None:
+        """Drop the contact points Bullet keeps for body ``name`` (its persistent manifolds).
+
+        A restored snapshot does not clear them: a teleported body keeps the last episode's
+        stale points, with their cached impulses, for its next step. A ball at rest does not
+        feel them; a rolling, spinning one does, and its first steps would depend on the
+        episode before. Call after placing the body, before giving it a velocity (its pairs are
+        enabled again after, so it suits a body with no collision filter of its own: the ball)."""
+        c, body = self.client, self.bodies[name]
+        pairs = [(other, link) for other in (c.getBodyUniqueId(i) for i in range(c.getNumBodies()))
+                 if other != body for link in range(-1, c.getNumJoints(other))]
+        for other, link in pairs:
+            c.setCollisionFilterPair(body, other, -1, link, 0)
+        c.performCollisionDetection()
+        for other, link in pairs:
+            c.setCollisionFilterPair(body, other, -1, link, 1)
 
     def save_state(self) -> int:
         """Snapshot the whole simulation in memory; returns an id for :meth:`restore_state`."""

@@ -147,8 +147,11 @@ class BucketStrikeEnv(gym.Env):
         stopped = self.robot.run_control_step("ball", also_stop_on=self.task.fail_contacts)
         self.contact = stopped and self.robot.touched == "ball"
         fouled = stopped and not self.contact  # e.g. the bat hit the table: the episode fails
+        lost = not stopped and self.task.ball_lost(self.world)  # e.g. a rolling ball off the table
+        if lost:
+            stopped = True
         outcome = self.task.roll_out(self.world, self.rollout_hooks) if self.contact else None
-        if fouled:
+        if fouled or lost:
             outcome = Outcome(ball_final_xyz=self.world.position("ball"), success=False)
         if outcome is not None:  # phase 2: the arm stopped (run_control_step), the ball rolled out
             self.success = outcome.success

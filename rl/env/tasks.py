@@ -22,9 +22,9 @@ from rl.env.config import EnvConfig
 from rl.env.observation import AIM_LAYOUT, PAPER_LAYOUT, ObservationLayout
 from rl.env.rewards import phase1_reward, phase2_reward
 from sim import SceneConfig, World
-from sim.levels import LEVELS, AimScene, LevelScene, PaperScene, SceneDraw
+from sim.levels import LEVELS, AimScene, LevelScene, PaperScene, RollingScene, SceneDraw
 
-__all__ = ["TASKS", "AimTask", "Outcome", "PaperTask", "RolloutHook", "RolloutState", "Task", "task_class"]
+__all__ = ["TASKS", "AimTask", "Outcome", "PaperTask", "RollingTask", "RolloutHook", "RolloutState", "Task", "task_class"]
 
 
 @dataclass(frozen=True)
@@ -104,6 +104,11 @@ class Task:
         self.draw = self.level.draw(rng, self.scene, options)
         self.level.stage(world, self.draw)
         return self.draw
+
+    def ball_lost(self, world: World) -> bool:
+        """Whether the ball is out of play before the strike (a failed end); never, for a ball
+        that rests until it is struck."""
+        return False
 
     def step_reward(self, tip_xyz: np.ndarray, ball_xyz: np.ndarray, step_m: float) -> float:
         """Phase 1 (before contact), every step."""
@@ -185,7 +190,44 @@ class AimTask(Task):
         return level
 
 
-TASKS: dict[str, type[Task]] = {"paper": PaperTask, "aim": AimTask}
+class RollingTask(AimTask):
+    """The ``rolling`` level: ``aim`` with the ball already rolling at reset, at 0.05-0.3 m/s in
+    a direction that keeps it in the camera's view for at least 1.5 s
+    (:class:`sim.levels.RollingScene`); the arm must intercept it. A ball that leaves the
+    table before the strike ends the episode as a failure. The observation is ``aim``'s, whose
+    velocity slots now carry the rolling ball's velocity (the tracker's estimate through
+    perception)."""
+
+    name = "rolling"
+    world = LEVELS["rolling"].world
+    solid_distractors = LEVELS["rolling"].solid_distractors
+    path_s: ClassVar[float] = 2.5
+    """How far along its path (seconds at its reset speed) the ball's corridor reaches."""
+
+    def corridor(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """``aim``'s corridor from the ball's start and from where it is after 0.5 s and 1 s, and
+        the ball's path (solid distractors must not stand in it)."""
+        assert self.draw is not None, "reset() first"
+        draw, segments = self.draw, []
+        for t in (0.0, 0.5, 1.0):
+            ball = draw.ball_xyz + draw.ball_velocity_xyz * t
+            inward = -ball[:2] / max(float(np.linalg.norm(ball[:2])), 1e-9)
+            back = np.array([*(ball[:2] + 0.35 * inward), ball[2]])
+            segments += [(ball, draw.bucket_rim_xyz), (ball, back)]
+        return segments + [(draw.ball_xyz, draw.ball_xyz + draw.ball_velocity_xyz * self.path_s)]
+
+    def make_scene(self, config: EnvConfig) -> LevelScene:
+        """``aim``'s ranges with the rolling start (and pinned x, if set)."""
+        aim = super().make_scene(config)
+        assert isinstance(aim, AimScene)
+        return RollingScene(ball_x_range_m=aim.ball_x_range_m, ball_y_range_m=aim.ball_y_range_m)
+
+    def ball_lost(self, world: World) -> bool:
+        """The ball fell off the table before the strike."""
+        return float(world.position("ball")[2]) < self.scene.table.top_z
+
+
+TASKS: dict[str, type[Task]] = {"paper": PaperTask, "aim": AimTask, "rolling": RollingTask}
 """Every task by its name (filled by :func:`rl.register_task`)."""
 
 

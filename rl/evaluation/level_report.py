@@ -49,8 +49,8 @@ from rl.evaluation.plots import (
     plot_success_vs_y,
 )
 from rl.evaluation.rollouts import Policy, run_episodes
-from rl.policies.aim_striker import AimStriker, LandingModel
-from rl.policies.baselines import NoAimPusher, RandomPolicy
+from rl.policies.aim_striker import LandingModel
+from rl.policies.baselines import NoAimPusher, RandomPolicy, scripted_for
 from rl.policies.saved import policy_for
 from rl.registry import ENV_IDS, task_for
 from rl.spec import RunSpec, resolve_spec
@@ -339,7 +339,8 @@ def level_report(args: LevelReportArgs) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     modes = ["oracle"] + ([SCENE_ORACLE] if args.detector is not None else []) + [
         perceiving_mode(s, c) for s in args.sources for c in args.calibrations if args.detector is not None]
-    n_pooled = len(args.pusher_speeds) + 1 + len(modes) * (1 + len(ppo)) + len(fig9)
+    n_pooled = (len(args.pusher_speeds) * (1 + (scripted_for(task_for(f"{args.level}-Oracle-v0").name)[1] is not None))
+                + 1 + len(modes) * (1 + len(ppo)) + len(fig9))
     n_grid = len(args.ys) * (2 + len(ppo) + len(fig9))
     n_tol = (len(args.biases_mm) + len(args.sigmas_mm)) * (1 + bool(ppo)) if args.tolerance_episodes else 0
     total = (n_pooled + n_grid) * args.episodes + n_tol * args.tolerance_episodes
@@ -348,7 +349,8 @@ def level_report(args: LevelReportArgs) -> int:
     try:
         n_m, dt = ev.specs["oracle"].config.robot.action_scale_m, ev.specs["oracle"].scene.physics.control_dt_s
         layout = ev.task.layout
-        striker = AimStriker(n_m, dt, LandingModel.load(), layout)
+        striker_class, leading_class = scripted_for(ev.task.name)
+        striker = striker_class(n_m, dt, LandingModel.load(), layout)
         pushers = {v: NoAimPusher(n_m, dt, None, layout, speed_mps=v) for v in args.pusher_speeds}
         metrics: dict[str, Any] = {"level": args.level, "episodes": args.episodes, "ys": list(args.ys),
                                    "args": asdict(args), "detector": args.detector,
@@ -359,6 +361,12 @@ def level_report(args: LevelReportArgs) -> int:
         best_v = max(speeds, key=lambda v: speeds[v]["success_rate"])
         metrics["pusher_speeds"] = speeds
         pooled[f"no-aim pusher ({best_v:g} m/s)"] = {"oracle": speeds[best_v]}
+        if leading_class is not None:  # a moving ball: the pusher that meets it, and still ignores the bucket
+            leading = {v: ev.run(leading_class(n_m, dt, None, layout, speed_mps=v), "oracle")
+                       for v in args.pusher_speeds}
+            best_l = max(leading, key=lambda v: leading[v]["success_rate"])
+            metrics["leading_pusher_speeds"] = leading
+            pooled[f"no-aim pusher leading the ball ({best_l:g} m/s)"] = {"oracle": leading[best_l]}
         pooled["scripted striker"] = {m: ev.run(striker, m) for m in modes}
         groups: dict[str, list[Policy]] = {}
         for p, info in sorted(ppo, key=lambda r: ALGO_ORDER.index(r[1]["algo"])):

@@ -73,6 +73,11 @@ def report_text(m: dict[str, Any]) -> str:
         each = ", ".join(f"{float(v):g} m/s: {100 * r['success_rate']:.1f}%"  # (JSON's keys are strings)
                          for v, r in m["pusher_speeds"].items())
         lines += ["", f"No-aim pusher, each speed (oracle): {each}; the table shows the best."]
+    if "leading_pusher_speeds" in m:
+        each = ", ".join(f"{float(v):g} m/s: {100 * r['success_rate']:.1f}%"
+                         for v, r in m["leading_pusher_speeds"].items())
+        lines += ["", f"No-aim pusher leading the rolling ball (it meets the ball as the striker does, then "
+                      f"pushes along +x in the ball's frame), each speed (oracle): {each}."]
     gaps = m.get("gap_points")
     if gaps is not None:
         gaps = gaps if isinstance(gaps, dict) else {"detector": gaps}

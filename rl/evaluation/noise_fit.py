@@ -38,7 +38,8 @@ from armstrike import (
     write_json,
 )
 from rl.env.config import EstimateNoise
-from rl.policies.aim_striker import AimStriker, LandingModel
+from rl.policies.aim_striker import LandingModel
+from rl.policies.baselines import scripted_for
 from rl.registry import ENV_IDS
 from rl.spec import resolve_spec
 from rl.vec.factory import make_env
@@ -162,7 +163,7 @@ def _episodes(args: FitNoiseArgs) -> tuple[list[np.ndarray], list[np.ndarray], l
         spec = replace(spec, detector=replace(spec.detector, device="cpu"))
     env = make_env(spec)
     base, layout = env.unwrapped, spec.task.layout
-    striker = AimStriker.for_env(env, LandingModel.load())
+    striker = scripted_for(spec.task.name)[0].for_env(env, LandingModel.load())
     balls, tips, buckets, scored = [], [], [], 0
     bar = progress(total=args.episodes, desc="fit-noise", unit="ep", disable=not args.progress)
     try:

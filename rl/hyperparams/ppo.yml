@@ -6,7 +6,7 @@
 # two changes not searched: no_contact_final (of three seeds of trial 12's recipe alone, one
 # learned to hover without striking and scored 0 % to 800,000 steps) and a linear step size
 # (the two that learned plateaued at 80-92 % of the evaluations from 700,000 steps on).
-aim:
+aim: &aim
   n_envs: 16
   normalize: obs
   shaping: line
@@ -23,3 +23,6 @@ aim:
     ent_coef: 0.0
     net_arch: [256, 256]
     log_std_init: -1.28
+
+# rolling: aim's recipe as it stands (not searched on the rolling level).
+rolling: *aim

@@ -29,7 +29,8 @@ from rl.env.observation import AIM_LAYOUT, ObservationLayout
 from rl.env.rewards import strike_direction
 from sim import SceneConfig
 
-__all__ = ["DEFAULT_MODEL_PATH", "AimStriker", "AimStrikerConfig", "LandingModel", "geometry_key"]
+__all__ = ["DEFAULT_MODEL_PATH", "AimStriker", "AimStrikerConfig", "InterceptConfig", "InterceptStriker", "LandingModel",
+           "geometry_key"]
 
 DEFAULT_MODEL_PATH = Path(__file__).parents[1] / "models" / "aim_landing.json"
 """The committed landing model of the ``aim`` level (``python -m rl scan`` rewrites it)."""
@@ -200,3 +201,85 @@ class AimStriker:
         if obs.ndim == 1:
             return self.act(obs), None
         return np.stack([self.act(o) for o in obs]), None
+
+
+@dataclass(frozen=True)
+class InterceptConfig:
+    """How :class:`InterceptStriker` leads a rolling ball."""
+
+    lag_s: float = 0.0375
+    """The servo's lag behind a target moving at constant velocity, seconds (the tip trails a
+    ramp by ``v * lag_s``; measured on the ``aim`` robot at 0.1 and 0.3 m/s)."""
+    carry: float = 0.6
+    """How much of the ball's own velocity its launch keeps, per unit of the commanded strike
+    speed: the strike in the ball's frame is the at-rest strike at ``V* d* - carry * v``."""
+    contact_m: float = 0.035
+    """The tip's distance from the ball's centre at contact (the ball's radius and the bat's
+    half-width), metres: where the time to contact runs out."""
+    settle_s: float = 0.15
+    """Time the approach takes, on top of the run-up, before the strike starts, seconds."""
+
+
+class InterceptStriker(AimStriker):
+    """:class:`AimStriker` in the rolling ball's frame: the ``rolling`` level's striker.
+
+    It reads the ball's velocity ``v`` from the observation (the true one in oracle mode, the
+    tracker's through perception) and predicts the ball's path as a straight line. The
+    contact point is where the ball will be when the tip reaches it; the at-rest striker's
+    direction ``d*`` and model speed ``V*`` are taken there. In the ball's frame the strike is
+    ``aim``'s at the velocity ``V* d* - carry * v`` (the ball keeps part of its own velocity),
+    the tip's run-up, settling and line keeping are ``aim``'s, and every step adds the ball's
+    own motion ``v * dt`` to the commanded target, leading it by ``v * lag_s`` for the servo's
+    lag. With the ball at rest it acts as :class:`AimStriker`.
+
+    Args:
+        intercept: the lead's numbers; the rest as :class:`AimStriker`.
+    """
+
+    def __init__(self, action_scale_m: float, control_dt_s: float, model: LandingModel | None = None,
+                 layout: ObservationLayout = AIM_LAYOUT, config: AimStrikerConfig | None = None,
+                 intercept: InterceptConfig | None = None, **kwargs: Any) -> None:
+        if layout.ball_velocity is None:
+            raise ValueError("the intercept striker reads the ball's velocity: give a layout with its slots")
+        super().__init__(action_scale_m, control_dt_s, model, layout, config, **kwargs)
+        self.intercept = intercept if intercept is not None else InterceptConfig()
+
+    def strike(self, ball: np.ndarray, bucket: np.ndarray, v: np.ndarray,
+               time_s: float) -> tuple[np.ndarray, float]:
+        """The strike's direction ``(3,)`` and speed (m/s) in the ball's frame, for a contact
+        ``time_s`` from now."""
+        contact = ball + v * time_s
+        at_rest = self.direction(contact, bucket) * self.speed(contact, bucket)
+        u = at_rest - self.intercept.carry * v
+        speed = float(np.linalg.norm(u))
+        return u / max(speed, 1e-9), speed
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Action ``(3,)`` in [-1, 1] for one observation."""
+        c, k = self.config, self.intercept
+        ball, tip, bucket, target = self.layout.read(obs)
+        v = np.asarray(obs[self.layout.ball_velocity], dtype=float) * np.array([1.0, 1.0, 0.0])
+        goal = target - v * k.lag_s  # where the commanded target puts the tip, the lag aside
+        d, speed = self.strike(ball, bucket, v, 0.0)
+        along_tip = -float((tip - ball) @ d)
+        on_line = float(np.linalg.norm((goal - ball) + float(-(goal - ball) @ d) * d)) < 5e-3
+        run = max(along_tip - k.contact_m, 0.0) / max(speed, 1e-3)
+        time_s = run if on_line else k.settle_s + (c.standoff_m - k.contact_m) / max(speed, 1e-3)
+        d, speed = self.strike(ball, bucket, v, time_s)
+        start = ball - d * c.standoff_m
+        rel = goal - ball
+        along = -float(rel @ d)
+        off_line = float(np.linalg.norm(rel + along * d))
+        striking = off_line < 5e-3 and -0.05 < along < c.standoff_m - 1e-4
+        settled = (float(np.linalg.norm(goal - start)) < 1e-3
+                   and float(np.linalg.norm(tip - goal)) < c.settle_m)
+        if striking or settled:
+            step = d * speed * self.dt
+            if striking:  # keep the goal on the (re-estimated) line
+                step = step - (rel + along * d)
+        elif float(np.linalg.norm((goal - start)[:2])) > 0.01:
+            step = start + np.array([0.0, 0.0, c.hover_m]) - goal
+        else:
+            step = start - goal
+        step = step + v * self.dt
+        return np.clip(step / self.n, -1.0, 1.0).astype(np.float32)

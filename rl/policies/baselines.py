@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from rl.policies.aim_striker import AimStriker
+from rl.policies.aim_striker import AimStriker, InterceptStriker
 
-__all__ = ["NoAimPusher", "RandomPolicy"]
+__all__ = ["InterceptPusher", "NoAimPusher", "RandomPolicy", "scripted_for"]
 
 
 class RandomPolicy:
@@ -38,3 +38,29 @@ class NoAimPusher(AimStriker):
     def direction(self, ball: np.ndarray, bucket: np.ndarray) -> np.ndarray:
         """Always +x."""
         return np.array([1.0, 0.0, 0.0])
+
+
+class InterceptPusher(InterceptStriker):
+    """The ``rolling`` level's no-aim pusher: it meets the rolling ball as the intercept striker
+    does, then pushes it along +x in the ball's frame at a fixed commanded speed, whatever the
+    bucket's position; it does not aim the launch either (the ball keeps its own velocity's
+    share, which the striker's ``carry`` takes out).
+
+    Args are :class:`~rl.policies.aim_striker.InterceptStriker`'s, with ``speed_mps`` required.
+    """
+
+    def strike(self, ball: np.ndarray, bucket: np.ndarray, v: np.ndarray,
+               time_s: float) -> tuple[np.ndarray, float]:
+        """Always +x at the fixed speed."""
+        return np.array([1.0, 0.0, 0.0]), float(self.speed_mps)  # type: ignore[arg-type]
+
+
+_SCRIPTED: dict[str, tuple[type[AimStriker], type[AimStriker] | None]] = {
+    "rolling": (InterceptStriker, InterceptPusher)}
+
+
+def scripted_for(task: str) -> tuple[type[AimStriker], type[AimStriker] | None]:
+    """The level's scripted striker, and its no-aim pusher that leads a moving ball (None for
+    a level whose ball rests until it is struck). Every level's no-aim pusher is
+    :class:`NoAimPusher`, which lines up on the ball where it is."""
+    return _SCRIPTED.get(task, (AimStriker, None))

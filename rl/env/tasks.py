@@ -79,6 +79,8 @@ class Task:
     """Bodies the arm must not touch: a touch ends the episode as a failure."""
     solid_distractors: ClassVar[bool] = False
     """Detector mode's distractors collide (False: visual only, the paper level's)."""
+    rolls_at_reset: ClassVar[bool] = False
+    """The ball may already roll at reset (the tracker then starts a track moving)."""
 
     def corridor(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """Segments of the table plane that solid distractors keep clear of (none here)."""
@@ -199,6 +201,7 @@ class RollingTask(AimTask):
     perception)."""
 
     name = "rolling"
+    rolls_at_reset = True
     world = LEVELS["rolling"].world
     solid_distractors = LEVELS["rolling"].solid_distractors
     path_s: ClassVar[float] = 2.5

@@ -21,6 +21,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from armstrike import UserError
 from rl.env.config import EnvConfig
 from rl.env.observation import ObservationLayout
+from rl.env.tasks import task_class
 from rl.perception.core import (
     DetectorSource,
     LastEstimateFilter,
@@ -68,7 +69,8 @@ def make_perception(config: EnvConfig, scene: SceneConfig, layout: ObservationLa
         # the world's ball is the one the env uses (rl's looks never resize it; the looks' radii are
         # datagen's): the tracker is told its radius, as a rig knows its ball
         radius = scene.ball.radius
-        tracker = tracker_config_for(scene, (radius, radius))
+        tracker = replace(tracker_config_for(scene, (radius, radius)),
+                          rolling_start=task_class(config.task).rolls_at_reset)
         if detector.tracker_noise:  # fitted to the network (vision fit-tracker)
             tracker = replace(tracker, **detector.tracker_noise)
         make_filter = partial(TrackerFilter, tracker, window_px=config.window_px)

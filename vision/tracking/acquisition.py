@@ -15,7 +15,7 @@ filter there and replays the detections through it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -48,6 +48,7 @@ class TrackStart:
         moved: the ball is taken as moving (a restart, or a track that starts off the table).
         P: ``(7, 7)`` the initial covariance.
         pending: the detections, oldest first; the filter is replayed through all but the first.
+        velocity_xyz: ``(3,)`` the starting velocity, m/s (zero but for a rolling start).
     """
 
     xyz: np.ndarray
@@ -56,6 +57,7 @@ class TrackStart:
     moved: bool
     P: np.ndarray
     pending: tuple[Pending, ...]
+    velocity_xyz: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
 class Acquisition:
@@ -174,10 +176,18 @@ class Acquisition:
             x0 = first.xyz
             regime = "bucket" if scene.in_bucket(x0, R) else "air"  # counted in update()
             moved = True
+        velocity = np.zeros(3)
+        if table_like and s.regime == "none" and c.rolling_start:  # a first track: is the ball rolling?
+            last = self.view.on_plane(pend[-1].uvr[:2], scene.table_z(R), R)
+            velocity[:2] = (last - x0)[:2] * c.fps / max(pend[-1].frame - first.frame, 1)
+            if float(np.hypot(*velocity[:2])) > c.rest_speed_mps:
+                moved = True
+            else:
+                velocity[:] = 0.0
         pos_sigma = c.init_position_sigma_m
         P = np.diag([pos_sigma**2] * 2 + [max(pos_sigma, self._height_sigma(first.uvr)) ** 2]
                     + [c.init_speed_sigma_mps**2] * 3 + [0.0])
-        return TrackStart(x0, regime, table_like, moved, P, tuple(pend))
+        return TrackStart(x0, regime, table_like, moved, P, tuple(pend), velocity)
 
     def _on_plane_test(self, pend: list[Pending], moved: bool) -> bool:
         """Whether the pending detections' radii agree with a ball on the table.

@@ -209,7 +209,7 @@ class BallTracker:
         s, motion, start = self.state, self.motion, self.acquisition.start(self.state)
         R = self.radius.value
         s.regime, s.moved, s.landed, s.slide_s = start.regime, start.moved, False, None
-        s.x = np.concatenate([start.xyz, np.zeros(3), [R]])
+        s.x = np.concatenate([start.xyz, start.velocity_xyz, [R]])
         s.P = start.P
         if start.table_like:
             motion.clamp_to_table(s)

@@ -154,6 +154,11 @@ class TrackerConfig:
     """Frames without a measurement after which the track is lost (0.5 s)."""
     confirm_frames: int = 2
     """Consecutive consistent detections that start a track."""
+    rolling_start: bool = False
+    """A new track on the table may start on a rolling ball: when its confirming detections
+    step faster than ``rest_speed_mps``, the track starts moving at their velocity (the
+    ``rolling`` level, whose ball rolls at reset). Off (a ball that rests until it is struck),
+    every new track on the table starts at rest and is held there until a strike restarts it."""
     maneuver_frames: int = 3
     """Consecutive plausible detections outside the gate that restart a track (a strike)."""
     pending_window_frames: int = 4

@@ -113,3 +113,23 @@ def test_the_striker_intercepts_the_rolling_ball_and_the_pusher_that_waits_rarel
         env.close()
     assert np.mean(results["striker"]) >= 0.9
     assert np.mean(results["static"]) <= 0.5 and np.mean(results["pusher"]) <= 0.3
+
+
+def test_through_the_tracker_the_observation_carries_the_rolling_balls_velocity_from_its_second_frame() -> None:
+    env = gym.make("BucketStrikeRolling-Tracker-v0", detector="colour")
+    try:
+        striker, errors, scored = InterceptStriker.for_env(env, LandingModel.load()), [], []
+        for k in range(6):
+            obs, _ = env.reset(seed=40 + k)
+            for step in range(env.unwrapped.config.max_steps):
+                if 1 <= step <= 3:
+                    truth = env.unwrapped.truth()[2]
+                    errors.append(np.linalg.norm(obs[AIM_LAYOUT.ball_velocity][:2] - truth[:2]))
+                obs, _, term, trunc, info = env.step(striker.act(obs))
+                if term or trunc:
+                    break
+            scored.append(info["is_success"])
+    finally:
+        env.close()
+    assert np.median(errors) < 0.05 and max(errors) < 0.12  # held at rest, it would be the ball's speed
+    assert np.mean(scored) >= 5 / 6

@@ -353,3 +353,26 @@ def test_a_ball_already_rolling_when_the_track_starts_is_not_held_at_rest(speed:
         speed_errors += [np.linalg.norm(s.velocity - v) for s, v in zip(states[8:], v_true[8:], strict=True)]
     assert np.median(errors) < 1.5 and max(errors) < 5.0  # mm
     assert np.median(speed_errors) < 0.03  # m/s
+
+
+@pytest.mark.parametrize("velocity_xy", [(0.0, 0.2), (-0.25, 0.05), (0.08, -0.06)])
+def test_a_rolling_start_tracks_a_ball_that_already_rolls_and_the_default_holds_it(velocity_xy) -> None:  # noqa: ANN001
+    radius, rng = 0.025, np.random.default_rng(11)
+    v = np.array([*velocity_xy, 0.0])
+    truth = np.array([0.72, -0.05, TOP + radius]) + np.arange(30)[:, None] / 60 * v  # rolling from frame 0
+    observations = observe(truth, radius, rng)
+    _, rolling = track(observations, config=replace(CONFIG, rolling_start=True))
+    _, held = track(observations)
+    assert rolling[1].regime == "table"  # a track from the second frame on, moving at once
+    for k in range(1, 30):
+        assert np.linalg.norm(rolling[k].velocity[:2] - v[:2]) < (0.08 if k < 4 else 0.03), k
+        assert np.linalg.norm(rolling[k].xyz[:2] - truth[k, :2]) < 0.002, k
+    assert np.linalg.norm(held[1].velocity[:2]) < 0.01  # the default: a new track is a ball at rest
+
+
+def test_a_rolling_start_leaves_a_ball_at_rest_at_rest() -> None:
+    radius, rng = 0.025, np.random.default_rng(12)
+    truth = np.tile([0.7, 0.02, TOP + radius], (40, 1))
+    _, states = track(observe(truth, radius, rng), config=replace(CONFIG, rolling_start=True))
+    assert all(np.linalg.norm(s.velocity[:2]) < 0.02 for s in states[1:])
+    assert all(np.linalg.norm(s.xyz[:2] - truth[0, :2]) < 0.002 for s in states[1:])

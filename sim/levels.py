@@ -171,9 +171,9 @@ class RollingScene(AimScene):
     slipping (:func:`rolling_spin`). A draw is kept only if the ball's straight path over the
     first ``keep_s`` seconds stays inside the rolling region (in the camera's view and in the
     arm's reach); otherwise all six are drawn again, in the same order, so a seed gives one
-    scene. The table's rolling friction slows the ball by about
-    0.017 m/s per second, so the straight path is the longest it can roll. Reset options: as
-    ``aim``'s, and ``ball_velocity_xyz`` pins the velocity (the region is then not checked).
+    scene. The table's rolling friction slows the ball by under 0.02 m/s per second (a test
+    measures it), so the straight path is about the one it rolls. Reset options: as ``aim``'s,
+    and ``ball_velocity_xyz`` pins the velocity (the region is then not checked).
     """
 
     speed_range_mps: tuple[float, float] = (0.05, 0.30)

@@ -209,7 +209,7 @@ class InterceptConfig:
 
     lag_s: float = 0.0375
     """The servo's lag behind a target moving at constant velocity, seconds (the tip trails a
-    ramp by ``v * lag_s``; measured on the ``aim`` robot at 0.1 and 0.3 m/s)."""
+    ramp by ``v * lag_s``: the ``aim`` robot's, which a test measures at 0.3 m/s)."""
     carry: float = 0.6
     """How much of the ball's own velocity its launch keeps, per unit of the commanded strike
     speed: the strike in the ball's frame is the at-rest strike at ``V* d* - carry * v``."""

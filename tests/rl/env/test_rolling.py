@@ -8,7 +8,7 @@ import pytest
 
 import rl
 from rl.env.observation import AIM_LAYOUT
-from rl.policies.aim_striker import AimStriker, InterceptStriker, LandingModel
+from rl.policies.aim_striker import AimStriker, InterceptConfig, InterceptStriker, LandingModel
 from rl.policies.baselines import InterceptPusher, NoAimPusher, scripted_for
 from sim.levels import AIM_SCENE, LEVELS, RollingScene, rolling_spin
 
@@ -133,3 +133,21 @@ def test_through_the_tracker_the_observation_carries_the_rolling_balls_velocity_
         env.close()
     assert np.median(errors) < 0.05 and max(errors) < 0.12  # held at rest, it would be the ball's speed
     assert np.mean(scored) >= 5 / 6
+
+
+def test_the_table_barely_slows_the_rolling_ball_and_the_servo_lags_a_moving_target_by_lag_s() -> None:
+    env = gym.make(ROLLING)
+    try:
+        base = env.unwrapped
+        env.reset(seed=0, options={"ball_xy": (0.62, 0.0), "ball_velocity_xyz": (0.2, 0.0, 0.0)})
+        for _ in range(30):  # 0.5 s, the arm still
+            env.step(np.zeros(3, dtype=np.float32))
+        assert 0.19 < base.world.velocity("ball")[0] < 0.2  # under 0.02 m/s per second: a straight path
+        env.reset(seed=0, options={"ball_xy": (0.62, 0.2)})
+        dt, n, v = base.robot.control_dt_s, base.robot.config.action_scale_m, 0.3
+        for _ in range(25):
+            env.step(np.array([0.0, -v * dt / n, 0.0], dtype=np.float32))
+        lag = (base.robot.tip_xyz()[1] - base.robot.target_xyz[1]) / v
+    finally:
+        env.close()
+    assert lag == pytest.approx(InterceptConfig().lag_s, rel=0.1)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -174,9 +175,16 @@ class AimStriker:
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """Action ``(3,)`` in [-1, 1] for one observation."""
-        c = self.config
         ball, tip, bucket, target = self.layout.read(obs)
-        d = self.direction(ball, bucket)
+        step = self.plan(ball, tip, target, self.direction(ball, bucket), lambda: self.speed(ball, bucket))
+        return np.clip(step / self.n, -1.0, 1.0).astype(np.float32)
+
+    def plan(self, ball: np.ndarray, tip: np.ndarray, target: np.ndarray, d: np.ndarray,
+             speed: Callable[[], float]) -> np.ndarray:
+        """The commanded target's step ``(3,)``, metres: hover to the standoff point behind
+        ``ball`` on the line ``d``, drop to it, settle, then strike along ``d`` at ``speed()``
+        m/s (called only when striking), keeping the target on the line."""
+        c = self.config
         start = ball - d * c.standoff_m
         rel = target - ball
         along = -float(rel @ d)
@@ -185,14 +193,14 @@ class AimStriker:
         settled = (float(np.linalg.norm(target - start)) < 1e-3
                    and float(np.linalg.norm(tip - target)) < c.settle_m)
         if striking or settled:
-            step = d * self.speed(ball, bucket) * self.dt
+            step = d * speed() * self.dt
             if striking:  # keep the target on the (re-estimated) line
                 step = step - (rel + along * d)
         elif float(np.linalg.norm((target - start)[:2])) > 0.01:
             step = start + np.array([0.0, 0.0, c.hover_m]) - target
         else:
             step = start - target
-        return np.clip(step / self.n, -1.0, 1.0).astype(np.float32)
+        return step
 
     def predict(self, obs: np.ndarray, state: object = None, episode_start: object = None,
                 deterministic: bool = True) -> tuple[np.ndarray, None]:
@@ -266,20 +274,5 @@ class InterceptStriker(AimStriker):
         run = max(along_tip - k.contact_m, 0.0) / max(speed, 1e-3)
         time_s = run if on_line else k.settle_s + (c.standoff_m - k.contact_m) / max(speed, 1e-3)
         d, speed = self.strike(ball, bucket, v, time_s)
-        start = ball - d * c.standoff_m
-        rel = goal - ball
-        along = -float(rel @ d)
-        off_line = float(np.linalg.norm(rel + along * d))
-        striking = off_line < 5e-3 and -0.05 < along < c.standoff_m - 1e-4
-        settled = (float(np.linalg.norm(goal - start)) < 1e-3
-                   and float(np.linalg.norm(tip - goal)) < c.settle_m)
-        if striking or settled:
-            step = d * speed * self.dt
-            if striking:  # keep the goal on the (re-estimated) line
-                step = step - (rel + along * d)
-        elif float(np.linalg.norm((goal - start)[:2])) > 0.01:
-            step = start + np.array([0.0, 0.0, c.hover_m]) - goal
-        else:
-            step = start - goal
-        step = step + v * self.dt
+        step = self.plan(ball, tip, goal, d, lambda: speed) + v * self.dt  # aim's, moving with the ball
         return np.clip(step / self.n, -1.0, 1.0).astype(np.float32)

@@ -45,9 +45,10 @@ class BucketStrikeEnv(gym.Env):
     ``bucket_found``, ``detected``, ``window`` (the oracle's: found, no frame, no window; a
     perception wrapper writes its own), ``ball_final_xyz``, ``ball_start_xyz``, ``bucket_xyz``
     (rim height), ``steps``, and on steps ``fouled`` (the arm touched one of the task's
-    ``fail_contacts``: a failed end). Reset options: the level scene's
-    (:class:`sim.levels.PaperScene`, :class:`sim.levels.AimScene`); :meth:`set_range_scale`
-    narrows every later reset's ranges (a curriculum).
+    ``fail_contacts``: a failed end; a ball the task has lost before the strike, such as a
+    rolling ball off the table, ends it as a failure too). Reset options: the level scene's
+    (:class:`sim.levels.PaperScene`, :class:`sim.levels.AimScene`, :class:`sim.levels.RollingScene`);
+    :meth:`set_range_scale` narrows every later reset's ranges (a curriculum).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 15}

@@ -16,6 +16,9 @@ needs a detector::
 - ``BucketStrikeRolling``: the ``rolling`` level (:class:`~rl.env.tasks.RollingTask`): ``aim``
   with the ball already rolling at 0.05-0.3 m/s at reset; oracle and tracker ids only (the
   detector alone gives no velocity).
+- ``BucketStrikeObstacles``: the ``obstacles`` level (:class:`~rl.env.tasks.ObstacleTask`):
+  ``aim`` with one or two posts on the table, which the arm must not touch; oracle id only
+  (the segmentation has no class for the posts yet).
 
 Many envs: ``rl.vec.factory.make_vec_env(rl.resolve_spec(env_id, detector), n_envs, seed)``.
 A new level is a :class:`~rl.env.tasks.Task` subclass and one :func:`register_task` line.
@@ -29,7 +32,7 @@ from __future__ import annotations
 from rl.env.config import EnvConfig, RewardConfig, RolloutConfig
 from rl.env.core import BucketStrikeEnv
 from rl.env.recording import Recorder
-from rl.env.tasks import TASKS, AimTask, PaperTask, RollingTask, Task
+from rl.env.tasks import TASKS, AimTask, ObstacleTask, PaperTask, RollingTask, Task
 from rl.policies.striker import ScriptedStriker, StrikerConfig
 from rl.registry import ENV_IDS, env_config_for, register_task, task_for
 from rl.spec import RunSpec, resolve_spec
@@ -41,6 +44,7 @@ __all__ = [
     "AimTask",
     "BucketStrikeEnv",
     "EnvConfig",
+    "ObstacleTask",
     "PaperTask",
     "Recorder",
     "RollingTask",
@@ -62,3 +66,5 @@ register_task("BucketStrikeAim", AimTask, tracker=True, ball_y_range_m=0.12,
               robot=LEVELS["aim"].robot, calibration="scene")
 register_task("BucketStrikeRolling", RollingTask, tracker=True, detector=False, ball_y_range_m=0.12,
               robot=LEVELS["rolling"].robot, calibration="scene")
+register_task("BucketStrikeObstacles", ObstacleTask, detector=False, ball_y_range_m=0.12,
+              robot=LEVELS["obstacles"].robot, calibration="scene")

@@ -14,7 +14,7 @@ import numpy as np
 
 from kinematics import DEFAULT_ARM, ArmConfig, CameraConfig
 
-__all__ = ["BallConfig", "BucketConfig", "ContactConfig", "MarkerConfig", "PhysicsConfig", "SceneConfig", "TableConfig"]
+__all__ = ["BallConfig", "BucketConfig", "ContactConfig", "MarkerConfig", "ObstacleConfig", "PhysicsConfig", "SceneConfig", "TableConfig"]
 
 RGBA = tuple[float, float, float, float]
 
@@ -39,6 +39,34 @@ class TableConfig:
     """Coefficient of restitution of the table top."""
     rgba: RGBA = (0.55, 0.42, 0.30, 1.0)
     """Colour of the table top."""
+
+
+@dataclass(frozen=True)
+class ObstacleConfig:
+    """Solid posts that may stand on the table (the ``obstacles`` level's): upright cylinders of
+    one height, in ``slots`` places per episode, each of one of ``radii_m``.
+
+    Bullet cannot resize a body, so the world holds one post per slot and radius, and parks the
+    ones an episode does not use far under the table (:meth:`sim.world.World.place_obstacles`).
+    """
+
+    slots: int = 2
+    """Posts an episode may place."""
+    radii_m: tuple[float, ...] = (0.02, 0.03)
+    """The posts' radii, metres."""
+    height_m: float = 0.10
+    """Their height above the table top, metres (the top 75 mm above the ball's centre)."""
+    rgba: RGBA = (0.35, 0.35, 0.38, 1.0)
+    """Colour."""
+
+    def name(self, slot: int, size: int) -> str:
+        """The world's body name of slot ``slot``'s post of radius ``radii_m[size]``."""
+        return f"obstacle{slot}_{size}"
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Every post's body name."""
+        return tuple(self.name(i, k) for i in range(self.slots) for k in range(len(self.radii_m)))
 
 
 @dataclass(frozen=True)
@@ -190,6 +218,8 @@ class SceneConfig:
     """Bat tip position at reset, world, metres (paper 3.1)."""
     markers: MarkerConfig | None = None
     """Calibration markers on the table top (the ``aim`` level's); None: none (the paper's)."""
+    obstacles: ObstacleConfig | None = None
+    """Posts that may stand on the table (the ``obstacles`` level's); None: none."""
 
     @property
     def ball_start_xyz(self) -> tuple[float, float, float]:

@@ -15,12 +15,20 @@ from typing import Any
 import numpy as np
 
 from kinematics import CameraConfig
-from sim.config import BallConfig, BucketConfig, ContactConfig, MarkerConfig, SceneConfig
+from sim.config import (
+    BallConfig,
+    BucketConfig,
+    ContactConfig,
+    MarkerConfig,
+    ObstacleConfig,
+    SceneConfig,
+)
 from sim.robot import RobotConfig
 from sim.world import World
 
-__all__ = ["AIM_MARKERS", "AIM_ROBOT", "AIM_SCENE", "BALL_BAT_RESTITUTION", "LEVELS", "AimScene", "Level", "LevelScene", "PaperScene", "RollingScene",
-           "SceneDraw", "bucket_range", "range_scale", "rolling_spin"]
+__all__ = ["AIM_MARKERS", "AIM_ROBOT", "AIM_SCENE", "BALL_BAT_RESTITUTION", "LEVELS", "OBSTACLE_SCENE", "AimScene",
+           "Level", "LevelScene", "ObstacleScene", "PaperScene", "RollingScene", "SceneDraw", "bucket_range",
+           "distance_to_segment", "range_scale", "rolling_spin"]
 
 
 @dataclass(frozen=True)
@@ -34,6 +42,8 @@ class SceneDraw:
         bucket_rim_xyz: ``(3,)`` the bucket's centre at rim height (what the task aims at).
         ball_spin_xyz: ``(3,)`` its initial angular velocity, rad/s (zero: no spin; a ball that
             rolls without slipping has :func:`rolling_spin` of its velocity).
+        obstacles: the posts standing this episode, ``(x, y, size)`` each (``size`` an index
+            into the world's ``ObstacleConfig.radii_m``); the others are parked.
     """
 
     ball_xyz: np.ndarray
@@ -41,6 +51,7 @@ class SceneDraw:
     bucket_rim_xyz: np.ndarray
     ball_velocity_xyz: np.ndarray = field(default_factory=lambda: np.zeros(3))
     ball_spin_xyz: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    obstacles: tuple[tuple[float, float, int], ...] = ()
 
 
 def rolling_spin(velocity_xyz: np.ndarray, radius_m: float) -> np.ndarray:
@@ -76,6 +87,8 @@ class LevelScene:
         if np.any(draw.ball_velocity_xyz) or np.any(draw.ball_spin_xyz):
             world.set_velocity("ball", draw.ball_velocity_xyz, draw.ball_spin_xyz)
         world.set_base_pose("bucket", draw.bucket_centre_xyz)
+        if world.scene.obstacles is not None:
+            world.place_obstacles(draw.obstacles)
 
 
 @dataclass(frozen=True)
@@ -218,6 +231,103 @@ class RollingScene(AimScene):
         return bool(x0 <= xyz[0] <= x1 and abs(xyz[1]) <= self.region_y_half_m)
 
 
+def distance_to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    """Distance in the table plane from ``p`` to the segment ``a``-``b`` (``(2,)`` or more)."""
+    p, a, b = (np.asarray(v, dtype=float)[:2] for v in (p, a, b))
+    ab = b - a
+    t = float(np.clip((p - a) @ ab / max(float(ab @ ab), 1e-12), 0.0, 1.0))
+    return float(np.linalg.norm(p - (a + t * ab)))
+
+
+@dataclass(frozen=True)
+class ObstacleScene(AimScene):
+    """The ``obstacles`` level's scene: ``aim``'s, with one or two posts on the table.
+
+    After ``aim``'s four draws: post A on the bat tip's straight path from the arm's start to
+    the strike's run-up point (``standoff_m`` behind the ball on the bucket-to-ball line), so
+    that the arm must go over or around it; with probability ``p_beside`` post B beside the
+    ball's line to the bucket, its edge ``gap_range_m`` from the ball's, so that it narrows
+    the angles that score without blocking the line itself. Each post keeps ``clearance_m``
+    from the arm's strike corridor: the line from the run-up point through the ball, and the
+    0.35 m from the ball and from the run-up point back towards the robot's base (the bat and
+    the wrist, radial from the base, hang there at the ball's height). A draw that leaves no
+    place for A is drawn again whole, in the same order, so a seed gives one scene. Posts
+    stand in the camera's view (x >= ``view_x_min_m``) and on the table.
+    """
+
+    start_xy: tuple[float, float] = (0.50, 0.25)
+    """The bat tip's start in the table plane (the level's robot starts there), metres."""
+    standoff_m: float = 0.10
+    """The run-up point's distance behind the ball (the striker's standoff), metres."""
+    path_range: tuple[float, float] = (0.45, 0.85)
+    """Where on the start-to-run-up path post A stands, as fractions of the path."""
+    p_beside: float = 0.5
+    """Chance of post B."""
+    gap_range_m: tuple[float, float] = (0.01, 0.03)
+    """Gap between post B's edge and the ball's edge, measured across the ball's line, metres."""
+    clearance_m: float = 0.04
+    """Gap every post keeps from the strike corridor, metres (the bat's barrel and a margin)."""
+    view_x_min_m: float = 0.58
+    """Posts stand at x >= this (the camera sees the table from x 0.54 m)."""
+    max_draws: int = 1000
+    """Draws before a scene is refused."""
+
+    def draw(self, rng: np.random.Generator, scene: SceneConfig,
+             options: dict[str, Any] | None = None) -> SceneDraw:
+        """``aim``'s draw, then post A's place and size, then B's chance, place and size."""
+        o = scene.obstacles
+        if o is None:
+            raise ValueError("the obstacles level needs a world with obstacle posts (SceneConfig.obstacles)")
+        for _ in range(self.max_draws):
+            base = super().draw(rng, scene, options)
+            posts = self._posts(rng, scene, base)
+            if posts is not None:
+                return replace(base, obstacles=posts)
+        raise ValueError(f"no place for the obstacle posts in {self.max_draws} draws: "
+                         "narrow path_range or clearance_m")
+
+    def corridor(self, draw: SceneDraw) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The strike corridor's segments in the table plane (every post keeps clear of them)."""
+        ball, bucket = draw.ball_xyz[:2], draw.bucket_rim_xyz[:2]
+        d = (bucket - ball) / max(float(np.linalg.norm(bucket - ball)), 1e-9)
+        run_up = ball - d * self.standoff_m
+        back = [p - 0.35 * p / max(float(np.linalg.norm(p)), 1e-9) for p in (ball, run_up)]
+        return [(run_up, ball), (ball, back[0]), (run_up, back[1])]
+
+    def _posts(self, rng: np.random.Generator, scene: SceneConfig,
+               base: SceneDraw) -> tuple[tuple[float, float, int], ...] | None:
+        o, t = scene.obstacles, scene.table
+        assert o is not None
+        corridor = self.corridor(base)
+        ball, bucket = base.ball_xyz[:2], base.bucket_rim_xyz[:2]
+        d = (bucket - ball) / max(float(np.linalg.norm(bucket - ball)), 1e-9)
+        run_up = ball - d * self.standoff_m
+        r_ball = scene.ball.radius
+        size_a, f = int(rng.integers(len(o.radii_m))), float(rng.uniform(*self.path_range))
+        beside, size_b = bool(rng.random() < self.p_beside), int(rng.integers(len(o.radii_m)))
+        along, side, gap = float(rng.uniform(0.3, 0.9)), float(rng.choice([-1.0, 1.0])), float(rng.uniform(*self.gap_range_m))
+        start = np.asarray(self.start_xy, dtype=float)
+        a = start + f * (run_up - start)
+        r_a = o.radii_m[size_a]
+        if not self._clear(a, r_a, corridor, ball, r_ball, t) or np.linalg.norm(a - ball) < r_a + r_ball + 0.03:
+            return None
+        posts = [(float(a[0]), float(a[1]), size_a)]
+        if beside and o.slots > 1:
+            r_b = o.radii_m[size_b]
+            edge_run = (t.x_max - r_b - ball[0]) / max(float(d[0]), 1e-3)  # the line's run on the table
+            normal = np.array([-d[1], d[0]]) * side
+            b = ball + d * along * edge_run + normal * (r_ball + gap + r_b)
+            if (self._clear(b, r_b, corridor, ball, r_ball, t) and np.linalg.norm(b - a) > r_a + r_b + 0.03
+                    and b[0] + r_b <= t.x_max):
+                posts.append((float(b[0]), float(b[1]), size_b))
+        return tuple(posts)
+
+    def _clear(self, p: np.ndarray, r: float, corridor: list[tuple[np.ndarray, np.ndarray]],
+               ball: np.ndarray, r_ball: float, table: Any) -> bool:
+        in_view = p[0] >= self.view_x_min_m and p[0] + r <= table.x_max and abs(p[1]) + r <= table.half_width
+        return in_view and all(distance_to_segment(p, u, w) >= r + self.clearance_m for u, w in corridor)
+
+
 BALL_BAT_RESTITUTION = 0.89
 """Coefficient of restitution of the ball on the bat in the ``aim`` level. A golf ball (our
 46 g ball) dropped on a hard surface rebounds with 0.89-0.91 (Titleist Pro V1x 0.893, Pro V1
@@ -249,6 +359,11 @@ further out and wider (x 0.54-1.16 m, |y| <= 0.31 m at the table top) so that ev
 perception find each episode's camera."""
 
 
+OBSTACLE_SCENE = replace(AIM_SCENE, obstacles=ObstacleConfig(), start_tip_xyz=(0.50, 0.25, 0.20))
+"""The ``obstacles`` level's world: ``aim``'s with two slots of posts 0.10 m tall (radius 20 or
+30 mm), and the arm starting to the side (tip at (0.50, 0.25, 0.20), just out of the camera's
+view) so that its way to the strike crosses the table."""
+
 AIM_ROBOT = RobotConfig(workspace_min_xyz=(0.35, -0.25, -0.03), interpolate=True)
 """The ``aim`` level's robot (rl's ``BucketStrikeAim`` ids, datagen's sequences): its tip may go
 3 cm below z = 0, to strike the smaller balls at their centre; the servo loop interpolates."""
@@ -269,6 +384,7 @@ LEVELS: dict[str, Level] = {
     "paper": Level(SceneConfig(), PaperScene()),
     "aim": Level(AIM_SCENE, AimScene(), AIM_ROBOT, solid_distractors=True),
     "rolling": Level(AIM_SCENE, RollingScene(), AIM_ROBOT, solid_distractors=True),
+    "obstacles": Level(OBSTACLE_SCENE, ObstacleScene(), AIM_ROBOT, solid_distractors=True),
 }
 """Each level by name, for what stages a level outside rl (datagen)."""
 

@@ -28,6 +28,10 @@ with quiet_c_output():  # pybullet prints its build time (to fd 2) when first im
 __all__ = ["World"]
 
 
+_PARKED_Z = -5.0
+"""Where an unused obstacle post waits, metres (far under the table and the bucket)."""
+
+
 class World:
     """The arm, table, ball and bucket in one PyBullet physics client.
 
@@ -64,6 +68,8 @@ class World:
         self._add_bucket()
         if s.markers is not None:
             self._add_markers()
+        if s.obstacles is not None:
+            self._add_obstacles()
         # In the paper's level the arm never touches the table (the bat swings above it);
         # filtering the pair keeps grazing contacts from stalling the joints.
         if not s.contacts.arm_table_collision:
@@ -156,6 +162,35 @@ class World:
             vis = c.createVisualShape(pb.GEOM_MESH, vertices=vertices.tolist(), indices=indices.tolist(),
                                       normals=[[0.0, 0.0, 1.0]] * len(vertices), rgbaColor=list(rgba))
             self._register(name, c.createMultiBody(0.0, -1, vis, [0.0, 0.0, 0.0]), "table")
+
+    def _add_obstacles(self) -> None:
+        """One static upright cylinder per slot and radius, parked (:meth:`place_obstacles`).
+        Labelled background in the masks until the segmentation has a class for them."""
+        o, c = self.scene.obstacles, self.client
+        assert o is not None
+        for slot in range(o.slots):
+            for k, r in enumerate(o.radii_m):
+                col = c.createCollisionShape(pb.GEOM_CYLINDER, radius=r, height=o.height_m)
+                vis = c.createVisualShape(pb.GEOM_CYLINDER, radius=r, length=o.height_m, rgbaColor=list(o.rgba))
+                body = c.createMultiBody(0.0, col, vis, [0.0, 0.0, _PARKED_Z])
+                self._register(o.name(slot, k), body, "background")
+
+    def place_obstacles(self, posts: Sequence[tuple[float, float, int]]) -> None:
+        """Stand post ``i`` at ``posts[i] = (x, y, size)`` (``size`` an index into the radii) on
+        the table; park every other post (slots beyond ``len(posts)``, and the other sizes)."""
+        o = self.scene.obstacles
+        if o is None:
+            if posts:
+                raise ValueError("this world has no obstacles (SceneConfig.obstacles is None)")
+            return
+        if len(posts) > o.slots:
+            raise ValueError(f"{len(posts)} posts for {o.slots} obstacle slots")
+        z = self.scene.table.top_z + o.height_m / 2.0
+        for slot in range(o.slots):
+            for k in range(len(o.radii_m)):
+                here = slot < len(posts) and int(posts[slot][2]) == k
+                xyz = [float(posts[slot][0]), float(posts[slot][1]), z] if here else [0.0, 0.0, _PARKED_Z]
+                self.client.resetBasePositionAndOrientation(self.bodies[o.name(slot, k)], xyz, [0, 0, 0, 1])
 
     def _static_boxes(
         self,

@@ -105,7 +105,8 @@ class BucketStrikeEnv(gym.Env):
         metres, world) and ball velocity (m/s; None: zero); the tip is the robot's (FK of the
         measured joints) unless given."""
         tip = self.robot.tip_xyz() if tip_xyz is None else tip_xyz
-        return self.task.layout.build(ball_xyz, tip, bucket_xyz, self.robot.target_xyz, ball_velocity_xyz)
+        obs = self.task.layout.build(ball_xyz, tip, bucket_xyz, self.robot.target_xyz, ball_velocity_xyz)
+        return self.task.own_slots(obs)
 
     def _observe(self, tip: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
         return self.observation(*self.truth(), tip_xyz=tip), dict(_ORACLE_INFO)

@@ -14,6 +14,8 @@ metres::
 The ``aim`` level's :data:`AIM_LAYOUT` adds ``ball_velocity`` (18:21, m/s): zero while
 the ball rests, the true velocity in oracle mode, and what a tracker estimates once one
 is in the loop (the detector alone leaves it zero).
+The ``obstacles`` level's :data:`OBSTACLE_LAYOUT` adds two posts (21:29: x, y, radius and
+top z each, zeros for an empty slot), which its task writes.
 
 The perception part (ball and bucket, and the vectors that use them) is what a
 perception source supplies; :meth:`ObservationLayout.with_estimate` rewrites just that.
@@ -24,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 from gymnasium import spaces
 
-__all__ = ["AIM_LAYOUT", "OBS_BOUND", "PAPER_LAYOUT", "ObservationLayout"]
+__all__ = ["AIM_LAYOUT", "OBSTACLE_LAYOUT", "OBS_BOUND", "PAPER_LAYOUT", "ObservationLayout"]
 
 OBS_BOUND = 2.0
 """Every entry lies in [-OBS_BOUND, OBS_BOUND] metres (values are clipped to it)."""
@@ -41,15 +43,25 @@ class ObservationLayout:
         bucket_to_ball: bucket - ball.
         lag: commanded tip target - tip (the controller's lag).
         ball_velocity: the ball's velocity, m/s (None: the layout has no such slot).
+        obstacles: the obstacle posts, four floats each (x, y, radius, top z; zeros: no post in
+            that slot), which the task writes (None: no such slots).
         size: length of the vector (a task may add slots of its own after these).
     """
 
     def __init__(self, ball: slice = slice(0, 3), tip: slice = slice(3, 6), bucket: slice = slice(6, 9),
                  ball_to_tip: slice = slice(9, 12), bucket_to_ball: slice = slice(12, 15),
-                 lag: slice = slice(15, 18), ball_velocity: slice | None = None, size: int = 18) -> None:
+                 lag: slice = slice(15, 18), ball_velocity: slice | None = None, obstacles: slice | None = None,
+                 size: int = 18) -> None:
         self.ball, self.tip, self.bucket = ball, tip, bucket
         self.ball_to_tip, self.bucket_to_ball, self.lag, self.size = ball_to_tip, bucket_to_ball, lag, size
-        self.ball_velocity = ball_velocity
+        self.ball_velocity, self.obstacles = ball_velocity, obstacles
+
+    def posts(self, obs: np.ndarray) -> np.ndarray:
+        """The obstacle posts ``(k, 4)`` (x, y, radius, top z) standing in ``obs`` (none: ``(0, 4)``)."""
+        if self.obstacles is None:
+            return np.zeros((0, 4))
+        p = np.asarray(obs[self.obstacles], dtype=float).reshape(-1, 4)
+        return p[p[:, 2] > 0]
 
     def space(self) -> spaces.Box:
         """The ``Box(-2, 2, (size,), float32)`` observation space."""
@@ -93,3 +105,5 @@ PAPER_LAYOUT = ObservationLayout()
 """The paper's eq. 1 layout plus the controller's lag: 18 floats."""
 AIM_LAYOUT = ObservationLayout(ball_velocity=slice(18, 21), size=21)
 """The paper's layout plus the ball's velocity: 21 floats."""
+OBSTACLE_LAYOUT = ObservationLayout(ball_velocity=slice(18, 21), obstacles=slice(21, 29), size=29)
+"""``aim``'s layout plus two obstacle posts (x, y, radius, top z each): 29 floats."""

@@ -19,12 +19,20 @@ import numpy as np
 
 from armstrike import UserError
 from rl.env.config import EnvConfig
-from rl.env.observation import AIM_LAYOUT, PAPER_LAYOUT, ObservationLayout
+from rl.env.observation import AIM_LAYOUT, OBSTACLE_LAYOUT, PAPER_LAYOUT, ObservationLayout
 from rl.env.rewards import phase1_reward, phase2_reward
 from sim import SceneConfig, World
-from sim.levels import LEVELS, AimScene, LevelScene, PaperScene, RollingScene, SceneDraw
+from sim.levels import (
+    LEVELS,
+    AimScene,
+    LevelScene,
+    ObstacleScene,
+    PaperScene,
+    RollingScene,
+    SceneDraw,
+)
 
-__all__ = ["TASKS", "AimTask", "Outcome", "PaperTask", "RollingTask", "RolloutHook", "RolloutState", "Task", "task_class"]
+__all__ = ["TASKS", "AimTask", "ObstacleTask", "Outcome", "PaperTask", "RollingTask", "RolloutHook", "RolloutState", "Task", "task_class"]
 
 
 @dataclass(frozen=True)
@@ -106,6 +114,10 @@ class Task:
         self.draw = self.level.draw(rng, self.scene, options)
         self.level.stage(world, self.draw)
         return self.draw
+
+    def own_slots(self, obs: np.ndarray) -> np.ndarray:
+        """Write the task's own observation slots into ``obs`` (none here)."""
+        return obs
 
     def ball_lost(self, world: World) -> bool:
         """Whether the ball is out of play before the strike (a failed end); never, for a ball
@@ -230,7 +242,52 @@ class RollingTask(AimTask):
         return float(world.position("ball")[2]) < self.scene.table.top_z
 
 
-TASKS: dict[str, type[Task]] = {"paper": PaperTask, "aim": AimTask, "rolling": RollingTask}
+_OBSTACLES = LEVELS["obstacles"].world.obstacles
+assert _OBSTACLES is not None
+
+
+class ObstacleTask(AimTask):
+    """The ``obstacles`` level: ``aim`` with one or two posts on the table
+    (:class:`sim.levels.ObstacleScene`): one on the arm's way from its start (to the side) to
+    the strike, one at times beside the ball's line to the bucket. An arm that touches a post
+    fails the episode, as one that touches the table does. The observation adds the posts
+    (:data:`rl.env.observation.OBSTACLE_LAYOUT`), the simulator's in oracle mode."""
+
+    name = "obstacles"
+    layout = OBSTACLE_LAYOUT
+    world = LEVELS["obstacles"].world
+    fail_contacts = ("table", *_OBSTACLES.names)
+    solid_distractors = LEVELS["obstacles"].solid_distractors
+
+    def make_scene(self, config: EnvConfig) -> LevelScene:
+        """``aim``'s ranges with the posts (and pinned x, if set)."""
+        aim = super().make_scene(config)
+        assert isinstance(aim, AimScene)
+        return ObstacleScene(ball_x_range_m=aim.ball_x_range_m, ball_y_range_m=aim.ball_y_range_m)
+
+    def corridor(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """``aim``'s, and the arm's way from its start to the run-up (distractors keep clear)."""
+        assert self.draw is not None, "reset() first"
+        level = self.level
+        assert isinstance(level, ObstacleScene)
+        run_up = level.corridor(self.draw)[0][0]
+        start = np.array([*level.start_xy, self.draw.ball_xyz[2]])
+        posts = [(np.array([x, y, 0.0]), np.array([x, y, 0.0])) for x, y, _ in self.draw.obstacles]
+        return [*super().corridor(), (start, np.array([*run_up, start[2]])), *posts]
+
+    def own_slots(self, obs: np.ndarray) -> np.ndarray:
+        """The posts standing: x, y, radius, top z (metres, world), zeros for an empty slot."""
+        assert self.draw is not None, "reset() first"
+        o, top = _OBSTACLES, self.scene.table.top_z
+        posts = np.zeros((o.slots, 4))
+        for i, (x, y, k) in enumerate(self.draw.obstacles):
+            posts[i] = (x, y, o.radii_m[k], top + o.height_m)
+        obs[self.layout.obstacles] = posts.ravel()  # type: ignore[index]
+        return obs
+
+
+TASKS: dict[str, type[Task]] = {"paper": PaperTask, "aim": AimTask, "rolling": RollingTask,
+                                "obstacles": ObstacleTask}
 """Every task by its name (filled by :func:`rl.register_task`)."""
 
 

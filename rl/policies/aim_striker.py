@@ -31,7 +31,7 @@ from rl.env.rewards import strike_direction
 from sim import SceneConfig
 
 __all__ = ["DEFAULT_MODEL_PATH", "AimStriker", "AimStrikerConfig", "InterceptConfig", "InterceptStriker", "LandingModel",
-           "geometry_key"]
+           "ObstacleStriker", "geometry_key"]
 
 DEFAULT_MODEL_PATH = Path(__file__).parents[1] / "models" / "aim_landing.json"
 """The committed landing model of the ``aim`` level (``python -m rl scan`` rewrites it)."""
@@ -39,8 +39,9 @@ DEFAULT_MODEL_PATH = Path(__file__).parents[1] / "models" / "aim_landing.json"
 
 def geometry_key(scene: SceneConfig, robot: Any) -> str:
     """A short hash of everything a landing model depends on: the world and the robot (not the
-    calibration markers, which are paint: visual only)."""
-    world = {k: v for k, v in asdict(scene).items() if k != "markers"}
+    calibration markers, which are paint: visual only, nor the obstacle posts, which a level
+    stands off the strike's line)."""
+    world = {k: v for k, v in asdict(scene).items() if k not in ("markers", "obstacles")}
     blob = json.dumps({"scene": world, "robot": asdict(robot)}, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
@@ -180,11 +181,13 @@ class AimStriker:
         return np.clip(step / self.n, -1.0, 1.0).astype(np.float32)
 
     def plan(self, ball: np.ndarray, tip: np.ndarray, target: np.ndarray, d: np.ndarray,
-             speed: Callable[[], float]) -> np.ndarray:
+             speed: Callable[[], float], hover_m: float | None = None) -> np.ndarray:
         """The commanded target's step ``(3,)``, metres: hover to the standoff point behind
-        ``ball`` on the line ``d``, drop to it, settle, then strike along ``d`` at ``speed()``
-        m/s (called only when striking), keeping the target on the line."""
+        ``ball`` on the line ``d`` (``hover_m`` above the ball's centre; None: the config's),
+        drop to it, settle, then strike along ``d`` at ``speed()`` m/s (called only when
+        striking), keeping the target on the line."""
         c = self.config
+        hover = c.hover_m if hover_m is None else hover_m
         start = ball - d * c.standoff_m
         rel = target - ball
         along = -float(rel @ d)
@@ -197,7 +200,7 @@ class AimStriker:
             if striking:  # keep the target on the (re-estimated) line
                 step = step - (rel + along * d)
         elif float(np.linalg.norm((target - start)[:2])) > 0.01:
-            step = start + np.array([0.0, 0.0, c.hover_m]) - target
+            step = start + np.array([0.0, 0.0, hover]) - target
         else:
             step = start - target
         return step
@@ -209,6 +212,35 @@ class AimStriker:
         if obs.ndim == 1:
             return self.act(obs), None
         return np.stack([self.act(o) for o in obs]), None
+
+
+class ObstacleStriker(AimStriker):
+    """:class:`AimStriker` on a table with posts: the ``obstacles`` level's striker.
+
+    It reads the posts from the observation and crosses to the run-up point high enough to
+    clear the tallest (its top, the bat's barrel radius and ``clearance_m``), then drops
+    straight down to the run-up point, which the level keeps clear of every post, and strikes
+    as ``aim``'s does. The bat is radial from the robot's base, so at that height it and the
+    wrist clear the posts as well. Without posts it acts as :class:`AimStriker`.
+
+    Args:
+        clearance_m: the gap kept above a post's top, metres; the rest as :class:`AimStriker`.
+    """
+
+    def __init__(self, *args: Any, clearance_m: float = 0.02, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.clearance_m = clearance_m
+        self.barrel_m = SceneConfig().arm.bat.barrel_radius
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Action ``(3,)`` in [-1, 1] for one observation."""
+        ball, tip, bucket, target = self.layout.read(obs)
+        posts = self.layout.posts(obs)
+        hover = None
+        if len(posts):
+            hover = max(self.config.hover_m, float(posts[:, 3].max()) + self.barrel_m + self.clearance_m - ball[2])
+        step = self.plan(ball, tip, target, self.direction(ball, bucket), lambda: self.speed(ball, bucket), hover)
+        return np.clip(step / self.n, -1.0, 1.0).astype(np.float32)
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rl.policies.aim_striker import AimStriker, InterceptStriker
+from rl.policies.aim_striker import AimStriker, InterceptStriker, ObstacleStriker
 
 __all__ = ["InterceptPusher", "NoAimPusher", "RandomPolicy", "scripted_for"]
 
@@ -56,7 +56,7 @@ class InterceptPusher(InterceptStriker):
 
 
 _SCRIPTED: dict[str, tuple[type[AimStriker], type[AimStriker] | None]] = {
-    "rolling": (InterceptStriker, InterceptPusher)}
+    "rolling": (InterceptStriker, InterceptPusher), "obstacles": (ObstacleStriker, None)}
 
 
 def scripted_for(task: str) -> tuple[type[AimStriker], type[AimStriker] | None]:

@@ -1,0 +1,92 @@
+"""The ``obstacles`` level: its posts, its id, the touch that fails, the striker that goes over them."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import rl
+from rl.env.observation import OBSTACLE_LAYOUT
+from rl.policies.aim_striker import AimStriker, LandingModel, ObstacleStriker
+from rl.policies.baselines import NoAimPusher, scripted_for
+from sim import World
+from sim.levels import LEVELS, OBSTACLE_SCENE, ObstacleScene, distance_to_segment
+
+OBSTACLES = "BucketStrikeObstacles-Oracle-v0"
+
+
+def _episode(env, policy, seed: int) -> dict:  # noqa: ANN001
+    obs, info = env.reset(seed=seed)
+    for _ in range(env.unwrapped.config.max_steps):
+        obs, _, term, trunc, info = env.step(policy.predict(obs)[0])
+        if term or trunc:
+            break
+    return info
+
+
+def test_post_a_stands_on_the_arms_way_and_every_post_keeps_clear_of_the_strike() -> None:
+    level, rng, o = ObstacleScene(), np.random.default_rng(0), OBSTACLE_SCENE.obstacles
+    draws = [level.draw(rng, OBSTACLE_SCENE) for _ in range(200)]
+    counts = np.bincount([len(d.obstacles) for d in draws], minlength=3)
+    assert counts[0] == 0 and counts[1] > 50 and counts[2] > 50  # one or two posts
+    for d in draws:
+        corridor = level.corridor(d)
+        run_up = corridor[0][0]
+        for k, (x, y, size) in enumerate(d.obstacles):
+            r = o.radii_m[size]
+            assert x >= level.view_x_min_m and x + r <= OBSTACLE_SCENE.table.x_max
+            assert all(distance_to_segment(np.array([x, y]), a, b) >= r + level.clearance_m for a, b in corridor)
+            if k == 0:  # A: on the straight way from the arm's start to the run-up point
+                assert distance_to_segment(np.array([x, y]), np.array(level.start_xy), run_up) < 1e-9
+    again = ObstacleScene().draw(np.random.default_rng(0), OBSTACLE_SCENE)
+    assert again.obstacles == draws[0].obstacles  # a seed gives one scene
+    with pytest.raises(ValueError, match="needs a world with obstacle posts"):
+        level.draw(rng, LEVELS["aim"].world)
+
+
+def test_the_world_stands_the_drawn_posts_and_parks_the_rest() -> None:
+    world = World(OBSTACLE_SCENE)
+    try:
+        o = OBSTACLE_SCENE.obstacles
+        world.place_obstacles([(0.6, 0.1, 1)])
+        top = OBSTACLE_SCENE.table.top_z
+        np.testing.assert_allclose(world.position(o.name(0, 1)), [0.6, 0.1, top + o.height_m / 2])
+        for name in o.names:
+            if name != o.name(0, 1):
+                assert world.position(name)[2] < -1
+        with pytest.raises(ValueError, match="3 posts for 2 obstacle slots"):
+            world.place_obstacles([(0.6, 0.1, 0)] * 3)
+    finally:
+        world.close()
+
+
+def test_the_observation_carries_the_posts_and_a_touch_fails_the_episode() -> None:
+    assert OBSTACLES in rl.ENV_IDS and "BucketStrikeObstacles-Detector-v0" not in rl.ENV_IDS
+    env = gym.make(OBSTACLES)
+    try:
+        obs, _ = env.reset(seed=7)
+        draw, o = env.unwrapped.task.draw, OBSTACLE_SCENE.obstacles
+        posts = OBSTACLE_LAYOUT.posts(obs)
+        assert len(posts) == len(draw.obstacles) and obs.shape == (29,)
+        for (x, y, k), p in zip(draw.obstacles, posts, strict=True):
+            np.testing.assert_allclose(p, [x, y, o.radii_m[k], OBSTACLE_SCENE.table.top_z + o.height_m], atol=1e-6)
+        naive = AimStriker.for_env(env, LandingModel.load())  # hovers 5 cm above the ball: into post A
+        infos = [_episode(env, naive, 10 + k) for k in range(10)]
+    finally:
+        env.close()
+    assert sum(i["fouled"] and not i["contact"] for i in infos) >= 8
+    assert not any(i["is_success"] and i["fouled"] for i in infos)
+
+
+def test_the_obstacle_striker_goes_over_the_posts_and_the_pusher_does_not() -> None:
+    assert scripted_for("obstacles") == (ObstacleStriker, None)
+    env = gym.make(OBSTACLES)
+    try:
+        striker = ObstacleStriker.for_env(env, LandingModel.load())
+        pusher = NoAimPusher.for_env(env, None, speed_mps=0.8)
+        scored = [_episode(env, striker, 200 + k)["is_success"] for k in range(20)]
+        pushed = [_episode(env, pusher, 200 + k)["is_success"] for k in range(20)]
+    finally:
+        env.close()
+    assert np.mean(scored) >= 0.9 and np.mean(pushed) <= 0.2

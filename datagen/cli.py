@@ -62,7 +62,8 @@ class _RenderCommon:
         check_at_least("--shard-size", shard_size)
         check_choice("--preset", self.preset, sorted(PRESETS))
         check_choice("--backend", self.backend, ("local", "ray"))
-        check_choice("--level", level, list(LEVELS))
+        check_choice("--level", level, [k for k, v in LEVELS.items() if v.world.obstacles is None],
+                     "the obstacles level's posts have no class in the masks yet")
 
 
 @dataclass(frozen=True)

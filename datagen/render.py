@@ -118,8 +118,9 @@ def job_config(job: ShardedJob) -> dict[str, Any]:
     for key in _OMITTED_WHEN_NONE:
         if key in config and config[key] is None:
             del config[key]
-    if isinstance(config.get("scene"), dict) and config["scene"].get("markers", 0) is None:
-        del config["scene"]["markers"]  # SceneConfig.markers, likewise (the paper level has none)
+    for key in ("markers", "obstacles"):  # SceneConfig's, likewise (the levels without them)
+        if isinstance(config.get("scene"), dict) and config["scene"].get(key, 0) is None:
+            del config["scene"][key]
     return json.loads(json.dumps(config))
 
 

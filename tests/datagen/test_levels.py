@@ -25,7 +25,9 @@ def test_aim_render_spreads_its_buckets_over_the_level_range(tmp_path: Path, cap
     assert main(["render", "--out", str(out), "--level", "aim", *argv]) == 0
     (x0, x1), (y0, y1) = bucket_range(LEVELS["aim"].scene)
     config = json.loads((out / "dataset.json").read_text())["config"]
-    assert config["scene"] == json.loads(json.dumps(dataclasses.asdict(AIM_SCENE)))
+    scene = dataclasses.asdict(AIM_SCENE)
+    assert scene.pop("obstacles") is None  # a world without them writes no such key (older manifests' bytes)
+    assert config["scene"] == json.loads(json.dumps(scene))
     assert config["bucket_xy_range_m"] == [[x0, x1], [y0, y1]]
     nominal = np.asarray(AIM_SCENE.bucket.centre_xyz)
     xyz = []
@@ -86,3 +88,11 @@ def test_paper_draws_are_as_before_the_levels(tiny_dataset: Path) -> None:
                       sort_keys=True)
     assert hashlib.sha256(blob.encode()).hexdigest() == \
         "135ba0b497b2d6e8ecd310a370e01925049df6be657b7c5e926013671aab1c3c"
+
+
+def test_the_obstacles_level_is_refused_until_its_posts_have_a_mask_class(tmp_path: Path, capsys) -> None:
+    assert main(["render", "--out", str(tmp_path / "o"), "--level", "obstacles", "--frames", "2"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["error: unknown --level 'obstacles': use one of paper, aim, rolling; "
+                   "the obstacles level's posts have no class in the masks yet"]
+    assert not (tmp_path / "o").exists()

@@ -263,8 +263,8 @@ class ObstacleScene(AimScene):
     """Where on the start-to-run-up path post A stands, as fractions of the path."""
     p_beside: float = 0.5
     """Chance of post B."""
-    gap_range_m: tuple[float, float] = (0.01, 0.03)
-    """Gap between post B's edge and the ball's edge, measured across the ball's line, metres."""
+    gap_range_m: tuple[float, float] = (0.004, 0.012)
+    """Gap between post B's edge and the ball's edge, across the ball's line, metres."""
     clearance_m: float = 0.04
     """Gap every post keeps from the strike corridor, metres (the bat's barrel and a margin)."""
     view_x_min_m: float = 0.58

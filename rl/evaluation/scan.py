@@ -7,8 +7,8 @@ Two parts, both from seeded strikes in the oracle env:
    that nothing stops the ball; a grid of commanded speeds. Each strike's travel to where
    the ball's centre passes the rim height is fitted by :class:`rl.policies.aim_striker.LandingModel`
    (written to ``--model``, by default the committed ``rl/models/aim_landing.json``).
-2. **Tolerance.** The fitted striker on the level's own resets, its speed scaled and its
-   direction turned: success against each, with the window where it stays at least half
+2. **Tolerance.** The fitted striker (the level's own: :func:`rl.policies.baselines.scripted_for`)
+   on the level's own resets, its speed scaled and its direction turned: success against each, with the window where it stays at least half
    of the unperturbed success (``tolerance.json``, ``tolerance.png``).
 """
 
@@ -26,7 +26,8 @@ from rl.env.rewards import strike_direction
 from rl.evaluation.plots import plot_success_curves
 from rl.evaluation.rollouts import run_episodes, wilson_interval
 from rl.policies.aim_striker import DEFAULT_MODEL_PATH, AimStriker, LandingModel, geometry_key
-from rl.registry import ENV_IDS, env_config_for
+from rl.policies.baselines import scripted_for
+from rl.registry import ENV_IDS, env_config_for, task_for
 from rl.spec import resolve_spec
 from rl.vec.factory import make_vec_env
 
@@ -44,7 +45,11 @@ class ScanArgs:
     speeds: tuple[float, float] = (0.3, 1.6)
     """Range of commanded strike speeds scanned, m/s."""
     model: Path | None = None
-    """Where to write the fitted model; None: the committed rl/models/aim_landing.json."""
+    """Where to write the fitted model (with --no-fit: the model to read); None: the committed
+    rl/models/aim_landing.json."""
+    fit: bool = True
+    """Run the landing scan and fit the model (--no-fit: read --model and measure only the
+    tolerance, of the level's own striker, as on the rolling and obstacles levels)."""
     episodes: int = 100
     """Level resets per point of the tolerance curves (0: skip them)."""
     speed_scales: tuple[float, ...] = (0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4, 1.6)
@@ -60,6 +65,8 @@ class ScanArgs:
 
     def __post_init__(self) -> None:
         check_at_least("--strikes", self.strikes, 20, hint="the model has six coefficients")
+        if not self.fit and self.episodes <= 0:
+            raise UserError("--no-fit with --episodes 0 measures nothing: give --episodes N")
         low, high = (check_range("--speeds", v, 0, low_open=True) for v in self.speeds)
         if low >= high:
             raise UserError(f"--speeds {low:g} {high:g}: give the lower speed first, then a higher one")
@@ -125,14 +132,14 @@ def tolerance_scan(env_id: str, model: LandingModel, episodes: int, factors: dic
     venv = make_vec_env(spec, n_envs, seed, "pool" if n_envs > 1 else "dummy")
     try:
         n, dt = spec.config.robot.action_scale_m, spec.scene.physics.control_dt_s
-        layout = spec.task.layout
+        layout, striker_class = spec.task.layout, scripted_for(spec.task.name)[0]
         curves: dict[str, list[dict[str, float]]] = {}
         for name, values in factors.items():
             rows = []
             for value in values:
                 kw = ({"speed_scale": value} if name == "speed_scale" else
                       {"angle_offset_rad": math.radians(value)})
-                striker = AimStriker(n, dt, model, layout, **kw)
+                striker = striker_class(n, dt, model, layout, **kw)
                 res = run_episodes(venv, striker, episodes, seed)
                 k = sum(r.success for r in res)
                 lo, hi = wilson_interval(k, episodes)
@@ -159,13 +166,10 @@ def window(rows: list[dict[str, float]], centre: float) -> tuple[float, float]:
     return values[lo], values[hi]
 
 
-def scan(args: ScanArgs) -> int:
-    """Run the landing scan, fit and write the model, then the tolerance curves."""
+def _fit(args: ScanArgs, model_path: Path) -> LandingModel:
+    """The landing scan and the model's fit: written to ``model_path`` and ``landing.csv``."""
     import gymnasium as gym
 
-    if args.env not in ENV_IDS or env_config_for(args.env).source != "oracle":
-        raise UserError(f"--env {args.env}: pass an oracle id of a level with a landing model "
-                        "(BucketStrikeAim-Oracle-v0)")
     args.out.mkdir(parents=True, exist_ok=True)
     env = gym.make(args.env)
     base = env.unwrapped
@@ -179,7 +183,6 @@ def scan(args: ScanArgs) -> int:
         raise UserError(f"only {int(ok.sum())} of {args.strikes} strikes left the table: raise --speeds")
     model = LandingModel.fit(data["v"][ok], data["s"][ok], data["travel"][ok], base.scene.table.x_max,
                              geometry_key(base.scene, base.config.robot))
-    model_path = args.model if args.model is not None else DEFAULT_MODEL_PATH
     model_path.parent.mkdir(parents=True, exist_ok=True)
     model.save(model_path)
     rows = np.column_stack([data[k] for k in ("v", "s", "travel", "launch")])
@@ -187,8 +190,22 @@ def scan(args: ScanArgs) -> int:
                comments="", fmt="%.6g")
     print(f"landing model: {ok.sum()} of {args.strikes} strikes crossed the rim height; RMS residual "
           f"{model.rms_m * 1000:.1f} mm; written to {model_path}")
+    return model
+
+
+def scan(args: ScanArgs) -> int:
+    """Run the landing scan, fit and write the model (unless ``--no-fit``), then the tolerance curves."""
+    if args.env not in ENV_IDS or env_config_for(args.env).source != "oracle":
+        raise UserError(f"--env {args.env}: pass an oracle id of a level with a landing model "
+                        "(BucketStrikeAim-Oracle-v0)")
+    if args.fit and task_for(args.env).name != "aim":
+        raise UserError(f"--env {args.env}: the landing model is fitted on the aim level, where the ball rests "
+                        "and nothing stands in its way: pass --no-fit to measure this level's tolerance")
+    model_path = args.model if args.model is not None else DEFAULT_MODEL_PATH
+    model = _fit(args, model_path) if args.fit else LandingModel.load(model_path)
     if args.episodes <= 0:
         return 0
+    args.out.mkdir(parents=True, exist_ok=True)
     factors = {"speed_scale": args.speed_scales, "angle_deg": args.angles_deg}
     with progress(total=sum(map(len, factors.values())), desc="tolerance", unit="point") as bar:
         curves = tolerance_scan(args.env, model, args.episodes, factors, args.seed + 1, args.n_envs, bar)
@@ -202,7 +219,7 @@ def scan(args: ScanArgs) -> int:
                                               "ci_high": r["hi"]} for r in curves[name]]})
               for name, label in (("speed_scale", "speed / model's speed"), ("angle_deg", "direction turned by (deg)"))]
     plot_success_curves(panels, args.out / "tolerance.png",
-                        "aim level: the scripted striker's tolerance (95% Wilson intervals)")
+                        f"{args.env}: the scripted striker's tolerance (95% Wilson intervals)")
     print(f"striker at the model's speed: {at_model['success']:.0%} of {args.episodes}; success stays at "
           f"least half of that for speed x{speed_win[0]:g} to x{speed_win[1]:g} and a turn of "
           f"{angle_win[0]:g} to {angle_win[1]:g} deg; {args.out}/tolerance.json, tolerance.png")

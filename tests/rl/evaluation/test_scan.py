@@ -26,3 +26,17 @@ def test_the_scan_refits_a_model_the_striker_can_use_and_writes_the_tolerance(tm
     assert [r["value"] for r in tol["curves"]["speed_scale"]] == [1.0, 1.6]
     assert (tmp_path / "scan" / "tolerance.png").is_file() and (tmp_path / "scan" / "landing.csv").is_file()
     assert main(["scan", "--strikes", "5", "--model", str(model)]) == 2  # one error line
+
+
+def test_no_fit_measures_another_levels_striker_with_the_committed_model(tmp_path, capsys) -> None:  # noqa: ANN001
+    from rl.cli import main
+
+    out = tmp_path / "scan"
+    assert main(["scan", "--env", "BucketStrikeObstacles-Oracle-v0", "--no-fit", "--episodes", "4", "--n-envs", "1",
+                 "--speed-scales", "1.0", "--angles-deg", "0", "--out", str(out)]) == 0
+    tol = json.loads((out / "tolerance.json").read_text())
+    assert tol["curves"]["speed_scale"][0]["success"] >= 0.75  # the obstacle striker, which crosses above the posts
+    assert not (out / "landing.csv").exists()
+    capsys.readouterr()
+    assert main(["scan", "--env", "BucketStrikeRolling-Oracle-v0", "--out", str(out)]) == 2  # a fit off aim
+    assert "pass --no-fit to measure this level's tolerance" in capsys.readouterr().err

@@ -24,5 +24,6 @@ aim: &aim
     net_arch: [256, 256]
     log_std_init: -1.28
 
-# rolling: aim's recipe as it stands (not searched on the rolling level).
+# rolling and obstacles: aim's recipe as it stands (not searched on those levels).
 rolling: *aim
+obstacles: *aim

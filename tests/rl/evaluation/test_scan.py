@@ -7,14 +7,12 @@ import json
 import numpy as np
 import pytest
 
+from rl.cli import main
 from rl.policies.aim_striker import LandingModel
 
 
 @pytest.mark.slow
 def test_the_scan_refits_a_model_the_striker_can_use_and_writes_the_tolerance(tmp_path) -> None:  # noqa: ANN001
-
-    from rl.cli import main
-
     model = tmp_path / "landing.json"
     assert main(["scan", "--strikes", "40", "--model", str(model), "--episodes", "2", "--n-envs", "1",
                  "--speed-scales", "1.0", "1.6", "--angles-deg", "0", "8", "--out", str(tmp_path / "scan")]) == 0
@@ -29,8 +27,6 @@ def test_the_scan_refits_a_model_the_striker_can_use_and_writes_the_tolerance(tm
 
 
 def test_no_fit_measures_another_levels_striker_with_the_committed_model(tmp_path, capsys) -> None:  # noqa: ANN001
-    from rl.cli import main
-
     out = tmp_path / "scan"
     assert main(["scan", "--env", "BucketStrikeObstacles-Oracle-v0", "--no-fit", "--episodes", "4", "--n-envs", "1",
                  "--speed-scales", "1.0", "--angles-deg", "0", "--out", str(out)]) == 0

@@ -243,9 +243,9 @@ def distance_to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
 class ObstacleScene(AimScene):
     """The ``obstacles`` level's scene: ``aim``'s, with one or two posts on the table.
 
-    After ``aim``'s four draws: post A on the bat tip's straight path from the arm's start to
-    the strike's run-up point (``standoff_m`` behind the ball on the bucket-to-ball line), so
-    that the arm must go over or around it; with probability ``p_beside`` post B beside the
+    After ``aim``'s four draws: post A on the bat tip's straight path from the arm's start (the
+    world's ``start_tip_xyz``) to the strike's run-up point (``standoff_m`` behind the ball on
+    the bucket-to-ball line), so that the arm must go over or around it; with probability ``p_beside`` post B beside the
     ball's line to the bucket, its edge ``gap_range_m`` from the ball's, so that it narrows
     the angles that score without blocking the line itself. Each post keeps ``clearance_m``
     from the arm's strike corridor: the line from the run-up point through the ball, and the
@@ -255,8 +255,6 @@ class ObstacleScene(AimScene):
     stand in the camera's view (x >= ``view_x_min_m``) and on the table.
     """
 
-    start_xy: tuple[float, float] = (0.50, 0.25)
-    """The bat tip's start in the table plane (the level's robot starts there), metres."""
     standoff_m: float = 0.10
     """The run-up point's distance behind the ball (the striker's standoff), metres."""
     path_range: tuple[float, float] = (0.45, 0.85)
@@ -306,7 +304,7 @@ class ObstacleScene(AimScene):
         size_a, f = int(rng.integers(len(o.radii_m))), float(rng.uniform(*self.path_range))
         beside, size_b = bool(rng.random() < self.p_beside), int(rng.integers(len(o.radii_m)))
         along, side, gap = float(rng.uniform(0.3, 0.9)), float(rng.choice([-1.0, 1.0])), float(rng.uniform(*self.gap_range_m))
-        start = np.asarray(self.start_xy, dtype=float)
+        start = np.asarray(scene.start_tip_xyz[:2], dtype=float)  # where the world's arm starts
         a = start + f * (run_up - start)
         r_a = o.radii_m[size_a]
         if not self._clear(a, r_a, corridor, ball, r_ball, t) or np.linalg.norm(a - ball) < r_a + r_ball + 0.03:

@@ -271,7 +271,7 @@ class ObstacleTask(AimTask):
         level = self.level
         assert isinstance(level, ObstacleScene)
         run_up = level.corridor(self.draw)[0][0]
-        start = np.array([*level.start_xy, self.draw.ball_xyz[2]])
+        start = np.array([*self.scene.start_tip_xyz[:2], self.draw.ball_xyz[2]])
         posts = [(np.array([x, y, 0.0]), np.array([x, y, 0.0])) for x, y, _ in self.draw.obstacles]
         return [*super().corridor(), (start, np.array([*run_up, start[2]])), *posts]
 

@@ -38,7 +38,7 @@ def test_post_a_stands_on_the_arms_way_and_every_post_keeps_clear_of_the_strike(
             assert x >= level.view_x_min_m and x + r <= OBSTACLE_SCENE.table.x_max
             assert all(distance_to_segment(np.array([x, y]), a, b) >= r + level.clearance_m for a, b in corridor)
             if k == 0:  # A: on the straight way from the arm's start to the run-up point
-                assert distance_to_segment(np.array([x, y]), np.array(level.start_xy), run_up) < 1e-9
+                assert distance_to_segment(np.array([x, y]), np.array(OBSTACLE_SCENE.start_tip_xyz[:2]), run_up) < 1e-9
     again = ObstacleScene().draw(np.random.default_rng(0), OBSTACLE_SCENE)
     assert again.obstacles == draws[0].obstacles  # a seed gives one scene
     with pytest.raises(ValueError, match="needs a world with obstacle posts"):

@@ -62,8 +62,14 @@ class _RenderCommon:
         check_at_least("--shard-size", shard_size)
         check_choice("--preset", self.preset, sorted(PRESETS))
         check_choice("--backend", self.backend, ("local", "ray"))
-        check_choice("--level", level, [k for k, v in LEVELS.items() if v.world.obstacles is None],
-                     "the obstacles level's posts have no class in the masks yet")
+        check_choice("--level", level, DATAGEN_LEVELS,
+                     "the rolling level's frames are aim's, and the obstacles level's posts have no class in "
+                     "the masks yet")
+
+
+DATAGEN_LEVELS = ("paper", "aim")
+"""The levels datagen renders: their scenes and strikes are the ones its planner knows (a ball
+at rest, nothing on the table but distractors)."""
 
 
 @dataclass(frozen=True)

@@ -90,9 +90,9 @@ def test_paper_draws_are_as_before_the_levels(tiny_dataset: Path) -> None:
         "135ba0b497b2d6e8ecd310a370e01925049df6be657b7c5e926013671aab1c3c"
 
 
-def test_the_obstacles_level_is_refused_until_its_posts_have_a_mask_class(tmp_path: Path, capsys) -> None:
+def test_the_rolling_and_obstacles_levels_are_refused_in_one_line(tmp_path: Path, capsys) -> None:
     assert main(["render", "--out", str(tmp_path / "o"), "--level", "obstacles", "--frames", "2"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["error: unknown --level 'obstacles': use one of paper, aim, rolling; "
-                   "the obstacles level's posts have no class in the masks yet"]
+    assert err == ["error: unknown --level 'obstacles': use one of paper, aim; the rolling level's frames are "
+                   "aim's, and the obstacles level's posts have no class in the masks yet"]
     assert not (tmp_path / "o").exists()

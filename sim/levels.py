@@ -307,7 +307,7 @@ class ObstacleScene(AimScene):
         start = np.asarray(scene.start_tip_xyz[:2], dtype=float)  # where the world's arm starts
         a = start + f * (run_up - start)
         r_a = o.radii_m[size_a]
-        if not self._clear(a, r_a, corridor, ball, r_ball, t) or np.linalg.norm(a - ball) < r_a + r_ball + 0.03:
+        if not self._clear(a, r_a, corridor, t) or np.linalg.norm(a - ball) < r_a + r_ball + 0.03:
             return None
         posts = [(float(a[0]), float(a[1]), size_a)]
         if beside and o.slots > 1:
@@ -315,15 +315,15 @@ class ObstacleScene(AimScene):
             edge_run = (t.x_max - r_b - ball[0]) / max(float(d[0]), 1e-3)  # the line's run on the table
             normal = np.array([-d[1], d[0]]) * side
             b = ball + d * along * edge_run + normal * (r_ball + gap + r_b)
-            if (self._clear(b, r_b, corridor, ball, r_ball, t) and np.linalg.norm(b - a) > r_a + r_b + 0.03
+            if (self._clear(b, r_b, corridor, t) and np.linalg.norm(b - a) > r_a + r_b + 0.03
                     and b[0] + r_b <= t.x_max):
                 posts.append((float(b[0]), float(b[1]), size_b))
         return tuple(posts)
 
-    def _clear(self, p: np.ndarray, r: float, corridor: list[tuple[np.ndarray, np.ndarray]],
-               ball: np.ndarray, r_ball: float, table: Any) -> bool:
-        in_view = p[0] >= self.view_x_min_m and p[0] + r <= table.x_max and abs(p[1]) + r <= table.half_width
-        return in_view and all(distance_to_segment(p, u, w) >= r + self.clearance_m for u, w in corridor)
+    def _clear(self, p: np.ndarray, r: float, corridor: list[tuple[np.ndarray, np.ndarray]], table: Any) -> bool:
+        """A post of radius ``r`` at ``p``: in view, on the table, clear of the corridor."""
+        on_table = p[0] >= self.view_x_min_m and p[0] + r <= table.x_max and abs(p[1]) + r <= table.half_width
+        return on_table and all(distance_to_segment(p, u, w) >= r + self.clearance_m for u, w in corridor)
 
 
 BALL_BAT_RESTITUTION = 0.89

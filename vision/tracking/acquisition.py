@@ -6,7 +6,9 @@ scene's depth range allow; its 3-D point inside the scene's region and not under
 top; before lock, it must have enough probability mass and not be partial. A track starts
 from ``confirm_frames`` consecutive mutually consistent detections (so one noise frame never
 yields a ball), and restarts from ``maneuver_frames`` plausible detections that keep failing
-the gate (the bat struck the ball); the filter is then replayed through them.
+the gate (the bat struck the ball); the filter is then replayed through them. A first track on
+the table starts at rest, or, with ``TrackerConfig.rolling_start``, at the pending detections'
+velocity when they step faster than the rest speed (a ball that already rolls).
 
 :class:`Acquisition` is a part of :class:`~vision.tracking.tracker.BallTracker`: it owns the
 pending detections and says where a track starts (:class:`TrackStart`); the tracker sets its

@@ -14,6 +14,7 @@ from rl.policies.aim_striker import AimStriker, LandingModel
 from rl.policies.baselines import NoAimPusher, RandomPolicy
 from sim import SceneConfig
 from sim.levels import AIM_SCENE, AimScene
+from tests.rl.env.episodes import play
 
 AIM = "BucketStrikeAim-Oracle-v0"
 
@@ -23,15 +24,6 @@ def env():  # noqa: ANN201
     e = gym.make(AIM)
     yield e
     e.close()
-
-
-def _episode(env, policy, options) -> dict:  # noqa: ANN001
-    obs, _ = env.reset(seed=0, options=options)
-    for _ in range(env.unwrapped.config.max_steps):
-        obs, _, term, trunc, info = env.step(policy.predict(obs)[0])
-        if term or trunc:
-            return info
-    return info
 
 
 def test_the_level_draws_over_its_ranges_in_a_fixed_order_and_options_pin_parts() -> None:
@@ -84,9 +76,9 @@ def test_too_soft_and_too_hard_both_miss_and_the_model_speed_scores(env) -> None
     options = {"ball_xy": (0.72, 0.03), "bucket_xy": (1.06, -0.08)}
     base = env.unwrapped
     n, dt = base.robot.config.action_scale_m, base.robot.control_dt_s
-    soft = _episode(env, AimStriker(n, dt, speed_mps=0.3), options)
-    hard = _episode(env, AimStriker(n, dt, speed_mps=1.6), options)
-    good = _episode(env, AimStriker(n, dt, LandingModel.load()), options)
+    soft = play(env, AimStriker(n, dt, speed_mps=0.3), 0, options)
+    hard = play(env, AimStriker(n, dt, speed_mps=1.6), 0, options)
+    good = play(env, AimStriker(n, dt, LandingModel.load()), 0, options)
     assert soft["contact"] and hard["contact"] and not soft["is_success"] and not hard["is_success"]
     assert good["is_success"]
     assert soft["ball_final_xyz"][0] < 1.06 < hard["ball_final_xyz"][0]
@@ -98,7 +90,7 @@ def test_the_pusher_ignores_the_bucket_and_random_actions_do_not_score(env) -> N
     ball = np.array([0.7, 0.0, 0.0])
     for bucket in ([1.05, 0.2, -0.08], [1.05, -0.2, -0.08]):
         assert np.allclose(pusher.direction(ball, np.array(bucket)), [1.0, 0.0, 0.0])
-    wide = _episode(env, pusher, {"ball_xy": (0.7, 0.0), "bucket_xy": (1.05, 0.2)})
+    wide = play(env, pusher, 0, {"ball_xy": (0.7, 0.0), "bucket_xy": (1.05, 0.2)})
     assert wide["contact"] and not wide["is_success"] and abs(wide["ball_final_xyz"][1]) < 0.05
     a, _ = RandomPolicy(seed=1).predict(np.zeros((4, 21)))
     assert a.shape == (4, 3) and np.abs(a).max() <= 1.0 and len(np.unique(a)) == 12

@@ -11,17 +11,9 @@ from rl.env.observation import AIM_LAYOUT
 from rl.policies.aim_striker import AimStriker, InterceptConfig, InterceptStriker, LandingModel
 from rl.policies.baselines import InterceptPusher, NoAimPusher, scripted_for
 from sim.levels import AIM_SCENE, LEVELS, RollingScene, rolling_spin
+from tests.rl.env.episodes import play
 
 ROLLING = "BucketStrikeRolling-Oracle-v0"
-
-
-def _episode(env, policy, seed: int, options=None) -> dict:  # noqa: ANN001
-    obs, info = env.reset(seed=seed, options=options)
-    for _ in range(env.unwrapped.config.max_steps):
-        obs, _, term, trunc, info = env.step(policy.predict(obs)[0])
-        if term or trunc:
-            break
-    return info
 
 
 def test_the_ball_rolls_at_a_drawn_speed_along_a_path_that_stays_in_the_region() -> None:
@@ -65,7 +57,7 @@ def test_the_ids_are_oracle_and_tracker_and_the_ball_rolls_without_slipping() ->
         env.close()
 
 
-def test_a_ball_that_rolls_off_the_table_before_the_strike_fails_the_episode() -> None:
+def test_a_ball_that_rolls_off_the_table_before_the_strike_fails_theplay() -> None:
     env = gym.make(ROLLING)
     try:
         env.reset(seed=0, options={"ball_xy": (0.86, 0.0), "ball_velocity_xyz": (0.6, 0.0, 0.0)})
@@ -107,7 +99,7 @@ def test_the_striker_intercepts_the_rolling_ball_and_the_pusher_that_waits_rarel
         striker = InterceptStriker.for_env(env, LandingModel.load())
         static = AimStriker.for_env(env, LandingModel.load())  # strikes where the ball was
         pusher = NoAimPusher.for_env(env, None, speed_mps=0.8)
-        results = {name: [_episode(env, p, 100 + k)["is_success"] for k in range(20)]
+        results = {name: [play(env, p, 100 + k)["is_success"] for k in range(20)]
                    for name, p in (("striker", striker), ("static", static), ("pusher", pusher))}
     finally:
         env.close()

@@ -259,9 +259,11 @@ class ObstacleScene(AimScene):
     """The run-up point's distance behind the ball (the striker's standoff), metres."""
     path_range: tuple[float, float] = (0.45, 0.85)
     """Where on the start-to-run-up path post A stands, as fractions of the path."""
-    p_beside: float = 0.5
+    p_beside: float = 0.7
     """Chance of post B."""
-    gap_range_m: tuple[float, float] = (0.004, 0.012)
+    along_range: tuple[float, float] = (0.5, 0.9)
+    """Where along the ball's line post B stands, as fractions of the line's run to the table's far edge."""
+    gap_range_m: tuple[float, float] = (0.003, 0.008)
     """Gap between post B's edge and the ball's edge, across the ball's line, metres."""
     clearance_m: float = 0.04
     """Gap every post keeps from the strike corridor, metres (the bat's barrel and a margin)."""
@@ -303,7 +305,7 @@ class ObstacleScene(AimScene):
         r_ball = scene.ball.radius
         size_a, f = int(rng.integers(len(o.radii_m))), float(rng.uniform(*self.path_range))
         beside, size_b = bool(rng.random() < self.p_beside), int(rng.integers(len(o.radii_m)))
-        along, side, gap = float(rng.uniform(0.3, 0.9)), float(rng.choice([-1.0, 1.0])), float(rng.uniform(*self.gap_range_m))
+        along, side, gap = float(rng.uniform(*self.along_range)), float(rng.choice([-1.0, 1.0])), float(rng.uniform(*self.gap_range_m))
         start = np.asarray(scene.start_tip_xyz[:2], dtype=float)  # where the world's arm starts
         a = start + f * (run_up - start)
         r_a = o.radii_m[size_a]

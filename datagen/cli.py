@@ -54,22 +54,24 @@ class _RenderCommon:
     overwrite: bool = False
     """Replace a dataset in --out that was made with another config or seed."""
 
-    def _check_common(self, level: str, shard_size: int) -> None:
-        """The options both renders take (and their level and shard size)."""
+    def _check_common(self, level: str, shard_size: int, levels: tuple[str, ...]) -> None:
+        """The options both renders take (and their level, one of ``levels``, and shard size)."""
         check_at_least("--seed", self.seed, 0)
         check_range("--resolution", self.resolution, 32, 1024)
         check_at_least("--workers", self.workers)
         check_at_least("--shard-size", shard_size)
         check_choice("--preset", self.preset, sorted(PRESETS))
         check_choice("--backend", self.backend, ("local", "ray"))
-        check_choice("--level", level, DATAGEN_LEVELS,
-                     "the rolling level's frames are aim's, and the obstacles level's posts have no class in "
-                     "the masks yet")
+        check_choice("--level", level, levels,
+                     "the rolling level's frames are aim's" + ("" if "obstacles" in levels else
+                                                               "; render-seq's strikes do not go round posts"))
 
 
-DATAGEN_LEVELS = ("paper", "aim")
-"""The levels datagen renders: their scenes and strikes are the ones its planner knows (a ball
-at rest, nothing on the table but distractors)."""
+DATAGEN_LEVELS = ("paper", "aim", "obstacles")
+"""The levels ``render`` draws frames of (the rolling level's frames are aim's)."""
+SEQUENCE_LEVELS = ("paper", "aim")
+"""The levels ``render-seq`` plays strikes on: the ones its planner knows (a ball at rest,
+nothing on the table but distractors)."""
 
 
 @dataclass(frozen=True)
@@ -80,8 +82,8 @@ class RenderArgs(_RenderCommon):
     """Number of frames."""
     level: str = "paper"
     """Scene of an rl level (sim/levels.py): paper (the paper's camera and bucket, jittered
-    by the preset's bucket_jitter_xy) or aim (its wider camera, bucket and per-frame bucket
-    range)."""
+    by the preset's bucket_jitter_xy), aim (its wider camera, bucket and per-frame bucket
+    range) or obstacles (aim's, with one or two posts a frame, labelled obstacle)."""
     shard_size: int = 256
     """Frames per shard (the unit of work and of resuming)."""
     depth: bool = False
@@ -89,7 +91,7 @@ class RenderArgs(_RenderCommon):
 
     def __post_init__(self) -> None:
         check_at_least("--frames", self.frames)
-        self._check_common(self.level, self.shard_size)
+        self._check_common(self.level, self.shard_size, DATAGEN_LEVELS)
 
 
 @dataclass(frozen=True)
@@ -110,7 +112,7 @@ class SequenceArgs(_RenderCommon):
 
     def __post_init__(self) -> None:
         check_at_least("--episodes", self.episodes)
-        self._check_common(self.level, self.shard_size)
+        self._check_common(self.level, self.shard_size, SEQUENCE_LEVELS)
         control_dt = LEVELS[self.level].world.physics.control_dt_s
         check_range("--exposure-s", self.exposure_s, 0.0, control_dt + 1e-12,
                     hint=f"use 0 to one control step ({control_dt:.6f} s)")

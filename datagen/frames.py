@@ -28,7 +28,7 @@ from datagen.shard import (
     worker_resource,
 )
 from kinematics import PinholeCamera, forward
-from sim import CLASS_IDS, CLASS_NAMES, SceneConfig, World
+from sim import CLASS_IDS, SceneConfig, World, class_names_of
 from sim.stager import SceneStager
 
 __all__ = ["FORMAT_NAME", "FORMAT_VERSION", "FRAMES", "RenderJob", "RenderResult", "ball_view", "render_dataset"]
@@ -84,13 +84,14 @@ _KEY: list[tuple[RenderJob, str] | None] = [None]
 """This worker's last job and its resource key (the job is kept, so its identity stays valid)."""
 
 
-def ball_view(frame, ball_xyz_world: np.ndarray, ball_radius_m: float) -> dict[str, Any]:
+def ball_view(frame, ball_xyz_world: np.ndarray, ball_radius_m: float, n_classes: int) -> dict[str, Any]:
     """The ball as the frame sees it, the same way in frame and sequence datasets.
 
     Args:
         frame: a :class:`sim.Frame` (its ``K``, ``T_cam_world`` and class-id mask).
         ball_xyz_world: ``(3,)`` the ball's true centre, metres.
         ball_radius_m: its radius, metres.
+        n_classes: the dataset's class count (:func:`sim.class_names_of` its world).
 
     Returns:
         ``ball_uv_px`` (its centre projected, pixels), ``ball_radius_px`` (its radius at
@@ -105,7 +106,7 @@ def ball_view(frame, ball_xyz_world: np.ndarray, ball_radius_m: float) -> dict[s
     ball_uv = pinhole.project(ball_xyz)
     depth_c = float((frame.T_cam_world[:3, :3] @ ball_xyz + frame.T_cam_world[:3, 3])[2])
     radius_px = float(frame.K[0, 0] * ball_radius_m / max(depth_c, 1e-6))
-    counts = np.bincount(frame.mask.ravel(), minlength=len(CLASS_NAMES))
+    counts = np.bincount(frame.mask.ravel(), minlength=n_classes)
     ball_px = int(counts[CLASS_IDS["ball"]])
     return {
         "ball_uv_px": ball_uv.tolist(),
@@ -120,7 +121,7 @@ def ball_view(frame, ball_xyz_world: np.ndarray, ball_radius_m: float) -> dict[s
 def _frame_meta(job: RenderJob, index: int, seed: int, sample, frame, record: dict) -> dict:
     cam = sample.camera
     pinhole = PinholeCamera(frame.K, frame.T_cam_world, cam.width, cam.height)
-    view = ball_view(frame, np.asarray(sample.ball_xyz_world), sample.ball_radius)
+    view = ball_view(frame, np.asarray(sample.ball_xyz_world), sample.ball_radius, len(class_names_of(job.scene)))
     bucket_rim = np.asarray(sample.bucket_xyz_world) + [0.0, 0.0, job.scene.bucket.height / 2.0]
     return {
         "index": index,
@@ -170,7 +171,7 @@ def _manifest_fields(job: RenderJob, shards: list[dict] | None) -> dict[str, Any
     doc: dict[str, Any] = {"depth_scale_m": DEPTH_SCALE_M if job.depth else None}
     if shards is not None:
         pixels = np.sum([s["class_pixels"] for s in shards], axis=0)
-        doc["class_fraction"] = {n: float(p / pixels.sum()) for n, p in zip(CLASS_NAMES, pixels, strict=True)}
+        doc["class_fraction"] = {n: float(p / pixels.sum()) for n, p in zip(class_names_of(job.scene), pixels, strict=True)}
     return doc
 
 

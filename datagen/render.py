@@ -48,7 +48,7 @@ from datagen.shard import (
     summarize_shard,
     verify_shard,
 )
-from sim import CLASS_NAMES
+from sim import class_names_of
 
 __all__ = ["MANIFEST", "RunOptions", "RunReport", "RunResult", "iter_frames", "iter_jsonl", "job_config", "manifest",
            "run_shards", "shard_tables", "write_json_atomic"]
@@ -145,7 +145,7 @@ def manifest(kind: DatasetKind, job: ShardedJob, shards: list[dict] | None) -> d
         job.UNIT: job.n_items,
         "resolution": job.resolution,
         "config": job_config(job),
-        "classes": [{"id": i, "name": n} for i, n in enumerate(CLASS_NAMES)],
+        "classes": [{"id": i, "name": n} for i, n in enumerate(class_names_of(getattr(job, "scene", None)))],
         "shards": shards or [],
     }
     if shards is not None:

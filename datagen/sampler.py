@@ -26,6 +26,9 @@ from sim.stager import SceneSample
 
 __all__ = ["frame_seed", "sample_scene"]
 
+_POST_Y_M = 0.28
+"""Posts stand at |y| <= this (the camera sees the table to |y| 0.31 m)."""
+
 def frame_seed(seed: int, index: int) -> int:
     """The per-frame seed: ``SeedSequence(seed, spawn_key=(index,))`` as one uint32.
 
@@ -117,6 +120,7 @@ def sample_scene(
     light = sample_light(rng, cfg)
     cam = sample_camera(rng, cfg, camera)
     distractors = sample_distractors(rng, cfg, scene, ball_xyz, radius, distractor_sizes)
+    obstacles = _obstacles(rng, scene, ball_xyz, radius)  # no draw for a world without posts
     sample = SceneSample(
         ball_xyz_world=tuple(map(float, ball_xyz)),
         ball_radius=radius,
@@ -125,6 +129,7 @@ def sample_scene(
         camera=cam,
         light=light,
         distractors=tuple(distractors),
+        obstacles=obstacles,
         **looks,
     )
     record = {
@@ -138,5 +143,34 @@ def sample_scene(
         "light": dataclasses.asdict(light),
         "camera": {"eye_xyz": list(cam.eye_xyz), "target_xyz": list(cam.target_xyz), "fov_deg": cam.fov_deg},
         "distractors": [dataclasses.asdict(d) for d in distractors],
-    }
+    } | ({"obstacles": [list(p) for p in obstacles]} if scene.obstacles is not None else {})
     return sample, record
+
+
+def _obstacles(rng: np.random.Generator, scene: SceneConfig, ball_xyz: np.ndarray,
+               radius: float) -> tuple[tuple[float, float, int], ...]:
+    """One post per slot of a world that has them (none for any other world, and no draw):
+    each of a random radius, standing in the camera's view on the table (x from 0.58 m),
+    (|y| <= 0.28 m), clear of the other posts and of a ball on the table; a third of them beside the ball,
+    3-20 mm from its edge (the ``obstacles`` level puts one 3-8 mm from the ball's line)."""
+    o, t = scene.obstacles, scene.table
+    if o is None:
+        return ()
+    out: list[tuple[float, float, int]] = []
+    for _ in range(o.slots):
+        size = int(rng.integers(len(o.radii_m)))
+        r, beside = o.radii_m[size], bool(rng.random() < 1 / 3)
+        gap, heading = uniform(rng, (0.003, 0.02)), uniform(rng, (-np.pi, np.pi))
+        for _ in range(20):
+            if beside:
+                xy = ball_xyz[:2] + (radius + gap + r) * np.array([np.cos(heading), np.sin(heading)])
+                heading = uniform(rng, (-np.pi, np.pi))
+            else:
+                xy = np.array([uniform(rng, (0.58, t.x_max - r)), uniform(rng, (r - _POST_Y_M, _POST_Y_M - r))])
+            on_table = 0.58 <= xy[0] <= t.x_max - r and abs(xy[1]) <= _POST_Y_M - r
+            off_ball = ball_xyz[2] < t.top_z or np.linalg.norm(xy - ball_xyz[:2]) > r + radius + 0.002
+            apart = all(np.hypot(xy[0] - x, xy[1] - y) > r + o.radii_m[k] + 0.01 for x, y, k in out)
+            if on_table and off_ball and apart:
+                out.append((float(xy[0]), float(xy[1]), size))
+                break
+    return tuple(out)

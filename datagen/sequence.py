@@ -46,7 +46,7 @@ from datagen.sampler import frame_seed
 from datagen.shard import DatasetKind, ItemLines, ShardedJob, ShardFiles, worker_resource
 from datagen.strike import StrikeMix
 from kinematics import PinholeCamera
-from sim import CLASS_IDS, SceneConfig, WindowRenderer, World
+from sim import CLASS_IDS, SceneConfig, WindowRenderer, World, class_names_of
 from sim.levels import AIM_ROBOT, AIM_SCENE, AimScene, LevelScene
 from sim.robot import Robot, RobotConfig
 
@@ -198,7 +198,7 @@ def _episode(job: SequenceJob, episode: int, files: ShardFiles) -> ItemLines:
             rgb = np.rint((np.sum(acc, axis=0) + rgb) / (len(acc) + 1)).astype(np.uint8)
             acc.clear()
         p, v = world.position("ball"), world.velocity("ball")
-        view = ball_view(frame, p, setup.ball_radius_m)
+        view = ball_view(frame, p, setup.ball_radius_m, len(class_names_of(job.scene)))
         physical = geometry.phase(p, v)
         paths = files.write_images(f"{episode:06d}_{t:04d}", rgb, frame.mask)
         lines.append({

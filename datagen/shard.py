@@ -25,7 +25,7 @@ import cv2
 import numpy as np
 
 from armstrike import UserError, inside
-from sim import CLASS_NAMES
+from sim import class_names_of
 from sim.randomization import RandomizationConfig
 
 __all__ = [
@@ -260,7 +260,7 @@ def summarize_shard(kind: DatasetKind, job: ShardedJob, root: str | Path, shard:
     folder = shard_dir(root, shard)
     rel = folder.relative_to(Path(root)).as_posix()
     meta = [json.loads(line) for line in (folder / kind.tables[0][1]).read_text().splitlines()]
-    class_pixels = np.zeros(len(CLASS_NAMES), dtype=np.int64)
+    class_pixels = np.zeros(len(class_names_of(getattr(job, "scene", None))), dtype=np.int64)
     for line in meta:
         class_pixels += np.asarray(line["class_pixels"], dtype=np.int64)
     return {

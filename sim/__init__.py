@@ -7,7 +7,7 @@ scene configs, the arm's URDF writer and the class ids of the masks.
 """
 
 from sim.camera import Frame, LightConfig, render, render_window
-from sim.classes import CLASS_IDS, CLASS_NAMES
+from sim.classes import BASE_CLASS_NAMES, CLASS_IDS, CLASS_NAMES, class_names_of
 from sim.compositor import WindowRenderer
 from sim.config import (
     BallConfig,
@@ -21,6 +21,7 @@ from sim.urdf import arm_urdf
 from sim.world import World
 
 __all__ = [
+    "BASE_CLASS_NAMES",
     "CLASS_IDS",
     "CLASS_NAMES",
     "BallConfig",
@@ -34,6 +35,7 @@ __all__ = [
     "WindowRenderer",
     "World",
     "arm_urdf",
+    "class_names_of",
     "render",
     "render_window",
 ]

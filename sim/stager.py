@@ -90,6 +90,8 @@ class SceneSample:
     arm: Appearance = field(default_factory=Appearance)
     floor: Appearance = field(default_factory=lambda: Appearance(rgba=(0.92, 0.92, 0.92, 1.0)))
     distractors: tuple[DistractorSample, ...] = ()
+    obstacles: tuple[tuple[float, float, int], ...] = ()
+    """Obstacle posts ``(x, y, size)`` for a world that has them (:meth:`World.place_obstacles`)."""
 
 
 def make_texture(kind: str, variant: int, size: int = 64) -> np.ndarray:
@@ -231,6 +233,7 @@ class SceneStager:
                 name = f"ball_r{i}"
                 w.set_base_pose(name, sample.ball_xyz_world if name == ball else (0.0, 0.0, _PARK_Z))
         w.set_base_pose("bucket", sample.bucket_xyz_world)
+        w.place_obstacles(sample.obstacles)
         w.reset_arm(np.asarray(sample.q_rad))
         looks = {"table": sample.table, "ball": sample.ball, "bucket": sample.bucket,
                  "arm": sample.arm, "floor": sample.floor}

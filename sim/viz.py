@@ -11,9 +11,9 @@ from sim.world import World
 __all__ = ["CLASS_COLORS", "colorize_mask", "draw_arm", "side_view"]
 
 CLASS_COLORS = np.array(
-    [[0, 0, 0], [140, 105, 75], [200, 200, 205], [255, 110, 30], [40, 90, 220]], dtype=np.uint8
+    [[0, 0, 0], [140, 105, 75], [200, 200, 205], [255, 110, 30], [40, 90, 220], [60, 200, 90]], dtype=np.uint8
 )
-"""RGB colour of each class id (background, table, arm, ball, bucket)."""
+"""RGB colour of each class id (background, table, arm, ball, bucket, obstacle)."""
 
 
 def colorize_mask(mask: np.ndarray) -> np.ndarray:

@@ -164,8 +164,8 @@ class World:
             self._register(name, c.createMultiBody(0.0, -1, vis, [0.0, 0.0, 0.0]), "table")
 
     def _add_obstacles(self) -> None:
-        """One static upright cylinder per slot and radius, parked (:meth:`place_obstacles`).
-        Labelled background in the masks until the segmentation has a class for them."""
+        """One static upright cylinder per slot and radius, parked (:meth:`place_obstacles`),
+        labelled ``obstacle`` in the masks."""
         o, c = self.scene.obstacles, self.client
         assert o is not None
         for slot in range(o.slots):
@@ -173,7 +173,7 @@ class World:
                 col = c.createCollisionShape(pb.GEOM_CYLINDER, radius=r, height=o.height_m)
                 vis = c.createVisualShape(pb.GEOM_CYLINDER, radius=r, length=o.height_m, rgbaColor=list(o.rgba))
                 body = c.createMultiBody(0.0, col, vis, [0.0, 0.0, _PARKED_Z])
-                self._register(o.name(slot, k), body, "background")
+                self._register(o.name(slot, k), body, "obstacle")
 
     def place_obstacles(self, posts: Sequence[tuple[float, float, int]]) -> None:
         """Stand post ``i`` at ``posts[i] = (x, y, size)`` (``size`` an index into the radii) on

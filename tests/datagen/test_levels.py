@@ -7,6 +7,7 @@ import hashlib
 import json
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -14,8 +15,8 @@ from datagen.cli import main
 from datagen.render import iter_frames
 from datagen.sampler import sample_scene
 from kinematics import CameraConfig
-from sim import SceneConfig
-from sim.levels import AIM_SCENE, LEVELS, bucket_range
+from sim import CLASS_IDS, CLASS_NAMES, SceneConfig, class_names_of
+from sim.levels import AIM_SCENE, LEVELS, OBSTACLE_SCENE, bucket_range
 from sim.randomization import RandomizationConfig
 
 
@@ -90,9 +91,34 @@ def test_paper_draws_are_as_before_the_levels(tiny_dataset: Path) -> None:
         "135ba0b497b2d6e8ecd310a370e01925049df6be657b7c5e926013671aab1c3c"
 
 
-def test_the_rolling_and_obstacles_levels_are_refused_in_one_line(tmp_path: Path, capsys) -> None:
-    assert main(["render", "--out", str(tmp_path / "o"), "--level", "obstacles", "--frames", "2"]) == 2
+def test_the_rolling_level_and_strikes_round_posts_are_refused_in_one_line(tmp_path: Path, capsys) -> None:
+    assert main(["render", "--out", str(tmp_path / "r"), "--level", "rolling", "--frames", "2"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["error: unknown --level 'rolling': use one of paper, aim, obstacles; the rolling level's "
+                   "frames are aim's"]
+    assert main(["render-seq", "--out", str(tmp_path / "o"), "--level", "obstacles", "--episodes", "1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["error: unknown --level 'obstacles': use one of paper, aim; the rolling level's frames are "
-                   "aim's, and the obstacles level's posts have no class in the masks yet"]
-    assert not (tmp_path / "o").exists()
+                   "aim's; render-seq's strikes do not go round posts"]
+    assert not (tmp_path / "r").exists() and not (tmp_path / "o").exists()
+
+
+def test_obstacle_frames_label_their_posts_and_list_the_class(tmp_path: Path) -> None:
+    out = tmp_path / "obstacles"
+    argv = ["--frames", "12", "--resolution", "64", "--shard-size", "6", "--workers", "1", "--seed", "3"]
+    assert main(["render", "--out", str(out), "--level", "obstacles", *argv]) == 0
+    doc = json.loads((out / "dataset.json").read_text())
+    assert [c["name"] for c in doc["classes"]] == list(CLASS_NAMES) and CLASS_NAMES[5] == "obstacle"
+    assert len(doc["class_pixels"]) == 6 and doc["class_pixels"][5] > 0
+    o, seen = OBSTACLE_SCENE.obstacles, 0
+    for meta in iter_frames(out):
+        posts = meta["randomization"]["obstacles"]
+        assert 1 <= len(posts) <= o.slots
+        for x, y, size in posts:
+            assert 0.58 <= x <= OBSTACLE_SCENE.table.x_max - o.radii_m[size] and abs(y) <= 0.28 - o.radii_m[size]
+        mask = cv2.imread(str(out / meta["mask"]), cv2.IMREAD_UNCHANGED)
+        seen += int(np.count_nonzero(mask == CLASS_IDS["obstacle"]) > 0)
+    assert seen >= 10  # a post may hide under the arm
+    assert main(["validate", str(out)]) == 0
+    aim = json.loads(json.dumps(dataclasses.asdict(AIM_SCENE)))
+    assert [c for c in class_names_of(AIM_SCENE)] == list(CLASS_NAMES[:5]) and aim["obstacles"] is None

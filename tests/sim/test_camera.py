@@ -9,7 +9,7 @@ import pybullet as pb
 import pytest
 
 from kinematics import CameraConfig, inverse
-from sim import CLASS_IDS, SceneConfig, World, render
+from sim import BASE_CLASS_NAMES, CLASS_IDS, SceneConfig, World, render
 
 CAM = CameraConfig()
 
@@ -62,9 +62,8 @@ def test_mask_classes_match_the_scene() -> None:
         w.reset_arm(inverse(np.array([0.7, 0.05, 0.0])).q_rad)  # bat in view
         w.add_distractor("box", (0.02, 0.02, 0.02), (0.62, -0.12, -0.005), (0.1, 0.8, 0.1, 1.0))
         frame = render(w)
-    counts = np.bincount(frame.mask.ravel(), minlength=len(CLASS_IDS))
-    assert counts.min() > 0, counts  # every class appears
-    assert frame.mask.max() < len(CLASS_IDS)
+    counts = np.bincount(frame.mask.ravel(), minlength=len(BASE_CLASS_NAMES))
+    assert len(counts) == len(BASE_CLASS_NAMES) and counts.min() > 0, counts  # every class of a world without posts
     assert frame.mask.dtype == np.uint8 and frame.rgb.dtype == np.uint8
     ball_uv = np.round(CAM.camera.project(np.array([0.8, 0.0, 0.0]))).astype(int)
     assert frame.mask[ball_uv[1], ball_uv[0]] == CLASS_IDS["ball"]

@@ -111,6 +111,32 @@ def latency(detector: Detector, frame: np.ndarray, repeats: int,
     return out
 
 
+def post_errors(found: tuple[tuple[float, float, float], ...], truth: list[tuple[float, float, float]],
+                match_m: float = 0.02) -> tuple[list[tuple[float, float]], int]:
+    """Each true post ``(x, y, radius)`` against the nearest found one within ``match_m``:
+    ``(position error, radius error)`` in millimetres for the matched ones, and how many found
+    posts match none (false posts)."""
+    errors, used = [], set()
+    for x, y, r in truth:
+        d = [np.hypot(fx - x, fy - y) if k not in used else np.inf for k, (fx, fy, _) in enumerate(found)]
+        if d and min(d) <= match_m:
+            k = int(np.argmin(d))
+            used.add(k)
+            errors.append((1000 * d[k], 1000 * (found[k][2] - r)))
+    return errors, len(found) - len(used)
+
+
+def _post_summary(records: list[dict], method: str) -> dict[str, Any]:
+    """The posts' detection over the frames: found rate, false posts, position and radius errors."""
+    true = sum(r["posts_true"] for r in records)
+    matched = [e for r in records for e in r[f"posts_{method}"]]
+    return {"posts": true, "found_rate": len(matched) / true if true else float("nan"),
+            "false_posts": int(sum(r[f"posts_false_{method}"] for r in records)),
+            "position_mm": error_stats([e[0] for e in matched]),
+            "radius_mm": error_stats([e[1] for e in matched]),
+            "radius_abs_mm": error_stats([abs(e[1]) for e in matched])}
+
+
 def _summarise(records: list[dict], args: BenchmarkArgs) -> dict[str, Any]:
     def sel(cond) -> list[dict]:
         return [r for r in records if cond(r)]
@@ -149,6 +175,8 @@ def _summarise(records: list[dict], args: BenchmarkArgs) -> dict[str, Any]:
         "ball_error_unet_refined_whole_mm": error_stats([r["ball_mm_unet_refined"] for r in whole]),
         "ball_error_unet_refined_partial_mm": error_stats([r["ball_mm_unet_refined"] for r in partial]),
         "bucket_error": bucket_err,
+        **({"posts": {m: _post_summary(records, m) for m in ("unet", "gt_mask")}}
+           if any(r["posts_true"] for r in records) else {}),
         "subsets": {"ball_on_table_and_half_visible": len(evaluated), "found": len(found)},
     }
 
@@ -168,9 +196,15 @@ def benchmark(args: BenchmarkArgs) -> dict[str, Any]:
     except OSError as exc:
         raise UserError(f"cannot create --out {args.out}: {exc.strerror}") from exc
     n = len(index) if args.max_frames is None else min(args.max_frames, len(index))
-    acc = IoUAccumulator(len(CLASS_NAMES))
+    names = max(detector.class_names, index.class_names, key=len)  # both lead with the same five
+    acc = IoUAccumulator(len(names))
     records, keep = [], {}
     scene = detector.config
+    posts = index.manifest["config"]["scene"].get("obstacles")
+    radii = posts["radii_m"] if posts else ()
+    if posts and "obstacle_top_z_world" not in scene:  # a network without the class: the true masks' posts
+        scene = scene | {"obstacle_top_z_world": index.manifest["config"]["scene"]["table"]["top_z"]
+                         + posts["height_m"]}
     for s in progress(range(0, n, args.batch_size), desc="benchmark"):
         ids = list(range(s, min(s + args.batch_size, n)))
         frames = [read_frame(index, i) for i in ids]
@@ -184,13 +218,17 @@ def benchmark(args: BenchmarkArgs) -> dict[str, Any]:
             unet = analyse_frame(labels[j], prob[j], K, T, scene)
             gt = analyse_frame(masks[j], None, K, T, scene)
             rec = _record(meta, unet, gt, scene["ball_centre_z_world"] - scene["ball_radius_m"])
+            truth = [(x, y, radii[k]) for x, y, k in meta["randomization"].get("obstacles", ())]
+            for name, analysis in (("unet", unet), ("gt_mask", gt)):
+                rec[f"posts_{name}"], rec[f"posts_false_{name}"] = post_errors(analysis.detection.obstacles, truth)
+            rec["posts_true"] = len(truth)
             records.append(rec)
             keep[i] = labels[j]
     iou = acc.per_class_iou()
     metrics: dict[str, Any] = {
         "checkpoint": str(args.checkpoint), "data": str(args.data), "frames": n,
         "dataset_manifest_sha256": index.manifest_sha256,
-        "iou": dict(zip(CLASS_NAMES, map(float, iou), strict=True)), "miou": float(iou.mean()),
+        "iou": dict(zip(names, map(float, iou), strict=True)), "miou": float(iou.mean()),
         **_summarise(records, args),
         "device": str(detector.device), "bf16_supported": detector.bf16,
         "torch_threads": torch.get_num_threads(), "precision": precision_report(detector.device),

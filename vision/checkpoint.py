@@ -180,10 +180,17 @@ def load_model_state(folder: Path, model: torch.nn.Module) -> None:
 
 def load_matching_state(folder: Path, model: torch.nn.Module) -> tuple[int, int]:
     """Load the tensors of ``folder/model.safetensors`` whose names and shapes ``model`` has
-    (a shallower network from the full one: its encoder's stages); returns (loaded, model's)."""
+    (a shallower network from the full one: its encoder's stages), and the first classes of an
+    output layer that has more of them (a network with the obstacle class from one without:
+    the segmentation head's rows of the shared classes; the new rows keep their initialisation);
+    returns (loaded, model's)."""
     state = _load_tensors(folder / WEIGHTS_NAME)
     own = model.state_dict()
     match = {k: v for k, v in state.items() if k in own and own[k].shape == v.shape}
+    for k, v in state.items():
+        if k.startswith("segmentation_head.") and k in own and k not in match and v.ndim == own[k].ndim \
+                and v.shape[0] < own[k].shape[0] and v.shape[1:] == own[k].shape[1:]:
+            match[k] = torch.cat([v.to(own[k].dtype), own[k][v.shape[0]:]])
     model.load_state_dict(match, strict=False)
     return len(match), len(own)
 

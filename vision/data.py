@@ -23,6 +23,7 @@ from armstrike import progress as bar
 from armstrike import read_jsonl as read_jsonl_rows
 
 __all__ = [
+    "BASE_CLASS_NAMES",
     "CLASS_NAMES",
     "FORMAT_NAME",
     "FORMAT_VERSION",
@@ -33,6 +34,7 @@ __all__ = [
     "read_jsonl",
     "read_manifest",
     "read_png",
+    "check_class_names",
     "shard_entries",
     "shard_file",
     "verify_shard_hash",
@@ -40,8 +42,10 @@ __all__ = [
 
 FORMAT_NAME = "armstrike-dataset"
 FORMAT_VERSION = 1
-CLASS_NAMES = ("background", "table", "arm", "ball", "bucket")
-"""Class ids 0..4, as the dataset format defines them."""
+CLASS_NAMES = ("background", "table", "arm", "ball", "bucket", "obstacle")
+"""Class ids 0..5, as the dataset format defines them."""
+BASE_CLASS_NAMES = CLASS_NAMES[:5]
+"""The classes of a world without obstacle posts: what its datasets and their checkpoints list."""
 MANIFEST = "dataset.json"
 IMAGE_KEYS = ("rgb", "mask")
 """A frame line's fields that name files (relative to the dataset folder)."""
@@ -131,10 +135,17 @@ def read_manifest(root: Path, format_name: str, format_version: int, render: str
         )
     if doc.get("status") != "complete":
         raise UserError(f"{path}: status {doc.get('status')!r}: rerun its render command to finish it")
-    names = tuple(c["name"] for c in sorted(doc.get("classes", []), key=lambda c: c["id"]))
-    if names != CLASS_NAMES:
-        raise UserError(f"{path}: classes {names}, expected {CLASS_NAMES}")
+    check_class_names(tuple(c["name"] for c in sorted(doc.get("classes", []), key=lambda c: c["id"])), path,
+                      f"render it again with {render}")
     return doc, path
+
+
+def check_class_names(names: tuple[str, ...], where: Any, fix: str) -> tuple[str, ...]:
+    """``names`` if they are :data:`CLASS_NAMES` or its first five (a world without posts), else
+    :class:`UserError` naming ``where`` and ``fix``."""
+    if names not in (CLASS_NAMES, BASE_CLASS_NAMES):
+        raise UserError(f"{where}: classes {names}, expected {CLASS_NAMES} or its first five: {fix}")
+    return names
 
 
 def shard_entries(root: Path, doc: dict[str, Any]) -> list[tuple[int, dict[str, Any]]]:
@@ -195,7 +206,7 @@ def read_frame_files(root: Path, meta: dict[str, Any], size: int) -> tuple[np.nd
     if rgb.shape != (size, size, 3):
         raise UserError(f"{rgb_path}: shape {rgb.shape}, expected {(size, size, 3)}")
     if mask.shape != (size, size) or mask.dtype != np.uint8 or mask.max() >= len(CLASS_NAMES):
-        raise UserError(f"{mask_path}: not a {size}x{size} uint8 mask of class ids 0-4")
+        raise UserError(f"{mask_path}: not a {size}x{size} uint8 mask of class ids 0-{len(CLASS_NAMES) - 1}")
     return np.ascontiguousarray(rgb), mask
 
 

@@ -25,7 +25,7 @@ from vision.checkpoint import (
     read_detector_config,
     resolve_checkpoint,
 )
-from vision.data import CLASS_NAMES
+from vision.data import check_class_names
 from vision.frame_geometry import BALL, FrameAnalysis, analyse_frame
 from vision.model import autocast, bf16_supported, build_model, pick_device, to_input
 from vision.tracking.noise import read_tracker_noise
@@ -65,6 +65,10 @@ class Detector:
         self.input_size = tuple(int(s) for s in config["input_size"])
         norm = config["normalisation"]
         self._mean, self._std = tuple(norm["mean"]), tuple(norm["std"])
+        self.class_names: tuple[str, ...] = tuple(
+            c["name"] for c in sorted(config.get("classes", []), key=lambda c: c["id"]))
+        """The network's classes by id: :data:`vision.data.CLASS_NAMES`, or its first five (a
+        network trained on a world without obstacle posts)."""
 
     @classmethod
     def load(cls, path: str | Path, device: str = "auto", bf16: bool | None = None,
@@ -91,7 +95,8 @@ class Detector:
                 for ``fit-tracker``, which writes it.
 
         Raises:
-            UserError: the checkpoint is missing, unreadable, or not a 5-class armstrike detector.
+            UserError: the checkpoint is missing, unreadable, or not an armstrike detector of
+                :data:`vision.data.CLASS_NAMES` (or its first five).
         """
         if window is not None:
             return cls.load(path, device, bf16, threads, freeze, backend, tracker_noise=tracker_noise).use_for_windows(
@@ -101,9 +106,8 @@ class Detector:
         folder = resolve_checkpoint(path)
         config = read_detector_config(folder)
         check_detector_config(config, folder / CONFIG_NAME)  # every figure the geometry reads, in range
-        names = tuple(c["name"] for c in sorted(config.get("classes", []), key=lambda c: c["id"]))
-        if names != CLASS_NAMES:
-            raise UserError(f"{folder}/detector.json: classes {names}, this vision expects {CLASS_NAMES}")
+        names = check_class_names(tuple(c["name"] for c in sorted(config.get("classes", []), key=lambda c: c["id"])),
+                                  folder / CONFIG_NAME, "train it again with python -m vision train")
         dev = pick_device(device)
         model = build_model(config.get("arch", "unet"), config.get("encoder", "resnet18"), len(names),
                             int(config.get("encoder_depth", 5)))

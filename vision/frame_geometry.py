@@ -19,6 +19,7 @@ from kinematics.camera import PinholeCamera
 from vision.ball_fit import BallEstimate, ball_from_mask, expected_radius_px, sphere_centre_uv
 from vision.bucket_fit import BucketEstimate, bucket_from_mask
 from vision.data import CLASS_NAMES
+from vision.post_fit import posts_from_mask
 from vision.types import Detection, all_finite
 
 __all__ = ["ARM", "BALL", "BUCKET", "FrameAnalysis", "analyse_frame"]
@@ -26,6 +27,8 @@ __all__ = ["ARM", "BALL", "BUCKET", "FrameAnalysis", "analyse_frame"]
 log = logging.getLogger(__name__)
 BALL, BUCKET, ARM = CLASS_NAMES.index("ball"), CLASS_NAMES.index("bucket"), CLASS_NAMES.index("arm")
 """The class ids of the ball, the bucket and the arm in a label map."""
+OBSTACLE = CLASS_NAMES.index("obstacle")
+"""The class id of the obstacle posts."""
 
 
 @dataclass(frozen=True)
@@ -54,7 +57,9 @@ def analyse_frame(labels: np.ndarray, ball_prob: np.ndarray | None, K: np.ndarra
     """Geometry of one segmented frame. ``labels`` ``(H, W)`` class ids; ``ball_prob`` ``(H, W)``.
 
     ``scene`` holds ``ball_radius_m``, ``ball_centre_z_world``, ``bucket_rim_z_world``,
-    ``bucket_outer_half_extent_m`` and ``bucket_height_m`` (as in ``detector.json``).
+    ``bucket_outer_half_extent_m`` and ``bucket_height_m`` (as in ``detector.json``), and for
+    a world with obstacle posts ``obstacle_top_z_world``: then a full frame's (``find_bucket``)
+    posts are fitted too (:func:`vision.post_fit.posts_from_mask`).
     ``K`` may be a window's (:func:`kinematics.window_intrinsics`): a window is a pinhole
     camera with a shifted principal point, so its world positions come out the same.
     ``find_bucket=False`` skips the bucket (``bucket_found`` False, NaN positions): a window
@@ -97,6 +102,9 @@ def analyse_frame(labels: np.ndarray, ball_prob: np.ndarray | None, K: np.ndarra
             bxyz_bbox = cam.unproject(bucket.uv_bbox, z_rim)
         else:
             bxyz, buv, bxyz_bbox = np.full(3, np.nan), np.full(2, np.nan), np.full(3, np.nan)
+        z_post = scene.get("obstacle_top_z_world")
+        posts = tuple(posts_from_mask(labels == OBSTACLE, cam, float(z_post))) if find_bucket and z_post is not None \
+            else ()
     found = bool(ball.found and all_finite(xyz))
     det = Detection(
         ball_uv_px=uv, ball_xyz_world=xyz, ball_found=found,
@@ -106,5 +114,6 @@ def analyse_frame(labels: np.ndarray, ball_prob: np.ndarray | None, K: np.ndarra
         ball_uv_silhouette_px=(ball.uv_refined if all_finite(ball.uv_refined) else ball.uv_hough)
         if found else np.full(2, np.nan),
         ball_area_px=float(ball.area_px) if found else float("nan"),
+        obstacles=posts,
     )
     return FrameAnalysis(det, ball, bucket, uv_h, xyz_h, bxyz_bbox)

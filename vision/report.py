@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from armstrike import pyplot
-from vision.data import CLASS_NAMES, DatasetIndex, read_frame
+from vision.data import DatasetIndex, read_frame
 
 __all__ = ["precision_line", "write_report"]
 
@@ -100,8 +100,8 @@ def write_report(out: Path, metrics: dict[str, Any], records: list[dict], index:
         f"device {metrics['device']}, {metrics['torch_threads']} torch threads.", "",
         precision_line(metrics), "",
         "## Segmentation (IoU)", "",
-        "| " + " | ".join(CLASS_NAMES) + " | mIoU |", "|" + " --- |" * (len(CLASS_NAMES) + 1),
-        "| " + " | ".join(_fmt(metrics["iou"][c], 4) for c in CLASS_NAMES) + f" | {_fmt(metrics['miou'], 4)} |",
+        "| " + " | ".join(metrics["iou"]) + " | mIoU |", "|" + " --- |" * (len(metrics["iou"]) + 1),
+        "| " + " | ".join(_fmt(v, 4) for v in metrics["iou"].values()) + f" | {_fmt(metrics['miou'], 4)} |",
         "", "## Detection", "",
         f"- ball found in {_fmt(100 * bd['found_rate'], 2)} % of the {bd['frames_should_find']} frames "
         f"where at least half of it is visible; {bd['partial_flagged']} of them flagged partial",
@@ -132,6 +132,17 @@ def write_report(out: Path, metrics: dict[str, Any], records: list[dict], index:
                   "| setting | median ms/frame | p90 ms/frame |", "| --- | --- | --- |"]
         for k, v in metrics["latency"].items():
             lines.append(f"| {k} | {_fmt(v['median_ms_per_frame'], 2)} | {_fmt(v['p90_ms_per_frame'], 2)} |")
+    if "posts" in metrics:
+        lines += ["", "## Obstacle posts", "",
+                  "Each true post against the nearest post found within 20 mm (`vision.post_fit`: the top "
+                  "disc's centre and radius at the posts' height).", "",
+                  "| from | posts | found | false posts | position mm median | p95 | max | radius error mm "
+                  "median | p95 of abs |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for m, s in metrics["posts"].items():
+            lines.append(f"| {m} | {s['posts']} | {_fmt(100 * s['found_rate'], 1)} % | {s['false_posts']} | "
+                         f"{_fmt(s['position_mm']['median'], 2)} | {_fmt(s['position_mm']['p95'], 2)} | "
+                         f"{_fmt(s['position_mm']['max'], 2)} | {_fmt(s['radius_mm']['median'], 2)} | "
+                         f"{_fmt(s['radius_abs_mm']['p95'], 2)} |")
     lines += ["", "## Plots", ""] + [f"![{f}]({f})" for f in files]
     (out / "report.md").write_text("\n".join(lines) + "\n")
 

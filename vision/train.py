@@ -33,7 +33,7 @@ from vision.checkpoint import (
     save_train_state,
 )
 from vision.config import TrainArgs
-from vision.data import CLASS_NAMES, DatasetIndex, load_arrays, read_dataset
+from vision.data import BASE_CLASS_NAMES, CLASS_NAMES, DatasetIndex, load_arrays, read_dataset
 from vision.losses import DiceFocalLoss
 from vision.metrics import IoUAccumulator
 from vision.model import (
@@ -82,7 +82,7 @@ def detector_config(index: DatasetIndex, input_size: int, extras: list[DatasetIn
     return {
         "arch": "unet",
         "encoder": "resnet18",
-        "classes": [{"id": i, "name": n} for i, n in enumerate(CLASS_NAMES)],
+        "classes": [{"id": i, "name": n} for i, n in enumerate(index.class_names)],
         "input_size": [input_size, input_size],
         "frame_size": [res, res],
         "normalisation": {"mean": list(IMAGENET_MEAN), "std": list(IMAGENET_STD), "scale": 1 / 255},
@@ -92,6 +92,8 @@ def detector_config(index: DatasetIndex, input_size: int, extras: list[DatasetIn
         "bucket_rim_z_world": float(bucket["centre_xyz"][2]) + float(bucket["height"]) / 2.0,
         "bucket_outer_half_extent_m": float(bucket["inner_half_extent"]) + float(bucket["wall_thickness"]),
         "bucket_height_m": float(bucket["height"]),
+        **({} if scene.get("obstacles") is None else
+           {"obstacle_top_z_world": float(scene["table"]["top_z"]) + float(scene["obstacles"]["height_m"])}),
         "dataset": {"path": str(index.root), "manifest_sha256": index.manifest_sha256,
                     "frames": len(index), "seed": index.manifest.get("seed")},
         "extra_datasets": [{"path": str(e.root), "format": e.manifest.get("format"),
@@ -109,9 +111,9 @@ def _resize(rgbs: np.ndarray, masks: np.ndarray, size: int) -> tuple[np.ndarray,
 
 
 def evaluate_iou(model: torch.nn.Module, rgbs: np.ndarray, masks: np.ndarray, device: torch.device,
-                 bf16: bool, batch_size: int = 32) -> IoUAccumulator:
-    """Per-class IoU of ``model`` over frames ``(N, H, W, 3)`` and masks ``(N, H, W)``."""
-    acc = IoUAccumulator(len(CLASS_NAMES))
+                 bf16: bool, batch_size: int = 32, n_classes: int = len(BASE_CLASS_NAMES)) -> IoUAccumulator:
+    """Per-class IoU of ``model`` (``n_classes`` outputs) over frames ``(N, H, W, 3)`` and masks ``(N, H, W)``."""
+    acc = IoUAccumulator(n_classes)
     model.eval()
     with torch.inference_mode():
         for s in range(0, len(rgbs), batch_size):
@@ -172,10 +174,12 @@ def _load(args: TrainArgs) -> tuple[DatasetIndex, tuple[np.ndarray, np.ndarray],
     for p, extra in zip(args.extra_data, extras, strict=True):
         if extra.resolution != index.resolution:
             raise UserError(f"--extra-data {p} is {extra.resolution} px, --data is {index.resolution} px")
+        _check_classes("--extra-data", p, extra, index)
     if args.val is not None:
         val_index = read_training_set(args.val, args.seq_stride)
         if val_index.resolution != index.resolution:
             raise UserError(f"--val {args.val} is {val_index.resolution} px, --data is {index.resolution} px")
+        _check_classes("--val", args.val, val_index, index)
         val = load_arrays(val_index, progress=True)
     else:
         n_val = max(1, int(round(len(rgbs) * args.val_fraction)))
@@ -189,6 +193,13 @@ def _load(args: TrainArgs) -> tuple[DatasetIndex, tuple[np.ndarray, np.ndarray],
         masks = np.concatenate([masks] + [m for _, m in more])
     size = args.image_size or index.resolution
     return index, _resize(rgbs, masks, size), _resize(*val, size), extras
+
+
+def _check_classes(option: str, path: Path, other: DatasetIndex, index: DatasetIndex) -> None:
+    """A dataset beside ``--data`` may list fewer classes than it (frames without posts), not more."""
+    if len(other.class_names) > len(index.class_names):
+        raise UserError(f"{option} {path} has the classes {other.class_names}, --data {index.root} only "
+                        f"{index.class_names}: train on a --data with every class (render it with --level obstacles)")
 
 
 def _resume_args(run: Path) -> TrainArgs:
@@ -223,7 +234,9 @@ def train(args: TrainArgs) -> dict[str, Any]:
             (out / "config.json").write_text(json.dumps(_jsonable(args), indent=1) + "\n")
 
         torch.manual_seed(args.seed)
-        model = build_model(encoder_depth=args.encoder_depth).to(device).to(memory_format=torch.channels_last)
+        names = index.class_names
+        model = build_model(classes=len(names), encoder_depth=args.encoder_depth).to(device).to(
+            memory_format=torch.channels_last)
         criterion = DiceFocalLoss(args.dice_weight, args.focal_weight)
         optimizer = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
         steps_per_epoch = max(1, len(rgbs) // args.batch_size)
@@ -236,14 +249,16 @@ def train(args: TrainArgs) -> dict[str, Any]:
         start_epoch, best, history = 0, -1.0, []
         if args.init is not None and resume is None:
             folder = resolve_checkpoint(args.init)
-            depth = int(read_detector_config(folder).get("encoder_depth", 5))
-            if depth == args.encoder_depth:
+            init_config = read_detector_config(folder)
+            depth = int(init_config.get("encoder_depth", 5))
+            init_classes = len(init_config.get("classes", ()))
+            if depth == args.encoder_depth and init_classes == len(names):
                 load_model_state(folder, model)
                 log.info("initialised from %s", args.init)
-            else:  # a shallower network: the tensors it shares (the encoder's stages, the head), the rest afresh
+            else:  # a shallower network, or one with fewer classes: what it shares, the rest afresh
                 loaded, total = load_matching_state(folder, model)
-                log.info("initialised %d of %d tensors from %s (encoder depth %d -> %d)", loaded, total,
-                         args.init, depth, args.encoder_depth)
+                log.info("initialised %d of %d tensors from %s (encoder depth %d -> %d, %d -> %d classes)", loaded,
+                         total, args.init, depth, args.encoder_depth, init_classes, len(names))
         if resume is not None:
             load_model_state(out / "last", model)
             state = load_train_state(out / "last", optimizer, scheduler)
@@ -283,10 +298,10 @@ def train(args: TrainArgs) -> dict[str, Any]:
                     gstep = epoch * steps_per_epoch + step
                     writer.add_scalar("losses/train", losses[-1], gstep)
                     writer.add_scalar("charts/lr", scheduler.get_last_lr()[0], gstep)
-            acc = evaluate_iou(model, val_rgbs, val_masks, device, use_bf16)
+            acc = evaluate_iou(model, val_rgbs, val_masks, device, use_bf16, n_classes=len(names))
             iou = acc.per_class_iou()
             entry = {"epoch": epoch + 1, "train_loss": float(np.mean(losses)), "val_miou": float(iou.mean()),
-                     "val_iou": dict(zip(CLASS_NAMES, map(float, iou), strict=True)),
+                     "val_iou": dict(zip(names, map(float, iou), strict=True)),
                      "seconds": time.perf_counter() - t0, "frames": int(steps_per_epoch * args.batch_size)}
             history.append(entry)
             if writer is not None:

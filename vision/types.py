@@ -42,6 +42,9 @@ class Detection:
             NaN when not found or not given.
         ball_area_px: the silhouette's area (or probability mass), pixels: the equal-area
             radius is ``sqrt(area / pi)``; NaN when not found or not given.
+        obstacles: the obstacle posts found, ``(x, y, radius)`` of each one's top disc,
+            metres, world (:mod:`vision.post_fit`), largest first; empty for a network
+            without the class, a window, or a frame without posts.
     """
 
     ball_uv_px: np.ndarray
@@ -54,6 +57,7 @@ class Detection:
     ball_partial: bool = False
     ball_uv_silhouette_px: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))
     ball_area_px: float = float("nan")
+    obstacles: tuple[tuple[float, float, float], ...] = ()
 
 
 @runtime_checkable

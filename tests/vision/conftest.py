@@ -18,11 +18,12 @@ TINY_FRAMES = 16
 TINY_RES = 64
 
 
-def render(out: Path, frames: int = TINY_FRAMES, seed: int = 7, resolution: int = TINY_RES) -> Path:
+def render(out: Path, frames: int = TINY_FRAMES, seed: int = 7, resolution: int = TINY_RES,
+           level: str = "paper") -> Path:
     """Render a dataset with the datagen CLI (in a subprocess)."""
     env = os.environ | {"NO_ALBUMENTATIONS_UPDATE": "1", "HF_HUB_OFFLINE": "1"}
     cmd = [sys.executable, "-m", "datagen", "render", "--out", str(out), "--frames", str(frames),
-           "--seed", str(seed), "--resolution", str(resolution), "--workers", "1"]
+           "--seed", str(seed), "--resolution", str(resolution), "--workers", "1", "--level", level]
     result = subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
     assert result.returncode == 0, result.stderr[-2000:]
     return out
@@ -32,6 +33,13 @@ def render(out: Path, frames: int = TINY_FRAMES, seed: int = 7, resolution: int 
 def tiny_dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A 16-frame 64x64 dataset (treat as read-only; copy it to change it)."""
     return render(tmp_path_factory.mktemp("vision-data") / "tiny")
+
+
+@pytest.fixture(scope="session")
+def tiny_obstacles(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A 12-frame 128x128 dataset of the obstacles level: posts labelled ``obstacle`` (read-only)."""
+    return render(tmp_path_factory.mktemp("vision-obstacles") / "tiny", frames=12, seed=2, resolution=128,
+                  level="obstacles")
 
 
 @pytest.fixture(scope="session")

@@ -17,8 +17,9 @@ needs a detector::
   with the ball already rolling at 0.05-0.3 m/s at reset; oracle and tracker ids only (the
   detector alone gives no velocity).
 - ``BucketStrikeObstacles``: the ``obstacles`` level (:class:`~rl.env.tasks.ObstacleTask`):
-  ``aim`` with one or two posts on the table, which the arm must not touch; oracle id only
-  (the segmentation has no class for the posts yet).
+  ``aim`` with one or two posts on the table, which the arm must not touch; oracle, detector
+  and tracker ids (a detector trained on the level's frames, with the ``obstacle`` class, reads
+  the posts from each episode's first frame).
 
 Many envs: ``rl.vec.factory.make_vec_env(rl.resolve_spec(env_id, detector), n_envs, seed)``.
 A new level is a :class:`~rl.env.tasks.Task` subclass and one :func:`register_task` line.
@@ -66,5 +67,5 @@ register_task("BucketStrikeAim", AimTask, tracker=True, ball_y_range_m=0.12,
               robot=LEVELS["aim"].robot, calibration="scene")
 register_task("BucketStrikeRolling", RollingTask, tracker=True, detector=False, ball_y_range_m=0.12,
               robot=LEVELS["rolling"].robot, calibration="scene")
-register_task("BucketStrikeObstacles", ObstacleTask, detector=False, ball_y_range_m=0.12,
+register_task("BucketStrikeObstacles", ObstacleTask, tracker=True, ball_y_range_m=0.12,
               robot=LEVELS["obstacles"].robot, calibration="scene")

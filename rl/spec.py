@@ -61,15 +61,17 @@ class RunSpec:
         return self.task.world or SceneConfig()
 
 
-def _metadata(spec: DetectorSpec) -> tuple[dict[str, Any] | None, dict[str, float] | None]:
-    """A detector's recorded training-set randomisation and fitted tracker noise."""
+def _metadata(spec: DetectorSpec) -> tuple[dict[str, Any] | None, dict[str, float] | None, tuple[str, ...]]:
+    """A detector's recorded training-set randomisation, fitted tracker noise and classes
+    (the stand-in's: none; an object's: its ``class_names``, if it has them)."""
     if spec.is_colour:
         if spec.window is not None:
             raise UserError(f"--window-detector {spec.window}: the colour stand-in has no network to replace; "
                             "give a checkpoint as the detector")
-        return ColourDetector.randomization, None
+        return ColourDetector.randomization, None, ColourDetector.class_names
     if not spec.is_checkpoint:
-        return getattr(spec.detector, "randomization", None), getattr(spec.detector, "tracker_noise", None)
+        return (getattr(spec.detector, "randomization", None), getattr(spec.detector, "tracker_noise", None),
+                tuple(getattr(spec.detector, "class_names", ())))
     path = Path(spec.detector)  # type: ignore[arg-type]
     if not path.exists():
         raise UserError(f"detector checkpoint {path} does not exist: train one with "
@@ -80,7 +82,18 @@ def _metadata(spec: DetectorSpec) -> tuple[dict[str, Any] | None, dict[str, floa
     from vision.checkpoint import read_detector_config, resolve_checkpoint  # torch
 
     folder = resolve_checkpoint(path)
-    return read_detector_config(folder).get("randomization"), read_tracker_noise(folder)
+    config = read_detector_config(folder)
+    classes = tuple(str(c.get("name")) for c in config.get("classes", []) if isinstance(c, dict))
+    return config.get("randomization"), read_tracker_noise(folder), classes
+
+
+def _check_posts(name: str, spec: DetectorSpec, classes: tuple[str, ...]) -> None:
+    """A level with obstacle slots needs a detector that segments the posts."""
+    if "obstacle" in classes:
+        return
+    what = f"detector {spec.detector} has the classes {classes or '(none listed)'}, without 'obstacle'"
+    raise UserError(f"{name}: {what}: the obstacles level needs a detector trained on its frames "
+                    "(python -m datagen render --level obstacles, then python -m vision train)")
 
 
 def _check_native(spec: DetectorSpec, config: EnvConfig) -> None:
@@ -173,7 +186,9 @@ def resolve_spec(env: str | EnvConfig, detector: DetectorArg = None, *, task: ty
             DetectorSpec(detector, config.detector_backend, config.window_detector, device,
                          native=config.native_detector))
     _check_native(spec, config)
-    randomization, noise = _metadata(spec)
+    randomization, noise, classes = _metadata(spec)
+    if task.layout.obstacles is not None:
+        _check_posts(name, spec, classes)
     spec = replace(spec, tracker_noise=noise)
     looks_from = None
     if looks is None:

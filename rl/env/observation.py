@@ -15,7 +15,8 @@ The ``aim`` level's :data:`AIM_LAYOUT` adds ``ball_velocity`` (18:21, m/s): zero
 the ball rests, the true velocity in oracle mode, and what a tracker estimates once one
 is in the loop (the detector alone leaves it zero).
 The ``obstacles`` level's :data:`OBSTACLE_LAYOUT` adds two posts (21:29: x, y, radius and
-top z each, zeros for an empty slot), which its task writes.
+top z each, in the order of their x, zeros for an empty slot): the simulator's, which its task
+writes, or those the detector read from the episode's first frame.
 
 The perception part (ball and bucket, and the vectors that use them) is what a
 perception source supplies; :meth:`ObservationLayout.with_estimate` rewrites just that.
@@ -62,6 +63,18 @@ class ObservationLayout:
             return np.zeros((0, 4))
         p = np.asarray(obs[self.obstacles], dtype=float).reshape(-1, 4)
         return p[p[:, 2] > 0]
+
+    def with_posts(self, obs: np.ndarray, posts: np.ndarray) -> np.ndarray:
+        """``obs`` (in place) with the obstacle slots holding ``posts`` ``(k, 4)`` (x, y, radius,
+        top z; at most as many as the slots), in the order of their x, zeros after them."""
+        assert self.obstacles is not None, "this layout has no obstacle slots"
+        p = np.asarray(posts, dtype=float).reshape(-1, 4)
+        slots = np.zeros(((self.obstacles.stop - self.obstacles.start) // 4, 4))
+        if len(p) > len(slots):
+            raise ValueError(f"{len(p)} posts for {len(slots)} obstacle slots")
+        slots[:len(p)] = p[np.argsort(p[:, 0], kind="stable")]
+        obs[self.obstacles] = np.clip(slots.ravel(), -OBS_BOUND, OBS_BOUND)
+        return obs
 
     def space(self) -> spaces.Box:
         """The ``Box(-2, 2, (size,), float32)`` observation space."""

@@ -276,14 +276,16 @@ class ObstacleTask(AimTask):
         return [*super().corridor(), (start, np.array([*run_up, start[2]])), *posts]
 
     def own_slots(self, obs: np.ndarray) -> np.ndarray:
-        """The posts standing: x, y, radius, top z (metres, world), zeros for an empty slot."""
+        """The posts standing: x, y, radius, top z (metres, world) in the order of their x,
+        zeros for an empty slot (:meth:`~rl.env.observation.ObservationLayout.with_posts`)."""
         assert self.draw is not None, "reset() first"
-        o, top = _OBSTACLES, self.scene.table.top_z
-        posts = np.zeros((o.slots, 4))
-        for i, (x, y, k) in enumerate(self.draw.obstacles):
-            posts[i] = (x, y, o.radii_m[k], top + o.height_m)
-        obs[self.layout.obstacles] = posts.ravel()  # type: ignore[index]
-        return obs
+        top = self.post_top_z
+        return self.layout.with_posts(obs, [(x, y, _OBSTACLES.radii_m[k], top) for x, y, k in self.draw.obstacles])
+
+    @property
+    def post_top_z(self) -> float:
+        """The posts' top, metres, world."""
+        return self.scene.table.top_z + _OBSTACLES.height_m
 
 
 TASKS: dict[str, type[Task]] = {"paper": PaperTask, "aim": AimTask, "rolling": RollingTask,

@@ -11,7 +11,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from kinematics import unproject_to_plane
+from kinematics import PinholeCamera, unproject_to_plane
+from vision.post_fit import posts_from_mask
 from vision.types import Detection
 
 __all__ = ["COLOUR", "COLOUR_PRESET", "ColourDetector"]
@@ -27,7 +28,8 @@ def _nan2() -> np.ndarray:
 
 
 class ColourDetector:
-    """A stand-in detector: thresholds the default ball (orange) and bucket (blue) colours.
+    """A stand-in detector: thresholds the default ball (orange) and bucket (blue) colours, and
+    with ``post_top_z_m`` the obstacle posts' grey (:func:`vision.post_fit.posts_from_mask`).
 
     It turns each blob's pixel centroid into a world point on the ball's plane (or
     the bucket's rim plane) with the frame's ``K`` and ``T_cam_world``. Good on the
@@ -40,15 +42,19 @@ class ColourDetector:
         ball_z_m: height of the ball's centre plane, metres.
         bucket_z_m: height of the bucket's rim plane, metres.
         min_pixels: fewer matching pixels than this is a miss.
+        post_top_z_m: the obstacle posts' top, metres (a world with posts); None: no posts read.
     """
 
     randomization = {"preset": COLOUR_PRESET}
     """The looks it works under (read by :func:`rl.spec.resolve_spec`)."""
+    class_names = ("ball", "bucket", "obstacle")
+    """What it finds (:func:`rl.spec.resolve_spec` checks a level's needs against them)."""
 
     def __init__(self, K: np.ndarray, T_cam_world: np.ndarray, ball_z_m: float = 0.0,
-                 bucket_z_m: float = -0.04, min_pixels: int = 4) -> None:
+                 bucket_z_m: float = -0.04, min_pixels: int = 4, post_top_z_m: float | None = None) -> None:
         self.K, self.T_cam_world = np.asarray(K, float), np.asarray(T_cam_world, float)
         self.ball_z_m, self.bucket_z_m, self.min_pixels = ball_z_m, bucket_z_m, min_pixels
+        self.post_top_z_m = post_top_z_m
 
     def _blob(self, mask: np.ndarray) -> tuple[np.ndarray, float] | None:
         vs, us = np.nonzero(mask)
@@ -67,6 +73,11 @@ class ColourDetector:
         bucket = self._blob((b > 110) & (b - r > 70) & (b - g > 40))
         ball_uv, ball_r = (ball if ball is not None else (_nan2(), float("nan")))
         bucket_uv = bucket[0] if bucket is not None else _nan2()
+        posts = ()
+        if self.post_top_z_m is not None:  # the nominal posts' grey, lit (53-95 in r and g, b a little over)
+            grey = (r >= 45) & (r <= 110) & (np.abs(r - g) <= 6) & (b - r >= 0) & (b - r <= 14)
+            posts = tuple(posts_from_mask(grey, PinholeCamera(K, T, rgb.shape[1], rgb.shape[0]), self.post_top_z_m,
+                                          min_pixels=max(self.min_pixels, 6)))
         return Detection(
             ball_uv_px=ball_uv,
             ball_xyz_world=unproject_to_plane(ball_uv, self.ball_z_m, K, T),
@@ -77,6 +88,7 @@ class ColourDetector:
             ball_radius_px=ball_r,
             ball_uv_silhouette_px=ball_uv,
             ball_area_px=float(np.pi * ball_r**2) if ball is not None else float("nan"),
+            obstacles=posts,
         )
 
     def detect_batch(self, rgbs: np.ndarray, K: np.ndarray | None = None,

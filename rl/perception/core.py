@@ -20,7 +20,7 @@ This module depends on vision only through :class:`vision.types.DetectorProtocol
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, NamedTuple, Protocol
 
 import numpy as np
@@ -74,6 +74,8 @@ class Estimate:
         bucket_found: the source found the bucket in this view.
         ball_velocity_xyz: ``(3,)`` the ball's velocity, m/s, where the source estimates it
             (the tracker); None: it does not (the observation's slot stays zero).
+        obstacles: ``(k, 4)`` the obstacle posts read this episode (x, y, radius, top z,
+            metres, world), for a layout with their slots; None: none read (yet).
     """
 
     ball_xyz_world: np.ndarray
@@ -81,6 +83,7 @@ class Estimate:
     ball_found: bool
     bucket_found: bool
     ball_velocity_xyz: np.ndarray | None = None
+    obstacles: np.ndarray | None = None
 
 
 def nominal_priors(scene: SceneConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -209,19 +212,34 @@ class Job(NamedTuple):
 class Perception:
     """A source and one :class:`LastEstimateFilter` per env; estimates written into observations.
 
+    For a layout with obstacle slots, each env's posts are read once an episode: from the
+    first full frame in which the source finds any (the arm starts out of view), kept while
+    the episode lasts (the posts stand still, and the arm hides them later), and written
+    into the slots (zeros until then).
+
     Args:
         source: where estimates come from.
         layout: the task's observation layout (where the ball and the bucket go).
         priors: ``(ball, bucket)`` ``(3,)`` estimates before the first detection.
         n_envs: envs served (their indices are 0..n_envs-1).
+        post_top_z: the posts' top, metres, world (the slots' fourth value), for a layout
+            with obstacle slots.
     """
 
     def __init__(self, source: Source, layout: ObservationLayout,
                  priors: tuple[np.ndarray, np.ndarray], n_envs: int = 1,
-                 make_filter: Callable[[np.ndarray, np.ndarray], Any] | None = None) -> None:
+                 make_filter: Callable[[np.ndarray, np.ndarray], Any] | None = None,
+                 post_top_z: float | None = None) -> None:
         self.source, self.layout = source, layout
         make = make_filter or LastEstimateFilter
         self.filters = [make(*priors) for _ in range(n_envs)]
+        self.post_top_z = post_top_z
+        reads_posts = layout.obstacles is not None and source.needs_frame  # the oracle's are the task's own
+        if reads_posts and post_top_z is None:
+            raise ValueError("a layout with obstacle slots needs the posts' top (post_top_z)")
+        self.post_slots = (layout.obstacles.stop - layout.obstacles.start) // 4 if reads_posts else 0  # type: ignore[union-attr]
+        self.posts: list[np.ndarray | None] = [None] * n_envs
+        """Each env's posts read this episode, ``(k, 4)``; None: none yet."""
 
     def estimate(self, jobs: Sequence[Job]) -> list[Estimate]:
         """The estimate of each job, in order, from one source call over the jobs' views.
@@ -237,7 +255,14 @@ class Perception:
             filt = self.filters[job.env]
             if job.new_episode:
                 filt.reset()
-            out.append(filt.update(dets[k], job.view) if k in dets else filt.skip())
+                self.posts[job.env] = None
+            est = filt.update(dets[k], job.view) if k in dets else filt.skip()
+            if self.post_slots:
+                if k in dets and self.posts[job.env] is None and dets[k].obstacles and job.view.window is None:  # type: ignore[union-attr]
+                    found = dets[k].obstacles[:self.post_slots]
+                    self.posts[job.env] = np.array([(x, y, r, self.post_top_z) for x, y, r in found])
+                est = replace(est, obstacles=self.posts[job.env])
+            out.append(est)
         return out
 
     def apply(self, obs: np.ndarray, jobs: Sequence[Job]) -> list[Estimate]:
@@ -254,4 +279,12 @@ class Perception:
             velocity = est.ball_velocity_xyz if est.ball_velocity_xyz is not None else _ZERO3
             obs[job.row] = self.layout.with_estimate(obs[job.row], est.ball_xyz_world, est.bucket_xyz_world,
                                                      velocity)
+            self.write_posts(obs[job.row], est)
         return out
+
+    def write_posts(self, obs: np.ndarray, est: Estimate) -> np.ndarray:
+        """``obs`` (one observation, in place) with the estimate's posts in the obstacle slots
+        (zeros where none were read), where this perception reads posts; else unchanged."""
+        if self.post_slots:
+            self.layout.with_posts(obs, est.obstacles if est.obstacles is not None else np.zeros((0, 4)))
+        return obs

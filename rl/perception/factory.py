@@ -74,7 +74,9 @@ def make_perception(config: EnvConfig, scene: SceneConfig, layout: ObservationLa
         if detector.tracker_noise:  # fitted to the network (vision fit-tracker)
             tracker = replace(tracker, **detector.tracker_noise)
         make_filter = partial(TrackerFilter, tracker, window_px=config.window_px)
-    return Perception(source, layout, priors, n_envs, make_filter)
+    posts = scene.obstacles
+    top = None if posts is None or layout.obstacles is None else scene.table.top_z + posts.height_m
+    return Perception(source, layout, priors, n_envs, make_filter, post_top_z=top)
 
 
 def perceive(env: gym.Env, config: EnvConfig, detector: DetectorSpec | None) -> gym.Env:

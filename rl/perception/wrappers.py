@@ -207,7 +207,7 @@ class PerceptionWrapper(Sensor):
         # the oracle's velocity is the simulator's; a source's, where it estimates one (else zero)
         velocity = self.base.truth()[2] if not self.frames else est.ball_velocity_xyz
         info |= {"ball_found": est.ball_found, "bucket_found": est.bucket_found}
-        return self.base.observation(ball, bucket, velocity), info
+        return self.perception.write_posts(self.base.observation(ball, bucket, velocity), est), info
 
     def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
         obs, info = self.env.reset(**kwargs)

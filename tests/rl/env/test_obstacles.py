@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+import json
+
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import rl
+from armstrike import UserError
 from rl.env.observation import OBSTACLE_LAYOUT
 from rl.policies.aim_striker import AimStriker, LandingModel, ObstacleStriker
 from rl.policies.baselines import NoAimPusher, scripted_for
+from rl.spec import resolve_spec
 from sim import World
 from sim.levels import LEVELS, OBSTACLE_SCENE, ObstacleScene, distance_to_segment
 from tests.rl.env.episodes import play
@@ -54,14 +58,14 @@ def test_the_world_stands_the_drawn_posts_and_parks_the_rest() -> None:
 
 
 def test_the_observation_carries_the_posts_and_a_touch_fails_theplay() -> None:
-    assert OBSTACLES in rl.ENV_IDS and "BucketStrikeObstacles-Detector-v0" not in rl.ENV_IDS
+    assert {OBSTACLES, "BucketStrikeObstacles-Detector-v0", "BucketStrikeObstacles-Tracker-v0"} <= set(rl.ENV_IDS)
     env = gym.make(OBSTACLES)
     try:
         obs, _ = env.reset(seed=7)
         draw, o = env.unwrapped.task.draw, OBSTACLE_SCENE.obstacles
         posts = OBSTACLE_LAYOUT.posts(obs)
         assert len(posts) == len(draw.obstacles) and obs.shape == (29,)
-        for (x, y, k), p in zip(draw.obstacles, posts, strict=True):
+        for (x, y, k), p in zip(sorted(draw.obstacles), posts, strict=True):  # in the order of their x
             np.testing.assert_allclose(p, [x, y, o.radii_m[k], OBSTACLE_SCENE.table.top_z + o.height_m], atol=1e-6)
         naive = AimStriker.for_env(env, LandingModel.load())  # hovers 5 cm above the ball: into post A
         infos = [play(env, naive, 10 + k) for k in range(10)]
@@ -81,3 +85,45 @@ def test_the_obstacle_striker_goes_over_the_posts_and_the_pusher_does_not() -> N
     finally:
         env.close()
     assert np.mean(scored) >= 0.9 and np.mean(pushed) <= 0.2
+
+
+@pytest.mark.parametrize("source", ["Detector", "Tracker"])
+def test_perception_reads_the_posts_from_the_first_frame_and_keeps_them(source: str) -> None:
+    """Through the colour stand-in (it thresholds the posts' grey): each episode's posts are
+    read at reset, within 3 mm and 3 mm of radius, and held while the arm moves over them."""
+    env = gym.make(f"BucketStrikeObstacles-{source}-v0", detector="colour")
+    o, top = OBSTACLE_SCENE.obstacles, OBSTACLE_SCENE.table.top_z + OBSTACLE_SCENE.obstacles.height_m
+    try:
+        striker = ObstacleStriker.for_env(env, LandingModel.load())
+        for seed in range(4):
+            obs, _ = env.reset(seed=seed)
+            truth = sorted((x, y, o.radii_m[k]) for x, y, k in env.unwrapped.task.draw.obstacles)
+            read = OBSTACLE_LAYOUT.posts(obs)
+            assert len(read) == len(truth)
+            for (x, y, r), p in zip(truth, read, strict=True):
+                assert np.hypot(p[0] - x, p[1] - y) < 0.003 and abs(p[2] - r) < 0.003 and p[3] == pytest.approx(top)
+            for _ in range(30):
+                obs, _, terminated, truncated, _ = env.step(striker.act(obs))
+                np.testing.assert_array_equal(OBSTACLE_LAYOUT.posts(obs), read)
+                if terminated or truncated:
+                    break
+    finally:
+        env.close()
+
+
+def test_a_checkpoint_without_the_obstacle_class_is_refused_in_one_line(tmp_path) -> None:  # noqa: ANN001
+    from vision.checkpoint import CHECKPOINT_FORMAT, CHECKPOINT_VERSION
+
+    old = tmp_path / "aim_vision"
+    old.mkdir()
+    names = ["background", "table", "arm", "ball", "bucket"]
+    (old / "detector.json").write_text(json.dumps({
+        "format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION,
+        "classes": [{"id": i, "name": n} for i, n in enumerate(names)]}))
+    with pytest.raises(UserError) as err:
+        resolve_spec("BucketStrikeObstacles-Detector-v0", str(old))
+    assert str(err.value) == (
+        f"BucketStrikeObstacles-Detector-v0: detector {old} has the classes {tuple(names)}, without 'obstacle': "
+        "the obstacles level needs a detector trained on its frames (python -m datagen render --level obstacles, "
+        "then python -m vision train)")
+    assert resolve_spec("BucketStrikeAim-Detector-v0", str(old)).detector is not None  # where no posts stand

@@ -12,7 +12,8 @@ from vision.data import DatasetIndex, read_frame
 
 __all__ = ["precision_line", "write_report"]
 
-PALETTE = np.array([[30, 30, 30], [150, 110, 70], [200, 200, 200], [255, 120, 20], [40, 90, 220]], np.uint8)
+PALETTE = np.array([[30, 30, 30], [150, 110, 70], [200, 200, 200], [255, 120, 20], [40, 90, 220], [60, 200, 90]],
+                   np.uint8)
 """Overlay colour per class id."""
 
 

@@ -92,7 +92,7 @@ def test_the_benchmark_reports_the_posts_of_a_dataset_that_has_them(tiny_obstacl
     run = tmp_path / "run128"
     train(TrainArgs(data=aim128, out=run, epochs=1, batch_size=4, val_fraction=0.25, tensorboard=False, seed=0))
     metrics = benchmark(BenchmarkArgs(checkpoint=run, data=tiny_obstacles, out=tmp_path / "bench", latency=False,
-                                      gallery=0))
+                                      gallery=2))
     assert list(metrics["iou"]) == list(CLASS_NAMES) and metrics["iou"]["obstacle"] == 0.0
     gt, unet = metrics["posts"]["gt_mask"], metrics["posts"]["unet"]
     assert gt["posts"] == unet["posts"] >= 12 and gt["found_rate"] >= 0.8 and gt["position_mm"]["median"] < 1.5

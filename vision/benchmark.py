@@ -23,6 +23,7 @@ from vision.data import CLASS_NAMES, read_dataset, read_frame
 from vision.detector import Detector, FrameAnalysis, analyse_frame
 from vision.metrics import IoUAccumulator
 from vision.model import bf16_supported, precision_report
+from vision.post_fit import post_errors
 from vision.report import write_report
 
 __all__ = ["benchmark", "error_stats", "latency"]
@@ -109,21 +110,6 @@ def latency(detector: Detector, frame: np.ndarray, repeats: int,
         for batch in (1, 8):
             out[f"onnxruntime_batch{batch}"] = _time_batches(onnx, frame, batch, repeats)
     return out
-
-
-def post_errors(found: tuple[tuple[float, float, float], ...], truth: list[tuple[float, float, float]],
-                match_m: float = 0.02) -> tuple[list[tuple[float, float]], int]:
-    """Each true post ``(x, y, radius)`` against the nearest found one within ``match_m``:
-    ``(position error, radius error)`` in millimetres for the matched ones, and how many found
-    posts match none (false posts)."""
-    errors, used = [], set()
-    for x, y, r in truth:
-        d = [np.hypot(fx - x, fy - y) if k not in used else np.inf for k, (fx, fy, _) in enumerate(found)]
-        if d and min(d) <= match_m:
-            k = int(np.argmin(d))
-            used.add(k)
-            errors.append((1000 * d[k], 1000 * (found[k][2] - r)))
-    return errors, len(found) - len(used)
 
 
 def _post_summary(records: list[dict], method: str) -> dict[str, Any]:

@@ -19,7 +19,7 @@ import numpy as np
 
 from kinematics.camera import PinholeCamera
 
-__all__ = ["posts_from_mask"]
+__all__ = ["post_errors", "posts_from_mask"]
 
 def posts_from_mask(mask: np.ndarray, cam: PinholeCamera, z_top: float, min_pixels: int = 6,
                     max_posts: int = 8) -> list[tuple[float, float, float]]:
@@ -54,3 +54,18 @@ def posts_from_mask(mask: np.ndarray, cam: PinholeCamera, z_top: float, min_pixe
         if np.all(np.isfinite(centre)) and np.isfinite(radius):
             out.append((float(centre[0]), float(centre[1]), radius))
     return out
+
+
+def post_errors(found: tuple[tuple[float, float, float], ...], truth: list[tuple[float, float, float]],
+                match_m: float = 0.02) -> tuple[list[tuple[float, float]], int]:
+    """Each true post ``(x, y, radius)`` against the nearest found one within ``match_m``:
+    ``(position error, radius error)`` in millimetres for the matched ones, and how many found
+    posts match none (false posts)."""
+    errors, used = [], set()
+    for x, y, r in truth:
+        d = [np.hypot(fx - x, fy - y) if k not in used else np.inf for k, (fx, fy, _) in enumerate(found)]
+        if d and min(d) <= match_m:
+            k = int(np.argmin(d))
+            used.add(k)
+            errors.append((1000 * d[k], 1000 * (found[k][2] - r)))
+    return errors, len(found) - len(used)

@@ -56,6 +56,7 @@ from rl.registry import ENV_IDS, task_for
 from rl.spec import RunSpec, resolve_spec
 from rl.training.run import learning_curve, load_run_config
 from rl.vec.factory import make_env, make_vec_env
+from vision.post_fit import post_errors
 
 __all__ = ["LevelReportArgs", "level_report", "perceiving_mode"]
 
@@ -247,7 +248,7 @@ def _detector_errors(ev: _Evaluator, mode: str, n: int) -> dict[str, Any]:
     spec = ev.specs[mode]
     env = make_env(replace(spec, detector=replace(spec.detector, device="cpu")))  # type: ignore[arg-type]
     base, layout = env.unwrapped, ev.task.layout
-    ball, bucket = [], []
+    ball, bucket, posts, false_posts, n_posts = [], [], [], 0, 0
     try:
         for k in range(n):
             obs, info = env.reset(seed=ev.args.seed + 50_000 + k)
@@ -256,6 +257,10 @@ def _detector_errors(ev: _Evaluator, mode: str, n: int) -> dict[str, Any]:
                 ball.append(1000 * (obs[layout.ball] - truth_ball)[:2])
             if info["bucket_found"]:
                 bucket.append(1000 * (obs[layout.bucket] - truth_bucket)[:2])
+            if layout.obstacles is not None:  # the posts read at reset against the standing ones
+                truth = [tuple(p[:3]) for p in layout.posts(base.task.own_slots(obs.copy()))]  # type: ignore[attr-defined]
+                matched, false = post_errors(tuple(tuple(p[:3]) for p in layout.posts(obs)), truth)
+                posts, false_posts, n_posts = posts + matched, false_posts + false, n_posts + len(truth)
     finally:
         env.close()
 
@@ -266,7 +271,14 @@ def _detector_errors(ev: _Evaluator, mode: str, n: int) -> dict[str, Any]:
                 "p95_mm": float(np.percentile(d, 95)) if len(a) else math.nan,
                 "mean_xy_mm": a.mean(axis=0).tolist() if len(a) else [math.nan, math.nan]}
 
-    return {"resets": n, "ball": stats(ball), "bucket": stats(bucket)}
+    out = {"resets": n, "ball": stats(ball), "bucket": stats(bucket)}
+    if layout.obstacles is not None:
+        pos, rad = np.array([e[0] for e in posts]), np.array([e[1] for e in posts])
+        out["posts"] = {"n": n_posts, "found": len(posts), "false": false_posts,
+                        "median_mm": float(np.median(pos)) if len(pos) else math.nan,
+                        "p95_mm": float(np.percentile(pos, 95)) if len(pos) else math.nan,
+                        "radius_median_mm": float(np.median(rad)) if len(rad) else math.nan}
+    return out
 
 
 def _run_folder(run: Path) -> Path:

@@ -118,6 +118,14 @@ def report_text(m: dict[str, Any]) -> str:
             lines.append(f"| {mode} | {e['resets']} | {b['median_mm']:.2f} / {b['p95_mm']:.2f} mm | {b['n']} | "
                          f"{k['median_mm']:.2f} / {k['p95_mm']:.2f} mm | {k['n']} | ({bx:+.2f}, {by:+.2f}) mm | "
                          f"({kx:+.2f}, {ky:+.2f}) mm |")
+        posts = {mode: e["posts"] for mode, e in errors.items() if "posts" in e}
+        if posts:
+            lines += ["", "The obstacle posts read at reset (each standing post against the nearest read "
+                      "within 20 mm; `vision.post_fit`):", "",
+                      "| mode | posts | read | false posts | position median / p95 | radius error median |",
+                      "| --- | --- | --- | --- | --- | --- |"]
+            lines += [f"| {mode} | {p['n']} | {p['found']} | {p['false']} | {p['median_mm']:.2f} / "
+                      f"{p['p95_mm']:.2f} mm | {p['radius_median_mm']:+.2f} mm |" for mode, p in posts.items()]
     if m.get("tolerance"):
         lines += ["", "## Tolerance to perception error (oracle mode plus injected error)", "",
                   f"{m['tolerance']['episodes']} episodes per point.", "",

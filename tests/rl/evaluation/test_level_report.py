@@ -72,3 +72,14 @@ def test_a_training_lines_noise_is_one_short_phrase() -> None:
                                    "bucket offset 0.000 mm, sigma 0.000 mm")
     assert _noise_words({"ball_bias_m": 0.0}) == "" and _noise_words(None) == ""
     assert _noise_words({"radius": 1}) == "; estimate noise {'radius': 1}"  # a model this code does not know
+
+
+@pytest.mark.slow
+def test_the_obstacles_report_gives_the_posts_read_at_reset(tmp_path) -> None:  # noqa: ANN001
+    out = tmp_path / "report"
+    assert main(["level-report", "--level", "BucketStrikeObstacles", "--detector", "colour", "--calibrations",
+                 "scene", "--episodes", "2", "--tolerance-episodes", "0", "--error-episodes", "4", "--ys", "0.005",
+                 "--pusher-speeds", "0.8", "--n-envs", "1", "--out", str(out), "--no-progress"]) == 0
+    posts = json.loads((out / "metrics.json").read_text())["detector_error"]["detector (scene)"]["posts"]
+    assert posts["n"] >= 4 and posts["found"] == posts["n"] and posts["false"] == 0 and posts["median_mm"] < 3
+    assert "The obstacle posts read at reset" in (out / "report.md").read_text()

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from armstrike import UserError
-from vision.data import CLASS_NAMES, read_dataset, read_frame
+from vision.data import BASE_CLASS_NAMES, CLASS_NAMES, read_dataset, read_frame
 
 
 @pytest.fixture()
@@ -20,7 +20,7 @@ def copy(tiny_dataset: Path, tmp_path: Path) -> Path:
 
 def test_reads_frames_masks_and_metadata(tiny_dataset: Path) -> None:
     index = read_dataset(tiny_dataset, verify_hashes=True)
-    assert len(index) == 16 and index.resolution == 64 and index.class_names == CLASS_NAMES
+    assert len(index) == 16 and index.resolution == 64 and index.class_names == BASE_CLASS_NAMES
     rgb, mask = read_frame(index, 3)
     assert rgb.shape == (64, 64, 3) and rgb.dtype == np.uint8
     assert mask.shape == (64, 64) and mask.max() < len(CLASS_NAMES)

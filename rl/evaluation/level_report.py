@@ -134,7 +134,7 @@ class LevelReportArgs:
     """PPO's env-step budget per seed, drawn on learning.png (None: none)."""
     replot: bool = False
     """Run no episodes: draw --out's figures and report.md again from its metrics.json (after a
-    change to the plots or the text)."""
+    change to the plots or the text), with this command's --target-success and --step-budget."""
     progress: bool = True
     """Show a progress bar."""
 
@@ -344,6 +344,8 @@ def level_report(args: LevelReportArgs) -> int:
         metrics = read_json(args.out / "metrics.json", missing_hint="run the level report into --out first")
         if not isinstance(metrics, dict) or "pooled" not in metrics:
             raise UserError(f"{args.out / 'metrics.json'}: not a level report's metrics: run the report again")
+        # the figures' lines are this command's (a level's own target): the episodes are the report's
+        metrics["args"] |= {"target_success": args.target_success, "step_budget": args.step_budget}
         _write(metrics, args.out)
         return 0
     ppo = [_ppo(r, args.best, args.allow_pickle) for r in args.runs]

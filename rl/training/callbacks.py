@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import csv
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -107,7 +108,12 @@ class Checkpoint(CheckpointCallback):
     """SB3's ``CheckpointCallback`` that also writes each checkpoint's policy without pickle
     (``ppo_N_steps.safetensors`` and ``.json`` beside ``ppo_N_steps.zip``) and, for an
     off-policy model (SAC, TQC), its replay buffer (``sac_replay_buffer_N_steps.pkl``, written
-    atomically; only the latest is kept, as a resume needs no other)."""
+    atomically; only the latest is kept, as a resume needs no other). ``on_save(steps)`` runs
+    after each checkpoint (the run records its wall time to it)."""
+
+    def __init__(self, *args: Any, on_save: Callable[[int], None] | None = None, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.on_save = on_save
 
     def _on_step(self) -> bool:
         go_on = super()._on_step()
@@ -115,6 +121,8 @@ class Checkpoint(CheckpointCallback):
             save_policy(self.model, Path(self._checkpoint_path(extension="zip")))
             if getattr(self.model, "replay_buffer", None) is not None:
                 save_replay_buffer(self.model, Path(self._checkpoint_path("replay_buffer_", extension="pkl")))
+            if self.on_save is not None:
+                self.on_save(int(self.num_timesteps))
         return go_on
 
 

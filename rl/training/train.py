@@ -62,15 +62,18 @@ __all__ = ["train"]
 log = logging.getLogger(__name__)
 
 
-def _callbacks(args: TrainArgs, out: Path, eval_env: Any, after_eval: Any = None) -> list[Any]:
+def _callbacks(args: TrainArgs, out: Path, eval_env: Any, after_eval: Any = None,
+               on_checkpoint: Any = None) -> list[Any]:
     """The run's callbacks: episodes.csv, checkpoints, evaluations (kept across a resume;
-    ``after_eval``: SB3's ``callback_after_eval``, e.g. a tuning trial's pruning)."""
+    ``after_eval``: SB3's ``callback_after_eval``, e.g. a tuning trial's pruning;
+    ``on_checkpoint(steps)``: after each checkpoint)."""
     n = args.n_envs
     curriculum = [Curriculum(args.curriculum_start, args.curriculum_steps)] if args.curriculum_steps else []
     return [
         *curriculum,
         EpisodeLog(out / "episodes.csv", progress_lines=args.progress and not stderr_is_terminal()),
-        Checkpoint(max(args.checkpoint_freq // n, 1), str(out / "checkpoints"), name_prefix=args.algo),
+        Checkpoint(max(args.checkpoint_freq // n, 1), str(out / "checkpoints"), name_prefix=args.algo,
+                   on_save=on_checkpoint),
         KeptEval(eval_env, n_eval_episodes=args.eval_episodes, eval_freq=max(args.eval_freq // n, 1),
                  log_path=str(out), best_model_save_path=str(out), deterministic=True, verbose=0,
                  callback_on_new_best=SavePolicy(out / "best_model.zip"), callback_after_eval=after_eval),
@@ -350,9 +353,14 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
         write_json(out / "config.json", resolved | past, indent=2, default=str, allow_nan=False)
         remaining = args.total_timesteps - model.num_timesteps
         t0 = time.perf_counter()
+
+        def to_checkpoint(steps: int) -> None:  # a run killed later keeps the time it took to its last one
+            write_json(out / "config.json", resolved | {"wall_time_s": prev_wall_s + time.perf_counter() - t0,
+                                                        "timesteps": steps}, indent=2, default=str, allow_nan=False)
+
         try:
             if remaining > 0:
-                callbacks = _callbacks(args, out, eval_env, after_eval)
+                callbacks = _callbacks(args, out, eval_env, after_eval, to_checkpoint)
                 for cb in callbacks:
                     if isinstance(cb, Curriculum):
                         cb.prime(venv, model.num_timesteps)

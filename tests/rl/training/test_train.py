@@ -156,6 +156,25 @@ def test_a_resume_that_dies_keeps_what_the_run_recorded_of_its_past(tmp_path: Pa
     assert after["args"]["total_timesteps"] == 512  # what it was asked to go on to
 
 
+def test_a_run_killed_after_a_checkpoint_records_its_time_to_it(tmp_path: Path, monkeypatch) -> None:  # noqa: ANN001
+    from rl.training import callbacks
+
+    init = callbacks.Checkpoint.__init__
+
+    def dies_after_saving(self, *args, on_save=None, **kwargs):  # noqa: ANN001, ANN002, ANN003, ANN202
+        def save_then_die(steps: int) -> None:
+            on_save(steps)
+            raise KeyboardInterrupt
+
+        init(self, *args, on_save=save_then_die, **kwargs)
+
+    monkeypatch.setattr(callbacks.Checkpoint, "__init__", dies_after_saving)
+    run = tmp_path / "run"
+    assert _train(run) != 0  # killed at its first checkpoint
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["timesteps"] == 128 and cfg["wall_time_s"] > 0  # a resume adds its own time to this
+
+
 def test_the_learning_curve_drops_what_a_resume_from_an_earlier_checkpoint_undid(tmp_path: Path) -> None:
     # steps 0-150k logged, killed, resumed from the 100k checkpoint: 100k-150k was a dead branch
     rows = [(t, 0) for t in range(10_000, 150_001, 10_000)] + [(t, 1) for t in range(105_000, 200_000, 10_000)]

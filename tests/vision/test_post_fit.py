@@ -14,8 +14,9 @@ import torch
 from armstrike import UserError
 from kinematics import PinholeCamera
 from tests.vision.conftest import render
+from vision.benchmark import benchmark
 from vision.checkpoint import _load_tensors, load_matching_state
-from vision.config import TrainArgs
+from vision.config import BenchmarkArgs, TrainArgs
 from vision.data import BASE_CLASS_NAMES, CLASS_NAMES, read_dataset, read_frame
 from vision.detector import Detector
 from vision.model import build_model
@@ -85,9 +86,6 @@ def test_frames_with_posts_cannot_join_a_training_set_without_the_class(tiny_dat
 def test_the_benchmark_reports_the_posts_of_a_dataset_that_has_them(tiny_obstacles: Path, tmp_path: Path) -> None:
     """A five-class network on frames with posts: its IoU covers six classes (none of its labels is
     an obstacle) and the posts' rows give the true masks' fit beside it."""
-    from vision.benchmark import benchmark
-    from vision.config import BenchmarkArgs
-
     aim128 = render(tmp_path / "aim", frames=4, resolution=128, level="aim")
     run = tmp_path / "run128"
     train(TrainArgs(data=aim128, out=run, epochs=1, batch_size=4, val_fraction=0.25, tensorboard=False, seed=0))

@@ -17,6 +17,7 @@ from rl.spec import resolve_spec
 from sim import World
 from sim.levels import LEVELS, OBSTACLE_SCENE, ObstacleScene, distance_to_segment
 from tests.rl.env.episodes import play
+from vision.checkpoint import CHECKPOINT_FORMAT, CHECKPOINT_VERSION
 
 OBSTACLES = "BucketStrikeObstacles-Oracle-v0"
 
@@ -112,8 +113,6 @@ def test_perception_reads_the_posts_from_the_first_frame_and_keeps_them(source: 
 
 
 def test_a_checkpoint_without_the_obstacle_class_is_refused_in_one_line(tmp_path) -> None:  # noqa: ANN001
-    from vision.checkpoint import CHECKPOINT_FORMAT, CHECKPOINT_VERSION
-
     old = tmp_path / "aim_vision"
     old.mkdir()
     names = ["background", "table", "arm", "ball", "bucket"]

@@ -10,6 +10,7 @@ import pytest
 from armstrike import output_lock
 from rl.cli import main
 from rl.policies import save_policy
+from rl.training import callbacks
 from rl.training.run import learning_curve
 
 TINY_PPO = ["--ppo.n-steps", "64", "--ppo.batch-size", "64", "--ppo.n-epochs", "2", "--ppo.net-arch", "16", "16"]
@@ -157,8 +158,6 @@ def test_a_resume_that_dies_keeps_what_the_run_recorded_of_its_past(tmp_path: Pa
 
 
 def test_a_run_killed_after_a_checkpoint_records_its_time_to_it(tmp_path: Path, monkeypatch) -> None:  # noqa: ANN001
-    from rl.training import callbacks
-
     init = callbacks.Checkpoint.__init__
 
     def dies_after_saving(self, *args, on_save=None, **kwargs):  # noqa: ANN001, ANN002, ANN003, ANN202

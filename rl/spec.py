@@ -63,7 +63,8 @@ class RunSpec:
 
 def _metadata(spec: DetectorSpec) -> tuple[dict[str, Any] | None, dict[str, float] | None, tuple[str, ...]]:
     """A detector's recorded training-set randomisation, fitted tracker noise and classes
-    (the stand-in's: none; an object's: its ``class_names``, if it has them)."""
+    (a checkpoint's ``detector.json`` list; the stand-in's or an object's ``class_names``, if it
+    has them)."""
     if spec.is_colour:
         if spec.window is not None:
             raise UserError(f"--window-detector {spec.window}: the colour stand-in has no network to replace; "

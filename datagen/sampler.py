@@ -14,6 +14,7 @@ import numpy as np
 
 from kinematics import CameraConfig, inverse
 from sim import SceneConfig
+from sim.levels import ObstacleScene
 from sim.randomization import (
     RandomizationConfig,
     sample_camera,
@@ -150,10 +151,11 @@ def sample_scene(
 def _obstacles(rng: np.random.Generator, scene: SceneConfig, ball_xyz: np.ndarray,
                radius: float) -> tuple[tuple[float, float, int], ...]:
     """One post per slot of a world that has them (none for any other world, and no draw):
-    each of a random radius, standing in the camera's view on the table (x from 0.58 m),
-    (|y| <= 0.28 m), clear of the other posts and of a ball on the table; a third of them beside the ball,
-    3-20 mm from its edge (the ``obstacles`` level puts one 3-8 mm from the ball's line)."""
-    o, t = scene.obstacles, scene.table
+    each of a random radius, standing on the table in the camera's view (x from the level's
+    ``ObstacleScene.view_x_min_m``, |y| <= 0.28 m), clear of the other posts and of a ball on the
+    table; a third of them beside the ball, 3-20 mm from its edge (the ``obstacles`` level puts
+    one 3-8 mm from the ball's line)."""
+    o, t, x0 = scene.obstacles, scene.table, ObstacleScene.view_x_min_m
     if o is None:
         return ()
     out: list[tuple[float, float, int]] = []
@@ -166,8 +168,8 @@ def _obstacles(rng: np.random.Generator, scene: SceneConfig, ball_xyz: np.ndarra
                 xy = ball_xyz[:2] + (radius + gap + r) * np.array([np.cos(heading), np.sin(heading)])
                 heading = uniform(rng, (-np.pi, np.pi))
             else:
-                xy = np.array([uniform(rng, (0.58, t.x_max - r)), uniform(rng, (r - _POST_Y_M, _POST_Y_M - r))])
-            on_table = 0.58 <= xy[0] <= t.x_max - r and abs(xy[1]) <= _POST_Y_M - r
+                xy = np.array([uniform(rng, (x0, t.x_max - r)), uniform(rng, (r - _POST_Y_M, _POST_Y_M - r))])
+            on_table = x0 <= xy[0] <= t.x_max - r and abs(xy[1]) <= _POST_Y_M - r
             off_ball = ball_xyz[2] < t.top_z or np.linalg.norm(xy - ball_xyz[:2]) > r + radius + 0.002
             apart = all(np.hypot(xy[0] - x, xy[1] - y) > r + o.radii_m[k] + 0.01 for x, y, k in out)
             if on_table and off_ball and apart:

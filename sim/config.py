@@ -228,6 +228,11 @@ class SceneConfig:
         return (x, y, self.table.top_z + self.ball.radius)
 
     @property
+    def post_top_z(self) -> float | None:
+        """The obstacle posts' top, world z, metres (None: a world without posts)."""
+        return None if self.obstacles is None else self.table.top_z + self.obstacles.height_m
+
+    @property
     def marker_xyz_world(self) -> np.ndarray:
         """The calibration markers' disc centres ``(N, 3)``, world, metres (``(0, 3)``: none)."""
         if self.markers is None:

@@ -64,12 +64,17 @@ class ObservationLayout:
         p = np.asarray(obs[self.obstacles], dtype=float).reshape(-1, 4)
         return p[p[:, 2] > 0]
 
+    @property
+    def post_slots(self) -> int:
+        """How many obstacle posts the layout holds (0: no such slots)."""
+        return 0 if self.obstacles is None else (self.obstacles.stop - self.obstacles.start) // 4
+
     def with_posts(self, obs: np.ndarray, posts: np.ndarray) -> np.ndarray:
         """``obs`` (in place) with the obstacle slots holding ``posts`` ``(k, 4)`` (x, y, radius,
         top z; at most as many as the slots), in the order of their x, zeros after them."""
         assert self.obstacles is not None, "this layout has no obstacle slots"
         p = np.asarray(posts, dtype=float).reshape(-1, 4)
-        slots = np.zeros(((self.obstacles.stop - self.obstacles.start) // 4, 4))
+        slots = np.zeros((self.post_slots, 4))
         if len(p) > len(slots):
             raise ValueError(f"{len(p)} posts for {len(slots)} obstacle slots")
         slots[:len(p)] = p[np.argsort(p[:, 0], kind="stable")]

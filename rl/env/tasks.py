@@ -285,7 +285,9 @@ class ObstacleTask(AimTask):
     @property
     def post_top_z(self) -> float:
         """The posts' top, metres, world."""
-        return self.scene.table.top_z + _OBSTACLES.height_m
+        top = self.scene.post_top_z
+        assert top is not None, "the obstacles level's world has posts"
+        return top
 
 
 TASKS: dict[str, type[Task]] = {"paper": PaperTask, "aim": AimTask, "rolling": RollingTask,

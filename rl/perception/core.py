@@ -237,7 +237,7 @@ class Perception:
         reads_posts = layout.obstacles is not None and source.needs_frame  # the oracle's are the task's own
         if reads_posts and post_top_z is None:
             raise ValueError("a layout with obstacle slots needs the posts' top (post_top_z)")
-        self.post_slots = (layout.obstacles.stop - layout.obstacles.start) // 4 if reads_posts else 0  # type: ignore[union-attr]
+        self.post_slots = layout.post_slots if reads_posts else 0
         self.posts: list[np.ndarray | None] = [None] * n_envs
         """Each env's posts read this episode, ``(k, 4)``; None: none yet."""
 

@@ -80,8 +80,8 @@ def load_detector(spec: DetectorSpec, scene: SceneConfig | None = None, image_si
         scene = scene if scene is not None else SceneConfig()
         cam = replace(scene.camera, width=image_size_px, height=image_size_px)
         log.info("detector: the built-in colour-threshold stand-in (not the ResNet18-UNet)")
-        top = None if scene.obstacles is None else scene.table.top_z + scene.obstacles.height_m
-        return ColourDetector(cam.K, cam.T_cam_world, scene.ball_start_xyz[2], scene.bucket.rim_z, post_top_z_m=top)
+        return ColourDetector(cam.K, cam.T_cam_world, scene.ball_start_xyz[2], scene.bucket.rim_z,
+                              post_top_z_m=scene.post_top_z)
     from vision import Detector  # torch
 
     backend = pick_backend(spec.backend, spec.device)

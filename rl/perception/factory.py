@@ -74,8 +74,7 @@ def make_perception(config: EnvConfig, scene: SceneConfig, layout: ObservationLa
         if detector.tracker_noise:  # fitted to the network (vision fit-tracker)
             tracker = replace(tracker, **detector.tracker_noise)
         make_filter = partial(TrackerFilter, tracker, window_px=config.window_px)
-    posts = scene.obstacles
-    top = None if posts is None or layout.obstacles is None else scene.table.top_z + posts.height_m
+    top = scene.post_top_z if layout.obstacles is not None else None
     return Perception(source, layout, priors, n_envs, make_filter, post_top_z=top)
 
 

@@ -3,7 +3,10 @@
 ``OUT.json`` is the policy JSON of :mod:`rl.policies.saved` (architecture, spaces, the
 normalisation statistics' settings, the action curve) plus ``run``: the run's
 ``config.json`` (env id, env config, recipe, seed, steps, wall time, CPU, commit) and its
-learning curve. ``OUT.safetensors`` holds the policy's weights and the normalisation
+learning curve. ``--run`` may also name one of a run's checkpoints
+(``RUN/checkpoints/ppo_N_steps.zip``): its steps are the checkpoint's, its learning curve ends
+there, and its wall time is left out (``config.json`` holds the run's when it last stopped,
+kept as ``run_wall_time_s`` with ``run_timesteps``). ``OUT.safetensors`` holds the policy's weights and the normalisation
 statistics, without the optimizer's state (what acts, not what trains on). ``rl evaluate
 --model OUT.json`` and ``rl level-report --runs OUT.json ...`` take it as they take a run.
 """
@@ -26,7 +29,7 @@ class ExportArgs:
     """Write a run's policy as OUT.json and OUT.safetensors (no pickle, no optimizer state)."""
 
     run: Path
-    """Run folder of `python -m rl train`."""
+    """Run folder of `python -m rl train`, or one of its checkpoints (RUN/checkpoints/ppo_N_steps.zip)."""
     out: Path
     """The JSON to write (OUT.safetensors beside it), e.g. rl/models/aim_ppo_s0.json."""
     best: bool = False
@@ -34,26 +37,49 @@ class ExportArgs:
 
 
 def export_policy(run: Path, out: Path, best: bool = False) -> tuple[Path, Path]:
-    """Write ``out`` (JSON) and its safetensors from ``run``'s final (or best) policy.
+    """Write ``out`` (JSON) and its safetensors from ``run``'s final (or best) policy, or from
+    the checkpoint ``run`` names.
 
     Raises:
-        UserError: not a run folder, no policy saved without pickle, or ``out`` not a .json path.
+        UserError: not a run folder or a run's checkpoint, no policy saved without pickle,
+            ``--best`` with a checkpoint, or ``out`` not a .json path.
     """
-    out = Path(out)
+    out, run = Path(out), Path(run)
     if out.suffix != ".json":
         raise UserError(f"--out {out}: name the JSON to write (e.g. rl/models/aim_ppo_s0.json)")
-    cfg = load_run_config(run)
-    zip_path = Path(run) / ("best_model.zip" if best else "model.zip")
+    checkpoint = run.suffix == ".zip"
+    if checkpoint and run.parent.name != "checkpoints":
+        raise UserError(f"--run {run}: pass a run folder or one of its checkpoints (RUN/checkpoints/ppo_N_steps.zip)")
+    if checkpoint and best:
+        raise UserError(f"--run {run} --best: a checkpoint is one policy; pass its run folder for best_model")
+    folder = run.parent.parent if checkpoint else run
+    cfg = load_run_config(folder)
+    zip_path = run if checkpoint else run / ("best_model.zip" if best else "model.zip")
     meta, tensors = read_policy(zip_path)
     slim = {k: v.contiguous() for k, v in tensors.items() if not k.startswith("optimizer.")}
     out.parent.mkdir(parents=True, exist_ok=True)
-    run_info: dict[str, Any] = dict(cfg) | {"exported_from": str(zip_path), "learning": learning_curve(Path(run))}
+    run_info: dict[str, Any] = dict(cfg) | {"exported_from": str(zip_path), "learning": learning_curve(folder)}
+    if checkpoint:
+        steps = int(meta["num_timesteps"])
+        run_info |= {"timesteps": steps, "wall_time_s": None, "run_timesteps": cfg.get("timesteps"),
+                     "run_wall_time_s": cfg.get("wall_time_s"),
+                     "learning": _cut(run_info["learning"], steps + int(cfg.get("init_timesteps") or 0))}
     if meta.get("optimizer"):
         meta = meta | {"optimizer": {k: v for k, v in meta["optimizer"].items() if k != "param_groups"}
                        | {"state": "not exported"}}
     json_path = write_policy(slim, meta | {"run": run_info}, out)
     weights = policy_files(out)[1]
     return json_path, weights
+
+
+def _cut(curve: dict[str, Any], last: int) -> dict[str, Any]:
+    """A learning curve (:func:`~rl.training.run.learning_curve`'s) up to env step ``last``."""
+    cut = dict(curve)
+    for steps, values in (("steps", "train_success"), ("eval_steps", "eval_success")):
+        kept = [(x, y) for x, y in zip(curve.get(steps, []), curve.get(values, []), strict=True) if x <= last]
+        cut[steps], cut[values] = [x for x, _ in kept], [y for _, y in kept]
+    cut["last_step"] = min(int(curve.get("last_step", last)), last)
+    return cut
 
 
 def export(args: ExportArgs) -> int:

@@ -1,6 +1,7 @@
-"""The policies committed under ``rl/models/``: small, pickle-free, each recording the run that
-trained it, and still striking on today's ``aim`` level (a change to the world or the robot
-that breaks them fails here, as the landing model's geometry test does for the striker)."""
+"""The policies committed under ``rl/models/``, three seeds of PPO for each of the ``aim``,
+``obstacles`` and ``rolling`` levels: small, pickle-free, each recording the run that trained it
+within the 3 M-step budget, and still striking on today's level (a change to the world or the
+robot that breaks them fails here, as the landing model's geometry test does for the striker)."""
 
 from __future__ import annotations
 
@@ -15,11 +16,14 @@ from rl.spec import resolve_spec
 from rl.vec.factory import make_vec_env
 
 MODELS = Path(__file__).parents[3] / "rl" / "models"
-SHIPPED = sorted(MODELS.glob("aim_*_s*.json"))
+LEVELS = {"aim": "BucketStrikeAim", "obstacles": "BucketStrikeObstacles", "rolling": "BucketStrikeRolling"}
+SHIPPED = sorted(p for level in LEVELS for p in MODELS.glob(f"{level}_*_s*.json"))
 
 
-def test_three_seeds_of_ppo_are_shipped() -> None:
-    assert [p.name for p in SHIPPED if p.name.startswith("aim_ppo_")] == [f"aim_ppo_s{s}.json" for s in range(3)]
+@pytest.mark.parametrize("level", LEVELS)
+def test_three_seeds_of_ppo_are_shipped(level: str) -> None:
+    assert [p.name for p in SHIPPED if p.name.startswith(f"{level}_ppo_")] == [f"{level}_ppo_s{s}.json"
+                                                                              for s in range(3)]
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
@@ -29,19 +33,21 @@ def test_a_shipped_policy_is_small_pickle_free_and_says_how_it_was_trained(path:
     assert not any(k.startswith("optimizer.") for k in tensors)
     assert not path.with_suffix(".zip").exists()  # nothing to unpickle
     run = meta["run"]
-    assert run["env_id"] == "BucketStrikeAim-Oracle-v0" and run["cpu"] and run["commit"]
-    assert run["timesteps"] == meta["num_timesteps"] and run["wall_time_s"] > 0
+    assert run["env_id"] == f"{LEVELS[path.stem.split('_')[0]]}-Oracle-v0" and run["cpu"] and run["commit"]
+    # a checkpoint's export keeps the run's wall time apart (it covers the run's steps, not the checkpoint's)
+    assert run["timesteps"] == meta["num_timesteps"] and (run["wall_time_s"] or run["run_wall_time_s"]) > 0
     assert f"_s{run['seed']}" in path.stem and run["args"]["algo"] in path.stem
     assert run.get("init_timesteps", 0) + run["timesteps"] <= 3_000_000  # the issue's budget, fine-tuning included
 
 
 @pytest.mark.slow
-def test_the_first_shipped_policy_still_strikes() -> None:
-    policy = load_policy(MODELS / "aim_ppo_s0.json")
-    venv = make_vec_env(resolve_spec("BucketStrikeAim-Oracle-v0"), 2, 77, "dummy")
+@pytest.mark.parametrize("level", LEVELS)
+def test_the_first_shipped_policy_still_strikes(level: str) -> None:
+    policy = load_policy(MODELS / f"{level}_ppo_s0.json")
+    venv = make_vec_env(resolve_spec(f"{LEVELS[level]}-Oracle-v0"), 2, 77, "dummy")
     try:
         results = run_episodes(venv, policy, 40, seed=77)
     finally:
         venv.close()
     rate = float(np.mean([r.success for r in results]))
-    assert rate >= 0.8, f"the shipped policy scores {rate:.0%} on 40 episodes of today's aim level"
+    assert rate >= 0.8, f"the shipped policy scores {rate:.0%} on 40 episodes of today's {level} level"

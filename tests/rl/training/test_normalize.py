@@ -14,6 +14,7 @@ from armstrike import UserError
 from rl.cli import main
 from rl.policies.action_curve import action_curve
 from rl.policies.saved import load_policy, read_policy
+from rl.training.export import export_policy
 from rl.training.run import load_run_config
 
 TINY = ["--env", "BucketStrikeAim-Oracle-v0", "--recipe", "none", "--n-envs", "2", "--vec", "dummy", "--eval-freq", "64",
@@ -108,6 +109,23 @@ def test_an_exported_policy_is_small_pickle_free_and_evaluates_as_its_run(run: P
                  "--no-striker", "--no-baselines", "--out", str(tmp_path / "eval"), "--no-progress"]) == 0
     with pytest.raises(UserError, match="not a policy exported by"):
         load_run_config(run / "model.json")
+
+
+def test_a_checkpoint_exports_with_its_own_steps_and_curve(run: Path, tmp_path: Path) -> None:
+    ckpt = run / "checkpoints" / "ppo_64_steps.zip"
+    out = tmp_path / "ckpt.json"
+    assert main(["export", "--run", str(ckpt), "--out", str(out)]) == 0
+    meta, _ = read_policy(out)
+    assert meta["num_timesteps"] == meta["run"]["timesteps"] == 64 and meta["run"]["run_timesteps"] == 128
+    assert meta["run"]["wall_time_s"] is None and meta["run"]["run_wall_time_s"] > 0
+    assert meta["run"]["learning"]["eval_steps"] and max(meta["run"]["learning"]["eval_steps"]) <= 64
+    obs = np.random.default_rng(3).uniform(-0.5, 0.5, (3, 21)).astype(np.float32)
+    np.testing.assert_array_equal(load_policy(out).predict(obs, deterministic=True)[0],
+                                  load_policy(ckpt).predict(obs, deterministic=True)[0])
+    with pytest.raises(UserError, match="a checkpoint is one policy"):
+        export_policy(ckpt, tmp_path / "x.json", best=True)
+    with pytest.raises(UserError, match="pass a run folder or one of its checkpoints"):
+        export_policy(run / "model.zip", tmp_path / "x.json")
 
 
 def test_a_linear_step_size_falls_to_zero_at_the_run_s_end(tmp_path: Path) -> None:

@@ -54,7 +54,7 @@ from rl.policies.baselines import NoAimPusher, RandomPolicy, scripted_for
 from rl.policies.saved import policy_for
 from rl.registry import ENV_IDS, task_for
 from rl.spec import RunSpec, resolve_spec
-from rl.training.run import learning_curve, load_run_config
+from rl.training.run import learning_curve, load_run_config, run_folder
 from rl.vec.factory import make_env, make_vec_env
 from vision.post_fit import post_errors
 
@@ -174,7 +174,7 @@ def _ppo(run: Path, best: bool, allow_pickle: bool) -> tuple[Policy, dict[str, A
     of a run (``RUN/checkpoints/ppo_N_steps.zip``, for a run still training), read from the
     safetensors and JSON beside the zip (``allow_pickle``: else the zip, unpickled); with what
     the run recorded about its training."""
-    run, folder = Path(run), _run_folder(run)
+    run, folder = Path(run), run_folder(run)
     path = run if run.suffix in (".zip", ".json") else run / ("best_model.zip" if best else "model.zip")
     if not path.is_file() and not path.with_suffix(".json").is_file():
         raise UserError(f"{path} is missing: let the run finish, pass --best, or pass one of its "
@@ -281,14 +281,6 @@ def _detector_errors(ev: _Evaluator, mode: str, n: int) -> dict[str, Any]:
     return out
 
 
-def _run_folder(run: Path) -> Path:
-    """The run folder of a run or of one of its checkpoints."""
-    run = Path(run)
-    if run.suffix != ".zip":  # a run folder, or an exported policy (its JSON records the run)
-        return run
-    return run.parent.parent if run.parent.name == "checkpoints" else run.parent
-
-
 def _learning(args: LevelReportArgs) -> tuple[dict[str, Any], dict[str, list[str]]]:
     """Each learner run's success through training (training episodes and evaluations), and
     the runs of each learner (its algorithm, or the Fig. 9 training)."""
@@ -296,7 +288,7 @@ def _learning(args: LevelReportArgs) -> tuple[dict[str, Any], dict[str, list[str
     groups: dict[str, list[str]] = {}
     for fig9, runs in ((False, args.runs), (True, args.fig9_runs)):
         for run in runs:
-            folder = _run_folder(run)
+            folder = run_folder(run)
             cfg = (load_run_config(folder) if (folder / "config.json").is_file() or folder.suffix == ".json"
                    else {})
             algo = cfg.get("args", {}).get("algo", "ppo")

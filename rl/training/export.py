@@ -19,7 +19,7 @@ from typing import Any
 
 from armstrike import UserError
 from rl.policies.saved import policy_files, read_policy, write_policy
-from rl.training.run import learning_curve, load_run_config
+from rl.training.run import curve_to, learning_curve, load_run_config, run_folder
 
 __all__ = ["ExportArgs", "export", "export_policy"]
 
@@ -52,7 +52,7 @@ def export_policy(run: Path, out: Path, best: bool = False) -> tuple[Path, Path]
         raise UserError(f"--run {run}: pass a run folder or one of its checkpoints (RUN/checkpoints/ppo_N_steps.zip)")
     if checkpoint and best:
         raise UserError(f"--run {run} --best: a checkpoint is one policy; pass its run folder for best_model")
-    folder = run.parent.parent if checkpoint else run
+    folder = run_folder(run)
     cfg = load_run_config(folder)
     zip_path = run if checkpoint else run / ("best_model.zip" if best else "model.zip")
     meta, tensors = read_policy(zip_path)
@@ -63,23 +63,13 @@ def export_policy(run: Path, out: Path, best: bool = False) -> tuple[Path, Path]
         steps = int(meta["num_timesteps"])
         run_info |= {"timesteps": steps, "wall_time_s": None, "run_timesteps": cfg.get("timesteps"),
                      "run_wall_time_s": cfg.get("wall_time_s"),
-                     "learning": _cut(run_info["learning"], steps + int(cfg.get("init_timesteps") or 0))}
+                     "learning": curve_to(run_info["learning"], steps + int(cfg.get("init_timesteps") or 0))}
     if meta.get("optimizer"):
         meta = meta | {"optimizer": {k: v for k, v in meta["optimizer"].items() if k != "param_groups"}
                        | {"state": "not exported"}}
     json_path = write_policy(slim, meta | {"run": run_info}, out)
     weights = policy_files(out)[1]
     return json_path, weights
-
-
-def _cut(curve: dict[str, Any], last: int) -> dict[str, Any]:
-    """A learning curve (:func:`~rl.training.run.learning_curve`'s) up to env step ``last``."""
-    cut = dict(curve)
-    for steps, values in (("steps", "train_success"), ("eval_steps", "eval_success")):
-        kept = [(x, y) for x, y in zip(curve.get(steps, []), curve.get(values, []), strict=True) if x <= last]
-        cut[steps], cut[values] = [x for x, _ in kept], [y for _, y in kept]
-    cut["last_step"] = min(int(curve.get("last_step", last)), last)
-    return cut
 
 
 def export(args: ExportArgs) -> int:

@@ -12,7 +12,17 @@ from armstrike import UserError, read_json
 from rl.env.config import EstimateNoise
 from rl.training.config import OffPolicyConfig, PPOConfig, TrainArgs
 
-__all__ = ["learning_curve", "load_run_config", "train_args_from_json"]
+__all__ = ["curve_to", "learning_curve", "load_run_config", "run_folder", "train_args_from_json"]
+
+
+def run_folder(run: Path) -> Path:
+    """The run folder of a run, of one of its checkpoints (``RUN/checkpoints/ppo_N_steps.zip``)
+    or of its final policy (``RUN/model.zip``); an exported policy's JSON is its own (it records
+    the run)."""
+    run = Path(run)
+    if run.suffix != ".zip":
+        return run
+    return run.parent.parent if run.parent.name == "checkpoints" else run.parent
 
 
 def load_run_config(run: Path) -> dict[str, Any]:
@@ -105,17 +115,25 @@ def learning_curve(run: Path, bin_steps: int = 50_000) -> dict[str, Any]:
         return curve
     before: dict[str, Any] = {"steps": [], "train_success": [], "eval_steps": [], "eval_success": []}
     parent = Path(parent) if parent else None
-    if parent is not None and parent.suffix == ".zip":  # started from a checkpoint: its run's curve to there
-        parent = parent.parent.parent if parent.parent.name == "checkpoints" else parent.parent
+    if parent is not None:  # started from a checkpoint: its run's curve to there
+        parent = run_folder(parent)
     if parent is not None and parent.is_dir() and parent.resolve() != Path(run).resolve():
-        whole = learning_curve(parent, bin_steps)
-        for steps, values in (("steps", "train_success"), ("eval_steps", "eval_success")):
-            kept = [(x, y) for x, y in zip(whole[steps], whole[values], strict=True) if x <= start]
-            before[steps], before[values] = [x for x, _ in kept], [y for _, y in kept]
-        before["starts"] = [x for x in whole.get("starts", []) if x <= start]
+        before = curve_to(learning_curve(parent, bin_steps), start)
     shifted = {k: [x + start for x in curve[k]] for k in ("steps", "eval_steps")}
     return {"steps": before["steps"] + shifted["steps"], "train_success": before["train_success"] + curve["train_success"],
             "eval_steps": before["eval_steps"] + shifted["eval_steps"],
             "eval_success": before["eval_success"] + curve["eval_success"],
             "last_step": curve["last_step"] + start, "init_steps": start,
             "starts": [*before.get("starts", []), start]}
+
+
+def curve_to(curve: dict[str, Any], last: float) -> dict[str, Any]:
+    """A learning curve (:func:`learning_curve`'s) up to env step ``last``: its points, the
+    fine-tunings' starts and its last step."""
+    cut = dict(curve)
+    for steps, values in (("steps", "train_success"), ("eval_steps", "eval_success")):
+        kept = [(x, y) for x, y in zip(curve.get(steps, []), curve.get(values, []), strict=True) if x <= last]
+        cut[steps], cut[values] = [x for x, _ in kept], [y for _, y in kept]
+    cut["starts"] = [x for x in curve.get("starts", []) if x <= last]
+    cut["last_step"] = min(curve.get("last_step", last), last)
+    return cut

@@ -11,6 +11,8 @@ PYTHON ?= python3.11
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.armstrike-installed
+# the free space, in KiB, that creating $(VENV) needs while it installs (torch and its CUDA libraries)
+VENV_KIB := 10485760
 DEMO := runs/demo
 export NO_ALBUMENTATIONS_UPDATE := 1
 export HF_HUB_OFFLINE := 1
@@ -23,6 +25,7 @@ venv: $(STAMP)
 $(STAMP): pyproject.toml
 	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found: install Python 3.11 or run 'make PYTHON=python3 ...'"; exit 2; }
 	@echo "setting up $(VENV) (first run: a few minutes)"
+	@test -x $(PY) || { free_kib=$$(df -Pk . | awk 'NR==2 {print $$4}'); test "$$free_kib" -ge $(VENV_KIB) || { echo "error: $$((free_kib / 1048576)) GiB free in $$(pwd), and creating $(VENV) needs about 10 GiB: free some space (old clones, runs/) and rerun make"; exit 2; }; }
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	@$(PY) -m pip install -q --disable-pip-version-check --upgrade pip setuptools wheel 2>&1 | { grep -v "neither a file nor a directory" || true; }
 	@$(PY) -m pip install -q --disable-pip-version-check -e ".[dev]" 2>&1 | { grep -v -e "neither a file nor a directory" -e "BuildBackendWarning" || true; }

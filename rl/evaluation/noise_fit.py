@@ -15,6 +15,12 @@ table plane. The model has two parts per object, as the env injects them:
   Perception's errors are heavy-tailed (a rare episode's offset is many times the median one),
   and a fixed length and a Gaussian leave that out.
 
+Every observation weighs the same by default (``--weigh observation``): a long episode counts for
+more. ``--weigh episode`` gives each episode the same weight in sigma, the tails and the
+residuals' percentiles (each observation ``1 / n`` of its episode's ``n``), so that a few episodes
+in which the striker hovers to the step limit (on a level with obstacles, when perception reads a
+hard scene badly) do not rule the fit.
+
 The file holds the model (``noise``, the fields of ``EstimateNoise``) and what it was fitted to
 (the residuals' percentiles, counts, the perception, the command, CPU and commit).
 """
@@ -44,7 +50,8 @@ from rl.registry import ENV_IDS
 from rl.spec import resolve_spec
 from rl.vec.factory import make_env
 
-__all__ = ["QUANTILES", "TIP_BINS_M", "FitNoiseArgs", "by_tip_distance", "command_line", "fit_noise", "fit_residuals"]
+__all__ = ["QUANTILES", "TIP_BINS_M", "WEIGHS", "FitNoiseArgs", "by_tip_distance", "command_line", "fit_noise",
+           "fit_residuals", "observation_weights"]
 
 TIP_BINS_M = (0.0, 0.03, 0.06, 0.10, np.inf)
 """Bins of the bat tip's distance to the ball in the table plane, metres, for the ball's
@@ -86,12 +93,16 @@ class FitNoiseArgs:
     """The JSON file to write."""
     tails: bool = True
     """Fit the lengths' quantiles too (the measured tails), not only a bias and a sigma."""
+    weigh: str = "observation"
+    """What weighs the same in sigma, the tails and the percentiles: each "observation", or each
+    "episode" (a long episode no more than a short one)."""
     progress: bool = True
     """Show a progress bar."""
 
     def __post_init__(self) -> None:
         check_choice("--source", self.source, ("detector", "tracker"))
         check_choice("--calibration", self.calibration, ("scene", "nominal", "frame"))
+        check_choice("--weigh", self.weigh, WEIGHS)
         check_at_least("--sensor-px", self.sensor_px, 0)
         check_at_least("--episodes", self.episodes, 2, hint="the bias is a spread over episodes")
         check_at_least("--seed", self.seed, 0)
@@ -103,48 +114,78 @@ class FitNoiseArgs:
             raise UserError(f"--out {self.out}: give a .json file")
 
 
-def fit_residuals(episodes: list[np.ndarray]) -> tuple[float, float, dict[str, Any]]:
+def fit_residuals(episodes: list[np.ndarray], weigh: str = "observation") -> tuple[float, float, dict[str, Any]]:
     """The model of one object's residuals: ``episodes``, each ``(n_i, 2)`` metres (an episode's
     observations; empty ones skipped). Returns (bias length, sigma per axis, in metres) and their
     summary in millimetres, with the :data:`QUANTILES` quantiles of the episode means' lengths
-    and of the residuals' lengths about them (``bias_quantiles_m``, ``jitter_quantiles_m``)."""
+    and of the residuals' lengths about them (``bias_quantiles_m``, ``jitter_quantiles_m``).
+    ``weigh="episode"`` weighs each observation ``1 / n_i`` in sigma, the residuals' quantiles
+    and percentiles (:func:`observation_weights`)."""
     kept = [e for e in episodes if len(e)]
     if len(kept) < 2:
         raise UserError(f"the perception found the object in {len(kept)} of {len(episodes)} episodes: too few "
                         "to fit; check the detector and the level")
     means = np.array([e.mean(axis=0) for e in kept])
     spread = np.concatenate([e - m for e, m in zip(kept, means, strict=True)])
+    w = observation_weights([len(e) for e in kept], weigh)
+    wt = np.ones(len(spread)) if w is None else w
     bias = float(np.sqrt(np.mean(np.sum(means**2, axis=1))))
-    sigma = float(np.sqrt(np.mean(spread**2)))
+    sigma = float(np.sqrt(np.sum(wt * np.sum(spread**2, axis=1)) / (2 * np.sum(wt))))
     every = np.linalg.norm(np.concatenate(kept), axis=1) * 1e3
     norms = np.linalg.norm(means, axis=1) * 1e3
+    median, p95 = _quantile(every, (0.5, 0.95), w)
     return bias, sigma, {
-        "episodes": len(kept), "observations": int(sum(len(e) for e in kept)),
-        "residual_mm": {"median": float(np.median(every)), "p95": float(np.percentile(every, 95)),
-                        "max": float(every.max())},
+        "episodes": len(kept), "observations": int(sum(len(e) for e in kept)), "weigh": weigh,
+        "residual_mm": {"median": float(median), "p95": float(p95), "max": float(every.max())},
         "episode_bias_mm": {"median": float(np.median(norms)), "p95": float(np.percentile(norms, 95)),
                             "max": float(norms.max())},
         "mean_xy_mm": (means.mean(axis=0) * 1e3).tolist(),
         "bias_rms_mm": bias * 1e3, "sigma_mm": sigma * 1e3,
         "bias_quantiles_m": _quantiles(np.linalg.norm(means, axis=1)),
-        "jitter_quantiles_m": _quantiles(np.linalg.norm(spread, axis=1))}
+        "jitter_quantiles_m": _quantiles(np.linalg.norm(spread, axis=1), w)}
 
 
-def _quantiles(lengths: np.ndarray) -> list[float]:
+WEIGHS = ("observation", "episode")
+"""What weighs the same in a fit (``--weigh``)."""
+
+
+def observation_weights(lengths: list[int], weigh: str) -> np.ndarray | None:
+    """Each observation's weight, episode after episode (``lengths``: their observations): None
+    for ``"observation"`` (all the same), ``1 / n`` for ``"episode"``."""
+    check_choice("weigh", weigh, WEIGHS)
+    if weigh == "observation":
+        return None
+    return np.concatenate([np.full(n, 1.0 / n) for n in lengths])
+
+
+def _quantile(values: np.ndarray, qs: Any, weights: np.ndarray | None) -> np.ndarray:
+    """Quantiles of ``values``: numpy's linear ones unweighted, the weighted CDF's inverse with
+    ``weights``."""
+    if weights is None:
+        return np.quantile(values, qs)
+    return np.quantile(values, qs, weights=weights, method="inverted_cdf")
+
+
+def _quantiles(lengths: np.ndarray, weights: np.ndarray | None = None) -> list[float]:
     """:data:`QUANTILES` evenly spaced quantiles of ``lengths``, metres to the micrometre."""
-    return [round(float(q), 6) for q in np.quantile(lengths, np.linspace(0.0, 1.0, QUANTILES))]
+    return [round(float(q), 6) for q in _quantile(lengths, np.linspace(0.0, 1.0, QUANTILES), weights)]
 
 
-def by_tip_distance(residuals: np.ndarray, distances: np.ndarray) -> list[dict[str, Any]]:
+def by_tip_distance(residuals: np.ndarray, distances: np.ndarray,
+                    weights: np.ndarray | None = None) -> list[dict[str, Any]]:
     """The ball's residual norms (``(n, 2)`` metres) in bins of the tip's distance to the ball
-    (``(n,)`` metres, :data:`TIP_BINS_M`): count, median, p95 and max in millimetres."""
+    (``(n,)`` metres, :data:`TIP_BINS_M`): count, median, p95 and max in millimetres, the
+    quantiles weighted by ``weights`` (:func:`observation_weights`) where given."""
     norms = np.linalg.norm(residuals, axis=1) * 1e3
     rows = []
     for lo, hi in zip(TIP_BINS_M[:-1], TIP_BINS_M[1:], strict=True):
-        d = norms[(distances >= lo) & (distances < hi)]
+        inside = (distances >= lo) & (distances < hi)
+        d = norms[inside]
+        if len(d):
+            median, p95 = _quantile(d, (0.5, 0.95), None if weights is None else weights[inside])
         rows.append({"from_m": lo, "to_m": None if np.isinf(hi) else hi, "observations": int(len(d)),
-                     **({"median_mm": float(np.median(d)), "p95_mm": float(np.percentile(d, 95)),
-                         "max_mm": float(d.max())} if len(d) else {})})
+                     **({"median_mm": float(median), "p95_mm": float(p95), "max_mm": float(d.max())}
+                        if len(d) else {})})
     return rows
 
 
@@ -201,15 +242,17 @@ def command_line(args: FitNoiseArgs) -> str:
         if value is not None:
             words += [option, value]
     return shlex.join(words + ["--episodes", str(args.episodes), "--seed", str(args.seed), "--out", str(args.out)]
-                      + ([] if args.tails else ["--no-tails"]))
+                      + ([] if args.tails else ["--no-tails"])
+                      + ([] if args.weigh == "observation" else ["--weigh", args.weigh]))
 
 
 def fit_noise(args: FitNoiseArgs) -> int:
     """Run the episodes, fit, write ``--out`` and print the model; returns 0."""
     balls, tips, buckets, scored = _episodes(args)
-    ball_bias, ball_sigma, ball = fit_residuals(balls)
-    ball["by_tip_distance"] = by_tip_distance(np.concatenate(balls), np.concatenate(tips))
-    bucket_bias, bucket_sigma, bucket = fit_residuals(buckets)
+    ball_bias, ball_sigma, ball = fit_residuals(balls, args.weigh)
+    ball["by_tip_distance"] = by_tip_distance(np.concatenate(balls), np.concatenate(tips),
+                                              observation_weights([len(b) for b in balls], args.weigh))
+    bucket_bias, bucket_sigma, bucket = fit_residuals(buckets, args.weigh)
     tails = {f"{name}_{part}_m": d.pop(f"{part}_m") for name, d in (("ball", ball), ("bucket", bucket))
              for part in ("bias_quantiles", "jitter_quantiles")}
     noise = EstimateNoise(ball_bias_m=round(ball_bias, 6), ball_sigma_m=round(ball_sigma, 6),
@@ -223,12 +266,13 @@ def fit_noise(args: FitNoiseArgs) -> int:
                           "ball": ball, "bucket": bucket,
                           "striker_success_rate": scored / args.episodes,
                           "perception": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(args).items()
-                                         if k not in ("out", "progress", "tails")},
+                                         if k not in ("out", "progress", "tails", "weigh")},
                           "command": command_line(args), "cpu": cpu_model(), "commit": commit()}, indent=2)
     for name, d in (("ball", ball), ("bucket", bucket)):
         print(f"{name}: bias {d['bias_rms_mm']:.3f} mm (RMS over {d['episodes']} episodes; median "
               f"{d['episode_bias_mm']['median']:.3f}, p95 {d['episode_bias_mm']['p95']:.3f}), sigma "
-              f"{d['sigma_mm']:.3f} mm per axis over {d['observations']} observations; residual p95 "
+              f"{d['sigma_mm']:.3f} mm per axis over {d['observations']} observations (each {d['weigh']} weighs the "
+              f"same); residual p95 "
               f"{d['residual_mm']['p95']:.3f} mm")
     near = ", ".join(f"{_bin_label(r)}: p95 {r['p95_mm']:.2f} mm, max {r['max_mm']:.2f} ({r['observations']})"
                      for r in ball["by_tip_distance"] if r["observations"])

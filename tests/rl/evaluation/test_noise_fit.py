@@ -13,7 +13,7 @@ import pytest
 from armstrike import UserError
 from rl.cli import main
 from rl.env.config import EstimateNoise
-from rl.evaluation.noise_fit import QUANTILES, by_tip_distance, fit_residuals
+from rl.evaluation.noise_fit import QUANTILES, by_tip_distance, fit_residuals, observation_weights
 from rl.training.config import TrainArgs
 
 
@@ -33,6 +33,29 @@ def test_the_fit_recovers_a_known_bias_and_sigma() -> None:
     assert jitter_q[50] == pytest.approx(sigma * np.sqrt(2 * np.log(2)), rel=0.05)  # the Rayleigh median
     assert jitter_q[-1] == pytest.approx(np.max(np.linalg.norm(np.concatenate(
         [e - e.mean(axis=0) for e in episodes]), axis=1)), abs=1e-6)  # the largest, kept
+
+
+def test_weighing_episodes_keeps_one_long_episode_from_ruling_the_fit() -> None:
+    rng = np.random.default_rng(1)
+    short = [rng.normal(0, 0.0005, (20, 2)) for _ in range(30)]
+    long = rng.normal(0, 0.005, (2000, 2))  # a hovering striker's episode, read badly throughout
+    episodes = [*short, long]
+    spread = [e - e.mean(axis=0) for e in episodes]
+    _, pooled, by_obs = fit_residuals(episodes)
+    bias, even, by_ep = fit_residuals(episodes, "episode")
+    assert pooled == pytest.approx(np.sqrt(np.mean(np.concatenate(spread) ** 2)))
+    assert even == pytest.approx(np.sqrt(np.mean([np.mean(d**2) for d in spread])))  # each episode once
+    assert pooled > 0.004 and even < 0.0012 and bias == fit_residuals(episodes)[0]  # the bias is per episode already
+    assert by_obs["weigh"] == "observation" and by_ep["weigh"] == "episode"
+    assert by_ep["residual_mm"]["p95"] < 2.0 < by_obs["residual_mm"]["p95"]
+    assert by_ep["residual_mm"]["max"] == by_obs["residual_mm"]["max"]  # the largest is kept either way
+    assert by_ep["jitter_quantiles_m"][50] < by_obs["jitter_quantiles_m"][50] / 3
+    w = observation_weights([20, 2000], "episode")
+    assert w.shape == (2020,) and w[:20].sum() == pytest.approx(1.0) and w[20:].sum() == pytest.approx(1.0)
+    assert observation_weights([20, 2000], "observation") is None
+    rows = by_tip_distance(np.concatenate(episodes), np.full(2600, 0.2), observation_weights(
+        [len(e) for e in episodes], "episode"))
+    assert rows[-1]["p95_mm"] == pytest.approx(by_ep["residual_mm"]["p95"])
 
 
 def test_the_residuals_by_the_tips_distance_fall_in_their_bins() -> None:
@@ -140,7 +163,16 @@ def test_no_tails_fits_the_figures_alone(tmp_path: Path) -> None:
                  "--out", str(model)]) == 0
     d = json.loads(model.read_text())
     assert set(d["noise"]) == {"ball_bias_m", "ball_sigma_m", "bucket_bias_m", "bucket_sigma_m"}
-    assert d["command"].endswith("--no-tails")
+    assert d["command"].endswith("--no-tails") and d["ball"]["weigh"] == "observation"
+
+
+def test_weigh_episode_is_recorded_with_the_command_that_reproduces_it(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    model = tmp_path / "noise.json"
+    assert main(["fit-noise", "--detector", "colour", "--episodes", "2", "--weigh", "episode", "--no-progress",
+                 "--out", str(model)]) == 0
+    d = json.loads(model.read_text())
+    assert d["ball"]["weigh"] == d["bucket"]["weigh"] == "episode"
+    assert d["command"].endswith("--weigh episode") and "each episode weighs the same" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize(("argv", "needle"), [
@@ -148,6 +180,7 @@ def test_no_tails_fits_the_figures_alone(tmp_path: Path) -> None:
     (["--episodes", "1"], "the bias is a spread over episodes"),
     (["--level", "Nowhere"], "no id Nowhere-Detector-v0"),
     (["--out", "x.txt"], "give a .json file"),
+    (["--weigh", "median"], "--weigh"),
 ])
 def test_fit_noise_refuses_bad_options_in_one_line(tmp_path: Path, capsys, argv: list[str], needle: str) -> None:  # noqa: ANN001
     assert main(["fit-noise", "--detector", "colour", "--out", str(tmp_path / "n.json"), *argv]) == 2

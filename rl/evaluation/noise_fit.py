@@ -117,11 +117,13 @@ class FitNoiseArgs:
 def fit_residuals(episodes: list[np.ndarray], weigh: str = "observation") -> tuple[float, float, dict[str, Any]]:
     """The model of one object's residuals: ``episodes``, each ``(n_i, 2)`` metres (an episode's
     observations; empty ones skipped). Returns (bias length, sigma per axis, in metres) and their
-    summary in millimetres, with the :data:`QUANTILES` quantiles of the episode means' lengths
+    summary in millimetres (with the :data:`WORST_EPISODES` episodes of the largest RMS residual,
+    by their index in ``episodes``), with the :data:`QUANTILES` quantiles of the episode means' lengths
     and of the residuals' lengths about them (``bias_quantiles_m``, ``jitter_quantiles_m``).
     ``weigh="episode"`` weighs each observation ``1 / n_i`` in sigma, the residuals' quantiles
     and percentiles (:func:`observation_weights`)."""
-    kept = [e for e in episodes if len(e)]
+    index = [k for k, e in enumerate(episodes) if len(e)]
+    kept = [episodes[k] for k in index]
     if len(kept) < 2:
         raise UserError(f"the perception found the object in {len(kept)} of {len(episodes)} episodes: too few "
                         "to fit; check the detector and the level")
@@ -134,6 +136,8 @@ def fit_residuals(episodes: list[np.ndarray], weigh: str = "observation") -> tup
     every = np.linalg.norm(np.concatenate(kept), axis=1) * 1e3
     norms = np.linalg.norm(means, axis=1) * 1e3
     median, p95 = _quantile(every, (0.5, 0.95), w)
+    lengths = [np.linalg.norm(e, axis=1) * 1e3 for e in kept]
+    worst = sorted(range(len(kept)), key=lambda i: -float(np.sqrt(np.mean(lengths[i] ** 2))))[:WORST_EPISODES]
     return bias, sigma, {
         "episodes": len(kept), "observations": int(sum(len(e) for e in kept)), "weigh": weigh,
         "residual_mm": {"median": float(median), "p95": float(p95), "max": float(every.max())},
@@ -142,7 +146,16 @@ def fit_residuals(episodes: list[np.ndarray], weigh: str = "observation") -> tup
         "mean_xy_mm": (means.mean(axis=0) * 1e3).tolist(),
         "bias_rms_mm": bias * 1e3, "sigma_mm": sigma * 1e3,
         "bias_quantiles_m": _quantiles(np.linalg.norm(means, axis=1)),
-        "jitter_quantiles_m": _quantiles(np.linalg.norm(spread, axis=1), w)}
+        "jitter_quantiles_m": _quantiles(np.linalg.norm(spread, axis=1), w),
+        "episode_observations": {"median": float(np.median([len(e) for e in kept])),
+                                 "max": int(max(len(e) for e in kept))},
+        "worst_episodes": [{"episode": index[i], "observations": len(kept[i]),
+                            "rms_mm": float(np.sqrt(np.mean(lengths[i] ** 2))), "max_mm": float(lengths[i].max())}
+                           for i in worst]}
+
+
+WORST_EPISODES = 5
+"""The episodes a fit lists by their residuals' RMS (``worst_episodes``): where to look first."""
 
 
 WEIGHS = ("observation", "episode")
@@ -253,6 +266,8 @@ def fit_noise(args: FitNoiseArgs) -> int:
     ball["by_tip_distance"] = by_tip_distance(np.concatenate(balls), np.concatenate(tips),
                                               observation_weights([len(b) for b in balls], args.weigh))
     bucket_bias, bucket_sigma, bucket = fit_residuals(buckets, args.weigh)
+    for d in (ball, bucket):
+        d["worst_episodes"] = [{**w, "seed": args.seed + w["episode"]} for w in d["worst_episodes"]]
     tails = {f"{name}_{part}_m": d.pop(f"{part}_m") for name, d in (("ball", ball), ("bucket", bucket))
              for part in ("bias_quantiles", "jitter_quantiles")}
     noise = EstimateNoise(ball_bias_m=round(ball_bias, 6), ball_sigma_m=round(ball_sigma, 6),
@@ -277,6 +292,9 @@ def fit_noise(args: FitNoiseArgs) -> int:
     near = ", ".join(f"{_bin_label(r)}: p95 {r['p95_mm']:.2f} mm, max {r['max_mm']:.2f} ({r['observations']})"
                      for r in ball["by_tip_distance"] if r["observations"])
     print(f"ball residual by the tip's distance to it: {near}")
+    worst = ", ".join(f"seed {w['seed']}: {w['rms_mm']:.2f} mm RMS over {w['observations']} observations"
+                      for w in ball["worst_episodes"][:3])
+    print(f"the ball's worst episodes: {worst} (of {ball['episode_observations']['median']:g} at the median)")
     print(f"the striker scored {scored} of {args.episodes} episodes through it; wrote {args.out} "
           f"(rl train --noise-from {args.out})")
     return 0

@@ -24,6 +24,7 @@ def test_the_fit_recovers_a_known_bias_and_sigma() -> None:
     episodes = [bias * np.array([np.cos(a), np.sin(a)]) + rng.normal(0, sigma, (30, 2)) for a in angles]
     got_bias, got_sigma, summary = fit_residuals([*episodes, np.zeros((0, 2))])  # a miss is skipped
     assert got_bias == pytest.approx(bias, rel=0.02)
+    assert [w["episode"] for w in summary["worst_episodes"]][:1] != [400]  # the empty one is never listed
     assert got_sigma == pytest.approx(sigma, rel=0.03)
     assert summary["episodes"] == 400 and summary["observations"] == 12_000
     assert summary["episode_bias_mm"]["median"] == pytest.approx(2.0, rel=0.03)
@@ -50,6 +51,9 @@ def test_weighing_episodes_keeps_one_long_episode_from_ruling_the_fit() -> None:
     assert by_ep["residual_mm"]["p95"] < 2.0 < by_obs["residual_mm"]["p95"]
     assert by_ep["residual_mm"]["max"] == by_obs["residual_mm"]["max"]  # the largest is kept either way
     assert by_ep["jitter_quantiles_m"][50] < by_obs["jitter_quantiles_m"][50] / 3
+    assert by_ep["worst_episodes"][0] == by_obs["worst_episodes"][0]
+    assert by_ep["worst_episodes"][0]["episode"] == 30 and by_ep["worst_episodes"][0]["observations"] == 2000
+    assert by_ep["episode_observations"] == {"median": 20.0, "max": 2000}
     w = observation_weights([20, 2000], "episode")
     assert w.shape == (2020,) and w[:20].sum() == pytest.approx(1.0) and w[20:].sum() == pytest.approx(1.0)
     assert observation_weights([20, 2000], "observation") is None
@@ -173,6 +177,7 @@ def test_weigh_episode_is_recorded_with_the_command_that_reproduces_it(tmp_path:
     d = json.loads(model.read_text())
     assert d["ball"]["weigh"] == d["bucket"]["weigh"] == "episode"
     assert d["command"].endswith("--weigh episode") and "each episode weighs the same" in capsys.readouterr().out
+    assert {w["seed"] for w in d["ball"]["worst_episodes"]} <= {60_000, 60_001}
 
 
 @pytest.mark.parametrize(("argv", "needle"), [

@@ -16,7 +16,7 @@ import numpy as np
 from armstrike import UserError, read_json
 from sim.robot import RobotConfig
 
-__all__ = ["Calibration", "EnvConfig", "EstimateNoise", "RewardConfig", "RolloutConfig", "Shaping", "Source",
+__all__ = ["NOISE_MAX_M", "Calibration", "EnvConfig", "EstimateNoise", "RewardConfig", "RolloutConfig", "Shaping", "Source",
            "env_config_from_dict"]
 
 log = logging.getLogger(__name__)
@@ -154,15 +154,16 @@ class EstimateNoise:
         return "; ".join(parts)
 
     def check(self, where: str) -> EstimateNoise:
-        """``self`` if every figure is metres in [0, 0.1] and every quantile list ascends from
+        """``self`` if every figure is metres in [0, :data:`NOISE_MAX_M`] and every quantile list ascends from
         at least two entries, else :class:`UserError` naming ``where`` and the field (an option's
         spelling where ``where`` is one, ``--noise.ball-bias-m``)."""
         for f in fields(self):
             value = getattr(self, f.name)
             name = f"{where}.{f.name.replace('_', '-') if where.startswith('--') else f.name}"
             for v in value if f.name in QUANTILE_FIELDS else (value,):
-                if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v <= 0.1:
-                    raise UserError(f"{name} = {value!r}: give metres in [0, 0.1]")
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v <= NOISE_MAX_M:
+                    held = f" holds {v!r}" if f.name in QUANTILE_FIELDS else f" = {value!r}"
+                    raise UserError(f"{name}{held}: give metres in [0, {NOISE_MAX_M:g}]")
             if f.name in QUANTILE_FIELDS and value and (len(value) < 2 or any(np.diff(value) < 0)):
                 raise UserError(f"{name}: give at least two quantiles in ascending order (the first at "
                                 "0, the last at 1), or none")
@@ -183,6 +184,9 @@ class EstimateNoise:
                             "fit-noise`") from None
         return noise.check(f"{path}: noise")
 
+
+NOISE_MAX_M = 0.1
+"""The largest length :class:`EstimateNoise` takes, metres: a figure, or a quantile's."""
 
 QUANTILE_FIELDS = ("ball_bias_quantiles_m", "ball_jitter_quantiles_m", "bucket_bias_quantiles_m",
                    "bucket_jitter_quantiles_m")

@@ -11,7 +11,8 @@ table plane. The model has two parts per object, as the env injects them:
 - **sigma**: per-observation Gaussian noise on each axis, the pooled spread of the residuals
   about their episode's mean;
 - **the tails** (unless ``--no-tails``): :data:`QUANTILES` quantiles of the episode means' lengths
-  and of the residuals' lengths about them, which the env draws from instead of the two figures.
+  and of the residuals' lengths about them, which the env draws from instead of the two figures;
+  a quantile over :data:`~rl.env.config.NOISE_MAX_M` (a gross misread) is kept at that bound.
   Perception's errors are heavy-tailed (a rare episode's offset is many times the median one),
   and a fixed length and a Gaussian leave that out.
 
@@ -43,7 +44,7 @@ from armstrike import (
     progress,
     write_json,
 )
-from rl.env.config import EstimateNoise
+from rl.env.config import NOISE_MAX_M, EstimateNoise
 from rl.policies.aim_striker import LandingModel
 from rl.policies.baselines import scripted_for
 from rl.registry import ENV_IDS
@@ -268,11 +269,20 @@ def fit_noise(args: FitNoiseArgs) -> int:
     bucket_bias, bucket_sigma, bucket = fit_residuals(buckets, args.weigh)
     for d in (ball, bucket):
         d["worst_episodes"] = [{**w, "seed": args.seed + w["episode"]} for w in d["worst_episodes"]]
-    tails = {f"{name}_{part}_m": d.pop(f"{part}_m") for name, d in (("ball", ball), ("bucket", bucket))
-             for part in ("bias_quantiles", "jitter_quantiles")}
+    tails = {}
+    for name, d in (("ball", ball), ("bucket", bucket)):
+        for part in ("bias_quantiles", "jitter_quantiles"):
+            q = d.pop(f"{part}_m")
+            d[f"{part}_clipped"] = sum(v > NOISE_MAX_M for v in q)
+            tails[f"{name}_{part}_m"] = [min(v, NOISE_MAX_M) for v in q]
     noise = EstimateNoise(ball_bias_m=round(ball_bias, 6), ball_sigma_m=round(ball_sigma, 6),
                           bucket_bias_m=round(bucket_bias, 6), bucket_sigma_m=round(bucket_sigma, 6),
                           **(tails if args.tails else {}))
+    try:
+        noise.check("the fit")
+    except UserError as exc:  # a Gaussian figure past the bound: the perception misreads too often
+        raise UserError(f"{exc} (nothing written to {args.out}; --weigh episode, or a better --detector for "
+                        "--level, may keep it in range)") from exc
     try:
         args.out.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -284,6 +294,10 @@ def fit_noise(args: FitNoiseArgs) -> int:
                                          if k not in ("out", "progress", "tails", "weigh")},
                           "command": command_line(args), "cpu": cpu_model(), "commit": commit()}, indent=2)
     for name, d in (("ball", ball), ("bucket", bucket)):
+        clipped = d["bias_quantiles_clipped"] + d["jitter_quantiles_clipped"]
+        if args.tails and clipped:
+            print(f"{name}: {clipped} of its tails' quantiles were over {NOISE_MAX_M:g} m (gross misreads), "
+                  "kept at that")
         print(f"{name}: bias {d['bias_rms_mm']:.3f} mm (RMS over {d['episodes']} episodes; median "
               f"{d['episode_bias_mm']['median']:.3f}, p95 {d['episode_bias_mm']['p95']:.3f}), sigma "
               f"{d['sigma_mm']:.3f} mm per axis over {d['observations']} observations (each {d['weigh']} weighs the "

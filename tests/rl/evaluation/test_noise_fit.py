@@ -12,7 +12,8 @@ import pytest
 
 from armstrike import UserError
 from rl.cli import main
-from rl.env.config import EstimateNoise
+from rl.env.config import NOISE_MAX_M, EstimateNoise
+from rl.evaluation import noise_fit
 from rl.evaluation.noise_fit import QUANTILES, by_tip_distance, fit_residuals, observation_weights
 from rl.training.config import TrainArgs
 
@@ -192,3 +193,37 @@ def test_fit_noise_refuses_bad_options_in_one_line(tmp_path: Path, capsys, argv:
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0], err
     assert not (tmp_path / "n.json").exists()
+
+
+def _fake_episodes(ball_residual_m: float):  # noqa: ANN202
+    """``_episodes`` of 20 quiet episodes and one with a misread of ``ball_residual_m`` (tips 0.2 m away)."""
+    rng = np.random.default_rng(2)
+
+    def episodes(args):  # noqa: ANN001, ANN202
+        balls = [rng.normal(0, 0.0005, (25, 2)) for _ in range(20)]
+        balls[3][7] = (ball_residual_m, 0.0)
+        return balls, [np.full(25, 0.2) for _ in balls], [rng.normal(0, 0.001, (25, 2)) for _ in balls], 20
+    return episodes
+
+
+def test_a_gross_misread_in_the_tails_is_kept_at_the_bound_and_the_model_trains(
+        tmp_path: Path, capsys, monkeypatch) -> None:  # noqa: ANN001
+    monkeypatch.setattr(noise_fit, "_episodes", _fake_episodes(0.23))
+    model = tmp_path / "noise.json"
+    assert main(["fit-noise", "--detector", "colour", "--episodes", "20", "--out", str(model)]) == 0
+    d = json.loads(model.read_text())
+    assert d["noise"]["ball_jitter_quantiles_m"][-1] == NOISE_MAX_M and d["ball"]["jitter_quantiles_clipped"] == 1
+    assert d["ball"]["residual_mm"]["max"] > 200  # the summary keeps what was measured
+    assert d["ball"]["worst_episodes"][0]["seed"] == 60_003
+    assert "1 of its tails' quantiles were over 0.1 m" in capsys.readouterr().out
+    assert EstimateNoise.read(model).ball_jitter_quantiles_m[-1] == NOISE_MAX_M  # rl train reads it
+
+
+def test_a_gaussian_figure_past_the_bound_writes_nothing_and_says_so_in_one_line(
+        tmp_path: Path, capsys, monkeypatch) -> None:  # noqa: ANN001
+    monkeypatch.setattr(noise_fit, "_episodes", _fake_episodes(5.0))  # sigma about 0.5 m
+    model = tmp_path / "noise.json"
+    assert main(["fit-noise", "--detector", "colour", "--episodes", "20", "--no-tails", "--out", str(model)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "the fit.ball_sigma_m" in err[0] and "nothing written" in err[0], err
+    assert not model.exists()

@@ -134,11 +134,12 @@ def fit_residuals(episodes: list[np.ndarray], weigh: str = "observation") -> tup
     wt = np.ones(len(spread)) if w is None else w
     bias = float(np.sqrt(np.mean(np.sum(means**2, axis=1))))
     sigma = float(np.sqrt(np.sum(wt * np.sum(spread**2, axis=1)) / (2 * np.sum(wt))))
-    every = np.linalg.norm(np.concatenate(kept), axis=1) * 1e3
+    lengths = [np.linalg.norm(e, axis=1) * 1e3 for e in kept]
+    every = np.concatenate(lengths)
     norms = np.linalg.norm(means, axis=1) * 1e3
     median, p95 = _quantile(every, (0.5, 0.95), w)
-    lengths = [np.linalg.norm(e, axis=1) * 1e3 for e in kept]
-    worst = sorted(range(len(kept)), key=lambda i: -float(np.sqrt(np.mean(lengths[i] ** 2))))[:WORST_EPISODES]
+    rms = [float(np.sqrt(np.mean(d**2))) for d in lengths]
+    worst = sorted(range(len(kept)), key=lambda i: -rms[i])[:WORST_EPISODES]
     return bias, sigma, {
         "episodes": len(kept), "observations": int(sum(len(e) for e in kept)), "weigh": weigh,
         "residual_mm": {"median": float(median), "p95": float(p95), "max": float(every.max())},
@@ -151,7 +152,7 @@ def fit_residuals(episodes: list[np.ndarray], weigh: str = "observation") -> tup
         "episode_observations": {"median": float(np.median([len(e) for e in kept])),
                                  "max": int(max(len(e) for e in kept))},
         "worst_episodes": [{"episode": index[i], "observations": len(kept[i]),
-                            "rms_mm": float(np.sqrt(np.mean(lengths[i] ** 2))), "max_mm": float(lengths[i].max())}
+                            "rms_mm": rms[i], "max_mm": float(lengths[i].max())}
                            for i in worst]}
 
 

@@ -25,7 +25,9 @@ def test_the_fit_recovers_a_known_bias_and_sigma() -> None:
     episodes = [bias * np.array([np.cos(a), np.sin(a)]) + rng.normal(0, sigma, (30, 2)) for a in angles]
     got_bias, got_sigma, summary = fit_residuals([*episodes, np.zeros((0, 2))])  # a miss is skipped
     assert got_bias == pytest.approx(bias, rel=0.02)
-    assert [w["episode"] for w in summary["worst_episodes"]][:1] != [400]  # the empty one is never listed
+    rms = [np.sqrt(np.mean(np.sum(e**2, axis=1))) * 1e3 for e in episodes]  # indices count the empty one too
+    assert [w["episode"] for w in summary["worst_episodes"]] == list(np.argsort(rms)[::-1][:5])
+    assert summary["worst_episodes"][0]["rms_mm"] == pytest.approx(max(rms))
     assert got_sigma == pytest.approx(sigma, rel=0.03)
     assert summary["episodes"] == 400 and summary["observations"] == 12_000
     assert summary["episode_bias_mm"]["median"] == pytest.approx(2.0, rel=0.03)

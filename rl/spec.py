@@ -19,14 +19,14 @@ from armstrike import UserError
 from rl.env.config import EnvConfig
 from rl.env.tasks import Task, task_class
 from rl.perception.colour_detector import COLOUR, ColourDetector
-from rl.perception.detectors import DetectorSpec
+from rl.perception.detectors import DetectorSpec, resolve_backends
 from rl.registry import ENV_IDS, env_config_for, task_for
 from sim import SceneConfig
 from sim.randomization import RandomizationConfig, load_randomization, randomization_from_dict
 from vision.tracking.noise import read_tracker_noise
 from vision.types import DetectorProtocol
 
-__all__ = ["DetectorArg", "RunSpec", "resolve_looks", "resolve_spec"]
+__all__ = ["DetectorArg", "RunSpec", "resolve_looks", "resolve_runtimes", "resolve_spec"]
 
 log = logging.getLogger(__name__)
 
@@ -185,7 +185,7 @@ def resolve_spec(env: str | EnvConfig, detector: DetectorArg = None, *, task: ty
                         f"or \"{COLOUR}\"")
     spec = (detector if isinstance(detector, DetectorSpec) else
             DetectorSpec(detector, config.detector_backend, config.window_detector, device,
-                         native=config.native_detector))
+                         native=config.native_detector, native_backend=config.detector_backend))
     _check_native(spec, config)
     randomization, noise, classes = _metadata(spec)
     if task.layout.obstacles is not None:
@@ -195,3 +195,16 @@ def resolve_spec(env: str | EnvConfig, detector: DetectorArg = None, *, task: ty
     if looks is None:
         looks, looks_from = resolve_looks(config.appearance, randomization)
     return RunSpec(name, config, task, looks, looks_from or "given", spec)
+
+
+def resolve_runtimes(spec: RunSpec) -> RunSpec:
+    """``spec`` with its networks' ``"auto"`` runtimes measured and named
+    (:func:`rl.perception.detectors.resolve_backends`: once per CPU and checkpoint, cached), for
+    what the envs of its mode run most. :func:`rl.vec.factory.make_vec_env` and ``make_env`` call
+    it in the process that builds the envs, so that every worker runs the same runtime; a spec
+    without "auto" is returned as it is."""
+    det = spec.detector
+    if det is None or "auto" not in (det.backend, det.native_backend if det.native is not None else None):
+        return spec
+    c = spec.config
+    return replace(spec, detector=resolve_backends(det, c.source, c.window_px, c.sensor_px, c.native_window_px))

@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("armstrike", "kinematics", "sim", "datagen", "vision", "rl")
 HEAVY = frozenset({
     "torch", "torchvision", "segmentation_models_pytorch", "stable_baselines3", "sb3_contrib",
-    "onnx", "onnxruntime", "matplotlib", "albumentations", "cv2", "pybullet", "ray", "optuna",
+    "onnx", "onnxruntime", "openvino", "nncf", "matplotlib", "albumentations", "cv2", "pybullet", "ray", "optuna",
     "tensorboard", "imageio", "tyro", "tqdm", "safetensors", "nbclient", "nbformat", "gymnasium",
     "importlinter", "grimp", "scipy", "PIL",
 })

@@ -26,7 +26,7 @@ from vision.model import bf16_supported, precision_report
 from vision.post_fit import post_errors
 from vision.report import write_report
 
-__all__ = ["benchmark", "error_stats", "latency"]
+__all__ = ["accuracy_records", "benchmark", "error_stats", "latency", "summarise"]
 
 log = logging.getLogger(__name__)
 BALL_METHODS = ("unet_hough", "unet_refined", "gt_hough", "gt_moments")
@@ -123,11 +123,11 @@ def _post_summary(records: list[dict], method: str) -> dict[str, Any]:
             "radius_abs_mm": error_stats([abs(e[1]) for e in matched])}
 
 
-def _summarise(records: list[dict], args: BenchmarkArgs) -> dict[str, Any]:
+def summarise(records: list[dict], visible_fraction: float = 0.5) -> dict[str, Any]:
     def sel(cond) -> list[dict]:
         return [r for r in records if cond(r)]
 
-    should = sel(lambda r: r["in_view"] and r["visible"] >= args.visible_fraction)
+    should = sel(lambda r: r["in_view"] and r["visible"] >= visible_fraction)
     absent = sel(lambda r: r["ball_pixels"] == 0)
     evaluated = [r for r in should if r["on_table"]]
     radius_px = 6.0
@@ -167,6 +167,49 @@ def _summarise(records: list[dict], args: BenchmarkArgs) -> dict[str, Any]:
     }
 
 
+def _scene(detector: Detector, index: Any) -> dict[str, Any]:
+    """The planes and sizes the geometry reads: the detector's, with the true masks' posts for
+    a network that has no post class."""
+    scene = detector.config
+    posts = index.manifest["config"]["scene"].get("obstacles")
+    if posts and "obstacle_top_z_world" not in scene:
+        scene = scene | {"obstacle_top_z_world": index.manifest["config"]["scene"]["table"]["top_z"]
+                         + posts["height_m"]}
+    return scene
+
+
+def accuracy_records(detector: Detector, index: Any, n: int, batch_size: int,
+                     acc: IoUAccumulator | None = None) -> tuple[list[dict[str, Any]], dict[int, np.ndarray]]:
+    """The first ``n`` frames of a dataset through ``detector`` and through their true masks,
+    each with its own camera: one record per frame (every method's errors), and each frame's
+    labels by index. ``acc``, if given, accumulates the labels' IoU."""
+    records, keep = [], {}
+    scene = _scene(detector, index)
+    posts = index.manifest["config"]["scene"].get("obstacles")
+    radii = posts["radii_m"] if posts else ()
+    for s in progress(range(0, n, batch_size), desc=f"benchmark ({detector.backend})"):
+        ids = list(range(s, min(s + batch_size, n)))
+        frames = [read_frame(index, i) for i in ids]
+        rgbs = np.stack([f[0] for f in frames])
+        masks = np.stack([f[1] for f in frames])
+        labels, prob = detector.segment(rgbs)
+        if acc is not None:
+            acc.update(torch.from_numpy(labels), torch.from_numpy(masks))
+        for j, i in enumerate(ids):
+            meta = index.frames[i]
+            K, T = np.asarray(meta["K"]), np.asarray(meta["T_cam_world"])
+            unet = analyse_frame(labels[j], prob[j], K, T, scene)
+            gt = analyse_frame(masks[j], None, K, T, scene)
+            rec = _record(meta, unet, gt, scene["ball_centre_z_world"] - scene["ball_radius_m"])
+            truth = [(x, y, radii[k]) for x, y, k in meta["randomization"].get("obstacles", ())]
+            for name, analysis in (("unet", unet), ("gt_mask", gt)):
+                rec[f"posts_{name}"], rec[f"posts_false_{name}"] = post_errors(analysis.detection.obstacles, truth)
+            rec["posts_true"] = len(truth)
+            records.append(rec)
+            keep[i] = labels[j]
+    return records, keep
+
+
 def benchmark(args: BenchmarkArgs) -> dict[str, Any]:
     """Run the benchmark and write ``report.md``, ``metrics.json`` and plots to ``args.out``."""
     if args.threads:
@@ -184,38 +227,13 @@ def benchmark(args: BenchmarkArgs) -> dict[str, Any]:
     n = len(index) if args.max_frames is None else min(args.max_frames, len(index))
     names = max(detector.class_names, index.class_names, key=len)  # both lead with the same five
     acc = IoUAccumulator(len(names))
-    records, keep = [], {}
-    scene = detector.config
-    posts = index.manifest["config"]["scene"].get("obstacles")
-    radii = posts["radii_m"] if posts else ()
-    if posts and "obstacle_top_z_world" not in scene:  # a network without the class: the true masks' posts
-        scene = scene | {"obstacle_top_z_world": index.manifest["config"]["scene"]["table"]["top_z"]
-                         + posts["height_m"]}
-    for s in progress(range(0, n, args.batch_size), desc="benchmark"):
-        ids = list(range(s, min(s + args.batch_size, n)))
-        frames = [read_frame(index, i) for i in ids]
-        rgbs = np.stack([f[0] for f in frames])
-        masks = np.stack([f[1] for f in frames])
-        labels, prob = detector.segment(rgbs)
-        acc.update(torch.from_numpy(labels), torch.from_numpy(masks))
-        for j, i in enumerate(ids):
-            meta = index.frames[i]
-            K, T = np.asarray(meta["K"]), np.asarray(meta["T_cam_world"])
-            unet = analyse_frame(labels[j], prob[j], K, T, scene)
-            gt = analyse_frame(masks[j], None, K, T, scene)
-            rec = _record(meta, unet, gt, scene["ball_centre_z_world"] - scene["ball_radius_m"])
-            truth = [(x, y, radii[k]) for x, y, k in meta["randomization"].get("obstacles", ())]
-            for name, analysis in (("unet", unet), ("gt_mask", gt)):
-                rec[f"posts_{name}"], rec[f"posts_false_{name}"] = post_errors(analysis.detection.obstacles, truth)
-            rec["posts_true"] = len(truth)
-            records.append(rec)
-            keep[i] = labels[j]
+    records, keep = accuracy_records(detector, index, n, args.batch_size, acc)
     iou = acc.per_class_iou()
     metrics: dict[str, Any] = {
         "checkpoint": str(args.checkpoint), "data": str(args.data), "frames": n,
         "dataset_manifest_sha256": index.manifest_sha256,
         "iou": dict(zip(names, map(float, iou), strict=True)), "miou": float(iou.mean()),
-        **_summarise(records, args),
+        **summarise(records, args.visible_fraction),
         "device": str(detector.device), "bf16_supported": detector.bf16,
         "torch_threads": torch.get_num_threads(), "precision": precision_report(detector.device),
         "cpu_model": cpu_model(),

@@ -1,13 +1,14 @@
 """``python -m vision``: ``train`` the segmentation network, ``benchmark`` a checkpoint,
-``track-benchmark`` the 3-D ball tracker on strike episodes, ``fit-tracker`` its noise to a detector."""
+``track-benchmark`` the 3-D ball tracker on strike episodes, ``fit-tracker`` its noise to a detector,
+``quantize`` a checkpoint's network to int8 behind an accuracy gate."""
 
 from __future__ import annotations
 
 import os
 from collections.abc import Sequence
 
-from armstrike import run_cli
-from vision.config import BenchmarkArgs, FitTrackerArgs, TrackBenchmarkArgs, TrainArgs
+from armstrike import run_cli, write_json
+from vision.config import BenchmarkArgs, FitTrackerArgs, QuantizeArgs, TrackBenchmarkArgs, TrainArgs
 from vision.report import precision_line
 
 __all__ = ["main"]
@@ -27,7 +28,20 @@ def _benchmark(args: BenchmarkArgs) -> int:
 
     metrics = benchmark(args)
     print(precision_line(metrics))
-    print(f"wrote {args.out}/report.md, metrics.json and plots")
+    if args.runtimes:
+        from vision.quantize import compare_runtimes
+
+        doc = compare_runtimes(args.checkpoint, args.data, args.runtimes, args.max_frames, args.batch_size,
+                               args.threads)
+        write_json(args.out / "runtimes.json", doc, indent=1)
+    print(f"wrote {args.out}/report.md, metrics.json" + (", runtimes.json" if args.runtimes else "") + " and plots")
+    return 0
+
+
+def _quantize(args: QuantizeArgs) -> int:
+    from vision.quantize import quantize
+
+    quantize(args)
     return 0
 
 
@@ -53,7 +67,7 @@ def _fit_tracker(args: FitTrackerArgs) -> int:
 
 COMMANDS = {"train": (TrainArgs, _train), "benchmark": (BenchmarkArgs, _benchmark),
             "track-benchmark": (TrackBenchmarkArgs, _track_benchmark),
-            "fit-tracker": (FitTrackerArgs, _fit_tracker)}
+            "fit-tracker": (FitTrackerArgs, _fit_tracker), "quantize": (QuantizeArgs, _quantize)}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -12,8 +12,9 @@ from pathlib import Path
 from typing import Literal
 
 from armstrike import UserError, check_at_least, check_range
+from vision.runtime import check_runtime
 
-__all__ = ["BenchmarkArgs", "FitTrackerArgs", "TrackBenchmarkArgs", "TrainArgs"]
+__all__ = ["BenchmarkArgs", "FitTrackerArgs", "QuantizeArgs", "TrackBenchmarkArgs", "TrainArgs"]
 
 
 def _optional_count(name: str, value: int | None, low: int = 1) -> None:
@@ -139,14 +140,58 @@ class BenchmarkArgs:
     """torch CPU threads; default: torch's choice (1 is faster on a crowded machine)."""
     visible_fraction: float = 0.5
     """A ball counts as 'should be found' when at least this fraction of it is visible."""
+    runtimes: tuple[str, ...] = ()
+    """Also measure the ball's and the bucket's world errors under each of these runtimes
+    (torch, onnxruntime, openvino, openvino-int8) beside torch's fp32, and whether each stays
+    within the int8 gate (vision.runtime); written to OUT/runtimes.json."""
 
     def __post_init__(self) -> None:
         _optional_count("--max-frames", self.max_frames)
         check_at_least("--batch-size", self.batch_size)
+        for name in self.runtimes:
+            check_runtime(name, "--runtimes")
+            if name == "auto":
+                raise UserError("--runtimes auto: name the runtimes to compare (torch onnxruntime openvino "
+                                "openvino-int8)")
         check_at_least("--latency-repeats", self.latency_repeats)
         check_at_least("--gallery", self.gallery, 0)
         _optional_count("--threads", self.threads)
         check_range("--visible-fraction", self.visible_fraction, 0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class QuantizeArgs:
+    """Quantise a checkpoint's network to int8 (OpenVINO, NNCF) and gate it on held-out frames."""
+
+    checkpoint: Path
+    """Run folder (its best/) or checkpoint folder; the int8 network goes to its int8/."""
+    calibration_data: Path
+    """Frames of the level the detector serves (its training set): the activations' ranges."""
+    data: Path
+    """Held-out test frames (the detector benchmark's): fp32 and int8 errors compared on them."""
+    calibration_frames: int = 300
+    """Calibration frames used (the first N)."""
+    crop: int = 128
+    """Frames larger than this are calibrated on crops of this side (half around the ball, half
+    anywhere), at native scale, as the tracker's windows and reads see them."""
+    max_frames: int | None = None
+    """Use only the first N held-out frames."""
+    batch_size: int = 16
+    """Frames per forward pass for the comparison."""
+    threads: int | None = None
+    """CPU threads; default: torch's choice."""
+    seed: int = 0
+    """Seed of the crops' placement."""
+
+    def __post_init__(self) -> None:
+        check_at_least("--calibration-frames", self.calibration_frames)
+        check_at_least("--crop", self.crop, 32)
+        if self.crop % 32:
+            raise UserError(f"--crop {self.crop} must be a multiple of 32 (the UNet's stride)")
+        _optional_count("--max-frames", self.max_frames)
+        check_at_least("--batch-size", self.batch_size)
+        _optional_count("--threads", self.threads)
+        check_at_least("--seed", self.seed, 0)
 
 
 @dataclass(frozen=True)

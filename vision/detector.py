@@ -28,6 +28,7 @@ from vision.checkpoint import (
 from vision.data import check_class_names
 from vision.frame_geometry import BALL, FrameAnalysis, analyse_frame
 from vision.model import autocast, bf16_supported, build_model, pick_device, to_input
+from vision.runtime import RUNTIMES
 from vision.tracking.noise import read_tracker_noise
 from vision.types import Detection
 
@@ -45,16 +46,19 @@ class Detector:
     """
 
     def __init__(self, model: torch.nn.Module, config: dict[str, Any], device: torch.device,
-                 bf16: bool, freeze: bool = True, onnx: Any = None) -> None:
+                 bf16: bool, freeze: bool = True, network: Any = None, backend: str = "torch") -> None:
         self.model = model
         self.freeze = freeze
         self._frozen: dict[tuple[bool, int, int], Any] = {}
-        self.onnx = onnx  # the network under ONNX Runtime (vision.onnx_backend.OnnxNetwork), or None
+        self.network = network
+        """The network under another runtime than torch (:mod:`vision.onnx_backend`,
+        :mod:`vision.openvino_backend`), or None: torch's."""
         self.window_network: Detector | None = None  # segments windows instead (use_for_windows)
         self.tracker_noise: dict[str, float] | None = None
         """The tracker's measurement noise fitted to this network (the checkpoint's
         ``tracker.json``, ``python -m vision fit-tracker``), or None: the true masks' defaults."""
-        self.backend = "torch" if onnx is None else "onnxruntime"
+        self.backend = backend if network is not None else "torch"
+        """The network's runtime, one of :data:`vision.runtime.RUNTIMES`."""
         self.config = config
         self.device = device
         self.bf16 = bf16
@@ -86,9 +90,12 @@ class Detector:
             freeze: on the CPU, trace the network once and freeze it (batch norm folded into
                 the convolutions): about 40 % faster here; labels differ from the eager
                 network's on well under 0.1 % of pixels (bf16 rounding).
-            backend: ``"torch"``, or ``"onnxruntime"``: the network exported to the folder's
-                ``model.onnx`` (exported on first use) and run by ONNX Runtime on the CPU,
-                fp32 (:mod:`vision.onnx_backend`); the rest of the pipeline is the same.
+            backend: the network's runtime (:data:`vision.runtime.RUNTIMES`): ``"torch"``;
+                ``"onnxruntime"`` or ``"openvino"``, the network exported to the folder's
+                ``model.onnx`` (exported on first use) and run on the CPU in fp32
+                (:mod:`vision.onnx_backend`, :mod:`vision.openvino_backend`); or
+                ``"openvino-int8"``, the int8 network ``python -m vision quantize`` wrote
+                into the folder. The rest of the pipeline is the same.
             window: another checkpoint that segments the windows (:meth:`use_for_windows`),
                 loaded with the same device, bf16, freeze and backend; None: this one.
             tracker_noise: read the folder's ``tracker.json`` (:attr:`tracker_noise`); False
@@ -118,14 +125,19 @@ class Detector:
         use_bf16 = bf16_supported(dev) if bf16 is None else bool(bf16)
         if backend == "torch":
             det = cls(model, config, dev, use_bf16, freeze)
-        elif backend == "onnxruntime":
-            from vision.onnx_backend import load_onnx
-
+        elif backend in RUNTIMES:
             size = tuple(int(s) for s in config["input_size"])
-            onnx = load_onnx(folder, model.cpu(), size, threads)  # type: ignore[arg-type]
-            det = cls(model, config, torch.device("cpu"), False, freeze, onnx)
+            if backend == "onnxruntime":
+                from vision.onnx_backend import load_onnx
+
+                net = load_onnx(folder, model.cpu(), size, threads)  # type: ignore[arg-type]
+            else:
+                from vision.openvino_backend import load_openvino
+
+                net = load_openvino(folder, model.cpu(), size, threads, int8=backend == "openvino-int8")  # type: ignore[arg-type]
+            det = cls(model, config, torch.device("cpu"), False, freeze, net, backend)
         else:
-            raise UserError(f"unknown detector backend {backend!r}: use torch or onnxruntime")
+            raise UserError(f"unknown detector backend {backend!r}: use one of {', '.join(RUNTIMES)}")
         det.tracker_noise = read_tracker_noise(folder) if tracker_noise else None
         return det
 
@@ -159,10 +171,10 @@ class Detector:
         return None if value is None else json.loads(json.dumps(value))
 
     def _network(self, x: torch.Tensor) -> Any:
-        """The network to run: ONNX Runtime's, or traced and frozen on the CPU (once per bf16
+        """The network to run: another runtime's, or traced and frozen on the CPU (once per bf16
         setting and input height and width: a trace is specialised to its shape), else eager."""
-        if self.onnx is not None:
-            return self.onnx
+        if self.network is not None:
+            return self.network
         if not self.freeze or self.device.type != "cpu":
             return self.model
         key = (self.bf16, int(x.shape[-2]), int(x.shape[-1]))

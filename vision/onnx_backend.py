@@ -35,13 +35,12 @@ import torch
 
 from armstrike import UserError, atomic_path
 
-__all__ = ["BACKENDS", "ONNX_NAME", "WEIGHTS_KEY", "OnnxNetwork", "export_onnx", "load_onnx", "weights_sha256"]
+__all__ = ["ONNX_NAME", "WEIGHTS_KEY", "OnnxNetwork", "export_onnx", "load_onnx",
+           "verified_onnx", "weights_sha256"]
 
 log = logging.getLogger(__name__)
 ONNX_NAME = "model.onnx"
 """The exported network's file name inside a checkpoint folder."""
-BACKENDS = ("torch", "onnxruntime")
-"""The Detector's network backends."""
 OPSET = 17
 WEIGHTS_NAME = "model.safetensors"
 WEIGHTS_KEY = "armstrike.weights_sha256"
@@ -143,40 +142,33 @@ def _cache_dir() -> Path:
     return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "armstrike" / "onnx"
 
 
-def load_onnx(folder: Path, model: torch.nn.Module, input_size: tuple[int, int],
-              threads: int | None = None) -> OnnxNetwork:
-    """The checkpoint's network under ONNX Runtime, from an export of exactly its weights.
+def verified_onnx(folder: Path, model: torch.nn.Module, input_size: tuple[int, int]) -> Path:
+    """The path of an ONNX export of exactly the checkpoint's weights.
 
     Tries the folder's ``model.onnx``, then the user cache's copy for the weights' hash
-    (``$XDG_CACHE_HOME/armstrike/onnx/<sha256>.onnx``); uses the first whose recorded
+    (``$XDG_CACHE_HOME/armstrike/onnx/<sha256>.onnx``); returns the first whose recorded
     weights hash is ``model.safetensors``' own. Otherwise (none, another network's, one that
     does not load) exports ``model`` with the hash: into the folder, or into the cache when
-    the folder is read-only.
+    the folder is read-only. ONNX Runtime and OpenVINO both read the file it names.
 
     Args:
         folder: the checkpoint folder (``model.safetensors``).
         model: the network loaded from it (CPU), exported if need be.
         input_size: ``(width, height)`` of its input, pixels.
-        threads: as :class:`OnnxNetwork`'s.
 
     Raises:
-        UserError: onnxruntime is missing, or no export can be written.
+        UserError: onnx is missing, or no export can be written.
     """
-    _ort()
     digest = weights_sha256(folder / WEIGHTS_NAME)
     cached = _cache_dir() / f"{digest[:32]}.onnx"
     for path in (folder / ONNX_NAME, cached):
         if not path.is_file():
             continue
-        try:
-            net = OnnxNetwork(path, threads)
-        except UserError as exc:
-            log.warning("%s does not load (%s); exporting the network again", path, exc)
-            continue
-        if net.weights_sha256 == digest:
-            return net
+        recorded = _recorded_sha256(path)
+        if recorded == digest:
+            return path
         log.warning("%s was exported from other weights (sha256 %s, the checkpoint's is %s): not using it",
-                    path, (net.weights_sha256 or "not recorded")[:12], digest[:12])
+                    path, (recorded or "not recorded")[:12], digest[:12])
     path = folder / ONNX_NAME
     if not os.access(folder, os.W_OK):
         path = cached
@@ -192,4 +184,39 @@ def load_onnx(folder: Path, model: torch.nn.Module, input_size: tuple[int, int],
     except OSError as exc:
         raise UserError(f"cannot write {path} ({exc.strerror}): make {path.parent} writable, "
                         "or set XDG_CACHE_HOME") from exc
-    return OnnxNetwork(path, threads)
+    return path
+
+
+def _recorded_sha256(path: Path) -> str | None:
+    """The weights hash an export records (None: none recorded, or a file onnx cannot read)."""
+    try:
+        import onnx
+
+        proto = onnx.load(str(path), load_external_data=False)
+    except Exception as exc:  # noqa: BLE001 - a damaged file is exported again
+        log.warning("%s does not load (%s); exporting the network again", path, exc)
+        return None
+    return next((p.value for p in proto.metadata_props if p.key == WEIGHTS_KEY), None)
+
+
+def load_onnx(folder: Path, model: torch.nn.Module, input_size: tuple[int, int],
+              threads: int | None = None) -> OnnxNetwork:
+    """The checkpoint's network under ONNX Runtime, from :func:`verified_onnx`'s export.
+
+    Args:
+        folder: the checkpoint folder (``model.safetensors``).
+        model: the network loaded from it (CPU), exported if need be.
+        input_size: ``(width, height)`` of its input, pixels.
+        threads: as :class:`OnnxNetwork`'s.
+
+    Raises:
+        UserError: onnxruntime is missing, or no export can be written.
+    """
+    _ort()
+    path = verified_onnx(folder, model, input_size)
+    try:
+        return OnnxNetwork(path, threads)
+    except UserError as exc:  # a file onnx reads that onnxruntime does not: export it again
+        log.warning("%s does not load (%s); exporting the network again", path, exc)
+        export_onnx(model, input_size, path, weights_sha256(folder / WEIGHTS_NAME))
+        return OnnxNetwork(path, threads)

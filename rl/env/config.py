@@ -254,8 +254,9 @@ class EnvConfig:
     this side, native pixels, centred where the ``window_px`` window of the acquisition frame
     would be."""
     detector_backend: str = "auto"
-    """Detector mode: the network's runtime, "torch", "onnxruntime" or "auto" (torch on CUDA and
-    where bf16 is native, ONNX Runtime on other CPUs: ``rl.perception.detectors.pick_backend``)."""
+    """Detector and tracker modes: the networks' runtime, one of ``vision.runtime.RUNTIMES``
+    ("torch", "onnxruntime", "openvino", "openvino-int8"), or "auto": the fastest on this CPU,
+    measured once per checkpoint and cached (``rl.perception.detectors.resolve_backends``)."""
     window_detector: str | None = None
     """Tracker mode's fast path: a lighter checkpoint that segments the windows
     (``python -m vision train --encoder-depth 3 --crop 32``; ``vision.Detector.use_for_windows``);

@@ -16,7 +16,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from armstrike import UserError, check_at_least, check_choice, write_json
+from armstrike import UserError, check_at_least, write_json
 from rl.env.config import EnvConfig
 from rl.env.observation import PAPER_LAYOUT
 from rl.evaluation.bench_profile import profile_tracking_step
@@ -24,8 +24,10 @@ from rl.evaluation.timing import bench_detector, bench_oracle, bench_tracker, be
 from rl.perception.colour_detector import COLOUR
 from rl.perception.detectors import DetectorSpec
 from rl.perception.factory import make_perception
+from rl.spec import resolve_runtimes, resolve_spec
 from rl.vec.factory import VecKind, usable_cores
 from sim import SceneConfig
+from vision.runtime import check_runtime
 
 __all__ = ["BenchArgs", "bench"]
 
@@ -48,8 +50,10 @@ class BenchArgs:
     """Detector mode: detect at every reset and every k-th step (1: every step, the paper's)."""
     detector: str | None = None
     """Detector checkpoint; None: the built-in colour-threshold stand-in (said in the output)."""
-    backends: tuple[str, ...] = ("torch",)
-    """The checkpoint's network runtimes to time: "torch" and/or "onnxruntime"."""
+    backends: tuple[str, ...] = ("auto",)
+    """The checkpoint's network runtimes to time: "auto" (what the envs pick: the fastest
+    measured on this CPU, vision.runtime) and/or any of torch, onnxruntime, openvino,
+    openvino-int8."""
     tracker: bool = False
     """Also time tracker mode on a rolling ball (the aim level), with the fast path's window
     and with the full frame every step."""
@@ -82,7 +86,7 @@ class BenchArgs:
         check_at_least("--window-px", self.window_px)
         check_at_least("--seed", self.seed, 0)
         for backend in self.backends:
-            check_choice("--backends", backend, ("torch", "onnxruntime"))
+            check_runtime(backend, "--backends")
         check_at_least("--sensor-px", self.sensor_px, 0)
         check_at_least("--native-window-px", self.native_window_px)
         if not self.tracker:
@@ -100,6 +104,30 @@ def _native(args: BenchArgs) -> dict[str, Any]:
         return {}
     return {"sensor_px": args.sensor_px, "native_detector": args.native_detector,
             "native_window_px": args.native_window_px}
+
+
+def _resolved(args: BenchArgs, detector: str, backend: str, source: str, window_px: int = 0,
+              window_detector: str | None = None) -> DetectorSpec:
+    """The detector spec the envs of one measurement run: ``backend`` "auto" measured and named
+    here once (:func:`rl.perception.detectors.resolve_backends`), as the env's own resolution does."""
+    if detector == COLOUR:
+        return DetectorSpec(COLOUR, "torch")
+    env = "BucketStrikeAim-Tracker-v0" if source == "tracker" else "BucketStrike-Detector-v0"
+    overrides = {"window_px": window_px, "window_detector": window_detector, **_native(args)} if source == "tracker" else {}
+    spec = resolve_runtimes(resolve_spec(env, detector, detector_backend=backend, **overrides)).detector
+    assert spec is not None
+    return spec
+
+
+def _runtimes(spec: DetectorSpec) -> dict[str, str]:
+    return {"detector": spec.backend, **({"native": spec.native_backend} if spec.native is not None else {})}
+
+
+def _label(spec: DetectorSpec) -> str:
+    """The runtimes a measurement ran, for its line."""
+    if not spec.is_checkpoint:
+        return "no network"
+    return spec.backend + (f"; native reads {spec.native_backend}" if spec.native is not None else "")
 
 
 def _profile(args: BenchArgs, spec: str, backend: str, window_detector: str | None) -> dict[str, Any]:
@@ -140,30 +168,31 @@ def bench(args: BenchArgs) -> int:
     layouts = {"pool": f"in {min(args.n_envs, usable_cores())} workers (each detects its chunk in one batch)",
                "subproc": "one per process (SubprocVecEnv, a one-thread detector each)",
                "dummy": "in this process (one batch)"}
-    unknown = [b for b in args.backends if b not in ("torch", "onnxruntime")]
-    if unknown or not args.backends:
-        raise UserError(f"--backends {' '.join(args.backends)}: use torch and/or onnxruntime")
+    if not args.backends:
+        raise UserError("--backends: name at least one runtime (auto, torch, onnxruntime, openvino, openvino-int8)")
     backends = args.backends if args.detector is not None else ("torch",)  # the stand-in has no network
     for backend in backends:
-        if backend != "torch":  # export the network once here (its first load), not in every worker
-            make_perception(EnvConfig(source="detector"), SceneConfig(), PAPER_LAYOUT,
-                            DetectorSpec(spec, backend, device="cpu"))
+        resolved = _resolved(args, spec, backend, "detector")
+        if resolved.is_checkpoint and resolved.backend != "torch":  # export once here, not in every worker
+            make_perception(EnvConfig(source="detector"), SceneConfig(), PAPER_LAYOUT, replace(resolved, device="cpu"))
         for vec in args.vec:
-            rate = bench_detector(args.detector_steps, args.n_envs, spec, args.seed, args.detect_every,
+            rate = bench_detector(args.detector_steps, args.n_envs, resolved, args.seed, args.detect_every,
                                   args.appearance, vec, backend)
             key = f"detector_steps_per_s_{vec}" + ("" if backend == "torch" else f"_{backend}")
             figures[key] = rate
             if vec == args.vec[0] and backend == backends[0]:
                 figures["detector_steps_per_s"] = rate
+            figures.setdefault("runtimes", {})[f"detector_{backend}"] = _runtimes(resolved)
             print(f"detector mode, {args.n_envs} envs {layouts[vec]}: {rate:8.0f} env steps/s with {what} "
-                  f"({backend}) in the loop, detecting {every}; appearance {args.appearance}")
+                  f"({_label(resolved)}) in the loop, detecting {every}; appearance {args.appearance}")
     if args.window_detector is not None and args.detector is None:
         raise UserError("--window-detector replaces a checkpoint's network on the windows: give --detector CKPT too")
     if args.tracker:
         windows = [None] if args.window_detector is None else [None, args.window_detector]
         for backend in backends:
             for px, win in [(args.window_px, w) for w in windows] + [(0, None)]:
-                rate, share = bench_tracker(args.n_envs, spec, px, args.seed, args.vec[0], backend,
+                resolved = _resolved(args, spec, backend, "tracker", px, win)
+                rate, share = bench_tracker(args.n_envs, resolved, px, args.seed, args.vec[0], backend,
                                             window_detector=win, overrides=_native(args))
                 key = (f"tracker_steps_per_s_window{px}" + ("" if backend == "torch" else f"_{backend}")
                        + ("" if win is None else "_window_detector"))
@@ -173,16 +202,18 @@ def bench(args: BenchArgs) -> int:
                     how += (f", read at {args.sensor_px} px native ({args.native_window_px} px windows, the "
                             "ball and bucket of full frames again)")
                 net = "" if win is None else f", windows segmented by {win}"
+                figures.setdefault("runtimes", {})[key] = _runtimes(resolved)
                 print(f"tracker mode, {args.n_envs} envs, a rolling ball: {rate:8.0f} env steps/s with {what} "
-                      f"({backend}{net}) on {how}, every step")
+                      f"({_label(resolved)}{net}) on {how}, every step")
             for win in windows:
-                ms, share = bench_tracking_step(8, spec, args.window_px, args.seed, backend, win,
+                resolved = _resolved(args, spec, backend, "tracker", args.window_px, win)
+                ms, share = bench_tracking_step(8, resolved, args.window_px, args.seed, backend, win,
                                                 overrides=_native(args))
                 key = "tracking_step_ms" + ("" if backend == "torch" else f"_{backend}") + (
                     "" if win is None else "_window_detector")
                 figures[key] = ms
                 net = "the detector" if win is None else win
-                print(f"tracking step (render a {args.window_px} px window, detect with {net} ({backend}), "
+                print(f"tracking step (render a {args.window_px} px window, detect with {net} ({_label(resolved)}), "
                       f"filter), 8 envs in one process, one core: {ms:.2f} ms per frame "
                       f"({100 * share:.0f} % of frames windowed)")
             if args.profile:

@@ -17,6 +17,7 @@ import numpy as np
 
 from rl.env.config import EnvConfig
 from rl.env.core import BucketStrikeEnv
+from rl.perception.detectors import DetectorSpec
 from rl.policies.striker import ScriptedStriker
 from rl.spec import resolve_spec
 from rl.vec.factory import VecKind, child_seeds, make_vec_env
@@ -42,7 +43,7 @@ def bench_oracle(steps: int, policy: str, seed: int = 0) -> float:
         env.close()
 
 
-def bench_detector(steps: int, n_envs: int, detector: str, seed: int = 0, detect_every: int = 1,
+def bench_detector(steps: int, n_envs: int, detector: str | DetectorSpec, seed: int = 0, detect_every: int = 1,
                    appearance: str = "full", vec: VecKind = "pool", backend: str = "torch") -> float:
     """Detector-mode env steps per second (all envs together), random actions."""
     cfg = EnvConfig(source="detector", detect_every=detect_every, appearance=appearance,
@@ -62,7 +63,7 @@ def bench_detector(steps: int, n_envs: int, detector: str, seed: int = 0, detect
         venv.close()
 
 
-def bench_tracker(n_envs: int, detector: str, window_px: int, seed: int = 0, vec: VecKind = "pool",
+def bench_tracker(n_envs: int, detector: str | DetectorSpec, window_px: int, seed: int = 0, vec: VecKind = "pool",
                   backend: str = "torch", steps_per_env: int = 50, window_detector: str | None = None,
                   source: str = "Tracker", profiler: cProfile.Profile | None = None,
                   overrides: dict[str, Any] | None = None) -> tuple[float, float]:
@@ -99,7 +100,7 @@ def bench_tracker(n_envs: int, detector: str, window_px: int, seed: int = 0, vec
         venv.close()
 
 
-def bench_tracking_step(n_envs: int, detector: str, window_px: int, seed: int = 0, backend: str = "torch",
+def bench_tracking_step(n_envs: int, detector: str | DetectorSpec, window_px: int, seed: int = 0, backend: str = "torch",
                         window_detector: str | None = None, repeats: int = 3,
                         overrides: dict[str, Any] | None = None) -> tuple[float, float]:
     """The tracking step's cost (render the window, detect, filter) per frame on one core, in ms:

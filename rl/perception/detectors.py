@@ -15,9 +15,10 @@ from pathlib import Path
 from armstrike import UserError
 from rl.perception.colour_detector import COLOUR, ColourDetector
 from sim import SceneConfig
+from vision.runtime import candidates
 from vision.types import DetectorProtocol
 
-__all__ = ["DetectorSpec", "load_detector", "load_native_detector", "pick_backend"]
+__all__ = ["DetectorSpec", "load_detector", "load_native_detector", "pick_backend", "resolve_backends"]
 
 log = logging.getLogger(__name__)
 
@@ -30,8 +31,9 @@ class DetectorSpec:
         detector: a vision checkpoint folder (or run folder), ``"colour"`` (the stand-in,
             :class:`~rl.perception.colour_detector.ColourDetector`), or a detector object
             (it must pickle for the pool and subproc vector envs).
-        backend: the checkpoint's network runtime, "torch", "onnxruntime", or "auto"
-            (:func:`pick_backend`: where the process loads it).
+        backend: the checkpoint's network runtime (:data:`vision.runtime.RUNTIMES`), or
+            "auto": measured once where the spec is resolved (:func:`resolve_backends`), or
+            where the process loads it (:func:`pick_backend`) when nothing resolved it.
         window: a lighter checkpoint that segments the tracker's windows, or None.
         device: torch device of the checkpoint ("auto" picks).
         native: a checkpoint trained at the sensor's native resolution, for the reads of
@@ -45,6 +47,8 @@ class DetectorSpec:
     window: str | Path | None = None
     device: str = "auto"
     native: str | Path | None = None
+    native_backend: str = "auto"
+    """The native checkpoint's runtime, like ``backend``."""
     tracker_noise: dict[str, float] | None = field(default=None, compare=False)
 
     @property
@@ -84,7 +88,7 @@ def load_detector(spec: DetectorSpec, scene: SceneConfig | None = None, image_si
                               post_top_z_m=scene.post_top_z)
     from vision import Detector  # torch
 
-    backend = pick_backend(spec.backend, spec.device)
+    backend = pick_backend(spec.backend, spec.device, spec.window if spec.window is not None else spec.detector)
     try:
         return Detector.load(spec.detector, device=spec.device, backend=backend, window=spec.window)
     except (OSError, ValueError, KeyError, RuntimeError) as exc:
@@ -104,20 +108,53 @@ def load_native_detector(spec: DetectorSpec, scene: SceneConfig | None = None, i
             return load_detector(spec, scene, image_size_px)
         raise UserError("sensor_px needs native_detector= (--native-detector): a checkpoint trained at the "
                         "sensor's resolution (python -m datagen render --resolution 512, then vision train)")
-    return load_detector(replace(spec, detector=spec.native, window=None, native=None), scene, image_size_px)
+    return load_detector(replace(spec, detector=spec.native, window=None, native=None, backend=spec.native_backend),
+                         scene, image_size_px)
 
 
-def pick_backend(backend: str, device: str = "auto") -> str:
+def pick_backend(backend: str, device: str = "auto", checkpoint: str | Path | None = None,
+                 input_hw: tuple[int, int] | None = None, batch: int = 8) -> str:
     """The network runtime to load a checkpoint with: ``backend`` itself unless it is
-    ``"auto"``, which picks torch on CUDA and where the CPU runs bf16 natively (AVX512-BF16 or
-    AMX: torch's bf16 is the fastest there), and ONNX Runtime (fp32) on other CPUs, where it ran
-    faster than torch's fp32 in the loop (``python -m rl bench --backends torch onnxruntime``)."""
+    ``"auto"``, which measures the runtimes on this CPU (:func:`vision.autotune.pick_runtime`,
+    cached by CPU model and weights hash) on ``batch`` inputs of ``input_hw`` (None: full
+    frames), one thread, and logs what it picked and why."""
     if backend != "auto":
         return backend
-    from vision.model import bf16_supported, pick_device  # torch
+    if checkpoint is None:
+        raise ValueError("backend auto needs the checkpoint to measure")
+    from vision.autotune import pick_runtime  # torch
 
-    dev = pick_device(device)
-    chosen = "torch" if dev.type != "cpu" or bf16_supported(dev) else "onnxruntime"
-    log.info("detector backend auto: %s (%s)", chosen, "CUDA" if dev.type != "cpu" else
-             "bf16 native on this CPU" if chosen == "torch" else "no native bf16 on this CPU")
-    return chosen
+    pick = pick_runtime(checkpoint, input_hw, batch, threads=1, device=device)
+    log.info("%s", pick.reason)
+    return pick.runtime
+
+
+def resolve_backends(spec: DetectorSpec, source: str, window_px: int, sensor_px: int = 0,
+                     native_window_px: int = 64, batch: int = 8) -> DetectorSpec:
+    """``spec`` with each ``"auto"`` runtime measured and named, for what each network runs most:
+
+    - the detector: the tracker's windows of ``window_px`` (by its window network, if it has
+      one, whose runtime it shares) in tracker mode without a native sensor, else full frames;
+    - the native checkpoint (``sensor_px``): the tracker's windows of ``native_window_px`` in
+      tracker mode, else the ball's and bucket's reads (timed as 64 px windows).
+
+    A stand-in or an object detector is returned as it is."""
+    if not spec.is_checkpoint:
+        return spec
+    windowed = source == "tracker" and window_px > 0
+    out = spec
+    if spec.backend == "auto":
+        net = spec.window if spec.window is not None else spec.detector
+        hw = (window_px, window_px) if windowed and not sensor_px else None
+        backend = pick_backend("auto", spec.device, net, hw, batch)
+        if spec.window is not None and backend != "torch":  # the window network's runtime serves both
+            from vision.checkpoint import resolve_checkpoint  # torch
+
+            if backend not in candidates(resolve_checkpoint(spec.detector))[0]:
+                log.info("runtime auto: %s lacks %s: torch for both", spec.detector, backend)
+                backend = "torch"
+        out = replace(out, backend=backend)
+    if spec.native is not None and spec.native_backend == "auto":
+        px = native_window_px if windowed else 64
+        out = replace(out, native_backend=pick_backend("auto", spec.device, spec.native, (px, px), batch))
+    return out

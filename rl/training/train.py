@@ -42,7 +42,7 @@ from rl.policies.saved import (
     restore_optimizer,
     save_policy,
 )
-from rl.spec import resolve_spec
+from rl.spec import resolve_runtimes, resolve_spec
 from rl.training.callbacks import (
     Checkpoint,
     Curriculum,
@@ -307,6 +307,7 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
     spec = resolve_spec(args.env, args.detector, reward=RewardConfig(shaping=args.shaping, no_contact_final=args.no_contact_final),
                         noise=args.noise_model(), detect_every=args.detect_every, latency_frames=args.latency_frames,
                         appearance=args.appearance, **overrides, **_native(args))
+    spec = resolve_runtimes(spec)  # measured once here; config.json names what the envs run
     init_path: Path | None = None
     saved = None
     if args.init_from is not None and resume_from is None:
@@ -342,6 +343,8 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
             "env_config": asdict(spec.config),
             **({"looks": {"from": spec.looks_from, "config": asdict(spec.looks)}} if spec.looks is not None else {}),
             "seed": args.seed,
+            **({"runtimes": {"detector": spec.detector.backend, "native": spec.detector.native_backend}}
+               if spec.detector is not None and spec.detector.is_checkpoint else {}),
             **({"init_from": str(args.init_from), "init_timesteps": init_steps} if init_path is not None else carried),
             "versions": {"stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__},
             "cpu": cpu_model(),

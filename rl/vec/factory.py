@@ -37,7 +37,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 from rl.env.core import BucketStrikeEnv
 from rl.perception.factory import EnvWrapper, VecWrapper, wrappers_for
-from rl.spec import DetectorArg, RunSpec, resolve_spec
+from rl.spec import DetectorArg, RunSpec, resolve_runtimes, resolve_spec
 from rl.vec.chunked_subproc import ChunkedSubprocVecEnv, chunk_sizes
 
 __all__ = ["EpisodeSchedule", "VecKind", "child_seeds", "env_thunks", "make_env", "make_registered", "make_vec_env",
@@ -105,7 +105,9 @@ class _FreshInfoDummyVecEnv(DummyVecEnv):
 def make_env(spec: RunSpec, render_mode: str | None = None, batched: bool = False) -> gym.Env:
     """One env of ``spec``: the :class:`~rl.env.core.BucketStrikeEnv` in its perception, or with
     ``batched`` in its :class:`~rl.perception.wrappers.Sensor` only (for a batched perception
-    of its vector env); :func:`rl.perception.factory.wrappers_for` says which."""
+    of its vector env); :func:`rl.perception.factory.wrappers_for` says which. An "auto"
+    runtime is measured and named first (:func:`rl.spec.resolve_runtimes`)."""
+    spec = resolve_runtimes(spec)
     wrap, _ = wrappers_for(spec.config, spec.detector, batched)
     return wrap(BucketStrikeEnv(spec.config, task=spec.task, looks=spec.looks, render_mode=render_mode))
 
@@ -161,7 +163,11 @@ def make_vec_env(spec: RunSpec, n_envs: int, seed: int, vec: VecKind = "pool",
         vec: how to spread them over processes (see the module docstring); oracle mode
             treats "pool" as "subproc".
         n_workers: ``vec="pool"``: processes; None: one per usable core.
+
+    An "auto" runtime is measured and named here, once, before any worker starts
+    (:func:`rl.spec.resolve_runtimes`): every worker runs the same.
     """
+    spec = resolve_runtimes(spec)
     wrap_env, wrap_vec = wrappers_for(spec.config, spec.detector, batched=vec != "subproc")
     fns = env_thunks(spec, child_seeds(seed, n_envs), wrap_env)
     if wrap_vec is None:  # oracle mode, or one perception per env

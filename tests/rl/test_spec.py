@@ -49,7 +49,7 @@ def test_a_checkpoints_metadata_is_read_without_loading_its_network(tmp_path: Pa
                                                        "fields": {"sigma_uv_px": 0.7}}))
     spec = resolve_spec("BucketStrikeAim-Tracker-v0", tmp_path / "vision", detector_backend="onnxruntime")
     assert spec.looks.p_texture == 0.2 and "training set (light)" in spec.looks_from
-    assert spec.detector == DetectorSpec(tmp_path / "vision", "onnxruntime")
+    assert spec.detector == DetectorSpec(tmp_path / "vision", "onnxruntime", native_backend="onnxruntime")
     assert spec.detector.tracker_noise == {"sigma_uv_px": 0.7}
     assert pickle.loads(pickle.dumps(spec)) == spec  # a worker process rebuilds from it
 
@@ -79,12 +79,8 @@ def test_what_a_user_gets_wrong_is_one_clear_error(call, message: str) -> None: 
         call()
 
 
-def test_the_auto_backend_is_torch_where_bf16_is_native_and_onnxruntime_elsewhere(monkeypatch) -> None:  # noqa: ANN001
-    import vision.model
-
+def test_a_named_backend_is_taken_as_it_is_and_auto_needs_a_checkpoint_to_measure() -> None:
     assert DetectorSpec("ckpt").backend == "auto" and EnvConfig().detector_backend == "auto"
     assert pick_backend("torch") == "torch" and pick_backend("onnxruntime", "cpu") == "onnxruntime"
-    monkeypatch.setattr(vision.model, "bf16_supported", lambda device: True)
-    assert pick_backend("auto", "cpu") == "torch"
-    monkeypatch.setattr(vision.model, "bf16_supported", lambda device: False)
-    assert pick_backend("auto", "cpu") == "onnxruntime"
+    with pytest.raises(ValueError, match="needs the checkpoint"):
+        pick_backend("auto", "cpu")

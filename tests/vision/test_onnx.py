@@ -72,7 +72,7 @@ def test_an_export_of_other_weights_newer_than_the_weights_is_not_used(tiny_run:
     later = time.time() + 100
     os.utime(path, (later, later))  # newer than model.safetensors: an mtime check would take it
     ort = Detector.load(run, device="cpu", backend="onnxruntime")
-    assert ort.onnx.weights_sha256 == weights_sha256(run / "best" / "model.safetensors")
+    assert ort.network.weights_sha256 == weights_sha256(run / "best" / "model.safetensors")
     labels_ref, _ = ref.segment(rgbs)
     labels_ort, _ = ort.segment(rgbs)
     assert np.mean(labels_ort == labels_ref) > 0.9995  # the checkpoint's own network, exported again
@@ -85,4 +85,4 @@ def test_a_garbage_export_is_exported_again(tiny_run: Path, tmp_path: Path) -> N
     run = Path(shutil.copytree(tiny_run, tmp_path / "run"))
     (run / "best" / ONNX_NAME).write_bytes(b"not an onnx file")
     ort = Detector.load(run, device="cpu", backend="onnxruntime")
-    assert ort.onnx.weights_sha256 == weights_sha256(run / "best" / "model.safetensors")
+    assert ort.network.weights_sha256 == weights_sha256(run / "best" / "model.safetensors")

@@ -166,7 +166,12 @@ def test_an_export_is_used_only_for_the_weights_it_records(tmp_path: Path, monke
         Path(path).write_text(weights_sha256 or "")
         return Path(path)
 
+    def recorded(path: Path) -> str | None:  # the hash the stand-in file records (none in garbage)
+        text = Path(path).read_text()
+        return None if text in ("", "garbage") else text
+
     monkeypatch.setattr(onnx_backend, "OnnxNetwork", Network)
+    monkeypatch.setattr(onnx_backend, "_recorded_sha256", recorded)
     monkeypatch.setattr(onnx_backend, "export_onnx", export)
     monkeypatch.setattr(onnx_backend, "_ort", lambda: None)
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))

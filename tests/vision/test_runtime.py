@@ -1,0 +1,149 @@
+"""The network's runtimes: OpenVINO's fp32 and int8 beside torch, the int8 gate, and the
+measured, cached pick of ``backend="auto"``."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from armstrike import UserError
+
+pytest.importorskip("openvino")
+
+
+def _errors(ball: tuple[float, float], bucket: tuple[float, float]) -> dict:
+    return {"ball_mm": {"median": ball[0], "p95": ball[1]}, "bucket_mm": {"median": bucket[0], "p95": bucket[1]}}
+
+
+def test_the_gate_bounds_each_median_and_p95_either_side_of_fp32() -> None:
+    from vision.runtime import GATE_MEDIAN_MM, GATE_P95_MM, gate
+
+    fp32 = _errors((0.50, 2.00), (1.00, 3.00))
+    ok, excess = gate(fp32, _errors((0.50 + GATE_MEDIAN_MM - 1e-9, 2.0 + GATE_P95_MM - 1e-9), (0.95, 2.8)))
+    assert ok and excess["bucket_median"] == pytest.approx(-0.05)
+    for other in (_errors((0.61, 2.0), (1.0, 3.0)), _errors((0.5, 2.31), (1.0, 3.0)),
+                  _errors((0.5, 2.0), (1.11, 3.0)), _errors((0.5, 2.0), (1.0, 3.31)),
+                  _errors((0.39, 2.0), (1.0, 3.0)), _errors((0.5, 2.0), (1.0, 2.69))):  # far better is no pass
+        assert not gate(fp32, other)[0]
+    assert not gate(fp32, _errors((math.nan, 2.0), (1.0, 3.0)))[0]  # nothing found is no pass
+
+
+def test_openvino_gives_the_torch_masks(tiny_run: Path, tiny_dataset: Path, tmp_path: Path) -> None:
+    from vision.data import load_arrays, read_dataset
+    from vision.detector import Detector
+
+    run = Path(shutil.copytree(tiny_run, tmp_path / "run"))
+    rgbs, _ = load_arrays(read_dataset(tiny_dataset))
+    ref = Detector.load(run, device="cpu", bf16=False, freeze=False)
+    ov = Detector.load(run, device="cpu", backend="openvino")
+    assert ov.backend == "openvino" and ov.network.precision == "fp32"
+    labels_ref, prob_ref = ref.segment(rgbs)
+    labels_ov, prob_ov = ov.segment(rgbs)
+    assert np.mean(labels_ov == labels_ref) > 0.9995  # only float near-ties may flip
+    assert np.abs(prob_ov - prob_ref).max() < 1e-3
+    win_ref, _ = ref.segment_windows(rgbs[:3, :32, :32])  # windows: another shape, the same network
+    win_ov, _ = ov.segment_windows(rgbs[:3, :32, :32])
+    assert np.mean(win_ov == win_ref) > 0.999
+
+
+def test_quantize_writes_an_int8_network_and_its_gate_record(tiny_run: Path, tiny_dataset: Path,
+                                                            tmp_path: Path) -> None:
+    from vision.cli import main
+    from vision.detector import Detector
+    from vision.onnx_backend import weights_sha256
+    from vision.runtime import candidates
+
+    run = Path(shutil.copytree(tiny_run, tmp_path / "run"))
+    assert main(["quantize", "--checkpoint", str(run), "--calibration-data", str(tiny_dataset),
+                 "--data", str(tiny_dataset), "--calibration-frames", "6"]) == 0
+    record = json.loads((run / "best" / "int8" / "int8.json").read_text())
+    assert record["weights_sha256"] == weights_sha256(run / "best" / "model.safetensors")
+    assert record["calibration"]["frames"] == 6 and record["held_out"]["frames"] == 16
+    assert set(record["excess_mm"]) == {"ball_median", "ball_p95", "bucket_median", "bucket_p95"}
+    assert not list((run / "best").glob(".int8*"))  # no temporary folder left
+    det = Detector.load(run, device="cpu", backend="openvino-int8")
+    labels, _ = det.segment(np.zeros((1, 64, 64, 3), np.uint8))
+    assert labels.shape == (1, 64, 64) and det.network.precision == "int8"
+    # auto considers int8 exactly where the record admits it
+    record["admitted"] = True
+    (run / "best" / "int8" / "int8.json").write_text(json.dumps(record))
+    assert "openvino-int8" in candidates(run / "best")[0]
+    record["admitted"] = False
+    (run / "best" / "int8" / "int8.json").write_text(json.dumps(record))
+    names, why = candidates(run / "best")
+    assert "openvino-int8" not in names and any("failed the accuracy gate" in w for w in why)
+
+
+def test_an_int8_network_of_other_weights_is_refused(tiny_run: Path, tiny_dataset: Path, tmp_path: Path) -> None:
+    from vision.cli import main
+    from vision.detector import Detector
+    from vision.runtime import candidates
+
+    run = Path(shutil.copytree(tiny_run, tmp_path / "run"))
+    with pytest.raises(UserError, match="no int8 network"):
+        Detector.load(run, device="cpu", backend="openvino-int8")
+    assert main(["quantize", "--checkpoint", str(run), "--calibration-data", str(tiny_dataset),
+                 "--data", str(tiny_dataset), "--calibration-frames", "4", "--max-frames", "4"]) == 0
+    from safetensors.torch import load_file, save_file
+
+    weights = run / "best" / "model.safetensors"
+    save_file({k: -v for k, v in load_file(weights).items()}, weights)  # other weights: negated
+    with pytest.raises(UserError, match="quantised from other weights"):
+        Detector.load(run, device="cpu", backend="openvino-int8")
+    assert "openvino-int8" not in candidates(run / "best")[0]
+
+
+def test_auto_measures_once_and_reuses_its_decision(tiny_run: Path) -> None:
+    from vision.autotune import pick_runtime
+    from vision.runtime import RUNTIMES
+
+    first = pick_runtime(tiny_run, (32, 32), batch=2, budget_s=0.05)
+    assert first.runtime in RUNTIMES and not first.cached
+    assert first.runtime == min(first.ms, key=first.ms.__getitem__)
+    assert set(first.ms) >= {"torch", "openvino"} and first.reason.startswith(f"runtime auto: {first.runtime}")
+    again = pick_runtime(tiny_run, (32, 32), batch=2, budget_s=0.05)
+    assert again.cached and again.runtime == first.runtime and again.ms == first.ms
+    other = pick_runtime(tiny_run, (64, 64), batch=2, budget_s=0.05)  # another input: measured anew
+    assert not other.cached
+
+
+def test_a_perceiving_spec_names_the_runtime_it_runs(tiny_run: Path) -> None:
+    from rl.spec import resolve_runtimes, resolve_spec
+    from vision.runtime import RUNTIMES
+
+    spec = resolve_spec("BucketStrike-Detector-v0", str(tiny_run))
+    assert spec.detector is not None and spec.detector.backend == "auto"  # resolving measures nothing
+    auto = resolve_runtimes(spec).detector
+    assert auto is not None and auto.backend in RUNTIMES
+    named = resolve_spec("BucketStrike-Detector-v0", str(tiny_run), detector_backend="openvino")
+    assert resolve_runtimes(named) is named
+
+
+@pytest.mark.parametrize("argv, what", [
+    (["--crop", "33"], "--crop"), (["--calibration-frames", "0"], "--calibration-frames")])
+def test_quantize_bad_options_are_one_line_and_exit_2(argv: list[str], what: str, tiny_run: Path,
+                                                      tiny_dataset: Path, capsys: pytest.CaptureFixture) -> None:
+    from vision.cli import main
+
+    code = main(["quantize", "--checkpoint", str(tiny_run), "--calibration-data", str(tiny_dataset),
+                 "--data", str(tiny_dataset), *argv])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and what in err[-1]
+
+
+def test_rl_bench_prints_the_runtime_it_ran(tiny_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    from rl.cli import main
+    from vision.runtime import RUNTIMES
+
+    assert main(["bench", "--detector", str(tiny_run), "--steps", "50", "--detector-steps", "8", "--n-envs", "2",
+                 "--vec", "dummy", "--backends", "auto", "openvino", "--out", str(tmp_path / "b")]) == 0
+    lines = [x for x in capsys.readouterr().out.splitlines() if x.startswith("detector mode")]
+    figures = json.loads((tmp_path / "b" / "bench.json").read_text())
+    picked = figures["runtimes"]["detector_auto"]["detector"]
+    assert picked in RUNTIMES and figures["runtimes"]["detector_openvino"] == {"detector": "openvino"}
+    assert len(lines) == 2 and f"({picked})" in lines[0] and "(openvino)" in lines[1]

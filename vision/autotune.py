@@ -1,0 +1,148 @@
+"""``backend="auto"``: the fastest runtime of a checkpoint's network, measured on the CPU at hand.
+
+:func:`pick_runtime` times each runtime that can run the network here
+(:func:`vision.runtime.candidates`: int8 only behind its gate) on the input the loop runs (a
+worker's batch of windows, or of full frames) on the threads it will have, and takes the
+fastest. The decision is cached by CPU model, ISA caps, weights hash, int8 record, input
+shape, threads and library versions (``$XDG_CACHE_HOME/armstrike/runtime/``), so a run's next
+start reuses it; the reason is returned, to be said aloud.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import time
+from dataclasses import dataclass
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from armstrike import atomic_write, cpu_model
+from vision.checkpoint import resolve_checkpoint
+from vision.detector import Detector
+from vision.model import pick_device
+from vision.onnx_backend import WEIGHTS_NAME, weights_sha256
+from vision.openvino_backend import read_int8_record
+from vision.runtime import candidates
+
+__all__ = ["Pick", "pick_runtime"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Pick:
+    """A runtime :func:`pick_runtime` chose.
+
+    Attributes:
+        runtime: one of :data:`RUNTIMES`.
+        ms: each timed candidate's median milliseconds per call on the input.
+        reason: one line saying what was picked and why (for the user).
+        cached: whether the decision came from the cache.
+    """
+
+    runtime: str
+    ms: dict[str, float]
+    reason: str
+    cached: bool = False
+
+
+def _versions() -> dict[str, str]:
+    out = {}
+    for pkg in ("torch", "onnxruntime", "openvino"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:
+            out[pkg] = "-"
+    return out
+
+
+def _cache_path(key: dict[str, Any]) -> Path:
+    root = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "armstrike" / "runtime"
+    digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:24]
+    return root / f"{digest}.json"
+
+
+def _time(detector: Any, rgbs: np.ndarray, windows: bool, budget_s: float) -> float:
+    run = detector.segment_windows if windows else detector.segment
+    run(rgbs)  # the first call traces, freezes or compiles
+    run(rgbs)
+    times: list[float] = []
+    t_end = time.perf_counter() + budget_s
+    while len(times) < 5 or (time.perf_counter() < t_end and len(times) < 50):
+        t0 = time.perf_counter()
+        run(rgbs)
+        times.append(time.perf_counter() - t0)
+    return 1e3 * float(np.median(times))
+
+
+def pick_runtime(checkpoint: str | Path, input_hw: tuple[int, int] | None = None, batch: int = 8,
+                 threads: int = 1, device: str = "auto", budget_s: float = 0.5,
+                 use_cache: bool = True) -> Pick:
+    """The fastest runtime of ``checkpoint``'s network on this machine, for the loop's input.
+
+    Args:
+        checkpoint: a checkpoint or run folder.
+        input_hw: the frames' or windows' ``(height, width)``, pixels; None: the full frame.
+            Smaller than the frame: windows (``Detector.segment_windows``).
+        batch: frames or windows per call (a worker's envs).
+        threads: the threads each call will have (one a worker in the vector envs).
+        device: torch's device; on CUDA torch is taken without a measurement.
+        budget_s: seconds of timed calls per candidate (at least 5 calls).
+        use_cache: reuse (and write) the cached decision.
+
+    Raises:
+        UserError: the checkpoint cannot be read.
+    """
+
+
+    if pick_device(device).type != "cpu":
+        return Pick("torch", {}, f"runtime auto: torch ({pick_device(device)}: no measurement on a GPU)")
+    folder = resolve_checkpoint(checkpoint)
+    names, unusable = candidates(folder)
+    saved_threads = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        probe = Detector.load(folder, device="cpu", backend="torch", tracker_noise=False)
+        fw, fh = probe.frame_size
+        hw = (fh, fw) if input_hw is None else tuple(int(s) for s in input_hw)
+        windows = hw != (fh, fw)
+        key = {"cpu": cpu_model(), "aten": os.environ.get("ATEN_CPU_CAPABILITY", ""),
+               "onednn": os.environ.get("ONEDNN_MAX_CPU_ISA", ""), "weights": weights_sha256(folder / WEIGHTS_NAME),
+               "int8": json.dumps(read_int8_record(folder), sort_keys=True), "input": [batch, *hw],
+               "threads": threads, "candidates": names, "versions": _versions()}
+        path = _cache_path(key)
+        if use_cache and path.is_file():
+            try:
+                doc = json.loads(path.read_text())
+                if doc.get("key") == key and doc.get("runtime") in names:
+                    return Pick(doc["runtime"], doc["ms"], doc["reason"] + f" (cached in {path})", cached=True)
+            except (OSError, ValueError):
+                pass  # measured again below
+        rng = np.random.default_rng(0)
+        rgbs = rng.integers(0, 256, (batch, *hw, 3), dtype=np.uint8)
+        ms = {}
+        for name in names:
+            det = probe if name == "torch" else Detector.load(folder, device="cpu", backend=name,
+                                                               tracker_noise=False)
+            ms[name] = _time(det, rgbs, windows, budget_s)
+    finally:
+        torch.set_num_threads(saved_threads)
+    best = min(ms, key=ms.__getitem__)
+    what = f"{batch} windows of {hw[1]}x{hw[0]} px" if windows else f"{batch} frames of {hw[1]}x{hw[0]} px"
+    timed = ", ".join(f"{n} {v:.2f}" for n, v in sorted(ms.items(), key=lambda kv: kv[1]))
+    reason = (f"runtime auto: {best} for {folder} ({what}, {threads} thread{'s' if threads > 1 else ''} on "
+              f"{cpu_model()}: {timed} ms a call" + (f"; not timed: {'; '.join(unusable)}" if unusable else "") + ")")
+    if use_cache:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write(path, json.dumps({"key": key, "runtime": best, "ms": ms, "reason": reason}, indent=1))
+        except OSError as exc:
+            log.warning("cannot cache the runtime decision in %s (%s)", path, exc.strerror)
+    return Pick(best, ms, reason)

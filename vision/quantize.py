@@ -1,0 +1,145 @@
+"""``python -m vision quantize``: an int8 network for a checkpoint, and its accuracy gate.
+
+NNCF's post-training quantisation (:func:`vision.openvino_backend.quantize_int8`) takes the
+activations' ranges from frames of the level the detector serves; then fp32 (torch) and int8
+(OpenVINO) run over the detector benchmark's held-out frames through the same geometry
+(:func:`vision.benchmark.accuracy_records`), and :func:`vision.runtime.gate` decides whether
+the int8 network's ball and bucket errors stay within 0.1 mm (median) and 0.3 mm (p95) of
+fp32's. The network and the verdict go to ``CKPT/int8/`` either way; ``backend="auto"``
+considers int8 only where the verdict admits it (:func:`vision.runtime.candidates`).
+
+:func:`compare_runtimes` is the same comparison for any runtimes (``vision benchmark
+--runtimes``).
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+import numpy as np
+import torch
+
+from armstrike import UserError, cpu_model, progress
+from vision.benchmark import accuracy_records, summarise
+from vision.checkpoint import resolve_checkpoint
+from vision.config import QuantizeArgs
+from vision.data import read_dataset, read_frame
+from vision.detector import Detector
+from vision.model import to_input
+from vision.onnx_backend import WEIGHTS_NAME, weights_sha256
+from vision.runtime import GATE_MEDIAN_MM, GATE_P95_MM, gate
+
+__all__ = ["calibration_inputs", "compare_runtimes", "quantize", "runtime_errors"]
+
+log = logging.getLogger(__name__)
+
+
+def calibration_inputs(index: Any, n: int, crop: int, mean: tuple[float, ...], std: tuple[float, ...],
+                       seed: int = 0) -> list[np.ndarray]:
+    """Normalised ``(1, 3, h, w)`` float32 inputs from the first ``n`` frames: whole frames up to
+    ``crop`` px, else ``crop`` px squares at native scale, the even frames' around the ball's
+    true pixel centre (where it is in view) and the odd frames' anywhere."""
+    rng = np.random.default_rng(np.random.SeedSequence(seed))
+    out = []
+    for i in progress(range(min(n, len(index))), desc="calibration frames"):
+        rgb = read_frame(index, i)[0]
+        h, w = rgb.shape[:2]
+        if max(h, w) > crop:
+            uv = np.asarray(index.frames[i].get("ball_uv_px", (np.nan, np.nan)), float)
+            if i % 2 == 0 and np.all(np.isfinite(uv)):
+                u0, v0 = int(round(uv[0])) - crop // 2, int(round(uv[1])) - crop // 2
+            else:
+                u0, v0 = int(rng.integers(0, w - crop + 1)), int(rng.integers(0, h - crop + 1))
+            u0, v0 = min(max(u0, 0), w - crop), min(max(v0, 0), h - crop)
+            rgb = rgb[v0:v0 + crop, u0:u0 + crop]
+        x = to_input(torch.from_numpy(np.ascontiguousarray(rgb))[None], mean, std)
+        out.append(np.ascontiguousarray(x.numpy()))
+    return out
+
+
+def runtime_errors(records: list[dict[str, Any]], visible_fraction: float = 0.5) -> dict[str, dict[str, float]]:
+    """The ball's and the bucket's world errors, mm, of one runtime's benchmark records
+    (:func:`vision.benchmark.accuracy_records`): the returned estimates, ``unet_refined``
+    for the ball on the table at least half visible, ``unet_fit`` for the bucket."""
+    summary = summarise(records, visible_fraction)
+    return {"ball_mm": summary["ball_error_on_table"]["unet_refined"]["mm"],
+            "bucket_mm": summary["bucket_error"]["unet_fit"]["mm"],
+            "ball_found_rate": {"value": summary["ball_detection"]["found_rate"]}}
+
+
+def _errors(detector: Detector, index: Any, n: int, batch_size: int) -> dict[str, Any]:
+    records, _ = accuracy_records(detector, index, n, batch_size)
+    return runtime_errors(records)
+
+
+def _line(name: str, errs: dict[str, Any], excess: dict[str, float] | None = None, ok: bool | None = None) -> str:
+    b, k = errs["ball_mm"], errs["bucket_mm"]
+    text = (f"  {name:14s} ball {b['median']:.3f} / {b['p95']:.3f} mm, bucket {k['median']:.3f} / "
+            f"{k['p95']:.3f} mm (median / p95)")
+    if excess is not None:
+        text += (f"; minus fp32: ball {excess['ball_median']:+.3f} / {excess['ball_p95']:+.3f}, bucket "
+                 f"{excess['bucket_median']:+.3f} / {excess['bucket_p95']:+.3f} mm: "
+                 + ("within the gate" if ok else "OUTSIDE the gate"))
+    return text
+
+
+def compare_runtimes(checkpoint: Any, data: Any, runtimes: tuple[str, ...], max_frames: int | None = None,
+                     batch_size: int = 16, threads: int | None = None) -> dict[str, Any]:
+    """Each runtime's ball and bucket errors on the held-out frames beside torch's fp32, and
+    whether each stays within the int8 gate; printed, and returned as a dict."""
+    index = read_dataset(data)
+    n = len(index) if max_frames is None else min(max_frames, len(index))
+    ref = Detector.load(checkpoint, device="cpu", bf16=False, threads=threads)
+    fp32 = _errors(ref, index, n, batch_size)
+    doc: dict[str, Any] = {"checkpoint": str(checkpoint), "data": str(data), "frames": n, "cpu_model": cpu_model(),
+                           "gate_mm": {"median": GATE_MEDIAN_MM, "p95": GATE_P95_MM},
+                           "torch_fp32": fp32, "runtimes": {}}
+    print(f"the ball's and the bucket's world errors on {n} held-out frames, by runtime:")
+    print(_line("torch fp32", fp32))
+    for name in runtimes:
+        det = Detector.load(checkpoint, device="cpu", backend=name, threads=threads)
+        errs = _errors(det, index, n, batch_size)
+        ok, excess = gate(fp32, errs)
+        label = f"{name} ({'bf16' if det.bf16 else 'fp32'})" if name == "torch" else name
+        doc["runtimes"][name] = {"errors": errs, "excess_mm": excess, "within_gate": ok, "bf16": det.bf16}
+        print(_line(label, errs, excess, ok))
+    return doc
+
+
+def quantize(args: QuantizeArgs) -> dict[str, Any]:
+    """Quantise, compare on the held-out frames, write ``CKPT/int8/``; returns the gate record."""
+    from vision.openvino_backend import OpenVinoNetwork, quantize_int8, save_int8
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    folder = resolve_checkpoint(args.checkpoint)
+    ref = Detector.load(folder, device="cpu", bf16=False)
+    calib, test = read_dataset(args.calibration_data), read_dataset(args.data)
+    fw, fh = ref.frame_size
+    for what, index in (("--calibration-data", calib), ("--data", test)):
+        if (index.resolution, index.resolution) != (fw, fh):
+            raise UserError(f"{what} {index.root}: {index.resolution} px frames, but the checkpoint sees "
+                            f"{fw}x{fh} px frames: give a dataset of that resolution")
+    digest = weights_sha256(folder / WEIGHTS_NAME)
+    inputs = calibration_inputs(calib, args.calibration_frames, args.crop, ref._mean, ref._std, args.seed)
+    quantised = quantize_int8(folder, ref.model.cpu(), ref.input_size, inputs, digest)  # type: ignore[arg-type]
+    int8 = Detector(ref.model, ref.config, torch.device("cpu"), False, True,
+                    OpenVinoNetwork(quantised, args.threads), "openvino-int8")
+    n = len(test) if args.max_frames is None else min(args.max_frames, len(test))
+    fp32_errors = _errors(ref, test, n, args.batch_size)
+    int8_errors = _errors(int8, test, n, args.batch_size)
+    ok, excess = gate(fp32_errors, int8_errors)
+    record = {"weights_sha256": digest, "admitted": ok, "gate_mm": {"median": GATE_MEDIAN_MM, "p95": GATE_P95_MM},
+              "calibration": {"data": str(args.calibration_data), "manifest_sha256": calib.manifest_sha256,
+                              "frames": len(inputs), "crop_px": args.crop if max(fw, fh) > args.crop else None,
+                              "seed": args.seed},
+              "held_out": {"data": str(args.data), "manifest_sha256": test.manifest_sha256, "frames": n},
+              "fp32": fp32_errors, "int8": int8_errors, "excess_mm": excess, "cpu_model": cpu_model()}
+    path = save_int8(folder, quantised, record)
+    print(f"the ball's and the bucket's world errors on {n} held-out frames:")
+    print(_line("torch fp32", fp32_errors))
+    print(_line("openvino-int8", int8_errors, excess, ok))
+    print(f"wrote {path.parent}/ ({'admitted' if ok else 'NOT admitted'}: backend auto "
+          f"{'may pick' if ok else 'never picks'} openvino-int8 for {folder})")
+    return record

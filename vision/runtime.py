@@ -1,0 +1,87 @@
+"""The network's runtimes, the int8 gate, and which runtimes can run a checkpoint here.
+
+The runtimes (:data:`RUNTIMES`): ``torch`` (bf16 where the CPU runs it natively, fp32
+elsewhere), ``onnxruntime`` (fp32), ``openvino`` (fp32) and ``openvino-int8`` (NNCF's
+post-training int8, :mod:`vision.openvino_backend`).
+
+- **The int8 gate.** An int8 network is a candidate only where its ball and bucket world
+  errors on the detector benchmark's held-out frames stay within :data:`GATE_MEDIAN_MM`
+  (median) and :data:`GATE_P95_MM` (p95) of fp32's, either way: :func:`vision.quantize.runtime_errors`
+  measures them, :func:`gate` decides, ``python -m vision quantize`` writes the verdict beside the int8
+  network (``CKPT/int8/int8.json``), and ``python -m vision benchmark --runtimes ...``
+  prints the same comparison for every runtime.
+- **The pick.** :func:`vision.autotune.pick_runtime` times each candidate on the input the loop runs (a
+  batch of windows, or full frames) on the threads it will have, and takes the fastest.
+  The decision is cached by CPU model, ISA caps, weights hash, int8 record, input shape,
+  threads and library versions (``$XDG_CACHE_HOME/armstrike/runtime/``), so a run's
+  workers and its next runs reuse it; the reason is returned to be printed.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+
+from armstrike import check_choice
+
+__all__ = ["GATE_MEDIAN_MM", "GATE_P95_MM", "RUNTIMES", "candidates", "check_runtime", "gate"]
+
+RUNTIMES = ("torch", "onnxruntime", "openvino", "openvino-int8")
+"""The Detector's network runtimes (``Detector.load(..., backend=...)``)."""
+GATE_MEDIAN_MM = 0.1
+"""An int8 network's ball and bucket median world errors may differ from fp32's by at most this, mm."""
+GATE_P95_MM = 0.3
+"""Likewise for the p95 world errors, mm."""
+_MODULE = {"onnxruntime": "onnxruntime", "openvino": "openvino", "openvino-int8": "openvino"}
+
+
+def gate(fp32: dict[str, dict[str, float]], other: dict[str, dict[str, float]]) -> tuple[bool, dict[str, float]]:
+    """Whether ``other``'s errors (:func:`vision.quantize.runtime_errors`) stay within the gate of ``fp32``'s,
+    either way (a network that reads far better than fp32 on these frames is not the same
+    network either); and each difference, mm (``ball_median``, ``ball_p95``, ``bucket_median``,
+    ``bucket_p95``; negative: smaller than fp32's). A NaN figure (nothing found) fails."""
+    excess = {f"{what}_{stat}": float(other[f"{what}_mm"][stat] - fp32[f"{what}_mm"][stat])
+              for what in ("ball", "bucket") for stat in ("median", "p95")}
+    bound = {"median": GATE_MEDIAN_MM, "p95": GATE_P95_MM}
+    ok = all(np.isfinite(v) and abs(v) <= bound[k.rsplit("_", 1)[1]] for k, v in excess.items())
+    return ok, excess
+
+
+def _int8_admitted(folder: Path) -> tuple[bool, str]:
+    """Whether the folder's int8 network exists, is of these weights and passed the gate."""
+    from vision.onnx_backend import WEIGHTS_NAME, weights_sha256
+    from vision.openvino_backend import read_int8_record
+
+    record = read_int8_record(folder)
+    if record is None:
+        return False, "no int8 network (python -m vision quantize)"
+    if record.get("weights_sha256") != weights_sha256(folder / WEIGHTS_NAME):
+        return False, "its int8 network is of other weights (quantise again)"
+    if not record.get("admitted"):
+        return False, "its int8 network failed the accuracy gate"
+    return True, "int8 within the gate"
+
+
+def candidates(folder: Path) -> tuple[list[str], list[str]]:
+    """The runtimes that can run ``folder``'s network here (a checkpoint folder), and why each
+    other one cannot: its library is not installed, or (int8) no network of these weights
+    passed the gate."""
+    out, why = ["torch"], []
+    for name in RUNTIMES[1:]:
+        if importlib.util.find_spec(_MODULE[name]) is None:
+            why.append(f"{name}: {_MODULE[name]} is not installed")
+            continue
+        if name == "openvino-int8":
+            ok, reason = _int8_admitted(folder)
+            if not ok:
+                why.append(f"{name}: {reason}")
+                continue
+        out.append(name)
+    return out, why
+
+
+def check_runtime(name: str, option: str = "--backend") -> str:
+    """``name`` if it is a runtime (or ``"auto"``); else one clear :class:`UserError`."""
+    return check_choice(option, name, ("auto", *RUNTIMES))

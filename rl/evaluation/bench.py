@@ -12,11 +12,12 @@ detecting their frames in one batch, :class:`rl.vec.chunked_subproc.ChunkedSubpr
 from __future__ import annotations
 
 import os
+import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from armstrike import UserError, check_at_least, write_json
+from armstrike import UserError, check_at_least, commit, cpu_model, write_json
 from rl.env.config import EnvConfig
 from rl.env.observation import PAPER_LAYOUT
 from rl.evaluation.bench_profile import profile_tracking_step
@@ -153,7 +154,10 @@ def bench(args: BenchArgs) -> int:
     import torch
 
     torch.set_num_threads(1)
-    figures: dict[str, Any] = {"args": asdict(replace(args, out=str(args.out) if args.out else None))}
+    t_start = time.perf_counter()
+    figures: dict[str, Any] = {"args": asdict(replace(args, out=str(args.out) if args.out else None)),
+                               "cpu_model": cpu_model(), "commit": commit(), "cores": os.cpu_count()}
+    print(f"CPU: {figures['cpu_model']}, {figures['cores']} cores")
     figures["oracle_random_steps_per_s_per_core"] = bench_oracle(args.steps, "random", args.seed)
     print(f"oracle mode, random actions:  {figures['oracle_random_steps_per_s_per_core']:8.0f} "
           "env steps/s on one core (125-step episodes)")
@@ -222,6 +226,7 @@ def bench(args: BenchArgs) -> int:
     print(f"cores available: {os.cpu_count()}")
     if args.out is not None and args.profile:
         print(f"wrote {args.out}/profile*.txt")
+    figures["wall_time_s"] = time.perf_counter() - t_start
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         write_json(args.out / "bench.json", figures, indent=2)

@@ -16,6 +16,7 @@ import logging
 import os
 import time
 from dataclasses import dataclass
+from functools import partial
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
@@ -69,17 +70,28 @@ def _cache_path(key: dict[str, Any]) -> Path:
     return root / f"{digest}.json"
 
 
-def _time(detector: Any, rgbs: np.ndarray, windows: bool, budget_s: float) -> float:
-    run = detector.segment_windows if windows else detector.segment
-    run(rgbs)  # the first call traces, freezes or compiles
-    run(rgbs)
-    times: list[float] = []
-    t_end = time.perf_counter() + budget_s
-    while len(times) < 5 or (time.perf_counter() < t_end and len(times) < 50):
-        t0 = time.perf_counter()
-        run(rgbs)
-        times.append(time.perf_counter() - t0)
-    return 1e3 * float(np.median(times))
+WARMUP_CALLS = 3
+"""Untimed calls per candidate first: a trace and freeze, a compilation, a shape's first plan."""
+MIN_ROUNDS = 7
+"""Timed rounds at least; a round times one call of every candidate in turn."""
+
+
+def _time(runs: dict[str, Any], budget_s: float) -> dict[str, float]:
+    """Median milliseconds per call of each ``runs[name]()``, timed in turns (one call each a
+    round), so that a load that comes and goes on the machine weighs on all of them alike."""
+    for run in runs.values():
+        for _ in range(WARMUP_CALLS):
+            run()
+    times: dict[str, list[float]] = {name: [] for name in runs}
+    t_end = time.perf_counter() + budget_s * len(runs)
+    rounds = 0
+    while rounds < MIN_ROUNDS or (time.perf_counter() < t_end and rounds < 60):
+        for name, run in runs.items():
+            t0 = time.perf_counter()
+            run()
+            times[name].append(time.perf_counter() - t0)
+        rounds += 1
+    return {name: 1e3 * float(np.median(t)) for name, t in times.items()}
 
 
 def pick_runtime(checkpoint: str | Path, input_hw: tuple[int, int] | None = None, batch: int = 8,
@@ -94,14 +106,13 @@ def pick_runtime(checkpoint: str | Path, input_hw: tuple[int, int] | None = None
         batch: frames or windows per call (a worker's envs).
         threads: the threads each call will have (one a worker in the vector envs).
         device: torch's device; on CUDA torch is taken without a measurement.
-        budget_s: seconds of timed calls per candidate (at least 5 calls).
+        budget_s: seconds of timed calls per candidate (at least :data:`MIN_ROUNDS` calls each,
+            in turns with the others).
         use_cache: reuse (and write) the cached decision.
 
     Raises:
         UserError: the checkpoint cannot be read.
     """
-
-
     if pick_device(device).type != "cpu":
         return Pick("torch", {}, f"runtime auto: torch ({pick_device(device)}: no measurement on a GPU)")
     folder = resolve_checkpoint(checkpoint)
@@ -127,11 +138,12 @@ def pick_runtime(checkpoint: str | Path, input_hw: tuple[int, int] | None = None
                 pass  # measured again below
         rng = np.random.default_rng(0)
         rgbs = rng.integers(0, 256, (batch, *hw, 3), dtype=np.uint8)
-        ms = {}
+        runs = {}
         for name in names:
             det = probe if name == "torch" else Detector.load(folder, device="cpu", backend=name,
                                                                tracker_noise=False)
-            ms[name] = _time(det, rgbs, windows, budget_s)
+            runs[name] = partial(det.segment_windows if windows else det.segment, rgbs)
+        ms = _time(runs, budget_s)
     finally:
         torch.set_num_threads(saved_threads)
     best = min(ms, key=ms.__getitem__)

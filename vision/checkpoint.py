@@ -17,6 +17,7 @@ from typing import Any
 import torch
 
 from armstrike import UserError, atomic_path, check_at_least, check_range, read_json, write_json
+from vision.config import ENCODERS
 
 __all__ = [
     "CHECKPOINT_FORMAT",
@@ -160,6 +161,8 @@ def check_detector_config(doc: dict[str, Any], path: Path, require: bool = True)
         for m, sd in zip(mean, std, strict=True):
             check_range(f"{path}: normalisation.mean", m, hint=_REWRITE)
             check_range(f"{path}: normalisation.std", sd, 0.0, low_open=True, hint=_REWRITE)
+    if "encoder" in doc and doc["encoder"] not in ENCODERS:
+        raise UserError(f"{path}: encoder {doc['encoder']!r}: use one of {', '.join(ENCODERS)}; {_REWRITE}")
     if "encoder_depth" in doc and doc["encoder_depth"] not in (3, 4, 5):
         raise UserError(f"{path}: encoder_depth {doc['encoder_depth']!r}: use 3, 4 or 5; {_REWRITE}")
     for key in GEOMETRY_FIELDS:

@@ -11,10 +11,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-from armstrike import UserError, check_at_least, check_range
+from armstrike import UserError, check_at_least, check_choice, check_range
 from vision.runtime import check_runtime
 
-__all__ = ["BenchmarkArgs", "FitTrackerArgs", "QuantizeArgs", "TrackBenchmarkArgs", "TrainArgs"]
+__all__ = ["ENCODERS", "BenchmarkArgs", "FitTrackerArgs", "QuantizeArgs", "TrackBenchmarkArgs", "TrainArgs"]
+
+
+ENCODERS = ("resnet18", "mobilenet_v2")
+"""The UNet's encoders: ResNet18 (the paper's) and MobileNetV2 (a lighter window network)."""
 
 
 def _optional_count(name: str, value: int | None, low: int = 1) -> None:
@@ -50,8 +54,10 @@ class TrainArgs:
     """Frames per optimisation step."""
     image_size: int | None = None
     """Network input size, pixels (square); default: the dataset's resolution."""
+    encoder: str = "resnet18"
+    """The UNet's encoder: resnet18 (the paper's) or mobilenet_v2 (a lighter window network)."""
     encoder_depth: int = 5
-    """ResNet18 stages the UNet uses, 3 to 5: 5 is the paper's network; 4 or 3 is a lighter
+    """Encoder stages the UNet uses, 3 to 5: 5 is the paper's network; 4 or 3 is a lighter
     one for the tracker's windows (rl's EnvConfig.window_detector), trained with --crop 32."""
     crop: int | None = None
     """Train on random square crops of this size (multiple of 32; 40 % around the ball, 20 % around the
@@ -95,6 +101,7 @@ class TrainArgs:
         _optional_count("--image-size", self.image_size, 32)
         if (self.image_size or 32) % 32:
             raise UserError(f"--image-size {self.image_size} must be a multiple of 32 (the UNet's stride)")
+        check_choice("--encoder", self.encoder, ENCODERS)
         if self.encoder_depth not in (3, 4, 5):
             raise UserError(f"--encoder-depth {self.encoder_depth}: use 3, 4 or 5")
         if self.crop is not None and (self.crop < 32 or self.crop % 32 or self.crop > (self.image_size or 10**6)):

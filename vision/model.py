@@ -6,7 +6,9 @@ import os
 
 import torch
 
-__all__ = ["IMAGENET_MEAN", "IMAGENET_STD", "autocast", "bf16_supported", "build_model", "cpu_capability",
+from vision.config import ENCODERS
+
+__all__ = ["ENCODERS", "IMAGENET_MEAN", "IMAGENET_STD", "autocast", "bf16_supported", "build_model", "cpu_capability",
            "pick_device", "precision_report", "to_input"]
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
@@ -26,12 +28,15 @@ def build_model(arch: str = "unet", encoder: str = "resnet18", classes: int = 5,
     """A randomly initialised segmentation network (``encoder_weights=None``: never downloads).
 
     ``encoder_depth`` 5 is the paper's ResNet18-UNet; 4 or 3 stops the encoder a stage or two
-    early (stride 16 or 8, the decoder's last widths): a lighter network for small windows.
+    early (stride 16 or 8, the decoder's last widths): a lighter network for small windows, as
+    is ``encoder="mobilenet_v2"`` (:data:`ENCODERS`).
     """
     import segmentation_models_pytorch as smp
 
     if arch != "unet":
         raise ValueError(f"unknown arch {arch!r}: only 'unet' is supported")
+    if encoder not in ENCODERS:
+        raise ValueError(f"unknown encoder {encoder!r}: use one of {', '.join(ENCODERS)}")
     if encoder_depth not in (3, 4, 5):
         raise ValueError(f"encoder_depth {encoder_depth}: use 3, 4 or 5")
     return smp.Unet(encoder, encoder_weights=None, classes=classes, encoder_depth=encoder_depth,

@@ -235,7 +235,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
 
         torch.manual_seed(args.seed)
         names = index.class_names
-        model = build_model(classes=len(names), encoder_depth=args.encoder_depth).to(device).to(
+        model = build_model(encoder=args.encoder, classes=len(names), encoder_depth=args.encoder_depth).to(device).to(
             memory_format=torch.channels_last)
         criterion = DiceFocalLoss(args.dice_weight, args.focal_weight)
         optimizer = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
@@ -252,7 +252,8 @@ def train(args: TrainArgs) -> dict[str, Any]:
             init_config = read_detector_config(folder)
             depth = int(init_config.get("encoder_depth", 5))
             init_classes = len(init_config.get("classes", ()))
-            if depth == args.encoder_depth and init_classes == len(names):
+            same_encoder = init_config.get("encoder", "resnet18") == args.encoder
+            if depth == args.encoder_depth and init_classes == len(names) and same_encoder:
                 load_model_state(folder, model)
                 log.info("initialised from %s", args.init)
             else:  # a shallower network, or one with fewer classes: what it shares, the rest afresh
@@ -269,7 +270,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
             from torch.utils.tensorboard import SummaryWriter
 
             writer = SummaryWriter(str(out / "tb"))
-        base_config = detector_config(index, size, extras) | {"training": _jsonable(args),
+        base_config = detector_config(index, size, extras) | {"training": _jsonable(args), "encoder": args.encoder,
                                                               "encoder_depth": args.encoder_depth}
         stop = args.epochs if args.stop_after is None else min(args.epochs, args.stop_after)
         for epoch in range(start_epoch, stop):

@@ -122,6 +122,25 @@ def test_sequence_frames_join_the_training_set_and_the_checkpoint_says_so(
     assert decoder and not any(k in a and a[k].shape == b[k].shape for k in decoder)  # other widths: afresh
 
 
+def test_a_mobilenet_window_network_trains_records_its_encoder_and_loads(tiny_dataset: Path, tmp_path: Path) -> None:
+    from vision.detector import Detector
+
+    out = tmp_path / "mnv2"
+    train(_args(tiny_dataset, out, encoder="mobilenet_v2", encoder_depth=3, epochs=1, crop=32))
+    config = json.loads((out / "last" / "detector.json").read_text())
+    assert (config["encoder"], config["encoder_depth"]) == ("mobilenet_v2", 3)
+    det = Detector.load(out, device="cpu")
+    assert type(det.model.encoder).__name__ == "MobileNetV2Encoder"
+    labels, _ = det.segment_windows(np.zeros((2, 32, 32, 3), np.uint8))
+    assert labels.shape == (2, 32, 32)
+    with pytest.raises(UserError, match="--encoder"):
+        train(_args(tiny_dataset, tmp_path / "z", encoder="vgg11"))
+    config["encoder"] = "vgg11"  # a checkpoint naming an encoder this version does not know
+    (out / "last" / "detector.json").write_text(json.dumps(config))
+    with pytest.raises(UserError, match="encoder 'vgg11'"):
+        Detector.load(out / "last", device="cpu")
+
+
 def test_bad_extra_data_is_a_user_error(tiny_dataset: Path, tmp_path: Path) -> None:
     with pytest.raises(UserError, match="dataset"):
         train(_args(tiny_dataset, tmp_path / "z", extra_data=(tmp_path / "missing",)))

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from armstrike import UserError, cpu_model, progress
+from armstrike import UserError, commit, cpu_model, progress
 from vision.benchmark import accuracy_records, summarise
 from vision.checkpoint import resolve_checkpoint
 from vision.config import QuantizeArgs
@@ -92,7 +92,7 @@ def compare_runtimes(checkpoint: Any, data: Any, runtimes: tuple[str, ...], max_
     n = len(index) if max_frames is None else min(max_frames, len(index))
     ref = Detector.load(checkpoint, device="cpu", bf16=False, threads=threads)
     fp32 = _errors(ref, index, n, batch_size)
-    doc: dict[str, Any] = {"checkpoint": str(checkpoint), "data": str(data), "frames": n, "cpu_model": cpu_model(),
+    doc: dict[str, Any] = {"checkpoint": str(checkpoint), "data": str(data), "frames": n, "cpu_model": cpu_model(), "commit": commit(),
                            "gate_mm": {"median": GATE_MEDIAN_MM, "p95": GATE_P95_MM},
                            "torch_fp32": fp32, "runtimes": {}}
     print(f"the ball's and the bucket's world errors on {n} held-out frames, by runtime:")
@@ -135,7 +135,7 @@ def quantize(args: QuantizeArgs) -> dict[str, Any]:
                               "frames": len(inputs), "crop_px": args.crop if max(fw, fh) > args.crop else None,
                               "seed": args.seed},
               "held_out": {"data": str(args.data), "manifest_sha256": test.manifest_sha256, "frames": n},
-              "fp32": fp32_errors, "int8": int8_errors, "excess_mm": excess, "cpu_model": cpu_model()}
+              "fp32": fp32_errors, "int8": int8_errors, "excess_mm": excess, "cpu_model": cpu_model(), "commit": commit()}
     path = save_int8(folder, quantised, record)
     print(f"the ball's and the bucket's world errors on {n} held-out frames:")
     print(_line("torch fp32", fp32_errors))

@@ -5,7 +5,9 @@
 worker's batch of windows, or of full frames) on the threads it will have, and takes the
 fastest. The decision is cached by CPU model, ISA caps, weights hash, int8 record, input
 shape, threads and library versions (``$XDG_CACHE_HOME/armstrike/runtime/``), so a run's next
-start reuses it; the reason is returned, to be said aloud.
+start reuses it; the reason is returned, to be said aloud, with the machine's load average
+when it was measured (a pick made beside other work is noisy: delete its file to measure
+again).
 """
 
 from __future__ import annotations
@@ -149,8 +151,10 @@ def pick_runtime(checkpoint: str | Path, input_hw: tuple[int, int] | None = None
     best = min(ms, key=ms.__getitem__)
     what = f"{batch} windows of {hw[1]}x{hw[0]} px" if windows else f"{batch} frames of {hw[1]}x{hw[0]} px"
     timed = ", ".join(f"{n} {v:.2f}" for n, v in sorted(ms.items(), key=lambda kv: kv[1]))
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     reason = (f"runtime auto: {best} for {folder} ({what}, {threads} thread{'s' if threads > 1 else ''} on "
-              f"{cpu_model()}: {timed} ms a call" + (f"; not timed: {'; '.join(unusable)}" if unusable else "") + ")")
+              f"{cpu_model()}, load {load:.1f} on {os.cpu_count()} cores: {timed} ms a call"
+              + (f"; not timed: {'; '.join(unusable)}" if unusable else "") + ")")
     if use_cache:
         try:
             path.parent.mkdir(parents=True, exist_ok=True)

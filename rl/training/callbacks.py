@@ -32,7 +32,9 @@ __all__ = ["Checkpoint", "Curriculum", "EpisodeLog", "KeptEval", "SavePolicy", "
 class EpisodeLog(BaseCallback):
     """Append each finished training episode to ``path`` (``timestep, reward, success, length``);
     log ``charts/success_rate`` and ``charts/episode_reward`` (the last 100 episodes) at each
-    rollout's end.
+    rollout's end. Through perception it also counts the steps that rendered a tracker window
+    and those that read a full frame (the sensors' ``info["window"]`` and ``info["detected"]``):
+    :attr:`perception`, and ``perception/windowed_share`` and ``perception/full_frame_share``.
 
     Args:
         path: the CSV file (appended to; its header written when new).
@@ -44,6 +46,8 @@ class EpisodeLog(BaseCallback):
         super().__init__()
         self.path, self.progress_lines = Path(path), progress_lines
         self._recent: list[tuple[float, bool]] = []
+        self.perception = {"steps": 0, "windowed": 0, "full_frames": 0}
+        """Env steps seen through perception, of which windowed and of which full frames."""
 
     def _on_training_start(self) -> None:
         self._t0 = self._last_line = time.perf_counter()
@@ -56,6 +60,11 @@ class EpisodeLog(BaseCallback):
 
     def _on_step(self) -> bool:
         for info, done in zip(self.locals["infos"], self.locals["dones"], strict=True):
+            if "detected" in info:  # a perceiving env's sensor
+                window = bool(info.get("window"))
+                self.perception["steps"] += 1
+                self.perception["windowed"] += window
+                self.perception["full_frames"] += bool(info["detected"]) and not window
             if done and "episode" in info:
                 ep = info["episode"]
                 succ = bool(info.get("is_success", False))
@@ -73,6 +82,9 @@ class EpisodeLog(BaseCallback):
         if self._recent:
             self.logger.record("charts/success_rate", float(np.mean([s for _, s in self._recent])))
             self.logger.record("charts/episode_reward", float(np.mean([r for r, _ in self._recent])))
+        if self.perception["steps"]:
+            for key, tag in (("windowed", "windowed_share"), ("full_frames", "full_frame_share")):
+                self.logger.record(f"perception/{tag}", self.perception[key] / self.perception["steps"])
         self._file.flush()
 
     def _on_training_end(self) -> None:

@@ -361,6 +361,7 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
             write_json(out / "config.json", resolved | {"wall_time_s": prev_wall_s + time.perf_counter() - t0,
                                                         "timesteps": steps}, indent=2, default=str, allow_nan=False)
 
+        callbacks: list[Any] = []
         try:
             if remaining > 0:
                 callbacks = _callbacks(args, out, eval_env, after_eval, to_checkpoint)
@@ -379,10 +380,13 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
         save_policy(model, out / "model.zip")
         if args.algo != "ppo":  # so that a resume past --total-timesteps goes on with its experience
             save_replay_buffer(model, replay_buffer_for(out / "model.zip", args.algo, model.num_timesteps))
-        write_json(out / "config.json", resolved | {"wall_time_s": prev_wall_s + wall, "timesteps": model.num_timesteps},
-                   indent=2, default=str, allow_nan=False)
+        seen = next((cb.perception for cb in callbacks if isinstance(cb, EpisodeLog) and cb.perception["steps"]), None)
+        write_json(out / "config.json", resolved | {"wall_time_s": prev_wall_s + wall, "timesteps": model.num_timesteps}
+                   | ({"perception_steps": seen} if seen else {}), indent=2, default=str, allow_nan=False)
         done = model.num_timesteps - (args.total_timesteps - remaining)
+        shares = (f", {100 * seen['windowed'] / seen['steps']:.0f} % of them windowed and "
+                  f"{100 * seen['full_frames'] / seen['steps']:.0f} % full frames" if seen else "")
         print(f"trained {model.num_timesteps} steps in {wall:.0f} s ({done / max(wall, 1e-9):.0f} steps/s on "
-              f"{cpu_model()}); run folder {out}/ "
+              f"{cpu_model()}{shares}); run folder {out}/ "
               "(model.zip with model.safetensors and model.json, best_model.*, episodes.csv, tb/)")
     return 0

@@ -80,6 +80,18 @@ def test_train_in_detector_mode_with_subprocess_workers(tmp_path: Path) -> None:
     cfg = json.loads((run / "config.json").read_text())
     assert cfg["env_config"]["source"] == "detector"
     assert cfg["looks"]["from"] == "none" and cfg["looks"]["config"]["max_distractors"] == 0  # the stand-in's
+    seen = cfg["perception_steps"]  # every step read a full frame: detector mode, detect_every 1
+    assert seen == {"steps": cfg["timesteps"], "windowed": 0, "full_frames": cfg["timesteps"]}
+
+
+def test_train_through_the_tracker_counts_its_windowed_steps(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    run = tmp_path / "trk"
+    assert main(["train", "--env", "BucketStrikeAim-Tracker-v0", "--detector", "colour", "--out", str(run),
+                 "--total-timesteps", "128", "--n-envs", "2", "--vec", "dummy", "--eval-freq", "1000",
+                 "--no-progress", *TINY_PPO]) == 0
+    seen = json.loads((run / "config.json").read_text())["perception_steps"]
+    assert seen["steps"] == 128 and seen["windowed"] > 0 and seen["windowed"] + seen["full_frames"] == 128
+    assert f"{100 * seen['windowed'] / 128:.0f} % of them windowed" in capsys.readouterr().out
 
 
 @pytest.mark.slow

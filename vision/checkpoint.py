@@ -163,6 +163,10 @@ def check_detector_config(doc: dict[str, Any], path: Path, require: bool = True)
             check_range(f"{path}: normalisation.std", sd, 0.0, low_open=True, hint=_REWRITE)
     if "encoder" in doc and doc["encoder"] not in ENCODERS:
         raise UserError(f"{path}: encoder {doc['encoder']!r}: use one of {', '.join(ENCODERS)}; {_REWRITE}")
+    widths = doc.get("decoder_channels")
+    if widths is not None and not (isinstance(widths, list) and len(widths) == doc.get("encoder_depth", 5)
+                                   and all(isinstance(w, int) and w >= 1 for w in widths)):
+        raise UserError(f"{path}: decoder_channels {widths!r}: one positive width per encoder stage; {_REWRITE}")
     if "encoder_depth" in doc and doc["encoder_depth"] not in (3, 4, 5):
         raise UserError(f"{path}: encoder_depth {doc['encoder_depth']!r}: use 3, 4 or 5; {_REWRITE}")
     for key in GEOMETRY_FIELDS:

@@ -56,6 +56,9 @@ class TrainArgs:
     """Network input size, pixels (square); default: the dataset's resolution."""
     encoder: str = "resnet18"
     """The UNet's encoder: resnet18 (the paper's) or mobilenet_v2 (a lighter window network)."""
+    decoder_channels: tuple[int, ...] | None = None
+    """The decoder's widths, one per encoder stage used (e.g. 64 32 16 8 8 at depth 5: about a
+    quarter of the default's cost on a full frame); None: 256 128 64 32 16, cut to the depth."""
     encoder_depth: int = 5
     """Encoder stages the UNet uses, 3 to 5: 5 is the paper's network; 4 or 3 is a lighter
     one for the tracker's windows (rl's EnvConfig.window_detector), trained with --crop 32."""
@@ -104,6 +107,10 @@ class TrainArgs:
         check_choice("--encoder", self.encoder, ENCODERS)
         if self.encoder_depth not in (3, 4, 5):
             raise UserError(f"--encoder-depth {self.encoder_depth}: use 3, 4 or 5")
+        if self.decoder_channels is not None and (len(self.decoder_channels) != self.encoder_depth
+                                                  or min(self.decoder_channels) < 1):
+            raise UserError(f"--decoder-channels {' '.join(map(str, self.decoder_channels))}: give "
+                            f"{self.encoder_depth} positive widths, one per encoder stage (--encoder-depth)")
         if self.crop is not None and (self.crop < 32 or self.crop % 32 or self.crop > (self.image_size or 10**6)):
             raise UserError(f"--crop {self.crop} must be a multiple of 32, at most the image size")
         _optional_count("--max-frames", self.max_frames)

@@ -116,8 +116,9 @@ class Detector:
         names = check_class_names(tuple(c["name"] for c in sorted(config.get("classes", []), key=lambda c: c["id"])),
                                   folder / CONFIG_NAME, "train it again with python -m vision train")
         dev = pick_device(device)
+        widths = config.get("decoder_channels")
         model = build_model(config.get("arch", "unet"), config.get("encoder", "resnet18"), len(names),
-                            int(config.get("encoder_depth", 5)))
+                            int(config.get("encoder_depth", 5)), tuple(widths) if widths is not None else None)
         load_model_state(folder, model)
         model = model.to(dev).eval().to(memory_format=torch.channels_last)
         for p in model.parameters():

@@ -24,12 +24,13 @@ DECODER_CHANNELS = (256, 128, 64, 32, 16)
 
 
 def build_model(arch: str = "unet", encoder: str = "resnet18", classes: int = 5,
-                encoder_depth: int = 5) -> torch.nn.Module:
+                encoder_depth: int = 5, decoder_channels: tuple[int, ...] | None = None) -> torch.nn.Module:
     """A randomly initialised segmentation network (``encoder_weights=None``: never downloads).
 
     ``encoder_depth`` 5 is the paper's ResNet18-UNet; 4 or 3 stops the encoder a stage or two
     early (stride 16 or 8, the decoder's last widths): a lighter network for small windows, as
-    is ``encoder="mobilenet_v2"`` (:data:`ENCODERS`).
+    is ``encoder="mobilenet_v2"`` (:data:`ENCODERS`). ``decoder_channels`` (one width per
+    encoder stage used) narrows the decoder, most of a full frame's cost; None: smp's widths.
     """
     import segmentation_models_pytorch as smp
 
@@ -39,8 +40,11 @@ def build_model(arch: str = "unet", encoder: str = "resnet18", classes: int = 5,
         raise ValueError(f"unknown encoder {encoder!r}: use one of {', '.join(ENCODERS)}")
     if encoder_depth not in (3, 4, 5):
         raise ValueError(f"encoder_depth {encoder_depth}: use 3, 4 or 5")
+    widths = DECODER_CHANNELS[5 - encoder_depth:] if decoder_channels is None else tuple(decoder_channels)
+    if len(widths) != encoder_depth or min(widths) < 1:
+        raise ValueError(f"decoder_channels {widths}: give {encoder_depth} positive widths, one per encoder stage")
     return smp.Unet(encoder, encoder_weights=None, classes=classes, encoder_depth=encoder_depth,
-                    decoder_channels=DECODER_CHANNELS[5 - encoder_depth:])
+                    decoder_channels=widths)
 
 
 def pick_device(device: str = "auto") -> torch.device:

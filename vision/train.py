@@ -235,7 +235,8 @@ def train(args: TrainArgs) -> dict[str, Any]:
 
         torch.manual_seed(args.seed)
         names = index.class_names
-        model = build_model(encoder=args.encoder, classes=len(names), encoder_depth=args.encoder_depth).to(device).to(
+        model = build_model(encoder=args.encoder, classes=len(names), encoder_depth=args.encoder_depth,
+                            decoder_channels=args.decoder_channels).to(device).to(
             memory_format=torch.channels_last)
         criterion = DiceFocalLoss(args.dice_weight, args.focal_weight)
         optimizer = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
@@ -253,7 +254,9 @@ def train(args: TrainArgs) -> dict[str, Any]:
             depth = int(init_config.get("encoder_depth", 5))
             init_classes = len(init_config.get("classes", ()))
             same_encoder = init_config.get("encoder", "resnet18") == args.encoder
-            if depth == args.encoder_depth and init_classes == len(names) and same_encoder:
+            same_decoder = init_config.get("decoder_channels") == (list(args.decoder_channels)
+                                                                    if args.decoder_channels else None)
+            if depth == args.encoder_depth and init_classes == len(names) and same_encoder and same_decoder:
                 load_model_state(folder, model)
                 log.info("initialised from %s", args.init)
             else:  # a shallower network, or one with fewer classes: what it shares, the rest afresh
@@ -271,7 +274,9 @@ def train(args: TrainArgs) -> dict[str, Any]:
 
             writer = SummaryWriter(str(out / "tb"))
         base_config = detector_config(index, size, extras) | {"training": _jsonable(args), "encoder": args.encoder,
-                                                              "encoder_depth": args.encoder_depth}
+                                                              "encoder_depth": args.encoder_depth,
+                                                              **({"decoder_channels": list(args.decoder_channels)}
+                                                                 if args.decoder_channels else {})}
         stop = args.epochs if args.stop_after is None else min(args.epochs, args.stop_after)
         for epoch in range(start_epoch, stop):
             t0 = time.perf_counter()

@@ -135,6 +135,15 @@ def test_a_mobilenet_window_network_trains_records_its_encoder_and_loads(tiny_da
     assert labels.shape == (2, 32, 32)
     with pytest.raises(UserError, match="--encoder"):
         train(_args(tiny_dataset, tmp_path / "z", encoder="vgg11"))
+    with pytest.raises(UserError, match="--decoder-channels 16 8: give 3 positive widths"):
+        train(_args(tiny_dataset, tmp_path / "z", encoder_depth=3, decoder_channels=(16, 8)))
+    narrow = tmp_path / "narrow"  # a narrower decoder: recorded, and rebuilt by the reader
+    train(_args(tiny_dataset, narrow, encoder="mobilenet_v2", encoder_depth=3, decoder_channels=(16, 8, 8),
+                epochs=1, crop=32))
+    assert json.loads((narrow / "last" / "detector.json").read_text())["decoder_channels"] == [16, 8, 8]
+    small = Detector.load(narrow, device="cpu")
+    assert small.model.segmentation_head[0].in_channels == 8
+    assert small.segment_windows(np.zeros((1, 32, 32, 3), np.uint8))[0].shape == (1, 32, 32)
     config["encoder"] = "vgg11"  # a checkpoint naming an encoder this version does not know
     (out / "last" / "detector.json").write_text(json.dumps(config))
     with pytest.raises(UserError, match="encoder 'vgg11'"):

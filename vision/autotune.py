@@ -27,7 +27,7 @@ import numpy as np
 import torch
 
 from armstrike import atomic_write, cpu_model
-from vision.checkpoint import resolve_checkpoint
+from vision.checkpoint import read_detector_config, resolve_checkpoint
 from vision.detector import Detector
 from vision.model import pick_device
 from vision.onnx_backend import WEIGHTS_NAME, weights_sha256
@@ -122,8 +122,8 @@ def pick_runtime(checkpoint: str | Path, input_hw: tuple[int, int] | None = None
     saved_threads = torch.get_num_threads()
     torch.set_num_threads(threads)
     try:
-        probe = Detector.load(folder, device="cpu", backend="torch", tracker_noise=False)
-        fw, fh = probe.frame_size
+        camera = read_detector_config(folder)["camera"]  # a cached decision loads no network
+        fw, fh = int(camera["width"]), int(camera["height"])
         hw = (fh, fw) if input_hw is None else tuple(int(s) for s in input_hw)
         windows = hw != (fh, fw)
         key = {"cpu": cpu_model(), "aten": os.environ.get("ATEN_CPU_CAPABILITY", ""),
@@ -142,8 +142,7 @@ def pick_runtime(checkpoint: str | Path, input_hw: tuple[int, int] | None = None
         rgbs = rng.integers(0, 256, (batch, *hw, 3), dtype=np.uint8)
         runs = {}
         for name in names:
-            det = probe if name == "torch" else Detector.load(folder, device="cpu", backend=name,
-                                                               tracker_noise=False)
+            det = Detector.load(folder, device="cpu", backend=name, tracker_noise=False)
             runs[name] = partial(det.segment_windows if windows else det.segment, rgbs)
         ms = _time(runs, budget_s)
     finally:

@@ -28,6 +28,8 @@ from vision.checkpoint import (
 from vision.data import check_class_names
 from vision.frame_geometry import BALL, FrameAnalysis, analyse_frame
 from vision.model import autocast, bf16_supported, build_model, pick_device, to_input
+from vision.onnx_backend import load_onnx
+from vision.openvino_backend import load_openvino
 from vision.runtime import RUNTIMES
 from vision.tracking.noise import read_tracker_noise
 from vision.types import Detection
@@ -129,12 +131,8 @@ class Detector:
         elif backend in RUNTIMES:
             size = tuple(int(s) for s in config["input_size"])
             if backend == "onnxruntime":
-                from vision.onnx_backend import load_onnx
-
                 net = load_onnx(folder, model.cpu(), size, threads)  # type: ignore[arg-type]
             else:
-                from vision.openvino_backend import load_openvino
-
                 net = load_openvino(folder, model.cpu(), size, threads, int8=backend == "openvino-int8")  # type: ignore[arg-type]
             det = cls(model, config, torch.device("cpu"), False, freeze, net, backend)
         else:

@@ -33,6 +33,7 @@ import numpy as np
 import torch
 
 from armstrike import UserError, read_json, write_json
+from vision.onnx_backend import WEIGHTS_NAME, verified_onnx, weights_sha256
 
 __all__ = ["INT8_DIR", "INT8_RECORD", "OpenVinoNetwork", "load_openvino", "quantize_int8", "read_int8_record",
            "save_int8"]
@@ -111,8 +112,6 @@ def load_openvino(folder: Path, model: torch.nn.Module, input_size: tuple[int, i
         UserError: openvino is missing; for int8, no int8 network, or one of other weights.
     """
     ov = _ov()
-    from vision.onnx_backend import WEIGHTS_NAME, verified_onnx, weights_sha256
-
     if not int8:
         path = verified_onnx(folder, model, input_size)
         return OpenVinoNetwork(ov.Core().read_model(str(path)), threads, "fp32", path)
@@ -162,8 +161,6 @@ def quantize_int8(folder: Path, model: torch.nn.Module, input_size: tuple[int, i
         import nncf
     except ImportError as exc:
         raise UserError(_NNCF_MISSING) from exc
-    from vision.onnx_backend import verified_onnx
-
     fp32 = ov.Core().read_model(str(verified_onnx(folder, model, input_size)))
     quantised = nncf.quantize(fp32, nncf.Dataset(list(calibration)), subset_size=len(calibration))
     quantised.set_rt_info(weights_sha256, ["armstrike", "weights_sha256"])

@@ -28,6 +28,7 @@ from vision.data import read_dataset, read_frame
 from vision.detector import Detector
 from vision.model import to_input
 from vision.onnx_backend import WEIGHTS_NAME, weights_sha256
+from vision.openvino_backend import OpenVinoNetwork, quantize_int8, save_int8
 from vision.runtime import GATE_MEDIAN_MM, GATE_P95_MM, gate
 
 __all__ = ["calibration_inputs", "compare_runtimes", "quantize", "runtime_errors"]
@@ -109,8 +110,6 @@ def compare_runtimes(checkpoint: Any, data: Any, runtimes: tuple[str, ...], max_
 
 def quantize(args: QuantizeArgs) -> dict[str, Any]:
     """Quantise, compare on the held-out frames, write ``CKPT/int8/``; returns the gate record."""
-    from vision.openvino_backend import OpenVinoNetwork, quantize_int8, save_int8
-
     if args.threads:
         torch.set_num_threads(args.threads)
     folder = resolve_checkpoint(args.checkpoint)

@@ -25,7 +25,7 @@ Many envs: ``rl.vec.factory.make_vec_env(rl.resolve_spec(env_id, detector), n_en
 A new level is a :class:`~rl.env.tasks.Task` subclass and one :func:`register_task` line.
 
 Subpackages, imports running one way (import-linter's ``rl layers`` contract):
-``cli > evaluation > training > vec > spec > registry | perception | policies > env``.
+``cli > evaluation > training > vec > spec > registry > perception | policies > env``.
 """
 
 from __future__ import annotations
@@ -34,8 +34,9 @@ from rl.env.config import EnvConfig, RewardConfig, RolloutConfig
 from rl.env.core import BucketStrikeEnv
 from rl.env.recording import Recorder
 from rl.env.tasks import TASKS, AimTask, ObstacleTask, PaperTask, RollingTask, Task
+from rl.perception.config import EstimateNoise, PerceptionConfig
 from rl.policies.striker import ScriptedStriker, StrikerConfig
-from rl.registry import ENV_IDS, env_config_for, register_task, task_for
+from rl.registry import ENV_IDS, env_config_for, perception_config_for, register_task, task_for
 from rl.spec import RunSpec, resolve_spec
 from sim.levels import LEVELS
 
@@ -45,8 +46,10 @@ __all__ = [
     "AimTask",
     "BucketStrikeEnv",
     "EnvConfig",
+    "EstimateNoise",
     "ObstacleTask",
     "PaperTask",
+    "PerceptionConfig",
     "Recorder",
     "RollingTask",
     "RewardConfig",
@@ -56,6 +59,7 @@ __all__ = [
     "StrikerConfig",
     "Task",
     "env_config_for",
+    "perception_config_for",
     "register_task",
     "resolve_spec",
     "task_for",

@@ -18,15 +18,16 @@ from gymnasium.envs.registration import register, registry
 from armstrike import UserError
 from rl.env.config import EnvConfig
 from rl.env.tasks import TASKS, Task
+from rl.perception.config import PerceptionConfig, split_overrides
 
-__all__ = ["ENTRY_POINT", "ENV_IDS", "env_config_for", "register_task", "task_for"]
+__all__ = ["ENTRY_POINT", "ENV_IDS", "env_config_for", "perception_config_for", "register_task", "task_for"]
 
 ENV_IDS: list[str] = []
 """Every registered env id (one to three per :func:`register_task` call)."""
 ENTRY_POINT = "rl.vec.factory:make_registered"
 """What :func:`gymnasium.make` calls (with ``env_id`` and the caller's keyword arguments)."""
 _SOURCES = {"Oracle": "oracle", "Detector": "detector", "Tracker": "tracker"}
-_REGISTERED: dict[str, tuple[type[Task], EnvConfig]] = {}
+_REGISTERED: dict[str, tuple[type[Task], EnvConfig, PerceptionConfig]] = {}
 
 
 def register_task(name: str, task: type[Task], tracker: bool = False, detector: bool = True,
@@ -40,7 +41,8 @@ def register_task(name: str, task: type[Task], tracker: bool = False, detector: 
         tracker: also register the tracker id (for a layout with the ball's velocity slots).
         detector: register the detector id (False for a level whose ball moves before the
             strike: the detector alone gives no velocity, so only the tracker applies).
-        config: :class:`EnvConfig` fields for every id (e.g. ``ball_y_range_m=0.05``).
+        config: :class:`EnvConfig` and :class:`~rl.perception.config.PerceptionConfig` fields for every
+            id (e.g. ``ball_y_range_m=0.05``, ``calibration="scene"``).
 
     Returns:
         The ids.
@@ -49,12 +51,14 @@ def register_task(name: str, task: type[Task], tracker: bool = False, detector: 
         raise ValueError(f"task name {task.name!r} is taken by {TASKS[task.name].__name__}: give "
                          f"{task.__name__} a `name` of its own")
     TASKS[task.name] = task
+    env_fields, perception_fields = split_overrides(config, f"register_task({name!r})")
     ids = []
     for src, source in _SOURCES.items():
         if (source == "tracker" and not tracker) or (source == "detector" and not detector):
             continue
         env_id = f"{name}-{src}-v0"
-        _REGISTERED[env_id] = (task, replace(EnvConfig(), source=source, task=task.name, **config))  # type: ignore[arg-type]
+        _REGISTERED[env_id] = (task, replace(EnvConfig(), task=task.name, **env_fields),
+                               replace(PerceptionConfig(), source=source, **perception_fields))  # type: ignore[arg-type]
         if env_id not in registry:
             register(id=env_id, entry_point=ENTRY_POINT, kwargs={"env_id": env_id}, max_episode_steps=None)
         if env_id not in ENV_IDS:
@@ -63,7 +67,7 @@ def register_task(name: str, task: type[Task], tracker: bool = False, detector: 
     return tuple(ids)
 
 
-def _entry(env_id: str) -> tuple[type[Task], EnvConfig]:
+def _entry(env_id: str) -> tuple[type[Task], EnvConfig, PerceptionConfig]:
     try:
         return _REGISTERED[env_id]
     except KeyError:
@@ -77,6 +81,16 @@ def env_config_for(env_id: str) -> EnvConfig:
         UserError: ``env_id`` is not registered.
     """
     return _entry(env_id)[1]
+
+
+def perception_config_for(env_id: str) -> PerceptionConfig:
+    """The :class:`~rl.perception.config.PerceptionConfig` of the registered ``env_id`` (its
+    ``source``: oracle, detector or tracker, and the level's own settings).
+
+    Raises:
+        UserError: ``env_id`` is not registered.
+    """
+    return _entry(env_id)[2]
 
 
 def task_for(env_id: str) -> type[Task]:

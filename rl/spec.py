@@ -1,7 +1,8 @@
-"""One place resolves a run's spec: env config, task, looks and the detector.
+"""One place resolves a run's spec: env config, perception config, task, looks and the detector.
 
-:func:`resolve_spec` turns what a user gives (an env id or an :class:`EnvConfig`, field
-overrides, a detector as a checkpoint folder, ``"colour"`` or an object) into a frozen,
+:func:`resolve_spec` turns what a user gives (an env id or an :class:`EnvConfig` and a
+:class:`~rl.perception.config.PerceptionConfig`, field overrides of either, a detector as a
+checkpoint folder, ``"colour"`` or an object) into a frozen,
 picklable :class:`RunSpec`. It alone reads a checkpoint's metadata (``detector.json``: the
 training set's look randomisation; ``tracker.json``: the tracker's fitted noise) and resolves
 the looks (:func:`resolve_looks`); everything after it only builds from the spec
@@ -19,8 +20,9 @@ from armstrike import UserError
 from rl.env.config import EnvConfig
 from rl.env.tasks import Task, task_class
 from rl.perception.colour_detector import COLOUR, ColourDetector
+from rl.perception.config import PerceptionConfig, split_overrides
 from rl.perception.detectors import DetectorSpec, resolve_backends
-from rl.registry import ENV_IDS, env_config_for, task_for
+from rl.registry import ENV_IDS, env_config_for, perception_config_for, task_for
 from sim import SceneConfig
 from sim.randomization import RandomizationConfig, load_randomization, randomization_from_dict
 from vision.tracking.noise import read_tracker_noise
@@ -41,6 +43,7 @@ class RunSpec:
     Attributes:
         name: the env id (or ``"source=..."`` for a bare config), for messages.
         config: the env config, overrides applied.
+        perception: how the env is perceived (the source and its settings), overrides applied.
         task: the task class.
         looks: the look ranges drawn at each reset (detector and tracker modes; None in
             oracle mode: the nominal look).
@@ -50,6 +53,7 @@ class RunSpec:
 
     name: str
     config: EnvConfig
+    perception: PerceptionConfig
     task: type[Task]
     looks: RandomizationConfig | None = None
     looks_from: str | None = None
@@ -97,7 +101,7 @@ def _check_posts(name: str, spec: DetectorSpec, classes: tuple[str, ...]) -> Non
                     "(python -m datagen render --level obstacles, then python -m vision train)")
 
 
-def _check_native(spec: DetectorSpec, config: EnvConfig) -> None:
+def _check_native(spec: DetectorSpec, config: PerceptionConfig) -> None:
     """The native reads' checkpoint exists and sees the sensor's resolution."""
     if spec.native is None:
         if config.sensor_px and spec.is_checkpoint:
@@ -150,8 +154,9 @@ def resolve_looks(appearance: str | None, randomization: dict[str, Any] | None,
     return load_randomization("full"), "full"
 
 
-def resolve_spec(env: str | EnvConfig, detector: DetectorArg = None, *, task: type[Task] | None = None,
-                 looks: RandomizationConfig | None = None, device: str = "auto", **overrides: Any) -> RunSpec:
+def resolve_spec(env: str | EnvConfig, detector: DetectorArg = None, *, perception: PerceptionConfig | None = None,
+                 task: type[Task] | None = None, looks: RandomizationConfig | None = None, device: str = "auto",
+                 **overrides: Any) -> RunSpec:
     """Resolve a run's spec.
 
     Args:
@@ -159,10 +164,12 @@ def resolve_spec(env: str | EnvConfig, detector: DetectorArg = None, *, task: ty
         detector: detector and tracker modes: a vision checkpoint folder, ``"colour"``, an
             object with ``detect_batch`` (it must pickle for the pool and subproc vector envs)
             or a :class:`DetectorSpec`; ignored in oracle mode.
+        perception: the perception config; None: the id's (an :class:`EnvConfig`: the oracle's).
         task: the task class; None: the id's, or ``TASKS[config.task]``.
         looks: the look ranges; None: from ``appearance``, else the detector's own.
         device: the checkpoint's torch device.
-        overrides: :class:`EnvConfig` fields (e.g. ``ball_y_range_m=0.05``, ``appearance="full"``).
+        overrides: :class:`EnvConfig` and :class:`~rl.perception.config.PerceptionConfig` fields (e.g.
+            ``ball_y_range_m=0.05``, ``appearance="full"``, ``sensor_px=512``).
 
     Raises:
         UserError: an unknown id or field, a perceiving env without a detector, a checkpoint
@@ -172,21 +179,21 @@ def resolve_spec(env: str | EnvConfig, detector: DetectorArg = None, *, task: ty
         if env not in ENV_IDS:
             raise UserError(f"env {env} is not registered: use one of {', '.join(ENV_IDS)}")
         name, config, task = env, env_config_for(env), task or task_for(env)
+        perception = perception or perception_config_for(env)
     else:
-        name, config, task = f"source={env.source!r}", env, task or task_class(env.task)
-    try:
-        config = replace(config, **overrides)
-    except TypeError as exc:
-        raise UserError(f"{name}: {exc}: use EnvConfig's fields") from exc
-    if config.source == "oracle":  # (given looks: the perceiving modes' scene, seen by the oracle)
-        return RunSpec(name, config, task, looks, "given" if looks is not None else None)
+        perception = perception or PerceptionConfig()
+        name, config, task = f"task={env.task!r}, source={perception.source!r}", env, task or task_class(env.task)
+    env_fields, perception_fields = split_overrides(overrides, name)
+    config, perception = replace(config, **env_fields), replace(perception, **perception_fields)
+    if not perception.perceives:  # (given looks: the perceiving modes' scene, seen by the oracle)
+        return RunSpec(name, config, perception, task, looks, "given" if looks is not None else None)
     if detector is None:
         raise UserError(f"{name} needs detector= (--detector on the command line): a vision checkpoint folder "
                         f"or \"{COLOUR}\"")
     spec = (detector if isinstance(detector, DetectorSpec) else
-            DetectorSpec(detector, config.detector_backend, config.window_detector, device,
-                         native=config.native_detector, native_backend=config.detector_backend))
-    _check_native(spec, config)
+            DetectorSpec(detector, perception.detector_backend, perception.window_detector, device,
+                         native=perception.native_detector, native_backend=perception.detector_backend))
+    _check_native(spec, perception)
     randomization, noise, classes = _metadata(spec)
     if task.layout.obstacles is not None:
         _check_posts(name, spec, classes)
@@ -194,7 +201,7 @@ def resolve_spec(env: str | EnvConfig, detector: DetectorArg = None, *, task: ty
     looks_from = None
     if looks is None:
         looks, looks_from = resolve_looks(config.appearance, randomization)
-    return RunSpec(name, config, task, looks, looks_from or "given", spec)
+    return RunSpec(name, config, perception, task, looks, looks_from or "given", spec)
 
 
 def resolve_runtimes(spec: RunSpec) -> RunSpec:
@@ -206,5 +213,5 @@ def resolve_runtimes(spec: RunSpec) -> RunSpec:
     det = spec.detector
     if det is None or "auto" not in (det.backend, det.native_backend if det.native is not None else None):
         return spec
-    c = spec.config
-    return replace(spec, detector=resolve_backends(det, c.source, c.window_px, c.sensor_px, c.native_window_px))
+    p = spec.perception
+    return replace(spec, detector=resolve_backends(det, p.source, p.window_px, p.sensor_px, p.native_window_px))

@@ -61,7 +61,7 @@ class TrainArgs:
     quarter of the default's cost on a full frame); None: 256 128 64 32 16, cut to the depth."""
     encoder_depth: int = 5
     """Encoder stages the UNet uses, 3 to 5: 5 is the paper's network; 4 or 3 is a lighter
-    one for the tracker's windows (rl's EnvConfig.window_detector), trained with --crop 32."""
+    one for the tracker's windows (rl's PerceptionConfig.window_detector), trained with --crop 32."""
     crop: int | None = None
     """Train on random square crops of this size (multiple of 32; 40 % around the ball, 20 % around the
     bucket); whole frames at val."""

@@ -25,9 +25,6 @@ from sim.robot import Robot
 
 __all__ = ["BucketStrikeEnv"]
 
-_ORACLE_INFO = {"detected": False, "window": False, "ball_found": True, "bucket_found": True}
-"""The perception fields of an observation as the oracle makes it (a perception wrapper rewrites them)."""
-
 
 class BucketStrikeEnv(gym.Env):
     """Strike the ball once so that it ends in the bucket.
@@ -41,9 +38,9 @@ class BucketStrikeEnv(gym.Env):
             :func:`rl.spec.resolve_spec`); None: the nominal look.
 
     Observation: the task's layout (:mod:`rl.env.observation`). Action: ``(3,)`` in [-1, 1] times
-    ``action_scale_m``. ``info``: ``is_success``, ``contact``, ``ik_clamped``, ``ball_found``,
-    ``bucket_found``, ``detected``, ``window`` (the oracle's: found, no frame, no window; a
-    perception wrapper writes its own), ``ball_final_xyz``, ``ball_start_xyz``, ``bucket_xyz``
+    ``action_scale_m``. ``info``: ``is_success``, ``contact``, ``ik_clamped`` (what perception
+    saw, ``ball_found``, ``bucket_found``, ``detected`` and ``window``, is its wrapper's:
+    :mod:`rl.perception.wrappers`), ``ball_final_xyz``, ``ball_start_xyz``, ``bucket_xyz``
     (rim height), ``steps``, and on steps ``fouled`` (the arm touched one of the task's
     ``fail_contacts``: a failed end; a ball the task has lost before the strike, such as a
     rolling ball off the table, ends it as a failure too). Reset options: the level scene's
@@ -108,8 +105,8 @@ class BucketStrikeEnv(gym.Env):
         obs = self.task.layout.build(ball_xyz, tip, bucket_xyz, self.robot.target_xyz, ball_velocity_xyz)
         return self.task.own_slots(obs)
 
-    def _observe(self, tip: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
-        return self.observation(*self.truth(), tip_xyz=tip), dict(_ORACLE_INFO)
+    def _observe(self, tip: np.ndarray) -> np.ndarray:
+        return self.observation(*self.truth(), tip_xyz=tip)
 
     def _info(self, ik_clamped: bool, final: np.ndarray | None = None) -> dict[str, Any]:
         return {"is_success": self.success, "contact": self.contact, "ik_clamped": ik_clamped,
@@ -137,8 +134,7 @@ class BucketStrikeEnv(gym.Env):
         if self.looks is not None:
             self.camera, self.light = self.looks.draw(self.np_random, self.base_camera, draw.ball_xyz,
                                                       self.task.corridor())
-        obs, extra = self._observe(self.robot.tip_xyz())
-        return obs, self._info(False) | extra
+        return self._observe(self.robot.tip_xyz()), self._info(False)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Move the commanded tip by ``action * n``, run the physics, score (section 2.4)."""
@@ -164,9 +160,9 @@ class BucketStrikeEnv(gym.Env):
         if truncated and self.config.reward.no_contact_final:  # never struck: the ball's miss as it lies
             reward += self.task.final_reward(Outcome(ball_final_xyz=self.world.position("ball"), success=False))
         self.done = stopped or truncated
-        obs, extra = self._observe(tip)
+        obs = self._observe(tip)
         final = outcome.ball_final_xyz if outcome is not None else None
-        info = self._info(moved.ik_clamped, final) | extra | {"fouled": fouled}
+        info = self._info(moved.ik_clamped, final) | {"fouled": fouled}
         return obs, float(reward), stopped, truncated, info
 
     def render(self) -> np.ndarray | None:  # type: ignore[override]

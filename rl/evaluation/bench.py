@@ -18,13 +18,14 @@ from pathlib import Path
 from typing import Any
 
 from armstrike import UserError, check_at_least, commit, cpu_model, write_json
-from rl.env.config import EnvConfig
 from rl.env.observation import PAPER_LAYOUT
 from rl.evaluation.bench_profile import profile_tracking_step
 from rl.evaluation.timing import bench_detector, bench_oracle, bench_tracker, bench_tracking_step
 from rl.perception.colour_detector import COLOUR
+from rl.perception.config import PerceptionConfig
 from rl.perception.detectors import DetectorSpec
 from rl.perception.factory import make_perception
+from rl.perception.options import PerceptionArgs
 from rl.spec import resolve_runtimes, resolve_spec
 from rl.vec.factory import VecKind, usable_cores
 from sim import SceneConfig
@@ -34,8 +35,11 @@ __all__ = ["BenchArgs", "bench"]
 
 
 @dataclass(frozen=True)
-class BenchArgs:
-    """Time the BucketStrike envs."""
+class BenchArgs(PerceptionArgs):
+    """Time the BucketStrike envs. The perception options (the shared group, rl.perception.options)
+    set the perceiving envs (without --detector, the colour stand-in); the runtimes timed are
+    --backends'; --window-detector times the windows segmented by that checkpoint beside the
+    detector's own, and --window-px, --window-detector and the native reads work on --tracker."""
 
     steps: int = 20_000
     """Env steps per oracle-mode measurement."""
@@ -43,14 +47,8 @@ class BenchArgs:
     """Env steps (summed over envs) for the detector-mode measurement."""
     n_envs: int = 16
     """Envs in detector mode (split over one worker process per core)."""
-    appearance: str = "full"
-    """Detector mode's look randomisation: a preset ("none", "light", "full") or a JSON file."""
     vec: tuple[VecKind, ...] = ("pool",)
     """Detector mode's vector envs to time: "pool" (what training uses), "subproc", "dummy"."""
-    detect_every: int = 1
-    """Detector mode: detect at every reset and every k-th step (1: every step, the paper's)."""
-    detector: str | None = None
-    """Detector checkpoint; None: the built-in colour-threshold stand-in (said in the output)."""
     backends: tuple[str, ...] = ("auto",)
     """The checkpoint's network runtimes to time: "auto" (what the envs pick: the fastest
     measured on this CPU, vision.runtime) and/or any of torch, onnxruntime, openvino,
@@ -58,18 +56,6 @@ class BenchArgs:
     tracker: bool = False
     """Also time tracker mode on a rolling ball (the aim level), with the fast path's window
     and with the full frame every step."""
-    window_px: int = 32
-    """The fast path's window side for --tracker, pixels."""
-    window_detector: str | None = None
-    """With --tracker, also time the windows segmented by this lighter checkpoint
-    (``vision train --encoder-depth 3 --crop 32``)."""
-    sensor_px: int = 0
-    """With --tracker: the sensor's native resolution; the full frames' ball and bucket and the
-    fast path's windows are read at it (rl.perception.native; 0: the acquisition frame alone)."""
-    native_detector: str | None = None
-    """With --sensor-px and a checkpoint: the network trained at that resolution."""
-    native_window_px: int = 64
-    """With --sensor-px: the fast path's window side at native resolution, pixels."""
     profile: bool = False
     """With --tracker, also profile the tracking step (8 envs in this process, the windows by
     --window-detector if given) and print where its time goes; OUT/profile.txt holds the
@@ -80,16 +66,16 @@ class BenchArgs:
     """Also write the figures to OUT/bench.json."""
 
     def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.backend != "auto":
+            raise UserError(f"--backend {self.backend}: the bench times each of --backends: give --backends {self.backend}")
         check_at_least("--steps", self.steps)
         check_at_least("--detector-steps", self.detector_steps)
         check_at_least("--n-envs", self.n_envs)
-        check_at_least("--detect-every", self.detect_every)
         check_at_least("--window-px", self.window_px)
         check_at_least("--seed", self.seed, 0)
         for backend in self.backends:
             check_runtime(backend, "--backends")
-        check_at_least("--sensor-px", self.sensor_px, 0)
-        check_at_least("--native-window-px", self.native_window_px)
         if not self.tracker:
             for option, given in (("--profile", self.profile), ("--window-detector", self.window_detector is not None),
                                   ("--window-px", self.window_px != BenchArgs.window_px),
@@ -99,12 +85,19 @@ class BenchArgs:
                     raise UserError(f"{option} works on the tracking step: add --tracker")
 
 
+_OWN = ("window_px", "window_detector", "detect_every", "detector_backend")
+"""Perception options the bench sets itself in each measurement."""
+
+
 def _native(args: BenchArgs) -> dict[str, Any]:
-    """The tracker-mode envs' native-read settings (none without --sensor-px)."""
-    if not args.sensor_px:
-        return {}
-    return {"sensor_px": args.sensor_px, "native_detector": args.native_detector,
-            "native_window_px": args.native_window_px}
+    """The tracker-mode envs' other perception settings: the native reads (none without
+    --sensor-px), the camera model and the latency, where given."""
+    return {k: v for k, v in args.overrides().items() if k not in _OWN and k != "appearance"}
+
+
+def _detector_mode(args: BenchArgs) -> dict[str, Any]:
+    """The detector-mode envs' camera model and latency, where given (no native reads there)."""
+    return {k: v for k, v in _native(args).items() if k in ("calibration", "latency_frames")}
 
 
 def _resolved(args: BenchArgs, detector: str, backend: str, source: str, window_px: int = 0,
@@ -168,6 +161,7 @@ def bench(args: BenchArgs) -> int:
     figures["detector"] = spec
     what = ("the built-in colour-threshold stand-in (no --detector CKPT given, NOT the ResNet18-UNet)"
             if args.detector is None else f"detector {spec}")
+    looks = args.appearance or "the detector's own"
     every = "every step" if args.detect_every == 1 else f"every {args.detect_every} steps and at resets"
     layouts = {"pool": f"in {min(args.n_envs, usable_cores())} workers (each detects its chunk in one batch)",
                "subproc": "one per process (SubprocVecEnv, a one-thread detector each)",
@@ -178,17 +172,17 @@ def bench(args: BenchArgs) -> int:
     for backend in backends:
         resolved = _resolved(args, spec, backend, "detector")
         if resolved.is_checkpoint and resolved.backend != "torch":  # export once here, not in every worker
-            make_perception(EnvConfig(source="detector"), SceneConfig(), PAPER_LAYOUT, replace(resolved, device="cpu"))
+            make_perception(PerceptionConfig(source="detector"), SceneConfig(), PAPER_LAYOUT, replace(resolved, device="cpu"))
         for vec in args.vec:
             rate = bench_detector(args.detector_steps, args.n_envs, resolved, args.seed, args.detect_every,
-                                  args.appearance, vec, backend)
+                                  args.appearance, vec, backend, overrides=_detector_mode(args))
             key = f"detector_steps_per_s_{vec}" + ("" if backend == "torch" else f"_{backend}")
             figures[key] = rate
             if vec == args.vec[0] and backend == backends[0]:
                 figures["detector_steps_per_s"] = rate
             figures.setdefault("runtimes", {})[f"detector_{backend}"] = _runtimes(resolved)
             print(f"detector mode, {args.n_envs} envs {layouts[vec]}: {rate:8.0f} env steps/s with {what} "
-                  f"({_label(resolved)}) in the loop, detecting {every}; appearance {args.appearance}")
+                  f"({_label(resolved)}) in the loop, detecting {every}; appearance {looks}")
     if args.window_detector is not None and args.detector is None:
         raise UserError("--window-detector replaces a checkpoint's network on the windows: give --detector CKPT too")
     if args.tracker:

@@ -1,5 +1,5 @@
 """``python -m rl calibration-benchmark``: how well, and at what cost, the ``aim`` level's camera
-is calibrated from its table markers (``EnvConfig.calibration="scene"``).
+is calibrated from its table markers (``PerceptionConfig.calibration="scene"``).
 
 Each episode is a seeded reset of the level under a look preset (``full``: the camera's pose
 and field of view jittered, textures, light, shadows, distractors that may cover markers).

@@ -20,7 +20,7 @@ from armstrike import (
     progress,
     write_json,
 )
-from rl.env.config import EnvConfig, env_config_from_dict
+from rl.env.config import EnvConfig
 from rl.env.recording import Recorder
 from rl.env.tasks import task_class
 from rl.evaluation.plots import (
@@ -32,6 +32,8 @@ from rl.evaluation.plots import (
 )
 from rl.evaluation.rollouts import EpisodeResult, Policy, run_episodes, wilson_interval
 from rl.perception.colour_detector import COLOUR
+from rl.perception.config import PerceptionConfig, configs_from_dict, split_overrides
+from rl.perception.options import PerceptionArgs
 from rl.perception.tracking import track_frames
 from rl.policies.baselines import NoAimPusher, RandomPolicy
 from rl.policies.saved import policy_for
@@ -48,8 +50,11 @@ PAPER_YS = (0.005, 0.01, 0.02, 0.05, 0.1)
 
 
 @dataclass(frozen=True)
-class EvaluateArgs:
-    """Evaluate a trained run (and the scripted striker) with the paper's Fig. 9 protocol."""
+class EvaluateArgs(PerceptionArgs):
+    """Evaluate a trained run (and the scripted striker) with the paper's Fig. 9 protocol. The
+    perception options (the shared group, rl.perception.options) start from the run's own:
+    --detector and --appearance default to what it trained with, else skip the perceiving modes
+    and use the detector's own looks."""
 
     model: Path | None = None
     """Run folder from `python -m rl train` (or one of its .zip files, or a policy exported by
@@ -64,14 +69,9 @@ class EvaluateArgs:
     """Episodes per policy, mode and y."""
     seed: int = 12345
     """Root seed of the evaluation episodes (the same starts for every policy)."""
-    detector: str | None = None
-    """Detector for detector mode: a vision checkpoint or "colour"; None: the run's own, else skip."""
     modes: tuple[str, ...] = ("oracle", "detector")
     """Observation sources to evaluate in: oracle, detector, tracker (the detector's frames
     through vision's 3-D ball tracker)."""
-    appearance: str | None = None
-    """Detector mode's look randomisation: a preset ("none", "light", "full") or a JSON config
-    file; None: the run's own (see ``rl train --appearance``), else the detector's own."""
     striker: bool = True
     """Evaluate the scripted striker too."""
     baselines: bool = True
@@ -94,6 +94,7 @@ class EvaluateArgs:
     """Show a progress bar."""
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if not self.ys:
             raise UserError("--ys: give at least one start range, metres")
         for y in self.ys:
@@ -204,13 +205,15 @@ def evaluate(args: EvaluateArgs) -> int:
     out = args.out or ((Path(args.model) / "eval") if model_path and run_cfg and Path(args.model).is_dir()
                        else Path("runs/eval"))
     out.mkdir(parents=True, exist_ok=True)
-    base = env_config_from_dict(run_cfg["env_config"]) if run_cfg else EnvConfig()
-    if args.appearance is not None:
-        base = replace(base, appearance=args.appearance)
+    base, seeing = (configs_from_dict(run_cfg["env_config"], run_cfg.get("perception")) if run_cfg
+                    else (EnvConfig(), PerceptionConfig()))
+    env_fields, perception_fields = split_overrides(args.overrides(), "rl evaluate")
+    base, seeing = replace(base, **env_fields), replace(seeing, **perception_fields)
     detector = args.detector or run_cfg.get("args", {}).get("detector")
     modes = [m for m in args.modes if m == "oracle" or detector is not None]
     # detector mode's spec, once: also the rollout GIF's (the colour stand-in without a detector)
-    seen = resolve_spec(replace(base, source="detector"), detector or COLOUR) if (detector or args.gif) else None
+    seen = (resolve_spec(base, detector or COLOUR, perception=replace(seeing, source="detector"))
+            if (detector or args.gif) else None)
     looks_from = seen.looks_from if seen is not None else "full"
 
     if args.striker:
@@ -231,7 +234,7 @@ def evaluate(args: EvaluateArgs) -> int:
     results: dict[str, list[dict[str, Any]]] = {}
     try:
         for mode in modes:
-            spec = resolve_spec(replace(base, source=mode), detector,  # type: ignore[arg-type]
+            spec = resolve_spec(base, detector, perception=replace(seeing, source=mode),  # type: ignore[arg-type]
                                 looks=seen.looks if seen is not None else None)
             venv = make_vec_env(spec, args.n_envs, args.seed, "dummy" if mode == "oracle" else args.vec)
             try:
@@ -267,7 +270,7 @@ def evaluate(args: EvaluateArgs) -> int:
         if episodes_csv.is_file():
             plot_training(episodes_csv, out / "fig8_training.png")
     plot_success_vs_y(results, out / "fig9_success_vs_y.png")
-    _pictures(args, policies, base, seen, out)
+    _pictures(args, policies, base, replace(seeing, source="oracle"), seen, out)
     write_json(out / "metrics.json", metrics, indent=2, default=str)
     atomic_write(out / "report.md", _report(metrics))
     print(_report(metrics))
@@ -286,15 +289,15 @@ def _play(env: Recorder, policy: Policy, seed: int, y: float) -> dict[str, list[
     return env.trace
 
 
-def _pictures(args: EvaluateArgs, policies: dict[str, Policy], base: EnvConfig, seen: RunSpec | None,
-              out: Path) -> None:
+def _pictures(args: EvaluateArgs, policies: dict[str, Policy], base: EnvConfig, oracle: PerceptionConfig,
+              seen: RunSpec | None, out: Path) -> None:
     """Trajectory figure (Figs. 10-11) and the rollout GIF, from the first policy; ``seen``:
     detector mode's spec (its env's perception holds the detector that draws the detections)."""
     name, policy = next(iter(policies.items()))
     seeing = make_env(seen) if seen is not None else None
     detector = seeing.perception.source.detector if seeing is not None else None  # type: ignore[attr-defined]
     try:
-        env = Recorder(make_env(resolve_spec(replace(base, source="oracle"))), frames=detector is not None,
+        env = Recorder(make_env(resolve_spec(base, perception=oracle)), frames=detector is not None,
                        detector=detector)
         try:
             traces = []

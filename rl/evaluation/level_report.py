@@ -15,7 +15,7 @@ Protocols:
 Every condition is ``--episodes`` seeded episodes (the same starts for every policy) with a
 95% Wilson interval. The perceiving columns (``--detector``) are each source (``--sources``)
 under each camera model (``--calibrations``: scene, nominal, frame), the same seeds for all. The tolerance curves inject a per-episode bias
-and a per-observation noise into both estimates in oracle mode (``rl.env.config.EstimateNoise``)
+and a per-observation noise into both estimates in oracle mode (``rl.perception.config.EstimateNoise``)
 and mark the detector's own error, measured in the loop against the simulator.
 """
 
@@ -39,7 +39,6 @@ from armstrike import (
     read_json,
     write_json,
 )
-from rl.env.config import EstimateNoise
 from rl.evaluation.evaluate import summarise
 from rl.evaluation.level_text import report_text
 from rl.evaluation.plots import (
@@ -49,6 +48,8 @@ from rl.evaluation.plots import (
     plot_success_vs_y,
 )
 from rl.evaluation.rollouts import Policy, run_episodes
+from rl.perception.config import EstimateNoise, recorded_perception
+from rl.perception.options import PerceptionArgs
 from rl.policies.aim_striker import LandingModel
 from rl.policies.baselines import NoAimPusher, RandomPolicy, scripted_for
 from rl.policies.saved import policy_for
@@ -72,8 +73,10 @@ FIG9_YS = (0.005, 0.01, 0.02, 0.05, 0.1)
 
 
 @dataclass(frozen=True)
-class LevelReportArgs:
-    """Evaluate every baseline and PPO on a level with both protocols; write report.md."""
+class LevelReportArgs(PerceptionArgs):
+    """Evaluate every baseline and PPO on a level with both protocols; write report.md. The
+    perception options (the shared group, rl.perception.options) set the perceiving rows
+    (with --detector; --latency-frames every row); the camera models are --calibrations'."""
 
     level: str = "BucketStrikeAim"
     """The level's id prefix (its -Oracle-v0 and -Detector-v0 ids)."""
@@ -84,21 +87,12 @@ class LevelReportArgs:
     fig9_runs: tuple[Path, ...] = ()
     """PPO run folders (or checkpoints) trained at the fixed start (the paper's Fig. 9
     protocol), one per seed."""
-    detector: str | None = None
-    """A vision checkpoint (or "colour") for the perceiving rows (None: oracle rows only)."""
     sources: tuple[str, ...] = ("detector",)
     """With --detector: the perceiving sources, "detector" (every frame detected) and/or
     "tracker" (the frames through the 3-D ball tracker)."""
     calibrations: tuple[str, ...] = ("scene", "nominal", "frame")
     """With --detector: each perceiving row under each camera model: "scene" (calibrated from
     the frame each episode), "nominal" (the rig's, the stress case), "frame" (the exact camera)."""
-    sensor_px: int = 0
-    """With --detector: the sensor's native resolution for the reads of rl.perception.native
-    (0: the acquisition frame alone)."""
-    native_detector: str | None = None
-    """With --sensor-px and a checkpoint: the network trained at that resolution."""
-    window_detector: str | None = None
-    """Tracker rows: a lighter checkpoint that segments the acquisition frame's windows."""
     episodes: int = 300
     """Episodes per condition."""
     ys: tuple[float, ...] = FIG9_YS
@@ -113,8 +107,6 @@ class LevelReportArgs:
     """Per-episode bias on both estimates, random directions, millimetres."""
     sigmas_mm: tuple[float, ...] = (0.0, 2.0, 5.0, 10.0)
     """Per-observation noise sigma on both estimates, millimetres."""
-    latency_frames: int = 0
-    """Perception latency of every condition (0 or 1 frame)."""
     error_episodes: int = 100
     """Resets over which the detector's in-loop error is measured (with --detector)."""
     seed: int = 2024
@@ -139,6 +131,10 @@ class LevelReportArgs:
     """Show a progress bar."""
 
     def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.calibration is not None:
+            raise UserError(f"--calibration {self.calibration}: the level report runs each of --calibrations: give "
+                            f"--calibrations {self.calibration}")
         check_at_least("--episodes", self.episodes)
         if not self.ys or not self.pusher_speeds:
             raise UserError("--ys and --pusher-speeds: give at least one value each")
@@ -152,7 +148,6 @@ class LevelReportArgs:
             check_range("--biases-mm", b, 0)
         for s in self.sigmas_mm:
             check_range("--sigmas-mm", s, 0)
-        check_choice("--latency-frames", self.latency_frames, (0, 1))
         check_at_least("--error-episodes", self.error_episodes)
         check_at_least("--seed", self.seed, 0)
         check_at_least("--n-envs", self.n_envs)
@@ -162,7 +157,6 @@ class LevelReportArgs:
             check_choice("--calibrations", c, ("scene", "nominal", "frame"))
         if self.detector is not None and not (self.sources and self.calibrations):
             raise UserError("--sources and --calibrations: give at least one each with --detector")
-        check_at_least("--sensor-px", self.sensor_px, 0)
         if self.target_success is not None:
             check_range("--target-success", self.target_success, 0, 1)
         if self.step_budget is not None:
@@ -184,7 +178,7 @@ def _ppo(run: Path, best: bool, allow_pickle: bool) -> tuple[Policy, dict[str, A
     info = {k: cfg.get(k) for k in ("env_id", "wall_time_s", "seed", "init_from", "init_timesteps", "cpu", "commit")}
     info["algo"] = cfg.get("args", {}).get("algo", "ppo")
     info |= {"run": str(path), "timesteps": int(model.num_timesteps), "env_config": cfg.get("env_config", {}),
-             "shaping": cfg.get("args", {}).get("shaping")}
+             "perception": recorded_perception(cfg), "shaping": cfg.get("args", {}).get("shaping")}
     if path.parent.name == "checkpoints":
         info["wall_time_s"] = None  # config.json's wall time is the run's when it last stopped
     return model, info
@@ -205,9 +199,7 @@ class _Evaluator:
             for source in args.sources:
                 for c in args.calibrations:
                     self.specs[perceiving_mode(source, c)] = resolve_spec(
-                        f"{args.level}-{source.title()}-v0", args.detector, latency_frames=args.latency_frames,
-                        calibration=c, sensor_px=args.sensor_px, native_detector=args.native_detector,
-                        window_detector=args.window_detector)
+                        f"{args.level}-{source.title()}-v0", args.detector, **args.overrides(), calibration=c)
         self.perceiving = [m for m in self.specs if m != "oracle"]
         self.looks_from = self.specs[self.perceiving[0]].looks_from if self.perceiving else None
         if self.perceiving:  # the control: the perceiving scenes (looks, solid distractors), no perception
@@ -219,7 +211,7 @@ class _Evaluator:
         key = (mode, noise)
         if key not in self._venvs:
             spec = self.specs[mode]
-            spec = replace(spec, config=replace(spec.config, noise=noise))
+            spec = replace(spec, perception=replace(spec.perception, noise=noise))
             self._venvs[key] = make_vec_env(spec, self.args.n_envs, self.args.seed,
                                             "pool" if self.args.n_envs > 1 else "dummy")
         return self._venvs[key]
@@ -400,7 +392,7 @@ def level_report(args: LevelReportArgs) -> int:
         if args.detector:
             # the reset's read is the same whatever the source (the tracker's first estimate is the
             # detection itself): measured once per calibration, under the first source's mode
-            first = {ev.specs[m].config.calibration: m for m in reversed(ev.perceiving)}
+            first = {ev.specs[m].perception.calibration: m for m in reversed(ev.perceiving)}
             metrics["detector_error"] = {m: _detector_errors(ev, m, args.error_episodes)
                                          for m in ev.perceiving if m in first.values()}
         if args.tolerance_episodes:

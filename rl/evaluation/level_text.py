@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from rl.env.config import EstimateNoise
+from rl.perception.config import EstimateNoise
 
 __all__ = ["cell", "report_text", "seeds_cell"]
 
@@ -94,7 +94,7 @@ def report_text(m: dict[str, Any]) -> str:
         for t in m["training"]:
             start = (f", fine-tuned from {t['init_from']} ({t['init_timesteps']} steps before)"
                      if t.get("init_from") else "")
-            noise = t.get("env_config", {}).get("noise") or {}
+            noise = (t.get("perception") or t.get("env_config") or {}).get("noise") or {}
             noisy = _noise_words(noise)
             wall = (f"{t['wall_time_s']:.0f} s ({t['timesteps'] / t['wall_time_s']:.0f} steps/s), "
                     if t.get("wall_time_s") and t.get("timesteps") else "")
@@ -154,7 +154,7 @@ def report_text(m: dict[str, Any]) -> str:
 
 
 def _noise_words(noise: Any) -> str:
-    """A training line's estimate noise (its ``env_config.noise``), "" where there is none."""
+    """A training line's estimate noise (its ``perception.noise``), "" where there is none."""
     try:
         model = EstimateNoise(**noise)
     except TypeError:  # not a model this code knows: as it is

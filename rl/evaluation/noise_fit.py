@@ -1,4 +1,4 @@
-"""``python -m rl fit-noise``: fit the estimate-noise model (:class:`~rl.env.config.EstimateNoise`)
+"""``python -m rl fit-noise``: fit the estimate-noise model (:class:`~rl.perception.config.EstimateNoise`)
 to a perception's measured residuals on a level, for ``rl train --noise-from`` to train through.
 
 Each episode is a seeded reset of the level's perceiving id, driven by the scripted striker on
@@ -12,7 +12,7 @@ table plane. The model has two parts per object, as the env injects them:
   about their episode's mean;
 - **the tails** (unless ``--no-tails``): :data:`QUANTILES` quantiles of the episode means' lengths
   and of the residuals' lengths about them, which the env draws from instead of the two figures;
-  a quantile over :data:`~rl.env.config.NOISE_MAX_M` (a gross misread) is kept at that bound.
+  a quantile over :data:`~rl.perception.config.NOISE_MAX_M` (a gross misread) is kept at that bound.
   Perception's errors are heavy-tailed (a rare episode's offset is many times the median one),
   and a fixed length and a Gaussian leave that out.
 
@@ -44,10 +44,11 @@ from armstrike import (
     progress,
     write_json,
 )
-from rl.env.config import NOISE_MAX_M, EstimateNoise
+from rl.perception.config import NOISE_MAX_M, EstimateNoise
+from rl.perception.options import PerceptionArgs
 from rl.policies.aim_striker import LandingModel
 from rl.policies.baselines import scripted_for
-from rl.registry import ENV_IDS
+from rl.registry import ENV_IDS, perception_config_for
 from rl.spec import resolve_spec
 from rl.vec.factory import make_env
 
@@ -67,25 +68,16 @@ policy no longer aims from it)."""
 
 
 @dataclass(frozen=True)
-class FitNoiseArgs:
+class FitNoiseArgs(PerceptionArgs):
     """Fit the estimate-noise model (a per-episode bias and per-observation noise) to a
-    perception's residuals on a level; write it for `rl train --noise-from`."""
+    perception's residuals on a level; write it for `rl train --noise-from`. The perception is
+    --source's id with the perception options (the shared group,
+    rl.perception.options; --detector is needed)."""
 
-    detector: str
-    """A vision checkpoint (or "colour") the perception runs."""
     level: str = "BucketStrikeAim"
     """The level's id prefix."""
     source: str = "detector"
     """The perceiving source: "detector" or "tracker"."""
-    calibration: str = "scene"
-    """The camera model: "scene" (calibrated from the frame each episode), "nominal", "frame"."""
-    sensor_px: int = 0
-    """The sensor's native resolution for the reads of rl.perception.native (0: the acquisition
-    frame alone)."""
-    native_detector: str | None = None
-    """With --sensor-px and a checkpoint: the network trained at that resolution."""
-    window_detector: str | None = None
-    """Tracker source: a lighter checkpoint that segments the acquisition frame's windows."""
     episodes: int = 100
     """Seeded episodes, each driven by the scripted striker through the perception."""
     seed: int = 60_000
@@ -101,10 +93,11 @@ class FitNoiseArgs:
     """Show a progress bar."""
 
     def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.detector is None:
+            raise UserError("fit-noise needs --detector: a vision checkpoint folder (or \"colour\") whose residuals to fit")
         check_choice("--source", self.source, ("detector", "tracker"))
-        check_choice("--calibration", self.calibration, ("scene", "nominal", "frame"))
         check_choice("--weigh", self.weigh, WEIGHS)
-        check_at_least("--sensor-px", self.sensor_px, 0)
         check_at_least("--episodes", self.episodes, 2, hint="the bias is a spread over episodes")
         check_at_least("--seed", self.seed, 0)
         env_id = f"{self.level}-{self.source.title()}-v0"
@@ -212,9 +205,7 @@ def _bin_label(row: dict[str, Any]) -> str:
 def _episodes(args: FitNoiseArgs) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray], int]:
     """Each episode's ball residuals (at rest) with the tip's distance to the ball at each, its
     bucket residuals, and the episodes the striker scored."""
-    spec = resolve_spec(f"{args.level}-{args.source.title()}-v0", args.detector, calibration=args.calibration,
-                        sensor_px=args.sensor_px, native_detector=args.native_detector,
-                        window_detector=args.window_detector)
+    spec = resolve_spec(f"{args.level}-{args.source.title()}-v0", args.detector, **args.overrides())
     if spec.detector is not None:
         spec = replace(spec, detector=replace(spec.detector, device="cpu"))
     env = make_env(spec)
@@ -251,11 +242,7 @@ def _episodes(args: FitNoiseArgs) -> tuple[list[np.ndarray], list[np.ndarray], l
 
 def command_line(args: FitNoiseArgs) -> str:
     """The command that reproduces ``args``' fit."""
-    words = ["python", "-m", "rl", "fit-noise", "--detector", args.detector, "--level", args.level, "--source",
-             args.source, "--calibration", args.calibration, "--sensor-px", str(args.sensor_px)]
-    for option, value in (("--native-detector", args.native_detector), ("--window-detector", args.window_detector)):
-        if value is not None:
-            words += [option, value]
+    words = ["python", "-m", "rl", "fit-noise", "--level", args.level, "--source", args.source, *args.option_words()]
     return shlex.join(words + ["--episodes", str(args.episodes), "--seed", str(args.seed), "--out", str(args.out)]
                       + ([] if args.tails else ["--no-tails"])
                       + ([] if args.weigh == "observation" else ["--weigh", args.weigh]))
@@ -288,11 +275,13 @@ def fit_noise(args: FitNoiseArgs) -> int:
         args.out.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise UserError(f"--out {args.out}: cannot create its folder: {exc.strerror}") from exc
+    env_id = f"{args.level}-{args.source.title()}-v0"
     write_json(args.out, {"noise": {k: v for k, v in asdict(noise).items() if v != ()},  # no empty tails
                           "ball": ball, "bucket": bucket,
                           "striker_success_rate": scored / args.episodes,
                           "perception": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(args).items()
-                                         if k not in ("out", "progress", "tails", "weigh")},
+                                         if k not in ("out", "progress", "tails", "weigh")}
+                          | {"calibration": args.calibration or perception_config_for(env_id).calibration},
                           "command": command_line(args), "cpu": cpu_model(), "commit": commit()}, indent=2)
     for name, d in (("ball", ball), ("bucket", bucket)):
         clipped = d["bias_quantiles_clipped"] + d["jitter_quantiles_clipped"]

@@ -27,7 +27,7 @@ from rl.evaluation.plots import plot_success_curves
 from rl.evaluation.rollouts import run_episodes, wilson_interval
 from rl.policies.aim_striker import DEFAULT_MODEL_PATH, AimStriker, LandingModel, geometry_key
 from rl.policies.baselines import scripted_for
-from rl.registry import ENV_IDS, env_config_for, task_for
+from rl.registry import ENV_IDS, perception_config_for, task_for
 from rl.spec import resolve_spec
 from rl.vec.factory import make_vec_env
 
@@ -195,7 +195,7 @@ def _fit(args: ScanArgs, model_path: Path) -> LandingModel:
 
 def scan(args: ScanArgs) -> int:
     """Run the landing scan, fit and write the model (unless ``--no-fit``), then the tolerance curves."""
-    if args.env not in ENV_IDS or env_config_for(args.env).source != "oracle":
+    if args.env not in ENV_IDS or perception_config_for(args.env).source != "oracle":
         raise UserError(f"--env {args.env}: pass an oracle id of a level with a landing model "
                         "(BucketStrikeAim-Oracle-v0)")
     if args.fit and task_for(args.env).name != "aim":

@@ -17,6 +17,7 @@ import numpy as np
 
 from rl.env.config import EnvConfig
 from rl.env.core import BucketStrikeEnv
+from rl.perception.config import PerceptionConfig
 from rl.perception.detectors import DetectorSpec
 from rl.policies.striker import ScriptedStriker
 from rl.spec import resolve_spec
@@ -27,7 +28,7 @@ __all__ = ["bench_detector", "bench_oracle", "bench_tracker", "bench_tracking_st
 
 def bench_oracle(steps: int, policy: str, seed: int = 0) -> float:
     """Oracle-mode env steps per second of one env in this process (``policy``: random or striker)."""
-    env = BucketStrikeEnv(EnvConfig(source="oracle"))  # the oracle's observation: no perception wrapper
+    env = BucketStrikeEnv(EnvConfig())  # the oracle's observation: no perception wrapper
     striker = ScriptedStriker.for_env(env)
     rng = np.random.default_rng(np.random.SeedSequence(seed))
     try:
@@ -44,11 +45,13 @@ def bench_oracle(steps: int, policy: str, seed: int = 0) -> float:
 
 
 def bench_detector(steps: int, n_envs: int, detector: str | DetectorSpec, seed: int = 0, detect_every: int = 1,
-                   appearance: str = "full", vec: VecKind = "pool", backend: str = "torch") -> float:
-    """Detector-mode env steps per second (all envs together), random actions."""
-    cfg = EnvConfig(source="detector", detect_every=detect_every, appearance=appearance,
-                    detector_backend=backend)
-    venv = make_vec_env(resolve_spec(cfg, detector), n_envs, seed, vec)
+                   appearance: str | None = "full", vec: VecKind = "pool", backend: str = "torch",
+                   overrides: dict[str, Any] | None = None) -> float:
+    """Detector-mode env steps per second (all envs together), random actions; ``overrides``: more
+    :class:`~rl.perception.config.PerceptionConfig` fields (the camera model, the latency)."""
+    seeing = PerceptionConfig(source="detector", detect_every=detect_every, detector_backend=backend,
+                              **(overrides or {}))
+    venv = make_vec_env(resolve_spec(EnvConfig(appearance=appearance), detector, perception=seeing), n_envs, seed, vec)
     rng = np.random.default_rng(np.random.SeedSequence(child_seeds(seed, 1)[0]))
     try:
         venv.reset()
@@ -73,7 +76,7 @@ def bench_tracker(n_envs: int, detector: str | DetectorSpec, window_px: int, see
     if given). ``source="Oracle"`` steps the same envs without perception. Returns env
     steps/s (all envs together) and the share of steps that rendered only a window.
     ``profiler`` (a :class:`cProfile.Profile`), if given, runs over the timed steps only;
-    ``overrides``: more :class:`EnvConfig` fields of the perceiving envs (the native reads')."""
+    ``overrides``: more :class:`~rl.perception.config.PerceptionConfig` fields of the perceiving envs (the native reads')."""
     more = (overrides or {}) if source != "Oracle" else {}
     spec = resolve_spec(f"BucketStrikeAim-{source}-v0", detector, window_px=window_px, detector_backend=backend,
                         window_detector=window_detector, **more)

@@ -1,4 +1,4 @@
-"""Calibration from the scene (``EnvConfig.calibration="scene"``): each episode's camera from
+"""Calibration from the scene (``PerceptionConfig.calibration="scene"``): each episode's camera from
 the table's markers in the frame the sensor renders at reset anyway.
 
 :class:`SceneCalibrator` joins a level's markers (their world positions, from

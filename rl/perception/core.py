@@ -51,7 +51,7 @@ class View:
             tracker's fast path) and ``K`` the window's (:func:`kinematics.window_intrinsics`);
             None: the full frame.
         native: the sensor at its native resolution, to read regions of interest from
-            (:class:`~rl.perception.native.NativeSensor`; ``EnvConfig.sensor_px``); None: none.
+            (:class:`~rl.perception.native.NativeSensor`; ``PerceptionConfig.sensor_px``); None: none.
     """
 
     ball_xyz: np.ndarray

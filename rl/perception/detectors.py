@@ -37,7 +37,7 @@ class DetectorSpec:
         window: a lighter checkpoint that segments the tracker's windows, or None.
         device: torch device of the checkpoint ("auto" picks).
         native: a checkpoint trained at the sensor's native resolution, for the reads of
-            :mod:`rl.perception.native` (``EnvConfig.native_detector``), or None.
+            :mod:`rl.perception.native` (``PerceptionConfig.native_detector``), or None.
         tracker_noise: the tracker's noise fitted to the checkpoint (its ``tracker.json``),
             laid over the tracker's config in tracker mode; None: the defaults.
     """

@@ -19,9 +19,8 @@ import gymnasium as gym
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from armstrike import UserError
-from rl.env.config import EnvConfig
 from rl.env.observation import ObservationLayout
-from rl.env.tasks import task_class
+from rl.perception.config import PerceptionConfig
 from rl.perception.core import (
     DetectorSource,
     LastEstimateFilter,
@@ -32,7 +31,7 @@ from rl.perception.core import (
 from rl.perception.detectors import DetectorSpec, load_detector, load_native_detector
 from rl.perception.native import NativeReads
 from rl.perception.tracking import TrackerFilter, tracker_config_for
-from rl.perception.wrappers import PerceptionVecEnv, PerceptionWrapper, Sensor
+from rl.perception.wrappers import OracleSight, PerceptionVecEnv, PerceptionWrapper, Sensor
 from sim import SceneConfig
 
 __all__ = ["EnvWrapper", "VecWrapper", "make_perception", "perceive", "perceive_vec", "wrappers_for"]
@@ -43,8 +42,9 @@ VecWrapper = Callable[[DummyVecEnv], VecEnv]
 """Wraps a ``DummyVecEnv`` of sensed envs."""
 
 
-def make_perception(config: EnvConfig, scene: SceneConfig, layout: ObservationLayout, detector: DetectorSpec | None,
-                    n_envs: int = 1) -> Perception:
+def make_perception(config: PerceptionConfig, scene: SceneConfig, layout: ObservationLayout,
+                    detector: DetectorSpec | None, n_envs: int = 1, image_size_px: int = 128,
+                    rolling_start: bool = False) -> Perception:
     """The :class:`Perception` of ``config.source`` for ``n_envs`` envs.
 
     Args:
@@ -55,22 +55,25 @@ def make_perception(config: EnvConfig, scene: SceneConfig, layout: ObservationLa
         layout: the task's observation layout.
         detector: the detector (None in oracle mode).
         n_envs: envs served.
+        image_size_px: the acquisition frame's side, pixels (the env's ``image_size_px``).
+        rolling_start: the level's ball rolls at reset (its task's ``rolls_at_reset``: the
+            tracker starts without a rest prior).
     """
     priors = nominal_priors(scene)
     if config.source == "oracle":
         return Perception(OracleSource(), layout, priors, n_envs)
     if detector is None:
         raise UserError(f"source={config.source!r} needs a detector: a vision checkpoint folder or \"colour\"")
-    native = (NativeReads(load_native_detector(detector, scene, config.image_size_px), config.native_ball_px,
+    native = (NativeReads(load_native_detector(detector, scene, image_size_px), config.native_ball_px,
                           config.native_bucket_px) if config.sensor_px else None)
-    source = DetectorSource(load_detector(detector, scene, config.image_size_px), native)
+    source = DetectorSource(load_detector(detector, scene, image_size_px), native)
     make_filter: Any = LastEstimateFilter
     if config.source == "tracker":
         # the world's ball is the one the env uses (rl's looks never resize it; the looks' radii are
         # datagen's): the tracker is told its radius, as a rig knows its ball
         radius = scene.ball.radius
         tracker = replace(tracker_config_for(scene, (radius, radius)),
-                          rolling_start=task_class(config.task).rolls_at_reset)
+                          rolling_start=rolling_start)
         if detector.tracker_noise:  # fitted to the network (vision fit-tracker)
             tracker = replace(tracker, **detector.tracker_noise)
         make_filter = partial(TrackerFilter, tracker, window_px=config.window_px)
@@ -78,17 +81,21 @@ def make_perception(config: EnvConfig, scene: SceneConfig, layout: ObservationLa
     return Perception(source, layout, priors, n_envs, make_filter, post_top_z=top)
 
 
-def perceive(env: gym.Env, config: EnvConfig, detector: DetectorSpec | None) -> gym.Env:
+def _for(env: Any, config: PerceptionConfig, detector: DetectorSpec | None, n_envs: int = 1) -> Perception:
+    """The perception of ``n_envs`` envs like ``env`` (a :class:`~rl.env.core.BucketStrikeEnv`)."""
+    return make_perception(config, env.scene, env.task.layout, detector, n_envs, env.config.image_size_px,
+                           env.task.rolls_at_reset)
+
+
+def perceive(env: gym.Env, config: PerceptionConfig, detector: DetectorSpec | None) -> gym.Env:
     """``env`` wrapped in its perception (:class:`PerceptionWrapper`); in oracle mode without
-    estimate noise or latency, ``env`` itself (its observation is the oracle's already)."""
+    estimate noise or latency, :class:`OracleSight` (the env's observation is the oracle's already)."""
     if config.source == "oracle" and not config.noise.active and not config.latency_frames:
-        return env
-    base = env.unwrapped
-    perception = make_perception(config, base.scene, base.task.layout, detector)  # type: ignore[attr-defined]
-    return PerceptionWrapper(env, config, perception)
+        return OracleSight(env)
+    return PerceptionWrapper(env, config, _for(env.unwrapped, config, detector))
 
 
-def perceive_vec(venv: DummyVecEnv, config: EnvConfig, detector: DetectorSpec | None) -> VecEnv:
+def perceive_vec(venv: DummyVecEnv, config: PerceptionConfig, detector: DetectorSpec | None) -> VecEnv:
     """A ``DummyVecEnv`` of sensed envs perceived in one batch per step (:class:`PerceptionVecEnv`).
 
     Raises:
@@ -96,18 +103,15 @@ def perceive_vec(venv: DummyVecEnv, config: EnvConfig, detector: DetectorSpec | 
     """
     if config.noise.active:
         raise UserError("estimate noise is drawn per env: use oracle mode or vec='subproc' (one perception per env)")
-    base = venv.envs[0].unwrapped
-    perception = make_perception(config, base.scene, base.task.layout, detector,  # type: ignore[attr-defined]
-                                 venv.num_envs)
-    return PerceptionVecEnv(venv, perception)
+    return PerceptionVecEnv(venv, _for(venv.envs[0].unwrapped, config, detector, venv.num_envs))
 
 
-def wrappers_for(config: EnvConfig, detector: DetectorSpec | None,
+def wrappers_for(config: PerceptionConfig, detector: DetectorSpec | None,
                  batched: bool = False) -> tuple[EnvWrapper, VecWrapper | None]:
     """A run's perception as wrappers, for the vectorising step to apply.
 
     Args:
-        config: the env config (``source``, perception's settings).
+        config: the perception config (``source`` and its settings).
         detector: the detector (None in oracle mode).
         batched: detector and tracker modes: a vector env perceives its envs in one batch.
 

@@ -2,7 +2,7 @@
 
 The acquisition frame (``EnvConfig.image_size_px``, 128 px: 5 mm a pixel on the ``aim``
 level's table) finds the ball and the bucket. A real rig's sensor has more pixels than that
-frame (``EnvConfig.sensor_px``, e.g. 512) and reads out a region of interest where it needs
+frame (``PerceptionConfig.sensor_px``, e.g. 512) and reads out a region of interest where it needs
 precision. :class:`NativeReads` does that for every full frame: around each object found,
 a window of the sensor at its native resolution (:class:`NativeSensor`, which renders it
 pixel for pixel as the full-resolution frame would show it), segmented by a network trained

@@ -1,5 +1,6 @@
 """Perception as wrappers: a :class:`gymnasium.Wrapper` for one env, a ``VecEnvWrapper`` for many.
 
+- :class:`OracleSight` (one env): the oracle's observation as the env makes it, and what it saw;
 - :class:`Sensor` (one env): what perception gets of each observation, as ``info["view"]``:
   the frame rendered at every reset and every ``detect_every``-th step (a window around the
   tracked ball once the tracker asks for one), with the camera the detector is told
@@ -22,13 +23,30 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnvWrapper
 
 from armstrike import UserError
 from kinematics import window_intrinsics
-from rl.env.config import EnvConfig, EstimateNoise
 from rl.env.core import BucketStrikeEnv
 from rl.perception.calibration import SceneCalibrator
+from rl.perception.config import EstimateNoise, PerceptionConfig
 from rl.perception.core import Job, Perception, View
 from rl.perception.native import NativeSensor, native_intrinsics, native_window
 
-__all__ = ["EstimateNoiser", "PerceptionVecEnv", "PerceptionWrapper", "Sensor", "find_sensor"]
+__all__ = ["ORACLE_INFO", "EstimateNoiser", "OracleSight", "PerceptionVecEnv", "PerceptionWrapper", "Sensor",
+           "find_sensor"]
+
+ORACLE_INFO = {"detected": False, "window": False, "ball_found": True, "bucket_found": True}
+"""What the oracle saw, in every ``info``: found, from no frame and no window."""
+
+
+class OracleSight(gym.Wrapper):
+    """The oracle's perception where it changes nothing in the observation (no estimate noise, no
+    latency): the env's own observation, and :data:`ORACLE_INFO` in each ``info``."""
+
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        return obs, info | ORACLE_INFO
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, reward, terminated, truncated, info | ORACLE_INFO
 
 
 class Sensor(gym.Wrapper):
@@ -48,7 +66,7 @@ class Sensor(gym.Wrapper):
             without markers.
     """
 
-    def __init__(self, env: gym.Env, config: EnvConfig) -> None:
+    def __init__(self, env: gym.Env, config: PerceptionConfig) -> None:
         super().__init__(env)
         if config.latency_frames not in (0, 1):
             raise UserError(f"latency_frames={config.latency_frames}: use 0 or 1")
@@ -63,9 +81,10 @@ class Sensor(gym.Wrapper):
         self._native_sensor: NativeSensor | None = None
         """With ``sensor_px``: the sensor at native resolution with the told camera, this episode's."""
         self.sensor_px = int(config.sensor_px)
-        if self.sensor_px and self.sensor_px <= config.image_size_px:
+        frame_px = self.base.config.image_size_px
+        if self.sensor_px and self.sensor_px <= frame_px:
             raise UserError(f"sensor_px={config.sensor_px}: the native resolution must exceed the "
-                            f"acquisition frame's image_size_px={config.image_size_px} (0: no native reads)")
+                            f"acquisition frame's image_size_px={frame_px} (0: no native reads)")
         self._K_native = self.base.camera_at(self.sensor_px).K if self.sensor_px else None
         self.native_window_px = int(config.native_window_px)
         self.next_box: tuple[int, int, int, int] | None = None
@@ -134,7 +153,7 @@ class Sensor(gym.Wrapper):
 
 class EstimateNoiser:
     """One env's injected estimate error: a per-episode bias and per-observation noise in the
-    table plane (:class:`~rl.env.config.EstimateNoise`), of fixed length and Gaussian, or with
+    table plane (:class:`~rl.perception.config.EstimateNoise`), of fixed length and Gaussian, or with
     lengths drawn from the model's quantiles.
 
     Its generator comes from the env's at each reset (one draw, only when the noise is
@@ -193,7 +212,7 @@ class PerceptionWrapper(Sensor):
         perception: the source and the filter (tracker mode: it asks for the windows).
     """
 
-    def __init__(self, env: gym.Env, config: EnvConfig, perception: Perception) -> None:
+    def __init__(self, env: gym.Env, config: PerceptionConfig, perception: Perception) -> None:
         super().__init__(env, config)
         self.perception = perception
         self.noiser = EstimateNoiser(config.noise) if config.noise.active else None

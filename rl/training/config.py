@@ -10,9 +10,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
-from armstrike import UserError, check_at_least, check_choice, check_finite, check_range
-from rl.env.config import EstimateNoise, Shaping
-from rl.registry import ENV_IDS, env_config_for
+from armstrike import UserError, check_at_least, check_finite, check_range
+from rl.env.config import Shaping
+from rl.perception.config import EstimateNoise
+from rl.perception.options import PerceptionArgs
+from rl.registry import ENV_IDS, perception_config_for
 from rl.vec.factory import VecKind
 
 __all__ = ["ALGOS", "DEFAULT_TIMESTEPS", "Algo", "Normalize", "OffPolicyConfig", "PPOConfig", "TrainArgs"]
@@ -139,16 +141,15 @@ class OffPolicyConfig:
 
 
 @dataclass(frozen=True)
-class TrainArgs:
-    """Train PPO (or SAC, TQC) on a BucketStrike env and write a run folder."""
+class TrainArgs(PerceptionArgs):
+    """Train PPO (or SAC, TQC) on a BucketStrike env and write a run folder. The perception options
+    (the shared group, rl.perception.options) set a -Detector-v0 or -Tracker-v0 id's perception."""
 
     env: str = "BucketStrike-Oracle-v0"
     """Env id (one of rl.ENV_IDS)."""
     algo: Algo = "ppo"
     """The algorithm: "ppo" (the paper's; --ppo.*), "sac" or "tqc" (off-policy; --sac.*). Its
     recipe file is rl/hyperparams/ALGO.yml."""
-    detector: str | None = None
-    """Detector for detector-mode envs: a vision checkpoint or "colour" (the built-in stand-in)."""
     total_timesteps: int | None = None
     """Environment steps to train for, in all (a resumed run's earlier steps included); None:
     400,000, or with --resume the run's own total."""
@@ -200,21 +201,6 @@ class TrainArgs:
     """A truncated episode without contact also pays phase 2's reward for the ball where it lies
     (RewardConfig.no_contact_final): never striking then scores no better than a strike that
     left the ball in place; off, the paper's reward, a policy may settle on hovering."""
-    sensor_px: int = 0
-    """Detector and tracker modes: the sensor's native resolution for the reads of
-    rl.perception.native (0: the acquisition frame alone), as `rl level-report --sensor-px`."""
-    native_detector: str | None = None
-    """With --sensor-px: the checkpoint trained at that resolution."""
-    window_detector: str | None = None
-    """Tracker mode: a lighter checkpoint that segments the acquisition frame's windows."""
-    detect_every: int = 1
-    """Detector mode: detect at every reset and every k-th step (1: every step, the paper's)."""
-    latency_frames: int = 0
-    """Perception latency: 1 gives each observation the estimate from the previous frame."""
-    appearance: str | None = None
-    """Detector mode's look at reset: a preset of sim.randomization ("none", "light", "full":
-    textures, light, camera pose and FOV, distractors) or a JSON config file; None: the
-    detector's own training-set config (from its checkpoint; "none" for --detector colour)."""
     eval_freq: int = 25_000
     """Evaluate every this many env steps (at least --n-envs)."""
     eval_episodes: int = 40
@@ -231,7 +217,7 @@ class TrainArgs:
     noise_from: Path | None = None
     """Train through the noise model in this JSON file (`rl fit-noise`'s output, a fit to a
     perception's measured residuals) instead of --noise.*, read when the run starts; config.json
-    records the model it read in env_config.noise."""
+    records the model it read in perception.noise."""
     noise_scale: float = 1.0
     """With --noise-from: multiply every part of the model by this (a margin for the tails that a
     fixed-length bias leaves out)."""
@@ -254,6 +240,7 @@ class TrainArgs:
         return EstimateNoise.read(self.noise_from).scaled(self.noise_scale)
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if self.resume is not None and self.init_from is not None:
             raise UserError("pass --resume RUN (continue a run) or --init-from RUN (start a new one from its "
                             "policy), not both")
@@ -274,9 +261,6 @@ class TrainArgs:
         if self.noise_from is not None and self.noise.active:
             raise UserError("pass --noise-from FILE or --noise.*, not both")
         self.noise.check("--noise")
-        check_at_least("--detect-every", self.detect_every)
-        check_at_least("--sensor-px", self.sensor_px, 0)
-        check_choice("--latency-frames", self.latency_frames, (0, 1))
         check_at_least("--eval-freq", self.eval_freq, self.n_envs, hint="it counts env steps over all envs")
         check_at_least("--eval-episodes", self.eval_episodes)
         check_at_least("--checkpoint-freq", self.checkpoint_freq, self.n_envs,
@@ -287,16 +271,9 @@ class TrainArgs:
             raise UserError("--ppo.n-steps x --n-envs must be at least 2 (SB3 normalises a rollout's advantages)")
         if self.env not in ENV_IDS:
             raise UserError(f"env {self.env} is not registered: use one of {', '.join(ENV_IDS)}")
-        if env_config_for(self.env).source == "oracle":
-            for option, value, default in (("--detector", self.detector, None),
-                                           ("--appearance", self.appearance, None),
-                                           ("--sensor-px", self.sensor_px, 0),
-                                           ("--native-detector", self.native_detector, None),
-                                           ("--window-detector", self.window_detector, None),
-                                           ("--detect-every", self.detect_every, 1)):
-                if value != default:
-                    raise UserError(f"{option} does nothing in oracle mode ({self.env}): drop it, or train a "
-                                    "-Detector-v0 or -Tracker-v0 id")
+        if perception_config_for(self.env).source == "oracle":
+            self.refuse_perception(f"in oracle mode ({self.env})", "drop it, or train a -Detector-v0 or -Tracker-v0 id",
+                                   keep=("latency_frames",))
 
 
 DEFAULT_TIMESTEPS = 400_000

@@ -26,7 +26,7 @@ from typing import Any
 import yaml
 
 from armstrike import UserError
-from rl.env.config import EstimateNoise
+from rl.perception.config import EstimateNoise
 from rl.registry import ENV_IDS, env_config_for
 from rl.training.config import OffPolicyConfig, PPOConfig, TrainArgs
 

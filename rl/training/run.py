@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from armstrike import UserError, read_json
-from rl.env.config import EstimateNoise
+from rl.perception.config import EstimateNoise, recorded_perception
 from rl.training.config import OffPolicyConfig, PPOConfig, TrainArgs
 
 __all__ = ["curve_to", "learning_curve", "load_run_config", "run_folder", "train_args_from_json"]
@@ -50,7 +50,7 @@ def train_args_from_json(d: dict[str, Any], path: Path) -> TrainArgs:
         if "noise" in a:
             a["noise"] = EstimateNoise(**a["noise"])
         if a.get("noise_from") is not None:  # the model it read (and scaled) is the env config's
-            a["noise"] = EstimateNoise(**d["env_config"]["noise"])
+            a["noise"] = EstimateNoise(**recorded_perception(d)["noise"])
         a["noise_from"], a["noise_scale"] = None, 1.0
         if "sac" in a:
             a["sac"] = OffPolicyConfig(**{k: tuple(v) if k == "net_arch" else v for k, v in a["sac"].items()})

@@ -261,13 +261,6 @@ def _model(args: TrainArgs, venv: Any, resume_from: Path | None, init_path: Path
     return model, init_steps
 
 
-def _native(args: TrainArgs) -> dict[str, Any]:
-    """The EnvConfig fields of --sensor-px, --native-detector and --window-detector that were given."""
-    given = {"sensor_px": args.sensor_px or None, "native_detector": args.native_detector,
-             "window_detector": args.window_detector}
-    return {k: v for k, v in given.items() if v is not None}
-
-
 def _steps_before(policy: Path) -> int:
     """The steps the run that saved ``policy`` (its model.zip or a checkpoint) had started from,
     when it was itself started with --init-from: a chain of fine-tunings counts every step."""
@@ -305,8 +298,7 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
     overrides = {k: v for k, v in (("ball_y_range_m", args.ball_y_range_m), ("ball_x_m", args.ball_x_m))
                  if v is not None}
     spec = resolve_spec(args.env, args.detector, reward=RewardConfig(shaping=args.shaping, no_contact_final=args.no_contact_final),
-                        noise=args.noise_model(), detect_every=args.detect_every, latency_frames=args.latency_frames,
-                        appearance=args.appearance, **overrides, **_native(args))
+                        noise=args.noise_model(), **overrides, **args.overrides())
     spec = resolve_runtimes(spec)  # measured once here; config.json names what the envs run
     init_path: Path | None = None
     saved = None
@@ -341,6 +333,7 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
             "args": asdict(args),
             "env_id": args.env,
             "env_config": asdict(spec.config),
+            "perception": asdict(spec.perception),
             **({"looks": {"from": spec.looks_from, "config": asdict(spec.looks)}} if spec.looks is not None else {}),
             "seed": args.seed,
             **({"runtimes": {"detector": spec.detector.backend, "native": spec.detector.native_backend}}

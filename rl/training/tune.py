@@ -42,7 +42,7 @@ from armstrike import (
     die_with_parent,
     output_lock,
 )
-from rl.registry import ENV_IDS, env_config_for
+from rl.registry import ENV_IDS, env_config_for, perception_config_for
 from rl.training.callbacks import TrialReport
 from rl.training.config import TrainArgs
 from rl.training.recipe import recipe_args
@@ -95,7 +95,7 @@ class TuneArgs:
     def __post_init__(self) -> None:
         if self.env not in ENV_IDS:
             raise UserError(f"env {self.env} is not registered: use one of {', '.join(ENV_IDS)}")
-        if env_config_for(self.env).source != "oracle":
+        if perception_config_for(self.env).source != "oracle":
             raise UserError(f"--env {self.env}: tune on an oracle id (the recipe is about learning; train "
                             "through perception afterwards with the chosen recipe)")
         check_at_least("--n-trials", self.n_trials)

@@ -108,7 +108,7 @@ def make_env(spec: RunSpec, render_mode: str | None = None, batched: bool = Fals
     of its vector env); :func:`rl.perception.factory.wrappers_for` says which. An "auto"
     runtime is measured and named first (:func:`rl.spec.resolve_runtimes`)."""
     spec = resolve_runtimes(spec)
-    wrap, _ = wrappers_for(spec.config, spec.detector, batched)
+    wrap, _ = wrappers_for(spec.perception, spec.detector, batched)
     return wrap(BucketStrikeEnv(spec.config, task=spec.task, looks=spec.looks, render_mode=render_mode))
 
 
@@ -120,7 +120,7 @@ def make_registered(env_id: str, detector: DetectorArg = None, render_mode: str 
         env_id: the id (set by :func:`rl.registry.register_task`).
         detector: perceiving ids: a vision checkpoint folder, ``"colour"`` or a detector object.
         render_mode: None or "rgb_array".
-        overrides: :class:`~rl.env.config.EnvConfig` fields.
+        overrides: :class:`~rl.env.config.EnvConfig` and :class:`~rl.perception.config.PerceptionConfig` fields.
 
     Raises:
         UserError: a perceiving id without a detector (``BucketStrikeAim-Detector-v0 needs
@@ -168,7 +168,7 @@ def make_vec_env(spec: RunSpec, n_envs: int, seed: int, vec: VecKind = "pool",
     (:func:`rl.spec.resolve_runtimes`): every worker runs the same.
     """
     spec = resolve_runtimes(spec)
-    wrap_env, wrap_vec = wrappers_for(spec.config, spec.detector, batched=vec != "subproc")
+    wrap_env, wrap_vec = wrappers_for(spec.perception, spec.detector, batched=vec != "subproc")
     fns = env_thunks(spec, child_seeds(seed, n_envs), wrap_env)
     if wrap_vec is None:  # oracle mode, or one perception per env
         return _FreshInfoDummyVecEnv(fns) if vec == "dummy" else SubprocVecEnv(fns, start_method="forkserver")

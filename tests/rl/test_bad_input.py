@@ -56,7 +56,7 @@ PROBES = [
      "--appearance does nothing with --modes oracle and --no-gif"),
     # rl bench
     (["bench", "--n-envs", "0"], "--n-envs 0: must be at least 1"),
-    (["bench", "--window-px", "-3"], "--window-px -3: must be at least 1"),
+    (["bench", "--window-px", "-3"], "--window-px -3: must be at least 0"),
     (["bench", "--steps", "0"], "--steps 0: must be at least 1"),
     (["bench", "--backends", "tensorrt"], "unknown --backends 'tensorrt'"),
     (["bench", "--profile"], "--profile works on the tracking step: add --tracker"),

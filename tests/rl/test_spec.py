@@ -12,6 +12,7 @@ import pytest
 from armstrike import UserError
 from rl import EnvConfig, resolve_spec
 from rl.perception.colour_detector import COLOUR_PRESET
+from rl.perception.config import PerceptionConfig
 from rl.perception.detectors import DetectorSpec, pick_backend
 from rl.spec import resolve_looks
 from rl.vec.factory import make_env
@@ -20,7 +21,9 @@ from tests.rl.conftest import colour_detector
 from vision.checkpoint import CHECKPOINT_FORMAT, CHECKPOINT_VERSION, CONFIG_NAME
 from vision.tracking.noise import TRACKER_NOISE_FORMAT, TRACKER_NOISE_NAME
 
-DETECTOR = EnvConfig(source="detector")
+BARE = EnvConfig()
+"""A bare config: detector mode with perception=SEEN."""
+SEEN = PerceptionConfig(source="detector")
 
 
 def test_detector_mode_looks_default_to_the_detectors_own_training_set(caplog: pytest.LogCaptureFixture) -> None:
@@ -29,13 +32,13 @@ def test_detector_mode_looks_default_to_the_detectors_own_training_set(caplog: p
 
     looks, where = resolve_looks(None, Trained.randomization)
     assert looks.p_texture == 0.05 and looks.max_distractors == 2 and "training set" in where
-    spec = resolve_spec(DETECTOR, Trained())  # read from the detector object
+    spec = resolve_spec(BARE, Trained(), perception=SEEN)  # read from the detector object
     assert spec.looks == looks and spec.looks_from == where
-    assert resolve_spec(DETECTOR, colour_detector()).looks == PRESETS[COLOUR_PRESET]
-    assert resolve_spec(DETECTOR, "colour").looks == PRESETS[COLOUR_PRESET]
-    assert resolve_spec(DETECTOR, "colour", appearance="light").looks == PRESETS["light"]  # a choice wins
+    assert resolve_spec(BARE, colour_detector(), perception=SEEN).looks == PRESETS[COLOUR_PRESET]
+    assert resolve_spec(BARE, "colour", perception=SEEN).looks == PRESETS[COLOUR_PRESET]
+    assert resolve_spec(BARE, "colour", appearance="light", perception=SEEN).looks == PRESETS["light"]  # a choice wins
     with caplog.at_level(logging.WARNING):
-        assert resolve_spec(DETECTOR, object()).looks == PRESETS["full"]  # an older checkpoint
+        assert resolve_spec(BARE, object(), perception=SEEN).looks == PRESETS["full"]  # an older checkpoint
     assert "does not record" in caplog.text
 
 
@@ -68,11 +71,11 @@ def test_oracle_mode_needs_no_detector_and_draws_no_looks() -> None:
 
 @pytest.mark.parametrize("call, message", [
     (lambda: resolve_spec("BucketStrike-Detector-v0"), "BucketStrike-Detector-v0 needs detector="),
-    (lambda: resolve_spec(DETECTOR), "source='detector' needs detector="),
+    (lambda: resolve_spec(BARE, perception=SEEN), "source='detector' needs detector="),
     (lambda: resolve_spec("Nope-v0"), "Nope-v0 is not registered"),
-    (lambda: resolve_spec(DETECTOR, "/no/such/ckpt"), "does not exist"),
-    (lambda: resolve_spec(DETECTOR, "colour", window_detector="w"), "colour stand-in has no network"),
-    (lambda: resolve_spec(DETECTOR, "colour", no_such_field=1), "use EnvConfig's fields"),
+    (lambda: resolve_spec(BARE, "/no/such/ckpt", perception=SEEN), "does not exist"),
+    (lambda: resolve_spec(BARE, "colour", window_detector="w", perception=SEEN), "colour stand-in has no network"),
+    (lambda: resolve_spec(BARE, "colour", no_such_field=1, perception=SEEN), "is not a setting: use EnvConfig's fields"),
 ])
 def test_what_a_user_gets_wrong_is_one_clear_error(call, message: str) -> None:  # noqa: ANN001
     with pytest.raises(UserError, match=message):
@@ -80,7 +83,7 @@ def test_what_a_user_gets_wrong_is_one_clear_error(call, message: str) -> None: 
 
 
 def test_a_named_backend_is_taken_as_it_is_and_auto_needs_a_checkpoint_to_measure() -> None:
-    assert DetectorSpec("ckpt").backend == "auto" and EnvConfig().detector_backend == "auto"
+    assert DetectorSpec("ckpt").backend == "auto" and PerceptionConfig().detector_backend == "auto"
     assert pick_backend("torch") == "torch" and pick_backend("onnxruntime", "cpu") == "onnxruntime"
     with pytest.raises(ValueError, match="needs the checkpoint"):
         pick_backend("auto", "cpu")

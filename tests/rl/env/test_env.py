@@ -24,7 +24,7 @@ def test_env_ids_are_registered_on_import() -> None:
     assert ENV_IDS[:4] == ["BucketStrike-Oracle-v0", "BucketStrike-Detector-v0", "BucketStrikePaper-Oracle-v0",
                            "BucketStrikePaper-Detector-v0"]
     assert set(ENV_IDS) <= set(gym.registry)
-    assert rl.env_config_for("BucketStrike-Detector-v0").source == "detector"
+    assert rl.perception_config_for("BucketStrike-Detector-v0").source == "detector"
     assert rl.env_config_for("BucketStrikePaper-Oracle-v0").ball_y_range_m == 0.005
 
 

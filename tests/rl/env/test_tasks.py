@@ -15,6 +15,7 @@ from rl import BucketStrikeEnv, EnvConfig, Recorder, ScriptedStriker
 from rl.env.config import env_config_from_dict
 from rl.env.observation import PAPER_LAYOUT, ObservationLayout
 from rl.env.tasks import TASKS, RolloutState
+from rl.perception.config import configs_from_dict
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -61,7 +62,7 @@ def test_each_registered_id_builds_its_own_task() -> None:
     for env_id in rl.ENV_IDS:
         assert rl.task_for(env_id).name == rl.env_config_for(env_id).task
         assert env_id.endswith(("-Oracle-v0", "-Detector-v0", "-Tracker-v0"))
-    assert rl.env_config_for("BucketStrikeAim-Tracker-v0").source == "tracker"
+    assert rl.perception_config_for("BucketStrikeAim-Tracker-v0").source == "tracker"
     assert not any(i.startswith("BucketStrike-Tracker") for i in rl.ENV_IDS)  # the paper layout has no velocity
 
 
@@ -123,8 +124,8 @@ def test_the_recorder_is_a_wrapper_with_the_roll_out_in_its_trace() -> None:
 def test_older_run_configs_still_load(caplog: pytest.LogCaptureFixture) -> None:
     old = {"source": "detector", "control_substeps": 4, "randomize_appearance": None, "appearance": "jitter",
            "reward": {"shaping": "paper"}, "rollout": {}, "workspace_min_xyz": [0.35, -0.25, 0.0]}
-    cfg = env_config_from_dict(old)
-    assert cfg.source == "detector" and cfg.appearance is None and cfg.task == "paper"
+    cfg, seeing = configs_from_dict(old)
+    assert seeing.source == "detector" and cfg.appearance is None and cfg.task == "paper"
     assert cfg.robot.workspace_min_xyz == (0.35, -0.25, 0.0)
     assert "jitter" in caplog.text
     assert EnvConfig().robot == cfg.robot

@@ -12,9 +12,9 @@ import pytest
 
 from armstrike import UserError
 from rl.cli import main
-from rl.env.config import NOISE_MAX_M, EstimateNoise
 from rl.evaluation import noise_fit
 from rl.evaluation.noise_fit import QUANTILES, by_tip_distance, fit_residuals, observation_weights
+from rl.perception.config import NOISE_MAX_M, EstimateNoise
 from rl.training.config import TrainArgs
 
 
@@ -99,7 +99,7 @@ def test_fit_noise_writes_a_model_that_rl_train_trains_through(tmp_path: Path, c
     cfg = json.loads((run / "config.json").read_text())
     scaled = asdict(EstimateNoise(**d["noise"]).scaled(1.5))
     scaled = {k: list(v) if isinstance(v, tuple) else v for k, v in scaled.items()}  # as JSON has them
-    assert cfg["env_config"]["noise"] == scaled and cfg["args"]["noise_scale"] == 1.5
+    assert cfg["perception"]["noise"] == scaled and cfg["args"]["noise_scale"] == 1.5
     assert cfg["args"]["noise_from"] == str(model)
     assert main(["train", "--resume", str(run), "--total-timesteps", "128", "--vec", "dummy", "--no-progress"]) == 0
     assert json.loads((run / "config.json").read_text())["args"]["noise"] == scaled  # a resume keeps it
@@ -110,7 +110,7 @@ def test_fit_noise_writes_a_model_that_rl_train_trains_through(tmp_path: Path, c
                  "1", "--checkpoint-freq", "64", "--ppo.n-steps", "64", "--ppo.batch-size", "32", "--ppo.n-epochs",
                  "1", "--no-progress", "--out", str(tuned)]) == 0
     cfg = json.loads((tuned / "config.json").read_text())
-    assert cfg["env_config"]["noise"] == d["noise"] and cfg["init_timesteps"] == 128
+    assert cfg["perception"]["noise"] == d["noise"] and cfg["init_timesteps"] == 128
     # and from a checkpoint of that fine-tuning: the chain's steps all count
     again = tmp_path / "again"
     assert main(["train", "--env", "BucketStrikeAim-Oracle-v0", "--init-from", str(tuned / "checkpoints" /

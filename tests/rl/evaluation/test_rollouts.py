@@ -8,6 +8,7 @@ import pytest
 from rl import BucketStrikeEnv, EnvConfig, ScriptedStriker
 from rl.evaluation.evaluate import summarise
 from rl.evaluation.rollouts import run_episodes, wilson_interval
+from rl.perception.config import PerceptionConfig
 from tests.rl.conftest import CountingDetector, colour_detector, vec_env
 
 
@@ -48,12 +49,12 @@ def test_run_episodes_is_paired_and_counts_every_episode() -> None:
 @pytest.mark.slow
 def test_batched_detection_gives_the_same_episodes_as_one_env_per_process() -> None:
     striker = _striker()
-    cfg = EnvConfig(source="detector")
+    cfg, seeing = EnvConfig(), PerceptionConfig(source="detector")
     det = CountingDetector()
-    batched = vec_env(cfg, 2, seed=0, vec="dummy", detector=det)
+    batched = vec_env(cfg, 2, seed=0, vec="dummy", detector=det, perception=seeing)
     a = run_episodes(batched, striker, 4, seed=9, options={"ball_y_range_m": 0.1})
     batched.close()
-    one_each = vec_env(cfg, 2, seed=0, vec="subproc", detector=colour_detector())
+    one_each = vec_env(cfg, 2, seed=0, vec="subproc", detector=colour_detector(), perception=seeing)
     b = run_episodes(one_each, striker, 4, seed=9, options={"ball_y_range_m": 0.1})
     one_each.close()
     assert [(r.ball_start_y_m, r.steps, r.success) for r in a] == [(r.ball_start_y_m, r.steps, r.success) for r in b]

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, replace
+from dataclasses import asdict
 
 import gymnasium as gym
 import numpy as np
@@ -12,8 +12,8 @@ import rl
 from armstrike import UserError
 from kinematics import project, unproject_to_plane
 from rl import EnvConfig
-from rl.env.config import env_config_from_dict
 from rl.perception.calibration import SceneCalibrator
+from rl.perception.config import configs_from_dict
 from rl.perception.wrappers import find_sensor
 from sim.randomization import PRESETS
 from tests.rl.conftest import colour_detector, perceived
@@ -41,10 +41,10 @@ class Recording:
 
 
 def test_scene_is_the_aim_levels_default_and_tells_the_fitted_camera() -> None:
-    assert rl.env_config_for(AIM).calibration == "scene"
-    assert rl.env_config_for("BucketStrikeAim-Tracker-v0").calibration == "scene"
+    assert rl.perception_config_for(AIM).calibration == "scene"
+    assert rl.perception_config_for("BucketStrikeAim-Tracker-v0").calibration == "scene"
     detector = Recording()
-    env = perceived(rl.env_config_for(AIM), detector, looks=PRESETS["full"])
+    env = perceived(AIM, detector, looks=PRESETS["full"])
     try:
         sensor, base = find_sensor(env), env.unwrapped
         for seed in (1, 2):
@@ -63,7 +63,7 @@ def test_scene_is_the_aim_levels_default_and_tells_the_fitted_camera() -> None:
 
 
 def test_covered_markers_are_left_out() -> None:
-    env = perceived(rl.env_config_for(AIM), colour_detector(), looks=PRESETS["full"])
+    env = perceived(AIM, colour_detector(), looks=PRESETS["full"])
     try:
         env.reset(seed=3)
         base = env.unwrapped
@@ -92,9 +92,9 @@ def test_gym_make_with_the_colour_stand_in_calibrates_and_finds_the_ball() -> No
 
 def test_scene_on_a_level_without_markers_is_refused_in_one_line() -> None:
     with pytest.raises(UserError, match="needs calibration markers"):
-        perceived(EnvConfig(source="detector", calibration="scene"), colour_detector())
+        perceived(EnvConfig(), colour_detector(), source="detector", calibration="scene")
 
 
 def test_old_run_configs_with_nominal_still_load() -> None:
-    old = asdict(replace(rl.env_config_for(AIM), calibration="nominal"))
-    assert env_config_from_dict(old).calibration == "nominal"
+    old = asdict(rl.env_config_for(AIM)) | {"calibration": "nominal"}  # one env_config held perception's fields
+    assert configs_from_dict(old)[1].calibration == "nominal"

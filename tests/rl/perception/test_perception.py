@@ -38,7 +38,7 @@ def test_jobs_are_filled_in_order_with_one_source_call() -> None:
 
 def test_a_miss_keeps_the_last_estimate_until_the_next_episode() -> None:
     det = colour_detector()
-    env = perceived(EnvConfig(source="detector"), det)
+    env = perceived(EnvConfig(), det, source="detector")
     obs, info = env.reset(seed=0, options={"ball_y_m": 0.05})
     seen = obs[PAPER_LAYOUT.ball].copy()
     env.close()
@@ -53,7 +53,7 @@ def test_a_miss_keeps_the_last_estimate_until_the_next_episode() -> None:
 
 def test_the_colour_stand_in_needs_its_preset() -> None:
     def found(appearance: str) -> float:
-        env = perceived(EnvConfig(source="detector", appearance=appearance), colour_detector())
+        env = perceived(EnvConfig(appearance=appearance), colour_detector(), source="detector")
         hits = []
         for seed in range(30):
             obs, info = env.reset(seed=seed)
@@ -67,7 +67,7 @@ def test_the_colour_stand_in_needs_its_preset() -> None:
 
 
 def test_a_perceiving_env_never_shows_the_simulators_state() -> None:
-    env = perceived(EnvConfig(source="detector", appearance=COLOUR_PRESET), BlindToBall())
+    env = perceived(EnvConfig(appearance=COLOUR_PRESET), BlindToBall(), source="detector")
     try:
         obs, info = env.reset(seed=0, options={"ball_y_m": 0.09})
         prior_ball, _ = nominal_priors(env.unwrapped.scene)
@@ -78,7 +78,7 @@ def test_a_perceiving_env_never_shows_the_simulators_state() -> None:
 
 
 def test_a_sensed_env_hands_its_frame_over_in_the_info() -> None:
-    env = make_env(resolve_spec(EnvConfig(source="detector"), "colour"), batched=True)
+    env = make_env(resolve_spec(EnvConfig(), "colour", source="detector"), batched=True)
     try:
         _, info = env.reset(seed=0)
         cam = env.unwrapped.camera

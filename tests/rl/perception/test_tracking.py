@@ -202,7 +202,7 @@ def test_the_tracker_is_told_the_worlds_ball_radius_whatever_the_looks_radii() -
 def test_tracker_mode_uses_the_noise_fitted_to_its_detector() -> None:
     def perception(detector: Any) -> Any:
         spec = rl.resolve_spec(TRACKER, detector)  # reads the detector's tracker_noise
-        return make_perception(spec.config, AIM_SCENE, AIM_LAYOUT, spec.detector)
+        return make_perception(spec.perception, AIM_SCENE, AIM_LAYOUT, spec.detector)
 
     detector = colour_detector()
     plain = perception(detector)

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -11,8 +9,8 @@ import pytest
 import rl
 from armstrike import UserError
 from rl import EnvConfig
-from rl.env.config import EstimateNoise
 from rl.env.observation import AIM_LAYOUT, PAPER_LAYOUT
+from rl.perception.config import EstimateNoise
 from rl.perception.wrappers import EstimateNoiser
 from rl.spec import resolve_spec
 from rl.vec.factory import make_env
@@ -23,7 +21,7 @@ BALL, BUCKET = PAPER_LAYOUT.ball, PAPER_LAYOUT.bucket
 
 
 def test_detector_mode_observes_the_ball_within_a_few_millimetres() -> None:
-    env = perceived(EnvConfig(source="detector"), colour_detector())
+    env = perceived(EnvConfig(), colour_detector(), source="detector")
     obs, info = env.reset(seed=0, options={"ball_y_m": 0.04})
     ball, bucket, _ = env.unwrapped.truth()
     assert info["ball_found"] and info["bucket_found"]
@@ -34,7 +32,7 @@ def test_detector_mode_observes_the_ball_within_a_few_millimetres() -> None:
 
 def test_a_detector_miss_keeps_the_last_estimate_and_is_flagged() -> None:
     blind = BlindToBall()
-    env = perceived(EnvConfig(source="detector"), blind)
+    env = perceived(EnvConfig(), blind, source="detector")
     obs, info = env.reset(seed=0, options={"ball_y_m": 0.05})
     assert not info["ball_found"] and info["bucket_found"]
     np.testing.assert_allclose(obs[BALL], env.unwrapped.scene.ball_start_xyz, atol=1e-9)  # the prior
@@ -47,7 +45,7 @@ def test_a_detector_miss_keeps_the_last_estimate_and_is_flagged() -> None:
 
 def test_in_process_detection_runs_at_resets_and_every_kth_step() -> None:
     det = CountingDetector()
-    env = perceived(EnvConfig(source="detector", detect_every=3), det)
+    env = perceived(EnvConfig(), det, source="detector", detect_every=3)
     _, info = env.reset(seed=0)
     assert info["detected"] and det.frames == 1
     seen = [env.step(np.zeros(3, np.float32))[4]["detected"] for _ in range(6)]
@@ -56,7 +54,7 @@ def test_in_process_detection_runs_at_resets_and_every_kth_step() -> None:
 
 
 def test_full_randomisation_changes_look_and_camera_each_episode_not_physics() -> None:
-    env = make_env(resolve_spec(EnvConfig(source="detector", appearance="full"), "colour"), batched=True)
+    env = make_env(resolve_spec(EnvConfig(appearance="full"), "colour", source="detector"), batched=True)
     try:
         _, a = env.reset(seed=0, options={"ball_y_m": 0.0})
         ball_a = env.unwrapped.world.position("ball")
@@ -171,8 +169,7 @@ def test_nominal_calibration_hands_the_detector_the_rigs_camera_not_the_episodes
             return self.inner.detect_batch(rgbs, Ks, Ts)
 
     for calibration in ("frame", "nominal"):
-        cfg = replace(rl.env_config_for("BucketStrikeAim-Detector-v0"), calibration=calibration)
-        env = perceived(cfg, Recording(), looks=PRESETS["full"])
+        env = perceived("BucketStrikeAim-Detector-v0", Recording(), looks=PRESETS["full"], calibration=calibration)
         try:
             env.reset(seed=1)
             K, T = seen[-1]
@@ -182,5 +179,5 @@ def test_nominal_calibration_hands_the_detector_the_rigs_camera_not_the_episodes
             assert np.allclose(K, told.K) and np.allclose(T, told.T_cam_world)
         finally:
             env.close()
-    assert rl.env_config_for("BucketStrikeAim-Detector-v0").calibration == "scene"
-    assert rl.env_config_for("BucketStrike-Detector-v0").calibration == "frame"
+    assert rl.perception_config_for("BucketStrikeAim-Detector-v0").calibration == "scene"
+    assert rl.perception_config_for("BucketStrike-Detector-v0").calibration == "frame"

@@ -14,7 +14,7 @@ from tests.rl.conftest import vec_env
 
 
 def test_a_failing_worker_raises_its_error_and_close_still_works() -> None:
-    venv = vec_env(EnvConfig(source="detector"), 2, seed=1, vec="pool", detector=COLOUR, n_workers=2)
+    venv = vec_env(EnvConfig(), 2, seed=1, vec="pool", detector=COLOUR, n_workers=2, source="detector")
     venv.reset()
     procs = list(venv.processes)
     with pytest.raises(TypeError):
@@ -35,9 +35,9 @@ def test_chunk_sizes_split_contiguously_and_evenly() -> None:
 
 
 def test_workers_match_one_process_step_for_step() -> None:
-    cfg = EnvConfig(source="detector", max_steps=10)  # short episodes: auto-resets happen
-    workers = vec_env(cfg, 3, seed=4, vec="pool", detector=COLOUR, n_workers=2)
-    local = vec_env(cfg, 3, seed=4, vec="dummy", detector=COLOUR)
+    cfg = EnvConfig(max_steps=10)  # short episodes: auto-resets happen
+    workers = vec_env(cfg, 3, seed=4, vec="pool", detector=COLOUR, n_workers=2, source="detector")
+    local = vec_env(cfg, 3, seed=4, vec="dummy", detector=COLOUR, source="detector")
     rng = np.random.default_rng(0)
     try:
         assert workers.num_envs == 3
@@ -66,7 +66,7 @@ def test_workers_match_one_process_step_for_step() -> None:
 
 
 def test_attribute_and_method_calls_reach_the_right_env() -> None:
-    venv = vec_env(EnvConfig(source="detector"), 3, seed=1, vec="pool", detector=COLOUR, n_workers=2)
+    venv = vec_env(EnvConfig(), 3, seed=1, vec="pool", detector=COLOUR, n_workers=2, source="detector")
     try:
         assert venv.env_is_wrapped(Monitor) == [True, True, True]
         assert venv.get_attr("render_mode") == [None, None, None]

@@ -7,8 +7,8 @@ import pytest
 
 from armstrike import UserError
 from rl import EnvConfig
-from rl.env.config import EstimateNoise
 from rl.env.observation import PAPER_LAYOUT
+from rl.perception.config import EstimateNoise
 from tests.rl.conftest import BlindToBall, CountingDetector, vec_env
 
 BALL = PAPER_LAYOUT.ball
@@ -16,8 +16,7 @@ BALL = PAPER_LAYOUT.ball
 
 def test_one_batched_detect_per_step_fills_observations_and_terminal_observations() -> None:
     det = CountingDetector()
-    cfg = EnvConfig(source="detector", max_steps=6)
-    venv = vec_env(cfg, 2, seed=0, vec="dummy", detector=det)
+    venv = vec_env(EnvConfig(max_steps=6), 2, seed=0, vec="dummy", detector=det, source="detector")
     try:
         obs = venv.reset()
         assert det.batch_calls == 1 and det.frames == 2
@@ -44,7 +43,7 @@ def test_one_batched_detect_per_step_fills_observations_and_terminal_observation
 
 
 def test_a_blind_detector_keeps_the_prior_and_flags_the_miss() -> None:
-    venv = vec_env(EnvConfig(source="detector"), 2, seed=1, vec="dummy", detector=BlindToBall())
+    venv = vec_env(EnvConfig(), 2, seed=1, vec="dummy", detector=BlindToBall(), source="detector")
     try:
         obs = venv.reset()
         obs, _, _, infos = venv.step(np.ones((2, 3), np.float32))
@@ -56,8 +55,7 @@ def test_a_blind_detector_keeps_the_prior_and_flags_the_miss() -> None:
 
 def test_detect_every_k_steps_detects_less_and_keeps_the_estimate() -> None:
     det = CountingDetector()
-    cfg = EnvConfig(source="detector", detect_every=4, max_steps=50)
-    venv = vec_env(cfg, 2, seed=2, vec="dummy", detector=det)
+    venv = vec_env(EnvConfig(max_steps=50), 2, seed=2, vec="dummy", detector=det, source="detector", detect_every=4)
     try:
         venv.reset()
         worlds = venv.env_method("get_wrapper_attr", "world")
@@ -73,4 +71,4 @@ def test_detect_every_k_steps_detects_less_and_keeps_the_estimate() -> None:
 
 def test_estimate_noise_needs_one_perception_per_env() -> None:
     with pytest.raises(UserError, match="estimate noise is drawn per env"):
-        vec_env(EnvConfig(source="detector", noise=EstimateNoise(ball_sigma_m=0.01)), 2, 0, "dummy", "colour")
+        vec_env(EnvConfig(), 2, 0, "dummy", "colour", source="detector", noise=EstimateNoise(ball_sigma_m=0.01))

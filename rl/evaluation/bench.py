@@ -36,10 +36,8 @@ __all__ = ["BenchArgs", "bench"]
 
 @dataclass(frozen=True)
 class BenchArgs(PerceptionArgs):
-    """Time the BucketStrike envs. The perception options (the shared group, rl.perception.options)
-    set the perceiving envs (without --detector, the colour stand-in); the runtimes timed are
-    --backends'; --window-detector times the windows segmented by that checkpoint beside the
-    detector's own, and --window-px, --window-detector and the native reads work on --tracker."""
+    """Time the BucketStrike envs: oracle mode, then the perceiving envs (the perception options;
+    without --detector, the colour stand-in) in each of --backends."""
 
     steps: int = 20_000
     """Env steps per oracle-mode measurement."""

@@ -51,10 +51,8 @@ PAPER_YS = (0.005, 0.01, 0.02, 0.05, 0.1)
 
 @dataclass(frozen=True)
 class EvaluateArgs(PerceptionArgs):
-    """Evaluate a trained run (and the scripted striker) with the paper's Fig. 9 protocol. The
-    perception options (the shared group, rl.perception.options) start from the run's own:
-    --detector and --appearance default to what it trained with, else skip the perceiving modes
-    and use the detector's own looks."""
+    """Evaluate a trained run (and the scripted striker) with the paper's Fig. 9 protocol; the
+    perception options start from the run's own (without --detector, the one it trained with)."""
 
     model: Path | None = None
     """Run folder from `python -m rl train` (or one of its .zip files, or a policy exported by

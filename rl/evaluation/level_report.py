@@ -74,9 +74,8 @@ FIG9_YS = (0.005, 0.01, 0.02, 0.05, 0.1)
 
 @dataclass(frozen=True)
 class LevelReportArgs(PerceptionArgs):
-    """Evaluate every baseline and PPO on a level with both protocols; write report.md. The
-    perception options (the shared group, rl.perception.options) set the perceiving rows
-    (with --detector; --latency-frames every row); the camera models are --calibrations'."""
+    """Evaluate every baseline and PPO on a level with both protocols; write report.md (the
+    perception options set the perceiving rows, one per --calibrations)."""
 
     level: str = "BucketStrikeAim"
     """The level's id prefix (its -Oracle-v0 and -Detector-v0 ids)."""

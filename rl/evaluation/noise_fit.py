@@ -69,10 +69,8 @@ policy no longer aims from it)."""
 
 @dataclass(frozen=True)
 class FitNoiseArgs(PerceptionArgs):
-    """Fit the estimate-noise model (a per-episode bias and per-observation noise) to a
-    perception's residuals on a level; write it for `rl train --noise-from`. The perception is
-    --source's id with the perception options (the shared group,
-    rl.perception.options; --detector is needed)."""
+    """Fit the estimate-noise model (a per-episode bias and per-observation noise) to the
+    residuals of --source's perception on a level; write it for `rl train --noise-from`."""
 
     level: str = "BucketStrikeAim"
     """The level's id prefix."""

@@ -142,8 +142,7 @@ class OffPolicyConfig:
 
 @dataclass(frozen=True)
 class TrainArgs(PerceptionArgs):
-    """Train PPO (or SAC, TQC) on a BucketStrike env and write a run folder. The perception options
-    (the shared group, rl.perception.options) set a -Detector-v0 or -Tracker-v0 id's perception."""
+    """Train PPO (or SAC, TQC) on a BucketStrike env and write a run folder."""
 
     env: str = "BucketStrike-Oracle-v0"
     """Env id (one of rl.ENV_IDS)."""

@@ -78,7 +78,7 @@ def test_train_in_detector_mode_with_subprocess_workers(tmp_path: Path) -> None:
                  *TINY_PPO]) == 0
     assert (run / "model.zip").is_file()
     cfg = json.loads((run / "config.json").read_text())
-    assert cfg["env_config"]["source"] == "detector"
+    assert cfg["perception"]["source"] == "detector" and "source" not in cfg["env_config"]
     assert cfg["looks"]["from"] == "none" and cfg["looks"]["config"]["max_distractors"] == 0  # the stand-in's
     seen = cfg["perception_steps"]  # every step read a full frame: detector mode, detect_every 1
     assert seen == {"steps": cfg["timesteps"], "windowed": 0, "full_frames": cfg["timesteps"]}
@@ -111,7 +111,7 @@ def test_init_from_starts_a_detector_mode_run_from_an_oracle_policy(tmp_path: Pa
                   "--init-from", str(oracle), "--ppo.n-steps", "32") == 0
     cfg = json.loads((run / "config.json").read_text())
     assert cfg["init_from"] == str(oracle) and cfg["init_timesteps"] == 256
-    assert cfg["timesteps"] == 256 and cfg["env_config"]["source"] == "detector"
+    assert cfg["timesteps"] == 256 and cfg["perception"]["source"] == "detector"
     tuned = PPO.load(run / "model.zip", device="cpu")
     assert tuned.n_steps == 32  # --ppo applies from the start on
     bias = tuned.policy.action_net.bias.detach()

@@ -100,12 +100,15 @@ class ObservationLayout:
         return obs.astype(np.float32)
 
     def with_estimate(self, obs: np.ndarray, ball_xyz: np.ndarray, bucket_xyz: np.ndarray,
-                      ball_velocity_xyz: np.ndarray | None = None) -> np.ndarray:
+                      ball_velocity_xyz: np.ndarray | None = None, tip_xyz: np.ndarray | None = None) -> np.ndarray:
         """A copy of ``obs`` with the ball and the bucket (and the vectors using them) replaced,
         and the ball's velocity where given and the layout has its slot; every other slot, a
-        task's own ones included, is kept."""
+        task's own ones included, is kept. ``tip_xyz``: the bat tip the vectors start from
+        (float64, as :meth:`build` takes it: the same observation bit for bit); None: ``obs``'s
+        float32 tip."""
         out = np.array(obs, dtype=np.float32)
-        ball, bucket, tip = np.asarray(ball_xyz, float), np.asarray(bucket_xyz, float), obs[self.tip].astype(float)
+        tip = obs[self.tip].astype(float) if tip_xyz is None else np.asarray(tip_xyz, float)
+        ball, bucket = np.asarray(ball_xyz, float), np.asarray(bucket_xyz, float)
         for where, value in ((self.ball, ball), (self.bucket, bucket), (self.ball_to_tip, ball - tip),
                              (self.bucket_to_ball, bucket - ball)):
             out[where] = np.clip(value, -OBS_BOUND, OBS_BOUND)

@@ -1,12 +1,13 @@
 """Perception: what an env sees turned into ball and bucket estimates, as wrappers.
 
 - :mod:`~rl.perception.core`: views, estimates, sources (oracle, detector), the last-estimate
-  filter and :class:`~rl.perception.core.Perception`, the batched estimator;
+  filter, the estimate noise and :class:`~rl.perception.core.Perception`, the batched estimator;
 - :mod:`~rl.perception.tracking`: the tracker filter (vision's ``BallTracker`` per env);
 - :mod:`~rl.perception.calibration`: ``SceneCalibrator``, each episode's camera from the
   table's markers (``calibration="scene"``, through ``vision.calibration``);
-- :mod:`~rl.perception.wrappers`: ``Sensor`` (frames, windows, calibration, latency),
-  ``PerceptionWrapper`` (one env, estimate noise) and ``PerceptionVecEnv`` (a batch);
+- :mod:`~rl.perception.wrappers`: ``Sensor`` (each env's frames, windows, calibration,
+  latency), ``PerceptionVecEnv`` (perception over a batch of sensed envs: the estimator, the
+  estimate noise, the observations) and ``PerceivedEnv`` (one env as a batch of one);
 - :mod:`~rl.perception.detectors`: ``DetectorSpec`` and ``load_detector``;
 - :mod:`~rl.perception.factory`: builds all of it (``wrappers_for``, ``perceive``, ``perceive_vec``);
 - :mod:`~rl.perception.colour_detector`: the colour-threshold stand-in.

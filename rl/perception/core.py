@@ -26,11 +26,12 @@ from typing import Any, NamedTuple, Protocol
 import numpy as np
 
 from rl.env.observation import ObservationLayout
+from rl.perception.config import EstimateNoise
 from rl.perception.native import NativeReads, NativeSensor
 from sim import SceneConfig
 from vision.types import Detection, DetectorProtocol
 
-__all__ = ["DetectorSource", "Estimate", "Job", "LastEstimateFilter", "OracleSource", "Perception", "Source", "View",
+__all__ = ["DetectorSource", "Estimate", "EstimateNoiser", "Job", "episode_seed", "LastEstimateFilter", "OracleSource", "Perception", "Source", "View",
            "nominal_priors"]
 
 _ZERO3 = np.zeros(3)
@@ -196,6 +197,66 @@ class DetectorSource:
         return out  # type: ignore[return-value]
 
 
+def episode_seed(env_rng: np.random.Generator) -> int:
+    """An episode's estimate-noise seed: one draw from the env's generator at its reset."""
+    return int(env_rng.integers(2**63))
+
+
+class EstimateNoiser:
+    """One env's injected estimate error: a per-episode bias and per-observation noise in the
+    table plane (:class:`~rl.perception.config.EstimateNoise`), of fixed length and Gaussian, or with
+    lengths drawn from the model's quantiles.
+
+    Its generator comes from the env's at each reset (one draw, only when the noise is
+    active), so the episodes' other draws are as without it.
+    """
+
+    def __init__(self, noise: EstimateNoise) -> None:
+        self.noise = noise
+        self._rng: np.random.Generator | None = None
+        self._bias = np.zeros((2, 3))
+
+    def reset(self, env_rng: np.random.Generator) -> None:
+        """A new episode: its own stream from the env's generator, and this episode's bias."""
+        self.start(episode_seed(env_rng))
+
+    def start(self, seed: int) -> None:
+        """A new episode: its own stream from ``seed`` (:func:`episode_seed`), and this episode's bias."""
+        n = self.noise
+        self._rng = np.random.default_rng(seed)
+        angles = self._rng.uniform(0.0, 2.0 * np.pi, 2)
+        self._bias = np.stack([np.cos(angles), np.sin(angles), np.zeros(2)], axis=1)
+        lengths = [self._length(q) if q else fixed for q, fixed in
+                   ((n.ball_bias_quantiles_m, n.ball_bias_m), (n.bucket_bias_quantiles_m, n.bucket_bias_m))]
+        self._bias *= np.array(lengths)[:, None]
+
+    def _length(self, quantiles: tuple[float, ...]) -> float:
+        """One draw from the inverse CDF given by evenly spaced ``quantiles``."""
+        assert self._rng is not None
+        return float(np.interp(self._rng.uniform(), np.linspace(0.0, 1.0, len(quantiles)), quantiles))
+
+    def _jitter(self, quantiles: tuple[float, ...], sigma: float) -> np.ndarray:
+        """This observation's error on one object, ``(3,)``: a quantile-drawn length in a random
+        direction, or Gaussian ``sigma`` on each horizontal axis."""
+        assert self._rng is not None
+        if not quantiles:
+            return np.array([*(self._rng.normal(size=2) * sigma), 0.0])
+        angle = self._rng.uniform(0.0, 2.0 * np.pi)
+        return self._length(quantiles) * np.array([np.cos(angle), np.sin(angle), 0.0])
+
+    def __call__(self, ball: np.ndarray, bucket: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The estimates (``(3,)`` metres) plus this episode's bias and this observation's noise."""
+        n = self.noise
+        assert self._rng is not None, "reset() first"
+        if not (n.ball_jitter_quantiles_m or n.bucket_jitter_quantiles_m):  # the Gaussian model's own draws
+            sigma = np.array([[n.ball_sigma_m] * 2 + [0.0], [n.bucket_sigma_m] * 2 + [0.0]])
+            jitter = self._rng.normal(size=(2, 3)) * sigma
+        else:
+            jitter = np.stack([self._jitter(n.ball_jitter_quantiles_m, n.ball_sigma_m),
+                               self._jitter(n.bucket_jitter_quantiles_m, n.bucket_sigma_m)])
+        return ball + self._bias[0] + jitter[0], bucket + self._bias[1] + jitter[1]
+
+
 class Job(NamedTuple):
     """One observation for :meth:`Perception.apply` to fill."""
 
@@ -206,11 +267,18 @@ class Job(NamedTuple):
     view: View | None
     """What the env saw (None: no detection this step, keep the last estimate)."""
     new_episode: bool = False
-    """The first observation of an episode: the env's filter starts over first."""
+    """The first observation of an episode: the env's filter (and its estimate noise) starts over first."""
+    tip_xyz: np.ndarray | None = None
+    """``(3,)`` the bat tip of the observation, metres, float64 (None: the float32 observation's)."""
+    ball_velocity_xyz: np.ndarray | None = None
+    """``(3,)`` the simulator's ball velocity, m/s: the oracle's answer (None: zero)."""
+    noise_seed: int | None = None
+    """A new episode's estimate-noise seed (:func:`episode_seed`, drawn by its sensor at the reset)."""
 
 
 class Perception:
-    """A source and one :class:`LastEstimateFilter` per env; estimates written into observations.
+    """A source, one :class:`LastEstimateFilter` per env (or the tracker's filter) and, where
+    the run injects it, one :class:`EstimateNoiser` per env; estimates written into observations.
 
     For a layout with obstacle slots, each env's posts are read once an episode: from the
     first full frame in which the source finds any (the arm starts out of view), kept while
@@ -224,13 +292,15 @@ class Perception:
         n_envs: envs served (their indices are 0..n_envs-1).
         post_top_z: the posts' top, metres, world (the slots' fourth value), for a layout
             with obstacle slots.
+        noise: the estimate noise added to each estimate (None or inactive: none).
     """
 
     def __init__(self, source: Source, layout: ObservationLayout,
                  priors: tuple[np.ndarray, np.ndarray], n_envs: int = 1,
                  make_filter: Callable[[np.ndarray, np.ndarray], Any] | None = None,
-                 post_top_z: float | None = None) -> None:
+                 post_top_z: float | None = None, noise: EstimateNoise | None = None) -> None:
         self.source, self.layout = source, layout
+        self.noisers = [EstimateNoiser(noise) for _ in range(n_envs)] if noise is not None and noise.active else None
         make = make_filter or LastEstimateFilter
         self.filters = [make(*priors) for _ in range(n_envs)]
         self.post_top_z = post_top_z
@@ -266,19 +336,28 @@ class Perception:
         return out
 
     def apply(self, obs: np.ndarray, jobs: Sequence[Job]) -> list[Estimate]:
-        """:meth:`estimate`, and write each estimate into ``obs[job.row]`` (in place) through
-        the layout; returns the estimates.
+        """:meth:`estimate`, plus the estimate noise, written into ``obs[job.row]`` (in place)
+        through the layout; returns the estimates (before the noise).
 
         The ball's velocity slot (where the layout has one) gets the estimate's velocity, or
-        zero where the source estimates none: an observation never shows the simulator's.
-        The bat tip comes from the float32 observation (a terminal observation's env has
-        already reset), unlike :meth:`rl.env.core.BucketStrikeEnv.observation`.
+        zero where the source estimates none: an observation never shows the simulator's,
+        save the oracle's (the job's ``ball_velocity_xyz``). The vectors to the bat tip use
+        the job's ``tip_xyz`` where it has one (the float64 tip, as
+        :meth:`rl.env.core.BucketStrikeEnv.observation` uses), else the float32 observation's.
         """
         out = self.estimate(jobs)
+        truth_velocity = not self.source.needs_frame
         for job, est in zip(jobs, out, strict=True):
-            velocity = est.ball_velocity_xyz if est.ball_velocity_xyz is not None else _ZERO3
-            obs[job.row] = self.layout.with_estimate(obs[job.row], est.ball_xyz_world, est.bucket_xyz_world,
-                                                     velocity)
+            ball, bucket = est.ball_xyz_world, est.bucket_xyz_world
+            if self.noisers is not None:
+                noiser = self.noisers[job.env]
+                if job.new_episode:
+                    assert job.noise_seed is not None, "a new episode's sight carries its noise seed"
+                    noiser.start(job.noise_seed)
+                ball, bucket = noiser(ball, bucket)
+            velocity = job.ball_velocity_xyz if truth_velocity else est.ball_velocity_xyz
+            obs[job.row] = self.layout.with_estimate(obs[job.row], ball, bucket,
+                                                     _ZERO3 if velocity is None else velocity, job.tip_xyz)
             self.write_posts(obs[job.row], est)
         return out
 

@@ -31,7 +31,7 @@ from rl.perception.core import (
 from rl.perception.detectors import DetectorSpec, load_detector, load_native_detector
 from rl.perception.native import NativeReads
 from rl.perception.tracking import TrackerFilter, tracker_config_for
-from rl.perception.wrappers import OracleSight, PerceptionVecEnv, PerceptionWrapper, Sensor
+from rl.perception.wrappers import PerceivedEnv, PerceptionVecEnv, Sensor, passive
 from sim import SceneConfig
 
 __all__ = ["EnvWrapper", "VecWrapper", "make_perception", "perceive", "perceive_vec", "wrappers_for"]
@@ -61,7 +61,7 @@ def make_perception(config: PerceptionConfig, scene: SceneConfig, layout: Observ
     """
     priors = nominal_priors(scene)
     if config.source == "oracle":
-        return Perception(OracleSource(), layout, priors, n_envs)
+        return Perception(OracleSource(), layout, priors, n_envs, noise=config.noise)
     if detector is None:
         raise UserError(f"source={config.source!r} needs a detector: a vision checkpoint folder or \"colour\"")
     native = (NativeReads(load_native_detector(detector, scene, image_size_px), config.native_ball_px,
@@ -78,7 +78,7 @@ def make_perception(config: PerceptionConfig, scene: SceneConfig, layout: Observ
             tracker = replace(tracker, **detector.tracker_noise)
         make_filter = partial(TrackerFilter, tracker, window_px=config.window_px)
     top = scene.post_top_z if layout.obstacles is not None else None
-    return Perception(source, layout, priors, n_envs, make_filter, post_top_z=top)
+    return Perception(source, layout, priors, n_envs, make_filter, post_top_z=top, noise=config.noise)
 
 
 def _for(env: Any, config: PerceptionConfig, detector: DetectorSpec | None, n_envs: int = 1) -> Perception:
@@ -88,21 +88,17 @@ def _for(env: Any, config: PerceptionConfig, detector: DetectorSpec | None, n_en
 
 
 def perceive(env: gym.Env, config: PerceptionConfig, detector: DetectorSpec | None) -> gym.Env:
-    """``env`` wrapped in its perception (:class:`PerceptionWrapper`); in oracle mode without
-    estimate noise or latency, :class:`OracleSight` (the env's observation is the oracle's already)."""
-    if config.source == "oracle" and not config.noise.active and not config.latency_frames:
-        return OracleSight(env)
-    return PerceptionWrapper(env, config, _for(env.unwrapped, config, detector))
+    """``env`` in its perception, a batch of one (:class:`PerceivedEnv`); where perception is
+    :func:`~rl.perception.wrappers.passive`, in its :class:`Sensor` only (the env's observation
+    is the oracle's already)."""
+    sensed = Sensor(env, config)
+    if sensed.passive:
+        return sensed
+    return PerceivedEnv(sensed, _for(env.unwrapped, config, detector))
 
 
 def perceive_vec(venv: DummyVecEnv, config: PerceptionConfig, detector: DetectorSpec | None) -> VecEnv:
-    """A ``DummyVecEnv`` of sensed envs perceived in one batch per step (:class:`PerceptionVecEnv`).
-
-    Raises:
-        UserError: estimate noise (drawn per env: perceive each env, ``vec="subproc"``).
-    """
-    if config.noise.active:
-        raise UserError("estimate noise is drawn per env: use oracle mode or vec='subproc' (one perception per env)")
+    """A ``DummyVecEnv`` of sensed envs perceived in one batch per step (:class:`PerceptionVecEnv`)."""
     return PerceptionVecEnv(venv, _for(venv.envs[0].unwrapped, config, detector, venv.num_envs))
 
 
@@ -116,9 +112,9 @@ def wrappers_for(config: PerceptionConfig, detector: DetectorSpec | None,
         batched: detector and tracker modes: a vector env perceives its envs in one batch.
 
     Returns:
-        The wrapper of each env (its :class:`PerceptionWrapper`; batched: its :class:`Sensor`),
-        and the wrapper of a ``DummyVecEnv`` of such envs (batched: :func:`perceive_vec`; else None).
+        The wrapper of each env (:func:`perceive`; batched: its :class:`Sensor`), and the
+        wrapper of a ``DummyVecEnv`` of such envs (batched: :func:`perceive_vec`; else None).
     """
-    if batched and detector is not None:
+    if batched and detector is not None and not passive(config):
         return partial(Sensor, config=config), partial(perceive_vec, config=config, detector=detector)
     return partial(perceive, config=config, detector=detector), None

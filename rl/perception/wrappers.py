@@ -1,21 +1,24 @@
-"""Perception as wrappers: a :class:`gymnasium.Wrapper` for one env, a ``VecEnvWrapper`` for many.
+"""Perception as wrappers: one ``VecEnvWrapper`` over a batch of envs, each env in its sensor.
 
-- :class:`OracleSight` (one env): the oracle's observation as the env makes it, and what it saw;
-- :class:`Sensor` (one env): what perception gets of each observation, as ``info["view"]``:
-  the frame rendered at every reset and every ``detect_every``-th step (a window around the
-  tracked ball once the tracker asks for one), with the camera the detector is told
-  (``calibration``), handed over one frame late with ``latency_frames=1``;
-- :class:`PerceptionWrapper` (one env): a sensor whose views go through a
-  :class:`~rl.perception.core.Perception` and the estimate noise into the observation;
-- :class:`PerceptionVecEnv` (a ``DummyVecEnv`` of sensed envs, in one process): one batched
-  source call per step over every env's view, terminal observations included.
+- :class:`Sensor` (one env): what perception gets of each observation, as ``info["sight"]``
+  (a :class:`Sight`): the frame rendered at every reset and every ``detect_every``-th step (a
+  window around the tracked ball once the tracker asks for one), with the camera the
+  detector is told (``calibration``), handed over one frame late with ``latency_frames=1``;
+  in oracle mode without estimate noise or latency it only says what the oracle saw
+  (:data:`ORACLE_INFO`): the env's observation is the oracle's already;
+- :class:`PerceptionVecEnv` (a ``DummyVecEnv`` of sensed envs, in one process): acquisition
+  (the sensors' sights), then the estimator (:class:`~rl.perception.core.Perception`: one
+  batched source call per step over every env's view, terminal observations included, each
+  env's filter and estimate noise), then the observations;
+- :class:`PerceivedEnv`: the gym adapter, one env as a batch of one (what
+  :func:`gymnasium.make` gives).
 
 :mod:`rl.perception.factory` builds them.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -25,34 +28,44 @@ from armstrike import UserError
 from kinematics import window_intrinsics
 from rl.env.core import BucketStrikeEnv
 from rl.perception.calibration import SceneCalibrator
-from rl.perception.config import EstimateNoise, PerceptionConfig
-from rl.perception.core import Job, Perception, View
+from rl.perception.config import PerceptionConfig
+from rl.perception.core import Job, Perception, View, episode_seed
 from rl.perception.native import NativeSensor, native_intrinsics, native_window
 
-__all__ = ["ORACLE_INFO", "EstimateNoiser", "OracleSight", "PerceptionVecEnv", "PerceptionWrapper", "Sensor",
-           "find_sensor"]
+__all__ = ["ORACLE_INFO", "PerceivedEnv", "PerceptionVecEnv", "Sensor", "Sight", "find_sensor", "passive"]
 
 ORACLE_INFO = {"detected": False, "window": False, "ball_found": True, "bucket_found": True}
-"""What the oracle saw, in every ``info``: found, from no frame and no window."""
+"""What the oracle saw, in every ``info`` of a :func:`passive` perception: found, from no
+frame and no window."""
 
 
-class OracleSight(gym.Wrapper):
-    """The oracle's perception where it changes nothing in the observation (no estimate noise, no
-    latency): the env's own observation, and :data:`ORACLE_INFO` in each ``info``."""
+def passive(config: PerceptionConfig) -> bool:
+    """Whether perception leaves the env's observation as it is: oracle mode without estimate
+    noise or latency (its sensor only says what the oracle saw)."""
+    return config.source == "oracle" and not config.noise.active and not config.latency_frames
 
-    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
-        obs, info = self.env.reset(**kwargs)
-        return obs, info | ORACLE_INFO
 
-    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        return obs, reward, terminated, truncated, info | ORACLE_INFO
+class Sight(NamedTuple):
+    """What a :class:`Sensor` hands perception of one observation (``info["sight"]``)."""
+
+    view: View | None
+    """What perception sees (None: no detection this step)."""
+    tip_xyz: np.ndarray
+    """``(3,)`` the bat tip, metres, float64 (the observation's own; a terminal observation's
+    env has reset by the time its estimate is written)."""
+    ball_velocity_xyz: np.ndarray
+    """``(3,)`` the simulator's ball velocity, m/s (the oracle's answer)."""
+    noise_seed: int | None = None
+    """An episode's first sight, with estimate noise: the episode's noise seed, drawn from the
+    env's generator at the reset (:func:`~rl.perception.core.episode_seed`), whether or not
+    this reset's observation is perceived (a vector env's thunks reset once unperceived)."""
 
 
 class Sensor(gym.Wrapper):
-    """Put what perception sees of each observation into ``info["view"]`` (a
-    :class:`~rl.perception.core.View`, or None on a step without a detection), and
-    ``info["detected"]`` and ``info["window"]``.
+    """Put what perception sees of each observation into ``info["sight"]`` (a :class:`Sight`:
+    its :class:`~rl.perception.core.View`, or None on a step without a detection), and
+    ``info["detected"]`` and ``info["window"]``; where perception is :func:`passive`,
+    :data:`ORACLE_INFO` only.
 
     Args:
         env: a :class:`~rl.env.core.BucketStrikeEnv` (or a wrapper around one).
@@ -68,6 +81,8 @@ class Sensor(gym.Wrapper):
 
     def __init__(self, env: gym.Env, config: PerceptionConfig) -> None:
         super().__init__(env)
+        self.passive = passive(config)
+        self.noisy = config.noise.active
         if config.latency_frames not in (0, 1):
             raise UserError(f"latency_frames={config.latency_frames}: use 0 or 1")
         self.base: BucketStrikeEnv = env.unwrapped  # type: ignore[assignment]
@@ -138,8 +153,13 @@ class Sensor(gym.Wrapper):
         return self._told_camera
 
     def _sense(self, info: dict[str, Any], new_episode: bool) -> dict[str, Any]:
+        if self.passive:
+            return info | ORACLE_INFO
+        base = self.base
+        seed = episode_seed(base.np_random) if new_episode and self.noisy else None
         view = self._view(new_episode)
-        return info | {"view": view, "detected": view is not None and view.rgb is not None,
+        sight = Sight(view, base.robot.tip_xyz(), base.truth()[2], seed)
+        return info | {"sight": sight, "detected": view is not None and view.rgb is not None,
                        "window": view is not None and view.window is not None}
 
     def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
@@ -149,96 +169,6 @@ class Sensor(gym.Wrapper):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
         return obs, reward, terminated, truncated, self._sense(info, False)
-
-
-class EstimateNoiser:
-    """One env's injected estimate error: a per-episode bias and per-observation noise in the
-    table plane (:class:`~rl.perception.config.EstimateNoise`), of fixed length and Gaussian, or with
-    lengths drawn from the model's quantiles.
-
-    Its generator comes from the env's at each reset (one draw, only when the noise is
-    active), so the episodes' other draws are as without it.
-    """
-
-    def __init__(self, noise: EstimateNoise) -> None:
-        self.noise = noise
-        self._rng: np.random.Generator | None = None
-        self._bias = np.zeros((2, 3))
-
-    def reset(self, env_rng: np.random.Generator) -> None:
-        """A new episode: its own stream from the env's generator, and this episode's bias."""
-        n = self.noise
-        self._rng = np.random.default_rng(int(env_rng.integers(2**63)))
-        angles = self._rng.uniform(0.0, 2.0 * np.pi, 2)
-        self._bias = np.stack([np.cos(angles), np.sin(angles), np.zeros(2)], axis=1)
-        lengths = [self._length(q) if q else fixed for q, fixed in
-                   ((n.ball_bias_quantiles_m, n.ball_bias_m), (n.bucket_bias_quantiles_m, n.bucket_bias_m))]
-        self._bias *= np.array(lengths)[:, None]
-
-    def _length(self, quantiles: tuple[float, ...]) -> float:
-        """One draw from the inverse CDF given by evenly spaced ``quantiles``."""
-        assert self._rng is not None
-        return float(np.interp(self._rng.uniform(), np.linspace(0.0, 1.0, len(quantiles)), quantiles))
-
-    def _jitter(self, quantiles: tuple[float, ...], sigma: float) -> np.ndarray:
-        """This observation's error on one object, ``(3,)``: a quantile-drawn length in a random
-        direction, or Gaussian ``sigma`` on each horizontal axis."""
-        assert self._rng is not None
-        if not quantiles:
-            return np.array([*(self._rng.normal(size=2) * sigma), 0.0])
-        angle = self._rng.uniform(0.0, 2.0 * np.pi)
-        return self._length(quantiles) * np.array([np.cos(angle), np.sin(angle), 0.0])
-
-    def __call__(self, ball: np.ndarray, bucket: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The estimates (``(3,)`` metres) plus this episode's bias and this observation's noise."""
-        n = self.noise
-        assert self._rng is not None, "reset() first"
-        if not (n.ball_jitter_quantiles_m or n.bucket_jitter_quantiles_m):  # the Gaussian model's own draws
-            sigma = np.array([[n.ball_sigma_m] * 2 + [0.0], [n.bucket_sigma_m] * 2 + [0.0]])
-            jitter = self._rng.normal(size=(2, 3)) * sigma
-        else:
-            jitter = np.stack([self._jitter(n.ball_jitter_quantiles_m, n.ball_sigma_m),
-                               self._jitter(n.bucket_jitter_quantiles_m, n.bucket_sigma_m)])
-        return ball + self._bias[0] + jitter[0], bucket + self._bias[1] + jitter[1]
-
-
-class PerceptionWrapper(Sensor):
-    """One env's perception: each view through ``perception`` (one env, filter 0) and the
-    estimate noise into the observation and ``info["ball_found"]``/``info["bucket_found"]``.
-
-    Args:
-        env: a :class:`~rl.env.core.BucketStrikeEnv` (or a wrapper around one).
-        config: as :class:`Sensor`'s, and ``noise``.
-        perception: the source and the filter (tracker mode: it asks for the windows).
-    """
-
-    def __init__(self, env: gym.Env, config: PerceptionConfig, perception: Perception) -> None:
-        super().__init__(env, config)
-        self.perception = perception
-        self.noiser = EstimateNoiser(config.noise) if config.noise.active else None
-
-    def _perceive(self, obs: np.ndarray, info: dict[str, Any], new_episode: bool) -> tuple[np.ndarray, dict]:
-        info = self._sense(info, new_episode)
-        est = self.perception.estimate([Job(0, 0, info.pop("view"), new_episode)])[0]
-        ball, bucket = est.ball_xyz_world, est.bucket_xyz_world
-        if self.noiser is not None:
-            ball, bucket = self.noiser(ball, bucket)
-        # the oracle's velocity is the simulator's; a source's, where it estimates one (else zero)
-        velocity = self.base.truth()[2] if not self.frames else est.ball_velocity_xyz
-        info |= {"ball_found": est.ball_found, "bucket_found": est.bucket_found}
-        return self.perception.write_posts(self.base.observation(ball, bucket, velocity), est), info
-
-    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
-        obs, info = self.env.reset(**kwargs)
-        if self.noiser is not None:
-            self.noiser.reset(self.base.np_random)
-        return self._perceive(obs, info, True)
-
-    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        self.next_box = self.perception.filters[0].window_box()
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        obs, info = self._perceive(obs, info, False)
-        return obs, reward, terminated, truncated, info
 
 
 def find_sensor(env: gym.Env) -> Sensor:
@@ -257,14 +187,16 @@ def find_sensor(env: gym.Env) -> Sensor:
 class PerceptionVecEnv(VecEnvWrapper):
     """Fill the observations of sensed envs from one batched :class:`Perception` per step.
 
-    Each env's :class:`Sensor` puts its view into ``info["view"]`` (and the first view of an
-    automatically reset env into ``reset_infos``). One source call per step covers all of
+    Each env's :class:`Sensor` puts its sight into ``info["sight"]`` (and the first sight of
+    an automatically reset env into ``reset_infos``). One source call per step covers all of
     them; the estimates go into the observations, the terminal observations and the
     ``ball_found``/``bucket_found`` flags; each env's filter tells its sensor which window to
     render next.
 
     Args:
-        venv: a ``DummyVecEnv`` of sensed envs (its ``envs`` and ``reset_infos`` are read).
+        venv: a ``DummyVecEnv`` of sensed envs (its ``envs`` and ``reset_infos`` are read). A
+            done env that it reset itself has a ``terminal_observation``; one it did not (the
+            :class:`PerceivedEnv`'s) waits for ``reset``.
         perception: with one filter per env of ``venv``.
     """
 
@@ -274,9 +206,12 @@ class PerceptionVecEnv(VecEnvWrapper):
         self.sensors = [find_sensor(env) for env in venv.envs]
 
     def _fill(self, obs: np.ndarray, jobs: list[tuple[int, int, dict[str, Any], bool]]) -> None:
-        """``jobs``: (row of ``obs``, env, the info holding its view, first of an episode)."""
-        found = self.perception.apply(obs, [Job(row, env, info.pop("view", None), new)
-                                            for row, env, info, new in jobs])
+        """``jobs``: (row of ``obs``, env, the info holding its sight, first of an episode)."""
+        batch = []
+        for row, env, info, new in jobs:
+            sight: Sight = info.pop("sight")
+            batch.append(Job(row, env, sight.view, new, sight.tip_xyz, sight.ball_velocity_xyz, sight.noise_seed))
+        found = self.perception.apply(obs, batch)
         for (_, _, info, _), est in zip(jobs, found, strict=True):
             info["ball_found"], info["bucket_found"] = est.ball_found, est.bucket_found
 
@@ -298,12 +233,12 @@ class PerceptionVecEnv(VecEnvWrapper):
         """Step every env; one source call over the frames of all of them."""
         obs, rewards, dones, infos = self.venv.step_wait()
         n = self.num_envs
-        done = [i for i in range(n) if dones[i]]
-        # rows 0..n-1: the observations; n + k: the terminal observation of the k-th done env
+        done = [i for i in range(n) if dones[i] and "terminal_observation" in infos[i]]
+        # rows 0..n-1: the observations; n + k: the terminal observation of the k-th reset env
         rows = np.concatenate([obs] + [infos[i]["terminal_observation"][None] for i in done])
         jobs: list[tuple[int, int, dict[str, Any], bool]] = []
-        for i in range(n):  # a done env: the episode's last view, then the new episode's first
-            if dones[i]:
+        for i in range(n):  # a reset env: the episode's last view, then the new episode's first
+            if i in done:
                 jobs += [(n + done.index(i), i, infos[i], False), (i, i, self.venv.reset_infos[i], True)]
             else:
                 jobs.append((i, i, infos[i], False))
@@ -313,3 +248,49 @@ class PerceptionVecEnv(VecEnvWrapper):
             infos[i]["terminal_observation"] = rows[n + k]
         self.reset_infos = self.venv.reset_infos
         return obs, rewards, dones, infos
+
+
+class _One(DummyVecEnv):
+    """A ``DummyVecEnv`` of one env that does not reset it when its episode ends, and keeps
+    what its ``step`` returned (the reward as a Python float, ``terminated`` and ``truncated``)."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__([lambda: env])
+        self.last: tuple[float, bool, bool] = (0.0, False, False)
+
+    def step_wait(self) -> Any:
+        obs, reward, terminated, truncated, info = self.envs[0].step(self.actions[0])
+        self.last = (reward, terminated, truncated)
+        self.buf_rews[0], self.buf_dones[0], self.buf_infos[0] = reward, terminated or truncated, info
+        self._save_obs(0, obs)
+        return self._obs_from_buf(), np.copy(self.buf_rews), np.copy(self.buf_dones), [info]
+
+
+class PerceivedEnv(gym.Wrapper):
+    """One env in its perception, as a batch of one: the env in its :class:`Sensor`, through a
+    :class:`PerceptionVecEnv` of that one env (the gym adapter of :func:`gymnasium.make`).
+
+    Args:
+        env: a :class:`Sensor` (around the :class:`~rl.env.core.BucketStrikeEnv`).
+        perception: for one env.
+    """
+
+    def __init__(self, env: Sensor, perception: Perception) -> None:
+        super().__init__(env)
+        self._one = _One(env)
+        self.vec = PerceptionVecEnv(self._one, perception)
+
+    @property
+    def perception(self) -> Perception:
+        """The env's :class:`~rl.perception.core.Perception` (its filter: ``filters[0]``)."""
+        return self.vec.perception
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        self._one._seeds, self._one._options = [seed], [options or {}]
+        obs = self.vec.reset()
+        return obs[0], self.vec.reset_infos[0]
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        obs, _, _, infos = self.vec.step(np.asarray(action)[None])
+        reward, terminated, truncated = self._one.last
+        return obs[0], reward, terminated, truncated, infos[0]

@@ -2,8 +2,8 @@
 
 As SB3's ``make_vec_env`` (with the perception factory's wrappers in the part of its
 ``wrapper_class``, :func:`rl.perception.factory.wrappers_for`): :func:`env_thunks` gives one
-seeded thunk per env (the env, its perception wrapper or its sensor, :class:`EpisodeSchedule`,
-``Monitor``), then :func:`make_vec_env` puts them in a vector env:
+seeded thunk per env (the env, its perception as a batch of one or its sensor,
+:class:`EpisodeSchedule`, ``Monitor``), then :func:`make_vec_env` puts them in a vector env:
 
 - oracle mode: SB3's :class:`SubprocVecEnv` (one process per env) or :class:`DummyVecEnv`;
 - detector and tracker modes, ``vec="pool"`` (the default, the fastest measured by ``rl
@@ -12,7 +12,7 @@ seeded thunk per env (the env, its perception wrapper or its sensor, :class:`Epi
   (:func:`rl.perception.factory.perceive_vec` in the worker, with its own one-thread
   detector); the main process only runs the policy;
 - ``vec="subproc"``: SB3's :class:`SubprocVecEnv`, one env per process, each with its own
-  one-thread detector (its :class:`~rl.perception.wrappers.PerceptionWrapper`);
+  one-thread detector (a batch of one, :class:`~rl.perception.wrappers.PerceivedEnv`);
 - ``vec="dummy"``: every env in this process, one batched detection per step.
 
 :func:`make_env` builds one env (what :func:`gymnasium.make` gives, through
@@ -103,9 +103,9 @@ class _FreshInfoDummyVecEnv(DummyVecEnv):
 
 
 def make_env(spec: RunSpec, render_mode: str | None = None, batched: bool = False) -> gym.Env:
-    """One env of ``spec``: the :class:`~rl.env.core.BucketStrikeEnv` in its perception, or with
-    ``batched`` in its :class:`~rl.perception.wrappers.Sensor` only (for a batched perception
-    of its vector env); :func:`rl.perception.factory.wrappers_for` says which. An "auto"
+    """One env of ``spec``: the :class:`~rl.env.core.BucketStrikeEnv` in its perception (a batch
+    of one), or with ``batched`` in its :class:`~rl.perception.wrappers.Sensor` only (for a
+    batched perception of its vector env); :func:`rl.perception.factory.wrappers_for` says which. An "auto"
     runtime is measured and named first (:func:`rl.spec.resolve_runtimes`)."""
     spec = resolve_runtimes(spec)
     wrap, _ = wrappers_for(spec.perception, spec.detector, batched)

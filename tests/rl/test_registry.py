@@ -47,7 +47,7 @@ def test_a_perceiving_id_sees_the_ball_where_it_is_not_its_prior(env_id: str) ->
         for seed in (1, 2):
             obs, info = env.reset(seed=seed, options={"ball_y_m": 0.06})
             truth = base.truth()[0]
-            assert info["ball_found"] and info["detected"] and "view" not in info
+            assert info["ball_found"] and info["detected"] and "sight" not in info
             assert np.linalg.norm(obs[layout.ball][:2] - truth[:2]) < 0.01  # metres
             assert abs(obs[layout.ball][1] - base.scene.ball_start_xyz[1]) > 0.03  # not the prior
     finally:

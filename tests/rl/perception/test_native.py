@@ -14,7 +14,6 @@ from armstrike import UserError
 from kinematics import project
 from rl.perception.detectors import DetectorSpec, load_native_detector
 from rl.perception.native import MAX_SHIFT_M, NativeReads, NativeSensor, native_intrinsics
-from rl.perception.wrappers import find_sensor
 from sim.levels import AIM_SCENE
 from vision.types import Detection
 
@@ -29,7 +28,7 @@ def _reset_errors_mm(seeds: range, **overrides: object) -> tuple[np.ndarray, np.
         for seed in seeds:
             env.reset(seed=seed)
             ball, bucket, _ = env.unwrapped.truth()
-            est = find_sensor(env).perception.filters[0].last  # type: ignore[attr-defined]
+            est = env.get_wrapper_attr("perception").filters[0].last  # type: ignore[attr-defined]
             ball_err.append(1e3 * np.linalg.norm(est.ball_xyz_world[:2] - ball[:2]))
             bucket_err.append(1e3 * np.linalg.norm(est.bucket_xyz_world[:2] - bucket[:2]))
     finally:
@@ -123,12 +122,11 @@ def test_the_trackers_windows_are_read_at_native_resolution() -> None:
     base.render_frame = lambda box=None, px=None: renders.append((box, px)) or render(box, px)  # type: ignore[method-assign]
     try:
         env.reset(seed=1)
-        sensor = find_sensor(env)
         windows = 0
         for _ in range(8):
             _, _, _, _, info = env.step(np.array([0.0, 0.0, 0.3], np.float32))
             windows += info["window"]
-            est = sensor.perception.filters[0].last  # type: ignore[attr-defined]
+            est = env.get_wrapper_attr("perception").filters[0].last  # type: ignore[attr-defined]
             errors.append(1e3 * np.linalg.norm(est.ball_xyz_world[:2] - base.truth()[0][:2]))
     finally:
         env.close()

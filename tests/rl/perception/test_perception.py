@@ -72,7 +72,7 @@ def test_a_perceiving_env_never_shows_the_simulators_state() -> None:
         obs, info = env.reset(seed=0, options={"ball_y_m": 0.09})
         prior_ball, _ = nominal_priors(env.unwrapped.scene)
         np.testing.assert_allclose(obs[PAPER_LAYOUT.ball], prior_ball, atol=1e-7)  # not (0.8, 0.09)
-        assert info["detected"] and not info["ball_found"] and "view" not in info
+        assert info["detected"] and not info["ball_found"] and "sight" not in info
     finally:
         env.close()
 
@@ -81,9 +81,10 @@ def test_a_sensed_env_hands_its_frame_over_in_the_info() -> None:
     env = make_env(resolve_spec(EnvConfig(), "colour", source="detector"), batched=True)
     try:
         _, info = env.reset(seed=0)
-        cam = env.unwrapped.camera
-        assert info["view"].rgb.shape == (128, 128, 3) and np.allclose(info["view"].K, cam.K)
-        assert info["view"].window is None and info["detected"]
+        cam, view = env.unwrapped.camera, info["sight"].view
+        assert view.rgb.shape == (128, 128, 3) and np.allclose(view.K, cam.K)
+        assert view.window is None and info["detected"]
+        np.testing.assert_array_equal(info["sight"].tip_xyz, env.unwrapped.robot.tip_xyz())
     finally:
         env.close()
 

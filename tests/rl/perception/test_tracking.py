@@ -14,7 +14,6 @@ from rl import BucketStrikeEnv
 from rl.env.observation import AIM_LAYOUT
 from rl.perception.factory import make_perception
 from rl.perception.tracking import tracker_config_for
-from rl.perception.wrappers import find_sensor
 from rl.vec.factory import make_env
 from sim.levels import AIM_SCENE
 from sim.randomization import preset
@@ -194,7 +193,7 @@ def test_the_tracker_is_told_the_worlds_ball_radius_whatever_the_looks_radii() -
     env = make_env(spec)
     try:
         r = AIM_SCENE.ball.radius
-        assert find_sensor(env).perception.filters[0].config.radius_range_m == (r, r)  # type: ignore[attr-defined]
+        assert env.get_wrapper_attr("perception").filters[0].config.radius_range_m == (r, r)  # type: ignore[attr-defined]
     finally:
         env.close()
 

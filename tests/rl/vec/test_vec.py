@@ -1,15 +1,15 @@
-"""Detector mode through the batched perception VecEnv wrapper (rl.perception.wrappers.PerceptionVecEnv)."""
+"""Perception through its VecEnvWrapper (rl.perception.wrappers.PerceptionVecEnv), batched and as a batch of one."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from armstrike import UserError
 from rl import EnvConfig
 from rl.env.observation import PAPER_LAYOUT
 from rl.perception.config import EstimateNoise
-from tests.rl.conftest import BlindToBall, CountingDetector, vec_env
+from rl.vec.factory import child_seeds
+from tests.rl.conftest import BlindToBall, CountingDetector, perceived, vec_env
 
 BALL = PAPER_LAYOUT.ball
 
@@ -69,6 +69,37 @@ def test_detect_every_k_steps_detects_less_and_keeps_the_estimate() -> None:
         venv.close()
 
 
-def test_estimate_noise_needs_one_perception_per_env() -> None:
-    with pytest.raises(UserError, match="estimate noise is drawn per env"):
-        vec_env(EnvConfig(), 2, 0, "dummy", "colour", source="detector", noise=EstimateNoise(ball_sigma_m=0.01))
+@pytest.mark.parametrize(("source", "kwargs"), [
+    ("detector", dict(noise=EstimateNoise(ball_sigma_m=0.01, bucket_bias_m=0.004), latency_frames=1)),
+    ("tracker", dict(detect_every=2)),
+    ("oracle", dict(noise=EstimateNoise(ball_bias_m=0.01))),
+])
+def test_one_env_is_a_batch_of_one(source: str, kwargs: dict) -> None:
+    """gymnasium.make's env (a batch of one) and env i of a batched vector env see the same:
+    observations, terminal observations, rewards and flags, bit for bit, the estimate noise
+    and the episodes' resets included."""
+    env_id = "BucketStrikeAim-Oracle-v0" if source == "oracle" else f"BucketStrikeAim-{source.title()}-v0"
+    detector = None if source == "oracle" else "colour"
+    venv = vec_env(env_id, 2, seed=4, vec="dummy", detector=detector, max_steps=5, **kwargs)
+    singles = [perceived(env_id, detector, max_steps=5, **kwargs) for _ in range(2)]
+    rng = np.random.default_rng(0)
+    try:
+        obs = venv.reset()
+        for i, (env, seed) in enumerate(zip(singles, child_seeds(4, 2), strict=True)):
+            env.reset(seed=seed)  # as the vector env's thunks do; its reset continues the generator
+            np.testing.assert_array_equal(env.reset()[0], obs[i])
+        for _ in range(12):
+            actions = rng.uniform(-1, 1, (2, 3)).astype(np.float32)
+            obs, rewards, dones, infos = venv.step(actions)
+            for i, env in enumerate(singles):
+                o, r, terminated, truncated, info = env.step(actions[i])
+                assert np.float32(r) == rewards[i] and (terminated or truncated) == dones[i]
+                assert info["ball_found"] == infos[i]["ball_found"] and "sight" not in info
+                if dones[i]:
+                    np.testing.assert_array_equal(o, infos[i]["terminal_observation"])
+                    o, _ = env.reset()
+                np.testing.assert_array_equal(o, obs[i])
+    finally:
+        venv.close()
+        for env in singles:
+            env.close()

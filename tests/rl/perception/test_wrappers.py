@@ -59,8 +59,8 @@ def test_full_randomisation_changes_look_and_camera_each_episode_not_physics() -
         _, a = env.reset(seed=0, options={"ball_y_m": 0.0})
         ball_a = env.unwrapped.world.position("ball")
         _, b = env.reset(seed=1, options={"ball_y_m": 0.0})
-        assert not np.array_equal(a["view"].rgb, b["view"].rgb)
-        assert not np.allclose(a["view"].T_cam_world, b["view"].T_cam_world)
+        assert not np.array_equal(a["sight"].view.rgb, b["sight"].view.rgb)
+        assert not np.allclose(a["sight"].view.T_cam_world, b["sight"].view.T_cam_world)
         np.testing.assert_allclose(env.unwrapped.world.position("ball"), ball_a)
         # Visual-only extras never touch the ball: it stays put while the arm waits.
         for _ in range(20):

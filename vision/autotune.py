@@ -34,7 +34,7 @@ from vision.onnx_backend import WEIGHTS_NAME, weights_sha256
 from vision.openvino_backend import read_int8_record
 from vision.runtime import candidates
 
-__all__ = ["Pick", "pick_runtime"]
+__all__ = ["Pick", "pick_runtime", "time_in_turns"]
 
 log = logging.getLogger(__name__)
 
@@ -78,7 +78,7 @@ MIN_ROUNDS = 7
 """Timed rounds at least; a round times one call of every candidate in turn."""
 
 
-def _time(runs: dict[str, Any], budget_s: float) -> dict[str, float]:
+def time_in_turns(runs: dict[str, Any], budget_s: float) -> dict[str, float]:
     """Median milliseconds per call of each ``runs[name]()``, timed in turns (one call each a
     round), so that a load that comes and goes on the machine weighs on all of them alike."""
     for run in runs.values():
@@ -144,7 +144,7 @@ def pick_runtime(checkpoint: str | Path, input_hw: tuple[int, int] | None = None
         for name in names:
             det = Detector.load(folder, device="cpu", backend=name, tracker_noise=False)
             runs[name] = partial(det.segment_windows if windows else det.segment, rgbs)
-        ms = _time(runs, budget_s)
+        ms = time_in_turns(runs, budget_s)
     finally:
         torch.set_num_threads(saved_threads)
     best = min(ms, key=ms.__getitem__)

@@ -1,6 +1,7 @@
 """``python -m vision``: ``train`` the segmentation network, ``benchmark`` a checkpoint,
 ``track-benchmark`` the 3-D ball tracker on strike episodes, ``fit-tracker`` its noise to a detector,
-``quantize`` a checkpoint's network to int8 behind an accuracy gate."""
+``quantize`` a checkpoint's network to int8 behind an accuracy gate, ``pareto`` detectors' error
+against their cost in the loop per runtime."""
 
 from __future__ import annotations
 
@@ -8,7 +9,14 @@ import os
 from collections.abc import Sequence
 
 from armstrike import run_cli, write_json
-from vision.config import BenchmarkArgs, FitTrackerArgs, QuantizeArgs, TrackBenchmarkArgs, TrainArgs
+from vision.config import (
+    BenchmarkArgs,
+    FitTrackerArgs,
+    ParetoArgs,
+    QuantizeArgs,
+    TrackBenchmarkArgs,
+    TrainArgs,
+)
 from vision.report import precision_line
 
 __all__ = ["main"]
@@ -45,6 +53,14 @@ def _quantize(args: QuantizeArgs) -> int:
     return 0
 
 
+def _pareto(args: ParetoArgs) -> int:
+    from vision.pareto import pareto
+
+    pareto(args)
+    print(f"wrote {args.out}/pareto.md and pareto.json" + (f", and the table into {args.doc}" if args.doc else ""))
+    return 0
+
+
 def _track_benchmark(args: TrackBenchmarkArgs) -> int:
     from vision.tracking.benchmark import track_benchmark
 
@@ -67,7 +83,8 @@ def _fit_tracker(args: FitTrackerArgs) -> int:
 
 COMMANDS = {"train": (TrainArgs, _train), "benchmark": (BenchmarkArgs, _benchmark),
             "track-benchmark": (TrackBenchmarkArgs, _track_benchmark),
-            "fit-tracker": (FitTrackerArgs, _fit_tracker), "quantize": (QuantizeArgs, _quantize)}
+            "fit-tracker": (FitTrackerArgs, _fit_tracker), "quantize": (QuantizeArgs, _quantize),
+            "pareto": (ParetoArgs, _pareto)}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -14,7 +14,7 @@ from typing import Literal
 from armstrike import UserError, check_at_least, check_choice, check_range
 from vision.runtime import check_runtime
 
-__all__ = ["ENCODERS", "BenchmarkArgs", "FitTrackerArgs", "QuantizeArgs", "TrackBenchmarkArgs", "TrainArgs"]
+__all__ = ["ENCODERS", "BenchmarkArgs", "FitTrackerArgs", "ParetoArgs", "QuantizeArgs", "TrackBenchmarkArgs", "TrainArgs"]
 
 
 ENCODERS = ("resnet18", "mobilenet_v2")
@@ -206,6 +206,41 @@ class QuantizeArgs:
         check_at_least("--batch-size", self.batch_size)
         _optional_count("--threads", self.threads)
         check_at_least("--seed", self.seed, 0)
+
+
+@dataclass(frozen=True)
+class ParetoArgs:
+    """Tabulate detectors' world error against their cost in the loop, per runtime; mark the Pareto front."""
+
+    checkpoints: tuple[Path, ...]
+    """Run or checkpoint folders (encoders, depths, decoders and frame sizes to compare)."""
+    data: tuple[Path, ...]
+    """Held-out datasets; each checkpoint is measured on the one of its frame size."""
+    out: Path
+    """Output folder (pareto.md, pareto.json)."""
+    doc: Path | None = None
+    """Also write the table into this markdown page, between its pareto markers."""
+    window_px: int = 64
+    """A network larger than the acquisition frame is timed on windows of this side (native pixels)."""
+    batch: int = 8
+    """Inputs per call (a worker's envs)."""
+    max_frames: int | None = 200
+    """Held-out frames per accuracy measurement (the first N)."""
+    budget_s: float = 1.0
+    """Seconds of timed calls per runtime (at least 7 calls each, in turns)."""
+
+    def __post_init__(self) -> None:
+        if not self.checkpoints:
+            raise UserError("--checkpoints: give at least one run or checkpoint folder")
+        if not self.data:
+            raise UserError("--data: give the held-out dataset of each checkpoint's frame size")
+        check_at_least("--window-px", self.window_px, 32)
+        if self.window_px % 32:
+            raise UserError(f"--window-px {self.window_px} must be a multiple of 32 (the UNet's stride)")
+        check_at_least("--batch", self.batch)
+        _optional_count("--max-frames", self.max_frames)
+        check_range("--budget-s", self.budget_s, 0.0, 60.0, low_open=True)
+
 
 
 @dataclass(frozen=True)

@@ -23,12 +23,18 @@ TRAIN = ["train", "--data", "D", "--out", "{out}"]
 BENCH = ["benchmark", "--checkpoint", "C", "--data", "D", "--out", "{out}"]
 TRACK = ["track-benchmark", "--checkpoint", "truth", "--data", "D", "--out", "{out}"]
 FIT = ["fit-tracker", "--checkpoint", "{out}", "--data", "D"]
+PARETO = ["pareto", "--checkpoints", "C", "--data", "D", "--out", "{out}"]
 
 
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
         (TRAIN + ["--lr", "nan"], "--lr nan: must be a finite number"),
+        (PARETO + ["--window-px", "48"], "--window-px 48 must be a multiple of 32"),
+        (PARETO + ["--batch", "0"], "--batch 0: must be at least 1"),
+        (PARETO + ["--budget-s", "nan"], "--budget-s nan: must be a finite number"),
+        (PARETO + ["--budget-s", "0"], "--budget-s 0.0: must lie in (0, 60]"),
+        (PARETO + ["--max-frames", "0"], "--max-frames 0: must be at least 1"),
         (TRAIN + ["--lr", "0"], "--lr 0.0: must be greater than 0"),
         (TRAIN + ["--lr", "inf"], "--lr inf: must be a finite number"),
         (TRAIN + ["--threads", "-1"], "--threads -1: must be at least 1"),

@@ -88,9 +88,19 @@ class Robot:
         """Move the commanded tip by ``action * action_scale_m`` and command the joints.
 
         Args:
-            action: ``(3,)`` in [-1, 1] (clipped), the tip's displacement per axis.
+            action: ``(3,)`` in [-1, 1] (a finite value outside is clipped), the tip's
+                displacement per axis.
+
+        Raises:
+            ValueError: a component is NaN or infinite (before anything moves): a NaN would
+                make every later tip, observation and reward NaN, and an infinity is no
+                displacement a policy can mean.
         """
-        a = np.clip(np.asarray(action, dtype=float).reshape(3), -1.0, 1.0)
+        a = np.asarray(action, dtype=float).reshape(3)
+        if not np.isfinite(a).all():
+            raise ValueError(f"action {a.tolist()} is not finite: give 3 finite numbers in [-1, 1] (a policy "
+                             "that outputs NaN or inf has diverged: check its observations and training)")
+        a = np.clip(a, -1.0, 1.0)
         target = np.clip(self.target_xyz + a * self.config.action_scale_m, self._ws_min, self._ws_max)
         step_m = float(np.linalg.norm(target - self.target_xyz))
         self.target_xyz = target

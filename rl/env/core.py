@@ -38,7 +38,9 @@ class BucketStrikeEnv(gym.Env):
             :func:`rl.spec.resolve_spec`); None: the nominal look.
 
     Observation: the task's layout (:mod:`rl.env.observation`). Action: ``(3,)`` in [-1, 1] times
-    ``action_scale_m``. ``info``: ``is_success``, ``contact``, ``ik_clamped`` (what perception
+    ``action_scale_m`` (a finite value outside [-1, 1] is clipped; a NaN or infinite one raises
+    ``ValueError`` in :meth:`step`, before anything moves, as the robot refuses it:
+    :meth:`sim.robot.Robot.set_action`). ``info``: ``is_success``, ``contact``, ``ik_clamped`` (what perception
     saw, ``ball_found``, ``bucket_found``, ``detected`` and ``window``, is its wrapper's:
     :mod:`rl.perception.wrappers`), ``ball_final_xyz``, ``ball_start_xyz``, ``bucket_xyz``
     (rim height), ``steps``, and on steps ``fouled`` (the arm touched one of the task's
@@ -137,7 +139,11 @@ class BucketStrikeEnv(gym.Env):
         return self._observe(self.robot.tip_xyz()), self._info(False)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """Move the commanded tip by ``action * n``, run the physics, score (section 2.4)."""
+        """Move the commanded tip by ``action * n``, run the physics, score (section 2.4).
+
+        Raises:
+            ValueError: ``action`` holds a NaN or an infinity (the episode goes on unchanged).
+        """
         if self.done:
             raise RuntimeError("step() after the episode ended: call reset()")
         moved = self.robot.set_action(action)

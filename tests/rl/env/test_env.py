@@ -84,6 +84,23 @@ def test_action_moves_the_commanded_tip_by_at_most_n_per_axis() -> None:
     env.close()
 
 
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_a_non_finite_action_is_refused_and_the_episode_goes_on_unchanged(bad: float) -> None:
+    env = gym.make("BucketStrikeAim-Oracle-v0")
+    try:
+        obs, _ = env.reset(seed=0)
+        base = env.unwrapped
+        target, steps = base.robot.target_xyz.copy(), base.steps
+        with pytest.raises(ValueError, match=r"^action \[.*\] is not finite: give 3 finite numbers in \[-1, 1\]"):
+            env.step(np.array([bad, 0.0, 0.0], dtype=np.float32))
+        assert np.array_equal(base.robot.target_xyz, target) and base.steps == steps
+        assert np.array_equal(base.observation(*base.truth()), obs)  # nothing moved
+        obs, reward, *_ = env.step(np.array([0.5, 0.0, 0.0], dtype=np.float32))
+        assert np.all(np.isfinite(obs)) and np.isfinite(reward)
+    finally:
+        env.close()
+
+
 def test_an_unreachable_target_is_clamped_and_flagged_never_nan() -> None:
     env = BucketStrikeEnv(EnvConfig(robot=RobotConfig(workspace_max_xyz=(2.0, 0.25, 0.3))), ball_y_range_m=0.0)
     env.reset(seed=0, options={"ball_y_m": 0.2})  # the ball out of the bat's way

@@ -1,4 +1,5 @@
-"""armstrike: atomic writes, the JSON reader's one-line errors, quiet progress bars in logs."""
+"""armstrike: atomic writes, the JSON reader's one-line errors, quiet progress bars in logs, a run
+folder's check before a new run."""
 
 from __future__ import annotations
 
@@ -9,7 +10,18 @@ from pathlib import Path
 
 import pytest
 
-from armstrike import UserError, atomic_path, atomic_write, progress, read_json, write_json
+from armstrike import (
+    LOCK_NAME,
+    UserError,
+    atomic_path,
+    atomic_write,
+    check_new_run,
+    clear_run,
+    output_lock,
+    progress,
+    read_json,
+    write_json,
+)
 
 
 def test_an_atomic_write_replaces_the_file_whole_and_a_failed_one_leaves_it(tmp_path: Path) -> None:
@@ -56,3 +68,25 @@ def test_a_bar_in_a_log_file_does_not_redraw_every_step(monkeypatch: pytest.Monk
         bar.set_postfix(loss=f"{i:.4f}")
     bar.close()
     assert log.getvalue().count("\r") <= 3 and len(log.getvalue()) < 400
+
+
+def test_a_new_run_needs_a_new_or_empty_folder_and_overwrite_clears_all_but_the_lock(tmp_path: Path) -> None:
+    def is_run(folder: Path) -> bool:
+        return (folder / "config.json").is_file()
+
+    out = tmp_path / "run"
+    assert check_new_run(out, "x train", is_run, overwrite=False) is False  # absent
+    with output_lock(out):  # a folder holding only a lock is empty
+        assert check_new_run(out, "x train", is_run, overwrite=False) is False
+        (out / "config.json").write_text("{}")
+        (out / "old" / "deep").mkdir(parents=True)
+        with pytest.raises(UserError, match=r"holds a run of x train already \(config.json, old\): pass --resume"):
+            check_new_run(out, "x train", is_run, overwrite=False)
+        with pytest.raises(UserError, match="--data .* lies inside --out"):
+            check_new_run(out, "x train", is_run, overwrite=True, inputs=[("--data", out / "old")])
+        assert check_new_run(out, "x train", is_run, overwrite=True, inputs=[("--data", None), ("--init", "colour")])
+        clear_run(out)
+        assert [p.name for p in out.iterdir()] == [LOCK_NAME]
+    (tmp_path / "file").write_text("")
+    with pytest.raises(UserError, match="is a file, not a folder"):
+        check_new_run(tmp_path / "file", "x train", is_run, overwrite=True)

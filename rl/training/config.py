@@ -162,11 +162,15 @@ class TrainArgs(PerceptionArgs):
     seed: int = 0
     """Root seed (envs, policy initialisation)."""
     out: Path = Path("runs/ppo")
-    """Run folder to create."""
+    """Run folder to create: a new or empty one.
+    A run already there takes --resume or --overwrite."""
     resume: Path | None = None
     """Continue the run in this folder from its last checkpoint (its own config is used). The
     checkpoint is SB3's zip (it holds the run's counters too), loaded with SB3's PPO.load,
     which unpickles it and so runs any code inside: resume only runs you wrote."""
+    overwrite: bool = False
+    """Replace the earlier run of `rl train` in --out: delete everything in it first.
+    Without it such a folder is refused (and one holding anything else always is)."""
     init_from: Path | None = None
     """Start from the final policy of this run folder (or from one of its checkpoints,
     RUN/checkpoints/ppo_N_steps.zip), for example an oracle-mode run's, to fine-tune through the
@@ -243,6 +247,9 @@ class TrainArgs(PerceptionArgs):
         if self.resume is not None and self.init_from is not None:
             raise UserError("pass --resume RUN (continue a run) or --init-from RUN (start a new one from its "
                             "policy), not both")
+        if self.resume is not None and self.overwrite:
+            raise UserError("pass --resume RUN (continue the run there) or --overwrite (replace the run in --out), "
+                            "not both")
         if self.total_timesteps is not None:
             check_at_least("--total-timesteps", self.total_timesteps)
         check_at_least("--n-envs", self.n_envs)

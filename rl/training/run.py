@@ -55,7 +55,7 @@ def train_args_from_json(d: dict[str, Any], path: Path) -> TrainArgs:
         if "sac" in a:
             a["sac"] = OffPolicyConfig(**{k: tuple(v) if k == "net_arch" else v for k, v in a["sac"].items()})
         a["out"] = Path(a["out"])
-        a["resume"] = None
+        a["resume"], a["overwrite"] = None, False
         if a.get("init_from") is not None:
             a["init_from"] = Path(a["init_from"])
         if a.get("shaping") == "aim":  # renamed: "aim" names the level now

@@ -9,7 +9,9 @@ Beside each SB3 zip ``X.zip`` lie ``X.safetensors`` and ``X.json``: its policy w
 (:mod:`rl.policies.saved`), which ``--init-from``, ``rl evaluate`` and ``rl level-report`` load.
 
 Every option is checked as it is parsed (the dataclasses' ``__post_init__``, which tyro
-runs), so a refused value leaves no run folder behind.
+runs), so a refused value leaves no run folder behind; so is ``--out``, first thing: a new run
+goes into a new or empty folder, or replaces an earlier run there with ``--overwrite``
+(:func:`armstrike.check_new_run`).
 """
 
 from __future__ import annotations
@@ -24,7 +26,9 @@ from typing import Any
 from armstrike import (
     UserError,
     atomic_path,
+    check_new_run,
     check_range,
+    clear_run,
     commit,
     cpu_model,
     output_lock,
@@ -270,12 +274,33 @@ def _steps_before(policy: Path) -> int:
     return int(load_run_config(folder).get("init_timesteps") or 0)
 
 
+def _is_run(folder: Path) -> bool:
+    """Whether ``folder`` holds a run of ``rl train`` (a ``config.json`` that reads as one)."""
+    try:
+        load_run_config(folder)
+    except UserError:
+        return False
+    return True
+
+
+def _check_out(args: TrainArgs) -> bool:
+    """Whether a new run may go into ``--out`` (else one error line) and an earlier run there is
+    to be deleted first (``--overwrite``); none of the files the run reads may lie inside it then."""
+    inputs = [("--init-from", args.init_from), ("--noise-from", args.noise_from), ("--detector", args.detector),
+              ("--native-detector", args.native_detector), ("--window-detector", args.window_detector),
+              ("--appearance", args.appearance)]
+    return check_new_run(args.out, "rl train", _is_run, overwrite=args.overwrite, inputs=inputs)
+
+
 def train(args: TrainArgs, after_eval: Any = None) -> int:
     """Train (or resume) and write the run folder; returns 0.
 
     ``after_eval``: an SB3 callback run after each evaluation (its ``parent`` is the
     ``EvalCallback``; returning False stops the training there, as `rl tune`'s pruning does).
     """
+    fresh = args.resume is None
+    if fresh:  # before anything is made or measured
+        _check_out(args)
     import stable_baselines3
     import torch
 
@@ -310,6 +335,8 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
     except OSError as exc:
         raise UserError(f"cannot create run folder {out}: {exc.strerror}") from exc
     with output_lock(out):  # one process writes a run folder at a time
+        if fresh and _check_out(args):  # checked again, now that the folder is this process's
+            clear_run(out)
         torch.set_num_threads(1)
         warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
         venv, eval_env = _normalized(args, make_vec_env(spec, args.n_envs, args.seed, args.vec),

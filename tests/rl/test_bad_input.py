@@ -44,6 +44,7 @@ PROBES = [
     (["train", "--appearance", "full"], "--appearance does nothing in oracle mode"),
     (["train", "--detector", "colour"], "--detector does nothing in oracle mode"),
     (["train", "--detect-every", "4"], "--detect-every does nothing in oracle mode"),
+    (["train", "--resume", "R", "--overwrite"], "pass --resume RUN (continue the run there) or --overwrite"),
     # rl evaluate
     (["evaluate", "--n-envs", "0"], "--n-envs 0: must be at least 1"),
     (["evaluate", "--ys", "nan"], "--ys nan: must be a finite number"),
@@ -97,6 +98,48 @@ def test_a_resumed_config_with_a_bad_value_is_one_line(tmp_path: Path, capsys: p
     assert main(["train", "--resume", str(run), "--no-progress"]) == 2
     _one_error_line(capsys, "config.json: --n-envs 'two': must be a whole number")
     assert [p.name for p in run.iterdir()] == ["config.json"]
+
+
+TINY_TRAIN = ["train", "--total-timesteps", "64", "--n-envs", "2", "--vec", "dummy", "--ppo.n-steps", "32",
+              "--ppo.batch-size", "32", "--eval-freq", "64", "--eval-episodes", "1", "--no-progress"]
+
+
+def old_run(folder: Path, env_id: str = "BucketStrike-Oracle-v0") -> Path:
+    """A finished run's files (as far as the check reads them) in ``folder``."""
+    (folder / "checkpoints").mkdir(parents=True)
+    (folder / "config.json").write_text(json.dumps({"args": {"env": env_id}, "env_config": {}, "env_id": env_id}))
+    for name in ("model.zip", "checkpoints/ppo_128_steps.zip"):
+        (folder / name).write_bytes(b"PK old run")
+    (folder / "episodes.csv").write_text("timestep,reward,success,length\n128,-1.0,0,64\n")
+    return folder
+
+
+def _tree(root: Path) -> dict[str, bytes]:
+    return {p.relative_to(root).as_posix(): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.parametrize(("case", "extra", "fragment"), [
+    ("run", [], "{out} holds a run of rl train already (checkpoints, config.json, episodes.csv, model.zip): "
+                "pass --resume {out} to go on with it, or --overwrite to delete it and start this one"),
+    ("other", [], "{out} is not empty (notes.txt) and holds no run of rl train: choose a new or empty --out"),
+    ("other", ["--overwrite"], "{out} is not empty (notes.txt) and holds no run of rl train"),
+    ("run", ["--overwrite", "--init-from", "{out}"], "--init-from {out} lies inside --out {out}, which --overwrite "
+                                                     "would delete first"),
+], ids=["another env's finished run", "other files", "other files --overwrite", "--overwrite its own --init-from"])
+def test_train_refuses_an_out_it_did_not_make_and_leaves_it_as_it_was(case: str, extra: list[str], fragment: str,
+                                                                      tmp_path: Path,
+                                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "run"
+    if case == "run":
+        old_run(out)
+    else:
+        out.mkdir()
+        (out / "notes.txt").write_text("not a run")
+    before = _tree(out)
+    argv = [*TINY_TRAIN, "--env", "BucketStrikeAim-Oracle-v0", "--out", str(out), *extra]
+    assert main([a.format(out=out) for a in argv]) == 2
+    _one_error_line(capsys, fragment.format(out=out))
+    assert _tree(out) == before
 
 
 class _Trap:

@@ -229,3 +229,25 @@ def test_a_run_folder_another_live_writer_holds_is_refused_in_one_line(tmp_path:
                      "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "pid" in err[0] and not (out / "config.json").exists()
+
+
+@pytest.mark.parametrize("before", ["an empty folder", "another env's run"])
+def test_a_new_run_goes_into_an_empty_folder_or_replaces_a_run_with_overwrite(before: str, tmp_path: Path) -> None:
+    from tests.rl.test_bad_input import TINY_TRAIN, old_run
+
+    out = tmp_path / "run"
+    if before == "an empty folder":
+        out.mkdir()
+        extra = []
+    else:
+        old_run(out, "BucketStrikeAim-Oracle-v0")
+        (out / "tb" / "ppo_1").mkdir(parents=True)
+        (out / "tb" / "ppo_1" / "events.out.tfevents.old").write_bytes(b"old")
+        extra = ["--overwrite"]
+    assert main([*TINY_TRAIN, "--checkpoint-freq", "64", "--out", str(out), *extra]) == 0
+    assert json.loads((out / "config.json").read_text())["env_id"] == "BucketStrike-Oracle-v0"
+    assert sorted(p.name for p in (out / "checkpoints").glob("*.zip")) == ["ppo_64_steps.zip"]
+    assert [p.name for p in (out / "tb").iterdir()] == ["ppo_1"]
+    assert not (out / "tb" / "ppo_1" / "events.out.tfevents.old").exists()
+    log = (out / "episodes.csv").read_text()
+    assert log.startswith("timestep,") and "128,-1.0,0,64" not in log  # the old run's episodes: gone, not appended to

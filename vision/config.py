@@ -41,9 +41,13 @@ class TrainArgs:
     seq_stride: int = 3
     """From a sequence dataset in --extra-data, train on every N-th frame of each episode."""
     out: Path = Path("runs/vision/run")
-    """Run folder: config.json, epochs/, best/, last/, history.jsonl, tb/ (TensorBoard)."""
+    """Run folder: config.json, epochs/, best/, last/, history.jsonl, tb/ (TensorBoard).
+    A new or empty one: a run already there takes --resume or --overwrite."""
     resume: Path | None = None
     """Continue the run in this folder exactly where its last epoch ended (its config is used)."""
+    overwrite: bool = False
+    """Replace the earlier run of `vision train` in --out: delete everything in it first.
+    Without it such a folder is refused (and one holding anything else always is)."""
     init: Path | None = None
     """Start from the weights of this checkpoint or run folder (fine-tuning); optimizer starts afresh."""
     epochs: int = 10
@@ -97,6 +101,9 @@ class TrainArgs:
     def __post_init__(self) -> None:
         if self.data is None and self.resume is None:
             raise UserError("--data is required (a dataset folder), unless you pass --resume RUN")
+        if self.resume is not None and self.overwrite:
+            raise UserError("pass --resume RUN (continue the run there) or --overwrite (replace the run in --out), "
+                            "not both")
         check_at_least("--seq-stride", self.seq_stride, hint="1 trains on every frame")
         check_at_least("--epochs", self.epochs)
         _optional_count("--stop-after", self.stop_after)

@@ -2,7 +2,9 @@
 
 Each epoch's shuffle and augmentation are seeded from ``(seed, epoch)``, and the
 optimizer, scheduler and torch RNG are saved in ``last/`` after every epoch,
-so ``--resume RUN`` continues exactly as if the run had not stopped.
+so ``--resume RUN`` continues exactly as if the run had not stopped. A new run goes into a
+new or empty ``--out``, or replaces an earlier run there with ``--overwrite``
+(:func:`armstrike.check_new_run`, before anything is made or read).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import cv2
 import numpy as np
 import torch
 
-from armstrike import UserError, output_lock, progress, read_json
+from armstrike import UserError, check_new_run, clear_run, output_lock, progress, read_json
 from kinematics.camera import CameraConfig
 from vision import sequences
 from vision.augment import train_transform
@@ -210,17 +212,37 @@ def _resume_args(run: Path) -> TrainArgs:
     kwargs = {k: (Path(v) if k in paths and v is not None else v) for k, v in doc.items() if k in fields}
     try:
         kwargs["extra_data"] = tuple(Path(p) for p in kwargs.get("extra_data", ()))
-        return TrainArgs(**(kwargs | {"resume": None, "out": run, "stop_after": None}))
+        return TrainArgs(**(kwargs | {"resume": None, "overwrite": False, "out": run, "stop_after": None}))
     except UserError as exc:
         raise UserError(f"{path}: {exc}: it is not the config vision train wrote") from exc
     except (TypeError, ValueError) as exc:
         raise UserError(f"{path}: not the config vision train wrote ({exc})") from exc
 
 
+def _is_run(folder: Path) -> bool:
+    """Whether ``folder`` holds a run of ``vision train`` (the ``config.json`` it writes)."""
+    try:
+        doc = json.loads((folder / "config.json").read_text())
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False
+    return isinstance(doc, dict) and {"data", "out", "epochs"} <= set(doc)
+
+
+def _check_out(args: TrainArgs) -> bool:
+    """Whether a new run may go into ``--out`` (else one error line) and an earlier run there is
+    to be deleted first (``--overwrite``); none of the datasets or weights the run reads may lie
+    inside it then."""
+    inputs = [("--data", args.data), ("--val", args.val), ("--init", args.init),
+              *(("--extra-data", p) for p in args.extra_data)]
+    return check_new_run(args.out, "vision train", _is_run, overwrite=args.overwrite, inputs=inputs)
+
+
 def train(args: TrainArgs) -> dict[str, Any]:
     """Run (or resume) a training run; returns the final history entry."""
     resume = args.resume
-    if resume is not None:
+    if resume is None:  # before anything is made or read
+        _check_out(args)
+    else:
         args = dataclasses.replace(_resume_args(Path(resume)), stop_after=args.stop_after)
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -228,6 +250,8 @@ def train(args: TrainArgs) -> dict[str, Any]:
     use_bf16 = args.bf16 and bf16_supported(device)
     out = Path(args.out)
     with output_lock(out):  # one run writes a run folder at a time (refused before reading data)
+        if resume is None and _check_out(args):  # checked again, now that the folder is this process's
+            clear_run(out)
         index, (rgbs, masks), (val_rgbs, val_masks), extras = _load(args)
         size = rgbs.shape[1]
         if resume is None:

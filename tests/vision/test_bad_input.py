@@ -54,6 +54,7 @@ PARETO = ["pareto", "--checkpoints", "C", "--data", "D", "--out", "{out}"]
         (TRAIN + ["--seq-stride", "0"], "--seq-stride 0: must be at least 1"),
         (TRAIN + ["--stop-after", "0"], "--stop-after 0: must be at least 1"),
         (TRAIN + ["--seed", "-1"], "--seed -1: must be at least 0"),
+        (TRAIN + ["--resume", "R", "--overwrite"], "pass --resume RUN (continue the run there) or --overwrite"),
         (BENCH + ["--threads", "-1"], "--threads -1: must be at least 1"),
         (BENCH + ["--batch-size", "0"], "--batch-size 0: must be at least 1"),
         (BENCH + ["--latency-repeats", "0"], "--latency-repeats 0: must be at least 1"),
@@ -200,3 +201,41 @@ def test_a_second_train_into_a_run_folder_being_written_is_refused(tiny_dataset:
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"{out} is being written by pid" in err[0], err
     assert not out.exists()
+
+
+TINY_TRAIN = ["--epochs", "1", "--batch-size", "4", "--max-frames", "8", "--val-fraction", "0.25",
+              "--no-tensorboard", "--no-keep-epochs"]
+
+
+def _tree(root: Path) -> dict[str, bytes]:
+    return {p.relative_to(root).as_posix(): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.parametrize(("case", "extra", "fragment"), [
+    ("finished", [], "{out} holds a run of vision train already (best, config.json, history.jsonl, last): "
+                     "pass --resume {out} to go on with it, or --overwrite to delete it and start this one"),
+    ("killed", [], "{out} holds a run of vision train already (config.json): pass --resume {out}"),
+    ("other", [], "{out} is not empty (notes.txt) and holds no run of vision train: choose a new or empty --out"),
+    ("other", ["--overwrite"], "{out} is not empty (notes.txt) and holds no run of vision train"),
+    ("finished", ["--overwrite", "--init", "{out}/best"],
+     "--init {out}/best lies inside --out {out}, which --overwrite would delete first"),
+], ids=["a finished run", "a run killed in its first epoch", "other files", "other files --overwrite",
+        "--overwrite its own --init"])
+def test_train_refuses_an_out_it_did_not_make_and_leaves_it_as_it_was(case: str, extra: list[str], fragment: str,
+                                                                      tiny_run: Path, tiny_dataset: Path,
+                                                                      tmp_path: Path, capsys) -> None:
+    out = tmp_path / "run"
+    if case == "finished":
+        shutil.copytree(tiny_run, out)
+    else:
+        out.mkdir()
+        if case == "killed":  # what train writes before its first epoch
+            shutil.copy(tiny_run / "config.json", out / "config.json")
+        else:
+            (out / "notes.txt").write_text("not a run")
+    before = _tree(out)
+    argv = ["train", "--data", str(tiny_dataset), "--out", str(out), *TINY_TRAIN, *extra]
+    assert main([a.format(out=out) for a in argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and fragment.format(out=out) in err[0], err
+    assert _tree(out) == before

@@ -155,3 +155,23 @@ def test_bad_extra_data_is_a_user_error(tiny_dataset: Path, tmp_path: Path) -> N
         train(_args(tiny_dataset, tmp_path / "z", extra_data=(tmp_path / "missing",)))
     with pytest.raises(UserError, match="--encoder-depth"):
         train(_args(tiny_dataset, tmp_path / "z", encoder_depth=2))
+
+
+@pytest.mark.parametrize("before", ["an empty folder", "a finished run"])
+def test_a_new_run_goes_into_an_empty_folder_or_replaces_a_run_with_overwrite(before: str, tiny_run: Path,
+                                                                              tiny_dataset: Path,
+                                                                              tmp_path: Path) -> None:
+    import shutil
+
+    out = tmp_path / "run"
+    if before == "an empty folder":
+        out.mkdir()
+    else:
+        shutil.copytree(tiny_run, out)
+        (out / "epochs" / "epoch-009").mkdir(parents=True)  # as if kept by the old run
+        (out / "epochs" / "epoch-009" / "model.safetensors").write_bytes(b"old")
+    train(_args(tiny_dataset, out, epochs=1, keep_epochs=True, overwrite=before != "an empty folder"))
+    history = [json.loads(line) for line in (out / "history.jsonl").read_text().splitlines()]
+    assert [h["epoch"] for h in history] == [1]  # not the old run's epochs 1, 2 and then 1 again
+    assert [p.name for p in (out / "epochs").iterdir()] == ["epoch-001"]
+    assert json.loads((out / "best" / "detector.json").read_text())["epoch"] == 1

@@ -9,6 +9,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from armstrike import UserError, folder_contents
 from datagen.frames import RenderJob, render_dataset
 
 __all__ = ["BenchResult", "bench_render", "rss_mb"]
@@ -55,7 +56,17 @@ class BenchResult:
 
 def bench_render(frames: int, workers: int, resolution: int, seed: int = 0,
                  out: Path | None = None, progress=None) -> BenchResult:
-    """Render ``frames`` frames into ``out`` (a temporary folder by default), sampling memory."""
+    """Render ``frames`` frames into ``out`` (a temporary folder by default), sampling memory.
+
+    ``out`` must be new or empty (its lock aside): the bench times a render from scratch, so it
+    neither resumes a dataset there nor replaces one; raises :class:`armstrike.UserError`
+    before anything is made otherwise.
+    """
+    if out is not None and (names := folder_contents(out)):
+        what = ("holds a dataset (dataset.json)" if "dataset.json" in names else
+                f"is not empty ({', '.join(names[:4])}{' ...' if len(names) > 4 else ''})")
+        raise UserError(f"{out} {what}: the bench times a render from scratch and replaces nothing; choose a new "
+                        "or empty --out (or leave --out out: a temporary folder)")
     job = RenderJob(frames=frames, seed=seed, resolution=resolution)
     done = {"n": 0}
     samples: list[tuple[float, int, float]] = []
@@ -77,8 +88,7 @@ def bench_render(frames: int, workers: int, resolution: int, seed: int = 0,
     thread = threading.Thread(target=sampler, daemon=True)
     thread.start()
     with tempfile.TemporaryDirectory(prefix="armstrike_bench_") as tmp:
-        result = render_dataset(job, out or Path(tmp) / "data", workers=workers, progress=on_progress,
-                                overwrite=True)
+        result = render_dataset(job, out or Path(tmp) / "data", workers=workers, progress=on_progress)
     stop.set()
     thread.join()
     return BenchResult(frames, workers, resolution, result.seconds, samples)

@@ -155,7 +155,7 @@ class BenchArgs:
     resolution: int = 128
     """Image size in pixels."""
     out: Path | None = None
-    """Render here instead of a temporary folder (kept afterwards)."""
+    """Render here instead of a temporary folder (kept afterwards): a new or empty folder."""
 
     def __post_init__(self) -> None:
         check_at_least("--frames", self.frames)

@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from datagen.cli import main
+from tests.datagen.conftest import tree_bytes
 
 RENDER = ["--frames", "6", "--resolution", "64", "--shard-size", "3", "--workers", "1"]
 
@@ -48,6 +49,37 @@ def test_a_bad_value_is_one_line_status_2_and_no_folder(command, argv, message, 
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0], err
     assert not out.exists()
+
+
+BENCH = ["bench", "--frames", "4", "--workers", "1", "--resolution", "32"]
+
+
+@pytest.mark.parametrize("contents", ["a dataset", "other files"])
+def test_bench_refuses_an_out_it_did_not_make_and_leaves_it_as_it_was(contents: str, small: Path, tmp_path: Path,
+                                                                      capsys) -> None:
+    if contents == "a dataset":
+        out, what = _copy(small, tmp_path), "holds a dataset (dataset.json)"
+    else:
+        out, what = tmp_path / "mine", "is not empty (notes.txt)"
+        out.mkdir()
+        (out / "notes.txt").write_text("not the bench's")
+    before = tree_bytes(out)
+    assert main([*BENCH, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{out} {what}: the bench times a render from scratch" in err[0], err
+    assert "choose a new or empty --out" in err[0]
+    assert tree_bytes(out) == before
+
+
+def test_bench_renders_into_an_empty_out_and_then_keeps_it(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "empty"
+    out.mkdir()
+    assert main([*BENCH, "--out", str(out)]) == 0
+    assert (out / "dataset.json").is_file()
+    before = tree_bytes(out)
+    capsys.readouterr()
+    assert main([*BENCH, "--out", str(out)]) == 2  # a second bench would time nothing: refused
+    assert "holds a dataset" in capsys.readouterr().err and tree_bytes(out) == before
 
 
 @pytest.mark.parametrize(

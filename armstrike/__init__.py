@@ -10,7 +10,8 @@ at import time (tyro and tqdm are imported when used).
 - :func:`output_lock`, :class:`OutputLock`: one writer per output folder;
   :func:`die_with_parent`: its worker processes end with it.
 - :func:`check_new_run`, :func:`clear_run`, :func:`folder_contents`: a writer refuses a folder
-  it did not make (``--resume`` or ``--overwrite`` for one of its runs), before its first ``mkdir``.
+  it did not make (``--resume`` or ``--overwrite`` for one of its runs), before its first ``mkdir``;
+  :func:`probe_out`: an output folder proved writable before the work that fills it.
 - :func:`inside`, :func:`read_png`: follow a folder's own paths without leaving it; PNGs that decode.
 - :func:`check_finite`, :func:`check_range`, :func:`check_at_least`, :func:`check_choice`: a
   value a user gave, refused in one line when out of range.
@@ -21,7 +22,7 @@ at import time (tyro and tqdm are imported when used).
 
 from armstrike.checks import check_at_least, check_choice, check_finite, check_range
 from armstrike.cli import UserError, read_json, run_cli
-from armstrike.folders import check_new_run, clear_run, folder_contents
+from armstrike.folders import check_new_run, clear_run, folder_contents, probe_out
 from armstrike.io import atomic_path, atomic_write, write_json
 from armstrike.lock import LOCK_NAME, OutputLock, die_with_parent, output_lock
 from armstrike.machine import commit, cpu_model, machine_line
@@ -48,6 +49,7 @@ __all__ = [
     "inside",
     "machine_line",
     "output_lock",
+    "probe_out",
     "progress",
     "pyplot",
     "read_json",

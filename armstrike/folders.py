@@ -7,19 +7,25 @@ file of the old run mixes with the new one's); a folder that holds anything else
 either way. ``datagen bench`` reads :func:`folder_contents` itself (it never resumes).
 The folder's lock file (:data:`armstrike.LOCK_NAME`) counts as nothing: a live writer's
 lock is :func:`armstrike.output_lock`'s to refuse.
+
+A command that writes its results only after its work (``rl evaluate``, ``vision benchmark``,
+``rl fit-noise``, ``datagen preview``, ...) calls :func:`probe_out` before the first episode or
+frame: an ``--out`` that is a file, or that cannot be written, is refused then, in one line, and
+nothing is made (the writer makes the folder when it writes).
 """
 
 from __future__ import annotations
 
 import os
 import shutil
+import tempfile
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
 from armstrike.cli import UserError
 from armstrike.lock import LOCK_NAME
 
-__all__ = ["check_new_run", "clear_run", "folder_contents"]
+__all__ = ["check_new_run", "clear_run", "folder_contents", "probe_out"]
 
 
 def folder_contents(folder: str | os.PathLike[str]) -> list[str]:
@@ -92,3 +98,42 @@ def clear_run(out: str | os.PathLike[str]) -> None:
             shutil.rmtree(path)
         else:
             path.unlink()
+
+
+def probe_out(path: str | os.PathLike[str], option: str = "--out", *, file: bool = False) -> Path:
+    """Refuse, before any work, an output folder ``path`` (or, with ``file``, an output file
+    ``path``) that the work's results could not be written to; make nothing.
+
+    The folder, or the nearest of its parents that exists, must be a folder in which a file can
+    be created (a temporary one is made and removed there). Nothing else is left on disk: a check
+    that refuses the command after this one leaves no folder behind, and the writer makes the
+    folder when it writes.
+
+    Args:
+        path: the output folder (``--out``), or the output file with ``file``.
+        option: the option that named it, for the message.
+        file: ``path`` is a file to be written (it may not be a folder).
+
+    Returns:
+        ``path``, as a :class:`~pathlib.Path`.
+
+    Raises:
+        UserError: one line naming ``path``: it (or a folder on its way) is a file, it is a
+            folder where a file is to go, or its folder cannot be written (the OS's reason).
+    """
+    path = Path(path)
+    folder = path.parent if file else path
+    if file and path.is_dir():
+        raise UserError(f"{option} {path} is a folder: give the path of a file to write")
+    there = next((p for p in (folder, *folder.parents) if p.exists() or p.is_symlink()), Path.cwd())
+    if not there.is_dir():
+        where = f"{path} is a file" if there == path else f"{path}: {there} is a file"
+        raise UserError(f"{option} {where}, not a folder: choose another {option}")
+    try:
+        fd, name = tempfile.mkstemp(dir=there, prefix=".probe.", suffix=".tmp")
+        os.close(fd)
+        os.unlink(name)
+    except OSError as exc:
+        raise UserError(f"{option} {path}: cannot write to {there} ({exc.strerror}): choose another {option}, "
+                        "or make it writable") from exc
+    return path

@@ -1,5 +1,5 @@
 """armstrike: atomic writes, the JSON reader's one-line errors, quiet progress bars in logs, a run
-folder's check before a new run."""
+folder's check before a new run, an output folder probed before the work."""
 
 from __future__ import annotations
 
@@ -18,6 +18,7 @@ from armstrike import (
     check_new_run,
     clear_run,
     output_lock,
+    probe_out,
     progress,
     read_json,
     write_json,
@@ -90,3 +91,33 @@ def test_a_new_run_needs_a_new_or_empty_folder_and_overwrite_clears_all_but_the_
     (tmp_path / "file").write_text("")
     with pytest.raises(UserError, match="is a file, not a folder"):
         check_new_run(tmp_path / "file", "x train", is_run, overwrite=True)
+
+
+def test_probe_out_makes_nothing_and_refuses_a_file_in_the_way_in_one_line(tmp_path: Path) -> None:
+    assert probe_out(tmp_path / "a" / "b") == tmp_path / "a" / "b"
+    assert probe_out(tmp_path / "c" / "sheet.png", file=True) == tmp_path / "c" / "sheet.png"
+    assert not list(tmp_path.iterdir())  # no folder, and the probe's file is gone
+    (tmp_path / "a").mkdir()
+    taken = tmp_path / "taken"
+    taken.write_text("mine")
+    with pytest.raises(UserError, match=f"^--out {taken} is a file, not a folder: choose another --out$"):
+        probe_out(taken)
+    with pytest.raises(UserError, match=f"^--sheet {taken}/x/s.png: {taken} is a file, not a folder"):
+        probe_out(taken / "x" / "s.png", "--sheet", file=True)
+    with pytest.raises(UserError, match=f"^--out {tmp_path / 'a'} is a folder: give the path of a file"):
+        probe_out(tmp_path / "a", file=True)
+    assert taken.read_text() == "mine"
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into a read-only folder")
+def test_probe_out_refuses_a_folder_it_cannot_write(tmp_path: Path) -> None:
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        with pytest.raises(UserError, match=f"^--out {ro}: cannot write to {ro} \\(Permission denied\\)"):
+            probe_out(ro)
+        with pytest.raises(UserError, match=f"^--out {ro}/sub: cannot write to {ro} "):
+            probe_out(ro / "sub")
+    finally:
+        ro.chmod(0o755)

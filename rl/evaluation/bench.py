@@ -17,7 +17,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from armstrike import UserError, check_at_least, commit, cpu_model, write_json
+from armstrike import UserError, check_at_least, commit, cpu_model, probe_out, write_json
 from rl.env.observation import PAPER_LAYOUT
 from rl.evaluation.bench_profile import profile_tracking_step
 from rl.evaluation.timing import bench_detector, bench_oracle, bench_tracker, bench_tracking_step
@@ -144,6 +144,8 @@ def bench(args: BenchArgs) -> int:
     """Print (and optionally write) the steps-per-second figures; returns 0."""
     import torch
 
+    if args.out is not None:  # before the first measurement: an --out that cannot be written is refused now
+        probe_out(args.out)
     torch.set_num_threads(1)
     t_start = time.perf_counter()
     figures: dict[str, Any] = {"args": asdict(replace(args, out=str(args.out) if args.out else None)),

@@ -17,6 +17,7 @@ from armstrike import (
     check_at_least,
     check_choice,
     check_range,
+    probe_out,
     progress,
     write_json,
 )
@@ -202,7 +203,7 @@ def evaluate(args: EvaluateArgs) -> int:
         policies["ppo"] = policy_for(model_path, args.allow_pickle)
     out = args.out or ((Path(args.model) / "eval") if model_path and run_cfg and Path(args.model).is_dir()
                        else Path("runs/eval"))
-    out.mkdir(parents=True, exist_ok=True)
+    probe_out(out)  # before the first episode: an --out that cannot be written is refused now
     base, seeing = (configs_from_dict(run_cfg["env_config"], run_cfg.get("perception")) if run_cfg
                     else (EnvConfig(), PerceptionConfig()))
     env_fields, perception_fields = split_overrides(args.overrides(), "rl evaluate")
@@ -260,6 +261,7 @@ def evaluate(args: EvaluateArgs) -> int:
     if "ppo (oracle)" in results and "ppo (detector)" in results:
         metrics["gap_points"] = [100 * (a["success_rate"] - b["success_rate"])
                                  for a, b in zip(results["ppo (oracle)"], results["ppo (detector)"], strict=True)]
+    out.mkdir(parents=True, exist_ok=True)
     if run_cfg:
         metrics["training"] = {k: run_cfg.get(k) for k in ("env_id", "timesteps", "wall_time_s", "seed")
                                if k in run_cfg}

@@ -35,6 +35,7 @@ from armstrike import (
     check_choice,
     check_finite,
     check_range,
+    probe_out,
     progress,
     read_json,
     write_json,
@@ -333,7 +334,7 @@ def level_report(args: LevelReportArgs) -> int:
         return 0
     ppo = [_ppo(r, args.best, args.allow_pickle) for r in args.runs]
     fig9 = [_ppo(r, args.best, args.allow_pickle) for r in args.fig9_runs]
-    args.out.mkdir(parents=True, exist_ok=True)
+    probe_out(args.out)  # before the first episode: an --out that cannot be written is refused now
     modes = ["oracle"] + ([SCENE_ORACLE] if args.detector is not None else []) + [
         perceiving_mode(s, c) for s in args.sources for c in args.calibrations if args.detector is not None]
     n_pooled = (len(args.pusher_speeds) * (1 + (scripted_for(task_for(f"{args.level}-Oracle-v0").name)[1] is not None))
@@ -411,6 +412,7 @@ def level_report(args: LevelReportArgs) -> int:
     finally:
         ev.close()
         bar.close()
+    args.out.mkdir(parents=True, exist_ok=True)
     _write(metrics, args.out)
     return 0
 

@@ -41,6 +41,7 @@ from armstrike import (
     check_choice,
     commit,
     cpu_model,
+    probe_out,
     progress,
     write_json,
 )
@@ -248,6 +249,7 @@ def command_line(args: FitNoiseArgs) -> str:
 
 def fit_noise(args: FitNoiseArgs) -> int:
     """Run the episodes, fit, write ``--out`` and print the model; returns 0."""
+    probe_out(args.out, file=True)  # before the first episode: an --out that cannot be written is refused now
     balls, tips, buckets, scored = _episodes(args)
     ball_bias, ball_sigma, ball = fit_residuals(balls, args.weigh)
     ball["by_tip_distance"] = by_tip_distance(np.concatenate(balls), np.concatenate(tips),

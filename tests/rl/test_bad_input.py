@@ -90,6 +90,32 @@ def test_a_bad_value_is_one_line_exit_2_and_no_folder(argv: list[str], fragment:
     assert not out.exists()
 
 
+OUT_PROBES = [
+    (["evaluate", "--modes", "oracle", "--no-gif", "--no-baselines", "--episodes", "1", "--ys", "0.01",
+      "--no-progress", "--out", "{file}"], "--out {file} is a file, not a folder: choose another --out"),
+    (["level-report", "--episodes", "1", "--tolerance-episodes", "0", "--no-progress", "--out", "{file}"],
+     "--out {file} is a file, not a folder: choose another --out"),
+    (["bench", "--steps", "10", "--detector-steps", "10", "--vec", "dummy", "--out", "{file}"],
+     "--out {file} is a file, not a folder: choose another --out"),
+    (["fit-noise", "--detector", "colour", "--episodes", "2", "--no-progress", "--out", "{file}/noise.json"],
+     "--out {file}/noise.json: {file} is a file, not a folder: choose another --out"),
+    (["fit-noise", "--detector", "colour", "--episodes", "2", "--no-progress", "--out", "{folder}"],
+     "--out {folder} is a folder: give the path of a file to write"),
+]
+
+
+@pytest.mark.parametrize("argv, fragment", OUT_PROBES, ids=[" ".join(a) for a, _ in OUT_PROBES])
+def test_an_out_that_cannot_be_written_is_refused_before_the_work(argv: list[str], fragment: str, tmp_path: Path,
+                                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    file, folder = tmp_path / "taken", tmp_path / "noise.json"
+    file.write_text("not a folder")
+    folder.mkdir()
+    assert main([a.format(file=file, folder=folder) for a in argv]) == 2
+    _one_error_line(capsys, fragment.format(file=file, folder=folder))
+    assert file.read_text() == "not a folder" and not any(folder.iterdir())
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["noise.json", "taken"]
+
+
 def test_a_resumed_config_with_a_bad_value_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     run = tmp_path / "run"
     run.mkdir()

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from armstrike import UserError, cpu_model, progress
+from armstrike import UserError, cpu_model, probe_out, progress
 from vision.config import BenchmarkArgs
 from vision.data import CLASS_NAMES, read_dataset, read_frame
 from vision.detector import Detector, FrameAnalysis, analyse_frame
@@ -220,10 +220,7 @@ def benchmark(args: BenchmarkArgs) -> dict[str, Any]:
     if (index.resolution, index.resolution) != tuple(frame_size):
         raise UserError(f"{args.data}: {index.resolution} px frames, but the checkpoint's input size is "
                         f"{frame_size[0]}x{frame_size[1]}: benchmark on a dataset of that resolution")
-    try:
-        args.out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UserError(f"cannot create --out {args.out}: {exc.strerror}") from exc
+    probe_out(args.out)  # before the first frame: an --out that cannot be written is refused now
     n = len(index) if args.max_frames is None else min(args.max_frames, len(index))
     names = max(detector.class_names, index.class_names, key=len)  # both lead with the same five
     acc = IoUAccumulator(len(names))
@@ -243,6 +240,7 @@ def benchmark(args: BenchmarkArgs) -> dict[str, Any]:
         if args.latency_onnx and detector.device.type == "cpu":
             onnx = Detector.load(args.checkpoint, device="cpu", backend="onnxruntime", threads=args.threads)
         metrics["latency"] = latency(detector, read_frame(index, 0)[0], args.latency_repeats, onnx)
+    args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n")
     (args.out / "frames.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
     write_report(args.out, metrics, records, index, keep, args.gallery)

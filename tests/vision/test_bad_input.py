@@ -239,3 +239,17 @@ def test_train_refuses_an_out_it_did_not_make_and_leaves_it_as_it_was(case: str,
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and fragment.format(out=out) in err[0], err
     assert _tree(out) == before
+
+
+@pytest.mark.parametrize("command", ["benchmark", "track-benchmark"])
+def test_an_out_that_is_a_file_is_refused_before_the_work(command: str, tiny_run: Path, tiny_dataset: Path,
+                                                          tiny_sequences: Path, tmp_path: Path, capsys) -> None:
+    taken = tmp_path / "taken"
+    taken.write_text("not a folder")
+    argv = {"benchmark": ["benchmark", "--checkpoint", str(tiny_run), "--data", str(tiny_dataset), "--no-latency"],
+            "track-benchmark": ["track-benchmark", "--checkpoint", "truth", "--data", str(tiny_sequences)]}[command]
+    assert main([*argv, "--out", str(taken)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"--out {taken} is a file, not a folder: choose another --out" in err[0], err
+    assert taken.read_text() == "not a folder"
+

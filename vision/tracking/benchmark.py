@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from armstrike import UserError, progress
+from armstrike import UserError, probe_out, progress
 from kinematics.camera import window_intrinsics
 from vision.config import TrackBenchmarkArgs
 from vision.detector import Detector, analyse_frame
@@ -89,10 +89,7 @@ def track_benchmark(args: TrackBenchmarkArgs) -> dict[str, Any]:
     episodes = index.episodes[:args.max_episodes] if args.max_episodes is not None else index.episodes
     if not episodes:
         raise UserError(f"{args.data}: no episodes to track")
-    try:
-        args.out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UserError(f"cannot create --out {args.out}: {exc.strerror}") from exc
+    probe_out(args.out)  # before the first episode: an --out that cannot be written is refused now
     tracks, seg_ms, win_ms = [], [], []
     for ep in progress(episodes, desc="track-benchmark", unit="episode"):
         rgbs, masks = read_episode_frames(index, ep)
@@ -140,6 +137,7 @@ def track_benchmark(args: TrackBenchmarkArgs) -> dict[str, Any]:
         },
         "tracker_config": dataclasses.asdict(config),
     }
+    args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n")
     (args.out / "episodes.jsonl").write_text("".join(json.dumps(t.summary()) + "\n" for t in tracks))
     (args.out / "frames.jsonl").write_text("".join(_frame_lines(t) for t in tracks))

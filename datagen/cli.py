@@ -15,7 +15,15 @@ from typing import Any, TypeVar
 
 from tyro.conf import Positional
 
-from armstrike import UserError, check_at_least, check_choice, check_range, progress, run_cli
+from armstrike import (
+    UserError,
+    check_at_least,
+    check_choice,
+    check_range,
+    probe_out,
+    progress,
+    run_cli,
+)
 from datagen.bench import bench_render
 from datagen.config import PRESETS, RandomizationConfig, load_randomization
 from datagen.frames import RenderJob, render_dataset
@@ -254,6 +262,7 @@ def preview(args: PreviewArgs) -> int:
     """Write a contact sheet."""
     if not (args.path / "dataset.json").exists():
         raise UserError(f"{args.path} is not a dataset (no dataset.json): render one with python -m datagen render")
+    probe_out(args.out, file=True)  # before the first frame is read: an --out that cannot be written is refused now
     out = contact_sheet(args.path, args.out, count=args.count, columns=args.columns)
     print(f"contact sheet: {out}")
     return 0

@@ -130,6 +130,22 @@ def test_a_zero_byte_mask_in_preview_is_one_line(small: Path, tmp_path: Path, ca
     assert not sheet.exists()
 
 
+@pytest.mark.parametrize(("where", "message"), [
+    ("{taken}/sheet.png", "--out {taken}/sheet.png: {taken} is a file, not a folder: choose another --out"),
+    ("{folder}", "--out {folder} is a folder: give the path of a file to write"),
+], ids=["a file in the way", "a folder"])
+def test_preview_refuses_an_out_it_cannot_write_before_reading(where: str, message: str, small: Path, tmp_path: Path,
+                                                               capsys) -> None:
+    taken, folder = tmp_path / "taken", tmp_path / "sheet.png"
+    taken.write_text("not a folder")
+    folder.mkdir()
+    names = {"taken": taken, "folder": folder}
+    assert main(["preview", str(small), "--out", where.format(**names)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message.format(**names) in err[0], err
+    assert taken.read_text() == "not a folder" and not any(folder.iterdir())
+
+
 def _validate(root: Path, capsys) -> list[str]:
     assert main(["validate", str(root)]) == 1
     return capsys.readouterr().out.strip().splitlines()

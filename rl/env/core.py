@@ -23,7 +23,13 @@ from sim.looks import LookRandomizer
 from sim.randomization import RandomizationConfig
 from sim.robot import Robot
 
-__all__ = ["BucketStrikeEnv"]
+__all__ = ["BucketStrikeEnv", "action_space"]
+
+
+def action_space() -> spaces.Box:
+    """The ``Box(-1, 1, (3,), float32)`` action space of every level: the commanded tip's
+    Δxyz in units of ``action_scale_m``."""
+    return spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
 
 
 class BucketStrikeEnv(gym.Env):
@@ -63,7 +69,7 @@ class BucketStrikeEnv(gym.Env):
         self.robot = Robot(self.world, cfg.robot)
         self.task = task(cfg, self.scene)
         self.observation_space = self.task.layout.space()
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
+        self.action_space = action_space()
         self.base_camera = replace(self.scene.camera, width=cfg.image_size_px, height=cfg.image_size_px)
         """The rig's nominal camera (what a perception with ``calibration="nominal"`` is told)."""
         self.camera, self.light = self.base_camera, LightConfig()

@@ -40,6 +40,7 @@ from armstrike import (
     read_json,
     write_json,
 )
+from rl.env.core import action_space
 from rl.evaluation.evaluate import summarise
 from rl.evaluation.level_text import report_text
 from rl.evaluation.plots import (
@@ -53,7 +54,7 @@ from rl.perception.config import EstimateNoise, recorded_perception
 from rl.perception.options import PerceptionArgs
 from rl.policies.aim_striker import LandingModel
 from rl.policies.baselines import NoAimPusher, RandomPolicy, scripted_for
-from rl.policies.saved import policy_for
+from rl.policies.saved import check_spaces, policy_for
 from rl.registry import ENV_IDS, task_for
 from rl.spec import RunSpec, resolve_spec
 from rl.training.run import learning_curve, load_run_config, run_folder
@@ -132,6 +133,9 @@ class LevelReportArgs(PerceptionArgs):
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        if f"{self.level}-Oracle-v0" not in ENV_IDS:
+            raise UserError(f"--level {self.level}: no such ids (known: "
+                            f"{', '.join(sorted({i.rsplit('-', 2)[0] for i in ENV_IDS}))})")
         if self.calibration is not None:
             raise UserError(f"--calibration {self.calibration}: the level report runs each of --calibrations: give "
                             f"--calibrations {self.calibration}")
@@ -190,9 +194,6 @@ class _Evaluator:
     def __init__(self, args: LevelReportArgs, bar: Any) -> None:
         self.args, self.bar = args, bar
         oracle_id = f"{args.level}-Oracle-v0"
-        if oracle_id not in ENV_IDS:
-            raise UserError(f"--level {args.level}: no such ids (known: "
-                            f"{', '.join(sorted({i.rsplit('-', 2)[0] for i in ENV_IDS}))})")
         self.task = task_for(oracle_id)
         self.specs: dict[str, RunSpec] = {"oracle": resolve_spec(oracle_id, latency_frames=args.latency_frames)}
         if args.detector is not None:
@@ -334,6 +335,11 @@ def level_report(args: LevelReportArgs) -> int:
         return 0
     ppo = [_ppo(r, args.best, args.allow_pickle) for r in args.runs]
     fig9 = [_ppo(r, args.best, args.allow_pickle) for r in args.fig9_runs]
+    level_space = task_for(f"{args.level}-Oracle-v0").layout.space()
+    for option, runs, loaded in (("--runs", args.runs, ppo), ("--fig9-runs", args.fig9_runs, fig9)):
+        for run, (policy, _) in zip(runs, loaded, strict=True):
+            check_spaces(policy, level_space, action_space(), f"{option} {run}",
+                         f"pass policies trained on --level {args.level}")
     probe_out(args.out)  # before the first episode: an --out that cannot be written is refused now
     modes = ["oracle"] + ([SCENE_ORACLE] if args.detector is not None else []) + [
         perceiving_mode(s, c) for s in args.sources for c in args.calibrations if args.detector is not None]

@@ -353,17 +353,24 @@ def policy_state(tensors: dict[str, Any]) -> dict[str, Any]:
     return {k.removeprefix("policy."): v for k, v in tensors.items() if k.startswith("policy.")}
 
 
-def check_spaces(meta: dict[str, Any], observation_space: Any, action_space: Any, name: str) -> None:
+def check_spaces(meta: dict[str, Any] | Any, observation_space: Any, action_space: Any, name: str,
+                 fix: str = "start from a run of the same level") -> None:
     """Refuse a saved policy whose spaces are not an env's (as SB3's ``PPO.load`` does).
 
+    Args:
+        meta: the policy's JSON, or the loaded policy (:func:`policy_for`'s: its ``policy`` has
+            the spaces).
+        observation_space, action_space: the env's.
+        name: what the policy came from (``"--init-from RUN"``), for the message.
+        fix: what to do instead, for the message.
+
     Raises:
-        UserError: naming ``name`` (what the policy came from) and both spaces.
+        UserError: naming ``name`` and both spaces.
     """
     for what, space in (("observation_space", observation_space), ("action_space", action_space)):
-        own = _space(meta[what])
+        own = _space(meta[what]) if isinstance(meta, dict) else getattr(meta.policy, what)
         if own != space:
-            raise UserError(f"{name}: the policy's {what.replace('_', ' ')} {own} is not the env's {space}: "
-                            "start from a run of the same level")
+            raise UserError(f"{name}: the policy's {what.replace('_', ' ')} {own} is not the env's {space}: {fix}")
 
 
 def restore_optimizer(policy: Any, meta: dict[str, Any], tensors: dict[str, Any]) -> None:

@@ -36,6 +36,7 @@ from armstrike import (
     write_json,
 )
 from rl.env.config import RewardConfig
+from rl.env.core import action_space
 from rl.policies.saved import (
     check_spaces,
     policy_files,
@@ -240,7 +241,6 @@ def _model(args: TrainArgs, venv: Any, resume_from: Path | None, init_path: Path
                     p.n_steps * args.n_envs, p.batch_size)
     if saved is not None:  # what PPO.load would do, from the safetensors: weights, Adam state, counters
         meta, tensors = saved
-        check_spaces(meta, venv.observation_space, venv.action_space, f"--init-from {args.init_from}")
         model = _fresh(args, venv, out, ppo_kwargs(meta))
         try:
             model.policy.load_state_dict(policy_state(tensors))
@@ -329,6 +329,8 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
     saved = None
     if args.init_from is not None and resume_from is None:
         init_path, saved = _init_policy(args)
+        if saved is not None:  # the level's spaces, before the run folder is made
+            check_spaces(saved[0], spec.task.layout.space(), action_space(), f"--init-from {args.init_from}")
     out = args.out
     try:
         out.mkdir(parents=True, exist_ok=True)

@@ -18,6 +18,10 @@ import pytest
 from rl.cli import main
 from rl.training.config import TrainArgs
 
+MODELS = Path(__file__).resolve().parents[2] / "rl" / "models"
+OBSTACLES_POLICY = MODELS / "obstacles_ppo_s0.json"
+"""A shipped policy of another level than aim's: 29 observations, not 21."""
+
 PROBES = [
     # rl train: tracebacks, endless evaluations, 512 checkpoints or NaN in config.json before
     (["train", "--ppo.learning-rate", "nan"], "--ppo.learning-rate nan: must be a finite number"),
@@ -69,6 +73,17 @@ PROBES = [
     (["level-report", "--target-success", "1.5"], "--target-success 1.5: must lie in [0, 1]"),
     (["level-report", "--n-envs", "0"], "--n-envs 0: must be at least 1"),
     (["level-report", "--biases-mm", "nan"], "--biases-mm nan: must be a finite number"),
+    (["level-report", "--level", "Nope"], "--level Nope: no such ids (known: BucketStrike, BucketStrikeAim"),
+    # checked before the first episode (and the folder): a policy of another level
+    (["level-report", "--level", "BucketStrikeAim", "--runs", str(OBSTACLES_POLICY), "--episodes", "1",
+      "--tolerance-episodes", "0", "--no-progress"],
+     f"--runs {OBSTACLES_POLICY}: the policy's observation space Box(-2.0, 2.0, (29,), float32) is not the env's "
+     "Box(-2.0, 2.0, (21,), float32): pass policies trained on --level BucketStrikeAim"),
+    (["train", "--env", "BucketStrikeAim-Oracle-v0", "--init-from", str(OBSTACLES_POLICY.with_suffix(".zip")),
+      "--total-timesteps", "64", "--n-envs", "2", "--vec", "dummy", "--ppo.n-steps", "32", "--ppo.batch-size", "32",
+      "--no-progress"],
+     "the policy's observation space Box(-2.0, 2.0, (29,), float32) is not the env's Box(-2.0, 2.0, (21,), float32): "
+     "start from a run of the same level"),
     # rl scan
     (["scan", "--strikes", "5"], "--strikes 5: must be at least 20"),
     (["scan", "--speeds", "1.0", "0.5"], "--speeds 1 0.5: give the lower speed first"),

@@ -249,6 +249,10 @@ def train(args: TrainArgs) -> dict[str, Any]:
     device = pick_device(args.device)
     use_bf16 = args.bf16 and bf16_supported(device)
     out = Path(args.out)
+    init = None
+    if args.init is not None and resume is None:  # read before the run folder is made
+        init = resolve_checkpoint(args.init)
+        init_config = read_detector_config(init)
     with output_lock(out):  # one run writes a run folder at a time (refused before reading data)
         if resume is None and _check_out(args):  # checked again, now that the folder is this process's
             clear_run(out)
@@ -272,19 +276,17 @@ def train(args: TrainArgs) -> dict[str, Any]:
         else:
             scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=total)
         start_epoch, best, history = 0, -1.0, []
-        if args.init is not None and resume is None:
-            folder = resolve_checkpoint(args.init)
-            init_config = read_detector_config(folder)
+        if init is not None:
             depth = int(init_config.get("encoder_depth", 5))
             init_classes = len(init_config.get("classes", ()))
             same_encoder = init_config.get("encoder", "resnet18") == args.encoder
             same_decoder = init_config.get("decoder_channels") == (list(args.decoder_channels)
                                                                     if args.decoder_channels else None)
             if depth == args.encoder_depth and init_classes == len(names) and same_encoder and same_decoder:
-                load_model_state(folder, model)
+                load_model_state(init, model)
                 log.info("initialised from %s", args.init)
             else:  # a shallower network, or one with fewer classes: what it shares, the rest afresh
-                loaded, total = load_matching_state(folder, model)
+                loaded, total = load_matching_state(init, model)
                 log.info("initialised %d of %d tensors from %s (encoder depth %d -> %d, %d -> %d classes)", loaded,
                          total, args.init, depth, args.encoder_depth, init_classes, len(names))
         if resume is not None:

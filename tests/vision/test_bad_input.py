@@ -253,3 +253,12 @@ def test_an_out_that_is_a_file_is_refused_before_the_work(command: str, tiny_run
     assert len(err) == 1 and f"--out {taken} is a file, not a folder: choose another --out" in err[0], err
     assert taken.read_text() == "not a folder"
 
+
+def test_train_refuses_a_missing_init_before_the_run_folder_is_made(tiny_dataset: Path, tmp_path: Path,
+                                                                    capsys) -> None:
+    out = tmp_path / "run"
+    argv = ["train", "--data", str(tiny_dataset), "--out", str(out), *TINY_TRAIN, "--init", str(tmp_path / "nope")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{tmp_path / 'nope'}: no detector.json here or in best/" in err[0], err
+    assert not out.exists()

@@ -6,7 +6,8 @@ at import time (tyro and tqdm are imported when used).
 
 - :class:`UserError`, :func:`run_cli`: errors a user can fix, and the ``python -m PKG`` runner.
 - :func:`read_json`: JSON files a user can break, read with a one-line error.
-- :func:`atomic_write`, :func:`write_json`, :func:`atomic_path`: temporary file, then rename.
+- :func:`atomic_write`, :func:`write_json`, :func:`atomic_path`: temporary file, then rename;
+  :func:`atomic_files`: a set of files (a checkpoint) as a unit.
 - :func:`output_lock`, :class:`OutputLock`: one writer per output folder;
   :func:`die_with_parent`: its worker processes end with it.
 - :func:`check_new_run`, :func:`clear_run`, :func:`folder_contents`: a writer refuses a folder
@@ -23,7 +24,7 @@ at import time (tyro and tqdm are imported when used).
 from armstrike.checks import check_at_least, check_choice, check_finite, check_range
 from armstrike.cli import UserError, read_json, run_cli
 from armstrike.folders import check_new_run, clear_run, folder_contents, probe_out
-from armstrike.io import atomic_path, atomic_write, write_json
+from armstrike.io import atomic_files, atomic_path, atomic_write, write_json
 from armstrike.lock import LOCK_NAME, OutputLock, die_with_parent, output_lock
 from armstrike.machine import commit, cpu_model, machine_line
 from armstrike.plotting import pyplot
@@ -34,6 +35,7 @@ __all__ = [
     "LOCK_NAME",
     "OutputLock",
     "UserError",
+    "atomic_files",
     "atomic_path",
     "atomic_write",
     "check_at_least",

@@ -13,6 +13,7 @@ import pytest
 from armstrike import (
     LOCK_NAME,
     UserError,
+    atomic_files,
     atomic_path,
     atomic_write,
     check_new_run,
@@ -37,6 +38,36 @@ def test_an_atomic_write_replaces_the_file_whole_and_a_failed_one_leaves_it(tmp_
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json"]  # no temporary left behind
     atomic_write(tmp_path / "b.bin", b"\x00\x01")
     assert (tmp_path / "b.bin").read_bytes() == b"\x00\x01"
+
+
+def test_a_unit_of_files_is_renamed_into_place_whole_or_its_last_file_is_absent(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    files = [tmp_path / "x.json", tmp_path / "x.zip"]  # the zip last: what a reader looks for
+
+    def unit(text: str, fail: bool = False) -> None:
+        with atomic_files(*files) as tmp:
+            assert tmp.parent == tmp_path
+            for f in files:
+                (tmp / f.name).write_text(text)
+            if fail:
+                raise RuntimeError("killed mid-write")
+
+    unit("1")
+    assert [f.read_text() for f in files] == ["1", "1"]
+    with pytest.raises(RuntimeError):
+        unit("2", fail=True)
+    assert [f.read_text() for f in files] == ["1", "1"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.json", "x.zip"]  # no temporary folder left
+    replace = os.replace
+
+    def killed_after_one(src: Path, dst: Path) -> None:
+        replace(src, dst)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(os, "replace", killed_after_one)
+    with pytest.raises(KeyboardInterrupt):
+        unit("3")
+    assert files[0].read_text() == "3" and not files[1].exists()  # never the old zip beside the new JSON
 
 
 def test_an_atomic_write_gets_the_mode_open_would_give_or_keeps_the_files(tmp_path: Path) -> None:

@@ -6,7 +6,7 @@
 - :class:`Checkpoint` and :class:`SavePolicy`: each checkpoint's and each new best model's policy
   also as safetensors and JSON beside SB3's zip (:func:`rl.policies.saved.save_policy`), and an
   off-policy model's replay buffer at each checkpoint, so that a resumed SAC or TQC run goes on
-  with its experience;
+  with its experience; :func:`save_checkpoint` writes a checkpoint's files as a unit;
 - :class:`Curriculum`: the training envs' ranges grown from a fraction of the level's to all of it;
 - :class:`TrialReport`: an `rl tune` trial's evaluations reported to Optuna, and its pruning.
 """
@@ -14,6 +14,8 @@
 from __future__ import annotations
 
 import csv
+import errno
+import shutil
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -22,11 +24,13 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
 
-from armstrike import atomic_path
+from armstrike import UserError, atomic_files
 from armstrike.progress import LOG_INTERVAL_S
-from rl.policies.saved import save_policy
+from rl.policies.saved import policy_files, save_policy
+from rl.training.run import run_folder
 
-__all__ = ["Checkpoint", "Curriculum", "EpisodeLog", "KeptEval", "SavePolicy", "TrialReport", "replay_buffer_for", "save_replay_buffer"]
+__all__ = ["Checkpoint", "Curriculum", "EpisodeLog", "KeptEval", "SavePolicy", "TrialReport", "replay_buffer_for",
+           "save_checkpoint"]
 
 
 class EpisodeLog(BaseCallback):
@@ -117,25 +121,24 @@ class KeptEval(EvalCallback):
 
 
 class Checkpoint(CheckpointCallback):
-    """SB3's ``CheckpointCallback`` that also writes each checkpoint's policy without pickle
-    (``ppo_N_steps.safetensors`` and ``.json`` beside ``ppo_N_steps.zip``) and, for an
-    off-policy model (SAC, TQC), its replay buffer (``sac_replay_buffer_N_steps.pkl``, written
-    atomically; only the latest is kept, as a resume needs no other). ``on_save(steps)`` runs
-    after each checkpoint (the run records its wall time to it)."""
+    """SB3's ``CheckpointCallback`` whose checkpoints are written whole or not at all
+    (:func:`save_checkpoint`): ``ppo_N_steps.zip`` with its policy without pickle
+    (``ppo_N_steps.safetensors`` and ``.json``) and, for an off-policy model (SAC, TQC), its replay
+    buffer (``sac_replay_buffer_N_steps.pkl``; only the latest is kept, as a resume needs no
+    other). ``on_save(steps)`` runs after each checkpoint (the run records its wall time to it)."""
 
     def __init__(self, *args: Any, on_save: Callable[[int], None] | None = None, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self.on_save = on_save
 
     def _on_step(self) -> bool:
-        go_on = super()._on_step()
         if self.n_calls % self.save_freq == 0:
-            save_policy(self.model, Path(self._checkpoint_path(extension="zip")))
-            if getattr(self.model, "replay_buffer", None) is not None:
-                save_replay_buffer(self.model, Path(self._checkpoint_path("replay_buffer_", extension="pkl")))
+            buffer = (Path(self._checkpoint_path("replay_buffer_", extension="pkl"))
+                      if getattr(self.model, "replay_buffer", None) is not None else None)
+            save_checkpoint(self.model, Path(self._checkpoint_path(extension="zip")), buffer)
             if self.on_save is not None:
                 self.on_save(int(self.num_timesteps))
-        return go_on
+        return True
 
 
 def replay_buffer_for(checkpoint: Path, algo: str, steps: int) -> Path:
@@ -145,16 +148,50 @@ def replay_buffer_for(checkpoint: Path, algo: str, steps: int) -> Path:
     return folder / f"{algo}_replay_buffer_{steps}_steps.pkl"
 
 
-def save_replay_buffer(model: Any, path: Path) -> None:
-    """Write ``model``'s replay buffer to ``path`` (atomically) and remove the older buffers
-    beside it (``ALGO_replay_buffer_N_steps.pkl``): a resume needs the latest only."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(path) as tmp:
-        model.save_replay_buffer(tmp)
-    prefix = path.name.split("_replay_buffer_")[0]
-    for old in path.parent.glob(f"{prefix}_replay_buffer_*_steps.pkl"):
-        if old != path:
-            old.unlink(missing_ok=True)
+def save_checkpoint(model: Any, zip_path: Path, replay_buffer: Path | None = None) -> None:
+    """Write ``model`` as one unit: SB3's zip at ``zip_path``, its policy without pickle beside it
+    (``X.safetensors``, ``X.json``: the weights and any VecNormalize statistics) and its replay
+    buffer at ``replay_buffer`` (then the older buffers beside it go: a resume needs the latest
+    only). All are written in a temporary folder, then renamed into place, the zip last
+    (:func:`armstrike.atomic_files`): a checkpoint is complete or absent.
+
+    Raises:
+        UserError: the disk is full (one line: the folder and its free space; the run's earlier
+            checkpoints are left as they were).
+    """
+    json_path, weights = policy_files(zip_path)
+    files = [*([replay_buffer] if replay_buffer is not None else []), weights, json_path, zip_path]
+    if replay_buffer is not None:
+        replay_buffer.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        with atomic_files(*files) as tmp:
+            model.save(tmp / zip_path.name)
+            save_policy(model, tmp / zip_path.name)
+            if replay_buffer is not None:
+                model.save_replay_buffer(tmp / replay_buffer.name)
+    except Exception as exc:
+        if not _disk_full(exc):
+            raise
+        free = shutil.disk_usage(zip_path.parent).free
+        raise UserError(f"no space left on the device of {zip_path.parent} ({free / 1e6:,.0f} MB free) to write "
+                        f"{zip_path.stem}: none of its files were kept, the earlier checkpoints are whole; free some "
+                        f"space, then go on with `python -m rl train --resume {run_folder(zip_path)}`") from exc
+    if replay_buffer is not None:
+        prefix = replay_buffer.name.split("_replay_buffer_")[0]
+        for old in replay_buffer.parent.glob(f"{prefix}_replay_buffer_*_steps.pkl"):
+            if old != replay_buffer:
+                old.unlink(missing_ok=True)
+
+
+def _disk_full(exc: BaseException | None) -> bool:
+    """Whether ``exc`` (or what caused it: torch and safetensors wrap the OSError) says that the
+    disk or the quota is full."""
+    while exc is not None:
+        if (isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT)
+                or "No space left on device" in str(exc)):
+            return True
+        exc = exc.__cause__ or exc.__context__
+    return False
 
 
 class Curriculum(BaseCallback):

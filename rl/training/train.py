@@ -25,7 +25,6 @@ from typing import Any
 
 from armstrike import (
     UserError,
-    atomic_path,
     check_new_run,
     check_range,
     clear_run,
@@ -45,7 +44,6 @@ from rl.policies.saved import (
     read_policy,
     restore_normalization,
     restore_optimizer,
-    save_policy,
 )
 from rl.spec import resolve_runtimes, resolve_spec
 from rl.training.callbacks import (
@@ -55,7 +53,7 @@ from rl.training.callbacks import (
     KeptEval,
     SavePolicy,
     replay_buffer_for,
-    save_replay_buffer,
+    save_checkpoint,
 )
 from rl.training.config import DEFAULT_TIMESTEPS, TrainArgs
 from rl.training.run import load_run_config, train_args_from_json
@@ -397,11 +395,9 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
             venv.close()
             eval_env.close()
         wall = time.perf_counter() - t0
-        with atomic_path(out / "model.zip") as tmp:
-            model.save(tmp)
-        save_policy(model, out / "model.zip")
-        if args.algo != "ppo":  # so that a resume past --total-timesteps goes on with its experience
-            save_replay_buffer(model, replay_buffer_for(out / "model.zip", args.algo, model.num_timesteps))
+        # the replay buffer too: a resume past --total-timesteps goes on with its experience
+        save_checkpoint(model, out / "model.zip", None if args.algo == "ppo" else
+                        replay_buffer_for(out / "model.zip", args.algo, model.num_timesteps))
         seen = next((cb.perception for cb in callbacks if isinstance(cb, EpisodeLog) and cb.perception["steps"]), None)
         write_json(out / "config.json", resolved | {"wall_time_s": prev_wall_s + wall, "timesteps": model.num_timesteps}
                    | ({"perception_steps": seen} if seen else {}), indent=2, default=str, allow_nan=False)

@@ -84,12 +84,18 @@ def _callbacks(args: TrainArgs, out: Path, eval_env: Any, after_eval: Any = None
 
 
 def _latest_checkpoint(run: Path, algo: str) -> Path:
+    """The newest complete checkpoint of ``run`` (``checkpoints/ALGO_N_steps.zip`` or ``model.zip``
+    with its ``.json`` and ``.safetensors``); each newer one that is not gets a warning line."""
     ckpts = sorted((run / "checkpoints").glob(f"{algo}_*_steps.zip"), key=lambda p: int(p.stem.split("_")[1]))
-    if (run / "model.zip").exists():
-        ckpts.append(run / "model.zip")
-    if not ckpts:
-        raise UserError(f"{run} has no checkpoint to resume from (checkpoints/{algo}_*_steps.zip or model.zip)")
-    return max(ckpts, key=lambda p: p.stat().st_mtime)
+    ckpts = [p for p in [*ckpts, run / "model.zip"] if p.is_file()]
+    for path in sorted(reversed(ckpts), key=lambda p: p.stat().st_mtime, reverse=True):  # a tie: the later
+        missing = [f.name for f in policy_files(path) if not f.is_file()]
+        if not missing:
+            return path
+        log.warning("skipping the incomplete checkpoint %s (no %s): resuming from an older one", path,
+                    " or ".join(missing))
+    raise UserError(f"{run} has no complete checkpoint to resume from (checkpoints/{algo}_*_steps.zip or model.zip, "
+                    "with its .json and .safetensors): start a new run")
 
 
 def _algo_class(algo: str) -> Any:
@@ -227,8 +233,7 @@ def _model(args: TrainArgs, venv: Any, resume_from: Path | None, init_path: Path
         log.info("resuming %s from %s at %d steps", out, resume_from, model.num_timesteps)
         if args.algo != "ppo":
             _load_buffer(model, replay_buffer_for(resume_from, args.algo, model.num_timesteps))
-        if policy_files(resume_from)[0].is_file() or args.normalize != "off":
-            _restore_stats(venv, read_policy(resume_from), str(resume_from))
+        _restore_stats(venv, read_policy(resume_from), str(resume_from))
         return model, 0
     if init_path is None and args.algo != "ppo":
         return _fresh_off_policy(args, venv, out), 0

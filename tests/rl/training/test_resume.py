@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import errno
 import json
+import logging
+import shutil
 from pathlib import Path
 
 import pytest
@@ -16,6 +18,25 @@ from rl.training import callbacks
 from tests.rl.training.test_train import _train
 
 RESUME = ["train", "--vec", "dummy", "--no-progress", "--resume"]
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A finished run of 640 steps under VecNormalize: checkpoints every 128, model.zip at 640, episodes
+    (of 125 steps in each of 2 envs) ending at 250 and 500."""
+    out = tmp_path_factory.mktemp("resume") / "run"
+    assert _train(out, "--normalize", "obs", "--total-timesteps", "640") == 0
+    return out
+
+
+def _died(run: Path, tmp_path: Path, *gone: str) -> Path:
+    """A copy of ``run`` as a run that died before its end (no model.*), less the files ``gone``."""
+    copy = tmp_path / "run"
+    shutil.copytree(run, copy)  # the files' times too: the newest checkpoint stays the newest
+    for name in ("model", *gone):
+        for suffix in (".zip", ".json", ".safetensors"):
+            (copy / name).with_suffix(suffix).unlink(missing_ok=True)
+    return copy
 
 
 def test_a_full_disk_at_a_checkpoint_is_one_line_and_the_run_resumes_from_the_one_before(
@@ -39,3 +60,19 @@ def test_a_full_disk_at_a_checkpoint_is_one_line_and_the_run_resumes_from_the_on
     assert main([*RESUME, str(run)]) == 0
     assert json.loads((run / "config.json").read_text())["timesteps"] == 256
     assert (run / "checkpoints" / "ppo_256_steps.safetensors").is_file()
+
+
+def test_a_resume_skips_an_incomplete_checkpoint_with_a_warning(run: Path, tmp_path: Path,
+                                                                caplog: pytest.LogCaptureFixture) -> None:
+    # what a full disk left before checkpoints were written whole: a zip without its policy
+    copy = _died(run, tmp_path)
+    for suffix in (".json", ".safetensors"):
+        (copy / "checkpoints" / "ppo_640_steps").with_suffix(suffix).unlink()
+    with caplog.at_level(logging.INFO, logger="rl.training.train"):
+        assert main([*RESUME, str(copy)]) == 0
+    warned = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert len(warned) == 1 and "incomplete checkpoint" in warned[0] and "ppo_640_steps.zip" in warned[0], warned
+    assert "\n" not in warned[0]
+    assert any("ppo_512_steps.zip at 512 steps" in r.getMessage() for r in caplog.records)
+    assert json.loads((copy / "config.json").read_text())["timesteps"] == 640
+    assert (copy / "checkpoints" / "ppo_640_steps.json").is_file()  # written again, whole

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
 
-from armstrike import UserError, atomic_files
+from armstrike import UserError, atomic_files, atomic_path, atomic_write
 from armstrike.progress import LOG_INTERVAL_S
 from rl.policies.saved import policy_files, save_policy
 from rl.training.run import run_folder
@@ -41,7 +41,8 @@ class EpisodeLog(BaseCallback):
     :attr:`perception`, and ``perception/windowed_share`` and ``perception/full_frame_share``.
 
     Args:
-        path: the CSV file (appended to; its header written when new).
+        path: the CSV file (appended to, after the rows past the step the training starts at,
+            which a resume undoes, are cut; its header written when new).
         progress_lines: print a progress line at most every :data:`LOG_INTERVAL_S` (for a log
             file, where a progress bar would not show).
     """
@@ -56,6 +57,8 @@ class EpisodeLog(BaseCallback):
     def _on_training_start(self) -> None:
         self._t0 = self._last_line = time.perf_counter()
         new = not self.path.exists()
+        if not new:
+            cut_log(self.path, self.num_timesteps)
         self._file = self.path.open("a", newline="")
         self._csv = csv.writer(self._file)
         if new:
@@ -95,10 +98,27 @@ class EpisodeLog(BaseCallback):
         self._file.close()
 
 
+def cut_log(path: Path, steps: int) -> None:
+    """Cut a CSV log whose first column is the env step (``episodes.csv``) back to ``steps``:
+    the rows logged later, and a last row that a kill left unfinished, go; the rest stay byte
+    for byte. A resume from the checkpoint at ``steps`` logs its own rows after them."""
+    lines = path.read_bytes().splitlines(keepends=True)
+
+    def kept(line: bytes) -> bool:
+        try:
+            return line.endswith(b"\n") and int(line.split(b",", 1)[0]) <= steps
+        except ValueError:
+            return False
+
+    cut = lines[:1] + [line for line in lines[1:] if kept(line)]
+    if cut != lines:
+        atomic_write(path, b"".join(cut))
+
+
 class KeptEval(EvalCallback):
     """SB3's ``EvalCallback`` that, on a resume, keeps the run's earlier evaluations (up to the
-    step it resumes at) in ``evaluations.npz`` and its best mean reward, so that neither the
-    curve nor ``best_model.zip`` forgets the part before the resume.
+    step it resumes at; ``evaluations.npz`` is cut back to them at once) and its best mean reward,
+    so that neither the curve nor ``best_model.zip`` forgets the part before the resume.
 
     Args: those of ``EvalCallback``; ``log_path`` is the run folder.
     """
@@ -110,13 +130,20 @@ class KeptEval(EvalCallback):
             return
         with np.load(path) as old:
             keep = old["timesteps"] <= self.model.num_timesteps
-            if not keep.any():
-                return
-            self.evaluations_timesteps = [int(t) for t in old["timesteps"][keep]]
-            self.evaluations_results = [list(r) for r in old["results"][keep]]
-            self.evaluations_length = [list(n) for n in old["ep_lengths"][keep]]
-            if "successes" in old.files:
-                self.evaluations_successes = [list(s) for s in old["successes"][keep]]
+            kept = {k: old[k][keep] for k in old.files}
+        if not keep.all():  # cut back now, not at the next evaluation: so is a run killed before it
+            if keep.any():
+                with atomic_path(path) as tmp:
+                    np.savez(tmp, **kept)
+            else:
+                path.unlink()
+        if not keep.any():
+            return
+        self.evaluations_timesteps = [int(t) for t in kept["timesteps"]]
+        self.evaluations_results = [list(r) for r in kept["results"]]
+        self.evaluations_length = [list(n) for n in kept["ep_lengths"]]
+        if "successes" in kept:
+            self.evaluations_successes = [list(s) for s in kept["successes"]]
         self.best_mean_reward = float(max(np.mean(r) for r in self.evaluations_results))
 
 

@@ -7,6 +7,9 @@ hyperparameters, seed and versions), ``model.zip`` (final policy), ``best_model.
 reward, success and length: Fig. 8), ``evaluations.npz`` and TensorBoard logs in ``tb/``.
 Beside each SB3 zip ``X.zip`` lie ``X.safetensors`` and ``X.json``: its policy without pickle
 (:mod:`rl.policies.saved`), which ``--init-from``, ``rl evaluate`` and ``rl level-report`` load.
+Each checkpoint (and ``model.zip``) is written whole or not at all
+(:func:`rl.training.callbacks.save_checkpoint`); ``--resume`` goes on from the newest complete one,
+with ``episodes.csv`` and ``evaluations.npz`` cut back to its step.
 
 Every option is checked as it is parsed (the dataclasses' ``__post_init__``, which tyro
 runs), so a refused value leaves no run folder behind; so is ``--out``, first thing: a new run

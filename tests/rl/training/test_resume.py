@@ -10,6 +10,7 @@ import logging
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from rl.cli import main
@@ -37,6 +38,10 @@ def _died(run: Path, tmp_path: Path, *gone: str) -> Path:
         for suffix in (".zip", ".json", ".safetensors"):
             (copy / name).with_suffix(suffix).unlink(missing_ok=True)
     return copy
+
+
+def _steps(csv: bytes) -> list[int]:
+    return [int(line.split(b",")[0]) for line in csv.splitlines() if line[:1].isdigit()]  # not the header
 
 
 def test_a_full_disk_at_a_checkpoint_is_one_line_and_the_run_resumes_from_the_one_before(
@@ -76,3 +81,30 @@ def test_a_resume_skips_an_incomplete_checkpoint_with_a_warning(run: Path, tmp_p
     assert any("ppo_512_steps.zip at 512 steps" in r.getMessage() for r in caplog.records)
     assert json.loads((copy / "config.json").read_text())["timesteps"] == 640
     assert (copy / "checkpoints" / "ppo_640_steps.json").is_file()  # written again, whole
+
+
+def test_a_resume_cuts_the_logs_back_to_its_checkpoint(run: Path, tmp_path: Path,
+                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    # killed after logging episodes past its checkpoint at 256 (and in the middle of a row)
+    copy = _died(run, tmp_path, *(f"checkpoints/ppo_{n}_steps" for n in (384, 512, 640)))
+    logged = (copy / "episodes.csv").read_bytes()
+    with (copy / "episodes.csv").open("ab") as f:
+        f.write(b"600,-0.5")
+    lines = logged.splitlines(keepends=True)
+    prefix = lines[0] + b"".join(line for line in lines[1:] if int(line.split(b",")[0]) <= 256)
+    assert 0 < len(_steps(prefix)) < len(_steps(logged))
+
+    def killed(self, *args) -> bool:  # noqa: ANN001, ANN002
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(callbacks.EpisodeLog, "_on_step", killed)  # a resume killed at its first step
+    assert main([*RESUME, str(copy)]) == 130
+    assert (copy / "episodes.csv").read_bytes() == prefix  # cut at once, not when it logs again
+    assert np.load(copy / "evaluations.npz")["timesteps"].tolist() == [128, 256]
+    monkeypatch.undo()
+    assert main([*RESUME, str(copy)]) == 0
+    resumed = (copy / "episodes.csv").read_bytes()
+    assert resumed.startswith(prefix)
+    steps, new = _steps(resumed), _steps(resumed[len(prefix):])
+    assert new and min(new) > 256 and steps == sorted(steps)  # no row twice, the step never goes back
+    assert np.load(copy / "evaluations.npz")["timesteps"].tolist() == [128, 256, 384, 512, 640]

@@ -17,7 +17,8 @@ at import time (tyro and tqdm are imported when used).
 - :func:`check_finite`, :func:`check_range`, :func:`check_at_least`, :func:`check_choice`: a
   value a user gave, refused in one line when out of range.
 - :func:`progress`: a tqdm bar that does not flood a log that is not a terminal.
-- :func:`cpu_model`, :func:`commit`, :func:`machine_line`: the machine and commit a figure names.
+- :func:`cpu_model`, :func:`commit`, :func:`machine_line`: the machine and commit a figure names;
+  :func:`available_memory_mib`: its free memory, for bounds on counts.
 - :func:`pyplot`: matplotlib for writing plot files (Agg, unless a notebook chose a backend).
 """
 
@@ -26,7 +27,7 @@ from armstrike.cli import UserError, read_json, run_cli
 from armstrike.folders import check_new_run, clear_run, folder_contents, probe_out
 from armstrike.io import atomic_files, atomic_path, atomic_write, write_json
 from armstrike.lock import LOCK_NAME, OutputLock, die_with_parent, output_lock
-from armstrike.machine import commit, cpu_model, machine_line
+from armstrike.machine import available_memory_mib, commit, cpu_model, machine_line
 from armstrike.plotting import pyplot
 from armstrike.progress import progress, stderr_is_terminal
 from armstrike.reading import inside, read_jsonl, read_png
@@ -38,6 +39,7 @@ __all__ = [
     "atomic_files",
     "atomic_path",
     "atomic_write",
+    "available_memory_mib",
     "check_at_least",
     "check_choice",
     "check_finite",

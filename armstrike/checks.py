@@ -60,13 +60,17 @@ def check_range(name: str, value: Any, low: float | None = None, high: float | N
     return value
 
 
-def check_at_least(name: str, value: Any, low: int = 1, hint: str = "") -> int:
-    """``value`` if it is an integer ``>= low`` (a count: frames, workers, threads), else
-    :class:`UserError` (``"--frames -3: must be at least 1"``)."""
+def check_at_least(name: str, value: Any, low: int = 1, hint: str = "", *, high: int | None = None) -> int:
+    """``value`` if it is an integer ``>= low`` (a count: frames, workers, threads) and, with
+    ``high``, ``<= high`` (a bound that fits the machine; ``hint`` names it), else
+    :class:`UserError` (``"--frames -3: must be at least 1"``, ``"--frames 10**12: must be at
+    most 10000000; ..."``)."""
     if isinstance(value, bool) or not isinstance(value, int):
         raise _fail(name, value, "must be a whole number", hint)
     if value < low:
         raise _fail(name, value, f"must be at least {low}", hint)
+    if high is not None and value > high:
+        raise _fail(name, value, f"must be at most {high}", hint)
     return value
 
 

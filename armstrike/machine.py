@@ -1,4 +1,5 @@
-"""What machine a figure was measured on: the CPU model and the commit, for every report."""
+"""What machine a figure was measured on: the CPU model and the commit, for every report; and
+how much memory it has free, for the bounds that counts must fit."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import platform
 import subprocess
 from pathlib import Path
 
-__all__ = ["commit", "cpu_model", "machine_line"]
+__all__ = ["available_memory_mib", "commit", "cpu_model", "machine_line"]
 
 
 def cpu_model() -> str:
@@ -19,6 +20,18 @@ def cpu_model() -> str:
     except OSError:
         pass
     return platform.processor() or platform.machine() or "unknown CPU"
+
+
+def available_memory_mib() -> int | None:
+    """Memory available to new work, MiB (``/proc/meminfo``'s ``MemAvailable``); None where the
+    OS does not say."""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) // 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
 
 
 def commit(cwd: str | Path | None = None) -> str:

@@ -143,7 +143,7 @@ def resolve_looks(appearance: str | None, randomization: dict[str, Any] | None,
     if isinstance(own, dict) and isinstance(own.get("config"), dict):
         try:
             return randomization_from_dict(own["config"]), f"the detector's training set ({own.get('preset', '?')})"
-        except ValueError as exc:
+        except (ValueError, UserError) as exc:
             raise UserError(f"the detector's randomisation config does not fit this sim ({exc}): "
                             "pass --appearance PRESET") from exc
     if isinstance(own, dict) and own.get("preset"):

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from armstrike import UserError, read_json
+from armstrike.checks import check_at_least, check_range
 from kinematics import CameraConfig
 from sim.camera import LightConfig
 from sim.config import SceneConfig
@@ -35,6 +36,8 @@ from sim.stager import TEXTURE_KINDS, Appearance, DistractorSample
 __all__ = [
     "ARM_RGBA",
     "FLOOR_RGBA",
+    "LIMITS",
+    "MAX_BALL_RADII",
     "PRESETS",
     "RandomizationConfig",
     "load_randomization",
@@ -123,6 +126,62 @@ class RandomizationConfig:
     max_distractors: int = 3
     """At most this many distractors (boxes and spheres, labelled background); 0 to this."""
 
+    def __post_init__(self) -> None:
+        """Refuse a value out of its range (:data:`LIMITS`) as the config is built: one
+        :class:`~armstrike.UserError` line naming the field and the range."""
+        for name, (low, high) in LIMITS.items():
+            value = getattr(self, name)
+            if name == "max_distractors":
+                check_range(name, value, low, high)
+                check_at_least(name, value, 0)  # a whole number
+            elif name == "ball_radii":
+                if not isinstance(value, tuple) or not 1 <= len(value) <= MAX_BALL_RADII:
+                    raise UserError(f"ball_radii {_shown(value)}: give 1 to {MAX_BALL_RADII} radii, metres")
+                for r in value:
+                    check_range(name, r, low, high, low_open=True)
+            elif name in _RANGES:
+                if not isinstance(value, tuple) or len(value) != 2:
+                    raise UserError(f"{name} {_shown(value)}: give a range of two numbers, [low, high]")
+                for v in value:
+                    check_range(name, v, low, high)
+                if value[0] > value[1]:
+                    raise UserError(f"{name} {_shown(value)}: give the low end first, [low, high]")
+            else:
+                check_range(name, value, low, high)
+        placed = self.p_strike + self.p_edge + self.p_falling
+        if placed > 1.0 + 1e-9:
+            raise UserError(f"p_strike + p_edge + p_falling {placed:g}: must be at most 1 "
+                            "(the rest is the ball in the bucket)")
+
+
+_P = (0.0, 1.0)
+_ANY = (None, None)
+MAX_BALL_RADII = 16
+"""At most this many ball radii: the stager builds one body per radius."""
+LIMITS: dict[str, tuple[float | None, float | None]] = {
+    "p_strike": _P, "p_edge": _P, "p_falling": _P,
+    "strike_x": _ANY, "strike_y": _ANY,
+    "ball_radii": (0.0, 0.05),  # (0, 50 mm]: a ball that fits the bucket
+    "bucket_jitter_xy": (0.0, 0.1),
+    "p_arm_over_ball": _P,
+    "arm_tip_x": _ANY, "arm_tip_y": _ANY, "arm_tip_z": _ANY, "arm_phi": _ANY,
+    "p_texture": _P, "colour_jitter": (0.0, 0.5), "p_random_colour": _P,
+    "light_azimuth_deg": (-360.0, 360.0), "light_elevation_deg": (0.0, 90.0), "light_colour_jitter": _P,
+    "ambient": _P, "diffuse": _P, "specular": _P, "p_shadow": _P,
+    "camera_jitter_m": (0.0, 0.1), "camera_target_jitter_m": (0.0, 0.1), "fov_jitter_deg": (0.0, 10.0),
+    "max_distractors": (0, 16),  # two bodies a slot in every world
+}
+"""Each :class:`RandomizationConfig` field's allowed values, ``(low, high)``, None: unbounded
+(finite all the same); for a range field, both of its ends; for ``ball_radii``, each radius
+(above 0). A random colour keeps ``0.35 + colour_jitter`` from the ball's, so the jitter stays
+at most 0.5."""
+_RANGES = frozenset(f.name for f in dataclasses.fields(RandomizationConfig) if f.type == "Range")
+
+
+def _shown(value: Any) -> str:
+    """A tuple as the JSON list a config file gives it."""
+    return repr(list(value)) if isinstance(value, tuple) else repr(value)
+
 
 PRESETS: dict[str, RandomizationConfig] = {
     "full": RandomizationConfig(),
@@ -209,6 +268,7 @@ def randomization_from_dict(d: dict[str, Any]) -> RandomizationConfig:
 
     Raises:
         ValueError: unknown field names (naming them all), or a value of the wrong kind.
+        UserError: a value out of its range (:data:`LIMITS`).
     """
     return RandomizationConfig(**_fields_from_json(d))
 
@@ -223,8 +283,9 @@ def load_randomization(spec: str | os.PathLike[str], base: str = "full") -> Rand
         base: the preset that a file's overrides apply to.
 
     Raises:
-        UserError: an unknown preset, a missing or invalid file, unknown fields, or a
-            value of the wrong kind; one line naming the thing and the fix.
+        UserError: an unknown preset, a missing or invalid file, unknown fields, a value
+            of the wrong kind or out of its range (:data:`LIMITS`); one line naming the
+            file, the field and the fix.
     """
     names = ", ".join(sorted(PRESETS))
     if base not in PRESETS:
@@ -243,6 +304,8 @@ def load_randomization(spec: str | os.PathLike[str], base: str = "full") -> Rand
     except ValueError as exc:
         raise UserError(f"{path}: {exc}: use the names and kinds of RandomizationConfig's fields "
                         "(sim/randomization.py)") from None
+    except UserError as exc:  # a value out of its range
+        raise UserError(f"{path}: {exc}") from None
 
 
 def uniform(rng: np.random.Generator, r: tuple[float, float]) -> float:

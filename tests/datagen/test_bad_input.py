@@ -51,6 +51,29 @@ def test_a_bad_value_is_one_line_status_2_and_no_folder(command, argv, message, 
     assert not out.exists()
 
 
+@pytest.mark.parametrize(
+    ("command", "text", "message"),
+    [
+        ("render", '{"max_distractors": -1}', "looks.json: max_distractors -1: must lie in [0, 16]"),
+        ("render", '{"ball_radii": []}', "looks.json: ball_radii []: give 1 to 16 radii, metres"),
+        ("render", '{"strike_x": [0.85, 0.55]}', "looks.json: strike_x [0.85, 0.55]: give the low end first"),
+        ("render", '{"p_shadow": 1.5}', "looks.json: p_shadow 1.5: must lie in [0, 1]"),
+        ("render-seq", '{"p_texture": -0.5}', "looks.json: p_texture -0.5: must lie in [0, 1]"),
+        ("render-seq", '{"ambient": [NaN, 0.5]}', "looks.json: ambient nan: must be a finite number"),
+    ],
+)
+def test_a_config_file_out_of_range_is_one_line_status_2_and_no_folder(command, text, message, tmp_path: Path,
+                                                                       capsys) -> None:
+    out, config = tmp_path / "d", tmp_path / "looks.json"
+    config.write_text(text)
+    small = ["--frames", "2"] if command == "render" else ["--episodes", "1"]  # what a render would do is tiny
+    assert main([command, "--out", str(out), "--config", str(config), *small, "--resolution", "32",
+                 "--workers", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"--config {config.parent}/{message}" in err[0], err
+    assert not out.exists()
+
+
 BENCH = ["bench", "--frames", "4", "--workers", "1", "--resolution", "32"]
 
 

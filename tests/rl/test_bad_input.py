@@ -141,6 +141,21 @@ def test_a_resumed_config_with_a_bad_value_is_one_line(tmp_path: Path, capsys: p
     assert [p.name for p in run.iterdir()] == ["config.json"]
 
 
+@pytest.mark.parametrize(("text", "fragment"), [
+    ('{"max_distractors": -1}', "looks.json: max_distractors -1: must lie in [0, 16]"),
+    ('{"ball_radii": []}', "looks.json: ball_radii []: give 1 to 16 radii, metres"),
+    ('{"light_elevation_deg": [90, 35]}', "looks.json: light_elevation_deg [90, 35]: give the low end first"),
+])
+def test_an_appearance_file_out_of_range_is_one_line_and_no_folder(text: str, fragment: str, tmp_path: Path,
+                                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    looks, out = tmp_path / "looks.json", tmp_path / "out"
+    looks.write_text(text)
+    argv = [*TINY_TRAIN, "--env", "BucketStrike-Detector-v0", "--detector", "colour", "--appearance", str(looks)]
+    assert main([*argv, "--out", str(out)]) == 2
+    _one_error_line(capsys, f"{tmp_path}/{fragment}")
+    assert not out.exists()
+
+
 TINY_TRAIN = ["train", "--total-timesteps", "64", "--n-envs", "2", "--vec", "dummy", "--ppo.n-steps", "32",
               "--ppo.batch-size", "32", "--eval-freq", "64", "--eval-episodes", "1", "--no-progress"]
 

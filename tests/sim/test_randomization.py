@@ -13,6 +13,7 @@ import pytest
 from armstrike import UserError
 from sim import SceneConfig
 from sim.randomization import (
+    LIMITS,
     PRESETS,
     RandomizationConfig,
     load_randomization,
@@ -106,6 +107,23 @@ def test_load_randomization_from_a_json_file_of_overrides(tmp_path: Path) -> Non
         ('{"ball_radii": 0.025}', r"field ball_radii must be a list of numbers"),
         ('{"max_distractors": 1.5}', r"field max_distractors must be an integer"),
         ('{"p_texture": "half"}', r"field p_texture must be a number"),
+        # every field is range-checked as the config is built, naming the file and the field
+        ('{"max_distractors": -1}', r"looks\.json: max_distractors -1: must lie in \[0, 16\]"),
+        ('{"max_distractors": 100000}', r"looks\.json: max_distractors 100000: must lie in \[0, 16\]"),
+        ('{"ball_radii": []}', r"looks\.json: ball_radii \[\]: give 1 to 16 radii, metres"),
+        ('{"ball_radii": [0.025, -0.02]}', r"looks\.json: ball_radii -0\.02: must lie in \(0, 0\.05\]"),
+        ('{"ball_radii": [0.5]}', r"looks\.json: ball_radii 0\.5: must lie in \(0, 0\.05\]"),
+        ('{"strike_x": [0.85, 0.55]}', r"looks\.json: strike_x \[0\.85, 0\.55\]: give the low end first, \[low, high\]"),
+        ('{"ambient": [0.5]}', r"looks\.json: ambient \[0\.5\]: give a range of two numbers, \[low, high\]"),
+        ('{"arm_tip_z": [0, Infinity]}', r"looks\.json: arm_tip_z inf: must be a finite number"),
+        ('{"light_elevation_deg": [35, 120]}', r"looks\.json: light_elevation_deg 120: must lie in \[0, 90\]"),
+        ('{"p_shadow": 1.5}', r"looks\.json: p_shadow 1\.5: must lie in \[0, 1\]"),
+        ('{"p_texture": -0.1}', r"looks\.json: p_texture -0\.1: must lie in \[0, 1\]"),
+        ('{"p_random_colour": NaN}', r"looks\.json: p_random_colour nan: must be a finite number"),
+        ('{"p_strike": 0.9, "p_edge": 0.2}', r"looks\.json: p_strike \+ p_edge \+ p_falling 1\.2: must be at most 1"),
+        ('{"colour_jitter": 2}', r"looks\.json: colour_jitter 2: must lie in \[0, 0\.5\]"),
+        ('{"camera_jitter_m": -0.004}', r"looks\.json: camera_jitter_m -0\.004: must lie in \[0, 0\.1\]"),
+        ('{"fov_jitter_deg": 45}', r"looks\.json: fov_jitter_deg 45: must lie in \[0, 10\]"),
     ],
 )
 def test_bad_config_files_are_one_line_user_errors(tmp_path: Path, text: str, message: str) -> None:
@@ -114,6 +132,21 @@ def test_bad_config_files_are_one_line_user_errors(tmp_path: Path, text: str, me
     with pytest.raises(UserError, match=message) as info:
         load_randomization(path)
     assert "\n" not in str(info.value)
+
+
+def test_every_field_has_a_range_and_every_preset_lies_in_it() -> None:
+    assert set(LIMITS) == {f.name for f in dataclasses.fields(RandomizationConfig)}
+    for cfg in PRESETS.values():
+        assert RandomizationConfig(**dataclasses.asdict(cfg)) == cfg
+
+
+def test_a_config_built_in_code_is_checked_too() -> None:
+    with pytest.raises(UserError, match=r"^max_distractors -2: must lie in \[0, 16\]$"):
+        RandomizationConfig(max_distractors=-2)
+    with pytest.raises(UserError, match=r"^max_distractors 1\.5: must be a whole number$"):
+        RandomizationConfig(max_distractors=1.5)
+    with pytest.raises(UserError, match=r"^ball_radii 0\.0: must lie in \(0, 0\.05\]$"):
+        randomization_from_dict({"ball_radii": [0.025, 0.0]})  # a manifest's or a checkpoint's config
 
 
 def test_unknown_names_and_missing_files_are_user_errors(tmp_path: Path) -> None:

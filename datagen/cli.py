@@ -75,6 +75,22 @@ class _RenderCommon:
                                                                "; render-seq's strikes do not go round posts"))
 
 
+MAX_FRAMES = 10_000_000
+"""The most frames one dataset holds (``--frames``, also ``bench``'s): far more than any figure
+needs, and a bound on what a typo sets rendering (10^12 frames spun silently)."""
+MAX_EPISODES = 1_000_000
+"""The most episodes one sequence dataset holds (``--episodes``): some 10^8 frames."""
+
+
+_SECOND = "render more as a second dataset (vision train --extra-data reads both)"
+
+
+def _check_count(option: str, value: int, high: int, bound: str, fix: str = _SECOND) -> None:
+    """A count of at least 1 and at most ``high`` (``bound``: the constant's name, for the message)."""
+    check_at_least(option, value)
+    check_at_least(option, value, high=high, hint=f"{bound} (datagen/cli.py); {fix}")
+
+
 DATAGEN_LEVELS = ("paper", "aim", "obstacles")
 """The levels ``render`` draws frames of (the rolling level's frames are aim's)."""
 SEQUENCE_LEVELS = ("paper", "aim")
@@ -98,7 +114,7 @@ class RenderArgs(_RenderCommon):
     """Also write depth PNGs (uint16, 0.1 mm units)."""
 
     def __post_init__(self) -> None:
-        check_at_least("--frames", self.frames)
+        _check_count("--frames", self.frames, MAX_FRAMES, "MAX_FRAMES")
         self._check_common(self.level, self.shard_size, DATAGEN_LEVELS)
 
 
@@ -119,7 +135,7 @@ class SequenceArgs(_RenderCommon):
     """Episodes per shard (the unit of work and of resuming)."""
 
     def __post_init__(self) -> None:
-        check_at_least("--episodes", self.episodes)
+        _check_count("--episodes", self.episodes, MAX_EPISODES, "MAX_EPISODES")
         self._check_common(self.level, self.shard_size, SEQUENCE_LEVELS)
         control_dt = LEVELS[self.level].world.physics.control_dt_s
         check_range("--exposure-s", self.exposure_s, 0.0, control_dt + 1e-12,
@@ -166,7 +182,7 @@ class BenchArgs:
     """Render here instead of a temporary folder (kept afterwards): a new or empty folder."""
 
     def __post_init__(self) -> None:
-        check_at_least("--frames", self.frames)
+        _check_count("--frames", self.frames, MAX_FRAMES, "MAX_FRAMES", "a bench needs a few thousand")
         check_at_least("--workers", self.workers)
         check_range("--resolution", self.resolution, 32, 1024)
 

@@ -22,6 +22,13 @@ RENDER = ["--frames", "6", "--resolution", "64", "--shard-size", "3", "--workers
     [
         ("render", ["--frames", "-3"], "--frames -3: must be at least 1"),
         ("render", ["--frames", "0"], "--frames 0: must be at least 1"),
+        # beyond the bounds (they spun silently); each with a value refused after them, so that a row without the
+        # bound renders nothing
+        ("render", ["--frames", "1000000000000", "--seed", "-1"],
+         "--frames 1000000000000: must be at most 10000000; MAX_FRAMES (datagen/cli.py)"),
+        ("render-seq", ["--episodes", "1000000000", "--seed", "-1"],
+         "--episodes 1000000000: must be at most 1000000; MAX_EPISODES (datagen/cli.py)"),
+        ("bench", ["--frames", "10000001", "--workers", "0"], "--frames 10000001: must be at most 10000000; MAX_FRAMES"),
         ("render", ["--preset", "nope"], "unknown --preset 'nope'"),
         ("render", ["--resolution", "4000"], "--resolution 4000: must lie in [32, 1024]"),
         ("render", ["--resolution", "8"], "--resolution 8: must lie in [32, 1024]"),

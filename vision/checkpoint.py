@@ -103,6 +103,12 @@ def read_detector_config(folder: Path) -> dict[str, Any]:
     return doc
 
 
+def _short(value: Any, limit: int = 60) -> str:
+    """``repr(value)``, cut to ``limit`` characters (a message stays one short line)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
 def _matrix(name: str, value: Any, shape: tuple[int, int]) -> None:
     rows = value if isinstance(value, list) else None
     if (rows is None or len(rows) != shape[0]
@@ -117,8 +123,8 @@ def check_detector_config(doc: dict[str, Any], path: Path, require: bool = True)
 
     The network's input size (two sides, multiples of 32), the camera (``K`` 3x3 and
     ``T_cam_world`` 4x4 of finite numbers, width and height of at least one pixel), the
-    normalisation (three finite means, three positive standard deviations), the encoder
-    depth (3 to 5) and the scene's figures (:data:`GEOMETRY_FIELDS`: finite; radius and
+    normalisation (three finite means, three positive standard deviations), the classes
+    (a list of ``{"id", "name"}`` objects), the encoder depth (3 to 5) and the scene's figures (:data:`GEOMETRY_FIELDS`: finite; radius and
     bucket sizes positive).
 
     Args:
@@ -161,6 +167,13 @@ def check_detector_config(doc: dict[str, Any], path: Path, require: bool = True)
         for m, sd in zip(mean, std, strict=True):
             check_range(f"{path}: normalisation.mean", m, hint=_REWRITE)
             check_range(f"{path}: normalisation.std", sd, 0.0, low_open=True, hint=_REWRITE)
+    if "classes" in doc:
+        classes = doc["classes"]
+        if not (isinstance(classes, list) and all(
+                isinstance(c, dict) and isinstance(c.get("name"), str) and isinstance(c.get("id"), int)
+                and not isinstance(c.get("id"), bool) for c in classes)):
+            raise UserError(f"{path}: classes {_short(classes)}: must be a list of {{\"id\": N, \"name\": NAME}} "
+                            f"objects; {_REWRITE}")
     if "encoder" in doc and doc["encoder"] not in ENCODERS:
         raise UserError(f"{path}: encoder {doc['encoder']!r}: use one of {', '.join(ENCODERS)}; {_REWRITE}")
     widths = doc.get("decoder_channels")

@@ -6,6 +6,7 @@ import os
 
 import torch
 
+from armstrike import UserError
 from vision.config import ENCODERS
 
 __all__ = ["ENCODERS", "IMAGENET_MEAN", "IMAGENET_STD", "autocast", "bf16_supported", "build_model", "cpu_capability",
@@ -48,10 +49,22 @@ def build_model(arch: str = "unet", encoder: str = "resnet18", classes: int = 5,
 
 
 def pick_device(device: str = "auto") -> torch.device:
-    """``"auto"``: CUDA when present, else CPU; otherwise the named device."""
+    """``"auto"``: CUDA when present, else CPU; otherwise the named device (``cpu``, ``cuda``,
+    ``cuda:N``); a device string torch does not know, or a CUDA GPU that is not here, is one
+    :class:`~armstrike.UserError` line (``--device``)."""
     if device == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    return torch.device(device)
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError):
+        raise UserError(f"--device {device!r}: use auto, cpu, cuda or cuda:N") from None
+    if dev.type == "cuda":
+        count = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        if count == 0:
+            raise UserError(f"--device {device}: no CUDA GPU here (torch sees none): use --device cpu or auto")
+        if dev.index is not None and dev.index >= count:
+            raise UserError(f"--device {device}: this machine has {count} CUDA GPU(s), cuda:0 to cuda:{count - 1}")
+    return dev
 
 
 def bf16_supported(device: torch.device) -> bool:

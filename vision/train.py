@@ -237,11 +237,23 @@ def _check_out(args: TrainArgs) -> bool:
     return check_new_run(args.out, "vision train", _is_run, overwrite=args.overwrite, inputs=inputs)
 
 
+def _check_crop(args: TrainArgs) -> None:
+    """A ``--crop`` that fits the frames (the network's input: ``--data``'s resolution unless
+    ``--image-size`` says otherwise, which TrainArgs checks itself)."""
+    if args.crop is None or args.image_size is not None or args.data is None:
+        return
+    resolution = read_dataset(args.data).resolution
+    if args.crop > resolution:
+        raise UserError(f"--crop {args.crop} is larger than the {resolution} px frames of --data {args.data}: "
+                        f"use --crop {max(32, resolution // 32 * 32)} at most, or a larger --image-size")
+
+
 def train(args: TrainArgs) -> dict[str, Any]:
     """Run (or resume) a training run; returns the final history entry."""
     resume = args.resume
     if resume is None:  # before anything is made or read
         _check_out(args)
+        _check_crop(args)
     else:
         args = dataclasses.replace(_resume_args(Path(resume)), stop_after=args.stop_after)
     if args.threads:

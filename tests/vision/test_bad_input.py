@@ -54,6 +54,7 @@ PARETO = ["pareto", "--checkpoints", "C", "--data", "D", "--out", "{out}"]
         (TRAIN + ["--seq-stride", "0"], "--seq-stride 0: must be at least 1"),
         (TRAIN + ["--stop-after", "0"], "--stop-after 0: must be at least 1"),
         (TRAIN + ["--seed", "-1"], "--seed -1: must be at least 0"),
+        (TRAIN + ["--device", "gpu"], "--device 'gpu': use auto, cpu, cuda or cuda:N"),
         (TRAIN + ["--resume", "R", "--overwrite"], "pass --resume RUN (continue the run there) or --overwrite"),
         (BENCH + ["--threads", "-1"], "--threads -1: must be at least 1"),
         (BENCH + ["--batch-size", "0"], "--batch-size 0: must be at least 1"),
@@ -96,11 +97,14 @@ def test_fit_tracker_refuses_a_bad_value_and_keeps_tracker_json(argv, message, t
 
 
 @pytest.mark.parametrize(("fields", "message"), [
-    ({"sigma_uv_px": -5}, "sigma_uv_px -5: must be greater than 0"),
+    ({"sigma_uv_px": -5}, "sigma_uv_px -5: must lie in (0, 100]"),
     ({"radius_px_scale": math.nan}, "radius_px_scale nan: must be a finite number"),
     ({"radius_px_scale": 40.0}, "radius_px_scale 40.0: must lie in [0.5, 2]"),
-    ({"sigma_r_px": 0}, "sigma_r_px 0: must be greater than 0"),
+    ({"sigma_r_px": 0}, "sigma_r_px 0: must lie in (0, 100]"),
     ({"radius_flight_sigma_m": "small"}, "radius_flight_sigma_m 'small': must be a number"),
+    ({"sigma_uv_px": 1e308}, "sigma_uv_px 1e+308: must lie in (0, 100]"),
+    ({"sigma_uv_partial_px": 250.0}, "sigma_uv_partial_px 250.0: must lie in (0, 100]"),
+    ({"radius_flight_sigma_m": 1.0}, "radius_flight_sigma_m 1.0: must lie in (0, 0.05]"),
 ])
 def test_a_tracker_json_out_of_range_is_refused_on_load(fields, message, tmp_path: Path) -> None:
     (tmp_path / "tracker.json").write_text(json.dumps({"format": TRACKER_NOISE_FORMAT, "fields": fields}))
@@ -118,6 +122,9 @@ def test_a_tracker_json_out_of_range_is_refused_on_load(fields, message, tmp_pat
      "camera.K: not a 3x3 matrix"),
     ({"normalisation": {"mean": [0, 0, 0], "std": [1, 0, 1]}}, "normalisation.std 0: must be greater than 0"),
     ({"encoder_depth": 9}, "encoder_depth 9"),
+    ({"classes": "background,table,arm,ball,bucket"},
+     "classes 'background,table,arm,ball,bucket': must be a list of {\"id\": N, \"name\": NAME} objects"),
+    ({"classes": [{"id": 0, "name": 7}]}, "classes [{'id': 0, 'name': 7}]: must be a list of"),
 ])
 def test_a_detector_json_out_of_range_is_refused_on_load(change, message, tmp_path: Path) -> None:
     doc = {"format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION} | change
@@ -261,4 +268,28 @@ def test_train_refuses_a_missing_init_before_the_run_folder_is_made(tiny_dataset
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"{tmp_path / 'nope'}: no detector.json here or in best/" in err[0], err
+    assert not out.exists()
+
+
+def test_train_refuses_a_crop_larger_than_the_frames_before_the_run_folder_is_made(tiny_dataset: Path,
+                                                                                   tmp_path: Path, capsys) -> None:
+    out = tmp_path / "run"
+    assert main(["train", "--data", str(tiny_dataset), "--out", str(out), *TINY_TRAIN, "--crop", "128"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and (f"--crop 128 is larger than the 64 px frames of --data {tiny_dataset}: use --crop 64 "
+                              "at most, or a larger --image-size") in err[0], err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("device", ["cuda", "cuda:1"])
+def test_train_on_cuda_without_a_gpu_is_one_line_and_no_folder(device: str, tmp_path: Path, capsys,
+                                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    import torch
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)  # this machine, GPU or not, has none
+    out = tmp_path / "run"
+    assert main(["train", "--data", str(tmp_path / "D"), "--out", str(out), "--device", device]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"--device {device}: no CUDA GPU here (torch sees none): use --device cpu or auto" \
+        in err[0], err
     assert not out.exists()

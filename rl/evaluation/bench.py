@@ -27,7 +27,7 @@ from rl.perception.detectors import DetectorSpec
 from rl.perception.factory import make_perception
 from rl.perception.options import PerceptionArgs
 from rl.spec import resolve_runtimes, resolve_spec
-from rl.vec.factory import VecKind, usable_cores
+from rl.vec.factory import VecKind, check_n_envs, usable_cores
 from sim import SceneConfig
 from vision.runtime import check_runtime
 
@@ -69,7 +69,7 @@ class BenchArgs(PerceptionArgs):
             raise UserError(f"--backend {self.backend}: the bench times each of --backends: give --backends {self.backend}")
         check_at_least("--steps", self.steps)
         check_at_least("--detector-steps", self.detector_steps)
-        check_at_least("--n-envs", self.n_envs)
+        check_n_envs(self.n_envs)
         check_at_least("--window-px", self.window_px)
         check_at_least("--seed", self.seed, 0)
         for backend in self.backends:

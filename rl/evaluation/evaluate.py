@@ -41,7 +41,7 @@ from rl.policies.saved import policy_for
 from rl.policies.striker import ScriptedStriker
 from rl.spec import RunSpec, resolve_spec
 from rl.training.run import load_run_config
-from rl.vec.factory import VecKind, make_env, make_vec_env
+from rl.vec.factory import VecKind, check_n_envs, make_env, make_vec_env
 from sim import SceneConfig
 
 __all__ = ["EvaluateArgs", "evaluate", "summarise"]
@@ -104,7 +104,7 @@ class EvaluateArgs(PerceptionArgs):
             check_choice("--modes", m, ("oracle", "detector", "tracker"))
         for v in self.pusher_speeds:
             check_range("--pusher-speeds", v, 0, low_open=True)
-        check_at_least("--n-envs", self.n_envs)
+        check_n_envs(self.n_envs)
         if self.best and (self.model is None or self.model.suffix == ".zip"):
             raise UserError("--best picks a run folder's best_model.zip: pass --model RUN (a folder), not a zip")
         if set(self.modes) == {"oracle"} and not self.gif:

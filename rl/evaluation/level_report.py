@@ -58,7 +58,7 @@ from rl.policies.saved import check_spaces, policy_for
 from rl.registry import ENV_IDS, task_for
 from rl.spec import RunSpec, resolve_spec
 from rl.training.run import learning_curve, load_run_config, run_folder
-from rl.vec.factory import make_env, make_vec_env
+from rl.vec.factory import check_n_envs, make_env, make_vec_env
 from vision.post_fit import post_errors
 
 __all__ = ["LevelReportArgs", "level_report", "perceiving_mode"]
@@ -154,7 +154,7 @@ class LevelReportArgs(PerceptionArgs):
             check_range("--sigmas-mm", s, 0)
         check_at_least("--error-episodes", self.error_episodes)
         check_at_least("--seed", self.seed, 0)
-        check_at_least("--n-envs", self.n_envs)
+        check_n_envs(self.n_envs)
         for source in self.sources:
             check_choice("--sources", source, ("detector", "tracker"))
         for c in self.calibrations:

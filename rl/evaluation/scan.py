@@ -29,7 +29,7 @@ from rl.policies.aim_striker import DEFAULT_MODEL_PATH, AimStriker, LandingModel
 from rl.policies.baselines import scripted_for
 from rl.registry import ENV_IDS, perception_config_for, task_for
 from rl.spec import resolve_spec
-from rl.vec.factory import make_vec_env
+from rl.vec.factory import check_n_envs, make_vec_env
 
 __all__ = ["ScanArgs", "landing_scan", "scan", "tolerance_scan"]
 
@@ -64,6 +64,7 @@ class ScanArgs:
     """Folder for tolerance.json, tolerance.png and landing.csv."""
 
     def __post_init__(self) -> None:
+        check_n_envs(self.n_envs)
         check_at_least("--strikes", self.strikes, 20, hint="the model has six coefficients")
         if not self.fit and self.episodes <= 0:
             raise UserError("--no-fit with --episodes 0 measures nothing: give --episodes N")
@@ -76,7 +77,6 @@ class ScanArgs:
         for a in self.angles_deg:
             check_finite("--angles-deg", a)
         check_at_least("--seed", self.seed, 0)
-        check_at_least("--n-envs", self.n_envs)
 
 
 def landing_scan(env: Any, strikes: int, speeds: tuple[float, float], seed: int,

@@ -15,7 +15,7 @@ from rl.env.config import Shaping
 from rl.perception.config import EstimateNoise
 from rl.perception.options import PerceptionArgs
 from rl.registry import ENV_IDS, perception_config_for
-from rl.vec.factory import VecKind
+from rl.vec.factory import VecKind, check_n_envs
 
 __all__ = ["ALGOS", "DEFAULT_TIMESTEPS", "Algo", "Normalize", "OffPolicyConfig", "PPOConfig", "TrainArgs"]
 
@@ -252,7 +252,7 @@ class TrainArgs(PerceptionArgs):
                             "not both")
         if self.total_timesteps is not None:
             check_at_least("--total-timesteps", self.total_timesteps)
-        check_at_least("--n-envs", self.n_envs)
+        check_n_envs(self.n_envs)
         check_at_least("--seed", self.seed, 0)
         if self.ball_y_range_m is not None:
             check_range("--ball-y-range-m", self.ball_y_range_m, 0)

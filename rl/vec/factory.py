@@ -35,16 +35,36 @@ import numpy as np
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
+from armstrike import available_memory_mib, check_at_least
 from rl.env.core import BucketStrikeEnv
 from rl.perception.factory import EnvWrapper, VecWrapper, wrappers_for
 from rl.spec import DetectorArg, RunSpec, resolve_runtimes, resolve_spec
 from rl.vec.chunked_subproc import ChunkedSubprocVecEnv, chunk_sizes
 
-__all__ = ["EpisodeSchedule", "VecKind", "child_seeds", "env_thunks", "make_env", "make_registered", "make_vec_env",
-           "usable_cores"]
+__all__ = ["ENV_MEMORY_MIB", "MAX_N_ENVS", "EpisodeSchedule", "VecKind", "check_n_envs", "child_seeds", "env_thunks",
+           "make_env", "make_registered", "make_vec_env", "usable_cores"]
 
 VecKind = Literal["pool", "subproc", "dummy"]
 """How the envs are spread over processes (see the module docstring)."""
+
+
+MAX_N_ENVS = 1000
+"""The most envs one command makes: PyBullet holds at most 1024 worlds in one process, and
+``--vec dummy`` puts every env there (beside an eval env)."""
+ENV_MEMORY_MIB = 32
+"""Memory one env takes at least, MiB (its PyBullet world and env: 14 to 28 MiB measured in
+one process, oracle mode); ``--n-envs`` is bounded by the memory available over this too."""
+
+
+def check_n_envs(n_envs: int, option: str = "--n-envs") -> int:
+    """``n_envs`` if it is a count from 1 to :data:`MAX_N_ENVS` that fits this machine's free
+    memory at :data:`ENV_MEMORY_MIB` an env, else one :class:`~armstrike.UserError` line naming
+    the bound (100000 envs in one process crashed PyBullet, leaving a run folder and its lock)."""
+    check_at_least(option, n_envs)
+    free = available_memory_mib()
+    high = MAX_N_ENVS if free is None else max(1, min(MAX_N_ENVS, free // ENV_MEMORY_MIB))
+    memory = "" if free is None else f", and {ENV_MEMORY_MIB} MiB of memory each ({free} MiB available here)"
+    return check_at_least(option, n_envs, high=high, hint=f"a command makes at most {MAX_N_ENVS} envs{memory}")
 
 
 def child_seeds(seed: int, n: int) -> list[int]:

@@ -15,8 +15,11 @@ from pathlib import Path
 
 import pytest
 
+from armstrike import UserError
 from rl.cli import main
 from rl.training.config import TrainArgs
+from rl.vec import factory
+from rl.vec.factory import check_n_envs
 
 MODELS = Path(__file__).resolve().parents[2] / "rl" / "models"
 OBSTACLES_POLICY = MODELS / "obstacles_ppo_s0.json"
@@ -40,6 +43,9 @@ PROBES = [
     (["train", "--ball-x-m", "nan"], "--ball-x-m nan: must be a finite number"),
     (["train", "--ball-y-range-m", "-0.1"], "--ball-y-range-m -0.1: must be at least 0"),
     (["train", "--n-envs", "0"], "--n-envs 0: must be at least 1"),
+    # counts beyond the machine (PyBullet segfaulted, leaving a folder and a lock); each row holds a value that a
+    # check after --n-envs' refuses (train: its default --eval-freq), so that without the bound it builds no env
+    (["train", "--n-envs", "100000", "--vec", "dummy"], "--n-envs 100000: must be at most"),
     (["train", "--total-timesteps", "0"], "--total-timesteps 0: must be at least 1"),
     (["train", "--seed", "-1"], "--seed -1: must be at least 0"),
     (["train", "--env", "BucketStrike-Detector-v0", "--detect-every", "0", "--detector", "colour"],
@@ -51,6 +57,7 @@ PROBES = [
     (["train", "--resume", "R", "--overwrite"], "pass --resume RUN (continue the run there) or --overwrite"),
     # rl evaluate
     (["evaluate", "--n-envs", "0"], "--n-envs 0: must be at least 1"),
+    (["evaluate", "--n-envs", "5000", "--best"], "--n-envs 5000: must be at most"),
     (["evaluate", "--ys", "nan"], "--ys nan: must be a finite number"),
     (["evaluate", "--ys", "0.1", "-0.1"], "--ys -0.1: must be at least 0"),
     (["evaluate", "--episodes", "0"], "--episodes 0: must be at least 1"),
@@ -61,6 +68,7 @@ PROBES = [
      "--appearance does nothing with --modes oracle and --no-gif"),
     # rl bench
     (["bench", "--n-envs", "0"], "--n-envs 0: must be at least 1"),
+    (["bench", "--n-envs", "2000", "--window-px", "16"], "--n-envs 2000: must be at most"),
     (["bench", "--window-px", "-3"], "--window-px -3: must be at least 0"),
     (["bench", "--steps", "0"], "--steps 0: must be at least 1"),
     (["bench", "--backends", "tensorrt"], "unknown --backends 'tensorrt'"),
@@ -72,6 +80,7 @@ PROBES = [
     (["level-report", "--latency-frames", "2"], "--latency-frames 2: use one of 0, 1"),
     (["level-report", "--target-success", "1.5"], "--target-success 1.5: must lie in [0, 1]"),
     (["level-report", "--n-envs", "0"], "--n-envs 0: must be at least 1"),
+    (["level-report", "--n-envs", "1001", "--target-success", "1.5"], "--n-envs 1001: must be at most"),
     (["level-report", "--biases-mm", "nan"], "--biases-mm nan: must be a finite number"),
     (["level-report", "--level", "Nope"], "--level Nope: no such ids (known: BucketStrike, BucketStrikeAim"),
     # checked before the first episode (and the folder): a policy of another level
@@ -88,6 +97,7 @@ PROBES = [
     (["scan", "--strikes", "5"], "--strikes 5: must be at least 20"),
     (["scan", "--speeds", "1.0", "0.5"], "--speeds 1 0.5: give the lower speed first"),
     (["scan", "--n-envs", "0"], "--n-envs 0: must be at least 1"),
+    (["scan", "--n-envs", "100000", "--strikes", "5"], "--n-envs 100000: must be at most"),
 ]
 
 
@@ -139,6 +149,21 @@ def test_a_resumed_config_with_a_bad_value_is_one_line(tmp_path: Path, capsys: p
     assert main(["train", "--resume", str(run), "--no-progress"]) == 2
     _one_error_line(capsys, "config.json: --n-envs 'two': must be a whole number")
     assert [p.name for p in run.iterdir()] == ["config.json"]
+
+
+@pytest.mark.parametrize(("free_mib", "n_envs", "fragment"), [
+    (3200, 101, "--n-envs 101: must be at most 100; a command makes at most 1000 envs, and 32 MiB of memory each "
+                "(3200 MiB available here)"),
+    (None, 1001, "--n-envs 1001: must be at most 1000; a command makes at most 1000 envs"),
+    (10**7, 1001, "--n-envs 1001: must be at most 1000;"),
+], ids=["the memory's bound", "no memory figure: the cap", "memory to spare: the cap"])
+def test_n_envs_is_bounded_by_the_cap_and_the_memory(free_mib: int | None, n_envs: int, fragment: str,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(factory, "available_memory_mib", lambda: free_mib)  # this case, whatever the machine
+    assert check_n_envs(n_envs - 1) == n_envs - 1
+    with pytest.raises(UserError) as info:
+        check_n_envs(n_envs)
+    assert str(info.value).startswith(fragment), info.value
 
 
 @pytest.mark.parametrize(("text", "fragment"), [

@@ -186,14 +186,18 @@ def _objective(args: TuneArgs, trial: Any) -> float:
 def _storage(args: TuneArgs) -> Any:
     import optuna
     from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback
+    from sqlalchemy.exc import SQLAlchemyError
 
     warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
     try:
         return RDBStorage(args.url, heartbeat_interval=min(20, args.heartbeat_grace_s // 3),
                           grace_period=args.heartbeat_grace_s,
                           heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=2))
-    except (ImportError, optuna.exceptions.StorageInternalError, ValueError) as exc:
-        raise UserError(f"--storage {args.url}: cannot open it ({exc})") from exc
+    except (ImportError, optuna.exceptions.StorageInternalError, ValueError, SQLAlchemyError) as exc:
+        # an unknown dialect (foo://), a database that cannot be opened: one line
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise UserError(f"--storage {args.url}: cannot open it ({reason}): give an Optuna RDB URL such as "
+                        "sqlite:///study.db or postgresql://user:password@host/db") from exc
 
 
 def _study(args: TuneArgs, storage: Any) -> Any:
@@ -316,9 +320,10 @@ def tune(args: TuneArgs) -> int:
         import optuna  # noqa: F401
     except ImportError as exc:
         raise UserError("rl tune needs optuna: pip install optuna (make venv installs it)") from exc
+    storage = _storage(args) if args.storage is not None else None  # a --storage that cannot be opened: no folder
     args.out.mkdir(parents=True, exist_ok=True)
     with output_lock(args.out, "rl tune"):
-        study = _study(args, _storage(args))
+        study = _study(args, storage if storage is not None else _storage(args))
         study.set_user_attr("level", args.level)
         study.set_user_attr("env", args.env)
         before = _finished(study)

@@ -98,6 +98,10 @@ PROBES = [
     (["scan", "--speeds", "1.0", "0.5"], "--speeds 1 0.5: give the lower speed first"),
     (["scan", "--n-envs", "0"], "--n-envs 0: must be at least 1"),
     (["scan", "--n-envs", "100000", "--strikes", "5"], "--n-envs 100000: must be at most"),
+    # rl tune: a storage URL that cannot be opened (a traceback from sqlalchemy before)
+    (["tune", "--storage", "foo://bar"], "--storage foo://bar: cannot open it (Can't load plugin: sqlalchemy.dialects:foo)"),
+    (["tune", "--storage", "sqlite:////no/such/folder/study.db"],
+     "--storage sqlite:////no/such/folder/study.db: cannot open it ((sqlite3.OperationalError) unable to open"),
 ]
 
 

@@ -33,9 +33,9 @@ import numpy as np
 from armstrike import UserError, atomic_path, read_json, write_json
 from rl.policies.action_curve import action_curve
 
-__all__ = ["FORMAT", "ObsNormalizer", "SavedPolicy", "check_spaces", "load_policy", "policy_files", "policy_for",
-           "policy_state", "ppo_kwargs", "read_policy", "restore_normalization", "restore_optimizer", "save_policy",
-           "write_policy"]
+__all__ = ["FORMAT", "ObsNormalizer", "SavedPolicy", "check_spaces", "load_policy", "policy_algorithm",
+           "policy_files", "policy_for", "policy_state", "ppo_kwargs", "read_policy", "restore_normalization",
+           "restore_optimizer", "save_policy", "write_policy"]
 
 log = logging.getLogger(__name__)
 
@@ -56,6 +56,17 @@ def policy_files(zip_path: Path) -> tuple[Path, Path]:
     """The policy JSON and safetensors beside an SB3 zip (``X.zip`` -> ``X.json``, ``X.safetensors``)."""
     zip_path = Path(zip_path)
     return zip_path.with_suffix(".json"), zip_path.with_suffix(".safetensors")
+
+
+def policy_algorithm(zip_path: Path) -> str | None:
+    """The algorithm (``"ppo"``, ``"sac"``, ``"tqc"``) that the policy JSON beside ``zip_path``
+    says its model is; None where there is no such JSON (or it names none)."""
+    json_path = policy_files(zip_path)[0]
+    if not json_path.is_file():
+        return None
+    meta = read_json(json_path, invalid_hint="delete it and its checkpoint, or start a new run")
+    algorithm = meta.get("algorithm") if isinstance(meta, dict) else None
+    return str(algorithm).lower() if algorithm is not None else None
 
 
 def _bound(x: float) -> float | str:

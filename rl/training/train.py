@@ -41,6 +41,7 @@ from rl.env.config import RewardConfig
 from rl.env.core import action_space
 from rl.policies.saved import (
     check_spaces,
+    policy_algorithm,
     policy_files,
     policy_state,
     ppo_kwargs,
@@ -320,6 +321,10 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
                                         0, hint="mend it or start a new run"))
         own = train_args_from_json(cfg, args.resume / "config.json")
         resume_from = _latest_checkpoint(args.resume, own.algo)
+        found = policy_algorithm(resume_from)
+        if found not in (None, own.algo):  # config.json's algo was edited
+            raise UserError(f"{args.resume / 'config.json'}: algo {own.algo!r}, but {resume_from.name} is a "
+                            f"{found} model: set algo back to {found!r} (a run keeps its algorithm)")
         args = replace(own, out=args.resume, progress=args.progress, vec=args.vec or own.vec,
                        total_timesteps=args.total_timesteps or own.total_timesteps)
     if args.vec is None:

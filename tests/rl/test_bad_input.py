@@ -185,6 +185,21 @@ def test_an_appearance_file_out_of_range_is_one_line_and_no_folder(text: str, fr
     assert not out.exists()
 
 
+def test_a_resumed_config_whose_algo_was_edited_is_refused(tmp_path: Path,
+                                                           capsys: pytest.CaptureFixture[str]) -> None:
+    run = tmp_path / "run"
+    run.mkdir()
+    args = json.loads(json.dumps(asdict(TrainArgs(out=run)), default=str)) | {"algo": "sac"}  # a PPO run's, edited
+    (run / "config.json").write_text(json.dumps({"args": args, "env_config": {}}))
+    (run / "model.zip").write_bytes(b"PK a PPO model")
+    (run / "model.json").write_text(json.dumps({"format": "armstrike.sb3-policy/1", "algorithm": "PPO"}))
+    before = _tree(run)
+    assert main(["train", "--resume", str(run), "--no-progress"]) == 2
+    _one_error_line(capsys, f"{run / 'config.json'}: algo 'sac', but model.zip is a ppo model: set algo back to "
+                            "'ppo' (a run keeps its algorithm)")
+    assert _tree(run) == before
+
+
 TINY_TRAIN = ["train", "--total-timesteps", "64", "--n-envs", "2", "--vec", "dummy", "--ppo.n-steps", "32",
               "--ppo.batch-size", "32", "--eval-freq", "64", "--eval-episodes", "1", "--no-progress"]
 

@@ -193,6 +193,7 @@ def test_a_resumed_config_whose_algo_was_edited_is_refused(tmp_path: Path,
     (run / "config.json").write_text(json.dumps({"args": args, "env_config": {}}))
     (run / "model.zip").write_bytes(b"PK a PPO model")
     (run / "model.json").write_text(json.dumps({"format": "armstrike.sb3-policy/1", "algorithm": "PPO"}))
+    (run / "model.safetensors").write_bytes(b"weights")  # a complete checkpoint, as far as the check reads it
     before = _tree(run)
     assert main(["train", "--resume", str(run), "--no-progress"]) == 2
     _one_error_line(capsys, f"{run / 'config.json'}: algo 'sac', but model.zip is a ppo model: set algo back to "

@@ -20,7 +20,7 @@ HEAVY = frozenset({
     "torch", "torchvision", "segmentation_models_pytorch", "stable_baselines3", "sb3_contrib",
     "onnx", "onnxruntime", "openvino", "nncf", "matplotlib", "albumentations", "cv2", "pybullet", "ray", "optuna",
     "tensorboard", "imageio", "tyro", "tqdm", "safetensors", "nbclient", "nbformat", "gymnasium",
-    "importlinter", "grimp", "scipy", "PIL",
+    "importlinter", "grimp", "scipy", "PIL", "sqlalchemy",
 })
 """Libraries whose import costs enough (or that are optional enough) to load only when used."""
 

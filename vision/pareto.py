@@ -26,6 +26,7 @@ import torch
 
 from armstrike import UserError, atomic_write, commit, cpu_model, write_json
 from vision.config import ParetoArgs
+from vision.runtime import candidates
 
 __all__ = ["DOC_BEGIN", "DOC_END", "front", "pareto", "table", "write_into_doc"]
 
@@ -78,7 +79,6 @@ def _measure(checkpoint: Path, folder: Path, cfg: dict[str, Any], data: Path, ar
     from vision.autotune import time_in_turns
     from vision.detector import Detector
     from vision.quantize import compare_runtimes
-    from vision.runtime import candidates
 
     px = int(cfg["camera"]["width"])
     names, _ = candidates(folder)

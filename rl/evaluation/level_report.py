@@ -22,6 +22,8 @@ and mark the detector's own error, measured in the loop against the simulator.
 from __future__ import annotations
 
 import math
+import os
+import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -35,6 +37,8 @@ from armstrike import (
     check_choice,
     check_finite,
     check_range,
+    commit,
+    cpu_model,
     probe_out,
     progress,
     read_json,
@@ -349,6 +353,7 @@ def level_report(args: LevelReportArgs) -> int:
     n_tol = (len(args.biases_mm) + len(args.sigmas_mm)) * (1 + bool(ppo)) if args.tolerance_episodes else 0
     total = (n_pooled + n_grid) * args.episodes + n_tol * args.tolerance_episodes
     bar = progress(total=total, desc="level report", unit="ep", disable=not args.progress)
+    t0 = time.perf_counter()
     ev = _Evaluator(args, bar)
     try:
         n_m, dt = ev.specs["oracle"].config.robot.action_scale_m, ev.specs["oracle"].scene.physics.control_dt_s
@@ -418,6 +423,8 @@ def level_report(args: LevelReportArgs) -> int:
     finally:
         ev.close()
         bar.close()
+    metrics["provenance"] = {"cpu_model": cpu_model(), "commit": commit(), "cores": os.cpu_count(),
+                             "wall_s": round(time.perf_counter() - t0, 1)}
     args.out.mkdir(parents=True, exist_ok=True)
     _write(metrics, args.out)
     return 0

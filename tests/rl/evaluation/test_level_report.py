@@ -27,6 +27,7 @@ def test_the_level_report_holds_every_baseline_both_protocols_and_the_curves(tmp
     assert {"random", "scripted striker", "ppo", "ppo (Fig. 9 training)"} <= set(m["pooled"])
     assert any(k.startswith("no-aim pusher") for k in m["pooled"]) and len(m["pusher_speeds"]) == 3
     assert m["pooled"]["scripted striker"]["oracle"]["episodes"] == 3
+    assert m["provenance"]["cpu_model"] and m["provenance"]["wall_s"] > 0 and m["provenance"]["commit"]
     rnd = m["pooled"]["random"]["oracle"]
     assert sum(rnd["failures"].values()) == rnd["episodes"] - rnd["successes"]
     modes = ["oracle", "oracle (perceiving looks)", "detector (scene)", "detector (nominal)", "detector (frame)"]

@@ -40,12 +40,13 @@ FRAME_PX = 128
 
 def front(rows: list[dict[str, Any]]) -> list[bool]:
     """Whether each row is on the Pareto front of its input: no row of the same ``input`` is at
-    most as costly and at most as wrong (``ms``, ``ball_p95_mm``), and better in one."""
+    most as costly and at most as wrong (``ms``, ``ball_p95_mm`` to 0.01 mm, the table's
+    precision: runtimes of one network that read alike differ by float noise), and better in one."""
+    err = [round(float(r["ball_p95_mm"]), 2) for r in rows]
     out = []
-    for r in rows:
-        dominated = any(o is not r and o["input"] == r["input"] and o["ms"] <= r["ms"]
-                        and o["ball_p95_mm"] <= r["ball_p95_mm"]
-                        and (o["ms"] < r["ms"] or o["ball_p95_mm"] < r["ball_p95_mm"]) for o in rows)
+    for k, r in enumerate(rows):
+        dominated = any(j != k and o["input"] == r["input"] and o["ms"] <= r["ms"] and err[j] <= err[k]
+                        and (o["ms"] < r["ms"] or err[j] < err[k]) for j, o in enumerate(rows))
         out.append(not dominated and bool(np.isfinite(r["ball_p95_mm"])))
     return out
 

@@ -17,6 +17,8 @@ def test_the_front_keeps_the_rows_no_cheaper_and_better_row_beats_within_their_i
             _row("128 px frames", 1.0, 2.0), _row("64 px windows", 9.0, 9.0), _row("128 px frames", 0.5, float("nan"))]
     # the third is beaten by the second; equal rows both stay; another input has its own front; NaN never
     assert front(rows) == [True, True, False, True, True, False]
+    # errors alike to 0.01 mm (two runtimes of one network): the cheaper one alone is on the front
+    assert front([_row("128 px frames", 40.0, 4.2671), _row("128 px frames", 42.0, 4.2670)]) == [True, False]
 
 
 def test_pareto_measures_each_runtime_and_writes_between_the_pages_markers(tiny_run: Path, tiny_dataset: Path,

@@ -252,7 +252,9 @@ class PerceptionVecEnv(VecEnvWrapper):
 
 class _One(DummyVecEnv):
     """A ``DummyVecEnv`` of one env that does not reset it when its episode ends, and keeps
-    what its ``step`` returned (the reward as a Python float, ``terminated`` and ``truncated``)."""
+    what its ``step`` returned (the reward as a Python float, ``terminated`` and ``truncated``).
+    :class:`PerceivedEnv` hands a reset's seed and options over through SB3 2.x's ``_seeds`` and
+    ``_options`` (what ``VecEnv.seed`` and ``set_options`` set): check them on an SB3 upgrade."""
 
     def __init__(self, env: gym.Env) -> None:
         super().__init__([lambda: env])

@@ -106,9 +106,9 @@ class Sensor(gym.Wrapper):
         """The window to render for the next observation only (None: the full frame)."""
         self._held: View | None = None
 
-    def _view(self, new_episode: bool) -> View | None:
+    def _view(self, new_episode: bool, ball: np.ndarray, bucket: np.ndarray) -> View | None:
+        """This observation's view, ``ball`` and ``bucket`` the simulator's (the oracle's answer)."""
         base = self.base
-        ball, bucket, _ = base.truth()
         view = None
         if not self.frames:
             view = View(ball, bucket)
@@ -157,8 +157,9 @@ class Sensor(gym.Wrapper):
             return info | ORACLE_INFO
         base = self.base
         seed = episode_seed(base.np_random) if new_episode and self.noisy else None
-        view = self._view(new_episode)
-        sight = Sight(view, base.robot.tip_xyz(), base.truth()[2], seed)
+        ball, bucket, velocity = base.truth()  # once a step: the view's truth and the oracle's velocity
+        view = self._view(new_episode, ball, bucket)
+        sight = Sight(view, base.robot.tip_xyz(), velocity, seed)
         return info | {"sight": sight, "detected": view is not None and view.rgb is not None,
                        "window": view is not None and view.window is not None}
 

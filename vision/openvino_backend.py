@@ -76,7 +76,8 @@ class OpenVinoNetwork:
                  path: Path | None = None) -> None:
         ov = _ov()
         config = {"INFERENCE_NUM_THREADS": _threads(threads), "NUM_STREAMS": 1, "PERFORMANCE_HINT": "LATENCY",
-                  "INFERENCE_PRECISION_HINT": "f32"}  # never bf16 behind our back (AMX CPUs)
+                  "INFERENCE_PRECISION_HINT": "f32",  # never bf16 behind our back (AMX CPUs)
+                  "ENABLE_CPU_PINNING": False}  # each env worker has its own network: pinned, they shared a core
         self.compiled = ov.Core().compile_model(model, "CPU", config)
         self.request = self.compiled.create_infer_request()
         self.precision, self.path = precision, path

@@ -51,6 +51,15 @@ def test_openvino_gives_the_torch_masks(tiny_run: Path, tiny_dataset: Path, tmp_
     assert np.mean(win_ov == win_ref) > 0.999
 
 
+def test_openvino_leaves_its_thread_unpinned(tiny_run: Path, tmp_path: Path) -> None:
+    """Each env worker compiles its own network: pinned, the workers' threads all landed on
+    the same core (detector mode ran at 30 env steps/s in int8 against 49 unpinned)."""
+    from vision.detector import Detector
+
+    ov = Detector.load(Path(shutil.copytree(tiny_run, tmp_path / "run")), device="cpu", backend="openvino")
+    assert ov.network.compiled.get_property("ENABLE_CPU_PINNING") is False
+
+
 def test_quantize_writes_an_int8_network_and_its_gate_record(tiny_run: Path, tiny_dataset: Path,
                                                             tmp_path: Path) -> None:
     from vision.cli import main

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Literal
 
 from armstrike import UserError, check_at_least, check_choice, check_range
-from vision.runtime import check_runtime
+from vision.runtime import INT8_RUNTIMES, check_runtime
 
 __all__ = ["ENCODERS", "BenchmarkArgs", "FitTrackerArgs", "ParetoArgs", "QuantizeArgs", "TrackBenchmarkArgs", "TrainArgs"]
 
@@ -163,8 +163,8 @@ class BenchmarkArgs:
     """A ball counts as 'should be found' when at least this fraction of it is visible."""
     runtimes: tuple[str, ...] = ()
     """Also measure the ball's and the bucket's world errors under each of these runtimes
-    (torch, onnxruntime, openvino, openvino-int8) beside torch's fp32, and whether each stays
-    within the int8 gate (vision.runtime); written to OUT/runtimes.json."""
+    (torch, onnxruntime, openvino, openvino-int8, onnxruntime-int8) beside torch's fp32, and
+    whether each stays within the int8 gate (vision.runtime); written to OUT/runtimes.json."""
 
     def __post_init__(self) -> None:
         _optional_count("--max-frames", self.max_frames)
@@ -173,7 +173,7 @@ class BenchmarkArgs:
             check_runtime(name, "--runtimes")
             if name == "auto":
                 raise UserError("--runtimes auto: name the runtimes to compare (torch onnxruntime openvino "
-                                "openvino-int8)")
+                                "openvino-int8 onnxruntime-int8)")
         check_at_least("--latency-repeats", self.latency_repeats)
         check_at_least("--gallery", self.gallery, 0)
         _optional_count("--threads", self.threads)
@@ -182,10 +182,11 @@ class BenchmarkArgs:
 
 @dataclass(frozen=True)
 class QuantizeArgs:
-    """Quantise a checkpoint's network to int8 (OpenVINO, NNCF) and gate it on held-out frames."""
+    """Quantise a checkpoint's network to int8 (OpenVINO's by NNCF, ONNX Runtime's QDQ) and gate
+    each on held-out frames."""
 
     checkpoint: Path
-    """Run folder (its best/) or checkpoint folder; the int8 network goes to its int8/."""
+    """Run folder (its best/) or checkpoint folder; the int8 networks go to its int8/."""
     calibration_data: Path
     """Frames of the level the detector serves (its training set): the activations' ranges."""
     data: Path
@@ -203,8 +204,15 @@ class QuantizeArgs:
     """CPU threads; default: torch's choice."""
     seed: int = 0
     """Seed of the crops' placement."""
+    runtimes: tuple[str, ...] = INT8_RUNTIMES
+    """The int8 networks to make (openvino-int8, onnxruntime-int8): name one alone to skip the
+    other (one that fails to quantise, or whose library is missing); int8/ then holds that one."""
 
     def __post_init__(self) -> None:
+        if not self.runtimes:
+            raise UserError(f"--runtimes: name at least one int8 runtime ({' '.join(INT8_RUNTIMES)})")
+        for name in self.runtimes:
+            check_choice("--runtimes", name, INT8_RUNTIMES)
         check_at_least("--calibration-frames", self.calibration_frames)
         check_at_least("--crop", self.crop, 32)
         if self.crop % 32:

@@ -29,6 +29,7 @@ from vision.data import check_class_names
 from vision.frame_geometry import BALL, FrameAnalysis, analyse_frame
 from vision.model import autocast, bf16_supported, build_model, pick_device, to_input
 from vision.onnx_backend import load_onnx
+from vision.onnx_int8 import load_onnx_int8
 from vision.openvino_backend import load_openvino
 from vision.runtime import RUNTIMES
 from vision.tracking.noise import read_tracker_noise
@@ -96,8 +97,9 @@ class Detector:
                 ``"onnxruntime"`` or ``"openvino"``, the network exported to the folder's
                 ``model.onnx`` (exported on first use) and run on the CPU in fp32
                 (:mod:`vision.onnx_backend`, :mod:`vision.openvino_backend`); or
-                ``"openvino-int8"``, the int8 network ``python -m vision quantize`` wrote
-                into the folder. The rest of the pipeline is the same.
+                ``"openvino-int8"`` or ``"onnxruntime-int8"``, the int8 networks ``python -m
+                vision quantize`` wrote into the folder (:mod:`vision.onnx_int8`). The rest of
+                the pipeline is the same.
             window: another checkpoint that segments the windows (:meth:`use_for_windows`),
                 loaded with the same device, bf16, freeze and backend; None: this one.
             tracker_noise: read the folder's ``tracker.json`` (:attr:`tracker_noise`); False
@@ -132,6 +134,8 @@ class Detector:
             size = tuple(int(s) for s in config["input_size"])
             if backend == "onnxruntime":
                 net = load_onnx(folder, model.cpu(), size, threads)  # type: ignore[arg-type]
+            elif backend == "onnxruntime-int8":
+                net = load_onnx_int8(folder, threads)
             else:
                 net = load_openvino(folder, model.cpu(), size, threads, int8=backend == "openvino-int8")  # type: ignore[arg-type]
             det = cls(model, config, torch.device("cpu"), False, freeze, net, backend)

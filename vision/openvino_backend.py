@@ -13,7 +13,8 @@ network serves full frames and the tracker's windows of every batch size.
   level the detector was trained for. The folder also holds ``int8.json``, the gate
   record: the weights' hash, the calibration set, and the ball's and the bucket's world
   errors of fp32 and int8 on the detector benchmark's held-out frames
-  (:mod:`vision.runtime`). A folder written for other weights is refused.
+  (:mod:`vision.runtime`). A folder written for other weights is refused. ONNX Runtime's
+  int8 network (:mod:`vision.onnx_int8`) is written into the same folder, as a unit.
 
 openvino and nncf are optional dependencies (the ``dev`` extra installs them); without
 them, asking for the backend is one clear error.
@@ -25,7 +26,7 @@ import logging
 import os
 import shutil
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -168,19 +169,24 @@ def quantize_int8(folder: Path, model: torch.nn.Module, input_size: tuple[int, i
     return quantised
 
 
-def save_int8(folder: Path, quantised: Any, record: dict[str, Any]) -> Path:
-    """Write ``folder/int8``: the quantised network and its gate record (``int8.json``).
+def save_int8(folder: Path, quantised: Any | None, record: dict[str, Any],
+              files: Mapping[str, Path] | None = None) -> Path:
+    """Write ``folder/int8``: the quantised network, the other int8 networks' ``files`` (the
+    name each has there: the file now, moved in) and the gate record (``int8.json``).
 
     The folder is written whole under a temporary name, then renamed over any earlier one.
-    Returns the network's ``model.xml``.
+    ``quantised`` None writes no ``model.xml`` (the OpenVINO network was not made). Returns
+    the folder.
     """
-    ov = _ov()
     tmp = Path(tempfile.mkdtemp(dir=folder, prefix=f".{INT8_DIR}."))
     try:
-        ov.save_model(quantised, str(tmp / _XML), compress_to_fp16=False)
+        if quantised is not None:
+            _ov().save_model(quantised, str(tmp / _XML), compress_to_fp16=False)
+        for name, path in (files or {}).items():
+            shutil.move(str(path), str(tmp / name))
         write_json(tmp / INT8_RECORD, record, indent=1)
         _replace_folder(tmp, Path(folder) / INT8_DIR)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    return Path(folder) / INT8_DIR / _XML
+    return Path(folder) / INT8_DIR

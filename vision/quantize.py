@@ -1,12 +1,15 @@
-"""``python -m vision quantize``: an int8 network for a checkpoint, and its accuracy gate.
+"""``python -m vision quantize``: int8 networks for a checkpoint, and their accuracy gate.
 
-NNCF's post-training quantisation (:func:`vision.openvino_backend.quantize_int8`) takes the
-activations' ranges from frames of the level the detector serves; then fp32 (torch) and int8
-(OpenVINO) run over the detector benchmark's held-out frames through the same geometry
-(:func:`vision.benchmark.accuracy_records`), and :func:`vision.runtime.gate` decides whether
-the int8 network's ball and bucket errors stay within 0.1 mm (median) and 0.3 mm (p95) of
-fp32's. The network and the verdict go to ``CKPT/int8/`` either way; ``backend="auto"``
-considers int8 only where the verdict admits it (:func:`vision.runtime.candidates`).
+NNCF's post-training quantisation (:func:`vision.openvino_backend.quantize_int8`, for
+OpenVINO) and ONNX Runtime's static QDQ quantisation (:func:`vision.onnx_int8.quantize_qdq`)
+take the activations' ranges from the same inputs, frames of the level the detector serves;
+then fp32 (torch) and each int8 network run over the detector benchmark's held-out frames
+through the same geometry (:func:`vision.benchmark.accuracy_records`), and
+:func:`vision.runtime.gate` decides whether its ball and bucket errors stay within 0.1 mm
+(median) and 0.3 mm (p95) of fp32's. The networks and the verdicts go to ``CKPT/int8/``, as
+a unit, either way; ``backend="auto"`` considers an int8 runtime only where its verdict
+admits it (:func:`vision.runtime.candidates`). ``--runtimes`` makes one of the two alone
+(one that fails to quantise is one error line saying so).
 
 :func:`compare_runtimes` is the same comparison for any runtimes (``vision benchmark
 --runtimes``).
@@ -15,6 +18,11 @@ considers int8 only where the verdict admits it (:func:`vision.runtime.candidate
 from __future__ import annotations
 
 import logging
+import shutil
+import tempfile
+from collections.abc import Callable
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -27,9 +35,10 @@ from vision.config import QuantizeArgs
 from vision.data import read_dataset, read_frame
 from vision.detector import Detector
 from vision.model import to_input
-from vision.onnx_backend import WEIGHTS_NAME, weights_sha256
-from vision.openvino_backend import OpenVinoNetwork, quantize_int8, save_int8
-from vision.runtime import GATE_MEDIAN_MM, GATE_P95_MM, gate
+from vision.onnx_backend import WEIGHTS_NAME, verified_onnx, weights_sha256
+from vision.onnx_int8 import ORT_INT8, ORT_INT8_NAME, QUANTISER, OnnxInt8Network, quantize_qdq
+from vision.openvino_backend import INT8_DIR, OpenVinoNetwork, quantize_int8, save_int8
+from vision.runtime import GATE_MEDIAN_MM, GATE_P95_MM, INT8_RUNTIMES, gate
 
 __all__ = ["calibration_inputs", "compare_runtimes", "quantize", "runtime_errors"]
 
@@ -76,7 +85,7 @@ def _errors(detector: Detector, index: Any, n: int, batch_size: int) -> dict[str
 
 def _line(name: str, errs: dict[str, Any], excess: dict[str, float] | None = None, ok: bool | None = None) -> str:
     b, k = errs["ball_mm"], errs["bucket_mm"]
-    text = (f"  {name:14s} ball {b['median']:.3f} / {b['p95']:.3f} mm, bucket {k['median']:.3f} / "
+    text = (f"  {name:16s} ball {b['median']:.3f} / {b['p95']:.3f} mm, bucket {k['median']:.3f} / "
             f"{k['p95']:.3f} mm (median / p95)")
     if excess is not None:
         text += (f"; minus fp32: ball {excess['ball_median']:+.3f} / {excess['ball_p95']:+.3f}, bucket "
@@ -108,8 +117,24 @@ def compare_runtimes(checkpoint: Any, data: Any, runtimes: tuple[str, ...], max_
     return doc
 
 
+def _quantised(name: str, make: Callable[[], Any]) -> Any:
+    """``make()``, or one :class:`UserError` line naming the runtime whose quantisation failed
+    and how to make the other int8 network alone."""
+    others = " ".join(r for r in INT8_RUNTIMES if r != name)
+    try:
+        return make()
+    except UserError as exc:
+        raise UserError(f"{name}: {exc}; or give --runtimes {others} to make the other int8 network alone") from exc
+    except Exception as exc:  # noqa: BLE001 - NNCF, OpenVINO and ONNX Runtime raise their own types
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise UserError(f"{name}: the network could not be quantised ({type(exc).__name__}: {first}): give "
+                        f"--runtimes {others} to make the other int8 network alone") from exc
+
+
 def quantize(args: QuantizeArgs) -> dict[str, Any]:
-    """Quantise, compare on the held-out frames, write ``CKPT/int8/``; returns the gate record."""
+    """Quantise (each of ``args.runtimes``), compare on the held-out frames, write ``CKPT/int8/``
+    as a unit; returns the gate record (OpenVINO's verdict at its top level, ONNX Runtime's in
+    its ``onnxruntime-int8`` entry)."""
     if args.threads:
         torch.set_num_threads(args.threads)
     folder = resolve_checkpoint(args.checkpoint)
@@ -122,23 +147,53 @@ def quantize(args: QuantizeArgs) -> dict[str, Any]:
                             f"{fw}x{fh} px frames: give a dataset of that resolution")
     digest = weights_sha256(folder / WEIGHTS_NAME)
     inputs = calibration_inputs(calib, args.calibration_frames, args.crop, ref._mean, ref._std, args.seed)
-    quantised = quantize_int8(folder, ref.model.cpu(), ref.input_size, inputs, digest)  # type: ignore[arg-type]
-    int8 = Detector(ref.model, ref.config, torch.device("cpu"), False, True,
-                    OpenVinoNetwork(quantised, args.threads), "openvino-int8")
-    n = len(test) if args.max_frames is None else min(args.max_frames, len(test))
-    fp32_errors = _errors(ref, test, n, args.batch_size)
-    int8_errors = _errors(int8, test, n, args.batch_size)
-    ok, excess = gate(fp32_errors, int8_errors)
-    record = {"weights_sha256": digest, "admitted": ok, "gate_mm": {"median": GATE_MEDIAN_MM, "p95": GATE_P95_MM},
-              "calibration": {"data": str(args.calibration_data), "manifest_sha256": calib.manifest_sha256,
-                              "frames": len(inputs), "crop_px": args.crop if max(fw, fh) > args.crop else None,
-                              "seed": args.seed},
-              "held_out": {"data": str(args.data), "manifest_sha256": test.manifest_sha256, "frames": n},
-              "fp32": fp32_errors, "int8": int8_errors, "excess_mm": excess, "cpu_model": cpu_model(), "commit": commit()}
-    path = save_int8(folder, quantised, record)
+    model = ref.model.cpu()
+    work = Path(tempfile.mkdtemp(dir=folder, prefix=f".{INT8_DIR}.work."))  # ONNX Runtime's file until saved
+    try:
+        quantised, nets = None, {}
+        if "openvino-int8" in args.runtimes:
+            quantised = _quantised("openvino-int8", lambda: quantize_int8(
+                folder, model, ref.input_size, inputs, digest))  # type: ignore[arg-type]
+            nets["openvino-int8"] = OpenVinoNetwork(quantised, args.threads)
+        if ORT_INT8 in args.runtimes:
+            qdq = work / ORT_INT8_NAME
+            nets[ORT_INT8] = _quantised(ORT_INT8, lambda: OnnxInt8Network(quantize_qdq(
+                verified_onnx(folder, model, ref.input_size), inputs, qdq, digest), args.threads))  # type: ignore[arg-type]
+        n = len(test) if args.max_frames is None else min(args.max_frames, len(test))
+        fp32_errors = _errors(ref, test, n, args.batch_size)
+        verdicts = {}
+        for name, net in nets.items():
+            errs = _errors(Detector(ref.model, ref.config, torch.device("cpu"), False, True, net, name), test, n,
+                           args.batch_size)
+            verdicts[name] = (errs, *gate(fp32_errors, errs))
+        ov = verdicts.get("openvino-int8")
+        record: dict[str, Any] = {
+            "weights_sha256": digest, "admitted": bool(ov and ov[1]),
+            "gate_mm": {"median": GATE_MEDIAN_MM, "p95": GATE_P95_MM},
+            "calibration": {"data": str(args.calibration_data), "manifest_sha256": calib.manifest_sha256,
+                            "frames": len(inputs), "crop_px": args.crop if max(fw, fh) > args.crop else None,
+                            "seed": args.seed},
+            "held_out": {"data": str(args.data), "manifest_sha256": test.manifest_sha256, "frames": n},
+            "fp32": fp32_errors, "int8": ov[0] if ov else None, "excess_mm": ov[2] if ov else None,
+            "cpu_model": cpu_model(), "commit": commit()}
+        if ORT_INT8 in verdicts:
+            errs, ok, excess = verdicts[ORT_INT8]
+            record[ORT_INT8] = {"file": ORT_INT8_NAME, "weights_sha256": digest, "admitted": ok, "int8": errs,
+                                "excess_mm": excess, "quantiser": {**QUANTISER, "onnxruntime": _version("onnxruntime")}}
+        path = save_int8(folder, quantised, record, {ORT_INT8_NAME: work / ORT_INT8_NAME} if ORT_INT8 in nets else None)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
     print(f"the ball's and the bucket's world errors on {n} held-out frames:")
     print(_line("torch fp32", fp32_errors))
-    print(_line("openvino-int8", int8_errors, excess, ok))
-    print(f"wrote {path.parent}/ ({'admitted' if ok else 'NOT admitted'}: backend auto "
-          f"{'may pick' if ok else 'never picks'} openvino-int8 for {folder})")
+    for name, (errs, ok, excess) in verdicts.items():
+        print(_line(name, errs, excess, ok))
+    said = "; ".join(f"{name} {'admitted' if ok else 'NOT admitted'}" for name, (_, ok, _) in verdicts.items())
+    print(f"wrote {path}/ ({said}: backend auto considers an int8 runtime for {folder} only where admitted)")
     return record
+
+
+def _version(package: str) -> str:
+    try:
+        return version(package)
+    except PackageNotFoundError:
+        return "-"

@@ -1,14 +1,17 @@
 """The network's runtimes, the int8 gate, and which runtimes can run a checkpoint here.
 
 The runtimes (:data:`RUNTIMES`): ``torch`` (bf16 where the CPU runs it natively, fp32
-elsewhere), ``onnxruntime`` (fp32), ``openvino`` (fp32) and ``openvino-int8`` (NNCF's
-post-training int8, :mod:`vision.openvino_backend`).
+elsewhere), ``onnxruntime`` (fp32), ``openvino`` (fp32), ``openvino-int8`` (NNCF's
+post-training int8, :mod:`vision.openvino_backend`) and ``onnxruntime-int8`` (ONNX Runtime's
+static QDQ int8, :mod:`vision.onnx_int8`).
 
 - **The int8 gate.** An int8 network is a candidate only where its ball and bucket world
   errors on the detector benchmark's held-out frames stay within :data:`GATE_MEDIAN_MM`
   (median) and :data:`GATE_P95_MM` (p95) of fp32's, either way: :func:`vision.quantize.runtime_errors`
-  measures them, :func:`gate` decides, ``python -m vision quantize`` writes the verdict beside the int8
-  network (``CKPT/int8/int8.json``), and ``python -m vision benchmark --runtimes ...``
+  measures them, :func:`gate` decides, ``python -m vision quantize`` writes each int8 network's
+  verdict beside them (``CKPT/int8/int8.json``: OpenVINO's at its top level, ONNX Runtime's in
+  its ``onnxruntime-int8`` entry; a record without that entry, written before it, admits no
+  onnxruntime-int8), and ``python -m vision benchmark --runtimes ...``
   prints the same comparison for every runtime.
 - **The pick.** :func:`vision.autotune.pick_runtime` times each candidate on the input the loop runs (a
   batch of windows, or full frames) on the threads it will have, and takes the fastest.
@@ -21,20 +24,24 @@ from __future__ import annotations
 
 import importlib.util
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from armstrike import check_choice
 
-__all__ = ["GATE_MEDIAN_MM", "GATE_P95_MM", "RUNTIMES", "candidates", "check_runtime", "gate"]
+__all__ = ["GATE_MEDIAN_MM", "GATE_P95_MM", "INT8_RUNTIMES", "RUNTIMES", "candidates", "check_runtime", "gate", "int8_entry"]
 
-RUNTIMES = ("torch", "onnxruntime", "openvino", "openvino-int8")
+RUNTIMES = ("torch", "onnxruntime", "openvino", "openvino-int8", "onnxruntime-int8")
 """The Detector's network runtimes (``Detector.load(..., backend=...)``)."""
 GATE_MEDIAN_MM = 0.1
 """An int8 network's ball and bucket median world errors may differ from fp32's by at most this, mm."""
 GATE_P95_MM = 0.3
 """Likewise for the p95 world errors, mm."""
-_MODULE = {"onnxruntime": "onnxruntime", "openvino": "openvino", "openvino-int8": "openvino"}
+_MODULE = {"onnxruntime": "onnxruntime", "openvino": "openvino", "openvino-int8": "openvino",
+           "onnxruntime-int8": "onnxruntime"}
+INT8_RUNTIMES = ("openvino-int8", "onnxruntime-int8")
+"""The int8 runtimes: ``python -m vision quantize`` makes their networks, and the gate admits each."""
 
 
 def gate(fp32: dict[str, dict[str, float]], other: dict[str, dict[str, float]]) -> tuple[bool, dict[str, float]]:
@@ -49,17 +56,33 @@ def gate(fp32: dict[str, dict[str, float]], other: dict[str, dict[str, float]]) 
     return ok, excess
 
 
-def _int8_admitted(folder: Path) -> tuple[bool, str]:
-    """Whether the folder's int8 network exists, is of these weights and passed the gate."""
+def int8_entry(record: dict[str, Any], name: str) -> dict[str, Any] | None:
+    """The gate verdict of the int8 runtime ``name`` in an int8 record (``CKPT/int8/int8.json``):
+    OpenVINO's is the record's top level (None where this quantisation skipped it), ONNX
+    Runtime's its ``onnxruntime-int8`` entry (None in a record written before there was one)."""
+    if name == "openvino-int8":
+        return record if record.get("int8") is not None else None
+    entry = record.get(name)
+    return entry if isinstance(entry, dict) else None
+
+
+def _int8_admitted(folder: Path, name: str) -> tuple[bool, str]:
+    """Whether the folder's int8 network of runtime ``name`` exists, is of these weights and
+    passed the gate."""
     from vision.onnx_backend import WEIGHTS_NAME, weights_sha256
-    from vision.openvino_backend import read_int8_record
+    from vision.openvino_backend import INT8_DIR, read_int8_record
 
     record = read_int8_record(folder)
     if record is None:
         return False, "no int8 network (python -m vision quantize)"
-    if record.get("weights_sha256") != weights_sha256(folder / WEIGHTS_NAME):
+    entry = int8_entry(record, name)
+    if entry is None:
+        return False, "no int8 network of this runtime in its int8 record (python -m vision quantize)"
+    if entry.get("file") and not (folder / INT8_DIR / str(entry["file"])).is_file():
+        return False, f"its int8 record names {INT8_DIR}/{entry['file']}, which is not there (quantise again)"
+    if entry.get("weights_sha256") != weights_sha256(folder / WEIGHTS_NAME):
         return False, "its int8 network is of other weights (quantise again)"
-    if not record.get("admitted"):
+    if not entry.get("admitted"):
         return False, "its int8 network failed the accuracy gate"
     return True, "int8 within the gate"
 
@@ -73,8 +96,8 @@ def candidates(folder: Path) -> tuple[list[str], list[str]]:
         if importlib.util.find_spec(_MODULE[name]) is None:
             why.append(f"{name}: {_MODULE[name]} is not installed")
             continue
-        if name == "openvino-int8":
-            ok, reason = _int8_admitted(folder)
+        if name in INT8_RUNTIMES:
+            ok, reason = _int8_admitted(folder, name)
             if not ok:
                 why.append(f"{name}: {reason}")
                 continue

@@ -156,3 +156,113 @@ def test_rl_bench_prints_the_runtime_it_ran(tiny_run: Path, tmp_path: Path, caps
     picked = figures["runtimes"]["detector_auto"]["detector"]
     assert picked in RUNTIMES and figures["runtimes"]["detector_openvino"] == {"detector": "openvino"}
     assert len(lines) == 2 and f"({picked})" in lines[0] and "(openvino)" in lines[1]
+
+
+@pytest.fixture(scope="module")
+def quantized_run(tiny_run: Path, tiny_dataset: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A copy of the tiny run, quantised once by ``python -m vision quantize`` (both int8
+    networks; treat as read-only, copy it to change it)."""
+    from vision.cli import main
+
+    run = Path(shutil.copytree(tiny_run, tmp_path_factory.mktemp("quantized") / "run"))
+    assert main(["quantize", "--checkpoint", str(run), "--calibration-data", str(tiny_dataset),
+                 "--data", str(tiny_dataset), "--calibration-frames", "6", "--threads", "1"]) == 0
+    return run
+
+
+def test_quantize_writes_an_onnxruntime_int8_network_and_its_gate_entry(quantized_run: Path, tmp_path: Path) -> None:
+    from vision.onnx_backend import weights_sha256
+    from vision.runtime import candidates
+
+    best = quantized_run / "best"
+    record = json.loads((best / "int8" / "int8.json").read_text())
+    entry = record["onnxruntime-int8"]
+    assert (best / "int8" / entry["file"]).is_file() and (best / "int8" / "model.xml").is_file()  # one unit
+    assert entry["weights_sha256"] == weights_sha256(best / "model.safetensors")
+    assert set(entry["excess_mm"]) == {"ball_median", "ball_p95", "bucket_median", "bucket_p95"}
+    assert isinstance(entry["admitted"], bool) and entry["quantiser"]["format"] == "QDQ"
+    assert record["held_out"]["frames"] == 16 and record["int8"] is not None  # OpenVINO's verdict, as before
+    assert not [p.name for p in best.iterdir() if p.name.startswith(".")]  # no temporary folder left
+    run = Path(shutil.copytree(quantized_run, tmp_path / "run"))
+    path = run / "best" / "int8" / "int8.json"
+    for admitted in (True, False):  # auto considers it exactly where its own verdict admits it
+        record["admitted"], record["onnxruntime-int8"]["admitted"] = not admitted, admitted
+        path.write_text(json.dumps(record))
+        names, why = candidates(run / "best")
+        assert ("onnxruntime-int8" in names) == admitted and ("openvino-int8" in names) == (not admitted)
+    assert any(w.startswith("onnxruntime-int8: ") and "failed the accuracy gate" in w for w in why)
+    del record["onnxruntime-int8"]  # a record written before there was an ORT int8 network
+    record["admitted"] = True
+    path.write_text(json.dumps(record))
+    names, why = candidates(run / "best")
+    assert "onnxruntime-int8" not in names and "openvino-int8" in names
+    assert any(w.startswith("onnxruntime-int8: no int8 network") for w in why)
+
+
+def test_onnxruntime_int8_gives_masks_close_to_fp32(quantized_run: Path, tiny_dataset: Path) -> None:
+    from vision.data import load_arrays, read_dataset
+    from vision.detector import Detector
+
+    rgbs, _ = load_arrays(read_dataset(tiny_dataset))
+    ref = Detector.load(quantized_run, device="cpu", bf16=False, freeze=False)
+    q = Detector.load(quantized_run, device="cpu", backend="onnxruntime-int8", threads=1)
+    assert q.backend == "onnxruntime-int8" and q.network.precision == "int8"
+    assert q.network.session.get_session_options().intra_op_num_threads == 1  # as the other runtimes
+    labels_ref, prob_ref = ref.segment(rgbs)
+    labels_q, prob_q = q.segment(rgbs)
+    assert np.mean(labels_q == labels_ref) > 0.98  # int8 rounding flips more near-ties than fp32's (0.992 here)
+    assert np.abs(prob_q - prob_ref).mean() < 0.02  # 0.002 here
+    # windows: another shape, the same file. Not compared: calibrated on whole 64 px frames, the
+    # 2-epoch network's 32 px windows leave those ranges and both int8 runtimes flip half their labels
+    assert q.segment_windows(rgbs[:3, :32, :32])[0].shape == (3, 32, 32)
+
+
+def test_an_onnxruntime_int8_network_missing_or_of_other_weights_is_refused(tiny_run: Path, quantized_run: Path,
+                                                                            tmp_path: Path) -> None:
+    from safetensors.torch import load_file, save_file
+
+    from vision.detector import Detector
+    from vision.runtime import candidates
+
+    bare = Path(shutil.copytree(tiny_run, tmp_path / "bare"))
+    with pytest.raises(UserError, match="no onnxruntime-int8 network .*python -m vision quantize"):
+        Detector.load(bare, device="cpu", backend="onnxruntime-int8")
+    run = Path(shutil.copytree(quantized_run, tmp_path / "run"))
+    record = json.loads((run / "best" / "int8" / "int8.json").read_text())
+    record["onnxruntime-int8"]["admitted"] = True
+    (run / "best" / "int8" / "int8.json").write_text(json.dumps(record))
+    assert "onnxruntime-int8" in candidates(run / "best")[0]
+    weights = run / "best" / "model.safetensors"
+    save_file({k: -v for k, v in load_file(weights).items()}, weights)  # other weights: negated
+    with pytest.raises(UserError, match="quantised from other weights.*python -m vision quantize"):
+        Detector.load(run, device="cpu", backend="onnxruntime-int8")
+    names, why = candidates(run / "best")
+    assert "onnxruntime-int8" not in names and any("onnxruntime-int8: its int8 network is of other weights" in w
+                                                   for w in why)
+
+
+def test_quantize_makes_one_int8_network_alone_and_a_failed_one_is_one_line(
+        tiny_run: Path, tiny_dataset: Path, tmp_path: Path, capsys: pytest.CaptureFixture,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    import vision.quantize
+    from vision.cli import main
+    from vision.runtime import candidates
+
+    run = Path(shutil.copytree(tiny_run, tmp_path / "run"))
+    argv = ["quantize", "--checkpoint", str(run), "--calibration-data", str(tiny_dataset), "--data", str(tiny_dataset),
+            "--calibration-frames", "4", "--max-frames", "4"]
+
+    def broken(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("[ONNXRuntimeError] : 1 : FAIL : a node it cannot quantise\nmore lines")
+
+    monkeypatch.setattr(vision.quantize, "quantize_qdq", broken)
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    line = err.strip().splitlines()[-1]  # after the progress bars
+    assert "Traceback" not in err and "more lines" not in err
+    assert line.count("onnxruntime-int8") == 1 and "a node it cannot quantise" in line and "--runtimes openvino-int8" in line
+    assert not (run / "best" / "int8").exists()
+    assert main([*argv, "--runtimes", "openvino-int8"]) == 0
+    record = json.loads((run / "best" / "int8" / "int8.json").read_text())
+    assert "onnxruntime-int8" not in record and not (run / "best" / "int8" / "model_qdq.onnx").exists()
+    assert "onnxruntime-int8" not in candidates(run / "best")[0]

@@ -50,7 +50,7 @@ class BenchArgs(PerceptionArgs):
     backends: tuple[str, ...] = ("auto",)
     """The checkpoint's network runtimes to time: "auto" (what the envs pick: the fastest
     measured on this CPU, vision.runtime) and/or any of torch, onnxruntime, openvino,
-    openvino-int8."""
+    openvino-int8, onnxruntime-int8."""
     tracker: bool = False
     """Also time tracker mode on a rolling ball (the aim level), with the fast path's window
     and with the full frame every step."""
@@ -167,7 +167,8 @@ def bench(args: BenchArgs) -> int:
                "subproc": "one per process (SubprocVecEnv, a one-thread detector each)",
                "dummy": "in this process (one batch)"}
     if not args.backends:
-        raise UserError("--backends: name at least one runtime (auto, torch, onnxruntime, openvino, openvino-int8)")
+        raise UserError("--backends: name at least one runtime (auto, torch, onnxruntime, openvino, openvino-int8, "
+                        "onnxruntime-int8)")
     backends = args.backends if args.detector is not None else ("torch",)  # the stand-in has no network
     for backend in backends:
         resolved = _resolved(args, spec, backend, "detector")

@@ -179,8 +179,9 @@ class PerceptionConfig:
     would be."""
     detector_backend: str = "auto"
     """Detector and tracker modes: the networks' runtime, one of ``vision.runtime.RUNTIMES``
-    ("torch", "onnxruntime", "openvino", "openvino-int8"), or "auto": the fastest on this CPU,
-    measured once per checkpoint and cached (``rl.perception.detectors.resolve_backends``)."""
+    ("torch", "onnxruntime", "openvino", "openvino-int8", "onnxruntime-int8"), or "auto": the
+    fastest on this CPU, measured once per checkpoint and cached
+    (``rl.perception.detectors.resolve_backends``)."""
     window_detector: str | None = None
     """Tracker mode's fast path: a lighter checkpoint that segments the windows
     (``python -m vision train --encoder-depth 3 --crop 32``; ``vision.Detector.use_for_windows``);

@@ -56,8 +56,8 @@ class PerceptionArgs:
     latency_frames: int = 0
     """Perception latency: 1 gives each observation the estimate from the previous frame."""
     backend: str = "auto"
-    """The networks' runtime: torch, onnxruntime, openvino, openvino-int8, or "auto" (the
-    fastest whose accuracy holds, measured on this CPU and cached; vision.runtime)."""
+    """The networks' runtime: torch, onnxruntime, openvino, openvino-int8, onnxruntime-int8, or
+    "auto" (the fastest whose accuracy holds, measured on this CPU and cached; vision.runtime)."""
 
     def __post_init__(self) -> None:
         if self.calibration is not None:

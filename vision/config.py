@@ -164,7 +164,8 @@ class BenchmarkArgs:
     runtimes: tuple[str, ...] = ()
     """Also measure the ball's and the bucket's world errors under each of these runtimes
     (torch, onnxruntime, openvino, openvino-int8, onnxruntime-int8) beside torch's fp32, and
-    whether each stays within the int8 gate (vision.runtime); written to OUT/runtimes.json."""
+    whether each stays within the int8 gate (vision.runtime), and each one's ms a call on 8
+    held-out frames (--threads threads, timed in turns); written to OUT/runtimes.json."""
 
     def __post_init__(self) -> None:
         _optional_count("--max-frames", self.max_frames)

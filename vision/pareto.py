@@ -83,7 +83,7 @@ def _measure(checkpoint: Path, folder: Path, cfg: dict[str, Any], data: Path, ar
 
     px = int(cfg["camera"]["width"])
     names, _ = candidates(folder)
-    accuracy = compare_runtimes(folder, data, tuple(names), args.max_frames, threads=1)
+    accuracy = compare_runtimes(folder, data, tuple(names), args.max_frames, threads=1, time_batch=0)  # timed below
     windows = px > FRAME_PX
     side = args.window_px if windows else px
     rgbs = np.random.default_rng(0).integers(0, 256, (args.batch, side, side, 3), dtype=np.uint8)

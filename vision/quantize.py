@@ -12,15 +12,17 @@ admits it (:func:`vision.runtime.candidates`). ``--runtimes`` makes one of the t
 (one that fails to quantise is one error line saying so).
 
 :func:`compare_runtimes` is the same comparison for any runtimes (``vision benchmark
---runtimes``).
+--runtimes``), with each one's milliseconds a call on the same CPU, timed in turns.
 """
 
 from __future__ import annotations
 
 import logging
+import os
 import shutil
 import tempfile
 from collections.abc import Callable
+from functools import partial
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
@@ -29,6 +31,7 @@ import numpy as np
 import torch
 
 from armstrike import UserError, commit, cpu_model, progress
+from vision.autotune import time_in_turns
 from vision.benchmark import accuracy_records, summarise
 from vision.checkpoint import resolve_checkpoint
 from vision.config import QuantizeArgs
@@ -95,9 +98,13 @@ def _line(name: str, errs: dict[str, Any], excess: dict[str, float] | None = Non
 
 
 def compare_runtimes(checkpoint: Any, data: Any, runtimes: tuple[str, ...], max_frames: int | None = None,
-                     batch_size: int = 16, threads: int | None = None) -> dict[str, Any]:
+                     batch_size: int = 16, threads: int | None = None, time_batch: int = 8,
+                     budget_s: float = 0.5) -> dict[str, Any]:
     """Each runtime's ball and bucket errors on the held-out frames beside torch's fp32, and
-    whether each stays within the int8 gate; printed, and returned as a dict."""
+    whether each stays within the int8 gate; with ``time_batch``, also each one's median
+    milliseconds a call on the first ``time_batch`` held-out frames, timed in turns
+    (:func:`vision.autotune.time_in_turns`, ``budget_s`` each) on ``threads``. Printed, and
+    returned as a dict."""
     index = read_dataset(data)
     n = len(index) if max_frames is None else min(max_frames, len(index))
     ref = Detector.load(checkpoint, device="cpu", bf16=False, threads=threads)
@@ -107,14 +114,33 @@ def compare_runtimes(checkpoint: Any, data: Any, runtimes: tuple[str, ...], max_
                            "torch_fp32": fp32, "runtimes": {}}
     print(f"the ball's and the bucket's world errors on {n} held-out frames, by runtime:")
     print(_line("torch fp32", fp32))
+    dets = {"torch fp32": ref}
     for name in runtimes:
         det = Detector.load(checkpoint, device="cpu", backend=name, threads=threads)
         errs = _errors(det, index, n, batch_size)
         ok, excess = gate(fp32, errs)
         label = f"{name} ({'bf16' if det.bf16 else 'fp32'})" if name == "torch" else name
         doc["runtimes"][name] = {"errors": errs, "excess_mm": excess, "within_gate": ok, "bf16": det.bf16}
+        dets[name] = det
         print(_line(label, errs, excess, ok))
+    if time_batch:
+        doc["timing"] = _time(dets, index, min(time_batch, len(index)), budget_s)
+        print(doc["timing"]["line"])
     return doc
+
+
+def _time(dets: dict[str, Detector], index: Any, batch: int, budget_s: float) -> dict[str, Any]:
+    """Each detector's median ms a :meth:`Detector.segment` call on ``batch`` held-out frames, in turns."""
+    rgbs = np.stack([read_frame(index, i)[0] for i in range(batch)])
+    ms = time_in_turns({name: partial(det.segment, rgbs) for name, det in dets.items()}, budget_s)
+    threads = torch.get_num_threads()
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    timed = ", ".join(f"{name} {v:.1f}" for name, v in sorted(ms.items(), key=lambda kv: kv[1]))
+    line = (f"ms a call ({batch} frames of {rgbs.shape[2]}x{rgbs.shape[1]} px, {threads} thread"
+            f"{'s' if threads > 1 else ''} on {cpu_model()}, load {load:.1f} on {os.cpu_count()} cores, timed in "
+            f"turns): {timed}")
+    return {"ms_per_call": ms, "batch": batch, "threads": threads, "load_average": load, "cores": os.cpu_count(),
+            "line": line}
 
 
 def _quantised(name: str, make: Callable[[], Any]) -> Any:

@@ -266,3 +266,18 @@ def test_quantize_makes_one_int8_network_alone_and_a_failed_one_is_one_line(
     record = json.loads((run / "best" / "int8" / "int8.json").read_text())
     assert "onnxruntime-int8" not in record and not (run / "best" / "int8" / "model_qdq.onnx").exists()
     assert "onnxruntime-int8" not in candidates(run / "best")[0]
+
+
+def test_compare_runtimes_times_each_runtime_in_turns(tiny_run: Path, tiny_dataset: Path, tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture) -> None:
+    """``vision benchmark --runtimes`` gives each runtime's cost on this CPU beside its errors."""
+    from vision.quantize import compare_runtimes
+
+    run = Path(shutil.copytree(tiny_run, tmp_path / "run"))
+    doc = compare_runtimes(run, tiny_dataset, ("onnxruntime", "openvino"), max_frames=4, threads=1, time_batch=2,
+                           budget_s=0.01)
+    timing = doc["timing"]
+    assert set(timing["ms_per_call"]) == {"torch fp32", "onnxruntime", "openvino"}
+    assert all(v > 0 for v in timing["ms_per_call"].values()) and timing["batch"] == 2 and timing["threads"] == 1
+    assert "ms a call (2 frames of 64x64 px, 1 thread on " in capsys.readouterr().out
+    assert "timing" not in compare_runtimes(run, tiny_dataset, ("onnxruntime",), max_frames=2, threads=1, time_batch=0)

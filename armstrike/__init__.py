@@ -7,7 +7,10 @@ at import time (tyro and tqdm are imported when used).
 - :class:`UserError`, :func:`run_cli`: errors a user can fix, and the ``python -m PKG`` runner.
 - :func:`read_json`: JSON files a user can break, read with a one-line error.
 - :func:`atomic_write`, :func:`write_json`, :func:`atomic_path`: temporary file, then rename;
-  :func:`atomic_files`: a set of files (a checkpoint) as a unit.
+  :func:`atomic_files`: a set of files (a checkpoint) as a unit; :func:`remove_temporaries`: those
+  that a killed writer left, removed by the folder's next writer.
+- :func:`disk_full_is_one_line`, :func:`disk_full_error`, :func:`is_disk_full`: a full disk as one
+  line naming the folder and its free space.
 - :func:`output_lock`, :class:`OutputLock`: one writer per output folder;
   :func:`die_with_parent`: its worker processes end with it.
 - :func:`check_new_run`, :func:`clear_run`, :func:`folder_contents`: a writer refuses a folder
@@ -24,8 +27,16 @@ at import time (tyro and tqdm are imported when used).
 
 from armstrike.checks import check_at_least, check_choice, check_finite, check_range
 from armstrike.cli import UserError, read_json, run_cli
+from armstrike.disk import disk_full_error, disk_full_is_one_line, is_disk_full
 from armstrike.folders import check_new_run, clear_run, folder_contents, probe_out
-from armstrike.io import atomic_files, atomic_path, atomic_write, write_json
+from armstrike.io import (
+    atomic_files,
+    atomic_path,
+    atomic_write,
+    is_temporary,
+    remove_temporaries,
+    write_json,
+)
 from armstrike.lock import LOCK_NAME, OutputLock, die_with_parent, output_lock
 from armstrike.machine import available_memory_mib, commit, cpu_model, machine_line
 from armstrike.plotting import pyplot
@@ -49,8 +60,12 @@ __all__ = [
     "commit",
     "cpu_model",
     "die_with_parent",
+    "disk_full_error",
+    "disk_full_is_one_line",
     "folder_contents",
     "inside",
+    "is_disk_full",
+    "is_temporary",
     "machine_line",
     "output_lock",
     "probe_out",
@@ -59,6 +74,7 @@ __all__ = [
     "read_json",
     "read_jsonl",
     "read_png",
+    "remove_temporaries",
     "run_cli",
     "stderr_is_terminal",
     "write_json",

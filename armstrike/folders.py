@@ -6,7 +6,8 @@ it) or ``--overwrite`` (:func:`clear_run` empties it, once the writer holds its 
 file of the old run mixes with the new one's); a folder that holds anything else is refused
 either way. ``datagen bench`` reads :func:`folder_contents` itself (it never resumes).
 The folder's lock file (:data:`armstrike.LOCK_NAME`) counts as nothing: a live writer's
-lock is :func:`armstrike.output_lock`'s to refuse.
+lock is :func:`armstrike.output_lock`'s to refuse; nor do the temporaries a killed writer left
+(:func:`armstrike.is_temporary`), which the next writer removes (:func:`armstrike.remove_temporaries`).
 
 A command that writes its results only after its work (``rl evaluate``, ``vision benchmark``,
 ``rl fit-noise``, ``datagen preview``, ...) calls :func:`probe_out` before the first episode or
@@ -23,13 +24,15 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 
 from armstrike.cli import UserError
+from armstrike.io import is_temporary
 from armstrike.lock import LOCK_NAME
 
 __all__ = ["check_new_run", "clear_run", "folder_contents", "probe_out"]
 
 
 def folder_contents(folder: str | os.PathLike[str]) -> list[str]:
-    """The sorted names in ``folder`` other than its lock file; none where it does not exist.
+    """The sorted names in ``folder`` other than its lock file and the temporaries of a killed
+    writer (:func:`armstrike.is_temporary`); none where it does not exist.
 
     Raises:
         UserError: ``folder`` is a file, or cannot be listed.
@@ -40,7 +43,7 @@ def folder_contents(folder: str | os.PathLike[str]) -> list[str]:
     if not folder.is_dir():
         raise UserError(f"{folder} is a file, not a folder: choose another --out")
     try:
-        return sorted(p.name for p in folder.iterdir() if p.name != LOCK_NAME)
+        return sorted(p.name for p in folder.iterdir() if p.name != LOCK_NAME and not is_temporary(p.name))
     except OSError as exc:
         raise UserError(f"cannot read {folder}: {exc.strerror}; choose another --out") from exc
 

@@ -1,10 +1,15 @@
 """armstrike: atomic writes, the JSON reader's one-line errors, quiet progress bars in logs, a run
-folder's check before a new run, an output folder probed before the work."""
+folder's check before a new run, an output folder probed before the work, a killed writer's
+temporaries removed by the next, a full disk in one line."""
 
 from __future__ import annotations
 
+import errno
 import io
+import logging
 import os
+import re
+import subprocess
 import sys
 from pathlib import Path
 
@@ -18,10 +23,12 @@ from armstrike import (
     atomic_write,
     check_new_run,
     clear_run,
+    disk_full_is_one_line,
     output_lock,
     probe_out,
     progress,
     read_json,
+    remove_temporaries,
     write_json,
 )
 
@@ -152,3 +159,55 @@ def test_probe_out_refuses_a_folder_it_cannot_write(tmp_path: Path) -> None:
             probe_out(ro / "sub")
     finally:
         ro.chmod(0o755)
+
+
+KILLED_MID_WRITE = """
+import os, signal, sys
+from pathlib import Path
+from armstrike import atomic_files, atomic_path
+out = Path(sys.argv[1])
+with atomic_files(out / "ckpt" / "x.json", out / "ckpt" / "x.zip") as tmp:
+    (tmp / "x.json").write_text("half")
+    with atomic_path(out / "config.json") as part:
+        part.write_text("half")
+        os.kill(os.getpid(), signal.SIGKILL)
+"""
+
+
+def test_a_writer_killed_mid_write_leaves_temporaries_that_the_next_one_removes(tmp_path: Path,
+                                                                                caplog: pytest.LogCaptureFixture) -> None:
+    out = tmp_path / "run"
+    (out / "ckpt").mkdir(parents=True)
+    killed = subprocess.run([sys.executable, "-c", KILLED_MID_WRITE, str(out)], check=False,
+                            cwd=Path(__file__).resolve().parents[2])
+    assert killed.returncode == -9
+    left = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.name != "ckpt")
+    assert len(left) == 3 and left[0].startswith(".config.") and left[0].endswith(".tmp.json"), left
+    assert left[1].startswith("ckpt/.x.") and left[1].endswith(".tmp") and left[2] == f"{left[1]}/x.json", left
+    assert check_new_run(out / "ckpt", "x train", lambda f: False, overwrite=False) is False  # they count as nothing
+    (out / ".notes.tmp").write_text("a user's")  # not of the writers' naming: kept
+    (out / "ckpt" / "x.zip").write_text("a whole unit's")
+    with caplog.at_level(logging.WARNING, logger="armstrike.io"):
+        removed = remove_temporaries(out)
+    assert sorted(p.relative_to(out).as_posix() for p in removed) == left[:2]
+    assert sorted(p.relative_to(out).as_posix() for p in out.rglob("*")) == [".notes.tmp", "ckpt", "ckpt/x.zip"]
+    lines = [r.getMessage() for r in caplog.records]
+    assert len(lines) == 1 and f"{out}: removed 2 temporaries that a killed writer left" in lines[0], lines
+    assert remove_temporaries(out) == [] and len(caplog.records) == 1  # nothing left: no line
+
+
+def test_a_full_disk_is_one_line_naming_the_folder_its_free_space_and_the_file(tmp_path: Path) -> None:
+    then = "free some space, then run it again"
+    (tmp_path / "sub").mkdir()
+    with pytest.raises(UserError) as info, disk_full_is_one_line(tmp_path, then), \
+            atomic_path(tmp_path / "sub" / "config.json"):
+        raise OSError(errno.ENOSPC, "No space left on device")  # the write of its temporary
+    assert re.fullmatch(rf"no space left on the device of {tmp_path} \([0-9,]+ MB free\) to write sub/config.json: "
+                        f"{then}", str(info.value)), info.value
+    with pytest.raises(UserError, match=r"MB free\): it said so$"), disk_full_is_one_line(tmp_path, lambda: "it said so"):
+        raise RuntimeError("safetensors: write failed") from OSError(errno.EDQUOT, "Disk quota exceeded")
+    with pytest.raises(UserError, match="^a writer's own line$"), disk_full_is_one_line(tmp_path, then):
+        raise UserError("a writer's own line") from OSError(errno.ENOSPC, "No space left on device")
+    with pytest.raises(PermissionError), disk_full_is_one_line(tmp_path, then):
+        raise PermissionError(errno.EACCES, "Permission denied")
+    assert [p.name for p in tmp_path.rglob("*")] == ["sub"]  # the temporary went

@@ -7,7 +7,9 @@ when the last shard is done. A render holds the folder's lock (:func:`armstrike.
 throughout, so a second render into it is refused and a killed one's lock is taken over;
 its worker processes die with it (:func:`armstrike.die_with_parent`); a resume trusts a
 finished shard only once its files match its ``SHA256SUMS`` (:func:`datagen.shard.verify_shard`)
-and renders the others again. Rendering is embarrassingly parallel by shard
+and renders the others again. A full disk stops it with one error line naming the folder and its
+free space (:func:`armstrike.disk_full_is_one_line`); the finished shards stay, and the same
+command goes on from them. Rendering is embarrassingly parallel by shard
 (:func:`datagen.shard.render_shard`): local worker processes by default, Ray tasks with
 ``backend="ray"``; the bytes are the same either way. :func:`run_shards` is this machinery,
 once, for every :class:`datagen.shard.DatasetKind`.
@@ -34,10 +36,12 @@ from armstrike import (
     LOCK_NAME,
     UserError,
     die_with_parent,
+    disk_full_is_one_line,
     inside,
     output_lock,
     read_json,
     read_jsonl,
+    remove_temporaries,
     write_json,
 )
 from datagen.shard import (
@@ -304,18 +308,23 @@ def run_shards(
         workers, backend, ray_address, overwrite, progress: :class:`RunOptions`.
 
     Returns:
-        A :class:`RunReport`. Raises :class:`armstrike.UserError` for bad input, and for a
-        folder another render is writing.
+        A :class:`RunReport`. Raises :class:`armstrike.UserError` for bad input, for a
+        folder another render is writing, and for a full disk (one line naming ``out``).
     """
     if backend not in ("local", "ray"):
         raise UserError(f"unknown --backend {backend!r}: use local or ray")
-    with output_lock(out):
+    with output_lock(out), disk_full_is_one_line(out, _GO_ON):
         return _run_locked(kind, job, out, workers, backend, ray_address, overwrite, progress)
+
+
+_GO_ON = ("the finished shards are whole; free some space, then run the same command again: it goes on from "
+          "them")
 
 
 def _run_locked(kind: DatasetKind, job: ShardedJob, out: Path, workers: int, backend: str,
                 ray_address: str | None, overwrite: bool, progress: Callable[[int, int], Any] | None) -> RunReport:
     """:func:`run_shards` once the folder is this process's."""
+    remove_temporaries(out, recursive=False)  # a killed render's manifest write (its shards are .partial)
     _prepare(out, job, overwrite)
     if not (out / MANIFEST).exists():
         write_json_atomic(out / MANIFEST, manifest(kind, job, None))

@@ -3,6 +3,7 @@
 A shard is rendered into ``shards/NNNNN.partial/`` (an interrupted one's files removed
 first) and renamed to ``shards/NNNNN/`` only when its PNGs, its JSON-lines tables and
 ``SHA256SUMS`` are all written, so no half-written file is ever visible under its final name.
+A write that fails (a full disk) raises, naming its file, and its partial folder goes.
 :func:`render_shard` is that skeleton, once; a :class:`DatasetKind` says what differs
 between frame datasets (:mod:`datagen.frames`) and sequence datasets
 (:mod:`datagen.sequence`): what an item (a frame, an episode) renders and what metadata
@@ -47,7 +48,7 @@ __all__ = [
 DEPTH_SCALE_M = 1.0e-4
 """Depth PNGs are uint16 in units of 0.1 mm."""
 PNG_OPTIONS = [cv2.IMWRITE_PNG_COMPRESSION, 1]
-"""cv2.imwrite flags of every dataset PNG (fast compression; the bytes depend on them)."""
+"""cv2.imencode flags of every dataset PNG (fast compression; the bytes depend on them)."""
 SUMS_NAME = "SHA256SUMS"
 """A finished shard's list of its files' hashes, one ``<sha256>  <name>`` line each."""
 
@@ -96,6 +97,15 @@ class ShardedJob:
         """Item indices ``[start, stop)`` of a shard."""
         start = shard * self.shard_size
         return start, min(start + self.shard_size, self.n_items)
+
+
+def _write(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path``; a failed write (a full disk) raises its ``OSError`` naming ``path``."""
+    try:
+        path.write_bytes(data)
+    except OSError as exc:
+        exc.filename = str(path)
+        raise
 
 
 def shard_dir(root: str | Path, shard: int) -> Path:
@@ -193,7 +203,10 @@ class ShardFiles:
         paths = {}
         for key, image in images.items():
             name = f"{stem}.{key}.png"
-            cv2.imwrite(str(self.partial / name), image, PNG_OPTIONS)
+            ok, png = cv2.imencode(".png", image, PNG_OPTIONS)  # cv2.imwrite's bytes; its failure a False
+            if not ok:
+                raise ValueError(f"{self.partial / name}: OpenCV cannot encode a {image.dtype} {image.shape} PNG")
+            _write(self.partial / name, png.tobytes())
             paths[key] = f"{self.rel}/{name}"
         return paths
 
@@ -201,11 +214,11 @@ class ShardFiles:
         """Write the tables (file name -> JSON lines), ``SHA256SUMS`` of every file, and
         rename the partial folder to the final one."""
         for name, lines in tables.items():
-            (self.partial / name).write_text("\n".join(lines) + "\n")
+            _write(self.partial / name, ("\n".join(lines) + "\n").encode())
         sums = "".join(
             f"{sha256_file(p)}  {p.name}\n" for p in sorted(self.partial.iterdir()) if p.name != SUMS_NAME
         )
-        (self.partial / SUMS_NAME).write_text(sums)
+        _write(self.partial / SUMS_NAME, sums.encode())
         os.replace(self.partial, self.final)
 
 
@@ -244,13 +257,17 @@ def render_shard(kind: DatasetKind, job: ShardedJob, root: str | Path, shard: in
     """
     files = ShardFiles(root, shard)
     lines: dict[str, list[str]] = {key: [] for key, _ in kind.tables}
-    for item in range(*job.shard_range(shard)):
-        for key, rows in kind.render_item(job, item, files).items():
-            lines[key] += (json.dumps(row) for row in rows)
-        if counter is not None:
-            with counter.get_lock():
-                counter.value += 1
-    files.finish({name: lines[key] for key, name in kind.tables})
+    try:
+        for item in range(*job.shard_range(shard)):
+            for key, rows in kind.render_item(job, item, files).items():
+                lines[key] += (json.dumps(row) for row in rows)
+            if counter is not None:
+                with counter.get_lock():
+                    counter.value += 1
+        files.finish({name: lines[key] for key, name in kind.tables})
+    except OSError:  # a full disk: give back what the shard took (a resume renders it again)
+        shutil.rmtree(files.partial, ignore_errors=True)
+        raise
     return summarize_shard(kind, job, root, shard)
 
 

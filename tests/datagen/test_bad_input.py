@@ -1,9 +1,11 @@
 """What a user can get wrong with ``python -m datagen``, each a row: one line, exit status 2,
-no folder left behind; and datasets whose files point out of their folder or are malformed,
-which ``validate`` and ``preview`` name without opening anything outside or a traceback."""
+no folder left behind; datasets whose files point out of their folder or are malformed,
+which ``validate`` and ``preview`` name without opening anything outside or a traceback; and a
+disk that fills during a render, one line, the render resumable."""
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import shutil
@@ -12,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from datagen.cli import main
-from tests.datagen.conftest import tree_bytes
+from tests.datagen.conftest import assert_same_tree, tree_bytes
 
 RENDER = ["--frames", "6", "--resolution", "64", "--shard-size", "3", "--workers", "1"]
 
@@ -243,3 +245,38 @@ def test_validate_names_a_malformed_manifest_entry(small: Path, tmp_path: Path, 
     out = _validate(root, capsys)
     assert out[-1].endswith("problem(s)") and all("Traceback" not in line for line in out)
     assert any("shards[1].meta" in line for line in out), out
+
+
+FULL_DISK = [
+    # datagen render: a disk that fills while it writes the second shard's frame or its table (a traceback
+    # before; a PNG that cv2.imwrite could not write was no error at all); the first shard is whole, and the
+    # same command goes on from it
+    ("000004.mask.png", "MB free) to write shards/00001.partial/000004.mask.png: the finished shards are whole; "
+                        "free some space, then run the same command again: it goes on from them"),
+    ("SHA256SUMS", "MB free) to write shards/00001.partial/SHA256SUMS: the finished shards are whole;"),
+]
+
+
+@pytest.mark.parametrize(("name", "fragment"), FULL_DISK, ids=["a frame", "a shard's table"])
+def test_a_full_disk_is_one_line_and_the_render_resumes(name: str, fragment: str, small: Path, tmp_path: Path,
+                                                        monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    write_bytes = Path.write_bytes
+
+    def filling(path: Path, data: bytes) -> int:
+        if path.name == name and path.parent.name == "00001.partial":
+            write_bytes(path, data[:10])  # its start, as a filling disk takes it
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return write_bytes(path, data)
+
+    monkeypatch.setattr(Path, "write_bytes", filling)
+    out = tmp_path / "d"
+    argv = ["render", "--out", str(out), *RENDER, "--seed", "4"]
+    assert main(argv) == 2
+    stderr = capsys.readouterr().err
+    err = [line for line in stderr.splitlines() if line.startswith("error:")]  # the rest: the progress bar
+    assert len(err) == 1 and "Traceback" not in stderr and stderr.strip().endswith(err[0]), stderr
+    assert err[0].startswith(f"error: no space left on the device of {out} (") and fragment in err[0], err
+    assert sorted(p.name for p in (out / "shards").iterdir()) == ["00000"]  # the failed shard's space given back
+    monkeypatch.undo()
+    assert main(argv) == 0
+    assert_same_tree(out, small)  # what an uninterrupted render writes

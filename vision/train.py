@@ -1,10 +1,11 @@
 """The training loop: in-memory frames, augmentation, Dice + focal, AdamW, one-cycle/cosine.
 
 Each epoch's shuffle and augmentation are seeded from ``(seed, epoch)``, and the
-optimizer, scheduler and torch RNG are saved in ``last/`` after every epoch,
-so ``--resume RUN`` continues exactly as if the run had not stopped. A new run goes into a
-new or empty ``--out``, or replaces an earlier run there with ``--overwrite``
-(:func:`armstrike.check_new_run`, before anything is made or read).
+optimizer, scheduler and torch RNG are saved in ``last/`` after every epoch, with its weights, as
+a unit (:mod:`vision.epoch`), so ``--resume RUN`` continues exactly as if the run had not stopped.
+A new run goes into a new or empty ``--out``, or replaces an earlier run there with ``--overwrite``
+(:func:`armstrike.check_new_run`, before anything is made or read). A full disk is one error
+line naming the folder and its free space.
 """
 
 from __future__ import annotations
@@ -20,22 +21,30 @@ import cv2
 import numpy as np
 import torch
 
-from armstrike import UserError, check_new_run, clear_run, output_lock, progress, read_json
+from armstrike import (
+    UserError,
+    check_new_run,
+    clear_run,
+    disk_full_is_one_line,
+    output_lock,
+    progress,
+    read_json,
+    remove_temporaries,
+    write_json,
+)
 from kinematics.camera import CameraConfig
 from vision import sequences
 from vision.augment import train_transform
 from vision.checkpoint import (
-    copy_checkpoint,
     load_matching_state,
     load_model_state,
     load_train_state,
     read_detector_config,
     resolve_checkpoint,
-    save_checkpoint,
-    save_train_state,
 )
 from vision.config import TrainArgs
 from vision.data import BASE_CLASS_NAMES, CLASS_NAMES, DatasetIndex, load_arrays, read_dataset
+from vision.epoch import go_on, save_epoch, write_history
 from vision.losses import DiceFocalLoss
 from vision.metrics import IoUAccumulator
 from vision.model import (
@@ -265,13 +274,15 @@ def train(args: TrainArgs) -> dict[str, Any]:
     if args.init is not None and resume is None:  # read before the run folder is made
         init = resolve_checkpoint(args.init)
         init_config = read_detector_config(init)
-    with output_lock(out):  # one run writes a run folder at a time (refused before reading data)
+    # one run writes a run folder at a time (refused before reading data); a full disk is one line
+    with output_lock(out), disk_full_is_one_line(out, lambda: go_on(out)):
         if resume is None and _check_out(args):  # checked again, now that the folder is this process's
             clear_run(out)
+        remove_temporaries(out)  # a killed run's, which no one else removes
         index, (rgbs, masks), (val_rgbs, val_masks), extras = _load(args)
         size = rgbs.shape[1]
         if resume is None:
-            (out / "config.json").write_text(json.dumps(_jsonable(args), indent=1) + "\n")
+            write_json(out / "config.json", _jsonable(args), indent=1)
 
         torch.manual_seed(args.seed)
         names = index.class_names
@@ -305,6 +316,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
             load_model_state(out / "last", model)
             state = load_train_state(out / "last", optimizer, scheduler)
             start_epoch, best, history = state["epoch"], state["best_miou"], state["history"]
+            write_history(out, history)  # cut back to last/: a run killed after it logged more
             log.info("resuming %s after epoch %d", out, start_epoch)
         writer = None
         if args.tensorboard:
@@ -354,16 +366,11 @@ def train(args: TrainArgs) -> dict[str, Any]:
                     writer.add_scalar(f"eval/iou_{name}", v, epoch + 1)
                 writer.flush()
             config = base_config | {"epoch": epoch + 1, "val": entry}
-            ckpt = save_checkpoint(out / "last", model, config)
-            if args.keep_epochs:
-                copy_checkpoint(ckpt, out / "epochs" / f"epoch-{epoch + 1:03d}")
-            if entry["val_miou"] > best:
-                best = entry["val_miou"]
-                copy_checkpoint(ckpt, out / "best")
-            save_train_state(out / "last", optimizer, scheduler,
-                             {"epoch": epoch + 1, "best_miou": best, "history": history})
-            with open(out / "history.jsonl", "a") as fh:
-                fh.write(json.dumps(entry) + "\n")
+            better, best = entry["val_miou"] > best, max(best, entry["val_miou"])
+            save_epoch(out, model, config, optimizer, scheduler, {"epoch": epoch + 1, "best_miou": best,
+                                                                  "history": history},
+                       best=better, keep=args.keep_epochs)
+            write_history(out, history)
             print(f"epoch {epoch + 1}/{args.epochs}: loss {entry['train_loss']:.4f}, val mIoU "
                   f"{entry['val_miou']:.4f}, ball IoU {entry['val_iou']['ball']:.4f} ({entry['seconds']:.0f} s)",
                   flush=True)

@@ -1,9 +1,11 @@
 """What a user can get wrong with ``python -m vision``, each a row: one line, exit status 2,
 no output folder left behind; files a checkpoint or a dataset holds that are out of range or
-point out of their folder; frames the Detector cannot describe."""
+point out of their folder; frames the Detector cannot describe; a disk that fills during a
+run, one line, the run resumable."""
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import shutil
@@ -13,6 +15,7 @@ import numpy as np
 import pytest
 
 from armstrike import UserError
+from vision import epoch as epoch_module
 from vision.checkpoint import CHECKPOINT_FORMAT, CHECKPOINT_VERSION, read_detector_config
 from vision.cli import main
 from vision.data import read_dataset
@@ -293,3 +296,53 @@ def test_train_on_cuda_without_a_gpu_is_one_line_and_no_folder(device: str, tmp_
     assert len(err) == 1 and f"--device {device}: no CUDA GPU here (torch sees none): use --device cpu or auto" \
         in err[0], err
     assert not out.exists()
+
+
+FULL_DISK = [
+    # vision train: a disk that fills while it writes the second epoch's checkpoint or history (a traceback before);
+    # the first epoch's last/ is whole, and the run goes on from it
+    ("checkpoint", "MB free) to write last/train_state.json: its last epoch is whole in last/; free some space, then "
+                   "go on with `python -m vision train --resume {out}`"),
+    ("history.jsonl", "MB free) to write history.jsonl: its last epoch is whole in last/; free some space, then go "
+                      "on with `python -m vision train --resume {out}`"),
+]
+
+
+@pytest.mark.parametrize(("what", "fragment"), FULL_DISK, ids=[w for w, _ in FULL_DISK])
+def test_a_full_disk_is_one_line_and_the_run_resumes(what: str, fragment: str, tiny_dataset: Path, tmp_path: Path,
+                                                     monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    def full() -> OSError:
+        return OSError(errno.ENOSPC, "No space left on device")
+
+    if what == "checkpoint":
+        save = epoch_module.save_train_state
+
+        def state(folder: Path, optimizer, scheduler, record: dict) -> None:
+            save(folder, optimizer, scheduler, record)  # its files are written by now: the unit is not whole
+            if record["epoch"] == 2:
+                raise full()
+
+        monkeypatch.setattr(epoch_module, "save_train_state", state)
+    else:
+        write = epoch_module.atomic_write
+
+        def history(path: Path, text: str) -> None:
+            if text.count("\n") == 2:
+                with epoch_module.atomic_files(path):  # its temporary, written in part
+                    raise full()
+            write(path, text)
+
+        monkeypatch.setattr(epoch_module, "atomic_write", history)
+    out = tmp_path / "run"
+    argv = ["train", "--data", str(tiny_dataset), "--out", str(out), *TINY_TRAIN, "--epochs", "2"]
+    assert main(argv) == 2
+    stderr = capsys.readouterr().err
+    err = [line for line in stderr.splitlines() if line.startswith("error:")]  # the rest: progress bars
+    assert len(err) == 1 and "Traceback" not in stderr and stderr.strip().endswith(err[0]), stderr
+    assert err[0].startswith(f"error: no space left on the device of {out} (") and fragment.format(out=out) in err[0]
+    assert json.loads((out / "last" / "train_state.json").read_text())["epoch"] == (1 if what == "checkpoint" else 2)
+    monkeypatch.undo()
+    assert main(["train", "--resume", str(out)]) == 0
+    epochs = [json.loads(line)["epoch"] for line in (out / "history.jsonl").read_text().splitlines()]
+    assert epochs == [1, 2]
+    assert not list(out.rglob(".*"))  # no temporary left (nor the lock)

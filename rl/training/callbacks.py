@@ -3,10 +3,10 @@
 - :class:`EpisodeLog`: every finished training episode into ``episodes.csv`` (Fig. 8), the
   ``charts/`` scalars to TensorBoard, and a progress line a minute into a log file;
 - :class:`KeptEval`: SB3's ``EvalCallback`` that keeps a resumed run's earlier evaluations;
-- :class:`Checkpoint` and :class:`SavePolicy`: each checkpoint's and each new best model's policy
-  also as safetensors and JSON beside SB3's zip (:func:`rl.policies.saved.save_policy`), and an
-  off-policy model's replay buffer at each checkpoint, so that a resumed SAC or TQC run goes on
-  with its experience; :func:`save_checkpoint` writes a checkpoint's files as a unit;
+- :class:`Checkpoint` and :class:`SaveBest`: each checkpoint and each new best model
+  (``best_model.zip``) written as a unit by :func:`save_checkpoint`: SB3's zip, its policy also as
+  safetensors and JSON (:func:`rl.policies.saved.save_policy`) and, at a checkpoint, an off-policy
+  model's replay buffer, so that a resumed SAC or TQC run goes on with its experience;
 - :class:`Curriculum`: the training envs' ranges grown from a fraction of the level's to all of it;
 - :class:`TrialReport`: an `rl tune` trial's evaluations reported to Optuna, and its pruning.
 """
@@ -29,7 +29,7 @@ from armstrike.progress import LOG_INTERVAL_S
 from rl.policies.saved import policy_files, save_policy
 from rl.training.run import run_folder
 
-__all__ = ["Checkpoint", "Curriculum", "EpisodeLog", "KeptEval", "SavePolicy", "TrialReport", "replay_buffer_for",
+__all__ = ["Checkpoint", "Curriculum", "EpisodeLog", "KeptEval", "SaveBest", "TrialReport", "replay_buffer_for",
            "save_checkpoint"]
 
 
@@ -252,16 +252,18 @@ class Curriculum(BaseCallback):
         return True
 
 
-class SavePolicy(BaseCallback):
-    """Write the model's policy without pickle beside ``zip_path`` (``EvalCallback``'s
-    ``callback_on_new_best``: ``best_model.safetensors`` and ``.json`` beside ``best_model.zip``)."""
+class SaveBest(BaseCallback):
+    """Write each new best model to ``zip_path`` (``best_model.zip``) as a unit with its policy
+    without pickle (``best_model.safetensors`` and ``.json``, VecNormalize statistics and all):
+    :func:`save_checkpoint`. It is ``EvalCallback``'s ``callback_on_new_best``, the callback given no
+    ``best_model_save_path`` of its own (SB3 would write the zip alone, in place)."""
 
     def __init__(self, zip_path: Path) -> None:
         super().__init__()
         self.zip_path = Path(zip_path)
 
     def _on_step(self) -> bool:
-        save_policy(self.model, self.zip_path)
+        save_checkpoint(self.model, self.zip_path)
         return True
 
 

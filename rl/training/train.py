@@ -7,7 +7,7 @@ hyperparameters, seed and versions), ``model.zip`` (final policy), ``best_model.
 reward, success and length: Fig. 8), ``evaluations.npz`` and TensorBoard logs in ``tb/``.
 Beside each SB3 zip ``X.zip`` lie ``X.safetensors`` and ``X.json``: its policy without pickle
 (:mod:`rl.policies.saved`), which ``--init-from``, ``rl evaluate`` and ``rl level-report`` load.
-Each checkpoint (and ``model.zip``) is written whole or not at all
+Each checkpoint (and ``model.zip``, ``best_model.zip``) is written whole or not at all
 (:func:`rl.training.callbacks.save_checkpoint`); ``--resume`` goes on from the newest complete one,
 with ``episodes.csv`` and ``evaluations.npz`` cut back to its step.
 
@@ -55,7 +55,7 @@ from rl.training.callbacks import (
     Curriculum,
     EpisodeLog,
     KeptEval,
-    SavePolicy,
+    SaveBest,
     replay_buffer_for,
     save_checkpoint,
 )
@@ -82,8 +82,8 @@ def _callbacks(args: TrainArgs, out: Path, eval_env: Any, after_eval: Any = None
         Checkpoint(max(args.checkpoint_freq // n, 1), str(out / "checkpoints"), name_prefix=args.algo,
                    on_save=on_checkpoint),
         KeptEval(eval_env, n_eval_episodes=args.eval_episodes, eval_freq=max(args.eval_freq // n, 1),
-                 log_path=str(out), best_model_save_path=str(out), deterministic=True, verbose=0,
-                 callback_on_new_best=SavePolicy(out / "best_model.zip"), callback_after_eval=after_eval),
+                 log_path=str(out), deterministic=True, verbose=0,
+                 callback_on_new_best=SaveBest(out / "best_model.zip"), callback_after_eval=after_eval),
     ]
 
 

@@ -1,6 +1,6 @@
-"""``rl train --resume`` after a run died: each checkpoint is written whole or not at all (a full
-disk is one line), a resume skips an incomplete checkpoint, and the run's logs are cut back to
-the checkpoint it goes on from."""
+"""``rl train --resume`` after a run died: each checkpoint and best model is written whole or not
+at all (a full disk is one line), a resume skips an incomplete checkpoint, and the run's logs are
+cut back to the checkpoint it goes on from."""
 
 from __future__ import annotations
 
@@ -8,13 +8,15 @@ import errno
 import json
 import logging
 import shutil
+import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
+import stable_baselines3.common.callbacks as sb3_callbacks
 
 from rl.cli import main
-from rl.policies.saved import save_policy
+from rl.policies.saved import read_policy, save_policy
 from rl.training import callbacks
 from tests.rl.training.test_train import _train
 
@@ -108,3 +110,35 @@ def test_a_resume_cuts_the_logs_back_to_its_checkpoint(run: Path, tmp_path: Path
     steps, new = _steps(resumed), _steps(resumed[len(prefix):])
     assert new and min(new) > 256 and steps == sorted(steps)  # no row twice, the step never goes back
     assert np.load(copy / "evaluations.npz")["timesteps"].tolist() == [128, 256, 384, 512, 640]
+
+
+def _zip_steps(path: Path) -> int:
+    """The steps an SB3 zip's model had (its ``data`` JSON)."""
+    with zipfile.ZipFile(path) as z:
+        return int(json.loads(z.read("data"))["num_timesteps"])
+
+
+def test_a_best_model_is_written_as_a_unit_and_a_full_disk_keeps_the_one_before(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    def rising(model, env, n_eval_episodes: int, **kwargs):  # noqa: ANN001, ANN003
+        return [float(model.num_timesteps)] * n_eval_episodes, [125] * n_eval_episodes  # each evaluation a new best
+
+    def full_at_256(model, zip_path: Path) -> Path:  # noqa: ANN001
+        if zip_path.name == "best_model.zip" and model.num_timesteps == 256:  # its zip is written by now
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return save_policy(model, zip_path)
+
+    monkeypatch.setattr(sb3_callbacks, "evaluate_policy", rising)
+    monkeypatch.setattr(callbacks, "save_policy", full_at_256)
+    run = tmp_path / "run"
+    assert _train(run, "--normalize", "obs") == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"no space left on the device of {run} (" in err[0], err
+    assert "MB free) to write best_model: none of its files were kept" in err[0] and f"--resume {run}" in err[0]
+    # the best model of step 128, whole: its zip is not step 256's beside step 128's policy
+    meta, _ = read_policy(run / "best_model.zip")  # its safetensors are the ones its JSON hashed
+    assert meta["num_timesteps"] == _zip_steps(run / "best_model.zip") == 128
+    assert meta["obs_normalization"] is not None  # the VecNormalize statistics are in the unit
+    assert not [p.name for p in run.iterdir() if p.name.startswith(".best_model")]  # no temporary left
+    monkeypatch.undo()
+    assert main([*RESUME, str(run)]) == 0

@@ -9,7 +9,8 @@ Beside each SB3 zip ``X.zip`` lie ``X.safetensors`` and ``X.json``: its policy w
 (:mod:`rl.policies.saved`), which ``--init-from``, ``rl evaluate`` and ``rl level-report`` load.
 Each checkpoint (and ``model.zip``, ``best_model.zip``) is written whole or not at all
 (:func:`rl.training.callbacks.save_checkpoint`); ``--resume`` goes on from the newest complete one,
-with ``episodes.csv`` and ``evaluations.npz`` cut back to its step.
+with ``episodes.csv``, ``evaluations.npz`` and the TensorBoard events cut back to its step
+(:mod:`rl.training.resume`).
 
 Every option is checked as it is parsed (the dataclasses' ``__post_init__``, which tyro
 runs), so a refused value leaves no run folder behind; so is ``--out``, first thing: a new run
@@ -60,6 +61,7 @@ from rl.training.callbacks import (
     save_checkpoint,
 )
 from rl.training.config import DEFAULT_TIMESTEPS, TrainArgs
+from rl.training.resume import cut_events, latest_checkpoint
 from rl.training.run import load_run_config, train_args_from_json
 from rl.vec.action_curve import VecActionCurve
 from rl.vec.factory import make_vec_env
@@ -85,21 +87,6 @@ def _callbacks(args: TrainArgs, out: Path, eval_env: Any, after_eval: Any = None
                  log_path=str(out), deterministic=True, verbose=0,
                  callback_on_new_best=SaveBest(out / "best_model.zip"), callback_after_eval=after_eval),
     ]
-
-
-def _latest_checkpoint(run: Path, algo: str) -> Path:
-    """The newest complete checkpoint of ``run`` (``checkpoints/ALGO_N_steps.zip`` or ``model.zip``
-    with its ``.json`` and ``.safetensors``); each newer one that is not gets a warning line."""
-    ckpts = sorted((run / "checkpoints").glob(f"{algo}_*_steps.zip"), key=lambda p: int(p.stem.split("_")[1]))
-    ckpts = [p for p in [*ckpts, run / "model.zip"] if p.is_file()]
-    for path in sorted(reversed(ckpts), key=lambda p: p.stat().st_mtime, reverse=True):  # a tie: the later
-        missing = [f.name for f in policy_files(path) if not f.is_file()]
-        if not missing:
-            return path
-        log.warning("skipping the incomplete checkpoint %s (no %s): resuming from an older one", path,
-                    " or ".join(missing))
-    raise UserError(f"{run} has no complete checkpoint to resume from (checkpoints/{algo}_*_steps.zip or model.zip, "
-                    "with its .json and .safetensors): start a new run")
 
 
 def _algo_class(algo: str) -> Any:
@@ -231,10 +218,12 @@ def _model(args: TrainArgs, venv: Any, resume_from: Path | None, init_path: Path
     p = args.ppo
     if resume_from is not None:
         try:
-            model = _algo_class(args.algo).load(resume_from, env=venv, device="cpu")
+            # its events into this folder's tb/ (the zip names the one it was trained in, maybe moved since)
+            model = _algo_class(args.algo).load(resume_from, env=venv, device="cpu", tensorboard_log=str(out / "tb"))
         except (ValueError, KeyError, OSError, RuntimeError) as exc:
             raise UserError(f"cannot resume from {resume_from}: {exc}") from exc
         log.info("resuming %s from %s at %d steps", out, resume_from, model.num_timesteps)
+        cut_events(out / "tb", model.num_timesteps)  # before SB3's writer opens its own file
         if args.algo != "ppo":
             _load_buffer(model, replay_buffer_for(resume_from, args.algo, model.num_timesteps))
         _restore_stats(venv, read_policy(resume_from), str(resume_from))
@@ -320,7 +309,7 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
         prev_wall_s = float(check_range(f"{args.resume / 'config.json'}: wall_time_s", cfg.get("wall_time_s", 0.0),
                                         0, hint="mend it or start a new run"))
         own = train_args_from_json(cfg, args.resume / "config.json")
-        resume_from = _latest_checkpoint(args.resume, own.algo)
+        resume_from = latest_checkpoint(args.resume, own.algo)
         found = policy_algorithm(resume_from)
         if found not in (None, own.algo):  # config.json's algo was edited
             raise UserError(f"{args.resume / 'config.json'}: algo {own.algo!r}, but {resume_from.name} is a "

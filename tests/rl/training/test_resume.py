@@ -1,6 +1,6 @@
 """``rl train --resume`` after a run died: each checkpoint and best model is written whole or not
-at all (a full disk is one line), a resume skips an incomplete checkpoint, and the run's logs are
-cut back to the checkpoint it goes on from."""
+at all (a full disk is one line), a resume skips an incomplete checkpoint, and the run's logs and
+its TensorBoard events are cut back to the checkpoint it goes on from."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import errno
 import json
 import logging
 import shutil
+import struct
 import zipfile
 from pathlib import Path
 
@@ -18,6 +19,7 @@ import stable_baselines3.common.callbacks as sb3_callbacks
 from rl.cli import main
 from rl.policies.saved import read_policy, save_policy
 from rl.training import callbacks
+from rl.training.resume import cut_events
 from tests.rl.training.test_train import _train
 
 RESUME = ["train", "--vec", "dummy", "--no-progress", "--resume"]
@@ -142,3 +144,47 @@ def test_a_best_model_is_written_as_a_unit_and_a_full_disk_keeps_the_one_before(
     assert not [p.name for p in run.iterdir() if p.name.startswith(".best_model")]  # no temporary left
     monkeypatch.undo()
     assert main([*RESUME, str(run)]) == 0
+
+
+def _scalars(tb: Path) -> dict[str, list[tuple[int, float]]]:
+    """Each TensorBoard scalar's (step, wall time) under ``tb``, as TensorBoard reads them."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(tb))
+    acc.Reload()
+    return {tag: [(e.step, e.wall_time) for e in acc.Scalars(tag)] for tag in acc.Tags()["scalars"]}
+
+
+def test_a_resume_cuts_the_tensorboard_events_back_to_its_checkpoint(run: Path, tmp_path: Path) -> None:
+    copy = _died(run, tmp_path, *(f"checkpoints/ppo_{n}_steps" for n in (384, 512, 640)))
+    (tb,) = (copy / "tb").iterdir()
+    before = _scalars(tb)
+    assert max(step for series in before.values() for step, _ in series) == 640  # the branch to die
+    original = sorted(p.name for p in (run / "tb").rglob("*"))
+    assert main([*RESUME, str(copy), "--total-timesteps", "384"]) == 0
+    after = _scalars(tb)
+    assert set(after) >= {"charts/success_rate", "eval/mean_reward", "time/fps", "train/loss"}, sorted(after)
+    resumed = min(t for series in after.values() for step, t in series if step > 256)
+    for tag, series in after.items():
+        steps = [step for step, _ in series]
+        assert steps == sorted(set(steps)) and max(steps) <= 384, (tag, steps)  # none of 512 and 640, none twice
+        assert all(t >= resumed for step, t in series if step > 256), tag  # after 256: the resumed run's only
+        assert [x for x in series if x[0] <= 256] == [x for x in before[tag] if x[0] <= 256], tag  # kept as it was
+    assert len(list(tb.glob("events.out.tfevents.*"))) == 2  # the resumed run's own file beside the cut one
+    assert sorted(p.name for p in (run / "tb").rglob("*")) == original  # not the folder the zip was trained in
+
+
+def test_cut_events_keeps_the_events_to_the_step_byte_for_byte_and_drops_an_unfinished_record(tmp_path: Path) -> None:
+    from torch.utils.tensorboard import SummaryWriter
+
+    with SummaryWriter(str(tmp_path)) as writer:
+        for step in (100, 200, 300):
+            writer.add_scalar("charts/x", step, step)
+    (path,) = tmp_path.glob("events.out.tfevents.*")
+    whole = path.read_bytes()
+    assert cut_events(tmp_path, 300) == [] and path.read_bytes() == whole  # nothing to cut: not touched
+    path.write_bytes(whole + struct.pack("<QI", 64, 0) + b"half")  # a record a kill cut short
+    assert cut_events(tmp_path, 200) == [path]
+    cut = path.read_bytes()
+    assert whole.startswith(cut) and len(cut) < len(whole)  # the rest byte for byte
+    assert [step for step, _ in _scalars(tmp_path)["charts/x"]] == [100, 200]

@@ -13,9 +13,6 @@
 
 from __future__ import annotations
 
-import csv
-import errno
-import shutil
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -24,7 +21,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
 
-from armstrike import UserError, atomic_files, atomic_path, atomic_write
+from armstrike import atomic_files, atomic_path, atomic_write, disk_full_error, is_disk_full
 from armstrike.progress import LOG_INTERVAL_S
 from rl.policies.saved import policy_files, save_policy
 from rl.training.run import run_folder
@@ -42,7 +39,9 @@ class EpisodeLog(BaseCallback):
 
     Args:
         path: the CSV file (appended to, after the rows past the step the training starts at,
-            which a resume undoes, are cut; its header written when new).
+            which a resume undoes, are cut; its header written when new). Each row is written
+            at once, unbuffered: a write that fails (a full disk) leaves nothing pending, and a
+            row it left unfinished is cut by the resume.
         progress_lines: print a progress line at most every :data:`LOG_INTERVAL_S` (for a log
             file, where a progress bar would not show).
     """
@@ -59,11 +58,20 @@ class EpisodeLog(BaseCallback):
         new = not self.path.exists()
         if not new:
             cut_log(self.path, self.num_timesteps)
-        self._file = self.path.open("a", newline="")
-        self._csv = csv.writer(self._file)
+        self._file = self.path.open("ab", buffering=0)
         if new:
-            self._csv.writerow(["timestep", "reward", "success", "length"])
+            self._write("timestep,reward,success,length")
         self._recent = []
+
+    def _write(self, row: str) -> None:
+        """Append ``row`` and CSV's line end to the file, whole (a failed write names the file)."""
+        data = memoryview(f"{row}\r\n".encode())
+        try:
+            while data:
+                data = data[self._file.write(data):]
+        except OSError as exc:
+            exc.filename = str(self.path)
+            raise
 
     def _on_step(self) -> bool:
         for info, done in zip(self.locals["infos"], self.locals["dones"], strict=True):
@@ -75,7 +83,7 @@ class EpisodeLog(BaseCallback):
             if done and "episode" in info:
                 ep = info["episode"]
                 succ = bool(info.get("is_success", False))
-                self._csv.writerow([self.num_timesteps, f"{ep['r']:.4f}", int(succ), ep["l"]])
+                self._write(f"{self.num_timesteps},{ep['r']:.4f},{int(succ)},{ep['l']}")
                 self._recent = (self._recent + [(float(ep["r"]), succ)])[-100:]
         return True
 
@@ -92,7 +100,6 @@ class EpisodeLog(BaseCallback):
         if self.perception["steps"]:
             for key, tag in (("windowed", "windowed_share"), ("full_frames", "full_frame_share")):
                 self.logger.record(f"perception/{tag}", self.perception[key] / self.perception["steps"])
-        self._file.flush()
 
     def _on_training_end(self) -> None:
         self._file.close()
@@ -197,28 +204,16 @@ def save_checkpoint(model: Any, zip_path: Path, replay_buffer: Path | None = Non
             if replay_buffer is not None:
                 model.save_replay_buffer(tmp / replay_buffer.name)
     except Exception as exc:
-        if not _disk_full(exc):
+        if not is_disk_full(exc):
             raise
-        free = shutil.disk_usage(zip_path.parent).free
-        raise UserError(f"no space left on the device of {zip_path.parent} ({free / 1e6:,.0f} MB free) to write "
-                        f"{zip_path.stem}: none of its files were kept, the earlier checkpoints are whole; free some "
-                        f"space, then go on with `python -m rl train --resume {run_folder(zip_path)}`") from exc
+        raise disk_full_error(zip_path.parent, zip_path.stem, "none of its files were kept, the earlier checkpoints "
+                              "are whole; free some space, then go on with `python -m rl train --resume "
+                              f"{run_folder(zip_path)}`") from exc
     if replay_buffer is not None:
         prefix = replay_buffer.name.split("_replay_buffer_")[0]
         for old in replay_buffer.parent.glob(f"{prefix}_replay_buffer_*_steps.pkl"):
             if old != replay_buffer:
                 old.unlink(missing_ok=True)
-
-
-def _disk_full(exc: BaseException | None) -> bool:
-    """Whether ``exc`` (or what caused it: torch and safetensors wrap the OSError) says that the
-    disk or the quota is full."""
-    while exc is not None:
-        if (isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT)
-                or "No space left on device" in str(exc)):
-            return True
-        exc = exc.__cause__ or exc.__context__
-    return False
 
 
 class Curriculum(BaseCallback):

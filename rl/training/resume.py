@@ -3,7 +3,8 @@
 - :func:`latest_checkpoint`: the newest complete checkpoint, the one a resume goes on from;
 - :func:`cut_events`: the TensorBoard events logged after it (the dead branch), dropped from the
   run's events files before the resumed run logs its own (``episodes.csv`` and
-  ``evaluations.npz`` are cut by their callbacks, :mod:`rl.training.callbacks`).
+  ``evaluations.npz`` are cut by their callbacks, :mod:`rl.training.callbacks`);
+- :func:`go_on`: what a run stopped by a full disk says to do next.
 
 The events files are cut on disk, not marked for TensorBoard to purge (``SummaryWriter``'s
 ``purge_step``): a mark holds only for readers that honour it, and SB3 builds its writer without
@@ -19,7 +20,7 @@ from pathlib import Path
 from armstrike import UserError, atomic_write
 from rl.policies.saved import policy_files
 
-__all__ = ["cut_events", "latest_checkpoint"]
+__all__ = ["cut_events", "go_on", "latest_checkpoint"]
 
 log = logging.getLogger(__name__)
 _HEADER = struct.Struct("<QI")
@@ -49,6 +50,14 @@ def latest_checkpoint(run: Path, algo: str) -> Path:
                     " or ".join(missing))
     raise UserError(f"{run} has no complete checkpoint to resume from (checkpoints/{algo}_*_steps.zip or model.zip, "
                     "with its .json and .safetensors): start a new run")
+
+
+def go_on(run: Path, algo: str) -> str:
+    """What a run stopped by a full disk keeps and says to do once space is freed: resume from its
+    checkpoints, or, with none yet, start again."""
+    if any(all(f.is_file() for f in policy_files(p)) for p in _checkpoints(run, algo)):
+        return f"its checkpoints are whole; free some space, then go on with `python -m rl train --resume {run}`"
+    return "it had written no checkpoint yet; free some space, then start it again (with --overwrite)"
 
 
 def _records(data: bytes) -> tuple[list[tuple[int | None, bytes]], bool]:

@@ -10,7 +10,7 @@ Beside each SB3 zip ``X.zip`` lie ``X.safetensors`` and ``X.json``: its policy w
 Each checkpoint (and ``model.zip``, ``best_model.zip``) is written whole or not at all
 (:func:`rl.training.callbacks.save_checkpoint`); ``--resume`` goes on from the newest complete one,
 with ``episodes.csv``, ``evaluations.npz`` and the TensorBoard events cut back to its step
-(:mod:`rl.training.resume`).
+(:mod:`rl.training.resume`). A full disk is one error line naming the folder and its free space.
 
 Every option is checked as it is parsed (the dataclasses' ``__post_init__``, which tyro
 runs), so a refused value leaves no run folder behind; so is ``--out``, first thing: a new run
@@ -34,7 +34,9 @@ from armstrike import (
     clear_run,
     commit,
     cpu_model,
+    disk_full_is_one_line,
     output_lock,
+    remove_temporaries,
     stderr_is_terminal,
     write_json,
 )
@@ -61,7 +63,7 @@ from rl.training.callbacks import (
     save_checkpoint,
 )
 from rl.training.config import DEFAULT_TIMESTEPS, TrainArgs
-from rl.training.resume import cut_events, latest_checkpoint
+from rl.training.resume import cut_events, go_on, latest_checkpoint
 from rl.training.run import load_run_config, train_args_from_json
 from rl.vec.action_curve import VecActionCurve
 from rl.vec.factory import make_vec_env
@@ -336,9 +338,11 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise UserError(f"cannot create run folder {out}: {exc.strerror}") from exc
-    with output_lock(out):  # one process writes a run folder at a time
+    # one process writes a run folder at a time; a full disk is one line
+    with output_lock(out), disk_full_is_one_line(out, lambda: go_on(out, args.algo)):
         if fresh and _check_out(args):  # checked again, now that the folder is this process's
             clear_run(out)
+        remove_temporaries(out)  # a killed run's, which no one else removes
         torch.set_num_threads(1)
         warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
         venv, eval_env = _normalized(args, make_vec_env(spec, args.n_envs, args.seed, args.vec),

@@ -1,10 +1,12 @@
 """Issue 19's probes of ``python -m rl``: each bad value is one error line and exit status 2,
-refused as it is parsed, so that no output folder is left behind; and an SB3 zip from
-elsewhere, whose pickle would run code, is refused unless --allow-pickle is given."""
+refused as it is parsed, so that no output folder is left behind; an SB3 zip from
+elsewhere, whose pickle would run code, is refused unless --allow-pickle is given; and a disk
+that fills during a run is one line, the run resumable."""
 
 from __future__ import annotations
 
 import base64
+import errno
 import json
 import os
 import pickle
@@ -15,8 +17,10 @@ from pathlib import Path
 
 import pytest
 
-from armstrike import UserError
+from armstrike import UserError, atomic_path, write_json
 from rl.cli import main
+from rl.training import callbacks
+from rl.training import train as train_module
 from rl.training.config import TrainArgs
 from rl.vec import factory
 from rl.vec.factory import check_n_envs
@@ -283,3 +287,75 @@ def test_the_trap_is_real_allow_pickle_runs_it(tmp_path: Path) -> None:
     zip_path = _trapped_run(tmp_path / "run", marker)
     main(["evaluate", "--model", str(zip_path), "--no-striker", "--allow-pickle", "--out", str(tmp_path / "out")])
     assert marker.exists()  # what the refusal above keeps from happening
+
+
+
+FULL_DISK = [
+    # rl train: a disk that fills while it logs an episode or records its config (a traceback before); the
+    # checkpoint at 128 is whole, and the run goes on from it
+    ("episodes.csv", "MB free) to write episodes.csv: its checkpoints are whole; free some space, then go on with "
+                     "`python -m rl train --resume {run}`"),
+    ("config.json", "MB free) to write config.json: its checkpoints are whole; free some space, then go on with "
+                    "`python -m rl train --resume {run}`"),
+]
+
+
+def _fill_the_disk(what: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Make the writes of ``what`` fail as on a full disk once the run is past its checkpoint at 128."""
+    def full() -> OSError:
+        return OSError(errno.ENOSPC, "No space left on device")
+
+    if what == "episodes.csv":
+        class Filling:  # episodes.csv on a disk that fills past step 128
+            def __init__(self, log: callbacks.EpisodeLog) -> None:
+                self.log, self.file = log, log._file
+
+            def write(self, data: memoryview) -> int:
+                if self.log.num_timesteps <= 128:
+                    return self.file.write(data)
+                self.file.write(data[:3])  # the start of a row
+                raise full()
+
+            def close(self) -> None:
+                self.file.close()
+
+        start = callbacks.EpisodeLog._on_training_start
+
+        def opened(self: callbacks.EpisodeLog) -> None:
+            start(self)
+            self._file = Filling(self)
+
+        monkeypatch.setattr(callbacks.EpisodeLog, "_on_training_start", opened)
+    else:
+        calls: list[Path] = []
+
+        def config(path: Path, *args: object, **kwargs: object) -> None:
+            calls.append(path)
+            if len(calls) == 2:  # the record of the first checkpoint, its temporary written in part
+                with atomic_path(path) as tmp:
+                    tmp.write_text("{")
+                    raise full()
+            write_json(path, *args, **kwargs)
+
+        monkeypatch.setattr(train_module, "write_json", config)
+
+
+@pytest.mark.parametrize("what, fragment", FULL_DISK, ids=[w for w, _ in FULL_DISK])
+def test_a_full_disk_is_one_line_and_the_run_resumes(what: str, fragment: str, tmp_path: Path,
+                                                     monkeypatch: pytest.MonkeyPatch,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    run = tmp_path / "run"
+    _fill_the_disk(what, monkeypatch)
+    argv = [*TINY_TRAIN, "--total-timesteps", "256", "--eval-freq", "128", "--checkpoint-freq", "128"]
+    assert main([*argv, "--out", str(run)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"error: no space left on the device of {run} ("), err
+    assert fragment.format(run=run) in err[0], err
+    monkeypatch.undo()
+    assert main(["train", "--resume", str(run), "--no-progress"]) == 0
+    assert json.loads((run / "config.json").read_text())["timesteps"] == 256
+    header, *rows = (run / "episodes.csv").read_text().splitlines()
+    assert header == "timestep,reward,success,length" and all(row.count(",") == 3 for row in rows), rows
+    steps = [int(row.split(",")[0]) for row in rows]
+    assert steps == sorted(steps)  # the unfinished row cut, none twice
+    assert not [p for p in run.rglob(".*")]  # no temporary left (nor the lock)

@@ -1,14 +1,17 @@
 """``rl train --resume`` after a run died: each checkpoint and best model is written whole or not
-at all (a full disk is one line), a resume skips an incomplete checkpoint, and the run's logs and
-its TensorBoard events are cut back to the checkpoint it goes on from."""
+at all (a full disk is one line), a resume skips an incomplete checkpoint, the run's logs and its
+TensorBoard events are cut back to the checkpoint it goes on from, and the temporaries of a
+killed write are removed by the next run."""
 
 from __future__ import annotations
 
 import errno
 import json
 import logging
+import os
 import shutil
 import struct
+import tempfile
 import zipfile
 from pathlib import Path
 
@@ -188,3 +191,35 @@ def test_cut_events_keeps_the_events_to_the_step_byte_for_byte_and_drops_an_unfi
     cut = path.read_bytes()
     assert whole.startswith(cut) and len(cut) < len(whole)  # the rest byte for byte
     assert [step for step, _ in _scalars(tmp_path)["charts/x"]] == [100, 200]
+
+
+def _stale(folder: Path, name: str, unit: bool) -> Path:
+    """What a write killed mid-way leaves (armstrike.atomic_files' folder, atomic_path's file)."""
+    stem, suffix = name.rsplit(".", 1)
+    if unit:
+        tmp = Path(tempfile.mkdtemp(dir=folder, prefix=f".{stem}.", suffix=".tmp"))
+        (tmp / name).write_bytes(b"half a checkpoint")
+        return tmp
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{stem}.", suffix=f".tmp.{suffix}")
+    os.close(fd)
+    return Path(tmp)
+
+
+@pytest.mark.parametrize("resume", [True, False], ids=["a resume", "a new run over it (--overwrite)"])
+def test_the_next_run_removes_the_temporaries_a_killed_write_left(resume: bool, run: Path, tmp_path: Path,
+                                                                  monkeypatch: pytest.MonkeyPatch,
+                                                                  caplog: pytest.LogCaptureFixture) -> None:
+    copy = _died(run, tmp_path, "checkpoints/ppo_640_steps")
+    stale = [_stale(copy / "checkpoints", "ppo_768_steps.zip", unit=True), _stale(copy, "best_model.zip", unit=True),
+             _stale(copy, "config.json", unit=False)]
+
+    def killed(self, *args) -> bool:  # noqa: ANN001, ANN002
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(callbacks.EpisodeLog, "_on_step", killed)  # killed at its first step: it has begun
+    with caplog.at_level(logging.WARNING, logger="armstrike.io"):
+        assert (main([*RESUME, str(copy)]) if resume else _train(copy, "--overwrite")) == 130
+    assert not any(p.exists() for p in stale)
+    lines = [r.getMessage() for r in caplog.records if r.name == "armstrike.io"]
+    gone = 3 if resume else 2  # --overwrite deleted checkpoints/, its temporary with it
+    assert len(lines) == 1 and f"{copy}: removed {gone} temporaries that a killed writer left" in lines[0], lines

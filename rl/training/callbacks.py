@@ -127,8 +127,24 @@ class KeptEval(EvalCallback):
     step it resumes at; ``evaluations.npz`` is cut back to them at once) and its best mean reward,
     so that neither the curve nor ``best_model.zip`` forgets the part before the resume.
 
+    Each evaluation's ``evaluations.npz`` (which SB3 writes in place) is written to a temporary
+    file and renamed into place once the evaluation's best model is written too: a kill or a full
+    disk leaves the file of the evaluation before, whole, and no evaluation recorded whose new best
+    model is missing (a resume would not write it again).
+
     Args: those of ``EvalCallback``; ``log_path`` is the run folder.
     """
+
+    def _on_step(self) -> bool:
+        if self.log_path is None or not (self.eval_freq > 0 and self.n_calls % self.eval_freq == 0):
+            return super()._on_step()
+        own = self.log_path  # EvalCallback's LOG_PATH/evaluations, to which np.savez adds .npz
+        with atomic_path(Path(own).with_suffix(".npz")) as tmp:
+            self.log_path = str(tmp.with_suffix(""))
+            try:
+                return super()._on_step()
+            finally:
+                self.log_path = own
 
     def _init_callback(self) -> None:
         super()._init_callback()

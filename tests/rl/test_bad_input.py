@@ -15,6 +15,7 @@ import zipfile
 from dataclasses import asdict
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from armstrike import UserError, atomic_path, write_json
@@ -291,12 +292,15 @@ def test_the_trap_is_real_allow_pickle_runs_it(tmp_path: Path) -> None:
 
 
 FULL_DISK = [
-    # rl train: a disk that fills while it logs an episode or records its config (a traceback before); the
-    # checkpoint at 128 is whole, and the run goes on from it
+    # rl train: a disk that fills while it logs an episode, records its config or its evaluations (a traceback
+    # before; SB3 wrote evaluations.npz in place, and a resume could not read it); the checkpoint at 128 is whole,
+    # and the run goes on from it
     ("episodes.csv", "MB free) to write episodes.csv: its checkpoints are whole; free some space, then go on with "
                      "`python -m rl train --resume {run}`"),
     ("config.json", "MB free) to write config.json: its checkpoints are whole; free some space, then go on with "
                     "`python -m rl train --resume {run}`"),
+    ("evaluations.npz", "MB free) to write evaluations.npz: its checkpoints are whole; free some space, then go on "
+                        "with `python -m rl train --resume {run}`"),
 ]
 
 
@@ -326,6 +330,16 @@ def _fill_the_disk(what: str, monkeypatch: pytest.MonkeyPatch) -> None:
             self._file = Filling(self)
 
         monkeypatch.setattr(callbacks.EpisodeLog, "_on_training_start", opened)
+    elif what == "evaluations.npz":
+        savez = np.savez
+
+        def evaluations(file: str, **arrays: object) -> None:
+            if len(arrays["timesteps"]) == 1:  # type: ignore[arg-type]
+                return savez(file, **arrays)
+            Path(f"{file}.npz").write_bytes(b"PK\x03\x04")  # the start of the zip
+            raise full()
+
+        monkeypatch.setattr(np, "savez", evaluations)
     else:
         calls: list[Path] = []
 
@@ -358,4 +372,6 @@ def test_a_full_disk_is_one_line_and_the_run_resumes(what: str, fragment: str, t
     assert header == "timestep,reward,success,length" and all(row.count(",") == 3 for row in rows), rows
     steps = [int(row.split(",")[0]) for row in rows]
     assert steps == sorted(steps)  # the unfinished row cut, none twice
+    evaluated = np.load(run / "evaluations.npz")["timesteps"].tolist()  # whole, none twice
+    assert evaluated == ([128] if what == "evaluations.npz" else sorted(set(evaluated))) and evaluated[-1] >= 128
     assert not [p for p in run.rglob(".*")]  # no temporary left (nor the lock)

@@ -145,6 +145,8 @@ def test_a_best_model_is_written_as_a_unit_and_a_full_disk_keeps_the_one_before(
     assert meta["num_timesteps"] == _zip_steps(run / "best_model.zip") == 128
     assert meta["obs_normalization"] is not None  # the VecNormalize statistics are in the unit
     assert not [p.name for p in run.iterdir() if p.name.startswith(".best_model")]  # no temporary left
+    # nor the evaluation at 256 recorded without its best model: a resume would take it for the best
+    assert np.load(run / "evaluations.npz")["timesteps"].tolist() == [128]
     monkeypatch.undo()
     assert main([*RESUME, str(run)]) == 0
 

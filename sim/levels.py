@@ -218,13 +218,6 @@ class RollingScene(AimScene):
         raise ValueError(f"no rolling path of {self.keep_s} s fits the region in {self.max_draws} draws: "
                          "widen region_x_range_m / region_y_half_m or lower speed_range_mps")
 
-    def stage(self, world: World, draw: SceneDraw) -> None:
-        """As every level's, with the ball's stale contact points dropped before it rolls (so
-        that a seed's episode does not depend on the one before)."""
-        world.reset_ball(draw.ball_xyz)
-        world.forget_contacts("ball")
-        super().stage(world, draw)
-
     def in_region(self, xyz: np.ndarray) -> bool:
         """Whether the ball's centre ``xyz`` lies in the rolling region."""
         x0, x1 = self.region_x_range_m

@@ -40,7 +40,8 @@ class World:
         gui: open PyBullet's GUI instead of a headless DIRECT client.
 
     The world is deterministic: the same sequence of calls gives the same
-    states, bit for bit.
+    states, bit for bit; and a restored snapshot goes on as a fresh world in that state
+    would, whatever the world simulated before (:meth:`restore_state`).
     """
 
     def __init__(self, scene: SceneConfig | None = None, gui: bool = False) -> None:
@@ -49,13 +50,22 @@ class World:
             self.client = BulletClient(connection_mode=pb.GUI if gui else pb.DIRECT)
         self.bodies: dict[str, int] = {}
         self._body_class: dict[int, int] = {}
+        self._moving: list[str] = []  # bodies with a link of some mass: the arm, the ball
+        self._contactless: dict[int, bool] = {}  # each snapshot's: taken with no contact point
         self._lut: np.ndarray | None = None
         self._build()
 
     # ------------------------------------------------------------------ building
     def _build(self) -> None:
         c, s = self.client, self.scene
-        c.resetSimulation()
+        # The simple broadphase holds exactly the pairs whose boxes overlap at this step. The
+        # default (a tree) drops a pair whose boxes have parted only when its round-robin
+        # clean-up reaches it, some steps later, how many depending on everything the world
+        # simulated before (a restored snapshot does not reset it); the stale ball-bat pair
+        # joins the ball's and the arm's simulation islands, whose solvers stop each at its own
+        # residual, so an episode's floats depended on the episodes before it. Its 65,536 proxy
+        # slots cost 6 MiB a world.
+        c.resetSimulation(flags=pb.RESET_USE_SIMPLE_BROADPHASE)
         c.setGravity(0.0, 0.0, s.physics.gravity)
         c.setPhysicsEngineParameter(
             fixedTimeStep=s.physics.time_step,
@@ -82,6 +92,9 @@ class World:
         self.bodies[name] = body
         self._body_class[body] = CLASS_IDS[class_name]
         self._lut = None
+        c = self.client
+        if any(c.getDynamicsInfo(body, link)[0] > 0 for link in range(-1, c.getNumJoints(body))):
+            self._moving.append(name)
         return body
 
     def _add_arm(self) -> None:
@@ -332,33 +345,40 @@ class World:
             self.client.stepSimulation()
 
     def forget_contacts(self, name: str) -> None:
-        """Drop the contact points Bullet keeps for body ``name`` (its persistent manifolds).
+        """Drop body ``name``'s broadphase pairs, and with them the contact points Bullet keeps
+        for it (persistent manifolds, with their cached impulses), as in a fresh world.
 
-        A restored snapshot does not clear them: a teleported body keeps the last episode's
-        stale points, with their cached impulses, for its next step. A ball at rest does not
-        feel them; a rolling, spinning one does, and its first steps would depend on the
-        episode before. Call after placing the body, before giving it a velocity (its pairs are
-        enabled again after, so it suits a body with no collision filter of its own: the ball)."""
-        c, body = self.client, self.bodies[name]
-        pairs = [(other, link) for other in (c.getBodyUniqueId(i) for i in range(c.getNumBodies()))
-                 if other != body for link in range(-1, c.getNumJoints(other))]
-        for other, link in pairs:
-            c.setCollisionFilterPair(body, other, -1, link, 0)
-        c.performCollisionDetection()
-        for other, link in pairs:
-            c.setCollisionFilterPair(body, other, -1, link, 1)
+        PyBullet rebuilds a body's broadphase proxies when a collision filter of it changes; a
+        rule for its base against itself filters nothing. The simple broadphase gives each
+        proxy its old slot back: the ids, and the order of pairs and solver rows, stay a fresh
+        world's."""
+        body = self.bodies[name]
+        self.client.setCollisionFilterPair(body, body, -1, -1, 1)
 
     def save_state(self) -> int:
         """Snapshot the whole simulation in memory; returns an id for :meth:`restore_state`."""
-        return self.client.saveState()
+        state_id = self.client.saveState()
+        self._contactless[state_id] = not self.client.getContactPoints()
+        return state_id
 
     def restore_state(self, state_id: int) -> None:
-        """Return to a snapshot taken by :meth:`save_state`."""
+        """Return to a snapshot taken by :meth:`save_state`, as a fresh world in that state.
+
+        PyBullet's restoreState sets poses, velocities and joints, and the contact points from
+        a snapshot that holds some. From one that holds none (taken before any step, as the
+        env's and datagen's are) it would leave the points of the steps since, with their
+        cached impulses; so then every body that moves (the arm, the ball) forgets its contacts
+        (:meth:`forget_contacts`). Every pair has a moving body in it (static bodies do not
+        pair), so the world holds no pair and no contact point, as a fresh one."""
         self.client.restoreState(stateId=state_id)
+        if self._contactless.get(state_id, False):
+            for name in self._moving:
+                self.forget_contacts(name)
 
     def remove_state(self, state_id: int) -> None:
         """Free a snapshot."""
         self.client.removeState(state_id)
+        self._contactless.pop(state_id, None)
 
     # ------------------------------------------------------------------ getters
     def joint_angles(self) -> np.ndarray:

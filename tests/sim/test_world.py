@@ -104,6 +104,17 @@ def test_save_and_restore_state_replays_exactly() -> None:
         np.testing.assert_array_equal(w.position("ball"), after[1])
 
 
+def test_a_snapshot_taken_before_any_step_restores_a_world_without_contacts() -> None:
+    with World() as w:
+        start = w.save_state()
+        w.step(5)
+        assert w.client.getContactPoints()  # the ball on the table
+        w.restore_state(start)  # PyBullet alone kept that point, with its impulse, for the next step
+        assert w.client.getContactPoints() == ()
+        w.step(5)
+        assert w.in_contact("ball", "table")
+
+
 def test_position_control_reaches_a_target_and_respects_velocity_limits() -> None:
     with World() as w:
         target = inverse(np.array([0.6, 0.05, 0.05])).q_rad

@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import cv2
@@ -50,6 +52,35 @@ def _episodes(root: Path) -> list[dict]:
 def test_same_bytes_whatever_the_worker_count(seq_dataset: Path, tmp_path: Path) -> None:
     render_sequences(SEQ, tmp_path / "two", workers=2)
     assert_same_tree(seq_dataset, tmp_path / "two")
+
+
+HISTORY = SequenceJob(episodes=2, seed=36, resolution=32, shard_size=1)
+"""Episode 1's strike came out otherwise (its ball 1.6 mm apart in the end) after episode 0 in
+the same world than in a fresh one, while Bullet's broadphase kept stale pairs."""
+HISTORY_ARGS = ["--episodes", "2", "--seed", "36", "--resolution", "32", "--shard-size", "1", "--workers", "1"]
+
+
+def test_same_bytes_whatever_the_process_rendered_before(tmp_path: Path) -> None:
+    # One worker renders episode 1 after episode 0 (and after this process's other renders),
+    # each of two workers renders one episode in a fresh world.
+    render_sequences(HISTORY, tmp_path / "one", workers=1)
+    render_sequences(HISTORY, tmp_path / "two", workers=2)
+    assert_same_tree(tmp_path / "one", tmp_path / "two")
+
+
+def test_a_resume_in_a_fresh_process_gives_the_uninterrupted_bytes(tmp_path: Path) -> None:
+    whole, resumed = tmp_path / "whole", tmp_path / "resumed"
+    cmd = [sys.executable, "-m", "datagen", "render-seq", *HISTORY_ARGS, "--out"]
+    subprocess.run([*cmd, str(whole)], check=True, capture_output=True)
+    shutil.copytree(whole, resumed)
+    # As a kill in episode 1 leaves it: its shard half-written, the manifest incomplete.
+    (resumed / "shards" / "00001").rename(resumed / "shards" / "00001.partial")
+    (resumed / "shards" / "00001.partial" / "000001_0003.rgb.png").write_bytes(b"junk")
+    doc = json.loads((resumed / "dataset.json").read_text())
+    doc.update(status="incomplete", shards=[], frames=None, outcomes=None)
+    (resumed / "dataset.json").write_text(json.dumps(doc))
+    subprocess.run([*cmd, str(resumed)], check=True, capture_output=True)  # episode 1 alone, in a new world
+    assert_same_tree(whole, resumed)
 
 
 def test_the_compositor_writes_tinyrenderers_bytes(seq_dataset: Path, tmp_path: Path,

@@ -9,6 +9,8 @@ import pytest
 import rl
 from rl import ENV_IDS, BucketStrikeEnv, EnvConfig, ScriptedStriker
 from rl.env.observation import PAPER_LAYOUT
+from rl.policies.aim_striker import LandingModel
+from rl.policies.baselines import scripted_for
 from sim.robot import RobotConfig
 from tests.rl.conftest import colour_detector
 
@@ -51,6 +53,39 @@ def test_seeded_episodes_replay_identically(env_id: str) -> None:
     a, b = _rollout(env_id, 7), _rollout(env_id, 7)
     assert np.array_equal(a, b)
     assert not np.array_equal(a, _rollout(env_id, 8))
+
+
+def _striker_episode(env: gym.Env, level: str, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every observation and reward of the level's scripted striker's episode from ``seed``."""
+    policy = (ScriptedStriker.for_env(env) if level == "paper" else
+              scripted_for(level)[0].for_env(env, LandingModel.load()))
+    obs, _ = env.reset(seed=seed)
+    observations, rewards = [obs], []
+    for _ in range(env.unwrapped.config.max_steps):
+        obs, reward, term, trunc, _ = env.step(policy.predict(obs)[0])
+        observations.append(obs)
+        rewards.append(reward)
+        if term or trunc:
+            break
+    return np.array(observations), np.array(rewards)
+
+
+@pytest.mark.parametrize(("env_id", "level"), [("BucketStrike-Oracle-v0", "paper"), ("BucketStrikeAim-Oracle-v0", "aim"),
+                                               ("BucketStrikeRolling-Oracle-v0", "rolling"),
+                                               ("BucketStrikeObstacles-Oracle-v0", "obstacles")])
+def test_an_episode_depends_on_its_seed_and_not_on_the_episodes_the_env_ran_before(env_id: str, level: str) -> None:
+    # Seeds 7 and 8 of aim and 8 of rolling came out otherwise after other episodes (rewards
+    # about 1e-14 apart, positions more), while Bullet's broadphase kept stale pairs.
+    seeds = [6, 7, 8]
+    alone = {}
+    for seed in seeds:
+        with gym.make(env_id) as env:
+            alone[seed] = _striker_episode(env, level, seed)
+    with gym.make(env_id) as env:
+        for seed in [*seeds, *reversed(seeds)]:  # each after the others, 8 after itself
+            observations, rewards = _striker_episode(env, level, seed)
+            np.testing.assert_array_equal(observations, alone[seed][0], err_msg=f"seed {seed}")
+            np.testing.assert_array_equal(rewards, alone[seed][1], err_msg=f"seed {seed}")
 
 
 def test_reset_draws_the_ball_start_in_the_requested_range() -> None:

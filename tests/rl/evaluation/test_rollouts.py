@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -9,6 +10,7 @@ from rl import BucketStrikeEnv, EnvConfig, ScriptedStriker
 from rl.evaluation.evaluate import summarise
 from rl.evaluation.rollouts import run_episodes, wilson_interval
 from rl.perception.config import PerceptionConfig
+from rl.policies.aim_striker import AimStriker, LandingModel
 from tests.rl.conftest import CountingDetector, colour_detector, vec_env
 
 
@@ -44,6 +46,19 @@ def test_run_episodes_is_paired_and_counts_every_episode() -> None:
     s = summarise(a)
     assert s["episodes"] == 7 and s["success_rate"] == 1.0 and s["contact_rate"] == 1.0
     assert s["ci_low"] < 1.0 == s["ci_high"]
+
+
+def test_every_episode_of_an_evaluation_is_the_same_whatever_the_number_of_envs() -> None:
+    # With one env episode 4 followed episodes 0-3, with two it followed 0 and 2; it ended
+    # 2e-17 m apart while Bullet's broadphase kept stale pairs.
+    with gym.make("BucketStrikeAim-Oracle-v0") as env:
+        striker = AimStriker.for_env(env, LandingModel.load())
+    runs = []
+    for n_envs in (1, 2):
+        venv = vec_env("BucketStrikeAim-Oracle-v0", n_envs, seed=0, vec="dummy")
+        runs.append(run_episodes(venv, striker, 5, seed=0))
+        venv.close()
+    assert runs[0] == runs[1]  # every field, floats to the bit
 
 
 @pytest.mark.slow

@@ -51,9 +51,10 @@ VecKind = Literal["pool", "subproc", "dummy"]
 MAX_N_ENVS = 1000
 """The most envs one command makes: PyBullet holds at most 1024 worlds in one process, and
 ``--vec dummy`` puts every env there (beside an eval env)."""
-ENV_MEMORY_MIB = 32
-"""Memory one env takes at least, MiB (its PyBullet world and env: 14 to 28 MiB measured in
-one process, oracle mode); ``--n-envs`` is bounded by the memory available over this too."""
+ENV_MEMORY_MIB = 40
+"""Memory one env takes at least, MiB (its PyBullet world and env: 35 MiB measured in one
+process, oracle mode, 6 of them the simple broadphase's proxy slots: :class:`sim.World`);
+``--n-envs`` is bounded by the memory available over this too."""
 
 
 def check_n_envs(n_envs: int, option: str = "--n-envs") -> int:

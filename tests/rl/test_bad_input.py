@@ -161,8 +161,8 @@ def test_a_resumed_config_with_a_bad_value_is_one_line(tmp_path: Path, capsys: p
 
 
 @pytest.mark.parametrize(("free_mib", "n_envs", "fragment"), [
-    (3200, 101, "--n-envs 101: must be at most 100; a command makes at most 1000 envs, and 32 MiB of memory each "
-                "(3200 MiB available here)"),
+    (3200, 81, "--n-envs 81: must be at most 80; a command makes at most 1000 envs, and 40 MiB of memory each "
+               "(3200 MiB available here)"),
     (None, 1001, "--n-envs 1001: must be at most 1000; a command makes at most 1000 envs"),
     (10**7, 1001, "--n-envs 1001: must be at most 1000;"),
 ], ids=["the memory's bound", "no memory figure: the cap", "memory to spare: the cap"])

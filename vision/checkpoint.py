@@ -2,13 +2,20 @@
 
 A checkpoint folder holds ``model.safetensors`` and ``detector.json`` (classes,
 input size, normalisation, camera model, ball radius and plane heights, the
-training config and the training set's manifest hash). A training run's
-``last/`` also holds ``train_state.safetensors`` (optimizer tensors, RNG state)
-and ``train_state.json``. Nothing is ever unpickled.
+training config and the training set's manifest hash, and the weights file's SHA-256,
+``weights_sha256``), written as a unit. A training run's ``last/`` also holds
+``train_state.safetensors`` (optimizer tensors, RNG state) and ``train_state.json``.
+Nothing is ever unpickled.
+
+Weights are checked, not labelled (:mod:`vision.hashing`): :func:`load_model_state` and
+:func:`load_matching_state` hash the bytes they read and refuse weights that are not the
+ones ``detector.json`` was saved with, in one line. A checkpoint saved before checkpoints
+recorded the hash loads unchecked.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 import shutil
 from pathlib import Path
@@ -16,8 +23,17 @@ from typing import Any
 
 import torch
 
-from armstrike import UserError, atomic_path, check_at_least, check_range, read_json, write_json
+from armstrike import (
+    UserError,
+    atomic_files,
+    atomic_path,
+    check_at_least,
+    check_range,
+    read_json,
+    write_json,
+)
 from vision.config import ENCODERS
+from vision.hashing import CONFIG_NAME, HASH_KEY, WEIGHTS_NAME, check_weights
 
 __all__ = [
     "CHECKPOINT_FORMAT",
@@ -34,13 +50,12 @@ __all__ = [
 
 CHECKPOINT_FORMAT = "armstrike-detector"
 CHECKPOINT_VERSION = 1
-CONFIG_NAME = "detector.json"
-WEIGHTS_NAME = "model.safetensors"
 GEOMETRY_FIELDS = ("ball_radius_m", "ball_centre_z_world", "bucket_rim_z_world", "bucket_outer_half_extent_m",
                    "bucket_height_m")
 """The scene's figures the detector's geometry reads from ``detector.json`` (metres, world)."""
 _POSITIVE = ("ball_radius_m", "bucket_outer_half_extent_m", "bucket_height_m")
 _REWRITE = "train or copy the checkpoint again (python -m vision train)"
+_HEX = frozenset("0123456789abcdef")
 
 
 def _write_json(path: Path, obj: Any) -> None:
@@ -66,21 +81,47 @@ def _load_tensors(path: Path) -> dict[str, torch.Tensor]:
         raise UserError(f"{path}: not a readable safetensors file ({exc})") from exc
 
 
+def _read_weights(folder: Path) -> tuple[dict[str, torch.Tensor], str]:
+    """The tensors of ``folder``'s weights file and the SHA-256 of the bytes they came from,
+    checked against ``detector.json``'s (the file is read once: what is hashed is what loads)."""
+    from safetensors import SafetensorError
+    from safetensors.torch import load
+
+    path = folder / WEIGHTS_NAME
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError as exc:
+        raise UserError(f"{path}: missing") from exc
+    except OSError as exc:
+        raise UserError(f"{path}: cannot read the weights ({exc.strerror})") from exc
+    digest = check_weights(folder, hashlib.sha256(data).hexdigest())
+    try:
+        return load(data), digest
+    except (SafetensorError, ValueError) as exc:
+        raise UserError(f"{path}: not a readable safetensors file ({exc})") from exc
+
+
 def save_checkpoint(folder: Path, model: torch.nn.Module, config: dict[str, Any]) -> Path:
-    """Write ``model``'s weights and ``config`` into ``folder`` (created); returns it."""
+    """Write ``model``'s weights and ``config`` (with the weights' SHA-256) into ``folder``
+    (created) as a unit, ``detector.json`` last; returns ``folder``."""
+    from safetensors.torch import save
+
     folder.mkdir(parents=True, exist_ok=True)
-    _save_tensors(folder / WEIGHTS_NAME, model.state_dict())
-    doc = {"format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION, **config}
-    _write_json(folder / CONFIG_NAME, doc)
+    data = save({k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()})
+    doc = {**config, "format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION,
+           HASH_KEY: hashlib.sha256(data).hexdigest()}
+    with atomic_files(folder / WEIGHTS_NAME, folder / CONFIG_NAME) as tmp:
+        (tmp / WEIGHTS_NAME).write_bytes(data)
+        _write_json(tmp / CONFIG_NAME, doc)
     return folder
 
 
 def copy_checkpoint(src: Path, dst: Path) -> None:
-    """Copy the weights and config of checkpoint ``src`` to folder ``dst``."""
+    """Copy the weights and config of checkpoint ``src`` to folder ``dst``, as a unit."""
     dst.mkdir(parents=True, exist_ok=True)
-    for name in (WEIGHTS_NAME, CONFIG_NAME):
-        with atomic_path(dst / name) as tmp:
-            shutil.copyfile(src / name, tmp)
+    with atomic_files(dst / WEIGHTS_NAME, dst / CONFIG_NAME) as tmp:
+        for name in (WEIGHTS_NAME, CONFIG_NAME):
+            shutil.copyfile(src / name, tmp / name)
 
 
 def resolve_checkpoint(path: str | Path) -> Path:
@@ -125,7 +166,7 @@ def check_detector_config(doc: dict[str, Any], path: Path, require: bool = True)
     ``T_cam_world`` 4x4 of finite numbers, width and height of at least one pixel), the
     normalisation (three finite means, three positive standard deviations), the classes
     (a list of ``{"id", "name"}`` objects), the encoder depth (3 to 5) and the scene's figures (:data:`GEOMETRY_FIELDS`: finite; radius and
-    bucket sizes positive).
+    bucket sizes positive), and the weights' SHA-256 where it is recorded (64 hex digits).
 
     Args:
         doc: the parsed file.
@@ -185,17 +226,27 @@ def check_detector_config(doc: dict[str, Any], path: Path, require: bool = True)
     for key in GEOMETRY_FIELDS:
         if present(key):
             check_range(f"{path}: {key}", doc[key], 0.0 if key in _POSITIVE else None, low_open=True, hint=_REWRITE)
+    digest = doc.get(HASH_KEY)
+    if digest is not None and not (isinstance(digest, str) and len(digest) == 64 and set(digest) <= _HEX):
+        raise UserError(f"{path}: {HASH_KEY} {_short(digest)}: not a SHA-256 (64 lowercase hex digits); {_REWRITE}")
 
 
-def load_model_state(folder: Path, model: torch.nn.Module) -> None:
-    """Load ``folder/model.safetensors`` into ``model`` (strict: names and shapes must match)."""
+def load_model_state(folder: Path, model: torch.nn.Module) -> str:
+    """Load ``folder/model.safetensors`` into ``model`` (strict: names and shapes must match),
+    its bytes checked against ``detector.json``'s hash; returns their hex SHA-256.
+
+    Raises:
+        UserError: the file is missing, unreadable, not the weights the checkpoint was saved
+            with, or not of the network.
+    """
     path = folder / WEIGHTS_NAME
-    state = _load_tensors(path)
+    state, digest = _read_weights(folder)
     try:
         model.load_state_dict(state, strict=True)
     except RuntimeError as exc:
         first = str(exc).splitlines()[0]
         raise UserError(f"{path}: weights do not fit the network its config describes ({first})") from exc
+    return digest
 
 
 def load_matching_state(folder: Path, model: torch.nn.Module) -> tuple[int, int]:
@@ -203,8 +254,8 @@ def load_matching_state(folder: Path, model: torch.nn.Module) -> tuple[int, int]
     (a shallower network from the full one: its encoder's stages), and the first classes of an
     output layer that has more of them (a network with the obstacle class from one without:
     the segmentation head's rows of the shared classes; the new rows keep their initialisation);
-    returns (loaded, model's)."""
-    state = _load_tensors(folder / WEIGHTS_NAME)
+    returns (loaded, model's). The file is checked as :func:`load_model_state` checks it."""
+    state, _ = _read_weights(folder)
     own = model.state_dict()
     match = {k: v for k, v in state.items() if k in own and own[k].shape == v.shape}
     for k, v in state.items():

@@ -60,6 +60,9 @@ class Detector:
         self.tracker_noise: dict[str, float] | None = None
         """The tracker's measurement noise fitted to this network (the checkpoint's
         ``tracker.json``, ``python -m vision fit-tracker``), or None: the true masks' defaults."""
+        self.weights_sha256: str | None = None
+        """The hex SHA-256 of the weights file :meth:`load` read (checked against the checkpoint's
+        ``detector.json``), which every other runtime's network is tied to; None: not loaded from a file."""
         self.backend = backend if network is not None else "torch"
         """The network's runtime, one of :data:`vision.runtime.RUNTIMES`."""
         self.config = config
@@ -123,7 +126,7 @@ class Detector:
         widths = config.get("decoder_channels")
         model = build_model(config.get("arch", "unet"), config.get("encoder", "resnet18"), len(names),
                             int(config.get("encoder_depth", 5)), tuple(widths) if widths is not None else None)
-        load_model_state(folder, model)
+        digest = load_model_state(folder, model)  # the bytes loaded, checked against detector.json's hash
         model = model.to(dev).eval().to(memory_format=torch.channels_last)
         for p in model.parameters():
             p.requires_grad_(False)
@@ -142,6 +145,7 @@ class Detector:
         else:
             raise UserError(f"unknown detector backend {backend!r}: use one of {', '.join(RUNTIMES)}")
         det.tracker_noise = read_tracker_noise(folder) if tracker_noise else None
+        det.weights_sha256 = digest
         return det
 
     def use_for_windows(self, other: Detector) -> Detector:

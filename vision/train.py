@@ -44,7 +44,8 @@ from vision.checkpoint import (
 )
 from vision.config import TrainArgs
 from vision.data import BASE_CLASS_NAMES, CLASS_NAMES, DatasetIndex, load_arrays, read_dataset
-from vision.epoch import go_on, save_epoch, write_history
+from vision.epoch import LAST_FILES, go_on, save_epoch, write_history
+from vision.hashing import checkpoint_weights_sha256
 from vision.losses import DiceFocalLoss
 from vision.metrics import IoUAccumulator
 from vision.model import (
@@ -274,6 +275,10 @@ def train(args: TrainArgs) -> dict[str, Any]:
     if args.init is not None and resume is None:  # read before the run folder is made
         init = resolve_checkpoint(args.init)
         init_config = read_detector_config(init)
+    if init is not None:  # its weights checked before the folder is made (and again as they load)
+        checkpoint_weights_sha256(init)
+    elif resume is not None and (out / "last" / LAST_FILES[-1]).is_file():  # a whole last/'s, before the data is read
+        checkpoint_weights_sha256(out / "last")
     # one run writes a run folder at a time (refused before reading data); a full disk is one line
     with output_lock(out), disk_full_is_one_line(out, lambda: go_on(out)):
         if resume is None and _check_out(args):  # checked again, now that the folder is this process's

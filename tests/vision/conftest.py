@@ -7,6 +7,8 @@ vision reads it through its files only, as it must.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 import subprocess
 import sys
@@ -27,6 +29,16 @@ def render(out: Path, frames: int = TINY_FRAMES, seed: int = 7, resolution: int 
     result = subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
     assert result.returncode == 0, result.stderr[-2000:]
     return out
+
+
+def rehash(folder: Path) -> Path:
+    """Record the hash of checkpoint ``folder``'s ``model.safetensors``, as rewritten by a test,
+    in its ``detector.json``: a checkpoint saved with those weights (other weights, not
+    tampered ones); returns ``folder``."""
+    doc = json.loads((folder / "detector.json").read_text())
+    doc["weights_sha256"] = hashlib.sha256((folder / "model.safetensors").read_bytes()).hexdigest()
+    (folder / "detector.json").write_text(json.dumps(doc))
+    return folder
 
 
 @pytest.fixture(scope="session")

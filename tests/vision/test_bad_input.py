@@ -128,6 +128,9 @@ def test_a_tracker_json_out_of_range_is_refused_on_load(fields, message, tmp_pat
     ({"classes": "background,table,arm,ball,bucket"},
      "classes 'background,table,arm,ball,bucket': must be a list of {\"id\": N, \"name\": NAME} objects"),
     ({"classes": [{"id": 0, "name": 7}]}, "classes [{'id': 0, 'name': 7}]: must be a list of"),
+    ({"weights_sha256": "abc"}, "weights_sha256 'abc': not a SHA-256 (64 lowercase hex digits)"),
+    ({"weights_sha256": "A" * 64}, "weights_sha256 'AAAA"),
+    ({"weights_sha256": 7}, "weights_sha256 7: not a SHA-256"),
 ])
 def test_a_detector_json_out_of_range_is_refused_on_load(change, message, tmp_path: Path) -> None:
     doc = {"format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION} | change

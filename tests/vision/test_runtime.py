@@ -100,8 +100,11 @@ def test_an_int8_network_of_other_weights_is_refused(tiny_run: Path, tiny_datase
                  "--data", str(tiny_dataset), "--calibration-frames", "4", "--max-frames", "4"]) == 0
     from safetensors.torch import load_file, save_file
 
+    from tests.vision.conftest import rehash
+
     weights = run / "best" / "model.safetensors"
     save_file({k: -v for k, v in load_file(weights).items()}, weights)  # other weights: negated
+    rehash(run / "best")  # the checkpoint trained again
     with pytest.raises(UserError, match="quantised from other weights"):
         Detector.load(run, device="cpu", backend="openvino-int8")
     assert "openvino-int8" not in candidates(run / "best")[0]
@@ -221,6 +224,7 @@ def test_an_onnxruntime_int8_network_missing_or_of_other_weights_is_refused(tiny
                                                                             tmp_path: Path) -> None:
     from safetensors.torch import load_file, save_file
 
+    from tests.vision.conftest import rehash
     from vision.detector import Detector
     from vision.runtime import candidates
 
@@ -234,6 +238,7 @@ def test_an_onnxruntime_int8_network_missing_or_of_other_weights_is_refused(tiny
     assert "onnxruntime-int8" in candidates(run / "best")[0]
     weights = run / "best" / "model.safetensors"
     save_file({k: -v for k, v in load_file(weights).items()}, weights)  # other weights: negated
+    rehash(run / "best")  # the checkpoint trained again
     with pytest.raises(UserError, match="quantised from other weights.*python -m vision quantize"):
         Detector.load(run, device="cpu", backend="onnxruntime-int8")
     names, why = candidates(run / "best")

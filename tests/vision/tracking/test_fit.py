@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from armstrike import UserError
+from tests.vision.conftest import rehash
 from vision.tracking.fit import fit_noise
 from vision.tracking.noise import TRACKER_NOISE_FORMAT, read_tracker_noise
 from vision.tracking.types import TrackerConfig
@@ -69,7 +70,7 @@ def _blind_checkpoint(ckpt: Path, out: Path) -> Path:
     bias[0] = 10.0  # class 0: background
     weights[b_key] = bias
     save_file(weights, out / "model.safetensors")
-    return out
+    return rehash(out)
 
 
 @pytest.mark.slow

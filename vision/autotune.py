@@ -29,8 +29,8 @@ import torch
 from armstrike import atomic_write, cpu_model
 from vision.checkpoint import read_detector_config, resolve_checkpoint
 from vision.detector import Detector
+from vision.hashing import checkpoint_weights_sha256
 from vision.model import pick_device
-from vision.onnx_backend import WEIGHTS_NAME, weights_sha256
 from vision.openvino_backend import read_int8_record
 from vision.runtime import candidates
 
@@ -118,7 +118,8 @@ def pick_runtime(checkpoint: str | Path, input_hw: tuple[int, int] | None = None
     if pick_device(device).type != "cpu":
         return Pick("torch", {}, f"runtime auto: torch ({pick_device(device)}: no measurement on a GPU)")
     folder = resolve_checkpoint(checkpoint)
-    names, unusable = candidates(folder)
+    digest = checkpoint_weights_sha256(folder)  # a cached decision loads no network: its weights are checked here
+    names, unusable = candidates(folder, digest)
     saved_threads = torch.get_num_threads()
     torch.set_num_threads(threads)
     try:
@@ -127,7 +128,7 @@ def pick_runtime(checkpoint: str | Path, input_hw: tuple[int, int] | None = None
         hw = (fh, fw) if input_hw is None else tuple(int(s) for s in input_hw)
         windows = hw != (fh, fw)
         key = {"cpu": cpu_model(), "aten": os.environ.get("ATEN_CPU_CAPABILITY", ""),
-               "onednn": os.environ.get("ONEDNN_MAX_CPU_ISA", ""), "weights": weights_sha256(folder / WEIGHTS_NAME),
+               "onednn": os.environ.get("ONEDNN_MAX_CPU_ISA", ""), "weights": digest,
                "int8": json.dumps(read_int8_record(folder), sort_keys=True), "input": [batch, *hw],
                "threads": threads, "candidates": names, "versions": _versions()}
         path = _cache_path(key)

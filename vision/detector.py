@@ -136,11 +136,12 @@ class Detector:
         elif backend in RUNTIMES:
             size = tuple(int(s) for s in config["input_size"])
             if backend == "onnxruntime":
-                net = load_onnx(folder, model.cpu(), size, threads)  # type: ignore[arg-type]
+                net = load_onnx(folder, model.cpu(), size, threads, digest)  # type: ignore[arg-type]
             elif backend == "onnxruntime-int8":
-                net = load_onnx_int8(folder, threads)
+                net = load_onnx_int8(folder, threads, digest)
             else:
-                net = load_openvino(folder, model.cpu(), size, threads, int8=backend == "openvino-int8")  # type: ignore[arg-type]
+                net = load_openvino(folder, model.cpu(), size, threads, backend == "openvino-int8",  # type: ignore[arg-type]
+                                    digest)
             det = cls(model, config, torch.device("cpu"), False, freeze, net, backend)
         else:
             raise UserError(f"unknown detector backend {backend!r}: use one of {', '.join(RUNTIMES)}")

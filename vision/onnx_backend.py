@@ -10,13 +10,18 @@ argmax, the ball probability, the geometry) is the same code for both backends, 
 masks differ only where the two runtimes' float rounding flips a near-tie
 (``tests/vision/test_onnx.py`` bounds that).
 
-An export knows its weights: :func:`export_onnx` records the SHA-256 of the
-``model.safetensors`` it came from in the ONNX model's metadata (``metadata_props``, key
-:data:`WEIGHTS_KEY`), and :func:`load_onnx` uses a ``model.onnx`` only when that hash is the
-weights' own; a file of other weights (however new), or one that does not load, is exported
-again, into the checkpoint folder or, when that is read-only, into the user's cache under
-the weights' hash (so two folders of the same weights share one file, and a folder's new
-weights never meet its old export).
+An export is tied to its weights by a record beside it that :func:`verified_onnx` writes
+after the export, ``model.onnx.json`` (:data:`RECORD_SUFFIX`): the SHA-256 of the
+``.onnx`` file's bytes and of the ``model.safetensors`` it came from. A ``model.onnx`` is
+used only when its bytes are the ones the record names and the record's weights are the
+checkpoint's (the hash :func:`vision.checkpoint.load_model_state` checked as it loaded
+them); any other file (another network's, one of older weights however new, one without a
+record, one that does not load) is exported again, into the checkpoint folder or, when that
+is read-only, into the user's cache under the weights' hash with its own record (so two
+folders of the same weights share one file, and a folder's new weights never meet its old
+export). The export also carries the hash in its own metadata (``metadata_props``, key
+:data:`WEIGHTS_KEY`), for a reader of a stray file; that label is never trusted, since any
+file can carry any label.
 
 onnxruntime is an optional dependency (the ``dev`` extra installs it); without it, asking
 for the backend is one clear error.
@@ -24,7 +29,7 @@ for the backend is one clear error.
 
 from __future__ import annotations
 
-import hashlib
+import json
 import logging
 import os
 import warnings
@@ -33,32 +38,24 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from armstrike import UserError, atomic_path
+from armstrike import UserError, atomic_files, atomic_path, write_json
+from vision.hashing import checkpoint_weights_sha256, file_sha256
 
-__all__ = ["ONNX_NAME", "WEIGHTS_KEY", "OnnxNetwork", "export_onnx", "load_onnx",
-           "verified_onnx", "weights_sha256"]
+__all__ = ["ONNX_NAME", "RECORD_SUFFIX", "WEIGHTS_KEY", "OnnxNetwork", "export_onnx", "load_onnx",
+           "verified_onnx"]
 
 log = logging.getLogger(__name__)
 ONNX_NAME = "model.onnx"
 """The exported network's file name inside a checkpoint folder."""
 OPSET = 17
-WEIGHTS_NAME = "model.safetensors"
 WEIGHTS_KEY = "armstrike.weights_sha256"
-"""The ONNX metadata key holding the hex SHA-256 of the weights file an export came from."""
+"""The ONNX metadata key holding the hex SHA-256 of the weights file an export came from
+(a label the file carries about itself: never trusted, :func:`verified_onnx` reads the record)."""
+RECORD_SUFFIX = ".json"
+"""Appended to an export's file name, the record that ties it to its weights (``model.onnx.json``)."""
+RECORD_FORMAT = "armstrike-onnx-export"
 _ORT_MISSING = ("the onnxruntime backend needs onnxruntime: pip install onnxruntime "
                 "(the dev extra has it), or use the torch backend")
-
-
-def weights_sha256(path: Path) -> str:
-    """Hex SHA-256 of a weights file's bytes (:class:`UserError` if it cannot be read)."""
-    digest = hashlib.sha256()
-    try:
-        with open(path, "rb") as fh:
-            for block in iter(lambda: fh.read(1 << 20), b""):
-                digest.update(block)
-    except OSError as exc:
-        raise UserError(f"{path}: cannot read the weights ({exc.strerror})") from exc
-    return digest.hexdigest()
 
 
 def export_onnx(model: torch.nn.Module, input_size: tuple[int, int], path: Path,
@@ -73,7 +70,7 @@ def export_onnx(model: torch.nn.Module, input_size: tuple[int, int], path: Path,
         input_size: ``(width, height)`` of its input, pixels.
         path: the ``.onnx`` file to write.
         weights_sha256: the hash of the weights file ``model`` was loaded from, recorded in
-            the file's metadata (:data:`WEIGHTS_KEY`); None records none.
+            the file's metadata (:data:`WEIGHTS_KEY`, a label only); None records none.
 
     Returns:
         ``path``.
@@ -130,7 +127,8 @@ class OnnxNetwork:
                             "exports the network again") from exc
         self.path = Path(path)
         self.weights_sha256: str | None = self.session.get_modelmeta().custom_metadata_map.get(WEIGHTS_KEY)
-        """The hash of the weights the file was exported from (None: an export that did not record it)."""
+        """The weights hash the file's metadata names (None: none): its label, not checked here;
+        :func:`verified_onnx` is what ties a file to weights."""
 
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
         """Logits ``(N, C, H, W)`` float32 of a normalised input ``(N, 3, H, W)``."""
@@ -142,33 +140,78 @@ def _cache_dir() -> Path:
     return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "armstrike" / "onnx"
 
 
-def verified_onnx(folder: Path, model: torch.nn.Module, input_size: tuple[int, int]) -> Path:
+def _record_path(path: Path) -> Path:
+    return path.with_name(path.name + RECORD_SUFFIX)
+
+
+def _tied(path: Path, digest: str) -> bool:
+    """Whether ``path`` is an export of the weights of hash ``digest``: its record names them and
+    the file's bytes are the ones the record names (a stale record of another file: no)."""
+    record = _record_path(path)
+    try:
+        doc = json.loads(record.read_text())
+    except (OSError, UnicodeDecodeError, ValueError):
+        doc = None
+    if not isinstance(doc, dict) or doc.get("format") != RECORD_FORMAT:
+        log.info("%s has no export record (%s): exporting the network again", path, record.name)
+        return False
+    if doc.get("weights_sha256") != digest:
+        log.warning("%s was exported from other weights (sha256 %s, the checkpoint's is %s): not using it",
+                    path, str(doc.get("weights_sha256"))[:12], digest[:12])
+        return False
+    try:
+        same = file_sha256(path) == doc.get("onnx_sha256")
+    except OSError as exc:
+        log.warning("%s cannot be read (%s): exporting the network again", path, exc.strerror)
+        return False
+    if not same:
+        log.warning("%s is not the file its record %s names (SHA-256 differs): not using it", path, record.name)
+    return same
+
+
+def _export_tied(model: torch.nn.Module, input_size: tuple[int, int], path: Path, digest: str) -> Path:
+    """Export ``model`` to ``path`` with its record (the file's hash and the weights'), as a unit:
+    the record is renamed into place after the file, so that it names the file beside it."""
+    record = _record_path(path)
+    try:
+        with atomic_files(path, record) as tmp:
+            export_onnx(model, input_size, tmp / path.name, digest)
+            write_json(tmp / record.name, {"format": RECORD_FORMAT, "onnx": path.name,
+                                           "onnx_sha256": file_sha256(tmp / path.name), "weights_sha256": digest,
+                                           "opset": OPSET}, indent=1)
+    except OSError as exc:
+        raise UserError(f"cannot write {path} ({exc.strerror}): make {path.parent} writable, "
+                        "or set XDG_CACHE_HOME") from exc
+    return path
+
+
+def verified_onnx(folder: Path, model: torch.nn.Module, input_size: tuple[int, int],
+                  weights_sha256: str | None = None) -> Path:
     """The path of an ONNX export of exactly the checkpoint's weights.
 
     Tries the folder's ``model.onnx``, then the user cache's copy for the weights' hash
-    (``$XDG_CACHE_HOME/armstrike/onnx/<sha256>.onnx``); returns the first whose recorded
-    weights hash is ``model.safetensors``' own. Otherwise (none, another network's, one that
-    does not load) exports ``model`` with the hash: into the folder, or into the cache when
-    the folder is read-only. ONNX Runtime and OpenVINO both read the file it names.
+    (``$XDG_CACHE_HOME/armstrike/onnx/<sha256>.onnx``); returns the first whose record
+    (``model.onnx.json``) names the weights and the file's own bytes. Otherwise (none,
+    another network's, one without a record, one that does not load) exports ``model`` and
+    records it: into the folder, or into the cache when the folder is read-only. ONNX Runtime
+    and OpenVINO both read the file it names.
 
     Args:
         folder: the checkpoint folder (``model.safetensors``).
         model: the network loaded from it (CPU), exported if need be.
         input_size: ``(width, height)`` of its input, pixels.
+        weights_sha256: the hash of the weights ``model`` was loaded from (what
+            :func:`vision.checkpoint.load_model_state` returns); None: the folder's weights
+            file's, hashed and checked here (:func:`vision.hashing.checkpoint_weights_sha256`).
 
     Raises:
         UserError: onnx is missing, or no export can be written.
     """
-    digest = weights_sha256(folder / WEIGHTS_NAME)
+    digest = weights_sha256 or checkpoint_weights_sha256(folder)
     cached = _cache_dir() / f"{digest[:32]}.onnx"
     for path in (folder / ONNX_NAME, cached):
-        if not path.is_file():
-            continue
-        recorded = _recorded_sha256(path)
-        if recorded == digest:
+        if path.is_file() and _tied(path, digest):
             return path
-        log.warning("%s was exported from other weights (sha256 %s, the checkpoint's is %s): not using it",
-                    path, (recorded or "not recorded")[:12], digest[:12])
     path = folder / ONNX_NAME
     if not os.access(folder, os.W_OK):
         path = cached
@@ -179,28 +222,11 @@ def verified_onnx(folder: Path, model: torch.nn.Module, input_size: tuple[int, i
             raise UserError(f"{folder} is read-only and the cache {path.parent} cannot be created "
                             f"({exc.strerror}): make one writable, or set XDG_CACHE_HOME") from exc
     log.info("exporting the network to %s", path)
-    try:
-        export_onnx(model, input_size, path, digest)
-    except OSError as exc:
-        raise UserError(f"cannot write {path} ({exc.strerror}): make {path.parent} writable, "
-                        "or set XDG_CACHE_HOME") from exc
-    return path
-
-
-def _recorded_sha256(path: Path) -> str | None:
-    """The weights hash an export records (None: none recorded, or a file onnx cannot read)."""
-    try:
-        import onnx
-
-        proto = onnx.load(str(path), load_external_data=False)
-    except Exception as exc:  # noqa: BLE001 - a damaged file is exported again
-        log.warning("%s does not load (%s); exporting the network again", path, exc)
-        return None
-    return next((p.value for p in proto.metadata_props if p.key == WEIGHTS_KEY), None)
+    return _export_tied(model, input_size, path, digest)
 
 
 def load_onnx(folder: Path, model: torch.nn.Module, input_size: tuple[int, int],
-              threads: int | None = None) -> OnnxNetwork:
+              threads: int | None = None, weights_sha256: str | None = None) -> OnnxNetwork:
     """The checkpoint's network under ONNX Runtime, from :func:`verified_onnx`'s export.
 
     Args:
@@ -208,15 +234,16 @@ def load_onnx(folder: Path, model: torch.nn.Module, input_size: tuple[int, int],
         model: the network loaded from it (CPU), exported if need be.
         input_size: ``(width, height)`` of its input, pixels.
         threads: as :class:`OnnxNetwork`'s.
+        weights_sha256: as :func:`verified_onnx`'s.
 
     Raises:
         UserError: onnxruntime is missing, or no export can be written.
     """
     _ort()
-    path = verified_onnx(folder, model, input_size)
+    digest = weights_sha256 or checkpoint_weights_sha256(folder)
+    path = verified_onnx(folder, model, input_size, digest)
     try:
         return OnnxNetwork(path, threads)
     except UserError as exc:  # a file onnx reads that onnxruntime does not: export it again
         log.warning("%s does not load (%s); exporting the network again", path, exc)
-        export_onnx(model, input_size, path, weights_sha256(folder / WEIGHTS_NAME))
-        return OnnxNetwork(path, threads)
+        return OnnxNetwork(_export_tied(model, input_size, path, digest), threads)

@@ -16,8 +16,10 @@ onnxruntime, which the runtime needs anyway.
 
 :func:`load_onnx_int8` reads the file with :class:`OnnxInt8Network`, the fp32 runtime's
 :class:`vision.onnx_backend.OnnxNetwork` (one intra-op thread where asked, as the other
-runtimes), and refuses a file quantised from other weights: the file records the weights'
-SHA-256 in its metadata, as the fp32 export does. On a CPU without VNNI, ONNX Runtime's
+runtimes), and refuses a file quantised from other weights: the file carries the weights'
+SHA-256 in its metadata, and the int8 record names the file's own SHA-256, which ties that
+label to it (:func:`vision.openvino_backend.int8_files_refusal`; a record written before
+records named the files: the label alone, as then). On a CPU without VNNI, ONNX Runtime's
 uint8 x int8 kernels may saturate where a VNNI CPU's do not: the gate's figures are those of
 the CPU named in the record.
 """
@@ -33,8 +35,9 @@ from typing import Any
 import numpy as np
 
 from armstrike import UserError
-from vision.onnx_backend import WEIGHTS_KEY, WEIGHTS_NAME, OnnxNetwork, weights_sha256
-from vision.openvino_backend import INT8_DIR
+from vision.hashing import WEIGHTS_NAME, checkpoint_weights_sha256
+from vision.onnx_backend import WEIGHTS_KEY, OnnxNetwork
+from vision.openvino_backend import INT8_DIR, int8_files_refusal
 
 __all__ = ["ORT_INT8", "ORT_INT8_NAME", "OnnxInt8Network", "load_onnx_int8", "quantize_qdq"]
 
@@ -79,23 +82,29 @@ class OnnxInt8Network(OnnxNetwork):
         return self.session.get_modelmeta().custom_metadata_map.get(WEIGHTS_KEY)
 
 
-def load_onnx_int8(folder: Path, threads: int | None = None) -> OnnxInt8Network:
+def load_onnx_int8(folder: Path, threads: int | None = None, weights_sha256: str | None = None) -> OnnxInt8Network:
     """The int8 network :func:`quantize_qdq` made for the checkpoint ``folder``
     (``folder/int8/model_qdq.onnx``), under ONNX Runtime.
 
     Args:
         folder: the checkpoint folder (``model.safetensors``, ``int8/``).
         threads: as :class:`OnnxInt8Network`'s.
+        weights_sha256: the hash of the checkpoint's weights as they were loaded (what
+            :func:`vision.checkpoint.load_model_state` returns); None: hashed and checked here.
 
     Raises:
-        UserError: onnxruntime is missing; no such file, one that does not load, or one
-            quantised from other weights (the fix: ``python -m vision quantize``).
+        UserError: onnxruntime is missing; no such file, one that does not load, one that is
+            not the file the int8 record names, or one quantised from other weights (the fix:
+            ``python -m vision quantize``).
     """
     path = Path(folder) / INT8_DIR / ORT_INT8_NAME
     if not path.is_file():
         raise UserError(f"{folder}: no {ORT_INT8} network ({INT8_DIR}/{ORT_INT8_NAME}): {_fix(folder)}")
+    refusal = int8_files_refusal(folder, (ORT_INT8_NAME,))
+    if refusal is not None:
+        raise UserError(f"{refusal}: {_fix(folder)}")
     net = OnnxInt8Network(path, threads)
-    if net.recorded_sha256 != weights_sha256(Path(folder) / WEIGHTS_NAME):
+    if net.recorded_sha256 != (weights_sha256 or checkpoint_weights_sha256(folder)):
         raise UserError(f"{path} was quantised from other weights than {Path(folder) / WEIGHTS_NAME}: {_fix(folder)}")
     return net
 

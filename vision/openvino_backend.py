@@ -11,10 +11,18 @@ network serves full frames and the tracker's windows of every batch size.
   :func:`quantize_int8` makes and :func:`save_int8` writes (``python -m vision quantize``): NNCF's post-training
   quantisation of that fp32 network, its activation ranges calibrated on frames of the
   level the detector was trained for. The folder also holds ``int8.json``, the gate
-  record: the weights' hash, the calibration set, and the ball's and the bucket's world
+  record: the weights' hash, the calibration set, the ball's and the bucket's world
   errors of fp32 and int8 on the detector benchmark's held-out frames
-  (:mod:`vision.runtime`). A folder written for other weights is refused. ONNX Runtime's
-  int8 network (:mod:`vision.onnx_int8`) is written into the same folder, as a unit.
+  (:mod:`vision.runtime`), and the SHA-256 of each of the folder's networks' files
+  (``files``). ONNX Runtime's int8 network (:mod:`vision.onnx_int8`) is written into the
+  same folder, as a unit.
+
+An int8 network is used only when its files are the ones the record names
+(:func:`int8_files_refusal`) and the weights' hash it carries (in ``model.xml``'s rt_info,
+``model_qdq.onnx``'s metadata) is the checkpoint's: a label alone can be carried by any
+file, the record ties it. A folder of other weights, or files swapped in, is refused
+(quantise again). A record written before records named the files is checked by the
+label alone, as it was then.
 
 openvino and nncf are optional dependencies (the ``dev`` extra installs them); without
 them, asking for the backend is one clear error.
@@ -34,10 +42,11 @@ import numpy as np
 import torch
 
 from armstrike import UserError, read_json, write_json
-from vision.onnx_backend import WEIGHTS_NAME, verified_onnx, weights_sha256
+from vision.hashing import WEIGHTS_NAME, checkpoint_weights_sha256, file_sha256
+from vision.onnx_backend import verified_onnx
 
-__all__ = ["INT8_DIR", "INT8_RECORD", "OpenVinoNetwork", "load_openvino", "quantize_int8", "read_int8_record",
-           "save_int8"]
+__all__ = ["INT8_DIR", "INT8_RECORD", "OPENVINO_FILES", "OpenVinoNetwork", "int8_files_refusal", "load_openvino",
+           "quantize_int8", "read_int8_record", "save_int8"]
 
 log = logging.getLogger(__name__)
 INT8_DIR = "int8"
@@ -45,6 +54,8 @@ INT8_DIR = "int8"
 INT8_RECORD = "int8.json"
 """The int8 folder's gate record (:func:`read_int8_record`)."""
 _XML = "model.xml"
+OPENVINO_FILES = (_XML, "model.bin")
+"""The OpenVINO int8 network's files in the int8 folder."""
 _OV_MISSING = ("the openvino backends need openvino: pip install openvino (the dev extra has it), "
                "or use the torch or onnxruntime backend")
 _NNCF_MISSING = "int8 quantisation needs nncf: pip install nncf (the dev extra has it)"
@@ -105,28 +116,67 @@ def read_int8_record(folder: Path) -> dict[str, Any] | None:
     return read_json(path, invalid_hint="run python -m vision quantize again")
 
 
+def int8_files_refusal(folder: Path, names: Sequence[str]) -> str | None:
+    """Why the files ``names`` of checkpoint ``folder``'s int8 folder are not the ones its record
+    names by their SHA-256 (``files``), or None where they are, or where the record names none
+    (written before records did: the network's own label is all there is to check).
+
+    Args:
+        folder: the checkpoint folder.
+        names: one int8 network's files (:data:`OPENVINO_FILES`, ONNX Runtime's ``model_qdq.onnx``).
+    """
+    record = read_int8_record(folder)
+    files = record.get("files") if isinstance(record, dict) else None
+    if files is None:
+        log.debug("%s names no files (written before int8 records did): quantise again to tie them", INT8_RECORD)
+        return None
+    for name in names:
+        path = Path(folder) / INT8_DIR / name
+        try:
+            same = isinstance(files, dict) and file_sha256(path) == files.get(name)
+        except OSError as exc:
+            return f"{path} cannot be read ({exc.strerror})"
+        if not same:
+            return f"{path} is not the file {INT8_RECORD} names (SHA-256 differs)"
+    return None
+
+
 def load_openvino(folder: Path, model: torch.nn.Module, input_size: tuple[int, int], threads: int | None = None,
-                  int8: bool = False) -> OpenVinoNetwork:
+                  int8: bool = False, weights_sha256: str | None = None) -> OpenVinoNetwork:
     """The checkpoint's network under OpenVINO: fp32 from its verified ONNX export, or the
-    int8 network :func:`quantize_int8` wrote into ``folder/int8``.
+    int8 network :func:`quantize_int8` wrote into ``folder/int8``, its files checked against
+    the record (:func:`int8_files_refusal`) and the weights' hash it carries against theirs.
+
+    Args:
+        folder: the checkpoint folder.
+        model: the network loaded from it (CPU), exported to ONNX if need be.
+        input_size: ``(width, height)`` of its input, pixels.
+        threads: as :class:`OpenVinoNetwork`'s.
+        int8: the int8 network, not fp32.
+        weights_sha256: the hash of the weights ``model`` was loaded from (what
+            :func:`vision.checkpoint.load_model_state` returns); None: hashed and checked here.
 
     Raises:
-        UserError: openvino is missing; for int8, no int8 network, or one of other weights.
+        UserError: openvino is missing; for int8, no int8 network, one of other weights, or
+            files other than its record names.
     """
     ov = _ov()
+    digest = weights_sha256 or checkpoint_weights_sha256(folder)
     if not int8:
-        path = verified_onnx(folder, model, input_size)
+        path = verified_onnx(folder, model, input_size, digest)
         return OpenVinoNetwork(ov.Core().read_model(str(path)), threads, "fp32", path)
     path = Path(folder) / INT8_DIR / _XML
     fix = (f"quantise it: python -m vision quantize --checkpoint {folder} --calibration-data TRAIN_FRAMES "
            "--data TEST_FRAMES")
     if not path.is_file():
         raise UserError(f"{folder}: no int8 network ({INT8_DIR}/{_XML}): {fix}")
+    refusal = int8_files_refusal(folder, OPENVINO_FILES)
+    if refusal is not None:
+        raise UserError(f"{refusal}: {fix}")
     try:
         net = ov.Core().read_model(str(path))
     except Exception as exc:  # noqa: BLE001 - OpenVINO raises its own types
         raise UserError(f"cannot read {path} with openvino ({str(exc).strip().splitlines()[0]}): {fix}") from exc
-    digest = weights_sha256(Path(folder) / WEIGHTS_NAME)
     if _weights_key(net) != digest:
         raise UserError(f"{path} was quantised from other weights than {folder / WEIGHTS_NAME}: {fix}")
     return OpenVinoNetwork(net, threads, "int8", path)
@@ -163,7 +213,7 @@ def quantize_int8(folder: Path, model: torch.nn.Module, input_size: tuple[int, i
         import nncf
     except ImportError as exc:
         raise UserError(_NNCF_MISSING) from exc
-    fp32 = ov.Core().read_model(str(verified_onnx(folder, model, input_size)))
+    fp32 = ov.Core().read_model(str(verified_onnx(folder, model, input_size, weights_sha256)))
     quantised = nncf.quantize(fp32, nncf.Dataset(list(calibration)), subset_size=len(calibration))
     quantised.set_rt_info(weights_sha256, ["armstrike", "weights_sha256"])
     return quantised
@@ -172,7 +222,8 @@ def quantize_int8(folder: Path, model: torch.nn.Module, input_size: tuple[int, i
 def save_int8(folder: Path, quantised: Any | None, record: dict[str, Any],
               files: Mapping[str, Path] | None = None) -> Path:
     """Write ``folder/int8``: the quantised network, the other int8 networks' ``files`` (the
-    name each has there: the file now, moved in) and the gate record (``int8.json``).
+    name each has there: the file now, moved in) and the gate record (``int8.json``), which
+    names each of the folder's files by its SHA-256 (its ``files``).
 
     The folder is written whole under a temporary name, then renamed over any earlier one.
     ``quantised`` None writes no ``model.xml`` (the OpenVINO network was not made). Returns
@@ -184,6 +235,7 @@ def save_int8(folder: Path, quantised: Any | None, record: dict[str, Any],
             _ov().save_model(quantised, str(tmp / _XML), compress_to_fp16=False)
         for name, path in (files or {}).items():
             shutil.move(str(path), str(tmp / name))
+        record = record | {"files": {p.name: file_sha256(p) for p in sorted(tmp.iterdir())}}
         write_json(tmp / INT8_RECORD, record, indent=1)
         _replace_folder(tmp, Path(folder) / INT8_DIR)
     except BaseException:

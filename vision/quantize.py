@@ -38,7 +38,7 @@ from vision.config import QuantizeArgs
 from vision.data import read_dataset, read_frame
 from vision.detector import Detector
 from vision.model import to_input
-from vision.onnx_backend import WEIGHTS_NAME, verified_onnx, weights_sha256
+from vision.onnx_backend import verified_onnx
 from vision.onnx_int8 import ORT_INT8, ORT_INT8_NAME, QUANTISER, OnnxInt8Network, quantize_qdq
 from vision.openvino_backend import INT8_DIR, OpenVinoNetwork, quantize_int8, save_int8
 from vision.runtime import GATE_MEDIAN_MM, GATE_P95_MM, INT8_RUNTIMES, gate
@@ -171,7 +171,7 @@ def quantize(args: QuantizeArgs) -> dict[str, Any]:
         if (index.resolution, index.resolution) != (fw, fh):
             raise UserError(f"{what} {index.root}: {index.resolution} px frames, but the checkpoint sees "
                             f"{fw}x{fh} px frames: give a dataset of that resolution")
-    digest = weights_sha256(folder / WEIGHTS_NAME)
+    digest = ref.weights_sha256  # of the weights it loaded, checked against detector.json's
     inputs = calibration_inputs(calib, args.calibration_frames, args.crop, ref._mean, ref._std, args.seed)
     model = ref.model.cpu()
     work = Path(tempfile.mkdtemp(dir=folder, prefix=f".{INT8_DIR}.work."))  # ONNX Runtime's file until saved
@@ -184,7 +184,7 @@ def quantize(args: QuantizeArgs) -> dict[str, Any]:
         if ORT_INT8 in args.runtimes:
             qdq = work / ORT_INT8_NAME
             nets[ORT_INT8] = _quantised(ORT_INT8, lambda: OnnxInt8Network(quantize_qdq(
-                verified_onnx(folder, model, ref.input_size), inputs, qdq, digest), args.threads))  # type: ignore[arg-type]
+                verified_onnx(folder, model, ref.input_size, digest), inputs, qdq, digest), args.threads))  # type: ignore[arg-type]
         n = len(test) if args.max_frames is None else min(args.max_frames, len(test))
         fp32_errors = _errors(ref, test, n, args.batch_size)
         verdicts = {}

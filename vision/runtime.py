@@ -22,13 +22,16 @@ static QDQ int8, :mod:`vision.onnx_int8`).
 
 from __future__ import annotations
 
+import functools
 import importlib.util
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from armstrike import check_choice
+from vision.hashing import checkpoint_weights_sha256
 
 __all__ = ["GATE_MEDIAN_MM", "GATE_P95_MM", "INT8_RUNTIMES", "RUNTIMES", "candidates", "check_runtime", "gate", "int8_entry"]
 
@@ -66,11 +69,15 @@ def int8_entry(record: dict[str, Any], name: str) -> dict[str, Any] | None:
     return entry if isinstance(entry, dict) else None
 
 
-def _int8_admitted(folder: Path, name: str) -> tuple[bool, str]:
-    """Whether the folder's int8 network of runtime ``name`` exists, is of these weights and
-    passed the gate."""
-    from vision.onnx_backend import WEIGHTS_NAME, weights_sha256
-    from vision.openvino_backend import INT8_DIR, read_int8_record
+def _int8_admitted(folder: Path, name: str, weights: Callable[[], str]) -> tuple[bool, str]:
+    """Whether the folder's int8 network of runtime ``name`` exists, is of the weights of hash
+    ``weights()`` (its files the ones its record names) and passed the gate."""
+    from vision.openvino_backend import (
+        INT8_DIR,
+        OPENVINO_FILES,
+        int8_files_refusal,
+        read_int8_record,
+    )
 
     record = read_int8_record(folder)
     if record is None:
@@ -80,24 +87,29 @@ def _int8_admitted(folder: Path, name: str) -> tuple[bool, str]:
         return False, "no int8 network of this runtime in its int8 record (python -m vision quantize)"
     if entry.get("file") and not (folder / INT8_DIR / str(entry["file"])).is_file():
         return False, f"its int8 record names {INT8_DIR}/{entry['file']}, which is not there (quantise again)"
-    if entry.get("weights_sha256") != weights_sha256(folder / WEIGHTS_NAME):
+    if entry.get("weights_sha256") != weights():
         return False, "its int8 network is of other weights (quantise again)"
+    refusal = int8_files_refusal(folder, OPENVINO_FILES if name == "openvino-int8" else (str(entry.get("file")),))
+    if refusal is not None:
+        return False, f"{refusal} (quantise again)"
     if not entry.get("admitted"):
         return False, "its int8 network failed the accuracy gate"
     return True, "int8 within the gate"
 
 
-def candidates(folder: Path) -> tuple[list[str], list[str]]:
+def candidates(folder: Path, weights_sha256: str | None = None) -> tuple[list[str], list[str]]:
     """The runtimes that can run ``folder``'s network here (a checkpoint folder), and why each
     other one cannot: its library is not installed, or (int8) no network of these weights
-    passed the gate."""
+    passed the gate. ``weights_sha256``: the folder's checked weights hash
+    (:func:`vision.hashing.checkpoint_weights_sha256`); None: hashed and checked here, once, if need be."""
+    weights = functools.cache(lambda: weights_sha256 or checkpoint_weights_sha256(folder))
     out, why = ["torch"], []
     for name in RUNTIMES[1:]:
         if importlib.util.find_spec(_MODULE[name]) is None:
             why.append(f"{name}: {_MODULE[name]} is not installed")
             continue
         if name in INT8_RUNTIMES:
-            ok, reason = _int8_admitted(folder, name)
+            ok, reason = _int8_admitted(folder, name, weights)
             if not ok:
                 why.append(f"{name}: {reason}")
                 continue

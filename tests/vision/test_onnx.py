@@ -58,7 +58,8 @@ def test_an_export_of_other_weights_newer_than_the_weights_is_not_used(tiny_run:
 
     from vision.data import load_arrays, read_dataset
     from vision.detector import Detector
-    from vision.onnx_backend import ONNX_NAME, export_onnx, weights_sha256
+    from vision.hashing import weights_sha256
+    from vision.onnx_backend import ONNX_NAME, export_onnx
 
     run = Path(shutil.copytree(tiny_run, tmp_path / "run"))
     rgbs, _ = load_arrays(read_dataset(tiny_dataset))
@@ -78,9 +79,46 @@ def test_an_export_of_other_weights_newer_than_the_weights_is_not_used(tiny_run:
     assert np.mean(labels_ort == labels_ref) > 0.9995  # the checkpoint's own network, exported again
 
 
+@pytest.mark.parametrize("record", ["the genuine export's record beside it", "no record"])
+def test_a_forged_export_claiming_these_weights_is_exported_again_not_run(record: str, tiny_run: Path,
+                                                                        tiny_dataset: Path, tmp_path: Path) -> None:
+    """Another network's model.onnx whose metadata names this checkpoint's weights is a label,
+    not a tie: the record the checkpoint wrote (the file's hash and the weights') decides."""
+    import torch
+
+    from vision.data import load_arrays, read_dataset
+    from vision.detector import Detector
+    from vision.onnx_backend import ONNX_NAME, RECORD_SUFFIX, OnnxNetwork, export_onnx
+
+    run = Path(shutil.copytree(tiny_run, tmp_path / "run"))
+    rgbs, _ = load_arrays(read_dataset(tiny_dataset))
+    ref = Detector.load(run, device="cpu", bf16=False, freeze=False)
+    path = run / "best" / ONNX_NAME
+    Detector.load(run, device="cpu", backend="onnxruntime")  # the genuine export and its record
+    assert path.with_name(ONNX_NAME + RECORD_SUFFIX).is_file()
+    other = Detector.load(run, device="cpu", bf16=False, freeze=False)
+    with torch.no_grad():  # another network: its weights negated
+        for p in other.model.parameters():
+            p.neg_()
+    export_onnx(other.model, (64, 64), path, weights_sha256=ref.weights_sha256)  # the forged label
+    if record == "no record":
+        path.with_name(ONNX_NAME + RECORD_SUFFIX).unlink()
+    forged = path.read_bytes()
+    assert OnnxNetwork(path).weights_sha256 == ref.weights_sha256  # what the file says of itself
+    labels_ref, _ = ref.segment(rgbs)
+    labels_forged, _ = Detector(other.model, other.config, other.device, False, False, OnnxNetwork(path),
+                                "onnxruntime").segment(rgbs)
+    assert np.mean(labels_forged == labels_ref) < 0.9  # a network that would tell
+    ort = Detector.load(run, device="cpu", backend="onnxruntime")
+    assert path.read_bytes() != forged  # exported again, not run
+    labels_ort, _ = ort.segment(rgbs)
+    assert np.mean(labels_ort == labels_ref) > 0.9995
+
+
 def test_a_garbage_export_is_exported_again(tiny_run: Path, tmp_path: Path) -> None:
     from vision.detector import Detector
-    from vision.onnx_backend import ONNX_NAME, weights_sha256
+    from vision.hashing import weights_sha256
+    from vision.onnx_backend import ONNX_NAME
 
     run = Path(shutil.copytree(tiny_run, tmp_path / "run"))
     (run / "best" / ONNX_NAME).write_bytes(b"not an onnx file")

@@ -64,7 +64,7 @@ def test_quantize_writes_an_int8_network_and_its_gate_record(tiny_run: Path, tin
                                                             tmp_path: Path) -> None:
     from vision.cli import main
     from vision.detector import Detector
-    from vision.onnx_backend import weights_sha256
+    from vision.hashing import weights_sha256
     from vision.runtime import candidates
 
     run = Path(shutil.copytree(tiny_run, tmp_path / "run"))
@@ -86,28 +86,6 @@ def test_quantize_writes_an_int8_network_and_its_gate_record(tiny_run: Path, tin
     (run / "best" / "int8" / "int8.json").write_text(json.dumps(record))
     names, why = candidates(run / "best")
     assert "openvino-int8" not in names and any("failed the accuracy gate" in w for w in why)
-
-
-def test_an_int8_network_of_other_weights_is_refused(tiny_run: Path, tiny_dataset: Path, tmp_path: Path) -> None:
-    from vision.cli import main
-    from vision.detector import Detector
-    from vision.runtime import candidates
-
-    run = Path(shutil.copytree(tiny_run, tmp_path / "run"))
-    with pytest.raises(UserError, match="no int8 network"):
-        Detector.load(run, device="cpu", backend="openvino-int8")
-    assert main(["quantize", "--checkpoint", str(run), "--calibration-data", str(tiny_dataset),
-                 "--data", str(tiny_dataset), "--calibration-frames", "4", "--max-frames", "4"]) == 0
-    from safetensors.torch import load_file, save_file
-
-    from tests.vision.conftest import rehash
-
-    weights = run / "best" / "model.safetensors"
-    save_file({k: -v for k, v in load_file(weights).items()}, weights)  # other weights: negated
-    rehash(run / "best")  # the checkpoint trained again
-    with pytest.raises(UserError, match="quantised from other weights"):
-        Detector.load(run, device="cpu", backend="openvino-int8")
-    assert "openvino-int8" not in candidates(run / "best")[0]
 
 
 def test_auto_measures_once_and_reuses_its_decision(tiny_run: Path) -> None:
@@ -174,7 +152,7 @@ def quantized_run(tiny_run: Path, tiny_dataset: Path, tmp_path_factory: pytest.T
 
 
 def test_quantize_writes_an_onnxruntime_int8_network_and_its_gate_entry(quantized_run: Path, tmp_path: Path) -> None:
-    from vision.onnx_backend import weights_sha256
+    from vision.hashing import weights_sha256
     from vision.runtime import candidates
 
     best = quantized_run / "best"
@@ -200,6 +178,67 @@ def test_quantize_writes_an_onnxruntime_int8_network_and_its_gate_entry(quantize
     names, why = candidates(run / "best")
     assert "onnxruntime-int8" not in names and "openvino-int8" in names
     assert any(w.startswith("onnxruntime-int8: no int8 network") for w in why)
+
+
+def _other_int8_network(path: Path) -> None:
+    """Change the int8 network file ``path`` into another network's that still loads and keeps
+    the weights' label: OpenVINO's weights (model.bin) a byte changed, or the QDQ network's
+    first float tensor negated."""
+    if path.suffix == ".bin":
+        data = path.read_bytes()
+        path.write_bytes(data[:-1] + bytes([data[-1] ^ 0xFF]))
+        return
+    import onnx
+    from onnx import numpy_helper
+
+    proto = onnx.load(str(path))
+    init = next(i for i in proto.graph.initializer if i.data_type == onnx.TensorProto.FLOAT and i.dims)
+    init.CopyFrom(numpy_helper.from_array(-numpy_helper.to_array(init) - 1, init.name))
+    onnx.save(proto, str(path))
+
+
+@pytest.mark.parametrize("runtime, name", [("openvino-int8", "model.bin"), ("onnxruntime-int8", "model_qdq.onnx")])
+def test_an_int8_network_runs_only_with_the_files_its_record_names(runtime: str, name: str, tiny_run: Path,
+                                                                   quantized_run: Path, tmp_path: Path) -> None:
+    """int8.json names each int8 file by its SHA-256: another network put in its place, the
+    weights' label it carries intact, is refused (quantise again), and so is a network of
+    other weights; an int8 folder written before records named the files still loads."""
+    from safetensors.torch import load_file, save_file
+
+    from tests.vision.conftest import rehash
+    from vision.detector import Detector
+    from vision.runtime import candidates
+
+    with pytest.raises(UserError, match=r"no (onnxruntime-)?int8 network"):
+        Detector.load(tiny_run, device="cpu", backend=runtime)
+    run = Path(shutil.copytree(quantized_run, tmp_path / "run"))
+    best, record_path = run / "best", run / "best" / "int8" / "int8.json"
+    record = json.loads(record_path.read_text())
+    assert set(record["files"]) == {"model.xml", "model.bin", "model_qdq.onnx"}
+    record["admitted"] = record["onnxruntime-int8"]["admitted"] = True
+    record_path.write_text(json.dumps(record))
+    assert runtime in candidates(best)[0]
+    path = best / "int8" / name
+    genuine = path.read_bytes()
+    _other_int8_network(path)
+    with pytest.raises(UserError, match=f"{name} is not the file int8.json names") as info:
+        Detector.load(run, device="cpu", backend=runtime)
+    assert "python -m vision quantize" in str(info.value) and "\n" not in str(info.value)
+    names, why = candidates(best)
+    assert runtime not in names and any(w.startswith(f"{runtime}: ") and "is not the file" in w for w in why)
+    path.write_bytes(genuine)
+    old = {k: v for k, v in record.items() if k != "files"}  # a record written before records named the files
+    record_path.write_text(json.dumps(old))
+    assert Detector.load(run, device="cpu", backend=runtime).network.precision == "int8"
+
+    weights = best / "model.safetensors"
+    save_file({k: -v for k, v in load_file(weights).items()}, weights)
+    rehash(best)  # the checkpoint trained again: its int8 networks are of other weights
+    for doc in (record, old):
+        record_path.write_text(json.dumps(doc))
+        with pytest.raises(UserError, match="quantised from other weights"):
+            Detector.load(run, device="cpu", backend=runtime)
+        assert runtime not in candidates(best)[0]
 
 
 def test_onnxruntime_int8_gives_masks_close_to_fp32(quantized_run: Path, tiny_dataset: Path) -> None:

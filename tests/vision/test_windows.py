@@ -144,63 +144,74 @@ def test_onnx_windows_match_torch(tiny_run: Path, eager: Detector, frames, tmp_p
     assert np.mean(labels_ort == labels_ref) > 0.9995
 
 
-def test_an_export_is_used_only_for_the_weights_it_records(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_an_export_is_used_only_where_its_record_ties_it_to_the_weights(tmp_path: Path,
+                                                                        monkeypatch: pytest.MonkeyPatch) -> None:
     import hashlib
+    import json
     import os
     import time
 
     from armstrike import UserError
     from vision import onnx_backend
+    from vision.checkpoint import CHECKPOINT_FORMAT, CHECKPOINT_VERSION
 
-    class Network:  # stands in for ONNX Runtime: the file's text is the hash it records
+    class Network:  # stands in for ONNX Runtime: the file's text is the hash it says it records
         def __init__(self, path: Path, threads: int | None = None) -> None:
             text = Path(path).read_text()
             if text == "garbage":
                 raise UserError(f"cannot load {path}")
             self.path, self.weights_sha256 = Path(path), text or None
 
-    exported: list[Path] = []
+    exported: list[str] = []
 
     def export(model, size, path, weights_sha256=None) -> Path:
-        exported.append(Path(path))
+        exported.append(Path(path).name)
         Path(path).write_text(weights_sha256 or "")
         return Path(path)
 
-    def recorded(path: Path) -> str | None:  # the hash the stand-in file records (none in garbage)
-        text = Path(path).read_text()
-        return None if text in ("", "garbage") else text
-
     monkeypatch.setattr(onnx_backend, "OnnxNetwork", Network)
-    monkeypatch.setattr(onnx_backend, "_recorded_sha256", recorded)
     monkeypatch.setattr(onnx_backend, "export_onnx", export)
     monkeypatch.setattr(onnx_backend, "_ort", lambda: None)
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
     folder = tmp_path / "best"
     folder.mkdir()
     (folder / "model.safetensors").write_bytes(b"weights")
+    (folder / "detector.json").write_text(json.dumps({"format": CHECKPOINT_FORMAT,
+                                                      "format_version": CHECKPOINT_VERSION}))
     digest = hashlib.sha256(b"weights").hexdigest()
     onnx_file = folder / onnx_backend.ONNX_NAME
+    record = folder / (onnx_backend.ONNX_NAME + onnx_backend.RECORD_SUFFIX)
 
-    onnx_file.write_text(digest)  # an export of these weights: used as it is
-    assert onnx_backend.load_onnx(folder, None, (64, 64)).path == onnx_file  # type: ignore[arg-type]
-    assert exported == []
+    def load(where: Path = folder) -> Path:
+        return onnx_backend.load_onnx(where, None, (64, 64)).path  # type: ignore[arg-type]
+
+    onnx_file.write_text(digest)  # a file that names these weights, with no record: exported again
+    assert load() == onnx_file and exported == ["model.onnx"]
+    assert json.loads(record.read_text())["weights_sha256"] == digest
+    assert load() == onnx_file and len(exported) == 1  # tied by its record: used as it is
     onnx_file.write_text("f" * 64)  # another network's export, newer than the weights: not used
     os.utime(onnx_file, (time.time() + 100, time.time() + 100))
-    assert onnx_backend.load_onnx(folder, None, (64, 64)).weights_sha256 == digest  # type: ignore[arg-type]
-    assert exported == [onnx_file] and onnx_file.read_text() == digest
+    assert load() == onnx_file and len(exported) == 2 and onnx_file.read_text() == digest
+    onnx_file.write_text(digest + "\n")  # another file that claims these weights, beside their record
+    assert load() == onnx_file and len(exported) == 3 and onnx_file.read_text() == digest
     onnx_file.write_text("garbage")  # not a model at all: exported again
-    assert onnx_backend.load_onnx(folder, None, (64, 64)).weights_sha256 == digest  # type: ignore[arg-type]
-    assert exported == [onnx_file] * 2
+    assert load() == onnx_file and len(exported) == 4
+    record.write_text(json.dumps(json.loads(record.read_text()) | {"onnx_sha256": hashlib.sha256(
+        b"garbage").hexdigest()}))  # a record that names a file onnxruntime cannot load: exported again
+    onnx_file.write_text("garbage")
+    assert load() == onnx_file and len(exported) == 5 and onnx_file.read_text() == digest
 
     onnx_file.write_text("f" * 64)  # a read-only folder: the cache's copy, keyed by the weights' hash
     monkeypatch.setattr(onnx_backend.os, "access", lambda path, mode: False)
     cached = tmp_path / "cache" / "armstrike" / "onnx" / f"{digest[:32]}.onnx"
-    assert onnx_backend.load_onnx(folder, None, (64, 64)).path == cached  # type: ignore[arg-type]
+    assert load() == cached and len(exported) == 6
+    assert json.loads(cached.with_name(cached.name + ".json").read_text())["weights_sha256"] == digest
     other = Path(shutil.copytree(folder, tmp_path / "elsewhere"))  # the same weights in another folder
-    assert onnx_backend.load_onnx(other, None, (64, 64)).path == cached  # type: ignore[arg-type]
-    assert exported == [onnx_file] * 2 + [cached]
+    assert load(other) == cached and len(exported) == 6
+    cached.write_text(digest + "\n")  # the cache's copy is checked as the folder's is
+    assert load() == cached and len(exported) == 7 and cached.read_text() == digest
     (folder / "model.safetensors").write_bytes(b"new weights")  # new weights never meet the old copy
-    assert onnx_backend.load_onnx(folder, None, (64, 64)).path != cached  # type: ignore[arg-type]
+    assert load() != cached
 
 
 def test_a_window_network_segments_the_windows_and_the_geometry_stays(tiny_run: Path, frames,

@@ -1,6 +1,7 @@
 # armstrike: the two commands of the README.
 #   make demo   the main job end to end on small defaults, into runs/demo/
 #   make test   the test suite
+#   make check  the quick tier for the edit-test loop: lint, the import rules and the tests not marked slow
 #   make docs   remake docs/cli.md from the CLIs' --help
 # Both create .venv and install the package (editable, with the dev extra)
 # when it is missing or pyproject.toml changed; nothing is reinstalled otherwise.
@@ -18,7 +19,7 @@ export NO_ALBUMENTATIONS_UPDATE := 1
 export HF_HUB_OFFLINE := 1
 export MPLBACKEND := Agg
 
-.PHONY: demo test docs venv clean-demo
+.PHONY: demo test check docs venv clean-demo
 
 venv: $(STAMP)
 
@@ -51,6 +52,10 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest
+
+# the whole suite less the tests marked slow (each over about 2 s on two cores); make test runs them all
+check: $(STAMP)
+	$(PY) -m pytest -q -m "not slow"
 
 docs: $(STAMP)
 	$(PY) tests/test_docs.py

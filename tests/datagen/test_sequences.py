@@ -49,6 +49,7 @@ def _episodes(root: Path) -> list[dict]:
     return [e for s in doc["shards"] for e in _lines(root / s["episodes_meta"])]
 
 
+@pytest.mark.slow
 def test_same_bytes_whatever_the_worker_count(seq_dataset: Path, tmp_path: Path) -> None:
     render_sequences(SEQ, tmp_path / "two", workers=2)
     assert_same_tree(seq_dataset, tmp_path / "two")
@@ -60,6 +61,7 @@ the same world than in a fresh one, while Bullet's broadphase kept stale pairs."
 HISTORY_ARGS = ["--episodes", "2", "--seed", "36", "--resolution", "32", "--shard-size", "1", "--workers", "1"]
 
 
+@pytest.mark.slow
 def test_same_bytes_whatever_the_process_rendered_before(tmp_path: Path) -> None:
     # One worker renders episode 1 after episode 0 (and after this process's other renders),
     # each of two workers renders one episode in a fresh world.
@@ -68,6 +70,7 @@ def test_same_bytes_whatever_the_process_rendered_before(tmp_path: Path) -> None
     assert_same_tree(tmp_path / "one", tmp_path / "two")
 
 
+@pytest.mark.slow
 def test_a_resume_in_a_fresh_process_gives_the_uninterrupted_bytes(tmp_path: Path) -> None:
     whole, resumed = tmp_path / "whole", tmp_path / "resumed"
     cmd = [sys.executable, "-m", "datagen", "render-seq", *HISTORY_ARGS, "--out"]

@@ -140,6 +140,7 @@ def test_a_detector_json_out_of_range_is_refused_on_load(change, message, tmp_pa
     assert message in str(info.value) and "detector.json" in str(info.value)
 
 
+@pytest.mark.slow
 def test_a_frame_of_another_size_without_its_camera_is_refused_by_the_detector(tiny_run: Path) -> None:
     from vision.detector import Detector
 
@@ -311,6 +312,7 @@ FULL_DISK = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("what", "fragment"), FULL_DISK, ids=[w for w, _ in FULL_DISK])
 def test_a_full_disk_is_one_line_and_the_run_resumes(what: str, fragment: str, tiny_dataset: Path, tmp_path: Path,
                                                      monkeypatch: pytest.MonkeyPatch, capsys) -> None:

@@ -76,6 +76,7 @@ def test_auto_refuses_tampered_weights_before_it_measures(tiny_run: Path, tmp_pa
         pick_runtime(_tampered(tiny_run, tmp_path), (32, 32), batch=2, budget_s=0.05, use_cache=False)
 
 
+@pytest.mark.slow
 def test_a_checkpoint_saved_before_the_hash_loads_as_it_did(tiny_run: Path, tiny_dataset: Path,
                                                            tmp_path: Path) -> None:
     from vision.data import load_arrays, read_dataset

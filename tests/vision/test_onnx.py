@@ -11,6 +11,7 @@ import pytest
 pytest.importorskip("onnxruntime")
 
 
+@pytest.mark.slow
 def test_onnxruntime_gives_the_torch_masks(tiny_run: Path, tiny_dataset: Path, tmp_path: Path) -> None:
     from vision.data import load_arrays, read_dataset
     from vision.detector import Detector
@@ -40,6 +41,7 @@ def test_an_unknown_backend_is_one_clear_error(tiny_run: Path) -> None:
         Detector.load(tiny_run, device="cpu", backend="tensorrt")
 
 
+@pytest.mark.slow
 def test_the_detector_mode_env_runs_the_onnx_network(tiny_run: Path, tmp_path: Path) -> None:
     from rl.evaluation.timing import bench_detector
 
@@ -49,6 +51,7 @@ def test_the_detector_mode_env_runs_the_onnx_network(tiny_run: Path, tmp_path: P
     assert (run / "best" / "model.onnx").is_file()
 
 
+@pytest.mark.slow
 def test_an_export_of_other_weights_newer_than_the_weights_is_not_used(tiny_run: Path, tiny_dataset: Path,
                                                                         tmp_path: Path) -> None:
     import os
@@ -79,6 +82,7 @@ def test_an_export_of_other_weights_newer_than_the_weights_is_not_used(tiny_run:
     assert np.mean(labels_ort == labels_ref) > 0.9995  # the checkpoint's own network, exported again
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("record", ["the genuine export's record beside it", "no record"])
 def test_a_forged_export_claiming_these_weights_is_exported_again_not_run(record: str, tiny_run: Path,
                                                                         tiny_dataset: Path, tmp_path: Path) -> None:

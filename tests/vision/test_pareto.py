@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 from vision.pareto import DOC_BEGIN, DOC_END, front
 
 
@@ -21,6 +23,7 @@ def test_the_front_keeps_the_rows_no_cheaper_and_better_row_beats_within_their_i
     assert front([_row("128 px frames", 40.0, 4.2671), _row("128 px frames", 42.0, 4.2670)]) == [True, False]
 
 
+@pytest.mark.slow
 def test_pareto_measures_each_runtime_and_writes_between_the_pages_markers(tiny_run: Path, tiny_dataset: Path,
                                                                           tmp_path: Path, capsys) -> None:
     from vision.cli import main

@@ -46,6 +46,7 @@ def test_the_top_disc_fit_finds_every_post_on_the_true_masks(tiny_obstacles: Pat
     assert posts_from_mask(np.zeros((128, 128), bool), cam, top) == []
 
 
+@pytest.mark.slow
 def test_a_net_with_the_obstacle_class_starts_from_one_without(tiny_run: Path, tiny_obstacles: Path,
                                                                 tmp_path: Path) -> None:
     old = Detector.load(tiny_run)
@@ -83,6 +84,7 @@ def test_frames_with_posts_cannot_join_a_training_set_without_the_class(tiny_dat
         read_dataset(bad)
 
 
+@pytest.mark.slow
 def test_the_benchmark_reports_the_posts_of_a_dataset_that_has_them(tiny_obstacles: Path, tmp_path: Path) -> None:
     """A five-class network on frames with posts: its IoU covers six classes (none of its labels is
     an obstacle) and the posts' rows give the true masks' fit beside it."""

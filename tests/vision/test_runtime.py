@@ -33,6 +33,7 @@ def test_the_gate_bounds_each_median_and_p95_either_side_of_fp32() -> None:
     assert not gate(fp32, _errors((math.nan, 2.0), (1.0, 3.0)))[0]  # nothing found is no pass
 
 
+@pytest.mark.slow
 def test_openvino_gives_the_torch_masks(tiny_run: Path, tiny_dataset: Path, tmp_path: Path) -> None:
     from vision.data import load_arrays, read_dataset
     from vision.detector import Detector
@@ -60,6 +61,7 @@ def test_openvino_leaves_its_thread_unpinned(tiny_run: Path, tmp_path: Path) -> 
     assert ov.network.compiled.get_property("ENABLE_CPU_PINNING") is False
 
 
+@pytest.mark.slow
 def test_quantize_writes_an_int8_network_and_its_gate_record(tiny_run: Path, tiny_dataset: Path,
                                                             tmp_path: Path) -> None:
     from vision.cli import main
@@ -88,6 +90,7 @@ def test_quantize_writes_an_int8_network_and_its_gate_record(tiny_run: Path, tin
     assert "openvino-int8" not in names and any("failed the accuracy gate" in w for w in why)
 
 
+@pytest.mark.slow
 def test_auto_measures_once_and_reuses_its_decision(tiny_run: Path) -> None:
     from vision.autotune import pick_runtime
     from vision.runtime import RUNTIMES
@@ -102,6 +105,7 @@ def test_auto_measures_once_and_reuses_its_decision(tiny_run: Path) -> None:
     assert not other.cached
 
 
+@pytest.mark.slow
 def test_a_perceiving_spec_names_the_runtime_it_runs(tiny_run: Path) -> None:
     from rl.spec import resolve_runtimes, resolve_spec
     from vision.runtime import RUNTIMES
@@ -126,6 +130,7 @@ def test_quantize_bad_options_are_one_line_and_exit_2(argv: list[str], what: str
     assert code == 2 and what in err[-1]
 
 
+@pytest.mark.slow
 def test_rl_bench_prints_the_runtime_it_ran(tiny_run: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     from rl.cli import main
     from vision.runtime import RUNTIMES
@@ -151,6 +156,7 @@ def quantized_run(tiny_run: Path, tiny_dataset: Path, tmp_path_factory: pytest.T
     return run
 
 
+@pytest.mark.slow
 def test_quantize_writes_an_onnxruntime_int8_network_and_its_gate_entry(quantized_run: Path, tmp_path: Path) -> None:
     from vision.hashing import weights_sha256
     from vision.runtime import candidates
@@ -197,6 +203,7 @@ def _other_int8_network(path: Path) -> None:
     onnx.save(proto, str(path))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("runtime, name", [("openvino-int8", "model.bin"), ("onnxruntime-int8", "model_qdq.onnx")])
 def test_an_int8_network_runs_only_with_the_files_its_record_names(runtime: str, name: str, tiny_run: Path,
                                                                    quantized_run: Path, tmp_path: Path) -> None:
@@ -285,6 +292,7 @@ def test_an_onnxruntime_int8_network_missing_or_of_other_weights_is_refused(tiny
                                                    for w in why)
 
 
+@pytest.mark.slow
 def test_quantize_makes_one_int8_network_alone_and_a_failed_one_is_one_line(
         tiny_run: Path, tiny_dataset: Path, tmp_path: Path, capsys: pytest.CaptureFixture,
         monkeypatch: pytest.MonkeyPatch) -> None:
@@ -312,6 +320,7 @@ def test_quantize_makes_one_int8_network_alone_and_a_failed_one_is_one_line(
     assert "onnxruntime-int8" not in candidates(run / "best")[0]
 
 
+@pytest.mark.slow
 def test_compare_runtimes_times_each_runtime_in_turns(tiny_run: Path, tiny_dataset: Path, tmp_path: Path,
                                                       capsys: pytest.CaptureFixture) -> None:
     """``vision benchmark --runtimes`` gives each runtime's cost on this CPU beside its errors."""

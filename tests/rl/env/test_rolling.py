@@ -91,6 +91,7 @@ def test_the_intercept_striker_acts_as_the_aim_striker_on_a_ball_at_rest() -> No
         InterceptStriker(0.03, 1 / 60, model, rl.env.observation.PAPER_LAYOUT)
 
 
+@pytest.mark.slow
 def test_the_striker_intercepts_the_rolling_ball_and_the_pusher_that_waits_rarely_scores() -> None:
     env = gym.make(ROLLING)
     try:

@@ -5,9 +5,12 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 from rl.cli import main
 
 
+@pytest.mark.slow
 def test_the_striker_can_be_evaluated_in_tracker_mode(tmp_path: Path) -> None:
     out = tmp_path / "t"
     assert main(["evaluate", "--episodes", "2", "--ys", "0.05", "--modes", "tracker", "--detector", "colour",

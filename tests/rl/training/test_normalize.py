@@ -89,6 +89,7 @@ def test_the_action_curve_is_saved_with_the_policy_and_applied_by_it(tmp_path: P
     np.testing.assert_allclose(saved.predict(obs, deterministic=True)[0], np.sign(raw) * raw ** 2, rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_an_exported_policy_is_small_pickle_free_and_evaluates_as_its_run(run: Path, tmp_path: Path) -> None:
     out = tmp_path / "models" / "aim_ppo_s0.json"
     assert main(["export", "--run", str(run), "--out", str(out)]) == 0

@@ -51,6 +51,7 @@ def _steps(csv: bytes) -> list[int]:
     return [int(line.split(b",")[0]) for line in csv.splitlines() if line[:1].isdigit()]  # not the header
 
 
+@pytest.mark.slow
 def test_a_full_disk_at_a_checkpoint_is_one_line_and_the_run_resumes_from_the_one_before(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
     def full_at_256(model, zip_path: Path) -> Path:  # noqa: ANN001
@@ -74,6 +75,7 @@ def test_a_full_disk_at_a_checkpoint_is_one_line_and_the_run_resumes_from_the_on
     assert (run / "checkpoints" / "ppo_256_steps.safetensors").is_file()
 
 
+@pytest.mark.slow
 def test_a_resume_skips_an_incomplete_checkpoint_with_a_warning(run: Path, tmp_path: Path,
                                                                 caplog: pytest.LogCaptureFixture) -> None:
     # what a full disk left before checkpoints were written whole: a zip without its policy
@@ -90,6 +92,7 @@ def test_a_resume_skips_an_incomplete_checkpoint_with_a_warning(run: Path, tmp_p
     assert (copy / "checkpoints" / "ppo_640_steps.json").is_file()  # written again, whole
 
 
+@pytest.mark.slow
 def test_a_resume_cuts_the_logs_back_to_its_checkpoint(run: Path, tmp_path: Path,
                                                        monkeypatch: pytest.MonkeyPatch) -> None:
     # killed after logging episodes past its checkpoint at 256 (and in the middle of a row)

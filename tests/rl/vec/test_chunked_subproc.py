@@ -13,6 +13,7 @@ from rl.vec.chunked_subproc import chunk_sizes
 from tests.rl.conftest import vec_env
 
 
+@pytest.mark.slow
 def test_a_failing_worker_raises_its_error_and_close_still_works() -> None:
     venv = vec_env(EnvConfig(), 2, seed=1, vec="pool", detector=COLOUR, n_workers=2, source="detector")
     venv.reset()
@@ -34,6 +35,7 @@ def test_chunk_sizes_split_contiguously_and_evenly() -> None:
     assert sum(chunk_sizes(7, 3)) == 7
 
 
+@pytest.mark.slow
 def test_workers_match_one_process_step_for_step() -> None:
     cfg = EnvConfig(max_steps=10)  # short episodes: auto-resets happen
     workers = vec_env(cfg, 3, seed=4, vec="pool", detector=COLOUR, n_workers=2, source="detector")
@@ -65,6 +67,7 @@ def test_workers_match_one_process_step_for_step() -> None:
         local.close()
 
 
+@pytest.mark.slow
 def test_attribute_and_method_calls_reach_the_right_env() -> None:
     venv = vec_env(EnvConfig(), 3, seed=1, vec="pool", detector=COLOUR, n_workers=2, source="detector")
     try:

@@ -149,6 +149,7 @@ def test_the_blur_target_counts_only_rolling_frames_at_0_8_to_1_2_mps() -> None:
     assert band["max"] == pytest.approx(2.5)
 
 
+@pytest.mark.slow
 def test_the_fast_path_sees_windows_once_locked_and_tracks_as_well(tiny_sequences: Path, tmp_path: Path) -> None:
     full, fast = tmp_path / "full", tmp_path / "fast"
     common = ["track-benchmark", "--checkpoint", "truth", "--data", str(tiny_sequences), "--threads", "1"]

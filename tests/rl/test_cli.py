@@ -31,10 +31,21 @@ def test_user_errors_print_one_line_and_exit_2(argv: list[str], message: str, tm
     assert len(err) == 1 and err[0].startswith("error:") and message in err[0]
 
 
+EXPECTED_COMMANDS = ("train", "tune", "export", "evaluate", "bench", "report", "scan", "level-report",
+                     "calibration-benchmark", "fit-noise")
+"""The commands docs/cli.md and the README document (a command gone, or one added unlisted, fails)."""
+
+
 def test_help_lists_every_command(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["--help"]) == 0
-    text = capsys.readouterr().out
-    assert all(c in text for c in ("train", "evaluate", "bench"))
+    usage = capsys.readouterr().out.split("\n", 1)[0]  # usage: python -m rl [-h] {train,tune,...}
+    assert usage[usage.index("{") + 1:usage.index("}")].split(",") == list(EXPECTED_COMMANDS)
+
+
+@pytest.mark.parametrize("command", EXPECTED_COMMANDS)
+def test_each_command_has_its_own_help(command: str, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main([command, "--help"]) == 0
+    assert capsys.readouterr().out.startswith(f"usage: python -m rl {command} ")
 
 
 def test_oracle_bench_measures_something() -> None:

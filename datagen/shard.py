@@ -37,6 +37,7 @@ __all__ = [
     "ShardFiles",
     "ShardedJob",
     "read_sums",
+    "release_worker_resources",
     "render_shard",
     "sha256_file",
     "shard_dir",
@@ -255,6 +256,7 @@ def render_shard(kind: DatasetKind, job: ShardedJob, root: str | Path, shard: in
         shard: shard index.
         counter: optional shared ``multiprocessing.Value`` incremented per item.
     """
+    release_worker_resources()  # a shard's bytes are its own, whatever the process rendered before
     files = ShardFiles(root, shard)
     lines: dict[str, list[str]] = {key: [] for key, _ in kind.tables}
     try:
@@ -295,10 +297,24 @@ def summarize_shard(kind: DatasetKind, job: ShardedJob, root: str | Path, shard:
 _WORKER: dict[str, tuple[str, Any, Callable[[Any], None]]] = {}
 
 
+def release_worker_resources() -> None:
+    """Close and forget this process's resources (:func:`worker_resource`).
+
+    :func:`render_shard` starts each shard with fresh worlds: PyBullet's TinyRenderer normalises
+    a shape's stored normals in place each time it draws it, so a world's pixels depend (by one
+    level, in about one frame in 1,500) on how often it drew before, and a shard rendered in a
+    worker that rendered others would differ from the same shard rendered alone. A world costs
+    tens of milliseconds, against seconds for a shard.
+    """
+    for _key, resource, close in _WORKER.values():
+        close(resource)
+    _WORKER.clear()
+
+
 def worker_resource(slot: str, key: str, build: Callable[[], T],
                     close: Callable[[T], None] = lambda resource: resource.close()) -> T:
-    """This process's long-lived resource of ``slot`` (a PyBullet world and what stages it),
-    kept for every shard the process renders, and built again when ``key`` changes.
+    """This process's resource of ``slot`` (a PyBullet world and what stages it), kept for the
+    shard being rendered (:func:`release_worker_resources`), and built again when ``key`` changes.
 
     Args:
         slot: the resource's name (one per dataset kind).

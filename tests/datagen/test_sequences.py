@@ -71,6 +71,17 @@ def test_same_bytes_whatever_the_process_rendered_before(tmp_path: Path) -> None
 
 
 @pytest.mark.slow
+def test_a_shard_draws_the_same_pixels_whatever_its_worker_drew_before(tmp_path: Path) -> None:
+    # TinyRenderer normalises a shape's stored normals each time it draws it: in a world kept
+    # from shard to shard, frame 000015_0045 of shard 7 came out one level off in one arm pixel
+    # with one worker against two (the job at 64 px); each shard now starts a fresh world
+    job = ["render-seq", "--episodes", "16", "--seed", "91", "--shard-size", "2", "--resolution", "64"]
+    assert main([*job, "--workers", "1", "--out", str(tmp_path / "one")]) == 0
+    assert main([*job, "--workers", "2", "--out", str(tmp_path / "two")]) == 0
+    assert_same_tree(tmp_path / "one", tmp_path / "two")
+
+
+@pytest.mark.slow
 def test_a_resume_in_a_fresh_process_gives_the_uninterrupted_bytes(tmp_path: Path) -> None:
     whole, resumed = tmp_path / "whole", tmp_path / "resumed"
     cmd = [sys.executable, "-m", "datagen", "render-seq", *HISTORY_ARGS, "--out"]

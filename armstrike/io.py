@@ -13,6 +13,7 @@ temporary, so that a full disk's line (:mod:`armstrike.disk`) says which file it
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import logging
 import os
@@ -23,7 +24,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-__all__ = ["atomic_files", "atomic_path", "atomic_write", "is_temporary", "remove_temporaries", "write_json"]
+__all__ = ["atomic_files", "atomic_path", "atomic_write", "file_sha256", "is_temporary", "remove_temporaries",
+           "write_json"]
 
 log = logging.getLogger(__name__)
 _TEMPORARY = re.compile(r"\..*\.[a-z0-9_]{8}\.tmp(\.[^./]+)?")
@@ -159,3 +161,13 @@ def atomic_write(path: str | os.PathLike[str], data: str | bytes) -> None:
 def write_json(path: str | os.PathLike[str], obj: Any, **dumps: Any) -> None:
     """Write ``json.dumps(obj, **dumps)`` plus a newline to ``path`` atomically."""
     atomic_write(path, json.dumps(obj, **dumps) + "\n")
+
+
+def file_sha256(path: str | os.PathLike[str]) -> str:
+    """Hex SHA-256 of a file's bytes, read in blocks (``OSError`` if it cannot be read): the one
+    hash of datasets' files, checkpoints' weights and policies' safetensors."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()

@@ -13,7 +13,6 @@ shards it renders.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import shutil
@@ -25,7 +24,7 @@ from typing import Any, ClassVar, TypeVar
 import cv2
 import numpy as np
 
-from armstrike import UserError, inside
+from armstrike import UserError, file_sha256, inside
 from sim import class_names_of
 from sim.randomization import RandomizationConfig
 
@@ -115,8 +114,8 @@ def shard_dir(root: str | Path, shard: int) -> Path:
 
 
 def sha256_file(path: Path) -> str:
-    """Hex SHA-256 of a file's bytes."""
-    return hashlib.sha256(path.read_bytes()).hexdigest()
+    """Hex SHA-256 of a file's bytes (:func:`armstrike.file_sha256`)."""
+    return file_sha256(path)
 
 
 def read_sums(path: Path) -> list[tuple[str, Path]]:

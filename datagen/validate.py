@@ -8,14 +8,13 @@ file and line, never a file opened elsewhere or a traceback.
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from armstrike import UserError, inside
+from armstrike import UserError, file_sha256, inside
 from datagen.episode import OUTCOMES, PHASES
 from datagen.frames import FORMAT_NAME, FORMAT_VERSION
 from datagen.sequence import FORMAT_NAME as SEQUENCE_FORMAT
@@ -44,7 +43,7 @@ EPISODE_FIELDS = ("episode", "seed", "frames", "outcome", "contact_t", "strike",
 
 
 def _sha(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
+    return file_sha256(path)
 
 
 def _table(root: Path, shard: dict, key: str) -> Path:

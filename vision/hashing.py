@@ -12,13 +12,12 @@ runtimes' modules and :mod:`vision.runtime` use it without the checkpoint's conf
 
 from __future__ import annotations
 
-import hashlib
 import logging
 from pathlib import Path
 
-from armstrike import UserError, read_json
+from armstrike import UserError, file_sha256, read_json
 
-__all__ = ["CONFIG_NAME", "HASH_KEY", "WEIGHTS_NAME", "check_weights", "checkpoint_weights_sha256", "file_sha256",
+__all__ = ["CONFIG_NAME", "HASH_KEY", "WEIGHTS_NAME", "check_weights", "checkpoint_weights_sha256",
            "weights_sha256"]
 
 log = logging.getLogger(__name__)
@@ -28,15 +27,6 @@ WEIGHTS_NAME = "model.safetensors"
 """The weights file's name inside a checkpoint folder."""
 HASH_KEY = "weights_sha256"
 """The ``detector.json`` key holding the hex SHA-256 of the folder's ``model.safetensors``."""
-
-
-def file_sha256(path: Path) -> str:
-    """Hex SHA-256 of a file's bytes, read in blocks (``OSError`` if it cannot be read)."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def weights_sha256(path: Path) -> str:

@@ -38,8 +38,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from armstrike import UserError, atomic_files, atomic_path, write_json
-from vision.hashing import checkpoint_weights_sha256, file_sha256
+from armstrike import UserError, atomic_files, atomic_path, file_sha256, write_json
+from vision.hashing import checkpoint_weights_sha256
 
 __all__ = ["ONNX_NAME", "RECORD_SUFFIX", "WEIGHTS_KEY", "OnnxNetwork", "export_onnx", "load_onnx",
            "verified_onnx"]

@@ -41,8 +41,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from armstrike import UserError, read_json, write_json
-from vision.hashing import WEIGHTS_NAME, checkpoint_weights_sha256, file_sha256
+from armstrike import UserError, file_sha256, read_json, write_json
+from vision.hashing import WEIGHTS_NAME, checkpoint_weights_sha256
 from vision.onnx_backend import verified_onnx
 
 __all__ = ["INT8_DIR", "INT8_RECORD", "OPENVINO_FILES", "OpenVinoNetwork", "int8_files_refusal", "load_openvino",

@@ -22,7 +22,6 @@ torch, safetensors and SB3 are imported when a policy is saved or loaded, so tha
 
 from __future__ import annotations
 
-import hashlib
 import logging
 import math
 from pathlib import Path
@@ -30,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from armstrike import UserError, atomic_path, read_json, write_json
+from armstrike import UserError, atomic_path, file_sha256, read_json, write_json
 from rl.policies.action_curve import action_curve
 
 __all__ = ["FORMAT", "ObsNormalizer", "SavedPolicy", "check_spaces", "load_policy", "policy_algorithm",
@@ -92,14 +91,6 @@ def _space(d: dict[str, Any]) -> Any:
     low = np.array([float(v) for v in d["low"]], dtype=dtype).reshape(shape)
     high = np.array([float(v) for v in d["high"]], dtype=dtype).reshape(shape)
     return spaces.Box(low, high, shape, dtype)
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with path.open("rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 _NORM_KEYS = ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "epsilon", "gamma", "obs_count", "ret_count")
@@ -197,7 +188,7 @@ def write_policy(tensors: dict[str, Any], meta: dict[str, Any], zip_path: Path) 
     json_path, weights = policy_files(zip_path)
     with atomic_path(weights) as tmp:
         save_file(tensors, str(tmp))
-    meta = meta | {"weights": weights.name, "sha256": _sha256(weights),
+    meta = meta | {"weights": weights.name, "sha256": file_sha256(weights),
                    "versions": {"stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__}}
     write_json(json_path, meta, indent=2, allow_nan=False)
     return json_path
@@ -310,7 +301,7 @@ def read_policy(path: Path) -> tuple[dict[str, Any], dict[str, Any]]:
         raise UserError(f"{json_path}: not a policy JSON ({FORMAT}) of `rl train`")
     if not weights.is_file():
         raise UserError(f"{weights}: missing (the weights of {json_path.name})")
-    if _sha256(weights) != meta.get("sha256"):
+    if file_sha256(weights) != meta.get("sha256"):
         raise UserError(f"{weights}: not the weights {json_path.name} was written with (SHA-256 differs)")
     try:
         tensors = load_file(str(weights), device="cpu")

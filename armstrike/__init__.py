@@ -11,6 +11,7 @@ at import time (tyro and tqdm are imported when used).
   that a killed writer left, removed by the folder's next writer.
 - :func:`disk_full_is_one_line`, :func:`disk_full_error`, :func:`is_disk_full`: a full disk as one
   line naming the folder and its free space.
+- :func:`cut_events`: TensorBoard events files cut back to a resumed run's checkpoint.
 - :func:`output_lock`, :class:`OutputLock`: one writer per output folder;
   :func:`die_with_parent`: its worker processes end with it.
 - :func:`check_new_run`, :func:`clear_run`, :func:`folder_contents`: a writer refuses a folder
@@ -28,6 +29,7 @@ at import time (tyro and tqdm are imported when used).
 from armstrike.checks import check_at_least, check_choice, check_finite, check_range
 from armstrike.cli import UserError, read_json, run_cli
 from armstrike.disk import disk_full_error, disk_full_is_one_line, is_disk_full
+from armstrike.events import cut_events
 from armstrike.folders import check_new_run, clear_run, folder_contents, probe_out
 from armstrike.io import (
     atomic_files,
@@ -58,6 +60,7 @@ __all__ = [
     "check_finite",
     "check_new_run",
     "check_range",
+    "cut_events",
     "clear_run",
     "commit",
     "cpu_model",

@@ -25,6 +25,7 @@ from armstrike import (
     UserError,
     check_new_run,
     clear_run,
+    cut_events,
     disk_full_is_one_line,
     output_lock,
     progress,
@@ -327,6 +328,8 @@ def train(args: TrainArgs) -> dict[str, Any]:
         if args.tensorboard:
             from torch.utils.tensorboard import SummaryWriter
 
+            if resume is not None:  # what a killed run logged after last/: losses by batch, eval/ by epoch
+                cut_events(out / "tb", start_epoch * steps_per_epoch - 1, {"eval/": start_epoch})
             writer = SummaryWriter(str(out / "tb"))
         base_config = detector_config(index, size, extras) | {"training": _jsonable(args), "encoder": args.encoder,
                                                               "encoder_depth": args.encoder_depth,

@@ -34,6 +34,7 @@ from armstrike import (
     clear_run,
     commit,
     cpu_model,
+    cut_events,
     disk_full_is_one_line,
     output_lock,
     remove_temporaries,
@@ -63,7 +64,7 @@ from rl.training.callbacks import (
     save_checkpoint,
 )
 from rl.training.config import DEFAULT_TIMESTEPS, TrainArgs
-from rl.training.resume import cut_events, go_on, latest_checkpoint
+from rl.training.resume import go_on, latest_checkpoint
 from rl.training.run import load_run_config, train_args_from_json
 from rl.vec.action_curve import VecActionCurve
 from rl.vec.factory import make_vec_env

@@ -47,6 +47,25 @@ def test_resume_continues_exactly(tiny_dataset: Path, tmp_path: Path) -> None:
     assert worst < 1e-4
 
 
+def test_a_resume_cuts_the_tensorboard_events_a_killed_run_logged_after_its_last_epoch(tiny_dataset: Path,
+                                                                                      tmp_path: Path) -> None:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+    from torch.utils.tensorboard import SummaryWriter
+
+    run = tmp_path / "split"
+    train(_args(tiny_dataset, run, epochs=3, stop_after=1, tensorboard=True))
+    with SummaryWriter(str(run / "tb")) as writer:  # as a run killed in epoch 3, after last/ held epoch 1, leaves it
+        for step in range(2, 5):
+            writer.add_scalar("losses/train", 9.0, step)
+        writer.add_scalar("eval/miou", 0.0, 2)
+    train(TrainArgs(resume=run))
+    acc = EventAccumulator(str(run / "tb"))
+    acc.Reload()
+    loss, miou = ([e.step for e in acc.Scalars(tag)] for tag in ("losses/train", "eval/miou"))
+    assert loss == list(range(6)) and miou == [1, 2, 3]  # 2 batches an epoch, each step once
+    assert 9.0 not in [e.value for e in acc.Scalars("losses/train")]
+
+
 def test_bad_training_arguments_are_user_errors(tiny_dataset: Path, tmp_path: Path) -> None:
     with pytest.raises(UserError, match="--data is required"):
         train(TrainArgs(out=tmp_path / "x"))

@@ -10,7 +10,6 @@ import json
 import logging
 import os
 import shutil
-import struct
 import tempfile
 import zipfile
 from pathlib import Path
@@ -22,7 +21,6 @@ import stable_baselines3.common.callbacks as sb3_callbacks
 from rl.cli import main
 from rl.policies.saved import read_policy, save_policy
 from rl.training import callbacks
-from rl.training.resume import cut_events
 from tests.rl.training.test_train import _train
 
 RESUME = ["train", "--vec", "dummy", "--no-progress", "--resume"]
@@ -180,22 +178,6 @@ def test_a_resume_cuts_the_tensorboard_events_back_to_its_checkpoint(run: Path, 
         assert [x for x in series if x[0] <= 256] == [x for x in before[tag] if x[0] <= 256], tag  # kept as it was
     assert len(list(tb.glob("events.out.tfevents.*"))) == 2  # the resumed run's own file beside the cut one
     assert sorted(p.name for p in (run / "tb").rglob("*")) == original  # not the folder the zip was trained in
-
-
-def test_cut_events_keeps_the_events_to_the_step_byte_for_byte_and_drops_an_unfinished_record(tmp_path: Path) -> None:
-    from torch.utils.tensorboard import SummaryWriter
-
-    with SummaryWriter(str(tmp_path)) as writer:
-        for step in (100, 200, 300):
-            writer.add_scalar("charts/x", step, step)
-    (path,) = tmp_path.glob("events.out.tfevents.*")
-    whole = path.read_bytes()
-    assert cut_events(tmp_path, 300) == [] and path.read_bytes() == whole  # nothing to cut: not touched
-    path.write_bytes(whole + struct.pack("<QI", 64, 0) + b"half")  # a record a kill cut short
-    assert cut_events(tmp_path, 200) == [path]
-    cut = path.read_bytes()
-    assert whole.startswith(cut) and len(cut) < len(whole)  # the rest byte for byte
-    assert [step for step, _ in _scalars(tmp_path)["charts/x"]] == [100, 200]
 
 
 def _stale(folder: Path, name: str, unit: bool) -> Path:

@@ -19,7 +19,7 @@ onnxruntime, which the runtime needs anyway.
 runtimes), and refuses a file quantised from other weights: the file carries the weights'
 SHA-256 in its metadata, and the int8 record names the file's own SHA-256, which ties that
 label to it (:func:`vision.openvino_backend.int8_files_refusal`; a record written before
-records named the files: the label alone, as then). On a CPU without VNNI, ONNX Runtime's
+records named the files is refused: quantise again). On a CPU without VNNI, ONNX Runtime's
 uint8 x int8 kernels may saturate where a VNNI CPU's do not: the gate's figures are those of
 the CPU named in the record.
 """

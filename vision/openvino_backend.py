@@ -21,8 +21,8 @@ An int8 network is used only when its files are the ones the record names
 (:func:`int8_files_refusal`) and the weights' hash it carries (in ``model.xml``'s rt_info,
 ``model_qdq.onnx``'s metadata) is the checkpoint's: a label alone can be carried by any
 file, the record ties it. A folder of other weights, or files swapped in, is refused
-(quantise again). A record written before records named the files is checked by the
-label alone, as it was then.
+(quantise again), and so is a record written before records named the files: it ties
+nothing but a label to the weights.
 
 openvino and nncf are optional dependencies (the ``dev`` extra installs them); without
 them, asking for the backend is one clear error.
@@ -30,7 +30,6 @@ them, asking for the backend is one clear error.
 
 from __future__ import annotations
 
-import logging
 import os
 import shutil
 import tempfile
@@ -48,7 +47,6 @@ from vision.onnx_backend import verified_onnx
 __all__ = ["INT8_DIR", "INT8_RECORD", "OPENVINO_FILES", "OpenVinoNetwork", "int8_files_refusal", "load_openvino",
            "quantize_int8", "read_int8_record", "save_int8"]
 
-log = logging.getLogger(__name__)
 INT8_DIR = "int8"
 """The int8 network's folder inside a checkpoint folder (``model.xml``, ``model.bin``, ``int8.json``)."""
 INT8_RECORD = "int8.json"
@@ -118,8 +116,8 @@ def read_int8_record(folder: Path) -> dict[str, Any] | None:
 
 def int8_files_refusal(folder: Path, names: Sequence[str]) -> str | None:
     """Why the files ``names`` of checkpoint ``folder``'s int8 folder are not the ones its record
-    names by their SHA-256 (``files``), or None where they are, or where the record names none
-    (written before records did: the network's own label is all there is to check).
+    names by their SHA-256 (``files``), or None where they are. A record that names no files
+    (written before records did) ties nothing but a label to the weights: refused too.
 
     Args:
         folder: the checkpoint folder.
@@ -128,8 +126,7 @@ def int8_files_refusal(folder: Path, names: Sequence[str]) -> str | None:
     record = read_int8_record(folder)
     files = record.get("files") if isinstance(record, dict) else None
     if files is None:
-        log.debug("%s names no files (written before int8 records did): quantise again to tie them", INT8_RECORD)
-        return None
+        return f"{Path(folder) / INT8_DIR / INT8_RECORD} names no files' hashes (written before int8 records did)"
     for name in names:
         path = Path(folder) / INT8_DIR / name
         try:

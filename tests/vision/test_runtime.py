@@ -209,7 +209,8 @@ def test_an_int8_network_runs_only_with_the_files_its_record_names(runtime: str,
                                                                    quantized_run: Path, tmp_path: Path) -> None:
     """int8.json names each int8 file by its SHA-256: another network put in its place, the
     weights' label it carries intact, is refused (quantise again), and so is a network of
-    other weights; an int8 folder written before records named the files still loads."""
+    other weights, and so is an int8 folder whose record names no files (written before records
+    did: its weights' label is all it has)."""
     from safetensors.torch import load_file, save_file
 
     from tests.vision.conftest import rehash
@@ -234,18 +235,21 @@ def test_an_int8_network_runs_only_with_the_files_its_record_names(runtime: str,
     names, why = candidates(best)
     assert runtime not in names and any(w.startswith(f"{runtime}: ") and "is not the file" in w for w in why)
     path.write_bytes(genuine)
+    assert Detector.load(run, device="cpu", backend=runtime).network.precision == "int8"
     old = {k: v for k, v in record.items() if k != "files"}  # a record written before records named the files
     record_path.write_text(json.dumps(old))
-    assert Detector.load(run, device="cpu", backend=runtime).network.precision == "int8"
+    with pytest.raises(UserError, match="names no files' hashes"):
+        Detector.load(run, device="cpu", backend=runtime)
+    names, why = candidates(best)
+    assert runtime not in names and any(w.startswith(f"{runtime}: ") and "quantise again" in w for w in why)
 
+    record_path.write_text(json.dumps(record))
     weights = best / "model.safetensors"
     save_file({k: -v for k, v in load_file(weights).items()}, weights)
     rehash(best)  # the checkpoint trained again: its int8 networks are of other weights
-    for doc in (record, old):
-        record_path.write_text(json.dumps(doc))
-        with pytest.raises(UserError, match="quantised from other weights"):
-            Detector.load(run, device="cpu", backend=runtime)
-        assert runtime not in candidates(best)[0]
+    with pytest.raises(UserError, match="quantised from other weights"):
+        Detector.load(run, device="cpu", backend=runtime)
+    assert runtime not in candidates(best)[0]
 
 
 def test_onnxruntime_int8_gives_masks_close_to_fp32(quantized_run: Path, tiny_dataset: Path) -> None:

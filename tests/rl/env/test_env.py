@@ -88,6 +88,40 @@ def test_an_episode_depends_on_its_seed_and_not_on_the_episodes_the_env_ran_befo
             np.testing.assert_array_equal(rewards, alone[seed][1], err_msg=f"seed {seed}")
 
 
+def _frames(env: BucketStrikeEnv, seed: int, px: int) -> list[bytes]:
+    """The frames of a striker-and-random episode from ``seed`` at ``px`` px, as a perceiving env draws them."""
+    obs, _ = env.reset(seed=seed)
+    striker, rng, frames = ScriptedStriker.for_env(env), np.random.default_rng(seed), []
+    for t in range(env.config.max_steps):
+        frames.append(env.render_frame(px=px).tobytes())
+        obs, _, term, trunc, _ = env.step(striker.act(obs) if t % 2 else rng.uniform(-1, 1, 3).astype(np.float32))
+        if term or trunc:
+            break
+    return frames
+
+
+@pytest.mark.slow
+def test_a_perceiving_envs_frames_depend_on_the_seed_and_not_on_what_it_drew_before() -> None:
+    # TinyRenderer normalises a shape's normals each time it draws it, which put a one-level
+    # trace of earlier shards in datasets; the env draws the static scene once an episode and
+    # the arm and ball each frame, with the looks of each reset
+    from rl.registry import env_config_for, task_for
+    from sim.randomization import load_randomization
+
+    def make() -> BucketStrikeEnv:
+        return BucketStrikeEnv(env_config_for("BucketStrikeAim-Oracle-v0"), task=task_for("BucketStrikeAim-Oracle-v0"),
+                               looks=load_randomization("full"))
+
+    seeds = list(range(500, 512))
+    env = make()
+    after = {seed: _frames(env, seed, 96) for seed in seeds}
+    env.close()
+    for seed in seeds[-3:]:
+        fresh = make()
+        assert _frames(fresh, seed, 96) == after[seed], f"seed {seed}"
+        fresh.close()
+
+
 def test_reset_draws_the_ball_start_in_the_requested_range() -> None:
     env = BucketStrikeEnv()
     ys = [env.reset(seed=s, options={"ball_y_range_m": 0.02})[1]["ball_start_xyz"][1] for s in range(30)]

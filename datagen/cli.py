@@ -8,6 +8,8 @@ folder is created.
 from __future__ import annotations
 
 import logging
+import math
+import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,9 +22,12 @@ from armstrike import (
     check_at_least,
     check_choice,
     check_range,
+    commit,
+    cpu_model,
     probe_out,
     progress,
     run_cli,
+    write_json,
 )
 from datagen.bench import bench_render
 from datagen.config import PRESETS, RandomizationConfig, load_randomization
@@ -179,7 +184,8 @@ class BenchArgs:
     resolution: int = 128
     """Image size in pixels."""
     out: Path | None = None
-    """Render here instead of a temporary folder (kept afterwards): a new or empty folder."""
+    """Render here instead of a temporary folder (kept afterwards): a new or empty folder; the
+    figures also go to OUT/bench.json, with the CPU, the commit and the wall time."""
 
     def __post_init__(self) -> None:
         _check_count("--frames", self.frames, MAX_FRAMES, "MAX_FRAMES", "a bench needs a few thousand")
@@ -284,6 +290,10 @@ def preview(args: PreviewArgs) -> int:
     return 0
 
 
+def _finite(x: float) -> float | None:
+    return x if math.isfinite(x) else None
+
+
 def bench(args: BenchArgs) -> int:
     """Render a benchmark dataset and print throughput and memory figures."""
     bar = _Bar(total=args.frames, unit="frame", desc="bench")
@@ -297,6 +307,13 @@ def bench(args: BenchArgs) -> int:
     if rss:
         print(f"resident memory (main + workers): start {rss[0]:.0f} MiB, peak {max(rss):.0f} MiB, "
               f"last {rss[-1]:.0f} MiB, growth after the first 10% {result.rss_growth_mb():+.1f} MiB")
+    if args.out is not None:
+        write_json(args.out / "bench.json", {
+            "frames": result.frames, "workers": result.workers, "resolution": result.resolution,
+            "seconds": result.seconds, "frames_per_s": result.frames_per_second,
+            "rss_mib": {"start": rss[0], "peak": max(rss), "last": rss[-1],
+                        "growth_after_first_10pct": _finite(result.rss_growth_mb())} if rss else None,
+            "cpu_model": cpu_model(), "commit": commit(), "cores": os.cpu_count()}, indent=1)
     return 0
 
 

@@ -108,6 +108,8 @@ def test_bench_renders_into_an_empty_out_and_then_keeps_it(tmp_path: Path, capsy
     out.mkdir()
     assert main([*BENCH, "--out", str(out)]) == 0
     assert (out / "dataset.json").is_file()
+    figures = json.loads((out / "bench.json").read_text())
+    assert figures["frames"] == 4 and figures["frames_per_s"] > 0 and figures["cpu_model"] and figures["commit"]
     before = tree_bytes(out)
     capsys.readouterr()
     assert main([*BENCH, "--out", str(out)]) == 2  # a second bench would time nothing: refused

@@ -31,7 +31,7 @@ from rl.perception.native import NativeReads, NativeSensor
 from sim import SceneConfig
 from vision.types import Detection, DetectorProtocol
 
-__all__ = ["DetectorSource", "Estimate", "EstimateNoiser", "Job", "episode_seed", "LastEstimateFilter", "OracleSource", "Perception", "Source", "View",
+__all__ = ["CONFIRM_READS", "JUMP_M", "DetectorSource", "Estimate", "EstimateNoiser", "Job", "episode_seed", "LastEstimateFilter", "OracleSource", "Perception", "Source", "View",
            "nominal_priors"]
 
 _ZERO3 = np.zeros(3)
@@ -95,22 +95,46 @@ def nominal_priors(scene: SceneConfig) -> tuple[np.ndarray, np.ndarray]:
             np.array([k.centre_xyz[0], k.centre_xyz[1], k.rim_z]))
 
 
+JUMP_M = 0.05
+"""A ball read farther than this (metres, on the table's plane) from the last one the filter took
+is a jump no resting or rolling ball makes in one step (a rolling level's ball moves about 5 mm
+a step; the detector's p95 error is a few millimetres): :class:`LastEstimateFilter` holds it
+back until :data:`CONFIRM_READS` reads confirm it."""
+CONFIRM_READS = 3
+"""Consecutive reads, each within :data:`JUMP_M` of the one before, that make a jump the ball's
+new place (a ball moved by the arm, a first read that was the misread)."""
+
+
 class LastEstimateFilter:
-    """Keeps the last good ball and bucket estimates of one env across misses.
+    """Keeps the last good ball and bucket estimates of one env across misses, and holds back
+    ball reads that jump.
+
+    In detector mode the ball rests, or rolls a few millimetres a step, until the arm strikes it,
+    and the strike ends the episode; a read that lands :data:`JUMP_M` or more from the last one
+    taken (on a hard scene, the silhouette of a shadow or of a ball-coloured patch) is kept back,
+    the last estimate standing in for it, until :data:`CONFIRM_READS` consecutive reads agree on
+    the new place. An episode's first read is taken as it is.
 
     Args:
         ball_prior_xyz: ``(3,)`` estimate used before the first detection (the nominal start).
         bucket_prior_xyz: ``(3,)`` likewise for the bucket.
+        jump_m: the jump gate (0: none, every read taken).
+        confirm_reads: the reads that confirm a jump.
     """
 
-    def __init__(self, ball_prior_xyz: np.ndarray, bucket_prior_xyz: np.ndarray) -> None:
+    def __init__(self, ball_prior_xyz: np.ndarray, bucket_prior_xyz: np.ndarray, jump_m: float = JUMP_M,
+                 confirm_reads: int = CONFIRM_READS) -> None:
         self._prior = (np.asarray(ball_prior_xyz, float).copy(), np.asarray(bucket_prior_xyz, float).copy())
+        self.jump_m, self.confirm_reads = float(jump_m), int(confirm_reads)
+        self.held = 0
+        """Ball reads held back as jumps this episode (those that were later confirmed included)."""
         self.reset()
 
     def reset(self) -> None:
         """Forget the estimates (a new episode): fall back to the priors."""
         self.ball_xyz, self.bucket_xyz = (p.copy() for p in self._prior)
         self.last = Estimate(self.ball_xyz.copy(), self.bucket_xyz.copy(), False, False)
+        self._ball_read, self._pending, self.held = False, [], 0
 
     def skip(self) -> Estimate:
         """No detection this step: the last estimate."""
@@ -120,12 +144,33 @@ class LastEstimateFilter:
         """The window to render next (detector mode: none, always the full frame)."""
         return None
 
+    def _jumps(self, a: np.ndarray, b: np.ndarray) -> bool:
+        d0, d1 = float(a[0] - b[0]), float(a[1] - b[1])
+        return d0 * d0 + d1 * d1 > self.jump_m * self.jump_m
+
+    def _take_ball(self, xyz: np.ndarray) -> bool:
+        """Whether the ball read ``xyz`` is taken (False: held back as a jump)."""
+        if not self._ball_read or self.jump_m <= 0 or not self._jumps(xyz, self.ball_xyz):
+            self._ball_read, self._pending = True, []
+            return True
+        if self._pending and self._jumps(xyz, self._pending[-1]):
+            self._pending = []  # not the place the reads before it jumped to: start again
+        self._pending.append(xyz)
+        self.held += 1
+        if len(self._pending) >= self.confirm_reads:  # confirmed: the ball is there
+            self._pending = []
+            return True
+        return False
+
     def update(self, det: Detection, view: View | None = None) -> Estimate:
-        """Take a detection; a miss (or a non-finite position) keeps the last estimate."""
+        """Take a detection; a miss (or a non-finite position, or a ball read held back as a
+        jump) keeps the last estimate."""
         ball_ok = bool(det.ball_found) and bool(np.all(np.isfinite(det.ball_xyz_world)))
         bucket_ok = bool(det.bucket_found) and bool(np.all(np.isfinite(det.bucket_xyz_world)))
         # Detections' arrays are never changed in place (sources make new ones), so the
         # filter and its estimates may share them.
+        if ball_ok:
+            ball_ok = self._take_ball(np.asarray(det.ball_xyz_world, dtype=float))
         if ball_ok:
             self.ball_xyz = np.asarray(det.ball_xyz_world, dtype=float)
         if bucket_ok:

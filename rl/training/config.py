@@ -173,11 +173,13 @@ class TrainArgs(PerceptionArgs):
     Without it such a folder is refused (and one holding anything else always is)."""
     init_from: Path | None = None
     """Start from the final policy of this run folder (or from one of its checkpoints,
-    RUN/checkpoints/ppo_N_steps.zip), for example an oracle-mode run's, to fine-tune through the
+    RUN/checkpoints/ppo_N_steps.zip, or an exported policy's JSON, e.g. rl/models/aim_ppo_s0.json),
+    for example an oracle-mode run's, to fine-tune through the
     detector, instead of a fresh one; --ppo's settings apply from here
     on, its network shape stays. The steps it had are recorded, not counted in
     --total-timesteps. The policy and its optimizer state are read from model.safetensors
-    and model.json (nothing unpickled); a model.zip without them needs --allow-pickle."""
+    and model.json (nothing unpickled; an exported policy has no optimizer state, so Adam starts
+    afresh); a model.zip without them needs --allow-pickle."""
     allow_pickle: bool = False
     """--init-from: accept a run whose model.zip has no model.json beside it (not written by
     this rl's train), loaded with SB3's PPO.load, which unpickles it and so runs any code

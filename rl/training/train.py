@@ -151,7 +151,9 @@ def _init_policy(args: TrainArgs) -> tuple[Path, tuple[dict[str, Any], dict[str,
     """--init-from's model.zip path, and its policy JSON and tensors (None: the zip is to be
     unpickled, which --allow-pickle allowed); checked before the run folder is made."""
     assert args.init_from is not None
-    path = args.init_from if args.init_from.suffix == ".zip" else args.init_from / "model.zip"
+    suffix = args.init_from.suffix
+    path = (args.init_from if suffix == ".zip" else args.init_from.with_suffix(".zip") if suffix == ".json"
+            else args.init_from / "model.zip")  # a run folder, a checkpoint or an exported policy's JSON
     if policy_files(path)[0].is_file():
         return path, read_policy(path)
     if not path.is_file():
@@ -243,10 +245,15 @@ def _model(args: TrainArgs, venv: Any, resume_from: Path | None, init_path: Path
         model = _fresh(args, venv, out, ppo_kwargs(meta))
         try:
             model.policy.load_state_dict(policy_state(tensors))
-            restore_optimizer(model.policy, meta, tensors)
+            if "param_groups" in meta.get("optimizer", {}):
+                restore_optimizer(model.policy, meta, tensors)
+            else:  # an exported policy (rl export, rl/models/) carries no Adam state
+                log.info("%s carries no optimizer state (an exported policy): Adam starts afresh", args.init_from)
         except (KeyError, ValueError, RuntimeError) as exc:
             raise UserError(f"cannot start from {init_path}: {exc}") from exc
         init_steps, model._n_updates = int(meta["num_timesteps"]), int(meta.get("n_updates", 0))
+        if isinstance(meta.get("run"), dict):  # exported: the steps its own run had started from
+            init_steps += int(meta["run"].get("init_timesteps") or 0)
         _restore_stats(venv, saved, f"--init-from {args.init_from}")
     else:
         try:

@@ -119,6 +119,32 @@ def test_init_from_starts_a_detector_mode_run_from_an_oracle_policy(tmp_path: Pa
 
 
 @pytest.mark.slow
+def test_init_from_an_exported_policy_starts_from_its_weights_with_a_fresh_optimizer(tmp_path: Path) -> None:
+    """A shipped policy (rl export, rl/models/) has no Adam state: its weights, its normalisation and
+    the steps of its whole chain carry over, and Adam starts afresh."""
+    import torch
+    from stable_baselines3 import PPO
+
+    source = tmp_path / "source"
+    assert _train(source) == 0
+    marked = PPO.load(source / "model.zip", device="cpu")  # a policy no fresh start could have
+    with torch.no_grad():
+        marked.policy.action_net.bias.fill_(0.4)
+    marked.save(source / "model.zip")
+    save_policy(marked, source / "model.zip")
+    exported = tmp_path / "shipped" / "tiny_ppo.json"
+    assert main(["export", "--run", str(source), "--out", str(exported)]) == 0
+    run = tmp_path / "tuned"
+    assert _train(run, "--init-from", str(exported), "--ppo.learning-rate", "1e-12") == 0
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["init_from"] == str(exported) and cfg["init_timesteps"] == 256
+    a = PPO.load(source / "model.zip", device="cpu").policy.state_dict()
+    b = PPO.load(run / "model.zip", device="cpu").policy.state_dict()
+    assert all(torch.allclose(a[k], b[k], atol=1e-6) for k in a)  # started there (a step of 1e-12)
+    assert bool((b["action_net.bias"] - 0.4).abs().max() < 1e-6)
+
+
+@pytest.mark.slow
 def test_init_from_the_safetensors_trains_as_from_the_unpickled_zip(tmp_path: Path) -> None:
     """The weights, Adam's state and the counters come back as PPO.load brings them: the same run."""
     import shutil

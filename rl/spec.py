@@ -25,10 +25,12 @@ from rl.perception.detectors import DetectorSpec, resolve_backends
 from rl.registry import ENV_IDS, env_config_for, perception_config_for, task_for
 from sim import SceneConfig
 from sim.randomization import RandomizationConfig, load_randomization, randomization_from_dict
+from vision.checkpoint import resolve_checkpoint
+from vision.hashing import checkpoint_weights_sha256
 from vision.tracking.noise import read_tracker_noise
 from vision.types import DetectorProtocol
 
-__all__ = ["DetectorArg", "RunSpec", "resolve_looks", "resolve_runtimes", "resolve_spec"]
+__all__ = ["DetectorArg", "RunSpec", "detector_weights", "resolve_looks", "resolve_runtimes", "resolve_spec"]
 
 log = logging.getLogger(__name__)
 
@@ -215,3 +217,19 @@ def resolve_runtimes(spec: RunSpec) -> RunSpec:
         return spec
     p = spec.perception
     return replace(spec, detector=resolve_backends(det, p.source, p.window_px, p.sensor_px, p.native_window_px))
+
+
+def detector_weights(spec: RunSpec) -> dict[str, dict[str, str]]:
+    """The networks a perceiving run's spec reads, by role (``detector``, ``native``, ``window``),
+    each as its checkpoint folder and its weights' SHA-256 (checked against ``detector.json``):
+    what a policy trained through them records of them. Empty in oracle mode and for the
+    colour stand-in."""
+    det = spec.detector
+    if det is None or not det.is_checkpoint:
+        return {}
+    out = {}
+    for role, path in (("detector", det.detector), ("native", det.native), ("window", det.window)):
+        if isinstance(path, (str, Path)):
+            folder = resolve_checkpoint(path)
+            out[role] = {"checkpoint": str(folder), "weights_sha256": checkpoint_weights_sha256(folder)}
+    return out

@@ -53,7 +53,7 @@ from rl.policies.saved import (
     restore_normalization,
     restore_optimizer,
 )
-from rl.spec import resolve_runtimes, resolve_spec
+from rl.spec import detector_weights, resolve_runtimes, resolve_spec
 from rl.training.callbacks import (
     Checkpoint,
     Curriculum,
@@ -377,8 +377,8 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
             "perception": asdict(spec.perception),
             **({"looks": {"from": spec.looks_from, "config": asdict(spec.looks)}} if spec.looks is not None else {}),
             "seed": args.seed,
-            **({"runtimes": {"detector": spec.detector.backend, "native": spec.detector.native_backend}}
-               if spec.detector is not None and spec.detector.is_checkpoint else {}),
+            **({"runtimes": {"detector": spec.detector.backend, "native": spec.detector.native_backend},
+                "detectors": detector_weights(spec)} if spec.detector is not None and spec.detector.is_checkpoint else {}),
             **({"init_from": str(args.init_from), "init_timesteps": init_steps} if init_path is not None else carried),
             "versions": {"stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__},
             "cpu": cpu_model(),

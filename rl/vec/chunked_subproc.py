@@ -71,16 +71,19 @@ def _worker(remote: Any, parent_remote: Any, build: CloudpickleWrapper) -> None:
         while True:
             try:
                 cmd, data = remote.recv()
-            except (EOFError, KeyboardInterrupt):
+            except (EOFError, ConnectionError, KeyboardInterrupt):  # the main process ended (a kill too)
                 break
             if venv is None:
-                remote.send(None if cmd == "close" else failed)
+                reply: Any = None if cmd == "close" else failed
             else:
                 try:
                     reply = _serve(venv, cmd, data)
                 except Exception as exc:  # noqa: BLE001 - sent to the main process, raised there
                     reply = _WorkerError(f"{type(exc).__name__}: {exc}", exc)
+            try:
                 remote.send(reply)
+            except ConnectionError:  # the main process ended while this one worked
+                break
             if cmd == "close":
                 break
     finally:

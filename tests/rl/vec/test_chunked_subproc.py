@@ -85,3 +85,45 @@ def test_attribute_and_method_calls_reach_the_right_env() -> None:
         assert venv.get_attr("probe", indices=[0]) == [10]
     finally:
         venv.close()
+
+
+class _Remote:
+    """A worker's end of its pipe whose main process has ended: a kill resets the connection."""
+
+    def __init__(self, fail: type[BaseException], after: int = 0) -> None:
+        self.fail, self.after, self.closed, self.sent = fail, after, False, []
+
+    def recv(self):
+        if self.after == 0:
+            raise self.fail(104, "Connection reset by peer") if issubclass(self.fail, OSError) else self.fail()
+        self.after -= 1
+        return "get_attr", ("render_mode", None)
+
+    def send(self, reply) -> None:
+        raise ConnectionResetError(104, "Connection reset by peer")
+
+    def close(self) -> None:
+        self.closed = True
+
+
+@pytest.mark.parametrize("fail, after", [(ConnectionResetError, 0), (EOFError, 0), (EOFError, 1)])
+def test_a_worker_whose_main_process_was_killed_ends_quietly_and_closes_its_envs(fail, after) -> None:
+    # a SIGTERM of `rl train` left each worker printing a ConnectionResetError traceback
+    from stable_baselines3.common.vec_env.base_vec_env import CloudpickleWrapper
+
+    from rl.vec.chunked_subproc import _worker
+
+    closed = []
+
+    class _Envs:
+        render_mode = None
+
+        def get_attr(self, name, indices=None):
+            return [None]
+
+        def close(self) -> None:
+            closed.append(True)
+
+    remote = _Remote(fail, after)
+    _worker(remote, _Remote(EOFError), CloudpickleWrapper(_Envs))  # returns, raises nothing
+    assert remote.closed and closed == [True]

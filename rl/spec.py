@@ -25,7 +25,6 @@ from rl.perception.detectors import DetectorSpec, resolve_backends
 from rl.registry import ENV_IDS, env_config_for, perception_config_for, task_for
 from sim import SceneConfig
 from sim.randomization import RandomizationConfig, load_randomization, randomization_from_dict
-from vision.checkpoint import resolve_checkpoint
 from vision.hashing import checkpoint_weights_sha256
 from vision.tracking.noise import read_tracker_noise
 from vision.types import DetectorProtocol
@@ -224,6 +223,8 @@ def detector_weights(spec: RunSpec) -> dict[str, dict[str, str]]:
     each as its checkpoint folder and its weights' SHA-256 (checked against ``detector.json``):
     what a policy trained through them records of them. Empty in oracle mode and for the
     colour stand-in."""
+    from vision.checkpoint import resolve_checkpoint  # torch, through safetensors' torch reader
+
     det = spec.detector
     if det is None or not det.is_checkpoint:
         return {}

@@ -120,14 +120,15 @@ class LastEstimateFilter:
         bucket_prior_xyz: ``(3,)`` likewise for the bucket.
         jump_m: the jump gate (0: none, every read taken).
         confirm_reads: the reads that confirm a jump.
+
+    Attributes:
+        held: ball reads held back as jumps this episode (those later confirmed included).
     """
 
     def __init__(self, ball_prior_xyz: np.ndarray, bucket_prior_xyz: np.ndarray, jump_m: float = JUMP_M,
                  confirm_reads: int = CONFIRM_READS) -> None:
         self._prior = (np.asarray(ball_prior_xyz, float).copy(), np.asarray(bucket_prior_xyz, float).copy())
         self.jump_m, self.confirm_reads = float(jump_m), int(confirm_reads)
-        self.held = 0
-        """Ball reads held back as jumps this episode (those that were later confirmed included)."""
         self.reset()
 
     def reset(self) -> None:

@@ -81,18 +81,23 @@ def test_a_shard_draws_the_same_pixels_whatever_its_worker_drew_before(tmp_path:
     assert_same_tree(tmp_path / "one", tmp_path / "two")
 
 
+def _killed_in_shard_1(whole: Path, out: Path, frame: str) -> None:
+    """``whole`` copied to ``out`` as a kill in shard 1 leaves it: the shard half-written (``frame``
+    junk), the manifest incomplete."""
+    shutil.copytree(whole, out)
+    (out / "shards" / "00001").rename(out / "shards" / "00001.partial")
+    (out / "shards" / "00001.partial" / frame).write_bytes(b"junk")
+    doc = json.loads((out / "dataset.json").read_text())
+    doc.update(status="incomplete", shards=[], frames=None, outcomes=None)
+    (out / "dataset.json").write_text(json.dumps(doc))
+
+
 @pytest.mark.slow
 def test_a_resume_in_a_fresh_process_gives_the_uninterrupted_bytes(tmp_path: Path) -> None:
     whole, resumed = tmp_path / "whole", tmp_path / "resumed"
     cmd = [sys.executable, "-m", "datagen", "render-seq", *HISTORY_ARGS, "--out"]
     subprocess.run([*cmd, str(whole)], check=True, capture_output=True)
-    shutil.copytree(whole, resumed)
-    # As a kill in episode 1 leaves it: its shard half-written, the manifest incomplete.
-    (resumed / "shards" / "00001").rename(resumed / "shards" / "00001.partial")
-    (resumed / "shards" / "00001.partial" / "000001_0003.rgb.png").write_bytes(b"junk")
-    doc = json.loads((resumed / "dataset.json").read_text())
-    doc.update(status="incomplete", shards=[], frames=None, outcomes=None)
-    (resumed / "dataset.json").write_text(json.dumps(doc))
+    _killed_in_shard_1(whole, resumed, "000001_0003.rgb.png")
     subprocess.run([*cmd, str(resumed)], check=True, capture_output=True)  # episode 1 alone, in a new world
     assert_same_tree(whole, resumed)
 
@@ -154,12 +159,7 @@ def test_phases_are_sane(seq_dataset: Path) -> None:
 
 def test_resume_discards_a_partial_shard(seq_dataset: Path, tmp_path: Path) -> None:
     out = tmp_path / "d"
-    shutil.copytree(seq_dataset, out)
-    (out / "shards" / "00001").rename(out / "shards" / "00001.partial")
-    (out / "shards" / "00001.partial" / "000002_0003.rgb.png").write_bytes(b"junk")
-    doc = json.loads((out / "dataset.json").read_text())
-    doc.update(status="incomplete", shards=[], frames=None, outcomes=None)
-    (out / "dataset.json").write_text(json.dumps(doc))
+    _killed_in_shard_1(seq_dataset, out, "000002_0003.rgb.png")
     result = render_sequences(SEQ, out, workers=1)
     assert result.rendered_episodes == 1
     assert_same_tree(seq_dataset, out)

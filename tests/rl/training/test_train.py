@@ -94,18 +94,25 @@ def test_train_through_the_tracker_counts_its_windowed_steps(tmp_path: Path, cap
     assert f"{100 * seen['windowed'] / 128:.0f} % of them windowed" in capsys.readouterr().out
 
 
+def _mark_bias(run: Path) -> None:
+    """Give ``run``'s final policy an action bias of 0.4, which no fresh start could have."""
+    import torch
+    from stable_baselines3 import PPO
+
+    marked = PPO.load(run / "model.zip", device="cpu")
+    with torch.no_grad():
+        marked.policy.action_net.bias.fill_(0.4)
+    marked.save(run / "model.zip")
+    save_policy(marked, run / "model.zip")
+
+
 @pytest.mark.slow
 def test_init_from_starts_a_detector_mode_run_from_an_oracle_policy(tmp_path: Path) -> None:
-    import torch
     from stable_baselines3 import PPO
 
     oracle = tmp_path / "oracle"
     assert _train(oracle) == 0
-    marked = PPO.load(oracle / "model.zip", device="cpu")  # a policy no fresh start could have
-    with torch.no_grad():
-        marked.policy.action_net.bias.fill_(0.4)
-    marked.save(oracle / "model.zip")
-    save_policy(marked, oracle / "model.zip")
+    _mark_bias(oracle)
     run = tmp_path / "tuned"
     assert _train(run, "--env", "BucketStrike-Detector-v0", "--detector", "colour",
                   "--init-from", str(oracle), "--ppo.n-steps", "32") == 0
@@ -120,18 +127,14 @@ def test_init_from_starts_a_detector_mode_run_from_an_oracle_policy(tmp_path: Pa
 
 @pytest.mark.slow
 def test_init_from_an_exported_policy_starts_from_its_weights_with_a_fresh_optimizer(tmp_path: Path) -> None:
-    """A shipped policy (rl export, rl/models/) has no Adam state: its weights, its normalisation and
-    the steps of its whole chain carry over, and Adam starts afresh."""
+    """A shipped policy (rl export, rl/models/) has no Adam state: its weights and the steps of its
+    whole chain carry over, and Adam starts afresh."""
     import torch
     from stable_baselines3 import PPO
 
     source = tmp_path / "source"
     assert _train(source) == 0
-    marked = PPO.load(source / "model.zip", device="cpu")  # a policy no fresh start could have
-    with torch.no_grad():
-        marked.policy.action_net.bias.fill_(0.4)
-    marked.save(source / "model.zip")
-    save_policy(marked, source / "model.zip")
+    _mark_bias(source)
     exported = tmp_path / "shipped" / "tiny_ppo.json"
     assert main(["export", "--run", str(source), "--out", str(exported)]) == 0
     run = tmp_path / "tuned"

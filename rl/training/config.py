@@ -184,6 +184,16 @@ class TrainArgs(PerceptionArgs):
     """--init-from: accept a run whose model.zip has no model.json beside it (not written by
     this rl's train), loaded with SB3's PPO.load, which unpickles it and so runs any code
     inside: only for files you trust."""
+    warm_start: Literal["none", "striker"] = "none"
+    """"striker": before PPO learns, clone the level's scripted striker (behaviour cloning of
+    --warm-start-episodes of its episodes in the training's own envs, rl.training.clone): the
+    actor's mean fitted to its actions, the critic to its returns. The cloned policy is the
+    run's checkpoint at step 0; its episodes' env steps are recorded (config.json's
+    warm_start), not counted in --total-timesteps. A fresh PPO run only."""
+    warm_start_episodes: int = 400
+    """--warm-start striker: the striker's episodes to clone."""
+    warm_start_updates: int = 15_000
+    """--warm-start striker: minibatch steps of the fit (256 labels each)."""
     ball_y_range_m: float | None = None
     """Override the env's ball start half-range y, metres (None: the env id's)."""
     ball_x_m: float | None = None
@@ -273,6 +283,11 @@ class TrainArgs(PerceptionArgs):
         check_at_least("--eval-episodes", self.eval_episodes)
         check_at_least("--checkpoint-freq", self.checkpoint_freq, self.n_envs,
                        hint="it counts env steps over all envs")
+        check_at_least("--warm-start-episodes", self.warm_start_episodes)
+        check_at_least("--warm-start-updates", self.warm_start_updates)
+        if self.warm_start != "none" and (self.algo != "ppo" or self.init_from is not None):
+            raise UserError("--warm-start striker starts a fresh PPO policy: drop it, or --init-from, or --algo "
+                            f"{self.algo}")
         if self.algo != "ppo" and self.init_from is not None:
             raise UserError(f"--init-from starts from a PPO run's policy: --algo {self.algo} trains from scratch")
         if self.algo == "ppo" and self.ppo.n_steps * self.n_envs < 2:

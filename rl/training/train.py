@@ -63,6 +63,7 @@ from rl.training.callbacks import (
     replay_buffer_for,
     save_checkpoint,
 )
+from rl.training.clone import warm_start
 from rl.training.config import DEFAULT_TIMESTEPS, TrainArgs
 from rl.training.resume import go_on, latest_checkpoint
 from rl.training.run import load_run_config, train_args_from_json
@@ -315,7 +316,7 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
     carried: dict[str, Any] = {}
     if args.resume is not None:
         cfg = load_run_config(args.resume)
-        carried = {k: cfg[k] for k in ("init_from", "init_timesteps") if k in cfg}
+        carried = {k: cfg[k] for k in ("init_from", "init_timesteps", "warm_start") if k in cfg}
         prev_wall_s = float(check_range(f"{args.resume / 'config.json'}: wall_time_s", cfg.get("wall_time_s", 0.0),
                                         0, hint="mend it or start a new run"))
         own = train_args_from_json(cfg, args.resume / "config.json")
@@ -361,6 +362,8 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
             venv.close()
             eval_env.close()
             raise
+        if args.warm_start != "none" and resume_from is None:
+            carried = {"warm_start": warm_start(args, model, venv, spec, out)}
         if init_path is not None:  # the network is the loaded one: say so in config.json
             kw = model.policy_kwargs
             arch = kw.get("net_arch", list(args.ppo.net_arch))
@@ -412,7 +415,8 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
         # the replay buffer too: a resume past --total-timesteps goes on with its experience
         save_checkpoint(model, out / "model.zip", None if args.algo == "ppo" else
                         replay_buffer_for(out / "model.zip", args.algo, model.num_timesteps))
-        seen = next((cb.perception for cb in callbacks if isinstance(cb, EpisodeLog) and cb.perception["steps"]), None)
+        seen = None if spec.perception.source == "oracle" else next(  # an oracle env's info also names "detected"
+            (cb.perception for cb in callbacks if isinstance(cb, EpisodeLog) and cb.perception["steps"]), None)
         write_json(out / "config.json", resolved | {"wall_time_s": prev_wall_s + wall, "timesteps": model.num_timesteps}
                    | ({"perception_steps": seen} if seen else {}), indent=2, default=str, allow_nan=False)
         done = model.num_timesteps - (args.total_timesteps - remaining)

@@ -37,7 +37,7 @@ from rl.perception.config import PerceptionConfig, configs_from_dict, split_over
 from rl.perception.options import PerceptionArgs
 from rl.perception.tracking import track_frames
 from rl.policies.baselines import NoAimPusher, RandomPolicy
-from rl.policies.saved import policy_for
+from rl.policies.format import policy_for
 from rl.policies.striker import ScriptedStriker
 from rl.spec import RunSpec, resolve_spec
 from rl.training.run import load_run_config

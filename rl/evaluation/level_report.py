@@ -58,7 +58,7 @@ from rl.perception.config import EstimateNoise, recorded_perception
 from rl.perception.options import PerceptionArgs
 from rl.policies.aim_striker import LandingModel
 from rl.policies.baselines import NoAimPusher, RandomPolicy, scripted_for
-from rl.policies.saved import check_spaces, policy_for
+from rl.policies.format import check_spaces, policy_for
 from rl.registry import ENV_IDS, task_for
 from rl.spec import RunSpec, resolve_spec
 from rl.training.run import learning_curve, load_run_config, run_folder

@@ -5,7 +5,7 @@
 - :class:`KeptEval`: SB3's ``EvalCallback`` that keeps a resumed run's earlier evaluations;
 - :class:`Checkpoint` and :class:`SaveBest`: each checkpoint and each new best model
   (``best_model.zip``) written as a unit by :func:`save_checkpoint`: SB3's zip, its policy also as
-  safetensors and JSON (:func:`rl.policies.saved.save_policy`) and, at a checkpoint, an off-policy
+  safetensors and JSON (:func:`rl.policies.format.save_policy`) and, at a checkpoint, an off-policy
   model's replay buffer, so that a resumed SAC or TQC run goes on with its experience;
 - :class:`Curriculum`: the training envs' ranges grown from a fraction of the level's to all of it;
 - :class:`TrialReport`: an `rl tune` trial's evaluations reported to Optuna, and its pruning.
@@ -23,7 +23,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback,
 
 from armstrike import atomic_files, atomic_path, atomic_write, disk_full_error, is_disk_full
 from armstrike.progress import LOG_INTERVAL_S
-from rl.policies.saved import policy_files, save_policy
+from rl.policies.format import policy_files, save_policy
 from rl.training.run import run_folder
 
 __all__ = ["Checkpoint", "Curriculum", "EpisodeLog", "KeptEval", "SaveBest", "TrialReport", "replay_buffer_for",
@@ -175,17 +175,19 @@ class Checkpoint(CheckpointCallback):
     (:func:`save_checkpoint`): ``ppo_N_steps.zip`` with its policy without pickle
     (``ppo_N_steps.safetensors`` and ``.json``) and, for an off-policy model (SAC, TQC), its replay
     buffer (``sac_replay_buffer_N_steps.pkl``; only the latest is kept, as a resume needs no
-    other). ``on_save(steps)`` runs after each checkpoint (the run records its wall time to it)."""
+    other). ``action_power``: the action curve the model trains through, which its policy records.
+    ``on_save(steps)`` runs after each checkpoint (the run records its wall time to it)."""
 
-    def __init__(self, *args: Any, on_save: Callable[[int], None] | None = None, **kwargs: Any) -> None:
+    def __init__(self, *args: Any, action_power: float, on_save: Callable[[int], None] | None = None,
+                 **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
-        self.on_save = on_save
+        self.action_power, self.on_save = float(action_power), on_save
 
     def _on_step(self) -> bool:
         if self.n_calls % self.save_freq == 0:
             buffer = (Path(self._checkpoint_path("replay_buffer_", extension="pkl"))
                       if getattr(self.model, "replay_buffer", None) is not None else None)
-            save_checkpoint(self.model, Path(self._checkpoint_path(extension="zip")), buffer)
+            save_checkpoint(self.model, Path(self._checkpoint_path(extension="zip")), self.action_power, buffer)
             if self.on_save is not None:
                 self.on_save(int(self.num_timesteps))
         return True
@@ -198,9 +200,10 @@ def replay_buffer_for(checkpoint: Path, algo: str, steps: int) -> Path:
     return folder / f"{algo}_replay_buffer_{steps}_steps.pkl"
 
 
-def save_checkpoint(model: Any, zip_path: Path, replay_buffer: Path | None = None) -> None:
+def save_checkpoint(model: Any, zip_path: Path, action_power: float, replay_buffer: Path | None = None) -> None:
     """Write ``model`` as one unit: SB3's zip at ``zip_path``, its policy without pickle beside it
-    (``X.safetensors``, ``X.json``: the weights and any VecNormalize statistics) and its replay
+    (``X.safetensors``, ``X.json``: the weights, any VecNormalize statistics and the action curve
+    ``action_power`` it trains through) and its replay
     buffer at ``replay_buffer`` (then the older buffers beside it go: a resume needs the latest
     only). All are written in a temporary folder, then renamed into place, the zip last
     (:func:`armstrike.atomic_files`): a checkpoint is complete or absent.
@@ -216,7 +219,7 @@ def save_checkpoint(model: Any, zip_path: Path, replay_buffer: Path | None = Non
     try:
         with atomic_files(*files) as tmp:
             model.save(tmp / zip_path.name)
-            save_policy(model, tmp / zip_path.name)
+            save_policy(model, tmp / zip_path.name, action_power)
             if replay_buffer is not None:
                 model.save_replay_buffer(tmp / replay_buffer.name)
     except Exception as exc:
@@ -269,12 +272,12 @@ class SaveBest(BaseCallback):
     :func:`save_checkpoint`. It is ``EvalCallback``'s ``callback_on_new_best``, the callback given no
     ``best_model_save_path`` of its own (SB3 would write the zip alone, in place)."""
 
-    def __init__(self, zip_path: Path) -> None:
+    def __init__(self, zip_path: Path, action_power: float) -> None:
         super().__init__()
-        self.zip_path = Path(zip_path)
+        self.zip_path, self.action_power = Path(zip_path), float(action_power)
 
     def _on_step(self) -> bool:
-        save_checkpoint(self.model, self.zip_path)
+        save_checkpoint(self.model, self.zip_path, self.action_power)
         return True
 
 

@@ -141,12 +141,13 @@ def _fit(policy: Any, obs: np.ndarray, labels: np.ndarray, returns: np.ndarray, 
     return float(a_loss), float(v_loss)
 
 
-def clone_striker(model: Any, venv: Any, spec: Any, *, episodes: int, updates: int, seed: int,
+def clone_striker(model: Any, venv: Any, spec: Any, *, action_power: float, episodes: int, updates: int, seed: int,
                   batch_size: int = 256, lr: float = 1e-3, progress: bool = False) -> dict[str, Any]:
     """Warm-start ``model``'s policy (a fresh SB3 PPO) from the striker of ``spec``'s level over
     ``venv`` (the training's vector env of ``spec``, under its VecNormalize and action curve).
 
     Args:
+        action_power: the action curve ``venv`` applies (``rl train --action-power``).
         episodes: the striker's episodes to clone.
         updates: minibatch steps of the fit.
         seed: seeds the fit's minibatch order.
@@ -158,8 +159,7 @@ def clone_striker(model: Any, venv: Any, spec: Any, *, episodes: int, updates: i
     t0 = time.perf_counter()
     striker = scripted_for(spec.task.name)[0](spec.config.robot.action_scale_m, spec.scene.physics.control_dt_s,
                                               LandingModel.load(), spec.task.layout)
-    curve = _wrapper(venv, "action_power")
-    power = float(curve.action_power) if curve is not None else 1.0
+    power = float(action_power)
     vn = _wrapper(venv, "obs_rms")
     bar = progress_bar(total=episodes, desc="warm start", unit="ep", disable=not progress)
     try:
@@ -182,8 +182,8 @@ def warm_start(args: Any, model: Any, venv: Any, spec: Any, out: Path) -> dict[s
     killed before the first checkpoint goes on from); what :func:`clone_striker` reports."""
     from rl.training.callbacks import save_checkpoint
 
-    report = clone_striker(model, venv, spec, episodes=args.warm_start_episodes, updates=args.warm_start_updates,
-                           seed=args.seed, progress=args.progress)
+    report = clone_striker(model, venv, spec, action_power=args.action_power, episodes=args.warm_start_episodes,
+                           updates=args.warm_start_updates, seed=args.seed, progress=args.progress)
     (out / "checkpoints").mkdir(exist_ok=True)
-    save_checkpoint(model, out / "checkpoints" / "ppo_0_steps.zip")
+    save_checkpoint(model, out / "checkpoints" / "ppo_0_steps.zip", args.action_power)
     return report

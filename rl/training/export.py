@@ -1,6 +1,6 @@
 """``python -m rl export``: a run's policy as one small, pickle-free file pair to commit or share.
 
-``OUT.json`` is the policy JSON of :mod:`rl.policies.saved` (architecture, spaces, the
+``OUT.json`` is the policy JSON of :mod:`rl.policies.format` (architecture, spaces, the
 normalisation statistics' settings, the action curve) plus ``run``: the run's
 ``config.json`` (env id, env config, recipe, seed, steps, wall time, CPU, commit) and its
 learning curve. ``--run`` may also name one of a run's checkpoints
@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from armstrike import UserError
-from rl.policies.saved import policy_files, read_policy, write_policy
+from rl.policies.format import policy_files, read_policy, write_policy
 from rl.training.run import curve_to, learning_curve, load_run_config, run_folder
 
 __all__ = ["ExportArgs", "export", "export_policy"]

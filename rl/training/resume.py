@@ -14,7 +14,7 @@ import logging
 from pathlib import Path
 
 from armstrike import UserError
-from rl.policies.saved import policy_files
+from rl.policies.format import policy_files
 
 __all__ = ["go_on", "latest_checkpoint"]
 

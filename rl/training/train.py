@@ -6,7 +6,7 @@ hyperparameters, seed and versions), ``model.zip`` (final policy), ``best_model.
 (best evaluation), ``checkpoints/``, ``episodes.csv`` (every training episode's
 reward, success and length: Fig. 8), ``evaluations.npz`` and TensorBoard logs in ``tb/``.
 Beside each SB3 zip ``X.zip`` lie ``X.safetensors`` and ``X.json``: its policy without pickle
-(:mod:`rl.policies.saved`), which ``--init-from``, ``rl evaluate`` and ``rl level-report`` load.
+(:mod:`rl.policies.format`), which ``--init-from``, ``rl evaluate`` and ``rl level-report`` load.
 Each checkpoint (and ``model.zip``, ``best_model.zip``) is written whole or not at all
 (:func:`rl.training.callbacks.save_checkpoint`); ``--resume`` goes on from the newest complete one,
 with ``episodes.csv``, ``evaluations.npz`` and the TensorBoard events cut back to its step
@@ -43,7 +43,7 @@ from armstrike import (
 )
 from rl.env.config import RewardConfig
 from rl.env.core import action_space
-from rl.policies.saved import (
+from rl.policies.format import (
     check_spaces,
     policy_algorithm,
     policy_files,
@@ -86,10 +86,10 @@ def _callbacks(args: TrainArgs, out: Path, eval_env: Any, after_eval: Any = None
         *curriculum,
         EpisodeLog(out / "episodes.csv", progress_lines=args.progress and not stderr_is_terminal()),
         Checkpoint(max(args.checkpoint_freq // n, 1), str(out / "checkpoints"), name_prefix=args.algo,
-                   on_save=on_checkpoint),
+                   action_power=args.action_power, on_save=on_checkpoint),
         KeptEval(eval_env, n_eval_episodes=args.eval_episodes, eval_freq=max(args.eval_freq // n, 1),
                  log_path=str(out), deterministic=True, verbose=0,
-                 callback_on_new_best=SaveBest(out / "best_model.zip"), callback_after_eval=after_eval),
+                 callback_on_new_best=SaveBest(out / "best_model.zip", args.action_power), callback_after_eval=after_eval),
     ]
 
 
@@ -413,7 +413,7 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
             eval_env.close()
         wall = time.perf_counter() - t0
         # the replay buffer too: a resume past --total-timesteps goes on with its experience
-        save_checkpoint(model, out / "model.zip", None if args.algo == "ppo" else
+        save_checkpoint(model, out / "model.zip", args.action_power, None if args.algo == "ppo" else
                         replay_buffer_for(out / "model.zip", args.algo, model.num_timesteps))
         seen = None if spec.perception.source == "oracle" else next(  # an oracle env's info also names "detected"
             (cb.perception for cb in callbacks if isinstance(cb, EpisodeLog) and cb.perception["steps"]), None)

@@ -12,7 +12,7 @@ __all__ = ["VecActionCurve"]
 
 class VecActionCurve(VecEnvWrapper):
     """Pass each action through :func:`rl.policies.action_curve.action_curve` with ``power``
-    (``action_power``: what :func:`rl.policies.saved.save_policy` records)."""
+    (``action_power``: what :func:`rl.policies.format.save_policy` records)."""
 
     def __init__(self, venv: VecEnv, power: float) -> None:
         super().__init__(venv)

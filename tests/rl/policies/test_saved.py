@@ -1,4 +1,4 @@
-"""rl.policies.saved: a PPO policy saved as safetensors plus JSON acts as SB3's own load of its
+"""rl.policies.format: a PPO policy saved as safetensors plus JSON acts as SB3's own load of its
 zip does, loads without unpickling, and refuses files that are not what the JSON says."""
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ def _model(tmp_path: Path, **policy_kwargs: object) -> tuple[PPO, Path]:
         model.policy.action_net.bias.copy_(torch.tensor([0.7, -1.4]))  # one action clipped at -1
     zip_path = tmp_path / "model.zip"
     model.save(zip_path)
-    save_policy(model, zip_path)
+    save_policy(model, zip_path, 1.0)
     return model, zip_path
 
 

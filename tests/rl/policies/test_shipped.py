@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from rl.evaluation.rollouts import run_episodes
-from rl.policies.saved import load_policy, read_policy
+from rl.policies.format import load_policy, read_policy
 from rl.spec import resolve_spec
 from rl.vec.factory import make_vec_env
 

@@ -40,7 +40,7 @@ def test_a_warm_start_is_for_a_fresh_ppo_run_only(tmp_path: Path, extra: list[st
 
 
 def _actions(policy_json: Path, obs: np.ndarray) -> np.ndarray:
-    from rl.policies.saved import load_policy
+    from rl.policies.format import load_policy
 
     return load_policy(policy_json).predict(obs, deterministic=True)[0]
 

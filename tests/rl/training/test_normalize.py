@@ -13,7 +13,7 @@ import pytest
 from armstrike import UserError
 from rl.cli import main
 from rl.policies.action_curve import action_curve
-from rl.policies.saved import load_policy, read_policy
+from rl.policies.format import load_policy, read_policy
 from rl.training.export import export_policy
 from rl.training.run import load_run_config
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from rl.cli import main
-from rl.policies.saved import load_policy, read_policy
+from rl.policies.format import load_policy, read_policy
 
 
 def _train(out: Path, algo: str, *extra: str) -> int:

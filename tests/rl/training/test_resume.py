@@ -19,7 +19,7 @@ import pytest
 import stable_baselines3.common.callbacks as sb3_callbacks
 
 from rl.cli import main
-from rl.policies.saved import read_policy, save_policy
+from rl.policies.format import read_policy, save_policy
 from rl.training import callbacks
 from tests.rl.training.test_train import _train
 
@@ -52,10 +52,10 @@ def _steps(csv: bytes) -> list[int]:
 @pytest.mark.slow
 def test_a_full_disk_at_a_checkpoint_is_one_line_and_the_run_resumes_from_the_one_before(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
-    def full_at_256(model, zip_path: Path) -> Path:  # noqa: ANN001
+    def full_at_256(model, zip_path: Path, action_power: float) -> Path:  # noqa: ANN001
         if "256" in zip_path.name:  # SB3's zip is written by now: its policy's files are not
             raise OSError(errno.ENOSPC, "No space left on device")
-        return save_policy(model, zip_path)
+        return save_policy(model, zip_path, action_power)
 
     monkeypatch.setattr(callbacks, "save_policy", full_at_256)
     run = tmp_path / "run"
@@ -129,10 +129,10 @@ def test_a_best_model_is_written_as_a_unit_and_a_full_disk_keeps_the_one_before(
     def rising(model, env, n_eval_episodes: int, **kwargs):  # noqa: ANN001, ANN003
         return [float(model.num_timesteps)] * n_eval_episodes, [125] * n_eval_episodes  # each evaluation a new best
 
-    def full_at_256(model, zip_path: Path) -> Path:  # noqa: ANN001
+    def full_at_256(model, zip_path: Path, action_power: float) -> Path:  # noqa: ANN001
         if zip_path.name == "best_model.zip" and model.num_timesteps == 256:  # its zip is written by now
             raise OSError(errno.ENOSPC, "No space left on device")
-        return save_policy(model, zip_path)
+        return save_policy(model, zip_path, action_power)
 
     monkeypatch.setattr(sb3_callbacks, "evaluate_policy", rising)
     monkeypatch.setattr(callbacks, "save_policy", full_at_256)

@@ -103,7 +103,7 @@ def _mark_bias(run: Path) -> None:
     with torch.no_grad():
         marked.policy.action_net.bias.fill_(0.4)
     marked.save(run / "model.zip")
-    save_policy(marked, run / "model.zip")
+    save_policy(marked, run / "model.zip", 1.0)
 
 
 @pytest.mark.slow

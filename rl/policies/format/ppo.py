@@ -1,0 +1,142 @@
+"""The codec of PPO's ``ActorCriticPolicy``: its state dict (``policy.*``) and Adam state
+(``optimizer.*``) in the tensors, its keyword arguments in the JSON; decoded into the policy,
+into ``PPO(policy_kwargs=...)`` (``rl train --init-from``) and its optimizer."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from armstrike import UserError
+from rl.policies.format.files import ACTIVATIONS, FORMAT, space, space_json
+from rl.policies.format.normalization import capture_normalization
+
+__all__ = ["decode_ppo", "encode_ppo", "policy_state", "ppo_kwargs", "restore_optimizer"]
+
+_DEFAULTS: dict[str, Any] = {"ortho_init": True, "squash_output": False, "full_std": True, "use_expln": False,
+                             "normalize_images": True, "share_features_extractor": True,
+                             "optimizer_kwargs": {"eps": 1e-5}}
+"""ActorCriticPolicy's defaults under PPO (Adam's eps 1e-5 is SB3's; the activation's, Tanh,
+is compared by class)."""
+_POLICY_KWARGS = ("net_arch", "log_std_init", "ortho_init", "use_sde", "squash_output", "full_std", "use_expln",
+                  "normalize_images", "share_features_extractor")
+
+
+def encode_ppo(model: Any, action_power: float) -> tuple[dict[str, Any], dict[str, Any]]:
+    """A PPO model's policy JSON (without the files' own entries) and tensors; ``action_power``:
+    the action curve it trains through (:mod:`rl.vec.action_curve`).
+
+    Raises:
+        ValueError: a policy this format does not hold (another extractor, optimizer or activation).
+    """
+    import torch
+    from stable_baselines3.common.policies import ActorCriticPolicy
+    from stable_baselines3.common.torch_layers import FlattenExtractor
+
+    policy = model.policy
+    if type(policy) is not ActorCriticPolicy:
+        raise ValueError(f"only ActorCriticPolicy, SACPolicy and TQCPolicy can be saved, not {type(policy).__name__}")
+    normalization, norm_tensors = capture_normalization(model.get_vec_normalize_env())
+    params = policy._get_constructor_parameters()
+    if params["features_extractor_class"] is not FlattenExtractor or params["features_extractor_kwargs"]:
+        raise ValueError("only the FlattenExtractor can be saved")
+    if params["optimizer_class"] is not torch.optim.Adam:
+        raise ValueError("only an Adam optimizer can be saved")
+    activation = params["activation_fn"].__name__
+    if params["activation_fn"] is not getattr(torch.nn, activation, None) or activation not in ACTIVATIONS:
+        raise ValueError(f"activation {activation}: use one of {', '.join(ACTIVATIONS)}")
+    tensors = {f"policy.{k}": v.detach().cpu().contiguous() for k, v in policy.state_dict().items()}
+    opt = policy.optimizer.state_dict()
+    for i, state in opt["state"].items():
+        tensors |= {f"optimizer.{i}.{k}": v.detach().cpu().contiguous() for k, v in state.items()}
+    groups = [dict(g) for g in opt["param_groups"]]
+    tensors |= norm_tensors
+    meta = {
+        "format": FORMAT,
+        "algorithm": "PPO",
+        "policy_class": "ActorCriticPolicy",
+        "policy_kwargs": {k: params.get(k) for k in _POLICY_KWARGS if k in params}
+        | {"activation_fn": activation, "share_features_extractor": policy.share_features_extractor},
+        "features_extractor": "FlattenExtractor",
+        "observation_space": space_json(policy.observation_space),
+        "action_space": space_json(policy.action_space),
+        "obs_normalization": normalization,
+        "action_power": float(action_power),
+        "optimizer": {"class": "Adam", "kwargs": params["optimizer_kwargs"], "param_groups": groups},
+        "num_timesteps": int(model.num_timesteps),
+        "n_updates": int(getattr(model, "_n_updates", 0)),
+    }
+    return meta, tensors
+
+
+def _policy_kwargs(meta: dict[str, Any]) -> dict[str, Any]:
+    """The ``ActorCriticPolicy`` keyword arguments that rebuild the saved policy.
+
+    Raises:
+        UserError: a class the JSON names that this loader does not build.
+    """
+    import torch
+
+    kw = dict(meta.get("policy_kwargs") or {})
+    activation = kw.pop("activation_fn", "Tanh")
+    optimizer = meta.get("optimizer") or {}
+    if (meta.get("policy_class") != "ActorCriticPolicy" or meta.get("features_extractor") != "FlattenExtractor"
+            or activation not in ACTIVATIONS or optimizer.get("class") != "Adam"):
+        raise UserError(f"a policy JSON naming {meta.get('policy_class')}, {meta.get('features_extractor')}, "
+                        f"{activation} and {optimizer.get('class')}: this rl loads ActorCriticPolicy, "
+                        f"FlattenExtractor, {'/'.join(ACTIVATIONS)} and Adam")
+    kw = {k: v for k, v in kw.items() if v is not None and k in _POLICY_KWARGS}
+    if isinstance(kw.get("net_arch"), dict):
+        kw["net_arch"] = {k: list(v) for k, v in kw["net_arch"].items()}
+    return kw | {"activation_fn": getattr(torch.nn, activation), "optimizer_kwargs": dict(optimizer.get("kwargs") or {})}
+
+
+def ppo_kwargs(meta: dict[str, Any]) -> dict[str, Any]:
+    """``policy_kwargs`` of a ``PPO`` whose policy has the saved one's shape: those that differ
+    from SB3's defaults (``use_sde`` is PPO's own argument; ``rl train`` uses none).
+
+    Raises:
+        UserError: a class the JSON names that this loader does not build, or gSDE.
+    """
+    import torch
+
+    kw = _policy_kwargs(meta)
+    if kw.pop("use_sde", False):
+        raise UserError("the policy JSON's policy uses gSDE (use_sde): rl train does not")
+    out = {k: v for k, v in kw.items() if k != "activation_fn" and (k not in _DEFAULTS or _DEFAULTS[k] != v)}
+    if kw["activation_fn"] is not torch.nn.Tanh:
+        out["activation_fn"] = kw["activation_fn"]
+    return out
+
+
+def policy_state(tensors: dict[str, Any]) -> dict[str, Any]:
+    """The policy's state dict among a saved policy's tensors (its ``policy.*``)."""
+    return {k.removeprefix("policy."): v for k, v in tensors.items() if k.startswith("policy.")}
+
+
+def restore_optimizer(policy: Any, meta: dict[str, Any], tensors: dict[str, Any]) -> None:
+    """Load the saved Adam state into ``policy.optimizer`` (as ``PPO.load`` does)."""
+    state: dict[int, dict[str, Any]] = {}
+    for key, value in tensors.items():
+        if key.startswith("optimizer."):
+            _, i, name = key.split(".", 2)
+            state.setdefault(int(i), {})[name] = value
+    groups = [{k: tuple(v) if k == "betas" else v for k, v in g.items()} for g in meta["optimizer"]["param_groups"]]
+    policy.optimizer.load_state_dict({"state": state, "param_groups": groups})
+
+
+def decode_ppo(meta: dict[str, Any], tensors: dict[str, Any], name: str) -> Any:
+    """The saved ``ActorCriticPolicy`` (CPU, eval mode).
+
+    Raises:
+        UserError: naming ``name``: the weights do not fit the architecture the JSON names.
+    """
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    try:
+        policy = ActorCriticPolicy(space(meta["observation_space"]), space(meta["action_space"]),
+                                   lambda _: 0.0, **_policy_kwargs(meta))
+        policy.load_state_dict(policy_state(tensors))
+    except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+        raise UserError(f"{name}: the weights do not fit the architecture it names ({exc})") from exc
+    policy.set_training_mode(False)
+    return policy

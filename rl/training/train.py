@@ -30,11 +30,9 @@ from typing import Any
 from armstrike import (
     UserError,
     check_new_run,
-    check_range,
     clear_run,
     commit,
     cpu_model,
-    cut_events,
     disk_full_is_one_line,
     output_lock,
     remove_temporaries,
@@ -45,13 +43,6 @@ from rl.env.config import RewardConfig
 from rl.env.core import action_space
 from rl.policies.format import (
     check_spaces,
-    policy_algorithm,
-    policy_files,
-    policy_state,
-    ppo_kwargs,
-    read_policy,
-    restore_normalization,
-    restore_optimizer,
 )
 from rl.spec import detector_weights, resolve_runtimes, resolve_spec
 from rl.training.callbacks import (
@@ -65,8 +56,9 @@ from rl.training.callbacks import (
 )
 from rl.training.clone import warm_start
 from rl.training.config import DEFAULT_TIMESTEPS, TrainArgs
-from rl.training.resume import go_on, latest_checkpoint
-from rl.training.run import load_run_config, train_args_from_json
+from rl.training.resume import go_on
+from rl.training.run import load_run_config
+from rl.training.start import Fresh, InitFrom, Resume, resolve_start
 from rl.vec.action_curve import VecActionCurve
 from rl.vec.factory import make_vec_env
 
@@ -93,80 +85,6 @@ def _callbacks(args: TrainArgs, out: Path, eval_env: Any, after_eval: Any = None
     ]
 
 
-def _algo_class(algo: str) -> Any:
-    """SB3's class of ``algo`` (TQC's from sb3-contrib)."""
-    if algo == "tqc":
-        try:
-            from sb3_contrib import TQC
-        except ImportError as exc:
-            raise UserError("--algo tqc needs sb3-contrib: pip install sb3-contrib (make venv installs it)") from exc
-        return TQC
-    import stable_baselines3
-
-    return {"ppo": stable_baselines3.PPO, "sac": stable_baselines3.SAC}[algo]
-
-
-def _fresh_off_policy(args: TrainArgs, venv: Any, out: Path) -> Any:
-    """A new SAC or TQC model with --sac's settings."""
-    s = args.sac
-    kwargs: dict[str, Any] = {"net_arch": list(s.net_arch), "log_std_init": s.log_std_init}
-    extra: dict[str, Any] = {}
-    if args.algo == "tqc":
-        kwargs["n_quantiles"] = s.n_quantiles
-        extra["top_quantiles_to_drop_per_net"] = s.top_quantiles_to_drop_per_net
-    return _algo_class(args.algo)(
-        "MlpPolicy", venv, learning_rate=s.learning_rate, buffer_size=s.buffer_size,
-        learning_starts=s.learning_starts, batch_size=s.batch_size, tau=s.tau, gamma=s.gamma,
-        train_freq=s.train_freq, gradient_steps=s.gradient_steps, ent_coef=s.entropy(), policy_kwargs=kwargs,
-        tensorboard_log=str(out / "tb"), seed=args.seed, device="cpu", verbose=0, **extra)
-
-
-class _Linear:
-    """SB3's schedule from ``start`` (progress remaining 1) down to 0 at the run's end."""
-
-    def __init__(self, start: float) -> None:
-        self.start = start
-
-    def __call__(self, progress_remaining: float) -> float:
-        return self.start * progress_remaining
-
-
-def _schedule(value: float, kind: str) -> float | _Linear:
-    return _Linear(value) if kind == "linear" else value
-
-
-def _fresh(args: TrainArgs, venv: Any, out: Path, policy_kwargs: dict[str, Any]) -> Any:
-    """A new PPO model with --ppo's settings and these ``policy_kwargs``."""
-    from stable_baselines3 import PPO
-
-    p = args.ppo
-    return PPO(
-        "MlpPolicy", venv, learning_rate=_schedule(p.learning_rate, p.lr_schedule), n_steps=p.n_steps, batch_size=p.batch_size,
-        n_epochs=p.n_epochs, gamma=p.gamma, gae_lambda=p.gae_lambda, clip_range=p.clip_range,
-        vf_coef=p.vf_coef, ent_coef=p.ent_coef, max_grad_norm=p.max_grad_norm,
-        policy_kwargs=policy_kwargs, tensorboard_log=str(out / "tb"), seed=args.seed, device="cpu", verbose=0,
-    )
-
-
-def _init_policy(args: TrainArgs) -> tuple[Path, tuple[dict[str, Any], dict[str, Any]] | None]:
-    """--init-from's model.zip path, and its policy JSON and tensors (None: the zip is to be
-    unpickled, which --allow-pickle allowed); checked before the run folder is made."""
-    assert args.init_from is not None
-    suffix = args.init_from.suffix
-    path = (args.init_from if suffix == ".zip" else args.init_from.with_suffix(".zip") if suffix == ".json"
-            else args.init_from / "model.zip")  # a run folder, a checkpoint or an exported policy's JSON
-    if policy_files(path)[0].is_file():
-        return path, read_policy(path)
-    if not path.is_file():
-        raise UserError(f"--init-from {args.init_from} has no model.zip: pass a finished `rl train` run folder "
-                        "or one of its checkpoints (RUN/checkpoints/ppo_N_steps.zip)")
-    if not args.allow_pickle:
-        raise UserError(f"--init-from {args.init_from}: its model.zip has no model.json beside it (not saved by "
-                        "this rl's train): loading it unpickles it, which runs any code inside; pass "
-                        "--allow-pickle if you trust the file")
-    return path, None
-
-
 def _normalized(args: TrainArgs, venv: Any, eval_env: Any) -> tuple[Any, Any]:
     """``venv`` and ``eval_env`` through the policy's action curve (``--action-power``) and under
     VecNormalize as ``--normalize`` asks (the eval env's statistics are the training's, synced
@@ -181,104 +99,6 @@ def _normalized(args: TrainArgs, venv: Any, eval_env: Any) -> tuple[Any, Any]:
     gamma = args.ppo.gamma if args.algo == "ppo" else args.sac.gamma
     return (VecNormalize(venv, norm_obs=True, norm_reward=norm_reward, gamma=gamma),
             VecNormalize(eval_env, training=False, norm_obs=True, norm_reward=False, gamma=gamma))
-
-
-def _restore_stats(venv: Any, saved: tuple[dict[str, Any], dict[str, Any]] | None, where: str) -> None:
-    """Give ``venv`` (VecNormalize or not) the statistics a saved policy was trained under."""
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    has = saved is not None and saved[0].get("obs_normalization") is not None
-    if isinstance(venv, VecNormalize):
-        if has:
-            restore_normalization(venv, *saved)
-        else:
-            log.warning("%s was trained without normalisation: the statistics start afresh", where)
-    elif has:
-        raise UserError(f"{where} was trained under normalisation (VecNormalize): pass --normalize "
-                        f"{'obs_reward' if saved[0]['obs_normalization']['norm_reward'] else 'obs'}")
-
-
-def _load_buffer(model: Any, path: Path) -> None:
-    """Give a resumed off-policy model the replay buffer saved with its checkpoint (the run's
-    own pickle, as the checkpoint's zip is), or say that it starts empty."""
-    if not path.is_file():
-        log.warning("no replay buffer %s: the resumed %s starts with an empty one", path,
-                    type(model).__name__)
-        return
-    try:
-        model.load_replay_buffer(path)
-    except (OSError, EOFError, ValueError, AttributeError) as exc:
-        raise UserError(f"cannot read the replay buffer {path}: {exc}; delete it to resume with an empty "
-                        "one") from exc
-    buf = model.replay_buffer
-    log.info("replay buffer of %d transitions from %s", buf.size() * buf.n_envs, path)
-
-
-def _model(args: TrainArgs, venv: Any, resume_from: Path | None, init_path: Path | None,
-           saved: tuple[dict[str, Any], dict[str, Any]] | None, out: Path) -> tuple[Any, int]:
-    """The model: resumed, started from another run's policy (PPO) (``saved``: its JSON and
-    tensors; None: unpickle ``init_path``), or fresh; and the steps the starting policy had
-    (``--init-from``; else 0)."""
-    from stable_baselines3 import PPO
-
-    p = args.ppo
-    if resume_from is not None:
-        try:
-            # its events into this folder's tb/ (the zip names the one it was trained in, maybe moved since)
-            model = _algo_class(args.algo).load(resume_from, env=venv, device="cpu", tensorboard_log=str(out / "tb"))
-        except (ValueError, KeyError, OSError, RuntimeError) as exc:
-            raise UserError(f"cannot resume from {resume_from}: {exc}") from exc
-        log.info("resuming %s from %s at %d steps", out, resume_from, model.num_timesteps)
-        cut_events(out / "tb", model.num_timesteps)  # before SB3's writer opens its own file
-        if args.algo != "ppo":
-            _load_buffer(model, replay_buffer_for(resume_from, args.algo, model.num_timesteps))
-        _restore_stats(venv, read_policy(resume_from), str(resume_from))
-        return model, 0
-    if init_path is None and args.algo != "ppo":
-        return _fresh_off_policy(args, venv, out), 0
-    if init_path is None:
-        return _fresh(args, venv, out, {"net_arch": list(p.net_arch), "log_std_init": p.log_std_init}), 0
-    if (p.n_steps * args.n_envs) % p.batch_size:
-        log.warning("--ppo.n-steps x --n-envs (%d) is not a multiple of --ppo.batch-size (%d)",
-                    p.n_steps * args.n_envs, p.batch_size)
-    if saved is not None:  # what PPO.load would do, from the safetensors: weights, Adam state, counters
-        meta, tensors = saved
-        model = _fresh(args, venv, out, ppo_kwargs(meta))
-        try:
-            model.policy.load_state_dict(policy_state(tensors))
-            if "param_groups" in meta.get("optimizer", {}):
-                restore_optimizer(model.policy, meta, tensors)
-            else:  # an exported policy (rl export, rl/models/) carries no Adam state
-                log.info("%s carries no optimizer state (an exported policy): Adam starts afresh", args.init_from)
-        except (KeyError, ValueError, RuntimeError) as exc:
-            raise UserError(f"cannot start from {init_path}: {exc}") from exc
-        init_steps, model._n_updates = int(meta["num_timesteps"]), int(meta.get("n_updates", 0))
-        if isinstance(meta.get("run"), dict):  # exported: the steps its own run had started from
-            init_steps += int(meta["run"].get("init_timesteps") or 0)
-        _restore_stats(venv, saved, f"--init-from {args.init_from}")
-    else:
-        try:
-            model = PPO.load(init_path, env=venv, device="cpu", tensorboard_log=str(out / "tb"), seed=args.seed,
-                             learning_rate=_schedule(p.learning_rate, p.lr_schedule), n_steps=p.n_steps, batch_size=p.batch_size,
-                             n_epochs=p.n_epochs, gamma=p.gamma, gae_lambda=p.gae_lambda,
-                             clip_range=p.clip_range, vf_coef=p.vf_coef, ent_coef=p.ent_coef,
-                             max_grad_norm=p.max_grad_norm)
-        except (ValueError, KeyError, OSError, RuntimeError) as exc:
-            raise UserError(f"cannot start from {init_path}: {exc}") from exc
-        init_steps, model.num_timesteps = int(model.num_timesteps), 0
-    model.set_random_seed(args.seed)
-    init_steps += _steps_before(init_path)
-    log.info("starting %s from the policy of %s (%d steps)", out, init_path, init_steps)
-    return model, init_steps
-
-
-def _steps_before(policy: Path) -> int:
-    """The steps the run that saved ``policy`` (its model.zip or a checkpoint) had started from,
-    when it was itself started with --init-from: a chain of fine-tunings counts every step."""
-    folder = policy.parent.parent if policy.parent.name == "checkpoints" else policy.parent
-    if not (folder / "config.json").is_file():
-        return 0
-    return int(load_run_config(folder).get("init_timesteps") or 0)
 
 
 def _is_run(folder: Path) -> bool:
@@ -311,22 +131,9 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
     import stable_baselines3
     import torch
 
-    resume_from: Path | None = None
-    prev_wall_s = 0.0
-    carried: dict[str, Any] = {}
-    if args.resume is not None:
-        cfg = load_run_config(args.resume)
-        carried = {k: cfg[k] for k in ("init_from", "init_timesteps", "warm_start") if k in cfg}
-        prev_wall_s = float(check_range(f"{args.resume / 'config.json'}: wall_time_s", cfg.get("wall_time_s", 0.0),
-                                        0, hint="mend it or start a new run"))
-        own = train_args_from_json(cfg, args.resume / "config.json")
-        resume_from = latest_checkpoint(args.resume, own.algo)
-        found = policy_algorithm(resume_from)
-        if found not in (None, own.algo):  # config.json's algo was edited
-            raise UserError(f"{args.resume / 'config.json'}: algo {own.algo!r}, but {resume_from.name} is a "
-                            f"{found} model: set algo back to {found!r} (a run keeps its algorithm)")
-        args = replace(own, out=args.resume, progress=args.progress, vec=args.vec or own.vec,
-                       total_timesteps=args.total_timesteps or own.total_timesteps)
+    start, args = resolve_start(args)
+    resume = start if isinstance(start, Resume) else None
+    prev_wall_s = resume.wall_time_s if resume is not None else 0.0
     if args.vec is None:
         args = replace(args, vec="pool")
     if args.total_timesteps is None:
@@ -336,12 +143,8 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
     spec = resolve_spec(args.env, args.detector, reward=RewardConfig(shaping=args.shaping, no_contact_final=args.no_contact_final),
                         noise=args.noise_model(), **overrides, **args.overrides())
     spec = resolve_runtimes(spec)  # measured once here; config.json names what the envs run
-    init_path: Path | None = None
-    saved = None
-    if args.init_from is not None and resume_from is None:
-        init_path, saved = _init_policy(args)
-        if saved is not None:  # the level's spaces, before the run folder is made
-            check_spaces(saved[0], spec.task.layout.space(), action_space(), f"--init-from {args.init_from}")
+    if isinstance(start, InitFrom) and start.saved is not None:  # the level's spaces, before the run folder is made
+        check_spaces(start.saved[0], spec.task.layout.space(), action_space(), f"--init-from {args.init_from}")
     out = args.out
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -357,14 +160,15 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
         venv, eval_env = _normalized(args, make_vec_env(spec, args.n_envs, args.seed, args.vec),
                                      make_vec_env(spec, 1, args.seed + 10_000, "dummy"))
         try:
-            model, init_steps = _model(args, venv, resume_from, init_path, saved, out)
+            model, init_steps = start.build(args, venv, out)
         except BaseException:
             venv.close()
             eval_env.close()
             raise
-        if args.warm_start != "none" and resume_from is None:
+        carried = resume.carried if resume is not None else {}
+        if args.warm_start != "none" and isinstance(start, Fresh):
             carried = {"warm_start": warm_start(args, model, venv, spec, out)}
-        if init_path is not None:  # the network is the loaded one: say so in config.json
+        if isinstance(start, InitFrom):  # the network is the loaded one: say so in config.json
             kw = model.policy_kwargs
             arch = kw.get("net_arch", list(args.ppo.net_arch))
             if isinstance(arch, list) and tuple(arch) != tuple(args.ppo.net_arch):
@@ -382,14 +186,15 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
             "seed": args.seed,
             **({"runtimes": {"detector": spec.detector.backend, "native": spec.detector.native_backend},
                 "detectors": detector_weights(spec)} if spec.detector is not None and spec.detector.is_checkpoint else {}),
-            **({"init_from": str(args.init_from), "init_timesteps": init_steps} if init_path is not None else carried),
+            **({"init_from": str(args.init_from), "init_timesteps": init_steps} if isinstance(start, InitFrom)
+               else carried),
             "versions": {"stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__},
             "cpu": cpu_model(),
             "commit": commit(),
         }
         # Until this session's steps are done, config.json keeps what the run had done before
         # (a run killed now still records its earlier wall time and steps).
-        past = {"wall_time_s": prev_wall_s, "timesteps": int(model.num_timesteps)} if resume_from else {}
+        past = {"wall_time_s": prev_wall_s, "timesteps": int(model.num_timesteps)} if resume is not None else {}
         write_json(out / "config.json", resolved | past, indent=2, default=str, allow_nan=False)
         remaining = args.total_timesteps - model.num_timesteps
         t0 = time.perf_counter()
@@ -406,7 +211,7 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
                     if isinstance(cb, Curriculum):
                         cb.prime(venv, model.num_timesteps)
                 model.learn(remaining, callback=callbacks, tb_log_name=args.algo,
-                            reset_num_timesteps=resume_from is None,
+                            reset_num_timesteps=resume is None,
                             progress_bar=args.progress and stderr_is_terminal())
         finally:
             venv.close()

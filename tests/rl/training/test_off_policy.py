@@ -43,7 +43,7 @@ def test_an_off_policy_run_saves_an_actor_that_acts_as_the_model(algo: str, tmp_
     # the replay buffer is checkpointed (the latest only) and a resume goes on with it
     # (the final one too: the run's 200 steps are also its last checkpoint's)
     assert [p.name for p in (run / "checkpoints").glob("*.pkl")] == [f"{algo}_replay_buffer_200_steps.pkl"]
-    with caplog.at_level("INFO", logger="rl.training.train"):
+    with caplog.at_level("INFO", logger="rl.training"):
         assert main(["train", "--resume", str(run), "--total-timesteps", "300", "--vec", "dummy",
                      "--no-progress"]) == 0
     assert "replay buffer of 200 transitions" in caplog.text

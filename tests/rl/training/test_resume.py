@@ -80,7 +80,7 @@ def test_a_resume_skips_an_incomplete_checkpoint_with_a_warning(run: Path, tmp_p
     copy = _died(run, tmp_path)
     for suffix in (".json", ".safetensors"):
         (copy / "checkpoints" / "ppo_640_steps").with_suffix(suffix).unlink()
-    with caplog.at_level(logging.INFO, logger="rl.training.train"):
+    with caplog.at_level(logging.INFO, logger="rl.training"):
         assert main([*RESUME, str(copy)]) == 0
     warned = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
     assert len(warned) == 1 and "incomplete checkpoint" in warned[0] and "ppo_640_steps.zip" in warned[0], warned

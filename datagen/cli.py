@@ -37,7 +37,7 @@ from datagen.sequence import SequenceJob, render_sequences
 from datagen.validate import validate_dataset
 from sim.levels import LEVELS, bucket_range
 
-__all__ = ["BenchArgs", "PreviewArgs", "RenderArgs", "SequenceArgs", "ValidateArgs", "main"]
+__all__ = ["RenderBenchArgs", "PreviewArgs", "RenderArgs", "SequenceArgs", "ValidateArgs", "main"]
 
 log = logging.getLogger(__name__)
 R = TypeVar("R")
@@ -174,7 +174,7 @@ class PreviewArgs:
 
 
 @dataclass(frozen=True)
-class BenchArgs:
+class RenderBenchArgs:
     """Measure frames/s and the workers' resident memory over a long render."""
 
     frames: int = 5000
@@ -294,7 +294,7 @@ def _finite(x: float) -> float | None:
     return x if math.isfinite(x) else None
 
 
-def bench(args: BenchArgs) -> int:
+def bench(args: RenderBenchArgs) -> int:
     """Render a benchmark dataset and print throughput and memory figures."""
     bar = _Bar(total=args.frames, unit="frame", desc="bench")
     try:
@@ -322,7 +322,7 @@ COMMANDS = {
     "render-seq": (SequenceArgs, render_seq),
     "validate": (ValidateArgs, validate),
     "preview": (PreviewArgs, preview),
-    "bench": (BenchArgs, bench),
+    "bench": (RenderBenchArgs, bench),
 }
 
 

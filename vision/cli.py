@@ -11,18 +11,18 @@ from collections.abc import Sequence
 from armstrike import run_cli, write_json
 from vision.config import (
     BenchmarkArgs,
+    DetectorTrainArgs,
     FitTrackerArgs,
     ParetoArgs,
     QuantizeArgs,
     TrackBenchmarkArgs,
-    TrainArgs,
 )
 from vision.report import precision_line
 
 __all__ = ["main"]
 
 
-def _train(args: TrainArgs) -> int:
+def _train(args: DetectorTrainArgs) -> int:
     from vision.train import train
 
     train(args)
@@ -81,7 +81,7 @@ def _fit_tracker(args: FitTrackerArgs) -> int:
     return 0
 
 
-COMMANDS = {"train": (TrainArgs, _train), "benchmark": (BenchmarkArgs, _benchmark),
+COMMANDS = {"train": (DetectorTrainArgs, _train), "benchmark": (BenchmarkArgs, _benchmark),
             "track-benchmark": (TrackBenchmarkArgs, _track_benchmark),
             "fit-tracker": (FitTrackerArgs, _fit_tracker), "quantize": (QuantizeArgs, _quantize),
             "pareto": (ParetoArgs, _pareto)}

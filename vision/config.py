@@ -14,7 +14,7 @@ from typing import Literal
 from armstrike import UserError, check_at_least, check_choice, check_range
 from vision.runtime import INT8_RUNTIMES, check_runtime
 
-__all__ = ["ENCODERS", "BenchmarkArgs", "FitTrackerArgs", "ParetoArgs", "QuantizeArgs", "TrackBenchmarkArgs", "TrainArgs"]
+__all__ = ["ENCODERS", "BenchmarkArgs", "FitTrackerArgs", "ParetoArgs", "QuantizeArgs", "TrackBenchmarkArgs", "DetectorTrainArgs"]
 
 
 ENCODERS = ("resnet18", "mobilenet_v2")
@@ -28,7 +28,7 @@ def _optional_count(name: str, value: int | None, low: int = 1) -> None:
 
 
 @dataclass(frozen=True)
-class TrainArgs:
+class DetectorTrainArgs:
     """Train the ResNet18-UNet on a dataset; checkpoints each epoch and the best by val mIoU."""
 
     data: Path | None = None

@@ -43,7 +43,7 @@ from vision.checkpoint import (
     read_detector_config,
     resolve_checkpoint,
 )
-from vision.config import TrainArgs
+from vision.config import DetectorTrainArgs
 from vision.data import BASE_CLASS_NAMES, CLASS_NAMES, DatasetIndex, load_arrays, read_dataset
 from vision.epoch import LAST_FILES, go_on, save_epoch, write_history
 from vision.hashing import checkpoint_weights_sha256
@@ -177,7 +177,7 @@ def read_training_set(path: Path, seq_stride: int = 1) -> DatasetIndex:
     return read_dataset(path)
 
 
-def _load(args: TrainArgs) -> tuple[DatasetIndex, tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray],
+def _load(args: DetectorTrainArgs) -> tuple[DatasetIndex, tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray],
                                     list[DatasetIndex]]:
     index = read_dataset(args.data)
     rgbs, masks = load_arrays(index, progress=True)
@@ -215,15 +215,15 @@ def _check_classes(option: str, path: Path, other: DatasetIndex, index: DatasetI
                         f"{index.class_names}: train on a --data with every class (render it with --level obstacles)")
 
 
-def _resume_args(run: Path) -> TrainArgs:
+def _resume_args(run: Path) -> DetectorTrainArgs:
     path = run / "config.json"
     doc = read_json(path, "--resume needs a run folder made by python -m vision train")
     paths = {"data", "val", "out", "init"}
-    fields = {f.name for f in dataclasses.fields(TrainArgs)}
+    fields = {f.name for f in dataclasses.fields(DetectorTrainArgs)}
     kwargs = {k: (Path(v) if k in paths and v is not None else v) for k, v in doc.items() if k in fields}
     try:
         kwargs["extra_data"] = tuple(Path(p) for p in kwargs.get("extra_data", ()))
-        return TrainArgs(**(kwargs | {"resume": None, "overwrite": False, "out": run, "stop_after": None}))
+        return DetectorTrainArgs(**(kwargs | {"resume": None, "overwrite": False, "out": run, "stop_after": None}))
     except UserError as exc:
         raise UserError(f"{path}: {exc}: it is not the config vision train wrote") from exc
     except (TypeError, ValueError) as exc:
@@ -239,7 +239,7 @@ def _is_run(folder: Path) -> bool:
     return isinstance(doc, dict) and {"data", "out", "epochs"} <= set(doc)
 
 
-def _check_out(args: TrainArgs) -> bool:
+def _check_out(args: DetectorTrainArgs) -> bool:
     """Whether a new run may go into ``--out`` (else one error line) and an earlier run there is
     to be deleted first (``--overwrite``); none of the datasets or weights the run reads may lie
     inside it then."""
@@ -248,9 +248,9 @@ def _check_out(args: TrainArgs) -> bool:
     return check_new_run(args.out, "vision train", _is_run, overwrite=args.overwrite, inputs=inputs)
 
 
-def _check_crop(args: TrainArgs) -> None:
+def _check_crop(args: DetectorTrainArgs) -> None:
     """A ``--crop`` that fits the frames (the network's input: ``--data``'s resolution unless
-    ``--image-size`` says otherwise, which TrainArgs checks itself)."""
+    ``--image-size`` says otherwise, which DetectorTrainArgs checks itself)."""
     if args.crop is None or args.image_size is not None or args.data is None:
         return
     resolution = read_dataset(args.data).resolution
@@ -259,7 +259,7 @@ def _check_crop(args: TrainArgs) -> None:
                         f"use --crop {max(32, resolution // 32 * 32)} at most, or a larger --image-size")
 
 
-def train(args: TrainArgs) -> dict[str, Any]:
+def train(args: DetectorTrainArgs) -> dict[str, Any]:
     """Run (or resume) a training run; returns the final history entry."""
     resume = args.resume
     if resume is None:  # before anything is made or read
@@ -387,7 +387,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
         return history[-1] if history else {}
 
 
-def _jsonable(args: TrainArgs) -> dict[str, Any]:
+def _jsonable(args: DetectorTrainArgs) -> dict[str, Any]:
     def plain(v: Any) -> Any:
         return str(v) if isinstance(v, Path) else [plain(x) for x in v] if isinstance(v, tuple) else v
 

@@ -2,7 +2,7 @@
 sees it (``rl train --action-power``), so that small actions, the fine moves of lining up,
 get a finer step while the largest step stays the env's ``n``.
 
-The curve belongs to the policy, not to the env: :class:`rl.vec.action_curve.VecActionCurve`
+The curve belongs to the policy, not to the env: :class:`rl.vec.curve.VecActionCurve`
 applies it while a policy trains, and the saved policy (:mod:`rl.policies.format`) records
 ``p`` and applies it in its ``predict``, so any env of the level evaluates it as it was trained.
 """

@@ -200,7 +200,7 @@ class TrainArgs(PerceptionArgs):
     """Pin the ball's start x, metres (the aim level's Fig. 9 training: 0.8 with
     --ball-y-range-m 0.005; None: the level's own)."""
     action_power: float = 1.0
-    """The policy's action curve (rl.vec.action_curve): each component a moves the tip by
+    """The policy's action curve (rl.vec.curve): each component a moves the tip by
     sign(a) |a|^p n, finer near zero, the same n at full scale; 1 is the paper's linear action.
     The saved policy records p and applies it wherever it is evaluated."""
     curriculum_steps: int = 0

@@ -59,7 +59,7 @@ from rl.training.config import DEFAULT_TIMESTEPS, TrainArgs
 from rl.training.resume import go_on
 from rl.training.run import load_run_config
 from rl.training.start import Fresh, InitFrom, Resume, resolve_start
-from rl.vec.action_curve import VecActionCurve
+from rl.vec.curve import VecActionCurve
 from rl.vec.factory import make_vec_env
 
 __all__ = ["train"]

@@ -57,11 +57,11 @@ def tiny_obstacles(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="session")
 def tiny_run(tmp_path_factory: pytest.TempPathFactory, tiny_dataset: Path) -> Path:
     """A run folder trained for 2 epochs on the tiny dataset."""
-    from vision.config import TrainArgs
+    from vision.config import DetectorTrainArgs
     from vision.train import train
 
     out = tmp_path_factory.mktemp("vision-run") / "run"
-    train(TrainArgs(data=tiny_dataset, out=out, epochs=2, batch_size=4, val_fraction=0.25,
+    train(DetectorTrainArgs(data=tiny_dataset, out=out, epochs=2, batch_size=4, val_fraction=0.25,
                     augment=0.5, tensorboard=False, keep_epochs=False, seed=0))
     return out
 

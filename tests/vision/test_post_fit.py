@@ -16,7 +16,7 @@ from kinematics import PinholeCamera
 from tests.vision.conftest import render
 from vision.benchmark import benchmark
 from vision.checkpoint import _load_tensors, load_matching_state
-from vision.config import BenchmarkArgs, TrainArgs
+from vision.config import BenchmarkArgs, DetectorTrainArgs
 from vision.data import BASE_CLASS_NAMES, CLASS_NAMES, read_dataset, read_frame
 from vision.detector import Detector
 from vision.model import build_model
@@ -59,7 +59,7 @@ def test_a_net_with_the_obstacle_class_starts_from_one_without(tiny_run: Path, t
         assert before[key].shape[0] == 5 and after[key].shape[0] == 6
         torch.testing.assert_close(after[key][:5], before[key])
     out = tmp_path / "obstacles"
-    train(TrainArgs(data=tiny_obstacles, out=out, init=tiny_run, epochs=1, batch_size=4, val_fraction=0.25,
+    train(DetectorTrainArgs(data=tiny_obstacles, out=out, init=tiny_run, epochs=1, batch_size=4, val_fraction=0.25,
                     tensorboard=False, keep_epochs=False, seed=0))
     det = Detector.load(out)
     assert det.class_names == CLASS_NAMES and "obstacle_top_z_world" in det.config
@@ -73,7 +73,7 @@ def test_frames_with_posts_cannot_join_a_training_set_without_the_class(tiny_dat
                                                                         tmp_path: Path) -> None:
     aim = render(tmp_path / "aim", frames=4, resolution=128, level="aim")  # five classes, at the same size
     with pytest.raises(UserError, match="has the classes .* only .*render it with --level obstacles"):
-        train(TrainArgs(data=aim, extra_data=(tiny_obstacles,), out=tmp_path / "r", epochs=1, batch_size=4,
+        train(DetectorTrainArgs(data=aim, extra_data=(tiny_obstacles,), out=tmp_path / "r", epochs=1, batch_size=4,
                         tensorboard=False))
     bad = tmp_path / "bad"
     shutil.copytree(tiny_dataset, bad)
@@ -90,7 +90,7 @@ def test_the_benchmark_reports_the_posts_of_a_dataset_that_has_them(tiny_obstacl
     an obstacle) and the posts' rows give the true masks' fit beside it."""
     aim128 = render(tmp_path / "aim", frames=4, resolution=128, level="aim")
     run = tmp_path / "run128"
-    train(TrainArgs(data=aim128, out=run, epochs=1, batch_size=4, val_fraction=0.25, tensorboard=False, seed=0))
+    train(DetectorTrainArgs(data=aim128, out=run, epochs=1, batch_size=4, val_fraction=0.25, tensorboard=False, seed=0))
     metrics = benchmark(BenchmarkArgs(checkpoint=run, data=tiny_obstacles, out=tmp_path / "bench", latency=False,
                                       gallery=2))
     assert list(metrics["iou"]) == list(CLASS_NAMES) and metrics["iou"]["obstacle"] == 0.0

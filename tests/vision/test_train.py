@@ -10,7 +10,7 @@ import pytest
 from safetensors.numpy import load_file
 
 from armstrike import UserError
-from vision.config import TrainArgs
+from vision.config import DetectorTrainArgs
 from vision.train import train
 
 pytestmark = pytest.mark.slow
@@ -30,8 +30,8 @@ def test_training_lowers_the_loss_and_writes_self_describing_checkpoints(tiny_ru
     assert (tiny_run / "last" / "train_state.safetensors").exists()
 
 
-def _args(data: Path, out: Path, **kw) -> TrainArgs:
-    return TrainArgs(**dict(data=data, out=out, epochs=2, batch_size=4, val_fraction=0.25, max_frames=12,
+def _args(data: Path, out: Path, **kw) -> DetectorTrainArgs:
+    return DetectorTrainArgs(**dict(data=data, out=out, epochs=2, batch_size=4, val_fraction=0.25, max_frames=12,
                             augment=1.0, crop=32, tensorboard=False, keep_epochs=False, seed=3) | kw)
 
 
@@ -39,7 +39,7 @@ def test_resume_continues_exactly(tiny_dataset: Path, tmp_path: Path) -> None:
     train(_args(tiny_dataset, tmp_path / "straight"))
     train(_args(tiny_dataset, tmp_path / "split", stop_after=1))
     assert json.loads((tmp_path / "split" / "last" / "detector.json").read_text())["epoch"] == 1
-    train(TrainArgs(resume=tmp_path / "split"))
+    train(DetectorTrainArgs(resume=tmp_path / "split"))
     a = load_file(str(tmp_path / "straight" / "last" / "model.safetensors"))
     b = load_file(str(tmp_path / "split" / "last" / "model.safetensors"))
     assert a.keys() == b.keys()
@@ -58,7 +58,7 @@ def test_a_resume_cuts_the_tensorboard_events_a_killed_run_logged_after_its_last
         for step in range(2, 5):
             writer.add_scalar("losses/train", 9.0, step)
         writer.add_scalar("eval/miou", 0.0, 2)
-    train(TrainArgs(resume=run))
+    train(DetectorTrainArgs(resume=run))
     acc = EventAccumulator(str(run / "tb"))
     acc.Reload()
     loss, miou = ([e.step for e in acc.Scalars(tag)] for tag in ("losses/train", "eval/miou"))
@@ -68,16 +68,16 @@ def test_a_resume_cuts_the_tensorboard_events_a_killed_run_logged_after_its_last
 
 def test_bad_training_arguments_are_user_errors(tiny_dataset: Path, tmp_path: Path) -> None:
     with pytest.raises(UserError, match="--data is required"):
-        train(TrainArgs(out=tmp_path / "x"))
+        train(DetectorTrainArgs(out=tmp_path / "x"))
     with pytest.raises(UserError, match="config.json"):
-        train(TrainArgs(resume=tmp_path / "nothing-here"))
+        train(DetectorTrainArgs(resume=tmp_path / "nothing-here"))
     with pytest.raises(UserError, match="--crop"):
-        train(TrainArgs(data=tiny_dataset, out=tmp_path / "y", crop=48))
+        train(DetectorTrainArgs(data=tiny_dataset, out=tmp_path / "y", crop=48))
 
 
 def test_init_starts_from_a_checkpoints_weights(tiny_run: Path, tiny_dataset: Path, tmp_path: Path) -> None:
     out = tmp_path / "ft"
-    train(TrainArgs(data=tiny_dataset, out=out, init=tiny_run, epochs=1, batch_size=4, val_fraction=0.25,
+    train(DetectorTrainArgs(data=tiny_dataset, out=out, init=tiny_run, epochs=1, batch_size=4, val_fraction=0.25,
                     max_frames=8, lr=1e-9, augment=0.0, tensorboard=False, keep_epochs=False))
     a = load_file(str(tiny_run / "best" / "model.safetensors"))
     b = load_file(str(out / "last" / "model.safetensors"))

@@ -49,7 +49,7 @@ class SavedPolicy:
         meta: its JSON.
         path: its JSON's path.
         normalizer: the training's observation normalisation (None: none), applied by :meth:`predict`.
-        action_power: the action curve it was trained through (:mod:`rl.vec.action_curve`; 1: none).
+        action_power: the action curve it was trained through (:mod:`rl.vec.curve`; 1: none).
     """
 
     def __init__(self, policy: Any, meta: dict[str, Any], path: Path,

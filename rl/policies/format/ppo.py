@@ -23,7 +23,7 @@ _POLICY_KWARGS = ("net_arch", "log_std_init", "ortho_init", "use_sde", "squash_o
 
 def encode_ppo(model: Any, action_power: float) -> tuple[dict[str, Any], dict[str, Any]]:
     """A PPO model's policy JSON (without the files' own entries) and tensors; ``action_power``:
-    the action curve it trains through (:mod:`rl.vec.action_curve`).
+    the action curve it trains through (:mod:`rl.vec.curve`).
 
     Raises:
         ValueError: a policy this format does not hold (another extractor, optimizer or activation).

@@ -344,6 +344,7 @@ def level_report(args: LevelReportArgs) -> int:
         for run, (policy, _) in zip(runs, loaded, strict=True):
             check_spaces(policy, level_space, action_space(), f"{option} {run}",
                          f"pass policies trained on --level {args.level}")
+    code = commit()  # the code this process runs, read before its hour of episodes
     probe_out(args.out)  # before the first episode: an --out that cannot be written is refused now
     modes = ["oracle"] + ([SCENE_ORACLE] if args.detector is not None else []) + [
         perceiving_mode(s, c) for s in args.sources for c in args.calibrations if args.detector is not None]
@@ -423,7 +424,7 @@ def level_report(args: LevelReportArgs) -> int:
     finally:
         ev.close()
         bar.close()
-    metrics["provenance"] = {"cpu_model": cpu_model(), "commit": commit(), "cores": os.cpu_count(),
+    metrics["provenance"] = {"cpu_model": cpu_model(), "commit": code, "cores": os.cpu_count(),
                              "wall_s": round(time.perf_counter() - t0, 1)}
     args.out.mkdir(parents=True, exist_ok=True)
     _write(metrics, args.out)

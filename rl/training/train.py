@@ -125,6 +125,7 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
     ``after_eval``: an SB3 callback run after each evaluation (its ``parent`` is the
     ``EvalCallback``; returning False stops the training there, as `rl tune`'s pruning does).
     """
+    code = commit()  # the code this process runs: read now, before a long warm start or a commit made meanwhile
     fresh = args.resume is None
     if fresh:  # before anything is made or measured
         _check_out(args)
@@ -190,7 +191,7 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
                else carried),
             "versions": {"stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__},
             "cpu": cpu_model(),
-            "commit": commit(),
+            "commit": code,
         }
         # Until this session's steps are done, config.json keeps what the run had done before
         # (a run killed now still records its earlier wall time and steps).

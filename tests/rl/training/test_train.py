@@ -280,3 +280,13 @@ def test_a_new_run_goes_into_an_empty_folder_or_replaces_a_run_with_overwrite(be
     assert not (out / "tb" / "ppo_1" / "events.out.tfevents.old").exists()
     log = (out / "episodes.csv").read_text()
     assert log.startswith("timestep,") and "128,-1.0,0,64" not in log  # the old run's episodes: gone, not appended to
+
+
+def test_config_json_records_the_commit_the_run_started_at(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A commit made while a run trains (or warms up) is not the code the run runs."""
+    from rl.training import train as train_module
+
+    run = tmp_path / "run"
+    monkeypatch.setattr(train_module, "commit", lambda: "made-meanwhile" if run.exists() else "started-at")
+    assert _train(run) == 0
+    assert json.loads((tmp_path / "run" / "config.json").read_text())["commit"] == "started-at"

@@ -30,6 +30,7 @@ import numpy as np
 from armstrike import progress as progress_bar
 from rl.policies.aim_striker import LandingModel
 from rl.policies.baselines import scripted_for
+from rl.training.callbacks import save_checkpoint
 
 __all__ = ["clone_striker", "inverse_curve", "warm_start"]
 
@@ -180,8 +181,6 @@ def warm_start(args: Any, model: Any, venv: Any, spec: Any, out: Path) -> dict[s
     """``rl train --warm-start striker``: clone the striker into ``model`` and write it as the
     run's checkpoint at step 0 (``checkpoints/ppo_0_steps.zip``: evaluable, and where a resume
     killed before the first checkpoint goes on from); what :func:`clone_striker` reports."""
-    from rl.training.callbacks import save_checkpoint
-
     report = clone_striker(model, venv, spec, action_power=args.action_power, episodes=args.warm_start_episodes,
                            updates=args.warm_start_updates, seed=args.seed, progress=args.progress)
     (out / "checkpoints").mkdir(exist_ok=True)

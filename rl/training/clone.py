@@ -46,19 +46,6 @@ def inverse_curve(action: np.ndarray, power: float) -> np.ndarray:
     return (np.sign(a) * np.abs(a) ** (1.0 / power)).astype(np.float32)
 
 
-def _wrapper(venv: Any, has: str) -> Any:
-    """The first wrapper of ``venv`` (itself included) with attribute ``has``, else None."""
-    from stable_baselines3.common.vec_env import VecEnvWrapper
-
-    v = venv
-    while True:
-        if hasattr(v, has):
-            return v
-        if not isinstance(v, VecEnvWrapper):
-            return None
-        v = v.venv
-
-
 def _returns(rewards: np.ndarray, dones: np.ndarray, gamma: float) -> np.ndarray:
     """Discounted returns ``(T, N)`` of rewards ``(T, N)``; an episode's last step (terminal or
     truncated) ends its sum."""
@@ -70,14 +57,14 @@ def _returns(rewards: np.ndarray, dones: np.ndarray, gamma: float) -> np.ndarray
     return g
 
 
-def _rollout(venv: Any, striker: Any, episodes: int, power: float, gamma: float,
+def _rollout(venv: Any, vn: Any, striker: Any, episodes: int, power: float, gamma: float,
              bar: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, float]:
-    """Roll the striker out for ``episodes`` episodes over ``venv``: every step's raw
+    """Roll the striker out for ``episodes`` episodes over ``venv`` (``vn``: its VecNormalize,
+    or None): every step's raw
     observation, its action in policy space and the step's discounted return (the return PPO's
     critic will see: scaled as VecNormalize scales rewards, when it does); the env steps taken
     and the episodes' success rate. Steps after an env's last finished episode are dropped
     (their returns are unknown)."""
-    vn = _wrapper(venv, "obs_rms")
     n = venv.num_envs
     obs = venv.reset()
     raw_obs, labels, rewards, dones = [], [], [], []
@@ -160,11 +147,10 @@ def clone_striker(model: Any, venv: Any, spec: Any, *, action_power: float, epis
     t0 = time.perf_counter()
     striker = scripted_for(spec.task.name)[0](spec.config.robot.action_scale_m, spec.scene.physics.control_dt_s,
                                               LandingModel.load(), spec.task.layout)
-    power = float(action_power)
-    vn = _wrapper(venv, "obs_rms")
+    power, vn = float(action_power), model.get_vec_normalize_env()
     bar = progress_bar(total=episodes, desc="warm start", unit="ep", disable=not progress)
     try:
-        obs, labels, returns, steps, success = _rollout(venv, striker, episodes, power, float(model.gamma), bar)
+        obs, labels, returns, steps, success = _rollout(venv, vn, striker, episodes, power, float(model.gamma), bar)
     finally:
         bar.close()
     x = vn.normalize_obs(obs).astype(np.float32) if vn is not None else obs

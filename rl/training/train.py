@@ -41,9 +41,7 @@ from armstrike import (
 )
 from rl.env.config import RewardConfig
 from rl.env.core import action_space
-from rl.policies.format import (
-    check_spaces,
-)
+from rl.policies.format import check_spaces
 from rl.spec import detector_weights, resolve_runtimes, resolve_spec
 from rl.training.callbacks import (
     Checkpoint,

@@ -6,8 +6,8 @@ from __future__ import annotations
 from typing import Any
 
 from armstrike import UserError
-from rl.policies.format.files import ACTIVATIONS, FORMAT, space, space_json
-from rl.policies.format.normalization import capture_normalization
+from rl.policies.format.common import checked_params, policy_meta
+from rl.policies.format.files import ACTIVATIONS, space
 
 __all__ = ["OFF_POLICY", "decode_actor", "encode_actor"]
 
@@ -19,34 +19,13 @@ _ACTOR_KWARGS = ("net_arch", "log_std_init", "use_sde", "use_expln", "clip_mean"
 
 def encode_actor(model: Any, action_power: float) -> tuple[dict[str, Any], dict[str, Any]]:
     """A SAC or TQC model's policy JSON (its actor's kwargs, the normalisation) and tensors."""
-    import torch
-    from stable_baselines3.common.torch_layers import FlattenExtractor
-
     policy = model.policy
-    params = policy._get_constructor_parameters()
-    if params["features_extractor_class"] is not FlattenExtractor or params["features_extractor_kwargs"]:
-        raise ValueError("only the FlattenExtractor can be saved")
-    activation = params["activation_fn"].__name__
-    if params["activation_fn"] is not getattr(torch.nn, activation, None) or activation not in ACTIVATIONS:
-        raise ValueError(f"activation {activation}: use one of {', '.join(ACTIVATIONS)}")
-    normalization, norm_tensors = capture_normalization(model.get_vec_normalize_env())
+    params, activation = checked_params(policy)
     tensors = {f"policy.actor.{k}": v.detach().cpu().contiguous() for k, v in policy.actor.state_dict().items()}
-    meta = {
-        "format": FORMAT,
-        "algorithm": OFF_POLICY[type(policy).__name__],
-        "policy_class": type(policy).__name__,
-        "parts": "actor",
-        "policy_kwargs": {k: params[k] for k in _ACTOR_KWARGS if k in params}
-        | {"activation_fn": activation, "share_features_extractor": policy.share_features_extractor},
-        "features_extractor": "FlattenExtractor",
-        "observation_space": space_json(policy.observation_space),
-        "action_space": space_json(policy.action_space),
-        "obs_normalization": normalization,
-        "action_power": float(action_power),
-        "optimizer": None,
-        "num_timesteps": int(model.num_timesteps),
-        "n_updates": int(getattr(model, "_n_updates", 0)),
-    }
+    head = {"algorithm": OFF_POLICY[type(policy).__name__], "policy_class": type(policy).__name__, "parts": "actor",
+            "policy_kwargs": {k: params[k] for k in _ACTOR_KWARGS if k in params}
+            | {"activation_fn": activation, "share_features_extractor": policy.share_features_extractor}}
+    meta, norm_tensors = policy_meta(model, head, None, action_power)
     return meta, tensors | norm_tensors
 
 

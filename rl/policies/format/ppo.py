@@ -7,8 +7,8 @@ from __future__ import annotations
 from typing import Any
 
 from armstrike import UserError
-from rl.policies.format.files import ACTIVATIONS, FORMAT, space, space_json
-from rl.policies.format.normalization import capture_normalization
+from rl.policies.format.common import checked_params, policy_meta
+from rl.policies.format.files import ACTIVATIONS, space
 
 __all__ = ["decode_ppo", "encode_ppo", "policy_state", "ppo_kwargs", "restore_optimizer"]
 
@@ -30,42 +30,24 @@ def encode_ppo(model: Any, action_power: float) -> tuple[dict[str, Any], dict[st
     """
     import torch
     from stable_baselines3.common.policies import ActorCriticPolicy
-    from stable_baselines3.common.torch_layers import FlattenExtractor
 
     policy = model.policy
     if type(policy) is not ActorCriticPolicy:
         raise ValueError(f"only ActorCriticPolicy, SACPolicy and TQCPolicy can be saved, not {type(policy).__name__}")
-    normalization, norm_tensors = capture_normalization(model.get_vec_normalize_env())
-    params = policy._get_constructor_parameters()
-    if params["features_extractor_class"] is not FlattenExtractor or params["features_extractor_kwargs"]:
-        raise ValueError("only the FlattenExtractor can be saved")
+    params, activation = checked_params(policy)
     if params["optimizer_class"] is not torch.optim.Adam:
         raise ValueError("only an Adam optimizer can be saved")
-    activation = params["activation_fn"].__name__
-    if params["activation_fn"] is not getattr(torch.nn, activation, None) or activation not in ACTIVATIONS:
-        raise ValueError(f"activation {activation}: use one of {', '.join(ACTIVATIONS)}")
     tensors = {f"policy.{k}": v.detach().cpu().contiguous() for k, v in policy.state_dict().items()}
     opt = policy.optimizer.state_dict()
     for i, state in opt["state"].items():
         tensors |= {f"optimizer.{i}.{k}": v.detach().cpu().contiguous() for k, v in state.items()}
     groups = [dict(g) for g in opt["param_groups"]]
-    tensors |= norm_tensors
-    meta = {
-        "format": FORMAT,
-        "algorithm": "PPO",
-        "policy_class": "ActorCriticPolicy",
-        "policy_kwargs": {k: params.get(k) for k in _POLICY_KWARGS if k in params}
-        | {"activation_fn": activation, "share_features_extractor": policy.share_features_extractor},
-        "features_extractor": "FlattenExtractor",
-        "observation_space": space_json(policy.observation_space),
-        "action_space": space_json(policy.action_space),
-        "obs_normalization": normalization,
-        "action_power": float(action_power),
-        "optimizer": {"class": "Adam", "kwargs": params["optimizer_kwargs"], "param_groups": groups},
-        "num_timesteps": int(model.num_timesteps),
-        "n_updates": int(getattr(model, "_n_updates", 0)),
-    }
-    return meta, tensors
+    head = {"algorithm": "PPO", "policy_class": "ActorCriticPolicy",
+            "policy_kwargs": {k: params.get(k) for k in _POLICY_KWARGS if k in params}
+            | {"activation_fn": activation, "share_features_extractor": policy.share_features_extractor}}
+    meta, norm_tensors = policy_meta(model, head, {"class": "Adam", "kwargs": params["optimizer_kwargs"],
+                                                   "param_groups": groups}, action_power)
+    return meta, tensors | norm_tensors
 
 
 def _policy_kwargs(meta: dict[str, Any]) -> dict[str, Any]:

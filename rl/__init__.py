@@ -67,7 +67,7 @@ __all__ = [
 
 register_task("BucketStrike", PaperTask, ball_y_range_m=0.1)
 register_task("BucketStrikePaper", PaperTask, ball_y_range_m=0.005)
-register_task("BucketStrikeAim", AimTask, tracker=True, ball_y_range_m=0.12,
+register_task("BucketStrikeAim", AimTask, tracker=True, pixels=True, ball_y_range_m=0.12,
               robot=LEVELS["aim"].robot, calibration="scene")
 register_task("BucketStrikeRolling", RollingTask, tracker=True, detector=False, ball_y_range_m=0.12,
               robot=LEVELS["rolling"].robot, calibration="scene")

@@ -12,6 +12,7 @@ from rl.evaluation.evaluate import EvaluateArgs, evaluate
 from rl.evaluation.level_report import LevelReportArgs, level_report
 from rl.evaluation.noise_fit import FitNoiseArgs, fit_noise
 from rl.evaluation.scan import ScanArgs, scan
+from rl.evaluation.scenes import ScenesArgs, scenes
 from rl.training.config import TrainArgs
 from rl.training.export import ExportArgs, export
 from rl.training.recipe import train_defaults
@@ -31,6 +32,7 @@ COMMANDS = {
     "level-report": (LevelReportArgs, level_report),
     "calibration-benchmark": (CalibrationBenchArgs, calibration_benchmark),
     "fit-noise": (FitNoiseArgs, fit_noise),
+    "scenes": (ScenesArgs, scenes),
 }
 
 

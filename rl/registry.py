@@ -1,8 +1,9 @@
-"""The gymnasium ids: two or three per task variant, registered by :func:`register_task`.
+"""The gymnasium ids: two to four per task variant, registered by :func:`register_task`.
 
 ``{Name}-Oracle-v0`` observes the simulator's ball and bucket; ``{Name}-Detector-v0`` the
 detector's estimates on the top-down frame, and ``{Name}-Tracker-v0`` the detector's frames
-through the 3-D ball tracker. A perceiving id needs ``detector=`` (a vision checkpoint folder,
+through the 3-D ball tracker; ``{Name}-Pixels-v0`` (``aim``) the frame itself beside the arm's
+own slots (:mod:`rl.perception.pixels`, the from-pixels ablation). A perceiving id needs ``detector=`` (a vision checkpoint folder,
 ``"colour"`` or a :class:`~vision.types.DetectorProtocol`) in :func:`gymnasium.make`; its entry
 point, :func:`rl.vec.factory.make_registered`, resolves the run's spec and wraps the env in
 its perception. This module only holds the table.
@@ -26,12 +27,12 @@ ENV_IDS: list[str] = []
 """Every registered env id (one to three per :func:`register_task` call)."""
 ENTRY_POINT = "rl.vec.factory:make_registered"
 """What :func:`gymnasium.make` calls (with ``env_id`` and the caller's keyword arguments)."""
-_SOURCES = {"Oracle": "oracle", "Detector": "detector", "Tracker": "tracker"}
+_SOURCES = {"Oracle": "oracle", "Detector": "detector", "Tracker": "tracker", "Pixels": "pixels"}
 _REGISTERED: dict[str, tuple[type[Task], EnvConfig, PerceptionConfig]] = {}
 
 
 def register_task(name: str, task: type[Task], tracker: bool = False, detector: bool = True,
-                  **config: Any) -> tuple[str, ...]:
+                  pixels: bool = False, **config: Any) -> tuple[str, ...]:
     """Register ``task`` as ``{name}-Oracle-v0`` and ``{name}-Detector-v0`` (and, with
     ``tracker``, ``{name}-Tracker-v0``: the detector's frames through the 3-D ball tracker).
 
@@ -41,6 +42,7 @@ def register_task(name: str, task: type[Task], tracker: bool = False, detector: 
         tracker: also register the tracker id (for a layout with the ball's velocity slots).
         detector: register the detector id (False for a level whose ball moves before the
             strike: the detector alone gives no velocity, so only the tracker applies).
+        pixels: also register the pixels id (``{name}-Pixels-v0``: the frame itself).
         config: :class:`EnvConfig` and :class:`~rl.perception.config.PerceptionConfig` fields for every
             id (e.g. ``ball_y_range_m=0.05``, ``calibration="scene"``).
 
@@ -54,7 +56,8 @@ def register_task(name: str, task: type[Task], tracker: bool = False, detector: 
     env_fields, perception_fields = split_overrides(config, f"register_task({name!r})")
     ids = []
     for src, source in _SOURCES.items():
-        if (source == "tracker" and not tracker) or (source == "detector" and not detector):
+        if ((source == "tracker" and not tracker) or (source == "detector" and not detector)
+                or (source == "pixels" and not pixels)):
             continue
         env_id = f"{name}-{src}-v0"
         _REGISTERED[env_id] = (task, replace(EnvConfig(), task=task.name, **env_fields),

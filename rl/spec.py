@@ -22,6 +22,7 @@ from rl.env.tasks import Task, task_class
 from rl.perception.colour_detector import COLOUR, ColourDetector
 from rl.perception.config import PerceptionConfig, split_overrides
 from rl.perception.detectors import DetectorSpec, resolve_backends
+from rl.perception.pixels import pixels_space
 from rl.registry import ENV_IDS, env_config_for, perception_config_for, task_for
 from sim import SceneConfig
 from sim.randomization import RandomizationConfig, load_randomization, randomization_from_dict
@@ -64,6 +65,14 @@ class RunSpec:
     def scene(self) -> SceneConfig:
         """The level's world."""
         return self.task.world or SceneConfig()
+
+    @property
+    def observation_space(self) -> Any:
+        """What the policy observes: the task's vector, or (the pixels source) the frame and the
+        arm's slots."""
+        if self.perception.source == "pixels":
+            return pixels_space(self.task.layout, self.perception.pixels_px)
+        return self.task.layout.space()
 
 
 def _metadata(spec: DetectorSpec) -> tuple[dict[str, Any] | None, dict[str, float] | None, tuple[str, ...]]:

@@ -65,7 +65,7 @@ from rl.training.run import learning_curve, load_run_config, run_folder
 from rl.vec.factory import check_n_envs, make_env, make_vec_env
 from vision.post_fit import post_errors
 
-__all__ = ["LevelReportArgs", "level_report", "perceiving_mode"]
+__all__ = ["LevelReportArgs", "level_report", "load_run_policy", "perceiving_mode"]
 
 ALGO_ORDER = ("ppo", "sac", "tqc")
 """The learners' rows, in this order (PPO, the paper's, first)."""
@@ -171,7 +171,7 @@ class LevelReportArgs(PerceptionArgs):
             check_at_least("--step-budget", self.step_budget)
 
 
-def _ppo(run: Path, best: bool, allow_pickle: bool) -> tuple[Policy, dict[str, Any]]:
+def load_run_policy(run: Path, best: bool, allow_pickle: bool) -> tuple[Policy, dict[str, Any]]:
     """A run folder's policy (model.zip, or best_model.zip with ``best``), or one checkpoint
     of a run (``RUN/checkpoints/ppo_N_steps.zip``, for a run still training), read from the
     safetensors and JSON beside the zip (``allow_pickle``: else the zip, unpickled); with what
@@ -337,8 +337,8 @@ def level_report(args: LevelReportArgs) -> int:
         metrics["args"] |= {"target_success": args.target_success, "step_budget": args.step_budget}
         _write(metrics, args.out)
         return 0
-    ppo = [_ppo(r, args.best, args.allow_pickle) for r in args.runs]
-    fig9 = [_ppo(r, args.best, args.allow_pickle) for r in args.fig9_runs]
+    ppo = [load_run_policy(r, args.best, args.allow_pickle) for r in args.runs]
+    fig9 = [load_run_policy(r, args.best, args.allow_pickle) for r in args.fig9_runs]
     level_space = task_for(f"{args.level}-Oracle-v0").layout.space()
     for option, runs, loaded in (("--runs", args.runs, ppo), ("--fig9-runs", args.fig9_runs, fig9)):
         for run, (policy, _) in zip(runs, loaded, strict=True):

@@ -22,10 +22,10 @@ import numpy as np
 from armstrike import UserError, read_json
 from rl.env.config import EnvConfig, env_config_from_dict
 
-__all__ = ["NOISE_MAX_M", "PERCEPTION_FIELDS", "Calibration", "EstimateNoise", "PerceptionConfig", "Source",
+__all__ = ["CONFIRM_READS", "JUMP_M", "NOISE_MAX_M", "PERCEPTION_FIELDS", "Calibration", "EstimateNoise", "PerceptionConfig", "Source",
            "configs_from_dict", "perception_config_from_dict", "recorded_perception", "split_overrides"]
 
-Source = Literal["oracle", "detector", "tracker"]
+Source = Literal["oracle", "detector", "tracker", "pixels"]
 """Where the ball's and the bucket's positions in the observation come from."""
 Calibration = Literal["frame", "nominal", "scene"]
 """The camera (K, T_cam_world) perception is told, fixed at each reset for the episode:
@@ -140,13 +140,26 @@ QUANTILE_FIELDS = ("ball_bias_quantiles_m", "ball_jitter_quantiles_m", "bucket_b
 """The parts of :class:`EstimateNoise` given as quantiles of a length."""
 
 
+JUMP_M = 0.05
+"""A ball read farther than this (metres, on the table's plane) from the last one the filter took
+is a jump no resting or rolling ball makes in one step (a rolling level's ball moves about 5 mm
+a step; the detector's p95 error is a few millimetres): detector mode's
+:class:`~rl.perception.core.LastEstimateFilter` holds it back until :data:`CONFIRM_READS` reads
+confirm it (:attr:`PerceptionConfig.jump_gate_m`)."""
+CONFIRM_READS = 3
+"""Consecutive reads, each within the jump gate of the one before, that make a jump the ball's
+new place (a ball moved by the arm, a first read that was the misread)."""
+
+
 @dataclass(frozen=True)
 class PerceptionConfig:
     """How a run perceives the ball and the bucket (every field is perception's; the env reads none)."""
 
     source: Source = "oracle"
-    """Observation source: "oracle" (simulator state), "detector" (vision on the frame) or
-    "tracker" (the detector's frames through vision's 3-D ball tracker: position and velocity)."""
+    """Observation source: "oracle" (simulator state), "detector" (vision on the frame),
+    "tracker" (the detector's frames through vision's 3-D ball tracker: position and velocity)
+    or "pixels" (the camera's frame itself, ``pixels_px`` square, beside the arm's own slots:
+    :class:`rl.perception.pixels.PixelsObservation`)."""
     calibration: Calibration = "frame"
     """Detector and tracker modes: the camera perception is told, "frame" (each episode's exact
     camera), "nominal" (the rig's nominal one) or "scene" (fitted to the table's markers at each
@@ -190,11 +203,18 @@ class PerceptionConfig:
     """Detector mode: render and detect at every reset and every k-th step; in between the
     observation keeps the last estimate. 1 (every step) is the paper's; the ball rests until
     the first contact, which ends the episode, so a larger k mostly saves detector time."""
+    pixels_px: int = 64
+    """Pixels source: the side of the frame the policy sees, pixels (rendered at it)."""
+    jump_gate_m: float = JUMP_M
+    """Detector mode: a ball read this far (metres, on the table) or farther from the last one
+    taken is held back until :data:`CONFIRM_READS` reads confirm it; 0: no gate, every read taken
+    (tracker mode gates with its filter's own innovation test)."""
 
     @property
     def perceives(self) -> bool:
-        """Whether the estimates come from frames (detector and tracker modes)."""
-        return self.source != "oracle"
+        """Whether the estimates come from frames (detector and tracker modes; the pixels source
+        shows the frame itself and estimates nothing)."""
+        return self.source in ("detector", "tracker")
 
 
 PERCEPTION_FIELDS = frozenset(f.name for f in fields(PerceptionConfig))

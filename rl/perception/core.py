@@ -26,7 +26,7 @@ from typing import Any, NamedTuple, Protocol
 import numpy as np
 
 from rl.env.observation import ObservationLayout
-from rl.perception.config import EstimateNoise
+from rl.perception.config import CONFIRM_READS, JUMP_M, EstimateNoise
 from rl.perception.native import NativeReads, NativeSensor
 from sim import SceneConfig
 from vision.types import Detection, DetectorProtocol
@@ -93,16 +93,6 @@ def nominal_priors(scene: SceneConfig) -> tuple[np.ndarray, np.ndarray]:
     k = scene.bucket
     return (np.asarray(scene.ball_start_xyz, dtype=float),
             np.array([k.centre_xyz[0], k.centre_xyz[1], k.rim_z]))
-
-
-JUMP_M = 0.05
-"""A ball read farther than this (metres, on the table's plane) from the last one the filter took
-is a jump no resting or rolling ball makes in one step (a rolling level's ball moves about 5 mm
-a step; the detector's p95 error is a few millimetres): :class:`LastEstimateFilter` holds it
-back until :data:`CONFIRM_READS` reads confirm it."""
-CONFIRM_READS = 3
-"""Consecutive reads, each within :data:`JUMP_M` of the one before, that make a jump the ball's
-new place (a ball moved by the arm, a first read that was the misread)."""
 
 
 class LastEstimateFilter:

@@ -20,7 +20,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from armstrike import UserError
 from rl.env.observation import ObservationLayout
-from rl.perception.config import PerceptionConfig
+from rl.perception.config import JUMP_M, PerceptionConfig
 from rl.perception.core import (
     DetectorSource,
     LastEstimateFilter,
@@ -30,6 +30,7 @@ from rl.perception.core import (
 )
 from rl.perception.detectors import DetectorSpec, load_detector, load_native_detector
 from rl.perception.native import NativeReads
+from rl.perception.pixels import PixelsObservation
 from rl.perception.tracking import TrackerFilter, tracker_config_for
 from rl.perception.wrappers import PerceivedEnv, PerceptionVecEnv, Sensor, passive
 from sim import SceneConfig
@@ -67,8 +68,11 @@ def make_perception(config: PerceptionConfig, scene: SceneConfig, layout: Observ
     native = (NativeReads(load_native_detector(detector, scene, image_size_px), config.native_ball_px,
                           config.native_bucket_px) if config.sensor_px else None)
     source = DetectorSource(load_detector(detector, scene, image_size_px), native)
-    make_filter: Any = LastEstimateFilter
+    make_filter: Any = partial(LastEstimateFilter, jump_m=config.jump_gate_m)
     if config.source == "tracker":
+        if config.jump_gate_m != JUMP_M:
+            raise UserError(f"jump_gate_m={config.jump_gate_m:g} is detector mode's: tracker mode gates reads with "
+                            "its filter's innovation test; leave it at its default")
         # the world's ball is the one the env uses (rl's looks never resize it; the looks' radii are
         # datagen's): the tracker is told its radius, as a rig knows its ball
         radius = scene.ball.radius
@@ -97,6 +101,11 @@ def perceive(env: gym.Env, config: PerceptionConfig, detector: DetectorSpec | No
     return PerceivedEnv(sensed, _for(env.unwrapped, config, detector))
 
 
+def _pixels(env: gym.Env, config: PerceptionConfig) -> gym.Env:
+    """``env`` seen as the frame itself (:class:`PixelsObservation` over the oracle's sensor)."""
+    return PixelsObservation(Sensor(env, replace(config, source="oracle")), config.pixels_px)
+
+
 def perceive_vec(venv: DummyVecEnv, config: PerceptionConfig, detector: DetectorSpec | None) -> VecEnv:
     """A ``DummyVecEnv`` of sensed envs perceived in one batch per step (:class:`PerceptionVecEnv`)."""
     return PerceptionVecEnv(venv, _for(venv.envs[0].unwrapped, config, detector, venv.num_envs))
@@ -115,6 +124,10 @@ def wrappers_for(config: PerceptionConfig, detector: DetectorSpec | None,
         The wrapper of each env (:func:`perceive`; batched: its :class:`Sensor`), and the
         wrapper of a ``DummyVecEnv`` of such envs (batched: :func:`perceive_vec`; else None).
     """
+    if config.source == "pixels":  # the frame itself: the oracle's sensor, its vector swapped for the frame
+        if config.noise.active or config.latency_frames:
+            raise UserError("the pixels source shows the frame itself: estimate noise and latency do not apply")
+        return partial(_pixels, config=config), None
     if batched and detector is not None and not passive(config):
         return partial(Sensor, config=config), partial(perceive_vec, config=config, detector=detector)
     return partial(perceive, config=config, detector=detector), None

@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 from typing import Any
 
-from armstrike import UserError, check_at_least, check_choice
+from armstrike import UserError, check_at_least, check_choice, check_range
 from vision.runtime import check_runtime
 
 __all__ = ["CALIBRATIONS", "PerceptionArgs"]
@@ -55,6 +55,11 @@ class PerceptionArgs:
     """Detector mode: detect at every reset and every k-th step (1: every step, the paper's)."""
     latency_frames: int = 0
     """Perception latency: 1 gives each observation the estimate from the previous frame."""
+    pixels_px: int = 64
+    """The pixels source (-Pixels-v0 ids): the side of the frame the policy sees, pixels."""
+    jump_gate_m: float = 0.05
+    """Detector mode: hold back a ball read this far from the last one taken (metres) until 3
+    reads confirm it (rl.perception.config.JUMP_M); 0: no gate, every read taken."""
     backend: str = "auto"
     """The networks' runtime: torch, onnxruntime, openvino, openvino-int8, onnxruntime-int8, or
     "auto" (the fastest whose accuracy holds, measured on this CPU and cached; vision.runtime)."""
@@ -68,6 +73,9 @@ class PerceptionArgs:
         check_at_least("--detect-every", self.detect_every)
         check_choice("--latency-frames", self.latency_frames, (0, 1))
         check_runtime(self.backend, "--backend")
+        check_at_least("--pixels-px", self.pixels_px, 36, high=256,
+                       hint="36 to 256: the policy's CNN needs 36 pixels")
+        check_range("--jump-gate-m", self.jump_gate_m, 0.0, 1.0, hint="metres; 0: no gate")
 
     def overrides(self) -> dict[str, Any]:
         """The perception settings chosen, as :func:`rl.spec.resolve_spec`'s keyword arguments

@@ -294,9 +294,21 @@ class TrainArgs(PerceptionArgs):
             raise UserError("--ppo.n-steps x --n-envs must be at least 2 (SB3 normalises a rollout's advantages)")
         if self.env not in ENV_IDS:
             raise UserError(f"env {self.env} is not registered: use one of {', '.join(ENV_IDS)}")
-        if perception_config_for(self.env).source == "oracle":
+        source = perception_config_for(self.env).source
+        if source == "oracle":
             self.refuse_perception(f"in oracle mode ({self.env})", "drop it, or train a -Detector-v0 or -Tracker-v0 id",
                                    keep=("latency_frames",))
+        elif source != "pixels" and self.pixels_px != PerceptionArgs.pixels_px:
+            raise UserError(f"--pixels-px does nothing in {self.env}: it sizes a -Pixels-v0 id's frame; drop it")
+        if source == "pixels":
+            self.refuse_perception(f"from pixels ({self.env}: the frame itself, no detector)", "drop it",
+                                   keep=("pixels_px",))
+            if self.algo != "ppo":
+                raise UserError(f"{self.env}: --algo {self.algo} from pixels is not supported (its actor's format "
+                                "holds an MLP only): train PPO")
+            if self.warm_start != "none" or self.noise_from is not None or self.noise.active:
+                raise UserError(f"{self.env} shows the policy the frame itself: --warm-start, --noise-from and "
+                                "--noise.* act on estimates; drop them")
 
 
 DEFAULT_TIMESTEPS = 400_000

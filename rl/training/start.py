@@ -112,8 +112,13 @@ class Learner:
     """A new policy's shape."""
 
     def new(self, args: TrainArgs, venv: Any, out: Path, policy_kwargs: dict[str, Any] | None = None) -> Any:
-        """A new model over ``venv`` (``policy_kwargs``: another policy's shape; None: the options')."""
-        return self.cls()("MlpPolicy", venv, **self.kwargs(args),
+        """A new model over ``venv`` (``policy_kwargs``: another policy's shape; None: the options'):
+        an MLP over the observation vector, or over a ``Dict`` of the frame and the arm's slots
+        (the pixels source: SB3's ``MultiInputPolicy``, a CNN on the frame)."""
+        from gymnasium import spaces
+
+        policy = "MultiInputPolicy" if isinstance(venv.observation_space, spaces.Dict) else "MlpPolicy"
+        return self.cls()(policy, venv, **self.kwargs(args),
                           policy_kwargs=self.policy_kwargs(args) if policy_kwargs is None else policy_kwargs,
                           tensorboard_log=str(out / "tb"), seed=args.seed, device="cpu", verbose=0)
 
@@ -198,7 +203,7 @@ class InitFrom:
             meta, tensors = self.saved
             model = ppo.new(args, venv, out, ppo_kwargs(meta))
             try:
-                model.policy.load_state_dict(policy_state(tensors))
+                model.policy.load_state_dict(policy_state(meta, tensors))
                 if "param_groups" in meta.get("optimizer", {}):
                     restore_optimizer(model.policy, meta, tensors)
                 else:  # an exported policy (rl export, rl/models/) carries no Adam state

@@ -27,6 +27,8 @@ from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
+from gymnasium import spaces
+
 from armstrike import (
     UserError,
     check_new_run,
@@ -41,6 +43,7 @@ from armstrike import (
 )
 from rl.env.config import RewardConfig
 from rl.env.core import action_space
+from rl.perception.pixels import ARM_KEY
 from rl.policies.format import check_spaces
 from rl.spec import detector_weights, resolve_runtimes, resolve_spec
 from rl.training.callbacks import (
@@ -95,8 +98,9 @@ def _normalized(args: TrainArgs, venv: Any, eval_env: Any) -> tuple[Any, Any]:
 
     norm_reward = args.normalize == "obs_reward"
     gamma = args.ppo.gamma if args.algo == "ppo" else args.sac.gamma
-    return (VecNormalize(venv, norm_obs=True, norm_reward=norm_reward, gamma=gamma),
-            VecNormalize(eval_env, training=False, norm_obs=True, norm_reward=False, gamma=gamma))
+    keys = {"norm_obs_keys": [ARM_KEY]} if isinstance(venv.observation_space, spaces.Dict) else {}  # not the frame
+    return (VecNormalize(venv, norm_obs=True, norm_reward=norm_reward, gamma=gamma, **keys),
+            VecNormalize(eval_env, training=False, norm_obs=True, norm_reward=False, gamma=gamma, **keys))
 
 
 def _is_run(folder: Path) -> bool:
@@ -143,7 +147,7 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
                         noise=args.noise_model(), **overrides, **args.overrides())
     spec = resolve_runtimes(spec)  # measured once here; config.json names what the envs run
     if isinstance(start, InitFrom) and start.saved is not None:  # the level's spaces, before the run folder is made
-        check_spaces(start.saved[0], spec.task.layout.space(), action_space(), f"--init-from {args.init_from}")
+        check_spaces(start.saved[0], spec.observation_space, action_space(), f"--init-from {args.init_from}")
     out = args.out
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -219,7 +223,7 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
         # the replay buffer too: a resume past --total-timesteps goes on with its experience
         save_checkpoint(model, out / "model.zip", args.action_power, None if args.algo == "ppo" else
                         replay_buffer_for(out / "model.zip", args.algo, model.num_timesteps))
-        seen = None if spec.perception.source == "oracle" else next(  # an oracle env's info also names "detected"
+        seen = None if not spec.perception.perceives else next(  # an oracle env's info also names "detected"
             (cb.perception for cb in callbacks if isinstance(cb, EpisodeLog) and cb.perception["steps"]), None)
         write_json(out / "config.json", resolved | {"wall_time_s": prev_wall_s + wall, "timesteps": model.num_timesteps}
                    | ({"perception_steps": seen} if seen else {}), indent=2, default=str, allow_nan=False)

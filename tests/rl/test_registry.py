@@ -14,7 +14,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 from armstrike import UserError
 from rl import ENV_IDS
 
-PERCEIVING = [i for i in ENV_IDS if not i.endswith("-Oracle-v0")]
+PERCEIVING = [i for i in ENV_IDS if i.endswith(("-Detector-v0", "-Tracker-v0"))]
 
 
 def _make(env_id: str) -> gym.Env:

@@ -16,6 +16,8 @@ __all__ = ["ACTIVATIONS", "FORMAT", "check_spaces", "policy_algorithm", "policy_
 
 FORMAT = "armstrike.sb3-policy/1"
 """The ``format`` of a policy JSON this package writes and reads."""
+UNIFORM_OVER = 64
+"""A Box of more entries than this with one low and one high bound (a frame's) holds each once."""
 ACTIVATIONS = ("Tanh", "ReLU", "ELU", "LeakyReLU", "GELU", "SiLU", "Sigmoid")
 """Activations a policy JSON may name (classes of ``torch.nn``)."""
 
@@ -42,25 +44,33 @@ def _bound(x: float) -> float | str:
 
 
 def space_json(space: Any) -> dict[str, Any]:
-    """A gym ``Box`` as the JSON holds it (shape, dtype, bounds; infinite bounds as strings)."""
+    """A gym ``Box`` as the JSON holds it (shape, dtype, bounds; infinite bounds as strings), or
+    a ``Dict`` of them (the pixels source's frame and arm slots)."""
     from gymnasium import spaces
 
+    if isinstance(space, spaces.Dict):
+        return {"type": "Dict", "spaces": {k: space_json(v) for k, v in space.spaces.items()}}
     if not isinstance(space, spaces.Box):
-        raise ValueError(f"only Box spaces can be saved, not {type(space).__name__}")
+        raise ValueError(f"only Box spaces and Dicts of them can be saved, not {type(space).__name__}")
+    low, high = space.low.ravel(), space.high.ravel()
+    if low.size > UNIFORM_OVER and (low == low[0]).all() and (high == high[0]).all():  # a frame's: one bound each
+        return {"type": "Box", "shape": list(space.shape), "dtype": str(space.dtype),
+                "low": _bound(float(low[0])), "high": _bound(float(high[0]))}
     return {"type": "Box", "shape": list(space.shape), "dtype": str(space.dtype),
-            "low": [_bound(float(v)) for v in space.low.ravel()],
-            "high": [_bound(float(v)) for v in space.high.ravel()]}
+            "low": [_bound(float(v)) for v in low], "high": [_bound(float(v)) for v in high]}
 
 
 def space(d: dict[str, Any]) -> Any:
-    """The gym ``Box`` of :func:`space_json`'s dict."""
+    """The gym ``Box`` (or ``Dict``) of :func:`space_json`'s dict."""
     from gymnasium import spaces
 
+    if d.get("type") == "Dict":
+        return spaces.Dict({str(k): space(v) for k, v in d["spaces"].items()})
     if d.get("type") != "Box":
-        raise ValueError(f"space type {d.get('type')!r}: only Box")
+        raise ValueError(f"space type {d.get('type')!r}: only Box and Dict")
     shape, dtype = tuple(int(n) for n in d["shape"]), np.dtype(d["dtype"])
-    low = np.array([float(v) for v in d["low"]], dtype=dtype).reshape(shape)
-    high = np.array([float(v) for v in d["high"]], dtype=dtype).reshape(shape)
+    low, high = (np.full(shape, float(d[b]), dtype) if not isinstance(d[b], list)
+                 else np.array([float(v) for v in d[b]], dtype=dtype).reshape(shape) for b in ("low", "high"))
     return spaces.Box(low, high, shape, dtype)
 
 

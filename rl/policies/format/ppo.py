@@ -7,7 +7,7 @@ from __future__ import annotations
 from typing import Any
 
 from armstrike import UserError
-from rl.policies.format.common import checked_params, policy_meta
+from rl.policies.format.common import EXTRACTORS, checked_params, policy_meta
 from rl.policies.format.files import ACTIVATIONS, space
 
 __all__ = ["decode_ppo", "encode_ppo", "policy_state", "ppo_kwargs", "restore_optimizer"]
@@ -29,22 +29,29 @@ def encode_ppo(model: Any, action_power: float) -> tuple[dict[str, Any], dict[st
         ValueError: a policy this format does not hold (another extractor, optimizer or activation).
     """
     import torch
-    from stable_baselines3.common.policies import ActorCriticPolicy
 
     policy = model.policy
-    if type(policy) is not ActorCriticPolicy:
-        raise ValueError(f"only ActorCriticPolicy, SACPolicy and TQCPolicy can be saved, not {type(policy).__name__}")
+    if type(policy).__name__ not in EXTRACTORS or type(policy).__module__ != "stable_baselines3.common.policies":
+        raise ValueError(f"only {', '.join(EXTRACTORS)}, SACPolicy and TQCPolicy can be saved, not "
+                         f"{type(policy).__name__}")
     params, activation = checked_params(policy)
     if params["optimizer_class"] is not torch.optim.Adam:
         raise ValueError("only an Adam optimizer can be saved")
-    tensors = {f"policy.{k}": v.detach().cpu().contiguous() for k, v in policy.state_dict().items()}
+    tensors, aliases, seen = {}, {}, {}
+    for k, v in policy.state_dict().items():  # a shared CNN is in the state dict three times: kept once
+        first = seen.setdefault(v.data_ptr(), k) if v.numel() else k
+        if first != k:
+            aliases[k] = first
+        else:
+            tensors[f"policy.{k}"] = v.detach().cpu().contiguous()
     opt = policy.optimizer.state_dict()
     for i, state in opt["state"].items():
         tensors |= {f"optimizer.{i}.{k}": v.detach().cpu().contiguous() for k, v in state.items()}
     groups = [dict(g) for g in opt["param_groups"]]
-    head = {"algorithm": "PPO", "policy_class": "ActorCriticPolicy",
+    head = {"algorithm": "PPO", "policy_class": type(policy).__name__,
             "policy_kwargs": {k: params.get(k) for k in _POLICY_KWARGS if k in params}
-            | {"activation_fn": activation, "share_features_extractor": policy.share_features_extractor}}
+            | {"activation_fn": activation, "share_features_extractor": policy.share_features_extractor},
+            **({"tensor_aliases": aliases} if aliases else {})}
     meta, norm_tensors = policy_meta(model, head, {"class": "Adam", "kwargs": params["optimizer_kwargs"],
                                                    "param_groups": groups}, action_power)
     return meta, tensors | norm_tensors
@@ -61,11 +68,12 @@ def _policy_kwargs(meta: dict[str, Any]) -> dict[str, Any]:
     kw = dict(meta.get("policy_kwargs") or {})
     activation = kw.pop("activation_fn", "Tanh")
     optimizer = meta.get("optimizer") or {}
-    if (meta.get("policy_class") != "ActorCriticPolicy" or meta.get("features_extractor") != "FlattenExtractor"
+    if (EXTRACTORS.get(meta.get("policy_class")) != meta.get("features_extractor")  # type: ignore[arg-type]
             or activation not in ACTIVATIONS or optimizer.get("class") != "Adam"):
         raise UserError(f"a policy JSON naming {meta.get('policy_class')}, {meta.get('features_extractor')}, "
-                        f"{activation} and {optimizer.get('class')}: this rl loads ActorCriticPolicy, "
-                        f"FlattenExtractor, {'/'.join(ACTIVATIONS)} and Adam")
+                        f"{activation} and {optimizer.get('class')}: this rl loads "
+                        f"{' or '.join(f'{p} with {e}' for p, e in EXTRACTORS.items())}, "
+                        f"{'/'.join(ACTIVATIONS)} and Adam")
     kw = {k: v for k, v in kw.items() if v is not None and k in _POLICY_KWARGS}
     if isinstance(kw.get("net_arch"), dict):
         kw["net_arch"] = {k: list(v) for k, v in kw["net_arch"].items()}
@@ -90,9 +98,16 @@ def ppo_kwargs(meta: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def policy_state(tensors: dict[str, Any]) -> dict[str, Any]:
-    """The policy's state dict among a saved policy's tensors (its ``policy.*``)."""
-    return {k.removeprefix("policy."): v for k, v in tensors.items() if k.startswith("policy.")}
+def policy_state(meta: dict[str, Any], tensors: dict[str, Any]) -> dict[str, Any]:
+    """The policy's state dict among a saved policy's tensors (its ``policy.*``), each of the
+    JSON's ``tensor_aliases`` (a features extractor the actor and the critic share, under its
+    three names) given the tensor it names."""
+    state = {k.removeprefix("policy."): v for k, v in tensors.items() if k.startswith("policy.")}
+    for alias, name in (meta.get("tensor_aliases") or {}).items():
+        if name not in state:
+            raise KeyError(f"tensor_aliases: {alias} names {name}, which the weights do not hold")
+        state[alias] = state[name]
+    return state
 
 
 def restore_optimizer(policy: Any, meta: dict[str, Any], tensors: dict[str, Any]) -> None:
@@ -107,17 +122,18 @@ def restore_optimizer(policy: Any, meta: dict[str, Any], tensors: dict[str, Any]
 
 
 def decode_ppo(meta: dict[str, Any], tensors: dict[str, Any], name: str) -> Any:
-    """The saved ``ActorCriticPolicy`` (CPU, eval mode).
+    """The saved ``ActorCriticPolicy`` (or ``MultiInputActorCriticPolicy``; CPU, eval mode).
 
     Raises:
         UserError: naming ``name``: the weights do not fit the architecture the JSON names.
     """
-    from stable_baselines3.common.policies import ActorCriticPolicy
+    from stable_baselines3.common import policies
 
+    kwargs = _policy_kwargs(meta)
     try:
-        policy = ActorCriticPolicy(space(meta["observation_space"]), space(meta["action_space"]),
-                                   lambda _: 0.0, **_policy_kwargs(meta))
-        policy.load_state_dict(policy_state(tensors))
+        policy = getattr(policies, meta["policy_class"])(space(meta["observation_space"]), space(meta["action_space"]),
+                                                         lambda _: 0.0, **kwargs)
+        policy.load_state_dict(policy_state(meta, tensors))
     except (KeyError, TypeError, ValueError, RuntimeError) as exc:
         raise UserError(f"{name}: the weights do not fit the architecture it names ({exc})") from exc
     policy.set_training_mode(False)

@@ -65,6 +65,10 @@ def test_every_committed_recipe_builds_its_levels_train_args() -> None:
         recipes = read_recipes(RECIPE_DIR / f"{algo}.yml")
         for env in ENV_IDS:
             level = env_config_for(env).task
+            if algo != "ppo" and env.endswith("-Pixels-v0"):  # PPO alone trains from pixels
+                with pytest.raises(UserError, match="from pixels"):
+                    train_defaults(["--env", env, "--algo", algo])
+                continue
             args = train_defaults(["--env", env, "--algo", algo])
             expected = recipe_args(TrainArgs(env=env, algo=algo), recipes.get(level, {}), level)
             assert args == expected, (algo, env)

@@ -56,6 +56,7 @@ from rl.evaluation.plots import (
 from rl.evaluation.rollouts import Policy, run_episodes
 from rl.perception.config import EstimateNoise, recorded_perception
 from rl.perception.options import PerceptionArgs
+from rl.perception.pixels import pixels_space
 from rl.policies.aim_striker import LandingModel
 from rl.policies.baselines import NoAimPusher, RandomPolicy, scripted_for
 from rl.policies.format import check_spaces, policy_for
@@ -64,6 +65,11 @@ from rl.spec import RunSpec, resolve_spec
 from rl.training.run import learning_curve, load_run_config, run_folder
 from rl.vec.factory import check_n_envs, make_env, make_vec_env
 from vision.post_fit import post_errors
+
+FROM_PIXELS, PIXELS = " from pixels", "pixels"
+"""The from-pixels runs' learning group suffix, and their mode (the frame itself)."""
+FROM_PIXELS_ROW = "ppo" + FROM_PIXELS
+"""Their row."""
 
 __all__ = ["LevelReportArgs", "level_report", "load_run_policy", "perceiving_mode"]
 
@@ -92,6 +98,9 @@ class LevelReportArgs(PerceptionArgs):
     fig9_runs: tuple[Path, ...] = ()
     """PPO run folders (or checkpoints) trained at the fixed start (the paper's Fig. 9
     protocol), one per seed."""
+    pixels_runs: tuple[Path, ...] = ()
+    """PPO runs trained from the frame itself (the level's -Pixels-v0 id, at --pixels-px), one per
+    seed: their own row, played in pixels mode only."""
     sources: tuple[str, ...] = ("detector",)
     """With --detector: the perceiving sources, "detector" (every frame detected) and/or
     "tracker" (the frames through the 3-D ball tracker)."""
@@ -169,6 +178,9 @@ class LevelReportArgs(PerceptionArgs):
             check_range("--target-success", self.target_success, 0, 1)
         if self.step_budget is not None:
             check_at_least("--step-budget", self.step_budget)
+        if self.pixels_runs and f"{self.level}-Pixels-v0" not in ENV_IDS:
+            raise UserError(f"--pixels-runs: --level {self.level} has no -Pixels-v0 id (known: "
+                            f"{', '.join(i.removesuffix('-Pixels-v0') for i in ENV_IDS if i.endswith('-Pixels-v0'))})")
 
 
 def load_run_policy(run: Path, best: bool, allow_pickle: bool) -> tuple[Policy, dict[str, Any]]:
@@ -210,6 +222,8 @@ class _Evaluator:
         if self.perceiving:  # the control: the perceiving scenes (looks, solid distractors), no perception
             self.specs[SCENE_ORACLE] = resolve_spec(oracle_id, looks=self.specs[self.perceiving[0]].looks,
                                                     latency_frames=args.latency_frames)
+        if args.pixels_runs:  # the frame itself: the from-pixels policies' only mode
+            self.specs[PIXELS] = resolve_spec(f"{args.level}-Pixels-v0", pixels_px=args.pixels_px)
         self._venvs: dict[tuple[str, EstimateNoise], Any] = {}
 
     def venv(self, mode: str, noise: EstimateNoise = NO_NOISE) -> Any:
@@ -283,13 +297,13 @@ def _learning(args: LevelReportArgs) -> tuple[dict[str, Any], dict[str, list[str
     the runs of each learner (its algorithm, or the Fig. 9 training)."""
     curves: dict[str, Any] = {}
     groups: dict[str, list[str]] = {}
-    for fig9, runs in ((False, args.runs), (True, args.fig9_runs)):
+    for kind, runs in (("", args.runs), (" (Fig. 9 training)", args.fig9_runs), (FROM_PIXELS, args.pixels_runs)):
         for run in runs:
             folder = run_folder(run)
             cfg = (load_run_config(folder) if (folder / "config.json").is_file() or folder.suffix == ".json"
                    else {})
             algo = cfg.get("args", {}).get("algo", "ppo")
-            group = f"{algo} (Fig. 9 training)" if fig9 else algo
+            group = algo + kind
             name = f"{group} seed {cfg['seed']}" if "seed" in cfg else str(folder)
             curves[name] = learning_curve(folder)
             groups.setdefault(group, []).append(name)
@@ -339,17 +353,25 @@ def level_report(args: LevelReportArgs) -> int:
         return 0
     ppo = [load_run_policy(r, args.best, args.allow_pickle) for r in args.runs]
     fig9 = [load_run_policy(r, args.best, args.allow_pickle) for r in args.fig9_runs]
+    pixels = [load_run_policy(r, args.best, args.allow_pickle) for r in args.pixels_runs]
+    for run, (_, info) in zip(args.pixels_runs, pixels, strict=True):
+        px = info["perception"].get("pixels_px")
+        if px is not None and px != args.pixels_px:
+            raise UserError(f"--pixels-runs {run}: trained on {px} px frames; pass --pixels-px {px}")
     level_space = task_for(f"{args.level}-Oracle-v0").layout.space()
-    for option, runs, loaded in (("--runs", args.runs, ppo), ("--fig9-runs", args.fig9_runs, fig9)):
+    for option, runs, loaded, space in (("--runs", args.runs, ppo, level_space),
+                                        ("--fig9-runs", args.fig9_runs, fig9, level_space),
+                                        ("--pixels-runs", args.pixels_runs, pixels,
+                                         pixels_space(task_for(f"{args.level}-Oracle-v0").layout, args.pixels_px))):
         for run, (policy, _) in zip(runs, loaded, strict=True):
-            check_spaces(policy, level_space, action_space(), f"{option} {run}",
-                         f"pass policies trained on --level {args.level}")
+            check_spaces(policy, space, action_space(), f"{option} {run}",
+                         f"pass policies trained on --level {args.level}" + ("'s -Pixels-v0 id" if loaded is pixels else ""))
     code = commit()  # the code this process runs, read before its hour of episodes
     probe_out(args.out)  # before the first episode: an --out that cannot be written is refused now
     modes = ["oracle"] + ([SCENE_ORACLE] if args.detector is not None else []) + [
         perceiving_mode(s, c) for s in args.sources for c in args.calibrations if args.detector is not None]
     n_pooled = (len(args.pusher_speeds) * (1 + (scripted_for(task_for(f"{args.level}-Oracle-v0").name)[1] is not None))
-                + 1 + len(modes) * (1 + len(ppo)) + len(fig9))
+                + 1 + len(modes) * (1 + len(ppo)) + len(fig9) + len(pixels))
     n_grid = len(args.ys) * (2 + len(ppo) + len(fig9))
     n_tol = (len(args.biases_mm) + len(args.sigmas_mm)) * (1 + bool(ppo)) if args.tolerance_episodes else 0
     total = (n_pooled + n_grid) * args.episodes + n_tol * args.tolerance_episodes
@@ -383,11 +405,14 @@ def level_report(args: LevelReportArgs) -> int:
             groups.setdefault(info["algo"], []).append(p)
         for algo, policies in groups.items():  # PPO (the paper's) first, then SAC and TQC
             pooled[algo] = {m: [ev.run(p, m) for p in policies] for m in modes}
-        metrics["learners"] = [*groups, *(["ppo (Fig. 9 training)"] if fig9 else [])]
+        metrics["learners"] = [*groups, *(["ppo (Fig. 9 training)"] if fig9 else []),
+                               *([FROM_PIXELS_ROW] if pixels else [])]
         if fig9:  # the Fig. 9 protocol's policy is judged on the y grid; pooled in oracle mode only
             pooled["ppo (Fig. 9 training)"] = {"oracle": [ev.run(p, "oracle") for p, _ in fig9]}
+        if pixels:  # the frame itself, in pixels mode only
+            pooled[FROM_PIXELS_ROW] = {PIXELS: [ev.run(p, PIXELS) for p, _ in pixels]}
         metrics["pooled"] = pooled
-        metrics["modes"] = modes
+        metrics["modes"] = modes + ([PIXELS] if pixels else [])
         if groups and args.detector:
             head = next(iter(groups))  # PPO when there is a PPO run
             o = np.mean([r["success_rate"] for r in pooled[head]["oracle"]])
@@ -419,7 +444,7 @@ def level_report(args: LevelReportArgs) -> int:
                 tol["sigma"][name] = [{"mm": s, **ev.run(pol, "oracle", None, 7_000, EstimateNoise(
                     ball_sigma_m=s / 1000, bucket_sigma_m=s / 1000), args.tolerance_episodes)} for s in args.sigmas_mm]
             metrics["tolerance"] = tol
-        metrics["training"] = [info for _, info in ppo + fig9]
+        metrics["training"] = [info for _, info in ppo + fig9 + pixels]
         metrics["learning"], metrics["learning_groups"] = _learning(args)
     finally:
         ev.close()

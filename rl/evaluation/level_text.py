@@ -66,6 +66,9 @@ def report_text(m: dict[str, Any]) -> str:
         if name in pooled:
             row = pooled[name]
             lines.append(f"| {name} | " + " | ".join(seeds_cell(row[k]) if row.get(k) else "-" for k in modes) + " |")
+    if "pixels" in modes:
+        lines += ["", f"`pixels`: the camera's frame itself ({m['args'].get('pixels_px')} px square) beside the arm's own "
+                  "slots, no detector: PPO's CNN policy learns the ball and the bucket from it."]
     if "oracle (perceiving looks)" in modes:
         lines += ["", "`oracle (perceiving looks)`: the simulator's state on the perceiving columns' scenes (their "
                   "looks, with the solid distractors): the scene's own cost, without perception's error."]

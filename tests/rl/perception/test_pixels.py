@@ -121,3 +121,17 @@ def test_rl_train_trains_from_pixels_and_resumes(tmp_path: Path, capsys: pytest.
     action, _ = policy.predict(obs, deterministic=True)
     assert env.action_space.contains(action.astype(np.float32))
     env.close()
+
+    # the level report plays it in pixels mode, its own row, beside the striker from the state
+    report = tmp_path / "report"
+    words = ["level-report", "--episodes", "2", "--tolerance-episodes", "0", "--ys", "0.005", "--n-envs", "1",
+             "--pixels-runs", str(out), "--no-progress"]
+    assert main([*words, "--out", str(tmp_path / "no")]) == 2  # not the run's frame side
+    assert "--pixels-px 36" in capsys.readouterr().err and not (tmp_path / "no").exists()
+    assert main([*words, "--pixels-px", "36", "--out", str(report)]) == 0
+    m = json.loads((report / "metrics.json").read_text())
+    assert m["modes"] == ["oracle", "pixels"] and set(m["pooled"]["ppo from pixels"]) == {"pixels"}
+    assert m["pooled"]["ppo from pixels"]["pixels"][0]["episodes"] == 2
+    assert "pixels" not in m["pooled"]["scripted striker"]
+    assert m["learning_groups"] == {"ppo from pixels": ["ppo from pixels seed 0"]}
+    assert "| ppo from pixels | - |" in (report / "report.md").read_text()

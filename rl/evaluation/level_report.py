@@ -21,10 +21,9 @@ and mark the detector's own error, measured in the loop against the simulator.
 
 from __future__ import annotations
 
-import math
 import os
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -45,7 +44,15 @@ from armstrike import (
     write_json,
 )
 from rl.env.core import action_space
-from rl.evaluation.evaluate import summarise
+from rl.evaluation.level_plan import (
+    BEST_PUSHER,
+    PIXELS,
+    SCENE_ORACLE,
+    LevelEnvs,
+    detector_errors,
+    level_plan,
+    perceiving_mode,
+)
 from rl.evaluation.level_text import report_text
 from rl.evaluation.plots import (
     plot_learning_curves,
@@ -53,33 +60,26 @@ from rl.evaluation.plots import (
     plot_success_curves,
     plot_success_vs_y,
 )
-from rl.evaluation.rollouts import Policy, run_episodes
-from rl.perception.config import EstimateNoise, recorded_perception
+from rl.evaluation.rollouts import Policy
+from rl.perception.config import recorded_perception
 from rl.perception.options import PerceptionArgs
 from rl.perception.pixels import pixels_space
 from rl.policies.aim_striker import LandingModel
 from rl.policies.baselines import NoAimPusher, RandomPolicy, scripted_for
 from rl.policies.format import check_spaces, policy_for
 from rl.registry import ENV_IDS, task_for
-from rl.spec import RunSpec, resolve_spec
 from rl.training.run import learning_curve, load_run_config, run_folder
-from rl.vec.factory import check_n_envs, make_env, make_vec_env
-from vision.post_fit import post_errors
+from rl.vec.factory import check_n_envs
 
-FROM_PIXELS, PIXELS = " from pixels", "pixels"
-"""The from-pixels runs' learning group suffix, and their mode (the frame itself)."""
+FROM_PIXELS = " from pixels"
+"""The from-pixels runs' learning group suffix."""
 FROM_PIXELS_ROW = "ppo" + FROM_PIXELS
 """Their row."""
 
-__all__ = ["LevelReportArgs", "level_report", "load_run_policy", "perceiving_mode"]
+__all__ = ["LevelReportArgs", "level_report", "load_run_policy"]
 
 ALGO_ORDER = ("ppo", "sac", "tqc")
 """The learners' rows, in this order (PPO, the paper's, first)."""
-NO_NOISE = EstimateNoise()
-"""The estimates as the source gives them."""
-SCENE_ORACLE = "oracle (perceiving looks)"
-"""With --detector, the column of the simulator's state on the perceiving columns' scenes (their
-looks: textures, light, camera, the solid distractors): what the scene costs without perception."""
 FIG9_YS = (0.005, 0.01, 0.02, 0.05, 0.1)
 """The paper's Fig. 9 start ranges y, metres."""
 
@@ -204,94 +204,6 @@ def load_run_policy(run: Path, best: bool, allow_pickle: bool) -> tuple[Policy, 
     return model, info
 
 
-class _Evaluator:
-    """Runs conditions on one vector env per (mode, noise), reused across policies."""
-
-    def __init__(self, args: LevelReportArgs, bar: Any) -> None:
-        self.args, self.bar = args, bar
-        oracle_id = f"{args.level}-Oracle-v0"
-        self.task = task_for(oracle_id)
-        self.specs: dict[str, RunSpec] = {"oracle": resolve_spec(oracle_id, latency_frames=args.latency_frames)}
-        if args.detector is not None:
-            for source in args.sources:
-                for c in args.calibrations:
-                    self.specs[perceiving_mode(source, c)] = resolve_spec(
-                        f"{args.level}-{source.title()}-v0", args.detector, **args.overrides(), calibration=c)
-        self.perceiving = [m for m in self.specs if m != "oracle"]
-        self.looks_from = self.specs[self.perceiving[0]].looks_from if self.perceiving else None
-        if self.perceiving:  # the control: the perceiving scenes (looks, solid distractors), no perception
-            self.specs[SCENE_ORACLE] = resolve_spec(oracle_id, looks=self.specs[self.perceiving[0]].looks,
-                                                    latency_frames=args.latency_frames)
-        if args.pixels_runs:  # the frame itself: the from-pixels policies' only mode
-            self.specs[PIXELS] = resolve_spec(f"{args.level}-Pixels-v0", pixels_px=args.pixels_px)
-        self._venvs: dict[tuple[str, EstimateNoise], Any] = {}
-
-    def venv(self, mode: str, noise: EstimateNoise = NO_NOISE) -> Any:
-        key = (mode, noise)
-        if key not in self._venvs:
-            spec = self.specs[mode]
-            spec = replace(spec, perception=replace(spec.perception, noise=noise))
-            self._venvs[key] = make_vec_env(spec, self.args.n_envs, self.args.seed,
-                                            "pool" if self.args.n_envs > 1 else "dummy")
-        return self._venvs[key]
-
-    def run(self, policy: Policy, mode: str, options: dict[str, Any] | None = None, seed_offset: int = 0,
-            noise: EstimateNoise = NO_NOISE, episodes: int | None = None) -> dict[str, Any]:
-        n = episodes or self.args.episodes
-        res = run_episodes(self.venv(mode, noise), policy, n, self.args.seed + seed_offset, options, self.bar)
-        if noise.active:  # one use per noise level: free its workers
-            self._venvs.pop((mode, noise)).close()
-        return summarise(res, self.specs["oracle"].scene.bucket.inner_half_extent)
-
-    def close(self) -> None:
-        for v in self._venvs.values():
-            v.close()
-        self._venvs.clear()
-
-
-def perceiving_mode(source: str, calibration: str) -> str:
-    """A perceiving row's name: its source and its camera model."""
-    return f"{source} ({calibration})"
-
-
-def _detector_errors(ev: _Evaluator, mode: str, n: int) -> dict[str, Any]:
-    """The perception's in-loop error at reset (its calibration and all), against the truth."""
-    spec = ev.specs[mode]
-    env = make_env(replace(spec, detector=replace(spec.detector, device="cpu")))  # type: ignore[arg-type]
-    base, layout = env.unwrapped, ev.task.layout
-    ball, bucket, posts, false_posts, n_posts = [], [], [], 0, 0
-    try:
-        for k in range(n):
-            obs, info = env.reset(seed=ev.args.seed + 50_000 + k)
-            truth_ball, truth_bucket, _ = base.truth()  # type: ignore[attr-defined]
-            if info["ball_found"]:
-                ball.append(1000 * (obs[layout.ball] - truth_ball)[:2])
-            if info["bucket_found"]:
-                bucket.append(1000 * (obs[layout.bucket] - truth_bucket)[:2])
-            if layout.obstacles is not None:  # the posts read at reset against the standing ones
-                truth = [tuple(p[:3]) for p in layout.posts(base.task.own_slots(obs.copy()))]  # type: ignore[attr-defined]
-                matched, false = post_errors(tuple(tuple(p[:3]) for p in layout.posts(obs)), truth)
-                posts, false_posts, n_posts = posts + matched, false_posts + false, n_posts + len(truth)
-    finally:
-        env.close()
-
-    def stats(e: list[np.ndarray]) -> dict[str, Any]:
-        a = np.asarray(e, dtype=float).reshape(-1, 2)
-        d = np.linalg.norm(a, axis=1)
-        return {"n": int(len(a)), "median_mm": float(np.median(d)) if len(a) else math.nan,
-                "p95_mm": float(np.percentile(d, 95)) if len(a) else math.nan,
-                "mean_xy_mm": a.mean(axis=0).tolist() if len(a) else [math.nan, math.nan]}
-
-    out = {"resets": n, "ball": stats(ball), "bucket": stats(bucket)}
-    if layout.obstacles is not None:
-        pos, rad = np.array([e[0] for e in posts]), np.array([e[1] for e in posts])
-        out["posts"] = {"n": n_posts, "found": len(posts), "false": false_posts,
-                        "median_mm": float(np.median(pos)) if len(pos) else math.nan,
-                        "p95_mm": float(np.percentile(pos, 95)) if len(pos) else math.nan,
-                        "radius_median_mm": float(np.median(rad)) if len(rad) else math.nan}
-    return out
-
-
 def _learning(args: LevelReportArgs) -> tuple[dict[str, Any], dict[str, list[str]]]:
     """Each learner run's success through training (training episodes and evaluations), and
     the runs of each learner (its algorithm, or the Fig. 9 training)."""
@@ -341,6 +253,57 @@ def _write(metrics: dict[str, Any], out: Path) -> None:
     print(f"wrote {out}/report.md, metrics.json and the figures")
 
 
+def _metrics(args: LevelReportArgs, ev: LevelEnvs, results: dict[tuple[Any, ...], dict[str, Any]], modes: list[str],
+             groups: dict[str, list[str]], n_fig9: int, n_pixels: int, grid: dict[str, str],
+             tolerance: dict[str, str], leading: bool) -> dict[str, Any]:
+    """The report's metrics from its plan's ``results`` (each condition's summary by its key)."""
+    metrics: dict[str, Any] = {"level": args.level, "episodes": args.episodes, "ys": list(args.ys),
+                               "args": asdict(args), "detector": args.detector, "looks_from": ev.looks_from}
+    pooled: dict[str, dict[str, Any]] = {"random": {"oracle": results[("random",)]}}
+    speeds = {v: results[("pusher", v)] for v in args.pusher_speeds}
+    best_v = max(speeds, key=lambda v: speeds[v]["success_rate"])
+    metrics["pusher_speeds"] = speeds
+    pooled[f"no-aim pusher ({best_v:g} m/s)"] = {"oracle": speeds[best_v]}
+    if leading:
+        lead = {v: results[("leading", v)] for v in args.pusher_speeds}
+        best_l = max(lead, key=lambda v: lead[v]["success_rate"])
+        metrics["leading_pusher_speeds"] = lead
+        pooled[f"no-aim pusher leading the ball ({best_l:g} m/s)"] = {"oracle": lead[best_l]}
+    pooled["scripted striker"] = {m: results[("striker", m)] for m in modes}
+    for algo, names in groups.items():
+        pooled[algo] = {m: [results[(algo, m, i)] for i in range(len(names))] for m in modes}
+    metrics["learners"] = [*groups, *(["ppo (Fig. 9 training)"] if n_fig9 else []),
+                           *([FROM_PIXELS_ROW] if n_pixels else [])]
+    if n_fig9:  # the Fig. 9 protocol's policy is judged on the y grid; pooled in oracle mode only
+        pooled["ppo (Fig. 9 training)"] = {"oracle": [results[("fig9", i)] for i in range(n_fig9)]}
+    if n_pixels:  # the frame itself, in pixels mode only
+        pooled[FROM_PIXELS_ROW] = {PIXELS: [results[(PIXELS, i)] for i in range(n_pixels)]}
+    metrics["pooled"] = pooled
+    metrics["modes"] = modes + ([PIXELS] if n_pixels else [])
+    if groups and args.detector:
+        head = next(iter(groups))  # PPO when there is a PPO run
+        o = np.mean([r["success_rate"] for r in pooled[head]["oracle"]])
+        metrics["gap_points"] = {m: float(100 * (o - np.mean([r["success_rate"] for r in pooled[head][m]])))
+                                 for m in ev.perceiving}
+        metrics["gap_of"] = head
+    label = {BEST_PUSHER: f"no-aim pusher ({best_v:g} m/s)"}
+    metrics["y_grid"] = {label.get(name, name): [{"y_m": y, **results[("grid", name, j)]} for j, y in enumerate(args.ys)]
+                         for name in grid}
+    if args.detector:
+        # the reset's read is the same whatever the source (the tracker's first estimate is the
+        # detection itself): measured once per calibration, under the first source's mode
+        first = {ev.specs[m].perception.calibration: m for m in reversed(ev.perceiving)}
+        metrics["detector_error"] = {m: detector_errors(ev, m, args.error_episodes)
+                                     for m in ev.perceiving if m in first.values()}
+    if args.tolerance_episodes:
+        metrics["tolerance"] = {"episodes": args.tolerance_episodes,
+                                "bias": {name: [{"mm": b, **results[("bias", name, b)]} for b in args.biases_mm]
+                                         for name in tolerance},
+                                "sigma": {name: [{"mm": x, **results[("sigma", name, x)]} for x in args.sigmas_mm]
+                                          for name in tolerance}}
+    return metrics
+
+
 def level_report(args: LevelReportArgs) -> int:
     """Evaluate, plot, and write ``report.md`` and ``metrics.json``; returns 0."""
     if args.replot:
@@ -370,85 +333,48 @@ def level_report(args: LevelReportArgs) -> int:
     probe_out(args.out)  # before the first episode: an --out that cannot be written is refused now
     modes = ["oracle"] + ([SCENE_ORACLE] if args.detector is not None else []) + [
         perceiving_mode(s, c) for s in args.sources for c in args.calibrations if args.detector is not None]
-    n_pooled = (len(args.pusher_speeds) * (1 + (scripted_for(task_for(f"{args.level}-Oracle-v0").name)[1] is not None))
-                + 1 + len(modes) * (1 + len(ppo)) + len(fig9) + len(pixels))
-    n_grid = len(args.ys) * (2 + len(ppo) + len(fig9))
-    n_tol = (len(args.biases_mm) + len(args.sigmas_mm)) * (1 + bool(ppo)) if args.tolerance_episodes else 0
-    total = (n_pooled + n_grid) * args.episodes + n_tol * args.tolerance_episodes
-    bar = progress(total=total, desc="level report", unit="ep", disable=not args.progress)
     t0 = time.perf_counter()
-    ev = _Evaluator(args, bar)
+    ev = LevelEnvs(args, None)
     try:
         n_m, dt = ev.specs["oracle"].config.robot.action_scale_m, ev.specs["oracle"].scene.physics.control_dt_s
         layout = ev.task.layout
         striker_class, leading_class = scripted_for(ev.task.name)
-        striker = striker_class(n_m, dt, LandingModel.load(), layout)
-        pushers = {v: NoAimPusher(n_m, dt, None, layout, speed_mps=v) for v in args.pusher_speeds}
-        metrics: dict[str, Any] = {"level": args.level, "episodes": args.episodes, "ys": list(args.ys),
-                                   "args": asdict(args), "detector": args.detector,
-                                   "looks_from": ev.looks_from}
-        pooled: dict[str, dict[str, Any]] = {}
-        pooled["random"] = {"oracle": ev.run(RandomPolicy(args.seed), "oracle")}
-        speeds = {v: ev.run(p, "oracle") for v, p in pushers.items()}
-        best_v = max(speeds, key=lambda v: speeds[v]["success_rate"])
-        metrics["pusher_speeds"] = speeds
-        pooled[f"no-aim pusher ({best_v:g} m/s)"] = {"oracle": speeds[best_v]}
+        policies: dict[str, Policy] = {"random": RandomPolicy(args.seed),
+                                       "striker": striker_class(n_m, dt, LandingModel.load(), layout)}
+        policies |= {f"pusher {v}": NoAimPusher(n_m, dt, None, layout, speed_mps=v) for v in args.pusher_speeds}
         if leading_class is not None:  # a moving ball: the pusher that meets it, and still ignores the bucket
-            leading = {v: ev.run(leading_class(n_m, dt, None, layout, speed_mps=v), "oracle")
-                       for v in args.pusher_speeds}
-            best_l = max(leading, key=lambda v: leading[v]["success_rate"])
-            metrics["leading_pusher_speeds"] = leading
-            pooled[f"no-aim pusher leading the ball ({best_l:g} m/s)"] = {"oracle": leading[best_l]}
-        pooled["scripted striker"] = {m: ev.run(striker, m) for m in modes}
-        groups: dict[str, list[Policy]] = {}
-        for p, info in sorted(ppo, key=lambda r: ALGO_ORDER.index(r[1]["algo"])):
-            groups.setdefault(info["algo"], []).append(p)
-        for algo, policies in groups.items():  # PPO (the paper's) first, then SAC and TQC
-            pooled[algo] = {m: [ev.run(p, m) for p in policies] for m in modes}
-        metrics["learners"] = [*groups, *(["ppo (Fig. 9 training)"] if fig9 else []),
-                               *([FROM_PIXELS_ROW] if pixels else [])]
-        if fig9:  # the Fig. 9 protocol's policy is judged on the y grid; pooled in oracle mode only
-            pooled["ppo (Fig. 9 training)"] = {"oracle": [ev.run(p, "oracle") for p, _ in fig9]}
-        if pixels:  # the frame itself, in pixels mode only
-            pooled[FROM_PIXELS_ROW] = {PIXELS: [ev.run(p, PIXELS) for p, _ in pixels]}
-        metrics["pooled"] = pooled
-        metrics["modes"] = modes + ([PIXELS] if pixels else [])
-        if groups and args.detector:
-            head = next(iter(groups))  # PPO when there is a PPO run
-            o = np.mean([r["success_rate"] for r in pooled[head]["oracle"]])
-            metrics["gap_points"] = {m: float(100 * (o - np.mean([r["success_rate"] for r in pooled[head][m]])))
-                                     for m in ev.perceiving}
-            metrics["gap_of"] = head
-        grid_policies: dict[str, Policy] = {"scripted striker": striker,
-                                            f"no-aim pusher ({best_v:g} m/s)": pushers[best_v]}
-        grid_policies |= {f"{info['algo']} seed {info.get('seed')}": p for p, info in ppo}
-        grid_policies |= {f"ppo Fig. 9 training, seed {info.get('seed')}": p for p, info in fig9}
-        metrics["y_grid"] = {
-            name: [{"y_m": y, **ev.run(pol, "oracle", {"ball_x_m": args.fig9_x, "ball_y_range_m": y}, 1000 * (j + 1))}
-                   for j, y in enumerate(args.ys)] for name, pol in grid_policies.items()}
-        if args.detector:
-            # the reset's read is the same whatever the source (the tracker's first estimate is the
-            # detection itself): measured once per calibration, under the first source's mode
-            first = {ev.specs[m].perception.calibration: m for m in reversed(ev.perceiving)}
-            metrics["detector_error"] = {m: _detector_errors(ev, m, args.error_episodes)
-                                         for m in ev.perceiving if m in first.values()}
-        if args.tolerance_episodes:
-            tol_policies: dict[str, Policy] = {"scripted striker": striker}
-            if ppo:
-                first = min(ppo, key=lambda r: ALGO_ORDER.index(r[1]["algo"]))
-                tol_policies[f"{first[1]['algo']} seed {first[1].get('seed')}"] = first[0]
-            tol: dict[str, Any] = {"episodes": args.tolerance_episodes, "bias": {}, "sigma": {}}
-            for name, pol in tol_policies.items():
-                tol["bias"][name] = [{"mm": b, **ev.run(pol, "oracle", None, 7_000, EstimateNoise(
-                    ball_bias_m=b / 1000, bucket_bias_m=b / 1000), args.tolerance_episodes)} for b in args.biases_mm]
-                tol["sigma"][name] = [{"mm": s, **ev.run(pol, "oracle", None, 7_000, EstimateNoise(
-                    ball_sigma_m=s / 1000, bucket_sigma_m=s / 1000), args.tolerance_episodes)} for s in args.sigmas_mm]
-            metrics["tolerance"] = tol
+            policies |= {f"leading {v}": leading_class(n_m, dt, None, layout, speed_mps=v) for v in args.pusher_speeds}
+        groups: dict[str, list[str]] = {}  # PPO (the paper's) first, then SAC and TQC
+        for k, (p, info) in sorted(enumerate(ppo), key=lambda r: ALGO_ORDER.index(r[1][1]["algo"])):
+            policies[f"run {k}"] = p
+            groups.setdefault(info["algo"], []).append(f"run {k}")
+        policies |= {f"fig9 {k}": p for k, (p, _) in enumerate(fig9)} | {f"pixels {k}": p for k, (p, _) in enumerate(pixels)}
+        grid = {"scripted striker": "striker", BEST_PUSHER: BEST_PUSHER}
+        grid |= {f"{info['algo']} seed {info.get('seed')}": f"run {k}" for k, (_, info) in enumerate(ppo)}
+        grid |= {f"ppo Fig. 9 training, seed {info.get('seed')}": f"fig9 {k}" for k, (_, info) in enumerate(fig9)}
+        tolerance = {"scripted striker": "striker"}
+        if ppo:
+            k, (_, info) = min(enumerate(ppo), key=lambda r: ALGO_ORDER.index(r[1][1]["algo"]))
+            tolerance[f"{info['algo']} seed {info.get('seed')}"] = f"run {k}"
+        plan = level_plan(args, modes, groups, [f"fig9 {k}" for k in range(len(fig9))],
+                          [f"pixels {k}" for k in range(len(pixels))], grid, tolerance, leading_class is not None)
+        ev.bar = progress(total=sum(c.episodes for c in plan), desc="level report", unit="ep",
+                                disable=not args.progress)
+        results: dict[tuple[Any, ...], dict[str, Any]] = {}
+        speeds: dict[float, dict[str, Any]] = {}
+        for c in plan:
+            if c.policy == BEST_PUSHER and not speeds:  # the pooled pushers have run: the best speed's
+                speeds = {v: results[("pusher", v)] for v in args.pusher_speeds}
+                policies[BEST_PUSHER] = policies[f"pusher {max(speeds, key=lambda v: speeds[v]['success_rate'])}"]
+            results[c.key] = ev.run(c, policies[c.policy])
+        metrics = _metrics(args, ev, results, modes, groups, len(fig9), len(pixels), grid, tolerance,
+                           leading_class is not None)
         metrics["training"] = [info for _, info in ppo + fig9 + pixels]
         metrics["learning"], metrics["learning_groups"] = _learning(args)
     finally:
         ev.close()
-        bar.close()
+        if ev.bar is not None:
+            ev.bar.close()
     metrics["provenance"] = {"cpu_model": cpu_model(), "commit": code, "cores": os.cpu_count(),
                              "wall_s": round(time.perf_counter() - t0, 1)}
     args.out.mkdir(parents=True, exist_ok=True)

@@ -22,14 +22,9 @@ from datagen.strike import ScriptedStrike, StrikeMix, StrikePlan, sample_strike
 from kinematics import CameraConfig, PinholeCamera
 from sim import LightConfig, SceneConfig, World
 from sim.levels import LevelScene, SceneDraw
-from sim.randomization import (
-    RandomizationConfig,
-    sample_camera,
-    sample_distractors,
-    sample_light,
-    sample_looks,
-)
+from sim.randomization import RandomizationConfig
 from sim.robot import Robot, RobotConfig
+from sim.sampling import sample_camera, sample_distractors, sample_light, sample_looks
 from sim.stager import DISTRACTOR_SIZES_M, Appearance, DistractorSample, SceneStager
 
 __all__ = ["OUTCOMES", "PHASES", "EpisodeEnd", "EpisodeSetup", "EpisodeWorld", "Geometry", "draw_episode",

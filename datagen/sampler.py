@@ -15,14 +15,8 @@ import numpy as np
 from kinematics import CameraConfig, inverse
 from sim import SceneConfig
 from sim.levels import ObstacleScene
-from sim.randomization import (
-    RandomizationConfig,
-    sample_camera,
-    sample_distractors,
-    sample_light,
-    sample_looks,
-    uniform,
-)
+from sim.randomization import RandomizationConfig
+from sim.sampling import sample_camera, sample_distractors, sample_light, sample_looks, uniform
 from sim.stager import SceneSample
 
 __all__ = ["frame_seed", "sample_scene"]

@@ -1,6 +1,6 @@
 """Per-episode look randomisation of a live world, drawn as the datasets draw it.
 
-:class:`LookRandomizer` joins the samplers of :mod:`sim.randomization` (ranges from a
+:class:`LookRandomizer` joins the samplers of :mod:`sim.sampling` (ranges from a
 preset or a config file) to a :class:`~sim.stager.SceneStager` that keeps the world's
 physical ball: each :meth:`~LookRandomizer.draw` re-textures and recolours table, ball,
 bucket, arm and floor, places the distractors, and returns the episode's light and
@@ -16,13 +16,8 @@ import numpy as np
 
 from kinematics import CameraConfig
 from sim.camera import LightConfig
-from sim.randomization import (
-    RandomizationConfig,
-    sample_camera,
-    sample_distractors,
-    sample_light,
-    sample_looks,
-)
+from sim.randomization import RandomizationConfig
+from sim.sampling import sample_camera, sample_distractors, sample_light, sample_looks
 from sim.stager import SceneStager
 from sim.world import World
 
@@ -54,7 +49,7 @@ class LookRandomizer:
             base_camera: the nominal camera; its pose and FOV are jittered.
             ball_xyz: ``(3,)`` the ball's position, metres (distractors keep clear of it).
             keep_clear: segments of the table plane the distractors keep clear of too
-            (a level's strike corridor; :func:`sim.randomization.sample_distractors`).
+            (a level's strike corridor; :func:`sim.sampling.sample_distractors`).
 
         Returns:
             The episode's camera and light.

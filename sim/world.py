@@ -9,17 +9,26 @@ getter returns a numpy array, and nothing above :mod:`sim` imports pybullet.
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from kinematics import inverse
 from sim._quiet import quiet_c_output
+from sim.bodies import (
+    arm_body,
+    ball_body,
+    bucket_body,
+    marker_bodies,
+    obstacle_bodies,
+    rectangles_body,
+    sphere_body,
+    static_boxes,
+    table_body,
+)
 from sim.classes import CLASS_IDS
 from sim.config import SceneConfig
-from sim.markers import MARKER_BODIES, marker_meshes
-from sim.urdf import JOINT_INDICES, TIP_LINK_INDEX, arm_urdf
+from sim.urdf import JOINT_INDICES, TIP_LINK_INDEX
 
 with quiet_c_output():  # pybullet prints its build time (to fd 2) when first imported
     import pybullet as pb
@@ -72,14 +81,14 @@ class World:
             numSolverIterations=s.physics.solver_iterations,
             deterministicOverlappingPairs=1,
         )
-        self._add_arm()
-        self._add_table()
-        self._add_ball()
-        self._add_bucket()
-        if s.markers is not None:
-            self._add_markers()
-        if s.obstacles is not None:
-            self._add_obstacles()
+        self._register("arm", arm_body(c, s), "arm")
+        self._register("table", table_body(c, s), "table")
+        self._register("ball", ball_body(c, s), "ball")
+        self._register("bucket", bucket_body(c, s), "bucket")
+        for name, body in marker_bodies(c, s):  # the calibration markers, labelled "table"
+            self._register(name, body, "table")
+        for name, body in obstacle_bodies(c, s, _PARKED_Z):  # one post per slot and radius, parked
+            self._register(name, body, "obstacle")
         # In the paper's level the arm never touches the table (the bat swings above it);
         # filtering the pair keeps grazing contacts from stalling the joints.
         if not s.contacts.arm_table_collision:
@@ -96,97 +105,6 @@ class World:
         if any(c.getDynamicsInfo(body, link)[0] > 0 for link in range(-1, c.getNumJoints(body))):
             self._moving.append(name)
         return body
-
-    def _add_arm(self) -> None:
-        fd, path = tempfile.mkstemp(suffix=".urdf", prefix="armstrike_")
-        try:
-            with os.fdopen(fd, "w") as f:
-                f.write(arm_urdf(self.scene.arm))
-            body = self.client.loadURDF(path, [0, 0, 0], useFixedBase=True)
-        finally:
-            os.unlink(path)
-        self._register("arm", body, "arm")
-        restitution = self.scene.contacts.arm_restitution
-        for j in range(-1, self.client.getNumJoints(body)):
-            extra = {"restitution": restitution} if restitution else {}
-            if j >= 0:
-                extra |= {"linearDamping": 0.0, "angularDamping": 0.0}
-            if extra:
-                self.client.changeDynamics(body, j, **extra)
-
-    def _add_table(self) -> None:
-        t = self.scene.table
-        half = [(t.x_max - t.x_min) / 2.0, t.half_width, t.thickness / 2.0]
-        centre = [(t.x_max + t.x_min) / 2.0, 0.0, t.top_z - t.thickness / 2.0]
-        body = self._static_boxes([half], [[0.0, 0.0, 0.0]], [t.rgba], centre)
-        self.client.changeDynamics(
-            body, -1, lateralFriction=t.lateral_friction, restitution=t.restitution
-        )
-        self._register("table", body, "table")
-
-    def _add_ball(self) -> None:
-        b = self.scene.ball
-        c = self.client
-        col = c.createCollisionShape(pb.GEOM_SPHERE, radius=b.radius)
-        vis = c.createVisualShape(pb.GEOM_SPHERE, radius=b.radius, rgbaColor=b.rgba)
-        body = c.createMultiBody(b.mass, col, vis, list(self.scene.ball_start_xyz))
-        c.changeDynamics(
-            body,
-            -1,
-            lateralFriction=b.lateral_friction,
-            rollingFriction=b.rolling_friction,
-            spinningFriction=b.spinning_friction,
-            restitution=b.restitution,
-            linearDamping=b.linear_damping,
-            angularDamping=b.angular_damping,
-        )
-        self._register("ball", body, "ball")
-
-    def _add_bucket(self) -> None:
-        k = self.scene.bucket
-        w, h, e = k.wall_thickness, k.height, k.outer_half_extent
-        halves = [
-            [e, e, w / 2.0],  # floor
-            [w / 2.0, e, h / 2.0],  # near wall (-x)
-            [w / 2.0, e, h / 2.0],  # far wall (+x)
-            [e - w, w / 2.0, h / 2.0],  # side wall (-y)
-            [e - w, w / 2.0, h / 2.0],  # side wall (+y)
-        ]
-        offsets = [
-            [0.0, 0.0, -h / 2.0 + w / 2.0],
-            [-e + w / 2.0, 0.0, 0.0],
-            [e - w / 2.0, 0.0, 0.0],
-            [0.0, -e + w / 2.0, 0.0],
-            [0.0, e - w / 2.0, 0.0],
-        ]
-        body = self._static_boxes(halves, offsets, [k.rgba] * 5, list(k.centre_xyz))
-        self.client.changeDynamics(
-            body, -1, lateralFriction=k.lateral_friction, restitution=k.restitution
-        )
-        self._register("bucket", body, "bucket")
-
-    def _add_markers(self) -> None:
-        """The calibration markers: two visual-only static bodies, one mesh each, the white
-        squares and the dark discs (:data:`sim.markers.MARKER_BODIES`), labelled "table"."""
-        m, c = self.scene.markers, self.client
-        assert m is not None
-        for name, (vertices, indices), rgba in zip(MARKER_BODIES, marker_meshes(m, self.scene.table.top_z),
-                                                   (m.square_rgba, m.disc_rgba), strict=True):
-            vis = c.createVisualShape(pb.GEOM_MESH, vertices=vertices.tolist(), indices=indices.tolist(),
-                                      normals=[[0.0, 0.0, 1.0]] * len(vertices), rgbaColor=list(rgba))
-            self._register(name, c.createMultiBody(0.0, -1, vis, [0.0, 0.0, 0.0]), "table")
-
-    def _add_obstacles(self) -> None:
-        """One static upright cylinder per slot and radius, parked (:meth:`place_obstacles`),
-        labelled ``obstacle`` in the masks."""
-        o, c = self.scene.obstacles, self.client
-        assert o is not None
-        for slot in range(o.slots):
-            for k, r in enumerate(o.radii_m):
-                col = c.createCollisionShape(pb.GEOM_CYLINDER, radius=r, height=o.height_m)
-                vis = c.createVisualShape(pb.GEOM_CYLINDER, radius=r, length=o.height_m, rgbaColor=list(o.rgba))
-                body = c.createMultiBody(0.0, col, vis, [0.0, 0.0, _PARKED_Z])
-                self._register(o.name(slot, k), body, "obstacle")
 
     def place_obstacles(self, posts: Sequence[tuple[float, float, int]]) -> None:
         """Stand post ``i`` at ``posts[i] = (x, y, size)`` (``size`` an index into the radii) on
@@ -205,27 +123,6 @@ class World:
                 xyz = [float(posts[slot][0]), float(posts[slot][1]), z] if here else [0.0, 0.0, _PARKED_Z]
                 self.client.resetBasePositionAndOrientation(self.bodies[o.name(slot, k)], xyz, [0, 0, 0, 1])
 
-    def _static_boxes(
-        self,
-        half_extents: Sequence[Sequence[float]],
-        offsets: Sequence[Sequence[float]],
-        rgbas: Sequence[Sequence[float]],
-        position: Sequence[float],
-        collide: bool = True,
-    ) -> int:
-        c = self.client
-        n = len(half_extents)
-        col = c.createCollisionShapeArray(
-            [pb.GEOM_BOX] * n, halfExtents=half_extents, collisionFramePositions=offsets
-        ) if collide else -1
-        vis = c.createVisualShapeArray(
-            [pb.GEOM_BOX] * n,
-            halfExtents=half_extents,
-            visualFramePositions=offsets,
-            rgbaColors=rgbas,
-        )
-        return c.createMultiBody(0.0, col, vis, list(position))
-
     def add_box(
         self,
         name: str,
@@ -239,7 +136,7 @@ class World:
 
         ``collide=False`` makes it visual only (nothing bumps into it).
         """
-        body = self._static_boxes([list(half_extents_xyz)], [[0.0, 0.0, 0.0]], [rgba], xyz, collide)
+        body = static_boxes(self.client, [list(half_extents_xyz)], [[0.0, 0.0, 0.0]], [rgba], xyz, collide)
         return self._register(name, body, class_name)
 
     def add_sphere(
@@ -252,10 +149,7 @@ class World:
         collide: bool = True,
     ) -> int:
         """Add a static sphere of ``radius`` metres; ``class_name`` labels it in masks."""
-        c = self.client
-        col = c.createCollisionShape(pb.GEOM_SPHERE, radius=radius) if collide else -1
-        vis = c.createVisualShape(pb.GEOM_SPHERE, radius=radius, rgbaColor=list(rgba))
-        return self._register(name, c.createMultiBody(0.0, col, vis, list(xyz)), class_name)
+        return self._register(name, sphere_body(self.client, radius, xyz, rgba, collide), class_name)
 
     def add_visual_rectangles(
         self,
@@ -276,17 +170,7 @@ class World:
             rgba: colour.
             class_name: label in masks.
         """
-        vertices, uvs, indices = [], [], []
-        for x0, y0, x1, y1 in rects_xy:
-            k = len(vertices)
-            for x, y in ((x0, y0), (x1, y0), (x1, y1), (x0, y1)):  # counter-clockwise from above
-                vertices.append([float(x), float(y), float(z)])
-                uvs.append([float(t) for t in uv_of(x, y)])
-            indices += [k, k + 1, k + 2, k, k + 2, k + 3]
-        c = self.client
-        vis = c.createVisualShape(pb.GEOM_MESH, vertices=vertices, indices=indices, uvs=uvs,
-                                  normals=[[0.0, 0.0, 1.0]] * len(vertices), rgbaColor=list(rgba))
-        return self._register(name, c.createMultiBody(0.0, -1, vis, [0.0, 0.0, 0.0]), class_name)
+        return self._register(name, rectangles_body(self.client, rects_xy, z, uv_of, rgba), class_name)
 
     def add_distractor(
         self, name: str, half_extents_xyz: Sequence[float], xyz: Sequence[float], rgba: Sequence[float]

@@ -1,7 +1,9 @@
 """Perception: what an env sees turned into ball and bucket estimates, as wrappers.
 
 - :mod:`~rl.perception.core`: views, estimates, sources (oracle, detector), the last-estimate
-  filter, the estimate noise and :class:`~rl.perception.core.Perception`, the batched estimator;
+  filter and :class:`~rl.perception.core.Perception`, the batched estimator;
+- :mod:`~rl.perception.noise`: the injected estimate noise (:class:`~rl.perception.noise.EstimateNoiser`);
+- :mod:`~rl.perception.pixels`: the pixels source, the frame itself in place of the estimates;
 - :mod:`~rl.perception.tracking`: the tracker filter (vision's ``BallTracker`` per env);
 - :mod:`~rl.perception.calibration`: ``SceneCalibrator``, each episode's camera from the
   table's markers (``calibration="scene"``, through ``vision.calibration``);

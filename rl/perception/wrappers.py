@@ -29,8 +29,9 @@ from kinematics import window_intrinsics
 from rl.env.core import BucketStrikeEnv
 from rl.perception.calibration import SceneCalibrator
 from rl.perception.config import PerceptionConfig
-from rl.perception.core import Job, Perception, View, episode_seed
+from rl.perception.core import Job, Perception, View
 from rl.perception.native import NativeSensor, native_intrinsics, native_window
+from rl.perception.noise import episode_seed
 
 __all__ = ["ORACLE_INFO", "PerceivedEnv", "PerceptionVecEnv", "Sensor", "Sight", "find_sensor", "passive"]
 
@@ -57,7 +58,7 @@ class Sight(NamedTuple):
     """``(3,)`` the simulator's ball velocity, m/s (the oracle's answer)."""
     noise_seed: int | None = None
     """An episode's first sight, with estimate noise: the episode's noise seed, drawn from the
-    env's generator at the reset (:func:`~rl.perception.core.episode_seed`), whether or not
+    env's generator at the reset (:func:`~rl.perception.noise.episode_seed`), whether or not
     this reset's observation is perceived (a vector env's thunks reset once unperceived)."""
 
 

@@ -18,9 +18,8 @@ from sim.randomization import (
     RandomizationConfig,
     load_randomization,
     randomization_from_dict,
-    sample_distractors,
-    sample_looks,
 )
+from sim.sampling import sample_distractors, sample_looks
 
 DRAWS = 2000
 SCENE = SceneConfig()

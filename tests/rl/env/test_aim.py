@@ -138,7 +138,8 @@ def test_solid_distractors_stop_the_ball_and_visual_ones_do_not(solid: bool) -> 
 
 
 def test_the_aim_levels_distractors_are_solid_and_keep_clear_of_the_strike_corridor() -> None:
-    from sim.randomization import PRESETS, clear_of_segments
+    from sim.randomization import PRESETS
+    from sim.sampling import clear_of_segments
 
     env = rl.BucketStrikeEnv(rl.env_config_for("BucketStrikeAim-Detector-v0"), task=AimTask, looks=PRESETS["full"])
     placed = 0

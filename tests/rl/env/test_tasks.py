@@ -61,8 +61,9 @@ def test_the_readme_adds_a_level_in_one_class_and_one_line() -> None:
 def test_each_registered_id_builds_its_own_task() -> None:
     for env_id in rl.ENV_IDS:
         assert rl.task_for(env_id).name == rl.env_config_for(env_id).task
-        assert env_id.endswith(("-Oracle-v0", "-Detector-v0", "-Tracker-v0"))
+        assert env_id.endswith(("-Oracle-v0", "-Detector-v0", "-Tracker-v0", "-Pixels-v0"))
     assert rl.perception_config_for("BucketStrikeAim-Tracker-v0").source == "tracker"
+    assert [i for i in rl.ENV_IDS if i.endswith("-Pixels-v0")] == ["BucketStrikeAim-Pixels-v0"]
     assert not any(i.startswith("BucketStrike-Tracker") for i in rl.ENV_IDS)  # the paper layout has no velocity
 
 

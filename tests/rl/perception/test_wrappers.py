@@ -11,7 +11,7 @@ from armstrike import UserError
 from rl import EnvConfig
 from rl.env.observation import AIM_LAYOUT, PAPER_LAYOUT
 from rl.perception.config import EstimateNoise
-from rl.perception.core import EstimateNoiser
+from rl.perception.noise import EstimateNoiser
 from rl.spec import resolve_spec
 from rl.vec.factory import make_env
 from tests.rl.conftest import BlindToBall, CountingDetector, colour_detector, perceived

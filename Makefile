@@ -40,14 +40,14 @@ demo: $(STAMP)
 	$(PY) -m datagen validate $(DEMO)/data/test
 	$(PY) -m datagen preview $(DEMO)/data/train --out $(DEMO)/data/train_sheet.png
 	$(PY) -m vision train --data $(DEMO)/data/train --out $(DEMO)/vision --epochs 4 --batch-size 32 --crop 64 --no-keep-epochs
-	$(PY) -m vision benchmark --checkpoint $(DEMO)/vision --data $(DEMO)/data/test --out $(DEMO)/vision/benchmark
+	$(PY) -m vision benchmark --detector $(DEMO)/vision --data $(DEMO)/data/test --out $(DEMO)/vision/benchmark
 	$(PY) -m rl train --env BucketStrike-Oracle-v0 --total-timesteps 150000 --n-envs 2 --eval-freq 50000 --eval-episodes 10 --out $(DEMO)/rl_oracle
 	$(PY) -m rl train --env BucketStrike-Detector-v0 --detector $(DEMO)/vision --init-from $(DEMO)/rl_oracle --total-timesteps 8192 --n-envs 16 --ppo.n-steps 64 --eval-freq 8192 --eval-episodes 10 --out $(DEMO)/rl
-	$(PY) -m rl evaluate --model $(DEMO)/rl --detector $(DEMO)/vision --ys 0.005 0.05 0.1 --episodes 30 --n-envs 8 --out $(DEMO)/rl/eval
-	$(PY) -m rl level-report --level BucketStrikeAim --runs rl/models/aim_ppo_s0.json --episodes 30 --ys 0.005 0.1 --tolerance-episodes 20 --biases-mm 0 5 10 20 --sigmas-mm 0 2 5 --out $(DEMO)/aim
+	$(PY) -m rl evaluate --policy $(DEMO)/rl --detector $(DEMO)/vision --ys 0.005 0.05 0.1 --episodes 30 --n-envs 8 --out $(DEMO)/rl/eval
+	$(PY) -m rl level-report --level BucketStrikeAim --policies rl/models/aim_ppo_s0.json --episodes 30 --ys 0.005 0.1 --tolerance-episodes 20 --biases-mm 0 5 10 20 --sigmas-mm 0 2 5 --out $(DEMO)/aim
 	$(PY) -m rl report --demo $(DEMO) --dataset $(DEMO)/data/train --vision $(DEMO)/vision/benchmark --evaluation $(DEMO)/rl/eval --level $(DEMO)/aim
 	$(PY) -m datagen render-seq --level paper --out $(DEMO)/seq --episodes 12 --seed 3 --workers 2
-	$(PY) -m vision track-benchmark --checkpoint $(DEMO)/vision --data $(DEMO)/seq --out $(DEMO)/tracking --threads 1
+	$(PY) -m vision track-benchmark --detector $(DEMO)/vision --data $(DEMO)/seq --out $(DEMO)/tracking --threads 1
 	@echo "demo outputs are in $(DEMO)/ (start with $(DEMO)/report.md)"
 
 test: $(STAMP)

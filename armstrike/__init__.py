@@ -27,7 +27,7 @@ at import time (tyro and tqdm are imported when used).
 """
 
 from armstrike.checks import check_at_least, check_choice, check_finite, check_range
-from armstrike.cli import UserError, read_json, run_cli
+from armstrike.cli import UserError, read_json, renamed, run_cli
 from armstrike.disk import disk_full_error, disk_full_is_one_line, is_disk_full
 from armstrike.events import cut_events
 from armstrike.folders import check_new_run, clear_run, folder_contents, probe_out
@@ -80,6 +80,7 @@ __all__ = [
     "read_jsonl",
     "read_png",
     "remove_temporaries",
+    "renamed",
     "run_cli",
     "stderr_is_terminal",
     "write_json",

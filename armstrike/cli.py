@@ -13,7 +13,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Annotated, Any, Union
 
-__all__ = ["UserError", "read_json", "run_cli"]
+__all__ = ["UserError", "renamed", "read_json", "run_cli"]
 
 
 class UserError(Exception):
@@ -40,12 +40,22 @@ def read_json(path: str | os.PathLike[str], missing_hint: str = "", invalid_hint
         raise UserError(f"{path}: not valid JSON ({exc})" + (f": {invalid_hint}" if invalid_hint else "")) from exc
 
 
+def renamed(name: str, *was: str) -> Any:
+    """A field's command-line name (``"looks"``: ``--looks``), its earlier flags (``"--appearance"``)
+    still accepted: ``field: Annotated[str, renamed("looks", "--appearance")]``. Evaluated when
+    the command line is parsed (tyro is imported then, not with the config)."""
+    import tyro
+
+    return tyro.conf.arg(name=name, aliases=was)
+
+
 def run_cli(
     prog: str,
     description: str,
     commands: Mapping[str, tuple[type, Callable[[Any], int | None]]],
     argv: Sequence[str] | None,
     defaults: Mapping[str, Callable[[Sequence[str]], Any]] | None = None,
+    aliases: Mapping[str, str] | None = None,
 ) -> int:
     """Parse ``argv`` into one subcommand's frozen config and run its handler.
 
@@ -57,6 +67,8 @@ def run_cli(
         defaults: subcommand name -> a function of that subcommand's arguments giving the
             config whose values are its defaults (``rl train``: the level's recipe); may raise
             :class:`UserError`.
+        aliases: an earlier name of a subcommand -> its name (``bench`` -> ``benchmark``), still
+            accepted.
 
     A config's ``__post_init__`` may raise :class:`UserError` for a value out of range
     (:mod:`armstrike.checks`): tyro runs it while parsing, so the value is refused before the
@@ -70,6 +82,8 @@ def run_cli(
 
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     args = list(argv) if argv is not None else sys.argv[1:]
+    if args and args[0] in (aliases or {}):
+        args[0] = aliases[args[0]]  # type: ignore[index]
     try:
         chosen = args[0] if args and args[0] in (defaults or {}) else None
         if chosen is None:

@@ -4,7 +4,7 @@
 (:func:`check_new_run`); a folder that holds one of their runs takes ``--resume`` (go on with
 it) or ``--overwrite`` (:func:`clear_run` empties it, once the writer holds its lock, so that no
 file of the old run mixes with the new one's); a folder that holds anything else is refused
-either way. ``datagen bench`` reads :func:`folder_contents` itself (it never resumes).
+either way. ``datagen benchmark`` reads :func:`folder_contents` itself (it never resumes).
 The folder's lock file (:data:`armstrike.LOCK_NAME`) counts as nothing: a live writer's
 lock is :func:`armstrike.output_lock`'s to refuse; nor do the temporaries a killed writer left
 (:func:`armstrike.is_temporary`), which the next writer removes (:func:`armstrike.remove_temporaries`).

@@ -13,7 +13,7 @@ import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Annotated, Any, TypeVar
 
 from tyro.conf import Positional
 
@@ -26,6 +26,7 @@ from armstrike import (
     cpu_model,
     probe_out,
     progress,
+    renamed,
     run_cli,
     write_json,
 )
@@ -55,7 +56,7 @@ class _RenderCommon:
     """Square image size in pixels, 32 to 1024."""
     workers: int = 2
     """Local worker processes (each keeps its own PyBullet worlds)."""
-    preset: str = "full"
+    preset: Annotated[str, renamed("looks", "--preset")] = "full"
     """Randomisation preset: full, light or none."""
     config: Path | None = None
     """JSON file of RandomizationConfig fields (sim/randomization.py) overriding the preset's,
@@ -73,7 +74,7 @@ class _RenderCommon:
         check_range("--resolution", self.resolution, 32, 1024)
         check_at_least("--workers", self.workers)
         check_at_least("--shard-size", shard_size)
-        check_choice("--preset", self.preset, sorted(PRESETS))
+        check_choice("--looks", self.preset, sorted(PRESETS))
         check_choice("--backend", self.backend, ("local", "ray"))
         check_choice("--level", level, levels,
                      "the rolling level's frames are aim's" + ("" if "obstacles" in levels else
@@ -296,7 +297,7 @@ def _finite(x: float) -> float | None:
 
 def bench(args: RenderBenchArgs) -> int:
     """Render a benchmark dataset and print throughput and memory figures."""
-    bar = _Bar(total=args.frames, unit="frame", desc="bench")
+    bar = _Bar(total=args.frames, unit="frame", desc="benchmark")
     try:
         result = bench_render(args.frames, args.workers, args.resolution, out=args.out, progress=bar)
     finally:
@@ -322,10 +323,11 @@ COMMANDS = {
     "render-seq": (SequenceArgs, render_seq),
     "validate": (ValidateArgs, validate),
     "preview": (PreviewArgs, preview),
-    "bench": (RenderBenchArgs, bench),
+    "benchmark": (RenderBenchArgs, bench),
 }
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``python -m datagen``; returns the exit status."""
-    return run_cli("python -m datagen", "Render and check labelled top-down datasets.", COMMANDS, argv)
+    return run_cli("python -m datagen", "Render and check labelled top-down datasets.", COMMANDS, argv,
+                   aliases={"bench": "benchmark"})

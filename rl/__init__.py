@@ -65,11 +65,12 @@ __all__ = [
     "task_for",
 ]
 
-register_task("BucketStrike", PaperTask, ball_y_range_m=0.1)
+register_task("BucketStrike", PaperTask, level="paper", ball_y_range_m=0.1)
 register_task("BucketStrikePaper", PaperTask, ball_y_range_m=0.005)
-register_task("BucketStrikeAim", AimTask, tracker=True, pixels=True, ball_y_range_m=0.12,
+register_task("BucketStrikeAim", AimTask, tracker=True, pixels=True, level="aim", ball_y_range_m=0.12,
               robot=LEVELS["aim"].robot, calibration="scene")
-register_task("BucketStrikeRolling", RollingTask, tracker=True, detector=False, ball_y_range_m=0.12,
+register_task("BucketStrikeRolling", RollingTask, tracker=True, detector=False, level="rolling",
+              ball_y_range_m=0.12,
               robot=LEVELS["rolling"].robot, calibration="scene")
-register_task("BucketStrikeObstacles", ObstacleTask, tracker=True, ball_y_range_m=0.12,
+register_task("BucketStrikeObstacles", ObstacleTask, tracker=True, level="obstacles", ball_y_range_m=0.12,
               robot=LEVELS["obstacles"].robot, calibration="scene")

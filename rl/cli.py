@@ -26,7 +26,7 @@ COMMANDS = {
     "tune": (TuneArgs, tune),
     "export": (ExportArgs, export),
     "evaluate": (EvaluateArgs, evaluate),
-    "bench": (BenchArgs, bench),
+    "benchmark": (BenchArgs, bench),
     "report": (ReportArgs, report),
     "scan": (ScanArgs, scan),
     "level-report": (LevelReportArgs, level_report),
@@ -40,8 +40,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``python -m rl``; returns the exit status."""
     return run_cli(
         "python -m rl",
-        "BucketStrike: tune and train PPO (or SAC, TQC), evaluate it with the paper's Fig. 9 protocol and the level reports, time the envs.",
+        "BucketStrike: tune and train PPO (or SAC, TQC), evaluate it with the paper's Fig. 9 protocol and the level reports, time the envs (benchmark).",
         COMMANDS,
         argv,
         defaults={"train": train_defaults},
+        aliases={"bench": "benchmark"},
     )

@@ -21,9 +21,13 @@ from rl.env.config import EnvConfig
 from rl.env.tasks import TASKS, Task
 from rl.perception.config import PerceptionConfig, split_overrides
 
-__all__ = ["ENTRY_POINT", "ENV_IDS", "env_config_for", "perception_config_for", "register_task", "task_for"]
+__all__ = ["ENTRY_POINT", "ENV_IDS", "LEVEL_NAMES", "env_config_for", "level_prefix", "perception_config_for",
+           "register_task", "task_for"]
 
 ENV_IDS: list[str] = []
+LEVEL_NAMES: dict[str, str] = {}
+"""Each level's short name (``aim``, as ``datagen`` and ``sim`` name it) and its ids' prefix
+(``BucketStrikeAim``): what every ``--level`` of ``rl`` takes."""
 """Every registered env id (one to three per :func:`register_task` call)."""
 ENTRY_POINT = "rl.vec.factory:make_registered"
 """What :func:`gymnasium.make` calls (with ``env_id`` and the caller's keyword arguments)."""
@@ -32,7 +36,7 @@ _REGISTERED: dict[str, tuple[type[Task], EnvConfig, PerceptionConfig]] = {}
 
 
 def register_task(name: str, task: type[Task], tracker: bool = False, detector: bool = True,
-                  pixels: bool = False, **config: Any) -> tuple[str, ...]:
+                  pixels: bool = False, level: str | None = None, **config: Any) -> tuple[str, ...]:
     """Register ``task`` as ``{name}-Oracle-v0`` and ``{name}-Detector-v0`` (and, with
     ``tracker``, ``{name}-Tracker-v0``: the detector's frames through the 3-D ball tracker).
 
@@ -43,6 +47,7 @@ def register_task(name: str, task: type[Task], tracker: bool = False, detector: 
         detector: register the detector id (False for a level whose ball moves before the
             strike: the detector alone gives no velocity, so only the tracker applies).
         pixels: also register the pixels id (``{name}-Pixels-v0``: the frame itself).
+        level: the level's short name, which ``--level`` takes for ``name`` (:data:`LEVEL_NAMES`).
         config: :class:`EnvConfig` and :class:`~rl.perception.config.PerceptionConfig` fields for every
             id (e.g. ``ball_y_range_m=0.05``, ``calibration="scene"``).
 
@@ -53,6 +58,10 @@ def register_task(name: str, task: type[Task], tracker: bool = False, detector: 
         raise ValueError(f"task name {task.name!r} is taken by {TASKS[task.name].__name__}: give "
                          f"{task.__name__} a `name` of its own")
     TASKS[task.name] = task
+    if level is not None:
+        if LEVEL_NAMES.get(level, name) != name:
+            raise ValueError(f"level name {level!r} is taken by {LEVEL_NAMES[level]}")
+        LEVEL_NAMES[level] = name
     env_fields, perception_fields = split_overrides(config, f"register_task({name!r})")
     ids = []
     for src, source in _SOURCES.items():
@@ -103,3 +112,18 @@ def task_for(env_id: str) -> type[Task]:
         UserError: ``env_id`` is not registered.
     """
     return _entry(env_id)[0]
+
+
+def level_prefix(level: str, option: str = "--level") -> str:
+    """The ids' prefix of ``level``: its short name (``aim``) or the prefix itself (``BucketStrikeAim``).
+
+    Raises:
+        UserError: neither, naming ``option`` and the levels.
+    """
+    if level in LEVEL_NAMES:
+        return LEVEL_NAMES[level]
+    if f"{level}-Oracle-v0" in ENV_IDS:
+        return level
+    prefixes = sorted({i.rsplit("-", 2)[0] for i in ENV_IDS})
+    raise UserError(f"{option} {level}: no such level (known: {', '.join(LEVEL_NAMES)}, or an id prefix: "
+                    f"{', '.join(prefixes)})")

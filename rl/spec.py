@@ -155,12 +155,12 @@ def resolve_looks(appearance: str | None, randomization: dict[str, Any] | None,
             return randomization_from_dict(own["config"]), f"the detector's training set ({own.get('preset', '?')})"
         except (ValueError, UserError) as exc:
             raise UserError(f"the detector's randomisation config does not fit this sim ({exc}): "
-                            "pass --appearance PRESET") from exc
+                            "pass --looks PRESET") from exc
     if isinstance(own, dict) and own.get("preset"):
         return load_randomization(own["preset"]), str(own["preset"])
     if warn:
         log.warning("the detector's checkpoint does not record its training set's randomisation: "
-                    "using the 'full' preset (pass --appearance to choose)")
+                    "using the 'full' preset (pass --looks to choose)")
     return load_randomization("full"), "full"
 
 

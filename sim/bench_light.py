@@ -1,4 +1,4 @@
-"""A second, light PyBullet client for the compositor's moving pass, measured by ``sim bench-render``.
+"""A second, light PyBullet client for the compositor's moving pass, measured by ``sim render-benchmark``.
 
 :class:`LightClientRenderer` is :class:`~sim.compositor.WindowRenderer` with one change: the
 moving links (ball, arm) are drawn in a DIRECT client of their own, rebuilt from the world's

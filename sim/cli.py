@@ -146,11 +146,11 @@ def bench_render(args: BenchRenderArgs) -> int:
             args.out.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise UserError(f"cannot create output folder {args.out}: {exc.strerror}") from exc
-    with progress(total=args.renders, unit="state", desc="bench-render") as bar:
+    with progress(total=args.renders, unit="state", desc="render-benchmark") as bar:
         result = bench_windows(args.level, args.renders, args.scenes, args.looks, sensor_px=args.sensor_px,
                                seed=args.seed, egl=args.egl, progress=bar.update)
     machine = machine_line()
-    command = (f"python -m sim bench-render --level {args.level} --renders {args.renders} --scenes {args.scenes} "
+    command = (f"python -m sim render-benchmark --level {args.level} --renders {args.renders} --scenes {args.scenes} "
                f"--looks {args.looks} --sensor-px {args.sensor_px}" + ("" if args.egl else " --no-egl"))
     table = markdown_table(result)
     skipped = "".join(f"\n{m} left out: {why}" for m, why in result["skipped"].items())
@@ -163,9 +163,11 @@ def bench_render(args: BenchRenderArgs) -> int:
     return 0
 
 
-COMMANDS = {"snapshot": (SnapshotArgs, snapshot), "bench-render": (BenchRenderArgs, bench_render)}
+COMMANDS = {"snapshot": (SnapshotArgs, snapshot), "render-benchmark": (BenchRenderArgs, bench_render)}
+ALIASES = {"bench-render": "render-benchmark"}
+"""Earlier subcommand names, still accepted."""
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``python -m sim``; returns the exit status."""
-    return run_cli("python -m sim", "Render and picture the simulated world.", COMMANDS, argv)
+    return run_cli("python -m sim", "Render and picture the simulated world.", COMMANDS, argv, aliases=ALIASES)

@@ -9,9 +9,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
-from armstrike import UserError, check_at_least, check_choice, check_range
+from armstrike import UserError, check_at_least, check_choice, check_range, renamed
 from vision.runtime import INT8_RUNTIMES, check_runtime
 
 __all__ = ["ENCODERS", "BenchmarkArgs", "FitTrackerArgs", "ParetoArgs", "QuantizeArgs", "TrackBenchmarkArgs", "DetectorTrainArgs"]
@@ -48,7 +48,7 @@ class DetectorTrainArgs:
     overwrite: bool = False
     """Replace the earlier run of `vision train` in --out: delete everything in it first.
     Without it such a folder is refused (and one holding anything else always is)."""
-    init: Path | None = None
+    init: Annotated[Path | None, renamed("init-from", "--init")] = None
     """Start from the weights of this checkpoint or run folder (fine-tuning); optimizer starts afresh."""
     epochs: int = 10
     """Number of passes over the training frames."""
@@ -137,7 +137,7 @@ class DetectorTrainArgs:
 class BenchmarkArgs:
     """Measure a checkpoint on a held-out test set: IoU, detection, pixel/world errors, latency."""
 
-    checkpoint: Path
+    checkpoint: Annotated[Path, renamed("detector", "--checkpoint")]
     """Run folder (its best/) or checkpoint folder holding detector.json and model.safetensors."""
     data: Path
     """Test dataset folder (render it with another seed than the training set)."""
@@ -186,7 +186,7 @@ class QuantizeArgs:
     """Quantise a checkpoint's network to int8 (OpenVINO's by NNCF, ONNX Runtime's QDQ) and gate
     each on held-out frames."""
 
-    checkpoint: Path
+    checkpoint: Annotated[Path, renamed("detector", "--checkpoint")]
     """Run folder (its best/) or checkpoint folder; the int8 networks go to its int8/."""
     calibration_data: Path
     """Frames of the level the detector serves (its training set): the activations' ranges."""
@@ -228,7 +228,7 @@ class QuantizeArgs:
 class ParetoArgs:
     """Tabulate detectors' world error against their cost in the loop, per runtime; mark the Pareto front."""
 
-    checkpoints: tuple[Path, ...]
+    checkpoints: Annotated[tuple[Path, ...], renamed("detectors", "--checkpoints")]
     """Run or checkpoint folders (encoders, depths, decoders and frame sizes to compare)."""
     data: tuple[Path, ...]
     """Held-out datasets; each checkpoint is measured on the one of its frame size."""
@@ -247,7 +247,7 @@ class ParetoArgs:
 
     def __post_init__(self) -> None:
         if not self.checkpoints:
-            raise UserError("--checkpoints: give at least one run or checkpoint folder")
+            raise UserError("--detectors: give at least one run or checkpoint folder")
         if not self.data:
             raise UserError("--data: give the held-out dataset of each checkpoint's frame size")
         check_at_least("--window-px", self.window_px, 32)
@@ -263,7 +263,7 @@ class ParetoArgs:
 class TrackBenchmarkArgs:
     """Run the 3-D ball tracker over strike episodes: position/velocity error by phase, outcome, continuity."""
 
-    checkpoint: str
+    checkpoint: Annotated[str, renamed("detector", "--checkpoint")]
     """Detector run or checkpoint folder, or the word truth (ground-truth masks through the same geometry)."""
     data: Path
     """Sequence dataset folder (made by python -m datagen render-seq)."""
@@ -283,7 +283,7 @@ class TrackBenchmarkArgs:
     """The fast path: once the track is locked, see only a square of this side around the
     predicted ball (cut from the frame, as rl's tracker mode renders it), one frame at a time;
     0: every full frame, in batches."""
-    window_checkpoint: Path | None = None
+    window_checkpoint: Annotated[Path | None, renamed("window-detector", "--window-checkpoint")] = None
     """With --window-px: a lighter network for the windows (vision train --encoder-depth 3 --crop 32)."""
     tracker_noise: Literal["checkpoint", "truth"] = "checkpoint"
     """The tracker's measurement noise: "checkpoint" (its tracker.json from python -m vision
@@ -296,14 +296,14 @@ class TrackBenchmarkArgs:
         check_at_least("--gallery", self.gallery, 0)
         check_at_least("--window-px", self.window_px, 0, hint="0 sees every full frame")
         if self.window_checkpoint is not None and (not self.window_px or self.checkpoint == "truth"):
-            raise UserError("--window-checkpoint segments the fast path's windows: give --window-px and a --checkpoint")
+            raise UserError("--window-detector segments the fast path's windows: give --window-px and a --detector")
 
 
 @dataclass(frozen=True)
 class FitTrackerArgs:
     """Fit the tracker's measurement noise to a detector (vs the true masks) and write CHECKPOINT/tracker.json."""
 
-    checkpoint: Path
+    checkpoint: Annotated[Path, renamed("detector", "--checkpoint")]
     """Detector run or checkpoint folder; its tracker.json is (re)written."""
     data: Path
     """Sequence dataset the detector was not trained on (python -m datagen render-seq)."""

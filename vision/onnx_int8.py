@@ -51,7 +51,7 @@ QUANTISER = {"tool": "onnxruntime.quantization.quantize_static", "format": "QDQ"
 
 
 def _fix(folder: Path) -> str:
-    return (f"quantise it: python -m vision quantize --checkpoint {folder} --calibration-data TRAIN_FRAMES "
+    return (f"quantise it: python -m vision quantize --detector {folder} --calibration-data TRAIN_FRAMES "
             "--data TEST_FRAMES")
 
 

@@ -163,7 +163,7 @@ def load_openvino(folder: Path, model: torch.nn.Module, input_size: tuple[int, i
         path = verified_onnx(folder, model, input_size, digest)
         return OpenVinoNetwork(ov.Core().read_model(str(path)), threads, "fp32", path)
     path = Path(folder) / INT8_DIR / _XML
-    fix = (f"quantise it: python -m vision quantize --checkpoint {folder} --calibration-data TRAIN_FRAMES "
+    fix = (f"quantise it: python -m vision quantize --detector {folder} --calibration-data TRAIN_FRAMES "
            "--data TEST_FRAMES")
     if not path.is_file():
         raise UserError(f"{folder}: no int8 network ({INT8_DIR}/{_XML}): {fix}")

@@ -243,7 +243,7 @@ def _check_out(args: DetectorTrainArgs) -> bool:
     """Whether a new run may go into ``--out`` (else one error line) and an earlier run there is
     to be deleted first (``--overwrite``); none of the datasets or weights the run reads may lie
     inside it then."""
-    inputs = [("--data", args.data), ("--val", args.val), ("--init", args.init),
+    inputs = [("--data", args.data), ("--val", args.val), ("--init-from", args.init),
               *(("--extra-data", p) for p in args.extra_data)]
     return check_new_run(args.out, "vision train", _is_run, overwrite=args.overwrite, inputs=inputs)
 

@@ -1,4 +1,4 @@
-"""``python -m rl bench``: env steps per second in oracle mode (one core) and in detector mode.
+"""``python -m rl benchmark``: env steps per second in oracle mode (one core) and in detector mode.
 
 Oracle mode runs one env in this process (one core) under two policies: uniform
 random actions (125-step episodes that rarely touch the ball) and the scripted

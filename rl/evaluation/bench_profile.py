@@ -1,4 +1,4 @@
-"""``python -m rl bench --tracker --profile``: where a tracker-mode step's time goes.
+"""``python -m rl benchmark --tracker --profile``: where a tracker-mode step's time goes.
 
 The same envs as :func:`rl.evaluation.timing.bench_tracker` (a rolling ball, every step rendered and
 detected, ``n_envs`` envs in this process, one core) stepped under :mod:`cProfile`; the

@@ -20,12 +20,12 @@ from __future__ import annotations
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import cv2
 import numpy as np
 
-from armstrike import UserError, check_at_least, machine_line, progress, write_json
+from armstrike import UserError, check_at_least, machine_line, progress, renamed, write_json
 from kinematics import CameraConfig, project, unproject_to_plane
 from rl.env.core import BucketStrikeEnv
 from rl.perception.calibration import SceneCalibrator, focal_at
@@ -46,7 +46,7 @@ class CalibrationBenchArgs:
 
     episodes: int = 300
     """Seeded resets of the aim level (episode j gets the j-th seed of --seed)."""
-    appearance: str = "full"
+    appearance: Annotated[str, renamed("looks", "--appearance")] = "full"
     """Look randomisation: a preset ("none", "light", "full") or a JSON file."""
     native_px: int = 512
     """Also read the markers from regions of interest of the sensor at this resolution (0: only
@@ -161,7 +161,7 @@ def _markdown(summary: dict[str, dict[str, Any]], args: CalibrationBenchArgs, n_
     names = list(summary)
     lines = [f"# Calibration from the table's {n_markers} markers, aim level",
              "",
-             f"`python -m rl calibration-benchmark --episodes {args.episodes} --appearance {args.appearance} "
+             f"`python -m rl calibration-benchmark --episodes {args.episodes} --looks {args.appearance} "
              f"--native-px {args.native_px} --seed {args.seed}`; {line}. Median / p95 / max over "
              f"{args.episodes} episodes (the world errors over every grid point of every episode). "
              "`nominal` is the uncalibrated baseline; `frame` (the exact camera) is zero.",

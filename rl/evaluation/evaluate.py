@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 
@@ -19,6 +19,7 @@ from armstrike import (
     check_range,
     probe_out,
     progress,
+    renamed,
     write_json,
 )
 from rl.env.config import EnvConfig
@@ -55,12 +56,12 @@ class EvaluateArgs(PerceptionArgs):
     """Evaluate a trained run (and the scripted striker) with the paper's Fig. 9 protocol; the
     perception options start from the run's own (without --detector, the one it trained with)."""
 
-    model: Path | None = None
+    model: Annotated[Path | None, renamed("policy", "--model")] = None
     """Run folder from `python -m rl train` (or one of its .zip files, or a policy exported by
     `rl export`, e.g. rl/models/aim_ppo_s0.json); None: the scripted striker only. The policy is
     read from the safetensors and JSON (nothing unpickled)."""
     allow_pickle: bool = False
-    """Accept a --model zip with no .json beside it (not written by this rl's train), loaded with
+    """Accept a --policy zip with no .json beside it (not written by this rl's train), loaded with
     SB3's PPO.load, which unpickles it and so runs any code inside: only for files you trust."""
     ys: tuple[float, ...] = PAPER_YS
     """Ball start ranges y, metres: the ball starts at (0.8, U(-y, y), 0)."""
@@ -106,9 +107,9 @@ class EvaluateArgs(PerceptionArgs):
             check_range("--pusher-speeds", v, 0, low_open=True)
         check_n_envs(self.n_envs)
         if self.best and (self.model is None or self.model.suffix == ".zip"):
-            raise UserError("--best picks a run folder's best_model.zip: pass --model RUN (a folder), not a zip")
+            raise UserError("--best picks a run folder's best_model.zip: pass --policy RUN (a folder), not a zip")
         if set(self.modes) == {"oracle"} and not self.gif:
-            for option, value in (("--detector", self.detector), ("--appearance", self.appearance)):
+            for option, value in (("--detector", self.detector), ("--looks", self.appearance)):
                 if value is not None:
                     raise UserError(f"{option} does nothing with --modes oracle and --no-gif: drop it, or add "
                                     "--modes detector")
@@ -148,11 +149,11 @@ def _model_path(args: EvaluateArgs) -> tuple[Path | None, dict[str, Any]]:
     m = Path(args.model)
     if m.suffix == ".json":  # a policy exported by `rl export`: it records its run
         if not m.is_file():
-            raise UserError(f"--model {m} does not exist")
+            raise UserError(f"--policy {m} does not exist")
         return m, load_run_config(m)
     if m.suffix == ".zip":
         if not m.is_file():
-            raise UserError(f"--model {m} does not exist")
+            raise UserError(f"--policy {m} does not exist")
         return m, {}
     cfg = load_run_config(m)
     path = m / ("best_model.zip" if args.best else "model.zip")
@@ -220,7 +221,7 @@ def evaluate(args: EvaluateArgs) -> int:
         policies["striker"] = ScriptedStriker(base.robot.action_scale_m, SceneConfig().physics.control_dt_s,
                                               layout=layout)
     if not policies:
-        raise UserError("nothing to evaluate: pass --model RUN or keep --striker")
+        raise UserError("nothing to evaluate: pass --policy RUN or keep --striker")
     baselines: dict[str, Policy] = {}
     if args.baselines and "oracle" in modes:
         layout, dt = task_class(base.task).layout, SceneConfig().physics.control_dt_s

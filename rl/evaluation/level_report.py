@@ -7,10 +7,10 @@ feasible), and PPO (one run per seed; mean and min-max over the seeds).
 
 Protocols:
 
-- **ours**: PPO trained over the level's whole reset range (``--runs``), evaluated over the
+- **ours**: PPO trained over the level's whole reset range (``--policies``), evaluated over the
   same distribution, pooled, plus the y grid;
 - **the paper's Fig. 9**: PPO trained at the fixed start, ball at (``--fig9-x``, U(+-0.005))
-  (``--fig9-runs``), evaluated on the y grid, ball at (``--fig9-x``, U(-y, y)).
+  (``--fig9-policies``), evaluated on the y grid, ball at (``--fig9-x``, U(-y, y)).
 
 Every condition is ``--episodes`` seeded episodes (the same starts for every policy) with a
 95% Wilson interval. The perceiving columns (``--detector``) are each source (``--sources``)
@@ -25,7 +25,7 @@ import os
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 
@@ -41,6 +41,7 @@ from armstrike import (
     probe_out,
     progress,
     read_json,
+    renamed,
     write_json,
 )
 from rl.env.core import action_space
@@ -67,7 +68,7 @@ from rl.perception.pixels import pixels_space
 from rl.policies.aim_striker import LandingModel
 from rl.policies.baselines import NoAimPusher, RandomPolicy, scripted_for
 from rl.policies.format import check_spaces, policy_for
-from rl.registry import ENV_IDS, task_for
+from rl.registry import ENV_IDS, level_prefix, task_for
 from rl.training.run import learning_curve, load_run_config, run_folder
 from rl.vec.factory import check_n_envs
 
@@ -89,16 +90,17 @@ class LevelReportArgs(PerceptionArgs):
     """Evaluate every baseline and PPO on a level with both protocols; write report.md (the
     perception options set the perceiving rows, one per --calibrations)."""
 
-    level: str = "BucketStrikeAim"
-    """The level's id prefix (its -Oracle-v0 and -Detector-v0 ids)."""
-    runs: tuple[Path, ...] = ()
+    level: str = "aim"
+    """The level: its short name (aim, rolling, obstacles, paper) or its ids' prefix
+    (BucketStrikeAim; its -Oracle-v0 and -Detector-v0 ids are played)."""
+    runs: Annotated[tuple[Path, ...], renamed("policies", "--runs")] = ()
     """PPO run folders (or checkpoints, RUN/checkpoints/ppo_N_steps.zip, or policies exported by
     `rl export`, such as rl/models/aim_ppo_s0.json) trained over the level's whole range (our
     protocol), one per seed."""
-    fig9_runs: tuple[Path, ...] = ()
+    fig9_runs: Annotated[tuple[Path, ...], renamed("fig9-policies", "--fig9-runs")] = ()
     """PPO run folders (or checkpoints) trained at the fixed start (the paper's Fig. 9
     protocol), one per seed."""
-    pixels_runs: tuple[Path, ...] = ()
+    pixels_runs: Annotated[tuple[Path, ...], renamed("pixels-policies", "--pixels-runs")] = ()
     """PPO runs trained from the frame itself (the level's -Pixels-v0 id, at --pixels-px), one per
     seed: their own row, played in pixels mode only."""
     sources: tuple[str, ...] = ("detector",)
@@ -146,9 +148,7 @@ class LevelReportArgs(PerceptionArgs):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if f"{self.level}-Oracle-v0" not in ENV_IDS:
-            raise UserError(f"--level {self.level}: no such ids (known: "
-                            f"{', '.join(sorted({i.rsplit('-', 2)[0] for i in ENV_IDS}))})")
+        object.__setattr__(self, "level", level_prefix(self.level))
         if self.calibration is not None:
             raise UserError(f"--calibration {self.calibration}: the level report runs each of --calibrations: give "
                             f"--calibrations {self.calibration}")
@@ -179,7 +179,7 @@ class LevelReportArgs(PerceptionArgs):
         if self.step_budget is not None:
             check_at_least("--step-budget", self.step_budget)
         if self.pixels_runs and f"{self.level}-Pixels-v0" not in ENV_IDS:
-            raise UserError(f"--pixels-runs: --level {self.level} has no -Pixels-v0 id (known: "
+            raise UserError(f"--pixels-policies: --level {self.level} has no -Pixels-v0 id (known: "
                             f"{', '.join(i.removesuffix('-Pixels-v0') for i in ENV_IDS if i.endswith('-Pixels-v0'))})")
 
 
@@ -320,11 +320,11 @@ def level_report(args: LevelReportArgs) -> int:
     for run, (_, info) in zip(args.pixels_runs, pixels, strict=True):
         px = info["perception"].get("pixels_px")
         if px is not None and px != args.pixels_px:
-            raise UserError(f"--pixels-runs {run}: trained on {px} px frames; pass --pixels-px {px}")
+            raise UserError(f"--pixels-policies {run}: trained on {px} px frames; pass --pixels-px {px}")
     level_space = task_for(f"{args.level}-Oracle-v0").layout.space()
-    for option, runs, loaded, space in (("--runs", args.runs, ppo, level_space),
-                                        ("--fig9-runs", args.fig9_runs, fig9, level_space),
-                                        ("--pixels-runs", args.pixels_runs, pixels,
+    for option, runs, loaded, space in (("--policies", args.runs, ppo, level_space),
+                                        ("--fig9-policies", args.fig9_runs, fig9, level_space),
+                                        ("--pixels-policies", args.pixels_runs, pixels,
                                          pixels_space(task_for(f"{args.level}-Oracle-v0").layout, args.pixels_px))):
         for run, (policy, _) in zip(runs, loaded, strict=True):
             check_spaces(policy, space, action_space(), f"{option} {run}",

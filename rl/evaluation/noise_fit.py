@@ -49,7 +49,7 @@ from rl.perception.config import NOISE_MAX_M, EstimateNoise
 from rl.perception.options import PerceptionArgs
 from rl.policies.aim_striker import LandingModel
 from rl.policies.baselines import scripted_for
-from rl.registry import ENV_IDS, perception_config_for
+from rl.registry import ENV_IDS, level_prefix, perception_config_for
 from rl.spec import resolve_spec
 from rl.vec.factory import make_env
 
@@ -73,8 +73,8 @@ class FitNoiseArgs(PerceptionArgs):
     """Fit the estimate-noise model (a per-episode bias and per-observation noise) to the
     residuals of --source's perception on a level; write it for `rl train --noise-from`."""
 
-    level: str = "BucketStrikeAim"
-    """The level's id prefix."""
+    level: str = "aim"
+    """The level: its short name (aim, rolling, obstacles, paper) or its ids' prefix (BucketStrikeAim)."""
     source: str = "detector"
     """The perceiving source: "detector" or "tracker"."""
     episodes: int = 100
@@ -93,6 +93,7 @@ class FitNoiseArgs(PerceptionArgs):
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        object.__setattr__(self, "level", level_prefix(self.level))
         if self.detector is None:
             raise UserError("fit-noise needs --detector: a vision checkpoint folder (or \"colour\") whose residuals to fit")
         check_choice("--source", self.source, ("detector", "tracker"))

@@ -42,7 +42,7 @@ from rl.perception.options import PerceptionArgs
 from rl.policies.aim_striker import LandingModel
 from rl.policies.baselines import scripted_for
 from rl.policies.format import check_spaces
-from rl.registry import ENV_IDS, task_for
+from rl.registry import ENV_IDS, level_prefix, task_for
 from rl.spec import resolve_spec
 from rl.vec.factory import make_env
 
@@ -57,8 +57,9 @@ class ScenesArgs(PerceptionArgs):
     """Play the scripted striker (and --policies) on named resets of a level in detector mode,
     once per jump gate; write each episode's outcome and the ball's read errors."""
 
-    level: str = "BucketStrikeObstacles"
-    """The level's id prefix (its -Detector-v0 id is played)."""
+    level: str = "obstacles"
+    """The level: its short name (aim, obstacles, paper) or its ids' prefix (its -Detector-v0 id
+    is played)."""
     seeds: tuple[int, ...] = ()
     """Reset seeds to play (env.reset(seed=...); fit-noise's worst_episodes name them)."""
     scan: int = 0
@@ -82,6 +83,7 @@ class ScenesArgs(PerceptionArgs):
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        object.__setattr__(self, "level", level_prefix(self.level))
         if self.detector is None:
             raise UserError("scenes needs --detector: a vision checkpoint folder (or \"colour\") to read the scenes with")
         if self.jump_gate_m != JUMP_M:

@@ -1,4 +1,4 @@
-"""The measurements of ``python -m rl bench``: env steps per second in oracle, detector and tracker mode.
+"""The measurements of ``python -m rl benchmark``: env steps per second in oracle, detector and tracker mode.
 
 Oracle mode runs one env in this process (one core) under two policies: uniform random
 actions (125-step episodes that rarely touch the ball) and the scripted striker (short

@@ -13,15 +13,24 @@ Light (:mod:`armstrike`'s checks and :mod:`vision.runtime`'s names): the command
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from typing import Any
+from typing import Annotated, Any
 
-from armstrike import UserError, check_at_least, check_choice, check_range
+from armstrike import UserError, check_at_least, check_choice, check_range, renamed
 from vision.runtime import check_runtime
 
-__all__ = ["CALIBRATIONS", "PerceptionArgs"]
+__all__ = ["CALIBRATIONS", "PerceptionArgs", "flag"]
 
 CALIBRATIONS = ("scene", "nominal", "frame")
 """The camera models perception may be told (:data:`rl.perception.config.Calibration`)."""
+
+
+_FLAGS = {"appearance": "--looks"}
+"""The fields whose flag is not their name's."""
+
+
+def flag(name: str) -> str:
+    """A perception option's flag (``"sensor_px"``: ``--sensor-px``; ``"appearance"``: ``--looks``)."""
+    return _FLAGS.get(name, f"--{name.replace('_', '-')}")
 
 
 @dataclass(frozen=True)
@@ -31,7 +40,7 @@ class PerceptionArgs:
     detector: str | None = None
     """A vision checkpoint folder (or "colour", the colour-threshold stand-in) for the perceiving
     envs (detector and tracker modes)."""
-    appearance: str | None = None
+    appearance: Annotated[str | None, renamed("looks", "--appearance")] = None
     """The perceiving envs' looks at reset: a preset of sim.randomization ("none", "light",
     "full": textures, light, camera pose and FOV, distractors) or a JSON config file; None: the
     detector's own training-set config (from its checkpoint; "none" for --detector colour)."""
@@ -94,7 +103,7 @@ class PerceptionArgs:
         for f in fields(PerceptionArgs):
             value = getattr(self, f.name)
             if value != f.default:
-                words += [f"--{f.name.replace('_', '-')}", str(value)]
+                words += [flag(f.name), str(value)]
         return words
 
     def refuse_perception(self, why: str, fix: str = "drop it", keep: tuple[str, ...] = ()) -> None:
@@ -103,4 +112,4 @@ class PerceptionArgs:
         what to do instead."""
         for f in fields(PerceptionArgs):
             if f.name not in keep and getattr(self, f.name) != f.default:
-                raise UserError(f"--{f.name.replace('_', '-')} does nothing {why}: {fix}")
+                raise UserError(f"{flag(f.name)} does nothing {why}: {fix}")

@@ -3,21 +3,21 @@
 ``OUT.json`` is the policy JSON of :mod:`rl.policies.format` (architecture, spaces, the
 normalisation statistics' settings, the action curve) plus ``run``: the run's
 ``config.json`` (env id, env config, recipe, seed, steps, wall time, CPU, commit) and its
-learning curve. ``--run`` may also name one of a run's checkpoints
+learning curve. ``--policy`` may also name one of a run's checkpoints
 (``RUN/checkpoints/ppo_N_steps.zip``): its steps are the checkpoint's, its learning curve ends
 there, and its wall time is left out (``config.json`` holds the run's when it last stopped,
 kept as ``run_wall_time_s`` with ``run_timesteps``). ``OUT.safetensors`` holds the policy's weights and the normalisation
 statistics, without the optimizer's state (what acts, not what trains on). ``rl evaluate
---model OUT.json`` and ``rl level-report --runs OUT.json ...`` take it as they take a run.
+--policy OUT.json`` and ``rl level-report --policies OUT.json ...`` take it as they take a run.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
-from armstrike import UserError
+from armstrike import UserError, renamed
 from rl.policies.format import policy_files, read_policy, write_policy
 from rl.training.run import curve_to, learning_curve, load_run_config, run_folder
 
@@ -28,7 +28,7 @@ __all__ = ["ExportArgs", "export", "export_policy"]
 class ExportArgs:
     """Write a run's policy as OUT.json and OUT.safetensors (no pickle, no optimizer state)."""
 
-    run: Path
+    run: Annotated[Path, renamed("policy", "--run")]
     """Run folder of `python -m rl train`, or one of its checkpoints (RUN/checkpoints/ppo_N_steps.zip)."""
     out: Path
     """The JSON to write (OUT.safetensors beside it), e.g. rl/models/aim_ppo_s0.json."""
@@ -49,9 +49,9 @@ def export_policy(run: Path, out: Path, best: bool = False) -> tuple[Path, Path]
         raise UserError(f"--out {out}: name the JSON to write (e.g. rl/models/aim_ppo_s0.json)")
     checkpoint = run.suffix == ".zip"
     if checkpoint and run.parent.name != "checkpoints":
-        raise UserError(f"--run {run}: pass a run folder or one of its checkpoints (RUN/checkpoints/ppo_N_steps.zip)")
+        raise UserError(f"--policy {run}: pass a run folder or one of its checkpoints (RUN/checkpoints/ppo_N_steps.zip)")
     if checkpoint and best:
-        raise UserError(f"--run {run} --best: a checkpoint is one policy; pass its run folder for best_model")
+        raise UserError(f"--policy {run} --best: a checkpoint is one policy; pass its run folder for best_model")
     folder = run_folder(run)
     cfg = load_run_config(folder)
     zip_path = run if checkpoint else run / ("best_model.zip" if best else "model.zip")
@@ -76,5 +76,5 @@ def export(args: ExportArgs) -> int:
     """Export and print the files' sizes; returns 0."""
     json_path, weights = export_policy(args.run, args.out, args.best)
     size = json_path.stat().st_size + weights.stat().st_size
-    print(f"wrote {json_path} and {weights.name} ({size / 1e6:.2f} MB): rl evaluate --model {json_path}")
+    print(f"wrote {json_path} and {weights.name} ({size / 1e6:.2f} MB): rl evaluate --policy {json_path}")
     return 0

@@ -117,7 +117,7 @@ def _check_out(args: TrainArgs) -> bool:
     to be deleted first (``--overwrite``); none of the files the run reads may lie inside it then."""
     inputs = [("--init-from", args.init_from), ("--noise-from", args.noise_from), ("--detector", args.detector),
               ("--native-detector", args.native_detector), ("--window-detector", args.window_detector),
-              ("--appearance", args.appearance)]
+              ("--looks", args.appearance)]
     return check_new_run(args.out, "rl train", _is_run, overwrite=args.overwrite, inputs=inputs)
 
 

@@ -7,7 +7,7 @@ switches add about a millisecond an env. Here each of ``n_workers`` processes (o
 per core) holds ``k`` envs in a :class:`~stable_baselines3.common.vec_env.DummyVecEnv`
 wrapped in :class:`rl.perception.wrappers.PerceptionVecEnv` with its own one-thread detector: every
 core renders its chunk and then detects it in one batch, and the main process only
-runs the policy (``rl bench --vec pool`` against ``--vec subproc`` measures the gain).
+runs the policy (``rl benchmark --vec pool`` against ``--vec subproc`` measures the gain).
 
 :class:`ChunkedSubprocVecEnv` is an SB3 ``VecEnv`` whose env ``i`` is env ``i - offset``
 of the worker that holds it; seeds, options, ``reset_infos`` and the attribute and

@@ -123,7 +123,7 @@ def test_a_new_run_needs_a_new_or_empty_folder_and_overwrite_clears_all_but_the_
             check_new_run(out, "x train", is_run, overwrite=False)
         with pytest.raises(UserError, match="--data .* lies inside --out"):
             check_new_run(out, "x train", is_run, overwrite=True, inputs=[("--data", out / "old")])
-        assert check_new_run(out, "x train", is_run, overwrite=True, inputs=[("--data", None), ("--init", "colour")])
+        assert check_new_run(out, "x train", is_run, overwrite=True, inputs=[("--data", None), ("--init-from", "colour")])
         clear_run(out)
         assert [p.name for p in out.iterdir()] == [LOCK_NAME]
     (tmp_path / "file").write_text("")

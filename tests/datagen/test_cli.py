@@ -109,7 +109,7 @@ def test_render_config_file_overrides_the_preset(tmp_path: Path) -> None:
     cfg = tmp_path / "looks.json"
     cfg.write_text(json.dumps({"max_distractors": 0, "ball_radii": [0.025]}))
     out = tmp_path / "d"
-    assert main(["render", "--out", str(out), *ARGS, "--preset", "light", "--config", str(cfg)]) == 0
+    assert main(["render", "--out", str(out), *ARGS, "--looks", "light", "--config", str(cfg)]) == 0
     doc = json.loads((out / "dataset.json").read_text())
     assert doc["config"]["preset"] == "light"
     r = doc["config"]["randomization"]

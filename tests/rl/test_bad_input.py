@@ -56,7 +56,7 @@ PROBES = [
     (["train", "--env", "BucketStrike-Detector-v0", "--detect-every", "0", "--detector", "colour"],
      "--detect-every 0: must be at least 1"),
     # options that do nothing in oracle mode
-    (["train", "--appearance", "full"], "--appearance does nothing in oracle mode"),
+    (["train", "--looks", "full"], "--looks does nothing in oracle mode"),
     (["train", "--detector", "colour"], "--detector does nothing in oracle mode"),
     (["train", "--detect-every", "4"], "--detect-every does nothing in oracle mode"),
     (["train", "--resume", "R", "--overwrite"], "pass --resume RUN (continue the run there) or --overwrite"),
@@ -69,8 +69,8 @@ PROBES = [
     (["evaluate", "--modes", "oracle", "radar"], "unknown --modes 'radar'"),
     (["evaluate", "--pusher-speeds", "0"], "--pusher-speeds 0.0: must be greater than 0"),
     (["evaluate", "--best"], "--best picks a run folder's best_model.zip"),
-    (["evaluate", "--modes", "oracle", "--no-gif", "--appearance", "full"],
-     "--appearance does nothing with --modes oracle and --no-gif"),
+    (["evaluate", "--modes", "oracle", "--no-gif", "--looks", "full"],
+     "--looks does nothing with --modes oracle and --no-gif"),
     # rl bench
     (["bench", "--n-envs", "0"], "--n-envs 0: must be at least 1"),
     (["bench", "--n-envs", "2000", "--window-px", "16"], "--n-envs 2000: must be at most"),
@@ -87,11 +87,11 @@ PROBES = [
     (["level-report", "--n-envs", "0"], "--n-envs 0: must be at least 1"),
     (["level-report", "--n-envs", "1001", "--target-success", "1.5"], "--n-envs 1001: must be at most"),
     (["level-report", "--biases-mm", "nan"], "--biases-mm nan: must be a finite number"),
-    (["level-report", "--level", "Nope"], "--level Nope: no such ids (known: BucketStrike, BucketStrikeAim"),
+    (["level-report", "--level", "Nope"], "--level Nope: no such level (known: paper, aim, rolling, obstacles, or an id prefix: BucketStrike,"),
     # checked before the first episode (and the folder): a policy of another level
-    (["level-report", "--level", "BucketStrikeAim", "--runs", str(OBSTACLES_POLICY), "--episodes", "1",
+    (["level-report", "--level", "BucketStrikeAim", "--policies", str(OBSTACLES_POLICY), "--episodes", "1",
       "--tolerance-episodes", "0", "--no-progress"],
-     f"--runs {OBSTACLES_POLICY}: the policy's observation space Box(-2.0, 2.0, (29,), float32) is not the env's "
+     f"--policies {OBSTACLES_POLICY}: the policy's observation space Box(-2.0, 2.0, (29,), float32) is not the env's "
      "Box(-2.0, 2.0, (21,), float32): pass policies trained on --level BucketStrikeAim"),
     (["train", "--env", "BucketStrikeAim-Oracle-v0", "--init-from", str(OBSTACLES_POLICY.with_suffix(".zip")),
       "--total-timesteps", "64", "--n-envs", "2", "--vec", "dummy", "--ppo.n-steps", "32", "--ppo.batch-size", "32",
@@ -184,7 +184,7 @@ def test_an_appearance_file_out_of_range_is_one_line_and_no_folder(text: str, fr
                                                                    capsys: pytest.CaptureFixture[str]) -> None:
     looks, out = tmp_path / "looks.json", tmp_path / "out"
     looks.write_text(text)
-    argv = [*TINY_TRAIN, "--env", "BucketStrike-Detector-v0", "--detector", "colour", "--appearance", str(looks)]
+    argv = [*TINY_TRAIN, "--env", "BucketStrike-Detector-v0", "--detector", "colour", "--looks", str(looks)]
     assert main([*argv, "--out", str(out)]) == 2
     _one_error_line(capsys, f"{tmp_path}/{fragment}")
     assert not out.exists()
@@ -274,10 +274,10 @@ def test_a_booby_trapped_zip_is_refused_without_allow_pickle(command: str, tmp_p
                                                               capsys: pytest.CaptureFixture[str]) -> None:
     marker, out = tmp_path / "MARKER", tmp_path / "out"
     zip_path = _trapped_run(tmp_path / "run", marker)
-    argv = {"evaluate zip": ["evaluate", "--model", str(zip_path), "--no-striker"],
-            "evaluate run": ["evaluate", "--model", str(zip_path.parent), "--no-striker"],
+    argv = {"evaluate zip": ["evaluate", "--policy", str(zip_path), "--no-striker"],
+            "evaluate run": ["evaluate", "--policy", str(zip_path.parent), "--no-striker"],
             "train": ["train", "--init-from", str(zip_path.parent), "--no-progress"],
-            "level-report": ["level-report", "--runs", str(zip_path.parent), "--no-progress"]}[command]
+            "level-report": ["level-report", "--policies", str(zip_path.parent), "--no-progress"]}[command]
     assert main([*argv, "--out", str(out)]) == 2
     _one_error_line(capsys, "pass --allow-pickle if you trust")
     assert not marker.exists() and not out.exists()
@@ -286,7 +286,7 @@ def test_a_booby_trapped_zip_is_refused_without_allow_pickle(command: str, tmp_p
 def test_the_trap_is_real_allow_pickle_runs_it(tmp_path: Path) -> None:
     marker = tmp_path / "MARKER"
     zip_path = _trapped_run(tmp_path / "run", marker)
-    main(["evaluate", "--model", str(zip_path), "--no-striker", "--allow-pickle", "--out", str(tmp_path / "out")])
+    main(["evaluate", "--policy", str(zip_path), "--no-striker", "--allow-pickle", "--out", str(tmp_path / "out")])
     assert marker.exists()  # what the refusal above keeps from happening
 
 

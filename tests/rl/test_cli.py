@@ -19,7 +19,7 @@ from rl.evaluation.timing import bench_oracle
         (["train", "--resume", "/no/such/run"], "not a run folder"),
         (["train", "--init-from", "/no/such/run"], "has no model.zip"),
         (["train", "--init-from", "/a", "--resume", "/b"], "not both"),
-        (["evaluate", "--model", "/no/such/run"], "not a run folder"),
+        (["evaluate", "--policy", "/no/such/run"], "not a run folder"),
         (["evaluate", "--episodes", "0"], "--episodes"),
     ],
 )
@@ -31,8 +31,8 @@ def test_user_errors_print_one_line_and_exit_2(argv: list[str], message: str, tm
     assert len(err) == 1 and err[0].startswith("error:") and message in err[0]
 
 
-EXPECTED_COMMANDS = ("train", "tune", "export", "evaluate", "bench", "report", "scan", "level-report",
-                     "calibration-benchmark", "fit-noise")
+EXPECTED_COMMANDS = ("train", "tune", "export", "evaluate", "benchmark", "report", "scan", "level-report",
+                     "calibration-benchmark", "fit-noise", "scenes")
 """The commands docs/cli.md and the README document (a command gone, or one added unlisted, fails)."""
 
 

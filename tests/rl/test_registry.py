@@ -58,3 +58,16 @@ def test_importing_rl_registers_the_ids_without_torch() -> None:
     code = "import sys, gymnasium, rl; assert set(rl.ENV_IDS) <= set(gymnasium.registry); print('torch' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"  # SB3 and torch load with the vector envs and the detector, not with the ids
+
+
+def test_a_level_is_named_by_its_short_name_or_its_ids_prefix() -> None:
+    from rl.evaluation.level_report import LevelReportArgs
+    from rl.registry import LEVEL_NAMES, level_prefix
+
+    assert LEVEL_NAMES == {"paper": "BucketStrike", "aim": "BucketStrikeAim", "rolling": "BucketStrikeRolling",
+                           "obstacles": "BucketStrikeObstacles"}
+    for short, prefix in LEVEL_NAMES.items():
+        assert level_prefix(short) == level_prefix(prefix) == prefix
+    assert LevelReportArgs(level="obstacles").level == LevelReportArgs(level="BucketStrikeObstacles").level
+    with pytest.raises(UserError, match="--level nowhere: no such level"):
+        level_prefix("nowhere")

@@ -23,10 +23,10 @@ from vision.sequences import read_sequences
 from vision.tracking.noise import TRACKER_NOISE_FORMAT, read_tracker_noise
 
 TRAIN = ["train", "--data", "D", "--out", "{out}"]
-BENCH = ["benchmark", "--checkpoint", "C", "--data", "D", "--out", "{out}"]
-TRACK = ["track-benchmark", "--checkpoint", "truth", "--data", "D", "--out", "{out}"]
-FIT = ["fit-tracker", "--checkpoint", "{out}", "--data", "D"]
-PARETO = ["pareto", "--checkpoints", "C", "--data", "D", "--out", "{out}"]
+BENCH = ["benchmark", "--detector", "C", "--data", "D", "--out", "{out}"]
+TRACK = ["track-benchmark", "--detector", "truth", "--data", "D", "--out", "{out}"]
+FIT = ["fit-tracker", "--detector", "{out}", "--data", "D"]
+PARETO = ["pareto", "--detectors", "C", "--data", "D", "--out", "{out}"]
 
 
 @pytest.mark.parametrize(
@@ -70,7 +70,7 @@ PARETO = ["pareto", "--checkpoints", "C", "--data", "D", "--out", "{out}"]
         (TRACK + ["--batch-size", "0"], "--batch-size 0: must be at least 1"),
         (TRACK + ["--window-px", "-3"], "--window-px -3: must be at least 0"),
         (TRACK + ["--gallery", "-2"], "--gallery -2: must be at least 0"),
-        (TRACK + ["--window-checkpoint", "W"], "--window-checkpoint segments the fast path's windows"),
+        (TRACK + ["--window-detector", "W"], "--window-detector segments the fast path's windows"),
     ],
     ids=lambda v: " ".join(v) if isinstance(v, list) else None,
 )
@@ -199,7 +199,7 @@ def test_track_benchmark_on_a_dataset_that_points_out_is_one_line(tiny_sequences
     root = _broken_copy(tiny_sequences, tmp_path)
     _rewrite_first_line(root / "shards" / "00000" / "meta.jsonl", mask="../../outside.png")
     out = tmp_path / "report"
-    assert main(["track-benchmark", "--checkpoint", "truth", "--data", str(root), "--out", str(out)]) == 2
+    assert main(["track-benchmark", "--detector", "truth", "--data", str(root), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "leads outside" in err[0] and "meta.jsonl:1" in err[0], err
     assert not out.exists()
@@ -231,10 +231,10 @@ def _tree(root: Path) -> dict[str, bytes]:
     ("killed", [], "{out} holds a run of vision train already (config.json): pass --resume {out}"),
     ("other", [], "{out} is not empty (notes.txt) and holds no run of vision train: choose a new or empty --out"),
     ("other", ["--overwrite"], "{out} is not empty (notes.txt) and holds no run of vision train"),
-    ("finished", ["--overwrite", "--init", "{out}/best"],
-     "--init {out}/best lies inside --out {out}, which --overwrite would delete first"),
+    ("finished", ["--overwrite", "--init-from", "{out}/best"],
+     "--init-from {out}/best lies inside --out {out}, which --overwrite would delete first"),
 ], ids=["a finished run", "a run killed in its first epoch", "other files", "other files --overwrite",
-        "--overwrite its own --init"])
+        "--overwrite its own --init-from"])
 def test_train_refuses_an_out_it_did_not_make_and_leaves_it_as_it_was(case: str, extra: list[str], fragment: str,
                                                                       tiny_run: Path, tiny_dataset: Path,
                                                                       tmp_path: Path, capsys) -> None:
@@ -260,8 +260,8 @@ def test_an_out_that_is_a_file_is_refused_before_the_work(command: str, tiny_run
                                                           tiny_sequences: Path, tmp_path: Path, capsys) -> None:
     taken = tmp_path / "taken"
     taken.write_text("not a folder")
-    argv = {"benchmark": ["benchmark", "--checkpoint", str(tiny_run), "--data", str(tiny_dataset), "--no-latency"],
-            "track-benchmark": ["track-benchmark", "--checkpoint", "truth", "--data", str(tiny_sequences)]}[command]
+    argv = {"benchmark": ["benchmark", "--detector", str(tiny_run), "--data", str(tiny_dataset), "--no-latency"],
+            "track-benchmark": ["track-benchmark", "--detector", "truth", "--data", str(tiny_sequences)]}[command]
     assert main([*argv, "--out", str(taken)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"--out {taken} is a file, not a folder: choose another --out" in err[0], err
@@ -271,7 +271,7 @@ def test_an_out_that_is_a_file_is_refused_before_the_work(command: str, tiny_run
 def test_train_refuses_a_missing_init_before_the_run_folder_is_made(tiny_dataset: Path, tmp_path: Path,
                                                                     capsys) -> None:
     out = tmp_path / "run"
-    argv = ["train", "--data", str(tiny_dataset), "--out", str(out), *TINY_TRAIN, "--init", str(tmp_path / "nope")]
+    argv = ["train", "--data", str(tiny_dataset), "--out", str(out), *TINY_TRAIN, "--init-from", str(tmp_path / "nope")]
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"{tmp_path / 'nope'}: no detector.json here or in best/" in err[0], err

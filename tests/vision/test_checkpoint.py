@@ -51,17 +51,17 @@ def test_tampered_weights_fail_every_load_in_one_line(tiny_run: Path, tiny_datas
         assert "restore the file" in message and "python -m vision train" in message
 
 
-@pytest.mark.parametrize("command", ["benchmark", "train --init", "train --resume", "quantize"])
+@pytest.mark.parametrize("command", ["benchmark", "train --init-from", "train --resume", "quantize"])
 def test_a_command_on_tampered_weights_is_one_line_status_2_and_no_folder(command: str, tiny_run: Path,
                                                                          tiny_dataset: Path, tmp_path: Path,
                                                                          capsys: pytest.CaptureFixture) -> None:
     from vision.cli import main
 
     run, out, data = _tampered(tiny_run, tmp_path), tmp_path / "out", str(tiny_dataset)
-    argv = {"benchmark": ["benchmark", "--checkpoint", str(run), "--data", data, "--out", str(out)],
-            "train --init": ["train", "--data", data, "--out", str(out), "--init", str(run)],
+    argv = {"benchmark": ["benchmark", "--detector", str(run), "--data", data, "--out", str(out)],
+            "train --init-from": ["train", "--data", data, "--out", str(out), "--init-from", str(run)],
             "train --resume": ["train", "--resume", str(run)],
-            "quantize": ["quantize", "--checkpoint", str(run), "--calibration-data", data, "--data", data]}[command]
+            "quantize": ["quantize", "--detector", str(run), "--calibration-data", data, "--data", data]}[command]
     before = sorted(p.relative_to(run) for p in run.rglob("*"))
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()

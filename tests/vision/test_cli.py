@@ -17,7 +17,7 @@ def test_every_command_has_help(command: str, capsys: pytest.CaptureFixture[str]
     text = capsys.readouterr().out
     for option in {"train": ["--data", "--val", "--out", "--epochs", "--batch-size", "--image-size",
                              "--seed", "--resume", "--crop"],
-                   "benchmark": ["--checkpoint", "--data", "--out"]}[command]:
+                   "benchmark": ["--detector", "--data", "--out"]}[command]:
         assert option in text
 
 
@@ -30,7 +30,7 @@ def test_a_missing_dataset_is_one_line_and_exit_2(tmp_path: Path, capsys: pytest
 @pytest.mark.slow
 def test_benchmark_writes_its_report(tiny_run: Path, tiny_dataset: Path, tmp_path: Path) -> None:
     out, run = tmp_path / "report", Path(shutil.copytree(tiny_run, tmp_path / "run"))  # ONNX writes model.onnx
-    assert main(["benchmark", "--checkpoint", str(run), "--data", str(tiny_dataset),
+    assert main(["benchmark", "--detector", str(run), "--data", str(tiny_dataset),
                  "--out", str(out), "--latency-repeats", "2", "--gallery", "4"]) == 0
     metrics = json.loads((out / "metrics.json").read_text())
     assert set(metrics["iou"]) == {"background", "table", "arm", "ball", "bucket"}
@@ -52,6 +52,6 @@ def test_benchmark_refuses_a_resolution_mismatch(tiny_run: Path, tmp_path: Path,
     from tests.vision.conftest import render
 
     data = render(tmp_path / "d32", frames=2, resolution=32)
-    assert main(["benchmark", "--checkpoint", str(tiny_run), "--data", str(data), "--out", str(tmp_path / "r"),
+    assert main(["benchmark", "--detector", str(tiny_run), "--data", str(data), "--out", str(tmp_path / "r"),
                  "--no-latency"]) == 2
     assert "input size" in capsys.readouterr().err

@@ -32,7 +32,7 @@ def test_pareto_measures_each_runtime_and_writes_between_the_pages_markers(tiny_
     page = tmp_path / "results.md"
     page.write_text(f"# Results\n\nbefore\n{DOC_BEGIN}\nold table\n{DOC_END}\nafter\n")
     out = tmp_path / "pareto"
-    assert main(["pareto", "--checkpoints", str(tiny_run), "--data", str(tiny_dataset), "--out", str(out),
+    assert main(["pareto", "--detectors", str(tiny_run), "--data", str(tiny_dataset), "--out", str(out),
                  "--doc", str(page), "--max-frames", "4", "--budget-s", "0.01", "--batch", "2"]) == 0
     doc = json.loads((out / "pareto.json").read_text())
     names, _ = candidates(tiny_run / "best")
@@ -50,7 +50,7 @@ def test_pareto_refuses_a_page_without_markers_and_a_checkpoint_without_its_data
 
     page = tmp_path / "page.md"
     page.write_text("# no markers\n")
-    base = ["pareto", "--checkpoints", str(tiny_run), "--out", str(tmp_path / "p")]
+    base = ["pareto", "--detectors", str(tiny_run), "--out", str(tmp_path / "p")]
     assert main([*base, "--data", str(tiny_dataset), "--doc", str(page)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no pareto markers" in err[0] and not (tmp_path / "p").exists()

@@ -70,7 +70,7 @@ def test_quantize_writes_an_int8_network_and_its_gate_record(tiny_run: Path, tin
     from vision.runtime import candidates
 
     run = Path(shutil.copytree(tiny_run, tmp_path / "run"))
-    assert main(["quantize", "--checkpoint", str(run), "--calibration-data", str(tiny_dataset),
+    assert main(["quantize", "--detector", str(run), "--calibration-data", str(tiny_dataset),
                  "--data", str(tiny_dataset), "--calibration-frames", "6"]) == 0
     record = json.loads((run / "best" / "int8" / "int8.json").read_text())
     assert record["weights_sha256"] == weights_sha256(run / "best" / "model.safetensors")
@@ -124,7 +124,7 @@ def test_quantize_bad_options_are_one_line_and_exit_2(argv: list[str], what: str
                                                       tiny_dataset: Path, capsys: pytest.CaptureFixture) -> None:
     from vision.cli import main
 
-    code = main(["quantize", "--checkpoint", str(tiny_run), "--calibration-data", str(tiny_dataset),
+    code = main(["quantize", "--detector", str(tiny_run), "--calibration-data", str(tiny_dataset),
                  "--data", str(tiny_dataset), *argv])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and what in err[-1]
@@ -151,7 +151,7 @@ def quantized_run(tiny_run: Path, tiny_dataset: Path, tmp_path_factory: pytest.T
     from vision.cli import main
 
     run = Path(shutil.copytree(tiny_run, tmp_path_factory.mktemp("quantized") / "run"))
-    assert main(["quantize", "--checkpoint", str(run), "--calibration-data", str(tiny_dataset),
+    assert main(["quantize", "--detector", str(run), "--calibration-data", str(tiny_dataset),
                  "--data", str(tiny_dataset), "--calibration-frames", "6", "--threads", "1"]) == 0
     return run
 
@@ -305,7 +305,7 @@ def test_quantize_makes_one_int8_network_alone_and_a_failed_one_is_one_line(
     from vision.runtime import candidates
 
     run = Path(shutil.copytree(tiny_run, tmp_path / "run"))
-    argv = ["quantize", "--checkpoint", str(run), "--calibration-data", str(tiny_dataset), "--data", str(tiny_dataset),
+    argv = ["quantize", "--detector", str(run), "--calibration-data", str(tiny_dataset), "--data", str(tiny_dataset),
             "--calibration-frames", "4", "--max-frames", "4"]
 
     def broken(*args: object, **kwargs: object) -> None:

@@ -19,7 +19,7 @@ def test_the_level_report_holds_every_baseline_both_protocols_and_the_curves(tmp
     assert _train(run, "--env", AIM) == 0
     out = tmp_path / "report"
     checkpoint = sorted((run / "checkpoints").glob("ppo_*_steps.zip"))[0]  # a run still training
-    assert main(["level-report", "--runs", str(run), "--fig9-runs", str(checkpoint), "--detector", "colour",
+    assert main(["level-report", "--policies", str(run), "--fig9-policies", str(checkpoint), "--detector", "colour",
                  "--episodes", "3", "--tolerance-episodes", "2", "--error-episodes", "3", "--ys", "0.005",
                  "--biases-mm", "0", "30", "--sigmas-mm", "0", "--n-envs", "1", "--out", str(out),
                  "--no-progress"]) == 0

@@ -186,7 +186,8 @@ def test_weigh_episode_is_recorded_with_the_command_that_reproduces_it(tmp_path:
 @pytest.mark.parametrize(("argv", "needle"), [
     (["--source", "radar"], "--source"),
     (["--episodes", "1"], "the bias is a spread over episodes"),
-    (["--level", "Nowhere"], "no id Nowhere-Detector-v0"),
+    (["--level", "Nowhere"], "--level Nowhere: no such level"),
+    (["--level", "rolling"], "no id BucketStrikeRolling-Detector-v0"),
     (["--out", "x.txt"], "give a .json file"),
     (["--weigh", "median"], "--weigh"),
 ])

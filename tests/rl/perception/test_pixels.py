@@ -125,7 +125,7 @@ def test_rl_train_trains_from_pixels_and_resumes(tmp_path: Path, capsys: pytest.
     # the level report plays it in pixels mode, its own row, beside the striker from the state
     report = tmp_path / "report"
     words = ["level-report", "--episodes", "2", "--tolerance-episodes", "0", "--ys", "0.005", "--n-envs", "1",
-             "--pixels-runs", str(out), "--no-progress"]
+             "--pixels-policies", str(out), "--no-progress"]
     assert main([*words, "--out", str(tmp_path / "no")]) == 2  # not the run's frame side
     assert "--pixels-px 36" in capsys.readouterr().err and not (tmp_path / "no").exists()
     assert main([*words, "--pixels-px", "36", "--out", str(report)]) == 0

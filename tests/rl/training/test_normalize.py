@@ -92,7 +92,7 @@ def test_the_action_curve_is_saved_with_the_policy_and_applied_by_it(tmp_path: P
 @pytest.mark.slow
 def test_an_exported_policy_is_small_pickle_free_and_evaluates_as_its_run(run: Path, tmp_path: Path) -> None:
     out = tmp_path / "models" / "aim_ppo_s0.json"
-    assert main(["export", "--run", str(run), "--out", str(out)]) == 0
+    assert main(["export", "--policy", str(run), "--out", str(out)]) == 0
     meta, tensors = read_policy(out)
     assert not any(k.startswith("optimizer.") for k in tensors) and "obs_rms.mean" in tensors
     assert meta["run"]["env_id"] == "BucketStrikeAim-Oracle-v0" and meta["run"]["args"]["normalize"] == "obs_reward"
@@ -101,12 +101,12 @@ def test_an_exported_policy_is_small_pickle_free_and_evaluates_as_its_run(run: P
     np.testing.assert_array_equal(load_policy(out).predict(obs, deterministic=True)[0],
                                   load_policy(run / "model.zip").predict(obs, deterministic=True)[0])
     report = tmp_path / "report"
-    assert main(["level-report", "--runs", str(out), "--episodes", "2", "--tolerance-episodes", "0", "--ys", "0.05",
+    assert main(["level-report", "--policies", str(out), "--episodes", "2", "--tolerance-episodes", "0", "--ys", "0.05",
                  "--pusher-speeds", "0.8", "--out", str(report), "--no-progress"]) == 0
     metrics = json.loads((report / "metrics.json").read_text())
     assert metrics["learners"] == ["ppo"] and len(metrics["pooled"]["ppo"]["oracle"]) == 1
     assert metrics["training"][0]["cpu"] and metrics["training"][0]["run"] == str(out)
-    assert main(["evaluate", "--model", str(out), "--episodes", "2", "--ys", "0.05", "--modes", "oracle",
+    assert main(["evaluate", "--policy", str(out), "--episodes", "2", "--ys", "0.05", "--modes", "oracle",
                  "--no-striker", "--no-baselines", "--out", str(tmp_path / "eval"), "--no-progress"]) == 0
     with pytest.raises(UserError, match="not a policy exported by"):
         load_run_config(run / "model.json")
@@ -115,7 +115,7 @@ def test_an_exported_policy_is_small_pickle_free_and_evaluates_as_its_run(run: P
 def test_a_checkpoint_exports_with_its_own_steps_and_curve(run: Path, tmp_path: Path) -> None:
     ckpt = run / "checkpoints" / "ppo_64_steps.zip"
     out = tmp_path / "ckpt.json"
-    assert main(["export", "--run", str(ckpt), "--out", str(out)]) == 0
+    assert main(["export", "--policy", str(ckpt), "--out", str(out)]) == 0
     meta, _ = read_policy(out)
     assert meta["num_timesteps"] == meta["run"]["timesteps"] == 64 and meta["run"]["run_timesteps"] == 128
     assert meta["run"]["wall_time_s"] is None and meta["run"]["run_wall_time_s"] > 0

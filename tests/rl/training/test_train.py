@@ -52,8 +52,8 @@ def test_train_resume_and_evaluate_write_a_self_describing_run(tmp_path: Path) -
     assert cfg["timesteps"] == 512 and cfg["args"]["total_timesteps"] == 512 and cfg["args"]["vec"] == "dummy"
 
     out = tmp_path / "eval"
-    assert main(["evaluate", "--model", str(run), "--episodes", "3", "--ys", "0.005", "0.1",
-                 "--n-envs", "2", "--detector", "colour", "--appearance", "full", "--out", str(out),
+    assert main(["evaluate", "--policy", str(run), "--episodes", "3", "--ys", "0.005", "0.1",
+                 "--n-envs", "2", "--detector", "colour", "--looks", "full", "--out", str(out),
                  "--no-progress"]) == 0
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["appearance"] == "full"  # as asked, not the colour stand-in's own "none"
@@ -136,7 +136,7 @@ def test_init_from_an_exported_policy_starts_from_its_weights_with_a_fresh_optim
     assert _train(source) == 0
     _mark_bias(source)
     exported = tmp_path / "shipped" / "tiny_ppo.json"
-    assert main(["export", "--run", str(source), "--out", str(exported)]) == 0
+    assert main(["export", "--policy", str(source), "--out", str(exported)]) == 0
     run = tmp_path / "tuned"
     assert _train(run, "--init-from", str(exported), "--ppo.learning-rate", "1e-12") == 0
     cfg = json.loads((run / "config.json").read_text())

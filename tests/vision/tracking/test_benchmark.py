@@ -38,7 +38,7 @@ def test_a_frame_dataset_is_refused_in_one_line(tiny_dataset: Path, tmp_path: Pa
                                                 capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(UserError, match="not an armstrike-sequences manifest.*render-seq"):
         read_sequences(tiny_dataset)
-    assert main(["track-benchmark", "--checkpoint", "truth", "--data", str(tiny_dataset),
+    assert main(["track-benchmark", "--detector", "truth", "--data", str(tiny_dataset),
                  "--out", str(tmp_path / "r")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "armstrike-sequences" in err[0]
@@ -78,7 +78,7 @@ def _check_report(out: Path, episodes: int, gallery: bool = True) -> dict:
 
 def test_truth_mode_tracks_the_ball_on_the_table_to_a_millimetre(tiny_sequences: Path, tmp_path: Path) -> None:
     out = tmp_path / "truth"
-    assert main(["track-benchmark", "--checkpoint", "truth", "--data", str(tiny_sequences), "--out", str(out),
+    assert main(["track-benchmark", "--detector", "truth", "--data", str(tiny_sequences), "--out", str(out),
                  "--gallery", "2", "--threads", "1"]) == 0
     m = _check_report(out, 2)
     table = m["position_error_mm"]["table"]
@@ -92,7 +92,7 @@ def test_truth_mode_tracks_the_ball_on_the_table_to_a_millimetre(tiny_sequences:
 def test_a_tiny_detector_runs_through_the_same_benchmark(tiny_run: Path, tiny_sequences: Path,
                                                          tmp_path: Path) -> None:
     out = tmp_path / "det"
-    assert main(["track-benchmark", "--checkpoint", str(tiny_run), "--data", str(tiny_sequences),
+    assert main(["track-benchmark", "--detector", str(tiny_run), "--data", str(tiny_sequences),
                  "--out", str(out), "--max-episodes", "1", "--batch-size", "8", "--threads", "1",
                  "--device", "cpu"]) == 0
     m = _check_report(out, 1, gallery=False)  # an untrained network may never lock a track
@@ -152,7 +152,7 @@ def test_the_blur_target_counts_only_rolling_frames_at_0_8_to_1_2_mps() -> None:
 @pytest.mark.slow
 def test_the_fast_path_sees_windows_once_locked_and_tracks_as_well(tiny_sequences: Path, tmp_path: Path) -> None:
     full, fast = tmp_path / "full", tmp_path / "fast"
-    common = ["track-benchmark", "--checkpoint", "truth", "--data", str(tiny_sequences), "--threads", "1"]
+    common = ["track-benchmark", "--detector", "truth", "--data", str(tiny_sequences), "--threads", "1"]
     assert main([*common, "--out", str(full)]) == 0
     assert main([*common, "--out", str(fast), "--window-px", "32"]) == 0
     a, b = (json.loads((p / "metrics.json").read_text()) for p in (full, fast))
@@ -162,7 +162,7 @@ def test_the_fast_path_sees_windows_once_locked_and_tracks_as_well(tiny_sequence
     assert b["position_error_mm"]["table"]["median"] == pytest.approx(a["position_error_mm"]["table"]["median"], abs=0.3)
     assert b["outcome"]["agreement"] == a["outcome"]["agreement"]
     assert "The fast path" in (fast / "report.md").read_text()
-    assert main([*common, "--out", str(fast), "--window-checkpoint", str(tmp_path)]) == 2  # truth has no windows net
+    assert main([*common, "--out", str(fast), "--window-detector", str(tmp_path)]) == 2  # truth has no windows net
 
 
 def test_the_trackers_config_reads_the_datasets_contacts(tiny_sequences: Path) -> None:

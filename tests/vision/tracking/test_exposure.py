@@ -46,7 +46,7 @@ def test_the_true_masks_are_not_blurred(tiny_sequences: Path, tmp_path: Path) ->
     doc = json.loads((blurred / "dataset.json").read_text())
     doc["config"]["exposure_s"] = 0.008  # as render-seq --exposure-s 0.008 records it
     (blurred / "dataset.json").write_text(json.dumps(doc))
-    assert main(["track-benchmark", "--checkpoint", "truth", "--data", str(blurred), "--out", str(tmp_path / "r"),
+    assert main(["track-benchmark", "--detector", "truth", "--data", str(blurred), "--out", str(tmp_path / "r"),
                  "--threads", "1", "--max-episodes", "1"]) == 0
     m = json.loads((tmp_path / "r" / "metrics.json").read_text())
     assert m["exposure_s"] == 0.008 and m["tracker_config"]["exposure_lag_s"] == 0.0

@@ -91,11 +91,11 @@ def test_a_fitted_checkpoint_carries_its_noise_into_the_benchmark(tiny_run: Path
     (ckpt / "tracker.json").write_text(json.dumps({"format": TRACKER_NOISE_FORMAT, "fields": fields}))
     assert Detector.load(ckpt, device="cpu").tracker_noise == fields
     out = tmp_path / "bench"
-    assert main(["track-benchmark", "--checkpoint", str(ckpt), "--data", str(tiny_sequences), "--out", str(out),
+    assert main(["track-benchmark", "--detector", str(ckpt), "--data", str(tiny_sequences), "--out", str(out),
                  "--max-episodes", "1", "--threads", "1", "--device", "cpu"]) == 0
     m = json.loads((out / "metrics.json").read_text())
     assert m["tracker_noise"].startswith("fitted") and m["tracker_config"]["sigma_uv_px"] == 0.6
-    assert main(["track-benchmark", "--checkpoint", str(ckpt), "--data", str(tiny_sequences), "--out", str(out),
+    assert main(["track-benchmark", "--detector", str(ckpt), "--data", str(tiny_sequences), "--out", str(out),
                  "--max-episodes", "1", "--threads", "1", "--device", "cpu", "--tracker-noise", "truth"]) == 0
     assert json.loads((out / "metrics.json").read_text())["tracker_config"]["sigma_uv_px"] == TrackerConfig().sigma_uv_px
     (ckpt / "tracker.json").write_text(json.dumps({"format": TRACKER_NOISE_FORMAT, "fields": {"sigma_typo": 1}}))

@@ -1,7 +1,7 @@
 """The BucketStrike environment, its tasks, perception, the scripted strikers, PPO training and evaluation.
 
 Importing :mod:`rl` registers the gymnasium ids in :data:`ENV_IDS` (:mod:`rl.registry`), two
-or three per task variant: ``{Name}-Oracle-v0`` (ball and bucket from the simulator),
+to four per level: ``{Name}-Oracle-v0`` (ball and bucket from the simulator),
 ``{Name}-Detector-v0`` (from the detector on the top-down frame) and, for the ``aim`` and
 ``rolling`` levels, ``{Name}-Tracker-v0`` (the detector's frames through the 3-D ball tracker). A perceiving id
 needs a detector::
@@ -22,7 +22,9 @@ needs a detector::
   the posts from each episode's first frame).
 
 Many envs: ``rl.vec.factory.make_vec_env(rl.resolve_spec(env_id, detector), n_envs, seed)``.
-A new level is a :class:`~rl.env.tasks.Task` subclass and one :func:`register_task` line.
+Each level is declared once, a :class:`~rl.registry.Level` record in :data:`rl.registry.LEVELS`
+(its ids, short name, scripted striker and settings); a new level is that record, its
+:class:`~rl.env.tasks.Task` subclass and its world.
 
 Subpackages, imports running one way (import-linter's ``rl layers`` contract):
 ``cli > evaluation > training > vec > spec > registry > perception | policies > env``.
@@ -36,17 +38,27 @@ from rl.env.recording import Recorder
 from rl.env.tasks import TASKS, AimTask, ObstacleTask, PaperTask, RollingTask, Task
 from rl.perception.config import EstimateNoise, PerceptionConfig
 from rl.policies.striker import ScriptedStriker, StrikerConfig
-from rl.registry import ENV_IDS, env_config_for, perception_config_for, register_task, task_for
+from rl.registry import (
+    ENV_IDS,
+    LEVELS,
+    Level,
+    env_config_for,
+    perception_config_for,
+    register_level,
+    register_task,
+    task_for,
+)
 from rl.spec import RunSpec, resolve_spec
-from sim.levels import LEVELS
 
 __all__ = [
     "ENV_IDS",
+    "LEVELS",
     "TASKS",
     "AimTask",
     "BucketStrikeEnv",
     "EnvConfig",
     "EstimateNoise",
+    "Level",
     "ObstacleTask",
     "PaperTask",
     "PerceptionConfig",
@@ -60,17 +72,8 @@ __all__ = [
     "Task",
     "env_config_for",
     "perception_config_for",
+    "register_level",
     "register_task",
     "resolve_spec",
     "task_for",
 ]
-
-register_task("BucketStrike", PaperTask, level="paper", ball_y_range_m=0.1)
-register_task("BucketStrikePaper", PaperTask, ball_y_range_m=0.005)
-register_task("BucketStrikeAim", AimTask, tracker=True, pixels=True, level="aim", ball_y_range_m=0.12,
-              robot=LEVELS["aim"].robot, calibration="scene")
-register_task("BucketStrikeRolling", RollingTask, tracker=True, detector=False, level="rolling",
-              ball_y_range_m=0.12,
-              robot=LEVELS["rolling"].robot, calibration="scene")
-register_task("BucketStrikeObstacles", ObstacleTask, tracker=True, level="obstacles", ball_y_range_m=0.12,
-              robot=LEVELS["obstacles"].robot, calibration="scene")

@@ -66,9 +66,9 @@ from rl.perception.config import recorded_perception
 from rl.perception.options import PerceptionArgs
 from rl.perception.pixels import pixels_space
 from rl.policies.aim_striker import LandingModel
-from rl.policies.baselines import NoAimPusher, RandomPolicy, scripted_for
+from rl.policies.baselines import NoAimPusher, RandomPolicy
 from rl.policies.format import check_spaces, policy_for
-from rl.registry import ENV_IDS, level_prefix, task_for
+from rl.registry import ENV_IDS, level_prefix, scripted_for, task_for
 from rl.training.run import learning_curve, load_run_config, run_folder
 from rl.vec.factory import check_n_envs
 

@@ -48,8 +48,7 @@ from armstrike import (
 from rl.perception.config import NOISE_MAX_M, EstimateNoise
 from rl.perception.options import PerceptionArgs
 from rl.policies.aim_striker import LandingModel
-from rl.policies.baselines import scripted_for
-from rl.registry import ENV_IDS, level_prefix, perception_config_for
+from rl.registry import ENV_IDS, level_prefix, perception_config_for, scripted_for
 from rl.spec import resolve_spec
 from rl.vec.factory import make_env
 

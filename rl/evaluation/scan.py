@@ -7,7 +7,7 @@ Two parts, both from seeded strikes in the oracle env:
    that nothing stops the ball; a grid of commanded speeds. Each strike's travel to where
    the ball's centre passes the rim height is fitted by :class:`rl.policies.aim_striker.LandingModel`
    (written to ``--model``, by default the committed ``rl/models/aim_landing.json``).
-2. **Tolerance.** The fitted striker (the level's own: :func:`rl.policies.baselines.scripted_for`)
+2. **Tolerance.** The fitted striker (the level's own: :func:`rl.registry.scripted_for`)
    on the level's own resets, its speed scaled and its direction turned: success against each, with the window where it stays at least half
    of the unperturbed success (``tolerance.json``, ``tolerance.png``).
 """
@@ -26,8 +26,7 @@ from rl.env.rewards import strike_direction
 from rl.evaluation.plots import plot_success_curves
 from rl.evaluation.rollouts import run_episodes, wilson_interval
 from rl.policies.aim_striker import DEFAULT_MODEL_PATH, AimStriker, LandingModel, geometry_key
-from rl.policies.baselines import scripted_for
-from rl.registry import ENV_IDS, perception_config_for, task_for
+from rl.registry import ENV_IDS, perception_config_for, scripted_for, task_for
 from rl.spec import resolve_spec
 from rl.vec.factory import check_n_envs, make_vec_env
 

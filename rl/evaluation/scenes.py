@@ -40,9 +40,8 @@ from rl.perception.config import JUMP_M
 from rl.perception.core import LastEstimateFilter
 from rl.perception.options import PerceptionArgs
 from rl.policies.aim_striker import LandingModel
-from rl.policies.baselines import scripted_for
 from rl.policies.format import check_spaces
-from rl.registry import ENV_IDS, level_prefix, task_for
+from rl.registry import ENV_IDS, level_prefix, scripted_for, task_for
 from rl.spec import resolve_spec
 from rl.vec.factory import make_env
 

@@ -1,7 +1,8 @@
 """Baselines beside PPO: random actions and the no-aim pusher (SB3-style ``predict``).
 
-The scripted striker that aims (:class:`rl.policies.aim_striker.AimStriker`) is the third; it
-defines what is feasible. These two show what is not skill: a success rate they reach
+The scripted striker that aims (:class:`rl.policies.aim_striker.AimStriker`; each level's is
+its :class:`rl.registry.Level`'s, :func:`rl.registry.scripted_for`) is the third; it defines what
+is feasible. These two show what is not skill: a success rate they reach
 says nothing about a policy.
 """
 
@@ -9,9 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from rl.policies.aim_striker import AimStriker, InterceptStriker, ObstacleStriker
+from rl.policies.aim_striker import AimStriker, InterceptStriker
 
-__all__ = ["InterceptPusher", "NoAimPusher", "RandomPolicy", "scripted_for"]
+__all__ = ["InterceptPusher", "NoAimPusher", "RandomPolicy"]
 
 
 class RandomPolicy:
@@ -53,14 +54,3 @@ class InterceptPusher(InterceptStriker):
                time_s: float) -> tuple[np.ndarray, float]:
         """Always +x at the fixed speed."""
         return np.array([1.0, 0.0, 0.0]), float(self.speed_mps)  # type: ignore[arg-type]
-
-
-_SCRIPTED: dict[str, tuple[type[AimStriker], type[AimStriker] | None]] = {
-    "rolling": (InterceptStriker, InterceptPusher), "obstacles": (ObstacleStriker, None)}
-
-
-def scripted_for(task: str) -> tuple[type[AimStriker], type[AimStriker] | None]:
-    """The level's scripted striker, and its no-aim pusher that leads a moving ball (None for
-    a level whose ball rests until it is struck). Every level's no-aim pusher is
-    :class:`NoAimPusher`, which lines up on the ball where it is."""
-    return _SCRIPTED.get(task, (AimStriker, None))

@@ -29,7 +29,7 @@ import numpy as np
 
 from armstrike import progress as progress_bar
 from rl.policies.aim_striker import LandingModel
-from rl.policies.baselines import scripted_for
+from rl.registry import scripted_for
 from rl.training.callbacks import save_checkpoint
 
 __all__ = ["clone_striker", "inverse_curve", "warm_start"]

@@ -71,3 +71,16 @@ def test_a_level_is_named_by_its_short_name_or_its_ids_prefix() -> None:
     assert LevelReportArgs(level="obstacles").level == LevelReportArgs(level="BucketStrikeObstacles").level
     with pytest.raises(UserError, match="--level nowhere: no such level"):
         level_prefix("nowhere")
+
+
+def test_each_level_is_one_record_its_ids_and_its_striker() -> None:
+    from rl.registry import LEVELS, Level, register_level, scripted_for
+
+    for level in LEVELS:
+        ids = [i for i in ENV_IDS if i.rsplit("-", 2)[0] == level.prefix]
+        assert [i.rsplit("-", 2)[1].lower() for i in ids] == list(level.sources)
+        assert scripted_for(level.task.name) == (level.striker, level.leading_pusher)
+    with pytest.raises(ValueError, match="give oracle"):
+        register_level(Level("BucketStrikeNoOracle", LEVELS[0].task, sources=("detector",)))
+    with pytest.raises(ValueError, match="level name 'aim' is taken"):
+        register_level(Level("BucketStrikeAim2", LEVELS[0].task, "aim"))

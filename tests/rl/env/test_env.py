@@ -10,7 +10,7 @@ import rl
 from rl import ENV_IDS, BucketStrikeEnv, EnvConfig, ScriptedStriker
 from rl.env.observation import PAPER_LAYOUT
 from rl.policies.aim_striker import LandingModel
-from rl.policies.baselines import scripted_for
+from rl.registry import scripted_for
 from sim.robot import RobotConfig
 from tests.rl.conftest import colour_detector
 

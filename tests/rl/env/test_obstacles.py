@@ -12,7 +12,8 @@ import rl
 from armstrike import UserError
 from rl.env.observation import OBSTACLE_LAYOUT
 from rl.policies.aim_striker import AimStriker, LandingModel, ObstacleStriker
-from rl.policies.baselines import NoAimPusher, scripted_for
+from rl.policies.baselines import NoAimPusher
+from rl.registry import scripted_for
 from rl.spec import resolve_spec
 from sim import World
 from sim.levels import LEVELS, OBSTACLE_SCENE, ObstacleScene, distance_to_segment

@@ -9,7 +9,8 @@ import pytest
 import rl
 from rl.env.observation import AIM_LAYOUT
 from rl.policies.aim_striker import AimStriker, InterceptConfig, InterceptStriker, LandingModel
-from rl.policies.baselines import InterceptPusher, NoAimPusher, scripted_for
+from rl.policies.baselines import InterceptPusher, NoAimPusher
+from rl.registry import scripted_for
 from sim.levels import AIM_SCENE, LEVELS, RollingScene, rolling_spin
 from tests.rl.env.episodes import play
 

@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[3]
 def _readme_example() -> str:
     text = (ROOT / "docs" / "levels.md").read_text()
     blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
-    found = [b for b in blocks if "register_task(" in b]
+    found = [b for b in blocks if "register_level(" in b]
     assert found, "docs/levels.md's new-level example is missing"
     return found[0]
 
@@ -31,6 +31,7 @@ def _readme_example() -> str:
 @pytest.fixture
 def registry_restored():  # noqa: ANN201 - a level registered by a test is gone after it
     ids, tasks = list(rl.ENV_IDS), dict(TASKS)
+    levels, names = dict(rl.registry._LEVELS), dict(rl.registry.LEVEL_NAMES)
     yield
     for env_id in set(rl.ENV_IDS) - set(ids):
         gym.registry.pop(env_id, None)
@@ -38,6 +39,9 @@ def registry_restored():  # noqa: ANN201 - a level registered by a test is gone 
     rl.ENV_IDS[:] = ids
     TASKS.clear()
     TASKS.update(tasks)
+    for table, kept in ((rl.registry._LEVELS, levels), (rl.registry.LEVEL_NAMES, names)):
+        table.clear()
+        table.update(kept)
 
 
 @pytest.mark.usefixtures("registry_restored")
@@ -54,6 +58,8 @@ def test_the_readme_adds_a_level_in_one_class_and_one_line() -> None:
         xs = {round(float(env.reset(seed=s)[0][PAPER_LAYOUT.bucket][0]), 4) for s in range(5)}
         assert len(xs) > 1 and min(xs) >= 0.97  # the bucket moves away from the table, per episode
         assert env.unwrapped.task.name in TASKS
+        assert rl.registry.level_prefix("far") == "BucketStrikeFar"  # its short name, declared in its record
+        assert rl.registry.scripted_for("far_bucket") == (rl.registry.AimStriker, None)
     finally:
         env.close()
 

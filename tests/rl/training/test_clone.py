@@ -52,7 +52,7 @@ def test_the_cloned_policy_acts_as_the_striker_and_is_the_runs_step_0(tmp_path: 
     of episodes it was not fitted on; it is the checkpoint at step 0, and config.json says what
     the warm start cost."""
     from rl.policies.aim_striker import LandingModel
-    from rl.policies.baselines import scripted_for
+    from rl.registry import scripted_for
     from rl.spec import resolve_spec
     from rl.vec.factory import make_vec_env
 

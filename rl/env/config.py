@@ -13,7 +13,7 @@ from typing import Any, Literal
 from armstrike import UserError
 from sim.robot import RobotConfig
 
-__all__ = ["EnvConfig", "RewardConfig", "RolloutConfig", "Shaping", "env_config_from_dict"]
+__all__ = ["EnvConfig", "RewardConfig", "RolloutConfig", "Shaping", "env_config_from_dict", "mend_retired"]
 
 log = logging.getLogger(__name__)
 
@@ -115,6 +115,24 @@ _ROBOT_KEYS = ("action_scale_m", "phi_rad", "workspace_min_xyz", "workspace_max_
 and the look randomisation is one preset or file (``appearance``)."""
 
 
+RETIRED_VALUES: dict[str, dict[Any, Any]] = {"shaping": {"aim": "line"}, "appearance": {"jitter": None}}
+"""Values older run configs hold that this version names otherwise, wherever the setting sits
+(a run's arguments, its env config, its reward): "aim" names the level now, so the shaping is
+"line"; the retired "jitter" looks are the detector's own (None)."""
+
+
+def mend_retired(d: dict[str, Any]) -> dict[str, Any]:
+    """``d`` (a config section) with its :data:`RETIRED_VALUES` renamed, each with a warning; the
+    one migration of old values that run configs, env configs and rewards share."""
+    out = dict(d)
+    for key, renamed in RETIRED_VALUES.items():
+        value = out.get(key)
+        if isinstance(value, str) and value in renamed:
+            log.warning("run config: %s %r is retired: reading it as %r", key, value, renamed[value])
+            out[key] = renamed[value]
+    return out
+
+
 def env_config_from_dict(d: dict[str, Any]) -> EnvConfig:
     """Rebuild an :class:`EnvConfig` from ``dataclasses.asdict`` output (as stored in config.json).
 
@@ -126,16 +144,11 @@ def env_config_from_dict(d: dict[str, Any]) -> EnvConfig:
     Raises:
         UserError: a field this version does not know.
     """
-    fields = dict(d)
+    fields = mend_retired(d)
     for key, default in _RETIRED.items():
         if key in fields and fields.pop(key) not in (default, None):
             log.warning("run config: %s is no longer an env setting; ignored", key)
-    if fields.get("appearance") == "jitter":
-        log.warning("run config: appearance 'jitter' is retired: using the detector's own looks")
-        fields["appearance"] = None
-    reward = dict(fields.get("reward", {}))
-    if reward.get("shaping") == "aim":  # renamed: "aim" names the level now
-        fields["reward"] = reward | {"shaping": "line"}
+    fields["reward"] = mend_retired(fields.get("reward", {}))
     robot = dict(fields.pop("robot", {}))
     robot |= {k: fields.pop(k) for k in _ROBOT_KEYS if k in fields}
     for key in ("workspace_min_xyz", "workspace_max_xyz"):

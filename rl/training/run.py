@@ -1,4 +1,6 @@
-"""A run folder of ``rl train``, read back: its ``config.json`` and its learning curve."""
+"""A run folder of ``rl train``: :class:`RunFolder` owns its ``config.json`` (one schema, read
+with one migration, written at the run's start, at each checkpoint and at its end); and its
+learning curve, read back."""
 
 from __future__ import annotations
 
@@ -8,11 +10,46 @@ from typing import Any
 
 import numpy as np
 
-from armstrike import UserError, read_json
+from armstrike import UserError, read_json, write_json
+from rl.env.config import mend_retired
 from rl.perception.config import EstimateNoise, recorded_perception
 from rl.training.config import OffPolicyConfig, PPOConfig, TrainArgs
 
-__all__ = ["curve_to", "learning_curve", "load_run_config", "run_folder", "train_args_from_json"]
+__all__ = ["RunFolder", "curve_to", "learning_curve", "load_run_config", "run_folder", "train_args_from_json"]
+
+
+class RunFolder:
+    """The ``config.json`` of a run folder ``path``, written by one owner.
+
+    Its schema: what the run resolved at its start (``args``, ``env_id``, ``env_config``,
+    ``perception``, the looks, the seed, the runtimes and detectors' hashes, how it started
+    (``init_from``/``init_timesteps`` or ``warm_start``), the versions, the CPU and the commit),
+    then ``wall_time_s`` and ``timesteps`` as of the last write, and ``perception_steps`` at the
+    end. Each write replaces the file atomically; a run killed between two keeps the last.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        self.config_path = self.path / "config.json"
+        self._resolved: dict[str, Any] = {}
+
+    def read(self) -> dict[str, Any]:
+        """The file as a dict (:func:`load_run_config`: one error line if it is not a run's)."""
+        return load_run_config(self.path)
+
+    def start(self, resolved: dict[str, Any], wall_time_s: float | None = None, timesteps: int | None = None) -> None:
+        """Write what the run resolved; a resumed run also keeps its wall time and steps so far
+        (until this session's first checkpoint, a kill leaves the earlier ones)."""
+        self._resolved = dict(resolved)
+        past = {} if timesteps is None else {"wall_time_s": wall_time_s, "timesteps": int(timesteps)}
+        self._write(self._resolved | past)
+
+    def checkpoint(self, wall_time_s: float, timesteps: int, **end: Any) -> None:
+        """Write the wall time and steps as of now (at a checkpoint; at the end, with ``end``'s entries)."""
+        self._write(self._resolved | {"wall_time_s": wall_time_s, "timesteps": int(timesteps)} | end)
+
+    def _write(self, d: dict[str, Any]) -> None:
+        write_json(self.config_path, d, indent=2, default=str, allow_nan=False)
 
 
 def run_folder(run: Path) -> Path:
@@ -58,11 +95,7 @@ def train_args_from_json(d: dict[str, Any], path: Path) -> TrainArgs:
         a["resume"], a["overwrite"] = None, False
         if a.get("init_from") is not None:
             a["init_from"] = Path(a["init_from"])
-        if a.get("shaping") == "aim":  # renamed: "aim" names the level now
-            a["shaping"] = "line"
-        if a.get("appearance") == "jitter":  # retired: the detector's own looks
-            a["appearance"] = None
-        return TrainArgs(**a)
+        return TrainArgs(**mend_retired(a))
     except UserError as exc:  # a value its __post_init__ refuses
         raise UserError(f"{path}: {exc}: mend it or start a new run") from exc
     except (TypeError, KeyError, AttributeError) as exc:

@@ -39,7 +39,6 @@ from armstrike import (
     output_lock,
     remove_temporaries,
     stderr_is_terminal,
-    write_json,
 )
 from rl.env.config import RewardConfig
 from rl.env.core import action_space
@@ -58,7 +57,7 @@ from rl.training.callbacks import (
 from rl.training.clone import warm_start
 from rl.training.config import DEFAULT_TIMESTEPS, TrainArgs
 from rl.training.resume import go_on
-from rl.training.run import load_run_config
+from rl.training.run import RunFolder, load_run_config
 from rl.training.start import Fresh, InitFrom, Resume, resolve_start
 from rl.vec.curve import VecActionCurve
 from rl.vec.factory import make_vec_env
@@ -197,14 +196,13 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
         }
         # Until this session's steps are done, config.json keeps what the run had done before
         # (a run killed now still records its earlier wall time and steps).
-        past = {"wall_time_s": prev_wall_s, "timesteps": int(model.num_timesteps)} if resume is not None else {}
-        write_json(out / "config.json", resolved | past, indent=2, default=str, allow_nan=False)
+        folder = RunFolder(out)
+        folder.start(resolved, *((prev_wall_s, model.num_timesteps) if resume is not None else ()))
         remaining = args.total_timesteps - model.num_timesteps
         t0 = time.perf_counter()
 
         def to_checkpoint(steps: int) -> None:  # a run killed later keeps the time it took to its last one
-            write_json(out / "config.json", resolved | {"wall_time_s": prev_wall_s + time.perf_counter() - t0,
-                                                        "timesteps": steps}, indent=2, default=str, allow_nan=False)
+            folder.checkpoint(prev_wall_s + time.perf_counter() - t0, steps)
 
         callbacks: list[Any] = []
         try:
@@ -225,8 +223,7 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
                         replay_buffer_for(out / "model.zip", args.algo, model.num_timesteps))
         seen = None if not spec.perception.perceives else next(  # an oracle env's info also names "detected"
             (cb.perception for cb in callbacks if isinstance(cb, EpisodeLog) and cb.perception["steps"]), None)
-        write_json(out / "config.json", resolved | {"wall_time_s": prev_wall_s + wall, "timesteps": model.num_timesteps}
-                   | ({"perception_steps": seen} if seen else {}), indent=2, default=str, allow_nan=False)
+        folder.checkpoint(prev_wall_s + wall, model.num_timesteps, **({"perception_steps": seen} if seen else {}))
         done = model.num_timesteps - (args.total_timesteps - remaining)
         shares = (f", {100 * seen['windowed'] / seen['steps']:.0f} % of them windowed and "
                   f"{100 * seen['full_frames'] / seen['steps']:.0f} % full frames" if seen else "")

@@ -25,7 +25,12 @@ import numpy as np
 import torch
 
 from armstrike import UserError, atomic_write, commit, cpu_model, write_json
+from vision.autotune import time_in_turns
+from vision.checkpoint import read_detector_config, resolve_checkpoint
 from vision.config import ParetoArgs
+from vision.data import read_dataset
+from vision.detector import Detector
+from vision.quantize import compare_runtimes
 from vision.runtime import candidates
 
 __all__ = ["DOC_BEGIN", "DOC_END", "front", "pareto", "table", "write_into_doc"]
@@ -52,8 +57,6 @@ def front(rows: list[dict[str, Any]]) -> list[bool]:
 
 
 def _dataset_for(frame_px: int, data: tuple[Path, ...], checkpoint: Path) -> Path:
-    from vision.data import read_dataset
-
     for d in data:
         if read_dataset(d).resolution == frame_px:
             return d
@@ -68,8 +71,6 @@ def _network(cfg: dict[str, Any]) -> str:
 
 def _plan(checkpoint: Path, args: ParetoArgs) -> tuple[Path, dict[str, Any], Path]:
     """``checkpoint``'s folder, its ``detector.json`` and the held-out dataset of its frame size."""
-    from vision.checkpoint import read_detector_config, resolve_checkpoint
-
     folder = resolve_checkpoint(checkpoint)
     cfg = read_detector_config(folder)
     return folder, cfg, _dataset_for(int(cfg["camera"]["width"]), args.data, checkpoint)
@@ -77,10 +78,6 @@ def _plan(checkpoint: Path, args: ParetoArgs) -> tuple[Path, dict[str, Any], Pat
 
 def _measure(checkpoint: Path, folder: Path, cfg: dict[str, Any], data: Path, args: ParetoArgs) -> list[dict[str, Any]]:
     """One row per runtime that can run ``checkpoint`` here."""
-    from vision.autotune import time_in_turns
-    from vision.detector import Detector
-    from vision.quantize import compare_runtimes
-
     px = int(cfg["camera"]["width"])
     names, _ = candidates(folder)
     accuracy = compare_runtimes(folder, data, tuple(names), args.max_frames, threads=1, time_batch=0)  # timed below

@@ -21,7 +21,7 @@ import pytest
 from armstrike import UserError, atomic_path, write_json
 from rl.cli import main
 from rl.training import callbacks
-from rl.training import train as train_module
+from rl.training import run as run_module
 from rl.training.config import TrainArgs
 from rl.vec import factory
 from rl.vec.factory import check_n_envs
@@ -351,7 +351,7 @@ def _fill_the_disk(what: str, monkeypatch: pytest.MonkeyPatch) -> None:
                     raise full()
             write_json(path, *args, **kwargs)
 
-        monkeypatch.setattr(train_module, "write_json", config)
+        monkeypatch.setattr(run_module, "write_json", config)  # RunFolder writes config.json
 
 
 @pytest.mark.parametrize("what, fragment", FULL_DISK, ids=[w for w, _ in FULL_DISK])

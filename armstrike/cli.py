@@ -40,13 +40,25 @@ def read_json(path: str | os.PathLike[str], missing_hint: str = "", invalid_hint
         raise UserError(f"{path}: not valid JSON ({exc})" + (f": {invalid_hint}" if invalid_hint else "")) from exc
 
 
+_RENAMED: dict[str, str] = {}
+"""Each earlier flag a :func:`renamed` field still takes, and the flag it is now."""
+
+
 def renamed(name: str, *was: str) -> Any:
     """A field's command-line name (``"looks"``: ``--looks``), its earlier flags (``"--appearance"``)
-    still accepted: ``field: Annotated[str, renamed("looks", "--appearance")]``. Evaluated when
-    the command line is parsed (tyro is imported then, not with the config)."""
+    still accepted, with a warning: ``field: Annotated[str, renamed("looks", "--appearance")]``.
+    Evaluated when the command line is parsed (tyro is imported then, not with the config)."""
     import tyro
 
+    _RENAMED.update({old: f"--{name}" for old in was})
     return tyro.conf.arg(name=name, aliases=was)
+
+
+def _warn_renamed(args: Sequence[str]) -> None:
+    """One warning for each earlier flag in ``args`` (known once the command line was parsed)."""
+    for old in dict.fromkeys(a.split("=", 1)[0] for a in args if a.startswith("--")):
+        if old in _RENAMED:
+            logging.getLogger("armstrike").warning("%s is now %s (the earlier name still works)", old, _RENAMED[old])
 
 
 def run_cli(
@@ -83,6 +95,8 @@ def run_cli(
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     args = list(argv) if argv is not None else sys.argv[1:]
     if args and args[0] in (aliases or {}):
+        logging.getLogger("armstrike").warning("%s is now %s (the earlier name still works)", args[0],
+                                               aliases[args[0]])  # type: ignore[index]
         args[0] = aliases[args[0]]  # type: ignore[index]
     try:
         chosen = args[0] if args and args[0] in (defaults or {}) else None
@@ -102,6 +116,7 @@ def run_cli(
     except UserError as exc:  # a value refused by its config's __post_init__, which tyro ran
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    _warn_renamed(args)
     handler = next(fn for cls, fn in commands.values() if isinstance(config, cls))
     try:
         status = handler(config)

@@ -30,6 +30,21 @@ def test_the_earlier_flag_names_the_same_option(main, new: list[str], old: list[
     assert new[1] in text and old[1] in text  # listed together, the new word first in the docs
 
 
+def test_an_earlier_subcommand_name_warns(caplog: pytest.LogCaptureFixture, capsys: pytest.CaptureFixture[str]) -> None:
+    with caplog.at_level("WARNING", logger="armstrike"):
+        assert rl_main(["bench", "--help"]) == 0
+    assert [r.getMessage() for r in caplog.records] == ["bench is now benchmark (the earlier name still works)"]
+    capsys.readouterr()
+
+
+def test_an_earlier_flag_on_a_run_warns(tmp_path, caplog: pytest.LogCaptureFixture) -> None:  # noqa: ANN001
+    with caplog.at_level("WARNING", logger="armstrike"):
+        assert rl_main(["scenes", "--level", "aim", "--appearance", "none", "--detector", "colour", "--seeds", "5",
+                        "--gates", "0.05", "--out", str(tmp_path / "s"), "--no-progress"]) == 0
+    assert [r.getMessage() for r in caplog.records if "is now" in r.getMessage()] == [
+        "--appearance is now --looks (the earlier name still works)"]
+
+
 @pytest.mark.parametrize("main, old, new", [(rl_main, "bench", "benchmark"), (datagen_main, "bench", "benchmark"),
                                             (sim_main, "bench-render", "render-benchmark")])
 def test_an_earlier_subcommand_name_runs_the_renamed_one(main, old: str, new: str,  # noqa: ANN001

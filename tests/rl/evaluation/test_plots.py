@@ -16,6 +16,7 @@ from rl.evaluation.plots import (
     write_gif,
 )
 from sim import SceneConfig, World, render
+from tests.pictures import assert_picture
 from tests.rl.conftest import colour_detector
 
 
@@ -23,7 +24,7 @@ def test_success_plot_handles_zero_and_full_success(tmp_path: Path) -> None:
     rows = [{"y_m": 0.005, "success_rate": 0.0, "ci_low": 0.0, "ci_high": 0.3},
             {"y_m": 0.1, "success_rate": 1.0, "ci_low": 0.7, "ci_high": 1.0}]
     plot_success_vs_y({"a": rows}, tmp_path / "f.png")
-    assert (tmp_path / "f.png").stat().st_size > 0
+    assert_picture(tmp_path / "f.png")
     assert [p.name for p in tmp_path.iterdir()] == ["f.png"]
 
 
@@ -32,7 +33,7 @@ def test_training_plot_reads_episodes_csv(tmp_path: Path) -> None:
     csv.write_text("timestep,reward,success,length\n" + "".join(
         f"{i * 20},{-5 + i / 30:.3f},{int(i > 150)},20\n" for i in range(250)))
     plot_training(csv, tmp_path / "fig8.png")
-    assert (tmp_path / "fig8.png").stat().st_size > 0
+    assert_picture(tmp_path / "fig8.png")
 
 
 def test_trajectories_gif_and_detection_overlay(tmp_path: Path) -> None:
@@ -46,7 +47,7 @@ def test_trajectories_gif_and_detection_overlay(tmp_path: Path) -> None:
     assert drawn.shape == rgb.shape and not np.array_equal(drawn, rgb)
     assert np.array_equal(draw_detection(rgb, None), rgb)
     write_gif([rgb, drawn], tmp_path / "r.gif")
-    assert (tmp_path / "r.gif").stat().st_size > 0
+    assert_picture(tmp_path / "r.gif")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.gif", "t.png"]
 
 

@@ -12,6 +12,7 @@ from rl.cli import main
 from rl.policies import save_policy
 from rl.training import callbacks
 from rl.training.run import learning_curve
+from tests.pictures import assert_picture
 
 TINY_PPO = ["--ppo.n-steps", "64", "--ppo.batch-size", "64", "--ppo.n-epochs", "2", "--ppo.net-arch", "16", "16"]
 
@@ -64,9 +65,8 @@ def test_train_resume_and_evaluate_write_a_self_describing_run(tmp_path: Path) -
     row = metrics["results"]["striker (oracle)"][0]
     assert row["episodes"] == 3 and row["success_rate"] == 1.0 and 0 < row["ci_low"] < 1
     assert len(metrics["gap_points"]) == 2
-    for name in ("report.md", "fig8_training.png", "fig9_success_vs_y.png",
-                 "fig10_11_trajectories.png", "rollout.gif"):
-        assert (out / name).stat().st_size > 0, name
+    for name in ("fig8_training.png", "fig9_success_vs_y.png", "fig10_11_trajectories.png", "rollout.gif"):
+        assert_picture(out / name)
     assert "striker (oracle)" in (out / "report.md").read_text()
 
 

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from armstrike import UserError
+from tests.pictures import assert_picture
 from vision.cli import main
 from vision.sequences import read_episode_frames, read_sequences
 from vision.tracking.episode import EpisodeTrack
@@ -62,9 +63,9 @@ def test_an_unfinished_or_truncated_render_is_refused(tiny_sequences: Path, tmp_
 
 
 def _check_report(out: Path, episodes: int, gallery: bool = True) -> dict:
-    for name in ("report.md", "metrics.json", "episodes.jsonl", "frames.jsonl", "trajectories.png",
-                 "error_vs_time.png") + (("worst.png",) if gallery else ()):
-        assert (out / name).stat().st_size > 0, name
+    for name in ("trajectories.png", "error_vs_time.png") + (("worst.png",) if gallery else ()):
+        assert_picture(out / name)
+    assert len((out / "episodes.jsonl").read_text().splitlines()) == episodes
     m = json.loads((out / "metrics.json").read_text())
     assert m["episodes"] == episodes
     assert sum(sum(row.values()) for row in m["outcome"]["confusion_true_by_judged"].values()) == episodes

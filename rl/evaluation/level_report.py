@@ -230,6 +230,9 @@ def _plots(metrics: dict[str, Any], out: Path) -> None:
         groups = {g: [metrics["learning"][n] for n in names] for g, names in metrics.get("learning_groups", {}).items()}
         plot_recipe_curves(groups, out / "learning_mean.png", target=metrics["args"].get("target_success"),
                            budget_steps=metrics["args"].get("step_budget"))
+        if any(c.get("eval_reward") for c in metrics["learning"].values()):
+            plot_recipe_curves(groups, out / "learning_reward.png", budget_steps=metrics["args"].get("step_budget"),
+                               key="eval_reward")
     tol = metrics.get("tolerance")
     if not tol:
         return

@@ -143,15 +143,19 @@ def report_text(m: dict[str, Any]) -> str:
     if learning:
         lines += ["", "## The learners through training (`learning.png`; per learner, mean and spread: "
                   "`learning_mean.png`)", "",
-                  "| run | env steps logged | training success, last 200k steps | evaluations, last 4 |",
-                  "| --- | --- | --- | --- |"]
+                  "| run | env steps logged | training success, last 200k steps | evaluations, last 4 | "
+                  "their mean reward |",
+                  "| --- | --- | --- | --- | --- |"]
         for name, c in learning.items():
             steps = np.asarray(c["steps"])
             last = np.asarray(c["train_success"])[steps >= steps.max() - 200_000]
             evals = ", ".join(f"{100 * e:.0f}%" for e in c["eval_success"][-4:]) or "-"
-            lines.append(f"| {name} | {c['last_step']:,} | {100 * last.mean():.1f}% | {evals} |")
+            rewards = ", ".join(f"{r:.1f}" for r in (c.get("eval_reward") or [])[-4:]) or "-"
+            lines.append(f"| {name} | {c['last_step']:,} | {100 * last.mean():.1f}% | {evals} | {rewards} |")
+    rewards_drawn = any(c.get("eval_reward") for c in learning.values())
     figures = ["`success_vs_y.png`"] + (["`tolerance.png`"] if m.get("tolerance") else []) + (
-        ["`learning.png`", "`learning_mean.png`"] if learning else [])
+        ["`learning.png`", "`learning_mean.png`"] if learning else []) + (
+        ["`learning_reward.png`"] if rewards_drawn else [])
     lines += ["", "Figures: " + ", ".join(figures) + ".", ""]
     return "\n".join(lines)
 

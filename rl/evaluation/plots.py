@@ -132,24 +132,27 @@ def plot_learning_curves(curves: Mapping[str, Mapping[str, Sequence[float]]], pa
 
 
 def plot_recipe_curves(groups: Mapping[str, Sequence[Mapping[str, Sequence[float]]]], path: Path,
-                       target: float | None = None, budget_steps: float | None = None) -> None:
+                       target: float | None = None, budget_steps: float | None = None,
+                       key: str = "eval_success") -> None:
     """Each recipe's (or learner's) deterministic evaluations through training: the mean over its
     seeds as a line, their min-max as a band, on the steps every seed reached; ``target`` and
     ``budget_steps`` drawn, and where each fine-tuning began (a curve's ``starts``).
 
     Args:
         groups: label -> the seeds' curves (:func:`rl.training.run.learning_curve`).
+        key: what is drawn: ``"eval_success"``, or ``"eval_reward"`` (the evaluations' mean
+            episode reward; curves without it are left out).
     """
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(8, 3.8))
     for k, (label, curves) in enumerate(groups.items()):
-        curves = [c for c in curves if c.get("eval_steps")]
+        curves = [c for c in curves if c.get("eval_steps") and len(c.get(key) or []) == len(c["eval_steps"])]
         if not curves:
             continue
         end = min(max(c["eval_steps"]) for c in curves)
         grid = np.unique(np.concatenate([np.asarray(c["eval_steps"], float) for c in curves]))
         grid = grid[grid <= end]
-        ys = np.array([np.interp(grid, c["eval_steps"], c["eval_success"]) for c in curves])
+        ys = np.array([np.interp(grid, c["eval_steps"], c[key]) for c in curves])
         ax.plot(grid / 1e6, ys.mean(axis=0), color=f"C{k}", lw=1.6, label=f"{label} ({len(curves)} seeds: mean)")
         if len(curves) > 1:
             ax.fill_between(grid / 1e6, ys.min(axis=0), ys.max(axis=0), color=f"C{k}", alpha=0.2,
@@ -158,12 +161,17 @@ def plot_recipe_curves(groups: Mapping[str, Sequence[Mapping[str, Sequence[float
         for j, step in enumerate(starts):
             ax.axvline(step / 1e6, color=f"C{k}", ls="-.", lw=1,
                        label=f"{label}: fine-tuning from here" if j == 0 else None)
-    if target is not None:
+    reward = key == "eval_reward"
+    if target is not None and not reward:
         ax.axhline(target, color="k", ls="--", lw=1, label=f"target {100 * target:.0f}%")
     if budget_steps is not None:
         ax.axvline(budget_steps / 1e6, color="k", ls=":", lw=1, label="step budget")
-    ax.set(xlabel="env steps (millions)", ylabel="success (evaluations)", ylim=(-0.02, 1.02),
-           title="success through training, mean and spread over seeds")
+    if reward:
+        ax.set(xlabel="env steps (millions)", ylabel="mean episode reward (evaluations)",
+               title="reward through training, mean and spread over seeds")
+    else:
+        ax.set(xlabel="env steps (millions)", ylabel="success (evaluations)", ylim=(-0.02, 1.02),
+               title="success through training, mean and spread over seeds")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
     fig.tight_layout()

@@ -142,6 +142,7 @@ def learning_curve(run: Path, bin_steps: int = 50_000) -> dict[str, Any]:
             if "successes" in ev.files:
                 curve["eval_steps"] = [float(x) for x in ev["timesteps"]]
                 curve["eval_success"] = [float(x) for x in ev["successes"].mean(axis=1)]
+                curve["eval_reward"] = [float(x) for x in ev["results"].mean(axis=1)]
     cfg = read_json(Path(run) / "config.json") if (Path(run) / "config.json").is_file() else {}
     start, parent = (cfg.get("init_timesteps"), cfg.get("init_from")) if isinstance(cfg, dict) else (None, None)
     if not start:
@@ -153,9 +154,12 @@ def learning_curve(run: Path, bin_steps: int = 50_000) -> dict[str, Any]:
     if parent is not None and parent.is_dir() and parent.resolve() != Path(run).resolve():
         before = curve_to(learning_curve(parent, bin_steps), start)
     shifted = {k: [x + start for x in curve[k]] for k in ("steps", "eval_steps")}
+    rewards = (before.get("eval_reward", []) + curve["eval_reward"]  # where both parts have them (older: none)
+               if "eval_reward" in curve and len(before.get("eval_reward", [])) == len(before["eval_steps"]) else None)
     return {"steps": before["steps"] + shifted["steps"], "train_success": before["train_success"] + curve["train_success"],
             "eval_steps": before["eval_steps"] + shifted["eval_steps"],
             "eval_success": before["eval_success"] + curve["eval_success"],
+            **({"eval_reward": rewards} if rewards is not None else {}),
             "last_step": curve["last_step"] + start, "init_steps": start,
             "starts": [*before.get("starts", []), start]}
 
@@ -164,7 +168,9 @@ def curve_to(curve: dict[str, Any], last: float) -> dict[str, Any]:
     """A learning curve (:func:`learning_curve`'s) up to env step ``last``: its points, the
     fine-tunings' starts and its last step."""
     cut = dict(curve)
-    for steps, values in (("steps", "train_success"), ("eval_steps", "eval_success")):
+    for steps, values in (("steps", "train_success"), ("eval_steps", "eval_success"), ("eval_steps", "eval_reward")):
+        if values not in curve:
+            continue
         kept = [(x, y) for x, y in zip(curve.get(steps, []), curve.get(values, []), strict=True) if x <= last]
         cut[steps], cut[values] = [x for x, _ in kept], [y for _, y in kept]
     cut["starts"] = [x for x in curve.get("starts", []) if x <= last]

@@ -8,6 +8,7 @@ import pytest
 
 from rl.cli import main
 from rl.evaluation.level_text import _noise_words
+from tests.pictures import assert_picture
 from tests.rl.training.test_train import _train
 
 AIM = "BucketStrikeAim-Oracle-v0"
@@ -49,6 +50,8 @@ def test_the_level_report_holds_every_baseline_both_protocols_and_the_curves(tmp
     assert m["learners"] == ["ppo", "ppo (Fig. 9 training)"]
     assert "The learners through training" in text and (out / "learning.png").is_file()
     assert (out / "learning_mean.png").is_file()
+    assert_picture(out / "learning_reward.png")  # the evaluations' mean reward, beside their success
+    assert len(m["learning"]["ppo seed 0"]["eval_reward"]) == 2 and "`learning_reward.png`" in text
     assert "How the episodes failed" in text
     # --replot draws it all again from metrics.json, running no episodes
     for name in ("report.md", "learning_mean.png", "tolerance.png"):

@@ -12,6 +12,9 @@ os.environ.setdefault("NO_ALBUMENTATIONS_UPDATE", "1")
 # go to a folder of this session's, not the user's cache.
 os.environ["XDG_CACHE_HOME"] = tempfile.mkdtemp(prefix="armstrike-test-cache-")
 atexit.register(shutil.rmtree, os.environ["XDG_CACHE_HOME"], ignore_errors=True)  # CI shares the disk
+# SB3 makes a log folder (/tmp/SB3-DATE) for every model that learns without one: this session's, removed after
+os.environ["SB3_LOGDIR"] = tempfile.mkdtemp(prefix="armstrike-test-sb3-")
+atexit.register(shutil.rmtree, os.environ["SB3_LOGDIR"], ignore_errors=True)
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("MPLBACKEND", "Agg")
 

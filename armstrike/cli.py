@@ -54,11 +54,18 @@ def renamed(name: str, *was: str) -> Any:
     return tyro.conf.arg(name=name, aliases=was)
 
 
-def _warn_renamed(args: Sequence[str]) -> None:
-    """One warning for each earlier flag in ``args`` (known once the command line was parsed)."""
+def _warn_renamed(args: Sequence[str], config: Any) -> None:
+    """One warning for each earlier flag of ``config``'s command in ``args`` (another command may
+    still use the same word for something else: ``rl scan --model`` is its landing model)."""
+    import typing
+
+    earlier: dict[str, str] = {}
+    for hint in typing.get_type_hints(type(config), include_extras=True).values():
+        for meta in getattr(hint, "__metadata__", ()):
+            earlier |= {a: _RENAMED[a] for a in (getattr(meta, "aliases", None) or ()) if a in _RENAMED}
     for old in dict.fromkeys(a.split("=", 1)[0] for a in args if a.startswith("--")):
-        if old in _RENAMED:
-            logging.getLogger("armstrike").warning("%s is now %s (the earlier name still works)", old, _RENAMED[old])
+        if old in earlier:
+            logging.getLogger("armstrike").warning("%s is now %s (the earlier name still works)", old, earlier[old])
 
 
 def run_cli(
@@ -116,7 +123,7 @@ def run_cli(
     except UserError as exc:  # a value refused by its config's __post_init__, which tyro ran
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    _warn_renamed(args)
+    _warn_renamed(args, config)
     handler = next(fn for cls, fn in commands.values() if isinstance(config, cls))
     try:
         status = handler(config)

@@ -45,6 +45,12 @@ def test_an_earlier_flag_on_a_run_warns(tmp_path, caplog: pytest.LogCaptureFixtu
         "--appearance is now --looks (the earlier name still works)"]
 
 
+def test_a_word_another_command_still_uses_does_not_warn(tmp_path, caplog: pytest.LogCaptureFixture) -> None:  # noqa: ANN001
+    with caplog.at_level("WARNING", logger="armstrike"):  # rl scan's --model is its landing model, not a policy
+        assert rl_main(["scan", "--model", str(tmp_path / "none.json"), "--no-fit"]) == 2
+    assert not [r for r in caplog.records if "is now" in r.getMessage()]
+
+
 @pytest.mark.parametrize("main, old, new", [(rl_main, "bench", "benchmark"), (datagen_main, "bench", "benchmark"),
                                             (sim_main, "bench-render", "render-benchmark")])
 def test_an_earlier_subcommand_name_runs_the_renamed_one(main, old: str, new: str,  # noqa: ANN001

@@ -11,7 +11,7 @@ import os
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Annotated, Any, Union
+from typing import Annotated, Any, Union, get_type_hints
 
 __all__ = ["UserError", "renamed", "read_json", "run_cli"]
 
@@ -57,10 +57,8 @@ def renamed(name: str, *was: str) -> Any:
 def _warn_renamed(args: Sequence[str], config: Any) -> None:
     """One warning for each earlier flag of ``config``'s command in ``args`` (another command may
     still use the same word for something else: ``rl scan --model`` is its landing model)."""
-    import typing
-
     earlier: dict[str, str] = {}
-    for hint in typing.get_type_hints(type(config), include_extras=True).values():
+    for hint in get_type_hints(type(config), include_extras=True).values():
         for meta in getattr(hint, "__metadata__", ()):
             earlier |= {a: _RENAMED[a] for a in (getattr(meta, "aliases", None) or ()) if a in _RENAMED}
     for old in dict.fromkeys(a.split("=", 1)[0] for a in args if a.startswith("--")):

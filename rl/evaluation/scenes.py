@@ -85,7 +85,7 @@ class ScenesArgs(PerceptionArgs):
         object.__setattr__(self, "level", level_prefix(self.level))
         if self.detector is None:
             raise UserError("scenes needs --detector: a vision checkpoint folder (or \"colour\") to read the scenes with")
-        if self.jump_gate_m != JUMP_M:
+        if self.jump_gate_m != PerceptionArgs.jump_gate_m:
             raise UserError("--jump-gate-m: scenes plays each of --gates; give the gates there")
         if f"{self.level}-Detector-v0" not in ENV_IDS:
             raise UserError(f"--level {self.level}: no id {self.level}-Detector-v0 (known: "

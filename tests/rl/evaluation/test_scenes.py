@@ -29,6 +29,9 @@ def test_the_tracker_refuses_the_detectors_gate() -> None:
     with pytest.raises(UserError, match="tracker mode gates"):
         make_env(resolve_spec("BucketStrikeAim-Tracker-v0", "colour", jump_gate_m=0.0))
     assert resolve_spec("BucketStrikeAim-Detector-v0", "colour").perception.jump_gate_m == JUMP_M
+    from rl.perception.options import PerceptionArgs
+
+    assert PerceptionArgs().jump_gate_m == JUMP_M  # the option's default is the filter's
 
 
 def test_scenes_plays_named_and_scanned_resets_per_gate(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -3,8 +3,9 @@
 #   make test   the test suite
 #   make check  the quick tier for the edit-test loop: lint, the import rules and the tests not marked slow
 #   make docs   remake docs/cli.md from the CLIs' --help
-# Both create .venv and install the package (editable, with the dev extra)
-# when it is missing or pyproject.toml changed; nothing is reinstalled otherwise.
+# Both create .venv and install the package (editable, with the dev extra; with uv where it can
+# be had, else pip: armstrike/install.py) when it is missing or pyproject.toml changed; nothing
+# is reinstalled otherwise.
 
 SHELL := bash
 .SHELLFLAGS := -eu -o pipefail -c
@@ -25,11 +26,10 @@ venv: $(STAMP)
 
 $(STAMP): pyproject.toml
 	@command -v $(PYTHON) >/dev/null || { echo "error: $(PYTHON) not found: install Python 3.11 or run 'make PYTHON=python3 ...'"; exit 2; }
-	@echo "setting up $(VENV) (first run: a few minutes)"
+	@echo "setting up $(VENV) (first run: about a minute with uv, 11 with pip)"
 	@test -x $(PY) || { free_kib=$$(df -Pk . | awk 'NR==2 {print $$4}'); test "$$free_kib" -ge $(VENV_KIB) || { echo "error: $$((free_kib / 1048576)) GiB free in $$(pwd), and creating $(VENV) needs about 10 GiB: free some space (old clones, runs/) and rerun make"; exit 2; }; }
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	@$(PY) -m pip install -q --disable-pip-version-check --upgrade pip setuptools wheel 2>&1 | { grep -v "neither a file nor a directory" || true; }
-	@$(PY) -m pip install -q --disable-pip-version-check -e ".[dev]" 2>&1 | { grep -v -e "neither a file nor a directory" -e "BuildBackendWarning" || true; }
+	@$(PYTHON) -I armstrike/install.py $(VENV) ".[dev]"
 	@touch $(STAMP)
 
 demo: $(STAMP)

@@ -21,13 +21,21 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
 
-from armstrike import atomic_files, atomic_path, atomic_write, disk_full_error, is_disk_full
+from armstrike import (
+    atomic_files,
+    atomic_path,
+    atomic_write,
+    disk_full_error,
+    is_disk_full,
+    stderr_is_terminal,
+)
 from armstrike.progress import LOG_INTERVAL_S
 from rl.policies.format import policy_files, save_policy
+from rl.training.config import TrainArgs
 from rl.training.run import run_folder
 
 __all__ = ["Checkpoint", "Curriculum", "EpisodeLog", "KeptEval", "SaveBest", "TrialReport", "replay_buffer_for",
-           "save_checkpoint"]
+           "run_callbacks", "save_checkpoint"]
 
 
 class EpisodeLog(BaseCallback):
@@ -307,3 +315,24 @@ class TrialReport(BaseCallback):
             self.pruned = True
             return False
         return True
+
+
+def run_callbacks(args: TrainArgs, out: Path, venv: Any, eval_env: Any, timesteps: int, after_eval: Any = None,
+                  on_checkpoint: Any = None) -> list[Any]:
+    """A run's callbacks: the curriculum (primed at ``timesteps``, the model's steps so far),
+    episodes.csv, checkpoints and evaluations (kept across a resume). ``after_eval``: SB3's
+    ``callback_after_eval``, e.g. a tuning trial's pruning; ``on_checkpoint(steps)``: after each
+    checkpoint."""
+    n = args.n_envs
+    curriculum = [Curriculum(args.curriculum_start, args.curriculum_steps)] if args.curriculum_steps else []
+    for cb in curriculum:
+        cb.prime(venv, timesteps)
+    return [
+        *curriculum,
+        EpisodeLog(out / "episodes.csv", progress_lines=args.progress and not stderr_is_terminal()),
+        Checkpoint(max(args.checkpoint_freq // n, 1), str(out / "checkpoints"), name_prefix=args.algo,
+                   action_power=args.action_power, on_save=on_checkpoint),
+        KeptEval(eval_env, n_eval_episodes=args.eval_episodes, eval_freq=max(args.eval_freq // n, 1),
+                 log_path=str(out), deterministic=True, verbose=0,
+                 callback_on_new_best=SaveBest(out / "best_model.zip", args.action_power), callback_after_eval=after_eval),
+    ]

@@ -1,21 +1,77 @@
-"""A run folder of ``rl train``: :class:`RunFolder` owns its ``config.json`` (one schema, read
-with one migration, written at the run's start, at each checkpoint and at its end); and its
-learning curve, read back."""
+"""A run folder of ``rl train``: :func:`check_out` (may a new run go there), :class:`RunFolder`,
+which opens it for one process and owns its ``config.json`` (one schema, :func:`run_config`,
+read with one migration, written at the run's start, at each checkpoint and at its end); and
+its learning curve, read back."""
 
 from __future__ import annotations
 
 import csv
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from armstrike import UserError, read_json, write_json
+from armstrike import (
+    UserError,
+    check_new_run,
+    clear_run,
+    cpu_model,
+    disk_full_is_one_line,
+    output_lock,
+    read_json,
+    remove_temporaries,
+    write_json,
+)
 from rl.env.config import mend_retired
 from rl.perception.config import EstimateNoise, recorded_perception
+from rl.spec import RunSpec, detector_weights
 from rl.training.config import OffPolicyConfig, PPOConfig, TrainArgs
+from rl.training.resume import go_on
 
-__all__ = ["RunFolder", "curve_to", "learning_curve", "load_run_config", "run_folder", "train_args_from_json"]
+__all__ = ["RunFolder", "check_out", "curve_to", "learning_curve", "load_run_config", "run_config", "run_folder",
+           "train_args_from_json"]
+
+
+def _is_run(folder: Path) -> bool:
+    """Whether ``folder`` holds a run of ``rl train`` (a ``config.json`` that reads as one)."""
+    try:
+        load_run_config(folder)
+    except UserError:
+        return False
+    return True
+
+
+def check_out(args: TrainArgs) -> bool:
+    """Whether a new run may go into ``--out`` (else one error line) and an earlier run there is
+    to be deleted first (``--overwrite``); none of the files the run reads may lie inside it then."""
+    inputs = [("--init-from", args.init_from), ("--noise-from", args.noise_from), ("--detector", args.detector),
+              ("--native-detector", args.native_detector), ("--window-detector", args.window_detector),
+              ("--looks", args.appearance)]
+    return check_new_run(args.out, "rl train", _is_run, overwrite=args.overwrite, inputs=inputs)
+
+
+def run_config(args: TrainArgs, spec: RunSpec, started: dict[str, Any], versions: dict[str, str],
+               code: str) -> dict[str, Any]:
+    """What a run resolved at its start, as its ``config.json`` records it (:class:`RunFolder`'s
+    schema); ``started``: how it started (``init_from``/``init_timesteps`` or ``warm_start``)."""
+    detector = spec.detector
+    return {
+        "args": asdict(args),
+        "env_id": args.env,
+        "env_config": asdict(spec.config),
+        "perception": asdict(spec.perception),
+        **({"looks": {"from": spec.looks_from, "config": asdict(spec.looks)}} if spec.looks is not None else {}),
+        "seed": args.seed,
+        **({"runtimes": {"detector": detector.backend, "native": detector.native_backend},
+            "detectors": detector_weights(spec)} if detector is not None and detector.is_checkpoint else {}),
+        **started,
+        "versions": versions,
+        "cpu": cpu_model(),
+        "commit": code,
+    }
 
 
 class RunFolder:
@@ -32,6 +88,24 @@ class RunFolder:
         self.path = Path(path)
         self.config_path = self.path / "config.json"
         self._resolved: dict[str, Any] = {}
+
+    @classmethod
+    @contextmanager
+    def open(cls, args: TrainArgs, new: bool) -> Iterator[RunFolder]:
+        """``--out``, made and held by this process for the run (one writer at a time; a full
+        disk is one error line saying how to go on). A ``new`` run (not a resume) checks the
+        folder again, now that it is this process's, and clears an earlier run there
+        (``--overwrite``); a killed run's temporary files are removed."""
+        out = args.out
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise UserError(f"cannot create run folder {out}: {exc.strerror}") from exc
+        with output_lock(out), disk_full_is_one_line(out, lambda: go_on(out, args.algo)):
+            if new and check_out(args):
+                clear_run(out)
+            remove_temporaries(out)
+            yield cls(out)
 
     def read(self) -> dict[str, Any]:
         """The file as a dict (:func:`load_run_config`: one error line if it is not a run's)."""

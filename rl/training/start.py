@@ -3,10 +3,11 @@
 
 :data:`LEARNERS` holds each algorithm's SB3 class and the one place its keyword arguments are
 written from the run's options. :func:`resolve_start` turns ``--resume`` / ``--init-from`` into
-a start and checks it before the run folder exists; the start then builds the model over the
-run's vector env (:meth:`Fresh.build` and the others) and says how many steps its policy had
-before the run (``--init-from``'s chain). :class:`Resume` also owns what a resume carries:
-the replay buffer, the VecNormalize statistics and the TensorBoard events cut back to its step.
+a start and checks it (and ``--out``) before the run folder exists; the start then builds the
+model over the run's vector env (:meth:`Fresh.build` and the others: a :class:`Built`), with
+what ``config.json`` records of how it started (``--init-from``'s chain and its steps, or the
+warm start's report). :class:`Resume` also owns what a resume carries: the replay buffer, the
+VecNormalize statistics and the TensorBoard events cut back to its step.
 """
 
 from __future__ import annotations
@@ -27,12 +28,14 @@ from rl.policies.format import (
     restore_normalization,
     restore_optimizer,
 )
+from rl.spec import RunSpec
 from rl.training.callbacks import replay_buffer_for
-from rl.training.config import TrainArgs
+from rl.training.clone import warm_start
+from rl.training.config import DEFAULT_TIMESTEPS, TrainArgs
 from rl.training.resume import latest_checkpoint
-from rl.training.run import load_run_config, train_args_from_json
+from rl.training.run import check_out, load_run_config, train_args_from_json
 
-__all__ = ["LEARNERS", "Fresh", "InitFrom", "Learner", "Resume", "Start", "resolve_start", "restore_stats"]
+__all__ = ["LEARNERS", "Built", "Fresh", "InitFrom", "Learner", "Resume", "Start", "resolve_start", "restore_stats"]
 
 log = logging.getLogger(__name__)
 
@@ -147,12 +150,25 @@ def restore_stats(venv: Any, saved: Saved | None, where: str) -> None:
 
 
 @dataclass(frozen=True)
+class Built:
+    """What a start built: the model, the options the run goes on with, and what ``config.json``
+    records of how it started (``init_from`` and ``init_timesteps``, or ``warm_start``)."""
+
+    model: Any
+    args: TrainArgs
+    started: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
 class Fresh:
     """A new policy (``--warm-start striker`` clones the striker into it: :mod:`rl.training.clone`)."""
 
-    def build(self, args: TrainArgs, venv: Any, out: Path) -> tuple[Any, int]:
-        """The model, and the steps its policy had before the run (0)."""
-        return LEARNERS[args.algo].new(args, venv, out), 0
+    def build(self, args: TrainArgs, venv: Any, out: Path, spec: RunSpec) -> Built:
+        """The model, the striker cloned into it where ``--warm-start`` asks."""
+        model = LEARNERS[args.algo].new(args, venv, out)
+        if args.warm_start == "none":
+            return Built(model, args)
+        return Built(model, args, {"warm_start": warm_start(args, model, venv, spec, out)})
 
 
 @dataclass(frozen=True)
@@ -167,9 +183,9 @@ class Resume:
     wall_time_s: float = 0.0
     """The run's wall time so far."""
 
-    def build(self, args: TrainArgs, venv: Any, out: Path) -> tuple[Any, int]:
+    def build(self, args: TrainArgs, venv: Any, out: Path, spec: RunSpec) -> Built:
         """The checkpoint's model over ``venv``, its replay buffer and statistics restored, the
-        TensorBoard events cut back to its step; 0 steps before (they are the model's own)."""
+        TensorBoard events cut back to its step; how the run had started, carried."""
         try:
             # its events into this folder's tb/ (the zip names the one it was trained in, maybe moved since)
             model = LEARNERS[args.algo].cls().load(self.checkpoint, env=venv, device="cpu",
@@ -181,7 +197,7 @@ class Resume:
         if args.algo != "ppo":
             _load_buffer(model, replay_buffer_for(self.checkpoint, args.algo, model.num_timesteps))
         restore_stats(venv, read_policy(self.checkpoint), str(self.checkpoint))
-        return model, 0
+        return Built(model, args, self.carried)
 
 
 @dataclass(frozen=True)
@@ -192,9 +208,9 @@ class InitFrom:
     path: Path
     saved: Saved | None
 
-    def build(self, args: TrainArgs, venv: Any, out: Path) -> tuple[Any, int]:
-        """The model with the policy's weights (and Adam's state where it carries one), and the
-        steps of its whole chain."""
+    def build(self, args: TrainArgs, venv: Any, out: Path, spec: RunSpec) -> Built:
+        """The model with the policy's weights (and Adam's state where it carries one), the
+        options with the network's shape as loaded, and the steps of its whole chain."""
         p, ppo = args.ppo, LEARNERS["ppo"]
         if (p.n_steps * args.n_envs) % p.batch_size:
             log.warning("--ppo.n-steps x --n-envs (%d) is not a multiple of --ppo.batch-size (%d)",
@@ -224,7 +240,18 @@ class InitFrom:
         model.set_random_seed(args.seed)
         init_steps += _steps_before(self.path)
         log.info("starting %s from the policy of %s (%d steps)", out, self.path, init_steps)
-        return model, init_steps
+        return Built(model, _as_loaded(args, model), {"init_from": str(args.init_from), "init_timesteps": init_steps})
+
+
+def _as_loaded(args: TrainArgs, model: Any) -> TrainArgs:
+    """``args`` with the network's shape of the loaded ``model`` (config.json says what ran)."""
+    kw = model.policy_kwargs
+    arch = kw.get("net_arch", list(args.ppo.net_arch))
+    if isinstance(arch, list) and tuple(arch) != tuple(args.ppo.net_arch):
+        log.warning("--init-from: the network keeps its shape %s (not --ppo.net-arch %s)", arch,
+                    list(args.ppo.net_arch))
+    return replace(args, ppo=replace(args.ppo, net_arch=tuple(arch) if isinstance(arch, list) else args.ppo.net_arch,
+                                     log_std_init=float(kw.get("log_std_init", args.ppo.log_std_init))))
 
 
 Start = Fresh | Resume | InitFrom
@@ -233,12 +260,20 @@ Start = Fresh | Resume | InitFrom
 def resolve_start(args: TrainArgs) -> tuple[Start, TrainArgs]:
     """The run's start, checked before the run folder is made, and the options it runs with (a
     resume's own, from its config.json, with this call's --out, --progress, --vec and
-    --total-timesteps where given).
+    --total-timesteps where given; unset ones at their defaults).
 
     Raises:
-        UserError: a run folder that is not one, a config.json whose algorithm its checkpoint
-            is not, an --init-from without a policy (or one to unpickle without --allow-pickle).
+        UserError: a new run's ``--out`` that holds something else (:func:`rl.training.run.check_out`),
+            a run folder that is not one, a config.json whose algorithm its checkpoint is not,
+            an --init-from without a policy (or one to unpickle without --allow-pickle).
     """
+    start, args = _start(args)
+    return start, replace(args, vec=args.vec or "pool", total_timesteps=args.total_timesteps or DEFAULT_TIMESTEPS)
+
+
+def _start(args: TrainArgs) -> tuple[Start, TrainArgs]:
+    if args.resume is None:
+        check_out(args)  # first, before anything is made or measured
     if args.resume is not None:
         cfg = load_run_config(args.resume)
         carried = {k: cfg[k] for k in ("init_from", "init_timesteps", "warm_start") if k in cfg}

@@ -1,0 +1,37 @@
+"""The vector envs a run of ``rl train`` learns and is evaluated in: ``--n-envs`` seeded envs of
+its spec and one eval env, through the policy's action curve and VecNormalize as the options ask."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from gymnasium import spaces
+
+from rl.perception.pixels import ARM_KEY
+from rl.spec import RunSpec
+from rl.training.config import TrainArgs
+from rl.vec.curve import VecActionCurve
+from rl.vec.factory import make_vec_env
+
+__all__ = ["training_envs"]
+
+
+def training_envs(args: TrainArgs, spec: RunSpec) -> tuple[Any, Any]:
+    """The training envs (``--n-envs`` of them, seeded from ``--seed``, spread as ``--vec`` says)
+    and the eval env (one, seeded from ``--seed`` + 10000), through the action curve
+    (``--action-power``) and under VecNormalize as ``--normalize`` asks: the eval env's statistics
+    are the training's, synced at each evaluation, and its reward is left raw. On the pixels
+    source only the arm's slots are normalised, not the frame."""
+    venv = make_vec_env(spec, args.n_envs, args.seed, args.vec)
+    eval_env = make_vec_env(spec, 1, args.seed + 10_000, "dummy")
+    if args.action_power != 1.0:
+        venv, eval_env = VecActionCurve(venv, args.action_power), VecActionCurve(eval_env, args.action_power)
+    if args.normalize == "off":
+        return venv, eval_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    norm_reward = args.normalize == "obs_reward"
+    gamma = args.ppo.gamma if args.algo == "ppo" else args.sac.gamma
+    keys = {"norm_obs_keys": [ARM_KEY]} if isinstance(venv.observation_space, spaces.Dict) else {}
+    return (VecNormalize(venv, norm_obs=True, norm_reward=norm_reward, gamma=gamma, **keys),
+            VecNormalize(eval_env, training=False, norm_obs=True, norm_reward=False, gamma=gamma, **keys))

@@ -3,6 +3,7 @@
 #   make test   the test suite
 #   make check  the quick tier for the edit-test loop: lint, the import rules and the tests not marked slow
 #   make docs   remake docs/cli.md from the CLIs' --help
+#   make reproduce PROFILE=smoke|quick|full   the results page's stages (dvc.yaml, reproduce.yaml)
 # Both create .venv and install the package (editable, with the dev extra; with uv where it can
 # be had, else pip: armstrike/install.py) when it is missing or pyproject.toml changed; nothing
 # is reinstalled otherwise.
@@ -16,11 +17,12 @@ STAMP := $(VENV)/.armstrike-installed
 # the free space, in KiB, that creating $(VENV) needs while it installs (torch and its CUDA libraries)
 VENV_KIB := 10485760
 DEMO := runs/demo
+PROFILE ?= smoke
 export NO_ALBUMENTATIONS_UPDATE := 1
 export HF_HUB_OFFLINE := 1
 export MPLBACKEND := Agg
 
-.PHONY: demo test check docs venv clean-demo
+.PHONY: demo test check docs venv clean-demo reproduce
 
 venv: $(STAMP)
 
@@ -61,6 +63,13 @@ test: $(STAMP)
 # the whole suite less the tests marked slow (each over about 2 s on two cores); make test runs them all
 check: $(STAMP)
 	$(PY) -m pytest -q -m "not slow"
+
+# the stages of the results page (dvc.yaml), on reproduce.yaml's PROFILE budgets: the budget table
+# first, then `dvc repro`, which skips what is done; the page is runs/reproduce/PROFILE/results/
+reproduce: $(STAMP)
+	$(PY) -m rl budget --profile $(PROFILE)
+	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(VENV)/bin/dvc repro results@$(PROFILE)
+	@echo "results page: runs/reproduce/$(PROFILE)/results/results.md (provenance.json beside it)"
 
 docs: $(STAMP)
 	$(PY) tests/test_docs.py

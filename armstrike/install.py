@@ -57,8 +57,17 @@ def uv_command(uv: str, python: str, spec: str, settings: dict[str, list[str]]) 
     return [*cmd, "--editable", spec]
 
 
+_NOISE = ("neither a file nor a directory", "BuildBackendWarning")
+"""pip's warnings that say nothing to fix (a package an extra index does not hold, setuptools' notices)."""
+
+
 def _run(cmd: list[str]) -> bool:
-    return subprocess.run(cmd, check=False).returncode == 0
+    """Run ``cmd``; its errors and warnings are shown, but for :data:`_NOISE`'s."""
+    r = subprocess.run(cmd, check=False, stderr=subprocess.PIPE, text=True)
+    shown = [line for line in r.stderr.splitlines() if not any(n in line for n in _NOISE)]
+    if shown:
+        print("\n".join(shown), file=sys.stderr)
+    return r.returncode == 0
 
 
 def main(argv: list[str]) -> int:

@@ -11,6 +11,7 @@ from rl.evaluation.demo_report import ReportArgs, report
 from rl.evaluation.evaluate import EvaluateArgs, evaluate
 from rl.evaluation.level_report import LevelReportArgs, level_report
 from rl.evaluation.noise_fit import FitNoiseArgs, fit_noise
+from rl.evaluation.results_page import BudgetArgs, ResultsArgs, budget, results
 from rl.evaluation.scan import ScanArgs, scan
 from rl.evaluation.scenes import ScenesArgs, scenes
 from rl.training.config import TrainArgs
@@ -33,6 +34,8 @@ COMMANDS = {
     "calibration-benchmark": (CalibrationBenchArgs, calibration_benchmark),
     "fit-noise": (FitNoiseArgs, fit_noise),
     "scenes": (ScenesArgs, scenes),
+    "results": (ResultsArgs, results),
+    "budget": (BudgetArgs, budget),
 }
 
 

@@ -32,7 +32,7 @@ def test_user_errors_print_one_line_and_exit_2(argv: list[str], message: str, tm
 
 
 EXPECTED_COMMANDS = ("train", "tune", "export", "evaluate", "benchmark", "report", "scan", "level-report",
-                     "calibration-benchmark", "fit-noise", "scenes")
+                     "calibration-benchmark", "fit-noise", "scenes", "results", "budget")
 """The commands docs/cli.md and the README document (a command gone, or one added unlisted, fails)."""
 
 

@@ -39,7 +39,8 @@ define stage
 	@echo '$(2)'; t0=$$(date +%s%N); $(2); printf '%s\t%d\n' '$(1)' $$(( ($$(date +%s%N) - t0) / 1000000000 )) >> $(DEMO)/stage_times.tsv
 endef
 
-# Budgets sized for the slowest CPU met (2 AVX2 cores, fp32): about 16 min there, set-up included
+# Budgets sized for the slowest CPU met (2 AVX2 cores, fp32), the fewest that still pass the demo's
+# checks there (docs/results.md, "The two commands"); it prints each stage's wall time at the end
 demo: $(STAMP)
 	rm -rf $(DEMO)  # the demo starts over each time
 	@mkdir -p $(DEMO)
@@ -65,11 +66,10 @@ check: $(STAMP)
 	$(PY) -m pytest -q -m "not slow"
 
 # the stages of the results page (dvc.yaml), on reproduce.yaml's PROFILE budgets: the budget table
-# first, then `dvc repro`, which skips what is done; the page is runs/reproduce/PROFILE/results/
+# first, then `dvc repro`, which skips what is done; the page goes where reproduce.yaml's `page` says
 reproduce: $(STAMP)
 	$(PY) -m rl budget --profile $(PROFILE)
 	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" $(VENV)/bin/dvc repro results@$(PROFILE)
-	@echo "results page: runs/reproduce/$(PROFILE)/results/results.md (provenance.json beside it)"
 
 docs: $(STAMP)
 	$(PY) tests/test_docs.py

@@ -139,7 +139,7 @@ stages:
   results:
     foreach: ${profiles}
     do:
-      cmd: python -m rl results --profile ${key} --root runs/reproduce/${key} --out runs/reproduce/${key}/results
+      cmd: python -m rl results --profile ${key} --root runs/reproduce/${key} --out ${item.page}
       deps:
         - rl/evaluation/results_page.py
         - reproduce.yaml
@@ -149,5 +149,5 @@ stages:
         - runs/reproduce/${key}/tracking
         - runs/reproduce/${key}/render_benchmark
       outs:
-        - runs/reproduce/${key}/results:
+        - ${item.page}:
             cache: false

@@ -4,6 +4,7 @@
 profiles:
   smoke:
     label: "smoke profile: tiny budgets that show each stage runs; its figures mean nothing"
+    page: runs/reproduce/smoke/results  # writes nowhere under docs/
     train_frames: 48
     val_frames: 16
     test_frames: 16
@@ -13,6 +14,7 @@ profiles:
     bench_frames: 64
   quick:
     label: "quick profile: about an hour on two cores; short budgets give lower figures than the full profile's"
+    page: docs/reproduce/quick
     train_frames: 4000
     val_frames: 300
     test_frames: 300
@@ -22,6 +24,7 @@ profiles:
     bench_frames: 5000
   full:
     label: "full profile: the detector's and the paper level's budgets of docs/results.md, and 3 M env steps a seed from the state on aim"
+    page: docs/reproduce/full
     train_frames: 12000
     val_frames: 500
     test_frames: 1000

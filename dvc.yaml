@@ -3,7 +3,8 @@
 # inputs' hashes are unchanged since it last ran (dvc.lock), and rerunning only what depends on
 # a change. Each stage writes into runs/reproduce/PROFILE/STAGE/, and its stage.json there records
 # its command and, once done, its commit, CPU, cores and wall time (armstrike/stage.py); a stage
-# killed midway goes on where it stopped when run again (`persist`: DVC leaves its folder alone).
+# killed midway goes on where it stopped when run again (`persist`: DVC leaves its folder alone):
+# datasets, the detector and the trainings; a benchmark or a report starts over.
 vars:
   - reproduce.yaml
 
@@ -12,7 +13,7 @@ stages:
     foreach: ${profiles}
     do:
       cmd: >-
-        python -m armstrike.stage runs/reproduce/${key}/data --
+        python -m armstrike.stage runs/reproduce/${key}/data --resume same --
         bash -c "python -m datagen render --out runs/reproduce/${key}/data/train --frames ${item.train_frames} --seed 11 --workers 2
         && python -m datagen render --out runs/reproduce/${key}/data/val --frames ${item.val_frames} --seed 12 --workers 2
         && python -m datagen render --out runs/reproduce/${key}/data/test --frames ${item.test_frames} --seed 13 --workers 2"
@@ -67,7 +68,7 @@ stages:
     foreach: ${trainings}
     do:
       cmd: >-
-        python -m armstrike.stage runs/reproduce/${item.profile}/${item.level}_oracle --
+        python -m armstrike.stage runs/reproduce/${item.profile}/${item.level}_oracle --resume same --
         bash -c "for s in ${item.seeds}; do d=runs/reproduce/${item.profile}/${item.level}_oracle/s\$s;
         if [ -f \$d/config.json ]; then python -m rl train --resume \$d --no-progress || exit 1;
         else python -m rl train --env ${item.env} --seed \$s --total-timesteps ${item.steps} ${item.train_args} --no-progress --out \$d || exit 1; fi; done"

@@ -47,6 +47,17 @@ def test_another_command_starts_the_folder_over(tmp_path: Path) -> None:
     assert (out / "log").read_text() == "b" and not (out / "stale").exists()
 
 
+def test_a_killed_stage_that_cannot_go_on_starts_over_and_one_that_can_runs_again(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    fail = [sys.executable, "-c", f"import pathlib; (pathlib.Path({str(out)!r}) / 'log').open('a').write('1'); raise SystemExit(3)"]
+    assert main([str(out), "--", *fail]) == 3
+    (out / "half-written").write_text("x")
+    assert main([str(out), "--", *fail]) == 3  # no --resume: the folder starts over
+    assert (out / "log").read_text() == "1" and not (out / "half-written").exists()
+    assert main([str(out), "--resume", "same", "--", *fail]) == 3  # the same command again, the folder kept
+    assert (out / "log").read_text() == "11"
+
+
 @pytest.mark.parametrize("argv", [[], ["out"], ["out", "--"], ["out", "--resume", "--", "true"], ["--", "true"]])
 def test_a_malformed_call_is_one_usage_line_and_exit_2(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
     assert main(argv) == 2

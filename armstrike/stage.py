@@ -26,6 +26,7 @@ import sys
 import time
 from pathlib import Path
 
+from armstrike.io import write_json
 from armstrike.machine import commit, cpu_model
 
 __all__ = ["RECORD", "main", "read_record"]
@@ -44,9 +45,7 @@ def read_record(out: Path) -> dict | None:
 
 
 def _write(out: Path, d: dict) -> None:
-    tmp = out / (RECORD + ".tmp")
-    tmp.write_text(json.dumps(d, indent=2) + "\n")
-    tmp.replace(out / RECORD)
+    write_json(out / RECORD, d, indent=2)
 
 
 def main(argv: list[str]) -> int:

@@ -20,7 +20,7 @@ import gymnasium as gym
 import numpy as np
 import yaml
 
-from armstrike import UserError, cpu_model, write_json
+from armstrike import UserError, atomic_write, cpu_model, write_json
 from armstrike.stage import read_record
 from rl.evaluation.rollouts import wilson_interval
 
@@ -179,7 +179,7 @@ def results(args: ResultsArgs) -> int:
                       "| --- | --- | --- | --- |"]
         lines.append(f"| {f.name} | {f.value} | {f.target or '-'} | {f.paper or '-'} |")
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "results.md").write_text("\n".join(lines) + "\n")
+    atomic_write(args.out / "results.md", "\n".join(lines) + "\n")
     stages = sorted(p.parent.name for p in args.root.glob("*/stage.json"))  # the trainings' too
     write_json(args.out / "provenance.json", {
         "profile": args.profile, "label": label,

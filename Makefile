@@ -48,12 +48,12 @@ demo: $(STAMP)
 	$(call stage,datasets (4000 + 300 frames),$(PY) -m datagen render --out $(DEMO)/data/train --frames 4000 --seed 1 --workers 2 && $(PY) -m datagen render --out $(DEMO)/data/test --frames 300 --seed 2 --workers 2 && $(PY) -m datagen validate $(DEMO)/data/test && $(PY) -m datagen preview $(DEMO)/data/train --out $(DEMO)/data/train_sheet.png)
 	$(call stage,vision train (3 epochs),$(PY) -m vision train --data $(DEMO)/data/train --out $(DEMO)/vision --epochs 3 --batch-size 32 --crop 64 --no-keep-epochs)
 	$(call stage,vision benchmark,$(PY) -m vision benchmark --detector $(DEMO)/vision --data $(DEMO)/data/test --out $(DEMO)/vision/benchmark --latency-repeats 10)
-	$(call stage,rl train oracle (150k steps),$(PY) -m rl train --env BucketStrike-Oracle-v0 --total-timesteps 150000 --n-envs 2 --eval-freq 50000 --eval-episodes 10 --out $(DEMO)/rl_oracle)
-	$(call stage,rl train through the detector (4096 steps),$(PY) -m rl train --env BucketStrike-Detector-v0 --detector $(DEMO)/vision --init-from $(DEMO)/rl_oracle --total-timesteps 4096 --n-envs 16 --ppo.n-steps 64 --eval-freq 4096 --eval-episodes 10 --out $(DEMO)/rl)
-	$(call stage,rl evaluate (3 ys x 20 episodes),$(PY) -m rl evaluate --policy $(DEMO)/rl --detector $(DEMO)/vision --ys 0.005 0.05 0.1 --episodes 20 --n-envs 8 --out $(DEMO)/rl/eval)
-	$(call stage,rl level-report aim,$(PY) -m rl level-report --level aim --policies rl/models/aim_ppo_s0.json --episodes 20 --ys 0.005 0.1 --tolerance-episodes 10 --biases-mm 0 5 10 20 --sigmas-mm 0 2 5 --out $(DEMO)/aim)
-	$(call stage,rl report,$(PY) -m rl report --demo $(DEMO) --dataset $(DEMO)/data/train --vision $(DEMO)/vision/benchmark --evaluation $(DEMO)/rl/eval --level $(DEMO)/aim)
-	$(call stage,sequences (12) and tracking,$(PY) -m datagen render-seq --level paper --out $(DEMO)/seq --episodes 12 --seed 3 --workers 2 && $(PY) -m vision track-benchmark --detector $(DEMO)/vision --data $(DEMO)/seq --out $(DEMO)/tracking)
+	$(call stage,rl train oracle (100k steps),$(PY) -m rl train --env BucketStrike-Oracle-v0 --recipe aim --total-timesteps 100000 --eval-freq 50000 --eval-episodes 10 --out $(DEMO)/rl_oracle)
+	$(call stage,rl train through the detector (2048 steps),$(PY) -m rl train --env BucketStrike-Detector-v0 --recipe aim --detector $(DEMO)/vision --init-from $(DEMO)/rl_oracle --total-timesteps 2048 --n-envs 16 --ppo.n-steps 64 --eval-freq 2048 --eval-episodes 10 --out $(DEMO)/rl)
+	$(call stage,rl evaluate (2 ys x 20 episodes),$(PY) -m rl evaluate --policy $(DEMO)/rl --detector $(DEMO)/vision --ys 0.005 0.1 --episodes 20 --pusher-speeds 0.6 --n-envs 8 --out $(DEMO)/rl/eval)
+	$(call stage,rl level-report aim,$(PY) -m rl level-report --level aim --policies rl/models/aim_ppo_s0.json --episodes 20 --ys 0.005 0.1 --tolerance-episodes 10 --biases-mm 0 10 --sigmas-mm 0 5 --out $(DEMO)/aim)
+	$(call stage,sequences (12) and tracking,$(PY) -m datagen render-seq --level paper --out $(DEMO)/seq --episodes 12 --seed 3 --workers 2 && $(PY) -m vision track-benchmark --detector $(DEMO)/vision --data $(DEMO)/seq --window-px 32 --out $(DEMO)/tracking)
+	$(call stage,rl report,$(PY) -m rl report --demo $(DEMO) --dataset $(DEMO)/data/train --vision $(DEMO)/vision/benchmark --evaluation $(DEMO)/rl/eval --level $(DEMO)/aim --tracking $(DEMO)/tracking)
 	@echo "each stage's wall time, on $$($(PY) -c 'from armstrike import cpu_model; print(cpu_model())'):"
 	@awk -F'\t' '{printf "  %-46s %5d s\n", $$1, $$2; t += $$2} END {printf "  %-46s %5d s (%d min %d s)\n", "demo", t, t / 60, t % 60}' $(DEMO)/stage_times.tsv
 	@echo "demo outputs are in $(DEMO)/ (start with $(DEMO)/report.md)"

@@ -1,5 +1,6 @@
 """One page that joins the demo's stages: world, dataset, detector benchmark, the aim level's
-shipped policies beside its baselines, policy evaluation.
+shipped policies beside its baselines, policy evaluation, tracking; and the demo's checks, each
+step's figure against what shows it working (:data:`CHECKS`), printed too.
 
 It reads only the files the stages wrote (``snapshot.json``, ``dataset.json``, the
 vision benchmark's ``metrics.json``, the level report's and the rl evaluation's
@@ -17,7 +18,14 @@ from typing import Any
 from armstrike import atomic_write, read_json
 from rl.evaluation.level_text import cell, seeds_cell
 
-__all__ = ["ReportArgs", "report"]
+__all__ = ["CHECKS", "Check", "ReportArgs", "demo_checks", "report"]
+
+CHECKS = {"miou": 0.85, "ppo_detector": 0.90, "tracker_outcomes": 0.90}
+"""What shows each of the demo's steps working: the detector's test-set mIoU, PPO's success
+through the detector at y = :data:`CHECK_Y_M` (the paper's Fig. 9 start), the share of strike
+episodes whose outcome the tracker judges right. On the aim level the shipped policy must beat
+the baselines: its success interval above theirs."""
+CHECK_Y_M = 0.005
 
 
 @dataclass(frozen=True)
@@ -35,6 +43,64 @@ class ReportArgs:
     level: Path | None = None
     """Folder of `python -m rl level-report`'s report on the aim level with a shipped policy
     (metrics.json; the demo's runs/demo/aim); None: no such section."""
+    tracking: Path | None = None
+    """Folder of `python -m vision track-benchmark`'s report (metrics.json; the demo's
+    runs/demo/tracking); None: no such check."""
+
+
+@dataclass(frozen=True)
+class Check:
+    """One of the demo's checks: the step, its figure as read, the target, and whether it holds."""
+
+    step: str
+    figure: str
+    target: str
+    met: bool
+
+
+def _ppo_check(e: dict[str, Any]) -> Check:
+    target = f">= {CHECKS['ppo_detector']:.0%} at y = {CHECK_Y_M:g} m"
+    rows = e["results"].get("ppo (detector)")
+    ys = [float(y) for y in e["ys"]]
+    if rows is None or CHECK_Y_M not in ys:
+        return Check("PPO through the detector", "not evaluated", target, False)
+    r = rows[ys.index(CHECK_Y_M)]
+    return Check("PPO through the detector", f"{r['success_rate']:.0%} ({r.get('successes', '?')} of "
+                 f"{r.get('episodes', '?')})", target, r["success_rate"] >= CHECKS["ppo_detector"])
+
+
+def _level_check(m: dict[str, Any]) -> Check:
+    """The aim level's learners against its baselines (random actions, the no-aim pusher)."""
+    pooled = m["pooled"]
+    base = {n: r["oracle"] for n, r in pooled.items() if n == "random" or n.startswith("no-aim pusher")}
+    policies = [(n, r) for n in m.get("learners") or [] for r in pooled.get(n, {}).get("oracle") or []]
+    if not base or not policies:
+        return Check("aim: the shipped policy beats the baselines", "not evaluated", "", False)
+    top = max(base, key=lambda n: base[n]["ci_high"])
+    low = min(policies, key=lambda p: p[1]["ci_low"])
+    figure = f"{low[0]} {cell(low[1])} against {top} {cell(base[top])}"
+    return Check("aim: the shipped policy beats the baselines", figure, "its interval above theirs",
+                 low[1]["ci_low"] > base[top]["ci_high"])
+
+
+def demo_checks(vision: dict[str, Any], evaluation: dict[str, Any], tracking: dict[str, Any] | None = None,
+                level: dict[str, Any] | None = None) -> list[Check]:
+    """The demo's checks on its stages' ``metrics.json`` (a stage not given: no check of it)."""
+    checks = [Check("the detector's mIoU (test set)", f"{vision['miou']:.3f}", f">= {CHECKS['miou']}",
+                    vision["miou"] >= CHECKS["miou"]), _ppo_check(evaluation)]
+    if tracking is not None:
+        agree, n = tracking["outcome"]["agreement"], int(tracking["episodes"])
+        checks.append(Check("the tracker judges the outcomes", f"{round(agree * n)} of {n} episodes",
+                            f">= {CHECKS['tracker_outcomes']:.0%}", agree >= CHECKS["tracker_outcomes"]))
+    if level is not None:
+        checks.append(_level_check(level))
+    return checks
+
+
+def _checks_section(checks: list[Check]) -> list[str]:
+    lines = ["## The demo's checks", "", "| step | figure | target | |", "| --- | --- | --- | --- |"]
+    lines += [f"| {c.step} | {c.figure} | {c.target} | {'met' if c.met else 'MISSED'} |" for c in checks]
+    return lines + [""]
 
 
 def _load(path: Path) -> dict[str, Any]:
@@ -119,8 +185,12 @@ def report(args: ReportArgs) -> int:
     manifest = _load(args.dataset / "dataset.json")
     vision = _load(args.vision / "metrics.json")
     evaluation = _load(args.evaluation / "metrics.json")
+    level = _load(args.level / "metrics.json") if args.level is not None else None
+    tracking = _load(args.tracking / "metrics.json") if args.tracking is not None else None
+    checks = demo_checks(vision, evaluation, tracking, level)
     lines = ["# armstrike demo report", "",
-             "Every number below was read from the files the demo's commands wrote (`make demo`).", ""]
+             "Every number below was read from the files the demo's commands wrote (`make demo`).", "",
+             *_checks_section(checks)]
     if (demo / "arm.png").exists():
         lines += ["## The world (`python -m sim snapshot`)", "", "![arm](arm.png)", ""]
     balance = ", ".join(f"{k} {v:.2%}" for k, v in manifest["class_fraction"].items())
@@ -131,10 +201,15 @@ def report(args: ReportArgs) -> int:
     if sheet.exists():
         lines += [f"![contact sheet]({_rel(sheet, demo)})", ""]
     lines += _vision_section(vision, args.vision, demo)
-    if args.level is not None:
-        lines += _level_section(_load(args.level / "metrics.json"), args.level, demo)
+    if level is not None and args.level is not None:
+        lines += _level_section(level, args.level, demo)
     lines += _rl_section(evaluation, args.evaluation, demo)
+    if args.tracking is not None:
+        page = _rel(args.tracking / "report.md", demo)
+        lines += ["## Tracking (`python -m vision track-benchmark`)", "", f"Full report: [{page}]({page})", ""]
     out = demo / "report.md"
     atomic_write(out, "\n".join(lines) + "\n")
     print(f"demo report: {out}")
+    for c in checks:
+        print(f"  {'met   ' if c.met else 'MISSED'} {c.step}: {c.figure} (target {c.target})")
     return 0

@@ -224,8 +224,9 @@ class TrainArgs(PerceptionArgs):
     """Checkpoint every this many env steps (at least --n-envs)."""
     recipe: str | None = None
     """Where the other options' defaults come from: None, the level's entry in
-    rl/hyperparams/ppo.yml (rl.training.recipe); a YAML file of the same form (`rl tune`'s
-    best.yml); "none", the defaults shown without a recipe. Options given here override it."""
+    rl/hyperparams/ppo.yml (rl.training.recipe); another level's name there (aim: its recipe
+    on this level); a YAML file of the same form (`rl tune`'s best.yml); "none", the defaults
+    shown without a recipe. Options given here override it."""
     noise: EstimateNoise = field(default_factory=EstimateNoise)
     """Error injected into the ball and bucket estimates while training (a per-episode bias and
     per-observation noise: a model of perception's residuals to train through in oracle mode)."""
@@ -240,6 +241,13 @@ class TrainArgs(PerceptionArgs):
     """Normalise under VecNormalize: "off", "obs" (each observation entry by its running mean
     and spread) or "obs_reward" (and the reward by the return's spread). The statistics are
     saved with every policy (model.safetensors) and applied wherever it is evaluated."""
+    obs_std_floor: float | None = None
+    """With --normalize: the least spread an observation entry is scaled by (metres, or m/s for
+    the ball's velocity; VecNormalize's epsilon is its square). An entry that never varies in
+    training (the ball's and the bucket's height, a resting ball's velocity, the paper level's
+    fixed ball) is then not blown up past the clip by perception's millimetre errors.
+    None: 0.01 for a new run; a resume's or --init-from's policy keeps its own (SB3's 1e-8
+    before this option). 0: SB3's 1e-8."""
     ppo: PPOConfig = field(default_factory=PPOConfig)
     """PPO hyperparameters (--algo ppo)."""
     sac: OffPolicyConfig = field(default_factory=OffPolicyConfig)
@@ -274,6 +282,8 @@ class TrainArgs(PerceptionArgs):
         check_at_least("--curriculum-steps", self.curriculum_steps, 0, hint="or 0: no curriculum")
         check_range("--curriculum-start", self.curriculum_start, 0, 1, low_open=True)
         check_range("--noise-scale", self.noise_scale, 0, 10, low_open=True)
+        if self.obs_std_floor is not None:
+            check_range("--obs-std-floor", self.obs_std_floor, 0, 1, hint="metres; 0: SB3's epsilon 1e-8")
         if self.noise_scale != 1.0 and self.noise_from is None:
             raise UserError("--noise-scale scales the model of --noise-from FILE: give one, or set --noise.* itself")
         if self.noise_from is not None and self.noise.active:

@@ -13,15 +13,31 @@ from rl.training.config import TrainArgs
 from rl.vec.curve import VecActionCurve
 from rl.vec.factory import make_vec_env
 
-__all__ = ["training_envs"]
+__all__ = ["OBS_STD_FLOOR", "SB3_EPSILON", "norm_epsilon", "training_envs"]
+
+OBS_STD_FLOOR = 0.01
+"""A new run's ``--obs-std-floor`` (metres, m/s)."""
+SB3_EPSILON = 1e-8
+"""VecNormalize's own epsilon (``--obs-std-floor 0``, and every policy saved before the option)."""
 
 
-def training_envs(args: TrainArgs, spec: RunSpec) -> tuple[Any, Any]:
+def norm_epsilon(args: TrainArgs, saved: Any = None) -> float:
+    """VecNormalize's epsilon for this run: ``--obs-std-floor`` squared where given, else that of
+    ``saved`` (a resume's checkpoint, an --init-from policy: its JSON and tensors) where it was
+    normalised, else :data:`OBS_STD_FLOOR` squared."""
+    if args.obs_std_floor is not None:
+        return max(args.obs_std_floor ** 2, SB3_EPSILON)
+    norm = saved[0].get("obs_normalization") if saved is not None else None
+    return float(norm["epsilon"]) if norm else OBS_STD_FLOOR ** 2
+
+
+def training_envs(args: TrainArgs, spec: RunSpec, epsilon: float = OBS_STD_FLOOR ** 2) -> tuple[Any, Any]:
     """The training envs (``--n-envs`` of them, seeded from ``--seed``, spread as ``--vec`` says)
     and the eval env (one, seeded from ``--seed`` + 10000), through the action curve
     (``--action-power``) and under VecNormalize as ``--normalize`` asks: the eval env's statistics
-    are the training's, synced at each evaluation, and its reward is left raw. On the pixels
-    source only the arm's slots are normalised, not the frame."""
+    are the training's, synced at each evaluation, and its reward is left raw; both with
+    ``epsilon`` (:func:`norm_epsilon`). On the pixels source only the arm's slots are normalised,
+    not the frame."""
     venv = make_vec_env(spec, args.n_envs, args.seed, args.vec)
     eval_env = make_vec_env(spec, 1, args.seed + 10_000, "dummy")
     if args.action_power != 1.0:
@@ -33,5 +49,6 @@ def training_envs(args: TrainArgs, spec: RunSpec) -> tuple[Any, Any]:
     norm_reward = args.normalize == "obs_reward"
     gamma = args.ppo.gamma if args.algo == "ppo" else args.sac.gamma
     keys = {"norm_obs_keys": [ARM_KEY]} if isinstance(venv.observation_space, spaces.Dict) else {}
-    return (VecNormalize(venv, norm_obs=True, norm_reward=norm_reward, gamma=gamma, **keys),
-            VecNormalize(eval_env, training=False, norm_obs=True, norm_reward=False, gamma=gamma, **keys))
+    return (VecNormalize(venv, norm_obs=True, norm_reward=norm_reward, gamma=gamma, epsilon=epsilon, **keys),
+            VecNormalize(eval_env, training=False, norm_obs=True, norm_reward=False, gamma=gamma, epsilon=epsilon,
+                         **keys))

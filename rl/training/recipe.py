@@ -11,8 +11,9 @@ algorithm's own under ``ppo:`` (``ppo.yml``) or ``sac:`` (``sac.yml``, ``tqc.yml
       ppo:
         learning_rate: 0.0003
 
-``python -m rl train --env ENV`` starts from the recipe of ENV's level; any option given on
-the command line overrides it, and ``config.json`` records what the run used.
+``python -m rl train --env ENV`` starts from the recipe of ENV's level (``--recipe LEVEL``: another
+level's, e.g. ``--recipe aim`` on the paper level); any option given on the command line
+overrides it, and ``config.json`` records what the run used.
 ``python -m rl tune`` writes the recipe of its best trial in the same form (``best.yml``).
 """
 
@@ -113,7 +114,8 @@ def _option(args: Sequence[str], name: str) -> str | None:
 
 def train_defaults(args: Sequence[str]) -> TrainArgs:
     """``rl train``'s defaults for these arguments: the recipe of the ``--env``'s level for the
-    ``--algo`` (``--recipe FILE`` names another file; ``--recipe none``: the dataclass defaults alone)."""
+    ``--algo`` (``--recipe LEVEL``: that level's entry in the committed file instead;
+    ``--recipe FILE`` names another file; ``--recipe none``: the dataclass defaults alone)."""
     env = _option(args, "--env") or TrainArgs.env
     algo = _option(args, "--algo") or TrainArgs.algo
     if algo not in ("ppo", "sac", "tqc"):
@@ -122,8 +124,16 @@ def train_defaults(args: Sequence[str]) -> TrainArgs:
     choice = _option(args, "--recipe")
     if choice == "none" or env not in ENV_IDS:
         return dataclasses.replace(base, recipe=choice) if choice == "none" else base
-    path = None if choice is None else Path(choice)
     level = env_config_for(env).task
+    committed = RECIPE_DIR / f"{algo}.yml"
+    levels = read_recipes(committed) if committed.exists() else {}
+    if choice is not None and choice in levels:
+        path, level = None, choice  # another level's committed recipe
+    else:
+        path = None if choice is None else Path(choice)
+        if path is not None and not path.exists():
+            raise UserError(f"--recipe {choice}: no such file, and no level of that name in {committed}: give a "
+                            f"recipe file, a level's name ({', '.join(levels) or 'none there'}) or none")
     recipe = recipe_for(level, algo, path)
     where = f"{path or RECIPE_DIR / f'{algo}.yml'}, level {level}"
     return recipe_args(dataclasses.replace(base, recipe=choice), recipe, where)

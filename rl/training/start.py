@@ -32,6 +32,7 @@ from rl.spec import RunSpec
 from rl.training.callbacks import replay_buffer_for
 from rl.training.clone import warm_start
 from rl.training.config import DEFAULT_TIMESTEPS, TrainArgs
+from rl.training.envs import OBS_STD_FLOOR
 from rl.training.resume import latest_checkpoint
 from rl.training.run import check_out, load_run_config, train_args_from_json
 
@@ -268,6 +269,8 @@ def resolve_start(args: TrainArgs) -> tuple[Start, TrainArgs]:
             an --init-from without a policy (or one to unpickle without --allow-pickle).
     """
     start, args = _start(args)
+    if isinstance(start, Fresh) and args.obs_std_floor is None:  # config.json records the floor a new run uses
+        args = replace(args, obs_std_floor=OBS_STD_FLOOR)
     return start, replace(args, vec=args.vec or "pool", total_timesteps=args.total_timesteps or DEFAULT_TIMESTEPS)
 
 

@@ -31,11 +31,11 @@ from typing import Any
 from armstrike import commit, cpu_model, stderr_is_terminal
 from rl.env.config import RewardConfig
 from rl.env.core import action_space
-from rl.policies.format import check_spaces
+from rl.policies.format import check_spaces, read_policy
 from rl.spec import RunSpec, resolve_runtimes, resolve_spec
 from rl.training.callbacks import EpisodeLog, replay_buffer_for, run_callbacks, save_checkpoint
 from rl.training.config import TrainArgs
-from rl.training.envs import training_envs
+from rl.training.envs import norm_epsilon, training_envs
 from rl.training.run import RunFolder, run_config
 from rl.training.start import InitFrom, Resume, resolve_start
 
@@ -72,7 +72,8 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
         out = folder.path
         torch.set_num_threads(1)
         warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
-        venv, eval_env = training_envs(args, spec)
+        saved = start.saved if isinstance(start, InitFrom) else read_policy(start.checkpoint) if resume else None
+        venv, eval_env = training_envs(args, spec, norm_epsilon(args, saved))
         try:
             built = start.build(args, venv, out, spec)
         except BaseException:

@@ -6,7 +6,8 @@ import json
 from pathlib import Path
 
 from rl.cli import main
-from rl.evaluation.demo_report import _level_section
+from rl.evaluation.demo_report import _level_section, demo_checks
+from rl.evaluation.rollouts import wilson_interval
 
 
 def _write(path: Path, obj: dict) -> None:
@@ -57,3 +58,36 @@ def test_the_level_section_counts_a_fine_tuned_policys_whole_chain(tmp_path: Pat
     page = "\n".join(lines)
     assert "trained 2,998,704 env steps (2,752,944 before its last fine-tuning, from `runs/ft/ppo_s0/" in page
     assert "SAC, trained 300,000 env steps on `BucketStrikeAim-Oracle-v0`, seed 1." in page
+
+
+def _level(ppo_successes: int, pusher_successes: int) -> dict:
+    def row(k: int) -> dict:
+        lo, hi = wilson_interval(k, 20)
+        return {"episodes": 20, "successes": k, "success_rate": k / 20, "ci_low": lo, "ci_high": hi}
+
+    return {"learners": ["ppo"], "pooled": {"random": {"oracle": row(0)},
+                                            "no-aim pusher (0.8 m/s)": {"oracle": row(pusher_successes)},
+                                            "ppo": {"oracle": [row(ppo_successes)]}}}
+
+
+def test_the_checks_say_which_step_missed_its_target(tmp_path: Path, capsys) -> None:
+    argv = _stages(tmp_path)
+    _write(tmp_path / "track", {"episodes": 12, "outcome": {"agreement": 10 / 12}})
+    _write(tmp_path / "aim", {**_level(20, 2), "episodes": 20, "args": {"seed": 1}})
+    assert main(argv + ["--tracking", str(tmp_path / "track"), "--level", str(tmp_path / "aim")]) == 0
+    out = capsys.readouterr().out
+    assert "met    the detector's mIoU (test set): 0.951" in out
+    assert "met    PPO through the detector: 95%" in out
+    assert "MISSED the tracker judges the outcomes: 10 of 12 episodes (target >= 90%)" in out
+    assert "met    aim: the shipped policy beats the baselines" in out
+    assert "| the tracker judges the outcomes | 10 of 12 episodes | >= 90% | MISSED |" in (tmp_path / "report.md").read_text()
+
+
+def test_a_policy_inside_the_pushers_interval_does_not_beat_it() -> None:
+    vision = {"miou": 0.849}
+    evaluation = {"ys": [0.05], "results": {"ppo (detector)": [{"success_rate": 1.0}]}}
+    checks = {c.step: c for c in demo_checks(vision, evaluation, level=_level(12, 8))}
+    assert not checks["the detector's mIoU (test set)"].met
+    assert checks["PPO through the detector"].figure == "not evaluated" and not checks["PPO through the detector"].met
+    assert not checks["aim: the shipped policy beats the baselines"].met
+    assert demo_checks(vision, evaluation, level=_level(19, 8))[-1].met

@@ -68,6 +68,41 @@ def test_init_from_a_normalised_run_needs_normalize(run: Path, tmp_path: Path, c
     assert read_policy(out / "model.zip")[0]["obs_normalization"]["obs_count"] > start
 
 
+def test_the_spread_floor_goes_with_the_run_and_its_policy(run: Path, tmp_path: Path) -> None:
+    # a new run records the floor it used, and its policy saves it as VecNormalize's epsilon
+    assert load_run_config(run)["args"]["obs_std_floor"] == 0.01
+    assert read_policy(run / "model.zip")[0]["obs_normalization"]["epsilon"] == pytest.approx(1e-4)
+    # a slot that never varied (the ball's height) takes a millimetre's error as a tenth of a spread, not the clip
+    meta, tensors = read_policy(run / "model.zip")
+    var = float(tensors["obs_rms.var"].numpy()[2])
+    assert var < 1e-6
+    normalizer = load_policy(run / "model.zip").normalizer
+    obs = tensors["obs_rms.mean"].numpy().astype(np.float32)[None].copy()
+    obs[0, 2] += 0.001
+    assert normalizer(obs)[0, 2] == pytest.approx(0.001 / np.sqrt(var + 1e-4), rel=1e-3)
+    assert normalizer(obs)[0, 2] < 0.11
+    # a policy saved before the floor (epsilon 1e-8) keeps its own through --init-from and a resume
+    old = tmp_path / "old"
+    shutil.copytree(run, old)
+    for name in ("model.json", "best_model.json"):
+        m = json.loads((old / name).read_text())
+        m["obs_normalization"]["epsilon"] = 1e-8
+        (old / name).write_text(json.dumps(m))
+    out = tmp_path / "from_old"
+    assert main(["train", *TINY, "--normalize", "obs_reward", "--init-from", str(old), "--total-timesteps", "64",
+                 "--out", str(out)]) == 0
+    assert read_policy(out / "model.zip")[0]["obs_normalization"]["epsilon"] == 1e-8
+    assert load_run_config(out)["args"]["obs_std_floor"] is None
+    assert main(["train", "--resume", str(out), "--total-timesteps", "128", "--vec", "dummy", "--no-progress"]) == 0
+    assert read_policy(out / "model.zip")[0]["obs_normalization"]["epsilon"] == 1e-8
+    # given, the floor applies to it too; 0 is SB3's own
+    for floor, eps in (("0.02", 4e-4), ("0", 1e-8)):
+        out = tmp_path / f"floor{floor}"
+        assert main(["train", *TINY, "--normalize", "obs_reward", "--init-from", str(old), "--obs-std-floor", floor,
+                     "--total-timesteps", "64", "--out", str(out)]) == 0
+        assert read_policy(out / "model.zip")[0]["obs_normalization"]["epsilon"] == pytest.approx(eps)
+
+
 def test_a_policy_json_with_broken_statistics_is_refused(run: Path, tmp_path: Path) -> None:
     for name in ("model.zip", "model.json", "model.safetensors"):
         shutil.copy(run / name, tmp_path / name)

@@ -26,6 +26,17 @@ def test_the_command_line_overrides_the_recipe_file(tmp_path: Path) -> None:
         env="BucketStrikeAim-Oracle-v0", recipe="none")
 
 
+def test_another_levels_name_takes_its_committed_recipe() -> None:
+    aim = train_defaults(["--env", "BucketStrikeAim-Oracle-v0"])
+    paper = train_defaults(["--env", "BucketStrike-Oracle-v0", "--recipe", "aim", "--n-envs", "4"])
+    assert paper.env == "BucketStrike-Oracle-v0" and paper.recipe == "aim"
+    assert (paper.n_envs, paper.normalize, paper.shaping, paper.ppo) == (aim.n_envs, aim.normalize, aim.shaping,
+                                                                         aim.ppo)
+    assert paper.ppo != train_defaults(["--env", "BucketStrike-Oracle-v0"]).ppo
+    with pytest.raises(UserError, match="--recipe nosuchlevel: no such file, and no level of that name"):
+        train_defaults(["--env", "BucketStrike-Oracle-v0", "--recipe", "nosuchlevel"])
+
+
 def test_rl_train_records_the_recipe_and_the_overrides(tmp_path: Path) -> None:
     import json
 

@@ -118,6 +118,25 @@ def test_every_quoted_command_parses(where: str, command: str) -> None:
     assert problem is None, f"{where}: `{command}` no longer parses: {problem}"
 
 
+def demo_commands(root: Path = ROOT) -> list[str]:
+    """The ``python -m PKG ...`` commands of the Makefile's demo stages (``$(call stage,NAME,CMD,LOG)``)."""
+    found = []
+    for line in (root / "Makefile").read_text().splitlines():
+        m = re.match(r"\s*\$\(call stage,[^,]*,(.*),\w+\)$", line)
+        for part in (m.group(1).split("&&") if m else []):
+            cmd = part.strip().replace("$(PY)", "python").replace("$(DEMO)", "runs/demo")
+            if cmd.startswith("python -m "):
+                found.append(cmd)
+    return found
+
+
+def test_every_demo_command_parses() -> None:
+    commands = demo_commands()
+    assert len(commands) >= 12 and any(" rl train " in c for c in commands)
+    for command in commands:
+        assert parse_error(command) is None, f"Makefile: `{command}` no longer parses: {parse_error(command)}"
+
+
 def test_a_renamed_flag_is_caught(tmp_path: Path) -> None:
     (tmp_path / "docs").mkdir()
     (tmp_path / "README.md").write_text("Run `python -m sim snapshot --out runs/x --resolutoin 64`"

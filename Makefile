@@ -59,7 +59,9 @@ demo: $(STAMP)
 	@echo "demo outputs are in $(DEMO)/ (start with $(DEMO)/report.md; each stage's log in $(DEMO)/logs/)"
 
 .PHONY: demo-report demo-evaluate demo-detector demo-vision demo-data demo-oracle demo-benchmark demo-aim demo-seq demo-tracking demo-snapshot
-# the longest chain first (data, detector, PPO through it, evaluation), so that -j runs the others beside it
+# Two lanes: the longest chain (data, the detector, PPO through it, its evaluation), and beside it the
+# oracle PPO, the aim report, the sequences and the snapshot one after another (each needs the one
+# before it only to keep them in their lane), then the benchmark and the tracking.
 demo-report: demo-evaluate demo-benchmark demo-tracking demo-aim demo-snapshot
 	$(call stage,rl report,$(PY) -m rl report --demo $(DEMO) --dataset $(DEMO)/data/train --vision $(DEMO)/vision/benchmark --evaluation $(DEMO)/rl/eval --level $(DEMO)/aim --tracking $(DEMO)/tracking,report)
 demo-evaluate: demo-detector
@@ -72,15 +74,15 @@ demo-data:
 	$(call stage,datasets (4000 + 300 frames),$(PY) -m datagen render --out $(DEMO)/data/train --frames 4000 --seed 1 --workers 2 && $(PY) -m datagen render --out $(DEMO)/data/test --frames 300 --seed 2 --workers 2 && $(PY) -m datagen validate $(DEMO)/data/test && $(PY) -m datagen preview $(DEMO)/data/train --out $(DEMO)/data/train_sheet.png,datasets)
 demo-oracle:
 	$(call stage,rl train oracle (100k steps),$(PY) -m rl train --env BucketStrike-Oracle-v0 --recipe aim --total-timesteps 100000 --vec dummy --eval-freq 50000 --eval-episodes 10 --out $(DEMO)/rl_oracle,oracle_ppo)
-demo-benchmark: demo-vision
+demo-benchmark: demo-vision demo-snapshot
 	$(call stage,vision benchmark,$(PY) -m vision benchmark --detector $(DEMO)/vision --data $(DEMO)/data/test --out $(DEMO)/vision/benchmark --latency-repeats 10,vision_benchmark)
-demo-aim:
+demo-aim: demo-oracle
 	$(call stage,rl level-report aim,$(PY) -m rl level-report --level aim --policies rl/models/aim_ppo_s0.json --episodes 20 --ys 0.005 0.1 --tolerance-episodes 10 --biases-mm 0 10 --sigmas-mm 0 5 --out $(DEMO)/aim,aim_report)
-demo-seq:
+demo-seq: demo-aim
 	$(call stage,sequences (12),$(PY) -m datagen render-seq --level paper --out $(DEMO)/seq --episodes 12 --seed 3 --workers 2,sequences)
 demo-tracking: demo-vision demo-seq
 	$(call stage,tracking (32 px windows),$(PY) -m vision track-benchmark --detector $(DEMO)/vision --data $(DEMO)/seq --window-px 32 --out $(DEMO)/tracking,tracking)
-demo-snapshot:
+demo-snapshot: demo-seq
 	$(call stage,snapshot,$(PY) -m sim snapshot --out $(DEMO),snapshot)
 
 test: $(STAMP)

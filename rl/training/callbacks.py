@@ -320,7 +320,8 @@ class TrialReport(BaseCallback):
 def run_callbacks(args: TrainArgs, out: Path, venv: Any, eval_env: Any, timesteps: int, after_eval: Any = None,
                   on_checkpoint: Any = None) -> list[Any]:
     """A run's callbacks: the curriculum (primed at ``timesteps``, the model's steps so far),
-    episodes.csv, checkpoints and evaluations (kept across a resume). ``after_eval``: SB3's
+    episodes.csv, checkpoints and evaluations (kept across a resume; none where ``eval_env`` is
+    None: no evaluation falls in the run). ``after_eval``: SB3's
     ``callback_after_eval``, e.g. a tuning trial's pruning; ``on_checkpoint(steps)``: after each
     checkpoint."""
     n = args.n_envs
@@ -332,7 +333,8 @@ def run_callbacks(args: TrainArgs, out: Path, venv: Any, eval_env: Any, timestep
         EpisodeLog(out / "episodes.csv", progress_lines=args.progress and not stderr_is_terminal()),
         Checkpoint(max(args.checkpoint_freq // n, 1), str(out / "checkpoints"), name_prefix=args.algo,
                    action_power=args.action_power, on_save=on_checkpoint),
-        KeptEval(eval_env, n_eval_episodes=args.eval_episodes, eval_freq=max(args.eval_freq // n, 1),
-                 log_path=str(out), deterministic=True, verbose=0,
-                 callback_on_new_best=SaveBest(out / "best_model.zip", args.action_power), callback_after_eval=after_eval),
+        *([KeptEval(eval_env, n_eval_episodes=args.eval_episodes, eval_freq=max(args.eval_freq // n, 1),
+                    log_path=str(out), deterministic=True, verbose=0,
+                    callback_on_new_best=SaveBest(out / "best_model.zip", args.action_power),
+                    callback_after_eval=after_eval)] if eval_env is not None else []),
     ]

@@ -13,7 +13,7 @@ from rl.training.config import TrainArgs
 from rl.vec.curve import VecActionCurve
 from rl.vec.factory import make_vec_env
 
-__all__ = ["OBS_STD_FLOOR", "SB3_EPSILON", "norm_epsilon", "training_envs"]
+__all__ = ["OBS_STD_FLOOR", "SB3_EPSILON", "evaluates", "norm_epsilon", "training_envs"]
 
 OBS_STD_FLOOR = 0.01
 """A new run's ``--obs-std-floor`` (metres, m/s)."""
@@ -31,17 +31,32 @@ def norm_epsilon(args: TrainArgs, saved: Any = None) -> float:
     return float(norm["epsilon"]) if norm else OBS_STD_FLOOR ** 2
 
 
-def training_envs(args: TrainArgs, spec: RunSpec, epsilon: float = OBS_STD_FLOOR ** 2) -> tuple[Any, Any]:
+def evaluates(args: TrainArgs, remaining: int) -> bool:
+    """Whether an evaluation falls within the ``remaining`` env steps of this session: SB3 steps
+    its ``--n-envs`` envs in whole rollouts (PPO: ``--ppo.n-steps`` each), and the evaluation
+    callback fires every ``--eval-freq`` // ``--n-envs`` of those calls."""
+    n = args.n_envs
+    if remaining <= 0:
+        return False
+    per_call = args.ppo.n_steps if args.algo == "ppo" else 1
+    calls = -(-remaining // (per_call * n)) * per_call
+    return max(args.eval_freq // n, 1) <= calls
+
+
+def training_envs(args: TrainArgs, spec: RunSpec, epsilon: float = OBS_STD_FLOOR ** 2,
+                  evaluate: bool = True) -> tuple[Any, Any]:
     """The training envs (``--n-envs`` of them, seeded from ``--seed``, spread as ``--vec`` says)
-    and the eval env (one, seeded from ``--seed`` + 10000), through the action curve
-    (``--action-power``) and under VecNormalize as ``--normalize`` asks: the eval env's statistics
-    are the training's, synced at each evaluation, and its reward is left raw; both with
-    ``epsilon`` (:func:`norm_epsilon`). On the pixels source only the arm's slots are normalised,
-    not the frame."""
+    and the eval env (one, seeded from ``--seed`` + 10000; None where no evaluation falls in the
+    run, ``evaluate`` false: :func:`evaluates`), through the action curve (``--action-power``)
+    and under VecNormalize as ``--normalize`` asks: the eval env's statistics are the
+    training's, synced at each evaluation, and its reward is left raw; both with ``epsilon``
+    (:func:`norm_epsilon`). On the pixels source only the arm's slots are normalised, not the
+    frame."""
     venv = make_vec_env(spec, args.n_envs, args.seed, args.vec)
-    eval_env = make_vec_env(spec, 1, args.seed + 10_000, "dummy")
+    eval_env = make_vec_env(spec, 1, args.seed + 10_000, "dummy") if evaluate else None
     if args.action_power != 1.0:
-        venv, eval_env = VecActionCurve(venv, args.action_power), VecActionCurve(eval_env, args.action_power)
+        venv = VecActionCurve(venv, args.action_power)
+        eval_env = VecActionCurve(eval_env, args.action_power) if eval_env is not None else None
     if args.normalize == "off":
         return venv, eval_env
     from stable_baselines3.common.vec_env import VecNormalize
@@ -49,6 +64,8 @@ def training_envs(args: TrainArgs, spec: RunSpec, epsilon: float = OBS_STD_FLOOR
     norm_reward = args.normalize == "obs_reward"
     gamma = args.ppo.gamma if args.algo == "ppo" else args.sac.gamma
     keys = {"norm_obs_keys": [ARM_KEY]} if isinstance(venv.observation_space, spaces.Dict) else {}
-    return (VecNormalize(venv, norm_obs=True, norm_reward=norm_reward, gamma=gamma, epsilon=epsilon, **keys),
-            VecNormalize(eval_env, training=False, norm_obs=True, norm_reward=False, gamma=gamma, epsilon=epsilon,
-                         **keys))
+    venv = VecNormalize(venv, norm_obs=True, norm_reward=norm_reward, gamma=gamma, epsilon=epsilon, **keys)
+    if eval_env is not None:
+        eval_env = VecNormalize(eval_env, training=False, norm_obs=True, norm_reward=False, gamma=gamma,
+                                epsilon=epsilon, **keys)
+    return venv, eval_env

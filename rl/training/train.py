@@ -35,7 +35,7 @@ from rl.policies.format import check_spaces, read_policy
 from rl.spec import RunSpec, resolve_runtimes, resolve_spec
 from rl.training.callbacks import EpisodeLog, replay_buffer_for, run_callbacks, save_checkpoint
 from rl.training.config import TrainArgs
-from rl.training.envs import norm_epsilon, training_envs
+from rl.training.envs import evaluates, norm_epsilon, training_envs
 from rl.training.run import RunFolder, run_config
 from rl.training.start import InitFrom, Resume, resolve_start
 
@@ -50,6 +50,13 @@ def _spec(args: TrainArgs) -> RunSpec:
     reward = RewardConfig(shaping=args.shaping, no_contact_final=args.no_contact_final)
     return resolve_runtimes(resolve_spec(args.env, args.detector, reward=reward, noise=args.noise_model(),
                                          **overrides, **args.overrides()))
+
+
+def _close(*envs: Any) -> None:
+    """Close the vector envs (the eval env is None where no evaluation falls in the run)."""
+    for env in envs:
+        if env is not None:
+            env.close()
 
 
 def train(args: TrainArgs, after_eval: Any = None) -> int:
@@ -73,12 +80,13 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
         torch.set_num_threads(1)
         warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
         saved = start.saved if isinstance(start, InitFrom) else read_policy(start.checkpoint) if resume else None
-        venv, eval_env = training_envs(args, spec, norm_epsilon(args, saved))
+        done_before = int(saved[0].get("num_timesteps", 0)) if resume is not None and saved is not None else 0
+        venv, eval_env = training_envs(args, spec, norm_epsilon(args, saved),
+                                       evaluates(args, args.total_timesteps - done_before))
         try:
             built = start.build(args, venv, out, spec)
         except BaseException:
-            venv.close()
-            eval_env.close()
+            _close(venv, eval_env)
             raise
         model, args = built.model, built.args
         versions = {"stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__}
@@ -100,8 +108,7 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
                             reset_num_timesteps=resume is None,
                             progress_bar=args.progress and stderr_is_terminal())
         finally:
-            venv.close()
-            eval_env.close()
+            _close(venv, eval_env)
         wall = time.perf_counter() - t0
         # the replay buffer too: a resume past --total-timesteps goes on with its experience
         save_checkpoint(model, out / "model.zip", args.action_power, None if args.algo == "ppo" else
@@ -114,5 +121,6 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
               f"{100 * seen['full_frames'] / seen['steps']:.0f} % full frames" if seen else "")
     print(f"trained {model.num_timesteps} steps in {wall:.0f} s ({done / max(wall, 1e-9):.0f} steps/s on "
           f"{cpu_model()}{shares}); run folder {out}/ "
-          "(model.zip with model.safetensors and model.json, best_model.*, episodes.csv, tb/)")
+          f"(model.zip with model.safetensors and model.json, {'best_model.*, ' if (out / 'best_model.zip').is_file() else ''}"
+          "episodes.csv, tb/)")
     return 0

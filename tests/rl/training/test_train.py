@@ -11,6 +11,8 @@ from armstrike import output_lock
 from rl.cli import main
 from rl.policies import save_policy
 from rl.training import callbacks
+from rl.training.config import PPOConfig, TrainArgs
+from rl.training.envs import evaluates
 from rl.training.run import learning_curve
 from tests.pictures import assert_picture
 
@@ -290,3 +292,25 @@ def test_config_json_records_the_commit_the_run_started_at(tmp_path: Path, monke
     monkeypatch.setattr(train_module, "commit", lambda: "made-meanwhile" if run.exists() else "started-at")
     assert _train(run) == 0
     assert json.loads((tmp_path / "run" / "config.json").read_text())["commit"] == "started-at"
+
+
+def test_an_evaluation_env_is_made_only_where_an_evaluation_falls_in_the_run(tmp_path: Path, monkeypatch) -> None:  # noqa: ANN001
+    # PPO steps 2 envs x 64 steps a rollout: 256 steps are 128 calls, 200 steps still two rollouts
+    args = TrainArgs(n_envs=2, eval_freq=256, ppo=PPOConfig(n_steps=64, batch_size=64))
+    assert evaluates(args, 256) and evaluates(args, 200) and not evaluates(args, 128) and not evaluates(args, 0)
+    assert not evaluates(TrainArgs(n_envs=2, eval_freq=100_000), 2048)
+
+    made: list[int] = []
+    real = callbacks.KeptEval.__init__
+
+    def counted(self, *a, **kw):  # noqa: ANN001, ANN002, ANN003, ANN202
+        made.append(1)
+        real(self, *a, **kw)
+
+    monkeypatch.setattr(callbacks.KeptEval, "__init__", counted)
+    run = tmp_path / "run"
+    assert main(["train", "--out", str(run), "--total-timesteps", "128", "--n-envs", "2", "--vec", "dummy",
+                 "--eval-freq", "100000", "--checkpoint-freq", "128", "--no-progress", *TINY_PPO]) == 0
+    assert not made and not (run / "evaluations.npz").exists() and (run / "model.safetensors").is_file()
+    assert _train(tmp_path / "evaluated") == 0 and made == [1]
+    assert (tmp_path / "evaluated" / "evaluations.npz").is_file()

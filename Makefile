@@ -34,17 +34,20 @@ $(STAMP): pyproject.toml
 	@$(PYTHON) -I armstrike/install.py $(VENV) ".[dev]"
 	@touch $(STAMP)
 
-# $(call stage,NAME,COMMAND,LOG): run COMMAND into $(DEMO)/logs/LOG.log (its last lines shown if it
-# fails), then add its wall time to $(DEMO)/stage_times.tsv
+# $(call stage,NAME,COMMAND,LOG[,NICE]): run COMMAND into $(DEMO)/logs/LOG.log (its last lines shown
+# if it fails), at niceness NICE where given (a stage off the longest chain yields the cores to it),
+# then add its wall time to $(DEMO)/stage_times.tsv
 define stage
 	@echo "started  $(1)"; t0=$$(date +%s%N); \
-	if ! ( $(2) ) > $(DEMO)/logs/$(3).log 2>&1; then tail -n 30 $(DEMO)/logs/$(3).log; echo "error: make demo: $(1) failed (its log: $(DEMO)/logs/$(3).log)"; exit 1; fi; \
+	if ! ( $(if $(4),renice -n $(4) -p $$BASHPID >/dev/null;) $(2) ) > $(DEMO)/logs/$(3).log 2>&1; then tail -n 30 $(DEMO)/logs/$(3).log; echo "error: make demo: $(1) failed (its log: $(DEMO)/logs/$(3).log)"; exit 1; fi; \
 	s=$$(( ($$(date +%s%N) - t0) / 1000000000 )); printf '%s\t%d\n' '$(1)' $$s >> $(DEMO)/stage_times.tsv; echo "finished $(1) in $$s s"
 endef
 
 # Budgets sized for the slowest CPU met (2 AVX2 cores, fp32), the fewest that still pass the demo's
 # checks there (docs/results.md, "The two commands"). The stages run as a graph, DEMO_JOBS at a time:
 # the detector's training (two threads) beside the stages that need no detector (one core each).
+# The stages off the longest chain, but the oracle PPO that it waits for, run at niceness 10: they
+# take what the chain leaves of the cores.
 # It prints its checks, each stage's wall time and its own at the end.
 DEMO_JOBS ?= 2
 demo: $(STAMP)
@@ -65,25 +68,25 @@ demo: $(STAMP)
 demo-report: demo-evaluate demo-benchmark demo-tracking demo-aim demo-snapshot
 	$(call stage,rl report,$(PY) -m rl report --demo $(DEMO) --dataset $(DEMO)/data/train --vision $(DEMO)/vision/benchmark --evaluation $(DEMO)/rl/eval --level $(DEMO)/aim --tracking $(DEMO)/tracking,report)
 demo-evaluate: demo-detector
-	$(call stage,rl evaluate (2 ys x 20 episodes),$(PY) -m rl evaluate --policy $(DEMO)/rl --detector $(DEMO)/vision --ys 0.005 0.1 --episodes 20 --pusher-speeds 0.6 --n-envs 8 --out $(DEMO)/rl/eval,evaluate)
+	$(call stage,rl evaluate (2 ys x 20 episodes),$(PY) -m rl evaluate --policy $(DEMO)/rl --detector $(DEMO)/vision --ys 0.005 0.1 --episodes 20 --pusher-speeds 0.6 --n-envs 10 --out $(DEMO)/rl/eval,evaluate)
 demo-detector: demo-vision demo-oracle
 	$(call stage,rl train through the detector (2048 steps),$(PY) -m rl train --env BucketStrike-Detector-v0 --recipe aim --detector $(DEMO)/vision --init-from $(DEMO)/rl_oracle --total-timesteps 2048 --n-envs 16 --ppo.n-steps 64 --eval-freq 100000 --out $(DEMO)/rl,detector_ppo)
 demo-vision: demo-data
-	$(call stage,vision train (3 epochs),$(PY) -m vision train --data $(DEMO)/data/train --out $(DEMO)/vision --epochs 3 --batch-size 32 --crop 64 --no-keep-epochs,vision_train)
+	$(call stage,vision train (2 epochs),$(PY) -m vision train --data $(DEMO)/data/train --out $(DEMO)/vision --epochs 2 --batch-size 32 --crop 64 --no-keep-epochs,vision_train)
 demo-data:
-	$(call stage,datasets (4000 + 300 frames),$(PY) -m datagen render --out $(DEMO)/data/train --frames 4000 --seed 1 --workers 2 && $(PY) -m datagen render --out $(DEMO)/data/test --frames 300 --seed 2 --workers 2 && $(PY) -m datagen validate $(DEMO)/data/test && $(PY) -m datagen preview $(DEMO)/data/train --out $(DEMO)/data/train_sheet.png,datasets)
+	$(call stage,datasets (4000 + 300 frames),$(PY) -m datagen render --out $(DEMO)/data/train --frames 4000 --seed 1 --workers 2 --looks light && $(PY) -m datagen render --out $(DEMO)/data/test --frames 300 --seed 2 --workers 2 --looks light && $(PY) -m datagen validate $(DEMO)/data/test && $(PY) -m datagen preview $(DEMO)/data/train --out $(DEMO)/data/train_sheet.png,datasets)
 demo-oracle:
 	$(call stage,rl train oracle (100k steps),$(PY) -m rl train --env BucketStrike-Oracle-v0 --recipe aim --total-timesteps 100000 --vec dummy --eval-freq 50000 --eval-episodes 10 --out $(DEMO)/rl_oracle,oracle_ppo)
 demo-benchmark: demo-vision demo-snapshot
-	$(call stage,vision benchmark,$(PY) -m vision benchmark --detector $(DEMO)/vision --data $(DEMO)/data/test --out $(DEMO)/vision/benchmark --latency-repeats 10,vision_benchmark)
+	$(call stage,vision benchmark,$(PY) -m vision benchmark --detector $(DEMO)/vision --data $(DEMO)/data/test --out $(DEMO)/vision/benchmark --latency-repeats 10,vision_benchmark,10)
 demo-aim: demo-oracle
-	$(call stage,rl level-report aim,$(PY) -m rl level-report --level aim --policies rl/models/aim_ppo_s0.json --episodes 20 --ys 0.005 0.1 --tolerance-episodes 10 --biases-mm 0 10 --sigmas-mm 0 5 --out $(DEMO)/aim,aim_report)
+	$(call stage,rl level-report aim,$(PY) -m rl level-report --level aim --policies rl/models/aim_ppo_s0.json --episodes 20 --ys 0.005 0.1 --tolerance-episodes 10 --biases-mm 0 10 --sigmas-mm 0 5 --out $(DEMO)/aim,aim_report,10)
 demo-seq: demo-aim
-	$(call stage,sequences (12),$(PY) -m datagen render-seq --level paper --out $(DEMO)/seq --episodes 12 --seed 3 --workers 2,sequences)
+	$(call stage,sequences (12),$(PY) -m datagen render-seq --level paper --out $(DEMO)/seq --episodes 12 --seed 3 --workers 2 --looks light,sequences,10)
 demo-tracking: demo-vision demo-seq
-	$(call stage,tracking (32 px windows),$(PY) -m vision track-benchmark --detector $(DEMO)/vision --data $(DEMO)/seq --window-px 32 --out $(DEMO)/tracking,tracking)
+	$(call stage,tracking (32 px windows),$(PY) -m vision track-benchmark --detector $(DEMO)/vision --data $(DEMO)/seq --window-px 32 --out $(DEMO)/tracking,tracking,10)
 demo-snapshot: demo-seq
-	$(call stage,snapshot,$(PY) -m sim snapshot --out $(DEMO),snapshot)
+	$(call stage,snapshot,$(PY) -m sim snapshot --out $(DEMO),snapshot,10)
 
 test: $(STAMP)
 	$(PY) -m pytest

@@ -119,10 +119,10 @@ def test_every_quoted_command_parses(where: str, command: str) -> None:
 
 
 def demo_commands(root: Path = ROOT) -> list[str]:
-    """The ``python -m PKG ...`` commands of the Makefile's demo stages (``$(call stage,NAME,CMD,LOG)``)."""
+    """The ``python -m PKG ...`` commands of the Makefile's demo stages (``$(call stage,NAME,CMD,LOG[,NICE])``)."""
     found = []
     for line in (root / "Makefile").read_text().splitlines():
-        m = re.match(r"\s*\$\(call stage,[^,]*,(.*),\w+\)$", line)
+        m = re.match(r"\s*\$\(call stage,[^,]*,([^,]*),\w+(?:,\d+)?\)$", line)
         for part in (m.group(1).split("&&") if m else []):
             cmd = part.strip().replace("$(PY)", "python").replace("$(DEMO)", "runs/demo")
             if cmd.startswith("python -m "):

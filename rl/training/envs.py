@@ -33,12 +33,13 @@ def norm_epsilon(args: TrainArgs, saved: Any = None) -> float:
 
 def evaluates(args: TrainArgs, remaining: int) -> bool:
     """Whether an evaluation falls within the ``remaining`` env steps of this session: SB3 steps
-    its ``--n-envs`` envs in whole rollouts (PPO: ``--ppo.n-steps`` each), and the evaluation
-    callback fires every ``--eval-freq`` // ``--n-envs`` of those calls."""
+    its ``--n-envs`` envs in whole rollouts (PPO: ``--ppo.n-steps`` each; SAC and TQC:
+    ``--sac.train-freq``), and the evaluation callback fires every ``--eval-freq`` //
+    ``--n-envs`` of those calls."""
     n = args.n_envs
     if remaining <= 0:
         return False
-    per_call = args.ppo.n_steps if args.algo == "ppo" else 1
+    per_call = args.ppo.n_steps if args.algo == "ppo" else max(int(args.sac.train_freq), 1)
     calls = -(-remaining // (per_call * n)) * per_call
     return max(args.eval_freq // n, 1) <= calls
 

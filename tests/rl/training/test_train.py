@@ -11,7 +11,7 @@ from armstrike import output_lock
 from rl.cli import main
 from rl.policies import save_policy
 from rl.training import callbacks
-from rl.training.config import PPOConfig, TrainArgs
+from rl.training.config import OffPolicyConfig, PPOConfig, TrainArgs
 from rl.training.envs import evaluates
 from rl.training.run import learning_curve
 from tests.pictures import assert_picture
@@ -299,6 +299,8 @@ def test_an_evaluation_env_is_made_only_where_an_evaluation_falls_in_the_run(tmp
     args = TrainArgs(n_envs=2, eval_freq=256, ppo=PPOConfig(n_steps=64, batch_size=64))
     assert evaluates(args, 256) and evaluates(args, 200) and not evaluates(args, 128) and not evaluates(args, 0)
     assert not evaluates(TrainArgs(n_envs=2, eval_freq=100_000), 2048)
+    sac = TrainArgs(algo="sac", n_envs=2, eval_freq=200, sac=OffPolicyConfig(train_freq=4))
+    assert evaluates(sac, 194) and not evaluates(sac, 190)  # 97 calls run as 100: the 100th evaluates
 
     made: list[int] = []
     real = callbacks.KeptEval.__init__

@@ -26,7 +26,6 @@ from rl.perception.pixels import pixels_space
 from rl.registry import ENV_IDS, env_config_for, perception_config_for, task_for
 from sim import SceneConfig
 from sim.randomization import RandomizationConfig, load_randomization, randomization_from_dict
-from vision.hashing import checkpoint_weights_sha256
 from vision.tracking.noise import read_tracker_noise
 from vision.types import DetectorProtocol
 
@@ -75,10 +74,31 @@ class RunSpec:
         return self.task.layout.space()
 
 
+def _opened(spec: DetectorSpec) -> DetectorSpec:
+    """``spec`` with each checkpoint it names opened, once (:class:`vision.checkpoint.Checkpoint`:
+    its ``detector.json`` read and checked; the processes it is sent to read nothing again but
+    the weights they load); a stand-in or an object as it is."""
+    if not spec.is_checkpoint:
+        return spec
+    missing = {"detector": ("detector checkpoint", "train one with `python -m vision train` or pass --detector "
+                            f"{COLOUR}"),
+               "window": ("window detector checkpoint",
+                          "train one with `python -m vision train --encoder-depth 3 --crop 32`"),
+               "native": ("native detector checkpoint", "train one at the sensor's resolution")}
+    for role, (what, fix) in missing.items():
+        path = getattr(spec, role)
+        if path is not None and not Path(path).exists():
+            raise UserError(f"{what} {path} does not exist: {fix}")
+    from vision.checkpoint import Checkpoint  # torch
+
+    return replace(spec, **{role: Checkpoint.open(getattr(spec, role)) for role in missing
+                            if getattr(spec, role) is not None})
+
+
 def _metadata(spec: DetectorSpec) -> tuple[dict[str, Any] | None, dict[str, float] | None, tuple[str, ...]]:
     """A detector's recorded training-set randomisation, fitted tracker noise and classes
-    (a checkpoint's ``detector.json`` list; the stand-in's or an object's ``class_names``, if it
-    has them)."""
+    (an opened checkpoint's ``detector.json`` list; the stand-in's or an object's ``class_names``,
+    if it has them)."""
     if spec.is_colour:
         if spec.window is not None:
             raise UserError(f"--window-detector {spec.window}: the colour stand-in has no network to replace; "
@@ -87,19 +107,10 @@ def _metadata(spec: DetectorSpec) -> tuple[dict[str, Any] | None, dict[str, floa
     if not spec.is_checkpoint:
         return (getattr(spec.detector, "randomization", None), getattr(spec.detector, "tracker_noise", None),
                 tuple(getattr(spec.detector, "class_names", ())))
-    path = Path(spec.detector)  # type: ignore[arg-type]
-    if not path.exists():
-        raise UserError(f"detector checkpoint {path} does not exist: train one with "
-                        f"`python -m vision train` or pass --detector {COLOUR}")
-    if spec.window is not None and not Path(spec.window).exists():
-        raise UserError(f"window detector checkpoint {spec.window} does not exist: train one with "
-                        "`python -m vision train --encoder-depth 3 --crop 32`")
-    from vision.checkpoint import read_detector_config, resolve_checkpoint  # torch
-
-    folder = resolve_checkpoint(path)
-    config = read_detector_config(folder)
+    checkpoint = spec.detector
+    config = checkpoint.config  # type: ignore[union-attr]
     classes = tuple(str(c.get("name")) for c in config.get("classes", []) if isinstance(c, dict))
-    return config.get("randomization"), read_tracker_noise(folder), classes
+    return config.get("randomization"), read_tracker_noise(checkpoint.folder), classes  # type: ignore[union-attr]
 
 
 def _check_posts(name: str, spec: DetectorSpec, classes: tuple[str, ...]) -> None:
@@ -112,22 +123,18 @@ def _check_posts(name: str, spec: DetectorSpec, classes: tuple[str, ...]) -> Non
 
 
 def _check_native(spec: DetectorSpec, config: PerceptionConfig) -> None:
-    """The native reads' checkpoint exists and sees the sensor's resolution."""
+    """The native reads' checkpoint (opened: :func:`_opened`) sees the sensor's resolution."""
     if spec.native is None:
         if config.sensor_px and spec.is_checkpoint:
             raise UserError(f"sensor_px={config.sensor_px} needs native_detector= (--native-detector): a checkpoint trained at "
                             f"{config.sensor_px} px (python -m datagen render --resolution {config.sensor_px}, "
                             "then python -m vision train --encoder-depth 3 --crop 64)")
         return
-    path = Path(spec.native)
-    if not path.exists():
-        raise UserError(f"native detector checkpoint {path} does not exist: train one at the sensor's resolution")
+    path = spec.native
     if not config.sensor_px:
         raise UserError(f"native_detector={path} reads at the sensor's native resolution: give sensor_px= "
                         "(--sensor-px) too")
-    from vision.checkpoint import read_detector_config, resolve_checkpoint  # torch
-
-    cam = read_detector_config(resolve_checkpoint(path))["camera"]
+    cam = path.config["camera"]  # type: ignore[union-attr]
     if (int(cam["width"]), int(cam["height"])) != (config.sensor_px, config.sensor_px):
         raise UserError(f"native detector {path} was trained on {cam['width']}x{cam['height']} px frames, "
                         f"the sensor has {config.sensor_px} px: pass --sensor-px {cam['width']} or retrain")
@@ -203,6 +210,7 @@ def resolve_spec(env: str | EnvConfig, detector: DetectorArg = None, *, percepti
     spec = (detector if isinstance(detector, DetectorSpec) else
             DetectorSpec(detector, perception.detector_backend, perception.window_detector, device,
                          native=perception.native_detector, native_backend=perception.detector_backend))
+    spec = _opened(spec)
     _check_native(spec, perception)
     randomization, noise, classes = _metadata(spec)
     if task.layout.obstacles is not None:
@@ -231,15 +239,11 @@ def detector_weights(spec: RunSpec) -> dict[str, dict[str, str]]:
     """The networks a perceiving run's spec reads, by role (``detector``, ``native``, ``window``),
     each as its checkpoint folder and its weights' SHA-256 (checked against ``detector.json``):
     what a policy trained through them records of them. Empty in oracle mode and for the
-    colour stand-in."""
-    from vision.checkpoint import resolve_checkpoint  # torch, through safetensors' torch reader
-
+    colour stand-in. ``spec``'s checkpoints are the ones :func:`resolve_spec` opened (each
+    hashed once, where the runtime's pick has not hashed it already)."""
     det = spec.detector
     if det is None or not det.is_checkpoint:
         return {}
-    out = {}
-    for role, path in (("detector", det.detector), ("native", det.native), ("window", det.window)):
-        if isinstance(path, (str, Path)):
-            folder = resolve_checkpoint(path)
-            out[role] = {"checkpoint": str(folder), "weights_sha256": checkpoint_weights_sha256(folder)}
-    return out
+    return {role: {"checkpoint": str(c.folder), "weights_sha256": c.weights_sha256}  # type: ignore[union-attr]
+            for role, c in (("detector", det.detector), ("native", det.native), ("window", det.window))
+            if c is not None}

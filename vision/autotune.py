@@ -27,9 +27,8 @@ import numpy as np
 import torch
 
 from armstrike import atomic_write, cpu_model
-from vision.checkpoint import read_detector_config, resolve_checkpoint
+from vision.checkpoint import Checkpoint
 from vision.detector import Detector
-from vision.hashing import checkpoint_weights_sha256
 from vision.model import pick_device
 from vision.openvino_backend import read_int8_record
 from vision.runtime import candidates
@@ -96,13 +95,13 @@ def time_in_turns(runs: dict[str, Any], budget_s: float) -> dict[str, float]:
     return {name: 1e3 * float(np.median(t)) for name, t in times.items()}
 
 
-def pick_runtime(checkpoint: str | Path, input_hw: tuple[int, int] | None = None, batch: int = 8,
+def pick_runtime(checkpoint: str | Path | Checkpoint, input_hw: tuple[int, int] | None = None, batch: int = 8,
                  threads: int = 1, device: str = "auto", budget_s: float = 0.5,
                  use_cache: bool = True) -> Pick:
     """The fastest runtime of ``checkpoint``'s network on this machine, for the loop's input.
 
     Args:
-        checkpoint: a checkpoint or run folder.
+        checkpoint: a checkpoint or run folder, or a :class:`~vision.checkpoint.Checkpoint`.
         input_hw: the frames' or windows' ``(height, width)``, pixels; None: the full frame.
             Smaller than the frame: windows (``Detector.segment_windows``).
         batch: frames or windows per call (a worker's envs).
@@ -117,13 +116,14 @@ def pick_runtime(checkpoint: str | Path, input_hw: tuple[int, int] | None = None
     """
     if pick_device(device).type != "cpu":
         return Pick("torch", {}, f"runtime auto: torch ({pick_device(device)}: no measurement on a GPU)")
-    folder = resolve_checkpoint(checkpoint)
-    digest = checkpoint_weights_sha256(folder)  # a cached decision loads no network: its weights are checked here
+    opened = Checkpoint.open(checkpoint)
+    folder = opened.folder
+    digest = opened.weights_sha256  # a cached decision loads no network: its weights are checked here
     names, unusable = candidates(folder, digest)
     saved_threads = torch.get_num_threads()
     torch.set_num_threads(threads)
     try:
-        camera = read_detector_config(folder)["camera"]  # a cached decision loads no network
+        camera = opened.config["camera"]  # a cached decision loads no network
         fw, fh = int(camera["width"]), int(camera["height"])
         hw = (fh, fw) if input_hw is None else tuple(int(s) for s in input_hw)
         windows = hw != (fh, fw)
@@ -143,7 +143,7 @@ def pick_runtime(checkpoint: str | Path, input_hw: tuple[int, int] | None = None
         rgbs = rng.integers(0, 256, (batch, *hw, 3), dtype=np.uint8)
         runs = {}
         for name in names:
-            det = Detector.load(folder, device="cpu", backend=name, tracker_noise=False)
+            det = Detector.load(opened, device="cpu", backend=name, tracker_noise=False)
             runs[name] = partial(det.segment_windows if windows else det.segment, rgbs)
         ms = time_in_turns(runs, budget_s)
     finally:

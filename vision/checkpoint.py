@@ -18,6 +18,8 @@ from __future__ import annotations
 import hashlib
 import math
 import shutil
+from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -33,11 +35,18 @@ from armstrike import (
     write_json,
 )
 from vision.config import ENCODERS
-from vision.hashing import CONFIG_NAME, HASH_KEY, WEIGHTS_NAME, check_weights
+from vision.hashing import (
+    CONFIG_NAME,
+    HASH_KEY,
+    WEIGHTS_NAME,
+    check_weights,
+    checkpoint_weights_sha256,
+)
 
 __all__ = [
     "CHECKPOINT_FORMAT",
     "GEOMETRY_FIELDS",
+    "Checkpoint",
     "check_detector_config",
     "load_matching_state",
     "load_model_state",
@@ -142,6 +151,49 @@ def read_detector_config(folder: Path) -> dict[str, Any]:
         raise UserError(f"{path}: not an {CHECKPOINT_FORMAT} v{CHECKPOINT_VERSION} config")
     check_detector_config(doc, path, require=False)
     return doc
+
+
+@dataclass(frozen=True)
+class Checkpoint:
+    """A checkpoint folder opened once: where it is, its ``detector.json`` read and checked, and
+    (on first use) its weights' hash checked against it. It is a path (``os.fspath`` gives the
+    folder) and prints as what the user gave, so that it passes wherever a checkpoint's path
+    goes; it pickles with what it has read, so that the processes it is sent to read nothing
+    again but the weights they load (:func:`load_model_state` hashes those bytes anew).
+
+    Attributes:
+        given: the path as the user gave it (a checkpoint or run folder).
+        folder: the checkpoint folder (:func:`resolve_checkpoint`).
+        config: its ``detector.json`` (:func:`read_detector_config`).
+    """
+
+    given: str | Path
+    folder: Path
+    config: dict[str, Any] = field(compare=False, repr=False)
+
+    @classmethod
+    def open(cls, path: str | Path | Checkpoint) -> Checkpoint:
+        """``path`` itself if it is opened already, else the checkpoint of a checkpoint or run folder.
+
+        Raises:
+            UserError: no checkpoint there, or its ``detector.json`` is not one.
+        """
+        if isinstance(path, Checkpoint):
+            return path
+        folder = resolve_checkpoint(path)
+        return cls(path, folder, read_detector_config(folder))
+
+    @cached_property
+    def weights_sha256(self) -> str:
+        """Hex SHA-256 of ``model.safetensors``, checked against ``detector.json``'s (hashed once
+        per object: :func:`vision.hashing.checkpoint_weights_sha256`)."""
+        return checkpoint_weights_sha256(self.folder)
+
+    def __fspath__(self) -> str:
+        return str(self.folder)
+
+    def __str__(self) -> str:
+        return str(self.given)
 
 
 def _short(value: Any, limit: int = 60) -> str:

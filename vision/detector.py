@@ -20,10 +20,9 @@ import torch
 from armstrike import UserError
 from vision.checkpoint import (
     CONFIG_NAME,
+    Checkpoint,
     check_detector_config,
     load_model_state,
-    read_detector_config,
-    resolve_checkpoint,
 )
 from vision.data import check_class_names
 from vision.frame_geometry import BALL, FrameAnalysis, analyse_frame
@@ -81,13 +80,13 @@ class Detector:
         network trained on a world without obstacle posts)."""
 
     @classmethod
-    def load(cls, path: str | Path, device: str = "auto", bf16: bool | None = None,
+    def load(cls, path: str | Path | Checkpoint, device: str = "auto", bf16: bool | None = None,
              threads: int | None = None, freeze: bool = True, backend: str = "torch",
              window: str | Path | None = None, tracker_noise: bool = True) -> Detector:
         """Load a checkpoint folder (or a run folder: its ``best/``).
 
         Args:
-            path: checkpoint or run folder.
+            path: checkpoint or run folder, or a :class:`~vision.checkpoint.Checkpoint` opened already.
             device: ``"auto"`` (CUDA if present, else CPU), ``"cpu"`` or ``"cuda"``.
             bf16: bf16 autocast; None: where the device supports it.
             threads: if given, ``torch.set_num_threads(threads)`` (process-wide). Use 1 when
@@ -117,8 +116,8 @@ class Detector:
                 cls.load(window, device, bf16, None, freeze, backend, tracker_noise=False))
         if threads is not None:
             torch.set_num_threads(max(1, int(threads)))
-        folder = resolve_checkpoint(path)
-        config = read_detector_config(folder)
+        checkpoint = Checkpoint.open(path)
+        folder, config = checkpoint.folder, checkpoint.config
         check_detector_config(config, folder / CONFIG_NAME)  # every figure the geometry reads, in range
         names = check_class_names(tuple(c["name"] for c in sorted(config.get("classes", []), key=lambda c: c["id"])),
                                   folder / CONFIG_NAME, "train it again with python -m vision train")
@@ -136,12 +135,12 @@ class Detector:
         elif backend in RUNTIMES:
             size = tuple(int(s) for s in config["input_size"])
             if backend == "onnxruntime":
-                net = load_onnx(folder, model.cpu(), size, threads, digest)  # type: ignore[arg-type]
+                net = load_onnx(folder, model.cpu(), size, digest, threads)  # type: ignore[arg-type]
             elif backend == "onnxruntime-int8":
-                net = load_onnx_int8(folder, threads, digest)
+                net = load_onnx_int8(folder, digest, threads)
             else:
-                net = load_openvino(folder, model.cpu(), size, threads, backend == "openvino-int8",  # type: ignore[arg-type]
-                                    digest)
+                net = load_openvino(folder, model.cpu(), size, digest, threads,  # type: ignore[arg-type]
+                                    backend == "openvino-int8")
             det = cls(model, config, torch.device("cpu"), False, freeze, net, backend)
         else:
             raise UserError(f"unknown detector backend {backend!r}: use one of {', '.join(RUNTIMES)}")

@@ -39,7 +39,6 @@ import numpy as np
 import torch
 
 from armstrike import UserError, atomic_files, atomic_path, file_sha256, write_json
-from vision.hashing import checkpoint_weights_sha256
 
 __all__ = ["ONNX_NAME", "RECORD_SUFFIX", "WEIGHTS_KEY", "OnnxNetwork", "export_onnx", "load_onnx",
            "verified_onnx"]
@@ -185,8 +184,7 @@ def _export_tied(model: torch.nn.Module, input_size: tuple[int, int], path: Path
     return path
 
 
-def verified_onnx(folder: Path, model: torch.nn.Module, input_size: tuple[int, int],
-                  weights_sha256: str | None = None) -> Path:
+def verified_onnx(folder: Path, model: torch.nn.Module, input_size: tuple[int, int], weights_sha256: str) -> Path:
     """The path of an ONNX export of exactly the checkpoint's weights.
 
     Tries the folder's ``model.onnx``, then the user cache's copy for the weights' hash
@@ -201,16 +199,14 @@ def verified_onnx(folder: Path, model: torch.nn.Module, input_size: tuple[int, i
         model: the network loaded from it (CPU), exported if need be.
         input_size: ``(width, height)`` of its input, pixels.
         weights_sha256: the hash of the weights ``model`` was loaded from (what
-            :func:`vision.checkpoint.load_model_state` returns); None: the folder's weights
-            file's, hashed and checked here (:func:`vision.hashing.checkpoint_weights_sha256`).
+            :func:`vision.checkpoint.load_model_state` returns).
 
     Raises:
         UserError: onnx is missing, or no export can be written.
     """
-    digest = weights_sha256 or checkpoint_weights_sha256(folder)
-    cached = _cache_dir() / f"{digest[:32]}.onnx"
+    cached = _cache_dir() / f"{weights_sha256[:32]}.onnx"
     for path in (folder / ONNX_NAME, cached):
-        if path.is_file() and _tied(path, digest):
+        if path.is_file() and _tied(path, weights_sha256):
             return path
     path = folder / ONNX_NAME
     if not os.access(folder, os.W_OK):
@@ -222,28 +218,27 @@ def verified_onnx(folder: Path, model: torch.nn.Module, input_size: tuple[int, i
             raise UserError(f"{folder} is read-only and the cache {path.parent} cannot be created "
                             f"({exc.strerror}): make one writable, or set XDG_CACHE_HOME") from exc
     log.info("exporting the network to %s", path)
-    return _export_tied(model, input_size, path, digest)
+    return _export_tied(model, input_size, path, weights_sha256)
 
 
-def load_onnx(folder: Path, model: torch.nn.Module, input_size: tuple[int, int],
-              threads: int | None = None, weights_sha256: str | None = None) -> OnnxNetwork:
+def load_onnx(folder: Path, model: torch.nn.Module, input_size: tuple[int, int], weights_sha256: str,
+              threads: int | None = None) -> OnnxNetwork:
     """The checkpoint's network under ONNX Runtime, from :func:`verified_onnx`'s export.
 
     Args:
         folder: the checkpoint folder (``model.safetensors``).
         model: the network loaded from it (CPU), exported if need be.
         input_size: ``(width, height)`` of its input, pixels.
-        threads: as :class:`OnnxNetwork`'s.
         weights_sha256: as :func:`verified_onnx`'s.
+        threads: as :class:`OnnxNetwork`'s.
 
     Raises:
         UserError: onnxruntime is missing, or no export can be written.
     """
     _ort()
-    digest = weights_sha256 or checkpoint_weights_sha256(folder)
-    path = verified_onnx(folder, model, input_size, digest)
+    path = verified_onnx(folder, model, input_size, weights_sha256)
     try:
         return OnnxNetwork(path, threads)
     except UserError as exc:  # a file onnx reads that onnxruntime does not: export it again
         log.warning("%s does not load (%s); exporting the network again", path, exc)
-        return OnnxNetwork(_export_tied(model, input_size, path, digest), threads)
+        return OnnxNetwork(_export_tied(model, input_size, path, weights_sha256), threads)

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from armstrike import UserError
-from vision.hashing import WEIGHTS_NAME, checkpoint_weights_sha256
+from vision.hashing import WEIGHTS_NAME
 from vision.onnx_backend import WEIGHTS_KEY, OnnxNetwork
 from vision.openvino_backend import INT8_DIR, int8_files_refusal
 
@@ -82,15 +82,15 @@ class OnnxInt8Network(OnnxNetwork):
         return self.session.get_modelmeta().custom_metadata_map.get(WEIGHTS_KEY)
 
 
-def load_onnx_int8(folder: Path, threads: int | None = None, weights_sha256: str | None = None) -> OnnxInt8Network:
+def load_onnx_int8(folder: Path, weights_sha256: str, threads: int | None = None) -> OnnxInt8Network:
     """The int8 network :func:`quantize_qdq` made for the checkpoint ``folder``
     (``folder/int8/model_qdq.onnx``), under ONNX Runtime.
 
     Args:
         folder: the checkpoint folder (``model.safetensors``, ``int8/``).
-        threads: as :class:`OnnxInt8Network`'s.
         weights_sha256: the hash of the checkpoint's weights as they were loaded (what
-            :func:`vision.checkpoint.load_model_state` returns); None: hashed and checked here.
+            :func:`vision.checkpoint.load_model_state` returns).
+        threads: as :class:`OnnxInt8Network`'s.
 
     Raises:
         UserError: onnxruntime is missing; no such file, one that does not load, one that is
@@ -104,7 +104,7 @@ def load_onnx_int8(folder: Path, threads: int | None = None, weights_sha256: str
     if refusal is not None:
         raise UserError(f"{refusal}: {_fix(folder)}")
     net = OnnxInt8Network(path, threads)
-    if net.recorded_sha256 != (weights_sha256 or checkpoint_weights_sha256(folder)):
+    if net.recorded_sha256 != weights_sha256:
         raise UserError(f"{path} was quantised from other weights than {Path(folder) / WEIGHTS_NAME}: {_fix(folder)}")
     return net
 

@@ -41,7 +41,7 @@ import numpy as np
 import torch
 
 from armstrike import UserError, file_sha256, read_json, write_json
-from vision.hashing import WEIGHTS_NAME, checkpoint_weights_sha256
+from vision.hashing import WEIGHTS_NAME
 from vision.onnx_backend import verified_onnx
 
 __all__ = ["INT8_DIR", "INT8_RECORD", "OPENVINO_FILES", "OpenVinoNetwork", "int8_files_refusal", "load_openvino",
@@ -138,8 +138,8 @@ def int8_files_refusal(folder: Path, names: Sequence[str]) -> str | None:
     return None
 
 
-def load_openvino(folder: Path, model: torch.nn.Module, input_size: tuple[int, int], threads: int | None = None,
-                  int8: bool = False, weights_sha256: str | None = None) -> OpenVinoNetwork:
+def load_openvino(folder: Path, model: torch.nn.Module, input_size: tuple[int, int], weights_sha256: str,
+                  threads: int | None = None, int8: bool = False) -> OpenVinoNetwork:
     """The checkpoint's network under OpenVINO: fp32 from its verified ONNX export, or the
     int8 network :func:`quantize_int8` wrote into ``folder/int8``, its files checked against
     the record (:func:`int8_files_refusal`) and the weights' hash it carries against theirs.
@@ -148,19 +148,18 @@ def load_openvino(folder: Path, model: torch.nn.Module, input_size: tuple[int, i
         folder: the checkpoint folder.
         model: the network loaded from it (CPU), exported to ONNX if need be.
         input_size: ``(width, height)`` of its input, pixels.
+        weights_sha256: the hash of the weights ``model`` was loaded from (what
+            :func:`vision.checkpoint.load_model_state` returns).
         threads: as :class:`OpenVinoNetwork`'s.
         int8: the int8 network, not fp32.
-        weights_sha256: the hash of the weights ``model`` was loaded from (what
-            :func:`vision.checkpoint.load_model_state` returns); None: hashed and checked here.
 
     Raises:
         UserError: openvino is missing; for int8, no int8 network, one of other weights, or
             files other than its record names.
     """
     ov = _ov()
-    digest = weights_sha256 or checkpoint_weights_sha256(folder)
     if not int8:
-        path = verified_onnx(folder, model, input_size, digest)
+        path = verified_onnx(folder, model, input_size, weights_sha256)
         return OpenVinoNetwork(ov.Core().read_model(str(path)), threads, "fp32", path)
     path = Path(folder) / INT8_DIR / _XML
     fix = (f"quantise it: python -m vision quantize --detector {folder} --calibration-data TRAIN_FRAMES "
@@ -174,7 +173,7 @@ def load_openvino(folder: Path, model: torch.nn.Module, input_size: tuple[int, i
         net = ov.Core().read_model(str(path))
     except Exception as exc:  # noqa: BLE001 - OpenVINO raises its own types
         raise UserError(f"cannot read {path} with openvino ({str(exc).strip().splitlines()[0]}): {fix}") from exc
-    if _weights_key(net) != digest:
+    if _weights_key(net) != weights_sha256:
         raise UserError(f"{path} was quantised from other weights than {folder / WEIGHTS_NAME}: {fix}")
     return OpenVinoNetwork(net, threads, "int8", path)
 

@@ -30,6 +30,7 @@ from vision.checkpoint import read_detector_config, resolve_checkpoint
 from vision.config import ParetoArgs
 from vision.data import read_dataset
 from vision.detector import Detector
+from vision.hashing import checkpoint_weights_sha256
 from vision.quantize import compare_runtimes
 from vision.runtime import candidates
 
@@ -79,7 +80,7 @@ def _plan(checkpoint: Path, args: ParetoArgs) -> tuple[Path, dict[str, Any], Pat
 def _measure(checkpoint: Path, folder: Path, cfg: dict[str, Any], data: Path, args: ParetoArgs) -> list[dict[str, Any]]:
     """One row per runtime that can run ``checkpoint`` here."""
     px = int(cfg["camera"]["width"])
-    names, _ = candidates(folder)
+    names, _ = candidates(folder, checkpoint_weights_sha256(folder))
     accuracy = compare_runtimes(folder, data, tuple(names), args.max_frames, threads=1, time_batch=0)  # timed below
     windows = px > FRAME_PX
     side = args.window_px if windows else px

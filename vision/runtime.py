@@ -22,16 +22,13 @@ static QDQ int8, :mod:`vision.onnx_int8`).
 
 from __future__ import annotations
 
-import functools
 import importlib.util
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from armstrike import check_choice
-from vision.hashing import checkpoint_weights_sha256
 
 __all__ = ["GATE_MEDIAN_MM", "GATE_P95_MM", "INT8_RUNTIMES", "RUNTIMES", "candidates", "check_runtime", "gate", "int8_entry"]
 
@@ -69,9 +66,9 @@ def int8_entry(record: dict[str, Any], name: str) -> dict[str, Any] | None:
     return entry if isinstance(entry, dict) else None
 
 
-def _int8_admitted(folder: Path, name: str, weights: Callable[[], str]) -> tuple[bool, str]:
+def _int8_admitted(folder: Path, name: str, weights_sha256: str) -> tuple[bool, str]:
     """Whether the folder's int8 network of runtime ``name`` exists, is of the weights of hash
-    ``weights()`` (its files the ones its record names) and passed the gate."""
+    ``weights_sha256`` (its files the ones its record names) and passed the gate."""
     from vision.openvino_backend import (
         INT8_DIR,
         OPENVINO_FILES,
@@ -87,7 +84,7 @@ def _int8_admitted(folder: Path, name: str, weights: Callable[[], str]) -> tuple
         return False, "no int8 network of this runtime in its int8 record (python -m vision quantize)"
     if entry.get("file") and not (folder / INT8_DIR / str(entry["file"])).is_file():
         return False, f"its int8 record names {INT8_DIR}/{entry['file']}, which is not there (quantise again)"
-    if entry.get("weights_sha256") != weights():
+    if entry.get("weights_sha256") != weights_sha256:
         return False, "its int8 network is of other weights (quantise again)"
     refusal = int8_files_refusal(folder, OPENVINO_FILES if name == "openvino-int8" else (str(entry.get("file")),))
     if refusal is not None:
@@ -97,19 +94,18 @@ def _int8_admitted(folder: Path, name: str, weights: Callable[[], str]) -> tuple
     return True, "int8 within the gate"
 
 
-def candidates(folder: Path, weights_sha256: str | None = None) -> tuple[list[str], list[str]]:
+def candidates(folder: Path, weights_sha256: str) -> tuple[list[str], list[str]]:
     """The runtimes that can run ``folder``'s network here (a checkpoint folder), and why each
     other one cannot: its library is not installed, or (int8) no network of these weights
     passed the gate. ``weights_sha256``: the folder's checked weights hash
-    (:func:`vision.hashing.checkpoint_weights_sha256`); None: hashed and checked here, once, if need be."""
-    weights = functools.cache(lambda: weights_sha256 or checkpoint_weights_sha256(folder))
+    (:attr:`vision.checkpoint.Checkpoint.weights_sha256`)."""
     out, why = ["torch"], []
     for name in RUNTIMES[1:]:
         if importlib.util.find_spec(_MODULE[name]) is None:
             why.append(f"{name}: {_MODULE[name]} is not installed")
             continue
         if name in INT8_RUNTIMES:
-            ok, reason = _int8_admitted(folder, name, weights)
+            ok, reason = _int8_admitted(folder, name, weights_sha256)
             if not ok:
                 why.append(f"{name}: {reason}")
                 continue

@@ -9,6 +9,7 @@ torch is imported only for a checkpoint.
 from __future__ import annotations
 
 import logging
+import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -28,7 +29,8 @@ class DetectorSpec:
     """A detector, as any process can rebuild it.
 
     Attributes:
-        detector: a vision checkpoint folder (or run folder), ``"colour"`` (the stand-in,
+        detector: a vision checkpoint folder (or run folder; :func:`rl.spec.resolve_spec`
+            opens it, a :class:`~vision.checkpoint.Checkpoint`), ``"colour"`` (the stand-in,
             :class:`~rl.perception.colour_detector.ColourDetector`), or a detector object
             (it must pickle for the pool and subproc vector envs).
         backend: the checkpoint's network runtime (:data:`vision.runtime.RUNTIMES`), or
@@ -54,15 +56,16 @@ class DetectorSpec:
     @property
     def is_colour(self) -> bool:
         """Whether it names the colour stand-in."""
-        return isinstance(self.detector, str | Path) and str(self.detector) == COLOUR
+        return isinstance(self.detector, str | os.PathLike) and str(self.detector) == COLOUR
 
     @property
     def is_checkpoint(self) -> bool:
-        """Whether it names a checkpoint folder."""
-        return isinstance(self.detector, str | Path) and not self.is_colour
+        """Whether it names a checkpoint folder (a path, or a :class:`vision.checkpoint.Checkpoint`
+        :func:`rl.spec.resolve_spec` opened)."""
+        return isinstance(self.detector, str | os.PathLike) and not self.is_colour
 
     def __str__(self) -> str:
-        return str(self.detector) if isinstance(self.detector, str | Path) else type(self.detector).__name__
+        return str(self.detector) if isinstance(self.detector, str | os.PathLike) else type(self.detector).__name__
 
 
 def load_detector(spec: DetectorSpec, scene: SceneConfig | None = None, image_size_px: int = 128
@@ -78,7 +81,7 @@ def load_detector(spec: DetectorSpec, scene: SceneConfig | None = None, image_si
     Raises:
         UserError: the checkpoint cannot be read.
     """
-    if not isinstance(spec.detector, str | Path):
+    if not isinstance(spec.detector, str | os.PathLike):
         return spec.detector
     if spec.is_colour:
         scene = scene if scene is not None else SceneConfig()
@@ -138,7 +141,8 @@ def resolve_backends(spec: DetectorSpec, source: str, window_px: int, sensor_px:
     - the native checkpoint (``sensor_px``): the tracker's windows of ``native_window_px`` in
       tracker mode, else the ball's and bucket's reads (timed as 64 px windows).
 
-    A stand-in or an object detector is returned as it is."""
+    ``spec``'s checkpoints are opened (:func:`rl.spec.resolve_spec`). A stand-in or an object
+    detector is returned as it is."""
     if not spec.is_checkpoint:
         return spec
     windowed = source == "tracker" and window_px > 0
@@ -148,9 +152,8 @@ def resolve_backends(spec: DetectorSpec, source: str, window_px: int, sensor_px:
         hw = (window_px, window_px) if windowed and not sensor_px else None
         backend = pick_backend("auto", spec.device, net, hw, batch)
         if spec.window is not None and backend != "torch":  # the window network's runtime serves both
-            from vision.checkpoint import resolve_checkpoint  # torch
-
-            if backend not in candidates(resolve_checkpoint(spec.detector))[0]:
+            checkpoint = spec.detector  # opened by rl.spec.resolve_spec
+            if backend not in candidates(checkpoint.folder, checkpoint.weights_sha256)[0]:  # type: ignore[union-attr]
                 log.info("runtime auto: %s lacks %s: torch for both", spec.detector, backend)
                 backend = "torch"
         out = replace(out, backend=backend)

@@ -20,7 +20,7 @@ from rl.spec import detector_weights, resolve_looks
 from rl.vec.factory import make_env
 from sim.randomization import PRESETS
 from tests.rl.conftest import colour_detector
-from vision.checkpoint import CHECKPOINT_FORMAT, CHECKPOINT_VERSION, CONFIG_NAME
+from vision.checkpoint import CHECKPOINT_FORMAT, CHECKPOINT_VERSION, CONFIG_NAME, Checkpoint
 from vision.tracking.noise import TRACKER_NOISE_FORMAT, TRACKER_NOISE_NAME
 
 BARE = EnvConfig()
@@ -54,7 +54,9 @@ def test_a_checkpoints_metadata_is_read_without_loading_its_network(tmp_path: Pa
                                                        "fields": {"sigma_uv_px": 0.7}}))
     spec = resolve_spec("BucketStrikeAim-Tracker-v0", tmp_path / "vision", detector_backend="onnxruntime")
     assert spec.looks.p_texture == 0.2 and "training set (light)" in spec.looks_from
-    assert spec.detector == DetectorSpec(tmp_path / "vision", "onnxruntime", native_backend="onnxruntime")
+    assert spec.detector == DetectorSpec(Checkpoint(tmp_path / "vision", ckpt, {}), "onnxruntime",
+                                         native_backend="onnxruntime")  # opened once, here: its config read
+    assert str(spec.detector) == str(tmp_path / "vision") and spec.detector.detector.config["format"] == CHECKPOINT_FORMAT
     assert spec.detector.tracker_noise == {"sigma_uv_px": 0.7}
     assert pickle.loads(pickle.dumps(spec)) == spec  # a worker process rebuilds from it
 
@@ -99,12 +101,15 @@ def test_a_run_records_the_weights_of_each_network_it_perceives_through(tmp_path
         (best / "detector.json").write_text(json.dumps({"weights_sha256": recorded or hashlib.sha256(weights).hexdigest()}))
         return tmp_path / name
 
+    def opened(folder: Path) -> Checkpoint:  # as resolve_spec opens it (the config is not read here)
+        return Checkpoint(folder, folder / "best", {})
+
     frame, native = checkpoint("frame", b"frame net"), checkpoint("native", b"native net")
-    spec = SimpleNamespace(detector=DetectorSpec(frame, "torch", native=native))
+    spec = SimpleNamespace(detector=DetectorSpec(opened(frame), "torch", native=opened(native)))
     assert detector_weights(spec) == {  # type: ignore[arg-type]
         "detector": {"checkpoint": str(frame / "best"), "weights_sha256": hashlib.sha256(b"frame net").hexdigest()},
         "native": {"checkpoint": str(native / "best"), "weights_sha256": hashlib.sha256(b"native net").hexdigest()}}
     assert detector_weights(SimpleNamespace(detector=DetectorSpec("colour", "torch"))) == {}  # type: ignore[arg-type]
     forged = checkpoint("forged", b"other net", recorded="0" * 64)
     with pytest.raises(UserError, match="not the weights"):
-        detector_weights(SimpleNamespace(detector=DetectorSpec(forged, "torch")))  # type: ignore[arg-type]
+        detector_weights(SimpleNamespace(detector=DetectorSpec(opened(forged), "torch")))  # type: ignore[arg-type]

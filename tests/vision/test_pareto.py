@@ -27,6 +27,7 @@ def test_the_front_keeps_the_rows_no_cheaper_and_better_row_beats_within_their_i
 def test_pareto_measures_each_runtime_and_writes_between_the_pages_markers(tiny_run: Path, tiny_dataset: Path,
                                                                           tmp_path: Path, capsys) -> None:
     from vision.cli import main
+    from vision.hashing import checkpoint_weights_sha256
     from vision.runtime import candidates
 
     page = tmp_path / "results.md"
@@ -35,7 +36,7 @@ def test_pareto_measures_each_runtime_and_writes_between_the_pages_markers(tiny_
     assert main(["pareto", "--detectors", str(tiny_run), "--data", str(tiny_dataset), "--out", str(out),
                  "--doc", str(page), "--max-frames", "4", "--budget-s", "0.01", "--batch", "2"]) == 0
     doc = json.loads((out / "pareto.json").read_text())
-    names, _ = candidates(tiny_run / "best")
+    names, _ = candidates(tiny_run / "best", checkpoint_weights_sha256(tiny_run / "best"))
     assert [r["runtime"].split(" ")[0] for r in doc["rows"]] == names  # every runtime that can run it here
     assert all(r["input"] == "64 px frames" and r["ms"] > 0 for r in doc["rows"])
     assert doc["provenance"]["cpu_model"] and "pareto" in doc["provenance"]["command"]

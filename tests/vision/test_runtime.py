@@ -16,6 +16,14 @@ from armstrike import UserError
 pytest.importorskip("openvino")
 
 
+def _candidates(folder: Path) -> tuple[list[str], list[str]]:
+    """:func:`vision.runtime.candidates` of a checkpoint folder, its weights hashed and checked."""
+    from vision.hashing import checkpoint_weights_sha256
+    from vision.runtime import candidates
+
+    return candidates(folder, checkpoint_weights_sha256(folder))
+
+
 def _errors(ball: tuple[float, float], bucket: tuple[float, float]) -> dict:
     return {"ball_mm": {"median": ball[0], "p95": ball[1]}, "bucket_mm": {"median": bucket[0], "p95": bucket[1]}}
 
@@ -67,7 +75,6 @@ def test_quantize_writes_an_int8_network_and_its_gate_record(tiny_run: Path, tin
     from vision.cli import main
     from vision.detector import Detector
     from vision.hashing import weights_sha256
-    from vision.runtime import candidates
 
     run = Path(shutil.copytree(tiny_run, tmp_path / "run"))
     assert main(["quantize", "--detector", str(run), "--calibration-data", str(tiny_dataset),
@@ -83,10 +90,10 @@ def test_quantize_writes_an_int8_network_and_its_gate_record(tiny_run: Path, tin
     # auto considers int8 exactly where the record admits it
     record["admitted"] = True
     (run / "best" / "int8" / "int8.json").write_text(json.dumps(record))
-    assert "openvino-int8" in candidates(run / "best")[0]
+    assert "openvino-int8" in _candidates(run / "best")[0]
     record["admitted"] = False
     (run / "best" / "int8" / "int8.json").write_text(json.dumps(record))
-    names, why = candidates(run / "best")
+    names, why = _candidates(run / "best")
     assert "openvino-int8" not in names and any("failed the accuracy gate" in w for w in why)
 
 
@@ -159,7 +166,6 @@ def quantized_run(tiny_run: Path, tiny_dataset: Path, tmp_path_factory: pytest.T
 @pytest.mark.slow
 def test_quantize_writes_an_onnxruntime_int8_network_and_its_gate_entry(quantized_run: Path, tmp_path: Path) -> None:
     from vision.hashing import weights_sha256
-    from vision.runtime import candidates
 
     best = quantized_run / "best"
     record = json.loads((best / "int8" / "int8.json").read_text())
@@ -175,13 +181,13 @@ def test_quantize_writes_an_onnxruntime_int8_network_and_its_gate_entry(quantize
     for admitted in (True, False):  # auto considers it exactly where its own verdict admits it
         record["admitted"], record["onnxruntime-int8"]["admitted"] = not admitted, admitted
         path.write_text(json.dumps(record))
-        names, why = candidates(run / "best")
+        names, why = _candidates(run / "best")
         assert ("onnxruntime-int8" in names) == admitted and ("openvino-int8" in names) == (not admitted)
     assert any(w.startswith("onnxruntime-int8: ") and "failed the accuracy gate" in w for w in why)
     del record["onnxruntime-int8"]  # a record written before there was an ORT int8 network
     record["admitted"] = True
     path.write_text(json.dumps(record))
-    names, why = candidates(run / "best")
+    names, why = _candidates(run / "best")
     assert "onnxruntime-int8" not in names and "openvino-int8" in names
     assert any(w.startswith("onnxruntime-int8: no int8 network") for w in why)
 
@@ -215,7 +221,6 @@ def test_an_int8_network_runs_only_with_the_files_its_record_names(runtime: str,
 
     from tests.vision.conftest import rehash
     from vision.detector import Detector
-    from vision.runtime import candidates
 
     with pytest.raises(UserError, match=r"no (onnxruntime-)?int8 network"):
         Detector.load(tiny_run, device="cpu", backend=runtime)
@@ -225,14 +230,14 @@ def test_an_int8_network_runs_only_with_the_files_its_record_names(runtime: str,
     assert set(record["files"]) == {"model.xml", "model.bin", "model_qdq.onnx"}
     record["admitted"] = record["onnxruntime-int8"]["admitted"] = True
     record_path.write_text(json.dumps(record))
-    assert runtime in candidates(best)[0]
+    assert runtime in _candidates(best)[0]
     path = best / "int8" / name
     genuine = path.read_bytes()
     _other_int8_network(path)
     with pytest.raises(UserError, match=f"{name} is not the file int8.json names") as info:
         Detector.load(run, device="cpu", backend=runtime)
     assert "python -m vision quantize" in str(info.value) and "\n" not in str(info.value)
-    names, why = candidates(best)
+    names, why = _candidates(best)
     assert runtime not in names and any(w.startswith(f"{runtime}: ") and "is not the file" in w for w in why)
     path.write_bytes(genuine)
     assert Detector.load(run, device="cpu", backend=runtime).network.precision == "int8"
@@ -240,7 +245,7 @@ def test_an_int8_network_runs_only_with_the_files_its_record_names(runtime: str,
     record_path.write_text(json.dumps(old))
     with pytest.raises(UserError, match="names no files' hashes"):
         Detector.load(run, device="cpu", backend=runtime)
-    names, why = candidates(best)
+    names, why = _candidates(best)
     assert runtime not in names and any(w.startswith(f"{runtime}: ") and "quantise again" in w for w in why)
 
     record_path.write_text(json.dumps(record))
@@ -249,7 +254,7 @@ def test_an_int8_network_runs_only_with_the_files_its_record_names(runtime: str,
     rehash(best)  # the checkpoint trained again: its int8 networks are of other weights
     with pytest.raises(UserError, match="quantised from other weights"):
         Detector.load(run, device="cpu", backend=runtime)
-    assert runtime not in candidates(best)[0]
+    assert runtime not in _candidates(best)[0]
 
 
 def test_onnxruntime_int8_gives_masks_close_to_fp32(quantized_run: Path, tiny_dataset: Path) -> None:
@@ -276,7 +281,6 @@ def test_an_onnxruntime_int8_network_missing_or_of_other_weights_is_refused(tiny
 
     from tests.vision.conftest import rehash
     from vision.detector import Detector
-    from vision.runtime import candidates
 
     bare = Path(shutil.copytree(tiny_run, tmp_path / "bare"))
     with pytest.raises(UserError, match="no onnxruntime-int8 network .*python -m vision quantize"):
@@ -285,13 +289,13 @@ def test_an_onnxruntime_int8_network_missing_or_of_other_weights_is_refused(tiny
     record = json.loads((run / "best" / "int8" / "int8.json").read_text())
     record["onnxruntime-int8"]["admitted"] = True
     (run / "best" / "int8" / "int8.json").write_text(json.dumps(record))
-    assert "onnxruntime-int8" in candidates(run / "best")[0]
+    assert "onnxruntime-int8" in _candidates(run / "best")[0]
     weights = run / "best" / "model.safetensors"
     save_file({k: -v for k, v in load_file(weights).items()}, weights)  # other weights: negated
     rehash(run / "best")  # the checkpoint trained again
     with pytest.raises(UserError, match="quantised from other weights.*python -m vision quantize"):
         Detector.load(run, device="cpu", backend="onnxruntime-int8")
-    names, why = candidates(run / "best")
+    names, why = _candidates(run / "best")
     assert "onnxruntime-int8" not in names and any("onnxruntime-int8: its int8 network is of other weights" in w
                                                    for w in why)
 
@@ -302,7 +306,6 @@ def test_quantize_makes_one_int8_network_alone_and_a_failed_one_is_one_line(
         monkeypatch: pytest.MonkeyPatch) -> None:
     import vision.quantize
     from vision.cli import main
-    from vision.runtime import candidates
 
     run = Path(shutil.copytree(tiny_run, tmp_path / "run"))
     argv = ["quantize", "--detector", str(run), "--calibration-data", str(tiny_dataset), "--data", str(tiny_dataset),
@@ -321,7 +324,7 @@ def test_quantize_makes_one_int8_network_alone_and_a_failed_one_is_one_line(
     assert main([*argv, "--runtimes", "openvino-int8"]) == 0
     record = json.loads((run / "best" / "int8" / "int8.json").read_text())
     assert "onnxruntime-int8" not in record and not (run / "best" / "int8" / "model_qdq.onnx").exists()
-    assert "onnxruntime-int8" not in candidates(run / "best")[0]
+    assert "onnxruntime-int8" not in _candidates(run / "best")[0]
 
 
 @pytest.mark.slow

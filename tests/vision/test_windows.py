@@ -183,7 +183,8 @@ def test_an_export_is_used_only_where_its_record_ties_it_to_the_weights(tmp_path
     record = folder / (onnx_backend.ONNX_NAME + onnx_backend.RECORD_SUFFIX)
 
     def load(where: Path = folder) -> Path:
-        return onnx_backend.load_onnx(where, None, (64, 64)).path  # type: ignore[arg-type]
+        weights = hashlib.sha256((where / "model.safetensors").read_bytes()).hexdigest()  # as the loader hashes them
+        return onnx_backend.load_onnx(where, None, (64, 64), weights).path  # type: ignore[arg-type]
 
     onnx_file.write_text(digest)  # a file that names these weights, with no record: exported again
     assert load() == onnx_file and exported == ["model.onnx"]

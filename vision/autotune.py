@@ -114,8 +114,9 @@ def pick_runtime(checkpoint: str | Path | Checkpoint, input_hw: tuple[int, int] 
     Raises:
         UserError: the checkpoint cannot be read.
     """
-    if pick_device(device).type != "cpu":
-        return Pick("torch", {}, f"runtime auto: torch ({pick_device(device)}: no measurement on a GPU)")
+    dev = pick_device(device)
+    if dev.type != "cpu":
+        return Pick("torch", {}, f"runtime auto: torch ({dev}: no measurement on a GPU)")
     opened = Checkpoint.open(checkpoint)
     folder = opened.folder
     digest = opened.weights_sha256  # a cached decision loads no network: its weights are checked here

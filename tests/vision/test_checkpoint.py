@@ -91,3 +91,26 @@ def test_a_checkpoint_saved_before_the_hash_loads_as_it_did(tiny_run: Path, tiny
     assert det.weights_sha256 == new.weights_sha256  # the hash of the bytes it loaded, unchecked
     for a, b in zip(det.segment(rgbs), new.segment(rgbs), strict=True):
         assert np.array_equal(a, b)
+
+
+def test_a_checkpoint_is_opened_once_and_hashes_its_weights_once_on_first_use(
+        tiny_run: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import os
+    import pickle
+
+    import vision.checkpoint
+    from vision.checkpoint import Checkpoint
+
+    hashed = []
+    real = vision.checkpoint.checkpoint_weights_sha256
+    monkeypatch.setattr(vision.checkpoint, "checkpoint_weights_sha256", lambda f: hashed.append(f) or real(f))
+    opened = Checkpoint.open(tiny_run)  # a run folder: its best/
+    assert opened.folder == tiny_run / "best" and os.fspath(opened) == str(tiny_run / "best")
+    assert str(opened) == str(tiny_run) and Checkpoint.open(opened) is opened  # opened already: itself
+    assert opened.config["weights_sha256"] and hashed == []  # the config is read; the weights are not, yet
+    digest = hashlib.sha256((tiny_run / "best" / "model.safetensors").read_bytes()).hexdigest()
+    assert opened.weights_sha256 == digest and opened.weights_sha256 == digest and len(hashed) == 1
+    again = pickle.loads(pickle.dumps(opened))  # what a worker receives: nothing to read again
+    assert again == opened and again.config == opened.config and again.weights_sha256 == digest and len(hashed) == 1
+    with pytest.raises(UserError, match=TAMPERED):  # checked as every load checks them
+        _ = Checkpoint.open(_tampered(tiny_run, tmp_path)).weights_sha256

@@ -29,7 +29,7 @@ from sim.randomization import RandomizationConfig, load_randomization, randomiza
 from vision.tracking.noise import read_tracker_noise
 from vision.types import DetectorProtocol
 
-__all__ = ["DetectorArg", "RunSpec", "detector_weights", "resolve_looks", "resolve_runtimes", "resolve_spec"]
+__all__ = ["DetectorArg", "RunSpec", "resolve_looks", "resolve_runtimes", "resolve_spec"]
 
 log = logging.getLogger(__name__)
 
@@ -233,17 +233,3 @@ def resolve_runtimes(spec: RunSpec) -> RunSpec:
         return spec
     p = spec.perception
     return replace(spec, detector=resolve_backends(det, p.source, p.window_px, p.sensor_px, p.native_window_px))
-
-
-def detector_weights(spec: RunSpec) -> dict[str, dict[str, str]]:
-    """The networks a perceiving run's spec reads, by role (``detector``, ``native``, ``window``),
-    each as its checkpoint folder and its weights' SHA-256 (checked against ``detector.json``):
-    what a policy trained through them records of them. Empty in oracle mode and for the
-    colour stand-in. ``spec``'s checkpoints are the ones :func:`resolve_spec` opened (each
-    hashed once, where the runtime's pick has not hashed it already)."""
-    det = spec.detector
-    if det is None or not det.is_checkpoint:
-        return {}
-    return {role: {"checkpoint": str(c.folder), "weights_sha256": c.weights_sha256}  # type: ignore[union-attr]
-            for role, c in (("detector", det.detector), ("native", det.native), ("window", det.window))
-            if c is not None}

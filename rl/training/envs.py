@@ -3,6 +3,8 @@ its spec and one eval env, through the policy's action curve and VecNormalize as
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 from gymnasium import spaces
@@ -44,15 +46,27 @@ def evaluates(args: TrainArgs, remaining: int) -> bool:
     return max(args.eval_freq // n, 1) <= calls
 
 
+@contextmanager
 def training_envs(args: TrainArgs, spec: RunSpec, epsilon: float = OBS_STD_FLOOR ** 2,
-                  evaluate: bool = True) -> tuple[Any, Any]:
+                  evaluate: bool = True) -> Iterator[tuple[Any, Any]]:
     """The training envs (``--n-envs`` of them, seeded from ``--seed``, spread as ``--vec`` says)
     and the eval env (one, seeded from ``--seed`` + 10000; None where no evaluation falls in the
     run, ``evaluate`` false: :func:`evaluates`), through the action curve (``--action-power``)
     and under VecNormalize as ``--normalize`` asks: the eval env's statistics are the
     training's, synced at each evaluation, and its reward is left raw; both with ``epsilon``
     (:func:`norm_epsilon`). On the pixels source only the arm's slots are normalised, not the
-    frame."""
+    frame. Both are closed when the block ends."""
+    envs = _built_envs(args, spec, epsilon, evaluate)
+    try:
+        yield envs
+    finally:
+        for env in envs:
+            if env is not None:
+                env.close()
+
+
+def _built_envs(args: TrainArgs, spec: RunSpec, epsilon: float, evaluate: bool) -> tuple[Any, Any]:
+    """:func:`training_envs`'s pair, built."""
     venv = make_vec_env(spec, args.n_envs, args.seed, args.vec)
     eval_env = make_vec_env(spec, 1, args.seed + 10_000, "dummy") if evaluate else None
     if args.action_power != 1.0:

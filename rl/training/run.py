@@ -27,11 +27,11 @@ from armstrike import (
 )
 from rl.env.config import mend_retired
 from rl.perception.config import EstimateNoise, recorded_perception
-from rl.spec import RunSpec, detector_weights
+from rl.spec import RunSpec
 from rl.training.config import OffPolicyConfig, PPOConfig, TrainArgs
 from rl.training.resume import go_on
 
-__all__ = ["RunFolder", "check_out", "curve_to", "learning_curve", "load_run_config", "run_config", "run_folder",
+__all__ = ["RunFolder", "check_out", "curve_to", "detector_weights", "learning_curve", "load_run_config", "run_config", "run_folder",
            "train_args_from_json"]
 
 
@@ -51,6 +51,20 @@ def check_out(args: TrainArgs) -> bool:
               ("--native-detector", args.native_detector), ("--window-detector", args.window_detector),
               ("--looks", args.appearance)]
     return check_new_run(args.out, "rl train", _is_run, overwrite=args.overwrite, inputs=inputs)
+
+
+def detector_weights(spec: RunSpec) -> dict[str, dict[str, str]]:
+    """The networks a perceiving run's spec reads, by role (``detector``, ``native``, ``window``),
+    each as its checkpoint folder and its weights' SHA-256 (checked against ``detector.json``):
+    what a policy trained through them records of them. Empty in oracle mode and for the
+    colour stand-in. ``spec``'s checkpoints are the ones :func:`rl.spec.resolve_spec` opened (each
+    hashed once, where the runtime's pick has not hashed it already)."""
+    det = spec.detector
+    if det is None or not det.is_checkpoint:
+        return {}
+    return {role: {"checkpoint": str(c.folder), "weights_sha256": c.weights_sha256}  # type: ignore[union-attr]
+            for role, c in (("detector", det.detector), ("native", det.native), ("window", det.window))
+            if c is not None}
 
 
 def run_config(args: TrainArgs, spec: RunSpec, started: dict[str, Any], versions: dict[str, str],

@@ -52,13 +52,6 @@ def _spec(args: TrainArgs) -> RunSpec:
                                          **overrides, **args.overrides()))
 
 
-def _close(*envs: Any) -> None:
-    """Close the vector envs (the eval env is None where no evaluation falls in the run)."""
-    for env in envs:
-        if env is not None:
-            env.close()
-
-
 def train(args: TrainArgs, after_eval: Any = None) -> int:
     """Train (or resume) and write the run folder; returns 0.
 
@@ -81,34 +74,27 @@ def train(args: TrainArgs, after_eval: Any = None) -> int:
         warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
         saved = start.saved if isinstance(start, InitFrom) else read_policy(start.checkpoint) if resume else None
         done_before = int(saved[0].get("num_timesteps", 0)) if resume is not None and saved is not None else 0
-        venv, eval_env = training_envs(args, spec, norm_epsilon(args, saved),
-                                       evaluates(args, args.total_timesteps - done_before))
-        try:
+        with training_envs(args, spec, norm_epsilon(args, saved),
+                           evaluates(args, args.total_timesteps - done_before)) as (venv, eval_env):
             built = start.build(args, venv, out, spec)
-        except BaseException:
-            _close(venv, eval_env)
-            raise
-        model, args = built.model, built.args
-        versions = {"stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__}
-        # Until this session's steps are done, config.json keeps what the run had done before
-        # (a run killed now still records its earlier wall time and steps).
-        folder.start(run_config(args, spec, built.started, versions, code),
-                     *((prev_wall_s, model.num_timesteps) if resume is not None else ()))
-        remaining = args.total_timesteps - model.num_timesteps
-        t0 = time.perf_counter()
+            model, args = built.model, built.args
+            versions = {"stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__}
+            # Until this session's steps are done, config.json keeps what the run had done before
+            # (a run killed now still records its earlier wall time and steps).
+            folder.start(run_config(args, spec, built.started, versions, code),
+                         *((prev_wall_s, model.num_timesteps) if resume is not None else ()))
+            remaining = args.total_timesteps - model.num_timesteps
+            t0 = time.perf_counter()
 
-        def to_checkpoint(steps: int) -> None:  # a run killed later keeps the time it took to its last one
-            folder.checkpoint(prev_wall_s + time.perf_counter() - t0, steps)
+            def to_checkpoint(steps: int) -> None:  # a run killed later keeps the time it took to its last one
+                folder.checkpoint(prev_wall_s + time.perf_counter() - t0, steps)
 
-        callbacks: list[Any] = []
-        try:
+            callbacks: list[Any] = []
             if remaining > 0:
                 callbacks = run_callbacks(args, out, venv, eval_env, model.num_timesteps, after_eval, to_checkpoint)
                 model.learn(remaining, callback=callbacks, tb_log_name=args.algo,
                             reset_num_timesteps=resume is None,
                             progress_bar=args.progress and stderr_is_terminal())
-        finally:
-            _close(venv, eval_env)
         wall = time.perf_counter() - t0
         # the replay buffer too: a resume past --total-timesteps goes on with its experience
         save_checkpoint(model, out / "model.zip", args.action_power, None if args.algo == "ppo" else

@@ -16,7 +16,8 @@ from rl import EnvConfig, resolve_spec
 from rl.perception.colour_detector import COLOUR_PRESET
 from rl.perception.config import PerceptionConfig
 from rl.perception.detectors import DetectorSpec, pick_backend
-from rl.spec import detector_weights, resolve_looks
+from rl.spec import resolve_looks
+from rl.training.run import detector_weights
 from rl.vec.factory import make_env
 from sim.randomization import PRESETS
 from tests.rl.conftest import colour_detector

@@ -77,22 +77,22 @@ class RunSpec:
 def _opened(spec: DetectorSpec) -> DetectorSpec:
     """``spec`` with each checkpoint it names opened, once (:class:`vision.checkpoint.Checkpoint`:
     its ``detector.json`` read and checked; the processes it is sent to read nothing again but
-    the weights they load); a stand-in or an object as it is."""
-    if not spec.is_checkpoint:
-        return spec
+    the weights they load); a stand-in or an object as it is (its native checkpoint opened)."""
     missing = {"detector": ("detector checkpoint", "train one with `python -m vision train` or pass --detector "
                             f"{COLOUR}"),
                "window": ("window detector checkpoint",
                           "train one with `python -m vision train --encoder-depth 3 --crop 32`"),
                "native": ("native detector checkpoint", "train one at the sensor's resolution")}
-    for role, (what, fix) in missing.items():
-        path = getattr(spec, role)
-        if path is not None and not Path(path).exists():
-            raise UserError(f"{what} {path} does not exist: {fix}")
+    roles = [r for r in missing if getattr(spec, r) is not None and (r == "native" or spec.is_checkpoint)]
+    if not roles:
+        return spec
+    for role in roles:
+        if not Path(getattr(spec, role)).exists():
+            what, fix = missing[role]
+            raise UserError(f"{what} {getattr(spec, role)} does not exist: {fix}")
     from vision.checkpoint import Checkpoint  # torch
 
-    return replace(spec, **{role: Checkpoint.open(getattr(spec, role)) for role in missing
-                            if getattr(spec, role) is not None})
+    return replace(spec, **{role: Checkpoint.open(getattr(spec, role)) for role in roles})
 
 
 def _metadata(spec: DetectorSpec) -> tuple[dict[str, Any] | None, dict[str, float] | None, tuple[str, ...]]:

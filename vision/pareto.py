@@ -26,11 +26,10 @@ import torch
 
 from armstrike import UserError, atomic_write, commit, cpu_model, write_json
 from vision.autotune import time_in_turns
-from vision.checkpoint import read_detector_config, resolve_checkpoint
+from vision.checkpoint import Checkpoint
 from vision.config import ParetoArgs
 from vision.data import read_dataset
 from vision.detector import Detector
-from vision.hashing import checkpoint_weights_sha256
 from vision.quantize import compare_runtimes
 from vision.runtime import candidates
 
@@ -70,18 +69,18 @@ def _network(cfg: dict[str, Any]) -> str:
     return name + (f", decoder {'/'.join(str(c) for c in decoder)}" if decoder else "")
 
 
-def _plan(checkpoint: Path, args: ParetoArgs) -> tuple[Path, dict[str, Any], Path]:
-    """``checkpoint``'s folder, its ``detector.json`` and the held-out dataset of its frame size."""
-    folder = resolve_checkpoint(checkpoint)
-    cfg = read_detector_config(folder)
-    return folder, cfg, _dataset_for(int(cfg["camera"]["width"]), args.data, checkpoint)
+def _plan(checkpoint: Path, args: ParetoArgs) -> tuple[Checkpoint, Path]:
+    """``checkpoint`` opened, and the held-out dataset of its frame size."""
+    opened = Checkpoint.open(checkpoint)
+    return opened, _dataset_for(int(opened.config["camera"]["width"]), args.data, checkpoint)
 
 
-def _measure(checkpoint: Path, folder: Path, cfg: dict[str, Any], data: Path, args: ParetoArgs) -> list[dict[str, Any]]:
-    """One row per runtime that can run ``checkpoint`` here."""
+def _measure(checkpoint: Path, opened: Checkpoint, data: Path, args: ParetoArgs) -> list[dict[str, Any]]:
+    """One row per runtime that can run ``checkpoint`` (``opened``) here."""
+    cfg = opened.config
     px = int(cfg["camera"]["width"])
-    names, _ = candidates(folder, checkpoint_weights_sha256(folder))
-    accuracy = compare_runtimes(folder, data, tuple(names), args.max_frames, threads=1, time_batch=0)  # timed below
+    names, _ = candidates(opened.folder, opened.weights_sha256)
+    accuracy = compare_runtimes(opened.folder, data, tuple(names), args.max_frames, threads=1, time_batch=0)  # timed below
     windows = px > FRAME_PX
     side = args.window_px if windows else px
     rgbs = np.random.default_rng(0).integers(0, 256, (args.batch, side, side, 3), dtype=np.uint8)
@@ -90,7 +89,7 @@ def _measure(checkpoint: Path, folder: Path, cfg: dict[str, Any], data: Path, ar
     try:
         runs = {}
         for name in names:
-            det = Detector.load(folder, device="cpu", backend=name, tracker_noise=False, threads=1)
+            det = Detector.load(opened, device="cpu", backend=name, tracker_noise=False, threads=1)
             runs[name] = partial(det.segment_windows if windows else det.segment, rgbs)
         ms = time_in_turns(runs, args.budget_s)
     finally:

@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 import logging
 import pickle
 from pathlib import Path
-from types import SimpleNamespace
 
 import pytest
 
@@ -17,7 +15,6 @@ from rl.perception.colour_detector import COLOUR_PRESET
 from rl.perception.config import PerceptionConfig
 from rl.perception.detectors import DetectorSpec, pick_backend
 from rl.spec import resolve_looks
-from rl.training.run import detector_weights
 from rl.vec.factory import make_env
 from sim.randomization import PRESETS
 from tests.rl.conftest import colour_detector
@@ -92,25 +89,3 @@ def test_a_named_backend_is_taken_as_it_is_and_auto_needs_a_checkpoint_to_measur
     assert pick_backend("torch") == "torch" and pick_backend("onnxruntime", "cpu") == "onnxruntime"
     with pytest.raises(ValueError, match="needs the checkpoint"):
         pick_backend("auto", "cpu")
-
-
-def test_a_run_records_the_weights_of_each_network_it_perceives_through(tmp_path: Path) -> None:
-    def checkpoint(name: str, weights: bytes, recorded: str | None = None) -> Path:
-        best = tmp_path / name / "best"
-        best.mkdir(parents=True)
-        (best / "model.safetensors").write_bytes(weights)
-        (best / "detector.json").write_text(json.dumps({"weights_sha256": recorded or hashlib.sha256(weights).hexdigest()}))
-        return tmp_path / name
-
-    def opened(folder: Path) -> Checkpoint:  # as resolve_spec opens it (the config is not read here)
-        return Checkpoint(folder, folder / "best", {})
-
-    frame, native = checkpoint("frame", b"frame net"), checkpoint("native", b"native net")
-    spec = SimpleNamespace(detector=DetectorSpec(opened(frame), "torch", native=opened(native)))
-    assert detector_weights(spec) == {  # type: ignore[arg-type]
-        "detector": {"checkpoint": str(frame / "best"), "weights_sha256": hashlib.sha256(b"frame net").hexdigest()},
-        "native": {"checkpoint": str(native / "best"), "weights_sha256": hashlib.sha256(b"native net").hexdigest()}}
-    assert detector_weights(SimpleNamespace(detector=DetectorSpec("colour", "torch"))) == {}  # type: ignore[arg-type]
-    forged = checkpoint("forged", b"other net", recorded="0" * 64)
-    with pytest.raises(UserError, match="not the weights"):
-        detector_weights(SimpleNamespace(detector=DetectorSpec(opened(forged), "torch")))  # type: ignore[arg-type]

@@ -3,11 +3,18 @@ of retired values."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
+from types import SimpleNamespace
 
+import pytest
+
+from armstrike import UserError
 from rl.env.config import env_config_from_dict, mend_retired
-from rl.training.run import RunFolder
+from rl.perception.detectors import DetectorSpec
+from rl.training.run import RunFolder, detector_weights
+from vision.checkpoint import Checkpoint
 
 
 def test_the_run_folder_writes_its_config_at_start_checkpoints_and_end(tmp_path: Path) -> None:
@@ -31,3 +38,25 @@ def test_one_migration_mends_the_retired_values_wherever_they_sit() -> None:
     cfg = env_config_from_dict({"appearance": "jitter", "reward": {"shaping": "aim"}})
     assert cfg.appearance is None and cfg.reward.shaping == "line"
     assert mend_retired({"shaping": "line"}) == {"shaping": "line"}
+
+
+def test_a_run_records_the_weights_of_each_network_it_perceives_through(tmp_path: Path) -> None:
+    def checkpoint(name: str, weights: bytes, recorded: str | None = None) -> Path:
+        best = tmp_path / name / "best"
+        best.mkdir(parents=True)
+        (best / "model.safetensors").write_bytes(weights)
+        (best / "detector.json").write_text(json.dumps({"weights_sha256": recorded or hashlib.sha256(weights).hexdigest()}))
+        return tmp_path / name
+
+    def opened(folder: Path) -> Checkpoint:  # as resolve_spec opens it (the config is not read here)
+        return Checkpoint(folder, folder / "best", {})
+
+    frame, native = checkpoint("frame", b"frame net"), checkpoint("native", b"native net")
+    spec = SimpleNamespace(detector=DetectorSpec(opened(frame), "torch", native=opened(native)))
+    assert detector_weights(spec) == {  # type: ignore[arg-type]
+        "detector": {"checkpoint": str(frame / "best"), "weights_sha256": hashlib.sha256(b"frame net").hexdigest()},
+        "native": {"checkpoint": str(native / "best"), "weights_sha256": hashlib.sha256(b"native net").hexdigest()}}
+    assert detector_weights(SimpleNamespace(detector=DetectorSpec("colour", "torch"))) == {}  # type: ignore[arg-type]
+    forged = checkpoint("forged", b"other net", recorded="0" * 64)
+    with pytest.raises(UserError, match="not the weights"):
+        detector_weights(SimpleNamespace(detector=DetectorSpec(opened(forged), "torch")))  # type: ignore[arg-type]

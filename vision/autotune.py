@@ -29,8 +29,8 @@ import torch
 from armstrike import atomic_write, cpu_model
 from vision.checkpoint import Checkpoint
 from vision.detector import Detector
+from vision.int8_record import read_int8_record
 from vision.model import pick_device
-from vision.openvino_backend import read_int8_record
 from vision.runtime import candidates
 
 __all__ = ["Pick", "pick_runtime", "time_in_turns"]

@@ -111,17 +111,24 @@ class Detector:
             UserError: the checkpoint is missing, unreadable, or not an armstrike detector of
                 :data:`vision.data.CLASS_NAMES` (or its first five).
         """
-        if window is not None:
-            return cls.load(path, device, bf16, threads, freeze, backend, tracker_noise=tracker_noise).use_for_windows(
-                cls.load(window, device, bf16, None, freeze, backend, tracker_noise=False))
         if threads is not None:
             torch.set_num_threads(max(1, int(threads)))
+        dev = pick_device(device)
+        use_bf16 = bf16_supported(dev) if bf16 is None else bool(bf16)
+        det = cls._load_one(path, dev, use_bf16, threads, freeze, backend, tracker_noise)
+        if window is not None:  # the windows' network: the same device, bf16, freeze and backend
+            det.use_for_windows(cls._load_one(window, dev, use_bf16, None, freeze, backend, False))
+        return det
+
+    @classmethod
+    def _load_one(cls, path: str | Path | Checkpoint, dev: torch.device, use_bf16: bool, threads: int | None,
+                  freeze: bool, backend: str, tracker_noise: bool) -> Detector:
+        """One checkpoint's detector (:meth:`load`'s, its device and bf16 picked)."""
         checkpoint = Checkpoint.open(path)
         folder, config = checkpoint.folder, checkpoint.config
         check_detector_config(config, folder / CONFIG_NAME)  # every figure the geometry reads, in range
         names = check_class_names(tuple(c["name"] for c in sorted(config.get("classes", []), key=lambda c: c["id"])),
                                   folder / CONFIG_NAME, "train it again with python -m vision train")
-        dev = pick_device(device)
         widths = config.get("decoder_channels")
         model = build_model(config.get("arch", "unet"), config.get("encoder", "resnet18"), len(names),
                             int(config.get("encoder_depth", 5)), tuple(widths) if widths is not None else None)
@@ -129,7 +136,6 @@ class Detector:
         model = model.to(dev).eval().to(memory_format=torch.channels_last)
         for p in model.parameters():
             p.requires_grad_(False)
-        use_bf16 = bf16_supported(dev) if bf16 is None else bool(bf16)
         if backend == "torch":
             det = cls(model, config, dev, use_bf16, freeze)
         elif backend in RUNTIMES:

@@ -18,7 +18,7 @@ onnxruntime, which the runtime needs anyway.
 :class:`vision.onnx_backend.OnnxNetwork` (one intra-op thread where asked, as the other
 runtimes), and refuses a file quantised from other weights: the file carries the weights'
 SHA-256 in its metadata, and the int8 record names the file's own SHA-256, which ties that
-label to it (:func:`vision.openvino_backend.int8_files_refusal`; a record written before
+label to it (:func:`vision.int8_record.int8_files_refusal`; a record written before
 records named the files is refused: quantise again). On a CPU without VNNI, ONNX Runtime's
 uint8 x int8 kernels may saturate where a VNNI CPU's do not: the gate's figures are those of
 the CPU named in the record.
@@ -36,8 +36,8 @@ import numpy as np
 
 from armstrike import UserError
 from vision.hashing import WEIGHTS_NAME
+from vision.int8_record import INT8_DIR, int8_files_refusal
 from vision.onnx_backend import WEIGHTS_KEY, OnnxNetwork
-from vision.openvino_backend import INT8_DIR, int8_files_refusal
 
 __all__ = ["ORT_INT8", "ORT_INT8_NAME", "OnnxInt8Network", "load_onnx_int8", "quantize_qdq"]
 

@@ -18,7 +18,7 @@ network serves full frames and the tracker's windows of every batch size.
   same folder, as a unit.
 
 An int8 network is used only when its files are the ones the record names
-(:func:`int8_files_refusal`) and the weights' hash it carries (in ``model.xml``'s rt_info,
+(:func:`vision.int8_record.int8_files_refusal`) and the weights' hash it carries (in ``model.xml``'s rt_info,
 ``model_qdq.onnx``'s metadata) is the checkpoint's: a label alone can be carried by any
 file, the record ties it. A folder of other weights, or files swapped in, is refused
 (quantise again), and so is a record written before records named the files: it ties
@@ -40,20 +40,14 @@ from typing import Any
 import numpy as np
 import torch
 
-from armstrike import UserError, file_sha256, read_json, write_json
+from armstrike import UserError, file_sha256, write_json
 from vision.hashing import WEIGHTS_NAME
+from vision.int8_record import INT8_DIR, INT8_RECORD, OPENVINO_FILES, int8_files_refusal
+from vision.int8_record import OPENVINO_XML as _XML
 from vision.onnx_backend import verified_onnx
 
-__all__ = ["INT8_DIR", "INT8_RECORD", "OPENVINO_FILES", "OpenVinoNetwork", "int8_files_refusal", "load_openvino",
-           "quantize_int8", "read_int8_record", "save_int8"]
+__all__ = ["OpenVinoNetwork", "load_openvino", "quantize_int8", "save_int8"]
 
-INT8_DIR = "int8"
-"""The int8 network's folder inside a checkpoint folder (``model.xml``, ``model.bin``, ``int8.json``)."""
-INT8_RECORD = "int8.json"
-"""The int8 folder's gate record (:func:`read_int8_record`)."""
-_XML = "model.xml"
-OPENVINO_FILES = (_XML, "model.bin")
-"""The OpenVINO int8 network's files in the int8 folder."""
 _OV_MISSING = ("the openvino backends need openvino: pip install openvino (the dev extra has it), "
                "or use the torch or onnxruntime backend")
 _NNCF_MISSING = "int8 quantisation needs nncf: pip install nncf (the dev extra has it)"
@@ -106,43 +100,11 @@ def _weights_key(model: Any) -> str | None:
         return None
 
 
-def read_int8_record(folder: Path) -> dict[str, Any] | None:
-    """The checkpoint folder's int8 gate record (``int8/int8.json``), or None where there is none."""
-    path = Path(folder) / INT8_DIR / INT8_RECORD
-    if not path.is_file():
-        return None
-    return read_json(path, invalid_hint="run python -m vision quantize again")
-
-
-def int8_files_refusal(folder: Path, names: Sequence[str]) -> str | None:
-    """Why the files ``names`` of checkpoint ``folder``'s int8 folder are not the ones its record
-    names by their SHA-256 (``files``), or None where they are. A record that names no files
-    (written before records did) ties nothing but a label to the weights: refused too.
-
-    Args:
-        folder: the checkpoint folder.
-        names: one int8 network's files (:data:`OPENVINO_FILES`, ONNX Runtime's ``model_qdq.onnx``).
-    """
-    record = read_int8_record(folder)
-    files = record.get("files") if isinstance(record, dict) else None
-    if files is None:
-        return f"{Path(folder) / INT8_DIR / INT8_RECORD} names no files' hashes (written before int8 records did)"
-    for name in names:
-        path = Path(folder) / INT8_DIR / name
-        try:
-            same = isinstance(files, dict) and file_sha256(path) == files.get(name)
-        except OSError as exc:
-            return f"{path} cannot be read ({exc.strerror})"
-        if not same:
-            return f"{path} is not the file {INT8_RECORD} names (SHA-256 differs)"
-    return None
-
-
 def load_openvino(folder: Path, model: torch.nn.Module, input_size: tuple[int, int], weights_sha256: str,
                   threads: int | None = None, int8: bool = False) -> OpenVinoNetwork:
     """The checkpoint's network under OpenVINO: fp32 from its verified ONNX export, or the
     int8 network :func:`quantize_int8` wrote into ``folder/int8``, its files checked against
-    the record (:func:`int8_files_refusal`) and the weights' hash it carries against theirs.
+    the record (:func:`vision.int8_record.int8_files_refusal`) and the weights' hash it carries against theirs.
 
     Args:
         folder: the checkpoint folder.

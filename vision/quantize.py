@@ -37,10 +37,11 @@ from vision.checkpoint import resolve_checkpoint
 from vision.config import QuantizeArgs
 from vision.data import read_dataset, read_frame
 from vision.detector import Detector
+from vision.int8_record import INT8_DIR
 from vision.model import to_input
 from vision.onnx_backend import verified_onnx
 from vision.onnx_int8 import ORT_INT8, ORT_INT8_NAME, QUANTISER, OnnxInt8Network, quantize_qdq
-from vision.openvino_backend import INT8_DIR, OpenVinoNetwork, quantize_int8, save_int8
+from vision.openvino_backend import OpenVinoNetwork, quantize_int8, save_int8
 from vision.runtime import GATE_MEDIAN_MM, GATE_P95_MM, INT8_RUNTIMES, gate
 
 __all__ = ["calibration_inputs", "compare_runtimes", "quantize", "runtime_errors"]

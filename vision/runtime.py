@@ -9,9 +9,8 @@ static QDQ int8, :mod:`vision.onnx_int8`).
   errors on the detector benchmark's held-out frames stay within :data:`GATE_MEDIAN_MM`
   (median) and :data:`GATE_P95_MM` (p95) of fp32's, either way: :func:`vision.quantize.runtime_errors`
   measures them, :func:`gate` decides, ``python -m vision quantize`` writes each int8 network's
-  verdict beside them (``CKPT/int8/int8.json``: OpenVINO's at its top level, ONNX Runtime's in
-  its ``onnxruntime-int8`` entry; a record without that entry, written before it, admits no
-  onnxruntime-int8), and ``python -m vision benchmark --runtimes ...``
+  verdict beside them (:mod:`vision.int8_record`; a record without ONNX Runtime's entry, written
+  before it, admits no onnxruntime-int8), and ``python -m vision benchmark --runtimes ...``
   prints the same comparison for every runtime.
 - **The pick.** :func:`vision.autotune.pick_runtime` times each candidate on the input the loop runs (a
   batch of windows, or full frames) on the threads it will have, and takes the fastest.
@@ -24,13 +23,13 @@ from __future__ import annotations
 
 import importlib.util
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from armstrike import check_choice
+from vision.int8_record import int8_admitted
 
-__all__ = ["GATE_MEDIAN_MM", "GATE_P95_MM", "INT8_RUNTIMES", "RUNTIMES", "candidates", "check_runtime", "gate", "int8_entry"]
+__all__ = ["GATE_MEDIAN_MM", "GATE_P95_MM", "INT8_RUNTIMES", "RUNTIMES", "candidates", "check_runtime", "gate"]
 
 RUNTIMES = ("torch", "onnxruntime", "openvino", "openvino-int8", "onnxruntime-int8")
 """The Detector's network runtimes (``Detector.load(..., backend=...)``)."""
@@ -56,44 +55,6 @@ def gate(fp32: dict[str, dict[str, float]], other: dict[str, dict[str, float]]) 
     return ok, excess
 
 
-def int8_entry(record: dict[str, Any], name: str) -> dict[str, Any] | None:
-    """The gate verdict of the int8 runtime ``name`` in an int8 record (``CKPT/int8/int8.json``):
-    OpenVINO's is the record's top level (None where this quantisation skipped it), ONNX
-    Runtime's its ``onnxruntime-int8`` entry (None in a record written before there was one)."""
-    if name == "openvino-int8":
-        return record if record.get("int8") is not None else None
-    entry = record.get(name)
-    return entry if isinstance(entry, dict) else None
-
-
-def _int8_admitted(folder: Path, name: str, weights_sha256: str) -> tuple[bool, str]:
-    """Whether the folder's int8 network of runtime ``name`` exists, is of the weights of hash
-    ``weights_sha256`` (its files the ones its record names) and passed the gate."""
-    from vision.openvino_backend import (
-        INT8_DIR,
-        OPENVINO_FILES,
-        int8_files_refusal,
-        read_int8_record,
-    )
-
-    record = read_int8_record(folder)
-    if record is None:
-        return False, "no int8 network (python -m vision quantize)"
-    entry = int8_entry(record, name)
-    if entry is None:
-        return False, "no int8 network of this runtime in its int8 record (python -m vision quantize)"
-    if entry.get("file") and not (folder / INT8_DIR / str(entry["file"])).is_file():
-        return False, f"its int8 record names {INT8_DIR}/{entry['file']}, which is not there (quantise again)"
-    if entry.get("weights_sha256") != weights_sha256:
-        return False, "its int8 network is of other weights (quantise again)"
-    refusal = int8_files_refusal(folder, OPENVINO_FILES if name == "openvino-int8" else (str(entry.get("file")),))
-    if refusal is not None:
-        return False, f"{refusal} (quantise again)"
-    if not entry.get("admitted"):
-        return False, "its int8 network failed the accuracy gate"
-    return True, "int8 within the gate"
-
-
 def candidates(folder: Path, weights_sha256: str) -> tuple[list[str], list[str]]:
     """The runtimes that can run ``folder``'s network here (a checkpoint folder), and why each
     other one cannot: its library is not installed, or (int8) no network of these weights
@@ -105,7 +66,7 @@ def candidates(folder: Path, weights_sha256: str) -> tuple[list[str], list[str]]
             why.append(f"{name}: {_MODULE[name]} is not installed")
             continue
         if name in INT8_RUNTIMES:
-            ok, reason = _int8_admitted(folder, name, weights_sha256)
+            ok, reason = int8_admitted(folder, name, weights_sha256)
             if not ok:
                 why.append(f"{name}: {reason}")
                 continue

@@ -23,7 +23,7 @@ profiles:
     seq_episodes: 12
     bench_frames: 5000
   full:
-    label: "full profile: the detector's and the paper level's budgets of docs/results.md, and 3 M env steps a seed from the state on aim"
+    label: "full profile: the detector's and the paper level's budgets of docs/results.md, and the shipped aim policies' chain from the state (the striker cloned, then 600,000 PPO steps a seed)"
     page: docs/reproduce/full
     train_frames: 12000
     val_frames: 500
@@ -34,7 +34,9 @@ profiles:
     bench_frames: 50000
 
 # PPO from the simulator's state on a level, then that level's report: one entry a profile and level
-# (`profile`: whose folder it writes into; `seeds`: trained one after the other)
+# (`profile`: whose folder it writes into; `seeds`: trained one after the other). On aim, the shipped
+# policies' chain: the striker cloned first (--warm-start striker, docs/recipes.md), then PPO; on the
+# paper level, PPO from scratch with aim's recipe, as `make demo` trains it (the level has none of its own).
 trainings:
   smoke-aim:
     profile: smoke
@@ -42,7 +44,7 @@ trainings:
     env: BucketStrikeAim-Oracle-v0
     steps: 1024
     seeds: "0"
-    train_args: "--n-envs 2 --ppo.n-steps 128 --ppo.batch-size 64 --eval-freq 512 --eval-episodes 2 --vec dummy"
+    train_args: "--warm-start striker --warm-start-episodes 4 --warm-start-updates 20 --ppo.log-std-init -2.0 --ppo.learning-rate 0.0001 --n-envs 2 --ppo.n-steps 128 --ppo.batch-size 64 --eval-freq 512 --eval-episodes 2 --vec dummy"
     report_args: "--episodes 4 --ys 0.005 --tolerance-episodes 0"
   smoke-paper:
     profile: smoke
@@ -50,7 +52,7 @@ trainings:
     env: BucketStrike-Oracle-v0
     steps: 1024
     seeds: "0"
-    train_args: "--n-envs 2 --ppo.n-steps 128 --ppo.batch-size 64 --eval-freq 512 --eval-episodes 2 --vec dummy"
+    train_args: "--recipe aim --n-envs 2 --ppo.n-steps 128 --ppo.batch-size 64 --eval-freq 512 --eval-episodes 2 --vec dummy"
     report_args: "--episodes 4 --ys 0.005 --tolerance-episodes 0"
   quick-aim:
     profile: quick
@@ -58,29 +60,29 @@ trainings:
     env: BucketStrikeAim-Oracle-v0
     steps: 200000
     seeds: "0 1 2"
-    train_args: "--eval-freq 50000 --eval-episodes 20 --vec dummy"
+    train_args: "--warm-start striker --ppo.log-std-init -2.0 --ppo.learning-rate 0.0001 --eval-freq 50000 --eval-episodes 20 --vec dummy"
     report_args: "--episodes 100 --ys 0.005 0.1 --tolerance-episodes 0"
   quick-paper:
     profile: quick
     level: paper
     env: BucketStrike-Oracle-v0
-    steps: 150000
+    steps: 100000
     seeds: "0"
-    train_args: "--n-envs 2 --eval-freq 50000 --eval-episodes 10"
+    train_args: "--recipe aim --eval-freq 50000 --eval-episodes 10 --vec dummy"
     report_args: "--episodes 100 --ys 0.005 0.01 0.02 0.05 0.1 --tolerance-episodes 0"
   full-aim:
     profile: full
     level: aim
     env: BucketStrikeAim-Oracle-v0
-    steps: 3000000
+    steps: 600000
     seeds: "0 1 2"
-    train_args: "--eval-freq 100000 --eval-episodes 50 --checkpoint-freq 250000 --vec dummy"
+    train_args: "--warm-start striker --ppo.log-std-init -2.0 --ppo.learning-rate 0.0001 --eval-freq 25000 --eval-episodes 40 --checkpoint-freq 100000 --vec dummy"
     report_args: "--episodes 300"
   full-paper:
     profile: full
     level: paper
     env: BucketStrike-Oracle-v0
-    steps: 150000
+    steps: 100000
     seeds: "0 1 2"
-    train_args: "--n-envs 2 --eval-freq 50000 --eval-episodes 10"
+    train_args: "--recipe aim --eval-freq 50000 --eval-episodes 10 --vec dummy"
     report_args: "--episodes 300 --ys 0.005 0.01 0.02 0.05 0.1"

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from rl.evaluation.results_page import budget_rows
+from rl.evaluation.results_page import _warm_start_s, budget_rows
 
 ROOT = Path(__file__).resolve().parents[1]
 DVC = Path(sys.executable).with_name("dvc")
@@ -48,6 +48,9 @@ def test_the_smoke_profile_runs_every_stage_once_then_only_what_a_change_touches
     # a detector of one smoke epoch finds no ball, so it has no ball error; every other figure is there
     assert unmeasured <= {"ball world error on the table, median / p95"}, unmeasured
     assert "| ppo at y = 0.005 m (Fig. 9) |" in page and "| scripted striker, the level's resets, oracle |" in page
+    # aim's PPO is the shipped chain's, and the page says so from its runs' config.json; the paper level's is not
+    assert "| ppo (warm-started from the striker), the level's resets, oracle |" in page
+    assert page.count("warm-started from the striker") == 1
     assert "Running stage 'data@smoke'" in first
 
     again = _repro(tmp_path, "results@smoke")
@@ -68,6 +71,13 @@ def test_the_budget_table_covers_every_stage_of_a_profile_and_scales() -> None:
     assert all(h > 0 for _, _, h in rows)
     doubled = budget_rows("quick", 2.0)
     assert [round(2 * h, 9) for _, _, h in rows] == [round(h, 9) for _, _, h in doubled]
+    assert "warm-started" in next(what for s, what, _ in rows if s == "oracle@quick-aim")
     full, quick = sum(h for *_, h in budget_rows("full")), sum(h for *_, h in rows)
     smoke = sum(h for *_, h in budget_rows("smoke"))
     assert full > quick > smoke > 0
+
+
+def test_a_warm_start_counts_its_episodes_and_its_fit_in_the_budget() -> None:
+    assert _warm_start_s("--vec dummy") == 0.0
+    small = _warm_start_s("--warm-start striker --warm-start-episodes 4 --warm-start-updates 20")
+    assert _warm_start_s("--warm-start striker") > _warm_start_s("--warm-start striker --warm-start-updates 20") > small > 0

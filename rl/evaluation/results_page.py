@@ -109,14 +109,22 @@ def _detector(root: Path) -> list[Figure]:
     ]
 
 
+def _started(root: Path, level: str) -> str:
+    """How the level's PPO runs started, from their own ``config.json``: ``" (warm-started from
+    the striker)"`` where each cloned the striker first (``rl train --warm-start striker``), else ""."""
+    runs = sorted((root / f"{level}_oracle").glob("s[0-9]*/config.json"))
+    warm = [bool(_dig(_read(c), "warm_start")) for c in runs]
+    return " (warm-started from the striker)" if warm and all(warm) else ""
+
+
 def _level(root: Path, level: str, section: str, ys: bool) -> list[Figure]:
     st = f"{level}_report"
     m = _read(root / st / "report" / "metrics.json") if _done(root, st) else None
     pooled = _dig(m, "pooled") or {}
-    rows = []
+    rows, started = [], _started(root, level)
     for name in [n for n in pooled if n.startswith("ppo")] or ["ppo"]:
-        rows.append(Figure(section, f"{name}, the level's resets, oracle", _rate(_dig(pooled, name, "oracle")),
-                           ">= 98 %" if level == "aim" else "", "", st))
+        rows.append(Figure(section, f"{name}{started}, the level's resets, oracle",
+                           _rate(_dig(pooled, name, "oracle")), ">= 98 %" if level == "aim" else "", "", st))
     for name in [n for n in pooled if not n.startswith("ppo")]:
         rows.append(Figure(section, f"{name}, the level's resets, oracle", _rate(_dig(pooled, name, "oracle")),
                            "", "", st))
@@ -200,13 +208,17 @@ class BudgetArgs:
     """Seconds of oracle env steps that scale the unit costs to this CPU (0: no probe)."""
 
 
-# Unit costs, seconds, measured on a 2-core AMD EPYC (AVX2 only, fp32) by `make demo`'s stages:
+# Unit costs, seconds, measured on a 2-core AMD EPYC (AVX2 only, fp32), most by `make demo`'s stages:
 # 4,000 frames rendered in 35 s with 2 workers; 1.2 s a batch of 32 64-px crops in `vision train`;
-# 206 s for 150,000 oracle PPO steps on the paper level, 930 steps/s on aim; a level report's
-# episode about 0.1 s a condition; the probe's own oracle steps at about 1,650 steps/s there (1,563,
-# 1,649 and 2,223 in three 3-s probes: the estimate is rough, as that machine's speed was).
-_UNIT_S = {"frame": 35 / 4000, "frame_epoch": 1.2 / 32, "paper_step": 206 / 150_000, "aim_step": 1 / 930,
-           "report_episode": 0.1}
+# 166 s for 102,400 oracle PPO steps with aim's recipe on the paper level, 930 steps/s on aim; a
+# level report's episode about 0.1 s a condition; the probe's own oracle steps at about 1,650
+# steps/s there (1,563, 1,649 and 2,223 in three 3-s probes: the estimate is rough, as that
+# machine's speed was). The warm start's striker episode and fit step, from `config.json`'s
+# warm_start wall_s of `rl train --env BucketStrikeAim-Oracle-v0 --warm-start striker
+# --total-timesteps 4096 --vec dummy`, one process alone: 4.2 s with --warm-start-episodes 400
+# --warm-start-updates 100, 68.2 s with 16 and 15000 (solved for the two).
+_UNIT_S = {"frame": 35 / 4000, "frame_epoch": 1.2 / 32, "paper_step": 166 / 102_400, "aim_step": 1 / 930,
+           "report_episode": 0.1, "warm_episode": 0.0094, "warm_update": 0.00454}
 _PROBE_STEPS_PER_S = 1650.0
 _STAGE_S = 12.0  # a stage's fixed cost: its processes' start, imports and a runtime's measurement (smoke: 100 s in all)
 _REPORT_CONDITIONS = 8  # the pooled table's policies and modes, about
@@ -227,6 +239,20 @@ def _probe(seconds: float) -> float:
     return n / (time.perf_counter() - t0)
 
 
+def _option(args: str, name: str, default: int) -> int:
+    words = args.split()
+    return int(words[words.index(name) + 1]) if name in words[:-1] else default
+
+
+def _warm_start_s(train_args: str) -> float:
+    """A seed's warm start, seconds (``--warm-start striker``: its episodes and its fit), else 0."""
+    if "--warm-start striker" not in train_args:
+        return 0.0
+    episodes = _option(train_args, "--warm-start-episodes", 400)
+    updates = _option(train_args, "--warm-start-updates", 15_000)
+    return episodes * _UNIT_S["warm_episode"] + updates * _UNIT_S["warm_update"]
+
+
 def budget_rows(profile: str, scale: float = 1.0) -> list[tuple[str, str, float]]:
     """(stage, what it does, estimated hours) for each stage of ``profile`` (``scale``: this CPU's
     time over the reference CPU's)."""
@@ -245,7 +271,9 @@ def budget_rows(profile: str, scale: float = 1.0) -> list[tuple[str, str, float]
             continue
         seeds = len(str(t["seeds"]).split())
         unit = _UNIT_S["aim_step" if t["level"] == "aim" else "paper_step"]
-        rows.append((f"oracle@{name}", f"{seeds} seeds x {t['steps']:,} env steps", seeds * t["steps"] * unit))
+        warm = _warm_start_s(str(t["train_args"]))
+        rows.append((f"oracle@{name}", f"{seeds} seed{'s' if seeds > 1 else ''} x {t['steps']:,} env steps" + (", warm-started" if warm else ""),
+                     seeds * (t["steps"] * unit + warm)))
         episodes = int(str(t["report_args"]).split("--episodes ")[1].split()[0]) if "--episodes" in t["report_args"] else 300
         rows.append((f"report@{name}", f"{episodes} episodes a condition",
                      episodes * _REPORT_CONDITIONS * seeds * _UNIT_S["report_episode"]))
@@ -262,7 +290,7 @@ def budget(args: BudgetArgs) -> int:
     rows = budget_rows(args.profile, scale)
     print(f"profile {args.profile}: estimated hours on this {cpu_model()} (unit costs of a 2-core AMD EPYC, "
           f"scaled x{scale:.2f} by a {args.probe_s:.0f}-s probe of the physics)")
-    print(f"  {'stage':<26} {'budget':<36} {'hours':>7} {'minutes':>8}")
+    print(f"  {'stage':<26} {'budget':<48} {'hours':>7} {'minutes':>8}")
     for stage, what, hours in [*rows, ("all", "", sum(h for _, _, h in rows))]:
-        print(f"  {stage:<26} {what:<36} {hours:7.2f} {60 * hours:8.1f}")
+        print(f"  {stage:<26} {what:<48} {hours:7.2f} {60 * hours:8.1f}")
     return 0

@@ -8,18 +8,38 @@ import platform
 import subprocess
 from pathlib import Path
 
-__all__ = ["available_memory_mib", "commit", "cpu_model", "machine_line"]
+__all__ = ["available_memory_mib", "commit", "cpu_isa", "cpu_model", "machine_line"]
+
+
+_ISA_NAMES = (("amx_tile", "AMX"), ("avx512_bf16", "AVX-512 BF16"), ("avx512f", "AVX-512"), ("avx2", "AVX2 only"))
+"""The widest vector extension a ``/proc/cpuinfo`` flag shows, by name: what decides the speed of
+the network's kernels (and whether bf16 is native), so it names a CPU beside its model."""
+
+
+def cpu_isa(flags: set[str]) -> str | None:
+    """The widest vector extension among ``flags`` (``/proc/cpuinfo``'s), by name; None for none of them."""
+    return next((name for flag, name in _ISA_NAMES if flag in flags), None)
 
 
 def cpu_model() -> str:
-    """The CPU's model name (``/proc/cpuinfo``'s ``model name``; else :func:`platform.processor`)."""
+    """The CPU's model name (``/proc/cpuinfo``'s ``model name``; else :func:`platform.processor`),
+    with its widest vector extension in brackets (:func:`cpu_isa`): ``"AMD EPYC (AVX2 only)"`` and
+    ``"AMD EPYC (AVX-512 BF16)"`` are two machines that one model name hides."""
+    name, flags = None, set()
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
+            if line.startswith("model name") and name is None:
+                name = line.split(":", 1)[1].strip()
+            elif line.startswith("flags") and not flags:
+                flags = set(line.split(":", 1)[1].split())
+            if name is not None and flags:
+                break
     except OSError:
         pass
-    return platform.processor() or platform.machine() or "unknown CPU"
+    if name is None:
+        return platform.processor() or platform.machine() or "unknown CPU"
+    isa = cpu_isa(flags)
+    return f"{name} ({isa})" if isa else name
 
 
 def available_memory_mib() -> int | None:

@@ -25,6 +25,8 @@ from armstrike import (
     UserError,
     check_new_run,
     clear_run,
+    commit,
+    cpu_model,
     cut_events,
     disk_full_is_one_line,
     output_lock,
@@ -261,7 +263,7 @@ def _check_crop(args: DetectorTrainArgs) -> None:
 
 def train(args: DetectorTrainArgs) -> dict[str, Any]:
     """Run (or resume) a training run; returns the final history entry."""
-    resume = args.resume
+    resume, code = args.resume, commit()  # the code this process runs, read before a commit made meanwhile
     if resume is None:  # before anything is made or read
         _check_out(args)
         _check_crop(args)
@@ -287,8 +289,8 @@ def train(args: DetectorTrainArgs) -> dict[str, Any]:
         remove_temporaries(out)  # a killed run's, which no one else removes
         index, (rgbs, masks), (val_rgbs, val_masks), extras = _load(args)
         size = rgbs.shape[1]
-        if resume is None:
-            write_json(out / "config.json", _jsonable(args), indent=1)
+        if resume is None:  # the options, and the CPU and code they ran on (a resume keeps the start's)
+            write_json(out / "config.json", _jsonable(args) | {"cpu": cpu_model(), "commit": code}, indent=1)
 
         torch.manual_seed(args.seed)
         names = index.class_names

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from safetensors.numpy import load_file
 
-from armstrike import UserError
+from armstrike import UserError, commit, cpu_model
 from vision.config import DetectorTrainArgs
 from vision.train import train
 
@@ -28,6 +28,8 @@ def test_training_lowers_the_loss_and_writes_self_describing_checkpoints(tiny_ru
     assert config["ball_centre_z_world"] == pytest.approx(0.0)
     assert config["bucket_rim_z_world"] == pytest.approx(-0.04)
     assert (tiny_run / "last" / "train_state.safetensors").exists()
+    run = json.loads((tiny_run / "config.json").read_text())  # the options and what they ran on
+    assert run["epochs"] == 2 and run["cpu"] == cpu_model() and run["commit"] == commit()
 
 
 def _args(data: Path, out: Path, **kw) -> DetectorTrainArgs:

@@ -31,8 +31,8 @@ from rl.spec import RunSpec
 from rl.training.config import OffPolicyConfig, PPOConfig, TrainArgs
 from rl.training.resume import go_on
 
-__all__ = ["RunFolder", "check_out", "curve_to", "detector_weights", "learning_curve", "load_run_config", "run_config", "run_folder",
-           "train_args_from_json"]
+__all__ = ["RunFolder", "check_out", "curve_to", "detector_weights", "learning_curve", "load_run_config", "run_config",
+           "run_folder", "train_args_from_json"]
 
 
 def _is_run(folder: Path) -> bool:

@@ -240,7 +240,7 @@ class InitFrom:
             init_steps, model.num_timesteps = int(model.num_timesteps), 0
         model.set_random_seed(args.seed)
         init_steps += _steps_before(self.path)
-        log.info("starting %s from the policy of %s (%d steps)", out, self.path, init_steps)
+        log.info("starting %s from the policy of %s (%d steps)", out, args.init_from, init_steps)
         return Built(model, _as_loaded(args, model), {"init_from": str(args.init_from), "init_timesteps": init_steps})
 
 

@@ -102,6 +102,53 @@ stages:
             cache: false
             persist: true
 
+  perception:
+    foreach: ${finetunes}
+    do:
+      cmd: >-
+        python -m armstrike.stage runs/reproduce/${item.profile}/${item.level}_perception --resume same --
+        bash -c "for s in ${item.seeds}; do d=runs/reproduce/${item.profile}/${item.level}_perception/s\$s;
+        if [ -f \$d/config.json ]; then python -m rl train --resume \$d --no-progress || exit 1;
+        else python -m rl train --env ${item.env} --detector runs/reproduce/${item.profile}/detector/run --calibration scene
+        --init-from runs/reproduce/${item.profile}/${item.level}_oracle/s\$s --seed \$s --total-timesteps ${item.steps}
+        ${item.train_args} --no-progress --out \$d || exit 1; fi; done"
+      deps:
+        - kinematics
+        - sim
+        - datagen
+        - vision
+        - rl
+        - armstrike
+        - runs/reproduce/${item.profile}/detector
+        - runs/reproduce/${item.profile}/${item.level}_oracle
+      outs:
+        - runs/reproduce/${item.profile}/${item.level}_perception:
+            cache: false
+            persist: true
+
+  perception_report:
+    foreach: ${finetunes}
+    do:
+      cmd: >-
+        python -m armstrike.stage runs/reproduce/${item.profile}/${item.level}_perception_report --
+        bash -c "python -m rl level-report --level ${item.level} --detector runs/reproduce/${item.profile}/detector/run
+        --sources tracker --calibrations scene
+        --policies runs/reproduce/${item.profile}/${item.level}_oracle/s[0-9]* runs/reproduce/${item.profile}/${item.level}_perception/s[0-9]*
+        ${item.report_args} --no-progress --out runs/reproduce/${item.profile}/${item.level}_perception_report/report"
+      deps:
+        - kinematics
+        - sim
+        - vision
+        - rl
+        - armstrike
+        - runs/reproduce/${item.profile}/detector
+        - runs/reproduce/${item.profile}/${item.level}_oracle
+        - runs/reproduce/${item.profile}/${item.level}_perception
+      outs:
+        - runs/reproduce/${item.profile}/${item.level}_perception_report:
+            cache: false
+            persist: true
+
   tracking:
     foreach: ${profiles}
     do:
@@ -147,6 +194,7 @@ stages:
         - runs/reproduce/${key}/detector_benchmark
         - runs/reproduce/${key}/aim_report
         - runs/reproduce/${key}/paper_report
+        - runs/reproduce/${key}/aim_perception_report
         - runs/reproduce/${key}/tracking
         - runs/reproduce/${key}/render_benchmark
       outs:

@@ -23,7 +23,7 @@ profiles:
     seq_episodes: 12
     bench_frames: 5000
   full:
-    label: "full profile: the detector's and the paper level's budgets of docs/results.md, and the shipped aim policies' chain from the state (the striker cloned, then 600,000 PPO steps a seed)"
+    label: "full profile: the detector's and the paper level's budgets of docs/results.md, and the shipped aim policies' chain (the striker cloned, then 600,000 PPO steps a seed from the state, then 81,920 through the tracker of the profile's detector)"
     page: docs/reproduce/full
     train_frames: 12000
     val_frames: 500
@@ -86,3 +86,32 @@ trainings:
     seeds: "0 1 2"
     train_args: "--recipe aim --eval-freq 50000 --eval-episodes 10 --vec dummy"
     report_args: "--episodes 300 --ys 0.005 0.01 0.02 0.05 0.1"
+
+# The shipped policies' last stage: from each seed of a training's stage from the state, PPO through
+# the tracker of the profile's own detector (`scene` calibration, the statistics carried over), then
+# one report of both stages on the same episodes, from the state and through that tracker.
+finetunes:
+  smoke-aim:
+    profile: smoke
+    level: aim
+    env: BucketStrikeAim-Tracker-v0
+    steps: 256
+    seeds: "0"
+    train_args: "--ppo.learning-rate 0.0001 --n-envs 2 --ppo.n-steps 64 --ppo.batch-size 64 --eval-freq 256 --eval-episodes 1 --vec dummy"
+    report_args: "--episodes 2 --error-episodes 1 --ys 0.005 --tolerance-episodes 0 --pusher-speeds 0.8"
+  quick-aim:
+    profile: quick
+    level: aim
+    env: BucketStrikeAim-Tracker-v0
+    steps: 20480
+    seeds: "0 1 2"
+    train_args: "--ppo.learning-rate 0.0001 --n-envs 16 --eval-freq 20480 --eval-episodes 20 --vec dummy"
+    report_args: "--episodes 60 --error-episodes 20 --ys 0.005 --tolerance-episodes 0 --pusher-speeds 0.8"
+  full-aim:
+    profile: full
+    level: aim
+    env: BucketStrikeAim-Tracker-v0
+    steps: 81920
+    seeds: "0 1 2"
+    train_args: "--ppo.learning-rate 0.0001 --n-envs 16 --eval-freq 40960 --eval-episodes 30 --checkpoint-freq 40960 --vec dummy"
+    report_args: "--episodes 300 --error-episodes 50 --ys 0.005 --tolerance-episodes 0"

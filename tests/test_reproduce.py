@@ -42,7 +42,8 @@ def test_the_smoke_profile_runs_every_stage_once_then_only_what_a_change_touches
     page = (tmp_path / "runs/reproduce/smoke/results/results.md").read_text()
     assert "smoke profile" in page and "## The detector" in page and "## The aim level" in page
     prov = json.loads((tmp_path / "runs/reproduce/smoke/results/provenance.json").read_text())
-    assert {"data", "detector", "aim_oracle", "aim_report", "paper_report", "tracking"} <= set(prov["stages"])
+    assert {"data", "detector", "aim_oracle", "aim_report", "paper_report", "tracking", "aim_perception",
+            "aim_perception_report"} <= set(prov["stages"])
     assert all(rec["done"] and rec["cpu"] and rec["commit"] for rec in prov["stages"].values())
     unmeasured = {f["figure"] for f in prov["figures"] if f["value"] == "not measured"}
     # a detector of one smoke epoch finds no ball, so it has no ball error; every other figure is there
@@ -51,6 +52,14 @@ def test_the_smoke_profile_runs_every_stage_once_then_only_what_a_change_touches
     # aim's PPO is the shipped chain's, and the page says so from its runs' config.json; the paper level's is not
     assert "| ppo (warm-started from the striker), the level's resets, oracle |" in page
     assert page.count("warm-started from the striker") == 1
+    # the shipped chain's last stage: each seed of aim's stage from the state, then through the tracker
+    # of the profile's own detector, the two reported on the same episodes
+    section = page.split("## The aim level through the tracker")[1].split("\n## ")[0]
+    for row in ("ppo from the state, the level's resets, tracker (scene)",
+                "ppo then through the tracker, the level's resets, tracker (scene)"):
+        assert f"| {row} | " in section and f"| {row} | not measured" not in section, section
+    tuned = json.loads((tmp_path / "runs/reproduce/smoke/aim_perception/s0/config.json").read_text())
+    assert tuned["env_id"] == "BucketStrikeAim-Tracker-v0" and tuned["args"]["init_from"].endswith("aim_oracle/s0")
     assert "Running stage 'data@smoke'" in first
 
     again = _repro(tmp_path, "results@smoke")
@@ -68,6 +77,7 @@ def test_the_budget_table_covers_every_stage_of_a_profile_and_scales() -> None:
     rows = budget_rows("quick")
     stages = [s for s, _, _ in rows]
     assert stages[:3] == ["data", "detector", "detector_benchmark"] and "oracle@quick-aim" in stages
+    assert "perception@quick-aim" in stages and "perception_report@quick-aim" in stages
     assert all(h > 0 for _, _, h in rows)
     doubled = budget_rows("quick", 2.0)
     assert [round(2 * h, 9) for _, _, h in rows] == [round(h, 9) for _, _, h in doubled]

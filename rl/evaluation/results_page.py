@@ -140,6 +140,24 @@ def _level(root: Path, level: str, section: str, ys: bool) -> list[Figure]:
     return rows
 
 
+def _perception(root: Path, level: str, section: str) -> list[Figure]:
+    """The report of a level's two last stages on the same episodes: each seed from the state (its
+    ``{level}_oracle`` run) and then through the tracker (its ``{level}_perception`` run)."""
+    st = f"{level}_perception_report"
+    m = _read(root / st / "report" / "metrics.json") if _done(root, st) else None
+    runs = [str(r) for r in _dig(m, "args", "runs") or []]
+    through = [Path(r).parent.name == f"{level}_perception" for r in runs]
+    rows = []
+    for stage, later in (("from the state", False), ("then through the tracker", True)):
+        for mode, target in (("oracle", ">= 98 %"), ("tracker (scene)", ">= 95 %, each seed >= 93 %")):
+            seeds = _dig(m, "pooled", "ppo", mode) or []
+            picked = [s for s, t in zip(seeds, through, strict=True) if t == later] if len(seeds) == len(runs) else []
+            rows.append(Figure(section, f"ppo {stage}, the level's resets, {mode}", _rate(picked), target, "", st))
+    rows.append(Figure(section, "scripted striker, the level's resets, tracker (scene)",
+                       _rate(_dig(m, "pooled", "scripted striker", "tracker (scene)")), "", "", st))
+    return rows
+
+
 def _tracking(root: Path) -> list[Figure]:
     m = _read(root / "tracking" / "report" / "metrics.json") if _done(root, "tracking") else None
     agree = _dig(m, "outcome", "agreement")
@@ -157,7 +175,9 @@ def _render(root: Path) -> list[Figure]:
 def figures(root: Path) -> list[Figure]:
     """Every figure of the page, from the stage folders under ``root`` (unfinished: "not measured")."""
     return [*_render(root), *_detector(root), *_level(root, "paper", "The paper level (PPO from the state)", True),
-            *_level(root, "aim", "The aim level (PPO from the state)", False), *_tracking(root)]
+            *_level(root, "aim", "The aim level (PPO from the state)", False),
+            *_perception(root, "aim", "The aim level through the tracker (the shipped chain's last stage)"),
+            *_tracking(root)]
 
 
 def _label(profile: str) -> str:
@@ -217,8 +237,13 @@ class BudgetArgs:
 # warm_start wall_s of `rl train --env BucketStrikeAim-Oracle-v0 --warm-start striker
 # --total-timesteps 4096 --vec dummy`, one process alone: 4.2 s with --warm-start-episodes 400
 # --warm-start-updates 100, 68.2 s with 16 and 15000 (solved for the two).
+# PPO through the tracker, on the AMD EPYC with AVX-512 BF16 (its 2-s probe 0.34 of the reference's
+# time): 142 env steps/s alone through a 128 px detector's tracker, so about 1/48 s a step on the
+# reference; its report's tracker episode (2,687 s for 7 policies' 300 episodes each, beside other
+# work) about 1.3 s, left unscaled.
 _UNIT_S = {"frame": 35 / 4000, "frame_epoch": 1.2 / 32, "paper_step": 166 / 102_400, "aim_step": 1 / 930,
-           "report_episode": 0.1, "warm_episode": 0.0094, "warm_update": 0.00454}
+           "report_episode": 0.1, "warm_episode": 0.0094, "warm_update": 0.00454, "tracker_step": 1 / 48,
+           "tracker_episode": 1.3}
 _PROBE_STEPS_PER_S = 1650.0
 _STAGE_S = 12.0  # a stage's fixed cost: its processes' start, imports and a runtime's measurement (smoke: 100 s in all)
 _REPORT_CONDITIONS = 8  # the pooled table's policies and modes, about
@@ -277,6 +302,16 @@ def budget_rows(profile: str, scale: float = 1.0) -> list[tuple[str, str, float]
         episodes = int(str(t["report_args"]).split("--episodes ")[1].split()[0]) if "--episodes" in t["report_args"] else 300
         rows.append((f"report@{name}", f"{episodes} episodes a condition",
                      episodes * _REPORT_CONDITIONS * seeds * _UNIT_S["report_episode"]))
+    for name, t in (spec.get("finetunes") or {}).items():
+        if t["profile"] != profile:
+            continue
+        seeds = len(str(t["seeds"]).split())
+        rows.append((f"perception@{name}", f"{seeds} seed{'s' if seeds > 1 else ''} x {t['steps']:,} env steps "
+                     "through the tracker", seeds * t["steps"] * _UNIT_S["tracker_step"]))
+        episodes = _option(str(t["report_args"]), "--episodes", 300)
+        rows.append((f"perception_report@{name}", f"{episodes} episodes a condition",
+                     episodes * (2 * seeds + 1) * _UNIT_S["tracker_episode"]
+                     + episodes * _REPORT_CONDITIONS * seeds * _UNIT_S["report_episode"]))
     rows += [("tracking", f"{p['seq_episodes']} sequences", p["seq_episodes"] * 9.0),
              ("render_benchmark", f"{p['bench_frames']:,} frames", p["bench_frames"] * _UNIT_S["frame"] / 1.5)]
     return [(s, what, scale * (sec + _STAGE_S) / 3600) for s, what, sec in rows]
@@ -290,7 +325,7 @@ def budget(args: BudgetArgs) -> int:
     rows = budget_rows(args.profile, scale)
     print(f"profile {args.profile}: estimated hours on this {cpu_model()} (unit costs of a 2-core AMD EPYC, "
           f"scaled x{scale:.2f} by a {args.probe_s:.0f}-s probe of the physics)")
-    print(f"  {'stage':<26} {'budget':<48} {'hours':>7} {'minutes':>8}")
+    print(f"  {'stage':<28} {'budget':<48} {'hours':>7} {'minutes':>8}")
     for stage, what, hours in [*rows, ("all", "", sum(h for _, _, h in rows))]:
-        print(f"  {stage:<26} {what:<48} {hours:7.2f} {60 * hours:8.1f}")
+        print(f"  {stage:<28} {what:<48} {hours:7.2f} {60 * hours:8.1f}")
     return 0

@@ -1,7 +1,9 @@
 """The policies committed under ``rl/models/``, three seeds of PPO for each of the ``aim``,
-``obstacles`` and ``rolling`` levels: small, pickle-free, each recording the run that trained it
-within the 3 M-step budget, and still striking on today's level (a change to the world or the
-robot that breaks them fails here, as the landing model's geometry test does for the striker)."""
+``obstacles`` and ``rolling`` levels (and, under ``rl/models/state/``, the stage from the state
+that the ones trained through perception started from): small, pickle-free, each recording the
+run that trained it within the 3 M-step budget, and still striking on today's level (a change to
+the world or the robot that breaks them fails here, as the landing model's geometry test does
+for the striker)."""
 
 from __future__ import annotations
 
@@ -18,6 +20,7 @@ from rl.vec.factory import make_vec_env
 MODELS = Path(__file__).parents[3] / "rl" / "models"
 LEVELS = {"aim": "BucketStrikeAim", "obstacles": "BucketStrikeObstacles", "rolling": "BucketStrikeRolling"}
 SHIPPED = sorted(p for level in LEVELS for p in MODELS.glob(f"{level}_*_s*.json"))
+STATE_STAGE = sorted(p for level in LEVELS for p in (MODELS / "state").glob(f"{level}_*_s*.json"))
 
 
 @pytest.mark.parametrize("level", LEVELS)
@@ -26,14 +29,28 @@ def test_three_seeds_of_ppo_are_shipped(level: str) -> None:
                                                                               for s in range(3)]
 
 
-@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
+@pytest.mark.parametrize("path", STATE_STAGE, ids=lambda p: p.stem)
+def test_a_policy_through_perception_starts_from_its_state_stage(path: Path) -> None:
+    """The state stage kept beside a shipped policy is the one that policy's run started from: its
+    steps are the shipped run's ``init_timesteps``, and it learned from the state."""
+    shipped = read_policy(MODELS / path.name)[0]["run"]
+    stage = read_policy(path)[0]
+    assert stage["run"]["env_id"].endswith("-Oracle-v0") and not shipped["env_id"].endswith("-Oracle-v0")
+    assert shipped["init_timesteps"] == stage["num_timesteps"] and shipped["seed"] == stage["run"]["seed"]
+
+
+@pytest.mark.parametrize("path", SHIPPED + STATE_STAGE, ids=lambda p: f"{p.parent.name}/{p.stem}")
 def test_a_shipped_policy_is_small_pickle_free_and_says_how_it_was_trained(path: Path) -> None:
     meta, tensors = read_policy(path)  # checks the SHA-256 of the weights
     assert path.stat().st_size + path.with_suffix(".safetensors").stat().st_size < 1_000_000
     assert not any(k.startswith("optimizer.") for k in tensors)
     assert not path.with_suffix(".zip").exists()  # nothing to unpickle
     run = meta["run"]
-    assert run["env_id"] == f"{LEVELS[path.stem.split('_')[0]]}-Oracle-v0" and run["cpu"] and run["commit"]
+    prefix, source = run["env_id"].removesuffix("-v0").rsplit("-", 1)
+    assert prefix == LEVELS[path.stem.split("_")[0]] and run["cpu"] and run["commit"]
+    if source != "Oracle":  # trained through perception: which one, down to the detector's weights
+        assert run["perception"]["source"] == source.lower() and run["perception"]["calibration"] == "scene"
+        assert len(run["detectors"]["detector"]["weights_sha256"]) == 64 and run["init_timesteps"] > 0
     # a checkpoint's export keeps the run's wall time apart (it covers the run's steps, not the checkpoint's)
     assert run["timesteps"] == meta["num_timesteps"] and (run["wall_time_s"] or run["run_wall_time_s"]) > 0
     assert f"_s{run['seed']}" in path.stem and run["args"]["algo"] in path.stem

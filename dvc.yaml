@@ -47,6 +47,43 @@ stages:
             cache: false
             persist: true
 
+  aim_data:
+    foreach: ${profiles}
+    do:
+      cmd: >-
+        python -m armstrike.stage runs/reproduce/${key}/aim_data --resume same --
+        bash -c "python -m datagen render --level aim --out runs/reproduce/${key}/aim_data/train --frames ${item.train_frames} --seed 41 --workers 2
+        && python -m datagen render --level aim --out runs/reproduce/${key}/aim_data/val --frames ${item.val_frames} --seed 42 --workers 2"
+      deps:
+        - kinematics
+        - sim
+        - datagen
+        - armstrike
+      outs:
+        - runs/reproduce/${key}/aim_data:
+            cache: false
+            persist: true
+
+  aim_detector:
+    foreach: ${profiles}
+    do:
+      cmd: >-
+        python -m armstrike.stage runs/reproduce/${key}/aim_detector
+        --resume "python -m vision train --resume runs/reproduce/${key}/aim_detector/run --no-keep-epochs --no-tensorboard" --
+        python -m vision train --data runs/reproduce/${key}/aim_data/train --val runs/reproduce/${key}/aim_data/val --out runs/reproduce/${key}/aim_detector/run
+        --epochs ${item.epochs} --batch-size ${item.batch_size} --crop 64 --no-keep-epochs --no-tensorboard
+      deps:
+        - kinematics
+        - sim
+        - datagen
+        - vision
+        - armstrike
+        - runs/reproduce/${key}/aim_data
+      outs:
+        - runs/reproduce/${key}/aim_detector:
+            cache: false
+            persist: true
+
   detector_benchmark:
     foreach: ${profiles}
     do:
@@ -109,7 +146,7 @@ stages:
         python -m armstrike.stage runs/reproduce/${item.profile}/${item.level}_perception --resume same --
         bash -c "for s in ${item.seeds}; do d=runs/reproduce/${item.profile}/${item.level}_perception/s\$s;
         if [ -f \$d/config.json ]; then python -m rl train --resume \$d --no-progress || exit 1;
-        else python -m rl train --env ${item.env} --detector runs/reproduce/${item.profile}/detector/run --calibration scene
+        else python -m rl train --env ${item.env} --detector runs/reproduce/${item.profile}/${item.level}_detector/run --calibration scene
         --init-from runs/reproduce/${item.profile}/${item.level}_oracle/s\$s --seed \$s --total-timesteps ${item.steps}
         ${item.train_args} --no-progress --out \$d || exit 1; fi; done"
       deps:
@@ -119,7 +156,7 @@ stages:
         - vision
         - rl
         - armstrike
-        - runs/reproduce/${item.profile}/detector
+        - runs/reproduce/${item.profile}/${item.level}_detector
         - runs/reproduce/${item.profile}/${item.level}_oracle
       outs:
         - runs/reproduce/${item.profile}/${item.level}_perception:
@@ -131,7 +168,7 @@ stages:
     do:
       cmd: >-
         python -m armstrike.stage runs/reproduce/${item.profile}/${item.level}_perception_report --
-        bash -c "python -m rl level-report --level ${item.level} --detector runs/reproduce/${item.profile}/detector/run
+        bash -c "python -m rl level-report --level ${item.level} --detector runs/reproduce/${item.profile}/${item.level}_detector/run
         --sources tracker --calibrations scene
         --policies runs/reproduce/${item.profile}/${item.level}_oracle/s[0-9]* runs/reproduce/${item.profile}/${item.level}_perception/s[0-9]*
         ${item.report_args} --no-progress --out runs/reproduce/${item.profile}/${item.level}_perception_report/report"
@@ -141,7 +178,7 @@ stages:
         - vision
         - rl
         - armstrike
-        - runs/reproduce/${item.profile}/detector
+        - runs/reproduce/${item.profile}/${item.level}_detector
         - runs/reproduce/${item.profile}/${item.level}_oracle
         - runs/reproduce/${item.profile}/${item.level}_perception
       outs:

@@ -23,7 +23,7 @@ profiles:
     seq_episodes: 12
     bench_frames: 5000
   full:
-    label: "full profile: the detector's and the paper level's budgets of docs/results.md, and the shipped aim policies' chain (the striker cloned, then 600,000 PPO steps a seed from the state, then 81,920 through the tracker of the profile's detector)"
+    label: "full profile: the detector's and the paper level's budgets of docs/results.md, and the shipped aim policies' chain (the striker cloned, then 600,000 PPO steps a seed from the state, then 81,920 through the tracker of the profile's aim detector)"
     page: docs/reproduce/full
     train_frames: 12000
     val_frames: 500
@@ -88,8 +88,9 @@ trainings:
     report_args: "--episodes 300 --ys 0.005 0.01 0.02 0.05 0.1"
 
 # The shipped policies' last stage: from each seed of a training's stage from the state, PPO through
-# the tracker of the profile's own detector (`scene` calibration, the statistics carried over), then
-# one report of both stages on the same episodes, from the state and through that tracker.
+# the tracker of the profile's detector of that level (`aim_detector`, trained on the aim level's own
+# frames on the profile's budgets; `scene` calibration, the statistics carried over), then one report
+# of both stages on the same episodes, from the state and through that tracker.
 finetunes:
   smoke-aim:
     profile: smoke

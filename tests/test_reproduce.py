@@ -43,7 +43,7 @@ def test_the_smoke_profile_runs_every_stage_once_then_only_what_a_change_touches
     assert "smoke profile" in page and "## The detector" in page and "## The aim level" in page
     prov = json.loads((tmp_path / "runs/reproduce/smoke/results/provenance.json").read_text())
     assert {"data", "detector", "aim_oracle", "aim_report", "paper_report", "tracking", "aim_perception",
-            "aim_perception_report"} <= set(prov["stages"])
+            "aim_perception_report", "aim_data", "aim_detector"} <= set(prov["stages"])
     assert all(rec["done"] and rec["cpu"] and rec["commit"] for rec in prov["stages"].values())
     unmeasured = {f["figure"] for f in prov["figures"] if f["value"] == "not measured"}
     # a detector of one smoke epoch finds no ball, so it has no ball error; every other figure is there
@@ -53,13 +53,14 @@ def test_the_smoke_profile_runs_every_stage_once_then_only_what_a_change_touches
     assert "| ppo (warm-started from the striker), the level's resets, oracle |" in page
     assert page.count("warm-started from the striker") == 1
     # the shipped chain's last stage: each seed of aim's stage from the state, then through the tracker
-    # of the profile's own detector, the two reported on the same episodes
+    # of the profile's detector trained on aim's own frames, the two reported on the same episodes
     section = page.split("## The aim level through the tracker")[1].split("\n## ")[0]
     for row in ("ppo from the state, the level's resets, tracker (scene)",
                 "ppo then through the tracker, the level's resets, tracker (scene)"):
         assert f"| {row} | " in section and f"| {row} | not measured" not in section, section
     tuned = json.loads((tmp_path / "runs/reproduce/smoke/aim_perception/s0/config.json").read_text())
     assert tuned["env_id"] == "BucketStrikeAim-Tracker-v0" and tuned["args"]["init_from"].endswith("aim_oracle/s0")
+    assert tuned["args"]["detector"].endswith("aim_detector/run")
     assert "Running stage 'data@smoke'" in first
 
     again = _repro(tmp_path, "results@smoke")

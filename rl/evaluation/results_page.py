@@ -291,6 +291,11 @@ def budget_rows(profile: str, scale: float = 1.0) -> list[tuple[str, str, float]
             ("detector", f"{p['epochs']} epochs of {p['train_frames']:,} frames",
              p["epochs"] * p["train_frames"] * _UNIT_S["frame_epoch"]),
             ("detector_benchmark", f"{p['test_frames']:,} frames", p["test_frames"] * 0.15)]
+    if spec.get("finetunes"):  # the aim level's own frames and detector, for the stages through perception
+        aim = p["train_frames"] + p["val_frames"]
+        rows += [("aim_data", f"{aim:,} frames of the aim level", aim * _UNIT_S["frame"]),
+                 ("aim_detector", f"{p['epochs']} epochs of {p['train_frames']:,} frames",
+                  p["epochs"] * p["train_frames"] * _UNIT_S["frame_epoch"])]
     for name, t in spec["trainings"].items():
         if t["profile"] != profile:
             continue

@@ -122,22 +122,23 @@ def load_openvino(folder: Path, model: torch.nn.Module, input_size: tuple[int, i
     ov = _ov()
     if not int8:
         path = verified_onnx(folder, model, input_size, weights_sha256)
-        return OpenVinoNetwork(ov.Core().read_model(str(path)), threads, "fp32", path)
-    path = Path(folder) / INT8_DIR / _XML
-    fix = (f"quantise it: python -m vision quantize --detector {folder} --calibration-data TRAIN_FRAMES "
-           "--data TEST_FRAMES")
-    if not path.is_file():
-        raise UserError(f"{folder}: no int8 network ({INT8_DIR}/{_XML}): {fix}")
-    refusal = int8_files_refusal(folder, OPENVINO_FILES)
-    if refusal is not None:
-        raise UserError(f"{refusal}: {fix}")
-    try:
         net = ov.Core().read_model(str(path))
-    except Exception as exc:  # noqa: BLE001 - OpenVINO raises its own types
-        raise UserError(f"cannot read {path} with openvino ({str(exc).strip().splitlines()[0]}): {fix}") from exc
-    if _weights_key(net) != weights_sha256:
-        raise UserError(f"{path} was quantised from other weights than {folder / WEIGHTS_NAME}: {fix}")
-    return OpenVinoNetwork(net, threads, "int8", path)
+    else:
+        path = Path(folder) / INT8_DIR / _XML
+        fix = (f"quantise it: python -m vision quantize --detector {folder} --calibration-data TRAIN_FRAMES "
+               "--data TEST_FRAMES")
+        if not path.is_file():
+            raise UserError(f"{folder}: no int8 network ({INT8_DIR}/{_XML}): {fix}")
+        refusal = int8_files_refusal(folder, OPENVINO_FILES)
+        if refusal is not None:
+            raise UserError(f"{refusal}: {fix}")
+        try:
+            net = ov.Core().read_model(str(path))
+        except Exception as exc:  # noqa: BLE001 - OpenVINO raises its own types
+            raise UserError(f"cannot read {path} with openvino ({str(exc).strip().splitlines()[0]}): {fix}") from exc
+        if _weights_key(net) != weights_sha256:
+            raise UserError(f"{path} was quantised from other weights than {folder / WEIGHTS_NAME}: {fix}")
+    return OpenVinoNetwork(net, threads, "int8" if int8 else "fp32", path)
 
 
 def _replace_folder(tmp: Path, dest: Path) -> None:

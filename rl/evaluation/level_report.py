@@ -62,14 +62,13 @@ from rl.evaluation.plots import (
     plot_success_vs_y,
 )
 from rl.evaluation.rollouts import Policy
-from rl.perception.config import recorded_perception
 from rl.perception.options import PerceptionArgs
 from rl.perception.pixels import pixels_space
 from rl.policies.aim_striker import LandingModel
 from rl.policies.baselines import NoAimPusher, RandomPolicy
 from rl.policies.format import check_spaces, policy_for
 from rl.registry import ENV_IDS, level_prefix, scripted_for, task_for
-from rl.training.run import learning_curve, load_run_config, run_folder
+from rl.training.run import learning_curve, load_run_config, recorded_perception, run_folder
 from rl.vec.factory import check_n_envs
 
 FROM_PIXELS = " from pixels"

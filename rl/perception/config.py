@@ -23,7 +23,7 @@ from armstrike import UserError, read_json
 from rl.env.config import EnvConfig, env_config_from_dict
 
 __all__ = ["CONFIRM_READS", "JUMP_M", "NOISE_MAX_M", "PERCEPTION_FIELDS", "Calibration", "EstimateNoise", "PerceptionConfig", "Source",
-           "configs_from_dict", "perception_config_from_dict", "recorded_perception", "split_overrides"]
+           "configs_from_dict", "perception_config_from_dict", "split_overrides"]
 
 Source = Literal["oracle", "detector", "tracker", "pixels"]
 """Where the ball's and the bucket's positions in the observation come from."""
@@ -248,16 +248,6 @@ def perception_config_from_dict(d: dict[str, Any]) -> PerceptionConfig:
         return PerceptionConfig(**entry)
     except TypeError as exc:
         raise UserError(f"a run's perception config does not fit this rl ({exc}): start a new run") from exc
-
-
-def recorded_perception(run: dict[str, Any]) -> dict[str, Any]:
-    """The perception entry of a run's ``config.json`` (``run``; an exported policy's ``run``), as
-    recorded: its ``perception``, or what older runs held in ``env_config``."""
-    own = run.get("perception")
-    if isinstance(own, dict):
-        return own
-    env = run.get("env_config") or {}
-    return {k: v for k, v in env.items() if k in PERCEPTION_FIELDS}
 
 
 def configs_from_dict(env: dict[str, Any], perception: dict[str, Any] | None = None) -> tuple[EnvConfig, PerceptionConfig]:

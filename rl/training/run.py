@@ -26,13 +26,13 @@ from armstrike import (
     write_json,
 )
 from rl.env.config import mend_retired
-from rl.perception.config import EstimateNoise, recorded_perception
+from rl.perception.config import PERCEPTION_FIELDS, EstimateNoise
 from rl.spec import RunSpec
 from rl.training.config import OffPolicyConfig, PPOConfig, TrainArgs
 from rl.training.resume import go_on
 
-__all__ = ["RunFolder", "check_out", "curve_to", "detector_weights", "learning_curve", "load_run_config", "run_config",
-           "run_folder", "train_args_from_json"]
+__all__ = ["RunFolder", "check_out", "curve_to", "detector_weights", "learning_curve", "load_run_config", "recorded_perception",
+           "run_config", "run_folder", "train_args_from_json"]
 
 
 def _is_run(folder: Path) -> bool:
@@ -115,11 +115,12 @@ class RunFolder:
             out.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise UserError(f"cannot create run folder {out}: {exc.strerror}") from exc
-        with output_lock(out), disk_full_is_one_line(out, lambda: go_on(out, args.algo)):
+        with output_lock(out):
             if new and check_out(args):
                 clear_run(out)
             remove_temporaries(out)
-            yield cls(out)
+            with disk_full_is_one_line(out, lambda: go_on(out, args.algo)):
+                yield cls(out)
 
     def read(self) -> dict[str, Any]:
         """The file as a dict (:func:`load_run_config`: one error line if it is not a run's)."""
@@ -165,6 +166,16 @@ def load_run_config(run: Path) -> dict[str, Any]:
     if not isinstance(cfg, dict) or "args" not in cfg or "env_config" not in cfg:
         raise UserError(f"{path}: not an `rl train` config (no args/env_config): start a new run")
     return cfg
+
+
+def recorded_perception(run: dict[str, Any]) -> dict[str, Any]:
+    """The perception entry of a run's ``config.json`` (``run``; an exported policy's ``run``), as
+    recorded: its ``perception``, or what older runs held in ``env_config``."""
+    own = run.get("perception")
+    if isinstance(own, dict):
+        return own
+    env = run.get("env_config") or {}
+    return {k: v for k, v in env.items() if k in PERCEPTION_FIELDS}
 
 
 def train_args_from_json(d: dict[str, Any], path: Path) -> TrainArgs:

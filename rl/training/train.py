@@ -48,8 +48,8 @@ def _spec(args: TrainArgs) -> RunSpec:
     overrides = {k: v for k, v in (("ball_y_range_m", args.ball_y_range_m), ("ball_x_m", args.ball_x_m))
                  if v is not None}
     reward = RewardConfig(shaping=args.shaping, no_contact_final=args.no_contact_final)
-    spec = resolve_spec(args.env, args.detector, reward=reward, noise=args.noise_model(), **overrides,
-                        **args.overrides())
+    noise = args.noise_model()
+    spec = resolve_spec(args.env, args.detector, reward=reward, noise=noise, **overrides, **args.overrides())
     return resolve_runtimes(spec)
 
 

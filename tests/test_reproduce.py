@@ -34,9 +34,14 @@ def test_the_smoke_profile_runs_every_stage_once_then_only_what_a_change_touches
     # a copy of the stages' code and files: DVC hashes the packages' folders as their code
     for name in PACKAGES:
         shutil.copytree(ROOT / name, tmp_path / name, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
-    for name in ("dvc.yaml", "reproduce.yaml", ".dvcignore"):
+    for name in ("dvc.yaml", "reproduce.yaml", ".dvcignore", ".gitignore"):
         shutil.copy(ROOT / name, tmp_path / name)
-    subprocess.run([str(DVC), "init", "--no-scm", "-q"], cwd=tmp_path, check=True)
+    # as in a clone: a Git work tree with the project's own ignores and DVC config (which must not
+    # trip over its own git-ignored dvc.lock)
+    subprocess.run(["git", "init", "-q"], cwd=tmp_path, check=True)
+    (tmp_path / ".dvc").mkdir()
+    for name in ("config", ".gitignore"):
+        shutil.copy(ROOT / ".dvc" / name, tmp_path / ".dvc" / name)
 
     first = _repro(tmp_path, "results@smoke")
     page = (tmp_path / "runs/reproduce/smoke/results/results.md").read_text()

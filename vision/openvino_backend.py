@@ -120,25 +120,32 @@ def load_openvino(folder: Path, model: torch.nn.Module, input_size: tuple[int, i
             files other than its record names.
     """
     ov = _ov()
-    if not int8:
+    if int8:
+        net, path = _int8_network(ov, Path(folder), weights_sha256)
+    else:
         path = verified_onnx(folder, model, input_size, weights_sha256)
         net = ov.Core().read_model(str(path))
-    else:
-        path = Path(folder) / INT8_DIR / _XML
-        fix = (f"quantise it: python -m vision quantize --detector {folder} --calibration-data TRAIN_FRAMES "
-               "--data TEST_FRAMES")
-        if not path.is_file():
-            raise UserError(f"{folder}: no int8 network ({INT8_DIR}/{_XML}): {fix}")
-        refusal = int8_files_refusal(folder, OPENVINO_FILES)
-        if refusal is not None:
-            raise UserError(f"{refusal}: {fix}")
-        try:
-            net = ov.Core().read_model(str(path))
-        except Exception as exc:  # noqa: BLE001 - OpenVINO raises its own types
-            raise UserError(f"cannot read {path} with openvino ({str(exc).strip().splitlines()[0]}): {fix}") from exc
-        if _weights_key(net) != weights_sha256:
-            raise UserError(f"{path} was quantised from other weights than {folder / WEIGHTS_NAME}: {fix}")
     return OpenVinoNetwork(net, threads, "int8" if int8 else "fp32", path)
+
+
+def _int8_network(ov: Any, folder: Path, weights_sha256: str) -> tuple[Any, Path]:
+    """The int8 network :func:`quantize_int8` wrote into ``folder/int8`` and its ``model.xml``,
+    its files checked against the record and the weights' hash it carries against ``weights_sha256``."""
+    path = folder / INT8_DIR / _XML
+    fix = (f"quantise it: python -m vision quantize --detector {folder} --calibration-data TRAIN_FRAMES "
+           "--data TEST_FRAMES")
+    if not path.is_file():
+        raise UserError(f"{folder}: no int8 network ({INT8_DIR}/{_XML}): {fix}")
+    refusal = int8_files_refusal(folder, OPENVINO_FILES)
+    if refusal is not None:
+        raise UserError(f"{refusal}: {fix}")
+    try:
+        net = ov.Core().read_model(str(path))
+    except Exception as exc:  # noqa: BLE001 - OpenVINO raises its own types
+        raise UserError(f"cannot read {path} with openvino ({str(exc).strip().splitlines()[0]}): {fix}") from exc
+    if _weights_key(net) != weights_sha256:
+        raise UserError(f"{path} was quantised from other weights than {folder / WEIGHTS_NAME}: {fix}")
+    return net, path
 
 
 def _replace_folder(tmp: Path, dest: Path) -> None:

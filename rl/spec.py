@@ -5,7 +5,9 @@
 checkpoint folder, ``"colour"`` or an object) into a frozen,
 picklable :class:`RunSpec`. It alone reads a checkpoint's metadata (``detector.json``: the
 training set's look randomisation; ``tracker.json``: the tracker's fitted noise) and resolves
-the looks (:func:`resolve_looks`); everything after it only builds from the spec
+the looks (:func:`resolve_looks`), and names the networks' ``"auto"`` runtimes
+(:func:`resolve_runtimes`, measured once here, in the process that builds the envs, so that every
+worker runs the same); everything after it only builds from the spec
 (:mod:`rl.vec.factory`: env thunks and vector envs; :mod:`rl.perception.factory`: perception).
 """
 
@@ -219,15 +221,15 @@ def resolve_spec(env: str | EnvConfig, detector: DetectorArg = None, *, percepti
     looks_from = None
     if looks is None:
         looks, looks_from = resolve_looks(config.appearance, randomization)
-    return RunSpec(name, config, perception, task, looks, looks_from or "given", spec)
+    return resolve_runtimes(RunSpec(name, config, perception, task, looks, looks_from or "given", spec))
 
 
 def resolve_runtimes(spec: RunSpec) -> RunSpec:
     """``spec`` with its networks' ``"auto"`` runtimes measured and named
     (:func:`rl.perception.detectors.resolve_backends`: once per CPU and checkpoint, cached), for
-    what the envs of its mode run most. :func:`rl.vec.factory.make_vec_env` and ``make_env`` call
-    it in the process that builds the envs, so that every worker runs the same runtime; a spec
-    without "auto" is returned as it is."""
+    what the envs of its mode run most. :func:`resolve_spec` calls it last, so that the envs'
+    builders (:func:`rl.vec.factory.make_vec_env`, ``make_env``) get named runtimes and every
+    worker runs the same; a spec without "auto" is returned as it is."""
     det = spec.detector
     if det is None or "auto" not in (det.backend, det.native_backend if det.native is not None else None):
         return spec

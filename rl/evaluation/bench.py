@@ -26,7 +26,7 @@ from rl.perception.config import PerceptionConfig
 from rl.perception.detectors import DetectorSpec
 from rl.perception.factory import make_perception
 from rl.perception.options import PerceptionArgs
-from rl.spec import resolve_runtimes, resolve_spec
+from rl.spec import resolve_spec
 from rl.vec.factory import VecKind, check_n_envs, usable_cores
 from sim import SceneConfig
 from vision.runtime import check_runtime
@@ -101,12 +101,12 @@ def _detector_mode(args: BenchArgs) -> dict[str, Any]:
 def _resolved(args: BenchArgs, detector: str, backend: str, source: str, window_px: int = 0,
               window_detector: str | None = None) -> DetectorSpec:
     """The detector spec the envs of one measurement run: ``backend`` "auto" measured and named
-    here once (:func:`rl.perception.detectors.resolve_backends`), as the env's own resolution does."""
+    once (:func:`rl.spec.resolve_spec`), as every env's spec is."""
     if detector == COLOUR:
         return DetectorSpec(COLOUR, "torch")
     env = "BucketStrikeAim-Tracker-v0" if source == "tracker" else "BucketStrike-Detector-v0"
     overrides = {"window_px": window_px, "window_detector": window_detector, **_native(args)} if source == "tracker" else {}
-    spec = resolve_runtimes(resolve_spec(env, detector, detector_backend=backend, **overrides)).detector
+    spec = resolve_spec(env, detector, detector_backend=backend, **overrides).detector
     assert spec is not None
     return spec
 

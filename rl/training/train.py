@@ -32,7 +32,7 @@ from armstrike import commit, cpu_model, stderr_is_terminal
 from rl.env.config import RewardConfig
 from rl.env.core import action_space
 from rl.policies.format import check_spaces, read_policy
-from rl.spec import RunSpec, resolve_runtimes, resolve_spec
+from rl.spec import RunSpec, resolve_spec
 from rl.training.callbacks import EpisodeLog, replay_buffer_for, run_callbacks, save_checkpoint
 from rl.training.config import TrainArgs
 from rl.training.envs import evaluates, norm_epsilon, training_envs
@@ -43,14 +43,13 @@ __all__ = ["train"]
 
 
 def _spec(args: TrainArgs) -> RunSpec:
-    """The run's spec from its options, its runtimes measured once here (config.json names what
-    the envs run)."""
+    """The run's spec from its options, its runtimes measured and named once (config.json names
+    what the envs run)."""
     overrides = {k: v for k, v in (("ball_y_range_m", args.ball_y_range_m), ("ball_x_m", args.ball_x_m))
                  if v is not None}
     reward = RewardConfig(shaping=args.shaping, no_contact_final=args.no_contact_final)
     noise = args.noise_model()
-    spec = resolve_spec(args.env, args.detector, reward=reward, noise=noise, **overrides, **args.overrides())
-    return resolve_runtimes(spec)
+    return resolve_spec(args.env, args.detector, reward=reward, noise=noise, **overrides, **args.overrides())
 
 
 def train(args: TrainArgs, after_eval: Any = None) -> int:

@@ -38,7 +38,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 from armstrike import available_memory_mib, check_at_least
 from rl.env.core import BucketStrikeEnv
 from rl.perception.factory import EnvWrapper, VecWrapper, wrappers_for
-from rl.spec import DetectorArg, RunSpec, resolve_runtimes, resolve_spec
+from rl.spec import DetectorArg, RunSpec, resolve_spec
 from rl.vec.chunked_subproc import ChunkedSubprocVecEnv, chunk_sizes
 
 __all__ = ["ENV_MEMORY_MIB", "MAX_N_ENVS", "EpisodeSchedule", "VecKind", "check_n_envs", "child_seeds", "env_thunks",
@@ -126,9 +126,7 @@ class _FreshInfoDummyVecEnv(DummyVecEnv):
 def make_env(spec: RunSpec, render_mode: str | None = None, batched: bool = False) -> gym.Env:
     """One env of ``spec``: the :class:`~rl.env.core.BucketStrikeEnv` in its perception (a batch
     of one), or with ``batched`` in its :class:`~rl.perception.wrappers.Sensor` only (for a
-    batched perception of its vector env); :func:`rl.perception.factory.wrappers_for` says which. An "auto"
-    runtime is measured and named first (:func:`rl.spec.resolve_runtimes`)."""
-    spec = resolve_runtimes(spec)
+    batched perception of its vector env); :func:`rl.perception.factory.wrappers_for` says which."""
     wrap, _ = wrappers_for(spec.perception, spec.detector, batched)
     return wrap(BucketStrikeEnv(spec.config, task=spec.task, looks=spec.looks, render_mode=render_mode))
 
@@ -185,10 +183,9 @@ def make_vec_env(spec: RunSpec, n_envs: int, seed: int, vec: VecKind = "pool",
             treats "pool" as "subproc".
         n_workers: ``vec="pool"``: processes; None: one per usable core.
 
-    An "auto" runtime is measured and named here, once, before any worker starts
-    (:func:`rl.spec.resolve_runtimes`): every worker runs the same.
+    The spec's runtimes were named by :func:`rl.spec.resolve_spec`, in this process: every
+    worker runs the same.
     """
-    spec = resolve_runtimes(spec)
     wrap_env, wrap_vec = wrappers_for(spec.perception, spec.detector, batched=vec != "subproc")
     fns = env_thunks(spec, child_seeds(seed, n_envs), wrap_env)
     if wrap_vec is None:  # oracle mode, or one perception per env

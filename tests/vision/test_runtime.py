@@ -117,11 +117,10 @@ def test_a_perceiving_spec_names_the_runtime_it_runs(tiny_run: Path) -> None:
     from rl.spec import resolve_runtimes, resolve_spec
     from vision.runtime import RUNTIMES
 
-    spec = resolve_spec("BucketStrike-Detector-v0", str(tiny_run))
-    assert spec.detector is not None and spec.detector.backend == "auto"  # resolving measures nothing
-    auto = resolve_runtimes(spec).detector
+    auto = resolve_spec("BucketStrike-Detector-v0", str(tiny_run)).detector  # "auto", measured and named
     assert auto is not None and auto.backend in RUNTIMES
     named = resolve_spec("BucketStrike-Detector-v0", str(tiny_run), detector_backend="openvino")
+    assert named.detector is not None and named.detector.backend == "openvino"
     assert resolve_runtimes(named) is named
 
 

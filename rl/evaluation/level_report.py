@@ -68,7 +68,13 @@ from rl.policies.aim_striker import LandingModel
 from rl.policies.baselines import NoAimPusher, RandomPolicy
 from rl.policies.format import check_spaces, policy_for
 from rl.registry import ENV_IDS, level_prefix, scripted_for, task_for
-from rl.training.run import learning_curve, load_run_config, recorded_perception, run_folder
+from rl.training.run import (
+    learner,
+    learning_curve,
+    load_run_config,
+    recorded_perception,
+    run_folder,
+)
 from rl.vec.factory import check_n_envs
 
 FROM_PIXELS = " from pixels"
@@ -195,7 +201,7 @@ def load_run_policy(run: Path, best: bool, allow_pickle: bool) -> tuple[Policy, 
     cfg = load_run_config(folder)
     model = policy_for(path, allow_pickle)
     info = {k: cfg.get(k) for k in ("env_id", "wall_time_s", "seed", "init_from", "init_timesteps", "cpu", "commit")}
-    info["algo"] = cfg.get("args", {}).get("algo", "ppo")
+    info["algo"], info["learner"] = cfg.get("args", {}).get("algo", "ppo"), learner(cfg)
     info |= {"run": str(path), "timesteps": int(model.num_timesteps), "env_config": cfg.get("env_config", {}),
              "perception": recorded_perception(cfg), "shaping": cfg.get("args", {}).get("shaping")}
     if path.parent.name == "checkpoints":
@@ -203,9 +209,19 @@ def load_run_policy(run: Path, best: bool, allow_pickle: bool) -> tuple[Policy, 
     return model, info
 
 
+def _unique(label: str, taken: Any) -> str:
+    """``label``, or with `` (2)``, `` (3)``, ... where ``taken`` holds it (two runs of one learner
+    and seed: two checkpoints of a run)."""
+    n, out = 1, label
+    while out in taken:
+        n += 1
+        out = f"{label} ({n})"
+    return out
+
+
 def _learning(args: LevelReportArgs) -> tuple[dict[str, Any], dict[str, list[str]]]:
     """Each learner run's success through training (training episodes and evaluations), and
-    the runs of each learner (its algorithm, or the Fig. 9 training)."""
+    the runs of each learner (:func:`rl.training.run.learner`, or the Fig. 9 training, or from pixels)."""
     curves: dict[str, Any] = {}
     groups: dict[str, list[str]] = {}
     for kind, runs in (("", args.runs), (" (Fig. 9 training)", args.fig9_runs), (FROM_PIXELS, args.pixels_runs)):
@@ -213,9 +229,8 @@ def _learning(args: LevelReportArgs) -> tuple[dict[str, Any], dict[str, list[str
             folder = run_folder(run)
             cfg = (load_run_config(folder) if (folder / "config.json").is_file() or folder.suffix == ".json"
                    else {})
-            algo = cfg.get("args", {}).get("algo", "ppo")
-            group = algo + kind
-            name = f"{group} seed {cfg['seed']}" if "seed" in cfg else str(folder)
+            group = (learner(cfg) if not kind else cfg.get("args", {}).get("algo", "ppo")) + kind
+            name = _unique(f"{group} seed {cfg['seed']}" if "seed" in cfg else str(folder), curves)
             curves[name] = learning_curve(folder)
             groups.setdefault(group, []).append(name)
     return curves, groups
@@ -346,18 +361,19 @@ def level_report(args: LevelReportArgs) -> int:
         policies |= {f"pusher {v}": NoAimPusher(n_m, dt, None, layout, speed_mps=v) for v in args.pusher_speeds}
         if leading_class is not None:  # a moving ball: the pusher that meets it, and still ignores the bucket
             policies |= {f"leading {v}": leading_class(n_m, dt, None, layout, speed_mps=v) for v in args.pusher_speeds}
-        groups: dict[str, list[str]] = {}  # PPO (the paper's) first, then SAC and TQC
+        groups: dict[str, list[str]] = {}  # PPO (the paper's) first, then SAC and TQC; a row per learner
         for k, (p, info) in sorted(enumerate(ppo), key=lambda r: ALGO_ORDER.index(r[1][1]["algo"])):
             policies[f"run {k}"] = p
-            groups.setdefault(info["algo"], []).append(f"run {k}")
+            groups.setdefault(info["learner"], []).append(f"run {k}")
         policies |= {f"fig9 {k}": p for k, (p, _) in enumerate(fig9)} | {f"pixels {k}": p for k, (p, _) in enumerate(pixels)}
         grid = {"scripted striker": "striker", BEST_PUSHER: BEST_PUSHER}
-        grid |= {f"{info['algo']} seed {info.get('seed')}": f"run {k}" for k, (_, info) in enumerate(ppo)}
+        for k, (_, info) in enumerate(ppo):
+            grid[_unique(f"{info['learner']} seed {info.get('seed')}", grid)] = f"run {k}"
         grid |= {f"ppo Fig. 9 training, seed {info.get('seed')}": f"fig9 {k}" for k, (_, info) in enumerate(fig9)}
         tolerance = {"scripted striker": "striker"}
         if ppo:
             k, (_, info) = min(enumerate(ppo), key=lambda r: ALGO_ORDER.index(r[1][1]["algo"]))
-            tolerance[f"{info['algo']} seed {info.get('seed')}"] = f"run {k}"
+            tolerance[f"{info['learner']} seed {info.get('seed')}"] = f"run {k}"
         plan = level_plan(args, modes, groups, [f"fig9 {k}" for k in range(len(fig9))],
                           [f"pixels {k}" for k in range(len(pixels))], grid, tolerance, leading_class is not None)
         ev.bar = progress(total=sum(c.episodes for c in plan), desc="level report", unit="ep",

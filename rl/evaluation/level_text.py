@@ -84,7 +84,8 @@ def report_text(m: dict[str, Any]) -> str:
     gaps = m.get("gap_points")
     if gaps is not None:
         gaps = gaps if isinstance(gaps, dict) else {"detector": gaps}
-        lines += ["", f"{m.get('gap_of', 'ppo').upper()} oracle minus perceiving success (mean over seeds): "
+        algo, _, how = str(m.get("gap_of", "ppo")).partition(" ")  # "ppo warm-started from ...": PPO warm-started ...
+        lines += ["", f"{' '.join([algo.upper(), how]).strip()} oracle minus perceiving success (mean over seeds): "
                   + ", ".join(f"{k} {v:+.1f} points" for k, v in gaps.items()) + "."]
     lines += _failure_table(pooled)
     lines += ["", f"## The y grid: ball at ({a['fig9_x']:g}, U(-y, y)), the bucket drawn as usual", "",

@@ -109,21 +109,20 @@ def _detector(root: Path) -> list[Figure]:
     ]
 
 
-def _started(root: Path, level: str) -> str:
-    """How the level's PPO runs started, from their own ``config.json``: ``" (warm-started from
-    the striker)"`` where each cloned the striker first (``rl train --warm-start striker``), else ""."""
-    runs = sorted((root / f"{level}_oracle").glob("s[0-9]*/config.json"))
-    warm = [bool(_dig(_read(c), "warm_start")) for c in runs]
-    return " (warm-started from the striker)" if warm and all(warm) else ""
+def _named(learner: str) -> str:
+    """A learner's figure name: ``"ppo"``, ``"ppo (warm-started from the striker)"``
+    (:func:`rl.training.run.learner`'s label, how it started in brackets)."""
+    algo, _, how = learner.partition(" ")
+    return f"{algo} ({how})" if how else algo
 
 
 def _level(root: Path, level: str, section: str, ys: bool) -> list[Figure]:
     st = f"{level}_report"
     m = _read(root / st / "report" / "metrics.json") if _done(root, st) else None
     pooled = _dig(m, "pooled") or {}
-    rows, started = [], _started(root, level)
+    rows = []
     for name in [n for n in pooled if n.startswith("ppo")] or ["ppo"]:
-        rows.append(Figure(section, f"{name}{started}, the level's resets, oracle",
+        rows.append(Figure(section, f"{_named(name)}, the level's resets, oracle",
                            _rate(_dig(pooled, name, "oracle")), ">= 98 %" if level == "aim" else "", "", st))
     for name in [n for n in pooled if not n.startswith("ppo")]:
         rows.append(Figure(section, f"{name}, the level's resets, oracle", _rate(_dig(pooled, name, "oracle")),
@@ -135,23 +134,22 @@ def _level(root: Path, level: str, section: str, ys: bool) -> list[Figure]:
             at.setdefault(name.split(" seed ")[0], []).append(point)
         for name, points in at.items():
             ppo = name.startswith("ppo")
-            rows.append(Figure(section, f"{name} at y = 0.005 m (Fig. 9)", _rate([p for p in points if p]),
+            rows.append(Figure(section, f"{_named(name) if ppo else name} at y = 0.005 m (Fig. 9)", _rate([p for p in points if p]),
                                ">= 90 %" if ppo else "", "above 90 %" if ppo else "", st))
     return rows
 
 
 def _perception(root: Path, level: str, section: str) -> list[Figure]:
     """The report of a level's two last stages on the same episodes: each seed from the state (its
-    ``{level}_oracle`` run) and then through the tracker (its ``{level}_perception`` run)."""
+    ``{level}_oracle`` run) and then through the tracker (its ``{level}_perception`` run, a row of
+    its own in the report: PPO fine-tuned through the tracker, :func:`rl.training.run.learner`)."""
     st = f"{level}_perception_report"
     m = _read(root / st / "report" / "metrics.json") if _done(root, st) else None
-    runs = [str(r) for r in _dig(m, "args", "runs") or []]
-    through = [Path(r).parent.name == f"{level}_perception" for r in runs]
+    learners = {n: row for n, row in (_dig(m, "pooled") or {}).items() if n.startswith("ppo")}
     rows = []
     for stage, later in (("from the state", False), ("then through the tracker", True)):
         for mode, target in (("oracle", ">= 98 %"), ("tracker (scene)", ">= 95 %, each seed >= 93 %")):
-            seeds = _dig(m, "pooled", "ppo", mode) or []
-            picked = [s for s, t in zip(seeds, through, strict=True) if t == later] if len(seeds) == len(runs) else []
+            picked = [s for n, row in learners.items() if (" fine-tuned" in n) == later for s in row.get(mode) or []]
             rows.append(Figure(section, f"ppo {stage}, the level's resets, {mode}", _rate(picked), target, "", st))
     rows.append(Figure(section, "scripted striker, the level's resets, tracker (scene)",
                        _rate(_dig(m, "pooled", "scripted striker", "tracker (scene)")), "", "", st))

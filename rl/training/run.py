@@ -31,7 +31,7 @@ from rl.spec import RunSpec
 from rl.training.config import OffPolicyConfig, PPOConfig, TrainArgs
 from rl.training.resume import go_on
 
-__all__ = ["RunFolder", "check_out", "curve_to", "detector_weights", "learning_curve", "load_run_config", "recorded_perception",
+__all__ = ["RunFolder", "check_out", "curve_to", "detector_weights", "learning_curve", "learner", "load_run_config", "recorded_perception",
            "run_config", "run_folder", "train_args_from_json"]
 
 
@@ -176,6 +176,21 @@ def recorded_perception(run: dict[str, Any]) -> dict[str, Any]:
         return own
     env = run.get("env_config") or {}
     return {k: v for k, v in env.items() if k in PERCEPTION_FIELDS}
+
+
+def learner(run: dict[str, Any]) -> str:
+    """A run's learner, as a report's rows name it, from its ``config.json`` (``run``; an exported
+    policy's ``run``): its algorithm, then how it started where not from scratch: ``"ppo warm-started
+    from the striker"`` (``--warm-start``), ``"ppo fine-tuned through the tracker"`` (``--init-from``
+    in a perceiving env; ``"ppo fine-tuned"`` from the state). A fine-tuning names its own stage only."""
+    a = run.get("args") or {}
+    name = str(a.get("algo", "ppo"))
+    if a.get("warm_start") not in (None, "none"):
+        name += f" warm-started from the {a['warm_start']}"
+    if run.get("init_from") is not None or a.get("init_from") is not None:
+        source = recorded_perception(run).get("source") or "oracle"
+        name += " fine-tuned" + (f" through the {source}" if source != "oracle" else "")
+    return name
 
 
 def train_args_from_json(d: dict[str, Any], path: Path) -> TrainArgs:

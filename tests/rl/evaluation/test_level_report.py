@@ -87,3 +87,21 @@ def test_the_obstacles_report_gives_the_posts_read_at_reset(tmp_path) -> None:  
     posts = json.loads((out / "metrics.json").read_text())["detector_error"]["detector (scene)"]["posts"]
     assert posts["n"] >= 4 and posts["found"] == posts["n"] and posts["false"] == 0 and posts["median_mm"] < 3
     assert "The obstacle posts read at reset" in (out / "report.md").read_text()
+
+
+@pytest.mark.slow
+def test_a_fine_tuned_run_is_a_row_of_its_own(tmp_path) -> None:  # noqa: ANN001
+    run, tuned = tmp_path / "run", tmp_path / "tuned"
+    assert _train(run, "--env", AIM) == 0
+    assert _train(tuned, "--env", "BucketStrikeAim-Tracker-v0", "--detector", "colour", "--init-from", str(run)) == 0
+    out = tmp_path / "report"
+    assert main(["level-report", "--policies", str(run), str(tuned), "--detector", "colour", "--sources", "tracker",
+                 "--calibrations", "scene", "--episodes", "2", "--tolerance-episodes", "0", "--error-episodes", "2",
+                 "--ys", "0.005", "--n-envs", "1", "--out", str(out), "--no-progress"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    tuned_row = "ppo fine-tuned through the tracker"
+    assert m["learners"] == ["ppo", tuned_row] and m["gap_of"] == "ppo"
+    assert [len(m["pooled"][n]["tracker (scene)"]) for n in m["learners"]] == [1, 1]  # never pooled together
+    assert set(m["y_grid"]) >= {"ppo seed 0", f"{tuned_row} seed 0"}  # the same seed, two rows
+    assert m["learning_groups"] == {"ppo": ["ppo seed 0"], tuned_row: [f"{tuned_row} seed 0"]}
+    assert f"| {tuned_row} | oracle |" in (out / "report.md").read_text()

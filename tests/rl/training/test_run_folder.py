@@ -13,7 +13,7 @@ import pytest
 from armstrike import UserError
 from rl.env.config import env_config_from_dict, mend_retired
 from rl.perception.detectors import DetectorSpec
-from rl.training.run import RunFolder, detector_weights
+from rl.training.run import RunFolder, detector_weights, learner
 from vision.checkpoint import Checkpoint
 
 
@@ -60,3 +60,18 @@ def test_a_run_records_the_weights_of_each_network_it_perceives_through(tmp_path
     forged = checkpoint("forged", b"other net", recorded="0" * 64)
     with pytest.raises(UserError, match="not the weights"):
         detector_weights(SimpleNamespace(detector=DetectorSpec(opened(forged), "torch")))  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("run, row", [
+    ({"args": {"algo": "ppo", "warm_start": "none", "init_from": None}}, "ppo"),
+    ({"args": {"algo": "sac"}}, "sac"),  # a run written before --warm-start
+    ({"args": {"algo": "ppo", "warm_start": "striker"}, "perception": {"source": "oracle"}},
+     "ppo warm-started from the striker"),
+    ({"args": {"algo": "ppo", "warm_start": "none", "init_from": "rl/models/aim_ppo_s0.json"},
+      "init_from": "rl/models/aim_ppo_s0.json", "perception": {"source": "tracker"}}, "ppo fine-tuned through the tracker"),
+    ({"args": {"algo": "ppo", "init_from": "runs/a"}, "env_config": {"source": "detector"}},  # an older record
+     "ppo fine-tuned through the detector"),
+    ({"args": {"algo": "ppo", "init_from": "runs/a"}, "perception": {"source": "oracle"}}, "ppo fine-tuned"),
+])
+def test_a_run_is_the_learner_of_how_it_started(run: dict, row: str) -> None:  # type: ignore[type-arg]
+    assert learner(run) == row

@@ -5,6 +5,8 @@ intervals, the figures, ``report.md`` and ``metrics.json``.
 
 from __future__ import annotations
 
+import os
+import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Annotated, Any
@@ -17,6 +19,8 @@ from armstrike import (
     check_at_least,
     check_choice,
     check_range,
+    commit,
+    cpu_model,
     probe_out,
     progress,
     renamed,
@@ -197,7 +201,9 @@ def _report(metrics: dict[str, Any]) -> str:
 
 
 def evaluate(args: EvaluateArgs) -> int:
-    """Run the protocol, write the figures, ``metrics.json`` and ``report.md``; returns 0."""
+    """Run the protocol, write the figures, ``metrics.json`` and ``report.md``; returns 0.
+    ``metrics.json``'s ``provenance``: the commit, CPU model, cores and wall time of the run."""
+    code, t0 = commit(), time.perf_counter()  # the code this process runs, read before its episodes
     model_path, run_cfg = _model_path(args)
     policies: dict[str, Policy] = {}
     if model_path is not None:
@@ -272,6 +278,8 @@ def evaluate(args: EvaluateArgs) -> int:
             plot_training(episodes_csv, out / "fig8_training.png")
     plot_success_vs_y(results, out / "fig9_success_vs_y.png")
     _pictures(args, policies, base, replace(seeing, source="oracle"), seen, out)
+    metrics["provenance"] = {"cpu_model": cpu_model(), "commit": code, "cores": os.cpu_count(),
+                             "wall_s": round(time.perf_counter() - t0, 1)}
     write_json(out / "metrics.json", metrics, indent=2, default=str)
     atomic_write(out / "report.md", _report(metrics))
     print(_report(metrics))

@@ -26,3 +26,5 @@ def test_the_striker_alone_can_be_evaluated(tmp_path: Path) -> None:
                  "--no-baselines", "--n-envs", "2", "--out", str(out), "--no-progress"]) == 0
     metrics = json.loads((out / "metrics.json").read_text())
     assert list(metrics["results"]) == ["striker (oracle)"]
+    prov = metrics["provenance"]  # where and on what it ran
+    assert prov["cpu_model"] and prov["commit"] and prov["cores"] >= 1 and prov["wall_s"] > 0

@@ -126,4 +126,5 @@ def test_a_checkpoint_without_the_obstacle_class_is_refused_in_one_line(tmp_path
         f"BucketStrikeObstacles-Detector-v0: detector {old} has the classes {tuple(names)}, without 'obstacle': "
         "the obstacles level needs a detector trained on its frames (python -m datagen render --level obstacles, "
         "then python -m vision train)")
-    assert resolve_spec("BucketStrikeAim-Detector-v0", str(old)).detector is not None  # where no posts stand
+    # where no posts stand (a named runtime: "auto" would measure, and this folder holds no weights)
+    assert resolve_spec("BucketStrikeAim-Detector-v0", str(old), detector_backend="torch").detector is not None

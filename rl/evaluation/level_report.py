@@ -45,6 +45,7 @@ from armstrike import (
     write_json,
 )
 from rl.env.core import action_space
+from rl.evaluation.learners import FROM_PIXELS, learning_curves, load_run_policy, unique_label
 from rl.evaluation.level_plan import (
     BEST_PUSHER,
     PIXELS,
@@ -66,23 +67,14 @@ from rl.perception.options import PerceptionArgs
 from rl.perception.pixels import pixels_space
 from rl.policies.aim_striker import LandingModel
 from rl.policies.baselines import NoAimPusher, RandomPolicy
-from rl.policies.format import check_spaces, policy_for
+from rl.policies.format import check_spaces
 from rl.registry import ENV_IDS, level_prefix, scripted_for, task_for
-from rl.training.run import (
-    learner,
-    learning_curve,
-    load_run_config,
-    recorded_perception,
-    run_folder,
-)
 from rl.vec.factory import check_n_envs
 
-FROM_PIXELS = " from pixels"
-"""The from-pixels runs' learning group suffix."""
 FROM_PIXELS_ROW = "ppo" + FROM_PIXELS
 """Their row."""
 
-__all__ = ["LevelReportArgs", "level_report", "load_run_policy"]
+__all__ = ["LevelReportArgs", "level_report"]
 
 ALGO_ORDER = ("ppo", "sac", "tqc")
 """The learners' rows, in this order (PPO, the paper's, first)."""
@@ -186,54 +178,6 @@ class LevelReportArgs(PerceptionArgs):
         if self.pixels_runs and f"{self.level}-Pixels-v0" not in ENV_IDS:
             raise UserError(f"--pixels-policies: --level {self.level} has no -Pixels-v0 id (known: "
                             f"{', '.join(i.removesuffix('-Pixels-v0') for i in ENV_IDS if i.endswith('-Pixels-v0'))})")
-
-
-def load_run_policy(run: Path, best: bool, allow_pickle: bool) -> tuple[Policy, dict[str, Any]]:
-    """A run folder's policy (model.zip, or best_model.zip with ``best``), or one checkpoint
-    of a run (``RUN/checkpoints/ppo_N_steps.zip``, for a run still training), read from the
-    safetensors and JSON beside the zip (``allow_pickle``: else the zip, unpickled); with what
-    the run recorded about its training."""
-    run, folder = Path(run), run_folder(run)
-    path = run if run.suffix in (".zip", ".json") else run / ("best_model.zip" if best else "model.zip")
-    if not path.is_file() and not path.with_suffix(".json").is_file():
-        raise UserError(f"{path} is missing: let the run finish, pass --best, or pass one of its "
-                        "checkpoints (RUN/checkpoints/ppo_N_steps.zip)")
-    cfg = load_run_config(folder)
-    model = policy_for(path, allow_pickle)
-    info = {k: cfg.get(k) for k in ("env_id", "wall_time_s", "seed", "init_from", "init_timesteps", "cpu", "commit")}
-    info["algo"], info["learner"] = cfg.get("args", {}).get("algo", "ppo"), learner(cfg)
-    info |= {"run": str(path), "timesteps": int(model.num_timesteps), "env_config": cfg.get("env_config", {}),
-             "perception": recorded_perception(cfg), "shaping": cfg.get("args", {}).get("shaping")}
-    if path.parent.name == "checkpoints":
-        info["wall_time_s"] = None  # config.json's wall time is the run's when it last stopped
-    return model, info
-
-
-def _unique(label: str, taken: Any) -> str:
-    """``label``, or with `` (2)``, `` (3)``, ... where ``taken`` holds it (two runs of one learner
-    and seed: two checkpoints of a run)."""
-    n, out = 1, label
-    while out in taken:
-        n += 1
-        out = f"{label} ({n})"
-    return out
-
-
-def _learning(args: LevelReportArgs) -> tuple[dict[str, Any], dict[str, list[str]]]:
-    """Each learner run's success through training (training episodes and evaluations), and
-    the runs of each learner (:func:`rl.training.run.learner`, or the Fig. 9 training, or from pixels)."""
-    curves: dict[str, Any] = {}
-    groups: dict[str, list[str]] = {}
-    for kind, runs in (("", args.runs), (" (Fig. 9 training)", args.fig9_runs), (FROM_PIXELS, args.pixels_runs)):
-        for run in runs:
-            folder = run_folder(run)
-            cfg = (load_run_config(folder) if (folder / "config.json").is_file() or folder.suffix == ".json"
-                   else {})
-            group = (learner(cfg) if not kind else cfg.get("args", {}).get("algo", "ppo")) + kind
-            name = _unique(f"{group} seed {cfg['seed']}" if "seed" in cfg else str(folder), curves)
-            curves[name] = learning_curve(folder)
-            groups.setdefault(group, []).append(name)
-    return curves, groups
 
 
 def _plots(metrics: dict[str, Any], out: Path) -> None:
@@ -368,7 +312,7 @@ def level_report(args: LevelReportArgs) -> int:
         policies |= {f"fig9 {k}": p for k, (p, _) in enumerate(fig9)} | {f"pixels {k}": p for k, (p, _) in enumerate(pixels)}
         grid = {"scripted striker": "striker", BEST_PUSHER: BEST_PUSHER}
         for k, (_, info) in enumerate(ppo):
-            grid[_unique(f"{info['learner']} seed {info.get('seed')}", grid)] = f"run {k}"
+            grid[unique_label(f"{info['learner']} seed {info.get('seed')}", grid)] = f"run {k}"
         grid |= {f"ppo Fig. 9 training, seed {info.get('seed')}": f"fig9 {k}" for k, (_, info) in enumerate(fig9)}
         tolerance = {"scripted striker": "striker"}
         if ppo:
@@ -388,7 +332,8 @@ def level_report(args: LevelReportArgs) -> int:
         metrics = _metrics(args, ev, results, modes, groups, len(fig9), len(pixels), grid, tolerance,
                            leading_class is not None)
         metrics["training"] = [info for _, info in ppo + fig9 + pixels]
-        metrics["learning"], metrics["learning_groups"] = _learning(args)
+        metrics["learning"], metrics["learning_groups"] = learning_curves(
+            [("", [i for _, i in ppo]), (" (Fig. 9 training)", [i for _, i in fig9]), (FROM_PIXELS, [i for _, i in pixels])])
     finally:
         ev.close()
         if ev.bar is not None:

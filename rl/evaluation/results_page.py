@@ -23,6 +23,7 @@ import yaml
 from armstrike import UserError, atomic_write, cpu_model, write_json
 from armstrike.stage import read_record
 from rl.evaluation.rollouts import wilson_interval
+from rl.training.run import FINE_TUNED
 
 __all__ = ["BudgetArgs", "Figure", "ResultsArgs", "budget", "budget_rows", "figures", "results"]
 
@@ -149,7 +150,7 @@ def _perception(root: Path, level: str, section: str) -> list[Figure]:
     rows = []
     for stage, later in (("from the state", False), ("then through the tracker", True)):
         for mode, target in (("oracle", ">= 98 %"), ("tracker (scene)", ">= 95 %, each seed >= 93 %")):
-            picked = [s for n, row in learners.items() if (" fine-tuned" in n) == later for s in row.get(mode) or []]
+            picked = [s for n, row in learners.items() if (FINE_TUNED in n) == later for s in row.get(mode) or []]
             rows.append(Figure(section, f"ppo {stage}, the level's resets, {mode}", _rate(picked), target, "", st))
     rows.append(Figure(section, "scripted striker, the level's resets, tracker (scene)",
                        _rate(_dig(m, "pooled", "scripted striker", "tracker (scene)")), "", "", st))

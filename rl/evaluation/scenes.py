@@ -34,7 +34,7 @@ from armstrike import (
     write_json,
 )
 from rl.env.core import action_space
-from rl.evaluation.level_report import load_run_policy
+from rl.evaluation.learners import load_run_policy
 from rl.evaluation.rollouts import EpisodeResult
 from rl.perception.config import JUMP_M
 from rl.perception.core import LastEstimateFilter

@@ -31,7 +31,7 @@ from rl.spec import RunSpec
 from rl.training.config import OffPolicyConfig, PPOConfig, TrainArgs
 from rl.training.resume import go_on
 
-__all__ = ["RunFolder", "check_out", "curve_to", "detector_weights", "learning_curve", "learner", "load_run_config", "recorded_perception",
+__all__ = ["FINE_TUNED", "RunFolder", "check_out", "curve_to", "detector_weights", "learning_curve", "learner", "load_run_config", "recorded_perception",
            "run_config", "run_folder", "train_args_from_json"]
 
 
@@ -178,6 +178,10 @@ def recorded_perception(run: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in env.items() if k in PERCEPTION_FIELDS}
 
 
+FINE_TUNED = " fine-tuned"
+"""What :func:`learner` says of a run that started from another policy (``--init-from``)."""
+
+
 def learner(run: dict[str, Any]) -> str:
     """A run's learner, as a report's rows name it, from its ``config.json`` (``run``; an exported
     policy's ``run``): its algorithm, then how it started where not from scratch: ``"ppo warm-started
@@ -189,7 +193,7 @@ def learner(run: dict[str, Any]) -> str:
         name += f" warm-started from the {a['warm_start']}"
     if run.get("init_from") is not None or a.get("init_from") is not None:
         source = recorded_perception(run).get("source") or "oracle"
-        name += " fine-tuned" + (f" through the {source}" if source != "oracle" else "")
+        name += FINE_TUNED + (f" through the {source}" if source != "oracle" else "")
     return name
 
 
